@@ -1,0 +1,42 @@
+"""habc-mission: the command line. Each subcommand lives in habc_mission/commands/<name>.py and
+exposes ``register(subparsers)``; errors of the HabcError hierarchy become one line and an exit code."""
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from .errors import HabcError
+
+# Order is the order in --help.
+COMMANDS = ["scenarios", "plan"]
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that exits 2 with one line (its default), and never a traceback."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="habc-mission", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    for name in COMMANDS:
+        importlib.import_module(f"habc_mission.commands.{name}").register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        code = args.func(args)
+    except HabcError as error:
+        print(f"habc-mission: error: {error}", file=sys.stderr)
+        return error.exit_code
+    except KeyboardInterrupt:
+        print("habc-mission: interrupted", file=sys.stderr)
+        return 130
+    return int(code or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

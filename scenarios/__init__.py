@@ -1,0 +1,1 @@
+"""Bundled scenario maps (TOML), installed as ``habc_mission.scenarios``."""
