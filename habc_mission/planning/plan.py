@@ -1,6 +1,8 @@
 """plan(): choose the optimiser, run it, validate with exact geometry, shortcut, return a Plan.
 
-INTERFACE (fixed by the lead; the body is filled in by the planning-core work).
+INTERFACE (fixed by the lead; the body is filled in by the planning-core work):
+    plan(scenario, case_id, settings=PlannerSettings(), seed=None) -> Plan
+    require_feasible(plan) -> Plan   (raises NoPathError)
 """
 from __future__ import annotations
 
