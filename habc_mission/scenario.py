@@ -1,17 +1,36 @@
 """Scenarios: the flyable map (bounds, obstacles), flight settings and start/goal cases.
 
 Local frame: x east, y north, metres, (0, 0) at ``origin``.
-Loading and validation of the TOML files under ``scenarios/`` live here too.
-INTERFACE (fixed by the lead; loading/validation is filled in by the planning-core work).
+
+Loading and validation of the TOML files under ``scenarios/`` live here too: every problem in a
+file becomes one :class:`ScenarioError` line naming the file and the field (``cases[3].start``).
+
+    load_scenario(path) -> Scenario
+    bundled_scenarios() -> {name: path}        (the files installed as habc_mission.scenarios)
+    resolve(scenario_arg, case_id) -> (Scenario, Case)
+
+Circles and ellipses are stored as polygons with ``CURVE_VERTICES`` vertices that circumscribe the
+true curve (vertex radius scaled by 1 / cos(pi / n)), so distances measured to them are never larger
+than the distances to the real obstacle.
 """
 from __future__ import annotations
 
+import math
+import tomllib
 from dataclasses import dataclass, field, replace
+from importlib import resources
+from pathlib import Path
 
+import numpy as np
 import shapely
-from shapely.geometry import Polygon
+from shapely.geometry import Point, Polygon
+from shapely.geometry.polygon import orient
+from shapely.validation import explain_validity
 
 from .errors import ScenarioError
+
+CURVE_VERTICES = 64  # vertices of the polygon that circumscribes a circle or an ellipse
+PAPER_SCENARIO = "paper"  # the bundled scenario whose cases "--scenario caseN" names
 
 Point2 = tuple[float, float]
 
@@ -99,3 +118,283 @@ class Scenario:
 
     def with_margin(self, margin_m: float) -> "Scenario":
         return replace(self, flight=replace(self.flight, margin_m=margin_m))
+
+
+# --------------------------------------------------------------------------- shapes
+
+def circle_to_polygon(center: Point2, radius_m: float, n: int = CURVE_VERTICES) -> Polygon:
+    """A regular n-gon whose edges are tangent to the circle (it circumscribes the circle)."""
+    return ellipse_to_polygon(center, (radius_m, radius_m), 0.0, n)
+
+
+def ellipse_to_polygon(center: Point2, semi_axes_m: tuple[float, float], angle_deg: float,
+                       n: int = CURVE_VERTICES) -> Polygon:
+    """An n-gon circumscribing the ellipse: the affine image of the n-gon circumscribing the
+    unit circle (affine maps keep tangency and containment)."""
+    t = 2.0 * math.pi * np.arange(n) / n
+    scale = 1.0 / math.cos(math.pi / n)
+    u = scale * semi_axes_m[0] * np.cos(t)
+    v = scale * semi_axes_m[1] * np.sin(t)
+    a = math.radians(angle_deg)
+    x = center[0] + u * math.cos(a) - v * math.sin(a)
+    y = center[1] + u * math.sin(a) + v * math.cos(a)
+    return Polygon(np.column_stack([x, y]))
+
+
+# --------------------------------------------------------------------------- loading
+
+_TOP_REQUIRED = ("name", "origin", "bounds", "cases")
+_TOP_OPTIONAL = ("description", "flight", "obstacles")
+_SHAPES = ("polygon", "circle", "ellipse")
+
+
+class _Reader:
+    """Checks one parsed TOML document; every failure is one ScenarioError naming source and field."""
+
+    def __init__(self, source: str):
+        self.source = source
+
+    def fail(self, where: str, problem: str) -> ScenarioError:
+        return ScenarioError(f"{self.source}: {where}: {problem}")
+
+    def table(self, value, where: str, required: tuple[str, ...], optional: tuple[str, ...] = ()) -> dict:
+        if not isinstance(value, dict):
+            raise self.fail(where, f"expected a table, got {_type_name(value)}")
+        allowed = required + optional
+        for key in value:
+            if key not in allowed:
+                raise self.fail(_join(where, key), f"unknown key (allowed: {', '.join(allowed)})")
+        for key in required:
+            if key not in value:
+                raise self.fail(_join(where, key), "missing")
+        return value
+
+    def string(self, value, where: str) -> str:
+        if not isinstance(value, str) or not value.strip():
+            raise self.fail(where, f"expected a non-empty string, got {_type_name(value)}")
+        return value
+
+    def number(self, value, where: str, *, positive: bool = False, non_negative: bool = False) -> float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise self.fail(where, f"expected a number, got {_type_name(value)}")
+        number = float(value)
+        if not math.isfinite(number):
+            raise self.fail(where, f"expected a finite number, got {value}")
+        if positive and number <= 0:
+            raise self.fail(where, f"must be positive, got {value}")
+        if non_negative and number < 0:
+            raise self.fail(where, f"must not be negative, got {value}")
+        return number
+
+    def point(self, value, where: str) -> Point2:
+        if not isinstance(value, list) or len(value) != 2:
+            raise self.fail(where, f"expected a point [x, y], got {_short(value)}")
+        return (self.number(value[0], f"{where}[0]"), self.number(value[1], f"{where}[1]"))
+
+    def array(self, value, where: str) -> list:
+        if not isinstance(value, list):
+            raise self.fail(where, f"expected an array, got {_type_name(value)}")
+        return value
+
+
+def _join(where: str, key: str) -> str:
+    return f"{where}.{key}" if where else key
+
+
+def _type_name(value) -> str:
+    names = {bool: "a boolean", int: "an integer", float: "a float", str: "a string",
+             list: "an array", dict: "a table"}
+    return names.get(type(value), type(value).__name__)
+
+
+def _short(value) -> str:
+    text = repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate one scenario TOML file (raises ScenarioError naming file and field)."""
+    source = str(path)
+    try:
+        with open(path, "rb") as handle:
+            document = tomllib.load(handle)
+    except OSError as error:
+        raise ScenarioError(f"{source}: cannot read: {error.strerror or error}") from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as error:
+        raise ScenarioError(f"{source}: invalid TOML: {error}") from None
+    return scenario_from_dict(document, source=source)
+
+
+def scenario_from_dict(document: dict, *, source: str = "<scenario>") -> Scenario:
+    """Validate a parsed scenario document (the TOML structure) and build the Scenario."""
+    r = _Reader(source)
+    doc = r.table(document, "", _TOP_REQUIRED, _TOP_OPTIONAL)
+    name = r.string(doc["name"], "name")
+    description = doc.get("description", "")
+    if not isinstance(description, str):
+        raise r.fail("description", f"expected a string, got {_type_name(description)}")
+
+    o = r.table(doc["origin"], "origin", ("lat", "lon", "alt"))
+    origin = Origin(lat_deg=r.number(o["lat"], "origin.lat"), lon_deg=r.number(o["lon"], "origin.lon"),
+                    alt_m=r.number(o["alt"], "origin.alt"))
+    if not -90.0 <= origin.lat_deg <= 90.0:
+        raise r.fail("origin.lat", f"must be within -90..90 degrees, got {origin.lat_deg}")
+    if not -180.0 <= origin.lon_deg <= 180.0:
+        raise r.fail("origin.lon", f"must be within -180..180 degrees, got {origin.lon_deg}")
+
+    b = r.table(doc["bounds"], "bounds", ("min", "max"))
+    bounds_min, bounds_max = r.point(b["min"], "bounds.min"), r.point(b["max"], "bounds.max")
+    if not (bounds_min[0] < bounds_max[0] and bounds_min[1] < bounds_max[1]):
+        raise r.fail("bounds", f"min {list(bounds_min)} must be below max {list(bounds_max)} in x and y")
+
+    flight = _read_flight(r, doc.get("flight", {}))
+    obstacles = _read_obstacles(r, doc.get("obstacles", []))
+    scenario = Scenario(name=name, description=description, origin=origin, bounds_min=bounds_min,
+                        bounds_max=bounds_max, flight=flight, obstacles=obstacles, cases=(),
+                        source=source)
+    cases = _read_cases(r, doc["cases"], scenario)
+    return replace(scenario, cases=cases)
+
+
+def _read_flight(r: _Reader, value) -> Flight:
+    keys = ("altitude", "speed", "margin", "acceptance_radius")
+    f = r.table(value, "flight", (), keys)
+    default = Flight()
+    return Flight(
+        altitude_m=r.number(f.get("altitude", default.altitude_m), "flight.altitude", positive=True),
+        speed_m_s=r.number(f.get("speed", default.speed_m_s), "flight.speed", positive=True),
+        margin_m=r.number(f.get("margin", default.margin_m), "flight.margin", non_negative=True),
+        acceptance_radius_m=r.number(f.get("acceptance_radius", default.acceptance_radius_m),
+                                     "flight.acceptance_radius", positive=True),
+    )
+
+
+def _read_obstacles(r: _Reader, value) -> tuple[Obstacle, ...]:
+    obstacles: list[Obstacle] = []
+    for i, item in enumerate(r.array(value, "obstacles")):
+        where = f"obstacles[{i}]"
+        t = r.table(item, where, ("name",), ("k",) + _SHAPES)
+        name = r.string(t["name"], f"{where}.name")
+        where = f"{where} ({name!r})"
+        shapes = [key for key in _SHAPES if key in t]
+        if len(shapes) != 1:
+            given = ", ".join(shapes) if shapes else "none"
+            raise r.fail(where, f"needs exactly one of polygon, circle, ellipse (given: {given})")
+        if any(o.name == name for o in obstacles):
+            raise r.fail(f"{where}.name", "duplicate obstacle name")
+        k = r.number(t.get("k", 100.0), f"{where}.k", positive=True)
+        kind = shapes[0]
+        if kind == "polygon":
+            obstacles.append(_read_polygon(r, t["polygon"], f"{where}.polygon", name, k))
+        elif kind == "circle":
+            c = r.table(t["circle"], f"{where}.circle", ("center", "radius"))
+            center = r.point(c["center"], f"{where}.circle.center")
+            radius = r.number(c["radius"], f"{where}.circle.radius", positive=True)
+            obstacles.append(Obstacle(name=name, kind="circle", geometry=circle_to_polygon(center, radius),
+                                      k=k, center=center, radius_m=radius))
+        else:
+            e = r.table(t["ellipse"], f"{where}.ellipse", ("center", "semi_axes"), ("angle_deg",))
+            center = r.point(e["center"], f"{where}.ellipse.center")
+            axes = e["semi_axes"]
+            if not isinstance(axes, list) or len(axes) != 2:
+                raise r.fail(f"{where}.ellipse.semi_axes", f"expected [a, b], got {_short(axes)}")
+            semi_axes = (r.number(axes[0], f"{where}.ellipse.semi_axes[0]", positive=True),
+                         r.number(axes[1], f"{where}.ellipse.semi_axes[1]", positive=True))
+            angle = r.number(e.get("angle_deg", 0.0), f"{where}.ellipse.angle_deg")
+            obstacles.append(Obstacle(name=name, kind="ellipse",
+                                      geometry=ellipse_to_polygon(center, semi_axes, angle), k=k,
+                                      center=center, semi_axes_m=semi_axes, angle_deg=angle))
+    return tuple(obstacles)
+
+
+def _read_polygon(r: _Reader, value, where: str, name: str, k: float) -> Obstacle:
+    points = [r.point(p, f"{where}[{j}]") for j, p in enumerate(r.array(value, where))]
+    if len(points) > 1 and points[0] == points[-1]:
+        points = points[:-1]  # an explicitly closed ring
+    if len(points) < 3:
+        raise r.fail(where, f"a polygon needs at least 3 vertices, got {len(points)}")
+    polygon = Polygon(points)
+    if not polygon.is_valid:
+        raise r.fail(where, f"invalid polygon: {explain_validity(polygon)}")
+    if polygon.area <= 0:
+        raise r.fail(where, "invalid polygon: zero area")
+    polygon = orient(polygon, sign=1.0)
+    vertices = tuple((float(x), float(y)) for x, y in polygon.exterior.coords[:-1])
+    return Obstacle(name=name, kind="polygon", geometry=polygon, k=k, vertices=vertices)
+
+
+def _read_cases(r: _Reader, value, scenario: Scenario) -> tuple[Case, ...]:
+    items = r.array(value, "cases")
+    if not items:
+        raise r.fail("cases", "at least one case is needed")
+    cases: list[Case] = []
+    bounds = scenario.bounds
+    margin = scenario.margin_m
+    for i, item in enumerate(items):
+        where = f"cases[{i}]"
+        t = r.table(item, where, ("id", "start", "goal"))
+        case_id = r.string(t["id"], f"{where}.id")
+        if any(c.id == case_id for c in cases):
+            raise r.fail(f"{where}.id", f"duplicate case id {case_id!r}")
+        where = f"{where} ({case_id!r})"
+        ends = {}
+        for key in ("start", "goal"):
+            p = r.point(t[key], f"{where}.{key}")
+            point = Point(p)
+            if not bounds.covers(point):
+                raise r.fail(f"{where}.{key}", f"{list(p)} is outside the bounds "
+                             f"{list(scenario.bounds_min)}..{list(scenario.bounds_max)}")
+            for obstacle in scenario.obstacles:
+                d = obstacle.geometry.distance(point)
+                if d == 0.0:
+                    raise r.fail(f"{where}.{key}", f"{list(p)} is inside obstacle {obstacle.name!r}")
+                if d < margin:
+                    raise r.fail(f"{where}.{key}", f"{list(p)} is {d:.3f} m from obstacle "
+                                 f"{obstacle.name!r}, closer than flight.margin {margin} m")
+            ends[key] = p
+        cases.append(Case(id=case_id, start=ends["start"], goal=ends["goal"]))
+    return tuple(cases)
+
+
+# --------------------------------------------------------------------------- bundled files
+
+def bundled_scenarios() -> dict[str, Path]:
+    """The scenario files shipped in the package habc_mission.scenarios, by file stem."""
+    folder = resources.files("habc_mission.scenarios")
+    found = {}
+    for entry in folder.iterdir():
+        if entry.name.endswith(".toml") and entry.is_file():
+            found[entry.name[: -len(".toml")]] = Path(str(entry))
+    return dict(sorted(found.items()))
+
+
+def resolve(scenario_arg: str, case_id: str | None = None) -> tuple[Scenario, Case]:
+    """Turn the CLI's ``--scenario`` / ``--case`` into a scenario and one of its cases.
+
+    ``"case1"`` alone is that case of the bundled paper scenario; ``"NAME"`` is a bundled scenario
+    and ``"path/to/map.toml"`` a file, each with ``case_id`` (optional when the map has one case).
+    """
+    bundled = bundled_scenarios()
+    if scenario_arg in bundled:
+        scenario = load_scenario(bundled[scenario_arg])
+    elif scenario_arg.endswith(".toml") or Path(scenario_arg).is_file():
+        scenario = load_scenario(scenario_arg)
+    elif PAPER_SCENARIO in bundled:
+        paper = load_scenario(bundled[PAPER_SCENARIO])
+        if scenario_arg not in {c.id for c in paper.cases}:
+            names = ", ".join(bundled)
+            raise ScenarioError(
+                f"--scenario {scenario_arg!r}: not a bundled scenario ({names}), a paper case "
+                f"({paper.cases[0].id}..{paper.cases[-1].id}) or a .toml file")
+        if case_id is not None and case_id != scenario_arg:
+            raise ScenarioError(f"--scenario {scenario_arg!r} is already a paper case; "
+                                f"drop --case {case_id!r} or use --scenario {PAPER_SCENARIO}")
+        return paper, paper.case(scenario_arg)
+    else:
+        raise ScenarioError(f"--scenario {scenario_arg!r}: no such bundled scenario or file")
+    if case_id is None:
+        if len(scenario.cases) == 1:
+            return scenario, scenario.cases[0]
+        valid = ", ".join(c.id for c in scenario.cases)
+        raise ScenarioError(f"{scenario.source}: pick a case with --case (valid: {valid})")
+    return scenario, scenario.case(case_id)

@@ -1,0 +1,143 @@
+"""Exact geometry over a scenario's obstacles (shapely, vectorised over segments and points).
+
+Two different distances are used on purpose:
+- *clear*: a path is clear when no segment touches any obstacle inflated by ``margin_m`` (touching
+  counts as a collision) and every waypoint lies inside the bounds (a rectangle, so the segments
+  do too). This is the feasibility test of every planned path.
+- *clearance*: the distance from a path or point to the nearest obstacle, NOT inflated. Circles and
+  ellipses are polygons circumscribing the true curve, so clearance is never optimistic.
+
+The inflated obstacles of a (scenario, margin) pair are built and prepared once and cached.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+import shapely
+from shapely.geometry.base import BaseGeometry
+
+from .scenario import Scenario
+
+BOUNDS_TOLERANCE_M = 1e-9  # a waypoint this far outside the bounds still counts as inside
+
+
+@dataclass(frozen=True)
+class ObstacleField:
+    """The obstacles of one scenario inflated by one margin, prepared for repeated queries."""
+
+    margin_m: float
+    names: tuple[str, ...]
+    inflated: tuple[BaseGeometry, ...]  # per obstacle, prepared
+    blocked: BaseGeometry  # union of ``inflated``, prepared
+    bounds_min: np.ndarray
+    bounds_max: np.ndarray
+
+
+@lru_cache(maxsize=64)
+def obstacle_field(scenario: Scenario, margin_m: float) -> ObstacleField:
+    """The scenario's obstacles inflated by ``margin_m`` (cached per scenario and margin)."""
+    inflated = tuple(o.inflated(margin_m) for o in scenario.obstacles)
+    blocked = shapely.union_all(inflated) if inflated else shapely.GeometryCollection()
+    for geometry in inflated + (blocked,):
+        shapely.prepare(geometry)
+    return ObstacleField(margin_m=float(margin_m), names=tuple(o.name for o in scenario.obstacles),
+                         inflated=inflated, blocked=blocked,
+                         bounds_min=np.asarray(scenario.bounds_min, dtype=float),
+                         bounds_max=np.asarray(scenario.bounds_max, dtype=float))
+
+
+def as_points(points) -> np.ndarray:
+    """Coerce a point or a sequence of points into an (n, 2) float array."""
+    array = np.asarray(points, dtype=float)
+    if array.ndim == 1:
+        array = array.reshape(1, -1)
+    if array.ndim != 2 or array.shape[1] != 2:
+        raise ValueError(f"expected points of shape (n, 2), got {array.shape}")
+    return array
+
+
+def points_in_bounds(scenario: Scenario, points) -> np.ndarray:
+    """(n,) bool: each point inside the scenario's bounds (edges included)."""
+    p = as_points(points)
+    lo = np.asarray(scenario.bounds_min) - BOUNDS_TOLERANCE_M
+    hi = np.asarray(scenario.bounds_max) + BOUNDS_TOLERANCE_M
+    return np.all((p >= lo) & (p <= hi), axis=1)
+
+
+def points_clear(scenario: Scenario, points, margin_m: float) -> np.ndarray:
+    """(n,) bool: each point inside the bounds and outside every obstacle inflated by margin_m."""
+    p = as_points(points)
+    field = obstacle_field(scenario, margin_m)
+    hit = shapely.intersects(field.blocked, shapely.points(p))
+    return points_in_bounds(scenario, p) & ~hit
+
+
+def segments_clear(scenario: Scenario, starts, ends, margin_m: float) -> np.ndarray:
+    """(n,) bool: each segment starts[i] -> ends[i] is clear (see module docstring)."""
+    a, b = as_points(starts), as_points(ends)
+    field = obstacle_field(scenario, margin_m)
+    lines = shapely.linestrings(np.stack([a, b], axis=1))
+    hit = shapely.intersects(field.blocked, lines)
+    return points_in_bounds(scenario, a) & points_in_bounds(scenario, b) & ~hit
+
+
+def path_is_clear(scenario: Scenario, waypoints, margin_m: float) -> bool:
+    """True when every segment of the polyline is clear of the obstacles inflated by margin_m."""
+    p = as_points(waypoints)
+    if len(p) == 1:
+        return bool(points_clear(scenario, p, margin_m)[0])
+    return bool(np.all(segments_clear(scenario, p[:-1], p[1:], margin_m)))
+
+
+def first_conflict(scenario: Scenario, waypoints, margin_m: float) -> str | None:
+    """Why the path is not clear, in words (the first offending waypoint or segment), or None."""
+    p = as_points(waypoints)
+    inside = points_in_bounds(scenario, p)
+    if not inside.all():
+        i = int(np.argmin(inside))
+        return (f"waypoint {i} ({p[i, 0]:.3f}, {p[i, 1]:.3f}) is outside the bounds "
+                f"{list(scenario.bounds_min)}..{list(scenario.bounds_max)}")
+    field = obstacle_field(scenario, margin_m)
+    segments = [p[i:i + 2] for i in range(max(len(p) - 1, 1))]
+    for i, segment in enumerate(segments):
+        geometry = shapely.linestrings(segment) if len(segment) == 2 else shapely.points(segment[0])
+        for name, inflated in zip(field.names, field.inflated):
+            if inflated.intersects(geometry):
+                what = f"segment {i}" if len(segment) == 2 else "waypoint 0"
+                return f"{what} touches obstacle {name!r} inflated by the margin {margin_m:g} m"
+    return None
+
+
+def clearances_m(scenario: Scenario, points) -> np.ndarray:
+    """(n,) distance of each point to the nearest obstacle, not inflated (0 inside); inf if none."""
+    p = shapely.points(as_points(points))
+    best = np.full(len(p), np.inf)
+    for obstacle in scenario.obstacles:
+        best = np.minimum(best, shapely.distance(obstacle.geometry, p))
+    return best
+
+
+def nearest_obstacle(scenario: Scenario, path) -> tuple[str | None, float]:
+    """(name, distance) of the obstacle nearest to a polyline (or a single point), not inflated."""
+    p = as_points(path)
+    geometry = shapely.points(p[0]) if len(p) == 1 else shapely.linestrings(p)
+    best_name, best = None, float("inf")
+    for obstacle in scenario.obstacles:
+        d = float(shapely.distance(obstacle.geometry, geometry))
+        if d < best:
+            best_name, best = obstacle.name, d
+    return best_name, best
+
+
+def min_clearance_m(scenario: Scenario, points_or_path) -> float:
+    """Distance from a polyline (n >= 2 points, taken as segments) or a single point to the
+    nearest obstacle, not inflated; 0 when it touches one, inf in a scenario without obstacles."""
+    return nearest_obstacle(scenario, points_or_path)[1]
+
+
+def path_length_m(waypoints) -> float:
+    """Sum of the segment lengths of a polyline."""
+    p = as_points(waypoints)
+    return float(np.sum(np.hypot(*np.diff(p, axis=0).T))) if len(p) > 1 else 0.0

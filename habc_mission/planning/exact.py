@@ -1,0 +1,136 @@
+"""Exact reference planner: the shortest path among the obstacles inflated by the margin.
+
+The shortest path between two points among polygonal obstacles is a polyline whose inner vertices
+are convex vertices of the obstacles (Lozano-Perez and Wesley, "An algorithm for planning
+collision-free paths among polyhedral obstacles", CACM 22(10), 1979), so a visibility graph over
+those vertices and Dijkstra's algorithm on it give the optimum. Only edges tangent to the obstacle
+at both ends can lie on a shortest path (the reduced visibility graph), which prunes most pairs
+before the exact shapely test.
+
+The obstacles are the scenario's (circles and ellipses as circumscribing 64-gons) inflated with
+``Obstacle.inflated`` (round joins, 32 segments per quarter circle): the same shapes the path
+validation uses. Graph nodes are their convex vertices pushed out by ``PUSH_M`` along the corner's
+mitre, so an edge along a boundary is not judged colliding by tangency; the optimum found is
+therefore longer than the true one by a few micrometres plus the polygonisation of the arcs.
+"""
+from __future__ import annotations
+
+import heapq
+
+import numpy as np
+from shapely.geometry.polygon import orient
+
+from ..geometry import obstacle_field, points_clear, segments_clear
+from ..scenario import Case, Scenario
+
+PUSH_M = 1e-6  # graph nodes lie this far outside the inflated obstacles
+_TANGENT_SIN = 1e-3  # a vertex neighbour this close to the edge's line counts as on either side
+_MAX_MITRE = 10.0  # cap of the push factor at very sharp corners
+
+
+def shortest_path(scenario: Scenario, case: Case, margin_m: float | None = None) -> np.ndarray | None:
+    """The shortest clear path from ``case.start`` to ``case.goal`` as an (n, 2) array (start first,
+    goal last), or None when no clear path exists (an endpoint blocked or the goal unreachable)."""
+    margin = scenario.margin_m if margin_m is None else float(margin_m)
+    start, goal = np.asarray(case.start, float), np.asarray(case.goal, float)
+    if not points_clear(scenario, np.stack([start, goal]), margin).all():
+        return None
+    if segments_clear(scenario, start, goal, margin)[0]:
+        return np.stack([start, goal])
+
+    corners, before, after = _convex_corners(scenario, margin)
+    keep = points_clear(scenario, corners, margin) if len(corners) else np.zeros(0, bool)
+    corners, before, after = corners[keep], before[keep], after[keep]
+    # Node 0 is the start, node 1 the goal; they need no tangency.
+    nodes = np.vstack([start, goal, corners])
+    anchors = np.vstack([start, goal, corners])  # where the tangency test is made
+    before = np.vstack([start, goal, before])
+    after = np.vstack([start, goal, after])
+    free = np.zeros(len(nodes), bool)
+    free[:2] = True
+
+    i, j = np.triu_indices(len(nodes), k=1)
+    direction = nodes[j] - nodes[i]
+    tangent = (_tangent(direction, anchors[i], before[i], after[i]) | free[i]) & \
+              (_tangent(direction, anchors[j], before[j], after[j]) | free[j])
+    i, j = i[tangent], j[tangent]
+    clear = segments_clear(scenario, nodes[i], nodes[j], margin)
+    i, j = i[clear], j[clear]
+    weight = np.hypot(*(nodes[j] - nodes[i]).T)
+    route = _dijkstra(len(nodes), i, j, weight, source=0, target=1)
+    return None if route is None else nodes[route]
+
+
+def _convex_corners(scenario: Scenario, margin_m: float):
+    """Convex corners of every inflated obstacle ring, pushed out: (points, previous, next)."""
+    field = obstacle_field(scenario, margin_m)
+    points, prev_all, next_all = [], [], []
+    for geometry in field.inflated:
+        for polygon in getattr(geometry, "geoms", [geometry]):
+            polygon = orient(polygon, sign=1.0)  # material on the left of every ring
+            for ring in [polygon.exterior, *polygon.interiors]:
+                v = np.asarray(ring.coords)[:-1]
+                prev, nxt = np.roll(v, 1, axis=0), np.roll(v, -1, axis=0)
+                d_in, d_out = v - prev, nxt - v
+                turn = d_in[:, 0] * d_out[:, 1] - d_in[:, 1] * d_out[:, 0]
+                convex = turn > 1e-15
+                n_in = _right_normal(d_in)
+                n_out = _right_normal(d_out)
+                cos = np.sum(n_in * n_out, axis=1)
+                mitre = (n_in + n_out) / np.maximum(1.0 + cos, 2.0 / _MAX_MITRE ** 2)[:, None]
+                points.append((v + PUSH_M * mitre)[convex])
+                prev_all.append(prev[convex])
+                next_all.append(nxt[convex])
+    if not points:
+        empty = np.zeros((0, 2))
+        return empty, empty, empty
+    return np.vstack(points), np.vstack(prev_all), np.vstack(next_all)
+
+
+def _right_normal(d: np.ndarray) -> np.ndarray:
+    length = np.hypot(d[:, 0], d[:, 1])
+    length[length == 0] = 1.0
+    return np.column_stack([d[:, 1], -d[:, 0]]) / length[:, None]
+
+
+def _tangent(direction, anchor, before, after) -> np.ndarray:
+    """True where the line through ``anchor`` along ``direction`` leaves both ring neighbours of the
+    corner on one side (within a small angular tolerance)."""
+    def side(q):
+        w = q - anchor
+        cross = direction[:, 0] * w[:, 1] - direction[:, 1] * w[:, 0]
+        scale = np.hypot(*direction.T) * np.hypot(*w.T)
+        return np.divide(cross, scale, out=np.zeros_like(cross), where=scale > 0)
+
+    a, b = side(before), side(after)
+    return ~(((a > _TANGENT_SIN) & (b < -_TANGENT_SIN)) | ((a < -_TANGENT_SIN) & (b > _TANGENT_SIN)))
+
+
+def _dijkstra(n: int, i: np.ndarray, j: np.ndarray, weight: np.ndarray, *, source: int,
+              target: int) -> list[int] | None:
+    neighbours: list[list[tuple[int, float]]] = [[] for _ in range(n)]
+    for a, b, w in zip(i.tolist(), j.tolist(), weight.tolist()):
+        neighbours[a].append((b, w))
+        neighbours[b].append((a, w))
+    distance = [float("inf")] * n
+    parent = [-1] * n
+    distance[source] = 0.0
+    heap = [(0.0, source)]
+    while heap:
+        d, node = heapq.heappop(heap)
+        if node == target:
+            break
+        if d > distance[node]:
+            continue
+        for other, w in neighbours[node]:
+            candidate = d + w
+            if candidate < distance[other]:
+                distance[other] = candidate
+                parent[other] = node
+                heapq.heappush(heap, (candidate, other))
+    if distance[target] == float("inf"):
+        return None
+    route = [target]
+    while route[-1] != source:
+        route.append(parent[route[-1]])
+    return route[::-1]
