@@ -1,0 +1,68 @@
+"""habc-mission campaign: fly every case of a scenario in turn and write one report.
+
+    habc-mission campaign --scenario paper [--cases case1 case7] [--connect CONN | emulator]
+                          [--speedup N] [--out DIR]
+
+On the bundled emulator (the default) the vehicle is landed, disarmed and moved to the next case's
+start between cases. On a real autopilot (ArduPilot or PX4 SITL) the vehicle cannot be moved, so
+``--anchor-at-vehicle`` re-anchors each case's map at the vehicle's position before it flies.
+Exit 0 when every case passes, 4 when a flown track violated clearance, 5 on a link error,
+3 when a case has no collision-free path.
+"""
+from __future__ import annotations
+
+import argparse
+
+EMULATOR = "emulator"
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "campaign", help="fly every case of a scenario and write one report",
+        description=__doc__.splitlines()[0])
+    parser.add_argument("--scenario", default="paper",
+                        help="bundled scenario name or a .toml file (default: paper)")
+    parser.add_argument("--cases", nargs="+", metavar="CASE", default=None,
+                        help="case ids to fly, in order (default: every case of the scenario)")
+    parser.add_argument("--connect", default=EMULATOR, metavar="CONN",
+                        help="pymavlink connection string of the autopilot, or 'emulator' "
+                             "(default: start the bundled emulator)")
+    parser.add_argument("--speedup", type=float, default=20.0,
+                        help="emulator only: simulated seconds per wall-clock second (default: 20)")
+    parser.add_argument("--out", default="results/campaign", metavar="DIR",
+                        help="directory for campaign.md, campaign.json, campaign.csv and "
+                             "campaign.png (default: results/campaign)")
+    parser.add_argument("--algorithm", default="habc", choices=["habc", "abc", "lahc", "exact"],
+                        help="planner (default: habc)")
+    parser.add_argument("--seed", type=int, default=1, help="planner seed (default: 1)")
+    parser.add_argument("--fence", action="store_true",
+                        help="also upload the obstacles as a geofence")
+    parser.add_argument("--anchor-at-vehicle", action="store_true",
+                        help="real autopilot: put each case's start at the vehicle's position")
+    parser.add_argument("--connect-timeout", type=float, default=30.0, metavar="S",
+                        help="seconds to wait for the autopilot's heartbeat (default: 30)")
+    parser.add_argument("--flight-timeout", type=float, default=300.0, metavar="S",
+                        help="simulated seconds a case may take before it fails (default: 300)")
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..campaign import Campaign, CampaignSettings
+
+    settings = CampaignSettings(
+        connect=None if args.connect == EMULATOR else args.connect,
+        speedup=args.speedup,
+        algorithm=args.algorithm,
+        seed=args.seed,
+        fence=args.fence,
+        anchor_at_vehicle=args.anchor_at_vehicle,
+        connect_timeout_s=args.connect_timeout,
+        flight_timeout_s=args.flight_timeout,
+    )
+    campaign = Campaign(args.scenario, cases=args.cases, settings=settings)
+    report = campaign.run(progress=print)
+    paths = report.write(args.out)
+    print(report.summary())
+    for path in paths:
+        print(f"wrote {path}")
+    return report.exit_code
