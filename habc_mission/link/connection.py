@@ -1,0 +1,406 @@
+"""One way to reach an autopilot: a pymavlink connection string in, a :class:`MavlinkClient` out.
+
+    connect(conn_str, *, timeout_s=10.0, signing_key=None) -> MavlinkClient
+
+The client behaves like a ground station: it waits for the autopilot's HEARTBEAT (component 1, not a
+GCS), detects ArduPilot or PX4 from the heartbeat's ``autopilot`` field, sends its own GCS HEARTBEAT at
+1 Hz from a background thread, and runs one receive thread that hands every message to the waiters
+registered with :meth:`MavlinkClient.listen` (so no message is lost between two waits).
+
+Connection strings are pymavlink's: ``udp:HOST:PORT`` / ``udpin:HOST:PORT`` (listen),
+``udpout:HOST:PORT`` (send first), ``tcp:HOST:PORT`` (connect), ``tcpin:HOST:PORT`` (listen), or a
+serial device with an optional baud rate (``/dev/ttyACM0,115200``, ``COM3,57600``).
+
+MAVLink 2 signing: ``signing_key`` is the 32-byte secret; :func:`signing_key_from_file` derives it as
+MAVProxy's ``signing setup`` does, SHA-256 of the passphrase the file holds.
+"""
+from __future__ import annotations
+
+import collections
+import contextlib
+import hashlib
+import os
+import queue
+import re
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable, Iterable, Iterator
+
+from ..errors import InputError, LinkError, LinkTimeout
+
+os.environ.setdefault("MAVLINK20", "1")  # pymavlink picks the wire protocol from the environment
+from pymavlink import mavutil  # noqa: E402  (must follow MAVLINK20)
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2  # noqa: E402
+
+ARDUPILOT = "ardupilot"
+PX4 = "px4"
+
+GCS_SYSTEM_ID = 255
+GCS_COMPONENT_ID = mavlink2.MAV_COMP_ID_MISSIONPLANNER  # 190, what QGroundControl and MAVProxy use
+AUTOPILOT_COMPONENT_ID = mavlink2.MAV_COMP_ID_AUTOPILOT1
+
+HEARTBEAT_PERIOD_S = 1.0
+STATUSTEXT_KEEP = 50
+
+# ArduPilot Copter custom_mode numbers (ArduCopter/mode.h).
+ARDUPILOT_COPTER_MODES = {
+    "STABILIZE": 0, "ACRO": 1, "ALT_HOLD": 2, "AUTO": 3, "GUIDED": 4, "LOITER": 5, "RTL": 6,
+    "CIRCLE": 7, "LAND": 9, "DRIFT": 11, "SPORT": 13, "FLIP": 14, "AUTOTUNE": 15, "POSHOLD": 16,
+    "BRAKE": 17, "THROW": 18, "AVOID_ADSB": 19, "GUIDED_NOGPS": 20, "SMART_RTL": 21,
+}
+# PX4 (main_mode, sub_mode); custom_mode = main << 16 | sub << 24 (px4_custom_mode.h).
+PX4_MODES = {
+    "MANUAL": (1, 0), "ALTCTL": (2, 0), "POSCTL": (3, 0), "AUTO.READY": (4, 1),
+    "AUTO.TAKEOFF": (4, 2), "AUTO.LOITER": (4, 3), "AUTO.MISSION": (4, 4), "AUTO.RTL": (4, 5),
+    "AUTO.LAND": (4, 6), "AUTO.PRECLAND": (4, 9), "ACRO": (5, 0), "OFFBOARD": (6, 0),
+    "STABILIZED": (7, 0),
+}
+# What the flight code asks for, per autopilot (PX4 has no BRAKE: HOLD is AUTO.LOITER).
+MODE_ROLES = {
+    ARDUPILOT: {"guided": "GUIDED", "auto": "AUTO", "loiter": "LOITER", "brake": "BRAKE",
+                "rtl": "RTL", "land": "LAND"},
+    PX4: {"guided": "AUTO.LOITER", "auto": "AUTO.MISSION", "loiter": "AUTO.LOITER",
+          "brake": "AUTO.LOITER", "rtl": "AUTO.RTL", "land": "AUTO.LAND"},
+}
+
+_NET = re.compile(r"^(udp|udpin|udpout|udpbcast|tcp|tcpin):([^:\s]+):(\d+)$")
+_SERIAL = re.compile(r"^((?:/dev/|COM)[^,\s]+)(?:,(\d+))?$")
+
+
+@dataclass(frozen=True)
+class Endpoint:
+    """A checked connection string: ``kind`` is the scheme or ``serial``."""
+
+    text: str
+    kind: str
+    host: str = ""
+    port: int = 0
+    device: str = ""
+    baud: int = 115200
+
+
+def parse_connection(conn_str: str) -> Endpoint:
+    """Check a pymavlink connection string; InputError (one line) names what is wrong with it."""
+    text = conn_str.strip()
+    if "://" in text:
+        raise InputError(f"connection {conn_str!r}: use pymavlink form such as udpin:0.0.0.0:14550 "
+                         "or tcp:127.0.0.1:5760, not a URL")
+    match = _NET.match(text)
+    if match:
+        kind, host, port = match.group(1), match.group(2), int(match.group(3))
+        if not 0 < port < 65536:
+            raise InputError(f"connection {conn_str!r}: port {port} out of range 1..65535")
+        return Endpoint(text=text, kind=kind, host=host, port=port)
+    match = _SERIAL.match(text)
+    if match:
+        baud = int(match.group(2)) if match.group(2) else 115200
+        if baud <= 0:
+            raise InputError(f"connection {conn_str!r}: baud rate must be positive")
+        return Endpoint(text=text, kind="serial", device=match.group(1), baud=baud)
+    raise InputError(f"connection {conn_str!r}: expected udp:HOST:PORT, udpin:HOST:PORT, "
+                     "udpout:HOST:PORT, tcp:HOST:PORT, tcpin:HOST:PORT or a serial device[,baud]")
+
+
+def signing_key_from_passphrase(passphrase: str) -> bytes:
+    """The 32-byte MAVLink 2 secret key as MAVProxy derives it: SHA-256 of the passphrase."""
+    return hashlib.sha256(passphrase.encode("utf-8")).digest()
+
+
+def signing_key_from_file(path: str | Path) -> bytes:
+    """Read a passphrase (first line, stripped) from ``path`` and derive the signing key."""
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except OSError as error:
+        raise InputError(f"signing key file {path}: {error.strerror or error}") from None
+    passphrase = text.strip().splitlines()[0].strip() if text.strip() else ""
+    if not passphrase:
+        raise InputError(f"signing key file {path}: empty (it must hold a passphrase)")
+    return signing_key_from_passphrase(passphrase)
+
+
+def encode_mode(autopilot: str, name: str) -> tuple[int, int, int]:
+    """DO_SET_MODE params (base_mode, param2, param3) for a mode ``name`` of ``autopilot``."""
+    flag = mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+    if autopilot == PX4:
+        if name not in PX4_MODES:
+            raise InputError(f"unknown PX4 mode {name!r} (valid: {', '.join(PX4_MODES)})")
+        main, sub = PX4_MODES[name]
+        return flag, main, sub
+    if name not in ARDUPILOT_COPTER_MODES:
+        raise InputError(f"unknown ArduPilot mode {name!r} (valid: {', '.join(ARDUPILOT_COPTER_MODES)})")
+    return flag, ARDUPILOT_COPTER_MODES[name], 0
+
+
+def decode_mode(autopilot: str, custom_mode: int) -> str:
+    """The mode name for a HEARTBEAT ``custom_mode`` (``"MODE(n)"`` when unknown)."""
+    if autopilot == PX4:
+        main, sub = (custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF
+        for name, pair in PX4_MODES.items():
+            if pair == (main, sub):
+                return name
+        for name, pair in PX4_MODES.items():
+            if main != 4 and pair[0] == main:
+                return name
+        return f"MODE({main}.{sub})"
+    for name, number in ARDUPILOT_COPTER_MODES.items():
+        if number == custom_mode:
+            return name
+    return f"MODE({custom_mode})"
+
+
+def autopilot_from_heartbeat(autopilot_field: int) -> str:
+    return PX4 if autopilot_field == mavlink2.MAV_AUTOPILOT_PX4 else ARDUPILOT
+
+
+class Inbox:
+    """Messages of some types that arrived after the inbox was opened (see MavlinkClient.listen)."""
+
+    def __init__(self, client: "MavlinkClient", types: frozenset[str], predicate):
+        self._client = client
+        self.types = types
+        self.predicate = predicate
+        self._queue: queue.Queue = queue.Queue()
+
+    def offer(self, msg) -> None:
+        if msg.get_type() in self.types and (self.predicate is None or self.predicate(msg)):
+            self._queue.put(msg)
+
+    def get(self, timeout_s: float, what: str = "an answer"):
+        """The next message; LinkTimeout after ``timeout_s`` (or LinkError if the link died)."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            remaining = deadline - time.monotonic()
+            try:
+                return self._queue.get(timeout=max(0.0, min(remaining, 0.2)))
+            except queue.Empty:
+                pass
+            self._client.raise_if_dead()
+            if time.monotonic() >= deadline:
+                raise LinkTimeout(f"no {what} from {self._client.endpoint.text} within {timeout_s:g} s")
+
+
+class MavlinkClient:
+    """A ground-station link to one autopilot (pymavlink). Build it with :func:`connect`."""
+
+    def __init__(self, endpoint: Endpoint, conn, *, signing_key: bytes | None = None,
+                 target_system: int | None = None):
+        self.endpoint = endpoint
+        self._wanted_system = target_system
+        self.conn = conn
+        self.signing_key = signing_key
+        self.target_system = 0
+        self.target_component = AUTOPILOT_COMPONENT_ID
+        self.autopilot = ARDUPILOT
+        self.last_heartbeat = None
+        self.last_heartbeat_monotonic = 0.0
+        self.latest: dict[str, object] = {}
+        self._send_lock = threading.Lock()
+        self._inbox_lock = threading.Lock()
+        self._inboxes: list[Inbox] = []
+        self._statustexts: collections.deque = collections.deque(maxlen=STATUSTEXT_KEEP)
+        self._statustext_count = 0
+        self._stop = threading.Event()
+        self._dead: BaseException | None = None
+        self._rx_thread = threading.Thread(target=self._receive_loop, name="habc-link-rx", daemon=True)
+        self._hb_thread = threading.Thread(target=self._heartbeat_loop, name="habc-link-hb", daemon=True)
+        # One mission transfer at a time on a link (the protocol has no transfer id).
+        self.transfer_lock = threading.RLock()
+
+    # ----- lifecycle
+    def start(self) -> None:
+        self._rx_thread.start()
+        self._hb_thread.start()
+
+    def close(self) -> None:
+        self._stop.set()
+        for thread in (self._rx_thread, self._hb_thread):
+            if thread.is_alive() and thread is not threading.current_thread():
+                thread.join(timeout=1.0)
+        with contextlib.suppress(Exception):
+            self.conn.close()
+
+    def __enter__(self) -> "MavlinkClient":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def raise_if_dead(self) -> None:
+        if self._dead is not None:
+            raise LinkError(f"link {self.endpoint.text} failed: {self._dead}")
+
+    # ----- sending
+    def send(self, msg) -> None:
+        """Send one pymavlink message object (signed when a key is set)."""
+        self.raise_if_dead()
+        with self._send_lock:
+            try:
+                self.conn.mav.send(msg)
+            except OSError as error:
+                raise LinkError(f"link {self.endpoint.text}: send failed: {error}") from None
+
+    def _heartbeat_loop(self) -> None:
+        while True:
+            msg = self.conn.mav.heartbeat_encode(mavlink2.MAV_TYPE_GCS, mavlink2.MAV_AUTOPILOT_INVALID,
+                                                 0, 0, mavlink2.MAV_STATE_ACTIVE)
+            with contextlib.suppress(Exception):
+                with self._send_lock:
+                    self.conn.mav.send(msg)
+            if self._stop.wait(HEARTBEAT_PERIOD_S):
+                return
+
+    # ----- receiving
+    def _receive_loop(self) -> None:
+        while not self._stop.is_set():
+            try:
+                msg = self.conn.recv_match(blocking=True, timeout=0.1)
+            except Exception as error:  # the link itself failed (socket closed, device gone)
+                if not self._stop.is_set():
+                    self._dead = error
+                return
+            if msg is None or msg.get_type() == "BAD_DATA":
+                continue
+            self._dispatch(msg)
+
+    def _dispatch(self, msg) -> None:
+        kind = msg.get_type()
+        src_system = msg.get_srcSystem()
+        if (kind == "HEARTBEAT" and self.target_system == 0 and self._is_autopilot_heartbeat(msg)
+                and self._wanted_system in (None, src_system)):
+            self.target_system = src_system
+            self.target_component = msg.get_srcComponent()
+            self.autopilot = autopilot_from_heartbeat(msg.autopilot)
+        if self.target_system and src_system == self.target_system:
+            if kind == "HEARTBEAT" and msg.get_srcComponent() == self.target_component:
+                self.last_heartbeat = msg
+                self.last_heartbeat_monotonic = time.monotonic()
+            if kind == "STATUSTEXT":
+                self._statustexts.append(msg.text)
+                self._statustext_count += 1
+            self.latest[kind] = msg
+        with self._inbox_lock:
+            inboxes = list(self._inboxes)
+        for inbox in inboxes:
+            inbox.offer(msg)
+
+    @staticmethod
+    def _is_autopilot_heartbeat(msg) -> bool:
+        return (msg.get_srcComponent() == AUTOPILOT_COMPONENT_ID
+                and msg.type != mavlink2.MAV_TYPE_GCS
+                and msg.autopilot != mavlink2.MAV_AUTOPILOT_INVALID)
+
+    @contextlib.contextmanager
+    def listen(self, types: Iterable[str], predicate: Callable | None = None,
+               *, from_vehicle: bool = True) -> Iterator[Inbox]:
+        """Collect messages of ``types`` (from the autopilot component by default) while open.
+
+        Open it *before* sending the request whose answer you wait for."""
+        target = (self.target_system, self.target_component)
+
+        def accept(msg) -> bool:
+            if from_vehicle and (msg.get_srcSystem(), msg.get_srcComponent()) != target:
+                return False
+            return predicate is None or predicate(msg)
+
+        inbox = Inbox(self, frozenset(types), accept)
+        with self._inbox_lock:
+            self._inboxes.append(inbox)
+        try:
+            yield inbox
+        finally:
+            with self._inbox_lock:
+                self._inboxes.remove(inbox)
+
+    def wait_message(self, kind: str, timeout_s: float, predicate: Callable | None = None):
+        """The next ``kind`` message from the vehicle (LinkTimeout after ``timeout_s``)."""
+        with self.listen([kind], predicate) as inbox:
+            return inbox.get(timeout_s, what=kind)
+
+    # ----- STATUSTEXT
+    def statustext_mark(self) -> int:
+        """A bookmark for :meth:`statustexts_since`."""
+        return self._statustext_count
+
+    def statustexts_since(self, mark: int) -> list[str]:
+        new = self._statustext_count - mark
+        if new <= 0:
+            return []
+        return list(self._statustexts)[-min(new, len(self._statustexts)):]
+
+    # ----- state from HEARTBEAT
+    @property
+    def mode(self) -> str:
+        hb = self.last_heartbeat
+        return decode_mode(self.autopilot, hb.custom_mode) if hb is not None else "UNKNOWN"
+
+    @property
+    def armed(self) -> bool:
+        hb = self.last_heartbeat
+        return bool(hb is not None and hb.base_mode & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED)
+
+    def mode_name(self, role: str) -> str:
+        """This autopilot's mode for a role: guided, auto, loiter, brake, rtl, land."""
+        return MODE_ROLES[self.autopilot][role]
+
+    @property
+    def home_is_item_zero(self) -> bool:
+        """ArduPilot keeps home at mission seq 0 (an uploaded item 0 is replaced)."""
+        return self.autopilot == ARDUPILOT
+
+    # ----- telemetry rates
+    def request_message_interval(self, message_id: int, rate_hz: float) -> None:
+        """SET_MESSAGE_INTERVAL (fire and forget here; commands.set_message_interval waits for ACK)."""
+        interval_us = -1 if rate_hz <= 0 else int(1e6 / rate_hz)
+        self.send(self.conn.mav.command_long_encode(
+            self.target_system, self.target_component, mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
+            message_id, interval_us, 0, 0, 0, 0, 0))
+
+
+def _open(endpoint: Endpoint, *, source_system: int, source_component: int):
+    mavutil.set_dialect("ardupilotmega")
+    try:
+        if endpoint.kind == "serial":
+            if not os.path.exists(endpoint.device) and endpoint.device.startswith("/dev/"):
+                raise LinkError(f"cannot open {endpoint.text}: no such device {endpoint.device}")
+            return mavutil.mavlink_connection(endpoint.device, baud=endpoint.baud,
+                                              source_system=source_system,
+                                              source_component=source_component)
+        return mavutil.mavlink_connection(endpoint.text, source_system=source_system,
+                                          source_component=source_component, retries=1)
+    except LinkError:
+        raise
+    except Exception as error:  # socket errors, serial errors: name them, no traceback
+        reason = getattr(error, "strerror", None) or str(error) or type(error).__name__
+        raise LinkError(f"cannot open {endpoint.text}: {reason}") from None
+
+
+def connect(conn_str: str, *, timeout_s: float = 10.0, signing_key: bytes | None = None,
+            source_system: int = GCS_SYSTEM_ID, source_component: int = GCS_COMPONENT_ID,
+            target_system: int | None = None) -> MavlinkClient:
+    """Open ``conn_str``, wait for an autopilot heartbeat, and return a running client.
+
+    Raises InputError for a malformed string, LinkError if it cannot be opened, LinkTimeout
+    ("no heartbeat from udp:... within 10 s") if no autopilot answers."""
+    endpoint = parse_connection(conn_str)
+    if signing_key is not None and len(signing_key) != 32:
+        raise InputError("signing key must be 32 bytes (use signing_key_from_file)")
+    conn = _open(endpoint, source_system=source_system, source_component=source_component)
+    if signing_key is not None:
+        conn.setup_signing(signing_key, sign_outgoing=True)
+    client = MavlinkClient(endpoint, conn, signing_key=signing_key, target_system=target_system)
+    client.start()
+    deadline = time.monotonic() + timeout_s
+    try:
+        while True:
+            client.raise_if_dead()
+            if client.last_heartbeat is not None:
+                break
+            if time.monotonic() >= deadline:
+                raise LinkTimeout(f"no heartbeat from {endpoint.text} within {timeout_s:g} s")
+            time.sleep(0.02)
+    except BaseException:
+        client.close()
+        raise
+    return client

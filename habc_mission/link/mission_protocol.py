@@ -1,0 +1,298 @@
+"""The client side of the MAVLink mission protocol (mavlink.io/en/services/mission.html).
+
+    upload(client, items, mission_type=MISSION)       MISSION_COUNT -> requests -> MISSION_ACK
+    download(client, mission_type=MISSION) -> items   MISSION_REQUEST_LIST -> COUNT -> items -> ACK
+    upload_verified(client, items, mission_type)      upload, read back, compare -> "uploaded 9 items, verified"
+    compare_items(sent, received, home_at_zero=...)   list of differences (empty = equal)
+    clear_all(client, mission_type), set_current(client, seq)
+
+Every step has a timeout (1.5 s, the spec's default for the whole-transfer and ack timeouts) and is
+retried (5 times) before LinkTimeout. Requests are answered by the seq they ask for, so duplicated
+and reordered requests are harmless; both MISSION_REQUEST_INT and the legacy MISSION_REQUEST are
+answered, always with MISSION_ITEM_INT (ArduPilot uses the legacy request for every item, PX4 mixes
+them). A MISSION_ACK other than ACCEPTED raises MissionRejected with the MAV_MISSION_RESULT name.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import replace
+
+from ..errors import LinkTimeout, MissionRejected
+from .connection import MavlinkClient, mavlink2
+from .items import FENCE, MISSION, RALLY, MissionItem
+
+ITEM_TIMEOUT_S = 1.5
+RETRIES = 5
+NO_SPACE_WAIT_S = 6.0  # ArduPilot answers NO_SPACE just after boot until its storage is ready
+EMPTY_DOWNLOAD_RETRIES = 3  # PX4 once answered a download right after an upload with count 0
+EMPTY_DOWNLOAD_DELAY_S = 0.5
+
+ACCEPTED = mavlink2.MAV_MISSION_ACCEPTED
+TYPE_NAMES = {MISSION: "mission", FENCE: "fence", RALLY: "rally"}
+
+# Frames that mean the same position: the non-_INT frame and its _INT variant (ArduPilot reports
+# downloaded items without the _INT variant: 6 comes back as 3).
+_FRAME_CLASS = {
+    mavlink2.MAV_FRAME_GLOBAL: 0, mavlink2.MAV_FRAME_GLOBAL_INT: 0,
+    mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT: 3, mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT: 3,
+    mavlink2.MAV_FRAME_GLOBAL_TERRAIN_ALT: 10, mavlink2.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT: 10,
+}
+
+
+def mission_result_name(result: int) -> str:
+    entry = mavlink2.enums["MAV_MISSION_RESULT"].get(result)
+    return entry.name if entry is not None else f"MAV_MISSION_RESULT({result})"
+
+
+def _type_name(mission_type: int) -> str:
+    return TYPE_NAMES.get(mission_type, f"mission type {mission_type}")
+
+
+def item_to_message(client: MavlinkClient, item: MissionItem):
+    return client.conn.mav.mission_item_int_encode(
+        client.target_system, client.target_component, item.seq, item.frame, item.command,
+        item.current, item.autocontinue, item.param1, item.param2, item.param3, item.param4,
+        int(item.x), int(item.y), float(item.z), item.mission_type)
+
+
+def message_to_item(msg, mission_type: int) -> MissionItem:
+    """MISSION_ITEM_INT or legacy MISSION_ITEM (float lat/lon degrees) to a MissionItem."""
+    if msg.get_type() == "MISSION_ITEM" and msg.frame in _FRAME_CLASS:
+        x, y = int(round(msg.x * 1e7)), int(round(msg.y * 1e7))
+    else:
+        x, y = int(round(msg.x)), int(round(msg.y))
+    return MissionItem(seq=msg.seq, frame=msg.frame, command=msg.command, current=msg.current,
+                       autocontinue=msg.autocontinue, param1=msg.param1, param2=msg.param2,
+                       param3=msg.param3, param4=msg.param4, x=x, y=y, z=msg.z,
+                       mission_type=getattr(msg, "mission_type", mission_type))
+
+
+def _of_type(mission_type: int):
+    return lambda m: getattr(m, "mission_type", MISSION) == mission_type
+
+
+def upload(client: MavlinkClient, items: list[MissionItem], *, mission_type: int = MISSION,
+           timeout_s: float = ITEM_TIMEOUT_S, retries: int = RETRIES,
+           no_space_wait_s: float = NO_SPACE_WAIT_S) -> None:
+    """Upload ``items`` (seq 0..n-1) of ``mission_type``; returns when the vehicle ACKs ACCEPTED."""
+    items = [replace(item, seq=i, mission_type=mission_type) for i, item in enumerate(items)]
+    deadline_no_space = time.monotonic() + no_space_wait_s
+    with client.transfer_lock:
+        while True:
+            try:
+                _upload_once(client, items, mission_type, timeout_s, retries)
+                return
+            except MissionRejected as error:
+                # NO_SPACE before any item was requested: ArduPilot's storage is not ready yet.
+                if (error.result_name == "MAV_MISSION_NO_SPACE" and getattr(error, "before_items", False)
+                        and items and time.monotonic() < deadline_no_space):
+                    time.sleep(0.5)
+                    continue
+                raise
+
+
+def _upload_once(client, items, mission_type, timeout_s, retries) -> None:
+    count = len(items)
+    what = _type_name(mission_type)
+    kinds = ["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"]
+    count_msg = client.conn.mav.mission_count_encode(client.target_system, client.target_component,
+                                                      count, mission_type)
+    with client.listen(kinds, _of_type(mission_type)) as inbox:
+        client.send(count_msg)
+        last_sent = None  # the message to resend on timeout (COUNT until the first request)
+        last_seq = -1
+        highest_sent = -1
+        misses = 0
+        while True:
+            try:
+                msg = inbox.get(timeout_s, what=f"{what} upload answer")
+            except LinkTimeout:
+                misses += 1
+                if misses > retries:
+                    where = (f"after item {last_seq} of {count}" if last_seq >= 0
+                             else "to MISSION_COUNT")
+                    raise LinkTimeout(f"{what} upload to {client.endpoint.text} stalled: no answer "
+                                      f"{where} within {retries + 1} tries of {timeout_s:g} s") from None
+                client.send(last_sent if last_sent is not None else count_msg)
+                continue
+            if msg.get_type() == "MISSION_ACK":
+                if msg.type == ACCEPTED:
+                    # A stale ACCEPTED (duplicate of an earlier transfer) must not end this one early.
+                    if count == 0 or highest_sent == count - 1:
+                        return
+                    continue
+                name = mission_result_name(msg.type)
+                if last_seq >= 0:
+                    text = f"vehicle rejected {what} item {last_seq}: {name}"
+                else:
+                    text = f"vehicle rejected the {what} ({count} items): {name}"
+                error = MissionRejected(text, name)
+                error.before_items = last_seq < 0
+                raise error
+            seq = msg.seq
+            if not 0 <= seq < count:
+                continue  # a request for an item that does not exist: ignore, it will re-request
+            misses = 0
+            last_seq = seq
+            last_sent = item_to_message(client, items[seq])
+            highest_sent = max(highest_sent, seq)
+            client.send(last_sent)
+
+
+def download(client: MavlinkClient, *, mission_type: int = MISSION, timeout_s: float = ITEM_TIMEOUT_S,
+             retries: int = RETRIES, expect_count: int | None = None) -> list[MissionItem]:
+    """Read the vehicle's list of ``mission_type``. With ``expect_count`` > 0, a count of 0 is
+    retried a few times (PX4 once answered a download right after an upload with count 0)."""
+    with client.transfer_lock:
+        for attempt in range(EMPTY_DOWNLOAD_RETRIES + 1):
+            items = _download_once(client, mission_type, timeout_s, retries)
+            if items or not expect_count or attempt == EMPTY_DOWNLOAD_RETRIES:
+                return items
+            time.sleep(EMPTY_DOWNLOAD_DELAY_S)
+    return items  # pragma: no cover
+
+
+def _download_once(client, mission_type, timeout_s, retries) -> list[MissionItem]:
+    what = _type_name(mission_type)
+    mav = client.conn.mav
+    tsys, tcomp = client.target_system, client.target_component
+    with client.listen(["MISSION_COUNT", "MISSION_ACK"], _of_type(mission_type)) as inbox:
+        request_list = mav.mission_request_list_encode(tsys, tcomp, mission_type)
+        count = None
+        for _ in range(retries + 1):
+            client.send(request_list)
+            try:
+                msg = inbox.get(timeout_s, what=f"{what} count")
+            except LinkTimeout:
+                continue
+            if msg.get_type() == "MISSION_ACK":
+                if msg.type == ACCEPTED:
+                    continue  # a stale ack of an earlier transfer
+                name = mission_result_name(msg.type)
+                raise MissionRejected(f"vehicle refused to send its {what}: {name}", name)
+            count = msg.count
+            break
+        if count is None:
+            raise LinkTimeout(f"no {what} count from {client.endpoint.text} within {retries + 1} "
+                              f"tries of {timeout_s:g} s")
+    items: list[MissionItem] = []
+    with client.listen(["MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_ACK"], _of_type(mission_type)) as inbox:
+        for seq in range(count):
+            request = mav.mission_request_int_encode(tsys, tcomp, seq, mission_type)
+            item = None
+            for _ in range(retries + 1):
+                client.send(request)
+                deadline = time.monotonic() + timeout_s
+                while item is None and time.monotonic() < deadline:
+                    try:
+                        msg = inbox.get(max(0.0, deadline - time.monotonic()), what=f"{what} item {seq}")
+                    except LinkTimeout:
+                        break
+                    if msg.get_type() == "MISSION_ACK":
+                        if msg.type != ACCEPTED:
+                            name = mission_result_name(msg.type)
+                            raise MissionRejected(f"vehicle refused {what} item {seq}: {name}", name)
+                        continue
+                    if msg.seq == seq:
+                        item = message_to_item(msg, mission_type)
+                if item is not None:
+                    break
+            if item is None:
+                raise LinkTimeout(f"no {what} item {seq} of {count} from {client.endpoint.text} "
+                                  f"within {retries + 1} tries of {timeout_s:g} s")
+            items.append(item)
+    client.send(mav.mission_ack_encode(tsys, tcomp, ACCEPTED, mission_type))
+    return items
+
+
+def _close(a: float, b: float, tol: float) -> bool:
+    a = 0.0 if math.isnan(a) else a  # autopilots store NaN ("unchanged") as 0 and vice versa
+    b = 0.0 if math.isnan(b) else b
+    return abs(a - b) <= tol * max(1.0, abs(a), abs(b))
+
+
+def compare_items(sent: list[MissionItem], received: list[MissionItem], *,
+                  home_at_zero: bool = False) -> list[str]:
+    """Differences between what was uploaded and what was read back (empty list = same mission).
+
+    Tolerates what autopilots legitimately change: frames reported without the _INT variant,
+    float32 params, NaN stored as 0, the ``current`` flag, and with ``home_at_zero`` (ArduPilot)
+    item 0, which the vehicle replaces with its home."""
+    problems = []
+    if len(sent) != len(received):
+        problems.append(f"uploaded {len(sent)} items, vehicle has {len(received)}")
+    for a, b in zip(sent, received):
+        if home_at_zero and a.seq == 0 and a.mission_type == MISSION:
+            continue
+        where = f"item {a.seq}"
+        if a.command != b.command:
+            problems.append(f"{where}: command {a.command} != {b.command}")
+            continue
+        if _FRAME_CLASS.get(a.frame, a.frame) != _FRAME_CLASS.get(b.frame, b.frame):
+            problems.append(f"{where}: frame {a.frame} != {b.frame}")
+        if a.autocontinue != b.autocontinue:
+            problems.append(f"{where}: autocontinue {a.autocontinue} != {b.autocontinue}")
+        for field in ("param1", "param2", "param3", "param4"):
+            if not _close(getattr(a, field), getattr(b, field), 1e-5):
+                problems.append(f"{where}: {field} {getattr(a, field)} != {getattr(b, field)}")
+        if abs(int(a.x) - int(b.x)) > 1 or abs(int(a.y) - int(b.y)) > 1:
+            problems.append(f"{where}: position {a.x},{a.y} != {b.x},{b.y}")
+        if not _close(a.z, b.z, 1e-4):
+            problems.append(f"{where}: z {a.z} != {b.z}")
+    return problems
+
+
+def upload_verified(client: MavlinkClient, items: list[MissionItem], *, mission_type: int = MISSION,
+                    timeout_s: float = ITEM_TIMEOUT_S, retries: int = RETRIES) -> str:
+    """Upload, download back, compare; returns "uploaded 9 items, verified" or raises
+    MissionRejected("... read back differs: ...")."""
+    what = _type_name(mission_type)
+    upload(client, items, mission_type=mission_type, timeout_s=timeout_s, retries=retries)
+    back = download(client, mission_type=mission_type, timeout_s=timeout_s, retries=retries,
+                    expect_count=len(items))
+    sent = [replace(item, seq=i, mission_type=mission_type) for i, item in enumerate(items)]
+    problems = compare_items(sent, back, home_at_zero=client.home_is_item_zero)
+    if problems:
+        raise MissionRejected(f"{what} read back from the vehicle differs: {'; '.join(problems[:3])}",
+                              "VERIFY_MISMATCH")
+    noun = "item" if len(items) == 1 else "items"
+    return f"uploaded {len(items)} {what} {noun}, verified" if mission_type != MISSION else \
+        f"uploaded {len(items)} {noun}, verified"
+
+
+def clear_all(client: MavlinkClient, *, mission_type: int = MISSION, timeout_s: float = ITEM_TIMEOUT_S,
+              retries: int = RETRIES) -> None:
+    """MISSION_CLEAR_ALL, retried until MISSION_ACK; MissionRejected if refused."""
+    what = _type_name(mission_type)
+    msg = client.conn.mav.mission_clear_all_encode(client.target_system, client.target_component,
+                                                   mission_type)
+    with client.transfer_lock, client.listen(["MISSION_ACK"], _of_type(mission_type)) as inbox:
+        for _ in range(retries + 1):
+            client.send(msg)
+            try:
+                ack = inbox.get(timeout_s, what=f"{what} clear ack")
+            except LinkTimeout:
+                continue
+            if ack.type != ACCEPTED:
+                name = mission_result_name(ack.type)
+                raise MissionRejected(f"vehicle refused to clear its {what}: {name}", name)
+            return
+    raise LinkTimeout(f"no ack to {what} clear from {client.endpoint.text} within {retries + 1} "
+                      f"tries of {timeout_s:g} s")
+
+
+def set_current(client: MavlinkClient, seq: int, *, timeout_s: float = ITEM_TIMEOUT_S,
+                retries: int = RETRIES) -> None:
+    """MISSION_SET_CURRENT, confirmed by MISSION_CURRENT showing ``seq``."""
+    msg = client.conn.mav.mission_set_current_encode(client.target_system, client.target_component, seq)
+    with client.listen(["MISSION_CURRENT"], lambda m: m.seq == seq) as inbox:
+        for _ in range(retries + 1):
+            client.send(msg)
+            try:
+                inbox.get(timeout_s, what=f"MISSION_CURRENT {seq}")
+                return
+            except LinkTimeout:
+                continue
+    raise LinkTimeout(f"vehicle {client.endpoint.text} did not make item {seq} current within "
+                      f"{retries + 1} tries of {timeout_s:g} s")
