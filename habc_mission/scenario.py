@@ -30,6 +30,7 @@ from shapely.validation import explain_validity
 from .errors import ScenarioError
 
 CURVE_VERTICES = 64  # vertices of the polygon that circumscribes a circle or an ellipse
+INFLATE_QUAD_SEGS = 32  # segments per quarter circle of an inflated obstacle's rounded corners
 PAPER_SCENARIO = "paper"  # the bundled scenario whose cases "--scenario caseN" names
 
 Point2 = tuple[float, float]
@@ -76,10 +77,14 @@ class Obstacle:
         return (c.x, c.y)
 
     def inflated(self, margin_m: float) -> Polygon:
-        """The obstacle grown by ``margin_m`` (round joins), as a polygon."""
+        """The obstacle grown by ``margin_m`` (round joins), as a polygon. The buffer distance is
+        scaled so the chords of each rounded corner stay at least ``margin_m`` from the obstacle
+        (GEOS splits a corner into equal steps of at most 1.5 times pi / (2 quad_segs); we allow 2),
+        so a path clear of this polygon has clearance >= margin_m."""
         if margin_m <= 0:
             return self.geometry
-        return self.geometry.buffer(margin_m, quad_segs=32)
+        return self.geometry.buffer(margin_m / math.cos(math.pi / (2 * INFLATE_QUAD_SEGS)),
+                                    quad_segs=INFLATE_QUAD_SEGS)
 
 
 @dataclass(frozen=True)

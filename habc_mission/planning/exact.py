@@ -41,18 +41,17 @@ def shortest_path(scenario: Scenario, case: Case, margin_m: float | None = None)
     corners, before, after = _convex_corners(scenario, margin)
     keep = points_clear(scenario, corners, margin) if len(corners) else np.zeros(0, bool)
     corners, before, after = corners[keep], before[keep], after[keep]
-    # Node 0 is the start, node 1 the goal; they need no tangency.
+    # Node 0 is the start, node 1 the goal; they need no tangency (zero neighbour vectors).
     nodes = np.vstack([start, goal, corners])
-    anchors = np.vstack([start, goal, corners])  # where the tangency test is made
-    before = np.vstack([start, goal, before])
-    after = np.vstack([start, goal, after])
-    free = np.zeros(len(nodes), bool)
-    free[:2] = True
+    to_before = np.vstack([np.zeros((2, 2)), _unit(before - corners)])
+    to_after = np.vstack([np.zeros((2, 2)), _unit(after - corners)])
 
     i, j = np.triu_indices(len(nodes), k=1)
     direction = nodes[j] - nodes[i]
-    tangent = (_tangent(direction, anchors[i], before[i], after[i]) | free[i]) & \
-              (_tangent(direction, anchors[j], before[j], after[j]) | free[j])
+    direction /= np.maximum(np.hypot(direction[:, 0], direction[:, 1]), 1e-300)[:, None]
+    tangent = _tangent(direction, to_before[i], to_after[i])  # most pairs fail here already
+    i, j, direction = i[tangent], j[tangent], direction[tangent]
+    tangent = _tangent(direction, to_before[j], to_after[j])
     i, j = i[tangent], j[tangent]
     clear = segments_clear(scenario, nodes[i], nodes[j], margin)
     i, j = i[clear], j[clear]
@@ -93,16 +92,15 @@ def _right_normal(d: np.ndarray) -> np.ndarray:
     return np.column_stack([d[:, 1], -d[:, 0]]) / length[:, None]
 
 
-def _tangent(direction, anchor, before, after) -> np.ndarray:
-    """True where the line through ``anchor`` along ``direction`` leaves both ring neighbours of the
-    corner on one side (within a small angular tolerance)."""
-    def side(q):
-        w = q - anchor
-        cross = direction[:, 0] * w[:, 1] - direction[:, 1] * w[:, 0]
-        scale = np.hypot(*direction.T) * np.hypot(*w.T)
-        return np.divide(cross, scale, out=np.zeros_like(cross), where=scale > 0)
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.maximum(np.hypot(v[:, 0], v[:, 1]), 1e-300)[:, None]
 
-    a, b = side(before), side(after)
+
+def _tangent(direction: np.ndarray, to_before: np.ndarray, to_after: np.ndarray) -> np.ndarray:
+    """True where a line along the unit ``direction`` through a corner leaves both ring neighbours
+    of the corner (unit vectors ``to_before``, ``to_after``) on one side, within a small angle."""
+    a = direction[:, 0] * to_before[:, 1] - direction[:, 1] * to_before[:, 0]
+    b = direction[:, 0] * to_after[:, 1] - direction[:, 1] * to_after[:, 0]
     return ~(((a > _TANGENT_SIN) & (b < -_TANGENT_SIN)) | ((a < -_TANGENT_SIN) & (b > _TANGENT_SIN)))
 
 
