@@ -1,0 +1,553 @@
+"""The vehicle side of the MAVLink mission protocol (https://mavlink.io/en/services/mission.html).
+
+One explicit state machine for all three mission types (MISSION, FENCE, RALLY):
+
+- idle;
+- receiving an upload from one partner (sysid, compid, link): MISSION_COUNT -> request item 0 ->
+  MISSION_ITEM(_INT) -> request item 1 -> ... -> MISSION_ACK. Only a complete, valid list reaches the
+  store; any error or an abandoned transfer leaves the previous list untouched;
+- sending downloads: MISSION_REQUEST_LIST -> MISSION_COUNT, then each MISSION_REQUEST(_INT) is
+  answered from a snapshot taken at the request list, until the partner's MISSION_ACK.
+  Several partners may download at once (one session each); downloads are refused while an upload
+  is in progress (ArduPilot's measured behaviour).
+
+Time comes from an injected ``now()`` and timeouts fire in ``tick()``, so tests drive it with a fake
+clock. Messages go back on the requester's ``link.send(msg)``; broadcasts through ``send_all(msg)``.
+``handle()`` never raises: hostile input (NaN, out-of-range values, unknown mission types, messages
+for other systems) is answered with a MISSION_ACK error code or ignored.
+
+Two ``MissionBehaviour`` presets mirror the autopilots, as measured on ArduPilot Copter 4.7 SITL and
+PX4 1.15 SITL (see the issue): ARDUPILOT keeps home at seq 0, requests with the legacy
+MISSION_REQUEST and reports non-_INT frames on download; PX4 keeps the first uploaded item at seq 0,
+asks item 0 with MISSION_REQUEST and the rest with MISSION_REQUEST_INT, and reports frames as stored.
+"""
+from __future__ import annotations
+
+import logging
+import math
+import threading
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import Any, Callable, Mapping, Protocol
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+from sitl.mission_store import (
+    DEFAULT_CAPACITY, FENCE, GLOBAL_FRAMES, MISSION, MISSION_TYPES, POSITIONAL_COMMANDS, RALLY,
+    MissionItem, MissionStore, StoreError, validate_item,
+)
+
+log = logging.getLogger(__name__)
+
+_C = mavlink2
+ACCEPTED = _C.MAV_MISSION_ACCEPTED
+MAV_MISSION_ERROR = _C.MAV_MISSION_ERROR
+INT32_MIN, INT32_MAX = -(2 ** 31), 2 ** 31 - 1
+
+# ArduPilot reports frames without the _INT suffix on download (measured: 6 comes back as 3).
+_NON_INT_FRAME = {
+    _C.MAV_FRAME_GLOBAL_INT: _C.MAV_FRAME_GLOBAL,
+    _C.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT: _C.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+    _C.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT: _C.MAV_FRAME_GLOBAL_TERRAIN_ALT,
+}
+
+# How the vehicle asks for upload items.
+REQUEST_LEGACY = "legacy"              # always MISSION_REQUEST (ArduPilot)
+REQUEST_LEGACY_FIRST = "legacy_first"  # MISSION_REQUEST for item 0, then _INT once the partner speaks _INT (PX4)
+REQUEST_INT = "int"                    # always MISSION_REQUEST_INT (the spec's recommendation)
+
+
+@dataclass(frozen=True)
+class MissionBehaviour:
+    """How one autopilot runs the mission protocol. Times are in the seconds of ``now()``."""
+
+    name: str
+    home_at_seq0: bool
+    upload_request: str
+    download_non_int_frames: bool
+    # Spec "Timeouts and Retries": 250 ms per item and 5 retries recommended. ArduPilot re-requests
+    # every 1 s and gives up after 8 s without an item; PX4 re-requests every 250 ms, gives up after 5 s.
+    item_timeout_s: float
+    max_retries: int
+    download_timeout_s: float = 5.0
+    capacity: Mapping[int, int] = field(default_factory=lambda: MappingProxyType(dict(DEFAULT_CAPACITY)))
+    # ArduPilot just after boot answers uploads with NO_SPACE ("Only 0 items are supported") until its
+    # storage is ready; 0 disables that.
+    storage_ready_after_s: float = 0.0
+    # Lowest seq MISSION_SET_CURRENT accepts (ArduPilot refuses home, seq 0).
+    min_current_seq: int = 0
+    # PX4 takes the item flagged current=1 in an upload as the current item; ArduPilot starts at 1.
+    current_from_upload: bool = False
+    # How long a completed upload's MISSION_ACK is re-sent if the partner repeats the last item
+    # (its copy of our ACK was lost).
+    ack_resend_window_s: float = 3.0
+
+    def __post_init__(self) -> None:
+        if self.upload_request not in (REQUEST_LEGACY, REQUEST_LEGACY_FIRST, REQUEST_INT):
+            raise ValueError(f"upload_request must be legacy, legacy_first or int, not {self.upload_request!r}")
+        if not self.item_timeout_s > 0:
+            raise ValueError(f"item_timeout_s must be > 0, not {self.item_timeout_s}")
+        if self.max_retries < 0:
+            raise ValueError(f"max_retries must be >= 0, not {self.max_retries}")
+
+
+ARDUPILOT = MissionBehaviour(
+    name="ardupilot", home_at_seq0=True, upload_request=REQUEST_LEGACY, download_non_int_frames=True,
+    item_timeout_s=1.0, max_retries=8, min_current_seq=1,
+    capacity=MappingProxyType({MISSION: 724, FENCE: 1000, RALLY: 1000}),
+)
+PX4 = MissionBehaviour(
+    name="px4", home_at_seq0=False, upload_request=REQUEST_LEGACY_FIRST, download_non_int_frames=False,
+    item_timeout_s=0.25, max_retries=20, current_from_upload=True,
+    capacity=MappingProxyType({MISSION: 2000, FENCE: 1000, RALLY: 1000}),
+)
+BEHAVIOURS = {"ardupilot": ARDUPILOT, "px4": PX4}
+
+
+class Link(Protocol):
+    """A connection to one partner: ``send(msg)`` packs and sends a pymavlink message on it.
+    The same object must stand for the same connection on every call (it identifies the partner)."""
+
+    def send(self, msg: Any) -> None: ...
+
+
+@dataclass
+class _Upload:
+    sysid: int
+    compid: int
+    link: Any
+    mission_type: int
+    count: int
+    items: list[MissionItem] = field(default_factory=list)
+    last_request_s: float = 0.0
+    retries: int = 0
+    int_mode: bool = False
+
+    @property
+    def expected_seq(self) -> int:
+        return len(self.items)
+
+
+@dataclass
+class _Download:
+    snapshot: tuple[MissionItem, ...]
+    last_activity_s: float
+
+
+@dataclass
+class _LastAck:
+    sysid: int
+    compid: int
+    link: Any
+    mission_type: int
+    last_seq: int
+    result: int
+    at_s: float
+
+
+class MissionProtocol:
+    """Vehicle-side mission protocol over a MissionStore.
+
+    ``home()`` returns (lat_deg, lon_deg, alt_m AMSL) — or an object with those attributes, or
+    None before home is set; ``send_all(msg)`` broadcasts on every link.
+    """
+
+    def __init__(self, store: MissionStore, behaviour: MissionBehaviour = ARDUPILOT, *,
+                 now: Callable[[], float], home: Callable[[], Any], send_all: Callable[[Any], None],
+                 sysid: int = 1, compid: int = 1,
+                 mission_state: Callable[[], int] | None = None) -> None:
+        self.store = store
+        self.behaviour = behaviour
+        self._now = now
+        self._home = home
+        self._send_all = send_all
+        self.sysid = sysid
+        self.compid = compid
+        self._mission_state = mission_state
+        self._boot_s = now()
+        self._upload: _Upload | None = None
+        self._downloads: dict[tuple[int, int, int, int], _Download] = {}
+        self._last_ack: _LastAck | None = None
+        self._lock = threading.RLock()
+        self._handlers: dict[str, Callable[[Any, Any], None]] = {
+            "MISSION_COUNT": self._on_count,
+            "MISSION_ITEM_INT": self._on_item,
+            "MISSION_ITEM": self._on_item,
+            "MISSION_REQUEST_LIST": self._on_request_list,
+            "MISSION_REQUEST_INT": self._on_request,
+            "MISSION_REQUEST": self._on_request,
+            "MISSION_ACK": self._on_ack,
+            "MISSION_CLEAR_ALL": self._on_clear_all,
+            "MISSION_SET_CURRENT": self._on_set_current,
+            "MISSION_WRITE_PARTIAL_LIST": self._on_partial,
+            "MISSION_REQUEST_PARTIAL_LIST": self._on_partial,
+        }
+
+    # ------------------------------------------------------------------ public API
+
+    @property
+    def state(self) -> str:
+        """"receiving", "sending" (download sessions open) or "idle"."""
+        if self._upload is not None:
+            return "receiving"
+        return "sending" if self._downloads else "idle"
+
+    def handle(self, msg: Any, link: Link) -> bool:
+        """Process one incoming message; True if it is a mission-protocol message (acted on or not)."""
+        try:
+            handler = self._handlers.get(msg.get_type())
+        except Exception:  # not a pymavlink message at all
+            return False
+        if handler is None:
+            return False
+        with self._lock:
+            try:
+                if self._addressed_to_us(msg):
+                    handler(msg, link)
+            except Exception:  # a bug here must not take the vehicle down; fail the transfer cleanly
+                log.exception("mission protocol failed on %s", msg.get_type())
+                upload = self._upload
+                if upload is not None and self._is_partner(upload, msg, link):
+                    self._abort(MAV_MISSION_ERROR, "internal error")
+        return True
+
+    def tick(self) -> None:
+        """Re-request overdue upload items, abandon dead uploads, expire download sessions."""
+        with self._lock:
+            now = self._now()
+            upload = self._upload
+            if upload is not None and now - upload.last_request_s >= self.behaviour.item_timeout_s:
+                if upload.retries >= self.behaviour.max_retries:
+                    # Spec "Timeouts and Retries": give up after the retries and return to idle;
+                    # ArduPilot tells the partner with OPERATION_CANCELLED. The stored list is untouched.
+                    self._abort(_C.MAV_MISSION_OPERATION_CANCELLED,
+                                f"upload timed out waiting for item {upload.expected_seq}")
+                else:
+                    upload.retries += 1
+                    self._request_item(upload)
+            expired = [key for key, session in self._downloads.items()
+                       if now - session.last_activity_s > self.behaviour.download_timeout_s]
+            for key in expired:
+                del self._downloads[key]
+            if self._last_ack is not None and now - self._last_ack.at_s > self.behaviour.ack_resend_window_s:
+                self._last_ack = None
+
+    def set_current(self, seq: int) -> bool:
+        """MISSION_SET_CURRENT / MAV_CMD_DO_SET_MISSION_CURRENT: broadcast MISSION_CURRENT on success,
+        a STATUSTEXT on failure (spec "Set Current Mission Item")."""
+        with self._lock:
+            count = self.store.count(MISSION)
+            if not (self.behaviour.min_current_seq <= seq < count):
+                self._status(_C.MAV_SEVERITY_WARNING, f"Mission item {seq} does not exist")
+                return False
+            self.store.set_current(seq)
+            self._send_all(self.mission_current_message())
+            return True
+
+    def mission_current_message(self) -> Any:
+        """MISSION_CURRENT for the store's state (total excludes home, as the message defines)."""
+        count = len(self._download_items(MISSION))
+        total = count - 1 if self.behaviour.home_at_seq0 else count
+        if self._mission_state is not None:
+            state = self._mission_state()
+        else:
+            state = _C.MISSION_STATE_NO_MISSION if total <= 0 else _C.MISSION_STATE_UNKNOWN
+        return mavlink2.MAVLink_mission_current_message(self.store.current_seq, max(total, 0), state, 0)
+
+    def home_item(self) -> MissionItem:
+        """The item ArduPilot keeps at seq 0: home, absolute altitude (zeros until home is set)."""
+        lat_deg, lon_deg, alt_m = _home_tuple(self._home())
+        return MissionItem(seq=0, frame=_C.MAV_FRAME_GLOBAL, command=_C.MAV_CMD_NAV_WAYPOINT,
+                           x=_clamp_int32(round(lat_deg * 1e7)), y=_clamp_int32(round(lon_deg * 1e7)),
+                           z=alt_m, mission_type=MISSION)
+
+    # ------------------------------------------------------------------ upload
+
+    def _on_count(self, msg: Any, link: Any) -> None:
+        mission_type = _mission_type(msg)
+        if mission_type not in MISSION_TYPES:
+            self._ack(link, msg, _C.MAV_MISSION_UNSUPPORTED, mission_type)
+            return
+        upload = self._upload
+        if upload is not None:
+            if not self._is_partner(upload, msg, link):
+                # Someone else is uploading: ArduPilot answers DENIED and carries on with the first.
+                self._ack(link, msg, _C.MAV_MISSION_DENIED, mission_type)
+                return
+            self._upload = None  # the same partner restarts (e.g. its COUNT went unanswered)
+        count = int(msg.count)
+        if self._now() - self._boot_s < self.behaviour.storage_ready_after_s:
+            self._status(_C.MAV_SEVERITY_WARNING, "Only 0 items are supported")
+            self._ack(link, msg, _C.MAV_MISSION_NO_SPACE, mission_type)
+            return
+        capacity = self.store.capacity(mission_type)
+        if count > capacity:  # includes 65535
+            self._status(_C.MAV_SEVERITY_WARNING, f"Only {capacity} items are supported")
+            self._ack(link, msg, _C.MAV_MISSION_NO_SPACE, mission_type)
+            return
+        if count == 0:
+            # Spec "Upload a Mission": an empty upload has the same effect as clearing.
+            self.store.clear(mission_type)
+            self._remember_ack(msg, link, mission_type, -1, ACCEPTED)
+            self._ack(link, msg, ACCEPTED, mission_type)
+            return
+        self._upload = _Upload(msg.get_srcSystem(), msg.get_srcComponent(), link, mission_type, count)
+        self._last_ack = None
+        self._request_item(self._upload)
+
+    def _on_item(self, msg: Any, link: Any) -> None:
+        upload = self._upload
+        if upload is None:
+            self._maybe_resend_ack(msg, link)
+            return
+        if not self._is_partner(upload, msg, link):
+            self._ack(link, msg, _C.MAV_MISSION_DENIED, _mission_type(msg))
+            return
+        if _mission_type(msg) != upload.mission_type:
+            self._abort(_C.MAV_MISSION_INVALID,
+                        f"item of mission type {_mission_type(msg)} in a type {upload.mission_type} upload")
+            return
+        seq = int(msg.seq)
+        if seq < upload.expected_seq:
+            return  # a stale duplicate: dropped, the item is already stored
+        if seq > upload.expected_seq:
+            # Spec: "If an item is received out-of-sequence the expected item should be re-requested
+            # by the vehicle (the out-of-sequence item is dropped)."
+            self._request_item(upload)
+            return
+        if msg.get_type() == "MISSION_ITEM_INT":
+            upload.int_mode = True
+        home_slot = self.behaviour.home_at_seq0 and upload.mission_type == MISSION and seq == 0
+        if home_slot:
+            item = self.home_item()  # ArduPilot replaces an uploaded item 0 with home
+        else:
+            item, result, reason = item_from_message(msg)
+            if result == ACCEPTED:
+                result, reason = validate_item(item)
+            if result != ACCEPTED:
+                self._abort(result, f"item {seq}: {reason}")
+                return
+        upload.items.append(item)
+        upload.retries = 0
+        if upload.expected_seq < upload.count:
+            self._request_item(upload)
+            return
+        self._finish(upload, msg)
+
+    def _finish(self, upload: _Upload, msg: Any) -> None:
+        current_seq = 0
+        if upload.mission_type == MISSION:
+            if self.behaviour.current_from_upload:
+                current_seq = next((item.seq for item in upload.items if item.current), 0)
+            elif self.behaviour.min_current_seq < len(upload.items):
+                current_seq = self.behaviour.min_current_seq
+        try:
+            self.store.replace(upload.mission_type, upload.items, current_seq=current_seq)
+            result = ACCEPTED
+        except StoreError as error:
+            self._status(_C.MAV_SEVERITY_WARNING, f"Mission rejected: {error}")
+            result = error.result
+        self._upload = None
+        self._remember_ack(msg, upload.link, upload.mission_type, upload.count - 1, result)
+        self._ack(upload.link, msg, result, upload.mission_type)
+
+    def _request_item(self, upload: _Upload) -> None:
+        seq = upload.expected_seq
+        style = self.behaviour.upload_request
+        use_int = style == REQUEST_INT or (style == REQUEST_LEGACY_FIRST and seq > 0 and upload.int_mode)
+        cls = mavlink2.MAVLink_mission_request_int_message if use_int else mavlink2.MAVLink_mission_request_message
+        upload.last_request_s = self._now()
+        upload.link.send(cls(upload.sysid, upload.compid, seq, upload.mission_type))
+
+    def _abort(self, result: int, reason: str) -> None:
+        """Drop the upload in progress (the stored list stays as it was) and tell the partner."""
+        upload = self._upload
+        self._upload = None
+        if upload is None:
+            return
+        log.info("mission upload from %d/%d abandoned: %s", upload.sysid, upload.compid, reason)
+        if result != _C.MAV_MISSION_OPERATION_CANCELLED:
+            self._status(_C.MAV_SEVERITY_WARNING, f"Mission rejected: {reason}")
+        upload.link.send(mavlink2.MAVLink_mission_ack_message(
+            upload.sysid, upload.compid, result, upload.mission_type))
+
+    def _remember_ack(self, msg: Any, link: Any, mission_type: int, last_seq: int, result: int) -> None:
+        self._last_ack = _LastAck(msg.get_srcSystem(), msg.get_srcComponent(), link, mission_type,
+                                  last_seq, result, self._now())
+
+    def _maybe_resend_ack(self, msg: Any, link: Any) -> None:
+        """The partner repeats its last item after we finished: our ACK was lost, send it again."""
+        last = self._last_ack
+        if (last is not None and last.link is link and last.sysid == msg.get_srcSystem()
+                and last.compid == msg.get_srcComponent() and last.mission_type == _mission_type(msg)
+                and last.last_seq == int(msg.seq)):
+            link.send(mavlink2.MAVLink_mission_ack_message(last.sysid, last.compid, last.result,
+                                                           last.mission_type))
+
+    # ------------------------------------------------------------------ download
+
+    def _on_request_list(self, msg: Any, link: Any) -> None:
+        mission_type = _mission_type(msg)
+        if mission_type not in MISSION_TYPES:
+            self._ack(link, msg, _C.MAV_MISSION_UNSUPPORTED, mission_type)
+            return
+        if self._upload is not None:
+            self._ack(link, msg, _C.MAV_MISSION_DENIED, mission_type)  # ArduPilot: no reads mid-upload
+            return
+        snapshot = self._download_items(mission_type)
+        self._downloads[self._session_key(msg, link, mission_type)] = _Download(snapshot, self._now())
+        link.send(mavlink2.MAVLink_mission_count_message(
+            msg.get_srcSystem(), msg.get_srcComponent(), len(snapshot), mission_type))
+
+    def _on_request(self, msg: Any, link: Any) -> None:
+        mission_type = _mission_type(msg)
+        if mission_type not in MISSION_TYPES:
+            self._ack(link, msg, _C.MAV_MISSION_UNSUPPORTED, mission_type)
+            return
+        if self._upload is not None:
+            self._ack(link, msg, _C.MAV_MISSION_DENIED, mission_type)
+            return
+        session = self._downloads.get(self._session_key(msg, link, mission_type))
+        if session is not None:
+            session.last_activity_s = self._now()
+            items = session.snapshot
+        else:  # a request without REQUEST_LIST first: answer from the store, as ArduPilot does
+            items = self._download_items(mission_type)
+        seq = int(msg.seq)
+        if not 0 <= seq < len(items):
+            self._ack(link, msg, _C.MAV_MISSION_INVALID_SEQUENCE, mission_type)
+            return
+        item = items[seq]
+        if self.behaviour.home_at_seq0 and mission_type == MISSION and seq == 0:
+            item = self.home_item()  # home as it is now
+        frame = item.frame
+        if self.behaviour.download_non_int_frames:
+            frame = _NON_INT_FRAME.get(frame, frame)
+        current = int(mission_type == MISSION and seq == self.store.current_seq)
+        target = (msg.get_srcSystem(), msg.get_srcComponent())
+        if msg.get_type() == "MISSION_REQUEST":
+            # Legacy clients get the legacy float message (lat/lon in degrees for global frames).
+            x, y = (item.x / 1e7, item.y / 1e7) if item.frame in GLOBAL_FRAMES else (float(item.x), float(item.y))
+            reply = mavlink2.MAVLink_mission_item_message(
+                *target, seq, frame, item.command, current, item.autocontinue,
+                item.param1, item.param2, item.param3, item.param4, x, y, item.z, mission_type)
+        else:
+            reply = mavlink2.MAVLink_mission_item_int_message(
+                *target, seq, frame, item.command, current, item.autocontinue,
+                item.param1, item.param2, item.param3, item.param4, item.x, item.y, item.z, mission_type)
+        link.send(reply)
+
+    def _on_ack(self, msg: Any, link: Any) -> None:
+        mission_type = _mission_type(msg)
+        upload = self._upload
+        if upload is not None and self._is_partner(upload, msg, link):
+            # Spec "Canceling Operations": the partner cancels; both sides return to idle.
+            self._upload = None
+            return
+        self._downloads.pop(self._session_key(msg, link, mission_type), None)  # download finished
+
+    def _download_items(self, mission_type: int) -> tuple[MissionItem, ...]:
+        items = self.store.items(mission_type)
+        if self.behaviour.home_at_seq0 and mission_type == MISSION and not items:
+            return (self.home_item(),)  # ArduPilot always has home, even with no mission
+        return items
+
+    # ------------------------------------------------------------------ clear, set current, partial
+
+    def _on_clear_all(self, msg: Any, link: Any) -> None:
+        mission_type = _mission_type(msg)
+        if mission_type == _C.MAV_MISSION_TYPE_ALL:
+            types = MISSION_TYPES
+        elif mission_type in MISSION_TYPES:
+            types = (mission_type,)
+        else:
+            self._ack(link, msg, _C.MAV_MISSION_UNSUPPORTED, mission_type)
+            return
+        if self._upload is not None:
+            self._ack(link, msg, _C.MAV_MISSION_ERROR, mission_type)  # ArduPilot: not while receiving
+            return
+        for each in types:
+            self.store.clear(each)
+        self._ack(link, msg, ACCEPTED, mission_type)
+
+    def _on_set_current(self, msg: Any, link: Any) -> None:
+        self.set_current(int(msg.seq))
+
+    def _on_partial(self, msg: Any, link: Any) -> None:
+        self._ack(link, msg, _C.MAV_MISSION_UNSUPPORTED, _mission_type(msg))
+
+    # ------------------------------------------------------------------ helpers
+
+    def _addressed_to_us(self, msg: Any) -> bool:
+        # Spec (routing): 0 is broadcast for both target_system and target_component.
+        target_system = getattr(msg, "target_system", 0)
+        target_component = getattr(msg, "target_component", 0)
+        return target_system in (0, self.sysid) and target_component in (0, self.compid)
+
+    @staticmethod
+    def _is_partner(upload: _Upload, msg: Any, link: Any) -> bool:
+        return (upload.link is link and upload.sysid == msg.get_srcSystem()
+                and upload.compid == msg.get_srcComponent())
+
+    @staticmethod
+    def _session_key(msg: Any, link: Any, mission_type: int) -> tuple[int, int, int, int]:
+        return (msg.get_srcSystem(), msg.get_srcComponent(), id(link), mission_type)
+
+    def _ack(self, link: Any, msg: Any, result: int, mission_type: int) -> None:
+        link.send(mavlink2.MAVLink_mission_ack_message(
+            msg.get_srcSystem(), msg.get_srcComponent(), result, mission_type & 0xFF))
+
+    def _status(self, severity: int, text: str) -> None:
+        self._send_all(mavlink2.MAVLink_statustext_message(severity, text.encode("ascii", "replace")[:50]))
+
+
+def item_from_message(msg: Any) -> tuple[MissionItem, int, str]:
+    """A MissionItem from MISSION_ITEM_INT or legacy MISSION_ITEM, with (result, reason) if the
+    legacy float position cannot be represented (NaN, out of int32 degE7)."""
+    mission_type = _mission_type(msg)
+    frame, command = int(msg.frame), int(msg.command)
+    result, reason = ACCEPTED, ""
+    if msg.get_type() == "MISSION_ITEM_INT":
+        x, y = int(msg.x), int(msg.y)
+    else:
+        scale = 1e7 if frame in GLOBAL_FRAMES else 1.0
+        positional = command in POSITIONAL_COMMANDS
+        x = _float_to_int(msg.x, scale)
+        y = _float_to_int(msg.y, scale)
+        if x is None:
+            x = 0
+            if positional:
+                result, reason = _C.MAV_MISSION_INVALID_PARAM5_X, f"x {msg.x} is not a latitude"
+        if y is None:
+            y = 0
+            if positional and result == ACCEPTED:
+                result, reason = _C.MAV_MISSION_INVALID_PARAM6_Y, f"y {msg.y} is not a longitude"
+    item = MissionItem(seq=int(msg.seq), frame=frame, command=command, current=int(msg.current),
+                       autocontinue=int(msg.autocontinue), param1=float(msg.param1),
+                       param2=float(msg.param2), param3=float(msg.param3), param4=float(msg.param4),
+                       x=x, y=y, z=float(msg.z), mission_type=mission_type)
+    return item, result, reason
+
+
+def _float_to_int(value: float, scale: float) -> int | None:
+    if not math.isfinite(value):
+        return None
+    scaled = round(value * scale)
+    return scaled if INT32_MIN <= scaled <= INT32_MAX else None
+
+
+def _clamp_int32(value: int) -> int:
+    return max(INT32_MIN, min(INT32_MAX, value))
+
+
+def _mission_type(msg: Any) -> int:
+    return int(getattr(msg, "mission_type", MISSION) or 0)
+
+
+def _home_tuple(home: Any) -> tuple[float, float, float]:
+    if home is None:
+        return 0.0, 0.0, 0.0
+    if hasattr(home, "lat_deg"):
+        return float(home.lat_deg), float(home.lon_deg), float(getattr(home, "alt_m", 0.0))
+    lat_deg, lon_deg, alt_m = (float(v) for v in tuple(home)[:3])
+    return lat_deg, lon_deg, alt_m

@@ -1,0 +1,652 @@
+"""Vehicle-side mission protocol state machine, in-process with fake links and a fake clock."""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+from sitl.mission_protocol import ARDUPILOT, PX4, MissionProtocol, item_from_message
+from sitl.mission_store import FENCE, MISSION, RALLY, MissionItem, MissionStore, StoreError
+
+C = mavlink2
+HOME = (-35.363261, 149.165230, 584.0)
+GCS = (255, 190)
+
+
+class Clock:
+    def __init__(self) -> None:
+        self.t = 100.0
+
+    def __call__(self) -> float:
+        return self.t
+
+
+class FakeLink:
+    """Records what the vehicle sends; messages are packed and decoded like on a wire."""
+
+    def __init__(self) -> None:
+        self.sent: list = []
+        self._mav = mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)
+
+    def send(self, msg) -> None:
+        self.sent.append(wire(msg, 1, 1))
+
+    def types(self) -> list[str]:
+        return [m.get_type() for m in self.sent]
+
+    def take(self) -> list:
+        out, self.sent = self.sent, []
+        return out
+
+
+def wire(msg, sysid: int = GCS[0], compid: int = GCS[1]):
+    """Pack as (sysid, compid) would and decode: the message the other side really gets."""
+    mav = mavlink2.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+    return mav.decode(bytearray(msg.pack(mav)))
+
+
+def waypoint(seq: int, *, lat=-35.36, lon=149.16, alt=20.0, frame=C.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+             command=C.MAV_CMD_NAV_WAYPOINT, mission_type=MISSION, current=0, **params) -> MissionItem:
+    return MissionItem(seq=seq, frame=frame, command=command, current=current,
+                       x=round(lat * 1e7), y=round(lon * 1e7), z=alt, mission_type=mission_type, **params)
+
+
+def item_int(item: MissionItem, target=(1, 1)):
+    return mavlink2.MAVLink_mission_item_int_message(
+        *target, item.seq, item.frame, item.command, item.current, item.autocontinue, item.param1,
+        item.param2, item.param3, item.param4, item.x, item.y, item.z, item.mission_type)
+
+
+def item_legacy(item: MissionItem, target=(1, 1)):
+    return mavlink2.MAVLink_mission_item_message(
+        *target, item.seq, item.frame, item.command, item.current, item.autocontinue, item.param1,
+        item.param2, item.param3, item.param4, item.x / 1e7, item.y / 1e7, item.z, item.mission_type)
+
+
+def count(n: int, mission_type=MISSION, target=(1, 1)):
+    return mavlink2.MAVLink_mission_count_message(*target, n, mission_type)
+
+
+class Vehicle:
+    """A MissionProtocol with its store, clock and broadcast recorder."""
+
+    def __init__(self, behaviour=PX4, **kwargs) -> None:
+        self.clock = Clock()
+        self.store = MissionStore(behaviour.capacity)
+        self.broadcast = FakeLink()
+        self.home = HOME
+        self.proto = MissionProtocol(self.store, behaviour, now=self.clock, home=lambda: self.home,
+                                     send_all=self.broadcast.send, **kwargs)
+
+    def rx(self, msg, link, src=GCS) -> bool:
+        return self.proto.handle(wire(msg, *src), link)
+
+    def upload(self, items, link, *, mission_type=MISSION, legacy=False, src=GCS):
+        """Answer every request like a well-behaved GCS; returns the final MISSION_ACK."""
+        self.rx(count(len(items), mission_type), link, src)
+        for _ in range(len(items) + 1):
+            reply = link.take()
+            assert len(reply) == 1, [m.get_type() for m in reply]
+            reply = reply[0]
+            if reply.get_type() == "MISSION_ACK":
+                return reply
+            assert reply.get_type() in ("MISSION_REQUEST", "MISSION_REQUEST_INT")
+            item = items[reply.seq]
+            self.rx(item_legacy(item) if legacy else item_int(item), link, src)
+        raise AssertionError("no MISSION_ACK")
+
+    def download(self, link, mission_type=MISSION, *, legacy=False, src=GCS):
+        self.rx(mavlink2.MAVLink_mission_request_list_message(1, 1, mission_type), link, src)
+        (reply,) = link.take()
+        assert reply.get_type() == "MISSION_COUNT"
+        items = []
+        for seq in range(reply.count):
+            request = (mavlink2.MAVLink_mission_request_message if legacy
+                       else mavlink2.MAVLink_mission_request_int_message)
+            self.rx(request(1, 1, seq, mission_type), link, src)
+            (item,) = link.take()
+            items.append(item)
+        self.rx(mavlink2.MAVLink_mission_ack_message(1, 1, C.MAV_MISSION_ACCEPTED, mission_type), link, src)
+        return items
+
+
+def square_fence(first_seq=0, lat=-35.36, lon=149.16, d=0.001, command=C.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION):
+    corners = [(lat - d, lon - d), (lat - d, lon + d), (lat + d, lon + d), (lat + d, lon - d)]
+    return [waypoint(first_seq + i, lat=a, lon=o, alt=0.0, frame=C.MAV_FRAME_GLOBAL_INT, command=command,
+                     mission_type=FENCE, param1=4.0) for i, (a, o) in enumerate(corners)]
+
+
+# ---------------------------------------------------------------- upload, both personalities
+
+@pytest.mark.parametrize("behaviour", [ARDUPILOT, PX4], ids=["ardupilot", "px4"])
+@pytest.mark.parametrize("n", [1, 5, 50])
+def test_upload_then_download_round_trips(behaviour, n):
+    v, link = Vehicle(behaviour), FakeLink()
+    items = [waypoint(i, lat=-35.36 + i * 1e-5) for i in range(n)]
+    ack = v.upload(items, link)
+    assert ack.type == C.MAV_MISSION_ACCEPTED and ack.mission_type == MISSION
+    assert (ack.target_system, ack.target_component) == GCS
+    stored = v.store.items(MISSION)
+    assert len(stored) == n
+    back = v.download(link)
+    assert len(back) == n
+    for seq, (sent, got) in enumerate(zip(items, back)):
+        assert got.get_type() == "MISSION_ITEM_INT" and got.seq == seq
+        if behaviour.home_at_seq0 and seq == 0:
+            assert (got.x, got.y, got.z) == (round(HOME[0] * 1e7), round(HOME[1] * 1e7), pytest.approx(HOME[2]))
+            assert got.frame == C.MAV_FRAME_GLOBAL
+            continue
+        assert (got.x, got.y, got.command) == (sent.x, sent.y, sent.command)
+        assert got.z == pytest.approx(sent.z)
+        expected_frame = C.MAV_FRAME_GLOBAL_RELATIVE_ALT if behaviour is ARDUPILOT else sent.frame
+        assert got.frame == expected_frame  # ArduPilot: 6 comes back as 3; PX4 keeps 6
+    assert v.proto.state == "idle"
+
+
+def test_ardupilot_requests_with_legacy_mission_request():
+    v, link = Vehicle(ARDUPILOT), FakeLink()
+    v.rx(count(3), link)
+    kinds = []
+    for seq in range(3):
+        (request,) = link.take()
+        kinds.append(request.get_type())
+        v.rx(item_int(waypoint(seq)), link)
+    assert kinds == ["MISSION_REQUEST"] * 3
+    assert link.take()[0].type == C.MAV_MISSION_ACCEPTED
+
+
+def test_px4_asks_item_0_legacy_then_int():
+    v, link = Vehicle(PX4), FakeLink()
+    v.rx(count(3), link)
+    kinds = []
+    for seq in range(3):
+        (request,) = link.take()
+        kinds.append(request.get_type())
+        v.rx(item_int(waypoint(seq)), link)
+    assert kinds == ["MISSION_REQUEST", "MISSION_REQUEST_INT", "MISSION_REQUEST_INT"]
+
+
+def test_px4_stays_legacy_for_a_legacy_client():
+    v, link = Vehicle(PX4), FakeLink()
+    v.rx(count(2), link)
+    (first,) = link.take()
+    v.rx(item_legacy(waypoint(0)), link)
+    (second,) = link.take()
+    assert (first.get_type(), second.get_type()) == ("MISSION_REQUEST", "MISSION_REQUEST")
+
+
+def test_ardupilot_replaces_uploaded_item_0_with_home():
+    v, link = Vehicle(ARDUPILOT), FakeLink()
+    items = [waypoint(0, lat=10.0, lon=20.0), waypoint(1), waypoint(2)]
+    assert v.upload(items, link).type == C.MAV_MISSION_ACCEPTED
+    stored = v.store.items(MISSION)
+    assert (stored[0].lat_deg, stored[0].lon_deg) == pytest.approx(HOME[:2])
+    assert stored[1:] == tuple(items[1:])
+    assert v.store.current_seq == 1
+    v.home = (1.0, 2.0, 3.0)  # home moves (e.g. at arming): downloads report it as it is now
+    assert (v.download(link)[0].x, v.download(link)[0].y) == (10_000_000, 20_000_000)
+
+
+def test_ardupilot_empty_mission_downloads_home_only():
+    v, link = Vehicle(ARDUPILOT), FakeLink()
+    (home,) = v.download(link)
+    assert home.seq == 0 and home.x == round(HOME[0] * 1e7)
+    mc = v.proto.mission_current_message()
+    assert (mc.total, mc.mission_state) == (0, C.MISSION_STATE_NO_MISSION)
+
+
+def test_px4_current_flag_selects_current_item():
+    v, link = Vehicle(PX4), FakeLink()
+    items = [waypoint(0), waypoint(1, current=1), waypoint(2)]
+    v.upload(items, link)
+    assert v.store.current_seq == 1
+    assert [m.current for m in v.download(link)] == [0, 1, 0]
+
+
+def test_legacy_upload_and_download_use_float_degrees():
+    v, link = Vehicle(PX4), FakeLink()
+    items = [waypoint(i, lat=47.3977419 + i * 1e-4, lon=8.5455938) for i in range(3)]
+    assert v.upload(items, link, legacy=True).type == C.MAV_MISSION_ACCEPTED
+    stored = v.store.items(MISSION)
+    # float32 degrees on the wire: within ~1 m, stored as degE7
+    assert [s.x for s in stored] == pytest.approx([i.x for i in items], abs=20)
+    back = v.download(link, legacy=True)
+    assert {m.get_type() for m in back} == {"MISSION_ITEM"}
+    assert back[1].x == pytest.approx(47.3978419, abs=1e-5)
+
+
+@pytest.mark.parametrize("mission_type, items", [
+    (FENCE, square_fence()),
+    (RALLY, [waypoint(i, command=C.MAV_CMD_NAV_RALLY_POINT, mission_type=RALLY) for i in range(3)]),
+])
+def test_fence_and_rally_are_stored_separately(mission_type, items):
+    v, link = Vehicle(ARDUPILOT), FakeLink()
+    mission = [waypoint(i) for i in range(3)]
+    v.upload(mission, link)
+    version = v.store.version
+    assert v.upload(items, link, mission_type=mission_type).type == C.MAV_MISSION_ACCEPTED
+    assert v.store.items(mission_type) == tuple(items)
+    assert len(v.store.items(MISSION)) == 3 and v.store.version == version
+    assert [m.seq for m in v.download(link, mission_type)] == list(range(len(items)))
+
+
+# ---------------------------------------------------------------- result codes
+
+def upload_one_bad(behaviour, bad: MissionItem, *, legacy=False):
+    v, link = Vehicle(behaviour), FakeLink()
+    before = [waypoint(i) for i in range(3)]
+    v.upload(before, link)
+    stored_before = v.store.items(bad.mission_type)
+    items = [waypoint(i, mission_type=bad.mission_type) for i in range(bad.seq)] + [bad]
+    ack = v.upload(items, link, mission_type=bad.mission_type, legacy=legacy)
+    assert v.store.items(bad.mission_type) == stored_before, "a refused upload must not change the store"
+    assert v.proto.state == "idle"
+    return ack, v
+
+
+@pytest.mark.parametrize("bad, result", [
+    (waypoint(1, command=31337), C.MAV_MISSION_UNSUPPORTED),
+    (waypoint(1, frame=C.MAV_FRAME_LOCAL_NED), C.MAV_MISSION_UNSUPPORTED_FRAME),
+    (waypoint(1, frame=C.MAV_FRAME_LOCAL_ENU), C.MAV_MISSION_UNSUPPORTED_FRAME),
+    (waypoint(1, frame=C.MAV_FRAME_BODY_FRD), C.MAV_MISSION_UNSUPPORTED_FRAME),
+    (waypoint(1, frame=99), C.MAV_MISSION_UNSUPPORTED_FRAME),
+    (waypoint(1, lat=91.0), C.MAV_MISSION_INVALID_PARAM5_X),
+    (waypoint(1, lon=-181.0), C.MAV_MISSION_INVALID_PARAM6_Y),
+    (waypoint(1, alt=math.nan), C.MAV_MISSION_INVALID_PARAM7),
+    (waypoint(1, alt=math.inf), C.MAV_MISSION_INVALID_PARAM7),
+    (waypoint(1, param1=math.inf), C.MAV_MISSION_INVALID_PARAM1),
+    (waypoint(1, command=C.MAV_CMD_DO_JUMP, frame=C.MAV_FRAME_MISSION, param1=math.nan), C.MAV_MISSION_INVALID_PARAM1),
+    (waypoint(1, command=C.MAV_CMD_DO_JUMP, frame=C.MAV_FRAME_MISSION, param1=9.0), C.MAV_MISSION_INVALID_PARAM1),
+    (waypoint(1, command=C.MAV_CMD_NAV_RALLY_POINT), C.MAV_MISSION_UNSUPPORTED),  # rally item in a mission
+    (waypoint(3, command=C.MAV_CMD_NAV_WAYPOINT, mission_type=FENCE), C.MAV_MISSION_UNSUPPORTED),
+    (waypoint(0, command=C.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION, mission_type=FENCE, param1=-5.0),
+     C.MAV_MISSION_INVALID_PARAM1),
+])
+@pytest.mark.parametrize("behaviour", [ARDUPILOT, PX4], ids=["ardupilot", "px4"])
+def test_invalid_item_refused_with_its_result(behaviour, bad, result):
+    if bad.mission_type == FENCE and bad.seq == 3:
+        bad = dataclasses.replace(bad, seq=0)
+    ack, v = upload_one_bad(behaviour, bad)
+    assert ack.get_type() == "MISSION_ACK"
+    assert ack.type == result, (ack.type, result)
+    assert ack.mission_type == bad.mission_type
+    assert any(b.get_type() == "STATUSTEXT" for b in v.broadcast.sent)
+
+
+@pytest.mark.parametrize("x, y, result", [
+    (math.nan, 149.0, C.MAV_MISSION_INVALID_PARAM5_X),
+    (-35.0, math.inf, C.MAV_MISSION_INVALID_PARAM6_Y),
+    (1e30, 149.0, C.MAV_MISSION_INVALID_PARAM5_X),
+])
+def test_unrepresentable_legacy_position_is_refused(x, y, result):
+    v, link = Vehicle(PX4), FakeLink()
+    v.rx(count(1), link)
+    link.take()
+    v.rx(mavlink2.MAVLink_mission_item_message(1, 1, 0, C.MAV_FRAME_GLOBAL_RELATIVE_ALT, C.MAV_CMD_NAV_WAYPOINT,
+                                               0, 1, 0, 0, 0, 0, x, y, 10.0, MISSION), link)
+    (ack,) = link.take()
+    assert ack.type == result and v.store.items(MISSION) == ()
+
+
+def test_nan_yaw_is_accepted():
+    v, link = Vehicle(PX4), FakeLink()
+    assert v.upload([waypoint(0, param4=math.nan)], link).type == C.MAV_MISSION_ACCEPTED
+    assert math.isnan(v.store.items(MISSION)[0].param4)
+
+
+@pytest.mark.parametrize("n", [725, 65535])
+def test_count_beyond_capacity_is_no_space(n):
+    v, link = Vehicle(ARDUPILOT), FakeLink()
+    v.rx(count(n), link)
+    (ack,) = link.take()
+    assert ack.get_type() == "MISSION_ACK" and ack.type == C.MAV_MISSION_NO_SPACE
+    assert v.proto.state == "idle"
+    assert "724" in v.broadcast.sent[-1].text
+
+
+def test_count_at_capacity_is_accepted():
+    v, link = Vehicle(ARDUPILOT), FakeLink()
+    assert v.upload([waypoint(i) for i in range(724)], link).type == C.MAV_MISSION_ACCEPTED
+
+
+def test_ardupilot_boot_window_answers_no_space():
+    behaviour = dataclasses.replace(ARDUPILOT, storage_ready_after_s=5.0)
+    v, link = Vehicle(behaviour), FakeLink()
+    v.rx(count(2), link)
+    (ack,) = link.take()
+    assert ack.type == C.MAV_MISSION_NO_SPACE
+    assert v.broadcast.sent[-1].text == "Only 0 items are supported"
+    v.clock.t += 5.0
+    assert v.upload([waypoint(0), waypoint(1)], link).type == C.MAV_MISSION_ACCEPTED
+
+
+def test_count_zero_clears():
+    v, link = Vehicle(PX4), FakeLink()
+    v.upload([waypoint(0), waypoint(1)], link)
+    version = v.store.version
+    v.rx(count(0), link)
+    (ack,) = link.take()
+    assert ack.type == C.MAV_MISSION_ACCEPTED
+    assert v.store.items(MISSION) == () and v.store.version == version + 1
+
+
+@pytest.mark.parametrize("message", [
+    count(2, mission_type=7),
+    mavlink2.MAVLink_mission_request_list_message(1, 1, 9),
+    mavlink2.MAVLink_mission_request_int_message(1, 1, 0, 3),
+    mavlink2.MAVLink_mission_clear_all_message(1, 1, 42),
+])
+def test_unknown_mission_type_is_unsupported(message):
+    v, link = Vehicle(PX4), FakeLink()
+    assert v.rx(message, link)
+    (ack,) = link.take()
+    assert ack.get_type() == "MISSION_ACK" and ack.type == C.MAV_MISSION_UNSUPPORTED
+    assert ack.mission_type == message.mission_type
+
+
+def test_request_for_missing_item_is_invalid_sequence():
+    v, link = Vehicle(PX4), FakeLink()
+    v.upload([waypoint(0), waypoint(1)], link)
+    v.rx(mavlink2.MAVLink_mission_request_int_message(1, 1, 2, MISSION), link)
+    (ack,) = link.take()
+    assert ack.get_type() == "MISSION_ACK" and ack.type == C.MAV_MISSION_INVALID_SEQUENCE
+
+
+def test_item_of_other_mission_type_mid_upload_aborts():
+    v, link = Vehicle(PX4), FakeLink()
+    v.rx(count(2), link)
+    link.take()
+    v.rx(item_int(waypoint(0, mission_type=RALLY, command=C.MAV_CMD_NAV_RALLY_POINT)), link)
+    (ack,) = link.take()
+    assert ack.type == C.MAV_MISSION_INVALID and v.proto.state == "idle"
+
+
+def test_fence_structure_checked_when_complete():
+    v, link = Vehicle(PX4), FakeLink()
+    fence = square_fence()[:3]  # says 4 vertices, only 3 sent
+    ack = v.upload(fence, link, mission_type=FENCE)
+    assert ack.type == C.MAV_MISSION_INVALID_PARAM1
+    assert v.store.items(FENCE) == ()
+
+
+# ---------------------------------------------------------------- timeouts, loss, duplicates, order
+
+def test_lost_item_is_re_requested_after_timeout():
+    v, link = Vehicle(PX4), FakeLink()
+    v.rx(count(2), link)
+    (request,) = link.take()
+    v.proto.tick()
+    assert link.take() == []  # not due yet
+    v.clock.t += PX4.item_timeout_s
+    v.proto.tick()
+    (again,) = link.take()
+    assert (again.get_type(), again.seq) == ("MISSION_REQUEST", 0)
+    v.rx(item_int(waypoint(0)), link)
+    v.rx(item_int(waypoint(1)), link)
+    assert link.take()[-1].type == C.MAV_MISSION_ACCEPTED
+
+
+@pytest.mark.parametrize("behaviour", [ARDUPILOT, PX4], ids=["ardupilot", "px4"])
+def test_abandoned_upload_keeps_previous_mission(behaviour):
+    v, link = Vehicle(behaviour), FakeLink()
+    v.upload([waypoint(i) for i in range(4)], link)
+    before, version = v.store.items(MISSION), v.store.version
+    v.rx(count(3), link)
+    v.rx(item_int(waypoint(0)), link)  # then the GCS goes silent
+    link.take()
+    requests = 0
+    for _ in range(behaviour.max_retries + 5):
+        v.clock.t += behaviour.item_timeout_s
+        v.proto.tick()
+        for msg in link.take():
+            if msg.get_type() == "MISSION_ACK":
+                assert msg.type == C.MAV_MISSION_OPERATION_CANCELLED
+                assert v.proto.state == "idle"
+                break
+            assert msg.seq == 1
+            requests += 1
+        else:
+            continue
+        break
+    else:
+        pytest.fail("upload never abandoned")
+    assert requests == behaviour.max_retries
+    assert v.store.items(MISSION) == before and v.store.version == version
+    # a late item from the dead transfer changes nothing
+    v.rx(item_int(waypoint(1)), link)
+    v.rx(item_int(waypoint(2)), link)
+    assert v.store.items(MISSION) == before
+
+
+def test_partial_upload_never_applied():
+    v, link = Vehicle(PX4), FakeLink()
+    v.upload([waypoint(0)], link)
+    before = v.store.items(MISSION)
+    v.rx(count(5), link)
+    for seq in range(4):
+        v.rx(item_int(waypoint(seq, lat=1.0)), link)
+        assert v.store.items(MISSION) == before
+
+
+def test_out_of_order_item_dropped_and_expected_re_requested():
+    v, link = Vehicle(PX4), FakeLink()
+    v.rx(count(3), link)
+    v.rx(item_int(waypoint(0)), link)
+    link.take()
+    v.rx(item_int(waypoint(2)), link)  # skipped 1
+    (request,) = link.take()
+    assert request.seq == 1
+    v.rx(item_int(waypoint(1)), link)
+    v.rx(item_int(waypoint(2)), link)
+    assert link.take()[-1].type == C.MAV_MISSION_ACCEPTED
+    assert [i.seq for i in v.store.items(MISSION)] == [0, 1, 2]
+
+
+def test_duplicate_items_are_ignored():
+    v, link = Vehicle(PX4), FakeLink()
+    items = [waypoint(i, lat=-35.0 - i * 1e-4) for i in range(3)]
+    v.rx(count(3), link)
+    for item in items:
+        v.rx(item_int(item), link)
+        v.rx(item_int(item), link)  # every item twice
+    sent = link.take()
+    acks = [m for m in sent if m.get_type() == "MISSION_ACK"]
+    assert len(acks) >= 1 and all(a.type == C.MAV_MISSION_ACCEPTED for a in acks)
+    assert v.store.items(MISSION) == tuple(items)
+
+
+def test_lost_final_ack_is_resent_when_last_item_repeats():
+    v, link = Vehicle(PX4), FakeLink()
+    v.upload([waypoint(0), waypoint(1)], link)
+    v.rx(item_int(waypoint(1)), link)
+    (ack,) = link.take()
+    assert ack.type == C.MAV_MISSION_ACCEPTED
+
+
+def test_same_partner_may_restart_with_a_new_count():
+    v, link = Vehicle(PX4), FakeLink()
+    v.rx(count(5), link)
+    v.rx(item_int(waypoint(0)), link)
+    link.take()
+    assert v.upload([waypoint(0), waypoint(1)], link).type == C.MAV_MISSION_ACCEPTED
+    assert len(v.store.items(MISSION)) == 2
+
+
+def test_gcs_cancel_returns_to_idle():
+    v, link = Vehicle(PX4), FakeLink()
+    v.rx(count(3), link)
+    v.rx(mavlink2.MAVLink_mission_ack_message(1, 1, C.MAV_MISSION_OPERATION_CANCELLED, MISSION), link)
+    assert v.proto.state == "idle"
+
+
+# ---------------------------------------------------------------- several partners
+
+@pytest.mark.parametrize("behaviour", [ARDUPILOT, PX4], ids=["ardupilot", "px4"])
+def test_second_uploader_denied_first_completes(behaviour):
+    v, first, second = Vehicle(behaviour), FakeLink(), FakeLink()
+    v.rx(count(2), first)
+    first.take()
+    v.rx(count(3), second, src=(254, 190))
+    (deny,) = second.take()
+    assert deny.type == C.MAV_MISSION_DENIED and (deny.target_system, deny.target_component) == (254, 190)
+    # the same ids on another connection are another partner too
+    v.rx(count(3), second)
+    assert second.take()[0].type == C.MAV_MISSION_DENIED
+    v.rx(item_int(waypoint(0)), second)  # items from the intruder are refused, not stored
+    assert second.take()[0].type == C.MAV_MISSION_DENIED
+    v.rx(mavlink2.MAVLink_mission_request_list_message(1, 1, MISSION), second)
+    assert second.take()[0].type == C.MAV_MISSION_DENIED
+    v.rx(item_int(waypoint(0)), first)
+    v.rx(item_int(waypoint(1)), first)
+    assert first.take()[-1].type == C.MAV_MISSION_ACCEPTED
+    assert len(v.store.items(MISSION)) == 2
+
+
+def test_download_snapshot_is_consistent_while_another_partner_uploads():
+    v, reader, writer = Vehicle(PX4), FakeLink(), FakeLink()
+    v.upload([waypoint(i, lat=1.0) for i in range(3)], writer)
+    v.rx(mavlink2.MAVLink_mission_request_list_message(1, 1, MISSION), reader, src=(200, 1))
+    assert reader.take()[0].count == 3
+    v.upload([waypoint(0, lat=2.0)], writer)  # the mission changes between COUNT and items
+    v.rx(mavlink2.MAVLink_mission_request_int_message(1, 1, 2, MISSION), reader, src=(200, 1))
+    (item,) = reader.take()
+    assert item.seq == 2 and item.x == 10_000_000
+    v.clock.t += PX4.download_timeout_s + 1
+    v.proto.tick()
+    assert v.proto.state == "idle"
+
+
+# ---------------------------------------------------------------- clear, set current, addressing
+
+def test_clear_all_and_clear_all_types():
+    v, link = Vehicle(PX4), FakeLink()
+    v.upload([waypoint(0)], link)
+    v.upload(square_fence(), link, mission_type=FENCE)
+    v.rx(mavlink2.MAVLink_mission_clear_all_message(1, 1, FENCE), link)
+    assert link.take()[0].type == C.MAV_MISSION_ACCEPTED
+    assert v.store.items(FENCE) == () and len(v.store.items(MISSION)) == 1
+    v.rx(mavlink2.MAVLink_mission_clear_all_message(1, 1, C.MAV_MISSION_TYPE_ALL), link)
+    assert link.take()[0].type == C.MAV_MISSION_ACCEPTED
+    assert v.store.items(MISSION) == ()
+
+
+def test_clear_refused_during_upload():
+    v, link, other = Vehicle(PX4), FakeLink(), FakeLink()
+    v.upload([waypoint(0)], link)
+    v.rx(count(2), link)
+    v.rx(mavlink2.MAVLink_mission_clear_all_message(1, 1, MISSION), other)
+    assert other.take()[0].type == C.MAV_MISSION_ERROR
+    assert len(v.store.items(MISSION)) == 1
+
+
+@pytest.mark.parametrize("behaviour, good, bad", [(ARDUPILOT, 2, 0), (PX4, 0, 3)], ids=["ardupilot", "px4"])
+def test_set_current(behaviour, good, bad):
+    v, link = Vehicle(behaviour), FakeLink()
+    v.upload([waypoint(i) for i in range(3)], link)
+    v.broadcast.take()
+    v.rx(mavlink2.MAVLink_mission_set_current_message(1, 1, good), link)
+    (current,) = v.broadcast.take()
+    assert current.get_type() == "MISSION_CURRENT" and current.seq == good
+    assert v.store.current_seq == good
+    assert current.total == (2 if behaviour.home_at_seq0 else 3)
+    v.rx(mavlink2.MAVLink_mission_set_current_message(1, 1, bad), link)
+    (text,) = v.broadcast.take()
+    assert text.get_type() == "STATUSTEXT" and v.store.current_seq == good
+
+
+def test_messages_for_other_systems_are_ignored():
+    v, link = Vehicle(PX4), FakeLink()
+    assert v.rx(count(2, target=(2, 1)), link)
+    assert v.rx(count(2, target=(1, 99)), link)
+    assert link.take() == [] and v.proto.state == "idle"
+    assert v.rx(count(1, target=(0, 0)), link)  # broadcast
+    assert link.take()[0].get_type() == "MISSION_REQUEST"
+
+
+def test_non_mission_messages_are_not_consumed():
+    v, link = Vehicle(PX4), FakeLink()
+    heartbeat = mavlink2.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3)
+    assert v.rx(heartbeat, link) is False
+    assert v.proto.handle(object(), link) is False
+
+
+def test_partial_list_unsupported():
+    v, link = Vehicle(PX4), FakeLink()
+    v.rx(mavlink2.MAVLink_mission_write_partial_list_message(1, 1, 0, 1, MISSION), link)
+    assert link.take()[0].type == C.MAV_MISSION_UNSUPPORTED
+
+
+def test_hostile_input_never_raises(caplog):
+    """Random field values in every mission message: handle() and tick() never raise, and the
+    last-resort exception handler is never needed (every bad value has a deliberate answer)."""
+    import random
+    rng = random.Random(7)
+    v, link = Vehicle(ARDUPILOT), FakeLink()
+    floats = [0.0, 1.0, -1.0, math.nan, math.inf, -math.inf, 1e30, -1e30, 149.1, -35.3]
+    limits = {"uint8_t": (0, 255), "uint16_t": (0, 65535), "int32_t": (-(2 ** 31), 2 ** 31 - 1),
+              "uint32_t": (0, 2 ** 32 - 1)}
+    classes = [mavlink2.MAVLink_mission_count_message, mavlink2.MAVLink_mission_item_int_message,
+               mavlink2.MAVLink_mission_item_message, mavlink2.MAVLink_mission_request_int_message,
+               mavlink2.MAVLink_mission_request_message, mavlink2.MAVLink_mission_request_list_message,
+               mavlink2.MAVLink_mission_ack_message, mavlink2.MAVLink_mission_clear_all_message,
+               mavlink2.MAVLink_mission_set_current_message]
+
+    def value(kind):
+        if kind == "float":
+            return rng.choice(floats + [rng.uniform(-200, 200)])
+        low, high = limits[kind]
+        return rng.choice([low, high, rng.randint(low, high), rng.randint(0, 6), rng.randint(0, 6)])
+
+    for _ in range(3000):
+        cls = rng.choice(classes)
+        fields = {name: value(kind) for name, kind in zip(cls.fieldnames, cls.fieldtypes)}
+        fields["target_system"], fields["target_component"] = 1, rng.choice([0, 1])
+        assert v.rx(cls(**fields), link) is True
+        v.clock.t += rng.random()
+        v.proto.tick()
+    assert not [r for r in caplog.records if r.levelname == "ERROR"], caplog.text
+    assert sum(m.get_type() == "MISSION_ACK" for m in link.sent) > 100
+    # the store only ever holds valid lists
+    for mission_type in (MISSION, FENCE, RALLY):
+        for item in v.store.items(mission_type):
+            assert item.mission_type == mission_type
+
+
+# ---------------------------------------------------------------- store
+
+def test_store_replace_is_all_or_nothing():
+    store = MissionStore()
+    good = [waypoint(0), waypoint(1)]
+    store.replace(MISSION, good)
+    with pytest.raises(StoreError) as error:
+        store.replace(MISSION, [waypoint(0), waypoint(2)])
+    assert error.value.result == C.MAV_MISSION_INVALID_SEQUENCE
+    with pytest.raises(StoreError) as error:
+        store.replace(MISSION, [waypoint(0), waypoint(1, lat=95.0)])
+    assert error.value.result == C.MAV_MISSION_INVALID_PARAM5_X
+    with pytest.raises(StoreError) as error:
+        MissionStore({MISSION: 2}).replace(MISSION, [waypoint(i) for i in range(3)])
+    assert error.value.result == C.MAV_MISSION_NO_SPACE
+    assert store.items(MISSION) == tuple(good) and store.version == 1
+
+
+def test_store_current_and_version():
+    store = MissionStore()
+    store.replace(MISSION, [waypoint(i) for i in range(3)], current_seq=2)
+    assert store.current_seq == 2
+    store.set_current(1)
+    with pytest.raises(StoreError):
+        store.set_current(3)
+    store.clear(MISSION)
+    assert (store.version, store.current_seq, store.type_version(FENCE)) == (2, 0, 0)
+    store.replace(FENCE, square_fence())
+    assert (store.version, store.type_version(FENCE)) == (2, 1)
+
+
+def test_item_from_legacy_non_global_frame_keeps_integers():
+    msg = wire(mavlink2.MAVLink_mission_item_message(1, 1, 0, C.MAV_FRAME_MISSION, C.MAV_CMD_DO_JUMP, 0, 1,
+                                                     1.0, 3.0, 0, 0, 5.0, 7.0, 0.0, MISSION))
+    item, result, _ = item_from_message(msg)
+    assert result == C.MAV_MISSION_ACCEPTED and (item.x, item.y) == (5, 7)
