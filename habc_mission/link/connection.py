@@ -154,6 +154,19 @@ def autopilot_from_heartbeat(autopilot_field: int) -> str:
     return PX4 if autopilot_field == mavlink2.MAV_AUTOPILOT_PX4 else ARDUPILOT
 
 
+class Subscription:
+    """A callback for messages of some types (see MavlinkClient.subscribe)."""
+
+    def __init__(self, types: frozenset[str], predicate, callback):
+        self.types = types
+        self.predicate = predicate
+        self.callback = callback
+
+    def offer(self, msg) -> None:
+        if msg.get_type() in self.types and self.predicate(msg):
+            self.callback(msg)
+
+
 class Inbox:
     """Messages of some types that arrived after the inbox was opened (see MavlinkClient.listen)."""
 
@@ -291,12 +304,7 @@ class MavlinkClient:
                 and msg.type != mavlink2.MAV_TYPE_GCS
                 and msg.autopilot != mavlink2.MAV_AUTOPILOT_INVALID)
 
-    @contextlib.contextmanager
-    def listen(self, types: Iterable[str], predicate: Callable | None = None,
-               *, from_vehicle: bool = True) -> Iterator[Inbox]:
-        """Collect messages of ``types`` (from the autopilot component by default) while open.
-
-        Open it *before* sending the request whose answer you wait for."""
+    def _vehicle_filter(self, predicate: Callable | None, from_vehicle: bool) -> Callable:
         target = (self.target_system, self.target_component)
 
         def accept(msg) -> bool:
@@ -304,7 +312,29 @@ class MavlinkClient:
                 return False
             return predicate is None or predicate(msg)
 
-        inbox = Inbox(self, frozenset(types), accept)
+        return accept
+
+    def subscribe(self, types: Iterable[str], callback: Callable, *, predicate: Callable | None = None,
+                  from_vehicle: bool = True) -> "Subscription":
+        """Call ``callback(msg)`` from the receive thread for every matching message until
+        :meth:`unsubscribe`. Keep the callback short (no waiting on the link inside it)."""
+        sub = Subscription(frozenset(types), self._vehicle_filter(predicate, from_vehicle), callback)
+        with self._inbox_lock:
+            self._inboxes.append(sub)
+        return sub
+
+    def unsubscribe(self, sub: "Subscription") -> None:
+        with self._inbox_lock:
+            if sub in self._inboxes:
+                self._inboxes.remove(sub)
+
+    @contextlib.contextmanager
+    def listen(self, types: Iterable[str], predicate: Callable | None = None,
+               *, from_vehicle: bool = True) -> Iterator[Inbox]:
+        """Collect messages of ``types`` (from the autopilot component by default) while open.
+
+        Open it *before* sending the request whose answer you wait for."""
+        inbox = Inbox(self, frozenset(types), self._vehicle_filter(predicate, from_vehicle))
         with self._inbox_lock:
             self._inboxes.append(inbox)
         try:

@@ -1,0 +1,313 @@
+"""Fly an uploaded mission and record the vehicle's own position telemetry.
+
+    fly_mission(link, *, items, to_local, altitude_m, guard=None, timeout_s, on_progress=None,
+                end="land") -> FlightResult
+
+``link`` is any :class:`FlightLink`: :class:`PymavlinkFlight` here, or the MAVSDK client's
+(link/mavsdk_client.py); both turn telemetry into the same :class:`FlightEvent` stream, so the
+monitoring (progress, landing, live guard, failsafes) is written once.
+
+The flight ends at landing (disarm: ArduPilot reports landing only as disarm), at the final loiter
+item with ``end="loiter"``, or at ``timeout_s`` (LinkTimeout). The live guard, when given, commands
+BRAKE (PX4: HOLD) then RTL as soon as a position comes closer to an obstacle than its threshold and
+raises ClearanceViolation. A failsafe STATUSTEXT or a mode change we did not command (RTL, LAND,
+anything but the mission mode) raises VehicleFailsafe.
+"""
+from __future__ import annotations
+
+import math
+import queue
+import re
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Protocol
+
+import numpy as np
+
+from ..errors import ClearanceViolation, LinkError, LinkTimeout, VehicleFailsafe
+from . import commands
+from .connection import ARDUPILOT, MavlinkClient, decode_mode, mavlink2
+from .items import MissionItem
+
+POSITION_RATE_HZ = 10.0
+HEARTBEAT_LOSS_S = 5.0  # wall seconds without a vehicle heartbeat before the flight is abandoned
+CLIMB_FRACTION = 0.8  # ArduPilot: switch from GUIDED takeoff to AUTO at this share of the altitude
+FAILSAFE_TEXT = re.compile(r"failsafe|breach|battery (low|critical)|low battery|gcs lost|link lost",
+                           re.IGNORECASE)
+NAV_COMMANDS_WITH_POSITION = {mavlink2.MAV_CMD_NAV_WAYPOINT, mavlink2.MAV_CMD_NAV_LAND,
+                              mavlink2.MAV_CMD_NAV_LOITER_UNLIM, mavlink2.MAV_CMD_NAV_LOITER_TIME,
+                              mavlink2.MAV_CMD_NAV_TAKEOFF}
+
+
+@dataclass(frozen=True)
+class FlightEvent:
+    """One thing the vehicle told us. kind: position | current | reached | text | state."""
+
+    kind: str
+    t_s: float = 0.0  # vehicle time (time_boot_ms) for positions
+    lat_deg: float = 0.0
+    lon_deg: float = 0.0
+    rel_alt_m: float = 0.0
+    seq: int = -1
+    text: str = ""
+    armed: bool = False
+    mode: str = ""
+
+
+@dataclass(frozen=True)
+class Progress:
+    seq: int  # current mission item
+    last_seq: int
+    distance_to_go_m: float  # horizontal, to the current item (nan if it has no position)
+    t_s: float  # vehicle time since the first position sample
+    x_m: float
+    y_m: float
+
+    def __str__(self) -> str:
+        togo = "" if math.isnan(self.distance_to_go_m) else f", {self.distance_to_go_m:.1f} m to go"
+        return f"item {self.seq} of {self.last_seq}{togo}"
+
+
+@dataclass(frozen=True)
+class Guard:
+    """Live clearance guard: ``clearance(x_m, y_m) -> (obstacle name, distance m)``."""
+
+    clearance: Callable[[float, float], tuple[str | None, float]]
+    threshold_m: float
+
+
+@dataclass
+class FlightResult:
+    t_s: np.ndarray  # vehicle time, 0 at the first sample
+    x_m: np.ndarray
+    y_m: np.ndarray
+    alt_m: np.ndarray  # above home
+    lat_deg: np.ndarray
+    lon_deg: np.ndarray
+    reached: tuple[int, ...]
+    ended: str  # "landed" | "loitering"
+    progress: list[Progress] = field(default_factory=list)
+
+    @property
+    def duration_s(self) -> float:
+        return float(self.t_s[-1] - self.t_s[0]) if len(self.t_s) > 1 else 0.0
+
+
+class FlightLink(Protocol):
+    """What fly_mission needs from a backend."""
+
+    autopilot: str
+
+    def open_events(self) -> "queue.Queue[FlightEvent]": ...
+    def close_events(self) -> None: ...
+    def start(self, *, altitude_m: float) -> None: ...
+    def brake(self) -> None: ...
+    def return_to_launch(self) -> None: ...
+    def mission_mode(self) -> str: ...
+    def seconds_since_heartbeat(self) -> float: ...
+
+
+class PymavlinkFlight:
+    """FlightLink over a :class:`MavlinkClient`."""
+
+    TYPES = ("GLOBAL_POSITION_INT", "MISSION_CURRENT", "MISSION_ITEM_REACHED", "STATUSTEXT", "HEARTBEAT")
+
+    def __init__(self, client: MavlinkClient, *, position_rate_hz: float = POSITION_RATE_HZ):
+        self.client = client
+        self.autopilot = client.autopilot
+        self.position_rate_hz = position_rate_hz
+        self._subscription = None
+
+    def request_telemetry(self) -> None:
+        """Ask for what the flight needs (real ArduPilot streams almost nothing until asked)."""
+        c = self.client
+        commands.set_message_interval(c, mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, self.position_rate_hz)
+        commands.set_message_interval(c, mavlink2.MAVLINK_MSG_ID_MISSION_CURRENT, 2.0)
+        commands.set_message_interval(c, mavlink2.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 1.0)
+
+    def open_events(self) -> queue.Queue:
+        events: queue.Queue = queue.Queue()
+        self._subscription = self.client.subscribe(self.TYPES, lambda msg: events.put(self._event(msg)))
+        return events
+
+    def _event(self, msg) -> FlightEvent:
+        kind = msg.get_type()
+        if kind == "GLOBAL_POSITION_INT":
+            return FlightEvent("position", t_s=msg.time_boot_ms / 1000.0, lat_deg=msg.lat / 1e7,
+                               lon_deg=msg.lon / 1e7, rel_alt_m=msg.relative_alt / 1000.0)
+        if kind == "MISSION_CURRENT":
+            return FlightEvent("current", seq=msg.seq)
+        if kind == "MISSION_ITEM_REACHED":
+            return FlightEvent("reached", seq=msg.seq)
+        if kind == "STATUSTEXT":
+            return FlightEvent("text", text=msg.text)
+        return FlightEvent("state", armed=bool(msg.base_mode & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED),
+                           mode=decode_mode(self.autopilot, msg.custom_mode))
+
+    def close_events(self) -> None:
+        if self._subscription is not None:
+            self.client.unsubscribe(self._subscription)
+            self._subscription = None
+
+    def start(self, *, altitude_m: float) -> None:
+        """ArduPilot: GUIDED, arm, NAV_TAKEOFF, climb, AUTO, MISSION_START (it refuses to arm in AUTO).
+        PX4: arm (retrying TEMPORARILY_REJECTED), MISSION_START (switches to AUTO.MISSION)."""
+        c = self.client
+        if c.autopilot == ARDUPILOT:
+            commands.set_mode(c, "GUIDED", confirm_s=3.0)
+            commands.arm(c)
+            commands.takeoff(c, altitude_m)
+            _wait_altitude(c, CLIMB_FRACTION * altitude_m, timeout_s=60.0)
+            commands.set_mode(c, "AUTO")
+            commands.start_mission(c)
+        else:
+            commands.arm(c)
+            commands.start_mission(c)
+        commands.wait_mode(c, self.mission_mode(), 3.0)
+
+    def mission_mode(self) -> str:
+        return self.client.mode_name("auto")
+
+    def brake(self) -> None:
+        commands.brake(self.client)
+
+    def return_to_launch(self) -> None:
+        commands.return_to_launch(self.client)
+
+    def seconds_since_heartbeat(self) -> float:
+        return time.monotonic() - self.client.last_heartbeat_monotonic
+
+
+def _wait_altitude(client: MavlinkClient, alt_m: float, *, timeout_s: float) -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        msg = client.latest.get("GLOBAL_POSITION_INT")
+        if msg is not None and msg.relative_alt / 1000.0 >= alt_m:
+            return
+        if not client.armed and time.monotonic() > deadline - timeout_s + 3.0:
+            raise VehicleFailsafe("vehicle disarmed during takeoff")
+        time.sleep(0.02)
+    raise LinkTimeout(f"vehicle did not climb to {alt_m:.1f} m within {timeout_s:g} s")
+
+
+def _item_positions(items: list[MissionItem], to_local) -> dict[int, tuple[float, float]]:
+    out = {}
+    for item in items:
+        if item.command in NAV_COMMANDS_WITH_POSITION and (item.x or item.y):
+            out[item.seq] = to_local(item.x / 1e7, item.y / 1e7)
+    return out
+
+
+def fly_mission(link: FlightLink, *, items: list[MissionItem], to_local: Callable[[float, float], tuple[float, float]],
+                altitude_m: float, timeout_s: float, guard: Guard | None = None,
+                on_progress: Callable[[Progress], None] | None = None, end: str = "land",
+                already_started: bool = False) -> FlightResult:
+    """Start the uploaded mission ``items`` and watch it to the end (see module docstring)."""
+    last_seq = max((item.seq for item in items), default=0)
+    positions = _item_positions(items, to_local)
+    events = link.open_events()
+    samples: list[tuple[float, float, float, float, float, float]] = []
+    reached: list[int] = []
+    progress: list[Progress] = []
+    recent_texts: list[str] = []
+    current = -1
+    armed_seen = False
+    in_mission = False
+    commanded = False  # we sent BRAKE/RTL ourselves
+    mission_mode = link.mission_mode()
+    deadline = time.monotonic() + timeout_s
+    last_progress_wall = 0.0
+    try:
+        if not already_started:
+            link.start(altitude_m=altitude_m)
+        while True:
+            if time.monotonic() > deadline:
+                raise LinkTimeout(f"flight did not finish within {timeout_s:g} s (at item {current} "
+                                  f"of {last_seq}, {len(samples)} positions recorded)")
+            if link.seconds_since_heartbeat() > HEARTBEAT_LOSS_S:
+                raise LinkError(f"lost the vehicle: no heartbeat for {HEARTBEAT_LOSS_S:g} s")
+            try:
+                event = events.get(timeout=0.2)
+            except queue.Empty:
+                continue
+            if event.kind == "position":
+                x, y = to_local(event.lat_deg, event.lon_deg)
+                samples.append((event.t_s, x, y, event.rel_alt_m, event.lat_deg, event.lon_deg))
+                if guard is not None and not commanded:
+                    name, distance = guard.clearance(x, y)
+                    if distance < guard.threshold_m:
+                        commanded = True
+                        _stop_safely(link)
+                        raise ClearanceViolation(
+                            f"vehicle came within {distance:.2f} m of obstacle {name!r} at ({x:.2f}, {y:.2f}) "
+                            f"(guard {guard.threshold_m:g} m): commanded brake, then RTL")
+                now = time.monotonic()
+                if on_progress is not None and current >= 0 and now - last_progress_wall > 0.5:
+                    last_progress_wall = now
+                    p = _progress(current, last_seq, positions, samples)
+                    progress.append(p)
+                    on_progress(p)
+            elif event.kind == "current":
+                if event.seq != current and in_mission:
+                    current = event.seq
+                    if on_progress is not None and samples:
+                        p = _progress(current, last_seq, positions, samples)
+                        progress.append(p)
+                        on_progress(p)
+                elif in_mission:
+                    current = event.seq
+            elif event.kind == "reached":
+                if event.seq not in reached:
+                    reached.append(event.seq)
+                if end == "loiter" and event.seq == last_seq:
+                    return _result(samples, reached, "loitering", progress)
+            elif event.kind == "text":
+                recent_texts.append(event.text)
+                if FAILSAFE_TEXT.search(event.text) and not commanded:
+                    raise VehicleFailsafe(f"vehicle failsafe: {event.text}")
+            elif event.kind == "state":
+                if event.armed:
+                    armed_seen = True
+                if event.mode == mission_mode and armed_seen:
+                    in_mission = True
+                if armed_seen and not event.armed and (in_mission or already_started):
+                    if not samples:
+                        raise LinkError("vehicle disarmed before any position telemetry arrived")
+                    return _result(samples, reached, "landed", progress)
+                if in_mission and event.armed and event.mode != mission_mode and not commanded:
+                    end_rtl = end == "rtl" and current >= last_seq and "RTL" in event.mode
+                    if not end_rtl:
+                        why = f" ({'; '.join(recent_texts[-2:])})" if recent_texts else ""
+                        raise VehicleFailsafe(f"vehicle left {mission_mode} for {event.mode} without "
+                                              f"being told to{why}")
+    finally:
+        link.close_events()
+
+
+def _stop_safely(link: FlightLink) -> None:
+    """BRAKE (HOLD on PX4), then RTL; a refusal of either must not hide the violation."""
+    for action in (link.brake, link.return_to_launch):
+        try:
+            action()
+        except LinkError:
+            pass
+
+
+def _progress(current, last_seq, positions, samples) -> Progress:
+    t0 = samples[0][0]
+    t, x, y = samples[-1][0], samples[-1][1], samples[-1][2]
+    target = positions.get(current)
+    togo = math.hypot(target[0] - x, target[1] - y) if target is not None else math.nan
+    return Progress(seq=current, last_seq=last_seq, distance_to_go_m=togo, t_s=t - t0, x_m=x, y_m=y)
+
+
+def _result(samples, reached, ended, progress) -> FlightResult:
+    if not samples:
+        raise LinkError("no position telemetry received during the flight")
+    a = np.array(samples, dtype=float)
+    # Duplicated or reordered telemetry: keep one sample per vehicle time, in time order.
+    _, keep = np.unique(a[:, 0], return_index=True)
+    a = a[np.sort(keep)]
+    a = a[np.argsort(a[:, 0], kind="stable")]
+    return FlightResult(t_s=a[:, 0] - a[0, 0], x_m=a[:, 1], y_m=a[:, 2], alt_m=a[:, 3], lat_deg=a[:, 4],
+                        lon_deg=a[:, 5], reached=tuple(reached), ended=ended, progress=progress)
