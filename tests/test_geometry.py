@@ -1,0 +1,76 @@
+"""Exact geometry: clear segments and paths, clearance to obstacles, nearest obstacle, length."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from habc_mission.geometry import (clearances_m, first_conflict, min_clearance_m, nearest_obstacle,
+                                   path_is_clear, path_length_m, points_clear, segments_clear)
+from habc_mission.scenario import scenario_from_dict
+
+
+@pytest.fixture(scope="module")
+def scenario():
+    """A 2 x 2 square at (4..6, 4..6) and a circle of radius 1 at (2, 8), bounds 0..10."""
+    return scenario_from_dict({
+        "name": "geo", "origin": {"lat": 0.0, "lon": 0.0, "alt": 0.0},
+        "bounds": {"min": [0.0, 0.0], "max": [10.0, 10.0]}, "flight": {"margin": 0.5},
+        "obstacles": [
+            {"name": "square", "polygon": [[4.0, 4.0], [6.0, 4.0], [6.0, 6.0], [4.0, 6.0]]},
+            {"name": "disc", "circle": {"center": [2.0, 8.0], "radius": 1.0}},
+        ],
+        "cases": [{"id": "a", "start": [1.0, 1.0], "goal": [9.0, 9.0]}],
+    }, source="geo")
+
+
+def test_segments_clear_vectorised(scenario):
+    starts = [[0.0, 5.0], [3.6, 6.6], [3.6, 6.4], [0.0, 3.0], [6.6, 0.0], [1.0, 1.0]]
+    ends = [[10.0, 5.0], [10.0, 6.6], [10.0, 6.4], [3.0, 3.0], [6.6, 10.0], [11.0, 1.0]]
+    clear = segments_clear(scenario, starts, ends, 0.5)
+    # through the square / 0.6 above it / 0.4 above it (inside margin) / far / beside / leaves bounds
+    assert clear.tolist() == [False, True, False, True, True, False]
+    assert segments_clear(scenario, [[3.6, 6.4]], [[10.0, 6.4]], 0.3).tolist() == [True]
+    assert segments_clear(scenario, [[3.6, 6.4]], [[10.0, 6.4]], 0.0).tolist() == [True]
+    assert segments_clear(scenario, [[3.6, 6.0]], [[10.0, 6.0]], 0.0).tolist() == [False]  # touching
+
+
+def test_path_is_clear_and_first_conflict(scenario):
+    around = [[1.0, 1.0], [7.0, 3.0], [9.0, 9.0]]
+    assert path_is_clear(scenario, around, 0.5)
+    assert first_conflict(scenario, around, 0.5) is None
+    through = [[1.0, 1.0], [3.0, 3.0], [7.0, 7.0], [9.0, 9.0]]
+    assert not path_is_clear(scenario, through, 0.5)
+    assert first_conflict(scenario, through, 0.5) == \
+        "segment 1 touches obstacle 'square' inflated by the margin 0.5 m"
+    outside = [[1.0, 1.0], [12.0, 1.0], [9.0, 9.0]]
+    assert not path_is_clear(scenario, outside, 0.5)
+    assert "waypoint 1 (12.000, 1.000) is outside the bounds" in first_conflict(scenario, outside, 0.5)
+
+
+def test_points_clear(scenario):
+    clear = points_clear(scenario, [[5.0, 5.0], [6.4, 5.0], [6.6, 5.0], [2.0, 9.4], [-0.1, 1.0]], 0.5)
+    assert clear.tolist() == [False, False, True, False, False]
+
+
+def test_clearance_not_inflated(scenario):
+    d = clearances_m(scenario, [[5.0, 5.0], [7.0, 5.0], [7.0, 7.0], [2.0, 5.0]])
+    assert d[0] == 0.0
+    assert d[1] == pytest.approx(1.0)
+    assert d[2] == pytest.approx(math.sqrt(2))
+    # the disc is a circumscribing polygon: at most 1/cos(pi/64) - 1 closer than the true circle
+    assert 2.0 - 1.0 / math.cos(math.pi / 64) <= d[3] <= 2.0
+    path = [[0.0, 2.0], [8.0, 2.0], [8.0, 9.0]]
+    assert min_clearance_m(scenario, path) == pytest.approx(2.0)
+    assert nearest_obstacle(scenario, path) == ("square", pytest.approx(2.0))
+    assert nearest_obstacle(scenario, [[2.0, 5.5]])[0] == "disc"
+    assert min_clearance_m(scenario, [[0.0, 5.0], [10.0, 5.0]]) == 0.0
+
+
+def test_path_length():
+    assert path_length_m([[0, 0], [3, 4], [3, 10]]) == pytest.approx(11.0)
+    assert path_length_m([[1, 1]]) == 0.0
+    rng = np.random.default_rng(3)
+    p = rng.normal(size=(20, 2))
+    assert path_length_m(p) == pytest.approx(sum(np.linalg.norm(p[i + 1] - p[i]) for i in range(19)))
