@@ -1,0 +1,170 @@
+"""habc-mission bench: the paper's experiment (and sweeps) on a process pool or a Dask cluster."""
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+from pathlib import Path
+
+from ..errors import InputError
+
+DEFAULT_OUT = "results/bench"
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "bench", help="reproduce the paper's experiment: ABC / HABC / LAHC vs the exact optimum",
+        description="Run every case x algorithm x run as an independent seeded task, append each "
+                    "to DIR/results.csv as it finishes, then write DIR/summary.json, DIR/report.md "
+                    "and DIR/figures/. Paper defaults: 11 cases, 30 runs, 20 bees, 500 cycles.")
+    p.add_argument("--scenario", default="paper", help="bundled scenario name or a .toml file (default paper)")
+    p.add_argument("--cases", default="all", help="'all' or a comma list, e.g. case1,case3")
+    p.add_argument("--runs", type=int, default=30, help="runs per case and algorithm (default 30)")
+    p.add_argument("--algorithms", default="abc,habc,lahc",
+                   help="comma list of abc, habc, lahc, exact, and the OMPL peers rrtstar, "
+                        "informed_rrtstar, bitstar (default abc,habc,lahc; exact always runs once "
+                        "per case and margin as the reference)")
+    p.add_argument("--bees", type=int, default=20, help="food sources (default 20)")
+    p.add_argument("--cycles", type=int, default=500, help="cycles per run (default 500)")
+    p.add_argument("--waypoints", type=int, default=None, help="intermediate waypoints (default: the planner's)")
+    p.add_argument("--lp", type=float, default=0.03, help="HABC: LAHC probability per cycle (default 0.03)")
+    p.add_argument("--seed", type=int, default=0, help="base seed; each run's seed derives from it (default 0)")
+    p.add_argument("--margin", nargs="+", default=["0", "scenario"], metavar="M",
+                   help="safety margins in metres, or 'scenario' (default: 0 scenario; 0 is the "
+                        "paper's own setting)")
+    p.add_argument("--shortcut", choices=("on", "off", "both"), default="both",
+                   help="report runs with the shortcut pass, without it, or both from the same "
+                        "runs (default both)")
+    p.add_argument("--sweep", action="append", default=[], metavar="FIELD=V1,V2",
+                   help="grid over lp, waypoints, bees or cycles; repeat for more fields")
+    p.add_argument("--peer-time", type=float, default=None, metavar="S",
+                   help="wall time per OMPL plan (default: HABC's median time per plan)")
+    p.add_argument("--workers", type=int, default=None, help="local processes (default: all cores)")
+    p.add_argument("--executor", choices=("local", "dask"), default="local")
+    p.add_argument("--scheduler", default=None, help="Dask scheduler address, e.g. tcp://HOST:8786")
+    p.add_argument("--resume", action="store_true", help="skip runs already in DIR/results.csv")
+    p.add_argument("--out", default=DEFAULT_OUT, metavar="DIR", help=f"output directory (default {DEFAULT_OUT})")
+    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def load_bench_scenario(argument: str):
+    from ..scenario import bundled_scenarios, load_scenario
+
+    bundled = bundled_scenarios()
+    if argument in bundled:
+        return load_scenario(bundled[argument])
+    path = Path(argument)
+    if path.suffix == ".toml" or path.exists():
+        if not path.is_file():
+            raise InputError(f"--scenario {argument}: no such file")
+        return load_scenario(path)
+    raise InputError(f"--scenario {argument}: not a bundled scenario ({', '.join(bundled)}) or a .toml file")
+
+
+def parse_cases(argument: str, scenario) -> tuple[str, ...]:
+    if argument == "all":
+        return tuple(c.id for c in scenario.cases)
+    cases = tuple(c.strip() for c in argument.split(",") if c.strip())
+    if not cases:
+        raise InputError("--cases: give 'all' or a comma list of case ids")
+    for case in cases:
+        scenario.case(case)  # ScenarioError listing the valid ids
+    return cases
+
+
+def parse_margins(values: list[str], scenario) -> tuple[float, ...]:
+    margins: list[float] = []
+    for item in (v for value in values for v in value.split(",") if v):
+        if item == "scenario":
+            margin = scenario.margin_m
+        else:
+            try:
+                margin = float(item)
+            except ValueError:
+                raise InputError(f"--margin: {item!r} is not a number of metres or 'scenario'") from None
+            if not 0 <= margin < float("inf"):
+                raise InputError(f"--margin: {item} must be a finite number >= 0")
+        if margin not in margins:
+            margins.append(margin)
+    return tuple(margins)
+
+
+def parse_sweep(values: list[str]) -> tuple[tuple[str, tuple], ...]:
+    from ..bench import SWEEPABLE
+
+    grid = []
+    for value in values:
+        name, sep, items = value.partition("=")
+        name = name.strip()
+        if not sep or name not in SWEEPABLE:
+            raise InputError(f"--sweep {value!r}: expected FIELD=V1,V2 with FIELD one of {', '.join(SWEEPABLE)}")
+        try:
+            parsed = tuple(SWEEPABLE[name](v) for v in items.split(",") if v.strip())
+        except ValueError:
+            raise InputError(f"--sweep {value!r}: values must be {SWEEPABLE[name].__name__}s") from None
+        if not parsed:
+            raise InputError(f"--sweep {value!r}: no values")
+        if any(name == n for n, _ in grid):
+            raise InputError(f"--sweep: {name} given twice")
+        grid.append((name, parsed))
+    return tuple(grid)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..bench import BenchConfig, run_bench
+
+    scenario = load_bench_scenario(args.scenario)
+    algorithms = tuple(a.strip() for a in args.algorithms.split(",") if a.strip())
+    config = BenchConfig(
+        scenario=scenario, cases=parse_cases(args.cases, scenario), algorithms=algorithms,
+        runs=args.runs, bees=args.bees, cycles=args.cycles, waypoints=args.waypoints, lp=args.lp,
+        seed=args.seed, margins_m=parse_margins(args.margin, scenario),
+        shortcuts={"on": (True,), "off": (False,), "both": (False, True)}[args.shortcut],
+        sweep=parse_sweep(args.sweep), peer_time_s=args.peer_time)
+    _check_settings(config)
+    outcome = run_bench(config, args.out, executor=args.executor, workers=args.workers,
+                        scheduler=args.scheduler, resume=args.resume,
+                        progress=not args.quiet and sys.stderr.isatty(), command=_command_line(args),
+                        figures_enabled=not args.no_figures)
+    for note in outcome.notes:
+        print(f"note: {note}", file=sys.stderr)
+    print(f"{outcome.executed} runs executed, {outcome.rows} rows in {outcome.directory / 'results.csv'}, "
+          f"{outcome.wall_time_s:.1f} s; report: {outcome.directory / 'report.md'}")
+    return 0
+
+
+def _command_line(args: argparse.Namespace) -> str:
+    """The invocation as a command a reader can rerun (options in canonical form)."""
+    parts = ["habc-mission", "bench", "--scenario", args.scenario, "--cases", args.cases,
+             "--runs", str(args.runs), "--algorithms", args.algorithms, "--bees", str(args.bees),
+             "--cycles", str(args.cycles), "--seed", str(args.seed), "--margin", *args.margin,
+             "--shortcut", args.shortcut]
+    if args.waypoints is not None:
+        parts += ["--waypoints", str(args.waypoints)]
+    if args.lp != 0.03:
+        parts += ["--lp", f"{args.lp:g}"]
+    for sweep in args.sweep:
+        parts += ["--sweep", sweep]
+    if args.peer_time is not None:
+        parts += ["--peer-time", f"{args.peer_time:g}"]
+    if args.workers is not None:
+        parts += ["--workers", str(args.workers)]
+    if args.executor != "local":
+        parts += ["--executor", args.executor, "--scheduler", str(args.scheduler)]
+    parts += ["--out", args.out]
+    return " ".join(shlex.quote(p) for p in parts)
+
+
+def _check_settings(config) -> None:
+    """Fail before any run on settings the planner would refuse (one line, exit 2)."""
+    from ..planning.plan import PlannerSettings
+
+    for combo in config.combinations():
+        values = {"bees": config.bees, "cycles": config.cycles, "waypoints": config.waypoints,
+                  "lp": config.lp, **dict(combo)}
+        for algorithm in config.optimisers or ("habc",):
+            PlannerSettings(algorithm=algorithm, margin_m=config.margins_m[0], **values)
+    if config.peer_time_s is not None and not config.peer_time_s > 0:
+        raise InputError(f"--peer-time must be > 0 seconds, got {config.peer_time_s}")
