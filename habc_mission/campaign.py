@@ -1,0 +1,285 @@
+"""Scripted test flights: fly every case of a scenario in turn and report on all of them.
+
+    Campaign(scenario, cases=None, settings=CampaignSettings()).run() -> CampaignReport
+    fly_case(scenario, case_id, **settings) -> CaseResult       (one case, its own link)
+    CampaignReport.write(out_dir) -> [campaign.md, campaign.json, campaign.csv, campaign.png]
+
+Between cases the vehicle must be back on the ground at the next start:
+- on the bundled emulator (``connect=None``) one emulator serves the whole campaign; after each
+  case the vehicle is landed, disarmed and moved (in-process) to the next case's start, which is
+  also its new home;
+- on a real autopilot (SITL) nothing can move it, so ``anchor_at_vehicle=True`` re-anchors each
+  case's map so that its start is where the vehicle stands (the previous case's goal). Without it
+  the vehicle's home must already be at the case's start (restart the SITL with ``--home`` there,
+  see docs/ground-station.md).
+
+One row per case: planned length, flown length, minimum clearance of the flown track, largest
+cross-track error, duration (vehicle time from takeoff to landing) and pass/fail. A case fails on a
+clearance violation, a link or vehicle error, or no feasible plan; the campaign goes on with the
+next case and its exit code is the most serious failure (5 link, 4 clearance, 3 no path, 0 all pass).
+"""
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Callable, Sequence
+
+from . import api
+from .errors import ClearanceViolation, HabcError, InputError, LinkError, NoPathError
+from .scenario import Scenario
+
+Point2 = tuple[float, float]
+Progress = Callable[[str], None]
+
+
+def _quiet(_: str) -> None:
+    pass
+
+
+@dataclass(frozen=True)
+class CampaignSettings:
+    """How each case is planned and flown."""
+
+    connect: str | None = None  # pymavlink connection string; None = the bundled emulator
+    speedup: float = 20.0  # emulator only: simulated seconds per wall-clock second
+    autopilot: str = "ardupilot"  # emulator only: the personality it plays (ardupilot | px4)
+    algorithm: str = "habc"
+    seed: int | None = api.DEFAULT_SEED
+    fence: bool = False
+    end: str = "land"
+    anchor_at_vehicle: bool = False
+    connect_timeout_s: float = 30.0
+    flight_timeout_s: float = 300.0  # vehicle seconds per case
+    verify_margin_m: float | None = None  # None = habc_mission.verify's default
+
+    def __post_init__(self):
+        if not (self.speedup > 0 and math.isfinite(self.speedup)):
+            raise InputError(f"speedup (--speedup) must be a positive number, got {self.speedup!r}")
+        for name in ("connect_timeout_s", "flight_timeout_s"):
+            value = getattr(self, name)
+            if not (value > 0 and math.isfinite(value)):
+                raise InputError(f"{name} must be a positive number of seconds, got {value!r}")
+        if self.end not in ("land", "rtl", "loiter"):
+            raise InputError(f"end must be land, rtl or loiter, got {self.end!r}")
+
+
+@dataclass(frozen=True)
+class CaseResult:
+    """One flown (or failed) case."""
+
+    case: str
+    passed: bool
+    verdict: str  # "pass", or why it failed (one line)
+    exit_code: int  # 0 pass, 3 no path, 4 clearance violated, 5 link or vehicle error
+    planned_length_m: float = math.nan
+    flown_length_m: float = math.nan
+    min_clearance_m: float = math.nan  # of the flown track, to the obstacles (not inflated)
+    max_cross_track_m: float = math.nan
+    duration_s: float = math.nan
+    planned: tuple[Point2, ...] = ()  # local metres, start first
+    track: tuple[Point2, ...] = ()  # flown, local metres
+    report: dict | None = None  # habc_mission.verify FlightReport.to_json()
+
+    ROW = ("case", "planned_length_m", "flown_length_m", "min_clearance_m", "max_cross_track_m",
+           "duration_s", "passed", "verdict")
+
+    def row(self) -> dict:
+        return {name: getattr(self, name) for name in self.ROW}
+
+    def to_json(self) -> dict:
+        data = self.row()
+        data["exit_code"] = self.exit_code
+        data["planned"] = [list(p) for p in self.planned]
+        data["track"] = [list(p) for p in self.track]
+        data["report"] = self.report
+        return {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in data.items()}
+
+
+@dataclass
+class CampaignReport:
+    scenario: Scenario
+    target: str  # "bundled emulator (ardupilot)" or the connection string
+    settings: CampaignSettings
+    results: list[CaseResult] = field(default_factory=list)
+
+    @property
+    def passed(self) -> bool:
+        return bool(self.results) and all(r.passed for r in self.results)
+
+    @property
+    def exit_code(self) -> int:
+        codes = {r.exit_code for r in self.results if not r.passed}
+        for code in (5, 4, 3, 2, 1):
+            if code in codes:
+                return code
+        return 0 if self.results else 2
+
+    def summary(self) -> str:
+        good = sum(r.passed for r in self.results)
+        return (f"campaign {self.scenario.name} on {self.target}: {good} of {len(self.results)} "
+                f"cases passed" + ("" if self.passed else
+                                   " (failed: " + ", ".join(r.case for r in self.results if not r.passed) + ")"))
+
+    # ------------------------------------------------------------------ files
+    def to_json(self) -> dict:
+        return {"scenario": self.scenario.name, "target": self.target, "passed": self.passed,
+                "settings": asdict(self.settings), "cases": [r.to_json() for r in self.results]}
+
+    def to_csv(self) -> str:
+        buffer = io.StringIO()
+        writer = csv.DictWriter(buffer, fieldnames=CaseResult.ROW, lineterminator="\n")
+        writer.writeheader()
+        for result in self.results:
+            writer.writerow({k: _fmt(v) for k, v in result.row().items()})
+        return buffer.getvalue()
+
+    def to_markdown(self, picture: str | None = "campaign.png") -> str:
+        lines = [f"# Campaign: scenario {self.scenario.name} on {self.target}", "",
+                 self.summary() + ".", "",
+                 f"Planner {self.settings.algorithm} (seed {self.settings.seed}), "
+                 f"margin {self.scenario.margin_m:g} m, speed {self.scenario.flight.speed_m_s:g} m/s"
+                 + (f", emulator speed-up {self.settings.speedup:g}" if self.settings.connect is None else "")
+                 + (", geofence uploaded" if self.settings.fence else "") + ".", "",
+                 "| case | planned (m) | flown (m) | min clearance (m) | max cross-track (m) "
+                 "| duration (s) | result |",
+                 "|---|---:|---:|---:|---:|---:|---|"]
+        for r in self.results:
+            result = "pass" if r.passed else f"FAIL: {r.verdict}"
+            lines.append(f"| {r.case} | {_fmt(r.planned_length_m)} | {_fmt(r.flown_length_m)} | "
+                         f"{_fmt(r.min_clearance_m)} | {_fmt(r.max_cross_track_m)} | "
+                         f"{_fmt(r.duration_s, 1)} | {result} |")
+        if picture:
+            lines += ["", f"![flown tracks]({picture})"]
+        return "\n".join(lines) + "\n"
+
+    def write(self, out_dir: str | Path) -> list[Path]:
+        out = Path(out_dir)
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+        except OSError as error:
+            raise InputError(f"--out {out}: cannot create directory: {error.strerror}") from None
+        paths = [out / "campaign.md", out / "campaign.json", out / "campaign.csv", out / "campaign.png"]
+        paths[0].write_text(self.to_markdown(paths[3].name))
+        paths[1].write_text(json.dumps(self.to_json(), indent=2) + "\n")
+        paths[2].write_text(self.to_csv())
+        draw_campaign_png(self, paths[3])
+        return paths
+
+
+def _fmt(value, digits: int = 2):
+    if isinstance(value, float):
+        return "-" if math.isnan(value) else f"{value:.{digits}f}"
+    return value
+
+
+def draw_campaign_png(report: CampaignReport, path: Path) -> None:
+    """Obstacles with their margins, and every case's planned path (dashed) and flown track."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    scenario = report.scenario
+    fig, ax = plt.subplots(figsize=(8, 8), dpi=110)
+    try:
+        for obstacle in scenario.obstacles:
+            xs, ys = obstacle.geometry.exterior.xy
+            ax.fill(xs, ys, color="0.35", zorder=2)
+            mx, my = obstacle.inflated(scenario.margin_m).exterior.xy
+            ax.plot(mx, my, color="0.55", linestyle=":", linewidth=1, zorder=2)
+        colours = plt.get_cmap("tab20")
+        for i, r in enumerate(report.results):
+            colour = colours(i % 20)
+            if r.planned:
+                px, py = zip(*r.planned)
+                ax.plot(px, py, linestyle="--", linewidth=0.8, color=colour, zorder=3)
+                ax.plot(px[0], py[0], "o", color=colour, markersize=4, zorder=4)
+                ax.plot(px[-1], py[-1], "*", color=colour, markersize=7, zorder=4)
+            if r.track:
+                tx, ty = zip(*r.track)
+                ax.plot(tx, ty, linewidth=1.6, color=colour, zorder=5,
+                        label=f"{r.case} {'pass' if r.passed else 'FAIL'}")
+        (x0, y0), (x1, y1) = scenario.bounds_min, scenario.bounds_max
+        ax.set_xlim(x0, x1)
+        ax.set_ylim(y0, y1)
+        ax.set_aspect("equal")
+        ax.set_xlabel("x east (m)")
+        ax.set_ylabel("y north (m)")
+        ax.set_title(report.summary(), fontsize=9)
+        ax.grid(True, linewidth=0.3)
+        if any(r.track for r in report.results):
+            ax.legend(loc="upper right", fontsize=7, ncol=2)
+        fig.savefig(path, bbox_inches="tight")
+    finally:
+        plt.close(fig)
+
+
+# ---------------------------------------------------------------------------- flying one case
+
+def fly_uploaded(client, scenario: Scenario, plan, mission, *, timeout_s: float,
+                 verify_margin_m: float | None = None, progress: Progress = _quiet,
+                 guard: bool = True):
+    """Fly a verified, uploaded ``mission`` of ``plan`` and verify the flown track.
+
+    Returns (FlightResult, FlightReport). ClearanceViolation (live guard), VehicleFailsafe,
+    LinkError propagate; a track that fails verification is a FlightReport with passed False."""
+    from .geometry import nearest_obstacle
+    from .link.flight import Guard, PymavlinkFlight, fly_mission
+    from .mission import geodetic_to_local
+    from .verify import Track, verify_track
+
+    def to_local(lat_deg, lon_deg):
+        x, y = geodetic_to_local(lat_deg, lon_deg, scenario.origin)
+        return float(x), float(y)
+
+    margin = api.verify_margin(scenario, verify_margin_m)
+    live_guard = None
+    if guard:
+        live_guard = Guard(clearance=lambda x, y: nearest_obstacle(scenario, [(x, y)]),
+                           threshold_m=margin)
+    link = PymavlinkFlight(client)
+    link.request_telemetry()
+    last_line = [""]
+
+    def on_progress(p) -> None:
+        line = str(p)
+        if line.split(",")[0] != last_line[0]:  # one line per item, not per position
+            last_line[0] = line.split(",")[0]
+            progress(line)
+
+    flight = fly_mission(link, items=list(mission.items), to_local=to_local,
+                         altitude_m=scenario.flight.altitude_m, timeout_s=timeout_s,
+                         guard=live_guard, on_progress=on_progress)
+    track = Track(t_s=flight.t_s, x_m=flight.x_m, y_m=flight.y_m)
+    report = verify_track(scenario, plan, track, **({} if verify_margin_m is None else
+                                                    {"margin_m": verify_margin_m}))
+    return flight, report
+
+
+def _failed(case_id: str, error: BaseException, plan=None) -> CaseResult:
+    code = getattr(error, "exit_code", 1)
+    return CaseResult(case=case_id, passed=False, verdict=str(error).splitlines()[0][:300],
+                      exit_code=code,
+                      planned_length_m=plan.length_m if plan is not None else math.nan,
+                      planned=tuple(plan.waypoints) if plan is not None else ())
+
+
+def _result(case_id: str, plan, flight, report) -> CaseResult:
+    data = report.to_json()
+    passed = bool(api.report_passed(report))
+    return CaseResult(
+        case=case_id, passed=passed,
+        verdict="pass" if passed else api.report_reason(report),
+        exit_code=0 if passed else ClearanceViolation.exit_code,
+        planned_length_m=float(plan.length_m),
+        flown_length_m=float(api.report_value(report, "flown_length_m")),
+        min_clearance_m=float(api.report_value(report, "min_clearance_m")),
+        max_cross_track_m=float(api.report_value(report, "max_cross_track_m")),
+        duration_s=float(flight.duration_s),
+        planned=tuple(tuple(map(float, p)) for p in plan.waypoints),
+        track=tuple(zip(map(float, flight.x_m), map(float, flight.y_m))),
+        report=data)

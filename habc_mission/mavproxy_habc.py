@@ -1,0 +1,335 @@
+"""MAVProxy module: plan HABC missions, upload and fly them through MAVProxy's own link.
+
+    module load habc_mission.mavproxy_habc
+    habc scenario paper | FILE.toml           choose the map (default: paper)
+    habc plan case1 [--algorithm habc|abc|lahc|exact] [--seed N] [--bees N] [--cycles N]
+                    [--waypoints N] [--margin M] [--no-shortcut]
+    habc upload [--fence] [--end land|rtl|loiter] [--anchor-at-vehicle]
+    habc fly [--timeout S]                    AUTO, monitor, verify the flown track
+    habc status                               scenario, plan, mission, vehicle, live clearance
+    habc show                                 obstacles and path on the map (module load map)
+    habc save DIR                             mission.plan and mission.waypoints of the last upload
+
+The module is thin: it parses commands and hands the work to the package (planning, mission, the
+link's mission protocol and flight, verify). The link runs over MAVProxy's master connection: a
+:class:`MavproxyLink` is a MavlinkClient without a socket or threads of its own, fed with every
+packet MAVProxy's main loop hands to :meth:`HabcModule.mavlink_packet`, sending with MAVProxy's
+``master.mav``. Long jobs (plan, upload, fly) run on one worker thread because MAVProxy handles
+commands on the same thread that receives packets. Errors are printed as one line
+(``habc: error: ...``); nothing raised here can unload the module.
+"""
+from __future__ import annotations
+
+import argparse
+import shlex
+import threading
+import time
+from dataclasses import replace
+from pathlib import Path
+
+try:
+    from MAVProxy.modules.lib import mp_module
+except ImportError as error:  # pragma: no cover - only without the extra
+    raise ImportError("habc_mission.mavproxy_habc needs MAVProxy: "
+                      "pip install 'habc-mission[mavproxy]'") from error
+
+from . import api
+from .errors import HabcError, InputError
+from .link.connection import Endpoint, MavlinkClient
+
+POSITION_RATE_HZ = 10.0
+SHOW_LAYER = "HABC"
+OBSTACLE_COLOUR = (255, 64, 64)
+MARGIN_COLOUR = (255, 160, 0)
+PATH_COLOUR = (0, 200, 255)
+TRACK_COLOUR = (0, 255, 0)
+
+
+class MavproxyLink(MavlinkClient):
+    """A MavlinkClient over MAVProxy's master link: MAVProxy receives (``feed``) and heartbeats."""
+
+    def __init__(self, master):
+        address = getattr(master, "address", "master")
+        super().__init__(Endpoint(text=f"MAVProxy link {address}", kind="mavproxy"), master)
+
+    def start(self) -> None:
+        """Nothing to start: MAVProxy's main loop receives and sends heartbeats."""
+
+    def close(self) -> None:
+        """Nothing to close: the connection belongs to MAVProxy."""
+
+    def feed(self, msg) -> None:
+        self._dispatch(msg)
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse for console commands: a bad option is an InputError line, never SystemExit."""
+
+    def error(self, message):
+        raise InputError(f"{self.prog}: {message}")
+
+    def exit(self, status=0, message=None):
+        if message:
+            print(message.rstrip())
+        raise _Done()
+
+
+class _Done(Exception):
+    """--help was printed; nothing else to do."""
+
+
+def _plan_parser() -> _Parser:
+    parser = _Parser(prog="habc plan", add_help=True)
+    parser.add_argument("case", help="case id of the current scenario, e.g. case1")
+    parser.add_argument("--algorithm", default="habc", choices=["habc", "abc", "lahc", "exact"])
+    parser.add_argument("--seed", type=int, default=api.DEFAULT_SEED)
+    parser.add_argument("--bees", type=int, default=None)
+    parser.add_argument("--cycles", type=int, default=None)
+    parser.add_argument("--waypoints", type=int, default=None)
+    parser.add_argument("--margin", type=float, default=None, dest="margin_m")
+    parser.add_argument("--no-shortcut", action="store_false", dest="shortcut")
+    return parser
+
+
+def _upload_parser() -> _Parser:
+    parser = _Parser(prog="habc upload", add_help=True)
+    parser.add_argument("--fence", action="store_true", help="obstacles as FENCE exclusion zones too")
+    parser.add_argument("--end", default="land", choices=["land", "rtl", "loiter"])
+    parser.add_argument("--anchor-at-vehicle", action="store_true",
+                        help="move the map so the case's start is where the vehicle is")
+    return parser
+
+
+def _fly_parser() -> _Parser:
+    parser = _Parser(prog="habc fly", add_help=True)
+    parser.add_argument("--timeout", type=float, default=300.0, dest="timeout_s",
+                        help="seconds of vehicle time before the flight fails (default 300)")
+    return parser
+
+
+class HabcModule(mp_module.MPModule):
+    """The ``habc`` console command."""
+
+    SUBCOMMANDS = ["scenario", "plan", "upload", "fly", "status", "show", "save"]
+
+    def __init__(self, mpstate):
+        super().__init__(mpstate, "habc", "HABC collision-free waypoint missions", public=True)
+        self.scenario = None
+        self.plan = None
+        self.mission = None  # the Mission last uploaded and verified
+        self.link: MavproxyLink | None = None
+        self.track: list[tuple[float, float, float]] = []  # (t_s, x_m, y_m) while flying
+        self.recording = False
+        self.last_report = None
+        self._job: threading.Thread | None = None
+        self._job_name = ""
+        self._lock = threading.Lock()
+        self.add_command("habc", self.cmd_habc, "HABC planning, upload and flight",
+                         ["<scenario|plan|upload|fly|status|show|save>"])
+
+    # ------------------------------------------------------------------ MAVProxy hooks
+    def mavlink_packet(self, msg):
+        master = self.master
+        if master is not None and (self.link is None or self.link.conn is not master):
+            self.link = MavproxyLink(master)
+        if self.link is not None:
+            self.link.feed(msg)
+        if self.recording and msg.get_type() == "GLOBAL_POSITION_INT" and self.scenario is not None:
+            self._record(msg)
+
+    def unload(self):
+        self.remove_command("habc")
+        super().unload()
+
+    # ------------------------------------------------------------------ console plumbing
+    def say_line(self, text: str) -> None:
+        self.console.writeln(f"habc: {text}")
+
+    def cmd_habc(self, args):
+        if not args or args[0] not in self.SUBCOMMANDS:
+            self.say_line("usage: habc <" + "|".join(self.SUBCOMMANDS) + "> ...")
+            return
+        handler = getattr(self, f"cmd_{args[0]}")
+        self._guard(args[0], handler, args[1:])
+
+    def _guard(self, what: str, handler, args) -> None:
+        """Run a handler; every failure becomes one console line."""
+        try:
+            handler(args)
+        except _Done:
+            pass
+        except HabcError as error:
+            self.say_line(f"error: {error}")
+        except Exception as error:  # a bug must not take MAVProxy's command loop with it
+            self.say_line(f"internal error in '{what}': {type(error).__name__}: {error}")
+
+    def _start_job(self, name: str, work) -> None:
+        with self._lock:
+            if self._job is not None and self._job.is_alive():
+                raise InputError(f"busy: '{self._job_name}' is still running (see habc status)")
+            self._job_name = name
+            self._job = threading.Thread(target=self._guard, args=(name, lambda _: work(), None),
+                                         name=f"habc-{name}", daemon=True)
+            self._job.start()
+
+    def wait_idle(self, timeout_s: float) -> bool:
+        """For tests driving the module in-process: True once no job is running."""
+        job = self._job
+        if job is not None:
+            job.join(timeout_s)
+        return job is None or not job.is_alive()
+
+    def _need_link(self) -> MavproxyLink:
+        link = self.link
+        if link is None or link.last_heartbeat is None:
+            raise InputError("no vehicle heartbeat on MAVProxy's link yet")
+        return link
+
+    def _need_scenario(self):
+        if self.scenario is None:
+            self.scenario = api.load("paper")
+        return self.scenario
+
+    def _need_plan(self):
+        if self.plan is None:
+            raise InputError("no plan yet: habc plan CASE")
+        return self.plan
+
+    # ------------------------------------------------------------------ commands
+    def cmd_scenario(self, args):
+        if len(args) != 1:
+            raise InputError("usage: habc scenario NAME|FILE.toml")
+        self.scenario = api.load(args[0])
+        self.plan = self.mission = None
+        cases = ", ".join(c.id for c in self.scenario.cases)
+        self.say_line(f"scenario {self.scenario.name}: {len(self.scenario.obstacles)} obstacles, "
+                      f"cases {cases}")
+
+    def cmd_plan(self, args):
+        options = _plan_parser().parse_args(args)
+        scenario = self._need_scenario()
+        scenario.case(options.case)  # unknown case: an error line now, not on the worker
+        settings = api.planner_settings(algorithm=options.algorithm, bees=options.bees,
+                                        cycles=options.cycles, waypoints=options.waypoints,
+                                        margin_m=options.margin_m, shortcut=options.shortcut)
+
+        def work():
+            plan = api.plan_case(scenario, options.case, seed=options.seed, settings=settings)
+            self.plan, self.mission = plan, None
+            self.say_line(f"planned {plan.case} with {plan.algorithm} (seed {plan.seed}): "
+                          f"length {plan.length_m:.2f} m, min clearance {plan.min_clearance_m:.2f} m "
+                          f"(margin {plan.margin_m:g} m), {len(plan.waypoints)} points, "
+                          f"{plan.runtime_s:.2f} s")
+
+        self._start_job("plan", work)
+
+    def cmd_upload(self, args):
+        options = _upload_parser().parse_args(args)
+        plan = self._need_plan()
+        link = self._need_link()
+        scenario = self._need_scenario()
+
+        def work():
+            from .link.items import FENCE
+            from .link.mission_protocol import upload_verified
+            from .mission import plan_to_mission
+
+            anchored = scenario
+            if options.anchor_at_vehicle:
+                anchored = api.anchor_at_vehicle(scenario, scenario.case(plan.case), link)
+            mission = plan_to_mission(plan, anchored, autopilot=link.autopilot, end=options.end,
+                                      fence=options.fence)
+            self.say_line(upload_verified(link, list(mission.items)))
+            if options.fence:
+                self.say_line(upload_verified(link, list(mission.fence_items), mission_type=FENCE))
+            self.mission = mission
+            self.scenario = anchored
+
+        self._start_job("upload", work)
+
+    def cmd_fly(self, args):
+        options = _fly_parser().parse_args(args)
+        plan = self._need_plan()
+        link = self._need_link()
+        if self.mission is None:
+            raise InputError("no verified mission on the vehicle yet: habc upload")
+        scenario = self.scenario
+
+        def work():
+            from .campaign import fly_uploaded
+
+            self.track = []
+            self.recording = True
+            try:
+                report = fly_uploaded(link, scenario, plan, self.mission, timeout_s=options.timeout_s,
+                                      track=self._track_arrays, progress=self.say_line)
+            finally:
+                self.recording = False
+            self.last_report = report
+            self.say_line(api.report_line(report))
+
+        self._start_job("fly", work)
+
+    def cmd_status(self, args):
+        scenario = self.scenario
+        self.say_line(f"scenario: {scenario.name if scenario else '(none; habc scenario NAME)'}")
+        plan = self.plan
+        if plan is None:
+            self.say_line("plan: none")
+        else:
+            self.say_line(f"plan: {plan.case} {plan.algorithm} length {plan.length_m:.2f} m, "
+                          f"min clearance {plan.min_clearance_m:.2f} m")
+        self.say_line(f"mission: {'uploaded and verified' if self.mission else 'not uploaded'}")
+        link = self.link
+        if link is None or link.last_heartbeat is None:
+            self.say_line("vehicle: no heartbeat")
+        else:
+            self.say_line(f"vehicle: {link.autopilot} mode {link.mode} "
+                          f"{'armed' if link.armed else 'disarmed'}")
+            position = link.latest.get("GLOBAL_POSITION_INT")
+            if position is not None and scenario is not None:
+                x_m, y_m = api.geodetic_to_local_xy(scenario, position.lat / 1e7, position.lon / 1e7)
+                clearance = api.clearance_at(scenario, x_m, y_m)
+                self.say_line(f"position: x {x_m:.2f} m, y {y_m:.2f} m, alt {position.relative_alt / 1000:.2f} m, "
+                              f"clearance {clearance:.2f} m")
+        job = self._job
+        self.say_line(f"job: {self._job_name + ' running' if job and job.is_alive() else 'idle'}")
+        if self.last_report is not None:
+            self.say_line(f"last flight: {api.report_line(self.last_report)}")
+
+    def cmd_show(self, args):
+        scenario = self._need_scenario()
+        map_module = self.module("map")
+        if map_module is None:
+            raise InputError("the map module is not loaded: module load map")
+        from MAVProxy.modules.mavproxy_map.mp_slipmap_util import SlipPolygon
+
+        drawn = 0
+        for key, points, colour, width in api.map_shapes(scenario, self.plan, self._track_arrays()):
+            map_module.map.add_object(SlipPolygon(f"habc {key}", points, layer=SHOW_LAYER,
+                                                  linewidth=width, colour=colour))
+            drawn += 1
+        self.say_line(f"drew {drawn} shapes on the map (layer {SHOW_LAYER})")
+
+    def cmd_save(self, args):
+        if len(args) != 1:
+            raise InputError("usage: habc save DIR")
+        if self.mission is None:
+            raise InputError("no mission yet: habc plan CASE; habc upload")
+        from .formats import write_mission_files
+
+        for path in write_mission_files(self.mission, Path(args[0])):
+            self.say_line(f"wrote {path}")
+
+    # ------------------------------------------------------------------ track
+    def _record(self, msg) -> None:
+        x_m, y_m = api.geodetic_to_local_xy(self.scenario, msg.lat / 1e7, msg.lon / 1e7)
+        self.track.append((msg.time_boot_ms / 1000.0, x_m, y_m))
+
+    def _track_arrays(self):
+        return list(self.track)
+
+
+def init(mpstate):
+    """MAVProxy's entry point: ``module load habc_mission.mavproxy_habc``."""
+    return HabcModule(mpstate)

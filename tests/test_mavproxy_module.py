@@ -1,0 +1,164 @@
+"""The MAVProxy module in-process, on a stand-in for MAVProxy's state: commands, their errors (one
+console line, never an exception out of the module), and drawing on the map. The real MAVProxy
+process against the emulator is tests/test_mavproxy_interop.py."""
+from __future__ import annotations
+
+import pytest
+
+pytest.importorskip("MAVProxy")
+
+from habc_mission import api  # noqa: E402
+from habc_mission import mavproxy_habc  # noqa: E402
+
+
+class Console:
+    def __init__(self):
+        self.lines: list[str] = []
+
+    def writeln(self, text, **_):
+        self.lines.append(text)
+
+    def write(self, text, **_):
+        self.lines.append(text)
+
+
+class FakeMap:
+    def __init__(self):
+        self.objects = {}
+
+    def add_object(self, obj):
+        self.objects[obj.key] = obj
+
+
+class FakeState:
+    """The parts of MAVProxy's MPState a module touches."""
+
+    def __init__(self):
+        self.console = Console()
+        self.command_map: dict = {}
+        self.completions: dict = {}
+        self.public_modules: dict = {}
+        self.multi_instance: dict = {}
+        self.instance_count: dict = {}
+
+    def module(self, name):
+        return self.public_modules.get(name)
+
+    def master(self):
+        return None
+
+
+@pytest.fixture()
+def module():
+    state = FakeState()
+    habc = mavproxy_habc.init(state)
+    assert isinstance(habc, mavproxy_habc.mp_module.MPModule)
+    return habc
+
+
+def run(module, line: str, wait_s: float = 60.0) -> list[str]:
+    """Type ``line`` at the console as MAVProxy does (its command_map), wait for the job."""
+    before = len(module.console.lines)
+    callback, _ = module.mpstate.command_map["habc"]
+    callback(line.split()[1:])
+    assert module.wait_idle(wait_s)
+    return module.console.lines[before:]
+
+
+def test_init_registers_the_habc_command_and_public_module(module):
+    assert "habc" in module.mpstate.command_map
+    assert module.mpstate.module("habc") is module
+
+
+def test_plan_prints_length_and_clearance(module):
+    lines = run(module, "habc plan case1 --algorithm exact")
+    assert len(lines) == 1
+    plan = api.plan_case("paper", "case1", algorithm="exact")
+    assert f"length {plan.length_m:.2f} m" in lines[0]
+    assert f"min clearance {plan.min_clearance_m:.2f} m" in lines[0]
+    assert module.plan.case == "case1" and module.plan.feasible
+
+
+@pytest.mark.parametrize("line, expected", [
+    ("habc", "usage: habc <"),
+    ("habc frobnicate", "usage: habc <"),
+    ("habc plan", "error: habc plan: the following arguments are required: case"),
+    ("habc plan case99", "error: "),
+    ("habc plan case1 --seed many", "error: habc plan: argument --seed: invalid int value"),
+    ("habc plan case1 --algorithm nope", "error: habc plan: argument --algorithm: invalid choice"),
+    ("habc plan case1 --cycles 0", "error: cycles (--cycles) must be an integer"),
+    ("habc scenario /no/such/map.toml", "error: scenario '/no/such/map.toml': no such file"),
+    ("habc scenario", "error: usage: habc scenario"),
+    ("habc upload", "error: no plan yet"),
+    ("habc fly", "error: no plan yet"),
+    ("habc save", "error: usage: habc save DIR"),
+    ("habc show", "error: the map module is not loaded"),
+])
+def test_every_mistake_is_one_console_line(module, line, expected):
+    lines = run(module, line)
+    assert len(lines) == 1, lines
+    assert lines[0].startswith("habc: ") and expected in lines[0], lines
+
+
+def test_unknown_case_names_the_valid_ones(module):
+    (line,) = run(module, "habc plan case99")
+    assert "case99" in line and "case11" in line
+
+
+def test_upload_without_a_vehicle_is_an_error_line(module):
+    run(module, "habc plan case1 --algorithm exact")
+    (line,) = run(module, "habc upload")
+    assert line == "habc: error: no vehicle heartbeat on MAVProxy's link yet"
+
+
+def test_a_bug_inside_a_command_is_reported_not_raised(module, monkeypatch):
+    def broken(*_, **__):
+        raise ZeroDivisionError("boom")
+
+    monkeypatch.setattr(api, "plan_case", broken)
+    (line,) = run(module, "habc plan case1")
+    assert line == "habc: internal error in 'plan': ZeroDivisionError: boom"
+    (line,) = run(module, "habc scenario paper")  # the module still works
+    assert line.startswith("habc: scenario paper: 4 obstacles")
+
+
+def test_help_prints_usage_and_nothing_else(module, capsys):
+    lines = run(module, "habc plan --help")
+    assert lines == []
+    assert "usage: habc plan" in capsys.readouterr().out
+
+
+def test_scenario_switch_lists_cases_and_drops_the_plan(module):
+    run(module, "habc plan case1 --algorithm exact")
+    (line,) = run(module, "habc scenario warehouse")
+    assert line.startswith("habc: scenario warehouse:")
+    assert module.plan is None and module.scenario.name == "warehouse"
+
+
+def test_status_without_vehicle(module):
+    lines = run(module, "habc status")
+    assert "habc: vehicle: no heartbeat" in lines
+    assert "habc: plan: none" in lines
+
+
+def test_show_draws_obstacles_margins_and_path_on_the_map(module):
+    fake_map = FakeMap()
+    module.mpstate.public_modules["map"] = type("MapModule", (), {"map": fake_map})()
+    run(module, "habc plan case1 --algorithm exact")
+    (line,) = run(module, "habc show")
+    scenario = api.load("paper")
+    expected = {f"habc obstacle {o.name}" for o in scenario.obstacles}
+    expected |= {f"habc margin {o.name}" for o in scenario.obstacles}
+    expected |= {"habc path case1"}
+    assert set(fake_map.objects) == expected
+    assert line == f"habc: drew {len(expected)} shapes on the map (layer HABC)"
+    path = fake_map.objects["habc path case1"]
+    assert path.layer == "HABC" and len(path.points) == len(module.plan.waypoints)
+    lat, lon = path.points[0]
+    origin = scenario.origin
+    assert abs(lat - origin.lat_deg) < 1e-3 and abs(lon - origin.lon_deg) < 1e-3
+
+
+def test_unload_removes_the_command(module):
+    module.unload()
+    assert "habc" not in module.mpstate.command_map
