@@ -1,0 +1,116 @@
+"""`habc-mission plan` and `habc-mission scenarios`: output, --json, --out, exit codes, one-line errors."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from habc_mission.cli import main
+
+JSON_FIELDS = ("scenario", "case", "algorithm", "seed", "waypoints", "length_m", "min_clearance_m",
+               "feasible", "runtime_s", "convergence")
+
+
+def run_cli(capsys, *argv):
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_plan_summary(capsys):
+    code, out, err = run_cli(capsys, "plan", "--scenario", "case3", "--algorithm", "exact")
+    assert code == 0 and err == ""
+    assert out.startswith("paper case3: exact, margin 0.2 m, shortcut on")
+    for words in ("length         10.08", "min clearance  0.200 m", "runtime", "waypoints",
+                  "5.000     6.000  start", "6.000    -4.000  goal"):
+        assert words in out
+
+
+def test_plan_json_and_out(capsys, tmp_path):
+    out_dir = tmp_path / "results" / "c5"
+    code, out, err = run_cli(capsys, "plan", "--scenario", "paper", "--case", "case5", "--algorithm",
+                             "exact", "--margin", "0", "--json", "--out", str(out_dir))
+    assert code == 0 and err == ""
+    data = json.loads(out)
+    assert all(key in data for key in JSON_FIELDS)
+    assert (data["scenario"], data["case"], data["algorithm"], data["feasible"]) == ("paper", "case5", "exact", True)
+    assert data["waypoints"][0] == [7.0, -4.0] and data["waypoints"][-1] == [-2.0, 5.0]
+    assert data["length_m"] == pytest.approx(12.728, abs=1e-3) and data["margin_m"] == 0.0
+    assert json.loads((out_dir / "plan.json").read_text()) == data
+
+
+def test_no_shortcut_flag(capsys):
+    code, out, _ = run_cli(capsys, "plan", "--scenario", "case1", "--algorithm", "exact", "--no-shortcut", "--json")
+    assert code == 0 and json.loads(out)["shortcut"] is False
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["--scenario", "case1", "--bees", "1"], "bees (--bees) must be an integer from 2 to 100000, got 1"),
+    (["--scenario", "case1", "--margin", "-1"], "margin_m (--margin) must be a finite number >= 0"),
+    (["--scenario", "case1", "--seed", "-3"], "seed (--seed) must be an integer >= 0"),
+    (["--scenario", "nowhere"], "--scenario 'nowhere': not a bundled scenario"),
+    (["--scenario", "warehouse"], "pick a case with --case (valid: dock-to-bay"),
+    (["--scenario", "warehouse", "--case", "x"], "unknown case 'x' (valid: dock-to-bay"),
+    (["--scenario", "missing.toml", "--case", "a"], "missing.toml: cannot read"),
+])
+def test_bad_input_exits_2_with_one_line(capsys, argv, words):
+    code, out, err = run_cli(capsys, "plan", "--algorithm", "exact", *argv)
+    assert code == 2 and out == ""
+    assert err.count("\n") == 1 and err.startswith("habc-mission: error: ") and words in err
+
+
+def test_bad_scenario_file_names_file_and_field(capsys, tmp_path):
+    path = tmp_path / "bad.toml"
+    path.write_text('name = "bad"\n[origin]\nlat = 0.0\nlon = 0.0\nalt = 0.0\n[bounds]\nmin = [0.0, 0.0]\n'
+                    'max = [5.0, 5.0]\n[[obstacles]]\nname = "pole"\ncircle = { center = [2.0, 2.0], radius = -1 }\n'
+                    '[[cases]]\nid = "a"\nstart = [1.0, 1.0]\ngoal = [4.0, 4.0]\n')
+    code, _, err = run_cli(capsys, "plan", "--scenario", str(path))
+    assert code == 2
+    assert err == f"habc-mission: error: {path}: obstacles[0] ('pole').circle.radius: must be positive, got -1\n"
+
+
+def test_unwritable_out_is_bad_input(capsys, tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    code, _, err = run_cli(capsys, "plan", "--scenario", "case1", "--algorithm", "exact", "--out", str(blocker))
+    assert code == 2 and "--out" in err and err.count("\n") == 1
+
+
+def test_no_path_exits_3_and_prints_no_path(capsys, tmp_path):
+    code, out, err = run_cli(capsys, "plan", "--scenario", "case11", "--algorithm", "exact", "--margin", "0.3",
+                             "--json", "--out", str(tmp_path / "o"))
+    assert code == 3 and out == ""
+    assert err == ("habc-mission: error: paper case11: no collision-free path with exact (margin 0.3 m): "
+                   "start (3.5, 5) is 0.224 m from obstacle 'pentagon', inside the margin 0.3 m\n")
+    assert not (tmp_path / "o" / "plan.json").exists()
+
+
+def test_argparse_errors_exit_2(capsys):
+    with pytest.raises(SystemExit) as caught:
+        main(["plan", "--scenario", "case1", "--bees", "many"])
+    assert caught.value.code == 2
+    assert "--bees: invalid int value: 'many'" in capsys.readouterr().err
+
+
+def test_scenarios_lists_every_bundled_case(capsys):
+    code, out, _ = run_cli(capsys, "scenarios")
+    assert code == 0
+    for words in ("paper:", "warehouse:", "case11", "dock-to-bay", "14 obstacles"):
+        assert words in out
+    code, out, _ = run_cli(capsys, "scenarios", "--json")
+    data = json.loads(out)
+    assert list(data["paper"]["cases"]) == [f"case{i}" for i in range(1, 12)]
+    assert data["paper"]["cases"]["case4"] == {"start": [8.0, 7.0], "goal": [2.0, -4.0]}
+
+
+def test_console_entry_point_end_to_end():
+    ok = subprocess.run([sys.executable, "-m", "habc_mission.cli", "plan", "--scenario", "case9", "--algorithm",
+                         "exact", "--json"], capture_output=True, text=True, timeout=60)
+    assert ok.returncode == 0, ok.stderr
+    assert json.loads(ok.stdout)["case"] == "case9"
+    bad = subprocess.run([sys.executable, "-m", "habc_mission.cli", "plan", "--scenario", "case9", "--cycles", "0"],
+                         capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and "Traceback" not in bad.stderr
+    assert bad.stderr.strip().count("\n") == 0 and "cycles (--cycles)" in bad.stderr

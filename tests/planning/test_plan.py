@@ -1,0 +1,152 @@
+"""plan(): settings validation, exact validation, the shortcut pass, infeasible results, determinism."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from habc_mission.errors import InputError, NoPathError
+from habc_mission.geometry import path_is_clear, path_length_m
+from habc_mission.planning import plan as plan_module
+from habc_mission.planning.exact import shortest_path
+from habc_mission.planning.plan import PlannerSettings, plan, require_feasible, shortcut_path
+from habc_mission.scenario import bundled_scenarios, load_scenario, scenario_from_dict
+
+
+@pytest.fixture(scope="module")
+def paper():
+    return load_scenario(bundled_scenarios()["paper"])
+
+
+@pytest.fixture(scope="module")
+def open_square():
+    """One square (0..2, 0..2); case 'beside' has a clear straight line, 'across' does not."""
+    return scenario_from_dict({
+        "name": "open", "origin": {"lat": 0.0, "lon": 0.0, "alt": 0.0},
+        "bounds": {"min": [-4.0, -4.0], "max": [6.0, 6.0]}, "flight": {"margin": 0.3},
+        "obstacles": [{"name": "square", "polygon": [[0.0, 0.0], [2.0, 0.0], [2.0, 2.0], [0.0, 2.0]]}],
+        "cases": [{"id": "beside", "start": [-1.0, -1.0], "goal": [-1.0, 4.0]},
+                  {"id": "across", "start": [-1.0, 1.0], "goal": [3.0, 1.0]}],
+    }, source="open")
+
+
+# ------------------------------------------------------------------ settings
+
+@pytest.mark.parametrize("field, value, words", [
+    ("algorithm", "pso", "algorithm (--algorithm) must be one of habc, abc, lahc, exact, got 'pso'"),
+    ("bees", 1, "bees (--bees) must be an integer from 2 to 100000, got 1"),
+    ("bees", 2.5, "bees (--bees) must be an integer"),
+    ("bees", True, "bees (--bees) must be an integer"),
+    ("cycles", 0, "cycles (--cycles) must be an integer from 1 to 1000000, got 0"),
+    ("waypoints", 0, "waypoints (--waypoints) must be an integer from 1 to 200, got 0"),
+    ("waypoints", 500, "waypoints (--waypoints) must be an integer from 1 to 200, got 500"),
+    ("margin_m", -0.1, "margin_m (--margin) must be a finite number >= 0 metres, got -0.1"),
+    ("margin_m", math.inf, "margin_m (--margin) must be a finite number >= 0"),
+    ("margin_m", math.nan, "margin_m (--margin) must be a finite number >= 0"),
+    ("lp", 1.5, "lp must be a probability from 0 to 1, got 1.5"),
+    ("shortcut", "yes", "shortcut must be True or False"),
+])
+def test_settings_are_validated(field, value, words):
+    with pytest.raises(InputError) as caught:
+        PlannerSettings(**{field: value})
+    assert str(caught.value) == words or str(caught.value).startswith(words)
+
+
+def test_negative_seed_is_bad_input(paper):
+    with pytest.raises(InputError, match=r"seed \(--seed\)"):
+        plan(paper, "case1", PlannerSettings(algorithm="exact"), seed=-1)
+
+
+# ------------------------------------------------------------------ the shortcut pass
+
+def test_shortcut_keeps_clear_and_never_lengthens(paper):
+    rng = np.random.default_rng(7)
+    lo, hi = np.array(paper.bounds_min), np.array(paper.bounds_max)
+    checked = 0
+    for _ in range(600):  # random walks; the clear ones are shortened
+        steps = rng.normal(scale=1.5, size=(int(rng.integers(3, 9)), 2))
+        path = np.clip(rng.uniform(lo, hi) + np.cumsum(steps, axis=0), lo, hi)
+        if not path_is_clear(paper, path, 0.2):
+            continue
+        short = shortcut_path(paper, path, 0.2)
+        assert path_is_clear(paper, short, 0.2)
+        assert path_length_m(short) <= path_length_m(path) + 1e-12
+        assert np.array_equal(short[0], path[0]) and np.array_equal(short[-1], path[-1])
+        assert all(any(np.array_equal(p, q) for q in path) for p in short)  # only drops waypoints
+        checked += 1
+    assert checked >= 50
+
+
+def test_shortcut_drops_a_detour(open_square):
+    detour = np.array([[-1.0, -1.0], [-3.0, 0.0], [-2.0, 3.0], [-1.0, 4.0]])
+    assert np.array_equal(shortcut_path(open_square, detour, 0.3), detour[[0, -1]])
+    # a waypoint needed to get around the square is kept
+    around = np.array([[-1.0, 1.0], [-0.5, 2.5], [2.5, 2.5], [3.0, 1.0]])
+    assert len(shortcut_path(open_square, around, 0.3)) == 4
+
+
+# ------------------------------------------------------------------ exact through plan()
+
+def test_exact_plans_on_every_paper_case(paper):
+    for case in paper.cases:
+        result = plan(paper, case.id, PlannerSettings(algorithm="exact"))
+        assert result.feasible and result.reason == ""
+        assert result.waypoints[0] == case.start and result.waypoints[-1] == case.goal
+        assert result.length_m == pytest.approx(path_length_m(shortest_path(paper, case, 0.2)), abs=1e-9)
+        assert result.length_m <= result.unshortened_length_m + 1e-12
+        assert result.min_clearance_m >= 0.2
+        assert result.margin_m == 0.2 and result.seed is None and result.convergence == ()
+        assert result.runtime_s > 0
+        assert require_feasible(result) is result
+
+
+def test_margin_override(paper):
+    result = plan(paper, "case6", PlannerSettings(algorithm="exact", margin_m=0.0))
+    assert result.margin_m == 0.0 and result.length_m == pytest.approx(12.74, abs=2e-3)
+
+
+def test_plan_json_fields(paper):
+    data = plan(paper, "case3", PlannerSettings(algorithm="exact")).to_json()
+    for key in ("scenario", "case", "algorithm", "seed", "waypoints", "length_m", "min_clearance_m",
+                "feasible", "runtime_s", "convergence", "margin_m", "shortcut", "unshortened_length_m",
+                "reason"):
+        assert key in data
+    assert data["waypoints"][0] == [5.0, 6.0] and data["waypoints"][-1] == [6.0, -4.0]
+
+
+# ------------------------------------------------------------------ infeasible is reported, never repaired
+
+def _fake_optimiser(path):
+    def fake(scenario, case, settings, margin, seed):
+        return np.asarray(path, dtype=float), (3.0, 2.0), 42
+    return fake
+
+
+def test_infeasible_optimiser_path_is_reported_not_repaired(open_square, monkeypatch):
+    # start -> a point inside the square -> goal: dropping the middle waypoint would be clear,
+    # but plan() must report the path it was given as infeasible instead of "fixing" it.
+    bad = [[-1.0, -1.0], [1.0, 1.0], [-1.0, 4.0]]
+    monkeypatch.setattr(plan_module, "_optimise", _fake_optimiser(bad))
+    result = plan(open_square, "beside", PlannerSettings(algorithm="habc"), seed=1)
+    assert not result.feasible
+    assert result.waypoints == tuple(map(tuple, bad)) and not result.shortcut
+    assert result.reason == "segment 0 touches obstacle 'square' inflated by the margin 0.3 m"
+    assert result.min_clearance_m == 0.0 and result.convergence == (3.0, 2.0)
+    with pytest.raises(NoPathError, match=r"open beside: no collision-free path with habc .*square"):
+        require_feasible(result)
+
+
+def test_endpoint_inside_margin_is_infeasible_without_running(paper, monkeypatch):
+    def boom(*args):
+        raise AssertionError("the optimiser must not run")
+    monkeypatch.setattr(plan_module, "_optimise", boom)
+    result = plan(paper, "case11", PlannerSettings(margin_m=0.3), seed=0)
+    assert not result.feasible
+    assert result.reason == "start (3.5, 5) is 0.224 m from obstacle 'pentagon', inside the margin 0.3 m"
+    assert plan(paper, "case11", PlannerSettings(algorithm="exact", margin_m=0.3)).feasible is False
+
+
+def test_unknown_case_is_bad_input(paper):
+    with pytest.raises(InputError, match=r"unknown case 'case12' \(valid: case1, case2"):
+        plan(paper, "case12", PlannerSettings(algorithm="exact"))
