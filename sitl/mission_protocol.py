@@ -354,7 +354,7 @@ class MissionProtocol:
     def _request_item(self, upload: _Upload) -> None:
         seq = upload.expected_seq
         style = self.behaviour.upload_request
-        use_int = style == REQUEST_INT or (style == REQUEST_LEGACY_FIRST and seq > 0 and upload.int_mode)
+        use_int = style == REQUEST_INT or (style == REQUEST_LEGACY_FIRST and upload.int_mode)
         cls = mavlink2.MAVLink_mission_request_int_message if use_int else mavlink2.MAVLink_mission_request_message
         upload.last_request_s = self._now()
         upload.link.send(cls(upload.sysid, upload.compid, seq, upload.mission_type))
@@ -441,7 +441,16 @@ class MissionProtocol:
         mission_type = _mission_type(msg)
         upload = self._upload
         if upload is not None and self._is_partner(upload, msg, link):
-            # Spec "Canceling Operations": the partner cancels; both sides return to idle.
+            if msg.type == _C.MAV_MISSION_UNSUPPORTED and self.behaviour.upload_request == REQUEST_LEGACY_FIRST:
+                # PX4: the partner does not speak this request variant (MAVSDK refuses the legacy
+                # MISSION_REQUEST): switch between MISSION_REQUEST and MISSION_REQUEST_INT and ask again.
+                upload.int_mode = not upload.int_mode
+                self._request_item(upload)
+                return
+            if msg.type == _C.MAV_MISSION_UNSUPPORTED:
+                return  # ArduPilot ignores it and keeps re-requesting until its upload timeout
+            # Spec "Canceling Operations" / "Errors": a cancel or error from the partner ends the
+            # transfer; both sides return to idle and the stored list is unaltered.
             self._upload = None
             return
         self._downloads.pop(self._session_key(msg, link, mission_type), None)  # download finished

@@ -650,3 +650,32 @@ def test_item_from_legacy_non_global_frame_keeps_integers():
                                                      1.0, 3.0, 0, 0, 5.0, 7.0, 0.0, MISSION))
     item, result, _ = item_from_message(msg)
     assert result == C.MAV_MISSION_ACCEPTED and (item.x, item.y) == (5, 7)
+
+
+def test_px4_switches_request_kind_when_partner_says_unsupported():
+    """MAVSDK answers the legacy MISSION_REQUEST with MISSION_ACK(UNSUPPORTED); PX4 then asks again
+    with MISSION_REQUEST_INT."""
+    v, link = Vehicle(PX4), FakeLink()
+    v.rx(count(2), link)
+    assert link.take()[0].get_type() == "MISSION_REQUEST"
+    v.rx(mavlink2.MAVLink_mission_ack_message(1, 1, C.MAV_MISSION_UNSUPPORTED, MISSION), link)
+    (again,) = link.take()
+    assert (again.get_type(), again.seq) == ("MISSION_REQUEST_INT", 0)
+    assert v.proto.state == "receiving"
+
+
+def test_ardupilot_ignores_unsupported_from_partner():
+    v, link = Vehicle(ARDUPILOT), FakeLink()
+    v.rx(count(2), link)
+    link.take()
+    v.rx(mavlink2.MAVLink_mission_ack_message(1, 1, C.MAV_MISSION_UNSUPPORTED, MISSION), link)
+    assert link.take() == [] and v.proto.state == "receiving"
+
+
+def test_error_ack_from_partner_ends_upload_keeping_mission():
+    v, link = Vehicle(PX4), FakeLink()
+    v.upload([waypoint(0)], link)
+    before = v.store.items(MISSION)
+    v.rx(count(2), link)
+    v.rx(mavlink2.MAVLink_mission_ack_message(1, 1, C.MAV_MISSION_ERROR, MISSION), link)
+    assert v.proto.state == "idle" and v.store.items(MISSION) == before
