@@ -17,7 +17,7 @@ import numpy as np
 from ..errors import InputError
 from ..scenario import Scenario
 from . import figures, report
-from .executors import open_executor
+from .executors import InlineExecutor, open_executor
 from .stats import paper_results, summarise
 from .store import ResultStore, row_key
 from .tasks import CORE_ALGORITHMS, Task, Variant, derive_seed, run_chunk
@@ -229,10 +229,14 @@ def _execute(pool, slots: int, planner, scenario: Scenario, tasks: list[Task], s
     """Submit chunks with a bounded window, append each finished chunk's rows at once."""
     if not tasks:
         return 0
-    size = chunk_size or max(1, min(MAX_CHUNK, len(tasks) // (slots * 4)))
+    if isinstance(pool, InlineExecutor):
+        size, window = 1, 1  # in this process: record each run the moment it ends
+    else:
+        size = chunk_size or max(1, min(MAX_CHUNK, len(tasks) // (slots * 4)))
+        window = slots * 2
     chunks = [tasks[i:i + size] for i in range(0, len(tasks), size)]
     handle = bar.start(label, len(tasks))
-    window, pending, executed = slots * 2, set(), 0
+    pending, executed = set(), 0
     queue = iter(chunks)
     try:
         while True:
