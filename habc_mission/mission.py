@@ -12,8 +12,9 @@ wire are integers in degE7, whose rounding moves a point by at most 0.56 cm nort
     plan_to_mission(plan, scenario, *, autopilot, end, scale, fence) -> Mission
     fence_items_to_shapes(items, origin) -> [FenceShape]         (read-back comparison)
 
-Mission layout (frame MAV_FRAME_GLOBAL_RELATIVE_ALT_INT for every MISSION item):
-    ArduPilot: 0 home placeholder at the start (the autopilot replaces it), 1 DO_CHANGE_SPEED,
+Mission layout (frame MAV_FRAME_GLOBAL_RELATIVE_ALT_INT for every MISSION item but home):
+    ArduPilot: 0 home placeholder at the start (MAV_FRAME_GLOBAL_INT, altitude AMSL, as Mission
+               Planner writes it; the autopilot replaces it with its own home), 1 DO_CHANGE_SPEED,
                2 NAV_TAKEOFF, one NAV_WAYPOINT per planned point after the start (the goal
                included), then NAV_LAND at the goal | NAV_RETURN_TO_LAUNCH | NAV_LOITER_UNLIM.
     PX4:       the same without the home item (the first item is seq 0).
@@ -94,7 +95,7 @@ FLIGHT_MARGIN_FRACTION = 0.5  # the flown track must keep this share of it (defa
 
 FENCE_MAX_VERTICES = 24  # per exclusion polygon
 _FENCE_MITRE_LIMIT = 1.5  # mitre corners reach at most 1.5 x the fence margin from the obstacle
-_RECHECK_TOLERANCE_M = 1e-6  # the re-check after scaling forgives this much rounding
+WIRE_TOLERANCE_M = 0.01  # the re-check forgives the degE7 rounding (<= 0.72 cm) of the waypoints
 _CURVE_SAMPLES = 25
 
 
@@ -391,8 +392,9 @@ def plan_to_mission(plan: Plan, scenario: Scenario, *, autopilot: str = "ardupil
                     fence_margin_m: float | None = None) -> Mission:
     """The mission items that fly ``plan`` on ``scenario``'s map, ``scale`` times larger.
 
-    Refuses (NoPathError) a plan that is not feasible, or whose scaled path is not clear of every
-    obstacle inflated by the scaled planning margin. Corner waypoints whose predicted cut would
+    Refuses (NoPathError) a plan that is not feasible, or whose scaled path, as the vehicle gets it
+    (degE7), is not clear of every obstacle inflated by the scaled planning margin less
+    ``WIRE_TOLERANCE_M`` (the degE7 rounding). Corner waypoints whose predicted cut would
     come too close to an obstacle get a hold (module docstring). With ``fence``: the bounds as an
     inclusion polygon, the obstacles inflated by ``fence_margin_m`` (default: the flight margin,
     half the planning margin; see ``fence_items``) as exclusion polygons and circles.
@@ -409,10 +411,6 @@ def plan_to_mission(plan: Plan, scenario: Scenario, *, autopilot: str = "ardupil
     path = np.asarray(flown.waypoints, float)
     if len(path) < 2:
         raise NoPathError(f"plan for {plan.scenario} {plan.case} has {len(path)} waypoint(s), needs 2")
-    recheck_margin = max(flown.margin_m - _RECHECK_TOLERANCE_M, 0.0)
-    if not path_is_clear(world, path, recheck_margin):
-        why = first_conflict(world, path, recheck_margin) or "not clear"
-        raise NoPathError(f"plan for {plan.scenario} {plan.case} at scale {k:g}: {why}")
 
     flight = world.flight
     corners = check_corners(world, path, speed_m_s=flight.speed_m_s,
@@ -422,6 +420,12 @@ def plan_to_mission(plan: Plan, scenario: Scenario, *, autopilot: str = "ardupil
     origin = world.origin
     lat, lon, _ = local_to_geodetic(path[:, 0], path[:, 1], origin)
     lat_e7, lon_e7 = deg_to_e7(lat), deg_to_e7(lon)
+    # Re-check the path as the vehicle will get it: scaled, and rounded to degE7.
+    wire = np.column_stack(e7_to_local(lat_e7, lon_e7, origin))
+    recheck_margin = max(flown.margin_m - WIRE_TOLERANCE_M, 0.0)
+    if not path_is_clear(world, wire, recheck_margin):
+        why = first_conflict(world, wire, recheck_margin) or "not clear"
+        raise NoPathError(f"plan for {plan.scenario} {plan.case} at scale {k:g}: {why}")
 
     def item(command, *, x=0, y=0, z=0.0, p1=0.0, p2=0.0, p3=0.0, p4=0.0):
         return MissionItem(seq=0, frame=FRAME_MISSION, command=command, param1=float(p1),
@@ -430,7 +434,7 @@ def plan_to_mission(plan: Plan, scenario: Scenario, *, autopilot: str = "ardupil
 
     items: list[MissionItem] = []
     if autopilot == "ardupilot":
-        items.append(item(mavlink2.MAV_CMD_NAV_WAYPOINT, x=lat_e7[0], y=lon_e7[0]))  # home
+        items.append(home_item(float(lat[0]), float(lon[0]), origin.alt_m))
     items.append(item(mavlink2.MAV_CMD_DO_CHANGE_SPEED, p1=SPEED_TYPE_GROUND, p2=flight.speed_m_s, p3=-1))
     items.append(item(mavlink2.MAV_CMD_NAV_TAKEOFF, x=lat_e7[0], y=lon_e7[0], z=flight.altitude_m))
     waypoint_index = []
@@ -444,7 +448,7 @@ def plan_to_mission(plan: Plan, scenario: Scenario, *, autopilot: str = "ardupil
         items.append(item(mavlink2.MAV_CMD_NAV_RETURN_TO_LAUNCH))
     else:
         items.append(item(mavlink2.MAV_CMD_NAV_LOITER_UNLIM, x=lat_e7[-1], y=lon_e7[-1], z=flight.altitude_m))
-    items = [replace(it, seq=s, current=1 if s == 0 else 0) for s, it in enumerate(items)]
+    items = renumber(items)
 
     fence_list = []
     if fence:
@@ -454,6 +458,35 @@ def plan_to_mission(plan: Plan, scenario: Scenario, *, autopilot: str = "ardupil
                    home=(float(lat[0]), float(lon[0]), float(origin.alt_m)),
                    cruise_speed_m_s=float(flight.speed_m_s), corners=corners,
                    waypoint_seqs=tuple(waypoint_index), scale=k, predicted_clearance_m=predicted)
+
+
+def home_item(lat_deg: float, lon_deg: float, alt_m: float) -> MissionItem:
+    """ArduPilot's item 0: home, NAV_WAYPOINT in MAV_FRAME_GLOBAL_INT at an AMSL altitude, current=1
+    (what Mission Planner and MAVProxy write there; the autopilot replaces it with its home)."""
+    return MissionItem(seq=0, frame=mavlink2.MAV_FRAME_GLOBAL_INT, command=mavlink2.MAV_CMD_NAV_WAYPOINT,
+                       current=1, x=deg_to_e7(lat_deg), y=deg_to_e7(lon_deg), z=float(alt_m))
+
+
+def renumber(items) -> list[MissionItem]:
+    """Items with seq 0, 1, ... in order and current=1 on seq 0 only."""
+    return [replace(it, seq=s, current=1 if s == 0 else 0) for s, it in enumerate(items)]
+
+
+def for_autopilot(mission: Mission, autopilot: str) -> Mission:
+    """The same mission laid out for the other autopilot: ArduPilot gets the home item at seq 0
+    (from ``mission.home``), PX4 loses it. Fence and rally items are unchanged."""
+    if autopilot not in AUTOPILOTS:
+        raise InputError(f"autopilot must be one of {', '.join(AUTOPILOTS)}, got {autopilot!r}")
+    if autopilot == mission.autopilot:
+        return mission
+    if autopilot == "ardupilot":
+        items = renumber([home_item(*mission.home)] + list(mission.items))
+        shift = 1
+    else:
+        items = renumber(list(mission.items)[1:])
+        shift = -1
+    return replace(mission, items=items, autopilot=autopilot,
+                   waypoint_seqs=tuple(s + shift for s in mission.waypoint_seqs))
 
 
 # --------------------------------------------------------------------------- geofence

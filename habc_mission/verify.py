@@ -1,0 +1,206 @@
+"""Track vs obstacles: the clearance proof of a flight, from the vehicle's own telemetry.
+
+    Track(t_s, x_m, y_m, alt_m)                  local frame, metres, simulated or boot time
+    Track.from_global_position_int(messages, origin) / Track.from_geodetic(...)
+    verify_track(scenario, plan, track, *, margin_m=None, scale=1.0) -> FlightReport
+    require_clear(report)                         raises ClearanceViolation (exit 4)
+
+The track is taken as the polyline through its samples (shapely LineString), so a pass between
+two samples is measured too. Obstacles are the scenario's shapes (circles and ellipses as
+circumscribing polygons, so clearance is never optimistic), on the map scaled by ``scale``.
+
+The verify margin (default ``DEFAULT_VERIFY_MARGIN_FRACTION`` = 0.5 of the plan's margin, times
+the scale): the planning margin is what the planner guarantees for the path; the flight cannot
+keep all of it. The margin budget of habc_mission.mission gives a quarter of it to the corner cut
+(the mission places holds so that the modelled cut keeps 3/4) and a quarter to tracking error and
+position noise (the emulator's seeded GPS noise, wind), so the flown track must keep the other
+half: it passes only if it never enters any obstacle inflated by margin / 2. With the paper's
+0.2 m margin that is 0.1 m, about the horizontal noise of an RTK fix; a flight on plain GPS
+(1-2 m noise) needs ``--scale`` so that the margin dwarfs the noise. A plan with margin 0 is
+verified against the bare obstacles.
+"""
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+import shapely
+from shapely.geometry import LineString, Point
+
+from .errors import ClearanceViolation, InputError
+from .mission import FLIGHT_MARGIN_FRACTION, geodetic_to_local, scale_plan, scale_scenario
+from .planning.plan import Plan
+from .scenario import Origin, Scenario
+
+DEFAULT_VERIFY_MARGIN_FRACTION = FLIGHT_MARGIN_FRACTION  # of the plan's margin
+
+
+def default_verify_margin_m(plan_margin_m: float) -> float:
+    """The verify margin for a plan margin (already scaled): half of it."""
+    return DEFAULT_VERIFY_MARGIN_FRACTION * float(plan_margin_m)
+
+
+@dataclass(frozen=True)
+class Track:
+    """A flown track in the local frame: time, east, north (metres), height above home."""
+
+    t_s: np.ndarray
+    x_m: np.ndarray
+    y_m: np.ndarray
+    alt_m: np.ndarray
+
+    def __post_init__(self):
+        arrays = [np.asarray(a, float).ravel() for a in (self.t_s, self.x_m, self.y_m, self.alt_m)]
+        if len({len(a) for a in arrays}) != 1:
+            raise InputError(f"track arrays differ in length: {[len(a) for a in arrays]}")
+        for name, a in zip(("t_s", "x_m", "y_m", "alt_m"), arrays):
+            object.__setattr__(self, name, a)
+
+    def __len__(self) -> int:
+        return len(self.t_s)
+
+    @property
+    def xy(self) -> np.ndarray:
+        return np.column_stack([self.x_m, self.y_m])
+
+    @classmethod
+    def from_geodetic(cls, t_s, lat_deg, lon_deg, alt_m, origin: Origin) -> "Track":
+        """From latitude/longitude in degrees (and height above home) around ``origin``."""
+        x, y = geodetic_to_local(lat_deg, lon_deg, origin)
+        return cls(t_s=np.asarray(t_s, float), x_m=np.atleast_1d(x), y_m=np.atleast_1d(y),
+                   alt_m=np.asarray(alt_m, float))
+
+    @classmethod
+    def from_global_position_int(cls, messages, origin: Origin) -> "Track":
+        """From GLOBAL_POSITION_INT messages (time_boot_ms, lat/lon degE7, relative_alt mm) or
+        objects with those attributes, in the order received."""
+        messages = list(messages)
+        t = np.array([m.time_boot_ms for m in messages], float) / 1e3
+        lat = np.array([m.lat for m in messages], float) / 1e7
+        lon = np.array([m.lon for m in messages], float) / 1e7
+        alt = np.array([m.relative_alt for m in messages], float) / 1e3
+        return cls.from_geodetic(t, lat, lon, alt, origin)
+
+    def geometry(self):
+        """The track as a LineString (a Point for a single sample)."""
+        xy = self.xy
+        if len(xy) == 0:
+            raise InputError("the track has no samples")
+        if len(xy) == 1 or np.all(xy == xy[0]):
+            return Point(xy[0])
+        return LineString(xy)
+
+
+@dataclass
+class FlightReport:
+    """The verdict on one flight; ``to_json()`` is what ``--report`` writes."""
+
+    scenario: str
+    case: str
+    passed: bool
+    verify_margin_m: float
+    plan_margin_m: float
+    scale: float
+    min_clearance_m: float
+    nearest_obstacle: str | None
+    clearance_by_obstacle_m: dict[str, float]
+    violations: list[str]  # obstacles whose inflation by the verify margin the track entered
+    max_cross_track_m: float
+    planned_length_m: float
+    flown_length_m: float
+    planned_duration_s: float  # planned length at the cruise speed (no takeoff, holds, landing)
+    flown_duration_s: float  # first to last track sample
+    samples: int
+    notes: list[str] = field(default_factory=list)
+
+    def to_json(self) -> dict:
+        data = asdict(self)
+        for key, value in list(data.items()):
+            if isinstance(value, float) and not math.isfinite(value):
+                data[key] = None
+        data["clearance_by_obstacle_m"] = {k: (v if math.isfinite(v) else None)
+                                           for k, v in self.clearance_by_obstacle_m.items()}
+        return data
+
+    def to_json_text(self) -> str:
+        return json.dumps(self.to_json(), indent=2)
+
+    def summary(self) -> str:
+        """A few printable lines."""
+        verdict = "PASS" if self.passed else "FAIL"
+        lines = [f"{verdict}: {self.scenario} {self.case}, {self.samples} samples, "
+                 f"track kept >= {self.verify_margin_m:.3f} m (verify margin) from every obstacle"
+                 if self.passed else
+                 f"{verdict}: {self.scenario} {self.case}: the track entered the verify margin "
+                 f"({self.verify_margin_m:.3f} m) of {', '.join(repr(v) for v in self.violations)}"]
+        lines.append(f"  min clearance {self.min_clearance_m:.3f} m to {self.nearest_obstacle!r}; "
+                     + ", ".join(f"{k} {v:.3f} m" for k, v in self.clearance_by_obstacle_m.items()))
+        lines.append(f"  max cross-track deviation {self.max_cross_track_m:.3f} m")
+        lines.append(f"  length planned {self.planned_length_m:.2f} m, flown {self.flown_length_m:.2f} m; "
+                     f"duration planned {self.planned_duration_s:.1f} s, flown {self.flown_duration_s:.1f} s")
+        lines.extend(f"  note: {n}" for n in self.notes)
+        return "\n".join(lines)
+
+
+def clearance_series_m(scenario: Scenario, track: Track) -> np.ndarray:
+    """(n,) distance of each track sample to the nearest obstacle (not inflated); inf if none."""
+    points = shapely.points(track.xy)
+    best = np.full(len(track), np.inf)
+    for obstacle in scenario.obstacles:
+        best = np.minimum(best, shapely.distance(obstacle.geometry, points))
+    return best
+
+
+def cross_track_m(waypoints, track: Track) -> np.ndarray:
+    """(n,) distance of each track sample to the planned path (a polyline)."""
+    p = np.asarray(waypoints, float)
+    path = Point(p[0]) if len(p) == 1 else LineString(p)
+    return shapely.distance(path, shapely.points(track.xy))
+
+
+def verify_track(scenario: Scenario, plan: Plan, track: Track, *, margin_m: float | None = None,
+                 scale: float = 1.0) -> FlightReport:
+    """Measure ``track`` (local metres, on the map ``scale`` times larger) against the plan.
+
+    ``margin_m`` is the verify margin in flown metres (default: half the plan's margin times the
+    scale, see the module docstring). The flight passes when the track, as a polyline, keeps at
+    least that distance from every obstacle.
+    """
+    world = scale_scenario(scenario, scale)
+    flown_plan = scale_plan(plan, scale)
+    margin = default_verify_margin_m(flown_plan.margin_m) if margin_m is None else float(margin_m)
+    if not math.isfinite(margin) or margin < 0:
+        raise InputError(f"verify margin must be a non-negative number of metres, got {margin_m!r}")
+    line = track.geometry()
+    by_obstacle = {o.name: float(o.geometry.distance(line)) for o in world.obstacles}
+    violations = [name for name, d in by_obstacle.items() if d < margin]
+    nearest = min(by_obstacle, key=by_obstacle.get) if by_obstacle else None
+    path = np.asarray(flown_plan.waypoints, float)
+    planned_length = float(LineString(path).length) if len(path) > 1 else 0.0
+    flown_length = float(line.length)
+    notes = []
+    if len(track) and (track.t_s.size > 1) and np.any(np.diff(track.t_s) < 0):
+        notes.append("track timestamps go backwards (a reboot or a mixed log?)")
+    speed = world.flight.speed_m_s
+    return FlightReport(
+        scenario=plan.scenario, case=plan.case, passed=not violations, verify_margin_m=margin,
+        plan_margin_m=flown_plan.margin_m, scale=float(scale),
+        min_clearance_m=by_obstacle[nearest] if nearest else math.inf, nearest_obstacle=nearest,
+        clearance_by_obstacle_m=by_obstacle, violations=violations,
+        max_cross_track_m=float(np.max(cross_track_m(path, track))),
+        planned_length_m=planned_length, flown_length_m=flown_length,
+        planned_duration_s=planned_length / speed if speed > 0 else math.inf,
+        flown_duration_s=float(track.t_s[-1] - track.t_s[0]) if len(track) else 0.0,
+        samples=len(track), notes=notes)
+
+
+def require_clear(report: FlightReport) -> FlightReport:
+    """Raise ClearanceViolation (exit 4) naming the obstacles when the report did not pass."""
+    if not report.passed:
+        names = ", ".join(repr(v) for v in report.violations)
+        raise ClearanceViolation(
+            f"{report.scenario} {report.case}: the flown track came within {report.min_clearance_m:.3f} m "
+            f"of {report.nearest_obstacle!r} (verify margin {report.verify_margin_m:.3f} m; entered: {names})")
+    return report
