@@ -24,7 +24,7 @@ from typing import Callable, Protocol
 
 import numpy as np
 
-from ..errors import ClearanceViolation, LinkError, LinkTimeout, VehicleFailsafe
+from ..errors import ClearanceViolation, HabcError, LinkError, LinkTimeout, VehicleFailsafe
 from . import commands
 from .connection import ARDUPILOT, MavlinkClient, decode_mode, mavlink2
 from .items import MissionItem
@@ -85,7 +85,7 @@ class FlightResult:
     lat_deg: np.ndarray
     lon_deg: np.ndarray
     reached: tuple[int, ...]
-    ended: str  # "landed" | "loitering"
+    ended: str  # "landed" | "loitering" | "aborted" (attached as ``error.flight`` to a failure)
     progress: list[Progress] = field(default_factory=list)
 
     @property
@@ -280,6 +280,10 @@ def fly_mission(link: FlightLink, *, items: list[MissionItem], to_local: Callabl
                         why = f" ({'; '.join(recent_texts[-2:])})" if recent_texts else ""
                         raise VehicleFailsafe(f"vehicle left {mission_mode} for {event.mode} without "
                                               f"being told to{why}")
+    except HabcError as error:
+        # Keep what was flown so far: the report of a failed flight still shows its track.
+        error.flight = _result(samples, reached, "aborted", progress) if samples else None
+        raise
     finally:
         link.close_events()
 

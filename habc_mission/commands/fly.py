@@ -1,0 +1,261 @@
+"""``habc-mission fly``: plan a case, upload and verify the mission, fly it, and prove from the
+vehicle's own telemetry that the flown track stayed clear of every obstacle.
+
+With no ``--connect`` it starts the bundled emulator in-process with home at the case's start (the
+embedded default); otherwise it flies the vehicle at CONN, whose home must be at the case's start
+(or ``--anchor-at-home`` moves the map there). Exit codes: 0 verified clear, 2 bad input, 3 no
+collision-free path, 4 clearance violated in flight, 5 link or vehicle error.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+from ..errors import ClearanceViolation, InputError
+from ..geometry import nearest_obstacle
+from ..planning.plan import Plan, require_feasible
+from ..scenario import Origin, Scenario
+from .plan import add_plan_arguments, run_plan
+from .upload import LinkOptions, add_link_arguments, link_options, open_link, upload_mission
+
+DEFAULT_SPEEDUP = 10.0  # of the bundled emulator
+HOME_TOLERANCE_M = 2.0  # vehicle home vs the case's start (GNSS home is rarely better than ~1 m)
+ENDINGS = ("land", "rtl", "loiter")
+AUTOPILOTS = ("ardupilot", "px4")
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "fly", help="plan, upload, fly a case and verify the flown track is clear",
+        description="Plan a case, upload and verify the mission, fly it (the bundled emulator unless "
+                    "--connect), and verify from telemetry that the track stayed clear. Exit codes: 0 "
+                    "verified clear, 2 bad input, 3 no path, 4 clearance violated, 5 link or vehicle error.")
+    add_plan_arguments(parser)
+    add_link_arguments(parser, required=False)
+    add_mission_arguments(parser)
+    parser.add_argument("--speedup", type=float, default=DEFAULT_SPEEDUP, metavar="N",
+                        help=f"bundled emulator: simulated seconds per wall second (default {DEFAULT_SPEEDUP:g})")
+    parser.add_argument("--autopilot", choices=AUTOPILOTS, default="ardupilot",
+                        help="bundled emulator: which autopilot it behaves as (default ardupilot)")
+    parser.add_argument("--anchor-at-home", action="store_true",
+                        help="put the case's start at the vehicle's home instead of requiring it there")
+    parser.add_argument("--home-tolerance", type=float, default=HOME_TOLERANCE_M, metavar="M",
+                        help=f"allowed distance of the vehicle's home from the start (default {HOME_TOLERANCE_M:g} m)")
+    parser.add_argument("--timeout", type=float, metavar="S",
+                        help="give up the flight after S wall seconds (default: from the path length and speed)")
+    parser.add_argument("--guard", type=float, metavar="M",
+                        help="live guard: brake and RTL when closer than M to an obstacle "
+                             "(default: the verify margin)")
+    parser.add_argument("--report", metavar="FILE", help="write the flight report as JSON")
+    parser.add_argument("--rrd", metavar="FILE", help="save a rerun recording of the flight")
+    parser.add_argument("--spawn", action="store_true", help="open the rerun viewer (needs a display)")
+    parser.add_argument("--out", metavar="DIR", help="write mission.plan, mission.waypoints and flight.png")
+    parser.set_defaults(func=run)
+
+
+def add_mission_arguments(parser) -> None:
+    """--end, --scale, --fence (shared with `plan --upload`)."""
+    parser.add_argument("--end", choices=ENDINGS, default="land",
+                        help="how the mission ends: land at the goal (default), rtl, or loiter")
+    parser.add_argument("--scale", type=float, default=1.0, metavar="K",
+                        help="fly the map K times larger (the paper's map is a 12 m room)")
+    parser.add_argument("--fence", action="store_true",
+                        help="also upload the inflated obstacles as exclusion fences and the bounds as inclusion")
+
+
+@dataclass(frozen=True)
+class FlyOptions:
+    link: LinkOptions
+    speedup: float = DEFAULT_SPEEDUP
+    autopilot: str = "ardupilot"
+    end: str = "land"
+    scale: float = 1.0
+    fence: bool = False
+    anchor_at_home: bool = False
+    home_tolerance_m: float = HOME_TOLERANCE_M
+    timeout_s: float | None = None
+    guard_m: float | None = None
+    report: str | None = None
+    rrd: str | None = None
+    spawn: bool = False
+    out: str | None = None
+
+
+def options_from_args(args) -> FlyOptions:
+    for name, value, low in (("--speedup", args.speedup, 0.0), ("--scale", args.scale, 0.0),
+                             ("--home-tolerance", args.home_tolerance, 0.0)):
+        if not value > low:
+            raise InputError(f"{name} must be > {low:g}, got {value:g}")
+    if args.timeout is not None and not args.timeout > 0:
+        raise InputError(f"--timeout must be > 0 s, got {args.timeout:g}")
+    if args.guard is not None and not args.guard >= 0:
+        raise InputError(f"--guard must be >= 0 m, got {args.guard:g}")
+    return FlyOptions(link=link_options(args), speedup=args.speedup, autopilot=args.autopilot,
+                      end=args.end, scale=args.scale, fence=args.fence, anchor_at_home=args.anchor_at_home,
+                      home_tolerance_m=args.home_tolerance, timeout_s=args.timeout, guard_m=args.guard,
+                      report=args.report, rrd=args.rrd, spawn=args.spawn, out=args.out)
+
+
+def run(args) -> int:
+    options = options_from_args(args)
+    scenario, result = run_plan(args)
+    require_feasible(result)
+    return fly_plan(scenario, result, options)
+
+
+# --------------------------------------------------------------------------- the flight
+
+def fly_plan(scenario: Scenario, plan: Plan, options: FlyOptions, *, mission=None, say=print) -> int:
+    """Fly ``plan`` and verify the track; returns 0 or raises (exit 4 ClearanceViolation, 5 LinkError).
+
+    ``mission`` (tests only) replaces the mission made from the plan, e.g. a straight line through an
+    obstacle that the planner would never produce."""
+    from ..mission import plan_to_mission
+    if mission is None:
+        mission = plan_to_mission(plan, scenario, autopilot=options.autopilot, end=options.end,
+                                  scale=options.scale, fence=options.fence)
+    if options.link.connect is None:
+        return _fly_embedded(scenario, plan, mission, options, say=say)
+    with open_link(options.link) as client:
+        scenario, mission = _check_home(client, scenario, plan, mission, options, say=say)
+        return _fly_with(client, scenario, plan, mission, options, say=say)
+
+
+def _fly_embedded(scenario, plan, mission, options: FlyOptions, *, say) -> int:
+    try:
+        from sitl.server import Emulator, SitlConfig
+    except ImportError as error:  # pragma: no cover - the emulator ships with the package
+        raise InputError(f"the bundled emulator is not installed ({error}); pass --connect") from None
+    lat, lon, alt = mission.home
+    config = SitlConfig(autopilot=options.autopilot, home=(lat, lon, alt, 0.0), speedup=options.speedup,
+                        listen="tcp:127.0.0.1:0")
+    with Emulator(config) as emulator:
+        say(f"bundled emulator ({options.autopilot}, speedup {options.speedup:g}) on tcp:127.0.0.1:{emulator.tcp_port}")
+        with open_link(options.link, f"tcp:127.0.0.1:{emulator.tcp_port}", time_scale=options.speedup) as client:
+            return _fly_with(client, scenario, plan, mission, options, say=say, time_scale=options.speedup)
+
+
+def _check_home(client, scenario: Scenario, plan: Plan, mission, options: FlyOptions, *, say):
+    """The vehicle's home must be at the case's start; --anchor-at-home moves the map there instead."""
+    from ..mission import geodetic_to_local, local_to_geodetic, plan_to_mission
+    lat, lon, alt = client.home()
+    start_x, start_y = (c * options.scale for c in plan.waypoints[0])
+    if options.anchor_at_home:
+        home_origin = Origin(lat, lon, alt)
+        o_lat, o_lon, _ = local_to_geodetic(-start_x, -start_y, home_origin)
+        scenario = replace(scenario, origin=Origin(float(o_lat), float(o_lon), alt))
+        say(f"anchored the map at the vehicle's home {lat:.7f}, {lon:.7f}")
+        return scenario, plan_to_mission(plan, scenario, autopilot=client.autopilot, end=options.end,
+                                         scale=options.scale, fence=options.fence)
+    x, y = geodetic_to_local(lat, lon, scenario.origin)
+    off = math.hypot(float(x) - start_x, float(y) - start_y)
+    if off > options.home_tolerance_m:
+        raise InputError(f"vehicle home {lat:.7f}, {lon:.7f} is {off:.1f} m from the start of "
+                         f"{plan.case} (tolerance {options.home_tolerance_m:g} m): move the vehicle "
+                         "or pass --anchor-at-home")
+    return scenario, mission
+
+
+def _fly_with(client, scenario: Scenario, plan: Plan, mission, options: FlyOptions, *, say,
+              time_scale: float = 1.0) -> int:
+    from ..link.flight import Guard, fly_mission
+    from ..mission import for_autopilot, geodetic_to_local, scale_plan, scale_scenario
+    from ..verify import default_verify_margin_m
+    mission = for_autopilot(mission, client.autopilot)
+    world = scale_scenario(scenario, options.scale)
+    flown_plan = scale_plan(plan, options.scale)
+    verify_margin = default_verify_margin_m(flown_plan.margin_m)
+    upload_mission(client, mission, say=say)
+    if options.out:
+        _write_mission_files(options.out, mission, say=say)
+
+    def to_local(lat_deg: float, lon_deg: float) -> tuple[float, float]:
+        x, y = geodetic_to_local(lat_deg, lon_deg, world.origin)
+        return float(x), float(y)
+
+    def clearance(x: float, y: float):
+        return nearest_obstacle(world, [(x, y)])
+
+    guard = Guard(clearance, verify_margin if options.guard_m is None else options.guard_m * options.scale)
+    timeout_s = options.timeout_s or _default_timeout_s(flown_plan, world, time_scale)
+    link = client.flight()
+    link.request_telemetry()
+    progress = _ProgressPrinter(say)
+    try:
+        result = fly_mission(link, items=list(mission.items), to_local=to_local,
+                             altitude_m=world.flight.altitude_m, timeout_s=timeout_s, guard=guard,
+                             on_progress=progress, end=options.end)
+    except ClearanceViolation as error:
+        if getattr(error, "flight", None) is not None:
+            _report(scenario, plan, error.flight, options, say=say)
+        raise
+    say(f"flight ended ({result.ended}) after {result.duration_s:.1f} s vehicle time, "
+        f"{len(result.t_s)} positions")
+    report = _report(scenario, plan, result, options, say=say)
+    from ..verify import require_clear
+    require_clear(report)
+    return 0
+
+
+def _default_timeout_s(plan: Plan, world: Scenario, time_scale: float) -> float:
+    """Wall seconds: three times the planned flight at cruise speed, plus takeoff and landing."""
+    vehicle_s = 3.0 * plan.length_m / max(world.flight.speed_m_s, 0.1) + 120.0
+    return vehicle_s / max(time_scale, 1.0) + 30.0
+
+
+class _ProgressPrinter:
+    """Prints "item k of n, d m to go" when the item changes."""
+
+    def __init__(self, say):
+        self.say = say
+        self.seq = None
+
+    def __call__(self, progress) -> None:
+        if progress.seq != self.seq:
+            self.seq = progress.seq
+            self.say(f"  {progress} (t={progress.t_s:.1f} s)")
+
+
+def _report(scenario, plan, flight, options: FlyOptions, *, say):
+    from ..verify import Track, verify_track
+    track = Track(t_s=flight.t_s, x_m=flight.x_m, y_m=flight.y_m, alt_m=flight.alt_m)
+    report = verify_track(scenario, plan, track, scale=options.scale)
+    say(report.summary())
+    if options.report:
+        try:
+            Path(options.report).write_text(report.to_json_text() + "\n")
+        except OSError as error:
+            raise InputError(f"--report {options.report}: {error.strerror or error}") from None
+        say(f"wrote {options.report}")
+    if options.rrd or options.spawn or options.out:
+        _visualise(scenario, plan, track, flight, report, options, say=say)
+    return report
+
+
+def _write_mission_files(out: str, mission, *, say) -> None:
+    from ..formats import write_mission_files
+    try:
+        paths = write_mission_files(out, mission)
+    except OSError as error:
+        raise InputError(f"--out {out}: {error.strerror or error}") from None
+    say("wrote " + ", ".join(str(p) for p in paths))
+
+
+def _visualise(scenario, plan, track, flight, report, options: FlyOptions, *, say) -> None:
+    import numpy as np
+
+    from .. import viz
+    if options.rrd or options.spawn:
+        progress = None
+        if flight.progress:
+            progress = (np.array([p.t_s for p in flight.progress]), np.array([p.seq for p in flight.progress]),
+                        flight.progress[-1].last_seq)
+        viz.write_recording(options.rrd, scenario, plan, track=track, progress=progress, report=report,
+                            scale=options.scale, spawn=options.spawn)
+        if options.rrd:
+            say(f"wrote {options.rrd}")
+    if options.out:
+        path = Path(options.out) / "flight.png"
+        viz.write_png(path, scenario, plan, track, report=report, scale=options.scale)
+        say(f"wrote {path}")

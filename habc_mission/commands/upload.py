@@ -1,0 +1,86 @@
+"""``habc-mission upload FILE --connect CONN``: put a saved mission (.plan or .waypoints) on a vehicle,
+read it back and compare item by item. Exit 0 only if verified; 2 bad input; 5 link or vehicle error."""
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass
+
+from ..errors import InputError
+from ..link.client import BACKENDS, open_client
+from ..link.connection import parse_connection, signing_key_from_file
+from ..link.items import FENCE, RALLY
+
+DEFAULT_CONNECT_TIMEOUT_S = 10.0
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "upload", help="upload a saved .plan or .waypoints mission and verify it",
+        description="Upload a mission file (QGroundControl .plan or QGC WPL 110 .waypoints) to a vehicle, "
+                    "download it back and compare item by item. "
+                    "Exit codes: 0 verified, 2 bad input, 5 link or vehicle error.")
+    parser.add_argument("file", metavar="FILE", help="mission.plan or mission.waypoints")
+    add_link_arguments(parser, required=True)
+    parser.set_defaults(func=run)
+
+
+def add_link_arguments(parser: argparse.ArgumentParser, *, required: bool) -> None:
+    """--connect, --backend, --signing-key-file, --connect-timeout (shared by upload, fly, plan)."""
+    parser.add_argument("--connect", metavar="CONN", required=required,
+                        help="pymavlink connection string: udpin:0.0.0.0:14550, udpout:HOST:PORT, "
+                             "tcp:127.0.0.1:5760, /dev/ttyACM0,115200"
+                             + ("" if required else " (default: start the bundled emulator)"))
+    parser.add_argument("--backend", choices=BACKENDS, default="pymavlink",
+                        help="MAVLink client library (default pymavlink)")
+    parser.add_argument("--signing-key-file", metavar="FILE",
+                        help="sign with MAVLink 2: FILE holds a passphrase, the key is its SHA-256 "
+                             "(as MAVProxy's `signing setup`); pymavlink backend only")
+    parser.add_argument("--connect-timeout", type=float, default=DEFAULT_CONNECT_TIMEOUT_S, metavar="S",
+                        help=f"seconds to wait for the vehicle's heartbeat (default {DEFAULT_CONNECT_TIMEOUT_S:g})")
+
+
+@dataclass(frozen=True)
+class LinkOptions:
+    connect: str | None
+    backend: str
+    signing_key: bytes | None
+    connect_timeout_s: float
+
+
+def link_options(args) -> LinkOptions:
+    """Checked link options (InputError naming the option)."""
+    if args.connect is not None:
+        parse_connection(args.connect)
+    if args.connect_timeout <= 0:
+        raise InputError(f"--connect-timeout must be > 0 s, got {args.connect_timeout:g}")
+    key = signing_key_from_file(args.signing_key_file) if args.signing_key_file else None
+    if key is not None and args.backend == "mavsdk":
+        raise InputError("--signing-key-file needs --backend pymavlink: MAVSDK has no MAVLink 2 signing")
+    return LinkOptions(connect=args.connect, backend=args.backend, signing_key=key,
+                       connect_timeout_s=args.connect_timeout)
+
+
+def open_link(options: LinkOptions, conn_str: str | None = None, *, time_scale: float = 1.0):
+    return open_client(conn_str or options.connect, backend=options.backend,
+                       timeout_s=options.connect_timeout_s, signing_key=options.signing_key,
+                       time_scale=time_scale)
+
+
+def upload_mission(client, mission, *, say=print) -> None:
+    """Upload and verify ``mission`` (laid out for the vehicle's autopilot), fence and rally too."""
+    from ..mission import for_autopilot
+    mission = for_autopilot(mission, client.autopilot)
+    say(client.upload_verified(list(mission.items)))
+    if mission.fence_items:
+        say(client.upload_verified(list(mission.fence_items), mission_type=FENCE))
+    if mission.rally_items:
+        say(client.upload_verified(list(mission.rally_items), mission_type=RALLY))
+
+
+def run(args) -> int:
+    from ..formats import read_mission_file
+    options = link_options(args)
+    mission = read_mission_file(args.file)
+    with open_link(options) as client:
+        upload_mission(client, mission)
+    return 0

@@ -1,0 +1,312 @@
+"""The second client: the same small interface as the pymavlink backend, through MAVSDK 4.x
+(the native ``mavsdk`` package: MissionRaw, Action, Telemetry; no gRPC server to start).
+
+    MavsdkClient.connect(conn_str, *, timeout_s, time_scale=1.0) -> MavsdkClient
+        .autopilot, .home(), .upload_verified(items, mission_type), .download(mission_type),
+        .flight() -> FlightLink for link.flight.fly_mission, .close()
+
+MAVSDK's high-level Mission plugin fails on ArduPilot, so missions go through MissionRaw exactly as
+planned (home at seq 0 on ArduPilot, one item with current=1 as MissionRaw requires). MAVSDK has
+no MAVLink 2 signing: asking for it is an InputError. MAVSDK's position has no timestamp; the
+track's time is the receive time scaled by ``time_scale`` (the emulator's speedup).
+"""
+from __future__ import annotations
+
+import math
+import queue
+import threading
+import time
+from dataclasses import replace
+
+from ..errors import CommandRejected, InputError, LinkError, LinkTimeout, MissionRejected
+from .connection import ARDUPILOT, PX4, Endpoint, parse_connection
+from .flight import FlightEvent
+from .items import FENCE, MISSION, RALLY, MissionItem
+from .mission_protocol import compare_items
+
+MISSION_MODE = "MISSION"
+
+
+def connection_to_mavsdk_url(conn_str: str) -> str:
+    """Our pymavlink connection string as a MAVSDK URL (udpin://, udpout://, tcpout://, serial://)."""
+    return endpoint_to_mavsdk_url(parse_connection(conn_str))
+
+
+def endpoint_to_mavsdk_url(endpoint: Endpoint) -> str:
+    kind = endpoint.kind
+    if kind == "serial":
+        return f"serial://{endpoint.device}:{endpoint.baud}"
+    scheme = {"udp": "udpin", "udpin": "udpin", "udpout": "udpout", "tcp": "tcpout",
+              "tcpin": "tcpin"}.get(kind)
+    if scheme is None:
+        raise InputError(f"connection {endpoint.text!r}: MAVSDK has no equivalent of {kind}:")
+    return f"{scheme}://{endpoint.host}:{endpoint.port}"
+
+
+def _import_mavsdk():
+    try:
+        import mavsdk  # noqa: F401
+        from mavsdk.plugins.action import Action
+        from mavsdk.plugins.mission_raw import MissionRaw
+        from mavsdk.plugins.telemetry import Telemetry
+    except ImportError as error:  # pragma: no cover - depends on the install
+        raise InputError(f"--backend mavsdk needs MAVSDK 4.x: pip install 'mavsdk>=4' ({error})") from None
+    return mavsdk, Action, MissionRaw, Telemetry
+
+
+def _to_raw(item: MissionItem, raw_cls):
+    return raw_cls(seq=item.seq, frame=item.frame, command=item.command, current=item.current,
+                   autocontinue=item.autocontinue, param1=item.param1, param2=item.param2,
+                   param3=item.param3, param4=item.param4, x=int(item.x), y=int(item.y), z=item.z,
+                   mission_type=item.mission_type)
+
+
+def _from_raw(raw, mission_type: int) -> MissionItem:
+    return MissionItem(seq=raw.seq, frame=raw.frame, command=raw.command, current=raw.current,
+                       autocontinue=raw.autocontinue, param1=raw.param1, param2=raw.param2,
+                       param3=raw.param3, param4=raw.param4, x=raw.x, y=raw.y, z=raw.z,
+                       mission_type=mission_type)
+
+
+def _flight_mode_name(mode) -> str:
+    name = getattr(mode, "name", str(mode))
+    return {"RETURN_TO_LAUNCH": "RTL"}.get(name, name)
+
+
+class MavsdkClient:
+    """MAVSDK-backed client; build it with :meth:`connect`."""
+
+    def __init__(self, endpoint: Endpoint, sdk, system, *, time_scale: float = 1.0):
+        mavsdk, Action, MissionRaw, Telemetry = _import_mavsdk()
+        self.endpoint = endpoint
+        self._sdk = sdk
+        self.system = system
+        self.time_scale = time_scale
+        self.action = Action(system)
+        self.mission_raw = MissionRaw(system)
+        self.telemetry = Telemetry(system)
+        kind = system.autopilot_type().name
+        self.autopilot = PX4 if kind == "PX4" else ARDUPILOT
+
+    @classmethod
+    def connect(cls, conn_str: str, *, timeout_s: float = 10.0, signing_key: bytes | None = None,
+                time_scale: float = 1.0) -> "MavsdkClient":
+        if signing_key is not None:
+            raise InputError("--backend mavsdk cannot sign: MAVSDK has no MAVLink 2 signing "
+                             "(use --backend pymavlink with --signing-key-file)")
+        endpoint = parse_connection(conn_str)
+        url = endpoint_to_mavsdk_url(endpoint)
+        mavsdk, *_ = _import_mavsdk()
+        config = mavsdk.Configuration.create_with_component_type(mavsdk.ComponentType.GROUND_STATION)
+        sdk = mavsdk.Mavsdk(config)
+        result = sdk.add_any_connection(url)
+        if result != mavsdk.ConnectionResult.SUCCESS:
+            sdk.destroy()
+            raise LinkError(f"cannot open {endpoint.text} ({url}) with MAVSDK: {result.name}")
+        system = sdk.first_autopilot(timeout_s)
+        if system is None:
+            sdk.destroy()
+            raise LinkTimeout(f"no heartbeat from {endpoint.text} within {timeout_s:g} s (MAVSDK)")
+        return cls(endpoint, sdk, system, time_scale=time_scale)
+
+    def close(self) -> None:
+        try:
+            self._sdk.destroy()
+        except Exception:  # noqa: BLE001 - teardown must not mask the real outcome
+            pass
+
+    def __enter__(self) -> "MavsdkClient":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    @property
+    def home_is_item_zero(self) -> bool:
+        return self.autopilot == ARDUPILOT
+
+    def home(self, *, timeout_s: float = 5.0) -> tuple[float, float, float]:
+        deadline = time.monotonic() + timeout_s
+        while True:
+            try:
+                h = self.telemetry.home()
+                if not math.isnan(h.latitude_deg):
+                    return h.latitude_deg, h.longitude_deg, h.absolute_altitude_m
+            except Exception:  # noqa: BLE001 - not received yet
+                pass
+            if time.monotonic() > deadline:
+                raise LinkTimeout(f"no home position from {self.endpoint.text} within {timeout_s:g} s")
+            time.sleep(0.05)
+
+    # ----- missions
+    def upload(self, items: list[MissionItem], *, mission_type: int = MISSION) -> None:
+        from mavsdk.plugins.mission_raw import MissionItem as RawItem, MissionRawError
+        items = [replace(item, seq=i, mission_type=mission_type) for i, item in enumerate(items)]
+        if mission_type == MISSION and items and not any(i.current for i in items):
+            items[0] = replace(items[0], current=1)  # MissionRaw wants exactly one current item
+        raw = [_to_raw(item, RawItem) for item in items]
+        method = {MISSION: self.mission_raw.upload_mission, FENCE: self.mission_raw.upload_geofence,
+                  RALLY: self.mission_raw.upload_rally_points}[mission_type]
+        try:
+            method(raw)
+        except MissionRawError as error:
+            name = error.result.name
+            raise MissionRejected(f"vehicle rejected the upload (MAVSDK {name})", name) from None
+
+    def download(self, *, mission_type: int = MISSION, expect_count: int | None = None) -> list[MissionItem]:
+        from mavsdk.plugins.mission_raw import MissionRawError
+        method = {MISSION: self.mission_raw.download_mission, FENCE: self.mission_raw.download_geofence,
+                  RALLY: self.mission_raw.download_rallypoints}[mission_type]
+        for attempt in range(4):
+            try:
+                raw = method()
+            except MissionRawError as error:
+                name = error.result.name
+                if name == "NO_MISSION_AVAILABLE" and expect_count and attempt < 3:
+                    time.sleep(0.5)
+                    continue
+                raise MissionRejected(f"download failed (MAVSDK {name})", name) from None
+            items = [_from_raw(r, mission_type) for r in raw]
+            if items or not expect_count:
+                return items
+            time.sleep(0.5)
+        return items
+
+    def upload_verified(self, items: list[MissionItem], *, mission_type: int = MISSION) -> str:
+        self.upload(items, mission_type=mission_type)
+        back = self.download(mission_type=mission_type, expect_count=len(items))
+        sent = [replace(item, seq=i, mission_type=mission_type) for i, item in enumerate(items)]
+        problems = compare_items(sent, back, home_at_zero=self.home_is_item_zero)
+        if problems:
+            raise MissionRejected(f"read back from the vehicle differs: {'; '.join(problems[:3])}",
+                                  "VERIFY_MISMATCH")
+        what = {MISSION: "", FENCE: "fence ", RALLY: "rally "}[mission_type]
+        return f"uploaded {len(items)} {what}items, verified"
+
+    def flight(self) -> "MavsdkFlight":
+        return MavsdkFlight(self)
+
+
+class MavsdkFlight:
+    """FlightLink (see link/flight.py) over MAVSDK Telemetry, MissionRaw and Action."""
+
+    def __init__(self, client: MavsdkClient):
+        self.client = client
+        self.autopilot = client.autopilot
+        self._handles: list[tuple] = []
+        self._last_state = time.monotonic()
+        self._armed = False
+        self._mode = ""
+        self._t0 = time.monotonic()
+
+    def request_telemetry(self, rate_hz: float = 10.0) -> None:
+        try:
+            self.client.telemetry.set_rate_position(rate_hz)
+        except Exception:  # noqa: BLE001 - some autopilots refuse; the default rate still works
+            pass
+
+    def open_events(self) -> queue.Queue:
+        events: queue.Queue = queue.Queue()
+        tel, mission = self.client.telemetry, self.client.mission_raw
+        scale = self.client.time_scale
+        lock = threading.Lock()
+
+        def state() -> None:
+            with lock:
+                self._last_state = time.monotonic()
+                events.put(FlightEvent("state", armed=self._armed, mode=self._mode))
+
+        def on_position(p, _ud) -> None:
+            events.put(FlightEvent("position", t_s=(time.monotonic() - self._t0) * scale,
+                                   lat_deg=p.latitude_deg, lon_deg=p.longitude_deg,
+                                   rel_alt_m=p.relative_altitude_m))
+
+        def on_armed(armed, _ud) -> None:
+            self._armed = bool(armed)
+            state()
+
+        def on_mode(mode, _ud) -> None:
+            self._mode = _flight_mode_name(mode)
+            state()
+
+        def on_progress(progress, _ud) -> None:
+            events.put(FlightEvent("current", seq=progress.current))
+
+        def on_text(text, _ud) -> None:
+            events.put(FlightEvent("text", text=text.text))
+
+        self._handles = [
+            (tel.unsubscribe_position, tel.subscribe_position(on_position)),
+            (tel.unsubscribe_armed, tel.subscribe_armed(on_armed)),
+            (tel.unsubscribe_flight_mode, tel.subscribe_flight_mode(on_mode)),
+            (tel.unsubscribe_status_text, tel.subscribe_status_text(on_text)),
+            (mission.unsubscribe_mission_progress, mission.subscribe_mission_progress(on_progress)),
+        ]
+        return events
+
+    def close_events(self) -> None:
+        for unsubscribe, handle in self._handles:
+            try:
+                unsubscribe(handle)
+            except Exception:  # noqa: BLE001
+                pass
+        self._handles = []
+
+    def _act(self, label: str, call, *args) -> None:
+        from mavsdk.plugins.action import ActionError
+        try:
+            call(*args)
+        except ActionError as error:
+            name = error.result.name
+            raise CommandRejected(f"{label} refused: {name} (MAVSDK)", name) from None
+
+    def start(self, *, altitude_m: float, arm_wait_s: float = 15.0) -> None:
+        """Arm (retried while the vehicle is not ready), then on ArduPilot take off in GUIDED and
+        climb before MissionRaw.start_mission (AUTO + MISSION_START); on PX4 start directly."""
+        from mavsdk.plugins.action import ActionError
+        from mavsdk.plugins.mission_raw import MissionRawError
+        c = self.client
+        deadline = time.monotonic() + arm_wait_s
+        while True:
+            try:
+                c.action.arm()
+                break
+            except ActionError as error:
+                if time.monotonic() > deadline:
+                    raise CommandRejected(f"arm refused: {error.result.name} (MAVSDK)",
+                                          error.result.name) from None
+                time.sleep(0.5)
+        if c.autopilot == ARDUPILOT:
+            self._act("set takeoff altitude", c.action.set_takeoff_altitude, float(altitude_m))
+            self._act("takeoff", c.action.takeoff)
+            climb_deadline = time.monotonic() + 60.0
+            while time.monotonic() < climb_deadline:
+                try:
+                    if c.telemetry.position().relative_altitude_m >= 0.8 * altitude_m:
+                        break
+                except Exception:  # noqa: BLE001
+                    pass
+                time.sleep(0.02)
+            else:
+                raise LinkTimeout(f"vehicle did not climb to {0.8 * altitude_m:.1f} m within 60 s")
+        try:
+            c.mission_raw.start_mission()
+        except MissionRawError as error:
+            raise CommandRejected(f"mission start refused: {error.result.name} (MAVSDK)",
+                                  error.result.name) from None
+
+    def mission_mode(self) -> str:
+        return MISSION_MODE
+
+    def brake(self) -> None:
+        self._act("hold", self.client.action.hold)
+
+    def return_to_launch(self) -> None:
+        self._act("RTL", self.client.action.return_to_launch)
+
+    def seconds_since_heartbeat(self) -> float:
+        # MAVSDK hides heartbeats; it reports the link lost through is_connected.
+        try:
+            return 0.0 if self.client.system.is_connected() else 1e9
+        except Exception:  # noqa: BLE001
+            return 1e9
