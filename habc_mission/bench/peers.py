@@ -3,10 +3,12 @@
 Frazzoli, IJRR 2011), Informed RRT* (Gammell et al., IROS 2014) and BIT* (Gammell et al., ICRA 2015).
 
 Each gets a wall-time budget per plan (the bench gives HABC's median), plans in the 2-D bounds
-with the obstacles inflated by the margin as the invalid region, and minimises path length. Its
-path is then judged by the same exact geometry as ours (``geometry.path_is_clear``): OMPL checks
-motions at a finite resolution, so a path that grazes a corner is reported infeasible, not hidden.
-Runs end on wall time, so unlike ours they do not repeat exactly for a seed.
+with the obstacles inflated by the margin as the invalid region, and minimises path length.
+Motions are checked exactly, one shapely segment test each (the same test as
+``geometry.path_is_clear``, touching counts), instead of OMPL's sampling at a resolution through a
+Python callback per sample, which at these budgets left most runs without a solution. The path
+is judged again by ``geometry.path_is_clear``. Runs end on wall time, so unlike ours they do not
+repeat exactly for a seed.
 """
 from __future__ import annotations
 
@@ -20,7 +22,6 @@ from ..errors import InputError
 from ..scenario import Scenario
 
 PLANNERS = {"rrtstar": "RRTstar", "informed_rrtstar": "InformedRRTstar", "bitstar": "BITstar"}
-CHECK_RESOLUTION = 0.0005  # motion-check step as a fraction of the map's extent (~1 cm here)
 _seeded = False
 
 
@@ -56,7 +57,8 @@ def plan_peer(scenario: Scenario, case_id: str, algorithm: str, *, margin_m: flo
     setup = og.SimpleSetup(space)
     setup.setStateValidityChecker(lambda s: not shapely.intersects_xy(blocked, s[0], s[1]))
     info = setup.getSpaceInformation()
-    info.setStateValidityCheckingResolution(CHECK_RESOLUTION)
+    validator = _segment_validator(ob, info, blocked)
+    info.setMotionValidator(validator)
     start, goal = space.allocState(), space.allocState()
     start[0], start[1] = case.start
     goal[0], goal[1] = case.goal
@@ -81,6 +83,18 @@ def plan_peer(scenario: Scenario, case_id: str, algorithm: str, *, margin_m: flo
                 min_clearance_m=float(min_clearance_m(scenario, points)), feasible=not reason,
                 runtime_s=runtime, convergence=(), margin_m=margin_m, shortcut=False,
                 unshortened_length_m=length, reason=reason)
+
+
+def _segment_validator(ob, info, blocked):
+    """An OMPL MotionValidator that tests the straight segment exactly against ``blocked``."""
+    import shapely
+
+    class SegmentValidator(ob.MotionValidator):
+        def checkMotion(self, a, b, *last_valid):
+            segment = shapely.LineString([(a[0], a[1]), (b[0], b[1])])
+            return not shapely.intersects(blocked, segment)
+
+    return SegmentValidator(info)
 
 
 def _quiet(ou, seed: int) -> None:
