@@ -145,13 +145,14 @@ def map_shapes(scenario: Scenario, plan: Plan | None, track=()):
 
 # ---------------------------------------------------------------------------- flight reports
 
-def verify_margin(scenario: Scenario, margin_m: float | None = None) -> float:
-    """The clearance a flown track must keep: ``margin_m`` or habc_mission.verify's default."""
+def verify_margin(plan: Plan, margin_m: float | None = None) -> float:
+    """The clearance a flown track must keep: ``margin_m``, or habc_mission.verify's default
+    (half the plan's margin)."""
     if margin_m is not None:
         return float(margin_m)
-    from . import verify
+    from .verify import default_verify_margin_m
 
-    return float(verify.default_margin_m(scenario))
+    return float(default_verify_margin_m(plan.margin_m))
 
 
 def report_value(report, name: str) -> float:
@@ -164,17 +165,20 @@ def report_passed(report) -> bool:
 
 
 def report_reason(report) -> str:
-    return str(getattr(report, "reason", "") or "clearance violated")
+    """Why a FlightReport failed, in one line."""
+    if report.passed:
+        return "pass"
+    names = ", ".join(repr(v) for v in report.violations)
+    return f"track entered the verify margin ({report.verify_margin_m:.3f} m) of {names}"
 
 
 def report_line(report) -> str:
     """One line for a console: verdict, clearance, cross-track, lengths, duration."""
-    verdict = "PASS" if report_passed(report) else f"FAIL ({report_reason(report)})"
-    return (f"{verdict}: min clearance {report_value(report, 'min_clearance_m'):.2f} m, "
-            f"max cross-track {report_value(report, 'max_cross_track_m'):.2f} m, "
-            f"flown {report_value(report, 'flown_length_m'):.2f} m of "
-            f"{report_value(report, 'planned_length_m'):.2f} m planned, "
-            f"{report_value(report, 'duration_s'):.1f} s")
+    verdict = "PASS" if report.passed else f"FAIL ({report_reason(report)})"
+    return (f"{verdict}: min clearance {report.min_clearance_m:.2f} m to {report.nearest_obstacle}, "
+            f"max cross-track {report.max_cross_track_m:.2f} m, "
+            f"flown {report.flown_length_m:.2f} m of {report.planned_length_m:.2f} m planned "
+            f"in {report.flown_duration_s:.1f} s")
 
 
 def __getattr__(name: str):

@@ -223,12 +223,14 @@ def draw_campaign_png(report: CampaignReport, path: Path) -> None:
 def fly_uploaded(client, scenario: Scenario, plan, mission, *, timeout_s: float,
                  verify_margin_m: float | None = None, progress: Progress = _quiet,
                  guard: bool = True):
-    """Fly a verified, uploaded ``mission`` of ``plan`` and verify the flown track.
+    """Fly a verified, uploaded ``mission`` of ``plan`` with ``client`` (link.client interface:
+    ``flight()``) and verify the flown track; returns (FlightResult, FlightReport).
 
-    Returns (FlightResult, FlightReport). ClearanceViolation (live guard), VehicleFailsafe,
-    LinkError propagate; a track that fails verification is a FlightReport with passed False."""
+    The live guard (brake, RTL, ClearanceViolation) trips at the verify margin; VehicleFailsafe and
+    LinkError propagate. A landed flight whose track fails verification is a report with passed
+    False, not an exception."""
     from .geometry import nearest_obstacle
-    from .link.flight import Guard, PymavlinkFlight, fly_mission
+    from .link.flight import Guard, fly_mission
     from .mission import geodetic_to_local
     from .verify import Track, verify_track
 
@@ -236,50 +238,189 @@ def fly_uploaded(client, scenario: Scenario, plan, mission, *, timeout_s: float,
         x, y = geodetic_to_local(lat_deg, lon_deg, scenario.origin)
         return float(x), float(y)
 
-    margin = api.verify_margin(scenario, verify_margin_m)
+    margin = api.verify_margin(plan, verify_margin_m)
     live_guard = None
     if guard:
-        live_guard = Guard(clearance=lambda x, y: nearest_obstacle(scenario, [(x, y)]),
-                           threshold_m=margin)
-    link = PymavlinkFlight(client)
-    link.request_telemetry()
-    last_line = [""]
+        live_guard = Guard(clearance=lambda x, y: nearest_obstacle(scenario, [(x, y)]), threshold_m=margin)
+    link = client.flight()
+    request = getattr(link, "request_telemetry", None)
+    if request is not None:
+        request()
+    shown = [""]
 
     def on_progress(p) -> None:
-        line = str(p)
-        if line.split(",")[0] != last_line[0]:  # one line per item, not per position
-            last_line[0] = line.split(",")[0]
-            progress(line)
+        item = str(p).split(",")[0]
+        if item != shown[0]:  # one line per mission item, not one per position
+            shown[0] = item
+            progress(str(p))
 
     flight = fly_mission(link, items=list(mission.items), to_local=to_local,
                          altitude_m=scenario.flight.altitude_m, timeout_s=timeout_s,
                          guard=live_guard, on_progress=on_progress)
-    track = Track(t_s=flight.t_s, x_m=flight.x_m, y_m=flight.y_m)
-    report = verify_track(scenario, plan, track, **({} if verify_margin_m is None else
-                                                    {"margin_m": verify_margin_m}))
+    track = Track(t_s=flight.t_s, x_m=flight.x_m, y_m=flight.y_m, alt_m=flight.alt_m)
+    report = verify_track(scenario, plan, track, margin_m=margin)
     return flight, report
 
 
+def upload_mission(client, plan, scenario: Scenario, *, end: str = "land", fence: bool = False,
+                   progress: Progress = _quiet):
+    """plan_to_mission for the client's autopilot, then upload and read back every list."""
+    from .link.items import FENCE
+    from .mission import plan_to_mission
+
+    mission = plan_to_mission(plan, scenario, autopilot=client.autopilot, end=end, fence=fence)
+    progress(client.upload_verified(list(mission.items)))
+    if fence:
+        progress(client.upload_verified(list(mission.fence_items), mission_type=FENCE))
+    return mission
+
+
 def _failed(case_id: str, error: BaseException, plan=None) -> CaseResult:
-    code = getattr(error, "exit_code", 1)
     return CaseResult(case=case_id, passed=False, verdict=str(error).splitlines()[0][:300],
-                      exit_code=code,
+                      exit_code=getattr(error, "exit_code", 1),
                       planned_length_m=plan.length_m if plan is not None else math.nan,
-                      planned=tuple(plan.waypoints) if plan is not None else ())
+                      planned=tuple(tuple(map(float, p)) for p in plan.waypoints) if plan is not None else ())
 
 
 def _result(case_id: str, plan, flight, report) -> CaseResult:
-    data = report.to_json()
-    passed = bool(api.report_passed(report))
+    passed = api.report_passed(report)
     return CaseResult(
         case=case_id, passed=passed,
         verdict="pass" if passed else api.report_reason(report),
         exit_code=0 if passed else ClearanceViolation.exit_code,
         planned_length_m=float(plan.length_m),
-        flown_length_m=float(api.report_value(report, "flown_length_m")),
-        min_clearance_m=float(api.report_value(report, "min_clearance_m")),
-        max_cross_track_m=float(api.report_value(report, "max_cross_track_m")),
+        flown_length_m=api.report_value(report, "flown_length_m"),
+        min_clearance_m=api.report_value(report, "min_clearance_m"),
+        max_cross_track_m=api.report_value(report, "max_cross_track_m"),
         duration_s=float(flight.duration_s),
         planned=tuple(tuple(map(float, p)) for p in plan.waypoints),
         track=tuple(zip(map(float, flight.x_m), map(float, flight.y_m))),
-        report=data)
+        report=report.to_json())
+
+
+# ---------------------------------------------------------------------------- where cases fly
+
+class _Target:
+    """A vehicle the campaign flies on: ``client``, ``label``, ``prepare`` before each case."""
+
+    client = None
+    label = ""
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def close(self) -> None:
+        if self.client is not None:
+            self.client.close()
+
+    def prepare(self, scenario: Scenario, case) -> Scenario:
+        """Put the vehicle on the ground at the case's start; the scenario to fly it on."""
+        raise NotImplementedError
+
+
+class _VehicleTarget(_Target):
+    """A real autopilot (or SITL) at a connection string."""
+
+    def __init__(self, settings: CampaignSettings):
+        from .link.client import open_client
+
+        self.settings = settings
+        self.client = open_client(settings.connect, timeout_s=settings.connect_timeout_s)
+        self.label = f"{'ArduPilot' if self.client.autopilot == 'ardupilot' else 'PX4'} at {settings.connect}"
+
+    def prepare(self, scenario: Scenario, case) -> Scenario:
+        link = self.client.link
+        _wait_disarmed(link, timeout_s=30.0)
+        if self.settings.anchor_at_vehicle:
+            return api.anchor_at_vehicle(scenario, case, link)
+        lat, lon, _ = self.client.home()
+        x, y = api.geodetic_to_local_xy(scenario, lat, lon)
+        off = math.hypot(x - case.start[0], y - case.start[1])
+        if off > START_TOLERANCE_M:
+            raise InputError(f"{case.id}: the vehicle's home is {off:.1f} m from the case's start "
+                             f"({case.start[0]:g}, {case.start[1]:g}); use --anchor-at-vehicle or "
+                             "restart the SITL with its home at the start")
+        return scenario
+
+
+START_TOLERANCE_M = 0.5
+
+
+def _wait_disarmed(link, *, timeout_s: float) -> None:
+    import time
+
+    deadline = time.monotonic() + timeout_s
+    while link.armed and time.monotonic() < deadline:
+        time.sleep(0.1)
+    if link.armed:
+        raise LinkError(f"vehicle still armed {timeout_s:g} s after the previous case")
+
+
+# ---------------------------------------------------------------------------- the campaign
+
+class Campaign:
+    """Fly ``cases`` (default: all) of ``scenario`` one after the other; see the module docstring."""
+
+    def __init__(self, scenario: str | Path | Scenario, cases: Sequence[str] | None = None,
+                 settings: CampaignSettings | None = None, **setting_fields):
+        self.scenario = api.load(scenario)
+        self.settings = replace(settings or CampaignSettings(), **setting_fields)
+        self.cases = list(cases) if cases else [c.id for c in self.scenario.cases]
+        for case_id in self.cases:
+            self.scenario.case(case_id)  # ScenarioError naming the valid ones
+
+    def _target(self) -> _Target:
+        if self.settings.connect is None:
+            return _EmulatorTarget(self.settings, self.scenario, self.scenario.case(self.cases[0]))
+        return _VehicleTarget(self.settings)
+
+    def run(self, progress: Progress = _quiet) -> CampaignReport:
+        with self._target() as target:
+            report = CampaignReport(scenario=self.scenario, target=target.label, settings=self.settings)
+            for case_id in self.cases:
+                progress(f"{case_id}: planning with {self.settings.algorithm}")
+                result = self.fly(target, case_id, progress)
+                report.results.append(result)
+                progress(f"{case_id}: {_result_line(result)}")
+        return report
+
+    def fly(self, target: _Target, case_id: str, progress: Progress = _quiet, *, plan=None) -> CaseResult:
+        """Plan (unless ``plan`` is given), upload, fly and verify one case on ``target``;
+        every HabcError becomes a failed row."""
+        case = self.scenario.case(case_id)
+        s = self.settings
+        try:
+            if plan is None:
+                plan = api.plan_case(self.scenario, case_id, algorithm=s.algorithm, seed=s.seed)
+            scenario = target.prepare(self.scenario, case)
+            mission = upload_mission(target.client, plan, scenario, end=s.end, fence=s.fence,
+                                     progress=lambda line: progress(f"{case_id}: {line}"))
+            flight, report = fly_uploaded(target.client, scenario, plan, mission,
+                                          timeout_s=s.flight_timeout_s / _time_scale(s),
+                                          verify_margin_m=s.verify_margin_m,
+                                          progress=lambda line: progress(f"{case_id}: {line}"))
+        except HabcError as error:
+            return _failed(case_id, error, plan)
+        return _result(case_id, plan, flight, report)
+
+
+def _time_scale(settings: CampaignSettings) -> float:
+    return settings.speedup if settings.connect is None else 1.0
+
+
+def _result_line(r: CaseResult) -> str:
+    if not r.passed:
+        return f"FAIL: {r.verdict}"
+    return (f"pass: flown {r.flown_length_m:.2f} m of {r.planned_length_m:.2f} m planned, "
+            f"min clearance {r.min_clearance_m:.2f} m, max cross-track {r.max_cross_track_m:.2f} m, "
+            f"{r.duration_s:.1f} s")
+
+
+def fly_case(scenario: str | Path | Scenario, case_id: str, *, plan=None, **setting_fields) -> CaseResult:
+    """One case of a campaign on its own target (the bundled emulator unless ``connect=``)."""
+    campaign = Campaign(scenario, cases=[case_id], **setting_fields)
+    with campaign._target() as target:
+        return campaign.fly(target, case_id, plan=plan)

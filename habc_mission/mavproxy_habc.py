@@ -21,10 +21,7 @@ commands on the same thread that receives packets. Errors are printed as one lin
 from __future__ import annotations
 
 import argparse
-import shlex
 import threading
-import time
-from dataclasses import replace
 from pathlib import Path
 
 try:
@@ -103,7 +100,7 @@ def _upload_parser() -> _Parser:
 def _fly_parser() -> _Parser:
     parser = _Parser(prog="habc fly", add_help=True)
     parser.add_argument("--timeout", type=float, default=300.0, dest="timeout_s",
-                        help="seconds of vehicle time before the flight fails (default 300)")
+                        help="seconds before the flight fails (default 300)")
     return parser
 
 
@@ -230,19 +227,15 @@ class HabcModule(mp_module.MPModule):
         scenario = self._need_scenario()
 
         def work():
-            from .link.items import FENCE
-            from .link.mission_protocol import upload_verified
-            from .mission import plan_to_mission
+            from .campaign import upload_mission
+            from .link.client import PymavlinkClient
 
             anchored = scenario
             if options.anchor_at_vehicle:
                 anchored = api.anchor_at_vehicle(scenario, scenario.case(plan.case), link)
-            mission = plan_to_mission(plan, anchored, autopilot=link.autopilot, end=options.end,
-                                      fence=options.fence)
-            self.say_line(upload_verified(link, list(mission.items)))
-            if options.fence:
-                self.say_line(upload_verified(link, list(mission.fence_items), mission_type=FENCE))
-            self.mission = mission
+            self.mission = None
+            self.mission = upload_mission(PymavlinkClient(link), plan, anchored, end=options.end,
+                                          fence=options.fence, progress=self.say_line)
             self.scenario = anchored
 
         self._start_job("upload", work)
@@ -257,12 +250,13 @@ class HabcModule(mp_module.MPModule):
 
         def work():
             from .campaign import fly_uploaded
+            from .link.client import PymavlinkClient
 
             self.track = []
             self.recording = True
             try:
-                report = fly_uploaded(link, scenario, plan, self.mission, timeout_s=options.timeout_s,
-                                      track=self._track_arrays, progress=self.say_line)
+                flight, report = fly_uploaded(PymavlinkClient(link), scenario, plan, self.mission,
+                                              timeout_s=options.timeout_s, progress=self.say_line)
             finally:
                 self.recording = False
             self.last_report = report
@@ -318,7 +312,7 @@ class HabcModule(mp_module.MPModule):
             raise InputError("no mission yet: habc plan CASE; habc upload")
         from .formats import write_mission_files
 
-        for path in write_mission_files(self.mission, Path(args[0])):
+        for path in write_mission_files(Path(args[0]), self.mission):
             self.say_line(f"wrote {path}")
 
     # ------------------------------------------------------------------ track

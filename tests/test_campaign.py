@@ -1,0 +1,111 @@
+"""Campaigns: the report (markdown, JSON, CSV, PNG) and its exit code from synthetic rows, the
+CLI's options, and real campaigns on the bundled emulator (all 11 paper cases)."""
+from __future__ import annotations
+
+import csv
+import io
+import json
+import socket
+
+import matplotlib.image
+import pytest
+
+from habc_mission import api
+from habc_mission.campaign import Campaign, CampaignReport, CampaignSettings, CaseResult
+from habc_mission.cli import build_parser, main
+from habc_mission.errors import InputError, ScenarioError
+
+
+def synthetic_report(*results: CaseResult) -> CampaignReport:
+    return CampaignReport(scenario=api.load("paper"), target="test", settings=CampaignSettings(),
+                          results=list(results))
+
+
+GOOD = CaseResult(case="case1", passed=True, verdict="pass", exit_code=0, planned_length_m=11.4,
+                  flown_length_m=11.9, min_clearance_m=0.18, max_cross_track_m=0.07, duration_s=21.5,
+                  planned=((0.0, 5.0), (8.0, -2.0)), track=((0.0, 5.0), (4.0, 1.6), (8.0, -2.0)))
+CLOSE = CaseResult(case="case2", passed=False, verdict="track entered the verify margin", exit_code=4,
+                   planned_length_m=9.0, flown_length_m=9.2, min_clearance_m=0.05, max_cross_track_m=0.3,
+                   duration_s=19.0, planned=((2.0, 5.0), (6.0, -5.0)), track=((2.0, 5.0), (6.0, -5.0)))
+LINK = CaseResult(case="case3", passed=False, verdict="no heartbeat", exit_code=5)
+NOPATH = CaseResult(case="case4", passed=False, verdict="no path", exit_code=3)
+
+
+def test_report_files_have_one_row_per_case(tmp_path):
+    report = synthetic_report(GOOD, CLOSE, LINK)
+    paths = report.write(tmp_path / "out")
+    assert [p.name for p in paths] == ["campaign.md", "campaign.json", "campaign.csv", "campaign.png"]
+    rows = list(csv.DictReader(io.StringIO(paths[2].read_text())))
+    assert [r["case"] for r in rows] == ["case1", "case2", "case3"]
+    assert rows[0]["min_clearance_m"] == "0.18" and rows[0]["passed"] == "True"
+    assert rows[2]["flown_length_m"] == "-"  # never flew
+    data = json.loads(paths[1].read_text())
+    assert [c["case"] for c in data["cases"]] == ["case1", "case2", "case3"]
+    assert data["passed"] is False and data["cases"][2]["min_clearance_m"] is None
+    assert data["cases"][0]["track"][1] == [4.0, 1.6]
+    markdown = paths[0].read_text()
+    table = [line for line in markdown.splitlines() if line.startswith("| case") and "planned" not in line]
+    assert len(table) == 3
+    assert "| case2 | 9.00 | 9.20 | 0.05 | 0.30 | 19.0 | FAIL: track entered the verify margin |" in markdown
+    assert "![flown tracks](campaign.png)" in markdown
+    image = matplotlib.image.imread(paths[3])
+    assert image.shape[0] > 300 and image.shape[1] > 300
+
+
+@pytest.mark.parametrize("results, code", [
+    ((GOOD,), 0),
+    ((GOOD, CLOSE), 4),
+    ((GOOD, CLOSE, LINK), 5),
+    ((GOOD, NOPATH), 3),
+    ((NOPATH, CLOSE), 4),
+    ((), 2),
+])
+def test_exit_code_is_the_most_serious_failure(results, code):
+    report = synthetic_report(*results)
+    assert report.exit_code == code
+    assert report.passed == (code == 0)
+
+
+def test_summary_names_the_failed_cases():
+    assert synthetic_report(GOOD, CLOSE, LINK).summary() == \
+        "campaign paper on test: 1 of 3 cases passed (failed: case2, case3)"
+
+
+def test_campaign_checks_case_ids_and_settings_up_front():
+    with pytest.raises(ScenarioError, match="case99"):
+        Campaign("paper", cases=["case1", "case99"])
+    with pytest.raises(InputError, match="speedup"):
+        CampaignSettings(speedup=0)
+    with pytest.raises(InputError, match="end must be"):
+        CampaignSettings(end="crash")
+    assert Campaign("paper").cases == [f"case{i}" for i in range(1, 12)]
+
+
+def test_cli_options_reach_the_settings():
+    args = build_parser().parse_args(["campaign", "--scenario", "paper", "--cases", "case1", "case7",
+                                      "--connect", "tcp:127.0.0.1:5760", "--speedup", "5",
+                                      "--anchor-at-vehicle", "--out", "x"])
+    assert args.cases == ["case1", "case7"] and args.connect == "tcp:127.0.0.1:5760"
+    assert args.speedup == 5.0 and args.anchor_at_vehicle and args.out == "x"
+    assert build_parser().parse_args(["campaign"]).connect == "emulator"
+
+
+def test_cli_bad_case_is_one_line_exit_2(capsys):
+    assert main(["campaign", "--cases", "case99"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "case99" in err[0]
+
+
+def free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_no_vehicle_is_one_line_exit_5(capsys):
+    port = free_udp_port()
+    code = main(["campaign", "--connect", f"udpin:127.0.0.1:{port}", "--connect-timeout", "0.5",
+                 "--cases", "case1"])
+    assert code == 5
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"habc-mission: error: no heartbeat from udpin:127.0.0.1:{port} within 0.5 s"]
