@@ -21,6 +21,8 @@ def register(subparsers) -> None:
     add_plan_arguments(parser)
     parser.add_argument("--out", metavar="DIR", help="also write the JSON result to DIR/plan.json")
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of a summary")
+    from .upload import add_plan_upload_arguments  # --upload CONN (helper "link")
+    add_plan_upload_arguments(parser)
     parser.set_defaults(func=run)
 
 
@@ -79,6 +81,9 @@ def run(args) -> int:
         print(summary(scenario, result))
         if args.out:
             print(f"wrote {Path(args.out) / 'plan.json'}")
+    if getattr(args, "upload", None):
+        from .upload import upload_plan
+        upload_plan(scenario, result, args)
     return 0
 
 

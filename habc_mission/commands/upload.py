@@ -3,6 +3,7 @@ read it back and compare item by item. Exit 0 only if verified; 2 bad input; 5 l
 from __future__ import annotations
 
 import argparse
+import sys
 from dataclasses import dataclass
 
 from ..errors import InputError
@@ -84,3 +85,39 @@ def run(args) -> int:
     with open_link(options) as client:
         upload_mission(client, mission)
     return 0
+
+
+# --------------------------------------------------------------------------- plan --upload
+
+def add_plan_upload_arguments(parser: argparse.ArgumentParser) -> None:
+    """`plan --upload CONN [--fence] [--end land|rtl|loiter] [--scale K]` (and the link options)."""
+    group = parser.add_argument_group("upload (plan, validate, upload, verify)")
+    group.add_argument("--upload", metavar="CONN", dest="upload",
+                       help="upload the planned mission to the vehicle at CONN and verify it "
+                            "(udpin:0.0.0.0:14550, tcp:127.0.0.1:5760, ...)")
+    group.add_argument("--fence", action="store_true",
+                       help="with --upload: also the inflated obstacles as exclusion fences, the bounds as inclusion")
+    group.add_argument("--end", choices=("land", "rtl", "loiter"), default="land",
+                       help="with --upload: how the mission ends (default land at the goal)")
+    group.add_argument("--scale", type=float, default=1.0, metavar="K",
+                       help="with --upload: fly the map K times larger")
+    group.add_argument("--backend", choices=BACKENDS, default="pymavlink", help="with --upload: client library")
+    group.add_argument("--signing-key-file", metavar="FILE", help="with --upload: MAVLink 2 signing passphrase file")
+    group.add_argument("--connect-timeout", type=float, default=DEFAULT_CONNECT_TIMEOUT_S, metavar="S",
+                       help=f"with --upload: heartbeat timeout (default {DEFAULT_CONNECT_TIMEOUT_S:g} s)")
+
+
+def upload_plan(scenario, plan, args, *, say=None) -> None:
+    """The --upload step of `plan`: mission for the vehicle's autopilot, upload, read back, compare.
+    Progress lines go to stderr when stdout carries --json."""
+    from ..mission import plan_to_mission
+    if say is None:
+        say = (lambda text: print(text, file=sys.stderr)) if getattr(args, "json", False) else print
+    if not args.scale > 0:
+        raise InputError(f"--scale must be > 0, got {args.scale:g}")
+    args.connect = args.upload
+    options = link_options(args)
+    with open_link(options) as client:
+        mission = plan_to_mission(plan, scenario, autopilot=client.autopilot, end=args.end,
+                                  scale=args.scale, fence=args.fence)
+        upload_mission(client, mission, say=say)

@@ -1,0 +1,115 @@
+"""fly_mission's monitoring (landing, live guard, failsafes, timeout) over a scripted FlightLink."""
+from __future__ import annotations
+
+import queue
+
+import numpy as np
+import pytest
+
+from habc_mission.errors import ClearanceViolation, LinkTimeout, VehicleFailsafe
+from habc_mission.link.flight import FlightEvent, Guard, fly_mission
+from habc_mission.link.items import MissionItem
+
+pytestmark = pytest.mark.timeout(30)
+
+ITEMS = [MissionItem(seq=i, frame=6, command=16, x=i * 10_000_000, y=0) for i in range(4)]
+
+
+def identity(lat_deg, lon_deg):
+    return lat_deg, lon_deg
+
+
+class ScriptedLink:
+    autopilot = "ardupilot"
+
+    def __init__(self, script: list[FlightEvent]):
+        self.script = script
+        self.actions: list[str] = []
+        self.events: queue.Queue = queue.Queue()
+
+    def open_events(self):
+        self.events.put(FlightEvent("state", armed=False, mode="GUIDED"))
+        return self.events
+
+    def close_events(self):
+        self.actions.append("closed")
+
+    def start(self, *, altitude_m):
+        self.actions.append(f"start {altitude_m:g}")
+        for event in self.script:
+            self.events.put(event)
+
+    def brake(self):
+        self.actions.append("brake")
+
+    def return_to_launch(self):
+        self.actions.append("rtl")
+
+    def mission_mode(self):
+        return "AUTO"
+
+    def seconds_since_heartbeat(self):
+        return 0.0
+
+
+def pos(t, x, y=0.0):
+    return FlightEvent("position", t_s=t, lat_deg=x, lon_deg=y, rel_alt_m=2.0)
+
+
+ARMED_AUTO = FlightEvent("state", armed=True, mode="AUTO")
+
+
+def test_flight_ends_at_disarm_with_a_sorted_deduplicated_track():
+    script = [ARMED_AUTO, FlightEvent("current", seq=1), pos(0.0, 0.0), pos(0.2, 0.5), pos(0.1, 0.25),
+              pos(0.2, 0.5), FlightEvent("reached", seq=1), FlightEvent("current", seq=2), pos(0.3, 1.0),
+              FlightEvent("state", armed=False, mode="AUTO")]
+    link = ScriptedLink(script)
+    seen = []
+    result = fly_mission(link, items=ITEMS, to_local=identity, altitude_m=2.0, timeout_s=5,
+                         on_progress=seen.append)
+    assert result.ended == "landed"
+    assert np.allclose(result.t_s, [0.0, 0.1, 0.2, 0.3])
+    assert np.allclose(result.x_m, [0.0, 0.25, 0.5, 1.0])
+    assert result.reached == (1,)
+    assert [p.seq for p in seen][:1] == [1] and seen[-1].seq == 2
+    assert link.actions[0] == "start 2" and link.actions[-1] == "closed"
+
+
+def test_guard_brakes_then_rtl_and_keeps_the_partial_track():
+    script = [ARMED_AUTO, pos(0.0, 0.0), pos(0.1, 1.0), pos(0.2, 1.9), pos(0.3, 2.5)]
+    link = ScriptedLink(script)
+    guard = Guard(lambda x, y: ("wall", abs(2.0 - x)), threshold_m=0.2)
+    with pytest.raises(ClearanceViolation, match=r"within 0.10 m of obstacle 'wall'") as info:
+        fly_mission(link, items=ITEMS, to_local=identity, altitude_m=2.0, timeout_s=5, guard=guard)
+    assert link.actions[1:3] == ["brake", "rtl"]
+    assert len(info.value.flight.t_s) == 3
+
+
+def test_failsafe_text_fails_the_flight():
+    link = ScriptedLink([ARMED_AUTO, pos(0.0, 0.0), FlightEvent("text", text="GCS Failsafe - RTL")])
+    with pytest.raises(VehicleFailsafe, match="GCS Failsafe"):
+        fly_mission(link, items=ITEMS, to_local=identity, altitude_m=2.0, timeout_s=5)
+
+
+def test_uncommanded_mode_change_fails_unless_it_is_the_planned_rtl():
+    change = [ARMED_AUTO, pos(0.0, 0.0), FlightEvent("current", seq=1), FlightEvent("state", armed=True, mode="RTL")]
+    with pytest.raises(VehicleFailsafe, match="left AUTO for RTL"):
+        fly_mission(ScriptedLink(change), items=ITEMS, to_local=identity, altitude_m=2.0, timeout_s=5)
+    planned = [ARMED_AUTO, pos(0.0, 0.0), FlightEvent("current", seq=3), FlightEvent("state", armed=True, mode="RTL"),
+               pos(1.0, 0.0), FlightEvent("state", armed=False, mode="RTL")]
+    result = fly_mission(ScriptedLink(planned), items=ITEMS, to_local=identity, altitude_m=2.0, timeout_s=5,
+                         end="rtl")
+    assert result.ended == "landed" and len(result.t_s) == 2
+
+
+def test_no_landing_is_a_timeout():
+    with pytest.raises(LinkTimeout, match="did not finish within 0.5 s"):
+        fly_mission(ScriptedLink([ARMED_AUTO, pos(0.0, 0.0)]), items=ITEMS, to_local=identity,
+                    altitude_m=2.0, timeout_s=0.5)
+
+
+def test_loiter_ending_stops_at_the_last_item():
+    script = [ARMED_AUTO, pos(0.0, 0.0), FlightEvent("reached", seq=3)]
+    result = fly_mission(ScriptedLink(script), items=ITEMS, to_local=identity, altitude_m=2.0, timeout_s=5,
+                         end="loiter")
+    assert result.ended == "loitering"
