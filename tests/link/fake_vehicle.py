@@ -28,6 +28,8 @@ class Script:
     empty_downloads: int = 0  # answer the first N MISSION_REQUEST_LIST with count 0
     command_results: dict[int, list[int]] = field(default_factory=dict)  # command -> results in order
     refusal_text: str = "PreArm: Need Position Estimate"
+    drop_commands: int = 0  # ignore the first N COMMAND_LONG (the client must resend)
+    signing_key: bytes | None = None  # sign, and drop unsigned or wrongly signed messages
 
 
 class FakeVehicle:
@@ -35,6 +37,9 @@ class FakeVehicle:
         self.script = script or Script()
         self.conn = mavutil.mavlink_connection("udpin:127.0.0.1:0", source_system=1, source_component=1)
         self.port = self.conn.port.getsockname()[1]
+        if self.script.signing_key is not None:
+            self.conn.setup_signing(self.script.signing_key, sign_outgoing=True,
+                                    allow_unsigned_callback=lambda mav, msg_id: False)
         self.missions: dict[int, list] = {0: [], 1: [], 2: []}
         self.received_counts = 0
         self.commands: list = []
@@ -133,6 +138,9 @@ class FakeVehicle:
                 it.param3, it.param4, x, y, it.z, msg.mission_type))
         elif kind == "COMMAND_LONG":
             self.commands.append(msg)
+            if s.drop_commands > 0:
+                s.drop_commands -= 1
+                return
             results = s.command_results.get(msg.command)
             result = results.pop(0) if results else mav.MAV_RESULT_ACCEPTED
             if result != mav.MAV_RESULT_ACCEPTED:

@@ -121,9 +121,25 @@ def test_arm_retries_temporarily_rejected_then_explains_failure():
 
 
 def test_command_is_retransmitted_with_increasing_confirmation():
-    script = Script(heartbeat=True)
-    with FakeVehicle(script) as vehicle, connection.connect(vehicle.url, timeout_s=5) as client:
-        # The fake answers every COMMAND_LONG; check the confirmation field on a forced resend.
-        commands.set_mode(client, "GUIDED")
+    with FakeVehicle(Script(drop_commands=2)) as vehicle, connection.connect(vehicle.url, timeout_s=5) as client:
+        commands.command_long(client, mav.MAV_CMD_DO_SET_MODE, (1, 4), timeout_s=0.3)
         sent = [c for c in vehicle.commands if c.command == mav.MAV_CMD_DO_SET_MODE]
-        assert sent and sent[0].param2 == 4 and sent[0].confirmation == 0
+        assert [c.confirmation for c in sent] == [0, 1, 2]
+        assert sent[0].param2 == 4
+
+
+def test_silent_vehicle_gives_a_command_timeout():
+    with FakeVehicle(Script(drop_commands=100)) as vehicle, connection.connect(vehicle.url, timeout_s=5) as client:
+        with pytest.raises(LinkTimeout, match="no COMMAND_ACK for arm .* after 3 tries of 0.2 s"):
+            commands.command_long(client, mav.MAV_CMD_COMPONENT_ARM_DISARM, (1,), label="arm",
+                                  timeout_s=0.2, retries=2)
+
+
+def test_signed_client_is_obeyed_and_unsigned_one_ignored():
+    key = connection.signing_key_from_passphrase("habc test key")
+    with FakeVehicle(Script(signing_key=key)) as vehicle:
+        with connection.connect(vehicle.url, timeout_s=5, signing_key=key) as client:
+            assert mission_protocol.upload_verified(client, _items(4)) == "uploaded 4 items, verified"
+        with connection.connect(vehicle.url, timeout_s=5) as unsigned:
+            with pytest.raises(LinkTimeout):
+                mission_protocol.upload(unsigned, _items(4), timeout_s=0.2, retries=1)
