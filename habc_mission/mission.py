@@ -515,14 +515,17 @@ def fence_polygon(obstacle: Obstacle, margin_m: float, max_vertices: int = FENCE
     n-gon of a convex obstacle, else a simplified-and-regrown offset."""
     inflated = obstacle.inflated(margin_m)
     target = inflated.buffer(-1e-9) if margin_m > 0 else inflated
-    candidate = obstacle.geometry.buffer(margin_m, join_style="mitre", mitre_limit=_FENCE_MITRE_LIMIT) \
+    # Offset by the inflation's own reach (Obstacle.inflated may buffer slightly more than margin_m).
+    reach = float(np.max(shapely.distance(obstacle.geometry.exterior, shapely.points(
+        np.asarray(inflated.exterior.coords))))) if margin_m > 0 else 0.0
+    candidate = obstacle.geometry.buffer(reach, join_style="mitre", mitre_limit=_FENCE_MITRE_LIMIT) \
         if margin_m > 0 else obstacle.geometry
     if _vertex_count(candidate) <= max_vertices and candidate.contains(target):
         return orient(candidate)
     hull = inflated.convex_hull
     if hull.area - inflated.area <= 1e-9 * max(hull.area, 1.0) + 1e-12:
         return orient(_circumscribed_ngon(inflated, max_vertices))
-    tolerance = max(margin_m, 1e-3) * 0.25
+    tolerance = max(reach, 1e-3) * 0.25
     for _ in range(40):
         simplified = inflated.simplify(tolerance, preserve_topology=True)
         grown = simplified.buffer(tolerance, join_style="mitre", mitre_limit=_FENCE_MITRE_LIMIT)
@@ -537,7 +540,7 @@ def fence_items(scenario: Scenario, *, margin_m: float) -> list[MissionItem]:
     """FENCE items for ``scenario`` (already scaled): the bounds as an inclusion polygon, then one
     exclusion polygon per non-circle obstacle inflated by ``margin_m`` (<= FENCE_MAX_VERTICES
     vertices, a superset of the round inflation), then one exclusion circle per circle obstacle
-    (radius: the circumscribing polygon's vertex radius plus the margin). Frame MAV_FRAME_GLOBAL.
+    (radius: the farthest vertex of its inflated circumscribing polygon). Frame MAV_FRAME_GLOBAL.
 
     The default margin (plan_to_mission) is the flight margin, half the planning margin: a path
     the planner keeps ``margin`` away is then never inside the fence, even with the polygon's
@@ -550,8 +553,9 @@ def fence_items(scenario: Scenario, *, margin_m: float) -> list[MissionItem]:
     circles: list[tuple[Point, float]] = []
     for obstacle in scenario.obstacles:
         if obstacle.kind == "circle" and obstacle.center is not None and obstacle.radius_m is not None:
-            vertex_radius = obstacle.radius_m / math.cos(math.pi / _curve_vertices(obstacle))
-            circles.append((obstacle.center, vertex_radius + margin_m))
+            # the farthest vertex of the inflated circumscribing polygon: contains it entirely
+            outline = np.asarray(obstacle.inflated(margin_m).exterior.coords)
+            circles.append((obstacle.center, float(np.max(np.hypot(*(outline - obstacle.center).T)))))
         else:
             polygons.append((mavlink2.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION, fence_polygon(obstacle, margin_m)))
     items = []
@@ -566,10 +570,6 @@ def fence_items(scenario: Scenario, *, margin_m: float) -> list[MissionItem]:
         items.append(MissionItem(seq=0, frame=FRAME_FENCE, command=mavlink2.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION,
                                  param1=float(radius), x=la, y=lo, mission_type=FENCE))
     return [it.with_seq(s) for s, it in enumerate(items)]
-
-
-def _curve_vertices(obstacle: Obstacle) -> int:
-    return _vertex_count(obstacle.geometry)
 
 
 @dataclass(frozen=True)
