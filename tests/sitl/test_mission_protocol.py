@@ -679,3 +679,96 @@ def test_error_ack_from_partner_ends_upload_keeping_mission():
     v.rx(count(2), link)
     v.rx(mavlink2.MAVLink_mission_ack_message(1, 1, C.MAV_MISSION_ERROR, MISSION), link)
     assert v.proto.state == "idle" and v.store.items(MISSION) == before
+
+
+# ---------------------------------------------------------------- lossy link, end to end
+
+class LossyWire:
+    """Messages delivered after a random delay; some lost, some duplicated (hence reordered)."""
+
+    def __init__(self, rng, clock, *, loss, duplicate) -> None:
+        self.rng, self.clock, self.loss, self.duplicate = rng, clock, loss, duplicate
+        self.in_flight: list[tuple[float, int, object]] = []
+        self._n = 0
+
+    def send(self, msg) -> None:
+        copies = 0 if self.rng.random() < self.loss else 1
+        copies += int(self.rng.random() < self.duplicate)
+        for _ in range(copies):
+            self._n += 1
+            self.in_flight.append((self.clock.t + self.rng.uniform(0.001, 0.08), self._n, msg))
+
+    def due(self) -> list:
+        now = self.clock.t
+        ready = sorted(m for m in self.in_flight if m[0] <= now)
+        self.in_flight = [m for m in self.in_flight if m[0] > now]
+        return [m[2] for m in ready]
+
+
+class SpecClient:
+    """Ground-station side per the spec: resend COUNT / last item after 1.5 s without an answer,
+    give up after 5 retries."""
+
+    def __init__(self, items, clock, wire) -> None:
+        self.items, self.clock, self.wire = items, clock, wire
+        self.result = None
+        self.retries = 0
+        self.last_sent = count(len(items))
+        self.sent_at = clock.t
+        wire.send(wire_msg(self.last_sent))
+
+    def on(self, msg) -> None:
+        if self.result is not None or msg.get_type() not in ("MISSION_REQUEST", "MISSION_REQUEST_INT", "MISSION_ACK"):
+            return
+        if msg.get_type() == "MISSION_ACK":
+            self.result = msg.type
+            return
+        self.last_sent = item_int(self.items[msg.seq])
+        self.sent_at, self.retries = self.clock.t, 0
+        self.wire.send(wire_msg(self.last_sent))
+
+    def tick(self) -> None:
+        if self.result is None and self.clock.t - self.sent_at > 1.5:
+            self.retries += 1
+            if self.retries > 5:
+                self.result = "gave up"
+                return
+            self.sent_at = self.clock.t
+            self.wire.send(wire_msg(self.last_sent))
+
+
+def wire_msg(msg):
+    return wire(msg)
+
+
+@pytest.mark.parametrize("behaviour", [ARDUPILOT, PX4], ids=["ardupilot", "px4"])
+@pytest.mark.parametrize("loss", [0.2, 0.6])
+@pytest.mark.parametrize("seed", range(8))
+def test_upload_over_lossy_link_is_complete_or_absent(behaviour, loss, seed):
+    import random
+    rng = random.Random(seed)
+    v = Vehicle(behaviour)
+    old = [waypoint(i, lat=-35.0) for i in range(3)]
+    v.store.replace(MISSION, old)
+    up = LossyWire(rng, v.clock, loss=loss, duplicate=0.1)    # GCS -> vehicle
+    down = LossyWire(rng, v.clock, loss=loss, duplicate=0.1)  # vehicle -> GCS
+    items = [waypoint(i, lat=-35.1 - i * 1e-5) for i in range(30)]
+    client = SpecClient(items, v.clock, up)
+    for _ in range(200_000):
+        v.clock.t += 0.01
+        for msg in up.due():
+            v.proto.handle(msg, down)
+        v.proto.tick()
+        for msg in down.due():
+            client.on(wire(msg, 1, 1))
+        client.tick()
+        if client.result is not None and v.proto.state != "receiving" and not up.in_flight:
+            break
+    stored = v.store.items(MISSION)
+    expected = tuple(items) if not behaviour.home_at_seq0 else (v.proto.home_item(),) + tuple(items[1:])
+    assert stored in (tuple(old), expected), "only the old or the complete new mission may be stored"
+    if client.result == C.MAV_MISSION_ACCEPTED:
+        assert stored == expected
+    if loss < 0.5:
+        assert client.result == C.MAV_MISSION_ACCEPTED  # the retries are enough at 20 % loss
+    assert v.proto.state != "receiving"
