@@ -557,6 +557,9 @@ def _home_tuple(home: Any) -> tuple[float, float, float]:
     if home is None:
         return 0.0, 0.0, 0.0
     if hasattr(home, "lat_deg"):
-        return float(home.lat_deg), float(home.lon_deg), float(getattr(home, "alt_m", 0.0))
-    lat_deg, lon_deg, alt_m = (float(v) for v in tuple(home)[:3])
-    return lat_deg, lon_deg, alt_m
+        values = (float(home.lat_deg), float(home.lon_deg), float(getattr(home, "alt_m", 0.0)))
+    else:
+        values = tuple(float(v) for v in tuple(home)[:3])
+    if len(values) != 3 or not all(math.isfinite(v) for v in values):
+        return 0.0, 0.0, 0.0  # no usable home yet: report zeros, as ArduPilot does before home is set
+    return values

@@ -772,3 +772,11 @@ def test_upload_over_lossy_link_is_complete_or_absent(behaviour, loss, seed):
     if loss < 0.5:
         assert client.result == C.MAV_MISSION_ACCEPTED  # the retries are enough at 20 % loss
     assert v.proto.state != "receiving"
+
+
+@pytest.mark.parametrize("home", [None, (math.nan, 1.0, 2.0), (1.0, 2.0)])
+def test_home_not_set_downloads_zeros(home):
+    v, link = Vehicle(ARDUPILOT), FakeLink()
+    v.home = home
+    (item,) = v.download(link)
+    assert (item.x, item.y, item.z) == (0, 0, 0.0)
