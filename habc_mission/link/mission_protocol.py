@@ -83,6 +83,13 @@ def upload(client: MavlinkClient, items: list[MissionItem], *, mission_type: int
             try:
                 _upload_once(client, items, mission_type, timeout_s, retries)
                 return
+            except _AckLost as lost:
+                # Every item went out but the final MISSION_ACK never came (a lossy link): the
+                # vehicle may well have the mission. Read it back; only an equal copy counts.
+                back = _download_once(client, mission_type, timeout_s, retries)
+                if not compare_items(items, back, home_at_zero=client.home_is_item_zero):
+                    return
+                raise LinkTimeout(str(lost)) from None
             except MissionRejected as error:
                 # NO_SPACE before any item was requested: ArduPilot's storage is not ready yet.
                 if (error.result_name == "MAV_MISSION_NO_SPACE" and getattr(error, "before_items", False)
@@ -90,6 +97,10 @@ def upload(client: MavlinkClient, items: list[MissionItem], *, mission_type: int
                     time.sleep(0.5)
                     continue
                 raise
+
+
+class _AckLost(LinkTimeout):
+    """Internal: the upload sent every item but saw no final MISSION_ACK."""
 
 
 def _upload_once(client, items, mission_type, timeout_s, retries) -> None:
@@ -110,6 +121,9 @@ def _upload_once(client, items, mission_type, timeout_s, retries) -> None:
             except LinkTimeout:
                 misses += 1
                 if misses > retries:
+                    if count and highest_sent == count - 1:
+                        raise _AckLost(f"{what} upload to {client.endpoint.text}: all {count} items sent "
+                                       f"but no MISSION_ACK within {retries + 1} tries of {timeout_s:g} s")
                     where = (f"after item {last_seq} of {count}" if last_seq >= 0
                              else "to MISSION_COUNT")
                     raise LinkTimeout(f"{what} upload to {client.endpoint.text} stalled: no answer "

@@ -28,6 +28,7 @@ class Script:
     empty_downloads: int = 0  # answer the first N MISSION_REQUEST_LIST with count 0
     command_results: dict[int, list[int]] = field(default_factory=dict)  # command -> results in order
     refusal_text: str = "PreArm: Need Position Estimate"
+    drop_final_acks: int = 0  # complete the upload but lose its MISSION_ACK
     drop_commands: int = 0  # ignore the first N COMMAND_LONG (the client must resend)
     signing_key: bytes | None = None  # sign, and drop unsigned or wrongly signed messages
 
@@ -111,6 +112,9 @@ class FakeVehicle:
             if len(up["items"]) == up["count"]:
                 self.missions[up["type"]] = [up["items"][i] for i in range(up["count"])]
                 self._upload = None
+                if s.drop_final_acks > 0:
+                    s.drop_final_acks -= 1
+                    return
                 self._send(self.conn.mav.mission_ack_encode(255, 190, mav.MAV_MISSION_ACCEPTED, up["type"]))
                 return
             if s.duplicate_requests and msg.seq > 0 and msg.seq % 3 == 0:

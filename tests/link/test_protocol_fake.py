@@ -86,6 +86,12 @@ def test_px4_style_int_requests_and_empty_first_download():
         assert mission_protocol.upload_verified(client, _items(5)) == "uploaded 5 items, verified"
 
 
+def test_lost_final_ack_is_settled_by_reading_the_mission_back():
+    with FakeVehicle(Script(drop_final_acks=1)) as vehicle, connection.connect(vehicle.url, timeout_s=5) as client:
+        mission_protocol.upload(client, _items(5), timeout_s=0.2, retries=2)
+        assert len(vehicle.missions[0]) == 5
+
+
 def test_refused_item_names_the_result():
     with FakeVehicle(Script(reject_item=3)) as vehicle, connection.connect(vehicle.url, timeout_s=5) as client:
         with pytest.raises(MissionRejected, match="vehicle rejected mission item 3: MAV_MISSION_UNSUPPORTED_FRAME"):
