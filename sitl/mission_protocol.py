@@ -26,6 +26,7 @@ from __future__ import annotations
 import logging
 import math
 import threading
+import time
 from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any, Callable, Mapping, Protocol
@@ -121,6 +122,7 @@ class _Upload:
     items: list[MissionItem] = field(default_factory=list)
     last_request_s: float = 0.0
     retries: int = 0
+    last_progress_wall_s: float = 0.0
     int_mode: bool = False
 
     @property
@@ -150,12 +152,18 @@ class MissionProtocol:
 
     ``home()`` returns (lat_deg, lon_deg, alt_m AMSL) — or an object with those attributes, or
     None before home is set; ``send_all(msg)`` broadcasts on every link.
+
+    Re-requests are paced in ``now()`` seconds (the simulated clock, as on a real autopilot's SITL),
+    but an upload is abandoned only once the partner has also been silent for as long in
+    ``wall_now()`` seconds: at --speedup 50 a real-time client is not cut off after 0.1 s of
+    wall time when the machine is busy.
     """
 
     def __init__(self, store: MissionStore, behaviour: MissionBehaviour = ARDUPILOT, *,
                  now: Callable[[], float], home: Callable[[], Any], send_all: Callable[[Any], None],
                  sysid: int = 1, compid: int = 1,
-                 mission_state: Callable[[], int] | None = None) -> None:
+                 mission_state: Callable[[], int] | None = None,
+                 wall_now: Callable[[], float] = time.monotonic) -> None:
         self.store = store
         self.behaviour = behaviour
         self._now = now
@@ -164,6 +172,7 @@ class MissionProtocol:
         self.sysid = sysid
         self.compid = compid
         self._mission_state = mission_state
+        self._wall_now = wall_now
         self._boot_s = now()
         self._upload: _Upload | None = None
         self._downloads: dict[tuple[int, int, int, int], _Download] = {}
@@ -217,7 +226,9 @@ class MissionProtocol:
             now = self._now()
             upload = self._upload
             if upload is not None and now - upload.last_request_s >= self.behaviour.item_timeout_s:
-                if upload.retries >= self.behaviour.max_retries:
+                silent_wall_s = self._wall_now() - upload.last_progress_wall_s
+                if (upload.retries >= self.behaviour.max_retries
+                        and silent_wall_s >= self.behaviour.item_timeout_s * self.behaviour.max_retries):
                     # Spec "Timeouts and Retries": give up after the retries and return to idle;
                     # ArduPilot tells the partner with OPERATION_CANCELLED. The stored list is untouched.
                     self._abort(_C.MAV_MISSION_OPERATION_CANCELLED,
@@ -291,7 +302,8 @@ class MissionProtocol:
             self._remember_ack(msg, link, mission_type, -1, ACCEPTED)
             self._ack(link, msg, ACCEPTED, mission_type)
             return
-        self._upload = _Upload(msg.get_srcSystem(), msg.get_srcComponent(), link, mission_type, count)
+        self._upload = _Upload(msg.get_srcSystem(), msg.get_srcComponent(), link, mission_type, count,
+                               last_progress_wall_s=self._wall_now())
         self._last_ack = None
         self._request_item(self._upload)
 
@@ -329,6 +341,7 @@ class MissionProtocol:
                 return
         upload.items.append(item)
         upload.retries = 0
+        upload.last_progress_wall_s = self._wall_now()
         if upload.expected_seq < upload.count:
             self._request_item(upload)
             return

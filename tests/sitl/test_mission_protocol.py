@@ -77,6 +77,7 @@ class Vehicle:
         self.store = MissionStore(behaviour.capacity)
         self.broadcast = FakeLink()
         self.home = HOME
+        kwargs.setdefault("wall_now", self.clock)
         self.proto = MissionProtocol(self.store, behaviour, now=self.clock, home=lambda: self.home,
                                      send_all=self.broadcast.send, **kwargs)
 
@@ -780,3 +781,19 @@ def test_home_not_set_downloads_zeros(home):
     v.home = home
     (item,) = v.download(link)
     assert (item.x, item.y, item.z) == (0, 0, 0.0)
+
+
+def test_abandon_waits_for_wall_time_too():
+    """At high speedup the simulated retries run out long before a real-time partner is late."""
+    wall = Clock()
+    v, link = Vehicle(PX4, wall_now=wall), FakeLink()
+    v.rx(count(2), link)
+    for _ in range(PX4.max_retries * 3):
+        v.clock.t += PX4.item_timeout_s  # simulated time races ahead, the wall clock stands still
+        v.proto.tick()
+    assert v.proto.state == "receiving"
+    assert all(m.get_type() == "MISSION_REQUEST" for m in link.take())
+    wall.t += PX4.item_timeout_s * PX4.max_retries
+    v.clock.t += PX4.item_timeout_s
+    v.proto.tick()
+    assert link.take()[-1].type == C.MAV_MISSION_OPERATION_CANCELLED
