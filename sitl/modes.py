@@ -1,0 +1,504 @@
+"""Flight modes as explicit classes, after ArduCopter's mode.h: ``enter()`` may refuse (returns the
+reason), ``tick(dt)`` returns the setpoint for the position controller, ``exit()`` cleans up.
+AUTO runs each mission item as a start/verify pair.
+
+The guidance pieces modes share (hold a point, fly a path of legs, take off, land, return to
+launch) are small classes too; a mode composes them. Modes talk to the vehicle only through the
+methods documented on ``sitl.vehicle.Vehicle`` (state, limits, home, store, messages).
+"""
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+from sitl.physics import Setpoint, Vec3
+from sitl.trajectory import Leg, Path, corner_start_time
+
+if TYPE_CHECKING:
+    from sitl.vehicle import Vehicle
+
+C = mavlink2
+NAV_COMMANDS = frozenset({
+    C.MAV_CMD_NAV_WAYPOINT, C.MAV_CMD_NAV_TAKEOFF, C.MAV_CMD_NAV_LAND,
+    C.MAV_CMD_NAV_RETURN_TO_LAUNCH, C.MAV_CMD_NAV_LOITER_UNLIM, C.MAV_CMD_NAV_LOITER_TIME,
+    C.MAV_CMD_NAV_LOITER_TURNS, C.MAV_CMD_NAV_SPLINE_WAYPOINT, C.MAV_CMD_NAV_DELAY,
+    C.MAV_CMD_NAV_LOITER_TO_ALT,
+})
+
+
+# -- guidance pieces -------------------------------------------------------------------------------
+class Hold:
+    """Stop and hold a point (the stopping point of the current motion, or a given one)."""
+
+    def __init__(self, v: "Vehicle", point: Vec3 | None = None) -> None:
+        if point is None:
+            point = v.stopping_point()
+        if v.landed:
+            point = (v.state.n_m, v.state.e_m, 0.0)
+        self.point = point
+        self.yaw = v.state.yaw_rad
+
+    def tick(self, v: "Vehicle", dt: float) -> Setpoint:
+        if v.landed:
+            return Setpoint(pos=(self.point[0], self.point[1], None), vel=(0.0, 0.0, 0.5),
+                            yaw_rad=self.yaw)
+        return Setpoint(pos=self.point, yaw_rad=self.yaw)
+
+    @property
+    def done(self) -> bool:
+        return True
+
+
+class Fly:
+    """Follow a Path of legs; the vehicle faces the direction of travel."""
+
+    def __init__(self, v: "Vehicle", end: Vec3, *, v_start: float | None = None,
+                 start: Vec3 | None = None) -> None:
+        start = start if start is not None else v.state.pos
+        if v_start is None:
+            v_start = _speed_towards(v, start, end)
+        self.path = Path(Leg(start, end, v.leg_limits(), v_start=v_start))
+        self.yaw = v.state.yaw_rad
+        self._limits_version = v.limits_version
+
+    @property
+    def end(self) -> Vec3:
+        return self.path.leg.end
+
+    def tick(self, v: "Vehicle", dt: float) -> Setpoint:
+        if v.limits_version != self._limits_version:
+            self._limits_version = v.limits_version
+            self.path.replan(v.leg_limits())
+        self.path.advance(dt)
+        pos, vel, acc = self.path.target()
+        if math.hypot(vel[0], vel[1]) > 0.3:
+            self.yaw = math.atan2(vel[1], vel[0])
+        return Setpoint(pos=pos, vel=vel, acc=acc, yaw_rad=self.yaw)
+
+    @property
+    def done(self) -> bool:
+        return self.path.finished
+
+
+def _speed_towards(v: "Vehicle", start: Vec3, end: Vec3) -> float:
+    d = [end[i] - start[i] for i in range(3)]
+    length = math.sqrt(sum(c * c for c in d))
+    if length < 1e-6:
+        return 0.0
+    vel = v.state.vel
+    return max(0.0, sum(vel[i] * d[i] for i in range(3)) / length)
+
+
+class Takeoff:
+    """Climb vertically to ``alt_m`` above home at the takeoff speed."""
+
+    def __init__(self, v: "Vehicle", alt_m: float) -> None:
+        s = v.state
+        self.target_alt_m = alt_m
+        self.fly = Fly(v, (s.n_m, s.e_m, v.home_ned[2] - alt_m), v_start=0.0,
+                       start=(s.n_m, s.e_m, min(s.d_m, 0.0)))
+
+    def tick(self, v: "Vehicle", dt: float) -> Setpoint:
+        return self.fly.tick(v, dt)
+
+    def reached(self, v: "Vehicle") -> bool:
+        return self.fly.done and abs(v.alt_rel_m - self.target_alt_m) < 0.5
+
+
+class Land:
+    """Hold position horizontally and descend: fast above LAND_ALT_LOW, slow below it."""
+
+    def __init__(self, v: "Vehicle", point: Vec3 | None = None) -> None:
+        self.hold = Hold(v, point)
+        self.yaw = v.state.yaw_rad
+
+    def tick(self, v: "Vehicle", dt: float) -> Setpoint:
+        lim = v.limits
+        alt = v.alt_rel_m
+        speed = lim.land_speed_high_m_s if alt > lim.land_alt_low_m else lim.land_speed_m_s
+        p = self.hold.point
+        return Setpoint(pos=(p[0], p[1], None), vel=(0.0, 0.0, speed), yaw_rad=self.yaw,
+                        thrust=not v.landed)
+
+
+class ReturnToLaunch:
+    """Climb to the return altitude, fly home, loiter, descend, land (ArduPilot RTL / PX4 RTL)."""
+
+    def __init__(self, v: "Vehicle") -> None:
+        self.phase = "climb"
+        self.phase_start = v.now()
+        lim = v.limits
+        s = v.state
+        alt = max(v.alt_rel_m, lim.rtl_alt_m)
+        self.return_alt_m = alt
+        self.piece = Fly(v, (s.n_m, s.e_m, v.home_ned[2] - alt), v_start=0.0)
+        if v.landed:
+            self.phase, self.piece = "land", Land(v)
+
+    def tick(self, v: "Vehicle", dt: float) -> Setpoint:
+        lim = v.limits
+        home = v.home_ned
+        if self.phase == "climb" and self.piece.done:
+            self._next(v, "return", Fly(v, (home[0], home[1], home[2] - self.return_alt_m),
+                                        v_start=0.0))
+        elif self.phase == "return" and self.piece.done:
+            self._next(v, "loiter", Hold(v, self.piece.end))
+        elif self.phase == "loiter" and v.now() - self.phase_start >= lim.rtl_loiter_s:
+            final = lim.rtl_descend_alt_m
+            if v.personality.name == "px4" and final < self.return_alt_m:
+                self._next(v, "descend", Fly(v, (home[0], home[1], home[2] - final), v_start=0.0))
+            elif v.personality.name == "ardupilot" and final > 0.0:
+                self._next(v, "descend", Fly(v, (home[0], home[1], home[2] - final), v_start=0.0))
+            else:
+                self._next(v, "land", Land(v, (home[0], home[1], v.state.d_m)))
+        elif self.phase == "descend" and self.piece.done:
+            if v.personality.name == "px4":
+                self._next(v, "land", Land(v, (home[0], home[1], v.state.d_m)))
+            else:
+                self._next(v, "hold", Hold(v, self.piece.end))
+        return self.piece.tick(v, dt)
+
+    def _next(self, v: "Vehicle", phase: str, piece) -> None:
+        self.phase, self.piece, self.phase_start = phase, piece, v.now()
+
+    @property
+    def landing(self) -> bool:
+        return self.phase == "land"
+
+
+# -- modes --------------------------------------------------------------------------------------
+class Mode:
+    """A flight mode. Subclasses override ``enter``/``tick``/``exit``."""
+
+    allows_arming = True
+    landing = False
+
+    def __init__(self, v: "Vehicle", name: str) -> None:
+        self.v = v
+        self.name = name
+
+    def enter(self) -> str | None:
+        return None
+
+    def tick(self, dt: float) -> Setpoint:
+        raise NotImplementedError
+
+    def exit(self) -> None:
+        pass
+
+
+class HoldMode(Mode):
+    """LOITER, BRAKE, POSHOLD, AUTO.LOITER, POSCTL ... and, without RC sticks, the manual modes."""
+
+    def enter(self) -> str | None:
+        self.piece = Hold(self.v)
+        return None
+
+    def tick(self, dt: float) -> Setpoint:
+        if self.v.landed and not isinstance(self.piece, Takeoff):
+            self.piece = Hold(self.v)
+        elif isinstance(self.piece, Takeoff) and self.piece.reached(self.v):
+            self.piece = Hold(self.v, self.piece.fly.end)
+        return self.piece.tick(self.v, dt)
+
+    def takeoff(self, alt_m: float) -> None:
+        self.piece = Takeoff(self.v, alt_m)
+
+
+class GuidedMode(HoldMode):
+    """GUIDED (ArduPilot) / OFFBOARD and the reposition target of PX4's Hold."""
+
+    def goto(self, point: Vec3) -> None:
+        if self.v.landed:
+            return
+        self.piece = Fly(self.v, point)
+
+    def velocity(self, vel: Vec3, until_s: float) -> None:
+        self.piece = _Velocity(vel, until_s)
+
+    def tick(self, dt: float) -> Setpoint:
+        if isinstance(self.piece, _Velocity) and self.v.now() > self.piece.until_s:
+            self.piece = Hold(self.v)
+        return super().tick(dt)
+
+
+class _Velocity:
+    def __init__(self, vel: Vec3, until_s: float) -> None:
+        self.vel, self.until_s = vel, until_s
+
+    def tick(self, v: "Vehicle", dt: float) -> Setpoint:
+        yaw = math.atan2(self.vel[1], self.vel[0]) if math.hypot(*self.vel[:2]) > 0.3 else None
+        return Setpoint(pos=None, vel=self.vel, yaw_rad=yaw)
+
+
+class TakeoffMode(Mode):
+    """PX4 AUTO.TAKEOFF: climb to the requested altitude, then AUTO.LOITER."""
+
+    def enter(self) -> str | None:
+        self.piece = Hold(self.v)
+        self.alt_m = self.v.pending_takeoff_alt_m or self.v.limits.takeoff_alt_m
+        if self.v.armed:
+            self.piece = Takeoff(self.v, self.alt_m)
+        return None
+
+    def tick(self, dt: float) -> Setpoint:
+        v = self.v
+        if isinstance(self.piece, Hold) and v.armed and v.landed:
+            self.piece = Takeoff(v, self.alt_m)
+        if isinstance(self.piece, Takeoff) and self.piece.reached(v):
+            v.set_mode(v.personality.mode_names["hold"])
+        return self.piece.tick(v, dt)
+
+
+class LandMode(Mode):
+    landing = True
+
+    def enter(self) -> str | None:
+        self.piece = Land(self.v)
+        return None
+
+    def tick(self, dt: float) -> Setpoint:
+        return self.piece.tick(self.v, dt)
+
+
+class RtlMode(Mode):
+    def enter(self) -> str | None:
+        if not self.v.home_set:
+            return "home not set"
+        self.piece = ReturnToLaunch(self.v)
+        return None
+
+    def tick(self, dt: float) -> Setpoint:
+        return self.piece.tick(self.v, dt)
+
+    @property
+    def landing(self) -> bool:
+        return self.piece.landing
+
+
+class AutoMode(Mode):
+    """Fly the stored mission, one item at a time, each as ``start_<item>`` / ``verify_<item>``."""
+
+    def __init__(self, v: "Vehicle", name: str) -> None:
+        super().__init__(v, name)
+        self.allows_arming = v.personality.name != "ardupilot"  # ArduPilot: "Mode not armable"
+
+    def enter(self) -> str | None:
+        v = self.v
+        first = v.personality.mission_first_seq
+        if len(v.store.items()) <= first:
+            return "no mission"
+        self.running = False
+        self.item = None
+        self.piece = Hold(v)
+        self.preloaded: tuple[int, Leg] | None = None
+        self.version = v.store.version
+        self.complete = False
+        if not v.landed or v.personality.name == "px4":
+            self.start_mission()
+        return None
+
+    @property
+    def landing(self) -> bool:
+        return self.item is not None and self.item.command == C.MAV_CMD_NAV_LAND and \
+            isinstance(self.piece, Land)
+
+    def start_mission(self) -> None:
+        """MISSION_START, or entering AUTO in the air: run from the current item."""
+        v = self.v
+        seq = max(v.store.current_seq, v.personality.mission_first_seq)
+        self.running = True
+        self.complete = False
+        self._begin(seq)
+
+    # -- item sequencing ---------------------------------------------------------------------------
+    def _begin(self, seq: int) -> None:
+        v = self.v
+        items = v.store.items()
+        while seq < len(items):
+            item = items[seq]
+            v.set_mission_current(seq)
+            self.item = item
+            if item.command in NAV_COMMANDS:
+                if not v.armed:
+                    self.running = False  # PX4: waits for arming in AUTO.MISSION
+                    return
+                self.item_start_s = v.now()
+                self.reached_sent = False
+                getattr(self, f"_start_{_short(item.command)}", self._start_waypoint)(item)
+                return
+            self._do_command(item)
+            if v.personality.reached_for_all_items:
+                v.mission_item_reached(seq)
+            seq += 1
+        self._finish()
+
+    def _finish(self) -> None:
+        v = self.v
+        self.item = None
+        self.running = False
+        self.complete = True
+        v.statustext(C.MAV_SEVERITY_INFO, "Mission complete" if v.personality.name == "ardupilot"
+                     else "Mission finished, loitering")
+        if v.personality.name == "px4" and not v.landed:
+            v.set_mode(v.personality.mode_names["hold"])
+            return
+        self.piece = Hold(v)
+
+    def _advance(self, report: bool = True) -> None:
+        seq = self.item.seq
+        if report and not self.reached_sent:
+            self.v.mission_item_reached(seq)
+        self._begin(seq + 1)
+
+    def tick(self, dt: float) -> Setpoint:
+        v = self.v
+        if v.store.version != self.version:
+            self.version = v.store.version
+            if self.running:
+                self.preloaded = None
+                self._begin(min(v.store.current_seq, len(v.store.items())))
+        if not self.running and v.armed and not self.complete and v.personality.name == "px4":
+            self.start_mission()
+        if self.running and self.item is not None:
+            verify = getattr(self, f"_verify_{_short(self.item.command)}", self._verify_waypoint)
+            if verify(self.item):
+                self._advance(report=not (self.item.command == C.MAV_CMD_NAV_LAND
+                                          and not v.personality.reached_for_final_land))
+        return self.piece.tick(v, dt)
+
+    # -- commands without a position (DO_*) ---------------------------------------------------------
+    def _do_command(self, item) -> None:
+        v = self.v
+        if item.command == C.MAV_CMD_DO_CHANGE_SPEED:
+            v.change_speed(item.param1, item.param2)
+        elif item.command == C.MAV_CMD_DO_SET_HOME:
+            v.set_home_from_item(item)
+
+    # -- NAV_TAKEOFF --------------------------------------------------------------------------------
+    def _start_takeoff(self, item) -> None:
+        v = self.v
+        alt = v.item_alt_rel_m(item)
+        if not v.landed and v.alt_rel_m >= alt:
+            self.piece = Hold(v)
+            return
+        self.piece = Takeoff(v, alt)
+
+    def _verify_takeoff(self, item) -> bool:
+        return isinstance(self.piece, Hold) or self.piece.reached(self.v)
+
+    # -- NAV_WAYPOINT (and the loiters, which fly to their point first) --------------------------------
+    def _start_waypoint(self, item) -> None:
+        v = self.v
+        target = v.item_ned(item)
+        if self.preloaded is not None and self.preloaded[0] == item.seq and isinstance(self.piece, Fly):
+            self.leg_fly = self.piece  # the corner blend already started this leg
+        else:
+            self.piece = Fly(v, target)
+            self.leg_fly = self.piece
+        self.preloaded = None
+        self.arrived_s: float | None = None
+        self.turn_at_s = None
+        nxt = self._next_nav(item.seq)
+        if item.command == C.MAV_CMD_NAV_WAYPOINT and item.param1 <= 0 and nxt is not None \
+                and nxt.command in (C.MAV_CMD_NAV_WAYPOINT, C.MAV_CMD_NAV_SPLINE_WAYPOINT):
+            self.next_leg = Leg(target, v.item_ned(nxt), v.leg_limits())
+            self.next_seq = nxt.seq
+            self.turn_at_s = corner_start_time(self.piece.path.leg, self.next_leg,
+                                               self._radius(item))
+        self.leg_fly = self.piece
+
+    def _radius(self, item) -> float:
+        if item.command == C.MAV_CMD_NAV_WAYPOINT and item.param2 > 0 and math.isfinite(item.param2):
+            return item.param2
+        return self.v.limits.wp_radius_m
+
+    def _verify_waypoint(self, item) -> bool:
+        v = self.v
+        fly = self.piece
+        if not isinstance(fly, Fly):
+            return self._verify_hold(item)
+        if self.turn_at_s is not None and fly.path.prev is None and fly.path.elapsed >= self.turn_at_s:
+            fly.path.start_next(self.next_leg)
+            self.preloaded = (self.next_seq, self.next_leg)
+            return True
+        if not fly.done:
+            return False
+        if _distance(v.state.pos, fly.end) > max(self._radius(item), 0.1):
+            return False
+        if self.arrived_s is None:
+            self.arrived_s = v.now()
+            if item.command == C.MAV_CMD_NAV_WAYPOINT:
+                v.mission_item_reached(item.seq)
+                self.reached_sent = True
+        return self._verify_hold(item)
+
+    def _verify_hold(self, item) -> bool:
+        if self.arrived_s is None:
+            self.arrived_s = self.v.now()
+        if item.command == C.MAV_CMD_NAV_LOITER_UNLIM:
+            return False
+        hold_s = item.param1 if item.command in (C.MAV_CMD_NAV_WAYPOINT, C.MAV_CMD_NAV_LOITER_TIME) else 0.0
+        return self.v.now() - self.arrived_s >= max(hold_s, 0.0)
+
+    def _next_nav(self, seq: int):
+        for item in self.v.store.items()[seq + 1:]:
+            if item.command in NAV_COMMANDS:
+                return item
+        return None
+
+    # -- NAV_LAND -------------------------------------------------------------------------------------
+    def _start_land(self, item) -> None:
+        v = self.v
+        self.land_target = None
+        if item.x != 0 or item.y != 0:
+            n, e, _ = v.item_ned(item)
+            if math.hypot(n - v.state.n_m, e - v.state.e_m) > 1.0:
+                self.land_target = (n, e, v.state.d_m)
+                self.piece = Fly(v, self.land_target)
+                return
+        self.piece = Land(v)
+
+    def _verify_land(self, item) -> bool:
+        v = self.v
+        if isinstance(self.piece, Fly) and self.piece.done:
+            self.piece = Land(v, self.piece.end)
+        if not v.armed and v.landed:
+            return True
+        return False
+
+    # -- NAV_RETURN_TO_LAUNCH ---------------------------------------------------------------------
+    def _start_return_to_launch(self, item) -> None:
+        self.piece = ReturnToLaunch(self.v)
+
+    def _verify_return_to_launch(self, item) -> bool:
+        return not self.v.armed and self.v.landed
+
+    # -- NAV_LOITER_UNLIM / NAV_LOITER_TIME ------------------------------------------------------------
+    _start_loiter_unlim = _start_waypoint
+    _start_loiter_time = _start_waypoint
+
+
+def _short(command: int) -> str:
+    name = C.enums["MAV_CMD"][command].name if command in C.enums["MAV_CMD"] else ""
+    return name.replace("MAV_CMD_NAV_", "").lower()
+
+
+def _distance(a: Vec3, b: Vec3) -> float:
+    return math.sqrt(sum((a[i] - b[i]) ** 2 for i in range(3)))
+
+
+MODE_CLASSES: dict[str, type[Mode]] = {
+    # ArduPilot Copter
+    "STABILIZE": HoldMode, "ACRO": HoldMode, "ALT_HOLD": HoldMode, "AUTO": AutoMode,
+    "GUIDED": GuidedMode, "LOITER": HoldMode, "RTL": RtlMode, "CIRCLE": HoldMode,
+    "LAND": LandMode, "DRIFT": HoldMode, "SPORT": HoldMode, "POSHOLD": HoldMode,
+    "BRAKE": HoldMode, "SMART_RTL": RtlMode,
+    # PX4
+    "MANUAL": HoldMode, "ALTCTL": HoldMode, "POSCTL": HoldMode, "OFFBOARD": GuidedMode,
+    "STABILIZED": HoldMode, "AUTO.READY": HoldMode, "AUTO.TAKEOFF": TakeoffMode,
+    "AUTO.LOITER": GuidedMode, "AUTO.MISSION": AutoMode, "AUTO.RTL": RtlMode,
+    "AUTO.LAND": LandMode,
+}

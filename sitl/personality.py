@@ -1,0 +1,333 @@
+"""What makes the vehicle look like ArduPilot Copter 4.7 or PX4 1.15 (SIH) on the wire.
+
+A personality is data (mode numbers, parameter table, default telemetry rates, texts, result
+codes) plus small functions that read the parameter table into the units the flight code uses
+(``FlightLimits``). The flight code itself is shared (modes.py); personalities differ only
+where the real autopilots differ, each difference named here.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+from sitl.params import INT8, INT16, INT32, REAL32, ParamSpec, ParamTable
+
+M = mavlink2
+
+
+@dataclass(frozen=True)
+class FlightLimits:
+    """Parameters read into SI units for the flight code."""
+
+    speed_xy_m_s: float
+    accel_xy_m_s2: float
+    jerk_m_s3: float
+    speed_up_m_s: float
+    speed_down_m_s: float
+    accel_z_m_s2: float
+    wp_radius_m: float
+    takeoff_speed_m_s: float
+    land_speed_m_s: float
+    land_speed_high_m_s: float
+    land_alt_low_m: float
+    rtl_alt_m: float
+    rtl_descend_alt_m: float
+    rtl_loiter_s: float
+    rtl_speed_m_s: float
+    takeoff_alt_m: float
+    preflight_disarm_s: float
+    land_disarm_s: float
+
+
+# -- ArduPilot Copter ---------------------------------------------------------------------------
+ARDUPILOT_MODES = {
+    "STABILIZE": 0, "ACRO": 1, "ALT_HOLD": 2, "AUTO": 3, "GUIDED": 4, "LOITER": 5, "RTL": 6,
+    "CIRCLE": 7, "LAND": 9, "DRIFT": 11, "SPORT": 13, "POSHOLD": 16, "BRAKE": 17, "SMART_RTL": 21,
+}
+
+_AP_PARAMS = (
+    ParamSpec("SYSID_THISMAV", 1, INT16, 1, 255),
+    ParamSpec("SYSID_MYGCS", 255, INT16, 1, 255),
+    ParamSpec("FORMAT_VERSION", 120, INT16),
+    ParamSpec("FRAME_CLASS", 1, INT8),
+    ParamSpec("FRAME_TYPE", 1, INT8),
+    ParamSpec("ARMING_CHECK", 1, INT32),
+    ParamSpec("DISARM_DELAY", 10, INT8, 0, 127),
+    ParamSpec("ANGLE_MAX", 3000, INT16, 1000, 8000),
+    ParamSpec("PILOT_SPEED_UP", 250, INT16, 50, 500),
+    ParamSpec("PILOT_SPEED_DN", 0, INT16, 0, 500),
+    ParamSpec("PILOT_TKOFF_ALT", 0, REAL32, 0, 1000),
+    ParamSpec("WPNAV_SPEED", 1000, REAL32, 10, 2000),
+    ParamSpec("WPNAV_RADIUS", 200, REAL32, 5, 1000),
+    ParamSpec("WPNAV_SPEED_UP", 250, REAL32, 10, 1000),
+    ParamSpec("WPNAV_SPEED_DN", 150, REAL32, 10, 500),
+    ParamSpec("WPNAV_ACCEL", 250, REAL32, 50, 500),
+    ParamSpec("WPNAV_ACCEL_Z", 100, REAL32, 50, 500),
+    ParamSpec("WPNAV_ACCEL_C", 0, REAL32, 0, 500),
+    ParamSpec("WPNAV_JERK", 1, REAL32, 1, 20),
+    ParamSpec("WPNAV_RFND_USE", 1, INT8, 0, 1),
+    ParamSpec("WP_YAW_BEHAVIOR", 2, INT8, 0, 3),
+    ParamSpec("LOIT_SPEED", 1250, REAL32, 20, 3500),
+    ParamSpec("LAND_SPEED", 50, INT16, 30, 200),
+    ParamSpec("LAND_SPEED_HIGH", 0, INT16, 0, 2500),
+    ParamSpec("LAND_ALT_LOW", 1000, INT16, 100, 10000),
+    ParamSpec("RTL_ALT", 1500, INT32, 200, 300000),
+    ParamSpec("RTL_ALT_FINAL", 0, INT32, 0, 1000),
+    ParamSpec("RTL_CLIMB_MIN", 0, INT16, 0, 3000),
+    ParamSpec("RTL_SPEED", 0, INT16, 0, 2000),
+    ParamSpec("RTL_LOIT_TIME", 5000, INT32, 0, 60000),
+    ParamSpec("MIS_TOTAL", 0, INT16),
+    ParamSpec("MIS_RESTART", 0, INT8, 0, 1),
+    ParamSpec("MIS_OPTIONS", 0, INT16),
+    ParamSpec("FENCE_ENABLE", 0, INT8, 0, 1),
+    ParamSpec("FENCE_TYPE", 7, INT8, 0, 15),
+    ParamSpec("FENCE_ACTION", 1, INT8, 0, 5),
+    ParamSpec("FENCE_ALT_MAX", 100, REAL32, 10, 1000),
+    ParamSpec("FENCE_ALT_MIN", -10, REAL32, -100, 100),
+    ParamSpec("FENCE_RADIUS", 300, REAL32, 30, 10000),
+    ParamSpec("FENCE_MARGIN", 2, REAL32, 1, 10),
+    ParamSpec("FENCE_TOTAL", 0, INT8),
+    ParamSpec("RALLY_TOTAL", 0, INT8),
+    ParamSpec("FS_GCS_ENABLE", 0, INT8, 0, 7),
+    ParamSpec("FS_GCS_TIMEOUT", 5, REAL32, 2, 120),
+    ParamSpec("FS_THR_ENABLE", 1, INT8, 0, 7),
+    ParamSpec("FS_OPTIONS", 16, INT32),
+    ParamSpec("BATT_MONITOR", 4, INT8),
+    ParamSpec("BATT_CAPACITY", 3300, INT32, 0, 100000),
+    ParamSpec("BATT_LOW_VOLT", 10.5, REAL32, 0, 100),
+    ParamSpec("BATT_CRT_VOLT", 0, REAL32, 0, 100),
+    ParamSpec("BATT_LOW_MAH", 0, REAL32, 0, 100000),
+    ParamSpec("BATT_CRT_MAH", 0, REAL32, 0, 100000),
+    ParamSpec("BATT_FS_LOW_ACT", 0, INT8, 0, 5),
+    ParamSpec("BATT_FS_CRT_ACT", 0, INT8, 0, 5),
+    ParamSpec("BATT_ARM_VOLT", 0, REAL32, 0, 100),
+    ParamSpec("SR0_POSITION", 0, INT16, 0, 50),
+    ParamSpec("SR0_EXTRA1", 0, INT16, 0, 50),
+    ParamSpec("ATC_INPUT_TC", 0.15, REAL32, 0, 1),
+    ParamSpec("PSC_POSXY_P", 1.0, REAL32, 0.5, 2),
+    ParamSpec("PSC_VELXY_P", 2.0, REAL32, 0.1, 6),
+    ParamSpec("SIM_SPEEDUP", 1, REAL32, 0, 1000),
+)
+
+
+def ardupilot_limits(p: ParamTable) -> FlightLimits:
+    land_speed = p["LAND_SPEED"] / 100.0
+    speed_dn = p["WPNAV_SPEED_DN"] / 100.0
+    return FlightLimits(
+        speed_xy_m_s=p["WPNAV_SPEED"] / 100.0,
+        accel_xy_m_s2=p["WPNAV_ACCEL"] / 100.0,
+        jerk_m_s3=p["WPNAV_JERK"],
+        speed_up_m_s=p["WPNAV_SPEED_UP"] / 100.0,
+        speed_down_m_s=speed_dn,
+        accel_z_m_s2=p["WPNAV_ACCEL_Z"] / 100.0,
+        wp_radius_m=p["WPNAV_RADIUS"] / 100.0,
+        takeoff_speed_m_s=p["WPNAV_SPEED_UP"] / 100.0,
+        land_speed_m_s=land_speed,
+        land_speed_high_m_s=(p["LAND_SPEED_HIGH"] / 100.0) or speed_dn,
+        land_alt_low_m=p["LAND_ALT_LOW"] / 100.0,
+        rtl_alt_m=p["RTL_ALT"] / 100.0,
+        rtl_descend_alt_m=p["RTL_ALT_FINAL"] / 100.0,
+        rtl_loiter_s=p["RTL_LOIT_TIME"] / 1000.0,
+        rtl_speed_m_s=(p["RTL_SPEED"] / 100.0) or p["WPNAV_SPEED"] / 100.0,
+        takeoff_alt_m=max(p["PILOT_TKOFF_ALT"] / 100.0, 1.0),
+        preflight_disarm_s=p["DISARM_DELAY"],
+        land_disarm_s=1.0 if p["DISARM_DELAY"] > 0 else 0.0,
+    )
+
+
+# -- PX4 -----------------------------------------------------------------------------------------
+PX4_MAIN = {"MANUAL": 1, "ALTCTL": 2, "POSCTL": 3, "AUTO": 4, "ACRO": 5, "OFFBOARD": 6,
+            "STABILIZED": 7}
+PX4_AUTO_SUB = {"READY": 1, "TAKEOFF": 2, "LOITER": 3, "MISSION": 4, "RTL": 5, "LAND": 6}
+
+
+def px4_custom_mode(main: int, sub: int = 0) -> int:
+    """PX4's custom_mode: ``main_mode << 16 | sub_mode << 24`` (px4_custom_mode union)."""
+    return (main << 16) | (sub << 24)
+
+
+PX4_MODES = {name: px4_custom_mode(num) for name, num in PX4_MAIN.items() if name != "AUTO"}
+PX4_MODES.update({f"AUTO.{sub}": px4_custom_mode(PX4_MAIN["AUTO"], num)
+                  for sub, num in PX4_AUTO_SUB.items()})
+
+_PX4_PARAMS = (
+    ParamSpec("MAV_SYS_ID", 1, INT32, 1, 250),
+    ParamSpec("MAV_COMP_ID", 1, INT32, 1, 250),
+    ParamSpec("MAV_TYPE", 2, INT32),
+    ParamSpec("SYS_AUTOSTART", 10040, INT32),
+    ParamSpec("SYS_HITL", 2, INT32),
+    ParamSpec("MPC_XY_CRUISE", 5.0, REAL32, 3.0, 20.0),
+    ParamSpec("MPC_XY_VEL_MAX", 12.0, REAL32, 0.0, 20.0),
+    ParamSpec("MPC_ACC_HOR", 3.0, REAL32, 2.0, 15.0),
+    ParamSpec("MPC_ACC_HOR_MAX", 5.0, REAL32, 2.0, 15.0),
+    ParamSpec("MPC_JERK_AUTO", 4.0, REAL32, 1.0, 80.0),
+    ParamSpec("MPC_Z_VEL_MAX_UP", 3.0, REAL32, 0.5, 8.0),
+    ParamSpec("MPC_Z_VEL_MAX_DN", 1.5, REAL32, 0.5, 4.0),
+    ParamSpec("MPC_Z_V_AUTO_UP", 3.0, REAL32, 0.5, 8.0),
+    ParamSpec("MPC_Z_V_AUTO_DN", 1.5, REAL32, 0.5, 4.0),
+    ParamSpec("MPC_ACC_UP_MAX", 4.0, REAL32, 1.0, 15.0),
+    ParamSpec("MPC_ACC_DOWN_MAX", 3.0, REAL32, 1.0, 15.0),
+    ParamSpec("MPC_TKO_SPEED", 1.5, REAL32, 1.0, 5.0),
+    ParamSpec("MPC_LAND_SPEED", 0.7, REAL32, 0.6, 4.0),
+    ParamSpec("MPC_LAND_ALT1", 10.0, REAL32, 0.0, 122.0),
+    ParamSpec("MPC_LAND_ALT2", 5.0, REAL32, 0.0, 122.0),
+    ParamSpec("NAV_ACC_RAD", 10.0, REAL32, 0.05, 200.0),
+    ParamSpec("NAV_DLL_ACT", 0, INT32, 0, 6),
+    ParamSpec("NAV_RCL_ACT", 2, INT32, 0, 6),
+    ParamSpec("MIS_TAKEOFF_ALT", 2.5, REAL32, 0.0, 80.0),
+    ParamSpec("MIS_DIST_1WP", 900.0, REAL32, 0.0, 10000.0),
+    ParamSpec("RTL_RETURN_ALT", 60.0, REAL32, 0.0, 150.0),
+    ParamSpec("RTL_DESCEND_ALT", 30.0, REAL32, 2.0, 100.0),
+    ParamSpec("RTL_LAND_DELAY", 0.0, REAL32, -1.0, 300.0),
+    ParamSpec("GF_ACTION", 2, INT32, 0, 5),
+    ParamSpec("GF_MAX_HOR_DIST", 0.0, REAL32, 0.0, 10000.0),
+    ParamSpec("GF_MAX_VER_DIST", 0.0, REAL32, 0.0, 10000.0),
+    ParamSpec("GF_SOURCE", 0, INT32, 0, 1),
+    ParamSpec("COM_DL_LOSS_T", 10, INT32, 5, 300),
+    ParamSpec("COM_DISARM_LAND", 2.0, REAL32, -1.0, 20.0),
+    ParamSpec("COM_DISARM_PRFLT", 10.0, REAL32, -1.0, 20.0),
+    ParamSpec("COM_RC_IN_MODE", 1, INT32, 0, 4),
+    ParamSpec("COM_ARM_WO_GPS", 0, INT32, 0, 1),
+    ParamSpec("COM_LOW_BAT_ACT", 0, INT32, 0, 3),
+    ParamSpec("BAT1_N_CELLS", 4, INT32, 1, 16),
+    ParamSpec("BAT1_CAPACITY", 5000.0, REAL32, -1.0, 100000.0),
+    ParamSpec("BAT1_V_CHARGED", 4.05, REAL32, 0.0, 5.0),
+    ParamSpec("BAT1_V_EMPTY", 3.6, REAL32, 0.0, 5.0),
+    ParamSpec("BAT_LOW_THR", 0.15, REAL32, 0.12, 0.5),
+    ParamSpec("BAT_CRIT_THR", 0.07, REAL32, 0.05, 0.25),
+    ParamSpec("BAT_EMERGEN_THR", 0.05, REAL32, 0.03, 0.1),
+)
+
+
+def px4_limits(p: ParamTable) -> FlightLimits:
+    return FlightLimits(
+        speed_xy_m_s=p["MPC_XY_CRUISE"],
+        accel_xy_m_s2=p["MPC_ACC_HOR"],
+        jerk_m_s3=p["MPC_JERK_AUTO"],
+        speed_up_m_s=p["MPC_Z_V_AUTO_UP"],
+        speed_down_m_s=p["MPC_Z_V_AUTO_DN"],
+        accel_z_m_s2=min(p["MPC_ACC_UP_MAX"], p["MPC_ACC_DOWN_MAX"]),
+        wp_radius_m=p["NAV_ACC_RAD"],
+        takeoff_speed_m_s=p["MPC_TKO_SPEED"],
+        land_speed_m_s=p["MPC_LAND_SPEED"],
+        land_speed_high_m_s=p["MPC_Z_V_AUTO_DN"],
+        land_alt_low_m=p["MPC_LAND_ALT2"],
+        rtl_alt_m=p["RTL_RETURN_ALT"],
+        rtl_descend_alt_m=p["RTL_DESCEND_ALT"],
+        rtl_loiter_s=max(p["RTL_LAND_DELAY"], 0.0),
+        rtl_speed_m_s=p["MPC_XY_CRUISE"],
+        takeoff_alt_m=p["MIS_TAKEOFF_ALT"],
+        preflight_disarm_s=max(p["COM_DISARM_PRFLT"], 0.0),
+        land_disarm_s=max(p["COM_DISARM_LAND"], 0.0),
+    )
+
+
+# -- the personality record ------------------------------------------------------------------------
+_CAPS_COMMON = (M.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT | M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+                | M.MAV_PROTOCOL_CAPABILITY_MISSION_INT | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+                | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+                | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
+                | M.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
+                | M.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | M.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
+                | M.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY)
+
+
+@dataclass(frozen=True)
+class Personality:
+    name: str
+    autopilot: int                      # MAV_AUTOPILOT_*
+    modes: dict[str, int]               # mode name -> custom_mode
+    initial_mode: str
+    params: tuple[ParamSpec, ...]
+    bytewise_params: bool
+    default_rates_hz: dict[str, float]  # message name -> rate on every link until changed
+    prearm_delay_s: float               # sim seconds after boot before the estimate is ready
+    prearm_texts: tuple[str, ...]
+    arm_refused_result: int
+    capabilities: int
+    flight_sw_version: int
+    mission_first_seq: int              # ArduPilot: 1 (seq 0 is home); PX4: 0
+    reached_for_final_land: bool        # PX4 reports the land item reached, ArduPilot disarms
+    reached_for_all_items: bool         # PX4 reports DO_* items reached too
+    reset_current_after_disarm: bool    # ArduPilot: current item back to 1 after disarm
+    mode_after_mission_land: str | None  # None = stay in the mission mode
+    guided_modes: tuple[str, ...]       # accept DO_REPOSITION / SET_POSITION_TARGET_*
+    takeoff_modes: tuple[str, ...]      # NAV_TAKEOFF accepted in these (others: mode switch)
+    limits_fn: object = field(repr=False, default=None)
+    mode_names: dict[str, str] = field(default_factory=dict)  # role -> mode name
+
+    def limits(self, params: ParamTable) -> FlightLimits:
+        return self.limits_fn(params)
+
+    def mode_name(self, custom_mode: int) -> str | None:
+        for name, number in self.modes.items():
+            if number == custom_mode:
+                return name
+        return None
+
+
+ARDUPILOT = Personality(
+    name="ardupilot",
+    autopilot=M.MAV_AUTOPILOT_ARDUPILOTMEGA,
+    modes=ARDUPILOT_MODES,
+    initial_mode="STABILIZE",
+    params=_AP_PARAMS,
+    bytewise_params=False,
+    default_rates_hz={"HEARTBEAT": 1.0, "HOME_POSITION": 0.2, "TIMESYNC": 0.1},
+    prearm_delay_s=8.0,
+    prearm_texts=("PreArm: AHRS: waiting for home", "PreArm: Need Position Estimate"),
+    arm_refused_result=M.MAV_RESULT_FAILED,
+    capabilities=_CAPS_COMMON | M.MAV_PROTOCOL_CAPABILITY_COMPASS_CALIBRATION | M.MAV_PROTOCOL_CAPABILITY_FTP
+    | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST,
+    flight_sw_version=(4 << 24) | (7 << 16) | (0 << 8) | M.FIRMWARE_VERSION_TYPE_DEV,
+    mission_first_seq=1,
+    reached_for_final_land=False,
+    reached_for_all_items=False,
+    reset_current_after_disarm=True,
+    mode_after_mission_land=None,
+    guided_modes=("GUIDED",),
+    takeoff_modes=("GUIDED", "LOITER", "ALT_HOLD", "POSHOLD"),
+    limits_fn=ardupilot_limits,
+    mode_names={"auto": "AUTO", "guided": "GUIDED", "hold": "LOITER", "brake": "BRAKE",
+                "rtl": "RTL", "land": "LAND", "takeoff": "GUIDED"},
+)
+
+PX4 = Personality(
+    name="px4",
+    autopilot=M.MAV_AUTOPILOT_PX4,
+    modes=PX4_MODES,
+    initial_mode="AUTO.LOITER",
+    params=_PX4_PARAMS,
+    bytewise_params=True,
+    default_rates_hz={"HEARTBEAT": 1.0, "SYS_STATUS": 1.0, "EXTENDED_SYS_STATE": 1.0,
+                      "ALTITUDE": 1.0, "GPS_RAW_INT": 5.0, "VFR_HUD": 4.0,
+                      "LOCAL_POSITION_NED": 30.0, "GLOBAL_POSITION_INT": 5.0, "ATTITUDE": 20.0,
+                      "MISSION_CURRENT": 1.0, "HOME_POSITION": 0.5, "BATTERY_STATUS": 0.5},
+    prearm_delay_s=38.0,
+    prearm_texts=("Preflight Fail: vertical velocity unstable",),
+    arm_refused_result=M.MAV_RESULT_TEMPORARILY_REJECTED,
+    capabilities=_CAPS_COMMON | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
+    | M.MAV_PROTOCOL_CAPABILITY_FTP,
+    flight_sw_version=(1 << 24) | (15 << 16) | (0 << 8) | M.FIRMWARE_VERSION_TYPE_OFFICIAL,
+    mission_first_seq=0,
+    reached_for_final_land=True,
+    reached_for_all_items=True,
+    reset_current_after_disarm=False,
+    mode_after_mission_land=None,
+    guided_modes=("OFFBOARD", "AUTO.LOITER"),
+    takeoff_modes=tuple(PX4_MODES),
+    limits_fn=px4_limits,
+    mode_names={"auto": "AUTO.MISSION", "guided": "AUTO.LOITER", "hold": "AUTO.LOITER",
+                "brake": "AUTO.LOITER", "rtl": "AUTO.RTL", "land": "AUTO.LAND",
+                "takeoff": "AUTO.TAKEOFF"},
+)
+
+PERSONALITIES = {"ardupilot": ARDUPILOT, "px4": PX4}
+
+
+def get(name: str) -> Personality:
+    try:
+        return PERSONALITIES[name]
+    except KeyError:
+        raise ValueError(f"autopilot {name!r}: expected one of {', '.join(PERSONALITIES)}") from None

@@ -1,0 +1,173 @@
+"""Multicopter point-mass dynamics as a pure transition of state over a simulated time step.
+
+``transition(state, setpoint, gains, dt, disturbance)`` returns the next ``State``; nothing here
+keeps state between calls. The controller is ArduPilot's cascade in miniature: position error ->
+velocity command (PSC_POSXY_P), velocity error -> acceleration (PSC_VELXY_P), plus the
+guidance's velocity and acceleration feed-forward, limited in tilt (acceleration) per axis. The
+ground is the plane ``d_m = 0`` (the EKF origin's altitude). Frames: local NED in metres.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+GRAVITY_M_S2 = 9.80665
+WGS84_A_M = 6_378_137.0
+WGS84_E2 = 6.69437999014e-3
+
+Vec3 = tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class State:
+    """Ground truth of the airframe. ``d_m`` is down, so altitude above the origin is ``-d_m``."""
+
+    n_m: float = 0.0
+    e_m: float = 0.0
+    d_m: float = 0.0
+    vn_m_s: float = 0.0
+    ve_m_s: float = 0.0
+    vd_m_s: float = 0.0
+    an_m_s2: float = 0.0
+    ae_m_s2: float = 0.0
+    ad_m_s2: float = 0.0
+    yaw_rad: float = 0.0
+    yaw_rate_rad_s: float = 0.0
+
+    @property
+    def pos(self) -> Vec3:
+        return (self.n_m, self.e_m, self.d_m)
+
+    @property
+    def vel(self) -> Vec3:
+        return (self.vn_m_s, self.ve_m_s, self.vd_m_s)
+
+    @property
+    def alt_m(self) -> float:
+        return -self.d_m
+
+    @property
+    def ground_speed_m_s(self) -> float:
+        return math.hypot(self.vn_m_s, self.ve_m_s)
+
+    @property
+    def on_ground(self) -> bool:
+        return self.d_m >= -0.02 and self.vd_m_s >= -0.05
+
+
+@dataclass(frozen=True)
+class Setpoint:
+    """What the guidance asks for. ``pos`` components may be None (velocity control on that axis);
+    ``pos=None`` altogether means velocity control on every axis. ``thrust=False``: motors idle."""
+
+    pos: tuple[float | None, float | None, float | None] | None = None
+    vel: Vec3 = (0.0, 0.0, 0.0)
+    acc: Vec3 = (0.0, 0.0, 0.0)
+    yaw_rad: float | None = None
+    thrust: bool = True
+
+
+@dataclass(frozen=True)
+class Gains:
+    pos_p: float = 1.0          # 1/s, PSC_POSXY_P
+    vel_p: float = 2.0          # 1/s, PSC_VELXY_P
+    pos_z_p: float = 1.0
+    vel_z_p: float = 5.0
+    accel_xy_max_m_s2: float = 9.8   # about ANGLE_MAX 30-45 deg
+    accel_z_max_m_s2: float = 5.0
+    yaw_rate_max_rad_s: float = math.radians(90.0)
+
+
+def transition(state: State, sp: Setpoint, gains: Gains, dt: float,
+               disturbance_m_s2: Vec3 = (0.0, 0.0, 0.0)) -> State:
+    """The state after ``dt`` seconds flying towards ``sp`` with an external acceleration."""
+    if not sp.thrust:
+        return _unpowered(state, dt)
+    pos = state.pos
+    vel = state.vel
+    pos_sp = sp.pos if sp.pos is not None else (None, None, None)
+    vcmd = []
+    for axis in range(3):
+        kp = gains.pos_z_p if axis == 2 else gains.pos_p
+        target = pos_sp[axis]
+        vcmd.append(sp.vel[axis] + (kp * (target - pos[axis]) if target is not None else 0.0))
+    an = sp.acc[0] + gains.vel_p * (vcmd[0] - vel[0])
+    ae = sp.acc[1] + gains.vel_p * (vcmd[1] - vel[1])
+    ad = sp.acc[2] + gains.vel_z_p * (vcmd[2] - vel[2])
+    a_xy = math.hypot(an, ae)
+    if a_xy > gains.accel_xy_max_m_s2:
+        scale = gains.accel_xy_max_m_s2 / a_xy
+        an, ae = an * scale, ae * scale
+    ad = min(max(ad, -gains.accel_z_max_m_s2), gains.accel_z_max_m_s2)
+    an += disturbance_m_s2[0]
+    ae += disturbance_m_s2[1]
+    ad += disturbance_m_s2[2]
+    vn = vel[0] + an * dt
+    ve = vel[1] + ae * dt
+    vd = vel[2] + ad * dt
+    n = pos[0] + vn * dt
+    e = pos[1] + ve * dt
+    d = pos[2] + vd * dt
+    if d > 0.0:  # the ground
+        d, vd = 0.0, min(vd, 0.0)
+        vn *= max(0.0, 1.0 - 5.0 * dt)
+        ve *= max(0.0, 1.0 - 5.0 * dt)
+    yaw, yaw_rate = _yaw_step(state.yaw_rad, sp.yaw_rad, gains.yaw_rate_max_rad_s, dt)
+    return State(n, e, d, vn, ve, vd, an, ae, ad, yaw, yaw_rate)
+
+
+def _unpowered(state: State, dt: float) -> State:
+    if state.d_m >= 0.0:
+        return replace(state, d_m=0.0, vn_m_s=0.0, ve_m_s=0.0, vd_m_s=0.0, an_m_s2=0.0,
+                       ae_m_s2=0.0, ad_m_s2=0.0, yaw_rate_rad_s=0.0)
+    vd = state.vd_m_s + GRAVITY_M_S2 * dt
+    d = min(state.d_m + vd * dt, 0.0)
+    return replace(state, d_m=d, vd_m_s=vd if d < 0.0 else 0.0, ad_m_s2=GRAVITY_M_S2)
+
+
+def _yaw_step(yaw: float, target: float | None, rate_max: float, dt: float) -> tuple[float, float]:
+    if target is None:
+        return yaw, 0.0
+    err = wrap_pi(target - yaw)
+    step = min(max(err, -rate_max * dt), rate_max * dt)
+    return wrap_pi(yaw + step), step / dt if dt > 0 else 0.0
+
+
+def wrap_pi(angle: float) -> float:
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def attitude_from_accel(state: State) -> tuple[float, float]:
+    """(roll, pitch) in radians that produce the state's horizontal acceleration."""
+    c, s = math.cos(state.yaw_rad), math.sin(state.yaw_rad)
+    fwd = c * state.an_m_s2 + s * state.ae_m_s2
+    right = -s * state.an_m_s2 + c * state.ae_m_s2
+    return math.atan2(right, GRAVITY_M_S2), -math.atan2(fwd, GRAVITY_M_S2)
+
+
+# -- geodesy: local NED around an origin (lat, lon, alt AMSL) ---------------------------------------
+def _radii_m(lat_deg: float) -> tuple[float, float]:
+    s = math.sin(math.radians(lat_deg))
+    w = math.sqrt(1.0 - WGS84_E2 * s * s)
+    meridian = WGS84_A_M * (1.0 - WGS84_E2) / (w ** 3)
+    prime = WGS84_A_M / w
+    return meridian, prime
+
+
+def ned_to_geodetic(n_m: float, e_m: float, d_m: float,
+                    origin: tuple[float, float, float]) -> tuple[float, float, float]:
+    """(lat_deg, lon_deg, alt_m AMSL) of a local NED point (tangent-plane approximation)."""
+    lat0, lon0, alt0 = origin
+    rm, rn = _radii_m(lat0)
+    lat = lat0 + math.degrees(n_m / rm)
+    lon = lon0 + math.degrees(e_m / (rn * math.cos(math.radians(lat0))))
+    return lat, lon, alt0 - d_m
+
+
+def geodetic_to_ned(lat_deg: float, lon_deg: float, alt_m: float,
+                    origin: tuple[float, float, float]) -> Vec3:
+    lat0, lon0, alt0 = origin
+    rm, rn = _radii_m(lat0)
+    n = math.radians(lat_deg - lat0) * rm
+    e = math.radians(lon_deg - lon0) * rn * math.cos(math.radians(lat0))
+    return n, e, alt0 - alt_m

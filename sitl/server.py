@@ -1,0 +1,283 @@
+"""The emulator process: sockets, the simulated clock, the vehicle, the tlog, and ``habc-sitl``.
+
+In-process use (tests)::
+
+    with Emulator(SitlConfig(autopilot="px4", listen="tcp:127.0.0.1:0", speedup=0)) as emu:
+        port = emu.tcp_port
+        emu.step(5.0)            # lockstep: advance 5 simulated seconds now
+        emu.vehicle.truth_track  # ground truth
+
+With ``speedup > 0`` a background thread runs ticks paced by the wall clock; with ``speedup=0``
+(lockstep) the thread only serves the sockets and ``step()`` advances time. Either way every
+vehicle access happens under ``emu.lock`` (``with emu.lock: ...`` for in-process inspection).
+"""
+from __future__ import annotations
+
+import argparse
+import logging
+import signal
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+from sitl import personality as personalities
+from sitl.clock import SimClock
+from sitl.tlog import TlogWriter
+from sitl.transport import Transport, parse_endpoint
+from sitl.vehicle import Environment, Vehicle
+
+log = logging.getLogger(__name__)
+
+ARDUPILOT_SITL_HOME = (-35.363261, 149.165230, 584.0, 353.0)
+
+
+@dataclass
+class SitlConfig:
+    """Everything ``habc-sitl`` takes on its command line, plus test knobs."""
+
+    autopilot: str = "ardupilot"
+    listen: str | None = "tcp:127.0.0.1:5760"
+    outputs: tuple[str, ...] = ()
+    home: tuple[float, float, float, float] = ARDUPILOT_SITL_HOME
+    speedup: float = 1.0          # 0 = lockstep (emu.step drives time)
+    seed: int | None = None
+    sysid: int = 1
+    compid: int = 1
+    tlog: str | None = None
+    tick_hz: float = 50.0
+    prearm_delay_s: float | None = None   # None: the personality's (ArduPilot 8 s, PX4 38 s)
+    busy_after_change_s: float = 0.0      # PX4: TEMPORARILY_REJECTED arming this long after an
+                                          # upload or mode change
+    wind_m_s: float = 0.0
+    wind_from_deg: float = 0.0
+    gust_m_s: float = 0.0
+    gps_noise_m: float = 0.0
+    params: dict[str, float] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        personalities.get(self.autopilot)
+        if self.listen:
+            parse_endpoint(self.listen)
+        for spec in self.outputs:
+            parse_endpoint(spec)
+        if not 1 <= self.sysid <= 255:
+            raise ValueError(f"sysid {self.sysid} out of range 1..255")
+        if not 1 <= self.compid <= 255:
+            raise ValueError(f"compid {self.compid} out of range 1..255")
+        if not self.speedup >= 0:
+            raise ValueError(f"speedup {self.speedup} must be >= 0")
+        lat, lon, _alt, _hdg = self.home
+        if not (-90 <= lat <= 90 and -180 <= lon <= 180):
+            raise ValueError(f"home {self.home}: latitude/longitude out of range")
+
+
+class Emulator:
+    """A vehicle behind sockets. Context manager; ``start()``/``stop()`` also work."""
+
+    def __init__(self, config: SitlConfig | None = None) -> None:
+        self.config = config or SitlConfig()
+        cfg = self.config
+        self.clock = SimClock(tick_s=1.0 / cfg.tick_hz, speedup=cfg.speedup)
+        self.lock = threading.RLock()
+        self._tlog = TlogWriter(cfg.tlog, self.clock.now) if cfg.tlog else None
+        self.transport = Transport(sysid=cfg.sysid, compid=cfg.compid,
+                                   tap=self._tlog.write if self._tlog else None)
+        self.vehicle = Vehicle(
+            personalities.get(cfg.autopilot), now=self.clock.now, home=cfg.home,
+            sysid=cfg.sysid, compid=cfg.compid, prearm_delay_s=cfg.prearm_delay_s,
+            busy_after_change_s=cfg.busy_after_change_s, seed=cfg.seed,
+            environment=Environment(cfg.wind_m_s, cfg.wind_from_deg, cfg.gust_m_s, cfg.gps_noise_m),
+            links=lambda: self.transport.links, param_overrides=cfg.params)
+        self._thread: threading.Thread | None = None
+        self._running = threading.Event()
+        self._known_links: set[int] = set()
+        self.tcp_port: int | None = None
+
+    # -- lifecycle ----------------------------------------------------------------------------------
+    def start(self) -> "Emulator":
+        cfg = self.config
+        if cfg.listen:
+            ep = parse_endpoint(cfg.listen)
+            self.transport.listen_tcp(ep.host, ep.port)
+            self.tcp_port = self.transport.tcp_port
+        for spec in cfg.outputs:
+            self.transport.open(spec)
+        self._attach_new_links()
+        self._running.set()
+        self.clock.reanchor()
+        self._thread = threading.Thread(target=self._run, name="habc-sitl", daemon=True)
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        self._running.clear()
+        if self._thread is not None:
+            self._thread.join(timeout=5.0)
+            self._thread = None
+        self.transport.close()
+        if self._tlog is not None:
+            self._tlog.close()
+
+    def __enter__(self) -> "Emulator":
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+    # -- in-process API -------------------------------------------------------------------------------
+    def step(self, seconds: float) -> None:
+        """Lockstep only: advance ``seconds`` of simulated time now (serving sockets in between)."""
+        if not self.clock.lockstep:
+            raise RuntimeError("step() needs lockstep mode (SitlConfig(speedup=0))")
+        ticks = int(round(seconds / self.clock.tick_s))
+        for _ in range(ticks):
+            with self.lock:
+                self._poll(0.0)
+                self._tick()
+
+    def run_until(self, predicate: Callable[[Vehicle], bool], timeout_s: float) -> bool:
+        """Lockstep: step until ``predicate(vehicle)`` holds or ``timeout_s`` simulated seconds
+        pass; returns whether it held."""
+        end = self.clock.now() + timeout_s
+        while self.clock.now() < end:
+            with self.lock:
+                if predicate(self.vehicle):
+                    return True
+            self.step(self.clock.tick_s)
+        with self.lock:
+            return predicate(self.vehicle)
+
+    def reset_vehicle(self, home: tuple[float, float, float, float]) -> None:
+        """Disarm on the ground at a new home (same clock, parameters and stored plans)."""
+        with self.lock:
+            self.vehicle.reset(home)
+
+    # -- the loop -------------------------------------------------------------------------------------
+    def _attach_new_links(self) -> None:
+        for link in self.transport.links:
+            if id(link) not in self._known_links:
+                self._known_links.add(id(link))
+                self.vehicle.telemetry.attach(link)
+
+    def _poll(self, timeout_s: float) -> None:
+        self.transport.poll(timeout_s, self._on_message)
+        self._attach_new_links()
+
+    def _on_message(self, msg, link) -> None:
+        if id(link) not in self._known_links:
+            self._known_links.add(id(link))
+            self.vehicle.telemetry.attach(link)
+        self.vehicle.handle(msg, link)
+
+    def _tick(self) -> None:
+        self.clock.advance()
+        self.vehicle.tick(self.clock.tick_s)
+        self.vehicle.telemetry.send_due(self.transport.links)
+
+    def _run(self) -> None:
+        try:
+            while self._running.is_set():
+                if self.clock.lockstep:
+                    with self.lock:
+                        self._poll(0.0)
+                    time.sleep(0.002)
+                    continue
+                with self.lock:
+                    for _ in range(self.clock.ticks_due()):
+                        self._tick()
+                    self._poll(0.0)
+                wait = min(self.clock.wall_until_next_tick(), 0.02)
+                if wait > 0:
+                    time.sleep(wait) if not self.transport.links else self._idle_wait(wait)
+        except Exception:
+            log.exception("emulator loop crashed")
+            raise
+
+    def _idle_wait(self, wait: float) -> None:
+        with self.lock:
+            self._poll(wait)
+
+
+# -- command line ------------------------------------------------------------------------------------
+def _parse_home(text: str) -> tuple[float, float, float, float]:
+    try:
+        parts = [float(p) for p in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--home {text!r}: expected LAT,LON,ALT,HEADING numbers")
+    if len(parts) == 3:
+        parts.append(0.0)
+    if len(parts) != 4:
+        raise argparse.ArgumentTypeError(f"--home {text!r}: expected LAT,LON,ALT,HEADING")
+    return tuple(parts)  # type: ignore[return-value]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="habc-sitl", description="Pure-Python MAVLink 2 multicopter "
+                                "emulator with ArduPilot Copter and PX4 personalities.")
+    p.add_argument("--autopilot", choices=sorted(personalities.PERSONALITIES), default="ardupilot")
+    p.add_argument("--listen", default="tcp:127.0.0.1:5760", help="tcp:HOST:PORT server ('' for none)")
+    p.add_argument("--out", action="append", default=[], metavar="udpout:HOST:PORT",
+                   help="UDP output to a ground station (repeatable)")
+    p.add_argument("--home", type=_parse_home, default=ARDUPILOT_SITL_HOME,
+                   metavar="LAT,LON,ALT,HEADING")
+    p.add_argument("--speedup", type=float, default=1.0)
+    p.add_argument("--seed", type=int, default=None)
+    p.add_argument("--sysid", type=int, default=1)
+    p.add_argument("--tlog", default=None, metavar="FILE")
+    p.add_argument("--prearm-delay", type=float, default=None, metavar="S",
+                   help="simulated seconds until the position estimate is ready")
+    p.add_argument("--wind", type=float, default=0.0, metavar="M_S")
+    p.add_argument("--gust", type=float, default=0.0, metavar="M_S")
+    p.add_argument("--gps-noise", type=float, default=0.0, metavar="M")
+    p.add_argument("--truth-csv", default=None, metavar="FILE",
+                   help="write the ground-truth track as CSV on exit")
+    p.add_argument("-v", "--verbose", action="store_true")
+    return p
+
+
+def write_truth_csv(vehicle: Vehicle, path: str) -> None:
+    with open(path, "w") as f:
+        f.write("t_s,lat_deg,lon_deg,alt_m,n_m,e_m,d_m,vn_m_s,ve_m_s,vd_m_s\n")
+        for row in vehicle.truth_track:
+            f.write(",".join(f"{x:.7f}" if i in (1, 2) else f"{x:.3f}" for i, x in enumerate(row)) + "\n")
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
+                        format="%(asctime)s %(name)s %(message)s")
+    if args.speedup <= 0:
+        print("habc-sitl: --speedup must be > 0 on the command line", file=sys.stderr)
+        return 2
+    try:
+        config = SitlConfig(autopilot=args.autopilot, listen=args.listen or None,
+                            outputs=tuple(args.out), home=args.home, speedup=args.speedup,
+                            seed=args.seed, sysid=args.sysid, tlog=args.tlog,
+                            prearm_delay_s=args.prearm_delay, wind_m_s=args.wind,
+                            gust_m_s=args.gust, gps_noise_m=args.gps_noise)
+        emu = Emulator(config)
+        emu.start()
+    except (ValueError, OSError) as error:
+        print(f"habc-sitl: {error}", file=sys.stderr)
+        return 2
+    where = f"tcp:127.0.0.1:{emu.tcp_port}" if emu.tcp_port else ""
+    print(f"habc-sitl: {args.autopilot} sysid {args.sysid} {where} {' '.join(args.out)} "
+          f"speedup {args.speedup:g} (Ctrl-C to stop)", flush=True)
+    stop = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    try:
+        while not stop.wait(0.2):
+            pass
+    except KeyboardInterrupt:
+        pass
+    finally:
+        emu.stop()
+        if args.truth_csv:
+            write_truth_csv(emu.vehicle, args.truth_csv)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
