@@ -248,14 +248,13 @@ def fly_mission(link: FlightLink, *, items: list[MissionItem], to_local: Callabl
                     progress.append(p)
                     on_progress(p)
             elif event.kind == "current":
-                if event.seq != current and in_mission:
+                # Only forward: ArduPilot resets the current item to 1 after the landing disarm.
+                if in_mission and event.seq > current:
                     current = event.seq
                     if on_progress is not None and samples:
                         p = _progress(current, last_seq, positions, samples)
                         progress.append(p)
                         on_progress(p)
-                elif in_mission:
-                    current = event.seq
             elif event.kind == "reached":
                 if event.seq not in reached:
                     reached.append(event.seq)

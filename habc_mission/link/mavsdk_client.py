@@ -12,6 +12,7 @@ track's time is the receive time scaled by ``time_scale`` (the emulator's speedu
 """
 from __future__ import annotations
 
+import logging
 import math
 import queue
 import threading
@@ -68,6 +69,20 @@ def _from_raw(raw, mission_type: int) -> MissionItem:
                        mission_type=mission_type)
 
 
+_LOG = logging.getLogger("habc_mission.mavsdk")
+
+
+def _route_mavsdk_log(mavsdk) -> None:
+    """MAVSDK prints its log to stdout; send it to Python logging instead (debug and info at DEBUG)."""
+    levels = {0: logging.DEBUG, 1: logging.DEBUG, 2: logging.WARNING, 3: logging.ERROR}
+
+    def handler(level, message, file, line) -> bool:
+        _LOG.log(levels.get(int(level), logging.INFO), "%s", message)
+        return True
+
+    mavsdk.log_subscribe(handler)
+
+
 def _flight_mode_name(mode) -> str:
     name = getattr(mode, "name", str(mode))
     return {"RETURN_TO_LAUNCH": "RTL"}.get(name, name)
@@ -97,6 +112,7 @@ class MavsdkClient:
         endpoint = parse_connection(conn_str)
         url = endpoint_to_mavsdk_url(endpoint)
         mavsdk, *_ = _import_mavsdk()
+        _route_mavsdk_log(mavsdk)
         config = mavsdk.Configuration.create_with_component_type(mavsdk.ComponentType.GROUND_STATION)
         sdk = mavsdk.Mavsdk(config)
         result = sdk.add_any_connection(url)
