@@ -1,0 +1,153 @@
+"""Flight verification: clearance of the track as a polyline, verdict, cross-track deviation, report."""
+from __future__ import annotations
+
+import json
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from habc_mission import mission as M
+from habc_mission.errors import ClearanceViolation
+from habc_mission.planning.plan import Plan
+from habc_mission.scenario import scenario_from_dict
+from habc_mission.verify import DEFAULT_VERIFY_MARGIN_FRACTION, Track, clearance_series_m, cross_track_m, \
+    require_clear, verify_track
+
+ORIGIN = {"lat": -35.363261, "lon": 149.165230, "alt": 584.0}
+
+
+def two_blocks():
+    """Blocks "west" (x 0..2) and "east" (x 6..8), both y 0..2; margin 0.2 m, 1 m/s."""
+    return scenario_from_dict({
+        "name": "blocks", "origin": ORIGIN, "bounds": {"min": [-5.0, -5.0], "max": [12.0, 10.0]},
+        "flight": {"altitude": 2.0, "speed": 1.0, "margin": 0.2, "acceptance_radius": 0.2},
+        "obstacles": [{"name": "west", "polygon": [[0, 0], [2, 0], [2, 2], [0, 2]]},
+                      {"name": "east", "polygon": [[6, 0], [8, 0], [8, 2], [6, 2]]}],
+        "cases": [{"id": "a", "start": [-1.0, -1.0], "goal": [9.0, -1.0]}],
+    })
+
+
+def make_plan(waypoints, margin=0.2) -> Plan:
+    p = np.asarray(waypoints, float)
+    length = float(np.sum(np.hypot(*np.diff(p, axis=0).T)))
+    return Plan(scenario="blocks", case="a", algorithm="test", seed=0, waypoints=tuple(map(tuple, p)),
+                length_m=length, min_clearance_m=margin, feasible=True, runtime_s=0.0, convergence=(),
+                margin_m=margin, shortcut=False, unshortened_length_m=length)
+
+
+PLAN_PATH = [(-1.0, -1.0), (9.0, -1.0)]  # 1 m south of both blocks
+
+
+def track_along(points, speed=1.0, step=0.05, dy=0.0):
+    """Samples every ``step`` metres along a polyline, y shifted by ``dy``, at ``speed``."""
+    p = np.asarray(points, float)
+    out = [p[0]]
+    for a, b in zip(p[:-1], p[1:]):
+        n = max(int(np.ceil(np.hypot(*(b - a)) / step)), 1)
+        out.extend(a + (b - a) * t for t in np.linspace(0, 1, n + 1)[1:])
+    xy = np.array(out)
+    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
+    return Track(t_s=s / speed, x_m=xy[:, 0], y_m=xy[:, 1] + dy, alt_m=np.full(len(xy), 2.0))
+
+
+def test_clear_track_passes():
+    report = verify_track(two_blocks(), make_plan(PLAN_PATH), track_along(PLAN_PATH))
+    assert report.passed and report.violations == []
+    assert report.verify_margin_m == pytest.approx(0.1)
+    assert report.min_clearance_m == pytest.approx(1.0)
+    assert set(report.clearance_by_obstacle_m) == {"west", "east"}
+    assert require_clear(report) is report
+    assert "PASS" in report.summary()
+
+
+def test_track_through_an_obstacle_fails_naming_it():
+    detour = [(-1.0, -1.0), (7.0, -1.0), (7.0, 1.0), (9.0, -1.0)]  # pokes into "east"
+    report = verify_track(two_blocks(), make_plan(PLAN_PATH), track_along(detour))
+    assert not report.passed and report.violations == ["east"]
+    assert report.nearest_obstacle == "east" and report.min_clearance_m == 0.0
+    assert report.clearance_by_obstacle_m["west"] == pytest.approx(1.0)
+    with pytest.raises(ClearanceViolation, match="east") as error:
+        require_clear(report)
+    assert error.value.exit_code == 4
+    assert "east" in report.summary() and "FAIL" in report.summary()
+
+
+def test_the_track_is_a_line_not_just_its_samples():
+    # two samples either side of "west": no sample is near it, the segment between crosses it
+    track = Track(t_s=[0.0, 1.0], x_m=[-1.0, 3.0], y_m=[1.0, 1.0], alt_m=[2.0, 2.0])
+    report = verify_track(two_blocks(), make_plan(PLAN_PATH), track)
+    assert clearance_series_m(two_blocks(), track).min() >= 1.0
+    assert not report.passed and "west" in report.violations
+
+
+def test_entering_the_verify_margin_fails_even_outside_the_obstacle():
+    close = [(-1.0, -0.05), (9.0, -0.05)]  # 5 cm from both blocks, verify margin 10 cm
+    report = verify_track(two_blocks(), make_plan(PLAN_PATH), track_along(close))
+    assert not report.passed and sorted(report.violations) == ["east", "west"]
+    assert verify_track(two_blocks(), make_plan(PLAN_PATH), track_along(close), margin_m=0.04).passed
+
+
+def test_cross_track_deviation_of_a_known_offset_track():
+    report = verify_track(two_blocks(), make_plan(PLAN_PATH), track_along(PLAN_PATH, dy=-0.3))
+    assert report.max_cross_track_m == pytest.approx(0.3, abs=1e-9)
+    assert cross_track_m(PLAN_PATH, track_along(PLAN_PATH, dy=0.25)) == pytest.approx(0.25)
+
+
+def test_lengths_and_durations():
+    report = verify_track(two_blocks(), make_plan(PLAN_PATH), track_along(PLAN_PATH, speed=0.5))
+    assert report.planned_length_m == pytest.approx(10.0)
+    assert report.flown_length_m == pytest.approx(10.0)
+    assert report.planned_duration_s == pytest.approx(10.0)  # at the scenario's 1 m/s
+    assert report.flown_duration_s == pytest.approx(20.0)
+    assert report.samples == len(track_along(PLAN_PATH))
+
+
+def test_scale_scales_the_map_and_the_default_margin():
+    scenario, plan = two_blocks(), make_plan(PLAN_PATH)
+    big_track = track_along([(x * 10, y * 10) for x, y in PLAN_PATH], step=0.5)
+    report = verify_track(scenario, plan, big_track, scale=10)
+    assert report.passed and report.verify_margin_m == pytest.approx(10 * 0.2 * DEFAULT_VERIFY_MARGIN_FRACTION)
+    assert report.min_clearance_m == pytest.approx(10.0)
+    assert report.planned_length_m == pytest.approx(100.0)
+    assert report.to_json()["scale"] == 10
+
+
+def test_track_from_telemetry_round_trips_through_the_geodesy():
+    scenario = two_blocks()
+    x, y = np.array([0.0, 3.0, -2.5]), np.array([-1.0, 4.0, 0.5])
+    lat, lon, _ = M.local_to_geodetic(x, y, scenario.origin)
+    track = Track.from_geodetic([0.0, 0.1, 0.2], lat, lon, [1.0, 2.0, 2.0], scenario.origin)
+    assert track.x_m == pytest.approx(x, abs=1e-6) and track.y_m == pytest.approx(y, abs=1e-6)
+    messages = [SimpleNamespace(time_boot_ms=1000 + 100 * i, lat=int(round(la * 1e7)), lon=int(round(lo * 1e7)),
+                                relative_alt=2000) for i, (la, lo) in enumerate(zip(lat, lon))]
+    telemetry = Track.from_global_position_int(messages, scenario.origin)
+    assert telemetry.t_s == pytest.approx([1.0, 1.1, 1.2])
+    assert telemetry.x_m == pytest.approx(x, abs=0.01) and telemetry.y_m == pytest.approx(y, abs=0.01)
+    assert telemetry.alt_m == pytest.approx([2.0, 2.0, 2.0])
+
+
+def test_report_json_is_serialisable_with_every_field():
+    report = verify_track(two_blocks(), make_plan(PLAN_PATH), track_along(PLAN_PATH))
+    data = json.loads(json.dumps(report.to_json()))
+    for key in ("passed", "verify_margin_m", "min_clearance_m", "nearest_obstacle", "clearance_by_obstacle_m",
+                "violations", "max_cross_track_m", "planned_length_m", "flown_length_m",
+                "planned_duration_s", "flown_duration_s", "samples"):
+        assert key in data
+    assert data["passed"] is True and data["clearance_by_obstacle_m"]["east"] == pytest.approx(1.0)
+
+
+def test_predicted_cut_fails_verification_and_the_hold_fixes_it():
+    """The corner-cut model and the verdict agree: a sharp bend 0.21 m from a block, flown
+    without a stop, cuts into the verify margin; with the hold the mission places, it does not."""
+    scenario = two_blocks()
+    bend = [(-2.0, -0.21), (2.21, -0.21), (2.21, 4.0)]
+    plan = make_plan(bend)
+    mission = M.plan_to_mission(plan, scenario)
+    assert mission.holds == (1,)
+    s, cut_track = M.predicted_track(bend, 1.0)
+    flown = Track(t_s=s, x_m=cut_track[:, 0], y_m=cut_track[:, 1], alt_m=np.full(len(s), 2.0))
+    assert not verify_track(scenario, plan, flown).passed
+    s, held_track = M.predicted_track(bend, 1.0, stops=mission.holds)
+    flown = Track(t_s=s, x_m=held_track[:, 0], y_m=held_track[:, 1], alt_m=np.full(len(s), 2.0))
+    assert verify_track(scenario, plan, flown).passed
