@@ -1,0 +1,114 @@
+"""Upload and read-back verify against the bundled emulator over real TCP sockets: every paper case
+(ArduPilot), a few on PX4 and through MAVSDK, geofence items, a refused item."""
+from __future__ import annotations
+
+import pytest
+import shapely
+
+from habc_mission import mission as M
+from habc_mission.errors import MissionRejected
+from habc_mission.link import connection, mission_protocol
+from habc_mission.link.client import open_client
+from habc_mission.link.connection import mavlink2
+from habc_mission.link.items import FENCE, MISSION, MissionItem
+from habc_mission.planning.plan import plan, require_feasible
+from habc_mission.scenario import resolve
+
+pytestmark = pytest.mark.timeout(120)
+
+CASES = [f"case{i}" for i in range(1, 12)]
+
+
+def _plan(case: str):
+    scenario, c = resolve(case, None)
+    return scenario, require_feasible(plan(scenario, c.id, seed=1))
+
+
+def _emulator(autopilot: str, home=None):
+    from sitl.server import Emulator, SitlConfig
+    fields = dict(autopilot=autopilot, listen="tcp:127.0.0.1:0", speedup=20.0, prearm_delay_s=1.0, seed=1)
+    if home is not None:
+        fields["home"] = home
+    return Emulator(SitlConfig(**fields)).start()
+
+
+@pytest.fixture(scope="module")
+def ardupilot():
+    emu = _emulator("ardupilot")
+    client = connection.connect(f"tcp:127.0.0.1:{emu.tcp_port}", timeout_s=5)
+    yield client
+    client.close()
+    emu.stop()
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_every_paper_case_uploads_and_reads_back(ardupilot, case):
+    scenario, p = _plan(case)
+    mission = M.plan_to_mission(p, scenario, autopilot="ardupilot")
+    n = len(mission.items)
+    assert mission_protocol.upload_verified(ardupilot, mission.items) == f"uploaded {n} items, verified"
+    back = mission_protocol.download(ardupilot)
+    assert [it.command for it in back] == [it.command for it in mission.items]
+    # Waypoints land where the plan put them (degE7 exact), whatever frame the vehicle reports.
+    for seq in mission.waypoint_seqs:
+        assert (back[seq].x, back[seq].y) == (mission.items[seq].x, mission.items[seq].y)
+        assert back[seq].frame in (mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT, mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
+
+
+def test_geofence_read_back_matches_the_inflated_obstacles(ardupilot):
+    scenario, p = _plan("case4")
+    mission = M.plan_to_mission(p, scenario, autopilot="ardupilot", fence=True)
+    text = mission_protocol.upload_verified(ardupilot, mission.fence_items, mission_type=FENCE)
+    assert text == f"uploaded {len(mission.fence_items)} fence items, verified"
+    shapes = M.fence_items_to_shapes(mission_protocol.download(ardupilot, mission_type=FENCE), scenario.origin)
+    margin = M.FLIGHT_MARGIN_FRACTION * scenario.margin_m
+    inclusion = [s for s in shapes if s.inclusion]
+    exclusion = [s for s in shapes if not s.inclusion]
+    assert len(inclusion) == 1
+    assert shapely.hausdorff_distance(inclusion[0].geometry, scenario.bounds) < 0.01
+    ordered = [o for o in scenario.obstacles if o.kind != "circle"] + [o for o in scenario.obstacles if o.kind == "circle"]
+    assert len(exclusion) == len(ordered)
+    for shape, obstacle in zip(exclusion, ordered):
+        inflated = obstacle.inflated(margin)
+        assert shape.geometry.buffer(0.01).contains(inflated), obstacle.name
+        # and no bigger than the fence conversion's mitre slack
+        assert shapely.hausdorff_distance(shape.geometry, inflated) <= 1.5 * margin + 0.02, obstacle.name
+
+
+def test_refused_item_is_reported_by_name(ardupilot):
+    scenario, p = _plan("case2")
+    items = list(M.plan_to_mission(p, scenario, autopilot="ardupilot").items)
+    items[3] = MissionItem(seq=3, frame=mavlink2.MAV_FRAME_LOCAL_NED, command=mavlink2.MAV_CMD_NAV_WAYPOINT,
+                           x=1, y=2, z=-2.0)
+    with pytest.raises(MissionRejected, match=r"vehicle rejected mission item 3: MAV_MISSION_UNSUPPORTED_FRAME") as info:
+        mission_protocol.upload(ardupilot, items)
+    assert info.value.exit_code == 5 and info.value.result_name == "MAV_MISSION_UNSUPPORTED_FRAME"
+
+
+@pytest.mark.parametrize("backend", ["pymavlink", "mavsdk"])
+def test_px4_upload_and_verify_with_both_backends(backend):
+    emu = _emulator("px4")
+    try:
+        with open_client(f"tcp:127.0.0.1:{emu.tcp_port}", backend=backend, timeout_s=5) as client:
+            assert client.autopilot == "px4"
+            for case in ("case1", "case6", "case11"):
+                scenario, p = _plan(case)
+                mission = M.plan_to_mission(p, scenario, autopilot="px4", fence=True)
+                assert client.upload_verified(mission.items) == f"uploaded {len(mission.items)} items, verified"
+                assert client.upload_verified(mission.fence_items, mission_type=FENCE).endswith("verified")
+            back = client.download(mission_type=MISSION)
+            assert len(back) == len(mission.items) and back[0].command == mission.items[0].command
+    finally:
+        emu.stop()
+
+
+def test_mavsdk_ardupilot_upload_keeps_home_at_seq0():
+    emu = _emulator("ardupilot")
+    try:
+        with open_client(f"tcp:127.0.0.1:{emu.tcp_port}", backend="mavsdk", timeout_s=5) as client:
+            assert client.autopilot == "ardupilot"
+            scenario, p = _plan("case7")
+            mission = M.plan_to_mission(p, scenario, autopilot="ardupilot")
+            assert client.upload_verified(mission.items) == f"uploaded {len(mission.items)} items, verified"
+    finally:
+        emu.stop()
