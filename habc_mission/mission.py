@@ -377,7 +377,8 @@ class Mission:
     home: tuple[float, float, float] = (0.0, 0.0, 0.0)  # lat_deg, lon_deg, alt_m AMSL (the start)
     cruise_speed_m_s: float = 1.0
     corners: tuple[CornerCheck, ...] = ()
-    waypoint_seqs: tuple[int, ...] = ()  # seq of the NAV_WAYPOINT of plan waypoint 1, 2, ... (goal last)
+    waypoint_seqs: tuple[int, ...] = ()  # seq of each NAV_WAYPOINT, in order (the goal last)
+    waypoint_indices: tuple[int, ...] = ()  # the plan waypoint each NAV_WAYPOINT flies to
     scale: float = 1.0
     predicted_clearance_m: float = math.inf  # of the modelled flown track, holds included
 
@@ -395,9 +396,11 @@ def plan_to_mission(plan: Plan, scenario: Scenario, *, autopilot: str = "ardupil
     Refuses (NoPathError) a plan that is not feasible, or whose scaled path, as the vehicle gets it
     (degE7), is not clear of every obstacle inflated by the scaled planning margin less
     ``WIRE_TOLERANCE_M`` (the degE7 rounding). Corner waypoints whose predicted cut would
-    come too close to an obstacle get a hold (module docstring). With ``fence``: the bounds as an
-    inclusion polygon, the obstacles inflated by ``fence_margin_m`` (default: the flight margin,
-    half the planning margin; see ``fence_items``) as exclusion polygons and circles.
+    come too close to an obstacle get a hold (module docstring). Consecutive waypoints that round
+    to the same degE7 position are flown as one. With ``fence``: the bounds as an inclusion
+    polygon, the obstacles inflated by ``fence_margin_m`` (map metres, scaled like the margin;
+    default: the flight margin, half the planning margin; see ``fence_items``) as exclusion
+    polygons and circles.
     """
     if autopilot not in AUTOPILOTS:
         raise InputError(f"autopilot must be one of {', '.join(AUTOPILOTS)}, got {autopilot!r}")
@@ -412,20 +415,34 @@ def plan_to_mission(plan: Plan, scenario: Scenario, *, autopilot: str = "ardupil
     if len(path) < 2:
         raise NoPathError(f"plan for {plan.scenario} {plan.case} has {len(path)} waypoint(s), needs 2")
 
-    flight = world.flight
-    corners = check_corners(world, path, speed_m_s=flight.speed_m_s,
-                            required_clearance_m=CORNER_KEEP_FRACTION * flown.margin_m)
-    holds = {c.index for c in corners if c.mitigate}
-    predicted = predicted_clearance_m(world, path, speed_m_s=flight.speed_m_s, stops=holds)
-    origin = world.origin
+    flight, origin = world.flight, world.origin
     lat, lon, _ = local_to_geodetic(path[:, 0], path[:, 1], origin)
     lat_e7, lon_e7 = deg_to_e7(lat), deg_to_e7(lon)
+    # Waypoints that land on the same degE7 position as the one before (the exact planner's dense
+    # arcs) would be zero-length legs: keep the first of each run (the goal is always kept).
+    keep = [0]
+    for i in range(1, len(path)):
+        same = (lat_e7[i], lon_e7[i]) == (lat_e7[keep[-1]], lon_e7[keep[-1]])
+        if not same:
+            keep.append(i)
+        elif i == len(path) - 1 and len(keep) > 1:
+            keep[-1] = i
+    if len(keep) < 2:
+        raise NoPathError(f"plan for {plan.scenario} {plan.case}: start and goal are the same point")
+    kept = path[keep]
+    lat, lon, lat_e7, lon_e7 = lat[keep], lon[keep], lat_e7[keep], lon_e7[keep]
     # Re-check the path as the vehicle will get it: scaled, and rounded to degE7.
     wire = np.column_stack(e7_to_local(lat_e7, lon_e7, origin))
     recheck_margin = max(flown.margin_m - WIRE_TOLERANCE_M, 0.0)
     if not path_is_clear(world, wire, recheck_margin):
         why = first_conflict(world, wire, recheck_margin) or "not clear"
         raise NoPathError(f"plan for {plan.scenario} {plan.case} at scale {k:g}: {why}")
+
+    corners = check_corners(world, kept, speed_m_s=flight.speed_m_s,
+                            required_clearance_m=CORNER_KEEP_FRACTION * flown.margin_m)
+    holds = {c.index for c in corners if c.mitigate}  # indices into ``kept``
+    predicted = predicted_clearance_m(world, kept, speed_m_s=flight.speed_m_s, stops=holds)
+    corners = tuple(replace(c, index=keep[c.index]) for c in corners)  # plan waypoint indices
 
     def item(command, *, x=0, y=0, z=0.0, p1=0.0, p2=0.0, p3=0.0, p4=0.0):
         return MissionItem(seq=0, frame=FRAME_MISSION, command=command, param1=float(p1),
@@ -438,7 +455,7 @@ def plan_to_mission(plan: Plan, scenario: Scenario, *, autopilot: str = "ardupil
     items.append(item(mavlink2.MAV_CMD_DO_CHANGE_SPEED, p1=SPEED_TYPE_GROUND, p2=flight.speed_m_s, p3=-1))
     items.append(item(mavlink2.MAV_CMD_NAV_TAKEOFF, x=lat_e7[0], y=lon_e7[0], z=flight.altitude_m))
     waypoint_index = []
-    for i in range(1, len(path)):
+    for i in range(1, len(kept)):
         waypoint_index.append(len(items))
         items.append(item(mavlink2.MAV_CMD_NAV_WAYPOINT, x=lat_e7[i], y=lon_e7[i], z=flight.altitude_m,
                           p1=HOLD_S if i in holds else 0.0, p2=flight.acceptance_radius_m))
@@ -457,7 +474,8 @@ def plan_to_mission(plan: Plan, scenario: Scenario, *, autopilot: str = "ardupil
     return Mission(items=items, fence_items=fence_list, rally_items=[], autopilot=autopilot,
                    home=(float(lat[0]), float(lon[0]), float(origin.alt_m)),
                    cruise_speed_m_s=float(flight.speed_m_s), corners=corners,
-                   waypoint_seqs=tuple(waypoint_index), scale=k, predicted_clearance_m=predicted)
+                   waypoint_seqs=tuple(waypoint_index), waypoint_indices=tuple(keep[1:]), scale=k,
+                   predicted_clearance_m=predicted)
 
 
 def home_item(lat_deg: float, lon_deg: float, alt_m: float) -> MissionItem:

@@ -291,3 +291,19 @@ def test_incomplete_fence_polygon_is_an_input_error(paper, paper_plan):
     items = M.plan_to_mission(paper_plan, paper, fence=True).fence_items
     with pytest.raises(InputError, match="incomplete"):
         M.fence_items_to_shapes(items[:2], paper.origin)
+
+
+def test_waypoints_on_the_same_degE7_position_fly_as_one():
+    scenario = square_scenario()
+    path = [(-1.0, -1.0), (5.0, -1.0), (5.0005, -1.0002), (5.0, 5.0)]
+    m = M.plan_to_mission(make_plan(path), scenario)
+    assert len(m.waypoint_seqs) == 2 and m.waypoint_indices == (1, 3)
+    positions = [(it.x, it.y) for it in m.items if it.command == mavlink2.MAV_CMD_NAV_WAYPOINT][1:]
+    assert len(set(positions)) == len(positions)
+
+
+def test_hold_indices_refer_to_the_plan_waypoints():
+    bend = [(-2.0, -0.21), (-1.0, -0.21), (-1.0002, -0.2101), (2.21, -0.21), (2.21, 4.0)]
+    m = M.plan_to_mission(make_plan(bend), square_scenario())
+    assert m.holds == (3,)
+    assert m.items[m.waypoint_seqs[m.waypoint_indices.index(3)]].param1 == M.HOLD_S
