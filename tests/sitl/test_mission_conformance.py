@@ -1,0 +1,244 @@
+"""Mission protocol conformance over real sockets, pymavlink as the ground station, both personalities.
+
+Upload and download of 1, 50 and 700 items for MISSION, FENCE and RALLY; clear; set current;
+refused invalid items with the right MAV_MISSION_RESULT; a second uploader denied.
+"""
+from __future__ import annotations
+
+import math
+import os
+import time
+
+import pytest
+
+os.environ.setdefault("MAVLINK20", "1")  # pymavlink picks the wire protocol from the environment
+from pymavlink import mavutil  # noqa: E402
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2  # noqa: E402
+
+from sitl.server import Emulator, SitlConfig  # noqa: E402
+
+C = mavlink2
+MISSION, FENCE, RALLY = C.MAV_MISSION_TYPE_MISSION, C.MAV_MISSION_TYPE_FENCE, C.MAV_MISSION_TYPE_RALLY
+HOME_LAT, HOME_LON = -35.363261, 149.165230
+TIMEOUT_S = 5.0
+MISSION_TYPE_NAMES = {MISSION: "mission", FENCE: "fence", RALLY: "rally"}
+
+pytestmark = pytest.mark.timeout(120)
+
+
+@pytest.fixture(scope="module", params=["ardupilot", "px4"])
+def emulator(request):
+    # prearm_delay_s: home (ArduPilot's seq 0) is set once the simulated position estimate is ready
+    config = SitlConfig(autopilot=request.param, listen="tcp:127.0.0.1:0", speedup=2.0, prearm_delay_s=0.5)
+    with Emulator(config) as emu:
+        yield emu
+
+
+@pytest.fixture(scope="module")
+def gcs(emulator):
+    """One ground-station connection per emulator (a HEARTBEAT wait per test would cost ~1 s each),
+    once the vehicle has a home."""
+    conn = connect(emulator.tcp_port)
+    home = recv(conn, ["HOME_POSITION"], timeout_s=10.0)
+    assert (home.latitude / 1e7, home.longitude / 1e7) == pytest.approx((HOME_LAT, HOME_LON), abs=1e-3)
+    yield conn
+    conn.close()
+
+
+def connect(port: int, source_system: int = 255):
+    mavutil.set_dialect("ardupilotmega")
+    conn = mavutil.mavlink_connection(f"tcp:127.0.0.1:{port}", source_system=source_system,
+                                      source_component=190, autoreconnect=False)
+    heartbeat = conn.wait_heartbeat(timeout=TIMEOUT_S)
+    assert heartbeat is not None, "no HEARTBEAT from the emulator"
+    return conn
+
+
+def autopilot(emulator) -> str:
+    return emulator.config.autopilot
+
+
+# ---------------------------------------------------------------- client side of the protocol
+
+def recv(conn, types, timeout_s=TIMEOUT_S):
+    msg = conn.recv_match(type=types, blocking=True, timeout=timeout_s)
+    assert msg is not None, f"no {types} within {timeout_s} s"
+    return msg
+
+
+def upload(conn, items, mission_type) -> int:
+    """Answer the vehicle's requests until its MISSION_ACK; returns the MAV_MISSION_RESULT."""
+    conn.mav.mission_count_send(1, 1, len(items), mission_type)
+    while True:
+        msg = recv(conn, ["MISSION_REQUEST", "MISSION_REQUEST_INT", "MISSION_ACK"])
+        if msg.mission_type != mission_type:
+            continue
+        if msg.get_type() == "MISSION_ACK":
+            return msg.type
+        item = items[msg.seq]
+        conn.mav.mission_item_int_send(1, 1, msg.seq, item["frame"], item["command"], item.get("current", 0),
+                                       1, item.get("param1", 0.0), item.get("param2", 0.0), 0.0,
+                                       item.get("param4", 0.0), item["x"], item["y"], item["z"], mission_type)
+
+
+def download(conn, mission_type) -> list:
+    conn.mav.mission_request_list_send(1, 1, mission_type)
+    count = recv(conn, ["MISSION_COUNT"])
+    assert count.mission_type == mission_type
+    items = []
+    for seq in range(count.count):
+        conn.mav.mission_request_int_send(1, 1, seq, mission_type)
+        while True:
+            item = recv(conn, ["MISSION_ITEM_INT"])
+            if item.seq == seq and item.mission_type == mission_type:
+                break
+        items.append(item)
+    conn.mav.mission_ack_send(1, 1, C.MAV_MISSION_ACCEPTED, mission_type)
+    return items
+
+
+# ---------------------------------------------------------------- plans of each type
+
+def offset_deg(east_m: float, north_m: float) -> tuple[int, int]:
+    lat = HOME_LAT + north_m / 111_319.5
+    lon = HOME_LON + east_m / (111_319.5 * math.cos(math.radians(HOME_LAT)))
+    return round(lat * 1e7), round(lon * 1e7)
+
+
+def mission_items(n: int) -> list[dict]:
+    items = []
+    for seq in range(n):
+        x, y = offset_deg(10.0 * (seq % 30), 10.0 * (seq // 30))
+        command = C.MAV_CMD_NAV_TAKEOFF if seq == 1 else C.MAV_CMD_NAV_WAYPOINT
+        items.append(dict(frame=C.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, command=command, x=x, y=y,
+                          z=20.0 + seq % 7, current=int(seq == 0)))
+    return items
+
+
+def fence_items(n: int) -> list[dict]:
+    """1: one inclusion circle; 50: one 50-vertex inclusion polygon; 700: one 100-vertex inclusion
+    polygon with six 100-vertex exclusion polygons inside it."""
+    def ring(count, radius_m, centre_m, command):
+        out = []
+        for k in range(count):
+            a = 2 * math.pi * k / count
+            x, y = offset_deg(centre_m[0] + radius_m * math.cos(a), centre_m[1] + radius_m * math.sin(a))
+            out.append(dict(frame=C.MAV_FRAME_GLOBAL_INT, command=command, param1=float(count), x=x, y=y, z=0.0))
+        return out
+    if n == 1:
+        x, y = offset_deg(0, 0)
+        return [dict(frame=C.MAV_FRAME_GLOBAL_INT, command=C.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION,
+                     param1=500.0, x=x, y=y, z=0.0)]
+    if n == 50:
+        return ring(50, 400.0, (0, 0), C.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION)
+    assert n == 700
+    items = ring(100, 2000.0, (0, 0), C.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION)
+    for k in range(6):
+        items += ring(100, 50.0, (600.0 * math.cos(k), 600.0 * math.sin(k)),
+                      C.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION)
+    return items
+
+
+def rally_items(n: int) -> list[dict]:
+    return [dict(frame=C.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, command=C.MAV_CMD_NAV_RALLY_POINT,
+                 x=offset_deg(5.0 * i, -5.0 * i)[0], y=offset_deg(5.0 * i, -5.0 * i)[1], z=30.0)
+            for i in range(n)]
+
+
+PLANS = {MISSION: mission_items, FENCE: fence_items, RALLY: rally_items}
+NON_INT = {C.MAV_FRAME_GLOBAL_INT: C.MAV_FRAME_GLOBAL,
+           C.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT: C.MAV_FRAME_GLOBAL_RELATIVE_ALT}
+
+
+# ---------------------------------------------------------------- tests
+
+@pytest.mark.parametrize("mission_type", [MISSION, FENCE, RALLY], ids=MISSION_TYPE_NAMES.get)
+@pytest.mark.parametrize("n", [1, 50, 700])
+def test_upload_and_download(emulator, gcs, mission_type, n):
+    items = PLANS[mission_type](n)
+    assert upload(gcs, items, mission_type) == C.MAV_MISSION_ACCEPTED
+    back = download(gcs, mission_type)
+    assert len(back) == n
+    ardupilot = autopilot(emulator) == "ardupilot"
+    for seq, (sent, got) in enumerate(zip(items, back)):
+        assert got.seq == seq and got.command == (sent["command"] if not (ardupilot and mission_type == MISSION
+                                                                          and seq == 0) else C.MAV_CMD_NAV_WAYPOINT)
+        if ardupilot and mission_type == MISSION and seq == 0:
+            # ArduPilot keeps home at seq 0 whatever was uploaded there
+            assert (got.x / 1e7, got.y / 1e7) == pytest.approx((HOME_LAT, HOME_LON), abs=1e-4)
+            continue
+        assert (got.x, got.y) == (sent["x"], sent["y"])
+        assert got.z == pytest.approx(sent["z"])
+        assert got.param1 == pytest.approx(sent.get("param1", 0.0))
+        expected_frame = NON_INT.get(sent["frame"], sent["frame"]) if ardupilot else sent["frame"]
+        assert got.frame == expected_frame
+
+
+def test_clear(emulator, gcs):
+    assert upload(gcs, mission_items(5), MISSION) == C.MAV_MISSION_ACCEPTED
+    gcs.mav.mission_clear_all_send(1, 1, MISSION)
+    ack = recv(gcs, ["MISSION_ACK"])
+    assert (ack.type, ack.mission_type) == (C.MAV_MISSION_ACCEPTED, MISSION)
+    remaining = download(gcs, MISSION)
+    assert len(remaining) == (1 if autopilot(emulator) == "ardupilot" else 0)  # ArduPilot: home remains
+
+
+def test_upload_of_zero_items_clears(emulator, gcs):
+    assert upload(gcs, rally_items(3), RALLY) == C.MAV_MISSION_ACCEPTED
+    assert upload(gcs, [], RALLY) == C.MAV_MISSION_ACCEPTED
+    assert download(gcs, RALLY) == []
+
+
+def test_set_current(emulator, gcs):
+    assert upload(gcs, mission_items(6), MISSION) == C.MAV_MISSION_ACCEPTED
+    gcs.mav.mission_set_current_send(1, 1, 4)
+    deadline = time.monotonic() + TIMEOUT_S
+    while time.monotonic() < deadline:
+        current = recv(gcs, ["MISSION_CURRENT"])
+        if current.seq == 4:
+            break
+    else:
+        pytest.fail("MISSION_CURRENT never reported seq 4")
+    assert [item.current for item in download(gcs, MISSION)][4] == 1
+
+
+@pytest.mark.parametrize("bad, result", [
+    (dict(frame=C.MAV_FRAME_LOCAL_NED), C.MAV_MISSION_UNSUPPORTED_FRAME),
+    (dict(command=42424), C.MAV_MISSION_UNSUPPORTED),
+    (dict(x=950_000_000), C.MAV_MISSION_INVALID_PARAM5_X),
+    (dict(y=-1_850_000_000), C.MAV_MISSION_INVALID_PARAM6_Y),
+    (dict(z=math.nan), C.MAV_MISSION_INVALID_PARAM7),
+], ids=["local-frame", "unknown-command", "latitude", "longitude", "nan-altitude"])
+def test_invalid_item_refused_previous_mission_kept(emulator, gcs, bad, result):
+    good = mission_items(4)
+    assert upload(gcs, good, MISSION) == C.MAV_MISSION_ACCEPTED
+    before = [(i.x, i.y, i.command) for i in download(gcs, MISSION)]
+    items = mission_items(4)
+    items[2] = {**items[2], **bad}
+    assert upload(gcs, items, MISSION) == result
+    assert [(i.x, i.y, i.command) for i in download(gcs, MISSION)] == before
+
+
+def test_count_beyond_capacity_is_no_space(emulator, gcs):
+    gcs.mav.mission_count_send(1, 1, 65535, MISSION)
+    ack = recv(gcs, ["MISSION_ACK"])
+    assert ack.type == C.MAV_MISSION_NO_SPACE
+
+
+def test_invalid_fence_refused(emulator, gcs):
+    fence = fence_items(50)[:49]  # says 50 vertices, sends 49
+    assert upload(gcs, fence, FENCE) == C.MAV_MISSION_INVALID_PARAM1
+
+
+def test_second_uploader_denied(emulator, gcs):
+    other = connect(emulator.tcp_port, source_system=254)
+    try:
+        gcs.mav.mission_count_send(1, 1, 3, MISSION)
+        recv(gcs, ["MISSION_REQUEST", "MISSION_REQUEST_INT"])
+        other.mav.mission_count_send(1, 1, 2, MISSION)
+        ack = recv(other, ["MISSION_ACK"])
+        assert ack.type == C.MAV_MISSION_DENIED
+        gcs.mav.mission_ack_send(1, 1, C.MAV_MISSION_OPERATION_CANCELLED, MISSION)  # free the vehicle
+        assert upload(other, mission_items(2), MISSION) == C.MAV_MISSION_ACCEPTED
+    finally:
+        other.close()
