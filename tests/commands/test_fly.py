@@ -1,0 +1,102 @@
+"""`habc-mission fly` end to end against the bundled emulator over real sockets: three paper cases
+with both backends, PX4, a deliberately bad mission (exit 4), no vehicle (exit 5), home checks,
+and the report / rerun / PNG outputs."""
+from __future__ import annotations
+
+import json
+import socket
+from dataclasses import replace
+
+import pytest
+
+from habc_mission import cli
+from habc_mission import mission as M
+from habc_mission.commands.fly import FlyOptions, fly_plan
+from habc_mission.commands.upload import LinkOptions
+from habc_mission.errors import ClearanceViolation
+from habc_mission.link.connection import mavlink2
+from habc_mission.planning.plan import plan, require_feasible
+from habc_mission.scenario import resolve
+
+pytestmark = pytest.mark.timeout(120)
+
+SPEEDUP = "40"
+
+
+def _free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.mark.parametrize("backend", ["pymavlink", "mavsdk"])
+@pytest.mark.parametrize("case", ["case1", "case5", "case9"])
+def test_fly_passes_verification(tmp_path, capsys, case, backend):
+    report_path = tmp_path / "report.json"
+    code = cli.main(["fly", "--scenario", case, "--seed", "1", "--speedup", SPEEDUP, "--backend", backend,
+                     "--report", str(report_path)])
+    out = capsys.readouterr().out
+    assert code == 0, out
+    assert "verified" in out and "PASS" in out and "item 3 of" in out
+    report = json.loads(report_path.read_text())
+    assert report["passed"] is True and report["case"] == case
+    assert report["samples"] > 100  # 10 Hz of vehicle time over a ~30 s flight
+    assert report["min_clearance_m"] >= report["verify_margin_m"]
+    assert report["flown_length_m"] == pytest.approx(report["planned_length_m"], rel=0.1)
+
+
+def test_fly_px4_with_fence_and_outputs(tmp_path, capsys):
+    from habc_mission.viz import recording_entities
+    rrd, out_dir = tmp_path / "flight.rrd", tmp_path / "out"
+    code = cli.main(["fly", "--scenario", "case2", "--seed", "1", "--speedup", SPEEDUP, "--autopilot", "px4",
+                     "--fence", "--rrd", str(rrd), "--out", str(out_dir)])
+    out = capsys.readouterr().out
+    assert code == 0, out
+    assert "fence items, verified" in out
+    entities = recording_entities(rrd)
+    assert any("plan" in e for e in entities) and any("track" in e for e in entities)
+    assert (out_dir / "flight.png").stat().st_size > 1000
+    assert (out_dir / "mission.plan").exists() and (out_dir / "mission.waypoints").exists()
+
+
+def _straight_line_mission(scenario, p):
+    """A mission flying straight from start to goal, through an obstacle (bypasses the planner)."""
+    good = M.plan_to_mission(p, scenario, autopilot="ardupilot")
+    goal = good.items[good.waypoint_seqs[-1]]
+    items = [it for it in good.items if it.command != mavlink2.MAV_CMD_NAV_WAYPOINT or it.seq == 0]
+    land = items.pop()
+    items += [replace(goal, param1=0.0), land]
+    return replace(good, items=M.renumber(items), waypoint_seqs=(len(items) - 2,))
+
+
+def test_straight_line_through_an_obstacle_fails_with_exit_4(tmp_path):
+    scenario, case = resolve("case1", None)
+    p = require_feasible(plan(scenario, case.id, seed=1))
+    options = FlyOptions(link=LinkOptions(connect=None, backend="pymavlink", signing_key=None,
+                                          connect_timeout_s=5.0),
+                         speedup=float(SPEEDUP), report=str(tmp_path / "report.json"))
+    with pytest.raises(ClearanceViolation, match=r"obstacle 'pentagon'.*commanded brake, then RTL") as info:
+        fly_plan(scenario, p, options, mission=_straight_line_mission(scenario, p), say=lambda text: None)
+    assert info.value.exit_code == 4
+    report = json.loads((tmp_path / "report.json").read_text())
+    assert report["passed"] is False and "pentagon" in report["violations"]
+
+
+def test_no_vehicle_is_a_clear_timeout_with_exit_5(capsys):
+    url = f"udpin:127.0.0.1:{_free_udp_port()}"
+    code = cli.main(["fly", "--scenario", "case1", "--seed", "1", "--connect", url, "--connect-timeout", "0.5"])
+    err = capsys.readouterr().err
+    assert code == 5
+    assert err.strip() == f"habc-mission: error: no heartbeat from {url} within 0.5 s"
+
+
+def test_external_vehicle_home_must_be_at_the_start_unless_anchored(make_emulator, capsys):
+    emu = make_emulator(autopilot="ardupilot", speedup=float(SPEEDUP))  # home: ArduPilot's SITL default
+    conn = f"tcp:127.0.0.1:{emu.tcp_port}"
+    code = cli.main(["fly", "--scenario", "case3", "--seed", "1", "--connect", conn])
+    assert code == 2
+    assert "m from the start of case3" in capsys.readouterr().err
+    code = cli.main(["fly", "--scenario", "case3", "--seed", "1", "--connect", conn, "--anchor-at-home"])
+    out = capsys.readouterr().out
+    assert code == 0, out
+    assert "anchored the map" in out and "PASS" in out
