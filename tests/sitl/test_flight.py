@@ -1,0 +1,164 @@
+"""Flying the emulator over a real socket (pymavlink ground station, lockstep time): takeoff and
+land, RTL, a parameter that changes the flown speed, a full AUTO mission, and the geofence."""
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from sitl.personality import PX4_MODES, ARDUPILOT_MODES
+from sitl.server import Emulator, SitlConfig
+from sitl.testing import LockstepGcs as Gcs, M, mission_items, of_type
+
+pytestmark = pytest.mark.timeout(120)
+AUTOPILOTS = ["ardupilot", "px4"]
+
+
+@pytest.fixture(params=AUTOPILOTS)
+def gcs(request):
+    emu = Emulator(SitlConfig(autopilot=request.param, listen="tcp:127.0.0.1:0", speedup=0,
+                              prearm_delay_s=1.0, seed=3)).start()
+    gcs = Gcs(emu)
+    gcs.step(1.5)
+    yield gcs
+    gcs.close()
+    emu.stop()
+
+
+def mode_number(gcs, name):
+    return (ARDUPILOT_MODES if gcs.emu.config.autopilot == "ardupilot" else PX4_MODES)[name]
+
+
+def arm_and_takeoff(gcs, alt_m=10.0):
+    ap = gcs.emu.config.autopilot == "ardupilot"
+    if ap:
+        assert gcs.set_mode(ARDUPILOT_MODES["GUIDED"]).result == M.MAV_RESULT_ACCEPTED
+    assert gcs.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == M.MAV_RESULT_ACCEPTED
+    alt = alt_m if ap else gcs.emu.vehicle.home[2] + alt_m  # PX4 takes AMSL
+    assert gcs.command(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan,
+                       alt).result == M.MAV_RESULT_ACCEPTED
+    gcs.fly_until(lambda v: v.alt_rel_m > alt_m - 0.3, 40)
+
+
+def goto(gcs, n_m, e_m, alt_m):
+    """DO_REPOSITION (COMMAND_INT, relative altitude) to a local north/east point."""
+    from sitl.physics import ned_to_geodetic
+    lat, lon, _ = ned_to_geodetic(n_m, e_m, 0.0, gcs.emu.vehicle.origin)
+    ack = gcs.command(M.MAV_CMD_DO_REPOSITION, -1, M.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE, 0,
+                      math.nan, round(lat * 1e7), round(lon * 1e7), alt_m, use_int=True,
+                      frame=M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
+    assert ack.result == M.MAV_RESULT_ACCEPTED
+
+
+def test_takeoff_then_land_disarms(gcs):
+    arm_and_takeoff(gcs, 8.0)
+    heartbeat = of_type(gcs.step(3.0), "HEARTBEAT")[-1]
+    assert heartbeat.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED
+    assert heartbeat.system_status == M.MAV_STATE_ACTIVE
+    assert abs(gcs.emu.vehicle.alt_rel_m - 8.0) < 0.3
+    assert gcs.command(M.MAV_CMD_NAV_LAND).result == M.MAV_RESULT_ACCEPTED
+    gcs.fly_until(lambda v: not v.armed, 60)
+    heartbeat = of_type(gcs.step(1.1), "HEARTBEAT")[-1]
+    assert not heartbeat.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED
+    assert gcs.emu.vehicle.landed and gcs.emu.vehicle.state.d_m == 0.0
+
+
+def test_rtl_climbs_returns_and_lands(gcs):
+    ap = gcs.emu.config.autopilot == "ardupilot"
+    rtl_alt_m = 20.0
+    name = "RTL_ALT" if ap else "RTL_RETURN_ALT"
+    gcs.conn.mav.param_set_send(1, 1, name.encode(), rtl_alt_m * (100 if ap else 1),
+                                M.MAV_PARAM_TYPE_INT32 if ap else M.MAV_PARAM_TYPE_REAL32)
+    gcs.wait("PARAM_VALUE", f"PARAM_VALUE.param_id == '{name}'")
+    if not ap:
+        gcs.emu.vehicle.params.set("RTL_DESCEND_ALT", 10.0)
+    arm_and_takeoff(gcs, 10.0)
+    goto(gcs, 40.0, 30.0, 10.0)
+    gcs.fly_until(lambda v: math.hypot(v.state.n_m - 40, v.state.e_m - 30) < 0.5, 60)
+    assert gcs.command(M.MAV_CMD_NAV_RETURN_TO_LAUNCH).result == M.MAV_RESULT_ACCEPTED
+    gcs.fly_until(lambda v: not v.armed, 200)
+    track = gcs.emu.vehicle.truth_track
+    peak = max(-row[6] for row in track)
+    assert rtl_alt_m - 0.5 < peak < rtl_alt_m + 0.5
+    n, e = track[-1][4], track[-1][5]
+    assert math.hypot(n, e) < 0.5 and track[-1][6] == 0.0
+
+
+@pytest.mark.parametrize("speed_m_s", [3.0, 7.0])
+def test_speed_parameter_changes_flown_speed(gcs, speed_m_s):
+    ap = gcs.emu.config.autopilot == "ardupilot"
+    name = "WPNAV_SPEED" if ap else "MPC_XY_CRUISE"
+    value = speed_m_s * 100 if ap else speed_m_s
+    gcs.conn.mav.param_set_send(1, 1, name.encode(), value, M.MAV_PARAM_TYPE_REAL32)
+    echo = gcs.wait("PARAM_VALUE", f"PARAM_VALUE.param_id == '{name}'")
+    assert echo.param_value == pytest.approx(value)
+    gcs.conn.mav.param_request_read_send(1, 1, name.encode(), -1)
+    assert gcs.wait("PARAM_VALUE").param_value == pytest.approx(value)
+    arm_and_takeoff(gcs, 10.0)
+    goto(gcs, 120.0, 0.0, 10.0)
+    gcs.fly_until(lambda v: v.state.n_m > 119.5, 120)
+    top = max(math.hypot(r[7], r[8]) for r in gcs.emu.vehicle.truth_track)
+    assert top == pytest.approx(speed_m_s, rel=0.03)
+
+
+def test_auto_mission_reports_every_item_lands_and_disarms(gcs):
+    emu = gcs.emu
+    ap = emu.config.autopilot == "ardupilot"
+    wps = [(30, 0), (30, 30), (0, 30), (-20, 10), (-20, -20)]
+    items = mission_items(emu, wps, alt_m=12.0, speed_m_s=6.0)
+    assert gcs.upload(items) == M.MAV_MISSION_ACCEPTED
+    gcs.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 200_000)
+    if ap:
+        assert gcs.set_mode(ARDUPILOT_MODES["AUTO"]).result == M.MAV_RESULT_ACCEPTED
+        refused = gcs.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+        assert refused.result == M.MAV_RESULT_FAILED  # ArduPilot: not armable in AUTO
+        gcs.set_mode(ARDUPILOT_MODES["GUIDED"])
+    assert gcs.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == M.MAV_RESULT_ACCEPTED
+    if ap:
+        assert gcs.set_mode(ARDUPILOT_MODES["AUTO"]).result == M.MAV_RESULT_ACCEPTED
+    assert gcs.command(M.MAV_CMD_MISSION_START).result == M.MAV_RESULT_ACCEPTED
+    msgs = gcs.fly_until(lambda v: not v.armed, 200)
+    msgs += gcs.step(2.0)
+    reached = [m.seq for m in of_type(msgs, "MISSION_ITEM_REACHED")]
+    if ap:
+        # takeoff and the five waypoints; the DO_CHANGE_SPEED and the final land are not reported
+        assert reached == [1, 3, 4, 5, 6, 7]
+        assert of_type(msgs, "MISSION_CURRENT")[-1].seq == 1  # reset after disarm
+        assert "Reached command #7" in [t.text for t in of_type(msgs, "STATUSTEXT")]
+    else:
+        assert reached == list(range(len(items)))  # every item, the land item included
+        assert of_type(msgs, "HEARTBEAT")[-1].custom_mode == PX4_MODES["AUTO.MISSION"]
+    landed = [m.landed_state for m in of_type(msgs, "EXTENDED_SYS_STATE")]
+    assert M.MAV_LANDED_STATE_IN_AIR in landed and landed[-1] == M.MAV_LANDED_STATE_ON_GROUND
+    track = emu.vehicle.truth_track
+    n_end, e_end = wps[-1]
+    assert math.hypot(track[-1][4] - n_end, track[-1][5] - e_end) < 1.0
+
+
+def test_fence_breach_triggers_rtl_statustext_and_fence_status(gcs):
+    emu = gcs.emu
+    ap = emu.config.autopilot == "ardupilot"
+    lat, lon, _ = emu.vehicle.home
+    circle = [M.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION]
+    from sitl.mission_store import MissionItem
+    fence = [MissionItem(0, M.MAV_FRAME_GLOBAL, circle[0], param1=40.0, x=round(lat * 1e7),
+                         y=round(lon * 1e7), mission_type=M.MAV_MISSION_TYPE_FENCE)]
+    assert gcs.upload(fence, M.MAV_MISSION_TYPE_FENCE) == M.MAV_MISSION_ACCEPTED
+    if ap:
+        gcs.conn.mav.param_set_send(1, 1, b"FENCE_ENABLE", 1, M.MAV_PARAM_TYPE_INT8)
+        gcs.wait("PARAM_VALUE")
+    else:
+        emu.vehicle.params.set("GF_ACTION", 3)
+        emu.vehicle.params.set("RTL_RETURN_ALT", 15.0)
+        emu.vehicle.params.set("RTL_DESCEND_ALT", 10.0)
+    arm_and_takeoff(gcs, 10.0)
+    goto(gcs, 100.0, 0.0, 10.0)
+    msgs = gcs.fly_until(lambda v: v.fence_breach is not None, 60)
+    msgs += gcs.step(1.0)
+    texts = [t.text for t in of_type(msgs, "STATUSTEXT")]
+    assert any(t.startswith("Fence Breached" if ap else "Geofence violation") for t in texts)
+    status = of_type(msgs, "FENCE_STATUS")
+    assert status and status[-1].breach_status == 1 and status[-1].breach_count == 1
+    assert emu.vehicle.mode_name == ("RTL" if ap else "AUTO.RTL")
+    gcs.fly_until(lambda v: not v.armed, 200)
+    assert max(r[4] for r in emu.vehicle.truth_track) < 60.0  # turned back near the 40 m circle
