@@ -242,3 +242,49 @@ def test_second_uploader_denied(emulator, gcs):
         assert upload(other, mission_items(2), MISSION) == C.MAV_MISSION_ACCEPTED
     finally:
         other.close()
+
+
+def test_legacy_client_upload_and_download(emulator, gcs):
+    """An old client speaks only MISSION_ITEM (float degrees) and MISSION_REQUEST."""
+    items = mission_items(5)
+    gcs.mav.mission_count_send(1, 1, len(items), MISSION)
+    while True:
+        msg = recv(gcs, ["MISSION_REQUEST", "MISSION_REQUEST_INT", "MISSION_ACK"])
+        if msg.get_type() == "MISSION_ACK":
+            assert msg.type == C.MAV_MISSION_ACCEPTED
+            break
+        if msg.get_type() == "MISSION_REQUEST_INT":
+            # a legacy client refuses the _INT request; the vehicle must fall back or carry on legacy
+            gcs.mav.mission_ack_send(1, 1, C.MAV_MISSION_UNSUPPORTED, MISSION)
+            continue
+        it = items[msg.seq]
+        gcs.mav.mission_item_send(1, 1, msg.seq, C.MAV_FRAME_GLOBAL_RELATIVE_ALT, it["command"], it["current"], 1,
+                                  0.0, 0.0, 0.0, 0.0, it["x"] / 1e7, it["y"] / 1e7, it["z"], MISSION)
+    gcs.mav.mission_request_list_send(1, 1, MISSION)
+    assert recv(gcs, ["MISSION_COUNT"]).count == len(items)
+    start = 1 if autopilot(emulator) == "ardupilot" else 0
+    for seq in range(start, len(items)):
+        gcs.mav.mission_request_send(1, 1, seq, MISSION)
+        got = recv(gcs, ["MISSION_ITEM"])
+        assert got.seq == seq and got.frame == C.MAV_FRAME_GLOBAL_RELATIVE_ALT
+        # float32 degrees on the wire: ~1 m resolution
+        assert (got.x, got.y) == pytest.approx((items[seq]["x"] / 1e7, items[seq]["y"] / 1e7), abs=2e-5)
+    gcs.mav.mission_ack_send(1, 1, C.MAV_MISSION_ACCEPTED, MISSION)
+
+
+def test_do_set_mission_current_command(emulator, gcs):
+    assert upload(gcs, mission_items(6), MISSION) == C.MAV_MISSION_ACCEPTED
+    gcs.mav.command_long_send(1, 1, C.MAV_CMD_DO_SET_MISSION_CURRENT, 0, 3, 0, 0, 0, 0, 0, 0)
+    ack, current_seen = None, False  # the ACK and the MISSION_CURRENT broadcast come in either order
+    deadline = time.monotonic() + TIMEOUT_S
+    while ack is None or not current_seen:
+        assert time.monotonic() < deadline, f"ack {ack}, MISSION_CURRENT seq 3 seen: {current_seen}"
+        msg = recv(gcs, ["COMMAND_ACK", "MISSION_CURRENT"])
+        if msg.get_type() == "COMMAND_ACK" and msg.command == C.MAV_CMD_DO_SET_MISSION_CURRENT:
+            ack = msg
+        elif msg.get_type() == "MISSION_CURRENT":
+            current_seen = current_seen or msg.seq == 3
+    assert ack.result == C.MAV_RESULT_ACCEPTED
+    gcs.mav.command_long_send(1, 1, C.MAV_CMD_DO_SET_MISSION_CURRENT, 0, 99, 0, 0, 0, 0, 0, 0)
+    ack = recv(gcs, ["COMMAND_ACK"])
+    assert ack.result != C.MAV_RESULT_ACCEPTED
