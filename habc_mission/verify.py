@@ -83,6 +83,12 @@ class Track:
         alt = np.array([m.relative_alt for m in messages], float) / 1e3
         return cls.from_geodetic(t, lat, lon, alt, origin)
 
+    def between(self, start_s: float = -math.inf, end_s: float = math.inf) -> "Track":
+        """The samples with start_s <= t_s <= end_s (e.g. up to reaching the goal, before an RTL leg
+        that the planner never planned)."""
+        keep = (self.t_s >= start_s) & (self.t_s <= end_s)
+        return Track(t_s=self.t_s[keep], x_m=self.x_m[keep], y_m=self.y_m[keep], alt_m=self.alt_m[keep])
+
     def geometry(self):
         """The track as a LineString (a Point for a single sample)."""
         xy = self.xy

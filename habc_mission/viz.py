@@ -166,11 +166,11 @@ def log_report(rec, report: FlightReport) -> None:
             static=True)
 
 
-def write_recording(path: str | Path, scenario: Scenario, plan: Plan, *, track: Track | None = None,
+def write_recording(path: str | Path | None, scenario: Scenario, plan: Plan, *, track: Track | None = None,
                     progress: tuple | None = None, report: FlightReport | None = None,
-                    scale: float = 1.0, spawn: bool = False) -> Path:
-    """Write the whole recording of one flight (or of a plan alone, without ``track``) to ``path``.
-    ``progress`` is (t_s array, current seq array[, total])."""
+                    scale: float = 1.0, spawn: bool = False) -> Path | None:
+    """Write the whole recording of one flight (or of a plan alone, without ``track``) to ``path``
+    (None: only to the spawned viewer). ``progress`` is (t_s array, current seq array[, total])."""
     world = scale_scenario(scenario, scale)
     flown_plan = scale_plan(plan, scale)
     rec = open_recording(path, spawn=spawn)
@@ -191,7 +191,7 @@ def write_recording(path: str | Path, scenario: Scenario, plan: Plan, *, track: 
             log_report(rec, report)
     finally:
         close_recording(rec)
-    return Path(path)
+    return None if path is None else Path(path)
 
 
 def recording_entities(path: str | Path) -> set[str]:

@@ -151,3 +151,11 @@ def test_predicted_cut_fails_verification_and_the_hold_fixes_it():
     s, held_track = M.predicted_track(bend, 1.0, stops=mission.holds)
     flown = Track(t_s=s, x_m=held_track[:, 0], y_m=held_track[:, 1], alt_m=np.full(len(s), 2.0))
     assert verify_track(scenario, plan, flown).passed
+
+
+def test_between_cuts_the_track_by_time():
+    track = track_along([(-1.0, -1.0), (7.0, -1.0), (7.0, 1.0)])  # ends inside "east"
+    goal_reached_s = 8.0
+    report = verify_track(two_blocks(), make_plan(PLAN_PATH), track.between(end_s=goal_reached_s))
+    assert report.passed and report.flown_duration_s == pytest.approx(8.0)
+    assert not verify_track(two_blocks(), make_plan(PLAN_PATH), track).passed
