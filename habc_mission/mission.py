@@ -96,7 +96,7 @@ FLIGHT_MARGIN_FRACTION = 0.5  # the flown track must keep this share of it (defa
 FENCE_MAX_VERTICES = 24  # per exclusion polygon
 _FENCE_MITRE_LIMIT = 1.5  # mitre corners reach at most 1.5 x the fence margin from the obstacle
 WIRE_TOLERANCE_M = 0.01  # the re-check forgives the degE7 rounding (<= 0.72 cm) of the waypoints
-_CURVE_SAMPLES = 25
+_MAX_SAMPLES = 20_000  # per stretch between stops, for the corner-cut model
 
 
 # --------------------------------------------------------------------------- geodesy
@@ -242,7 +242,7 @@ def _smooth(points: np.ndarray, half_m: float, samples_m: float):
         j = np.clip(np.searchsorted(c, s, side="right") - 1, 0, len(length) - 1)
         return points[j] + direction[j] * (s - c[j])[:, None]
 
-    n = max(int(math.ceil(total / samples_m)), 1)
+    n = min(max(int(math.ceil(total / samples_m)), 1), _MAX_SAMPLES)
     s = np.unique(np.concatenate([np.linspace(0.0, total, n + 1), c]))
     h = np.minimum(np.minimum(s, total - s), half_m)
     track = position(s)
@@ -272,11 +272,19 @@ def predicted_track(waypoints, speed_m_s: float, *, stops=(), safety_factor: flo
 
 
 def _clearances(scenario: Scenario, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per point: the distance to the nearest obstacle (not inflated) and that obstacle's index."""
+    """Per point: the signed distance to the nearest obstacle (not inflated; negative inside, by
+    the depth) and that obstacle's index."""
     geoms = shapely.points(points)
     if not scenario.obstacles:
         return np.full(len(points), np.inf), np.full(len(points), -1)
-    d = np.stack([shapely.distance(o.geometry, geoms) for o in scenario.obstacles])
+    rows = []
+    for o in scenario.obstacles:
+        d = shapely.distance(o.geometry, geoms)
+        inside = shapely.contains_xy(o.geometry, points[:, 0], points[:, 1])
+        if inside.any():
+            d[inside] = -shapely.distance(o.geometry.boundary, geoms[inside])
+        rows.append(d)
+    d = np.stack(rows)
     return d.min(axis=0), d.argmin(axis=0)
 
 

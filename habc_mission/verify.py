@@ -181,7 +181,10 @@ def verify_track(scenario: Scenario, plan: Plan, track: Track, *, margin_m: floa
         raise InputError(f"verify margin must be a non-negative number of metres, got {margin_m!r}")
     line = track.geometry()
     by_obstacle = {o.name: float(o.geometry.distance(line)) for o in world.obstacles}
-    violations = [name for name, d in by_obstacle.items() if d < margin]
+    # Inside an obstacle the distance is 0, as when touching it: with a zero margin, entering is
+    # told from touching by the interiors meeting.
+    entered = {o.name for o in world.obstacles if shapely.relate_pattern(o.geometry, line, "T********")}
+    violations = [name for name, d in by_obstacle.items() if d < margin or name in entered]
     nearest = min(by_obstacle, key=by_obstacle.get) if by_obstacle else None
     path = np.asarray(flown_plan.waypoints, float)
     planned_length = float(LineString(path).length) if len(path) > 1 else 0.0

@@ -307,3 +307,11 @@ def test_hold_indices_refer_to_the_plan_waypoints():
     m = M.plan_to_mission(make_plan(bend), square_scenario())
     assert m.holds == (3,)
     assert m.items[m.waypoint_seqs[m.waypoint_indices.index(3)]].param1 == M.HOLD_S
+
+
+def test_zero_margin_still_holds_where_the_cut_would_enter_the_obstacle():
+    scenario = square_scenario(margin=0.0)
+    bend = [(-2.0, -0.05), (2.05, -0.05), (2.05, 4.0)]  # 5 cm off the block: the cut goes inside
+    (check,) = M.check_corners(scenario, bend, speed_m_s=1.0, required_clearance_m=0.0)
+    assert check.mitigate and check.clearance_m < 0
+    assert M.plan_to_mission(make_plan(bend, margin=0.0), scenario).holds == (1,)

@@ -159,3 +159,11 @@ def test_between_cuts_the_track_by_time():
     report = verify_track(two_blocks(), make_plan(PLAN_PATH), track.between(end_s=goal_reached_s))
     assert report.passed and report.flown_duration_s == pytest.approx(8.0)
     assert not verify_track(two_blocks(), make_plan(PLAN_PATH), track).passed
+
+
+def test_zero_margin_tells_touching_from_entering():
+    scenario, plan = two_blocks(), make_plan(PLAN_PATH, margin=0.0)
+    along_edge = track_along([(-1.0, 0.0), (3.0, 0.0)])  # runs along the south side of "west"
+    report = verify_track(scenario, plan, along_edge)
+    assert report.verify_margin_m == 0.0 and report.passed and report.min_clearance_m == 0.0
+    assert not verify_track(scenario, plan, track_along([(-1.0, 0.5), (3.0, 0.5)])).passed
