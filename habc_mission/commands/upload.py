@@ -74,6 +74,8 @@ def upload_mission(client, mission, *, say=print) -> None:
     say(client.upload_verified(list(mission.items)))
     if mission.fence_items:
         say(client.upload_verified(list(mission.fence_items), mission_type=FENCE))
+        if client.enable_fence():
+            say("fence enabled")
     if mission.rally_items:
         say(client.upload_verified(list(mission.rally_items), mission_type=RALLY))
 

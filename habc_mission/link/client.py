@@ -4,14 +4,14 @@
 
 Both clients have: ``autopilot`` ("ardupilot" | "px4"), ``home_is_item_zero``, ``home() ->
 (lat_deg, lon_deg, alt_m)``, ``upload(items, mission_type=)``, ``download(mission_type=)``,
-``upload_verified(items, mission_type=) -> "uploaded 9 items, verified"``, ``flight() ->
+``upload_verified(items, mission_type=) -> "uploaded 9 items, verified"``, ``enable_fence()``, ``flight() ->
 FlightLink`` (for link.flight.fly_mission), ``close()``; and are context managers.
 """
 from __future__ import annotations
 
 from ..errors import InputError
 from . import commands, mission_protocol
-from .connection import MavlinkClient, connect
+from .connection import MavlinkClient, connect, mavlink2
 from .flight import PymavlinkFlight
 from .items import MISSION, MissionItem
 
@@ -48,6 +48,13 @@ class PymavlinkClient:
 
     def upload_verified(self, items: list[MissionItem], *, mission_type: int = MISSION) -> str:
         return mission_protocol.upload_verified(self.link, items, mission_type=mission_type)
+
+    def enable_fence(self) -> bool:
+        """MAV_CMD_DO_FENCE_ENABLE (ArduPilot; PX4 enforces an uploaded fence by itself).
+        Returns whether the vehicle accepted it."""
+        ack = commands.command_long(self.link, mavlink2.MAV_CMD_DO_FENCE_ENABLE, (1,), label="fence enable",
+                                    raise_on_refusal=False)
+        return ack.result == commands.ACCEPTED
 
     def flight(self) -> PymavlinkFlight:
         return PymavlinkFlight(self.link)

@@ -32,8 +32,8 @@ from .items import MissionItem
 POSITION_RATE_HZ = 10.0
 HEARTBEAT_LOSS_S = 5.0  # wall seconds without a vehicle heartbeat before the flight is abandoned
 CLIMB_FRACTION = 0.8  # ArduPilot: switch from GUIDED takeoff to AUTO at this share of the altitude
-FAILSAFE_TEXT = re.compile(r"failsafe|breach|battery (low|critical)|low battery|gcs lost|link lost",
-                           re.IGNORECASE)
+FAILSAFE_TEXT = re.compile(r"failsafe|breach|geofence|fence violation|battery (low|critical)|low battery"
+                           r"|gcs lost|link lost", re.IGNORECASE)
 NAV_COMMANDS_WITH_POSITION = {mavlink2.MAV_CMD_NAV_WAYPOINT, mavlink2.MAV_CMD_NAV_LAND,
                               mavlink2.MAV_CMD_NAV_LOITER_UNLIM, mavlink2.MAV_CMD_NAV_LOITER_TIME,
                               mavlink2.MAV_CMD_NAV_TAKEOFF}

@@ -199,6 +199,17 @@ class MavsdkClient:
         what = {MISSION: "", FENCE: "fence ", RALLY: "rally "}[mission_type]
         return f"uploaded {len(items)} {what}items, verified"
 
+    def enable_fence(self) -> bool:
+        """ArduPilot: FENCE_ENABLE=1 through the Param plugin (PX4 enforces an uploaded fence itself)."""
+        if self.autopilot != ARDUPILOT:
+            return False
+        from mavsdk.plugins.param import Param
+        try:
+            Param(self.system).set_param_int("FENCE_ENABLE", 1)
+        except Exception:  # noqa: BLE001 - reported as not enabled
+            return False
+        return True
+
     def flight(self) -> "MavsdkFlight":
         return MavsdkFlight(self)
 

@@ -100,3 +100,18 @@ def test_external_vehicle_home_must_be_at_the_start_unless_anchored(make_emulato
     out = capsys.readouterr().out
     assert code == 0, out
     assert "anchored the map" in out and "PASS" in out
+
+
+def test_vehicle_fence_stops_a_bad_mission_and_fly_reports_the_failsafe():
+    from habc_mission.errors import VehicleFailsafe
+    scenario, case = resolve("case1", None)
+    p = require_feasible(plan(scenario, case.id, seed=1))
+    bad = replace(_straight_line_mission(scenario, p),
+                  fence_items=M.plan_to_mission(p, scenario, fence=True).fence_items)
+    options = FlyOptions(link=LinkOptions(connect=None, backend="pymavlink", signing_key=None,
+                                          connect_timeout_s=5.0), speedup=float(SPEEDUP))
+    lines = []
+    with pytest.raises(VehicleFailsafe, match=r"vehicle failsafe: .*[Ff]ence") as info:
+        fly_plan(scenario, p, options, mission=bad, say=lines.append)
+    assert info.value.exit_code == 5
+    assert "fence enabled" in lines
