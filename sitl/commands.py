@@ -162,7 +162,7 @@ def set_message_interval(v: "Vehicle", cmd: Command) -> int:
 
 def get_message_interval(v: "Vehicle", cmd: Command) -> int:
     msgid = int(finite(cmd.p1, "message id", 0, 2 ** 24))
-    cmd.link.send(M.MAVLink_message_interval_message(msgid, v.telemetry.interval_us(cmd.link, msgid)))
+    v.after_ack(cmd.link, M.MAVLink_message_interval_message(msgid, v.telemetry.interval_us(cmd.link, msgid)))
     return ACCEPTED
 
 
@@ -171,7 +171,7 @@ def request_message(v: "Vehicle", cmd: Command) -> int:
     if msgid == M.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
         v.after_ack(cmd.link, v.autopilot_version())
         return ACCEPTED
-    if msgid == M.MAVLINK_MSG_ID_PROTOCOL_VERSION:
+    if msgid == 300:  # PROTOCOL_VERSION (not in this dialect build)
         return UNSUPPORTED
     if msgid == M.MAVLINK_MSG_ID_MESSAGE_INTERVAL:
         return get_message_interval(v, Command(cmd.command, cmd.p2, 0, 0, 0, 0, 0, 0, None,

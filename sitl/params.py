@@ -64,13 +64,13 @@ class ParamTable:
         return self._specs[index].name if 0 <= index < len(self._specs) else None
 
     def set(self, name: str, value: float) -> bool:
-        """Set ``name`` (clamped to its range, rounded for integer types); False if refused."""
+        """Set ``name`` (rounded for integer types); False for an unknown name or a non-finite value.
+        Like the real autopilots, the documented range is not enforced."""
         if name not in self._index or not math.isfinite(value):
             return False
         spec = self.spec(name)
         if spec.type in _INT_TYPES:
             value = float(int(round(value)))
-        value = min(max(value, spec.min), spec.max)
         self._values[name] = value
         self.version += 1
         return True

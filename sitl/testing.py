@@ -3,6 +3,7 @@ and mission builders. Used by tests/sitl and available to any test that needs a 
 from __future__ import annotations
 
 import os
+import time
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
@@ -52,12 +53,19 @@ class LockstepGcs:
         return got
 
     def wait(self, msg_type: str, condition=None, timeout_s: float = TIMEOUT_S):
-        """The next message of that type (arriving without stepping time: replies, not streams)."""
-        msg = self.conn.recv_match(type=msg_type, blocking=True, timeout=timeout_s,
-                                   condition=condition)
-        assert msg is not None, f"no {msg_type} within {timeout_s} s"
-        self.log.append(msg)
-        return msg
+        """The next message of that type (arriving without stepping time: replies, not streams).
+        Everything else that arrives meanwhile is kept in ``self.log``."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            remaining = deadline - time.monotonic()
+            assert remaining > 0, f"no {msg_type} within {timeout_s} s"
+            msg = self.conn.recv_match(blocking=True, timeout=remaining)
+            if msg is None or msg.get_type() == "BAD_DATA":
+                continue
+            self.log.append(msg)
+            if msg.get_type() == msg_type and (
+                    condition is None or mavutil.evaluate_condition(condition, self.conn.messages)):
+                return msg
 
     def fly_until(self, predicate, timeout_s: float, chunk_s: float = 0.5) -> list:
         """Step until ``predicate(vehicle)`` holds; all messages meanwhile."""

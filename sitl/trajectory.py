@@ -137,7 +137,8 @@ class Leg:
             speed_z = limits.speed_down if z > 0 else limits.speed_up
             v = _axis_limit(h, abs(z), limits.speed_xy, speed_z)
             a = _axis_limit(h, abs(z), limits.accel_xy, limits.accel_z)
-            self.profile = Profile(self.length, min(v_start, v), v, a, limits.jerk)
+            v, a = max(v, 0.05), max(a, 0.05)  # parameters are not range-checked on PARAM_SET
+            self.profile = Profile(self.length, min(v_start, v), v, a, max(limits.jerk, 0.1))
         self.limits = limits
         self.v_max = self.profile.v_peak
 
