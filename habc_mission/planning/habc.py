@@ -1,0 +1,74 @@
+"""Hybrid ABC (HABC): the HABC paper's Algorithm 2, ABC (abc.py) with LAHC (lahc.py) local search.
+
+Each cycle runs one ABC cycle (employed, onlookers, scouts; :meth:`abc.ABC.step`); then, with
+probability ``lp`` (the paper's 3 %), LAHC (:func:`lahc.refine`) refines the colony's best food
+source for ``lahc.refine_iterations`` iterations and the refined solution X* rejoins the colony in
+that source's own slot (Algorithm 2: x_best = LAHC(x_best)), its trial counter reset. LAHC returns
+the best solution it saw, so the refined source is never worse than before. The sources the
+employed bees and onlookers later pair with it (Eq. 5) then spread the improvement.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import abc, lahc
+from .optimizer import check_float
+from .problem import PathProblem
+
+
+@dataclass(frozen=True)
+class HABCParameters:
+    abc: abc.ABCParameters = field(default_factory=abc.ABCParameters)
+    lahc: lahc.LAHCParameters = field(default_factory=lahc.LAHCParameters)
+    lp: float = 0.03  # probability per cycle of refining the best food source
+
+    def __post_init__(self):
+        if not isinstance(self.abc, abc.ABCParameters):
+            raise TypeError("abc must be an ABCParameters")
+        if not isinstance(self.lahc, lahc.LAHCParameters):
+            raise TypeError("lahc must be a LAHCParameters")
+        check_float("lp", self.lp, 0.0, 1.0)
+
+
+@dataclass
+class HABCState:
+    abc: abc.ABCState
+    refinements: int = 0
+
+    @property
+    def best(self) -> np.ndarray:
+        return self.abc.best
+
+    @property
+    def best_cost(self) -> float:
+        return self.abc.best_cost
+
+    @property
+    def evaluations(self) -> int:
+        return self.abc.evaluations
+
+
+class HABC:
+    """The HABC optimiser (protocol of optimizer.py)."""
+
+    def __init__(self, parameters: HABCParameters = HABCParameters()):
+        self.parameters = parameters
+        self.bees = abc.ABC(parameters.abc)
+
+    def init(self, problem: PathProblem, rng: np.random.Generator) -> HABCState:
+        return HABCState(self.bees.init(problem, rng))
+
+    def step(self, state: HABCState) -> HABCState:
+        s = state.abc
+        self.bees.step(s)
+        if s.rng.random() < self.parameters.lp:
+            b = int(np.argmin(s.colony.cost))
+            refined, used = lahc.refine(s.problem, s.colony.take([b]), self.parameters.lahc, s.rng)
+            s.colony.put([b], refined)
+            s.trials[b] = 0
+            s.evaluations += used
+            abc.remember_best(s)
+            state.refinements += 1
+        return state

@@ -1,0 +1,130 @@
+"""Late acceptance hill climbing (LAHC): E. K. Burke and Y. Bykov, "The late acceptance
+hill-climbing heuristic", European Journal of Operational Research 258(1), 2017; Algorithm 1 of the
+HABC paper.
+
+A history of the last ``history`` costs f_0..f_{L_h-1}, all set to the initial cost. Iteration i
+draws a neighbour X' = NS(X), v = i mod L_h (Eq. 9), and accepts X' if f(X') <= f_v or
+f(X') <= f(X); then f_v = f(X). The best solution seen, X*, is returned.
+
+Neighbourhood NS: ``neighbours`` random one-waypoint moves of X are scored in one call and the
+cheapest is the neighbour (a sampled best-of-B neighbourhood, so one iteration costs one vectorised
+scoring instead of B Python-level ones). A move picks a waypoint w uniformly and either (with
+probability ``pull``) moves it a random fraction of the way to the midpoint of its two neighbours
+(the string-tightening move that shortens a path), or adds a Gaussian step whose scale is
+log-uniform in [step_min_m, step_max_m] (fine and coarse moves in the same run).
+
+Usable standalone (algorithm "lahc": a spread random start, ``evaluations_per_cycle`` neighbours
+per cycle of the shared loop) and as a refiner (:func:`refine`, used by HABC).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .optimizer import check_float, check_int
+from .problem import PathProblem, Scored
+
+
+@dataclass(frozen=True)
+class LAHCParameters:
+    history: int = 10  # L_h
+    neighbours: int = 8  # moves scored per iteration (best-of-B neighbourhood)
+    pull: float = 0.3  # probability that a move pulls the waypoint towards its neighbours' midpoint
+    step_min_m: float = 0.001
+    step_max_m: float = 1.0
+    refine_iterations: int = 25  # iterations per refinement when HABC calls refine()
+
+    def __post_init__(self):
+        check_int("history", self.history, 1, 1_000_000)
+        check_int("neighbours", self.neighbours, 1, 100_000)
+        check_float("pull", self.pull, 0.0, 1.0)
+        check_float("step_min_m", self.step_min_m, 0.0, 1e6, low_open=True)
+        check_float("step_max_m", self.step_max_m, self.step_min_m, 1e6)
+        check_int("refine_iterations", self.refine_iterations, 1, 10_000_000)
+
+
+@dataclass
+class LAHCState:
+    problem: PathProblem
+    rng: np.random.Generator
+    parameters: LAHCParameters
+    current: Scored  # one row
+    best_scored: Scored  # one row, X*
+    costs: np.ndarray  # the history f_0..f_{L_h - 1}
+    iteration: int
+    evaluations: int
+
+    @property
+    def best(self) -> np.ndarray:
+        return self.best_scored.x[0]
+
+    @property
+    def best_cost(self) -> float:
+        return float(self.best_scored.cost[0])
+
+
+def start(problem: PathProblem, solution: Scored, parameters: LAHCParameters, rng: np.random.Generator) -> LAHCState:
+    """An LAHC state at ``solution`` (a one-row Scored, copied)."""
+    current = solution.take([0])
+    return LAHCState(problem, rng, parameters, current, current.take([0]),
+                     np.full(parameters.history, float(current.cost[0])), 0, 0)
+
+
+def iterate(state: LAHCState, iterations: int) -> LAHCState:
+    """Algorithm 1 for ``iterations`` more iterations."""
+    problem, rng, p = state.problem, state.rng, state.parameters
+    n, b = problem.waypoints, p.neighbours
+    rows = np.zeros(b, dtype=np.intp)
+    log_lo, log_hi = math.log(p.step_min_m), math.log(p.step_max_m)
+    current = state.current
+    for _ in range(iterations):
+        v = state.iteration % p.history
+        u = rng.random((4, b))
+        w = (u[0] * n).astype(np.intp)
+        z = current.z[0]
+        here = z.take(w + 1)
+        pull = u[1] < p.pull
+        midpoint = 0.5 * (z.take(w) + z.take(w + 2))
+        step = np.exp(log_lo + (log_hi - log_lo) * u[2]) * (rng.standard_normal(b) + 1j * rng.standard_normal(b))
+        point = np.where(pull, here + u[3] * (midpoint - here), here + step)
+        point = problem.clip_points(point)
+        threshold = max(state.costs[v], float(current.cost[0]))
+        proposal = problem.propose(current, rows, w, point, np.full(b, np.nextafter(threshold, np.inf)))
+        state.evaluations += b
+        c = int(np.argmin(proposal.cost))
+        if proposal.cost[c] <= threshold:
+            problem.accept(current, proposal, np.array([c]))
+            if current.cost[0] < state.best_scored.cost[0]:
+                state.best_scored = current.take([0])
+        state.costs[v] = current.cost[0]
+        state.iteration += 1
+    return state
+
+
+def refine(problem: PathProblem, solution: Scored, parameters: LAHCParameters, rng: np.random.Generator,
+           iterations: int | None = None) -> tuple[Scored, int]:
+    """LAHC from ``solution`` (one row) for ``iterations`` (default parameters.refine_iterations);
+    returns (X* as a one-row Scored, evaluations used)."""
+    state = iterate(start(problem, solution, parameters, rng),
+                    parameters.refine_iterations if iterations is None else iterations)
+    return state.best_scored, state.evaluations
+
+
+class LAHC:
+    """Standalone LAHC (protocol of optimizer.py): one cycle = enough iterations for
+    ``evaluations_per_cycle`` neighbours (the ABC's 2 x bees per cycle, for a fair budget)."""
+
+    def __init__(self, parameters: LAHCParameters = LAHCParameters(), *, evaluations_per_cycle: int = 40):
+        self.parameters = parameters
+        self.iterations_per_cycle = max(1, -(-check_int("evaluations_per_cycle", evaluations_per_cycle, 1, 10_000_000)
+                                             // parameters.neighbours))
+
+    def init(self, problem: PathProblem, rng: np.random.Generator) -> LAHCState:
+        state = start(problem, problem.score(problem.spread_colony(1, rng)), self.parameters, rng)
+        state.evaluations = 1
+        return state
+
+    def step(self, state: LAHCState) -> LAHCState:
+        return iterate(state, self.iterations_per_cycle)

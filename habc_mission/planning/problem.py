@@ -1,0 +1,441 @@
+"""The path problem: decision vector, cost (paper Eq. 1-2), fitness (Eq. 6), probabilities (Eq. 7).
+
+A solution is the decision vector of Eq. (3): ``n`` intermediate waypoints between the fixed start
+and goal, flattened as (x1, y1, ..., xn, yn) in local metres; the path is the polyline
+start, w1, ..., wn, goal. Its cost is the paper's Eq. (1)-(2) as the source code the paper was built
+on computes it (G. Gilardi, PathPlanning, 2021; see shared/paper/fig3-reconstruction.json)::
+
+    f = (1 + E) * L
+    L = polyline length (exact sum of segment lengths)
+    E = sum over obstacles o, over sample points p inside o inflated by the margin, of k_o / |p - c_o|
+        + sum over (segment, capsule) pairs that touch, of k_o / rho_o      (exact term, see below)
+
+``c_o`` is ``Obstacle.centroid`` and ``k_o`` is ``Obstacle.k``. The sample points are
+``SAMPLES_PER_SEGMENT`` evenly spaced points per segment (t = 0, 1/S, ..., (S-1)/S of each segment).
+
+Sampled term (the paper's). Whether a sample point is inside an inflated obstacle, and its k/d, are
+read from a raster prepared once per (obstacles, margin): cells of ``RASTER_CELL_M``, each holding
+the sum of k/d over the inflated obstacles that contain the cell centre. Membership is therefore
+exact except within half a cell of an inflated boundary, and d is measured from the cell centre (an
+error of at most ``RASTER_CELL_M / sqrt(2)``). Reading it is one gather for the whole colony.
+
+Exact term (ours: "a path that crosses an inflated obstacle always costs more than a clear path of
+similar length"). Sampling misses thin crossings and clipped corners, so every segment is also tested
+in closed form against capsules (segments grown by a radius) that together cover every inflated
+obstacle: a polygon grown by the margin is the union of its edges' capsules of radius margin and the
+polygon itself, and a path can only enter the polygon by touching an edge; an ellipse is replaced by
+the ``ELLIPSE_EDGES``-gon circumscribing it (scaled to hold the scenario's stored polygon too), at
+most 2 % of its semi-axes larger; a circle is one point-capsule of radius radius + margin. Every
+radius is grown by ``CLEARANCE_EPSILON_M`` so rounding never calls a touching path clear. Each
+touching (segment, capsule) pair adds ``k_o / rho_o``, rho_o the largest distance from the centroid
+to the obstacle's capsules: no less than one sample point inside would add. So any crossing path
+costs at least (1 + k/rho) times its length (about 28 times on the paper's map), a clear path
+exactly L.
+
+Speed. The optimisers move one waypoint per candidate, which changes two segments, so they score
+candidates incrementally (:meth:`PathProblem.propose`): per-segment length and penalty are kept for
+every food source in a :class:`Scored`, and the exact term is computed only for candidates whose
+cheap bound (1 + E_sampled) * L already beats the acceptance threshold (the others are rejected
+whatever their exact term). :meth:`PathProblem.cost` scores whole colonies from scratch with the
+same segment functions, so both agree to rounding.
+
+``DEFAULT_WAYPOINTS`` is chosen by experiment (numbers at the constant). Nothing here prints,
+reads files or keeps state beyond the per-(map, margin) obstacle cache.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+import shapely
+
+from ..errors import InputError
+from ..scenario import Case, Obstacle, Scenario
+
+# Chosen by experiment (HABC, 20 bees x 500 cycles, 11 paper cases x 10 seeds, margin 0.2 m, shortcut
+# on; figures in the report of helper planning-optimisers): see DEFAULT_WAYPOINTS_EXPERIMENT.
+DEFAULT_WAYPOINTS = 4
+SAMPLES_PER_SEGMENT = 8
+RASTER_CELL_M = 0.02
+CLEARANCE_EPSILON_M = 1e-3
+ELLIPSE_EDGES = 16  # edges of the polygon that stands for an ellipse in the exact term
+
+
+# --------------------------------------------------------------------------- Eq. (6) and (7)
+
+def fitness(cost: np.ndarray) -> np.ndarray:
+    """Eq. (6): 1 / (1 + f) where f >= 0, else 1 + |f|."""
+    cost = np.asarray(cost, dtype=float)
+    return np.where(cost >= 0.0, 1.0 / (1.0 + np.abs(cost)), 1.0 + np.abs(cost))
+
+
+def onlooker_probabilities(fit: np.ndarray) -> np.ndarray:
+    """Eq. (7): P_i = fitness_i / sum_j fitness_j."""
+    fit = np.asarray(fit, dtype=float)
+    return fit / fit.sum()
+
+
+# --------------------------------------------------------------------------- obstacle arrays
+
+@dataclass(frozen=True)
+class ObstacleArrays:
+    """Every inflated obstacle as capsules (complex numbers x + iy stand for points).
+
+    Capsule c is the segment a_c -> a_c + e_c grown by radius r_c: the edges of polygons (and of
+    the polygon circumscribing an ellipse) with r = margin, a circle as one zero-length capsule
+    with r = radius + margin. ``nxt[c]`` is the next vertex of the same ring (c itself for a circle).
+    """
+
+    cap_a: np.ndarray  # (C,) complex
+    cap_e: np.ndarray  # (C,) complex
+    cap_conj_e: np.ndarray
+    cap_e2: np.ndarray  # |e|^2
+    cap_r: np.ndarray  # radius
+    cap_re: np.ndarray  # r * |e|
+    cap_nxt: np.ndarray
+    cap_weight: np.ndarray  # k / rho of the owning obstacle
+    raster: np.ndarray  # flat (nx * ny): sum of k/d of the inflated obstacles containing each cell centre
+    raster_origin: complex  # centre of cell (0, 0) minus half a cell, so truncation finds the nearest cell
+    raster_ny: int
+    inv_cell: float
+
+
+@lru_cache(maxsize=32)
+def prepare_obstacles(obstacles: tuple[Obstacle, ...], margin_m: float, lower: tuple[float, float],
+                      upper: tuple[float, float], cell_m: float = RASTER_CELL_M) -> ObstacleArrays:
+    """The arrays the cost reads, built once per (obstacles, margin, bounds) and cached."""
+    grow = margin_m + CLEARANCE_EPSILON_M
+    cap_a, cap_e, cap_r, cap_nxt, cap_w = [], [], [], [], []
+    for obstacle in obstacles:
+        if obstacle.kind == "circle":
+            centre = complex(*obstacle.center)
+            ring = np.asarray(obstacle.geometry.exterior.coords)
+            radius = max(obstacle.radius_m, float(np.max(np.abs(ring[:, 0] + 1j * ring[:, 1] - centre))))
+            rings = [np.array([centre])]
+            radii = [radius + grow]
+        elif obstacle.kind == "ellipse":
+            rings = [_ellipse_ring(obstacle)]
+            radii = [grow]
+        else:
+            geometry = obstacle.geometry
+            rings = [_ring(geometry.exterior.coords)] + [_ring(i.coords) for i in geometry.interiors]
+            radii = [grow] * len(rings)
+        cx, cy = obstacle.centroid
+        rho = max(float(np.max(np.abs(z - complex(cx, cy)))) + r for z, r in zip(rings, radii))
+        for z, r in zip(rings, radii):
+            first = len(cap_a)
+            cap_a.extend(z)
+            cap_e.extend(np.roll(z, -1) - z)
+            cap_r.extend([r] * len(z))
+            cap_nxt.extend(first + (np.arange(len(z)) + 1) % len(z))
+            cap_w.extend([obstacle.k / rho] * len(z))
+    e = np.asarray(cap_e, dtype=complex)
+    r = np.asarray(cap_r, dtype=float)
+    raster, origin, ny = _rasterise(obstacles, margin_m, lower, upper, cell_m)
+    return ObstacleArrays(
+        cap_a=np.asarray(cap_a, dtype=complex), cap_e=e, cap_conj_e=np.conj(e), cap_e2=np.abs(e) ** 2,
+        cap_r=r, cap_re=r * np.abs(e), cap_nxt=np.asarray(cap_nxt, dtype=np.intp),
+        cap_weight=np.asarray(cap_w, dtype=float),
+        raster=raster, raster_origin=origin, raster_ny=ny, inv_cell=1.0 / cell_m,
+    )
+
+
+def _ring(coords) -> np.ndarray:
+    pts = np.asarray(coords)
+    z = pts[:, 0] + 1j * pts[:, 1]
+    return z[:-1] if z[0] == z[-1] else z
+
+
+def _ellipse_ring(obstacle: Obstacle) -> np.ndarray:
+    """ELLIPSE_EDGES-gon circumscribing the ellipse, scaled to hold the scenario's stored polygon too."""
+    a, b = obstacle.semi_axes_m
+    angle = math.radians(obstacle.angle_deg)
+    turn = complex(math.cos(angle), math.sin(angle))
+    centre = complex(*obstacle.center)
+    stored = _ring(obstacle.geometry.exterior.coords)
+    local = (stored - centre) * turn.conjugate()
+    scale = max(1.0, float(np.max(np.hypot(local.real / a, local.imag / b))))
+    t = 2.0 * math.pi * np.arange(ELLIPSE_EDGES) / ELLIPSE_EDGES
+    grow = scale / math.cos(math.pi / ELLIPSE_EDGES)
+    return centre + turn * (grow * a * np.cos(t) + 1j * grow * b * np.sin(t))
+
+
+def _rasterise(obstacles, margin_m, lower, upper, cell_m):
+    """Sum of k/d per cell over the inflated obstacles (``Obstacle.inflated``) containing the cell
+    centre, each obstacle visited over its own bounding box only."""
+    pad = 2 * cell_m
+    x0, y0 = lower[0] - pad, lower[1] - pad
+    nx = int(math.ceil((upper[0] + pad - x0) / cell_m)) + 1
+    ny = int(math.ceil((upper[1] + pad - y0) / cell_m)) + 1
+    grid = np.zeros((nx, ny), dtype=float)
+    for obstacle in obstacles:
+        inflated = obstacle.inflated(margin_m)
+        bx0, by0, bx1, by1 = inflated.bounds
+        i0 = max(0, int(math.floor((bx0 - x0) / cell_m)))
+        i1 = min(nx, int(math.ceil((bx1 - x0) / cell_m)) + 1)
+        j0 = max(0, int(math.floor((by0 - y0) / cell_m)))
+        j1 = min(ny, int(math.ceil((by1 - y0) / cell_m)) + 1)
+        if i0 >= i1 or j0 >= j1:
+            continue
+        gx, gy = np.meshgrid(x0 + cell_m * np.arange(i0, i1), y0 + cell_m * np.arange(j0, j1), indexing="ij")
+        inside = shapely.contains_xy(inflated, gx, gy) | shapely.contains_xy(obstacle.geometry, gx, gy)
+        cx, cy = obstacle.centroid
+        d = np.maximum(np.hypot(gx - cx, gy - cy), cell_m)
+        grid[i0:i1, j0:j1] += np.where(inside, obstacle.k / d, 0.0)
+    origin = complex(x0 - 0.5 * cell_m, y0 - 0.5 * cell_m)
+    return grid.ravel(), origin, ny
+
+
+# --------------------------------------------------------------------------- scored colonies
+
+@dataclass
+class Scored:
+    """Food sources with their per-segment terms (mutable; the optimisers update it in place).
+
+    ``z`` holds the paths as complex points (m, waypoints + 2); ``x`` is a float view of the
+    intermediate waypoints (m, dimension), the decision vectors of Eq. (3).
+    """
+
+    z: np.ndarray
+    seg_length: np.ndarray  # (m, segments)
+    seg_penalty: np.ndarray  # (m, segments): sampled + exact
+    length: np.ndarray  # (m,)
+    penalty: np.ndarray  # (m,) E
+    cost: np.ndarray  # (m,) (1 + E) * L
+
+    @property
+    def x(self) -> np.ndarray:
+        return self.z[:, 1:-1].view(np.float64)
+
+    def take(self, rows) -> "Scored":
+        """A copy of some rows."""
+        return Scored(self.z[rows].copy(), self.seg_length[rows].copy(), self.seg_penalty[rows].copy(),
+                      self.length[rows].copy(), self.penalty[rows].copy(), self.cost[rows].copy())
+
+    def put(self, rows, other: "Scored") -> None:
+        """Overwrite some rows with ``other``'s rows (in order)."""
+        self.z[rows] = other.z
+        self.seg_length[rows] = other.seg_length
+        self.seg_penalty[rows] = other.seg_penalty
+        self.length[rows] = other.length
+        self.penalty[rows] = other.penalty
+        self.cost[rows] = other.cost
+
+
+@dataclass
+class Proposal:
+    """Candidates that each move waypoint ``waypoint[c]`` of source ``rows[c]`` to ``point[c]``."""
+
+    rows: np.ndarray
+    waypoint: np.ndarray
+    point: np.ndarray  # complex
+    cost: np.ndarray  # exact where it beat the bound; a lower bound (>= bound) elsewhere
+    length: np.ndarray
+    penalty: np.ndarray
+    l1: np.ndarray
+    l2: np.ndarray
+    p1: np.ndarray
+    p2: np.ndarray
+
+
+# --------------------------------------------------------------------------- the problem
+
+class PathProblem:
+    """Start, goal, bounds and prepared obstacles; scores whole colonies (n x dimension) at once."""
+
+    def __init__(self, start, goal, lower, upper, waypoints: int, obstacles: ObstacleArrays,
+                 samples_per_segment: int = SAMPLES_PER_SEGMENT):
+        if isinstance(waypoints, bool) or not isinstance(waypoints, (int, np.integer)) or not 1 <= waypoints <= 64:
+            raise InputError(f"waypoints must be an integer in 1..64, got {waypoints!r}")
+        if not isinstance(samples_per_segment, (int, np.integer)) or not 1 <= samples_per_segment <= 1000:
+            raise InputError(f"samples_per_segment must be an integer in 1..1000, got {samples_per_segment!r}")
+        self.start = np.asarray(start, dtype=float)
+        self.goal = np.asarray(goal, dtype=float)
+        self.waypoints = int(waypoints)
+        self.dimension = 2 * self.waypoints
+        self.lower = np.tile(np.asarray(lower, dtype=float), self.waypoints)
+        self.upper = np.tile(np.asarray(upper, dtype=float), self.waypoints)
+        self.obstacles = obstacles
+        self._z_start = complex(*self.start)
+        self._z_goal = complex(*self.goal)
+        self._zlo = complex(*self.lower[:2])
+        self._zhi = complex(*self.upper[:2])
+        self._t = np.arange(samples_per_segment) / samples_per_segment
+
+    @classmethod
+    def from_scenario(cls, scenario: Scenario, case: Case, *, waypoints: int = DEFAULT_WAYPOINTS,
+                      margin_m: float | None = None,
+                      samples_per_segment: int = SAMPLES_PER_SEGMENT) -> "PathProblem":
+        """The problem of one case; ``margin_m`` None means the scenario's margin."""
+        margin = scenario.margin_m if margin_m is None else margin_m
+        if isinstance(margin, bool) or not isinstance(margin, (int, float)) or not (math.isfinite(margin) and margin >= 0):
+            raise InputError(f"margin_m must be a finite number >= 0, got {margin_m!r}")
+        lower = (float(scenario.bounds_min[0]), float(scenario.bounds_min[1]))
+        upper = (float(scenario.bounds_max[0]), float(scenario.bounds_max[1]))
+        arrays = prepare_obstacles(tuple(scenario.obstacles), float(margin), lower, upper)
+        return cls(case.start, case.goal, lower, upper, waypoints, arrays, samples_per_segment)
+
+    # ---------------------------------------------------------------- decoding
+
+    def path(self, vector: np.ndarray) -> np.ndarray:
+        """The path of one decision vector: (waypoints + 2, 2), start first, goal last."""
+        vector = np.asarray(vector, dtype=float).reshape(self.waypoints, 2)
+        return np.vstack([self.start, vector, self.goal])
+
+    def points(self, colony: np.ndarray) -> np.ndarray:
+        """The paths of a colony (m x dimension) as complex points (m, waypoints + 2)."""
+        colony = np.atleast_2d(np.asarray(colony, dtype=float))
+        if colony.shape[1] != self.dimension:
+            raise InputError(f"colony must have {self.dimension} columns, got {colony.shape[1]}")
+        z = np.empty((colony.shape[0], self.waypoints + 2), dtype=complex)
+        z[:, 0] = self._z_start
+        z[:, -1] = self._z_goal
+        z[:, 1:-1].view(np.float64)[...] = colony
+        return z
+
+    def clip(self, colony: np.ndarray) -> np.ndarray:
+        return np.clip(colony, self.lower, self.upper)
+
+    def clip_points(self, z: np.ndarray) -> np.ndarray:
+        """Complex points clipped into the bounds."""
+        x = np.minimum(np.maximum(z.real, self._zlo.real), self._zhi.real)
+        y = np.minimum(np.maximum(z.imag, self._zlo.imag), self._zhi.imag)
+        return x + 1j * y
+
+    # ---------------------------------------------------------------- cost
+
+    def cost(self, colony: np.ndarray) -> np.ndarray:
+        """Eq. (1)-(2) for every row of ``colony`` (m x dimension) -> (m,)."""
+        return self.score(colony).cost
+
+    def score(self, colony: np.ndarray) -> Scored:
+        """Score a colony from scratch, keeping the per-segment terms."""
+        z = self.points(colony)
+        p, q = z[:, :-1].ravel(), z[:, 1:].ravel()
+        length, sampled = self.segment_length_sampled(p, q)
+        penalty = sampled + self.segment_crossing(p, q)
+        shape = (z.shape[0], self.waypoints + 1)
+        return self._scored(z, length.reshape(shape), penalty.reshape(shape))
+
+    @staticmethod
+    def _scored(z, seg_length, seg_penalty) -> Scored:
+        length = seg_length.sum(axis=1)
+        penalty = seg_penalty.sum(axis=1)
+        return Scored(z, seg_length, seg_penalty, length, penalty, (1.0 + penalty) * length)
+
+    def terms(self, colony: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(L, sampled E, exact E) per row; cost = (1 + sampled + exact) * L."""
+        z = self.points(colony)
+        p, q = z[:, :-1].ravel(), z[:, 1:].ravel()
+        length, sampled = self.segment_length_sampled(p, q)
+        crossing = self.segment_crossing(p, q)
+        shape = (z.shape[0], self.waypoints + 1)
+        return (length.reshape(shape).sum(1), sampled.reshape(shape).sum(1), crossing.reshape(shape).sum(1))
+
+    def segment_length_sampled(self, p: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Length and sampled penalty (Eq. 2 over the segment's sample points) of segments p -> q."""
+        o = self.obstacles
+        d = q - p
+        cells = ((p - o.raster_origin) * o.inv_cell)[:, None] + (d * o.inv_cell)[:, None] * self._t
+        flat = cells.real.astype(np.intp)
+        flat *= o.raster_ny
+        flat += cells.imag.astype(np.intp)
+        return np.abs(d), o.raster.take(flat, mode="clip").sum(axis=1)
+
+    def segment_crossing(self, p: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """Exact term of segments p -> q: sum of k/rho over the capsules each one touches.
+
+        Segment and capsule axis are closer than r iff an end of one is within r of the other
+        (a vertex disc, or the band beside the other's interior) or they cross.
+        """
+        o = self.obstacles
+        k = p.shape[0]
+        d = q - p
+        w = np.concatenate((p, q))[:, None] - o.cap_a  # segment ends relative to the vertices
+        hit_end = np.abs(w) < o.cap_r
+        we = w * o.cap_conj_e  # real: dot(w, e); imag: cross(e, w)
+        along = we.real
+        hit_end |= (along > 0.0) & (along < o.cap_e2) & (np.abs(we.imag) < o.cap_re)
+        x = w[:k] * np.conj(d)[:, None]  # real: -dot(a - p, d); imag: -cross(d, a - p)
+        along = x.real
+        length = np.abs(d)[:, None]
+        hit = (along < 0.0) & (along > -(length * length)) & (np.abs(x.imag) < o.cap_r * length)
+        hit |= hit_end[:k]
+        hit |= hit_end[k:]
+        side = x.imag
+        sides = we.imag
+        hit |= ((side * side[:, o.cap_nxt]) < 0.0) & ((sides[:k] * sides[k:]) < 0.0)
+        return hit @ o.cap_weight
+
+    # ---------------------------------------------------------------- incremental moves
+
+    def propose(self, scored: Scored, rows: np.ndarray, waypoint: np.ndarray, point: np.ndarray,
+                bound: np.ndarray) -> Proposal:
+        """Score candidates that move one waypoint each (complex ``point``, already in bounds).
+
+        ``cost`` is exact for candidates whose cheap bound (1 + sampled E) * L is below ``bound``
+        (per candidate), otherwise it is that lower bound, which is >= ``bound``.
+        """
+        k = rows.shape[0]
+        n_seg = self.waypoints + 1
+        zi = rows * (n_seg + 1) + waypoint
+        si = rows * n_seg + waypoint
+        zf = scored.z.reshape(-1)
+        p = np.concatenate((zf.take(zi), point))
+        q = np.concatenate((point, zf.take(zi + 2)))
+        length, sampled = self.segment_length_sampled(p, q)
+        old_l = scored.seg_length.reshape(-1).take(si) + scored.seg_length.reshape(-1).take(si + 1)
+        old_p = scored.seg_penalty.reshape(-1).take(si) + scored.seg_penalty.reshape(-1).take(si + 1)
+        total_l = scored.length.take(rows) - old_l + length[:k] + length[k:]
+        penalty = scored.penalty.take(rows) - old_p + sampled[:k] + sampled[k:]
+        cost = (1.0 + penalty) * total_l
+        need = np.flatnonzero(cost < bound)
+        if need.size:
+            both = np.concatenate((need, need + k))
+            crossing = self.segment_crossing(p.take(both), q.take(both))
+            sampled[both] += crossing
+            penalty[need] += crossing[:need.size] + crossing[need.size:]
+            cost[need] = (1.0 + penalty[need]) * total_l[need]
+        return Proposal(rows, waypoint, point, cost, total_l, penalty, length[:k], length[k:],
+                        sampled[:k], sampled[k:])
+
+    def accept(self, scored: Scored, proposal: Proposal, chosen: np.ndarray) -> None:
+        """Apply the chosen candidates (indices into the proposal; at most one per source)."""
+        r = proposal.rows[chosen]
+        w = proposal.waypoint[chosen]
+        scored.z[r, w + 1] = proposal.point[chosen]
+        scored.seg_length[r, w] = proposal.l1[chosen]
+        scored.seg_length[r, w + 1] = proposal.l2[chosen]
+        scored.seg_penalty[r, w] = proposal.p1[chosen]
+        scored.seg_penalty[r, w + 1] = proposal.p2[chosen]
+        length = scored.seg_length[r].sum(axis=1)
+        penalty = scored.seg_penalty[r].sum(axis=1)
+        scored.length[r] = length
+        scored.penalty[r] = penalty
+        scored.cost[r] = (1.0 + penalty) * length
+
+    # ---------------------------------------------------------------- initial colonies
+
+    def uniform_colony(self, count: int, rng: np.random.Generator) -> np.ndarray:
+        """Eq. (4): x_j = min_j + rand(0, 1) * (max_j - min_j), independently per coordinate."""
+        return self.lower + rng.random((count, self.dimension)) * (self.upper - self.lower)
+
+    def spread_colony(self, count: int, rng: np.random.Generator) -> np.ndarray:
+        """Well-spread smooth paths: the waypoints evenly spaced (by length) along start -> v -> goal
+        for a via point v drawn uniformly in the bounds, plus a small jitter. Different v reach the
+        different ways around the obstacles, and no path zig-zags as under Eq. (4)."""
+        lo, hi = self.lower[:2], self.upper[:2]
+        via = lo + rng.random((count, 2)) * (hi - lo)
+        a = np.linalg.norm(via - self.start, axis=1)
+        b = np.linalg.norm(self.goal - via, axis=1)
+        s = (np.arange(1, self.waypoints + 1) / (self.waypoints + 1))[None, :] * (a + b)[:, None]
+        first = s <= a[:, None]
+        f1 = s / np.maximum(a, 1e-12)[:, None]
+        f2 = (s - a[:, None]) / np.maximum(b, 1e-12)[:, None]
+        pts = np.where(first[..., None],
+                       self.start + f1[..., None] * (via - self.start)[:, None, :],
+                       via[:, None, :] + f2[..., None] * (self.goal - via)[:, None, :])
+        jitter = 0.01 * (hi - lo) * rng.standard_normal(pts.shape)
+        return self.clip((pts + jitter).reshape(count, self.dimension))

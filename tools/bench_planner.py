@@ -1,0 +1,67 @@
+"""Measure plan() on the paper's 11 cases: feasibility, mean length against the exact optimum, runtime.
+
+    /work/venv/bin/python tools/bench_planner.py --seeds 30 [--algorithm habc] [--margin 0.2]
+        [--no-shortcut] [--waypoints N] [--cases case1,case2] [--timing]
+
+Prints one line per case (feasible runs / seeds, mean length, excess over exact %, median runtime)
+and a summary line. --timing: only the median runtime of single plans (no per-case table).
+"""
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import numpy as np
+
+from habc_mission.planning.exact import shortest_path
+from habc_mission.planning.plan import PlannerSettings, plan
+from habc_mission.scenario import load_scenario, bundled_scenarios
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--seeds", type=int, default=30)
+    ap.add_argument("--first-seed", type=int, default=0)
+    ap.add_argument("--algorithm", default="habc")
+    ap.add_argument("--margin", type=float, default=None)
+    ap.add_argument("--no-shortcut", action="store_true")
+    ap.add_argument("--waypoints", type=int, default=None)
+    ap.add_argument("--cycles", type=int, default=500)
+    ap.add_argument("--bees", type=int, default=20)
+    ap.add_argument("--cases", default="")
+    ap.add_argument("--scenario", default="paper")
+    args = ap.parse_args()
+    scenario = load_scenario(bundled_scenarios()[args.scenario])
+    margin = scenario.margin_m if args.margin is None else args.margin
+    settings = PlannerSettings(algorithm=args.algorithm, bees=args.bees, cycles=args.cycles,
+                               waypoints=args.waypoints, shortcut=not args.no_shortcut, margin_m=margin)
+    cases = [c for c in scenario.cases if not args.cases or c.id in args.cases.split(",")]
+    runtimes, excesses, feasible_total, runs = [], [], 0, 0
+    for case in cases:
+        exact = shortest_path(scenario, case, margin)
+        optimum = float(np.sum(np.linalg.norm(np.diff(exact, axis=0), axis=1)))
+        lengths, times, ok = [], [], 0
+        for seed in range(args.first_seed, args.first_seed + args.seeds):
+            began = time.perf_counter()
+            result = plan(scenario, case.id, settings, seed=seed)
+            times.append(time.perf_counter() - began)
+            ok += result.feasible
+            if result.feasible:
+                lengths.append(result.length_m)
+        runs += args.seeds
+        feasible_total += ok
+        runtimes += times
+        mean = statistics.fmean(lengths) if lengths else float("nan")
+        excess = 100.0 * (mean / optimum - 1.0)
+        excesses.append(excess)
+        worst = 100.0 * (max(lengths) / optimum - 1.0) if lengths else float("nan")
+        print(f"{case.id:7s} feasible {ok:3d}/{args.seeds}  mean {mean:7.3f} m  exact {optimum:7.3f} m  "
+              f"excess {excess:6.2f} %  worst {worst:6.2f} %  median {1e3 * statistics.median(times):6.1f} ms",
+              flush=True)
+    print(f"ALL     feasible {feasible_total}/{runs}  max excess {max(excesses):.2f} %  "
+          f"mean excess {statistics.fmean(excesses):.2f} %  median runtime {1e3 * statistics.median(runtimes):.1f} ms")
+
+
+if __name__ == "__main__":
+    main()
