@@ -9,6 +9,7 @@ collision-free path, 4 clearance violated in flight, 5 link or vehicle error.
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -187,9 +188,12 @@ def _fly_with(client, scenario: Scenario, plan: Plan, mission, options: FlyOptio
                              altitude_m=world.flight.altitude_m, timeout_s=timeout_s, guard=guard,
                              on_progress=progress, end=options.end)
     except ClearanceViolation as error:
+        progress.close()
         if getattr(error, "flight", None) is not None:
             _report(scenario, plan, error.flight, options, say=say)
         raise
+    finally:
+        progress.close()
     say(f"flight ended ({result.ended}) after {result.duration_s:.1f} s vehicle time, "
         f"{len(result.t_s)} positions")
     report = _report(scenario, plan, result, options, say=say)
@@ -205,16 +209,29 @@ def _default_timeout_s(plan: Plan, world: Scenario, time_scale: float) -> float:
 
 
 class _ProgressPrinter:
-    """Prints "item k of n, d m to go" when the item changes."""
+    """Prints "item k of n, d m to go" when the item changes; on a terminal also a live rich status
+    line with the distance to go."""
 
     def __init__(self, say):
         self.say = say
         self.seq = None
+        self._status = None
+        if say is print and sys.stdout.isatty():
+            from rich.console import Console
+            self._status = Console().status("starting the mission")
+            self._status.start()
 
     def __call__(self, progress) -> None:
+        if self._status is not None:
+            self._status.update(f"{progress} (t={progress.t_s:.1f} s)")
         if progress.seq != self.seq:
             self.seq = progress.seq
             self.say(f"  {progress} (t={progress.t_s:.1f} s)")
+
+    def close(self) -> None:
+        if self._status is not None:
+            self._status.stop()
+            self._status = None
 
 
 def _report(scenario, plan, flight, options: FlyOptions, *, say):
