@@ -150,3 +150,47 @@ def test_endpoint_inside_margin_is_infeasible_without_running(paper, monkeypatch
 def test_unknown_case_is_bad_input(paper):
     with pytest.raises(InputError, match=r"unknown case 'case12' \(valid: case1, case2"):
         plan(paper, "case12", PlannerSettings(algorithm="exact"))
+
+
+# ------------------------------------------------------------------ with the optimisers
+
+@pytest.mark.parametrize("algorithm", ["habc", "abc", "lahc"])
+def test_same_seed_same_path(paper, algorithm):
+    settings = PlannerSettings(algorithm=algorithm, cycles=60)
+    first = plan(paper, "case2", settings, seed=5)
+    again = plan(paper, "case2", settings, seed=5)
+    assert first.waypoints == again.waypoints and first.convergence == again.convergence
+    assert first.seed == 5 and len(first.convergence) == 60
+    assert plan(paper, "case2", settings, seed=6).convergence != first.convergence
+
+
+def test_drawn_seed_is_recorded_and_repeats(paper):
+    settings = PlannerSettings(cycles=30)
+    first = plan(paper, "case3", settings)
+    assert isinstance(first.seed, int)
+    assert plan(paper, "case3", settings, seed=first.seed).waypoints == first.waypoints
+
+
+def test_habc_feasible_on_every_paper_case(paper):
+    for case in paper.cases:
+        result = plan(paper, case.id, PlannerSettings(), seed=1)
+        assert result.feasible, (case.id, result.reason)
+        assert path_is_clear(paper, result.waypoints, 0.2) and result.min_clearance_m >= 0.2
+        assert result.waypoints[0] == case.start and result.waypoints[-1] == case.goal
+        assert result.length_m <= result.unshortened_length_m + 1e-12
+        # no clear path is shorter than the exact optimum
+        assert result.length_m >= path_length_m(shortest_path(paper, case, 0.2)) - 1e-4
+        assert len(result.convergence) == 500
+        assert all(b <= a for a, b in zip(result.convergence, result.convergence[1:]))
+
+
+def test_no_shortcut_returns_the_optimiser_path(paper):
+    result = plan(paper, "case1", PlannerSettings(shortcut=False), seed=2)
+    assert result.feasible and not result.shortcut
+    assert result.length_m == result.unshortened_length_m
+    assert len(result.waypoints) == 2 + plan_module_default_waypoints()
+
+
+def plan_module_default_waypoints() -> int:
+    from habc_mission.planning.problem import DEFAULT_WAYPOINTS
+    return DEFAULT_WAYPOINTS
