@@ -26,10 +26,11 @@ def _pyplot():
     return plt
 
 
-def _grid(n: int, columns: int = 4):
+def _grid(n: int, columns: int = 4, share: bool = False):
     plt = _pyplot()
     rows = math.ceil(n / columns)
-    fig, axes = plt.subplots(rows, columns, figsize=(3.2 * columns, 3.0 * rows), squeeze=False)
+    fig, axes = plt.subplots(rows, columns, figsize=(3.2 * columns, 3.0 * rows), squeeze=False,
+                             sharex=share, sharey=share, layout="constrained")
     for ax in axes.flat[n:]:
         ax.set_visible(False)
     return plt, fig, list(axes.flat[:n])
@@ -54,7 +55,7 @@ def draw_map(ax, scenario: Scenario, margin_m: float = 0.0) -> None:
 def environment(scenario: Scenario, cases: list[str], margin_m: float, path: Path) -> Path:
     """Fig. 3: the map, its obstacles (dashed: inflated by the margin) and every case."""
     plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(6, 6))
+    fig, ax = plt.subplots(figsize=(6, 6), layout="constrained")
     draw_map(ax, scenario, margin_m)
     for obstacle in scenario.obstacles:
         c = obstacle.geometry.centroid
@@ -114,7 +115,7 @@ def sd_per_case(summary_block: dict, paper: dict | None, path: Path) -> Path | N
     if not cases:
         return None
     plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(8, 3.6))
+    fig, ax = plt.subplots(figsize=(8, 3.6), layout="constrained")
     x = np.arange(len(cases))
     for offset, algorithm in ((-0.2, "abc"), (0.2, "habc")):
         sd = [summary_block["cases"][c]["algorithms"].get(algorithm, {}).get("sd_m", np.nan) for c in cases]
@@ -149,7 +150,7 @@ def best_paths(scenario: Scenario, rows: list[dict], traces: list[dict], variant
     shown = [c for c in cases if any((c, a) in best for a in algorithms)]
     if not shown:
         return None
-    plt, fig, axes = _grid(len(shown))
+    plt, fig, axes = _grid(len(shown), share=True)
     for ax, case in zip(axes, shown):
         draw_map(ax, scenario, margin_m)
         for algorithm in algorithms:
@@ -173,7 +174,6 @@ def best_paths(scenario: Scenario, rows: list[dict], traces: list[dict], variant
 
 
 def _save(plt, fig, path: Path) -> Path:
-    fig.tight_layout()
     fig.savefig(path, dpi=DPI)
     plt.close(fig)
     return path

@@ -41,7 +41,7 @@ def render(summary: dict, *, meta: dict, figures: dict[str, str], scenario) -> s
         f"{meta['runs']} runs per case and algorithm, {meta['bees']} bees, {meta['cycles']} cycles, "
         f"base seed {meta['seed']}; executor {meta['executor']} with {meta['slots']} parallel slot(s); "
         f"{meta['executed']} runs executed in this invocation, {meta['total_runs']} in the results; "
-        f"wall time {meta['wall_time_s']:.1f} s on {meta['machine']}.",
+        f"wall time of the runs {meta['wall_time_s']:.1f} s on {meta['machine']}.",
         "",
         "Lengths are over the feasible runs (share feasible beside them); SD is the sample standard "
         "deviation over runs; 'exact' is the visibility-graph optimum among the obstacles inflated "

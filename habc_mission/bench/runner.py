@@ -120,8 +120,9 @@ class BenchOutcome:
     summary: dict
     executed: int  # tasks run in this invocation
     rows: int  # rows in results.csv
-    wall_time_s: float
+    wall_time_s: float  # the runs (what the 60-s budget is about)
     notes: list[str] = field(default_factory=list)
+    total_time_s: float = 0.0  # runs, summary, figures and report
 
 
 class _Progress:
@@ -193,16 +194,19 @@ def run_bench(config: BenchConfig, directory: Path | str, *, executor: str = "lo
                 notes.append("Peers (OMPL) get HABC's median wall time per plan at the same margin "
                              f"({', '.join(f'{t:.3f} s at margin {m:g}' for m, t in peer_time.items())})"
                              "; their runs stop on wall time, so they do not repeat exactly.")
-    summary = summarise(rows, cases=list(config.cases), variants=config.variants(),
-                        algorithms=config.all_algorithms)
-    wall = time.perf_counter() - began
-    meta = _meta(config, command, executor, slots, executed, len(rows), wall, notes)
-    summary = {"meta": meta, **summary}
-    _write_json(store.directory / "summary.json", summary)
-    figure_paths = _figures(config, summary, rows, traces, store.directory) if figures_enabled else {}
+        runs_wall = time.perf_counter() - began
+        summary = summarise(rows, cases=list(config.cases), variants=config.variants(),
+                            algorithms=config.all_algorithms)
+        meta = _meta(config, command, executor, slots, executed, len(rows), runs_wall, notes)
+        summary = {"meta": meta, **summary}
+        _write_json(store.directory / "summary.json", summary)
+        figure_pool = pool if executor == "local" else InlineExecutor()  # files are written here
+        figure_paths = _figures(config, summary, rows, traces, store.directory, figure_pool) \
+            if figures_enabled else {}
     text = report.render(summary, meta=meta, figures=figure_paths, scenario=config.scenario)
     (store.directory / "report.md").write_text(text)
-    return BenchOutcome(store.directory, summary, executed, len(rows), wall, notes)
+    return BenchOutcome(store.directory, summary, executed, len(rows), runs_wall, notes,
+                        time.perf_counter() - began)
 
 
 def _pending(tasks: list[Task], done: dict) -> list[Task]:
@@ -278,34 +282,43 @@ def _peer_time(config: BenchConfig, rows: list[dict]) -> dict[float, float]:
     return out
 
 
-def _figures(config: BenchConfig, summary: dict, rows, traces, directory: Path) -> dict[str, str]:
-    """Fig. 3 once; Fig. 4 and 5 for every variant without sweep overrides; Fig. 6 as well."""
+def _figures(config: BenchConfig, summary: dict, rows, traces, directory: Path,
+             pool) -> dict[str, str]:
+    """Fig. 3 once; Fig. 4 per margin (the shortcut pass does not change convergence); Fig. 5 and 6
+    per variant without sweep overrides. Rendered in parallel on ``pool``."""
     out_dir = directory / "figures"
     out_dir.mkdir(exist_ok=True)
-    paths: dict[str, str] = {}
     cases = list(config.cases)
-    margin = max(config.margins_m)
-    fig = figures.environment(config.scenario, cases, margin, out_dir / "fig3-environment.png")
-    paths["environment"] = fig.relative_to(directory).as_posix()
     paper = paper_results()["table1"]["cases"]
+    jobs = {"environment": (figures.environment, config.scenario, cases, max(config.margins_m),
+                            out_dir / "fig3-environment.png")}
+    drawn_convergence: dict[float, str] = {}
     for block in summary["variants"]:
         if block["overrides"]:
             continue
-        label = block["label"]
+        label, margin = block["label"], block["margin_m"]
         slug = label.replace("=", "").replace(" ", "-")
-        variant = Variant(block["margin_m"], block["shortcut"])
-        made = {
-            "convergence": figures.convergence(traces, label, cases, out_dir / f"fig4-convergence-{slug}.png"),
-            "sd": figures.sd_per_case(block, paper if block["margin_m"] == 0 else None,
-                                      out_dir / f"fig5-sd-{slug}.png"),
-            "paths": figures.best_paths(config.scenario, rows, traces, label, variant.base.label, cases,
-                                        config.all_algorithms, block["margin_m"],
-                                        out_dir / f"fig6-paths-{slug}.png"),
-        }
-        for name, path in made.items():
-            if path is not None:
-                paths[f"{name}:{label}"] = path.relative_to(directory).as_posix()
-    return paths
+        mine = [t for t in traces if t["variant"] == label]
+        if margin not in drawn_convergence:
+            drawn_convergence[margin] = label
+            jobs[f"convergence:{label}"] = (figures.convergence, mine, label, cases,
+                                            out_dir / f"fig4-convergence-margin{margin:g}.png")
+        jobs[f"sd:{label}"] = (figures.sd_per_case, block, paper if margin == 0 else None,
+                               out_dir / f"fig5-sd-{slug}.png")
+        exact_label = Variant(margin, block["shortcut"]).base.label
+        jobs[f"paths:{label}"] = (figures.best_paths, config.scenario,
+                                  [r for r in rows if r["variant"] in (label, exact_label)],
+                                  [t for t in traces if t["variant"] in (label, exact_label)],
+                                  label, exact_label, cases, config.all_algorithms, margin,
+                                  out_dir / f"fig6-paths-{slug}.png")
+    futures = {key: pool.submit(*job) for key, job in jobs.items()}
+    paths = {key: f.result() for key, f in futures.items()}
+    # Fig. 4 of a margin stands for both shortcut settings.
+    for block in summary["variants"]:
+        first = drawn_convergence.get(block["margin_m"])
+        if first and not block["overrides"]:
+            paths[f"convergence:{block['label']}"] = paths[f"convergence:{first}"]
+    return {key: path.relative_to(directory).as_posix() for key, path in paths.items() if path}
 
 
 def _meta(config: BenchConfig, command, executor, slots, executed, total, wall, notes) -> dict:

@@ -131,7 +131,8 @@ def run(args: argparse.Namespace) -> int:
     for note in outcome.notes:
         print(f"note: {note}", file=sys.stderr)
     print(f"{outcome.executed} runs executed, {outcome.rows} rows in {outcome.directory / 'results.csv'}, "
-          f"{outcome.wall_time_s:.1f} s; report: {outcome.directory / 'report.md'}")
+          f"runs {outcome.wall_time_s:.1f} s, total {outcome.total_time_s:.1f} s; "
+          f"report: {outcome.directory / 'report.md'}")
     return 0
 
 
