@@ -34,7 +34,7 @@ from pathlib import Path
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from .errors import InputError
-from .link.items import FENCE, MISSION, RALLY, MissionItem
+from .link.items import FENCE, RALLY, MissionItem
 from .mission import Mission, for_autopilot, home_item, renumber
 
 WPL_HEADER = "QGC WPL 110"

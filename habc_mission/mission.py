@@ -66,12 +66,12 @@ import pymap3d
 import shapely
 import shapely.affinity
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
-from shapely.geometry import LineString, Point, Polygon
+from shapely.geometry import Point, Polygon
 from shapely.geometry.polygon import orient
 
 from .errors import InputError, NoPathError
 from .geometry import first_conflict, path_is_clear
-from .link.items import FENCE, MISSION, RALLY, MissionItem
+from .link.items import FENCE, MissionItem
 from .planning.plan import Plan
 from .scenario import Case, Obstacle, Origin, Scenario
 
@@ -320,10 +320,6 @@ def check_corners(scenario: Scenario, waypoints, *, speed_m_s: float, required_c
     offsets = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))]) if len(p) else np.zeros(0)
     names = [o.name for o in scenario.obstacles]
     interior = list(range(1, len(p) - 1))
-
-    def near(s, track, i):
-        window = np.abs(s - offsets[i]) <= half + 1e-12
-        return track[window] if window.any() else p[i:i + 1]
 
     s0, track0 = predicted_track(p, speed_m_s, safety_factor=safety_factor)
     clear0, which0 = _clearances(scenario, track0)
