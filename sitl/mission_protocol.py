@@ -79,6 +79,8 @@ class MissionBehaviour:
     min_current_seq: int = 0
     # PX4 takes the item flagged current=1 in an upload as the current item; ArduPilot starts at 1.
     current_from_upload: bool = False
+    # MISSION_WRITE_PARTIAL_LIST (ArduPilot supports it, PX4 answers UNSUPPORTED).
+    partial_write: bool = False
     # How long a completed upload's MISSION_ACK is re-sent if the partner repeats the last item
     # (its copy of our ACK was lost).
     ack_resend_window_s: float = 3.0
@@ -94,7 +96,7 @@ class MissionBehaviour:
 
 ARDUPILOT = MissionBehaviour(
     name="ardupilot", home_at_seq0=True, upload_request=REQUEST_LEGACY, download_non_int_frames=True,
-    item_timeout_s=1.0, max_retries=8, min_current_seq=1,
+    item_timeout_s=1.0, max_retries=8, min_current_seq=1, partial_write=True,
     capacity=MappingProxyType({MISSION: 724, FENCE: 1000, RALLY: 1000}),
 )
 PX4 = MissionBehaviour(
@@ -124,10 +126,16 @@ class _Upload:
     retries: int = 0
     last_progress_wall_s: float = 0.0
     int_mode: bool = False
+    first_seq: int = 0  # > 0 for a partial write (MISSION_WRITE_PARTIAL_LIST)
+    partial: bool = False
 
     @property
     def expected_seq(self) -> int:
-        return len(self.items)
+        return self.first_seq + len(self.items)
+
+    @property
+    def last_seq(self) -> int:
+        return self.first_seq + self.count - 1
 
 
 @dataclass
@@ -188,7 +196,7 @@ class MissionProtocol:
             "MISSION_ACK": self._on_ack,
             "MISSION_CLEAR_ALL": self._on_clear_all,
             "MISSION_SET_CURRENT": self._on_set_current,
-            "MISSION_WRITE_PARTIAL_LIST": self._on_partial,
+            "MISSION_WRITE_PARTIAL_LIST": self._on_write_partial,
             "MISSION_REQUEST_PARTIAL_LIST": self._on_partial,
         }
 
@@ -342,26 +350,36 @@ class MissionProtocol:
         upload.items.append(item)
         upload.retries = 0
         upload.last_progress_wall_s = self._wall_now()
-        if upload.expected_seq < upload.count:
+        if len(upload.items) < upload.count:
             self._request_item(upload)
             return
         self._finish(upload, msg)
 
     def _finish(self, upload: _Upload, msg: Any) -> None:
+        items = list(upload.items)
         current_seq = 0
-        if upload.mission_type == MISSION:
+        if upload.partial:
+            # Replace items first_seq..last_seq of the stored list (one past its end appends).
+            items = list(self.store.items(upload.mission_type))
+            for item in upload.items:
+                if item.seq < len(items):
+                    items[item.seq] = item
+                else:
+                    items.append(item)
+            current_seq = self.store.current_seq
+        elif upload.mission_type == MISSION:
             if self.behaviour.current_from_upload:
                 current_seq = next((item.seq for item in upload.items if item.current), 0)
             elif self.behaviour.min_current_seq < len(upload.items):
                 current_seq = self.behaviour.min_current_seq
         try:
-            self.store.replace(upload.mission_type, upload.items, current_seq=current_seq)
+            self.store.replace(upload.mission_type, items, current_seq=current_seq)
             result = ACCEPTED
         except StoreError as error:
             self._status(_C.MAV_SEVERITY_WARNING, f"Mission rejected: {error}")
             result = error.result
         self._upload = None
-        self._remember_ack(msg, upload.link, upload.mission_type, upload.count - 1, result)
+        self._remember_ack(msg, upload.link, upload.mission_type, upload.last_seq, result)
         self._ack(upload.link, msg, result, upload.mission_type)
 
     def _request_item(self, upload: _Upload) -> None:
@@ -497,6 +515,31 @@ class MissionProtocol:
 
     def _on_partial(self, msg: Any, link: Any) -> None:
         self._ack(link, msg, _C.MAV_MISSION_UNSUPPORTED, _mission_type(msg))
+
+    def _on_write_partial(self, msg: Any, link: Any) -> None:
+        """MISSION_WRITE_PARTIAL_LIST: re-upload items start..end (ArduPilot; MAVProxy's "wp update").
+        ArduPilot answers a range outside the stored list (one past the end may be appended) with
+        MAV_MISSION_ERROR."""
+        mission_type = _mission_type(msg)
+        if not self.behaviour.partial_write or mission_type not in MISSION_TYPES:
+            self._ack(link, msg, _C.MAV_MISSION_UNSUPPORTED, mission_type)
+            return
+        upload = self._upload
+        if upload is not None and not self._is_partner(upload, msg, link):
+            self._ack(link, msg, _C.MAV_MISSION_DENIED, mission_type)
+            return
+        self._upload = None
+        start, end = int(msg.start_index), int(msg.end_index)
+        stored = len(self.store.items(mission_type))
+        if not (0 <= start <= end <= stored) or end + 1 > self.store.capacity(mission_type):
+            self._status(_C.MAV_SEVERITY_WARNING, "Flight plan update rejected")
+            self._ack(link, msg, _C.MAV_MISSION_ERROR, mission_type)
+            return
+        self._upload = _Upload(msg.get_srcSystem(), msg.get_srcComponent(), link, mission_type,
+                               end - start + 1, last_progress_wall_s=self._wall_now(),
+                               first_seq=start, partial=True)
+        self._last_ack = None
+        self._request_item(self._upload)
 
     # ------------------------------------------------------------------ helpers
 

@@ -288,3 +288,25 @@ def test_do_set_mission_current_command(emulator, gcs):
     gcs.mav.command_long_send(1, 1, C.MAV_CMD_DO_SET_MISSION_CURRENT, 0, 99, 0, 0, 0, 0, 0, 0)
     ack = recv(gcs, ["COMMAND_ACK"])
     assert ack.result != C.MAV_RESULT_ACCEPTED
+
+
+def test_partial_write(emulator, gcs):
+    """MISSION_WRITE_PARTIAL_LIST (MAVProxy's "wp update"): ArduPilot re-uploads a range, PX4 refuses."""
+    items = mission_items(6)
+    assert upload(gcs, items, MISSION) == C.MAV_MISSION_ACCEPTED
+    gcs.mav.mission_write_partial_list_send(1, 1, 3, 4, MISSION)
+    changed = {seq: {**items[seq], "z": 99.0} for seq in (3, 4)}
+    while True:
+        msg = recv(gcs, ["MISSION_REQUEST", "MISSION_REQUEST_INT", "MISSION_ACK"])
+        if msg.get_type() == "MISSION_ACK":
+            break
+        it = changed[msg.seq]
+        gcs.mav.mission_item_int_send(1, 1, msg.seq, it["frame"], it["command"], 0, 1, 0, 0, 0, 0,
+                                      it["x"], it["y"], it["z"], MISSION)
+    altitudes = [round(i.z) for i in download(gcs, MISSION)]
+    if autopilot(emulator) == "ardupilot":
+        assert msg.type == C.MAV_MISSION_ACCEPTED
+        assert altitudes[1:] == [round(i["z"]) for i in items[1:3]] + [99, 99, round(items[5]["z"])]
+    else:
+        assert msg.type == C.MAV_MISSION_UNSUPPORTED
+        assert altitudes == [round(i["z"]) for i in items]

@@ -586,13 +586,14 @@ def test_hostile_input_never_raises(caplog):
     rng = random.Random(7)
     v, link = Vehicle(ARDUPILOT), FakeLink()
     floats = [0.0, 1.0, -1.0, math.nan, math.inf, -math.inf, 1e30, -1e30, 149.1, -35.3]
-    limits = {"uint8_t": (0, 255), "uint16_t": (0, 65535), "int32_t": (-(2 ** 31), 2 ** 31 - 1),
+    limits = {"uint8_t": (0, 255), "uint16_t": (0, 65535), "int16_t": (-(2 ** 15), 2 ** 15 - 1),
+              "int32_t": (-(2 ** 31), 2 ** 31 - 1),
               "uint32_t": (0, 2 ** 32 - 1)}
     classes = [mavlink2.MAVLink_mission_count_message, mavlink2.MAVLink_mission_item_int_message,
                mavlink2.MAVLink_mission_item_message, mavlink2.MAVLink_mission_request_int_message,
                mavlink2.MAVLink_mission_request_message, mavlink2.MAVLink_mission_request_list_message,
                mavlink2.MAVLink_mission_ack_message, mavlink2.MAVLink_mission_clear_all_message,
-               mavlink2.MAVLink_mission_set_current_message]
+               mavlink2.MAVLink_mission_set_current_message, mavlink2.MAVLink_mission_write_partial_list_message]
 
     def value(kind):
         if kind == "float":
@@ -797,3 +798,27 @@ def test_abandon_waits_for_wall_time_too():
     v.clock.t += PX4.item_timeout_s
     v.proto.tick()
     assert link.take()[-1].type == C.MAV_MISSION_OPERATION_CANCELLED
+
+
+def test_ardupilot_partial_write_replaces_a_range():
+    v, link = Vehicle(ARDUPILOT), FakeLink()
+    v.upload([waypoint(i, lat=-35.0) for i in range(5)], link)
+    v.rx(mavlink2.MAVLink_mission_write_partial_list_message(1, 1, 2, 3, MISSION), link)
+    requested = []
+    for seq in (2, 3):
+        (request,) = link.take()
+        requested.append(request.seq)
+        v.rx(item_int(waypoint(seq, lat=-36.0)), link)
+    (ack,) = link.take()
+    assert (requested, ack.type) == ([2, 3], C.MAV_MISSION_ACCEPTED)
+    assert [round(i.lat_deg) for i in v.store.items(MISSION)[1:]] == [-35, -36, -36, -35]
+
+
+@pytest.mark.parametrize("start, end", [(3, 2), (0, 9), (7, 7), (-1, 2)])
+def test_ardupilot_partial_write_out_of_range_is_error(start, end):
+    v, link = Vehicle(ARDUPILOT), FakeLink()
+    v.upload([waypoint(i) for i in range(5)], link)
+    before = v.store.items(MISSION)
+    v.rx(mavlink2.MAVLink_mission_write_partial_list_message(1, 1, start, end, MISSION), link)
+    (ack,) = link.take()
+    assert ack.type == C.MAV_MISSION_ERROR and v.store.items(MISSION) == before
