@@ -95,9 +95,17 @@ async def _upload_download_and_fly(emulator, autopilot):
         await mission_raw.upload_rally_points(rally)
         assert fields(await mission_raw.download_rallypoints()) == fields(rally)
 
+        # set current and clear, as MAVSDK does them (ArduPilot: clear = upload of one empty item)
+        plan = flight_plan(autopilot)
+        await mission_raw.upload_mission(plan)
+        await mission_raw.set_current_mission_item(2)
+        assert emulator.vehicle.store.current_seq == 2
+        await mission_raw.clear_mission()
+        cleared = await mission_raw.download_mission()
+        assert len(cleared) == (1 if autopilot == "ardupilot" else 0)  # ArduPilot keeps home at seq 0
+
         # MAVSDK's mission_progress total is the size of the last list it transferred, of any
         # type: so the mission goes last.
-        plan = flight_plan(autopilot)
         await mission_raw.upload_mission(plan)
         back = await mission_raw.download_mission()
         assert len(back) == len(plan)
