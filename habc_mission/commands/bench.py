@@ -124,10 +124,15 @@ def run(args: argparse.Namespace) -> int:
         shortcuts={"on": (True,), "off": (False,), "both": (False, True)}[args.shortcut],
         sweep=parse_sweep(args.sweep), peer_time_s=args.peer_time)
     _check_settings(config)
-    outcome = run_bench(config, args.out, executor=args.executor, workers=args.workers,
-                        scheduler=args.scheduler, resume=args.resume,
-                        progress=not args.quiet and sys.stderr.isatty(), command=_command_line(args),
-                        figures_enabled=not args.no_figures)
+    try:
+        outcome = run_bench(config, args.out, executor=args.executor, workers=args.workers,
+                            scheduler=args.scheduler, resume=args.resume,
+                            progress=not args.quiet and sys.stderr.isatty(),
+                            command=_command_line(args), figures_enabled=not args.no_figures)
+    except KeyboardInterrupt:
+        print(f"habc-mission bench: interrupted; finished runs are in {Path(args.out) / 'results.csv'}, "
+              "rerun the same command with --resume to complete it", file=sys.stderr)
+        raise
     for note in outcome.notes:
         print(f"note: {note}", file=sys.stderr)
     print(f"{outcome.executed} runs executed, {outcome.rows} rows in {outcome.directory / 'results.csv'}, "
