@@ -251,6 +251,7 @@ def test_sweep_reports_each_combination(paper, tmp_path):
                    sweep=(("lp", (0.0, 0.5)), ("waypoints", (2, 4))))
     outcome = run_bench(config, tmp_path, workers=1, figures_enabled=False)
     labels = {v["label"] for v in outcome.summary["variants"] if v["overrides"]}
+    assert {line["variant"] for line in outcome.summary["sweep"]} == labels
     assert labels == {f"margin=0 shortcut=on lp={lp:g} waypoints={w}" for lp in (0.0, 0.5) for w in (2, 4)}
     text = (tmp_path / "report.md").read_text()
     assert "## Parameter sweep" in text

@@ -18,7 +18,7 @@ from ..errors import InputError
 from ..scenario import Scenario
 from . import figures, report
 from .executors import InlineExecutor, open_executor
-from .stats import paper_results, summarise
+from .stats import paper_results, summarise, sweep_table
 from .store import ResultStore, row_key
 from .tasks import CORE_ALGORITHMS, Task, Variant, derive_seed, run_chunk
 
@@ -199,6 +199,7 @@ def run_bench(config: BenchConfig, directory: Path | str, *, executor: str = "lo
                             algorithms=config.all_algorithms)
         meta = _meta(config, command, executor, slots, executed, len(rows), runs_wall, notes)
         summary = {"meta": meta, **summary}
+        summary["sweep"] = sweep_table(summary)
         _write_json(store.directory / "summary.json", summary)
         figure_pool = pool if executor == "local" else InlineExecutor()  # files are written here
         figure_paths = _figures(config, summary, rows, traces, store.directory, figure_pool) \
