@@ -193,7 +193,7 @@ def draw_campaign_png(report: CampaignReport, path: Path) -> None:
             ax.plot(mx, my, color="0.55", linestyle=":", linewidth=1, zorder=2)
         colours = plt.get_cmap("tab20")
         for i, r in enumerate(report.results):
-            colour = colours(i % 20)
+            colour = colours((2 * i) % 20 + (2 * i // 20) % 2)  # dark shades first, then light
             if r.planned:
                 px, py = zip(*r.planned)
                 ax.plot(px, py, linestyle="--", linewidth=0.8, color=colour, zorder=3)
@@ -347,6 +347,47 @@ class _VehicleTarget(_Target):
 
 
 START_TOLERANCE_M = 0.5
+
+
+def _home_at(scenario: Scenario, point) -> tuple[float, float, float, float]:
+    from .mission import local_to_geodetic
+
+    lat, lon, _ = local_to_geodetic(point[0], point[1], scenario.origin)
+    return float(lat), float(lon), float(scenario.origin.alt_m), 0.0
+
+
+class _EmulatorTarget(_Target):
+    """The bundled emulator, in-process: one emulator and one link for the whole campaign; before
+    each case the vehicle is put on the ground, disarmed, at the case's start (its new home)."""
+
+    def __init__(self, settings: CampaignSettings, scenario: Scenario, first_case):
+        from sitl.server import Emulator, SitlConfig
+
+        from .link.client import open_client
+
+        config = SitlConfig(autopilot=settings.autopilot, home=_home_at(scenario, first_case.start),
+                            speedup=settings.speedup, listen="tcp:127.0.0.1:0")
+        self.emulator = Emulator(config).start()
+        try:
+            self.client = open_client(f"tcp:127.0.0.1:{self.emulator.tcp_port}",
+                                      timeout_s=settings.connect_timeout_s, time_scale=settings.speedup)
+        except BaseException:
+            self.emulator.stop()
+            raise
+        self.label = f"the bundled emulator ({settings.autopilot}, speed-up {settings.speedup:g})"
+        self._fresh = True
+
+    def prepare(self, scenario: Scenario, case) -> Scenario:
+        if not self._fresh:
+            self.emulator.reset_vehicle(_home_at(scenario, case.start))
+        self._fresh = False
+        return scenario
+
+    def close(self) -> None:
+        try:
+            super().close()
+        finally:
+            self.emulator.stop()
 
 
 def _wait_disarmed(link, *, timeout_s: float) -> None:

@@ -1,0 +1,128 @@
+"""Interop proof with a stock ground station: a real MAVProxy process (PyPI MAVProxy) connected to
+the bundled emulator over TCP, driven line by line as a user types at its prompt.
+
+- `module load habc_mission.mavproxy_habc`, `habc plan case1`, `habc upload`, then MAVProxy's own
+  `wp list` / `wp save` read the mission back and it equals ours item by item;
+- MAVProxy's own `wp load` of the .waypoints file habc-mission writes puts on the vehicle exactly
+  our mission (downloaded back with habc-mission's client);
+- `habc fly` flies case1 and reports a verified clear track.
+"""
+from __future__ import annotations
+
+import re
+
+import pytest
+
+pytest.importorskip("MAVProxy")
+
+from habc_mission import api  # noqa: E402
+from habc_mission.formats import read_waypoint_items, write_waypoints  # noqa: E402
+from habc_mission.link.connection import connect  # noqa: E402
+from habc_mission.link.mission_protocol import compare_items, download  # noqa: E402
+from habc_mission.mission import local_to_geodetic, plan_to_mission  # noqa: E402
+
+from mavproxy_session import MavproxySession  # noqa: E402
+
+pytestmark = pytest.mark.timeout(120)
+
+SPEEDUP = 20.0
+
+
+@pytest.fixture(scope="module")
+def scenario():
+    return api.load("paper")
+
+
+@pytest.fixture(scope="module")
+def emulator(scenario):
+    from sitl.server import Emulator, SitlConfig
+
+    start = scenario.case("case1").start
+    lat, lon, alt = local_to_geodetic(*start, scenario.origin)
+    config = SitlConfig(autopilot="ardupilot", home=(float(lat), float(lon), float(alt), 0.0),
+                        speedup=SPEEDUP, listen="tcp:127.0.0.1:0")
+    with Emulator(config) as running:
+        yield running
+
+
+@pytest.fixture(scope="module")
+def mavproxy(emulator, tmp_path_factory):
+    with MavproxySession(f"tcp:127.0.0.1:{emulator.tcp_port}", tmp_path_factory.mktemp("mavproxy")) as session:
+        session.expect(r"Detected vehicle 1:1", timeout_s=30)
+        session.run("module load habc_mission.mavproxy_habc", r"^Loaded module habc_mission\.mavproxy_habc$")
+        yield session
+
+
+def test_habc_plan_prints_the_planners_length_and_clearance(mavproxy, scenario):
+    match = mavproxy.run("habc plan case1",
+                         r"^habc: planned case1 with habc \(seed 1\): length ([\d.]+) m, "
+                         r"min clearance ([\d.]+) m", timeout_s=60)
+    plan = api.plan_case(scenario, "case1", seed=1)
+    assert float(match.group(1)) == pytest.approx(plan.length_m, abs=0.005)
+    assert float(match.group(2)) == pytest.approx(plan.min_clearance_m, abs=0.005)
+
+
+WP_LIST_LINE = re.compile(r"^(\d+) (\d+) (-?[\d.]+) (-?[\d.]+) (-?[\d.]+) p1=(-?[\d.]+) p2=(-?[\d.]+) "
+                          r"p3=(-?[\d.]+) p4=(-?[\d.]+) cur=(\d) auto=(\d)$")
+FRAME_WITHOUT_INT = {6: 3, 5: 0, 11: 10}
+# pymavlink's mavwp.save (MAVProxy's `wp save`) writes lat/lon with "%f": 6 decimals, so a saved
+# file holds positions only to 0.5e-6 degrees (5 degE7, about 5.6 cm).
+WPL_SAVE_TOLERANCE_E7 = 5
+
+
+def test_habc_upload_then_mavproxys_own_wp_list_and_wp_save_read_back_our_mission(
+        mavproxy, scenario, tmp_path):
+    count = int(mavproxy.run("habc upload", r"^habc: uploaded (\d+) items, verified$", timeout_s=30).group(1))
+    ours = plan_to_mission(api.plan_case(scenario, "case1", seed=1), scenario, autopilot="ardupilot").items
+    assert count == len(ours)
+
+    mark = mavproxy.send("wp list")
+    mavproxy.expect(rf"^Saved {count} waypoints to ", since=mark, timeout_s=30)
+    listed = [WP_LIST_LINE.match(line) for line in mavproxy.transcript(mark)]
+    listed = [m for m in listed if m]
+    assert len(listed) == count
+    for item, line in list(zip(ours, listed))[1:]:  # item 0 is the vehicle's home on ArduPilot
+        command, frame, lat, lon, z = int(line[1]), int(line[2]), line[3], line[4], float(line[5])
+        assert (command, frame) == (item.command, FRAME_WITHOUT_INT.get(item.frame, item.frame))
+        assert (round(float(lat) * 1e7), round(float(lon) * 1e7)) == (item.x, item.y)  # exact
+        assert z == pytest.approx(item.z, abs=1e-6)
+        assert [float(line[i]) for i in range(6, 10)] == pytest.approx(
+            [item.param1, item.param2, item.param3, item.param4], abs=0.05)  # printed with 1 decimal
+
+    saved = tmp_path / "saved.waypoints"
+    mavproxy.run(f"wp save {saved}", rf"^Saved {count} waypoints to {re.escape(str(saved))}$", timeout_s=30)
+    theirs = read_waypoint_items(saved)
+    assert len(theirs) == count
+    for a, b in list(zip(ours, theirs))[1:]:
+        assert (a.command, a.frame, a.autocontinue) == (b.command, b.frame, b.autocontinue)
+        assert abs(a.x - b.x) <= WPL_SAVE_TOLERANCE_E7 and abs(a.y - b.y) <= WPL_SAVE_TOLERANCE_E7
+        assert (a.z, a.param1, a.param2) == pytest.approx((b.z, b.param1, b.param2), abs=1e-6)
+
+
+def test_mavproxys_wp_load_of_our_waypoints_file_puts_our_mission_on_the_vehicle(
+        mavproxy, emulator, scenario, tmp_path):
+    mission = plan_to_mission(api.plan_case(scenario, "case7", seed=1), scenario, autopilot="ardupilot")
+    path = write_waypoints(tmp_path / "case7.waypoints", mission)
+    n = len(mission.items)
+    mavproxy.run(f"wp load {path}", rf"^Sent all {n} waypoints$", timeout_s=30)
+    with connect(f"tcp:127.0.0.1:{emulator.tcp_port}", timeout_s=10) as client:
+        on_vehicle = download(client)
+    assert compare_items(list(mission.items), on_vehicle, home_at_zero=True) == []
+
+
+def test_habc_fly_flies_case1_and_reports_a_clear_track(mavproxy, scenario):
+    mavproxy.run("habc upload", r"^habc: uploaded \d+ items, verified$", timeout_s=30)
+    mark = mavproxy.send("habc fly --timeout 60")
+    verdict = mavproxy.expect(r"^habc: (PASS|FAIL).*min clearance ([\d.]+) m", since=mark, timeout_s=90)
+    assert verdict.group(1) == "PASS", "\n".join(mavproxy.transcript(mark))
+    assert float(verdict.group(2)) >= api.verify_margin(api.plan_case(scenario, "case1", seed=1))
+    lines = mavproxy.transcript(mark)
+    assert any(line.startswith("habc: item ") for line in lines)  # progress from the vehicle
+    status = mavproxy.send("habc status")
+    mavproxy.expect(r"^habc: last flight: PASS", since=status)
+
+
+def test_errors_are_console_lines_and_the_module_keeps_working(mavproxy):
+    mavproxy.run("habc plan case99", r"^habc: error: .*unknown case 'case99'")
+    mavproxy.run("habc plan case1 --bees 1", r"^habc: error: bees \(--bees\) must be an integer")
+    mavproxy.run("habc status", r"^habc: vehicle: ardupilot mode \w+ (armed|disarmed)$")
