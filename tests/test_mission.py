@@ -315,3 +315,18 @@ def test_zero_margin_still_holds_where_the_cut_would_enter_the_obstacle():
     (check,) = M.check_corners(scenario, bend, speed_m_s=1.0, required_clearance_m=0.0)
     assert check.mitigate and check.clearance_m < 0
     assert M.plan_to_mission(make_plan(bend, margin=0.0), scenario).holds == (1,)
+
+
+def test_the_emulators_fence_accepts_our_items_and_guards_the_obstacles(paper, paper_plan):
+    from sitl.fence import Fence
+
+    fence = Fence.from_items(M.plan_to_mission(paper_plan, paper, fence=True).fence_items)
+    for x, y in paper_plan.waypoints:
+        lat, lon, _ = M.local_to_geodetic(x, y, paper.origin)
+        assert fence.breach(float(lat), float(lon), 2.0) is None
+    for obstacle in paper.obstacles:
+        c = obstacle.geometry.representative_point()
+        lat, lon, _ = M.local_to_geodetic(c.x, c.y, paper.origin)
+        assert "exclusion" in fence.breach(float(lat), float(lon), 2.0)
+    lat, lon, _ = M.local_to_geodetic(paper.bounds_max[0] + 1.0, 0.0, paper.origin)
+    assert "inclusion" in fence.breach(float(lat), float(lon), 2.0)

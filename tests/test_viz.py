@@ -40,6 +40,15 @@ def test_recording_holds_every_stream(tmp_path, flight, monkeypatch):
     expected |= {f"/world/obstacles/{o.name}" for o in paper.obstacles}
     expected |= {f"/world/margins/{o.name}" for o in paper.obstacles}
     assert expected <= entities
+    from rerun.chunk import RrdReader
+
+    chunks = RrdReader(str(path)).stream().to_chunks()
+    (plan_chunk,) = [c for c in chunks if c.entity_path == "/world/plan"]
+    strips = plan_chunk.to_record_batch().column("LineStrips2D:strips").to_pylist()
+    assert np.allclose(np.array(strips[0][0]), np.array(plan.waypoints), atol=1e-5)
+    track_batches = [c.to_record_batch() for c in chunks if c.entity_path == "/world/track"]
+    assert sum(b.num_rows for b in track_batches) == len(track)
+    assert all("sim_time" in b.schema.names for b in track_batches)
 
 
 def test_streaming_api_writes_live_samples(tmp_path, flight):
