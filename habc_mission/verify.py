@@ -75,8 +75,9 @@ class Track:
     @classmethod
     def from_global_position_int(cls, messages, origin: Origin) -> "Track":
         """From GLOBAL_POSITION_INT messages (time_boot_ms, lat/lon degE7, relative_alt mm) or
-        objects with those attributes, in the order received."""
-        messages = list(messages)
+        objects with those attributes, in the order received. Messages at lat = lon = 0 (sent
+        before a position fix) are left out."""
+        messages = [m for m in messages if m.lat != 0 or m.lon != 0]
         t = np.array([m.time_boot_ms for m in messages], float) / 1e3
         lat = np.array([m.lat for m in messages], float) / 1e7
         lon = np.array([m.lon for m in messages], float) / 1e7

@@ -121,7 +121,8 @@ def test_track_from_telemetry_round_trips_through_the_geodesy():
     assert track.x_m == pytest.approx(x, abs=1e-6) and track.y_m == pytest.approx(y, abs=1e-6)
     messages = [SimpleNamespace(time_boot_ms=1000 + 100 * i, lat=int(round(la * 1e7)), lon=int(round(lo * 1e7)),
                                 relative_alt=2000) for i, (la, lo) in enumerate(zip(lat, lon))]
-    telemetry = Track.from_global_position_int(messages, scenario.origin)
+    no_fix = SimpleNamespace(time_boot_ms=900, lat=0, lon=0, relative_alt=0)
+    telemetry = Track.from_global_position_int([no_fix] + messages, scenario.origin)
     assert telemetry.t_s == pytest.approx([1.0, 1.1, 1.2])
     assert telemetry.x_m == pytest.approx(x, abs=0.01) and telemetry.y_m == pytest.approx(y, abs=0.01)
     assert telemetry.alt_m == pytest.approx([2.0, 2.0, 2.0])
