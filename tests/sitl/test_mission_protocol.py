@@ -822,3 +822,16 @@ def test_ardupilot_partial_write_out_of_range_is_error(start, end):
     v.rx(mavlink2.MAVLink_mission_write_partial_list_message(1, 1, start, end, MISSION), link)
     (ack,) = link.take()
     assert ack.type == C.MAV_MISSION_ERROR and v.store.items(MISSION) == before
+
+
+def test_invalid_item_refused_as_soon_as_it_arrives():
+    """The error ends the transfer at the bad item: the vehicle asks for nothing after it."""
+    v, link = Vehicle(PX4), FakeLink()
+    v.rx(count(10), link)
+    link.take()
+    v.rx(item_int(waypoint(0)), link)
+    link.take()
+    v.rx(item_int(waypoint(1, frame=C.MAV_FRAME_LOCAL_NED)), link)
+    (ack,) = link.take()
+    assert ack.get_type() == "MISSION_ACK" and ack.type == C.MAV_MISSION_UNSUPPORTED_FRAME
+    assert v.proto.state == "idle"
