@@ -146,13 +146,37 @@ def fence_status(v: "Vehicle"):
     return v.fence_status_message()
 
 
+def ekf_status_report(v: "Vehicle"):
+    flags = M.EKF_ATTITUDE | M.EKF_VELOCITY_VERT | M.EKF_POS_VERT_ABS
+    if v.position_ready:
+        flags |= (M.EKF_VELOCITY_HORIZ | M.EKF_POS_HORIZ_REL | M.EKF_POS_HORIZ_ABS
+                  | M.EKF_PRED_POS_HORIZ_REL | M.EKF_PRED_POS_HORIZ_ABS)
+    return M.MAVLink_ekf_status_report_message(flags, 0.05, 0.04, 0.03, 0.02, 0.0, 0.0)
+
+
+def attitude_quaternion(v: "Vehicle"):
+    s = v.state
+    roll, pitch = attitude_from_accel(s)
+    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
+    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
+    cy, sy = math.cos(s.yaw_rad / 2), math.sin(s.yaw_rad / 2)
+    return M.MAVLink_attitude_quaternion_message(
+        v.now_ms(), cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+        cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy, 0.0, 0.0, s.yaw_rate_rad_s)
+
+
+def system_time(v: "Vehicle"):
+    return M.MAVLink_system_time_message(int((v.boot_unix_s + v.now()) * 1e6), v.now_ms())
+
+
 BUILDERS: dict[str, Callable[["Vehicle"], object]] = {
     "HEARTBEAT": heartbeat, "SYS_STATUS": sys_status, "GPS_RAW_INT": gps_raw_int,
     "GLOBAL_POSITION_INT": global_position_int, "LOCAL_POSITION_NED": local_position_ned,
     "ATTITUDE": attitude, "VFR_HUD": vfr_hud, "HOME_POSITION": home_position,
     "EXTENDED_SYS_STATE": extended_sys_state, "BATTERY_STATUS": battery_status,
     "MISSION_CURRENT": mission_current, "ALTITUDE": altitude, "TIMESYNC": timesync,
-    "FENCE_STATUS": fence_status,
+    "FENCE_STATUS": fence_status, "EKF_STATUS_REPORT": ekf_status_report,
+    "ATTITUDE_QUATERNION": attitude_quaternion, "SYSTEM_TIME": system_time,
 }
 MSG_IDS = {name: getattr(M, f"MAVLINK_MSG_ID_{name}") for name in BUILDERS}
 NAMES = {msgid: name for name, msgid in MSG_IDS.items()}
@@ -164,7 +188,7 @@ DATA_STREAMS = {
     M.MAV_DATA_STREAM_POSITION: ("GLOBAL_POSITION_INT", "LOCAL_POSITION_NED"),
     M.MAV_DATA_STREAM_EXTRA1: ("ATTITUDE",),
     M.MAV_DATA_STREAM_EXTRA2: ("VFR_HUD",),
-    M.MAV_DATA_STREAM_EXTRA3: ("BATTERY_STATUS",),
+    M.MAV_DATA_STREAM_EXTRA3: ("BATTERY_STATUS", "EKF_STATUS_REPORT", "SYSTEM_TIME"),
     M.MAV_DATA_STREAM_RAW_SENSORS: (),
     M.MAV_DATA_STREAM_RC_CHANNELS: (),
     M.MAV_DATA_STREAM_RAW_CONTROLLER: (),

@@ -10,6 +10,7 @@ from __future__ import annotations
 import logging
 import math
 import random
+import time
 from dataclasses import dataclass, replace
 from typing import Callable
 
@@ -83,6 +84,7 @@ class Vehicle:
         self.sysid, self.compid = sysid, compid
         self._links = links
         self.rng = random.Random(seed)
+        self.boot_unix_s = time.time()
         self.env = environment
         self.params = ParamTable(personality.params, bytewise=personality.bytewise_params)
         id_param = "SYSID_THISMAV" if personality.name == "ardupilot" else "MAV_SYS_ID"

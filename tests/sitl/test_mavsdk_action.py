@@ -1,0 +1,74 @@
+"""MAVSDK-Python 4.x (the native binding) as an independent client of the emulator: connect,
+health, Action arm / takeoff / land, Telemetry position, home and in-air state, both personalities."""
+from __future__ import annotations
+
+import asyncio
+
+import pytest
+from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
+from mavsdk.asyncio.plugins.action import ActionAsync
+from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
+
+from sitl.server import Emulator, SitlConfig
+
+pytestmark = pytest.mark.timeout(120)
+HOME = (-35.363261, 149.165230, 584.0, 353.0)
+
+
+@pytest.fixture(params=["ardupilot", "px4"])
+def emulator(request):
+    config = SitlConfig(autopilot=request.param, listen="tcp:127.0.0.1:0", speedup=10.0,
+                        prearm_delay_s=2.0, home=HOME)
+    with Emulator(config) as emu:
+        yield emu
+
+
+async def first(generator, predicate=lambda value: True):
+    async for value in generator:
+        if predicate(value):
+            return value
+
+
+def test_connect_arm_takeoff_land(emulator):
+    asyncio.run(_arm_takeoff_land(emulator))
+
+
+async def _arm_takeoff_land(emulator):
+    mavsdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+    try:
+        await mavsdk.add_any_connection(f"tcpout://127.0.0.1:{emulator.tcp_port}")
+        system = await mavsdk.first_autopilot(timeout_s=10.0)
+        assert system is not None, "MAVSDK did not take the emulator for an autopilot"
+        telemetry, action = TelemetryAsync(system), ActionAsync(system)
+        # ArduPilot streams almost nothing until asked (as the real one): ask, as a GCS must.
+        for set_rate in (telemetry.set_rate_health, telemetry.set_rate_position,
+                         telemetry.set_rate_in_air, telemetry.set_rate_raw_gps):
+            await set_rate(5.0)
+
+        await asyncio.wait_for(first(telemetry.subscribe_health_all_ok(), bool), timeout=20)
+        health = await telemetry.health()
+        assert health.is_global_position_ok and health.is_home_position_ok and health.is_armable
+        home = await asyncio.wait_for(first(telemetry.subscribe_home()), timeout=10)
+        assert (home.latitude_deg, home.longitude_deg) == pytest.approx(HOME[:2], abs=1e-6)
+        assert home.absolute_altitude_m == pytest.approx(HOME[2], abs=0.1)
+        assert not await asyncio.wait_for(first(telemetry.subscribe_in_air()), timeout=10)
+
+        await action.set_takeoff_altitude(6.0)
+        await action.arm()
+        assert await asyncio.wait_for(first(telemetry.subscribe_armed(), bool), timeout=10)
+        await action.takeoff()
+        await asyncio.wait_for(first(telemetry.subscribe_in_air(), bool), timeout=20)
+        high = await asyncio.wait_for(first(telemetry.subscribe_position(),
+                                            lambda p: p.relative_altitude_m > 5.5), timeout=30)
+        assert (high.latitude_deg, high.longitude_deg) == pytest.approx(HOME[:2], abs=1e-5)
+        assert high.absolute_altitude_m == pytest.approx(HOME[2] + high.relative_altitude_m, abs=0.1)
+        with emulator.lock:
+            assert emulator.vehicle.alt_rel_m == pytest.approx(6.0, abs=0.6)
+
+        await action.land()
+        await asyncio.wait_for(first(telemetry.subscribe_armed(), lambda armed: not armed), timeout=60)
+        assert not await asyncio.wait_for(first(telemetry.subscribe_in_air()), timeout=10)
+        with emulator.lock:
+            assert emulator.vehicle.landed and emulator.vehicle.state.d_m == 0.0
+    finally:
+        mavsdk.destroy()
