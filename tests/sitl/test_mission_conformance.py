@@ -310,3 +310,24 @@ def test_partial_write(emulator, gcs):
     else:
         assert msg.type == C.MAV_MISSION_UNSUPPORTED
         assert altitudes == [round(i["z"]) for i in items]
+
+
+def test_request_kinds_mirror_the_autopilot(emulator, gcs):
+    """Measured: ArduPilot requests every item with the legacy MISSION_REQUEST; PX4 asks item 0 with
+    MISSION_REQUEST and, once answered with MISSION_ITEM_INT, the rest with MISSION_REQUEST_INT."""
+    items = mission_items(4)
+    gcs.mav.mission_count_send(1, 1, len(items), MISSION)
+    kinds = []
+    while True:
+        msg = recv(gcs, ["MISSION_REQUEST", "MISSION_REQUEST_INT", "MISSION_ACK"])
+        if msg.get_type() == "MISSION_ACK":
+            assert msg.type == C.MAV_MISSION_ACCEPTED
+            break
+        kinds.append(msg.get_type())
+        it = items[msg.seq]
+        gcs.mav.mission_item_int_send(1, 1, msg.seq, it["frame"], it["command"], it["current"], 1, 0, 0, 0, 0,
+                                      it["x"], it["y"], it["z"], MISSION)
+    if autopilot(emulator) == "ardupilot":
+        assert kinds == ["MISSION_REQUEST"] * 4
+    else:
+        assert kinds == ["MISSION_REQUEST"] + ["MISSION_REQUEST_INT"] * 3
