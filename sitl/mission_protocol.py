@@ -332,7 +332,9 @@ class MissionProtocol:
             return  # a stale duplicate: dropped, the item is already stored
         if seq > upload.expected_seq:
             # Spec: "If an item is received out-of-sequence the expected item should be re-requested
-            # by the vehicle (the out-of-sequence item is dropped)."
+            # by the vehicle (the out-of-sequence item is dropped)." ArduPilot instead answers
+            # MISSION_ACK(INVALID_SEQUENCE) and keeps waiting; re-requesting recovers faster and
+            # no client treats a repeated request as an error.
             self._request_item(upload)
             return
         if msg.get_type() == "MISSION_ITEM_INT":
