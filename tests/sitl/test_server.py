@@ -1,0 +1,133 @@
+"""The server around the vehicle: UDP outputs, several TCP clients, tlog, robustness to garbage,
+in-process reset, and the ``habc-sitl`` command line."""
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+
+import pytest
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink import mavutil  # noqa: E402
+
+from sitl.server import Emulator, SitlConfig, main  # noqa: E402
+from sitl.testing import LockstepGcs, M, of_type  # noqa: E402
+from sitl.transport import parse_endpoint  # noqa: E402
+
+pytestmark = pytest.mark.timeout(60)
+
+
+def free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_udpout_sends_to_the_ground_station_and_answers_it():
+    port = free_udp_port()
+    gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255)
+    with Emulator(SitlConfig(listen=None, outputs=(f"udpout:127.0.0.1:{port}",), speedup=10,
+                             prearm_delay_s=0.5)):
+        hb = gcs.wait_heartbeat(timeout=5)
+        assert hb is not None and hb.autopilot == M.MAV_AUTOPILOT_ARDUPILOTMEGA
+        gcs.mav.command_long_send(1, 1, 31999, 0, 0, 0, 0, 0, 0, 0, 0)
+        ack = gcs.recv_match(type="COMMAND_ACK", blocking=True, timeout=5)
+        assert ack is not None and ack.result == M.MAV_RESULT_UNSUPPORTED
+    gcs.close()
+
+
+def test_several_tcp_clients_each_get_answers():
+    with Emulator(SitlConfig(listen="tcp:127.0.0.1:0", speedup=0, prearm_delay_s=0.5)) as emu:
+        a, b = LockstepGcs(emu), LockstepGcs(emu)
+        assert a.command(31999).result == M.MAV_RESULT_UNSUPPORTED
+        assert b.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_VFR_HUD, 200_000).result == 0
+        a.drain()
+        got_a = a.step(2.0)
+        time.sleep(0.1)
+        got_b = b.drain()
+        assert of_type(got_a, "VFR_HUD") == []  # intervals are per link
+        assert len(of_type(got_b, "VFR_HUD")) == pytest.approx(10, abs=1)
+        a.close()
+        b.close()
+
+
+def test_garbage_and_truncated_frames_never_stop_the_vehicle():
+    with Emulator(SitlConfig(listen="tcp:127.0.0.1:0", speedup=0, prearm_delay_s=0.5)) as emu:
+        gcs = LockstepGcs(emu)
+        raw = socket.create_connection(("127.0.0.1", emu.tcp_port))
+        import random
+        rng = random.Random(7)
+        good = M.MAVLink_command_long_message(1, 1, 31999, 0, 0, 0, 0, 0, 0, 0, 0)
+        frame = bytes(good.pack(M.MAVLink(None, 255, 190)))
+        for _ in range(200):
+            junk = bytes(rng.randrange(256) for _ in range(rng.randrange(1, 80)))
+            raw.sendall(junk + b"\xfd" + frame[1:rng.randrange(2, len(frame))])
+        raw.sendall(frame)
+        emu.step(0.5)
+        raw.close()
+        assert gcs.command(31999).result == M.MAV_RESULT_UNSUPPORTED
+        assert emu._thread.is_alive()
+        gcs.close()
+
+
+def test_tlog_records_both_directions(tmp_path):
+    path = tmp_path / "flight.tlog"
+    with Emulator(SitlConfig(listen="tcp:127.0.0.1:0", speedup=0, prearm_delay_s=0.5,
+                             tlog=str(path))) as emu:
+        gcs = LockstepGcs(emu)
+        gcs.command(31999)
+        gcs.step(3.0)
+        gcs.close()
+    log = mavutil.mavlink_connection(str(path))
+    types, stamps = [], []
+    while (msg := log.recv_match()) is not None:
+        types.append(msg.get_type())
+        stamps.append(msg._timestamp)
+    assert types.count("HEARTBEAT") >= 3 and "COMMAND_LONG" in types and "COMMAND_ACK" in types
+    assert stamps == sorted(stamps) and stamps[-1] - stamps[0] == pytest.approx(3.0, abs=0.2)
+
+
+def test_reset_vehicle_moves_home_and_disarms():
+    with Emulator(SitlConfig(listen=None, speedup=0, prearm_delay_s=0.5)) as emu:
+        emu.step(1.0)
+        v = emu.vehicle
+        with emu.lock:
+            v.set_mode("GUIDED")
+            assert v.arm() == M.MAV_RESULT_ACCEPTED and v.takeoff(5.0) == 0
+        emu.run_until(lambda v: v.alt_rel_m > 4.5, 30)
+        emu.reset_vehicle((47.397742, 8.545594, 488.0, 90.0))
+        assert not v.armed and v.landed and v.alt_rel_m == 0.0
+        assert v.home == pytest.approx((47.397742, 8.545594, 488.0))
+        lat, lon, alt = v.geodetic()
+        assert (lat, lon, alt) == pytest.approx((47.397742, 8.545594, 488.0))
+
+
+def test_bad_connection_strings_name_the_problem():
+    with pytest.raises(ValueError, match="udpout:HOST:PORT"):
+        parse_endpoint("serial:/dev/ttyUSB0")
+    with pytest.raises(ValueError, match="port"):
+        parse_endpoint("tcp:127.0.0.1:http")
+    assert main(["--autopilot", "ardupilot", "--listen", "tcp:127.0.0.1:x"]) == 2
+
+
+def test_command_line_runs_until_interrupted():
+    port = free_udp_port()
+    proc = subprocess.Popen([sys.executable, "-m", "sitl.server", "--autopilot", "px4",
+                             "--listen", "tcp:127.0.0.1:0", "--out", f"udpout:127.0.0.1:{port}",
+                             "--speedup", "5", "--home", "47.397742,8.545594,488,0"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255)
+        hb = gcs.wait_heartbeat(timeout=10)
+        assert hb is not None and hb.autopilot == M.MAV_AUTOPILOT_PX4
+        gcs.close()
+    finally:
+        time.sleep(0.2)
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=10)
+    assert proc.returncode == 0
+    assert "Traceback" not in err and "habc-sitl: px4" in out
