@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+import math
 import socket
 
 import matplotlib.image
@@ -109,3 +110,75 @@ def test_no_vehicle_is_one_line_exit_5(capsys):
     assert code == 5
     err = capsys.readouterr().err.strip().splitlines()
     assert err == [f"habc-mission: error: no heartbeat from udpin:127.0.0.1:{port} within 0.5 s"]
+
+
+# ---------------------------------------------------------------------------- on the emulator
+
+SPEEDUP = "50"
+
+
+@pytest.mark.timeout(120)
+def test_all_11_paper_cases_fly_and_pass_on_the_emulator(tmp_path, capsys):
+    code = main(["campaign", "--scenario", "paper", "--speedup", SPEEDUP, "--out", str(tmp_path)])
+    out = capsys.readouterr().out
+    assert code == 0, out
+    rows = list(csv.DictReader(io.StringIO((tmp_path / "campaign.csv").read_text())))
+    assert [r["case"] for r in rows] == [f"case{i}" for i in range(1, 12)]
+    data = json.loads((tmp_path / "campaign.json").read_text())
+    for case in data["cases"]:
+        report = case["report"]
+        assert case["passed"] and report["passed"] and report["violations"] == []
+        assert case["min_clearance_m"] >= report["verify_margin_m"] == pytest.approx(0.1)
+        assert case["flown_length_m"] == pytest.approx(case["planned_length_m"], rel=0.15)
+        assert len(case["track"]) == report["samples"] > 100  # 10 Hz telemetry
+        start, goal = case["planned"][0], case["planned"][-1]
+        assert math.dist(case["track"][0], start) < 0.3 and math.dist(case["track"][-1], goal) < 0.5
+    assert "11 of 11 cases passed" in out and (tmp_path / "campaign.png").stat().st_size > 10_000
+
+
+def test_a_case_that_violates_clearance_fails_alone_and_the_campaign_goes_on(monkeypatch):
+    """case7's verify margin made larger than any flight can keep: the live guard brakes and
+    the row fails with exit 4; the airborne vehicle is reset and case10 still flies and passes."""
+    real = api.verify_margin
+    monkeypatch.setattr(api, "verify_margin",
+                        lambda plan, margin=None: 2.5 if plan.case == "case7" else real(plan, margin))
+    report = Campaign("paper", cases=["case7", "case10"], speedup=50.0).run()
+    first, second = report.results
+    assert (first.passed, first.exit_code) == (False, 4)
+    assert "guard 2.5 m" in first.verdict
+    assert second.passed, second.verdict
+    assert report.exit_code == 4
+
+
+def test_px4_personality_flies_a_case(tmp_path):
+    report = Campaign("paper", cases=["case2"], speedup=50.0, autopilot="px4").run()
+    assert report.passed, report.summary()
+    assert report.target == "the bundled emulator (px4, speed-up 50)"
+
+
+@pytest.fixture()
+def sitl_at_cmac():
+    """An emulator standing in for a real SITL: home at the paper's origin, not at any start."""
+    from sitl.server import Emulator, SitlConfig
+
+    origin = api.load("paper").origin
+    config = SitlConfig(home=(origin.lat_deg, origin.lon_deg, origin.alt_m, 0.0), speedup=50.0,
+                        listen="tcp:127.0.0.1:0")
+    with Emulator(config) as emulator:
+        yield f"tcp:127.0.0.1:{emulator.tcp_port}"
+
+
+def test_real_vehicle_campaign_re_anchors_each_case_at_the_vehicle(sitl_at_cmac):
+    report = Campaign("paper", cases=["case1", "case7"], connect=sitl_at_cmac,
+                      anchor_at_vehicle=True).run()
+    assert report.passed, report.summary()
+    assert report.target == f"ArduPilot at {sitl_at_cmac}"
+    for result in report.results:  # tracks are in each case's own (re-anchored) map
+        assert math.dist(result.track[0], result.planned[0]) < 0.3
+
+
+def test_real_vehicle_away_from_the_start_is_refused_without_anchoring(sitl_at_cmac):
+    report = Campaign("paper", cases=["case1"], connect=sitl_at_cmac).run()
+    (result,) = report.results
+    assert (result.passed, result.exit_code) == (False, 2)
+    assert "5.0 m from the case's start" in result.verdict and "--anchor-at-vehicle" in result.verdict

@@ -29,6 +29,8 @@ def register(subparsers) -> None:
                              "(default: start the bundled emulator)")
     parser.add_argument("--speedup", type=float, default=20.0,
                         help="emulator only: simulated seconds per wall-clock second (default: 20)")
+    parser.add_argument("--autopilot", default="ardupilot", choices=["ardupilot", "px4"],
+                        help="emulator only: the autopilot it behaves as (default: ardupilot)")
     parser.add_argument("--out", default="results/campaign", metavar="DIR",
                         help="directory for campaign.md, campaign.json, campaign.csv and "
                              "campaign.png (default: results/campaign)")
@@ -52,6 +54,7 @@ def run(args: argparse.Namespace) -> int:
     settings = CampaignSettings(
         connect=None if args.connect == EMULATOR else args.connect,
         speedup=args.speedup,
+        autopilot=args.autopilot,
         algorithm=args.algorithm,
         seed=args.seed,
         fence=args.fence,
