@@ -388,6 +388,10 @@ class MavlinkClient:
             message_id, interval_us, 0, 0, 0, 0, 0))
 
 
+def _stream_closed() -> None:
+    raise ConnectionError("connection closed by the peer")
+
+
 def _open(endpoint: Endpoint, *, source_system: int, source_component: int):
     mavutil.set_dialect("ardupilotmega")
     try:
@@ -397,8 +401,12 @@ def _open(endpoint: Endpoint, *, source_system: int, source_component: int):
             return mavutil.mavlink_connection(endpoint.device, baud=endpoint.baud,
                                               source_system=source_system,
                                               source_component=source_component)
-        return mavutil.mavlink_connection(endpoint.text, source_system=source_system,
+        conn = mavutil.mavlink_connection(endpoint.text, source_system=source_system,
                                           source_component=source_component, retries=1)
+        if endpoint.kind in ("tcp", "tcpin"):
+            # pymavlink only prints "EOF on TCP socket" forever; make a closed stream an error.
+            conn.handle_eof = conn.handle_disconnect = _stream_closed
+        return conn
     except LinkError:
         raise
     except Exception as error:  # socket errors, serial errors: name them, no traceback

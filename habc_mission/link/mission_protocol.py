@@ -24,6 +24,7 @@ from .items import FENCE, MISSION, RALLY, MissionItem
 
 ITEM_TIMEOUT_S = 1.5
 RETRIES = 5
+RESTART_EVERY = 3  # consecutive upload timeouts after which MISSION_COUNT is sent again
 NO_SPACE_WAIT_S = 6.0  # ArduPilot answers NO_SPACE just after boot until its storage is ready
 EMPTY_DOWNLOAD_RETRIES = 3  # PX4 once answered a download right after an upload with count 0
 EMPTY_DOWNLOAD_DELAY_S = 0.5
@@ -128,7 +129,10 @@ def _upload_once(client, items, mission_type, timeout_s, retries) -> None:
                              else "to MISSION_COUNT")
                     raise LinkTimeout(f"{what} upload to {client.endpoint.text} stalled: no answer "
                                       f"{where} within {retries + 1} tries of {timeout_s:g} s") from None
-                client.send(last_sent if last_sent is not None else count_msg)
+                # Resend what the vehicle last asked for; every third silence restart the transfer
+                # with MISSION_COUNT (the vehicle may have dropped it: cancelled, timed out).
+                restart = last_sent is None or misses % RESTART_EVERY == 0
+                client.send(count_msg if restart else last_sent)
                 continue
             if msg.get_type() == "MISSION_ACK":
                 if msg.type == ACCEPTED:

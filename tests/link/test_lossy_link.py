@@ -1,0 +1,36 @@
+"""The client over a link that loses, duplicates and reorders frames both ways (emulator + proxy)."""
+from __future__ import annotations
+
+import pytest
+
+from habc_mission import mission as M
+from habc_mission.link import commands, connection, mission_protocol
+from habc_mission.link.items import FENCE
+from habc_mission.planning.plan import plan, require_feasible
+from habc_mission.scenario import resolve
+
+from .lossy_proxy import LossyProxy
+
+pytestmark = pytest.mark.timeout(120)
+
+
+def test_upload_download_and_commands_survive_loss_duplication_and_reordering(make_emulator):
+    from sitl.faults import FaultConfig
+    emu = make_emulator(autopilot="ardupilot", speedup=20.0)
+    faults = FaultConfig(loss=0.2, duplicate=0.05, reorder=0.05, latency_ms=5, jitter_ms=5)
+    scenario, case = resolve("case6", None)
+    mission = M.plan_to_mission(require_feasible(plan(scenario, case.id, seed=1)), scenario, fence=True)
+    with LossyProxy(emu.tcp_port, faults, seed=3) as proxy:
+        with connection.connect(f"tcp:127.0.0.1:{proxy.port}", timeout_s=10) as client:
+            for _ in range(2):  # the second upload follows the first's download ACK (reordering race)
+                text = mission_protocol.upload_verified(client, mission.items, timeout_s=0.2, retries=10)
+                assert text == f"uploaded {len(mission.items)} items, verified"
+            text = mission_protocol.upload_verified(client, mission.fence_items, mission_type=FENCE,
+                                                    timeout_s=0.2, retries=10)
+            assert text.endswith("fence items, verified")
+            commands.command_long(client, connection.mavlink2.MAV_CMD_DO_SET_MODE, (1, 5),
+                                  timeout_s=0.2, retries=10)
+            assert commands.wait_mode(client, "LOITER", 5.0)
+    with emu.lock:
+        stored = list(emu.vehicle.store.items(0))
+    assert len(stored) == len(mission.items)
