@@ -253,6 +253,7 @@ def upload_one_bad(behaviour, bad: MissionItem, *, legacy=False):
     (waypoint(1, frame=C.MAV_FRAME_LOCAL_ENU), C.MAV_MISSION_UNSUPPORTED_FRAME),
     (waypoint(1, frame=C.MAV_FRAME_BODY_FRD), C.MAV_MISSION_UNSUPPORTED_FRAME),
     (waypoint(1, frame=99), C.MAV_MISSION_UNSUPPORTED_FRAME),
+    (waypoint(1, frame=C.MAV_FRAME_MISSION), C.MAV_MISSION_UNSUPPORTED_FRAME),
     (waypoint(1, lat=91.0), C.MAV_MISSION_INVALID_PARAM5_X),
     (waypoint(1, lon=-181.0), C.MAV_MISSION_INVALID_PARAM6_Y),
     (waypoint(1, alt=math.nan), C.MAV_MISSION_INVALID_PARAM7),
