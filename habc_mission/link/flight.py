@@ -249,7 +249,8 @@ def fly_mission(link: FlightLink, *, items: list[MissionItem], to_local: Callabl
                     on_progress(p)
             elif event.kind == "current":
                 # Only forward: ArduPilot resets the current item to 1 after the landing disarm.
-                if in_mission and event.seq > current:
+                # (MAVSDK reports current == count once the mission is complete.)
+                if in_mission and current < event.seq <= last_seq:
                     current = event.seq
                     if on_progress is not None and samples:
                         p = _progress(current, last_seq, positions, samples)
