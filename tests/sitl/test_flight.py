@@ -162,3 +162,73 @@ def test_fence_breach_triggers_rtl_statustext_and_fence_status(gcs):
     assert emu.vehicle.mode_name == ("RTL" if ap else "AUTO.RTL")
     gcs.fly_until(lambda v: not v.armed, 200)
     assert max(r[4] for r in emu.vehicle.truth_track) < 60.0  # turned back near the 40 m circle
+
+
+def test_set_mission_current_and_set_mode_message(gcs):
+    emu = gcs.emu
+    ap = emu.config.autopilot == "ardupilot"
+    items = mission_items(emu, [(20, 0), (20, 20), (0, 20)])
+    assert gcs.upload(items) == M.MAV_MISSION_ACCEPTED
+    ack = gcs.command(M.MAV_CMD_DO_SET_MISSION_CURRENT, 3)
+    assert ack.result == M.MAV_RESULT_ACCEPTED
+    assert 3 in [m.seq for m in of_type(gcs.log + gcs.step(0.1), "MISSION_CURRENT")]
+    assert gcs.command(M.MAV_CMD_DO_SET_MISSION_CURRENT, 99).result == M.MAV_RESULT_DENIED
+    target = mode_number(gcs, "LOITER" if ap else "POSCTL")
+    gcs.conn.mav.set_mode_send(1, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, target)
+    heartbeat = of_type(gcs.step(1.1), "HEARTBEAT")[-1]
+    assert heartbeat.custom_mode == target
+
+
+def test_guided_position_target_global_int(gcs):
+    from sitl.physics import ned_to_geodetic
+    arm_and_takeoff(gcs, 10.0)
+    emu = gcs.emu
+    if emu.config.autopilot == "px4":
+        gcs.step(2.0)  # AUTO.TAKEOFF hands over to AUTO.LOITER
+        gcs.set_mode(PX4_MODES["OFFBOARD"] >> 16)
+    lat, lon, _ = ned_to_geodetic(-25.0, 15.0, 0.0, emu.vehicle.origin)
+    mask = 0b0000_1111_1111_1000  # position only
+    gcs.conn.mav.set_position_target_global_int_send(
+        0, 1, 1, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mask, round(lat * 1e7), round(lon * 1e7),
+        14.0, 0, 0, 0, 0, 0, 0, 0, 0)
+    gcs.fly_until(lambda v: math.hypot(v.state.n_m + 25, v.state.e_m - 15) < 0.3
+                  and abs(v.alt_rel_m - 14.0) < 0.3, 60)
+
+
+def test_gcs_heartbeat_loss_triggers_the_failsafe(gcs):
+    emu = gcs.emu
+    ap = emu.config.autopilot == "ardupilot"
+    with emu.lock:
+        if ap:
+            emu.vehicle.params.set("FS_GCS_ENABLE", 1)
+        else:
+            emu.vehicle.params.set("NAV_DLL_ACT", 2)
+    gcs.conn.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+    arm_and_takeoff(gcs, 10.0)  # no more ground-station heartbeats from here on
+    gcs.fly_until(lambda v: v.failsafe is not None, 30)
+    assert emu.vehicle.mode_name == ("RTL" if ap else "AUTO.RTL")
+    gcs.step(0.5)
+    texts = [m.text for m in of_type(gcs.log, "STATUSTEXT")]
+    assert ("GCS Failsafe" if ap else "Connection to ground station lost") in texts
+
+
+def test_seeded_wind_and_gps_noise_are_repeatable_and_disturb_the_track():
+    def fly(seed):
+        cfg = SitlConfig(listen=None, speedup=0, prearm_delay_s=0.5, seed=seed, wind_m_s=6.0,
+                         wind_from_deg=90.0, gust_m_s=2.0, gps_noise_m=0.5)
+        with Emulator(cfg) as emu:
+            emu.step(1.0)
+            v = emu.vehicle
+            v.set_mode("GUIDED")
+            v.arm()
+            v.takeoff(10.0)
+            emu.run_until(lambda v: v.alt_rel_m > 9.5, 30)
+            v.mode.goto((80.0, 0.0, -10.0))
+            emu.run_until(lambda v: v.mode.piece.done, 60)
+            emu.step(5.0)
+            return [r[4:7] for r in v.truth_track]
+
+    a, b, c = fly(1), fly(1), fly(2)
+    assert a == b and a != c
+    cross_track = max(abs(e) for _, e, _ in a)
+    assert 0.2 < cross_track < 5.0  # the wind pushes the vehicle off the line, it recovers
