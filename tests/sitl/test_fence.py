@@ -4,6 +4,7 @@ from __future__ import annotations
 import math
 
 import pytest
+from hypothesis import given, settings, strategies as st
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from sitl.fence import Fence, FenceError, lat_lon_to_local_m
@@ -133,3 +134,26 @@ def test_invalid_fences_name_item_and_result(items, result, seq):
         Fence.from_items(items())
     assert (error.value.result, error.value.seq) == (result, seq)
     assert f"fence item {seq}" in str(error.value)
+
+
+@settings(max_examples=60, deadline=None)
+@given(radius_m=st.floats(20.0, 2000.0), sides=st.integers(3, 40), bearing=st.floats(0.0, 2 * math.pi),
+       fraction=st.floats(0.0, 3.0))
+def test_regular_polygon_matches_its_inscribed_and_circumscribed_circles(radius_m, sides, bearing, fraction):
+    """Inside the inscribed circle: no breach; outside the circumscribed one: a breach."""
+    corners = [(radius_m * math.cos(2 * math.pi * k / sides), radius_m * math.sin(2 * math.pi * k / sides))
+               for k in range(sides)]
+    fence = Fence.from_items(polygon(0, corners))
+    inscribed_m = radius_m * math.cos(math.pi / sides)
+    distance_m = fraction * radius_m
+    east, north = distance_m * math.cos(bearing), distance_m * math.sin(bearing)
+    if distance_m < 0.99 * inscribed_m:
+        assert at(fence, east, north) is None
+    elif distance_m > 1.01 * radius_m:
+        assert at(fence, east, north) is not None
+    # the same geometry as an exclusion zone gives the opposite answers
+    exclusion = Fence.from_items(polygon(0, corners, C.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION))
+    if distance_m < 0.99 * inscribed_m:
+        assert at(exclusion, east, north) is not None
+    elif distance_m > 1.01 * radius_m:
+        assert at(exclusion, east, north) is None
