@@ -107,15 +107,30 @@ def anchor_at(scenario: Scenario, point: tuple[float, float], lat_deg: float, lo
     return replace(scenario, origin=Origin(lat_deg=float(lat), lon_deg=float(lon), alt_m=alt_m))
 
 
-def anchor_at_vehicle(scenario: Scenario, case, client, *, timeout_s: float = 5.0) -> Scenario:
-    """anchor_at the vehicle's current GLOBAL_POSITION_INT (ground altitude = alt - relative_alt)."""
-    from .link.connection import mavlink2
+def vehicle_position(client, *, timeout_s: float = 5.0):
+    """The vehicle's latest GLOBAL_POSITION_INT (asked for with REQUEST_MESSAGE if none yet)."""
     from .link import commands
+    from .link.connection import mavlink2
 
     msg = client.latest.get("GLOBAL_POSITION_INT")
     if msg is None:
         msg = commands.request_message(client, mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
                                        timeout_s=timeout_s)
+    return msg
+
+
+def distance_from_start_m(scenario: Scenario, case, client) -> float:
+    """Horizontal distance of the vehicle from ``case``'s start on ``scenario``'s map."""
+    import math
+
+    msg = vehicle_position(client)
+    x, y = geodetic_to_local_xy(scenario, msg.lat / 1e7, msg.lon / 1e7)
+    return math.hypot(x - case.start[0], y - case.start[1])
+
+
+def anchor_at_vehicle(scenario: Scenario, case, client, *, timeout_s: float = 5.0) -> Scenario:
+    """anchor_at the vehicle's current GLOBAL_POSITION_INT (ground altitude = alt - relative_alt)."""
+    msg = vehicle_position(client, timeout_s=timeout_s)
     ground_m = (msg.alt - msg.relative_alt) / 1000.0
     return anchor_at(scenario, case.start, msg.lat / 1e7, msg.lon / 1e7, ground_m)
 

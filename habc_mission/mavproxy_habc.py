@@ -34,7 +34,7 @@ from . import api
 from .errors import HabcError, InputError
 from .link.connection import Endpoint, MavlinkClient
 
-POSITION_RATE_HZ = 10.0
+START_TOLERANCE_M = 2.0  # vehicle position vs the case's start before an upload without anchoring
 SHOW_LAYER = "HABC"
 OBSTACLE_COLOUR = (255, 64, 64)
 MARGIN_COLOUR = (255, 160, 0)
@@ -230,9 +230,16 @@ class HabcModule(mp_module.MPModule):
             from .campaign import upload_mission
             from .link.client import PymavlinkClient
 
+            case = scenario.case(plan.case)
             anchored = scenario
             if options.anchor_at_vehicle:
-                anchored = api.anchor_at_vehicle(scenario, scenario.case(plan.case), link)
+                anchored = api.anchor_at_vehicle(scenario, case, link)
+            else:
+                off = api.distance_from_start_m(scenario, case, link)
+                if off > START_TOLERANCE_M:
+                    raise InputError(f"the vehicle is {off:.1f} m from the start of {case.id} "
+                                     f"({case.start[0]:g}, {case.start[1]:g}): start the SITL with its "
+                                     "home there, or use habc upload --anchor-at-vehicle")
             self.mission = None
             self.mission = upload_mission(PymavlinkClient(link), plan, anchored, end=options.end,
                                           fence=options.fence, progress=self.say_line)

@@ -122,6 +122,17 @@ def test_habc_fly_flies_case1_and_reports_a_clear_track(mavproxy, scenario):
     mavproxy.expect(r"^habc: last flight: PASS", since=status)
 
 
+def test_upload_away_from_the_start_is_refused_unless_anchored_at_the_vehicle(mavproxy, scenario):
+    """After case1 the vehicle stands at case1's goal, not at case2's start."""
+    mavproxy.run("habc plan case2", r"^habc: planned case2", timeout_s=60)
+    case1_goal, case2_start = scenario.case("case1").goal, scenario.case("case2").start
+    off = ((case1_goal[0] - case2_start[0]) ** 2 + (case1_goal[1] - case2_start[1]) ** 2) ** 0.5
+    match = mavproxy.run("habc upload", r"^habc: error: the vehicle is ([\d.]+) m from the start of case2 "
+                                        r".*habc upload --anchor-at-vehicle$")
+    assert float(match.group(1)) == pytest.approx(off, abs=0.5)
+    mavproxy.run("habc upload --anchor-at-vehicle", r"^habc: uploaded \d+ items, verified$", timeout_s=30)
+
+
 def test_errors_are_console_lines_and_the_module_keeps_working(mavproxy):
     mavproxy.run("habc plan case99", r"^habc: error: .*unknown case 'case99'")
     mavproxy.run("habc plan case1 --bees 1", r"^habc: error: bees \(--bees\) must be an integer")
