@@ -425,8 +425,14 @@ def connect(conn_str: str, *, timeout_s: float = 10.0, signing_key: bytes | None
     if signing_key is not None and len(signing_key) != 32:
         raise InputError("signing key must be 32 bytes (use signing_key_from_file)")
     conn = _open(endpoint, source_system=source_system, source_component=source_component)
+    unsigned = [0]  # messages dropped for lacking a (valid) signature, to explain a timeout
+
+    def reject_unsigned(_mav, _msg_id) -> bool:
+        unsigned[0] += 1
+        return False
+
     if signing_key is not None:
-        conn.setup_signing(signing_key, sign_outgoing=True)
+        conn.setup_signing(signing_key, sign_outgoing=True, allow_unsigned_callback=reject_unsigned)
     client = MavlinkClient(endpoint, conn, signing_key=signing_key, target_system=target_system)
     client.start()
     deadline = time.monotonic() + timeout_s
@@ -436,7 +442,9 @@ def connect(conn_str: str, *, timeout_s: float = 10.0, signing_key: bytes | None
             if client.last_heartbeat is not None:
                 break
             if time.monotonic() >= deadline:
-                raise LinkTimeout(f"no heartbeat from {endpoint.text} within {timeout_s:g} s")
+                hint = (f" ({unsigned[0]} unsigned messages ignored: is signing set up on the vehicle "
+                        "with the same key?)" if unsigned[0] else "")
+                raise LinkTimeout(f"no heartbeat from {endpoint.text} within {timeout_s:g} s{hint}")
             time.sleep(0.02)
     except BaseException:
         client.close()

@@ -149,3 +149,10 @@ def test_signed_client_is_obeyed_and_unsigned_one_ignored():
         with connection.connect(vehicle.url, timeout_s=5) as unsigned:
             with pytest.raises(LinkTimeout):
                 mission_protocol.upload(unsigned, _items(4), timeout_s=0.2, retries=1)
+
+
+def test_signing_client_explains_an_unsigned_vehicle():
+    key = connection.signing_key_from_passphrase("habc test key")
+    with FakeVehicle() as vehicle:
+        with pytest.raises(LinkTimeout, match="unsigned messages ignored: is signing set up on the vehicle"):
+            connection.connect(vehicle.url, timeout_s=1.0, signing_key=key)
