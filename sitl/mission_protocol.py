@@ -225,31 +225,45 @@ class MissionProtocol:
                 log.exception("mission protocol failed on %s", msg.get_type())
                 upload = self._upload
                 if upload is not None and self._is_partner(upload, msg, link):
-                    self._abort(MAV_MISSION_ERROR, "internal error")
+                    self._abort_quietly()
         return True
 
     def tick(self) -> None:
         """Re-request overdue upload items, abandon dead uploads, expire download sessions."""
         with self._lock:
-            now = self._now()
-            upload = self._upload
-            if upload is not None and now - upload.last_request_s >= self.behaviour.item_timeout_s:
-                silent_wall_s = self._wall_now() - upload.last_progress_wall_s
-                if (upload.retries >= self.behaviour.max_retries
-                        and silent_wall_s >= self.behaviour.item_timeout_s * self.behaviour.max_retries):
-                    # Spec "Timeouts and Retries": give up after the retries and return to idle;
-                    # ArduPilot tells the partner with OPERATION_CANCELLED. The stored list is untouched.
-                    self._abort(_C.MAV_MISSION_OPERATION_CANCELLED,
-                                f"upload timed out waiting for item {upload.expected_seq}")
-                else:
-                    upload.retries += 1
-                    self._request_item(upload)
-            expired = [key for key, session in self._downloads.items()
-                       if now - session.last_activity_s > self.behaviour.download_timeout_s]
-            for key in expired:
-                del self._downloads[key]
-            if self._last_ack is not None and now - self._last_ack.at_s > self.behaviour.ack_resend_window_s:
-                self._last_ack = None
+            try:
+                self._tick()
+            except Exception:  # e.g. the partner's link failed while re-requesting
+                log.exception("mission protocol tick failed")
+                self._abort_quietly()
+
+    def _abort_quietly(self) -> None:
+        try:
+            self._abort(MAV_MISSION_ERROR, "internal error")
+        except Exception:
+            log.exception("could not tell the partner the upload failed")
+            self._upload = None
+
+    def _tick(self) -> None:
+        now = self._now()
+        upload = self._upload
+        if upload is not None and now - upload.last_request_s >= self.behaviour.item_timeout_s:
+            silent_wall_s = self._wall_now() - upload.last_progress_wall_s
+            if (upload.retries >= self.behaviour.max_retries
+                    and silent_wall_s >= self.behaviour.item_timeout_s * self.behaviour.max_retries):
+                # Spec "Timeouts and Retries": give up after the retries and return to idle;
+                # ArduPilot tells the partner with OPERATION_CANCELLED. The stored list is untouched.
+                self._abort(_C.MAV_MISSION_OPERATION_CANCELLED,
+                            f"upload timed out waiting for item {upload.expected_seq}")
+            else:
+                upload.retries += 1
+                self._request_item(upload)
+        expired = [key for key, session in self._downloads.items()
+                   if now - session.last_activity_s > self.behaviour.download_timeout_s]
+        for key in expired:
+            del self._downloads[key]
+        if self._last_ack is not None and now - self._last_ack.at_s > self.behaviour.ack_resend_window_s:
+            self._last_ack = None
 
     def set_current(self, seq: int) -> bool:
         """MISSION_SET_CURRENT / MAV_CMD_DO_SET_MISSION_CURRENT: broadcast MISSION_CURRENT on success,

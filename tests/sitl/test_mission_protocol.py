@@ -836,3 +836,15 @@ def test_invalid_item_refused_as_soon_as_it_arrives():
     (ack,) = link.take()
     assert ack.get_type() == "MISSION_ACK" and ack.type == C.MAV_MISSION_UNSUPPORTED_FRAME
     assert v.proto.state == "idle"
+
+
+def test_failing_link_never_raises_out():
+    class BrokenLink:
+        def send(self, msg):
+            raise OSError("connection reset")
+
+    v = Vehicle(PX4)
+    assert v.rx(count(3), BrokenLink()) is True
+    v.clock.t += 10.0
+    v.proto.tick()
+    assert v.proto.state == "idle"
