@@ -114,3 +114,16 @@ def test_console_entry_point_end_to_end():
                          capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and "Traceback" not in bad.stderr
     assert bad.stderr.strip().count("\n") == 0 and "cycles (--cycles)" in bad.stderr
+
+
+def test_habc_options_reach_the_planner(capsys):
+    code, out, _ = run_cli(capsys, "plan", "--scenario", "case3", "--seed", "4", "--bees", "10", "--cycles", "50",
+                           "--waypoints", "6", "--no-shortcut", "--json")
+    assert code == 0
+    data = json.loads(out)
+    assert (data["algorithm"], data["seed"], data["feasible"], data["shortcut"]) == ("habc", 4, True, False)
+    assert len(data["convergence"]) == 50 and len(data["waypoints"]) == 6 + 2
+    assert data["length_m"] == pytest.approx(data["convergence"][-1], rel=1e-6)  # a clear path costs L
+    code, again, _ = run_cli(capsys, "plan", "--scenario", "case3", "--seed", "4", "--bees", "10", "--cycles", "50",
+                             "--waypoints", "6", "--no-shortcut", "--json")
+    assert json.loads(again)["waypoints"] == data["waypoints"]
