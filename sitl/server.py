@@ -173,7 +173,10 @@ class Emulator:
 
     def _tick(self) -> None:
         self.clock.advance()
-        self.vehicle.tick(self.clock.tick_s)
+        try:
+            self.vehicle.tick(self.clock.tick_s)
+        except Exception:  # logged; the vehicle keeps its last state and the link stays up
+            log.exception("vehicle tick failed at %.2f s", self.clock.now())
         self.vehicle.telemetry.send_due(self.transport.links)
 
     def _run(self) -> None:

@@ -7,6 +7,7 @@ message has nothing to say yet (e.g. HOME_POSITION before home is set).
 """
 from __future__ import annotations
 
+import logging
 import math
 from typing import TYPE_CHECKING, Callable
 
@@ -18,6 +19,7 @@ if TYPE_CHECKING:
     from sitl.transport import Link
     from sitl.vehicle import Vehicle
 
+log = logging.getLogger(__name__)
 M = mavlink2
 S = M  # MAV_SYS_STATUS_* live in the dialect module
 
@@ -258,7 +260,11 @@ class Telemetry:
                 # Stay on the grid of the interval; after a stall, restart from now.
                 link.next_due[msgid] = due + interval_s if now - due < interval_s else now + interval_s
                 if msgid not in built:
-                    built[msgid] = BUILDERS[NAMES[msgid]](self.v)
+                    try:
+                        built[msgid] = BUILDERS[NAMES[msgid]](self.v)
+                    except Exception:  # a telemetry bug must not stop the vehicle
+                        log.exception("building %s failed", NAMES[msgid])
+                        built[msgid] = None
                 msg = built[msgid]
                 if msg is not None:
                     link.send(msg)
