@@ -232,3 +232,35 @@ def test_seeded_wind_and_gps_noise_are_repeatable_and_disturb_the_track():
     assert a == b and a != c
     cross_track = max(abs(e) for _, e, _ in a)
     assert 0.2 < cross_track < 5.0  # the wind pushes the vehicle off the line, it recovers
+
+
+@pytest.mark.parametrize("autopilot", AUTOPILOTS)
+def test_mission_with_hold_time_loiter_and_rtl_items(autopilot):
+    """A waypoint with a 4 s hold, a 3 s NAV_LOITER_TIME, then NAV_RETURN_TO_LAUNCH."""
+    from sitl.mission_store import MissionItem
+    cfg = SitlConfig(autopilot=autopilot, listen=None, speedup=0, prearm_delay_s=0.5,
+                     params={"RTL_ALT": 1200} if autopilot == "ardupilot" else
+                     {"RTL_RETURN_ALT": 12.0, "RTL_DESCEND_ALT": 12.0})
+    with Emulator(cfg) as emu:
+        emu.step(1.0)
+        items = mission_items(emu, [(30, 0)], alt_m=12.0, land=False)
+        hold = items[-1].__class__(**{**items[-1].__dict__, "param1": 4.0})
+        loiter = MissionItem(0, hold.frame, M.MAV_CMD_NAV_LOITER_TIME, param1=3.0, x=hold.x,
+                             y=hold.y + 2000, z=12.0)
+        rtl = MissionItem(0, M.MAV_FRAME_MISSION, M.MAV_CMD_NAV_RETURN_TO_LAUNCH)
+        items = [it.with_seq(i) for i, it in enumerate(items[:-1] + [hold, loiter, rtl])]
+        v = emu.vehicle
+        with emu.lock:
+            v.store.replace(M.MAV_MISSION_TYPE_MISSION, items, current_seq=0)
+            if autopilot == "ardupilot":
+                v.set_mode("GUIDED")
+            assert v.arm() == M.MAV_RESULT_ACCEPTED
+            assert v.mission_start() == M.MAV_RESULT_ACCEPTED
+        hold_seq = len(items) - 3
+        assert emu.run_until(lambda v: hold_seq in v.reached, 60)
+        t_reached = v.now()
+        assert emu.run_until(lambda v: (hold_seq + 1) in v.reached, 60)
+        assert v.now() - t_reached > 4.0  # held 4 s, then flew to the loiter point
+        assert emu.run_until(lambda v: not v.armed, 200)
+        last = v.truth_track[-1]
+        assert math.hypot(last[4], last[5]) < 0.5 and last[6] == 0.0  # back home, landed
