@@ -192,7 +192,7 @@ class MavsdkClient:
         self.upload(items, mission_type=mission_type)
         back = self.download(mission_type=mission_type, expect_count=len(items))
         sent = [replace(item, seq=i, mission_type=mission_type) for i, item in enumerate(items)]
-        problems = compare_items(sent, back, home_at_zero=self.home_is_item_zero)
+        problems = compare_items(sent, back, home_at_zero=self.home_is_item_zero, autopilot=self.autopilot)
         if problems:
             raise MissionRejected(f"read back from the vehicle differs: {'; '.join(problems[:3])}",
                                   "VERIFY_MISMATCH")

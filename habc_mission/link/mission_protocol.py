@@ -88,7 +88,8 @@ def upload(client: MavlinkClient, items: list[MissionItem], *, mission_type: int
                 # Every item went out but the final MISSION_ACK never came (a lossy link): the
                 # vehicle may well have the mission. Read it back; only an equal copy counts.
                 back = _download_once(client, mission_type, timeout_s, retries)
-                if not compare_items(items, back, home_at_zero=client.home_is_item_zero):
+                if not compare_items(items, back, home_at_zero=client.home_is_item_zero,
+                                     autopilot=client.autopilot):
                     return
                 raise LinkTimeout(str(lost)) from None
             except MissionRejected as error:
@@ -230,13 +231,28 @@ def _close(a: float, b: float, tol: float) -> bool:
     return abs(a - b) <= tol * max(1.0, abs(a), abs(b))
 
 
+# What ArduPilot Copter keeps of each MISSION item's params (AP_Mission's 15-byte storage, see
+# MissionItemProtocol_Waypoints::convert_MISSION_ITEM_INT_to_Mission_Command): the others read back
+# as 0. NAV_WAYPOINT keeps only the hold time, as a whole number of seconds (uint16); altitudes are
+# stored in centimetres. Commands not listed keep all four.
+_ARDUPILOT_KEPT_PARAMS = {
+    mavlink2.MAV_CMD_NAV_WAYPOINT: (1,), mavlink2.MAV_CMD_NAV_LAND: (1,), mavlink2.MAV_CMD_NAV_TAKEOFF: (1,),
+    mavlink2.MAV_CMD_NAV_LOITER_UNLIM: (3,), mavlink2.MAV_CMD_NAV_LOITER_TIME: (1,),
+    mavlink2.MAV_CMD_NAV_RETURN_TO_LAUNCH: (), mavlink2.MAV_CMD_DO_CHANGE_SPEED: (1, 2, 3),
+}
+_ARDUPILOT_WHOLE_PARAMS = {(mavlink2.MAV_CMD_NAV_WAYPOINT, 1), (mavlink2.MAV_CMD_NAV_LOITER_TIME, 1)}
+_ARDUPILOT_ALT_TOLERANCE_M = 0.01
+
+
 def compare_items(sent: list[MissionItem], received: list[MissionItem], *,
-                  home_at_zero: bool = False) -> list[str]:
+                  home_at_zero: bool = False, autopilot: str | None = None) -> list[str]:
     """Differences between what was uploaded and what was read back (empty list = same mission).
 
     Tolerates what autopilots legitimately change: frames reported without the _INT variant,
     float32 params, NaN stored as 0, the ``current`` flag, and with ``home_at_zero`` (ArduPilot)
-    item 0, which the vehicle replaces with its home."""
+    item 0, which the vehicle replaces with its home. With ``autopilot="ardupilot"`` also the params
+    ArduPilot does not store (they may come back 0), whole-second hold times and centimetre altitudes."""
+    ardupilot = autopilot == "ardupilot"
     problems = []
     if len(sent) != len(received):
         problems.append(f"uploaded {len(sent)} items, vehicle has {len(received)}")
@@ -251,12 +267,22 @@ def compare_items(sent: list[MissionItem], received: list[MissionItem], *,
             problems.append(f"{where}: frame {a.frame} != {b.frame}")
         if a.autocontinue != b.autocontinue:
             problems.append(f"{where}: autocontinue {a.autocontinue} != {b.autocontinue}")
-        for field in ("param1", "param2", "param3", "param4"):
-            if not _close(getattr(a, field), getattr(b, field), 1e-5):
-                problems.append(f"{where}: {field} {getattr(a, field)} != {getattr(b, field)}")
+        kept = _ARDUPILOT_KEPT_PARAMS.get(a.command, (1, 2, 3, 4)) if ardupilot and a.mission_type == MISSION \
+            else (1, 2, 3, 4)
+        for n in (1, 2, 3, 4):
+            field = f"param{n}"
+            want, got = getattr(a, field), getattr(b, field)
+            if n not in kept and _close(got, 0.0, 0.0):
+                continue  # ArduPilot dropped it (an autopilot that kept it must keep it exactly)
+            if ardupilot and (a.command, n) in _ARDUPILOT_WHOLE_PARAMS and math.isfinite(want) \
+                    and _close(got, float(int(want)), 1e-5):
+                continue
+            if not _close(want, got, 1e-5):
+                problems.append(f"{where}: {field} {getattr(a, field)} != {got}")
         if abs(int(a.x) - int(b.x)) > 1 or abs(int(a.y) - int(b.y)) > 1:
             problems.append(f"{where}: position {a.x},{a.y} != {b.x},{b.y}")
-        if not _close(a.z, b.z, 1e-4):
+        z_ok = abs(a.z - b.z) <= _ARDUPILOT_ALT_TOLERANCE_M if ardupilot else _close(a.z, b.z, 1e-4)
+        if not z_ok:
             problems.append(f"{where}: z {a.z} != {b.z}")
     return problems
 
@@ -270,7 +296,7 @@ def upload_verified(client: MavlinkClient, items: list[MissionItem], *, mission_
     back = download(client, mission_type=mission_type, timeout_s=timeout_s, retries=retries,
                     expect_count=len(items))
     sent = [replace(item, seq=i, mission_type=mission_type) for i, item in enumerate(items)]
-    problems = compare_items(sent, back, home_at_zero=client.home_is_item_zero)
+    problems = compare_items(sent, back, home_at_zero=client.home_is_item_zero, autopilot=client.autopilot)
     if problems:
         raise MissionRejected(f"{what} read back from the vehicle differs: {'; '.join(problems[:3])}",
                               "VERIFY_MISMATCH")

@@ -156,3 +156,16 @@ def test_signing_client_explains_an_unsigned_vehicle():
     with FakeVehicle() as vehicle:
         with pytest.raises(LinkTimeout, match="unsigned messages ignored: is signing set up on the vehicle"):
             connection.connect(vehicle.url, timeout_s=1.0, signing_key=key)
+
+
+def test_ardupilot_read_back_tolerates_what_it_does_not_store():
+    sent = [MissionItem(seq=0, frame=0, command=mav.MAV_CMD_NAV_WAYPOINT),
+            MissionItem(seq=1, frame=6, command=mav.MAV_CMD_NAV_WAYPOINT, param1=1.0, param2=0.2, param4=float("nan"),
+                        x=10, y=20, z=2.345)]
+    # ArduPilot Copter keeps only the whole-second hold of a waypoint and stores altitude in cm.
+    back = [sent[0], MissionItem(seq=1, frame=3, command=mav.MAV_CMD_NAV_WAYPOINT, param1=1.0, x=10, y=20, z=2.34)]
+    assert mission_protocol.compare_items(sent, back, home_at_zero=True, autopilot="ardupilot") == []
+    problems = mission_protocol.compare_items(sent, back, home_at_zero=True, autopilot="px4")
+    assert any("param2" in p for p in problems) and any("z " in p for p in problems)
+    wrong_hold = [sent[0], MissionItem(**{**back[1].__dict__, "param1": 2.0})]
+    assert mission_protocol.compare_items(sent, wrong_hold, home_at_zero=True, autopilot="ardupilot")
