@@ -115,3 +115,16 @@ def test_vehicle_fence_stops_a_bad_mission_and_fly_reports_the_failsafe():
         fly_plan(scenario, p, options, mission=bad, say=lines.append)
     assert info.value.exit_code == 5
     assert "fence enabled" in lines
+
+
+def test_px4_that_answers_temporarily_rejected_after_the_upload_still_flies(make_emulator, capsys):
+    scenario, case = resolve("case10", None)
+    lat, lon, _ = M.local_to_geodetic(*case.start, scenario.origin)
+    emu = make_emulator(autopilot="px4", speedup=float(SPEEDUP), busy_after_change_s=40.0,
+                        home=(float(lat), float(lon), scenario.origin.alt_m, 0.0))
+    code = cli.main(["fly", "--scenario", "case10", "--seed", "1", "--connect", f"tcp:127.0.0.1:{emu.tcp_port}"])
+    out = capsys.readouterr().out
+    assert code == 0, out
+    assert "PASS" in out
+    with emu.lock:
+        assert emu.vehicle.landed and not emu.vehicle.armed
