@@ -290,6 +290,10 @@ class AutoMode(Mode):
         first = v.personality.mission_first_seq
         if len(v.store.items()) <= first:
             return "no mission"
+        if v.personality.name == "ardupilot" and v.armed and v.landed:
+            nav = next((i for i in v.store.items()[first:] if i.command in NAV_COMMANDS), None)
+            if nav is None or nav.command != C.MAV_CMD_NAV_TAKEOFF:
+                return "Auto: Missing Takeoff Cmd"
         self.running = False
         self.item = None
         self.piece = Hold(v)

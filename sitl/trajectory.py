@@ -14,8 +14,11 @@ corner. This is SCurve::advance_target_along_track's "fast waypoint" overlap:
 ArduPilot uses factors 1.0 with its snap-limited profile and position controller; our profile
 is jerk-limited only and the controller simpler, so the two factors are calibrated against
 ArduPilot 4.7 SITL flown with default WPNAV parameters at a 90-degree corner (closest approach to
-the corner waypoint 0.17 m at 1 m/s, 1.05 m at 3 m/s, 1.57 m at 8 m/s; the model gives the
-figures that tests/sitl/test_corner_cut.py measures).
+the corner waypoint 0.17 m at 1 m/s, 1.05 m at 3 m/s, 1.57 m at 8 m/s). With WPNAV_ACCEL
+2.5 m/s^2, WPNAV_JERK 1 m/s^3 and WPNAV_RADIUS 2 m the emulator passes at 0.19 m, 0.96 m and
+1.56 m (tests/sitl/test_corner_cut.py measures it on the ground-truth track). Below about 3 m/s
+the speed condition decides (the pass distance grows like speed^1.5 / sqrt(jerk)); above it the
+radius condition caps it near CORNER_RADIUS_FACTOR * WPNAV_RADIUS.
 """
 from __future__ import annotations
 

@@ -93,7 +93,6 @@ def test_px4_temporarily_rejects_arming_just_after_mode_change():
     emu, gcs = start("px4", busy_after_change_s=0.5)
     try:
         gcs.step(1.5)
-        assert gcs.set_mode(4, 4).result == M.MAV_RESULT_DENIED or True
         gcs.set_mode(3)  # POSCTL
         ack = gcs.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
         assert ack.result == M.MAV_RESULT_TEMPORARILY_REJECTED
