@@ -45,6 +45,15 @@ def gcs(emulator):
     conn.close()
 
 
+@pytest.fixture(autouse=True)
+def drained(gcs):
+    """Start each test on a quiet connection: a late duplicate (a re-request answered after the
+    upload ended, the ACK re-sent for it) must not be read as this test's answer."""
+    time.sleep(0.02)
+    while gcs.recv_match(blocking=False) is not None:
+        pass
+
+
 def connect(port: int, source_system: int = 255):
     mavutil.set_dialect("ardupilotmega")
     conn = mavutil.mavlink_connection(f"tcp:127.0.0.1:{port}", source_system=source_system,
@@ -239,6 +248,11 @@ def test_second_uploader_denied(emulator, gcs):
         ack = recv(other, ["MISSION_ACK"])
         assert ack.type == C.MAV_MISSION_DENIED
         gcs.mav.mission_ack_send(1, 1, C.MAV_MISSION_OPERATION_CANCELLED, MISSION)  # free the vehicle
+        # the two connections are read in either order: wait until the cancel has been handled
+        deadline = time.monotonic() + TIMEOUT_S
+        while emulator.vehicle.mission.state == "receiving":
+            assert time.monotonic() < deadline, "the first uploader's cancel was never handled"
+            time.sleep(0.01)
         assert upload(other, mission_items(2), MISSION) == C.MAV_MISSION_ACCEPTED
     finally:
         other.close()
