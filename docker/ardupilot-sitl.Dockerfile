@@ -26,4 +26,4 @@ WORKDIR /home/ardupilot
 EXPOSE 5760
 ENTRYPOINT ["/usr/local/bin/arducopter", "--model", "+", "--defaults", "/etc/ardupilot/copter.parm", "-I0"]
 # Canberra (CMAC), ArduPilot's default SITL home and the paper scenario's origin.
-CMD ["--home", "-35.363261,149.165230,584,0", "--speedup", "1"]
+CMD ["--home=-35.363261,149.165230,584,0", "--speedup", "1"]

@@ -19,7 +19,7 @@ services:
       args:
         COPTER_TAG: Copter-4.6.2
     image: habc-mission/ardupilot-copter-sitl
-    command: ["--home", "-35.363261,149.165230,584,0", "--speedup", "${SITL_SPEEDUP:-1}"]
+    command: ["--home=-35.363261,149.165230,584,0", "--speedup", "${SITL_SPEEDUP:-1}"]
 
   px4-sih:
     build:

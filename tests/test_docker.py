@@ -176,15 +176,20 @@ def parse_connect(command: list[str]) -> str:
     return command[command.index("--connect") + 1]
 
 
+def home_argument(command: list[str]) -> list[float]:
+    """ArduPilot's --home=LAT,LON,ALT,HDG (the = form: a negative latitude is not an option)."""
+    (value,) = [word.split("=", 1)[1] for word in command if word.startswith("--home=")]
+    return [float(v) for v in value.split(",")]
+
+
 def test_both_sitls_start_at_the_paper_scenario_origin(compose, paper_origin):
-    command = compose["services"]["ardupilot-sitl"]["command"]
-    lat, lon, alt, _ = (float(v) for v in command[command.index("--home") + 1].split(","))
+    lat, lon, alt, _ = home_argument(compose["services"]["ardupilot-sitl"]["command"])
     assert (lat, lon, alt) == pytest.approx((paper_origin.lat_deg, paper_origin.lon_deg, paper_origin.alt_m))
     env = compose["services"]["px4-sih"]["environment"]
     px4_home = (float(env["PX4_HOME_LAT"]), float(env["PX4_HOME_LON"]), float(env["PX4_HOME_ALT"]))
     assert px4_home == pytest.approx((paper_origin.lat_deg, paper_origin.lon_deg, paper_origin.alt_m))
     cmd = exec_form(dict(final_stage(parse_dockerfile(DOCKER / "ardupilot-sitl.Dockerfile")))["CMD"])
-    assert [float(v) for v in cmd[cmd.index("--home") + 1].split(",")][:3] == pytest.approx(
+    assert home_argument(cmd)[:3] == pytest.approx(
         [paper_origin.lat_deg, paper_origin.lon_deg, paper_origin.alt_m])
 
 
@@ -193,23 +198,36 @@ def test_px4_image_runs_sih():
     assert "PX4_SIM_MODEL=sihsim_quadx" in env and "PX4_SYS_AUTOSTART=10040" in env
 
 
+def shell_lines(markdown: str) -> list[str]:
+    """The command lines of the ```bash blocks, comments dropped."""
+    lines, inside = [], False
+    for raw in markdown.splitlines():
+        if raw.startswith("```"):
+            inside = raw.strip() == "```bash"
+            continue
+        line = raw.split("#")[0].strip() if inside else ""
+        if line:
+            lines.append(line)
+    return lines
+
+
 def test_documented_docker_and_cli_commands_exist(compose, parser):
     """The commands docs/ground-station.md tells users to run name real files, services and options."""
-    text = DOC.read_text()
-    docker_lines = [line.strip() for line in text.splitlines() if line.strip().startswith("docker ")]
-    assert docker_lines
+    lines = shell_lines(DOC.read_text())
+    docker_lines = [line for line in lines if line.startswith("docker ")]
+    assert len(docker_lines) >= 5
     for line in docker_lines:
         words = shlex.split(line)
         if "-f" in words:
             assert (REPO / words[words.index("-f") + 1]).is_file(), line
-        for word in words:
-            service = word.split(":")[0]
-            if word in compose["services"] or (":" in word and service in compose["services"]):
-                break
-        else:
-            if " up " in line or " cp " in line:
-                pytest.fail(f"no compose service named in: {line}")
-    cli_lines = [line.strip() for line in text.splitlines() if line.strip().startswith("habc-mission ")]
-    assert cli_lines
+        if words[1:3] in (["compose", "-f"],) and words[4] in ("up", "cp"):
+            named = [w.split(":")[0] for w in words[5:] if not w.startswith("-")]
+            assert named and named[0] in compose["services"], line
+        if words[1] == "build":
+            assert (REPO / words[words.index("-f") + 1]).resolve() == DOCKER / "Dockerfile"
+        if words[1] == "run":
+            parser.parse_args(words[words.index("habc-mission") + 1:])
+    cli_lines = [line for line in lines if line.startswith("habc-mission ")]
+    assert len(cli_lines) >= 4
     for line in cli_lines:
         parser.parse_args(shlex.split(line)[1:])
