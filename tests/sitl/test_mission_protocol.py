@@ -712,13 +712,13 @@ class SpecClient:
     """Ground-station side per the spec: resend COUNT / last item after 1.5 s without an answer,
     give up after 5 retries."""
 
-    def __init__(self, items, clock, wire) -> None:
-        self.items, self.clock, self.wire = items, clock, wire
+    def __init__(self, items, clock, channel) -> None:
+        self.items, self.clock, self.channel = items, clock, channel
         self.result = None
         self.retries = 0
         self.last_sent = count(len(items))
         self.sent_at = clock.t
-        wire.send(wire(self.last_sent))
+        channel.send(wire(self.last_sent))
 
     def on(self, msg) -> None:
         if self.result is not None or msg.get_type() not in ("MISSION_REQUEST", "MISSION_REQUEST_INT", "MISSION_ACK"):
@@ -728,7 +728,7 @@ class SpecClient:
             return
         self.last_sent = item_int(self.items[msg.seq])
         self.sent_at, self.retries = self.clock.t, 0
-        self.wire.send(wire(self.last_sent))
+        self.channel.send(wire(self.last_sent))
 
     def tick(self) -> None:
         if self.result is None and self.clock.t - self.sent_at > 1.5:
@@ -737,7 +737,7 @@ class SpecClient:
                 self.result = "gave up"
                 return
             self.sent_at = self.clock.t
-            self.wire.send(wire(self.last_sent))
+            self.channel.send(wire(self.last_sent))
 
 
 @pytest.mark.parametrize("behaviour", [ARDUPILOT, PX4], ids=["ardupilot", "px4"])
