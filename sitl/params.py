@@ -19,6 +19,11 @@ INT16 = mavlink2.MAV_PARAM_TYPE_INT16
 _INT_TYPES = {INT8, INT16, INT32, mavlink2.MAV_PARAM_TYPE_UINT8, mavlink2.MAV_PARAM_TYPE_UINT16,
               mavlink2.MAV_PARAM_TYPE_UINT32}
 
+_INT_RANGE = {INT8: (-128, 127), INT16: (-32768, 32767), INT32: (-2 ** 31, 2 ** 31 - 1),
+              mavlink2.MAV_PARAM_TYPE_UINT8: (0, 255), mavlink2.MAV_PARAM_TYPE_UINT16: (0, 65535),
+              mavlink2.MAV_PARAM_TYPE_UINT32: (0, 2 ** 31 - 1)}
+FLOAT32_MAX = 3.4028234e38
+
 
 @dataclass(frozen=True)
 class ParamSpec:
@@ -70,7 +75,10 @@ class ParamTable:
             return False
         spec = self.spec(name)
         if spec.type in _INT_TYPES:
-            value = float(int(round(value)))
+            lo, hi = _INT_RANGE[spec.type]
+            value = float(min(max(int(round(value)), lo), hi))
+        else:
+            value = min(max(value, -FLOAT32_MAX), FLOAT32_MAX)
         self._values[name] = value
         self.version += 1
         return True
