@@ -7,8 +7,9 @@
 (link/mavsdk_client.py); both turn telemetry into the same :class:`FlightEvent` stream, so the
 monitoring (progress, landing, live guard, failsafes) is written once.
 
-The flight ends at landing (disarm: ArduPilot reports landing only as disarm), at the final loiter
-item with ``end="loiter"``, or at ``timeout_s`` (LinkTimeout). The live guard, when given, commands
+The flight ends at landing (disarm: ArduPilot reports landing only as disarm), on arrival at the
+final loiter item with ``end="loiter"`` (the vehicle is left loitering there), or at ``timeout_s``
+(LinkTimeout). The live guard, when given, commands
 BRAKE (PX4: HOLD) then RTL as soon as a position comes closer to an obstacle than its threshold and
 raises ClearanceViolation. A failsafe STATUSTEXT or a mode change we did not command (RTL, LAND,
 anything but the mission mode) raises VehicleFailsafe.
@@ -31,6 +32,7 @@ from .items import MissionItem
 
 POSITION_RATE_HZ = 10.0
 HEARTBEAT_LOSS_S = 5.0  # wall seconds without a vehicle heartbeat before the flight is abandoned
+LOITER_ARRIVAL_M = 0.5  # end="loiter": the flight is over once this close to the loiter item
 CLIMB_FRACTION = 0.8  # ArduPilot: switch from GUIDED takeoff to AUTO at this share of the altitude
 FAILSAFE_TEXT = re.compile(r"failsafe|breach|geofence|fence violation|battery (low|critical)|low battery"
                            r"|gcs lost|link lost", re.IGNORECASE)
@@ -103,6 +105,7 @@ class FlightLink(Protocol):
     def start(self, *, altitude_m: float) -> None: ...
     def brake(self) -> None: ...
     def return_to_launch(self) -> None: ...
+    def land(self) -> None: ...
     def mission_mode(self) -> str: ...
     def seconds_since_heartbeat(self) -> float: ...
 
@@ -174,6 +177,9 @@ class PymavlinkFlight:
     def return_to_launch(self) -> None:
         commands.return_to_launch(self.client)
 
+    def land(self) -> None:
+        commands.set_role_mode(self.client, "land")
+
     def seconds_since_heartbeat(self) -> float:
         return time.monotonic() - self.client.last_heartbeat_monotonic
 
@@ -237,10 +243,18 @@ def fly_mission(link: FlightLink, *, items: list[MissionItem], to_local: Callabl
                     name, distance = guard.clearance(x, y)
                     if distance < guard.threshold_m:
                         commanded = True
-                        _stop_safely(link)
+                        # Already on the way home (RTL flies straight, it may be what brought us here):
+                        # stop and land instead of returning once more.
+                        returning = end == "rtl" and current >= last_seq
+                        _stop_safely(link, land=returning)
                         raise ClearanceViolation(
                             f"vehicle came within {distance:.2f} m of obstacle {name!r} at ({x:.2f}, {y:.2f}) "
-                            f"(guard {guard.threshold_m:g} m): commanded brake, then RTL")
+                            f"(guard {guard.threshold_m:g} m): commanded brake, then "
+                            f"{'land (it was returning to launch)' if returning else 'RTL'}")
+                if end == "loiter" and in_mission and current == last_seq and last_seq in positions:
+                    gx, gy = positions[last_seq]
+                    if math.hypot(gx - x, gy - y) <= LOITER_ARRIVAL_M:
+                        return _result(samples, reached, "loitering", progress)
                 now = time.monotonic()
                 if on_progress is not None and current >= 0 and now - last_progress_wall > 0.5:
                     last_progress_wall = now
@@ -288,9 +302,9 @@ def fly_mission(link: FlightLink, *, items: list[MissionItem], to_local: Callabl
         link.close_events()
 
 
-def _stop_safely(link: FlightLink) -> None:
-    """BRAKE (HOLD on PX4), then RTL; a refusal of either must not hide the violation."""
-    for action in (link.brake, link.return_to_launch):
+def _stop_safely(link: FlightLink, *, land: bool = False) -> None:
+    """BRAKE (HOLD on PX4), then RTL (or land); a refusal of either must not hide the violation."""
+    for action in (link.brake, link.land if land else link.return_to_launch):
         try:
             action()
         except LinkError:

@@ -331,6 +331,9 @@ class MavsdkFlight:
     def return_to_launch(self) -> None:
         self._act("RTL", self.client.action.return_to_launch)
 
+    def land(self) -> None:
+        self._act("land", self.client.action.land)
+
     def seconds_since_heartbeat(self) -> float:
         # MAVSDK hides heartbeats; it reports the link lost through is_connected.
         try:

@@ -128,3 +128,10 @@ def test_px4_that_answers_temporarily_rejected_after_the_upload_still_flies(make
     assert "PASS" in out
     with emu.lock:
         assert emu.vehicle.landed and not emu.vehicle.armed
+
+
+def test_loiter_ending_stops_on_arrival_at_the_goal(capsys):
+    code = cli.main(["fly", "--scenario", "case2", "--seed", "1", "--speedup", SPEEDUP, "--end", "loiter"])
+    out = capsys.readouterr().out
+    assert code == 0, out
+    assert "flight ended (loitering)" in out and "PASS" in out

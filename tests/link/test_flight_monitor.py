@@ -45,6 +45,9 @@ class ScriptedLink:
     def return_to_launch(self):
         self.actions.append("rtl")
 
+    def land(self):
+        self.actions.append("land")
+
     def mission_mode(self):
         return "AUTO"
 
@@ -113,3 +116,13 @@ def test_loiter_ending_stops_at_the_last_item():
     result = fly_mission(ScriptedLink(script), items=ITEMS, to_local=identity, altitude_m=2.0, timeout_s=5,
                          end="loiter")
     assert result.ended == "loitering"
+
+
+def test_guard_lands_instead_of_returning_when_it_trips_on_the_way_home():
+    script = [ARMED_AUTO, pos(0.0, 0.0), FlightEvent("current", seq=3), FlightEvent("state", armed=True, mode="RTL"),
+              pos(0.1, 1.95)]
+    link = ScriptedLink(script)
+    guard = Guard(lambda x, y: ("wall", abs(2.0 - x)), threshold_m=0.2)
+    with pytest.raises(ClearanceViolation, match="then land"):
+        fly_mission(link, items=ITEMS, to_local=identity, altitude_m=2.0, timeout_s=5, guard=guard, end="rtl")
+    assert link.actions[1:3] == ["brake", "land"]
