@@ -264,14 +264,13 @@ def fly_uploaded(client, scenario: Scenario, plan, mission, *, timeout_s: float,
 
 def upload_mission(client, plan, scenario: Scenario, *, end: str = "land", fence: bool = False,
                    progress: Progress = _quiet):
-    """plan_to_mission for the client's autopilot, then upload and read back every list."""
-    from .link.items import FENCE
+    """plan_to_mission for the client's autopilot, then the upload command's upload: every list
+    read back and compared, the fence enabled when one went up."""
+    from .commands.upload import upload_mission as upload_verified_mission
     from .mission import plan_to_mission
 
     mission = plan_to_mission(plan, scenario, autopilot=client.autopilot, end=end, fence=fence)
-    progress(client.upload_verified(list(mission.items)))
-    if fence:
-        progress(client.upload_verified(list(mission.fence_items), mission_type=FENCE))
+    upload_verified_mission(client, mission, say=progress)
     return mission
 
 

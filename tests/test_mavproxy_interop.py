@@ -110,6 +110,25 @@ def test_mavproxys_wp_load_of_our_waypoints_file_puts_our_mission_on_the_vehicle
     assert compare_items(list(mission.items), on_vehicle, home_at_zero=True) == []
 
 
+def test_habc_upload_fence_then_mavproxys_fence_list_shows_our_fence(mavproxy, scenario):
+    mission = plan_to_mission(api.plan_case(scenario, "case1", seed=1), scenario, autopilot="ardupilot",
+                              fence=True)
+    n = len(mission.fence_items)
+    mark = mavproxy.send("habc upload --fence")
+    mavproxy.expect(rf"^habc: uploaded {n} fence items, verified$", since=mark, timeout_s=30)
+    mavproxy.expect(r"^habc: fence enabled$", since=mark, timeout_s=10)
+
+    mark = mavproxy.send("fence list")
+    mavproxy.expect(rf"^Saved {n} fence items to ", since=mark, timeout_s=30)
+    listed = [m for m in map(WP_LIST_LINE.match, mavproxy.transcript(mark)) if m]
+    assert len(listed) == n
+    for item, line in zip(mission.fence_items, listed):
+        assert (int(line[1]), int(line[2])) == (item.command, FRAME_WITHOUT_INT.get(item.frame, item.frame))
+        assert (round(float(line[3]) * 1e7), round(float(line[4]) * 1e7)) == (item.x, item.y)
+        assert float(line[6]) == pytest.approx(item.param1, abs=0.05)  # vertex count or radius
+    mavproxy.run("fence disable", r"fence disabled|Got COMMAND_ACK: DO_FENCE_ENABLE: ACCEPTED", timeout_s=10)
+
+
 def test_habc_fly_flies_case1_and_reports_a_clear_track(mavproxy, scenario):
     mavproxy.run("habc upload", r"^habc: uploaded \d+ items, verified$", timeout_s=30)
     mark = mavproxy.send("habc fly --timeout 60")
