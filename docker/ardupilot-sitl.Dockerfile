@@ -10,8 +10,9 @@ ENV DEBIAN_FRONTEND=noninteractive
 RUN apt-get update && apt-get install -y --no-install-recommends \
         ca-certificates git g++ make python3 python3-pip python3-dev pkg-config \
     && rm -rf /var/lib/apt/lists/*
-# The waf build needs these Python packages (ArduPilot's Tools/environment_install lists them).
-RUN pip3 install --no-cache-dir empy==3.3.4 future pexpect pymavlink
+# The waf build needs these Python packages (ArduPilot's Tools/environment_install lists them;
+# dronecan generates the DroneCAN messages, empy 3 the MAVLink headers).
+RUN pip3 install --no-cache-dir empy==3.3.4 future lxml pexpect pymavlink dronecan
 RUN git clone --depth 1 --branch ${COPTER_TAG} --recurse-submodules --shallow-submodules \
         https://github.com/ArduPilot/ardupilot.git /ardupilot
 WORKDIR /ardupilot
