@@ -58,6 +58,7 @@ class Link:
         self.streams: dict[int, float] = {}      # msgid -> interval_s (telemetry.py fills it)
         self.next_due: dict[int, float] = {}
         self.peer_sysid: int | None = None       # last ground station seen on this link
+        self.faults = None                       # sitl.faults.LinkFaults (set by Transport.on_new_link)
 
     def send(self, msg: mavlink2.MAVLink_message) -> None:
         if self.closed:
@@ -66,10 +67,29 @@ class Link:
         self.mav.seq = (self.mav.seq + 1) % 256
         if self._tap is not None:
             self._tap(buf)
+        if self.faults is not None:
+            buf = self.faults.outgoing(buf)
+            if buf is None:
+                return  # held back by fault injection; Transport.poll releases it
         self._writer(buf)
 
     def parse(self, data: bytes) -> list[mavlink2.MAVLink_message]:
         """Frames in ``data``; garbage and bad CRCs are dropped, never raised."""
+        if self.faults is not None:
+            data = self.faults.incoming(data)
+            if not data:
+                return []
+        return self._parse_now(data)
+
+    def release_faults(self) -> list[mavlink2.MAVLink_message]:
+        """Fault injection: write the frames now due out, parse and return the messages now due in."""
+        out, data = self.faults.release()
+        for buf in out:
+            if not self.closed:
+                self._writer(buf)
+        return self._parse_now(data) if data else []
+
+    def _parse_now(self, data: bytes) -> list[mavlink2.MAVLink_message]:
         try:
             msgs = self.mav.parse_buffer(data) or []
         except Exception as exc:  # a malformed frame must never stop the vehicle
@@ -131,10 +151,14 @@ class Transport:
         self._udp: dict[socket.socket, tuple[Link, tuple[str, int]]] = {}
         self.tcp_port: int | None = None
         self._count = 0
+        self.on_new_link: Callable[[Link], None] | None = None  # e.g. fault injection, signing
 
     # -- set-up ------------------------------------------------------------------------------------
     def _new_link(self, name: str, writer: Callable[[bytes], None]) -> Link:
-        return Link(name, self._sysid, self._compid, writer, self._tap)
+        link = Link(name, self._sysid, self._compid, writer, self._tap)
+        if self.on_new_link is not None:
+            self.on_new_link(link)
+        return link
 
     def listen_tcp(self, host: str, port: int) -> int:
         sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
@@ -193,6 +217,10 @@ class Transport:
                 self._read_tcp(sock, on_message)
             else:
                 self._read_udp(sock, on_message)
+        for link in self.links:
+            if link.faults is not None and not link.closed:
+                for msg in link.release_faults():
+                    on_message(msg, link)
 
     def _accept(self, sock: socket.socket) -> None:
         try:
