@@ -24,6 +24,8 @@ from typing import Callable
 
 from sitl import personality as personalities
 from sitl.clock import SimClock
+from sitl.faults import FaultConfig, FaultInjector, LinkFaultConfig, add_fault_arguments, faults_from_args
+from sitl.signing import VehicleSigning, key_from_file
 from sitl.tlog import TlogWriter
 from sitl.transport import Transport, parse_endpoint
 from sitl.vehicle import Environment, Vehicle
@@ -55,6 +57,10 @@ class SitlConfig:
     gust_m_s: float = 0.0
     gps_noise_m: float = 0.0
     params: dict[str, float] = field(default_factory=dict)
+    faults: FaultConfig = FaultConfig()       # both directions (sitl/faults.py), seeded by seed
+    faults_up: FaultConfig | None = None      # client -> vehicle only (overrides faults)
+    faults_down: FaultConfig | None = None    # vehicle -> client only (overrides faults)
+    signing_key: bytes | None = None          # MAVLink 2 signing, 32 bytes (sitl/signing.py)
 
     def __post_init__(self) -> None:
         personalities.get(self.autopilot)
@@ -84,6 +90,10 @@ class Emulator:
         self._tlog = TlogWriter(cfg.tlog, self.clock.now) if cfg.tlog else None
         self.transport = Transport(sysid=cfg.sysid, compid=cfg.compid,
                                    tap=self._tlog.write if self._tlog else None)
+        self.faults = FaultInjector(LinkFaultConfig(cfg.faults_up or cfg.faults, cfg.faults_down or cfg.faults,
+                                                    cfg.seed or 0), now=self.clock.now)
+        self.signing = VehicleSigning(cfg.signing_key) if cfg.signing_key is not None else None
+        self.transport.on_new_link = self._on_new_link
         self.vehicle = Vehicle(
             personalities.get(cfg.autopilot), now=self.clock.now, home=cfg.home,
             sysid=cfg.sysid, compid=cfg.compid, prearm_delay_s=cfg.prearm_delay_s,
@@ -155,6 +165,12 @@ class Emulator:
             self.vehicle.reset(home)
 
     # -- the loop -------------------------------------------------------------------------------------
+    def _on_new_link(self, link) -> None:
+        """Every new link gets fault injection (a pass-through unless configured) and signing."""
+        self.faults.attach(link)
+        if self.signing is not None:
+            self.signing.attach(link)
+
     def _attach_new_links(self) -> None:
         for link in self.transport.links:
             if id(link) not in self._known_links:
@@ -236,8 +252,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--gps-noise", type=float, default=0.0, metavar="M")
     p.add_argument("--truth-csv", default=None, metavar="FILE",
                    help="write the ground-truth track as CSV on exit")
+    p.add_argument("--signing-key-file", default=None, metavar="FILE",
+                   help="MAVLink 2 signing: FILE holds a passphrase, the key is its SHA-256 (MAVProxy "
+                        "`signing setup`); unsigned and wrongly signed messages are then ignored")
+    add_fault_arguments(p)
     p.add_argument("-v", "--verbose", action="store_true")
     return p
+
+
+def _reliability_options(args) -> dict:
+    """SitlConfig fields from the fault and signing options (ValueError names a bad value)."""
+    up, down = faults_from_args(args)
+    key = key_from_file(args.signing_key_file) if args.signing_key_file else None
+    return {"faults_up": up, "faults_down": down, "signing_key": key}
 
 
 def write_truth_csv(vehicle: Vehicle, path: str) -> None:
@@ -259,7 +286,8 @@ def main(argv: list[str] | None = None) -> int:
                             outputs=tuple(args.out), home=args.home, speedup=args.speedup,
                             seed=args.seed, sysid=args.sysid, tlog=args.tlog,
                             prearm_delay_s=args.prearm_delay, wind_m_s=args.wind,
-                            gust_m_s=args.gust, gps_noise_m=args.gps_noise)
+                            gust_m_s=args.gust, gps_noise_m=args.gps_noise,
+                            **_reliability_options(args))
         emu = Emulator(config)
         emu.start()
     except (ValueError, OSError) as error:
