@@ -122,9 +122,13 @@ def extended_sys_state(v: "Vehicle"):
 def battery_status(v: "Vehicle"):
     b = v.battery
     cells = [int(b.voltage_v / b.cells * 1000)] * b.cells + [65535] * (10 - b.cells)
+    charge = {None: M.MAV_BATTERY_CHARGE_STATE_OK, "low": M.MAV_BATTERY_CHARGE_STATE_LOW,
+              "critical": M.MAV_BATTERY_CHARGE_STATE_CRITICAL}[v.battery_failsafe]
+    time_left_s = int(3.6 * (b.capacity_mah - b.consumed_mah) / b.current_a) if b.current_a > 0 else 0
     return M.MAVLink_battery_status_message(0, M.MAV_BATTERY_FUNCTION_ALL, M.MAV_BATTERY_TYPE_LIPO,
                                             32767, cells, int(b.current_a * 100),
-                                            int(b.consumed_mah), -1, int(round(b.remaining_pct)))
+                                            int(b.consumed_mah), -1, int(round(b.remaining_pct)),
+                                            max(time_left_s, 0), charge)
 
 
 def mission_current(v: "Vehicle"):

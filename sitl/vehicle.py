@@ -135,6 +135,8 @@ class Vehicle:
         self._mission_version = self.store.version
         self.last_gcs_heartbeat_s: float | None = None
         self.failsafe: str | None = None
+        self.battery_failsafe: str | None = None
+        self._battery_low_s = 0.0
         cells = 3 if self.personality.name == "ardupilot" else int(self.params.get("BAT1_N_CELLS", 4))
         cap = self.params.get("BATT_CAPACITY", 0) or self.params.get("BAT1_CAPACITY", 5000)
         self.battery = Battery(cells, cap)
@@ -580,6 +582,7 @@ class Vehicle:
         self._check_fence()
         self._check_failsafes()
         self._drain_battery(dt)
+        self._check_battery(dt)
         s = self.state
         lat, lon, alt = self.geodetic()
         self.truth_track.append((self.now(), lat, lon, alt, s.n_m, s.e_m, s.d_m,
@@ -730,6 +733,44 @@ class Vehicle:
         self.statustext(M.MAV_SEVERITY_CRITICAL, "GCS Failsafe" if self.personality.name == "ardupilot"
                         else "Connection to ground station lost")
         if self.set_mode(action) != commands.ACCEPTED:
+            self.set_mode(self.personality.mode_names["land"])
+
+    def _check_battery(self, dt: float) -> None:
+        """Low / critical battery: ArduPilot BATT_LOW_VOLT, BATT_LOW_MAH -> BATT_FS_LOW_ACT (and
+        CRT); PX4 BAT_LOW_THR (warning), BAT_CRIT_THR -> COM_LOW_BAT_ACT."""
+        b = self.battery
+        if self.personality.name == "ardupilot":
+            p = self.params
+            left_mah = b.capacity_mah - b.consumed_mah
+            low = (0 < b.voltage_v < p["BATT_LOW_VOLT"]) or (0 < p["BATT_LOW_MAH"] and left_mah < p["BATT_LOW_MAH"])
+            crit = (0 < b.voltage_v < p["BATT_CRT_VOLT"]) or (0 < p["BATT_CRT_MAH"] and left_mah < p["BATT_CRT_MAH"])
+            level = "critical" if crit else "low" if low else None
+            self._battery_low_s = self._battery_low_s + dt if level else 0.0
+            if level is None or self._battery_low_s < 10.0 or self.battery_failsafe in (level, "critical"):
+                return
+            self.battery_failsafe = level
+            self.statustext(M.MAV_SEVERITY_CRITICAL,
+                            f"Battery 1 is {level} {b.voltage_v:.2f}V used {b.consumed_mah:.0f} mAh")
+            action = int(p["BATT_FS_CRT_ACT" if crit else "BATT_FS_LOW_ACT"])
+            target = {1: "LAND", 2: "RTL", 3: "RTL", 4: "LAND", 5: "TERMINATE"}.get(action)
+        else:
+            frac = b.remaining_pct / 100.0
+            p = self.params
+            level = ("critical" if frac < p["BAT_CRIT_THR"] else "low" if frac < p["BAT_LOW_THR"]
+                     else None)
+            if level is None or self.battery_failsafe in (level, "critical"):
+                return
+            self.battery_failsafe = level
+            if level == "low":
+                self.statustext(M.MAV_SEVERITY_WARNING, "Low battery level! Return advised")
+                return
+            self.statustext(M.MAV_SEVERITY_CRITICAL, "Critical battery level! Landing advised")
+            target = {2: "AUTO.LAND", 3: "AUTO.RTL"}.get(int(p["COM_LOW_BAT_ACT"]))
+        if not self.armed or self.landed or target is None:
+            return
+        if target == "TERMINATE":
+            self.disarm("flight termination")
+        elif self.set_mode(target) != commands.ACCEPTED:
             self.set_mode(self.personality.mode_names["land"])
 
     def _drain_battery(self, dt: float) -> None:

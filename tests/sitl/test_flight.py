@@ -264,3 +264,25 @@ def test_mission_with_hold_time_loiter_and_rtl_items(autopilot):
         assert emu.run_until(lambda v: not v.armed, 200)
         last = v.truth_track[-1]
         assert math.hypot(last[4], last[5]) < 0.5 and last[6] == 0.0  # back home, landed
+
+
+def test_low_battery_failsafe(gcs):
+    emu = gcs.emu
+    ap = emu.config.autopilot == "ardupilot"
+    v = emu.vehicle
+    with emu.lock:
+        if ap:
+            v.params.set("BATT_FS_LOW_ACT", 2)  # RTL
+            v.params.set("BATT_LOW_MAH", 500)
+        else:
+            v.params.set("COM_LOW_BAT_ACT", 3)  # return at the critical level
+    gcs.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_BATTERY_STATUS, 1_000_000)
+    arm_and_takeoff(gcs, 10.0)
+    with emu.lock:
+        v.battery.consumed_mah = v.battery.capacity_mah * 0.95  # nearly flat
+    gcs.fly_until(lambda v: v.mode_name == ("RTL" if ap else "AUTO.RTL"), 30)
+    battery = of_type(gcs.step(1.1), "BATTERY_STATUS")[-1]
+    assert battery.battery_remaining <= 5
+    assert battery.charge_state in (M.MAV_BATTERY_CHARGE_STATE_LOW, M.MAV_BATTERY_CHARGE_STATE_CRITICAL)
+    texts = [m.text for m in of_type(gcs.log, "STATUSTEXT")]
+    assert any(t.startswith("Battery 1 is low" if ap else "Critical battery level") for t in texts)
