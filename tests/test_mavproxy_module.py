@@ -159,6 +159,15 @@ def test_show_draws_obstacles_margins_and_path_on_the_map(module):
     assert abs(lat - origin.lat_deg) < 1e-3 and abs(lon - origin.lon_deg) < 1e-3
 
 
+def test_show_adds_the_flown_track_once_there_is_one(module):
+    fake_map = FakeMap()
+    module.mpstate.public_modules["map"] = type("MapModule", (), {"map": fake_map})()
+    module.track = [(0.0, 0.0, 5.0), (1.0, 1.0, 4.0), (2.0, 2.0, 3.0)]  # (t_s, x_m, y_m)
+    run(module, "habc show")
+    track = fake_map.objects["habc track"]
+    assert len(track.points) == 3 and track.colour == (0, 255, 0)
+
+
 def test_unload_removes_the_command(module):
     module.unload()
     assert "habc" not in module.mpstate.command_map
