@@ -4,6 +4,7 @@ and the report / rerun / PNG outputs."""
 from __future__ import annotations
 
 import json
+import re
 import socket
 from dataclasses import replace
 
@@ -37,7 +38,8 @@ def test_fly_passes_verification(tmp_path, capsys, case, backend):
                      "--report", str(report_path)])
     out = capsys.readouterr().out
     assert code == 0, out
-    assert "verified" in out and "PASS" in out and "item 3 of" in out
+    assert "verified" in out and "PASS" in out
+    assert re.search(r"item \d+ of \d+, [\d.]+ m to go", out)  # progress
     report = json.loads(report_path.read_text())
     assert report["passed"] is True and report["case"] == case
     assert report["samples"] > 100  # 10 Hz of vehicle time over a ~30 s flight
