@@ -115,24 +115,30 @@ class ABC:
 
 def search(state: ABCState, rows: np.ndarray):
     """Eq. (5)/(8) for sources ``rows``: one random dimension, a random partner k != i."""
-    problem, rng, colony = state.problem, state.rng, state.colony
+    problem, colony = state.problem, state.colony
     sn = colony.cost.shape[0]
     m = rows.shape[0]
-    u = rng.random((3, m))
+    u = state.rng.random((3, m))
     j = (u[0] * problem.dimension).astype(np.intp)
-    k = (rows + 1 + (u[1] * (sn - 1)).astype(np.intp)) % sn
-    phi = 2.0 * u[2] - 1.0
-    x = colony.x
-    xij = x[rows, j]
-    v = xij + phi * (xij - x[k, j])
-    v = np.minimum(np.maximum(v, problem.lower.take(j)), problem.upper.take(j))
+    k = (u[1] * (sn - 1)).astype(np.intp)
+    k += rows + 1
+    k %= sn
+    stride = 2 * (problem.waypoints + 2)  # floats per row of colony.z
+    flat = colony.z.view(np.float64).reshape(-1)
+    j2 = j + 2
+    xij = flat.take(rows * stride + j2)
+    v = xij + (2.0 * u[2] - 1.0) * (xij - flat.take(k * stride + j2))
+    axis = j & 1
+    v = np.minimum(np.maximum(v, problem.lower.take(axis)), problem.upper.take(axis))
     w = j >> 1
-    old = colony.z[rows, w + 1]
-    point = np.where(j & 1, old.real + 1j * v, v + 1j * old.imag)
-    bound = colony.cost[rows]
+    point = colony.z.reshape(-1).take(rows * (problem.waypoints + 2) + w + 1) + (v - xij) * _UNIT.take(axis)
+    bound = colony.cost.take(rows)
     proposal = problem.propose(colony, rows, w, point, bound)
     state.evaluations += m
     return proposal, proposal.cost < bound
+
+
+_UNIT = np.array([1.0, 1.0j])
 
 
 def remember_best(state) -> None:

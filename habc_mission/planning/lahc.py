@@ -30,11 +30,11 @@ from .problem import PathProblem, Scored
 @dataclass(frozen=True)
 class LAHCParameters:
     history: int = 10  # L_h
-    neighbours: int = 8  # moves scored per iteration (best-of-B neighbourhood)
+    neighbours: int = 16  # moves scored per iteration (best-of-B neighbourhood)
     pull: float = 0.3  # probability that a move pulls the waypoint towards its neighbours' midpoint
     step_min_m: float = 0.001
     step_max_m: float = 1.0
-    refine_iterations: int = 25  # iterations per refinement when HABC calls refine()
+    refine_iterations: int = 40  # iterations per refinement when HABC calls refine()
 
     def __post_init__(self):
         check_int("history", self.history, 1, 1_000_000)
@@ -50,56 +50,39 @@ class LAHCState:
     problem: PathProblem
     rng: np.random.Generator
     parameters: LAHCParameters
-    current: Scored  # one row
-    best_scored: Scored  # one row, X*
+    current: Scored  # one row, X
+    best_z: np.ndarray  # X* as complex path points
+    best_cost: float
     costs: np.ndarray  # the history f_0..f_{L_h - 1}
     iteration: int
     evaluations: int
 
     @property
     def best(self) -> np.ndarray:
-        return self.best_scored.x[0]
-
-    @property
-    def best_cost(self) -> float:
-        return float(self.best_scored.cost[0])
+        return self.best_z[1:-1].view(np.float64).copy()
 
 
 def start(problem: PathProblem, solution: Scored, parameters: LAHCParameters, rng: np.random.Generator) -> LAHCState:
     """An LAHC state at ``solution`` (a one-row Scored, copied)."""
     current = solution.take([0])
-    return LAHCState(problem, rng, parameters, current, current.take([0]),
-                     np.full(parameters.history, float(current.cost[0])), 0, 0)
+    cost = float(current.cost[0])
+    return LAHCState(problem, rng, parameters, current, current.z[0].copy(), cost,
+                     np.full(parameters.history, cost), 0, 0)
 
 
 def iterate(state: LAHCState, iterations: int) -> LAHCState:
-    """Algorithm 1 for ``iterations`` more iterations."""
+    """Algorithm 1 for ``iterations`` more iterations: the moves are drawn here, all at once, and the
+    loop itself runs compiled (PathProblem.late_acceptance)."""
     problem, rng, p = state.problem, state.rng, state.parameters
-    n, b = problem.waypoints, p.neighbours
-    rows = np.zeros(b, dtype=np.intp)
-    log_lo, log_hi = math.log(p.step_min_m), math.log(p.step_max_m)
-    current = state.current
-    for _ in range(iterations):
-        v = state.iteration % p.history
-        u = rng.random((4, b))
-        w = (u[0] * n).astype(np.intp)
-        z = current.z[0]
-        here = z.take(w + 1)
-        pull = u[1] < p.pull
-        midpoint = 0.5 * (z.take(w) + z.take(w + 2))
-        step = np.exp(log_lo + (log_hi - log_lo) * u[2]) * (rng.standard_normal(b) + 1j * rng.standard_normal(b))
-        point = np.where(pull, here + u[3] * (midpoint - here), here + step)
-        point = problem.clip_points(point)
-        threshold = max(state.costs[v], float(current.cost[0]))
-        proposal = problem.propose(current, rows, w, point, np.full(b, np.nextafter(threshold, np.inf)))
-        state.evaluations += b
-        c = int(np.argmin(proposal.cost))
-        if proposal.cost[c] <= threshold:
-            problem.accept(current, proposal, np.array([c]))
-            if current.cost[0] < state.best_scored.cost[0]:
-                state.best_scored = current.take([0])
-        state.costs[v] = current.cost[0]
-        state.iteration += 1
+    b = p.neighbours
+    w = (rng.random((iterations, b)) * problem.waypoints).astype(np.intp)
+    pull = rng.random((iterations, b)) < p.pull
+    fraction = np.exp(rng.uniform(math.log(1e-3), 0.0, (iterations, b)))
+    scale = np.exp(rng.uniform(math.log(p.step_min_m), math.log(p.step_max_m), (iterations, b)))
+    step = scale * (rng.standard_normal((iterations, b)) + 1j * rng.standard_normal((iterations, b)))
+    state.best_cost, state.iteration = problem.late_acceptance(
+        state.current, state.costs, state.iteration, w, pull, fraction, step, state.best_z, state.best_cost)
+    state.evaluations += iterations * b
     return state
 
 
@@ -109,7 +92,7 @@ def refine(problem: PathProblem, solution: Scored, parameters: LAHCParameters, r
     returns (X* as a one-row Scored, evaluations used)."""
     state = iterate(start(problem, solution, parameters, rng),
                     parameters.refine_iterations if iterations is None else iterations)
-    return state.best_scored, state.evaluations
+    return problem.score(state.best[None, :]), state.evaluations
 
 
 class LAHC:

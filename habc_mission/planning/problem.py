@@ -15,9 +15,10 @@ on computes it (G. Gilardi, PathPlanning, 2021; see shared/paper/fig3-reconstruc
 
 Sampled term (the paper's). Whether a sample point is inside an inflated obstacle, and its k/d, are
 read from a raster prepared once per (obstacles, margin): cells of ``RASTER_CELL_M``, each holding
-the sum of k/d over the inflated obstacles that contain the cell centre. Membership is therefore
-exact except within half a cell of an inflated boundary, and d is measured from the cell centre (an
-error of at most ``RASTER_CELL_M / sqrt(2)``). Reading it is one gather for the whole colony.
+the sum of k/d over the obstacles whose inflated shape contains the cell centre, the shape shrunk by
+half a cell diagonal so a clear point never reads a marked cell. Membership is therefore exact
+except within a cell of an inflated boundary, and d is measured from the cell centre (an error of at
+most ``RASTER_CELL_M / sqrt(2)``). Reading it is one gather for the whole colony.
 
 Exact term (ours: "a path that crosses an inflated obstacle always costs more than a clear path of
 similar length"). Sampling misses thin crossings and clipped corners, so every segment is also tested
@@ -48,6 +49,7 @@ import math
 from dataclasses import dataclass
 from functools import lru_cache
 
+import numba
 import numpy as np
 import shapely
 
@@ -56,7 +58,7 @@ from ..scenario import Case, Obstacle, Scenario
 
 # Chosen by experiment (HABC, 20 bees x 500 cycles, 11 paper cases x 10 seeds, margin 0.2 m, shortcut
 # on; figures in the report of helper planning-optimisers): see DEFAULT_WAYPOINTS_EXPERIMENT.
-DEFAULT_WAYPOINTS = 4
+DEFAULT_WAYPOINTS = 8
 SAMPLES_PER_SEGMENT = 8
 RASTER_CELL_M = 0.02
 CLEARANCE_EPSILON_M = 1e-3
@@ -163,15 +165,20 @@ def _ellipse_ring(obstacle: Obstacle) -> np.ndarray:
 
 
 def _rasterise(obstacles, margin_m, lower, upper, cell_m):
-    """Sum of k/d per cell over the inflated obstacles (``Obstacle.inflated``) containing the cell
-    centre, each obstacle visited over its own bounding box only."""
+    """Sum of k/d per cell over the obstacles containing the cell centre when inflated by the margin
+    less half a cell diagonal, so that a point clear of the inflated obstacle never reads a marked
+    cell (the exact term, not the raster, is what guarantees clearance). Each obstacle is visited
+    over its own bounding box only."""
     pad = 2 * cell_m
     x0, y0 = lower[0] - pad, lower[1] - pad
     nx = int(math.ceil((upper[0] + pad - x0) / cell_m)) + 1
     ny = int(math.ceil((upper[1] + pad - y0) / cell_m)) + 1
     grid = np.zeros((nx, ny), dtype=float)
+    shrink = cell_m / math.sqrt(2.0)  # half a cell diagonal: a clear point never reads a marked cell
     for obstacle in obstacles:
-        inflated = obstacle.inflated(margin_m)
+        inflated = obstacle.geometry.buffer(margin_m - shrink, quad_segs=16)
+        if inflated.is_empty:
+            continue
         bx0, by0, bx1, by1 = inflated.bounds
         i0 = max(0, int(math.floor((bx0 - x0) / cell_m)))
         i1 = min(nx, int(math.ceil((bx1 - x0) / cell_m)) + 1)
@@ -180,7 +187,7 @@ def _rasterise(obstacles, margin_m, lower, upper, cell_m):
         if i0 >= i1 or j0 >= j1:
             continue
         gx, gy = np.meshgrid(x0 + cell_m * np.arange(i0, i1), y0 + cell_m * np.arange(j0, j1), indexing="ij")
-        inside = shapely.contains_xy(inflated, gx, gy) | shapely.contains_xy(obstacle.geometry, gx, gy)
+        inside = shapely.contains_xy(inflated, gx, gy)
         cx, cy = obstacle.centroid
         d = np.maximum(np.hypot(gx - cx, gy - cy), cell_m)
         grid[i0:i1, j0:j1] += np.where(inside, obstacle.k / d, 0.0)
@@ -226,18 +233,162 @@ class Scored:
 
 @dataclass
 class Proposal:
-    """Candidates that each move waypoint ``waypoint[c]`` of source ``rows[c]`` to ``point[c]``."""
+    """Candidates that each move waypoint ``waypoint[c]`` of source ``rows[c]`` to ``point[c]``.
+
+    Per candidate c: ``cost`` (exact where it beat the bound, else a lower bound >= the bound),
+    total ``length`` and ``penalty``; for its two new segments (c, then k + c): ``seg_length``,
+    ``seg_penalty`` and ``pair``, their flat indices in the Scored's per-segment arrays.
+    """
 
     rows: np.ndarray
     waypoint: np.ndarray
-    point: np.ndarray  # complex
-    cost: np.ndarray  # exact where it beat the bound; a lower bound (>= bound) elsewhere
+    point: np.ndarray
+    cost: np.ndarray
     length: np.ndarray
     penalty: np.ndarray
-    l1: np.ndarray
-    l2: np.ndarray
-    p1: np.ndarray
-    p2: np.ndarray
+    seg_length: np.ndarray
+    seg_penalty: np.ndarray
+    pair: np.ndarray
+
+
+# --------------------------------------------------------------------------- compiled move scoring
+
+@numba.njit(cache=True, nogil=True)
+def _sampled_one(a, b, raster, origin, inv_cell, ny, t):
+    """Sampled Eq. (2) term of one segment a -> b: the same float operations as
+    PathProblem.segment_length_sampled, so both read the same cells."""
+    base = (a - origin) * inv_cell
+    step = (b - a) * inv_cell
+    last = raster.shape[0] - 1
+    total = 0.0
+    for s in range(t.shape[0]):
+        cell = base + step * t[s]
+        flat = int(cell.real) * ny + int(cell.imag)
+        total += raster[min(max(flat, 0), last)]
+    return total
+
+
+@numba.njit(cache=True, nogil=True)
+def _crossing_one(p, q, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight):
+    """Exact term of one segment p -> q (the tests of PathProblem.segment_crossing)."""
+    d = q - p
+    dc = d.conjugate()
+    length = abs(d)
+    length2 = length * length
+    total = 0.0
+    for c in range(cap_a.shape[0]):
+        r = cap_r[c]
+        wp = p - cap_a[c]
+        wq = q - cap_a[c]
+        hit = abs(wp) < r or abs(wq) < r
+        ep = wp * cap_conj_e[c]
+        eq = wq * cap_conj_e[c]
+        if not hit:
+            hit = ((ep.real > 0.0 and ep.real < cap_e2[c] and abs(ep.imag) < cap_re[c])
+                   or (eq.real > 0.0 and eq.real < cap_e2[c] and abs(eq.imag) < cap_re[c]))
+        if not hit:
+            x = wp * dc
+            hit = x.real < 0.0 and x.real > -length2 and abs(x.imag) < r * length
+            if not hit:
+                x_next = (p - cap_a[cap_nxt[c]]) * dc
+                hit = x.imag * x_next.imag < 0.0 and ep.imag * eq.imag < 0.0
+        if hit:
+            total += cap_weight[c]
+    return total
+
+
+@numba.njit(cache=True, nogil=True)
+def _move_one(z, seg_length, seg_penalty, length, penalty, r, w, b, bound, raster, origin, inv_cell,
+              ny, t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight):
+    """Source r with waypoint w moved to b: (cost, length, penalty, l1, l2, p1, p2); the exact term
+    only if the cheap bound beats ``bound`` (else cost is that lower bound)."""
+    a = z[r, w]
+    e = z[r, w + 2]
+    l1 = abs(b - a)
+    l2 = abs(e - b)
+    s1 = _sampled_one(a, b, raster, origin, inv_cell, ny, t)
+    s2 = _sampled_one(b, e, raster, origin, inv_cell, ny, t)
+    total_l = length[r] + ((l1 - seg_length[r, w]) + (l2 - seg_length[r, w + 1]))
+    pen = penalty[r] + ((s1 - seg_penalty[r, w]) + (s2 - seg_penalty[r, w + 1]))
+    cost = (1.0 + pen) * total_l
+    if cost < bound:
+        x1 = _crossing_one(a, b, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight)
+        x2 = _crossing_one(b, e, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight)
+        s1 += x1
+        s2 += x2
+        pen += x1 + x2
+        cost = (1.0 + pen) * total_l
+    return cost, total_l, pen, l1, l2, s1, s2
+
+
+@numba.njit(cache=True, nogil=True)
+def _propose_kernel(z, seg_length, seg_penalty, length, penalty, rows, waypoint, point, bound,
+                    raster, origin, inv_cell, ny, t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re,
+                    cap_nxt, cap_weight, out_cost, out_length, out_penalty, out_seg_length,
+                    out_seg_penalty, out_pair):
+    k = rows.shape[0]
+    n_seg = seg_length.shape[1]
+    for c in range(k):
+        r = rows[c]
+        w = waypoint[c]
+        cost, total_l, pen, l1, l2, s1, s2 = _move_one(
+            z, seg_length, seg_penalty, length, penalty, r, w, point[c], bound[c], raster, origin,
+            inv_cell, ny, t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight)
+        out_cost[c] = cost
+        out_length[c] = total_l
+        out_penalty[c] = pen
+        out_seg_length[c] = l1
+        out_seg_length[k + c] = l2
+        out_seg_penalty[c] = s1
+        out_seg_penalty[k + c] = s2
+        out_pair[c] = r * n_seg + w
+        out_pair[k + c] = r * n_seg + w + 1
+
+
+@numba.njit(cache=True, nogil=True)
+def _lahc_kernel(z, seg_length, seg_penalty, length, penalty, cost, history, iteration, waypoint,
+                 pull, fraction, step, lo, hi, best_z, best_cost, raster, origin, inv_cell, ny, t,
+                 cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight):
+    """Late acceptance hill climbing (lahc.py, Algorithm 1) on the one-row path z, in place, for
+    waypoint.shape[0] iterations of waypoint.shape[1] neighbours each; returns (best_cost, iteration)."""
+    n_hist = history.shape[0]
+    for i in range(waypoint.shape[0]):
+        v = iteration % n_hist
+        threshold = max(history[v], cost[0])
+        bound = np.nextafter(threshold, np.inf)
+        chosen_cost = np.inf
+        chosen = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        chosen_w = -1
+        chosen_point = 0j
+        for b in range(waypoint.shape[1]):
+            w = waypoint[i, b]
+            here = z[0, w + 1]
+            if pull[i, b]:
+                moved = here + fraction[i, b] * (0.5 * (z[0, w] + z[0, w + 2]) - here)
+            else:
+                moved = here + step[i, b]
+            moved = complex(min(max(moved.real, lo.real), hi.real), min(max(moved.imag, lo.imag), hi.imag))
+            c, total_l, pen, l1, l2, s1, s2 = _move_one(
+                z, seg_length, seg_penalty, length, penalty, 0, w, moved, bound, raster, origin,
+                inv_cell, ny, t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight)
+            if c < chosen_cost:
+                chosen_cost = c
+                chosen = (total_l, pen, l1, l2, s1, s2)
+                chosen_w = w
+                chosen_point = moved
+        if chosen_cost <= threshold:
+            w = chosen_w
+            z[0, w + 1] = chosen_point
+            length[0], penalty[0] = chosen[0], chosen[1]
+            seg_length[0, w], seg_length[0, w + 1] = chosen[2], chosen[3]
+            seg_penalty[0, w], seg_penalty[0, w + 1] = chosen[4], chosen[5]
+            cost[0] = chosen_cost
+            if chosen_cost < best_cost:
+                best_cost = chosen_cost
+                best_z[:] = z[0]
+        history[v] = cost[0]
+        iteration += 1
+    return best_cost, iteration
 
 
 # --------------------------------------------------------------------------- the problem
@@ -376,45 +527,44 @@ class PathProblem:
         """Score candidates that move one waypoint each (complex ``point``, already in bounds).
 
         ``cost`` is exact for candidates whose cheap bound (1 + sampled E) * L is below ``bound``
-        (per candidate), otherwise it is that lower bound, which is >= ``bound``.
+        (per candidate), otherwise it is that lower bound, which is >= ``bound``. One compiled call
+        (numba) for all candidates; it does what segment_length_sampled and segment_crossing do.
         """
         k = rows.shape[0]
-        n_seg = self.waypoints + 1
-        zi = rows * (n_seg + 1) + waypoint
-        si = rows * n_seg + waypoint
-        zf = scored.z.reshape(-1)
-        p = np.concatenate((zf.take(zi), point))
-        q = np.concatenate((point, zf.take(zi + 2)))
-        length, sampled = self.segment_length_sampled(p, q)
-        old_l = scored.seg_length.reshape(-1).take(si) + scored.seg_length.reshape(-1).take(si + 1)
-        old_p = scored.seg_penalty.reshape(-1).take(si) + scored.seg_penalty.reshape(-1).take(si + 1)
-        total_l = scored.length.take(rows) - old_l + length[:k] + length[k:]
-        penalty = scored.penalty.take(rows) - old_p + sampled[:k] + sampled[k:]
-        cost = (1.0 + penalty) * total_l
-        need = np.flatnonzero(cost < bound)
-        if need.size:
-            both = np.concatenate((need, need + k))
-            crossing = self.segment_crossing(p.take(both), q.take(both))
-            sampled[both] += crossing
-            penalty[need] += crossing[:need.size] + crossing[need.size:]
-            cost[need] = (1.0 + penalty[need]) * total_l[need]
-        return Proposal(rows, waypoint, point, cost, total_l, penalty, length[:k], length[k:],
-                        sampled[:k], sampled[k:])
+        o = self.obstacles
+        cost, length, penalty = np.empty(k), np.empty(k), np.empty(k)
+        seg_length, seg_penalty = np.empty(2 * k), np.empty(2 * k)
+        pair = np.empty(2 * k, dtype=np.intp)
+        _propose_kernel(scored.z, scored.seg_length, scored.seg_penalty, scored.length, scored.penalty,
+                        rows, waypoint, point, bound, o.raster, o.raster_origin, o.inv_cell, o.raster_ny,
+                        self._t, o.cap_a, o.cap_conj_e, o.cap_e2, o.cap_r, o.cap_re, o.cap_nxt,
+                        o.cap_weight, cost, length, penalty, seg_length, seg_penalty, pair)
+        return Proposal(rows, waypoint, point, cost, length, penalty, seg_length, seg_penalty, pair)
+
+    def late_acceptance(self, current: Scored, history: np.ndarray, iteration: int, waypoint: np.ndarray,
+                        pull: np.ndarray, fraction: np.ndarray, step: np.ndarray, best_z: np.ndarray,
+                        best_cost: float) -> tuple[float, int]:
+        """Run LAHC iterations (see lahc.py) on the one-row ``current`` in place, with the random
+        moves drawn by the caller (iterations x neighbours each); returns (best cost, iteration)."""
+        o = self.obstacles
+        return _lahc_kernel(current.z, current.seg_length, current.seg_penalty, current.length,
+                            current.penalty, current.cost, history, iteration, waypoint, pull, fraction,
+                            step, self._zlo, self._zhi, best_z, best_cost, o.raster, o.raster_origin,
+                            o.inv_cell, o.raster_ny, self._t, o.cap_a, o.cap_conj_e, o.cap_e2, o.cap_r,
+                            o.cap_re, o.cap_nxt, o.cap_weight)
 
     def accept(self, scored: Scored, proposal: Proposal, chosen: np.ndarray) -> None:
         """Apply the chosen candidates (indices into the proposal; at most one per source)."""
-        r = proposal.rows[chosen]
-        w = proposal.waypoint[chosen]
-        scored.z[r, w + 1] = proposal.point[chosen]
-        scored.seg_length[r, w] = proposal.l1[chosen]
-        scored.seg_length[r, w + 1] = proposal.l2[chosen]
-        scored.seg_penalty[r, w] = proposal.p1[chosen]
-        scored.seg_penalty[r, w + 1] = proposal.p2[chosen]
-        length = scored.seg_length[r].sum(axis=1)
-        penalty = scored.seg_penalty[r].sum(axis=1)
-        scored.length[r] = length
-        scored.penalty[r] = penalty
-        scored.cost[r] = (1.0 + penalty) * length
+        k = proposal.rows.shape[0]
+        r = proposal.rows.take(chosen)
+        both = np.concatenate((chosen, chosen + k))
+        pair = proposal.pair.take(both)
+        scored.z.reshape(-1)[pair[:chosen.size] + r + 1] = proposal.point.take(chosen)
+        scored.seg_length.reshape(-1)[pair] = proposal.seg_length.take(both)
+        scored.seg_penalty.reshape(-1)[pair] = proposal.seg_penalty.take(both)
+        scored.length[r] = proposal.length.take(chosen)
+        scored.penalty[r] = proposal.penalty.take(chosen)
+        scored.cost[r] = proposal.cost.take(chosen)
 
     # ---------------------------------------------------------------- initial colonies
 

@@ -1,0 +1,116 @@
+"""Contract tests over every optimiser (abc, lahc, habc) and their parameters."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from habc_mission.errors import InputError
+from habc_mission.geometry import path_is_clear
+from habc_mission.planning import habc, lahc
+from habc_mission.planning.abc import ABCParameters
+from habc_mission.planning.habc import HABC, HABCParameters
+from habc_mission.planning.lahc import LAHCParameters
+from habc_mission.planning.optimizer import ALGORITHMS, optimise, run
+from habc_mission.planning.problem import PathProblem
+from habc_mission.scenario import scenario_from_dict
+
+CYCLES = 60
+
+
+@pytest.fixture(scope="module")
+def simple():
+    """One block between start and goal: the straight line is blocked, both detours are short."""
+    scenario = scenario_from_dict({
+        "name": "simple", "origin": {"lat": 0.0, "lon": 0.0, "alt": 0.0},
+        "bounds": {"min": [-4.0, -4.0], "max": [4.0, 4.0]}, "flight": {"margin": 0.2},
+        "obstacles": [{"name": "block", "polygon": [[-0.5, -1.0], [0.5, -1.0], [0.5, 1.0], [-0.5, 1.0]]},
+                      {"name": "post", "circle": {"center": [2.0, 2.5], "radius": 0.5}}],
+        "cases": [{"id": "c", "start": [-3.0, 0.2], "goal": [3.0, -0.1]}],
+    })
+    return scenario, PathProblem.from_scenario(scenario, scenario.case("c"), waypoints=3)
+
+
+@pytest.mark.parametrize("name", ALGORITHMS)
+def test_each_optimiser_beats_random_search_with_the_same_budget(simple, name):
+    scenario, problem = simple
+    for seed in range(3):
+        result = optimise(name, problem, cycles=CYCLES, rng=np.random.default_rng(seed))
+        random = problem.cost(problem.uniform_colony(result.evaluations, np.random.default_rng(100 + seed))).min()
+        assert result.best_cost < random
+        assert path_is_clear(scenario, problem.path(result.best), 0.2)
+
+
+@pytest.mark.parametrize("name", ALGORITHMS)
+def test_same_seed_same_result_and_history_never_increases(simple, name):
+    _, problem = simple
+    a = optimise(name, problem, cycles=CYCLES, rng=np.random.default_rng(7))
+    b = optimise(name, problem, cycles=CYCLES, rng=np.random.default_rng(7))
+    c = optimise(name, problem, cycles=CYCLES, rng=np.random.default_rng(8))
+    assert np.array_equal(a.best, b.best) and a.convergence == b.convergence and a.evaluations == b.evaluations
+    assert not np.array_equal(a.best, c.best)
+    history = np.array(a.convergence)
+    assert len(history) == CYCLES and np.all(np.diff(history) <= 0)
+    assert history[-1] == a.best_cost
+    assert problem.cost(a.best[None, :])[0] == pytest.approx(a.best_cost, rel=1e-9)
+
+
+def test_habc_refines_with_lahc_every_cycle_when_lp_is_one(simple, monkeypatch):
+    _, problem = simple
+    calls = []
+    real = lahc.refine
+
+    def counting(*args, **kwargs):
+        calls.append(1)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(habc.lahc, "refine", counting)
+    optimiser = HABC(HABCParameters(lp=1.0, lahc=LAHCParameters(refine_iterations=3)))
+    state = optimiser.init(problem, np.random.default_rng(0))
+    for _ in range(10):
+        optimiser.step(state)
+    assert len(calls) == 10 and state.refinements == 10
+    never = HABC(HABCParameters(lp=0.0))
+    state = never.init(problem, np.random.default_rng(0))
+    for _ in range(10):
+        never.step(state)
+    assert state.refinements == 0
+
+
+def test_lahc_refinement_never_returns_a_worse_solution(simple):
+    _, problem = simple
+    rng = np.random.default_rng(4)
+    for _ in range(5):
+        start = problem.score(problem.spread_colony(1, rng))
+        refined, used = lahc.refine(problem, start, LAHCParameters(), rng, iterations=20)
+        assert refined.cost[0] <= start.cost[0] and used == 20 * LAHCParameters().neighbours
+
+
+def test_run_loop_owns_the_cycles(simple):
+    _, problem = simple
+    result = run(HABC(), problem, cycles=5, rng=np.random.default_rng(0))
+    assert len(result.convergence) == 5 and result.evaluations > 5 * 2 * 20
+
+
+@pytest.mark.parametrize("make, field", [
+    (lambda: ABCParameters(bees=1), "bees"),
+    (lambda: ABCParameters(limit=0), "limit"),
+    (lambda: ABCParameters(initialisation="grid"), "initialisation"),
+    (lambda: LAHCParameters(history=0), "history"),
+    (lambda: LAHCParameters(neighbours=0), "neighbours"),
+    (lambda: LAHCParameters(pull=1.5), "pull"),
+    (lambda: LAHCParameters(step_min_m=0.0), "step_min_m"),
+    (lambda: HABCParameters(lp=1.5), "lp"),
+])
+def test_parameters_are_checked_on_construction(make, field):
+    with pytest.raises(InputError, match=field):
+        make()
+
+
+def test_optimise_rejects_unknown_names_and_bad_budgets(simple):
+    _, problem = simple
+    with pytest.raises(InputError, match="unknown algorithm"):
+        optimise("pso", problem, rng=np.random.default_rng(0))
+    with pytest.raises(InputError, match="cycles"):
+        optimise("abc", problem, cycles=0, rng=np.random.default_rng(0))
+    with pytest.raises(InputError, match="rng"):
+        optimise("abc", problem, rng=42)

@@ -1,0 +1,153 @@
+"""The path problem: Eq. (1)-(2) against hand-computed values, the exact crossing term, Eq. (6)-(7),
+incremental scoring against scoring from scratch."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from habc_mission.errors import InputError
+from habc_mission.geometry import segments_clear
+from habc_mission.planning.problem import (CLEARANCE_EPSILON_M, PathProblem, fitness,
+                                           onlooker_probabilities)
+from habc_mission.scenario import CURVE_VERTICES, Case, load_scenario, bundled_scenarios, scenario_from_dict
+
+
+def make_scenario(obstacles, cases=None, margin=0.0, bounds=((-3.0, -3.0), (3.0, 3.0))):
+    return scenario_from_dict({
+        "name": "t", "origin": {"lat": 0.0, "lon": 0.0, "alt": 0.0},
+        "bounds": {"min": list(bounds[0]), "max": list(bounds[1])},
+        "flight": {"margin": margin},
+        "obstacles": obstacles,
+        "cases": cases or [{"id": "c", "start": [-2.0, 0.0], "goal": [2.0, 0.0]}],
+    })
+
+
+@pytest.fixture(scope="module")
+def paper():
+    return load_scenario(bundled_scenarios()["paper"])
+
+
+def test_straight_path_without_obstacles_costs_its_length():
+    scenario = make_scenario([], cases=[{"id": "c", "start": [-2.0, -1.0], "goal": [2.0, 2.0]}])
+    problem = PathProblem.from_scenario(scenario, scenario.case("c"), waypoints=3)
+    on_line = np.array([[-1.0, -0.25, 0.0, 0.5, 1.0, 1.25]])
+    assert problem.cost(on_line)[0] == pytest.approx(5.0, abs=1e-12)
+    bent = np.array([[-2.0, 2.0, 2.0, 2.0, 2.0, 2.0]])  # start -> (-2, 2) -> goal: 3 + 4
+    assert problem.cost(bent)[0] == pytest.approx(7.0, abs=1e-12)
+
+
+def test_cost_of_a_path_through_a_circle_matches_the_hand_computation():
+    # Circle centre (0, 0.1), radius 0.8, k = 100, margin 0. Path (-2,0) -> (0,0) -> (2,0), 4 samples
+    # per segment at x = -2, -1.5, -1, -0.5 | 0, 0.5, 1, 1.5 (cell centres of the 2 cm raster).
+    # Inside: x = -0.5 (d = sqrt(0.26)), 0 (d = 0.1), 0.5 (d = sqrt(0.26)).
+    scenario = make_scenario([{"name": "c", "circle": {"center": [0.0, 0.1], "radius": 0.8}}])
+    problem = PathProblem.from_scenario(scenario, scenario.case("c"), waypoints=1, margin_m=0.0,
+                                        samples_per_segment=4)
+    length, sampled, exact = problem.terms(np.array([[0.0, 0.0]]))
+    assert length[0] == pytest.approx(4.0)
+    assert sampled[0] == pytest.approx(100 / math.sqrt(0.26) + 100 / 0.1 + 100 / math.sqrt(0.26), rel=1e-9)
+    # Both segments touch the circle; each adds k / rho, rho = circumscribed radius + epsilon.
+    rho = 0.8 / math.cos(math.pi / CURVE_VERTICES) + CLEARANCE_EPSILON_M
+    assert exact[0] == pytest.approx(2 * 100 / rho, rel=1e-9)
+    assert problem.cost(np.array([[0.0, 0.0]]))[0] == pytest.approx((1 + sampled[0] + exact[0]) * 4.0)
+
+
+def test_a_thin_crossing_the_samples_miss_still_costs_more_than_a_clear_detour():
+    # A 2 cm wall across the straight line; one sample per segment cannot land in it.
+    wall = {"name": "wall", "polygon": [[-0.01, -1.0], [0.01, -1.0], [0.01, 1.0], [-0.01, 1.0]]}
+    scenario = make_scenario([wall])
+    problem = PathProblem.from_scenario(scenario, scenario.case("c"), waypoints=1, margin_m=0.0,
+                                        samples_per_segment=1)
+    crossing = np.array([[-1.0, 0.0]])  # samples at (-2, 0) and (-1, 0): both clear
+    detour = np.array([[0.0, 1.2]])
+    length, sampled, exact = problem.terms(crossing)
+    assert sampled[0] == 0.0 and exact[0] > 0.0
+    assert problem.cost(crossing)[0] > 10 * problem.cost(detour)[0]
+    assert problem.cost(detour)[0] == pytest.approx(2 * math.hypot(2.0, 1.2))
+
+
+def test_clipping_a_corner_inside_the_margin_is_penalised():
+    square = {"name": "sq", "polygon": [[-0.5, -0.5], [0.5, -0.5], [0.5, 0.5], [-0.5, 0.5]]}
+    scenario = make_scenario([square], margin=0.3)
+    problem = PathProblem.from_scenario(scenario, scenario.case("c"), waypoints=1)
+    # Passes 0.2 m from the corner (0.5, 0.5): clear of the square, not of its 0.3 m margin.
+    near = 0.5 + 0.2 / math.sqrt(2)
+    corner = np.array([[near, near]])
+    z = problem.points(corner)[0]
+    assert problem.segment_crossing(z[:-1], z[1:]).sum() > 0
+    assert not segments_clear(scenario, problem.path(corner[0])[:-1], problem.path(corner[0])[1:], 0.3).all()
+
+
+def test_exact_term_catches_every_segment_shapely_finds_blocked(paper):
+    rng = np.random.default_rng(3)
+    a = rng.uniform(paper.bounds_min, paper.bounds_max, (4000, 2))
+    b = np.clip(a + rng.normal(0, 1.5, a.shape), paper.bounds_min, paper.bounds_max)
+    for margin in (0.0, 0.2):
+        problem = PathProblem.from_scenario(paper, paper.cases[0], margin_m=margin)
+        crossing = problem.segment_crossing(a[:, 0] + 1j * a[:, 1], b[:, 0] + 1j * b[:, 1])
+        blocked = ~segments_clear(paper, a, b, margin)
+        # Segments lying wholly inside an obstacle are the sampled term's job (a path reaches
+        # them only through a segment that touches an edge); the exact term covers the rest.
+        from shapely import contains, linestrings
+        lines = linestrings(np.stack([a, b], axis=1))
+        inside = np.zeros(len(a), dtype=bool)
+        for obstacle in paper.obstacles:
+            inside |= contains(obstacle.inflated(margin), lines)
+        assert np.all(crossing[blocked & ~inside] > 0)
+        assert blocked.sum() > 500  # the test does exercise blocked segments
+
+
+def test_incremental_proposals_agree_with_scoring_from_scratch(paper):
+    problem = PathProblem.from_scenario(paper, paper.case("case1"), waypoints=4)
+    rng = np.random.default_rng(0)
+    scored = problem.score(problem.spread_colony(12, rng))
+    rows = rng.integers(0, 12, 12)
+    waypoint = rng.integers(0, 4, 12)
+    point = problem.clip_points(scored.z[rows, waypoint + 1] + rng.normal(0, 0.5, 12) + 1j * rng.normal(0, 0.5, 12))
+    proposal = problem.propose(scored, rows, waypoint, point, np.full(12, np.inf))
+    moved = scored.x[rows].copy()
+    moved.view(complex)[np.arange(12), waypoint] = point
+    assert proposal.cost == pytest.approx(problem.cost(moved), rel=1e-12)
+    chosen = np.unique(rows, return_index=True)[1]
+    problem.accept(scored, proposal, chosen)
+    assert scored.cost == pytest.approx(problem.cost(scored.x), rel=1e-12)
+
+
+def test_proposals_above_the_bound_report_a_lower_bound(paper):
+    problem = PathProblem.from_scenario(paper, paper.case("case1"), waypoints=4)
+    scored = problem.score(problem.spread_colony(8, np.random.default_rng(1)))
+    rows, waypoint = np.arange(8), np.zeros(8, dtype=np.intp)
+    point = scored.z[:, 1] + 0.3
+    exact = problem.propose(scored, rows, waypoint, point, np.full(8, np.inf)).cost
+    lazy = problem.propose(scored, rows, waypoint, point, np.zeros(8)).cost
+    assert np.all(lazy <= exact + 1e-9)
+
+
+def test_fitness_eq6_both_branches_and_probabilities_eq7():
+    assert fitness(np.array([0.0, 3.0]))[1] == pytest.approx(0.25)
+    assert fitness(np.array([0.0]))[0] == 1.0
+    assert fitness(np.array([-2.0]))[0] == pytest.approx(3.0)
+    p = onlooker_probabilities(fitness(np.array([1.0, 3.0, 9.0, 0.5])))
+    assert p.sum() == pytest.approx(1.0)
+    assert p[0] > p[1] > p[2] and p[3] == p.max()
+
+
+def test_paths_start_and_goal_and_colonies_inside_the_bounds(paper):
+    problem = PathProblem.from_scenario(paper, paper.case("case4"), waypoints=5)
+    rng = np.random.default_rng(2)
+    for colony in (problem.uniform_colony(50, rng), problem.spread_colony(50, rng)):
+        assert colony.shape == (50, problem.dimension)
+        assert np.all(colony >= problem.lower) and np.all(colony <= problem.upper)
+    path = problem.path(colony[0])
+    assert path.shape == (7, 2)
+    assert tuple(path[0]) == paper.case("case4").start and tuple(path[-1]) == paper.case("case4").goal
+    assert problem.lower[:2] == pytest.approx(paper.bounds_min) and problem.upper[1::2].max() == paper.bounds_max[1]
+
+
+@pytest.mark.parametrize("kwargs, field", [({"waypoints": 0}, "waypoints"), ({"margin_m": -1.0}, "margin_m"),
+                                           ({"samples_per_segment": 0}, "samples_per_segment")])
+def test_bad_problem_settings_name_the_field(paper, kwargs, field):
+    with pytest.raises(InputError, match=field):
+        PathProblem.from_scenario(paper, paper.cases[0], **kwargs)
