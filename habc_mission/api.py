@@ -20,6 +20,11 @@ from .planning.plan import Plan, PlannerSettings
 from .scenario import Scenario, bundled_scenarios, load_scenario
 
 DEFAULT_SEED = 1
+# Map colours (RGB) and line widths for ground-station drawings (map_shapes).
+OBSTACLE_STYLE = ((255, 64, 64), 3)
+MARGIN_STYLE = ((255, 160, 0), 1)
+PATH_STYLE = ((0, 200, 255), 2)
+TRACK_STYLE = ((0, 255, 0), 2)
 
 
 def load(scenario: str | Path | Scenario) -> Scenario:
@@ -148,13 +153,13 @@ def map_shapes(scenario: Scenario, plan: Plan | None, track=()):
     shapes = []
     for obstacle in scenario.obstacles:
         shapes.append((f"obstacle {obstacle.name}", to_latlon(obstacle.geometry.exterior.coords),
-                       (255, 64, 64), 3))
+                       *OBSTACLE_STYLE))
         shapes.append((f"margin {obstacle.name}",
-                       to_latlon(obstacle.inflated(scenario.margin_m).exterior.coords), (255, 160, 0), 1))
+                       to_latlon(obstacle.inflated(scenario.margin_m).exterior.coords), *MARGIN_STYLE))
     if plan is not None:
-        shapes.append((f"path {plan.case}", to_latlon(plan.waypoints), (0, 200, 255), 2))
+        shapes.append((f"path {plan.case}", to_latlon(plan.waypoints), *PATH_STYLE))
     if len(track) > 1:
-        shapes.append(("track", to_latlon([(x, y) for _, x, y in track]), (0, 255, 0), 2))
+        shapes.append(("track", to_latlon([(x, y) for _, x, y in track]), *TRACK_STYLE))
     return shapes
 
 

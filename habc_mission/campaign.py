@@ -29,7 +29,7 @@ from pathlib import Path
 from typing import Callable, Sequence
 
 from . import api
-from .errors import ClearanceViolation, HabcError, InputError, LinkError, NoPathError
+from .errors import ClearanceViolation, HabcError, InputError, LinkError
 from .scenario import Scenario
 
 Point2 = tuple[float, float]

@@ -36,10 +36,6 @@ from .link.connection import Endpoint, MavlinkClient
 
 START_TOLERANCE_M = 2.0  # vehicle position vs the case's start before an upload without anchoring
 SHOW_LAYER = "HABC"
-OBSTACLE_COLOUR = (255, 64, 64)
-MARGIN_COLOUR = (255, 160, 0)
-PATH_COLOUR = (0, 200, 255)
-TRACK_COLOUR = (0, 255, 0)
 
 
 class MavproxyLink(MavlinkClient):
