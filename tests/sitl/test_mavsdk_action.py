@@ -72,3 +72,41 @@ async def _arm_takeoff_land(emulator):
             assert emulator.vehicle.landed and emulator.vehicle.state.d_m == 0.0
     finally:
         mavsdk.destroy()
+
+
+def test_goto_hold_and_return_to_launch(emulator):
+    asyncio.run(_goto_hold_rtl(emulator))
+
+
+async def _goto_hold_rtl(emulator):
+    ap = emulator.config.autopilot == "ardupilot"
+    mavsdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+    try:
+        await mavsdk.add_any_connection(f"tcpout://127.0.0.1:{emulator.tcp_port}")
+        system = await mavsdk.first_autopilot(timeout_s=10.0)
+        telemetry, action = TelemetryAsync(system), ActionAsync(system)
+        for set_rate in (telemetry.set_rate_health, telemetry.set_rate_position,
+                         telemetry.set_rate_in_air):
+            await set_rate(5.0)
+        await asyncio.wait_for(first(telemetry.subscribe_health_all_ok(), bool), timeout=20)
+        await action.set_takeoff_altitude(5.0)
+        await action.arm()
+        await action.takeoff()
+        await asyncio.wait_for(first(telemetry.subscribe_position(),
+                                     lambda p: p.relative_altitude_m > 4.5), timeout=30)
+        await asyncio.sleep(0.3)  # PX4: AUTO.TAKEOFF hands over to AUTO.LOITER
+        lat = HOME[0] + 20.0 / 111_320.0  # 20 m north
+        await action.goto_location(lat, HOME[1], HOME[2] + 8.0, float("nan"))
+        await asyncio.wait_for(first(telemetry.subscribe_position(),
+                                     lambda p: abs(p.latitude_deg - lat) < 3e-6
+                                     and abs(p.relative_altitude_m - 8.0) < 0.5), timeout=30)
+        assert emulator.vehicle.mode_name == ("GUIDED" if ap else "AUTO.LOITER")
+        await action.hold()
+        assert emulator.vehicle.mode_name in (("BRAKE", "LOITER") if ap else ("AUTO.LOITER",))
+        await action.return_to_launch()
+        await asyncio.wait_for(first(telemetry.subscribe_armed(), lambda armed: not armed), timeout=60)
+        with emulator.lock:
+            n, e, d = emulator.vehicle.state.pos
+        assert abs(n) < 0.5 and abs(e) < 0.5 and d == 0.0
+    finally:
+        mavsdk.destroy()
