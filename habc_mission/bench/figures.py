@@ -75,9 +75,10 @@ def environment(scenario: Scenario, cases: list[str], margin_m: float, path: Pat
     return _save(plt, fig, path)
 
 
-def convergence(traces: list[dict], variant: str, cases: list[str], path: Path,
-                algorithms=("abc", "habc")) -> Path | None:
-    """Fig. 4: mean best cost per cycle over the runs, band from the 10th to the 90th percentile."""
+def convergence(traces: list[dict], variant: str, cases: list[str], optima: dict[str, float | None],
+                path: Path, algorithms=("abc", "habc")) -> Path | None:
+    """Fig. 4: mean best cost per cycle over the runs, band from the 10th to the 90th percentile,
+    as a ratio to the case's exact optimum when known (the cost is the path length once clear)."""
     curves: dict[tuple[str, str], list] = defaultdict(list)
     for trace in traces:
         if trace["variant"] == variant and trace["algorithm"] in algorithms and trace["convergence"]:
@@ -92,16 +93,21 @@ def convergence(traces: list[dict], variant: str, cases: list[str], path: Path,
             if not runs:
                 continue
             length = min(len(r) for r in runs)
-            data = np.array([[v for _, v in r[:length]] for r in runs])
+            data = np.array([[v for _, v in r[:length]] for r in runs]) / (optima.get(case) or 1.0)
             cycles = [c for c, _ in runs[0][:length]]
             colour = COLOURS.get(algorithm)
             ax.plot(cycles, data.mean(axis=0), color=colour, label=algorithm.upper(), linewidth=1.2)
             low, high = np.percentile(data, [10, 90], axis=0)
             ax.fill_between(cycles, low, high, color=colour, alpha=0.2, linewidth=0)
-        ax.set_yscale("log")
+        if optima.get(case):
+            ax.axhline(1.0, color="black", linewidth=0.6, linestyle="--")
+            ax.set_ylim(0.99, 1.5)
+            ax.set_ylabel("best cost / exact optimum", fontsize=7)
+        else:
+            ax.set_yscale("log")
+            ax.set_ylabel("best cost", fontsize=7)
         ax.set_title(case, fontsize=9)
         ax.set_xlabel("cycle", fontsize=7)
-        ax.set_ylabel("best cost", fontsize=7)
         ax.tick_params(labelsize=7)
     axes[0].legend(fontsize=7)
     fig.suptitle(f"Mean convergence over runs, band 10-90 % ({variant})", fontsize=10)
@@ -117,13 +123,13 @@ def sd_per_case(summary_block: dict, paper: dict | None, path: Path) -> Path | N
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(8, 3.6), layout="constrained")
     x = np.arange(len(cases))
-    for offset, algorithm in ((-0.2, "abc"), (0.2, "habc")):
+    for offset, algorithm, marker in ((-0.2, "abc", "D"), (0.2, "habc", "s")):
         sd = [summary_block["cases"][c]["algorithms"].get(algorithm, {}).get("sd_m", np.nan) for c in cases]
         ax.bar(x + offset, np.maximum(sd, 1e-4), width=0.4, color=COLOURS[algorithm],
                label=f"{algorithm.upper()} (ours)")
         if paper:
             theirs = [paper.get(c, {}).get(algorithm, {}).get("sd_m", np.nan) for c in cases]
-            ax.plot(x + offset, theirs, "D", markerfacecolor="none", markeredgecolor="black",
+            ax.plot(x + offset, theirs, marker, linestyle="none", markerfacecolor="none", markeredgecolor="black",
                     markersize=5, label=f"{algorithm.upper()} (paper)")
     ax.set_xticks(x, [c.removeprefix("case") for c in cases])
     ax.set_xlabel("case")

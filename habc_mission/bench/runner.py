@@ -302,7 +302,8 @@ def _figures(config: BenchConfig, summary: dict, rows, traces, directory: Path,
         mine = [t for t in traces if t["variant"] == label]
         if margin not in drawn_convergence:
             drawn_convergence[margin] = label
-            jobs[f"convergence:{label}"] = (figures.convergence, mine, label, cases,
+            optima = {case: entry["optimum_m"] for case, entry in block["cases"].items()}
+            jobs[f"convergence:{label}"] = (figures.convergence, mine, label, cases, optima,
                                             out_dir / f"fig4-convergence-margin{margin:g}.png")
         jobs[f"sd:{label}"] = (figures.sd_per_case, block, paper if margin == 0 else None,
                                out_dir / f"fig5-sd-{slug}.png")
