@@ -122,4 +122,27 @@ def upload_plan(scenario, plan, args, *, say=None) -> None:
     with open_link(options) as client:
         mission = plan_to_mission(plan, scenario, autopilot=client.autopilot, end=args.end,
                                   scale=args.scale, fence=args.fence)
+        _warn_if_home_elsewhere(client, scenario, plan, args.scale)
         upload_mission(client, mission, say=say)
+
+
+HOME_WARNING_M = 2.0
+
+
+def _warn_if_home_elsewhere(client, scenario, plan, scale: float) -> None:
+    """The mission is placed at the scenario's coordinates; say so if the vehicle's home is not at
+    the case's start (``fly --anchor-at-home`` moves the map instead)."""
+    import math
+
+    from ..errors import LinkTimeout
+    from ..mission import geodetic_to_local
+    try:
+        lat, lon, _ = client.home()
+    except LinkTimeout:
+        return
+    x, y = geodetic_to_local(lat, lon, scenario.origin)
+    sx, sy = (c * scale for c in plan.waypoints[0])
+    off = math.hypot(float(x) - sx, float(y) - sy)
+    if off > HOME_WARNING_M:
+        print(f"habc-mission: warning: vehicle home is {off:.0f} m from the start of {plan.case}; "
+              "the mission is placed at the scenario's coordinates", file=sys.stderr)

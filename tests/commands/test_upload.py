@@ -27,8 +27,10 @@ def _read_back(conn: str, mission_type: int = 0):
 
 def test_plan_upload_with_fence_is_verified(vehicle, capsys):
     code = cli.main(["plan", "--scenario", "case2", "--seed", "1", "--upload", vehicle, "--fence", "--end", "rtl"])
-    out = capsys.readouterr().out
+    captured = capsys.readouterr()
+    out = captured.out
     assert code == 0, out
+    assert "warning: vehicle home is" in captured.err  # the emulator sits at ArduPilot's SITL home
     scenario, case = resolve("case2", None)
     expected = M.plan_to_mission(require_feasible(plan(scenario, case.id, seed=1)), scenario, end="rtl", fence=True)
     assert f"uploaded {len(expected.items)} items, verified" in out
