@@ -19,6 +19,8 @@ from typing import Callable
 
 import numpy as np
 
+from ..geometry import path_length_m
+from ..planning.plan import PlannerSettings, shortcut_path
 from ..scenario import Scenario
 
 Planner = Callable  # (scenario, case_id, PlannerSettings, seed) -> Plan
@@ -102,9 +104,6 @@ def run_chunk(planner: Planner, scenario: Scenario, tasks: list[Task]) -> list[R
 
 
 def run_task(planner: Planner, scenario: Scenario, task: Task) -> RunResult:
-    from ..geometry import path_length_m
-    from ..planning.plan import shortcut_path
-
     plan = _call_planner(planner, scenario, task)
     raw = np.asarray(plan.waypoints, dtype=float)
     converge = cycles_to_converge(plan.convergence)
@@ -140,8 +139,6 @@ def _call_planner(planner: Planner, scenario: Scenario, task: Task):
 
         return plan_peer(scenario, task.case, task.algorithm, margin_m=task.margin_m,
                          time_limit_s=task.time_limit_s or 0.1, seed=task.seed)
-    from ..planning.plan import PlannerSettings
-
     settings = PlannerSettings(algorithm=task.algorithm, bees=task.bees, cycles=task.cycles,
                                waypoints=task.waypoints, shortcut=False, margin_m=task.margin_m,
                                lp=task.lp)
