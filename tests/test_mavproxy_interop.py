@@ -156,3 +156,20 @@ def test_errors_are_console_lines_and_the_module_keeps_working(mavproxy):
     mavproxy.run("habc plan case99", r"^habc: error: .*unknown case 'case99'")
     mavproxy.run("habc plan case1 --bees 1", r"^habc: error: bees \(--bees\) must be an integer")
     mavproxy.run("habc status", r"^habc: vehicle: ardupilot mode \w+ (armed|disarmed)$")
+
+
+def test_the_same_commands_fly_the_px4_personality(scenario, tmp_path):
+    from sitl.server import Emulator, SitlConfig
+
+    lat, lon, alt = local_to_geodetic(*scenario.case("case1").start, scenario.origin)
+    config = SitlConfig(autopilot="px4", home=(float(lat), float(lon), float(alt), 0.0), speedup=SPEEDUP,
+                        listen="tcp:127.0.0.1:0")
+    with Emulator(config) as px4, MavproxySession(f"tcp:127.0.0.1:{px4.tcp_port}", tmp_path) as session:
+        session.expect(r"Detected vehicle 1:1", timeout_s=30)
+        session.run("module load habc_mission.mavproxy_habc", r"^Loaded module habc_mission\.mavproxy_habc$")
+        session.run("habc plan case1", r"^habc: planned case1", timeout_s=60)
+        session.run("habc upload", r"^habc: uploaded \d+ items, verified$", timeout_s=30)
+        mark = session.send("habc fly --timeout 60")
+        verdict = session.expect(r"^habc: (PASS|FAIL)", since=mark, timeout_s=90)
+        assert verdict.group(1) == "PASS", "\n".join(session.transcript(mark))
+        session.run("habc status", r"^habc: vehicle: px4 mode ")
