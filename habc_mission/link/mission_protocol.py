@@ -18,7 +18,7 @@ import math
 import time
 from dataclasses import replace
 
-from ..errors import LinkTimeout, MissionRejected
+from ..errors import LinkError, LinkTimeout, MissionRejected
 from .connection import MavlinkClient, mavlink2
 from .items import FENCE, MISSION, RALLY, MissionItem
 
@@ -92,6 +92,9 @@ def upload(client: MavlinkClient, items: list[MissionItem], *, mission_type: int
                                      autopilot=client.autopilot):
                     return
                 raise LinkTimeout(str(lost)) from None
+            except LinkTimeout:
+                _cancel_upload(client, mission_type)
+                raise
             except MissionRejected as error:
                 # NO_SPACE before any item was requested: ArduPilot's storage is not ready yet.
                 if (error.result_name == "MAV_MISSION_NO_SPACE" and getattr(error, "before_items", False)
@@ -103,6 +106,19 @@ def upload(client: MavlinkClient, items: list[MissionItem], *, mission_type: int
 
 class _AckLost(LinkTimeout):
     """Internal: the upload sent every item but saw no final MISSION_ACK."""
+
+
+def _cancel_upload(client: MavlinkClient, mission_type: int, copies: int = 3) -> None:
+    """Giving up an upload: MISSION_ACK(OPERATION_CANCELLED) (mavlink.io mission protocol,
+    "Canceling Operations") so the vehicle drops the transfer and keeps its old list at once,
+    instead of denying reads until its own timeout. Best effort, a few copies for a lossy link."""
+    msg = client.conn.mav.mission_ack_encode(client.target_system, client.target_component,
+                                             mavlink2.MAV_MISSION_OPERATION_CANCELLED, mission_type)
+    for _ in range(copies):
+        try:
+            client.send(msg)
+        except LinkError:
+            return
 
 
 def _upload_once(client, items, mission_type, timeout_s, retries) -> None:
