@@ -9,6 +9,7 @@ methods documented on ``sitl.vehicle.Vehicle`` (state, limits, home, store, mess
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from typing import TYPE_CHECKING
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
@@ -55,11 +56,12 @@ class Fly:
     """Follow a Path of legs; the vehicle faces the direction of travel."""
 
     def __init__(self, v: "Vehicle", end: Vec3, *, v_start: float | None = None,
-                 start: Vec3 | None = None) -> None:
+                 start: Vec3 | None = None, limits=None) -> None:
         start = start if start is not None else v.state.pos
         if v_start is None:
             v_start = _speed_towards(v, start, end)
-        self.path = Path(Leg(start, end, v.leg_limits(), v_start=v_start))
+        self._fixed_limits = limits
+        self.path = Path(Leg(start, end, limits or v.leg_limits(), v_start=v_start))
         self.yaw = v.state.yaw_rad
         self._limits_version = v.limits_version
 
@@ -68,7 +70,7 @@ class Fly:
         return self.path.leg.end
 
     def tick(self, v: "Vehicle", dt: float) -> Setpoint:
-        if v.limits_version != self._limits_version:
+        if v.limits_version != self._limits_version and self._fixed_limits is None:
             self._limits_version = v.limits_version
             self.path.replan(v.leg_limits())
         self.path.advance(dt)
@@ -97,8 +99,9 @@ class Takeoff:
     def __init__(self, v: "Vehicle", alt_m: float) -> None:
         s = v.state
         self.target_alt_m = alt_m
+        climb = replace(v.leg_limits(), speed_up=v.limits.takeoff_speed_m_s)
         self.fly = Fly(v, (s.n_m, s.e_m, v.home_ned[2] - alt_m), v_start=0.0,
-                       start=(s.n_m, s.e_m, min(s.d_m, 0.0)))
+                       start=(s.n_m, s.e_m, min(s.d_m, 0.0)), limits=climb)
 
     def tick(self, v: "Vehicle", dt: float) -> Setpoint:
         return self.fly.tick(v, dt)

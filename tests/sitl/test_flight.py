@@ -286,3 +286,14 @@ def test_low_battery_failsafe(gcs):
     assert battery.charge_state in (M.MAV_BATTERY_CHARGE_STATE_LOW, M.MAV_BATTERY_CHARGE_STATE_CRITICAL)
     texts = [m.text for m in of_type(gcs.log, "STATUSTEXT")]
     assert any(t.startswith("Battery 1 is low" if ap else "Critical battery level") for t in texts)
+
+
+@pytest.mark.parametrize("climb_m_s", [1.0, 2.0])
+def test_climb_rate_parameter_limits_the_takeoff(gcs, climb_m_s):
+    ap = gcs.emu.config.autopilot == "ardupilot"
+    name, value = ("WPNAV_SPEED_UP", climb_m_s * 100) if ap else ("MPC_TKO_SPEED", climb_m_s)
+    gcs.conn.mav.param_set_send(1, 1, name.encode(), value, M.MAV_PARAM_TYPE_REAL32)
+    gcs.wait("PARAM_VALUE", f"PARAM_VALUE.param_id == '{name}'")
+    arm_and_takeoff(gcs, 12.0)
+    top = max(-r[9] for r in gcs.emu.vehicle.truth_track)
+    assert top == pytest.approx(climb_m_s, rel=0.05)

@@ -46,8 +46,9 @@ async def _arm_takeoff_land(emulator):
             await set_rate(5.0)
 
         await asyncio.wait_for(first(telemetry.subscribe_health_all_ok(), bool), timeout=20)
-        health = await telemetry.health()
-        assert health.is_global_position_ok and health.is_home_position_ok and health.is_armable
+        health = await asyncio.wait_for(first(telemetry.subscribe_health(),
+                                              lambda h: h.is_armable), timeout=10)
+        assert health.is_global_position_ok and health.is_home_position_ok
         home = await asyncio.wait_for(first(telemetry.subscribe_home()), timeout=10)
         assert (home.latitude_deg, home.longitude_deg) == pytest.approx(HOME[:2], abs=1e-6)
         assert home.absolute_altitude_m == pytest.approx(HOME[2], abs=0.1)
@@ -88,7 +89,8 @@ async def _goto_hold_rtl(emulator):
         for set_rate in (telemetry.set_rate_health, telemetry.set_rate_position,
                          telemetry.set_rate_in_air):
             await set_rate(5.0)
-        await asyncio.wait_for(first(telemetry.subscribe_health_all_ok(), bool), timeout=20)
+        await asyncio.wait_for(first(telemetry.subscribe_health(), lambda h: h.is_armable),
+                               timeout=20)
         await action.set_takeoff_altitude(5.0)
         await action.arm()
         await action.takeoff()
