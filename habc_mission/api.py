@@ -121,6 +121,10 @@ def vehicle_position(client, *, timeout_s: float = 5.0):
     if msg is None:
         msg = commands.request_message(client, mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
                                        timeout_s=timeout_s)
+    if msg.lat == 0 and msg.lon == 0:
+        from .errors import LinkError
+
+        raise LinkError("the vehicle reports no position yet (lat/lon 0): wait for its GPS fix")
     return msg
 
 

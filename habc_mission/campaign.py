@@ -319,6 +319,9 @@ class _Target:
         """Put the vehicle on the ground at the case's start; the scenario to fly it on."""
         raise NotImplementedError
 
+    def recover(self) -> None:
+        """After a failed case: bring the vehicle down if it can be (best effort)."""
+
 
 class _VehicleTarget(_Target):
     """A real autopilot (or SITL) at a connection string."""
@@ -332,10 +335,10 @@ class _VehicleTarget(_Target):
 
     def prepare(self, scenario: Scenario, case) -> Scenario:
         link = self.client.link
-        _wait_disarmed(link, timeout_s=30.0)
+        _wait_disarmed(link, timeout_s=LANDING_WAIT_S)
+        lat, lon, _ = _wait_home(self.client, timeout_s=self.settings.connect_timeout_s)
         if self.settings.anchor_at_vehicle:
             return api.anchor_at_vehicle(scenario, case, link)
-        lat, lon, _ = self.client.home()
         x, y = api.geodetic_to_local_xy(scenario, lat, lon)
         off = math.hypot(x - case.start[0], y - case.start[1])
         if off > START_TOLERANCE_M:
@@ -344,8 +347,20 @@ class _VehicleTarget(_Target):
                              "restart the SITL with its home at the start")
         return scenario
 
+    def recover(self) -> None:
+        """A failed case may leave the vehicle flying (the guard's RTL, a failsafe): land it."""
+        from .link import commands
+
+        link = self.client.link
+        if link.armed:
+            try:
+                commands.land(link)
+            except HabcError:
+                pass
+
 
 START_TOLERANCE_M = 0.5
+LANDING_WAIT_S = 120.0  # a real vehicle landing after a failed case (RTL or LAND from a few metres)
 
 
 def _home_at(scenario: Scenario, point) -> tuple[float, float, float, float]:
@@ -387,6 +402,20 @@ class _EmulatorTarget(_Target):
             super().close()
         finally:
             self.emulator.stop()
+
+
+def _wait_home(client, *, timeout_s: float) -> tuple[float, float, float]:
+    """The vehicle's home, waiting while it has none yet (no position estimate just after boot)."""
+    import time
+
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            return client.home()
+        except LinkError:
+            if time.monotonic() >= deadline:
+                raise
+            time.sleep(0.5)
 
 
 def _wait_disarmed(link, *, timeout_s: float) -> None:
@@ -443,6 +472,7 @@ class Campaign:
                                           verify_margin_m=s.verify_margin_m,
                                           progress=lambda line: progress(f"{case_id}: {line}"))
         except HabcError as error:
+            target.recover()
             return _failed(case_id, error, plan)
         return _result(case_id, plan, flight, report)
 

@@ -180,5 +180,15 @@ def test_real_vehicle_campaign_re_anchors_each_case_at_the_vehicle(sitl_at_cmac)
 def test_real_vehicle_away_from_the_start_is_refused_without_anchoring(sitl_at_cmac):
     report = Campaign("paper", cases=["case1"], connect=sitl_at_cmac).run()
     (result,) = report.results
-    assert (result.passed, result.exit_code) == (False, 2)
+    assert (result.passed, result.exit_code) == (False, 2), result.verdict
     assert "5.0 m from the case's start" in result.verdict and "--anchor-at-vehicle" in result.verdict
+
+
+def test_real_vehicle_is_landed_after_a_failed_case_and_the_next_case_flies(sitl_at_cmac, monkeypatch):
+    real = api.verify_margin
+    monkeypatch.setattr(api, "verify_margin",
+                        lambda plan, margin=None: 2.5 if plan.case == "case7" else real(plan, margin))
+    report = Campaign("paper", cases=["case7", "case10"], connect=sitl_at_cmac, anchor_at_vehicle=True).run()
+    first, second = report.results
+    assert (first.passed, first.exit_code) == (False, 4)
+    assert second.passed, second.verdict
