@@ -29,7 +29,7 @@ from pathlib import Path
 from typing import Callable, Sequence
 
 from . import api
-from .errors import ClearanceViolation, HabcError, InputError, LinkError
+from .errors import ClearanceViolation, HabcError, InputError, LinkError, LinkTimeout
 from .scenario import Scenario
 
 Point2 = tuple[float, float]
@@ -330,7 +330,7 @@ class _VehicleTarget(_Target):
         from .link.client import open_client
 
         self.settings = settings
-        self.client = open_client(settings.connect, timeout_s=settings.connect_timeout_s)
+        self.client = _open_patiently(open_client, settings.connect, settings.connect_timeout_s)
         self.label = f"{'ArduPilot' if self.client.autopilot == 'ardupilot' else 'PX4'} at {settings.connect}"
 
     def prepare(self, scenario: Scenario, case) -> Scenario:
@@ -402,6 +402,24 @@ class _EmulatorTarget(_Target):
             super().close()
         finally:
             self.emulator.stop()
+
+
+def _open_patiently(open_client, conn_str: str, timeout_s: float):
+    """open_client, retrying a refused connection (a SITL container still starting) until the
+    heartbeat timeout; then its error (LinkError "cannot open ...", LinkTimeout "no heartbeat")."""
+    import time
+
+    deadline = time.monotonic() + timeout_s
+    while True:
+        remaining = max(0.1, deadline - time.monotonic())
+        try:
+            return open_client(conn_str, timeout_s=remaining)
+        except LinkTimeout:
+            raise
+        except LinkError:
+            if time.monotonic() + 1.0 >= deadline:
+                raise
+            time.sleep(1.0)
 
 
 def _wait_home(client, *, timeout_s: float) -> tuple[float, float, float]:

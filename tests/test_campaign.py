@@ -192,3 +192,37 @@ def test_real_vehicle_is_landed_after_a_failed_case_and_the_next_case_flies(sitl
     first, second = report.results
     assert (first.passed, first.exit_code) == (False, 4)
     assert second.passed, second.verdict
+
+
+def test_a_refused_tcp_connection_is_retried_until_the_timeout(capsys):
+    with socket.socket() as s:  # a port nobody listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    code = main(["campaign", "--connect", f"tcp:127.0.0.1:{port}", "--connect-timeout", "2.5",
+                 "--cases", "case1"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 5 and len(err) == 1 and f"cannot open tcp:127.0.0.1:{port}" in err[0]
+
+
+def test_a_sitl_that_starts_late_is_waited_for():
+    """The compose file starts the campaign and the SITL together: the SITL may listen later."""
+    import threading
+
+    from sitl.server import Emulator, SitlConfig
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    origin = api.load("paper").origin
+    config = SitlConfig(home=(origin.lat_deg, origin.lon_deg, origin.alt_m, 0.0), speedup=50.0,
+                        listen=f"tcp:127.0.0.1:{port}")
+    emulator = Emulator(config)
+    starter = threading.Timer(1.5, emulator.start)
+    starter.start()
+    try:
+        report = Campaign("paper", cases=["case11"], connect=f"tcp:127.0.0.1:{port}",
+                          anchor_at_vehicle=True, connect_timeout_s=20.0).run()
+        assert report.passed, report.summary()
+    finally:
+        starter.join()
+        emulator.stop()
