@@ -301,6 +301,7 @@ class AutoMode(Mode):
         self.item = None
         self.piece = Hold(v)
         self.preloaded: tuple[int, Leg] | None = None
+        self.jumps_left = {}
         self.version = v.store.version
         self.complete = False
         if not v.landed or v.personality.name == "px4":
@@ -318,16 +319,24 @@ class AutoMode(Mode):
         seq = max(v.store.current_seq, v.personality.mission_first_seq)
         self.running = True
         self.complete = False
+        self.jumps_left: dict[int, int] = {}
         self._begin(seq)
 
     # -- item sequencing ---------------------------------------------------------------------------
     def _begin(self, seq: int) -> None:
         v = self.v
         items = v.store.items()
-        while seq < len(items):
+        for _ in range(10 * len(items) + 10):  # DO_JUMP loops without a NAV item end the mission
+            if seq >= len(items):
+                break
             item = items[seq]
             v.set_mission_current(seq)
             self.item = item
+            if item.command == C.MAV_CMD_DO_JUMP:
+                target = self._jump(item)
+                if target is not None:
+                    seq = target
+                    continue
             if item.command in NAV_COMMANDS:
                 if not v.armed:
                     self.running = False  # PX4: waits for arming in AUTO.MISSION
@@ -336,11 +345,22 @@ class AutoMode(Mode):
                 self.reached_sent = False
                 getattr(self, f"_start_{_short(item.command)}", self._start_waypoint)(item)
                 return
-            self._do_command(item)
+            else:
+                self._do_command(item)
             if v.personality.reached_for_all_items:
                 v.mission_item_reached(seq)
             seq += 1
         self._finish()
+
+    def _jump(self, item) -> int | None:
+        """DO_JUMP: the target seq while repeats remain (param2; -1 = forever), else None."""
+        left = self.jumps_left.setdefault(item.seq, int(item.param2))
+        target = int(item.param1)
+        if left == 0 or not 0 <= target < len(self.v.store.items()):
+            return None
+        if left > 0:
+            self.jumps_left[item.seq] = left - 1
+        return target
 
     def _finish(self) -> None:
         v = self.v
@@ -369,6 +389,9 @@ class AutoMode(Mode):
                 self._begin(min(v.store.current_seq, len(v.store.items())))
         if not self.running and v.armed and not self.complete and v.personality.name == "px4":
             self.start_mission()
+        if self.running and v.armed and self.item is not None and v.store.current_seq != self.item.seq:
+            self.preloaded = None  # MISSION_SET_CURRENT from a ground station: go there now
+            self._begin(v.store.current_seq)
         if self.running and self.item is not None:
             verify = getattr(self, f"_verify_{_short(self.item.command)}", self._verify_waypoint)
             if verify(self.item):
@@ -401,10 +424,9 @@ class AutoMode(Mode):
         v = self.v
         target = v.item_ned(item)
         if self.preloaded is not None and self.preloaded[0] == item.seq and isinstance(self.piece, Fly):
-            self.leg_fly = self.piece  # the corner blend already started this leg
+            pass  # the corner blend already started this leg
         else:
             self.piece = Fly(v, target)
-            self.leg_fly = self.piece
         self.preloaded = None
         self.arrived_s: float | None = None
         self.turn_at_s = None
@@ -415,7 +437,6 @@ class AutoMode(Mode):
             self.next_seq = nxt.seq
             self.turn_at_s = corner_start_time(self.piece.path.leg, self.next_leg,
                                                self._radius(item))
-        self.leg_fly = self.piece
 
     def _radius(self, item) -> float:
         if item.command == C.MAV_CMD_NAV_WAYPOINT and item.param2 > 0 and math.isfinite(item.param2):

@@ -297,3 +297,49 @@ def test_climb_rate_parameter_limits_the_takeoff(gcs, climb_m_s):
     arm_and_takeoff(gcs, 12.0)
     top = max(-r[9] for r in gcs.emu.vehicle.truth_track)
     assert top == pytest.approx(climb_m_s, rel=0.05)
+
+
+@pytest.mark.parametrize("autopilot", AUTOPILOTS)
+def test_do_jump_repeats_and_set_current_jumps_in_flight(autopilot):
+    from sitl.mission_store import MissionItem
+    cfg = SitlConfig(autopilot=autopilot, listen=None, speedup=0, prearm_delay_s=0.5)
+    with Emulator(cfg) as emu:
+        emu.step(1.0)
+        items = mission_items(emu, [(15, 0), (15, 15)], land=True)
+        first_wp = len(items) - 3
+        jump = MissionItem(0, M.MAV_FRAME_MISSION, M.MAV_CMD_DO_JUMP, param1=first_wp, param2=1)
+        items = [it.with_seq(i) for i, it in enumerate(items[:-1] + [jump] + items[-1:])]
+        v = emu.vehicle
+        with emu.lock:
+            v.store.replace(M.MAV_MISSION_TYPE_MISSION, items, current_seq=0)
+            if autopilot == "ardupilot":
+                v.set_mode("GUIDED")
+            v.arm()
+            v.mission_start()
+        assert emu.run_until(lambda v: not v.armed and v.now() > 3, 200)
+        wps = [s for s in v.reached if s in (first_wp, first_wp + 1)]
+        assert wps == [first_wp, first_wp + 1] * 2  # flown twice: DO_JUMP repeated once
+
+
+@pytest.mark.parametrize("autopilot", AUTOPILOTS)
+def test_mission_set_current_in_flight_jumps_to_that_item(autopilot):
+    cfg = SitlConfig(autopilot=autopilot, listen=None, speedup=0, prearm_delay_s=0.5)
+    with Emulator(cfg) as emu:
+        emu.step(1.0)
+        items = mission_items(emu, [(40, 0), (40, 40)], land=True)
+        takeoff_seq, land_seq = len(items) - 4, len(items) - 1
+        v = emu.vehicle
+        with emu.lock:
+            v.store.replace(M.MAV_MISSION_TYPE_MISSION, items, current_seq=0)
+            if autopilot == "ardupilot":
+                v.set_mode("GUIDED")
+            v.arm()
+            v.mission_start()
+        assert emu.run_until(lambda v: takeoff_seq in v.reached, 60)
+        emu.step(2.0)
+        with emu.lock:
+            assert v.mission.set_current(land_seq)  # what MISSION_SET_CURRENT does
+        assert emu.run_until(lambda v: not v.armed, 60)
+        assert v.reached[:1] == [takeoff_seq] and land_seq - 1 not in v.reached
+        # it turned towards the land point (40, 40) before reaching the first waypoint (40, 0)
+        assert min(math.hypot(r[4] - 40, r[5]) for r in v.truth_track) > 10.0
