@@ -2,20 +2,20 @@
 optimization", Technical Report TR06, Erciyes University, 2005; as written in the HABC paper's
 section 3.2 (Eq. 3-8).
 
-One cycle, each phase vectorised over the whole colony (all candidates built at once, one scoring
-call, greedy selection by mask):
+One cycle:
 
 - employed bees: for every source i, one random dimension j, a partner k != i and
   phi ~ U(-1, 1): v_ij = x_ij + phi (x_ij - x_kj) (Eq. 5), clipped to the bounds; v replaces x_i
-  if it costs less (greedy);
-- onlookers: SN onlookers pick sources by roulette on Eq. (7) probabilities of Eq. (6) fitness and
-  search them with Eq. (8) (= Eq. 5). All onlookers of a cycle draw from the colony as it stood
-  after the employed phase; a source picked by several keeps the best improving candidate;
-- scouts: the source with most trials without improvement, if above ``limit``, is replaced by a
-  new random source (Eq. 4, or the spread initialisation, see ``initialisation``).
+  if it costs less (greedy selection), else source i counts one more trial;
+- onlookers: SN onlookers pick sources by roulette (Eq. 8) on the Eq. (7) probabilities of the
+  Eq. (6) fitness, computed once after the employed phase, and search them the same way;
+- scouts: the source with most trials, if above ``limit``, is replaced by a new random source
+  (Eq. 4, or the spread initialisation, see ``initialisation``).
 
-``trials`` counts failed attempts per source (reset on improvement). The best source ever seen is
-kept apart, so a scout never loses it.
+Each phase draws all its random numbers at once (numpy) and hands them to one compiled call
+(:meth:`PathProblem.greedy_moves`) that scores every candidate incrementally and applies the
+greedy selection bee after bee, in the order of Karaboga's reference code (a bee sees the sources
+as the bees before it left them). The best source ever seen is kept apart, so a scout never loses it.
 """
 from __future__ import annotations
 
@@ -63,6 +63,7 @@ class ABC:
 
     def __init__(self, parameters: ABCParameters = ABCParameters()):
         self.parameters = parameters
+        self._rows = np.arange(parameters.bees)
 
     def init(self, problem: PathProblem, rng: np.random.Generator) -> ABCState:
         sn = self.parameters.bees
@@ -79,29 +80,13 @@ class ABC:
         return state
 
     def employed_phase(self, state: ABCState) -> None:
-        sn = self.parameters.bees
-        rows = np.arange(sn)
-        proposal, better = search(state, rows)
-        chosen = np.flatnonzero(better)
-        state.problem.accept(state.colony, proposal, chosen)
-        state.trials += 1
-        state.trials[chosen] = 0
+        search(state, self._rows)
 
     def onlooker_phase(self, state: ABCState) -> None:
         sn = self.parameters.bees
         cumulative = np.cumsum(onlooker_probabilities(fitness(state.colony.cost)))
         rows = np.minimum(np.searchsorted(cumulative, state.rng.random(sn) * cumulative[-1]), sn - 1)
-        proposal, better = search(state, rows)
-        improving = np.flatnonzero(better)
-        if improving.size:
-            order = improving[np.argsort(proposal.cost[improving], kind="stable")]
-            _, first = np.unique(rows[order], return_index=True)
-            chosen = order[first]
-            state.problem.accept(state.colony, proposal, chosen)
-        else:
-            chosen = improving
-        state.trials += np.bincount(rows[~better], minlength=sn)
-        state.trials[rows[chosen]] = 0
+        search(state, rows)
 
     def scout_phase(self, state: ABCState) -> None:
         s = int(np.argmax(state.trials))
@@ -113,32 +98,19 @@ class ABC:
             remember_best(state)
 
 
-def search(state: ABCState, rows: np.ndarray):
-    """Eq. (5)/(8) for sources ``rows``: one random dimension, a random partner k != i."""
-    problem, colony = state.problem, state.colony
-    sn = colony.cost.shape[0]
+def search(state: ABCState, rows: np.ndarray) -> int:
+    """Eq. (5)/(8) with greedy selection for the bees visiting sources ``rows`` (in order): one
+    random dimension each, a random partner k != i, phi ~ U(-1, 1). Returns the improvements."""
+    sn = state.colony.cost.shape[0]
     m = rows.shape[0]
     u = state.rng.random((3, m))
-    j = (u[0] * problem.dimension).astype(np.intp)
-    k = (u[1] * (sn - 1)).astype(np.intp)
-    k += rows + 1
-    k %= sn
-    stride = 2 * (problem.waypoints + 2)  # floats per row of colony.z
-    flat = colony.z.view(np.float64).reshape(-1)
-    j2 = j + 2
-    xij = flat.take(rows * stride + j2)
-    v = xij + (2.0 * u[2] - 1.0) * (xij - flat.take(k * stride + j2))
-    axis = j & 1
-    v = np.minimum(np.maximum(v, problem.lower.take(axis)), problem.upper.take(axis))
-    w = j >> 1
-    point = colony.z.reshape(-1).take(rows * (problem.waypoints + 2) + w + 1) + (v - xij) * _UNIT.take(axis)
-    bound = colony.cost.take(rows)
-    proposal = problem.propose(colony, rows, w, point, bound)
+    dims = (u[0] * state.problem.dimension).astype(np.intp)
+    partners = (u[1] * (sn - 1)).astype(np.intp)
+    partners += rows + 1
+    partners %= sn
+    phi = 2.0 * u[2] - 1.0
     state.evaluations += m
-    return proposal, proposal.cost < bound
-
-
-_UNIT = np.array([1.0, 1.0j])
+    return state.problem.greedy_moves(state.colony, rows, dims, partners, phi, state.trials)
 
 
 def remember_best(state) -> None:

@@ -6,12 +6,15 @@ A history of the last ``history`` costs f_0..f_{L_h-1}, all set to the initial c
 draws a neighbour X' = NS(X), v = i mod L_h (Eq. 9), and accepts X' if f(X') <= f_v or
 f(X') <= f(X); then f_v = f(X). The best solution seen, X*, is returned.
 
-Neighbourhood NS: ``neighbours`` random one-waypoint moves of X are scored in one call and the
-cheapest is the neighbour (a sampled best-of-B neighbourhood, so one iteration costs one vectorised
-scoring instead of B Python-level ones). A move picks a waypoint w uniformly and either (with
-probability ``pull``) moves it a random fraction of the way to the midpoint of its two neighbours
-(the string-tightening move that shortens a path), or adds a Gaussian step whose scale is
-log-uniform in [step_min_m, step_max_m] (fine and coarse moves in the same run).
+Neighbourhood NS: ``neighbours`` random one-waypoint moves of X are scored and the cheapest is the
+neighbour (a sampled best-of-B neighbourhood). A move picks a waypoint w uniformly and either (with
+probability ``pull``) moves it a log-uniform fraction in [0.001, 1] of the way to the midpoint of its
+two neighbours (half of these moves: string tightening, it shortens a path) or to one of them (a
+slide along the path, which lets spare waypoints drift to where the path bends), or adds a
+Gaussian step whose
+scale is log-uniform in [step_min_m, step_max_m] (fine and coarse moves in the same run). All moves
+of a call are drawn at once from the Generator; the loop runs compiled
+(:meth:`PathProblem.late_acceptance`).
 
 Usable standalone (algorithm "lahc": a spread random start, ``evaluations_per_cycle`` neighbours
 per cycle of the shared loop) and as a refiner (:func:`refine`, used by HABC).
@@ -34,7 +37,7 @@ class LAHCParameters:
     pull: float = 0.3  # probability that a move pulls the waypoint towards its neighbours' midpoint
     step_min_m: float = 0.001
     step_max_m: float = 1.0
-    refine_iterations: int = 40  # iterations per refinement when HABC calls refine()
+    refine_iterations: int = 300  # iterations per refinement when HABC calls refine()
 
     def __post_init__(self):
         check_int("history", self.history, 1, 1_000_000)
@@ -76,7 +79,10 @@ def iterate(state: LAHCState, iterations: int) -> LAHCState:
     problem, rng, p = state.problem, state.rng, state.parameters
     b = p.neighbours
     w = (rng.random((iterations, b)) * problem.waypoints).astype(np.intp)
-    pull = rng.random((iterations, b)) < p.pull
+    u = rng.random((2, iterations, b))
+    # 0: Gaussian step; pull moves: 1 towards the neighbours' midpoint (half of them), 2 / 3 slide
+    # towards the previous / next point (a quarter each)
+    pull = np.where(u[0] < p.pull, 1 + (u[1] >= 0.5) + (u[1] >= 0.75), 0).astype(np.int8)
     fraction = np.exp(rng.uniform(math.log(1e-3), 0.0, (iterations, b)))
     scale = np.exp(rng.uniform(math.log(p.step_min_m), math.log(p.step_max_m), (iterations, b)))
     step = scale * (rng.standard_normal((iterations, b)) + 1j * rng.standard_normal((iterations, b)))

@@ -33,15 +33,21 @@ to the obstacle's capsules: no less than one sample point inside would add. So a
 costs at least (1 + k/rho) times its length (about 28 times on the paper's map), a clear path
 exactly L.
 
-Speed. The optimisers move one waypoint per candidate, which changes two segments, so they score
-candidates incrementally (:meth:`PathProblem.propose`): per-segment length and penalty are kept for
-every food source in a :class:`Scored`, and the exact term is computed only for candidates whose
-cheap bound (1 + E_sampled) * L already beats the acceptance threshold (the others are rejected
-whatever their exact term). :meth:`PathProblem.cost` scores whole colonies from scratch with the
-same segment functions, so both agree to rounding.
+Two ways to score. :meth:`PathProblem.cost` / :meth:`PathProblem.score` evaluate a whole colony
+from scratch in vectorised numpy (segments x samples, segments x capsules). The optimisers move one
+waypoint per candidate, which changes two segments, so they score moves incrementally: a
+:class:`Scored` keeps every source's per-segment length and penalty, and compiled (numba) kernels
+score a whole phase of moves in one call (:meth:`PathProblem.propose`, :meth:`greedy_moves`,
+:meth:`late_acceptance`), computing the exact term only for candidates whose cheap bound
+(1 + E_sampled) * L already beats the acceptance threshold (the others are rejected whatever their
+exact term). The kernels repeat the float operations of the numpy functions, and the tests check
+that both agree.
 
-``DEFAULT_WAYPOINTS`` is chosen by experiment (numbers at the constant). Nothing here prints,
-reads files or keeps state beyond the per-(map, margin) obstacle cache.
+DEFAULT_WAYPOINTS, chosen by experiment (HABC, paper settings, plan() with the shortcut pass,
+margin 0.2 m, 11 paper cases; excess = mean length over the exact optimum): 4 waypoints cannot
+follow the cavity cases (7, 8, 10: 8-24 % excess), 6 still 4-8 %, 8 and 10 are within about 2 %
+with enough LAHC refinement; 12 converges more slowly. Nothing here prints, reads files or keeps
+state beyond the per-(map, margin) obstacle cache.
 """
 from __future__ import annotations
 
@@ -56,9 +62,7 @@ import shapely
 from ..errors import InputError
 from ..scenario import Case, Obstacle, Scenario
 
-# Chosen by experiment (HABC, 20 bees x 500 cycles, 11 paper cases x 10 seeds, margin 0.2 m, shortcut
-# on; figures in the report of helper planning-optimisers): see DEFAULT_WAYPOINTS_EXPERIMENT.
-DEFAULT_WAYPOINTS = 8
+DEFAULT_WAYPOINTS = 10
 SAMPLES_PER_SEGMENT = 8
 RASTER_CELL_M = 0.02
 CLEARANCE_EPSILON_M = 1e-3
@@ -98,6 +102,7 @@ class ObstacleArrays:
     cap_re: np.ndarray  # r * |e|
     cap_nxt: np.ndarray
     cap_weight: np.ndarray  # k / rho of the owning obstacle
+    cap_box: np.ndarray  # (C, 4) x min, x max, y min, y max of each capsule (grown by its radius)
     raster: np.ndarray  # flat (nx * ny): sum of k/d of the inflated obstacles containing each cell centre
     raster_origin: complex  # centre of cell (0, 0) minus half a cell, so truncation finds the nearest cell
     raster_ny: int
@@ -139,9 +144,15 @@ def prepare_obstacles(obstacles: tuple[Obstacle, ...], margin_m: float, lower: t
     return ObstacleArrays(
         cap_a=np.asarray(cap_a, dtype=complex), cap_e=e, cap_conj_e=np.conj(e), cap_e2=np.abs(e) ** 2,
         cap_r=r, cap_re=r * np.abs(e), cap_nxt=np.asarray(cap_nxt, dtype=np.intp),
-        cap_weight=np.asarray(cap_w, dtype=float),
+        cap_weight=np.asarray(cap_w, dtype=float), cap_box=_capsule_boxes(np.asarray(cap_a, dtype=complex), e, r),
         raster=raster, raster_origin=origin, raster_ny=ny, inv_cell=1.0 / cell_m,
     )
+
+
+def _capsule_boxes(a: np.ndarray, e: np.ndarray, r: np.ndarray) -> np.ndarray:
+    b = a + e
+    return np.column_stack([np.minimum(a.real, b.real) - r, np.maximum(a.real, b.real) + r,
+                            np.minimum(a.imag, b.imag) - r, np.maximum(a.imag, b.imag) + r])
 
 
 def _ring(coords) -> np.ndarray:
@@ -159,7 +170,7 @@ def _ellipse_ring(obstacle: Obstacle) -> np.ndarray:
     stored = _ring(obstacle.geometry.exterior.coords)
     local = (stored - centre) * turn.conjugate()
     scale = max(1.0, float(np.max(np.hypot(local.real / a, local.imag / b))))
-    t = 2.0 * math.pi * np.arange(ELLIPSE_EDGES) / ELLIPSE_EDGES
+    t = 2.0 * math.pi * (np.arange(ELLIPSE_EDGES) + 0.5) / ELLIPSE_EDGES  # edges tangent at the tips
     grow = scale / math.cos(math.pi / ELLIPSE_EDGES)
     return centre + turn * (grow * a * np.cos(t) + 1j * grow * b * np.sin(t))
 
@@ -269,14 +280,18 @@ def _sampled_one(a, b, raster, origin, inv_cell, ny, t):
 
 
 @numba.njit(cache=True, nogil=True)
-def _crossing_one(p, q, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight):
+def _crossing_one(p, q, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box):
     """Exact term of one segment p -> q (the tests of PathProblem.segment_crossing)."""
     d = q - p
     dc = d.conjugate()
     length = abs(d)
     length2 = length * length
     total = 0.0
+    x0, x1 = min(p.real, q.real), max(p.real, q.real)
+    y0, y1 = min(p.imag, q.imag), max(p.imag, q.imag)
     for c in range(cap_a.shape[0]):
+        if x1 < cap_box[c, 0] or x0 > cap_box[c, 1] or y1 < cap_box[c, 2] or y0 > cap_box[c, 3]:
+            continue  # the boxes are apart: no hit
         r = cap_r[c]
         wp = p - cap_a[c]
         wq = q - cap_a[c]
@@ -299,7 +314,7 @@ def _crossing_one(p, q, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_w
 
 @numba.njit(cache=True, nogil=True)
 def _move_one(z, seg_length, seg_penalty, length, penalty, r, w, b, bound, raster, origin, inv_cell,
-              ny, t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight):
+              ny, t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box):
     """Source r with waypoint w moved to b: (cost, length, penalty, l1, l2, p1, p2); the exact term
     only if the cheap bound beats ``bound`` (else cost is that lower bound)."""
     a = z[r, w]
@@ -312,8 +327,8 @@ def _move_one(z, seg_length, seg_penalty, length, penalty, r, w, b, bound, raste
     pen = penalty[r] + ((s1 - seg_penalty[r, w]) + (s2 - seg_penalty[r, w + 1]))
     cost = (1.0 + pen) * total_l
     if cost < bound:
-        x1 = _crossing_one(a, b, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight)
-        x2 = _crossing_one(b, e, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight)
+        x1 = _crossing_one(a, b, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box)
+        x2 = _crossing_one(b, e, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box)
         s1 += x1
         s2 += x2
         pen += x1 + x2
@@ -324,7 +339,7 @@ def _move_one(z, seg_length, seg_penalty, length, penalty, r, w, b, bound, raste
 @numba.njit(cache=True, nogil=True)
 def _propose_kernel(z, seg_length, seg_penalty, length, penalty, rows, waypoint, point, bound,
                     raster, origin, inv_cell, ny, t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re,
-                    cap_nxt, cap_weight, out_cost, out_length, out_penalty, out_seg_length,
+                    cap_nxt, cap_weight, cap_box, out_cost, out_length, out_penalty, out_seg_length,
                     out_seg_penalty, out_pair):
     k = rows.shape[0]
     n_seg = seg_length.shape[1]
@@ -333,7 +348,7 @@ def _propose_kernel(z, seg_length, seg_penalty, length, penalty, rows, waypoint,
         w = waypoint[c]
         cost, total_l, pen, l1, l2, s1, s2 = _move_one(
             z, seg_length, seg_penalty, length, penalty, r, w, point[c], bound[c], raster, origin,
-            inv_cell, ny, t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight)
+            inv_cell, ny, t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box)
         out_cost[c] = cost
         out_length[c] = total_l
         out_penalty[c] = pen
@@ -346,9 +361,43 @@ def _propose_kernel(z, seg_length, seg_penalty, length, penalty, rows, waypoint,
 
 
 @numba.njit(cache=True, nogil=True)
+def _greedy_kernel(z, seg_length, seg_penalty, length, penalty, cost, rows, dims, partners, phi,
+                   trials, lo, hi, raster, origin, inv_cell, ny, t, cap_a, cap_conj_e, cap_e2, cap_r,
+                   cap_re, cap_nxt, cap_weight, cap_box):
+    """ABC search with greedy selection (abc.py, Eq. 5 / 8), bee after bee in the given order, in
+    place: bee c moves coordinate dims[c] of source rows[c] by phi[c] times its difference to source
+    partners[c], keeps the move if it costs less, and counts a trial otherwise."""
+    improved = 0
+    for c in range(rows.shape[0]):
+        r = rows[c]
+        w = dims[c] >> 1
+        here = z[r, w + 1]
+        there = z[partners[c], w + 1]
+        if dims[c] & 1:
+            y = min(max(here.imag + phi[c] * (here.imag - there.imag), lo.imag), hi.imag)
+            moved = complex(here.real, y)
+        else:
+            x = min(max(here.real + phi[c] * (here.real - there.real), lo.real), hi.real)
+            moved = complex(x, here.imag)
+        new_cost, total_l, pen, l1, l2, s1, s2 = _move_one(
+            z, seg_length, seg_penalty, length, penalty, r, w, moved, cost[r], raster, origin,
+            inv_cell, ny, t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box)
+        if new_cost < cost[r]:
+            z[r, w + 1] = moved
+            length[r], penalty[r], cost[r] = total_l, pen, new_cost
+            seg_length[r, w], seg_length[r, w + 1] = l1, l2
+            seg_penalty[r, w], seg_penalty[r, w + 1] = s1, s2
+            trials[r] = 0
+            improved += 1
+        else:
+            trials[r] += 1
+    return improved
+
+
+@numba.njit(cache=True, nogil=True)
 def _lahc_kernel(z, seg_length, seg_penalty, length, penalty, cost, history, iteration, waypoint,
                  pull, fraction, step, lo, hi, best_z, best_cost, raster, origin, inv_cell, ny, t,
-                 cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight):
+                 cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box):
     """Late acceptance hill climbing (lahc.py, Algorithm 1) on the one-row path z, in place, for
     waypoint.shape[0] iterations of waypoint.shape[1] neighbours each; returns (best_cost, iteration)."""
     n_hist = history.shape[0]
@@ -363,14 +412,18 @@ def _lahc_kernel(z, seg_length, seg_penalty, length, penalty, cost, history, ite
         for b in range(waypoint.shape[1]):
             w = waypoint[i, b]
             here = z[0, w + 1]
-            if pull[i, b]:
+            if pull[i, b] == 1:  # towards the midpoint of the neighbours
                 moved = here + fraction[i, b] * (0.5 * (z[0, w] + z[0, w + 2]) - here)
+            elif pull[i, b] == 2:  # slide towards the previous point
+                moved = here + fraction[i, b] * (z[0, w] - here)
+            elif pull[i, b] == 3:  # slide towards the next point
+                moved = here + fraction[i, b] * (z[0, w + 2] - here)
             else:
                 moved = here + step[i, b]
             moved = complex(min(max(moved.real, lo.real), hi.real), min(max(moved.imag, lo.imag), hi.imag))
             c, total_l, pen, l1, l2, s1, s2 = _move_one(
                 z, seg_length, seg_penalty, length, penalty, 0, w, moved, bound, raster, origin,
-                inv_cell, ny, t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight)
+                inv_cell, ny, t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box)
             if c < chosen_cost:
                 chosen_cost = c
                 chosen = (total_l, pen, l1, l2, s1, s2)
@@ -538,8 +591,19 @@ class PathProblem:
         _propose_kernel(scored.z, scored.seg_length, scored.seg_penalty, scored.length, scored.penalty,
                         rows, waypoint, point, bound, o.raster, o.raster_origin, o.inv_cell, o.raster_ny,
                         self._t, o.cap_a, o.cap_conj_e, o.cap_e2, o.cap_r, o.cap_re, o.cap_nxt,
-                        o.cap_weight, cost, length, penalty, seg_length, seg_penalty, pair)
+                        o.cap_weight, o.cap_box, cost, length, penalty, seg_length, seg_penalty, pair)
         return Proposal(rows, waypoint, point, cost, length, penalty, seg_length, seg_penalty, pair)
+
+    def greedy_moves(self, colony: Scored, rows: np.ndarray, dims: np.ndarray, partners: np.ndarray,
+                     phi: np.ndarray, trials: np.ndarray) -> int:
+        """ABC's Eq. (5) moves with greedy selection, bee after bee, in place (see abc.py); one
+        compiled call for a whole phase. Returns how many moves improved their source."""
+        o = self.obstacles
+        return _greedy_kernel(colony.z, colony.seg_length, colony.seg_penalty, colony.length,
+                              colony.penalty, colony.cost, rows, dims, partners, phi, trials, self._zlo,
+                              self._zhi, o.raster, o.raster_origin, o.inv_cell, o.raster_ny, self._t,
+                              o.cap_a, o.cap_conj_e, o.cap_e2, o.cap_r, o.cap_re, o.cap_nxt, o.cap_weight,
+                              o.cap_box)
 
     def late_acceptance(self, current: Scored, history: np.ndarray, iteration: int, waypoint: np.ndarray,
                         pull: np.ndarray, fraction: np.ndarray, step: np.ndarray, best_z: np.ndarray,
@@ -551,7 +615,7 @@ class PathProblem:
                             current.penalty, current.cost, history, iteration, waypoint, pull, fraction,
                             step, self._zlo, self._zhi, best_z, best_cost, o.raster, o.raster_origin,
                             o.inv_cell, o.raster_ny, self._t, o.cap_a, o.cap_conj_e, o.cap_e2, o.cap_r,
-                            o.cap_re, o.cap_nxt, o.cap_weight)
+                            o.cap_re, o.cap_nxt, o.cap_weight, o.cap_box)
 
     def accept(self, scored: Scored, proposal: Proposal, chosen: np.ndarray) -> None:
         """Apply the chosen candidates (indices into the proposal; at most one per source)."""
