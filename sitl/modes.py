@@ -310,8 +310,8 @@ class AutoMode(Mode):
 
     @property
     def landing(self) -> bool:
-        return self.item is not None and self.item.command == C.MAV_CMD_NAV_LAND and \
-            isinstance(self.piece, Land)
+        piece = self.piece
+        return isinstance(piece, Land) or (isinstance(piece, ReturnToLaunch) and piece.landing)
 
     def start_mission(self) -> None:
         """MISSION_START, or entering AUTO in the air: run from the current item."""
@@ -345,8 +345,7 @@ class AutoMode(Mode):
                 self.reached_sent = False
                 getattr(self, f"_start_{_short(item.command)}", self._start_waypoint)(item)
                 return
-            else:
-                self._do_command(item)
+            self._do_command(item)
             if v.personality.reached_for_all_items:
                 v.mission_item_reached(seq)
             seq += 1

@@ -261,7 +261,8 @@ def test_mission_with_hold_time_loiter_and_rtl_items(autopilot):
         t_reached = v.now()
         assert emu.run_until(lambda v: (hold_seq + 1) in v.reached, 60)
         assert v.now() - t_reached > 4.0  # held 4 s, then flew to the loiter point
-        assert emu.run_until(lambda v: not v.armed, 200)
+        assert emu.run_until(lambda v: v.landed, 200)
+        assert emu.run_until(lambda v: not v.armed, 2.5)  # disarms on landing, no 10 s wait
         last = v.truth_track[-1]
         assert math.hypot(last[4], last[5]) < 0.5 and last[6] == 0.0  # back home, landed
 
