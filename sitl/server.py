@@ -244,6 +244,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--speedup", type=float, default=1.0)
     p.add_argument("--seed", type=int, default=None)
     p.add_argument("--sysid", type=int, default=1)
+    p.add_argument("--compid", type=int, default=1, help="component id (MAVSDK needs 1)")
     p.add_argument("--tlog", default=None, metavar="FILE")
     p.add_argument("--prearm-delay", type=float, default=None, metavar="S",
                    help="simulated seconds until the position estimate is ready")
@@ -284,7 +285,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         config = SitlConfig(autopilot=args.autopilot, listen=args.listen or None,
                             outputs=tuple(args.out), home=args.home, speedup=args.speedup,
-                            seed=args.seed, sysid=args.sysid, tlog=args.tlog,
+                            seed=args.seed, sysid=args.sysid, compid=args.compid, tlog=args.tlog,
                             prearm_delay_s=args.prearm_delay, wind_m_s=args.wind,
                             gust_m_s=args.gust, gps_noise_m=args.gps_noise,
                             **_reliability_options(args))
