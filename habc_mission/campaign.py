@@ -222,7 +222,7 @@ def draw_campaign_png(report: CampaignReport, path: Path) -> None:
 
 def fly_uploaded(client, scenario: Scenario, plan, mission, *, timeout_s: float,
                  verify_margin_m: float | None = None, progress: Progress = _quiet,
-                 guard: bool = True):
+                 guard: bool = True, end: str = "land"):
     """Fly a verified, uploaded ``mission`` of ``plan`` with ``client`` (link.client interface:
     ``flight()``) and verify the flown track; returns (FlightResult, FlightReport).
 
@@ -256,7 +256,7 @@ def fly_uploaded(client, scenario: Scenario, plan, mission, *, timeout_s: float,
 
     flight = fly_mission(link, items=list(mission.items), to_local=to_local,
                          altitude_m=scenario.flight.altitude_m, timeout_s=timeout_s,
-                         guard=live_guard, on_progress=on_progress)
+                         guard=live_guard, on_progress=on_progress, end=end)
     track = Track(t_s=flight.t_s, x_m=flight.x_m, y_m=flight.y_m, alt_m=flight.alt_m)
     report = verify_track(scenario, plan, track, margin_m=margin)
     return flight, report
@@ -275,10 +275,14 @@ def upload_mission(client, plan, scenario: Scenario, *, end: str = "land", fence
 
 
 def _failed(case_id: str, error: BaseException, plan=None) -> CaseResult:
+    """A failed row; a flight cut short (the live guard, a failsafe) keeps the track it flew."""
+    flight = getattr(error, "flight", None)
     return CaseResult(case=case_id, passed=False, verdict=str(error).splitlines()[0][:300],
                       exit_code=getattr(error, "exit_code", 1),
                       planned_length_m=plan.length_m if plan is not None else math.nan,
-                      planned=tuple(tuple(map(float, p)) for p in plan.waypoints) if plan is not None else ())
+                      duration_s=float(flight.duration_s) if flight is not None else math.nan,
+                      planned=tuple(tuple(map(float, p)) for p in plan.waypoints) if plan is not None else (),
+                      track=tuple(zip(map(float, flight.x_m), map(float, flight.y_m))) if flight is not None else ())
 
 
 def _result(case_id: str, plan, flight, report) -> CaseResult:
@@ -410,16 +414,17 @@ def _open_patiently(open_client, conn_str: str, timeout_s: float):
     import time
 
     deadline = time.monotonic() + timeout_s
+    wait_s = timeout_s
     while True:
-        remaining = max(0.1, deadline - time.monotonic())
         try:
-            return open_client(conn_str, timeout_s=remaining)
+            return open_client(conn_str, timeout_s=wait_s)
         except LinkTimeout:
             raise
         except LinkError:
             if time.monotonic() + 1.0 >= deadline:
                 raise
             time.sleep(1.0)
+            wait_s = round(max(1.0, deadline - time.monotonic()), 1)
 
 
 def _wait_home(client, *, timeout_s: float) -> tuple[float, float, float]:
@@ -487,7 +492,7 @@ class Campaign:
                                      progress=lambda line: progress(f"{case_id}: {line}"))
             flight, report = fly_uploaded(target.client, scenario, plan, mission,
                                           timeout_s=s.flight_timeout_s / _time_scale(s),
-                                          verify_margin_m=s.verify_margin_m,
+                                          verify_margin_m=s.verify_margin_m, end=s.end,
                                           progress=lambda line: progress(f"{case_id}: {line}"))
         except HabcError as error:
             target.recover()

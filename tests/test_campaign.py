@@ -146,6 +146,7 @@ def test_a_case_that_violates_clearance_fails_alone_and_the_campaign_goes_on(mon
     first, second = report.results
     assert (first.passed, first.exit_code) == (False, 4)
     assert "guard 2.5 m" in first.verdict
+    assert first.track  # what it flew before the guard stopped it is kept (here: its start)
     assert second.passed, second.verdict
     assert report.exit_code == 4
 
