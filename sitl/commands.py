@@ -103,12 +103,16 @@ def do_set_mode(v: "Vehicle", cmd: Command) -> int:
 def nav_takeoff(v: "Vehicle", cmd: Command) -> int:
     alt_rel = None
     if math.isfinite(cmd.p7):
-        if v.personality.name == "px4" or cmd.frame in (M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_INT):
-            alt_rel = cmd.p7 - v.home[2]
-        else:
-            alt_rel = cmd.p7
+        alt_rel = cmd.p7 - v.home[2] if _altitude_is_amsl(v, cmd) else cmd.p7
         finite(alt_rel, "altitude", -1000, 10000)
     return v.takeoff(alt_rel)
+
+
+def _altitude_is_amsl(v: "Vehicle", cmd: Command) -> bool:
+    """COMMAND_INT says by its frame; in COMMAND_LONG PX4 means AMSL, ArduPilot above home."""
+    if cmd.frame is None:
+        return v.personality.name == "px4"
+    return cmd.frame in (M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_INT)
 
 
 def nav_land(v: "Vehicle", cmd: Command) -> int:
@@ -141,9 +145,8 @@ def do_reposition(v: "Vehicle", cmd: Command) -> int:
         finite(lon, "longitude", -180, 180)
     alt_amsl = None
     if math.isfinite(cmd.p7):
-        relative = cmd.frame in (M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT) \
-            or (cmd.frame is None and v.personality.name == "ardupilot")
-        alt_amsl = cmd.p7 + v.home[2] if relative else cmd.p7
+        alt_amsl = cmd.p7 if _altitude_is_amsl(v, cmd) else cmd.p7 + v.home[2]
+        finite(alt_amsl - v.home[2], "altitude", -1000, 10000)
     speed = cmd.p1 if math.isfinite(cmd.p1) and cmd.p1 > 0 else None
     change_mode = math.isfinite(cmd.p2) and int(cmd.p2) & M.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE
     return v.reposition(lat, lon, alt_amsl, speed_m_s=speed, change_mode=bool(change_mode))
