@@ -52,6 +52,7 @@ class SitlConfig:
     prearm_delay_s: float | None = None   # None: the personality's (ArduPilot 8 s, PX4 38 s)
     busy_after_change_s: float = 0.0      # PX4: TEMPORARILY_REJECTED arming this long after an
                                           # upload or mode change
+    storage_ready_after_s: float = 0.0    # ArduPilot: uploads get NO_SPACE this long after boot
     wind_m_s: float = 0.0
     wind_from_deg: float = 0.0
     gust_m_s: float = 0.0
@@ -98,6 +99,7 @@ class Emulator:
             personalities.get(cfg.autopilot), now=self.clock.now, home=cfg.home,
             sysid=cfg.sysid, compid=cfg.compid, prearm_delay_s=cfg.prearm_delay_s,
             busy_after_change_s=cfg.busy_after_change_s, seed=cfg.seed,
+            storage_ready_after_s=cfg.storage_ready_after_s,
             environment=Environment(cfg.wind_m_s, cfg.wind_from_deg, cfg.gust_m_s, cfg.gps_noise_m),
             links=lambda: self.transport.links, param_overrides=cfg.params)
         self._thread: threading.Thread | None = None

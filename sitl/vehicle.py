@@ -78,7 +78,8 @@ class Vehicle:
                  home: tuple[float, float, float, float], sysid: int = 1, compid: int = 1,
                  prearm_delay_s: float | None = None, busy_after_change_s: float = 0.0,
                  environment: Environment = Environment(), seed: int | None = None,
-                 links: Callable[[], list] = lambda: [], param_overrides: dict | None = None) -> None:
+                 links: Callable[[], list] = lambda: [], param_overrides: dict | None = None,
+                 storage_ready_after_s: float = 0.0) -> None:
         self.personality = personality
         self._now = now
         self.sysid, self.compid = sysid, compid
@@ -94,7 +95,8 @@ class Vehicle:
                 raise ValueError(f"parameter {name!r} unknown to the {personality.name} personality")
         self.telemetry = Telemetry(self)
         self.store = MissionStore(BEHAVIOURS[personality.name].capacity)
-        self.mission = MissionProtocol(self.store, BEHAVIOURS[personality.name], now=now,
+        behaviour = replace(BEHAVIOURS[personality.name], storage_ready_after_s=storage_ready_after_s)
+        self.mission = MissionProtocol(self.store, behaviour, now=now,
                                        home=self._home_for_mission, send_all=self.send_all,
                                        sysid=sysid, compid=compid, mission_state=self._mission_state)
         delay = personality.prearm_delay_s if prearm_delay_s is None else prearm_delay_s

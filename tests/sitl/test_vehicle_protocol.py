@@ -232,3 +232,16 @@ def test_timesync_is_answered(gcs):
 def test_commands_for_another_system_are_ignored(gcs):
     gcs.conn.mav.command_long_send(7, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)
     assert gcs.conn.recv_match(type="COMMAND_ACK", blocking=True, timeout=0.3) is None
+
+
+def test_ardupilot_storage_not_ready_just_after_boot():
+    from sitl.testing import mission_items
+    emu, gcs = start("ardupilot", storage_ready_after_s=2.0)
+    try:
+        items = mission_items(emu, [(10, 0)])
+        assert gcs.upload(items) == M.MAV_MISSION_NO_SPACE
+        gcs.step(2.0)
+        assert gcs.upload(items) == M.MAV_MISSION_ACCEPTED
+    finally:
+        gcs.close()
+        emu.stop()
