@@ -105,6 +105,7 @@ class Emulator:
         self._thread: threading.Thread | None = None
         self._running = threading.Event()
         self._known_links: set[int] = set()
+        self._stopped = False
         self.tcp_port: int | None = None
 
     # -- lifecycle ----------------------------------------------------------------------------------
@@ -124,6 +125,10 @@ class Emulator:
         return self
 
     def stop(self) -> None:
+        """Stop the loop and close every socket and the tlog (safe to call twice)."""
+        if self._stopped:
+            return
+        self._stopped = True
         self._running.clear()
         if self._thread is not None:
             self._thread.join(timeout=5.0)

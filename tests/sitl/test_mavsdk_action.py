@@ -112,3 +112,30 @@ async def _goto_hold_rtl(emulator):
         assert abs(n) < 0.5 and abs(e) < 0.5 and d == 0.0
     finally:
         mavsdk.destroy()
+
+
+def test_udp_output_reaches_mavsdk_udpin():
+    """PX4-style: the vehicle sends to the ground station's UDP port (``--out udpout:...``)."""
+    import socket
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    config = SitlConfig(autopilot="px4", listen=None, outputs=(f"udpout:127.0.0.1:{port}",),
+                        speedup=10.0, prearm_delay_s=1.0, home=HOME)
+    with Emulator(config):
+        asyncio.run(_udp_connect(port))
+
+
+async def _udp_connect(port):
+    mavsdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+    try:
+        await mavsdk.add_any_connection(f"udpin://127.0.0.1:{port}")
+        system = await mavsdk.first_autopilot(timeout_s=10.0)
+        assert system is not None
+        telemetry, action = TelemetryAsync(system), ActionAsync(system)
+        await asyncio.wait_for(first(telemetry.subscribe_health(), lambda h: h.is_armable), timeout=20)
+        await action.arm()  # commands travel back over the same UDP socket
+        assert await asyncio.wait_for(first(telemetry.subscribe_armed(), bool), timeout=10)
+        await action.disarm()
+    finally:
+        mavsdk.destroy()
