@@ -47,6 +47,7 @@ class CampaignSettings:
     connect: str | None = None  # pymavlink connection string; None = the bundled emulator
     speedup: float = 20.0  # emulator only: simulated seconds per wall-clock second
     autopilot: str = "ardupilot"  # emulator only: the personality it plays (ardupilot | px4)
+    backend: str = "pymavlink"  # pymavlink | mavsdk (MAVSDK-Python; bundled emulator only)
     algorithm: str = "habc"
     seed: int | None = api.DEFAULT_SEED
     fence: bool = False
@@ -65,6 +66,11 @@ class CampaignSettings:
                 raise InputError(f"{name} must be a positive number of seconds, got {value!r}")
         if self.end not in ("land", "rtl", "loiter"):
             raise InputError(f"end must be land, rtl or loiter, got {self.end!r}")
+        if self.backend not in ("pymavlink", "mavsdk"):
+            raise InputError(f"backend (--backend) must be pymavlink or mavsdk, got {self.backend!r}")
+        if self.backend == "mavsdk" and self.connect is not None:
+            raise InputError("--backend mavsdk: campaigns on a real vehicle need the pymavlink backend "
+                             "(anchoring and landing between cases read its telemetry)")
 
 
 @dataclass(frozen=True)
@@ -387,12 +393,13 @@ class _EmulatorTarget(_Target):
                             speedup=settings.speedup, listen="tcp:127.0.0.1:0")
         self.emulator = Emulator(config).start()
         try:
-            self.client = open_client(f"tcp:127.0.0.1:{self.emulator.tcp_port}",
+            self.client = open_client(f"tcp:127.0.0.1:{self.emulator.tcp_port}", backend=settings.backend,
                                       timeout_s=settings.connect_timeout_s, time_scale=settings.speedup)
         except BaseException:
             self.emulator.stop()
             raise
-        self.label = f"the bundled emulator ({settings.autopilot}, speed-up {settings.speedup:g})"
+        backend = "" if settings.backend == "pymavlink" else f", {settings.backend}"
+        self.label = f"the bundled emulator ({settings.autopilot}, speed-up {settings.speedup:g}{backend})"
         self._fresh = True
 
     def prepare(self, scenario: Scenario, case) -> Scenario:

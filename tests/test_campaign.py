@@ -227,3 +227,11 @@ def test_a_sitl_that_starts_late_is_waited_for():
     finally:
         starter.join()
         emulator.stop()
+
+
+def test_the_mavsdk_backend_flies_a_campaign_case():
+    report = Campaign("paper", cases=["case11"], speedup=50.0, backend="mavsdk").run()
+    assert report.passed, report.summary()
+    assert report.target.endswith(", mavsdk)")
+    with pytest.raises(InputError, match="need the pymavlink backend"):
+        CampaignSettings(backend="mavsdk", connect="tcp:127.0.0.1:5760")

@@ -31,6 +31,8 @@ def register(subparsers) -> None:
                         help="emulator only: simulated seconds per wall-clock second (default: 20)")
     parser.add_argument("--autopilot", default="ardupilot", choices=["ardupilot", "px4"],
                         help="emulator only: the autopilot it behaves as (default: ardupilot)")
+    parser.add_argument("--backend", default="pymavlink", choices=["pymavlink", "mavsdk"],
+                        help="the client library (mavsdk: bundled emulator only; default: pymavlink)")
     parser.add_argument("--out", default="results/campaign", metavar="DIR",
                         help="directory for campaign.md, campaign.json, campaign.csv and "
                              "campaign.png (default: results/campaign)")
@@ -55,6 +57,7 @@ def run(args: argparse.Namespace) -> int:
         connect=None if args.connect == EMULATOR else args.connect,
         speedup=args.speedup,
         autopilot=args.autopilot,
+        backend=args.backend,
         algorithm=args.algorithm,
         seed=args.seed,
         fence=args.fence,
