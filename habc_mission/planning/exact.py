@@ -12,10 +12,13 @@ The obstacles are the scenario's (circles and ellipses as circumscribing 64-gons
 validation uses. Graph nodes are their convex vertices pushed out by ``PUSH_M`` along the corner's
 mitre, so an edge along a boundary is not judged colliding by tangency; the optimum found is
 therefore longer than the true one by a few micrometres plus the polygonisation of the arcs.
+The corner-to-corner part of the graph depends only on the scenario and the margin and is cached;
+each case adds the start and goal edges and runs Dijkstra.
 """
 from __future__ import annotations
 
 import heapq
+from functools import lru_cache
 
 import numpy as np
 from shapely.geometry.polygon import orient
@@ -38,26 +41,31 @@ def shortest_path(scenario: Scenario, case: Case, margin_m: float | None = None)
     if segments_clear(scenario, start, goal, margin)[0]:
         return np.stack([start, goal])
 
-    corners, before, after = _convex_corners(scenario, margin)
-    keep = points_clear(scenario, corners, margin) if len(corners) else np.zeros(0, bool)
-    corners, before, after = corners[keep], before[keep], after[keep]
-    # Node 0 is the start, node 1 the goal; they need no tangency (zero neighbour vectors).
+    corners, to_before, to_after, i, j = _corner_graph(scenario, margin)
+    # Node 0 is the start, node 1 the goal, corners from 2; the endpoints need no tangency.
     nodes = np.vstack([start, goal, corners])
-    to_before = np.vstack([np.zeros((2, 2)), _unit(before - corners)])
-    to_after = np.vstack([np.zeros((2, 2)), _unit(after - corners)])
-
-    i, j = np.triu_indices(len(nodes), k=1)
-    direction = nodes[j] - nodes[i]
-    direction /= np.maximum(np.hypot(direction[:, 0], direction[:, 1]), 1e-300)[:, None]
-    tangent = _tangent(direction, to_before[i], to_after[i])  # most pairs fail here already
-    i, j, direction = i[tangent], j[tangent], direction[tangent]
-    tangent = _tangent(direction, to_before[j], to_after[j])
-    i, j = i[tangent], j[tangent]
-    clear = segments_clear(scenario, nodes[i], nodes[j], margin)
-    i, j = i[clear], j[clear]
+    tangent = _tangent_matrix(corners, np.stack([start, goal]), to_before, to_after)  # (corners, 2)
+    corner, end = np.nonzero(tangent)
+    clear = segments_clear(scenario, corners[corner], nodes[end], margin)
+    i = np.concatenate([i + 2, end[clear]])
+    j = np.concatenate([j + 2, corner[clear] + 2])
     weight = np.hypot(*(nodes[j] - nodes[i]).T)
     route = _dijkstra(len(nodes), i, j, weight, source=0, target=1)
     return None if route is None else nodes[route]
+
+
+@lru_cache(maxsize=16)
+def _corner_graph(scenario: Scenario, margin_m: float):
+    """The part of the visibility graph that does not depend on the case: clear corners, their
+    neighbour directions and the clear corner-to-corner edges tangent at both ends (i < j)."""
+    corners, before, after = _convex_corners(scenario, margin_m)
+    keep = points_clear(scenario, corners, margin_m) if len(corners) else np.zeros(0, bool)
+    corners, before, after = corners[keep], before[keep], after[keep]
+    to_before, to_after = _unit(before - corners), _unit(after - corners)
+    tangent = _tangent_matrix(corners, corners, to_before, to_after)
+    i, j = np.nonzero(np.triu(tangent & tangent.T, k=1))
+    clear = segments_clear(scenario, corners[i], corners[j], margin_m)
+    return corners, to_before, to_after, i[clear], j[clear]
 
 
 def _convex_corners(scenario: Scenario, margin_m: float):
@@ -96,12 +104,22 @@ def _unit(v: np.ndarray) -> np.ndarray:
     return v / np.maximum(np.hypot(v[:, 0], v[:, 1]), 1e-300)[:, None]
 
 
-def _tangent(direction: np.ndarray, to_before: np.ndarray, to_after: np.ndarray) -> np.ndarray:
-    """True where a line along the unit ``direction`` through a corner leaves both ring neighbours
-    of the corner (unit vectors ``to_before``, ``to_after``) on one side, within a small angle."""
-    a = direction[:, 0] * to_before[:, 1] - direction[:, 1] * to_before[:, 0]
-    b = direction[:, 0] * to_after[:, 1] - direction[:, 1] * to_after[:, 0]
-    return ~(((a > _TANGENT_SIN) & (b < -_TANGENT_SIN)) | ((a < -_TANGENT_SIN) & (b > _TANGENT_SIN)))
+def _tangent_matrix(corners: np.ndarray, targets: np.ndarray, to_before: np.ndarray,
+                    to_after: np.ndarray, block: int = 256) -> np.ndarray:
+    """(corners, targets) bool: the line from corner r towards target c leaves both ring
+    neighbours of the corner (unit vectors ``to_before``, ``to_after``) on one side, within the
+    angle ``_TANGENT_SIN``. Computed in row blocks to bound memory."""
+    out = np.empty((len(corners), len(targets)), dtype=bool)
+    tol2 = _TANGENT_SIN ** 2
+    for lo in range(0, len(corners), block):
+        rows = slice(lo, min(lo + block, len(corners)))
+        dx = targets[None, :, 0] - corners[rows, 0, None]
+        dy = targets[None, :, 1] - corners[rows, 1, None]
+        bound = tol2 * (dx * dx + dy * dy)
+        a = dx * to_before[rows, 1, None] - dy * to_before[rows, 0, None]
+        b = dx * to_after[rows, 1, None] - dy * to_after[rows, 0, None]
+        out[rows] = ~((a * b < 0) & (a * a > bound) & (b * b > bound))
+    return out
 
 
 def _dijkstra(n: int, i: np.ndarray, j: np.ndarray, weight: np.ndarray, *, source: int,
