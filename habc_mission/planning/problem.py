@@ -72,7 +72,8 @@ ELLIPSE_EDGES = 16  # edges of the polygon that stands for an ellipse in the exa
 # --------------------------------------------------------------------------- Eq. (6) and (7)
 
 def fitness(cost: np.ndarray) -> np.ndarray:
-    """Eq. (6): 1 / (1 + f) where f >= 0, else 1 + |f|."""
+    """Eq. (6): 1 / (1 + f) where f >= 0, else 1 + |f| (the paper prints 1 + f; Karaboga's reference
+    code has 1 + |f|, which keeps fitness above 1 for negative costs; ours are never negative)."""
     cost = np.asarray(cost, dtype=float)
     return np.where(cost >= 0.0, 1.0 / (1.0 + np.abs(cost)), 1.0 + np.abs(cost))
 
