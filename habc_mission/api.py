@@ -4,7 +4,7 @@ user's own pytest file call).
     scenario = load("paper")                          bundled name, .toml path or a Scenario
     plan = plan_case(scenario, "case1", seed=1)       a feasible Plan (NoPathError otherwise)
     result = fly_case(scenario, "case1")              fly it on the bundled emulator (or connect=...)
-    assert result.passed and result.min_clearance_m >= scenario.margin_m
+    assert result.passed and result.min_clearance_m >= scenario.margin_m / 2   (the verify margin)
 
     report = Campaign("paper", cases=["case1", "case7"]).run()
     report.write("results/campaign")                  campaign.md / .json / .csv / .png
