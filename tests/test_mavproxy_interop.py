@@ -13,15 +13,13 @@ import re
 
 import pytest
 
-pytest.importorskip("MAVProxy")
+from habc_mission import api
+from habc_mission.formats import read_waypoint_items, write_waypoints
+from habc_mission.link.connection import connect
+from habc_mission.link.mission_protocol import compare_items, download
+from habc_mission.mission import local_to_geodetic, plan_to_mission
 
-from habc_mission import api  # noqa: E402
-from habc_mission.formats import read_waypoint_items, write_waypoints  # noqa: E402
-from habc_mission.link.connection import connect  # noqa: E402
-from habc_mission.link.mission_protocol import compare_items, download  # noqa: E402
-from habc_mission.mission import local_to_geodetic, plan_to_mission  # noqa: E402
-
-from mavproxy_session import MavproxySession  # noqa: E402
+from mavproxy_session import MavproxySession
 
 pytestmark = pytest.mark.timeout(120)
 

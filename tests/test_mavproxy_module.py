@@ -5,10 +5,8 @@ from __future__ import annotations
 
 import pytest
 
-pytest.importorskip("MAVProxy")
-
-from habc_mission import api  # noqa: E402
-from habc_mission import mavproxy_habc  # noqa: E402
+from habc_mission import api
+from habc_mission import mavproxy_habc
 
 
 class Console:
