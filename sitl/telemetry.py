@@ -21,16 +21,15 @@ if TYPE_CHECKING:
 
 log = logging.getLogger(__name__)
 M = mavlink2
-S = M  # MAV_SYS_STATUS_* live in the dialect module
 
-_SENSORS_BASE = (S.MAV_SYS_STATUS_SENSOR_3D_GYRO | S.MAV_SYS_STATUS_SENSOR_3D_ACCEL
-                 | S.MAV_SYS_STATUS_SENSOR_3D_MAG | S.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
-                 | S.MAV_SYS_STATUS_SENSOR_GPS | S.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
-                 | S.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION | S.MAV_SYS_STATUS_SENSOR_YAW_POSITION
-                 | S.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL | S.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
-                 | S.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS | S.MAV_SYS_STATUS_AHRS
-                 | S.MAV_SYS_STATUS_SENSOR_BATTERY)
-_NEEDS_ESTIMATE = S.MAV_SYS_STATUS_SENSOR_GPS | S.MAV_SYS_STATUS_AHRS
+_SENSORS_BASE = (M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+                 | M.MAV_SYS_STATUS_SENSOR_3D_MAG | M.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+                 | M.MAV_SYS_STATUS_SENSOR_GPS | M.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
+                 | M.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION | M.MAV_SYS_STATUS_SENSOR_YAW_POSITION
+                 | M.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL | M.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
+                 | M.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS | M.MAV_SYS_STATUS_AHRS
+                 | M.MAV_SYS_STATUS_SENSOR_BATTERY)
+_NEEDS_ESTIMATE = M.MAV_SYS_STATUS_SENSOR_GPS | M.MAV_SYS_STATUS_AHRS
 
 
 def heartbeat(v: "Vehicle"):
@@ -41,17 +40,17 @@ def heartbeat(v: "Vehicle"):
 def sys_status(v: "Vehicle"):
     present = enabled = _SENSORS_BASE
     if v.fence_enabled():
-        present |= S.MAV_SYS_STATUS_GEOFENCE
-        enabled |= S.MAV_SYS_STATUS_GEOFENCE
+        present |= M.MAV_SYS_STATUS_GEOFENCE
+        enabled |= M.MAV_SYS_STATUS_GEOFENCE
     health = present if v.position_ready else present & ~_NEEDS_ESTIMATE
     if v.fence_breach is not None:
-        health &= ~S.MAV_SYS_STATUS_GEOFENCE
+        health &= ~M.MAV_SYS_STATUS_GEOFENCE
     if v.prearm_ok():
         # PX4 sets PREARM_CHECK only in health; ArduPilot in present, enabled and health.
-        health |= S.MAV_SYS_STATUS_PREARM_CHECK
+        health |= M.MAV_SYS_STATUS_PREARM_CHECK
         if v.personality.name == "ardupilot":
-            present |= S.MAV_SYS_STATUS_PREARM_CHECK
-            enabled |= S.MAV_SYS_STATUS_PREARM_CHECK
+            present |= M.MAV_SYS_STATUS_PREARM_CHECK
+            enabled |= M.MAV_SYS_STATUS_PREARM_CHECK
     b = v.battery
     return M.MAVLink_sys_status_message(present, enabled, health, 250, int(b.voltage_v * 1000),
                                         int(b.current_a * 100), int(round(b.remaining_pct)),

@@ -571,7 +571,7 @@ class Vehicle:
         if self.store.version != self._mission_version:
             self._mission_version = self.store.version
             self.busy_until_s = now + self.busy_after_change_s
-        if not self.home_set and self._home_ready():
+        if not self.home_set and self.position_ready:
             self.set_home(*self.geodetic())
             self.statustext(M.MAV_SEVERITY_INFO, "EKF3 IMU0 is using GPS" if self.personality.name ==
                             "ardupilot" else "home set")
@@ -589,9 +589,6 @@ class Vehicle:
         lat, lon, alt = self.geodetic()
         self.truth_track.append((self.now(), lat, lon, alt, s.n_m, s.e_m, s.d_m,
                                  s.vn_m_s, s.ve_m_s, s.vd_m_s))
-
-    def _home_ready(self) -> bool:
-        return self.position_ready
 
     def _step_physics(self, sp, dt: float) -> None:
         env = self.env
