@@ -1,10 +1,10 @@
 """Measure plan() on the paper's 11 cases: feasibility, mean length against the exact optimum, runtime.
 
     /work/venv/bin/python tools/bench_planner.py --seeds 30 [--algorithm habc] [--margin 0.2]
-        [--no-shortcut] [--waypoints N] [--cases case1,case2] [--timing]
+        [--no-shortcut] [--waypoints N] [--cases case1,case2] [--scenario NAME]
 
 Prints one line per case (feasible runs / seeds, mean length, excess over exact %, median runtime)
-and a summary line. --timing: only the median runtime of single plans (no per-case table).
+and a summary line (feasible runs, worst and mean excess, median runtime of one plan() call).
 """
 from __future__ import annotations
 
