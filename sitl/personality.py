@@ -252,7 +252,7 @@ class Personality:
     reached_for_all_items: bool         # PX4 reports DO_* items reached too
     reset_current_after_disarm: bool    # ArduPilot: current item back to 1 after disarm
     mode_after_mission_land: str | None  # None = stay in the mission mode
-    guided_modes: tuple[str, ...]       # accept DO_REPOSITION / SET_POSITION_TARGET_*
+    guided_modes: tuple[str, ...]       # modes DO_REPOSITION steers without a mode change
     takeoff_modes: tuple[str, ...]      # NAV_TAKEOFF accepted in these (others: mode switch)
     limits_fn: object = field(repr=False, default=None)
     mode_names: dict[str, str] = field(default_factory=dict)  # role -> mode name

@@ -388,8 +388,12 @@ class Vehicle:
         self.telemetry.request_data_stream(link, msg.req_stream_id, msg.req_message_rate,
                                            bool(msg.start_stop))
 
+    def _accepts_setpoints(self) -> bool:
+        """SET_POSITION_TARGET_* steer the vehicle only in GUIDED (ArduPilot) / OFFBOARD (PX4)."""
+        return isinstance(self.mode, GuidedMode) and self.mode_name in ("GUIDED", "OFFBOARD")
+
     def _on_position_target_global(self, msg, link) -> None:
-        if not isinstance(self.mode, GuidedMode) or self.mode_name not in self.personality.guided_modes:
+        if not self._accepts_setpoints():
             return
         mask = msg.type_mask
         if not mask & M.POSITION_TARGET_TYPEMASK_X_IGNORE:
@@ -406,7 +410,7 @@ class Vehicle:
                 self.mode.velocity(vel, self.now() + 3.0)
 
     def _on_position_target_local(self, msg, link) -> None:
-        if not isinstance(self.mode, GuidedMode) or self.mode_name not in self.personality.guided_modes:
+        if not self._accepts_setpoints():
             return
         if msg.coordinate_frame != M.MAV_FRAME_LOCAL_NED:
             return
