@@ -155,14 +155,17 @@ class Emulator:
                 self._tick()
 
     def run_until(self, predicate: Callable[[Vehicle], bool], timeout_s: float) -> bool:
-        """Lockstep: step until ``predicate(vehicle)`` holds or ``timeout_s`` simulated seconds
-        pass; returns whether it held."""
+        """Until ``predicate(vehicle)`` holds or ``timeout_s`` simulated seconds pass (stepping in
+        lockstep, waiting in real time); returns whether it held."""
         end = self.clock.now() + timeout_s
         while self.clock.now() < end:
             with self.lock:
                 if predicate(self.vehicle):
                     return True
-            self.step(self.clock.tick_s)
+            if self.clock.lockstep:
+                self.step(self.clock.tick_s)
+            else:
+                time.sleep(0.005)
         with self.lock:
             return predicate(self.vehicle)
 

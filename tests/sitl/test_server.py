@@ -131,3 +131,10 @@ def test_command_line_runs_until_interrupted():
         out, err = proc.communicate(timeout=10)
     assert proc.returncode == 0
     assert "Traceback" not in err and "habc-sitl: px4" in out
+
+
+def test_run_until_waits_in_real_time_mode():
+    with Emulator(SitlConfig(listen=None, speedup=20, prearm_delay_s=0.5)) as emu:
+        assert emu.run_until(lambda v: v.prearm_ok(), 5.0)
+        assert not emu.run_until(lambda v: v.armed, 0.5)
+        assert emu.clock.now() >= 1.0
