@@ -174,6 +174,8 @@ def run_bench(config: BenchConfig, directory: Path | str, *, executor: str = "lo
     done = {row_key(r): r for r in rows}
     notes: list[str] = []
     executed = 0
+    if executor == "local" and workers != 1:
+        _warm_up(planner, config)
     with open_executor(executor, workers=workers, scheduler=scheduler) as (pool, slots), \
             _Progress(progress) as bar:
         phase = _pending(build_tasks(config), done)
@@ -208,6 +210,17 @@ def run_bench(config: BenchConfig, directory: Path | str, *, executor: str = "lo
     (store.directory / "report.md").write_text(text)
     return BenchOutcome(store.directory, summary, executed, len(rows), runs_wall, notes,
                         time.perf_counter() - began)
+
+
+def _warm_up(planner, config: BenchConfig) -> None:
+    """One tiny plan per optimiser before the pool forks, so its compiled kernels (numba, loaded
+    from cache or compiled once) are inherited by every worker instead of loaded by each."""
+    from ..planning.plan import PlannerSettings
+
+    for algorithm in config.optimisers:
+        settings = PlannerSettings(algorithm=algorithm, bees=4, cycles=2, shortcut=False,
+                                   margin_m=config.margins_m[0])
+        planner(config.scenario, config.cases[0], settings, 0)
 
 
 def _pending(tasks: list[Task], done: dict) -> list[Task]:
