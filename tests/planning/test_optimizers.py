@@ -114,3 +114,17 @@ def test_optimise_rejects_unknown_names_and_bad_budgets(simple):
         optimise("abc", problem, cycles=0, rng=np.random.default_rng(0))
     with pytest.raises(InputError, match="rng"):
         optimise("abc", problem, rng=42)
+
+
+def test_compiled_phases_keep_every_source_scored_as_from_scratch(simple):
+    """The ABC and LAHC kernels update per-segment terms in place; they must match a fresh score."""
+    _, problem = simple
+    optimiser = HABC(HABCParameters(lp=0.5, lahc=LAHCParameters(refine_iterations=20)))
+    state = optimiser.init(problem, np.random.default_rng(5))
+    for _ in range(40):
+        optimiser.step(state)
+    colony = state.abc.colony
+    fresh = problem.score(colony.x)
+    assert colony.cost == pytest.approx(fresh.cost, rel=1e-9)
+    assert colony.seg_length == pytest.approx(fresh.seg_length, rel=1e-9)
+    assert colony.seg_penalty == pytest.approx(fresh.seg_penalty, rel=1e-9, abs=1e-9)
