@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING, Callable
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from sitl.modes import AutoMode
 from sitl.personality import px4_custom_mode
 
 if TYPE_CHECKING:
@@ -210,6 +211,13 @@ def do_fence_enable(v: "Vehicle", cmd: Command) -> int:
     return ACCEPTED
 
 
+def do_pause_continue(v: "Vehicle", cmd: Command) -> int:
+    resume = int(finite(cmd.p1, "continue", 0, 1))
+    if not isinstance(v.mode, AutoMode):
+        return FAILED
+    return ACCEPTED if (v.mode.resume() if resume else v.mode.pause()) else FAILED
+
+
 _KNOWN_ONE_SHOT = {M.MAVLINK_MSG_ID_HOME_POSITION, M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT}
 
 HANDLERS: dict[int, Callable[["Vehicle", Command], int]] = {
@@ -228,4 +236,5 @@ HANDLERS: dict[int, Callable[["Vehicle", Command], int]] = {
     M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: request_autopilot_capabilities,
     M.MAV_CMD_DO_SET_HOME: do_set_home,
     M.MAV_CMD_DO_FENCE_ENABLE: do_fence_enable,
+    M.MAV_CMD_DO_PAUSE_CONTINUE: do_pause_continue,
 }

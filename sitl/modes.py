@@ -302,6 +302,7 @@ class AutoMode(Mode):
         self.piece = Hold(v)
         self.preloaded: tuple[int, Leg] | None = None
         self.jumps_left = {}
+        self.paused: Hold | None = None
         self.version = v.store.version
         self.complete = False
         if not v.landed or v.personality.name == "px4":
@@ -391,12 +392,31 @@ class AutoMode(Mode):
         if self.running and v.armed and self.item is not None and v.store.current_seq != self.item.seq:
             self.preloaded = None  # MISSION_SET_CURRENT from a ground station: go there now
             self._begin(v.store.current_seq)
+        if self.paused is not None:
+            return self.paused.tick(v, dt)
         if self.running and self.item is not None:
             verify = getattr(self, f"_verify_{_short(self.item.command)}", self._verify_waypoint)
             if verify(self.item):
                 self._advance(report=not (self.item.command == C.MAV_CMD_NAV_LAND
                                           and not v.personality.reached_for_final_land))
         return self.piece.tick(v, dt)
+
+    def pause(self) -> bool:
+        """DO_PAUSE_CONTINUE 0: stop where we are, stay in AUTO."""
+        if not self.running or self.v.landed:
+            return False
+        self.paused = Hold(self.v)
+        return True
+
+    def resume(self) -> bool:
+        """DO_PAUSE_CONTINUE 1: fly the current item again from here."""
+        if self.paused is None:
+            return False
+        self.paused = None
+        self.preloaded = None
+        if self.item is not None:
+            self._begin(self.item.seq)
+        return True
 
     # -- commands without a position (DO_*) ---------------------------------------------------------
     def _do_command(self, item) -> None:

@@ -344,3 +344,25 @@ def test_mission_set_current_in_flight_jumps_to_that_item(autopilot):
         assert v.reached[:1] == [takeoff_seq] and land_seq - 1 not in v.reached
         # it turned towards the land point (40, 40) before reaching the first waypoint (40, 0)
         assert min(math.hypot(r[4] - 40, r[5]) for r in v.truth_track) > 10.0
+
+
+def test_pause_and_continue_the_mission(gcs):
+    emu = gcs.emu
+    ap = emu.config.autopilot == "ardupilot"
+    items = mission_items(emu, [(60, 0)], alt_m=10.0, speed_m_s=5.0)
+    assert gcs.upload(items) == M.MAV_MISSION_ACCEPTED
+    if ap:
+        gcs.set_mode(ARDUPILOT_MODES["GUIDED"])
+    gcs.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    if ap:
+        gcs.set_mode(ARDUPILOT_MODES["AUTO"])
+    gcs.command(M.MAV_CMD_MISSION_START)
+    gcs.fly_until(lambda v: v.state.n_m > 20.0, 60)
+    assert gcs.command(M.MAV_CMD_DO_PAUSE_CONTINUE, 0).result == M.MAV_RESULT_ACCEPTED
+    gcs.step(8.0)
+    n_paused = emu.vehicle.state.n_m
+    gcs.step(3.0)
+    assert abs(emu.vehicle.state.n_m - n_paused) < 0.1 and emu.vehicle.state.ground_speed_m_s < 0.1
+    assert gcs.command(M.MAV_CMD_DO_PAUSE_CONTINUE, 1).result == M.MAV_RESULT_ACCEPTED
+    gcs.fly_until(lambda v: not v.armed, 120)
+    assert emu.vehicle.state.n_m == pytest.approx(60.0, abs=1.0)
