@@ -13,7 +13,10 @@ COMMANDS = ["scenarios", "plan", "upload", "fly", "campaign", "bench"]
 
 
 class _Parser(argparse.ArgumentParser):
-    """argparse that exits 2 with one line (its default), and never a traceback."""
+    """argparse whose usage errors are one line and exit 2 (argparse alone prints the usage too)."""
+
+    def error(self, message: str):  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
 def build_parser() -> argparse.ArgumentParser:
