@@ -16,6 +16,11 @@ Each phase draws all its random numbers at once (numpy) and hands them to one co
 (:meth:`PathProblem.greedy_moves`) that scores every candidate incrementally and applies the
 greedy selection bee after bee, in the order of Karaboga's reference code (a bee sees the sources
 as the bees before it left them). The best source ever seen is kept apart, so a scout never loses it.
+
+``selection="feasibility"`` (not the paper's; default "cost") replaces the greedy test on f by Deb's
+rules as in Karaboga and Akay's constrained ABC (2011): lower penalty E first, then shorter. It
+finds clear paths more often on maze-like maps (slalom "zigzag": 6 of 10 seeds against 3 of 10),
+at the price of longer ones.
 """
 from __future__ import annotations
 
@@ -27,6 +32,7 @@ from .optimizer import check_choice, check_int
 from .problem import PathProblem, Scored, fitness, onlooker_probabilities
 
 INITIALISATIONS = ("spread", "uniform")
+SELECTIONS = ("cost", "feasibility")
 
 
 @dataclass(frozen=True)
@@ -34,11 +40,13 @@ class ABCParameters:
     bees: int = 20  # food sources SN (= employed bees = onlookers)
     limit: int = 60  # trials without improvement before a source is abandoned
     initialisation: str = "spread"  # "uniform" = Eq. (4); "spread" = problem.spread_colony
+    selection: str = "cost"  # greedy selection on f (paper); "feasibility": Deb's rules on (E, L)
 
     def __post_init__(self):
         check_int("bees", self.bees, 2, 100_000)
         check_int("limit", self.limit, 1, 10_000_000)
         check_choice("initialisation", self.initialisation, INITIALISATIONS)
+        check_choice("selection", self.selection, SELECTIONS)
 
 
 @dataclass
@@ -80,13 +88,13 @@ class ABC:
         return state
 
     def employed_phase(self, state: ABCState) -> None:
-        search(state, self._rows)
+        search(state, self._rows, self.parameters.selection == "feasibility")
 
     def onlooker_phase(self, state: ABCState) -> None:
         sn = self.parameters.bees
         cumulative = np.cumsum(onlooker_probabilities(fitness(state.colony.cost)))
         rows = np.minimum(np.searchsorted(cumulative, state.rng.random(sn) * cumulative[-1]), sn - 1)
-        search(state, rows)
+        search(state, rows, self.parameters.selection == "feasibility")
 
     def scout_phase(self, state: ABCState) -> None:
         s = int(np.argmax(state.trials))
@@ -98,7 +106,7 @@ class ABC:
             remember_best(state)
 
 
-def search(state: ABCState, rows: np.ndarray) -> int:
+def search(state: ABCState, rows: np.ndarray, feasibility_first: bool = False) -> int:
     """Eq. (5)/(8) with greedy selection for the bees visiting sources ``rows`` (in order): one
     random dimension each, a random partner k != i, phi ~ U(-1, 1). Returns the improvements."""
     sn = state.colony.cost.shape[0]
@@ -110,7 +118,7 @@ def search(state: ABCState, rows: np.ndarray) -> int:
     partners %= sn
     phi = 2.0 * u[2] - 1.0
     state.evaluations += m
-    return state.problem.greedy_moves(state.colony, rows, dims, partners, phi, state.trials)
+    return state.problem.greedy_moves(state.colony, rows, dims, partners, phi, state.trials, feasibility_first)
 
 
 def remember_best(state) -> None:

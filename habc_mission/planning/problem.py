@@ -314,10 +314,11 @@ def _crossing_one(p, q, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_w
 
 
 @numba.njit(cache=True, nogil=True)
-def _move_one(z, seg_length, seg_penalty, length, penalty, r, w, b, bound, raster, origin, inv_cell,
-              ny, t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box):
+def _move_one(z, seg_length, seg_penalty, length, penalty, r, w, b, bound, pen_bound, raster, origin,
+              inv_cell, ny, t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box):
     """Source r with waypoint w moved to b: (cost, length, penalty, l1, l2, p1, p2); the exact term
-    only if the cheap bound beats ``bound`` (else cost is that lower bound)."""
+    only if the cheap bound beats ``bound`` or the sampled penalty is <= ``pen_bound`` (else cost and
+    penalty are lower bounds)."""
     a = z[r, w]
     e = z[r, w + 2]
     l1 = abs(b - a)
@@ -327,7 +328,7 @@ def _move_one(z, seg_length, seg_penalty, length, penalty, r, w, b, bound, raste
     total_l = length[r] + ((l1 - seg_length[r, w]) + (l2 - seg_length[r, w + 1]))
     pen = penalty[r] + ((s1 - seg_penalty[r, w]) + (s2 - seg_penalty[r, w + 1]))
     cost = (1.0 + pen) * total_l
-    if cost < bound:
+    if cost < bound or pen <= pen_bound:
         x1 = _crossing_one(a, b, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box)
         x2 = _crossing_one(b, e, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box)
         s1 += x1
@@ -348,8 +349,8 @@ def _propose_kernel(z, seg_length, seg_penalty, length, penalty, rows, waypoint,
         r = rows[c]
         w = waypoint[c]
         cost, total_l, pen, l1, l2, s1, s2 = _move_one(
-            z, seg_length, seg_penalty, length, penalty, r, w, point[c], bound[c], raster, origin,
-            inv_cell, ny, t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box)
+            z, seg_length, seg_penalty, length, penalty, r, w, point[c], bound[c], -1.0, raster,
+            origin, inv_cell, ny, t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box)
         out_cost[c] = cost
         out_length[c] = total_l
         out_penalty[c] = pen
@@ -363,11 +364,12 @@ def _propose_kernel(z, seg_length, seg_penalty, length, penalty, rows, waypoint,
 
 @numba.njit(cache=True, nogil=True)
 def _greedy_kernel(z, seg_length, seg_penalty, length, penalty, cost, rows, dims, partners, phi,
-                   trials, lo, hi, raster, origin, inv_cell, ny, t, cap_a, cap_conj_e, cap_e2, cap_r,
+                   trials, feasibility_first, lo, hi, raster, origin, inv_cell, ny, t, cap_a, cap_conj_e, cap_e2, cap_r,
                    cap_re, cap_nxt, cap_weight, cap_box):
     """ABC search with greedy selection (abc.py, Eq. 5 / 8), bee after bee in the given order, in
     place: bee c moves coordinate dims[c] of source rows[c] by phi[c] times its difference to source
-    partners[c], keeps the move if it costs less, and counts a trial otherwise."""
+    partners[c], keeps the move if it costs less (``feasibility_first``: if its penalty E is lower,
+    or equal with a shorter path; Deb's rules), and counts a trial otherwise."""
     improved = 0
     for c in range(rows.shape[0]):
         r = rows[c]
@@ -380,10 +382,18 @@ def _greedy_kernel(z, seg_length, seg_penalty, length, penalty, cost, rows, dims
         else:
             x = min(max(here.real + phi[c] * (here.real - there.real), lo.real), hi.real)
             moved = complex(x, here.imag)
+        if feasibility_first:
+            bound, pen_bound = -np.inf, penalty[r]
+        else:
+            bound, pen_bound = cost[r], -1.0
         new_cost, total_l, pen, l1, l2, s1, s2 = _move_one(
-            z, seg_length, seg_penalty, length, penalty, r, w, moved, cost[r], raster, origin,
+            z, seg_length, seg_penalty, length, penalty, r, w, moved, bound, pen_bound, raster, origin,
             inv_cell, ny, t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box)
-        if new_cost < cost[r]:
+        if feasibility_first:
+            better = pen < penalty[r] or (pen == penalty[r] and total_l < length[r])
+        else:
+            better = new_cost < cost[r]
+        if better:
             z[r, w + 1] = moved
             length[r], penalty[r], cost[r] = total_l, pen, new_cost
             seg_length[r, w], seg_length[r, w + 1] = l1, l2
@@ -423,8 +433,8 @@ def _lahc_kernel(z, seg_length, seg_penalty, length, penalty, cost, history, ite
                 moved = here + step[i, b]
             moved = complex(min(max(moved.real, lo.real), hi.real), min(max(moved.imag, lo.imag), hi.imag))
             c, total_l, pen, l1, l2, s1, s2 = _move_one(
-                z, seg_length, seg_penalty, length, penalty, 0, w, moved, bound, raster, origin,
-                inv_cell, ny, t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box)
+                z, seg_length, seg_penalty, length, penalty, 0, w, moved, bound, -1.0, raster,
+                origin, inv_cell, ny, t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box)
             if c < chosen_cost:
                 chosen_cost = c
                 chosen = (total_l, pen, l1, l2, s1, s2)
@@ -596,12 +606,13 @@ class PathProblem:
         return Proposal(rows, waypoint, point, cost, length, penalty, seg_length, seg_penalty, pair)
 
     def greedy_moves(self, colony: Scored, rows: np.ndarray, dims: np.ndarray, partners: np.ndarray,
-                     phi: np.ndarray, trials: np.ndarray) -> int:
+                     phi: np.ndarray, trials: np.ndarray, feasibility_first: bool = False) -> int:
         """ABC's Eq. (5) moves with greedy selection, bee after bee, in place (see abc.py); one
         compiled call for a whole phase. Returns how many moves improved their source."""
         o = self.obstacles
         return _greedy_kernel(colony.z, colony.seg_length, colony.seg_penalty, colony.length,
-                              colony.penalty, colony.cost, rows, dims, partners, phi, trials, self._zlo,
+                              colony.penalty, colony.cost, rows, dims, partners, phi, trials,
+                              feasibility_first, self._zlo,
                               self._zhi, o.raster, o.raster_origin, o.inv_cell, o.raster_ny, self._t,
                               o.cap_a, o.cap_conj_e, o.cap_e2, o.cap_r, o.cap_re, o.cap_nxt, o.cap_weight,
                               o.cap_box)
