@@ -117,6 +117,7 @@ class HabcModule(mp_module.MPModule):
         self._job: threading.Thread | None = None
         self._job_name = ""
         self._lock = threading.Lock()
+        self._refresh: tuple[str, ...] = ()  # MAVProxy modules to re-read the vehicle's lists
         self.add_command("habc", self.cmd_habc, "HABC planning, upload and flight",
                          ["<scenario|plan|upload|fly|status|show|save>"])
 
@@ -129,6 +130,19 @@ class HabcModule(mp_module.MPModule):
             self.link.feed(msg)
         if self.recording and msg.get_type() == "GLOBAL_POSITION_INT" and self.scenario is not None:
             self._record(msg)
+
+    def idle_task(self):
+        """After an upload, let MAVProxy's own wp (and fence) modules fetch the new lists, so its
+        `wp list`, map and mission editor show them (on MAVProxy's thread, as their own commands)."""
+        refresh, self._refresh = self._refresh, ()
+        for name in refresh:
+            module = self.module(name)
+            fetch = getattr(module, "fetch", None)
+            if fetch is not None:
+                try:
+                    fetch()
+                except Exception as error:  # their module, our console line
+                    self.say_line(f"could not refresh MAVProxy's {name} list: {error}")
 
     def unload(self):
         self.remove_command("habc")
@@ -240,6 +254,7 @@ class HabcModule(mp_module.MPModule):
             self.mission = upload_mission(PymavlinkClient(link), plan, anchored, end=options.end,
                                           fence=options.fence, progress=self.say_line)
             self.scenario = anchored
+            self._refresh = ("wp", "fence") if options.fence else ("wp",)
 
         self._start_job("upload", work)
 

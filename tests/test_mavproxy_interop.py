@@ -51,6 +51,16 @@ def mavproxy(emulator, tmp_path_factory):
         yield session
 
 
+def eventually(session: MavproxySession, command: str, pattern: str, tries: int = 20) -> bool:
+    for _ in range(tries):
+        try:
+            session.run(command, pattern, timeout_s=0.5)
+            return True
+        except AssertionError:
+            continue
+    return False
+
+
 def test_habc_plan_prints_the_planners_length_and_clearance(mavproxy, scenario):
     match = mavproxy.run("habc plan case1",
                          r"^habc: planned case1 with habc \(seed 1\): length ([\d.]+) m, "
@@ -73,6 +83,8 @@ def test_habc_upload_then_mavproxys_own_wp_list_and_wp_save_read_back_our_missio
     count = int(mavproxy.run("habc upload", r"^habc: uploaded (\d+) items, verified$", timeout_s=30).group(1))
     ours = plan_to_mission(api.plan_case(scenario, "case1", seed=1), scenario, autopilot="ardupilot").items
     assert count == len(ours)
+    # The module has MAVProxy's own wp module fetch the new mission (its map and editor show it).
+    assert eventually(mavproxy, "wp status", rf"^Have {count} of {count} waypoints$")
 
     mark = mavproxy.send("wp list")
     mavproxy.expect(rf"^Saved {count} waypoints to ", since=mark, timeout_s=30)
