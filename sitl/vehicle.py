@@ -109,6 +109,7 @@ class Vehicle:
         self.truth_track: list[tuple[float, ...]] = []
         self._pending_after_ack: list[tuple[object, object]] = []
         self._gust = [0.0, 0.0]
+        self._prearm_text_s = -math.inf
         self._gps_err = [0.0, 0.0]
         self._boot(home)
 
@@ -579,6 +580,11 @@ class Vehicle:
             self.set_home(*self.geodetic())
             self.statustext(M.MAV_SEVERITY_INFO, "EKF3 IMU0 is using GPS" if self.personality.name ==
                             "ardupilot" else "home set")
+        if (self.personality.name == "ardupilot" and not self.armed and not self.prearm_ok()
+                and now - self._prearm_text_s >= 30.0 and now >= 2.0):
+            self._prearm_text_s = now  # ArduPilot repeats failing pre-arm checks every 30 s
+            for text in self.personality.prearm_texts:
+                self.statustext(M.MAV_SEVERITY_CRITICAL, text)
         sp = self.mode.tick(dt)
         if not self.armed:
             sp = replace(sp, thrust=False)

@@ -62,13 +62,24 @@ def test_px4_custom_mode_encoding():
 def test_arm_refused_before_position_estimate(autopilot, result, text):
     emu, gcs = start(autopilot, prearm_delay_s=None)  # the personality's own delay
     try:
-        gcs.step(2.0)
+        gcs.step(1.0)
+        assert of_type(gcs.log, "STATUSTEXT") == []
         ack = gcs.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
         assert ack.result == result
         texts = [m.text for m in of_type(gcs.drain() + gcs.log, "STATUSTEXT")]
         assert text in texts
         gcs.step(40.0)
         assert gcs.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == M.MAV_RESULT_ACCEPTED
+    finally:
+        gcs.close()
+        emu.stop()
+
+
+def test_ardupilot_repeats_failing_prearm_checks():
+    emu, gcs = start("ardupilot", prearm_delay_s=100.0)
+    try:
+        texts = [m.text for m in of_type(gcs.step(65.0), "STATUSTEXT")]
+        assert texts.count("PreArm: Need Position Estimate") == 3  # at 2 s, 32 s and 62 s
     finally:
         gcs.close()
         emu.stop()
