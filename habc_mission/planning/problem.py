@@ -37,8 +37,8 @@ Two ways to score. :meth:`PathProblem.cost` / :meth:`PathProblem.score` evaluate
 from scratch in vectorised numpy (segments x samples, segments x capsules). The optimisers move one
 waypoint per candidate, which changes two segments, so they score moves incrementally: a
 :class:`Scored` keeps every source's per-segment length and penalty, and compiled (numba) kernels
-score a whole phase of moves in one call (:meth:`PathProblem.propose`, :meth:`greedy_moves`,
-:meth:`late_acceptance`), computing the exact term only for candidates whose cheap bound
+score a whole phase of moves in one call (:meth:`PathProblem.greedy_moves` for ABC,
+:meth:`PathProblem.late_acceptance` for LAHC), computing the exact term only for candidates whose cheap bound
 (1 + E_sampled) * L already beats the acceptance threshold (the others are rejected whatever their
 exact term). The kernels repeat the float operations of the numpy functions, and the tests check
 that both agree.
@@ -243,26 +243,6 @@ class Scored:
         self.cost[rows] = other.cost
 
 
-@dataclass
-class Proposal:
-    """Candidates that each move waypoint ``waypoint[c]`` of source ``rows[c]`` to ``point[c]``.
-
-    Per candidate c: ``cost`` (exact where it beat the bound, else a lower bound >= the bound),
-    total ``length`` and ``penalty``; for its two new segments (c, then k + c): ``seg_length``,
-    ``seg_penalty`` and ``pair``, their flat indices in the Scored's per-segment arrays.
-    """
-
-    rows: np.ndarray
-    waypoint: np.ndarray
-    point: np.ndarray
-    cost: np.ndarray
-    length: np.ndarray
-    penalty: np.ndarray
-    seg_length: np.ndarray
-    seg_penalty: np.ndarray
-    pair: np.ndarray
-
-
 # --------------------------------------------------------------------------- compiled move scoring
 
 @numba.njit(cache=True, nogil=True)
@@ -336,30 +316,6 @@ def _move_one(z, seg_length, seg_penalty, length, penalty, r, w, b, bound, pen_b
         pen += x1 + x2
         cost = (1.0 + pen) * total_l
     return cost, total_l, pen, l1, l2, s1, s2
-
-
-@numba.njit(cache=True, nogil=True)
-def _propose_kernel(z, seg_length, seg_penalty, length, penalty, rows, waypoint, point, bound,
-                    raster, origin, inv_cell, ny, t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re,
-                    cap_nxt, cap_weight, cap_box, out_cost, out_length, out_penalty, out_seg_length,
-                    out_seg_penalty, out_pair):
-    k = rows.shape[0]
-    n_seg = seg_length.shape[1]
-    for c in range(k):
-        r = rows[c]
-        w = waypoint[c]
-        cost, total_l, pen, l1, l2, s1, s2 = _move_one(
-            z, seg_length, seg_penalty, length, penalty, r, w, point[c], bound[c], -1.0, raster,
-            origin, inv_cell, ny, t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box)
-        out_cost[c] = cost
-        out_length[c] = total_l
-        out_penalty[c] = pen
-        out_seg_length[c] = l1
-        out_seg_length[k + c] = l2
-        out_seg_penalty[c] = s1
-        out_seg_penalty[k + c] = s2
-        out_pair[c] = r * n_seg + w
-        out_pair[k + c] = r * n_seg + w + 1
 
 
 @numba.njit(cache=True, nogil=True)
@@ -586,25 +542,6 @@ class PathProblem:
 
     # ---------------------------------------------------------------- incremental moves
 
-    def propose(self, scored: Scored, rows: np.ndarray, waypoint: np.ndarray, point: np.ndarray,
-                bound: np.ndarray) -> Proposal:
-        """Score candidates that move one waypoint each (complex ``point``, already in bounds).
-
-        ``cost`` is exact for candidates whose cheap bound (1 + sampled E) * L is below ``bound``
-        (per candidate), otherwise it is that lower bound, which is >= ``bound``. One compiled call
-        (numba) for all candidates; it does what segment_length_sampled and segment_crossing do.
-        """
-        k = rows.shape[0]
-        o = self.obstacles
-        cost, length, penalty = np.empty(k), np.empty(k), np.empty(k)
-        seg_length, seg_penalty = np.empty(2 * k), np.empty(2 * k)
-        pair = np.empty(2 * k, dtype=np.intp)
-        _propose_kernel(scored.z, scored.seg_length, scored.seg_penalty, scored.length, scored.penalty,
-                        rows, waypoint, point, bound, o.raster, o.raster_origin, o.inv_cell, o.raster_ny,
-                        self._t, o.cap_a, o.cap_conj_e, o.cap_e2, o.cap_r, o.cap_re, o.cap_nxt,
-                        o.cap_weight, o.cap_box, cost, length, penalty, seg_length, seg_penalty, pair)
-        return Proposal(rows, waypoint, point, cost, length, penalty, seg_length, seg_penalty, pair)
-
     def greedy_moves(self, colony: Scored, rows: np.ndarray, dims: np.ndarray, partners: np.ndarray,
                      phi: np.ndarray, trials: np.ndarray, feasibility_first: bool = False) -> int:
         """ABC's Eq. (5) moves with greedy selection, bee after bee, in place (see abc.py); one
@@ -628,19 +565,6 @@ class PathProblem:
                             step, self._zlo, self._zhi, best_z, best_cost, o.raster, o.raster_origin,
                             o.inv_cell, o.raster_ny, self._t, o.cap_a, o.cap_conj_e, o.cap_e2, o.cap_r,
                             o.cap_re, o.cap_nxt, o.cap_weight, o.cap_box)
-
-    def accept(self, scored: Scored, proposal: Proposal, chosen: np.ndarray) -> None:
-        """Apply the chosen candidates (indices into the proposal; at most one per source)."""
-        k = proposal.rows.shape[0]
-        r = proposal.rows.take(chosen)
-        both = np.concatenate((chosen, chosen + k))
-        pair = proposal.pair.take(both)
-        scored.z.reshape(-1)[pair[:chosen.size] + r + 1] = proposal.point.take(chosen)
-        scored.seg_length.reshape(-1)[pair] = proposal.seg_length.take(both)
-        scored.seg_penalty.reshape(-1)[pair] = proposal.seg_penalty.take(both)
-        scored.length[r] = proposal.length.take(chosen)
-        scored.penalty[r] = proposal.penalty.take(chosen)
-        scored.cost[r] = proposal.cost.take(chosen)
 
     # ---------------------------------------------------------------- initial colonies
 

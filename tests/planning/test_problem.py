@@ -99,30 +99,32 @@ def test_exact_term_catches_every_segment_shapely_finds_blocked(paper):
         assert blocked.sum() > 500  # the test does exercise blocked segments
 
 
-def test_incremental_proposals_agree_with_scoring_from_scratch(paper):
+def test_compiled_moves_agree_with_scoring_from_scratch(paper):
+    """greedy_moves scores moves incrementally (compiled); every kept move must leave the source
+    scored exactly as problem.score would, and every refused move must really not be cheaper."""
     problem = PathProblem.from_scenario(paper, paper.case("case1"), waypoints=4)
     rng = np.random.default_rng(0)
-    scored = problem.score(problem.spread_colony(12, rng))
-    rows = rng.integers(0, 12, 12)
-    waypoint = rng.integers(0, 4, 12)
-    point = problem.clip_points(scored.z[rows, waypoint + 1] + rng.normal(0, 0.5, 12) + 1j * rng.normal(0, 0.5, 12))
-    proposal = problem.propose(scored, rows, waypoint, point, np.full(12, np.inf))
-    moved = scored.x[rows].copy()
-    moved.view(complex)[np.arange(12), waypoint] = point
-    assert proposal.cost == pytest.approx(problem.cost(moved), rel=1e-12)
-    chosen = np.unique(rows, return_index=True)[1]
-    problem.accept(scored, proposal, chosen)
-    assert scored.cost == pytest.approx(problem.cost(scored.x), rel=1e-12)
-
-
-def test_proposals_above_the_bound_report_a_lower_bound(paper):
-    problem = PathProblem.from_scenario(paper, paper.case("case1"), waypoints=4)
-    scored = problem.score(problem.spread_colony(8, np.random.default_rng(1)))
-    rows, waypoint = np.arange(8), np.zeros(8, dtype=np.intp)
-    point = scored.z[:, 1] + 0.3
-    exact = problem.propose(scored, rows, waypoint, point, np.full(8, np.inf)).cost
-    lazy = problem.propose(scored, rows, waypoint, point, np.zeros(8)).cost
-    assert np.all(lazy <= exact + 1e-9)
+    colony = problem.score(problem.spread_colony(12, rng))
+    for _ in range(30):
+        before = colony.take(np.arange(12))
+        rows = rng.integers(0, 12, 12)
+        dims = rng.integers(0, problem.dimension, 12)
+        partners = (rows + rng.integers(1, 12, 12)) % 12
+        phi = rng.uniform(-1, 1, 12)
+        trials = np.zeros(12, dtype=np.int64)
+        problem.greedy_moves(colony, rows, dims, partners, phi, trials)
+        fresh = problem.score(colony.x)
+        assert colony.cost == pytest.approx(fresh.cost, rel=1e-12)
+        assert colony.seg_penalty == pytest.approx(fresh.seg_penalty, rel=1e-12, abs=1e-12)
+        assert np.all(colony.cost <= before.cost)
+    # A move the kernel refused, scored from scratch, is not cheaper than its source.
+    rows = np.array([0])
+    x = colony.x[0].copy()
+    problem.greedy_moves(colony, rows, np.array([1]), np.array([5]), np.array([0.7]), np.zeros(12, dtype=np.int64))
+    if np.array_equal(colony.x[0], x):
+        moved = x.copy()
+        moved[1] = np.clip(x[1] + 0.7 * (x[1] - colony.x[5][1]), problem.lower[1], problem.upper[1])
+        assert problem.cost(moved[None])[0] >= colony.cost[0]
 
 
 def test_fitness_eq6_both_branches_and_probabilities_eq7():
