@@ -450,7 +450,7 @@ class AutoMode(Mode):
         self.arrived_s: float | None = None
         self.turn_at_s = None
         nxt = self._next_nav(item.seq)
-        if item.command == C.MAV_CMD_NAV_WAYPOINT and item.param1 <= 0 and nxt is not None \
+        if item.command == C.MAV_CMD_NAV_WAYPOINT and _num(item.param1) <= 0 and nxt is not None \
                 and nxt.command in (C.MAV_CMD_NAV_WAYPOINT, C.MAV_CMD_NAV_SPLINE_WAYPOINT):
             self.next_leg = Leg(target, v.item_ned(nxt), v.leg_limits())
             self.next_seq = nxt.seq
@@ -487,7 +487,8 @@ class AutoMode(Mode):
             self.arrived_s = self.v.now()
         if item.command == C.MAV_CMD_NAV_LOITER_UNLIM:
             return False
-        hold_s = item.param1 if item.command in (C.MAV_CMD_NAV_WAYPOINT, C.MAV_CMD_NAV_LOITER_TIME) else 0.0
+        hold_s = _num(item.param1) if item.command in (C.MAV_CMD_NAV_WAYPOINT,
+                                                      C.MAV_CMD_NAV_LOITER_TIME) else 0.0
         return self.v.now() - self.arrived_s >= max(hold_s, 0.0)
 
     def _next_nav(self, seq: int):
@@ -526,6 +527,11 @@ class AutoMode(Mode):
     # -- NAV_LOITER_UNLIM / NAV_LOITER_TIME ------------------------------------------------------------
     _start_loiter_unlim = _start_waypoint
     _start_loiter_time = _start_waypoint
+
+
+def _num(value: float, default: float = 0.0) -> float:
+    """A mission parameter, with NaN ("use the default") read as ``default``."""
+    return value if math.isfinite(value) else default
 
 
 def _short(command: int) -> str:

@@ -213,6 +213,8 @@ class Vehicle:
                        lim.accel_xy_m_s2, lim.accel_z_m_s2, lim.jerk_m_s3)
 
     def change_speed(self, kind: float, speed: float) -> bool:
+        if not math.isfinite(kind):
+            return False
         kind = int(kind)
         field = {0: "speed_xy_m_s", 1: "speed_xy_m_s", 2: "speed_up_m_s", 3: "speed_down_m_s"}.get(kind)
         if field is None or not math.isfinite(speed):

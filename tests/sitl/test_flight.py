@@ -366,3 +366,22 @@ def test_pause_and_continue_the_mission(gcs):
     assert gcs.command(M.MAV_CMD_DO_PAUSE_CONTINUE, 1).result == M.MAV_RESULT_ACCEPTED
     gcs.fly_until(lambda v: not v.armed, 120)
     assert emu.vehicle.state.n_m == pytest.approx(60.0, abs=1.0)
+
+
+def test_nan_mission_parameters_mean_defaults():
+    """MAVSDK and QGC send NaN for "unchanged" parameters (hold time, radius, yaw)."""
+    cfg = SitlConfig(autopilot="px4", listen=None, speedup=0, prearm_delay_s=0.5)
+    with Emulator(cfg) as emu:
+        emu.step(1.0)
+        items = mission_items(emu, [(20, 0), (20, 20)])
+        items = [it.__class__(**{**it.__dict__, "param1": math.nan, "param2": math.nan,
+                                 "param4": math.nan}) if it.command == M.MAV_CMD_NAV_WAYPOINT else it
+                 for it in items]
+        v = emu.vehicle
+        with emu.lock:
+            v.store.replace(M.MAV_MISSION_TYPE_MISSION, items, current_seq=0)
+            v.arm()
+            v.mission_start()
+        assert emu.run_until(lambda v: not v.armed and v.now() > 3, 120)
+        emu.step(0.5)
+        assert v.reached == list(range(len(items)))
