@@ -7,7 +7,7 @@
     habc upload [--fence] [--end land|rtl|loiter] [--anchor-at-vehicle]
     habc fly [--timeout S]                    AUTO, monitor, verify the flown track
     habc status                               scenario, plan, mission, vehicle, live clearance
-    habc show                                 obstacles and path on the map (module load map)
+    habc show                                 obstacles, margins, path, track on the map (module load map)
     habc save DIR                             mission.plan and mission.waypoints of the last upload
 
 The module is thin: it parses commands and hands the work to the package (planning, mission, the
@@ -15,8 +15,9 @@ link's mission protocol and flight, verify). The link runs over MAVProxy's maste
 :class:`MavproxyLink` is a MavlinkClient without a socket or threads of its own, fed with every
 packet MAVProxy's main loop hands to :meth:`HabcModule.mavlink_packet`, sending with MAVProxy's
 ``master.mav``. Long jobs (plan, upload, fly) run on one worker thread because MAVProxy handles
-commands on the same thread that receives packets. Errors are printed as one line
-(``habc: error: ...``); nothing raised here can unload the module.
+commands on the same thread that receives packets. After an upload MAVProxy's own wp (and fence)
+module fetches the new lists, so its `wp list`, map and editor show them. Errors are printed as one
+line (``habc: error: ...``); nothing raised here can unload the module.
 """
 from __future__ import annotations
 
