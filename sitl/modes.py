@@ -354,7 +354,7 @@ class AutoMode(Mode):
 
     def _jump(self, item) -> int | None:
         """DO_JUMP: the target seq while repeats remain (param2; -1 = forever), else None."""
-        left = self.jumps_left.setdefault(item.seq, int(item.param2))
+        left = self.jumps_left.setdefault(item.seq, int(_num(item.param2)))
         target = int(item.param1)
         if left == 0 or not 0 <= target < len(self.v.store.items()):
             return None
