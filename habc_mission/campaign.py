@@ -369,7 +369,7 @@ class _VehicleTarget(_Target):
                 pass
 
 
-START_TOLERANCE_M = 0.5
+START_TOLERANCE_M = 2.0  # vehicle home vs the case start, as `fly` (a GNSS home is rarely better than 1 m)
 LANDING_WAIT_S = 120.0  # a real vehicle landing after a failed case (RTL or LAND from a few metres)
 
 
