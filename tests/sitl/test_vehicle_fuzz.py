@@ -79,3 +79,42 @@ def test_hostile_values_never_raise(autopilot, caplog):
         assert all(math.isfinite(x) for x in (s.n_m, s.e_m, s.d_m, s.vn_m_s, s.ve_m_s, s.vd_m_s))
         acks = [m for m in link.sent if m.get_type() == "COMMAND_ACK"]
         assert len(acks) == 600  # one per COMMAND_LONG / COMMAND_INT
+
+
+@pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
+def test_random_valid_missions_fly_without_errors(autopilot, caplog):
+    from sitl.mission_store import MISSION_COMMANDS, MissionItem, StoreError
+    from sitl.physics import ned_to_geodetic
+    rng = random.Random(5)
+    commands = sorted(MISSION_COMMANDS)
+    caplog.set_level(logging.ERROR)
+    for _ in range(8):
+        with Emulator(SitlConfig(autopilot=autopilot, listen=None, speedup=0, prearm_delay_s=0.2,
+                                 seed=rng.randrange(100))) as emu:
+            emu.step(0.5)
+            v = emu.vehicle
+            items = [MissionItem(0, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_CMD_NAV_TAKEOFF,
+                                 z=rng.uniform(2, 20))]
+            for _ in range(rng.randrange(1, 12)):
+                lat, lon, _ = ned_to_geodetic(rng.uniform(-80, 80), rng.uniform(-80, 80), 0.0, v.origin)
+                p = [rng.choice((math.nan, 0.0, rng.uniform(-5, 30))) for _ in range(4)]
+                items.append(MissionItem(len(items), rng.choice((3, 6, 0, 5, 10, 2)), rng.choice(commands),
+                                         0, 1, *p, round(lat * 1e7), round(lon * 1e7),
+                                         rng.uniform(-5, 40)))
+            if autopilot == "ardupilot":
+                items = [MissionItem(0, M.MAV_FRAME_GLOBAL, M.MAV_CMD_NAV_WAYPOINT)] + \
+                    [it.with_seq(it.seq + 1) for it in items]
+            try:
+                v.store.replace(M.MAV_MISSION_TYPE_MISSION, items, current_seq=0)
+            except StoreError:
+                continue
+            with emu.lock:
+                if autopilot == "ardupilot":
+                    v.set_mode("GUIDED")
+                v.arm()
+                v.mission_start()
+            emu.step(60.0)
+            s = v.state
+            assert all(math.isfinite(x) for x in (s.n_m, s.e_m, s.d_m))
+    errors = [r for r in caplog.records if r.levelno >= logging.ERROR]
+    assert errors == [], errors[0].getMessage() + "\n" + (errors[0].exc_text or "")
