@@ -65,7 +65,8 @@ class LAHCState:
         return self.best_z[1:-1].view(np.float64).copy()
 
 
-def start(problem: PathProblem, solution: Scored, parameters: LAHCParameters, rng: np.random.Generator) -> LAHCState:
+def start(problem: PathProblem, solution: Scored, parameters: LAHCParameters,
+          rng: np.random.Generator) -> LAHCState:
     """An LAHC state at ``solution`` (a one-row Scored, copied)."""
     current = solution.take([0])
     cost = float(current.cost[0])
@@ -107,8 +108,8 @@ class LAHC:
 
     def __init__(self, parameters: LAHCParameters = LAHCParameters(), *, evaluations_per_cycle: int = 40):
         self.parameters = parameters
-        self.iterations_per_cycle = max(1, -(-check_int("evaluations_per_cycle", evaluations_per_cycle, 1, 10_000_000)
-                                             // parameters.neighbours))
+        per_cycle = check_int("evaluations_per_cycle", evaluations_per_cycle, 1, 10_000_000)
+        self.iterations_per_cycle = max(1, -(-per_cycle // parameters.neighbours))
 
     def init(self, problem: PathProblem, rng: np.random.Generator) -> LAHCState:
         state = start(problem, problem.score(problem.spread_colony(1, rng)), self.parameters, rng)

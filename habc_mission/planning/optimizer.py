@@ -38,7 +38,8 @@ class Optimiser(Protocol):
     def step(self, state: Any) -> Any: ...
 
 
-def run(optimiser: Optimiser, problem: PathProblem, *, cycles: int, rng: np.random.Generator) -> OptimizationResult:
+def run(optimiser: Optimiser, problem: PathProblem, *, cycles: int,
+        rng: np.random.Generator) -> OptimizationResult:
     """Initialise, then ``cycles`` steps; record the best cost after each."""
     check_int("cycles", cycles, 1, 10_000_000)
     if not isinstance(rng, np.random.Generator):
@@ -64,7 +65,8 @@ def optimise(name: str, problem: PathProblem, *, bees: int = 20, cycles: int = 5
     if name == "abc":
         optimiser = abc.ABC(parameters or abc.ABCParameters(bees=bees))
     elif name == "lahc":
-        optimiser = lahc.LAHC(parameters or lahc.LAHCParameters(), evaluations_per_cycle=2 * check_int("bees", bees, 2, 100_000))
+        per_cycle = 2 * check_int("bees", bees, 2, 100_000)  # the ABC's evaluations per cycle
+        optimiser = lahc.LAHC(parameters or lahc.LAHCParameters(), evaluations_per_cycle=per_cycle)
     elif name == "habc":
         optimiser = habc.HABC(parameters or habc.HABCParameters(abc=abc.ABCParameters(bees=bees), lp=lp))
     else:

@@ -320,8 +320,8 @@ def _move_one(z, seg_length, seg_penalty, length, penalty, r, w, b, bound, pen_b
 
 @numba.njit(cache=True, nogil=True)
 def _greedy_kernel(z, seg_length, seg_penalty, length, penalty, cost, rows, dims, partners, phi,
-                   trials, feasibility_first, lo, hi, raster, origin, inv_cell, ny, t, cap_a, cap_conj_e, cap_e2, cap_r,
-                   cap_re, cap_nxt, cap_weight, cap_box):
+                   trials, feasibility_first, lo, hi, raster, origin, inv_cell, ny, t, cap_a,
+                   cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box):
     """ABC search with greedy selection (abc.py, Eq. 5 / 8), bee after bee in the given order, in
     place: bee c moves coordinate dims[c] of source rows[c] by phi[c] times its difference to source
     partners[c], keeps the move if it costs less (``feasibility_first``: if its penalty E is lower,
@@ -441,7 +441,8 @@ class PathProblem:
                       samples_per_segment: int = SAMPLES_PER_SEGMENT) -> "PathProblem":
         """The problem of one case; ``margin_m`` None means the scenario's margin."""
         margin = scenario.margin_m if margin_m is None else margin_m
-        if isinstance(margin, bool) or not isinstance(margin, (int, float)) or not (math.isfinite(margin) and margin >= 0):
+        if (isinstance(margin, bool) or not isinstance(margin, (int, float))
+                or not (math.isfinite(margin) and margin >= 0)):
             raise InputError(f"margin_m must be a finite number >= 0, got {margin_m!r}")
         lower = (float(scenario.bounds_min[0]), float(scenario.bounds_min[1]))
         upper = (float(scenario.bounds_max[0]), float(scenario.bounds_max[1]))
