@@ -45,8 +45,10 @@ that both agree.
 
 DEFAULT_WAYPOINTS, chosen by experiment (HABC, paper settings, plan() with the shortcut pass,
 margin 0.2 m, 11 paper cases; excess = mean length over the exact optimum): 4 waypoints cannot
-follow the cavity cases (7, 8, 10: 8-24 % excess), 6 still 4-8 %, 8 and 10 are within about 2 %
-with enough LAHC refinement; 12 converges more slowly. Nothing here prints, reads files or keeps
+follow the paths into the U block's cavity (cases 7, 8, 10: 12, 24, 9 % excess over 10 seeds),
+6 still 4-8 %; with 40 LAHC iterations per refinement 8 and 10 waypoints reach a worst case of
+2.7 and 2.8 % (6 seeds of the 5 hardest cases), 12 only 5.8 %. With 10 waypoints and 300 LAHC
+iterations (the defaults) the worst case mean excess is 1.2 % (case 8, 30 seeds; 0.1 % at margin 0). Nothing here prints, reads files or keeps
 state beyond the per-(map, margin) obstacle cache.
 """
 from __future__ import annotations
