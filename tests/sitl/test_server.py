@@ -138,3 +138,12 @@ def test_run_until_waits_in_real_time_mode():
         assert emu.run_until(lambda v: v.prearm_ok(), 5.0)
         assert not emu.run_until(lambda v: v.armed, 0.5)
         assert emu.clock.now() >= 1.0
+
+
+def test_shared_fixtures_start_both_personalities(emulator_ardupilot, emulator_px4, gcs):
+    """tests/conftest.py: real-time emulators on free ports and a connected ground station."""
+    for emu, autopilot in ((emulator_ardupilot, M.MAV_AUTOPILOT_ARDUPILOTMEGA),
+                           (emulator_px4, M.MAV_AUTOPILOT_PX4)):
+        conn = gcs(emu.tcp_port)
+        hb = conn.recv_match(type="HEARTBEAT", blocking=True, timeout=5)
+        assert hb is not None and hb.autopilot == autopilot
