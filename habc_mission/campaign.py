@@ -498,7 +498,7 @@ class Campaign:
             mission = upload_mission(target.client, plan, scenario, end=s.end, fence=s.fence,
                                      progress=lambda line: progress(f"{case_id}: {line}"))
             flight, report = fly_uploaded(target.client, scenario, plan, mission,
-                                          timeout_s=s.flight_timeout_s / _time_scale(s),
+                                          timeout_s=_wall_timeout_s(s),
                                           verify_margin_m=s.verify_margin_m, end=s.end,
                                           progress=lambda line: progress(f"{case_id}: {line}"))
         except HabcError as error:
@@ -507,8 +507,14 @@ class Campaign:
         return _result(case_id, plan, flight, report)
 
 
-def _time_scale(settings: CampaignSettings) -> float:
-    return settings.speedup if settings.connect is None else 1.0
+EMULATOR_WALL_SLACK_S = 30.0  # wall seconds on top of flight_timeout_s / speedup (a busy machine)
+
+
+def _wall_timeout_s(settings: CampaignSettings) -> float:
+    """The flight monitor's (wall-clock) timeout for ``flight_timeout_s`` of vehicle time."""
+    if settings.connect is None:
+        return settings.flight_timeout_s / settings.speedup + EMULATOR_WALL_SLACK_S
+    return settings.flight_timeout_s
 
 
 def _result_line(r: CaseResult) -> str:
