@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import time
+from typing import Callable
 
 from ..errors import CommandRejected, LinkTimeout
 from .connection import ARDUPILOT, PX4, MavlinkClient, encode_mode, mavlink2
@@ -44,8 +45,12 @@ def _explain(client: MavlinkClient, mark: int) -> str:
 
 
 def _run(client: MavlinkClient, command: int, encode, *, label: str, timeout_s: float,
-         retries: int, in_progress_timeout_s: float, raise_on_refusal: bool = True):
-    """Send ``encode(attempt)`` until a COMMAND_ACK for ``command`` arrives; return the ack."""
+         retries: int, in_progress_timeout_s: float, raise_on_refusal: bool = True,
+         already_done: Callable[[], bool] | None = None):
+    """Send ``encode(attempt)`` until a COMMAND_ACK for ``command`` arrives; return the ack.
+
+    A refusal that answers a retransmission may mean the first copy worked and its ACK was lost
+    (a second takeoff is refused once flying): ``already_done()`` then decides."""
     mark = client.statustext_mark()
     with client.listen(["COMMAND_ACK"], lambda m: m.command == command) as inbox:
         for attempt in range(retries + 1):
@@ -58,6 +63,8 @@ def _run(client: MavlinkClient, command: int, encode, *, label: str, timeout_s: 
             while ack.result == IN_PROGRESS:
                 ack = inbox.get(max(0.0, deadline - time.monotonic()),
                                 what=f"final COMMAND_ACK for {label} (still in progress)")
+            if ack.result != ACCEPTED and attempt > 0 and already_done is not None and already_done():
+                return ack
             if ack.result != ACCEPTED and raise_on_refusal:
                 name = result_name(ack.result)
                 raise CommandRejected(f"{label} refused: {name}{_explain(client, mark)}", name)
@@ -68,7 +75,8 @@ def _run(client: MavlinkClient, command: int, encode, *, label: str, timeout_s: 
 
 def command_long(client: MavlinkClient, command: int, params=(), *, label: str | None = None,
                  timeout_s: float = COMMAND_TIMEOUT_S, retries: int = COMMAND_RETRIES,
-                 in_progress_timeout_s: float = IN_PROGRESS_TIMEOUT_S, raise_on_refusal: bool = True):
+                 in_progress_timeout_s: float = IN_PROGRESS_TIMEOUT_S, raise_on_refusal: bool = True,
+                 already_done: Callable[[], bool] | None = None):
     """COMMAND_LONG with up to 7 params; returns the COMMAND_ACK (CommandRejected if refused)."""
     p = list(params) + [0.0] * (7 - len(params))
 
@@ -78,7 +86,7 @@ def command_long(client: MavlinkClient, command: int, params=(), *, label: str |
 
     return _run(client, command, encode, label=label or command_name(command), timeout_s=timeout_s,
                 retries=retries, in_progress_timeout_s=in_progress_timeout_s,
-                raise_on_refusal=raise_on_refusal)
+                raise_on_refusal=raise_on_refusal, already_done=already_done)
 
 
 def command_int(client: MavlinkClient, command: int, *, frame: int, params=(), x: int = 0, y: int = 0,
@@ -150,7 +158,19 @@ def takeoff(client: MavlinkClient, altitude_m: float, *, home_amsl_m: float | No
         params = (-1, 0, 0, math.nan, math.nan, math.nan, home_amsl_m + altitude_m)
     else:
         params = (0, 0, 0, 0, 0, 0, altitude_m)
-    command_long(client, mavlink2.MAV_CMD_NAV_TAKEOFF, params, label="takeoff")
+    command_long(client, mavlink2.MAV_CMD_NAV_TAKEOFF, params, label="takeoff",
+                 already_done=lambda: _climbing(client))
+
+
+def _climbing(client: MavlinkClient, *, within_s: float = 1.0) -> bool:
+    """Armed and off the ground (the first takeoff worked), seen within ``within_s``."""
+    deadline = time.monotonic() + within_s
+    while time.monotonic() < deadline:
+        msg = client.latest.get("GLOBAL_POSITION_INT")
+        if client.armed and msg is not None and msg.relative_alt >= 100:  # 0.1 m, in mm
+            return True
+        time.sleep(0.02)
+    return False
 
 
 def start_mission(client: MavlinkClient, first: int = 0, last: int = 0) -> None:

@@ -150,6 +150,15 @@ def decode_mode(autopilot: str, custom_mode: int) -> str:
     return f"MODE({custom_mode})"
 
 
+def is_stale(msg, previous) -> bool:
+    """True if ``msg`` is not newer than ``previous`` by MAVLink packet sequence (8-bit, wrapping):
+    a duplicate or a reordered packet from the same sender."""
+    if previous is None:
+        return False
+    ahead = (msg.get_seq() - previous.get_seq()) % 256
+    return ahead == 0 or ahead > 128
+
+
 def autopilot_from_heartbeat(autopilot_field: int) -> str:
     return PX4 if autopilot_field == mavlink2.MAV_AUTOPILOT_PX4 else ARDUPILOT
 
@@ -287,7 +296,8 @@ class MavlinkClient:
             self.autopilot = autopilot_from_heartbeat(msg.autopilot)
         if self.target_system and src_system == self.target_system:
             if kind == "HEARTBEAT" and msg.get_srcComponent() == self.target_component:
-                self.last_heartbeat = msg
+                if not self._is_stale_heartbeat(msg):
+                    self.last_heartbeat = msg
                 self.last_heartbeat_monotonic = time.monotonic()
             if kind == "STATUSTEXT":
                 self._statustexts.append(msg.text)
@@ -297,6 +307,11 @@ class MavlinkClient:
             inboxes = list(self._inboxes)
         for inbox in inboxes:
             inbox.offer(msg)
+
+    def _is_stale_heartbeat(self, msg) -> bool:
+        """A duplicated or reordered HEARTBEAT (its packet sequence is not newer than the last one):
+        it must not roll the mode or armed state back."""
+        return is_stale(msg, self.last_heartbeat)
 
     @staticmethod
     def _is_autopilot_heartbeat(msg) -> bool:

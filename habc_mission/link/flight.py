@@ -25,15 +25,16 @@ from typing import Callable, Protocol
 
 import numpy as np
 
-from ..errors import ClearanceViolation, HabcError, LinkError, LinkTimeout, VehicleFailsafe
+from ..errors import ClearanceViolation, CommandRejected, HabcError, LinkError, LinkTimeout, VehicleFailsafe
 from . import commands
-from .connection import ARDUPILOT, MavlinkClient, decode_mode, mavlink2
+from .connection import ARDUPILOT, MavlinkClient, decode_mode, is_stale, mavlink2
 from .items import MissionItem
 
 POSITION_RATE_HZ = 10.0
 HEARTBEAT_LOSS_S = 5.0  # wall seconds without a vehicle heartbeat before the flight is abandoned
 LOITER_ARRIVAL_M = 0.5  # end="loiter": the flight is over once this close to the loiter item
-CLIMB_FRACTION = 0.8  # ArduPilot: switch from GUIDED takeoff to AUTO at this share of the altitude
+CLIMB_FRACTION = 0.8
+TAKEOFF_ATTEMPTS = 3  # ArduPilot: arm + takeoff again if it disarmed itself before the takeoff  # ArduPilot: switch from GUIDED takeoff to AUTO at this share of the altitude
 FAILSAFE_TEXT = re.compile(r"failsafe|breach|geofence|fence violation|battery (low|critical)|low battery"
                            r"|gcs lost|link lost", re.IGNORECASE)
 NAV_COMMANDS_WITH_POSITION = {mavlink2.MAV_CMD_NAV_WAYPOINT, mavlink2.MAV_CMD_NAV_LAND,
@@ -130,7 +131,17 @@ class PymavlinkFlight:
 
     def open_events(self) -> queue.Queue:
         events: queue.Queue = queue.Queue()
-        self._subscription = self.client.subscribe(self.TYPES, lambda msg: events.put(self._event(msg)))
+        last = {}
+
+        def on_message(msg) -> None:
+            kind = msg.get_type()
+            if kind == "HEARTBEAT":  # a stale state must not look like a mode change
+                if is_stale(msg, last.get(kind)):
+                    return
+                last[kind] = msg
+            events.put(self._event(msg))
+
+        self._subscription = self.client.subscribe(self.TYPES, on_message)
         return events
 
     def _event(self, msg) -> FlightEvent:
@@ -158,9 +169,17 @@ class PymavlinkFlight:
         c = self.client
         if c.autopilot == ARDUPILOT:
             commands.set_mode(c, "GUIDED", confirm_s=3.0)
-            commands.arm(c)
-            commands.takeoff(c, altitude_m)
-            _wait_altitude(c, CLIMB_FRACTION * altitude_m, timeout_s=60.0)
+            for attempt in range(TAKEOFF_ATTEMPTS):
+                commands.arm(c)
+                try:
+                    commands.takeoff(c, altitude_m)
+                    _wait_altitude(c, CLIMB_FRACTION * altitude_m, timeout_s=60.0)
+                    break
+                except (CommandRejected, VehicleFailsafe):
+                    # ArduPilot disarms itself ~10 s (vehicle time) after arming on the ground; on a
+                    # slow link at a high speedup the takeoff can arrive after that: arm again.
+                    if attempt == TAKEOFF_ATTEMPTS - 1 or not _disarmed(c, within_s=2.0):
+                        raise
             commands.set_mode(c, "AUTO")
             commands.start_mission(c)
         else:
@@ -186,14 +205,27 @@ class PymavlinkFlight:
 
 def _wait_altitude(client: MavlinkClient, alt_m: float, *, timeout_s: float) -> None:
     deadline = time.monotonic() + timeout_s
+    seen_armed = False
     while time.monotonic() < deadline:
         msg = client.latest.get("GLOBAL_POSITION_INT")
         if msg is not None and msg.relative_alt / 1000.0 >= alt_m:
             return
-        if not client.armed and time.monotonic() > deadline - timeout_s + 3.0:
-            raise VehicleFailsafe("vehicle disarmed during takeoff")
+        if client.armed:
+            seen_armed = True
+        elif seen_armed:
+            raise VehicleFailsafe("vehicle disarmed before reaching the takeoff altitude")
         time.sleep(0.02)
     raise LinkTimeout(f"vehicle did not climb to {alt_m:.1f} m within {timeout_s:g} s")
+
+
+def _disarmed(client: MavlinkClient, *, within_s: float) -> bool:
+    """True once a HEARTBEAT shows the vehicle disarmed (False if it stays armed ``within_s``)."""
+    deadline = time.monotonic() + within_s
+    while time.monotonic() < deadline:
+        if not client.armed:
+            return True
+        time.sleep(0.02)
+    return False
 
 
 def _item_positions(items: list[MissionItem], to_local) -> dict[int, tuple[float, float]]:

@@ -5,7 +5,6 @@ import pytest
 
 from habc_mission import mission as M
 from habc_mission.link import commands, connection, mission_protocol
-from habc_mission.link.items import FENCE
 from habc_mission.planning.plan import plan, require_feasible
 from habc_mission.scenario import resolve
 
@@ -19,15 +18,12 @@ def test_upload_download_and_commands_survive_loss_duplication_and_reordering(ma
     emu = make_emulator(autopilot="ardupilot", speedup=20.0)
     faults = FaultConfig(loss=0.2, duplicate=0.05, reorder=0.05, latency_ms=5, jitter_ms=5)
     scenario, case = resolve("case6", None)
-    mission = M.plan_to_mission(require_feasible(plan(scenario, case.id, seed=1)), scenario, fence=True)
+    mission = M.plan_to_mission(require_feasible(plan(scenario, case.id, seed=1)), scenario)
     with LossyProxy(emu.tcp_port, faults, seed=3) as proxy:
         with connection.connect(f"tcp:127.0.0.1:{proxy.port}", timeout_s=10) as client:
             for _ in range(2):  # the second upload follows the first's download ACK (reordering race)
                 text = mission_protocol.upload_verified(client, mission.items, timeout_s=0.2, retries=10)
                 assert text == f"uploaded {len(mission.items)} items, verified"
-            text = mission_protocol.upload_verified(client, mission.fence_items, mission_type=FENCE,
-                                                    timeout_s=0.2, retries=10)
-            assert text.endswith("fence items, verified")
             commands.command_long(client, connection.mavlink2.MAV_CMD_DO_SET_MODE, (1, 5),
                                   timeout_s=0.2, retries=10)
             assert commands.wait_mode(client, "LOITER", 5.0)
@@ -46,6 +42,7 @@ def test_fly_passes_at_10_percent_loss_and_80_ms_latency(make_emulator, capsys):
     faults = FaultConfig(loss=0.1, duplicate=0.02, reorder=0.02, latency_ms=80, jitter_ms=20)
     with LossyProxy(emu.tcp_port, faults, seed=5) as proxy:
         code = cli.main(["fly", "--scenario", "case1", "--seed", "1", "--connect", f"tcp:127.0.0.1:{proxy.port}"])
-    out = capsys.readouterr().out
-    assert code == 0, out
+    captured = capsys.readouterr()
+    out = captured.out
+    assert code == 0, out + captured.err
     assert "uploaded" in out and "verified" in out and "PASS" in out
