@@ -258,7 +258,8 @@ def fly_uploaded(client, scenario: Scenario, plan, mission, *, timeout_s: float,
         item = str(p).split(",")[0]
         if item != shown[0]:  # one line per mission item, not one per position
             shown[0] = item
-            progress(str(p))
+            name, clearance = nearest_obstacle(scenario, [(p.x_m, p.y_m)])
+            progress(f"{p}, clearance {clearance:.2f} m to {name}")
 
     flight = fly_mission(link, items=list(mission.items), to_local=to_local,
                          altitude_m=scenario.flight.altitude_m, timeout_s=timeout_s,
