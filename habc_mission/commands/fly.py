@@ -129,8 +129,9 @@ def _fly_embedded(scenario, plan, mission, options: FlyOptions, *, say) -> int:
     except ImportError as error:  # pragma: no cover - the emulator ships with the package
         raise InputError(f"the bundled emulator is not installed ({error}); pass --connect") from None
     lat, lon, alt = mission.home
+    signing = {"signing_key": options.link.signing_key} if options.link.signing_key else {}
     config = SitlConfig(autopilot=options.autopilot, home=(lat, lon, alt, 0.0), speedup=options.speedup,
-                        listen="tcp:127.0.0.1:0")
+                        listen="tcp:127.0.0.1:0", **signing)
     with Emulator(config) as emulator:
         say(f"bundled emulator ({options.autopilot}, speedup {options.speedup:g}) on tcp:127.0.0.1:{emulator.tcp_port}")
         with open_link(options.link, f"tcp:127.0.0.1:{emulator.tcp_port}", time_scale=options.speedup) as client:

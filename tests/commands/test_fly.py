@@ -137,3 +137,13 @@ def test_loiter_ending_stops_on_arrival_at_the_goal(capsys):
     out = capsys.readouterr().out
     assert code == 0, out
     assert "flight ended (loitering)" in out and "PASS" in out
+
+
+def test_fly_signed_with_the_bundled_emulator(tmp_path, capsys):
+    key_file = tmp_path / "key.txt"
+    key_file.write_text("a passphrase both sides know\n")
+    code = cli.main(["fly", "--scenario", "case11", "--seed", "1", "--speedup", SPEEDUP,
+                     "--signing-key-file", str(key_file)])
+    out = capsys.readouterr().out
+    assert code == 0, out
+    assert "PASS" in out

@@ -112,3 +112,19 @@ def test_mavsdk_ardupilot_upload_keeps_home_at_seq0():
             assert client.upload_verified(mission.items) == f"uploaded {len(mission.items)} items, verified"
     finally:
         emu.stop()
+
+
+def test_signing_vehicle_obeys_only_the_signed_client(make_emulator):
+    from habc_mission.errors import LinkTimeout
+    key = connection.signing_key_from_passphrase("habc link test")
+    emu = make_emulator(autopilot="ardupilot", speedup=20.0, signing_key=key)
+    url = f"tcp:127.0.0.1:{emu.tcp_port}"
+    scenario, p = _plan("case5")
+    items = M.plan_to_mission(p, scenario).items
+    with connection.connect(url, timeout_s=5, signing_key=key) as signed:
+        assert mission_protocol.upload_verified(signed, items) == f"uploaded {len(items)} items, verified"
+    with connection.connect(url, timeout_s=5) as unsigned:  # hears the vehicle, is not heard
+        with pytest.raises(LinkTimeout):
+            mission_protocol.upload(unsigned, items[:3], timeout_s=0.2, retries=2)
+    with emu.lock:
+        assert len(emu.vehicle.store.items(MISSION)) == len(items)  # the signed upload is still there
