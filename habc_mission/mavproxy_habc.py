@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import threading
+import time
 from pathlib import Path
 
 try:
@@ -37,6 +38,7 @@ from .link.connection import Endpoint, MavlinkClient
 
 START_TOLERANCE_M = 2.0  # vehicle position vs the case's start before an upload without anchoring
 SHOW_LAYER = "HABC"
+TRACK_REDRAW_S = 1.0
 
 
 class MavproxyLink(MavlinkClient):
@@ -119,6 +121,7 @@ class HabcModule(mp_module.MPModule):
         self._job_name = ""
         self._lock = threading.Lock()
         self._refresh: tuple[str, ...] = ()  # MAVProxy modules to re-read the vehicle's lists
+        self._track_drawn = 0.0
         self.add_command("habc", self.cmd_habc, "HABC planning, upload and flight",
                          ["<scenario|plan|upload|fly|status|show|save>"])
 
@@ -134,7 +137,12 @@ class HabcModule(mp_module.MPModule):
 
     def idle_task(self):
         """After an upload, let MAVProxy's own wp (and fence) modules fetch the new lists, so its
-        `wp list`, map and mission editor show them (on MAVProxy's thread, as their own commands)."""
+        `wp list`, map and mission editor show them (on MAVProxy's thread, as their own commands).
+        While flying, redraw the flown track on the map once a second (if the map is loaded)."""
+        now = time.monotonic()
+        if self.recording and now - self._track_drawn > TRACK_REDRAW_S and self.module("map") is not None:
+            self._track_drawn = now
+            self._guard("show", self._draw_track, None)
         refresh, self._refresh = self._refresh, ()
         for name in refresh:
             module = self.module(name)
@@ -311,18 +319,24 @@ class HabcModule(mp_module.MPModule):
             self.say_line(f"last flight: {api.report_line(self.last_report)}")
 
     def cmd_show(self, args):
-        scenario = self._need_scenario()
+        drawn = self._draw(api.map_shapes(self._need_scenario(), self.plan, self._track_arrays()))
+        self.say_line(f"drew {drawn} shapes on the map (layer {SHOW_LAYER})")
+
+    def _draw_track(self, _args) -> None:
+        shapes = [shape for shape in api.map_shapes(self.scenario, None, self._track_arrays())
+                  if shape[0] == "track"]
+        self._draw(shapes)
+
+    def _draw(self, shapes) -> int:
         map_module = self.module("map")
         if map_module is None:
             raise InputError("the map module is not loaded: module load map")
         from MAVProxy.modules.mavproxy_map.mp_slipmap_util import SlipPolygon
 
-        drawn = 0
-        for key, points, colour, width in api.map_shapes(scenario, self.plan, self._track_arrays()):
+        for key, points, colour, width in shapes:
             map_module.map.add_object(SlipPolygon(f"habc {key}", points, layer=SHOW_LAYER,
                                                   linewidth=width, colour=colour))
-            drawn += 1
-        self.say_line(f"drew {drawn} shapes on the map (layer {SHOW_LAYER})")
+        return len(shapes)
 
     def cmd_save(self, args):
         if len(args) != 1:

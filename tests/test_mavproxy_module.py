@@ -166,6 +166,18 @@ def test_show_adds_the_flown_track_once_there_is_one(module):
     assert len(track.points) == 3 and track.colour == (0, 255, 0)
 
 
+def test_while_flying_the_track_is_redrawn_from_idle_task(module):
+    fake_map = FakeMap()
+    module.mpstate.public_modules["map"] = type("MapModule", (), {"map": fake_map})()
+    run(module, "habc scenario paper")
+    module.idle_task()
+    assert fake_map.objects == {}  # not flying: nothing drawn
+    module.recording = True
+    module.track = [(0.0, 0.0, 5.0), (0.1, 0.2, 4.8)]
+    module.idle_task()
+    assert set(fake_map.objects) == {"habc track"} and len(fake_map.objects["habc track"].points) == 2
+
+
 def test_unload_removes_the_command(module):
     module.unload()
     assert "habc" not in module.mpstate.command_map
