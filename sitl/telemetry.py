@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import logging
 import math
+import struct
 from typing import TYPE_CHECKING, Callable
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
@@ -53,7 +54,7 @@ def sys_status(v: "Vehicle"):
             enabled |= M.MAV_SYS_STATUS_PREARM_CHECK
     b = v.battery
     return M.MAVLink_sys_status_message(present, enabled, health, 250, int(b.voltage_v * 1000),
-                                        int(b.current_a * 100), int(round(b.remaining_pct)),
+                                        min(int(b.current_a * 100), 32767), int(round(b.remaining_pct)),
                                         0, 0, 0, 0, 0, 0)
 
 
@@ -125,7 +126,7 @@ def battery_status(v: "Vehicle"):
               "critical": M.MAV_BATTERY_CHARGE_STATE_CRITICAL}[v.battery_failsafe]
     time_left_s = int(3.6 * (b.capacity_mah - b.consumed_mah) / b.current_a) if b.current_a > 0 else 0
     return M.MAVLink_battery_status_message(0, M.MAV_BATTERY_FUNCTION_ALL, M.MAV_BATTERY_TYPE_LIPO,
-                                            32767, cells, int(b.current_a * 100),
+                                            32767, cells, min(int(b.current_a * 100), 32767),
                                             int(b.consumed_mah), -1, int(round(b.remaining_pct)),
                                             max(time_left_s, 0), charge)
 
@@ -270,7 +271,13 @@ class Telemetry:
                         built[msgid] = None
                 msg = built[msgid]
                 if msg is not None:
-                    link.send(msg)
+                    try:
+                        link.send(msg)
+                    except (struct.error, OverflowError) as error:
+                        # A field out of its wire range (e.g. after absurd parameters, found by
+                        # tools/fuzz_emulator.py) loses this message, not the rest of the stream.
+                        log.warning("cannot pack %s: %s", NAMES[msgid], error)
+                        built[msgid] = None
 
     def build(self, msgid: int):
         name = NAMES.get(msgid)
