@@ -218,7 +218,7 @@ def draw_campaign_png(report: CampaignReport, path: Path) -> None:
         ax.set_title(report.summary(), fontsize=9)
         ax.grid(True, linewidth=0.3)
         if any(r.track for r in report.results):
-            ax.legend(loc="upper right", fontsize=7, ncol=2)
+            ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, borderaxespad=0)
         fig.savefig(path, bbox_inches="tight")
     finally:
         plt.close(fig)
