@@ -33,11 +33,12 @@ from .problem import PathProblem, Scored
 @dataclass(frozen=True)
 class LAHCParameters:
     history: int = 10  # L_h
-    neighbours: int = 16  # moves scored per iteration (best-of-B neighbourhood)
+    neighbours: int = 12  # moves scored per iteration (best-of-B neighbourhood)
     pull: float = 0.3  # probability that a move pulls the waypoint towards its neighbours' midpoint
     step_min_m: float = 0.001
     step_max_m: float = 1.0
     refine_iterations: int = 300  # iterations per refinement when HABC calls refine()
+    patience: int = 1_000_000_000  # stop a call after this many iterations without a new best X*
 
     def __post_init__(self):
         check_int("history", self.history, 1, 1_000_000)
@@ -46,6 +47,7 @@ class LAHCParameters:
         check_float("step_min_m", self.step_min_m, 0.0, 1e6, low_open=True)
         check_float("step_max_m", self.step_max_m, self.step_min_m, 1e6)
         check_int("refine_iterations", self.refine_iterations, 1, 10_000_000)
+        check_int("patience", self.patience, 1, 1_000_000_000)
 
 
 @dataclass
@@ -87,9 +89,10 @@ def iterate(state: LAHCState, iterations: int) -> LAHCState:
     fraction = np.exp(rng.uniform(math.log(1e-3), 0.0, (iterations, b)))
     scale = np.exp(rng.uniform(math.log(p.step_min_m), math.log(p.step_max_m), (iterations, b)))
     step = scale * (rng.standard_normal((iterations, b)) + 1j * rng.standard_normal((iterations, b)))
-    state.best_cost, state.iteration = problem.late_acceptance(
-        state.current, state.costs, state.iteration, w, pull, fraction, step, state.best_z, state.best_cost)
-    state.evaluations += iterations * b
+    state.best_cost, state.iteration, done = problem.late_acceptance(
+        state.current, state.costs, state.iteration, w, pull, fraction, step, state.best_z, state.best_cost,
+        p.patience)
+    state.evaluations += done * b
     return state
 
 

@@ -365,12 +365,17 @@ def _greedy_kernel(z, seg_length, seg_penalty, length, penalty, cost, rows, dims
 
 @numba.njit(cache=True, nogil=True)
 def _lahc_kernel(z, seg_length, seg_penalty, length, penalty, cost, history, iteration, waypoint,
-                 pull, fraction, step, lo, hi, best_z, best_cost, raster, origin, inv_cell, ny, t,
+                 pull, fraction, step, lo, hi, best_z, best_cost, patience, raster, origin, inv_cell, ny, t,
                  cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box):
     """Late acceptance hill climbing (lahc.py, Algorithm 1) on the one-row path z, in place, for
-    waypoint.shape[0] iterations of waypoint.shape[1] neighbours each; returns (best_cost, iteration)."""
+    waypoint.shape[0] iterations of waypoint.shape[1] neighbours each, or until ``patience``
+    iterations in a row have not improved X*; returns (best_cost, iteration, iterations run)."""
     n_hist = history.shape[0]
+    since = 0
+    done = 0
     for i in range(waypoint.shape[0]):
+        if since >= patience:
+            break
         v = iteration % n_hist
         threshold = max(history[v], cost[0])
         bound = np.nextafter(threshold, np.inf)
@@ -408,9 +413,12 @@ def _lahc_kernel(z, seg_length, seg_penalty, length, penalty, cost, history, ite
             if chosen_cost < best_cost:
                 best_cost = chosen_cost
                 best_z[:] = z[0]
+                since = -1
+        since += 1
         history[v] = cost[0]
         iteration += 1
-    return best_cost, iteration
+        done += 1
+    return best_cost, iteration, done
 
 
 # --------------------------------------------------------------------------- the problem
@@ -559,13 +567,15 @@ class PathProblem:
 
     def late_acceptance(self, current: Scored, history: np.ndarray, iteration: int, waypoint: np.ndarray,
                         pull: np.ndarray, fraction: np.ndarray, step: np.ndarray, best_z: np.ndarray,
-                        best_cost: float) -> tuple[float, int]:
+                        best_cost: float, patience: int) -> tuple[float, int, int]:
         """Run LAHC iterations (see lahc.py) on the one-row ``current`` in place, with the random
-        moves drawn by the caller (iterations x neighbours each); returns (best cost, iteration)."""
+        moves drawn by the caller (iterations x neighbours each), stopping early after ``patience``
+        iterations without a new best; returns (best cost, iteration counter, iterations run)."""
         o = self.obstacles
         return _lahc_kernel(current.z, current.seg_length, current.seg_penalty, current.length,
                             current.penalty, current.cost, history, iteration, waypoint, pull, fraction,
-                            step, self._zlo, self._zhi, best_z, best_cost, o.raster, o.raster_origin,
+                            step, self._zlo, self._zhi, best_z, best_cost, patience, o.raster,
+                            o.raster_origin,
                             o.inv_cell, o.raster_ny, self._t, o.cap_a, o.cap_conj_e, o.cap_e2, o.cap_r,
                             o.cap_re, o.cap_nxt, o.cap_weight, o.cap_box)
 

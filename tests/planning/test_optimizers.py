@@ -138,3 +138,13 @@ def test_feasibility_first_selection_finds_a_clear_path(simple):
     result = optimise("habc", problem, cycles=CYCLES, rng=np.random.default_rng(1), parameters=parameters)
     assert path_is_clear(scenario, problem.path(result.best), 0.2)
     assert np.all(np.diff(result.convergence) <= 0)
+
+
+def test_lahc_patience_stops_a_refinement_early(simple):
+    _, problem = simple
+    start = problem.score(problem.spread_colony(1, np.random.default_rng(6)))
+    full, used_full = lahc.refine(problem, start, LAHCParameters(), np.random.default_rng(0), iterations=400)
+    short, used_short = lahc.refine(problem, start, LAHCParameters(patience=5), np.random.default_rng(0),
+                                    iterations=400)
+    assert used_short < used_full == 400 * LAHCParameters().neighbours
+    assert full.cost[0] <= start.cost[0] and short.cost[0] <= start.cost[0]
