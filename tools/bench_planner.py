@@ -4,7 +4,8 @@
         [--no-shortcut] [--waypoints N] [--cases case1,case2] [--scenario NAME]
 
 Prints one line per case (feasible runs / seeds, mean length, excess over exact %, median runtime)
-and a summary line (feasible runs, worst and mean excess, median runtime of one plan() call).
+and a summary line (feasible runs, worst and mean excess, median wall and CPU time of one plan() call;
+the first plan of the process, which loads the compiled kernels, is included).
 """
 from __future__ import annotations
 
@@ -37,15 +38,16 @@ def main() -> None:
     settings = PlannerSettings(algorithm=args.algorithm, bees=args.bees, cycles=args.cycles,
                                waypoints=args.waypoints, shortcut=not args.no_shortcut, margin_m=margin)
     cases = [c for c in scenario.cases if not args.cases or c.id in args.cases.split(",")]
-    runtimes, excesses, feasible_total, runs = [], [], 0, 0
+    runtimes, cpu_times, excesses, feasible_total, runs = [], [], [], 0, 0
     for case in cases:
         exact = shortest_path(scenario, case, margin)
         optimum = float(np.sum(np.linalg.norm(np.diff(exact, axis=0), axis=1)))
         lengths, times, ok = [], [], 0
         for seed in range(args.first_seed, args.first_seed + args.seeds):
-            began = time.perf_counter()
+            began, cpu = time.perf_counter(), time.process_time()
             result = plan(scenario, case.id, settings, seed=seed)
             times.append(time.perf_counter() - began)
+            cpu_times.append(time.process_time() - cpu)
             ok += result.feasible
             if result.feasible:
                 lengths.append(result.length_m)
@@ -60,7 +62,8 @@ def main() -> None:
               f"excess {excess:6.2f} %  worst {worst:6.2f} %  median {1e3 * statistics.median(times):6.1f} ms",
               flush=True)
     print(f"ALL     feasible {feasible_total}/{runs}  max excess {max(excesses):.2f} %  "
-          f"mean excess {statistics.fmean(excesses):.2f} %  median runtime {1e3 * statistics.median(runtimes):.1f} ms")
+          f"mean excess {statistics.fmean(excesses):.2f} %  median runtime {1e3 * statistics.median(runtimes):.1f} ms "
+          f"(cpu {1e3 * statistics.median(cpu_times):.1f} ms)")
 
 
 if __name__ == "__main__":
