@@ -92,6 +92,10 @@ async def _goto_hold_rtl(emulator):
         await asyncio.wait_for(first(telemetry.subscribe_health(), lambda h: h.is_armable),
                                timeout=20)
         await action.set_takeoff_altitude(5.0)
+        await action.set_return_to_launch_altitude(12.0)  # RTL_ALT (cm) / RTL_RETURN_ALT (m)
+        with emulator.lock:
+            rtl_alt_m = emulator.vehicle.limits.rtl_alt_m
+        assert rtl_alt_m == pytest.approx(12.0)
         await action.arm()
         await action.takeoff()
         await asyncio.wait_for(first(telemetry.subscribe_position(),
