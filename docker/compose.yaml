@@ -2,8 +2,8 @@
 #   ArduPilot Copter SITL (built from source)  <-- tcp:ardupilot-sitl:5760 --  campaign-ardupilot
 #   PX4 SITL in SIH mode (built from source)   <-- udpin:0.0.0.0:14550    --  campaign-px4
 #
-#   docker compose -f docker/compose.yaml up --build --abort-on-container-failure campaign-ardupilot
-#   docker compose -f docker/compose.yaml up --build --abort-on-container-failure campaign-px4
+#   docker compose -f docker/compose.yaml up --build --abort-on-container-exit --exit-code-from campaign-ardupilot campaign-ardupilot
+#   docker compose -f docker/compose.yaml up --build --abort-on-container-exit --exit-code-from campaign-px4 campaign-px4
 #   docker compose -f docker/compose.yaml cp campaign-ardupilot:/results ./results
 #
 # Both SITLs start at the paper scenario's origin (ArduPilot's default home, CMAC). A real SITL

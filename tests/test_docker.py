@@ -220,9 +220,11 @@ def test_documented_docker_and_cli_commands_exist(compose, parser):
         words = shlex.split(line)
         if "-f" in words:
             assert (REPO / words[words.index("-f") + 1]).is_file(), line
-        if words[1:3] in (["compose", "-f"],) and words[4] in ("up", "cp"):
-            named = [w.split(":")[0] for w in words[5:] if not w.startswith("-")]
-            assert named and named[0] in compose["services"], line
+        if words[1:3] == ["compose", "-f"] and words[4] == "up":
+            named = [w for w in words[5:] if not w.startswith("-")]
+            assert named and all(name in compose["services"] for name in named), line
+        if words[1:3] == ["compose", "-f"] and words[4] == "cp":
+            assert words[5].split(":")[0] in compose["services"], line
         if words[1] == "build":
             assert (REPO / words[words.index("-f") + 1]).resolve() == DOCKER / "Dockerfile"
         if words[1] == "run":
