@@ -102,3 +102,16 @@ def test_fly_a_paper_case_at_10_percent_loss_and_80_ms_latency_passes(make_emula
     assert json.loads(report.read_text())["passed"] is True
     stats = emu.faults.stats()[0]
     assert stats["up"]["lost"] > 0 and stats["down"]["lost"] > 0
+
+
+def test_upload_with_every_fault_of_the_habc_sitl_example_verifies(make_emulator):
+    """`habc-sitl --loss 0.2 --duplicate 0.05 --reorder 0.05 --latency-ms 80 --jitter-ms 40 --corrupt 0.01`,
+    corruption raised to 5% so that some frames really fail their CRC."""
+    faults = FaultConfig(loss=0.2, duplicate=0.05, reorder=0.05, latency_ms=80, jitter_ms=40, corrupt=0.05)
+    emu = make_emulator(autopilot="px4", speedup=20.0, faults=faults)
+    items = _mission(20, emu.config.home)[1:]  # PX4: no home item
+    with connection.connect(f"tcp:127.0.0.1:{emu.tcp_port}", timeout_s=20) as client:
+        assert mission_protocol.upload_verified(client, items, timeout_s=0.1, retries=15) == \
+            "uploaded 19 items, verified"
+    stats = emu.faults.stats()[0]
+    assert stats["up"]["corrupted"] > 0 and stats["down"]["corrupted"] > 0
