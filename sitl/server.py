@@ -318,7 +318,22 @@ def main(argv: list[str] | None = None) -> int:
         emu.stop()
         if args.truth_csv:
             write_truth_csv(emu.vehicle, args.truth_csv)
+        for line in _reliability_summary(emu):
+            print(f"habc-sitl: {line}", flush=True)
     return 0
+
+
+def _reliability_summary(emu: Emulator) -> list[str]:
+    """On exit: what the signing check dropped and what the fault injection did."""
+    lines = []
+    if emu.signing is not None:
+        s = emu.signing.stats
+        lines.append(f"signing: {s.good} good, {s.bad_signature} bad signature or replay, "
+                     f"{s.unsigned_accepted} accepted unsigned (RADIO_STATUS), {s.rejected} rejected")
+    if emu.faults.config.active:
+        for i, link in enumerate(emu.faults.stats()):
+            lines.append(f"faults on link {i}: up {link['up']}, down {link['down']}")
+    return lines
 
 
 if __name__ == "__main__":
