@@ -19,8 +19,11 @@ as the bees before it left them). The best source ever seen is kept apart, so a 
 
 ``selection="feasibility"`` (not the paper's; default "cost") replaces the greedy test on f by Deb's
 rules as in Karaboga and Akay's constrained ABC (2011): lower penalty E first, then shorter. It
-finds clear paths more often on maze-like maps (slalom "zigzag": 6 of 10 seeds against 3 of 10),
-at the price of longer ones.
+finds clear paths more often on maze-like maps, at the price of longer ones; so does ``vias=3``
+(initial paths through up to 3 random via points). On the bundled slalom "zigzag" (HABC, 10
+seeds) the defaults find a clear path for 3 seeds, ``selection="feasibility"`` for 6, both options
+together for 9 (12 % above the optimum); on the paper's cases both options lengthen the paths
+(worst case 6 % instead of 1 % above the optimum), so the defaults stay the paper's.
 """
 from __future__ import annotations
 
@@ -40,6 +43,7 @@ class ABCParameters:
     bees: int = 20  # food sources SN (= employed bees = onlookers)
     limit: int = 60  # trials without improvement before a source is abandoned
     initialisation: str = "spread"  # "uniform" = Eq. (4); "spread" = problem.spread_colony
+    vias: int = 1  # "spread": up to this many random via points per initial path
     selection: str = "cost"  # greedy selection on f (paper); "feasibility": Deb's rules on (E, L)
 
     def __post_init__(self):
@@ -47,6 +51,7 @@ class ABCParameters:
         check_int("limit", self.limit, 1, 10_000_000)
         check_choice("initialisation", self.initialisation, INITIALISATIONS)
         check_choice("selection", self.selection, SELECTIONS)
+        check_int("vias", self.vias, 1, 100)
 
 
 @dataclass
@@ -60,10 +65,11 @@ class ABCState:
     evaluations: int
 
 
-def new_sources(problem: PathProblem, count: int, initialisation: str, rng: np.random.Generator) -> np.ndarray:
-    if initialisation == "uniform":
+def new_sources(problem: PathProblem, count: int, parameters: ABCParameters,
+                rng: np.random.Generator) -> np.ndarray:
+    if parameters.initialisation == "uniform":
         return problem.uniform_colony(count, rng)
-    return problem.spread_colony(count, rng)
+    return problem.spread_colony(count, rng, parameters.vias)
 
 
 class ABC:
@@ -75,7 +81,7 @@ class ABC:
 
     def init(self, problem: PathProblem, rng: np.random.Generator) -> ABCState:
         sn = self.parameters.bees
-        colony = problem.score(new_sources(problem, sn, self.parameters.initialisation, rng))
+        colony = problem.score(new_sources(problem, sn, self.parameters, rng))
         b = int(np.argmin(colony.cost))
         return ABCState(problem, rng, colony, np.zeros(sn, dtype=np.int64), colony.x[b].copy(),
                         float(colony.cost[b]), sn)
@@ -99,7 +105,7 @@ class ABC:
     def scout_phase(self, state: ABCState) -> None:
         s = int(np.argmax(state.trials))
         if state.trials[s] > self.parameters.limit:
-            fresh = state.problem.score(new_sources(state.problem, 1, self.parameters.initialisation, state.rng))
+            fresh = state.problem.score(new_sources(state.problem, 1, self.parameters, state.rng))
             state.colony.put([s], fresh)
             state.trials[s] = 0
             state.evaluations += 1

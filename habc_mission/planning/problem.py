@@ -585,20 +585,24 @@ class PathProblem:
         """Eq. (4): x_j = min_j + rand(0, 1) * (max_j - min_j), independently per coordinate."""
         return self.lower + rng.random((count, self.dimension)) * (self.upper - self.lower)
 
-    def spread_colony(self, count: int, rng: np.random.Generator) -> np.ndarray:
-        """Well-spread smooth paths: the waypoints evenly spaced (by length) along start -> v -> goal
-        for a via point v drawn uniformly in the bounds, plus a small jitter. Different v reach the
-        different ways around the obstacles, and no path zig-zags as under Eq. (4)."""
+    def spread_colony(self, count: int, rng: np.random.Generator, vias: int = 1) -> np.ndarray:
+        """Well-spread smooth paths: the waypoints evenly spaced (by length) along
+        start -> v_1 -> ... -> v_k -> goal, k drawn from 1..``vias`` per path and the via points
+        uniformly in the bounds, plus a small jitter. Different via points reach the different ways
+        around the obstacles, and no path zig-zags as under Eq. (4)."""
         lo, hi = self.lower[:2], self.upper[:2]
-        via = lo + rng.random((count, 2)) * (hi - lo)
-        a = np.linalg.norm(via - self.start, axis=1)
-        b = np.linalg.norm(self.goal - via, axis=1)
-        s = (np.arange(1, self.waypoints + 1) / (self.waypoints + 1))[None, :] * (a + b)[:, None]
-        first = s <= a[:, None]
-        f1 = s / np.maximum(a, 1e-12)[:, None]
-        f2 = (s - a[:, None]) / np.maximum(b, 1e-12)[:, None]
-        pts = np.where(first[..., None],
-                       self.start + f1[..., None] * (via - self.start)[:, None, :],
-                       via[:, None, :] + f2[..., None] * (self.goal - via)[:, None, :])
+        via = lo + rng.random((count, vias, 2)) * (hi - lo)
+        used = 1 + (rng.random(count) * vias).astype(np.intp) if vias > 1 else np.ones(count, np.intp)
+        # Unused via points collapse onto the goal (zero-length legs).
+        via = np.where((np.arange(vias)[None, :] < used[:, None])[..., None], via, self.goal)
+        corners = np.concatenate([np.broadcast_to(self.start, (count, 1, 2)), via,
+                                  np.broadcast_to(self.goal, (count, 1, 2))], axis=1)
+        legs = np.linalg.norm(np.diff(corners, axis=1), axis=2)
+        along = np.concatenate([np.zeros((count, 1)), np.cumsum(legs, axis=1)], axis=1)
+        s = (np.arange(1, self.waypoints + 1) / (self.waypoints + 1))[None, :] * along[:, -1:]
+        leg = np.minimum((s[:, :, None] >= along[:, None, 1:]).sum(axis=2), vias)  # leg of each waypoint
+        rows = np.arange(count)[:, None]
+        f = (s - along[rows, leg]) / np.maximum(legs[rows, leg], 1e-12)
+        pts = corners[rows, leg] + f[..., None] * (corners[rows, leg + 1] - corners[rows, leg])
         jitter = 0.01 * (hi - lo) * rng.standard_normal(pts.shape)
         return self.clip((pts + jitter).reshape(count, self.dimension))

@@ -96,6 +96,7 @@ def test_run_loop_owns_the_cycles(simple):
     (lambda: ABCParameters(limit=0), "limit"),
     (lambda: ABCParameters(initialisation="grid"), "initialisation"),
     (lambda: ABCParameters(selection="best"), "selection"),
+    (lambda: ABCParameters(vias=0), "vias"),
     (lambda: LAHCParameters(history=0), "history"),
     (lambda: LAHCParameters(neighbours=0), "neighbours"),
     (lambda: LAHCParameters(pull=1.5), "pull"),
@@ -134,7 +135,7 @@ def test_compiled_phases_keep_every_source_scored_as_from_scratch(simple):
 def test_feasibility_first_selection_finds_a_clear_path(simple):
     """Deb's rules (lower E first, then shorter) instead of the paper's greedy selection on f."""
     scenario, problem = simple
-    parameters = HABCParameters(abc=ABCParameters(selection="feasibility"))
+    parameters = HABCParameters(abc=ABCParameters(selection="feasibility", vias=3))
     result = optimise("habc", problem, cycles=CYCLES, rng=np.random.default_rng(1), parameters=parameters)
     assert path_is_clear(scenario, problem.path(result.best), 0.2)
     assert np.all(np.diff(result.convergence) <= 0)

@@ -153,3 +153,15 @@ def test_paths_start_and_goal_and_colonies_inside_the_bounds(paper):
 def test_bad_problem_settings_name_the_field(paper, kwargs, field):
     with pytest.raises(InputError, match=field):
         PathProblem.from_scenario(paper, paper.cases[0], **kwargs)
+
+
+def test_spread_paths_pass_through_their_via_points_in_order():
+    scenario = make_scenario([], cases=[{"id": "c", "start": [-2.0, 0.0], "goal": [2.0, 0.0]}])
+    problem = PathProblem.from_scenario(scenario, scenario.case("c"), waypoints=7)
+    colony = problem.spread_colony(40, np.random.default_rng(9), vias=3)
+    for row in colony:
+        path = problem.path(row)
+        legs = np.linalg.norm(np.diff(path, axis=0), axis=1)
+        # evenly spaced along the polyline through the vias: no leg much longer than the mean
+        assert legs.max() < 2.5 * legs.mean() + 0.2
+    assert np.all(colony >= problem.lower) and np.all(colony <= problem.upper)
