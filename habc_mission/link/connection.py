@@ -4,7 +4,8 @@
 
 The client behaves like a ground station: it waits for the autopilot's HEARTBEAT (component 1, not a
 GCS), detects ArduPilot or PX4 from the heartbeat's ``autopilot`` field, sends its own GCS HEARTBEAT at
-1 Hz from a background thread, and runs one receive thread that hands every message to the waiters
+1 Hz of vehicle time from a background thread (faster against a sped-up simulator, whose GCS-loss
+failsafe counts vehicle seconds), and runs one receive thread that hands every message to the waiters
 registered with :meth:`MavlinkClient.listen` (so no message is lost between two waits).
 
 Connection strings are pymavlink's: ``udp:HOST:PORT`` / ``udpin:HOST:PORT`` (listen),
@@ -41,7 +42,9 @@ GCS_SYSTEM_ID = 255
 GCS_COMPONENT_ID = mavlink2.MAV_COMP_ID_MISSIONPLANNER  # 190, what QGroundControl and MAVProxy use
 AUTOPILOT_COMPONENT_ID = mavlink2.MAV_COMP_ID_AUTOPILOT1
 
-HEARTBEAT_PERIOD_S = 1.0
+HEARTBEAT_PERIOD_S = 1.0  # of vehicle time (faster against a sped-up simulator)
+MAX_TIME_RATE = 100.0
+RATE_WINDOW_S = 0.5
 STATUSTEXT_KEEP = 50
 
 # ArduPilot Copter custom_mode numbers (ArduCopter/mode.h).
@@ -217,6 +220,8 @@ class MavlinkClient:
         self.autopilot = ARDUPILOT
         self.last_heartbeat = None
         self.last_heartbeat_monotonic = 0.0
+        self.vehicle_time_rate = 1.0  # vehicle seconds per wall second (see _track_time_rate)
+        self._rate_base: tuple[float, int] | None = None
         self.latest: dict[str, object] = {}
         self._send_lock = threading.Lock()
         self._inbox_lock = threading.Lock()
@@ -270,7 +275,7 @@ class MavlinkClient:
             with contextlib.suppress(Exception):
                 with self._send_lock:
                     self.conn.mav.send(msg)
-            if self._stop.wait(HEARTBEAT_PERIOD_S):
+            if self._stop.wait(self.heartbeat_period_s):
                 return
 
     # ----- receiving
@@ -303,10 +308,32 @@ class MavlinkClient:
                 self._statustexts.append(msg.text)
                 self._statustext_count += 1
             self.latest[kind] = msg
+            boot_ms = getattr(msg, "time_boot_ms", None)
+            if boot_ms is not None:
+                self._track_time_rate(boot_ms)
         with self._inbox_lock:
             inboxes = list(self._inboxes)
         for inbox in inboxes:
             inbox.offer(msg)
+
+    @property
+    def heartbeat_period_s(self) -> float:
+        """Wall seconds between our heartbeats: 1 s, or 0.5 s of vehicle time against a simulator
+        running faster than real time (its GCS-loss timeout counts vehicle seconds)."""
+        rate = min(self.vehicle_time_rate, MAX_TIME_RATE)
+        return HEARTBEAT_PERIOD_S if rate <= 1.2 else 0.5 * HEARTBEAT_PERIOD_S / rate
+
+    def _track_time_rate(self, boot_ms: int) -> None:
+        """Estimate vehicle seconds per wall second (a simulator's speedup) from time_boot_ms, so that
+        our heartbeat keeps 1 Hz in vehicle time: its GCS-loss failsafe counts vehicle seconds."""
+        now = time.monotonic()
+        if self._rate_base is None or boot_ms < self._rate_base[1]:
+            self._rate_base = (now, boot_ms)
+            return
+        wall0, boot0 = self._rate_base
+        if now - wall0 >= RATE_WINDOW_S:
+            self.vehicle_time_rate = (boot_ms - boot0) / 1000.0 / (now - wall0)
+            self._rate_base = (now, boot_ms)
 
     def _is_stale_heartbeat(self, msg) -> bool:
         """A duplicated or reordered HEARTBEAT (its packet sequence is not newer than the last one):

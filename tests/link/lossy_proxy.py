@@ -26,6 +26,7 @@ class LossyProxy:
         self._thread = threading.Thread(target=self._run, daemon=True)
         self.frames = 0
         self.error: Exception | None = None
+        self.cut_after_s: float | None = None  # drop everything this long after the client connects
 
     def __enter__(self) -> "LossyProxy":
         self._thread.start()
@@ -61,7 +62,9 @@ class LossyProxy:
         for p in parsers.values():
             p.robust_parsing = True
         other = {client: upstream, upstream: client}
+        connected = now()
         while not self._stop.is_set():
+            cut = self.cut_after_s is not None and now() - connected > self.cut_after_s
             readable, _, _ = select.select([client, upstream], [], [], 0.005)
             for sock in readable:
                 data = sock.recv(65536)
@@ -73,6 +76,8 @@ class LossyProxy:
                         channels[sock].push(bytes(msg.get_msgbuf()))
             for sock, channel in channels.items():
                 for frame in channel.pop_due():
+                    if cut:
+                        continue  # the radio link is gone: nothing gets through either way
                     try:
                         other[sock].sendall(frame)
                     except OSError:

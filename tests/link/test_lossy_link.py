@@ -46,3 +46,22 @@ def test_fly_passes_at_10_percent_loss_and_80_ms_latency(make_emulator, capsys):
     out = captured.out
     assert code == 0, out + captured.err
     assert "uploaded" in out and "verified" in out and "PASS" in out
+
+
+def test_cutting_the_link_in_flight_fails_fly_and_the_vehicle_returns(make_emulator, capsys):
+    from habc_mission import cli
+    from sitl.faults import FaultConfig
+    scenario, case = resolve("case3", None)
+    lat, lon, _ = M.local_to_geodetic(*case.start, scenario.origin)
+    emu = make_emulator(autopilot="ardupilot", speedup=5.0, params={"FS_GCS_ENABLE": 1},
+                        home=(float(lat), float(lon), scenario.origin.alt_m, 0.0))
+    with LossyProxy(emu.tcp_port, FaultConfig(), seed=1) as proxy:
+        proxy.cut_after_s = 3.0  # mid-mission: 15 s of the ~40 s flight (vehicle time, speedup 5)
+        code = cli.main(["fly", "--scenario", "case3", "--seed", "1", "--connect", f"tcp:127.0.0.1:{proxy.port}"])
+    err = capsys.readouterr().err
+    assert code == 5
+    assert "lost the vehicle: no heartbeat for 5 s" in err
+    with emu.lock:  # the vehicle noticed the silent ground station and came back by itself
+        texts = [str(t) for t in emu.vehicle.statustexts]
+        assert any("GCS Failsafe" in t for t in texts), texts[-5:]
+        assert emu.vehicle.mode_name in ("RTL", "LAND") or emu.vehicle.landed
