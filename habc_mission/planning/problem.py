@@ -77,6 +77,8 @@ def fitness(cost: np.ndarray) -> np.ndarray:
     """Eq. (6): 1 / (1 + f) where f >= 0, else 1 + |f| (the paper prints 1 + f; Karaboga's reference
     code has 1 + |f|, which keeps fitness above 1 for negative costs; ours are never negative)."""
     cost = np.asarray(cost, dtype=float)
+    if cost.size and cost.min() >= 0.0:  # always so for path costs: skip the other branch
+        return 1.0 / (1.0 + cost)
     return np.where(cost >= 0.0, 1.0 / (1.0 + np.abs(cost)), 1.0 + np.abs(cost))
 
 
