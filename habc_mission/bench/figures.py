@@ -157,6 +157,7 @@ def best_paths(scenario: Scenario, rows: list[dict], traces: list[dict], variant
     if not shown:
         return None
     plt, fig, axes = _grid(len(shown), share=True)
+    lengths: dict[str, list[str]] = {}
     for ax, case in zip(axes, shown):
         draw_map(ax, scenario, margin_m)
         for algorithm in algorithms:
@@ -169,12 +170,16 @@ def best_paths(scenario: Scenario, rows: list[dict], traces: list[dict], variant
             xy = np.asarray(points)
             style = "--" if algorithm == "exact" else "-"
             ax.plot(xy[:, 0], xy[:, 1], style, color=COLOURS.get(algorithm), linewidth=1.1,
-                    marker=".", markersize=3, label=f"{algorithm} {row['length_m']:.3f}")
+                    label=algorithm)
+            lengths.setdefault(case, []).append(f"{algorithm} {row['length_m']:.3f}")
         start, goal = scenario.case(case).start, scenario.case(case).goal
         ax.plot(*start, "o", color="black", markersize=4)
         ax.plot(*goal, "*", color="black", markersize=7)
         ax.set_title(case, fontsize=9)
-        ax.legend(fontsize=6, loc="lower left")
+        ax.text(0.02, 0.02, "\n".join(lengths.get(case, [])), transform=ax.transAxes, fontsize=6,
+                va="bottom")
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="upper right", fontsize=8)
     fig.suptitle(f"Best path per algorithm, length in m ({variant})", fontsize=10)
     return _save(plt, fig, path)
 

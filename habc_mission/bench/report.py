@@ -35,9 +35,9 @@ def _point(p) -> str:
 def render(summary: dict, *, meta: dict, figures: dict[str, str], scenario) -> str:
     citation = paper_results()["citation"]
     lines = [f"# Bench: {meta['scenario']}", ""]
+    if meta["command"]:
+        lines += [f"Command: `{meta['command']}`", ""]
     lines += [
-        f"Command: `{meta['command']}`",
-        "",
         f"{meta['runs']} runs per case and algorithm, {meta['bees']} bees, {meta['cycles']} cycles, "
         f"base seed {meta['seed']}; executor {meta['executor']} with {meta['slots']} parallel slot(s); "
         f"{meta['executed']} runs executed in this invocation, {meta['total_runs']} in the results; "
