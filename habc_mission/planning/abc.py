@@ -22,8 +22,10 @@ rules as in Karaboga and Akay's constrained ABC (2011): lower penalty E first, t
 finds clear paths more often on maze-like maps, at the price of longer ones; so does ``vias=3``
 (initial paths through up to 3 random via points). On the bundled slalom "zigzag" (HABC, 10
 seeds) the defaults find a clear path for 3 seeds, ``selection="feasibility"`` for 6, both options
-together for 9 (12 % above the optimum); on the paper's cases both options lengthen the paths
-(worst case 6 % instead of 1 % above the optimum), so the defaults stay the paper's.
+together for 9 (12 % above the optimum). On the bundled warehouse (5 cases, 6 seeds)
+``selection="feasibility"`` alone cuts the worst mean excess over the optimum from 4.0 % to 0.6 %.
+On the paper's cases it does a little worse (worst case 2.0 % instead of 1.1 % over 10 seeds) and
+``vias=3`` clearly worse (3.4 %), so the defaults stay the paper's selection and one via point.
 """
 from __future__ import annotations
 
