@@ -14,7 +14,8 @@ on computes it (G. Gilardi, PathPlanning, 2021; see shared/paper/fig3-reconstruc
 ``SAMPLES_PER_SEGMENT`` evenly spaced points per segment (t = 0, 1/S, ..., (S-1)/S of each segment).
 
 Sampled term (the paper's). Whether a sample point is inside an inflated obstacle, and its k/d, are
-read from a raster prepared once per (obstacles, margin): cells of ``RASTER_CELL_M``, each holding
+read from a raster prepared once per (obstacles, margin): cells of ``RASTER_CELL_M`` (coarser on maps
+that would need more than ``MAX_RASTER_CELLS``), each holding
 the sum of k/d over the obstacles whose inflated shape contains the cell centre, the shape shrunk by
 half a cell diagonal so a clear point never reads a marked cell. Membership is therefore exact
 except within a cell of an inflated boundary, and d is measured from the cell centre (an error of at
@@ -67,6 +68,7 @@ from ..scenario import Case, Obstacle, Scenario
 DEFAULT_WAYPOINTS = 10
 SAMPLES_PER_SEGMENT = 8
 RASTER_CELL_M = 0.02
+MAX_RASTER_CELLS = 2_000_000  # larger maps get coarser cells (16 MB at most)
 CLEARANCE_EPSILON_M = 1e-3
 ELLIPSE_EDGES = 16  # edges of the polygon that stands for an ellipse in the exact term
 
@@ -145,7 +147,7 @@ def prepare_obstacles(obstacles: tuple[Obstacle, ...], margin_m: float, lower: t
             cap_w.extend([obstacle.k / rho] * len(z))
     e = np.asarray(cap_e, dtype=complex)
     r = np.asarray(cap_r, dtype=float)
-    raster, origin, ny = _rasterise(obstacles, margin_m, lower, upper, cell_m)
+    raster, origin, ny, cell_m = _rasterise(obstacles, margin_m, lower, upper, cell_m)
     return ObstacleArrays(
         cap_a=np.asarray(cap_a, dtype=complex), cap_e=e, cap_conj_e=np.conj(e), cap_e2=np.abs(e) ** 2,
         cap_r=r, cap_re=r * np.abs(e), cap_nxt=np.asarray(cap_nxt, dtype=np.intp),
@@ -185,6 +187,8 @@ def _rasterise(obstacles, margin_m, lower, upper, cell_m):
     less half a cell diagonal, so that a point clear of the inflated obstacle never reads a marked
     cell (the exact term, not the raster, is what guarantees clearance). Each obstacle is visited
     over its own bounding box only."""
+    area = (upper[0] - lower[0]) * (upper[1] - lower[1])
+    cell_m = max(cell_m, math.sqrt(area / MAX_RASTER_CELLS))
     pad = 2 * cell_m
     x0, y0 = lower[0] - pad, lower[1] - pad
     nx = int(math.ceil((upper[0] + pad - x0) / cell_m)) + 1
@@ -208,7 +212,7 @@ def _rasterise(obstacles, margin_m, lower, upper, cell_m):
         d = np.maximum(np.hypot(gx - cx, gy - cy), cell_m)
         grid[i0:i1, j0:j1] += np.where(inside, obstacle.k / d, 0.0)
     origin = complex(x0 - 0.5 * cell_m, y0 - 0.5 * cell_m)
-    return grid.ravel(), origin, ny
+    return grid.ravel(), origin, ny, cell_m
 
 
 # --------------------------------------------------------------------------- scored colonies
