@@ -164,14 +164,14 @@ class FuzzTarget:
 
     def _list_problem(self, mission_type: int, items) -> str:
         try:
-            validate_list(mission_type, items, store_capacity(self.vehicle, mission_type))
+            validate_list(mission_type, items, self.vehicle.store.capacity(mission_type))
         except Exception as error:  # noqa: BLE001 - any refusal is the finding
             return f"stored list fails validation: {error}"
         home_at_zero = self.vehicle.personality.name == "ardupilot" and mission_type == MISSION
-        n = len(items) - (1 if home_at_zero and items else 0)
-        counts = {c - (1 if home_at_zero else 0) for c in self.announced[mission_type]} | {0}
         old = self._lists[mission_type]
-        if len(items) not in {len(old)} and n not in counts and len(items) not in self.announced[mission_type]:
+        # A whole upload stores exactly the announced count (ArduPilot's home slot included); a clear
+        # stores nothing; a partial write (ArduPilot) keeps the length.
+        if len(items) not in self.announced[mission_type] | {0, len(old)}:
             return f"{len(items)} items stored but no client announced that count"
         for item in items:
             if home_at_zero and item.seq == 0:
@@ -181,10 +181,6 @@ class FuzzTarget:
             if not any(_same(item, sent) for sent in self.sent_items.get((mission_type, item.seq), ())):
                 return f"item {item.seq} stored but never sent by a client: {item}"
         return ""
-
-
-def store_capacity(vehicle: Vehicle, mission_type: int) -> int:
-    return vehicle.store.capacity(mission_type)
 
 
 def _same(a, b) -> bool:

@@ -5,7 +5,6 @@ exist, and NaN command parameters. The 100,000-input run is tools/fuzz_emulator.
 from __future__ import annotations
 
 import math
-import random
 
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -26,13 +25,24 @@ def _target(autopilot="ardupilot", **kw):
     return fuzz.FuzzTarget(autopilot, seed=1, **kw)
 
 
-def test_the_checker_catches_a_crash_and_an_invalid_stored_list():
+def test_the_checker_catches_a_crash_an_invalid_and_a_partial_stored_list():
     target = _target()
     try:
         junk = MissionItem(seq=5, frame=3, command=16, x=0, y=0, z=float("nan"))
         target.vehicle.store._lists[MISSION] = (junk,)  # what a buggy protocol might store
         target.vehicle.store._type_versions[MISSION] += 1
         with pytest.raises(fuzz.InvariantBroken, match="mission type 0"):
+            target.check()
+        target.feed_message(M.MAVLink_mission_count_message(1, 1, 5, MISSION))
+        for seq in range(5):
+            target.feed_message(M.MAVLink_mission_item_int_message(
+                1, 1, seq, 6, M.MAV_CMD_NAV_WAYPOINT, int(seq == 0), 1, 0, 0, 0, 0, -353632610 + seq, 1491652300,
+                10.0, MISSION))
+        target.check()
+        assert len(target.vehicle.store.items(MISSION)) == 5 and target.stats.lists_applied == 2
+        target.vehicle.store._lists[MISSION] = target.vehicle.store.items(MISSION)[:3]  # a partial list
+        target.vehicle.store._type_versions[MISSION] += 1
+        with pytest.raises(fuzz.InvariantBroken, match="3 items stored but no client announced"):
             target.check()
         import logging
         logging.getLogger("sitl.vehicle").error("boom")
