@@ -11,9 +11,8 @@ neighbour (a sampled best-of-B neighbourhood). A move picks a waypoint w uniform
 probability ``pull``) moves it a log-uniform fraction in [0.001, 1] of the way to the midpoint of its
 two neighbours (half of these moves: string tightening, it shortens a path) or to one of them (a
 slide along the path, which lets spare waypoints drift to where the path bends), or adds a
-Gaussian step whose
-scale is log-uniform in [step_min_m, step_max_m] (fine and coarse moves in the same run). All moves
-of a call are drawn at once from the Generator; the loop runs compiled
+Gaussian step whose scale is log-uniform in [step_min_m, step_max_m] (fine and coarse moves in the
+same run). All moves of a call are drawn at once from the Generator; the loop runs compiled
 (:meth:`PathProblem.late_acceptance`).
 
 Usable standalone (algorithm "lahc": a spread random start, ``evaluations_per_cycle`` neighbours
@@ -34,7 +33,7 @@ from .problem import PathProblem, Scored
 class LAHCParameters:
     history: int = 10  # L_h
     neighbours: int = 12  # moves scored per iteration (best-of-B neighbourhood)
-    pull: float = 0.3  # probability that a move pulls the waypoint towards its neighbours' midpoint
+    pull: float = 0.3  # probability of a pull or slide move (else a Gaussian step)
     step_min_m: float = 0.001
     step_max_m: float = 1.0
     refine_iterations: int = 300  # iterations per refinement when HABC calls refine()
