@@ -93,3 +93,18 @@ def check_choice(field: str, value, choices: tuple[str, ...]) -> str:
     if value not in choices:
         raise InputError(f"{field} must be one of {', '.join(choices)}, got {value!r}")
     return value
+
+
+def warm_up() -> None:
+    """Load the optimisers' compiled kernels now (numba: compiled on first use after an install or
+    an edit, then loaded from the cache, ~0.5-2 s either way): call it before timing a plan so the
+    measured time is the plan's own. Idempotent and cheap once done."""
+    from . import abc, habc, lahc
+    from .problem import PathProblem, prepare_obstacles
+
+    arrays = prepare_obstacles((), 0.0, (0.0, 0.0), (1.0, 1.0))
+    problem = PathProblem((0.1, 0.1), (0.9, 0.9), (0.0, 0.0), (1.0, 1.0), 1, arrays)
+    rng = np.random.default_rng(0)
+    parameters = habc.HABCParameters(abc=abc.ABCParameters(bees=2), lahc=lahc.LAHCParameters(refine_iterations=1),
+                                     lp=1.0)
+    run(habc.HABC(parameters), problem, cycles=1, rng=rng)
