@@ -149,3 +149,14 @@ def test_lahc_patience_stops_a_refinement_early(simple):
                                     iterations=400)
     assert used_short < used_full == 400 * LAHCParameters().neighbours
     assert full.cost[0] <= start.cost[0] and short.cost[0] <= start.cost[0]
+
+
+def test_warm_up_changes_no_result(simple):
+    from habc_mission.planning.optimizer import warm_up
+
+    _, problem = simple
+    before = optimise("habc", problem, cycles=10, rng=np.random.default_rng(3))
+    warm_up()
+    warm_up()
+    after = optimise("habc", problem, cycles=10, rng=np.random.default_rng(3))
+    assert np.array_equal(before.best, after.best) and before.convergence == after.convergence
