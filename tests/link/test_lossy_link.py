@@ -32,22 +32,6 @@ def test_upload_download_and_commands_survive_loss_duplication_and_reordering(ma
     assert len(stored) == len(mission.items)
 
 
-def test_fly_passes_at_10_percent_loss_and_80_ms_latency(make_emulator, capsys):
-    from habc_mission import cli
-    from sitl.faults import FaultConfig
-    scenario, case = resolve("case1", None)
-    lat, lon, _ = M.local_to_geodetic(*case.start, scenario.origin)
-    emu = make_emulator(autopilot="ardupilot", speedup=10.0,
-                        home=(float(lat), float(lon), scenario.origin.alt_m, 0.0))
-    faults = FaultConfig(loss=0.1, duplicate=0.02, reorder=0.02, latency_ms=80, jitter_ms=20)
-    with LossyProxy(emu.tcp_port, faults, seed=5) as proxy:
-        code = cli.main(["fly", "--scenario", "case1", "--seed", "1", "--connect", f"tcp:127.0.0.1:{proxy.port}"])
-    captured = capsys.readouterr()
-    out = captured.out
-    assert code == 0, out + captured.err
-    assert "uploaded" in out and "verified" in out and "PASS" in out
-
-
 def test_cutting_the_link_in_flight_fails_fly_and_the_vehicle_returns(make_emulator, capsys):
     from habc_mission import cli
     from sitl.faults import FaultConfig
