@@ -118,7 +118,7 @@ class HabcModule(mp_module.MPModule):
         self.recording = False
         self.last_report = None
         self._job: threading.Thread | None = None
-        self._job_name = ""
+        self._job_name = ""  # the running job, "" when idle
         self._lock = threading.Lock()
         self._refresh: tuple[str, ...] = ()  # MAVProxy modules to re-read the vehicle's lists
         self._track_drawn = 0.0
@@ -180,13 +180,32 @@ class HabcModule(mp_module.MPModule):
             self.say_line(f"internal error in '{what}': {type(error).__name__}: {error}")
 
     def _start_job(self, name: str, work) -> None:
+        """Run ``work`` on the worker thread. It may print progress as it goes and returns its
+        final lines, which are printed only once its results are stored and the module is idle
+        again, so a command typed right after them is never refused as busy."""
         with self._lock:
-            if self._job is not None and self._job.is_alive():
+            if self._job_name:
                 raise InputError(f"busy: '{self._job_name}' is still running (see habc status)")
             self._job_name = name
-            self._job = threading.Thread(target=self._guard, args=(name, lambda _: work(), None),
+            self._job = threading.Thread(target=self._run_job, args=(name, work),
                                          name=f"habc-{name}", daemon=True)
             self._job.start()
+
+    def _run_job(self, name: str, work) -> None:
+        lines: list[str] = []
+        try:
+            lines = list(work() or ())
+        except _Done:
+            pass
+        except HabcError as error:
+            lines = [f"error: {error}"]
+        except Exception as error:  # a bug must not take MAVProxy's command loop with it
+            lines = [f"internal error in '{name}': {type(error).__name__}: {error}"]
+        finally:
+            with self._lock:
+                self._job_name = ""
+        for line in lines:
+            self.say_line(line)
 
     def wait_idle(self, timeout_s: float) -> bool:
         """For tests driving the module in-process: True once no job is running."""
@@ -232,10 +251,9 @@ class HabcModule(mp_module.MPModule):
         def work():
             plan = api.plan_case(scenario, options.case, seed=options.seed, settings=settings)
             self.plan, self.mission = plan, None
-            self.say_line(f"planned {plan.case} with {plan.algorithm} (seed {plan.seed}): "
-                          f"length {plan.length_m:.2f} m, min clearance {plan.min_clearance_m:.2f} m "
-                          f"(margin {plan.margin_m:g} m), {len(plan.waypoints)} points, "
-                          f"{plan.runtime_s:.2f} s")
+            return [f"planned {plan.case} with {plan.algorithm} (seed {plan.seed}): "
+                    f"length {plan.length_m:.2f} m, min clearance {plan.min_clearance_m:.2f} m "
+                    f"(margin {plan.margin_m:g} m), {len(plan.waypoints)} points, {plan.runtime_s:.2f} s"]
 
         self._start_job("plan", work)
 
@@ -260,10 +278,12 @@ class HabcModule(mp_module.MPModule):
                                      f"({case.start[0]:g}, {case.start[1]:g}): start the SITL with its "
                                      "home there, or use habc upload --anchor-at-vehicle")
             self.mission = None
+            lines: list[str] = []  # "uploaded 9 items, verified": said once the mission is stored
             self.mission = upload_mission(PymavlinkClient(link), plan, anchored, end=options.end,
-                                          fence=options.fence, progress=self.say_line)
+                                          fence=options.fence, progress=lines.append)
             self.scenario = anchored
             self._refresh = ("wp", "fence") if options.fence else ("wp",)
+            return lines
 
         self._start_job("upload", work)
 
@@ -287,7 +307,7 @@ class HabcModule(mp_module.MPModule):
             finally:
                 self.recording = False
             self.last_report = report
-            self.say_line(api.report_line(report))
+            return [api.report_line(report)]
 
         self._start_job("fly", work)
 
@@ -313,8 +333,7 @@ class HabcModule(mp_module.MPModule):
                 clearance = api.clearance_at(scenario, x_m, y_m)
                 self.say_line(f"position: x {x_m:.2f} m, y {y_m:.2f} m, alt {position.relative_alt / 1000:.2f} m, "
                               f"clearance {clearance:.2f} m")
-        job = self._job
-        self.say_line(f"job: {self._job_name + ' running' if job and job.is_alive() else 'idle'}")
+        self.say_line(f"job: {self._job_name + ' running' if self._job_name else 'idle'}")
         if self.last_report is not None:
             self.say_line(f"last flight: {api.report_line(self.last_report)}")
 

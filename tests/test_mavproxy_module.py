@@ -178,6 +178,36 @@ def test_while_flying_the_track_is_redrawn_from_idle_task(module):
     assert set(fake_map.objects) == {"habc track"} and len(fake_map.objects["habc track"].points) == 2
 
 
+def test_a_jobs_final_line_comes_after_the_module_is_idle_again(module, monkeypatch):
+    """A user (or a script) typing the next command as soon as it sees "planned ..." is never
+    refused as busy: the line is printed after the plan is stored and the job is done."""
+    seen = []
+    real_say = module.say_line
+
+    def say(text):
+        seen.append((text, module._job_name, module.plan is not None))
+        real_say(text)
+
+    monkeypatch.setattr(module, "say_line", say)
+    run(module, "habc plan case1 --algorithm exact")
+    assert seen == [(seen[0][0], "", True)] and seen[0][0].startswith("planned case1")
+
+
+def test_a_second_job_while_one_runs_is_refused_as_busy(module, monkeypatch):
+    import threading
+
+    release = threading.Event()
+    real = api.plan_case
+    monkeypatch.setattr(api, "plan_case", lambda *a, **k: (release.wait(10), real(*a, **k))[1])
+    callback, _ = module.mpstate.command_map["habc"]
+    callback(["plan", "case1", "--algorithm", "exact"])
+    callback(["plan", "case2", "--algorithm", "exact"])
+    assert module.console.lines[-1] == "habc: error: busy: 'plan' is still running (see habc status)"
+    release.set()
+    assert module.wait_idle(30)
+    assert module.plan.case == "case1"
+
+
 def test_unload_removes_the_command(module):
     module.unload()
     assert "habc" not in module.mpstate.command_map
