@@ -37,7 +37,7 @@ class PymavlinkClient:
     def home_is_item_zero(self) -> bool:
         return self.link.home_is_item_zero
 
-    def home(self, *, timeout_s: float = 5.0) -> tuple[float, float, float]:
+    def home(self, *, timeout_s: float = 30.0) -> tuple[float, float, float]:
         return commands.home_position(self.link, timeout_s=timeout_s)
 
     def upload(self, items: list[MissionItem], *, mission_type: int = MISSION) -> None:

@@ -217,12 +217,24 @@ def request_message(client: MavlinkClient, message_id: int, *, timeout_s: float 
         return inbox.get(timeout_s, what=kind)
 
 
-def home_position(client: MavlinkClient, *, timeout_s: float = 5.0) -> tuple[float, float, float]:
-    """Home (lat_deg, lon_deg, alt_m AMSL) from HOME_POSITION."""
-    msg = client.latest.get("HOME_POSITION")
-    if msg is None:
-        msg = request_message(client, mavlink2.MAVLINK_MSG_ID_HOME_POSITION, timeout_s=timeout_s)
-    return msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1000.0
+def home_position(client: MavlinkClient, *, timeout_s: float = 30.0,
+                  retry_period_s: float = 0.5) -> tuple[float, float, float]:
+    """Home (lat_deg, lon_deg, alt_m AMSL) from HOME_POSITION. A vehicle just booted has no home
+    until its position estimate is ready (the request is refused): ask again until ``timeout_s``."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        msg = client.latest.get("HOME_POSITION")
+        if msg is not None:
+            return msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1000.0
+        try:
+            msg = request_message(client, mavlink2.MAVLINK_MSG_ID_HOME_POSITION,
+                                  timeout_s=min(3.0, max(0.1, deadline - time.monotonic())))
+            return msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1000.0
+        except (CommandRejected, LinkTimeout) as error:
+            if time.monotonic() + retry_period_s >= deadline:
+                raise LinkTimeout(f"no home position from {client.endpoint.text} within {timeout_s:g} s "
+                                  f"(last answer: {error})") from None
+        time.sleep(retry_period_s)
 
 
 def autopilot_label(client: MavlinkClient) -> str:

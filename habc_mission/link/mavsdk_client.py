@@ -141,7 +141,7 @@ class MavsdkClient:
     def home_is_item_zero(self) -> bool:
         return self.autopilot == ARDUPILOT
 
-    def home(self, *, timeout_s: float = 5.0) -> tuple[float, float, float]:
+    def home(self, *, timeout_s: float = 30.0) -> tuple[float, float, float]:
         deadline = time.monotonic() + timeout_s
         while True:
             try:

@@ -37,10 +37,13 @@ def test_cutting_the_link_in_flight_fails_fly_and_the_vehicle_returns(make_emula
     from sitl.faults import FaultConfig
     scenario, case = resolve("case3", None)
     lat, lon, _ = M.local_to_geodetic(*case.start, scenario.origin)
-    emu = make_emulator(autopilot="ardupilot", speedup=5.0, params={"FS_GCS_ENABLE": 1},
+    # GCS failsafe after 10 s of vehicle time without our heartbeat (2.5 s wall at speedup 4: a busy
+    # test machine cannot starve the emulator that long and fake a link loss).
+    emu = make_emulator(autopilot="ardupilot", speedup=4.0,
+                        params={"FS_GCS_ENABLE": 1, "FS_GCS_TIMEOUT": 10.0},
                         home=(float(lat), float(lon), scenario.origin.alt_m, 0.0))
     with LossyProxy(emu.tcp_port, FaultConfig(), seed=1) as proxy:
-        proxy.cut_after_s = 3.0  # mid-mission: 15 s of the ~40 s flight (vehicle time, speedup 5)
+        proxy.cut_after_s = 2.5  # mid-mission: 10 s of the ~40 s flight (vehicle time)
         code = cli.main(["fly", "--scenario", "case3", "--seed", "1", "--connect", f"tcp:127.0.0.1:{proxy.port}"])
     err = capsys.readouterr().err
     assert code == 5
