@@ -31,7 +31,8 @@ most 2 % of its semi-axes larger; a circle is one point-capsule of radius radius
 radius is grown by ``CLEARANCE_EPSILON_M`` so rounding never calls a touching path clear. Each
 touching (segment, capsule) pair adds ``k_o / rho_o``, rho_o the largest distance from the centroid
 to the obstacle's capsules: no less than one sample point inside would add. So any crossing path
-costs at least (1 + k/rho) times its length (29 times on the paper's map), a clear path
+costs at least (1 + k/rho) times its length (29 times on the paper's map), and a path clear of the
+capsules (which cover the inflated obstacles with at most the ellipse's 2 % and 1 mm to spare)
 exactly L.
 
 Two ways to score. :meth:`PathProblem.cost` / :meth:`PathProblem.score` evaluate a whole colony
