@@ -40,12 +40,13 @@ def test_plan_upload_with_fence_is_verified(vehicle, capsys):
     assert len(_read_back(vehicle, FENCE)) == len(expected.fence_items)
 
 
-@pytest.mark.parametrize("name", ["mission.plan", "mission.waypoints"])
-def test_saved_files_upload_and_equal_the_mission(vehicle, tmp_path, capsys, name):
+@pytest.mark.parametrize("name,backend", [("mission.plan", "pymavlink"), ("mission.waypoints", "pymavlink"),
+                                          ("mission.plan", "mavsdk")])
+def test_saved_files_upload_and_equal_the_mission(vehicle, tmp_path, capsys, name, backend):
     scenario, case = resolve("case8", None)
     mission = M.plan_to_mission(require_feasible(plan(scenario, case.id, seed=1)), scenario)
     write_mission_files(tmp_path, mission)
-    code = cli.main(["upload", str(tmp_path / name), "--connect", vehicle])
+    code = cli.main(["upload", str(tmp_path / name), "--connect", vehicle, "--backend", backend])
     assert code == 0
     assert f"uploaded {len(mission.items)} items, verified" in capsys.readouterr().out
     assert not mission_protocol.compare_items(list(mission.items), _read_back(vehicle), home_at_zero=True)
