@@ -75,14 +75,16 @@ def _of_type(mission_type: int):
 
 def upload(client: MavlinkClient, items: list[MissionItem], *, mission_type: int = MISSION,
            timeout_s: float = ITEM_TIMEOUT_S, retries: int = RETRIES,
-           no_space_wait_s: float = NO_SPACE_WAIT_S) -> None:
-    """Upload ``items`` (seq 0..n-1) of ``mission_type``; returns when the vehicle ACKs ACCEPTED."""
+           no_space_wait_s: float = NO_SPACE_WAIT_S, transfer_timeout_s: float | None = None) -> None:
+    """Upload ``items`` (seq 0..n-1) of ``mission_type``; returns when the vehicle ACKs ACCEPTED.
+    ``transfer_timeout_s`` bounds the whole transfer (a link that still trickles never stalls)."""
     items = [replace(item, seq=i, mission_type=mission_type) for i, item in enumerate(items)]
     deadline_no_space = time.monotonic() + no_space_wait_s
+    deadline = None if transfer_timeout_s is None else (time.monotonic() + transfer_timeout_s, transfer_timeout_s)
     with client.transfer_lock:
         while True:
             try:
-                _upload_once(client, items, mission_type, timeout_s, retries)
+                _upload_once(client, items, mission_type, timeout_s, retries, deadline=deadline)
                 return
             except _AckLost as lost:
                 # Every item went out but the final MISSION_ACK never came (a lossy link): the
@@ -121,7 +123,7 @@ def _cancel_upload(client: MavlinkClient, mission_type: int, copies: int = 3) ->
             return
 
 
-def _upload_once(client, items, mission_type, timeout_s, retries) -> None:
+def _upload_once(client, items, mission_type, timeout_s, retries, *, deadline=None) -> None:
     count = len(items)
     what = _type_name(mission_type)
     kinds = ["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"]
@@ -134,6 +136,9 @@ def _upload_once(client, items, mission_type, timeout_s, retries) -> None:
         highest_sent = -1
         misses = 0
         while True:
+            if deadline is not None and time.monotonic() > deadline[0]:
+                raise LinkTimeout(f"{what} upload to {client.endpoint.text} did not finish within its "
+                                  f"{deadline[1]:g} s timeout (at item {last_seq} of {count})")
             try:
                 msg = inbox.get(timeout_s, what=f"{what} upload answer")
             except LinkTimeout:
@@ -304,11 +309,13 @@ def compare_items(sent: list[MissionItem], received: list[MissionItem], *,
 
 
 def upload_verified(client: MavlinkClient, items: list[MissionItem], *, mission_type: int = MISSION,
-                    timeout_s: float = ITEM_TIMEOUT_S, retries: int = RETRIES) -> str:
+                    timeout_s: float = ITEM_TIMEOUT_S, retries: int = RETRIES,
+                    transfer_timeout_s: float | None = None) -> str:
     """Upload, download back, compare; returns "uploaded 9 items, verified" or raises
-    MissionRejected("... read back differs: ...")."""
+    MissionRejected("... read back differs: ..."). ``transfer_timeout_s`` bounds the upload."""
     what = _type_name(mission_type)
-    upload(client, items, mission_type=mission_type, timeout_s=timeout_s, retries=retries)
+    upload(client, items, mission_type=mission_type, timeout_s=timeout_s, retries=retries,
+           transfer_timeout_s=transfer_timeout_s)
     back = download(client, mission_type=mission_type, timeout_s=timeout_s, retries=retries,
                     expect_count=len(items))
     sent = [replace(item, seq=i, mission_type=mission_type) for i, item in enumerate(items)]
