@@ -5,8 +5,8 @@
 The emulator (in-process, real-time at --speedup) injects the faults on both directions of its
 link (sitl.faults); the client is habc_mission's pymavlink link (upload, download back, compare).
 Uploads alternate between two different missions, so each verified upload proves the new list
-replaced the old; after every upload the vehicle's stored list is also checked in-process (it must
-be one of the two complete missions, never a partial one). Prints one line per upload and a summary
+replaced the old; after every upload the vehicle's stored list is also checked in-process: it must be
+the new mission or, if the upload failed, exactly the one it had before (never a partial one). Prints one line per upload and a summary
 (completed, verified, partial, median and worst wall time).
 """
 from __future__ import annotations
@@ -39,13 +39,14 @@ def make_mission(n_items: int, home: tuple[float, ...], *, variant: int = 0) -> 
     return items
 
 
-def stored_matches(emu, items: list[MissionItem]) -> bool:
+def stored(emu) -> list[tuple[int, int, int]]:
+    """The vehicle's mission (command, lat, lon per item, home skipped), read in-process."""
     with emu.lock:
-        stored = list(emu.vehicle.store.items(0))
-    if len(stored) != len(items):
-        return False
-    return all((s.command, int(s.x), int(s.y)) == (i.command, i.x, i.y)
-               for s, i in zip(stored[1:], items[1:]))
+        return [(it.command, int(it.x), int(it.y)) for it in emu.vehicle.store.items(0)][1:]
+
+
+def as_stored(items: list[MissionItem]) -> list[tuple[int, int, int]]:
+    return [(it.command, it.x, it.y) for it in items][1:]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -61,6 +62,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--speedup", type=float, default=20.0)
     p.add_argument("--timeout", type=float, default=0.05, help="client wall seconds per step")
     p.add_argument("--retries", type=int, default=15, help="client retries per step")
+    p.add_argument("--transfer-timeout", type=float, default=None, metavar="S",
+                   help="client limit on a whole upload (default none)")
     p.add_argument("--seed", type=int, default=1)
     args = p.parse_args(argv)
     faults = FaultConfig(loss=args.loss, duplicate=args.duplicate, reorder=args.reorder,
@@ -73,18 +76,21 @@ def main(argv: list[str] | None = None) -> int:
         with connection.connect(f"tcp:127.0.0.1:{emu.tcp_port}", timeout_s=30) as client:
             for k in range(args.uploads):
                 items = missions[k % 2]
+                before = stored(emu)
                 start = time.monotonic()
                 try:
                     text = mission_protocol.upload_verified(client, items, timeout_s=args.timeout,
-                                                            retries=args.retries)
+                                                            retries=args.retries,
+                                                            transfer_timeout_s=args.transfer_timeout)
                     ok = True
                 except HabcError as error:
                     text, ok = f"FAILED: {error}", False
                     failures.append(text)
                 elapsed = time.monotonic() - start
                 times.append(elapsed)
-                on_vehicle = stored_matches(emu, items)
-                if not (on_vehicle or stored_matches(emu, missions[(k + 1) % 2])):
+                after = stored(emu)
+                on_vehicle = after == as_stored(items)
+                if not on_vehicle and after != before:  # neither the new list nor the one it had
                     partial += 1
                 verified += ok and on_vehicle
                 print(f"upload {k + 1:3d}: {elapsed:6.2f} s  {text}"

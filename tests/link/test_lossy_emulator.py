@@ -73,8 +73,9 @@ def test_at_60_percent_loss_the_upload_fails_cleanly_and_the_old_mission_stays(m
         lossy = FaultConfig(loss=0.6, duplicate=0.05, reorder=0.05)
         with emu.lock:
             emu.faults.set(LinkFaultConfig(lossy, lossy, seed=2))
-        with pytest.raises(LinkError, match=r"mission upload to tcp:127\.0\.0\.1:\d+ (stalled|.*no MISSION_ACK)"):
-            mission_protocol.upload(client, new, timeout_s=0.05, retries=5)
+        with pytest.raises(LinkError, match=r"mission upload to tcp:127\.0\.0\.1:\d+ (stalled|.*no MISSION_ACK"
+                                            r"|did not finish within its 1 s timeout)"):
+            mission_protocol.upload(client, new, timeout_s=0.05, retries=5, transfer_timeout_s=1.0)
         assert _stored_positions(emu) == _positions(old)  # nothing partial, nothing new
         assert emu.vehicle.store.version == version
         with emu.lock:
