@@ -183,3 +183,14 @@ def test_the_same_commands_fly_the_px4_personality(scenario, tmp_path):
         verdict = session.expect(r"^habc: (PASS|FAIL)", since=mark, timeout_s=90)
         assert verdict.group(1) == "PASS", "\n".join(session.transcript(mark))
         session.run("habc status", r"^habc: vehicle: px4 mode ")
+
+
+def test_the_module_loads_from_mavproxys_cmd_option(tmp_path):
+    from sitl.server import Emulator, SitlConfig
+
+    with Emulator(SitlConfig(speedup=SPEEDUP, listen="tcp:127.0.0.1:0")) as vehicle:
+        with MavproxySession(f"tcp:127.0.0.1:{vehicle.tcp_port}", tmp_path, extra_args=(
+                "--cmd", "module load habc_mission.mavproxy_habc; habc scenario warehouse")) as session:
+            session.expect(r"^habc: scenario warehouse: \d+ obstacles, cases ", timeout_s=30)
+            session.expect(r"Detected vehicle 1:1", timeout_s=30)
+            session.run("habc status", r"^habc: scenario: warehouse$")
