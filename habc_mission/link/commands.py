@@ -9,6 +9,7 @@ with the STATUSTEXTs the vehicle sent meanwhile (they say why: "PreArm: ...").
 from __future__ import annotations
 
 import math
+import re
 import time
 from typing import Callable
 
@@ -129,17 +130,31 @@ def set_role_mode(client: MavlinkClient, role: str, **kwargs) -> str:
     return mode
 
 
-def arm(client: MavlinkClient, *, wait_s: float = 15.0, retry_period_s: float = 0.5) -> None:
-    """Arm, retrying TEMPORARILY_REJECTED (PX4 just after an upload or mode change) and FAILED
-    (estimator not ready: "AHRS: waiting for home", "Need Position Estimate") for up to ``wait_s``."""
-    deadline = time.monotonic() + wait_s
+# Refusals that only mean "not ready yet" (estimator settling, no home yet); others are final.
+NOT_READY_TEXT = re.compile(r"waiting|need position|not ready|unstable|initiali[sz]|estimat|ekf|home|gps",
+                            re.IGNORECASE)
+ARM_WAIT_S = 15.0  # any FAILED / TEMPORARILY_REJECTED is retried this long
+ARM_NOT_READY_WAIT_S = 60.0  # ... and "not ready yet" this long (PX4 settles ~38 s after boot)
+
+
+def arm(client: MavlinkClient, *, wait_s: float = ARM_WAIT_S, not_ready_wait_s: float = ARM_NOT_READY_WAIT_S,
+        retry_period_s: float = 0.5) -> None:
+    """Arm, retrying TEMPORARILY_REJECTED (PX4 just after an upload or mode change) and FAILED for
+    ``wait_s``, and for up to ``not_ready_wait_s`` while the vehicle says it is not ready yet
+    ("AHRS: waiting for home", "Need Position Estimate", "vertical velocity unstable")."""
+    start = time.monotonic()
     mark = client.statustext_mark()
     while True:
         ack = command_long(client, mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, (1,), label="arm",
                            raise_on_refusal=False)
         if ack.result == ACCEPTED:
             return
-        if ack.result not in (TEMPORARILY_REJECTED, FAILED) or time.monotonic() >= deadline:
+        waited = time.monotonic() - start
+        texts = client.statustexts_since(mark)
+        not_ready = ack.result == TEMPORARILY_REJECTED or bool(texts and NOT_READY_TEXT.search(texts[-1]))
+        retry = ack.result in (TEMPORARILY_REJECTED, FAILED) and (
+            waited < wait_s or (not_ready and waited < max(wait_s, not_ready_wait_s)))
+        if not retry:
             name = result_name(ack.result)
             raise CommandRejected(f"arm refused: {name}{_explain(client, mark)}", name)
         time.sleep(retry_period_s)

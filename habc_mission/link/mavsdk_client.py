@@ -287,7 +287,7 @@ class MavsdkFlight:
             name = error.result.name
             raise CommandRejected(f"{label} refused: {name} (MAVSDK)", name) from None
 
-    def start(self, *, altitude_m: float, arm_wait_s: float = 15.0) -> None:
+    def start(self, *, altitude_m: float, arm_wait_s: float = 15.0, not_ready_wait_s: float = 60.0) -> None:
         """Arm (retried while the vehicle is not ready), then on ArduPilot take off in GUIDED and
         climb before MissionRaw.start_mission (AUTO + MISSION_START); on PX4 start directly."""
         from mavsdk.plugins.action import ActionError
@@ -299,7 +299,8 @@ class MavsdkFlight:
                 c.action.arm()
                 break
             except ActionError as error:
-                if time.monotonic() > deadline:
+                busy = error.result.name in ("TEMPORARILY_REJECTED", "BUSY")
+                if time.monotonic() > (deadline + max(0.0, not_ready_wait_s - arm_wait_s) if busy else deadline):
                     raise CommandRejected(f"arm refused: {error.result.name} (MAVSDK)",
                                           error.result.name) from None
                 time.sleep(0.5)
