@@ -169,3 +169,15 @@ def test_ardupilot_read_back_tolerates_what_it_does_not_store():
     assert any("param2" in p for p in problems) and any("z " in p for p in problems)
     wrong_hold = [sent[0], MissionItem(**{**back[1].__dict__, "param1": 2.0})]
     assert mission_protocol.compare_items(sent, wrong_hold, home_at_zero=True, autopilot="ardupilot")
+
+
+def test_arm_waits_longer_only_while_the_vehicle_is_not_ready():
+    arm = mav.MAV_CMD_COMPONENT_ARM_DISARM
+    failed = mav.MAV_RESULT_FAILED
+    script = Script(command_results={arm: [failed, failed, failed, mav.MAV_RESULT_ACCEPTED]})
+    with FakeVehicle(script) as vehicle, connection.connect(vehicle.url, timeout_s=5) as client:
+        commands.arm(client, wait_s=0.01, not_ready_wait_s=10, retry_period_s=0.05)  # "Need Position Estimate"
+        script.refusal_text = "PreArm: RC not calibrated"
+        script.command_results[arm] = [failed, failed, mav.MAV_RESULT_ACCEPTED]
+        with pytest.raises(CommandRejected, match="RC not calibrated"):
+            commands.arm(client, wait_s=0.01, not_ready_wait_s=10, retry_period_s=0.05)
