@@ -26,6 +26,8 @@ from .items import FENCE, MISSION, RALLY, MissionItem
 from .mission_protocol import compare_items
 
 MISSION_MODE = "MISSION"
+TRANSFER_ATTEMPTS = 3  # MissionRaw transfers, when MAVSDK's own retries run out on a lossy link
+RETRYABLE = ("TIMEOUT", "PROTOCOL_ERROR", "BUSY", "TRANSFER_CANCELLED")
 
 
 def connection_to_mavsdk_url(conn_str: str) -> str:
@@ -163,11 +165,18 @@ class MavsdkClient:
         raw = [_to_raw(item, RawItem) for item in items]
         method = {MISSION: self.mission_raw.upload_mission, FENCE: self.mission_raw.upload_geofence,
                   RALLY: self.mission_raw.upload_rally_points}[mission_type]
-        try:
-            method(raw)
-        except MissionRawError as error:
-            name = error.result.name
-            raise MissionRejected(f"vehicle rejected the upload (MAVSDK {name})", name) from None
+        for attempt in range(TRANSFER_ATTEMPTS):
+            try:
+                method(raw)
+                return
+            except MissionRawError as error:
+                name = error.result.name
+                if name in RETRYABLE and attempt < TRANSFER_ATTEMPTS - 1:
+                    continue  # MAVSDK gave up on a lossy link: start the transfer again
+                if name in RETRYABLE:
+                    raise LinkTimeout(f"upload to {self.endpoint.text} failed {TRANSFER_ATTEMPTS} times "
+                                      f"(MAVSDK {name})") from None
+                raise MissionRejected(f"vehicle rejected the upload (MAVSDK {name})", name) from None
 
     def download(self, *, mission_type: int = MISSION, expect_count: int | None = None) -> list[MissionItem]:
         from mavsdk.plugins.mission_raw import MissionRawError
@@ -178,7 +187,7 @@ class MavsdkClient:
                 raw = method()
             except MissionRawError as error:
                 name = error.result.name
-                if name == "NO_MISSION_AVAILABLE" and expect_count and attempt < 3:
+                if (name == "NO_MISSION_AVAILABLE" and expect_count or name in RETRYABLE) and attempt < 3:
                     time.sleep(0.5)
                     continue
                 raise MissionRejected(f"download failed (MAVSDK {name})", name) from None
