@@ -52,3 +52,15 @@ def test_cutting_the_link_in_flight_fails_fly_and_the_vehicle_returns(make_emula
         texts = [str(t) for t in emu.vehicle.statustexts]
         assert any("GCS Failsafe" in t for t in texts), texts[-5:]
         assert emu.vehicle.mode_name in ("RTL", "LAND") or emu.vehicle.landed
+
+
+def test_mavsdk_backend_upload_survives_a_lossy_link(make_emulator):
+    from habc_mission.link.client import open_client
+    from sitl.faults import FaultConfig
+    emu = make_emulator(autopilot="ardupilot", speedup=20.0)
+    scenario, case = resolve("case6", None)
+    mission = M.plan_to_mission(require_feasible(plan(scenario, case.id, seed=1)), scenario)
+    faults = FaultConfig(loss=0.2, duplicate=0.05, reorder=0.05)
+    with LossyProxy(emu.tcp_port, faults, seed=2) as proxy:
+        with open_client(f"tcp:127.0.0.1:{proxy.port}", backend="mavsdk", timeout_s=10) as client:
+            assert client.upload_verified(mission.items) == f"uploaded {len(mission.items)} items, verified"
