@@ -133,7 +133,7 @@ def sd_per_case(summary_block: dict, paper: dict | None, path: Path) -> Path | N
                     markersize=5, label=f"{algorithm.upper()} (paper)")
     ax.set_xticks(x, [c.removeprefix("case") for c in cases])
     ax.set_xlabel("case")
-    ax.set_ylabel("SD of best length (m)")
+    ax.set_ylabel("SD of best length (m)\n(bars floored at 0.1 mm)", fontsize=8)
     ax.set_yscale("log")
     ax.legend(fontsize=7, ncol=2)
     ax.set_title(f"Standard deviation per case ({summary_block['label']})", fontsize=9)
