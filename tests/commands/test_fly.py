@@ -147,3 +147,9 @@ def test_fly_signed_with_the_bundled_emulator(tmp_path, capsys):
     out = capsys.readouterr().out
     assert code == 0, out
     assert "PASS" in out
+
+
+def test_flight_timeout_is_a_link_error_with_exit_5(capsys):
+    code = cli.main(["fly", "--scenario", "case4", "--seed", "1", "--speedup", "2", "--timeout", "1"])
+    assert code == 5
+    assert "flight did not finish within 1 s" in capsys.readouterr().err

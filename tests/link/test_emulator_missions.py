@@ -128,3 +128,17 @@ def test_signing_vehicle_obeys_only_the_signed_client(make_emulator):
             mission_protocol.upload(unsigned, items[:3], timeout_s=0.2, retries=2)
     with emu.lock:
         assert len(emu.vehicle.store.items(MISSION)) == len(items)  # the signed upload is still there
+
+
+def test_clear_set_current_and_command_int(ardupilot):
+    from habc_mission.link import commands
+    scenario, p = _plan("case9")
+    items = M.plan_to_mission(p, scenario).items
+    mission_protocol.upload(ardupilot, items)
+    mission_protocol.set_current(ardupilot, 3)
+    assert ardupilot.latest["MISSION_CURRENT"].seq == 3
+    ack = commands.command_int(ardupilot, mavlink2.MAV_CMD_DO_SET_MISSION_CURRENT,
+                               frame=mavlink2.MAV_FRAME_MISSION, params=(2,))
+    assert ack.result == mavlink2.MAV_RESULT_ACCEPTED
+    mission_protocol.clear_all(ardupilot)
+    assert len(mission_protocol.download(ardupilot)) <= 1  # ArduPilot keeps only home
