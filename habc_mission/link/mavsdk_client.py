@@ -7,11 +7,13 @@
 
 MAVSDK's high-level Mission plugin fails on ArduPilot, so missions go through MissionRaw exactly as
 planned (home at seq 0 on ArduPilot, one item with current=1 as MissionRaw requires). MAVSDK has
-no MAVLink 2 signing: asking for it is an InputError. MAVSDK's position has no timestamp; the
-track's time is the receive time scaled by ``time_scale`` (the emulator's speedup).
+no MAVLink 2 signing: asking for it is an InputError. The track comes from GLOBAL_POSITION_INT through
+MAVSDK's MavlinkDirect plugin, for the vehicle's own time_boot_ms (Telemetry.position has no timestamp;
+without MavlinkDirect its receive time scaled by ``time_scale``, the emulator's speedup, is used).
 """
 from __future__ import annotations
 
+import json
 import logging
 import math
 import queue
@@ -271,14 +273,34 @@ class MavsdkFlight:
         def on_text(text, _ud) -> None:
             events.put(FlightEvent("text", text=text.text))
 
+        def on_global_position_int(message, _ud) -> None:
+            try:
+                f = json.loads(message.fields_json)
+                events.put(FlightEvent("position", t_s=f["time_boot_ms"] / 1000.0, lat_deg=f["lat"] / 1e7,
+                                       lon_deg=f["lon"] / 1e7, rel_alt_m=f["relative_alt"] / 1000.0))
+            except (ValueError, KeyError, TypeError):
+                pass
+
+        # Positions: GLOBAL_POSITION_INT through MavlinkDirect keeps the vehicle's own time_boot_ms
+        # (Telemetry.position has no timestamp); Telemetry.position with scaled receive time otherwise.
+        position = self._direct_positions(on_global_position_int) or \
+            (tel.unsubscribe_position, tel.subscribe_position(on_position))
         self._handles = [
-            (tel.unsubscribe_position, tel.subscribe_position(on_position)),
+            position,
             (tel.unsubscribe_armed, tel.subscribe_armed(on_armed)),
             (tel.unsubscribe_flight_mode, tel.subscribe_flight_mode(on_mode)),
             (tel.unsubscribe_status_text, tel.subscribe_status_text(on_text)),
             (mission.unsubscribe_mission_progress, mission.subscribe_mission_progress(on_progress)),
         ]
         return events
+
+    def _direct_positions(self, callback):
+        try:
+            from mavsdk.plugins.mavlink_direct import MavlinkDirect
+            direct = self._direct = getattr(self, "_direct", None) or MavlinkDirect(self.client.system)
+            return direct.unsubscribe_message, direct.subscribe_message("GLOBAL_POSITION_INT", callback)
+        except Exception:  # noqa: BLE001 - an older MAVSDK without the plugin: use Telemetry
+            return None
 
     def close_events(self) -> None:
         for unsubscribe, handle in self._handles:
