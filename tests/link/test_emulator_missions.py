@@ -142,3 +142,17 @@ def test_clear_set_current_and_command_int(ardupilot):
     assert ack.result == mavlink2.MAV_RESULT_ACCEPTED
     mission_protocol.clear_all(ardupilot)
     assert len(mission_protocol.download(ardupilot)) <= 1  # ArduPilot keeps only home
+
+
+@pytest.mark.parametrize("backend", ["pymavlink", "mavsdk"])
+def test_udp_ground_station_link_like_px4_sitl(make_emulator, backend):
+    import socket
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    make_emulator(autopilot="px4", speedup=20.0, listen=None, outputs=(f"udpout:127.0.0.1:{port}",))
+    scenario, p = _plan("case3")
+    items = M.plan_to_mission(p, scenario, autopilot="px4").items
+    with open_client(f"udpin:127.0.0.1:{port}", backend=backend, timeout_s=5) as client:
+        assert client.autopilot == "px4"
+        assert client.upload_verified(items) == f"uploaded {len(items)} items, verified"
