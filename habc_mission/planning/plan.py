@@ -8,6 +8,16 @@ Steps of plan():
 1. The start and goal must be clear of every obstacle inflated by the margin (else: infeasible).
 2. The optimiser (``habc``, ``abc``, ``lahc`` via ``planning.optimizer.optimise``, or ``exact``,
    the visibility-graph optimum) returns a path, start first and goal last.
+   Bounded restarts (optimisers only): if that path is not clear, the optimiser runs again, at most
+   ``settings.restarts`` times, each from its own seed spawned from the plan's seed
+   (``numpy.random.SeedSequence(seed).spawn``), with the same budget but ABC's constraint-handling
+   options ``selection="feasibility"`` and ``vias=3`` (see abc.py; ``RESTART_SELECTION`` /
+   ``RESTART_VIAS``), and stops at the first clear path. ``Plan.restarts`` says how many ran. The
+   first run is the paper's algorithm with its settings, so a case it solves (all 11 paper cases)
+   gives the same plan as without restarts. Why: on maze-like maps (slalom "zigzag") one HABC run
+   finds a clear path for ~23 % of seeds (topological traps: a long segment across a wall that no
+   one-waypoint move can free), a run with those options for ~53 % (100 seeds), so nine restarts
+   leave ~0.1 % of seeds without a path. HABC never calls the exact planner.
 3. Exact validation (``geometry.path_is_clear``): every segment outside every obstacle inflated by
    the margin, every waypoint inside the bounds. A path that fails is returned as it is with
    ``feasible=False`` and the reason; it is never repaired into something else.
@@ -36,6 +46,10 @@ ALGORITHMS = ("habc", "abc", "lahc", "exact")
 MAX_BEES = 100_000
 MAX_CYCLES = 1_000_000
 MAX_WAYPOINTS = 200
+DEFAULT_RESTARTS = 9  # optimiser reruns when the best path is not clear (see step 2)
+MAX_RESTARTS = 1000
+RESTART_SELECTION = "feasibility"  # ABC options of the restart runs (abc.ABCParameters)
+RESTART_VIAS = 3
 
 
 def _integer(name: str, option: str, value, low: int, high: int) -> None:
@@ -54,6 +68,7 @@ class PlannerSettings:
     shortcut: bool = True
     margin_m: float | None = None  # None = the scenario's margin
     lp: float = 0.03  # HABC: probability per cycle of refining the best food source with LAHC
+    restarts: int = DEFAULT_RESTARTS  # at most this many reruns when the path is not clear (0 = none)
 
     def __post_init__(self):
         if self.algorithm not in ALGORITHMS:
@@ -69,6 +84,7 @@ class PlannerSettings:
             raise InputError(f"margin_m (--margin) must be a finite number >= 0 metres, got {self.margin_m!r}")
         if not (_is_real(self.lp) and 0 <= self.lp <= 1):
             raise InputError(f"lp must be a probability from 0 to 1, got {self.lp!r}")
+        _integer("restarts", "--restarts", self.restarts, 0, MAX_RESTARTS)
 
 
 def _is_real(value) -> bool:
@@ -94,7 +110,8 @@ class Plan:
     shortcut: bool
     unshortened_length_m: float  # length before the shortcut pass (== length_m without it)
     reason: str = ""  # why the path is not feasible ("" when it is)
-    evaluations: int = 0  # cost-function evaluations of the optimiser (0 for exact)
+    evaluations: int = 0  # cost-function evaluations of the optimiser, all runs (0 for exact)
+    restarts: int = 0  # optimiser reruns after a first run whose path was not clear (step 2)
 
     def to_json(self) -> dict:
         data = asdict(self)
@@ -114,10 +131,14 @@ def plan(scenario: Scenario, case_id: str, settings: PlannerSettings = PlannerSe
     elif settings.algorithm != "exact":
         seed = secrets.randbits(32)
     margin = scenario.margin_m if settings.margin_m is None else float(settings.margin_m)
+    if settings.algorithm != "exact":
+        from .optimizer import warm_up
+
+        warm_up()  # load the compiled kernels now, so runtime_s is the plan's own
     began = time.perf_counter()
     ends = np.array([case.start, case.goal], dtype=float)
     convergence: tuple[float, ...] = ()
-    evaluations = 0
+    evaluations = restarts = 0
     reason = _endpoint_problem(scenario, ends, margin)
     if reason:
         raw = ends
@@ -128,9 +149,11 @@ def plan(scenario: Scenario, case_id: str, settings: PlannerSettings = PlannerSe
         if raw is None:
             raw, reason = ends, "the goal cannot be reached from the start (exact visibility graph)"
     else:
-        raw, convergence, evaluations = _optimise(scenario, case, settings, margin, seed)
+        raw, convergence, evaluations, restarts = _optimise(scenario, case, settings, margin, seed)
     if not reason and not path_is_clear(scenario, raw, margin):
         reason = first_conflict(scenario, raw, margin) or "the path is not clear"
+        if restarts:
+            reason += f" (after {restarts + 1} runs: the first and {restarts} restarts)"
     feasible = not reason
     path = shortcut_path(scenario, raw, margin) if feasible and settings.shortcut else raw
     length = path_length_m(path)
@@ -140,19 +163,41 @@ def plan(scenario: Scenario, case_id: str, settings: PlannerSettings = PlannerSe
                 waypoints=tuple((float(x), float(y)) for x, y in path), length_m=length,
                 min_clearance_m=float(clearance), feasible=feasible, runtime_s=runtime,
                 convergence=convergence, margin_m=margin, shortcut=settings.shortcut and feasible,
-                unshortened_length_m=path_length_m(raw), reason=reason, evaluations=evaluations)
+                unshortened_length_m=path_length_m(raw), reason=reason, evaluations=evaluations,
+                restarts=restarts)
 
 
 def _optimise(scenario, case, settings: PlannerSettings, margin: float, seed: int):
+    """Run the optimiser, then restart it (step 2 of the module docstring) while its path is not
+    clear; returns (path, convergence of the last run, evaluations of all runs, restarts)."""
     from .optimizer import optimise
     from .problem import DEFAULT_WAYPOINTS, PathProblem
 
     waypoints = DEFAULT_WAYPOINTS if settings.waypoints is None else settings.waypoints
     problem = PathProblem.from_scenario(scenario, case, waypoints=waypoints, margin_m=margin)
-    result = optimise(settings.algorithm, problem, bees=settings.bees, cycles=settings.cycles,
-                      lp=settings.lp, rng=np.random.default_rng(seed))
-    path = np.asarray(problem.path(result.best), dtype=float)
-    return path, tuple(float(c) for c in result.convergence), int(result.evaluations)
+    seeds = np.random.SeedSequence(seed).spawn(settings.restarts) if settings.restarts else []
+    evaluations = 0
+    for attempt, rng in enumerate([np.random.default_rng(seed)] + [np.random.default_rng(s) for s in seeds]):
+        parameters = _restart_parameters(settings) if attempt else None
+        result = optimise(settings.algorithm, problem, bees=settings.bees, cycles=settings.cycles,
+                          lp=settings.lp, rng=rng, parameters=parameters)
+        evaluations += int(result.evaluations)
+        path = np.asarray(problem.path(result.best), dtype=float)
+        if path_is_clear(scenario, path, margin):
+            break
+    return path, tuple(float(c) for c in result.convergence), evaluations, attempt
+
+
+def _restart_parameters(settings: PlannerSettings):
+    """The optimiser's parameters for a restart run (None: its defaults, as for LAHC)."""
+    from . import abc, habc
+
+    bees = abc.ABCParameters(bees=settings.bees, selection=RESTART_SELECTION, vias=RESTART_VIAS)
+    if settings.algorithm == "abc":
+        return bees
+    if settings.algorithm == "habc":
+        return habc.HABCParameters(abc=bees, lp=settings.lp)
+    return None
 
 
 def _endpoint_problem(scenario: Scenario, ends: np.ndarray, margin: float) -> str:

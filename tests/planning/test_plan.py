@@ -119,7 +119,7 @@ def test_plan_json_fields(paper):
 
 def _fake_optimiser(path):
     def fake(scenario, case, settings, margin, seed):
-        return np.asarray(path, dtype=float), (3.0, 2.0), 42
+        return np.asarray(path, dtype=float), (3.0, 2.0), 42, 0
     return fake
 
 
@@ -194,3 +194,50 @@ def test_no_shortcut_returns_the_optimiser_path(paper):
 def plan_module_default_waypoints() -> int:
     from habc_mission.planning.problem import DEFAULT_WAYPOINTS
     return DEFAULT_WAYPOINTS
+
+
+# ------------------------------------------------------------------ bounded restarts
+
+@pytest.fixture(scope="module")
+def slalom():
+    return load_scenario(bundled_scenarios()["slalom"])
+
+
+def test_restart_runs_from_spawned_seeds_until_clear(slalom, monkeypatch):
+    # zigzag seed 1: the first (paper) run leaves a wall crossed; the restarts find a clear path.
+    calls = []
+    real = plan_module._restart_parameters
+
+    def spy(settings):
+        calls.append(settings)
+        return real(settings)
+    monkeypatch.setattr(plan_module, "_restart_parameters", spy)
+    result = plan(slalom, "zigzag", PlannerSettings(), seed=1)
+    assert result.feasible and result.restarts == len(calls) >= 1
+    assert path_is_clear(slalom, result.waypoints, slalom.margin_m)
+    again = plan(slalom, "zigzag", PlannerSettings(), seed=1)
+    assert again.waypoints == result.waypoints and again.restarts == result.restarts
+    assert again.to_json()["restarts"] == result.restarts
+
+
+def test_without_restarts_an_unclear_path_is_reported(slalom):
+    result = plan(slalom, "zigzag", PlannerSettings(restarts=0), seed=1)
+    assert not result.feasible and result.restarts == 0 and "touches obstacle" in result.reason
+
+
+def test_restarts_are_bounded_and_said(slalom):
+    result = plan(slalom, "zigzag", PlannerSettings(cycles=2, restarts=3), seed=1)
+    assert not result.feasible and result.restarts == 3
+    assert result.reason.endswith("(after 4 runs: the first and 3 restarts)")
+    assert len(result.convergence) == 2
+
+
+def test_a_clear_first_run_is_not_restarted(paper):
+    with_restarts = plan(paper, "case4", PlannerSettings(), seed=3)
+    without = plan(paper, "case4", PlannerSettings(restarts=0), seed=3)
+    assert with_restarts.restarts == 0 and with_restarts.waypoints == without.waypoints
+
+
+def test_restarts_setting_is_validated():
+    with pytest.raises(InputError, match=r"restarts \(--restarts\) must be an integer from 0 to 1000, got -1"):
+        PlannerSettings(restarts=-1)
