@@ -58,7 +58,8 @@ def register(subparsers) -> None:
 def add_mission_arguments(parser) -> None:
     """--end, --scale, --fence (shared with `plan --upload`)."""
     parser.add_argument("--end", choices=ENDINGS, default="land",
-                        help="how the mission ends: land at the goal (default), rtl, or loiter")
+                        help="how the mission ends: land at the goal (default), rtl (the autopilot flies straight "
+                             "home and may cross obstacles: the flight check covers it), or loiter")
     parser.add_argument("--scale", type=float, default=1.0, metavar="K",
                         help="fly the map K times larger (the paper's map is a 12 m room)")
     parser.add_argument("--fence", action="store_true",
