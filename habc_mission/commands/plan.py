@@ -7,9 +7,10 @@ from pathlib import Path
 
 from ..errors import InputError
 from ..geometry import nearest_obstacle
-from ..planning.plan import ALGORITHMS, Plan, PlannerSettings, plan, require_feasible
+from ..planning.plan import ALGORITHMS, DEFAULT_RESTARTS, Plan, PlannerSettings, plan, require_feasible
 from ..scenario import Scenario, resolve
 
+AUTOPILOTS = ("ardupilot", "px4")
 SUMMARY_HEAD, SUMMARY_TAIL = 12, 6  # waypoints listed by the summary when there are many
 
 
@@ -19,7 +20,12 @@ def register(subparsers) -> None:
         description="Plan a collision-free waypoint path for one case of a scenario. "
                     "Exit codes: 0 planned, 2 bad input, 3 no collision-free path found.")
     add_plan_arguments(parser)
-    parser.add_argument("--out", metavar="DIR", help="also write the JSON result to DIR/plan.json")
+    parser.add_argument("--out", metavar="DIR",
+                        help="also write DIR/plan.json and the mission as DIR/mission.plan (QGroundControl) "
+                             "and DIR/mission.waypoints (WPL 110), with --autopilot, --end, --fence, --scale")
+    parser.add_argument("--autopilot", choices=AUTOPILOTS, default="ardupilot",
+                        help="with --out: mission layout of mission.plan (default ardupilot; "
+                             "mission.waypoints is always ArduPilot's, home on line 0)")
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of a summary")
     from .upload import add_plan_upload_arguments  # --upload CONN (helper "link")
     add_plan_upload_arguments(parser)
@@ -46,13 +52,16 @@ def add_plan_arguments(parser: argparse.ArgumentParser) -> None:
                         help="required clearance in metres (default: the scenario's; the paper used 0)")
     parser.add_argument("--no-shortcut", action="store_true",
                         help="skip the final shortcut pass (paper-faithful paths)")
+    parser.add_argument("--restarts", type=int, default=defaults.restarts, metavar="N",
+                        help="rerun the optimiser from a derived seed at most N times while its path "
+                             f"is not clear (default {defaults.restarts}; 0 = a single run, as in the paper)")
 
 
 def settings_from_args(args) -> PlannerSettings:
     """PlannerSettings from parsed options (InputError naming the option when out of range)."""
     return PlannerSettings(algorithm=args.algorithm, bees=args.bees, cycles=args.cycles,
                            waypoints=args.waypoints, shortcut=not args.no_shortcut,
-                           margin_m=args.margin)
+                           margin_m=args.margin, restarts=getattr(args, "restarts", DEFAULT_RESTARTS))
 
 
 def run_plan(args) -> tuple[Scenario, Plan]:
@@ -75,16 +84,30 @@ def run(args) -> int:
             (out / "plan.json").write_text(json.dumps(data, indent=2) + "\n")
         except OSError as error:
             raise InputError(f"--out {args.out}: cannot write plan.json: {error.strerror or error}") from None
+        written = [out / "plan.json", *write_mission(scenario, result, args, out)]
     if args.json:
         print(json.dumps(data))
     else:
         print(summary(scenario, result))
         if args.out:
-            print(f"wrote {Path(args.out) / 'plan.json'}")
+            print(f"wrote {', '.join(str(path) for path in written)}")
     if getattr(args, "upload", None):
         from .upload import upload_plan
         upload_plan(scenario, result, args)
     return 0
+
+
+def write_mission(scenario: Scenario, result: Plan, args, out: Path) -> tuple[Path, Path]:
+    """--out: the plan as mission items in DIR/mission.plan and DIR/mission.waypoints."""
+    from ..formats import write_mission_files
+    from ..mission import plan_to_mission
+
+    scale = getattr(args, "scale", 1.0)
+    if not scale > 0:
+        raise InputError(f"--scale must be > 0, got {scale:g}")
+    mission = plan_to_mission(result, scenario, autopilot=getattr(args, "autopilot", "ardupilot"),
+                              end=getattr(args, "end", "land"), scale=scale, fence=getattr(args, "fence", False))
+    return write_mission_files(out, mission)
 
 
 def summary(scenario: Scenario, result: Plan) -> str:
@@ -99,7 +122,8 @@ def summary(scenario: Scenario, result: Plan) -> str:
         f"  min clearance  {result.min_clearance_m:.3f} m (to {name!r}, not inflated)",
         f"  runtime        {result.runtime_s * 1000:.1f} ms"
         + (f", {len(result.convergence)} cycles, final cost {result.convergence[-1]:.3f}"
-           if result.convergence else ""),
+           if result.convergence else "")
+        + (f", {result.restarts} restart{'s' * (result.restarts != 1)}" if result.restarts else ""),
         f"  waypoints      {len(result.waypoints)} (local metres, x east, y north)",
     ]
     last = len(result.waypoints) - 1

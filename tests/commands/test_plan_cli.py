@@ -127,3 +127,26 @@ def test_habc_options_reach_the_planner(capsys):
     code, again, _ = run_cli(capsys, "plan", "--scenario", "case3", "--seed", "4", "--bees", "10", "--cycles", "50",
                              "--waypoints", "6", "--no-shortcut", "--json")
     assert json.loads(again)["waypoints"] == data["waypoints"]
+
+
+@pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
+def test_out_writes_mission_files_that_load_back(capsys, tmp_path, autopilot):
+    from habc_mission.formats import read_plan, read_waypoints
+    from habc_mission.mission import for_autopilot, plan_to_mission
+    from habc_mission.planning.plan import Plan
+    from habc_mission.scenario import resolve
+
+    code, out, _ = run_cli(capsys, "plan", "--scenario", "case4", "--algorithm", "exact", "--out", str(tmp_path),
+                           "--autopilot", autopilot, "--fence", "--end", "loiter")
+    assert code == 0
+    assert f"wrote {tmp_path / 'plan.json'}, {tmp_path / 'mission.plan'}, {tmp_path / 'mission.waypoints'}" in out
+    data = json.loads((tmp_path / "plan.json").read_text())
+    fields = {k: tuple(map(tuple, v)) if k == "waypoints" else tuple(v) if k == "convergence" else v
+              for k, v in data.items()}
+    scenario, _ = resolve("case4", None)
+    mission = plan_to_mission(Plan(**fields), scenario, autopilot=autopilot, end="loiter", fence=True)
+    saved = read_plan(tmp_path / "mission.plan")
+    assert saved.items == mission.items and saved.fence_items == mission.fence_items
+    assert saved.items[-1].command == 17  # MAV_CMD_NAV_LOITER_UNLIM
+    assert (saved.items[0].command == 16) == (autopilot == "ardupilot")  # home at seq 0 on ArduPilot
+    assert read_waypoints(tmp_path / "mission.waypoints").items == for_autopilot(mission, "ardupilot").items
