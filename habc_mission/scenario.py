@@ -83,8 +83,16 @@ class Obstacle:
         so a path clear of this polygon has clearance >= margin_m."""
         if margin_m <= 0:
             return self.geometry
-        return self.geometry.buffer(margin_m / math.cos(math.pi / (2 * INFLATE_QUAD_SEGS)),
-                                    quad_segs=INFLATE_QUAD_SEGS)
+        return self.geometry.buffer(inflation_reach_m(margin_m), quad_segs=INFLATE_QUAD_SEGS)
+
+
+def inflation_reach_m(margin_m: float) -> float:
+    """How far ``Obstacle.inflated(margin_m)`` reaches from the obstacle: the buffer distance, a
+    little more than the margin (1.0012 times) so that the chords of its rounded corners keep the
+    margin. Every point of the inflated polygon is within this distance of the obstacle; the
+    optimisers' collision model (planning/problem.py) grows obstacles by at least this much so it
+    always covers what validation rejects."""
+    return max(0.0, float(margin_m)) / math.cos(math.pi / (2 * INFLATE_QUAD_SEGS))
 
 
 @dataclass(frozen=True)

@@ -25,7 +25,9 @@ Exact term (ours: "a path that crosses an inflated obstacle always costs more th
 similar length"). Sampling misses thin crossings and clipped corners, so every segment is also tested
 in closed form against capsules (segments grown by a radius) that together cover every inflated
 obstacle: a polygon grown by the margin is the union of its edges' capsules of radius margin and the
-polygon itself, and a path can only enter the polygon by touching an edge; an ellipse is replaced by
+polygon itself, and a path can only enter the polygon by touching an edge ("the margin" here is
+``scenario.inflation_reach_m(margin)``, the reach of the polygons validation checks against, 0.12 %
+more than the margin, so the model covers them at any margin); an ellipse is replaced by
 the ``ELLIPSE_EDGES``-gon circumscribing it (scaled to hold the scenario's stored polygon too), at
 most 2 % of its semi-axes larger; a circle is one point-capsule of radius radius + margin. Every
 radius is grown by ``CLEARANCE_EPSILON_M`` so rounding never calls a touching path clear. Each
@@ -64,7 +66,7 @@ import numpy as np
 import shapely
 
 from ..errors import InputError
-from ..scenario import Case, Obstacle, Scenario
+from ..scenario import Case, Obstacle, Scenario, inflation_reach_m
 
 DEFAULT_WAYPOINTS = 10
 SAMPLES_PER_SEGMENT = 8
@@ -121,7 +123,7 @@ class ObstacleArrays:
 def prepare_obstacles(obstacles: tuple[Obstacle, ...], margin_m: float, lower: tuple[float, float],
                       upper: tuple[float, float], cell_m: float = RASTER_CELL_M) -> ObstacleArrays:
     """The arrays the cost reads, built once per (obstacles, margin, bounds) and cached."""
-    grow = margin_m + CLEARANCE_EPSILON_M
+    grow = inflation_reach_m(margin_m) + CLEARANCE_EPSILON_M  # covers Obstacle.inflated(margin_m)
     cap_a, cap_e, cap_r, cap_nxt, cap_w = [], [], [], [], []
     for obstacle in obstacles:
         if obstacle.kind == "circle":

@@ -165,3 +165,23 @@ def test_spread_paths_pass_through_their_via_points_in_order():
         # evenly spaced along the polyline through the vias: no leg much longer than the mean
         assert legs.max() < 2.5 * legs.mean() + 0.2
     assert np.all(colony >= problem.lower) and np.all(colony <= problem.upper)
+
+
+@pytest.mark.parametrize("margin", [0.2, 1.5, 4.0])
+def test_collision_model_covers_what_validation_rejects_at_any_margin(margin):
+    # Every vertex of every obstacle as validation inflates it (Obstacle.inflated: margin x 1.0012)
+    # must touch the optimiser's capsules, or a path could be "clear" for the optimiser (cost = L)
+    # and rejected by validation. With capsules of margin + 1 mm this failed above ~0.8 m.
+    scenario = make_scenario([
+        {"name": "box", "polygon": [[-8.0, -1.0], [-6.0, -1.0], [-6.0, 1.0], [-8.0, 1.0]]},
+        {"name": "ring", "circle": {"center": [0.0, 6.0], "radius": 1.0}},
+        {"name": "egg", "ellipse": {"center": [6.0, 0.0], "semi_axes": [1.5, 0.7], "angle_deg": 30.0}},
+        {"name": "vee", "polygon": [[-1.0, -8.0], [1.0, -8.0], [0.0, -7.0], [1.0, -6.0], [-1.0, -6.0]]},
+    ], cases=[{"id": "c", "start": [-14.0, 14.0], "goal": [14.0, 14.0]}], margin=margin,
+        bounds=((-15.0, -15.0), (15.0, 15.0)))
+    problem = PathProblem.from_scenario(scenario, scenario.case("c"), waypoints=1)
+    for obstacle in scenario.obstacles:
+        ring = np.asarray(obstacle.inflated(margin).exterior.coords)
+        z = ring[:, 0] + 1j * ring[:, 1]
+        assert (problem.segment_crossing(z, z) > 0).all(), obstacle.name
+        assert not segments_clear(scenario, ring, ring, margin).any()  # validation agrees: touching
