@@ -137,8 +137,10 @@ def _upload_once(client, items, mission_type, timeout_s, retries, *, deadline=No
         misses = 0
         while True:
             if deadline is not None and time.monotonic() > deadline[0]:
+                where = (f"all {count} items sent but no MISSION_ACK: the vehicle may hold the new list"
+                         if count and highest_sent == count - 1 else f"at item {last_seq} of {count}")
                 raise LinkTimeout(f"{what} upload to {client.endpoint.text} did not finish within its "
-                                  f"{deadline[1]:g} s timeout (at item {last_seq} of {count})")
+                                  f"{deadline[1]:g} s timeout ({where})")
             try:
                 msg = inbox.get(timeout_s, what=f"{what} upload answer")
             except LinkTimeout:
