@@ -19,7 +19,7 @@ import time
 from habc_mission.errors import HabcError
 from habc_mission.link import connection, mission_protocol
 from habc_mission.link.items import MissionItem
-from sitl.faults import FaultConfig
+from sitl.faults import FaultConfig, LinkFaultConfig
 from sitl.server import Emulator, SitlConfig
 
 M = connection.mavlink2
@@ -65,6 +65,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--transfer-timeout", type=float, default=None, metavar="S",
                    help="client limit on a whole upload (default none)")
     p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--preload", action="store_true",
+                   help="first put a mission on the vehicle over a clean link (to show a failed upload keeps it)")
     args = p.parse_args(argv)
     faults = FaultConfig(loss=args.loss, duplicate=args.duplicate, reorder=args.reorder,
                          latency_ms=args.latency_ms, jitter_ms=args.jitter_ms, corrupt=args.corrupt)
@@ -74,6 +76,12 @@ def main(argv: list[str] | None = None) -> int:
     times, verified, partial, failures = [], 0, 0, []
     with Emulator(config) as emu:
         with connection.connect(f"tcp:127.0.0.1:{emu.tcp_port}", timeout_s=30) as client:
+            if args.preload:  # a mission on the vehicle before the lossy uploads, sent over a clean link
+                with emu.lock:
+                    emu.faults.set(LinkFaultConfig())
+                print(f"preload: {mission_protocol.upload_verified(client, missions[1])}", flush=True)
+                with emu.lock:
+                    emu.faults.set(LinkFaultConfig(faults, faults, args.seed))
             for k in range(args.uploads):
                 items = missions[k % 2]
                 before = stored(emu)
