@@ -193,9 +193,11 @@ def run_bench(config: BenchConfig, directory: Path | str, *, executor: str = "lo
                 phase = _pending(build_tasks(config, peers=True, peer_time_s=peer_time), done)
                 executed += _execute(pool, slots, planner, config.scenario, phase, store, rows,
                                      traces, done, bar, "peers", chunk_size)
-                notes.append("Peers (OMPL) get HABC's median wall time per plan at the same margin "
-                             f"({', '.join(f'{t:.3f} s at margin {m:g}' for m, t in peer_time.items())})"
-                             "; their runs stop on wall time, so they do not repeat exactly.")
+                source = "--peer-time" if config.peer_time_s is not None else \
+                    "HABC's median wall time per plan at the same margin, 0.1 s without HABC runs"
+                budgets = ", ".join(f"{t:.3f} s at margin {m:g}" for m, t in peer_time.items())
+                notes.append(f"Peers (OMPL) get {source} ({budgets}); their runs stop on wall "
+                             "time, so they do not repeat exactly.")
         runs_wall = time.perf_counter() - began
         summary = summarise(rows, cases=list(config.cases), variants=config.variants(),
                             algorithms=config.all_algorithms)
