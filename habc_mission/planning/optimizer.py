@@ -96,9 +96,9 @@ def check_choice(field: str, value, choices: tuple[str, ...]) -> str:
 
 
 def warm_up() -> None:
-    """Load the optimisers' compiled kernels now (numba: compiled on first use after an install or
-    an edit, then loaded from the cache, ~0.5-2 s either way): call it before timing a plan so the
-    measured time is the plan's own. Idempotent and cheap once done."""
+    """Load the optimisers' compiled kernels now (numba: ~6 s to compile on the first use after an
+    install or an edit, then ~0.5 s to load from the on-disk cache): plan() calls it before its
+    timer starts, so Plan.runtime_s is the plan's own. Idempotent and ~1 ms once done."""
     from . import abc, habc, lahc
     from .problem import PathProblem, prepare_obstacles
 

@@ -256,7 +256,19 @@ class Scored:
 
 # --------------------------------------------------------------------------- compiled move scoring
 
-@numba.njit(cache=True, nogil=True)
+def _kernel(function):
+    """``numba.njit`` with numba's on-disk cache (``__pycache__`` next to this file, or the user's
+    cache directory when that is not writable, as for a package installed by another user), so
+    only the first use after an install or an edit compiles (~6 s); where numba finds no writable
+    place at all (it raises RuntimeError "cannot cache function"), without the cache: the kernels
+    then compile once per process."""
+    try:
+        return numba.njit(cache=True, nogil=True)(function)
+    except RuntimeError:
+        return numba.njit(nogil=True)(function)
+
+
+@_kernel
 def _sampled_one(a, b, raster, origin, inv_cell, ny, t):
     """Sampled Eq. (2) term of one segment a -> b: the same float operations as
     PathProblem.segment_length_sampled, so both read the same cells."""
@@ -271,7 +283,7 @@ def _sampled_one(a, b, raster, origin, inv_cell, ny, t):
     return total
 
 
-@numba.njit(cache=True, nogil=True)
+@_kernel
 def _crossing_one(p, q, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box):
     """Exact term of one segment p -> q (the tests of PathProblem.segment_crossing)."""
     d = q - p
@@ -304,7 +316,7 @@ def _crossing_one(p, q, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_w
     return total
 
 
-@numba.njit(cache=True, nogil=True)
+@_kernel
 def _move_one(z, seg_length, seg_penalty, length, penalty, r, w, b, bound, pen_bound, raster, origin,
               inv_cell, ny, t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box):
     """Source r with waypoint w moved to b: (cost, length, penalty, l1, l2, p1, p2); the exact term
@@ -329,7 +341,7 @@ def _move_one(z, seg_length, seg_penalty, length, penalty, r, w, b, bound, pen_b
     return cost, total_l, pen, l1, l2, s1, s2
 
 
-@numba.njit(cache=True, nogil=True)
+@_kernel
 def _greedy_kernel(z, seg_length, seg_penalty, length, penalty, cost, rows, dims, partners, phi,
                    trials, feasibility_first, lo, hi, raster, origin, inv_cell, ny, t, cap_a,
                    cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box):
@@ -372,7 +384,7 @@ def _greedy_kernel(z, seg_length, seg_penalty, length, penalty, cost, rows, dims
     return improved
 
 
-@numba.njit(cache=True, nogil=True)
+@_kernel
 def _lahc_kernel(z, seg_length, seg_penalty, length, penalty, cost, history, iteration, waypoint,
                  pull, fraction, step, lo, hi, best_z, best_cost, patience, raster, origin, inv_cell, ny, t,
                  cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box):
