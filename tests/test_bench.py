@@ -98,7 +98,10 @@ def test_small_bench_writes_every_output(paper, tmp_path):
         if r["algorithm"] != "exact":
             assert 1 <= int(r["cycles_to_converge"]) <= 30
 
-    summary = json.loads((tmp_path / "summary.json").read_text())
+    def no_nan(name):
+        raise AssertionError(f"summary.json holds {name}, which is not JSON")
+
+    summary = json.loads((tmp_path / "summary.json").read_text(), parse_constant=no_nan)
     labels = [v["label"] for v in summary["variants"]]
     assert labels == ["margin=0 shortcut=off", "margin=0 shortcut=on"]
     case1 = summary["variants"][0]["cases"]["case1"]
@@ -146,7 +149,8 @@ def test_exact_reference_matches_the_reconstruction(paper, tmp_path):
 # ------------------------------------------------------------------ executors
 
 def test_inline_pool_and_dask_give_identical_results(paper, tmp_path):
-    distributed = pytest.importorskip("distributed")
+    import distributed  # a test dependency (extra 'test')
+
     config = small(paper, algorithms=("abc", "habc"), runs=2, cycles=20)
     inline = run_bench(config, tmp_path / "inline", workers=1, figures_enabled=False)
     pool = run_bench(config, tmp_path / "pool", workers=2, chunk_size=2, figures_enabled=False)
