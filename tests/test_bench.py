@@ -4,10 +4,8 @@ from __future__ import annotations
 
 import csv
 import json
-import math
 import sys
 
-import numpy as np
 import pytest
 
 from habc_mission import cli
