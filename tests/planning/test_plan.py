@@ -241,3 +241,23 @@ def test_a_clear_first_run_is_not_restarted(paper):
 def test_restarts_setting_is_validated():
     with pytest.raises(InputError, match=r"restarts \(--restarts\) must be an integer from 0 to 1000, got -1"):
         PlannerSettings(restarts=-1)
+
+
+def test_runtime_excludes_loading_the_kernels(paper, monkeypatch):
+    # A fake clock that warm_up() advances by 100 s: plan() must warm up before its timer starts.
+    from habc_mission.planning import optimizer
+
+    clock = [0.0]
+
+    class FakeTime:
+        @staticmethod
+        def perf_counter():
+            clock[0] += 0.001
+            return clock[0]
+
+    def slow_warm_up():
+        clock[0] += 100.0
+    monkeypatch.setattr(plan_module, "time", FakeTime)
+    monkeypatch.setattr(optimizer, "warm_up", slow_warm_up)
+    result = plan(paper, "case1", PlannerSettings(cycles=5), seed=1)
+    assert clock[0] > 100.0 and result.runtime_s < 1.0
