@@ -16,10 +16,24 @@ Mission layout (frame MAV_FRAME_GLOBAL_RELATIVE_ALT_INT for every MISSION item b
     ArduPilot: 0 home placeholder at the start (MAV_FRAME_GLOBAL_INT, altitude AMSL, as Mission
                Planner writes it; the autopilot replaces it with its own home), 1 DO_CHANGE_SPEED,
                2 NAV_TAKEOFF, one NAV_WAYPOINT per planned point after the start (the goal
-               included), then NAV_LAND at the goal | NAV_RETURN_TO_LAUNCH | NAV_LOITER_UNLIM.
+               included), then the ending: NAV_LAND at the goal | the way back, see below, then
+               NAV_RETURN_TO_LAUNCH | NAV_LOITER_UNLIM at the goal.
     PX4:       the same without the home item (the first item is seq 0).
 Exactly one item has current=1: seq 0 (the home item on ArduPilot, as Mission Planner, MAVProxy
 and QGroundControl write it; the first item on PX4). MAVSDK's MissionRaw needs exactly one.
+
+The ``rtl`` ending flies the planned path back before it returns to launch
+--------------------------------------------------------------------------
+NAV_RETURN_TO_LAUNCH alone is unsafe on a cluttered map: ArduPilot's and PX4's RTL fly a straight
+line home from wherever they are, and from the goal of the paper's cases that line crosses
+obstacles (case1, case5, case9 failed verification). So with ``end="rtl"`` the goal waypoint gets a
+hold (the vehicle stops before it turns back), then one NAV_WAYPOINT per planned point in reverse
+order down to the start (``Mission.return_seqs``), with their own corner checks and holds
+(``Mission.return_corners``: the same ``check_corners`` on the reversed path), and only then
+NAV_RETURN_TO_LAUNCH, which starts at the start, i.e. at home: what is left of RTL is the climb to
+its return altitude, the descent and the landing, straight up and down. ``predicted_clearance_m``
+covers the whole modelled track, out and back. (If the vehicle's real home is not exactly at the
+start, the last straight leg start -> home is checked by ``commands/fly.py``.)
 
 Corner cutting
 --------------
@@ -381,10 +395,12 @@ class Mission:
     home: tuple[float, float, float] = (0.0, 0.0, 0.0)  # lat_deg, lon_deg, alt_m AMSL (the start)
     cruise_speed_m_s: float = 1.0
     corners: tuple[CornerCheck, ...] = ()
-    waypoint_seqs: tuple[int, ...] = ()  # seq of each NAV_WAYPOINT, in order (the goal last)
+    waypoint_seqs: tuple[int, ...] = ()  # seq of each outbound NAV_WAYPOINT, in order (the goal last)
     waypoint_indices: tuple[int, ...] = ()  # the plan waypoint each NAV_WAYPOINT flies to
     scale: float = 1.0
-    predicted_clearance_m: float = math.inf  # of the modelled flown track, holds included
+    predicted_clearance_m: float = math.inf  # of the modelled flown track (out and back), holds included
+    return_seqs: tuple[int, ...] = ()  # end="rtl": seq of each NAV_WAYPOINT of the way back (the start last)
+    return_corners: tuple[CornerCheck, ...] = ()  # end="rtl": corner checks of the way back (plan indices)
 
     @property
     def holds(self) -> tuple[int, ...]:
@@ -401,7 +417,8 @@ def plan_to_mission(plan: Plan, scenario: Scenario, *, autopilot: str = "ardupil
     (degE7), is not clear of every obstacle inflated by the scaled planning margin less
     ``WIRE_TOLERANCE_M`` (the degE7 rounding). Corner waypoints whose predicted cut would
     come too close to an obstacle get a hold (module docstring). Consecutive waypoints that round
-    to the same degE7 position are flown as one. With ``fence``: the bounds as an inclusion
+    to the same degE7 position are flown as one. ``end="rtl"`` flies the path back to the start
+    before NAV_RETURN_TO_LAUNCH (module docstring). With ``fence``: the bounds as an inclusion
     polygon, the obstacles inflated by ``fence_margin_m`` (map metres, scaled like the margin;
     default: the flight margin, half the planning margin; see ``fence_items``) as exclusion
     polygons and circles.
@@ -458,14 +475,34 @@ def plan_to_mission(plan: Plan, scenario: Scenario, *, autopilot: str = "ardupil
         items.append(home_item(float(lat[0]), float(lon[0]), origin.alt_m))
     items.append(item(mavlink2.MAV_CMD_DO_CHANGE_SPEED, p1=SPEED_TYPE_GROUND, p2=flight.speed_m_s, p3=-1))
     items.append(item(mavlink2.MAV_CMD_NAV_TAKEOFF, x=lat_e7[0], y=lon_e7[0], z=flight.altitude_m))
+    goal = len(kept) - 1
+    if end == "rtl":
+        holds_out = holds | {goal}  # stop at the goal before turning back (the model's stop there)
+    else:
+        holds_out = holds
     waypoint_index = []
     for i in range(1, len(kept)):
         waypoint_index.append(len(items))
         items.append(item(mavlink2.MAV_CMD_NAV_WAYPOINT, x=lat_e7[i], y=lon_e7[i], z=flight.altitude_m,
-                          p1=HOLD_S if i in holds else 0.0, p2=flight.acceptance_radius_m))
+                          p1=HOLD_S if i in holds_out else 0.0, p2=flight.acceptance_radius_m))
+    return_index: list[int] = []
+    return_corners: tuple[CornerCheck, ...] = ()
     if end == "land":
         items.append(item(mavlink2.MAV_CMD_NAV_LAND, x=lat_e7[-1], y=lon_e7[-1]))
     elif end == "rtl":
+        # The way back: the planned path reversed, with its own corner checks, then RTL from home.
+        back = kept[::-1]
+        return_corners = check_corners(world, back, speed_m_s=flight.speed_m_s,
+                                       required_clearance_m=CORNER_KEEP_FRACTION * flown.margin_m)
+        back_holds = {c.index for c in return_corners if c.mitigate}  # indices into ``back``
+        predicted = min(predicted, predicted_clearance_m(world, back, speed_m_s=flight.speed_m_s,
+                                                         stops=back_holds))
+        for j in range(1, len(back)):
+            i = goal - j  # back[j] is kept[i]
+            return_index.append(len(items))
+            items.append(item(mavlink2.MAV_CMD_NAV_WAYPOINT, x=lat_e7[i], y=lon_e7[i], z=flight.altitude_m,
+                              p1=HOLD_S if j in back_holds else 0.0, p2=flight.acceptance_radius_m))
+        return_corners = tuple(replace(c, index=keep[goal - c.index]) for c in return_corners)
         items.append(item(mavlink2.MAV_CMD_NAV_RETURN_TO_LAUNCH))
     else:
         items.append(item(mavlink2.MAV_CMD_NAV_LOITER_UNLIM, x=lat_e7[-1], y=lon_e7[-1], z=flight.altitude_m))
@@ -479,7 +516,8 @@ def plan_to_mission(plan: Plan, scenario: Scenario, *, autopilot: str = "ardupil
                    home=(float(lat[0]), float(lon[0]), float(origin.alt_m)),
                    cruise_speed_m_s=float(flight.speed_m_s), corners=corners,
                    waypoint_seqs=tuple(waypoint_index), waypoint_indices=tuple(keep[1:]), scale=k,
-                   predicted_clearance_m=predicted)
+                   predicted_clearance_m=predicted, return_seqs=tuple(return_index),
+                   return_corners=return_corners)
 
 
 def home_item(lat_deg: float, lon_deg: float, alt_m: float) -> MissionItem:
@@ -508,7 +546,8 @@ def for_autopilot(mission: Mission, autopilot: str) -> Mission:
         items = renumber(list(mission.items)[1:])
         shift = -1
     return replace(mission, items=items, autopilot=autopilot,
-                   waypoint_seqs=tuple(s + shift for s in mission.waypoint_seqs))
+                   waypoint_seqs=tuple(s + shift for s in mission.waypoint_seqs),
+                   return_seqs=tuple(s + shift for s in mission.return_seqs))
 
 
 # --------------------------------------------------------------------------- geofence

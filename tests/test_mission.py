@@ -11,6 +11,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from habc_mission import mission as M
 from habc_mission.errors import InputError, NoPathError
+from habc_mission.geometry import path_is_clear
 from habc_mission.link.items import FENCE, MISSION
 from habc_mission.planning.exact import shortest_path
 from habc_mission.planning.plan import Plan
@@ -132,7 +133,34 @@ def test_px4_items_start_at_seq_0_without_home():
 def test_mission_endings(end, command, z):
     m = M.plan_to_mission(make_plan(PATH), square_scenario(), end=end)
     assert m.items[-1].command == command and m.items[-1].z == pytest.approx(z)
-    assert m.items[-2].command == mavlink2.MAV_CMD_NAV_WAYPOINT  # the goal itself
+    assert m.items[-2].command == mavlink2.MAV_CMD_NAV_WAYPOINT  # the goal (rtl: the start, flown back to)
+
+
+def test_rtl_flies_the_planned_path_back_before_returning_to_launch(paper, paper_plan):
+    m = M.plan_to_mission(paper_plan, paper, end="rtl")
+    out = [(m.items[s].x, m.items[s].y) for s in m.waypoint_seqs]
+    back = [(m.items[s].x, m.items[s].y) for s in m.return_seqs]
+    start = (m.items[2].x, m.items[2].y)  # NAV_TAKEOFF at the start
+    assert back == (out[:-1][::-1] + [start])  # every planned point in reverse, down to the start
+    assert m.return_seqs[0] == m.waypoint_seqs[-1] + 1 and m.return_seqs[-1] == len(m.items) - 2
+    assert m.items[-1].command == mavlink2.MAV_CMD_NAV_RETURN_TO_LAUNCH
+    assert m.items[m.waypoint_seqs[-1]].param1 == M.HOLD_S  # stops at the goal before turning back
+    # The way back gets the same corner treatment as the way out (the model is symmetric).
+    assert {c.index for c in m.return_corners if c.mitigate} == set(m.holds)
+    for c in m.return_corners:
+        held = m.items[m.return_seqs[len(m.return_seqs) - 1 - c.index]].param1 == M.HOLD_S
+        assert held == c.mitigate
+    # The predicted track out and back (RTL then starts at home: straight up and down) keeps clear.
+    required = M.CORNER_KEEP_FRACTION * paper.margin_m
+    back_seqs = (m.waypoint_seqs[-1],) + m.return_seqs  # goal first, start last
+    back_xy = np.column_stack(M.e7_to_local([m.items[q].x for q in back_seqs], [m.items[q].y for q in back_seqs],
+                                            paper.origin))
+    stops = [j for j, q in enumerate(back_seqs) if 0 < j < len(back_seqs) - 1 and m.items[q].param1 == M.HOLD_S]
+    assert M.predicted_clearance_m(paper, back_xy, speed_m_s=paper.flight.speed_m_s, stops=stops) >= required
+    assert m.predicted_clearance_m >= required
+    # The straight RTL leg the old mission flew from the goal crosses obstacles on case1.
+    assert not path_is_clear(paper, [paper_plan.waypoints[-1], paper_plan.waypoints[0]], paper.margin_m / 2)
+    assert M.for_autopilot(m, "px4").return_seqs == tuple(s - 1 for s in m.return_seqs)
 
 
 def test_scale_multiplies_positions_and_acceptance_radius_not_altitude_or_speed():

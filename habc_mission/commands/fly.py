@@ -58,8 +58,9 @@ def register(subparsers) -> None:
 def add_mission_arguments(parser) -> None:
     """--end, --scale, --fence (shared with `plan --upload`)."""
     parser.add_argument("--end", choices=ENDINGS, default="land",
-                        help="how the mission ends: land at the goal (default), rtl (the autopilot flies straight "
-                             "home and may cross obstacles: the flight check covers it), or loiter")
+                        help="how the mission ends: land at the goal (default), rtl (fly the planned path back "
+                             "to the start, then return to launch there: RTL alone flies straight home through "
+                             "obstacles), or loiter at the goal")
     parser.add_argument("--scale", type=float, default=1.0, metavar="K",
                         help="fly the map K times larger (the paper's map is a 12 m room)")
     parser.add_argument("--fence", action="store_true",
@@ -157,7 +158,24 @@ def _check_home(client, scenario: Scenario, plan: Plan, mission, options: FlyOpt
         raise InputError(f"vehicle home {lat:.7f}, {lon:.7f} is {off:.1f} m from the start of "
                          f"{plan.case} (tolerance {options.home_tolerance_m:g} m): move the vehicle "
                          "or pass --anchor-at-home")
+    if options.end == "rtl" and off > 0:
+        _check_rtl_leg(scenario, plan, (start_x, start_y), (float(x), float(y)), options)
     return scenario, mission
+
+
+def _check_rtl_leg(scenario: Scenario, plan: Plan, start_xy, home_xy, options: FlyOptions) -> None:
+    """--end rtl: the mission flies back to the start, then RTL flies straight to the real home; that
+    last leg must keep the verify margin too."""
+    from ..geometry import first_conflict
+    from ..mission import scale_plan, scale_scenario
+    from ..verify import default_verify_margin_m
+    world = scale_scenario(scenario, options.scale)
+    margin = default_verify_margin_m(scale_plan(plan, options.scale).margin_m)
+    why = first_conflict(world, [start_xy, home_xy], margin)
+    if why is not None:
+        raise InputError(f"--end rtl: the vehicle's home is off the start of {plan.case} and the straight "
+                         f"RTL leg from the start to it is not clear ({why}): move the vehicle, pass "
+                         "--anchor-at-home, or use --end land")
 
 
 def _fly_with(client, scenario: Scenario, plan: Plan, mission, options: FlyOptions, *, say,

@@ -47,6 +47,20 @@ def test_fly_passes_verification(tmp_path, capsys, case, backend):
     assert report["flown_length_m"] == pytest.approx(report["planned_length_m"], rel=0.1)
 
 
+def test_fly_end_rtl_flies_back_along_the_path_and_passes(tmp_path, capsys):
+    # RTL straight from the goal crosses 'u-block' on case1 (this exited 4): the mission flies back first.
+    report_path = tmp_path / "report.json"
+    code = cli.main(["fly", "--scenario", "case1", "--seed", "1", "--speedup", SPEEDUP, "--end", "rtl",
+                     "--report", str(report_path)])
+    out = capsys.readouterr().out
+    assert code == 0, out
+    assert "flight ended (landed)" in out and "PASS" in out
+    report = json.loads(report_path.read_text())
+    assert report["passed"] is True and report["min_clearance_m"] >= report["verify_margin_m"]
+    # The whole track is verified: out and back, about twice the planned length.
+    assert report["flown_length_m"] == pytest.approx(2 * report["planned_length_m"], rel=0.1)
+
+
 def test_fly_px4_with_fence_and_outputs(tmp_path, capsys):
     from habc_mission.viz import recording_entities
     rrd, out_dir = tmp_path / "flight.rrd", tmp_path / "out"
