@@ -162,3 +162,22 @@ def test_key_file_holds_a_passphrase(tmp_path):
     path.write_text("\n")
     with pytest.raises(ValueError, match="empty"):
         key_from_file(path)
+
+
+def test_a_new_stream_more_than_a_minute_old_is_rejected(signed_emulator):
+    """A packet recorded long ago on a stream (link id) the vehicle has not seen yet: correct key,
+    but its timestamp is over one minute behind the vehicle's clock, so it is refused; the same
+    message stamped now is obeyed."""
+    from sitl.signing import signing_timestamp
+    emu = signed_emulator
+    owner = _gcs(emu.tcp_port, KEY)
+    recorder = _gcs(emu.tcp_port, KEY)
+    recorder.mav.signing.link_id = 77
+    recorder.mav.signing.timestamp = signing_timestamp(time.time() - 120)
+    old = recorder.mav.param_set_encode(1, 1, b"WPNAV_SPEED", 444.0, M.MAV_PARAM_TYPE_REAL32).pack(recorder.mav)
+    owner.write(old)
+    time.sleep(0.4)
+    assert emu.vehicle.params["WPNAV_SPEED"] != 444.0
+    recorder.mav.signing.link_id = 78
+    recorder.mav.signing.timestamp = signing_timestamp()
+    assert _set_param(recorder, "WPNAV_SPEED", 444.0).param_value == 444.0
