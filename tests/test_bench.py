@@ -302,3 +302,16 @@ def test_command_line_runs_and_rejects_bad_input(tmp_path, capsys):
         assert cli.main(["bench", "--quiet", "--out", str(tmp_path / "bad"), *argv]) == 2
         error = capsys.readouterr().err
         assert words in error and error.count("\n") == 1
+
+
+def test_other_maps_bench_without_the_paper_columns(tmp_path):
+    warehouse = load_scenario(bundled_scenarios()["warehouse"])
+    config = BenchConfig(scenario=warehouse, cases=(warehouse.cases[0].id,), algorithms=("habc",),
+                         runs=2, bees=10, cycles=20, margins_m=(warehouse.margin_m,),
+                         shortcuts=(True,))
+    outcome = run_bench(config, tmp_path, workers=1, figures_enabled=False)
+    assert outcome.summary["paper_comparison"] is None
+    entry = outcome.summary["variants"][0]["cases"][warehouse.cases[0].id]
+    assert entry["optimum_m"] > 0 and entry["algorithms"]["habc"]["runs"] == 2
+    text = (tmp_path / "report.md").read_text()
+    assert "Table 1" in text and "paper ABC" not in text and "reconstruction" not in text

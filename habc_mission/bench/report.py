@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+from ..scenario import PAPER_SCENARIO
 from .stats import paper_results, sweep_table
 
 NAMES = {"abc": "ABC", "habc": "HABC", "lahc": "LAHC", "exact": "exact", "rrtstar": "RRT*",
@@ -47,20 +48,24 @@ def render(summary: dict, *, meta: dict, figures: dict[str, str], scenario) -> s
         "deviation over runs; 'exact' is the visibility-graph optimum among the obstacles inflated "
         "by the margin; ratio = mean length / exact optimum; time = median wall time per plan.",
         "",
-        f"Paper: *{citation['title']}*, {', '.join(citation['authors'])}"
-        + (f", {citation['journal']}" if citation.get("journal") else "") + ". "
-        "**Our map is a reconstruction**: the paper prints no obstacle coordinates; its Fig. 3 map was "
-        "recovered from the public code it was evidently built on (see the scenario file), so "
-        "absolute lengths can differ from the paper's.",
-        "",
     ]
+    if meta["scenario"] == PAPER_SCENARIO:
+        lines += [
+            f"Paper: *{citation['title']}*, {', '.join(citation['authors'])}"
+            + (f", {citation['journal']}" if citation.get("journal") else "") + ". "
+            "**Our map is a reconstruction**: the paper prints no obstacle coordinates; its Fig. 3 "
+            "map was recovered from the public code it was evidently built on (see the scenario "
+            "file), so absolute lengths can differ from the paper's.",
+            "",
+        ]
     if "environment" in figures:
         lines += [f"![Fig. 3: environment]({figures['environment']})", ""]
-    lines += _paper_section(summary, figures)
+    if meta["scenario"] == PAPER_SCENARIO:
+        lines += _paper_section(summary, figures)
     for block in summary["variants"]:
         if block["overrides"]:
             continue
-        lines += _variant_section(block, scenario, figures)
+        lines += _variant_section(block, scenario, figures, bool(summary.get("paper_comparison")))
     sweep = sweep_table(summary)
     if sweep:
         lines += ["## Parameter sweep", "",
@@ -104,7 +109,7 @@ def _paper_section(summary: dict, figures: dict[str, str]) -> list[str]:
     return lines
 
 
-def _variant_section(block: dict, scenario, figures: dict[str, str]) -> list[str]:
+def _variant_section(block: dict, scenario, figures: dict[str, str], paper_map: bool) -> list[str]:
     label = block["label"]
     cases = block["cases"]
     present = sorted({a for e in cases.values() for a in e["algorithms"]},
@@ -130,7 +135,7 @@ def _variant_section(block: dict, scenario, figures: dict[str, str]) -> list[str
         lines.append("")
     # Table 2: every algorithm.
     others = [a for a in present if a != "exact"]
-    paper2 = paper_results()["table2"]["cases"]
+    paper2 = paper_results()["table2"]["cases"] if paper_map else {}
     rows = []
     for case, e in cases.items():
         line = [case]
@@ -139,14 +144,16 @@ def _variant_section(block: dict, scenario, figures: dict[str, str]) -> list[str
             line.append("–" if not s else f"{_f(s['min_m'])} / {_f(s['mean_over_optimum'], 4)} / "
                         f"{_pct(s['share_feasible'])} / {_f(s['median_runtime_s'], 4)}")
         line.append(_f(e["optimum_m"]))
-        p = paper2.get(case, {})
-        line.append(" / ".join(_f(p.get(a)) for a in ("abc", "habc", "lahc")) if p else "–")
+        if paper_map:
+            p = paper2.get(case, {})
+            line.append(" / ".join(_f(p.get(a)) for a in ("abc", "habc", "lahc")) if p else "–")
         rows.append(line)
     lines += [f"### Table 2 ({label}): every algorithm", "",
               "Each cell: min length (m) / mean ratio to the optimum / share feasible / median time "
-              "per plan (s). Last column: the paper's Table 2 (ABC / HABC / LAHC; lengths).", ""]
-    lines += _table(["case", *[NAMES.get(a, a) for a in others], "exact", "paper ABC / HABC / LAHC"],
-                    rows)
+              "per plan (s)." + (" Last column: the paper's Table 2 (ABC / HABC / LAHC; lengths)."
+                                 if paper_map else ""), ""]
+    lines += _table(["case", *[NAMES.get(a, a) for a in others], "exact",
+                     *(["paper ABC / HABC / LAHC"] if paper_map else [])], rows)
     lines.append("")
     # Without the shortcut pass, from the same runs when this variant has it on.
     if block["shortcut"]:

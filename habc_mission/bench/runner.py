@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from ..scenario import Scenario
+from ..scenario import PAPER_SCENARIO, Scenario
 from . import figures, report
 from .executors import InlineExecutor, open_executor
 from .stats import paper_results, summarise, sweep_table
@@ -200,7 +200,8 @@ def run_bench(config: BenchConfig, directory: Path | str, *, executor: str = "lo
                              "time, so they do not repeat exactly.")
         runs_wall = time.perf_counter() - began
         summary = summarise(rows, cases=list(config.cases), variants=config.variants(),
-                            algorithms=config.all_algorithms)
+                            algorithms=config.all_algorithms,
+                            paper_map=config.scenario.name == PAPER_SCENARIO)
         meta = _meta(config, command, executor, slots, executed, len(rows), runs_wall, notes)
         summary = {"meta": meta, **summary}
         summary["sweep"] = sweep_table(summary)
@@ -320,7 +321,8 @@ def _figures(config: BenchConfig, summary: dict, rows, traces, directory: Path,
             optima = {case: entry["optimum_m"] for case, entry in block["cases"].items()}
             jobs[f"convergence:{label}"] = (figures.convergence, mine, label, cases, optima,
                                             out_dir / f"fig4-convergence-margin{margin:g}.png")
-        jobs[f"sd:{label}"] = (figures.sd_per_case, block, paper if margin == 0 else None,
+        paper_sd = paper if margin == 0 and summary["paper_comparison"] else None
+        jobs[f"sd:{label}"] = (figures.sd_per_case, block, paper_sd,
                                out_dir / f"fig5-sd-{slug}.png")
         exact_label = Variant(margin, block["shortcut"]).base.label
         jobs[f"paths:{label}"] = (figures.best_paths, config.scenario,

@@ -51,9 +51,10 @@ def group_stats(rows: list[dict], optimum_m: float | None) -> dict:
     return stats
 
 
-def summarise(rows: list[dict], *, cases: list[str], variants: list, algorithms: list[str]) -> dict:
+def summarise(rows: list[dict], *, cases: list[str], variants: list, algorithms: list[str],
+              paper_map: bool = True) -> dict:
     """Statistics per variant, case and algorithm, the exact optimum of each case, the checks of
-    the paper's claims, and the paper comparison."""
+    the paper's claims, and (on the paper's map) the comparison with the paper's tables."""
     by_group: dict[tuple, list[dict]] = defaultdict(list)
     for row in rows:
         by_group[(row["variant"], row["case"], row["algorithm"])].append(row)
@@ -80,7 +81,7 @@ def summarise(rows: list[dict], *, cases: list[str], variants: list, algorithms:
         block["overall"] = overall(block, algorithms)
         out_variants.append(block)
     return {"variants": out_variants,
-            "paper_comparison": paper_comparison(out_variants, cases)}
+            "paper_comparison": paper_comparison(out_variants, cases) if paper_map else None}
 
 
 def claim_checks(block: dict) -> dict:
