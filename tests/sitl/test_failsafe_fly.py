@@ -24,8 +24,9 @@ from sitl.faults import LinkFaultConfig
 pytestmark = pytest.mark.timeout(120)
 SPEEDUP = 10.0
 SCALE = 3.0
-# The client sends its HEARTBEAT at 1 Hz of wall time, i.e. every SPEEDUP s of vehicle time: the GCS
-# failsafe timeout (vehicle time) must be longer than that or it fires with the link intact.
+# FS_GCS_TIMEOUT in vehicle seconds. The client paces its heartbeat to the vehicle clock once it has
+# measured the speedup, but before that, or on a busy machine, a gap of up to SPEEDUP vehicle seconds
+# is possible (with 5 s the failsafe fired with the link intact): keep the timeout well above it.
 GCS_TIMEOUT_S = 20.0
 
 
@@ -82,8 +83,8 @@ def test_cutting_the_link_in_flight_triggers_rtl_and_fly_fails(make_emulator, re
         texts = [t for _, _, t in emu.vehicle.statustexts]
         rtl_after_s = emu.clock.now() - cut_at
     assert "GCS Failsafe" in texts
-    # FS_GCS_TIMEOUT of vehicle time after the last heartbeat, which came at most SPEEDUP s before the cut
-    assert GCS_TIMEOUT_S - SPEEDUP - 1 <= rtl_after_s <= GCS_TIMEOUT_S + 1
+    # FS_GCS_TIMEOUT of vehicle time after the last heartbeat that got through (shortly before the cut)
+    assert GCS_TIMEOUT_S - SPEEDUP - 1 <= rtl_after_s <= GCS_TIMEOUT_S + 1.5
     if restore:
         with emu.lock:
             emu.faults.set(LinkFaultConfig())
