@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import logging
 import math
+import struct
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Callable
 
@@ -171,20 +172,61 @@ def get_message_interval(v: "Vehicle", cmd: Command) -> int:
 
 
 def request_message(v: "Vehicle", cmd: Command) -> int:
+    """MAV_CMD_REQUEST_MESSAGE, answered as each autopilot does for a message it cannot send:
+    ArduPilot MAV_RESULT_FAILED (GCS_Common.cpp handle_command_request_message: no ap_message for
+    the id, which includes PROTOCOL_VERSION: ArduPilot has no such stream), PX4 MAV_RESULT_DENIED
+    (mavlink_receiver.cpp handle_request_message_command: no stream sent it). PX4 does answer
+    PROTOCOL_VERSION (streams/PROTOCOL_VERSION.hpp), which MAVSDK and QGroundControl ask for."""
     msgid = int(finite(cmd.p1, "message id", 0, 2 ** 24))
+    cannot = FAILED if v.personality.name == "ardupilot" else DENIED
     if msgid == M.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
         v.after_ack(cmd.link, v.autopilot_version())
         return ACCEPTED
-    if msgid == 300:  # PROTOCOL_VERSION (not in this dialect build)
-        return UNSUPPORTED
+    if msgid == MSG_ID_PROTOCOL_VERSION:
+        if v.personality.name == "ardupilot":
+            return cannot
+        v.after_ack(cmd.link, ProtocolVersionMessage())
+        return ACCEPTED
     if msgid == M.MAVLINK_MSG_ID_MESSAGE_INTERVAL:
         return get_message_interval(v, Command(cmd.command, cmd.p2, 0, 0, 0, 0, 0, 0, None,
                                                cmd.link, cmd.src))
     msg = v.telemetry.build(msgid)
     if msg is None:
-        return UNSUPPORTED if msgid not in _KNOWN_ONE_SHOT else FAILED
+        return cannot
     v.after_ack(cmd.link, msg)
     return ACCEPTED
+
+
+MSG_ID_PROTOCOL_VERSION = 300
+
+
+class ProtocolVersionMessage(mavlink2.MAVLink_message):
+    """PROTOCOL_VERSION (id 300, MAVLink 2 only), which pymavlink's generated dialects leave out.
+    As PX4 sends it: version 200, min 100, max 200; the spec and library hashes are zeros here."""
+
+    id = MSG_ID_PROTOCOL_VERSION
+    msgname = "PROTOCOL_VERSION"
+    fieldnames = ["version", "min_version", "max_version", "spec_version_hash", "library_version_hash"]
+    ordered_fieldnames = fieldnames
+    crc_extra = 217  # x25 over "PROTOCOL_VERSION uint16_t version ... uint8_t library_version_hash 8"
+    unpacker = struct.Struct("<HHH8B8B")
+    instance_field = None
+    instance_offset = -1
+
+    def __init__(self, version: int = 200, min_version: int = 100, max_version: int = 200,
+                 spec_version_hash: bytes = bytes(8), library_version_hash: bytes = bytes(8)) -> None:
+        super().__init__(self.id, self.msgname)
+        self._fieldnames = self.fieldnames
+        self._instance_field = None
+        self._instance_offset = -1
+        self.version, self.min_version, self.max_version = version, min_version, max_version
+        self.spec_version_hash = bytes(spec_version_hash)
+        self.library_version_hash = bytes(library_version_hash)
+
+    def pack(self, mav, force_mavlink1: bool = False) -> bytes:
+        return self._pack(mav, self.crc_extra, self.unpacker.pack(
+            self.version, self.min_version, self.max_version, *self.spec_version_hash,
+            *self.library_version_hash))
 
 
 def request_autopilot_capabilities(v: "Vehicle", cmd: Command) -> int:
@@ -217,8 +259,6 @@ def do_pause_continue(v: "Vehicle", cmd: Command) -> int:
         return FAILED
     return ACCEPTED if (v.mode.resume() if resume else v.mode.pause()) else FAILED
 
-
-_KNOWN_ONE_SHOT = {M.MAVLINK_MSG_ID_HOME_POSITION, M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT}
 
 HANDLERS: dict[int, Callable[["Vehicle", Command], int]] = {
     M.MAV_CMD_COMPONENT_ARM_DISARM: arm_disarm,

@@ -256,3 +256,71 @@ def test_ardupilot_storage_not_ready_just_after_boot():
     finally:
         gcs.close()
         emu.stop()
+
+
+class _CaptureLink:
+    """A transport Link whose frames land in a list (in-process, no socket)."""
+
+    def __init__(self):
+        from sitl.transport import Link
+        self.frames: list[bytes] = []
+        self.link = Link("test", 255, 190, self.frames.append)
+
+    def messages(self):
+        """(msgid, decoded message or None for ids this dialect lacks) of every frame sent."""
+        out = []
+        for frame in self.frames:
+            msgid = frame[7] | frame[8] << 8 | frame[9] << 16  # MAVLink 2 header
+            parser = M.MAVLink(None)
+            parser.robust_parsing = True
+            decoded = parser.parse_buffer(frame) or []
+            known = [m for m in decoded if m.get_type() != "BAD_DATA"]
+            out.append((msgid, known[0] if known else None, frame))
+        return out
+
+
+@pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
+def test_request_message_for_every_id_gets_exactly_one_ack_and_no_traceback(autopilot, caplog):
+    """ids 0..500, in-process: one COMMAND_ACK each, never a logged exception (PROTOCOL_VERSION,
+    id 300, which MAVSDK asks for, used to log a traceback); refusals as the real autopilot gives
+    them: ArduPilot FAILED, PX4 DENIED."""
+    emu = Emulator(SitlConfig(autopilot=autopilot, listen="tcp:127.0.0.1:0", speedup=0, prearm_delay_s=1.0)).start()
+    try:
+        emu.step(1.5)
+        capture, mav = _CaptureLink(), M.MAVLink(None, srcSystem=255, srcComponent=190)
+        cannot = M.MAV_RESULT_FAILED if autopilot == "ardupilot" else M.MAV_RESULT_DENIED
+        results = {}
+        caplog.set_level("WARNING")
+        for msgid in range(501):
+            capture.frames.clear()
+            request = M.MAVLink_command_long_message(1, 1, M.MAV_CMD_REQUEST_MESSAGE, 0, msgid, 0, 0, 0, 0, 0, 0)
+            with emu.lock:
+                emu.vehicle.handle(capture.link.parse(request.pack(mav))[0], capture.link)
+            sent = capture.messages()
+            acks = [m for _, m, _ in sent if m is not None and m.get_type() == "COMMAND_ACK"]
+            assert len(acks) == 1, (msgid, sent)
+            assert acks[0].command == M.MAV_CMD_REQUEST_MESSAGE
+            results[msgid] = acks[0].result
+            if msgid == 300:
+                protocol = [frame for i, _, frame in sent if i == 300]
+                if autopilot == "ardupilot":  # ArduPilot has no PROTOCOL_VERSION stream
+                    assert results[300] == M.MAV_RESULT_FAILED and not protocol
+                else:  # PX4 answers it: version 200, min 100, max 200 (hashes zero here)
+                    assert results[300] == M.MAV_RESULT_ACCEPTED and len(protocol) == 1
+                    payload = protocol[0][10:-2]
+                    payload += bytes(22 - len(payload))  # MAVLink 2 trims trailing zero bytes
+                    assert struct.unpack("<HHH16B", payload)[:3] == (200, 100, 200)
+                    assert _crc_ok(protocol[0], crc_extra=217)
+        assert not [r for r in caplog.records if r.levelname in ("ERROR", "CRITICAL") or r.exc_info]
+        assert set(results.values()) <= {M.MAV_RESULT_ACCEPTED, cannot}
+        assert results[M.MAVLINK_MSG_ID_AUTOPILOT_VERSION] == M.MAV_RESULT_ACCEPTED
+        assert results[499] == cannot  # no such message
+    finally:
+        emu.stop()
+
+
+def _crc_ok(frame: bytes, *, crc_extra: int) -> bool:
+    from pymavlink.generator.mavcrc import x25crc
+    crc = x25crc(frame[1:-2])
+    crc.accumulate([crc_extra])
+    return struct.unpack("<H", frame[-2:])[0] == crc.crc
