@@ -13,7 +13,10 @@ from __future__ import annotations
 
 import sys
 
-import atheris
+try:
+    import atheris
+except ImportError:  # optional: only this tool needs it
+    sys.exit("atheris is not installed: pip install -e .[fuzz]  (or pip install atheris)")
 
 with atheris.instrument_imports(include=["sitl", "pymavlink"]):
     from sitl import fuzz
