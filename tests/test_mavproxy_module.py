@@ -208,6 +208,18 @@ def test_a_second_job_while_one_runs_is_refused_as_busy(module, monkeypatch):
     assert module.plan.case == "case1"
 
 
+def test_save_writes_the_uploaded_mission_as_plan_and_waypoints(module, tmp_path):
+    from habc_mission.formats import read_mission_file
+    from habc_mission.mission import plan_to_mission
+
+    run(module, "habc plan case1 --algorithm exact")
+    module.mission = plan_to_mission(module.plan, module.scenario, autopilot="ardupilot")  # as an upload leaves it
+    lines = run(module, f"habc save {tmp_path}")
+    assert lines == [f"habc: wrote {tmp_path / 'mission.plan'}", f"habc: wrote {tmp_path / 'mission.waypoints'}"]
+    for name in ("mission.plan", "mission.waypoints"):
+        assert read_mission_file(tmp_path / name).items == module.mission.items
+
+
 def test_unload_removes_the_command(module):
     module.unload()
     assert "habc" not in module.mpstate.command_map
