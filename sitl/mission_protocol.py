@@ -494,12 +494,16 @@ class MissionProtocol:
                 upload.int_mode = not upload.int_mode
                 self._request_item(upload)
                 return
-            if msg.type == _C.MAV_MISSION_UNSUPPORTED:
-                return  # ArduPilot ignores it and keeps re-requesting until its upload timeout
-            # Spec "Canceling Operations" / "Errors": a cancel or error from the partner ends the
-            # transfer; both sides return to idle and the stored list is unaltered.
-            self._upload = None
-            return
+            if msg.type == _C.MAV_MISSION_OPERATION_CANCELLED and mission_type == upload.mission_type:
+                # mavlink.io/en/services/mission.html, "Canceling Operations": a transfer is cancelled
+                # by answering a request with MISSION_ACK(MAV_MISSION_OPERATION_CANCELLED); both
+                # sides return to idle and the stored list is unaltered (PX4: PR #14139).
+                self._upload = None
+                return
+            # Any other ack from the partner mid-upload is not part of the upload sequence (the GCS
+            # acks only a download): e.g. a late or reordered ACCEPTED of its previous download.
+            # Ignore it for the upload, as ArduPilot does (MissionItemProtocol has no MISSION_ACK
+            # handler: it keeps re-requesting until its upload timeout); it may still end a download.
         self._downloads.pop(self._session_key(msg, link, mission_type), None)  # download finished
 
     def _download_items(self, mission_type: int) -> tuple[MissionItem, ...]:

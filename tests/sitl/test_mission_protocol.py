@@ -675,12 +675,42 @@ def test_ardupilot_ignores_unsupported_from_partner():
     assert link.take() == [] and v.proto.state == "receiving"
 
 
-def test_error_ack_from_partner_ends_upload_keeping_mission():
-    v, link = Vehicle(PX4), FakeLink()
+@pytest.mark.parametrize("behaviour", [ARDUPILOT, PX4], ids=["ardupilot", "px4"])
+@pytest.mark.parametrize("result", [C.MAV_MISSION_ACCEPTED, C.MAV_MISSION_ERROR, C.MAV_MISSION_DENIED])
+def test_a_late_ack_from_the_partner_does_not_cancel_its_upload(behaviour, result):
+    """A reordered ACK of the previous download (or any ack but OPERATION_CANCELLED) arriving
+    mid-upload is ignored: only MAV_MISSION_OPERATION_CANCELLED cancels (spec "Canceling
+    Operations"), so the upload completes. (It used to kill the upload.)"""
+    v, link = Vehicle(behaviour), FakeLink()
+    v.upload([waypoint(0)], link)
+    v.download(link)
+    items = [waypoint(i, lat=-35.36 + i * 1e-5) for i in range(3)]
+    v.rx(count(len(items)), link)
+    (request,) = link.take()
+    v.rx(item_int(items[request.seq]), link)
+    v.rx(mavlink2.MAVLink_mission_ack_message(1, 1, result, MISSION), link)  # the late one
+    assert v.proto.state == "receiving"
+    for _ in range(len(items)):
+        (reply,) = link.take()
+        if reply.get_type() == "MISSION_ACK":
+            break
+        v.rx(item_int(items[reply.seq]), link)
+    else:
+        (reply,) = link.take()
+    assert reply.type == C.MAV_MISSION_ACCEPTED
+    stored = v.store.items(MISSION)  # (ArduPilot puts its home at seq 0)
+    assert len(stored) == len(items) and [it.x for it in stored[1:]] == [it.x for it in items[1:]]
+
+
+@pytest.mark.parametrize("behaviour", [ARDUPILOT, PX4], ids=["ardupilot", "px4"])
+def test_cancel_ack_from_partner_ends_upload_keeping_mission(behaviour):
+    v, link = Vehicle(behaviour), FakeLink()
     v.upload([waypoint(0)], link)
     before = v.store.items(MISSION)
     v.rx(count(2), link)
-    v.rx(mavlink2.MAVLink_mission_ack_message(1, 1, C.MAV_MISSION_ERROR, MISSION), link)
+    v.rx(mavlink2.MAVLink_mission_ack_message(1, 1, C.MAV_MISSION_OPERATION_CANCELLED, FENCE), link)
+    assert v.proto.state == "receiving"  # a cancel of another mission type is not this upload's
+    v.rx(mavlink2.MAVLink_mission_ack_message(1, 1, C.MAV_MISSION_OPERATION_CANCELLED, MISSION), link)
     assert v.proto.state == "idle" and v.store.items(MISSION) == before
 
 
