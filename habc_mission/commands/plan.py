@@ -51,7 +51,7 @@ def add_plan_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--margin", type=float, metavar="M",
                         help="required clearance in metres (default: the scenario's; the paper used 0)")
     parser.add_argument("--no-shortcut", action="store_true",
-                        help="skip the final shortcut pass (paper-faithful paths)")
+                        help="skip the final tightening and shortcut passes (paper-faithful paths)")
     parser.add_argument("--restarts", type=int, default=defaults.restarts, metavar="N",
                         help="rerun the optimiser from a derived seed at most N times while its path "
                              f"is not clear (default {defaults.restarts}; 0 = a single run, as in the paper)")

@@ -119,7 +119,7 @@ def test_plan_json_fields(paper):
 
 def _fake_optimiser(path):
     def fake(scenario, case, settings, margin, seed):
-        return np.asarray(path, dtype=float), (3.0, 2.0), 42, 0
+        return np.asarray(path, dtype=float), np.asarray(path, dtype=float), (3.0, 2.0), 42, 0
     return fake
 
 
