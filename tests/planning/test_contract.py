@@ -27,6 +27,7 @@ def check_path(scenario, case_id, result):
     segments = sum(math.dist(a, b) for a, b in zip(points[:-1], points[1:]))
     assert result.length_m == pytest.approx(segments, rel=1e-12, abs=1e-12)
     assert result.length_m == pytest.approx(path_length_m(points), rel=1e-12)
+    assert result.length_m <= result.unshortened_length_m + 1e-12
     if result.feasible:
         assert path_is_clear(scenario, points, result.margin_m)
         assert result.min_clearance_m >= result.margin_m - 1e-9

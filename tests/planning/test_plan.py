@@ -261,3 +261,21 @@ def test_runtime_excludes_loading_the_kernels(paper, monkeypatch):
     monkeypatch.setattr(optimizer, "warm_up", slow_warm_up)
     result = plan(paper, "case1", PlannerSettings(cycles=5), seed=1)
     assert clock[0] > 100.0 and result.runtime_s < 1.0
+
+
+def test_tightening_keeps_only_a_clear_shorter_path(open_square, monkeypatch):
+    from habc_mission.planning import lahc
+    from habc_mission.planning.problem import PathProblem
+
+    problem = PathProblem.from_scenario(open_square, open_square.case("across"), waypoints=1)
+    around = np.array([1.0, 5.0])  # (-1, 1) -> (1, 5) -> (3, 1): 0.45 m from the square
+    through = np.array([1.0, 1.0])  # the straight line through the square: shorter, not clear
+
+    def fake_refine(problem, solution, parameters, rng, iterations=None):
+        return problem.score(through[None, :]), 7
+    monkeypatch.setattr(lahc, "refine", fake_refine)
+    path, used = plan_module._tighten(open_square, problem, around, 0.3, seed=1)
+    assert used == 7 and path.tolist() == [[-1.0, 1.0], [1.0, 5.0], [3.0, 1.0]]
+    monkeypatch.undo()
+    path, used = plan_module._tighten(open_square, problem, around, 0.3, seed=1)
+    assert path_length_m(path) < path_length_m(problem.path(around)) and path_is_clear(open_square, path, 0.3)
