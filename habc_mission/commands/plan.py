@@ -118,7 +118,7 @@ def summary(scenario: Scenario, result: Plan) -> str:
         f"{result.scenario} {result.case}: {result.algorithm}{seed}, margin {result.margin_m:g} m, "
         f"shortcut {'on' if result.shortcut else 'off'}",
         f"  length         {result.length_m:.3f} m"
-        + (f" ({result.unshortened_length_m:.3f} m before the shortcut)" if result.shortcut else ""),
+        + (f" ({result.unshortened_length_m:.3f} m before tightening and the shortcut)" if result.shortcut else ""),
         f"  min clearance  {result.min_clearance_m:.3f} m (to {name!r}, not inflated)",
         f"  runtime        {result.runtime_s * 1000:.1f} ms"
         + (f", {len(result.convergence)} cycles, final cost {result.convergence[-1]:.3f}"
