@@ -33,6 +33,8 @@ from sitl.vehicle import Environment, Vehicle
 log = logging.getLogger(__name__)
 
 ARDUPILOT_SITL_HOME = (-35.363261, 149.165230, 584.0, 353.0)
+MAX_SIM_STEP_S = 0.5  # simulated seconds one loop iteration may advance (real-time mode)
+MAX_DRAIN_ROUNDS = 50  # socket reads per iteration before time advances anyway
 
 
 @dataclass
@@ -107,6 +109,7 @@ class Emulator:
         self._known_links: set[int] = set()
         self._stopped = False
         self.tcp_port: int | None = None
+        self._max_ticks_per_iteration = max(1, int(round(MAX_SIM_STEP_S / self.clock.tick_s)))
 
     # -- lifecycle ----------------------------------------------------------------------------------
     def start(self) -> "Emulator":
@@ -187,9 +190,16 @@ class Emulator:
                 self._known_links.add(id(link))
                 self.vehicle.telemetry.attach(link)
 
-    def _poll(self, timeout_s: float) -> None:
-        self.transport.poll(timeout_s, self._on_message)
+    def _poll(self, timeout_s: float) -> int:
+        ready = self.transport.poll(timeout_s, self._on_message)
         self._attach_new_links()
+        return ready
+
+    def _drain(self) -> None:
+        """Handle everything already waiting on the sockets (bounded, so a flood cannot stall time)."""
+        for _ in range(MAX_DRAIN_ROUNDS):
+            if not self._poll(0.0):
+                return
 
     def _on_message(self, msg, link) -> None:
         if id(link) not in self._known_links:
@@ -214,9 +224,14 @@ class Emulator:
                     time.sleep(0.002)
                     continue
                 with self.lock:
-                    for _ in range(self.clock.ticks_due()):
+                    # Input first: heartbeats that queued up while this thread was starved must be
+                    # seen before simulated time moves on, or a busy machine fakes a GCS loss.
+                    self._drain()
+                    # At most MAX_SIM_STEP_S of simulated time per iteration: after a long stall the
+                    # simulation falls behind the wall clock (the clock re-anchors) instead of jumping
+                    # ahead in one go without reading input, as ArduPilot SITL slows down under load.
+                    for _ in range(self.clock.ticks_due(max_ticks=self._max_ticks_per_iteration)):
                         self._tick()
-                    self._poll(0.0)
                 wait = min(self.clock.wall_until_next_tick(), 0.02)
                 if wait > 0:
                     time.sleep(wait) if not self.transport.links else self._idle_wait(wait)

@@ -204,12 +204,15 @@ class Transport:
         return [c.link for c in self._clients.values()] + [link for link, _ in self._udp.values()]
 
     def poll(self, timeout_s: float,
-             on_message: Callable[[mavlink2.MAVLink_message, Link], None]) -> None:
+             on_message: Callable[[mavlink2.MAVLink_message, Link], None]) -> int:
+        """Serve every socket that is readable within ``timeout_s`` (one read each); returns how
+        many were (0: nothing was waiting)."""
         for client in list(self._clients.values()):
             client.flush()
             if client.link.closed:
                 self._drop(client.sock)
-        for key, _ in self._sel.select(timeout_s):
+        ready = self._sel.select(timeout_s)
+        for key, _ in ready:
             sock = key.fileobj
             if key.data == "listen":
                 self._accept(sock)
@@ -221,6 +224,7 @@ class Transport:
             if link.faults is not None and not link.closed:
                 for msg in link.release_faults():
                     on_message(msg, link)
+        return len(ready)
 
     def _accept(self, sock: socket.socket) -> None:
         try:

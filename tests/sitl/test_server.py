@@ -147,3 +147,64 @@ def test_shared_fixtures_start_both_personalities(emulator_ardupilot, emulator_p
         conn = gcs(emu.tcp_port)
         hb = conn.recv_match(type="HEARTBEAT", blocking=True, timeout=5)
         assert hb is not None and hb.autopilot == autopilot
+
+
+def test_a_stalled_emulator_reads_queued_heartbeats_before_time_moves_and_does_not_jump():
+    """A starved emulator thread (here: the test holds emu.lock for 0.5 s wall = 10 s of vehicle
+    time at speedup 20) must not fake a GCS loss: on resuming it first handles the heartbeats that
+    queued up meanwhile, and advances at most MAX_SIM_STEP_S per loop iteration, falling behind the
+    wall clock instead of jumping. (It used to run up to 4 s of ticks before reading any input,
+    which expired FS_GCS_TIMEOUT = 2 s.)"""
+    import threading
+
+    from sitl import server
+    speedup = 20.0
+    emu = Emulator(SitlConfig(speedup=speedup, prearm_delay_s=0.0, listen="tcp:127.0.0.1:0",
+                              params={"FS_GCS_ENABLE": 1, "FS_GCS_TIMEOUT": 2})).start()
+    mav = M.MAVLink(None, srcSystem=255, srcComponent=190)
+    heartbeat = M.MAVLink_heartbeat_message(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3).pack(mav)
+    sock = socket.create_connection(("127.0.0.1", emu.tcp_port))
+    sock.setblocking(False)
+    stop = threading.Event()
+
+    def ground_station():  # a heartbeat every 10 ms wall = 0.2 s vehicle time; reads and drops the rest
+        while not stop.is_set():
+            try:
+                sock.sendall(heartbeat)
+                while sock.recv(65536):
+                    pass
+            except (BlockingIOError, InterruptedError):
+                pass
+            except OSError:
+                return
+            time.sleep(0.01)
+
+    thread = threading.Thread(target=ground_station, daemon=True)
+    thread.start()
+    try:
+        assert emu.run_until(lambda v: v.last_gcs_heartbeat_s is not None and v.home is not None, 20.0)
+        with emu.lock:
+            assert emu.vehicle.set_mode("GUIDED") == M.MAV_RESULT_ACCEPTED
+        # (arming waits for the position estimate, a few vehicle seconds after boot)
+        assert emu.run_until(lambda v: v.armed or (v.arm() == M.MAV_RESULT_ACCEPTED), 30.0)
+        with emu.lock:
+            assert emu.vehicle.takeoff(5.0) == M.MAV_RESULT_ACCEPTED
+        assert emu.run_until(lambda v: v.alt_rel_m > 2.0, 30.0)
+        for _ in range(2):
+            with emu.lock:  # the artificial stall: the loop cannot run, heartbeats queue up
+                before = emu.clock.now()
+                time.sleep(0.5)
+            time.sleep(0.3)  # 6 s of vehicle time at speedup 20, with heartbeats flowing
+            with emu.lock:
+                after = emu.clock.now()
+                assert emu.vehicle.failsafe is None, emu.vehicle.statustexts[-3:]
+                assert not any("Failsafe" in text for _, _, text in emu.vehicle.statustexts)
+            # The stall's 10 s were not made up: the clock fell behind the wall clock (no jump).
+            assert after - before < 0.8 * speedup - 5.0
+        assert emu.vehicle.armed and not emu.vehicle.landed
+        assert server.MAX_SIM_STEP_S < 2.0  # below the smallest FS_GCS_TIMEOUT ArduPilot accepts
+    finally:
+        stop.set()
+        thread.join(timeout=2)
+        sock.close()
+        emu.stop()
