@@ -51,7 +51,7 @@ def add_plan_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--margin", type=float, metavar="M",
                         help="required clearance in metres (default: the scenario's; the paper used 0)")
     parser.add_argument("--no-shortcut", action="store_true",
-                        help="skip the final tightening and shortcut passes (paper-faithful paths)")
+                        help="skip the final shortcut pass (paper-faithful paths)")
     parser.add_argument("--restarts", type=int, default=defaults.restarts, metavar="N",
                         help="rerun the optimiser from a derived seed at most N times while its path "
                              f"is not clear (default {defaults.restarts}; 0 = a single run, as in the paper)")
@@ -118,7 +118,7 @@ def summary(scenario: Scenario, result: Plan) -> str:
         f"{result.scenario} {result.case}: {result.algorithm}{seed}, margin {result.margin_m:g} m, "
         f"shortcut {'on' if result.shortcut else 'off'}",
         f"  length         {result.length_m:.3f} m"
-        + (f" ({result.unshortened_length_m:.3f} m before tightening and the shortcut)" if result.shortcut else ""),
+        + (f" ({result.unshortened_length_m:.3f} m before the shortcut)" if result.shortcut else ""),
         f"  min clearance  {result.min_clearance_m:.3f} m (to {name!r}, not inflated)",
         f"  runtime        {result.runtime_s * 1000:.1f} ms"
         + (f", {len(result.convergence)} cycles, final cost {result.convergence[-1]:.3f}"

@@ -18,17 +18,19 @@ Steps of plan():
    finds a clear path for ~23 % of seeds (topological traps: a long segment across a wall that no
    one-waypoint move can free), a run with those options for ~53 % (100 seeds), so nine restarts
    leave ~0.1 % of seeds without a path. HABC never calls the exact planner.
+   A restart run's clear path is then tightened: LAHC (``lahc.refine``, ``TIGHTEN_ITERATIONS``
+   iterations, stopping after ``TIGHTEN_PATIENCE`` without progress, from the plan seed's child
+   after every restart's) pulls the same waypoints taut, and the result is kept only if exact
+   validation calls it clear and it is shorter. Why: those runs find their clear path late, with
+   few LAHC refinements left (zigzag: mean excess over the optimum of restarted runs 9 % -> 4 %,
+   ~2 ms). Being part of the run, it is in the raw path too (``shortcut=False``), so the shortcut
+   pass applied to a raw plan gives the plan with the shortcut, as the bench relies on.
 3. Exact validation (``geometry.path_is_clear``): every segment outside every obstacle inflated by
    the margin, every waypoint inside the bounds. A path that fails is returned as it is with
    ``feasible=False`` and the reason; it is never repaired into something else.
-4. Only a feasible path gets the final passes (on by default, ``shortcut=False`` for paper-faithful
-   runs). First, for an optimiser's path, tightening: LAHC (``lahc.refine``, ``TIGHTEN_ITERATIONS``
-   iterations, stopping after ``TIGHTEN_PATIENCE`` without progress, its own seed spawned from the
-   plan's) pulls the same waypoints taut; the result is kept only if exact validation calls it
-   clear and it is shorter. Why: a run that found its clear path late has had few LAHC
-   refinements left (slalom zigzag: mean excess over the optimum 9 % -> 4 %, paper and warehouse a
-   little better, ~2 ms). Then the shortcut pass: from each kept waypoint jump to the farthest
-   later waypoint whose segment is still clear. Both keep the path clear and never lengthen it.
+4. Only a feasible path gets the shortcut pass (on by default, ``shortcut=False`` for paper-faithful
+   runs): from each kept waypoint jump to the farthest later waypoint whose segment is still clear.
+   It keeps the path clear and never makes it longer (triangle inequality).
 5. Length, minimum clearance to the obstacles (not inflated) and the runtime of steps 1-4.
 """
 from __future__ import annotations
@@ -55,7 +57,7 @@ DEFAULT_RESTARTS = 9  # optimiser reruns when the best path is not clear (see st
 MAX_RESTARTS = 1000
 RESTART_SELECTION = "feasibility"  # ABC options of the restart runs (abc.ABCParameters)
 RESTART_VIAS = 3
-TIGHTEN_ITERATIONS = 1000  # LAHC iterations of the tightening pass (step 4)
+TIGHTEN_ITERATIONS = 1000  # LAHC iterations tightening a restart run's clear path (step 2)
 TIGHTEN_PATIENCE = 200
 
 
@@ -156,16 +158,13 @@ def plan(scenario: Scenario, case_id: str, settings: PlannerSettings = PlannerSe
         if raw is None:
             raw, reason = ends, "the goal cannot be reached from the start (exact visibility graph)"
     else:
-        raw, tightened, convergence, evaluations, restarts = _optimise(scenario, case, settings, margin, seed)
+        raw, convergence, evaluations, restarts = _optimise(scenario, case, settings, margin, seed)
     if not reason and not path_is_clear(scenario, raw, margin):
         reason = first_conflict(scenario, raw, margin) or "the path is not clear"
         if restarts:
             reason += f" (after {restarts + 1} runs: the first and {restarts} restarts)"
     feasible = not reason
-    if feasible and settings.shortcut:
-        path = shortcut_path(scenario, tightened if settings.algorithm != "exact" else raw, margin)
-    else:
-        path = raw
+    path = shortcut_path(scenario, raw, margin) if feasible and settings.shortcut else raw
     length = path_length_m(path)
     clearance = min_clearance_m(scenario, path)
     runtime = time.perf_counter() - began
@@ -178,9 +177,9 @@ def plan(scenario: Scenario, case_id: str, settings: PlannerSettings = PlannerSe
 
 
 def _optimise(scenario, case, settings: PlannerSettings, margin: float, seed: int):
-    """Run the optimiser, then restart it (step 2 of the module docstring) while its path is not
-    clear, and tighten a clear path when ``settings.shortcut`` (step 4); returns (path, tightened
-    path, convergence of the last run, evaluations of all runs and the tightening, restarts)."""
+    """Run the optimiser, then restart it while its path is not clear and tighten a restart's clear
+    path (step 2 of the module docstring); returns (path, convergence of the last run, evaluations
+    of all runs and the tightening, restarts)."""
     from .optimizer import optimise
     from .problem import DEFAULT_WAYPOINTS, PathProblem
 
@@ -194,19 +193,17 @@ def _optimise(scenario, case, settings: PlannerSettings, margin: float, seed: in
                           lp=settings.lp, rng=rng, parameters=parameters)
         evaluations += int(result.evaluations)
         path = np.asarray(problem.path(result.best), dtype=float)
-        clear = path_is_clear(scenario, path, margin)
-        if clear:
+        if path_is_clear(scenario, path, margin):
+            if attempt:
+                path, used = _tighten(scenario, problem, result.best, margin, seed)
+                evaluations += used
             break
-    tightened = path
-    if clear and settings.shortcut:
-        tightened, used = _tighten(scenario, problem, result.best, margin, seed)
-        evaluations += used
-    return path, tightened, tuple(float(c) for c in result.convergence), evaluations, attempt
+    return path, tuple(float(c) for c in result.convergence), evaluations, attempt
 
 
 def _tighten(scenario, problem, best: np.ndarray, margin: float, seed: int) -> tuple[np.ndarray, int]:
-    """The tightening pass of step 4: (the tightened path if clear and shorter, else the path;
-    evaluations used). Its seed is the plan seed's child after every possible restart's."""
+    """Step 2's tightening of a restart run's clear path: (the tightened path if clear and shorter,
+    else the path; evaluations used). Its seed is the plan seed's child after every restart's."""
     from . import lahc
 
     rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(MAX_RESTARTS,)))

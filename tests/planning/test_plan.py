@@ -119,7 +119,7 @@ def test_plan_json_fields(paper):
 
 def _fake_optimiser(path):
     def fake(scenario, case, settings, margin, seed):
-        return np.asarray(path, dtype=float), np.asarray(path, dtype=float), (3.0, 2.0), 42, 0
+        return np.asarray(path, dtype=float), (3.0, 2.0), 42, 0
     return fake
 
 
@@ -279,3 +279,12 @@ def test_tightening_keeps_only_a_clear_shorter_path(open_square, monkeypatch):
     monkeypatch.undo()
     path, used = plan_module._tighten(open_square, problem, around, 0.3, seed=1)
     assert path_length_m(path) < path_length_m(problem.path(around)) and path_is_clear(open_square, path, 0.3)
+
+
+def test_shortcut_of_the_raw_plan_is_the_plan_with_restarts_too(slalom):
+    # the bench derives its shortcut rows this way (tightening is part of a restart run)
+    raw = plan(slalom, "zigzag", PlannerSettings(shortcut=False), seed=1)
+    full = plan(slalom, "zigzag", PlannerSettings(), seed=1)
+    assert raw.restarts == full.restarts >= 1 and raw.feasible
+    assert tuple(map(tuple, shortcut_path(slalom, raw.waypoints, slalom.margin_m))) == full.waypoints
+    assert full.unshortened_length_m == raw.length_m
