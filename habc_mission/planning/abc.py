@@ -25,7 +25,9 @@ seeds) the defaults find a clear path for 3 seeds, ``selection="feasibility"`` f
 together for 9 (12 % above the optimum). On the bundled warehouse (5 cases, 6 seeds)
 ``selection="feasibility"`` alone cuts the worst mean excess over the optimum from 4.0 % to 0.6 %.
 On the paper's cases it does a little worse (worst case 2.0 % instead of 1.1 % over 10 seeds) and
-``vias=3`` clearly worse (3.4 %), so the defaults stay the paper's selection and one via point.
+``vias=3`` clearly worse (3.4 %), so the defaults stay the paper's selection and one via point;
+plan() uses both options for its restart runs (planning/plan.py, step 2), which only run when the
+first run's path is not clear.
 """
 from __future__ import annotations
 
