@@ -28,6 +28,8 @@ from sitl.faults import FaultConfig, FaultInjector, LinkFaultConfig, add_fault_a
 from sitl.signing import VehicleSigning, key_from_file
 from sitl.tlog import TlogWriter
 from sitl.transport import Transport, parse_endpoint
+from sitl.truth import COLUMNS as TRUTH_COLUMNS
+from sitl.truth import format_csv_row
 from sitl.vehicle import Environment, Vehicle
 
 log = logging.getLogger(__name__)
@@ -294,10 +296,11 @@ def _reliability_options(args) -> dict:
 
 
 def write_truth_csv(vehicle: Vehicle, path: str) -> None:
+    """The ground-truth rows still held in memory (the last hour; ``--truth-csv`` streams them all)."""
     with open(path, "w") as f:
-        f.write("t_s,lat_deg,lon_deg,alt_m,n_m,e_m,d_m,vn_m_s,ve_m_s,vd_m_s\n")
+        f.write(",".join(TRUTH_COLUMNS) + "\n")
         for row in vehicle.truth_track:
-            f.write(",".join(f"{x:.7f}" if i in (1, 2) else f"{x:.3f}" for i, x in enumerate(row)) + "\n")
+            f.write(format_csv_row(row))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -315,6 +318,8 @@ def main(argv: list[str] | None = None) -> int:
                             gust_m_s=args.gust, gps_noise_m=args.gps_noise,
                             **_reliability_options(args))
         emu = Emulator(config)
+        if args.truth_csv:
+            emu.vehicle.truth_track.stream_csv(args.truth_csv)
         emu.start()
     except (ValueError, OSError) as error:
         print(f"habc-sitl: {error}", file=sys.stderr)
@@ -331,8 +336,7 @@ def main(argv: list[str] | None = None) -> int:
         pass
     finally:
         emu.stop()
-        if args.truth_csv:
-            write_truth_csv(emu.vehicle, args.truth_csv)
+        emu.vehicle.truth_track.close()  # --truth-csv: streamed as recorded, complete however long the run
         for line in _reliability_summary(emu):
             print(f"habc-sitl: {line}", flush=True)
     return 0

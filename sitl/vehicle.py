@@ -25,6 +25,7 @@ from sitl.personality import FlightLimits, Personality
 from sitl.physics import Gains, State, geodetic_to_ned, ned_to_geodetic, transition
 from sitl.telemetry import Telemetry
 from sitl.trajectory import Limits3
+from sitl.truth import TruthTrack
 
 log = logging.getLogger(__name__)
 M = mavlink2
@@ -106,7 +107,7 @@ class Vehicle:
         self.gains = Gains()
         self.statustexts: list[tuple[float, int, str]] = []
         self.reached: list[int] = []
-        self.truth_track: list[tuple[float, ...]] = []
+        self.truth_track = TruthTrack()  # bounded (sitl/truth.py); reads like a list of row tuples
         self._pending_after_ack: list[tuple[object, object]] = []
         self._gust = [0.0, 0.0]
         self._prearm_text_s = -math.inf
