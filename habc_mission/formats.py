@@ -158,9 +158,25 @@ def read_waypoints(path: str | Path) -> Mission:
     """A QGC WPL 110 file as a Mission in the ArduPilot layout (line 0 is the home)."""
     items = read_waypoint_items(path)
     home = items[0]
+    out, back = _waypoint_seqs(items[1:])
     return Mission(items=items, autopilot="ardupilot", home=(home.x / 1e7, home.y / 1e7, home.z),
-                   cruise_speed_m_s=_first_speed(items),
-                   waypoint_seqs=tuple(it.seq for it in items[1:] if it.command == mavlink2.MAV_CMD_NAV_WAYPOINT))
+                   cruise_speed_m_s=_first_speed(items), waypoint_seqs=out, return_seqs=back)
+
+
+def _waypoint_seqs(items) -> tuple[tuple[int, ...], tuple[int, ...]]:
+    """(outbound, return) NAV_WAYPOINT seqs. A mission made with ``--end rtl`` flies its path back
+    to the takeoff point before NAV_RETURN_TO_LAUNCH: its second half of waypoints is the first half
+    reversed (without the goal) plus the takeoff point; anything else is all outbound."""
+    seqs = [it.seq for it in items if it.command == mavlink2.MAV_CMD_NAV_WAYPOINT]
+    where = {it.seq: (it.x, it.y) for it in items}
+    takeoff = next(((it.x, it.y) for it in items if it.command == mavlink2.MAV_CMD_NAV_TAKEOFF), None)
+    half = len(seqs) // 2
+    if (items and items[-1].command == mavlink2.MAV_CMD_NAV_RETURN_TO_LAUNCH and half and len(seqs) == 2 * half
+            and takeoff is not None):
+        out, back = seqs[:half], seqs[half:]
+        if [where[q] for q in back] == [where[q] for q in out[:-1]][::-1] + [takeoff]:
+            return tuple(out), tuple(back)
+    return tuple(seqs), ()
 
 
 def _is_int(text: str) -> bool:
@@ -369,10 +385,10 @@ def plan_json_to_mission(document, source: str = "<plan>") -> Mission:
         rally_items.append(MissionItem(seq=n, frame=mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
                                        command=mavlink2.MAV_CMD_NAV_RALLY_POINT, x=int(round(lat * 1e7)),
                                        y=int(round(lon * 1e7)), z=alt, mission_type=RALLY))
+    out, back = _waypoint_seqs(items[1 if autopilot == "ardupilot" else 0:])
     return Mission(items=items, fence_items=fence_items, rally_items=rally_items, autopilot=autopilot,
-                   home=(home[0], home[1], home[2]), cruise_speed_m_s=speed,
-                   waypoint_seqs=tuple(it.seq for it in items[1 if autopilot == "ardupilot" else 0:]
-                                       if it.command == mavlink2.MAV_CMD_NAV_WAYPOINT))
+                   home=(home[0], home[1], home[2]), cruise_speed_m_s=speed, waypoint_seqs=out,
+                   return_seqs=back)
 
 
 def read_plan(path: str | Path) -> Mission:

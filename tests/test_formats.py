@@ -29,9 +29,11 @@ def _plan(paper, case_id: str) -> Plan:
                 runtime_s=0.0, convergence=(), margin_m=paper.margin_m, shortcut=True, unshortened_length_m=0.0)
 
 
-@pytest.fixture(scope="module", params=["ardupilot", "px4"])
+@pytest.fixture(scope="module", params=[("ardupilot", "land"), ("px4", "land"), ("ardupilot", "rtl"),
+                                        ("px4", "rtl")], ids=lambda p: "-".join(p))
 def mission(request, paper):
-    m = M.plan_to_mission(_plan(paper, "case3"), paper, autopilot=request.param, fence=True)
+    autopilot, end = request.param
+    m = M.plan_to_mission(_plan(paper, "case3"), paper, autopilot=autopilot, end=end, fence=True)
     lat, lon = M.local_to_e7(-2.0, 7.0, paper.origin)
     rally = MissionItem(seq=0, frame=mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
                         command=mavlink2.MAV_CMD_NAV_RALLY_POINT, x=lat, y=lon, z=5.0, mission_type=RALLY)
@@ -47,6 +49,7 @@ def test_plan_file_round_trip(tmp_path, mission):
     assert back.autopilot == mission.autopilot
     assert back.home == pytest.approx(mission.home)
     assert back.waypoint_seqs == mission.waypoint_seqs
+    assert back.return_seqs == mission.return_seqs  # --end rtl: the way back is told from the way out
     assert back.cruise_speed_m_s == pytest.approx(mission.cruise_speed_m_s)
 
 
@@ -82,7 +85,7 @@ def test_waypoints_file_round_trip_in_the_ardupilot_layout(tmp_path, mission):
     back = F.read_waypoints(path)
     expected = M.for_autopilot(mission, "ardupilot")
     assert back.items == expected.items
-    assert back.waypoint_seqs == expected.waypoint_seqs
+    assert back.waypoint_seqs == expected.waypoint_seqs and back.return_seqs == expected.return_seqs
     assert M.for_autopilot(back, mission.autopilot).items == mission.items
 
 
