@@ -199,7 +199,8 @@ def _fly_with(client, scenario: Scenario, plan: Plan, mission, options: FlyOptio
         return nearest_obstacle(world, [(x, y)])
 
     guard = Guard(clearance, verify_margin if options.guard_m is None else options.guard_m * options.scale)
-    timeout_s = options.timeout_s or _default_timeout_s(flown_plan, world, time_scale)
+    timeout_s = options.timeout_s or _default_timeout_s(flown_plan, world, time_scale,
+                                                        legs=2 if options.end == "rtl" else 1)
     link = client.flight()
     link.request_telemetry()
     progress = _ProgressPrinter(say)
@@ -222,9 +223,10 @@ def _fly_with(client, scenario: Scenario, plan: Plan, mission, options: FlyOptio
     return 0
 
 
-def _default_timeout_s(plan: Plan, world: Scenario, time_scale: float) -> float:
-    """Wall seconds: three times the planned flight at cruise speed, plus takeoff and landing."""
-    vehicle_s = 3.0 * plan.length_m / max(world.flight.speed_m_s, 0.1) + 120.0
+def _default_timeout_s(plan: Plan, world: Scenario, time_scale: float, *, legs: int = 1) -> float:
+    """Wall seconds: three times the planned flight at cruise speed (out and back for --end rtl),
+    plus takeoff and landing."""
+    vehicle_s = 3.0 * legs * plan.length_m / max(world.flight.speed_m_s, 0.1) + 120.0
     return vehicle_s / max(time_scale, 1.0) + 30.0
 
 
