@@ -15,9 +15,10 @@ Steps of plan():
    ``RESTART_VIAS``), and stops at the first clear path. ``Plan.restarts`` says how many ran. The
    first run is the paper's algorithm with its settings, so a case it solves (all 11 paper cases)
    gives the same plan as without restarts. Why: on maze-like maps (slalom "zigzag") one HABC run
-   finds a clear path for ~23 % of seeds (topological traps: a long segment across a wall that no
-   one-waypoint move can free), a run with those options for ~53 % (100 seeds), so nine restarts
-   leave ~0.1 % of seeds without a path. HABC never calls the exact planner.
+   finds a clear path for ~20 % of seeds (topological traps: a long segment across a wall that no
+   one-waypoint move can free), a restart run for ~47 % (seeds 100-199: 82 needed restarts, 175
+   restart runs; one seed needed 12), so 15 restarts leave ~0.01 % of seeds without a path, at a
+   cost only where the first run fails (zigzag median ~100 ms). HABC never calls the exact planner.
    A restart run's clear path is then tightened: LAHC (``lahc.refine``, ``TIGHTEN_ITERATIONS``
    iterations, stopping after ``TIGHTEN_PATIENCE`` without progress, from the plan seed's child
    after every restart's) pulls the same waypoints taut, and the result is kept only if exact
@@ -53,7 +54,7 @@ ALGORITHMS = ("habc", "abc", "lahc", "exact")
 MAX_BEES = 100_000
 MAX_CYCLES = 1_000_000
 MAX_WAYPOINTS = 200
-DEFAULT_RESTARTS = 9  # optimiser reruns when the best path is not clear (see step 2)
+DEFAULT_RESTARTS = 15  # optimiser reruns when the best path is not clear (see step 2)
 MAX_RESTARTS = 1000
 RESTART_SELECTION = "feasibility"  # ABC options of the restart runs (abc.ABCParameters)
 RESTART_VIAS = 3
