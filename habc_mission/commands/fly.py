@@ -17,7 +17,7 @@ from ..errors import ClearanceViolation, InputError
 from ..geometry import nearest_obstacle
 from ..planning.plan import Plan, require_feasible
 from ..scenario import Origin, Scenario
-from .plan import add_plan_arguments, run_plan
+from .plan import add_plan_arguments, run_plan, summary
 from .upload import LinkOptions, add_link_arguments, link_options, open_link, upload_mission
 
 DEFAULT_SPEEDUP = 10.0  # of the bundled emulator
@@ -104,6 +104,7 @@ def run(args) -> int:
     options = options_from_args(args)
     scenario, result = run_plan(args)
     require_feasible(result)
+    print(summary(scenario, result, list_waypoints=False))
     return fly_plan(scenario, result, options)
 
 

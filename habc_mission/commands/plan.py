@@ -110,8 +110,8 @@ def write_mission(scenario: Scenario, result: Plan, args, out: Path) -> tuple[Pa
     return write_mission_files(out, mission)
 
 
-def summary(scenario: Scenario, result: Plan) -> str:
-    """A readable multi-line description of a feasible plan."""
+def summary(scenario: Scenario, result: Plan, *, list_waypoints: bool = True) -> str:
+    """A readable multi-line description of a feasible plan (``fly`` leaves out the waypoint list)."""
     name, _ = nearest_obstacle(scenario, result.waypoints)
     seed = "" if result.seed is None else f", seed {result.seed}"
     lines = [
@@ -126,6 +126,8 @@ def summary(scenario: Scenario, result: Plan) -> str:
         + (f", {result.restarts} restart{'s' * (result.restarts != 1)}" if result.restarts else ""),
         f"  waypoints      {len(result.waypoints)} (local metres, x east, y north)",
     ]
+    if not list_waypoints:
+        return "\n".join(lines)
     last = len(result.waypoints) - 1
     for i, (x, y) in enumerate(result.waypoints):
         if SUMMARY_HEAD <= i < last - SUMMARY_TAIL + 1 and last + 1 > SUMMARY_HEAD + SUMMARY_TAIL + 1:
