@@ -91,7 +91,7 @@ def _upload_parser() -> _Parser:
     parser = _Parser(prog="habc upload", add_help=True)
     parser.add_argument("--fence", action="store_true", help="obstacles as FENCE exclusion zones too")
     parser.add_argument("--end", default="land", choices=["land", "rtl", "loiter"])
-    parser.add_argument("--anchor-at-vehicle", action="store_true",
+    parser.add_argument("--anchor-at-home", "--anchor-at-vehicle", dest="anchor_at_vehicle", action="store_true",
                         help="move the map so the case's start is where the vehicle is")
     return parser
 

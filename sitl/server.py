@@ -303,8 +303,19 @@ def write_truth_csv(vehicle: Vehicle, path: str) -> None:
             f.write(format_csv_row(row))
 
 
+def _attach_home_value(argv: list[str]) -> list[str]:
+    """``--home -35.36,149.16,584,353`` as users type it: argparse alone reads the southern
+    latitude as an option, so glue the value on (``--home=-35.36,...``)."""
+    argv = list(argv)
+    for i, word in enumerate(argv[:-1]):
+        if word == "--home" and argv[i + 1].startswith("-"):
+            argv[i:i + 2] = [f"--home={argv[i + 1]}"]
+            break
+    return argv
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    args = build_parser().parse_args(_attach_home_value(sys.argv[1:] if argv is None else argv))
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format="%(asctime)s %(name)s %(message)s")
     if args.speedup <= 0:

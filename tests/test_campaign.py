@@ -235,3 +235,20 @@ def test_the_mavsdk_backend_flies_a_campaign_case():
     assert report.target.endswith(", mavsdk)")
     with pytest.raises(InputError, match="need the pymavlink backend"):
         CampaignSettings(backend="mavsdk", connect="tcp:127.0.0.1:5760")
+
+
+def test_cases_may_be_given_comma_separated_as_bench_takes_them():
+    from habc_mission.commands.campaign import _case_ids
+
+    assert _case_ids(["case1,case7"]) == _case_ids(["case1", "case7"]) == ["case1", "case7"]
+    assert _case_ids(None) is None
+
+
+def test_anchor_at_home_is_the_name_fly_uses_too():
+    from habc_mission import cli
+
+    parser = cli.build_parser()
+    for command in (["campaign"], ["fly", "--scenario", "case1"]):
+        for flag in ("--anchor-at-home", "--anchor-at-vehicle"):
+            args = parser.parse_args(command + [flag])
+            assert getattr(args, "anchor_at_vehicle", getattr(args, "anchor_at_home", None)) is True

@@ -23,7 +23,7 @@ def register(subparsers) -> None:
     parser.add_argument("--scenario", default="paper",
                         help="bundled scenario name or a .toml file (default: paper)")
     parser.add_argument("--cases", nargs="+", metavar="CASE", default=None,
-                        help="case ids to fly, in order (default: every case of the scenario)")
+                        help="case ids to fly, in order, space- or comma-separated (default: every case)")
     parser.add_argument("--connect", default=EMULATOR, metavar="CONN",
                         help="pymavlink connection string of the autopilot, or 'emulator' "
                              "(default: start the bundled emulator)")
@@ -41,7 +41,7 @@ def register(subparsers) -> None:
     parser.add_argument("--seed", type=int, default=1, help="planner seed (default: 1)")
     parser.add_argument("--fence", action="store_true",
                         help="also upload the obstacles as a geofence")
-    parser.add_argument("--anchor-at-vehicle", action="store_true",
+    parser.add_argument("--anchor-at-home", "--anchor-at-vehicle", dest="anchor_at_vehicle", action="store_true",
                         help="real autopilot: put each case's start at the vehicle's position")
     parser.add_argument("--connect-timeout", type=float, default=30.0, metavar="S",
                         help="seconds to wait for the autopilot's heartbeat (default: 30)")
@@ -65,10 +65,17 @@ def run(args: argparse.Namespace) -> int:
         connect_timeout_s=args.connect_timeout,
         flight_timeout_s=args.flight_timeout,
     )
-    campaign = Campaign(args.scenario, cases=args.cases, settings=settings)
+    campaign = Campaign(args.scenario, cases=_case_ids(args.cases), settings=settings)
     report = campaign.run(progress=print)
     paths = report.write(args.out)
     print(report.summary())
     for path in paths:
         print(f"wrote {path}")
     return report.exit_code
+
+
+def _case_ids(values: list[str] | None) -> list[str] | None:
+    """``--cases case1 case7`` and ``--cases case1,case7`` (as ``bench`` takes them) mean the same."""
+    if values is None:
+        return None
+    return [case for value in values for case in value.split(",") if case]

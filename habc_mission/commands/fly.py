@@ -39,7 +39,7 @@ def register(subparsers) -> None:
                         help=f"bundled emulator: simulated seconds per wall second (default {DEFAULT_SPEEDUP:g})")
     parser.add_argument("--autopilot", choices=AUTOPILOTS, default="ardupilot",
                         help="bundled emulator: which autopilot it behaves as (default ardupilot)")
-    parser.add_argument("--anchor-at-home", action="store_true",
+    parser.add_argument("--anchor-at-home", "--anchor-at-vehicle", dest="anchor_at_home", action="store_true",
                         help="put the case's start at the vehicle's home instead of requiring it there")
     parser.add_argument("--home-tolerance", type=float, default=HOME_TOLERANCE_M, metavar="M",
                         help=f"allowed distance of the vehicle's home from the start (default {HOME_TOLERANCE_M:g} m)")

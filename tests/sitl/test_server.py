@@ -208,3 +208,11 @@ def test_a_stalled_emulator_reads_queued_heartbeats_before_time_moves_and_does_n
         thread.join(timeout=2)
         sock.close()
         emu.stop()
+
+
+def test_home_with_a_southern_latitude_is_read_without_an_equals_sign():
+    from sitl.server import _attach_home_value, build_parser
+
+    argv = _attach_home_value(["--home", "-35.36,149.16,584,353", "--speedup", "5"])
+    assert build_parser().parse_args(argv).home == build_parser().parse_args(
+        ["--home=-35.36,149.16,584,353", "--speedup", "5"]).home
