@@ -105,15 +105,20 @@ def write_waypoints(path: str | Path, mission: Mission) -> Path:
     return path
 
 
-def read_waypoint_items(path: str | Path) -> list[MissionItem]:
-    """The items of a QGC WPL 110 file, as they are (frames mapped to their _INT variants)."""
-    path = Path(path)
+def _read_text(path: Path) -> str:
+    """A mission file's text, or an InputError naming the file."""
     try:
-        text = path.read_text(encoding="utf-8")
+        return path.read_text(encoding="utf-8")
     except OSError as error:
         raise InputError(f"{path}: cannot read: {error.strerror or error}") from None
     except UnicodeDecodeError:
         raise InputError(f"{path}: not a text file") from None
+
+
+def read_waypoint_items(path: str | Path) -> list[MissionItem]:
+    """The items of a QGC WPL 110 file, as they are (frames mapped to their _INT variants)."""
+    path = Path(path)
+    text = _read_text(path)
     lines = text.splitlines()
     if not lines or lines[0].strip() != WPL_HEADER:
         first = lines[0].strip()[:40] if lines else ""
@@ -394,12 +399,7 @@ def plan_json_to_mission(document, source: str = "<plan>") -> Mission:
 def read_plan(path: str | Path) -> Mission:
     """A QGroundControl .plan file as a Mission."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as error:
-        raise InputError(f"{path}: cannot read: {error.strerror or error}") from None
-    except UnicodeDecodeError:
-        raise InputError(f"{path}: not a text file") from None
+    text = _read_text(path)
     try:
         document = json.loads(text)
     except json.JSONDecodeError as error:
