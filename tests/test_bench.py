@@ -289,9 +289,10 @@ def test_command_line_runs_and_rejects_bad_input(tmp_path, capsys):
     out = tmp_path / "cli"
     code = cli.main(["bench", "--cases", "case1", "--runs", "1", "--cycles", "5", "--bees", "4",
                      "--algorithms", "habc", "--margin", "0", "scenario", "--shortcut", "on",
-                     "--workers", "1", "--quiet", "--no-figures", "--out", str(out)])
+                     "--restarts", "0", "--workers", "1", "--quiet", "--no-figures", "--out", str(out)])
     assert code == 0
     _, rows = read_csv(out / "results.csv")
+    assert {(r["max_restarts"], r["restarts"]) for r in rows if r["algorithm"] == "habc"} == {("0", "0")}
     assert {r["variant"] for r in rows} == {"margin=0 shortcut=on", "margin=0.2 shortcut=on"}
     meta = json.loads((out / "summary.json").read_text())["meta"]
     assert meta["command"].startswith("habc-mission bench --scenario paper --cases case1")

@@ -166,10 +166,14 @@ def _variant_section(block: dict, scenario, figures: dict[str, str], paper_map: 
     if overall:
         lines += [f"Over all cases ({label}):", ""]
         lines += _table(["algorithm", "mean ratio", "worst ratio", "mean SD / opt", "feasible",
-                         "median time (s)"],
+                         "restarted", "median time (s)"],
                         [[NAMES.get(a, a), _f(o["mean_over_optimum"], 4), _f(o["worst_over_optimum"], 4),
                           _pct(o["mean_sd_over_optimum"], 2), _pct(o["share_feasible"]),
-                          _f(o["median_runtime_s"], 4)] for a, o in overall.items()])
+                          _pct(o["share_restarted"]), _f(o["median_runtime_s"], 4)]
+                         for a, o in overall.items()])
+        lines += ["", "Restarted: share of runs whose first optimiser run ended on a path that was "
+                  "not clear, so plan() ran it again from a spawned seed (`--restarts N`, 0 = the "
+                  "bare algorithm)."]
         lines.append("")
     checks = block["checks"]
     if checks:

@@ -45,6 +45,7 @@ class BenchConfig:
     shortcuts: tuple[bool, ...] = (False, True)
     sweep: tuple[tuple[str, tuple], ...] = ()
     peer_time_s: float | None = None  # None: HABC's median time per plan at the same margin
+    max_restarts: int | None = None  # plan()'s reruns when a path is not clear; None = its default
 
     def __post_init__(self):
         if self.runs < 1:
@@ -104,13 +105,14 @@ def build_tasks(config: BenchConfig, *, peers: bool = False,
                             seed=derive_seed(config.seed, name, case, algorithm, run, margin),
                             margin_m=margin, shortcuts=config.shortcuts, overrides=combo,
                             time_limit_s=(peer_time_s or {}).get(margin) if peers else None,
-                            **settings))
+                            max_restarts=config.max_restarts, **settings))
         if not peers:
             for case in config.cases:
                 tasks.append(Task(scenario=name, case=case, algorithm="exact", run=0,
                                   seed=derive_seed(config.seed, name, case, "exact", 0, margin),
                                   margin_m=margin, shortcuts=config.shortcuts, bees=config.bees,
-                                  cycles=config.cycles, waypoints=config.waypoints, lp=config.lp))
+                                  cycles=config.cycles, waypoints=config.waypoints, lp=config.lp,
+                                  max_restarts=config.max_restarts))
     return tasks
 
 
@@ -232,11 +234,12 @@ def _pending(tasks: list[Task], done: dict) -> list[Task]:
     for task in tasks:
         recorded = [done.get(k) for k in task.keys()]
         for row in filter(None, recorded):
-            expected = (task.seed, task.bees, task.cycles, task.waypoints, task.lp)
-            found = (row["seed"], row["bees"], row["cycles"], row["waypoints"], row["lp"])
+            expected = (task.seed, task.bees, task.cycles, task.waypoints, task.lp, task.max_restarts)
+            found = (row["seed"], row["bees"], row["cycles"], row["waypoints"], row["lp"],
+                     row["max_restarts"])
             if found != expected and task.algorithm != "exact":
                 raise InputError(f"--resume: results.csv has {task.case} {task.algorithm} run "
-                                 f"{task.run} with seed/bees/cycles/waypoints/lp {found}, this bench "
+                                 f"{task.run} with seed/bees/cycles/waypoints/lp/restarts {found}, this bench "
                                  f"asks for {expected}; use the same options or another --out")
         if not all(recorded):
             missing = tuple(s for s, r in zip(task.shortcuts, recorded) if r is None)
@@ -344,7 +347,7 @@ def _meta(config: BenchConfig, command, executor, slots, executed, total, wall, 
     return {
         "scenario": config.scenario.name, "cases": list(config.cases),
         "algorithms": config.all_algorithms, "runs": config.runs, "bees": config.bees,
-        "cycles": config.cycles, "waypoints": config.waypoints, "lp": config.lp, "seed": config.seed,
+        "cycles": config.cycles, "waypoints": config.waypoints, "lp": config.lp, "seed": config.seed, "max_restarts": config.max_restarts,
         "margins_m": list(config.margins_m), "shortcuts": list(config.shortcuts),
         "sweep": {name: list(values) for name, values in config.sweep},
         "command": command, "executor": executor, "slots": slots, "executed": executed,

@@ -40,6 +40,7 @@ def group_stats(rows: list[dict], optimum_m: float | None) -> dict:
         "sd_m": float(lengths.std(ddof=1)) if lengths.size > 1 else (0.0 if lengths.size else math.nan),
         "median_runtime_s": float(np.median(runtimes)) if n else math.nan,
         "median_cycles_to_converge": float(np.median(converge)) if converge else None,
+        "share_restarted": sum(1 for r in rows if r.get("restarts")) / n if n else math.nan,
     }
     unshortened = [r["unshortened_length_m"] for r in rows if r["feasible"]]
     stats["mean_unshortened_m"] = float(np.mean(unshortened)) if unshortened else math.nan
@@ -119,6 +120,8 @@ def overall(block: dict, algorithms: list[str]) -> dict:
             "worst_over_optimum": float(np.max(ratios)) if ratios else math.nan,
             "mean_sd_over_optimum": float(np.mean(sds)) if sds else math.nan,
             "share_feasible": sum(g["feasible"] for g in groups) / runs if runs else math.nan,
+            "share_restarted": sum(g["share_restarted"] * g["runs"] for g in groups) / runs
+            if runs else math.nan,
             "median_runtime_s": float(np.median([g["median_runtime_s"] for g in groups])),
         }
     return result

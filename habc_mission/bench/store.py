@@ -14,7 +14,8 @@ from .tasks import COLUMNS
 
 Key = tuple[str, str, str, int]  # case, algorithm, variant label, run
 
-_INTS = ("run", "seed", "cycles_to_converge", "bees", "cycles", "waypoints")
+_INTS = ("run", "seed", "cycles_to_converge", "bees", "cycles", "waypoints", "restarts",
+         "max_restarts")
 _FLOATS = ("length_m", "runtime_s", "unshortened_length_m", "margin_m", "lp", "time_limit_s")
 _BOOLS = ("feasible", "shortcut")
 

@@ -31,7 +31,7 @@ TRACE_POINTS = 101  # convergence curves are kept at this many cycles for the fi
 
 COLUMNS = ("scenario", "case", "algorithm", "variant", "run", "seed", "length_m", "feasible",
            "runtime_s", "cycles_to_converge", "unshortened_length_m", "margin_m", "shortcut",
-           "bees", "cycles", "waypoints", "lp", "time_limit_s")
+           "bees", "cycles", "waypoints", "lp", "time_limit_s", "restarts", "max_restarts")
 
 
 def derive_seed(base_seed: int, scenario: str, case: str, algorithm: str, run: int,
@@ -82,6 +82,7 @@ class Task:
     lp: float
     overrides: tuple[tuple[str, float | int], ...] = ()
     time_limit_s: float | None = None  # peers only: wall time per plan
+    max_restarts: int | None = None  # plan()'s reruns after a path that is not clear; None = its default
 
     def variant(self, shortcut: bool) -> Variant:
         return Variant(self.margin_m, shortcut, self.overrides)
@@ -124,6 +125,7 @@ def run_task(planner: Planner, scenario: Scenario, task: Task) -> RunResult:
             "unshortened_length_m": plan.unshortened_length_m, "margin_m": task.margin_m,
             "shortcut": shortcut, "bees": task.bees, "cycles": task.cycles,
             "waypoints": task.waypoints, "lp": task.lp, "time_limit_s": task.time_limit_s,
+            "restarts": int(getattr(plan, "restarts", 0)), "max_restarts": task.max_restarts,
         }
         result.rows.append(row)
         result.traces.append({"case": task.case, "algorithm": task.algorithm,
@@ -141,7 +143,8 @@ def _call_planner(planner: Planner, scenario: Scenario, task: Task):
                          time_limit_s=task.time_limit_s or 0.1, seed=task.seed)
     settings = PlannerSettings(algorithm=task.algorithm, bees=task.bees, cycles=task.cycles,
                                waypoints=task.waypoints, shortcut=False, margin_m=task.margin_m,
-                               lp=task.lp)
+                               lp=task.lp, **({} if task.max_restarts is None
+                                              else {"restarts": task.max_restarts}))
     return planner(scenario, task.case, settings, task.seed)
 
 

@@ -28,6 +28,9 @@ def register(subparsers) -> None:
     p.add_argument("--cycles", type=int, default=500, help="cycles per run (default 500)")
     p.add_argument("--waypoints", type=int, default=None, help="intermediate waypoints (default: the planner's)")
     p.add_argument("--lp", type=float, default=0.03, help="HABC: LAHC probability per cycle (default 0.03)")
+    p.add_argument("--restarts", type=int, default=None, metavar="N",
+                   help="plan()'s reruns when a run's path is not clear (default: the planner's; "
+                        "0 = the bare algorithm, as in the paper)")
     p.add_argument("--seed", type=int, default=0, help="base seed; each run's seed derives from it (default 0)")
     p.add_argument("--margin", nargs="+", default=["0", "scenario"], metavar="M",
                    help="safety margins in metres, or 'scenario' (default: 0 scenario; 0 is the "
@@ -122,7 +125,7 @@ def run(args: argparse.Namespace) -> int:
         runs=args.runs, bees=args.bees, cycles=args.cycles, waypoints=args.waypoints, lp=args.lp,
         seed=args.seed, margins_m=parse_margins(args.margin, scenario),
         shortcuts={"on": (True,), "off": (False,), "both": (False, True)}[args.shortcut],
-        sweep=parse_sweep(args.sweep), peer_time_s=args.peer_time)
+        sweep=parse_sweep(args.sweep), peer_time_s=args.peer_time, max_restarts=args.restarts)
     _check_settings(config)
     try:
         outcome = run_bench(config, args.out, executor=args.executor, workers=args.workers,
@@ -149,6 +152,8 @@ def _command_line(args: argparse.Namespace) -> str:
              "--shortcut", args.shortcut]
     if args.waypoints is not None:
         parts += ["--waypoints", str(args.waypoints)]
+    if args.restarts is not None:
+        parts += ["--restarts", str(args.restarts)]
     if args.lp != 0.03:
         parts += ["--lp", f"{args.lp:g}"]
     for sweep in args.sweep:
@@ -171,6 +176,7 @@ def _check_settings(config) -> None:
         values = {"bees": config.bees, "cycles": config.cycles, "waypoints": config.waypoints,
                   "lp": config.lp, **dict(combo)}
         for algorithm in config.optimisers or ("habc",):
-            PlannerSettings(algorithm=algorithm, margin_m=config.margins_m[0], **values)
+            restarts = {} if config.max_restarts is None else {"restarts": config.max_restarts}
+            PlannerSettings(algorithm=algorithm, margin_m=config.margins_m[0], **values, **restarts)
     if config.peer_time_s is not None and not config.peer_time_s > 0:
         raise InputError(f"--peer-time must be > 0 seconds, got {config.peer_time_s}")
