@@ -8,6 +8,7 @@ import socket
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 
@@ -89,6 +90,11 @@ def test_tlog_records_both_directions(tmp_path):
         stamps.append(msg._timestamp)
     assert types.count("HEARTBEAT") >= 3 and "COMMAND_LONG" in types and "COMMAND_ACK" in types
     assert stamps == sorted(stamps) and stamps[-1] - stamps[0] == pytest.approx(3.0, abs=0.2)
+    # The tool users read tlogs with, as a separate program.
+    mavlogdump = Path(sys.executable).with_name("mavlogdump.py")
+    dump = subprocess.run([sys.executable, str(mavlogdump), "--types", "COMMAND_ACK", str(path)],
+                          capture_output=True, text=True, timeout=60)
+    assert dump.returncode == 0 and "COMMAND_ACK" in dump.stdout and "31999" in dump.stdout
 
 
 def test_reset_vehicle_moves_home_and_disarms():
