@@ -19,7 +19,7 @@ from habc_mission.scenario import bundled_scenarios, load_scenario
 REPO = Path(__file__).resolve().parents[1]
 DOCKER = REPO / "docker"
 COMPOSE = DOCKER / "compose.yaml"
-DOC = REPO / "docs" / "ground-station.md"
+DOC = REPO / "README.md"
 
 
 def parse_dockerfile(path: Path) -> list[tuple[str, str]]:
@@ -199,20 +199,24 @@ def test_px4_image_runs_sih():
 
 
 def shell_lines(markdown: str) -> list[str]:
-    """The command lines of the ```bash blocks, comments dropped."""
-    lines, inside = [], False
+    """The command lines of the ```bash blocks, comments dropped, continuation lines joined."""
+    lines, inside, pending = [], False, ""
     for raw in markdown.splitlines():
         if raw.startswith("```"):
             inside = raw.strip() == "```bash"
             continue
         line = raw.split("#")[0].strip() if inside else ""
+        if line.endswith("\\"):
+            pending += line[:-1] + " "
+            continue
+        line, pending = (pending + line).strip(), ""
         if line:
             lines.append(line)
     return lines
 
 
 def test_documented_docker_and_cli_commands_exist(compose, parser):
-    """The commands docs/ground-station.md tells users to run name real files, services and options."""
+    """The commands the README tells users to run name real files, services and options."""
     lines = shell_lines(DOC.read_text())
     docker_lines = [line for line in lines if line.startswith("docker ")]
     assert len(docker_lines) >= 5
