@@ -433,13 +433,19 @@ class MissionProtocol:
 
     # ------------------------------------------------------------------ download
 
-    def _on_request_list(self, msg: Any, link: Any) -> None:
-        mission_type = _mission_type(msg)
+    def _refuse_download(self, msg: Any, link: Any, mission_type: int) -> bool:
+        """Answer a read that cannot be served (unknown type, or mid-upload); True if refused."""
         if mission_type not in MISSION_TYPES:
             self._ack(link, msg, _C.MAV_MISSION_UNSUPPORTED, mission_type)
-            return
+            return True
         if self._upload is not None:
             self._ack(link, msg, _C.MAV_MISSION_DENIED, mission_type)  # ArduPilot: no reads mid-upload
+            return True
+        return False
+
+    def _on_request_list(self, msg: Any, link: Any) -> None:
+        mission_type = _mission_type(msg)
+        if self._refuse_download(msg, link, mission_type):
             return
         snapshot = self._download_items(mission_type)
         self._downloads[self._session_key(msg, link, mission_type)] = _Download(snapshot, self._now())
@@ -448,11 +454,7 @@ class MissionProtocol:
 
     def _on_request(self, msg: Any, link: Any) -> None:
         mission_type = _mission_type(msg)
-        if mission_type not in MISSION_TYPES:
-            self._ack(link, msg, _C.MAV_MISSION_UNSUPPORTED, mission_type)
-            return
-        if self._upload is not None:
-            self._ack(link, msg, _C.MAV_MISSION_DENIED, mission_type)
+        if self._refuse_download(msg, link, mission_type):
             return
         session = self._downloads.get(self._session_key(msg, link, mission_type))
         if session is not None:
