@@ -31,8 +31,6 @@ class ObstacleField:
     names: tuple[str, ...]
     inflated: tuple[BaseGeometry, ...]  # per obstacle, prepared
     blocked: BaseGeometry  # union of ``inflated``, prepared
-    bounds_min: np.ndarray
-    bounds_max: np.ndarray
 
 
 @lru_cache(maxsize=64)
@@ -43,9 +41,7 @@ def obstacle_field(scenario: Scenario, margin_m: float) -> ObstacleField:
     for geometry in inflated + (blocked,):
         shapely.prepare(geometry)
     return ObstacleField(margin_m=float(margin_m), names=tuple(o.name for o in scenario.obstacles),
-                         inflated=inflated, blocked=blocked,
-                         bounds_min=np.asarray(scenario.bounds_min, dtype=float),
-                         bounds_max=np.asarray(scenario.bounds_max, dtype=float))
+                         inflated=inflated, blocked=blocked)
 
 
 def as_points(points) -> np.ndarray:

@@ -15,8 +15,7 @@ import argparse
 import statistics
 import time
 
-import numpy as np
-
+from habc_mission.geometry import path_length_m
 from habc_mission.planning.exact import shortest_path
 from habc_mission.planning.plan import PlannerSettings, plan
 from habc_mission.scenario import load_scenario, bundled_scenarios
@@ -36,9 +35,10 @@ def main() -> None:
     ap.add_argument("--scenario", default="paper", help="comma-separated bundled names, or all")
     ap.add_argument("--restarts", type=int, default=None, help="default: PlannerSettings' default")
     args = ap.parse_args()
-    names = list(bundled_scenarios()) if args.scenario == "all" else args.scenario.split(",")
+    bundled = bundled_scenarios()
+    names = list(bundled) if args.scenario == "all" else args.scenario.split(",")
     for name in names:
-        bench(load_scenario(bundled_scenarios()[name]), args)
+        bench(load_scenario(bundled[name]), args)
 
 
 def bench(scenario, args) -> None:
@@ -51,7 +51,7 @@ def bench(scenario, args) -> None:
     runtimes, cpu_times, excesses, feasible_total, runs = [], [], [], 0, 0
     for case in cases:
         exact = shortest_path(scenario, case, margin)
-        optimum = float(np.sum(np.linalg.norm(np.diff(exact, axis=0), axis=1)))
+        optimum = path_length_m(exact)
         lengths, times, cpus, restarts, ok = [], [], [], [], 0
         for seed in range(args.first_seed, args.first_seed + args.seeds):
             began, cpu = time.perf_counter(), time.process_time()
