@@ -709,10 +709,7 @@ class Vehicle:
             action = int(self.params["GF_ACTION"])
             target = {0: None, 1: None, 2: "AUTO.LOITER", 3: "AUTO.RTL", 4: "TERMINATE",
                       5: "AUTO.LAND"}.get(action)
-        if target == "TERMINATE":
-            self.disarm("flight termination")
-        elif target is not None and self.set_mode(target) != commands.ACCEPTED:
-            self.set_mode(self.personality.mode_names["land"])
+        self._failsafe_action(target)
         self.send_all(self.fence_status_message())
 
     def fence_status_message(self):
@@ -744,7 +741,13 @@ class Vehicle:
         self.failsafe = "gcs"
         self.statustext(M.MAV_SEVERITY_CRITICAL, "GCS Failsafe" if self.personality.name == "ardupilot"
                         else "Connection to ground station lost")
-        if self.set_mode(action) != commands.ACCEPTED:
+        self._failsafe_action(action)
+
+    def _failsafe_action(self, target: str | None) -> None:
+        """Run a failsafe's action: a mode (LAND if that mode refuses), TERMINATE, or None."""
+        if target == "TERMINATE":
+            self.disarm("flight termination")
+        elif target is not None and self.set_mode(target) != commands.ACCEPTED:
             self.set_mode(self.personality.mode_names["land"])
 
     def _check_battery(self, dt: float) -> None:
@@ -778,12 +781,8 @@ class Vehicle:
                 return
             self.statustext(M.MAV_SEVERITY_CRITICAL, "Critical battery level! Landing advised")
             target = {2: "AUTO.LAND", 3: "AUTO.RTL"}.get(int(p["COM_LOW_BAT_ACT"]))
-        if not self.armed or self.landed or target is None:
-            return
-        if target == "TERMINATE":
-            self.disarm("flight termination")
-        elif self.set_mode(target) != commands.ACCEPTED:
-            self.set_mode(self.personality.mode_names["land"])
+        if self.armed and not self.landed:
+            self._failsafe_action(target)
 
     def _drain_battery(self, dt: float) -> None:
         if not self.armed:
