@@ -87,7 +87,7 @@ from .errors import InputError, NoPathError
 from .geometry import first_conflict, path_is_clear
 from .link.items import FENCE, MissionItem
 from .planning.plan import Plan
-from .scenario import Case, Obstacle, Origin, Scenario
+from .scenario import Case, Obstacle, Origin, Scenario, inflation_reach_m
 
 AUTOPILOTS = ("ardupilot", "px4")
 ENDINGS = ("land", "rtl", "loiter")
@@ -576,9 +576,8 @@ def fence_polygon(obstacle: Obstacle, margin_m: float, max_vertices: int = FENCE
     n-gon of a convex obstacle, else a simplified-and-regrown offset."""
     inflated = obstacle.inflated(margin_m)
     target = inflated.buffer(-1e-9) if margin_m > 0 else inflated
-    # Offset by the inflation's own reach (Obstacle.inflated may buffer slightly more than margin_m).
-    reach = float(np.max(shapely.distance(obstacle.geometry.exterior, shapely.points(
-        np.asarray(inflated.exterior.coords))))) if margin_m > 0 else 0.0
+    # Offset by the inflation's own reach (Obstacle.inflated buffers slightly more than margin_m).
+    reach = inflation_reach_m(margin_m)
     candidate = obstacle.geometry.buffer(reach, join_style="mitre", mitre_limit=_FENCE_MITRE_LIMIT) \
         if margin_m > 0 else obstacle.geometry
     if _vertex_count(candidate) <= max_vertices and candidate.contains(target):
