@@ -130,26 +130,27 @@ def log_position(rec, t_s: float, x_m: float, y_m: float) -> None:
     rec.log("/world/track", rr.Points2D([[x_m, y_m]], colors=[_TRACK_RGB], radii=[0.05]))
 
 
-def log_clearance(rec, t_s, clearance_m) -> None:
-    """Clearance to the nearest obstacle over ``sim_time`` (arrays, or one sample)."""
+def _send_scalars(rec, entity: str, t_s, values) -> tuple[np.ndarray, np.ndarray]:
+    """Send a scalar series over ``sim_time`` (arrays, or one sample; nothing when empty) and
+    return it as 1-d float arrays."""
     rr = _rerun()
     t = np.atleast_1d(np.asarray(t_s, float))
-    c = np.atleast_1d(np.asarray(clearance_m, float))
-    if len(t) == 0:
-        return
-    rec.send_columns("/plots/clearance", indexes=[rr.TimeColumn(TIMELINE, duration=t)],
-                     columns=rr.Scalars.columns(scalars=c))
+    v = np.atleast_1d(np.asarray(values, float))
+    if len(t):
+        rec.send_columns(entity, indexes=[rr.TimeColumn(TIMELINE, duration=t)],
+                         columns=rr.Scalars.columns(scalars=v))
+    return t, v
+
+
+def log_clearance(rec, t_s, clearance_m) -> None:
+    """Clearance to the nearest obstacle over ``sim_time`` (arrays, or one sample)."""
+    _send_scalars(rec, "/plots/clearance", t_s, clearance_m)
 
 
 def log_progress(rec, t_s, seq, *, total: int | None = None) -> None:
     """The current mission item over ``sim_time`` (arrays, or one sample), and a log line per change."""
     rr = _rerun()
-    t = np.atleast_1d(np.asarray(t_s, float))
-    s = np.atleast_1d(np.asarray(seq, float))
-    if len(t) == 0:
-        return
-    rec.send_columns("/plots/mission_item", indexes=[rr.TimeColumn(TIMELINE, duration=t)],
-                     columns=rr.Scalars.columns(scalars=s))
+    t, s = _send_scalars(rec, "/plots/mission_item", t_s, seq)
     previous = None
     for time_s, item in zip(t, s):
         if item != previous:
