@@ -28,8 +28,6 @@ from sitl.faults import FaultConfig, FaultInjector, LinkFaultConfig, add_fault_a
 from sitl.signing import VehicleSigning, key_from_file
 from sitl.tlog import TlogWriter
 from sitl.transport import Transport, parse_endpoint
-from sitl.truth import COLUMNS as TRUTH_COLUMNS
-from sitl.truth import format_csv_row
 from sitl.vehicle import Environment, Vehicle
 
 log = logging.getLogger(__name__)
@@ -188,9 +186,13 @@ class Emulator:
 
     def _attach_new_links(self) -> None:
         for link in self.transport.links:
-            if id(link) not in self._known_links:
-                self._known_links.add(id(link))
-                self.vehicle.telemetry.attach(link)
+            self._attach(link)
+
+    def _attach(self, link) -> None:
+        """Give a link seen for the first time its telemetry streams."""
+        if id(link) not in self._known_links:
+            self._known_links.add(id(link))
+            self.vehicle.telemetry.attach(link)
 
     def _poll(self, timeout_s: float) -> int:
         ready = self.transport.poll(timeout_s, self._on_message)
@@ -204,9 +206,7 @@ class Emulator:
                 return
 
     def _on_message(self, msg, link) -> None:
-        if id(link) not in self._known_links:
-            self._known_links.add(id(link))
-            self.vehicle.telemetry.attach(link)
+        self._attach(link)
         self.vehicle.handle(msg, link)
 
     def _tick(self) -> None:
@@ -293,14 +293,6 @@ def _reliability_options(args) -> dict:
     up, down = faults_from_args(args)
     key = key_from_file(args.signing_key_file) if args.signing_key_file else None
     return {"faults_up": up, "faults_down": down, "signing_key": key}
-
-
-def write_truth_csv(vehicle: Vehicle, path: str) -> None:
-    """The ground-truth rows still held in memory (the last hour; ``--truth-csv`` streams them all)."""
-    with open(path, "w") as f:
-        f.write(",".join(TRUTH_COLUMNS) + "\n")
-        for row in vehicle.truth_track:
-            f.write(format_csv_row(row))
 
 
 def _attach_home_value(argv: list[str]) -> list[str]:
