@@ -157,10 +157,6 @@ class LinkFaultConfig:
     down: FaultConfig = FaultConfig()
     seed: int = 0
 
-    @classmethod
-    def both(cls, config: FaultConfig, *, seed: int = 0) -> "LinkFaultConfig":
-        return cls(up=config, down=config, seed=seed)
-
     @property
     def active(self) -> bool:
         return self.up.active or self.down.active

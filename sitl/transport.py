@@ -150,7 +150,6 @@ class Transport:
         self._clients: dict[socket.socket, _TcpClient] = {}
         self._udp: dict[socket.socket, tuple[Link, tuple[str, int]]] = {}
         self.tcp_port: int | None = None
-        self._count = 0
         self.on_new_link: Callable[[Link], None] | None = None  # e.g. fault injection, signing
 
     # -- set-up ------------------------------------------------------------------------------------
@@ -233,7 +232,6 @@ class Transport:
             return
         conn.setblocking(False)
         conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        self._count += 1
         client = _TcpClient(conn, self._new_link, f"tcp:{addr[0]}:{addr[1]}")
         self._clients[conn] = client
         self._sel.register(conn, selectors.EVENT_READ, "tcp")
