@@ -237,12 +237,7 @@ def fly_uploaded(client, scenario: Scenario, plan, mission, *, timeout_s: float,
     False, not an exception."""
     from .geometry import nearest_obstacle
     from .link.flight import Guard, fly_mission
-    from .mission import geodetic_to_local
     from .verify import Track, verify_track
-
-    def to_local(lat_deg, lon_deg):
-        x, y = geodetic_to_local(lat_deg, lon_deg, scenario.origin)
-        return float(x), float(y)
 
     margin = api.verify_margin(plan, verify_margin_m)
     live_guard = None
@@ -261,7 +256,8 @@ def fly_uploaded(client, scenario: Scenario, plan, mission, *, timeout_s: float,
             name, clearance = nearest_obstacle(scenario, [(p.x_m, p.y_m)])
             progress(f"{p}, clearance {clearance:.2f} m to {name}")
 
-    flight = fly_mission(link, items=list(mission.items), to_local=to_local,
+    flight = fly_mission(link, items=list(mission.items),
+                         to_local=lambda lat_deg, lon_deg: api.geodetic_to_local_xy(scenario, lat_deg, lon_deg),
                          altitude_m=scenario.flight.altitude_m, timeout_s=timeout_s,
                          guard=live_guard, on_progress=on_progress, end=end)
     track = Track(t_s=flight.t_s, x_m=flight.x_m, y_m=flight.y_m, alt_m=flight.alt_m)
