@@ -31,12 +31,11 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 from sitl import personality as personalities
 from sitl.clock import SimClock
 from sitl.mission_protocol import item_from_message
-from sitl.mission_store import FENCE, MISSION, RALLY, validate_list
+from sitl.mission_store import MISSION, MISSION_TYPES, validate_list
 from sitl.transport import Link
 from sitl.vehicle import Vehicle
 
 M = mavlink2
-MISSION_TYPES = (MISSION, FENCE, RALLY)
 GCS_IDS = ((255, 190), (254, 190))  # two ground stations (the second uploader)
 
 
