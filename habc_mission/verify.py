@@ -30,6 +30,7 @@ import shapely
 from shapely.geometry import LineString, Point
 
 from .errors import ClearanceViolation, InputError
+from .geometry import clearances_m
 from .mission import FLIGHT_MARGIN_FRACTION, geodetic_to_local, scale_plan, scale_scenario
 from .planning.plan import Plan
 from .scenario import Origin, Scenario
@@ -153,11 +154,7 @@ class FlightReport:
 
 def clearance_series_m(scenario: Scenario, track: Track) -> np.ndarray:
     """(n,) distance of each track sample to the nearest obstacle (not inflated); inf if none."""
-    points = shapely.points(track.xy)
-    best = np.full(len(track), np.inf)
-    for obstacle in scenario.obstacles:
-        best = np.minimum(best, shapely.distance(obstacle.geometry, points))
-    return best
+    return clearances_m(scenario, track.xy)
 
 
 def cross_track_m(waypoints, track: Track) -> np.ndarray:
