@@ -17,6 +17,7 @@ from typing import Callable
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from sitl import commands
+from sitl.fence import Fence
 from sitl.mission_protocol import BEHAVIOURS, MissionProtocol
 from sitl.mission_store import FENCE, MissionStore
 from sitl.modes import MODE_CLASSES, AutoMode, GuidedMode, HoldMode, Mode, TakeoffMode
@@ -580,7 +581,7 @@ class Vehicle:
             self._mission_version = self.store.version
             self.busy_until_s = now + self.busy_after_change_s
         if not self.home_set and self.position_ready:
-            self.set_home(*self.geodetic())
+            self.set_home_here()
             self.statustext(M.MAV_SEVERITY_INFO, "EKF3 IMU0 is using GPS" if self.personality.name ==
                             "ardupilot" else "home set")
         if (self.personality.name == "ardupilot" and not self.armed and not self.prearm_ok()
@@ -667,10 +668,7 @@ class Vehicle:
             elif self.personality.name == "px4" and self.params["GF_MAX_VER_DIST"] > 0:
                 alt_max = self.params["GF_MAX_VER_DIST"]
             use_items = self.personality.name == "px4" or int(self.params["FENCE_TYPE"]) & 4
-            self._fence = self.store.fence(alt_max_m=alt_max) if use_items else None
-            if self._fence is None:
-                from sitl.fence import Fence
-                self._fence = Fence.build(alt_max_m=alt_max)
+            self._fence = self.store.fence(alt_max_m=alt_max) if use_items else Fence.build(alt_max_m=alt_max)
         return self._fence
 
     def _home_circle_breach(self) -> str | None:
