@@ -133,5 +133,4 @@ def mission_items(emu, legs_ne: list[tuple[float, float]], *, alt_m: float = 10.
     if land:
         n, e = legs_ne[-1]
         specs.append(at(n, e, M.MAV_CMD_NAV_LAND, 0.0))
-    items = [MissionItem(seq=i, **s) for i, s in enumerate(specs)]
-    return [items[0].__class__(**{**items[0].__dict__, "current": 1})] + items[1:]
+    return [MissionItem(seq=i, current=int(i == 0), **s) for i, s in enumerate(specs)]
