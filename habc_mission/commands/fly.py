@@ -17,13 +17,12 @@ from ..errors import ClearanceViolation, InputError
 from ..geometry import nearest_obstacle
 from ..planning.plan import Plan, require_feasible
 from ..scenario import Origin, Scenario
-from .plan import add_plan_arguments, run_plan, summary
+from .plan import AUTOPILOTS, add_plan_arguments, run_plan, summary
 from .upload import LinkOptions, add_link_arguments, link_options, open_link, upload_mission
 
 DEFAULT_SPEEDUP = 10.0  # of the bundled emulator
 HOME_TOLERANCE_M = 2.0  # vehicle home vs the case's start (GNSS home is rarely better than ~1 m)
 ENDINGS = ("land", "rtl", "loiter")
-AUTOPILOTS = ("ardupilot", "px4")
 
 
 def register(subparsers) -> None:
@@ -56,7 +55,7 @@ def register(subparsers) -> None:
 
 
 def add_mission_arguments(parser) -> None:
-    """--end, --scale, --fence (shared with `plan --upload`)."""
+    """--end, --scale, --fence (`plan` has its own, see upload.add_plan_upload_arguments)."""
     parser.add_argument("--end", choices=ENDINGS, default="land",
                         help="how the mission ends: land at the goal (default), rtl (fly the planned path back "
                              "to the start, then return to launch there: RTL alone flies straight home through "

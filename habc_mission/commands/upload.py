@@ -98,11 +98,12 @@ def add_plan_upload_arguments(parser: argparse.ArgumentParser) -> None:
                        help="upload the planned mission to the vehicle at CONN and verify it "
                             "(udpin:0.0.0.0:14550, tcp:127.0.0.1:5760, ...)")
     group.add_argument("--fence", action="store_true",
-                       help="with --upload: also the inflated obstacles as exclusion fences, the bounds as inclusion")
+                       help="with --upload or --out: also the inflated obstacles as exclusion fences, "
+                            "the bounds as inclusion")
     group.add_argument("--end", choices=("land", "rtl", "loiter"), default="land",
-                       help="with --upload: how the mission ends (default land at the goal)")
+                       help="with --upload or --out: how the mission ends (default land at the goal)")
     group.add_argument("--scale", type=float, default=1.0, metavar="K",
-                       help="with --upload: fly the map K times larger")
+                       help="with --upload or --out: fly the map K times larger")
     group.add_argument("--backend", choices=BACKENDS, default="pymavlink", help="with --upload: client library")
     group.add_argument("--signing-key-file", metavar="FILE", help="with --upload: MAVLink 2 signing passphrase file")
     group.add_argument("--connect-timeout", type=float, default=DEFAULT_CONNECT_TIMEOUT_S, metavar="S",
