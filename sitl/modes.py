@@ -150,9 +150,9 @@ class ReturnToLaunch:
             self._next(v, "loiter", Hold(v, self.piece.end))
         elif self.phase == "loiter" and v.now() - self.phase_start >= lim.rtl_loiter_s:
             final = lim.rtl_descend_alt_m
-            if v.personality.name == "px4" and final < self.return_alt_m:
-                self._next(v, "descend", Fly(v, (home[0], home[1], home[2] - final), v_start=0.0))
-            elif v.personality.name == "ardupilot" and final > 0.0:
+            # PX4 descends to RTL_DESCEND_ALT when below the return altitude; ArduPilot to RTL_ALT_FINAL > 0.
+            descend = final < self.return_alt_m if v.personality.name == "px4" else final > 0.0
+            if descend:
                 self._next(v, "descend", Fly(v, (home[0], home[1], home[2] - final), v_start=0.0))
             else:
                 self._next(v, "land", Land(v, (home[0], home[1], v.state.d_m)))

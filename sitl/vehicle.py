@@ -410,9 +410,7 @@ class Vehicle:
             n, e, d = geodetic_to_ned(msg.lat_int / 1e7, msg.lon_int / 1e7, alt, self.origin)
             self.mode.goto((n, e, d))
         elif not mask & M.POSITION_TARGET_TYPEMASK_VX_IGNORE:
-            vel = (msg.vx, msg.vy, msg.vz)
-            if all(math.isfinite(x) for x in vel) and not self.landed:
-                self.mode.velocity(vel, self.now() + 3.0)
+            self._velocity_setpoint(msg)
 
     def _on_position_target_local(self, msg, link) -> None:
         if not self._accepts_setpoints():
@@ -424,9 +422,13 @@ class Vehicle:
             if all(math.isfinite(x) for x in (msg.x, msg.y, msg.z)):
                 self.mode.goto((msg.x, msg.y, msg.z))
         elif not mask & M.POSITION_TARGET_TYPEMASK_VX_IGNORE:
-            vel = (msg.vx, msg.vy, msg.vz)
-            if all(math.isfinite(x) for x in vel) and not self.landed:
-                self.mode.velocity(vel, self.now() + 3.0)
+            self._velocity_setpoint(msg)
+
+    def _velocity_setpoint(self, msg) -> None:
+        """A SET_POSITION_TARGET_* velocity, held for 3 s unless repeated."""
+        vel = (msg.vx, msg.vy, msg.vz)
+        if all(math.isfinite(x) for x in vel) and not self.landed:
+            self.mode.velocity(vel, self.now() + 3.0)
 
     # -- actions (commands call these) ------------------------------------------------------------
     def arm(self, *, force: bool = False) -> int:
