@@ -18,11 +18,11 @@ from ..geometry import nearest_obstacle
 from ..planning.plan import Plan, require_feasible
 from ..scenario import Origin, Scenario
 from .plan import AUTOPILOTS, add_plan_arguments, run_plan, summary
-from .upload import LinkOptions, add_link_arguments, link_options, open_link, upload_mission
+from .upload import LinkOptions, add_link_arguments, add_mission_arguments, link_options, open_link, \
+    upload_mission
 
 DEFAULT_SPEEDUP = 10.0  # of the bundled emulator
 HOME_TOLERANCE_M = 2.0  # vehicle home vs the case's start (GNSS home is rarely better than ~1 m)
-ENDINGS = ("land", "rtl", "loiter")
 
 
 def register(subparsers) -> None:
@@ -52,18 +52,6 @@ def register(subparsers) -> None:
     parser.add_argument("--spawn", action="store_true", help="open the rerun viewer (needs a display)")
     parser.add_argument("--out", metavar="DIR", help="write mission.plan, mission.waypoints and flight.png")
     parser.set_defaults(func=run)
-
-
-def add_mission_arguments(parser) -> None:
-    """--end, --scale, --fence (`plan` has its own, see upload.add_plan_upload_arguments)."""
-    parser.add_argument("--end", choices=ENDINGS, default="land",
-                        help="how the mission ends: land at the goal (default), rtl (fly the planned path back "
-                             "to the start, then return to launch there: RTL alone flies straight home through "
-                             "obstacles), or loiter at the goal")
-    parser.add_argument("--scale", type=float, default=1.0, metavar="K",
-                        help="fly the map K times larger (the paper's map is a 12 m room)")
-    parser.add_argument("--fence", action="store_true",
-                        help="also upload the inflated obstacles as exclusion fences and the bounds as inclusion")
 
 
 @dataclass(frozen=True)

@@ -12,6 +12,7 @@ from ..link.connection import parse_connection, signing_key_from_file
 from ..link.items import FENCE, RALLY
 
 DEFAULT_CONNECT_TIMEOUT_S = 10.0
+ENDINGS = ("land", "rtl", "loiter")
 
 
 def register(subparsers) -> None:
@@ -38,6 +39,18 @@ def add_link_arguments(parser: argparse.ArgumentParser, *, required: bool) -> No
                              "(as MAVProxy's `signing setup`); pymavlink backend only")
     parser.add_argument("--connect-timeout", type=float, default=DEFAULT_CONNECT_TIMEOUT_S, metavar="S",
                         help=f"seconds to wait for the vehicle's heartbeat (default {DEFAULT_CONNECT_TIMEOUT_S:g})")
+
+
+def add_mission_arguments(parser, *, when: str = "") -> None:
+    """--end, --scale, --fence (shared by fly and plan; ``when`` prefixes each help text)."""
+    parser.add_argument("--end", choices=ENDINGS, default="land",
+                        help=when + "how the mission ends: land at the goal (default), rtl (fly the planned path "
+                             "back to the start, then return to launch there: RTL alone flies straight home "
+                             "through obstacles), or loiter at the goal")
+    parser.add_argument("--scale", type=float, default=1.0, metavar="K",
+                        help=when + "fly the map K times larger (the paper's map is a 12 m room)")
+    parser.add_argument("--fence", action="store_true",
+                        help=when + "also the inflated obstacles as exclusion fences and the bounds as inclusion")
 
 
 @dataclass(frozen=True)
@@ -97,13 +110,7 @@ def add_plan_upload_arguments(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--upload", metavar="CONN", dest="upload",
                        help="upload the planned mission to the vehicle at CONN and verify it "
                             "(udpin:0.0.0.0:14550, tcp:127.0.0.1:5760, ...)")
-    group.add_argument("--fence", action="store_true",
-                       help="with --upload or --out: also the inflated obstacles as exclusion fences, "
-                            "the bounds as inclusion")
-    group.add_argument("--end", choices=("land", "rtl", "loiter"), default="land",
-                       help="with --upload or --out: how the mission ends (default land at the goal)")
-    group.add_argument("--scale", type=float, default=1.0, metavar="K",
-                       help="with --upload or --out: fly the map K times larger")
+    add_mission_arguments(group, when="with --upload or --out: ")
     group.add_argument("--backend", choices=BACKENDS, default="pymavlink", help="with --upload: client library")
     group.add_argument("--signing-key-file", metavar="FILE", help="with --upload: MAVLink 2 signing passphrase file")
     group.add_argument("--connect-timeout", type=float, default=DEFAULT_CONNECT_TIMEOUT_S, metavar="S",
