@@ -33,8 +33,8 @@ from .items import MissionItem
 POSITION_RATE_HZ = 10.0
 HEARTBEAT_LOSS_S = 5.0  # wall seconds without a vehicle heartbeat before the flight is abandoned
 LOITER_ARRIVAL_M = 0.5  # end="loiter": the flight is over once this close to the loiter item
-CLIMB_FRACTION = 0.8
-TAKEOFF_ATTEMPTS = 3  # ArduPilot: arm + takeoff again if it disarmed itself before the takeoff  # ArduPilot: switch from GUIDED takeoff to AUTO at this share of the altitude
+CLIMB_FRACTION = 0.8  # ArduPilot: switch from GUIDED takeoff to AUTO at this share of the altitude
+TAKEOFF_ATTEMPTS = 3  # ArduPilot: arm + takeoff again if it disarmed itself before the takeoff
 FAILSAFE_TEXT = re.compile(r"failsafe|breach|geofence|fence violation|battery (low|critical)|low battery"
                            r"|gcs lost|link lost", re.IGNORECASE)
 NAV_COMMANDS_WITH_POSITION = {mavlink2.MAV_CMD_NAV_WAYPOINT, mavlink2.MAV_CMD_NAV_LAND,
@@ -355,9 +355,9 @@ def _result(samples, reached, ended, progress) -> FlightResult:
     if not samples:
         raise LinkError("no position telemetry received during the flight")
     a = np.array(samples, dtype=float)
-    # Duplicated or reordered telemetry: keep one sample per vehicle time, in time order.
+    # Duplicated or reordered telemetry: keep one sample per vehicle time (the first), in time order
+    # (np.unique returns the first index of each time, sorted by time).
     _, keep = np.unique(a[:, 0], return_index=True)
-    a = a[np.sort(keep)]
-    a = a[np.argsort(a[:, 0], kind="stable")]
+    a = a[keep]
     return FlightResult(t_s=a[:, 0] - a[0, 0], x_m=a[:, 1], y_m=a[:, 2], alt_m=a[:, 3], lat_deg=a[:, 4],
                         lon_deg=a[:, 5], reached=tuple(reached), ended=ended, progress=progress)
