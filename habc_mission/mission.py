@@ -12,7 +12,8 @@ wire are integers in degE7, whose rounding moves a point by at most 0.56 cm nort
     plan_to_mission(plan, scenario, *, autopilot, end, scale, fence) -> Mission
     fence_items_to_shapes(items, origin) -> [FenceShape]         (read-back comparison)
 
-Mission layout (frame MAV_FRAME_GLOBAL_RELATIVE_ALT_INT for every MISSION item but home):
+Mission layout (frame MAV_FRAME_GLOBAL_RELATIVE_ALT_INT for every MISSION item with a position
+but home, MAV_FRAME_MISSION for DO_CHANGE_SPEED and RTL):
     ArduPilot: 0 home placeholder at the start (MAV_FRAME_GLOBAL_INT, altitude AMSL, as Mission
                Planner writes it; the autopilot replaces it with its own home), 1 DO_CHANGE_SPEED,
                2 NAV_TAKEOFF, one NAV_WAYPOINT per planned point after the start (the goal
@@ -92,7 +93,12 @@ from .scenario import Case, Obstacle, Origin, Scenario, inflation_reach_m
 AUTOPILOTS = ("ardupilot", "px4")
 ENDINGS = ("land", "rtl", "loiter")
 
-FRAME_MISSION = mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT  # 6, every MISSION item
+FRAME_POSITION = mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT  # 6, every MISSION item with a position
+# DO_CHANGE_SPEED and RTL carry no position: MAV_FRAME_MISSION, as QGroundControl sends them. PX4
+# refuses them in a global frame with MAV_MISSION_UNSUPPORTED (mavlink_mission.cpp,
+# parse_mavlink_mission_item: its global-frame switch has no DO_ commands); ArduPilot ignores the
+# frame of a command without a location and reports it as 0 (AP_Mission::mission_cmd_to_mavlink_int).
+FRAME_COMMAND = mavlink2.MAV_FRAME_MISSION  # 2
 FRAME_FENCE = mavlink2.MAV_FRAME_GLOBAL  # 0, fence vertices and circles (as ArduPilot reports them)
 FRAME_RALLY = mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
 
@@ -465,15 +471,16 @@ def plan_to_mission(plan: Plan, scenario: Scenario, *, autopilot: str = "ardupil
     predicted = predicted_clearance_m(world, kept, speed_m_s=flight.speed_m_s, stops=holds)
     corners = tuple(replace(c, index=keep[c.index]) for c in corners)  # plan waypoint indices
 
-    def item(command, *, x=0, y=0, z=0.0, p1=0.0, p2=0.0, p3=0.0, p4=0.0):
-        return MissionItem(seq=0, frame=FRAME_MISSION, command=command, param1=float(p1),
+    def item(command, *, x=0, y=0, z=0.0, p1=0.0, p2=0.0, p3=0.0, p4=0.0, frame=FRAME_POSITION):
+        return MissionItem(seq=0, frame=frame, command=command, param1=float(p1),
                            param2=float(p2), param3=float(p3), param4=float(p4), x=int(x), y=int(y),
                            z=float(z))
 
     items: list[MissionItem] = []
     if autopilot == "ardupilot":
         items.append(home_item(float(lat[0]), float(lon[0]), origin.alt_m))
-    items.append(item(mavlink2.MAV_CMD_DO_CHANGE_SPEED, p1=SPEED_TYPE_GROUND, p2=flight.speed_m_s, p3=-1))
+    items.append(item(mavlink2.MAV_CMD_DO_CHANGE_SPEED, p1=SPEED_TYPE_GROUND, p2=flight.speed_m_s, p3=-1,
+                      frame=FRAME_COMMAND))
     items.append(item(mavlink2.MAV_CMD_NAV_TAKEOFF, x=lat_e7[0], y=lon_e7[0], z=flight.altitude_m))
     goal = len(kept) - 1
     if end == "rtl":
@@ -503,7 +510,7 @@ def plan_to_mission(plan: Plan, scenario: Scenario, *, autopilot: str = "ardupil
             items.append(item(mavlink2.MAV_CMD_NAV_WAYPOINT, x=lat_e7[i], y=lon_e7[i], z=flight.altitude_m,
                               p1=HOLD_S if j in back_holds else 0.0, p2=flight.acceptance_radius_m))
         return_corners = tuple(replace(c, index=keep[goal - c.index]) for c in return_corners)
-        items.append(item(mavlink2.MAV_CMD_NAV_RETURN_TO_LAUNCH))
+        items.append(item(mavlink2.MAV_CMD_NAV_RETURN_TO_LAUNCH, frame=FRAME_COMMAND))
     else:
         items.append(item(mavlink2.MAV_CMD_NAV_LOITER_UNLIM, x=lat_e7[-1], y=lon_e7[-1], z=flight.altitude_m))
     items = renumber(items)

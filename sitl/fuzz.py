@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from sitl import personality as personalities
+from sitl import storage
 from sitl.clock import SimClock
 from sitl.mission_protocol import item_from_message
 from sitl.mission_store import MISSION, MISSION_TYPES, validate_list
@@ -133,6 +134,8 @@ class FuzzTarget:
         elif kind in ("MISSION_ITEM_INT", "MISSION_ITEM"):
             try:
                 item = item_from_message(msg)[0]
+                # what the autopilot keeps of it (sitl/storage.py): the form a stored list holds
+                item = storage.store(self.vehicle.personality.name, item)[2]
             except Exception:  # noqa: BLE001 - the vehicle will refuse it; nothing to remember
                 return
             self.sent_items.setdefault((mission_type, int(msg.seq)), []).append(item)

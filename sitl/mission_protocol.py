@@ -33,6 +33,7 @@ from typing import Any, Callable, Mapping, Protocol
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from sitl import storage
 from sitl.mission_store import (
     DEFAULT_CAPACITY, FENCE, GLOBAL_FRAMES, MISSION, MISSION_TYPES, POSITIONAL_COMMANDS, RALLY,
     MissionItem, MissionStore, StoreError, validate_item,
@@ -360,6 +361,8 @@ class MissionProtocol:
             item, result, reason = item_from_message(msg)
             if result == ACCEPTED:
                 result, reason = validate_item(item)
+            if result == ACCEPTED:
+                result, reason, item = storage.store(self.behaviour.name, item)
             if result != ACCEPTED:
                 self._abort(result, f"item {seq}: {reason}")
                 return

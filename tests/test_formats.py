@@ -65,7 +65,9 @@ def test_plan_file_has_qgroundcontrols_structure(tmp_path, mission):
     for n, item in enumerate(m["items"], start=1):
         assert item["type"] == "SimpleItem" and item["doJumpId"] == n and len(item["params"]) == 7
         assert isinstance(item["autoContinue"], bool)
-        assert item["frame"] == mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT  # 3 in files, 6 on the wire
+        # 3 in files, 6 on the wire; commands without a position (DO_CHANGE_SPEED, RTL) in MAV_FRAME_MISSION
+        positional = item["command"] not in (mavlink2.MAV_CMD_DO_CHANGE_SPEED, mavlink2.MAV_CMD_NAV_RETURN_TO_LAUNCH)
+        assert item["frame"] == (mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT if positional else mavlink2.MAV_FRAME_MISSION)
     waypoints = [i for i in m["items"] if i["command"] == mavlink2.MAV_CMD_NAV_WAYPOINT]
     assert all(i["AltitudeMode"] == 1 and i["AMSLAltAboveTerrain"] is None and i["Altitude"] == 2.0
                for i in waypoints)

@@ -17,6 +17,7 @@ from habc_mission import api
 from habc_mission.formats import read_waypoint_items, write_waypoints
 from habc_mission.link.connection import connect
 from habc_mission.link.mission_protocol import compare_items, download
+from habc_mission.link.readback import expected_readback, plain_frame
 from habc_mission.mission import local_to_geodetic, plan_to_mission
 
 from mavproxy_session import MavproxySession
@@ -81,7 +82,8 @@ WPL_SAVE_TOLERANCE_E7 = 5
 def test_habc_upload_then_mavproxys_own_wp_list_and_wp_save_read_back_our_mission(
         mavproxy, scenario, tmp_path):
     count = int(mavproxy.run("habc upload", r"^habc: uploaded (\d+) items, verified$", timeout_s=30).group(1))
-    ours = plan_to_mission(api.plan_case(scenario, "case1", seed=1), scenario, autopilot="ardupilot").items
+    planned = plan_to_mission(api.plan_case(scenario, "case1", seed=1), scenario, autopilot="ardupilot").items
+    ours = [expected_readback(item, "ardupilot") for item in planned]  # what ArduPilot keeps of each
     assert count == len(ours)
     # The module has MAVProxy's own wp module fetch the new mission (its map and editor show it).
     assert eventually(mavproxy, "wp status", rf"^Have {count} of {count} waypoints$")
@@ -104,7 +106,7 @@ def test_habc_upload_then_mavproxys_own_wp_list_and_wp_save_read_back_our_missio
     theirs = read_waypoint_items(saved)
     assert len(theirs) == count
     for a, b in list(zip(ours, theirs))[1:]:
-        assert (a.command, a.frame, a.autocontinue) == (b.command, b.frame, b.autocontinue)
+        assert (a.command, plain_frame(a.frame), a.autocontinue) == (b.command, plain_frame(b.frame), b.autocontinue)
         assert abs(a.x - b.x) <= WPL_SAVE_TOLERANCE_E7 and abs(a.y - b.y) <= WPL_SAVE_TOLERANCE_E7
         assert (a.z, a.param1, a.param2) == pytest.approx((b.z, b.param1, b.param2), abs=1e-6)
 
@@ -117,7 +119,7 @@ def test_mavproxys_wp_load_of_our_waypoints_file_puts_our_mission_on_the_vehicle
     mavproxy.run(f"wp load {path}", rf"^Sent all {n} waypoints$", timeout_s=30)
     with connect(f"tcp:127.0.0.1:{emulator.tcp_port}", timeout_s=10) as client:
         on_vehicle = download(client)
-    assert compare_items(list(mission.items), on_vehicle, home_at_zero=True) == []
+    assert compare_items(list(mission.items), on_vehicle, home_at_zero=True, autopilot="ardupilot") == []
 
 
 def test_habc_upload_fence_then_mavproxys_fence_list_shows_our_fence(mavproxy, scenario):

@@ -98,7 +98,9 @@ def test_ardupilot_items_for_a_known_plan():
                                               c.MAV_CMD_NAV_WAYPOINT, c.MAV_CMD_NAV_WAYPOINT, c.MAV_CMD_NAV_LAND]
     assert [it.seq for it in m.items] == list(range(6))
     assert [it.current for it in m.items] == [1, 0, 0, 0, 0, 0]
-    assert [it.frame for it in m.items] == [c.MAV_FRAME_GLOBAL_INT] + [c.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT] * 5
+    # DO_CHANGE_SPEED has no position: MAV_FRAME_MISSION (PX4 refuses it in a global frame).
+    assert [it.frame for it in m.items] == [c.MAV_FRAME_GLOBAL_INT, c.MAV_FRAME_MISSION] + \
+        [c.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT] * 4
     assert all(it.mission_type == MISSION and it.autocontinue == 1 for it in m.items)
     home, speed, takeoff, wp1, wp2, land = m.items
     start = M.local_to_e7(*PATH[0], scenario.origin)
@@ -121,7 +123,8 @@ def test_px4_items_start_at_seq_0_without_home():
     assert [it.seq for it in px4.items] == list(range(len(ap.items) - 1))
     assert sum(it.current for it in px4.items) == 1 and px4.items[0].current == 1
     assert px4.items[0].command == mavlink2.MAV_CMD_DO_CHANGE_SPEED
-    assert all(it.frame == mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT for it in px4.items)
+    assert px4.items[0].frame == mavlink2.MAV_FRAME_MISSION  # PX4 refuses DO_ commands in a global frame
+    assert all(it.frame == mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT for it in px4.items[1:])
     assert M.for_autopilot(px4, "ardupilot").items == ap.items
     assert M.for_autopilot(ap, "px4").items == px4.items
     assert M.for_autopilot(ap, "px4").waypoint_seqs == px4.waypoint_seqs

@@ -21,6 +21,7 @@ from dataclasses import replace
 from ..errors import LinkError, LinkTimeout, MissionRejected
 from .connection import MavlinkClient, mavlink2
 from .items import FENCE, MISSION, RALLY, MissionItem
+from .readback import expected_readback, plain_frame
 
 ITEM_TIMEOUT_S = 1.5
 RETRIES = 5
@@ -249,64 +250,52 @@ def _download_once(client, mission_type, timeout_s, retries) -> list[MissionItem
 
 
 def _close(a: float, b: float, tol: float) -> bool:
-    a = 0.0 if math.isnan(a) else a  # autopilots store NaN ("unchanged") as 0 and vice versa
-    b = 0.0 if math.isnan(b) else b
+    if math.isnan(a) or math.isnan(b):
+        return math.isnan(a) == math.isnan(b) or (a if math.isnan(b) else b) == 0.0  # NaN may be kept as 0
     return abs(a - b) <= tol * max(1.0, abs(a), abs(b))
 
 
-# What ArduPilot Copter keeps of each MISSION item's params (AP_Mission's 15-byte storage, see
-# MissionItemProtocol_Waypoints::convert_MISSION_ITEM_INT_to_Mission_Command): the others read back
-# as 0. NAV_WAYPOINT keeps only the hold time, as a whole number of seconds (uint16); altitudes are
-# stored in centimetres. Commands not listed keep all four.
-_ARDUPILOT_KEPT_PARAMS = {
-    mavlink2.MAV_CMD_NAV_WAYPOINT: (1,), mavlink2.MAV_CMD_NAV_LAND: (1,), mavlink2.MAV_CMD_NAV_TAKEOFF: (1,),
-    mavlink2.MAV_CMD_NAV_LOITER_UNLIM: (3,), mavlink2.MAV_CMD_NAV_LOITER_TIME: (1,),
-    mavlink2.MAV_CMD_NAV_RETURN_TO_LAUNCH: (), mavlink2.MAV_CMD_DO_CHANGE_SPEED: (1, 2, 3),
-}
-_ARDUPILOT_WHOLE_PARAMS = {(mavlink2.MAV_CMD_NAV_WAYPOINT, 1), (mavlink2.MAV_CMD_NAV_LOITER_TIME, 1)}
-_ARDUPILOT_ALT_TOLERANCE_M = 0.01
+# Altitudes read back from ArduPilot are whole centimetres (float32 rounding on top of that).
+_ALT_TOLERANCE_M = {"ardupilot": 0.0101}
 
 
 def compare_items(sent: list[MissionItem], received: list[MissionItem], *,
                   home_at_zero: bool = False, autopilot: str | None = None) -> list[str]:
     """Differences between what was uploaded and what was read back (empty list = same mission).
 
-    Tolerates what autopilots legitimately change: frames reported without the _INT variant,
-    float32 params, NaN stored as 0, the ``current`` flag, and with ``home_at_zero`` (ArduPilot)
-    item 0, which the vehicle replaces with its home. With ``autopilot="ardupilot"`` also the params
-    ArduPilot does not store (they may come back 0), whole-second hold times and centimetre altitudes."""
-    ardupilot = autopilot == "ardupilot"
+    Each sent item is first turned into what ``autopilot`` returns for it (``readback``: the
+    fields the autopilot stores, in its own frame); that prediction must then match the download
+    up to float32 params, frames with or without the _INT suffix, and the ``current`` flag. With
+    ``home_at_zero`` (ArduPilot) item 0 is skipped: the vehicle replaces it with its home."""
     problems = []
     if len(sent) != len(received):
         problems.append(f"uploaded {len(sent)} items, vehicle has {len(received)}")
     for a, b in zip(sent, received):
         if home_at_zero and a.seq == 0 and a.mission_type == MISSION:
             continue
-        where = f"item {a.seq}"
-        if a.command != b.command:
-            problems.append(f"{where}: command {a.command} != {b.command}")
-            continue
-        if _FRAME_CLASS.get(a.frame, a.frame) != _FRAME_CLASS.get(b.frame, b.frame):
-            problems.append(f"{where}: frame {a.frame} != {b.frame}")
-        if a.autocontinue != b.autocontinue:
-            problems.append(f"{where}: autocontinue {a.autocontinue} != {b.autocontinue}")
-        kept = _ARDUPILOT_KEPT_PARAMS.get(a.command, (1, 2, 3, 4)) if ardupilot and a.mission_type == MISSION \
-            else (1, 2, 3, 4)
-        for n in (1, 2, 3, 4):
-            field = f"param{n}"
-            want, got = getattr(a, field), getattr(b, field)
-            if n not in kept and _close(got, 0.0, 0.0):
-                continue  # ArduPilot dropped it (an autopilot that kept it must keep it exactly)
-            if ardupilot and (a.command, n) in _ARDUPILOT_WHOLE_PARAMS and math.isfinite(want) \
-                    and _close(got, float(int(want)), 1e-5):
-                continue
-            if not _close(want, got, 1e-5):
-                problems.append(f"{where}: {field} {getattr(a, field)} != {got}")
-        if abs(int(a.x) - int(b.x)) > 1 or abs(int(a.y) - int(b.y)) > 1:
-            problems.append(f"{where}: position {a.x},{a.y} != {b.x},{b.y}")
-        z_ok = abs(a.z - b.z) <= _ARDUPILOT_ALT_TOLERANCE_M if ardupilot else _close(a.z, b.z, 1e-4)
-        if not z_ok:
-            problems.append(f"{where}: z {a.z} != {b.z}")
+        problems.extend(_item_differences(expected_readback(a, autopilot), b, autopilot))
+    return problems
+
+
+def _item_differences(want: MissionItem, got: MissionItem, autopilot: str | None) -> list[str]:
+    where = f"item {want.seq}"
+    if want.command != got.command:
+        return [f"{where}: command {want.command} != {got.command}"]
+    problems = []
+    if plain_frame(want.frame) != plain_frame(got.frame):
+        problems.append(f"{where}: frame {want.frame} != {got.frame}")
+    if want.autocontinue != got.autocontinue:
+        problems.append(f"{where}: autocontinue {want.autocontinue} != {got.autocontinue}")
+    for n in (1, 2, 3, 4):
+        field = f"param{n}"
+        if not _close(getattr(want, field), getattr(got, field), 1e-5):
+            problems.append(f"{where}: {field} {getattr(want, field)} != {getattr(got, field)}")
+    if abs(int(want.x) - int(got.x)) > 1 or abs(int(want.y) - int(got.y)) > 1:
+        problems.append(f"{where}: position {want.x},{want.y} != {got.x},{got.y}")
+    tolerance_m = _ALT_TOLERANCE_M.get(autopilot or "")
+    z_ok = abs(want.z - got.z) <= tolerance_m if tolerance_m is not None else _close(want.z, got.z, 1e-4)
+    if not z_ok:
+        problems.append(f"{where}: z {want.z} != {got.z}")
     return problems
 
 

@@ -36,7 +36,7 @@ def test_plan_upload_with_fence_is_verified(vehicle, capsys):
     assert f"uploaded {len(expected.items)} items, verified" in out
     assert f"uploaded {len(expected.fence_items)} fence items, verified" in out
     back = _read_back(vehicle)
-    assert not mission_protocol.compare_items(list(expected.items), back, home_at_zero=True)
+    assert not mission_protocol.compare_items(list(expected.items), back, home_at_zero=True, autopilot="ardupilot")
     assert len(_read_back(vehicle, FENCE)) == len(expected.fence_items)
 
 
@@ -49,7 +49,8 @@ def test_saved_files_upload_and_equal_the_mission(vehicle, tmp_path, capsys, nam
     code = cli.main(["upload", str(tmp_path / name), "--connect", vehicle, "--backend", backend])
     assert code == 0
     assert f"uploaded {len(mission.items)} items, verified" in capsys.readouterr().out
-    assert not mission_protocol.compare_items(list(mission.items), _read_back(vehicle), home_at_zero=True)
+    assert not mission_protocol.compare_items(list(mission.items), _read_back(vehicle), home_at_zero=True,
+                                             autopilot="ardupilot")
 
 
 def test_refused_item_gives_its_result_name_and_exit_5(vehicle, tmp_path, capsys):

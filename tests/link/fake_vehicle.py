@@ -132,14 +132,16 @@ class FakeVehicle:
                 return
             it = items[msg.seq]
             frame, x, y = it.frame, it.x, it.y
+            params = (it.param1, it.param2, it.param3, it.param4)
             if s.ardupilot_download and msg.mission_type == 0:
                 if frame == mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT:
                     frame = mav.MAV_FRAME_GLOBAL_RELATIVE_ALT
                 if msg.seq == 0:
                     x, y = -353632610, 1491652300
+                if it.command == mav.MAV_CMD_NAV_WAYPOINT:  # Copter keeps only the hold time
+                    params = (float(int(it.param1)), 0.0, 0.0, 0.0)
             self._send(self.conn.mav.mission_item_int_encode(
-                255, 190, it.seq, frame, it.command, 0, it.autocontinue, it.param1, it.param2,
-                it.param3, it.param4, x, y, it.z, msg.mission_type))
+                255, 190, it.seq, frame, it.command, 0, it.autocontinue, *params, x, y, it.z, msg.mission_type))
         elif kind == "COMMAND_LONG":
             self.commands.append(msg)
             if s.drop_commands > 0:

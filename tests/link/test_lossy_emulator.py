@@ -85,7 +85,7 @@ def test_at_60_percent_loss_the_upload_fails_cleanly_and_the_old_mission_stays(m
         assert _wait(lambda: emu.vehicle.mission._upload is None, 15.0)
         assert _stored_positions(emu) == _positions(old)
         back = mission_protocol.download(client, timeout_s=0.5)
-        assert not mission_protocol.compare_items(old, back, home_at_zero=True)
+        assert not mission_protocol.compare_items(old, back, home_at_zero=True, autopilot="ardupilot")
 
 
 def test_fly_a_paper_case_at_10_percent_loss_and_80_ms_latency_passes(make_emulator, capsys, tmp_path):

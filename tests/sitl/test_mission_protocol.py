@@ -7,6 +7,7 @@ import math
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from sitl import storage
 from sitl.mission_protocol import ARDUPILOT, PX4, MissionProtocol, item_from_message
 from sitl.mission_store import FENCE, MISSION, RALLY, MissionItem, MissionStore, StoreError
 
@@ -184,7 +185,7 @@ def test_ardupilot_replaces_uploaded_item_0_with_home():
     assert v.upload(items, link).type == C.MAV_MISSION_ACCEPTED
     stored = v.store.items(MISSION)
     assert (stored[0].lat_deg, stored[0].lon_deg) == pytest.approx(HOME[:2])
-    assert stored[1:] == tuple(items[1:])
+    assert stored[1:] == tuple(storage.store("ardupilot", item)[2] for item in items[1:])
     assert v.store.current_seq == 1
     v.home = (1.0, 2.0, 3.0)  # home moves (e.g. at arming): downloads report it as it is now
     assert (v.download(link)[0].x, v.download(link)[0].y) == (10_000_000, 20_000_000)
@@ -794,7 +795,8 @@ def test_upload_over_lossy_link_is_complete_or_absent(behaviour, loss, seed):
         if client.result is not None and v.proto.state != "receiving" and not up.in_flight:
             break
     stored = v.store.items(MISSION)
-    expected = tuple(items) if not behaviour.home_at_seq0 else (v.proto.home_item(),) + tuple(items[1:])
+    kept = tuple(storage.store(behaviour.name, item)[2] for item in items)  # what the autopilot keeps
+    expected = kept if not behaviour.home_at_seq0 else (v.proto.home_item(),) + kept[1:]
     assert stored in (tuple(old), expected), "only the old or the complete new mission may be stored"
     if client.result == C.MAV_MISSION_ACCEPTED:
         assert stored == expected
