@@ -7,7 +7,7 @@ import sys
 from dataclasses import dataclass
 
 from ..errors import InputError
-from ..link.client import BACKENDS, open_client
+from ..link.client import BACKENDS, TLOG_NEEDS_PYMAVLINK, open_client
 from ..link.connection import parse_connection, signing_key_from_file
 from ..link.items import FENCE, RALLY
 
@@ -39,6 +39,9 @@ def add_link_arguments(parser: argparse.ArgumentParser, *, required: bool) -> No
                              "(as MAVProxy's `signing setup`); pymavlink backend only")
     parser.add_argument("--connect-timeout", type=float, default=DEFAULT_CONNECT_TIMEOUT_S, metavar="S",
                         help=f"seconds to wait for the vehicle's heartbeat (default {DEFAULT_CONNECT_TIMEOUT_S:g})")
+    parser.add_argument("--tlog", metavar="FILE",
+                        help="record every MAVLink message sent and received to FILE (a tlog, as MAVProxy "
+                             "writes; read it with mavlogdump.py); pymavlink backend only")
 
 
 def add_mission_arguments(parser, *, when: str = "") -> None:
@@ -59,6 +62,7 @@ class LinkOptions:
     backend: str
     signing_key: bytes | None
     connect_timeout_s: float
+    tlog: str | None = None
 
 
 def link_options(args) -> LinkOptions:
@@ -70,14 +74,16 @@ def link_options(args) -> LinkOptions:
     key = signing_key_from_file(args.signing_key_file) if args.signing_key_file else None
     if key is not None and args.backend == "mavsdk":
         raise InputError("--signing-key-file needs --backend pymavlink: MAVSDK has no MAVLink 2 signing")
+    if getattr(args, "tlog", None) and args.backend == "mavsdk":
+        raise InputError(TLOG_NEEDS_PYMAVLINK)
     return LinkOptions(connect=args.connect, backend=args.backend, signing_key=key,
-                       connect_timeout_s=args.connect_timeout)
+                       connect_timeout_s=args.connect_timeout, tlog=getattr(args, "tlog", None))
 
 
 def open_link(options: LinkOptions, conn_str: str | None = None, *, time_scale: float = 1.0):
     return open_client(conn_str or options.connect, backend=options.backend,
                        timeout_s=options.connect_timeout_s, signing_key=options.signing_key,
-                       time_scale=time_scale)
+                       time_scale=time_scale, tlog=options.tlog)
 
 
 def upload_mission(client, mission, *, say=print) -> None:

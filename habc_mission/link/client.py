@@ -69,12 +69,18 @@ class PymavlinkClient:
         self.close()
 
 
+TLOG_NEEDS_PYMAVLINK = "--tlog needs --backend pymavlink: MAVSDK's traffic does not pass through our link"
+
+
 def open_client(conn_str: str, *, backend: str = "pymavlink", timeout_s: float = 10.0,
-                signing_key: bytes | None = None, time_scale: float = 1.0):
-    """Connect with the chosen backend; errors as :func:`connection.connect`."""
+                signing_key: bytes | None = None, time_scale: float = 1.0, tlog: str | None = None):
+    """Connect with the chosen backend; errors as :func:`connection.connect`. ``tlog``: record
+    every message both ways to that file (pymavlink backend)."""
     if backend == "pymavlink":
-        return PymavlinkClient(connect(conn_str, timeout_s=timeout_s, signing_key=signing_key),
+        return PymavlinkClient(connect(conn_str, timeout_s=timeout_s, signing_key=signing_key, tlog=tlog),
                                time_scale=time_scale)
+    if tlog is not None:
+        raise InputError(TLOG_NEEDS_PYMAVLINK)
     if backend == "mavsdk":
         from .mavsdk_client import MavsdkClient
         return MavsdkClient.connect(conn_str, timeout_s=timeout_s, signing_key=signing_key,

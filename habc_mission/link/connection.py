@@ -23,6 +23,7 @@ import hashlib
 import os
 import queue
 import re
+import struct
 import threading
 import time
 from dataclasses import dataclass
@@ -206,12 +207,38 @@ class Inbox:
                 raise LinkTimeout(f"no {what} from {self._client.endpoint.text} within {timeout_s:g} s")
 
 
+class Tlog:
+    """A telemetry log of both directions, as MAVProxy and QGroundControl write it: each message's
+    bytes after a big-endian uint64 of wall-clock microseconds. ``mavlogdump.py`` reads it."""
+
+    def __init__(self, path: str | Path):
+        try:
+            self._file = open(path, "wb")
+        except OSError as error:
+            raise InputError(f"--tlog {path}: cannot write: {error.strerror or error}") from None
+        self._lock = threading.Lock()
+
+    def write(self, msg) -> None:
+        buf = msg.get_msgbuf()
+        if not buf:
+            return
+        stamp = struct.pack(">Q", int(time.time() * 1e6))
+        with self._lock:
+            if not self._file.closed:
+                self._file.write(stamp + bytes(buf))
+
+    def close(self) -> None:
+        with self._lock:
+            self._file.close()
+
+
 class MavlinkClient:
     """A ground-station link to one autopilot (pymavlink). Build it with :func:`connect`."""
 
     def __init__(self, endpoint: Endpoint, conn, *, signing_key: bytes | None = None,
-                 target_system: int | None = None):
+                 target_system: int | None = None, tlog: "Tlog | None" = None):
         self.endpoint = endpoint
+        self.tlog = tlog
         self._wanted_system = target_system
         self.conn = conn
         self.signing_key = signing_key
@@ -247,6 +274,8 @@ class MavlinkClient:
                 thread.join(timeout=1.0)
         with contextlib.suppress(Exception):
             self.conn.close()
+        if self.tlog is not None:
+            self.tlog.close()
 
     def __enter__(self) -> "MavlinkClient":
         return self
@@ -267,6 +296,8 @@ class MavlinkClient:
                 self.conn.mav.send(msg)
             except OSError as error:
                 raise LinkError(f"link {self.endpoint.text}: send failed: {error}") from None
+            if self.tlog is not None:
+                self.tlog.write(msg)
 
     def _heartbeat_loop(self) -> None:
         while True:
@@ -275,6 +306,8 @@ class MavlinkClient:
             with contextlib.suppress(Exception):
                 with self._send_lock:
                     self.conn.mav.send(msg)
+                    if self.tlog is not None:
+                        self.tlog.write(msg)
             if self._stop.wait(self.heartbeat_period_s):
                 return
 
@@ -292,6 +325,8 @@ class MavlinkClient:
             self._dispatch(msg)
 
     def _dispatch(self, msg) -> None:
+        if self.tlog is not None:
+            self.tlog.write(msg)
         kind = msg.get_type()
         src_system = msg.get_srcSystem()
         if (kind == "HEARTBEAT" and self.target_system == 0 and self._is_autopilot_heartbeat(msg)
@@ -458,7 +493,7 @@ def _open(endpoint: Endpoint, *, source_system: int, source_component: int):
 
 def connect(conn_str: str, *, timeout_s: float = 10.0, signing_key: bytes | None = None,
             source_system: int = GCS_SYSTEM_ID, source_component: int = GCS_COMPONENT_ID,
-            target_system: int | None = None) -> MavlinkClient:
+            target_system: int | None = None, tlog: str | Path | None = None) -> MavlinkClient:
     """Open ``conn_str``, wait for an autopilot heartbeat, and return a running client.
 
     Raises InputError for a malformed string, LinkError if it cannot be opened, LinkTimeout
@@ -466,7 +501,13 @@ def connect(conn_str: str, *, timeout_s: float = 10.0, signing_key: bytes | None
     endpoint = parse_connection(conn_str)
     if signing_key is not None and len(signing_key) != 32:
         raise InputError("signing key must be 32 bytes (use signing_key_from_file)")
-    conn = _open(endpoint, source_system=source_system, source_component=source_component)
+    recorder = Tlog(tlog) if tlog is not None else None
+    try:
+        conn = _open(endpoint, source_system=source_system, source_component=source_component)
+    except BaseException:
+        if recorder is not None:
+            recorder.close()
+        raise
     unsigned = [0]  # messages dropped for lacking a (valid) signature, to explain a timeout
 
     def reject_unsigned(_mav, _msg_id) -> bool:
@@ -475,7 +516,8 @@ def connect(conn_str: str, *, timeout_s: float = 10.0, signing_key: bytes | None
 
     if signing_key is not None:
         conn.setup_signing(signing_key, sign_outgoing=True, allow_unsigned_callback=reject_unsigned)
-    client = MavlinkClient(endpoint, conn, signing_key=signing_key, target_system=target_system)
+    client = MavlinkClient(endpoint, conn, signing_key=signing_key, target_system=target_system,
+                           tlog=recorder)
     client.start()
     deadline = time.monotonic() + timeout_s
     try:
