@@ -22,6 +22,7 @@ line (``habc: error: ...``); nothing raised here can unload the module.
 from __future__ import annotations
 
 import argparse
+import queue
 import threading
 import time
 from pathlib import Path
@@ -117,8 +118,12 @@ class HabcModule(mp_module.MPModule):
         self.track: list[tuple[float, float, float]] = []  # (t_s, x_m, y_m) while flying
         self.recording = False
         self.last_report = None
-        self._job: threading.Thread | None = None
+        # Jobs run one after another on one worker thread, in the order they were typed: a script
+        # "habc plan case1; habc upload" queues the upload behind the plan instead of refusing it.
+        self._jobs: queue.Queue = queue.Queue()
+        self._worker: threading.Thread | None = None
         self._job_name = ""  # the running job, "" when idle
+        self._waiting: list[str] = []  # queued jobs, oldest first
         self._lock = threading.Lock()
         self._refresh: tuple[str, ...] = ()  # MAVProxy modules to re-read the vehicle's lists
         self._track_drawn = 0.0
@@ -180,16 +185,30 @@ class HabcModule(mp_module.MPModule):
             self.say_line(f"internal error in '{what}': {type(error).__name__}: {error}")
 
     def _start_job(self, name: str, work) -> None:
-        """Run ``work`` on the worker thread. It may print progress as it goes and returns its
-        final lines, which are printed only once its results are stored and the module is idle
-        again, so a command typed right after them is never refused as busy."""
+        """Queue ``work`` for the worker thread; it runs once the jobs typed before it are done
+        (checks that need their results, such as "is there a plan", belong inside ``work``). It may
+        print progress as it goes and returns its final lines, which are printed only once its
+        results are stored and the module is idle again."""
         with self._lock:
-            if self._job_name:
-                raise InputError(f"busy: '{self._job_name}' is still running (see habc status)")
-            self._job_name = name
-            self._job = threading.Thread(target=self._run_job, args=(name, work),
-                                         name=f"habc-{name}", daemon=True)
-            self._job.start()
+            ahead = self._job_name or (self._waiting[-1] if self._waiting else "")
+            self._waiting.append(name)
+            if self._worker is None:
+                self._worker = threading.Thread(target=self._work_loop, name="habc-jobs", daemon=True)
+                self._worker.start()
+        if ahead:
+            self.say_line(f"{name}: queued behind '{ahead}'")
+        self._jobs.put((name, work))
+
+    def _work_loop(self) -> None:
+        while True:
+            name, work = self._jobs.get()
+            with self._lock:
+                self._waiting.remove(name)
+                self._job_name = name
+            try:
+                self._run_job(name, work)
+            finally:
+                self._jobs.task_done()
 
     def _run_job(self, name: str, work) -> None:
         lines: list[str] = []
@@ -208,11 +227,13 @@ class HabcModule(mp_module.MPModule):
             self.say_line(line)
 
     def wait_idle(self, timeout_s: float) -> bool:
-        """For tests driving the module in-process: True once no job is running."""
-        job = self._job
-        if job is not None:
-            job.join(timeout_s)
-        return job is None or not job.is_alive()
+        """For tests driving the module in-process: True once every queued job has finished."""
+        deadline = time.monotonic() + timeout_s
+        while self._jobs.unfinished_tasks:
+            if time.monotonic() >= deadline:
+                return False
+            time.sleep(0.01)
+        return True
 
     def _need_link(self) -> MavproxyLink:
         link = self.link
@@ -259,14 +280,14 @@ class HabcModule(mp_module.MPModule):
 
     def cmd_upload(self, args):
         options = _upload_parser().parse_args(args)
-        plan = self._need_plan()
-        link = self._need_link()
-        scenario = self._need_scenario()
 
         def work():
             from .campaign import upload_mission
             from .link.client import PymavlinkClient
 
+            plan = self._need_plan()
+            link = self._need_link()
+            scenario = self._need_scenario()
             case = scenario.case(plan.case)
             anchored = scenario
             if options.anchor_at_vehicle:
@@ -289,16 +310,16 @@ class HabcModule(mp_module.MPModule):
 
     def cmd_fly(self, args):
         options = _fly_parser().parse_args(args)
-        plan = self._need_plan()
-        link = self._need_link()
-        if self.mission is None:
-            raise InputError("no verified mission on the vehicle yet: habc upload")
-        scenario = self.scenario
 
         def work():
             from .campaign import fly_uploaded
             from .link.client import PymavlinkClient
 
+            plan = self._need_plan()
+            link = self._need_link()
+            if self.mission is None:
+                raise InputError("no verified mission on the vehicle yet: habc upload")
+            scenario = self.scenario
             self.track = []
             self.recording = True
             try:

@@ -193,7 +193,9 @@ def test_a_jobs_final_line_comes_after_the_module_is_idle_again(module, monkeypa
     assert seen == [(seen[0][0], "", True)] and seen[0][0].startswith("planned case1")
 
 
-def test_a_second_job_while_one_runs_is_refused_as_busy(module, monkeypatch):
+def test_jobs_typed_while_one_runs_queue_behind_it_in_order(module, monkeypatch):
+    """`--cmd "habc plan case1; habc upload"`: the upload must wait for the plan, not fail with
+    "no plan yet" (its checks run when its turn comes)."""
     import threading
 
     release = threading.Event()
@@ -201,11 +203,18 @@ def test_a_second_job_while_one_runs_is_refused_as_busy(module, monkeypatch):
     monkeypatch.setattr(api, "plan_case", lambda *a, **k: (release.wait(10), real(*a, **k))[1])
     callback, _ = module.mpstate.command_map["habc"]
     callback(["plan", "case1", "--algorithm", "exact"])
+    callback(["upload"])
     callback(["plan", "case2", "--algorithm", "exact"])
-    assert module.console.lines[-1] == "habc: error: busy: 'plan' is still running (see habc status)"
+    assert module.console.lines[-2:] == ["habc: upload: queued behind 'plan'", "habc: plan: queued behind 'upload'"]
     release.set()
     assert module.wait_idle(30)
-    assert module.plan.case == "case1"
+    lines = module.console.lines
+    planned = [i for i, line in enumerate(lines) if line.startswith("habc: planned")]
+    assert len(planned) == 2 and "case1" in lines[planned[0]] and "case2" in lines[planned[1]]
+    # the upload ran between the plans, with case1's plan (no vehicle here, so it says so)
+    between = lines[planned[0] + 1:planned[1]]
+    assert "habc: error: no vehicle heartbeat on MAVProxy's link yet" in between
+    assert module.plan.case == "case2"
 
 
 def test_save_writes_the_uploaded_mission_as_plan_and_waypoints(module, tmp_path):
