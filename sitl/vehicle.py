@@ -275,9 +275,11 @@ class Vehicle:
         return M.MAV_STATE_STANDBY if self.now() >= self.gps_at_s or self.now() > 1.0 else M.MAV_STATE_BOOT
 
     def landed_state(self) -> int:
+        # As ArduCopter's GCS_MAVLINK_Copter::landed_state: ON_GROUND once landing is detected,
+        # LANDING for as long as a landing mode runs (also the second on the ground before that).
         if self.landed:
             return M.MAV_LANDED_STATE_ON_GROUND
-        if getattr(self.mode, "landing", False) and self.state.vd_m_s > 0.1:
+        if getattr(self.mode, "landing", False):
             return M.MAV_LANDED_STATE_LANDING
         if self.alt_rel_m < 1.0 and self.state.vd_m_s < -0.1:
             return M.MAV_LANDED_STATE_TAKEOFF

@@ -152,7 +152,16 @@ async def _fly(system, mission_raw, telemetry, autopilot, count):
                 return
 
     await asyncio.wait_for(landed_and_disarmed(), timeout=60.0)  # the mission ends with a land
-    assert not await telemetry.in_air()
+
+    async def on_ground():
+        async for in_air in telemetry.subscribe_in_air():
+            if not in_air:
+                return
+
+    # MAVSDK's in_air follows EXTENDED_SYS_STATE (1 Hz), its armed flag the HEARTBEAT: the disarmed
+    # heartbeat may arrive up to a second before the landed state, on the real autopilots too. Asking
+    # in_air() once, right after the disarm, was the race that failed 1 run in 23.
+    await asyncio.wait_for(on_ground(), timeout=10.0)
 
 
 async def _retry(call, *, timeout_s):
