@@ -22,7 +22,8 @@ import time
 from dataclasses import replace
 
 from ..errors import CommandRejected, InputError, LinkError, LinkTimeout, MissionRejected
-from .connection import ARDUPILOT, PX4, Endpoint, parse_connection
+from .connection import (ARDUPILOT, GCS_COMPONENT_ID, GCS_SYSTEM_ID, PX4, Endpoint, encode_mode, mavlink2,
+                         parse_connection)
 from .flight import FlightEvent
 from .items import FENCE, MISSION, RALLY, MissionItem
 from .mission_protocol import compare_items
@@ -30,6 +31,7 @@ from .mission_protocol import compare_items
 MISSION_MODE = "MISSION"
 TRANSFER_ATTEMPTS = 3  # MissionRaw transfers, when MAVSDK's own retries run out on a lossy link
 RETRYABLE = ("TIMEOUT", "PROTOCOL_ERROR", "BUSY", "TRANSFER_CANCELLED")
+GUIDED_STABLE_S = 2.0  # ArduPilot: GUIDED must hold this long before arming (see _set_guided)
 
 
 def connection_to_mavsdk_url(conn_str: str) -> str:
@@ -224,6 +226,18 @@ class MavsdkClient:
     def flight(self) -> "MavsdkFlight":
         return MavsdkFlight(self)
 
+    def command_long(self, command: int, params=()) -> None:
+        """Send one COMMAND_LONG through MavlinkDirect (no ack awaited: callers watch the effect)."""
+        from mavsdk.plugins.mavlink_direct import MavlinkDirect, MavlinkMessage
+        direct = self._direct = getattr(self, "_direct", None) or MavlinkDirect(self.system)
+        system_id = self.system.get_system_id()
+        values = [float(v) for v in params] + [0.0] * (7 - len(params))
+        fields = {"target_system": system_id, "target_component": 1, "command": command, "confirmation": 0,
+                  **{f"param{n}": value for n, value in enumerate(values, start=1)}}
+        direct.send_message(MavlinkMessage(message_name="COMMAND_LONG", system_id=GCS_SYSTEM_ID,
+                                           component_id=GCS_COMPONENT_ID, target_system_id=system_id,
+                                           target_component_id=1, fields_json=json.dumps(fields)))
+
 
 class MavsdkFlight:
     """FlightLink (see link/flight.py) over MAVSDK Telemetry, MissionRaw and Action."""
@@ -238,10 +252,16 @@ class MavsdkFlight:
         self._t0 = time.monotonic()
 
     def request_telemetry(self, rate_hz: float = 10.0) -> None:
+        """The streams a flight needs: real ArduPilot sends almost nothing until asked, and MAVSDK
+        asks only for what Telemetry.set_rate_* names (GLOBAL_POSITION_INT here)."""
         try:
             self.client.telemetry.set_rate_position(rate_hz)
         except Exception:  # noqa: BLE001 - some autopilots refuse; the default rate still works
             pass
+        for message_id, hz in ((mavlink2.MAVLINK_MSG_ID_MISSION_CURRENT, 2.0),
+                               (mavlink2.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 1.0),
+                               (mavlink2.MAVLINK_MSG_ID_HOME_POSITION, 0.5)):
+            self.client.command_long(mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL, (message_id, 1e6 / hz))
 
     def open_events(self) -> queue.Queue:
         events: queue.Queue = queue.Queue()
@@ -324,13 +344,20 @@ class MavsdkFlight:
         from mavsdk.plugins.action import ActionError
         from mavsdk.plugins.mission_raw import MissionRawError
         c = self.client
+        if c.autopilot == ARDUPILOT:
+            # MAVSDK arms in whatever mode the vehicle is in; real ArduCopter boots in STABILIZE, where
+            # NAV_TAKEOFF is refused (FAILED), and refuses GUIDED until its EKF has a position ("Mode
+            # change to GUIDED failed: requires position", 4.5.7 SITL ~20 s after boot).
+            self._set_guided(timeout_s=not_ready_wait_s)
         deadline = time.monotonic() + arm_wait_s
         while True:
             try:
                 c.action.arm()
                 break
             except ActionError as error:
-                busy = error.result.name in ("TEMPORARILY_REJECTED", "BUSY")
+                # Real ArduPilot answers FAILED (PreArm: ...) until its EKF and GPS are ready.
+                busy = error.result.name in ("TEMPORARILY_REJECTED", "BUSY") or \
+                    (c.autopilot == ARDUPILOT and error.result.name == "FAILED")
                 if time.monotonic() > (deadline + max(0.0, not_ready_wait_s - arm_wait_s) if busy else deadline):
                     raise CommandRejected(f"arm refused: {error.result.name} (MAVSDK)",
                                           error.result.name) from None
@@ -353,6 +380,27 @@ class MavsdkFlight:
         except MissionRawError as error:
             raise CommandRejected(f"mission start refused: {error.result.name} (MAVSDK)",
                                   error.result.name) from None
+
+    def _set_guided(self, *, timeout_s: float = 10.0) -> None:
+        """DO_SET_MODE GUIDED (MAVSDK's Action has no mode setter), resent each second until
+        Telemetry reports it for GUIDED_STABLE_S (MAVSDK calls ArduCopter's GUIDED OFFBOARD)."""
+        c = self.client
+        base, custom, _ = encode_mode(ARDUPILOT, "GUIDED")
+        deadline = time.monotonic() + timeout_s
+        guided_since = None
+        while time.monotonic() < deadline:
+            if c.telemetry.flight_mode().name != "OFFBOARD":
+                guided_since = None
+                c.command_long(mavlink2.MAV_CMD_DO_SET_MODE, (base, custom))
+                time.sleep(1.0)
+                continue
+            guided_since = guided_since or time.monotonic()
+            # Just after boot ArduPilot sets the RC mode switch's mode once it reads RC: GUIDED taken
+            # before that is lost (seen: GUIDED, then STABILIZE 0.2 s later). It has to stay.
+            if time.monotonic() - guided_since >= GUIDED_STABLE_S:
+                return
+            time.sleep(0.05)
+        raise CommandRejected(f"vehicle did not switch to GUIDED within {timeout_s:g} s (MAVSDK)", "GUIDED")
 
     def mission_mode(self) -> str:
         return MISSION_MODE
