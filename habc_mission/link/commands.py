@@ -131,7 +131,8 @@ def set_role_mode(client: MavlinkClient, role: str, **kwargs) -> str:
 
 
 # Refusals that only mean "not ready yet" (estimator settling, no home yet); others are final.
-NOT_READY_TEXT = re.compile(r"waiting|need position|not ready|unstable|initiali[sz]|estimat|ekf|home|gps",
+NOT_READY_TEXT = re.compile(r"waiting|need position|not ready|unstable|initiali[sz]|estimat|ekf|home|gps"
+                            r"|gyros inconsistent|accels inconsistent",
                             re.IGNORECASE)
 ARM_WAIT_S = 15.0  # any FAILED / TEMPORARILY_REJECTED is retried this long
 ARM_NOT_READY_WAIT_S = 60.0  # ... and "not ready yet" this long (PX4 settles ~38 s after boot)
@@ -151,7 +152,9 @@ def arm(client: MavlinkClient, *, wait_s: float = ARM_WAIT_S, not_ready_wait_s: 
             return
         waited = time.monotonic() - start
         texts = client.statustexts_since(mark)
-        not_ready = ack.result == TEMPORARILY_REJECTED or bool(texts and NOT_READY_TEXT.search(texts[-1]))
+        # Any reason given since the first try counts: ArduPilot sends its PreArm reasons, then
+        # unrelated texts ("Field Elevation Set: 584m", seen on 4.5.7 SITL) after them.
+        not_ready = ack.result == TEMPORARILY_REJECTED or any(NOT_READY_TEXT.search(text) for text in texts)
         retry = ack.result in (TEMPORARILY_REJECTED, FAILED) and (
             waited < wait_s or (not_ready and waited < max(wait_s, not_ready_wait_s)))
         if not retry:

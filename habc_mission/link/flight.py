@@ -16,6 +16,7 @@ anything but the mission mode) raises VehicleFailsafe.
 """
 from __future__ import annotations
 
+import collections
 import math
 import queue
 import re
@@ -35,6 +36,10 @@ HEARTBEAT_LOSS_S = 5.0  # wall seconds without a vehicle heartbeat before the fl
 LOITER_ARRIVAL_M = 0.5  # end="loiter": the flight is over once this close to the loiter item
 CLIMB_FRACTION = 0.8  # ArduPilot: switch from GUIDED takeoff to AUTO at this share of the altitude
 TAKEOFF_ATTEMPTS = 3  # ArduPilot: arm + takeoff again if it disarmed itself before the takeoff
+STEADY_WINDOW_S = 5.0  # vehicle seconds the position must stay put before arming (see wait_steady_position)
+STEADY_SPREAD_M = 0.5  # PX4 SIH's estimate jitters ~0.3 m (its simulated GPS has 0.2 m white noise)
+STEADY_TIMEOUT_S = 120.0
+METRES_PER_DEGREE = 111_319.5
 FAILSAFE_TEXT = re.compile(r"failsafe|breach|geofence|fence violation|battery (low|critical)|low battery"
                            r"|gcs lost|link lost", re.IGNORECASE)
 NAV_COMMANDS_WITH_POSITION = {mavlink2.MAV_CMD_NAV_WAYPOINT, mavlink2.MAV_CMD_NAV_LAND,
@@ -135,6 +140,8 @@ class PymavlinkFlight:
 
         def on_message(msg) -> None:
             kind = msg.get_type()
+            if kind == "GLOBAL_POSITION_INT" and not has_fix(msg.lat, msg.lon):
+                return
             if kind == "HEARTBEAT":  # a stale state must not look like a mode change
                 if is_stale(msg, last.get(kind)):
                     return
@@ -167,6 +174,7 @@ class PymavlinkFlight:
         """ArduPilot: GUIDED, arm, NAV_TAKEOFF, climb, AUTO, MISSION_START (it refuses to arm in AUTO).
         PX4: arm (retrying TEMPORARILY_REJECTED), MISSION_START (switches to AUTO.MISSION)."""
         c = self.client
+        wait_steady_position(c)
         if c.autopilot == ARDUPILOT:
             commands.set_mode(c, "GUIDED", confirm_s=3.0)
             for attempt in range(TAKEOFF_ATTEMPTS):
@@ -201,6 +209,50 @@ class PymavlinkFlight:
 
     def seconds_since_heartbeat(self) -> float:
         return time.monotonic() - self.client.last_heartbeat_monotonic
+
+
+def has_fix(lat_e7: int, lon_e7: int) -> bool:
+    """False for GLOBAL_POSITION_INT's "no position yet" (ArduPilot 4.5.7 SITL sends lat 0, lon 0
+    for ~10 s after boot, before its EKF has an origin)."""
+    return not (lat_e7 == 0 and lon_e7 == 0)
+
+
+def wait_steady_position(client: MavlinkClient, *, window_s: float = STEADY_WINDOW_S,
+                         spread_m: float = STEADY_SPREAD_M, timeout_s: float = STEADY_TIMEOUT_S) -> None:
+    """Wait until the vehicle's own position has stayed within ``spread_m`` of its mean for
+    ``window_s`` seconds of vehicle time. PX4 1.15 SIH sends GLOBAL_POSITION_INT only ~35 s after boot,
+    its first fixes up to 3.5 m off; a flight started on them flew 1.5 m beside its path while the
+    estimate converged. ArduPilot SITL's estimate is steady at once (a few seconds' wait)."""
+    window: collections.deque = collections.deque()
+    deadline = time.monotonic() + timeout_s
+    with client.listen(["GLOBAL_POSITION_INT"]) as inbox:
+        while True:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                raise LinkTimeout(f"the vehicle's position did not settle within {spread_m:g} m for "
+                                  f"{window_s:g} s in {timeout_s:g} s (no GPS fix, or the estimator is "
+                                  "still converging)")
+            try:
+                msg = inbox.get(min(remaining, 1.0), what="GLOBAL_POSITION_INT")
+            except LinkTimeout:
+                continue
+            if not has_fix(msg.lat, msg.lon):
+                continue
+            t_s = msg.time_boot_ms / 1000.0
+            window.append((t_s, msg.lat / 1e7, msg.lon / 1e7))
+            while window and window[0][0] < t_s - window_s:
+                window.popleft()
+            if window[-1][0] - window[0][0] >= 0.9 * window_s and _spread_m(window) <= spread_m:
+                return
+
+
+def _spread_m(samples) -> float:
+    """Largest horizontal distance of a sample from the samples' mean (local flat-earth metres)."""
+    lat = np.array([s[1] for s in samples])
+    lon = np.array([s[2] for s in samples])
+    north = (lat - lat.mean()) * METRES_PER_DEGREE
+    east = (lon - lon.mean()) * METRES_PER_DEGREE * math.cos(math.radians(lat.mean()))
+    return float(np.max(np.hypot(north, east)))
 
 
 def _wait_altitude(client: MavlinkClient, alt_m: float, *, timeout_s: float) -> None:

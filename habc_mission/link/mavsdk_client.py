@@ -24,7 +24,7 @@ from dataclasses import replace
 from ..errors import CommandRejected, InputError, LinkError, LinkTimeout, MissionRejected
 from .connection import (ARDUPILOT, GCS_COMPONENT_ID, GCS_SYSTEM_ID, PX4, Endpoint, encode_mode, mavlink2,
                          parse_connection)
-from .flight import FlightEvent
+from .flight import FlightEvent, has_fix
 from .items import FENCE, MISSION, RALLY, MissionItem
 from .mission_protocol import compare_items
 
@@ -296,6 +296,8 @@ class MavsdkFlight:
         def on_global_position_int(message, _ud) -> None:
             try:
                 f = json.loads(message.fields_json)
+                if not has_fix(f["lat"], f["lon"]):
+                    return
                 events.put(FlightEvent("position", t_s=f["time_boot_ms"] / 1000.0, lat_deg=f["lat"] / 1e7,
                                        lon_deg=f["lon"] / 1e7, rel_alt_m=f["relative_alt"] / 1000.0))
             except (ValueError, KeyError, TypeError):

@@ -43,7 +43,7 @@ def test_cutting_the_link_in_flight_fails_fly_and_the_vehicle_returns(make_emula
                         params={"FS_GCS_ENABLE": 1, "FS_GCS_TIMEOUT": 10.0},
                         home=(float(lat), float(lon), scenario.origin.alt_m, 0.0))
     with LossyProxy(emu.tcp_port, FaultConfig(), seed=1) as proxy:
-        proxy.cut_after_s = 2.5  # mid-mission: 10 s of the ~40 s flight (vehicle time)
+        proxy.cut_after_s = 3.75  # mid-mission: the 5 s steady-position wait, then 10 s of the ~40 s flight
         code = cli.main(["fly", "--scenario", "case3", "--seed", "1", "--connect", f"tcp:127.0.0.1:{proxy.port}"])
     err = capsys.readouterr().err
     assert code == 5
