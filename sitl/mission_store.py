@@ -43,13 +43,10 @@ POSITIONAL_COMMANDS = frozenset({
     _C.MAV_CMD_DO_REPOSITION, _C.MAV_CMD_NAV_RALLY_POINT,
 }) | fence_module.FENCE_COMMANDS
 
-# Commands whose x / y / z are where the vehicle goes (or a fence / rally point): always a global frame.
-NAVIGATION_COMMANDS = frozenset({
-    _C.MAV_CMD_NAV_WAYPOINT, _C.MAV_CMD_NAV_LOITER_UNLIM, _C.MAV_CMD_NAV_LOITER_TURNS,
-    _C.MAV_CMD_NAV_LOITER_TIME, _C.MAV_CMD_NAV_LAND, _C.MAV_CMD_NAV_TAKEOFF,
-    _C.MAV_CMD_NAV_LOITER_TO_ALT, _C.MAV_CMD_NAV_SPLINE_WAYPOINT, _C.MAV_CMD_NAV_PAYLOAD_PLACE,
-    _C.MAV_CMD_NAV_RALLY_POINT,
-}) | fence_module.FENCE_COMMANDS
+# Fence vertices and circles and rally points are positions: MAV_FRAME_MISSION is refused for them.
+# (MISSION items are checked per autopilot in sitl/storage.py: ArduPilot takes a NAV_WAYPOINT in
+# MAV_FRAME_MISSION as an absolute altitude, recorded on 4.5.7 SITL; PX4 refuses it.)
+GEOFENCE_COMMANDS = frozenset({_C.MAV_CMD_NAV_RALLY_POINT}) | fence_module.FENCE_COMMANDS
 
 MISSION_COMMANDS = frozenset({
     _C.MAV_CMD_NAV_WAYPOINT, _C.MAV_CMD_NAV_LOITER_UNLIM, _C.MAV_CMD_NAV_LOITER_TURNS,
@@ -121,8 +118,7 @@ def validate_item(item: MissionItem) -> tuple[int, str]:
             f"command {item.command} is not supported in mission type {item.mission_type}")
     if item.frame not in SUPPORTED_FRAMES:
         return _C.MAV_MISSION_UNSUPPORTED_FRAME, f"frame {item.frame} is not supported"
-    if item.frame == _C.MAV_FRAME_MISSION and item.command in NAVIGATION_COMMANDS:
-        # Spec "Frames & Positional Information": MAV_FRAME_MISSION is for items without a position.
+    if item.frame == _C.MAV_FRAME_MISSION and item.command in GEOFENCE_COMMANDS:
         return _C.MAV_MISSION_UNSUPPORTED_FRAME, f"command {item.command} needs a global frame, not MAV_FRAME_MISSION"
     for index, value in enumerate((item.param1, item.param2, item.param3, item.param4), start=1):
         # NaN is a legal "no change / default" in params 1..4 (e.g. yaw), infinity never is.

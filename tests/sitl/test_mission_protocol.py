@@ -254,7 +254,6 @@ def upload_one_bad(behaviour, bad: MissionItem, *, legacy=False):
     (waypoint(1, frame=C.MAV_FRAME_LOCAL_ENU), C.MAV_MISSION_UNSUPPORTED_FRAME),
     (waypoint(1, frame=C.MAV_FRAME_BODY_FRD), C.MAV_MISSION_UNSUPPORTED_FRAME),
     (waypoint(1, frame=99), C.MAV_MISSION_UNSUPPORTED_FRAME),
-    (waypoint(1, frame=C.MAV_FRAME_MISSION), C.MAV_MISSION_UNSUPPORTED_FRAME),
     (waypoint(1, lat=91.0), C.MAV_MISSION_INVALID_PARAM5_X),
     (waypoint(1, lon=-181.0), C.MAV_MISSION_INVALID_PARAM6_Y),
     (waypoint(1, alt=math.nan), C.MAV_MISSION_INVALID_PARAM7),
@@ -276,6 +275,18 @@ def test_invalid_item_refused_with_its_result(behaviour, bad, result):
     assert ack.type == result, (ack.type, result)
     assert ack.mission_type == bad.mission_type
     assert any(b.get_type() == "STATUSTEXT" for b in v.broadcast.sent)
+
+
+def test_a_waypoint_in_mav_frame_mission_is_absolute_on_ardupilot_and_refused_by_px4():
+    # Recorded on ArduPilot 4.5.7 SITL (tests/data/traces/ardupilot-catalogue.tlog, probe 2): accepted,
+    # the altitude taken as AMSL (AP_Mission: MAV_FRAME_MISSION -> relative_alt = 0). PX4's
+    # MAV_FRAME_MISSION branch has no NAV_WAYPOINT: MAV_MISSION_UNSUPPORTED.
+    items = [waypoint(0), waypoint(1, frame=C.MAV_FRAME_MISSION)]
+    v, link = Vehicle(ARDUPILOT), FakeLink()
+    assert v.upload(items, link).type == C.MAV_MISSION_ACCEPTED
+    assert v.store.items(MISSION)[1].frame == C.MAV_FRAME_GLOBAL
+    ack, _ = upload_one_bad(PX4, items[1])
+    assert ack.type == C.MAV_MISSION_UNSUPPORTED
 
 
 @pytest.mark.parametrize("x, y, result", [
