@@ -1,0 +1,93 @@
+"""How closely two flown tracks of the same planned path agree (the emulator's and a real SITL's).
+
+All in a local frame (x east, y north, metres). A track is compared with the plan by its path
+progress: each sample is projected onto the planned polyline, and the arc length there (made
+monotone, so a sample that falls back behind a corner does not count twice) says how far along the
+plan the vehicle was. Two tracks are then compared point by point at equal progress.
+
+    progress_m(path, xy) -> arc length per sample
+    distance_at_equal_progress(path, xy_a, xy_b) -> (rms_m, max_m)
+    corner_cuts_m(path, xy) -> closest approach to each interior waypoint
+    cross_track_m(path, xy) -> largest distance from the planned path
+    leg_durations_s(path, t, xy) -> time between reaching consecutive waypoints
+"""
+from __future__ import annotations
+
+import numpy as np
+from shapely import LineString, Point
+
+STEP_M = 0.02  # progress grid for the track comparison
+REACHED_M = 0.05  # a waypoint counts as reached this close to its progress
+
+
+def _segments(path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    path = np.asarray(path, float)
+    a, b = path[:-1], path[1:]
+    lengths = np.linalg.norm(b - a, axis=1)
+    starts = np.concatenate([[0.0], np.cumsum(lengths)[:-1]])
+    return a, b - a, starts
+
+
+def waypoint_progress_m(path) -> np.ndarray:
+    """Arc length of each planned waypoint, 0 at the start."""
+    path = np.asarray(path, float)
+    return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
+
+
+def progress_m(path, xy) -> np.ndarray:
+    """Path progress of each sample: the arc length of its nearest point on the plan, never falling."""
+    origin, direction, starts = _segments(path)
+    xy = np.asarray(xy, float).reshape(-1, 2)
+    length2 = np.maximum(np.einsum("ij,ij->i", direction, direction), 1e-12)
+    # (samples, segments): the projection parameter on every segment, clipped to the segment
+    rel = xy[:, None, :] - origin[None, :, :]
+    u = np.clip(np.einsum("nsk,sk->ns", rel, direction) / length2, 0.0, 1.0)
+    nearest = origin[None] + u[..., None] * direction[None]
+    dist = np.linalg.norm(xy[:, None, :] - nearest, axis=2)
+    best = np.argmin(dist, axis=1)
+    along = starts[best] + u[np.arange(len(xy)), best] * np.sqrt(length2[best])
+    return np.maximum.accumulate(along) if len(along) else along
+
+
+def _at_progress(s: np.ndarray, xy: np.ndarray, grid: np.ndarray) -> np.ndarray:
+    """The track's position where it first reached each progress of ``grid``."""
+    s_unique, first = np.unique(s, return_index=True)
+    x = np.interp(grid, s_unique, xy[first, 0])
+    y = np.interp(grid, s_unique, xy[first, 1])
+    return np.column_stack([x, y])
+
+
+def distance_at_equal_progress(path, xy_a, xy_b, *, step_m: float = STEP_M) -> tuple[float, float]:
+    """(RMS, max) distance between two tracks at equal path progress, over the progress both reached."""
+    xy_a, xy_b = np.asarray(xy_a, float), np.asarray(xy_b, float)
+    s_a, s_b = progress_m(path, xy_a), progress_m(path, xy_b)
+    end = min(s_a[-1], s_b[-1])
+    grid = np.arange(0.0, end + step_m / 2, step_m)
+    gap = np.linalg.norm(_at_progress(s_a, xy_a, grid) - _at_progress(s_b, xy_b, grid), axis=1)
+    return float(np.sqrt(np.mean(gap ** 2))), float(np.max(gap))
+
+
+def corner_cuts_m(path, xy) -> np.ndarray:
+    """Closest approach of the track to each interior waypoint (how far it cut the corner)."""
+    path, xy = np.asarray(path, float), np.asarray(xy, float)
+    return np.array([float(np.min(np.linalg.norm(xy - corner, axis=1))) for corner in path[1:-1]])
+
+
+def cross_track_m(path, xy) -> float:
+    """Largest distance of a sample from the planned polyline."""
+    line = LineString(np.asarray(path, float))
+    return float(max(line.distance(Point(p)) for p in np.asarray(xy, float)))
+
+
+def leg_durations_s(path, t_s, xy) -> np.ndarray:
+    """Seconds from reaching each waypoint's progress to reaching the next one's (NaN if never);
+    the first leg starts when the vehicle leaves the start (takeoff and landing are not counted)."""
+    s = progress_m(path, xy)
+    t_s = np.asarray(t_s, float)
+    marks = waypoint_progress_m(path)
+    departed = np.nonzero(s <= REACHED_M)[0]
+    reached = [t_s[departed[-1]] if len(departed) else np.nan]
+    for mark in marks[1:]:
+        hit = np.nonzero(s >= mark - REACHED_M)[0]
+        reached.append(t_s[hit[0]] if len(hit) else np.nan)
+    return np.diff(np.array(reached))

@@ -1,0 +1,101 @@
+"""Recorded exchanges with a real autopilot (tlogs), read back as mission transfers and a track.
+
+A tlog (as MAVProxy, QGroundControl and ``habc-mission --tlog`` write it) holds both directions.
+``read_trace(path)`` splits it into what the ground station uploaded and what the vehicle
+answered, what the vehicle returned on download, and the vehicle's position telemetry, so that
+tests can replay the ground station's side against the emulator and compare the answers.
+
+    trace = read_trace("tests/data/traces/ardupilot-catalogue.tlog")
+    trace.uploads[0].items, trace.uploads[0].result     # items sent, MAV_MISSION_RESULT answered
+    trace.downloads[0].items                             # what the vehicle sent back
+    trace.positions                                      # (t_s, lat_deg, lon_deg, rel_alt_m) rows
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from pymavlink import mavutil
+
+from .mission_store import GLOBAL_FRAMES, MISSION, MissionItem
+
+GCS_SYSTEM_ID = 255
+
+
+@dataclass
+class Transfer:
+    mission_type: int
+    count: int
+    items: list[MissionItem] = field(default_factory=list)
+    result: int | None = None  # the MISSION_ACK that ended it (uploads: the vehicle's)
+    readback: "Transfer | None" = None  # uploads: the first download of the same type after it
+
+
+@dataclass
+class Trace:
+    autopilot: str
+    uploads: list[Transfer]
+    downloads: list[Transfer]
+    positions: np.ndarray  # (n, 4): vehicle seconds, lat deg, lon deg, altitude above home m
+    home: tuple[float, float, float] | None  # lat, lon, alt AMSL of the last HOME_POSITION
+    reached: list[int]
+
+
+def _item(msg, mission_type: int) -> MissionItem:
+    legacy = msg.get_type() == "MISSION_ITEM" and msg.frame in GLOBAL_FRAMES  # lat / lon in degrees
+    x, y = (round(msg.x * 1e7), round(msg.y * 1e7)) if legacy else (int(msg.x), int(msg.y))
+    return MissionItem(seq=msg.seq, frame=msg.frame, command=msg.command, current=msg.current,
+                       autocontinue=msg.autocontinue, param1=msg.param1, param2=msg.param2,
+                       param3=msg.param3, param4=msg.param4, x=x, y=y, z=msg.z,
+                       mission_type=getattr(msg, "mission_type", mission_type))
+
+
+def _autopilot(msg) -> str:
+    return "px4" if msg.autopilot == mavutil.mavlink.MAV_AUTOPILOT_PX4 else "ardupilot"
+
+
+def read_trace(path: str | Path) -> Trace:
+    """Uploads (ground station -> vehicle), downloads and the track of one tlog."""
+    log = mavutil.mavlink_connection(str(path), dialect="ardupilotmega")
+    uploads: list[Transfer] = []
+    downloads: list[Transfer] = []
+    up: Transfer | None = None
+    down: Transfer | None = None
+    positions, reached = [], []
+    home = None
+    autopilot = ""
+    while True:
+        msg = log.recv_match()
+        if msg is None:
+            break
+        kind = msg.get_type()
+        from_gcs = msg.get_srcSystem() == GCS_SYSTEM_ID
+        mission_type = getattr(msg, "mission_type", MISSION)
+        if kind == "HEARTBEAT" and not from_gcs and msg.get_srcComponent() == 1 and not autopilot:
+            autopilot = _autopilot(msg)
+        elif kind == "MISSION_COUNT" and from_gcs:
+            up = Transfer(mission_type, msg.count)
+            uploads.append(up)
+        elif kind == "MISSION_COUNT" and not from_gcs:
+            down = Transfer(mission_type, msg.count)
+            downloads.append(down)
+            if up is not None and up.readback is None and up.mission_type == mission_type:
+                up.readback = down
+        elif kind in ("MISSION_ITEM_INT", "MISSION_ITEM"):
+            transfer = up if from_gcs else down
+            if transfer is not None and msg.seq == len(transfer.items):
+                transfer.items.append(_item(msg, transfer.mission_type))
+        elif kind == "MISSION_ACK" and not from_gcs and up is not None and up.result is None:
+            up.result = msg.type
+        elif kind == "MISSION_ACK" and from_gcs and down is not None and down.result is None:
+            down.result = msg.type
+        elif kind == "GLOBAL_POSITION_INT" and not from_gcs:
+            positions.append((msg.time_boot_ms / 1000.0, msg.lat / 1e7, msg.lon / 1e7,
+                              msg.relative_alt / 1000.0))
+        elif kind == "HOME_POSITION" and not from_gcs:
+            home = (msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1000.0)
+        elif kind == "MISSION_ITEM_REACHED" and not from_gcs:
+            reached.append(msg.seq)
+    track = np.array(positions, dtype=float).reshape(-1, 4)
+    return Trace(autopilot, uploads, downloads, track, home, reached)

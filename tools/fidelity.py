@@ -1,0 +1,154 @@
+"""Fly the same missions on the bundled emulator and on a real SITL, and say how far apart they fly.
+
+    python tools/fidelity.py --autopilot ardupilot [--cases case1,case2] [--seed 1] [--speedup 1]
+
+For each case of the paper's map: one plan (same seed), flown on the emulator (personality
+--autopilot, home at the case's start) and on a real SITL started there (sitl/real.py; the
+variables it names must be set). Printed per case, with sitl/fidelity.py's measures:
+    rms / max   distance between the two tracks at equal path progress (m)
+    cut         corner cut per bend, emulator - real (largest difference, m)
+    xtrack      largest cross-track error, emulator and real (m)
+    clear       minimum clearance to the obstacles, emulator and real (m)
+    legs        largest |leg duration ratio - 1|, and the ratio of the waypoint legs' total time
+and a last line with the worst of each over all cases. --json FILE writes the rows.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+
+from habc_mission import api
+from habc_mission import mission as M
+from habc_mission.campaign import fly_uploaded, upload_mission
+from habc_mission.link.client import open_client
+from habc_mission.verify import Track, verify_track
+from sitl import fidelity, real
+from sitl.traces import read_trace
+from sitl.server import Emulator, SitlConfig
+
+FLIGHT_TIMEOUT_S = 300.0
+
+
+@dataclass
+class Row:
+    case: str
+    rms_m: float
+    max_m: float
+    cut_diff_m: float
+    xtrack_emulator_m: float
+    xtrack_real_m: float
+    clearance_emulator_m: float
+    clearance_real_m: float
+    worst_leg_ratio: float
+    total_ratio: float
+
+    def line(self) -> str:
+        return (f"{self.case:7s} rms {self.rms_m:.3f} max {self.max_m:.3f}  cut {self.cut_diff_m:+.3f}  "
+                f"xtrack {self.xtrack_emulator_m:.3f}/{self.xtrack_real_m:.3f}  "
+                f"clear {self.clearance_emulator_m:.3f}/{self.clearance_real_m:.3f}  "
+                f"legs {self.worst_leg_ratio:.2f} total {self.total_ratio:.3f}")
+
+
+def home_of(scenario, case) -> tuple[float, float, float, float]:
+    lat, lon, alt = M.local_to_geodetic(*case.start, scenario.origin)
+    return float(lat), float(lon), float(alt), 0.0
+
+
+def fly(conn_str: str, scenario, plan, *, time_scale: float = 1.0, tlog: Path | None = None):
+    with open_client(conn_str, timeout_s=30.0, time_scale=time_scale,
+                     tlog=str(tlog) if tlog else None) as client:
+        mission = upload_mission(client, plan, scenario)
+        flight, report = fly_uploaded(client, scenario, plan, mission, timeout_s=FLIGHT_TIMEOUT_S)
+    return flight, report
+
+
+def recorded_flight(path: Path, scenario, plan):
+    """The real flight of a tlog written by --record, as (flight, report) like ``fly``'s."""
+    trace = read_trace(path)
+    rows = trace.positions[(trace.positions[:, 1] != 0) | (trace.positions[:, 2] != 0)]
+    x, y = M.geodetic_to_local(rows[:, 1], rows[:, 2], scenario.origin)
+    flight = SimpleNamespace(t_s=rows[:, 0] - rows[0, 0], x_m=np.asarray(x), y_m=np.asarray(y))
+    track = Track(t_s=flight.t_s, x_m=flight.x_m, y_m=flight.y_m, alt_m=rows[:, 3])
+    return flight, verify_track(scenario, plan, track, margin_m=api.verify_margin(plan))
+
+
+def compare(case_id: str, plan, emulated, flown) -> Row:
+    (f_emu, r_emu), (f_real, r_real) = emulated, flown
+    path = np.asarray(plan.waypoints, float)
+    xy_emu = np.column_stack([f_emu.x_m, f_emu.y_m])
+    xy_real = np.column_stack([f_real.x_m, f_real.y_m])
+    rms, worst = fidelity.distance_at_equal_progress(path, xy_emu, xy_real)
+    cuts = fidelity.corner_cuts_m(path, xy_emu) - fidelity.corner_cuts_m(path, xy_real)
+    legs_emu = fidelity.leg_durations_s(path, f_emu.t_s, xy_emu)
+    legs_real = fidelity.leg_durations_s(path, f_real.t_s, xy_real)
+    ratios = legs_emu / legs_real
+    return Row(case=case_id, rms_m=rms, max_m=worst,
+               cut_diff_m=float(cuts[np.argmax(np.abs(cuts))]) if len(cuts) else 0.0,
+               xtrack_emulator_m=fidelity.cross_track_m(path, xy_emu),
+               xtrack_real_m=fidelity.cross_track_m(path, xy_real),
+               clearance_emulator_m=api.report_value(r_emu, "min_clearance_m"),
+               clearance_real_m=api.report_value(r_real, "min_clearance_m"),
+               worst_leg_ratio=float(np.nanmax(np.abs(ratios - 1.0))) if len(ratios) else 0.0,
+               total_ratio=float(np.nansum(legs_emu) / np.nansum(legs_real)))
+
+
+def run_case(scenario, case_id: str, autopilot: str, seed: int, speedup: float, *,
+             record: Path | None = None, replay: Path | None = None) -> Row:
+    case = scenario.case(case_id)
+    plan = api.plan_case(scenario, case_id, seed=seed)
+    home = home_of(scenario, case)
+    config = SitlConfig(autopilot=autopilot, home=home, speedup=max(speedup, 10.0), listen="tcp:127.0.0.1:0")
+    with Emulator(config) as emulator:
+        emulated = fly(f"tcp:127.0.0.1:{emulator.tcp_port}", scenario, plan, time_scale=config.speedup)
+    name = f"{autopilot}-{case_id}-seed{seed}.tlog"
+    if replay is not None:
+        flown = recorded_flight(replay / name, scenario, plan)
+    else:
+        with real.start(autopilot, home, speedup=speedup) as sitl:
+            flown = fly(sitl.connection, scenario, plan, time_scale=speedup,
+                        tlog=record / name if record else None)
+    return compare(case_id, plan, emulated, flown)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--autopilot", choices=real.AUTOPILOTS, required=True)
+    parser.add_argument("--cases", default="", help="comma list (default: every paper case)")
+    parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--speedup", type=float, default=1.0)
+    parser.add_argument("--json", metavar="FILE")
+    parser.add_argument("--record", type=Path, metavar="DIR", help="keep each real flight as a tlog in DIR")
+    parser.add_argument("--replay", type=Path, metavar="DIR",
+                        help="take the real flights from DIR (written by --record) instead of flying them")
+    args = parser.parse_args(argv)
+    why = real.missing(args.autopilot) if args.replay is None else None
+    if why:
+        print(f"fidelity: {why}", file=sys.stderr)
+        return 2
+    if args.record:
+        args.record.mkdir(parents=True, exist_ok=True)
+    scenario = api.load("paper")
+    cases = [c for c in args.cases.split(",") if c] or [c.id for c in scenario.cases]
+    rows = []
+    for case_id in cases:
+        row = run_case(scenario, case_id, args.autopilot, args.seed, args.speedup, record=args.record,
+                       replay=args.replay)
+        rows.append(row)
+        print(row.line(), flush=True)
+    worst = Row("worst", *(max((getattr(r, f) for r in rows), key=lambda v: abs(v) if f != "total_ratio"
+                               else abs(v - 1.0)) for f in list(asdict(rows[0]))[1:]))
+    print(worst.line())
+    if args.json:
+        with open(args.json, "w") as out:
+            json.dump([asdict(r) for r in rows], out, indent=1)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
