@@ -1,8 +1,9 @@
-"""Mission files a ground station opens: QGroundControl's .plan (JSON) and QGC WPL 110 (.waypoints).
+"""Mission files a ground station opens: QGroundControl's .plan (JSON), QGC WPL 110 (.waypoints),
+Mission Planner's fence (.fen, .poly) and rally (.rally) files, KML / KMZ polygons.
 
     write_plan(path, mission)          read_plan(path) -> Mission
     write_waypoints(path, mission)     read_waypoints(path) -> Mission
-    read_mission_file(path) -> Mission (either format, by content)
+    read_mission_file(path) -> Mission (any format below, by content or extension)
     write_mission_files(out_dir, mission) -> (plan_path, waypoints_path)
 
 Both formats store lat/lon as float degrees and frames without the _INT suffix (QGroundControl,
@@ -11,11 +12,9 @@ map back to their _INT variants (3 -> 6, 0 -> 5, 10 -> 11) and lat/lon to intege
 Mission written and read back equals the original item by item (degE7 survive the float round
 trip exactly).
 
-.plan: ``mission.items`` holds SimpleItems without the home; on ArduPilot (firmwareType 3) the home
-is ``plannedHomePosition`` and comes back as item 0 (MAV_FRAME_GLOBAL_INT, altitude AMSL), on PX4
-(firmwareType 12) the first item is seq 0. ``geoFence`` holds the polygons (inclusion flag) then the
-circles; ``rallyPoints`` the rally points. Reference: QGroundControl's dev guide, "Plan File
-Format" (docs.qgroundcontrol.com, qgc-dev-guide/file_formats/plan.html).
+.plan: habc_mission.missionfiles.qgc_plan (SimpleItems in both forms, survey, corridor and
+structure scans, fences and rally points of both versions); Mission Planner's fence and rally files:
+missionfiles.mp_fence; KML / KMZ polygons: missionfiles.kml. ``read_mission_file`` picks the reader.
 
 .waypoints: ``QGC WPL 110`` then one line per item, tab-separated: seq, current, frame, command,
 param1-4, lat, lon, alt, autocontinue (mavlink.io/en/file_formats). As MAVProxy's ``wp save``
@@ -27,59 +26,29 @@ Every malformed file is one InputError naming the file and the line or field.
 """
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 
-from pymavlink.dialects.v20 import ardupilotmega as mavlink2
-
 from .errors import InputError
-from .link.items import FENCE, RALLY, MissionItem
-from .mission import Mission, for_autopilot, home_item, renumber
+from .link.items import MissionItem
+from .mission import Mission, for_autopilot
+from .missionfiles.common import (GLOBAL_FRAMES, first_speed_m_s, frame_to_float, frame_to_int, read_text,
+                                  waypoint_seqs, xy_from_file, xy_to_file)
+from .missionfiles.kml import read_kml
+from .missionfiles.mp_fence import read_fen, read_poly, read_rally
+from .missionfiles.qgc_plan import (FIRMWARE_TYPES, GROUND_STATION, VEHICLE_TYPE, mission_to_plan_json,
+                                    plan_json_to_mission, read_plan, write_plan)
+
+__all__ = ["FIRMWARE_TYPES", "GROUND_STATION", "VEHICLE_TYPE", "WPL_HEADER", "frame_to_float", "frame_to_int",
+           "mission_to_plan_json", "plan_json_to_mission", "read_mission_file", "read_plan", "read_waypoint_items",
+           "read_waypoints", "write_mission_files", "write_plan", "write_waypoints"]
 
 WPL_HEADER = "QGC WPL 110"
-GROUND_STATION = "habc-mission"
-FIRMWARE_TYPES = {"ardupilot": mavlink2.MAV_AUTOPILOT_ARDUPILOTMEGA, "px4": mavlink2.MAV_AUTOPILOT_PX4}
-VEHICLE_TYPE = mavlink2.MAV_TYPE_QUADROTOR
 
-_TO_FLOAT_FRAME = {mavlink2.MAV_FRAME_GLOBAL_INT: mavlink2.MAV_FRAME_GLOBAL,
-                   mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT: mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT,
-                   mavlink2.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT: mavlink2.MAV_FRAME_GLOBAL_TERRAIN_ALT}
-_TO_INT_FRAME = {v: k for k, v in _TO_FLOAT_FRAME.items()}
-_GLOBAL_FRAMES = set(_TO_FLOAT_FRAME) | set(_TO_INT_FRAME)
-# QGroundControl's AltitudeMode: 1 relative to home, 2 AMSL, 4 terrain frame.
-_ALTITUDE_MODES = {mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT: 1, mavlink2.MAV_FRAME_GLOBAL: 2,
-                   mavlink2.MAV_FRAME_GLOBAL_TERRAIN_ALT: 4}
-_POSITION_COMMANDS = {mavlink2.MAV_CMD_NAV_WAYPOINT, mavlink2.MAV_CMD_NAV_LOITER_UNLIM,
-                      mavlink2.MAV_CMD_NAV_LOITER_TURNS, mavlink2.MAV_CMD_NAV_LOITER_TIME,
-                      mavlink2.MAV_CMD_NAV_LAND, mavlink2.MAV_CMD_NAV_TAKEOFF,
-                      mavlink2.MAV_CMD_NAV_SPLINE_WAYPOINT, mavlink2.MAV_CMD_NAV_LOITER_TO_ALT}
-_POLYGON_COMMANDS = {mavlink2.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION: True,
-                     mavlink2.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION: False}
-_CIRCLE_COMMANDS = {mavlink2.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION: True,
-                    mavlink2.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION: False}
-
-
-def frame_to_float(frame: int) -> int:
-    """MAV_FRAME_*_INT to the frame files store (6 -> 3, 5 -> 0, 11 -> 10); others unchanged."""
-    return _TO_FLOAT_FRAME.get(frame, frame)
-
-
-def frame_to_int(frame: int) -> int:
-    """The inverse of frame_to_float (3 -> 6, 0 -> 5, 10 -> 11); others unchanged."""
-    return _TO_INT_FRAME.get(frame, frame)
-
-
-def _xy_to_file(item: MissionItem) -> tuple[float, float]:
-    if item.frame in _GLOBAL_FRAMES:
-        return item.x / 1e7, item.y / 1e7
-    return float(item.x), float(item.y)
-
-
-def _xy_from_file(frame: int, a: float, b: float) -> tuple[int, int]:
-    if frame in _GLOBAL_FRAMES:
-        return int(round(a * 1e7)), int(round(b * 1e7))
-    return int(round(a)), int(round(b))
+# The WPL reader below still uses its historical private names for the shared helpers.
+_GLOBAL_FRAMES = GLOBAL_FRAMES
+_xy_to_file, _xy_from_file, _read_text = xy_to_file, xy_from_file, read_text
+_waypoint_seqs, _first_speed = waypoint_seqs, first_speed_m_s
 
 
 def _number(value: float) -> str:
@@ -103,16 +72,6 @@ def write_waypoints(path: str | Path, mission: Mission) -> Path:
         lines.append("\t".join(fields))
     path.write_text("\n".join(lines) + "\n", encoding="utf-8")
     return path
-
-
-def _read_text(path: Path) -> str:
-    """A mission file's text, or an InputError naming the file."""
-    try:
-        return path.read_text(encoding="utf-8")
-    except OSError as error:
-        raise InputError(f"{path}: cannot read: {error.strerror or error}") from None
-    except UnicodeDecodeError:
-        raise InputError(f"{path}: not a text file") from None
 
 
 def read_waypoint_items(path: str | Path) -> list[MissionItem]:
@@ -168,22 +127,6 @@ def read_waypoints(path: str | Path) -> Mission:
                    cruise_speed_m_s=_first_speed(items), waypoint_seqs=out, return_seqs=back)
 
 
-def _waypoint_seqs(items) -> tuple[tuple[int, ...], tuple[int, ...]]:
-    """(outbound, return) NAV_WAYPOINT seqs. A mission made with ``--end rtl`` flies its path back
-    to the takeoff point before NAV_RETURN_TO_LAUNCH: its second half of waypoints is the first half
-    reversed (without the goal) plus the takeoff point; anything else is all outbound."""
-    seqs = [it.seq for it in items if it.command == mavlink2.MAV_CMD_NAV_WAYPOINT]
-    where = {it.seq: (it.x, it.y) for it in items}
-    takeoff = next(((it.x, it.y) for it in items if it.command == mavlink2.MAV_CMD_NAV_TAKEOFF), None)
-    half = len(seqs) // 2
-    if (items and items[-1].command == mavlink2.MAV_CMD_NAV_RETURN_TO_LAUNCH and half and len(seqs) == 2 * half
-            and takeoff is not None):
-        out, back = seqs[:half], seqs[half:]
-        if [where[q] for q in back] == [where[q] for q in out[:-1]][::-1] + [takeoff]:
-            return tuple(out), tuple(back)
-    return tuple(seqs), ()
-
-
 def _is_int(text: str) -> bool:
     try:
         int(text)
@@ -192,226 +135,19 @@ def _is_int(text: str) -> bool:
     return True
 
 
-def _first_speed(items) -> float:
-    for it in items:
-        if it.command == mavlink2.MAV_CMD_DO_CHANGE_SPEED and it.param2 > 0:
-            return float(it.param2)
-    return 0.0
-
-
-# --------------------------------------------------------------------------- QGroundControl .plan
-
-def _json_number(value: float):
-    value = float(value)
-    return None if math.isnan(value) else value
-
-
-def _simple_item(item: MissionItem, jump_id: int) -> dict:
-    frame = frame_to_float(item.frame)
-    lat, lon = _xy_to_file(item)
-    data = {"autoContinue": bool(item.autocontinue), "command": item.command, "doJumpId": jump_id,
-            "frame": frame, "params": [_json_number(v) for v in (item.param1, item.param2, item.param3,
-                                                                   item.param4, lat, lon, item.z)],
-            "type": "SimpleItem"}
-    if item.command in _POSITION_COMMANDS and frame in _ALTITUDE_MODES:
-        data.update({"AMSLAltAboveTerrain": None, "Altitude": float(item.z),
-                     "AltitudeMode": _ALTITUDE_MODES[frame]})
-    return data
-
-
-def _fence_json(items) -> dict:
-    polygons, circles = [], []
-    items = list(items)
-    i = 0
-    while i < len(items):
-        it = items[i]
-        if it.command in _POLYGON_COMMANDS:
-            count = max(int(round(it.param1)), 1)
-            run = items[i:i + count]
-            polygons.append({"inclusion": _POLYGON_COMMANDS[it.command],
-                             "polygon": [[r.x / 1e7, r.y / 1e7] for r in run], "version": 1})
-            i += count
-        elif it.command in _CIRCLE_COMMANDS:
-            circles.append({"circle": {"center": [it.x / 1e7, it.y / 1e7], "radius": float(it.param1)},
-                            "inclusion": _CIRCLE_COMMANDS[it.command], "version": 1})
-            i += 1
-        else:
-            i += 1  # a return point: .plan keeps it as breachReturn only on some firmwares; dropped
-    return {"circles": circles, "polygons": polygons, "version": 2}
-
-
-def mission_to_plan_json(mission: Mission) -> dict:
-    """The QGroundControl .plan document of ``mission``."""
-    items = list(mission.items)
-    if mission.autopilot == "ardupilot" and items:
-        items = items[1:]  # the home goes to plannedHomePosition
-    return {
-        "fileType": "Plan",
-        "geoFence": _fence_json(mission.fence_items),
-        "groundStation": GROUND_STATION,
-        "mission": {
-            "cruiseSpeed": float(mission.cruise_speed_m_s),
-            "firmwareType": FIRMWARE_TYPES[mission.autopilot],
-            "globalPlanAltitudeMode": 1,
-            "hoverSpeed": float(mission.cruise_speed_m_s),
-            "items": [_simple_item(it, n) for n, it in enumerate(items, start=1)],
-            "plannedHomePosition": [float(mission.home[0]), float(mission.home[1]), float(mission.home[2])],
-            "vehicleType": VEHICLE_TYPE,
-            "version": 2,
-        },
-        "rallyPoints": {"points": [[it.x / 1e7, it.y / 1e7, float(it.z)] for it in mission.rally_items],
-                        "version": 2},
-        "version": 1,
-    }
-
-
-def write_plan(path: str | Path, mission: Mission) -> Path:
-    """Write ``mission`` (MISSION, FENCE and RALLY items) as a QGroundControl .plan file."""
-    path = Path(path)
-    path.write_text(json.dumps(mission_to_plan_json(mission), indent=4) + "\n", encoding="utf-8")
-    return path
-
-
-class _PlanReader:
-    """Field checks for one .plan document; every failure names the file and the JSON field."""
-
-    def __init__(self, source: str):
-        self.source = source
-
-    def fail(self, where: str, what: str) -> InputError:
-        return InputError(f"{self.source}: {where}: {what}")
-
-    def get(self, table, key: str, where: str, kind, *, optional=False, default=None):
-        if not isinstance(table, dict):
-            raise self.fail(where or "top level", "expected an object")
-        name = f"{where}.{key}" if where else key
-        if key not in table:
-            if optional:
-                return default
-            raise self.fail(name, "missing")
-        value = table[key]
-        if kind is float:
-            ok = isinstance(value, (int, float)) and not isinstance(value, bool)
-        elif kind is int:
-            ok = isinstance(value, int) and not isinstance(value, bool)
-        else:
-            ok = isinstance(value, kind)
-        if not ok:
-            raise self.fail(name, f"expected {getattr(kind, '__name__', kind)}, got {json.dumps(value)[:40]}")
-        return value
-
-    def numbers(self, value, where: str, n: int, *, nullable: bool = False) -> list[float]:
-        if not isinstance(value, list) or len(value) != n:
-            raise self.fail(where, f"expected a list of {n} numbers")
-        out = []
-        for i, v in enumerate(value):
-            if v is None and nullable:
-                out.append(math.nan)
-            elif isinstance(v, (int, float)) and not isinstance(v, bool):
-                out.append(float(v))
-            else:
-                raise self.fail(f"{where}[{i}]", f"expected a number, got {json.dumps(v)[:40]}")
-        return out
-
-    def latlon(self, value, where: str, n: int = 2) -> list[float]:
-        out = self.numbers(value, where, n)
-        if abs(out[0]) > 90 or abs(out[1]) > 180:
-            raise self.fail(where, f"latitude/longitude {out[0]}, {out[1]} out of range")
-        return out
-
-
-def plan_json_to_mission(document, source: str = "<plan>") -> Mission:
-    """A parsed .plan document to a Mission (see the module docstring for the layout)."""
-    r = _PlanReader(source)
-    if r.get(document, "fileType", "", str) != "Plan":
-        raise r.fail("fileType", f"expected \"Plan\", got {json.dumps(document['fileType'])}")
-    version = r.get(document, "version", "", int)
-    if version != 1:
-        raise r.fail("version", f"expected 1, got {version}")
-    m = r.get(document, "mission", "", dict)
-    firmware = r.get(m, "firmwareType", "mission", int)
-    autopilot = "ardupilot" if firmware == FIRMWARE_TYPES["ardupilot"] else "px4"
-    speed = float(r.get(m, "cruiseSpeed", "mission", float, optional=True, default=0.0))
-    home = r.latlon(r.get(m, "plannedHomePosition", "mission", list), "mission.plannedHomePosition", 3)
-    raw_items = r.get(m, "items", "mission", list)
-    items = [home_item(*home)] if autopilot == "ardupilot" else []
-    for n, raw in enumerate(raw_items):
-        where = f"mission.items[{n}]"
-        kind = r.get(raw, "type", where, str)
-        if kind != "SimpleItem":
-            raise r.fail(f"{where}.type", f"only SimpleItem is supported, got {kind!r}")
-        command = r.get(raw, "command", where, int)
-        frame = frame_to_int(r.get(raw, "frame", where, int))
-        params = r.numbers(r.get(raw, "params", where, list), f"{where}.params", 7, nullable=True)
-        auto = r.get(raw, "autoContinue", where, bool, optional=True, default=True)
-        lat = 0.0 if math.isnan(params[4]) else params[4]
-        lon = 0.0 if math.isnan(params[5]) else params[5]
-        if frame in _GLOBAL_FRAMES and (abs(lat) > 90 or abs(lon) > 180):
-            raise r.fail(f"{where}.params", f"latitude/longitude {lat}, {lon} out of range")
-        x, y = _xy_from_file(frame, lat, lon)
-        items.append(MissionItem(seq=0, frame=frame, command=command, autocontinue=int(auto),
-                                 param1=params[0], param2=params[1], param3=params[2], param4=params[3],
-                                 x=x, y=y, z=0.0 if math.isnan(params[6]) else params[6]))
-    items = renumber(items)
-
-    fence_items: list[MissionItem] = []
-    fence = r.get(document, "geoFence", "", dict, optional=True, default={})
-    for n, polygon in enumerate(r.get(fence, "polygons", "geoFence", list, optional=True, default=[])):
-        where = f"geoFence.polygons[{n}]"
-        inclusion = r.get(polygon, "inclusion", where, bool, optional=True, default=True)
-        vertices = r.get(polygon, "polygon", where, list)
-        if len(vertices) < 3:
-            raise r.fail(f"{where}.polygon", f"needs at least 3 vertices, got {len(vertices)}")
-        command = (mavlink2.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION if inclusion
-                   else mavlink2.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION)
-        for i, vertex in enumerate(vertices):
-            lat, lon = r.latlon(vertex, f"{where}.polygon[{i}]")
-            fence_items.append(MissionItem(seq=0, frame=mavlink2.MAV_FRAME_GLOBAL, command=command,
-                                           param1=float(len(vertices)), x=int(round(lat * 1e7)),
-                                           y=int(round(lon * 1e7)), mission_type=FENCE))
-    for n, circle in enumerate(r.get(fence, "circles", "geoFence", list, optional=True, default=[])):
-        where = f"geoFence.circles[{n}]"
-        inclusion = r.get(circle, "inclusion", where, bool, optional=True, default=True)
-        shape = r.get(circle, "circle", where, dict)
-        lat, lon = r.latlon(r.get(shape, "center", f"{where}.circle", list), f"{where}.circle.center")
-        radius = float(r.get(shape, "radius", f"{where}.circle", float))
-        if radius <= 0:
-            raise r.fail(f"{where}.circle.radius", f"must be positive, got {radius}")
-        command = (mavlink2.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION if inclusion
-                   else mavlink2.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION)
-        fence_items.append(MissionItem(seq=0, frame=mavlink2.MAV_FRAME_GLOBAL, command=command, param1=radius,
-                                       x=int(round(lat * 1e7)), y=int(round(lon * 1e7)), mission_type=FENCE))
-    fence_items = [it.with_seq(s) for s, it in enumerate(fence_items)]
-
-    rally = r.get(document, "rallyPoints", "", dict, optional=True, default={})
-    rally_items = []
-    for n, point in enumerate(r.get(rally, "points", "rallyPoints", list, optional=True, default=[])):
-        lat, lon, alt = r.latlon(point, f"rallyPoints.points[{n}]", 3)
-        rally_items.append(MissionItem(seq=n, frame=mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
-                                       command=mavlink2.MAV_CMD_NAV_RALLY_POINT, x=int(round(lat * 1e7)),
-                                       y=int(round(lon * 1e7)), z=alt, mission_type=RALLY))
-    out, back = _waypoint_seqs(items[1 if autopilot == "ardupilot" else 0:])
-    return Mission(items=items, fence_items=fence_items, rally_items=rally_items, autopilot=autopilot,
-                   home=(home[0], home[1], home[2]), cruise_speed_m_s=speed, waypoint_seqs=out,
-                   return_seqs=back)
-
-
-def read_plan(path: str | Path) -> Mission:
-    """A QGroundControl .plan file as a Mission."""
-    path = Path(path)
-    text = _read_text(path)
-    try:
-        document = json.loads(text)
-    except json.JSONDecodeError as error:
-        raise InputError(f"{path}:{error.lineno}: invalid JSON at column {error.colno}: {error.msg}") from None
-    return plan_json_to_mission(document, source=str(path))
-
-
 # --------------------------------------------------------------------------- either
 
+# Formats whose content does not say what they are: told apart by the file's extension.
+ZONE_READERS = {".fen": read_fen, ".poly": read_poly, ".rally": read_rally, ".kml": read_kml, ".kmz": read_kml}
+
+
 def read_mission_file(path: str | Path) -> Mission:
-    """A saved mission, .plan (JSON) or QGC WPL 110, told apart by the content."""
+    """A saved mission: .plan (JSON) or QGC WPL 110 by content; .fen, .poly, .rally, .kml, .kmz by
+    extension (their Missions hold only fence or rally items)."""
     path = Path(path)
+    reader = ZONE_READERS.get(path.suffix.lower())
+    if reader is not None:
+        return reader(path)
     try:
         with open(path, "rb") as handle:
             head = handle.read(64).lstrip()
@@ -421,7 +157,8 @@ def read_mission_file(path: str | Path) -> Mission:
         return read_waypoints(path)
     if head.startswith(b"{"):
         return read_plan(path)
-    raise InputError(f"{path}:1: neither a QGroundControl .plan (JSON) nor a '{WPL_HEADER}' file")
+    raise InputError(f"{path}:1: neither a QGroundControl .plan (JSON) nor a '{WPL_HEADER}' file "
+                     f"(by extension: {', '.join(ZONE_READERS)})")
 
 
 def write_mission_files(out_dir: str | Path, mission: Mission) -> tuple[Path, Path]:

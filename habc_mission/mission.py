@@ -401,6 +401,9 @@ class Mission:
     predicted_clearance_m: float = math.inf  # of the modelled flown track (out and back), holds included
     return_seqs: tuple[int, ...] = ()  # end="rtl": seq of each NAV_WAYPOINT of the way back (the start last)
     return_corners: tuple[CornerCheck, ...] = ()  # end="rtl": corner checks of the way back (plan indices)
+    # The .plan document the mission was read from (missionfiles.qgc_plan writes it back while the
+    # items are unchanged, complex items included); None for a planned mission.
+    source_plan: dict | None = field(default=None, compare=False, repr=False)
 
     @property
     def holds(self) -> tuple[int, ...]:

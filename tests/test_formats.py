@@ -152,7 +152,8 @@ def _doc(tmp_path, mission):
 @pytest.mark.parametrize("breakage, where", [
     (lambda d: d.update(fileType="Mission"), "fileType"),
     (lambda d: d.pop("mission"), "mission: missing"),
-    (lambda d: d["mission"]["items"][0].update(type="ComplexItem"), "mission.items[0].type"),
+    (lambda d: d["mission"]["items"][0].update(type="Waypoint"), "mission.items[0].type"),
+    (lambda d: d["mission"]["items"][0].update(type="ComplexItem"), "mission.items[0].complexItemType: missing"),
     (lambda d: d["mission"]["items"][1]["params"].pop(), "mission.items[1].params"),
     (lambda d: d["mission"]["items"][1].update(command="16"), "mission.items[1].command"),
     (lambda d: d["mission"].update(plannedHomePosition=[1, 2]), "mission.plannedHomePosition"),
