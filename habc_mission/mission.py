@@ -537,7 +537,8 @@ def renumber(items) -> list[MissionItem]:
 
 def for_autopilot(mission: Mission, autopilot: str) -> Mission:
     """The same mission laid out for the other autopilot: ArduPilot gets the home item at seq 0
-    (from ``mission.home``), PX4 loses it. Fence and rally items are unchanged."""
+    (from ``mission.home``), PX4 loses it, and DO_JUMP targets (seqs) move with their items.
+    Fence and rally items are unchanged."""
     if autopilot not in AUTOPILOTS:
         raise InputError(f"autopilot must be one of {', '.join(AUTOPILOTS)}, got {autopilot!r}")
     if autopilot == mission.autopilot:
@@ -548,6 +549,8 @@ def for_autopilot(mission: Mission, autopilot: str) -> Mission:
     else:
         items = renumber(list(mission.items)[1:])
         shift = -1
+    items = [replace(it, param1=it.param1 + shift) if it.command == mavlink2.MAV_CMD_DO_JUMP else it
+             for it in items]
     return replace(mission, items=items, autopilot=autopilot,
                    waypoint_seqs=tuple(s + shift for s in mission.waypoint_seqs),
                    return_seqs=tuple(s + shift for s in mission.return_seqs))

@@ -12,7 +12,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 from habc_mission import mission as M
 from habc_mission.errors import InputError, NoPathError
 from habc_mission.geometry import path_is_clear
-from habc_mission.link.items import FENCE, MISSION
+from habc_mission.link.items import FENCE, MISSION, MissionItem
 from habc_mission.planning.exact import shortest_path
 from habc_mission.planning.plan import Plan
 from habc_mission.scenario import Origin, bundled_scenarios, load_scenario, scenario_from_dict
@@ -358,3 +358,15 @@ def test_the_emulators_fence_accepts_our_items_and_guards_the_obstacles(paper, p
         assert "exclusion" in fence.breach(float(lat), float(lon), 2.0)
     lat, lon, _ = M.local_to_geodetic(paper.bounds_max[0] + 1.0, 0.0, paper.origin)
     assert "inclusion" in fence.breach(float(lat), float(lon), 2.0)
+
+
+def test_for_autopilot_moves_do_jump_targets_with_their_items():
+    home = M.home_item(-35.0, 149.0, 584.0)
+    waypoint = MissionItem(seq=0, frame=M.FRAME_MISSION, command=mavlink2.MAV_CMD_NAV_WAYPOINT, x=-350000100,
+                           y=1490000100, z=5.0)
+    jump = MissionItem(seq=0, frame=mavlink2.MAV_FRAME_MISSION, command=mavlink2.MAV_CMD_DO_JUMP, param1=1.0,
+                       param2=3.0)
+    ap = M.Mission(items=M.renumber([home, waypoint, jump]), autopilot="ardupilot", home=(-35.0, 149.0, 584.0))
+    px4 = M.for_autopilot(ap, "px4")
+    assert px4.items[1].param1 == 0.0 and px4.items[int(px4.items[1].param1)].command == waypoint.command
+    assert M.for_autopilot(px4, "ardupilot").items == ap.items
