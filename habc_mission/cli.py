@@ -9,7 +9,7 @@ import sys
 from .errors import HabcError
 
 # Order is the order in --help.
-COMMANDS = ["scenarios", "plan", "upload", "fly", "campaign", "bench"]
+COMMANDS = ["scenarios", "plan", "upload", "show", "fly", "campaign", "bench"]
 
 
 class _Parser(argparse.ArgumentParser):

@@ -24,9 +24,11 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InputError
-from .mission import scale_plan, scale_scenario
+from .mission import e7_to_local, fence_items_to_shapes, geodetic_to_local, scale_plan, scale_scenario
+from .missionfiles.common import GLOBAL_FRAMES
+from .missionfiles.zones import fence_zones
 from .planning.plan import Plan
-from .scenario import Scenario
+from .scenario import Origin, Scenario
 from .verify import FlightReport, Track, clearance_series_m, default_verify_margin_m
 
 APPLICATION_ID = "habc-mission"
@@ -252,6 +254,10 @@ def write_png(path: str | Path, scenario: Scenario, plan: Plan, track: Track | N
     ax.set_xlabel("east (m)")
     ax.set_ylabel("north (m)")
     ax.legend(fontsize=7, loc="best")
+    return _save_figure(figure, path, dpi)
+
+
+def _save_figure(figure, path: str | Path, dpi: int) -> Path:
     figure.tight_layout()
     path = Path(path)
     try:
@@ -259,3 +265,57 @@ def write_png(path: str | Path, scenario: Scenario, plan: Plan, track: Track | N
     except OSError as error:
         raise InputError(f"{path}: cannot write the PNG: {error.strerror or error}") from None
     return path
+
+
+_FENCE_RGB = {True: (40, 150, 70), False: (200, 60, 60)}  # inclusion, exclusion
+_RALLY_RGB = (150, 60, 200)
+
+
+def _mission_origin(mission) -> Origin:
+    """Where the picture's local frame is anchored: the home, else the first fence or rally point."""
+    if mission.items or any(mission.home[:2]):
+        return Origin(*mission.home)
+    first = (list(mission.fence_items) + list(mission.rally_items))[0]
+    return Origin(first.x / 1e7, first.y / 1e7, 0.0)
+
+
+def save_mission_figure(mission, path: str | Path, *, title: str = "", dpi: int = 120) -> Path:
+    """A PNG of a mission file: its flown positions in order over its fence zones and rally points
+    (local metres east and north of the home)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    origin = _mission_origin(mission)
+    figure = Figure(figsize=(7, 7))
+    FigureCanvasAgg(figure)
+    ax = figure.add_subplot()
+    labelled = set()
+    for shape in fence_items_to_shapes(mission.fence_items, origin):
+        outline = _outline(shape.geometry)
+        name = "inclusion fence" if shape.inclusion else "exclusion fence"
+        rgb = np.array(_FENCE_RGB[shape.inclusion]) / 255
+        ax.fill(outline[:, 0], outline[:, 1], color=rgb, alpha=0.08 if shape.inclusion else 0.4,
+                label=None if name in labelled else name)
+        ax.plot(outline[:, 0], outline[:, 1], color=rgb, lw=1.0)
+        labelled.add(name)
+    for zone in fence_zones(mission.fence_items):
+        if zone.kind == "return":
+            x, y = geodetic_to_local(*zone.center_deg, origin)
+            ax.plot(x, y, "x", color="k", ms=7, label="breach return point")
+    if mission.rally_items:
+        x, y = e7_to_local([r.x for r in mission.rally_items], [r.y for r in mission.rally_items], origin)
+        ax.plot(x, y, "^", color=np.array(_RALLY_RGB) / 255, ms=7, label="rally point")
+    flown = [it for it in mission.items if it.frame in GLOBAL_FRAMES and (it.x or it.y)]
+    if flown:
+        x, y = e7_to_local([it.x for it in flown], [it.y for it in flown], origin)
+        x, y = np.atleast_1d(x), np.atleast_1d(y)
+        ax.plot(x, y, "-o", color=np.array(_PLAN_RGB) / 255, ms=2.5, lw=1.0, label="mission")
+        for it, px, py in zip(flown, x, y):
+            ax.annotate(str(it.seq), (px, py), fontsize=6, xytext=(2, 2), textcoords="offset points")
+    ax.set_title(title or "mission", fontsize=9)
+    ax.set_aspect("equal")
+    ax.set_xlabel("east of home (m)")
+    ax.set_ylabel("north of home (m)")
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=7, loc="best")
+    return _save_figure(figure, path, dpi)

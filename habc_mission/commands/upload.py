@@ -1,15 +1,19 @@
-"""``habc-mission upload FILE --connect CONN``: put a saved mission (.plan or .waypoints) on a vehicle,
-read it back and compare item by item. Exit 0 only if verified; 2 bad input; 5 link or vehicle error."""
+"""``habc-mission upload FILE --connect CONN [--fence] [--dry-run]``: put a saved mission (.plan,
+.waypoints, or a fence / rally file) on a vehicle, read it back and compare item by item.
+Exit 0 only if verified; 2 bad input (nothing is sent); 5 link or vehicle error."""
 from __future__ import annotations
 
 import argparse
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from ..errors import InputError
+from ..formats import read_mission_file
 from ..link.client import BACKENDS, open_client
 from ..link.connection import parse_connection, signing_key_from_file
 from ..link.items import FENCE, RALLY
+from ..missionfiles.qgc_plan import planned_for_warnings
+from .show import describe
 
 DEFAULT_CONNECT_TIMEOUT_S = 10.0
 ENDINGS = ("land", "rtl", "loiter")
@@ -17,21 +21,30 @@ ENDINGS = ("land", "rtl", "loiter")
 
 def register(subparsers) -> None:
     parser = subparsers.add_parser(
-        "upload", help="upload a saved .plan or .waypoints mission and verify it",
-        description="Upload a mission file (QGroundControl .plan or QGC WPL 110 .waypoints) to a vehicle, "
-                    "download it back and compare item by item. "
+        "upload", help="upload a saved mission (.plan, .waypoints, fence or rally file) and verify it",
+        description="Upload a mission file (QGroundControl .plan, QGC WPL 110 .waypoints, Mission Planner "
+                    ".fen/.poly/.rally, KML/KMZ polygons) to a vehicle, download it back and compare item by "
+                    "item. Survey, corridor and structure scans go up as the items they fly. "
                     "Exit codes: 0 verified, 2 bad input, 5 link or vehicle error.")
-    parser.add_argument("file", metavar="FILE", help="mission.plan or mission.waypoints")
-    add_link_arguments(parser, required=True)
+    parser.add_argument("file", metavar="FILE",
+                        help="mission.plan, mission.waypoints, or a fence / rally file (.fen, .poly, .rally, "
+                             ".kml, .kmz)")
+    parser.add_argument("--fence", action="store_true",
+                        help="also upload the file's fence (geoFence polygons, circles, breach return point); "
+                             "rally points are always uploaded")
+    parser.add_argument("--dry-run", action="store_true",
+                        help="print what would be uploaded (as `habc-mission show`) and connect to nothing")
+    add_link_arguments(parser, required=False, embedded=False)
     parser.set_defaults(func=run)
 
 
-def add_link_arguments(parser: argparse.ArgumentParser, *, required: bool) -> None:
-    """--connect, --backend, --signing-key-file, --connect-timeout (shared by upload, fly, plan)."""
+def add_link_arguments(parser: argparse.ArgumentParser, *, required: bool, embedded: bool = True) -> None:
+    """--connect, --backend, --signing-key-file, --connect-timeout (shared by upload, fly, plan).
+    ``embedded``: without --connect the command starts the bundled emulator (fly)."""
     parser.add_argument("--connect", metavar="CONN", required=required,
                         help="pymavlink connection string: udpin:0.0.0.0:14550, udpout:HOST:PORT, "
                              "tcp:127.0.0.1:5760, /dev/ttyACM0,115200"
-                             + ("" if required else " (default: start the bundled emulator)"))
+                             + (" (default: start the bundled emulator)" if embedded and not required else ""))
     parser.add_argument("--backend", choices=BACKENDS, default="pymavlink",
                         help="MAVLink client library (default pymavlink)")
     parser.add_argument("--signing-key-file", metavar="FILE",
@@ -81,10 +94,12 @@ def open_link(options: LinkOptions, conn_str: str | None = None, *, time_scale: 
 
 
 def upload_mission(client, mission, *, say=print) -> None:
-    """Upload and verify ``mission`` (laid out for the vehicle's autopilot), fence and rally too."""
+    """Upload and verify ``mission`` (laid out for the vehicle's autopilot), fence and rally too.
+    A mission without MISSION items (a fence or rally file) leaves the vehicle's mission alone."""
     from ..mission import for_autopilot
     mission = for_autopilot(mission, client.autopilot)
-    say(client.upload_verified(list(mission.items)))
+    if mission.items:
+        say(client.upload_verified(list(mission.items)))
     if mission.fence_items:
         say(client.upload_verified(list(mission.fence_items), mission_type=FENCE))
         if client.enable_fence():
@@ -94,12 +109,30 @@ def upload_mission(client, mission, *, say=print) -> None:
 
 
 def run(args) -> int:
-    from ..formats import read_mission_file
+    if args.connect is None and not args.dry_run:
+        raise InputError("upload needs --connect CONN (or --dry-run to only print what would be uploaded)")
     options = link_options(args)
-    mission = read_mission_file(args.file)
+    mission = _selected(read_mission_file(args.file), args)
+    if args.dry_run:
+        print(describe(mission, args.file))
+        return 0
     with open_link(options) as client:
+        for warning in planned_for_warnings(mission, client.autopilot):
+            print(f"habc-mission: warning: {args.file}: {warning}", file=sys.stderr)
         upload_mission(client, mission)
     return 0
+
+
+def _selected(mission, args):
+    """The parts of a file's mission that go up: the fence only with --fence (said so when left
+    out); InputError if nothing is left to upload."""
+    if mission.fence_items and not args.fence:
+        print(f"habc-mission: note: {args.file} has {len(mission.fence_items)} fence items, not uploaded "
+              "without --fence", file=sys.stderr)
+        mission = replace(mission, fence_items=[])
+    if not (mission.items or mission.fence_items or mission.rally_items):
+        raise InputError(f"{args.file}: nothing to upload (its fence needs --fence)")
+    return mission
 
 
 # --------------------------------------------------------------------------- plan --upload
