@@ -1,5 +1,6 @@
 """Every user mistake at the command line is one line on stderr, exit 2, and never a traceback:
-scenario files, connection strings, option values, signing key files and saved mission files."""
+scenario files, connection strings, option values, signing key files and saved mission files
+(.plan, .waypoints, Mission Planner fence and rally files, KML)."""
 from __future__ import annotations
 
 import subprocess
@@ -26,6 +27,17 @@ FILES = {
     "noversion.plan": '{"fileType": "Plan", "mission": {"items": [{"type": "SimpleItem"}]}}',
     "letters.waypoints": "QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t-35.3\t149.1\t584\t1\n1\t0\t3\t16\tx\t0\t0\t0\t-35.3\t149.1\t10\t1\n",
     "short.waypoints": "QGC WPL 110\n0\t1\t0\t16\t0\t0\n",
+    "noitems.plan": ('{"fileType": "Plan", "version": 1, "mission": {"firmwareType": 3, "plannedHomePosition": '
+                     '[-35.3, 149.1, 584], "items": [{"type": "ComplexItem", "complexItemType": "survey", '
+                     '"TransectStyleComplexItem": {}}]}}'),
+    "spiral.plan": ('{"fileType": "Plan", "version": 1, "mission": {"firmwareType": 3, "plannedHomePosition": '
+                    '[-35.3, 149.1, 584], "items": [{"type": "ComplexItem", "complexItemType": "spiral"}]}}'),
+    "nullpos.plan": ('{"fileType": "Plan", "version": 1, "mission": {"firmwareType": 12, "plannedHomePosition": '
+                     '[-35.3, 149.1, 584], "items": [{"type": "SimpleItem", "command": 16, "frame": 3, '
+                     '"autoContinue": true, "params": [0, 0, 0, null, null, 149.1, 10]}]}}'),
+    "two.poly": "-35.1 149.1\n-35.2 149.2\n",
+    "short.rally": "RALLY -35.1 149.1\n",
+    "broken.kml": "<kml><Document>",
     "empty.key": "\n",
     "good.key": "a passphrase\n",
 }
@@ -74,6 +86,14 @@ CASES = {
     "mission plan missing field": ["upload", "{tmp}/noversion.plan", "--connect", CONN],
     "mission waypoints letters": ["upload", "{tmp}/letters.waypoints", "--connect", CONN],
     "mission waypoints short line": ["upload", "{tmp}/short.waypoints", "--connect", CONN],
+    "mission plan complex item without Items": ["upload", "{tmp}/noitems.plan", "--connect", CONN],
+    "mission plan unknown complex item": ["upload", "{tmp}/spiral.plan", "--connect", CONN],
+    "mission plan null position": ["upload", "{tmp}/nullpos.plan", "--connect", CONN],
+    "fence poly of two vertices": ["upload", "{tmp}/two.poly", "--connect", CONN, "--fence"],
+    "rally line too short": ["upload", "{tmp}/short.rally", "--connect", CONN],
+    "kml not XML": ["upload", "{tmp}/broken.kml", "--connect", CONN, "--fence"],
+    "show of a bad file": ["show", "{tmp}/spiral.plan"],
+    "upload without --connect": ["upload", "{tmp}/two.poly"],
 }
 
 
