@@ -26,6 +26,7 @@ import numpy as np
 from .errors import InputError
 from .mission import e7_to_local, fence_items_to_shapes, geodetic_to_local, scale_plan, scale_scenario
 from .missionfiles.common import GLOBAL_FRAMES
+from .missionfiles.qgc_plan import complex_areas
 from .missionfiles.zones import fence_zones
 from .planning.plan import Plan
 from .scenario import Origin, Scenario
@@ -298,6 +299,11 @@ def save_mission_figure(mission, path: str | Path, *, title: str = "", dpi: int 
                 label=None if name in labelled else name)
         ax.plot(outline[:, 0], outline[:, 1], color=rgb, lw=1.0)
         labelled.add(name)
+    for n, (kind, vertices, closed) in enumerate(complex_areas(mission)):
+        lat, lon = np.array(vertices + vertices[:1] if closed else vertices).T
+        x, y = geodetic_to_local(lat, lon, origin)
+        ax.plot(x, y, ls="--", color="0.45", lw=0.9, label="complex item area" if n == 0 else None)
+        ax.annotate(kind, (float(x[0]), float(y[0])), fontsize=7, color="0.35")
     for zone in fence_zones(mission.fence_items):
         if zone.kind == "return":
             x, y = geodetic_to_local(*zone.center_deg, origin)

@@ -6,7 +6,8 @@ QGroundControl imports a KML polygon as a fence or survey polygon: the outer bou
 Polygon, its closing vertex (KML repeats the first) dropped, altitudes ignored; it takes the first
 polygon of the file, we take every one (folders included, MultiGeometry parts too), in the order
 fastkml lists them (a container's sub-folders may come before its own placemarks; the order of
-fence polygons means nothing to the vehicle). A .kmz is a zip archive; the KML read is ``doc.kml`` or else its first ``.kml`` member.
+fence polygons means nothing to the vehicle). A .kmz is a zip archive; the KML read is
+``doc.kml`` or else its first ``.kml`` member.
 Parsing is fastkml's; holes (inner boundaries) are refused, since a fence polygon has none.
 """
 from __future__ import annotations

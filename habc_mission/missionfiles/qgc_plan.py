@@ -16,7 +16,7 @@ altitude AMSL); on PX4 (12) and generic firmware (0) the first item is seq 0.
   trigger distance); x/y/z of a command that goes somewhere can never be null.
 - ``ComplexItem`` ``survey`` and ``CorridorScan`` carry their generated items in
   ``TransectStyleComplexItem.Items`` (SimpleItem objects), camera triggers included; they are
-  uploaded as they are. ``StructureScan`` does not store its items: they are generated from its
+  uploaded as they are (the survey ``polygon`` / corridor ``polyline`` is checked and drawn only). ``StructureScan`` does not store its items: they are generated from its
   polygon as QGroundControl does (habc_mission.missionfiles.structure_scan).
 - DO_JUMP's param1 in a file is the ``doJumpId`` of its target SimpleItem; on the wire it is the
   target's seq. QGroundControl numbers the home 0 and the items from 1, and drops the home (and
@@ -51,8 +51,8 @@ from . import structure_scan
 from .common import (GLOBAL_FRAMES, POSITION_COMMANDS, first_speed_m_s, frame_to_float, frame_to_int,
                      read_text, waypoint_seqs, xy_from_file, xy_to_file)
 from .qtjson import dumps_qt
-from .zones import (MIN_POLYGON_VERTICES, RETURN_POINT_NO_ALT_M, circle_item, fence_zones, numbered, polygon_items, rally_item,
-                    return_point_item)
+from .zones import (MIN_POLYGON_VERTICES, RETURN_POINT_NO_ALT_M, circle_item, fence_zones, numbered,
+                    polygon_items, rally_item, return_point_item)
 
 GROUND_STATION = "habc-mission"
 FIRMWARE_TYPES = {"ardupilot": mavlink2.MAV_AUTOPILOT_ARDUPILOTMEGA, "px4": mavlink2.MAV_AUTOPILOT_PX4}
@@ -225,10 +225,28 @@ def _transect_items(f: Fields, raw, where: str) -> list[MissionItem]:
     return [simple_item(f, one, f"{where}.Items[{k}]")[0] for k, one in enumerate(generated)]
 
 
+# The area each complex item covers (drawn by `show --out`): its key, and whether it is closed.
+AREA_KEYS = {"survey": ("polygon", True), "CorridorScan": ("polyline", False), "StructureScan": ("polygon", True)}
+_MIN_POLYLINE_VERTICES = 2
+
+
+def complex_area(f: Fields, raw, where: str) -> list[tuple[float, float]]:
+    """The survey polygon, corridor polyline or structure outline of a complex item, checked."""
+    key, closed = AREA_KEYS[raw["complexItemType"]]
+    at = f"{where}.{key}"
+    if closed:
+        return f.polygon(f.get(raw, key, where, list), at)
+    line = f.get(raw, key, where, list)
+    if len(line) < _MIN_POLYLINE_VERTICES:
+        raise f.fail(at, f"a corridor needs at least {_MIN_POLYLINE_VERTICES} points, got {len(line)}")
+    return [tuple(f.latlon(v, f"{at}[{i}]")) for i, v in enumerate(line)]
+
+
 def complex_items(f: Fields, raw, where: str) -> list[MissionItem]:
     """The mission items a ComplexItem flies, in order (camera triggers included)."""
     kind = f.get(raw, "complexItemType", where, str)
     if kind in TRANSECT_TYPES:
+        complex_area(f, raw, where)
         return _transect_items(f, raw, where)
     if kind == structure_scan.COMPLEX_ITEM_TYPE:
         return structure_scan.structure_scan_items(f, raw, where)
@@ -470,6 +488,17 @@ def write_plan(path: str | Path, mission: Mission) -> Path:
     path = Path(path)
     path.write_text(dumps_qt(mission_to_plan_json(mission)), encoding="utf-8")
     return path
+
+
+def complex_areas(mission: Mission) -> list[tuple[str, list[tuple[float, float]], bool]]:
+    """(complexItemType, [(lat, lon), ...], closed) of each complex item of a Mission read from a
+    .plan and unchanged since: what a survey covers, a corridor follows, a structure scan circles."""
+    if not source_is_unchanged(mission):
+        return []
+    f = Fields("<plan>")
+    return [(raw["complexItemType"], complex_area(f, raw, f"mission.items[{n}]"),
+             AREA_KEYS[raw["complexItemType"]][1])
+            for n, raw in enumerate(mission.source_plan["mission"]["items"]) if raw["type"] == "ComplexItem"]
 
 
 def item_sources(mission: Mission) -> list[str]:

@@ -8,10 +8,10 @@ import pytest
 
 from habc_mission import cli
 from habc_mission import mission as M
-from habc_mission.missionfiles.qtjson import dumps_qt
 from habc_mission.formats import read_mission_file, read_plan, write_mission_files
 from habc_mission.link import connection, mission_protocol
 from habc_mission.link.items import FENCE, RALLY
+from habc_mission.missionfiles.qtjson import dumps_qt
 from habc_mission.planning.plan import plan, require_feasible
 from habc_mission.scenario import resolve
 
@@ -146,12 +146,14 @@ def test_plan_for_another_firmware_is_warned_about(make_emulator, capsys):
 
 
 BAD_PLANS = {
-    "no_items.plan": ("survey_triggers.plan", lambda d: d["mission"]["items"][1]["TransectStyleComplexItem"].pop("Items"),
+    "no_items.plan": ("survey_triggers.plan",
+                      lambda d: d["mission"]["items"][1]["TransectStyleComplexItem"].pop("Items"),
                       "mission.items[1].TransectStyleComplexItem.Items: missing"),
     "unknown.plan": ("corridor_scan.plan", lambda d: d["mission"]["items"][1].update(complexItemType="spiral"),
                      "mission.items[1].complexItemType: unknown 'spiral'"),
     "two_vertices.plan": ("fence_rally_v2.plan",
-                          lambda d: d["geoFence"]["polygons"][0].update(polygon=d["geoFence"]["polygons"][0]["polygon"][:2]),
+                          lambda d: d["geoFence"]["polygons"][0].update(polygon=d["geoFence"]["polygons"][0]
+                                                                        ["polygon"][:2]),
                           "geoFence.polygons[0].polygon: a polygon needs at least 3 vertices, got 2"),
 }
 

@@ -12,9 +12,9 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from habc_mission import formats as F
 from habc_mission.errors import InputError
+from habc_mission.mission import for_autopilot
 from habc_mission.missionfiles import qgc_plan as Q
 from habc_mission.missionfiles.qtjson import dumps_qt
-from habc_mission.mission import for_autopilot
 
 CORPUS = Path(__file__).parents[1] / "data" / "missions"
 PLANS = sorted(p.name for p in CORPUS.glob("*.plan"))
@@ -183,6 +183,10 @@ BAD = [
      "mission.items[1].CameraCalc.DistanceToSurface: missing"),
     ("structure_scan.plan", lambda d: _items(d)[1].update(version=2), "mission.items[1].version: StructureScan"),
     ("survey_triggers.plan", lambda d: d["mission"].update(firmwareType=8), "mission.firmwareType: expected one of"),
+    ("survey_triggers.plan", lambda d: _items(d)[1].update(polygon=_items(d)[1]["polygon"][:2]),
+     "mission.items[1].polygon: a polygon needs at least 3 vertices, got 2"),
+    ("corridor_scan.plan", lambda d: _items(d)[1].update(polyline=[]),
+     "mission.items[1].polyline: a corridor needs at least 2 points, got 0"),
     ("fence_rally_v2.plan", lambda d: d["rallyPoints"]["points"][0].pop(), "rallyPoints.points[0]: expected a list"),
 ]
 
@@ -212,3 +216,12 @@ def test_structure_scan_flies_around_the_offset_polygon():
     assert north == {-15.0, 15.0}
     assert sorted({it.z for it in waypoints}) == [8.0, 14.0, 20.0]  # two layers (5 + 6/2, + 6), entrance 20 m
 
+
+
+def test_complex_areas_are_what_each_item_covers():
+    areas = {name: Q.complex_areas(F.read_plan(CORPUS / name)) for name in
+             ("survey_triggers.plan", "corridor_scan.plan", "structure_scan.plan", "px4_jump.plan")}
+    assert [(k, len(v), closed) for k, v, closed in areas["survey_triggers.plan"]] == [("survey", 4, True)]
+    assert [(k, len(v), closed) for k, v, closed in areas["corridor_scan.plan"]] == [("CorridorScan", 3, False)]
+    assert [(k, len(v), closed) for k, v, closed in areas["structure_scan.plan"]] == [("StructureScan", 4, True)]
+    assert areas["px4_jump.plan"] == []
