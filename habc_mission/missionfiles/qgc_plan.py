@@ -217,6 +217,10 @@ def simple_item(f: Fields, raw, where: str) -> tuple[MissionItem, int | None]:
 
 
 def _transect_items(f: Fields, raw, where: str) -> list[MissionItem]:
+    if "TransectStyleComplexItem" not in raw:
+        raise f.fail(f"{where}.TransectStyleComplexItem", f"missing: this {raw['complexItemType']} (version "
+                     f"{_show(raw.get('version'))}) stores no generated items; open and save it in a current "
+                     "QGroundControl")
     inner = f.get(raw, "TransectStyleComplexItem", where, dict)
     where = f"{where}.TransectStyleComplexItem"
     generated = f.get(inner, "Items", where, list)

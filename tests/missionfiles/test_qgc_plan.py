@@ -27,7 +27,7 @@ def _commands(mission) -> list[int]:
 
 def test_the_corpus_has_every_format_and_version():
     assert {"section_test.plan", "simple_null_params_jump.plan", "px4_jump.plan", "survey_triggers.plan",
-            "survey_no_triggers.plan", "corridor_scan.plan", "structure_scan.plan", "fence_rally_v1.plan",
+            "survey_no_triggers.plan", "survey_hover_capture.plan", "corridor_scan.plan", "structure_scan.plan", "fence_rally_v1.plan",
             "fence_rally_v2.plan"} <= set(PLANS)
 
 
@@ -80,6 +80,7 @@ def test_px4_do_jump_target_loses_the_home():
 
 @pytest.mark.parametrize("name, expanded, triggers", [("survey_triggers.plan", 16, 8),
                                                       ("survey_no_triggers.plan", 8, 0),
+                                                      ("survey_hover_capture.plan", 20, 0),
                                                       ("corridor_scan.plan", 8, 2),
                                                       ("structure_scan.plan", 18, 4)])
 def test_complex_items_expand_in_order_with_their_camera_triggers(name, expanded, triggers):
@@ -92,6 +93,13 @@ def test_complex_items_expand_in_order_with_their_camera_triggers(name, expanded
     assert [it.seq for it in m.items] == list(range(len(m.items)))
     assert Q.item_sources(m)[home + 1].endswith(json.loads((CORPUS / name).read_text())["mission"]["items"][1]
                                                 ["complexItemType"])
+
+
+def test_hover_and_capture_takes_a_photo_at_each_hold():
+    m = F.read_plan(CORPUS / "survey_hover_capture.plan")
+    survey = m.items[2:-1]
+    assert [it.command for it in survey] == [C.MAV_CMD_NAV_WAYPOINT, C.MAV_CMD_IMAGE_START_CAPTURE] * 10
+    assert all(it.param1 == 1 for it in survey[::2])  # the hold
 
 
 def test_survey_items_are_the_files_items():
@@ -149,6 +157,8 @@ def _items(d):
 BAD = [
     ("survey_triggers.plan", lambda d: _items(d)[1]["TransectStyleComplexItem"].pop("Items"),
      "mission.items[1].TransectStyleComplexItem.Items: missing"),
+    ("survey_triggers.plan", lambda d: _items(d)[1].pop("TransectStyleComplexItem"),
+     "mission.items[1].TransectStyleComplexItem: missing: this survey (version 5) stores no generated items"),
     ("survey_triggers.plan", lambda d: _items(d)[1]["TransectStyleComplexItem"].update(Items=[]),
      "mission.items[1].TransectStyleComplexItem.Items: empty"),
     ("survey_triggers.plan", lambda d: _items(d)[1].update(complexItemType="fwLandingPattern"),

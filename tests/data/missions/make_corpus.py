@@ -83,6 +83,29 @@ def survey_items(first_seq, rows, *, triggers: bool, alt=30.0):
     return items, points
 
 
+def hover_and_capture_items(first_seq, rows, alt=30.0):
+    """HoverAndCapture: a photo point every 10 m, each a waypoint with a hold and IMAGE_START_CAPTURE."""
+    items, points, seq = [], [], first_seq
+    for k, north in enumerate(rows):
+        easts = (-20, -10, 0, 10, 20) if k % 2 == 0 else (20, 10, 0, -10, -20)
+        for east in easts:
+            points.append((east, north))
+            items.append(waypoint(east, north, alt, seq, top=False, hold_s=1))
+            items.append(do(CAPTURE, [0, 0, 1, 0], seq + 1, top=False))
+            seq += 2
+    return items, points[::5] + points[4::5]
+
+
+def hover_survey(first_seq):
+    items, points = hover_and_capture_items(first_seq, (-10, 10))
+    style = transect_style(items, points, camera=manual_camera(30, 10, 10), turnaround=False, shots=10)
+    style["HoverAndCapture"] = True
+    return {"TransectStyleComplexItem": style, "angle": 90, "complexItemType": "survey", "entryLocation": 0,
+            "flyAlternateTransects": False,
+            "polygon": [list(at(-20, -10)), list(at(20, -10)), list(at(20, 10)), list(at(-20, 10))],
+            "splitConcavePolygons": False, "type": "ComplexItem", "version": 5}
+
+
 def survey(first_seq, *, triggers: bool):
     rows = (-15, -5, 5, 15)
     items, points = survey_items(first_seq, rows, triggers=triggers)
@@ -150,6 +173,7 @@ CORPUS = {
     "survey_triggers.plan": plan([takeoff(1), survey(2, triggers=True), simple(RTL, [0] * 7, 18, frame=2)]),
     "survey_no_triggers.plan": plan([takeoff(1), survey(2, triggers=False), simple(RTL, [0] * 7, 10, frame=2)],
                                     firmware=PX4),
+    "survey_hover_capture.plan": plan([takeoff(1), hover_survey(2), simple(RTL, [0] * 7, 22, frame=2)]),
     "corridor_scan.plan": plan([takeoff(1), corridor(2), simple(RTL, [0] * 7, 10, frame=2)]),
     "structure_scan.plan": plan([takeoff(1), structure_scan(), simple(RTL, [0] * 7, 20, frame=2)], firmware=PX4),
     "fence_rally_v1.plan": plan([takeoff(1), waypoint(10, 0, 10, 2)],
