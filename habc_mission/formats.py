@@ -12,8 +12,8 @@ map back to their _INT variants (3 -> 6, 0 -> 5, 10 -> 11) and lat/lon to intege
 Mission written and read back equals the original item by item (degE7 survive the float round
 trip exactly).
 
-.plan: habc_mission.missionfiles.qgc_plan (SimpleItems in both forms, survey, corridor and
-structure scans, fences and rally points of both versions); Mission Planner's fence and rally files:
+.plan (and QGroundControl's older .mission): habc_mission.missionfiles.qgc_plan (SimpleItems in
+both forms, survey, corridor and structure scans, fences and rally points of both versions); Mission Planner's fence and rally files:
 missionfiles.mp_fence; KML / KMZ polygons: missionfiles.kml. ``read_mission_file`` picks the reader.
 
 .waypoints: ``QGC WPL 110`` then one line per item, tab-separated: seq, current, frame, command,

@@ -33,6 +33,9 @@ items, fence, rally and home are still those the document expands to, the docume
 written, complex items included, in Qt's own JSON layout, so the bytes do not change and
 QGroundControl reopens a survey as a survey. Otherwise the items are written as SimpleItems.
 
+The ``.mission`` files QGroundControl wrote before .plan (version 2: the ``mission`` object alone at
+the top, no fence, no rally) are read the same way; their field paths have no ``mission.`` prefix.
+
 Every malformed file is one InputError naming the file and the JSON field path.
 """
 from __future__ import annotations
@@ -67,6 +70,7 @@ MULTICOPTER_TYPES = frozenset({mavlink2.MAV_TYPE_QUADROTOR, mavlink2.MAV_TYPE_HE
 TRANSECT_TYPES = ("survey", "CorridorScan")  # generated items in TransectStyleComplexItem.Items
 COMPLEX_ITEM_TYPES = TRANSECT_TYPES + (structure_scan.COMPLEX_ITEM_TYPE,)
 FENCE_VERSIONS = (1, 2)
+MISSION_FILE_VERSION = 2  # of the .mission files QGroundControl wrote before .plan
 RALLY_VERSIONS = (1, 2)
 
 # Params that carry a number the command cannot do without: null (NaN) is refused there.
@@ -185,6 +189,12 @@ def _position(f: Fields, values: list, where: str, first_index: int, command: in
             out.append(f.number(value, at))
     if frame in GLOBAL_FRAMES and (abs(out[0]) > 90 or abs(out[1]) > 180):
         raise f.fail(where, f"latitude/longitude {out[0]}, {out[1]} out of range")
+    if frame not in GLOBAL_FRAMES:
+        for k in (0, 1):
+            if not out[k].is_integer():
+                raise f.fail(f"{where}[{first_index + k}]", f"{out[k]:g} in frame {frame}: MISSION_ITEM_INT carries "
+                                                            "x/y of a non-global frame as integers (a position "
+                                                            "needs a global frame)")
     return out
 
 
@@ -257,12 +267,28 @@ def complex_items(f: Fields, raw, where: str) -> list[MissionItem]:
     raise f.fail(f"{where}.complexItemType", f"unknown {kind!r}: expected one of {', '.join(COMPLEX_ITEM_TYPES)}")
 
 
-def _mission_items(f: Fields, raw_items: list, home_offset: int) -> list[MissionItem]:
+def _join(at: str, key: str) -> str:
+    return f"{at}.{key}" if at else key
+
+
+def mission_table(document) -> tuple[dict, str]:
+    """The mission object and its field path: ``mission`` of a .plan, or the whole document of a
+    .mission file (QGroundControl's format before .plan: no fileType, the mission at the top)."""
+    if _is_mission_file(document):
+        return document, ""
+    return document.get("mission"), "mission"
+
+
+def _is_mission_file(document) -> bool:
+    return isinstance(document, dict) and "fileType" not in document and "items" in document
+
+
+def _mission_items(f: Fields, raw_items: list, home_offset: int, at: str) -> list[MissionItem]:
     """Every visual item expanded, in order, DO_JUMP targets turned from doJumpId to seq.
     ``home_offset`` is 0 when the home is item 0 on the vehicle, 1 when it is not sent."""
     items, jump_ids, jumps = [], {}, []
     for n, raw in enumerate(raw_items):
-        where = f"mission.items[{n}]"
+        where = _join(at, f"items[{n}]")
         kind = f.get(raw, "type", where, str)
         qgc_seq = len(items) + 1  # QGroundControl numbers the home 0
         if kind == "SimpleItem":
@@ -341,25 +367,37 @@ def rally_items(f: Fields, document: dict) -> list[MissionItem]:
     return numbered(rally_item(*f.latlon(p, f"rallyPoints.points[{n}]", 3)) for n, p in enumerate(points))
 
 
-def plan_json_to_mission(document, source: str = "<plan>") -> Mission:
-    """A parsed .plan document to a Mission (see the module docstring for the layout)."""
-    f = Fields(source)
+def _check_header(f: Fields, document) -> None:
+    """fileType and version of a .plan, or the version of a .mission file."""
+    if _is_mission_file(document):
+        version = f.get(document, "version", "", int)
+        if version != MISSION_FILE_VERSION:
+            raise f.fail("version", f"a .mission file of version {version}: only version {MISSION_FILE_VERSION} "
+                                    "is read; open and save it in QGroundControl")
+        return
     if f.get(document, "fileType", "", str) != "Plan":
         raise f.fail("fileType", f"expected \"Plan\", got {_show(document['fileType'])}")
     version = f.get(document, "version", "", int)
     if version != 1:
         raise f.fail("version", f"expected 1, got {version}")
-    m = f.get(document, "mission", "", dict)
-    firmware = f.get(m, "firmwareType", "mission", int)
+    f.get(document, "mission", "", dict)
+
+
+def plan_json_to_mission(document, source: str = "<plan>") -> Mission:
+    """A parsed .plan (or .mission) document to a Mission (see the module docstring for the layout)."""
+    f = Fields(source)
+    _check_header(f, document)
+    m, at = mission_table(document)
+    firmware = f.get(m, "firmwareType", at, int)
     if firmware not in _FIRMWARES:
         known = ", ".join(f"{k} ({name})" for k, (name, _) in _FIRMWARES.items())
-        raise f.fail("mission.firmwareType", f"expected one of {known}, got {firmware}")
-    f.get(m, "vehicleType", "mission", int, optional=True)
+        raise f.fail(_join(at, "firmwareType"), f"expected one of {known}, got {firmware}")
+    f.get(m, "vehicleType", at, int, optional=True)
     autopilot = _FIRMWARES[firmware][1]
-    speed = f.get(m, "cruiseSpeed", "mission", float, optional=True)
-    home = f.latlon(f.get(m, "plannedHomePosition", "mission", list), "mission.plannedHomePosition", 3)
+    speed = f.get(m, "cruiseSpeed", at, float, optional=True)
+    home = f.latlon(f.get(m, "plannedHomePosition", at, list), _join(at, "plannedHomePosition"), 3)
     home_offset = 0 if autopilot == "ardupilot" else 1
-    flown = _mission_items(f, f.get(m, "items", "mission", list), home_offset)
+    flown = _mission_items(f, f.get(m, "items", at, list), home_offset, at)
     items = renumber(([home_item(*home)] if autopilot == "ardupilot" else []) + flown)
     out, back = waypoint_seqs(items[1 - home_offset:])
     return Mission(items=items, fence_items=fence_items(f, document), rally_items=rally_items(f, document),
@@ -385,7 +423,7 @@ def planned_for_warnings(mission: Mission, autopilot: str) -> list[str]:
     document = mission.source_plan
     if not isinstance(document, dict):
         return []
-    m = document["mission"]
+    m = mission_table(document)[0]
     name = _FIRMWARES[m["firmwareType"]][0]
     warnings = []
     if _FIRMWARES[m["firmwareType"]][1] != autopilot or name == "generic":
@@ -500,9 +538,8 @@ def complex_areas(mission: Mission) -> list[tuple[str, list[tuple[float, float]]
     if not source_is_unchanged(mission):
         return []
     f = Fields("<plan>")
-    return [(raw["complexItemType"], complex_area(f, raw, f"mission.items[{n}]"),
-             AREA_KEYS[raw["complexItemType"]][1])
-            for n, raw in enumerate(mission.source_plan["mission"]["items"]) if raw["type"] == "ComplexItem"]
+    return [(raw["complexItemType"], complex_area(f, raw, f"items[{n}]"), AREA_KEYS[raw["complexItemType"]][1])
+            for n, raw in enumerate(mission_table(mission.source_plan)[0]["items"]) if raw["type"] == "ComplexItem"]
 
 
 def item_sources(mission: Mission) -> list[str]:
@@ -512,10 +549,10 @@ def item_sources(mission: Mission) -> list[str]:
         return []
     f = Fields("<plan>")
     sources = ["home"] if mission.autopilot == "ardupilot" else []
-    for n, raw in enumerate(mission.source_plan["mission"]["items"]):
+    for n, raw in enumerate(mission_table(mission.source_plan)[0]["items"]):
         if raw["type"] == "SimpleItem":
             sources.append(f"items[{n}]")
         else:
-            count = len(complex_items(f, raw, f"mission.items[{n}]"))
+            count = len(complex_items(f, raw, f"items[{n}]"))
             sources += [f"items[{n}] {raw['complexItemType']}"] * count
     return sources

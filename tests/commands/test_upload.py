@@ -78,7 +78,7 @@ def test_upload_needs_a_valid_connection_string(tmp_path, capsys):
 # --------------------------------------------------------------------------- the mission-file corpus
 
 CORPUS = Path(__file__).parents[1] / "data" / "missions"
-PLANS = sorted(p.name for p in CORPUS.glob("*.plan"))
+PLANS = sorted(p.name for p in CORPUS.glob("*.plan")) + ["old_format.mission"]
 
 
 def _emulator_for(make_emulator, autopilot: str) -> str:

@@ -17,7 +17,7 @@ from habc_mission.missionfiles import qgc_plan as Q
 from habc_mission.missionfiles.qtjson import dumps_qt
 
 CORPUS = Path(__file__).parents[1] / "data" / "missions"
-PLANS = sorted(p.name for p in CORPUS.glob("*.plan"))
+PLANS = sorted(p.name for p in CORPUS.glob("*.plan")) + ["old_format.mission"]
 C = mavlink2
 
 
@@ -145,7 +145,7 @@ def test_planned_for_warnings_name_the_firmware_and_vehicle_type():
 def _broken(tmp_path, name: str, change) -> Path:
     doc = json.loads((CORPUS / name).read_text())
     change(doc)
-    path = tmp_path / "bad.plan"
+    path = tmp_path / f"bad{Path(name).suffix}"
     path.write_text(dumps_qt(doc))
     return path
 
@@ -189,6 +189,10 @@ BAD = [
     ("simple_null_params_jump.plan", lambda d: _items(d)[2].pop("autoContinue"),
      "mission.items[2].autoContinue: missing"),
     ("structure_scan.plan", lambda d: _items(d)[1].update(Layers=2.5), "mission.items[1].Layers: must be a whole"),
+    ("section_test.plan", lambda d: _items(d)[0].update(frame=2), "mission.items[0].coordinate[0]: -35.3633 in frame 2"),
+    ("old_format.mission", lambda d: d["items"][3]["coordinate"].__setitem__(2, None),
+     "items[3].coordinate[2]: null altitude/z of NAV_WAYPOINT"),
+    ("old_format.mission", lambda d: d.update(version=1), "version: a .mission file of version 1"),
     ("structure_scan.plan", lambda d: _items(d)[1]["CameraCalc"].pop("DistanceToSurface"),
      "mission.items[1].CameraCalc.DistanceToSurface: missing"),
     ("structure_scan.plan", lambda d: _items(d)[1].update(version=2), "mission.items[1].version: StructureScan"),
@@ -235,3 +239,11 @@ def test_complex_areas_are_what_each_item_covers():
     assert [(k, len(v), closed) for k, v, closed in areas["corridor_scan.plan"]] == [("CorridorScan", 3, False)]
     assert [(k, len(v), closed) for k, v, closed in areas["structure_scan.plan"]] == [("StructureScan", 4, True)]
     assert areas["px4_jump.plan"] == []
+
+
+def test_old_mission_file_is_the_mission_object_alone():
+    m = F.read_mission_file(CORPUS / "old_format.mission")
+    assert m.autopilot == "ardupilot" and len(m.items) == 7 and not m.fence_items
+    assert [it.command for it in m.items[1:]] == [C.MAV_CMD_NAV_TAKEOFF] + [C.MAV_CMD_NAV_LOITER_TURNS] * 2 + \
+        [C.MAV_CMD_NAV_WAYPOINT] * 2 + [C.MAV_CMD_NAV_LAND]
+    assert Q.item_sources(m) == ["home"] + [f"items[{n}]" for n in range(6)]

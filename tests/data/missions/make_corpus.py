@@ -181,6 +181,17 @@ CORPUS = {
                                        "polygon": [list(at(*p)) for p in ((-40, -40), (40, -40), (40, 40), (-40, 40))],
                                        "version": 1},
                                 rally={"points": [[*at(-30, 30), 20], [*at(30, -30), 25]], "version": 1}),
+    # QGroundControl's .mission file before .plan (its OldFileFormat.mission structure, recreated):
+    # the mission object alone, version 2, SimpleItems with a coordinate and 4 params, no fence.
+    # (Theirs has its takeoff in MAV_FRAME_MISSION with a latitude: refused, see qgc_plan._position.)
+    "old_format.mission": {"firmwareType": ARDUPILOT, "groundStation": "QGroundControl", "items": [
+        simple(TAKEOFF, [0, 0, 0, 0], 1, top=False) | {"coordinate": [LAT0, LON0, 50]},
+        simple(18, [1, 0, 0, 0], 2, top=False) | {"coordinate": [*at(5, 20), 10]},  # LOITER_TURNS, 1 turn
+        simple(18, [3, 0, 0, 0], 3, top=False) | {"coordinate": [*at(25, 18), 20]},
+        simple(WAYPOINT, [0, 0, 0, 0], 4, top=False) | {"coordinate": [*at(40, 11), 5]},
+        simple(WAYPOINT, [0, 0, 0, 0], 5, top=False) | {"coordinate": [*at(-9, 25), 5]},
+        simple(21, [0, 0, 0, 0], 6, top=False) | {"coordinate": [*at(1, 2), 3]},  # LAND
+    ], "plannedHomePosition": [LAT0, LON0, 0], "version": 2},
     "fence_rally_v2.plan": plan([takeoff(1), waypoint(10, 0, 10, 2), waypoint(0, 20, 10, 3)],
                                 fence={"breachReturn": [*at(0, -10), 15],
                                        "circles": [{"circle": {"center": list(at(0, 0)), "radius": 80},
