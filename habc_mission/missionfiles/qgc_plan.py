@@ -235,7 +235,8 @@ def _transect_items(f: Fields, raw, where: str) -> list[MissionItem]:
     where = f"{where}.TransectStyleComplexItem"
     generated = f.get(inner, "Items", where, list)
     if not generated:
-        raise f.fail(f"{where}.Items", "empty: the complex item has no generated mission items")
+        raise f.fail(f"{where}.Items", "empty: no generated mission items (QGroundControl generates them when "
+                                       "it opens the file: open and save it there)")
     return [simple_item(f, one, f"{where}.Items[{k}]")[0] for k, one in enumerate(generated)]
 
 
