@@ -393,9 +393,10 @@ def plan_json_to_mission(document, source: str = "<plan>") -> Mission:
     if firmware not in _FIRMWARES:
         known = ", ".join(f"{k} ({name})" for k, (name, _) in _FIRMWARES.items())
         raise f.fail(_join(at, "firmwareType"), f"expected one of {known}, got {firmware}")
-    f.get(m, "vehicleType", at, int, optional=True)
+    vehicle_type = f.get(m, "vehicleType", at, int, optional=True)
     autopilot = _FIRMWARES[firmware][1]
-    speed = f.get(m, "cruiseSpeed", at, float, optional=True)
+    speeds = {key: f.get(m, key, at, float, optional=True) for key in ("cruiseSpeed", "hoverSpeed")}
+    speed = speeds["hoverSpeed" if vehicle_type in MULTICOPTER_TYPES else "cruiseSpeed"]  # as QGroundControl flies
     home = f.latlon(f.get(m, "plannedHomePosition", at, list), _join(at, "plannedHomePosition"), 3)
     home_offset = 0 if autopilot == "ardupilot" else 1
     flown = _mission_items(f, f.get(m, "items", at, list), home_offset, at)

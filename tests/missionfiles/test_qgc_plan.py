@@ -247,3 +247,7 @@ def test_old_mission_file_is_the_mission_object_alone():
     assert [it.command for it in m.items[1:]] == [C.MAV_CMD_NAV_TAKEOFF] + [C.MAV_CMD_NAV_LOITER_TURNS] * 2 + \
         [C.MAV_CMD_NAV_WAYPOINT] * 2 + [C.MAV_CMD_NAV_LAND]
     assert Q.item_sources(m) == ["home"] + [f"items[{n}]" for n in range(6)]
+
+
+def test_a_multicopter_plan_flies_at_its_hover_speed():
+    assert F.read_plan(CORPUS / "px4_jump.plan").cruise_speed_m_s == 5.0  # hoverSpeed 5, cruiseSpeed 15
