@@ -13,8 +13,9 @@ Mission written and read back equals the original item by item (degE7 survive th
 trip exactly).
 
 .plan (and QGroundControl's older .mission): habc_mission.missionfiles.qgc_plan (SimpleItems in
-both forms, survey, corridor and structure scans, fences and rally points of both versions); Mission Planner's fence and rally files:
-missionfiles.mp_fence; KML / KMZ polygons: missionfiles.kml. ``read_mission_file`` picks the reader.
+both forms, survey, corridor and structure scans, fences and rally points of both versions);
+Mission Planner's fence and rally files: missionfiles.mp_fence; KML / KMZ polygons:
+missionfiles.kml. ``read_mission_file`` picks the reader.
 
 .waypoints: ``QGC WPL 110`` then one line per item, tab-separated: seq, current, frame, command,
 param1-4, lat, lon, alt, autocontinue (mavlink.io/en/file_formats). As MAVProxy's ``wp save``
