@@ -407,6 +407,9 @@ class Mission:
     predicted_clearance_m: float = math.inf  # of the modelled flown track (out and back), holds included
     return_seqs: tuple[int, ...] = ()  # end="rtl": seq of each NAV_WAYPOINT of the way back (the start last)
     return_corners: tuple[CornerCheck, ...] = ()  # end="rtl": corner checks of the way back (plan indices)
+    # The .plan document the mission was read from (missionfiles.qgc_plan writes it back while the
+    # items are unchanged, complex items included); None for a planned mission.
+    source_plan: dict | None = field(default=None, compare=False, repr=False)
 
     @property
     def holds(self) -> tuple[int, ...]:
@@ -541,7 +544,8 @@ def renumber(items) -> list[MissionItem]:
 
 def for_autopilot(mission: Mission, autopilot: str) -> Mission:
     """The same mission laid out for the other autopilot: ArduPilot gets the home item at seq 0
-    (from ``mission.home``), PX4 loses it. Fence and rally items are unchanged."""
+    (from ``mission.home``), PX4 loses it, and DO_JUMP targets (seqs) move with their items.
+    Fence and rally items are unchanged."""
     if autopilot not in AUTOPILOTS:
         raise InputError(f"autopilot must be one of {', '.join(AUTOPILOTS)}, got {autopilot!r}")
     if autopilot == mission.autopilot:
@@ -552,6 +556,8 @@ def for_autopilot(mission: Mission, autopilot: str) -> Mission:
     else:
         items = renumber(list(mission.items)[1:])
         shift = -1
+    items = [replace(it, param1=it.param1 + shift) if it.command == mavlink2.MAV_CMD_DO_JUMP else it
+             for it in items]
     return replace(mission, items=items, autopilot=autopilot,
                    waypoint_seqs=tuple(s + shift for s in mission.waypoint_seqs),
                    return_seqs=tuple(s + shift for s in mission.return_seqs))

@@ -65,6 +65,7 @@ def _to_ctype(value: float, ctype: str) -> float:
 _ARDUPILOT_RECORDS: dict[int, tuple[tuple[Slot, ...], bool]] = {
     _C.MAV_CMD_NAV_WAYPOINT: ((Slot(1, "u16"),), True),
     _C.MAV_CMD_NAV_LOITER_UNLIM: ((Slot(3, "u16"),), True),
+    _C.MAV_CMD_NAV_LOITER_TURNS: ((Slot(1, "u8"), Slot(3, "u8"), Slot(4, "flag")), True),
     _C.MAV_CMD_NAV_LOITER_TIME: ((Slot(1, "u16"), Slot(3, "sign"), Slot(4, "flag")), True),
     _C.MAV_CMD_NAV_RETURN_TO_LAUNCH: ((), False),
     _C.MAV_CMD_NAV_LAND: ((Slot(1, "u16"), Slot(4, "sign")), True),
@@ -92,6 +93,17 @@ _ARDUPILOT_NAN_PARAM4 = frozenset({_C.MAV_CMD_NAV_WAYPOINT, _C.MAV_CMD_NAV_LAND,
 _RELATIVE = frozenset({_C.MAV_FRAME_GLOBAL_RELATIVE_ALT, _C.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT})
 _TERRAIN = frozenset({_C.MAV_FRAME_GLOBAL_TERRAIN_ALT, _C.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT})
 _ABSOLUTE = frozenset({_C.MAV_FRAME_MISSION, _C.MAV_FRAME_GLOBAL, _C.MAV_FRAME_GLOBAL_INT})
+
+
+def _loiter_turns_record(turns: float, radius_m: float) -> tuple[float, float]:
+    """(param1, param3) back from NAV_LOITER_TURNS's one uint16: turns in its low byte (fractions
+    of a turn stored x 256 with a flag), the radius in the high byte (/ 10 with a flag above 255 m),
+    its sign from loiter_ccw."""
+    fraction = 0 < turns < 1
+    low = _to_ctype(min(255.0, turns * 256.0 if fraction else turns), "u16") % 256  # MIN(255, .) first
+    radius = abs(radius_m)
+    high = _to_ctype(radius, "u8") if radius <= 255 else min(255.0, _to_ctype(radius * 0.1, "u8")) * 10.0
+    return (low / 256.0 if fraction else low), (-high if radius_m < 0 else high)
 
 
 def _ardupilot_params_ok(item: MissionItem) -> tuple[int, str]:
@@ -129,6 +141,8 @@ def _ardupilot_store(item: MissionItem) -> tuple[int, str, MissionItem]:
         params[slot.param - 1] = _to_ctype(sent[slot.param - 1], slot.ctype)
     if item.command == _C.MAV_CMD_NAV_LOITER_UNLIM:
         params[2] = math.copysign(_to_ctype(abs(item.param3), "u16"), -1.0 if item.param3 < 0 else 1.0)
+    if item.command == _C.MAV_CMD_NAV_LOITER_TURNS:
+        params[0], params[2] = _loiter_turns_record(item.param1, item.param3)
     frame, x, y, z = _C.MAV_FRAME_GLOBAL, 0, 0, 0.0
     if in_location:
         result, reason, frame = _ardupilot_location(item)
@@ -160,7 +174,7 @@ _PX4_MISSION_FRAME_COMMANDS = frozenset({
     _C.MAV_CMD_VIDEO_STOP_CAPTURE, _C.MAV_CMD_DO_SET_CAM_TRIGG_DIST, _C.MAV_CMD_DO_SET_CAM_TRIGG_INTERVAL,
     _C.MAV_CMD_SET_CAMERA_MODE, _C.MAV_CMD_NAV_DELAY, _C.MAV_CMD_NAV_RETURN_TO_LAUNCH,
     _C.MAV_CMD_DO_SET_ROI_NONE, _C.MAV_CMD_CONDITION_DELAY, _C.MAV_CMD_CONDITION_DISTANCE,
-    _C.MAV_CMD_DO_GRIPPER, _C.MAV_CMD_DO_WINCH,
+    _C.MAV_CMD_DO_GRIPPER, _C.MAV_CMD_DO_WINCH, _C.MAV_CMD_DO_SET_ROI_WPNEXT_OFFSET,
 })
 
 

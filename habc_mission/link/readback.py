@@ -52,6 +52,19 @@ def _sign(value: float) -> float:
     return -1.0 if value < 0 else 1.0
 
 
+def _loiter_turns(p: Params) -> Params:
+    """NAV_LOITER_TURNS packs turns and radius into one uint16: turns in the low byte (x 256 for
+    0 < turns < 1), the radius in whole metres in the high byte (/ 10 above 255 m), the sign of the
+    radius as loiter_ccw; param4 > 0 is the exit-on-tangent flag."""
+    turns = p[0] * 256.0 if 0 < p[0] < 1 else p[0]
+    turns_stored = _c_int(min(255.0, turns), 8)  # MIN(255, turns) into the uint16, its low byte kept
+    if 0 < p[0] < 1:
+        turns_stored /= 256.0
+    radius = abs(p[2])
+    radius_stored = _c_int(radius, 8) if radius <= 255 else min(255.0, _c_int(radius * 0.1, 8)) * 10.0
+    return turns_stored, 0.0, _sign(p[2]) * radius_stored if radius_stored else 0.0, 1.0 if p[3] > 0 else 0.0
+
+
 # ArduPilot: params as rebuilt from the stored record, by command (AP_Mission.cpp, the two
 # conversion functions named above).
 _ARDUPILOT_PARAMS: dict[int, Callable[[Params], Params]] = {
@@ -70,6 +83,8 @@ _ARDUPILOT_PARAMS: dict[int, Callable[[Params], Params]] = {
     _C.MAV_CMD_DO_SET_ROI: lambda p: (_uint16(p[0]), 0.0, 0.0, 0.0),
     _C.MAV_CMD_DO_SET_CAM_TRIGG_DIST: lambda p: (p[0], 0.0, _c_int(p[2], 8), 0.0),
     _C.MAV_CMD_DO_LAND_START: lambda p: (0.0, 0.0, 0.0, 0.0),
+    _C.MAV_CMD_IMAGE_START_CAPTURE: lambda p: (_c_int(p[0], 8), p[1], _uint16(p[2]), _uint16(p[3])),
+    _C.MAV_CMD_NAV_LOITER_TURNS: lambda p: _loiter_turns(p),
 }
 
 # AP_Mission::stored_in_location: the commands whose x / y / z are kept as a location.

@@ -66,7 +66,8 @@ def test_compare_finds_what_the_autopilot_would_not_return():
 
 COMMANDS = [mav.MAV_CMD_NAV_WAYPOINT, mav.MAV_CMD_NAV_TAKEOFF, mav.MAV_CMD_NAV_LAND, mav.MAV_CMD_NAV_LOITER_UNLIM,
             mav.MAV_CMD_NAV_LOITER_TIME, mav.MAV_CMD_NAV_RETURN_TO_LAUNCH, mav.MAV_CMD_DO_CHANGE_SPEED,
-            mav.MAV_CMD_DO_JUMP, mav.MAV_CMD_CONDITION_DELAY, mav.MAV_CMD_DO_SET_CAM_TRIGG_DIST]
+            mav.MAV_CMD_DO_JUMP, mav.MAV_CMD_CONDITION_DELAY, mav.MAV_CMD_DO_SET_CAM_TRIGG_DIST,
+            mav.MAV_CMD_NAV_LOITER_TURNS, mav.MAV_CMD_IMAGE_START_CAPTURE]
 FRAMES = [mav.MAV_FRAME_GLOBAL_INT, REL, mav.MAV_FRAME_GLOBAL_RELATIVE_ALT, mav.MAV_FRAME_MISSION]
 PARAMS = st.one_of(st.sampled_from([0.0, 1.0, -1.0, 0.5, 2.7, 359.0, -90.0, 65535.0, 70000.0, NAN]),
                    st.floats(-1000, 1000, width=32))
