@@ -33,11 +33,13 @@ from pathlib import Path
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from . import validate
 from .errors import InputError
 from .link.items import FENCE, RALLY, MissionItem
 from .mission import Mission, for_autopilot, home_item, renumber
 
 WPL_HEADER = "QGC WPL 110"
+MAX_FILE_BYTES = 64 * 1024 * 1024  # 65535 items of an indented .plan take about 25 MB
 GROUND_STATION = "habc-mission"
 FIRMWARE_TYPES = {"ardupilot": mavlink2.MAV_AUTOPILOT_ARDUPILOTMEGA, "px4": mavlink2.MAV_AUTOPILOT_PX4}
 VEHICLE_TYPE = mavlink2.MAV_TYPE_QUADROTOR
@@ -108,6 +110,8 @@ def write_waypoints(path: str | Path, mission: Mission) -> Path:
 def _read_text(path: Path) -> str:
     """A mission file's text, or an InputError naming the file."""
     try:
+        if path.stat().st_size > MAX_FILE_BYTES:
+            raise InputError(f"{path}: larger than {MAX_FILE_BYTES // 2 ** 20} MiB: not a mission file")
         return path.read_text(encoding="utf-8")
     except OSError as error:
         raise InputError(f"{path}: cannot read: {error.strerror or error}") from None
@@ -130,30 +134,22 @@ def read_waypoint_items(path: str | Path) -> list[MissionItem]:
         fields = line.split()
         if len(fields) != 12:
             raise InputError(f"{path}:{number}: expected 12 tab-separated fields, got {len(fields)}")
-        names = ("seq", "current", "frame", "command")
-        try:
-            seq, current, frame, command = (int(fields[i]) for i in range(4))
-        except ValueError:
-            bad = next(n for n, f in zip(names, fields) if not _is_int(f))
-            raise InputError(f"{path}:{number}: field {bad} must be an integer, got {fields[names.index(bad)]!r}") from None
-        values = []
-        for i, name in zip(range(4, 11), ("param1", "param2", "param3", "param4", "lat/x", "lon/y", "alt/z")):
-            try:
-                values.append(float(fields[i]))
-            except ValueError:
-                raise InputError(f"{path}:{number}: field {name} must be a number, got {fields[i]!r}") from None
-        if not _is_int(fields[11]):
-            raise InputError(f"{path}:{number}: field autocontinue must be an integer, got {fields[11]!r}")
+        where = f"{path}:{number}: field"
+        seq, current, frame, command, autocontinue = (
+            _wpl_int(fields[i], f"{where} {name}") for i, name in ((0, "seq"), (1, "current"), (2, "frame"),
+                                                                  (3, "command"), (11, "autocontinue")))
         if seq != len(items):
             raise InputError(f"{path}:{number}: seq {seq} out of order (expected {len(items)})")
-        frame = frame_to_int(frame)
-        if frame in _GLOBAL_FRAMES and not (math.isfinite(values[4]) and math.isfinite(values[5])
-                                            and abs(values[4]) <= 90 and abs(values[5]) <= 180):
-            raise InputError(f"{path}:{number}: latitude/longitude {values[4]}, {values[5]} out of range")
-        x, y = _xy_from_file(frame, values[4], values[5])
-        items.append(MissionItem(seq=seq, frame=frame, command=command, current=current,
-                                 autocontinue=int(fields[11]), param1=values[0], param2=values[1],
-                                 param3=values[2], param4=values[3], x=x, y=y, z=values[6]))
+        if len(items) == validate.MAX_ITEMS:
+            raise InputError(f"{path}:{number}: more than {validate.MAX_ITEMS} items (a MAVLink mission's limit)")
+        names = ("param1", "param2", "param3", "param4", "lat/x", "lon/y", "alt/z")
+        values = [_wpl_float(fields[i], f"{where} {name}") for i, name in zip(range(4, 11), names)]
+        line_at = f"{path}:{number}"
+        items.append(_file_item(seq=seq, current=validate.integer(current, line_at, 0, 1, what="field current"),
+                                frame=validate.frame(frame, line_at, what="field frame"),
+                                command=validate.command(command, line_at, what="field command"),
+                                autocontinue=validate.integer(autocontinue, line_at, 0, 1, what="field autocontinue"),
+                                values=values, wheres=[f"{where} {name}" for name in names]))
     if not items:
         raise InputError(f"{path}: no mission items after the header")
     return items
@@ -184,12 +180,31 @@ def _waypoint_seqs(items) -> tuple[tuple[int, ...], tuple[int, ...]]:
     return tuple(seqs), ()
 
 
-def _is_int(text: str) -> bool:
+def _wpl_int(text: str, where: str) -> int:
     try:
-        int(text)
+        return int(text)
     except ValueError:
-        return False
-    return True
+        raise InputError(f"{where} must be an integer, got {text[:40]!r}") from None
+
+
+def _wpl_float(text: str, where: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise InputError(f"{where} must be a number, got {text[:40]!r}") from None
+
+
+def _file_item(*, command: int, frame: int, values, wheres, seq: int = 0, current: int = 0,
+               autocontinue: int = 1) -> MissionItem:
+    """One mission item from the seven numbers a file gives (``wheres`` names each as the file does):
+    params 1-4 NaN only where MAVLink allows it, a position command with a finite position."""
+    frame = frame_to_int(frame)
+    params = [validate.param(v, wheres[i], command, i + 1) for i, v in enumerate(values[:4])]
+    x, y, z = validate.mission_position(command, frame, values[4:], wheres[4:])
+    x_int, y_int = _xy_from_file(frame, x, y)
+    return MissionItem(seq=seq, frame=frame, command=command, current=current, autocontinue=autocontinue,
+                       param1=params[0], param2=params[1], param3=params[2], param4=params[3],
+                       x=x_int, y=y_int, z=z)
 
 
 def _first_speed(items) -> float:
@@ -300,24 +315,28 @@ class _PlanReader:
             raise self.fail(name, f"expected {getattr(kind, '__name__', kind)}, got {json.dumps(value)[:40]}")
         return value
 
-    def numbers(self, value, where: str, n: int, *, nullable: bool = False) -> list[float]:
+    def at(self, where: str) -> str:
+        """The full place of a field, for the checks in habc_mission.validate."""
+        return f"{self.source}: {where}"
+
+    def numbers(self, value, where: str, n: int) -> list:
+        """A JSON list of ``n`` entries, unchecked (the caller checks each for what it means)."""
         if not isinstance(value, list) or len(value) != n:
-            raise self.fail(where, f"expected a list of {n} numbers")
-        out = []
-        for i, v in enumerate(value):
-            if v is None and nullable:
-                out.append(math.nan)
-            elif isinstance(v, (int, float)) and not isinstance(v, bool):
-                out.append(float(v))
-            else:
-                raise self.fail(f"{where}[{i}]", f"expected a number, got {json.dumps(v)[:40]}")
-        return out
+            raise self.fail(where, f"expected a list of {n} numbers, got {validate.show(value)}")
+        return value
 
     def latlon(self, value, where: str, n: int = 2) -> list[float]:
-        out = self.numbers(value, where, n)
-        if abs(out[0]) > 90 or abs(out[1]) > 180:
-            raise self.fail(where, f"latitude/longitude {out[0]}, {out[1]} out of range")
+        """[lat, lon] or [lat, lon, alt]: degrees in range, the altitude in the sane band."""
+        raw = self.numbers(value, where, n)
+        out = [validate.latitude(raw[0], self.at(f"{where}[0]")), validate.longitude(raw[1], self.at(f"{where}[1]"))]
+        if n == 3:
+            out.append(validate.altitude(raw[2], self.at(f"{where}[2]")))
         return out
+
+    def array(self, table, key: str, where: str, high: int, *, optional: bool = False) -> list:
+        """A list field of at most ``high`` entries."""
+        value = self.get(table, key, where, list, optional=optional, default=[])
+        return validate.sized(value, self.at(f"{where}.{key}"), high)
 
 
 def plan_json_to_mission(document, source: str = "<plan>") -> Mission:
@@ -331,35 +350,30 @@ def plan_json_to_mission(document, source: str = "<plan>") -> Mission:
     m = r.get(document, "mission", "", dict)
     firmware = r.get(m, "firmwareType", "mission", int)
     autopilot = "ardupilot" if firmware == FIRMWARE_TYPES["ardupilot"] else "px4"
-    speed = float(r.get(m, "cruiseSpeed", "mission", float, optional=True, default=0.0))
+    speed = validate.number(r.get(m, "cruiseSpeed", "mission", float, optional=True, default=0.0),
+                            r.at("mission.cruiseSpeed"), 0.0, validate.MAX_SPEED_M_S, what="cruise speed")
     home = r.latlon(r.get(m, "plannedHomePosition", "mission", list), "mission.plannedHomePosition", 3)
-    raw_items = r.get(m, "items", "mission", list)
+    raw_items = r.array(m, "items", "mission", validate.MAX_ITEMS - (autopilot == "ardupilot"))
     items = [home_item(*home)] if autopilot == "ardupilot" else []
     for n, raw in enumerate(raw_items):
         where = f"mission.items[{n}]"
         kind = r.get(raw, "type", where, str)
         if kind != "SimpleItem":
-            raise r.fail(f"{where}.type", f"only SimpleItem is supported, got {kind!r}")
-        command = r.get(raw, "command", where, int)
-        frame = frame_to_int(r.get(raw, "frame", where, int))
-        params = r.numbers(r.get(raw, "params", where, list), f"{where}.params", 7, nullable=True)
+            raise r.fail(f"{where}.type", f"only SimpleItem is supported, got {validate.show(kind)}")
+        command = validate.command(r.get(raw, "command", where, int), r.at(f"{where}.command"))
+        frame = validate.frame(r.get(raw, "frame", where, int), r.at(f"{where}.frame"))
+        params = r.numbers(r.get(raw, "params", where, list), f"{where}.params", 7)
         auto = r.get(raw, "autoContinue", where, bool, optional=True, default=True)
-        lat = 0.0 if math.isnan(params[4]) else params[4]
-        lon = 0.0 if math.isnan(params[5]) else params[5]
-        if frame in _GLOBAL_FRAMES and (abs(lat) > 90 or abs(lon) > 180):
-            raise r.fail(f"{where}.params", f"latitude/longitude {lat}, {lon} out of range")
-        x, y = _xy_from_file(frame, lat, lon)
-        items.append(MissionItem(seq=0, frame=frame, command=command, autocontinue=int(auto),
-                                 param1=params[0], param2=params[1], param3=params[2], param4=params[3],
-                                 x=x, y=y, z=0.0 if math.isnan(params[6]) else params[6]))
+        items.append(_file_item(command=command, frame=frame, values=params, autocontinue=int(auto),
+                                wheres=[r.at(f"{where}.params[{i}]") for i in range(7)]))
     items = renumber(items)
 
     fence_items: list[MissionItem] = []
     fence = r.get(document, "geoFence", "", dict, optional=True, default={})
-    for n, polygon in enumerate(r.get(fence, "polygons", "geoFence", list, optional=True, default=[])):
+    for n, polygon in enumerate(r.array(fence, "polygons", "geoFence", validate.MAX_ITEMS, optional=True)):
         where = f"geoFence.polygons[{n}]"
         inclusion = r.get(polygon, "inclusion", where, bool, optional=True, default=True)
-        vertices = r.get(polygon, "polygon", where, list)
+        vertices = r.array(polygon, "polygon", where, validate.MAX_ITEMS - len(fence_items))
         if len(vertices) < 3:
             raise r.fail(f"{where}.polygon", f"needs at least 3 vertices, got {len(vertices)}")
         command = (mavlink2.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION if inclusion
@@ -369,23 +383,24 @@ def plan_json_to_mission(document, source: str = "<plan>") -> Mission:
             fence_items.append(MissionItem(seq=0, frame=mavlink2.MAV_FRAME_GLOBAL, command=command,
                                            param1=float(len(vertices)), x=int(round(lat * 1e7)),
                                            y=int(round(lon * 1e7)), mission_type=FENCE))
-    for n, circle in enumerate(r.get(fence, "circles", "geoFence", list, optional=True, default=[])):
+    for n, circle in enumerate(r.array(fence, "circles", "geoFence", validate.MAX_ITEMS, optional=True)):
         where = f"geoFence.circles[{n}]"
         inclusion = r.get(circle, "inclusion", where, bool, optional=True, default=True)
         shape = r.get(circle, "circle", where, dict)
         lat, lon = r.latlon(r.get(shape, "center", f"{where}.circle", list), f"{where}.circle.center")
-        radius = float(r.get(shape, "radius", f"{where}.circle", float))
-        if radius <= 0:
-            raise r.fail(f"{where}.circle.radius", f"must be positive, got {radius}")
+        radius = validate.length(r.get(shape, "radius", f"{where}.circle", float), r.at(f"{where}.circle.radius"),
+                                 high=validate.MAX_FENCE_RADIUS_M)
         command = (mavlink2.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION if inclusion
                    else mavlink2.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION)
         fence_items.append(MissionItem(seq=0, frame=mavlink2.MAV_FRAME_GLOBAL, command=command, param1=radius,
                                        x=int(round(lat * 1e7)), y=int(round(lon * 1e7)), mission_type=FENCE))
+    if len(fence_items) > validate.MAX_ITEMS:
+        raise r.fail("geoFence", f"{len(fence_items)} fence items, at most {validate.MAX_ITEMS} are supported")
     fence_items = [it.with_seq(s) for s, it in enumerate(fence_items)]
 
     rally = r.get(document, "rallyPoints", "", dict, optional=True, default={})
     rally_items = []
-    for n, point in enumerate(r.get(rally, "points", "rallyPoints", list, optional=True, default=[])):
+    for n, point in enumerate(r.array(rally, "points", "rallyPoints", validate.MAX_ITEMS, optional=True)):
         lat, lon, alt = r.latlon(point, f"rallyPoints.points[{n}]", 3)
         rally_items.append(MissionItem(seq=n, frame=mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
                                        command=mavlink2.MAV_CMD_NAV_RALLY_POINT, x=int(round(lat * 1e7)),
@@ -404,6 +419,8 @@ def read_plan(path: str | Path) -> Mission:
         document = json.loads(text)
     except json.JSONDecodeError as error:
         raise InputError(f"{path}:{error.lineno}: invalid JSON at column {error.colno}: {error.msg}") from None
+    except RecursionError:
+        raise InputError(f"{path}: JSON nested too deeply to be a mission") from None
     return plan_json_to_mission(document, source=str(path))
 
 

@@ -132,7 +132,7 @@ GOOD_LINE = "1\t0\t3\t16\t0.0\t0.2\t0.0\t0.0\t-35.3632159\t149.1652300\t2.0\t1"
      ":3: expected 12 tab-separated fields, got 11"),
     ("QGC WPL 110\n0\t1\t0\tsixteen\t0\t0\t0\t0\t-35.36\t149.16\t584\t1", ":2: field command must be an integer"),
     ("QGC WPL 110\n0\t1\t0\t16\t0\tx\t0\t0\t-35.36\t149.16\t584\t1", ":2: field param2 must be a number"),
-    ("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t-95.36\t149.16\t584\t1", ":2: latitude/longitude"),
+    ("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t-95.36\t149.16\t584\t1", ":2: field lat/x: latitude must be a finite number in -90..90"),
     ("QGC WPL 110\n" + GOOD_LINE, ":2: seq 1 out of order"),
     ("QGC WPL 110\n", ": no mission items"),
 ])

@@ -21,11 +21,12 @@ import threading
 import time
 from dataclasses import replace
 
+from .. import validate
 from ..errors import CommandRejected, InputError, LinkError, LinkTimeout, MissionRejected
 from .connection import ARDUPILOT, PX4, Endpoint, parse_connection
 from .flight import FlightEvent
 from .items import FENCE, MISSION, RALLY, MissionItem
-from .mission_protocol import compare_items
+from .mission_protocol import TYPE_NAMES, compare_items
 
 MISSION_MODE = "MISSION"
 TRANSFER_ATTEMPTS = 3  # MissionRaw transfers, when MAVSDK's own retries run out on a lossy link
@@ -161,6 +162,7 @@ class MavsdkClient:
     # ----- missions
     def upload(self, items: list[MissionItem], *, mission_type: int = MISSION) -> None:
         from mavsdk.plugins.mission_raw import MissionItem as RawItem, MissionRawError
+        items = validate.mission_items(items, TYPE_NAMES[mission_type])
         items = [replace(item, seq=i, mission_type=mission_type) for i, item in enumerate(items)]
         if mission_type == MISSION and items and not any(i.current for i in items):
             items[0] = replace(items[0], current=1)  # MissionRaw wants exactly one current item

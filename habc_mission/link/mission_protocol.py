@@ -18,6 +18,7 @@ import math
 import time
 from dataclasses import replace
 
+from .. import validate
 from ..errors import LinkError, LinkTimeout, MissionRejected
 from .connection import MavlinkClient, mavlink2
 from .items import FENCE, MISSION, RALLY, MissionItem
@@ -41,9 +42,22 @@ _FRAME_CLASS = {
 }
 
 
+# What a refusal means for the user, where the name alone does not say it.
+_RESULT_MEANINGS = {
+    "MAV_MISSION_DENIED": "another upload is in progress, or the vehicle refuses uploads now",
+    "MAV_MISSION_NO_SPACE": "the vehicle has no room for that many items",
+}
+
+
 def mission_result_name(result: int) -> str:
     entry = mavlink2.enums["MAV_MISSION_RESULT"].get(result)
     return entry.name if entry is not None else f"MAV_MISSION_RESULT({result})"
+
+
+def explained(name: str) -> str:
+    """A MAV_MISSION_RESULT name with what it means, when the name alone does not say it."""
+    meaning = _RESULT_MEANINGS.get(name)
+    return f"{name} ({meaning})" if meaning else name
 
 
 def _type_name(mission_type: int) -> str:
@@ -77,33 +91,48 @@ def upload(client: MavlinkClient, items: list[MissionItem], *, mission_type: int
            timeout_s: float = ITEM_TIMEOUT_S, retries: int = RETRIES,
            no_space_wait_s: float = NO_SPACE_WAIT_S, transfer_timeout_s: float | None = None) -> None:
     """Upload ``items`` (seq 0..n-1) of ``mission_type``; returns when the vehicle ACKs ACCEPTED.
-    ``transfer_timeout_s`` bounds the whole transfer (a link that still trickles never stalls)."""
+    ``transfer_timeout_s`` bounds the whole transfer (a link that still trickles never stalls).
+
+    Items that do not fit MAVLink (habc_mission.validate.mission_items) are refused before anything
+    is sent. Every failure of a started transfer but the vehicle's own refusal (which ends it), an
+    unexpected exception and KeyboardInterrupt included, cancels it on the vehicle: otherwise the
+    vehicle keeps it open and denies the next upload until its own timeout."""
+    items = validate.mission_items(items, _type_name(mission_type))
     items = [replace(item, seq=i, mission_type=mission_type) for i, item in enumerate(items)]
+    with client.transfer_lock:
+        try:
+            _upload_retrying(client, items, mission_type, timeout_s, retries, no_space_wait_s, transfer_timeout_s)
+        except MissionRejected:
+            raise
+        except BaseException:
+            _cancel_upload(client, mission_type)
+            raise
+
+
+def _upload_retrying(client, items, mission_type, timeout_s, retries, no_space_wait_s, transfer_timeout_s) -> None:
+    """upload() under the transfer lock: one transfer, again after NO_SPACE at boot, and a read-back
+    when only the final ack went missing."""
     deadline_no_space = time.monotonic() + no_space_wait_s
     deadline = None if transfer_timeout_s is None else (time.monotonic() + transfer_timeout_s, transfer_timeout_s)
-    with client.transfer_lock:
-        while True:
-            try:
-                _upload_once(client, items, mission_type, timeout_s, retries, deadline=deadline)
+    while True:
+        try:
+            _upload_once(client, items, mission_type, timeout_s, retries, deadline=deadline)
+            return
+        except _AckLost as lost:
+            # Every item went out but the final MISSION_ACK never came (a lossy link): the
+            # vehicle may well have the mission. Read it back; only an equal copy counts.
+            back = _download_once(client, mission_type, timeout_s, retries)
+            if not compare_items(items, back, home_at_zero=client.home_is_item_zero,
+                                 autopilot=client.autopilot):
                 return
-            except _AckLost as lost:
-                # Every item went out but the final MISSION_ACK never came (a lossy link): the
-                # vehicle may well have the mission. Read it back; only an equal copy counts.
-                back = _download_once(client, mission_type, timeout_s, retries)
-                if not compare_items(items, back, home_at_zero=client.home_is_item_zero,
-                                     autopilot=client.autopilot):
-                    return
-                raise LinkTimeout(str(lost)) from None
-            except LinkTimeout:
-                _cancel_upload(client, mission_type)
-                raise
-            except MissionRejected as error:
-                # NO_SPACE before any item was requested: ArduPilot's storage is not ready yet.
-                if (error.result_name == "MAV_MISSION_NO_SPACE" and getattr(error, "before_items", False)
-                        and items and time.monotonic() < deadline_no_space):
-                    time.sleep(0.5)
-                    continue
-                raise
+            raise LinkTimeout(str(lost)) from None
+        except MissionRejected as error:
+            # NO_SPACE before any item was requested: ArduPilot's storage is not ready yet.
+            if (error.result_name == "MAV_MISSION_NO_SPACE" and getattr(error, "before_items", False)
+                    and items and time.monotonic() < deadline_no_space):
+                time.sleep(0.5)
+                continue
+            raise
 
 
 class _AckLost(LinkTimeout):
@@ -166,9 +195,9 @@ def _upload_once(client, items, mission_type, timeout_s, retries, *, deadline=No
                     continue
                 name = mission_result_name(msg.type)
                 if last_seq >= 0:
-                    text = f"vehicle rejected {what} item {last_seq}: {name}"
+                    text = f"vehicle rejected {what} item {last_seq}: {explained(name)}"
                 else:
-                    text = f"vehicle rejected the {what} ({count} items): {name}"
+                    text = f"vehicle rejected the {what} ({count} items): {explained(name)}"
                 error = MissionRejected(text, name)
                 error.before_items = last_seq < 0
                 raise error
