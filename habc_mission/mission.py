@@ -83,6 +83,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 from shapely.geometry import Point, Polygon
 from shapely.geometry.polygon import orient
 
+from . import validate
 from .errors import InputError, NoPathError
 from .geometry import first_conflict, path_is_clear
 from .link.items import FENCE, MissionItem
@@ -175,12 +176,12 @@ def scale_scenario(scenario: Scenario, k: float) -> Scenario:
     k = _check_scale(k)
     if k == 1.0:
         return scenario
+    bounds_min = (scenario.bounds_min[0] * k, scenario.bounds_min[1] * k)
+    bounds_max = (scenario.bounds_max[0] * k, scenario.bounds_max[1] * k)
+    validate.map_extent(bounds_min, bounds_max, f"{scenario.source or scenario.name} at --scale {k:g}")
     flight = replace(scenario.flight, margin_m=scenario.flight.margin_m * k,
                      acceptance_radius_m=scenario.flight.acceptance_radius_m * k)
-    return replace(scenario,
-                   bounds_min=(scenario.bounds_min[0] * k, scenario.bounds_min[1] * k),
-                   bounds_max=(scenario.bounds_max[0] * k, scenario.bounds_max[1] * k),
-                   flight=flight, obstacles=tuple(_scale_obstacle(o, k) for o in scenario.obstacles),
+    return replace(scenario, bounds_min=bounds_min, bounds_max=bounds_max, flight=flight, obstacles=tuple(_scale_obstacle(o, k) for o in scenario.obstacles),
                    cases=tuple(Case(c.id, (c.start[0] * k, c.start[1] * k), (c.goal[0] * k, c.goal[1] * k))
                                for c in scenario.cases))
 
@@ -196,9 +197,7 @@ def scale_plan(plan: Plan, k: float) -> Plan:
 
 
 def _check_scale(k) -> float:
-    if isinstance(k, bool) or not isinstance(k, (int, float)) or not math.isfinite(k) or k <= 0:
-        raise InputError(f"scale (--scale) must be a positive number, got {k!r}")
-    return float(k)
+    return validate.number(k, "", 0.0, validate.MAX_SCALE, low_open=True, what="scale (--scale)")
 
 
 # --------------------------------------------------------------------------- corner cutting

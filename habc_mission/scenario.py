@@ -27,6 +27,7 @@ from shapely.geometry import Point, Polygon
 from shapely.geometry.polygon import orient
 from shapely.validation import explain_validity
 
+from . import validate
 from .errors import ScenarioError
 
 CURVE_VERTICES = 64  # vertices of the polygon that circumscribes a circle or an ellipse
@@ -187,26 +188,41 @@ class _Reader:
             raise self.fail(where, f"expected a non-empty string, got {_type_name(value)}")
         return value
 
-    def number(self, value, where: str, *, positive: bool = False, non_negative: bool = False) -> float:
+    def number(self, value, where: str, *, positive: bool = False, non_negative: bool = False,
+               low: float = -validate.MAX_MAP_EXTENT_M, high: float = validate.MAX_MAP_EXTENT_M) -> float:
+        """A finite number; ``positive`` / ``non_negative``, and within [low, high] (by default
+        the local-frame limit of habc_mission.validate: no coordinate or length beyond it)."""
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise self.fail(where, f"expected a number, got {_type_name(value)}")
-        number = float(value)
+        try:
+            number = float(value)
+        except OverflowError:  # a TOML integer beyond the float range
+            number = math.inf
         if not math.isfinite(number):
-            raise self.fail(where, f"expected a finite number, got {value}")
+            raise self.fail(where, f"expected a finite number, got {_short(value)}")
         if positive and number <= 0:
             raise self.fail(where, f"must be positive, got {value}")
         if non_negative and number < 0:
             raise self.fail(where, f"must not be negative, got {value}")
+        if not low <= number <= high:
+            raise self.fail(where, f"must be within {low:g}..{high:g}, got {_short(value)}")
         return number
+
+    def length(self, value, where: str) -> float:
+        """A radius or semi-axis: positive, at least validate.MIN_SIZE_M, within the map limit."""
+        return self.number(value, where, positive=True, low=validate.MIN_SIZE_M)
 
     def point(self, value, where: str) -> Point2:
         if not isinstance(value, list) or len(value) != 2:
             raise self.fail(where, f"expected a point [x, y], got {_short(value)}")
         return (self.number(value[0], f"{where}[0]"), self.number(value[1], f"{where}[1]"))
 
-    def array(self, value, where: str) -> list:
+    def array(self, value, where: str, high: int) -> list:
+        """An array of at most ``high`` entries (refused before any entry is read)."""
         if not isinstance(value, list):
             raise self.fail(where, f"expected an array, got {_type_name(value)}")
+        if len(value) > high:
+            raise self.fail(where, f"{len(value)} entries, at most {high} are supported")
         return value
 
 
@@ -248,17 +264,13 @@ def scenario_from_dict(document: dict, *, source: str = "<scenario>") -> Scenari
         raise r.fail("description", f"expected a string, got {_type_name(description)}")
 
     o = r.table(doc["origin"], "origin", ("lat", "lon", "alt"))
-    origin = Origin(lat_deg=r.number(o["lat"], "origin.lat"), lon_deg=r.number(o["lon"], "origin.lon"),
-                    alt_m=r.number(o["alt"], "origin.alt"))
-    if not -90.0 <= origin.lat_deg <= 90.0:
-        raise r.fail("origin.lat", f"must be within -90..90 degrees, got {origin.lat_deg}")
-    if not -180.0 <= origin.lon_deg <= 180.0:
-        raise r.fail("origin.lon", f"must be within -180..180 degrees, got {origin.lon_deg}")
+    origin = Origin(lat_deg=r.number(o["lat"], "origin.lat", low=-90.0, high=90.0),
+                    lon_deg=r.number(o["lon"], "origin.lon", low=-180.0, high=180.0),
+                    alt_m=r.number(o["alt"], "origin.alt", low=validate.MIN_ALTITUDE_M, high=validate.MAX_ALTITUDE_M))
 
     b = r.table(doc["bounds"], "bounds", ("min", "max"))
     bounds_min, bounds_max = r.point(b["min"], "bounds.min"), r.point(b["max"], "bounds.max")
-    if not (bounds_min[0] < bounds_max[0] and bounds_min[1] < bounds_max[1]):
-        raise r.fail("bounds", f"min {list(bounds_min)} must be below max {list(bounds_max)} in x and y")
+    validate.map_extent(bounds_min, bounds_max, f"{source}: bounds", error=ScenarioError)
 
     flight = _read_flight(r, doc.get("flight", {}))
     obstacles = _read_obstacles(r, doc.get("obstacles", []))
@@ -274,17 +286,19 @@ def _read_flight(r: _Reader, value) -> Flight:
     f = r.table(value, "flight", (), keys)
     default = Flight()
     return Flight(
-        altitude_m=r.number(f.get("altitude", default.altitude_m), "flight.altitude", positive=True),
-        speed_m_s=r.number(f.get("speed", default.speed_m_s), "flight.speed", positive=True),
+        altitude_m=r.number(f.get("altitude", default.altitude_m), "flight.altitude", positive=True,
+                            high=validate.MAX_ALTITUDE_M),
+        speed_m_s=r.number(f.get("speed", default.speed_m_s), "flight.speed", positive=True,
+                           high=validate.MAX_SPEED_M_S),
         margin_m=r.number(f.get("margin", default.margin_m), "flight.margin", non_negative=True),
-        acceptance_radius_m=r.number(f.get("acceptance_radius", default.acceptance_radius_m),
-                                     "flight.acceptance_radius", positive=True),
+        acceptance_radius_m=r.length(f.get("acceptance_radius", default.acceptance_radius_m),
+                                     "flight.acceptance_radius"),
     )
 
 
 def _read_obstacles(r: _Reader, value) -> tuple[Obstacle, ...]:
     obstacles: list[Obstacle] = []
-    for i, item in enumerate(r.array(value, "obstacles")):
+    for i, item in enumerate(r.array(value, "obstacles", validate.MAX_OBSTACLES)):
         where = f"obstacles[{i}]"
         t = r.table(item, where, ("name",), ("k",) + _SHAPES)
         name = r.string(t["name"], f"{where}.name")
@@ -295,14 +309,14 @@ def _read_obstacles(r: _Reader, value) -> tuple[Obstacle, ...]:
             raise r.fail(where, f"needs exactly one of polygon, circle, ellipse (given: {given})")
         if any(o.name == name for o in obstacles):
             raise r.fail(f"{where}.name", "duplicate obstacle name")
-        k = r.number(t.get("k", 100.0), f"{where}.k", positive=True)
+        k = r.number(t.get("k", 100.0), f"{where}.k", positive=True, high=validate.MAX_K)
         kind = shapes[0]
         if kind == "polygon":
             obstacles.append(_read_polygon(r, t["polygon"], f"{where}.polygon", name, k))
         elif kind == "circle":
             c = r.table(t["circle"], f"{where}.circle", ("center", "radius"))
             center = r.point(c["center"], f"{where}.circle.center")
-            radius = r.number(c["radius"], f"{where}.circle.radius", positive=True)
+            radius = r.length(c["radius"], f"{where}.circle.radius")
             obstacles.append(Obstacle(name=name, kind="circle", geometry=circle_to_polygon(center, radius),
                                       k=k, center=center, radius_m=radius))
         else:
@@ -311,9 +325,10 @@ def _read_obstacles(r: _Reader, value) -> tuple[Obstacle, ...]:
             axes = e["semi_axes"]
             if not isinstance(axes, list) or len(axes) != 2:
                 raise r.fail(f"{where}.ellipse.semi_axes", f"expected [a, b], got {_short(axes)}")
-            semi_axes = (r.number(axes[0], f"{where}.ellipse.semi_axes[0]", positive=True),
-                         r.number(axes[1], f"{where}.ellipse.semi_axes[1]", positive=True))
-            angle = r.number(e.get("angle_deg", 0.0), f"{where}.ellipse.angle_deg")
+            semi_axes = (r.length(axes[0], f"{where}.ellipse.semi_axes[0]"),
+                         r.length(axes[1], f"{where}.ellipse.semi_axes[1]"))
+            angle = r.number(e.get("angle_deg", 0.0), f"{where}.ellipse.angle_deg",
+                             low=-validate.MAX_ANGLE_DEG, high=validate.MAX_ANGLE_DEG)
             obstacles.append(Obstacle(name=name, kind="ellipse",
                                       geometry=ellipse_to_polygon(center, semi_axes, angle), k=k,
                                       center=center, semi_axes_m=semi_axes, angle_deg=angle))
@@ -321,7 +336,7 @@ def _read_obstacles(r: _Reader, value) -> tuple[Obstacle, ...]:
 
 
 def _read_polygon(r: _Reader, value, where: str, name: str, k: float) -> Obstacle:
-    points = [r.point(p, f"{where}[{j}]") for j, p in enumerate(r.array(value, where))]
+    points = [r.point(p, f"{where}[{j}]") for j, p in enumerate(r.array(value, where, validate.MAX_POLYGON_VERTICES))]
     if len(points) > 1 and points[0] == points[-1]:
         points = points[:-1]  # an explicitly closed ring
     if len(points) < 3:
@@ -337,12 +352,10 @@ def _read_polygon(r: _Reader, value, where: str, name: str, k: float) -> Obstacl
 
 
 def _read_cases(r: _Reader, value, scenario: Scenario) -> tuple[Case, ...]:
-    items = r.array(value, "cases")
+    items = r.array(value, "cases", validate.MAX_CASES)
     if not items:
         raise r.fail("cases", "at least one case is needed")
     cases: list[Case] = []
-    bounds = scenario.bounds
-    margin = scenario.margin_m
     for i, item in enumerate(items):
         where = f"cases[{i}]"
         t = r.table(item, where, ("id", "start", "goal"))
@@ -350,23 +363,33 @@ def _read_cases(r: _Reader, value, scenario: Scenario) -> tuple[Case, ...]:
         if any(c.id == case_id for c in cases):
             raise r.fail(f"{where}.id", f"duplicate case id {case_id!r}")
         where = f"{where} ({case_id!r})"
-        ends = {}
-        for key in ("start", "goal"):
-            p = r.point(t[key], f"{where}.{key}")
-            point = Point(p)
-            if not bounds.covers(point):
-                raise r.fail(f"{where}.{key}", f"{list(p)} is outside the bounds "
-                             f"{list(scenario.bounds_min)}..{list(scenario.bounds_max)}")
-            for obstacle in scenario.obstacles:
-                d = obstacle.geometry.distance(point)
-                if d == 0.0:
-                    raise r.fail(f"{where}.{key}", f"{list(p)} is inside obstacle {obstacle.name!r}")
-                if d < margin:
-                    raise r.fail(f"{where}.{key}", f"{list(p)} is {d:.3f} m from obstacle "
-                                 f"{obstacle.name!r}, closer than flight.margin {margin} m")
-            ends[key] = p
-        cases.append(Case(id=case_id, start=ends["start"], goal=ends["goal"]))
+        case = Case(id=case_id, start=r.point(t["start"], f"{where}.start"), goal=r.point(t["goal"], f"{where}.goal"))
+        check_case(scenario, case, scenario.margin_m, where=f"{r.source}: {where}")
+        cases.append(case)
     return tuple(cases)
+
+
+def check_case(scenario: Scenario, case: Case, margin_m: float, *, where: str,
+               margin_name: str = "flight.margin") -> None:
+    """The one rule for a case's ends, whether the margin comes from the file or an option
+    (ScenarioError, exit 2): start and goal differ, lie inside the bounds and outside every obstacle
+    inflated by the margin (the polygon the planner must keep out of, so a case that passes can
+    begin and end a clear path)."""
+    if case.start == case.goal:
+        raise ScenarioError(f"{where}: start and goal are the same point {list(case.start)}: nothing to plan")
+    bounds = scenario.bounds
+    for key, p in (("start", case.start), ("goal", case.goal)):
+        point = Point(p)
+        if not bounds.covers(point):
+            raise ScenarioError(f"{where}.{key}: {list(p)} is outside the bounds "
+                                f"{list(scenario.bounds_min)}..{list(scenario.bounds_max)}")
+        for obstacle in scenario.obstacles:
+            if obstacle.geometry.intersects(point):
+                raise ScenarioError(f"{where}.{key}: {list(p)} is inside obstacle {obstacle.name!r}")
+            if margin_m > 0 and obstacle.inflated(margin_m).intersects(point):
+                d = obstacle.geometry.distance(point)
+                raise ScenarioError(f"{where}.{key}: {list(p)} is {d:.3f} m from obstacle {obstacle.name!r}, "
+                                    f"closer than {margin_name} {margin_m:g} m")
 
 
 # --------------------------------------------------------------------------- bundled files

@@ -5,7 +5,9 @@ INTERFACE (fixed by the lead; the body is filled in by the planning-core work):
     require_feasible(plan) -> Plan   (raises NoPathError)
 
 Steps of plan():
-1. The start and goal must be clear of every obstacle inflated by the margin (else: infeasible).
+1. The case must be plannable at this margin (``scenario.check_case``, the rule the scenario file's
+   cases follow, whether the margin comes from the file or from ``settings``): start and goal differ,
+   inside the bounds, clear of every obstacle inflated by the margin; else ScenarioError (exit 2).
 2. The optimiser (``habc``, ``abc``, ``lahc`` via ``planning.optimizer.optimise``, or ``exact``,
    the visibility-graph optimum) returns a path, start first and goal last.
    Bounded restarts (optimisers only): if that path is not clear, the optimiser runs again, at most
@@ -43,17 +45,17 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from .. import validate
 from ..errors import InputError, NoPathError
-from ..geometry import first_conflict, min_clearance_m, nearest_obstacle, path_is_clear, \
-    path_length_m, points_clear, points_in_bounds, segments_clear
-from ..scenario import Scenario
+from ..geometry import first_conflict, min_clearance_m, path_is_clear, path_length_m, segments_clear
+from ..scenario import Scenario, check_case
 
 Point2 = tuple[float, float]
 
 ALGORITHMS = ("habc", "abc", "lahc", "exact")
 MAX_BEES = 100_000
 MAX_CYCLES = 1_000_000
-MAX_WAYPOINTS = 200
+MAX_WAYPOINTS = validate.MAX_WAYPOINTS
 DEFAULT_RESTARTS = 15  # optimiser reruns when the best path is not clear (see step 2)
 MAX_RESTARTS = 1000
 RESTART_SELECTION = "feasibility"  # ABC options of the restart runs (abc.ABCParameters)
@@ -90,8 +92,9 @@ class PlannerSettings:
             _integer("waypoints", "--waypoints", self.waypoints, 1, MAX_WAYPOINTS)
         if not isinstance(self.shortcut, bool):
             raise InputError(f"shortcut must be True or False, got {self.shortcut!r}")
-        if self.margin_m is not None and not (_is_real(self.margin_m) and 0 <= self.margin_m < math.inf):
-            raise InputError(f"margin_m (--margin) must be a finite number >= 0 metres, got {self.margin_m!r}")
+        if self.margin_m is not None and not (_is_real(self.margin_m) and 0 <= self.margin_m <= validate.MAX_MAP_EXTENT_M):
+            raise InputError(f"margin_m (--margin) must be a finite number >= 0 metres, got {self.margin_m!r} "
+                             f"(at most {validate.MAX_MAP_EXTENT_M:g}, the local-frame limit)")
         if not (_is_real(self.lp) and 0 <= self.lp <= 1):
             raise InputError(f"lp must be a probability from 0 to 1, got {self.lp!r}")
         _integer("restarts", "--restarts", self.restarts, 0, MAX_RESTARTS)
@@ -132,7 +135,8 @@ class Plan:
 
 def plan(scenario: Scenario, case_id: str, settings: PlannerSettings = PlannerSettings(),
          seed: int | None = None) -> Plan:
-    """Plan one case of a scenario. Never raises for an infeasible result: it returns
+    """Plan one case of a scenario. Raises ScenarioError for a case that cannot be planned at its
+    margin (step 1); never raises for an infeasible result: it returns
     ``feasible=False`` with ``reason`` (see ``require_feasible``). ``seed=None`` draws a seed and
     records it in the Plan, so every run can be repeated."""
     case = scenario.case(case_id)
@@ -141,6 +145,9 @@ def plan(scenario: Scenario, case_id: str, settings: PlannerSettings = PlannerSe
     elif settings.algorithm != "exact":
         seed = secrets.randbits(32)
     margin = scenario.margin_m if settings.margin_m is None else float(settings.margin_m)
+    # The same rule as the scenario file's cases (exit 2), whichever way the margin was given.
+    check_case(scenario, case, margin, where=f"{scenario.source or scenario.name}: case {case.id!r}",
+               margin_name="flight.margin" if settings.margin_m is None else "the margin (--margin)")
     if settings.algorithm != "exact":
         from .optimizer import warm_up
 
@@ -149,10 +156,8 @@ def plan(scenario: Scenario, case_id: str, settings: PlannerSettings = PlannerSe
     ends = np.array([case.start, case.goal], dtype=float)
     convergence: tuple[float, ...] = ()
     evaluations = restarts = 0
-    reason = _endpoint_problem(scenario, ends, margin)
-    if reason:
-        raw = ends
-    elif settings.algorithm == "exact":
+    reason = ""
+    if settings.algorithm == "exact":
         from .exact import shortest_path
 
         raw = shortest_path(scenario, case, margin)
@@ -227,18 +232,6 @@ def _restart_parameters(settings: PlannerSettings):
     if settings.algorithm == "habc":
         return habc.HABCParameters(abc=bees, lp=settings.lp)
     return None
-
-
-def _endpoint_problem(scenario: Scenario, ends: np.ndarray, margin: float) -> str:
-    """Why the start or goal cannot begin or end a clear path, or ""."""
-    for name, point in zip(("start", "goal"), ends):
-        where = f"{name} ({point[0]:g}, {point[1]:g})"
-        if not points_in_bounds(scenario, point)[0]:
-            return f"{where} is outside the bounds"
-        if not points_clear(scenario, point, margin)[0]:
-            obstacle, d = nearest_obstacle(scenario, point)
-            return f"{where} is {d:.3f} m from obstacle {obstacle!r}, inside the margin {margin:g} m"
-    return ""
 
 
 def shortcut_path(scenario: Scenario, waypoints, margin_m: float) -> np.ndarray:

@@ -65,6 +65,7 @@ import numba
 import numpy as np
 import shapely
 
+from .. import validate
 from ..errors import InputError
 from ..scenario import Case, Obstacle, Scenario, inflation_reach_m
 
@@ -449,8 +450,7 @@ class PathProblem:
 
     def __init__(self, start, goal, lower, upper, waypoints: int, obstacles: ObstacleArrays,
                  samples_per_segment: int = SAMPLES_PER_SEGMENT):
-        if isinstance(waypoints, bool) or not isinstance(waypoints, (int, np.integer)) or not 1 <= waypoints <= 64:
-            raise InputError(f"waypoints must be an integer in 1..64, got {waypoints!r}")
+        validate.integer(waypoints, "", 1, validate.MAX_WAYPOINTS, what="waypoints")
         if not isinstance(samples_per_segment, (int, np.integer)) or not 1 <= samples_per_segment <= 1000:
             raise InputError(f"samples_per_segment must be an integer in 1..1000, got {samples_per_segment!r}")
         self.start = np.asarray(start, dtype=float)

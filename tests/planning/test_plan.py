@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from habc_mission.errors import InputError, NoPathError
+from habc_mission.errors import InputError, NoPathError, ScenarioError
 from habc_mission.geometry import path_is_clear, path_length_m
 from habc_mission.planning import plan as plan_module
 from habc_mission.planning.exact import shortest_path
@@ -39,8 +39,8 @@ def open_square():
     ("bees", 2.5, "bees (--bees) must be an integer"),
     ("bees", True, "bees (--bees) must be an integer"),
     ("cycles", 0, "cycles (--cycles) must be an integer from 1 to 1000000, got 0"),
-    ("waypoints", 0, "waypoints (--waypoints) must be an integer from 1 to 200, got 0"),
-    ("waypoints", 500, "waypoints (--waypoints) must be an integer from 1 to 200, got 500"),
+    ("waypoints", 0, "waypoints (--waypoints) must be an integer from 1 to 64, got 0"),
+    ("waypoints", 500, "waypoints (--waypoints) must be an integer from 1 to 64, got 500"),
     ("margin_m", -0.1, "margin_m (--margin) must be a finite number >= 0 metres, got -0.1"),
     ("margin_m", math.inf, "margin_m (--margin) must be a finite number >= 0"),
     ("margin_m", math.nan, "margin_m (--margin) must be a finite number >= 0"),
@@ -137,14 +137,16 @@ def test_infeasible_optimiser_path_is_reported_not_repaired(open_square, monkeyp
         require_feasible(result)
 
 
-def test_endpoint_inside_margin_is_infeasible_without_running(paper, monkeypatch):
+def test_endpoint_inside_margin_is_bad_input_without_running(paper, monkeypatch):
+    # Issue 12: the scenario file's rule for cases (exit 2), not an infeasible plan (exit 3).
     def boom(*args):
         raise AssertionError("the optimiser must not run")
     monkeypatch.setattr(plan_module, "_optimise", boom)
-    result = plan(paper, "case11", PlannerSettings(margin_m=0.3), seed=0)
-    assert not result.feasible
-    assert result.reason == "start (3.5, 5) is 0.224 m from obstacle 'pentagon', inside the margin 0.3 m"
-    assert plan(paper, "case11", PlannerSettings(algorithm="exact", margin_m=0.3)).feasible is False
+    expected = r"start: \[3.5, 5.0\] is 0.224 m from obstacle 'pentagon', closer than the margin \(--margin\) 0.3 m"
+    with pytest.raises(ScenarioError, match=expected):
+        plan(paper, "case11", PlannerSettings(margin_m=0.3), seed=0)
+    with pytest.raises(ScenarioError, match=expected):
+        plan(paper, "case11", PlannerSettings(algorithm="exact", margin_m=0.3))
 
 
 def test_unknown_case_is_bad_input(paper):
