@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from . import validate
 from .errors import ScenarioError
 from .planning.plan import Plan, PlannerSettings
 from .scenario import Scenario, bundled_scenarios, load_scenario
@@ -107,7 +108,8 @@ def anchor_at(scenario: Scenario, point: tuple[float, float], lat_deg: float, lo
     from .mission import local_to_geodetic
     from .scenario import Origin
 
-    here = Origin(lat_deg=lat_deg, lon_deg=lon_deg, alt_m=alt_m)
+    here = Origin(lat_deg=validate.latitude(lat_deg, "anchor_at"), lon_deg=validate.longitude(lon_deg, "anchor_at"),
+                  alt_m=validate.altitude(alt_m, "anchor_at"))
     lat, lon, _ = local_to_geodetic(-point[0], -point[1], here)
     return replace(scenario, origin=Origin(lat_deg=float(lat), lon_deg=float(lon), alt_m=alt_m))
 

@@ -28,8 +28,9 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Callable, Sequence
 
-from . import api
+from . import api, validate
 from .errors import ClearanceViolation, HabcError, InputError, LinkError, LinkTimeout
+from .link.connection import parse_connection
 from .scenario import Scenario
 
 Point2 = tuple[float, float]
@@ -58,12 +59,13 @@ class CampaignSettings:
     verify_margin_m: float | None = None  # None = habc_mission.verify's default
 
     def __post_init__(self):
-        if not (self.speedup > 0 and math.isfinite(self.speedup)):
-            raise InputError(f"speedup (--speedup) must be a positive number, got {self.speedup!r}")
+        validate.number(self.speedup, "", 0.0, validate.MAX_SPEEDUP, low_open=True, what="speedup (--speedup)")
         for name in ("connect_timeout_s", "flight_timeout_s"):
-            value = getattr(self, name)
-            if not (value > 0 and math.isfinite(value)):
-                raise InputError(f"{name} must be a positive number of seconds, got {value!r}")
+            validate.number(getattr(self, name), "", 0.0, validate.MAX_TIMEOUT_S, low_open=True, what=name)
+        if self.verify_margin_m is not None:
+            validate.number(self.verify_margin_m, "", 0.0, validate.MAX_MAP_EXTENT_M, what="verify_margin_m")
+        if self.connect is not None:
+            parse_connection(self.connect)
         if self.end not in ("land", "rtl", "loiter"):
             raise InputError(f"end must be land, rtl or loiter, got {self.end!r}")
         if self.backend not in ("pymavlink", "mavsdk"):

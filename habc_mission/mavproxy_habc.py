@@ -32,7 +32,7 @@ except ImportError as error:  # pragma: no cover - only without the extra
     raise ImportError("habc_mission.mavproxy_habc needs MAVProxy: "
                       "pip install 'habc-mission[mavproxy]'") from error
 
-from . import api
+from . import api, validate
 from .errors import HabcError, InputError
 from .link.connection import Endpoint, MavlinkClient
 
@@ -82,7 +82,8 @@ def _plan_parser() -> _Parser:
     parser.add_argument("--bees", type=int, default=None)
     parser.add_argument("--cycles", type=int, default=None)
     parser.add_argument("--waypoints", type=int, default=None)
-    parser.add_argument("--margin", type=float, default=None, dest="margin_m")
+    parser.add_argument("--margin", type=validate.finite_float(0.0, validate.MAX_MAP_EXTENT_M), default=None,
+                        dest="margin_m")
     parser.add_argument("--no-shortcut", action="store_false", dest="shortcut")
     return parser
 
@@ -98,7 +99,8 @@ def _upload_parser() -> _Parser:
 
 def _fly_parser() -> _Parser:
     parser = _Parser(prog="habc fly", add_help=True)
-    parser.add_argument("--timeout", type=float, default=300.0, dest="timeout_s",
+    parser.add_argument("--timeout", type=validate.finite_float(0.0, validate.MAX_TIMEOUT_S, low_open=True),
+                        default=300.0, dest="timeout_s",
                         help="seconds before the flight fails (default 300)")
     return parser
 
@@ -364,6 +366,7 @@ class HabcModule(mp_module.MPModule):
             raise InputError("no mission yet: habc plan CASE; habc upload")
         from .formats import write_mission_files
 
+        validate.writable_dir(args[0], "habc save")
         for path in write_mission_files(Path(args[0]), self.mission):
             self.say_line(f"wrote {path}")
 

@@ -6,7 +6,9 @@ import shlex
 import sys
 from pathlib import Path
 
+from .. import validate
 from ..errors import InputError
+from .upload import TIMEOUT_S
 
 DEFAULT_OUT = "results/bench"
 
@@ -27,7 +29,7 @@ def register(subparsers) -> None:
     p.add_argument("--bees", type=int, default=20, help="food sources (default 20)")
     p.add_argument("--cycles", type=int, default=500, help="cycles per run (default 500)")
     p.add_argument("--waypoints", type=int, default=None, help="intermediate waypoints (default: the planner's)")
-    p.add_argument("--lp", type=float, default=0.03, help="HABC: LAHC probability per cycle (default 0.03)")
+    p.add_argument("--lp", type=validate.finite_float(0.0, 1.0), default=0.03, help="HABC: LAHC probability per cycle (default 0.03)")
     p.add_argument("--restarts", type=int, default=None, metavar="N",
                    help="plan()'s reruns when a run's path is not clear (default: the planner's; "
                         "0 = the bare algorithm, as in the paper)")
@@ -40,7 +42,7 @@ def register(subparsers) -> None:
                         "runs (default both)")
     p.add_argument("--sweep", action="append", default=[], metavar="FIELD=V1,V2",
                    help="grid over lp, waypoints, bees or cycles; repeat for more fields")
-    p.add_argument("--peer-time", type=float, default=None, metavar="S",
+    p.add_argument("--peer-time", type=TIMEOUT_S, default=None, metavar="S",
                    help="wall time per OMPL plan (default: HABC's median time per plan)")
     p.add_argument("--workers", type=int, default=None, help="local processes (default: all cores)")
     p.add_argument("--executor", choices=("local", "dask"), default="local")

@@ -13,6 +13,10 @@ from __future__ import annotations
 
 import argparse
 
+from .. import validate
+from .outputs import write_late
+from .upload import TIMEOUT_S
+
 EMULATOR = "emulator"
 
 
@@ -27,7 +31,7 @@ def register(subparsers) -> None:
     parser.add_argument("--connect", default=EMULATOR, metavar="CONN",
                         help="pymavlink connection string of the autopilot, or 'emulator' "
                              "(default: start the bundled emulator)")
-    parser.add_argument("--speedup", type=float, default=20.0,
+    parser.add_argument("--speedup", type=validate.finite_float(0.0, validate.MAX_SPEEDUP, low_open=True), default=20.0,
                         help="emulator only: simulated seconds per wall-clock second (default: 20)")
     parser.add_argument("--autopilot", default="ardupilot", choices=["ardupilot", "px4"],
                         help="emulator only: the autopilot it behaves as (default: ardupilot)")
@@ -43,9 +47,9 @@ def register(subparsers) -> None:
                         help="also upload the obstacles as a geofence")
     parser.add_argument("--anchor-at-home", "--anchor-at-vehicle", dest="anchor_at_vehicle", action="store_true",
                         help="real autopilot: put each case's start at the vehicle's position")
-    parser.add_argument("--connect-timeout", type=float, default=30.0, metavar="S",
+    parser.add_argument("--connect-timeout", type=TIMEOUT_S, default=30.0, metavar="S",
                         help="seconds to wait for the autopilot's heartbeat (default: 30)")
-    parser.add_argument("--flight-timeout", type=float, default=300.0, metavar="S",
+    parser.add_argument("--flight-timeout", type=TIMEOUT_S, default=300.0, metavar="S",
                         help="simulated seconds a case may take before it fails (default: 300)")
     parser.set_defaults(func=run)
 
@@ -66,11 +70,10 @@ def run(args: argparse.Namespace) -> int:
         flight_timeout_s=args.flight_timeout,
     )
     campaign = Campaign(args.scenario, cases=_case_ids(args.cases), settings=settings)
+    validate.writable_dir(args.out, "--out")  # before the first case flies, not after the last
     report = campaign.run(progress=print)
-    paths = report.write(args.out)
     print(report.summary())
-    for path in paths:
-        print(f"wrote {path}")
+    write_late("--out", args.out, lambda: report.write(args.out), say=print)
     return report.exit_code
 
 

@@ -13,13 +13,15 @@ import sys
 from dataclasses import dataclass, replace
 from pathlib import Path
 
+from .. import validate
 from ..errors import ClearanceViolation, InputError
 from ..geometry import nearest_obstacle
 from ..planning.plan import Plan, require_feasible
 from ..scenario import Origin, Scenario
+from .outputs import write_late
 from .plan import AUTOPILOTS, add_plan_arguments, run_plan, summary
-from .upload import LinkOptions, add_link_arguments, add_mission_arguments, link_options, open_link, \
-    upload_mission
+from .upload import TIMEOUT_S, LinkOptions, add_link_arguments, add_mission_arguments, link_options, \
+    open_link, upload_mission
 
 DEFAULT_SPEEDUP = 10.0  # of the bundled emulator
 HOME_TOLERANCE_M = 2.0  # vehicle home vs the case's start (GNSS home is rarely better than ~1 m)
@@ -34,17 +36,19 @@ def register(subparsers) -> None:
     add_plan_arguments(parser)
     add_link_arguments(parser, required=False)
     add_mission_arguments(parser)
-    parser.add_argument("--speedup", type=float, default=DEFAULT_SPEEDUP, metavar="N",
+    parser.add_argument("--speedup", type=validate.finite_float(0.0, validate.MAX_SPEEDUP, low_open=True),
+                        default=DEFAULT_SPEEDUP, metavar="N",
                         help=f"bundled emulator: simulated seconds per wall second (default {DEFAULT_SPEEDUP:g})")
     parser.add_argument("--autopilot", choices=AUTOPILOTS, default="ardupilot",
                         help="bundled emulator: which autopilot it behaves as (default ardupilot)")
     parser.add_argument("--anchor-at-home", "--anchor-at-vehicle", dest="anchor_at_home", action="store_true",
                         help="put the case's start at the vehicle's home instead of requiring it there")
-    parser.add_argument("--home-tolerance", type=float, default=HOME_TOLERANCE_M, metavar="M",
+    parser.add_argument("--home-tolerance", type=validate.finite_float(0.0, validate.MAX_MAP_EXTENT_M, low_open=True),
+                        default=HOME_TOLERANCE_M, metavar="M",
                         help=f"allowed distance of the vehicle's home from the start (default {HOME_TOLERANCE_M:g} m)")
-    parser.add_argument("--timeout", type=float, metavar="S",
+    parser.add_argument("--timeout", type=TIMEOUT_S, metavar="S",
                         help="give up the flight after S wall seconds (default: from the path length and speed)")
-    parser.add_argument("--guard", type=float, metavar="M",
+    parser.add_argument("--guard", type=validate.finite_float(0.0, validate.MAX_MAP_EXTENT_M), metavar="M",
                         help="live guard: brake and RTL when closer than M to an obstacle "
                              "(default: the verify margin)")
     parser.add_argument("--report", metavar="FILE", help="write the flight report as JSON")
@@ -73,14 +77,13 @@ class FlyOptions:
 
 
 def options_from_args(args) -> FlyOptions:
-    for name, value, low in (("--speedup", args.speedup, 0.0), ("--scale", args.scale, 0.0),
-                             ("--home-tolerance", args.home_tolerance, 0.0)):
-        if not value > low:
-            raise InputError(f"{name} must be > {low:g}, got {value:g}")
-    if args.timeout is not None and not args.timeout > 0:
-        raise InputError(f"--timeout must be > 0 s, got {args.timeout:g}")
-    if args.guard is not None and not args.guard >= 0:
-        raise InputError(f"--guard must be >= 0 m, got {args.guard:g}")
+    """The checked options (the numbers by argparse): the link, and every output file writable now,
+    before anything is planned, uploaded or flown."""
+    for option, path in (("--report", args.report), ("--rrd", args.rrd)):
+        if path:
+            validate.writable_file(path, option)
+    if args.out:
+        validate.writable_dir(args.out, "--out")
     return FlyOptions(link=link_options(args), speedup=args.speedup, autopilot=args.autopilot,
                       end=args.end, scale=args.scale, fence=args.fence, anchor_at_home=args.anchor_at_home,
                       home_tolerance_m=args.home_tolerance, timeout_s=args.timeout, guard_m=args.guard,
@@ -250,11 +253,8 @@ def _report(scenario, plan, flight, options: FlyOptions, *, say):
     report = verify_track(scenario, plan, track, scale=options.scale)
     say(report.summary())
     if options.report:
-        try:
-            Path(options.report).write_text(report.to_json_text() + "\n")
-        except OSError as error:
-            raise InputError(f"--report {options.report}: {error.strerror or error}") from None
-        say(f"wrote {options.report}")
+        write_late("--report", options.report, lambda: Path(options.report).write_text(report.to_json_text() + "\n"),
+                    say=say)
     if options.rrd or options.spawn or options.out:
         _visualise(scenario, plan, track, flight, report, options, say=say)
     return report
@@ -262,11 +262,7 @@ def _report(scenario, plan, flight, options: FlyOptions, *, say):
 
 def _write_mission_files(out: str, mission, *, say) -> None:
     from ..formats import write_mission_files
-    try:
-        paths = write_mission_files(out, mission)
-    except OSError as error:
-        raise InputError(f"--out {out}: {error.strerror or error}") from None
-    say("wrote " + ", ".join(str(p) for p in paths))
+    write_late("--out", out, lambda: write_mission_files(out, mission), say=say)
 
 
 def _visualise(scenario, plan, track, flight, report, options: FlyOptions, *, say) -> None:
@@ -278,11 +274,10 @@ def _visualise(scenario, plan, track, flight, report, options: FlyOptions, *, sa
         if flight.progress:
             progress = (np.array([p.t_s for p in flight.progress]), np.array([p.seq for p in flight.progress]),
                         flight.progress[-1].last_seq)
-        viz.write_recording(options.rrd, scenario, plan, track=track, progress=progress, report=report,
-                            scale=options.scale, spawn=options.spawn)
-        if options.rrd:
-            say(f"wrote {options.rrd}")
+        write_late("--rrd", options.rrd, lambda: viz.write_recording(
+            options.rrd, scenario, plan, track=track, progress=progress, report=report, scale=options.scale,
+            spawn=options.spawn), say=say if options.rrd else None)
     if options.out:
         path = Path(options.out) / "flight.png"
-        viz.write_png(path, scenario, plan, track, report=report, scale=options.scale)
-        say(f"wrote {path}")
+        write_late("--out", path, lambda: viz.write_png(path, scenario, plan, track, report=report,
+                                                         scale=options.scale), say=say)

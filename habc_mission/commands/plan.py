@@ -5,6 +5,7 @@ import argparse
 import json
 from pathlib import Path
 
+from .. import validate
 from ..errors import InputError
 from ..geometry import nearest_obstacle
 from ..planning.plan import ALGORITHMS, DEFAULT_RESTARTS, Plan, PlannerSettings, plan, require_feasible
@@ -47,8 +48,9 @@ def add_plan_arguments(parser: argparse.ArgumentParser) -> None:
                         help=f"food sources (default {defaults.bees})")
     parser.add_argument("--cycles", type=int, default=defaults.cycles,
                         help=f"cycles (default {defaults.cycles})")
-    parser.add_argument("--waypoints", type=int, help="intermediate waypoints (default: the planner's)")
-    parser.add_argument("--margin", type=float, metavar="M",
+    parser.add_argument("--waypoints", type=int,
+                        help=f"intermediate waypoints, 1..{validate.MAX_WAYPOINTS} (default: the planner's)")
+    parser.add_argument("--margin", type=validate.finite_float(0.0, validate.MAX_MAP_EXTENT_M), metavar="M",
                         help="required clearance in metres (default: the scenario's; the paper used 0)")
     parser.add_argument("--no-shortcut", action="store_true",
                         help="skip the final shortcut pass (paper-faithful paths)")
@@ -74,13 +76,17 @@ def run_plan(args) -> tuple[Scenario, Plan]:
 
 
 def run(args) -> int:
+    if args.upload:
+        from .upload import upload_link_options
+        upload_link_options(args)  # a bad connection string or key file: before planning
+    if args.out:
+        validate.writable_dir(args.out, "--out")
     scenario, result = run_plan(args)
     require_feasible(result)  # exit 3 with the reason; an infeasible path is never printed
     data = result.to_json()
     if args.out:
         out = Path(args.out)
         try:
-            out.mkdir(parents=True, exist_ok=True)
             (out / "plan.json").write_text(json.dumps(data, indent=2) + "\n")
         except OSError as error:
             raise InputError(f"--out {args.out}: cannot write plan.json: {error.strerror or error}") from None
@@ -102,11 +108,9 @@ def write_mission(scenario: Scenario, result: Plan, args, out: Path) -> tuple[Pa
     from ..formats import write_mission_files
     from ..mission import plan_to_mission
 
-    scale = getattr(args, "scale", 1.0)
-    if not scale > 0:
-        raise InputError(f"--scale must be > 0, got {scale:g}")
     mission = plan_to_mission(result, scenario, autopilot=getattr(args, "autopilot", "ardupilot"),
-                              end=getattr(args, "end", "land"), scale=scale, fence=getattr(args, "fence", False))
+                              end=getattr(args, "end", "land"), scale=getattr(args, "scale", 1.0),
+                              fence=getattr(args, "fence", False))
     return write_mission_files(out, mission)
 
 

@@ -6,6 +6,7 @@ import argparse
 import sys
 from dataclasses import dataclass
 
+from .. import validate
 from ..errors import InputError
 from ..link.client import BACKENDS, open_client
 from ..link.connection import parse_connection, signing_key_from_file
@@ -13,6 +14,8 @@ from ..link.items import FENCE, RALLY
 
 DEFAULT_CONNECT_TIMEOUT_S = 10.0
 ENDINGS = ("land", "rtl", "loiter")
+TIMEOUT_S = validate.finite_float(0.0, validate.MAX_TIMEOUT_S, low_open=True)  # every timeout option
+SCALE = validate.finite_float(0.0, validate.MAX_SCALE, low_open=True)
 
 
 def register(subparsers) -> None:
@@ -37,7 +40,7 @@ def add_link_arguments(parser: argparse.ArgumentParser, *, required: bool) -> No
     parser.add_argument("--signing-key-file", metavar="FILE",
                         help="sign with MAVLink 2: FILE holds a passphrase, the key is its SHA-256 "
                              "(as MAVProxy's `signing setup`); pymavlink backend only")
-    parser.add_argument("--connect-timeout", type=float, default=DEFAULT_CONNECT_TIMEOUT_S, metavar="S",
+    parser.add_argument("--connect-timeout", type=TIMEOUT_S, default=DEFAULT_CONNECT_TIMEOUT_S, metavar="S",
                         help=f"seconds to wait for the vehicle's heartbeat (default {DEFAULT_CONNECT_TIMEOUT_S:g})")
 
 
@@ -47,8 +50,10 @@ def add_mission_arguments(parser, *, when: str = "") -> None:
                         help=when + "how the mission ends: land at the goal (default), rtl (fly the planned path "
                              "back to the start, then return to launch there: RTL alone flies straight home "
                              "through obstacles), or loiter at the goal")
-    parser.add_argument("--scale", type=float, default=1.0, metavar="K",
-                        help=when + "fly the map K times larger (the paper's map is a 12 m room)")
+    parser.add_argument("--scale", type=SCALE, default=1.0, metavar="K",
+                        help=when + "fly the map K times larger (the paper's map is a 12 m room; at most "
+                             f"{validate.MAX_SCALE:g}, and the scaled map at most "
+                             f"{validate.MAX_MAP_EXTENT_M / 1000:g} km across)")
     parser.add_argument("--fence", action="store_true",
                         help=when + "also the inflated obstacles as exclusion fences and the bounds as inclusion")
 
@@ -62,11 +67,9 @@ class LinkOptions:
 
 
 def link_options(args) -> LinkOptions:
-    """Checked link options (InputError naming the option)."""
+    """Checked link options (InputError naming the option; the numbers were checked by argparse)."""
     if args.connect is not None:
         parse_connection(args.connect)
-    if args.connect_timeout <= 0:
-        raise InputError(f"--connect-timeout must be > 0 s, got {args.connect_timeout:g}")
     key = signing_key_from_file(args.signing_key_file) if args.signing_key_file else None
     if key is not None and args.backend == "mavsdk":
         raise InputError("--signing-key-file needs --backend pymavlink: MAVSDK has no MAVLink 2 signing")
@@ -113,7 +116,7 @@ def add_plan_upload_arguments(parser: argparse.ArgumentParser) -> None:
     add_mission_arguments(group, when="with --upload or --out: ")
     group.add_argument("--backend", choices=BACKENDS, default="pymavlink", help="with --upload: client library")
     group.add_argument("--signing-key-file", metavar="FILE", help="with --upload: MAVLink 2 signing passphrase file")
-    group.add_argument("--connect-timeout", type=float, default=DEFAULT_CONNECT_TIMEOUT_S, metavar="S",
+    group.add_argument("--connect-timeout", type=TIMEOUT_S, default=DEFAULT_CONNECT_TIMEOUT_S, metavar="S",
                        help=f"with --upload: heartbeat timeout (default {DEFAULT_CONNECT_TIMEOUT_S:g} s)")
 
 
@@ -121,17 +124,22 @@ def upload_plan(scenario, plan, args, *, say=None) -> None:
     """The --upload step of `plan`: mission for the vehicle's autopilot, upload, read back, compare.
     Progress lines go to stderr when stdout carries --json."""
     from ..mission import plan_to_mission
+    from ..mission import scale_scenario
     if say is None:
         say = (lambda text: print(text, file=sys.stderr)) if getattr(args, "json", False) else print
-    if not args.scale > 0:
-        raise InputError(f"--scale must be > 0, got {args.scale:g}")
-    args.connect = args.upload
-    options = link_options(args)
+    scale_scenario(scenario, args.scale)  # a map scaled beyond the local-frame limit: before connecting
+    options = upload_link_options(args)
     with open_link(options) as client:
         mission = plan_to_mission(plan, scenario, autopilot=client.autopilot, end=args.end,
                                   scale=args.scale, fence=args.fence)
         _warn_if_home_elsewhere(client, scenario, plan, args.scale)
         upload_mission(client, mission, say=say)
+
+
+def upload_link_options(args) -> LinkOptions:
+    """`plan --upload CONN`: the link options, checked (plan calls this before planning too)."""
+    args.connect = args.upload
+    return link_options(args)
 
 
 HOME_WARNING_M = 2.0

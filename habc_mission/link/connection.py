@@ -29,6 +29,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Iterable, Iterator
 
+from .. import validate
 from ..errors import InputError, LinkError, LinkTimeout
 
 os.environ.setdefault("MAVLINK20", "1")  # pymavlink picks the wire protocol from the environment
@@ -95,6 +96,7 @@ def parse_connection(conn_str: str) -> Endpoint:
         kind, host, port = match.group(1), match.group(2), int(match.group(3))
         if not 0 < port < 65536:
             raise InputError(f"connection {conn_str!r}: port {port} out of range 1..65535")
+        validate.host(host, f"connection {conn_str!r}")  # 256.1.1.1 cannot exist: say so now
         return Endpoint(text=text, kind=kind, host=host, port=port)
     match = _SERIAL.match(text)
     if match:

@@ -48,7 +48,6 @@ def test_no_shortcut_flag(capsys):
 
 @pytest.mark.parametrize("argv, words", [
     (["--scenario", "case1", "--bees", "1"], "bees (--bees) must be an integer from 2 to 100000, got 1"),
-    (["--scenario", "case1", "--margin", "-1"], "margin_m (--margin) must be a finite number >= 0"),
     (["--scenario", "case1", "--seed", "-3"], "seed (--seed) must be an integer >= 0"),
     (["--scenario", "nowhere"], "--scenario 'nowhere': not a bundled scenario"),
     (["--scenario", "warehouse"], "pick a case with --case (valid: dock-to-bay"),
@@ -59,6 +58,16 @@ def test_bad_input_exits_2_with_one_line(capsys, argv, words):
     code, out, err = run_cli(capsys, "plan", "--algorithm", "exact", *argv)
     assert code == 2 and out == ""
     assert err.count("\n") == 1 and err.startswith("habc-mission: error: ") and words in err
+
+
+@pytest.mark.parametrize("value", ["-1", "nan", "inf", "1e999", "20001"])
+def test_float_options_are_checked_by_argparse(capsys, value):
+    # Issue 12: every float option parses through validate.finite_float (NaN passed `< 0` before).
+    with pytest.raises(SystemExit) as caught:
+        main(["plan", "--scenario", "case1", "--margin", value])
+    err = capsys.readouterr().err
+    assert caught.value.code == 2 and err.count("\n") == 1
+    assert f"argument --margin: must be a finite number in 0..20000, got '{value}'" in err
 
 
 def test_bad_scenario_file_names_file_and_field(capsys, tmp_path):
@@ -78,12 +87,44 @@ def test_unwritable_out_is_bad_input(capsys, tmp_path):
     assert code == 2 and "--out" in err and err.count("\n") == 1
 
 
+WALLED = """name = "walled"
+[origin]
+lat = -35.363261
+lon = 149.16523
+alt = 584.0
+[bounds]
+min = [0.0, 0.0]
+max = [10.0, 10.0]
+[flight]
+margin = 0.2
+[[obstacles]]
+name = "wall"
+polygon = [[4.0, 0.0], [6.0, 0.0], [6.0, 10.0], [4.0, 10.0]]
+[[cases]]
+id = "across"
+start = [1.0, 5.0]
+goal = [9.0, 5.0]
+"""
+
+
 def test_no_path_exits_3_and_prints_no_path(capsys, tmp_path):
-    code, out, err = run_cli(capsys, "plan", "--scenario", "case11", "--algorithm", "exact", "--margin", "0.3",
+    path = tmp_path / "walled.toml"
+    path.write_text(WALLED)
+    code, out, err = run_cli(capsys, "plan", "--scenario", str(path), "--algorithm", "exact",
                              "--json", "--out", str(tmp_path / "o"))
     assert code == 3 and out == ""
-    assert err == ("habc-mission: error: paper case11: no collision-free path with exact (margin 0.3 m): "
-                   "start (3.5, 5) is 0.224 m from obstacle 'pentagon', inside the margin 0.3 m\n")
+    assert err.startswith("habc-mission: error: walled across: no collision-free path with exact (margin 0.2 m)")
+    assert err.count("\n") == 1
+    assert not (tmp_path / "o" / "plan.json").exists()
+
+
+def test_margin_too_large_for_the_case_is_bad_input_as_in_the_file(capsys, tmp_path):
+    # One rule (scenario.check_case), whether the margin comes from --margin or from the TOML (issue 12).
+    code, out, err = run_cli(capsys, "plan", "--scenario", "case11", "--algorithm", "exact", "--margin", "0.3",
+                             "--json", "--out", str(tmp_path / "o"))
+    assert code == 2 and out == ""
+    assert err.endswith("case 'case11'.start: [3.5, 5.0] is 0.224 m from obstacle 'pentagon', "
+                        "closer than the margin (--margin) 0.3 m\n")
     assert not (tmp_path / "o" / "plan.json").exists()
 
 
