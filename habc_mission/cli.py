@@ -7,12 +7,13 @@ import importlib
 import sys
 
 from .errors import HabcError
+from .validate import OneValueParser
 
 # Order is the order in --help.
 COMMANDS = ["scenarios", "plan", "upload", "fly", "campaign", "bench"]
 
 
-class _Parser(argparse.ArgumentParser):
+class _Parser(OneValueParser):
     """argparse whose usage errors are one line and exit 2 (argparse alone prints the usage too)."""
 
     def error(self, message: str):  # type: ignore[override]

@@ -4,6 +4,7 @@
     write_waypoints(path, mission)     read_waypoints(path) -> Mission
     read_mission_file(path) -> Mission (either format, by content)
     write_mission_files(out_dir, mission) -> (plan_path, waypoints_path)
+    plan_text_to_mission(text, source), waypoint_items_from_text(text, source)   (no file; the fuzzer's)
 
 Both formats store lat/lon as float degrees and frames without the _INT suffix (QGroundControl,
 MAVProxy and Mission Planner write MAV_FRAME_GLOBAL_RELATIVE_ALT = 3); on reading, the global frames
@@ -23,7 +24,9 @@ and QGroundControl's export, line 0 is the home (ArduPilot layout): a PX4 missio
 ``mission.home`` on writing and reading gives the ArduPilot layout (``mission.for_autopilot``
 converts). Fence and rally items are not part of this format.
 
-Every malformed file is one InputError naming the file and the line or field.
+Every malformed file is one InputError naming the file and the line or field; every number is
+checked by habc_mission.validate (a position command needs a finite position, NaN params only where
+MAVLink gives NaN a meaning), so nothing a file says can become a default on the vehicle.
 """
 from __future__ import annotations
 
@@ -93,6 +96,12 @@ def _number(value: float) -> str:
 def write_waypoints(path: str | Path, mission: Mission) -> Path:
     """Write ``mission``'s MISSION items as QGC WPL 110 (home at line 0, see the module docstring)."""
     path = Path(path)
+    path.write_text(mission_to_waypoints_text(mission), encoding="utf-8")
+    return path
+
+
+def mission_to_waypoints_text(mission: Mission) -> str:
+    """The QGC WPL 110 text of ``mission``'s MISSION items."""
     items = for_autopilot(mission, "ardupilot").items
     lines = [WPL_HEADER]
     for it in items:
@@ -103,8 +112,7 @@ def write_waypoints(path: str | Path, mission: Mission) -> Path:
                   _number(it.param1), _number(it.param2), _number(it.param3), _number(it.param4),
                   x, y, _number(it.z), str(it.autocontinue)]
         lines.append("\t".join(fields))
-    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
-    return path
+    return "\n".join(lines) + "\n"
 
 
 def _read_text(path: Path) -> str:
@@ -122,8 +130,14 @@ def _read_text(path: Path) -> str:
 def read_waypoint_items(path: str | Path) -> list[MissionItem]:
     """The items of a QGC WPL 110 file, as they are (frames mapped to their _INT variants)."""
     path = Path(path)
-    text = _read_text(path)
+    return waypoint_items_from_text(_read_text(path), str(path))
+
+
+def waypoint_items_from_text(text: str, path: str = "<waypoints>") -> list[MissionItem]:
+    """read_waypoint_items of the file's text (``path`` names it in errors)."""
     lines = text.splitlines()
+    if len(lines) > validate.MAX_ITEMS + 1 and sum(1 for line in lines if line.strip()) > validate.MAX_ITEMS + 1:
+        raise InputError(f"{path}: more than {validate.MAX_ITEMS} items (a MAVLink mission's limit)")
     if not lines or lines[0].strip() != WPL_HEADER:
         first = lines[0].strip()[:40] if lines else ""
         raise InputError(f"{path}:1: expected the header {WPL_HEADER!r}, got {first!r}")
@@ -157,7 +171,11 @@ def read_waypoint_items(path: str | Path) -> list[MissionItem]:
 
 def read_waypoints(path: str | Path) -> Mission:
     """A QGC WPL 110 file as a Mission in the ArduPilot layout (line 0 is the home)."""
-    items = read_waypoint_items(path)
+    return waypoint_items_to_mission(read_waypoint_items(path))
+
+
+def waypoint_items_to_mission(items: list[MissionItem]) -> Mission:
+    """The items of a WPL 110 file as a Mission in the ArduPilot layout (item 0 is the home)."""
     home = items[0]
     out, back = _waypoint_seqs(items[1:])
     return Mission(items=items, autopilot="ardupilot", home=(home.x / 1e7, home.y / 1e7, home.z),
@@ -414,14 +432,18 @@ def plan_json_to_mission(document, source: str = "<plan>") -> Mission:
 def read_plan(path: str | Path) -> Mission:
     """A QGroundControl .plan file as a Mission."""
     path = Path(path)
-    text = _read_text(path)
+    return plan_text_to_mission(_read_text(path), str(path))
+
+
+def plan_text_to_mission(text: str, source: str = "<plan>") -> Mission:
+    """read_plan of the file's text (``source`` names it in errors)."""
     try:
         document = json.loads(text)
     except json.JSONDecodeError as error:
-        raise InputError(f"{path}:{error.lineno}: invalid JSON at column {error.colno}: {error.msg}") from None
+        raise InputError(f"{source}:{error.lineno}: invalid JSON at column {error.colno}: {error.msg}") from None
     except RecursionError:
-        raise InputError(f"{path}: JSON nested too deeply to be a mission") from None
-    return plan_json_to_mission(document, source=str(path))
+        raise InputError(f"{source}: JSON nested too deeply to be a mission") from None
+    return plan_json_to_mission(document, source=source)
 
 
 # --------------------------------------------------------------------------- either

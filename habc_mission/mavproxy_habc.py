@@ -21,7 +21,6 @@ line (``habc: error: ...``); nothing raised here can unload the module.
 """
 from __future__ import annotations
 
-import argparse
 import threading
 import time
 from pathlib import Path
@@ -58,7 +57,7 @@ class MavproxyLink(MavlinkClient):
         self._dispatch(msg)
 
 
-class _Parser(argparse.ArgumentParser):
+class _Parser(validate.OneValueParser):
     """argparse for console commands: a bad option is an InputError line, never SystemExit."""
 
     def error(self, message):

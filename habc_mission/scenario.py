@@ -192,12 +192,9 @@ class _Reader:
                low: float = -validate.MAX_MAP_EXTENT_M, high: float = validate.MAX_MAP_EXTENT_M) -> float:
         """A finite number; ``positive`` / ``non_negative``, and within [low, high] (by default
         the local-frame limit of habc_mission.validate: no coordinate or length beyond it)."""
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
+        number = validate.as_float(value)  # inf for a TOML integer beyond the float range
+        if number is None:
             raise self.fail(where, f"expected a number, got {_type_name(value)}")
-        try:
-            number = float(value)
-        except OverflowError:  # a TOML integer beyond the float range
-            number = math.inf
         if not math.isfinite(number):
             raise self.fail(where, f"expected a finite number, got {_short(value)}")
         if positive and number <= 0:

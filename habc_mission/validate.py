@@ -105,7 +105,7 @@ def _is_numpy_real(value) -> bool:
 
 def number(value, where: str, low: float, high: float, *, what: str = "", low_open: bool = False) -> float:
     """``value`` as a finite float in [low, high] (or (low, high] with ``low_open``)."""
-    x = _as_float(value)
+    x = as_float(value)
     if not _within(x, low, high, low_open):
         raise _fail(where, what, f"must be a finite number {_range(low, high, low_open)}, got {show(value)}")
     return x
@@ -115,7 +115,8 @@ def _within(x: float | None, low: float, high: float, low_open: bool) -> bool:
     return x is not None and math.isfinite(x) and (low < x if low_open else low <= x) and x <= high
 
 
-def _as_float(value) -> float | None:
+def as_float(value) -> float | None:
+    """A real number as a float (inf for an int beyond the float range), None for anything else."""
     if not is_number(value):
         return None
     try:
@@ -182,7 +183,7 @@ def finite_float(low: float, high: float, *, low_open: bool = False):
     def parse(text: str) -> float:
         try:
             value = float(text)
-        except ValueError:
+        except (TypeError, ValueError):  # TypeError: argparse hands "--margin=--" over as []
             value = None
         if not _within(value, low, high, low_open):
             raise argparse.ArgumentTypeError(f"must be a finite number {_range(low, high, low_open)}, got {text!r}")
@@ -191,18 +192,15 @@ def finite_float(low: float, high: float, *, low_open: bool = False):
     return parse
 
 
-def bounded_int(low: int, high: int):
-    """An argparse ``type``: an integer in [low, high]."""
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"must be an integer in {low}..{high}, got {text!r}") from None
-        if not low <= value <= high:
-            raise argparse.ArgumentTypeError(f"must be an integer in {low}..{high}, got {text!r}")
+class OneValueParser(argparse.ArgumentParser):
+    """argparse that refuses "--margin=--": argparse drops the "--" and hands the option [] without
+    calling its type, so the value would bypass every checker."""
+
+    def _get_values(self, action, arg_strings):
+        value = super()._get_values(action, arg_strings)
+        if action.nargs is None and action.option_strings and isinstance(value, list):
+            self.error(f"argument {'/'.join(action.option_strings)}: expected one value, not '--'")
         return value
-    parse.__name__ = "integer"
-    return parse
 
 
 _HOSTNAME = re.compile(r"^(?=.{1,253}$)[A-Za-z0-9]([A-Za-z0-9-]{0,61}[A-Za-z0-9])?"
@@ -325,17 +323,25 @@ def mission_item(item, where: str):
     integer(item.autocontinue, where, 0, 1, what="autocontinue")
     integer(item.mission_type, where, 0, 255, what="mission_type")
     for n in (1, 2, 3, 4):
-        param(getattr(item, f"param{n}"), where, item.command, n)
+        param(_wire_number(getattr(item, f"param{n}"), where, f"param{n}"), where, item.command, n)
     x = integer(item.x, where, *INT32, what="x")
     y = integer(item.y, where, *INT32, what="y")
+    z = _wire_number(item.z, where, "z")
     if item.command in POSITION_COMMANDS:
         if item.frame in GLOBAL_FRAMES:
             latitude(x / 1e7, where)
             longitude(y / 1e7, where)
-        altitude(item.z, where)
-    elif not _missing(item.z):
-        number(item.z, where, -MAX_FLOAT32, MAX_FLOAT32, what="z")
+        altitude(z, where)
+    elif not math.isnan(z):
+        number(z, where, -MAX_FLOAT32, MAX_FLOAT32, what="z")
     return item
+
+
+def _wire_number(value, where: str, what: str):
+    """A float field of an item: a number (NaN included); None is a file's null, not a wire value."""
+    if not is_number(value):
+        raise _fail(where, what, f"must be a number, got {show(value)}")
+    return value
 
 
 def mission_items(items, what: str = "mission") -> list:

@@ -1,15 +1,21 @@
 """QGroundControl .plan and QGC WPL 110: write, read back equal, load in pymavlink, refuse malformed files."""
 from __future__ import annotations
 
+import copy
 import json
+import math
 from dataclasses import replace
 
+import hostile
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 from pymavlink import mavutil, mavwp
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from habc_mission import formats as F
 from habc_mission import mission as M
+from habc_mission import validate
 from habc_mission.errors import InputError
 from habc_mission.link.items import RALLY, MissionItem
 from habc_mission.planning.exact import shortest_path
@@ -181,3 +187,112 @@ def test_plan_file_with_broken_json_names_the_line(tmp_path):
 def test_missing_file_is_an_input_error(tmp_path):
     with pytest.raises(InputError, match="cannot read"):
         F.read_mission_file(tmp_path / "nope.plan")
+
+
+# ------------------------------------------------------------------ hostile files (issue 12)
+
+@pytest.fixture(scope="module")
+def plan_document(paper):
+    m = M.plan_to_mission(_plan(paper, "case3"), paper, autopilot="ardupilot", end="rtl", fence=True)
+    return F.mission_to_plan_json(m)
+
+
+def _paths(node, path=()):
+    if isinstance(node, dict):
+        for key, value in node.items():
+            yield from _paths(value, path + (key,))
+    elif isinstance(node, list):
+        yield path
+        for i, value in enumerate(node):
+            yield from _paths(value, path + (i,))
+    else:
+        yield path
+
+
+def _accepted_is_sound(mission) -> None:
+    """What a reader accepts fits MAVLink: validated, packs, positions finite (no NaN became 0)."""
+    mav = mavlink2.MAVLink(None)
+    for items in (mission.items, mission.fence_items, mission.rally_items):
+        validate.mission_items(items)
+        for it in items:
+            mav.mission_item_int_encode(1, 1, it.seq, it.frame, it.command, it.current, it.autocontinue, it.param1,
+                                        it.param2, it.param3, it.param4, it.x, it.y, it.z, it.mission_type).pack(mav)
+
+
+@hostile.SURFACE
+@given(data=st.data())
+def test_hostile_plan_values_are_refused_with_the_field_or_sound(plan_document, data):
+    document = copy.deepcopy(plan_document)
+    paths = [p for p in _paths(document) if p]
+    for _ in range(data.draw(st.integers(1, 3))):
+        path = data.draw(st.sampled_from(paths))
+        target = document
+        try:
+            for key in path[:-1]:
+                target = target[key]
+            target[path[-1]] = data.draw(hostile.values)
+        except (KeyError, IndexError, TypeError):
+            pass
+    try:
+        mission = F.plan_text_to_mission(json.dumps(document), "mission.plan")
+    except InputError as error:
+        message = str(error)
+        assert message.startswith("mission.plan") and "\n" not in message
+        return
+    _accepted_is_sound(mission)
+
+
+def test_null_latitude_is_refused_with_its_field(plan_document):
+    # The issue's example: QGroundControl writes NaN as null; it used to become latitude 0 on the vehicle.
+    document = copy.deepcopy(plan_document)
+    document["mission"]["items"][3]["params"][4] = None
+    with pytest.raises(InputError) as error:
+        F.plan_text_to_mission(json.dumps(document), "mission.plan")
+    assert str(error.value) == ("mission.plan: mission.items[3].params[4]: latitude must be a finite number "
+                                "in -90..90, got null")
+
+
+def test_null_yaw_stays_nan_as_mavlink_allows(plan_document):
+    document = copy.deepcopy(plan_document)
+    waypoint = next(i for i, it in enumerate(document["mission"]["items"]) if it["command"] == 16)
+    document["mission"]["items"][waypoint]["params"][3] = None
+    mission = F.plan_text_to_mission(json.dumps(document), "mission.plan")
+    assert math.isnan(mission.items[waypoint + 1].param4)  # + 1: the home item at seq 0
+
+
+@pytest.fixture(scope="module")
+def waypoints_text(paper):
+    return F.mission_to_waypoints_text(M.plan_to_mission(_plan(paper, "case3"), paper, autopilot="ardupilot"))
+
+
+@hostile.SURFACE
+@given(data=st.data())
+def test_hostile_waypoints_lines_are_refused_with_the_line_or_sound(waypoints_text, data):
+    lines = waypoints_text.splitlines()
+    for _ in range(data.draw(st.integers(1, 3))):
+        row = data.draw(st.integers(1, len(lines) - 1))
+        fields = lines[row].split("\t")
+        fields[data.draw(st.integers(0, len(fields) - 1))] = data.draw(hostile.option_text)
+        lines[row] = "\t".join(fields)
+    try:
+        items = F.waypoint_items_from_text("\n".join(lines) + "\n", "mission.waypoints")
+    except InputError as error:
+        assert str(error).startswith("mission.waypoints:") and "\n" not in str(error)
+        return
+    _accepted_is_sound(F.waypoint_items_to_mission(items))
+
+
+@pytest.mark.parametrize("text, expected", [
+    ("[" * 100_000 + "]" * 100_000, "nested too deeply"),
+    ('{"fileType": "Plan", "version": 1, "mission": {"firmwareType": 12, "plannedHomePosition": [0, 0, 0], '
+     '"items": [' + ", ".join(["{}"] * 65_536) + "]}}", "65536 items, at most 65535"),
+    ('{"fileType": "Plan", "version": 1, "mission": {"firmwareType": 12, "plannedHomePosition": [0, 0, 0], '
+     '"items": [{"type": "SimpleItem", "command": 70000, "frame": 3, "params": [0, 0, 0, 0, 0, 0, 0]}]}}',
+     "mission.items[0].command: command must be an integer in 0..65535, got 70000"),
+    ('{"fileType": "Plan", "version": 1, "mission": {"firmwareType": 12, "plannedHomePosition": [0, 0, 1e9], '
+     '"items": []}}', "plannedHomePosition[2]: altitude must be a finite number in -1000..10000, got 1000000000.0"),
+])
+def test_enormous_and_out_of_range_plans_are_one_line(text, expected):
+    with pytest.raises(InputError) as error:
+        F.plan_text_to_mission(text, "big.plan")
+    assert expected in str(error.value) and "\n" not in str(error.value)

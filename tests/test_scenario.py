@@ -4,15 +4,21 @@ from __future__ import annotations
 import copy
 import json
 import math
+import re
 from pathlib import Path
 
+import hostile
 import numpy as np
 import pytest
 import shapely
+from hypothesis import given
+from hypothesis import strategies as st
 
+from habc_mission import validate
 from habc_mission.errors import ScenarioError
+from habc_mission.geometry import path_is_clear
 from habc_mission.scenario import (CURVE_VERTICES, bundled_scenarios, circle_to_polygon,
-                                   ellipse_to_polygon, load_scenario, resolve)
+                                   ellipse_to_polygon, load_scenario, resolve, scenario_from_dict)
 
 RECONSTRUCTION = Path("/work/shared/paper/fig3-reconstruction.json")
 
@@ -274,3 +280,83 @@ def test_resolve_errors(arg, case_id, expected):
     with pytest.raises(ScenarioError) as caught:
         resolve(arg, case_id)
     assert expected in str(caught.value)
+
+
+# ------------------------------------------------------------------ hostile values (issue 12)
+
+def _leaves(node, path=()):
+    """Every (path, value) of a document whose value is a number, string or list entry."""
+    if isinstance(node, dict):
+        for key, value in node.items():
+            yield from _leaves(value, path + (key,))
+    elif isinstance(node, list):
+        yield path, node
+        for i, value in enumerate(node):
+            yield from _leaves(value, path + (i,))
+    else:
+        yield path, node
+
+
+LEAVES = [path for path, _ in _leaves(BASE) if path]
+
+
+def _set(document, path, value):
+    for key in path[:-1]:
+        document = document[key]
+    document[path[-1]] = value
+
+
+@hostile.SURFACE
+@given(edits=st.lists(st.tuples(st.sampled_from(LEAVES), hostile.values), min_size=1, max_size=3))
+def test_hostile_scenario_values_are_refused_or_give_a_sound_map(edits):
+    document = copy.deepcopy(BASE)
+    for path, value in edits:
+        try:
+            _set(document, path, value)
+        except (KeyError, IndexError, TypeError):
+            pass  # an earlier edit replaced the container
+    try:
+        scenario = scenario_from_dict(document, source="map.toml")
+    except ScenarioError as error:
+        assert "\n" not in str(error) and str(error).startswith("map.toml: ")
+        return
+    _assert_sound(scenario)
+
+
+def _assert_sound(scenario):
+    """Every number finite and in the local frame; the exact clearance check still sees a touch."""
+    (x0, y0), (x1, y1) = scenario.bounds_min, scenario.bounds_max
+    assert max(x1 - x0, y1 - y0) <= validate.MAX_MAP_EXTENT_M
+    for obstacle in scenario.obstacles:
+        inflated = obstacle.inflated(scenario.margin_m)
+        assert all(math.isfinite(c) and abs(c) <= 3 * validate.MAX_MAP_EXTENT_M for c in inflated.bounds)
+        # a segment from an obstacle's vertex is never clear (overflowed buffers passed 1e-6 m as clear)
+        vertex = obstacle.geometry.exterior.coords[0]
+        assert not path_is_clear(scenario, [vertex, (vertex[0] + 1.0, vertex[1])], scenario.margin_m)
+    for case in scenario.cases:
+        assert case.start != case.goal
+
+
+@pytest.mark.parametrize("edit, expected", [
+    (lambda d: d["obstacles"][0].update(polygon=[[1e308, 1e308], [1.7e308, 1e308], [1.7e308, 1.7e308]]),
+     "must be within -20000..20000"),
+    (lambda d: d["bounds"].update(min=[-15000.0, 0.0], max=[15000.0, 10.0]), "larger than the local-frame limit of 20 km"),
+    (lambda d: d["flight"].update(margin=1e300), "flight.margin: must be within"),
+    (lambda d: d["flight"].update(altitude=1e6), "flight.altitude: must be within"),
+    (lambda d: d["obstacles"][1]["circle"].update(radius=1e-300), "circle.radius: must be within 0.001"),
+    (lambda d: d["origin"].update(alt=math.inf), "origin.alt: expected a finite number"),
+    (lambda d: d["cases"][0].update(goal=[1.0, 1.0]), "start and goal are the same point"),
+    (lambda d: d.update(obstacles=[{"name": f"o{i}", "circle": {"center": [1.0, 1.0], "radius": 0.1}}
+                                   for i in range(51)]), "obstacles: 51 entries, at most 50 are supported"),
+])
+def test_overflow_and_degenerate_scenarios_are_bad_input(edit, expected):
+    document = copy.deepcopy(BASE)
+    edit(document)
+    with pytest.raises(ScenarioError, match=re.escape(expected)):
+        scenario_from_dict(document, source="map.toml")
+
+
+def test_toml_nan_and_inf_literals_are_refused(tmp_path):
+    path = write(tmp_path, to_toml(BASE).replace("altitude = 2.0", "altitude = nan"))
+    with pytest.raises(ScenarioError, match=r"flight.altitude: expected a finite number, got nan"):
+        load_scenario(path)

@@ -87,6 +87,8 @@ class Endpoint:
 
 def parse_connection(conn_str: str) -> Endpoint:
     """Check a pymavlink connection string; InputError (one line) names what is wrong with it."""
+    if not isinstance(conn_str, str):
+        raise InputError(f"connection {validate.show(conn_str)}: expected a connection string such as tcp:127.0.0.1:5760")
     text = conn_str.strip()
     if "://" in text:
         raise InputError(f"connection {conn_str!r}: use pymavlink form such as udpin:0.0.0.0:14550 "

@@ -101,8 +101,8 @@ class PlannerSettings:
 
 
 def _is_real(value) -> bool:
-    return not isinstance(value, bool) and isinstance(value, (int, float, np.floating, np.integer)) \
-        and not math.isnan(value)
+    number = validate.as_float(value)
+    return number is not None and not math.isnan(number)
 
 
 @dataclass(frozen=True)

@@ -2,11 +2,16 @@
 scenario files, connection strings, option values, signing key files and saved mission files."""
 from __future__ import annotations
 
+import argparse
+import math
 import subprocess
 import sys
 from pathlib import Path
 
+import hostile
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from habc_mission import cli
 
@@ -119,3 +124,96 @@ def test_emulator_bad_options_are_one_line_and_exit_2(argv, text, capsys):
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and text in err
+
+
+# ------------------------------------------------------------------ hostile values (issue 12)
+
+def _subparsers():
+    parser = cli.build_parser()
+    return next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction)).choices
+
+
+def _float_options() -> list[tuple[str, str]]:
+    """(command, option) of every float option: all parse through validate.finite_float."""
+    found = []
+    for command, parser in _subparsers().items():
+        for action in parser._actions:
+            assert action.type is not float, f"{command} {action.option_strings}: a bare float option"
+            if getattr(action.type, "__name__", "") == "finite number":
+                found.append((command, action.option_strings[0]))
+    return found
+
+
+FLOAT_OPTIONS = _float_options()
+REQUIRED = {"plan": ["--scenario", "case1"], "fly": ["--scenario", "case1"], "upload": ["m.plan", "--connect", CONN]}
+
+
+def test_every_float_option_is_found():
+    assert {("fly", "--connect-timeout"), ("fly", "--speedup"), ("fly", "--scale"), ("plan", "--margin"),
+            ("campaign", "--flight-timeout"), ("bench", "--lp")} <= set(FLOAT_OPTIONS)
+
+
+@hostile.SURFACE
+@given(where=st.sampled_from(FLOAT_OPTIONS), text=hostile.option_text)
+def test_float_options_are_finite_and_in_range_or_one_line(capsys, where, text):
+    command, option = where
+    argv = [command, *REQUIRED.get(command, []), f"{option}={text}"]
+    try:
+        args = cli.build_parser().parse_args(argv)
+    except SystemExit as exit_:
+        err = capsys.readouterr().err
+        assert exit_.code == 2 and err.count("\n") == 1 and "Traceback" not in err
+        assert f"argument {option}: must be a finite number" in err or "expected one value" in err
+        return
+    value = getattr(args, option.lstrip("-").replace("-", "_"), None)
+    if value is None:  # dest differs (--margin of the MAVProxy-like names): find it among the values
+        value = next(v for v in vars(args).values() if isinstance(v, float))
+    assert math.isfinite(value)
+
+
+@settings(max_examples=60, deadline=None, database=None, suppress_health_check=list(HealthCheck))
+@given(margin=hostile.option_text, waypoints=st.one_of(st.none(), hostile.option_text))
+def test_plan_with_hostile_numbers_exits_with_a_documented_code(capsys, margin, waypoints):
+    argv = ["plan", "--scenario", "case1", "--algorithm", "exact", f"--margin={margin}"]
+    if waypoints is not None:
+        argv.append(f"--waypoints={waypoints}")
+    try:
+        code = cli.main(argv)
+    except SystemExit as exit_:
+        code = exit_.code
+    out, err = capsys.readouterr()
+    assert code in (0, 2, 3) and "Traceback" not in err
+    assert (code == 0) == (err == "")
+    if code:
+        assert err.count("\n") == 1 and out == ""
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["plan", "--scenario", "case1", "--upload", "udpout:256.1.1.1:14550"], "host '256.1.1.1'"),
+    (["fly", "--scenario", "case1", "--connect", "udpout:256.1.1.1:14550"], "host '256.1.1.1'"),
+    (["fly", "--scenario", "case1", "--connect-timeout", "nan"], "argument --connect-timeout: must be a finite"),
+    (["fly", "--scenario", "case1", "--scale", "1e9"], "argument --scale: must be a finite number > 0 and <= 1000"),
+    (["fly", "--scenario", "warehouse", "--case", "dock-to-bay", "--scale", "1000"],
+     "larger than the local-frame limit of 20 km"),
+    (["fly", "--scenario", "case1", "--report", "{tmp}/no/such/dir/r.json"], "--report"),
+    (["fly", "--scenario", "case1", "--rrd", "{tmp}"], "--rrd"),
+    (["plan", "--scenario", "case1", "--waypoints", "65"], "waypoints (--waypoints) must be an integer from 1 to 64"),
+])
+def test_refused_before_planning_or_flying(argv, words, tmp_path, capsys):
+    argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
+    try:
+        code = cli.main(argv)
+    except SystemExit as exit_:
+        code = exit_.code
+    out, err = capsys.readouterr()
+    assert code == 2 and err.count("\n") == 1 and words in err, err
+    assert "bundled emulator" not in out and "uploaded" not in out
+
+
+def test_start_equal_to_goal_is_bad_input_for_plan_and_fly(tmp_path, capsys):
+    path = tmp_path / "same.toml"
+    path.write_text(SLALOM.split("[[cases]]")[0] + '[[cases]]\nid = "here"\nstart = [1.0, 1.0]\ngoal = [1.0, 1.0]\n')
+    for command in ("plan", "fly"):
+        assert cli.main([command, "--scenario", str(path)]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "start and goal are the same point" in err
