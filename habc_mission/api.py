@@ -37,8 +37,8 @@ def load(scenario: str | Path | Scenario) -> Scenario:
     if text in bundled:
         return load_scenario(bundled[text])
     path = Path(text).expanduser()
-    if path.suffix == ".toml" or path.is_file():
-        if not path.is_file():
+    if path.suffix == ".toml" or validate.is_file(path):
+        if not validate.is_file(path):
             raise ScenarioError(f"scenario {text!r}: no such file")
         return load_scenario(path)
     raise ScenarioError(f"scenario {text!r}: not a bundled scenario ({', '.join(bundled)}) "

@@ -125,6 +125,8 @@ def _read_text(path: Path) -> str:
         raise InputError(f"{path}: cannot read: {error.strerror or error}") from None
     except UnicodeDecodeError:
         raise InputError(f"{path}: not a text file") from None
+    except ValueError:  # a NUL byte in the name
+        raise InputError(f"{str(path)!r}: not a file name") from None
 
 
 def read_waypoint_items(path: str | Path) -> list[MissionItem]:
@@ -456,6 +458,8 @@ def read_mission_file(path: str | Path) -> Mission:
             head = handle.read(64).lstrip()
     except OSError as error:
         raise InputError(f"{path}: cannot read: {error.strerror or error}") from None
+    except ValueError:  # a NUL byte in the name
+        raise InputError(f"{str(path)!r}: not a file name") from None
     if head.startswith(b"QGC WPL"):
         return read_waypoints(path)
     if head.startswith(b"{"):

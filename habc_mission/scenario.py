@@ -248,6 +248,8 @@ def load_scenario(path: str | Path) -> Scenario:
         raise ScenarioError(f"{source}: cannot read: {error.strerror or error}") from None
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as error:
         raise ScenarioError(f"{source}: invalid TOML: {error}") from None
+    except ValueError:  # a NUL byte in the name
+        raise ScenarioError(f"{source!r}: not a file name") from None
     return scenario_from_dict(document, source=source)
 
 
@@ -410,7 +412,7 @@ def resolve(scenario_arg: str, case_id: str | None = None) -> tuple[Scenario, Ca
     bundled = bundled_scenarios()
     if scenario_arg in bundled:
         scenario = load_scenario(bundled[scenario_arg])
-    elif scenario_arg.endswith(".toml") or Path(scenario_arg).is_file():
+    elif scenario_arg.endswith(".toml") or validate.is_file(scenario_arg):
         scenario = load_scenario(scenario_arg)
     elif PAPER_SCENARIO in bundled:
         paper = load_scenario(bundled[PAPER_SCENARIO])

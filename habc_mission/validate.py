@@ -221,6 +221,14 @@ def host(text: str, where: str) -> str:
     return text
 
 
+def is_file(path) -> bool:
+    """Whether ``path`` names a file; False for a name no file can have (a NUL byte, too long)."""
+    try:
+        return Path(path).is_file()
+    except (OSError, ValueError):
+        return False
+
+
 def writable_file(path: str | os.PathLike, option: str) -> Path:
     """``path`` can be written: its directory exists and takes a file now (a probe is written and
     removed, so a full device is found before the flight rather than after it)."""

@@ -24,5 +24,6 @@ numbers = st.one_of(st.sampled_from(SPECIAL_NUMBERS), st.floats(allow_nan=True, 
 values = st.one_of(numbers, st.none(), st.booleans(), text,
                    st.lists(st.none(), max_size=3), st.dictionaries(st.sampled_from("abc"), st.none(), max_size=2))
 SPECIAL_TEXT = ["nan", "-nan", "NaN", "inf", "-inf", "infinity", "1e309", "-1e309", "1e-400", "0", "-0", "-1",
-                "1e9", "", " ", "0x10", "1_000", "\u0661", "\uff11", "\u221e", "1,5", "--", "2147483648"]
+                "1e9", "", " ", "0x10", "1_000", "\u0661", "\uff11", "\u221e", "1,5", "--", "2147483648",
+                "x" * 5000, "a\x00.toml", "-h"]
 option_text = st.one_of(st.sampled_from(SPECIAL_TEXT), numbers.map(repr), text)

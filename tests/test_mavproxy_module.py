@@ -3,7 +3,10 @@ console line, never an exception out of the module), and drawing on the map. The
 process against the emulator is tests/test_mavproxy_interop.py."""
 from __future__ import annotations
 
+import hostile
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from habc_mission import api
 from habc_mission import mavproxy_habc
@@ -223,3 +226,35 @@ def test_save_writes_the_uploaded_mission_as_plan_and_waypoints(module, tmp_path
 def test_unload_removes_the_command(module):
     module.unload()
     assert "habc" not in module.mpstate.command_map
+
+
+# ------------------------------------------------------------------ hostile commands (issue 12)
+
+COMMANDS = ["plan case1 --algorithm exact --margin", "plan case1 --algorithm exact --waypoints",
+            "plan case1 --algorithm exact --seed", "plan case1 --algorithm exact --bees", "plan",
+            "fly --timeout", "scenario", "upload --end"]
+
+
+@settings(max_examples=100, deadline=None, database=None, suppress_health_check=list(HealthCheck))
+@given(command=st.sampled_from(COMMANDS), value=hostile.option_text)
+def test_hostile_console_commands_are_one_line_and_never_internal_errors(command, value):
+    habc = mavproxy_habc.init(FakeState())
+    line = f"habc {command} {value}"
+    lines = run(habc, line)
+    assert all(text.startswith("habc: ") for text in lines), lines
+    assert not any("internal error" in text for text in lines), lines
+    errors = [text for text in lines if text.startswith("habc: error: ")]
+    assert len(errors) <= 1
+    if errors:
+        assert habc.plan is None  # a refused plan stores nothing
+
+
+@pytest.mark.parametrize("line, words", [
+    ("habc plan case1 --margin nan", "argument --margin: must be a finite number in 0..20000, got 'nan'"),
+    ("habc plan case1 --margin=--", "argument --margin: expected one value"),
+    ("habc fly --timeout inf", "argument --timeout: must be a finite number > 0 and <= 86400, got 'inf'"),
+    ("habc plan case1 --waypoints 65", "waypoints (--waypoints) must be an integer from 1 to 64"),
+])
+def test_console_options_go_through_the_same_checker(module, line, words):
+    lines = run(module, line)
+    assert len(lines) == 1 and lines[0].startswith("habc: error: ") and words in lines[0], lines

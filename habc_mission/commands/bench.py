@@ -61,8 +61,8 @@ def load_bench_scenario(argument: str):
     if argument in bundled:
         return load_scenario(bundled[argument])
     path = Path(argument)
-    if path.suffix == ".toml" or path.exists():
-        if not path.is_file():
+    if path.suffix == ".toml" or validate.is_file(path):
+        if not validate.is_file(path):
             raise InputError(f"--scenario {argument}: no such file")
         return load_scenario(path)
     raise InputError(f"--scenario {argument}: not a bundled scenario ({', '.join(bundled)}) or a .toml file")

@@ -121,6 +121,10 @@ def signing_key_from_file(path: str | Path) -> bytes:
         text = Path(path).read_text(encoding="utf-8")
     except OSError as error:
         raise InputError(f"signing key file {path}: {error.strerror or error}") from None
+    except UnicodeDecodeError:
+        raise InputError(f"signing key file {path}: not a text file (it must hold a passphrase)") from None
+    except ValueError:  # a NUL byte in the name
+        raise InputError(f"signing key file {path!r}: not a file name") from None
     passphrase = text.strip().splitlines()[0].strip() if text.strip() else ""
     if not passphrase:
         raise InputError(f"signing key file {path}: empty (it must hold a passphrase)")

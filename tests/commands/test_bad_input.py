@@ -217,3 +217,19 @@ def test_start_equal_to_goal_is_bad_input_for_plan_and_fly(tmp_path, capsys):
         assert cli.main([command, "--scenario", str(path)]) == 2
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and "start and goal are the same point" in err
+
+
+@pytest.mark.parametrize("argv", [
+    ["plan", "--scenario", "x" * 5000],
+    ["plan", "--scenario", "x" * 5000 + ".toml"],
+    ["upload", "x" * 5000, "--connect", CONN],
+    ["upload", "{tmp}/binary.key", "--connect", CONN],
+    ["plan", "--scenario", "{tmp}/binary.key"],
+    ["upload", "{tmp}/noversion.plan", "--connect", CONN, "--signing-key-file", "{tmp}/binary.key"],
+], ids=["long scenario name", "long scenario file", "long mission file", "binary mission file",
+        "binary scenario file", "binary key file"])
+def test_file_names_and_contents_no_file_can_have_are_one_line(argv, files, capsys):
+    (files / "binary.key").write_bytes(b"\xff\xfe\x00\x81" * 64)
+    code = cli.main([a.replace("{tmp}", str(files)) for a in argv])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and "Traceback" not in err, err
