@@ -171,10 +171,13 @@ class CampaignReport:
         except OSError as error:
             raise InputError(f"--out {out}: cannot create directory: {error.strerror}") from None
         paths = [out / "campaign.md", out / "campaign.json", out / "campaign.csv", out / "campaign.png"]
-        paths[0].write_text(self.to_markdown(paths[3].name))
-        paths[1].write_text(json.dumps(self.to_json(), indent=2) + "\n")
-        paths[2].write_text(self.to_csv())
-        draw_campaign_png(self, paths[3])
+        try:
+            paths[0].write_text(self.to_markdown(paths[3].name))
+            paths[1].write_text(json.dumps(self.to_json(), indent=2) + "\n")
+            paths[2].write_text(self.to_csv())
+            draw_campaign_png(self, paths[3])
+        except OSError as error:
+            raise InputError(f"--out {out}: cannot write: {error.strerror or error}") from None
         return paths
 
 

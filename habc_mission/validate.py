@@ -145,11 +145,6 @@ def altitude(value, where: str, *, what: str = "altitude") -> float:
     return number(value, where, MIN_ALTITUDE_M, MAX_ALTITUDE_M, what=what)
 
 
-def coordinate(value, where: str) -> float:
-    """A local coordinate (x east or y north, metres) of a scenario."""
-    return number(value, where, -MAX_MAP_EXTENT_M, MAX_MAP_EXTENT_M)
-
-
 def length(value, where: str, *, low: float = MIN_SIZE_M, high: float = MAX_MAP_EXTENT_M) -> float:
     """A positive length in metres (a radius, a semi-axis, an acceptance radius)."""
     return number(value, where, low, high)

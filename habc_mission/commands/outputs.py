@@ -12,9 +12,11 @@ def write_late(option: str, path, write, *, say=None) -> None:
     work's verdict keeps its exit code. ``say`` gets "wrote ..." (the paths ``write`` returns)."""
     try:
         written = write()
-    except (OSError, InputError) as error:
-        reason = getattr(error, "strerror", None) or error
-        print(f"habc-mission: error: {option} {path}: cannot write: {reason}", file=sys.stderr)
+    except InputError as error:  # it names the option and the path itself
+        print(f"habc-mission: error: {error}", file=sys.stderr)
+        return
+    except OSError as error:
+        print(f"habc-mission: error: {option} {path}: cannot write: {error.strerror or error}", file=sys.stderr)
         return
     if say is not None:
         paths = written if isinstance(written, (list, tuple)) else [path]
