@@ -66,6 +66,9 @@ class CampaignSettings:
             validate.number(self.verify_margin_m, "", 0.0, validate.MAX_MAP_EXTENT_M, what="verify_margin_m")
         if self.connect is not None:
             parse_connection(self.connect)
+        if self.seed is not None:
+            validate.integer(self.seed, "", 0, 2 ** 63 - 1, what="seed (--seed)")
+        api.planner_settings(algorithm=self.algorithm)  # an unknown algorithm: now, not once per case
         if self.end not in ("land", "rtl", "loiter"):
             raise InputError(f"end must be land, rtl or loiter, got {self.end!r}")
         if self.backend not in ("pymavlink", "mavsdk"):

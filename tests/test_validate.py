@@ -147,7 +147,7 @@ def test_planner_settings_from_the_api_are_valid_or_refused(name, value):
         assert 1 <= got <= validate.MAX_WAYPOINTS
 
 
-CAMPAIGN = ["speedup", "connect_timeout_s", "flight_timeout_s", "verify_margin_m", "connect"]
+CAMPAIGN = ["speedup", "connect_timeout_s", "flight_timeout_s", "verify_margin_m", "connect", "seed", "algorithm"]
 
 
 @SURFACE
@@ -164,6 +164,8 @@ def test_campaign_settings_are_valid_or_refused(name, value):
     got = getattr(settings, name)
     if name == "connect":
         assert got is None or got == "tcp:127.0.0.1:5760"
+    elif name == "algorithm":
+        assert got in ("habc", "abc", "lahc", "exact")
     elif got is not None:
         assert math.isfinite(got) and got >= 0
 

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import validate
 from ..errors import InputError
 from ..scenario import PAPER_SCENARIO, Scenario
 from . import figures, report
@@ -50,6 +51,7 @@ class BenchConfig:
     def __post_init__(self):
         if self.runs < 1:
             raise InputError(f"--runs must be at least 1, got {self.runs}")
+        validate.integer(self.seed, "", 0, 2 ** 63 - 1, what="--seed")  # numpy's SeedSequence takes no negative
         known = CORE_ALGORITHMS + PEER_ALGORITHMS
         for name in self.algorithms:
             if name not in known:
