@@ -94,13 +94,17 @@ def _fail(where: str, what: str, problem: str) -> InputError:
 
 
 def is_number(value) -> bool:
-    """A real number (int or float, numpy's too), not a bool."""
-    return not isinstance(value, bool) and isinstance(value, (int, float)) or _is_numpy_real(value)
+    """A real number (int or float, numpy's scalars too), not a bool."""
+    if isinstance(value, bool):
+        return False
+    return isinstance(value, (int, float)) or _numpy_scalar_kind(value) in ("i", "u", "f")
 
 
-def _is_numpy_real(value) -> bool:
-    kind = getattr(getattr(value, "dtype", None), "kind", "")
-    return kind in "iuf" and kind != "" and getattr(value, "ndim", 1) == 0
+def _numpy_scalar_kind(value) -> str:
+    """numpy's dtype kind of a 0-d value ("i", "u", "f", "b", ...), "" for anything else."""
+    if getattr(value, "ndim", None) != 0:
+        return ""
+    return getattr(getattr(value, "dtype", None), "kind", "")
 
 
 def number(value, where: str, low: float, high: float, *, what: str = "", low_open: bool = False) -> float:
@@ -127,8 +131,8 @@ def as_float(value) -> float | None:
 
 def integer(value, where: str, low: int, high: int, *, what: str = "") -> int:
     """``value`` as an int in [low, high] (a bool or a float is not an integer)."""
-    kind = getattr(getattr(value, "dtype", None), "kind", "")
-    if isinstance(value, bool) or not (isinstance(value, int) or kind in ("i", "u")) or not low <= value <= high:
+    whole = isinstance(value, int) or _numpy_scalar_kind(value) in ("i", "u")
+    if isinstance(value, bool) or not whole or not low <= value <= high:
         raise _fail(where, what, f"must be an integer in {low}..{high}, got {show(value)}")
     return int(value)
 
