@@ -115,6 +115,17 @@ class Scenario:
     cases: tuple[Case, ...]
     source: str = ""  # file it was loaded from, for error messages
 
+    def __post_init__(self):
+        # The reader checks every field of a file; this keeps a Scenario built or changed in code
+        # (the Python API, replace()) within the same limits: the local-frame map, the obstacle count.
+        where = f"{self.source or self.name}: bounds"
+        if not all(validate.is_number(v) for v in (*self.bounds_min, *self.bounds_max)):
+            raise ScenarioError(f"{where}: expected numbers, got {list(self.bounds_min)}..{list(self.bounds_max)}")
+        validate.map_extent(self.bounds_min, self.bounds_max, where, error=ScenarioError)
+        if len(self.obstacles) > validate.MAX_OBSTACLES:
+            raise ScenarioError(f"{self.source or self.name}: obstacles: {len(self.obstacles)} entries, "
+                                f"at most {validate.MAX_OBSTACLES} are supported")
+
     @property
     def bounds(self) -> Polygon:
         return shapely.box(*self.bounds_min, *self.bounds_max)

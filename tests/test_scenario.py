@@ -360,3 +360,15 @@ def test_toml_nan_and_inf_literals_are_refused(tmp_path):
     path = write(tmp_path, to_toml(BASE).replace("altitude = 2.0", "altitude = nan"))
     with pytest.raises(ScenarioError, match=r"flight.altitude: expected a finite number, got nan"):
         load_scenario(path)
+
+
+@pytest.mark.parametrize("change, expected", [
+    ({"bounds_max": (1e308, 10.0)}, "larger than the local-frame limit of 20 km"),
+    ({"bounds_min": (math.nan, 0.0)}, "must be below max"),
+    ({"bounds_min": ("0", 0.0)}, "expected numbers"),
+])
+def test_a_scenario_changed_in_code_keeps_the_limits(change, expected):
+    from dataclasses import replace
+    scenario = scenario_from_dict(copy.deepcopy(BASE), source="map.toml")
+    with pytest.raises(ScenarioError, match=re.escape(expected)):
+        replace(scenario, **change)
