@@ -34,11 +34,14 @@ class Vehicle:
         self.emu = Emulator(SitlConfig(autopilot="ardupilot", listen="tcp:127.0.0.1:0", speedup=20.0,
                                        prearm_delay_s=1.0, seed=1)).start()
         self.received: list[str] = []
+        self.items_received: dict[int, object] = {}  # the last MISSION_ITEM_INT of each seq
         handle = self.emu._on_message
 
         def record(msg, link):
             if msg.get_type() in MISSION_MESSAGES:
                 self.received.append(msg.get_type())
+            if msg.get_type() == "MISSION_ITEM_INT":
+                self.items_received[msg.seq] = msg
             handle(msg, link)
         self.emu._on_message = record
         self.conn = f"tcp:127.0.0.1:{self.emu.tcp_port}"
@@ -186,7 +189,9 @@ def test_an_upload_interrupted_half_way_cancels_so_the_next_one_succeeds_at_once
 def test_denied_is_explained(vehicle, missions):
     # a transfer another station holds open (it sent COUNT and went quiet): the vehicle says DENIED
     with connection.connect(vehicle.conn, timeout_s=5) as holder, connection.connect(vehicle.conn, timeout_s=5) as other:
-        holder.send(holder.conn.mav.mission_count_encode(holder.target_system, holder.target_component, 5, 0))
+        with holder.listen(["MISSION_REQUEST_INT", "MISSION_REQUEST"]) as inbox:
+            holder.send(holder.conn.mav.mission_count_encode(holder.target_system, holder.target_component, 5, 0))
+            inbox.get(5.0, what="the vehicle's first item request")  # its transfer is open now
         with pytest.raises(mission_protocol.MissionRejected) as error:
             mission_protocol.upload(other, missions[0].items, retries=0)
         assert error.value.result_name == "MAV_MISSION_DENIED"
@@ -203,9 +208,11 @@ def test_more_items_than_a_mission_holds_are_refused_before_anything_is_sent(veh
 
 
 def test_nan_yaw_survives_the_upload_as_nan(vehicle, client, missions):
-    # MAVLink: NAV_WAYPOINT yaw NaN keeps the heading; it goes on the wire as a NaN float
+    # MAVLink: NAV_WAYPOINT yaw NaN keeps the heading; it reaches the vehicle as a NaN float
+    # (what the vehicle then stores is its own business: ArduPilot keeps only the hold time)
     items = list(missions[0].items)
     waypoint = missions[0].waypoint_seqs[0]
     items[waypoint] = replace(items[waypoint], param4=math.nan)
+    vehicle.items_received.clear()
     mission_protocol.upload(client, items)
-    assert math.isnan(vehicle.mission()[0][waypoint].param4)
+    assert math.isnan(vehicle.items_received[waypoint].param4)
