@@ -28,8 +28,9 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Callable, Sequence
 
-from . import api
+from . import api, validate
 from .errors import ClearanceViolation, HabcError, InputError, LinkError, LinkTimeout
+from .link.connection import parse_connection
 from .scenario import Scenario
 
 Point2 = tuple[float, float]
@@ -58,12 +59,16 @@ class CampaignSettings:
     verify_margin_m: float | None = None  # None = habc_mission.verify's default
 
     def __post_init__(self):
-        if not (self.speedup > 0 and math.isfinite(self.speedup)):
-            raise InputError(f"speedup (--speedup) must be a positive number, got {self.speedup!r}")
+        validate.number(self.speedup, "", 0.0, validate.MAX_SPEEDUP, low_open=True, what="speedup (--speedup)")
         for name in ("connect_timeout_s", "flight_timeout_s"):
-            value = getattr(self, name)
-            if not (value > 0 and math.isfinite(value)):
-                raise InputError(f"{name} must be a positive number of seconds, got {value!r}")
+            validate.number(getattr(self, name), "", 0.0, validate.MAX_TIMEOUT_S, low_open=True, what=name)
+        if self.verify_margin_m is not None:
+            validate.number(self.verify_margin_m, "", 0.0, validate.MAX_MAP_EXTENT_M, what="verify_margin_m")
+        if self.connect is not None:
+            parse_connection(self.connect)
+        if self.seed is not None:
+            validate.integer(self.seed, "", 0, 2 ** 63 - 1, what="seed (--seed)")
+        api.planner_settings(algorithm=self.algorithm)  # an unknown algorithm: now, not once per case
         if self.end not in ("land", "rtl", "loiter"):
             raise InputError(f"end must be land, rtl or loiter, got {self.end!r}")
         if self.backend not in ("pymavlink", "mavsdk"):
@@ -169,10 +174,13 @@ class CampaignReport:
         except OSError as error:
             raise InputError(f"--out {out}: cannot create directory: {error.strerror}") from None
         paths = [out / "campaign.md", out / "campaign.json", out / "campaign.csv", out / "campaign.png"]
-        paths[0].write_text(self.to_markdown(paths[3].name))
-        paths[1].write_text(json.dumps(self.to_json(), indent=2) + "\n")
-        paths[2].write_text(self.to_csv())
-        draw_campaign_png(self, paths[3])
+        try:
+            paths[0].write_text(self.to_markdown(paths[3].name))
+            paths[1].write_text(json.dumps(self.to_json(), indent=2) + "\n")
+            paths[2].write_text(self.to_csv())
+            draw_campaign_png(self, paths[3])
+        except OSError as error:
+            raise InputError(f"--out {out}: cannot write: {error.strerror or error}") from None
         return paths
 
 

@@ -5,6 +5,7 @@ Mission Planner's fence (.fen, .poly) and rally (.rally) files, KML / KMZ polygo
     write_waypoints(path, mission)     read_waypoints(path) -> Mission
     read_mission_file(path) -> Mission (any format below, by content or extension)
     write_mission_files(out_dir, mission) -> (plan_path, waypoints_path)
+    plan_text_to_mission(text, source), waypoint_items_from_text(text, source)   (no file; the fuzzer's)
 
 Both formats store lat/lon as float degrees and frames without the _INT suffix (QGroundControl,
 MAVProxy and Mission Planner write MAV_FRAME_GLOBAL_RELATIVE_ALT = 3); on reading, the global frames
@@ -23,13 +24,16 @@ and QGroundControl's export, line 0 is the home (ArduPilot layout): a PX4 missio
 ``mission.home`` on writing and reading gives the ArduPilot layout (``mission.for_autopilot``
 converts). Fence and rally items are not part of this format.
 
-Every malformed file is one InputError naming the file and the line or field.
+Every malformed file is one InputError naming the file and the line or field; every number is
+checked by habc_mission.validate (a position command needs a finite position, NaN params only where
+MAVLink gives NaN a meaning), so nothing a file says can become a default on the vehicle.
 """
 from __future__ import annotations
 
 import math
 from pathlib import Path
 
+from . import validate
 from .errors import InputError
 from .link.items import MissionItem
 from .mission import Mission, for_autopilot
@@ -38,7 +42,7 @@ from .missionfiles.common import (GLOBAL_FRAMES, first_speed_m_s, frame_to_float
 from .missionfiles.kml import read_kml
 from .missionfiles.mp_fence import read_fen, read_poly, read_rally
 from .missionfiles.qgc_plan import (FIRMWARE_TYPES, GROUND_STATION, VEHICLE_TYPE, mission_to_plan_json,
-                                    plan_json_to_mission, read_plan, write_plan)
+                                    parse_plan_text, plan_json_to_mission, read_plan, write_plan)
 
 __all__ = ["FIRMWARE_TYPES", "GROUND_STATION", "VEHICLE_TYPE", "WPL_HEADER", "frame_to_float", "frame_to_int",
            "mission_to_plan_json", "plan_json_to_mission", "read_mission_file", "read_plan", "read_waypoint_items",
@@ -61,6 +65,12 @@ def _number(value: float) -> str:
 def write_waypoints(path: str | Path, mission: Mission) -> Path:
     """Write ``mission``'s MISSION items as QGC WPL 110 (home at line 0, see the module docstring)."""
     path = Path(path)
+    path.write_text(mission_to_waypoints_text(mission), encoding="utf-8")
+    return path
+
+
+def mission_to_waypoints_text(mission: Mission) -> str:
+    """The QGC WPL 110 text of ``mission``'s MISSION items."""
     items = for_autopilot(mission, "ardupilot").items
     lines = [WPL_HEADER]
     for it in items:
@@ -71,15 +81,20 @@ def write_waypoints(path: str | Path, mission: Mission) -> Path:
                   _number(it.param1), _number(it.param2), _number(it.param3), _number(it.param4),
                   x, y, _number(it.z), str(it.autocontinue)]
         lines.append("\t".join(fields))
-    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
-    return path
+    return "\n".join(lines) + "\n"
 
 
 def read_waypoint_items(path: str | Path) -> list[MissionItem]:
     """The items of a QGC WPL 110 file, as they are (frames mapped to their _INT variants)."""
     path = Path(path)
-    text = _read_text(path)
+    return waypoint_items_from_text(_read_text(path), str(path))
+
+
+def waypoint_items_from_text(text: str, path: str = "<waypoints>") -> list[MissionItem]:
+    """read_waypoint_items of the file's text (``path`` names it in errors)."""
     lines = text.splitlines()
+    if len(lines) > validate.MAX_ITEMS + 1 and sum(1 for line in lines if line.strip()) > validate.MAX_ITEMS + 1:
+        raise InputError(f"{path}: more than {validate.MAX_ITEMS} items (a MAVLink mission's limit)")
     if not lines or lines[0].strip() != WPL_HEADER:
         first = lines[0].strip()[:40] if lines else ""
         raise InputError(f"{path}:1: expected the header {WPL_HEADER!r}, got {first!r}")
@@ -90,30 +105,22 @@ def read_waypoint_items(path: str | Path) -> list[MissionItem]:
         fields = line.split()
         if len(fields) != 12:
             raise InputError(f"{path}:{number}: expected 12 tab-separated fields, got {len(fields)}")
-        names = ("seq", "current", "frame", "command")
-        try:
-            seq, current, frame, command = (int(fields[i]) for i in range(4))
-        except ValueError:
-            bad = next(n for n, f in zip(names, fields) if not _is_int(f))
-            raise InputError(f"{path}:{number}: field {bad} must be an integer, got {fields[names.index(bad)]!r}") from None
-        values = []
-        for i, name in zip(range(4, 11), ("param1", "param2", "param3", "param4", "lat/x", "lon/y", "alt/z")):
-            try:
-                values.append(float(fields[i]))
-            except ValueError:
-                raise InputError(f"{path}:{number}: field {name} must be a number, got {fields[i]!r}") from None
-        if not _is_int(fields[11]):
-            raise InputError(f"{path}:{number}: field autocontinue must be an integer, got {fields[11]!r}")
+        where = f"{path}:{number}: field"
+        seq, current, frame, command, autocontinue = (
+            _wpl_int(fields[i], f"{where} {name}") for i, name in ((0, "seq"), (1, "current"), (2, "frame"),
+                                                                  (3, "command"), (11, "autocontinue")))
         if seq != len(items):
             raise InputError(f"{path}:{number}: seq {seq} out of order (expected {len(items)})")
-        frame = frame_to_int(frame)
-        if frame in _GLOBAL_FRAMES and not (math.isfinite(values[4]) and math.isfinite(values[5])
-                                            and abs(values[4]) <= 90 and abs(values[5]) <= 180):
-            raise InputError(f"{path}:{number}: latitude/longitude {values[4]}, {values[5]} out of range")
-        x, y = _xy_from_file(frame, values[4], values[5])
-        items.append(MissionItem(seq=seq, frame=frame, command=command, current=current,
-                                 autocontinue=int(fields[11]), param1=values[0], param2=values[1],
-                                 param3=values[2], param4=values[3], x=x, y=y, z=values[6]))
+        if len(items) == validate.MAX_ITEMS:
+            raise InputError(f"{path}:{number}: more than {validate.MAX_ITEMS} items (a MAVLink mission's limit)")
+        names = ("param1", "param2", "param3", "param4", "lat/x", "lon/y", "alt/z")
+        values = [_wpl_float(fields[i], f"{where} {name}") for i, name in zip(range(4, 11), names)]
+        line_at = f"{path}:{number}"
+        items.append(_file_item(seq=seq, current=validate.integer(current, line_at, 0, 1, what="field current"),
+                                frame=validate.frame(frame, line_at, what="field frame"),
+                                command=validate.command(command, line_at, what="field command"),
+                                autocontinue=validate.integer(autocontinue, line_at, 0, 1, what="field autocontinue"),
+                                values=values, wheres=[f"{where} {name}" for name in names]))
     if not items:
         raise InputError(f"{path}: no mission items after the header")
     return items
@@ -121,19 +128,47 @@ def read_waypoint_items(path: str | Path) -> list[MissionItem]:
 
 def read_waypoints(path: str | Path) -> Mission:
     """A QGC WPL 110 file as a Mission in the ArduPilot layout (line 0 is the home)."""
-    items = read_waypoint_items(path)
+    return waypoint_items_to_mission(read_waypoint_items(path))
+
+
+def waypoint_items_to_mission(items: list[MissionItem]) -> Mission:
+    """The items of a WPL 110 file as a Mission in the ArduPilot layout (item 0 is the home)."""
     home = items[0]
     out, back = _waypoint_seqs(items[1:])
     return Mission(items=items, autopilot="ardupilot", home=(home.x / 1e7, home.y / 1e7, home.z),
                    cruise_speed_m_s=_first_speed(items), waypoint_seqs=out, return_seqs=back)
 
 
-def _is_int(text: str) -> bool:
+def _wpl_int(text: str, where: str) -> int:
     try:
-        int(text)
+        return int(text)
     except ValueError:
-        return False
-    return True
+        raise InputError(f"{where} must be an integer, got {text[:40]!r}") from None
+
+
+def _wpl_float(text: str, where: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise InputError(f"{where} must be a number, got {text[:40]!r}") from None
+
+
+def _file_item(*, command: int, frame: int, values, wheres, seq: int = 0, current: int = 0,
+               autocontinue: int = 1) -> MissionItem:
+    """One mission item from the seven numbers a file gives (``wheres`` names each as the file does):
+    params 1-4 NaN only where MAVLink allows it, a position command with a finite position."""
+    frame = frame_to_int(frame)
+    params = [validate.param(v, wheres[i], command, i + 1) for i, v in enumerate(values[:4])]
+    x, y, z = validate.mission_position(command, frame, values[4:], wheres[4:])
+    x_int, y_int = _xy_from_file(frame, x, y)
+    return MissionItem(seq=seq, frame=frame, command=command, current=current, autocontinue=autocontinue,
+                       param1=params[0], param2=params[1], param3=params[2], param4=params[3],
+                       x=x_int, y=y_int, z=z)
+
+
+def plan_text_to_mission(text: str, source: str = "<plan>") -> Mission:
+    """read_plan of a .plan file's text (``source`` names it in errors): the fuzzer's entry."""
+    return plan_json_to_mission(parse_plan_text(text, source), source=source)
 
 
 # --------------------------------------------------------------------------- either
@@ -154,6 +189,8 @@ def read_mission_file(path: str | Path) -> Mission:
             head = handle.read(64).lstrip()
     except OSError as error:
         raise InputError(f"{path}: cannot read: {error.strerror or error}") from None
+    except ValueError:  # a NUL byte in the name
+        raise InputError(f"{str(path)!r}: not a file name") from None
     if head.startswith(b"QGC WPL"):
         return read_waypoints(path)
     if head.startswith(b"{"):

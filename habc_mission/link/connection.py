@@ -30,6 +30,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Iterable, Iterator
 
+from .. import validate
 from ..errors import InputError, LinkError, LinkTimeout
 
 os.environ.setdefault("MAVLINK20", "1")  # pymavlink picks the wire protocol from the environment
@@ -87,6 +88,8 @@ class Endpoint:
 
 def parse_connection(conn_str: str) -> Endpoint:
     """Check a pymavlink connection string; InputError (one line) names what is wrong with it."""
+    if not isinstance(conn_str, str):
+        raise InputError(f"connection {validate.show(conn_str)}: expected a connection string such as tcp:127.0.0.1:5760")
     text = conn_str.strip()
     if "://" in text:
         raise InputError(f"connection {conn_str!r}: use pymavlink form such as udpin:0.0.0.0:14550 "
@@ -96,6 +99,7 @@ def parse_connection(conn_str: str) -> Endpoint:
         kind, host, port = match.group(1), match.group(2), int(match.group(3))
         if not 0 < port < 65536:
             raise InputError(f"connection {conn_str!r}: port {port} out of range 1..65535")
+        validate.host(host, f"connection {conn_str!r}")  # 256.1.1.1 cannot exist: say so now
         return Endpoint(text=text, kind=kind, host=host, port=port)
     match = _SERIAL.match(text)
     if match:
@@ -118,6 +122,10 @@ def signing_key_from_file(path: str | Path) -> bytes:
         text = Path(path).read_text(encoding="utf-8")
     except OSError as error:
         raise InputError(f"signing key file {path}: {error.strerror or error}") from None
+    except UnicodeDecodeError:
+        raise InputError(f"signing key file {path}: not a text file (it must hold a passphrase)") from None
+    except ValueError:  # a NUL byte in the name
+        raise InputError(f"signing key file {path!r}: not a file name") from None
     passphrase = text.strip().splitlines()[0].strip() if text.strip() else ""
     if not passphrase:
         raise InputError(f"signing key file {path}: empty (it must hold a passphrase)")

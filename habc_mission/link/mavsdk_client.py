@@ -21,12 +21,13 @@ import threading
 import time
 from dataclasses import replace
 
+from .. import validate
 from ..errors import CommandRejected, InputError, LinkError, LinkTimeout, MissionRejected
 from .connection import (ARDUPILOT, GCS_COMPONENT_ID, GCS_SYSTEM_ID, PX4, Endpoint, encode_mode, mavlink2,
                          parse_connection)
 from .flight import FlightEvent, has_fix
 from .items import FENCE, MISSION, RALLY, MissionItem
-from .mission_protocol import compare_items
+from .mission_protocol import TYPE_NAMES, compare_items
 
 MISSION_MODE = "MISSION"
 TRANSFER_ATTEMPTS = 3  # MissionRaw transfers, when MAVSDK's own retries run out on a lossy link
@@ -163,6 +164,7 @@ class MavsdkClient:
     # ----- missions
     def upload(self, items: list[MissionItem], *, mission_type: int = MISSION) -> None:
         from mavsdk.plugins.mission_raw import MissionItem as RawItem, MissionRawError
+        items = validate.mission_items(items, TYPE_NAMES[mission_type])
         items = [replace(item, seq=i, mission_type=mission_type) for i, item in enumerate(items)]
         if mission_type == MISSION and items and not any(i.current for i in items):
             items[0] = replace(items[0], current=1)  # MissionRaw wants exactly one current item

@@ -60,14 +60,21 @@ def xy_from_file(frame: int, a: float, b: float) -> tuple[int, int]:
     return int(round(a)), int(round(b))
 
 
+MAX_FILE_BYTES = 64 * 1024 * 1024  # 65535 items of an indented .plan take about 25 MB
+
+
 def read_text(path: Path) -> str:
     """A mission file's text, or an InputError naming the file."""
     try:
+        if path.stat().st_size > MAX_FILE_BYTES:
+            raise InputError(f"{path}: larger than {MAX_FILE_BYTES // 2 ** 20} MiB: not a mission file")
         return path.read_text(encoding="utf-8")
     except OSError as error:
         raise InputError(f"{path}: cannot read: {error.strerror or error}") from None
     except UnicodeDecodeError:
         raise InputError(f"{path}: not a text file") from None
+    except ValueError:  # a NUL byte in the name
+        raise InputError(f"{str(path)!r}: not a file name") from None
 
 
 def waypoint_seqs(items) -> tuple[tuple[int, ...], tuple[int, ...]]:

@@ -47,6 +47,7 @@ from pathlib import Path
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from .. import validate
 from ..errors import InputError
 from ..link.items import MissionItem
 from ..mission import Mission, home_item, renumber
@@ -115,6 +116,10 @@ class Fields:
     def fail(self, where: str, what: str) -> InputError:
         return InputError(f"{self.source}: {where or 'top level'}: {what}")
 
+    def at(self, where: str) -> str:
+        """The full place of a field, for the checks in habc_mission.validate."""
+        return f"{self.source}: {where}"
+
     def get(self, table, key: str, where: str, kind, *, optional: bool = False):
         """``table[key]`` checked to be of ``kind`` (float = any finite number); None if optional and absent."""
         if not isinstance(table, dict):
@@ -133,9 +138,10 @@ class Fields:
         return value
 
     def number(self, value, where: str) -> float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        x = validate.as_float(value)  # an int beyond the float range is inf, not an OverflowError
+        if x is None or not math.isfinite(x):
             raise self.fail(where, f"expected a finite number, got {_show(value)}")
-        return float(value)
+        return x
 
     def numbers(self, value, where: str, n: int) -> list[float]:
         if not isinstance(value, list) or len(value) != n:
@@ -171,7 +177,7 @@ def _param(f: Fields, value, where: str, command: int, n: int) -> float:
         if need is None:
             return math.nan
         raise f.fail(where, f"null, but param{n} of {command_name(command)} is {need}")
-    return f.number(value, where)
+    return validate.param(f.number(value, where), f.at(where), command, n)
 
 
 def _position(f: Fields, values: list, where: str, first_index: int, command: int, frame: int) -> list[float]:
@@ -189,6 +195,8 @@ def _position(f: Fields, values: list, where: str, first_index: int, command: in
             out.append(f.number(value, at))
     if frame in GLOBAL_FRAMES and (abs(out[0]) > 90 or abs(out[1]) > 180):
         raise f.fail(where, f"latitude/longitude {out[0]}, {out[1]} out of range")
+    # the ranges every input surface shares (an altitude in the band, x / y that fit the wire)
+    out = list(validate.mission_position(command, frame, out, [f.at(f"{where}[{first_index + k}]") for k in range(3)]))
     if frame not in GLOBAL_FRAMES:
         for k in (0, 1):
             if not out[k].is_integer():
@@ -411,11 +419,17 @@ def plan_json_to_mission(document, source: str = "<plan>") -> Mission:
 def read_plan(path: str | Path) -> Mission:
     """A QGroundControl .plan file as a Mission (``source_plan`` keeps the document)."""
     path = Path(path)
+    return plan_json_to_mission(parse_plan_text(read_text(path), str(path)), source=str(path))
+
+
+def parse_plan_text(text: str, source: str):
+    """The JSON document of a .plan text, or one InputError naming ``source`` and the place."""
     try:
-        document = json.loads(read_text(path), parse_constant=_Constant)
+        return json.loads(text, parse_constant=_Constant)
     except json.JSONDecodeError as error:
-        raise InputError(f"{path}:{error.lineno}: invalid JSON at column {error.colno}: {error.msg}") from None
-    return plan_json_to_mission(document, source=str(path))
+        raise InputError(f"{source}:{error.lineno}: invalid JSON at column {error.colno}: {error.msg}") from None
+    except RecursionError:
+        raise InputError(f"{source}: JSON nested too deeply to be a mission") from None
 
 
 def planned_for_warnings(mission: Mission, autopilot: str) -> list[str]:
