@@ -1,8 +1,15 @@
 """Measure plan() on bundled scenarios: feasibility, mean length against the exact optimum, runtime.
 
-    /work/venv/bin/python tools/bench_planner.py --seeds 30 [--algorithm habc] [--margin 0.2]
+    python tools/bench_planner.py --seeds 30 [--algorithm habc] [--margin 0.2]
         [--no-shortcut] [--waypoints N] [--cases case1,case2] [--scenario paper,warehouse,slalom|all]
         [--restarts N]
+    python tools/bench_planner.py --speed-against REV [--rounds 3]
+
+``--speed-against`` compares this tree with git revision REV (exported once with ``git archive``
+into the temp directory, so its numba cache persists) in one run, alternating the two trees round
+after round so that both see the same machine load: the median wall and CPU time of one HABC plan
+on the paper map at the paper's settings (20 bees, 500 cycles, margin 0, 11 cases x 5 seeds), and
+the wall time of the paper's experiment (``habc-mission bench --algorithms abc,habc --margin 0``).
 
 Prints one line per case (feasible runs / seeds, mean length, excess over exact %, restarts used in
 total and at most, median wall and CPU time of one plan() call) and a summary line per scenario.
@@ -12,8 +19,13 @@ are measured around plan() and include that once, for the first plan of the proc
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 
 from habc_mission.geometry import path_length_m
 from habc_mission.planning.exact import shortest_path
@@ -34,7 +46,13 @@ def main() -> None:
     ap.add_argument("--cases", default="")
     ap.add_argument("--scenario", default="paper", help="comma-separated bundled names, or all")
     ap.add_argument("--restarts", type=int, default=None, help="default: PlannerSettings' default")
+    ap.add_argument("--speed-against", metavar="REV", default=None,
+                    help="compare plan and bench times with git revision REV, side by side")
+    ap.add_argument("--rounds", type=int, default=3, help="--speed-against: rounds per tree")
     args = ap.parse_args()
+    if args.speed_against:
+        speed_against(args.speed_against, args.rounds)
+        return
     bundled = bundled_scenarios()
     names = list(bundled) if args.scenario == "all" else args.scenario.split(",")
     for name in names:
@@ -77,6 +95,73 @@ def bench(scenario, args) -> None:
     print(f"{scenario.name:8s} ALL     feasible {feasible_total}/{runs}  max excess {max(excesses):.2f} %  "
           f"mean excess {statistics.fmean(excesses):.2f} %  median runtime {1e3 * statistics.median(runtimes):.1f} ms "
           f"(cpu {1e3 * statistics.median(cpu_times):.1f} ms)")
+
+
+PLAN_TIMES = """
+import statistics, time
+from habc_mission.planning.plan import PlannerSettings, plan
+from habc_mission.scenario import bundled_scenarios, load_scenario
+scenario = load_scenario(bundled_scenarios()["paper"])
+settings = PlannerSettings(bees=20, cycles=500, margin_m=0.0, shortcut=False, **EXTRA)
+plan(scenario, "case1", settings, seed=0)  # load the compiled kernels
+wall, cpu = [], []
+for seed in range(5):
+    for case in scenario.cases:
+        began, cpu_began = time.perf_counter(), time.process_time()
+        plan(scenario, case.id, settings, seed=seed)
+        wall.append(time.perf_counter() - began)
+        cpu.append(time.process_time() - cpu_began)
+print(statistics.median(wall or [0]), statistics.median(cpu or [0]))
+"""
+
+
+def speed_against(revision: str, rounds: int) -> None:
+    here = Path(__file__).resolve().parents[1]
+    commit = subprocess.run(["git", "-C", str(here), "rev-parse", revision], check=True,
+                            capture_output=True, text=True).stdout.strip()
+    old = Path(tempfile.gettempdir()) / f"habc-bench-{commit[:12]}"
+    if not old.exists():
+        old.mkdir()
+        archive = subprocess.run(["git", "-C", str(here), "archive", commit], check=True, capture_output=True)
+        subprocess.run(["tar", "-x", "-C", str(old)], input=archive.stdout, check=True)
+    trees = {f"{revision} ({commit[:8]})": old, "this tree": here}
+    figures: dict[str, list[tuple[float, float, float]]] = {name: [] for name in trees}
+    for name, tree in trees.items():  # untimed: compile or load each tree's kernels
+        _in_tree(tree, ["-c", PLAN_TIMES.replace("range(5)", "range(0)")])
+    for _ in range(rounds):
+        for name, tree in trees.items():
+            wall, cpu = map(float, _in_tree(tree, ["-c", PLAN_TIMES]).split())
+            with tempfile.TemporaryDirectory() as out:
+                began = time.perf_counter()
+                _in_tree(tree, ["-m", "habc_mission.cli", "bench", "--algorithms", "abc,habc",
+                                "--margin", "0", "--quiet", "--out", out])
+                bench_s = time.perf_counter() - began
+            figures[name].append((wall, cpu, bench_s))
+            print(f"{name:24s} median plan {1e3 * wall:6.1f} ms (cpu {1e3 * cpu:6.1f} ms)  "
+                  f"paper experiment {bench_s:5.1f} s wall", flush=True)
+    (old_name, old_rows), (new_name, new_rows) = figures.items()
+    for label, i in (("median plan wall", 0), ("median plan cpu", 1), ("paper experiment wall", 2)):
+        a = statistics.median(r[i] for r in old_rows)
+        b = statistics.median(r[i] for r in new_rows)
+        unit, scale = ("s", 1.0) if i == 2 else ("ms", 1e3)
+        print(f"{label:22s} {old_name}: {scale * a:7.1f} {unit}   this tree: {scale * b:7.1f} {unit}   "
+              f"ratio {b / a:.2f}")
+
+
+def _in_tree(tree: Path, arguments: list[str]) -> str:
+    """Run python with ``tree`` first on the path (stdout); EXTRA settings only where they exist."""
+    code = arguments[1] if arguments[0] == "-c" else None
+    if code is not None:
+        probe = "from habc_mission.planning.plan import PlannerSettings as P; print('paper' in P.__dataclass_fields__)"
+        has_paper = _run(tree, ["-c", probe]).strip() == "True"
+        arguments = ["-c", code.replace("**EXTRA", "**" + repr({"paper": True} if has_paper else {}))]
+    return _run(tree, arguments)
+
+
+def _run(tree: Path, arguments: list[str]) -> str:
+    env = {**os.environ, "PYTHONPATH": str(tree)}
+    return subprocess.run([sys.executable, *arguments], cwd=tree, env=env, check=True,
+                          capture_output=True, text=True).stdout
 
 
 if __name__ == "__main__":

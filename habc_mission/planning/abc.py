@@ -12,10 +12,11 @@ One cycle:
 - scouts: the source with most trials, if above ``limit``, is replaced by a new random source
   (Eq. 4, or the spread initialisation, see ``initialisation``).
 
-Each phase draws all its random numbers at once (numpy) and hands them to one compiled call
-(:meth:`PathProblem.greedy_moves`) that scores every candidate incrementally and applies the
-greedy selection bee after bee, in the order of Karaboga's reference code (a bee sees the sources
-as the bees before it left them). The best source ever seen is kept apart, so a scout never loses it.
+The employed and onlooker phases run as one compiled call per cycle
+(:meth:`PathProblem.abc_cycle`): each phase draws its random numbers as one block from the
+Generator, then scores every candidate incrementally and applies the greedy selection bee after
+bee, in the order of Karaboga's reference code (a bee sees the sources as the bees before it left
+them). The best source ever seen is kept apart, so a scout never loses it.
 
 ``selection="feasibility"`` (not the paper's; default "cost") replaces the greedy test on f by Deb's
 rules as in Karaboga and Akay's constrained ABC (2011): lower penalty E first, then shorter. It
@@ -36,7 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .optimizer import check_choice, check_int
-from .problem import PathProblem, Scored, fitness, onlooker_probabilities
+from .problem import PathProblem, Scored
 
 INITIALISATIONS = ("spread", "uniform")
 SELECTIONS = ("cost", "feasibility")
@@ -81,7 +82,6 @@ class ABC:
 
     def __init__(self, parameters: ABCParameters = ABCParameters()):
         self.parameters = parameters
-        self._rows = np.arange(parameters.bees)
 
     def init(self, problem: PathProblem, rng: np.random.Generator) -> ABCState:
         sn = self.parameters.bees
@@ -91,23 +91,15 @@ class ABC:
                         float(colony.cost[b]), sn)
 
     def step(self, state: ABCState) -> ABCState:
-        self.employed_phase(state)
-        self.onlooker_phase(state)
-        remember_best(state)
-        self.scout_phase(state)
+        cheapest, most_trials = state.problem.abc_cycle(state.colony, state.trials, state.rng,
+                                                        self.parameters.selection == "feasibility")
+        state.evaluations += 2 * self.parameters.bees  # employed bees and onlookers
+        remember_best(state, cheapest)
+        self.scout_phase(state, most_trials)
         return state
 
-    def employed_phase(self, state: ABCState) -> None:
-        search(state, self._rows, self.parameters.selection == "feasibility")
-
-    def onlooker_phase(self, state: ABCState) -> None:
-        sn = self.parameters.bees
-        cumulative = np.cumsum(onlooker_probabilities(fitness(state.colony.cost)))
-        rows = np.minimum(np.searchsorted(cumulative, state.rng.random(sn) * cumulative[-1]), sn - 1)
-        search(state, rows, self.parameters.selection == "feasibility")
-
-    def scout_phase(self, state: ABCState) -> None:
-        s = int(np.argmax(state.trials))
+    def scout_phase(self, state: ABCState, s: int) -> None:
+        """Source ``s`` (the one with most trials) is abandoned if it exceeds ``limit``."""
         if state.trials[s] > self.parameters.limit:
             fresh = state.problem.score(new_sources(state.problem, 1, self.parameters, state.rng))
             state.colony.put([s], fresh)
@@ -116,24 +108,10 @@ class ABC:
             remember_best(state)
 
 
-def search(state: ABCState, rows: np.ndarray, feasibility_first: bool = False) -> int:
-    """Eq. (5)/(8) with greedy selection for the bees visiting sources ``rows`` (in order): one
-    random dimension each, a random partner k != i, phi ~ U(-1, 1). Returns the improvements."""
-    sn = state.colony.cost.shape[0]
-    m = rows.shape[0]
-    u = state.rng.random((3, m))
-    dims = (u[0] * state.problem.dimension).astype(np.intp)
-    partners = (u[1] * (sn - 1)).astype(np.intp)
-    partners += rows + 1
-    partners %= sn
-    phi = 2.0 * u[2] - 1.0
-    state.evaluations += m
-    return state.problem.greedy_moves(state.colony, rows, dims, partners, phi, state.trials, feasibility_first)
-
-
-def remember_best(state) -> None:
+def remember_best(state, b: int | None = None) -> None:
+    """Keep source ``b`` (default: the cheapest) as the best ever seen if it beats it."""
     colony = state.colony
-    b = int(np.argmin(colony.cost))
+    b = int(np.argmin(colony.cost)) if b is None else b
     if colony.cost[b] < state.best_cost:
         state.best_cost = float(colony.cost[b])
         state.best = colony.x[b].copy()

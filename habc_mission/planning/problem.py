@@ -41,10 +41,11 @@ Two ways to score. :meth:`PathProblem.cost` / :meth:`PathProblem.score` evaluate
 from scratch in vectorised numpy (segments x samples, segments x capsules). The optimisers move one
 waypoint per candidate, which changes two segments, so they score moves incrementally: a
 :class:`Scored` keeps every source's per-segment length and penalty, and compiled (numba) kernels
-score a whole phase of moves in one call (:meth:`PathProblem.greedy_moves` for ABC,
-:meth:`PathProblem.late_acceptance` for LAHC), computing the exact term only for candidates whose cheap bound
-(1 + E_sampled) * L already beats the acceptance threshold (the others are rejected whatever their
-exact term). The kernels repeat the float operations of the numpy functions, and the tests check
+score a whole cycle of moves in one call (:meth:`PathProblem.abc_cycle` for ABC's employed and
+onlooker phases, :meth:`PathProblem.late_acceptance` for LAHC), computing the sampled term only
+for candidates whose new length could beat the acceptance threshold and the exact term only for
+those whose cheap bound (1 + E_sampled) * L still does (the others are rejected whatever their
+other terms; the bounds are exact lower bounds in floating point, so the choices are the same). The kernels repeat the float operations of the numpy functions, and the tests check
 that both agree.
 
 DEFAULT_WAYPOINTS, chosen by experiment (HABC, paper settings, plan() with the shortcut pass,
@@ -319,16 +320,23 @@ def _crossing_one(p, q, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_w
 @_kernel
 def _move_one(z, seg_length, seg_penalty, length, penalty, r, w, b, bound, pen_bound, raster, origin,
               inv_cell, ny, t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box):
-    """Source r with waypoint w moved to b: (cost, length, penalty, l1, l2, p1, p2); the exact term
-    only if the cheap bound beats ``bound`` or the sampled penalty is <= ``pen_bound`` (else cost and
-    penalty are lower bounds)."""
+    """Source r with waypoint w moved to b: (cost, length, penalty, l1, l2, p1, p2). Lazily: the
+    sampled term only if the new length (with the penalty of the other segments) could beat
+    ``bound`` or a penalty could be <= ``pen_bound``, the exact term only if the cheap bound beats
+    ``bound`` or the sampled penalty is <= ``pen_bound`` (else cost and penalty are lower bounds)."""
     a = z[r, w]
     e = z[r, w + 2]
     l1 = abs(b - a)
     l2 = abs(e - b)
+    total_l = length[r] + ((l1 - seg_length[r, w]) + (l2 - seg_length[r, w + 1]))
+    # The sampled terms are >= 0 and float sums and products are monotone, so these bound the
+    # penalty and cost computed below from below, bit for bit: a move they reject is rejected anyway.
+    pen_floor = penalty[r] + ((0.0 - seg_penalty[r, w]) + (0.0 - seg_penalty[r, w + 1]))
+    floor = (1.0 + pen_floor) * total_l
+    if floor >= bound and pen_floor > pen_bound:
+        return floor, total_l, pen_floor, l1, l2, 0.0, 0.0
     s1 = _sampled_one(a, b, raster, origin, inv_cell, ny, t)
     s2 = _sampled_one(b, e, raster, origin, inv_cell, ny, t)
-    total_l = length[r] + ((l1 - seg_length[r, w]) + (l2 - seg_length[r, w + 1]))
     pen = penalty[r] + ((s1 - seg_penalty[r, w]) + (s2 - seg_penalty[r, w + 1]))
     cost = (1.0 + pen) * total_l
     if cost < bound or pen <= pen_bound:
@@ -385,6 +393,77 @@ def _greedy_kernel(z, seg_length, seg_penalty, length, penalty, cost, rows, dims
 
 
 @_kernel
+def _pairwise_sum(a):
+    """numpy's sum of a contiguous float64 vector, bit for bit (its pairwise summation: eight
+    partial sums over blocks of up to 128, halves above), so the compiled cycle reproduces the
+    onlooker probabilities numpy computes."""
+    n = a.shape[0]
+    if n < 8:
+        total = 0.0
+        for i in range(n):
+            total += a[i]
+        return total
+    if n <= 128:
+        r = a[:8].copy()
+        i = 8
+        while i < n - (n % 8):
+            for j in range(8):
+                r[j] += a[i + j]
+            i += 8
+        total = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
+        while i < n:
+            total += a[i]
+            i += 1
+        return total
+    half = n // 2
+    half -= half % 8
+    return _pairwise_sum(a[:half]) + _pairwise_sum(a[half:])
+
+
+@_kernel
+def _bee_phase(u, rows, dimension, z, seg_length, seg_penalty, length, penalty, cost, trials,
+               feasibility_first, lo, hi, raster, origin, inv_cell, ny, t, cap_a, cap_conj_e, cap_e2,
+               cap_r, cap_re, cap_nxt, cap_weight, cap_box):
+    """One ABC search phase (abc.py) for the bees visiting sources ``rows`` in order: a random
+    dimension, a random partner k != i and phi ~ U(-1, 1) each, from the uniforms ``u`` (3, bees)."""
+    sn = cost.shape[0]
+    m = rows.shape[0]
+    dims = np.empty(m, np.intp)
+    partners = np.empty(m, np.intp)
+    phi = np.empty(m)
+    for c in range(m):
+        dims[c] = np.intp(u[0, c] * dimension)
+        partners[c] = (np.intp(u[1, c] * (sn - 1)) + rows[c] + 1) % sn
+        phi[c] = 2.0 * u[2, c] - 1.0
+    _greedy_kernel(z, seg_length, seg_penalty, length, penalty, cost, rows, dims, partners, phi, trials,
+                   feasibility_first, lo, hi, raster, origin, inv_cell, ny, t, cap_a, cap_conj_e, cap_e2,
+                   cap_r, cap_re, cap_nxt, cap_weight, cap_box)
+
+
+@_kernel
+def _abc_cycle_kernel(u, dimension, z, seg_length, seg_penalty, length, penalty, cost, trials,
+                      feasibility_first, lo, hi, raster, origin, inv_cell, ny, t, cap_a, cap_conj_e,
+                      cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box):
+    """The employed and onlooker phases of one ABC cycle (abc.py) with the 7 x sources uniforms
+    ``u``, used in the order the phases drew them (3 x sn, sn, 3 x sn); returns (cheapest source,
+    source with most trials)."""
+    sn = cost.shape[0]
+    _bee_phase(u[:3 * sn].reshape((3, sn)), np.arange(sn), dimension, z, seg_length, seg_penalty, length, penalty, cost, trials,
+               feasibility_first, lo, hi, raster, origin, inv_cell, ny, t, cap_a, cap_conj_e, cap_e2,
+               cap_r, cap_re, cap_nxt, cap_weight, cap_box)
+    fit = np.empty(sn)  # Eq. (6), as fitness()
+    for i in range(sn):
+        fit[i] = 1.0 / (1.0 + cost[i]) if cost[i] >= 0.0 else 1.0 + abs(cost[i])
+    cumulative = np.cumsum(fit / _pairwise_sum(fit))  # Eq. (7)
+    draw = u[3 * sn:4 * sn] * cumulative[-1]
+    rows = np.minimum(np.searchsorted(cumulative, draw), sn - 1)  # Eq. (8), roulette
+    _bee_phase(u[4 * sn:].reshape((3, sn)), rows, dimension, z, seg_length, seg_penalty, length, penalty, cost, trials,
+               feasibility_first, lo, hi, raster, origin, inv_cell, ny, t, cap_a, cap_conj_e, cap_e2,
+               cap_r, cap_re, cap_nxt, cap_weight, cap_box)
+    return np.argmin(cost), np.argmax(trials)
+
+
+@_kernel
 def _lahc_kernel(z, seg_length, seg_penalty, length, penalty, cost, history, iteration, waypoint,
                  pull, fraction, step, lo, hi, best_z, best_cost, patience, raster, origin, inv_cell, ny, t,
                  cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box):
@@ -416,8 +495,10 @@ def _lahc_kernel(z, seg_length, seg_penalty, length, penalty, cost, history, ite
             else:
                 moved = here + step[i, b]
             moved = complex(min(max(moved.real, lo.real), hi.real), min(max(moved.imag, lo.imag), hi.imag))
+            # Only a neighbour cheaper than the best so far can be chosen: a tighter bound
+            # prunes more of the scoring and chooses the same neighbour.
             c, total_l, pen, l1, l2, s1, s2 = _move_one(
-                z, seg_length, seg_penalty, length, penalty, 0, w, moved, bound, -1.0, raster,
+                z, seg_length, seg_penalty, length, penalty, 0, w, moved, min(bound, chosen_cost), -1.0, raster,
                 origin, inv_cell, ny, t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box)
             if c < chosen_cost:
                 chosen_cost = c
@@ -585,6 +666,21 @@ class PathProblem:
                               self._zhi, o.raster, o.raster_origin, o.inv_cell, o.raster_ny, self._t,
                               o.cap_a, o.cap_conj_e, o.cap_e2, o.cap_r, o.cap_re, o.cap_nxt, o.cap_weight,
                               o.cap_box)
+
+    def abc_cycle(self, colony: Scored, trials: np.ndarray, rng: np.random.Generator,
+                  feasibility_first: bool = False) -> tuple[int, int]:
+        """ABC's employed and onlooker phases (abc.py) in place, in one compiled call. Its random
+        numbers are one draw of 7 x sources uniforms: the Generator makes each from one 64-bit
+        word, so they are the numbers, in the order, that the phases drawing their own blocks
+        (3 x sn, sn, 3 x sn) would get. Returns (cheapest source, source with most trials)."""
+        o = self.obstacles
+        u = rng.random(7 * colony.cost.shape[0])
+        best, most = _abc_cycle_kernel(u, self.dimension, colony.z, colony.seg_length, colony.seg_penalty,
+                                       colony.length, colony.penalty, colony.cost, trials, feasibility_first,
+                                       self._zlo, self._zhi, o.raster, o.raster_origin, o.inv_cell,
+                                       o.raster_ny, self._t, o.cap_a, o.cap_conj_e, o.cap_e2, o.cap_r,
+                                       o.cap_re, o.cap_nxt, o.cap_weight, o.cap_box)
+        return int(best), int(most)
 
     def late_acceptance(self, current: Scored, history: np.ndarray, iteration: int, waypoint: np.ndarray,
                         pull: np.ndarray, fraction: np.ndarray, step: np.ndarray, best_z: np.ndarray,

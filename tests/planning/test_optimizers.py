@@ -160,3 +160,48 @@ def test_warm_up_changes_no_result(simple):
     warm_up()
     after = optimise("habc", problem, cycles=10, rng=np.random.default_rng(3))
     assert np.array_equal(before.best, after.best) and before.convergence == after.convergence
+
+
+def _numpy_cycle(problem, colony, trials, rng, feasibility_first):
+    """ABC's employed and onlooker phases written with numpy draws, phase by phase (the reference
+    the compiled cycle must reproduce bit for bit, so seeded paper runs keep their numbers)."""
+    from habc_mission.planning.problem import fitness, onlooker_probabilities
+
+    sn = colony.cost.shape[0]
+
+    def search(rows):
+        u = rng.random((3, rows.shape[0]))
+        dims = (u[0] * problem.dimension).astype(np.intp)
+        partners = ((u[1] * (sn - 1)).astype(np.intp) + rows + 1) % sn
+        problem.greedy_moves(colony, rows, dims, partners, 2.0 * u[2] - 1.0, trials, feasibility_first)
+
+    search(np.arange(sn))
+    cumulative = np.cumsum(onlooker_probabilities(fitness(colony.cost)))
+    search(np.minimum(np.searchsorted(cumulative, rng.random(sn) * cumulative[-1]), sn - 1))
+
+
+@pytest.mark.parametrize("feasibility_first", [False, True])
+def test_compiled_abc_cycle_draws_and_moves_as_the_numpy_phases(simple, feasibility_first):
+    _, problem = simple
+    for seed in range(3):
+        start = problem.score(problem.spread_colony(9, np.random.default_rng(seed)))
+        ours, theirs = start.take(np.arange(9)), start.take(np.arange(9))
+        trials_ours, trials_theirs = np.zeros(9, np.int64), np.zeros(9, np.int64)
+        rng_ours, rng_theirs = np.random.default_rng(seed + 10), np.random.default_rng(seed + 10)
+        for _ in range(30):
+            cheapest, most = problem.abc_cycle(ours, trials_ours, rng_ours, feasibility_first)
+            _numpy_cycle(problem, theirs, trials_theirs, rng_theirs, feasibility_first)
+            assert np.array_equal(ours.z, theirs.z) and np.array_equal(ours.cost, theirs.cost)
+            assert np.array_equal(trials_ours, trials_theirs)
+            assert cheapest == np.argmin(theirs.cost) and most == np.argmax(trials_theirs)
+        assert rng_ours.random() == rng_theirs.random()  # the same numbers were drawn
+        assert not np.array_equal(ours.z, start.z)  # the cycles moved something
+
+
+def test_pairwise_sum_is_numpys_sum_bit_for_bit():
+    from habc_mission.planning.problem import _pairwise_sum
+
+    rng = np.random.default_rng(4)
+    for n in [1, 7, 8, 9, 20, 127, 128, 129, 300, 1000]:
+        values = rng.random(n) * 10.0 ** rng.uniform(-6, 6, n)
+        assert _pairwise_sum(values) == values.sum()
