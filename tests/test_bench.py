@@ -316,3 +316,20 @@ def test_other_maps_bench_without_the_paper_columns(tmp_path):
     assert entry["optimum_m"] > 0 and entry["algorithms"]["habc"]["runs"] == 2
     text = (tmp_path / "report.md").read_text()
     assert "Table 1" in text and "paper ABC" not in text and "reconstruction" not in text
+
+
+def test_an_unreachable_case_is_an_infeasible_row_not_a_crash():
+    from habc_mission.bench.tasks import Task, run_task
+    from habc_mission.scenario import scenario_from_dict
+
+    walled = scenario_from_dict({
+        "name": "walled", "origin": {"lat": 0.0, "lon": 0.0, "alt": 0.0},
+        "bounds": {"min": [0.0, 0.0], "max": [10.0, 6.0]}, "flight": {"margin": 0.2},
+        "obstacles": [{"name": "wall", "polygon": [[4.0, 0.0], [5.0, 0.0], [5.0, 6.0], [4.0, 6.0]]}],
+        "cases": [{"id": "across", "start": [1.0, 1.0], "goal": [9.0, 5.0]}],
+    }, source="walled")
+    for algorithm in ("habc", "exact"):
+        task = Task(scenario="walled", case="across", algorithm=algorithm, run=0, seed=1, margin_m=0.2,
+                    shortcuts=(False, True), bees=10, cycles=20, waypoints=None, lp=0.03)
+        rows = run_task(plan, walled, task).rows
+        assert [r["feasible"] for r in rows] == [False, False]

@@ -19,8 +19,9 @@ from typing import Callable
 
 import numpy as np
 
+from ..errors import NoPathError
 from ..geometry import path_length_m
-from ..planning.plan import PlannerSettings, shortcut_path
+from ..planning.plan import Plan, PlannerSettings, shortcut_path
 from ..scenario import Scenario
 
 Planner = Callable  # (scenario, case_id, PlannerSettings, seed) -> Plan
@@ -145,7 +146,15 @@ def _call_planner(planner: Planner, scenario: Scenario, task: Task):
                                waypoints=task.waypoints, shortcut=False, margin_m=task.margin_m,
                                lp=task.lp, **({} if task.max_restarts is None
                                               else {"restarts": task.max_restarts}))
-    return planner(scenario, task.case, settings, task.seed)
+    try:
+        return planner(scenario, task.case, settings, task.seed)
+    except NoPathError as error:  # an unreachable goal: an infeasible row, the bench goes on
+        case = scenario.case(task.case)
+        ends = (tuple(map(float, case.start)), tuple(map(float, case.goal)))
+        return Plan(scenario=scenario.name, case=task.case, algorithm=task.algorithm, seed=task.seed,
+                    waypoints=ends, length_m=path_length_m(ends), min_clearance_m=0.0, feasible=False,
+                    runtime_s=0.0, convergence=(), margin_m=task.margin_m, shortcut=False,
+                    unshortened_length_m=path_length_m(ends), reason=str(error))
 
 
 def cycles_to_converge(convergence) -> int | None:

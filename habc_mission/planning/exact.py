@@ -21,6 +21,7 @@ import heapq
 from functools import lru_cache
 
 import numpy as np
+import shapely
 from shapely.geometry.polygon import orient
 
 from ..geometry import obstacle_field, points_clear, segments_clear
@@ -52,6 +53,27 @@ def shortest_path(scenario: Scenario, case: Case, margin_m: float | None = None)
     weight = np.hypot(*(nodes[j] - nodes[i]).T)
     route = _dijkstra(len(nodes), i, j, weight, source=0, target=1)
     return None if route is None else nodes[route]
+
+
+def connected(scenario: Scenario, case: Case, margin_m: float | None = None) -> bool:
+    """Whether start and goal lie in one connected piece of the free space: the bounds less every
+    obstacle inflated by the margin, by exact geometry (shapely). False proves that no clear path
+    exists, whatever the planner; True says only that the pieces do not separate them (two
+    obstacles touching at one point may still leave a piece no clear path can cross)."""
+    margin = scenario.margin_m if margin_m is None else float(margin_m)
+    pieces = _free_pieces(scenario, margin)
+    start, goal = shapely.points([case.start, case.goal])
+    return any(piece.covers(start) and piece.covers(goal) for piece in pieces)
+
+
+@lru_cache(maxsize=16)
+def _free_pieces(scenario: Scenario, margin_m: float) -> tuple:
+    """The connected pieces of the free space (polygons, prepared), cached per scenario and margin."""
+    bounds = shapely.box(*scenario.bounds_min, *scenario.bounds_max)
+    pieces = tuple(shapely.get_parts(bounds.difference(obstacle_field(scenario, margin_m).blocked)))
+    for piece in pieces:
+        shapely.prepare(piece)
+    return pieces
 
 
 @lru_cache(maxsize=16)

@@ -5,7 +5,10 @@ INTERFACE (fixed by the lead; the body is filled in by the planning-core work):
     require_feasible(plan) -> Plan   (raises NoPathError)
 
 Steps of plan():
-1. The start and goal must be clear of every obstacle inflated by the margin (else: infeasible).
+1. The start and goal must be clear of every obstacle inflated by the margin (else: infeasible),
+   and in one connected piece of the free space (``exact.connected``: the bounds less the inflated
+   obstacles, by shapely). If they are not, no planner can find a clear path, and plan() raises
+   NoPathError at once with that reason instead of running the optimiser and its restarts.
 2. The optimiser (``habc``, ``abc``, ``lahc`` via ``planning.optimizer.optimise``, or ``exact``,
    the visibility-graph optimum) returns a path, start first and goal last.
    Bounded restarts (optimisers only): if that path is not clear, the optimiser runs again, at most
@@ -132,8 +135,9 @@ class Plan:
 
 def plan(scenario: Scenario, case_id: str, settings: PlannerSettings = PlannerSettings(),
          seed: int | None = None) -> Plan:
-    """Plan one case of a scenario. Never raises for an infeasible result: it returns
-    ``feasible=False`` with ``reason`` (see ``require_feasible``). ``seed=None`` draws a seed and
+    """Plan one case of a scenario. An infeasible result is returned with ``feasible=False`` and
+    ``reason`` (see ``require_feasible``), except a goal that exact geometry shows unreachable from
+    the start: that raises NoPathError before any optimiser runs. ``seed=None`` draws a seed and
     records it in the Plan, so every run can be repeated."""
     case = scenario.case(case_id)
     if seed is not None:
@@ -150,6 +154,8 @@ def plan(scenario: Scenario, case_id: str, settings: PlannerSettings = PlannerSe
     convergence: tuple[float, ...] = ()
     evaluations = restarts = 0
     reason = _endpoint_problem(scenario, ends, margin)
+    if not reason:
+        _require_connected(scenario, case, settings, margin)
     if reason:
         raw = ends
     elif settings.algorithm == "exact":
@@ -175,6 +181,16 @@ def plan(scenario: Scenario, case_id: str, settings: PlannerSettings = PlannerSe
                 convergence=convergence, margin_m=margin, shortcut=settings.shortcut and feasible,
                 unshortened_length_m=path_length_m(raw), reason=reason, evaluations=evaluations,
                 restarts=restarts)
+
+
+def _require_connected(scenario: Scenario, case, settings: PlannerSettings, margin: float) -> None:
+    """Step 1's connectivity test: NoPathError at once when the free space separates start and goal."""
+    from .exact import connected
+
+    if not connected(scenario, case, margin):
+        raise NoPathError(f"{scenario.name} {case.id}: no collision-free path with {settings.algorithm} "
+                          f"(margin {margin:g} m): the goal cannot be reached from the start, the "
+                          "obstacles inflated by the margin separate them (exact free-space connectivity)")
 
 
 def _optimise(scenario, case, settings: PlannerSettings, margin: float, seed: int):

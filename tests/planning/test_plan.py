@@ -288,3 +288,42 @@ def test_shortcut_of_the_raw_plan_is_the_plan_with_restarts_too(slalom):
     assert raw.restarts == full.restarts >= 1 and raw.feasible
     assert tuple(map(tuple, shortcut_path(slalom, raw.waypoints, slalom.margin_m))) == full.waypoints
     assert full.unshortened_length_m == raw.length_m
+
+
+# ------------------------------------------------------------------ unreachable goals fail fast
+
+@pytest.fixture(scope="module")
+def split():
+    """A wall across the map with a 0.4 m gap: passable at margin 0.1, closed at margin 0.3."""
+    return scenario_from_dict({
+        "name": "split", "origin": {"lat": 0.0, "lon": 0.0, "alt": 0.0},
+        "bounds": {"min": [0.0, 0.0], "max": [10.0, 6.0]}, "flight": {"margin": 0.3},
+        "obstacles": [{"name": "lower", "polygon": [[4.0, 0.0], [5.0, 0.0], [5.0, 3.0], [4.0, 3.0]]},
+                      {"name": "upper", "polygon": [[4.0, 3.4], [5.0, 3.4], [5.0, 6.0], [4.0, 6.0]]}],
+        "cases": [{"id": "across", "start": [1.0, 1.0], "goal": [9.0, 5.0]},
+                  {"id": "same-side", "start": [1.0, 1.0], "goal": [2.0, 5.0]}],
+    }, source="split")
+
+
+@pytest.mark.parametrize("algorithm", ["habc", "abc", "lahc", "exact"])
+def test_unreachable_goal_raises_before_any_optimiser_runs(split, monkeypatch, algorithm):
+    def boom(*args):
+        raise AssertionError("the optimiser must not run")
+    monkeypatch.setattr(plan_module, "_optimise", boom)
+    with pytest.raises(NoPathError, match=r"split across: .*goal cannot be reached from the start.*separate them"):
+        plan(split, "across", PlannerSettings(algorithm=algorithm), seed=0)
+    assert shortest_path(split, split.case("across"), 0.3) is None  # the exact planner agrees
+
+
+def test_a_goal_reachable_through_the_gap_is_planned(split):
+    result = plan(split, "across", PlannerSettings(margin_m=0.1), seed=0)
+    assert result.feasible and path_is_clear(split, result.waypoints, 0.1)
+    assert plan(split, "same-side", PlannerSettings(cycles=50), seed=0).feasible  # same piece: runs
+
+
+def test_connectivity_is_exact_free_space(split):
+    from habc_mission.planning.exact import connected
+
+    assert not connected(split, split.case("across"), 0.3)
+    assert connected(split, split.case("across"), 0.1)
+    assert connected(split, split.case("same-side"), 0.3)
