@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import json
 import sys
+from dataclasses import replace
 
 import pytest
 
@@ -130,6 +131,21 @@ def test_shortcut_row_equals_plans_own_shortcut_pass(paper, tmp_path):
         own = plan(paper, "case1", settings, seed=int(row["seed"]))
         assert float(row["length_m"]) == pytest.approx(own.length_m, abs=1e-9)
         assert float(row["unshortened_length_m"]) == pytest.approx(own.unshortened_length_m, abs=1e-9)
+
+
+def test_paper_bench_runs_the_papers_optimiser(paper, tmp_path):
+    """--paper rows are plan(paper=True) runs with the same seeds; the default rows are guided."""
+    for mode in (True, False):
+        out = tmp_path / str(mode)
+        config = replace(small(paper, cases=("case7",), algorithms=("habc",), runs=2, shortcuts=(False,)),
+                         paper=mode)
+        run_bench(config, out, workers=1, figures_enabled=False)
+        _, rows = read_csv(out / "results.csv")
+        for row in (r for r in rows if r["algorithm"] == "habc"):
+            assert row["paper"] == ("true" if mode else "false")
+            settings = PlannerSettings(algorithm="habc", bees=10, cycles=30, margin_m=0.0, shortcut=False, paper=True)
+            own = plan(paper, "case7", settings, seed=int(row["seed"]))
+            assert (float(row["length_m"]) == own.length_m) == mode
 
 
 def test_exact_reference_matches_the_reconstruction(paper, tmp_path):

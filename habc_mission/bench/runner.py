@@ -46,6 +46,7 @@ class BenchConfig:
     sweep: tuple[tuple[str, tuple], ...] = ()
     peer_time_s: float | None = None  # None: HABC's median time per plan at the same margin
     max_restarts: int | None = None  # plan()'s reruns when a path is not clear; None = its default
+    paper: bool = False  # the paper's optimiser set-up (PlannerSettings.paper) for abc / habc / lahc
 
     def __post_init__(self):
         if self.runs < 1:
@@ -105,14 +106,14 @@ def build_tasks(config: BenchConfig, *, peers: bool = False,
                             seed=derive_seed(config.seed, name, case, algorithm, run, margin),
                             margin_m=margin, shortcuts=config.shortcuts, overrides=combo,
                             time_limit_s=(peer_time_s or {}).get(margin) if peers else None,
-                            max_restarts=config.max_restarts, **settings))
+                            max_restarts=config.max_restarts, paper=config.paper, **settings))
         if not peers:
             for case in config.cases:
                 tasks.append(Task(scenario=name, case=case, algorithm="exact", run=0,
                                   seed=derive_seed(config.seed, name, case, "exact", 0, margin),
                                   margin_m=margin, shortcuts=config.shortcuts, bees=config.bees,
                                   cycles=config.cycles, waypoints=config.waypoints, lp=config.lp,
-                                  max_restarts=config.max_restarts))
+                                  max_restarts=config.max_restarts, paper=config.paper))
     return tasks
 
 
@@ -218,14 +219,16 @@ def run_bench(config: BenchConfig, directory: Path | str, *, executor: str = "lo
 
 
 def _warm_up(planner, config: BenchConfig) -> None:
-    """One tiny plan per optimiser before the pool forks, so its compiled kernels (numba, loaded
-    from cache or compiled once) are inherited by every worker instead of loaded by each."""
+    """One tiny plan per optimiser and margin before the pool forks, so its compiled kernels
+    (numba, loaded from cache or compiled once) and the map's cached geometry (free space,
+    visibility graph, obstacle arrays) are inherited by every worker instead of made by each."""
     from ..planning.plan import PlannerSettings
 
     for algorithm in config.optimisers:
-        settings = PlannerSettings(algorithm=algorithm, bees=4, cycles=2, shortcut=False,
-                                   margin_m=config.margins_m[0])
-        planner(config.scenario, config.cases[0], settings, 0)
+        for margin in config.margins_m:
+            settings = PlannerSettings(algorithm=algorithm, bees=4, cycles=2, shortcut=False,
+                                       margin_m=margin, paper=config.paper)
+            planner(config.scenario, config.cases[0], settings, 0)
 
 
 def _pending(tasks: list[Task], done: dict) -> list[Task]:
@@ -234,12 +237,13 @@ def _pending(tasks: list[Task], done: dict) -> list[Task]:
     for task in tasks:
         recorded = [done.get(k) for k in task.keys()]
         for row in filter(None, recorded):
-            expected = (task.seed, task.bees, task.cycles, task.waypoints, task.lp, task.max_restarts)
+            expected = (task.seed, task.bees, task.cycles, task.waypoints, task.lp, task.max_restarts,
+                        task.paper)
             found = (row["seed"], row["bees"], row["cycles"], row["waypoints"], row["lp"],
-                     row["max_restarts"])
+                     row["max_restarts"], row["paper"])
             if found != expected and task.algorithm != "exact":
                 raise InputError(f"--resume: results.csv has {task.case} {task.algorithm} run "
-                                 f"{task.run} with seed/bees/cycles/waypoints/lp/restarts {found}, this bench "
+                                 f"{task.run} with seed/bees/cycles/waypoints/lp/restarts/paper {found}, this bench "
                                  f"asks for {expected}; use the same options or another --out")
         if not all(recorded):
             missing = tuple(s for s, r in zip(task.shortcuts, recorded) if r is None)
@@ -347,7 +351,7 @@ def _meta(config: BenchConfig, command, executor, slots, executed, total, wall, 
     return {
         "scenario": config.scenario.name, "cases": list(config.cases),
         "algorithms": config.all_algorithms, "runs": config.runs, "bees": config.bees,
-        "cycles": config.cycles, "waypoints": config.waypoints, "lp": config.lp, "seed": config.seed, "max_restarts": config.max_restarts,
+        "cycles": config.cycles, "waypoints": config.waypoints, "lp": config.lp, "seed": config.seed, "max_restarts": config.max_restarts, "paper": config.paper,
         "margins_m": list(config.margins_m), "shortcuts": list(config.shortcuts),
         "sweep": {name: list(values) for name, values in config.sweep},
         "command": command, "executor": executor, "slots": slots, "executed": executed,

@@ -17,7 +17,7 @@ Key = tuple[str, str, str, int]  # case, algorithm, variant label, run
 _INTS = ("run", "seed", "cycles_to_converge", "bees", "cycles", "waypoints", "restarts",
          "max_restarts")
 _FLOATS = ("length_m", "runtime_s", "unshortened_length_m", "margin_m", "lp", "time_limit_s")
-_BOOLS = ("feasible", "shortcut")
+_BOOLS = ("feasible", "shortcut", "paper")
 
 
 def row_key(row: dict) -> Key:

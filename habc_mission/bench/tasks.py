@@ -32,7 +32,7 @@ TRACE_POINTS = 101  # convergence curves are kept at this many cycles for the fi
 
 COLUMNS = ("scenario", "case", "algorithm", "variant", "run", "seed", "length_m", "feasible",
            "runtime_s", "cycles_to_converge", "unshortened_length_m", "margin_m", "shortcut",
-           "bees", "cycles", "waypoints", "lp", "time_limit_s", "restarts", "max_restarts")
+           "bees", "cycles", "waypoints", "lp", "time_limit_s", "restarts", "max_restarts", "paper")
 
 
 def derive_seed(base_seed: int, scenario: str, case: str, algorithm: str, run: int,
@@ -84,6 +84,7 @@ class Task:
     overrides: tuple[tuple[str, float | int], ...] = ()
     time_limit_s: float | None = None  # peers only: wall time per plan
     max_restarts: int | None = None  # plan()'s reruns after a path that is not clear; None = its default
+    paper: bool = False  # PlannerSettings.paper: the paper's optimiser (random start, fixed waypoints)
 
     def variant(self, shortcut: bool) -> Variant:
         return Variant(self.margin_m, shortcut, self.overrides)
@@ -127,6 +128,7 @@ def run_task(planner: Planner, scenario: Scenario, task: Task) -> RunResult:
             "shortcut": shortcut, "bees": task.bees, "cycles": task.cycles,
             "waypoints": task.waypoints, "lp": task.lp, "time_limit_s": task.time_limit_s,
             "restarts": int(getattr(plan, "restarts", 0)), "max_restarts": task.max_restarts,
+            "paper": task.paper,
         }
         result.rows.append(row)
         result.traces.append({"case": task.case, "algorithm": task.algorithm,
@@ -144,7 +146,7 @@ def _call_planner(planner: Planner, scenario: Scenario, task: Task):
                          time_limit_s=task.time_limit_s or 0.1, seed=task.seed)
     settings = PlannerSettings(algorithm=task.algorithm, bees=task.bees, cycles=task.cycles,
                                waypoints=task.waypoints, shortcut=False, margin_m=task.margin_m,
-                               lp=task.lp, **({} if task.max_restarts is None
+                               lp=task.lp, paper=task.paper, **({} if task.max_restarts is None
                                               else {"restarts": task.max_restarts}))
     try:
         return planner(scenario, task.case, settings, task.seed)

@@ -31,6 +31,10 @@ def register(subparsers) -> None:
     p.add_argument("--restarts", type=int, default=None, metavar="N",
                    help="plan()'s reruns when a run's path is not clear (default: the planner's; "
                         "0 = the bare algorithm, as in the paper)")
+    p.add_argument("--paper", action="store_true",
+                   help="the paper's optimiser set-up: random initial colony and the fixed default "
+                        "waypoint count instead of the roadmap start and the map's count (the "
+                        "README's paper tables; use with --shortcut off for the paper's exact setting)")
     p.add_argument("--seed", type=int, default=0, help="base seed; each run's seed derives from it (default 0)")
     p.add_argument("--margin", nargs="+", default=["0", "scenario"], metavar="M",
                    help="safety margins in metres, or 'scenario' (default: 0 scenario; 0 is the "
@@ -125,7 +129,8 @@ def run(args: argparse.Namespace) -> int:
         runs=args.runs, bees=args.bees, cycles=args.cycles, waypoints=args.waypoints, lp=args.lp,
         seed=args.seed, margins_m=parse_margins(args.margin, scenario),
         shortcuts={"on": (True,), "off": (False,), "both": (False, True)}[args.shortcut],
-        sweep=parse_sweep(args.sweep), peer_time_s=args.peer_time, max_restarts=args.restarts)
+        sweep=parse_sweep(args.sweep), peer_time_s=args.peer_time, max_restarts=args.restarts,
+        paper=args.paper)
     _check_settings(config)
     try:
         outcome = run_bench(config, args.out, executor=args.executor, workers=args.workers,
@@ -154,6 +159,8 @@ def _command_line(args: argparse.Namespace) -> str:
         parts += ["--waypoints", str(args.waypoints)]
     if args.restarts is not None:
         parts += ["--restarts", str(args.restarts)]
+    if args.paper:
+        parts += ["--paper"]
     if args.lp != 0.03:
         parts += ["--lp", f"{args.lp:g}"]
     for sweep in args.sweep:

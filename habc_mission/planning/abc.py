@@ -10,7 +10,11 @@ One cycle:
 - onlookers: SN onlookers pick sources by roulette (Eq. 8) on the Eq. (7) probabilities of the
   Eq. (6) fitness, computed once after the employed phase, and search them the same way;
 - scouts: the source with most trials, if above ``limit``, is replaced by a new random source
-  (Eq. 4, or the spread initialisation, see ``initialisation``).
+  (Eq. 4, or the spread initialisation, see ``initialisation``); with ``keep_best`` (not the
+  paper's) the cheapest source is never the one abandoned, so a guided start is refined, not lost.
+
+The initial sources are random (Eq. 4 or spread), except that up to ``guided_share`` of them may
+come from ``problem.guides`` (roadmap.py: paths along the distinct ways around the obstacles).
 
 The employed and onlooker phases run as one compiled call per cycle
 (:meth:`PathProblem.abc_cycle`): each phase draws its random numbers as one block from the
@@ -36,7 +40,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .optimizer import check_choice, check_int
+from ..errors import InputError
+from .optimizer import check_choice, check_float, check_int
 from .problem import PathProblem, Scored
 
 INITIALISATIONS = ("spread", "uniform")
@@ -50,6 +55,8 @@ class ABCParameters:
     initialisation: str = "spread"  # "uniform" = Eq. (4); "spread" = problem.spread_colony
     vias: int = 1  # "spread": up to this many random via points per initial path
     selection: str = "cost"  # greedy selection on f (paper); "feasibility": Deb's rules on (E, L)
+    guided_share: float = 0.5  # at most this share of the initial sources from problem.guides
+    keep_best: bool = False  # True: the scouts never abandon the colony's cheapest source (elitism)
 
     def __post_init__(self):
         check_int("bees", self.bees, 2, 100_000)
@@ -57,6 +64,9 @@ class ABCParameters:
         check_choice("initialisation", self.initialisation, INITIALISATIONS)
         check_choice("selection", self.selection, SELECTIONS)
         check_int("vias", self.vias, 1, 100)
+        check_float("guided_share", self.guided_share, 0.0, 1.0)
+        if not isinstance(self.keep_best, bool):
+            raise InputError(f"keep_best must be True or False, got {self.keep_best!r}")
 
 
 @dataclass
@@ -85,7 +95,9 @@ class ABC:
 
     def init(self, problem: PathProblem, rng: np.random.Generator) -> ABCState:
         sn = self.parameters.bees
-        colony = problem.score(new_sources(problem, sn, self.parameters, rng))
+        guided = problem.guides[:int(self.parameters.guided_share * sn)]
+        sources = new_sources(problem, sn - len(guided), self.parameters, rng)
+        colony = problem.score(np.vstack([guided, sources]) if len(guided) else sources)
         b = int(np.argmin(colony.cost))
         return ABCState(problem, rng, colony, np.zeros(sn, dtype=np.int64), colony.x[b].copy(),
                         float(colony.cost[b]), sn)
@@ -95,6 +107,10 @@ class ABC:
                                                         self.parameters.selection == "feasibility")
         state.evaluations += 2 * self.parameters.bees  # employed bees and onlookers
         remember_best(state, cheapest)
+        if self.parameters.keep_best and most_trials == cheapest:
+            trials = state.trials.copy()
+            trials[cheapest] = -1
+            most_trials = int(np.argmax(trials))
         self.scout_phase(state, most_trials)
         return state
 

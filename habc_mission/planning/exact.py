@@ -18,6 +18,7 @@ each case adds the start and goal edges and runs Dijkstra.
 from __future__ import annotations
 
 import heapq
+import math
 from functools import lru_cache
 
 import numpy as np
@@ -42,17 +43,30 @@ def shortest_path(scenario: Scenario, case: Case, margin_m: float | None = None)
     if segments_clear(scenario, start, goal, margin)[0]:
         return np.stack([start, goal])
 
-    corners, to_before, to_after, i, j = _corner_graph(scenario, margin)
-    # Node 0 is the start, node 1 the goal, corners from 2; the endpoints need no tangency.
+    nodes, neighbours = case_graph(scenario, case, margin)
+    distance, parent = dijkstra(neighbours, 0, target=1)
+    return None if math.isinf(distance[1]) else nodes[route_to(parent, 1)]
+
+
+def case_graph(scenario: Scenario, case: Case, margin_m: float) -> tuple[np.ndarray, list]:
+    """The case's reduced visibility graph: (nodes (n, 2), adjacency lists of (node, length)), node
+    0 the start, node 1 the goal, the corners from 2 (the endpoints need no tangency)."""
+    start, goal = np.asarray(case.start, float), np.asarray(case.goal, float)
+    corners, to_before, to_after, i, j = _corner_graph(scenario, margin_m)
     nodes = np.vstack([start, goal, corners])
     tangent = _tangent_matrix(corners, np.stack([start, goal]), to_before, to_after)  # (corners, 2)
     corner, end = np.nonzero(tangent)
-    clear = segments_clear(scenario, corners[corner], nodes[end], margin)
+    clear = segments_clear(scenario, corners[corner], nodes[end], margin_m)
     i = np.concatenate([i + 2, end[clear]])
     j = np.concatenate([j + 2, corner[clear] + 2])
+    if segments_clear(scenario, start, goal, margin_m)[0]:
+        i, j = np.append(i, 0), np.append(j, 1)
     weight = np.hypot(*(nodes[j] - nodes[i]).T)
-    route = _dijkstra(len(nodes), i, j, weight, source=0, target=1)
-    return None if route is None else nodes[route]
+    neighbours: list[list[tuple[int, float]]] = [[] for _ in range(len(nodes))]
+    for a, b, w in zip(i.tolist(), j.tolist(), weight.tolist()):
+        neighbours[a].append((b, w))
+        neighbours[b].append((a, w))
+    return nodes, neighbours
 
 
 def connected(scenario: Scenario, case: Case, margin_m: float | None = None) -> bool:
@@ -144,14 +158,11 @@ def _tangent_matrix(corners: np.ndarray, targets: np.ndarray, to_before: np.ndar
     return out
 
 
-def _dijkstra(n: int, i: np.ndarray, j: np.ndarray, weight: np.ndarray, *, source: int,
-              target: int) -> list[int] | None:
-    neighbours: list[list[tuple[int, float]]] = [[] for _ in range(n)]
-    for a, b, w in zip(i.tolist(), j.tolist(), weight.tolist()):
-        neighbours[a].append((b, w))
-        neighbours[b].append((a, w))
-    distance = [float("inf")] * n
-    parent = [-1] * n
+def dijkstra(neighbours: list, source: int, target: int | None = None) -> tuple[list, list]:
+    """Shortest distances and parents from ``source`` over adjacency lists of (node, length);
+    with ``target``, stops once the target is settled (the other distances may be too long)."""
+    distance = [math.inf] * len(neighbours)
+    parent = [-1] * len(neighbours)
     distance[source] = 0.0
     heap = [(0.0, source)]
     while heap:
@@ -166,9 +177,12 @@ def _dijkstra(n: int, i: np.ndarray, j: np.ndarray, weight: np.ndarray, *, sourc
                 distance[other] = candidate
                 parent[other] = node
                 heapq.heappush(heap, (candidate, other))
-    if distance[target] == float("inf"):
-        return None
-    route = [target]
-    while route[-1] != source:
+    return distance, parent
+
+
+def route_to(parent: list, node: int) -> list[int]:
+    """The nodes from the tree's source to ``node``, following ``parent``."""
+    route = [node]
+    while parent[route[-1]] >= 0:
         route.append(parent[route[-1]])
     return route[::-1]

@@ -11,17 +11,30 @@ Steps of plan():
    NoPathError at once with that reason instead of running the optimiser and its restarts.
 2. The optimiser (``habc``, ``abc``, ``lahc`` via ``planning.optimizer.optimise``, or ``exact``,
    the visibility-graph optimum) returns a path, start first and goal last.
+   Paper mode (``settings.paper``) poses the problem as the paper does: DEFAULT_WAYPOINTS
+   waypoints, a random initial colony and the paper's ABC and HABC parameters, so seeded runs
+   repeat the paper experiment's numbers. Otherwise (the default) ABC and HABC start guided
+   (roadmap.py): up to half the colony on the case's distinct routes of the visibility graph (the
+   shortest way around the obstacles in each homology class, the first being the optimum), the rest
+   random; the problem carries as many waypoints as the optimum's bends need (at least
+   DEFAULT_WAYPOINTS; ``settings.waypoints`` overrides); the scouts never abandon the cheapest
+   source (``keep_best``), LAHC refinements stop after ``GUIDED_LAHC_PATIENCE`` iterations without
+   progress, and the cost models an ellipse by a FINE_ELLIPSE_EDGES-gon, so paths along the
+   optimum are not taken for crossings. The algorithm is the same HABC; what changes is where the
+   colony starts and how many waypoints it carries. Why: on maze-like maps a random colony is
+   often trapped on the wrong side of a wall (slalom: 6.9 % over the optimum on average with the
+   restarts below, warehouse single runs up to 22 %); guided, no restart was needed there.
    Bounded restarts (optimisers only): if that path is not clear, the optimiser runs again, at most
    ``settings.restarts`` times, each from its own seed spawned from the plan's seed
    (``numpy.random.SeedSequence(seed).spawn``), with the same budget but ABC's constraint-handling
    options ``selection="feasibility"`` and ``vias=3`` (see abc.py; ``RESTART_SELECTION`` /
    ``RESTART_VIAS``), and stops at the first clear path. ``Plan.restarts`` says how many ran. The
-   first run is the paper's algorithm with its settings, so a case it solves (all 11 paper cases)
-   gives the same plan as without restarts. Why: on maze-like maps (slalom "zigzag") one HABC run
+   first run is the algorithm with its settings, so a case it solves (all 11 paper cases)
+   gives the same plan as without restarts. Why (paper mode): on maze-like maps (slalom "zigzag") one HABC run
    finds a clear path for ~20 % of seeds (topological traps: a long segment across a wall that no
    one-waypoint move can free), a restart run for ~47 % (seeds 100-199: 82 needed restarts, 175
    restart runs; one seed needed 12), so 15 restarts leave ~0.01 % of seeds without a path, at a
-   cost only where the first run fails (zigzag median ~100 ms). HABC never calls the exact planner.
+   cost only where the first run fails (zigzag median ~100 ms).
    A restart run's clear path is then tightened: LAHC (``lahc.refine``, ``TIGHTEN_ITERATIONS``
    iterations, stopping after ``TIGHTEN_PATIENCE`` without progress, from the plan seed's child
    after every restart's) pulls the same waypoints taut, and the result is kept only if exact
@@ -63,6 +76,7 @@ RESTART_SELECTION = "feasibility"  # ABC options of the restart runs (abc.ABCPar
 RESTART_VIAS = 3
 TIGHTEN_ITERATIONS = 1000  # LAHC iterations tightening a restart run's clear path (step 2)
 TIGHTEN_PATIENCE = 200
+GUIDED_LAHC_PATIENCE = 60  # outside paper mode: a refinement stops after this many iterations without progress
 
 
 def _integer(name: str, option: str, value, low: int, high: int) -> None:
@@ -82,6 +96,7 @@ class PlannerSettings:
     margin_m: float | None = None  # None = the scenario's margin
     lp: float = 0.03  # HABC: probability per cycle of refining the best food source with LAHC
     restarts: int = DEFAULT_RESTARTS  # at most this many reruns when the path is not clear (0 = none)
+    paper: bool = False  # the paper's optimiser: random initial colony, DEFAULT_WAYPOINTS (step 2)
 
     def __post_init__(self):
         if self.algorithm not in ALGORITHMS:
@@ -98,6 +113,8 @@ class PlannerSettings:
         if not (_is_real(self.lp) and 0 <= self.lp <= 1):
             raise InputError(f"lp must be a probability from 0 to 1, got {self.lp!r}")
         _integer("restarts", "--restarts", self.restarts, 0, MAX_RESTARTS)
+        if not isinstance(self.paper, bool):
+            raise InputError(f"paper must be True or False, got {self.paper!r}")
 
 
 def _is_real(value) -> bool:
@@ -198,14 +215,12 @@ def _optimise(scenario, case, settings: PlannerSettings, margin: float, seed: in
     path (step 2 of the module docstring); returns (path, convergence of the last run, evaluations
     of all runs and the tightening, restarts)."""
     from .optimizer import optimise
-    from .problem import DEFAULT_WAYPOINTS, PathProblem
 
-    waypoints = DEFAULT_WAYPOINTS if settings.waypoints is None else settings.waypoints
-    problem = PathProblem.from_scenario(scenario, case, waypoints=waypoints, margin_m=margin)
+    problem = _problem(scenario, case, settings, margin)
     seeds = np.random.SeedSequence(seed).spawn(settings.restarts) if settings.restarts else []
     evaluations = 0
     for attempt, rng in enumerate([np.random.default_rng(seed)] + [np.random.default_rng(s) for s in seeds]):
-        parameters = _restart_parameters(settings) if attempt else None
+        parameters = _restart_parameters(settings) if attempt else _first_parameters(settings)
         result = optimise(settings.algorithm, problem, bees=settings.bees, cycles=settings.cycles,
                           lp=settings.lp, rng=rng, parameters=parameters)
         evaluations += int(result.evaluations)
@@ -216,6 +231,24 @@ def _optimise(scenario, case, settings: PlannerSettings, margin: float, seed: in
                 evaluations += used
             break
     return path, tuple(float(c) for c in result.convergence), evaluations, attempt
+
+
+def _problem(scenario, case, settings: PlannerSettings, margin: float):
+    """The case's PathProblem (step 2): in paper mode DEFAULT_WAYPOINTS (or settings.waypoints)
+    and no guides; else guided by the case's distinct routes (roadmap.py), with the waypoints
+    the optimum's bends need (at least DEFAULT_WAYPOINTS) unless settings.waypoints says."""
+    from . import roadmap
+    from .problem import DEFAULT_WAYPOINTS, FINE_ELLIPSE_EDGES, MAX_PROBLEM_WAYPOINTS, PathProblem
+
+    waypoints = DEFAULT_WAYPOINTS if settings.waypoints is None else settings.waypoints
+    if settings.paper or settings.algorithm not in ("habc", "abc"):
+        return PathProblem.from_scenario(scenario, case, waypoints=waypoints, margin_m=margin)
+    routes = roadmap.distinct_routes(scenario, case, margin, count=settings.bees)
+    if settings.waypoints is None and routes:
+        waypoints = min(MAX_PROBLEM_WAYPOINTS, roadmap.waypoints_for(routes[0], margin, DEFAULT_WAYPOINTS))
+    guides = roadmap.initial_paths(routes, margin, waypoints) if routes else None
+    return PathProblem.from_scenario(scenario, case, waypoints=waypoints, margin_m=margin, guides=guides,
+                                     ellipse_edges=FINE_ELLIPSE_EDGES)
 
 
 def _tighten(scenario, problem, best: np.ndarray, margin: float, seed: int) -> tuple[np.ndarray, int]:
@@ -231,6 +264,18 @@ def _tighten(scenario, problem, best: np.ndarray, margin: float, seed: int) -> t
     if path_length_m(candidate) < path_length_m(path) and path_is_clear(scenario, candidate, margin):
         return candidate, used
     return path, used
+
+
+def _first_parameters(settings: PlannerSettings):
+    """The optimiser's parameters for the first run (None: the paper's, from bees and lp)."""
+    from . import abc, habc, lahc
+
+    if settings.paper or settings.algorithm == "lahc":
+        return None
+    bees = abc.ABCParameters(bees=settings.bees, keep_best=True)
+    if settings.algorithm == "abc":
+        return bees
+    return habc.HABCParameters(abc=bees, lp=settings.lp, lahc=lahc.LAHCParameters(patience=GUIDED_LAHC_PATIENCE))
 
 
 def _restart_parameters(settings: PlannerSettings):

@@ -48,7 +48,8 @@ those whose cheap bound (1 + E_sampled) * L still does (the others are rejected 
 other terms; the bounds are exact lower bounds in floating point, so the choices are the same). The kernels repeat the float operations of the numpy functions, and the tests check
 that both agree.
 
-DEFAULT_WAYPOINTS, chosen by experiment (HABC, paper settings, plan() with the shortcut pass,
+DEFAULT_WAYPOINTS (the paper mode's count, and the least plan() uses otherwise, see
+roadmap.waypoints_for), chosen by experiment (HABC, paper settings, plan() with the shortcut pass,
 margin 0.2 m, 11 paper cases; excess = mean length over the exact optimum): 4 waypoints cannot
 follow the paths into the U block's cavity (cases 7, 8, 10: 12, 24, 9 % excess over 10 seeds),
 6 still 4-8 %; with 40 LAHC iterations per refinement 8 and 10 waypoints reach a worst case of
@@ -70,11 +71,14 @@ from ..errors import InputError
 from ..scenario import Case, Obstacle, Scenario, inflation_reach_m
 
 DEFAULT_WAYPOINTS = 10
+MAX_PROBLEM_WAYPOINTS = 64
 SAMPLES_PER_SEGMENT = 8
 RASTER_CELL_M = 0.02
 MAX_RASTER_CELLS = 2_000_000  # larger maps get coarser cells (16 MB at most)
 CLEARANCE_EPSILON_M = 1e-3
-ELLIPSE_EDGES = 16  # edges of the polygon that stands for an ellipse in the exact term
+ELLIPSE_EDGES = 16  # edges of the polygon that stands for an ellipse in the exact term (paper mode)
+FINE_ELLIPSE_EDGES = 48  # the same outside paper mode: within 0.2 % of the ellipse, so paths along
+# the exact optimum (roadmap.py seeds them) are not taken for crossings
 
 
 # --------------------------------------------------------------------------- Eq. (6) and (7)
@@ -113,7 +117,9 @@ class ObstacleArrays:
     cap_re: np.ndarray  # r * |e|
     cap_nxt: np.ndarray
     cap_weight: np.ndarray  # k / rho of the owning obstacle
-    cap_box: np.ndarray  # (C, 4) x min, x max, y min, y max of each capsule (grown by its radius)
+    cap_box: np.ndarray  # (C, 8) x min, x max, y min, y max of each capsule (grown by its radius),
+    # then the same of the union of its obstacle's capsules
+    cap_end: np.ndarray  # (C,) one past the last capsule of the capsule's obstacle
     raster: np.ndarray  # flat (nx * ny): sum of k/d of the inflated obstacles containing each cell centre
     raster_origin: complex  # centre of cell (0, 0) minus half a cell, so truncation finds the nearest cell
     raster_ny: int
@@ -122,11 +128,12 @@ class ObstacleArrays:
 
 @lru_cache(maxsize=32)
 def prepare_obstacles(obstacles: tuple[Obstacle, ...], margin_m: float, lower: tuple[float, float],
-                      upper: tuple[float, float], cell_m: float = RASTER_CELL_M) -> ObstacleArrays:
+                      upper: tuple[float, float], cell_m: float = RASTER_CELL_M,
+                      ellipse_edges: int = ELLIPSE_EDGES) -> ObstacleArrays:
     """The arrays the cost reads, built once per (obstacles, margin, bounds) and cached."""
     grow = inflation_reach_m(margin_m) + CLEARANCE_EPSILON_M  # covers Obstacle.inflated(margin_m)
-    cap_a, cap_e, cap_r, cap_nxt, cap_w = [], [], [], [], []
-    for obstacle in obstacles:
+    cap_a, cap_e, cap_r, cap_nxt, cap_w, cap_owner = [], [], [], [], [], []
+    for index, obstacle in enumerate(obstacles):
         if obstacle.kind == "circle":
             centre = complex(*obstacle.center)
             ring = np.asarray(obstacle.geometry.exterior.coords)
@@ -134,7 +141,7 @@ def prepare_obstacles(obstacles: tuple[Obstacle, ...], margin_m: float, lower: t
             rings = [np.array([centre])]
             radii = [radius + grow]
         elif obstacle.kind == "ellipse":
-            rings = [_ellipse_ring(obstacle)]
+            rings = [_ellipse_ring(obstacle, ellipse_edges)]
             radii = [grow]
         else:
             geometry = obstacle.geometry
@@ -149,21 +156,36 @@ def prepare_obstacles(obstacles: tuple[Obstacle, ...], margin_m: float, lower: t
             cap_r.extend([r] * len(z))
             cap_nxt.extend(first + (np.arange(len(z)) + 1) % len(z))
             cap_w.extend([obstacle.k / rho] * len(z))
+            cap_owner.extend([index] * len(z))
     e = np.asarray(cap_e, dtype=complex)
     r = np.asarray(cap_r, dtype=float)
     raster, origin, ny, cell_m = _rasterise(obstacles, margin_m, lower, upper, cell_m)
     return ObstacleArrays(
         cap_a=np.asarray(cap_a, dtype=complex), cap_e=e, cap_conj_e=np.conj(e), cap_e2=np.abs(e) ** 2,
         cap_r=r, cap_re=r * np.abs(e), cap_nxt=np.asarray(cap_nxt, dtype=np.intp),
-        cap_weight=np.asarray(cap_w, dtype=float), cap_box=_capsule_boxes(np.asarray(cap_a, dtype=complex), e, r),
+        cap_weight=np.asarray(cap_w, dtype=float),
+        cap_box=_capsule_boxes(np.asarray(cap_a, dtype=complex), e, r, np.asarray(cap_owner, dtype=np.intp)),
+        cap_end=_group_ends(np.asarray(cap_owner, dtype=np.intp)),
         raster=raster, raster_origin=origin, raster_ny=ny, inv_cell=1.0 / cell_m,
     )
 
 
-def _capsule_boxes(a: np.ndarray, e: np.ndarray, r: np.ndarray) -> np.ndarray:
+def _capsule_boxes(a: np.ndarray, e: np.ndarray, r: np.ndarray, owner: np.ndarray) -> np.ndarray:
+    """Each capsule's box, then its obstacle's (the union of the boxes of its capsules)."""
     b = a + e
-    return np.column_stack([np.minimum(a.real, b.real) - r, np.maximum(a.real, b.real) + r,
-                            np.minimum(a.imag, b.imag) - r, np.maximum(a.imag, b.imag) + r])
+    box = np.column_stack([np.minimum(a.real, b.real) - r, np.maximum(a.real, b.real) + r,
+                           np.minimum(a.imag, b.imag) - r, np.maximum(a.imag, b.imag) + r])
+    group = box.copy()
+    for k in np.unique(owner):
+        mine = owner == k
+        group[mine] = [box[mine, 0].min(), box[mine, 1].max(), box[mine, 2].min(), box[mine, 3].max()]
+    return np.hstack([box, group]).reshape(len(a), 8)
+
+
+def _group_ends(owner: np.ndarray) -> np.ndarray:
+    """For each capsule, one past the last capsule of the same obstacle (capsules are grouped)."""
+    ends = np.append(np.flatnonzero(np.diff(owner)) + 1, len(owner)).astype(np.intp)
+    return ends[np.searchsorted(ends, np.arange(len(owner)), side="right")]
 
 
 def _ring(coords) -> np.ndarray:
@@ -172,8 +194,8 @@ def _ring(coords) -> np.ndarray:
     return z[:-1] if z[0] == z[-1] else z
 
 
-def _ellipse_ring(obstacle: Obstacle) -> np.ndarray:
-    """ELLIPSE_EDGES-gon circumscribing the ellipse, scaled to hold the scenario's stored polygon too."""
+def _ellipse_ring(obstacle: Obstacle, edges: int) -> np.ndarray:
+    """The ``edges``-gon circumscribing the ellipse, scaled to hold the scenario's stored polygon too."""
     a, b = obstacle.semi_axes_m
     angle = math.radians(obstacle.angle_deg)
     turn = complex(math.cos(angle), math.sin(angle))
@@ -181,8 +203,8 @@ def _ellipse_ring(obstacle: Obstacle) -> np.ndarray:
     stored = _ring(obstacle.geometry.exterior.coords)
     local = (stored - centre) * turn.conjugate()
     scale = max(1.0, float(np.max(np.hypot(local.real / a, local.imag / b))))
-    t = 2.0 * math.pi * (np.arange(ELLIPSE_EDGES) + 0.5) / ELLIPSE_EDGES  # edges tangent at the tips
-    grow = scale / math.cos(math.pi / ELLIPSE_EDGES)
+    t = 2.0 * math.pi * (np.arange(edges) + 0.5) / edges  # edges tangent at the tips
+    grow = scale / math.cos(math.pi / edges)
     return centre + turn * (grow * a * np.cos(t) + 1j * grow * b * np.sin(t))
 
 
@@ -285,7 +307,7 @@ def _sampled_one(a, b, raster, origin, inv_cell, ny, t):
 
 
 @_kernel
-def _crossing_one(p, q, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box):
+def _crossing_one(p, q, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end):
     """Exact term of one segment p -> q (the tests of PathProblem.segment_crossing)."""
     d = q - p
     dc = d.conjugate()
@@ -294,8 +316,13 @@ def _crossing_one(p, q, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_w
     total = 0.0
     x0, x1 = min(p.real, q.real), max(p.real, q.real)
     y0, y1 = min(p.imag, q.imag), max(p.imag, q.imag)
-    for c in range(cap_a.shape[0]):
+    c = 0
+    while c < cap_a.shape[0]:
+        if x1 < cap_box[c, 4] or x0 > cap_box[c, 5] or y1 < cap_box[c, 6] or y0 > cap_box[c, 7]:
+            c = cap_end[c]  # apart from the whole obstacle: none of its capsules is hit
+            continue
         if x1 < cap_box[c, 0] or x0 > cap_box[c, 1] or y1 < cap_box[c, 2] or y0 > cap_box[c, 3]:
+            c += 1
             continue  # the boxes are apart: no hit
         r = cap_r[c]
         wp = p - cap_a[c]
@@ -314,12 +341,13 @@ def _crossing_one(p, q, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_w
                 hit = x.imag * x_next.imag < 0.0 and ep.imag * eq.imag < 0.0
         if hit:
             total += cap_weight[c]
+        c += 1
     return total
 
 
 @_kernel
 def _move_one(z, seg_length, seg_penalty, length, penalty, r, w, b, bound, pen_bound, raster, origin,
-              inv_cell, ny, t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box):
+              inv_cell, ny, t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end):
     """Source r with waypoint w moved to b: (cost, length, penalty, l1, l2, p1, p2). Lazily: the
     sampled term only if the new length (with the penalty of the other segments) could beat
     ``bound`` or a penalty could be <= ``pen_bound``, the exact term only if the cheap bound beats
@@ -340,8 +368,8 @@ def _move_one(z, seg_length, seg_penalty, length, penalty, r, w, b, bound, pen_b
     pen = penalty[r] + ((s1 - seg_penalty[r, w]) + (s2 - seg_penalty[r, w + 1]))
     cost = (1.0 + pen) * total_l
     if cost < bound or pen <= pen_bound:
-        x1 = _crossing_one(a, b, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box)
-        x2 = _crossing_one(b, e, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box)
+        x1 = _crossing_one(a, b, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end)
+        x2 = _crossing_one(b, e, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end)
         s1 += x1
         s2 += x2
         pen += x1 + x2
@@ -352,7 +380,7 @@ def _move_one(z, seg_length, seg_penalty, length, penalty, r, w, b, bound, pen_b
 @_kernel
 def _greedy_kernel(z, seg_length, seg_penalty, length, penalty, cost, rows, dims, partners, phi,
                    trials, feasibility_first, lo, hi, raster, origin, inv_cell, ny, t, cap_a,
-                   cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box):
+                   cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end):
     """ABC search with greedy selection (abc.py, Eq. 5 / 8), bee after bee in the given order, in
     place: bee c moves coordinate dims[c] of source rows[c] by phi[c] times its difference to source
     partners[c], keeps the move if it costs less (``feasibility_first``: if its penalty E is lower,
@@ -375,7 +403,7 @@ def _greedy_kernel(z, seg_length, seg_penalty, length, penalty, cost, rows, dims
             bound, pen_bound = cost[r], -1.0
         new_cost, total_l, pen, l1, l2, s1, s2 = _move_one(
             z, seg_length, seg_penalty, length, penalty, r, w, moved, bound, pen_bound, raster, origin,
-            inv_cell, ny, t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box)
+            inv_cell, ny, t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end)
         if feasibility_first:
             better = pen < penalty[r] or (pen == penalty[r] and total_l < length[r])
         else:
@@ -423,7 +451,7 @@ def _pairwise_sum(a):
 @_kernel
 def _bee_phase(u, rows, dimension, z, seg_length, seg_penalty, length, penalty, cost, trials,
                feasibility_first, lo, hi, raster, origin, inv_cell, ny, t, cap_a, cap_conj_e, cap_e2,
-               cap_r, cap_re, cap_nxt, cap_weight, cap_box):
+               cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end):
     """One ABC search phase (abc.py) for the bees visiting sources ``rows`` in order: a random
     dimension, a random partner k != i and phi ~ U(-1, 1) each, from the uniforms ``u`` (3, bees)."""
     sn = cost.shape[0]
@@ -437,20 +465,20 @@ def _bee_phase(u, rows, dimension, z, seg_length, seg_penalty, length, penalty, 
         phi[c] = 2.0 * u[2, c] - 1.0
     _greedy_kernel(z, seg_length, seg_penalty, length, penalty, cost, rows, dims, partners, phi, trials,
                    feasibility_first, lo, hi, raster, origin, inv_cell, ny, t, cap_a, cap_conj_e, cap_e2,
-                   cap_r, cap_re, cap_nxt, cap_weight, cap_box)
+                   cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end)
 
 
 @_kernel
 def _abc_cycle_kernel(u, dimension, z, seg_length, seg_penalty, length, penalty, cost, trials,
                       feasibility_first, lo, hi, raster, origin, inv_cell, ny, t, cap_a, cap_conj_e,
-                      cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box):
+                      cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end):
     """The employed and onlooker phases of one ABC cycle (abc.py) with the 7 x sources uniforms
     ``u``, used in the order the phases drew them (3 x sn, sn, 3 x sn); returns (cheapest source,
     source with most trials)."""
     sn = cost.shape[0]
     _bee_phase(u[:3 * sn].reshape((3, sn)), np.arange(sn), dimension, z, seg_length, seg_penalty, length, penalty, cost, trials,
                feasibility_first, lo, hi, raster, origin, inv_cell, ny, t, cap_a, cap_conj_e, cap_e2,
-               cap_r, cap_re, cap_nxt, cap_weight, cap_box)
+               cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end)
     fit = np.empty(sn)  # Eq. (6), as fitness()
     for i in range(sn):
         fit[i] = 1.0 / (1.0 + cost[i]) if cost[i] >= 0.0 else 1.0 + abs(cost[i])
@@ -459,14 +487,14 @@ def _abc_cycle_kernel(u, dimension, z, seg_length, seg_penalty, length, penalty,
     rows = np.minimum(np.searchsorted(cumulative, draw), sn - 1)  # Eq. (8), roulette
     _bee_phase(u[4 * sn:].reshape((3, sn)), rows, dimension, z, seg_length, seg_penalty, length, penalty, cost, trials,
                feasibility_first, lo, hi, raster, origin, inv_cell, ny, t, cap_a, cap_conj_e, cap_e2,
-               cap_r, cap_re, cap_nxt, cap_weight, cap_box)
+               cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end)
     return np.argmin(cost), np.argmax(trials)
 
 
 @_kernel
 def _lahc_kernel(z, seg_length, seg_penalty, length, penalty, cost, history, iteration, waypoint,
                  pull, fraction, step, lo, hi, best_z, best_cost, patience, raster, origin, inv_cell, ny, t,
-                 cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box):
+                 cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end):
     """Late acceptance hill climbing (lahc.py, Algorithm 1) on the one-row path z, in place, for
     waypoint.shape[0] iterations of waypoint.shape[1] neighbours each, or until ``patience``
     iterations in a row have not improved X*; returns (best_cost, iteration, iterations run)."""
@@ -499,7 +527,7 @@ def _lahc_kernel(z, seg_length, seg_penalty, length, penalty, cost, history, ite
             # prunes more of the scoring and chooses the same neighbour.
             c, total_l, pen, l1, l2, s1, s2 = _move_one(
                 z, seg_length, seg_penalty, length, penalty, 0, w, moved, min(bound, chosen_cost), -1.0, raster,
-                origin, inv_cell, ny, t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box)
+                origin, inv_cell, ny, t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end)
             if c < chosen_cost:
                 chosen_cost = c
                 chosen = (total_l, pen, l1, l2, s1, s2)
@@ -529,9 +557,10 @@ class PathProblem:
     """Start, goal, bounds and prepared obstacles; scores whole colonies (n x dimension) at once."""
 
     def __init__(self, start, goal, lower, upper, waypoints: int, obstacles: ObstacleArrays,
-                 samples_per_segment: int = SAMPLES_PER_SEGMENT):
-        if isinstance(waypoints, bool) or not isinstance(waypoints, (int, np.integer)) or not 1 <= waypoints <= 64:
-            raise InputError(f"waypoints must be an integer in 1..64, got {waypoints!r}")
+                 samples_per_segment: int = SAMPLES_PER_SEGMENT, guides: np.ndarray | None = None):
+        if (isinstance(waypoints, bool) or not isinstance(waypoints, (int, np.integer))
+                or not 1 <= waypoints <= MAX_PROBLEM_WAYPOINTS):
+            raise InputError(f"waypoints must be an integer in 1..{MAX_PROBLEM_WAYPOINTS}, got {waypoints!r}")
         if not isinstance(samples_per_segment, (int, np.integer)) or not 1 <= samples_per_segment <= 1000:
             raise InputError(f"samples_per_segment must be an integer in 1..1000, got {samples_per_segment!r}")
         self.start = np.asarray(start, dtype=float)
@@ -546,11 +575,15 @@ class PathProblem:
         self._zlo = complex(*self.lower[:2])
         self._zhi = complex(*self.upper[:2])
         self._t = np.arange(samples_per_segment) / samples_per_segment
+        # Initial decision vectors on distinct ways around the obstacles (roadmap.py), best first;
+        # the optimisers may start part of their population there.
+        self.guides = self.clip(np.zeros((0, self.dimension)) if guides is None
+                                else np.asarray(guides, dtype=float).reshape(-1, self.dimension))
 
     @classmethod
     def from_scenario(cls, scenario: Scenario, case: Case, *, waypoints: int = DEFAULT_WAYPOINTS,
-                      margin_m: float | None = None,
-                      samples_per_segment: int = SAMPLES_PER_SEGMENT) -> "PathProblem":
+                      margin_m: float | None = None, samples_per_segment: int = SAMPLES_PER_SEGMENT,
+                      guides: np.ndarray | None = None, ellipse_edges: int = ELLIPSE_EDGES) -> "PathProblem":
         """The problem of one case; ``margin_m`` None means the scenario's margin."""
         margin = scenario.margin_m if margin_m is None else margin_m
         if (isinstance(margin, bool) or not isinstance(margin, (int, float))
@@ -558,8 +591,9 @@ class PathProblem:
             raise InputError(f"margin_m must be a finite number >= 0, got {margin_m!r}")
         lower = (float(scenario.bounds_min[0]), float(scenario.bounds_min[1]))
         upper = (float(scenario.bounds_max[0]), float(scenario.bounds_max[1]))
-        arrays = prepare_obstacles(tuple(scenario.obstacles), float(margin), lower, upper)
-        return cls(case.start, case.goal, lower, upper, waypoints, arrays, samples_per_segment)
+        arrays = prepare_obstacles(tuple(scenario.obstacles), float(margin), lower, upper,
+                                   ellipse_edges=ellipse_edges)
+        return cls(case.start, case.goal, lower, upper, waypoints, arrays, samples_per_segment, guides)
 
     # ---------------------------------------------------------------- decoding
 
@@ -665,7 +699,7 @@ class PathProblem:
                               feasibility_first, self._zlo,
                               self._zhi, o.raster, o.raster_origin, o.inv_cell, o.raster_ny, self._t,
                               o.cap_a, o.cap_conj_e, o.cap_e2, o.cap_r, o.cap_re, o.cap_nxt, o.cap_weight,
-                              o.cap_box)
+                              o.cap_box, o.cap_end)
 
     def abc_cycle(self, colony: Scored, trials: np.ndarray, rng: np.random.Generator,
                   feasibility_first: bool = False) -> tuple[int, int]:
@@ -679,7 +713,7 @@ class PathProblem:
                                        colony.length, colony.penalty, colony.cost, trials, feasibility_first,
                                        self._zlo, self._zhi, o.raster, o.raster_origin, o.inv_cell,
                                        o.raster_ny, self._t, o.cap_a, o.cap_conj_e, o.cap_e2, o.cap_r,
-                                       o.cap_re, o.cap_nxt, o.cap_weight, o.cap_box)
+                                       o.cap_re, o.cap_nxt, o.cap_weight, o.cap_box, o.cap_end)
         return int(best), int(most)
 
     def late_acceptance(self, current: Scored, history: np.ndarray, iteration: int, waypoint: np.ndarray,
@@ -694,7 +728,7 @@ class PathProblem:
                             step, self._zlo, self._zhi, best_z, best_cost, patience, o.raster,
                             o.raster_origin,
                             o.inv_cell, o.raster_ny, self._t, o.cap_a, o.cap_conj_e, o.cap_e2, o.cap_r,
-                            o.cap_re, o.cap_nxt, o.cap_weight, o.cap_box)
+                            o.cap_re, o.cap_nxt, o.cap_weight, o.cap_box, o.cap_end)
 
     # ---------------------------------------------------------------- initial colonies
 

@@ -156,11 +156,13 @@ def test_unknown_case_is_bad_input(paper):
 
 @pytest.mark.parametrize("algorithm", ["habc", "abc", "lahc"])
 def test_same_seed_same_path(paper, algorithm):
-    settings = PlannerSettings(algorithm=algorithm, cycles=60)
-    first = plan(paper, "case2", settings, seed=5)
-    again = plan(paper, "case2", settings, seed=5)
-    assert first.waypoints == again.waypoints and first.convergence == again.convergence
-    assert first.seed == 5 and len(first.convergence) == 60
+    for settings in (PlannerSettings(algorithm=algorithm, cycles=60),
+                     PlannerSettings(algorithm=algorithm, cycles=60, paper=True)):
+        first = plan(paper, "case2", settings, seed=5)
+        again = plan(paper, "case2", settings, seed=5)
+        assert first.waypoints == again.waypoints and first.convergence == again.convergence
+        assert first.seed == 5 and len(first.convergence) == 60
+    # (a guided colony may keep its seeded best for 60 cycles whatever the seed; a random one not)
     assert plan(paper, "case2", settings, seed=6).convergence != first.convergence
 
 
@@ -204,7 +206,8 @@ def slalom():
 
 
 def test_restart_runs_from_spawned_seeds_until_clear(slalom, monkeypatch):
-    # zigzag seed 1: the first (paper) run leaves a wall crossed; the restarts find a clear path.
+    # zigzag seed 1: the first run of the paper's optimiser leaves a wall crossed; the restarts
+    # find a clear path.
     calls = []
     real = plan_module._restart_parameters
 
@@ -212,21 +215,21 @@ def test_restart_runs_from_spawned_seeds_until_clear(slalom, monkeypatch):
         calls.append(settings)
         return real(settings)
     monkeypatch.setattr(plan_module, "_restart_parameters", spy)
-    result = plan(slalom, "zigzag", PlannerSettings(), seed=1)
+    result = plan(slalom, "zigzag", PlannerSettings(paper=True), seed=1)
     assert result.feasible and result.restarts == len(calls) >= 1
     assert path_is_clear(slalom, result.waypoints, slalom.margin_m)
-    again = plan(slalom, "zigzag", PlannerSettings(), seed=1)
+    again = plan(slalom, "zigzag", PlannerSettings(paper=True), seed=1)
     assert again.waypoints == result.waypoints and again.restarts == result.restarts
     assert again.to_json()["restarts"] == result.restarts
 
 
 def test_without_restarts_an_unclear_path_is_reported(slalom):
-    result = plan(slalom, "zigzag", PlannerSettings(restarts=0), seed=1)
+    result = plan(slalom, "zigzag", PlannerSettings(restarts=0, paper=True), seed=1)
     assert not result.feasible and result.restarts == 0 and "touches obstacle" in result.reason
 
 
 def test_restarts_are_bounded_and_said(slalom):
-    result = plan(slalom, "zigzag", PlannerSettings(cycles=2, restarts=3), seed=1)
+    result = plan(slalom, "zigzag", PlannerSettings(cycles=2, restarts=3, paper=True), seed=1)
     assert not result.feasible and result.restarts == 3
     assert result.reason.endswith("(after 4 runs: the first and 3 restarts)")
     assert len(result.convergence) == 2
@@ -283,8 +286,8 @@ def test_tightening_keeps_only_a_clear_shorter_path(open_square, monkeypatch):
 
 def test_shortcut_of_the_raw_plan_is_the_plan_with_restarts_too(slalom):
     # the bench derives its shortcut rows this way (tightening is part of a restart run)
-    raw = plan(slalom, "zigzag", PlannerSettings(shortcut=False), seed=1)
-    full = plan(slalom, "zigzag", PlannerSettings(), seed=1)
+    raw = plan(slalom, "zigzag", PlannerSettings(shortcut=False, paper=True), seed=1)
+    full = plan(slalom, "zigzag", PlannerSettings(paper=True), seed=1)
     assert raw.restarts == full.restarts >= 1 and raw.feasible
     assert tuple(map(tuple, shortcut_path(slalom, raw.waypoints, slalom.margin_m))) == full.waypoints
     assert full.unshortened_length_m == raw.length_m
@@ -327,3 +330,47 @@ def test_connectivity_is_exact_free_space(split):
     assert not connected(split, split.case("across"), 0.3)
     assert connected(split, split.case("across"), 0.1)
     assert connected(split, split.case("same-side"), 0.3)
+
+
+# ------------------------------------------------------------------ paper mode and the guided default
+
+def test_paper_mode_reproduces_the_plans_from_before_it_existed():
+    """Reference plans written by the commit before the paper mode (and the speed-ups): the same
+    seeds must give the same waypoints, cost history end, evaluations and restarts."""
+    import json
+    from pathlib import Path
+
+    reference = json.loads((Path(__file__).parent / "data" / "paper_mode_reference.json").read_text())
+    for run in reference["runs"]:
+        scenario = load_scenario(bundled_scenarios()[run["scenario"]])
+        settings = PlannerSettings(algorithm=run["algorithm"], margin_m=run["margin_m"], shortcut=False, paper=True)
+        result = plan(scenario, run["case"], settings, seed=run["seed"])
+        assert [list(w) for w in result.waypoints] == run["waypoints"], run["case"]
+        assert result.convergence[-1] == run["final_cost"]
+        assert (result.evaluations, result.restarts) == (run["evaluations"], run["restarts"])
+
+
+def test_default_mode_starts_from_the_roadmap_and_sizes_the_waypoints(slalom, monkeypatch):
+    from habc_mission.planning import roadmap
+
+    calls = []
+    real = roadmap.distinct_routes
+
+    def spy(*args, **kwargs):
+        calls.append(args)
+        return real(*args, **kwargs)
+    monkeypatch.setattr(roadmap, "distinct_routes", spy)
+    guided = plan(slalom, "zigzag", PlannerSettings(shortcut=False), seed=1)
+    assert len(calls) == 1 and guided.feasible and guided.restarts == 0
+    route = real(slalom, slalom.case("zigzag"), slalom.margin_m, 1)[0]
+    assert len(guided.waypoints) - 2 == roadmap.waypoints_for(route, slalom.margin_m, plan_module_default_waypoints())
+    calls.clear()
+    paper_run = plan(slalom, "zigzag", PlannerSettings(shortcut=False, paper=True), seed=1)
+    assert not calls and len(paper_run.waypoints) == 2 + plan_module_default_waypoints()
+    fixed = plan(slalom, "zigzag", PlannerSettings(shortcut=False, waypoints=13, cycles=20), seed=1)
+    assert len(fixed.waypoints) == 15  # an explicit count wins
+
+
+def test_paper_setting_is_validated():
+    with pytest.raises(InputError, match="paper must be True or False"):
+        PlannerSettings(paper="yes")
