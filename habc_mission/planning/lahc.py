@@ -80,17 +80,16 @@ def iterate(state: LAHCState, iterations: int) -> LAHCState:
     loop itself runs compiled (PathProblem.late_acceptance)."""
     problem, rng, p = state.problem, state.rng, state.parameters
     b = p.neighbours
-    w = (rng.random((iterations, b)) * problem.waypoints).astype(np.intp)
-    u = rng.random((2, iterations, b))
-    # 0: Gaussian step; pull moves: 1 towards the neighbours' midpoint (half of them), 2 / 3 slide
-    # towards the previous / next point (a quarter each)
-    pull = np.where(u[0] < p.pull, 1 + (u[1] >= 0.5) + (u[1] >= 0.75), 0).astype(np.int8)
+    # Per move: the waypoint (u[0]); a pull move (u[1] < pull) goes towards the neighbours'
+    # midpoint for half of them (u[2] < 0.5), else slides towards the previous / next point (a
+    # quarter each); the kernel reads them, so only the draws happen here.
+    u = rng.random((3, iterations, b))
     fraction = np.exp(rng.uniform(math.log(1e-3), 0.0, (iterations, b)))
     scale = np.exp(rng.uniform(math.log(p.step_min_m), math.log(p.step_max_m), (iterations, b)))
-    step = scale * (rng.standard_normal((iterations, b)) + 1j * rng.standard_normal((iterations, b)))
+    normal = rng.standard_normal((2, iterations, b))
     state.best_cost, state.iteration, done = problem.late_acceptance(
-        state.current, state.costs, state.iteration, w, pull, fraction, step, state.best_z, state.best_cost,
-        p.patience)
+        state.current, state.costs, state.iteration, u, p.pull, fraction, scale, normal, state.best_z,
+        state.best_cost, p.patience)
     state.evaluations += done * b
     return state
 

@@ -244,9 +244,10 @@ def _problem(scenario, case, settings: PlannerSettings, margin: float):
     if settings.paper or settings.algorithm not in ("habc", "abc"):
         return PathProblem.from_scenario(scenario, case, waypoints=waypoints, margin_m=margin)
     routes = roadmap.distinct_routes(scenario, case, margin, count=settings.bees)
-    if settings.waypoints is None and routes:
-        waypoints = min(MAX_PROBLEM_WAYPOINTS, roadmap.waypoints_for(routes[0], margin, DEFAULT_WAYPOINTS))
-    guides = roadmap.initial_paths(routes, margin, waypoints) if routes else None
+    guides = roadmap.initial_paths(routes, margin, settings.waypoints, at_least=DEFAULT_WAYPOINTS,
+                                   most=MAX_PROBLEM_WAYPOINTS) if routes else None
+    if guides is not None:
+        waypoints = guides.shape[1] // 2
     return PathProblem.from_scenario(scenario, case, waypoints=waypoints, margin_m=margin, guides=guides,
                                      ellipse_edges=FINE_ELLIPSE_EDGES)
 

@@ -492,16 +492,19 @@ def _abc_cycle_kernel(u, dimension, z, seg_length, seg_penalty, length, penalty,
 
 
 @_kernel
-def _lahc_kernel(z, seg_length, seg_penalty, length, penalty, cost, history, iteration, waypoint,
-                 pull, fraction, step, lo, hi, best_z, best_cost, patience, raster, origin, inv_cell, ny, t,
-                 cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end):
+def _lahc_kernel(z, seg_length, seg_penalty, length, penalty, cost, history, iteration, u, pull_share,
+                 fraction, scale, normal, lo, hi, best_z, best_cost, patience, raster, origin, inv_cell,
+                 ny, t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end):
     """Late acceptance hill climbing (lahc.py, Algorithm 1) on the one-row path z, in place, for
-    waypoint.shape[0] iterations of waypoint.shape[1] neighbours each, or until ``patience``
-    iterations in a row have not improved X*; returns (best_cost, iteration, iterations run)."""
+    u.shape[1] iterations of u.shape[2] neighbours each, or until ``patience`` iterations in a row
+    have not improved X*; returns (best_cost, iteration, iterations run). Neighbour (i, b) moves
+    waypoint int(u[0, i, b] * waypoints); with probability ``pull_share`` (u[1]) a pull or slide
+    (u[2]) by ``fraction``, else a step of ``scale`` times the Gaussian pair ``normal[:, i, b]``."""
     n_hist = history.shape[0]
+    waypoints = z.shape[1] - 2
     since = 0
     done = 0
-    for i in range(waypoint.shape[0]):
+    for i in range(u.shape[1]):
         if since >= patience:
             break
         v = iteration % n_hist
@@ -511,17 +514,18 @@ def _lahc_kernel(z, seg_length, seg_penalty, length, penalty, cost, history, ite
         chosen = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         chosen_w = -1
         chosen_point = 0j
-        for b in range(waypoint.shape[1]):
-            w = waypoint[i, b]
+        for b in range(u.shape[2]):
+            w = np.intp(u[0, i, b] * waypoints)
             here = z[0, w + 1]
-            if pull[i, b] == 1:  # towards the midpoint of the neighbours
+            kind = u[2, i, b]
+            if u[1, i, b] >= pull_share:  # a Gaussian step
+                moved = here + complex(scale[i, b] * normal[0, i, b], scale[i, b] * normal[1, i, b])
+            elif kind < 0.5:  # towards the midpoint of the neighbours
                 moved = here + fraction[i, b] * (0.5 * (z[0, w] + z[0, w + 2]) - here)
-            elif pull[i, b] == 2:  # slide towards the previous point
+            elif kind < 0.75:  # slide towards the previous point
                 moved = here + fraction[i, b] * (z[0, w] - here)
-            elif pull[i, b] == 3:  # slide towards the next point
+            else:  # slide towards the next point
                 moved = here + fraction[i, b] * (z[0, w + 2] - here)
-            else:
-                moved = here + step[i, b]
             moved = complex(min(max(moved.real, lo.real), hi.real), min(max(moved.imag, lo.imag), hi.imag))
             # Only a neighbour cheaper than the best so far can be chosen: a tighter bound
             # prunes more of the scoring and chooses the same neighbour.
@@ -716,16 +720,18 @@ class PathProblem:
                                        o.cap_re, o.cap_nxt, o.cap_weight, o.cap_box, o.cap_end)
         return int(best), int(most)
 
-    def late_acceptance(self, current: Scored, history: np.ndarray, iteration: int, waypoint: np.ndarray,
-                        pull: np.ndarray, fraction: np.ndarray, step: np.ndarray, best_z: np.ndarray,
-                        best_cost: float, patience: int) -> tuple[float, int, int]:
+    def late_acceptance(self, current: Scored, history: np.ndarray, iteration: int, u: np.ndarray,
+                        pull_share: float, fraction: np.ndarray, scale: np.ndarray, normal: np.ndarray,
+                        best_z: np.ndarray, best_cost: float, patience: int) -> tuple[float, int, int]:
         """Run LAHC iterations (see lahc.py) on the one-row ``current`` in place, with the random
-        moves drawn by the caller (iterations x neighbours each), stopping early after ``patience``
-        iterations without a new best; returns (best cost, iteration counter, iterations run)."""
+        numbers drawn by the caller (``u`` (3, iterations, neighbours) uniforms, ``fraction`` and
+        ``scale`` per move, ``normal`` (2, iterations, neighbours)), stopping early after
+        ``patience`` iterations without a new best; returns (best cost, iteration counter,
+        iterations run)."""
         o = self.obstacles
         return _lahc_kernel(current.z, current.seg_length, current.seg_penalty, current.length,
-                            current.penalty, current.cost, history, iteration, waypoint, pull, fraction,
-                            step, self._zlo, self._zhi, best_z, best_cost, patience, o.raster,
+                            current.penalty, current.cost, history, iteration, u, pull_share, fraction,
+                            scale, normal, self._zlo, self._zhi, best_z, best_cost, patience, o.raster,
                             o.raster_origin,
                             o.inv_cell, o.raster_ny, self._t, o.cap_a, o.cap_conj_e, o.cap_e2, o.cap_r,
                             o.cap_re, o.cap_nxt, o.cap_weight, o.cap_box, o.cap_end)

@@ -128,14 +128,15 @@ def bend_points(before: np.ndarray, vertices: np.ndarray, after: np.ndarray, cou
     side = -1.0 if turn > 0 else 1.0  # the outside of a left turn is on the right
     angles = a_in + turn * np.arange(count + 1) / count
     normals = side * np.column_stack([-np.sin(angles), np.cos(angles)])  # outward, per edge line
-    offsets = (vertices @ normals.T).max(axis=0) + OFFSET_M  # each line: normal . x = offset
-    points = []
-    for k in range(count):  # corner k: where edge lines k and k + 1 meet
-        a = normals[k:k + 2]
-        if abs(np.linalg.det(a)) < 1e-9:
-            points.append(vertices[len(vertices) // 2])
+    offsets = ((vertices @ normals.T).max(axis=0) + OFFSET_M).tolist()  # each line: normal . x = offset
+    (nx, ny), points = normals.T.tolist(), []
+    for k in range(count):  # corner k: where edge lines k and k + 1 meet (Cramer's rule)
+        det = nx[k] * ny[k + 1] - ny[k] * nx[k + 1]
+        if abs(det) < 1e-9:
+            points.append(vertices[len(vertices) // 2].tolist())
         else:
-            points.append(np.linalg.solve(a, offsets[k:k + 2]))
+            points.append([(offsets[k] * ny[k + 1] - ny[k] * offsets[k + 1]) / det,
+                           (nx[k] * offsets[k + 1] - offsets[k] * nx[k + 1]) / det])
     return np.array(points)
 
 
@@ -196,8 +197,15 @@ def resample(polyline: np.ndarray, waypoints: int) -> np.ndarray:
     return np.array(points).ravel()
 
 
-def initial_paths(routes: list[np.ndarray], margin_m: float, waypoints: int) -> np.ndarray:
-    """Each route as a decision vector of ``waypoints`` waypoints: (len(routes), 2 * waypoints)."""
-    rows = [resample(bend_polyline(r, margin_m, waypoints), waypoints) for r in routes]
+def initial_paths(routes: list[np.ndarray], margin_m: float, waypoints: int | None = None, *,
+                  at_least: int = 1, most: int = 64) -> np.ndarray:
+    """Each route as a decision vector: (len(routes), 2 * waypoints). ``waypoints`` None: what the
+    first route (the optimum) needs (:func:`waypoints_for`), within ``at_least`` .. ``most``."""
+    polylines = [bend_polyline(routes[0], margin_m)]
+    if waypoints is None:
+        waypoints = min(most, max(at_least, len(polylines[0]) - 2 + MIN_EXTRA_WAYPOINTS))
+    if len(polylines[0]) - 2 > waypoints:
+        polylines = [bend_polyline(routes[0], margin_m, waypoints)]
+    polylines += [bend_polyline(r, margin_m, waypoints) for r in routes[1:]]
+    rows = [resample(p, waypoints) for p in polylines]
     return np.array(rows).reshape(len(routes), 2 * waypoints)
-
