@@ -98,14 +98,15 @@ def bench(scenario, args) -> None:
 
 
 PLAN_TIMES = """
-import statistics, time
+import statistics, sys, time
 from habc_mission.planning.plan import PlannerSettings, plan
 from habc_mission.scenario import bundled_scenarios, load_scenario
 scenario = load_scenario(bundled_scenarios()["paper"])
-settings = PlannerSettings(bees=20, cycles=500, margin_m=0.0, shortcut=False, **EXTRA)
+extra = {"paper": True} if sys.argv[2] == "paper" else {}
+settings = PlannerSettings(bees=20, cycles=500, margin_m=0.0, shortcut=False, **extra)
 plan(scenario, "case1", settings, seed=0)  # load the compiled kernels
 wall, cpu = [], []
-for seed in range(5):
+for seed in range(int(sys.argv[1])):
     for case in scenario.cases:
         began, cpu_began = time.perf_counter(), time.process_time()
         plan(scenario, case.id, settings, seed=seed)
@@ -113,9 +114,13 @@ for seed in range(5):
         cpu.append(time.process_time() - cpu_began)
 print(statistics.median(wall or [0]), statistics.median(cpu or [0]))
 """
+HAS_PAPER_MODE = "from habc_mission.planning.plan import PlannerSettings as P; print('paper' in P.__dataclass_fields__)"
 
 
 def speed_against(revision: str, rounds: int) -> None:
+    """Median plan time and the paper experiment's wall time, REV's tree against this one, round
+    after round; a tree with a paper mode is measured in both modes (its default is REV's only
+    mode when REV has none)."""
     here = Path(__file__).resolve().parents[1]
     commit = subprocess.run(["git", "-C", str(here), "rev-parse", revision], check=True,
                             capture_output=True, text=True).stdout.strip()
@@ -124,41 +129,36 @@ def speed_against(revision: str, rounds: int) -> None:
         old.mkdir()
         archive = subprocess.run(["git", "-C", str(here), "archive", commit], check=True, capture_output=True)
         subprocess.run(["tar", "-x", "-C", str(old)], input=archive.stdout, check=True)
-    trees = {f"{revision} ({commit[:8]})": old, "this tree": here}
-    figures: dict[str, list[tuple[float, float, float]]] = {name: [] for name in trees}
-    for name, tree in trees.items():  # untimed: compile or load each tree's kernels
-        _in_tree(tree, ["-c", PLAN_TIMES.replace("range(5)", "range(0)")])
+    runs = []  # (label, tree, mode)
+    for name, tree in ((f"{revision} ({commit[:8]})", old), ("this tree", here)):
+        modes = ("default", "paper") if _run(tree, ["-c", HAS_PAPER_MODE]).strip() == "True" else ("default",)
+        runs += [(f"{name} {mode}", tree, mode) for mode in modes]
+    figures: dict[str, list[tuple[float, float, float]]] = {label: [] for label, _, _ in runs}
+    for _, tree, mode in runs:  # untimed: compile or load each tree's kernels
+        _run(tree, ["-c", PLAN_TIMES, "0", mode])
     for _ in range(rounds):
-        for name, tree in trees.items():
-            wall, cpu = map(float, _in_tree(tree, ["-c", PLAN_TIMES]).split())
+        for label, tree, mode in runs:
+            wall, cpu = map(float, _run(tree, ["-c", PLAN_TIMES, "5", mode]).split())
             with tempfile.TemporaryDirectory() as out:
                 began = time.perf_counter()
-                _in_tree(tree, ["-m", "habc_mission.cli", "bench", "--algorithms", "abc,habc",
-                                "--margin", "0", "--quiet", "--out", out])
+                _run(tree, ["-m", "habc_mission.cli", "bench", "--algorithms", "abc,habc", "--margin", "0",
+                            "--quiet", "--out", out] + (["--paper"] if mode == "paper" else []))
                 bench_s = time.perf_counter() - began
-            figures[name].append((wall, cpu, bench_s))
-            print(f"{name:24s} median plan {1e3 * wall:6.1f} ms (cpu {1e3 * cpu:6.1f} ms)  "
+            figures[label].append((wall, cpu, bench_s))
+            print(f"{label:30s} median plan {1e3 * wall:6.1f} ms (cpu {1e3 * cpu:6.1f} ms)  "
                   f"paper experiment {bench_s:5.1f} s wall", flush=True)
-    (old_name, old_rows), (new_name, new_rows) = figures.items()
-    for label, i in (("median plan wall", 0), ("median plan cpu", 1), ("paper experiment wall", 2)):
-        a = statistics.median(r[i] for r in old_rows)
-        b = statistics.median(r[i] for r in new_rows)
-        unit, scale = ("s", 1.0) if i == 2 else ("ms", 1e3)
-        print(f"{label:22s} {old_name}: {scale * a:7.1f} {unit}   this tree: {scale * b:7.1f} {unit}   "
-              f"ratio {b / a:.2f}")
-
-
-def _in_tree(tree: Path, arguments: list[str]) -> str:
-    """Run python with ``tree`` first on the path (stdout); EXTRA settings only where they exist."""
-    code = arguments[1] if arguments[0] == "-c" else None
-    if code is not None:
-        probe = "from habc_mission.planning.plan import PlannerSettings as P; print('paper' in P.__dataclass_fields__)"
-        has_paper = _run(tree, ["-c", probe]).strip() == "True"
-        arguments = ["-c", code.replace("**EXTRA", "**" + repr({"paper": True} if has_paper else {}))]
-    return _run(tree, arguments)
+    reference = figures[runs[0][0]]
+    print(f"medians over {rounds} round(s), ratios to {runs[0][0]}:")
+    for label, rows in figures.items():
+        cells = []
+        for i, unit, scale in ((0, "ms", 1e3), (1, "ms cpu", 1e3), (2, "s bench", 1.0)):
+            value = statistics.median(r[i] for r in rows)
+            cells.append(f"{scale * value:6.1f} {unit} ({value / statistics.median(r[i] for r in reference):.2f})")
+        print(f"  {label:30s} " + "   ".join(cells))
 
 
 def _run(tree: Path, arguments: list[str]) -> str:
+    """python ARGUMENTS with ``tree`` first on the path, in ``tree``; its stdout."""
     env = {**os.environ, "PYTHONPATH": str(tree)}
     return subprocess.run([sys.executable, *arguments], cwd=tree, env=env, check=True,
                           capture_output=True, text=True).stdout

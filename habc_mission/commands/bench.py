@@ -18,6 +18,10 @@ def register(subparsers) -> None:
                     "to DIR/results.csv as it finishes, then write DIR/summary.json, DIR/report.md "
                     "and DIR/figures/. Paper defaults: 11 cases, 30 runs, 20 bees, 500 cycles.")
     p.add_argument("--scenario", default="paper", help="bundled scenario name or a .toml file (default paper)")
+    p.add_argument("--maps", choices=("generated",), default=None,
+                   help="instead of --scenario: one seeded map of each generated kind (corridor maze, "
+                        "slalom, cluttered field, city grid; habc_mission.bench.generated), each "
+                        "into DIR/<map>, and DIR/generated.md with the ratios to the optimum"),
     p.add_argument("--cases", default="all", help="'all' or a comma list, e.g. case1,case3")
     p.add_argument("--runs", type=int, default=30, help="runs per case and algorithm (default 30)")
     p.add_argument("--algorithms", default="abc,habc,lahc",
@@ -120,12 +124,38 @@ def parse_sweep(values: list[str]) -> tuple[tuple[str, tuple], ...]:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.maps == "generated":
+        return run_generated(args)
+    outcome = run_one(args, load_bench_scenario(args.scenario), args.out)
+    print(f"{outcome.executed} runs executed, {outcome.rows} rows in {outcome.directory / 'results.csv'}, "
+          f"runs {outcome.wall_time_s:.1f} s, total {outcome.total_time_s:.1f} s; "
+          f"report: {outcome.directory / 'report.md'}")
+    return 0
+
+
+def run_generated(args: argparse.Namespace) -> int:
+    """The bench on each generated map (at its margin), then the table of ratios to the optimum."""
+    from ..bench.generated import generated_maps, ratio_table, render_table
+    from ..bench.store import ResultStore
+
+    table = []
+    for scenario in generated_maps(args.seed):
+        outcome = run_one(args, scenario, str(Path(args.out) / scenario.name), cases="all")
+        print(f"{scenario.name}: {outcome.executed} runs, {outcome.wall_time_s:.1f} s", flush=True)
+        table += ratio_table(ResultStore(outcome.directory).read_rows(), scenario.name)
+    text = render_table(table)
+    (Path(args.out) / "generated.md").write_text(text)
+    print(text, end="")
+    return 0
+
+
+def run_one(args: argparse.Namespace, scenario, out: str, cases: str | None = None):
+    """The bench of one scenario into ``out`` (``cases`` overrides --cases); its BenchOutcome."""
     from ..bench import BenchConfig, run_bench
 
-    scenario = load_bench_scenario(args.scenario)
     algorithms = tuple(a.strip() for a in args.algorithms.split(",") if a.strip())
     config = BenchConfig(
-        scenario=scenario, cases=parse_cases(args.cases, scenario), algorithms=algorithms,
+        scenario=scenario, cases=parse_cases(cases or args.cases, scenario), algorithms=algorithms,
         runs=args.runs, bees=args.bees, cycles=args.cycles, waypoints=args.waypoints, lp=args.lp,
         seed=args.seed, margins_m=parse_margins(args.margin, scenario),
         shortcuts={"on": (True,), "off": (False,), "both": (False, True)}[args.shortcut],
@@ -133,25 +163,23 @@ def run(args: argparse.Namespace) -> int:
         paper=args.paper)
     _check_settings(config)
     try:
-        outcome = run_bench(config, args.out, executor=args.executor, workers=args.workers,
+        outcome = run_bench(config, out, executor=args.executor, workers=args.workers,
                             scheduler=args.scheduler, resume=args.resume,
                             progress=not args.quiet and sys.stderr.isatty(),
                             command=_command_line(args), figures_enabled=not args.no_figures)
     except KeyboardInterrupt:
-        print(f"habc-mission bench: interrupted; finished runs are in {Path(args.out) / 'results.csv'}, "
+        print(f"habc-mission bench: interrupted; finished runs are in {Path(out) / 'results.csv'}, "
               "rerun the same command with --resume to complete it", file=sys.stderr)
         raise
     for note in outcome.notes:
         print(f"note: {note}", file=sys.stderr)
-    print(f"{outcome.executed} runs executed, {outcome.rows} rows in {outcome.directory / 'results.csv'}, "
-          f"runs {outcome.wall_time_s:.1f} s, total {outcome.total_time_s:.1f} s; "
-          f"report: {outcome.directory / 'report.md'}")
-    return 0
+    return outcome
 
 
 def _command_line(args: argparse.Namespace) -> str:
     """The invocation as a command a reader can rerun (options in canonical form)."""
-    parts = ["habc-mission", "bench", "--scenario", args.scenario, "--cases", args.cases,
+    where = ["--maps", args.maps] if args.maps else ["--scenario", args.scenario, "--cases", args.cases]
+    parts = ["habc-mission", "bench", *where,
              "--runs", str(args.runs), "--algorithms", args.algorithms, "--bees", str(args.bees),
              "--cycles", str(args.cycles), "--seed", str(args.seed), "--margin", *args.margin,
              "--shortcut", args.shortcut]
