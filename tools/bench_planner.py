@@ -2,7 +2,7 @@
 
     python tools/bench_planner.py --seeds 30 [--algorithm habc] [--margin 0.2]
         [--no-shortcut] [--waypoints N] [--cases case1,case2] [--scenario paper,warehouse,slalom|all]
-        [--restarts N]
+        [--restarts N] [--paper]
     python tools/bench_planner.py --speed-against REV [--rounds 3]
 
 ``--speed-against`` compares this tree with git revision REV (exported once with ``git archive``
@@ -46,6 +46,7 @@ def main() -> None:
     ap.add_argument("--cases", default="")
     ap.add_argument("--scenario", default="paper", help="comma-separated bundled names, or all")
     ap.add_argument("--restarts", type=int, default=None, help="default: PlannerSettings' default")
+    ap.add_argument("--paper", action="store_true", help="the paper's optimiser set-up (PlannerSettings.paper)")
     ap.add_argument("--speed-against", metavar="REV", default=None,
                     help="compare plan and bench times with git revision REV, side by side")
     ap.add_argument("--rounds", type=int, default=3, help="--speed-against: rounds per tree")
@@ -64,7 +65,7 @@ def bench(scenario, args) -> None:
     extra = {} if args.restarts is None else {"restarts": args.restarts}
     settings = PlannerSettings(algorithm=args.algorithm, bees=args.bees, cycles=args.cycles,
                                waypoints=args.waypoints, shortcut=not args.no_shortcut, margin_m=margin,
-                               **extra)
+                               paper=args.paper, **extra)
     cases = [c for c in scenario.cases if not args.cases or c.id in args.cases.split(",")]
     runtimes, cpu_times, excesses, feasible_total, runs = [], [], [], 0, 0
     for case in cases:

@@ -104,13 +104,10 @@ class ABC:
 
     def step(self, state: ABCState) -> ABCState:
         cheapest, most_trials = state.problem.abc_cycle(state.colony, state.trials, state.rng,
-                                                        self.parameters.selection == "feasibility")
+                                                        self.parameters.selection == "feasibility",
+                                                        self.parameters.keep_best)
         state.evaluations += 2 * self.parameters.bees  # employed bees and onlookers
         remember_best(state, cheapest)
-        if self.parameters.keep_best and most_trials == cheapest:
-            trials = state.trials.copy()
-            trials[cheapest] = -1
-            most_trials = int(np.argmax(trials))
         self.scout_phase(state, most_trials)
         return state
 

@@ -421,6 +421,42 @@ def _greedy_kernel(z, seg_length, seg_penalty, length, penalty, cost, rows, dims
 
 
 @_kernel
+def _spread_kernel(start, goal, u, used, normal, lo, hi):
+    """PathProblem.spread_colony from its draws: ``u`` (paths, vias, 2) uniforms for the via points,
+    ``used`` via points per path, ``normal`` (paths, waypoints, 2) for the jitter. The float
+    operations are those the numpy version did (a leg's length as sqrt(dx dx + dy dy), lengths
+    summed in order), so the paths are the same to the bit."""
+    count, vias, waypoints = u.shape[0], u.shape[1], normal.shape[1]
+    out = np.empty((count, waypoints, 2))
+    corners = np.empty((vias + 2, 2))
+    legs = np.empty(vias + 1)
+    along = np.empty(vias + 2)
+    for r in range(count):
+        corners[0] = start
+        corners[vias + 1] = goal
+        for k in range(vias):  # unused via points collapse onto the goal (zero-length legs)
+            for c in range(2):
+                corners[k + 1, c] = lo[c] + u[r, k, c] * (hi[c] - lo[c]) if k < used[r] else goal[c]
+        along[0] = 0.0
+        for k in range(vias + 1):
+            dx, dy = corners[k + 1, 0] - corners[k, 0], corners[k + 1, 1] - corners[k, 1]
+            legs[k] = np.sqrt(dx * dx + dy * dy)
+            along[k + 1] = along[k] + legs[k]
+        for i in range(waypoints):
+            s = ((i + 1) / (waypoints + 1)) * along[vias + 1]
+            leg = 0
+            for k in range(1, vias + 2):
+                leg += s >= along[k]
+            leg = min(leg, vias)
+            f = (s - along[leg]) / max(legs[leg], 1e-12)
+            for c in range(2):
+                point = corners[leg, c] + f * (corners[leg + 1, c] - corners[leg, c])
+                point = point + (0.01 * (hi[c] - lo[c])) * normal[r, i, c]
+                out[r, i, c] = min(max(point, lo[c]), hi[c])
+    return out
+
+
+@_kernel
 def _pairwise_sum(a):
     """numpy's sum of a contiguous float64 vector, bit for bit (its pairwise summation: eight
     partial sums over blocks of up to 128, halves above), so the compiled cycle reproduces the
@@ -470,11 +506,11 @@ def _bee_phase(u, rows, dimension, z, seg_length, seg_penalty, length, penalty, 
 
 @_kernel
 def _abc_cycle_kernel(u, dimension, z, seg_length, seg_penalty, length, penalty, cost, trials,
-                      feasibility_first, lo, hi, raster, origin, inv_cell, ny, t, cap_a, cap_conj_e,
+                      feasibility_first, keep_best, lo, hi, raster, origin, inv_cell, ny, t, cap_a, cap_conj_e,
                       cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end):
     """The employed and onlooker phases of one ABC cycle (abc.py) with the 7 x sources uniforms
     ``u``, used in the order the phases drew them (3 x sn, sn, 3 x sn); returns (cheapest source,
-    source with most trials)."""
+    source with most trials, the cheapest excepted with ``keep_best``; the first of equals)."""
     sn = cost.shape[0]
     _bee_phase(u[:3 * sn].reshape((3, sn)), np.arange(sn), dimension, z, seg_length, seg_penalty, length, penalty, cost, trials,
                feasibility_first, lo, hi, raster, origin, inv_cell, ny, t, cap_a, cap_conj_e, cap_e2,
@@ -488,7 +524,14 @@ def _abc_cycle_kernel(u, dimension, z, seg_length, seg_penalty, length, penalty,
     _bee_phase(u[4 * sn:].reshape((3, sn)), rows, dimension, z, seg_length, seg_penalty, length, penalty, cost, trials,
                feasibility_first, lo, hi, raster, origin, inv_cell, ny, t, cap_a, cap_conj_e, cap_e2,
                cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end)
-    return np.argmin(cost), np.argmax(trials)
+    cheapest = np.argmin(cost)
+    if not keep_best or sn < 2:
+        return cheapest, np.argmax(trials)
+    most, top = -1, -1
+    for i in range(sn):
+        if i != cheapest and trials[i] > top:
+            most, top = i, trials[i]
+    return cheapest, most
 
 
 @_kernel
@@ -706,16 +749,17 @@ class PathProblem:
                               o.cap_box, o.cap_end)
 
     def abc_cycle(self, colony: Scored, trials: np.ndarray, rng: np.random.Generator,
-                  feasibility_first: bool = False) -> tuple[int, int]:
+                  feasibility_first: bool = False, keep_best: bool = False) -> tuple[int, int]:
         """ABC's employed and onlooker phases (abc.py) in place, in one compiled call. Its random
         numbers are one draw of 7 x sources uniforms: the Generator makes each from one 64-bit
         word, so they are the numbers, in the order, that the phases drawing their own blocks
-        (3 x sn, sn, 3 x sn) would get. Returns (cheapest source, source with most trials)."""
+        (3 x sn, sn, 3 x sn) would get. Returns (cheapest source, source with most trials, with
+        ``keep_best`` the cheapest excepted) for the best-so-far and the scout."""
         o = self.obstacles
         u = rng.random(7 * colony.cost.shape[0])
         best, most = _abc_cycle_kernel(u, self.dimension, colony.z, colony.seg_length, colony.seg_penalty,
                                        colony.length, colony.penalty, colony.cost, trials, feasibility_first,
-                                       self._zlo, self._zhi, o.raster, o.raster_origin, o.inv_cell,
+                                       keep_best, self._zlo, self._zhi, o.raster, o.raster_origin, o.inv_cell,
                                        o.raster_ny, self._t, o.cap_a, o.cap_conj_e, o.cap_e2, o.cap_r,
                                        o.cap_re, o.cap_nxt, o.cap_weight, o.cap_box, o.cap_end)
         return int(best), int(most)
@@ -747,19 +791,8 @@ class PathProblem:
         start -> v_1 -> ... -> v_k -> goal, k drawn from 1..``vias`` per path and the via points
         uniformly in the bounds, plus a small jitter. Different via points reach the different ways
         around the obstacles, and no path zig-zags as under Eq. (4)."""
-        lo, hi = self.lower[:2], self.upper[:2]
-        via = lo + rng.random((count, vias, 2)) * (hi - lo)
+        u = rng.random((count, vias, 2))
         used = 1 + (rng.random(count) * vias).astype(np.intp) if vias > 1 else np.ones(count, np.intp)
-        # Unused via points collapse onto the goal (zero-length legs).
-        via = np.where((np.arange(vias)[None, :] < used[:, None])[..., None], via, self.goal)
-        corners = np.concatenate([np.broadcast_to(self.start, (count, 1, 2)), via,
-                                  np.broadcast_to(self.goal, (count, 1, 2))], axis=1)
-        legs = np.linalg.norm(np.diff(corners, axis=1), axis=2)
-        along = np.concatenate([np.zeros((count, 1)), np.cumsum(legs, axis=1)], axis=1)
-        s = (np.arange(1, self.waypoints + 1) / (self.waypoints + 1))[None, :] * along[:, -1:]
-        leg = np.minimum((s[:, :, None] >= along[:, None, 1:]).sum(axis=2), vias)  # leg of each waypoint
-        rows = np.arange(count)[:, None]
-        f = (s - along[rows, leg]) / np.maximum(legs[rows, leg], 1e-12)
-        pts = corners[rows, leg] + f[..., None] * (corners[rows, leg + 1] - corners[rows, leg])
-        jitter = 0.01 * (hi - lo) * rng.standard_normal(pts.shape)
-        return self.clip((pts + jitter).reshape(count, self.dimension))
+        normal = rng.standard_normal((count, self.waypoints, 2))
+        return _spread_kernel(self.start, self.goal, u, used, normal, self.lower[:2],
+                              self.upper[:2]).reshape(count, self.dimension)

@@ -185,3 +185,30 @@ def test_collision_model_covers_what_validation_rejects_at_any_margin(margin):
         z = ring[:, 0] + 1j * ring[:, 1]
         assert (problem.segment_crossing(z, z) > 0).all(), obstacle.name
         assert not segments_clear(scenario, ring, ring, margin).any()  # validation agrees: touching
+
+
+def _numpy_spread(problem, count, rng, vias):
+    """spread_colony as numpy arrays (the reference the compiled version must match to the bit)."""
+    lo, hi = problem.lower[:2], problem.upper[:2]
+    via = lo + rng.random((count, vias, 2)) * (hi - lo)
+    used = 1 + (rng.random(count) * vias).astype(np.intp) if vias > 1 else np.ones(count, np.intp)
+    via = np.where((np.arange(vias)[None, :] < used[:, None])[..., None], via, problem.goal)
+    corners = np.concatenate([np.broadcast_to(problem.start, (count, 1, 2)), via,
+                              np.broadcast_to(problem.goal, (count, 1, 2))], axis=1)
+    legs = np.linalg.norm(np.diff(corners, axis=1), axis=2)
+    along = np.concatenate([np.zeros((count, 1)), np.cumsum(legs, axis=1)], axis=1)
+    s = (np.arange(1, problem.waypoints + 1) / (problem.waypoints + 1))[None, :] * along[:, -1:]
+    leg = np.minimum((s[:, :, None] >= along[:, None, 1:]).sum(axis=2), vias)
+    rows = np.arange(count)[:, None]
+    f = (s - along[rows, leg]) / np.maximum(legs[rows, leg], 1e-12)
+    pts = corners[rows, leg] + f[..., None] * (corners[rows, leg + 1] - corners[rows, leg])
+    jitter = 0.01 * (hi - lo) * rng.standard_normal(pts.shape)
+    return problem.clip((pts + jitter).reshape(count, problem.dimension))
+
+
+@pytest.mark.parametrize("waypoints, vias", [(1, 1), (10, 1), (10, 3), (17, 5)])
+def test_compiled_spread_colony_is_the_numpy_one_to_the_bit(paper, waypoints, vias):
+    problem = PathProblem.from_scenario(paper, paper.case("case7"), waypoints=waypoints)
+    for seed in range(20):
+        ours = problem.spread_colony(6, np.random.default_rng(seed), vias)
+        assert np.array_equal(ours, _numpy_spread(problem, 6, np.random.default_rng(seed), vias))
