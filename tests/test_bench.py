@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import json
 import sys
+from dataclasses import replace
 
 import pytest
 
@@ -130,6 +131,21 @@ def test_shortcut_row_equals_plans_own_shortcut_pass(paper, tmp_path):
         own = plan(paper, "case1", settings, seed=int(row["seed"]))
         assert float(row["length_m"]) == pytest.approx(own.length_m, abs=1e-9)
         assert float(row["unshortened_length_m"]) == pytest.approx(own.unshortened_length_m, abs=1e-9)
+
+
+def test_paper_bench_runs_the_papers_optimiser(paper, tmp_path):
+    """--paper rows are plan(paper=True) runs with the same seeds; the default rows are guided."""
+    for mode in (True, False):
+        out = tmp_path / str(mode)
+        config = replace(small(paper, cases=("case7",), algorithms=("habc",), runs=2, shortcuts=(False,)),
+                         paper=mode)
+        run_bench(config, out, workers=1, figures_enabled=False)
+        _, rows = read_csv(out / "results.csv")
+        for row in (r for r in rows if r["algorithm"] == "habc"):
+            assert row["paper"] == ("true" if mode else "false")
+            settings = PlannerSettings(algorithm="habc", bees=10, cycles=30, margin_m=0.0, shortcut=False, paper=True)
+            own = plan(paper, "case7", settings, seed=int(row["seed"]))
+            assert (float(row["length_m"]) == own.length_m) == mode
 
 
 def test_exact_reference_matches_the_reconstruction(paper, tmp_path):
@@ -316,3 +332,20 @@ def test_other_maps_bench_without_the_paper_columns(tmp_path):
     assert entry["optimum_m"] > 0 and entry["algorithms"]["habc"]["runs"] == 2
     text = (tmp_path / "report.md").read_text()
     assert "Table 1" in text and "paper ABC" not in text and "reconstruction" not in text
+
+
+def test_an_unreachable_case_is_an_infeasible_row_not_a_crash():
+    from habc_mission.bench.tasks import Task, run_task
+    from habc_mission.scenario import scenario_from_dict
+
+    walled = scenario_from_dict({
+        "name": "walled", "origin": {"lat": 0.0, "lon": 0.0, "alt": 0.0},
+        "bounds": {"min": [0.0, 0.0], "max": [10.0, 6.0]}, "flight": {"margin": 0.2},
+        "obstacles": [{"name": "wall", "polygon": [[4.0, 0.0], [5.0, 0.0], [5.0, 6.0], [4.0, 6.0]]}],
+        "cases": [{"id": "across", "start": [1.0, 1.0], "goal": [9.0, 5.0]}],
+    }, source="walled")
+    for algorithm in ("habc", "exact"):
+        task = Task(scenario="walled", case="across", algorithm=algorithm, run=0, seed=1, margin_m=0.2,
+                    shortcuts=(False, True), bees=10, cycles=20, waypoints=None, lp=0.03)
+        rows = run_task(plan, walled, task).rows
+        assert [r["feasible"] for r in rows] == [False, False]

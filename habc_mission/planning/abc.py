@@ -10,12 +10,17 @@ One cycle:
 - onlookers: SN onlookers pick sources by roulette (Eq. 8) on the Eq. (7) probabilities of the
   Eq. (6) fitness, computed once after the employed phase, and search them the same way;
 - scouts: the source with most trials, if above ``limit``, is replaced by a new random source
-  (Eq. 4, or the spread initialisation, see ``initialisation``).
+  (Eq. 4, or the spread initialisation, see ``initialisation``); with ``keep_best`` (not the
+  paper's) the cheapest source is never the one abandoned, so a guided start is refined, not lost.
 
-Each phase draws all its random numbers at once (numpy) and hands them to one compiled call
-(:meth:`PathProblem.greedy_moves`) that scores every candidate incrementally and applies the
-greedy selection bee after bee, in the order of Karaboga's reference code (a bee sees the sources
-as the bees before it left them). The best source ever seen is kept apart, so a scout never loses it.
+The initial sources are random (Eq. 4 or spread), except that up to ``guided_share`` of them may
+come from ``problem.guides`` (roadmap.py: paths along the distinct ways around the obstacles).
+
+The employed and onlooker phases run as one compiled call per cycle
+(:meth:`PathProblem.abc_cycle`): each phase draws its random numbers as one block from the
+Generator, then scores every candidate incrementally and applies the greedy selection bee after
+bee, in the order of Karaboga's reference code (a bee sees the sources as the bees before it left
+them). The best source ever seen is kept apart, so a scout never loses it.
 
 ``selection="feasibility"`` (not the paper's; default "cost") replaces the greedy test on f by Deb's
 rules as in Karaboga and Akay's constrained ABC (2011): lower penalty E first, then shorter. It
@@ -35,8 +40,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .optimizer import check_choice, check_int
-from .problem import PathProblem, Scored, fitness, onlooker_probabilities
+from ..errors import InputError
+from .optimizer import check_choice, check_float, check_int
+from .problem import PathProblem, Scored
 
 INITIALISATIONS = ("spread", "uniform")
 SELECTIONS = ("cost", "feasibility")
@@ -49,6 +55,8 @@ class ABCParameters:
     initialisation: str = "spread"  # "uniform" = Eq. (4); "spread" = problem.spread_colony
     vias: int = 1  # "spread": up to this many random via points per initial path
     selection: str = "cost"  # greedy selection on f (paper); "feasibility": Deb's rules on (E, L)
+    guided_share: float = 0.5  # at most this share of the initial sources from problem.guides
+    keep_best: bool = False  # True: the scouts never abandon the colony's cheapest source (elitism)
 
     def __post_init__(self):
         check_int("bees", self.bees, 2, 100_000)
@@ -56,6 +64,9 @@ class ABCParameters:
         check_choice("initialisation", self.initialisation, INITIALISATIONS)
         check_choice("selection", self.selection, SELECTIONS)
         check_int("vias", self.vias, 1, 100)
+        check_float("guided_share", self.guided_share, 0.0, 1.0)
+        if not isinstance(self.keep_best, bool):
+            raise InputError(f"keep_best must be True or False, got {self.keep_best!r}")
 
 
 @dataclass
@@ -81,33 +92,27 @@ class ABC:
 
     def __init__(self, parameters: ABCParameters = ABCParameters()):
         self.parameters = parameters
-        self._rows = np.arange(parameters.bees)
 
     def init(self, problem: PathProblem, rng: np.random.Generator) -> ABCState:
         sn = self.parameters.bees
-        colony = problem.score(new_sources(problem, sn, self.parameters, rng))
+        guided = problem.guides[:int(self.parameters.guided_share * sn)]
+        sources = new_sources(problem, sn - len(guided), self.parameters, rng)
+        colony = problem.score(np.vstack([guided, sources]) if len(guided) else sources)
         b = int(np.argmin(colony.cost))
         return ABCState(problem, rng, colony, np.zeros(sn, dtype=np.int64), colony.x[b].copy(),
                         float(colony.cost[b]), sn)
 
     def step(self, state: ABCState) -> ABCState:
-        self.employed_phase(state)
-        self.onlooker_phase(state)
-        remember_best(state)
-        self.scout_phase(state)
+        cheapest, most_trials = state.problem.abc_cycle(state.colony, state.trials, state.rng,
+                                                        self.parameters.selection == "feasibility",
+                                                        self.parameters.keep_best)
+        state.evaluations += 2 * self.parameters.bees  # employed bees and onlookers
+        remember_best(state, cheapest)
+        self.scout_phase(state, most_trials)
         return state
 
-    def employed_phase(self, state: ABCState) -> None:
-        search(state, self._rows, self.parameters.selection == "feasibility")
-
-    def onlooker_phase(self, state: ABCState) -> None:
-        sn = self.parameters.bees
-        cumulative = np.cumsum(onlooker_probabilities(fitness(state.colony.cost)))
-        rows = np.minimum(np.searchsorted(cumulative, state.rng.random(sn) * cumulative[-1]), sn - 1)
-        search(state, rows, self.parameters.selection == "feasibility")
-
-    def scout_phase(self, state: ABCState) -> None:
-        s = int(np.argmax(state.trials))
+    def scout_phase(self, state: ABCState, s: int) -> None:
+        """Source ``s`` (the one with most trials) is abandoned if it exceeds ``limit``."""
         if state.trials[s] > self.parameters.limit:
             fresh = state.problem.score(new_sources(state.problem, 1, self.parameters, state.rng))
             state.colony.put([s], fresh)
@@ -116,24 +121,10 @@ class ABC:
             remember_best(state)
 
 
-def search(state: ABCState, rows: np.ndarray, feasibility_first: bool = False) -> int:
-    """Eq. (5)/(8) with greedy selection for the bees visiting sources ``rows`` (in order): one
-    random dimension each, a random partner k != i, phi ~ U(-1, 1). Returns the improvements."""
-    sn = state.colony.cost.shape[0]
-    m = rows.shape[0]
-    u = state.rng.random((3, m))
-    dims = (u[0] * state.problem.dimension).astype(np.intp)
-    partners = (u[1] * (sn - 1)).astype(np.intp)
-    partners += rows + 1
-    partners %= sn
-    phi = 2.0 * u[2] - 1.0
-    state.evaluations += m
-    return state.problem.greedy_moves(state.colony, rows, dims, partners, phi, state.trials, feasibility_first)
-
-
-def remember_best(state) -> None:
+def remember_best(state, b: int | None = None) -> None:
+    """Keep source ``b`` (default: the cheapest) as the best ever seen if it beats it."""
     colony = state.colony
-    b = int(np.argmin(colony.cost))
+    b = int(np.argmin(colony.cost)) if b is None else b
     if colony.cost[b] < state.best_cost:
         state.best_cost = float(colony.cost[b])
         state.best = colony.x[b].copy()
