@@ -47,6 +47,7 @@ class RealSitl:
     log_path: Path
     home: tuple[float, float, float, float]
     _own_workdir: bool = field(default=True, repr=False)
+    leftovers: tuple[Path, ...] = ()  # files the process leaves behind when killed
 
     def __enter__(self) -> "RealSitl":
         return self
@@ -76,6 +77,8 @@ class RealSitl:
                 self.process.wait(timeout=10)
         if self._own_workdir:
             shutil.rmtree(self.workdir, ignore_errors=True)
+        for path in self.leftovers:
+            path.unlink(missing_ok=True)
 
 
 def missing(autopilot: str) -> str | None:
@@ -119,10 +122,10 @@ def _udp_free(port: int) -> bool:
     return True
 
 
-def free_instance(ports_of, is_free, *, first: int = 1, last: int = 200) -> int:
-    """The lowest instance number in first..last whose ports are all free."""
+def free_instance(ports_of, is_free, *, first: int = 1, last: int = 200, usable=lambda instance: True) -> int:
+    """The lowest instance number in first..last whose ports are all free (and ``usable``)."""
     for instance in range(first, last + 1):
-        if all(is_free(port) for port in ports_of(instance)):
+        if usable(instance) and all(is_free(port) for port in ports_of(instance)):
             return instance
     raise RuntimeError(f"no free SITL instance in {first}..{last}")
 
@@ -216,11 +219,19 @@ def start_px4_sih(home: tuple[float, float, float, float], *, speedup: float = 1
     values = {"SIH_LOC_LAT0": round(lat * 1e7), "SIH_LOC_LON0": round(lon * 1e7), "SIH_LOC_H0": alt,
               **(params or {})}
     (rc_dir / "px4-rc.params").write_text("".join(f"param set {k} {v}\n" for k, v in values.items()))
-    instance = free_instance(_px4_ports, _udp_free, first=0)
+    # PX4 refuses an instance whose server socket exists ("PX4 server already running for instance
+    # 0"), and leaves that socket behind when killed.
+    instance = free_instance(_px4_ports, _udp_free, first=0, usable=lambda i: not _px4_socket(i).exists())
     env = {**os.environ, "PX4_SYS_AUTOSTART": PX4_SIH_AIRFRAME, "PX4_SIMULATOR": "sihsim", "HEADLESS": "1",
            "PX4_SIM_SPEED_FACTOR": f"{speedup:g}", "PATH": f"{rc_dir}:{os.environ.get('PATH', '')}"}
     rundir = workdir / "run"
     command = [str(build / "bin" / "px4"), "-d", "-i", str(instance), "-w", str(rundir), str(build / "etc")]
     port = _px4_ports(instance)[0]
-    return _launch("px4", command, env, workdir, own, home, f"udpout:127.0.0.1:{port}",
+    sitl = _launch("px4", command, env, workdir, own, home, f"udpout:127.0.0.1:{port}",
                    lambda: not _udp_free(port))
+    sitl.leftovers = (_px4_socket(instance),)
+    return sitl
+
+
+def _px4_socket(instance: int) -> Path:
+    return Path(tempfile.gettempdir()) / f"px4-sock-{instance}"
