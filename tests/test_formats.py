@@ -251,8 +251,8 @@ def test_null_latitude_is_refused_with_its_field(plan_document):
     document["mission"]["items"][3]["params"][4] = None
     with pytest.raises(InputError) as error:
         F.plan_text_to_mission(json.dumps(document), "mission.plan")
-    assert str(error.value) == ("mission.plan: mission.items[3].params[4]: latitude must be a finite number "
-                                "in -90..90, got null")
+    assert str(error.value) == ("mission.plan: mission.items[3].params[4]: null latitude/x of NAV_WAYPOINT: "
+                                "a position cannot be missing")
 
 
 def test_null_yaw_stays_nan_as_mavlink_allows(plan_document):
@@ -285,15 +285,26 @@ def test_hostile_waypoints_lines_are_refused_with_the_line_or_sound(waypoints_te
     _accepted_is_sound(F.waypoint_items_to_mission(items))
 
 
+# Documents valid for the reader but for the one value under test (a PX4 plan: no home item).
+_PLAN = ('{"fileType": "Plan", "version": 1, "mission": {"version": 2, "firmwareType": 12, "vehicleType": 2, '
+         '"cruiseSpeed": 5, "hoverSpeed": 5, "plannedHomePosition": %s, "items": [%s]}}')
+_WAYPOINT = ('{"type": "SimpleItem", "autoContinue": true, "command": %d, "doJumpId": 1, "frame": 3, '
+             '"params": [0, 0, 0, null, -35.36, 149.16, 10]}')
+
+
+def test_the_hostile_plan_documents_are_otherwise_valid():
+    mission = F.plan_text_to_mission(_PLAN % ("[-35.36, 149.16, 584]", ", ".join([_WAYPOINT % 16] * 65_535)),
+                                     "big.plan")
+    assert len(mission.items) == 65_535 and mission.home == pytest.approx((-35.36, 149.16, 584))
+
+
 @pytest.mark.parametrize("text, expected", [
     ("[" * 100_000 + "]" * 100_000, "nested too deeply"),
-    ('{"fileType": "Plan", "version": 1, "mission": {"firmwareType": 12, "plannedHomePosition": [0, 0, 0], '
-     '"items": [' + ", ".join(["{}"] * 65_536) + "]}}", "65536 items, at most 65535"),
-    ('{"fileType": "Plan", "version": 1, "mission": {"firmwareType": 12, "plannedHomePosition": [0, 0, 0], '
-     '"items": [{"type": "SimpleItem", "command": 70000, "frame": 3, "params": [0, 0, 0, 0, 0, 0, 0]}]}}',
+    (_PLAN % ("[-35.36, 149.16, 584]", ", ".join([_WAYPOINT % 16] * 65_536)), "65536 items, at most 65535"),
+    (_PLAN % ("[-35.36, 149.16, 584]", _WAYPOINT % 70_000),
      "mission.items[0].command: command must be an integer in 0..65535, got 70000"),
-    ('{"fileType": "Plan", "version": 1, "mission": {"firmwareType": 12, "plannedHomePosition": [0, 0, 1e9], '
-     '"items": []}}', "plannedHomePosition[2]: altitude must be a finite number in -1000..10000, got 1000000000.0"),
+    (_PLAN % ("[-35.36, 149.16, 1e9]", _WAYPOINT % 16),
+     "plannedHomePosition[2]: altitude must be a finite number in -1000..10000, got 1000000000.0"),
 ])
 def test_enormous_and_out_of_range_plans_are_one_line(text, expected):
     with pytest.raises(InputError) as error:

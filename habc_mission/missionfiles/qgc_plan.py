@@ -149,10 +149,18 @@ class Fields:
         return [self.number(v, f"{where}[{i}]") for i, v in enumerate(value)]
 
     def latlon(self, value, where: str, n: int = 2) -> list[float]:
+        """[lat, lon] or [lat, lon, alt]: degrees in range, the altitude in the band every surface shares."""
         out = self.numbers(value, where, n)
         if abs(out[0]) > 90 or abs(out[1]) > 180:
             raise self.fail(where, f"latitude/longitude {out[0]}, {out[1]} out of range")
+        if n == 3:
+            out[2] = validate.altitude(out[2], self.at(f"{where}[2]"))
         return out
+
+    def array(self, table, key: str, where: str, high: int, *, optional: bool = False) -> list | None:
+        """A list field of at most ``high`` entries, refused before any entry is looked at."""
+        value = self.get(table, key, where, list, optional=optional)
+        return value if value is None else validate.sized(value, self.at(_join(where, key)), high)
 
     def positive(self, table, key: str, where: str, *, zero_ok: bool = False) -> float:
         value = self.get(table, key, where, float)
@@ -171,12 +179,13 @@ class Fields:
 # --------------------------------------------------------------------------- reading
 
 def _param(f: Fields, value, where: str, command: int, n: int) -> float:
-    """Param ``n`` (1-4): a finite number, or null meaning NaN where the command allows it."""
+    """Param ``n`` (1-4): a finite number, or null meaning NaN where the command allows it (a
+    command's number it cannot do without, or a param MAVLink gives no NaN meaning, is refused)."""
     if value is None:
         need = _NEEDS_NUMBER.get((command, n))
-        if need is None:
-            return math.nan
-        raise f.fail(where, f"null, but param{n} of {command_name(command)} is {need}")
+        if need is not None:
+            raise f.fail(where, f"null, but param{n} of {command_name(command)} is {need}")
+        return validate.param(None, f.at(where), command, n)
     return validate.param(f.number(value, where), f.at(where), command, n)
 
 
@@ -187,14 +196,12 @@ def _position(f: Fields, values: list, where: str, first_index: int, command: in
     for k, value in enumerate(values):
         at = f"{where}[{first_index + k}]"
         if value is None:
-            if k < 2 or command in POSITION_COMMANDS:
+            if k < 2 or command in validate.POSITION_COMMANDS:
                 raise f.fail(at, f"null {('latitude/x', 'longitude/y', 'altitude/z')[k]} of "
                                  f"{command_name(command)}: a position cannot be missing")
             out.append(math.nan)
         else:
             out.append(f.number(value, at))
-    if frame in GLOBAL_FRAMES and (abs(out[0]) > 90 or abs(out[1]) > 180):
-        raise f.fail(where, f"latitude/longitude {out[0]}, {out[1]} out of range")
     # the ranges every input surface shares (an altitude in the band, x / y that fit the wire)
     out = list(validate.mission_position(command, frame, out, [f.at(f"{where}[{first_index + k}]") for k in range(3)]))
     if frame not in GLOBAL_FRAMES:
@@ -211,8 +218,8 @@ def simple_item(f: Fields, raw, where: str) -> tuple[MissionItem, int | None]:
     kind = f.get(raw, "type", where, str)
     if kind != "SimpleItem":
         raise f.fail(f"{where}.type", f"expected \"SimpleItem\", got {_show(kind)}")
-    command = f.get(raw, "command", where, int)
-    frame = frame_to_int(f.get(raw, "frame", where, int))
+    command = validate.command(f.get(raw, "command", where, int), f.at(f"{where}.command"))
+    frame = frame_to_int(validate.frame(f.get(raw, "frame", where, int), f.at(f"{where}.frame")))
     auto = f.get(raw, "autoContinue", where, bool)
     jump_id = f.get(raw, "doJumpId", where, int, optional=True)
     params = f.get(raw, "params", where, list)
@@ -331,17 +338,19 @@ def _fence_v1(f: Fields, fence: dict) -> list[MissionItem]:
 
 def _fence_v2(f: Fields, fence: dict) -> list[MissionItem]:
     items = []
-    for n, polygon in enumerate(f.get(fence, "polygons", "geoFence", list)):
+    for n, polygon in enumerate(f.array(fence, "polygons", "geoFence", validate.MAX_ITEMS)):
         where = f"geoFence.polygons[{n}]"
         inclusion = f.get(polygon, "inclusion", where, bool)
         items += polygon_items(f.polygon(f.get(polygon, "polygon", where, list), f"{where}.polygon"),
                                inclusion=inclusion)
-    for n, circle in enumerate(f.get(fence, "circles", "geoFence", list)):
+    for n, circle in enumerate(f.array(fence, "circles", "geoFence", validate.MAX_ITEMS)):
         where = f"geoFence.circles[{n}]"
         inclusion = f.get(circle, "inclusion", where, bool)
         shape = f.get(circle, "circle", where, dict)
         center = f.latlon(f.get(shape, "center", f"{where}.circle", list), f"{where}.circle.center")
-        items.append(circle_item(center, f.positive(shape, "radius", f"{where}.circle"), inclusion=inclusion))
+        radius = f.positive(shape, "radius", f"{where}.circle")
+        validate.length(radius, f.at(f"{where}.circle.radius"), high=validate.MAX_FENCE_RADIUS_M)
+        items.append(circle_item(center, radius, inclusion=inclusion))
     back = f.get(fence, "breachReturn", "geoFence", list, optional=True)
     if back is not None:
         items.append(return_point_item(*f.latlon(back, "geoFence.breachReturn", 3)))
@@ -364,7 +373,10 @@ def fence_items(f: Fields, document: dict) -> list[MissionItem]:
     fence, version = _section(f, document, "geoFence", FENCE_VERSIONS)
     if fence is None:
         return []
-    return numbered(_fence_v1(f, fence) if version == 1 else _fence_v2(f, fence))
+    items = _fence_v1(f, fence) if version == 1 else _fence_v2(f, fence)
+    if len(items) > validate.MAX_ITEMS:
+        raise f.fail("geoFence", f"{len(items)} fence items, at most {validate.MAX_ITEMS} are supported")
+    return numbered(items)
 
 
 def rally_items(f: Fields, document: dict) -> list[MissionItem]:
@@ -372,7 +384,7 @@ def rally_items(f: Fields, document: dict) -> list[MissionItem]:
     rally, _ = _section(f, document, "rallyPoints", RALLY_VERSIONS)
     if rally is None:
         return []
-    points = f.get(rally, "points", "rallyPoints", list)
+    points = f.array(rally, "points", "rallyPoints", validate.MAX_ITEMS)
     return numbered(rally_item(*f.latlon(p, f"rallyPoints.points[{n}]", 3)) for n, p in enumerate(points))
 
 
@@ -404,10 +416,18 @@ def plan_json_to_mission(document, source: str = "<plan>") -> Mission:
     vehicle_type = f.get(m, "vehicleType", at, int, optional=True)
     autopilot = _FIRMWARES[firmware][1]
     speeds = {key: f.get(m, key, at, float, optional=True) for key in ("cruiseSpeed", "hoverSpeed")}
+    for key, value in speeds.items():
+        if value is not None:
+            validate.number(value, f.at(_join(at, key)), 0.0, validate.MAX_SPEED_M_S, what="speed")
     speed = speeds["hoverSpeed" if vehicle_type in MULTICOPTER_TYPES else "cruiseSpeed"]  # as QGroundControl flies
     home = f.latlon(f.get(m, "plannedHomePosition", at, list), _join(at, "plannedHomePosition"), 3)
     home_offset = 0 if autopilot == "ardupilot" else 1
-    flown = _mission_items(f, f.get(m, "items", at, list), home_offset, at)
+    # the home, when it is sent, is one of the MAX_ITEMS a MAVLink mission holds
+    raw_items = f.array(m, "items", at, validate.MAX_ITEMS - (1 - home_offset))
+    flown = _mission_items(f, raw_items, home_offset, at)
+    if len(flown) + 1 - home_offset > validate.MAX_ITEMS:
+        raise f.fail(_join(at, "items"), f"{len(flown) + 1 - home_offset} mission items once the complex items are "
+                                         f"expanded, at most {validate.MAX_ITEMS} are supported")
     items = renumber(([home_item(*home)] if autopilot == "ardupilot" else []) + flown)
     out, back = waypoint_seqs(items[1 - home_offset:])
     return Mission(items=items, fence_items=fence_items(f, document), rally_items=rally_items(f, document),

@@ -140,8 +140,8 @@ def test_bad_file_then_good_file_at_once(vehicle, client, missions, tmp_path, ca
     bad.write_text(json.dumps(document))
     before = vehicle.mission()
     code, out, err = _cli(capsys, "upload", str(bad), "--connect", vehicle.conn)
-    assert code == 2 and err == (f"habc-mission: error: {bad}: mission.items[3].params[4]: latitude must be a "
-                                 "finite number in -90..90, got null\n")
+    assert code == 2 and err == (f"habc-mission: error: {bad}: mission.items[3].params[4]: null latitude/x of "
+                                 "NAV_WAYPOINT: a position cannot be missing\n")
     assert vehicle.mission() == before
     code, out, err = _cli(capsys, "upload", str(good), "--connect", vehicle.conn)
     assert code == 0 and err == "" and "DENIED" not in out
