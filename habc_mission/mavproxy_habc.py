@@ -191,7 +191,7 @@ class HabcModule(mp_module.MPModule):
         print progress as it goes and returns its final lines, which are printed only once its
         results are stored and the module is idle again."""
         with self._lock:
-            ahead = self._job_name or (self._waiting[-1] if self._waiting else "")
+            ahead = self._waiting[-1] if self._waiting else self._job_name  # the job it will follow
             self._waiting.append(name)
             if self._worker is None:
                 self._worker = threading.Thread(target=self._work_loop, name="habc-jobs", daemon=True)
