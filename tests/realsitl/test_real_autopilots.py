@@ -44,3 +44,61 @@ def test_fly_case1_passes(start_real_sitl, capsys, tmp_path, autopilot, backend)
     report = json.loads(report_path.read_text())
     assert report["passed"] is True
     assert report["min_clearance_m"] >= report["verify_margin_m"]
+
+
+@pytest.mark.parametrize("autopilot", AUTOPILOTS)
+def test_fly_case1_at_scale_10_passes(start_real_sitl, capsys, autopilot):
+    # PX4 SIH's simulated GPS has 0.2 m white noise (SensorGpsSim.cpp): on the 12 m paper map its
+    # estimate leaves the 0.1 m verify margin; ten times larger, the margins are 1-2 m.
+    sitl = start_real_sitl(autopilot, case_home("case1"))
+    code = cli.main(["fly", "--scenario", "case1", "--seed", "1", "--connect", sitl.connection,
+                     "--scale", "10", "--anchor-at-home"])
+    out = capsys.readouterr().out
+    assert code == 0, out
+    assert "PASS" in out
+
+
+@pytest.mark.parametrize("autopilot", AUTOPILOTS)
+def test_the_real_fence_stops_a_mission_through_an_obstacle(start_real_sitl, autopilot):
+    from dataclasses import replace
+
+    from habc_mission.commands.fly import FlyOptions, fly_plan
+    from habc_mission.commands.upload import LinkOptions
+    from habc_mission.errors import VehicleFailsafe
+    from habc_mission.planning.plan import plan, require_feasible
+    from tests.commands.test_fly import _straight_line_mission
+
+    scenario, case = resolve("case1")
+    sitl = start_real_sitl(autopilot, case_home("case1"))
+    p = require_feasible(plan(scenario, case.id, seed=1))
+    bad = replace(_straight_line_mission(scenario, p),
+                  fence_items=M.plan_to_mission(p, scenario, fence=True).fence_items)
+    options = FlyOptions(link=LinkOptions(connect=sitl.connection, backend="pymavlink", signing_key=None,
+                                          connect_timeout_s=30.0), guard_m=0.0)
+    with pytest.raises(VehicleFailsafe, match=r"[Ff]ence") as info:
+        fly_plan(scenario, p, options, mission=bad, say=print)
+    assert info.value.exit_code == 5
+
+
+def test_campaign_anchored_at_the_vehicle_passes_all_11_cases(start_real_sitl, capsys, tmp_path):
+    sitl = start_real_sitl("ardupilot", case_home("case1"), speedup=4.0)
+    code = cli.main(["campaign", "--scenario", "paper", "--connect", sitl.connection, "--anchor-at-vehicle",
+                     "--out", str(tmp_path)])
+    out = capsys.readouterr().out
+    assert code == 0, out
+    assert "11 of 11 cases passed" in out
+
+
+@pytest.mark.parametrize("autopilot", AUTOPILOTS)
+def test_the_mavproxy_module_uploads_and_flies_through_mavproxy(start_real_sitl, tmp_path, autopilot):
+    from tests.mavproxy_session import MavproxySession
+
+    sitl = start_real_sitl(autopilot, case_home("case1"))
+    with MavproxySession(sitl.connection, tmp_path) as mavproxy:  # MAVProxy takes pymavlink strings
+        mavproxy.expect(r"Detected vehicle", timeout_s=60)
+        mavproxy.run("module load habc_mission.mavproxy_habc", r"^Loaded module habc_mission\.mavproxy_habc$")
+        mavproxy.run("habc plan case1 --seed 1", r"^habc: planned case1", timeout_s=60)
+        mavproxy.run("habc upload", r"^habc: uploaded \d+ items, verified$", timeout_s=60)
+        mark = mavproxy.send("habc fly --timeout 240")
+        verdict = mavproxy.expect(r"^habc: (PASS|FAIL)", since=mark, timeout_s=300)
+        assert verdict.group(1) == "PASS", "\n".join(mavproxy.transcript(mark))
