@@ -21,6 +21,7 @@ from .planning.plan import Plan, PlannerSettings
 from .scenario import Scenario, bundled_scenarios, load_scenario
 
 DEFAULT_SEED = 1
+POSITION_TIMEOUT_S = 90.0  # wall seconds for a steady position (PX4 SIH: ~45 s after boot)
 # Map colours (RGB) and line widths for ground-station drawings (map_shapes).
 OBSTACLE_STYLE = ((255, 64, 64), 3)
 MARGIN_STYLE = ((255, 160, 0), 1)
@@ -114,20 +115,18 @@ def anchor_at(scenario: Scenario, point: tuple[float, float], lat_deg: float, lo
     return replace(scenario, origin=Origin(lat_deg=float(lat), lon_deg=float(lon), alt_m=alt_m))
 
 
-def vehicle_position(client, *, timeout_s: float = 5.0):
-    """The vehicle's latest GLOBAL_POSITION_INT (asked for with REQUEST_MESSAGE if none yet)."""
+def vehicle_position(client, *, timeout_s: float = POSITION_TIMEOUT_S):
+    """The vehicle's GLOBAL_POSITION_INT once its position is steady (link.flight.wait_steady_position:
+    PX4 SIH sends none for ~35 s after boot, then fixes up to 3.5 m off, and refuses to be asked for
+    one meanwhile with MAV_RESULT_DENIED); the stream is asked for if none is coming."""
     from .link import commands
     from .link.connection import mavlink2
+    from .link.flight import POSITION_RATE_HZ, wait_steady_position
 
-    msg = client.latest.get("GLOBAL_POSITION_INT")
-    if msg is None:
-        msg = commands.request_message(client, mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
-                                       timeout_s=timeout_s)
-    if msg.lat == 0 and msg.lon == 0:
-        from .errors import LinkError
-
-        raise LinkError("the vehicle reports no position yet (lat/lon 0): wait for its GPS fix")
-    return msg
+    if client.latest.get("GLOBAL_POSITION_INT") is None:  # real ArduPilot streams nothing unasked
+        commands.set_message_interval(client, mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, POSITION_RATE_HZ)
+    wait_steady_position(client, timeout_s=timeout_s)
+    return client.latest["GLOBAL_POSITION_INT"]
 
 
 def distance_from_start_m(scenario: Scenario, case, client) -> float:
@@ -139,7 +138,7 @@ def distance_from_start_m(scenario: Scenario, case, client) -> float:
     return math.hypot(x - case.start[0], y - case.start[1])
 
 
-def anchor_at_vehicle(scenario: Scenario, case, client, *, timeout_s: float = 5.0) -> Scenario:
+def anchor_at_vehicle(scenario: Scenario, case, client, *, timeout_s: float = POSITION_TIMEOUT_S) -> Scenario:
     """anchor_at the vehicle's current GLOBAL_POSITION_INT (ground altitude = alt - relative_alt)."""
     msg = vehicle_position(client, timeout_s=timeout_s)
     ground_m = (msg.alt - msg.relative_alt) / 1000.0

@@ -25,7 +25,7 @@ from dataclasses import dataclass, replace
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from .mission_store import MISSION, MissionItem
+from .mission_store import FENCE, MISSION, MissionItem
 
 _C = mavlink2
 ACCEPTED = _C.MAV_MISSION_ACCEPTED
@@ -212,8 +212,10 @@ _STORES = {"ardupilot": _ardupilot_store, "px4": _px4_store}
 def store(personality: str, item: MissionItem) -> tuple[int, str, MissionItem]:
     """The record ``personality`` keeps of a MISSION item, or the result it refuses it with.
 
-    Fence and rally items, and personalities without a model, are kept as sent."""
+    Rally items, ArduPilot's fence items and personalities without a model are kept as sent."""
     model = _STORES.get(personality)
+    if personality == "px4" and item.mission_type == FENCE:
+        return ACCEPTED, "", replace(item, autocontinue=0)  # mission_fence_point_s has no autocontinue
     if item.mission_type != MISSION or model is None:
         return ACCEPTED, "", item
     return model(item)

@@ -27,7 +27,7 @@ from typing import Callable
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from .items import MISSION, MissionItem
+from .items import FENCE, MISSION, MissionItem
 
 _C = mavlink2
 Params = tuple[float, float, float, float]
@@ -144,6 +144,10 @@ _PX4_PARAMS: dict[int, Callable[[Params], Params]] = {
 
 
 def _px4(item: MissionItem) -> MissionItem:
+    if item.mission_type == FENCE:
+        # Fence points are stored as mission_fence_point_s, which has no autocontinue: a download
+        # rebuilds them with 0 (recorded on PX4 1.15.4 SIH: "item 0: autocontinue 1 != 0").
+        return replace(item, autocontinue=0)
     if item.mission_type != MISSION or item.frame not in _GLOBAL_FRAMES or item.command not in _PX4_PARAMS:
         return item
     params = _PX4_PARAMS[item.command]((item.param1, item.param2, item.param3, item.param4))
