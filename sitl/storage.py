@@ -25,7 +25,7 @@ from dataclasses import dataclass, replace
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from .mission_store import FENCE, MISSION, MissionItem
+from .mission_store import FENCE, MISSION, RALLY, MissionItem
 
 _C = mavlink2
 ACCEPTED = _C.MAV_MISSION_ACCEPTED
@@ -212,10 +212,16 @@ _STORES = {"ardupilot": _ardupilot_store, "px4": _px4_store}
 def store(personality: str, item: MissionItem) -> tuple[int, str, MissionItem]:
     """The record ``personality`` keeps of a MISSION item, or the result it refuses it with.
 
-    Rally items, ArduPilot's fence items and personalities without a model are kept as sent."""
+    Fence items lose their autocontinue; ArduPilot keeps of a rally point only its position, in
+    whole metres of altitude. Personalities without a model keep items as sent."""
     model = _STORES.get(personality)
-    if personality == "px4" and item.mission_type == FENCE:
-        return ACCEPTED, "", replace(item, autocontinue=0)  # mission_fence_point_s has no autocontinue
+    if model is not None and item.mission_type == FENCE:
+        # Neither AC_PolyFenceItem nor PX4's mission_fence_point_s has an autocontinue.
+        return ACCEPTED, "", replace(item, autocontinue=0)
+    if personality == "ardupilot" and item.mission_type == RALLY:
+        # RallyLocation: lat, lng, int16 metres of altitude, its frame.
+        return ACCEPTED, "", replace(item, autocontinue=0, param1=0.0, param2=0.0, param3=0.0, param4=0.0,
+                                     z=float(math.trunc(item.z)) if math.isfinite(item.z) else item.z)
     if item.mission_type != MISSION or model is None:
         return ACCEPTED, "", item
     return model(item)

@@ -27,7 +27,7 @@ from typing import Callable
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from .items import FENCE, MISSION, MissionItem
+from .items import FENCE, MISSION, RALLY, MissionItem
 
 _C = mavlink2
 Params = tuple[float, float, float, float]
@@ -116,6 +116,14 @@ def _ardupilot_location_frame(frame: int) -> int:
 
 
 def _ardupilot(item: MissionItem) -> MissionItem:
+    if item.mission_type == FENCE:
+        # AC_PolyFenceItem keeps no autocontinue (MissionItemProtocol_Fence::get_item_as_mission_item;
+        # recorded on 4.5.7 SITL: "item 0: autocontinue 1 != 0").
+        return replace(item, autocontinue=0)
+    if item.mission_type == RALLY:
+        # RallyLocation: lat, lng, an int16 altitude in metres and its frame; nothing else comes back.
+        return replace(item, autocontinue=0, param1=0.0, param2=0.0, param3=0.0, param4=0.0,
+                       z=float(math.trunc(item.z)))
     if item.mission_type != MISSION or item.command not in _ARDUPILOT_PARAMS:
         return item
     params = _ARDUPILOT_PARAMS[item.command]((item.param1, item.param2, item.param3, item.param4))

@@ -116,7 +116,7 @@ def test_fence_files_upload_with_fence_and_leave_the_mission_alone(make_emulator
     expected = read_mission_file(CORPUS / name).fence_items
     assert cli.main(["upload", str(CORPUS / name), "--connect", conn, "--fence"]) == 0
     assert f"uploaded {len(expected)} fence items, verified" in capsys.readouterr().out
-    assert not mission_protocol.compare_items(list(expected), _read_back(conn, FENCE))
+    assert not mission_protocol.compare_items(list(expected), _read_back(conn, FENCE), autopilot="ardupilot")
     assert cli.main(["upload", str(CORPUS / name), "--connect", conn]) == 2  # nothing left without --fence
     assert "nothing to upload (its fence needs --fence)" in capsys.readouterr().err
 

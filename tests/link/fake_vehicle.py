@@ -140,8 +140,9 @@ class FakeVehicle:
                     x, y = -353632610, 1491652300
                 if it.command == mav.MAV_CMD_NAV_WAYPOINT:  # Copter keeps only the hold time
                     params = (float(int(it.param1)), 0.0, 0.0, 0.0)
+            autocontinue = it.autocontinue if msg.mission_type == 0 or not s.ardupilot_download else 0
             self._send(self.conn.mav.mission_item_int_encode(
-                255, 190, it.seq, frame, it.command, 0, it.autocontinue, *params, x, y, it.z, msg.mission_type))
+                255, 190, it.seq, frame, it.command, 0, autocontinue, *params, x, y, it.z, msg.mission_type))
         elif kind == "COMMAND_LONG":
             self.commands.append(msg)
             if s.drop_commands > 0:

@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from habc_mission.link.items import FENCE, MissionItem
+from habc_mission.link.items import FENCE, RALLY, MissionItem
 from habc_mission.link.readback import expected_readback, plain_frame
 from habc_mission.link.mission_protocol import compare_items
 from pymavlink.dialects.v20 import ardupilotmega as mav
@@ -47,10 +47,13 @@ def test_px4_keeps_the_params_a_nav_command_uses_and_wraps_yaw():
     assert expected_readback(do, "px4") == do  # MAV_FRAME_MISSION items keep all their values
 
 
-def test_fence_items_and_unknown_autopilots_are_predicted_unchanged():
+def test_fence_items_lose_autocontinue_and_unknown_autopilots_are_predicted_unchanged():
     vertex = MissionItem(0, mav.MAV_FRAME_GLOBAL, mav.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION, param1=4,
                          mission_type=FENCE)
-    assert expected_readback(vertex, "ardupilot") == vertex
+    for autopilot in ("ardupilot", "px4"):  # recorded on both: "item 0: autocontinue 1 != 0"
+        assert expected_readback(vertex, autopilot) == MissionItem(**{**vertex.__dict__, "autocontinue": 0})
+    rally = MissionItem(0, REL, mav.MAV_CMD_NAV_RALLY_POINT, param1=3.0, x=10, y=20, z=30.7, mission_type=RALLY)
+    assert (expected_readback(rally, "ardupilot").z, expected_readback(rally, "ardupilot").param1) == (30.0, 0.0)
     wp = MissionItem(3, REL, mav.MAV_CMD_NAV_WAYPOINT, param2=0.2)
     assert expected_readback(wp, None) == wp
 

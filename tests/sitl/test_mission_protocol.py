@@ -229,7 +229,7 @@ def test_fence_and_rally_are_stored_separately(mission_type, items):
     v.upload(mission, link)
     version = v.store.version
     assert v.upload(items, link, mission_type=mission_type).type == C.MAV_MISSION_ACCEPTED
-    assert v.store.items(mission_type) == tuple(items)
+    assert v.store.items(mission_type) == tuple(storage.store("ardupilot", item)[2] for item in items)
     assert len(v.store.items(MISSION)) == 3 and v.store.version == version
     assert [m.seq for m in v.download(link, mission_type)] == list(range(len(items)))
 
