@@ -13,6 +13,8 @@ import random
 from dataclasses import dataclass, fields
 from typing import Callable
 
+from sitl.cli_checks import finite_float
+
 
 @dataclass(frozen=True)
 class FaultConfig:
@@ -26,19 +28,19 @@ class FaultConfig:
     corrupt: float = 0.0
 
     def __post_init__(self) -> None:
-        for name in ("loss", "duplicate", "reorder", "corrupt"):
+        for name, (low, high) in RANGES.items():
             value = getattr(self, name)
-            if not 0.0 <= value <= 1.0:
-                raise ValueError(f"fault {name} must be in [0, 1], got {value}")
-        for name in ("latency_ms", "jitter_ms"):
-            value = getattr(self, name)
-            if not 0.0 <= value <= 60_000.0:
-                raise ValueError(f"fault {name} must be in [0, 60000] ms, got {value}")
+            if not low <= value <= high:
+                raise ValueError(f"fault {name} must be in [{low:g}, {high:g}], got {value}")
 
     @property
     def active(self) -> bool:
         return any(getattr(self, f.name) for f in fields(self))
 
+
+# The one statement of each fault's range (FaultConfig and the command line both check it).
+RANGES = {"loss": (0.0, 1.0), "duplicate": (0.0, 1.0), "reorder": (0.0, 1.0), "corrupt": (0.0, 1.0),
+          "latency_ms": (0.0, 60_000.0), "jitter_ms": (0.0, 60_000.0)}
 
 # A reordered frame is held back by this much more than the largest ordinary delay, so that at
 # least the next frame overtakes it.
@@ -246,9 +248,10 @@ def add_fault_arguments(parser) -> None:
         "fault injection", "seeded by --seed, delays in simulated time; each option also exists for one "
         "direction only: --loss-up (client to vehicle), --loss-down (vehicle to client), ...")
     for name, text in _OPTIONS:
-        group.add_argument(f"--{name}", type=float, default=0.0, metavar="X", help=f"{text} (both ways)")
+        check = finite_float(*RANGES[name.replace("-", "_")])
+        group.add_argument(f"--{name}", type=check, default=0.0, metavar="X", help=f"{text} (both ways)")
         for way in ("up", "down"):
-            group.add_argument(f"--{name}-{way}", type=float, default=None, metavar="X",
+            group.add_argument(f"--{name}-{way}", type=check, default=None, metavar="X",
                                help=argparse.SUPPRESS)
 
 

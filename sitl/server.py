@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 from typing import Callable
 
 from sitl import personality as personalities
+from sitl.cli_checks import ArgumentParser, endpoint, finite_float
 from sitl.clock import SimClock
 from sitl.faults import FaultConfig, FaultInjector, LinkFaultConfig, add_fault_arguments, faults_from_args
 from sitl.signing import VehicleSigning, key_from_file
@@ -247,37 +248,49 @@ class Emulator:
 
 
 # -- command line ------------------------------------------------------------------------------------
+MAX_SPEEDUP = 1000.0  # simulated seconds per wall second
+MAX_DELAY_S = 3600.0  # --prearm-delay
+MAX_WIND_M_S = 50.0  # --wind, --gust: a storm; no multicopter holds position in more
+MAX_GPS_NOISE_M = 100.0
+_HOME_FIELDS = (("latitude", finite_float(-90.0, 90.0)), ("longitude", finite_float(-180.0, 180.0)),
+                ("altitude", finite_float(-1000.0, 10000.0)), ("heading", finite_float(0.0, 360.0)))
+
+
 def _parse_home(text: str) -> tuple[float, float, float, float]:
-    try:
-        parts = [float(p) for p in text.split(",")]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--home {text!r}: expected LAT,LON,ALT,HEADING numbers")
+    parts = text.split(",")
     if len(parts) == 3:
-        parts.append(0.0)
+        parts.append("0")
     if len(parts) != 4:
-        raise argparse.ArgumentTypeError(f"--home {text!r}: expected LAT,LON,ALT,HEADING")
-    return tuple(parts)  # type: ignore[return-value]
+        raise argparse.ArgumentTypeError(f"expected LAT,LON,ALT[,HEADING], got {text[:40]!r}")
+    values = []
+    for (name, check), part in zip(_HOME_FIELDS, parts):
+        try:
+            values.append(check(part))
+        except argparse.ArgumentTypeError as error:
+            raise argparse.ArgumentTypeError(f"{name} {error}") from None
+    return tuple(values)  # type: ignore[return-value]
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="habc-sitl", description="Pure-Python MAVLink 2 multicopter "
-                                "emulator with ArduPilot Copter and PX4 personalities.")
+    p = ArgumentParser(prog="habc-sitl", description="Pure-Python MAVLink 2 multicopter "
+                       "emulator with ArduPilot Copter and PX4 personalities.")
     p.add_argument("--autopilot", choices=sorted(personalities.PERSONALITIES), default="ardupilot")
-    p.add_argument("--listen", default="tcp:127.0.0.1:5760", help="tcp:HOST:PORT server ('' for none)")
-    p.add_argument("--out", action="append", default=[], metavar="udpout:HOST:PORT",
+    p.add_argument("--listen", type=endpoint("tcp"), default="tcp:127.0.0.1:5760",
+                   help="tcp:HOST:PORT server (port 0: any free port; '' for none)")
+    p.add_argument("--out", type=endpoint("udpout"), action="append", default=[], metavar="udpout:HOST:PORT",
                    help="UDP output to a ground station (repeatable)")
     p.add_argument("--home", type=_parse_home, default=ARDUPILOT_SITL_HOME,
                    metavar="LAT,LON,ALT,HEADING")
-    p.add_argument("--speedup", type=float, default=1.0)
+    p.add_argument("--speedup", type=finite_float(0.0, MAX_SPEEDUP, above=True), default=1.0)
     p.add_argument("--seed", type=int, default=None)
     p.add_argument("--sysid", type=int, default=1)
     p.add_argument("--compid", type=int, default=1, help="component id (MAVSDK needs 1)")
     p.add_argument("--tlog", default=None, metavar="FILE")
-    p.add_argument("--prearm-delay", type=float, default=None, metavar="S",
+    p.add_argument("--prearm-delay", type=finite_float(0.0, MAX_DELAY_S), default=None, metavar="S",
                    help="simulated seconds until the position estimate is ready")
-    p.add_argument("--wind", type=float, default=0.0, metavar="M_S")
-    p.add_argument("--gust", type=float, default=0.0, metavar="M_S")
-    p.add_argument("--gps-noise", type=float, default=0.0, metavar="M")
+    p.add_argument("--wind", type=finite_float(0.0, MAX_WIND_M_S), default=0.0, metavar="M_S")
+    p.add_argument("--gust", type=finite_float(0.0, MAX_WIND_M_S), default=0.0, metavar="M_S")
+    p.add_argument("--gps-noise", type=finite_float(0.0, MAX_GPS_NOISE_M), default=0.0, metavar="M")
     p.add_argument("--truth-csv", default=None, metavar="FILE",
                    help="write the ground-truth track as CSV on exit")
     p.add_argument("--signing-key-file", default=None, metavar="FILE",
@@ -310,9 +323,6 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(_attach_home_value(sys.argv[1:] if argv is None else argv))
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format="%(asctime)s %(name)s %(message)s")
-    if args.speedup <= 0:
-        print("habc-sitl: --speedup must be > 0 on the command line", file=sys.stderr)
-        return 2
     try:
         config = SitlConfig(autopilot=args.autopilot, listen=args.listen or None,
                             outputs=tuple(args.out), home=args.home, speedup=args.speedup,
@@ -327,7 +337,8 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, OSError) as error:
         print(f"habc-sitl: {error}", file=sys.stderr)
         return 2
-    where = f"tcp:127.0.0.1:{emu.tcp_port}" if emu.tcp_port else ""
+    host = parse_endpoint(args.listen).host if args.listen else ""
+    where = f"tcp:{f'[{host}]' if ':' in host else host}:{emu.tcp_port}" if emu.tcp_port else ""
     print(f"habc-sitl: {args.autopilot} sysid {args.sysid} {where} {' '.join(args.out)} "
           f"speedup {args.speedup:g} (Ctrl-C to stop)", flush=True)
     stop = threading.Event()

@@ -7,7 +7,9 @@ except through the ``on_message`` callback handed to ``poll``.
 """
 from __future__ import annotations
 
+import ipaddress
 import logging
+import re
 import selectors
 import socket
 from dataclasses import dataclass
@@ -29,19 +31,48 @@ class Endpoint:
     port: int
 
 
-def parse_endpoint(spec: str) -> Endpoint:
-    """``tcp:HOST:PORT`` (listen) or ``udpout:HOST:PORT``; raise ValueError naming the string."""
-    parts = spec.split(":")
-    if len(parts) != 3 or parts[0] not in ("tcp", "tcpin", "udpout", "udp"):
-        raise ValueError(f"connection string {spec!r}: expected tcp:HOST:PORT or udpout:HOST:PORT")
-    kind = {"tcpin": "tcp", "udp": "udpout"}.get(parts[0], parts[0])
+_HOSTNAME = re.compile(r"^(?=.{1,253}$)[A-Za-z0-9]([A-Za-z0-9-]{0,61}[A-Za-z0-9])?"
+                       r"(\.[A-Za-z0-9]([A-Za-z0-9-]{0,61}[A-Za-z0-9])?)*\.?$")
+
+
+def _is_host(host: str) -> bool:
+    """An IPv4 or IPv6 address that can exist, or a host name (RFC 1123) whose last label is not
+    all digits (RFC 3696 2: so 256.1.1.1 is a bad address, not a name)."""
     try:
-        port = int(parts[2])
+        ipaddress.ip_address(host)
+        return True
     except ValueError:
-        raise ValueError(f"connection string {spec!r}: port {parts[2]!r} is not a number") from None
-    if not 0 <= port <= 65535:
-        raise ValueError(f"connection string {spec!r}: port {port} out of range 0..65535")
-    return Endpoint(kind, parts[1] or "127.0.0.1", port)
+        pass
+    return bool(_HOSTNAME.match(host)) and not host.rstrip(".").rsplit(".", 1)[-1].isdigit()
+
+
+def parse_endpoint(spec: str) -> Endpoint:
+    """``tcp:HOST:PORT`` (listen; port 0: any free port) or ``udpout:HOST:PORT`` (port 1..65535);
+    HOST is an IPv4 address, an IPv6 address in brackets (``tcp:[::1]:5760``) or a host name, empty
+    for 127.0.0.1. Raise ValueError naming the string."""
+    kind, _, rest = spec.partition(":")
+    if rest.startswith("["):
+        host, close, port_text = rest[1:].partition("]:")
+        parts_ok = bool(close) and ":" in host
+    else:
+        host, _, port_text = rest.partition(":")
+        parts_ok = rest.count(":") == 1
+    if not parts_ok or kind not in ("tcp", "tcpin", "udpout", "udp"):
+        raise ValueError(f"connection string {spec!r}: expected tcp:HOST:PORT or udpout:HOST:PORT")
+    kind = {"tcpin": "tcp", "udp": "udpout"}.get(kind, kind)
+    if not (port_text.isascii() and port_text.isdigit()):
+        raise ValueError(f"connection string {spec!r}: port {port_text!r} is not a number")
+    port = int(port_text)
+    lowest = 0 if kind == "tcp" else 1
+    if not lowest <= port <= 65535:
+        raise ValueError(f"connection string {spec!r}: port {port} out of range {lowest}..65535")
+    if host and not _is_host(host):
+        raise ValueError(f"connection string {spec!r}: host {host!r} is neither an IP address nor a host name")
+    return Endpoint(kind, host or "127.0.0.1", port)
+
+
+def _family(host: str) -> int:
+    return socket.AF_INET6 if ":" in host else socket.AF_INET
 
 
 class Link:
@@ -160,7 +191,7 @@ class Transport:
         return link
 
     def listen_tcp(self, host: str, port: int) -> int:
-        sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        sock = socket.socket(_family(host), socket.SOCK_STREAM)
         sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         sock.bind((host, port))
         sock.listen(8)
@@ -173,8 +204,11 @@ class Transport:
         return bound
 
     def add_udpout(self, host: str, port: int) -> Link:
-        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        bind_host = "127.0.0.1" if host.startswith("127.") or host == "localhost" else ""
+        sock = socket.socket(_family(host), socket.SOCK_DGRAM)
+        if _family(host) == socket.AF_INET6:
+            bind_host = "::1" if host == "::1" else ""
+        else:
+            bind_host = "127.0.0.1" if host.startswith("127.") or host == "localhost" else ""
         sock.bind((bind_host, 0))
         sock.setblocking(False)
         target = (host, port)

@@ -134,14 +134,18 @@ def test_the_installed_command_prints_one_line_too(files):
 
 
 @pytest.mark.parametrize("argv, text", [
-    (["--loss", "2"], "fault loss must be in [0, 1]"),
-    (["--latency-ms-up", "-5"], "fault latency_ms must be in"),
+    (["--loss", "2"], "argument --loss: must be a finite number in [0, 1], got '2'"),
+    (["--latency-ms-up", "-5"], "argument --latency-ms-up: must be a finite number in [0, 60000]"),
     (["--signing-key-file", "/nonexistent/key"], "signing key file /nonexistent/key"),
     (["--listen", "tcp:127.0.0.1:notaport"], "port 'notaport' is not a number"),
 ])
 def test_emulator_bad_options_are_one_line_and_exit_2(argv, text, capsys):
     from sitl.server import main
-    assert main(argv) == 2
+    try:
+        code = main(argv)
+    except SystemExit as exit_:  # refused by argparse (sitl/cli_checks.py)
+        code = exit_.code
+    assert code == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and text in err
 

@@ -117,7 +117,9 @@ def test_bad_connection_strings_name_the_problem():
         parse_endpoint("serial:/dev/ttyUSB0")
     with pytest.raises(ValueError, match="port"):
         parse_endpoint("tcp:127.0.0.1:http")
-    assert main(["--autopilot", "ardupilot", "--listen", "tcp:127.0.0.1:x"]) == 2
+    with pytest.raises(SystemExit) as exit_:  # refused while parsing (tests/sitl/test_server_options.py)
+        main(["--autopilot", "ardupilot", "--listen", "tcp:127.0.0.1:x"])
+    assert exit_.value.code == 2
 
 
 def test_command_line_runs_until_interrupted():
