@@ -269,6 +269,10 @@ class MavlinkClient:
         self._hb_thread = threading.Thread(target=self._heartbeat_loop, name="habc-link-hb", daemon=True)
         # One mission transfer at a time on a link (the protocol has no transfer id).
         self.transfer_lock = threading.RLock()
+        # Items of each mission type the vehicle takes at most, once it said so: ArduPilot (and the
+        # emulator) refuse a longer upload with NO_SPACE and STATUSTEXT "Only N items are supported"
+        # (link.mission_protocol.upload learns it there and refuses the next longer one unsent).
+        self.mission_capacity: dict[int, int] = {}
 
     # ----- lifecycle
     def start(self) -> None:

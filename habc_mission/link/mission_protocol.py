@@ -15,6 +15,7 @@ them). A MISSION_ACK other than ACCEPTED raises MissionRejected with the MAV_MIS
 from __future__ import annotations
 
 import math
+import re
 import time
 from dataclasses import replace
 
@@ -94,12 +95,18 @@ def upload(client: MavlinkClient, items: list[MissionItem], *, mission_type: int
     """Upload ``items`` (seq 0..n-1) of ``mission_type``; returns when the vehicle ACKs ACCEPTED.
     ``transfer_timeout_s`` bounds the whole transfer (a link that still trickles never stalls).
 
-    Items that do not fit MAVLink (habc_mission.validate.mission_items) are refused before anything
-    is sent. Every failure of a started transfer but the vehicle's own refusal (which ends it), an
+    Items that do not fit MAVLink (habc_mission.validate.mission_items), and more items than the
+    vehicle said it takes (``client.mission_capacity``, learnt from an earlier NO_SPACE), are refused
+    before anything is sent. Every failure of a started transfer but the vehicle's own refusal (which ends it), an
     unexpected exception and KeyboardInterrupt included, cancels it on the vehicle: otherwise the
     vehicle keeps it open and denies the next upload until its own timeout."""
     items = validate.mission_items(items, _type_name(mission_type))
     items = [replace(item, seq=i, mission_type=mission_type) for i, item in enumerate(items)]
+    capacity = client.mission_capacity.get(mission_type)
+    if capacity is not None and len(items) > capacity:
+        raise MissionRejected(f"{_type_name(mission_type)} of {len(items)} items not sent: the vehicle takes at "
+                              f"most {capacity} (it said \"Only {capacity} items are supported\" to an "
+                              f"earlier upload)", "MAV_MISSION_NO_SPACE")
     with client.transfer_lock:
         try:
             _upload_retrying(client, items, mission_type, timeout_s, retries, no_space_wait_s, transfer_timeout_s)
@@ -128,8 +135,10 @@ def _upload_retrying(client, items, mission_type, timeout_s, retries, no_space_w
                 return
             raise LinkTimeout(str(lost)) from None
         except MissionRejected as error:
-            # NO_SPACE before any item was requested: ArduPilot's storage is not ready yet.
+            # NO_SPACE before any item was requested and without a capacity that explains it
+            # ("Only 0 items are supported"): ArduPilot's storage is not ready yet.
             if (error.result_name == "MAV_MISSION_NO_SPACE" and getattr(error, "before_items", False)
+                    and getattr(error, "capacity", None) is None
                     and items and time.monotonic() < deadline_no_space):
                 time.sleep(0.5)
                 continue
@@ -160,6 +169,7 @@ def _upload_once(client, items, mission_type, timeout_s, retries, *, deadline=No
     count_msg = client.conn.mav.mission_count_encode(client.target_system, client.target_component,
                                                       count, mission_type)
     with client.listen(kinds, _of_type(mission_type)) as inbox:
+        texts = client.statustext_mark()  # a NO_SPACE comes after "Only N items are supported"
         client.send(count_msg)
         last_sent = None  # the message to resend on timeout (COUNT until the first request)
         last_seq = -1
@@ -195,12 +205,19 @@ def _upload_once(client, items, mission_type, timeout_s, retries, *, deadline=No
                         return
                     continue
                 name = mission_result_name(msg.type)
+                capacity = None
                 if last_seq >= 0:
                     text = f"vehicle rejected {what} item {last_seq}: {explained(name)}"
                 else:
                     text = f"vehicle rejected the {what} ({count} items): {explained(name)}"
+                    if msg.type == mavlink2.MAV_MISSION_NO_SPACE:
+                        capacity = _stated_capacity(client.statustexts_since(texts), count)
+                    if capacity is not None:
+                        client.mission_capacity[mission_type] = capacity
+                        text += f": it takes at most {capacity}"
                 error = MissionRejected(text, name)
                 error.before_items = last_seq < 0
+                error.capacity = capacity
                 raise error
             seq = msg.seq
             if not 0 <= seq < count:
@@ -210,6 +227,20 @@ def _upload_once(client, items, mission_type, timeout_s, retries, *, deadline=No
             last_sent = item_to_message(client, items[seq])
             highest_sent = max(highest_sent, seq)
             client.send(last_sent)
+
+
+_CAPACITY_TEXT = re.compile(r"\bOnly (\d+) items are supported")
+
+
+def _stated_capacity(texts: list[str], count: int) -> int | None:
+    """N of the last "Only N items are supported" (ArduPilot's words with NO_SPACE) if it explains
+    the refusal of ``count`` items (0 < N < count); None for "Only 0", which means storage not ready."""
+    for text in reversed(texts):
+        found = _CAPACITY_TEXT.search(text)
+        if found:
+            stated = int(found.group(1))
+            return stated if 0 < stated < count else None
+    return None
 
 
 def download(client: MavlinkClient, *, mission_type: int = MISSION, timeout_s: float = ITEM_TIMEOUT_S,

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+import time
 from dataclasses import replace
 
 import hostile
@@ -15,9 +16,10 @@ from hypothesis import strategies as st
 
 from habc_mission import api, cli, validate
 from habc_mission import formats as F
-from habc_mission.errors import InputError
+from habc_mission.errors import InputError, MissionRejected
 from habc_mission.link import connection, mission_protocol
 from habc_mission.link.connection import mavlink2
+from habc_mission.link.items import FENCE, MISSION
 from habc_mission.mission import plan_to_mission
 
 pytestmark = pytest.mark.timeout(120)
@@ -205,6 +207,51 @@ def test_more_items_than_a_mission_holds_are_refused_before_anything_is_sent(veh
     with pytest.raises(InputError, match="65536 items, a MAVLink mission holds at most 65535"):
         mission_protocol.upload(client, items)
     assert len(vehicle.received) == sent and vehicle.mission() == before
+
+
+def test_more_items_than_the_vehicle_said_it_takes_are_refused_unsent_the_next_time(vehicle, missions):
+    # ArduPilot refuses MISSION_COUNT above its capacity with NO_SPACE after STATUSTEXT "Only N items
+    # are supported": the client remembers N and refuses the next longer upload without sending it.
+    with vehicle.emu.lock:
+        capacity = vehicle.emu.vehicle.store.capacity(MISSION)
+        fence_capacity = vehicle.emu.vehicle.store.capacity(FENCE)
+    good = missions[0].items
+    too_many = [good[i % len(good)] for i in range(capacity + 1)]
+    with connection.connect(vehicle.conn, timeout_s=5) as link:
+        assert link.mission_capacity == {}
+        before, counts = vehicle.mission(), vehicle.received.count("MISSION_COUNT")
+        with pytest.raises(MissionRejected) as first:
+            mission_protocol.upload(link, too_many)
+        assert first.value.result_name == "MAV_MISSION_NO_SPACE"
+        assert str(first.value).endswith(f"({capacity + 1} items): MAV_MISSION_NO_SPACE (the vehicle has "
+                                         f"no room for that many items): it takes at most {capacity}")
+        # one MISSION_COUNT: a NO_SPACE that names the capacity is not retried as storage-not-ready
+        assert vehicle.received.count("MISSION_COUNT") == counts + 1
+        assert link.mission_capacity == {MISSION: capacity}
+
+        for attempt in (too_many, too_many + [good[1]]):
+            with pytest.raises(MissionRejected, match=f"^mission of {len(attempt)} items not sent: the "
+                               f"vehicle takes at most {capacity} ") as again:
+                mission_protocol.upload(link, attempt)
+            assert again.value.result_name == "MAV_MISSION_NO_SPACE" and "\n" not in str(again.value)
+        time.sleep(0.3)  # anything sent would have reached the vehicle by now
+        assert vehicle.received.count("MISSION_COUNT") == counts + 1 and vehicle.mission() == before
+
+        # what fits still goes, and the capacity is per mission type
+        assert mission_protocol.upload_verified(link, good) == f"uploaded {len(good)} items, verified"
+        assert FENCE not in link.mission_capacity and fence_capacity != capacity
+
+
+def test_no_space_while_the_storage_is_not_ready_is_still_waited_out(make_emulator, missions):
+    # Just after boot ArduPilot answers NO_SPACE with "Only 0 items are supported": that is no
+    # capacity, the upload is retried until the storage is ready.
+    emu = make_emulator(autopilot="ardupilot", speedup=1.0, storage_ready_after_s=3.0)
+    with connection.connect(f"tcp:127.0.0.1:{emu.tcp_port}", timeout_s=5) as link:
+        mark = link.statustext_mark()
+        good = missions[0].items
+        assert mission_protocol.upload_verified(link, good) == f"uploaded {len(good)} items, verified"
+        assert "Only 0 items are supported" in link.statustexts_since(mark)
+        assert link.mission_capacity == {}
 
 
 def test_nan_yaw_survives_the_upload_as_nan(vehicle, client, missions):
