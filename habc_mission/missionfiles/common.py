@@ -20,15 +20,6 @@ _TO_FLOAT_FRAME = {mavlink2.MAV_FRAME_GLOBAL_INT: mavlink2.MAV_FRAME_GLOBAL,
 _TO_INT_FRAME = {v: k for k, v in _TO_FLOAT_FRAME.items()}
 GLOBAL_FRAMES = frozenset(_TO_FLOAT_FRAME) | frozenset(_TO_INT_FRAME)
 
-# Commands whose x/y/z are a place the vehicle goes to (or looks at): never NaN, never null.
-POSITION_COMMANDS = frozenset({
-    mavlink2.MAV_CMD_NAV_WAYPOINT, mavlink2.MAV_CMD_NAV_LOITER_UNLIM, mavlink2.MAV_CMD_NAV_LOITER_TURNS,
-    mavlink2.MAV_CMD_NAV_LOITER_TIME, mavlink2.MAV_CMD_NAV_LAND, mavlink2.MAV_CMD_NAV_TAKEOFF,
-    mavlink2.MAV_CMD_NAV_SPLINE_WAYPOINT, mavlink2.MAV_CMD_NAV_LOITER_TO_ALT,
-    mavlink2.MAV_CMD_NAV_VTOL_TAKEOFF, mavlink2.MAV_CMD_NAV_VTOL_LAND, mavlink2.MAV_CMD_NAV_PAYLOAD_PLACE,
-    mavlink2.MAV_CMD_DO_SET_ROI_LOCATION, mavlink2.MAV_CMD_DO_SET_HOME, mavlink2.MAV_CMD_DO_LAND_START,
-    mavlink2.MAV_CMD_DO_REPOSITION,
-})
 
 
 def frame_to_float(frame: int) -> int:

@@ -52,7 +52,7 @@ from ..errors import InputError
 from ..link.items import MissionItem
 from ..mission import Mission, home_item, renumber
 from . import structure_scan
-from .common import (GLOBAL_FRAMES, POSITION_COMMANDS, first_speed_m_s, frame_to_float, frame_to_int,
+from .common import (GLOBAL_FRAMES, first_speed_m_s, frame_to_float, frame_to_int,
                      read_text, waypoint_seqs, xy_from_file, xy_to_file)
 from .qtjson import dumps_qt
 from .zones import (MIN_POLYGON_VERTICES, RETURN_POINT_NO_ALT_M, circle_item, fence_zones, numbered,
@@ -511,7 +511,7 @@ def _simple_item_json(item: MissionItem, jump_id: int, home_offset: int) -> dict
             "frame": frame, "params": [_json_number(v) for v in (p1, item.param2, item.param3, item.param4,
                                                                    lat, lon, item.z)],
             "type": "SimpleItem"}
-    if item.command in POSITION_COMMANDS and frame in _ALTITUDE_MODES:
+    if item.command in validate.POSITION_COMMANDS and frame in _ALTITUDE_MODES:
         data.update({"AMSLAltAboveTerrain": None, "Altitude": float(item.z), "AltitudeMode": _ALTITUDE_MODES[frame]})
     return data
 
