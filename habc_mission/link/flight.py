@@ -36,6 +36,7 @@ HEARTBEAT_LOSS_S = 5.0  # wall seconds without a vehicle heartbeat before the fl
 LOITER_ARRIVAL_M = 0.5  # end="loiter": the flight is over once this close to the loiter item
 CLIMB_FRACTION = 0.8  # ArduPilot: switch from GUIDED takeoff to AUTO at this share of the altitude
 TAKEOFF_ATTEMPTS = 3  # ArduPilot: arm + takeoff again if it disarmed itself before the takeoff
+FAILSAFE_REASON_WAIT_S = 1.5  # wall seconds an uncommanded mode change waits for its reason
 STEADY_WINDOW_S = 5.0  # vehicle seconds the position must stay put before arming (see wait_steady_position)
 STEADY_SPREAD_M = 0.5  # PX4 SIH's estimate jitters ~0.3 m (its simulated GPS has 0.2 m white noise)
 STEADY_TIMEOUT_S = 120.0
@@ -119,7 +120,8 @@ class FlightLink(Protocol):
 class PymavlinkFlight:
     """FlightLink over a :class:`MavlinkClient`."""
 
-    TYPES = ("GLOBAL_POSITION_INT", "MISSION_CURRENT", "MISSION_ITEM_REACHED", "STATUSTEXT", "HEARTBEAT")
+    TYPES = ("GLOBAL_POSITION_INT", "MISSION_CURRENT", "MISSION_ITEM_REACHED", "STATUSTEXT", "HEARTBEAT",
+             "FENCE_STATUS")
 
     def __init__(self, client: MavlinkClient, *, position_rate_hz: float = POSITION_RATE_HZ):
         self.client = client
@@ -133,6 +135,7 @@ class PymavlinkFlight:
         commands.set_message_interval(c, mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, self.position_rate_hz)
         commands.set_message_interval(c, mavlink2.MAVLINK_MSG_ID_MISSION_CURRENT, 2.0)
         commands.set_message_interval(c, mavlink2.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 1.0)
+        commands.set_message_interval(c, mavlink2.MAVLINK_MSG_ID_FENCE_STATUS, 2.0)
 
     def open_events(self) -> queue.Queue:
         events: queue.Queue = queue.Queue()
@@ -146,6 +149,14 @@ class PymavlinkFlight:
                 if is_stale(msg, last.get(kind)):
                     return
                 last[kind] = msg
+            if kind == "FENCE_STATUS":
+                # ArduPilot 4.5.7 breaches its fence silently (no STATUSTEXT, only RTL): its
+                # FENCE_STATUS says so. Reported once, when the breach starts.
+                breached, was = bool(msg.breach_status), last.get(kind, False)
+                last[kind] = breached
+                if breached and not was:
+                    events.put(FlightEvent("text", text=_fence_breach_text(msg)))
+                return
             events.put(self._event(msg))
 
         self._subscription = self.client.subscribe(self.TYPES, on_message)
@@ -209,6 +220,12 @@ class PymavlinkFlight:
 
     def seconds_since_heartbeat(self) -> float:
         return time.monotonic() - self.client.last_heartbeat_monotonic
+
+
+def _fence_breach_text(msg) -> str:
+    entry = mavlink2.enums["FENCE_BREACH"].get(msg.breach_type)
+    kind = entry.name if entry is not None else f"FENCE_BREACH({msg.breach_type})"
+    return f"fence breached ({kind}, FENCE_STATUS breach {msg.breach_count})"
 
 
 def has_fix(lat_e7: int, lon_e7: int) -> bool:
@@ -304,6 +321,7 @@ def fly_mission(link: FlightLink, *, items: list[MissionItem], to_local: Callabl
     armed_seen = False
     in_mission = False
     commanded = False  # we sent BRAKE/RTL ourselves
+    unexplained: tuple[float, str] | None = None  # (wall deadline, message): a mode change, awaiting its why
     mission_mode = link.mission_mode()
     deadline = time.monotonic() + timeout_s
     last_progress_wall = 0.0
@@ -316,6 +334,8 @@ def fly_mission(link: FlightLink, *, items: list[MissionItem], to_local: Callabl
                                   f"of {last_seq}, {len(samples)} positions recorded)")
             if link.seconds_since_heartbeat() > HEARTBEAT_LOSS_S:
                 raise LinkError(f"lost the vehicle: no heartbeat for {HEARTBEAT_LOSS_S:g} s")
+            if unexplained is not None and time.monotonic() > unexplained[0]:
+                raise VehicleFailsafe(unexplained[1])
             try:
                 event = events.get(timeout=0.2)
             except queue.Empty:
@@ -323,7 +343,8 @@ def fly_mission(link: FlightLink, *, items: list[MissionItem], to_local: Callabl
             if event.kind == "position":
                 x, y = to_local(event.lat_deg, event.lon_deg)
                 samples.append((event.t_s, x, y, event.rel_alt_m, event.lat_deg, event.lon_deg))
-                if guard is not None and not commanded:
+                # Not after an uncommanded mode change: the vehicle's own failsafe is flying it now.
+                if guard is not None and not commanded and unexplained is None:
                     name, distance = guard.clearance(x, y)
                     if distance < guard.threshold_m:
                         commanded = True
@@ -374,10 +395,12 @@ def fly_mission(link: FlightLink, *, items: list[MissionItem], to_local: Callabl
                     return _result(samples, reached, "landed", progress)
                 if in_mission and event.armed and event.mode != mission_mode and not commanded:
                     end_rtl = end == "rtl" and current >= last_seq and "RTL" in event.mode
-                    if not end_rtl:
+                    if not end_rtl and unexplained is None:
+                        # The reason may follow the mode change (ArduPilot's FENCE_STATUS at 2 Hz):
+                        # wait a moment for a failsafe text before saying only that the mode changed.
                         why = f" ({'; '.join(recent_texts[-2:])})" if recent_texts else ""
-                        raise VehicleFailsafe(f"vehicle left {mission_mode} for {event.mode} without "
-                                              f"being told to{why}")
+                        unexplained = (time.monotonic() + FAILSAFE_REASON_WAIT_S,
+                                       f"vehicle left {mission_mode} for {event.mode} without being told to{why}")
     except HabcError as error:
         # Keep what was flown so far: the report of a failed flight still shows its track.
         error.flight = _result(samples, reached, "aborted", progress) if samples else None
