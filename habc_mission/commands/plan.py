@@ -54,6 +54,9 @@ def add_plan_arguments(parser: argparse.ArgumentParser) -> None:
                         help="required clearance in metres (default: the scenario's; the paper used 0)")
     parser.add_argument("--no-shortcut", action="store_true",
                         help="skip the final shortcut pass (paper-faithful paths)")
+    parser.add_argument("--paper", action="store_true",
+                        help="the paper's optimiser: random initial colony, fixed waypoints, no shortcut "
+                             "(as bench --paper; the default starts part of the colony on the map's routes)")
     parser.add_argument("--restarts", type=int, default=defaults.restarts, metavar="N",
                         help="rerun the optimiser from a derived seed at most N times while its path "
                              f"is not clear (default {defaults.restarts}; 0 = a single run, as in the paper)")
@@ -61,8 +64,9 @@ def add_plan_arguments(parser: argparse.ArgumentParser) -> None:
 
 def settings_from_args(args) -> PlannerSettings:
     """PlannerSettings from parsed options (InputError naming the option when out of range)."""
+    paper = bool(getattr(args, "paper", False))
     return PlannerSettings(algorithm=args.algorithm, bees=args.bees, cycles=args.cycles,
-                           waypoints=args.waypoints, shortcut=not args.no_shortcut,
+                           waypoints=args.waypoints, shortcut=not (args.no_shortcut or paper), paper=paper,
                            margin_m=args.margin, restarts=getattr(args, "restarts", DEFAULT_RESTARTS))
 
 

@@ -191,3 +191,19 @@ def test_out_writes_mission_files_that_load_back(capsys, tmp_path, autopilot):
     assert saved.items[-1].command == 17  # MAV_CMD_NAV_LOITER_UNLIM
     assert (saved.items[0].command == 16) == (autopilot == "ardupilot")  # home at seq 0 on ArduPilot
     assert read_waypoints(tmp_path / "mission.waypoints").items == for_autopilot(mission, "ardupilot").items
+
+
+def test_plan_paper_is_the_papers_optimiser(capsys):
+    """--paper on the command line plans as PlannerSettings(paper=True) without the shortcut, the
+    set-up `bench --paper` reproduces the paper's table with."""
+    from habc_mission.planning.plan import PlannerSettings, plan
+    from habc_mission.scenario import resolve
+
+    code, out, _ = run_cli(capsys, "plan", "--scenario", "case8", "--seed", "3", "--paper", "--json")
+    assert code == 0
+    printed = json.loads(out)
+    scenario, case = resolve("case8", None)
+    expected = plan(scenario, case.id, seed=3, settings=PlannerSettings(paper=True, shortcut=False))
+    assert printed["shortcut"] is False
+    assert printed["length_m"] == pytest.approx(expected.length_m, abs=1e-9)
+    assert printed["waypoints"] == [list(map(float, w)) for w in expected.waypoints]
