@@ -6,14 +6,21 @@ not configured (CI has none; see sitl/real.py for the variables). Run them with
 """
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
 from sitl import real
 
 
+HERE = Path(__file__).resolve().parent
+
+
 def pytest_collection_modifyitems(items):
+    # The hook sees the whole session's items: mark only this directory's.
     for item in items:
-        item.add_marker(pytest.mark.real_sitl)
+        if HERE in Path(str(item.fspath)).resolve().parents:
+            item.add_marker(pytest.mark.real_sitl)
 
 
 @pytest.fixture
