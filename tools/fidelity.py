@@ -33,6 +33,7 @@ from sitl.traces import read_trace
 from sitl.server import Emulator, SitlConfig
 
 FLIGHT_TIMEOUT_S = 300.0
+NAV_WAYPOINT = 16
 
 
 @dataclass
@@ -55,6 +56,20 @@ class Row:
                 f"legs {self.worst_leg_ratio:.2f} total {self.total_ratio:.3f}")
 
 
+def worst_row(rows: list[Row]) -> Row:
+    """The worst of each column: the largest distance, cut and error, the smallest clearance, the
+    total-time ratio furthest from 1."""
+    def worst(name: str) -> float:
+        values = [getattr(r, name) for r in rows]
+        if name.startswith("clearance"):
+            return min(values)
+        if name == "total_ratio":
+            return max(values, key=lambda v: abs(v - 1.0))
+        return max(values, key=abs)
+
+    return Row("worst", *(worst(name) for name in list(asdict(rows[0]))[1:]))
+
+
 def home_of(scenario, case) -> tuple[float, float, float, float]:
     lat, lon, alt = M.local_to_geodetic(*case.start, scenario.origin)
     return float(lat), float(lon), float(alt), 0.0
@@ -68,9 +83,16 @@ def fly(conn_str: str, scenario, plan, *, time_scale: float = 1.0, tlog: Path | 
     return flight, report
 
 
-def recorded_flight(path: Path, scenario, plan):
-    """The real flight of a tlog written by --record, as (flight, report) like ``fly``'s."""
+def recorded_flight(path: Path, scenario, plan, autopilot: str):
+    """The real flight of a tlog written by --record, as (flight, report) like ``fly``'s. The tlog's
+    uploaded waypoints must be this plan's: a planner change since the recording is refused."""
     trace = read_trace(path)
+    flown = [(it.x, it.y) for it in trace.uploads[0].items if it.command == NAV_WAYPOINT] if trace.uploads else []
+    planned = [(it.x, it.y) for it in M.plan_to_mission(plan, scenario, autopilot=autopilot).items
+               if it.command == NAV_WAYPOINT]
+    if flown[-len(planned):] != planned:
+        raise SystemExit(f"fidelity: {path} was flown with another plan of {plan.case} (the planner changed "
+                         "since it was recorded): record again with --record")
     rows = trace.positions[(trace.positions[:, 1] != 0) | (trace.positions[:, 2] != 0)]
     x, y = M.geodetic_to_local(rows[:, 1], rows[:, 2], scenario.origin)
     flight = SimpleNamespace(t_s=rows[:, 0] - rows[0, 0], x_m=np.asarray(x), y_m=np.asarray(y))
@@ -108,7 +130,7 @@ def run_case(scenario, case_id: str, autopilot: str, seed: int, speedup: float, 
         emulated = fly(f"tcp:127.0.0.1:{emulator.tcp_port}", scenario, plan, time_scale=config.speedup)
     name = f"{autopilot}-{case_id}-seed{seed}.tlog"
     if replay is not None:
-        flown = recorded_flight(replay / name, scenario, plan)
+        flown = recorded_flight(replay / name, scenario, plan, autopilot)
     else:
         with real.start(autopilot, home, speedup=speedup) as sitl:
             flown = fly(sitl.connection, scenario, plan, time_scale=speedup,
@@ -141,9 +163,7 @@ def main(argv: list[str] | None = None) -> int:
                        replay=args.replay)
         rows.append(row)
         print(row.line(), flush=True)
-    worst = Row("worst", *(max((getattr(r, f) for r in rows), key=lambda v: abs(v) if f != "total_ratio"
-                               else abs(v - 1.0)) for f in list(asdict(rows[0]))[1:]))
-    print(worst.line())
+    print(worst_row(rows).line())
     if args.json:
         with open(args.json, "w") as out:
             json.dump([asdict(r) for r in rows], out, indent=1)
