@@ -390,6 +390,8 @@ def fly_mission(link: FlightLink, *, items: list[MissionItem], to_local: Callabl
                 if event.mode == mission_mode and armed_seen:
                     in_mission = True
                 if armed_seen and not event.armed and (in_mission or already_started):
+                    if unexplained is not None:  # a failsafe that landed it is no finished flight
+                        raise VehicleFailsafe(unexplained[1])
                     if not samples:
                         raise LinkError("vehicle disarmed before any position telemetry arrived")
                     return _result(samples, reached, "landed", progress)
