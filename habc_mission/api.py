@@ -99,6 +99,14 @@ def clearance_at(scenario: Scenario, x_m: float, y_m: float) -> float:
     return float(min_clearance_m(scenario, [(x_m, y_m)]))
 
 
+def home_at(scenario: Scenario, point) -> tuple[float, float, float, float]:
+    """A vehicle home (lat, lon, alt AMSL, heading) on the ground at local ``point`` of the map."""
+    from .mission import local_to_geodetic
+
+    lat, lon, _ = local_to_geodetic(point[0], point[1], scenario.origin)
+    return float(lat), float(lon), float(scenario.origin.alt_m), 0.0
+
+
 def anchor_at(scenario: Scenario, point: tuple[float, float], lat_deg: float, lon_deg: float,
               alt_m: float) -> Scenario:
     """The scenario moved so that local ``point`` lies at (lat_deg, lon_deg, alt_m AMSL).

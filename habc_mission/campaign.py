@@ -378,13 +378,6 @@ START_TOLERANCE_M = 2.0  # vehicle home vs the case start, as `fly` (a GNSS home
 LANDING_WAIT_S = 120.0  # a real vehicle landing after a failed case (RTL or LAND from a few metres)
 
 
-def _home_at(scenario: Scenario, point) -> tuple[float, float, float, float]:
-    from .mission import local_to_geodetic
-
-    lat, lon, _ = local_to_geodetic(point[0], point[1], scenario.origin)
-    return float(lat), float(lon), float(scenario.origin.alt_m), 0.0
-
-
 class _EmulatorTarget(_Target):
     """The bundled emulator, in-process: one emulator and one link for the whole campaign; before
     each case the vehicle is put on the ground, disarmed, at the case's start (its new home)."""
@@ -394,7 +387,7 @@ class _EmulatorTarget(_Target):
 
         from .link.client import open_client
 
-        config = SitlConfig(autopilot=settings.autopilot, home=_home_at(scenario, first_case.start),
+        config = SitlConfig(autopilot=settings.autopilot, home=api.home_at(scenario, first_case.start),
                             speedup=settings.speedup, listen="tcp:127.0.0.1:0")
         self.emulator = Emulator(config).start()
         try:
@@ -409,7 +402,7 @@ class _EmulatorTarget(_Target):
 
     def prepare(self, scenario: Scenario, case) -> Scenario:
         if not self._fresh:
-            self.emulator.reset_vehicle(_home_at(scenario, case.start))
+            self.emulator.reset_vehicle(api.home_at(scenario, case.start))
         self._fresh = False
         return scenario
 

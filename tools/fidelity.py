@@ -70,11 +70,6 @@ def worst_row(rows: list[Row]) -> Row:
     return Row("worst", *(worst(name) for name in list(asdict(rows[0]))[1:]))
 
 
-def home_of(scenario, case) -> tuple[float, float, float, float]:
-    lat, lon, alt = M.local_to_geodetic(*case.start, scenario.origin)
-    return float(lat), float(lon), float(alt), 0.0
-
-
 def fly(conn_str: str, scenario, plan, *, time_scale: float = 1.0, tlog: Path | None = None):
     with open_client(conn_str, timeout_s=30.0, time_scale=time_scale,
                      tlog=str(tlog) if tlog else None) as client:
@@ -124,7 +119,7 @@ def run_case(scenario, case_id: str, autopilot: str, seed: int, speedup: float, 
              record: Path | None = None, replay: Path | None = None) -> Row:
     case = scenario.case(case_id)
     plan = api.plan_case(scenario, case_id, seed=seed)
-    home = home_of(scenario, case)
+    home = api.home_at(scenario, case.start)
     config = SitlConfig(autopilot=autopilot, home=home, speedup=max(speedup, 10.0), listen="tcp:127.0.0.1:0")
     with Emulator(config) as emulator:
         emulated = fly(f"tcp:127.0.0.1:{emulator.tcp_port}", scenario, plan, time_scale=config.speedup)

@@ -19,7 +19,7 @@ from pathlib import Path
 
 from pymavlink import mavutil
 
-from habc_mission import cli
+from habc_mission import api, cli
 from habc_mission import mission as M
 from habc_mission.errors import HabcError
 from habc_mission.link import connection, mission_protocol
@@ -40,8 +40,7 @@ NAN = float("nan")
 
 def case1_home() -> tuple[float, float, float, float]:
     scenario, case = resolve("case1")
-    lat, lon, alt = M.local_to_geodetic(*case.start, scenario.origin)
-    return float(lat), float(lon), float(alt), 0.0
+    return api.home_at(scenario, case.start)
 
 
 def catalogue(home: tuple[float, ...], autopilot: str) -> list[MissionItem]:

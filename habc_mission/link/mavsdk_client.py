@@ -228,10 +228,17 @@ class MavsdkClient:
     def flight(self) -> "MavsdkFlight":
         return MavsdkFlight(self)
 
+    def direct(self):
+        """The client's one MavlinkDirect plugin (raw messages both ways), made on first use."""
+        if getattr(self, "_direct", None) is None:
+            from mavsdk.plugins.mavlink_direct import MavlinkDirect
+            self._direct = MavlinkDirect(self.system)
+        return self._direct
+
     def command_long(self, command: int, params=()) -> None:
         """Send one COMMAND_LONG through MavlinkDirect (no ack awaited: callers watch the effect)."""
-        from mavsdk.plugins.mavlink_direct import MavlinkDirect, MavlinkMessage
-        direct = self._direct = getattr(self, "_direct", None) or MavlinkDirect(self.system)
+        from mavsdk.plugins.mavlink_direct import MavlinkMessage
+        direct = self.direct()
         system_id = self.system.get_system_id()
         values = [float(v) for v in params] + [0.0] * (7 - len(params))
         fields = {"target_system": system_id, "target_component": 1, "command": command, "confirmation": 0,
@@ -320,8 +327,7 @@ class MavsdkFlight:
 
     def _direct_positions(self, callback):
         try:
-            from mavsdk.plugins.mavlink_direct import MavlinkDirect
-            direct = self._direct = getattr(self, "_direct", None) or MavlinkDirect(self.client.system)
+            direct = self.client.direct()
             return direct.unsubscribe_message, direct.subscribe_message("GLOBAL_POSITION_INT", callback)
         except Exception:  # noqa: BLE001 - an older MAVSDK without the plugin: use Telemetry
             return None

@@ -8,7 +8,7 @@ import json
 
 import pytest
 
-from habc_mission import cli
+from habc_mission import api, cli
 from habc_mission import mission as M
 from habc_mission.scenario import resolve
 
@@ -16,10 +16,9 @@ AUTOPILOTS = ["ardupilot", "px4"]
 pytestmark = pytest.mark.timeout(900)
 
 
-def case_home(case_id: str, heading_deg: float = 0.0) -> tuple[float, float, float, float]:
+def case_home(case_id: str) -> tuple[float, float, float, float]:
     scenario, case = resolve(case_id)
-    lat, lon, alt = M.local_to_geodetic(*case.start, scenario.origin)
-    return float(lat), float(lon), float(alt), heading_deg
+    return api.home_at(scenario, case.start)
 
 
 @pytest.mark.parametrize("autopilot", AUTOPILOTS)
