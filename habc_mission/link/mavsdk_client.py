@@ -30,7 +30,7 @@ from .items import FENCE, MISSION, RALLY, MissionItem
 from .mission_protocol import TYPE_NAMES, compare_items
 
 MISSION_MODE = "MISSION"
-TRANSFER_ATTEMPTS = 3  # MissionRaw transfers, when MAVSDK's own retries run out on a lossy link
+TRANSFER_ATTEMPTS = 5  # MissionRaw transfers, when MAVSDK's own retries run out on a lossy link
 RETRYABLE = ("TIMEOUT", "PROTOCOL_ERROR", "BUSY", "TRANSFER_CANCELLED")
 GUIDED_STABLE_S = 2.0  # ArduPilot: GUIDED must hold this long before arming (see _set_guided)
 
