@@ -1,0 +1,116 @@
+"""What the vehicle does when its mission is replaced while it flies it in AUTO (issue 14).
+
+Measured on the real autopilots (notes/swap-measurements.md, tools/measure_swap.py: a mission whose
+current waypoint is moved, uploaded half-way along the leg to it, then MISSION_SET_CURRENT with the
+same seq), and read in ArduPilot's source:
+
+ArduPilot Copter 4.5.7
+    ArduCopter/mode_auto.cpp ModeAuto::run: ``mis_change_detector.check_for_mission_change()``;
+    if it says so while the mission runs and the submode is WP, ``restart_current_nav_cmd()`` and
+    STATUSTEXT CRITICAL "Auto mission changed, restarted command". The detector
+    (libraries/AP_Mission/AP_Mission_ChangeDetector.cpp) compares the next
+    ``mis_change_detect_cmd_max`` = 3 nav commands from the current nav index, item by item
+    (``memcmp`` of the whole command, its index included), and reports a change only when the
+    current index did not change. So: a change within the next three nav commands restarts the
+    current one at once in WP submode (measured: turned towards the new waypoint within 2-3 s,
+    MISSION_CURRENT unchanged); in any other submode (takeoff, loiter, land, RTL...) or for a
+    change further ahead the vehicle goes on flying what it was flying. MISSION_SET_CURRENT after
+    that changed nothing visible (it was already heading to the new waypoint).
+PX4 1.15.4 (SIH)
+    The position setpoint switches to the new current item within 1 s of the upload;
+    MISSION_CURRENT and the mode (AUTO.MISSION) stay; no STATUSTEXT. In the source
+    (src/modules/navigator/mission_base.cpp, updateMavlinkMission): a mission whose data changed
+    (its ``mission_id``, the CRC32 of the items that mavlink_mission.cpp computes, among others)
+    calls onMissionUpdate, which while the mission is active resets the triplets and sets the
+    mission items again from the current seq: any change anywhere counts, an identical upload
+    changes nothing. The vehicle first
+    decelerates (4.0 -> 0.4 m/s in 3 s) before it heads for the new item (measured: it then went
+    back along a line through the new waypoint, about 6 s and 12 m more than a straight turn; the
+    line geometry is not modelled here). MISSION_SET_CURRENT after that changed nothing.
+
+:func:`mission_replaced` turns that into a decision a personality's AUTO mode acts on: restart
+the current item from the new list (and tell the ground station), or keep flying the item it
+had. Pure: items in, decision out; no vehicle, no clock.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+from typing import Sequence
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+M = mavlink2
+
+# AP_Mission::is_nav_cmd: ids up to MAV_CMD_NAV_LAST (95), and three exceptions.
+_NAV_LAST = 95
+_NAV_EXTRA = frozenset({M.MAV_CMD_NAV_SET_YAW_SPEED, M.MAV_CMD_NAV_SCRIPT_TIME, M.MAV_CMD_NAV_ATTITUDE_TIME})
+
+
+def is_nav_command(command: int) -> bool:
+    """ArduPilot's rule for a navigation command (AP_Mission::is_nav_cmd)."""
+    return command <= _NAV_LAST or command in _NAV_EXTRA
+
+
+@dataclass(frozen=True)
+class SwapRule:
+    """One autopilot's response to a mission replaced during AUTO (module docstring)."""
+
+    name: str
+    compared_nav_commands: int | None  # ArduPilot: the next 3 nav commands; None: any change counts
+    restart_submodes: frozenset[str] | None  # submodes in which a change restarts the item; None: all
+    statustext: tuple[int, str] | None  # (severity, text) sent when it restarts
+    decelerate_first: bool  # slows to a stop before heading for the new item
+
+
+ARDUPILOT = SwapRule(name="ardupilot", compared_nav_commands=3, restart_submodes=frozenset({"wp"}),
+                     statustext=(M.MAV_SEVERITY_CRITICAL, "Auto mission changed, restarted command"),
+                     decelerate_first=False)
+PX4 = SwapRule(name="px4", compared_nav_commands=None, restart_submodes=None, statustext=None,
+               decelerate_first=True)
+RULES = {rule.name: rule for rule in (ARDUPILOT, PX4)}
+
+
+@dataclass(frozen=True)
+class SwapDecision:
+    """What the AUTO mode does after a mission upload completed while it flew ``seq``."""
+
+    restart: bool  # start item ``seq`` of the new list now (the vehicle leaves the stale leg)
+    seq: int  # the current item afterwards: unchanged on both autopilots (MISSION_CURRENT stays)
+    statustext: tuple[int, str] | None = None
+    decelerate_first: bool = False
+
+
+def item_content(item) -> tuple:
+    """An item as ArduPilot compares it: every field (the seq too) but the ``current`` flag, which
+    is upload metadata, not part of the stored command."""
+    return tuple(getattr(item, f.name) for f in fields(item) if f.name != "current")
+
+
+def upcoming_nav(items: Sequence, seq: int, count: int) -> tuple:
+    """The contents of the next ``count`` nav items from ``seq`` on (fewer at the end of the list).
+    DO_JUMP is not followed (AP_Mission::get_next_cmd does follow it; our missions have none)."""
+    found = []
+    for item in items[seq:]:
+        if len(found) == count:
+            break
+        if is_nav_command(item.command):
+            found.append(item_content(item))
+    return tuple(found)
+
+
+def mission_replaced(rule: SwapRule, old_items: Sequence, new_items: Sequence, seq: int, submode: str) -> SwapDecision:
+    """The decision for a mission replaced by ``new_items`` while AUTO flew item ``seq`` of
+    ``old_items`` in ``submode`` ("wp", "takeoff", "land", "loiter", "rtl", ...). The items are
+    records with the fields of a MISSION_ITEM_INT (seq, frame, command, params, x, y, z, ...)."""
+    if seq >= len(new_items):
+        # Both autopilots then have nothing at the current index; the caller ends the mission.
+        return SwapDecision(restart=False, seq=seq)
+    if rule.compared_nav_commands is None:
+        changed = [item_content(i) for i in old_items] != [item_content(i) for i in new_items]
+    else:
+        n = rule.compared_nav_commands
+        changed = upcoming_nav(old_items, seq, n) != upcoming_nav(new_items, seq, n)
+    in_submode = rule.restart_submodes is None or submode in rule.restart_submodes
+    if not (changed and in_submode):
+        return SwapDecision(restart=False, seq=seq)
+    return SwapDecision(restart=True, seq=seq, statustext=rule.statustext, decelerate_first=rule.decelerate_first)

@@ -1,0 +1,86 @@
+"""sitl.mission_swap against what the real autopilots did (notes/swap-measurements.md)."""
+from __future__ import annotations
+
+from dataclasses import replace
+
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+from sitl.mission_store import MissionItem
+from sitl.mission_swap import ARDUPILOT, PX4, RULES, is_nav_command, mission_replaced, upcoming_nav
+
+M = mavlink2
+REL = M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
+HOME = (-353632610, 1491652300)
+A = (HOME[0] + 3_600, HOME[1])  # about 40 m north
+B = (HOME[0] + 1_800, HOME[1] - 4_400)  # about N20, E-40
+
+
+def measured_mission(target=A, *, first: int = 1) -> list[MissionItem]:
+    """The measurement's mission: takeoff 10 m, the A waypoint, back, land (ArduPilot: home at 0)."""
+    items = [MissionItem(0, M.MAV_FRAME_GLOBAL_INT, M.MAV_CMD_NAV_WAYPOINT, x=HOME[0], y=HOME[1])] if first else []
+    items += [MissionItem(0, REL, M.MAV_CMD_NAV_TAKEOFF, z=10.0),
+              MissionItem(0, REL, M.MAV_CMD_NAV_WAYPOINT, x=target[0], y=target[1], z=10.0),
+              MissionItem(0, REL, M.MAV_CMD_NAV_WAYPOINT, x=HOME[0], y=HOME[1], z=10.0),
+              MissionItem(0, REL, M.MAV_CMD_NAV_LAND, x=HOME[0], y=HOME[1])]
+    return [replace(item, seq=k) for k, item in enumerate(items)]
+
+
+def test_ardupilot_restarts_the_current_waypoint_when_it_moved():
+    # Measured: the upload alone turned the vehicle towards B; MISSION_CURRENT stayed 2; ArduCopter
+    # sends STATUSTEXT CRITICAL "Auto mission changed, restarted command" (mode_auto.cpp).
+    decision = mission_replaced(ARDUPILOT, measured_mission(A), measured_mission(B), seq=2, submode="wp")
+    assert decision.restart and decision.seq == 2
+    assert decision.statustext == (M.MAV_SEVERITY_CRITICAL, "Auto mission changed, restarted command")
+    assert not decision.decelerate_first
+
+
+@pytest.mark.parametrize("submode", ["takeoff", "land", "loiter", "rtl"])
+def test_ardupilot_keeps_flying_the_stale_item_outside_wp_submode(submode):
+    decision = mission_replaced(ARDUPILOT, measured_mission(A), measured_mission(B), seq=2, submode=submode)
+    assert not decision.restart and decision.statustext is None
+
+
+def test_ardupilot_ignores_a_change_beyond_the_next_three_nav_commands():
+    old = measured_mission(A) + [MissionItem(5, REL, M.MAV_CMD_NAV_WAYPOINT, x=A[0], y=A[1], z=10.0)]
+    new = old[:5] + [replace(old[5], x=B[0], y=B[1])]
+    # From seq 2 the next three nav items are 2, 3 and 4: item 5 lies beyond them.
+    assert not mission_replaced(ARDUPILOT, old, new, seq=2, submode="wp").restart
+    # From seq 3 it is among them.
+    assert mission_replaced(ARDUPILOT, old, new, seq=3, submode="wp").restart
+
+
+def test_ardupilot_an_identical_upload_changes_nothing():
+    assert not mission_replaced(ARDUPILOT, measured_mission(A), measured_mission(A), seq=2, submode="wp").restart
+
+
+def test_px4_switches_to_the_new_item_after_slowing_down():
+    # Measured on PX4 1.15.4 SIH: the setpoint moved to B within 1 s, MISSION_CURRENT stayed 1,
+    # no STATUSTEXT; the vehicle decelerated (4.0 -> 0.4 m/s) before heading for B.
+    old, new = measured_mission(A, first=0), measured_mission(B, first=0)
+    decision = mission_replaced(PX4, old, new, seq=1, submode="wp")
+    assert decision.restart and decision.seq == 1
+    assert decision.statustext is None and decision.decelerate_first
+
+
+def test_px4_reacts_to_any_change_and_to_none_when_identical():
+    old = measured_mission(A, first=0)
+    later = old[:3] + [replace(old[3], param1=1.0)]  # the land item, three items ahead of seq 0
+    assert mission_replaced(PX4, old, later, seq=0, submode="takeoff").restart
+    assert not mission_replaced(PX4, old, list(old), seq=1, submode="wp").restart
+
+
+def test_a_shorter_mission_than_the_current_seq_is_not_restarted():
+    decision = mission_replaced(ARDUPILOT, measured_mission(A), measured_mission(B)[:2], seq=2, submode="wp")
+    assert not decision.restart and decision.seq == 2
+
+
+def test_nav_commands_follow_ardupilots_rule():
+    assert is_nav_command(M.MAV_CMD_NAV_WAYPOINT) and is_nav_command(M.MAV_CMD_NAV_LAND)
+    assert not is_nav_command(M.MAV_CMD_DO_CHANGE_SPEED) and not is_nav_command(M.MAV_CMD_DO_JUMP)
+    items = measured_mission(A)[:2] + [MissionItem(2, M.MAV_FRAME_MISSION, M.MAV_CMD_DO_CHANGE_SPEED, param2=3.0)]
+    assert [c[2] for c in upcoming_nav(items, 0, 3)] == [M.MAV_CMD_NAV_WAYPOINT, M.MAV_CMD_NAV_TAKEOFF]
+
+
+def test_every_rule_is_registered_by_personality_name():
+    assert RULES == {"ardupilot": ARDUPILOT, "px4": PX4}
