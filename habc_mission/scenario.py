@@ -169,7 +169,7 @@ def ellipse_to_polygon(center: Point2, semi_axes_m: tuple[float, float], angle_d
 # --------------------------------------------------------------------------- loading
 
 _TOP_REQUIRED = ("name", "origin", "bounds", "cases")
-_TOP_OPTIONAL = ("description", "flight", "obstacles")
+_TOP_OPTIONAL = ("description", "flight", "obstacles", "events")  # events: habc_mission.events reads them
 _SHAPES = ("polygon", "circle", "ellipse")
 
 
@@ -309,40 +309,48 @@ def _read_flight(r: _Reader, value) -> Flight:
 def _read_obstacles(r: _Reader, value) -> tuple[Obstacle, ...]:
     obstacles: list[Obstacle] = []
     for i, item in enumerate(r.array(value, "obstacles", validate.MAX_OBSTACLES)):
-        where = f"obstacles[{i}]"
-        t = r.table(item, where, ("name",), ("k",) + _SHAPES)
-        name = r.string(t["name"], f"{where}.name")
-        where = f"{where} ({name!r})"
-        shapes = [key for key in _SHAPES if key in t]
-        if len(shapes) != 1:
-            given = ", ".join(shapes) if shapes else "none"
-            raise r.fail(where, f"needs exactly one of polygon, circle, ellipse (given: {given})")
-        if any(o.name == name for o in obstacles):
-            raise r.fail(f"{where}.name", "duplicate obstacle name")
-        k = r.number(t.get("k", 100.0), f"{where}.k", positive=True, high=validate.MAX_K)
-        kind = shapes[0]
-        if kind == "polygon":
-            obstacles.append(_read_polygon(r, t["polygon"], f"{where}.polygon", name, k))
-        elif kind == "circle":
-            c = r.table(t["circle"], f"{where}.circle", ("center", "radius"))
-            center = r.point(c["center"], f"{where}.circle.center")
-            radius = r.length(c["radius"], f"{where}.circle.radius")
-            obstacles.append(Obstacle(name=name, kind="circle", geometry=circle_to_polygon(center, radius),
-                                      k=k, center=center, radius_m=radius))
-        else:
-            e = r.table(t["ellipse"], f"{where}.ellipse", ("center", "semi_axes"), ("angle_deg",))
-            center = r.point(e["center"], f"{where}.ellipse.center")
-            axes = e["semi_axes"]
-            if not isinstance(axes, list) or len(axes) != 2:
-                raise r.fail(f"{where}.ellipse.semi_axes", f"expected [a, b], got {_short(axes)}")
-            semi_axes = (r.length(axes[0], f"{where}.ellipse.semi_axes[0]"),
-                         r.length(axes[1], f"{where}.ellipse.semi_axes[1]"))
-            angle = r.number(e.get("angle_deg", 0.0), f"{where}.ellipse.angle_deg",
-                             low=-validate.MAX_ANGLE_DEG, high=validate.MAX_ANGLE_DEG)
-            obstacles.append(Obstacle(name=name, kind="ellipse",
-                                      geometry=ellipse_to_polygon(center, semi_axes, angle), k=k,
-                                      center=center, semi_axes_m=semi_axes, angle_deg=angle))
+        obstacles.append(_read_obstacle(r, item, f"obstacles[{i}]", tuple(o.name for o in obstacles)))
     return tuple(obstacles)
+
+
+def obstacle_from_dict(table, *, source: str, where: str, taken_names: tuple[str, ...] = ()) -> Obstacle:
+    """One table with the keys of an [[obstacles]] entry, checked as the scenario reader checks
+    one (ScenarioError naming ``source`` and ``where``); its name must not be in ``taken_names``.
+    For tables outside [[obstacles]], such as the zone of an event (habc_mission.events)."""
+    return _read_obstacle(_Reader(source), table, where, taken_names)
+
+
+def _read_obstacle(r: _Reader, item, where: str, taken_names: tuple[str, ...]) -> Obstacle:
+    t = r.table(item, where, ("name",), ("k",) + _SHAPES)
+    name = r.string(t["name"], f"{where}.name")
+    where = f"{where} ({name!r})"
+    shapes = [key for key in _SHAPES if key in t]
+    if len(shapes) != 1:
+        given = ", ".join(shapes) if shapes else "none"
+        raise r.fail(where, f"needs exactly one of polygon, circle, ellipse (given: {given})")
+    if name in taken_names:
+        raise r.fail(f"{where}.name", "duplicate obstacle name")
+    k = r.number(t.get("k", 100.0), f"{where}.k", positive=True, high=validate.MAX_K)
+    kind = shapes[0]
+    if kind == "polygon":
+        return _read_polygon(r, t["polygon"], f"{where}.polygon", name, k)
+    if kind == "circle":
+        c = r.table(t["circle"], f"{where}.circle", ("center", "radius"))
+        center = r.point(c["center"], f"{where}.circle.center")
+        radius = r.length(c["radius"], f"{where}.circle.radius")
+        return Obstacle(name=name, kind="circle", geometry=circle_to_polygon(center, radius),
+                        k=k, center=center, radius_m=radius)
+    e = r.table(t["ellipse"], f"{where}.ellipse", ("center", "semi_axes"), ("angle_deg",))
+    center = r.point(e["center"], f"{where}.ellipse.center")
+    axes = e["semi_axes"]
+    if not isinstance(axes, list) or len(axes) != 2:
+        raise r.fail(f"{where}.ellipse.semi_axes", f"expected [a, b], got {_short(axes)}")
+    semi_axes = (r.length(axes[0], f"{where}.ellipse.semi_axes[0]"),
+                 r.length(axes[1], f"{where}.ellipse.semi_axes[1]"))
+    angle = r.number(e.get("angle_deg", 0.0), f"{where}.ellipse.angle_deg",
+                     low=-validate.MAX_ANGLE_DEG, high=validate.MAX_ANGLE_DEG)
+    return Obstacle(name=name, kind="ellipse", geometry=ellipse_to_polygon(center, semi_axes, angle), k=k,
+                    center=center, semi_axes_m=semi_axes, angle_deg=angle)
 
 
 def _read_polygon(r: _Reader, value, where: str, name: str, k: float) -> Obstacle:

@@ -1,0 +1,179 @@
+"""Zone events: no-fly zones that appear or are lifted while the vehicle flies (issue 14).
+
+A scenario may list them, and ``fly --events FILE.toml`` reads the same tables from a file of
+their own (a file with nothing but ``[[events]]``)::
+
+    [[events]]
+    at_fraction = 0.3        # when the vehicle has flown this fraction of the planned path; or
+    # at_s = 12.0            # vehicle seconds after the mission started
+    action = "add"           # or "remove" (then only the zone's name is needed)
+    [events.zone]            # the keys of an [[obstacles]] entry
+    name = "popup"
+    circle = { center = [4.0, 2.0], radius = 0.35 }
+
+    load_events(path, scenario) -> (ZoneEvent, ...)      (a file of its own, only [[events]])
+    scenario_events(path, scenario) -> (ZoneEvent, ...)  (the [[events]] of a scenario file)
+    events_from_dict(document, scenario, source=...)     (a parsed document, either kind)
+    zones_at(events, fired) -> (Obstacle, ...)           (the zones known after some events fired)
+
+Every problem is one ScenarioError line (exit 2) naming the file and the field, e.g.
+``events.toml: events[1].at_fraction: must be a finite number in 0..1, got 1.5``. A zone is checked
+exactly as an [[obstacles]] entry is (scenario.obstacle_from_dict). A remove must name a zone added
+by an event listed before it, and no add may reuse a name of the map's obstacles or of a zone still
+in force. Nothing here reads the clock or the vehicle: when an event fires is the flight's business.
+"""
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+from . import validate
+from .errors import InputError, ScenarioError
+from .scenario import Obstacle, Scenario, obstacle_from_dict
+
+ACTIONS = ("add", "remove")
+MAX_EVENTS = 1_000
+_EVENT_KEYS = ("action", "at_fraction", "at_s", "zone")
+
+
+@dataclass(frozen=True)
+class ZoneEvent:
+    """One zone appearing (``action="add"``, ``zone`` set) or lifted (``"remove"``, ``zone`` None).
+    Exactly one of ``at_fraction`` (share of the planned path flown, 0..1) and ``at_s`` (vehicle
+    seconds since the mission started) is set."""
+
+    index: int  # position in the file's [[events]] list
+    action: str
+    zone_name: str
+    zone: Obstacle | None = None
+    at_fraction: float | None = None
+    at_s: float | None = None
+
+    def __post_init__(self):
+        if self.action not in ACTIONS:
+            raise InputError(f"event {self.index}: action must be one of {', '.join(ACTIONS)}, got {self.action!r}")
+        if (self.at_fraction is None) == (self.at_s is None):
+            raise InputError(f"event {self.index}: exactly one of at_fraction and at_s is needed")
+        if (self.zone is None) != (self.action == "remove"):
+            raise InputError(f"event {self.index}: an add carries its zone, a remove only the zone's name")
+
+
+def load_events(path: str | Path, scenario: Scenario) -> tuple[ZoneEvent, ...]:
+    """The events of a file of their own (``fly --events``): only ``[[events]]`` at the top."""
+    source = str(path)
+    document = _read_toml(path, source)
+    if not isinstance(document, dict) or set(document) - {"events"}:
+        extra = ", ".join(sorted(set(document) - {"events"}))
+        raise ScenarioError(f"{source}: {extra}: unknown key in an events file (allowed: events)")
+    if "events" not in document:
+        raise ScenarioError(f"{source}: events: missing (an events file lists [[events]] tables)")
+    return events_from_dict(document, scenario, source=source)
+
+
+def scenario_events(path: str | Path, scenario: Scenario) -> tuple[ZoneEvent, ...]:
+    """The ``[[events]]`` of a scenario file (the scenario reader has checked its other keys)."""
+    source = str(path)
+    return events_from_dict(_read_toml(path, source), scenario, source=source)
+
+
+def _read_toml(path, source: str) -> dict:
+    try:
+        with open(path, "rb") as handle:
+            return tomllib.load(handle)
+    except OSError as error:
+        raise ScenarioError(f"{source}: cannot read: {error.strerror or error}") from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as error:
+        raise ScenarioError(f"{source}: invalid TOML: {error}") from None
+    except ValueError:  # a NUL byte in the name
+        raise ScenarioError(f"{source!r}: not a file name") from None
+
+
+def events_from_dict(document: dict, scenario: Scenario, *, source: str = "<events>") -> tuple[ZoneEvent, ...]:
+    """Validate the ``events`` list of a parsed document against the map it will be flown on."""
+    tables = document.get("events", [])
+    try:
+        validate.sized(tables, f"{source}: events", MAX_EVENTS, what="events")
+    except InputError as error:
+        raise ScenarioError(str(error)) from None
+    obstacles = tuple(o.name for o in scenario.obstacles)
+    active: dict[str, ZoneEvent] = {}  # zones added by earlier events and not removed since
+    events = []
+    for i, table in enumerate(tables):
+        event = _read_event(table, i, source, obstacles, active)
+        if event.action == "add":
+            active[event.zone_name] = event
+            if len(obstacles) + len(active) > validate.MAX_OBSTACLES:
+                raise ScenarioError(f"{source}: events[{i}]: {len(obstacles)} obstacles and {len(active)} "
+                                    f"zones at once, at most {validate.MAX_OBSTACLES} are supported")
+        else:
+            del active[event.zone_name]
+        events.append(event)
+    return tuple(events)
+
+
+def _read_event(table, i: int, source: str, obstacles: tuple[str, ...], active: dict) -> ZoneEvent:
+    where = f"events[{i}]"
+    fail = lambda field, problem: ScenarioError(f"{source}: {where}{field}: {problem}")  # noqa: E731
+    if not isinstance(table, dict):
+        raise fail("", f"expected a table, got {validate.show(table)}")
+    for key in table:
+        if key not in _EVENT_KEYS:
+            raise fail(f".{key}", f"unknown key (allowed: {', '.join(_EVENT_KEYS)})")
+    action = table.get("action")
+    if action not in ACTIONS:
+        raise fail(".action", f"unknown action {validate.show(action)} (valid: {', '.join(ACTIONS)})")
+    at_fraction, at_s = _when(table, f"{source}: {where}", fail)
+    zone_table = table.get("zone")
+    if not isinstance(zone_table, dict):
+        raise fail(".zone", f"expected a table with the zone's name, got {validate.show(zone_table)}")
+    if action == "remove":
+        return _read_remove(zone_table, i, fail, active, at_fraction, at_s)
+    zone = obstacle_from_dict(zone_table, source=source, where=f"{where}.zone",
+                              taken_names=obstacles + tuple(active))
+    return ZoneEvent(index=i, action="add", zone_name=zone.name, zone=zone, at_fraction=at_fraction, at_s=at_s)
+
+
+def _when(table: dict, where: str, fail) -> tuple[float | None, float | None]:
+    given = [key for key in ("at_fraction", "at_s") if key in table]
+    if len(given) != 1:
+        raise fail("", f"needs exactly one of at_fraction, at_s (given: {', '.join(given) or 'none'})")
+    try:
+        if given[0] == "at_fraction":
+            return validate.number(table["at_fraction"], f"{where}.at_fraction", 0.0, 1.0), None
+        return None, validate.number(table["at_s"], f"{where}.at_s", 0.0, validate.MAX_TIMEOUT_S)
+    except InputError as error:
+        raise ScenarioError(str(error)) from None
+
+
+def _read_remove(zone_table: dict, i: int, fail, active: dict, at_fraction, at_s) -> ZoneEvent:
+    if set(zone_table) != {"name"}:
+        extra = ", ".join(sorted(set(zone_table) - {"name"})) or "name missing"
+        raise fail(".zone", f"a remove needs only the zone's name ({extra})")
+    name = zone_table["name"]
+    if not isinstance(name, str) or name not in active:
+        known = ", ".join(active) or "none"
+        raise fail(".zone.name", f"remove of unknown zone {validate.show(name)} "
+                                 f"(zones added by earlier events and not yet removed: {known})")
+    added = active[name]
+    if at_fraction is not None and added.at_fraction is not None and at_fraction < added.at_fraction:
+        raise fail(".at_fraction", f"zone {name!r} would be removed at {at_fraction:g} before it is added "
+                                   f"at {added.at_fraction:g} (events[{added.index}])")
+    if at_s is not None and added.at_s is not None and at_s < added.at_s:
+        raise fail(".at_s", f"zone {name!r} would be removed at {at_s:g} s before it is added "
+                            f"at {added.at_s:g} s (events[{added.index}])")
+    return ZoneEvent(index=i, action="remove", zone_name=name, at_fraction=at_fraction, at_s=at_s)
+
+
+def zones_at(events, fired) -> tuple[Obstacle, ...]:
+    """The zones in force after the events whose indices are in ``fired`` (in file order)."""
+    fired = set(fired)
+    zones: dict[str, Obstacle] = {}
+    for event in events:
+        if event.index not in fired:
+            continue
+        if event.action == "add":
+            zones[event.zone_name] = event.zone
+        else:
+            zones.pop(event.zone_name, None)
+    return tuple(zones.values())
