@@ -24,13 +24,12 @@ in force. Nothing here reads the clock or the vehicle: when an event fires is th
 """
 from __future__ import annotations
 
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
 from . import validate
 from .errors import InputError, ScenarioError
-from .scenario import Obstacle, Scenario, obstacle_from_dict
+from .scenario import Obstacle, Scenario, obstacle_from_dict, read_toml
 
 ACTIONS = ("add", "remove")
 MAX_EVENTS = 1_000
@@ -62,7 +61,7 @@ class ZoneEvent:
 def load_events(path: str | Path, scenario: Scenario) -> tuple[ZoneEvent, ...]:
     """The events of a file of their own (``fly --events``): only ``[[events]]`` at the top."""
     source = str(path)
-    document = _read_toml(path, source)
+    document = read_toml(path)
     if not isinstance(document, dict) or set(document) - {"events"}:
         extra = ", ".join(sorted(set(document) - {"events"}))
         raise ScenarioError(f"{source}: {extra}: unknown key in an events file (allowed: events)")
@@ -74,19 +73,7 @@ def load_events(path: str | Path, scenario: Scenario) -> tuple[ZoneEvent, ...]:
 def scenario_events(path: str | Path, scenario: Scenario) -> tuple[ZoneEvent, ...]:
     """The ``[[events]]`` of a scenario file (the scenario reader has checked its other keys)."""
     source = str(path)
-    return events_from_dict(_read_toml(path, source), scenario, source=source)
-
-
-def _read_toml(path, source: str) -> dict:
-    try:
-        with open(path, "rb") as handle:
-            return tomllib.load(handle)
-    except OSError as error:
-        raise ScenarioError(f"{source}: cannot read: {error.strerror or error}") from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as error:
-        raise ScenarioError(f"{source}: invalid TOML: {error}") from None
-    except ValueError:  # a NUL byte in the name
-        raise ScenarioError(f"{source!r}: not a file name") from None
+    return events_from_dict(read_toml(path), scenario, source=source)
 
 
 def events_from_dict(document: dict, scenario: Scenario, *, source: str = "<events>") -> tuple[ZoneEvent, ...]:

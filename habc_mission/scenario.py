@@ -251,17 +251,21 @@ def _short(value) -> str:
 
 def load_scenario(path: str | Path) -> Scenario:
     """Read and validate one scenario TOML file (raises ScenarioError naming file and field)."""
+    return scenario_from_dict(read_toml(path), source=str(path))
+
+
+def read_toml(path: str | Path) -> dict:
+    """A TOML file's document; a file that cannot be read or parsed is one ScenarioError line."""
     source = str(path)
     try:
         with open(path, "rb") as handle:
-            document = tomllib.load(handle)
+            return tomllib.load(handle)
     except OSError as error:
         raise ScenarioError(f"{source}: cannot read: {error.strerror or error}") from None
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as error:
         raise ScenarioError(f"{source}: invalid TOML: {error}") from None
     except ValueError:  # a NUL byte in the name
         raise ScenarioError(f"{source!r}: not a file name") from None
-    return scenario_from_dict(document, source=source)
 
 
 def scenario_from_dict(document: dict, *, source: str = "<scenario>") -> Scenario:
