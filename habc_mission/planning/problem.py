@@ -171,6 +171,29 @@ def prepare_obstacles(obstacles: tuple[Obstacle, ...], margin_m: float, lower: t
     )
 
 
+def combine_obstacles(first: ObstacleArrays, second: ObstacleArrays) -> ObstacleArrays:
+    """The arrays of ``first``'s obstacles followed by ``second``'s, both prepared with the same
+    margin, bounds and cell: the same as preparing all of them at once (the raster is a sum over
+    obstacles, the capsules a list grouped by obstacle). In-flight replanning (habc_mission.replan)
+    adds a zone to a prepared map this way instead of rasterising the whole map again."""
+    if (first.raster.shape != second.raster.shape or first.raster_origin != second.raster_origin
+            or first.raster_ny != second.raster_ny or first.inv_cell != second.inv_cell):
+        raise InputError("combine_obstacles: the arrays were prepared on different rasters")
+    offset = len(first.cap_a)
+    join = np.concatenate
+    return ObstacleArrays(
+        cap_a=join([first.cap_a, second.cap_a]), cap_e=join([first.cap_e, second.cap_e]),
+        cap_conj_e=join([first.cap_conj_e, second.cap_conj_e]), cap_e2=join([first.cap_e2, second.cap_e2]),
+        cap_r=join([first.cap_r, second.cap_r]), cap_re=join([first.cap_re, second.cap_re]),
+        cap_nxt=join([first.cap_nxt, second.cap_nxt + offset]).astype(np.intp),
+        cap_weight=join([first.cap_weight, second.cap_weight]),
+        cap_box=np.vstack([first.cap_box.reshape(-1, 8), second.cap_box.reshape(-1, 8)]),
+        cap_end=join([first.cap_end, second.cap_end + offset]).astype(np.intp),
+        raster=first.raster + second.raster, raster_origin=first.raster_origin,
+        raster_ny=first.raster_ny, inv_cell=first.inv_cell,
+    )
+
+
 def _capsule_boxes(a: np.ndarray, e: np.ndarray, r: np.ndarray, owner: np.ndarray) -> np.ndarray:
     """Each capsule's box, then its obstacle's (the union of the boxes of its capsules)."""
     b = a + e

@@ -1,0 +1,433 @@
+"""Replan from where the vehicle is when a no-fly zone appears (issue 14): pure, no I/O.
+
+    replan(scenario, zones, vehicle, remaining_m, settings=ReplanSettings(), seed=0) -> Replan
+    stopping_distance_m(speed_m_s, decel_m_s2) -> float
+    first_leg_clearance_m(scenario, path, velocity_m_s, margin_m) -> float
+
+The map is the scenario's obstacles plus the zones known at that moment. The result is a path from
+the vehicle's position to the goal that
+
+- keeps the planning margin from every obstacle and zone (``geometry.path_is_clear``, exact
+  shapely geometry, as every planned path: the flown track must keep half of it, the verify margin);
+- has a first leg the vehicle can fly from its current velocity without cutting into any zone
+  (:func:`first_leg_clearance_m`, the mission's corner-cut model); and
+- is found by HABC warm-started from the remaining path (below), in a few tens of milliseconds.
+
+Warm start. The colony is seeded the way plan()'s guided start seeds it (planning/roadmap.py):
+decision vectors handed to ``PathProblem(guides=...)``, which ABC places first in its initial
+colony (``ABCParameters.guided_share``), the cheapest kept by ``keep_best``. Here the guides are
+the remaining path itself and, for every known zone it crosses, the same path with the crossed
+stretch taken around the zone on the left and on the right (the zone's outline grown past the
+margin), each resampled by ``roadmap.resample``. The rest of the colony is random, as in plan().
+Only when the warm-started run finds no clear path does this fall back to plan() itself (its
+guided start from the visibility graph's routes, and its restarts), which costs 0.1-0.5 s.
+
+First leg. A vehicle moving at speed v cannot turn onto a new leg on the spot: first the new
+mission has to reach it and take effect (``ReplanSettings.swap_latency_s``, default 1 s), during
+which it flies on along its velocity; then it blends onto the new leg. The mission's corner-cut
+model (habc_mission.mission ``predicted_track``) blends a corner over L(v) before and after it, so
+the vehicle, starting its blend where the latency ends, flies the blend of a corner L(v) further
+ahead (:func:`turn_point`): the predicted track is that of the path [p - L u, p + (v t + L) u,
+w1, ...] (u the unit velocity, t the latency) from p on, and it must keep
+``CORNER_KEEP_FRACTION`` of the margin, the share the mission's corner checks keep. As a check of
+the figures against notes/swap-measurements.md (real ArduPilot 4.5.7, 6.1 m/s north, new waypoint
+40 m west): at t+1 s after the upload it was still heading 359 at 6.1 m/s at N28.0, at t+2 s at
+N31.4 and slowing, at t+3 s heading 278, so it went on some 11 m past the half-way point N20 where
+the swap began; the model predicts 10.3 m past the point of the event (4.7 m without the latency,
+which is why the latency is in it). When the shortest new path's first leg fails the check, a path
+through the turn point (a lead-in waypoint) is tried; when that fails too, the vehicle must brake.
+
+Brake. The caller brakes first (BRAKE/LOITER), then replans from where the vehicle stopped, when
+the vehicle is inside a known zone's margin, or cannot stop before it: its stopping segment, from
+p along u for v^2 / (2 a), reaches into a zone inflated by the margin. ``a`` is
+``ReplanSettings.decel_m_s2``, by default 2.5 m/s^2: ArduPilot Copter's WPNAV_ACCEL default (250
+cm/s^2, AC_WPNav.cpp; the emulator's sitl/personality.py reads the same parameter and
+sitl/vehicle.py ``stopping_point`` uses it), the smallest of the limits in play: PX4's MPC_ACC_HOR
+defaults to 3 m/s^2 and ArduCopter's BRAKE mode decelerates at 7.5 m/s^2 (ArduCopter/config.h
+BRAKE_MODE_DECEL_RATE 750 cm/s^2, mode_brake.cpp), so the stopping distance is never optimistic.
+A vehicle at rest (speed below ``STOPPED_M_S``) inside a zone's margin gets a path whose first leg
+leaves the margin the shortest way (to the nearest point ``ESCAPE_OFFSET_M`` outside it).
+
+A zone that swallows the goal (the goal inside the zone inflated by the margin), or zones that
+cut the vehicle off from it, raise NoPathError (exit 3) naming the zone.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, replace
+
+import numpy as np
+import shapely
+import shapely.ops
+from shapely.geometry import LineString, Point
+
+from . import validate
+from .errors import InputError, NoPathError
+from .geometry import min_clearance_m, obstacle_field, path_is_clear, path_length_m, segments_clear
+from .mission import CORNER_KEEP_FRACTION, blend_half_length_m, predicted_track
+from .planning import abc, habc, lahc, roadmap
+from .planning.exact import connected
+from .planning.optimizer import run, warm_up
+from .planning.plan import PlannerSettings, plan, shortcut_path
+from .planning.problem import (FINE_ELLIPSE_EDGES, MAX_PROBLEM_WAYPOINTS, RASTER_CELL_M, PathProblem,
+                               combine_obstacles, prepare_obstacles)
+from .scenario import Case, Obstacle, Scenario, inflation_reach_m
+
+Point2 = tuple[float, float]
+
+DEFAULT_DECEL_M_S2 = 2.5  # ArduCopter WPNAV_ACCEL default, 250 cm/s^2 (see the module docstring)
+DEFAULT_SWAP_LATENCY_S = 1.0  # event to the vehicle acting on the new mission (module docstring)
+STOPPED_M_S = 0.1  # slower than this, the vehicle counts as at rest (no blend, may escape a margin)
+ESCAPE_OFFSET_M = 0.01  # an escape leg ends this far outside the margin
+DETOUR_QUAD_SEGS = 4  # the outline a detour seed follows: the zone grown with 4 segments a quarter
+DETOUR_OFFSET_M = 0.02  # ... and this much past the margin, so its chords stay outside it
+DETOUR_SIMPLIFY_FRACTION = 0.1  # ... simplified within this share of its distance from the zone
+EXTRA_WAYPOINTS = 4  # decision-vector waypoints beyond the remaining path's interior vertices
+MIN_WAYPOINTS = 6
+REPLAN_RASTER_CELLS = 40_000  # cells of the sampled-penalty raster per replan (replan_problem)
+
+
+@dataclass(frozen=True)
+class VehicleState:
+    """Where the vehicle is and how it moves, local metres (x east, y north)."""
+
+    position_m: Point2
+    velocity_m_s: Point2 = (0.0, 0.0)
+
+    def __post_init__(self):
+        for field, value in (("position_m", self.position_m), ("velocity_m_s", self.velocity_m_s)):
+            if len(value) != 2:
+                raise InputError(f"vehicle {field} must be a point (x, y), got {value!r}")
+            for v in value:
+                validate.number(v, "vehicle", -validate.MAX_MAP_EXTENT_M, validate.MAX_MAP_EXTENT_M, what=field)
+
+    @property
+    def speed_m_s(self) -> float:
+        return float(math.hypot(*self.velocity_m_s))
+
+    @property
+    def heading(self) -> np.ndarray:
+        """Unit vector of the velocity ((0, 0) at rest)."""
+        v = np.asarray(self.velocity_m_s, float)
+        speed = float(np.hypot(*v))
+        return v / speed if speed >= STOPPED_M_S else np.zeros(2)
+
+
+@dataclass(frozen=True)
+class ReplanSettings:
+    """The warm-started HABC run and the brake model; checked on construction."""
+
+    bees: int = 20
+    cycles: int = 40
+    lp: float = 0.03
+    lahc_patience: int = 60  # as plan()'s guided start (plan.GUIDED_LAHC_PATIENCE)
+    margin_m: float | None = None  # None = the scenario's margin
+    decel_m_s2: float = DEFAULT_DECEL_M_S2
+    swap_latency_s: float = DEFAULT_SWAP_LATENCY_S  # the vehicle flies on this long before it turns
+    warm_start: bool = True  # False: a random colony (for the benchmark's comparison only)
+    fallback: bool = True  # plan() when the warm-started run finds no clear path
+
+    def __post_init__(self):
+        validate.integer(self.bees, "", 2, 100_000, what="bees")
+        validate.integer(self.cycles, "", 1, 1_000_000, what="cycles")
+        validate.number(self.lp, "", 0.0, 1.0, what="lp")
+        validate.integer(self.lahc_patience, "", 1, 1_000_000_000, what="lahc_patience")
+        if self.margin_m is not None:
+            validate.number(self.margin_m, "", 0.0, validate.MAX_MAP_EXTENT_M, what="margin_m")
+        validate.number(self.decel_m_s2, "", 0.0, 100.0, what="decel_m_s2", low_open=True)
+        validate.number(self.swap_latency_s, "", 0.0, 60.0, what="swap_latency_s")
+
+
+@dataclass(frozen=True)
+class Replan:
+    """A new path from the vehicle's position (first point) to the goal (last), and what to do first."""
+
+    path: tuple[Point2, ...]
+    brake: bool  # brake (BRAKE/LOITER) before flying it, then replan from where the vehicle stopped
+    reason: str  # why it brakes, or how the path was found
+    length_m: float
+    min_clearance_m: float  # of the path to every obstacle and zone, not inflated
+    first_leg_clearance_m: float  # of the predicted flown first leg (inf at rest)
+    stopping_distance_m: float
+    runtime_s: float
+    margin_m: float
+    warm_started: bool  # the HABC colony was seeded with the remaining path
+    lead_in: bool = False  # a lead-in point along the velocity was needed for the first leg
+    escape: bool = False  # the first leg leaves a zone's margin (vehicle at rest inside it)
+    fallback: bool = False  # plan() found it after the warm-started run did not
+    evaluations: int = 0
+
+
+def stopping_distance_m(speed_m_s: float, decel_m_s2: float = DEFAULT_DECEL_M_S2) -> float:
+    """Distance to stop from ``speed_m_s`` at a constant deceleration: v^2 / (2 a)."""
+    return float(speed_m_s) ** 2 / (2.0 * float(decel_m_s2))
+
+
+def turn_point(position_m, velocity_m_s, latency_s: float = DEFAULT_SWAP_LATENCY_S) -> np.ndarray:
+    """Where the modelled vehicle turns onto a new first leg: ahead of it along its velocity by
+    the distance it flies before the new mission takes effect (speed x ``latency_s``) plus the
+    blend's half-window L(v)."""
+    p = np.asarray(position_m, float)
+    velocity = np.asarray(velocity_m_s, float)
+    speed = float(np.hypot(*velocity))
+    if speed < STOPPED_M_S:
+        return p.copy()
+    return p + velocity / speed * (speed * latency_s + blend_half_length_m(speed))
+
+
+def first_leg_track(path, velocity_m_s, latency_s: float = DEFAULT_SWAP_LATENCY_S) -> np.ndarray:
+    """The modelled flown track from the vehicle (path[0]) to the first waypoint (path[1]): straight
+    on for speed x ``latency_s``, then the corner-cut model's blend of a corner at
+    :func:`turn_point` onto the leg from there to path[1] (module docstring). The model stops at
+    path[1]: the corner there is the new mission's own, which the mission's corner checks (and
+    their holds) look after as for every mission. At rest: the first leg itself."""
+    p = np.asarray(path, float)
+    velocity = np.asarray(velocity_m_s, float)
+    speed = float(np.hypot(*velocity))
+    half = blend_half_length_m(speed) if speed >= STOPPED_M_S else 0.0
+    if half <= 0.0 or len(p) < 2:
+        return p[:2].copy()
+    u = velocity / speed
+    corner = turn_point(p[0], velocity, latency_s)
+    behind = p[0] - half * u  # so the window is whole where the vehicle is
+    virtual = np.vstack([behind, corner, p[1:]])
+    s, track = predicted_track(virtual[:3], speed)
+    return track[s >= half - 1e-9]  # from the vehicle on
+
+
+def first_leg_clearance_m(scenario: Scenario, path, velocity_m_s, margin_m: float,
+                          latency_s: float = DEFAULT_SWAP_LATENCY_S) -> float:
+    """How far the predicted flown first leg stays from the obstacles inflated by ``margin_m`` less
+    the share the corner cut may use: >= 0 when it keeps ``CORNER_KEEP_FRACTION * margin_m`` from
+    every obstacle (the mission's corner rule), negative by how much it cuts in."""
+    track = first_leg_track(path, velocity_m_s, latency_s)
+    if not scenario.obstacles:
+        return math.inf
+    required = CORNER_KEEP_FRACTION * margin_m
+    geometry = shapely.points(track[0]) if len(track) == 1 else shapely.linestrings(track)
+    clearance = min(float(shapely.distance(o.geometry, geometry)) for o in scenario.obstacles)
+    return clearance - required
+
+
+def replan(scenario: Scenario, zones, vehicle: VehicleState, remaining_m, settings: ReplanSettings = ReplanSettings(),
+           seed: int = 0) -> Replan:
+    """A path from ``vehicle`` to the goal (the last point of ``remaining_m``, the waypoints still
+    ahead of the vehicle) clear of the map's obstacles and the known ``zones`` (Obstacles). Raises
+    NoPathError when a zone covers the goal or the zones cut the vehicle off from it."""
+    warm_up()  # the optimisers' compiled kernels, loaded once per process before the timer starts
+    began = time.perf_counter()
+    zones = tuple(zones)
+    world = replace(scenario, obstacles=tuple(scenario.obstacles) + zones)
+    margin = scenario.margin_m if settings.margin_m is None else float(settings.margin_m)
+    remaining = _remaining(remaining_m)
+    p = np.asarray(vehicle.position_m, float)
+    goal = remaining[-1]
+    _require_goal_free(world, zones, goal, margin)
+    stop_m = stopping_distance_m(vehicle.speed_m_s, settings.decel_m_s2)
+    blocked = obstacle_field(world, margin).blocked
+    here = Point(p)
+    moving = vehicle.speed_m_s >= STOPPED_M_S
+
+    def result(path, **kw) -> Replan:
+        path = np.asarray(path, float)
+        return Replan(path=tuple((float(x), float(y)) for x, y in path), length_m=path_length_m(path),
+                      min_clearance_m=float(min_clearance_m(world, path)), stopping_distance_m=stop_m,
+                      runtime_s=time.perf_counter() - began, margin_m=margin, **kw)
+
+    inside = blocked.intersects(here)
+    if inside and moving:
+        name = _zone_at(world, here, margin)
+        return result(p[None, :], brake=True, reason=f"inside the margin of {name!r}: brake, then replan",
+                      first_leg_clearance_m=-math.inf, warm_started=False)
+    if moving and stop_m > 0:
+        stop = LineString([p, p + vehicle.heading * stop_m])
+        if blocked.intersects(stop):
+            name = _zone_at(world, stop, margin)
+            return result(p[None, :], brake=True, first_leg_clearance_m=-math.inf, warm_started=False,
+                          reason=f"cannot stop before {name!r} ({stop_m:.2f} m to stop at "
+                                 f"{settings.decel_m_s2:g} m/s^2): brake, then replan")
+    start, prefix = p, np.zeros((0, 2))
+    if inside:  # at rest inside a margin: leave it the shortest way first
+        start = _escape_point(blocked, here, world)
+        prefix = p[None, :]
+    if not connected(world, Case("replan", tuple(start), tuple(goal)), margin):
+        names = ", ".join(repr(z.name) for z in zones) or "none"
+        raise NoPathError(f"{scenario.name}: no collision-free path from ({start[0]:.2f}, {start[1]:.2f}) to the "
+                          f"goal ({goal[0]:.2f}, {goal[1]:.2f}) with margin {margin:g} m: the obstacles and the "
+                          f"zones ({names}) inflated by the margin separate them")
+    search = _Search(world, zones, margin, settings, seed)
+    velocity = vehicle.velocity_m_s if moving and not inside else (0.0, 0.0)
+    path, how = search.best(start, np.vstack([start, remaining]), velocity)
+    latency = settings.swap_latency_s
+    leg = first_leg_clearance_m(world, path, velocity, margin, latency)
+    lead_in = False
+    if leg < 0 and moving:
+        lead = turn_point(start, velocity, latency)
+        if segments_clear(world, start[None, :], lead[None, :], margin)[0]:
+            tail, how_lead = search.best(lead, np.vstack([lead, remaining]), (0.0, 0.0))
+            candidate = np.vstack([start, tail])
+            candidate_leg = first_leg_clearance_m(world, candidate, velocity, margin, latency)
+            if candidate_leg >= 0 and path_is_clear(world, candidate, margin):
+                path, leg, lead_in, how = candidate, candidate_leg, True, how_lead + ", with a lead-in point"
+    full = np.vstack([prefix, path]) if len(prefix) else path
+    brake = leg < 0 and moving
+    reason = (f"the first leg would cut {-leg:.3f} m into the corner budget from {vehicle.speed_m_s:.2f} m/s: "
+              "brake, then replan" if brake else how)
+    return result(full, brake=brake, reason=reason, first_leg_clearance_m=leg, warm_started=search.warm_started,
+                  lead_in=lead_in, escape=inside, fallback=search.fell_back, evaluations=search.evaluations)
+
+
+def _remaining(remaining_m) -> np.ndarray:
+    points = np.asarray(remaining_m, dtype=float)
+    if points.ndim != 2 or points.shape[1] != 2 or len(points) < 1:
+        raise InputError(f"remaining_m must be the waypoints ahead as (n, 2) points, goal last, got shape {points.shape}")
+    if not np.isfinite(points).all():
+        raise InputError("remaining_m: every coordinate must be a finite number")
+    return points
+
+
+def _require_goal_free(world: Scenario, zones: tuple[Obstacle, ...], goal: np.ndarray, margin: float) -> None:
+    point = Point(goal)
+    for zone in zones:
+        if zone.inflated(margin).intersects(point):
+            d = zone.geometry.distance(point)
+            where = "inside it" if d == 0 else f"{d:.3f} m from it, closer than the margin {margin:g} m"
+            raise NoPathError(f"{world.name}: zone {zone.name!r} covers the goal ({goal[0]:.2f}, {goal[1]:.2f}), "
+                              f"{where}: no path; loiter or return along a clear path")
+
+
+def _zone_at(world: Scenario, geometry, margin: float) -> str:
+    for obstacle in world.obstacles:
+        if obstacle.inflated(margin).intersects(geometry):
+            return obstacle.name
+    return "?"
+
+
+def _escape_point(blocked, here: Point, world: Scenario) -> np.ndarray:
+    """The nearest point ESCAPE_OFFSET_M outside the blocked region (the inflated obstacles)."""
+    grown = blocked.buffer(ESCAPE_OFFSET_M, quad_segs=8)
+    outline = grown.boundary
+    nearest = shapely.ops.nearest_points(outline, here)[0]
+    return np.array([nearest.x, nearest.y])
+
+
+class _Search:
+    """The warm-started HABC run (and plan() as the fallback) on one map and margin."""
+
+    def __init__(self, world: Scenario, zones: tuple[Obstacle, ...], margin: float, settings: ReplanSettings,
+                 seed: int):
+        self.world, self.zones, self.margin, self.settings, self.seed = world, zones, margin, settings, seed
+        self.warm_started = False
+        self.fell_back = False
+        self.evaluations = 0
+
+    def best(self, start: np.ndarray, remaining: np.ndarray, velocity) -> tuple[np.ndarray, str]:
+        """The shortest clear path found from ``start`` (remaining[0]) to the goal, and how."""
+        path = self._habc(start, remaining)
+        if path is not None:
+            return path, "warm-started HABC" if self.settings.warm_start else "HABC, random colony"
+        if not self.settings.fallback:
+            raise NoPathError(f"{self.world.name}: the warm-started HABC run found no clear path")
+        self.fell_back = True
+        case = Case("replan", tuple(start), tuple(remaining[-1]))
+        found = plan(replace(self.world, cases=(case,)), "replan",
+                     PlannerSettings(margin_m=self.margin), seed=self.seed)
+        self.evaluations += found.evaluations
+        if not found.feasible:
+            raise NoPathError(f"{self.world.name}: no collision-free path from ({start[0]:.2f}, {start[1]:.2f}) "
+                              f"with margin {self.margin:g} m: {found.reason}")
+        return np.asarray(found.waypoints, float), "plan() (the warm-started run found no clear path)"
+
+    def _habc(self, start: np.ndarray, remaining: np.ndarray) -> np.ndarray | None:
+        s = self.settings
+        seeds = warm_start_polylines(self.world, self.zones, remaining, self.margin) if s.warm_start else []
+        waypoints = int(np.clip(max((len(q) for q in seeds), default=len(remaining)) - 2 + EXTRA_WAYPOINTS,
+                                MIN_WAYPOINTS, MAX_PROBLEM_WAYPOINTS))
+        guides = np.array([roadmap.resample(q, waypoints) for q in seeds]) if seeds else None
+        problem = replan_problem(self.world, start, remaining[-1], waypoints, self.margin, guides,
+                                 static_count=len(self.world.obstacles) - len(self.zones))
+        self.warm_started = self.warm_started or guides is not None
+        parameters = habc.HABCParameters(
+            abc=abc.ABCParameters(bees=s.bees, keep_best=True,
+                                  guided_share=min(1.0, (len(seeds) + 0.5) / s.bees) if seeds else 0.0),
+            lahc=lahc.LAHCParameters(patience=s.lahc_patience), lp=s.lp)
+        result = run(habc.HABC(parameters), problem, cycles=s.cycles,
+                     rng=np.random.default_rng(self.seed))
+        self.evaluations += result.evaluations
+        raw = problem.path(result.best)
+        if not path_is_clear(self.world, raw, self.margin):
+            return None
+        return shortcut_path(self.world, raw, self.margin)
+
+
+def replan_problem(world: Scenario, start, goal, waypoints: int, margin: float, guides,
+                   static_count: int | None = None) -> PathProblem:
+    """The PathProblem from ``start`` to ``goal`` on the map with the zones, its cost model as
+    plan()'s guided start builds it (FINE_ELLIPSE_EDGES), seeded with ``guides``. Its raster of
+    the sampled penalty has at most REPLAN_RASTER_CELLS cells: a new zone means a new raster, and
+    at plan()'s 2 cm cells that alone takes 0.1-0.7 s on the bundled maps; the exact capsule term,
+    not the raster, is what keeps a path clear (planning/problem.py), and shapely checks it after.
+    The first ``static_count`` obstacles (the map's; default all) are prepared once and cached,
+    the rest (the zones) added to them (problem.combine_obstacles)."""
+    static_count = len(world.obstacles) if static_count is None else static_count
+    lower = (float(world.bounds_min[0]), float(world.bounds_min[1]))
+    upper = (float(world.bounds_max[0]), float(world.bounds_max[1]))
+    area = (upper[0] - lower[0]) * (upper[1] - lower[1])
+    cell_m = max(RASTER_CELL_M, math.sqrt(area / REPLAN_RASTER_CELLS))
+    static, zones = tuple(world.obstacles[:static_count]), tuple(world.obstacles[static_count:])
+    arrays = prepare_obstacles(static, float(margin), lower, upper, cell_m=cell_m, ellipse_edges=FINE_ELLIPSE_EDGES)
+    if zones:  # the map's arrays stay cached (lru_cache): only the zones are prepared anew
+        arrays = combine_obstacles(arrays, prepare_obstacles(zones, float(margin), lower, upper, cell_m=cell_m,
+                                                             ellipse_edges=FINE_ELLIPSE_EDGES))
+    return PathProblem(start, goal, lower, upper, waypoints, arrays, guides=guides)
+
+
+def warm_start_polylines(world: Scenario, zones: tuple[Obstacle, ...], remaining: np.ndarray,
+                         margin: float) -> list[np.ndarray]:
+    """The colony's seeds: the remaining path (vehicle first, goal last), then for each zone it
+    crosses the same path taken around that zone on either side (:func:`detours`)."""
+    seeds = [remaining]
+    for zone in zones:
+        seeds.extend(detours(remaining, zone, margin))
+    return seeds
+
+
+def detours(path: np.ndarray, zone: Obstacle, margin: float) -> list[np.ndarray]:
+    """``path`` with the stretch from where it first enters ``zone`` grown past the margin to where
+    it last leaves it replaced by that outline's arc, once each way round ([] when it does not
+    cross). The outline is the zone grown by the margin's reach plus DETOUR_OFFSET_M, divided by
+    cos(pi / (4 DETOUR_QUAD_SEGS)) so that its chords stay outside that, plus a tolerance by which
+    it is then simplified (Douglas-Peucker keeps the simplified outline within it of the grown one),
+    so a seed turns at a few corners rather than at every vertex of a polygonised circle."""
+    keep = inflation_reach_m(margin) + DETOUR_OFFSET_M
+    tolerance = DETOUR_SIMPLIFY_FRACTION * keep
+    grow = keep / math.cos(math.pi / (4 * DETOUR_QUAD_SEGS)) + tolerance
+    outline = zone.geometry.buffer(grow, quad_segs=DETOUR_QUAD_SEGS).simplify(tolerance)
+    line = LineString(path)
+    if not line.intersects(outline) or outline.contains(Point(path[0])) or outline.contains(Point(path[-1])):
+        return []
+    crossing = line.intersection(outline)
+    parts = list(getattr(crossing, "geoms", [crossing]))
+    s_in = min(line.project(Point(g.coords[0])) for g in parts)
+    s_out = max(line.project(Point(g.coords[-1])) for g in parts)
+    along = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(path, axis=0).T))])
+    before, after = path[along < s_in], path[along > s_out]
+    entry = np.asarray(line.interpolate(s_in).coords[0])
+    leave = np.asarray(line.interpolate(s_out).coords[0])
+    ring = outline.exterior
+    a, b = ring.project(Point(entry)), ring.project(Point(leave))
+    out = []
+    for arc in (_ring_arc(ring, a, b), _ring_arc(ring, b, a)[::-1]):
+        out.append(np.vstack([before, entry, arc, leave, after]))
+    return out
+
+
+def _ring_arc(ring, a: float, b: float) -> np.ndarray:
+    """The vertices of ``ring`` strictly between arc lengths a and b going forwards (wrapping)."""
+    coords = np.asarray(ring.coords)[:-1]
+    along = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(np.asarray(ring.coords), axis=0).T))])[:-1]
+    if a <= b:
+        pick = (along > a) & (along < b)
+        return coords[pick]
+    return np.vstack([coords[along > a], coords[along < b]])

@@ -1,0 +1,214 @@
+"""habc_mission.replan: clear of every known zone, a flyable first leg, warm start, brake, no path."""
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import shapely
+
+from habc_mission.errors import InputError, NoPathError
+from habc_mission.geometry import path_is_clear
+from habc_mission.mission import CORNER_KEEP_FRACTION
+from habc_mission.planning import roadmap
+from habc_mission.planning.exact import shortest_path
+from habc_mission.planning.plan import PlannerSettings, plan
+from habc_mission.replan import (ReplanSettings, VehicleState, detours, first_leg_clearance_m, first_leg_track,
+                                 replan, stopping_distance_m, turn_point, warm_start_polylines)
+from habc_mission.scenario import Case, Obstacle, circle_to_polygon, resolve, scenario_from_dict
+
+
+def circle(name, center, radius):
+    return Obstacle(name=name, kind="circle", geometry=circle_to_polygon(center, radius), center=center,
+                    radius_m=radius)
+
+
+def along(path, s):
+    """The point at arc length s of a polyline and the index of the waypoint after it."""
+    p = np.asarray(path, float)
+    c = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))])
+    j = int(np.searchsorted(c, s, side="right"))
+    return np.array([np.interp(s, c, p[:, 0]), np.interp(s, c, p[:, 1])]), j, c[-1]
+
+
+def popup_case(name, case_id, fraction, *, seed=1, back_m=3.0, radius=0.35):
+    """A zone across the planned path at ``fraction`` of it, the vehicle ``back_m`` before it."""
+    scenario, case = resolve(name, case_id)
+    path = np.asarray(plan(scenario, case.id, PlannerSettings(), seed=seed).waypoints)
+    _, _, total = along(path, 0.0)
+    centre, _, _ = along(path, fraction * total)
+    position, j, _ = along(path, fraction * total - back_m)
+    direction = path[j] - path[j - 1]
+    velocity = direction / np.hypot(*direction) * scenario.flight.speed_m_s
+    zone = circle("popup", tuple(centre), radius)
+    return scenario, zone, VehicleState(tuple(position), tuple(velocity)), path[j:]
+
+
+OPEN = {"name": "open", "origin": {"lat": -35.36, "lon": 149.16, "alt": 584.0},
+        "bounds": {"min": [0, 0], "max": [40, 40]}, "flight": {"margin": 0.3, "speed": 4.0},
+        "obstacles": [{"name": "wall", "polygon": [[7, 14.5], [12, 14.5], [12, 15.5], [7, 15.5]]}],
+        "cases": [{"id": "c", "start": [10, 5], "goal": [25, 13]}]}
+
+
+@pytest.fixture(scope="module")
+def open_map():
+    return scenario_from_dict(OPEN)
+
+
+@pytest.mark.parametrize("name, case_id", [("paper", "case1"), ("warehouse", "dock-to-bay")])
+@pytest.mark.parametrize("fraction", [0.3, 0.6])
+def test_the_new_path_is_clear_of_every_known_zone(name, case_id, fraction):
+    scenario, zone, vehicle, remaining = popup_case(name, case_id, fraction)
+    world = replace(scenario, obstacles=scenario.obstacles + (zone,))
+    assert not path_is_clear(world, np.vstack([vehicle.position_m, remaining]), scenario.margin_m)  # it must replan
+    for seed in range(3):
+        result = replan(scenario, (zone,), vehicle, remaining, seed=seed)
+        path = np.asarray(result.path)
+        assert not result.brake
+        assert np.allclose(path[0], vehicle.position_m) and np.allclose(path[-1], remaining[-1])
+        assert path_is_clear(world, path, scenario.margin_m)
+        assert result.min_clearance_m >= scenario.margin_m
+        assert result.first_leg_clearance_m >= 0
+        # Near the optimum from there (the exact planner on the same map; from the lead-in point
+        # when the first leg needed one).
+        origin = path[1] if result.lead_in else path[0]
+        best = shortest_path(world, Case("x", tuple(origin), tuple(remaining[-1])), scenario.margin_m)
+        optimum = float(np.sum(np.hypot(*np.diff(best, axis=0).T))) + float(np.hypot(*(origin - path[0])))
+        assert result.length_m <= 1.15 * optimum
+
+
+def test_the_colony_is_seeded_with_the_remaining_path_and_its_detours():
+    scenario, zone, vehicle, remaining = popup_case("paper", "case1", 0.3)
+    path = np.vstack([vehicle.position_m, remaining])
+    seeds = warm_start_polylines(replace(scenario, obstacles=scenario.obstacles + (zone,)), (zone,), path,
+                                 scenario.margin_m)
+    assert np.array_equal(seeds[0], path) and len(seeds) == 3
+    for detour in seeds[1:]:  # each way round the zone, clear of it by the margin
+        assert np.array_equal(detour[0], path[0]) and np.array_equal(detour[-1], path[-1])
+        assert not shapely.linestrings(detour).intersects(zone.inflated(scenario.margin_m))
+    left, right = seeds[1:]  # one on each side: together they enclose the zone
+    assert shapely.Polygon(np.vstack([left, right[::-1]])).buffer(0).contains(shapely.Point(zone.center))
+    # The guides the problem gets are these, resampled (roadmap.resample keeps their vertices).
+    points = roadmap.resample(left, len(left) + 2).reshape(-1, 2)
+    assert all(np.isclose(points, v).all(axis=1).any() for v in left[1:-1])
+
+
+def test_the_warm_start_finds_a_clear_path_where_a_random_colony_does_not():
+    scenario, zone, vehicle, remaining = popup_case("warehouse", "dock-to-bay", 0.6)
+    tiny = dict(bees=4, cycles=2, fallback=False)
+    warm = [replan(scenario, (zone,), vehicle, remaining, ReplanSettings(**tiny), seed=s) for s in range(5)]
+    assert all(r.warm_started and not r.fallback for r in warm)
+    world = replace(scenario, obstacles=scenario.obstacles + (zone,))
+    found_cold = 0
+    for s in range(5):
+        try:
+            cold = replan(scenario, (zone,), vehicle, remaining, ReplanSettings(**tiny, warm_start=False), seed=s)
+        except NoPathError:
+            continue
+        found_cold += 1
+        assert path_is_clear(world, cold.path, scenario.margin_m)  # never a path that is not clear
+    assert found_cold < 5
+
+
+def test_detours_are_empty_for_a_path_that_does_not_cross():
+    path = np.array([[0.0, 0.0], [10.0, 0.0]])
+    assert detours(path, circle("far", (5.0, 3.0), 0.5), 0.3) == []
+    assert len(detours(path, circle("on", (5.0, 0.1), 0.5), 0.3)) == 2
+
+
+def test_the_first_leg_model_flies_on_before_it_turns():
+    # notes/swap-measurements.md: real ArduPilot at 6.1 m/s north went on ~11 m before turning west.
+    track = first_leg_track([(0.0, 22.0), (-40.0, 20.0)], (0.0, 6.1))
+    assert 9.0 < track[:, 1].max() - 22.0 < 12.0
+    rest = first_leg_track([(0.0, 22.0), (-40.0, 20.0)], (0.0, 0.0))
+    assert np.array_equal(rest, [[0.0, 22.0], [-40.0, 20.0]])
+    assert np.allclose(turn_point((0, 0), (0, 2.0), latency_s=0.5)[0], 0.0)
+    assert turn_point((0, 0), (0, 2.0), latency_s=0.5)[1] > 1.0
+
+
+def test_a_first_leg_that_would_cut_into_an_obstacle_is_refused(open_map):
+    # Flying north at 4 m/s towards a wall 4.5 m ahead: it can stop before it (3.2 m), but the
+    # shortest new path turns right at once and the vehicle's overshoot would touch the wall.
+    direct = [(10.0, 10.0), (25.0, 13.0)]
+    assert path_is_clear(open_map, direct, 0.3)
+    assert first_leg_clearance_m(open_map, direct, (0.0, 0.0), 0.3) > 0
+    assert first_leg_clearance_m(open_map, direct, (0.0, 4.0), 0.3) < 0
+    result = replan(open_map, (), VehicleState((10.0, 10.0), (0.0, 4.0)), [(25.0, 13.0)])
+    assert result.brake and "first leg" in result.reason
+    slow = replan(open_map, (), VehicleState((10.0, 10.0), (0.0, 0.5)), [(25.0, 13.0)])
+    assert not slow.brake and slow.first_leg_clearance_m >= 0
+    track = first_leg_track(slow.path, (0.0, 0.5))
+    wall = open_map.obstacles[0].geometry
+    assert shapely.distance(wall, shapely.linestrings(track)) >= CORNER_KEEP_FRACTION * 0.3
+
+
+def test_a_lead_in_point_when_the_shortest_path_turns_too_soon(open_map):
+    zone = circle("z", (18.0, 12.5), 0.5)
+    result = replan(open_map, (zone,), VehicleState((10.0, 10.0), (0.0, 1.0)), [(25.0, 13.0)])
+    assert not result.brake and result.first_leg_clearance_m >= 0
+    if result.lead_in:  # the lead-in point lies on the vehicle's heading
+        assert result.path[1][0] == pytest.approx(10.0) and result.path[1][1] > 10.0
+
+
+def test_brake_inside_a_zones_margin_or_when_it_cannot_stop_before_it(open_map):
+    inside = circle("near", (10.0, 10.4), 0.3)
+    moving = replan(open_map, (inside,), VehicleState((10.0, 10.0), (0.0, 1.0)), [(25.0, 13.0)])
+    assert moving.brake and "inside the margin of 'near'" in moving.reason
+    ahead = circle("ahead", (10.0, 12.5), 0.3)  # 1.9 m to its margin; 3.2 m to stop from 4 m/s
+    fast = replan(open_map, (ahead,), VehicleState((10.0, 10.0), (0.0, 4.0)), [(25.0, 13.0)])
+    assert fast.brake and "cannot stop before 'ahead'" in fast.reason
+    assert fast.stopping_distance_m == pytest.approx(stopping_distance_m(4.0, 2.5)) == pytest.approx(3.2)
+    slow = replan(open_map, (ahead,), VehicleState((10.0, 10.0), (0.0, 1.0)), [(25.0, 13.0)])
+    assert not slow.brake
+
+
+def test_at_rest_inside_a_margin_the_first_leg_leaves_it(open_map):
+    zone = circle("near", (10.0, 10.4), 0.3)
+    result = replan(open_map, (zone,), VehicleState((10.0, 10.0), (0.0, 0.0)), [(25.0, 13.0)])
+    assert result.escape and not result.brake
+    exit_point = np.asarray(result.path[1])
+    assert zone.geometry.distance(shapely.Point(exit_point)) > 0.3
+    assert zone.geometry.distance(shapely.Point(exit_point)) < 0.35  # the nearest way out
+    world = replace(open_map, obstacles=open_map.obstacles + (zone,))
+    assert path_is_clear(world, result.path[1:], 0.3)
+
+
+def test_a_zone_that_swallows_the_goal_is_no_path(open_map):
+    with pytest.raises(NoPathError, match="zone 'big' covers the goal .*: no path") as caught:
+        replan(open_map, (circle("big", (25.0, 13.2), 1.0),), VehicleState((10.0, 10.0), (0.0, 1.0)), [(25.0, 13.0)])
+    assert caught.value.exit_code == 3 and "\n" not in str(caught.value)
+
+
+def test_zones_that_cut_the_vehicle_off_are_no_path(open_map):
+    ring = shapely.Point(25.0, 13.0).buffer(3.0).difference(shapely.Point(25.0, 13.0).buffer(2.0))
+    fence = Obstacle(name="ring", kind="polygon", geometry=ring)
+    with pytest.raises(NoPathError, match="separate them"):
+        replan(open_map, (fence,), VehicleState((10.0, 10.0)), [(25.0, 13.0)])
+
+
+def test_two_events_in_quick_succession_replan_from_the_first_new_path():
+    scenario, first, vehicle, remaining = popup_case("paper", "case1", 0.3)
+    one = replan(scenario, (first,), vehicle, remaining)
+    path = np.asarray(one.path)
+    centre, _, _ = along(path, 0.6 * along(path, 0.0)[2])
+    second = circle("second", tuple(centre), 0.3)
+    position, j, _ = along(path, 0.3)
+    two = replan(scenario, (first, second), VehicleState(tuple(position), vehicle.velocity_m_s), path[j:])
+    world = replace(scenario, obstacles=scenario.obstacles + (first, second))
+    assert path_is_clear(world, two.path, scenario.margin_m) and two.warm_started
+
+
+def test_a_lifted_zone_is_flown_through_again():
+    scenario, zone, vehicle, remaining = popup_case("paper", "case1", 0.3)
+    around = replan(scenario, (zone,), vehicle, remaining)
+    lifted = replan(scenario, (), vehicle, np.asarray(around.path)[1:])
+    assert lifted.length_m <= around.length_m + 1e-9
+
+
+def test_bad_arguments_are_input_errors(open_map):
+    with pytest.raises(InputError):
+        VehicleState((float("nan"), 0.0))
+    with pytest.raises(InputError):
+        ReplanSettings(decel_m_s2=0.0)
+    with pytest.raises(InputError, match="remaining_m"):
+        replan(open_map, (), VehicleState((10.0, 10.0)), [])
