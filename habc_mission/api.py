@@ -86,7 +86,7 @@ def fly_case(scenario: str | Path | Scenario, case_id: str, **options):
 
 def geodetic_to_local_xy(scenario: Scenario, lat_deg: float, lon_deg: float) -> tuple[float, float]:
     """A position to the scenario's local (x_m east, y_m north)."""
-    from .mission import geodetic_to_local
+    from .frames import geodetic_to_local
 
     x, y = geodetic_to_local(lat_deg, lon_deg, scenario.origin)
     return float(x), float(y)
@@ -101,7 +101,7 @@ def clearance_at(scenario: Scenario, x_m: float, y_m: float) -> float:
 
 def home_at(scenario: Scenario, point) -> tuple[float, float, float, float]:
     """A vehicle home (lat, lon, alt AMSL, heading) on the ground at local ``point`` of the map."""
-    from .mission import local_to_geodetic
+    from .frames import local_to_geodetic
 
     lat, lon, _ = local_to_geodetic(point[0], point[1], scenario.origin)
     return float(lat), float(lon), float(scenario.origin.alt_m), 0.0
@@ -114,7 +114,7 @@ def anchor_at(scenario: Scenario, point: tuple[float, float], lat_deg: float, lo
     Used on a real autopilot, which cannot be moved: the case's start goes where the vehicle is."""
     from dataclasses import replace
 
-    from .mission import local_to_geodetic
+    from .frames import local_to_geodetic
     from .scenario import Origin
 
     here = Origin(lat_deg=validate.latitude(lat_deg, "anchor_at"), lon_deg=validate.longitude(lon_deg, "anchor_at"),
@@ -156,7 +156,7 @@ def anchor_at_vehicle(scenario: Scenario, case, client, *, timeout_s: float = PO
 def map_shapes(scenario: Scenario, plan: Plan | None, track=()):
     """(key, [(lat, lon), ...], rgb colour, line width) for each obstacle, its margin, the planned
     path and the flown track: what a ground-station map draws."""
-    from .mission import local_to_geodetic
+    from .frames import local_to_geodetic
 
     def to_latlon(points):
         xs, ys = zip(*points)

@@ -278,7 +278,7 @@ def upload_mission(client, plan, scenario: Scenario, *, end: str = "land", fence
     """plan_to_mission for the client's autopilot, then the upload command's upload: every list
     read back and compared, the fence enabled when one went up."""
     from .commands.upload import upload_mission as upload_verified_mission
-    from .mission import plan_to_mission
+    from .mission.items import plan_to_mission
 
     mission = plan_to_mission(plan, scenario, autopilot=client.autopilot, end=end, fence=fence)
     upload_verified_mission(client, mission, say=progress)

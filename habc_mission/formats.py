@@ -36,7 +36,7 @@ from pathlib import Path
 from . import validate
 from .errors import InputError
 from .link.items import MissionItem
-from .mission import Mission, for_autopilot
+from .mission.items import Mission, for_autopilot
 from .missionfiles.common import (GLOBAL_FRAMES, first_speed_m_s, frame_to_float, frame_to_int, read_text,
                                   waypoint_seqs, xy_from_file, xy_to_file)
 from .missionfiles.kml import read_kml

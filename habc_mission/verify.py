@@ -11,7 +11,7 @@ circumscribing polygons, so clearance is never optimistic), on the map scaled by
 
 The verify margin (default ``DEFAULT_VERIFY_MARGIN_FRACTION`` = 0.5 of the plan's margin, times
 the scale): the planning margin is what the planner guarantees for the path; the flight cannot
-keep all of it. The margin budget of habc_mission.mission gives a quarter of it to the corner cut
+keep all of it. The margin budget of habc_mission.mission.corner_cut gives a quarter of it to the corner cut
 (the mission places holds so that the modelled cut keeps 3/4) and a quarter to tracking error and
 position noise (the emulator's seeded GPS noise, wind), so the flown track must keep the other
 half: it passes only if it never enters any obstacle inflated by margin / 2. With the paper's
@@ -30,8 +30,9 @@ import shapely
 from shapely.geometry import LineString, Point
 
 from .errors import ClearanceViolation, InputError
+from .frames import flown_case, geodetic_to_local
 from .geometry import clearances_m
-from .mission import FLIGHT_MARGIN_FRACTION, geodetic_to_local, scale_plan, scale_scenario
+from .mission.corner_cut import FLIGHT_MARGIN_FRACTION
 from .planning.plan import Plan
 from .scenario import Origin, Scenario
 
@@ -172,8 +173,7 @@ def verify_track(scenario: Scenario, plan: Plan, track: Track, *, margin_m: floa
     scale, see the module docstring). The flight passes when the track, as a polyline, keeps at
     least that distance from every obstacle.
     """
-    world = scale_scenario(scenario, scale)
-    flown_plan = scale_plan(plan, scale)
+    world, flown_plan = flown_case(scenario, plan, scale)
     margin = default_verify_margin_m(flown_plan.margin_m) if margin_m is None else float(margin_m)
     if not math.isfinite(margin) or margin < 0:
         raise InputError(f"verify margin must be a non-negative number of metres, got {margin_m!r}")

@@ -24,7 +24,8 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InputError
-from .mission import e7_to_local, fence_items_to_shapes, geodetic_to_local, scale_plan, scale_scenario
+from .frames import e7_to_local, flown_case, geodetic_to_local
+from .mission.fence import fence_items_to_shapes
 from .missionfiles.common import GLOBAL_FRAMES
 from .missionfiles.qgc_plan import complex_areas
 from .missionfiles.zones import fence_zones
@@ -175,8 +176,7 @@ def write_recording(path: str | Path | None, scenario: Scenario, plan: Plan, *, 
                     scale: float = 1.0, spawn: bool = False) -> Path | None:
     """Write the whole recording of one flight (or of a plan alone, without ``track``) to ``path``
     (None: only to the spawned viewer). ``progress`` is (t_s array, current seq array[, total])."""
-    world = scale_scenario(scenario, scale)
-    flown_plan = scale_plan(plan, scale)
+    world, flown_plan = flown_case(scenario, plan, scale)
     rec = open_recording(path, spawn=spawn)
     try:
         log_obstacles(rec, world)
@@ -219,8 +219,7 @@ def write_png(path: str | Path, scenario: Scenario, plan: Plan, track: Track | N
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    world = scale_scenario(scenario, scale)
-    flown_plan = scale_plan(plan, scale)
+    world, flown_plan = flown_case(scenario, plan, scale)
     figure = Figure(figsize=(7, 7))
     FigureCanvasAgg(figure)
     ax = figure.add_subplot()

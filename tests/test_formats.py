@@ -14,10 +14,11 @@ from pymavlink import mavutil, mavwp
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from habc_mission import formats as F
-from habc_mission import mission as M
 from habc_mission import validate
 from habc_mission.errors import InputError
+from habc_mission.frames import local_to_e7
 from habc_mission.link.items import RALLY, MissionItem
+from habc_mission.mission.items import for_autopilot, plan_to_mission
 from habc_mission.planning.exact import shortest_path
 from habc_mission.planning.plan import Plan
 from habc_mission.scenario import bundled_scenarios, load_scenario
@@ -39,8 +40,8 @@ def _plan(paper, case_id: str) -> Plan:
                                         ("px4", "rtl")], ids=lambda p: "-".join(p))
 def mission(request, paper):
     autopilot, end = request.param
-    m = M.plan_to_mission(_plan(paper, "case3"), paper, autopilot=autopilot, end=end, fence=True)
-    lat, lon = M.local_to_e7(-2.0, 7.0, paper.origin)
+    m = plan_to_mission(_plan(paper, "case3"), paper, autopilot=autopilot, end=end, fence=True)
+    lat, lon = local_to_e7(-2.0, 7.0, paper.origin)
     rally = MissionItem(seq=0, frame=mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
                         command=mavlink2.MAV_CMD_NAV_RALLY_POINT, x=lat, y=lon, z=5.0, mission_type=RALLY)
     return replace(m, rally_items=[rally])
@@ -91,10 +92,10 @@ def test_waypoints_file_round_trip_in_the_ardupilot_layout(tmp_path, mission):
     assert lines[0] == "QGC WPL 110"
     assert all(len(line.split("\t")) == 12 for line in lines[1:])
     back = F.read_waypoints(path)
-    expected = M.for_autopilot(mission, "ardupilot")
+    expected = for_autopilot(mission, "ardupilot")
     assert back.items == expected.items
     assert back.waypoint_seqs == expected.waypoint_seqs and back.return_seqs == expected.return_seqs
-    assert M.for_autopilot(back, mission.autopilot).items == mission.items
+    assert for_autopilot(back, mission.autopilot).items == mission.items
 
 
 def test_waypoints_file_loads_in_pymavlink_mavwp(tmp_path, mission):
@@ -103,7 +104,7 @@ def test_waypoints_file_loads_in_pymavlink_mavwp(tmp_path, mission):
     mavutil.set_dialect("ardupilotmega")
     path = F.write_waypoints(tmp_path / "mission.waypoints", mission)
     loader = mavwp.MAVWPLoader()
-    expected = M.for_autopilot(mission, "ardupilot").items
+    expected = for_autopilot(mission, "ardupilot").items
     assert loader.load(str(path)) == len(expected)
     for item in expected:
         w = loader.wp(item.seq)
@@ -118,7 +119,7 @@ def test_read_mission_file_tells_the_formats_apart(tmp_path, mission):
     plan_path, wpl_path = F.write_mission_files(tmp_path / "out", mission)
     assert plan_path.name == "mission.plan" and wpl_path.name == "mission.waypoints"
     assert F.read_mission_file(plan_path).items == mission.items
-    assert F.read_mission_file(wpl_path).items == M.for_autopilot(mission, "ardupilot").items
+    assert F.read_mission_file(wpl_path).items == for_autopilot(mission, "ardupilot").items
     other = tmp_path / "notes.txt"
     other.write_text("hello\n")
     with pytest.raises(InputError, match="notes.txt"):
@@ -196,7 +197,7 @@ def test_missing_file_is_an_input_error(tmp_path):
 
 @pytest.fixture(scope="module")
 def plan_document(paper):
-    m = M.plan_to_mission(_plan(paper, "case3"), paper, autopilot="ardupilot", end="rtl", fence=True)
+    m = plan_to_mission(_plan(paper, "case3"), paper, autopilot="ardupilot", end="rtl", fence=True)
     return F.mission_to_plan_json(m)
 
 
@@ -265,7 +266,7 @@ def test_null_yaw_stays_nan_as_mavlink_allows(plan_document):
 
 @pytest.fixture(scope="module")
 def waypoints_text(paper):
-    return F.mission_to_waypoints_text(M.plan_to_mission(_plan(paper, "case3"), paper, autopilot="ardupilot"))
+    return F.mission_to_waypoints_text(plan_to_mission(_plan(paper, "case3"), paper, autopilot="ardupilot"))
 
 
 @hostile.SURFACE

@@ -15,10 +15,11 @@ import pytest
 
 from habc_mission import api
 from habc_mission.formats import read_waypoint_items, write_waypoints
+from habc_mission.frames import local_to_geodetic
 from habc_mission.link.connection import connect
 from habc_mission.link.mission_protocol import compare_items, download
 from habc_mission.link.readback import expected_readback, plain_frame
-from habc_mission.mission import local_to_geodetic, plan_to_mission
+from habc_mission.mission.items import plan_to_mission
 
 from mavproxy_session import MavproxySession
 

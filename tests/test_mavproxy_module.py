@@ -222,7 +222,7 @@ def test_jobs_typed_while_one_runs_queue_behind_it_in_order(module, monkeypatch)
 
 def test_save_writes_the_uploaded_mission_as_plan_and_waypoints(module, tmp_path):
     from habc_mission.formats import read_mission_file
-    from habc_mission.mission import plan_to_mission
+    from habc_mission.mission.items import plan_to_mission
 
     run(module, "habc plan case1 --algorithm exact")
     module.mission = plan_to_mission(module.plan, module.scenario, autopilot="ardupilot")  # as an upload leaves it

@@ -7,8 +7,10 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from habc_mission import mission as M
 from habc_mission.errors import ClearanceViolation
+from habc_mission.frames import local_to_geodetic
+from habc_mission.mission.corner_cut import predicted_track
+from habc_mission.mission.items import plan_to_mission
 from habc_mission.planning.plan import Plan
 from habc_mission.scenario import scenario_from_dict
 from habc_mission.verify import DEFAULT_VERIFY_MARGIN_FRACTION, Track, clearance_series_m, cross_track_m, \
@@ -116,7 +118,7 @@ def test_scale_scales_the_map_and_the_default_margin():
 def test_track_from_telemetry_round_trips_through_the_geodesy():
     scenario = two_blocks()
     x, y = np.array([0.0, 3.0, -2.5]), np.array([-1.0, 4.0, 0.5])
-    lat, lon, _ = M.local_to_geodetic(x, y, scenario.origin)
+    lat, lon, _ = local_to_geodetic(x, y, scenario.origin)
     track = Track.from_geodetic([0.0, 0.1, 0.2], lat, lon, [1.0, 2.0, 2.0], scenario.origin)
     assert track.x_m == pytest.approx(x, abs=1e-6) and track.y_m == pytest.approx(y, abs=1e-6)
     messages = [SimpleNamespace(time_boot_ms=1000 + 100 * i, lat=int(round(la * 1e7)), lon=int(round(lo * 1e7)),
@@ -144,12 +146,12 @@ def test_predicted_cut_fails_verification_and_the_hold_fixes_it():
     scenario = two_blocks()
     bend = [(-2.0, -0.21), (2.21, -0.21), (2.21, 4.0)]
     plan = make_plan(bend)
-    mission = M.plan_to_mission(plan, scenario)
+    mission = plan_to_mission(plan, scenario)
     assert mission.holds == (1,)
-    s, cut_track = M.predicted_track(bend, 1.0)
+    s, cut_track = predicted_track(bend, 1.0)
     flown = Track(t_s=s, x_m=cut_track[:, 0], y_m=cut_track[:, 1], alt_m=np.full(len(s), 2.0))
     assert not verify_track(scenario, plan, flown).passed
-    s, held_track = M.predicted_track(bend, 1.0, stops=mission.holds)
+    s, held_track = predicted_track(bend, 1.0, stops=mission.holds)
     flown = Track(t_s=s, x_m=held_track[:, 0], y_m=held_track[:, 1], alt_m=np.full(len(s), 2.0))
     assert verify_track(scenario, plan, flown).passed
 

@@ -4,9 +4,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from habc_mission import mission as M
 from habc_mission import viz
 from habc_mission.errors import InputError
+from habc_mission.mission.corner_cut import predicted_track
 from habc_mission.planning.exact import shortest_path
 from habc_mission.planning.plan import Plan
 from habc_mission.scenario import bundled_scenarios, load_scenario
@@ -20,7 +20,7 @@ def flight():
     plan = Plan(scenario="paper", case="case5", algorithm="exact", seed=None, waypoints=tuple(map(tuple, path)),
                 length_m=0.0, min_clearance_m=0.0, feasible=True, runtime_s=0.0, convergence=(),
                 margin_m=paper.margin_m, shortcut=True, unshortened_length_m=0.0)
-    s, xy = M.predicted_track(path, paper.flight.speed_m_s)
+    s, xy = predicted_track(path, paper.flight.speed_m_s)
     track = Track(t_s=s / paper.flight.speed_m_s, x_m=xy[:, 0], y_m=xy[:, 1], alt_m=np.full(len(s), 2.0))
     return paper, plan, track, verify_track(paper, plan, track)
 

@@ -24,9 +24,10 @@ from types import SimpleNamespace
 import numpy as np
 
 from habc_mission import api
-from habc_mission import mission as M
 from habc_mission.campaign import fly_uploaded, upload_mission
+from habc_mission.frames import geodetic_to_local
 from habc_mission.link.client import open_client
+from habc_mission.mission.items import plan_to_mission
 from habc_mission.verify import Track, verify_track
 from sitl import fidelity, real
 from sitl.traces import read_trace
@@ -83,13 +84,13 @@ def recorded_flight(path: Path, scenario, plan, autopilot: str):
     uploaded waypoints must be this plan's: a planner change since the recording is refused."""
     trace = read_trace(path)
     flown = [(it.x, it.y) for it in trace.uploads[0].items if it.command == NAV_WAYPOINT] if trace.uploads else []
-    planned = [(it.x, it.y) for it in M.plan_to_mission(plan, scenario, autopilot=autopilot).items
+    planned = [(it.x, it.y) for it in plan_to_mission(plan, scenario, autopilot=autopilot).items
                if it.command == NAV_WAYPOINT]
     if flown[-len(planned):] != planned:
         raise SystemExit(f"fidelity: {path} was flown with another plan of {plan.case} (the planner changed "
                          "since it was recorded): record again with --record")
     rows = trace.positions[(trace.positions[:, 1] != 0) | (trace.positions[:, 2] != 0)]
-    x, y = M.geodetic_to_local(rows[:, 1], rows[:, 2], scenario.origin)
+    x, y = geodetic_to_local(rows[:, 1], rows[:, 2], scenario.origin)
     flight = SimpleNamespace(t_s=rows[:, 0] - rows[0, 0], x_m=np.asarray(x), y_m=np.asarray(y))
     track = Track(t_s=flight.t_s, x_m=flight.x_m, y_m=flight.y_m, alt_m=rows[:, 3])
     return flight, verify_track(scenario, plan, track, margin_m=api.verify_margin(plan))

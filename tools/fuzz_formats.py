@@ -60,7 +60,7 @@ class Stats:
 def seed_corpus() -> list[tuple[str, str]]:
     """(format, text) of the missions habc-mission writes for a few paper cases."""
     from habc_mission import api
-    from habc_mission.mission import plan_to_mission
+    from habc_mission.mission.items import plan_to_mission
 
     scenario = api.load("paper")
     corpus = []

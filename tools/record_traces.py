@@ -20,10 +20,10 @@ from pathlib import Path
 from pymavlink import mavutil
 
 from habc_mission import api, cli
-from habc_mission import mission as M
 from habc_mission.errors import HabcError
 from habc_mission.link import connection, mission_protocol
 from habc_mission.link.items import MissionItem
+from habc_mission.mission.items import renumber
 from habc_mission.scenario import resolve
 from sitl import real
 
@@ -67,7 +67,7 @@ def catalogue(home: tuple[float, ...], autopilot: str) -> list[MissionItem]:
         MissionItem(0, mission_frame, C.MAV_CMD_NAV_RETURN_TO_LAUNCH),
         MissionItem(0, REL, C.MAV_CMD_NAV_LAND, param1=0.0, param2=0.0, param4=0.0, z=0.0, **at(6)),
     ]
-    return M.renumber(items + body)
+    return renumber(items + body)
 
 
 def probes(home: tuple[float, ...], autopilot: str) -> list[list[MissionItem]]:
@@ -85,7 +85,7 @@ def probes(home: tuple[float, ...], autopilot: str) -> list[list[MissionItem]]:
         MissionItem(0, C.MAV_FRAME_LOCAL_NED, C.MAV_CMD_NAV_WAYPOINT, x=1, y=1, z=-5.0),
         MissionItem(0, C.MAV_FRAME_MISSION, C.MAV_CMD_DO_SET_RELAY, param1=0, param2=1),
     ]
-    return [M.renumber(head + [takeoff, item]) for item in odd]
+    return [renumber(head + [takeoff, item]) for item in odd]
 
 
 def filter_tlog(raw: Path, out: Path) -> None:

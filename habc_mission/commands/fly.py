@@ -105,7 +105,7 @@ def fly_plan(scenario: Scenario, plan: Plan, options: FlyOptions, *, mission=Non
 
     ``mission`` (tests only) replaces the mission made from the plan, e.g. a straight line through an
     obstacle that the planner would never produce."""
-    from ..mission import plan_to_mission
+    from ..mission.items import plan_to_mission
     if mission is None:
         mission = plan_to_mission(plan, scenario, autopilot=options.autopilot, end=options.end,
                                   scale=options.scale, fence=options.fence)
@@ -133,9 +133,10 @@ def _fly_embedded(scenario, plan, mission, options: FlyOptions, *, say) -> int:
 
 def _check_home(client, scenario: Scenario, plan: Plan, mission, options: FlyOptions, *, say):
     """The vehicle's home must be at the case's start; --anchor-at-home moves the map there instead."""
-    from ..mission import geodetic_to_local, local_to_geodetic, plan_to_mission
+    from ..frames import geodetic_to_local, local_to_geodetic, scale_point
+    from ..mission.items import plan_to_mission
     lat, lon, alt = client.home()
-    start_x, start_y = (c * options.scale for c in plan.waypoints[0])
+    start_x, start_y = scale_point(plan.waypoints[0], options.scale)
     if options.anchor_at_home:
         home_origin = Origin(lat, lon, alt)
         o_lat, o_lon, _ = local_to_geodetic(-start_x, -start_y, home_origin)
@@ -157,11 +158,11 @@ def _check_home(client, scenario: Scenario, plan: Plan, mission, options: FlyOpt
 def _check_rtl_leg(scenario: Scenario, plan: Plan, start_xy, home_xy, options: FlyOptions) -> None:
     """--end rtl: the mission flies back to the start, then RTL flies straight to the real home; that
     last leg must keep the verify margin too."""
+    from ..frames import flown_case
     from ..geometry import first_conflict
-    from ..mission import scale_plan, scale_scenario
     from ..verify import default_verify_margin_m
-    world = scale_scenario(scenario, options.scale)
-    margin = default_verify_margin_m(scale_plan(plan, options.scale).margin_m)
+    world, flown_plan = flown_case(scenario, plan, options.scale)
+    margin = default_verify_margin_m(flown_plan.margin_m)
     why = first_conflict(world, [start_xy, home_xy], margin)
     if why is not None:
         raise InputError(f"--end rtl: the vehicle's home is off the start of {plan.case} and the straight "
@@ -171,12 +172,12 @@ def _check_rtl_leg(scenario: Scenario, plan: Plan, start_xy, home_xy, options: F
 
 def _fly_with(client, scenario: Scenario, plan: Plan, mission, options: FlyOptions, *, say,
               time_scale: float = 1.0) -> int:
+    from ..frames import flown_case, geodetic_to_local
     from ..link.flight import Guard, fly_mission
-    from ..mission import for_autopilot, geodetic_to_local, scale_plan, scale_scenario
+    from ..mission.items import for_autopilot
     from ..verify import default_verify_margin_m
     mission = for_autopilot(mission, client.autopilot)
-    world = scale_scenario(scenario, options.scale)
-    flown_plan = scale_plan(plan, options.scale)
+    world, flown_plan = flown_case(scenario, plan, options.scale)
     verify_margin = default_verify_margin_m(flown_plan.margin_m)
     upload_mission(client, mission, say=say)
     if options.out:

@@ -110,7 +110,7 @@ def run(args) -> int:
 def write_mission(scenario: Scenario, result: Plan, args, out: Path) -> tuple[Path, Path]:
     """--out: the plan as mission items in DIR/mission.plan and DIR/mission.waypoints."""
     from ..formats import write_mission_files
-    from ..mission import plan_to_mission
+    from ..mission.items import plan_to_mission
 
     mission = plan_to_mission(result, scenario, autopilot=getattr(args, "autopilot", "ardupilot"),
                               end=getattr(args, "end", "land"), scale=getattr(args, "scale", 1.0),

@@ -105,7 +105,7 @@ def open_link(options: LinkOptions, conn_str: str | None = None, *, time_scale: 
 def upload_mission(client, mission, *, say=print) -> None:
     """Upload and verify ``mission`` (laid out for the vehicle's autopilot), fence and rally too.
     A mission without MISSION items (a fence or rally file) leaves the vehicle's mission alone."""
-    from ..mission import for_autopilot
+    from ..mission.items import for_autopilot
     mission = for_autopilot(mission, client.autopilot)
     if mission.items:
         say(client.upload_verified(list(mission.items)))
@@ -162,8 +162,8 @@ def add_plan_upload_arguments(parser: argparse.ArgumentParser) -> None:
 def upload_plan(scenario, plan, args, *, say=None) -> None:
     """The --upload step of `plan`: mission for the vehicle's autopilot, upload, read back, compare.
     Progress lines go to stderr when stdout carries --json."""
-    from ..mission import plan_to_mission
-    from ..mission import scale_scenario
+    from ..frames import scale_scenario
+    from ..mission.items import plan_to_mission
     if say is None:
         say = (lambda text: print(text, file=sys.stderr)) if getattr(args, "json", False) else print
     scale_scenario(scenario, args.scale)  # a map scaled beyond the local-frame limit: before connecting
@@ -190,13 +190,13 @@ def _warn_if_home_elsewhere(client, scenario, plan, scale: float) -> None:
     import math
 
     from ..errors import LinkTimeout
-    from ..mission import geodetic_to_local
+    from ..frames import geodetic_to_local, scale_point
     try:
         lat, lon, _ = client.home()
     except LinkTimeout:
         return
     x, y = geodetic_to_local(lat, lon, scenario.origin)
-    sx, sy = (c * scale for c in plan.waypoints[0])
+    sx, sy = scale_point(plan.waypoints[0], scale)
     off = math.hypot(float(x) - sx, float(y) - sy)
     if off > HOME_WARNING_M:
         print(f"habc-mission: warning: vehicle home is {off:.0f} m from the start of {plan.case}; "

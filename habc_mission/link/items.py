@@ -1,6 +1,6 @@
 """The wire-level mission item both the planner side and the link side speak.
 
-Planning code produces these (habc_mission/mission.py); link code uploads, downloads and compares
+Planning code produces these (habc_mission/mission/items.py); link code uploads, downloads and compares
 them. Neither side needs the other's internals: they meet here.
 INTERFACE (fixed by the lead).
 """

@@ -16,7 +16,7 @@ import zipfile
 from pathlib import Path
 
 from ..errors import InputError
-from ..mission import Mission
+from ..mission.items import Mission
 from .zones import MIN_POLYGON_VERTICES, numbered, polygon_items
 
 

@@ -18,7 +18,7 @@ import math
 from pathlib import Path
 
 from ..errors import InputError
-from ..mission import Mission
+from ..mission.items import Mission
 from .common import read_text
 from .zones import (MIN_POLYGON_VERTICES, RETURN_POINT_NO_ALT_M, numbered, polygon_items, rally_item,
                     return_point_item)

@@ -50,7 +50,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 from .. import validate
 from ..errors import InputError
 from ..link.items import MissionItem
-from ..mission import Mission, home_item, renumber
+from ..mission.items import Mission, home_item, renumber
 from . import structure_scan
 from .common import (GLOBAL_FRAMES, first_speed_m_s, frame_to_float, frame_to_int,
                      read_text, waypoint_seqs, xy_from_file, xy_to_file)

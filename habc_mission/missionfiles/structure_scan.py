@@ -30,8 +30,8 @@ import math
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from ..frames import geodetic_to_local, local_to_geodetic
 from ..link.items import MissionItem
-from ..mission import geodetic_to_local, local_to_geodetic
 from ..scenario import Origin
 from .common import deg_to_e7
 

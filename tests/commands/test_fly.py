@@ -11,11 +11,12 @@ from dataclasses import replace
 import pytest
 
 from habc_mission import cli
-from habc_mission import mission as M
 from habc_mission.commands.fly import FlyOptions, fly_plan
 from habc_mission.commands.upload import LinkOptions
 from habc_mission.errors import ClearanceViolation
+from habc_mission.frames import local_to_geodetic
 from habc_mission.link.connection import mavlink2
+from habc_mission.mission.items import plan_to_mission, renumber
 from habc_mission.planning.plan import plan, require_feasible
 from habc_mission.scenario import resolve
 
@@ -77,12 +78,12 @@ def test_fly_px4_with_fence_and_outputs(tmp_path, capsys):
 
 def _straight_line_mission(scenario, p):
     """A mission flying straight from start to goal, through an obstacle (bypasses the planner)."""
-    good = M.plan_to_mission(p, scenario, autopilot="ardupilot")
+    good = plan_to_mission(p, scenario, autopilot="ardupilot")
     goal = good.items[good.waypoint_seqs[-1]]
     items = [it for it in good.items if it.command != mavlink2.MAV_CMD_NAV_WAYPOINT or it.seq == 0]
     land = items.pop()
     items += [replace(goal, param1=0.0), land]
-    return replace(good, items=M.renumber(items), waypoint_seqs=(len(items) - 2,))
+    return replace(good, items=renumber(items), waypoint_seqs=(len(items) - 2,))
 
 
 def test_straight_line_through_an_obstacle_fails_with_exit_4(tmp_path):
@@ -123,7 +124,7 @@ def test_vehicle_fence_stops_a_bad_mission_and_fly_reports_the_failsafe():
     scenario, case = resolve("case1", None)
     p = require_feasible(plan(scenario, case.id, seed=1))
     bad = replace(_straight_line_mission(scenario, p),
-                  fence_items=M.plan_to_mission(p, scenario, fence=True).fence_items)
+                  fence_items=plan_to_mission(p, scenario, fence=True).fence_items)
     options = FlyOptions(link=LinkOptions(connect=None, backend="pymavlink", signing_key=None,
                                           connect_timeout_s=5.0), speedup=float(SPEEDUP))
     lines = []
@@ -135,7 +136,7 @@ def test_vehicle_fence_stops_a_bad_mission_and_fly_reports_the_failsafe():
 
 def test_px4_that_answers_temporarily_rejected_after_the_upload_still_flies(make_emulator, capsys):
     scenario, case = resolve("case10", None)
-    lat, lon, _ = M.local_to_geodetic(*case.start, scenario.origin)
+    lat, lon, _ = local_to_geodetic(*case.start, scenario.origin)
     emu = make_emulator(autopilot="px4", speedup=float(SPEEDUP), busy_after_change_s=40.0,
                         home=(float(lat), float(lon), scenario.origin.alt_m, 0.0))
     code = cli.main(["fly", "--scenario", "case10", "--seed", "1", "--connect", f"tcp:127.0.0.1:{emu.tcp_port}"])

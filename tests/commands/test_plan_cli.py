@@ -173,7 +173,7 @@ def test_habc_options_reach_the_planner(capsys):
 @pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
 def test_out_writes_mission_files_that_load_back(capsys, tmp_path, autopilot):
     from habc_mission.formats import read_plan, read_waypoints
-    from habc_mission.mission import for_autopilot, plan_to_mission
+    from habc_mission.mission.items import for_autopilot, plan_to_mission
     from habc_mission.planning.plan import Plan
     from habc_mission.scenario import resolve
 

@@ -7,10 +7,10 @@ from pathlib import Path
 import pytest
 
 from habc_mission import cli
-from habc_mission import mission as M
 from habc_mission.formats import read_mission_file, read_plan, write_mission_files
 from habc_mission.link import connection, mission_protocol
 from habc_mission.link.items import FENCE, RALLY
+from habc_mission.mission.items import plan_to_mission
 from habc_mission.missionfiles.qtjson import dumps_qt
 from habc_mission.planning.plan import plan, require_feasible
 from habc_mission.scenario import resolve
@@ -36,7 +36,7 @@ def test_plan_upload_with_fence_is_verified(vehicle, capsys):
     assert code == 0, out
     assert "warning: vehicle home is" in captured.err  # the emulator sits at ArduPilot's SITL home
     scenario, case = resolve("case2", None)
-    expected = M.plan_to_mission(require_feasible(plan(scenario, case.id, seed=1)), scenario, end="rtl", fence=True)
+    expected = plan_to_mission(require_feasible(plan(scenario, case.id, seed=1)), scenario, end="rtl", fence=True)
     assert f"uploaded {len(expected.items)} items, verified" in out
     assert f"uploaded {len(expected.fence_items)} fence items, verified" in out
     back = _read_back(vehicle)
@@ -48,7 +48,7 @@ def test_plan_upload_with_fence_is_verified(vehicle, capsys):
                                           ("mission.plan", "mavsdk")])
 def test_saved_files_upload_and_equal_the_mission(vehicle, tmp_path, capsys, name, backend):
     scenario, case = resolve("case8", None)
-    mission = M.plan_to_mission(require_feasible(plan(scenario, case.id, seed=1)), scenario)
+    mission = plan_to_mission(require_feasible(plan(scenario, case.id, seed=1)), scenario)
     write_mission_files(tmp_path, mission)
     code = cli.main(["upload", str(tmp_path / name), "--connect", vehicle, "--backend", backend])
     assert code == 0

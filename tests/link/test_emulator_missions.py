@@ -5,12 +5,14 @@ from __future__ import annotations
 import pytest
 import shapely
 
-from habc_mission import mission as M
 from habc_mission.errors import MissionRejected
 from habc_mission.link import connection, mission_protocol
 from habc_mission.link.client import open_client
 from habc_mission.link.connection import mavlink2
 from habc_mission.link.items import FENCE, MISSION, MissionItem
+from habc_mission.mission.corner_cut import FLIGHT_MARGIN_FRACTION
+from habc_mission.mission.fence import fence_items_to_shapes
+from habc_mission.mission.items import plan_to_mission
 from habc_mission.planning.plan import plan, require_feasible
 from habc_mission.scenario import resolve
 
@@ -44,7 +46,7 @@ def ardupilot():
 @pytest.mark.parametrize("case", CASES)
 def test_every_paper_case_uploads_and_reads_back(ardupilot, case):
     scenario, p = _plan(case)
-    mission = M.plan_to_mission(p, scenario, autopilot="ardupilot")
+    mission = plan_to_mission(p, scenario, autopilot="ardupilot")
     n = len(mission.items)
     assert mission_protocol.upload_verified(ardupilot, mission.items) == f"uploaded {n} items, verified"
     back = mission_protocol.download(ardupilot)
@@ -57,11 +59,11 @@ def test_every_paper_case_uploads_and_reads_back(ardupilot, case):
 
 def test_geofence_read_back_matches_the_inflated_obstacles(ardupilot):
     scenario, p = _plan("case4")
-    mission = M.plan_to_mission(p, scenario, autopilot="ardupilot", fence=True)
+    mission = plan_to_mission(p, scenario, autopilot="ardupilot", fence=True)
     text = mission_protocol.upload_verified(ardupilot, mission.fence_items, mission_type=FENCE)
     assert text == f"uploaded {len(mission.fence_items)} fence items, verified"
-    shapes = M.fence_items_to_shapes(mission_protocol.download(ardupilot, mission_type=FENCE), scenario.origin)
-    margin = M.FLIGHT_MARGIN_FRACTION * scenario.margin_m
+    shapes = fence_items_to_shapes(mission_protocol.download(ardupilot, mission_type=FENCE), scenario.origin)
+    margin = FLIGHT_MARGIN_FRACTION * scenario.margin_m
     inclusion = [s for s in shapes if s.inclusion]
     exclusion = [s for s in shapes if not s.inclusion]
     assert len(inclusion) == 1
@@ -77,7 +79,7 @@ def test_geofence_read_back_matches_the_inflated_obstacles(ardupilot):
 
 def test_refused_item_is_reported_by_name(ardupilot):
     scenario, p = _plan("case2")
-    items = list(M.plan_to_mission(p, scenario, autopilot="ardupilot").items)
+    items = list(plan_to_mission(p, scenario, autopilot="ardupilot").items)
     items[3] = MissionItem(seq=3, frame=mavlink2.MAV_FRAME_LOCAL_NED, command=mavlink2.MAV_CMD_NAV_WAYPOINT,
                            x=1, y=2, z=-2.0)
     with pytest.raises(MissionRejected, match=r"vehicle rejected mission item 3: MAV_MISSION_UNSUPPORTED_FRAME") as info:
@@ -93,7 +95,7 @@ def test_px4_upload_and_verify_with_both_backends(backend):
             assert client.autopilot == "px4"
             for case in ("case1", "case6", "case11"):
                 scenario, p = _plan(case)
-                mission = M.plan_to_mission(p, scenario, autopilot="px4", fence=True)
+                mission = plan_to_mission(p, scenario, autopilot="px4", fence=True)
                 assert client.upload_verified(mission.items) == f"uploaded {len(mission.items)} items, verified"
                 assert client.upload_verified(mission.fence_items, mission_type=FENCE).endswith("verified")
             back = client.download(mission_type=MISSION)
@@ -108,7 +110,7 @@ def test_mavsdk_ardupilot_upload_keeps_home_at_seq0():
         with open_client(f"tcp:127.0.0.1:{emu.tcp_port}", backend="mavsdk", timeout_s=5) as client:
             assert client.autopilot == "ardupilot"
             scenario, p = _plan("case7")
-            mission = M.plan_to_mission(p, scenario, autopilot="ardupilot")
+            mission = plan_to_mission(p, scenario, autopilot="ardupilot")
             assert client.upload_verified(mission.items) == f"uploaded {len(mission.items)} items, verified"
     finally:
         emu.stop()
@@ -120,7 +122,7 @@ def test_signing_vehicle_obeys_only_the_signed_client(make_emulator):
     emu = make_emulator(autopilot="ardupilot", speedup=20.0, signing_key=key)
     url = f"tcp:127.0.0.1:{emu.tcp_port}"
     scenario, p = _plan("case5")
-    items = M.plan_to_mission(p, scenario).items
+    items = plan_to_mission(p, scenario).items
     with connection.connect(url, timeout_s=5, signing_key=key) as signed:
         assert mission_protocol.upload_verified(signed, items) == f"uploaded {len(items)} items, verified"
     with connection.connect(url, timeout_s=5) as unsigned:  # hears the vehicle, is not heard
@@ -133,7 +135,7 @@ def test_signing_vehicle_obeys_only_the_signed_client(make_emulator):
 def test_clear_set_current_and_command_int(ardupilot):
     from habc_mission.link import commands
     scenario, p = _plan("case9")
-    items = M.plan_to_mission(p, scenario).items
+    items = plan_to_mission(p, scenario).items
     mission_protocol.upload(ardupilot, items)
     mission_protocol.set_current(ardupilot, 3)
     assert ardupilot.latest["MISSION_CURRENT"].seq == 3
@@ -152,7 +154,7 @@ def test_udp_ground_station_link_like_px4_sitl(make_emulator, backend):
         port = s.getsockname()[1]
     make_emulator(autopilot="px4", speedup=20.0, listen=None, outputs=(f"udpout:127.0.0.1:{port}",))
     scenario, p = _plan("case3")
-    items = M.plan_to_mission(p, scenario, autopilot="px4").items
+    items = plan_to_mission(p, scenario, autopilot="px4").items
     with open_client(f"udpin:127.0.0.1:{port}", backend=backend, timeout_s=5) as client:
         assert client.autopilot == "px4"
         assert client.upload_verified(items) == f"uploaded {len(items)} items, verified"

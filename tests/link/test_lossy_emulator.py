@@ -9,8 +9,8 @@ import time
 import pytest
 
 from habc_mission import cli
-from habc_mission import mission as M
 from habc_mission.errors import LinkError
+from habc_mission.frames import local_to_geodetic
 from habc_mission.link import connection, mission_protocol
 from habc_mission.link.items import MissionItem
 from habc_mission.scenario import resolve
@@ -90,7 +90,7 @@ def test_at_60_percent_loss_the_upload_fails_cleanly_and_the_old_mission_stays(m
 
 def test_fly_a_paper_case_at_10_percent_loss_and_80_ms_latency_passes(make_emulator, capsys, tmp_path):
     scenario, case = resolve("case5", None)
-    lat, lon, _ = M.local_to_geodetic(*case.start, scenario.origin)
+    lat, lon, _ = local_to_geodetic(*case.start, scenario.origin)
     faults = FaultConfig(loss=0.10, latency_ms=80.0)
     emu = make_emulator(autopilot="ardupilot", speedup=20.0, faults=faults,
                         home=(float(lat), float(lon), scenario.origin.alt_m, 0.0))

@@ -3,8 +3,9 @@ from __future__ import annotations
 
 import pytest
 
-from habc_mission import mission as M
+from habc_mission.frames import local_to_geodetic
 from habc_mission.link import commands, connection, mission_protocol
+from habc_mission.mission.items import plan_to_mission
 from habc_mission.planning.plan import plan, require_feasible
 from habc_mission.scenario import resolve
 
@@ -18,7 +19,7 @@ def test_upload_download_and_commands_survive_loss_duplication_and_reordering(ma
     emu = make_emulator(autopilot="ardupilot", speedup=20.0)
     faults = FaultConfig(loss=0.2, duplicate=0.05, reorder=0.05, latency_ms=5, jitter_ms=5)
     scenario, case = resolve("case6", None)
-    mission = M.plan_to_mission(require_feasible(plan(scenario, case.id, seed=1)), scenario)
+    mission = plan_to_mission(require_feasible(plan(scenario, case.id, seed=1)), scenario)
     with LossyProxy(emu.tcp_port, faults, seed=3) as proxy:
         with connection.connect(f"tcp:127.0.0.1:{proxy.port}", timeout_s=10) as client:
             for _ in range(2):  # the second upload follows the first's download ACK (reordering race)
@@ -36,7 +37,7 @@ def test_cutting_the_link_in_flight_fails_fly_and_the_vehicle_returns(make_emula
     from habc_mission import cli
     from sitl.faults import FaultConfig
     scenario, case = resolve("case3", None)
-    lat, lon, _ = M.local_to_geodetic(*case.start, scenario.origin)
+    lat, lon, _ = local_to_geodetic(*case.start, scenario.origin)
     # GCS failsafe after 10 s of vehicle time without our heartbeat (2.5 s wall at speedup 4: a busy
     # test machine cannot starve the emulator that long and fake a link loss).
     emu = make_emulator(autopilot="ardupilot", speedup=4.0,
@@ -59,7 +60,7 @@ def test_mavsdk_backend_upload_survives_a_lossy_link(make_emulator):
     from sitl.faults import FaultConfig
     emu = make_emulator(autopilot="ardupilot", speedup=20.0)
     scenario, case = resolve("case6", None)
-    mission = M.plan_to_mission(require_feasible(plan(scenario, case.id, seed=1)), scenario)
+    mission = plan_to_mission(require_feasible(plan(scenario, case.id, seed=1)), scenario)
     faults = FaultConfig(loss=0.2, duplicate=0.05, reorder=0.05)
     with LossyProxy(emu.tcp_port, faults, seed=2) as proxy:
         with open_client(f"tcp:127.0.0.1:{proxy.port}", backend="mavsdk", timeout_s=10) as client:

@@ -20,7 +20,7 @@ from habc_mission.errors import InputError, MissionRejected
 from habc_mission.link import connection, mission_protocol
 from habc_mission.link.connection import mavlink2
 from habc_mission.link.items import FENCE, MISSION
-from habc_mission.mission import plan_to_mission
+from habc_mission.mission.items import plan_to_mission
 
 pytestmark = pytest.mark.timeout(120)
 

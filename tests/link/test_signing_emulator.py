@@ -5,7 +5,8 @@ from __future__ import annotations
 import pytest
 
 from habc_mission import cli
-from habc_mission import mission as M
+from habc_mission.frames import local_to_geodetic
+from habc_mission.mission.items import plan_to_mission
 from habc_mission.scenario import resolve
 from sitl.signing import key_from_file
 
@@ -17,7 +18,7 @@ def signed_vehicle_at_case1(make_emulator, tmp_path):
     key_file = tmp_path / "signing.key"
     key_file.write_text("correct horse battery staple\n")
     scenario, case = resolve("case1", None)
-    lat, lon, _ = M.local_to_geodetic(*case.start, scenario.origin)
+    lat, lon, _ = local_to_geodetic(*case.start, scenario.origin)
     emu = make_emulator(autopilot="ardupilot", speedup=20.0, signing_key=key_from_file(key_file),
                         home=(float(lat), float(lon), scenario.origin.alt_m, 0.0))
     return emu, key_file
@@ -39,7 +40,7 @@ def test_client_without_the_key_cannot_upload(signed_vehicle_at_case1, capsys, t
     from habc_mission.formats import write_mission_files
     from habc_mission.planning.plan import plan, require_feasible
     scenario, case = resolve("case1", None)
-    mission = M.plan_to_mission(require_feasible(plan(scenario, case.id, seed=1)), scenario)
+    mission = plan_to_mission(require_feasible(plan(scenario, case.id, seed=1)), scenario)
     plan_file, _ = write_mission_files(tmp_path, mission)
     code = cli.main(["upload", str(plan_file), "--connect", f"tcp:127.0.0.1:{emu.tcp_port}"])
     err = capsys.readouterr().err

@@ -12,7 +12,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from habc_mission import formats as F
 from habc_mission.errors import InputError
-from habc_mission.mission import for_autopilot
+from habc_mission.mission.items import for_autopilot
 from habc_mission.missionfiles import qgc_plan as Q
 from habc_mission.missionfiles.qtjson import dumps_qt
 

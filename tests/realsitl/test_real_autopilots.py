@@ -9,7 +9,7 @@ import json
 import pytest
 
 from habc_mission import api, cli
-from habc_mission import mission as M
+from habc_mission.mission.items import plan_to_mission
 from habc_mission.scenario import resolve
 
 AUTOPILOTS = ["ardupilot", "px4"]
@@ -71,7 +71,7 @@ def test_the_real_fence_stops_a_mission_through_an_obstacle(start_real_sitl, aut
     sitl = start_real_sitl(autopilot, case_home("case1"))
     p = require_feasible(plan(scenario, case.id, seed=1))
     bad = replace(_straight_line_mission(scenario, p),
-                  fence_items=M.plan_to_mission(p, scenario, fence=True).fence_items)
+                  fence_items=plan_to_mission(p, scenario, fence=True).fence_items)
     options = FlyOptions(link=LinkOptions(connect=sitl.connection, backend="pymavlink", signing_key=None,
                                           connect_timeout_s=30.0), guard_m=0.0)
     with pytest.raises(VehicleFailsafe, match=r"[Ff]ence") as info:

@@ -13,10 +13,10 @@ import time
 import pytest
 
 from habc_mission import cli
-from habc_mission import mission as M
 from habc_mission.commands.fly import FlyOptions, fly_plan
 from habc_mission.commands.upload import LinkOptions
 from habc_mission.errors import LinkError, VehicleFailsafe
+from habc_mission.frames import local_to_geodetic
 from habc_mission.planning.plan import plan, require_feasible
 from habc_mission.scenario import resolve
 from sitl.faults import LinkFaultConfig
@@ -33,7 +33,7 @@ GCS_TIMEOUT_S = 20.0
 def _vehicle_at_start(make_emulator, case_id, **params):
     """The emulator with home at the case's start on a map SCALE times larger."""
     scenario, case = resolve(case_id, None)
-    lat, lon, _ = M.local_to_geodetic(*(SCALE * c for c in case.start), scenario.origin)
+    lat, lon, _ = local_to_geodetic(*(SCALE * c for c in case.start), scenario.origin)
     emu = make_emulator(autopilot="ardupilot", speedup=SPEEDUP, params=params,
                         home=(float(lat), float(lon), scenario.origin.alt_m, 0.0))
     return emu, scenario, require_feasible(plan(scenario, case.id, seed=1))

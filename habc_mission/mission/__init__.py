@@ -1,0 +1,2 @@
+"""Plan -> mission: the item builder (items.py), the corner-cut model and its holds (corner_cut.py)
+and the geofence (fence.py). Geodesy and scaling live in habc_mission.frames."""

@@ -1,0 +1,289 @@
+"""Plan -> mission items: home at seq 0, takeoff, one waypoint per planned point with its corner holds,
+the ending, and (optionally) the geofence.
+
+    plan_to_mission(plan, scenario, *, autopilot, end, scale, fence) -> Mission
+    for_autopilot(mission, autopilot) -> Mission                (the other autopilot's layout)
+    home_item(lat_deg, lon_deg, alt_m), renumber(items)
+
+plan_to_mission runs these steps, each a function below: check the options; put the case on the
+flown map (frames.flown_case); round the path to the wire's degE7 (``wire_leg``, merging points
+that round to one); re-check that path with exact geometry (``require_clear_on_wire``); place the
+corner holds on each leg (``corner_holds``, the model in mission.corner_cut); lay out the items
+(``head_items``, ``waypoint_items``, ``ending_items``); add the fence (mission.fence).
+
+Mission layout (frame MAV_FRAME_GLOBAL_RELATIVE_ALT_INT for every MISSION item with a position
+but home, MAV_FRAME_MISSION for DO_CHANGE_SPEED and RTL):
+    ArduPilot: 0 home placeholder at the start (MAV_FRAME_GLOBAL_INT, altitude AMSL, as Mission
+               Planner writes it; the autopilot replaces it with its own home), 1 DO_CHANGE_SPEED,
+               2 NAV_TAKEOFF, one NAV_WAYPOINT per planned point after the start (the goal
+               included), then the ending: NAV_LAND at the goal | the way back, see below, then
+               NAV_RETURN_TO_LAUNCH | NAV_LOITER_UNLIM at the goal.
+    PX4:       the same without the home item (the first item is seq 0).
+Exactly one item has current=1: seq 0 (the home item on ArduPilot, as Mission Planner, MAVProxy
+and QGroundControl write it; the first item on PX4). MAVSDK's MissionRaw needs exactly one.
+
+The ``rtl`` ending flies the planned path back before it returns to launch
+--------------------------------------------------------------------------
+NAV_RETURN_TO_LAUNCH alone is unsafe on a cluttered map: ArduPilot's and PX4's RTL fly a straight
+line home from wherever they are, and from the goal of the paper's cases that line crosses
+obstacles (case1, case5, case9 failed verification). So with ``end="rtl"`` the goal waypoint gets a
+hold (the vehicle stops before it turns back), then one NAV_WAYPOINT per planned point in reverse
+order down to the start (``Mission.return_seqs``), with their own corner checks and holds
+(``Mission.return_corners``: the same ``check_corners`` on the reversed path), and only then
+NAV_RETURN_TO_LAUNCH, which starts at the start, i.e. at home: what is left of RTL is the climb to
+its return altitude, the descent and the landing, straight up and down. ``predicted_clearance_m``
+covers the whole modelled track, out and back. (If the vehicle's real home is not exactly at the
+start, the last straight leg start -> home is checked by ``commands/fly.py``.)
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+from ..errors import InputError, NoPathError
+from ..frames import check_scale, deg_to_e7, e7_to_local, flown_case, local_to_geodetic
+from ..geometry import first_conflict, path_is_clear
+from ..link.items import MissionItem
+from ..planning.plan import Plan
+from ..scenario import Flight, Scenario
+from .corner_cut import CORNER_KEEP_FRACTION, FLIGHT_MARGIN_FRACTION, HOLD_S, CornerCheck, check_corners, \
+    predicted_clearance_m
+from .fence import fence_items
+
+AUTOPILOTS = ("ardupilot", "px4")
+ENDINGS = ("land", "rtl", "loiter")
+
+FRAME_POSITION = mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT  # 6, every MISSION item with a position
+# DO_CHANGE_SPEED and RTL carry no position: MAV_FRAME_MISSION, as QGroundControl sends them. PX4
+# refuses them in a global frame with MAV_MISSION_UNSUPPORTED (mavlink_mission.cpp,
+# parse_mavlink_mission_item: its global-frame switch has no DO_ commands); ArduPilot ignores the
+# frame of a command without a location and reports it as 0 (AP_Mission::mission_cmd_to_mavlink_int).
+FRAME_COMMAND = mavlink2.MAV_FRAME_MISSION  # 2
+FRAME_RALLY = mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
+
+SPEED_TYPE_GROUND = 1  # DO_CHANGE_SPEED param1
+WIRE_TOLERANCE_M = 0.01  # the re-check forgives the degE7 rounding (<= 0.72 cm) of the waypoints
+
+
+@dataclass
+class Mission:
+    """What goes to the vehicle: MISSION, FENCE and RALLY items (MissionItem, seq from 0 each)."""
+
+    items: list[MissionItem]
+    fence_items: list[MissionItem] = field(default_factory=list)
+    rally_items: list[MissionItem] = field(default_factory=list)
+    autopilot: str = "ardupilot"
+    home: tuple[float, float, float] = (0.0, 0.0, 0.0)  # lat_deg, lon_deg, alt_m AMSL (the start)
+    cruise_speed_m_s: float = 1.0
+    corners: tuple[CornerCheck, ...] = ()
+    waypoint_seqs: tuple[int, ...] = ()  # seq of each outbound NAV_WAYPOINT, in order (the goal last)
+    waypoint_indices: tuple[int, ...] = ()  # the plan waypoint each NAV_WAYPOINT flies to
+    scale: float = 1.0
+    predicted_clearance_m: float = math.inf  # of the modelled flown track (out and back), holds included
+    return_seqs: tuple[int, ...] = ()  # end="rtl": seq of each NAV_WAYPOINT of the way back (the start last)
+    return_corners: tuple[CornerCheck, ...] = ()  # end="rtl": corner checks of the way back (plan indices)
+    # The .plan document the mission was read from (missionfiles.qgc_plan writes it back while the
+    # items are unchanged, complex items included); None for a planned mission.
+    source_plan: dict | None = field(default=None, compare=False, repr=False)
+
+    @property
+    def holds(self) -> tuple[int, ...]:
+        """Plan waypoint indices that got a hold against the corner cut."""
+        return tuple(c.index for c in self.corners if c.mitigate)
+
+
+
+@dataclass(frozen=True)
+class Leg:
+    """Points flown in order, as the vehicle gets them: local metres (before the degE7 rounding),
+    their degE7 positions, and the plan waypoint each one is."""
+
+    points_m: np.ndarray  # (n, 2)
+    lat_e7: np.ndarray  # (n,)
+    lon_e7: np.ndarray  # (n,)
+    plan_indices: tuple[int, ...]
+
+    def __len__(self) -> int:
+        return len(self.plan_indices)
+
+    def reversed(self) -> Leg:
+        return Leg(self.points_m[::-1], self.lat_e7[::-1], self.lon_e7[::-1], self.plan_indices[::-1])
+
+
+@dataclass(frozen=True)
+class CornerHolds:
+    """Where a leg's corners need a hold, and the predicted flown clearance with those holds."""
+
+    corners: tuple[CornerCheck, ...]  # indexed by plan waypoint
+    holds: frozenset[int]  # indices into the leg
+    predicted_clearance_m: float
+
+
+def plan_to_mission(plan: Plan, scenario: Scenario, *, autopilot: str = "ardupilot",
+                    end: str = "land", scale: float = 1.0, fence: bool = False) -> Mission:
+    """The mission items that fly ``plan`` on ``scenario``'s map, ``scale`` times larger.
+
+    Refuses (NoPathError) a plan that is not feasible, or whose scaled path, as the vehicle gets it
+    (degE7), is not clear of every obstacle inflated by the scaled planning margin less
+    ``WIRE_TOLERANCE_M`` (the degE7 rounding). Corner waypoints whose predicted cut would
+    come too close to an obstacle get a hold (mission.corner_cut). Consecutive waypoints that round
+    to the same degE7 position are flown as one. ``end="rtl"`` flies the path back to the start
+    before NAV_RETURN_TO_LAUNCH (module docstring). With ``fence``: the bounds as an inclusion
+    polygon and the obstacles inflated by the flight margin (half the planning margin; see
+    ``fence.fence_items``) as exclusion polygons and circles.
+    """
+    check_options(autopilot, end)
+    k, world, flown = _flown_feasible_case(plan, scenario, scale)
+    out = wire_leg(flown, world)
+    require_clear_on_wire(world, flown, out, k)
+    legs = [out, out.reversed()] if end == "rtl" else [out]
+    holds = [corner_holds(world, leg, margin_m=flown.margin_m) for leg in legs]
+    if end == "rtl":  # stop at the goal before turning back (the model's stop there)
+        holds[0] = replace(holds[0], holds=holds[0].holds | {len(out) - 1})
+
+    head = head_items(autopilot, out, world)
+    waypoints = [waypoint_items(leg, h.holds, world.flight) for leg, h in zip(legs, holds)]
+    items = renumber(head + [it for run in waypoints for it in run] + ending_items(end, out, world.flight))
+    seqs, first = [], len(head)
+    for run in waypoints:
+        seqs.append(tuple(range(first, first + len(run))))
+        first += len(run)
+    fence_list = fence_items(world, margin_m=FLIGHT_MARGIN_FRACTION * flown.margin_m) if fence else []
+    return Mission(items=items, fence_items=fence_list, rally_items=[], autopilot=autopilot,
+                   home=home_of(out, world), cruise_speed_m_s=float(world.flight.speed_m_s),
+                   corners=holds[0].corners, waypoint_seqs=seqs[0], waypoint_indices=out.plan_indices[1:],
+                   scale=k, predicted_clearance_m=min(h.predicted_clearance_m for h in holds),
+                   return_seqs=seqs[1] if end == "rtl" else (),
+                   return_corners=holds[1].corners if end == "rtl" else ())
+
+
+def check_options(autopilot: str, end: str) -> None:
+    if autopilot not in AUTOPILOTS:
+        raise InputError(f"autopilot must be one of {', '.join(AUTOPILOTS)}, got {autopilot!r}")
+    if end not in ENDINGS:
+        raise InputError(f"end (--end) must be one of {', '.join(ENDINGS)}, got {end!r}")
+
+
+def _flown_feasible_case(plan: Plan, scenario: Scenario, scale: float) -> tuple[float, Scenario, Plan]:
+    """(k, the scenario and the plan on the flown map); NoPathError for a plan not fit to fly."""
+    if not plan.feasible:
+        raise NoPathError(f"plan for {plan.scenario} {plan.case} is not feasible: no mission made")
+    k = check_scale(scale)
+    world, flown = flown_case(scenario, plan, k)
+    if len(flown.waypoints) < 2:
+        raise NoPathError(f"plan for {plan.scenario} {plan.case} has {len(flown.waypoints)} waypoint(s), needs 2")
+    return k, world, flown
+
+
+def wire_leg(flown: Plan, world: Scenario) -> Leg:
+    """The flown plan's path as the vehicle gets it (degE7). Waypoints that land on the same degE7
+    position as the one before (the exact planner's dense arcs) would be zero-length legs: the
+    first of each run is kept (the goal always)."""
+    path = np.asarray(flown.waypoints, float)
+    lat, lon, _ = local_to_geodetic(path[:, 0], path[:, 1], world.origin)
+    lat_e7, lon_e7 = deg_to_e7(lat), deg_to_e7(lon)
+    keep = [0]
+    for i in range(1, len(path)):
+        if (lat_e7[i], lon_e7[i]) != (lat_e7[keep[-1]], lon_e7[keep[-1]]):
+            keep.append(i)
+        elif i == len(path) - 1 and len(keep) > 1:
+            keep[-1] = i
+    if len(keep) < 2:
+        raise NoPathError(f"plan for {flown.scenario} {flown.case}: start and goal are the same point")
+    return Leg(path[keep], lat_e7[keep], lon_e7[keep], tuple(keep))
+
+
+def require_clear_on_wire(world: Scenario, flown: Plan, leg: Leg, k: float) -> None:
+    """NoPathError unless the degE7 path is clear of every obstacle inflated by the flown margin
+    (less WIRE_TOLERANCE_M, the rounding)."""
+    wire = np.column_stack(e7_to_local(leg.lat_e7, leg.lon_e7, world.origin))
+    margin = max(flown.margin_m - WIRE_TOLERANCE_M, 0.0)
+    if not path_is_clear(world, wire, margin):
+        why = first_conflict(world, wire, margin) or "not clear"
+        raise NoPathError(f"plan for {flown.scenario} {flown.case} at scale {k:g}: {why}")
+
+
+def corner_holds(world: Scenario, leg: Leg, *, margin_m: float) -> CornerHolds:
+    """The corner checks of ``leg`` at the cruise speed, the holds they place, and the predicted
+    flown clearance with them; corners renumbered to plan waypoints."""
+    speed = world.flight.speed_m_s
+    corners = check_corners(world, leg.points_m, speed_m_s=speed,
+                            required_clearance_m=CORNER_KEEP_FRACTION * margin_m)
+    holds = frozenset(c.index for c in corners if c.mitigate)
+    predicted = predicted_clearance_m(world, leg.points_m, speed_m_s=speed, stops=holds)
+    corners = tuple(replace(c, index=leg.plan_indices[c.index]) for c in corners)
+    return CornerHolds(corners, holds, predicted)
+
+
+def home_of(leg: Leg, world: Scenario) -> tuple[float, float, float]:
+    """(lat_deg, lon_deg, alt_m AMSL) of the leg's first point, at the origin's altitude."""
+    lat, lon, _ = local_to_geodetic(*leg.points_m[0], world.origin)
+    return float(lat), float(lon), float(world.origin.alt_m)
+
+
+def _item(command: int, *, x=0, y=0, z=0.0, p1=0.0, p2=0.0, p3=0.0, frame=FRAME_POSITION) -> MissionItem:
+    return MissionItem(seq=0, frame=frame, command=command, param1=float(p1), param2=float(p2),
+                       param3=float(p3), x=int(x), y=int(y), z=float(z))
+
+
+def head_items(autopilot: str, leg: Leg, world: Scenario) -> list[MissionItem]:
+    """ArduPilot's home item, then DO_CHANGE_SPEED to the cruise speed, then NAV_TAKEOFF at the start."""
+    flight = world.flight
+    items = [home_item(*home_of(leg, world))] if autopilot == "ardupilot" else []
+    items.append(_item(mavlink2.MAV_CMD_DO_CHANGE_SPEED, p1=SPEED_TYPE_GROUND, p2=flight.speed_m_s, p3=-1,
+                       frame=FRAME_COMMAND))
+    items.append(_item(mavlink2.MAV_CMD_NAV_TAKEOFF, x=leg.lat_e7[0], y=leg.lon_e7[0], z=flight.altitude_m))
+    return items
+
+
+def waypoint_items(leg: Leg, holds, flight: Flight) -> list[MissionItem]:
+    """One NAV_WAYPOINT per point of the leg after its first, HOLD_S at the indices in ``holds``."""
+    return [_item(mavlink2.MAV_CMD_NAV_WAYPOINT, x=leg.lat_e7[i], y=leg.lon_e7[i], z=flight.altitude_m,
+                  p1=HOLD_S if i in holds else 0.0, p2=flight.acceptance_radius_m)
+            for i in range(1, len(leg))]
+
+
+def ending_items(end: str, out: Leg, flight: Flight) -> list[MissionItem]:
+    """NAV_LAND at the goal | NAV_RETURN_TO_LAUNCH (after the way back) | NAV_LOITER_UNLIM at the goal."""
+    if end == "land":
+        return [_item(mavlink2.MAV_CMD_NAV_LAND, x=out.lat_e7[-1], y=out.lon_e7[-1])]
+    if end == "rtl":
+        return [_item(mavlink2.MAV_CMD_NAV_RETURN_TO_LAUNCH, frame=FRAME_COMMAND)]
+    return [_item(mavlink2.MAV_CMD_NAV_LOITER_UNLIM, x=out.lat_e7[-1], y=out.lon_e7[-1], z=flight.altitude_m)]
+
+
+def home_item(lat_deg: float, lon_deg: float, alt_m: float) -> MissionItem:
+    """ArduPilot's item 0: home, NAV_WAYPOINT in MAV_FRAME_GLOBAL_INT at an AMSL altitude, current=1
+    (what Mission Planner and MAVProxy write there; the autopilot replaces it with its home)."""
+    return MissionItem(seq=0, frame=mavlink2.MAV_FRAME_GLOBAL_INT, command=mavlink2.MAV_CMD_NAV_WAYPOINT,
+                       current=1, x=deg_to_e7(lat_deg), y=deg_to_e7(lon_deg), z=float(alt_m))
+
+
+def renumber(items) -> list[MissionItem]:
+    """Items with seq 0, 1, ... in order and current=1 on seq 0 only."""
+    return [replace(it, seq=s, current=1 if s == 0 else 0) for s, it in enumerate(items)]
+
+
+def for_autopilot(mission: Mission, autopilot: str) -> Mission:
+    """The same mission laid out for the other autopilot: ArduPilot gets the home item at seq 0
+    (from ``mission.home``), PX4 loses it, and DO_JUMP targets (seqs) move with their items.
+    Fence and rally items are unchanged."""
+    if autopilot not in AUTOPILOTS:
+        raise InputError(f"autopilot must be one of {', '.join(AUTOPILOTS)}, got {autopilot!r}")
+    if autopilot == mission.autopilot:
+        return mission
+    if autopilot == "ardupilot":
+        items = renumber([home_item(*mission.home)] + list(mission.items))
+        shift = 1
+    else:
+        items = renumber(list(mission.items)[1:])
+        shift = -1
+    items = [replace(it, param1=it.param1 + shift) if it.command == mavlink2.MAV_CMD_DO_JUMP else it
+             for it in items]
+    return replace(mission, items=items, autopilot=autopilot,
+                   waypoint_seqs=tuple(s + shift for s in mission.waypoint_seqs),
+                   return_seqs=tuple(s + shift for s in mission.return_seqs))
+

@@ -1,0 +1,92 @@
+"""The corner-cut model and the holds it places."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from habc_mission.mission.corner_cut import (CORNER_KEEP_FRACTION, HOLD_S, check_corners, corner_cut_m,
+                                             predicted_clearance_m, predicted_track)
+from habc_mission.mission.items import plan_to_mission
+
+from .cases import make_plan, sharp_bend, square_scenario
+
+
+def test_cut_model_reproduces_the_ardupilot_figures():
+    for speed, measured in ((1.0, 0.17), (3.0, 1.05), (8.0, 1.57)):
+        assert float(corner_cut_m(speed, math.pi / 2)) == pytest.approx(measured, rel=0.02)
+    speeds = np.linspace(0.1, 10, 50)
+    assert np.all(np.diff(corner_cut_m(speeds, math.pi / 2)) > 0)  # grows with speed
+    angles = np.linspace(0.0, math.pi, 50)
+    assert np.all(np.diff(corner_cut_m(2.0, angles)) > 0)  # and with the turn
+    assert float(corner_cut_m(2.0, 0.0)) == 0.0
+
+
+def test_smoothing_model_matches_the_corner_formula_at_an_isolated_corner():
+    for theta in (math.radians(30), math.pi / 2, math.radians(150)):
+        corner = np.array([10.0, 0.0])
+        after = corner + 10 * np.array([math.cos(theta), math.sin(theta)])
+        _, track = predicted_track([(0.0, 0.0), corner, after], 1.0, safety_factor=1.0)
+        cut = np.min(np.hypot(*(track - corner).T))
+        assert cut == pytest.approx(float(corner_cut_m(1.0, theta)), rel=0.03)
+        # the cut lies on the inside of the turn
+        inside = np.array([math.cos(theta) - 1, math.sin(theta)])
+        nearest = track[np.argmin(np.hypot(*(track - corner).T))]
+        assert (nearest - corner) @ inside > 0
+
+
+def test_mitigation_triggers_at_a_sharp_bend_next_to_an_obstacle():
+    scenario = square_scenario()
+    checks = check_corners(scenario, sharp_bend(True), speed_m_s=1.0, required_clearance_m=0.15)
+    assert len(checks) == 1
+    (check,) = checks
+    assert check.mitigate and check.index == 1 and check.obstacle == "block"
+    assert check.turn_deg == pytest.approx(90.0) and check.clearance_m < 0.15
+    assert "hold" in check.reason and "block" in check.reason
+    m = plan_to_mission(make_plan(sharp_bend(True)), scenario)
+    assert m.holds == (1,)
+    assert m.items[m.waypoint_seqs[0]].param1 == HOLD_S
+    assert m.items[m.waypoint_seqs[1]].param1 == 0.0
+    assert m.predicted_clearance_m >= 0.15
+
+
+def test_no_mitigation_on_a_straight_line_or_a_bend_away_from_the_obstacle():
+    scenario = square_scenario()
+    straight = [(-2.0, -0.21), (1.0, -0.21), (4.0, -0.21)]
+    (check,) = check_corners(scenario, straight, speed_m_s=1.0, required_clearance_m=0.15)
+    assert not check.mitigate and check.cut_m == pytest.approx(0.0, abs=1e-9)
+    (away,) = check_corners(scenario, sharp_bend(False), speed_m_s=1.0, required_clearance_m=0.15)
+    assert not away.mitigate and away.cut_m > 0.1 and away.clearance_m >= 0.21 - 1e-9
+    assert plan_to_mission(make_plan(straight), scenario).holds == ()
+
+
+def test_mitigation_depends_on_speed_and_scale():
+    slow = square_scenario(speed=0.3)
+    assert not check_corners(slow, sharp_bend(True), speed_m_s=0.3, required_clearance_m=0.15)[0].mitigate
+    bend = make_plan(sharp_bend(True))
+    assert plan_to_mission(bend, square_scenario(), scale=10).holds == ()  # 2 m margin swallows the cut
+
+
+def test_paper_missions_keep_the_predicted_track_clear(paper, paper_plan):
+    m = plan_to_mission(paper_plan, paper)
+    required = CORNER_KEEP_FRACTION * paper.margin_m
+    raw = predicted_clearance_m(paper, paper_plan.waypoints, speed_m_s=paper.flight.speed_m_s)
+    assert raw < required  # the cut at case 1's bends would eat into the margin ...
+    assert m.holds and m.predicted_clearance_m >= required  # ... and the holds stop it
+    assert len(m.holds) <= 3
+
+
+def test_hold_indices_refer_to_the_plan_waypoints():
+    bend = [(-2.0, -0.21), (-1.0, -0.21), (-1.0002, -0.2101), (2.21, -0.21), (2.21, 4.0)]
+    m = plan_to_mission(make_plan(bend), square_scenario())
+    assert m.holds == (3,)
+    assert m.items[m.waypoint_seqs[m.waypoint_indices.index(3)]].param1 == HOLD_S
+
+
+def test_zero_margin_still_holds_where_the_cut_would_enter_the_obstacle():
+    scenario = square_scenario(margin=0.0)
+    bend = [(-2.0, -0.05), (2.05, -0.05), (2.05, 4.0)]  # 5 cm off the block: the cut goes inside
+    (check,) = check_corners(scenario, bend, speed_m_s=1.0, required_clearance_m=0.0)
+    assert check.mitigate and check.clearance_m < 0
+    assert plan_to_mission(make_plan(bend, margin=0.0), scenario).holds == (1,)
