@@ -1,4 +1,4 @@
-"""The protocol every optimiser implements, the one run loop, and ``optimise(name, ...)``.
+"""The protocol every optimiser implements, the one run loop, and the parameter checks.
 
 An optimiser is an object with ``init(problem, rng) -> state`` and ``step(state) -> state`` (one
 cycle). A state exposes ``best`` (decision vector), ``best_cost`` and ``evaluations``; everything
@@ -8,7 +8,8 @@ paper) and the convergence history (best cost after every cycle). Randomness com
 
 Parameters live in one frozen dataclass per algorithm (abc.ABCParameters, lahc.LAHCParameters,
 habc.HABCParameters), checked on construction with :func:`check_int` / :func:`check_float`, which
-raise InputError naming the field and its range.
+raise InputError naming the field and its range. ``registry.optimise(name, ...)`` picks an
+optimiser by name.
 """
 from __future__ import annotations
 
@@ -20,9 +21,6 @@ import numpy as np
 
 from ..errors import InputError
 from .problem import PathProblem
-
-ALGORITHMS = ("abc", "lahc", "habc")
-
 
 @dataclass(frozen=True)
 class OptimizationResult:
@@ -53,27 +51,6 @@ def run(optimiser: Optimiser, problem: PathProblem, *, cycles: int,
                               convergence=tuple(history), evaluations=int(state.evaluations))
 
 
-def optimise(name: str, problem: PathProblem, *, bees: int = 20, cycles: int = 500, lp: float = 0.03,
-             rng: np.random.Generator, parameters=None) -> OptimizationResult:
-    """Run optimiser ``name`` (abc, lahc, habc) with the paper's settings by default.
-
-    ``parameters`` optionally gives the algorithm's full parameter dataclass; ``bees`` and ``lp``
-    then are ignored in favour of its fields.
-    """
-    from . import abc, habc, lahc  # the algorithm modules import this one
-
-    if name == "abc":
-        optimiser = abc.ABC(parameters or abc.ABCParameters(bees=bees))
-    elif name == "lahc":
-        per_cycle = 2 * check_int("bees", bees, 2, 100_000)  # the ABC's evaluations per cycle
-        optimiser = lahc.LAHC(parameters or lahc.LAHCParameters(), evaluations_per_cycle=per_cycle)
-    elif name == "habc":
-        optimiser = habc.HABC(parameters or habc.HABCParameters(abc=abc.ABCParameters(bees=bees), lp=lp))
-    else:
-        raise InputError(f"unknown algorithm {name!r} (valid: {', '.join(ALGORITHMS)})")
-    return run(optimiser, problem, cycles=cycles, rng=rng)
-
-
 def check_int(field: str, value, low: int, high: int) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not low <= value <= high:
         raise InputError(f"{field} must be an integer in {low}..{high}, got {value!r}")
@@ -93,18 +70,3 @@ def check_choice(field: str, value, choices: tuple[str, ...]) -> str:
     if value not in choices:
         raise InputError(f"{field} must be one of {', '.join(choices)}, got {value!r}")
     return value
-
-
-def warm_up() -> None:
-    """Load the optimisers' compiled kernels now (numba: ~6 s to compile on the first use after an
-    install or an edit, then ~0.5 s to load from the on-disk cache): plan() calls it before its
-    timer starts, so Plan.runtime_s is the plan's own. Idempotent and ~1 ms once done."""
-    from . import abc, habc, lahc
-    from .problem import PathProblem, prepare_obstacles
-
-    arrays = prepare_obstacles((), 0.0, (0.0, 0.0), (1.0, 1.0))
-    problem = PathProblem((0.1, 0.1), (0.9, 0.9), (0.0, 0.0), (1.0, 1.0), 1, arrays)
-    rng = np.random.default_rng(0)
-    parameters = habc.HABCParameters(abc=abc.ABCParameters(bees=2), lahc=lahc.LAHCParameters(refine_iterations=1),
-                                     lp=1.0)
-    run(habc.HABC(parameters), problem, cycles=1, rng=rng)

@@ -11,7 +11,7 @@ Steps of plan():
    Start and goal must also lie in one connected piece of the free space (``exact.connected``: the
    bounds less the inflated obstacles, by shapely). If they do not, no planner can find a clear
    path, and plan() raises NoPathError at once instead of running the optimiser and its restarts.
-2. The optimiser (``habc``, ``abc``, ``lahc`` via ``planning.optimizer.optimise``, or ``exact``,
+2. The optimiser (``habc``, ``abc``, ``lahc`` via ``planning.registry.optimise``, or ``exact``,
    the visibility-graph optimum) returns a path, start first and goal last.
    Paper mode (``settings.paper``) poses the problem as the paper does: DEFAULT_WAYPOINTS
    waypoints, a random initial colony and the paper's ABC and HABC parameters, so seeded runs
@@ -65,6 +65,7 @@ from .. import validate
 from ..errors import InputError, NoPathError
 from ..geometry import first_conflict, min_clearance_m, path_is_clear, path_length_m, segments_clear
 from ..scenario import Scenario, check_case
+from .registry import optimise, warm_up
 
 Point2 = tuple[float, float]
 
@@ -170,8 +171,6 @@ def plan(scenario: Scenario, case_id: str, settings: PlannerSettings = PlannerSe
     check_case(scenario, case, margin, where=f"{scenario.source or scenario.name}: case {case.id!r}",
                margin_name="flight.margin" if settings.margin_m is None else "the margin (--margin)")
     if settings.algorithm != "exact":
-        from .optimizer import warm_up
-
         warm_up()  # load the compiled kernels now, so runtime_s is the plan's own
     began = time.perf_counter()
     ends = np.array([case.start, case.goal], dtype=float)
@@ -218,8 +217,6 @@ def _optimise(scenario, case, settings: PlannerSettings, margin: float, seed: in
     """Run the optimiser, then restart it while its path is not clear and tighten a restart's clear
     path (step 2 of the module docstring); returns (path, convergence of the last run, evaluations
     of all runs and the tightening, restarts)."""
-    from .optimizer import optimise
-
     problem = _problem(scenario, case, settings, margin)
     seeds = np.random.SeedSequence(seed).spawn(settings.restarts) if settings.restarts else []
     evaluations = 0

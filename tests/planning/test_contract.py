@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from habc_mission.geometry import path_is_clear, path_length_m
-from habc_mission.planning.optimizer import ALGORITHMS, optimise
 from habc_mission.planning.plan import PlannerSettings, plan
 from habc_mission.planning.problem import PathProblem
+from habc_mission.planning.registry import ALGORITHMS, optimise
 from habc_mission.scenario import bundled_scenarios, load_scenario
 
 SCENARIOS = {name: load_scenario(path) for name, path in bundled_scenarios().items()}

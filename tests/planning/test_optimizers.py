@@ -10,8 +10,9 @@ from habc_mission.planning import habc, lahc
 from habc_mission.planning.abc import ABCParameters
 from habc_mission.planning.habc import HABC, HABCParameters
 from habc_mission.planning.lahc import LAHCParameters
-from habc_mission.planning.optimizer import ALGORITHMS, optimise, run
+from habc_mission.planning.optimizer import run
 from habc_mission.planning.problem import PathProblem
+from habc_mission.planning.registry import ALGORITHMS, optimise
 from habc_mission.scenario import scenario_from_dict
 
 CYCLES = 60
@@ -152,7 +153,7 @@ def test_lahc_patience_stops_a_refinement_early(simple):
 
 
 def test_warm_up_changes_no_result(simple):
-    from habc_mission.planning.optimizer import warm_up
+    from habc_mission.planning.registry import warm_up
 
     _, problem = simple
     before = optimise("habc", problem, cycles=10, rng=np.random.default_rng(3))

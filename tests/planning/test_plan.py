@@ -250,8 +250,6 @@ def test_restarts_setting_is_validated():
 
 def test_runtime_excludes_loading_the_kernels(paper, monkeypatch):
     # A fake clock that warm_up() advances by 100 s: plan() must warm up before its timer starts.
-    from habc_mission.planning import optimizer
-
     clock = [0.0]
 
     class FakeTime:
@@ -263,7 +261,7 @@ def test_runtime_excludes_loading_the_kernels(paper, monkeypatch):
     def slow_warm_up():
         clock[0] += 100.0
     monkeypatch.setattr(plan_module, "time", FakeTime)
-    monkeypatch.setattr(optimizer, "warm_up", slow_warm_up)
+    monkeypatch.setattr(plan_module, "warm_up", slow_warm_up)
     result = plan(paper, "case1", PlannerSettings(cycles=5), seed=1)
     assert clock[0] > 100.0 and result.runtime_s < 1.0
 
