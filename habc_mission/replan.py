@@ -25,7 +25,7 @@ guided start from the visibility graph's routes, and its restarts), which costs 
 First leg. A vehicle moving at speed v cannot turn onto a new leg on the spot: first the new
 mission has to reach it and take effect (``ReplanSettings.swap_latency_s``, default 1 s), during
 which it flies on along its velocity; then it blends onto the new leg. The mission's corner-cut
-model (habc_mission.mission ``predicted_track``) blends a corner over L(v) before and after it, so
+model (mission/corner_cut.py ``predicted_track``) blends a corner over L(v) before and after it, so
 the vehicle, starting its blend where the latency ends, flies the blend of a corner L(v) further
 ahead (:func:`turn_point`): the predicted track is that of the path [p - L u, p + (v t + L) u,
 w1, ...] (u the unit velocity, t the latency) from p on, and it must keep
@@ -65,10 +65,11 @@ from shapely.geometry import LineString, Point
 from . import validate
 from .errors import InputError, NoPathError
 from .geometry import min_clearance_m, obstacle_field, path_is_clear, path_length_m, segments_clear
-from .mission import CORNER_KEEP_FRACTION, blend_half_length_m, predicted_track
+from .mission.corner_cut import CORNER_KEEP_FRACTION, blend_half_length_m, predicted_track
 from .planning import abc, habc, lahc, roadmap
 from .planning.exact import connected
-from .planning.optimizer import run, warm_up
+from .planning.optimizer import run
+from .planning.registry import warm_up
 from .planning.plan import PlannerSettings, plan, shortcut_path
 from .planning.problem import (FINE_ELLIPSE_EDGES, MAX_PROBLEM_WAYPOINTS, RASTER_CELL_M, PathProblem,
                                combine_obstacles, prepare_obstacles)

@@ -9,7 +9,7 @@ import shapely
 
 from habc_mission.errors import InputError, NoPathError
 from habc_mission.geometry import path_is_clear
-from habc_mission.mission import CORNER_KEEP_FRACTION
+from habc_mission.mission.corner_cut import CORNER_KEEP_FRACTION
 from habc_mission.planning import roadmap
 from habc_mission.planning.exact import shortest_path
 from habc_mission.planning.plan import PlannerSettings, plan
