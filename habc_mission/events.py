@@ -15,6 +15,7 @@ their own (a file with nothing but ``[[events]]``)::
     scenario_events(path, scenario) -> (ZoneEvent, ...)  (the [[events]] of a scenario file)
     events_from_dict(document, scenario, source=...)     (a parsed document, either kind)
     zones_at(events, fired) -> (Obstacle, ...)           (the zones known after some events fired)
+    due_events(events, fired, fraction=..., elapsed_s=...) -> (ZoneEvent, ...)  (what fires now)
 
 Every problem is one ScenarioError line (exit 2) naming the file and the field, e.g.
 ``events.toml: events[1].at_fraction: must be a finite number in 0..1, got 1.5``. A zone is checked
@@ -164,3 +165,13 @@ def zones_at(events, fired) -> tuple[Obstacle, ...]:
         else:
             zones.pop(event.zone_name, None)
     return tuple(zones.values())
+
+
+def due_events(events, fired, *, fraction: float, elapsed_s: float) -> tuple[ZoneEvent, ...]:
+    """The events not in ``fired`` whose moment has come: ``fraction`` of the planned path flown,
+    or ``elapsed_s`` vehicle seconds since the mission started. In file order, so an add fires
+    before the remove of the same zone that falls due with it."""
+    fired = set(fired)
+    return tuple(e for e in events if e.index not in fired
+                 and ((e.at_fraction is not None and fraction >= e.at_fraction)
+                      or (e.at_s is not None and elapsed_s >= e.at_s)))

@@ -1,6 +1,8 @@
 """Replan from where the vehicle is when a no-fly zone appears (issue 14): pure, no I/O.
 
     replan(scenario, zones, vehicle, remaining_m, settings=ReplanSettings(), seed=0) -> Replan
+    progress_along(path, position_m) -> (fraction flown, the waypoints still ahead)
+    zone_verdict(track_t_s, track_xy, zone, known_at_s=..., avoidable_from_s=..., ...) -> ZoneVerdict
     stopping_distance_m(speed_m_s, decel_m_s2) -> float
     first_leg_clearance_m(scenario, path, velocity_m_s, margin_m) -> float
 
@@ -55,7 +57,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 import shapely
@@ -432,3 +434,61 @@ def _ring_arc(ring, a: float, b: float) -> np.ndarray:
         pick = (along > a) & (along < b)
         return coords[pick]
     return np.vstack([coords[along > a], coords[along < b]])
+
+
+def progress_along(path, position_m) -> tuple[float, np.ndarray]:
+    """Where a vehicle at ``position_m`` is along a planned ``path`` (start first, goal last): the
+    fraction of its length flown (the position projected onto it) and the waypoints still ahead,
+    the goal last (the input of :func:`replan` and of events' ``at_fraction``)."""
+    p = np.asarray(path, float)
+    line = LineString(p)
+    s = line.project(Point(position_m))
+    along = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))])
+    ahead = p[along > s + 1e-9]
+    return (float(s / along[-1]) if along[-1] > 0 else 1.0), (ahead if len(ahead) else p[-1:])
+
+
+@dataclass(frozen=True)
+class ZoneVerdict:
+    """How the flown track kept away from one zone once the vehicle could have avoided it."""
+
+    zone: str
+    known_at_s: float  # vehicle time the zone became known
+    avoidable_from_s: float  # from then on the track must keep the verify margin (after the swap)
+    lifted_at_s: float  # the zone's remove event (inf if never lifted)
+    clearance_m: float  # smallest distance of the track to the zone over that time (inf: no samples)
+    verify_margin_m: float
+    passed: bool
+
+    def to_json(self) -> dict:
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+def zone_verdict(track_t_s, track_xy, zone: Obstacle, *, known_at_s: float, avoidable_from_s: float,
+                 verify_margin_m: float, lifted_at_s: float = math.inf) -> ZoneVerdict:
+    """The track's clearance from ``zone`` between ``avoidable_from_s`` (when the zone became
+    known, plus the time the vehicle needed to turn away or brake: the caller's measured swap
+    time) and ``lifted_at_s``; passed when it is at least ``verify_margin_m``. The track is taken
+    as segments between samples (so a pass between two samples through the zone is seen), cut
+    where those times fall between samples."""
+    t = np.asarray(track_t_s, float)
+    xy = np.asarray(track_xy, float).reshape(-1, 2)
+    piece = _track_between(t, xy, avoidable_from_s, lifted_at_s)
+    if not len(piece):
+        clearance = math.inf
+    else:
+        geometry = shapely.points(piece[0]) if len(piece) == 1 else shapely.linestrings(piece)
+        clearance = float(shapely.distance(zone.geometry, geometry))
+    return ZoneVerdict(zone=zone.name, known_at_s=float(known_at_s), avoidable_from_s=float(avoidable_from_s),
+                       lifted_at_s=float(lifted_at_s), clearance_m=clearance, verify_margin_m=float(verify_margin_m),
+                       passed=clearance >= verify_margin_m)
+
+
+def _track_between(t: np.ndarray, xy: np.ndarray, start_s: float, end_s: float) -> np.ndarray:
+    """The track's points from ``start_s`` to ``end_s``, interpolated at both ends."""
+    if not len(t) or start_s > t[-1] or end_s < t[0] or start_s > end_s:
+        return np.zeros((0, 2))
+    ends = [max(start_s, t[0]), min(end_s, t[-1])]
+    at = [np.array([np.interp(e, t, xy[:, 0]), np.interp(e, t, xy[:, 1])]) for e in ends]
+    inside = xy[(t > ends[0]) & (t < ends[1])]
+    return np.vstack([at[0], inside, at[1]])

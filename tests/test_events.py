@@ -4,7 +4,7 @@ from __future__ import annotations
 import pytest
 
 from habc_mission.errors import InputError, ScenarioError
-from habc_mission.events import ZoneEvent, events_from_dict, load_events, scenario_events, zones_at
+from habc_mission.events import ZoneEvent, due_events, events_from_dict, load_events, scenario_events, zones_at
 from habc_mission.scenario import load_scenario, resolve
 
 POPUP = {"name": "popup", "circle": {"center": [4.0, 2.0], "radius": 0.35}}
@@ -112,3 +112,12 @@ def test_events_inside_a_scenario_file(tmp_path):
     scenario = load_scenario(path)  # the scenario reader lets [[events]] through
     (event,) = scenario_events(path, scenario)
     assert event.at_fraction == 0.6 and event.zone.name == "popup"
+
+
+def test_due_events_by_fraction_or_time_in_file_order(paper):
+    events = events_from_dict({"events": [add(0.3), add(at_s=5.0, zone={**POPUP, "name": "late"}),
+                                          add(0.5, action="remove", zone={"name": "popup"})]}, paper)
+    assert due_events(events, (), fraction=0.1, elapsed_s=0.0) == ()
+    assert [e.index for e in due_events(events, (), fraction=0.6, elapsed_s=1.0)] == [0, 2]
+    assert [e.index for e in due_events(events, {0, 2}, fraction=0.6, elapsed_s=5.0)] == [1]
+    assert due_events(events, {0, 1, 2}, fraction=1.0, elapsed_s=99.0) == ()

@@ -14,7 +14,8 @@ from habc_mission.planning import roadmap
 from habc_mission.planning.exact import shortest_path
 from habc_mission.planning.plan import PlannerSettings, plan
 from habc_mission.replan import (ReplanSettings, VehicleState, detours, first_leg_clearance_m, first_leg_track,
-                                 replan, stopping_distance_m, turn_point, warm_start_polylines)
+                                 progress_along, replan, stopping_distance_m, turn_point, warm_start_polylines,
+                                 zone_verdict)
 from habc_mission.scenario import Case, Obstacle, circle_to_polygon, resolve, scenario_from_dict
 
 
@@ -212,3 +213,28 @@ def test_bad_arguments_are_input_errors(open_map):
         ReplanSettings(decel_m_s2=0.0)
     with pytest.raises(InputError, match="remaining_m"):
         replan(open_map, (), VehicleState((10.0, 10.0)), [])
+
+
+def test_progress_along_a_path():
+    path = [(0.0, 0.0), (4.0, 0.0), (4.0, 4.0)]
+    fraction, ahead = progress_along(path, (2.0, 0.3))
+    assert fraction == pytest.approx(0.25) and np.array_equal(ahead, [[4.0, 0.0], [4.0, 4.0]])
+    fraction, ahead = progress_along(path, (4.2, 4.5))
+    assert fraction == pytest.approx(1.0) and np.array_equal(ahead, [[4.0, 4.0]])
+
+
+def test_zone_verdict_counts_only_the_time_after_the_vehicle_could_avoid_the_zone():
+    zone = circle("z", (5.0, 0.0), 0.5)
+    t = np.arange(11.0)
+    through = np.column_stack([t, np.zeros_like(t)])  # straight through the zone at t = 5
+    early = zone_verdict(t, through, zone, known_at_s=4.0, avoidable_from_s=6.0, verify_margin_m=0.1)
+    assert early.passed and early.clearance_m == pytest.approx(0.5, abs=0.02)  # the segment 5 -> 6 leaves it
+    late = zone_verdict(t, through, zone, known_at_s=1.0, avoidable_from_s=2.0, verify_margin_m=0.1)
+    assert not late.passed and late.clearance_m == 0.0
+    lifted = zone_verdict(t, through, zone, known_at_s=1.0, avoidable_from_s=2.0, verify_margin_m=0.1,
+                          lifted_at_s=3.0)
+    assert lifted.passed
+    between = np.array([[0.0, 0.0], [10.0, 0.0]])  # two samples either side: the segment crosses it
+    assert not zone_verdict([0.0, 10.0], between, zone, known_at_s=0.0, avoidable_from_s=0.0,
+                            verify_margin_m=0.1).passed
+    assert set(late.to_json()) >= {"zone", "known_at_s", "clearance_m", "passed"}
