@@ -1,0 +1,26 @@
+"""tools/bench_replan.py: one seed per map and fraction prints the figures the issue asks for."""
+from __future__ import annotations
+
+import importlib.util
+import json
+from pathlib import Path
+
+TOOL = Path(__file__).resolve().parents[1] / "tools" / "bench_replan.py"
+
+
+def load_tool():
+    spec = importlib.util.spec_from_file_location("bench_replan", TOOL)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_one_seed_prints_median_worst_and_no_brake_share(tmp_path, capsys):
+    tool = load_tool()
+    out = tmp_path / "rows.json"
+    assert tool.main(["--maps", "paper", "--fractions", "0.3", "--seeds", "1", "--json", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "paper" in text and "median" in text and "worst" in text and "no brake 1/1" in text
+    (row,) = json.loads(out.read_text())
+    assert row["map"] == "paper" and row["fraction"] == 0.3 and row["min_clearance_m"] >= 0.2
+    assert 0 < row["cpu_s"] and 0 < row["runtime_s"] < 10
