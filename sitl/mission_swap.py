@@ -51,6 +51,24 @@ def is_nav_command(command: int) -> bool:
     return command <= _NAV_LAST or command in _NAV_EXTRA
 
 
+# ArduCopter ModeAuto's submode while each command runs (mode_auto.cpp: do_nav_wp, do_loiter_time
+# and do_loiter_unlimited call wp_start (WP); do_land flies to its location in WP first, then
+# land_start (LAND); do_circle moves to the edge first (CIRCLE_MOVE_TO_EDGE); takeoff_start,
+# rtl_start, do_loiter_to_alt set their own).
+_SUBMODES = {M.MAV_CMD_NAV_WAYPOINT: "wp", M.MAV_CMD_NAV_SPLINE_WAYPOINT: "wp", M.MAV_CMD_NAV_LOITER_TIME: "wp",
+             M.MAV_CMD_NAV_LOITER_UNLIM: "wp", M.MAV_CMD_NAV_TAKEOFF: "takeoff",
+             M.MAV_CMD_NAV_RETURN_TO_LAUNCH: "rtl", M.MAV_CMD_NAV_LOITER_TURNS: "circle",
+             M.MAV_CMD_NAV_LOITER_TO_ALT: "loiter_to_alt", M.MAV_CMD_NAV_PAYLOAD_PLACE: "nav_payload_place"}
+
+
+def ardupilot_submode(command: int, *, descending: bool = False) -> str:
+    """ArduCopter AUTO's submode while ``command`` runs; a NAV_LAND is "wp" while it flies to its
+    location and "land" once it descends (``descending``)."""
+    if command == M.MAV_CMD_NAV_LAND:
+        return "land" if descending else "wp"
+    return _SUBMODES.get(command, "wp")
+
+
 @dataclass(frozen=True)
 class SwapRule:
     """One autopilot's response to a mission replaced during AUTO (module docstring)."""

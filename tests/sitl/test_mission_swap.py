@@ -7,7 +7,8 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from sitl.mission_store import MissionItem
-from sitl.mission_swap import ARDUPILOT, PX4, RULES, is_nav_command, mission_replaced, upcoming_nav
+from sitl.mission_swap import (ARDUPILOT, PX4, RULES, ardupilot_submode, is_nav_command, mission_replaced,
+                               upcoming_nav)
 
 M = mavlink2
 REL = M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
@@ -84,3 +85,12 @@ def test_nav_commands_follow_ardupilots_rule():
 
 def test_every_rule_is_registered_by_personality_name():
     assert RULES == {"ardupilot": ARDUPILOT, "px4": PX4}
+
+
+def test_ardupilot_submodes_of_the_commands_it_restarts_or_not():
+    assert ardupilot_submode(M.MAV_CMD_NAV_WAYPOINT) == "wp"
+    assert ardupilot_submode(M.MAV_CMD_NAV_LOITER_UNLIM) == "wp"  # do_loiter_unlimited calls wp_start
+    assert ardupilot_submode(M.MAV_CMD_NAV_TAKEOFF) == "takeoff"
+    assert ardupilot_submode(M.MAV_CMD_NAV_LAND) == "wp"  # flying to the landing point
+    assert ardupilot_submode(M.MAV_CMD_NAV_LAND, descending=True) == "land"
+    assert ardupilot_submode(M.MAV_CMD_NAV_RETURN_TO_LAUNCH) == "rtl"
