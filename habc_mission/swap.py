@@ -1,0 +1,211 @@
+"""The in-flight swap as a monitor: telemetry in, actions out, no I/O (issue 14).
+
+The flight loop feeds every position sample to :meth:`SwapMonitor.on_sample` and carries out the
+actions it returns with its vehicle client; it reports how an upload went with
+:meth:`SwapMonitor.on_upload`. Everything the flight report's ``events`` list needs is kept here
+(:meth:`SwapMonitor.report`).
+
+    Upload(path)   upload the mission for ``path[1:]`` while in AUTO (the vehicle is at path[0]),
+                   set the current item to its first waypoint, read back and verify
+    Brake(reason)  BRAKE (ArduPilot) / LOITER (PX4) now; the monitor replans once the vehicle is
+                   slower than replan.STOPPED_M_S
+    ReturnHome(path)  no way on to the goal: fly ``path`` back to the start and RTL from there
+    Hold(reason)   no way on and none back: stay where it is (the caller's exit code 3 or 5)
+
+Rules, in order, at each sample: the events whose moment came (``at_fraction``: the distance
+flown over the planned path's length; ``at_s``: seconds since the monitor started) change the
+known zones; if they did, or a brake was waiting for the vehicle to stop, replan from the sample
+(replan.replan). A replan that says brake gives Brake; one that finds no path to the goal gives
+ReturnHome along a path planned to the start, or Hold. A failed upload gives Brake, and the next
+sample at rest retries the same replan; after ``MAX_UPLOAD_ATTEMPTS`` failures ReturnHome.
+The swap time of a zone is from its event to the first sample whose velocity points within
+``ON_LEG_DEG`` of the new path's first leg.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import NoPathError
+from .events import ZoneEvent, due_events
+from .replan import STOPPED_M_S, Replan, ReplanSettings, VehicleState, progress_along, replan, zone_verdict
+from .scenario import Obstacle, Scenario
+
+MAX_UPLOAD_ATTEMPTS = 3
+ON_LEG_DEG = 20.0  # the vehicle is on the new leg when its course is this close to the leg's
+
+
+@dataclass(frozen=True)
+class Upload:
+    path: tuple[tuple[float, float], ...]
+    reason: str
+
+
+@dataclass(frozen=True)
+class Brake:
+    reason: str
+
+
+@dataclass(frozen=True)
+class ReturnHome:
+    path: tuple[tuple[float, float], ...]
+    reason: str
+
+
+@dataclass(frozen=True)
+class Hold:
+    reason: str
+
+
+@dataclass
+class ZoneRecord:
+    """What the report says of one zone event."""
+
+    zone: Obstacle
+    action: str
+    known_at_s: float
+    replan_s: float | None = None  # the replan's own runtime (the first that was flown)
+    swap_s: float | None = None  # event to the first sample on the new leg
+    braked: bool = False
+    lifted_at_s: float = math.inf
+
+
+@dataclass
+class SwapMonitor:
+    """The state of one flight's replanning (module docstring)."""
+
+    scenario: Scenario
+    planned_path: np.ndarray  # the path the flight started with, start first, goal last
+    events: tuple[ZoneEvent, ...]
+    settings: ReplanSettings = field(default_factory=ReplanSettings)
+    seed: int = 0
+    path: np.ndarray = field(init=False)  # the path being flown now
+    zones: dict[str, Obstacle] = field(init=False, default_factory=dict)
+    records: list[ZoneRecord] = field(init=False, default_factory=list)
+    fired: set[int] = field(init=False, default_factory=set)
+    flown_m: float = field(init=False, default=0.0)
+    started_s: float | None = field(init=False, default=None)
+    last: np.ndarray | None = field(init=False, default=None)
+    waiting: bool = field(init=False, default=False)  # braked: replan once stopped
+    attempts: int = field(init=False, default=0)
+    pending: Replan | None = field(init=False, default=None)  # uploaded, not yet confirmed
+    turning: list[ZoneRecord] = field(init=False, default_factory=list)  # swap time still open
+    finished: bool = field(init=False, default=False)  # returning home or holding: no more replans
+
+    def __post_init__(self):
+        self.planned_path = np.asarray(self.planned_path, float)
+        self.path = self.planned_path.copy()
+        self.planned_m = float(np.sum(np.hypot(*np.diff(self.planned_path, axis=0).T)))
+
+    def on_sample(self, t_s: float, position_m, velocity_m_s) -> list:
+        """The actions for one telemetry sample (vehicle time, local metres, m/s)."""
+        position = np.asarray(position_m, float)
+        if self.started_s is None:
+            self.started_s = t_s
+        if self.last is not None:
+            self.flown_m += float(np.hypot(*(position - self.last)))
+        self.last = position
+        self._note_on_leg(t_s, position, velocity_m_s)
+        changed = self._fire(t_s)
+        if self.finished:
+            return []
+        speed = float(np.hypot(*velocity_m_s))
+        if not changed and not (self.waiting and speed < STOPPED_M_S):
+            return []
+        return self._replan(t_s, position, velocity_m_s)
+
+    def on_upload(self, ok: bool, t_s: float) -> list:
+        """How the last Upload went (read back and verified, or not)."""
+        if self.finished:
+            return []
+        if ok:
+            self.path = np.asarray(self.pending.path, float)
+            self.attempts, self.waiting = 0, False
+            return []
+        self.attempts += 1
+        self.waiting = True
+        for record in self.turning:
+            record.braked = True
+        if self.attempts >= MAX_UPLOAD_ATTEMPTS:
+            return [self._home(self.last, f"{self.attempts} uploads failed")]
+        return [Brake(f"upload {self.attempts} of the new mission failed: brake, then retry")]
+
+    def report(self, track_t_s, track_xy, verify_margin_m: float) -> list[dict]:
+        """The flight report's ``events`` list: per zone event, when it became known, the replan
+        and swap times, and the verdict of the track against it from the moment it could have
+        been avoided (its event plus the swap time; never avoided: its event)."""
+        out = []
+        for record in self.records:
+            entry = {"zone": record.zone.name, "action": record.action, "known_at_s": record.known_at_s,
+                     "replan_s": record.replan_s, "swap_s": record.swap_s, "braked": record.braked}
+            if record.action == "add":
+                avoidable = record.known_at_s + (record.swap_s or 0.0)
+                verdict = zone_verdict(track_t_s, track_xy, record.zone, known_at_s=record.known_at_s,
+                                       avoidable_from_s=avoidable, verify_margin_m=verify_margin_m,
+                                       lifted_at_s=record.lifted_at_s)
+                entry |= {"clearance_after_m": verdict.clearance_m, "passed": verdict.passed}
+            out.append(entry)
+        return out
+
+    # -- inside ------------------------------------------------------------------------------------
+    def _fire(self, t_s: float) -> bool:
+        fraction = self.flown_m / self.planned_m if self.planned_m > 0 else 1.0
+        due = due_events(self.events, self.fired, fraction=fraction, elapsed_s=t_s - self.started_s)
+        for event in due:
+            self.fired.add(event.index)
+            if event.action == "add":
+                self.zones[event.zone_name] = event.zone
+                self.records.append(ZoneRecord(zone=event.zone, action="add", known_at_s=t_s))
+            else:
+                zone = self.zones.pop(event.zone_name)
+                for record in self.records:
+                    if record.zone.name == event.zone_name and record.lifted_at_s == math.inf:
+                        record.lifted_at_s = t_s
+                self.records.append(ZoneRecord(zone=zone, action="remove", known_at_s=t_s))
+        if due:
+            self.turning = [r for r in self.records if r.known_at_s == t_s] + self.turning
+        return bool(due)
+
+    def _replan(self, t_s: float, position: np.ndarray, velocity_m_s) -> list:
+        vehicle = VehicleState(tuple(position), tuple(float(v) for v in velocity_m_s))
+        ahead = progress_along(self.path, position)[1]
+        try:
+            result = replan(self.scenario, tuple(self.zones.values()), vehicle, ahead, self.settings, self.seed)
+        except NoPathError as error:
+            return [self._home(position, str(error))]
+        for record in self.turning:
+            if record.replan_s is None:
+                record.replan_s = result.runtime_s
+        if result.brake:
+            self.waiting = True
+            for record in self.turning:
+                record.braked = True
+            return [Brake(result.reason)]
+        self.waiting = False
+        self.pending = result
+        return [Upload(result.path, result.reason)]
+
+    def _home(self, position, why: str):
+        self.finished = True
+        start = self.planned_path[0]
+        vehicle = VehicleState(tuple(position), (0.0, 0.0))
+        try:
+            back = replan(self.scenario, tuple(self.zones.values()), vehicle, [start], self.settings, self.seed)
+        except NoPathError as error:
+            return Hold(f"{why}; and no clear way back to the start: {error}")
+        return ReturnHome(back.path, f"{why}: back to the start along a clear path")
+
+    def _note_on_leg(self, t_s: float, position: np.ndarray, velocity_m_s) -> None:
+        if not self.turning or self.pending is None or len(self.pending.path) < 2:
+            return
+        speed = float(np.hypot(*velocity_m_s))
+        leg = np.asarray(self.pending.path[1]) - position
+        if speed < STOPPED_M_S or not np.hypot(*leg):
+            return
+        cos = float(np.dot(velocity_m_s, leg)) / (speed * float(np.hypot(*leg)))
+        if cos >= math.cos(math.radians(ON_LEG_DEG)):
+            for record in self.turning:
+                record.swap_s = t_s - record.known_at_s
+            self.turning = []

@@ -1,0 +1,117 @@
+"""habc_mission.swap: the monitor against a simulated flight (the vehicle follows the path it has)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from habc_mission.events import events_from_dict
+from habc_mission.planning.plan import PlannerSettings, plan
+from habc_mission.replan import progress_along
+from habc_mission.scenario import resolve
+from habc_mission.swap import MAX_UPLOAD_ATTEMPTS, Brake, Hold, ReturnHome, SwapMonitor, Upload
+
+DT_S = 0.2
+
+
+@pytest.fixture(scope="module")
+def paper():
+    scenario = resolve("paper", "case1")[0]
+    return scenario, np.asarray(plan(scenario, "case1", PlannerSettings(), seed=1).waypoints)
+
+
+def zone_on(path, fraction, radius=0.35, name="popup"):
+    p = np.asarray(path)
+    c = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))])
+    s = fraction * c[-1]
+    return {"name": name, "circle": {"center": [float(np.interp(s, c, p[:, 0])), float(np.interp(s, c, p[:, 1]))],
+                                     "radius": radius}}
+
+
+def fly(monitor, *, speed=1.0, fail_uploads=0, limit_s=60.0):
+    """Fly the monitor's path at ``speed``, turning at once; carry out its actions."""
+    position, t, track, actions = monitor.path[0].copy(), 0.0, [], []
+    flying = monitor.path
+    stopped = False
+    while t < limit_s:
+        fraction, ahead = progress_along(flying, position)
+        step = ahead[0] - position
+        distance = float(np.hypot(*step))
+        velocity = np.zeros(2) if stopped or distance < 1e-9 else step / distance * speed
+        for action in monitor.on_sample(t, position, velocity):
+            actions.append(action)
+            if isinstance(action, Upload):
+                ok = fail_uploads == 0
+                fail_uploads = max(0, fail_uploads - 1)
+                actions.extend(monitor.on_upload(ok, t))
+                if ok:
+                    flying, stopped = np.asarray(action.path), False
+                elif isinstance(actions[-1], Brake):
+                    stopped = True
+            elif isinstance(action, Brake):
+                stopped = True
+            elif isinstance(action, (ReturnHome, Hold)):
+                return track, actions
+        track.append((t, *position))
+        if distance < 1e-6 and len(ahead) == 1:
+            break
+        if not stopped:
+            position = position + velocity * DT_S if distance > speed * DT_S else ahead[0].copy()
+        t += DT_S
+    return track, actions
+
+
+def test_a_popup_zone_is_flown_round_without_a_brake(paper):
+    scenario, path = paper
+    events = events_from_dict({"events": [{"at_fraction": 0.1, "action": "add", "zone": zone_on(path, 0.4)}]},
+                              scenario)
+    monitor = SwapMonitor(scenario, path, events)
+    track, actions = fly(monitor)
+    assert [type(a) for a in actions] == [Upload]
+    t, xy = np.array([r[0] for r in track]), np.array([r[1:] for r in track])
+    assert np.allclose(xy[-1], path[-1])
+    (entry,) = monitor.report(t, xy, verify_margin_m=0.1)
+    assert entry["passed"] and entry["clearance_after_m"] >= 0.1 and not entry["braked"]
+    assert entry["replan_s"] > 0 and entry["swap_s"] is not None and entry["swap_s"] <= 1.0
+
+
+def test_a_refused_upload_brakes_then_retries(paper):
+    scenario, path = paper
+    events = events_from_dict({"events": [{"at_fraction": 0.1, "action": "add", "zone": zone_on(path, 0.4)}]},
+                              scenario)
+    monitor = SwapMonitor(scenario, path, events)
+    track, actions = fly(monitor, fail_uploads=1)
+    assert [type(a) for a in actions] == [Upload, Brake, Upload]
+    (entry,) = monitor.report(*zip(*[(r[0], r[1:]) for r in track]), verify_margin_m=0.1)
+    assert entry["passed"] and entry["braked"]
+
+
+def test_uploads_that_keep_failing_return_home_along_a_clear_path(paper):
+    scenario, path = paper
+    events = events_from_dict({"events": [{"at_fraction": 0.1, "action": "add", "zone": zone_on(path, 0.4)}]},
+                              scenario)
+    monitor = SwapMonitor(scenario, path, events)
+    _, actions = fly(monitor, fail_uploads=MAX_UPLOAD_ATTEMPTS)
+    assert isinstance(actions[-1], ReturnHome) and np.allclose(actions[-1].path[-1], path[0])
+
+
+def test_a_zone_that_swallows_the_goal_returns_home(paper):
+    scenario, path = paper
+    swallow = {"name": "big", "circle": {"center": list(map(float, path[-1])), "radius": 0.5}}
+    events = events_from_dict({"events": [{"at_fraction": 0.2, "action": "add", "zone": swallow}]}, scenario)
+    _, actions = fly(SwapMonitor(scenario, path, events))
+    assert isinstance(actions[-1], ReturnHome) and "covers the goal" in actions[-1].reason
+
+
+def test_two_zones_in_quick_succession_and_one_lifted(paper):
+    scenario, path = paper
+    events = events_from_dict({"events": [
+        {"at_fraction": 0.1, "action": "add", "zone": zone_on(path, 0.4)},
+        {"at_fraction": 0.12, "action": "add", "zone": zone_on(path, 0.7, radius=0.3, name="second")},
+        {"at_fraction": 0.5, "action": "remove", "zone": {"name": "popup"}}]}, scenario)
+    monitor = SwapMonitor(scenario, path, events)
+    track, actions = fly(monitor)
+    assert [type(a) for a in actions] == [Upload, Upload, Upload]
+    t, xy = np.array([r[0] for r in track]), np.array([r[1:] for r in track])
+    entries = monitor.report(t, xy, verify_margin_m=0.1)
+    assert [e["action"] for e in entries] == ["add", "add", "remove"]
+    assert all(e["passed"] for e in entries if e["action"] == "add")
