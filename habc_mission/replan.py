@@ -284,7 +284,8 @@ def replan(scenario: Scenario, zones, vehicle: VehicleState, remaining_m, settin
 def _remaining(remaining_m) -> np.ndarray:
     points = np.asarray(remaining_m, dtype=float)
     if points.ndim != 2 or points.shape[1] != 2 or len(points) < 1:
-        raise InputError(f"remaining_m must be the waypoints ahead as (n, 2) points, goal last, got shape {points.shape}")
+        raise InputError(f"remaining_m must be the waypoints ahead as (n, 2) points, goal last, "
+                         f"got shape {points.shape}")
     if not np.isfinite(points).all():
         raise InputError("remaining_m: every coordinate must be a finite number")
     return points

@@ -93,7 +93,8 @@ def test_an_events_file_of_its_own(tmp_path, paper):
                     'circle = { center = [4.0, 2.0], radius = 0.35 }\n')
     (event,) = load_events(path, paper)
     assert event.zone_name == "popup" and event.at_fraction == 0.3
-    path.write_text('name = "x"\n[[events]]\nat_s = 1.0\naction = "add"\nzone = { name = "a", circle = { center = [4.0, 2.0], radius = 0.3 } }\n')
+    path.write_text('name = "x"\n[[events]]\nat_s = 1.0\naction = "add"\n'
+                    'zone = { name = "a", circle = { center = [4.0, 2.0], radius = 0.3 } }\n')
     with pytest.raises(ScenarioError, match="name: unknown key in an events file"):
         load_events(path, paper)
     path.write_text("[[events]\n")

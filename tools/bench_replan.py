@@ -68,7 +68,8 @@ def run_cases(map_name: str, fraction: float, seeds: int, ahead_m: float, radius
         except NoPathError as error:
             rows.append(row | {"no_path": str(error)})
             continue
-        rows.append(row | {"runtime_s": result.runtime_s, "cpu_s": time.process_time() - cpu, "brake": result.brake, "reason": result.reason,
+        rows.append(row | {"runtime_s": result.runtime_s, "cpu_s": time.process_time() - cpu,
+                           "brake": result.brake, "reason": result.reason,
                            "lead_in": result.lead_in, "fallback": result.fallback,
                            "length_m": result.length_m, "min_clearance_m": result.min_clearance_m})
     return rows
