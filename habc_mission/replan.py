@@ -26,18 +26,19 @@ guided start from the visibility graph's routes, and its restarts), which costs 
 
 First leg. A vehicle moving at speed v cannot turn onto a new leg on the spot: first the new
 mission has to reach it and take effect (``ReplanSettings.swap_latency_s``, default 1 s), during
-which it flies on along its velocity; then it blends onto the new leg. The mission's corner-cut
-model (mission/corner_cut.py ``predicted_track``) blends a corner over L(v) before and after it, so
-the vehicle, starting its blend where the latency ends, flies the blend of a corner L(v) further
-ahead (:func:`turn_point`): the predicted track is that of the path [p - L u, p + (v t + L) u,
-w1, ...] (u the unit velocity, t the latency) from p on, and it must keep
-``CORNER_KEEP_FRACTION`` of the margin, the share the mission's corner checks keep. As a check of
-the figures against notes/swap-measurements.md (real ArduPilot 4.5.7, 6.1 m/s north, new waypoint
-40 m west): at t+1 s after the upload it was still heading 359 at 6.1 m/s at N28.0, at t+2 s at
-N31.4 and slowing, at t+3 s heading 278, so it went on some 11 m past the half-way point N20 where
-the swap began; the model predicts 10.3 m past the point of the event (4.7 m without the latency,
-which is why the latency is in it). When the shortest new path's first leg fails the check, a path
-through the turn point (a lead-in waypoint) is tried; when that fails too, the vehicle must brake.
+which it flies on along the path it has (:func:`flown_on`); so the new path is planned from where
+it will be then, q, heading u. Then it blends onto the new leg: the mission's corner-cut model
+(mission/corner_cut.py ``predicted_track``) blends a corner over L(v) before and after it, so the
+vehicle, starting its blend at q, flies the blend of a corner L(v) further ahead
+(:func:`turn_point`): the predicted track is that of [q - L u, q + L u, w1] from q on, and it must
+keep ``CORNER_KEEP_FRACTION`` of the margin, the share the mission's corner checks keep
+(:func:`first_leg_clearance_m`). As a check of the figures against notes/swap-measurements.md
+(real ArduPilot 4.5.7, 6.1 m/s north, new waypoint 40 m west): 1 s after the upload it was still
+heading 359 at 6.1 m/s at N28.0, at 2 s at N31.4 and slowing, at 3 s heading 278, so it went on
+some 11 m past the half-way point N20 where the swap began; 1 s of latency and the blend predict
+10.3 m (4.7 m without the latency, which is why the latency is in it). When the shortest new
+path's first leg fails the check, a path through the turn point (a lead-in waypoint) is tried;
+when that fails too, the vehicle must brake.
 
 Brake. The caller brakes first (BRAKE/LOITER), then replans from where the vehicle stopped, when
 the vehicle is inside a known zone's margin, or cannot stop before it: its stopping segment, from
@@ -47,8 +48,12 @@ cm/s^2, AC_WPNav.cpp; the emulator's sitl/personality.py reads the same paramete
 sitl/vehicle.py ``stopping_point`` uses it), the smallest of the limits in play: PX4's MPC_ACC_HOR
 defaults to 3 m/s^2 and ArduCopter's BRAKE mode decelerates at 7.5 m/s^2 (ArduCopter/config.h
 BRAKE_MODE_DECEL_RATE 750 cm/s^2, mode_brake.cpp), so the stopping distance is never optimistic.
-A vehicle at rest (speed below ``STOPPED_M_S``) inside a zone's margin gets a path whose first leg
-leaves the margin the shortest way (to the nearest point ``ESCAPE_OFFSET_M`` outside it).
+Only zones count here: a flown track may use part of a map obstacle's margin (the margin budget of
+mission/corner_cut.py), and the straight line ahead of a vehicle on its planned path often runs
+into the obstacle the path turns before. A vehicle at rest (speed below ``STOPPED_M_S``) inside a
+zone's margin, or one anywhere inside a map obstacle's margin, gets a path whose first leg leaves
+the margin the shortest way (to the nearest point ``ESCAPE_OFFSET_M`` outside it); and the first
+leg may bring it no nearer an obstacle than it already is (:func:`first_leg_clearance_m`).
 
 A zone that swallows the goal (the goal inside the zone inflated by the margin), or zones that
 cut the vehicle off from it, raise NoPathError (exit 3) naming the zone.
@@ -88,6 +93,8 @@ DETOUR_OFFSET_M = 0.02  # ... and this much past the margin, so its chords stay 
 DETOUR_SIMPLIFY_FRACTION = 0.1  # ... simplified within this share of its distance from the zone
 EXTRA_WAYPOINTS = 4  # decision-vector waypoints beyond the remaining path's interior vertices
 MIN_WAYPOINTS = 6
+ALONG_DEG = 45.0  # a velocity this close to the path's next leg counts as flying along the path
+LEG_TOLERANCE_M = 1e-9  # a first leg that starts at its closest point is not "closer" by rounding
 REPLAN_RASTER_CELLS = 40_000  # cells of the sampled-penalty raster per replan (replan_problem)
 
 
@@ -157,7 +164,8 @@ class Replan:
     margin_m: float
     warm_started: bool  # the HABC colony was seeded with the remaining path
     lead_in: bool = False  # a lead-in point along the velocity was needed for the first leg
-    escape: bool = False  # the first leg leaves a zone's margin (vehicle at rest inside it)
+    escape: bool = False  # the new path first leaves a margin the vehicle is in, the shortest way
+    takes_effect_index: int = 0  # path[:i + 1] is flown before the new mission takes effect
     fallback: bool = False  # plan() found it after the warm-started run did not
     evaluations: int = 0
 
@@ -167,57 +175,94 @@ def stopping_distance_m(speed_m_s: float, decel_m_s2: float = DEFAULT_DECEL_M_S2
     return float(speed_m_s) ** 2 / (2.0 * float(decel_m_s2))
 
 
-def turn_point(position_m, velocity_m_s, latency_s: float = DEFAULT_SWAP_LATENCY_S) -> np.ndarray:
-    """Where the modelled vehicle turns onto a new first leg: ahead of it along its velocity by
-    the distance it flies before the new mission takes effect (speed x ``latency_s``) plus the
-    blend's half-window L(v)."""
+def flown_on(position_m, velocity_m_s, latency_s: float = DEFAULT_SWAP_LATENCY_S, old_path=None):
+    """What the vehicle flies before a new mission takes effect: speed x ``latency_s`` metres along
+    ``old_path`` (the path it is flying, from its position), or straight along its velocity when
+    there is none or the velocity is more than ALONG_DEG off its next leg, as (the points flown,
+    where it is then, its unit direction there)."""
     p = np.asarray(position_m, float)
     velocity = np.asarray(velocity_m_s, float)
     speed = float(np.hypot(*velocity))
     if speed < STOPPED_M_S:
-        return p.copy()
-    return p + velocity / speed * (speed * latency_s + blend_half_length_m(speed))
+        return p[None, :], p.copy(), np.zeros(2)
+    distance = speed * latency_s
+    old = None if old_path is None else np.vstack([p, np.asarray(old_path, float)[1:]])
+    if old is None or len(old) < 2 or not _along(velocity / speed, old[1] - old[0]):
+        u = velocity / speed  # no path, or the vehicle is not flying along it: straight on
+        return np.vstack([p, p + distance * u]), p + distance * u, u
+    along = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(old, axis=0).T))])
+    if distance >= along[-1]:  # the old path ends sooner: on along its last leg
+        u = old[-1] - old[-2]
+        u = u / max(float(np.hypot(*u)), 1e-300)
+        end = old[-1] + (distance - along[-1]) * u
+        return np.vstack([old, end]), end, u
+    j = int(np.searchsorted(along, distance, side="right"))
+    u = (old[j] - old[j - 1]) / max(float(along[j] - along[j - 1]), 1e-300)
+    end = old[j - 1] + (distance - along[j - 1]) * u
+    return np.vstack([old[:j], end]), end, u
 
 
-def first_leg_track(path, velocity_m_s, latency_s: float = DEFAULT_SWAP_LATENCY_S) -> np.ndarray:
-    """The modelled flown track from the vehicle (path[0]) to the first waypoint (path[1]): straight
-    on for speed x ``latency_s``, then the corner-cut model's blend of a corner at
-    :func:`turn_point` onto the leg from there to path[1] (module docstring). The model stops at
-    path[1]: the corner there is the new mission's own, which the mission's corner checks (and
-    their holds) look after as for every mission. At rest: the first leg itself."""
+def _along(u: np.ndarray, leg: np.ndarray) -> bool:
+    """The unit direction ``u`` is within ALONG_DEG of ``leg``."""
+    length = float(np.hypot(*leg))
+    return length > 0 and float(u @ leg) / length >= math.cos(math.radians(ALONG_DEG))
+
+
+def turn_point(position_m, velocity_m_s, latency_s: float = DEFAULT_SWAP_LATENCY_S, old_path=None) -> np.ndarray:
+    """Where the modelled vehicle turns onto a new first leg: where it is when the new mission takes
+    effect (:func:`flown_on`) plus the blend's half-window L(v) along its direction there."""
+    _, end, u = flown_on(position_m, velocity_m_s, latency_s, old_path)
+    speed = float(np.hypot(*velocity_m_s))
+    return end + u * (blend_half_length_m(speed) if speed >= STOPPED_M_S else 0.0)
+
+
+def first_leg_track(path, velocity_m_s, latency_s: float = DEFAULT_SWAP_LATENCY_S, old_path=None) -> np.ndarray:
+    """The modelled flown track from the vehicle (path[0]) to the first waypoint (path[1]): on along
+    ``old_path`` (or straight) for speed x ``latency_s`` (:func:`flown_on`), then the corner-cut
+    model's blend of a corner at :func:`turn_point` onto the leg from there to path[1] (module
+    docstring). The model stops at path[1]: the corner there is the new mission's own, which the
+    mission's corner checks (and their holds) look after as for every mission. At rest: the
+    first leg itself."""
     p = np.asarray(path, float)
-    velocity = np.asarray(velocity_m_s, float)
-    speed = float(np.hypot(*velocity))
+    speed = float(np.hypot(*velocity_m_s))
     half = blend_half_length_m(speed) if speed >= STOPPED_M_S else 0.0
     if half <= 0.0 or len(p) < 2:
         return p[:2].copy()
-    u = velocity / speed
-    corner = turn_point(p[0], velocity, latency_s)
-    behind = p[0] - half * u  # so the window is whole where the vehicle is
-    virtual = np.vstack([behind, corner, p[1:]])
-    s, track = predicted_track(virtual[:3], speed)
-    return track[s >= half - 1e-9]  # from the vehicle on
+    flown, end, u = flown_on(p[0], velocity_m_s, latency_s, old_path)
+    virtual = np.vstack([end - half * u, end + half * u, p[1]])  # the window whole where it turns
+    s, track = predicted_track(virtual, speed)
+    return np.vstack([flown[:-1], track[s >= half - 1e-9]])
 
 
 def first_leg_clearance_m(scenario: Scenario, path, velocity_m_s, margin_m: float,
-                          latency_s: float = DEFAULT_SWAP_LATENCY_S) -> float:
-    """How far the predicted flown first leg stays from the obstacles inflated by ``margin_m`` less
-    the share the corner cut may use: >= 0 when it keeps ``CORNER_KEEP_FRACTION * margin_m`` from
-    every obstacle (the mission's corner rule), negative by how much it cuts in."""
-    track = first_leg_track(path, velocity_m_s, latency_s)
+                          latency_s: float = DEFAULT_SWAP_LATENCY_S, old_path=None) -> float:
+    """How far the predicted flown first leg stays outside what it must keep from the obstacles:
+    ``CORNER_KEEP_FRACTION * margin_m`` (the mission's corner rule), or, from an obstacle the
+    vehicle is already nearer than that (a flown track may use part of the margin), its present
+    distance: the first leg may not bring it any closer. >= 0 passes; negative by how much it cuts
+    in."""
+    track = first_leg_track(path, velocity_m_s, latency_s, old_path)
     if not scenario.obstacles:
         return math.inf
     required = CORNER_KEEP_FRACTION * margin_m
-    geometry = shapely.points(track[0]) if len(track) == 1 else shapely.linestrings(track)
-    clearance = min(float(shapely.distance(o.geometry, geometry)) for o in scenario.obstacles)
-    return clearance - required
+    here = shapely.points(track[0])
+    geometry = here if len(track) == 1 else shapely.linestrings(track)
+    worst = math.inf
+    for obstacle in scenario.obstacles:
+        need = min(required, float(shapely.distance(obstacle.geometry, here)))
+        worst = min(worst, float(shapely.distance(obstacle.geometry, geometry)) - need)
+    return 0.0 if -LEG_TOLERANCE_M < worst < 0.0 else worst
 
 
 def replan(scenario: Scenario, zones, vehicle: VehicleState, remaining_m, settings: ReplanSettings = ReplanSettings(),
            seed: int = 0) -> Replan:
     """A path from ``vehicle`` to the goal (the last point of ``remaining_m``, the waypoints still
     ahead of the vehicle) clear of the map's obstacles and the known ``zones`` (Obstacles). Raises
-    NoPathError when a zone covers the goal or the zones cut the vehicle off from it."""
+    NoPathError when a zone covers the goal or the zones cut the vehicle off from it.
+
+    ``Replan.path`` starts at the vehicle; up to ``Replan.takes_effect_index`` it is what the
+    vehicle flies of its old path before a new mission can take effect (the swap latency); the new
+    mission is ``path[takes_effect_index + 1:]``."""
     warm_up()  # the optimisers' compiled kernels, loaded once per process before the timer starts
     began = time.perf_counter()
     zones = tuple(zones)
@@ -225,12 +270,11 @@ def replan(scenario: Scenario, zones, vehicle: VehicleState, remaining_m, settin
     margin = scenario.margin_m if settings.margin_m is None else float(settings.margin_m)
     remaining = _remaining(remaining_m)
     p = np.asarray(vehicle.position_m, float)
-    goal = remaining[-1]
-    _require_goal_free(world, zones, goal, margin)
+    _require_goal_free(world, zones, remaining[-1], margin)
     stop_m = stopping_distance_m(vehicle.speed_m_s, settings.decel_m_s2)
-    blocked = obstacle_field(world, margin).blocked
-    here = Point(p)
     moving = vehicle.speed_m_s >= STOPPED_M_S
+    old = np.vstack([p, remaining])
+    flown, q, u = flown_on(p, vehicle.velocity_m_s, settings.swap_latency_s, old)
 
     def result(path, **kw) -> Replan:
         path = np.asarray(path, float)
@@ -238,47 +282,73 @@ def replan(scenario: Scenario, zones, vehicle: VehicleState, remaining_m, settin
                       min_clearance_m=float(min_clearance_m(world, path)), stopping_distance_m=stop_m,
                       runtime_s=time.perf_counter() - began, margin_m=margin, **kw)
 
-    inside = blocked.intersects(here)
-    if inside and moving:
-        name = _zone_at(world, here, margin)
-        return result(p[None, :], brake=True, reason=f"inside the margin of {name!r}: brake, then replan",
-                      first_leg_clearance_m=-math.inf, warm_started=False)
-    if moving and stop_m > 0:
-        stop = LineString([p, p + vehicle.heading * stop_m])
-        if blocked.intersects(stop):
-            name = _zone_at(world, stop, margin)
-            return result(p[None, :], brake=True, first_leg_clearance_m=-math.inf, warm_started=False,
-                          reason=f"cannot stop before {name!r} ({stop_m:.2f} m to stop at "
-                                 f"{settings.decel_m_s2:g} m/s^2): brake, then replan")
-    start, prefix = p, np.zeros((0, 2))
-    if inside:  # at rest inside a margin: leave it the shortest way first
-        start = _escape_point(blocked, here, world)
-        prefix = p[None, :]
-    if not connected(world, Case("replan", tuple(start), tuple(goal)), margin):
-        names = ", ".join(repr(z.name) for z in zones) or "none"
-        raise NoPathError(f"{scenario.name}: no collision-free path from ({start[0]:.2f}, {start[1]:.2f}) to the "
-                          f"goal ({goal[0]:.2f}, {goal[1]:.2f}) with margin {margin:g} m: the obstacles and the "
-                          f"zones ({names}) inflated by the margin separate them")
+    why = _brake_reason(scenario, zones, vehicle, stop_m, flown, margin, settings) if moving and zones else ""
+    if why:
+        return result(p[None, :], brake=True, reason=why, first_leg_clearance_m=-math.inf, warm_started=False)
+    # Plan from where the new mission takes effect: q, heading u (the vehicle itself at rest).
+    blocked = obstacle_field(world, margin).blocked
+    inside = blocked.intersects(Point(q))  # a zone's margin at rest, or a map obstacle's margin
+    start = _escape_point(blocked, Point(q)) if inside else q
+    committed = np.vstack([flown[:-1], q]) if inside else flown[:-1]
+    ahead = np.vstack([start, progress_along(old, q)[1]])
+    _require_connected(world, zones, start, ahead[-1], margin)
+    velocity = u * vehicle.speed_m_s if moving and not inside else np.zeros(2)
     search = _Search(world, zones, margin, settings, seed)
-    velocity = vehicle.velocity_m_s if moving and not inside else (0.0, 0.0)
-    path, how = search.best(start, np.vstack([start, remaining]), velocity)
-    latency = settings.swap_latency_s
-    leg = first_leg_clearance_m(world, path, velocity, margin, latency)
+    path, how = search.best(start, ahead, velocity)
+    leg = first_leg_clearance_m(world, path, velocity, margin, latency_s=0.0)
     lead_in = False
-    if leg < 0 and moving:
-        lead = turn_point(start, velocity, latency)
-        if segments_clear(world, start[None, :], lead[None, :], margin)[0]:
-            tail, how_lead = search.best(lead, np.vstack([lead, remaining]), (0.0, 0.0))
-            candidate = np.vstack([start, tail])
-            candidate_leg = first_leg_clearance_m(world, candidate, velocity, margin, latency)
-            if candidate_leg >= 0 and path_is_clear(world, candidate, margin):
-                path, leg, lead_in, how = candidate, candidate_leg, True, how_lead + ", with a lead-in point"
-    full = np.vstack([prefix, path]) if len(prefix) else path
+    if leg < 0 and moving and not inside:
+        candidate = _with_lead_in(search, world, start, ahead, velocity, margin)
+        if candidate is not None:
+            path, leg, lead_in, how = candidate[0], candidate[1], True, candidate[2] + ", with a lead-in point"
     brake = leg < 0 and moving
     reason = (f"the first leg would cut {-leg:.3f} m into the corner budget from {vehicle.speed_m_s:.2f} m/s: "
               "brake, then replan" if brake else how)
+    full = np.vstack([committed, path]) if len(committed) else path
     return result(full, brake=brake, reason=reason, first_leg_clearance_m=leg, warm_started=search.warm_started,
-                  lead_in=lead_in, escape=inside, fallback=search.fell_back, evaluations=search.evaluations)
+                  lead_in=lead_in, escape=inside, fallback=search.fell_back, evaluations=search.evaluations,
+                  takes_effect_index=len(flown) - 1)
+
+
+def _brake_reason(scenario: Scenario, zones: tuple[Obstacle, ...], vehicle: VehicleState, stop_m: float,
+                  flown: np.ndarray, margin: float, settings: ReplanSettings) -> str:
+    """Why a moving vehicle must brake for a zone before anything else ("" if it need not). Zones
+    only: a flown track may use part of a map obstacle's margin (the margin budget of
+    mission/corner_cut.py) and heads past the obstacles its planned path turns before."""
+    field = obstacle_field(replace(scenario, obstacles=zones), margin).blocked
+    p = np.asarray(vehicle.position_m, float)
+    if field.intersects(Point(p)):
+        return f"inside the margin of {_zone_at(zones, Point(p), margin)!r}: brake, then replan"
+    stop = LineString([p, p + vehicle.heading * max(stop_m, 1e-9)])
+    if field.intersects(stop):
+        return (f"cannot stop before {_zone_at(zones, stop, margin)!r} ({stop_m:.2f} m to stop at "
+                f"{settings.decel_m_s2:g} m/s^2): brake, then replan")
+    line = LineString(flown) if len(flown) > 1 else Point(p)
+    if field.intersects(line):
+        return (f"reaches the margin of {_zone_at(zones, line, margin)!r} before a new mission can take "
+                f"effect ({settings.swap_latency_s:g} s): brake, then replan")
+    return ""
+
+
+def _require_connected(world: Scenario, zones: tuple[Obstacle, ...], start, goal, margin: float) -> None:
+    if not connected(world, Case("replan", tuple(start), tuple(goal)), margin):
+        names = ", ".join(repr(z.name) for z in zones) or "none"
+        raise NoPathError(f"{world.name}: no collision-free path from ({start[0]:.2f}, {start[1]:.2f}) to the "
+                          f"goal ({goal[0]:.2f}, {goal[1]:.2f}) with margin {margin:g} m: the obstacles and the "
+                          f"zones ({names}) inflated by the margin separate them")
+
+
+def _with_lead_in(search, world: Scenario, start, ahead, velocity, margin: float):
+    """(path, first-leg clearance, how) through the turn point, when that one passes; else None."""
+    lead = turn_point(start, velocity, latency_s=0.0)
+    if not segments_clear(world, start[None, :], lead[None, :], margin)[0]:
+        return None
+    tail, how = search.best(lead, np.vstack([lead, ahead[1:]]), (0.0, 0.0))
+    candidate = np.vstack([start, tail])
+    leg = first_leg_clearance_m(world, candidate, velocity, margin, latency_s=0.0)
+    if leg >= 0 and path_is_clear(world, candidate, margin):
+        return candidate, leg, how
+    return None
 
 
 def _remaining(remaining_m) -> np.ndarray:
@@ -301,14 +371,12 @@ def _require_goal_free(world: Scenario, zones: tuple[Obstacle, ...], goal: np.nd
                               f"{where}: no path; loiter or return along a clear path")
 
 
-def _zone_at(world: Scenario, geometry, margin: float) -> str:
-    for obstacle in world.obstacles:
-        if obstacle.inflated(margin).intersects(geometry):
-            return obstacle.name
-    return "?"
+def _zone_at(zones: tuple[Obstacle, ...], geometry, margin: float) -> str:
+    """The first zone whose margin ``geometry`` touches."""
+    return next((z.name for z in zones if z.inflated(margin).intersects(geometry)), "?")
 
 
-def _escape_point(blocked, here: Point, world: Scenario) -> np.ndarray:
+def _escape_point(blocked, here: Point) -> np.ndarray:
     """The nearest point ESCAPE_OFFSET_M outside the blocked region (the inflated obstacles)."""
     grown = blocked.buffer(ESCAPE_OFFSET_M, quad_segs=8)
     outline = grown.boundary
