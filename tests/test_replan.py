@@ -14,8 +14,8 @@ from habc_mission.planning import roadmap
 from habc_mission.planning.exact import shortest_path
 from habc_mission.planning.plan import PlannerSettings, plan
 from habc_mission.replan import (ReplanSettings, VehicleState, detours, first_leg_clearance_m, first_leg_track,
-                                 progress_along, replan, stopping_distance_m, turn_point, warm_start_polylines,
-                                 zone_verdict)
+                                 flown_on, progress_along, replan, stopping_distance_m, turn_point,
+                                 warm_start_polylines, zone_verdict)
 from habc_mission.scenario import Case, Obstacle, circle_to_polygon, resolve, scenario_from_dict
 
 
@@ -238,3 +238,25 @@ def test_zone_verdict_counts_only_the_time_after_the_vehicle_could_avoid_the_zon
     assert not zone_verdict([0.0, 10.0], between, zone, known_at_s=0.0, avoidable_from_s=0.0,
                             verify_margin_m=0.1).passed
     assert set(late.to_json()) >= {"zone", "known_at_s", "clearance_m", "passed"}
+
+
+def test_the_vehicle_flies_its_old_path_until_the_new_mission_takes_effect():
+    old = [(0.0, 0.0), (1.0, 0.0), (1.0, 5.0)]
+    flown, end, u = flown_on((0.0, 0.0), (1.0, 0.0), 1.5, old)
+    assert np.allclose(end, (1.0, 0.5)) and np.allclose(u, (0.0, 1.0))
+    assert np.allclose(flown, [(0.0, 0.0), (1.0, 0.0), (1.0, 0.5)])
+    _, end, u = flown_on((0.0, 0.0), (0.0, 1.0), 1.5, old)  # not flying along it: straight on
+    assert np.allclose(end, (0.0, 1.5)) and np.allclose(u, (0.0, 1.0))
+    _, end, _ = flown_on((0.0, 0.0), (0.0, 0.0), 1.5, old)  # at rest: where it is
+    assert np.allclose(end, (0.0, 0.0))
+
+
+def test_the_new_mission_starts_where_the_vehicle_will_be():
+    scenario, zone, vehicle, remaining = popup_case("warehouse", "dock-to-bay", 0.6)
+    result = replan(scenario, (zone,), vehicle, remaining)
+    i = result.takes_effect_index
+    _, end, _ = flown_on(vehicle.position_m, vehicle.velocity_m_s, ReplanSettings().swap_latency_s,
+                         np.vstack([vehicle.position_m, remaining]))
+    assert i >= 1 and np.allclose(result.path[i], end)
+    old = shapely.linestrings(np.vstack([vehicle.position_m, remaining]))
+    assert all(old.distance(shapely.Point(q)) < 1e-9 for q in result.path[:i + 1])
