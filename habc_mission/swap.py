@@ -5,8 +5,9 @@ actions it returns with its vehicle client; it reports how an upload went with
 :meth:`SwapMonitor.on_upload`. Everything the flight report's ``events`` list needs is kept here
 (:meth:`SwapMonitor.report`).
 
-    Upload(path)   upload the mission for ``path[1:]`` while in AUTO (the vehicle is at path[0]),
-                   set the current item to its first waypoint, read back and verify
+    Upload(path, first)  upload the mission for ``path[first:]`` while in AUTO (the vehicle is at
+                   path[0]; what lies before ``first`` it flies of its old mission meanwhile), set
+                   the current item to its first waypoint, read back and verify
     Brake(reason)  BRAKE (ArduPilot) / LOITER (PX4) now; the monitor replans once the vehicle is
                    slower than replan.STOPPED_M_S
     ReturnHome(path)  no way on to the goal: fly ``path`` back to the start and RTL from there
@@ -40,6 +41,7 @@ ON_LEG_DEG = 20.0  # the vehicle is on the new leg when its course is this close
 @dataclass(frozen=True)
 class Upload:
     path: tuple[tuple[float, float], ...]
+    first: int  # the new mission's first waypoint (Replan.takes_effect_index + 1)
     reason: str
 
 
@@ -185,7 +187,7 @@ class SwapMonitor:
             return [Brake(result.reason)]
         self.waiting = False
         self.pending = result
-        return [Upload(result.path, result.reason)]
+        return [Upload(result.path, result.takes_effect_index + 1, result.reason)]
 
     def _home(self, position, why: str):
         self.finished = True
@@ -198,10 +200,11 @@ class SwapMonitor:
         return ReturnHome(back.path, f"{why}: back to the start along a clear path")
 
     def _note_on_leg(self, t_s: float, position: np.ndarray, velocity_m_s) -> None:
-        if not self.turning or self.pending is None or len(self.pending.path) < 2:
+        first = None if self.pending is None else self.pending.takes_effect_index + 1
+        if not self.turning or first is None or first >= len(self.pending.path):
             return
         speed = float(np.hypot(*velocity_m_s))
-        leg = np.asarray(self.pending.path[1]) - position
+        leg = np.asarray(self.pending.path[first]) - position
         if speed < STOPPED_M_S or not np.hypot(*leg):
             return
         cos = float(np.dot(velocity_m_s, leg)) / (speed * float(np.hypot(*leg)))
