@@ -158,7 +158,7 @@ class Replan:
     reason: str  # why it brakes, or how the path was found
     length_m: float
     min_clearance_m: float  # of the path to every obstacle and zone, not inflated
-    first_leg_clearance_m: float  # of the predicted flown first leg (inf at rest)
+    first_leg_clearance_m: float  # of the predicted flown first leg (first_leg_clearance_m)
     stopping_distance_m: float
     runtime_s: float
     margin_m: float
@@ -294,7 +294,7 @@ def replan(scenario: Scenario, zones, vehicle: VehicleState, remaining_m, settin
     _require_connected(world, zones, start, ahead[-1], margin)
     velocity = u * vehicle.speed_m_s if moving and not inside else np.zeros(2)
     search = _Search(world, zones, margin, settings, seed)
-    path, how = search.best(start, ahead, velocity)
+    path, how = search.best(start, ahead)
     leg = first_leg_clearance_m(world, path, velocity, margin, latency_s=0.0)
     lead_in = False
     if leg < 0 and moving and not inside:
@@ -343,7 +343,7 @@ def _with_lead_in(search, world: Scenario, start, ahead, velocity, margin: float
     lead = turn_point(start, velocity, latency_s=0.0)
     if not segments_clear(world, start[None, :], lead[None, :], margin)[0]:
         return None
-    tail, how = search.best(lead, np.vstack([lead, ahead[1:]]), (0.0, 0.0))
+    tail, how = search.best(lead, np.vstack([lead, ahead[1:]]))
     candidate = np.vstack([start, tail])
     leg = first_leg_clearance_m(world, candidate, velocity, margin, latency_s=0.0)
     if leg >= 0 and path_is_clear(world, candidate, margin):
@@ -394,7 +394,7 @@ class _Search:
         self.fell_back = False
         self.evaluations = 0
 
-    def best(self, start: np.ndarray, remaining: np.ndarray, velocity) -> tuple[np.ndarray, str]:
+    def best(self, start: np.ndarray, remaining: np.ndarray) -> tuple[np.ndarray, str]:
         """The shortest clear path found from ``start`` (remaining[0]) to the goal, and how."""
         path = self._habc(start, remaining)
         if path is not None:
