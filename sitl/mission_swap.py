@@ -28,6 +28,15 @@ PX4 1.15.4 (SIH)
     back along a line through the new waypoint, about 6 s and 12 m more than a straight turn; the
     line geometry is not modelled here). MISSION_SET_CURRENT after that changed nothing.
 
+MISSION_SET_CURRENT to the seq being flown (:func:`set_current_restarts`): ArduPilot restarts that
+command in any submode (libraries/AP_Mission/AP_Mission.cpp set_current_cmd: while the mission
+runs it clears nav_cmd_loaded and calls advance_current_nav_cmd(index), the same path
+restart_current_nav_cmd takes), which is why the upload-then-set-current swap leaves a stale item
+on ArduPilot even outside WP submode. PX4 does nothing for it (mavlink_mission.cpp
+handle_mission_set_current publishes the mission with that current_seq; mission_base.cpp
+checkMissionDataChanged sees no change of dataman id, mission_id or current_seq). The bundled
+emulator (sitl/modes.py AutoMode) restarts only when the seq differs: not ArduPilot's rule.
+
 :func:`mission_replaced` turns that into a decision a personality's AUTO mode acts on: restart
 the current item from the new list (and tell the ground station), or keep flying the item it
 had. Pure: items in, decision out; no vehicle, no clock.
@@ -78,13 +87,14 @@ class SwapRule:
     restart_submodes: frozenset[str] | None  # submodes in which a change restarts the item; None: all
     statustext: tuple[int, str] | None  # (severity, text) sent when it restarts
     decelerate_first: bool  # slows to a stop before heading for the new item
+    set_current_same_seq_restarts: bool  # MISSION_SET_CURRENT to the seq being flown restarts it
 
 
 ARDUPILOT = SwapRule(name="ardupilot", compared_nav_commands=3, restart_submodes=frozenset({"wp"}),
                      statustext=(M.MAV_SEVERITY_CRITICAL, "Auto mission changed, restarted command"),
-                     decelerate_first=False)
+                     decelerate_first=False, set_current_same_seq_restarts=True)
 PX4 = SwapRule(name="px4", compared_nav_commands=None, restart_submodes=None, statustext=None,
-               decelerate_first=True)
+               decelerate_first=True, set_current_same_seq_restarts=False)
 RULES = {rule.name: rule for rule in (ARDUPILOT, PX4)}
 
 
@@ -132,3 +142,9 @@ def mission_replaced(rule: SwapRule, old_items: Sequence, new_items: Sequence, s
     if not (changed and in_submode):
         return SwapDecision(restart=False, seq=seq)
     return SwapDecision(restart=True, seq=seq, statustext=rule.statustext, decelerate_first=rule.decelerate_first)
+
+
+def set_current_restarts(rule: SwapRule, flying_seq: int, requested_seq: int) -> bool:
+    """Whether MISSION_SET_CURRENT ``requested_seq`` while AUTO flies ``flying_seq`` starts that
+    item afresh (both autopilots do for another seq; only ArduPilot for the same one)."""
+    return requested_seq != flying_seq or rule.set_current_same_seq_restarts

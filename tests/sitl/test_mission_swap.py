@@ -8,7 +8,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from sitl.mission_store import MissionItem
 from sitl.mission_swap import (ARDUPILOT, PX4, RULES, ardupilot_submode, is_nav_command, mission_replaced,
-                               upcoming_nav)
+                               set_current_restarts, upcoming_nav)
 
 M = mavlink2
 REL = M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
@@ -94,3 +94,10 @@ def test_ardupilot_submodes_of_the_commands_it_restarts_or_not():
     assert ardupilot_submode(M.MAV_CMD_NAV_LAND) == "wp"  # flying to the landing point
     assert ardupilot_submode(M.MAV_CMD_NAV_LAND, descending=True) == "land"
     assert ardupilot_submode(M.MAV_CMD_NAV_RETURN_TO_LAUNCH) == "rtl"
+
+
+def test_set_current_to_the_seq_being_flown_restarts_it_on_ardupilot_only():
+    # AP_Mission::set_current_cmd restarts the command while running; PX4's navigator sees no
+    # change when current_seq is the same (mission_base.cpp checkMissionDataChanged).
+    assert set_current_restarts(ARDUPILOT, 2, 2) and not set_current_restarts(PX4, 1, 1)
+    assert set_current_restarts(ARDUPILOT, 2, 3) and set_current_restarts(PX4, 1, 2)
