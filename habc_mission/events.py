@@ -16,6 +16,7 @@ their own (a file with nothing but ``[[events]]``)::
     events_from_dict(document, scenario, source=...)     (a parsed document, either kind)
     zones_at(events, fired) -> (Obstacle, ...)           (the zones known after some events fired)
     due_events(events, fired, fraction=..., elapsed_s=...) -> (ZoneEvent, ...)  (what fires now)
+    zone_command(words, scenario, active, at_s=..., index=...) -> ZoneEvent  (MAVProxy's habc zone)
 
 Every problem is one ScenarioError line (exit 2) naming the file and the field, e.g.
 ``events.toml: events[1].at_fraction: must be a finite number in 0..1, got 1.5``. A zone is checked
@@ -175,3 +176,40 @@ def due_events(events, fired, *, fraction: float, elapsed_s: float) -> tuple[Zon
     return tuple(e for e in events if e.index not in fired
                  and ((e.at_fraction is not None and fraction >= e.at_fraction)
                       or (e.at_s is not None and elapsed_s >= e.at_s)))
+
+
+ZONE_USAGE = ("usage: habc zone add NAME circle X Y R | add NAME ellipse X Y A B [ANGLE_DEG] | "
+              "add NAME polygon X1,Y1 X2,Y2 X3,Y3 ... | clear NAME")
+
+
+def zone_command(words, scenario: Scenario, active, *, at_s: float, index: int) -> ZoneEvent:
+    """The event of a ``habc zone ...`` command typed while flying (the MAVProxy module's words
+    after "zone"), at vehicle time ``at_s``; ``active`` names the zones in force. The zone is
+    checked as an [[obstacles]] entry is; every problem is one InputError line."""
+    words = list(words)
+    if len(words) == 2 and words[0] == "clear":
+        if words[1] not in set(active):
+            raise InputError(f"habc zone clear: unknown zone {words[1]!r} (in force: {', '.join(active) or 'none'})")
+        return ZoneEvent(index=index, action="remove", zone_name=words[1], at_s=at_s)
+    if len(words) < 3 or words[0] != "add":
+        raise InputError(ZONE_USAGE)
+    name, shape, numbers = words[1], words[2], words[3:]
+    table = {"name": name, **_zone_shape(shape, numbers)}
+    taken = tuple(o.name for o in scenario.obstacles) + tuple(active)
+    zone = obstacle_from_dict(table, source="habc zone add", where="zone", taken_names=taken)
+    return ZoneEvent(index=index, action="add", zone_name=zone.name, zone=zone, at_s=at_s)
+
+
+def _zone_shape(shape: str, words: list[str]) -> dict:
+    try:
+        if shape == "circle" and len(words) == 3:
+            x, y, r = map(float, words)
+            return {"circle": {"center": [x, y], "radius": r}}
+        if shape == "ellipse" and len(words) in (4, 5):
+            x, y, a, b, *angle = map(float, words)
+            return {"ellipse": {"center": [x, y], "semi_axes": [a, b], "angle_deg": angle[0] if angle else 0.0}}
+        if shape == "polygon" and len(words) >= 3:
+            return {"polygon": [[float(v) for v in w.split(",")] for w in words]}
+    except ValueError:
+        raise InputError(f"habc zone add: {' '.join(words)!r}: expected numbers; {ZONE_USAGE}") from None
+    raise InputError(ZONE_USAGE)

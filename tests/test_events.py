@@ -4,7 +4,8 @@ from __future__ import annotations
 import pytest
 
 from habc_mission.errors import InputError, ScenarioError
-from habc_mission.events import ZoneEvent, due_events, events_from_dict, load_events, scenario_events, zones_at
+from habc_mission.events import (ZoneEvent, due_events, events_from_dict, load_events, scenario_events, zone_command,
+                                 zones_at)
 from habc_mission.scenario import load_scenario, resolve
 
 POPUP = {"name": "popup", "circle": {"center": [4.0, 2.0], "radius": 0.35}}
@@ -122,3 +123,29 @@ def test_due_events_by_fraction_or_time_in_file_order(paper):
     assert [e.index for e in due_events(events, (), fraction=0.6, elapsed_s=1.0)] == [0, 2]
     assert [e.index for e in due_events(events, {0, 2}, fraction=0.6, elapsed_s=5.0)] == [1]
     assert due_events(events, {0, 1, 2}, fraction=1.0, elapsed_s=99.0) == ()
+
+
+def test_zone_commands_as_the_mavproxy_module_takes_them(paper):
+    event = zone_command("add crane circle 4 2 0.35".split(), paper, (), at_s=7.5, index=3)
+    assert event.action == "add" and event.at_s == 7.5 and event.index == 3
+    assert event.zone.kind == "circle" and event.zone.center == (4.0, 2.0) and event.zone.radius_m == 0.35
+    square = zone_command("add sq polygon 0,0 1,0 1,1 0,1".split(), paper, (), at_s=0.0, index=0)
+    assert square.zone.kind == "polygon" and len(square.zone.vertices) == 4
+    ellipse = zone_command("add e ellipse 1 1 0.5 0.2 30".split(), paper, (), at_s=0.0, index=0)
+    assert ellipse.zone.angle_deg == 30.0
+    lifted = zone_command(["clear", "crane"], paper, ("crane",), at_s=9.0, index=4)
+    assert lifted.action == "remove" and lifted.zone_name == "crane" and lifted.zone is None
+
+
+@pytest.mark.parametrize("words, message", [
+    ("clear crane", "unknown zone 'crane'"),
+    ("add crane circle 4 2", "usage: habc zone add"),
+    ("add crane circle 4 2 x", "expected numbers"),
+    ("add crane circle 4 2 -1", "zone ('crane').circle.radius: must be positive"),
+    ("add circle circle 4 2 1", "duplicate obstacle name"),
+    ("move crane", "usage: habc zone"),
+])
+def test_bad_zone_commands_are_one_line_input_errors(paper, words, message):
+    with pytest.raises(InputError) as caught:
+        zone_command(words.split(), paper, (), at_s=0.0, index=0)
+    assert message in str(caught.value) and "\n" not in str(caught.value)
