@@ -20,7 +20,9 @@ known zones; if they did, or a brake was waiting for the vehicle to stop, replan
 ReturnHome along a path planned to the start, or Hold. A failed upload gives Brake, and the next
 sample at rest retries the same replan; after ``MAX_UPLOAD_ATTEMPTS`` failures ReturnHome.
 The swap time of a zone is from its event to the first sample whose velocity points within
-``ON_LEG_DEG`` of the new path's first leg.
+``ON_LEG_DEG`` of the new path's first waypoint (about 0 when the new leg turns less than that
+from the course flown); its upload time is from the event to the caller's confirmation that the
+new mission is on the vehicle and current (the vehicle time ``on_upload`` is given).
 """
 from __future__ import annotations
 
@@ -70,6 +72,7 @@ class ZoneRecord:
     known_at_s: float
     replan_s: float | None = None  # the replan's own runtime (the first that was flown)
     swap_s: float | None = None  # event to the first sample on the new leg
+    upload_s: float | None = None  # event to the new mission uploaded, verified and current
     braked: bool = False
     lifted_at_s: float = math.inf
 
@@ -119,12 +122,15 @@ class SwapMonitor:
         return self._replan(t_s, position, velocity_m_s)
 
     def on_upload(self, ok: bool, t_s: float) -> list:
-        """How the last Upload went (read back and verified, or not)."""
+        """How the last Upload went (read back and verified, or not), known at vehicle time ``t_s``."""
         if self.finished:
             return []
         if ok:
             self.path = np.asarray(self.pending.path, float)
             self.attempts, self.waiting = 0, False
+            for record in self.records:
+                if record.upload_s is None and record.replan_s is not None:
+                    record.upload_s = t_s - record.known_at_s
             return []
         self.attempts += 1
         self.waiting = True
@@ -141,7 +147,8 @@ class SwapMonitor:
         out = []
         for record in self.records:
             entry = {"zone": record.zone.name, "action": record.action, "known_at_s": record.known_at_s,
-                     "replan_s": record.replan_s, "swap_s": record.swap_s, "braked": record.braked}
+                     "replan_s": record.replan_s, "upload_s": record.upload_s, "swap_s": record.swap_s,
+                     "braked": record.braked}
             if record.action == "add":
                 avoidable = record.known_at_s + (record.swap_s or 0.0)
                 verdict = zone_verdict(track_t_s, track_xy, record.zone, known_at_s=record.known_at_s,
