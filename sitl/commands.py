@@ -94,7 +94,7 @@ def do_set_mode(v: "Vehicle", cmd: Command) -> int:
     base = int(finite(cmd.p1, "base_mode", 0, 255))
     if not base & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
         return UNSUPPORTED
-    if v.personality.name == "px4":
+    if v.personality.set_mode_main_sub:  # PX4 Commander: param2 main mode, param3 sub mode
         custom = px4_custom_mode(int(finite(cmd.p2, "main_mode", 0, 255)),
                                  int(finite(cmd.p3, "sub_mode", 0, 255)) if math.isfinite(cmd.p3) else 0)
     else:
@@ -113,7 +113,7 @@ def nav_takeoff(v: "Vehicle", cmd: Command) -> int:
 def _altitude_is_amsl(v: "Vehicle", cmd: Command) -> bool:
     """COMMAND_INT says by its frame; in COMMAND_LONG PX4 means AMSL, ArduPilot above home."""
     if cmd.frame is None:
-        return v.personality.name == "px4"
+        return v.personality.command_long_alt_amsl
     return cmd.frame in (M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_INT)
 
 
@@ -126,7 +126,7 @@ def nav_rtl(v: "Vehicle", cmd: Command) -> int:
 
 
 def mission_start(v: "Vehicle", cmd: Command) -> int:
-    if v.personality.name == "px4" and math.isfinite(cmd.p1) and cmd.p1 > 0:
+    if v.personality.mission_start_first_item and math.isfinite(cmd.p1) and cmd.p1 > 0:
         v.mission.set_current(int(cmd.p1))
     return v.mission_start()
 
@@ -178,12 +178,12 @@ def request_message(v: "Vehicle", cmd: Command) -> int:
     (mavlink_receiver.cpp handle_request_message_command: no stream sent it). PX4 does answer
     PROTOCOL_VERSION (streams/PROTOCOL_VERSION.hpp), which MAVSDK and QGroundControl ask for."""
     msgid = int(finite(cmd.p1, "message id", 0, 2 ** 24))
-    cannot = FAILED if v.personality.name == "ardupilot" else DENIED
+    cannot = v.personality.refused_result
     if msgid == M.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
         v.after_ack(cmd.link, v.autopilot_version())
         return ACCEPTED
     if msgid == MSG_ID_PROTOCOL_VERSION:
-        if v.personality.name == "ardupilot":
+        if not v.personality.sends_protocol_version:
             return cannot
         v.after_ack(cmd.link, ProtocolVersionMessage())
         return ACCEPTED
@@ -247,9 +247,10 @@ def do_set_home(v: "Vehicle", cmd: Command) -> int:
 
 def do_fence_enable(v: "Vehicle", cmd: Command) -> int:
     enable = int(finite(cmd.p1, "enable", 0, 2))
-    if v.personality.name != "ardupilot":
+    param = v.personality.fence.enable_param
+    if param is None:  # PX4 has no fence switch
         return UNSUPPORTED
-    v.params.set("FENCE_ENABLE", 1 if enable == 1 else 0)
+    v.params.set(param, 1 if enable == 1 else 0)
     return ACCEPTED
 
 

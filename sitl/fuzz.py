@@ -135,7 +135,7 @@ class FuzzTarget:
             try:
                 item = item_from_message(msg)[0]
                 # what the autopilot keeps of it (sitl/storage.py): the form a stored list holds
-                item = storage.store(self.vehicle.personality.name, item)[2]
+                item = storage.store(self.vehicle.personality.mission.storage_model, item)[2]
             except Exception:  # noqa: BLE001 - the vehicle will refuse it; nothing to remember
                 return
             self.sent_items.setdefault((mission_type, int(msg.seq)), []).append(item)
@@ -169,7 +169,7 @@ class FuzzTarget:
             validate_list(mission_type, items, self.vehicle.store.capacity(mission_type))
         except Exception as error:  # noqa: BLE001 - any refusal is the finding
             return f"stored list fails validation: {error}"
-        home_at_zero = self.vehicle.personality.name == "ardupilot" and mission_type == MISSION
+        home_at_zero = self.vehicle.personality.mission.home_at_seq0 and mission_type == MISSION
         old = self._lists[mission_type]
         # A whole upload stores exactly the announced count (ArduPilot's home slot included); a clear
         # stores nothing; a partial write (ArduPilot) keeps the length.

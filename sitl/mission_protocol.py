@@ -82,6 +82,8 @@ class MissionBehaviour:
     current_from_upload: bool = False
     # MISSION_WRITE_PARTIAL_LIST (ArduPilot supports it, PX4 answers UNSUPPORTED).
     partial_write: bool = False
+    # Which record the autopilot keeps of an item (sitl/storage.py MODELS); None: as sent.
+    storage_model: str | None = None
     # How long a completed upload's MISSION_ACK is re-sent if the partner repeats the last item
     # (its copy of our ACK was lost).
     ack_resend_window_s: float = 3.0
@@ -97,15 +99,14 @@ class MissionBehaviour:
 
 ARDUPILOT = MissionBehaviour(
     name="ardupilot", home_at_seq0=True, upload_request=REQUEST_LEGACY, download_non_int_frames=True,
-    item_timeout_s=1.0, max_retries=8, min_current_seq=1, partial_write=True,
+    item_timeout_s=1.0, max_retries=8, min_current_seq=1, partial_write=True, storage_model="ardupilot",
     capacity=MappingProxyType({MISSION: 724, FENCE: 1000, RALLY: 1000}),
 )
 PX4 = MissionBehaviour(
     name="px4", home_at_seq0=False, upload_request=REQUEST_LEGACY_FIRST, download_non_int_frames=False,
-    item_timeout_s=0.25, max_retries=20, current_from_upload=True,
+    item_timeout_s=0.25, max_retries=20, current_from_upload=True, storage_model="px4",
     capacity=MappingProxyType({MISSION: 2000, FENCE: 1000, RALLY: 1000}),
 )
-BEHAVIOURS = {"ardupilot": ARDUPILOT, "px4": PX4}
 
 
 class Link(Protocol):
@@ -362,7 +363,7 @@ class MissionProtocol:
             if result == ACCEPTED:
                 result, reason = validate_item(item)
             if result == ACCEPTED:
-                result, reason, item = storage.store(self.behaviour.name, item)
+                result, reason, item = storage.store(self.behaviour.storage_model, item)
             if result != ACCEPTED:
                 self._abort(result, f"item {seq}: {reason}")
                 return

@@ -1,24 +1,27 @@
-"""Flight modes as explicit classes, after ArduCopter's mode.h: ``enter()`` may refuse (returns the
-reason), ``tick(dt)`` returns the setpoint for the position controller, ``exit()`` cleans up.
-AUTO runs each mission item as a start/verify pair.
+"""Flight modes as explicit classes, after ArduCopter's mode.h: ``init()`` may refuse (returns the
+reason, None to accept), ``run(dt)`` returns the setpoint for the position controller each tick,
+``exit()`` cleans up. AUTO runs each mission command as a start/verify pair
+(ArduCopter mode_auto.cpp ``start_command`` / ``verify_command``).
 
 The guidance pieces modes share (hold a point, fly a path of legs, take off, land, return to
-launch) are small classes too; a mode composes them. Modes talk to the vehicle only through the
-methods documented on ``sitl.vehicle.Vehicle`` (state, limits, home, store, messages).
+launch) are small classes too; a mode composes them. Neither sees the whole vehicle: pieces read
+a ``Body`` (motion, limits, home, clock), modes a ``ModeContext`` (that, plus arming state, the
+personality's rules, the stored mission and a few actions). ``sitl.vehicle.Vehicle`` satisfies
+both; tests/sitl/test_mode_view.py checks that modes use nothing else. What differs between
+ArduPilot and PX4 is read from the personality (sitl/personality.py), never asked by name.
 """
 from __future__ import annotations
 
 import math
 from dataclasses import replace
-from typing import TYPE_CHECKING
+from typing import Callable, Protocol, runtime_checkable
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from sitl.physics import Setpoint, Vec3
-from sitl.trajectory import Leg, Path, corner_start_time
-
-if TYPE_CHECKING:
-    from sitl.vehicle import Vehicle
+from sitl.mission_store import MISSION, MissionItem
+from sitl.personality import FlightLimits, Personality
+from sitl.physics import Setpoint, State, Vec3
+from sitl.trajectory import Leg, Limits3, Path, corner_start_time
 
 C = mavlink2
 NAV_COMMANDS = frozenset({
@@ -29,11 +32,75 @@ NAV_COMMANDS = frozenset({
 })
 
 
+# -- what modes see of the vehicle ---------------------------------------------------------------
+class StoredMission(Protocol):
+    """The mission store as AUTO reads it."""
+
+    @property
+    def version(self) -> int: ...  # bumps on every change of the MISSION list
+
+    @property
+    def current_seq(self) -> int: ...
+
+    def items(self, mission_type: int = MISSION) -> tuple[MissionItem, ...]: ...
+
+
+@runtime_checkable
+class Body(Protocol):
+    """What the guidance pieces read: the vehicle's motion, its limits, home and the clock."""
+
+    state: State
+    landed: bool
+    limits_version: int  # bumps when ``limits`` changes (a path replans)
+
+    @property
+    def limits(self) -> FlightLimits: ...
+
+    @property
+    def home_ned(self) -> Vec3: ...
+
+    @property
+    def alt_rel_m(self) -> float: ...  # above home
+
+    def now(self) -> float: ...
+
+    def leg_limits(self) -> Limits3: ...
+
+    def stopping_point(self) -> Vec3: ...
+
+
+@runtime_checkable
+class ModeContext(Body, Protocol):
+    """What a flight mode reads and does beyond guidance."""
+
+    armed: bool
+    home_set: bool
+    pending_takeoff_alt_m: float | None  # NAV_TAKEOFF's altitude for the takeoff mode
+    personality: Personality             # data only: the rules that differ per autopilot
+    store: StoredMission
+
+    def set_mode(self, name: str) -> int: ...
+
+    def statustext(self, severity: int, text: str) -> None: ...
+
+    def mission_item_reached(self, seq: int) -> None: ...
+
+    def set_mission_current(self, seq: int) -> None: ...
+
+    def change_speed(self, kind: float, speed: float) -> bool: ...
+
+    def set_home_from_item(self, item: MissionItem) -> None: ...
+
+    def item_ned(self, item: MissionItem) -> Vec3: ...
+
+    def item_alt_rel_m(self, item: MissionItem) -> float: ...
+
+
 # -- guidance pieces -------------------------------------------------------------------------------
 class Hold:
     """Stop and hold a point (the stopping point of the current motion, or a given one)."""
 
-    def __init__(self, v: "Vehicle", point: Vec3 | None = None) -> None:
+    def __init__(self, v: "Body", point: Vec3 | None = None) -> None:
         if point is None:
             point = v.stopping_point()
         if v.landed:
@@ -41,7 +108,7 @@ class Hold:
         self.point = point
         self.yaw = v.state.yaw_rad
 
-    def tick(self, v: "Vehicle", dt: float) -> Setpoint:
+    def tick(self, v: "Body", dt: float) -> Setpoint:
         if v.landed:
             return Setpoint(pos=(self.point[0], self.point[1], None), vel=(0.0, 0.0, 0.5),
                             yaw_rad=self.yaw)
@@ -55,7 +122,7 @@ class Hold:
 class Fly:
     """Follow a Path of legs; the vehicle faces the direction of travel."""
 
-    def __init__(self, v: "Vehicle", end: Vec3, *, v_start: float | None = None,
+    def __init__(self, v: "Body", end: Vec3, *, v_start: float | None = None,
                  start: Vec3 | None = None, limits=None) -> None:
         start = start if start is not None else v.state.pos
         if v_start is None:
@@ -69,7 +136,7 @@ class Fly:
     def end(self) -> Vec3:
         return self.path.leg.end
 
-    def tick(self, v: "Vehicle", dt: float) -> Setpoint:
+    def tick(self, v: "Body", dt: float) -> Setpoint:
         if v.limits_version != self._limits_version and self._fixed_limits is None:
             self._limits_version = v.limits_version
             self.path.replan(v.leg_limits())
@@ -84,7 +151,7 @@ class Fly:
         return self.path.finished
 
 
-def _speed_towards(v: "Vehicle", start: Vec3, end: Vec3) -> float:
+def _speed_towards(v: "Body", start: Vec3, end: Vec3) -> float:
     d = [end[i] - start[i] for i in range(3)]
     length = math.sqrt(sum(c * c for c in d))
     if length < 1e-6:
@@ -96,28 +163,28 @@ def _speed_towards(v: "Vehicle", start: Vec3, end: Vec3) -> float:
 class Takeoff:
     """Climb vertically to ``alt_m`` above home at the takeoff speed."""
 
-    def __init__(self, v: "Vehicle", alt_m: float) -> None:
+    def __init__(self, v: "Body", alt_m: float) -> None:
         s = v.state
         self.target_alt_m = alt_m
         climb = replace(v.leg_limits(), speed_up=v.limits.takeoff_speed_m_s)
         self.fly = Fly(v, (s.n_m, s.e_m, v.home_ned[2] - alt_m), v_start=0.0,
                        start=(s.n_m, s.e_m, min(s.d_m, 0.0)), limits=climb)
 
-    def tick(self, v: "Vehicle", dt: float) -> Setpoint:
+    def tick(self, v: "Body", dt: float) -> Setpoint:
         return self.fly.tick(v, dt)
 
-    def reached(self, v: "Vehicle") -> bool:
+    def reached(self, v: "Body") -> bool:
         return self.fly.done and abs(v.alt_rel_m - self.target_alt_m) < 0.5
 
 
 class Land:
     """Hold position horizontally and descend: fast above LAND_ALT_LOW, slow below it."""
 
-    def __init__(self, v: "Vehicle", point: Vec3 | None = None) -> None:
+    def __init__(self, v: "Body", point: Vec3 | None = None) -> None:
         self.hold = Hold(v, point)
         self.yaw = v.state.yaw_rad
 
-    def tick(self, v: "Vehicle", dt: float) -> Setpoint:
+    def tick(self, v: "Body", dt: float) -> Setpoint:
         lim = v.limits
         alt = v.alt_rel_m
         speed = lim.land_speed_high_m_s if alt > lim.land_alt_low_m else lim.land_speed_m_s
@@ -127,9 +194,14 @@ class Land:
 
 
 class ReturnToLaunch:
-    """Climb to the return altitude, fly home, loiter, descend, land (ArduPilot RTL / PX4 RTL)."""
+    """Climb to the return altitude, fly home, loiter, descend, land (ArduPilot RTL / PX4 RTL).
 
-    def __init__(self, v: "Vehicle") -> None:
+    The end differs (``personality.rtl_*``): PX4 descends to RTL_DESCEND_ALT only from above it,
+    then lands; ArduPilot descends to RTL_ALT_FINAL when that is > 0 and holds there."""
+
+    def __init__(self, v: "Body", personality: Personality) -> None:
+        self.descend_only_from_above = personality.rtl_descend_only_from_above
+        self.land_after_descent = personality.rtl_land_after_descent
         self.phase = "climb"
         self.phase_start = v.now()
         lim = v.limits
@@ -140,7 +212,7 @@ class ReturnToLaunch:
         if v.landed:
             self.phase, self.piece = "land", Land(v)
 
-    def tick(self, v: "Vehicle", dt: float) -> Setpoint:
+    def tick(self, v: "Body", dt: float) -> Setpoint:
         lim = v.limits
         home = v.home_ned
         if self.phase == "climb" and self.piece.done:
@@ -150,20 +222,19 @@ class ReturnToLaunch:
             self._next(v, "loiter", Hold(v, self.piece.end))
         elif self.phase == "loiter" and v.now() - self.phase_start >= lim.rtl_loiter_s:
             final = lim.rtl_descend_alt_m
-            # PX4 descends to RTL_DESCEND_ALT when below the return altitude; ArduPilot to RTL_ALT_FINAL > 0.
-            descend = final < self.return_alt_m if v.personality.name == "px4" else final > 0.0
+            descend = final < self.return_alt_m if self.descend_only_from_above else final > 0.0
             if descend:
                 self._next(v, "descend", Fly(v, (home[0], home[1], home[2] - final), v_start=0.0))
             else:
                 self._next(v, "land", Land(v, (home[0], home[1], v.state.d_m)))
         elif self.phase == "descend" and self.piece.done:
-            if v.personality.name == "px4":
+            if self.land_after_descent:
                 self._next(v, "land", Land(v, (home[0], home[1], v.state.d_m)))
             else:
                 self._next(v, "hold", Hold(v, self.piece.end))
         return self.piece.tick(v, dt)
 
-    def _next(self, v: "Vehicle", phase: str, piece) -> None:
+    def _next(self, v: "Body", phase: str, piece) -> None:
         self.phase, self.piece, self.phase_start = phase, piece, v.now()
 
     @property
@@ -173,19 +244,20 @@ class ReturnToLaunch:
 
 # -- modes --------------------------------------------------------------------------------------
 class Mode:
-    """A flight mode. Subclasses override ``enter``/``tick``/``exit``."""
+    """A flight mode. Subclasses override ``init`` (refuse by returning the reason), ``run``
+    (the setpoint for this tick) and ``exit``."""
 
     allows_arming = True
-    landing = False
+    landing = False  # a landing mode: EXTENDED_SYS_STATE says LANDING, touchdown disarms
 
-    def __init__(self, v: "Vehicle", name: str) -> None:
+    def __init__(self, v: "ModeContext", name: str) -> None:
         self.v = v
         self.name = name
 
-    def enter(self) -> str | None:
+    def init(self) -> str | None:
         return None
 
-    def tick(self, dt: float) -> Setpoint:
+    def run(self, dt: float) -> Setpoint:
         raise NotImplementedError
 
     def exit(self) -> None:
@@ -195,11 +267,11 @@ class Mode:
 class HoldMode(Mode):
     """LOITER, BRAKE, POSHOLD, AUTO.LOITER, POSCTL ... and, without RC sticks, the manual modes."""
 
-    def enter(self) -> str | None:
+    def init(self) -> str | None:
         self.piece = Hold(self.v)
         return None
 
-    def tick(self, dt: float) -> Setpoint:
+    def run(self, dt: float) -> Setpoint:
         if self.v.landed and not isinstance(self.piece, Takeoff):
             self.piece = Hold(self.v)
         elif isinstance(self.piece, Takeoff) and self.piece.reached(self.v):
@@ -221,17 +293,17 @@ class GuidedMode(HoldMode):
     def velocity(self, vel: Vec3, until_s: float) -> None:
         self.piece = _Velocity(vel, until_s)
 
-    def tick(self, dt: float) -> Setpoint:
+    def run(self, dt: float) -> Setpoint:
         if isinstance(self.piece, _Velocity) and self.v.now() > self.piece.until_s:
             self.piece = Hold(self.v)
-        return super().tick(dt)
+        return super().run(dt)
 
 
 class _Velocity:
     def __init__(self, vel: Vec3, until_s: float) -> None:
         self.vel, self.until_s = vel, until_s
 
-    def tick(self, v: "Vehicle", dt: float) -> Setpoint:
+    def tick(self, v: "Body", dt: float) -> Setpoint:
         yaw = math.atan2(self.vel[1], self.vel[0]) if math.hypot(*self.vel[:2]) > 0.3 else None
         return Setpoint(pos=None, vel=self.vel, yaw_rad=yaw)
 
@@ -239,14 +311,14 @@ class _Velocity:
 class TakeoffMode(Mode):
     """PX4 AUTO.TAKEOFF: climb to the requested altitude, then AUTO.LOITER."""
 
-    def enter(self) -> str | None:
+    def init(self) -> str | None:
         self.piece = Hold(self.v)
         self.alt_m = self.v.pending_takeoff_alt_m or self.v.limits.takeoff_alt_m
         if self.v.armed:
             self.piece = Takeoff(self.v, self.alt_m)
         return None
 
-    def tick(self, dt: float) -> Setpoint:
+    def run(self, dt: float) -> Setpoint:
         v = self.v
         if isinstance(self.piece, Hold) and v.armed and v.landed:
             self.piece = Takeoff(v, self.alt_m)
@@ -258,22 +330,22 @@ class TakeoffMode(Mode):
 class LandMode(Mode):
     landing = True
 
-    def enter(self) -> str | None:
+    def init(self) -> str | None:
         self.piece = Land(self.v)
         return None
 
-    def tick(self, dt: float) -> Setpoint:
+    def run(self, dt: float) -> Setpoint:
         return self.piece.tick(self.v, dt)
 
 
 class RtlMode(Mode):
-    def enter(self) -> str | None:
+    def init(self) -> str | None:
         if not self.v.home_set:
             return "home not set"
-        self.piece = ReturnToLaunch(self.v)
+        self.piece = ReturnToLaunch(self.v, self.v.personality)
         return None
 
-    def tick(self, dt: float) -> Setpoint:
+    def run(self, dt: float) -> Setpoint:
         return self.piece.tick(self.v, dt)
 
     @property
@@ -282,18 +354,19 @@ class RtlMode(Mode):
 
 
 class AutoMode(Mode):
-    """Fly the stored mission, one item at a time, each as ``start_<item>`` / ``verify_<item>``."""
+    """Fly the stored mission, one command at a time, each as a start / verify pair
+    (``COMMANDS``): start sets the guidance piece, verify says each tick whether it is done."""
 
-    def __init__(self, v: "Vehicle", name: str) -> None:
+    def __init__(self, v: "ModeContext", name: str) -> None:
         super().__init__(v, name)
-        self.allows_arming = v.personality.name != "ardupilot"  # ArduPilot: "Mode not armable"
+        self.allows_arming = v.personality.arm_in_auto  # ArduPilot: "Mode not armable"
 
-    def enter(self) -> str | None:
+    def init(self) -> str | None:
         v = self.v
         first = v.personality.mission_first_seq
         if len(v.store.items()) <= first:
             return "no mission"
-        if v.personality.name == "ardupilot" and v.armed and v.landed:
+        if v.personality.auto_needs_takeoff_on_ground and v.armed and v.landed:
             nav = next((i for i in v.store.items()[first:] if i.command in NAV_COMMANDS), None)
             if nav is None or nav.command != C.MAV_CMD_NAV_TAKEOFF:
                 return "Auto: Missing Takeoff Cmd"
@@ -305,7 +378,7 @@ class AutoMode(Mode):
         self.paused: Hold | None = None
         self.version = v.store.version
         self.complete = False
-        if not v.landed or v.personality.name == "px4":
+        if not v.landed or v.personality.auto_starts_when_armed:
             self.start_mission()
         return None
 
@@ -322,6 +395,12 @@ class AutoMode(Mode):
         self.complete = False
         self.jumps_left: dict[int, int] = {}
         self._begin(seq)
+
+    def jump_to(self, seq: int) -> None:
+        """DO_SET_MISSION_CURRENT while flying: start item ``seq`` now."""
+        if self.running:
+            self.preloaded = None
+            self._begin(seq)
 
     # -- item sequencing ---------------------------------------------------------------------------
     def _begin(self, seq: int) -> None:
@@ -344,7 +423,8 @@ class AutoMode(Mode):
                     return
                 self.item_start_s = v.now()
                 self.reached_sent = False
-                getattr(self, f"_start_{_short(item.command)}", self._start_waypoint)(item)
+                start, _ = self.COMMANDS.get(item.command, _WAYPOINT)
+                start(self, item)
                 return
             self._do_command(item)
             if v.personality.reached_for_all_items:
@@ -367,9 +447,8 @@ class AutoMode(Mode):
         self.item = None
         self.running = False
         self.complete = True
-        v.statustext(C.MAV_SEVERITY_INFO, "Mission complete" if v.personality.name == "ardupilot"
-                     else "Mission finished, loitering")
-        if v.personality.name == "px4" and not v.landed:
+        v.statustext(C.MAV_SEVERITY_INFO, v.personality.mission_complete_text)
+        if v.personality.hold_after_mission and not v.landed:
             v.set_mode(v.personality.mode_names["hold"])
             return
         self.piece = Hold(v)
@@ -380,14 +459,14 @@ class AutoMode(Mode):
             self.v.mission_item_reached(seq)
         self._begin(seq + 1)
 
-    def tick(self, dt: float) -> Setpoint:
+    def run(self, dt: float) -> Setpoint:
         v = self.v
         if v.store.version != self.version:
             self.version = v.store.version
             if self.running:
                 self.preloaded = None
                 self._begin(min(v.store.current_seq, len(v.store.items())))
-        if not self.running and v.armed and not self.complete and v.personality.name == "px4":
+        if not self.running and v.armed and not self.complete and v.personality.auto_starts_when_armed:
             self.start_mission()
         if self.running and v.armed and self.item is not None and v.store.current_seq != self.item.seq:
             self.preloaded = None  # MISSION_SET_CURRENT from a ground station: go there now
@@ -395,8 +474,8 @@ class AutoMode(Mode):
         if self.paused is not None:
             return self.paused.tick(v, dt)
         if self.running and self.item is not None:
-            verify = getattr(self, f"_verify_{_short(self.item.command)}", self._verify_waypoint)
-            if verify(self.item):
+            _, verify = self.COMMANDS.get(self.item.command, _WAYPOINT)
+            if verify(self, self.item):
                 self._advance(report=not (self.item.command == C.MAV_CMD_NAV_LAND
                                           and not v.personality.reached_for_final_land))
         return self.piece.tick(v, dt)
@@ -519,24 +598,29 @@ class AutoMode(Mode):
 
     # -- NAV_RETURN_TO_LAUNCH ---------------------------------------------------------------------
     def _start_return_to_launch(self, item) -> None:
-        self.piece = ReturnToLaunch(self.v)
+        self.piece = ReturnToLaunch(self.v, self.v.personality)
 
     def _verify_return_to_launch(self, item) -> bool:
         return not self.v.armed and self.v.landed
 
-    # -- NAV_LOITER_UNLIM / NAV_LOITER_TIME ------------------------------------------------------------
-    _start_loiter_unlim = _start_waypoint
-    _start_loiter_time = _start_waypoint
+    # -- the start / verify pair of each NAV command (others fly as a waypoint to their point) --------
+    COMMANDS: dict[int, tuple[Callable, Callable]] = {}
+
+
+_WAYPOINT = (AutoMode._start_waypoint, AutoMode._verify_waypoint)
+AutoMode.COMMANDS = {
+    C.MAV_CMD_NAV_TAKEOFF: (AutoMode._start_takeoff, AutoMode._verify_takeoff),
+    C.MAV_CMD_NAV_WAYPOINT: _WAYPOINT,
+    C.MAV_CMD_NAV_LOITER_UNLIM: _WAYPOINT,  # _verify_hold never ends it
+    C.MAV_CMD_NAV_LOITER_TIME: _WAYPOINT,   # held param1 seconds once there
+    C.MAV_CMD_NAV_LAND: (AutoMode._start_land, AutoMode._verify_land),
+    C.MAV_CMD_NAV_RETURN_TO_LAUNCH: (AutoMode._start_return_to_launch, AutoMode._verify_return_to_launch),
+}
 
 
 def _num(value: float, default: float = 0.0) -> float:
     """A mission parameter, with NaN ("use the default") read as ``default``."""
     return value if math.isfinite(value) else default
-
-
-def _short(command: int) -> str:
-    name = C.enums["MAV_CMD"][command].name if command in C.enums["MAV_CMD"] else ""
-    return name.replace("MAV_CMD_NAV_", "").lower()
 
 
 def _distance(a: Vec3, b: Vec3) -> float:

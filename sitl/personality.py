@@ -1,16 +1,22 @@
 """What makes the vehicle look like ArduPilot Copter 4.7 or PX4 1.15 (SIH) on the wire.
 
 A personality is data (mode numbers, parameter table, default telemetry rates, texts, result
-codes) plus small functions that read the parameter table into the units the flight code uses
-(``FlightLimits``). The flight code itself is shared (modes.py); personalities differ only
-where the real autopilots differ, each difference named here.
+codes, which parameters drive the fence and the failsafes, the mission-protocol behaviour) plus
+small functions that read the parameter table into the units the flight code uses
+(``FlightLimits``, the battery level). The flight code itself is shared (vehicle.py, modes.py,
+commands.py, telemetry.py): it reads these fields and never asks which autopilot it is.
+Personalities differ only where the real autopilots differ, each difference named here.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import Callable, Mapping, Protocol
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from sitl import mission_protocol
+from sitl.mission_protocol import MissionBehaviour
 from sitl.params import INT8, INT16, INT32, REAL32, ParamSpec, ParamTable
 
 M = mavlink2
@@ -38,6 +44,89 @@ class FlightLimits:
     takeoff_alt_m: float
     preflight_disarm_s: float
     land_disarm_s: float
+
+
+# -- what the fence and the failsafes read -------------------------------------------------------
+TERMINATE = "TERMINATE"  # a failsafe action that is not a mode: disarm in the air
+
+
+@dataclass(frozen=True)
+class FenceRules:
+    """Which parameters configure the geofence, and what a breach does.
+
+    ArduPilot (AC_Fence): FENCE_ENABLE switches it, FENCE_TYPE's bits choose the parts (1 maximum
+    altitude, 2 circle around home, 4 polygons), FENCE_ACTION the response. PX4 (Geofence): no
+    switch and no type mask: a part exists once its parameter is set (GF_MAX_VER_DIST,
+    GF_MAX_HOR_DIST > 0) or fence items are stored, and GF_ACTION 0 disables it all."""
+
+    enable_param: str | None            # None: enabled by the action and a defined fence
+    type_param: str | None              # None: a part exists when its parameter is > 0
+    alt_max_param: str
+    radius_param: str
+    action_param: str
+    actions: Mapping[int, str | None]   # action value -> mode name, TERMINATE or None
+    default_action: str | None          # for a value missing from ``actions``
+    breach_text: str                    # STATUSTEXT, ``{reason}`` filled in
+
+
+@dataclass(frozen=True)
+class GcsFailsafeRules:
+    """The ground-station-loss failsafe: its timeout and action parameters."""
+
+    action_param: str
+    timeout_param: str                  # seconds
+    actions: Mapping[int, str]          # action value -> mode name (missing: no failsafe)
+    text: str
+
+
+class BatteryReading(Protocol):
+    voltage_v: float
+    capacity_mah: float
+    consumed_mah: float
+    remaining_pct: float
+
+
+@dataclass(frozen=True)
+class BatteryLevelRule:
+    """What one battery level (low, critical) says and does."""
+
+    severity: int                       # MAV_SEVERITY of the STATUSTEXT
+    text: str                           # ``{level}``, ``{voltage_v}``, ``{consumed_mah}`` filled in
+    action_param: str | None            # None: a warning only
+    actions: Mapping[int, str]
+
+
+@dataclass(frozen=True)
+class BatteryRules:
+    """The battery model's size and its failsafe levels."""
+
+    cells: int                          # used when ``cells_param`` is None
+    cells_param: str | None
+    level_fn: Callable[[BatteryReading, ParamTable], str | None]  # "low", "critical" or None
+    persist_s: float                    # how long a level must hold before the failsafe runs
+    low: BatteryLevelRule
+    critical: BatteryLevelRule
+
+    def level(self, battery: BatteryReading, params: ParamTable) -> str | None:
+        return self.level_fn(battery, params)
+
+
+def ardupilot_battery_level(b: BatteryReading, p: ParamTable) -> str | None:
+    """AP_BattMonitor: BATT_LOW_VOLT / BATT_LOW_MAH, BATT_CRT_VOLT / BATT_CRT_MAH (0 = unused)."""
+    left_mah = b.capacity_mah - b.consumed_mah
+    low = (0 < b.voltage_v < p["BATT_LOW_VOLT"]) or (0 < p["BATT_LOW_MAH"] and left_mah < p["BATT_LOW_MAH"])
+    crit = (0 < b.voltage_v < p["BATT_CRT_VOLT"]) or (0 < p["BATT_CRT_MAH"] and left_mah < p["BATT_CRT_MAH"])
+    return "critical" if crit else "low" if low else None
+
+
+def px4_battery_level(b: BatteryReading, p: ParamTable) -> str | None:
+    """PX4 battery_status: the remaining fraction under BAT_CRIT_THR / BAT_LOW_THR."""
+    frac = b.remaining_pct / 100.0
+    return "critical" if frac < p["BAT_CRIT_THR"] else "low" if frac < p["BAT_LOW_THR"] else None
+
+
+def _frozen(mapping: dict) -> Mapping:
+    return MappingProxyType(dict(mapping))
 
 
 # -- ArduPilot Copter ---------------------------------------------------------------------------
@@ -232,29 +321,95 @@ _CAPS_COMMON = (M.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT | M.MAV_PROTOCOL_CAPABIL
                 | M.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | M.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
                 | M.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY)
 
+_MANUAL = M.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
+_GUIDED = M.MAV_MODE_FLAG_GUIDED_ENABLED
+_AUTO = M.MAV_MODE_FLAG_AUTO_ENABLED
+# HEARTBEAT base_mode flags per mode, beside CUSTOM_MODE_ENABLED, STABILIZE_ENABLED and armed.
+# ArduCopter (GCS_MAVLINK_Copter::base_mode): MANUAL_INPUT always, GUIDED in the modes that fly
+# to targets. PX4 (commander get_mavlink_mode_state): AUTO | GUIDED in AUTO.* and OFFBOARD,
+# MANUAL_INPUT in the rest.
+_AP_GUIDED_MODES = ("AUTO", "GUIDED", "RTL", "LAND", "SMART_RTL", "LOITER", "BRAKE")
+ARDUPILOT_MODE_FLAGS = {name: _MANUAL | (_GUIDED if name in _AP_GUIDED_MODES else 0)
+                        for name in ARDUPILOT_MODES}
+PX4_MODE_FLAGS = {name: (_AUTO | _GUIDED) if name.startswith("AUTO") or name == "OFFBOARD" else _MANUAL
+                  for name in PX4_MODES}
+
 
 @dataclass(frozen=True)
 class Personality:
+    """Everything the shared flight code reads to behave like one autopilot."""
+
     name: str
     autopilot: int                      # MAV_AUTOPILOT_*
     modes: dict[str, int]               # mode name -> custom_mode
+    mode_flags: dict[str, int]          # mode name -> HEARTBEAT base_mode flags (see above)
     initial_mode: str
     params: tuple[ParamSpec, ...]
+    sysid_param: str                    # the parameter that holds our system id
     bytewise_params: bool
     default_rates_hz: dict[str, float]  # message name -> rate on every link until changed
-    prearm_delay_s: float               # sim seconds after boot before the estimate is ready
-    prearm_texts: tuple[str, ...]
-    arm_refused_result: int
+    mission: MissionBehaviour           # the mission protocol and the storage model it uses
+    # -- identity (AUTOPILOT_VERSION) --
     capabilities: int
     flight_sw_version: int
+    flight_custom_version: bytes        # 8 bytes: the git hash of the build
+    vendor_id: int
+    product_id: int
+    # -- readiness and arming --
+    prearm_delay_s: float               # sim seconds after boot before the estimate is ready
+    gps_fix_within_s: float             # GPS fix at the latest this long after boot
+    position_ready_at_gps_fix: bool     # PX4: position valid with the fix; ArduPilot: with the EKF
+    prearm_texts: tuple[str, ...]
+    prearm_text_repeat_s: float | None  # ArduPilot repeats failing pre-arm checks every 30 s
+    prearm_check_in_present: bool       # SYS_STATUS: PX4 sets PREARM_CHECK only in health
+    home_set_text: str
+    arm_refused_result: int
+    armed_text: str | None
+    disarmed_text: str | None           # ``{reason}`` filled in (see disarm_reason_words)
+    disarm_reason_words: dict[str, str]
+    disarm_flying_text: str | None
+    # The result of a command refused in the present state (disarm in flight, takeoff disarmed,
+    # a message it cannot send): ArduPilot MAV_RESULT_FAILED, PX4 MAV_RESULT_DENIED.
+    refused_result: int
+    unknown_mode_result: int            # SET_MODE / DO_SET_MODE with a custom_mode it lacks
+    # After a landing is detected: PX4 disarms COM_DISARM_LAND later, also in a landing mode;
+    # ArduPilot disarms at once in a landing mode and after DISARM_DELAY otherwise.
+    disarm_delay_after_landing: bool
+    # -- commands --
+    set_mode_main_sub: bool             # DO_SET_MODE param2/param3 are PX4's main / sub mode
+    command_long_alt_amsl: bool         # COMMAND_LONG altitudes: PX4 AMSL, ArduPilot above home
+    mission_start_first_item: bool      # MISSION_START param1 picks the first item (PX4)
+    sends_protocol_version: bool        # REQUEST_MESSAGE(PROTOCOL_VERSION) answered
+    global_position_needs_fix: bool     # GLOBAL_POSITION_INT streamed only with a GPS fix
+    # NAV_TAKEOFF: PX4 switches to this mode (it climbs there); None: climb in the current mode if
+    # it is one of takeoff_modes (ArduCopter: GUIDED and the position-hold modes).
+    takeoff_mode: str | None
+    takeoff_modes: tuple[str, ...]
+    guided_modes: tuple[str, ...]       # modes DO_REPOSITION steers without a mode change
+    setpoint_modes: tuple[str, ...]     # modes SET_POSITION_TARGET_* steer (GUIDED / OFFBOARD)
+    reposition_changes_mode: bool       # PX4 switches to Hold for DO_REPOSITION; ArduPilot only
+                                        # with MAV_DO_REPOSITION_FLAGS_CHANGE_MODE
+    # -- missions (AUTO) --
     mission_first_seq: int              # ArduPilot: 1 (seq 0 is home); PX4: 0
     reached_for_final_land: bool        # PX4 reports the land item reached, ArduPilot disarms
     reached_for_all_items: bool         # PX4 reports DO_* items reached too
+    reached_text: str | None            # ArduPilot: "Reached command #{seq}" beside the message
     reset_current_after_disarm: bool    # ArduPilot: current item back to 1 after disarm
-    mode_after_mission_land: str | None  # None = stay in the mission mode
-    guided_modes: tuple[str, ...]       # modes DO_REPOSITION steers without a mode change
-    takeoff_modes: tuple[str, ...]      # NAV_TAKEOFF accepted in these (others: mode switch)
-    limits_fn: object = field(repr=False, default=None)
+    arm_in_auto: bool                   # ArduCopter ModeAuto::allows_arming: no (AUTO_OPTIONS 0)
+    auto_needs_takeoff_on_ground: bool  # ArduCopter: "Auto: Missing Takeoff Cmd" when armed on ground
+    auto_starts_when_armed: bool        # PX4 flies the mission once armed in AUTO.MISSION
+    mission_complete_text: str
+    hold_after_mission: bool            # PX4 switches to AUTO.LOITER at the end in the air
+    # -- RTL --
+    # PX4 descends to RTL_DESCEND_ALT only from above it, then lands; ArduPilot descends to
+    # RTL_ALT_FINAL when it is > 0 and holds there.
+    rtl_descend_only_from_above: bool
+    rtl_land_after_descent: bool
+    # -- fence and failsafes --
+    fence: FenceRules
+    gcs_failsafe: GcsFailsafeRules
+    battery: BatteryRules
+    limits_fn: Callable[[ParamTable], FlightLimits] = field(repr=False, default=None)
     mode_names: dict[str, str] = field(default_factory=dict)  # role -> mode name
 
     def limits(self, params: ParamTable) -> FlightLimits:
@@ -271,23 +426,74 @@ ARDUPILOT = Personality(
     name="ardupilot",
     autopilot=M.MAV_AUTOPILOT_ARDUPILOTMEGA,
     modes=ARDUPILOT_MODES,
+    mode_flags=ARDUPILOT_MODE_FLAGS,
     initial_mode="STABILIZE",
     params=_AP_PARAMS,
+    sysid_param="SYSID_THISMAV",
     bytewise_params=False,
     default_rates_hz={"HEARTBEAT": 1.0, "HOME_POSITION": 0.2, "TIMESYNC": 0.1},
-    prearm_delay_s=8.0,
-    prearm_texts=("PreArm: AHRS: waiting for home", "PreArm: Need Position Estimate"),
-    arm_refused_result=M.MAV_RESULT_FAILED,
+    mission=mission_protocol.ARDUPILOT,
     capabilities=_CAPS_COMMON | M.MAV_PROTOCOL_CAPABILITY_COMPASS_CALIBRATION | M.MAV_PROTOCOL_CAPABILITY_FTP
     | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST,
     flight_sw_version=(4 << 24) | (7 << 16) | (0 << 8) | M.FIRMWARE_VERSION_TYPE_DEV,
+    flight_custom_version=b"4a1b2c3d",
+    vendor_id=0x1209,
+    product_id=0x5740,
+    prearm_delay_s=8.0,
+    gps_fix_within_s=3.0,
+    position_ready_at_gps_fix=False,
+    prearm_texts=("PreArm: AHRS: waiting for home", "PreArm: Need Position Estimate"),
+    prearm_text_repeat_s=30.0,
+    prearm_check_in_present=True,
+    home_set_text="EKF3 IMU0 is using GPS",
+    arm_refused_result=M.MAV_RESULT_FAILED,
+    armed_text=None,
+    disarmed_text=None,
+    disarm_reason_words={},
+    disarm_flying_text="Disarm: vehicle is flying",
+    refused_result=M.MAV_RESULT_FAILED,
+    unknown_mode_result=M.MAV_RESULT_FAILED,
+    disarm_delay_after_landing=False,
+    set_mode_main_sub=False,
+    command_long_alt_amsl=False,
+    mission_start_first_item=False,
+    # GCS_Common.cpp handle_command_request_message: no ap_message for PROTOCOL_VERSION.
+    sends_protocol_version=False,
+    global_position_needs_fix=False,
+    takeoff_mode=None,
+    takeoff_modes=("GUIDED", "LOITER", "ALT_HOLD", "POSHOLD"),
+    guided_modes=("GUIDED",),
+    setpoint_modes=("GUIDED",),
+    reposition_changes_mode=False,
     mission_first_seq=1,
     reached_for_final_land=False,
     reached_for_all_items=False,
+    reached_text="Reached command #{seq}",
     reset_current_after_disarm=True,
-    mode_after_mission_land=None,
-    guided_modes=("GUIDED",),
-    takeoff_modes=("GUIDED", "LOITER", "ALT_HOLD", "POSHOLD"),
+    arm_in_auto=False,
+    auto_needs_takeoff_on_ground=True,
+    auto_starts_when_armed=False,
+    mission_complete_text="Mission complete",
+    hold_after_mission=False,
+    rtl_descend_only_from_above=False,
+    rtl_land_after_descent=False,
+    fence=FenceRules(
+        enable_param="FENCE_ENABLE", type_param="FENCE_TYPE", alt_max_param="FENCE_ALT_MAX",
+        radius_param="FENCE_RADIUS", action_param="FENCE_ACTION",
+        actions=_frozen({0: None, 1: "RTL", 2: "LAND", 3: "RTL", 4: "BRAKE", 5: "RTL"}),
+        default_action="RTL", breach_text="Fence Breached: {reason}"),
+    gcs_failsafe=GcsFailsafeRules(
+        action_param="FS_GCS_ENABLE", timeout_param="FS_GCS_TIMEOUT",
+        actions=_frozen({1: "RTL", 2: "RTL", 3: "RTL", 4: "RTL", 5: "LAND"}), text="GCS Failsafe"),
+    battery=BatteryRules(
+        cells=3, cells_param=None, level_fn=ardupilot_battery_level, persist_s=10.0,
+        low=BatteryLevelRule(M.MAV_SEVERITY_CRITICAL,
+                             "Battery 1 is {level} {voltage_v:.2f}V used {consumed_mah:.0f} mAh",
+                             "BATT_FS_LOW_ACT", _frozen({1: "LAND", 2: "RTL", 3: "RTL", 4: "LAND", 5: TERMINATE})),
+        critical=BatteryLevelRule(M.MAV_SEVERITY_CRITICAL,
+                                  "Battery 1 is {level} {voltage_v:.2f}V used {consumed_mah:.0f} mAh",
+                                  "BATT_FS_CRT_ACT",
+                                  _frozen({1: "LAND", 2: "RTL", 3: "RTL", 4: "LAND", 5: TERMINATE}))),
     limits_fn=ardupilot_limits,
     mode_names={"auto": "AUTO", "guided": "GUIDED", "hold": "LOITER", "brake": "BRAKE",
                 "rtl": "RTL", "land": "LAND", "takeoff": "GUIDED"},
@@ -297,26 +503,74 @@ PX4 = Personality(
     name="px4",
     autopilot=M.MAV_AUTOPILOT_PX4,
     modes=PX4_MODES,
+    mode_flags=PX4_MODE_FLAGS,
     initial_mode="AUTO.LOITER",
     params=_PX4_PARAMS,
+    sysid_param="MAV_SYS_ID",
     bytewise_params=True,
     default_rates_hz={"HEARTBEAT": 1.0, "SYS_STATUS": 1.0, "EXTENDED_SYS_STATE": 1.0,
                       "ALTITUDE": 1.0, "GPS_RAW_INT": 5.0, "VFR_HUD": 4.0,
                       "LOCAL_POSITION_NED": 30.0, "GLOBAL_POSITION_INT": 5.0, "ATTITUDE": 20.0,
                       "MISSION_CURRENT": 1.0, "HOME_POSITION": 0.5, "BATTERY_STATUS": 0.5},
-    prearm_delay_s=38.0,
-    prearm_texts=("Preflight Fail: vertical velocity unstable",),
-    arm_refused_result=M.MAV_RESULT_TEMPORARILY_REJECTED,
+    mission=mission_protocol.PX4,
     capabilities=_CAPS_COMMON | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
     | M.MAV_PROTOCOL_CAPABILITY_FTP,
     flight_sw_version=(1 << 24) | (15 << 16) | (0 << 8) | M.FIRMWARE_VERSION_TYPE_OFFICIAL,
+    flight_custom_version=b"1f2e3d4c",
+    vendor_id=0x26AC,
+    product_id=0x0011,
+    prearm_delay_s=38.0,
+    gps_fix_within_s=5.0,
+    position_ready_at_gps_fix=True,
+    prearm_texts=("Preflight Fail: vertical velocity unstable",),
+    prearm_text_repeat_s=None,
+    prearm_check_in_present=False,
+    home_set_text="home set",
+    arm_refused_result=M.MAV_RESULT_TEMPORARILY_REJECTED,
+    armed_text="Armed by external command",
+    disarmed_text="Disarmed by {reason}",
+    disarm_reason_words={"preflight": "auto preflight disarming"},
+    disarm_flying_text=None,
+    refused_result=M.MAV_RESULT_DENIED,
+    unknown_mode_result=M.MAV_RESULT_UNSUPPORTED,
+    disarm_delay_after_landing=True,
+    set_mode_main_sub=True,
+    command_long_alt_amsl=True,
+    mission_start_first_item=True,
+    # streams/PROTOCOL_VERSION.hpp; MAVSDK and QGroundControl ask for it.
+    sends_protocol_version=True,
+    global_position_needs_fix=True,
+    takeoff_mode="AUTO.TAKEOFF",
+    takeoff_modes=tuple(PX4_MODES),
+    guided_modes=("OFFBOARD", "AUTO.LOITER"),
+    setpoint_modes=("OFFBOARD",),
+    reposition_changes_mode=True,
     mission_first_seq=0,
     reached_for_final_land=True,
     reached_for_all_items=True,
+    reached_text=None,
     reset_current_after_disarm=False,
-    mode_after_mission_land=None,
-    guided_modes=("OFFBOARD", "AUTO.LOITER"),
-    takeoff_modes=tuple(PX4_MODES),
+    arm_in_auto=True,
+    auto_needs_takeoff_on_ground=False,
+    auto_starts_when_armed=True,
+    mission_complete_text="Mission finished, loitering",
+    hold_after_mission=True,
+    rtl_descend_only_from_above=True,
+    rtl_land_after_descent=True,
+    fence=FenceRules(
+        enable_param=None, type_param=None, alt_max_param="GF_MAX_VER_DIST",
+        radius_param="GF_MAX_HOR_DIST", action_param="GF_ACTION",
+        actions=_frozen({0: None, 1: None, 2: "AUTO.LOITER", 3: "AUTO.RTL", 4: TERMINATE, 5: "AUTO.LAND"}),
+        default_action=None, breach_text="Geofence violation: {reason}"),
+    gcs_failsafe=GcsFailsafeRules(
+        action_param="NAV_DLL_ACT", timeout_param="COM_DL_LOSS_T",
+        actions=_frozen({1: "AUTO.LOITER", 2: "AUTO.RTL", 3: "AUTO.LAND", 5: "AUTO.LOITER"}),
+        text="Connection to ground station lost"),
+    battery=BatteryRules(
+        cells=4, cells_param="BAT1_N_CELLS", level_fn=px4_battery_level, persist_s=0.0,
+        low=BatteryLevelRule(M.MAV_SEVERITY_WARNING, "Low battery level! Return advised", None, _frozen({})),
+        critical=BatteryLevelRule(M.MAV_SEVERITY_CRITICAL, "Critical battery level! Landing advised",
+                                  "COM_LOW_BAT_ACT", _frozen({2: "AUTO.LAND", 3: "AUTO.RTL"}))),
     limits_fn=px4_limits,
     mode_names={"auto": "AUTO.MISSION", "guided": "AUTO.LOITER", "hold": "AUTO.LOITER",
                 "brake": "AUTO.LOITER", "rtl": "AUTO.RTL", "land": "AUTO.LAND",

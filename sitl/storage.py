@@ -6,7 +6,7 @@ record. The emulator does the same, so that a client that assumes otherwise fail
 on the real vehicle, and the vehicle flies what the record says (ArduPilot Copter has no per-
 waypoint acceptance radius: it flies WPNAV_RADIUS).
 
-    store(personality, item) -> (MAV_MISSION_RESULT, reason, stored item)
+    store(model, item) -> (MAV_MISSION_RESULT, reason, stored item)      (model: "ardupilot", "px4")
 
 ArduPilot 4.5.7 (libraries/AP_Mission/AP_Mission.cpp): ``sanity_check_params`` refuses NaN except
 in param4 of NAV_WAYPOINT / NAV_LAND / NAV_TAKEOFF and infinity everywhere (INVALID_PARAMn);
@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from typing import Callable
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
@@ -206,22 +207,36 @@ def _px4_store(item: MissionItem) -> tuple[int, str, MissionItem]:
     return ACCEPTED, "", replace(item, param1=params[0], param2=params[1], param3=params[2], param4=params[3])
 
 
-_STORES = {"ardupilot": _ardupilot_store, "px4": _px4_store}
+def _ardupilot_rally(item: MissionItem) -> MissionItem:
+    """RallyLocation: lat, lng, int16 metres of altitude, its frame."""
+    return replace(item, autocontinue=0, param1=0.0, param2=0.0, param3=0.0, param4=0.0,
+                   z=float(math.trunc(item.z)) if math.isfinite(item.z) else item.z)
 
 
-def store(personality: str, item: MissionItem) -> tuple[int, str, MissionItem]:
-    """The record ``personality`` keeps of a MISSION item, or the result it refuses it with.
+@dataclass(frozen=True)
+class StorageModel:
+    """One autopilot's records: how a MISSION item is kept (or refused), and a rally point."""
+
+    mission: Callable[[MissionItem], tuple[int, str, MissionItem]]
+    rally: Callable[[MissionItem], MissionItem] | None = None  # None: kept as sent
+
+
+MODELS = {"ardupilot": StorageModel(_ardupilot_store, _ardupilot_rally), "px4": StorageModel(_px4_store)}
+
+
+def store(model_name: str | None, item: MissionItem) -> tuple[int, str, MissionItem]:
+    """The record the autopilot ``model_name`` keeps of an item, or the result it refuses it with.
 
     Fence items lose their autocontinue; ArduPilot keeps of a rally point only its position, in
-    whole metres of altitude. Personalities without a model keep items as sent."""
-    model = _STORES.get(personality)
-    if model is not None and item.mission_type == FENCE:
+    whole metres of altitude. A name without a model (None) keeps items as sent."""
+    model = MODELS.get(model_name)
+    if model is None:
+        return ACCEPTED, "", item
+    if item.mission_type == FENCE:
         # Neither AC_PolyFenceItem nor PX4's mission_fence_point_s has an autocontinue.
         return ACCEPTED, "", replace(item, autocontinue=0)
-    if personality == "ardupilot" and item.mission_type == RALLY:
-        # RallyLocation: lat, lng, int16 metres of altitude, its frame.
-        return ACCEPTED, "", replace(item, autocontinue=0, param1=0.0, param2=0.0, param3=0.0, param4=0.0,
-                                     z=float(math.trunc(item.z)) if math.isfinite(item.z) else item.z)
-    if item.mission_type != MISSION or model is None:
+    if item.mission_type == RALLY:
+        return ACCEPTED, "", item if model.rally is None else model.rally(item)
+    if item.mission_type != MISSION:
         return ACCEPTED, "", item
-    return model(item)
+    return model.mission(item)

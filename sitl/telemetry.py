@@ -40,16 +40,16 @@ def heartbeat(v: "Vehicle"):
 
 def sys_status(v: "Vehicle"):
     present = enabled = _SENSORS_BASE
-    if v.fence_enabled():
+    if v.failsafes.fence_enabled():
         present |= M.MAV_SYS_STATUS_GEOFENCE
         enabled |= M.MAV_SYS_STATUS_GEOFENCE
     health = present if v.position_ready else present & ~_NEEDS_ESTIMATE
-    if v.fence_breach is not None:
+    if v.failsafes.fence_breach is not None:
         health &= ~M.MAV_SYS_STATUS_GEOFENCE
     if v.prearm_ok():
         # PX4 sets PREARM_CHECK only in health; ArduPilot in present, enabled and health.
         health |= M.MAV_SYS_STATUS_PREARM_CHECK
-        if v.personality.name == "ardupilot":
+        if v.personality.prearm_check_in_present:
             present |= M.MAV_SYS_STATUS_PREARM_CHECK
             enabled |= M.MAV_SYS_STATUS_PREARM_CHECK
     b = v.battery
@@ -73,7 +73,7 @@ def gps_raw_int(v: "Vehicle"):
 
 
 def global_position_int(v: "Vehicle"):
-    if v.personality.name == "px4" and not v.gps_fix:
+    if v.personality.global_position_needs_fix and not v.gps_fix:
         return None  # PX4 streams it once its position is valid
     lat, lon, alt = v.reported_geodetic()
     s = v.state
@@ -123,7 +123,7 @@ def battery_status(v: "Vehicle"):
     b = v.battery
     cells = [int(b.voltage_v / b.cells * 1000)] * b.cells + [65535] * (10 - b.cells)
     charge = {None: M.MAV_BATTERY_CHARGE_STATE_OK, "low": M.MAV_BATTERY_CHARGE_STATE_LOW,
-              "critical": M.MAV_BATTERY_CHARGE_STATE_CRITICAL}[v.battery_failsafe]
+              "critical": M.MAV_BATTERY_CHARGE_STATE_CRITICAL}[v.failsafes.battery]
     time_left_s = int(3.6 * (b.capacity_mah - b.consumed_mah) / b.current_a) if b.current_a > 0 else 0
     return M.MAVLink_battery_status_message(0, M.MAV_BATTERY_FUNCTION_ALL, M.MAV_BATTERY_TYPE_LIPO,
                                             32767, cells, min(int(b.current_a * 100), 32767),
@@ -147,9 +147,9 @@ def timesync(v: "Vehicle"):
 
 
 def fence_status(v: "Vehicle"):
-    if not v.fence_enabled():
+    if not v.failsafes.fence_enabled():
         return None
-    return v.fence_status_message()
+    return v.failsafes.fence_status_message()
 
 
 def ekf_status_report(v: "Vehicle"):

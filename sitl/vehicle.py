@@ -16,11 +16,12 @@ from typing import Callable
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from sitl import commands
-from sitl.fence import Fence
-from sitl.mission_protocol import BEHAVIOURS, MissionProtocol
-from sitl.mission_store import FENCE, MissionStore
-from sitl.modes import MODE_CLASSES, AutoMode, GuidedMode, HoldMode, Mode, TakeoffMode
+from sitl import commands, handlers
+from sitl.battery import Battery, flight_current_a
+from sitl.failsafes import Failsafes
+from sitl.mission_protocol import MissionProtocol
+from sitl.mission_store import MissionStore
+from sitl.modes import MODE_CLASSES, AutoMode, HoldMode, Mode, TakeoffMode
 from sitl.params import ParamTable
 from sitl.personality import FlightLimits, Personality
 from sitl.physics import Gains, State, geodetic_to_ned, ned_to_geodetic, transition
@@ -32,34 +33,6 @@ log = logging.getLogger(__name__)
 M = mavlink2
 
 Home = tuple[float, float, float]  # lat_deg, lon_deg, alt_m AMSL
-
-
-@dataclass
-class Battery:
-    """A simple drain model: current from the flight phase, voltage sagging with charge used."""
-
-    cells: int
-    capacity_mah: float
-    consumed_mah: float = 0.0
-    current_a: float = 0.0
-    v_full_cell: float = 4.2
-    v_empty_cell: float = 3.5
-
-    @property
-    def remaining_pct(self) -> float:
-        if self.capacity_mah <= 0:
-            return 100.0
-        return max(0.0, 100.0 * (1.0 - self.consumed_mah / self.capacity_mah))
-
-    @property
-    def voltage_v(self) -> float:
-        frac = self.remaining_pct / 100.0
-        cell = self.v_empty_cell + (self.v_full_cell - self.v_empty_cell) * frac
-        return max(self.cells * cell - 0.01 * self.current_a, 0.0)
-
-    def step(self, dt: float, current_a: float) -> None:
-        self.current_a = current_a
-        self.consumed_mah += current_a * dt / 3.6
 
 
 @dataclass(frozen=True)
@@ -90,20 +63,19 @@ class Vehicle:
         self.boot_unix_s = time.time()
         self.env = environment
         self.params = ParamTable(personality.params, bytewise=personality.bytewise_params)
-        id_param = "SYSID_THISMAV" if personality.name == "ardupilot" else "MAV_SYS_ID"
-        self.params.set(id_param, sysid)
+        self.params.set(personality.sysid_param, sysid)
         for name, value in (param_overrides or {}).items():
             if not self.params.set(name, value):
                 raise ValueError(f"parameter {name!r} unknown to the {personality.name} personality")
         self.telemetry = Telemetry(self)
-        self.store = MissionStore(BEHAVIOURS[personality.name].capacity)
-        behaviour = replace(BEHAVIOURS[personality.name], storage_ready_after_s=storage_ready_after_s)
+        self.store = MissionStore(personality.mission.capacity)
+        behaviour = replace(personality.mission, storage_ready_after_s=storage_ready_after_s)
         self.mission = MissionProtocol(self.store, behaviour, now=now,
                                        home=self._home_for_mission, send_all=self.send_all,
                                        sysid=sysid, compid=compid, mission_state=self._mission_state)
         delay = personality.prearm_delay_s if prearm_delay_s is None else prearm_delay_s
         self.ready_at_s = now() + max(delay, 0.0)
-        self.gps_at_s = now() + min(max(delay, 0.0), 3.0 if personality.name == "ardupilot" else 5.0)
+        self.gps_at_s = now() + min(max(delay, 0.0), personality.gps_fix_within_s)
         self.busy_after_change_s = busy_after_change_s
         self.gains = Gains()
         self.statustexts: list[tuple[float, int, str]] = []
@@ -132,21 +104,14 @@ class Vehicle:
         self.limits_version = 0
         self.busy_until_s = -1.0
         self.pending_takeoff_alt_m: float | None = None
-        self.fence_breach: str | None = None
-        self.fence_breach_count = 0
-        self.fence_breach_time_ms = 0
-        self._fence_key = None
-        self._fence = None
         self._mission_version = self.store.version
-        self.last_gcs_heartbeat_s: float | None = None
-        self.failsafe: str | None = None
-        self.battery_failsafe: str | None = None
-        self._battery_low_s = 0.0
-        cells = 3 if self.personality.name == "ardupilot" else int(self.params.get("BAT1_N_CELLS", 4))
+        self.failsafes = Failsafes(self)
+        rules = self.personality.battery
+        cells = rules.cells if rules.cells_param is None else int(self.params.get(rules.cells_param, rules.cells))
         cap = self.params.get("BATT_CAPACITY", 0) or self.params.get("BAT1_CAPACITY", 5000)
         self.battery = Battery(cells, cap)
         self.mode: Mode = HoldMode(self, self.personality.initial_mode)
-        self.mode.enter()
+        self.mode.init()
         self.mode_name = self.personality.initial_mode
 
     # -- clock and frames ---------------------------------------------------------------------------
@@ -234,41 +199,26 @@ class Vehicle:
 
     @property
     def position_ready(self) -> bool:
-        if self.personality.name == "px4":
+        if self.personality.position_ready_at_gps_fix:
             return self.gps_fix
         return self.now() >= self.ready_at_s
 
     def prearm_ok(self) -> bool:
         return self.now() >= self.ready_at_s and self.home_set
 
-    def fence_enabled(self) -> bool:
-        if self.personality.name == "ardupilot":
-            return self.params["FENCE_ENABLE"] >= 1
-        return self.params["GF_ACTION"] != 0 and (
-            bool(self.store.items(FENCE)) or self.params["GF_MAX_HOR_DIST"] > 0
-            or self.params["GF_MAX_VER_DIST"] > 0)
-
     # -- heartbeat fields -------------------------------------------------------------------------------
     def custom_mode(self) -> int:
         return self.personality.modes[self.mode_name]
 
     def base_mode(self) -> int:
-        flags = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | M.MAV_MODE_FLAG_STABILIZE_ENABLED
-        if self.personality.name == "ardupilot":
-            flags |= M.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
-            if self.mode_name in ("AUTO", "GUIDED", "RTL", "LAND", "SMART_RTL", "LOITER", "BRAKE"):
-                flags |= M.MAV_MODE_FLAG_GUIDED_ENABLED
-        else:
-            if self.mode_name.startswith("AUTO") or self.mode_name == "OFFBOARD":
-                flags |= M.MAV_MODE_FLAG_AUTO_ENABLED | M.MAV_MODE_FLAG_GUIDED_ENABLED
-            else:
-                flags |= M.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
+        flags = (M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | M.MAV_MODE_FLAG_STABILIZE_ENABLED
+                 | self.personality.mode_flags[self.mode_name])
         if self.armed:
             flags |= M.MAV_MODE_FLAG_SAFETY_ARMED
         return flags
 
     def system_status(self) -> int:
-        if self.failsafe is not None and self.armed:
+        if self.failsafes.gcs is not None and self.armed:
             return M.MAV_STATE_CRITICAL
         if self.armed:
             return M.MAV_STATE_ACTIVE
@@ -286,12 +236,10 @@ class Vehicle:
         return M.MAV_LANDED_STATE_IN_AIR
 
     def autopilot_version(self):
-        custom = (b"4a1b2c3d" if self.personality.name == "ardupilot" else b"1f2e3d4c")
+        p = self.personality
         return M.MAVLink_autopilot_version_message(
-            self.personality.capabilities, self.personality.flight_sw_version, 0, 0, 0,
-            list(custom), [0] * 8, [0] * 8, 0x1209 if self.personality.name == "ardupilot" else 0x26AC,
-            0x5740 if self.personality.name == "ardupilot" else 0x0011,
-            0x0123456789ABCDEF + self.sysid)
+            p.capabilities, p.flight_sw_version, 0, 0, 0, list(p.flight_custom_version), [0] * 8,
+            [0] * 8, p.vendor_id, p.product_id, 0x0123456789ABCDEF + self.sysid)
 
     def _home_for_mission(self):
         return self.home if self.home_set else None
@@ -325,8 +273,8 @@ class Vehicle:
     def mission_item_reached(self, seq: int) -> None:
         self.reached.append(seq)
         self.send_all(M.MAVLink_mission_item_reached_message(seq))
-        if self.personality.name == "ardupilot":
-            self.statustext(M.MAV_SEVERITY_INFO, f"Reached command #{seq}")
+        if self.personality.reached_text is not None:
+            self.statustext(M.MAV_SEVERITY_INFO, self.personality.reached_text.format(seq=seq))
 
     def set_mission_current(self, seq: int) -> None:
         if seq != self.store.current_seq and 0 <= seq < len(self.store.items()):
@@ -339,7 +287,7 @@ class Vehicle:
         try:
             if self.mission.handle(msg, link):
                 return
-            handler = _HANDLERS.get(msg.get_type())
+            handler = handlers.HANDLERS.get(msg.get_type())
             if handler is not None and self._for_us(msg):
                 handler(self, msg, link)
         except Exception:
@@ -350,87 +298,11 @@ class Vehicle:
         comp = getattr(msg, "target_component", 0)
         return target in (0, self.sysid) and comp in (0, self.compid)
 
-    def _on_heartbeat(self, msg, link) -> None:
-        if msg.type == M.MAV_TYPE_GCS:
-            self.last_gcs_heartbeat_s = self.now()
-            link.peer_sysid = msg.get_srcSystem()
-
-    def _on_command(self, msg, link) -> None:
-        cmd = commands.Command.from_message(msg, link)
-        result = commands.execute(self, cmd)
-        link.send(M.MAVLink_command_ack_message(cmd.command, result, 0, 0, cmd.src[0], cmd.src[1]))
+    def send_after_ack(self) -> None:
+        """Send what ``after_ack`` queued (the COMMAND_ACK has just gone out)."""
         pending, self._pending_after_ack = self._pending_after_ack, []
         for target_link, out in pending:
             target_link.send(out)
-
-    def _on_set_mode(self, msg, link) -> None:
-        if msg.base_mode & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
-            self.set_custom_mode(msg.custom_mode)
-
-    def _on_param_request_list(self, msg, link) -> None:
-        for name in self.params.names():
-            link.send(self.params.param_value_msg(name))
-
-    def _on_param_request_read(self, msg, link) -> None:
-        if msg.param_index >= 0:
-            name = self.params.name_at(msg.param_index)
-        else:
-            name = _param_name(msg.param_id)
-        if name is not None and name in self.params:
-            link.send(self.params.param_value_msg(name))
-
-    def _on_param_set(self, msg, link) -> None:
-        name = _param_name(msg.param_id)
-        if name not in self.params:
-            return  # both autopilots stay silent for an unknown name
-        value = self.params.decode(name, msg.param_value, msg.param_type)
-        self.params.set(name, value)
-        self.send_all(self.params.param_value_msg(name))
-
-    def _on_timesync(self, msg, link) -> None:
-        if msg.tc1 == 0:
-            link.send(M.MAVLink_timesync_message(int(self.now() * 1e9), msg.ts1))
-
-    def _on_request_data_stream(self, msg, link) -> None:
-        self.telemetry.request_data_stream(link, msg.req_stream_id, msg.req_message_rate,
-                                           bool(msg.start_stop))
-
-    def _accepts_setpoints(self) -> bool:
-        """SET_POSITION_TARGET_* steer the vehicle only in GUIDED (ArduPilot) / OFFBOARD (PX4)."""
-        return isinstance(self.mode, GuidedMode) and self.mode_name in ("GUIDED", "OFFBOARD")
-
-    def _on_position_target_global(self, msg, link) -> None:
-        if not self._accepts_setpoints():
-            return
-        mask = msg.type_mask
-        if not mask & M.POSITION_TARGET_TYPEMASK_X_IGNORE:
-            relative = msg.coordinate_frame in (M.MAV_FRAME_GLOBAL_RELATIVE_ALT,
-                                                M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
-            alt = msg.alt + self.home[2] if relative else msg.alt
-            if not all(math.isfinite(x) for x in (msg.lat_int, msg.lon_int, alt)):
-                return
-            n, e, d = geodetic_to_ned(msg.lat_int / 1e7, msg.lon_int / 1e7, alt, self.origin)
-            self.mode.goto((n, e, d))
-        elif not mask & M.POSITION_TARGET_TYPEMASK_VX_IGNORE:
-            self._velocity_setpoint(msg)
-
-    def _on_position_target_local(self, msg, link) -> None:
-        if not self._accepts_setpoints():
-            return
-        if msg.coordinate_frame != M.MAV_FRAME_LOCAL_NED:
-            return
-        mask = msg.type_mask
-        if not mask & M.POSITION_TARGET_TYPEMASK_X_IGNORE:
-            if all(math.isfinite(x) for x in (msg.x, msg.y, msg.z)):
-                self.mode.goto((msg.x, msg.y, msg.z))
-        elif not mask & M.POSITION_TARGET_TYPEMASK_VX_IGNORE:
-            self._velocity_setpoint(msg)
-
-    def _velocity_setpoint(self, msg) -> None:
-        """A SET_POSITION_TARGET_* velocity, held for 3 s unless repeated."""
-        vel = (msg.vx, msg.vy, msg.vz)
-        if all(math.isfinite(x) for x in vel) and not self.landed:
-            self.mode.velocity(vel, self.now() + 3.0)
 
     # -- actions (commands call these) ------------------------------------------------------------
     def arm(self, *, force: bool = False) -> int:
@@ -449,17 +321,17 @@ class Vehicle:
         self.armed = True
         self.armed_at_s = self.now()
         self.took_off_since_arm = False
-        if self.personality.name == "px4":
-            self.statustext(M.MAV_SEVERITY_INFO, "Armed by external command")
+        if self.personality.armed_text is not None:
+            self.statustext(M.MAV_SEVERITY_INFO, self.personality.armed_text)
         return commands.ACCEPTED
 
     def disarm_command(self, *, force: bool = False) -> int:
         if not self.armed:
             return commands.ACCEPTED
         if not self.landed and not force:
-            if self.personality.name == "ardupilot":
-                self.statustext(M.MAV_SEVERITY_CRITICAL, "Disarm: vehicle is flying")
-            return commands.FAILED if self.personality.name == "ardupilot" else commands.DENIED
+            if self.personality.disarm_flying_text is not None:
+                self.statustext(M.MAV_SEVERITY_CRITICAL, self.personality.disarm_flying_text)
+            return self.personality.refused_result
         self.disarm("command")
         return commands.ACCEPTED
 
@@ -469,9 +341,10 @@ class Vehicle:
         self.armed = False
         self.speed_override.clear()
         log.info("disarmed (%s)", reason)
-        if self.personality.name == "px4":
-            self.statustext(M.MAV_SEVERITY_INFO, "Disarmed by " + ("auto preflight disarming"
-                                                                  if reason == "preflight" else reason))
+        p = self.personality
+        if p.disarmed_text is not None:
+            self.statustext(M.MAV_SEVERITY_INFO,
+                            p.disarmed_text.format(reason=p.disarm_reason_words.get(reason, reason)))
         first = self.personality.mission_first_seq
         if self.personality.reset_current_after_disarm and len(self.store.items()) > first:
             self.set_mission_current(first)
@@ -479,7 +352,7 @@ class Vehicle:
     def set_custom_mode(self, custom_mode: int) -> int:
         name = self.personality.mode_name(custom_mode)
         if name is None:
-            return commands.UNSUPPORTED if self.personality.name == "px4" else commands.FAILED
+            return self.personality.unknown_mode_result
         return self.set_mode(name)
 
     def set_mode(self, name: str) -> int:
@@ -489,7 +362,7 @@ class Vehicle:
         if cls is None or name not in self.personality.modes:
             return commands.UNSUPPORTED
         mode = cls(self, name)
-        reason = mode.enter()
+        reason = mode.init()
         if reason is not None:
             self.statustext(M.MAV_SEVERITY_WARNING, f"Flight mode change failed: {reason}")
             return commands.FAILED
@@ -500,19 +373,20 @@ class Vehicle:
 
     def takeoff(self, alt_rel_m: float | None) -> int:
         if not self.armed:
-            return commands.FAILED if self.personality.name == "ardupilot" else commands.DENIED
+            return self.personality.refused_result
         if not self.landed:
             return commands.FAILED
         alt = alt_rel_m if alt_rel_m is not None else self.limits.takeoff_alt_m
         if alt <= 0:
             return commands.DENIED
-        if self.personality.name == "px4":
+        takeoff_mode = self.personality.takeoff_mode
+        if takeoff_mode is not None:
             self.pending_takeoff_alt_m = alt
-            if self.mode_name == "AUTO.TAKEOFF":
-                self.mode = TakeoffMode(self, "AUTO.TAKEOFF")
-                self.mode.enter()
+            if self.mode_name == takeoff_mode:  # again in the takeoff mode: start over
+                self.mode = TakeoffMode(self, takeoff_mode)
+                self.mode.init()
                 return commands.ACCEPTED
-            return self.set_mode("AUTO.TAKEOFF")
+            return self.set_mode(takeoff_mode)
         if self.mode_name not in self.personality.takeoff_modes or not isinstance(self.mode, HoldMode):
             return commands.FAILED
         self.mode.takeoff(alt)
@@ -530,18 +404,15 @@ class Vehicle:
     def jump_to_item(self, seq: int) -> bool:
         if not self.mission.set_current(seq):
             return False
-        if isinstance(self.mode, AutoMode) and self.mode.running:
-            self.mode.preloaded = None
-            self.mode._begin(seq)
+        if isinstance(self.mode, AutoMode):
+            self.mode.jump_to(seq)
         return True
 
     def reposition(self, lat, lon, alt_amsl, *, speed_m_s, change_mode: bool) -> int:
-        if self.personality.name == "px4":
-            if self.mode_name not in self.personality.guided_modes:
-                if self.set_mode("AUTO.LOITER") != commands.ACCEPTED:
-                    return commands.FAILED
-        elif self.mode_name != "GUIDED":
-            if not change_mode or self.set_mode("GUIDED") != commands.ACCEPTED:
+        p = self.personality
+        if self.mode_name not in p.guided_modes:
+            change_mode = change_mode or p.reposition_changes_mode
+            if not change_mode or self.set_mode(p.mode_names["guided"]) != commands.ACCEPTED:
                 return commands.FAILED
         if self.landed:
             return commands.FAILED
@@ -586,23 +457,23 @@ class Vehicle:
             self.busy_until_s = now + self.busy_after_change_s
         if not self.home_set and self.position_ready:
             self.set_home_here()
-            self.statustext(M.MAV_SEVERITY_INFO, "EKF3 IMU0 is using GPS" if self.personality.name ==
-                            "ardupilot" else "home set")
-        if (self.personality.name == "ardupilot" and not self.armed and not self.prearm_ok()
-                and now - self._prearm_text_s >= 30.0 and now >= 2.0):
-            self._prearm_text_s = now  # ArduPilot repeats failing pre-arm checks every 30 s
+            self.statustext(M.MAV_SEVERITY_INFO, self.personality.home_set_text)
+        repeat_s = self.personality.prearm_text_repeat_s
+        if (repeat_s is not None and not self.armed and not self.prearm_ok()
+                and now - self._prearm_text_s >= repeat_s and now >= 2.0):
+            self._prearm_text_s = now
             for text in self.personality.prearm_texts:
                 self.statustext(M.MAV_SEVERITY_CRITICAL, text)
-        sp = self.mode.tick(dt)
+        sp = self.mode.run(dt)
         if not self.armed:
             sp = replace(sp, thrust=False)
         self._step_physics(sp, dt)
         self._detect_landing(dt)
         self._auto_disarm()
-        self._check_fence()
-        self._check_failsafes()
-        self._drain_battery(dt)
-        self._check_battery(dt)
+        self.failsafes.check_fence()
+        self.failsafes.check_gcs()
+        self.battery.step(dt, flight_current_a(armed=self.armed, landed=self.landed, state=self.state))
+        self.failsafes.check_battery(self.battery, dt)
         s = self.state
         lat, lon, alt = self.geodetic()
         self.truth_track.append((self.now(), lat, lon, alt, s.n_m, s.e_m, s.d_m,
@@ -651,167 +522,13 @@ class Vehicle:
             return
         now = self.now()
         lim = self.limits
+        after_landing_s = lim.land_disarm_s if self.personality.disarm_delay_after_landing else None
         if getattr(self.mode, "landing", False) and self.took_off_since_arm:
-            if now - self.landed_at_s >= (lim.land_disarm_s if self.personality.name == "px4" else 0.0):
+            if now - self.landed_at_s >= (after_landing_s or 0.0):
                 self.disarm("landed")
             return
         since = max(self.armed_at_s, self.landed_at_s)
-        delay = lim.land_disarm_s if (self.took_off_since_arm and self.personality.name == "px4") \
+        delay = after_landing_s if (self.took_off_since_arm and after_landing_s is not None) \
             else lim.preflight_disarm_s
         if delay > 0 and now - since >= delay:
             self.disarm("preflight" if not self.took_off_since_arm else "landed")
-
-    # -- geofence ------------------------------------------------------------------------------------
-    def _fence_now(self):
-        key = (self.store.type_version(FENCE), self.params.version, self.home)
-        if key != self._fence_key:
-            self._fence_key = key
-            alt_max = None
-            if self.personality.name == "ardupilot" and int(self.params["FENCE_TYPE"]) & 1:
-                alt_max = self.params["FENCE_ALT_MAX"]
-            elif self.personality.name == "px4" and self.params["GF_MAX_VER_DIST"] > 0:
-                alt_max = self.params["GF_MAX_VER_DIST"]
-            use_items = self.personality.name == "px4" or int(self.params["FENCE_TYPE"]) & 4
-            self._fence = self.store.fence(alt_max_m=alt_max) if use_items else Fence.build(alt_max_m=alt_max)
-        return self._fence
-
-    def _home_circle_breach(self) -> str | None:
-        if self.personality.name == "ardupilot":
-            if not int(self.params["FENCE_TYPE"]) & 2:
-                return None
-            radius = self.params["FENCE_RADIUS"]
-        else:
-            radius = self.params["GF_MAX_HOR_DIST"]
-            if radius <= 0:
-                return None
-        home = self.home_ned
-        dist = math.hypot(self.state.n_m - home[0], self.state.e_m - home[1])
-        return f"{dist:.0f} m from home beyond circle {radius:.0f} m" if dist > radius else None
-
-    def _check_fence(self) -> None:
-        if not self.fence_enabled() or not self.armed or self.landed:
-            self.fence_breach = None
-            return
-        lat, lon, _ = self.geodetic()
-        reason = self._fence_now().breach(lat, lon, self.alt_rel_m) or self._home_circle_breach()
-        if reason is None:
-            self.fence_breach = None
-            return
-        if self.fence_breach is not None:
-            return  # still outside: the action already ran
-        self.fence_breach = reason
-        self.fence_breach_count += 1
-        self.fence_breach_time_ms = self.now_ms()
-        if self.personality.name == "ardupilot":
-            self.statustext(M.MAV_SEVERITY_CRITICAL, f"Fence Breached: {reason}"[:50])
-            action = int(self.params["FENCE_ACTION"])
-            target = {0: None, 1: "RTL", 2: "LAND", 3: "RTL", 4: "BRAKE", 5: "RTL"}.get(action, "RTL")
-        else:
-            self.statustext(M.MAV_SEVERITY_CRITICAL, f"Geofence violation: {reason}"[:50])
-            action = int(self.params["GF_ACTION"])
-            target = {0: None, 1: None, 2: "AUTO.LOITER", 3: "AUTO.RTL", 4: "TERMINATE",
-                      5: "AUTO.LAND"}.get(action)
-        self._failsafe_action(target)
-        self.send_all(self.fence_status_message())
-
-    def fence_status_message(self):
-        breach = self.fence_breach
-        kind = M.FENCE_BREACH_NONE
-        if breach is not None:
-            kind = M.FENCE_BREACH_MAXALT if breach.startswith("altitude") else M.FENCE_BREACH_BOUNDARY
-        return M.MAVLink_fence_status_message(int(breach is not None), self.fence_breach_count, kind,
-                                              self.fence_breach_time_ms, M.FENCE_MITIGATE_VEL_LIMIT
-                                              if breach else M.FENCE_MITIGATE_NONE)
-
-    # -- failsafes --------------------------------------------------------------------------------------
-    def _check_failsafes(self) -> None:
-        if not self.armed or self.landed:
-            self.failsafe = None
-            return
-        if self.failsafe is not None or self.last_gcs_heartbeat_s is None:
-            return
-        if self.personality.name == "ardupilot":
-            enable = int(self.params["FS_GCS_ENABLE"])
-            timeout = self.params["FS_GCS_TIMEOUT"]
-            action = {1: "RTL", 2: "RTL", 3: "RTL", 4: "RTL", 5: "LAND"}.get(enable)
-        else:
-            timeout = self.params["COM_DL_LOSS_T"]
-            action = {1: "AUTO.LOITER", 2: "AUTO.RTL", 3: "AUTO.LAND", 5: "AUTO.LOITER"}.get(
-                int(self.params["NAV_DLL_ACT"]))
-        if action is None or self.now() - self.last_gcs_heartbeat_s <= timeout:
-            return
-        self.failsafe = "gcs"
-        self.statustext(M.MAV_SEVERITY_CRITICAL, "GCS Failsafe" if self.personality.name == "ardupilot"
-                        else "Connection to ground station lost")
-        self._failsafe_action(action)
-
-    def _failsafe_action(self, target: str | None) -> None:
-        """Run a failsafe's action: a mode (LAND if that mode refuses), TERMINATE, or None."""
-        if target == "TERMINATE":
-            self.disarm("flight termination")
-        elif target is not None and self.set_mode(target) != commands.ACCEPTED:
-            self.set_mode(self.personality.mode_names["land"])
-
-    def _check_battery(self, dt: float) -> None:
-        """Low / critical battery: ArduPilot BATT_LOW_VOLT, BATT_LOW_MAH -> BATT_FS_LOW_ACT (and
-        CRT); PX4 BAT_LOW_THR (warning), BAT_CRIT_THR -> COM_LOW_BAT_ACT."""
-        b = self.battery
-        if self.personality.name == "ardupilot":
-            p = self.params
-            left_mah = b.capacity_mah - b.consumed_mah
-            low = (0 < b.voltage_v < p["BATT_LOW_VOLT"]) or (0 < p["BATT_LOW_MAH"] and left_mah < p["BATT_LOW_MAH"])
-            crit = (0 < b.voltage_v < p["BATT_CRT_VOLT"]) or (0 < p["BATT_CRT_MAH"] and left_mah < p["BATT_CRT_MAH"])
-            level = "critical" if crit else "low" if low else None
-            self._battery_low_s = self._battery_low_s + dt if level else 0.0
-            if level is None or self._battery_low_s < 10.0 or self.battery_failsafe in (level, "critical"):
-                return
-            self.battery_failsafe = level
-            self.statustext(M.MAV_SEVERITY_CRITICAL,
-                            f"Battery 1 is {level} {b.voltage_v:.2f}V used {b.consumed_mah:.0f} mAh")
-            action = int(p["BATT_FS_CRT_ACT" if crit else "BATT_FS_LOW_ACT"])
-            target = {1: "LAND", 2: "RTL", 3: "RTL", 4: "LAND", 5: "TERMINATE"}.get(action)
-        else:
-            frac = b.remaining_pct / 100.0
-            p = self.params
-            level = ("critical" if frac < p["BAT_CRIT_THR"] else "low" if frac < p["BAT_LOW_THR"]
-                     else None)
-            if level is None or self.battery_failsafe in (level, "critical"):
-                return
-            self.battery_failsafe = level
-            if level == "low":
-                self.statustext(M.MAV_SEVERITY_WARNING, "Low battery level! Return advised")
-                return
-            self.statustext(M.MAV_SEVERITY_CRITICAL, "Critical battery level! Landing advised")
-            target = {2: "AUTO.LAND", 3: "AUTO.RTL"}.get(int(p["COM_LOW_BAT_ACT"]))
-        if self.armed and not self.landed:
-            self._failsafe_action(target)
-
-    def _drain_battery(self, dt: float) -> None:
-        if not self.armed:
-            current = 0.3
-        elif self.landed:
-            current = 1.5
-        else:
-            current = 14.0 + 0.15 * self.state.ground_speed_m_s ** 2 + 3.0 * max(-self.state.vd_m_s, 0)
-        self.battery.step(dt, current)
-
-
-def _param_name(raw) -> str:
-    if isinstance(raw, bytes):
-        raw = raw.decode("ascii", "replace")
-    return str(raw).split("\x00", 1)[0]
-
-
-_HANDLERS: dict[str, Callable] = {
-    "HEARTBEAT": Vehicle._on_heartbeat,
-    "COMMAND_LONG": Vehicle._on_command,
-    "COMMAND_INT": Vehicle._on_command,
-    "SET_MODE": Vehicle._on_set_mode,
-    "PARAM_REQUEST_LIST": Vehicle._on_param_request_list,
-    "PARAM_REQUEST_READ": Vehicle._on_param_request_read,
-    "PARAM_SET": Vehicle._on_param_set,
-    "TIMESYNC": Vehicle._on_timesync,
-    "REQUEST_DATA_STREAM": Vehicle._on_request_data_stream,
-    "SET_POSITION_TARGET_GLOBAL_INT": Vehicle._on_position_target_global,
-    "SET_POSITION_TARGET_LOCAL_NED": Vehicle._on_position_target_local,
-}

@@ -153,7 +153,7 @@ def test_fence_breach_triggers_rtl_statustext_and_fence_status(gcs):
         emu.vehicle.params.set("RTL_DESCEND_ALT", 10.0)
     arm_and_takeoff(gcs, 10.0)
     goto(gcs, 100.0, 0.0, 10.0)
-    msgs = gcs.fly_until(lambda v: v.fence_breach is not None, 60)
+    msgs = gcs.fly_until(lambda v: v.failsafes.fence_breach is not None, 60)
     msgs += gcs.step(1.0)
     texts = [t.text for t in of_type(msgs, "STATUSTEXT")]
     assert any(t.startswith("Fence Breached" if ap else "Geofence violation") for t in texts)
@@ -205,7 +205,7 @@ def test_gcs_heartbeat_loss_triggers_the_failsafe(gcs):
             emu.vehicle.params.set("NAV_DLL_ACT", 2)
     gcs.conn.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
     arm_and_takeoff(gcs, 10.0)  # no more ground-station heartbeats from here on
-    gcs.fly_until(lambda v: v.failsafe is not None, 30)
+    gcs.fly_until(lambda v: v.failsafes.gcs is not None, 30)
     assert emu.vehicle.mode_name == ("RTL" if ap else "AUTO.RTL")
     gcs.step(0.5)
     texts = [m.text for m in of_type(gcs.log, "STATUSTEXT")]

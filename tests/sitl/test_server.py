@@ -190,7 +190,7 @@ def test_a_stalled_emulator_reads_queued_heartbeats_before_time_moves_and_does_n
     thread = threading.Thread(target=ground_station, daemon=True)
     thread.start()
     try:
-        assert emu.run_until(lambda v: v.last_gcs_heartbeat_s is not None and v.home is not None, 20.0)
+        assert emu.run_until(lambda v: v.failsafes.last_gcs_heartbeat_s is not None and v.home is not None, 20.0)
         with emu.lock:
             assert emu.vehicle.set_mode("GUIDED") == M.MAV_RESULT_ACCEPTED
         # (arming waits for the position estimate, a few vehicle seconds after boot)
@@ -205,7 +205,7 @@ def test_a_stalled_emulator_reads_queued_heartbeats_before_time_moves_and_does_n
             time.sleep(0.3)  # 6 s of vehicle time at speedup 20, with heartbeats flowing
             with emu.lock:
                 after = emu.clock.now()
-                assert emu.vehicle.failsafe is None, emu.vehicle.statustexts[-3:]
+                assert emu.vehicle.failsafes.gcs is None, emu.vehicle.statustexts[-3:]
                 assert not any("Failsafe" in text for _, _, text in emu.vehicle.statustexts)
             # The stall's 10 s were not made up: the clock fell behind the wall clock (no jump).
             assert after - before < 0.8 * speedup - 5.0

@@ -120,7 +120,7 @@ def test_unsigned_heartbeat_does_not_count_as_a_ground_station(signed_emulator):
     intruder.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
     intruder.mav.radio_status_send(200, 180, 100, 10, 12, 0, 0)  # allowed unsigned (3DR radios cannot sign)
     time.sleep(0.5)
-    assert emu.vehicle.last_gcs_heartbeat_s is None
+    assert emu.vehicle.failsafes.last_gcs_heartbeat_s is None
     stats = emu.signing.stats
     assert stats.rejected_ids.get(M.MAVLINK_MSG_ID_HEARTBEAT, 0) >= 1
     assert stats.unsigned_accepted >= 1
