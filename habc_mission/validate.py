@@ -26,15 +26,15 @@ Why these limits:
 from __future__ import annotations
 
 import argparse
-import ipaddress
 import json
 import math
 import os
-import re
 import tempfile
 from pathlib import Path
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+from mavwire.endpoints import is_host
 
 from .errors import InputError
 
@@ -202,20 +202,11 @@ class OneValueParser(argparse.ArgumentParser):
         return value
 
 
-_HOSTNAME = re.compile(r"^(?=.{1,253}$)[A-Za-z0-9]([A-Za-z0-9-]{0,61}[A-Za-z0-9])?"
-                       r"(\.[A-Za-z0-9]([A-Za-z0-9-]{0,61}[A-Za-z0-9])?)*\.?$")
-_DOTTED = re.compile(r"^[0-9.]+$")
-
-
 def host(text: str, where: str) -> str:
-    """A network host: an IPv4 or IPv6 address that can exist, or a host name (RFC 1123)."""
+    """A network host: an IPv4 or IPv6 address that can exist (in brackets too), or a host name
+    (RFC 1123) whose last label is not all digits (mavwire.is_host, which the emulator shares)."""
     candidate = text[1:-1] if text.startswith("[") and text.endswith("]") else text
-    try:
-        ipaddress.ip_address(candidate)
-        return text
-    except ValueError:
-        pass
-    if _DOTTED.match(candidate) or not _HOSTNAME.match(candidate):
+    if not is_host(candidate):
         raise _fail(where, "", f"host {text!r} is neither an IP address nor a host name")
     return text
 

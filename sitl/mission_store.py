@@ -9,16 +9,15 @@ from __future__ import annotations
 
 import math
 import threading
-from dataclasses import dataclass, replace as dataclass_replace
 from typing import Iterable, Mapping
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+# The item record and the mission types are the link's too (mavwire); the emulator's modules
+# import them from here.
+from mavwire.items import FENCE, MISSION, RALLY, MissionItem
 from sitl import fence as fence_module
 
-MISSION = mavlink2.MAV_MISSION_TYPE_MISSION
-FENCE = mavlink2.MAV_MISSION_TYPE_FENCE
-RALLY = mavlink2.MAV_MISSION_TYPE_RALLY
 MISSION_TYPES = (MISSION, FENCE, RALLY)
 
 # ArduPilot SITL reports 724 mission items; fence and rally are sized so that a 700-item plan fits.
@@ -69,36 +68,6 @@ SUPPORTED_COMMANDS = {
     FENCE: fence_module.FENCE_COMMANDS,
     RALLY: frozenset({_C.MAV_CMD_NAV_RALLY_POINT}),
 }
-
-
-@dataclass(frozen=True)
-class MissionItem:
-    """One stored item, as MISSION_ITEM_INT carries it: ``x``/``y`` in degE7 for global frames."""
-
-    seq: int
-    frame: int
-    command: int
-    current: int = 0
-    autocontinue: int = 1
-    param1: float = 0.0
-    param2: float = 0.0
-    param3: float = 0.0
-    param4: float = 0.0
-    x: int = 0
-    y: int = 0
-    z: float = 0.0
-    mission_type: int = MISSION
-
-    @property
-    def lat_deg(self) -> float:
-        return self.x / 1e7
-
-    @property
-    def lon_deg(self) -> float:
-        return self.y / 1e7
-
-    def with_seq(self, seq: int) -> "MissionItem":
-        return dataclass_replace(self, seq=seq)
 
 
 class StoreError(ValueError):

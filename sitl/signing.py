@@ -8,36 +8,24 @@ RADIO_STATUS and RADIO (from radios that cannot sign) are accepted unsigned; eve
 unsigned or wrongly signed, HEARTBEAT included, is dropped and counted.
 
 The key is 32 bytes; ``key_from_passphrase`` derives it as MAVProxy's ``signing setup`` does
-(SHA-256 of the passphrase), ``key_from_file`` reads the passphrase from a file's first line.
+(SHA-256 of the passphrase), ``key_from_file`` reads the passphrase from a file's first line
+(both from mavwire, the link derives its key with the same functions).
 """
 from __future__ import annotations
 
 import hashlib
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from mavwire.signing import KEY_BYTES, key_from_file, key_from_passphrase
+
+__all__ = ["SigningStats", "UNSIGNED_ALLOWED", "VehicleSigning", "key_from_file", "key_from_passphrase",
+           "signing_timestamp"]
+
 UNSIGNED_ALLOWED = frozenset({mavlink2.MAVLINK_MSG_ID_RADIO_STATUS, mavlink2.MAVLINK_MSG_ID_RADIO})
 EPOCH_2015_S = 1420070400  # signing timestamps count 10 us units from 2015-01-01
-
-
-def key_from_passphrase(passphrase: str) -> bytes:
-    return hashlib.sha256(passphrase.encode("utf-8")).digest()
-
-
-def key_from_file(path: str | Path) -> bytes:
-    """SHA-256 of the first line of ``path``; ValueError (one line) if unreadable or empty."""
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as error:
-        raise ValueError(f"signing key file {path}: {getattr(error, 'strerror', None) or error}") from None
-    lines = text.strip().splitlines()
-    passphrase = lines[0].strip() if lines else ""
-    if not passphrase:
-        raise ValueError(f"signing key file {path}: empty (it must hold a passphrase)")
-    return key_from_passphrase(passphrase)
 
 
 def signing_timestamp(unix_s: float | None = None) -> int:
@@ -61,8 +49,8 @@ class VehicleSigning:
     """Signing for every link of one emulator (``attach(link)`` from the transport's hook)."""
 
     def __init__(self, key: bytes, *, unsigned_allowed: frozenset[int] = UNSIGNED_ALLOWED) -> None:
-        if len(key) != 32:
-            raise ValueError(f"signing key must be 32 bytes, got {len(key)}")
+        if len(key) != KEY_BYTES:
+            raise ValueError(f"signing key must be {KEY_BYTES} bytes, got {len(key)}")
         self.key = key
         self.unsigned_allowed = unsigned_allowed
         self._links: list = []

@@ -7,68 +7,26 @@ except through the ``on_message`` callback handed to ``poll``.
 """
 from __future__ import annotations
 
-import ipaddress
 import logging
-import re
 import selectors
 import socket
-from dataclasses import dataclass
 from typing import Callable
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+from mavwire.endpoints import Endpoint, parse_connection
 
 log = logging.getLogger(__name__)
 
 MAX_PENDING_BYTES = 2_000_000  # a TCP client that stops reading loses telemetry, not the vehicle
 
 
-@dataclass(frozen=True)
-class Endpoint:
-    """A parsed connection string: kind is "tcp" (listen) or "udpout"."""
-
-    kind: str
-    host: str
-    port: int
-
-
-_HOSTNAME = re.compile(r"^(?=.{1,253}$)[A-Za-z0-9]([A-Za-z0-9-]{0,61}[A-Za-z0-9])?"
-                       r"(\.[A-Za-z0-9]([A-Za-z0-9-]{0,61}[A-Za-z0-9])?)*\.?$")
-
-
-def _is_host(host: str) -> bool:
-    """An IPv4 or IPv6 address that can exist, or a host name (RFC 1123) whose last label is not
-    all digits (RFC 3696 2: so 256.1.1.1 is a bad address, not a name)."""
-    try:
-        ipaddress.ip_address(host)
-        return True
-    except ValueError:
-        pass
-    return bool(_HOSTNAME.match(host)) and not host.rstrip(".").rsplit(".", 1)[-1].isdigit()
-
-
 def parse_endpoint(spec: str) -> Endpoint:
     """``tcp:HOST:PORT`` (listen; port 0: any free port) or ``udpout:HOST:PORT`` (port 1..65535);
     HOST is an IPv4 address, an IPv6 address in brackets (``tcp:[::1]:5760``) or a host name, empty
-    for 127.0.0.1. Raise ValueError naming the string."""
-    kind, _, rest = spec.partition(":")
-    if rest.startswith("["):
-        host, close, port_text = rest[1:].partition("]:")
-        parts_ok = bool(close) and ":" in host
-    else:
-        host, _, port_text = rest.partition(":")
-        parts_ok = rest.count(":") == 1
-    if not parts_ok or kind not in ("tcp", "tcpin", "udpout", "udp"):
-        raise ValueError(f"connection string {spec!r}: expected tcp:HOST:PORT or udpout:HOST:PORT")
-    kind = {"tcpin": "tcp", "udp": "udpout"}.get(kind, kind)
-    if not (port_text.isascii() and port_text.isdigit()):
-        raise ValueError(f"connection string {spec!r}: port {port_text!r} is not a number")
-    port = int(port_text)
-    lowest = 0 if kind == "tcp" else 1
-    if not lowest <= port <= 65535:
-        raise ValueError(f"connection string {spec!r}: port {port} out of range {lowest}..65535")
-    if host and not _is_host(host):
-        raise ValueError(f"connection string {spec!r}: host {host!r} is neither an IP address nor a host name")
-    return Endpoint(kind, host or "127.0.0.1", port)
+    for 127.0.0.1. ``tcpin`` reads as tcp, ``udp`` as udpout. Raise ValueError naming the string."""
+    return parse_connection(spec, kinds=("tcp", "udpout"), aliases={"tcpin": "tcp", "udp": "udpout"},
+                            lowest_port={"tcp": 0}, default_host="127.0.0.1")
 
 
 def _family(host: str) -> int:

@@ -19,16 +19,16 @@ from __future__ import annotations
 
 import collections
 import contextlib
-import hashlib
 import os
 import queue
-import re
 import struct
 import threading
 import time
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Iterable, Iterator
+
+from mavwire import endpoints, signing
+from mavwire.endpoints import Endpoint
 
 from .. import validate
 from ..errors import InputError, LinkError, LinkTimeout
@@ -70,66 +70,30 @@ MODE_ROLES = {
           "brake": "AUTO.LOITER", "rtl": "AUTO.RTL", "land": "AUTO.LAND"},
 }
 
-_NET = re.compile(r"^(udp|udpin|udpout|udpbcast|tcp|tcpin):([^:\s]+):(\d+)$")
-_SERIAL = re.compile(r"^((?:/dev/|COM)[^,\s]+)(?:,(\d+))?$")
-
-
-@dataclass(frozen=True)
-class Endpoint:
-    """A checked connection string: ``kind`` is the scheme or ``serial``."""
-
-    text: str
-    kind: str
-    host: str = ""
-    port: int = 0
-    device: str = ""
-    baud: int = 115200
-
-
 def parse_connection(conn_str: str) -> Endpoint:
     """Check a pymavlink connection string; InputError (one line) names what is wrong with it."""
     if not isinstance(conn_str, str):
         raise InputError(f"connection {validate.show(conn_str)}: expected a connection string such as tcp:127.0.0.1:5760")
-    text = conn_str.strip()
-    if "://" in text:
-        raise InputError(f"connection {conn_str!r}: use pymavlink form such as udpin:0.0.0.0:14550 "
-                         "or tcp:127.0.0.1:5760, not a URL")
-    match = _NET.match(text)
-    if match:
-        kind, host, port = match.group(1), match.group(2), int(match.group(3))
-        if not 0 < port < 65536:
-            raise InputError(f"connection {conn_str!r}: port {port} out of range 1..65535")
-        validate.host(host, f"connection {conn_str!r}")  # 256.1.1.1 cannot exist: say so now
-        return Endpoint(text=text, kind=kind, host=host, port=port)
-    match = _SERIAL.match(text)
-    if match:
-        baud = int(match.group(2)) if match.group(2) else 115200
-        if baud <= 0:
-            raise InputError(f"connection {conn_str!r}: baud rate must be positive")
-        return Endpoint(text=text, kind="serial", device=match.group(1), baud=baud)
-    raise InputError(f"connection {conn_str!r}: expected udp:HOST:PORT, udpin:HOST:PORT, "
-                     "udpout:HOST:PORT, tcp:HOST:PORT, tcpin:HOST:PORT or a serial device[,baud]")
+    try:
+        endpoint = endpoints.parse_connection(conn_str.strip())
+    except endpoints.ConnectionStringError as error:
+        raise InputError(str(error)) from None
+    if endpoint.ipv6:  # mavutil splits HOST:PORT at every colon
+        raise InputError(f"connection string {conn_str!r}: pymavlink cannot open an IPv6 address; "
+                         "use IPv4 or a host name")
+    return endpoint
 
 
-def signing_key_from_passphrase(passphrase: str) -> bytes:
-    """The 32-byte MAVLink 2 secret key as MAVProxy derives it: SHA-256 of the passphrase."""
-    return hashlib.sha256(passphrase.encode("utf-8")).digest()
+# The 32-byte MAVLink 2 secret key as MAVProxy derives it: SHA-256 of the passphrase.
+signing_key_from_passphrase = signing.key_from_passphrase
 
 
 def signing_key_from_file(path: str | Path) -> bytes:
     """Read a passphrase (first line, stripped) from ``path`` and derive the signing key."""
     try:
-        text = Path(path).read_text(encoding="utf-8")
-    except OSError as error:
-        raise InputError(f"signing key file {path}: {error.strerror or error}") from None
-    except UnicodeDecodeError:
-        raise InputError(f"signing key file {path}: not a text file (it must hold a passphrase)") from None
-    except ValueError:  # a NUL byte in the name
-        raise InputError(f"signing key file {path!r}: not a file name") from None
-    passphrase = text.strip().splitlines()[0].strip() if text.strip() else ""
-    if not passphrase:
-        raise InputError(f"signing key file {path}: empty (it must hold a passphrase)")
-    return signing_key_from_passphrase(passphrase)
+        return signing.key_from_file(path)
+    except ValueError as error:
+        raise InputError(str(error)) from None
 
 
 def encode_mode(autopilot: str, name: str) -> tuple[int, int, int]:
@@ -511,7 +475,7 @@ def connect(conn_str: str, *, timeout_s: float = 10.0, signing_key: bytes | None
     Raises InputError for a malformed string, LinkError if it cannot be opened, LinkTimeout
     ("no heartbeat from udp:... within 10 s") if no autopilot answers."""
     endpoint = parse_connection(conn_str)
-    if signing_key is not None and len(signing_key) != 32:
+    if signing_key is not None and len(signing_key) != signing.KEY_BYTES:
         raise InputError("signing key must be 32 bytes (use signing_key_from_file)")
     recorder = Tlog(tlog) if tlog is not None else None
     try:
