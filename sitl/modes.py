@@ -423,7 +423,7 @@ class AutoMode(Mode):
                     return
                 self.item_start_s = v.now()
                 self.reached_sent = False
-                start, _ = self.COMMANDS.get(item.command, _WAYPOINT)
+                start, _ = self.COMMANDS.get(item.command, self.WAYPOINT)
                 start(self, item)
                 return
             self._do_command(item)
@@ -474,7 +474,7 @@ class AutoMode(Mode):
         if self.paused is not None:
             return self.paused.tick(v, dt)
         if self.running and self.item is not None:
-            _, verify = self.COMMANDS.get(self.item.command, _WAYPOINT)
+            _, verify = self.COMMANDS.get(self.item.command, self.WAYPOINT)
             if verify(self, self.item):
                 self._advance(report=not (self.item.command == C.MAV_CMD_NAV_LAND
                                           and not v.personality.reached_for_final_land))
@@ -603,19 +603,16 @@ class AutoMode(Mode):
     def _verify_return_to_launch(self, item) -> bool:
         return not self.v.armed and self.v.landed
 
-    # -- the start / verify pair of each NAV command (others fly as a waypoint to their point) --------
-    COMMANDS: dict[int, tuple[Callable, Callable]] = {}
-
-
-_WAYPOINT = (AutoMode._start_waypoint, AutoMode._verify_waypoint)
-AutoMode.COMMANDS = {
-    C.MAV_CMD_NAV_TAKEOFF: (AutoMode._start_takeoff, AutoMode._verify_takeoff),
-    C.MAV_CMD_NAV_WAYPOINT: _WAYPOINT,
-    C.MAV_CMD_NAV_LOITER_UNLIM: _WAYPOINT,  # _verify_hold never ends it
-    C.MAV_CMD_NAV_LOITER_TIME: _WAYPOINT,   # held param1 seconds once there
-    C.MAV_CMD_NAV_LAND: (AutoMode._start_land, AutoMode._verify_land),
-    C.MAV_CMD_NAV_RETURN_TO_LAUNCH: (AutoMode._start_return_to_launch, AutoMode._verify_return_to_launch),
-}
+    # -- the start / verify pair of each NAV command; the others fly as a waypoint to their point ----
+    WAYPOINT: tuple[Callable, Callable] = (_start_waypoint, _verify_waypoint)
+    COMMANDS: dict[int, tuple[Callable, Callable]] = {
+        C.MAV_CMD_NAV_TAKEOFF: (_start_takeoff, _verify_takeoff),
+        C.MAV_CMD_NAV_WAYPOINT: WAYPOINT,
+        C.MAV_CMD_NAV_LOITER_UNLIM: WAYPOINT,  # _verify_hold never ends it
+        C.MAV_CMD_NAV_LOITER_TIME: WAYPOINT,   # held param1 seconds once there
+        C.MAV_CMD_NAV_LAND: (_start_land, _verify_land),
+        C.MAV_CMD_NAV_RETURN_TO_LAUNCH: (_start_return_to_launch, _verify_return_to_launch),
+    }
 
 
 def _num(value: float, default: float = 0.0) -> float:

@@ -54,7 +54,7 @@ TERMINATE = "TERMINATE"  # a failsafe action that is not a mode: disarm in the a
 class FenceRules:
     """Which parameters configure the geofence, and what a breach does.
 
-    ArduPilot (AC_Fence): FENCE_ENABLE switches it, FENCE_TYPE's bits choose the parts (1 maximum
+    ArduPilot (AC_Fence.h AC_FENCE_TYPE_*): FENCE_ENABLE switches it, FENCE_TYPE's bits choose the parts (1 maximum
     altitude, 2 circle around home, 4 polygons), FENCE_ACTION the response. PX4 (Geofence): no
     switch and no type mask: a part exists once its parameter is set (GF_MAX_VER_DIST,
     GF_MAX_HOR_DIST > 0) or fence items are stored, and GF_ACTION 0 disables it all."""
@@ -325,9 +325,10 @@ _MANUAL = M.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
 _GUIDED = M.MAV_MODE_FLAG_GUIDED_ENABLED
 _AUTO = M.MAV_MODE_FLAG_AUTO_ENABLED
 # HEARTBEAT base_mode flags per mode, beside CUSTOM_MODE_ENABLED, STABILIZE_ENABLED and armed.
-# ArduCopter (GCS_MAVLINK_Copter::base_mode): MANUAL_INPUT always, GUIDED in the modes that fly
-# to targets. PX4 (commander get_mavlink_mode_state): AUTO | GUIDED in AUTO.* and OFFBOARD,
-# MANUAL_INPUT in the rest.
+# ArduCopter 4.5.7 (GCS_Mavlink.cpp base_mode()): MANUAL_INPUT always, GUIDED in the modes that
+# fly to targets; its list has CIRCLE and POSHOLD and not LAND, this one is the emulator's as it
+# was. PX4 1.15 (mavlink streams/HEARTBEAT.hpp): AUTO | GUIDED under auto control (AUTO.*; here
+# OFFBOARD too), MANUAL_INPUT under manual control.
 _AP_GUIDED_MODES = ("AUTO", "GUIDED", "RTL", "LAND", "SMART_RTL", "LOITER", "BRAKE")
 ARDUPILOT_MODE_FLAGS = {name: _MANUAL | (_GUIDED if name in _AP_GUIDED_MODES else 0)
                         for name in ARDUPILOT_MODES}

@@ -1,9 +1,13 @@
 """The simulated vehicle: state, parameters, modes, mission, messages in and out.
 
-``Vehicle.handle(msg, link)`` processes one incoming message (never raises); ``Vehicle.tick(dt)``
+``Vehicle.handle(msg, link)`` processes one incoming message (never raises): the mission
+protocol's, the commands (sitl/commands.py) and the rest (sitl/handlers.py). ``Vehicle.tick(dt)``
 advances one simulated step: sensors, the current mode's setpoint, physics, land detection,
-auto-disarm, geofence, battery, and the ground-truth track. The server calls both from one
-thread and sends due telemetry after each tick.
+auto-disarm, the failsafes (sitl/failsafes.py), battery, and the ground-truth track. The server
+calls both from one thread and sends due telemetry after each tick.
+
+Where ArduPilot and PX4 differ the vehicle reads a field of its personality; modes see it only
+through ``sitl.modes.ModeContext``.
 """
 from __future__ import annotations
 
