@@ -391,7 +391,6 @@ class Personality:
     reposition_changes_mode: bool       # PX4 switches to Hold for DO_REPOSITION; ArduPilot only
                                         # with MAV_DO_REPOSITION_FLAGS_CHANGE_MODE
     # -- missions (AUTO) --
-    mission_first_seq: int              # ArduPilot: 1 (seq 0 is home); PX4: 0
     reached_for_final_land: bool        # PX4 reports the land item reached, ArduPilot disarms
     reached_for_all_items: bool         # PX4 reports DO_* items reached too
     reached_text: str | None            # ArduPilot: "Reached command #{seq}" beside the message
@@ -415,6 +414,11 @@ class Personality:
 
     def limits(self, params: ParamTable) -> FlightLimits:
         return self.limits_fn(params)
+
+    @property
+    def mission_first_seq(self) -> int:
+        """The first item AUTO flies: ArduPilot keeps home at seq 0, so 1; PX4 0."""
+        return 1 if self.mission.home_at_seq0 else 0
 
     def mode_name(self, custom_mode: int) -> str | None:
         for name, number in self.modes.items():
@@ -466,7 +470,6 @@ ARDUPILOT = Personality(
     guided_modes=("GUIDED",),
     setpoint_modes=("GUIDED",),
     reposition_changes_mode=False,
-    mission_first_seq=1,
     reached_for_final_land=False,
     reached_for_all_items=False,
     reached_text="Reached command #{seq}",
@@ -546,7 +549,6 @@ PX4 = Personality(
     guided_modes=("OFFBOARD", "AUTO.LOITER"),
     setpoint_modes=("OFFBOARD",),
     reposition_changes_mode=True,
-    mission_first_seq=0,
     reached_for_final_land=True,
     reached_for_all_items=True,
     reached_text=None,
