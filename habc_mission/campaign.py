@@ -91,12 +91,13 @@ class CaseResult:
     min_clearance_m: float = math.nan  # of the flown track, to the obstacles (not inflated)
     max_cross_track_m: float = math.nan
     duration_s: float = math.nan
+    legs_duration_s: float = math.nan  # vehicle seconds from leaving the start to reaching the goal
     planned: tuple[Point2, ...] = ()  # local metres, start first
     track: tuple[Point2, ...] = ()  # flown, local metres
     report: dict | None = None  # habc_mission.verify FlightReport.to_json()
 
     ROW = ("case", "planned_length_m", "flown_length_m", "min_clearance_m", "max_cross_track_m",
-           "duration_s", "passed", "verdict")
+           "duration_s", "legs_duration_s", "passed", "verdict")
 
     def row(self) -> dict:
         return {name: getattr(self, name) for name in self.ROW}
@@ -156,13 +157,13 @@ class CampaignReport:
                  + (f", emulator speed-up {self.settings.speedup:g}" if self.settings.connect is None else "")
                  + (", geofence uploaded" if self.settings.fence else "") + ".", "",
                  "| case | planned (m) | flown (m) | min clearance (m) | max cross-track (m) "
-                 "| duration (s) | result |",
-                 "|---|---:|---:|---:|---:|---:|---|"]
+                 "| duration (s) | start to goal (s) | result |",
+                 "|---|---:|---:|---:|---:|---:|---:|---|"]
         for r in self.results:
             result = "pass" if r.passed else f"FAIL: {r.verdict}"
             lines.append(f"| {r.case} | {_fmt(r.planned_length_m)} | {_fmt(r.flown_length_m)} | "
                          f"{_fmt(r.min_clearance_m)} | {_fmt(r.max_cross_track_m)} | "
-                         f"{_fmt(r.duration_s, 1)} | {result} |")
+                         f"{_fmt(r.duration_s, 1)} | {_fmt(r.legs_duration_s, 1)} | {result} |")
         if picture:
             lines += ["", f"![flown tracks]({picture})"]
         return "\n".join(lines) + "\n"
@@ -307,6 +308,7 @@ def _result(case_id: str, plan, flight, report) -> CaseResult:
         min_clearance_m=api.report_value(report, "min_clearance_m"),
         max_cross_track_m=api.report_value(report, "max_cross_track_m"),
         duration_s=float(flight.duration_s),
+        legs_duration_s=api.report_value(report, "legs_duration_s"),
         planned=tuple(tuple(map(float, p)) for p in plan.waypoints),
         track=tuple(zip(map(float, flight.x_m), map(float, flight.y_m))),
         report=report.to_json())

@@ -3,6 +3,7 @@
     Track(t_s, x_m, y_m, alt_m)                  local frame, metres, simulated or boot time
     Track.from_global_position_int(messages, origin) / Track.from_geodetic(...)
     verify_track(scenario, plan, track, *, margin_m=None, scale=1.0) -> FlightReport
+    legs_duration_s(track, waypoints, radius_m)  seconds from leaving the start to the goal
     require_clear(report)                         raises ClearanceViolation (exit 4)
 
 The track is taken as the polyline through its samples (shapely LineString), so a pass between
@@ -122,6 +123,9 @@ class FlightReport:
     planned_duration_s: float  # planned length at the cruise speed (no takeoff, holds, landing)
     flown_duration_s: float  # first to last track sample
     samples: int
+    # The waypoint legs: from leaving the start to reaching the goal (see legs_duration_s); nan
+    # if the track never came within the acceptance radius of the goal.
+    legs_duration_s: float = math.nan
     notes: list[str] = field(default_factory=list)
 
     def to_json(self) -> dict:
@@ -148,7 +152,8 @@ class FlightReport:
                      + ", ".join(f"{k} {v:.3f} m" for k, v in self.clearance_by_obstacle_m.items()))
         lines.append(f"  max cross-track deviation {self.max_cross_track_m:.3f} m")
         lines.append(f"  length planned {self.planned_length_m:.2f} m, flown {self.flown_length_m:.2f} m; "
-                     f"duration planned {self.planned_duration_s:.1f} s, flown {self.flown_duration_s:.1f} s")
+                     f"duration planned {self.planned_duration_s:.1f} s, flown {self.flown_duration_s:.1f} s "
+                     f"({self.legs_duration_s:.1f} s from the start to the goal)")
         lines.extend(f"  note: {n}" for n in self.notes)
         return "\n".join(lines)
 
@@ -200,7 +205,26 @@ def verify_track(scenario: Scenario, plan: Plan, track: Track, *, margin_m: floa
         planned_length_m=planned_length, flown_length_m=flown_length,
         planned_duration_s=planned_length / speed if speed > 0 else math.inf,
         flown_duration_s=float(track.t_s[-1] - track.t_s[0]) if len(track) else 0.0,
-        samples=len(track), notes=notes)
+        samples=len(track), notes=notes,
+        legs_duration_s=legs_duration_s(track, path, world.flight.acceptance_radius_m))
+
+
+def legs_duration_s(track: Track, waypoints, radius_m: float) -> float:
+    """Vehicle seconds over the waypoint legs: from the last sample within ``radius_m``
+    (horizontally) of the start, before the goal is reached, to the first sample within
+    ``radius_m`` of the goal. Takeoff, landing and a way back after the goal are left out, so the
+    figure compares with the planned length at the cruise speed. nan if the goal is never reached."""
+    p = np.asarray(waypoints, float)
+    if len(track) == 0 or len(p) == 0:
+        return math.nan
+    xy = track.xy
+    at_goal = np.flatnonzero(np.hypot(*(xy - p[-1]).T) <= radius_m)
+    if not len(at_goal):
+        return math.nan
+    arrival = int(at_goal[0])
+    at_start = np.flatnonzero(np.hypot(*(xy[:arrival + 1] - p[0]).T) <= radius_m)
+    departure = int(at_start[-1]) if len(at_start) else 0
+    return float(track.t_s[arrival] - track.t_s[departure])
 
 
 def require_clear(report: FlightReport) -> FlightReport:

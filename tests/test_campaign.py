@@ -27,7 +27,8 @@ GOOD = CaseResult(case="case1", passed=True, verdict="pass", exit_code=0, planne
                   planned=((0.0, 5.0), (8.0, -2.0)), track=((0.0, 5.0), (4.0, 1.6), (8.0, -2.0)))
 CLOSE = CaseResult(case="case2", passed=False, verdict="track entered the verify margin", exit_code=4,
                    planned_length_m=9.0, flown_length_m=9.2, min_clearance_m=0.05, max_cross_track_m=0.3,
-                   duration_s=19.0, planned=((2.0, 5.0), (6.0, -5.0)), track=((2.0, 5.0), (6.0, -5.0)))
+                   duration_s=19.0, legs_duration_s=10.4, planned=((2.0, 5.0), (6.0, -5.0)),
+                   track=((2.0, 5.0), (6.0, -5.0)))
 LINK = CaseResult(case="case3", passed=False, verdict="no heartbeat", exit_code=5)
 NOPATH = CaseResult(case="case4", passed=False, verdict="no path", exit_code=3)
 
@@ -47,7 +48,8 @@ def test_report_files_have_one_row_per_case(tmp_path):
     markdown = paths[0].read_text()
     table = [line for line in markdown.splitlines() if line.startswith("| case") and "planned" not in line]
     assert len(table) == 3
-    assert "| case2 | 9.00 | 9.20 | 0.05 | 0.30 | 19.0 | FAIL: track entered the verify margin |" in markdown
+    assert "| case2 | 9.00 | 9.20 | 0.05 | 0.30 | 19.0 | 10.4 | FAIL: track entered the verify margin |" in markdown
+    assert rows[1]["legs_duration_s"] == "10.40" and rows[0]["legs_duration_s"] == "-"
     assert "![flown tracks](campaign.png)" in markdown
     image = matplotlib.image.imread(paths[3])
     assert image.shape[0] > 300 and image.shape[1] > 300

@@ -105,6 +105,23 @@ def test_lengths_and_durations():
     assert report.samples == len(track_along(PLAN_PATH))
 
 
+def test_legs_duration_runs_from_leaving_the_start_to_reaching_the_goal():
+    legs = track_along(PLAN_PATH, speed=0.5)  # 10 m at 0.5 m/s
+    climb = Track(t_s=np.arange(0.0, 5.0, 0.1), x_m=np.full(50, -1.0), y_m=np.full(50, -1.0),
+                  alt_m=np.linspace(0.0, 2.0, 50))  # 5 s of takeoff at the start
+    after = Track(t_s=legs.t_s + 5.0, x_m=legs.x_m, y_m=legs.y_m, alt_m=legs.alt_m)
+    landing = Track(t_s=after.t_s[-1] + np.arange(0.1, 3.0, 0.1), x_m=np.full(29, 9.0), y_m=np.full(29, -1.0),
+                    alt_m=np.linspace(2.0, 0.0, 29))
+    track = Track(*(np.concatenate([getattr(a, f) for a in (climb, after, landing)])
+                    for f in ("t_s", "x_m", "y_m", "alt_m")))
+    report = verify_track(two_blocks(), make_plan(PLAN_PATH), track)
+    # 0.2 m acceptance radius at each end: the legs are 9.6 m of the 10 m at 0.5 m/s
+    assert report.legs_duration_s == pytest.approx(9.6 / 0.5, abs=0.15)
+    assert report.flown_duration_s == pytest.approx(5.0 + 20.0 + 2.9, abs=0.15)
+    short = track.between(end_s=10.0)  # never reached the goal
+    assert np.isnan(verify_track(two_blocks(), make_plan(PLAN_PATH), short).legs_duration_s)
+
+
 def test_scale_scales_the_map_and_the_default_margin():
     scenario, plan = two_blocks(), make_plan(PLAN_PATH)
     big_track = track_along([(x * 10, y * 10) for x, y in PLAN_PATH], step=0.5)
@@ -135,7 +152,7 @@ def test_report_json_is_serialisable_with_every_field():
     data = json.loads(json.dumps(report.to_json()))
     for key in ("passed", "verify_margin_m", "min_clearance_m", "nearest_obstacle", "clearance_by_obstacle_m",
                 "violations", "max_cross_track_m", "planned_length_m", "flown_length_m",
-                "planned_duration_s", "flown_duration_s", "samples"):
+                "planned_duration_s", "flown_duration_s", "samples", "legs_duration_s"):
         assert key in data
     assert data["passed"] is True and data["clearance_by_obstacle_m"]["east"] == pytest.approx(1.0)
 
