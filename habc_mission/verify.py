@@ -10,14 +10,14 @@ The track is taken as the polyline through its samples (shapely LineString), so 
 two samples is measured too. Obstacles are the scenario's shapes (circles and ellipses as
 circumscribing polygons, so clearance is never optimistic), on the map scaled by ``scale``.
 
-The verify margin (default ``DEFAULT_VERIFY_MARGIN_FRACTION`` = 0.5 of the plan's margin, times
-the scale): the planning margin is what the planner guarantees for the path; the flight cannot
-keep all of it. The margin budget of habc_mission.mission.corner_cut gives a quarter of it to the corner cut
-(the mission places holds so that the modelled cut keeps 3/4) and a quarter to tracking error and
-position noise (the emulator's seeded GPS noise, wind), so the flown track must keep the other
-half: it passes only if it never enters any obstacle inflated by margin / 2. With the paper's
-0.2 m margin that is 0.1 m, about the horizontal noise of an RTK fix; a flight on plain GPS
-(1-2 m noise) needs ``--scale`` so that the margin dwarfs the noise. A plan with margin 0 is
+The verify margin (default ``DEFAULT_VERIFY_MARGIN_FRACTION`` = 0.5 of the plan's margin, times the
+scale): the planning margin is what the planner guarantees for the path; the flight cannot keep all
+of it. The margin budget of habc_mission.mission.corner_cut: the mission places its waypoints (and,
+where it must, holds) so that the modelled flown track keeps the whole margin, tracking error and
+position noise (the emulator's seeded GPS noise, wind) may use half of it, so the flown track must
+keep the other half: it passes only if it never enters any obstacle inflated by margin / 2. With
+the paper's 0.2 m margin that is 0.1 m, about the horizontal noise of an RTK fix; a flight on plain
+GPS (1-2 m noise) needs ``--scale`` so that the margin dwarfs the noise. A plan with margin 0 is
 verified against the bare obstacles.
 """
 from __future__ import annotations

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from habc_mission.errors import ClearanceViolation
-from habc_mission.frames import local_to_geodetic
+from habc_mission.frames import e7_to_local, local_to_geodetic
 from habc_mission.mission.corner_cut import predicted_track
 from habc_mission.mission.items import plan_to_mission
 from habc_mission.planning.plan import Plan
@@ -157,19 +157,25 @@ def test_report_json_is_serialisable_with_every_field():
     assert data["passed"] is True and data["clearance_by_obstacle_m"]["east"] == pytest.approx(1.0)
 
 
-def test_predicted_cut_fails_verification_and_the_hold_fixes_it():
+def test_predicted_cut_fails_verification_and_the_placement_or_a_hold_fixes_it():
     """The corner-cut model and the verdict agree: a sharp bend 0.21 m from a block, flown
-    without a stop, cuts into the verify margin; with the hold the mission places, it does not."""
+    without a stop, cuts into the verify margin; with a hold there, it does not; and neither does
+    the track of the mission's waypoints, placed for the flown track without a hold."""
     scenario = two_blocks()
     bend = [(-2.0, -0.21), (2.21, -0.21), (2.21, 4.0)]
     plan = make_plan(bend)
-    mission = plan_to_mission(plan, scenario)
-    assert mission.holds == (1,)
     s, cut_track = predicted_track(bend, 1.0)
     flown = Track(t_s=s, x_m=cut_track[:, 0], y_m=cut_track[:, 1], alt_m=np.full(len(s), 2.0))
     assert not verify_track(scenario, plan, flown).passed
-    s, held_track = predicted_track(bend, 1.0, stops=mission.holds)
+    s, held_track = predicted_track(bend, 1.0, stops=(1,))
     flown = Track(t_s=s, x_m=held_track[:, 0], y_m=held_track[:, 1], alt_m=np.full(len(s), 2.0))
+    assert verify_track(scenario, plan, flown).passed
+    mission = plan_to_mission(plan, scenario)
+    assert mission.holds == ()
+    items = [mission.items[q] for q in (mission.waypoint_seqs[0] - 1,) + mission.waypoint_seqs]
+    placed = np.column_stack(e7_to_local([it.x for it in items], [it.y for it in items], scenario.origin))
+    s, placed_track = predicted_track(placed, 1.0)
+    flown = Track(t_s=s, x_m=placed_track[:, 0], y_m=placed_track[:, 1], alt_m=np.full(len(s), 2.0))
     assert verify_track(scenario, plan, flown).passed
 
 

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 from .. import validate
@@ -115,6 +116,8 @@ def write_mission(scenario: Scenario, result: Plan, args, out: Path) -> tuple[Pa
     mission = plan_to_mission(result, scenario, autopilot=getattr(args, "autopilot", "ardupilot"),
                               end=getattr(args, "end", "land"), scale=getattr(args, "scale", 1.0),
                               fence=getattr(args, "fence", False))
+    for note in mission.hold_notes():
+        print(f"habc-mission: note: {note}", file=sys.stderr)
     return write_mission_files(out, mission)
 
 

@@ -107,6 +107,8 @@ def upload_mission(client, mission, *, say=print) -> None:
     A mission without MISSION items (a fence or rally file) leaves the vehicle's mission alone."""
     from ..mission.items import for_autopilot
     mission = for_autopilot(mission, client.autopilot)
+    for note in mission.hold_notes():
+        say(note)
     if mission.items:
         say(client.upload_verified(list(mission.items)))
     if mission.fence_items:

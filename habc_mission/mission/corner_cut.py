@@ -24,20 +24,21 @@ handles a run of small turns (the planner's polygonised round margins are arcs o
 as the arc it is. The blend is widened by ``CUT_SAFETY_FACTOR`` = 1.25 (the emulator reproduces
 ArduPilot to about 25 %).
 
-Margin budget: the planner keeps the path ``margin`` from every obstacle. Of that margin the
-corner cut may use a quarter (the predicted flown curve must keep ``CORNER_KEEP_FRACTION`` = 0.75 of
-the margin), tracking error and GPS noise another quarter, and the flown track must keep the last
-half (``FLIGHT_MARGIN_FRACTION``, the default verify margin of habc_mission.verify).
+Margin budget: the planner keeps the path ``margin`` from every obstacle. The mission keeps the
+modelled flown track ``margin`` away too (less the degE7 rounding), tracking error and GPS noise
+may use half of it, and the flown track must keep the other half (``FLIGHT_MARGIN_FRACTION``,
+the default verify margin of habc_mission.verify).
 
-Mitigation, where the predicted track comes closer than that: a hold of ``HOLD_S`` = 1 s at the
-waypoint (param1), placed greedily by ``check_corners`` (a pure function: which waypoints, why).
-With a hold time ArduCopter (and PX4) decelerates to a stop at the waypoint instead of blending, so
-the cut is zero whatever the speed or the angle. Not chosen: a lower speed (DO_CHANGE_SPEED runs
-when the preceding NAV item starts on ArduPilot but in sequence on PX4, and the cut depends on the
-speed on both legs, so the same items slow different stretches on the two autopilots) and an extra
-waypoint (it adds a corner of its own, next to the same obstacle). ArduCopter stores the hold of a
-NAV_WAYPOINT as whole seconds, so a fractional hold would read back
-(and fly) as 0: hence 1 s, not less.
+Mitigation, where the predicted track comes closer than that: first the corner waypoint moves
+outward until the predicted track keeps the margin (mission.flown_track, a clear move only); where
+no such move exists, a hold of ``HOLD_S`` = 1 s at the waypoint (param1), placed greedily by
+``check_corners`` (a pure function: which waypoints, why). With a hold time ArduCopter (and PX4)
+decelerates to a stop at the waypoint instead of blending, so the cut is zero whatever the speed or
+the angle. Not chosen: a lower speed (DO_CHANGE_SPEED runs when the preceding NAV item starts on
+ArduPilot but in sequence on PX4, and the cut depends on the speed on both legs, so the same items
+slow different stretches on the two autopilots) and an extra waypoint (it adds a corner of its own,
+next to the same obstacle). ArduCopter stores the hold of a NAV_WAYPOINT as whole seconds, so a
+fractional hold would read back (and fly) as 0: hence 1 s, not less.
 """
 from __future__ import annotations
 
@@ -56,7 +57,6 @@ CUT_MAX_M = 1.57
 CUT_SPEED_M_S = 2.86
 CUT_EXPONENT = 2.06
 CUT_SAFETY_FACTOR = 1.25
-CORNER_KEEP_FRACTION = 0.75  # the predicted flown curve keeps this share of the planning margin
 FLIGHT_MARGIN_FRACTION = 0.5  # the flown track must keep this share of it (default verify margin)
 _MAX_SAMPLES = 20_000  # per stretch between stops, for the corner-cut model
 
@@ -143,7 +143,7 @@ def predicted_track(waypoints, speed_m_s: float, *, stops=(), safety_factor: flo
     return np.concatenate(all_s), np.vstack(all_track)
 
 
-def _clearances(scenario: Scenario, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def signed_clearances_m(scenario: Scenario, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Per point: the signed distance to the nearest obstacle (not inflated; negative inside, by
     the depth) and that obstacle's index."""
     geoms = shapely.points(points)
@@ -194,7 +194,7 @@ def check_corners(scenario: Scenario, waypoints, *, speed_m_s: float, required_c
     interior = list(range(1, len(p) - 1))
 
     s0, track0 = predicted_track(p, speed_m_s, safety_factor=safety_factor)
-    clear0, which0 = _clearances(scenario, track0)
+    clear0, which0 = signed_clearances_m(scenario, track0)
     holds: set[int] = set()
     s, clear, track = s0, clear0, track0
     while interior:
@@ -206,7 +206,7 @@ def check_corners(scenario: Scenario, waypoints, *, speed_m_s: float, required_c
             break
         holds.add(min(free, key=lambda i: abs(offsets[i] - s[worst])))
         s, track = predicted_track(p, speed_m_s, stops=holds, safety_factor=safety_factor)
-        clear, _ = _clearances(scenario, track)
+        clear, _ = signed_clearances_m(scenario, track)
 
     checks = []
     for i in interior:
@@ -237,5 +237,5 @@ def predicted_clearance_m(scenario: Scenario, waypoints, *, speed_m_s: float, st
                           safety_factor: float = CUT_SAFETY_FACTOR) -> float:
     """The smallest predicted clearance of the modelled flown track (see predicted_track)."""
     _, track = predicted_track(waypoints, speed_m_s, stops=stops, safety_factor=safety_factor)
-    return float(_clearances(scenario, track)[0].min())
+    return float(signed_clearances_m(scenario, track)[0].min())
 

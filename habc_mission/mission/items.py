@@ -7,9 +7,12 @@ the ending, and (optionally) the geofence.
 
 plan_to_mission runs these steps, each a function below: check the options; put the case on the
 flown map (frames.flown_case); round the path to the wire's degE7 (``wire_leg``, merging points
-that round to one); re-check that path with exact geometry (``require_clear_on_wire``); place the
-corner holds on each leg (``corner_holds``, the model in mission.corner_cut); lay out the items
-(``head_items``, ``waypoint_items``, ``ending_items``); add the fence (mission.fence).
+that round to one); move the corner waypoints so the predicted flown track keeps the margin
+(``placed_for_flown_track``, the post-pass of mission.flown_track); re-check that path with exact
+geometry (``require_clear_on_wire``); hold where the predicted track still would not keep the
+margin (``corner_holds``, the model in mission.corner_cut) and refuse the plan if even the holds
+cannot keep it (``require_predicted_clear``); lay out the items (``head_items``,
+``waypoint_items``, ``ending_items``); add the fence (mission.fence).
 
 Mission layout (frame MAV_FRAME_GLOBAL_RELATIVE_ALT_INT for every MISSION item with a position
 but home, MAV_FRAME_MISSION for DO_CHANGE_SPEED and RTL):
@@ -49,9 +52,9 @@ from ..geometry import first_conflict, path_is_clear
 from ..link.items import MissionItem
 from ..planning.plan import Plan
 from ..scenario import Flight, Scenario
-from .corner_cut import CORNER_KEEP_FRACTION, FLIGHT_MARGIN_FRACTION, HOLD_S, CornerCheck, check_corners, \
-    predicted_clearance_m
+from .corner_cut import FLIGHT_MARGIN_FRACTION, HOLD_S, CornerCheck, check_corners, predicted_clearance_m
 from .fence import fence_items
+from .flown_track import Placement, fit_flown_track
 
 AUTOPILOTS = ("ardupilot", "px4")
 ENDINGS = ("land", "rtl", "loiter")
@@ -85,6 +88,9 @@ class Mission:
     predicted_clearance_m: float = math.inf  # of the modelled flown track (out and back), holds included
     return_seqs: tuple[int, ...] = ()  # end="rtl": seq of each NAV_WAYPOINT of the way back (the start last)
     return_corners: tuple[CornerCheck, ...] = ()  # end="rtl": corner checks of the way back (plan indices)
+    # How far each outbound NAV_WAYPOINT lies off the plan's path, placed there so the predicted
+    # flown track keeps the margin (mission.flown_track); () for a mission read from a file.
+    moved_m: tuple[float, ...] = ()
     # The .plan document the mission was read from (missionfiles.qgc_plan writes it back while the
     # items are unchanged, complex items included); None for a planned mission.
     source_plan: dict | None = field(default=None, compare=False, repr=False)
@@ -93,6 +99,16 @@ class Mission:
     def holds(self) -> tuple[int, ...]:
         """Plan waypoint indices that got a hold against the corner cut."""
         return tuple(c.index for c in self.corners if c.mitigate)
+
+    def hold_notes(self) -> list[str]:
+        """One line per hold against the corner cut, out and back: where and why (no clear placement
+        of that waypoint keeps the predicted flown track out of the margin)."""
+        def note(c: CornerCheck, way: str) -> str:
+            return (f"{way}hold {HOLD_S:g} s at plan waypoint {c.index}: turn {c.turn_deg:.0f} deg, predicted "
+                    f"flown clearance {c.clearance_m:.3f} m to {c.obstacle!r} < {c.required_m:.3f} m, and no "
+                    "clear placement of the waypoint keeps the margin")
+        return [note(c, "") for c in self.corners if c.mitigate] + \
+            [note(c, "way back: ") for c in self.return_corners if c.mitigate]
 
 
 
@@ -128,8 +144,10 @@ def plan_to_mission(plan: Plan, scenario: Scenario, *, autopilot: str = "ardupil
 
     Refuses (NoPathError) a plan that is not feasible, or whose scaled path, as the vehicle gets it
     (degE7), is not clear of every obstacle inflated by the scaled planning margin less
-    ``WIRE_TOLERANCE_M`` (the degE7 rounding). Corner waypoints whose predicted cut would
-    come too close to an obstacle get a hold (mission.corner_cut). Consecutive waypoints that round
+    ``WIRE_TOLERANCE_M`` (the degE7 rounding), or whose predicted flown track (mission.corner_cut)
+    would not keep that margin. Corner waypoints whose predicted cut would come too close to an
+    obstacle are moved outward (mission.flown_track); where no clear move exists they get a hold
+    (``Mission.hold_notes`` says where and why). Consecutive waypoints that round
     to the same degE7 position are flown as one. ``end="rtl"`` flies the path back to the start
     before NAV_RETURN_TO_LAUNCH (module docstring). With ``fence``: the bounds as an inclusion
     polygon and the obstacles inflated by the flight margin (half the planning margin; see
@@ -137,10 +155,11 @@ def plan_to_mission(plan: Plan, scenario: Scenario, *, autopilot: str = "ardupil
     """
     check_options(autopilot, end)
     k, world, flown = _flown_feasible_case(plan, scenario, scale)
-    out = wire_leg(flown, world)
+    out, placement = placed_for_flown_track(world, wire_leg(flown, world), margin_m=flown.margin_m)
     require_clear_on_wire(world, flown, out, k)
     legs = [out, out.reversed()] if end == "rtl" else [out]
     holds = [corner_holds(world, leg, margin_m=flown.margin_m) for leg in legs]
+    require_predicted_clear(world, flown, holds, k)
     if end == "rtl":  # stop at the goal before turning back (the model's stop there)
         holds[0] = replace(holds[0], holds=holds[0].holds | {len(out) - 1})
 
@@ -157,7 +176,8 @@ def plan_to_mission(plan: Plan, scenario: Scenario, *, autopilot: str = "ardupil
                    corners=holds[0].corners, waypoint_seqs=seqs[0], waypoint_indices=out.plan_indices[1:],
                    scale=k, predicted_clearance_m=min(h.predicted_clearance_m for h in holds),
                    return_seqs=seqs[1] if end == "rtl" else (),
-                   return_corners=holds[1].corners if end == "rtl" else ())
+                   return_corners=holds[1].corners if end == "rtl" else (),
+                   moved_m=placement.moved_m[1:])
 
 
 def check_options(autopilot: str, end: str) -> None:
@@ -183,8 +203,7 @@ def wire_leg(flown: Plan, world: Scenario) -> Leg:
     position as the one before (the exact planner's dense arcs) would be zero-length legs: the
     first of each run is kept (the goal always)."""
     path = np.asarray(flown.waypoints, float)
-    lat, lon, _ = local_to_geodetic(path[:, 0], path[:, 1], world.origin)
-    lat_e7, lon_e7 = deg_to_e7(lat), deg_to_e7(lon)
+    lat_e7, lon_e7 = _to_e7(path, world)
     keep = [0]
     for i in range(1, len(path)):
         if (lat_e7[i], lon_e7[i]) != (lat_e7[keep[-1]], lon_e7[keep[-1]]):
@@ -194,6 +213,27 @@ def wire_leg(flown: Plan, world: Scenario) -> Leg:
     if len(keep) < 2:
         raise NoPathError(f"plan for {flown.scenario} {flown.case}: start and goal are the same point")
     return Leg(path[keep], lat_e7[keep], lon_e7[keep], tuple(keep))
+
+
+def _to_e7(points: np.ndarray, world: Scenario) -> tuple[np.ndarray, np.ndarray]:
+    lat, lon, _ = local_to_geodetic(points[:, 0], points[:, 1], world.origin)
+    return deg_to_e7(lat), deg_to_e7(lon)
+
+
+def placed_for_flown_track(world: Scenario, leg: Leg, *, margin_m: float) -> tuple[Leg, Placement]:
+    """The leg after the post-pass of mission.flown_track (short legs merged, corner waypoints
+    moved so the predicted flown track at the cruise speed keeps the margin), and what it did. A
+    merged waypoint keeps the plan index of the first waypoint it replaces. Should two waypoints
+    round to one degE7 position, the leg is flown as planned (the holds then do the work)."""
+    # the predicted track aims WIRE_TOLERANCE_M above what it must keep, for the degE7 rounding
+    placement = fit_flown_track(world, leg.points_m, speed_m_s=world.flight.speed_m_s, margin_m=margin_m,
+                                target_m=_flown_margin_m(margin_m) + WIRE_TOLERANCE_M)
+    lat_e7, lon_e7 = _to_e7(placement.waypoints_m, world)
+    if np.any((np.diff(lat_e7) == 0) & (np.diff(lon_e7) == 0)):
+        unplaced = Placement(leg.points_m, tuple((i,) for i in range(len(leg))), (0.0,) * len(leg), (), math.nan)
+        return leg, unplaced
+    indices = tuple(leg.plan_indices[span[0]] for span in placement.spans)
+    return Leg(placement.waypoints_m, lat_e7, lon_e7, indices), placement
 
 
 def require_clear_on_wire(world: Scenario, flown: Plan, leg: Leg, k: float) -> None:
@@ -207,15 +247,30 @@ def require_clear_on_wire(world: Scenario, flown: Plan, leg: Leg, k: float) -> N
 
 
 def corner_holds(world: Scenario, leg: Leg, *, margin_m: float) -> CornerHolds:
-    """The corner checks of ``leg`` at the cruise speed, the holds they place, and the predicted
-    flown clearance with them; corners renumbered to plan waypoints."""
+    """The corner checks of ``leg`` at the cruise speed, the holds they place where the predicted
+    flown track would not keep the margin (less WIRE_TOLERANCE_M), and the predicted flown
+    clearance with them; corners renumbered to plan waypoints."""
     speed = world.flight.speed_m_s
-    corners = check_corners(world, leg.points_m, speed_m_s=speed,
-                            required_clearance_m=CORNER_KEEP_FRACTION * margin_m)
+    corners = check_corners(world, leg.points_m, speed_m_s=speed, required_clearance_m=_flown_margin_m(margin_m))
     holds = frozenset(c.index for c in corners if c.mitigate)
     predicted = predicted_clearance_m(world, leg.points_m, speed_m_s=speed, stops=holds)
     corners = tuple(replace(c, index=leg.plan_indices[c.index]) for c in corners)
     return CornerHolds(corners, holds, predicted)
+
+
+def _flown_margin_m(margin_m: float) -> float:
+    """What the predicted flown track must keep: the margin, less the degE7 rounding."""
+    return max(margin_m - WIRE_TOLERANCE_M, 0.0)
+
+
+def require_predicted_clear(world: Scenario, flown: Plan, legs: list[CornerHolds], k: float) -> None:
+    """NoPathError unless the predicted flown track of every leg, with its holds, keeps the margin
+    (less WIRE_TOLERANCE_M): the corner-cut model's half of the invariant that nothing reaches the
+    uploader unless exact geometry shows it clear."""
+    worst = min(leg.predicted_clearance_m for leg in legs)
+    if worst < _flown_margin_m(flown.margin_m):
+        raise NoPathError(f"plan for {flown.scenario} {flown.case} at scale {k:g}: the predicted flown track "
+                          f"comes within {worst:.3f} m of an obstacle, even with holds (margin {flown.margin_m:g} m)")
 
 
 def home_of(leg: Leg, world: Scenario) -> tuple[float, float, float]:

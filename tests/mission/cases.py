@@ -35,3 +35,17 @@ def sharp_bend(turn_towards_block: bool):
     past the block's east side (towards it) or south (away)."""
     after = (2.21, 4.0) if turn_towards_block else (2.21, -4.0)
     return [(-2.0, -0.21), (2.21, -0.21), after]
+
+
+def hemmed_scenario():
+    """The square block and a post just outside the corner of ``sharp_bend(True)`` (0.212 m
+    diagonally from it): the corner cannot move outward without the path touching the post's
+    inflated margin."""
+    return scenario_from_dict({
+        "name": "hemmed", "origin": {"lat": CMAC.lat_deg, "lon": CMAC.lon_deg, "alt": CMAC.alt_m},
+        "bounds": {"min": [-5.0, -5.0], "max": [10.0, 10.0]},
+        "flight": {"altitude": 3.0, "speed": 1.0, "margin": 0.2, "acceptance_radius": 0.2},
+        "obstacles": [{"name": "block", "polygon": [[0, 0], [2, 0], [2, 2], [0, 2]]},
+                      {"name": "post", "polygon": [[2.36, -0.6], [2.6, -0.6], [2.6, -0.36], [2.36, -0.36]]}],
+        "cases": [{"id": "a", "start": [-2.0, -0.21], "goal": [2.21, 4.0]}],
+    })

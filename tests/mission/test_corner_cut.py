@@ -6,11 +6,10 @@ import math
 import numpy as np
 import pytest
 
-from habc_mission.mission.corner_cut import (CORNER_KEEP_FRACTION, HOLD_S, check_corners, corner_cut_m,
-                                             predicted_clearance_m, predicted_track)
-from habc_mission.mission.items import plan_to_mission
+from habc_mission.mission.corner_cut import HOLD_S, check_corners, corner_cut_m, predicted_clearance_m, predicted_track
+from habc_mission.mission.items import WIRE_TOLERANCE_M, plan_to_mission
 
-from .cases import make_plan, sharp_bend, square_scenario
+from .cases import hemmed_scenario, make_plan, sharp_bend, square_scenario
 
 
 def test_cut_model_reproduces_the_ardupilot_figures():
@@ -36,7 +35,7 @@ def test_smoothing_model_matches_the_corner_formula_at_an_isolated_corner():
         assert (nearest - corner) @ inside > 0
 
 
-def test_mitigation_triggers_at_a_sharp_bend_next_to_an_obstacle():
+def test_mitigation_triggers_at_a_sharp_bend_next_to_an_obstacle_and_holds_where_it_cannot_move():
     scenario = square_scenario()
     checks = check_corners(scenario, sharp_bend(True), speed_m_s=1.0, required_clearance_m=0.15)
     assert len(checks) == 1
@@ -44,11 +43,12 @@ def test_mitigation_triggers_at_a_sharp_bend_next_to_an_obstacle():
     assert check.mitigate and check.index == 1 and check.obstacle == "block"
     assert check.turn_deg == pytest.approx(90.0) and check.clearance_m < 0.15
     assert "hold" in check.reason and "block" in check.reason
-    m = plan_to_mission(make_plan(sharp_bend(True)), scenario)
+    # Where the corner cannot move outward (a post next to it), the mission holds there.
+    m = plan_to_mission(make_plan(sharp_bend(True), scenario="hemmed"), hemmed_scenario())
     assert m.holds == (1,)
     assert m.items[m.waypoint_seqs[0]].param1 == HOLD_S
     assert m.items[m.waypoint_seqs[1]].param1 == 0.0
-    assert m.predicted_clearance_m >= 0.15
+    assert m.predicted_clearance_m >= 0.2 - WIRE_TOLERANCE_M
 
 
 def test_no_mitigation_on_a_straight_line_or_a_bend_away_from_the_obstacle():
@@ -70,23 +70,24 @@ def test_mitigation_depends_on_speed_and_scale():
 
 def test_paper_missions_keep_the_predicted_track_clear(paper, paper_plan):
     m = plan_to_mission(paper_plan, paper)
-    required = CORNER_KEEP_FRACTION * paper.margin_m
+    required = paper.margin_m - WIRE_TOLERANCE_M
     raw = predicted_clearance_m(paper, paper_plan.waypoints, speed_m_s=paper.flight.speed_m_s)
     assert raw < required  # the cut at case 1's bends would eat into the margin ...
-    assert m.holds and m.predicted_clearance_m >= required  # ... and the holds stop it
-    assert len(m.holds) <= 3
+    assert m.predicted_clearance_m >= required  # ... the placed waypoints (and any hold) stop it
+    assert len(m.holds) <= 1
 
 
 def test_hold_indices_refer_to_the_plan_waypoints():
     bend = [(-2.0, -0.21), (-1.0, -0.21), (-1.0002, -0.2101), (2.21, -0.21), (2.21, 4.0)]
-    m = plan_to_mission(make_plan(bend), square_scenario())
+    m = plan_to_mission(make_plan(bend, scenario="hemmed"), hemmed_scenario())
     assert m.holds == (3,)
     assert m.items[m.waypoint_seqs[m.waypoint_indices.index(3)]].param1 == HOLD_S
 
 
-def test_zero_margin_still_holds_where_the_cut_would_enter_the_obstacle():
+def test_zero_margin_still_keeps_the_cut_out_of_the_obstacle():
     scenario = square_scenario(margin=0.0)
     bend = [(-2.0, -0.05), (2.05, -0.05), (2.05, 4.0)]  # 5 cm off the block: the cut goes inside
     (check,) = check_corners(scenario, bend, speed_m_s=1.0, required_clearance_m=0.0)
     assert check.mitigate and check.clearance_m < 0
-    assert plan_to_mission(make_plan(bend, margin=0.0), scenario).holds == (1,)
+    m = plan_to_mission(make_plan(bend, margin=0.0), scenario)  # the corner moves out instead
+    assert m.holds == () and m.predicted_clearance_m >= 0.0

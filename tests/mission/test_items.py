@@ -10,8 +10,9 @@ from habc_mission.errors import InputError, NoPathError
 from habc_mission.frames import e7_to_local, local_to_e7
 from habc_mission.geometry import path_is_clear
 from habc_mission.link.items import MISSION, MissionItem
-from habc_mission.mission.corner_cut import CORNER_KEEP_FRACTION, HOLD_S, predicted_clearance_m
-from habc_mission.mission.items import FRAME_POSITION, Mission, for_autopilot, home_item, plan_to_mission, renumber
+from habc_mission.mission.corner_cut import HOLD_S, predicted_clearance_m
+from habc_mission.mission.items import (FRAME_POSITION, WIRE_TOLERANCE_M, Mission, for_autopilot, home_item,
+                                        plan_to_mission, renumber)
 
 from .cases import PATH, make_plan, square_scenario
 
@@ -76,11 +77,12 @@ def test_rtl_flies_the_planned_path_back_before_returning_to_launch(paper, paper
     assert m.items[m.waypoint_seqs[-1]].param1 == HOLD_S  # stops at the goal before turning back
     # The way back gets the same corner treatment as the way out (the model is symmetric).
     assert {c.index for c in m.return_corners if c.mitigate} == set(m.holds)
+    out_indices = (0,) + m.waypoint_indices  # the plan waypoint of each point of the way out
     for c in m.return_corners:
-        held = m.items[m.return_seqs[len(m.return_seqs) - 1 - c.index]].param1 == HOLD_S
+        held = m.items[m.return_seqs[len(m.return_seqs) - 1 - out_indices.index(c.index)]].param1 == HOLD_S
         assert held == c.mitigate
     # The predicted track out and back (RTL then starts at home: straight up and down) keeps clear.
-    required = CORNER_KEEP_FRACTION * paper.margin_m
+    required = paper.margin_m - WIRE_TOLERANCE_M
     back_seqs = (m.waypoint_seqs[-1],) + m.return_seqs  # goal first, start last
     back_xy = np.column_stack(e7_to_local([m.items[q].x for q in back_seqs], [m.items[q].y for q in back_seqs],
                                             paper.origin))

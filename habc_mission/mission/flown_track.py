@@ -1,0 +1,278 @@
+"""Waypoints placed for the flown track: a post-pass over the planned path so that the corner-cut
+model's predicted flown track keeps the margin, instead of stopping the vehicle with holds.
+
+    fit_flown_track(scenario, waypoints, *, speed_m_s, margin_m) -> Placement
+    merge_short_legs(...), place_for_flown_track(...)   (its two steps)
+
+Why: the planner's path touches the obstacles inflated by the margin wherever it bends around one
+(the shortest way round hugs them), and the vehicle cuts such a bend towards the obstacle
+(mission.corner_cut), so every such bend used to get a 1 s hold: the vehicle stopped there. And
+the path rounds each inflated corner with legs of a few centimetres, on which the vehicle cannot
+reach its cruise speed and at each end of which it slows down.
+
+1. ``merge_short_legs``: a short leg between two bends the same way is replaced by the point where
+   the legs before and after it meet when extended (the path runs along the same two lines,
+   outside the corner), if shapely shows the result clear of every obstacle inflated by the margin.
+2. ``place_for_flown_track``, repeated until the predicted track (at the cruise speed) keeps the
+   margin everywhere: take the predicted track's point closest to an obstacle; if it is nearer
+   than the margin, try moves of the interior waypoints within the model's blend window of it,
+   away from that obstacle by the shortfall (a waypoint alone straight away, along the extension of
+   one of its legs or along its outer bisector; the waypoints in the window together; the nearest
+   with its neighbours each away from their own nearest obstacle, for a bend in a gap). The first
+   move that shapely shows clear (path outside every obstacle inflated by the margin, inside the
+   bounds) and that raises the worst predicted clearance is kept. If none is, the vehicle must stop
+   at the nearest waypoint: it becomes a hold, and the pass carries on with the rest.
+3. ``fit_flown_track`` undoes a merge next to a hold (a stop costs more than a waypoint) and keeps,
+   of its tries, the one with the fewest holds, then the fewest waypoints.
+
+Start and goal never move; the mission builder re-checks the result as the vehicle gets it
+(degE7) and places its holds with ``corner_cut.check_corners``, which the placed path leaves
+without work except where no placement exists. What it costs: the path gets a little longer (on
+the paper's map, 0 to 5 %) and the mission's waypoints lie off the planned path by up to a few
+tenths of a metre.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import shapely
+
+from ..geometry import path_is_clear
+from ..scenario import Scenario
+from .corner_cut import blend_half_length_m, predicted_track, signed_clearances_m
+
+STEP_SLACK_M = 0.002  # each move overshoots the shortfall by this much, so the loop ends
+CLEAR_TOLERANCE_M = 1e-6  # a predicted clearance this close below the target counts as kept
+MIN_GAIN_M = 1e-4  # a move is kept only if it raises the worst predicted clearance by this much
+STEP_FRACTIONS = (1.0, 0.5, 0.25)  # of the estimated step, tried in turn while a move is not clear
+MIN_ALONG = 0.25  # a direction must point at least this much away from the obstacle
+CHAIN_SHARES = (0.5, 1.0)  # of the step, for the neighbours in a chain move
+MAX_ROUNDS = 400  # moves tried in all, before the remaining shortfalls get holds
+MERGE_LEGS_BELOW = 2.0  # legs shorter than this many blend windows (2 L) are merged away if clear
+MERGE_MAX_DETOUR = 0.5  # ... and if the merge lengthens the path by at most this share of the leg
+MERGE_RETRIES = 3  # passes that undo the merges next to a hold
+
+
+@dataclass(frozen=True)
+class Placement:
+    """The waypoints after the post-pass and what it did."""
+
+    waypoints_m: np.ndarray  # (m, 2), start and goal unchanged
+    spans: tuple[tuple[int, ...], ...]  # per waypoint: the input waypoints it stands for (merges)
+    moved_m: tuple[float, ...]  # per waypoint: how far it lies off the input path
+    holds: tuple[int, ...]  # waypoints where no clear move keeps the margin: stop there
+    predicted_clearance_m: float  # of the predicted flown track, stopping at ``holds``
+
+
+def fit_flown_track(scenario: Scenario, waypoints, *, speed_m_s: float, margin_m: float,
+                    target_m: float | None = None) -> Placement:
+    """The post-pass (module docstring): short legs merged, then waypoints placed. A merge that
+    leaves a corner needing a hold is undone (a hold costs the vehicle a stop, a waypoint only a
+    slowdown): the input waypoints around each hold are frozen and the pass runs again, at most
+    ``MERGE_RETRIES`` times; of all the tries the one with the fewest holds, then the fewest
+    waypoints, wins (the unmerged path among them). ``target_m``: what the predicted track must
+    keep (default ``margin_m``, what the path keeps)."""
+    p = np.asarray(waypoints, float)
+    frozen: set[int] = set()
+    tries = []
+    for _ in range(MERGE_RETRIES + 1):
+        merged, spans = merge_short_legs(scenario, p, speed_m_s=speed_m_s, margin_m=margin_m,
+                                         frozen=frozenset(frozen))
+        tries.append(place_for_flown_track(scenario, merged, speed_m_s=speed_m_s, margin_m=margin_m,
+                                           target_m=target_m, spans=spans, original=p))
+        if not tries[-1].holds:
+            break
+        # first the merges at the holds themselves, then those next to them
+        for reach in (0, 1):
+            near = {i for h in tries[-1].holds for k in range(h - reach, h + reach + 1)
+                    if 0 < k < len(spans) - 1 for i in spans[k]}
+            if not near <= frozen:
+                break
+        else:
+            break
+        frozen |= near
+    if tries[-1].holds:
+        tries.append(place_for_flown_track(scenario, p, speed_m_s=speed_m_s, margin_m=margin_m, target_m=target_m))
+    return min(tries, key=lambda t: (len(t.holds), len(t.waypoints_m)))
+
+
+def merge_short_legs(scenario: Scenario, waypoints, *, speed_m_s: float, margin_m: float,
+                     frozen=frozenset()) -> tuple[np.ndarray, list[tuple[int, ...]]]:
+    """The path with its short legs between two interior waypoints merged away, and for each
+    waypoint left the input waypoints it stands for (in order).
+
+    A leg B -> C shorter than ``MERGE_LEGS_BELOW`` blend windows, bending the same way at both
+    ends, is replaced by the point X where the legs before and after it meet when extended (A -> B
+    and D -> C): the path A -> X -> D runs along the same two lines, outside the corner. Kept only
+    if shapely shows it clear of every obstacle inflated by the margin and it is at most
+    ``MERGE_MAX_DETOUR`` times the leg longer; input waypoints in ``frozen`` are never merged.
+    Shortest leg first. Why: the vehicle slows at every waypoint and cannot reach its cruise speed
+    on a short leg, and the planner's paths round the inflated obstacles' corners with legs of a
+    few centimetres."""
+    p = np.asarray(waypoints, float).copy()
+    spans: list[tuple[int, ...]] = [(i,) for i in range(len(p))]
+    limit = MERGE_LEGS_BELOW * 2.0 * blend_half_length_m(speed_m_s)
+    while len(p) > 3:
+        lengths = np.hypot(*np.diff(p, axis=0).T)
+        legs = [i for i in range(1, len(p) - 2) if lengths[i] < limit
+                and not frozen.intersection(spans[i] + spans[i + 1])]
+        for i in sorted(legs, key=lambda i: lengths[i]):
+            x = _extended_corner(p[i - 1], p[i], p[i + 1], p[i + 2])
+            if x is None:
+                continue
+            candidate = np.vstack([p[:i], x[None, :], p[i + 2:]])
+            detour = np.hypot(*(x - p[i])) + np.hypot(*(p[i + 1] - x)) - lengths[i]
+            if detour <= MERGE_MAX_DETOUR * lengths[i] and path_is_clear(scenario, candidate, margin_m):
+                p, spans = candidate, spans[:i] + [spans[i] + spans[i + 1]] + spans[i + 2:]
+                break
+        else:
+            break
+    return p, spans
+
+
+def _extended_corner(a, b, c, d) -> np.ndarray | None:
+    """Where the lines a -> b and d -> c meet beyond b and c, if b and c bend the same way."""
+    u, w = b - a, c - d
+    cross = _cross(u, w)
+    if abs(cross) < 1e-12:
+        return None
+    turn_b = _cross(b - a, c - b)
+    turn_c = _cross(c - b, d - c)
+    if turn_b * turn_c <= 0:
+        return None
+    # a + s u = d + r w
+    rhs = d - a
+    s = _cross(rhs, w) / cross
+    r = _cross(rhs, u) / cross
+    if s < 1.0 or r < 1.0:
+        return None
+    return a + s * u
+
+
+def place_for_flown_track(scenario: Scenario, waypoints, *, speed_m_s: float, margin_m: float,
+                          target_m: float | None = None, spans=None, original=None) -> Placement:
+    """The waypoints moved so the predicted flown track at ``speed_m_s`` keeps ``margin_m`` from
+    every obstacle, and the holds where no clear move does (module docstring). ``scenario`` is
+    the flown map; ``waypoints`` start first, goal last, clear of the obstacles inflated by
+    ``margin_m``, as every returned path is. ``spans`` and ``original``: what the waypoints stand
+    for when they come from ``merge_short_legs`` (default: themselves). ``target_m``: what the
+    predicted track must keep (default ``margin_m``)."""
+    target = margin_m if target_m is None else float(target_m)
+    start = np.asarray(waypoints, float)
+    spans = tuple(spans) if spans is not None else tuple((i,) for i in range(len(start)))
+    original = start if original is None else np.asarray(original, float)
+    p = start.copy()
+    half = blend_half_length_m(speed_m_s)
+    holds: set[int] = set()
+    worst = _worst(scenario, p, speed_m_s, holds)
+    for _ in range(MAX_ROUNDS):
+        if worst[0] >= target - CLEAR_TOLERANCE_M:
+            break
+        nearby = _interior_near(p, worst[1], half, exclude=holds)
+        if not nearby:
+            break
+        moved = _first_clear_move(scenario, p, nearby, worst, speed_m_s=speed_m_s, margin_m=margin_m,
+                                  target_m=target, holds=holds)
+        if moved is None:
+            holds.add(nearby[0])
+            worst = _worst(scenario, p, speed_m_s, holds)
+        else:
+            p, worst = moved
+    planned = shapely.LineString(original)
+    moved_m = tuple(float(d) for d in shapely.distance(planned, shapely.points(p)))
+    return Placement(waypoints_m=p, spans=spans, moved_m=moved_m, holds=tuple(sorted(holds)),
+                     predicted_clearance_m=float(worst[0]))
+
+
+def _first_clear_move(scenario, p, nearby, worst, *, speed_m_s, margin_m, target_m, holds):
+    """(waypoints, worst) after the first move (cheapest in path length first, step 2 of the
+    module docstring) that is clear and raises the worst predicted clearance, or None."""
+    clearance, _, point = worst
+    shortfall = target_m - clearance + STEP_SLACK_M
+    away = _away_from_obstacles(scenario, point, p[nearby[0]])
+    moves = []  # (waypoint indices, (k, 2) displacements for the whole step), cheapest in length first
+    for i in nearby[:2]:
+        away_i = _away_from_obstacles(scenario, point, p[i])
+        moves += [([i], (shortfall / max(float(d @ away_i), MIN_ALONG) * d)[None, :])
+                  for d in _directions(p, i, away_i)]
+    if len(nearby) > 1:
+        moves.append((list(nearby), np.tile(shortfall * away, (len(nearby), 1))))
+    # the nearest away from the obstacle, its neighbours each away from their own nearest obstacle
+    # by a share of the step: a bend in a chain of legs tangent to obstacles on alternate sides
+    # (a gap) opens up only when the legs next to it turn too
+    i = nearby[0]
+    for reach in (1, 2):
+        chain = [k for k in range(i - reach, i + reach + 1) if k != i and 0 < k < len(p) - 1 and k not in holds]
+        if not chain:
+            continue
+        own = np.array([_away_from_obstacles(scenario, p[k], p[k]) for k in chain])
+        for share in CHAIN_SHARES:
+            shares = np.array([share ** abs(k - i) for k in chain])[:, None]
+            moves.append(([i] + chain, np.vstack([shortfall * away, shares * shortfall * own])))
+    for indices, displacement in moves:
+        for fraction in STEP_FRACTIONS:
+            candidate = p.copy()
+            candidate[indices] += fraction * displacement
+            if not path_is_clear(scenario, candidate, margin_m):
+                continue
+            after = _worst(scenario, candidate, speed_m_s, holds)
+            if after[0] > clearance + MIN_GAIN_M:
+                return candidate, after
+    return None
+
+
+def _directions(p: np.ndarray, i: int, away: np.ndarray) -> list[np.ndarray]:
+    """Unit moves of waypoint ``i`` that take it away from the obstacle: straight away, along its
+    incoming leg (that leg stays on its line), back along its outgoing leg (likewise), and along the
+    outer bisector of its corner."""
+    incoming, outgoing = p[i] - p[i - 1], p[i] - p[i + 1]
+    options = [away]
+    for v in (incoming, outgoing, _unit(incoming) + _unit(outgoing)):
+        u = _unit(v)
+        if u @ away >= MIN_ALONG:
+            options.append(u)
+    return options
+
+
+def _cross(u: np.ndarray, v: np.ndarray) -> float:
+    return float(u[0] * v[1] - u[1] * v[0])
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    n = float(np.hypot(*v))
+    return v / n if n > 1e-12 else np.zeros(2)
+
+
+def _worst(scenario: Scenario, waypoints: np.ndarray, speed_m_s: float, holds) -> tuple[float, float, np.ndarray]:
+    """(clearance, arc length along the planned path, point) of the predicted track's point
+    closest to an obstacle (not inflated; negative inside), the vehicle stopping at ``holds``."""
+    s, track = predicted_track(waypoints, speed_m_s, stops=holds)
+    if not scenario.obstacles:
+        return math.inf, 0.0, track[0]
+    clear, _ = signed_clearances_m(scenario, track)
+    j = int(np.argmin(clear))
+    return float(clear[j]), float(s[j]), track[j]
+
+
+def _interior_near(waypoints: np.ndarray, s: float, half_m: float, *, exclude) -> list[int]:
+    """Interior waypoints within the blend window of arc length ``s``, not excluded, nearest first."""
+    offsets = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(waypoints, axis=0).T))])
+    free = [i for i in range(1, len(waypoints) - 1)
+            if i not in exclude and abs(offsets[i] - s) <= half_m + 1e-9]
+    return sorted(free, key=lambda i: abs(offsets[i] - s))
+
+
+def _away_from_obstacles(scenario: Scenario, point: np.ndarray, waypoint: np.ndarray) -> np.ndarray:
+    """Unit vector from the nearest obstacle's nearest point towards ``point`` (away from it; out of
+    it when ``point`` is inside); towards the waypoint where that is undefined."""
+    here = shapely.Point(point)
+    nearest = min(scenario.obstacles, key=lambda o: o.geometry.distance(here))
+    inside = nearest.geometry.contains(here)
+    edge = nearest.geometry.boundary if inside else nearest.geometry
+    foot = np.asarray(shapely.shortest_line(edge, here).coords[0])
+    v = (foot - point) if inside else (point - foot)
+    if np.hypot(*v) < 1e-12:
+        v = waypoint - point
+    return _unit(v)

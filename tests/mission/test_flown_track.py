@@ -1,0 +1,117 @@
+"""The post-pass that places waypoints for the flown track: corners move instead of holding,
+short legs merge, holds only where no clear placement exists, every result checked by shapely."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import shapely
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+from habc_mission import api
+from habc_mission.errors import NoPathError
+from habc_mission.frames import e7_to_local
+from habc_mission.geometry import path_is_clear
+from habc_mission.mission.corner_cut import HOLD_S, check_corners, predicted_track
+from habc_mission.mission.flown_track import fit_flown_track, merge_short_legs
+from habc_mission.mission.items import WIRE_TOLERANCE_M, CornerHolds, plan_to_mission, require_predicted_clear
+
+from .cases import hemmed_scenario, make_plan, sharp_bend, square_scenario
+
+
+def flown_waypoints(mission, scenario) -> np.ndarray:
+    """The outbound path as the vehicle gets it: the takeoff point, then every NAV_WAYPOINT."""
+    seqs = (mission.waypoint_seqs[0] - 1,) + mission.waypoint_seqs  # NAV_TAKEOFF precedes them
+    items = [mission.items[s] for s in seqs]
+    return np.column_stack(e7_to_local([it.x for it in items], [it.y for it in items], scenario.origin))
+
+
+def predicted_clearance_by_shapely(scenario, waypoints, stops=()) -> float:
+    """The predicted flown track as a polyline, measured against every obstacle by shapely."""
+    _, track = predicted_track(waypoints, scenario.flight.speed_m_s, stops=stops)
+    line = shapely.LineString(track)
+    return min(o.geometry.distance(line) for o in scenario.obstacles)
+
+
+def test_a_bend_that_needed_a_hold_is_flown_through_with_the_margin_kept():
+    scenario, bend = square_scenario(), sharp_bend(True)
+    required = scenario.margin_m - WIRE_TOLERANCE_M
+    (check,) = check_corners(scenario, bend, speed_m_s=1.0, required_clearance_m=required)
+    assert check.mitigate  # as planned, the corner needs a hold ...
+    assert predicted_clearance_by_shapely(scenario, bend) < required  # ... the cut would eat the margin
+    m = plan_to_mission(make_plan(bend), scenario)
+    assert m.holds == () and m.hold_notes() == []  # ... the post-pass moves it instead
+    assert all(m.items[s].param1 == 0.0 for s in m.waypoint_seqs)
+    flown = flown_waypoints(m, scenario)
+    assert np.hypot(*(flown[1] - bend[1])) > 0.05 and m.moved_m[0] > 0.05  # the corner moved out
+    assert flown[0] == pytest.approx(bend[0], abs=0.01) and flown[-1] == pytest.approx(bend[-1], abs=0.01)
+    assert path_is_clear(scenario, flown, required)
+    assert predicted_clearance_by_shapely(scenario, flown) >= required
+    assert m.predicted_clearance_m >= required
+
+
+def test_a_bend_with_no_clear_placement_holds_and_says_why():
+    scenario, bend = hemmed_scenario(), sharp_bend(True)
+    assert path_is_clear(scenario, bend, scenario.margin_m)
+    m = plan_to_mission(make_plan(bend, scenario="hemmed"), scenario)
+    assert m.holds == (1,) and m.items[m.waypoint_seqs[0]].param1 == HOLD_S
+    (note,) = m.hold_notes()
+    assert "plan waypoint 1" in note and "no clear placement" in note and "'block'" in note
+    flown = flown_waypoints(m, scenario)
+    assert predicted_clearance_by_shapely(scenario, flown, stops=(1,)) >= scenario.margin_m - WIRE_TOLERANCE_M
+
+
+def test_paper_missions_hold_at_most_once_and_their_predicted_track_keeps_the_margin():
+    paper = api.load("paper")
+    required = paper.margin_m - WIRE_TOLERANCE_M
+    before = after = 0
+    for case in paper.cases:
+        plan = api.plan_case(paper, case.id, algorithm="habc", seed=1)
+        before += sum(c.mitigate for c in check_corners(paper, plan.waypoints, speed_m_s=paper.flight.speed_m_s,
+                                                         required_clearance_m=required))
+        m = plan_to_mission(plan, paper)
+        assert len(m.holds) <= 1, (case.id, m.hold_notes())
+        after += len(m.holds)
+        flown = flown_waypoints(m, paper)
+        stops = [k for k, i in enumerate((0,) + m.waypoint_indices) if i in m.holds]
+        assert path_is_clear(paper, flown, required), case.id
+        assert predicted_clearance_by_shapely(paper, flown, stops) >= required, case.id
+        assert len(flown) <= len(plan.waypoints)
+    assert after < before
+
+
+def test_a_leg_of_centimetres_round_a_corner_is_merged_into_one_waypoint():
+    scenario = square_scenario()
+    rounded = [(-2.0, -0.21), (2.2, -0.21), (2.21, -0.2), (2.21, 4.0)]  # a 1.4 cm leg at the corner
+    merged, spans = merge_short_legs(scenario, rounded, speed_m_s=1.0, margin_m=0.2)
+    assert spans == [(0,), (1, 2), (3,)]
+    assert merged[1] == pytest.approx((2.21, -0.21))  # where the legs before and after it meet
+    assert path_is_clear(scenario, merged, 0.2)
+    m = plan_to_mission(make_plan(rounded), scenario)
+    assert m.waypoint_indices == (1, 3) and len(m.waypoint_seqs) == 2  # a merge keeps the first index
+
+
+def test_start_and_goal_stay_and_every_placement_is_clear():
+    paper = api.load("paper")
+    for case_id in ("case1", "case7", "case10"):
+        plan = api.plan_case(paper, case_id, algorithm="habc", seed=1)
+        placement = fit_flown_track(paper, plan.waypoints, speed_m_s=1.0, margin_m=paper.margin_m)
+        p = placement.waypoints_m
+        assert p[0] == pytest.approx(plan.waypoints[0]) and p[-1] == pytest.approx(plan.waypoints[-1])
+        assert path_is_clear(paper, p, paper.margin_m)
+        assert [i for span in placement.spans for i in span] == list(range(len(plan.waypoints)))
+
+
+def test_a_predicted_track_inside_the_margin_never_reaches_the_uploader():
+    square = square_scenario()
+    ok = CornerHolds(corners=(), holds=frozenset(), predicted_clearance_m=0.195)
+    short = CornerHolds(corners=(), holds=frozenset(), predicted_clearance_m=0.15)
+    require_predicted_clear(square, make_plan(sharp_bend(True)), [ok], 1.0)
+    with pytest.raises(NoPathError, match="predicted flown track"):
+        require_predicted_clear(square, make_plan(sharp_bend(True)), [ok, short], 1.0)
+
+
+def test_no_waypoint_moves_where_the_predicted_track_already_keeps_the_margin():
+    scenario = square_scenario()
+    m = plan_to_mission(make_plan([(-1.0, -1.0), (5.0, -1.0), (5.0, 5.0)]), scenario)
+    assert m.moved_m == (0.0, 0.0) and m.holds == ()
+    assert [it.command for it in m.items].count(mavlink2.MAV_CMD_NAV_WAYPOINT) == 3  # home + 2
