@@ -90,6 +90,7 @@ def _cli(capsys, *argv):
 @given(field=st.sampled_from(FIELDS), index=st.integers(0, 9), value=hostile.values)
 def test_hostile_items_through_the_api_send_nothing(vehicle, client, missions, field, index, value):
     items = list(missions[0].items)
+    index %= len(items)  # the mission's length depends on how many waypoints the plan flies with
     items[index] = replace(items[index], **{field: value})
     try:
         validate.mission_items(items)
