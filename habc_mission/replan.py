@@ -31,7 +31,7 @@ it will be then, q, heading u. Then it blends onto the new leg: the mission's co
 (mission/corner_cut.py ``predicted_track``) blends a corner over L(v) before and after it, so the
 vehicle, starting its blend at q, flies the blend of a corner L(v) further ahead
 (:func:`turn_point`): the predicted track is that of [q - L u, q + L u, w1] from q on, and it must
-keep ``CORNER_KEEP_FRACTION`` of the margin, the share the mission's corner checks keep
+keep the margin (less ``FLOWN_TOLERANCE_M``), as the mission's predicted flown track must
 (:func:`first_leg_clearance_m`). As a check of the figures against notes/swap-measurements.md
 (real ArduPilot 4.5.7, 6.1 m/s north, new waypoint 40 m west): 1 s after the upload it was still
 heading 359 at 6.1 m/s at N28.0, at 2 s at N31.4 and slowing, at 3 s heading 278, so it went on
@@ -48,8 +48,8 @@ cm/s^2, AC_WPNav.cpp; the emulator's sitl/personality.py reads the same paramete
 sitl/vehicle.py ``stopping_point`` uses it), the smallest of the limits in play: PX4's MPC_ACC_HOR
 defaults to 3 m/s^2 and ArduCopter's BRAKE mode decelerates at 7.5 m/s^2 (ArduCopter/config.h
 BRAKE_MODE_DECEL_RATE 750 cm/s^2, mode_brake.cpp), so the stopping distance is never optimistic.
-Only zones count here: a flown track may use part of a map obstacle's margin (the margin budget of
-mission/corner_cut.py), and the straight line ahead of a vehicle on its planned path often runs
+Only zones count here: a flown track may use part of a map obstacle's margin (tracking error and
+GPS noise: the margin budget of mission/corner_cut.py), and the straight line ahead of a vehicle on its planned path often runs
 into the obstacle the path turns before. A vehicle at rest (speed below ``STOPPED_M_S``) inside a
 zone's margin, or one anywhere inside a map obstacle's margin, gets a path whose first leg leaves
 the margin the shortest way (to the nearest point ``ESCAPE_OFFSET_M`` outside it); and the first
@@ -72,7 +72,7 @@ from shapely.geometry import LineString, Point
 from . import validate
 from .errors import InputError, NoPathError
 from .geometry import min_clearance_m, obstacle_field, path_is_clear, path_length_m, segments_clear
-from .mission.corner_cut import CORNER_KEEP_FRACTION, blend_half_length_m, predicted_track
+from .mission.corner_cut import blend_half_length_m, predicted_track
 from .planning import abc, habc, lahc, roadmap
 from .planning.exact import connected
 from .planning.optimizer import run
@@ -95,6 +95,9 @@ EXTRA_WAYPOINTS = 4  # decision-vector waypoints beyond the remaining path's int
 MIN_WAYPOINTS = 6
 ALONG_DEG = 45.0  # a velocity this close to the path's next leg counts as flying along the path
 LEG_TOLERANCE_M = 1e-9  # a first leg that starts at its closest point is not "closer" by rounding
+# The predicted flown track keeps the margin less this, as every mission's does (mission/items.py:
+# WIRE_TOLERANCE_M, the degE7 rounding of the waypoints; not imported, as items.py pulls in link/).
+FLOWN_TOLERANCE_M = 0.01
 REPLAN_RASTER_CELLS = 40_000  # cells of the sampled-penalty raster per replan (replan_problem)
 
 
@@ -237,14 +240,14 @@ def first_leg_track(path, velocity_m_s, latency_s: float = DEFAULT_SWAP_LATENCY_
 def first_leg_clearance_m(scenario: Scenario, path, velocity_m_s, margin_m: float,
                           latency_s: float = DEFAULT_SWAP_LATENCY_S, old_path=None) -> float:
     """How far the predicted flown first leg stays outside what it must keep from the obstacles:
-    ``CORNER_KEEP_FRACTION * margin_m`` (the mission's corner rule), or, from an obstacle the
-    vehicle is already nearer than that (a flown track may use part of the margin), its present
-    distance: the first leg may not bring it any closer. >= 0 passes; negative by how much it cuts
-    in."""
+    ``margin_m`` less FLOWN_TOLERANCE_M (what every mission's predicted flown track keeps), or,
+    from an obstacle the vehicle is already nearer than that (a flown track may use part of the
+    margin), its present distance: the first leg may not bring it any closer. >= 0 passes;
+    negative by how much it cuts in."""
     track = first_leg_track(path, velocity_m_s, latency_s, old_path)
     if not scenario.obstacles:
         return math.inf
-    required = CORNER_KEEP_FRACTION * margin_m
+    required = max(margin_m - FLOWN_TOLERANCE_M, 0.0)
     here = shapely.points(track[0])
     geometry = here if len(track) == 1 else shapely.linestrings(track)
     worst = math.inf
@@ -302,7 +305,7 @@ def replan(scenario: Scenario, zones, vehicle: VehicleState, remaining_m, settin
         if candidate is not None:
             path, leg, lead_in, how = candidate[0], candidate[1], True, candidate[2] + ", with a lead-in point"
     brake = leg < 0 and moving
-    reason = (f"the first leg would cut {-leg:.3f} m into the corner budget from {vehicle.speed_m_s:.2f} m/s: "
+    reason = (f"the first leg would cut {-leg:.3f} m into the margin from {vehicle.speed_m_s:.2f} m/s: "
               "brake, then replan" if brake else how)
     full = np.vstack([committed, path]) if len(committed) else path
     return result(full, brake=brake, reason=reason, first_leg_clearance_m=leg, warm_started=search.warm_started,

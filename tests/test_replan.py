@@ -9,13 +9,12 @@ import shapely
 
 from habc_mission.errors import InputError, NoPathError
 from habc_mission.geometry import path_is_clear
-from habc_mission.mission.corner_cut import CORNER_KEEP_FRACTION
 from habc_mission.planning import roadmap
 from habc_mission.planning.exact import shortest_path
 from habc_mission.planning.plan import PlannerSettings, plan
-from habc_mission.replan import (ReplanSettings, VehicleState, detours, first_leg_clearance_m, first_leg_track,
-                                 flown_on, progress_along, replan, stopping_distance_m, turn_point,
-                                 warm_start_polylines, zone_verdict)
+from habc_mission.replan import (FLOWN_TOLERANCE_M, ReplanSettings, VehicleState, detours, first_leg_clearance_m,
+                                 first_leg_track, flown_on, progress_along, replan, stopping_distance_m,
+                                 turn_point, warm_start_polylines, zone_verdict)
 from habc_mission.scenario import Case, Obstacle, circle_to_polygon, resolve, scenario_from_dict
 
 
@@ -140,7 +139,7 @@ def test_a_first_leg_that_would_cut_into_an_obstacle_is_refused(open_map):
     assert not slow.brake and slow.first_leg_clearance_m >= 0
     track = first_leg_track(slow.path, (0.0, 0.5))
     wall = open_map.obstacles[0].geometry
-    assert shapely.distance(wall, shapely.linestrings(track)) >= CORNER_KEEP_FRACTION * 0.3
+    assert shapely.distance(wall, shapely.linestrings(track)) >= 0.3 - FLOWN_TOLERANCE_M
 
 
 def test_a_lead_in_point_when_the_shortest_path_turns_too_soon(open_map):
