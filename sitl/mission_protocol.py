@@ -275,7 +275,7 @@ class MissionProtocol:
             if not (self.behaviour.min_current_seq <= seq < count):
                 self._status(_C.MAV_SEVERITY_WARNING, f"Mission item {seq} does not exist")
                 return False
-            self.store.set_current(seq)
+            self.store.set_current(seq, requested=True)
             self._send_all(self.mission_current_message())
             return True
 
@@ -389,7 +389,10 @@ class MissionProtocol:
             current_seq = self.store.current_seq
         elif upload.mission_type == MISSION:
             if self.behaviour.current_from_upload:
-                current_seq = next((item.seq for item in upload.items if item.current), 0)
+                # PX4: the item flagged current, else the current seq kept (mavlink_mission.cpp
+                # _transfer_current_seq -1; mission_base.cpp updateMavlinkMission constrains it).
+                kept = min(self.store.current_seq, max(len(upload.items) - 1, 0))
+                current_seq = next((item.seq for item in upload.items if item.current), kept)
             elif self.behaviour.min_current_seq < len(upload.items):
                 current_seq = self.behaviour.min_current_seq
         try:

@@ -147,6 +147,7 @@ class MissionStore:
         self._capacity.update(capacity or {})
         self._lists: dict[int, tuple[MissionItem, ...]] = {t: () for t in MISSION_TYPES}
         self._current_seq = 0
+        self._current_requests = 0
         self._version = 0
         self._type_versions = {t: 0 for t in MISSION_TYPES}
         self._lock = threading.Lock()
@@ -179,13 +180,21 @@ class MissionStore:
     def current_seq(self) -> int:
         return self._current_seq
 
-    def set_current(self, seq: int) -> None:
-        """Make ``seq`` the current MISSION item; StoreError(INVALID_SEQUENCE) if it does not exist."""
+    def set_current(self, seq: int, *, requested: bool = False) -> None:
+        """Make ``seq`` the current MISSION item; StoreError(INVALID_SEQUENCE) if it does not exist.
+        ``requested``: a ground station asked (MISSION_SET_CURRENT, DO_SET_MISSION_CURRENT), which
+        ``current_requests`` counts: on ArduPilot a request for the item being flown restarts it."""
         with self._lock:
             if not 0 <= seq < len(self._lists[MISSION]):
                 raise StoreError(_C.MAV_MISSION_INVALID_SEQUENCE,
                                  f"no mission item {seq} (mission has {len(self._lists[MISSION])})", seq)
             self._current_seq = seq
+            self._current_requests += requested
+
+    @property
+    def current_requests(self) -> int:
+        """Bumps on every ground-station request for the current item, even for the same seq."""
+        return self._current_requests
 
     @property
     def version(self) -> int:

@@ -19,11 +19,13 @@ from typing import Callable, Protocol, runtime_checkable
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from sitl.mission_store import MISSION, MissionItem
+from sitl.mission_swap import ardupilot_submode, mission_replaced, set_current_restarts
 from sitl.personality import FlightLimits, Personality
 from sitl.physics import Setpoint, State, Vec3
 from sitl.trajectory import Leg, Limits3, Path, corner_start_time
 
 C = mavlink2
+SWAP_RESUME_M_S = 0.5  # PX4 after a mission swap: heads for the new item once this slow (measured 4.0 -> 0.4 m/s)
 NAV_COMMANDS = frozenset({
     C.MAV_CMD_NAV_WAYPOINT, C.MAV_CMD_NAV_TAKEOFF, C.MAV_CMD_NAV_LAND,
     C.MAV_CMD_NAV_RETURN_TO_LAUNCH, C.MAV_CMD_NAV_LOITER_UNLIM, C.MAV_CMD_NAV_LOITER_TIME,
@@ -41,6 +43,9 @@ class StoredMission(Protocol):
 
     @property
     def current_seq(self) -> int: ...
+
+    @property
+    def current_requests(self) -> int: ...  # bumps on every ground-station MISSION_SET_CURRENT
 
     def items(self, mission_type: int = MISSION) -> tuple[MissionItem, ...]: ...
 
@@ -377,6 +382,9 @@ class AutoMode(Mode):
         self.jumps_left = {}
         self.paused: Hold | None = None
         self.version = v.store.version
+        self.items_seen = v.store.items()  # the list being flown, to compare a new upload with
+        self.requests_seen = v.store.current_requests
+        self.resume_seq: int | None = None  # PX4: the item to start once slowed after a swap
         self.complete = False
         if not v.landed or v.personality.auto_starts_when_armed:
             self.start_mission()
@@ -398,8 +406,10 @@ class AutoMode(Mode):
 
     def jump_to(self, seq: int) -> None:
         """DO_SET_MISSION_CURRENT while flying: start item ``seq`` now."""
+        self.requests_seen = self.v.store.current_requests  # this request is served here
         if self.running:
             self.preloaded = None
+            self.resume_seq = None
             self._begin(seq)
 
     # -- item sequencing ---------------------------------------------------------------------------
@@ -463,14 +473,20 @@ class AutoMode(Mode):
         v = self.v
         if v.store.version != self.version:
             self.version = v.store.version
-            if self.running:
-                self.preloaded = None
-                self._begin(min(v.store.current_seq, len(v.store.items())))
+            self._mission_replaced()
         if not self.running and v.armed and not self.complete and v.personality.auto_starts_when_armed:
             self.start_mission()
-        if self.running and v.armed and self.item is not None and v.store.current_seq != self.item.seq:
+        requested = v.store.current_requests != self.requests_seen
+        self.requests_seen = v.store.current_requests
+        if self.running and v.armed and self.item is not None and (
+                set_current_restarts(v.personality.mission_swap, self.item.seq, v.store.current_seq) if requested
+                else v.store.current_seq != self.item.seq):
             self.preloaded = None  # MISSION_SET_CURRENT from a ground station: go there now
+            self.resume_seq = None
             self._begin(v.store.current_seq)
+        if self.resume_seq is not None and v.state.ground_speed_m_s < SWAP_RESUME_M_S:
+            seq, self.resume_seq = self.resume_seq, None
+            self._begin(seq)
         if self.paused is not None:
             return self.paused.tick(v, dt)
         if self.running and self.item is not None:
@@ -479,6 +495,31 @@ class AutoMode(Mode):
                 self._advance(report=not (self.item.command == C.MAV_CMD_NAV_LAND
                                           and not v.personality.reached_for_final_land))
         return self.piece.tick(v, dt)
+
+    def _mission_replaced(self) -> None:
+        """A new MISSION list while AUTO runs: restart the current item from it, or keep flying
+        the stale one, as the personality's autopilot does (sitl/mission_swap.py)."""
+        v = self.v
+        old, self.items_seen = self.items_seen, v.store.items()
+        if not self.running:
+            return
+        self.preloaded = None
+        seq = self.item.seq if self.item is not None else v.store.current_seq
+        if seq >= len(self.items_seen):
+            self._begin(len(self.items_seen))  # nothing left at the current index: the mission ends
+            return
+        descending = isinstance(self.piece, Land)
+        submode = ardupilot_submode(self.item.command, descending=descending) if self.item is not None else "wp"
+        decision = mission_replaced(v.personality.mission_swap, old, self.items_seen, seq, submode)
+        if not decision.restart:
+            v.set_mission_current(seq)  # the item being flown stays current (MISSION_CURRENT kept)
+            return
+        if decision.statustext is not None:
+            v.statustext(*decision.statustext)
+        if decision.decelerate_first:
+            self.piece, self.resume_seq = Hold(v), decision.seq
+        else:
+            self._begin(decision.seq)
 
     def pause(self) -> bool:
         """DO_PAUSE_CONTINUE 0: stop where we are, stay in AUTO."""

@@ -15,8 +15,9 @@ from typing import Callable, Mapping, Protocol
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from sitl import mission_protocol
+from sitl import mission_protocol, mission_swap
 from sitl.mission_protocol import MissionBehaviour
+from sitl.mission_swap import SwapRule
 from sitl.params import INT8, INT16, INT32, REAL32, ParamSpec, ParamTable
 
 M = mavlink2
@@ -400,6 +401,7 @@ class Personality:
     auto_starts_when_armed: bool        # PX4 flies the mission once armed in AUTO.MISSION
     mission_complete_text: str
     hold_after_mission: bool            # PX4 switches to AUTO.LOITER at the end in the air
+    mission_swap: SwapRule              # a mission replaced in AUTO, MISSION_SET_CURRENT (mission_swap.py)
     # -- RTL --
     # PX4 descends to RTL_DESCEND_ALT only from above it, then lands; ArduPilot descends to
     # RTL_ALT_FINAL when it is > 0 and holds there.
@@ -479,6 +481,7 @@ ARDUPILOT = Personality(
     auto_starts_when_armed=False,
     mission_complete_text="Mission complete",
     hold_after_mission=False,
+    mission_swap=mission_swap.ARDUPILOT,
     rtl_descend_only_from_above=False,
     rtl_land_after_descent=False,
     fence=FenceRules(
@@ -558,6 +561,7 @@ PX4 = Personality(
     auto_starts_when_armed=True,
     mission_complete_text="Mission finished, loitering",
     hold_after_mission=True,
+    mission_swap=mission_swap.PX4,
     rtl_descend_only_from_above=True,
     rtl_land_after_descent=True,
     fence=FenceRules(

@@ -1,0 +1,101 @@
+"""A mission replaced while AUTO flies it, over a real socket, against the measured behaviour
+(notes/swap-measurements.md, sitl/mission_swap.py): the measurement's mission, takeoff 10 m,
+A 40 m north, back, land; half-way to A the same mission with A moved to B (N20, E-40)."""
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import pytest
+
+from sitl.personality import ARDUPILOT_MODES
+from sitl.server import Emulator, SitlConfig
+from sitl.testing import LockstepGcs as Gcs, M, mission_items, of_type
+
+pytestmark = pytest.mark.timeout(120)
+A, B = (40.0, 0.0), (20.0, -40.0)
+RESTARTED = "Auto mission changed, restarted command"
+
+
+@pytest.fixture(params=["ardupilot", "px4"])
+def gcs(request):
+    emu = Emulator(SitlConfig(autopilot=request.param, listen="tcp:127.0.0.1:0", speedup=0,
+                              prearm_delay_s=1.0, seed=3)).start()
+    gcs = Gcs(emu)
+    gcs.step(1.5)
+    yield gcs
+    gcs.close()
+    emu.stop()
+
+
+def start(gcs, items):
+    ap = gcs.emu.config.autopilot == "ardupilot"
+    assert gcs.upload(items) == M.MAV_MISSION_ACCEPTED
+    if ap:
+        gcs.set_mode(ARDUPILOT_MODES["GUIDED"])
+    assert gcs.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == M.MAV_RESULT_ACCEPTED
+    if ap:
+        gcs.set_mode(ARDUPILOT_MODES["AUTO"])
+    gcs.command(M.MAV_CMD_MISSION_START)
+
+
+def leg_seq(gcs) -> int:
+    return 2 if gcs.emu.config.autopilot == "ardupilot" else 1
+
+
+def no_current_flag(items):
+    """The items as tools/measure_swap.py uploaded them: no item flagged current (PX4 would
+    otherwise jump to the flagged item, as real PX4 does: mavlink_mission.cpp takes it as the
+    new current_seq)."""
+    return [replace(it, current=0) for it in items]
+
+
+def texts(msgs) -> list[str]:
+    return [m.text for m in of_type(msgs, "STATUSTEXT")]
+
+
+def test_upload_half_way_turns_to_the_new_waypoint_as_measured(gcs):
+    emu = gcs.emu
+    px4 = emu.config.autopilot == "px4"
+    start(gcs, mission_items(emu, [A, (0.0, 0.0)]))
+    gcs.fly_until(lambda v: v.store.current_seq == leg_seq(gcs) and v.state.n_m > 20.0, 90)
+    assert gcs.upload(no_current_flag(mission_items(emu, [B, (0.0, 0.0)]))) == M.MAV_MISSION_ACCEPTED
+    got = gcs.step(0.1, 0.1)
+    # PX4 slows down before it heads for B (measured 4.0 -> 0.4 m/s); ArduPilot restarts at once.
+    assert (emu.vehicle.mode.resume_seq == leg_seq(gcs)) if px4 else emu.vehicle.mode.resume_seq is None
+    got += gcs.step(6.0)  # as long as the measurement printed
+    v = emu.vehicle
+    assert v.store.current_seq == leg_seq(gcs)  # MISSION_CURRENT stayed on both autopilots
+    assert v.state.e_m < -10.0  # heading for B (40 m west)
+    assert (RESTARTED in texts(got)) != px4  # ArduPilot says so (CRITICAL); PX4 says nothing
+    # Not checked: how soon and how hard it turns. The emulator turns within ~1 m of the upload
+    # point (6.4 -> 0.35 m/s on ArduPilot); real 4.5.7 flew on ~11 m at 6.1 m/s first: a fidelity gap.
+
+
+def test_ardupilot_keeps_the_stale_takeoff_until_set_current(gcs):
+    emu = gcs.emu
+    if emu.config.autopilot != "ardupilot":
+        pytest.skip("the takeoff submode rule is ArduPilot's")
+    items = mission_items(emu, [A, (0.0, 0.0)], alt_m=20.0)
+    start(gcs, items)
+    gcs.fly_until(lambda v: v.store.current_seq == 1 and v.alt_rel_m > 3.0, 60)
+    lower = [replace(it, z=8.0) if it.command == M.MAV_CMD_NAV_TAKEOFF else it for it in items]
+    assert gcs.upload(lower) == M.MAV_MISSION_ACCEPTED
+    got = gcs.step(2.0)
+    assert RESTARTED not in texts(got)  # TAKEOFF submode: no restart, still climbing to 20 m
+    gcs.fly_until(lambda v: v.alt_rel_m > 12.0 or v.store.current_seq != 1, 30)
+    assert emu.vehicle.store.current_seq == 1 and emu.vehicle.alt_rel_m > 12.0
+
+
+def test_set_current_to_the_seq_being_flown(gcs):
+    # ArduPilot restarts the command (AP_Mission::set_current_cmd); PX4 sees no change.
+    emu = gcs.emu
+    start(gcs, mission_items(emu, [A, (0.0, 0.0)]))
+    gcs.fly_until(lambda v: v.store.current_seq == leg_seq(gcs) and v.state.n_m > 10.0, 90)
+    mode = emu.vehicle.mode
+    before = mode.item_start_s
+    gcs.conn.mav.mission_set_current_send(1, 1, leg_seq(gcs))
+    gcs.step(1.0)
+    restarted = emu.vehicle.mode.item_start_s != before
+    assert restarted == (emu.config.autopilot == "ardupilot")
+    assert math.isfinite(emu.vehicle.state.n_m)
