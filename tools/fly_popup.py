@@ -104,9 +104,13 @@ def fly(args) -> int:
                     if isinstance(action, Upload):
                         world = replace(scenario, obstacles=scenario.obstacles + tuple(monitor.zones.values()))
                         swapped = new_mission(base, action.path, action.first, world, args.autopilot)
+                        # The new first waypoint flagged current, no other: PX4 makes the flagged item
+                        # current on upload (mavlink_mission.cpp), and the builder flags seq 0 (takeoff).
+                        first_seq = swapped.waypoint_seqs[0]
+                        items = [replace(it, current=int(it.seq == first_seq)) for it in swapped.items]
                         try:
-                            mission_protocol.upload_verified(client, swapped.items)
-                            mission_protocol.set_current(client, swapped.waypoint_seqs[0])
+                            mission_protocol.upload_verified(client, items)
+                            mission_protocol.set_current(client, first_seq)
                             if braked:  # stopped in BRAKE / LOITER: fly the new mission
                                 commands.set_mode(client, flight.mission_mode())
                                 braked = False
