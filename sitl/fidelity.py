@@ -10,6 +10,7 @@ plan the vehicle was. Two tracks are then compared point by point at equal progr
     corner_cuts_m(path, xy) -> closest approach to each interior waypoint
     cross_track_m(path, xy) -> largest distance from the planned path
     leg_durations_s(path, t, xy) -> time between reaching consecutive waypoints
+    airborne(alt_m, altitude_m) -> the samples from takeoff to touchdown
 """
 from __future__ import annotations
 
@@ -91,3 +92,11 @@ def leg_durations_s(path, t_s, xy) -> np.ndarray:
         hit = np.nonzero(s >= mark - REACHED_M)[0]
         reached.append(t_s[hit[0]] if len(hit) else np.nan)
     return np.diff(np.array(reached))
+
+
+def airborne(alt_m, altitude_m: float) -> slice:
+    """The samples from takeoff to touchdown: the first to the last at or above half the mission
+    altitude. On the ground a vehicle only sits, and PX4's first fixes after boot are metres off
+    while its estimator converges, which says nothing of how it flies."""
+    up = np.nonzero(np.asarray(alt_m, float) >= 0.5 * altitude_m)[0]
+    return slice(int(up[0]), int(up[-1]) + 1) if len(up) else slice(0, 0)

@@ -1,6 +1,7 @@
 """Fly the same missions on the bundled emulator and on a real SITL, and say how far apart they fly.
 
     python tools/fidelity.py --autopilot ardupilot [--cases case1,case2] [--seed 1] [--speedup 1]
+                             [--record DIR | --replay DIR] [--param NAME=VALUE ...]
 
 For each case of the paper's map: one plan (same seed), flown on the emulator (personality
 --autopilot, home at the case's start) and on a real SITL started there (sitl/real.py; the
@@ -34,6 +35,7 @@ from sitl.server import Emulator, SitlConfig
 
 FLIGHT_TIMEOUT_S = 300.0
 NAV_WAYPOINT = 16
+MAV_MISSION_ACCEPTED = 0
 
 
 @dataclass
@@ -71,18 +73,23 @@ def worst_row(rows: list[Row]) -> Row:
 
 
 def fly(conn_str: str, scenario, plan, *, time_scale: float = 1.0, tlog: Path | None = None):
+    """Fly the mission to its end; the flight (FlightResult). Without the live guard: a simulator has
+    no obstacles to hit, and the comparison needs the whole track, also where it strays too close."""
     with open_client(conn_str, timeout_s=30.0, time_scale=time_scale,
                      tlog=str(tlog) if tlog else None) as client:
         mission = upload_mission(client, plan, scenario)
-        flight, report = fly_uploaded(client, scenario, plan, mission, timeout_s=FLIGHT_TIMEOUT_S)
-    return flight, report
+        flight, _report = fly_uploaded(client, scenario, plan, mission, timeout_s=FLIGHT_TIMEOUT_S, guard=False)
+    return flight
 
 
 def recorded_flight(path: Path, scenario, plan, autopilot: str):
     """The real flight of a tlog written by --record, as (flight, report) like ``fly``'s. The tlog's
     uploaded waypoints must be this plan's: a planner change since the recording is refused."""
     trace = read_trace(path)
-    flown = [(it.x, it.y) for it in trace.uploads[0].items if it.command == NAV_WAYPOINT] if trace.uploads else []
+    # the mission flown is the last one the vehicle accepted: just after boot ArduPilot may refuse
+    # the first upload (NO_SPACE, "Only 0 items are supported") and the client sends it again
+    accepted = [u for u in trace.uploads if u.result == MAV_MISSION_ACCEPTED and u.mission_type == 0]
+    flown = [(it.x, it.y) for it in accepted[-1].items if it.command == NAV_WAYPOINT] if accepted else []
     planned = [(it.x, it.y) for it in M.plan_to_mission(plan, scenario, autopilot=autopilot).items
                if it.command == NAV_WAYPOINT]
     if flown[-len(planned):] != planned:
@@ -90,13 +97,25 @@ def recorded_flight(path: Path, scenario, plan, autopilot: str):
                          "since it was recorded): record again with --record")
     rows = trace.positions[(trace.positions[:, 1] != 0) | (trace.positions[:, 2] != 0)]
     x, y = M.geodetic_to_local(rows[:, 1], rows[:, 2], scenario.origin)
-    flight = SimpleNamespace(t_s=rows[:, 0] - rows[0, 0], x_m=np.asarray(x), y_m=np.asarray(y))
-    track = Track(t_s=flight.t_s, x_m=flight.x_m, y_m=flight.y_m, alt_m=rows[:, 3])
-    return flight, verify_track(scenario, plan, track, margin_m=api.verify_margin(plan))
+    return SimpleNamespace(t_s=rows[:, 0] - rows[0, 0], x_m=np.asarray(x), y_m=np.asarray(y), alt_m=rows[:, 3])
 
 
-def compare(case_id: str, plan, emulated, flown) -> Row:
-    (f_emu, r_emu), (f_real, r_real) = emulated, flown
+def airborne(flight, altitude_m: float):
+    """The flight from takeoff to touchdown (sitl.fidelity.airborne)."""
+    keep = fidelity.airborne(flight.alt_m, altitude_m)
+    return SimpleNamespace(t_s=np.asarray(flight.t_s)[keep], x_m=np.asarray(flight.x_m)[keep],
+                           y_m=np.asarray(flight.y_m)[keep], alt_m=np.asarray(flight.alt_m)[keep])
+
+
+def _verified(scenario, plan, flight):
+    track = Track(t_s=flight.t_s, x_m=flight.x_m, y_m=flight.y_m, alt_m=flight.alt_m)
+    return verify_track(scenario, plan, track, margin_m=api.verify_margin(plan))
+
+
+def compare(scenario, case_id: str, plan, emulated, flown) -> Row:
+    """One row: the emulated and the real flight of ``plan``, each over its airborne part."""
+    f_emu, f_real = airborne(emulated, scenario.flight.altitude_m), airborne(flown, scenario.flight.altitude_m)
+    r_emu, r_real = _verified(scenario, plan, f_emu), _verified(scenario, plan, f_real)
     path = np.asarray(plan.waypoints, float)
     xy_emu = np.column_stack([f_emu.x_m, f_emu.y_m])
     xy_real = np.column_stack([f_real.x_m, f_real.y_m])
@@ -116,7 +135,7 @@ def compare(case_id: str, plan, emulated, flown) -> Row:
 
 
 def run_case(scenario, case_id: str, autopilot: str, seed: int, speedup: float, *,
-             record: Path | None = None, replay: Path | None = None) -> Row:
+             record: Path | None = None, replay: Path | None = None, params: dict | None = None) -> Row:
     case = scenario.case(case_id)
     plan = api.plan_case(scenario, case_id, seed=seed)
     home = api.home_at(scenario, case.start)
@@ -127,10 +146,30 @@ def run_case(scenario, case_id: str, autopilot: str, seed: int, speedup: float, 
     if replay is not None:
         flown = recorded_flight(replay / name, scenario, plan, autopilot)
     else:
-        with real.start(autopilot, home, speedup=speedup) as sitl:
+        with real.start(autopilot, home, speedup=speedup, params=params) as sitl:
             flown = fly(sitl.connection, scenario, plan, time_scale=speedup,
                         tlog=record / name if record else None)
-    return compare(case_id, plan, emulated, flown)
+    return compare(scenario, case_id, plan, emulated, flown)
+
+
+# Issue 10's targets at 1 m/s: (name, the row's value, the largest allowed)
+TARGETS = (
+    ("track rms <= 0.05 m", lambda r: r.rms_m, 0.05),
+    ("track max <= 0.15 m", lambda r: r.max_m, 0.15),
+    ("cross-track within 0.03 m", lambda r: abs(r.xtrack_emulator_m - r.xtrack_real_m), 0.03),
+    ("min clearance within 0.03 m", lambda r: abs(r.clearance_emulator_m - r.clearance_real_m), 0.03),
+    ("total duration within 10 %", lambda r: abs(r.total_ratio - 1.0), 0.10),
+)
+
+
+def target_lines(rows: list[Row]) -> list[str]:
+    """One line per target: how many cases meet it, and those that do not."""
+    lines = []
+    for name, value, limit in TARGETS:
+        missed = [f"{r.case} {value(r):.3f}" for r in rows if not value(r) <= limit]
+        tail = f" (not: {', '.join(missed)})" if missed else ""
+        lines.append(f"{name}: {len(rows) - len(missed)} of {len(rows)}{tail}")
+    return lines
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -143,7 +182,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--record", type=Path, metavar="DIR", help="keep each real flight as a tlog in DIR")
     parser.add_argument("--replay", type=Path, metavar="DIR",
                         help="take the real flights from DIR (written by --record) instead of flying them")
+    parser.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                        help="set this parameter on the real SITL at boot (repeatable)")
     args = parser.parse_args(argv)
+    try:
+        params = {name: float(value) for name, value in (p.split("=", 1) for p in args.param)}
+    except ValueError:
+        print(f"fidelity: --param takes NAME=VALUE with a number, got {args.param}", file=sys.stderr)
+        return 2
     why = real.missing(args.autopilot) if args.replay is None else None
     if why:
         print(f"fidelity: {why}", file=sys.stderr)
@@ -155,10 +201,12 @@ def main(argv: list[str] | None = None) -> int:
     rows = []
     for case_id in cases:
         row = run_case(scenario, case_id, args.autopilot, args.seed, args.speedup, record=args.record,
-                       replay=args.replay)
+                       replay=args.replay, params=params)
         rows.append(row)
         print(row.line(), flush=True)
     print(worst_row(rows).line())
+    for line in target_lines(rows):
+        print(line)
     if args.json:
         with open(args.json, "w") as out:
             json.dump([asdict(r) for r in rows], out, indent=1)
