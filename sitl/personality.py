@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from sitl.params import INT8, INT16, INT32, REAL32, ParamSpec, ParamTable
+from sitl.physics import Gains
 
 M = mavlink2
 
@@ -38,6 +39,7 @@ class FlightLimits:
     takeoff_alt_m: float
     preflight_disarm_s: float
     land_disarm_s: float
+    jerk_time_s: float = 0.0  # S-curve jerk ramp (ArduPilot: 2 * ATC_INPUT_TC, see trajectory.SpeedChange)
 
 
 # -- ArduPilot Copter ---------------------------------------------------------------------------
@@ -133,6 +135,8 @@ def ardupilot_limits(p: ParamTable) -> FlightLimits:
         takeoff_alt_m=max(p["PILOT_TKOFF_ALT"] / 100.0, 1.0),
         preflight_disarm_s=p["DISARM_DELAY"],
         land_disarm_s=1.0 if p["DISARM_DELAY"] > 0 else 0.0,
+        # AC_WPNav::calc_scurve_jerk_and_snap: snap = jerk * pi / (2 * max(ATC_INPUT_TC, 0.1)) / 2
+        jerk_time_s=2.0 * max(p["ATC_INPUT_TC"], 0.1),
     )
 
 
@@ -256,6 +260,7 @@ class Personality:
     takeoff_modes: tuple[str, ...]      # NAV_TAKEOFF accepted in these (others: mode switch)
     limits_fn: object = field(repr=False, default=None)
     mode_names: dict[str, str] = field(default_factory=dict)  # role -> mode name
+    gains: Gains = Gains()              # how the airframe and its position controller respond
 
     def limits(self, params: ParamTable) -> FlightLimits:
         return self.limits_fn(params)
@@ -266,6 +271,13 @@ class Personality:
                 return name
         return None
 
+
+# Fitted to the 11 paper flights on ArduPilot 4.5.7 SITL (README Results, "fidelity"): the velocity
+# integrator (PSC_VELXY_I 1) against airframe drag makes the vehicle overshoot each stop by a few cm,
+# as the real one does; and the real one strays 2-7 cm to the left of its track while it speeds up
+# (to the right while it slows down), whichever way it flies and whether it yaws or not (a square
+# flown with WP_YAW_BEHAVIOR 2 and 0): modelled as its acceleration turned 0.12 rad anticlockwise.
+ARDUPILOT_GAINS = Gains(vel_i=1.0, drag_per_s=0.2, accel_turn_rad=0.12)
 
 ARDUPILOT = Personality(
     name="ardupilot",
@@ -291,6 +303,7 @@ ARDUPILOT = Personality(
     limits_fn=ardupilot_limits,
     mode_names={"auto": "AUTO", "guided": "GUIDED", "hold": "LOITER", "brake": "BRAKE",
                 "rtl": "RTL", "land": "LAND", "takeoff": "GUIDED"},
+    gains=ARDUPILOT_GAINS,
 )
 
 PX4 = Personality(

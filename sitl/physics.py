@@ -2,9 +2,12 @@
 
 ``transition(state, setpoint, gains, dt, disturbance)`` returns the next ``State``; nothing here
 keeps state between calls. The controller is ArduPilot's cascade in miniature: position error ->
-velocity command (PSC_POSXY_P), velocity error -> acceleration (PSC_VELXY_P), plus the
-guidance's velocity and acceleration feed-forward, limited in tilt (acceleration) per axis. The
-ground is the plane ``d_m = 0`` (the EKF origin's altitude). Frames: local NED in metres.
+velocity command (PSC_POSXY_P), velocity error -> acceleration (PSC_VELXY_P, and with ``vel_i``
+the integrator PSC_VELXY_I, kept in the state), plus the guidance's velocity and acceleration
+feed-forward, limited in tilt (acceleration) per axis. ``Gains`` also holds what the airframe
+does with that command: still-air drag, a lag of the achieved acceleration behind the command,
+and a turn of it (the personality chooses them; all 0 is a perfect airframe). The ground is the
+plane ``d_m = 0`` (the EKF origin's altitude). Frames: local NED in metres.
 """
 from __future__ import annotations
 
@@ -20,7 +23,8 @@ Vec3 = tuple[float, float, float]
 
 @dataclass(frozen=True)
 class State:
-    """Ground truth of the airframe. ``d_m`` is down, so altitude above the origin is ``-d_m``."""
+    """Ground truth of the airframe. ``d_m`` is down, so altitude above the origin is ``-d_m``; the
+    accelerations are what the thrust gives (drag and disturbances not included)."""
 
     n_m: float = 0.0
     e_m: float = 0.0
@@ -33,6 +37,8 @@ class State:
     ad_m_s2: float = 0.0
     yaw_rad: float = 0.0
     yaw_rate_rad_s: float = 0.0
+    int_n_m_s2: float = 0.0  # the velocity controller's integrator (horizontal acceleration it adds)
+    int_e_m_s2: float = 0.0
 
     @property
     def pos(self) -> Vec3:
@@ -76,6 +82,11 @@ class Gains:
     accel_xy_max_m_s2: float = 9.8   # about ANGLE_MAX 30-45 deg
     accel_z_max_m_s2: float = 5.0
     yaw_rate_max_rad_s: float = math.radians(90.0)
+    vel_i: float = 0.0              # 1/s^2, PSC_VELXY_I: integrator on the horizontal velocity error
+    vel_imax_m_s2: float = 10.0     # PSC_VELXY_IMAX
+    accel_lag_s: float = 0.0        # the horizontal acceleration follows the command with this lag
+    drag_per_s: float = 0.0         # airframe drag in still air: -drag_per_s * horizontal velocity
+    accel_turn_rad: float = 0.0     # the achieved horizontal acceleration is the command turned left by this
 
 
 def transition(state: State, sp: Setpoint, gains: Gains, dt: float,
@@ -91,35 +102,49 @@ def transition(state: State, sp: Setpoint, gains: Gains, dt: float,
         kp = gains.pos_z_p if axis == 2 else gains.pos_p
         target = pos_sp[axis]
         vcmd.append(sp.vel[axis] + (kp * (target - pos[axis]) if target is not None else 0.0))
-    an = sp.acc[0] + gains.vel_p * (vcmd[0] - vel[0])
-    ae = sp.acc[1] + gains.vel_p * (vcmd[1] - vel[1])
+    err_n, err_e = vcmd[0] - vel[0], vcmd[1] - vel[1]
+    int_n, int_e = state.int_n_m_s2, state.int_e_m_s2
+    if gains.vel_i > 0:
+        int_n, int_e = _clip_xy(int_n + gains.vel_i * err_n * dt, int_e + gains.vel_i * err_e * dt,
+                                gains.vel_imax_m_s2)
+    an = sp.acc[0] + gains.vel_p * err_n + int_n
+    ae = sp.acc[1] + gains.vel_p * err_e + int_e
     ad = sp.acc[2] + gains.vel_z_p * (vcmd[2] - vel[2])
-    a_xy = math.hypot(an, ae)
-    if a_xy > gains.accel_xy_max_m_s2:
-        scale = gains.accel_xy_max_m_s2 / a_xy
-        an, ae = an * scale, ae * scale
+    an, ae = _clip_xy(an, ae, gains.accel_xy_max_m_s2)
+    if gains.accel_lag_s > 0:  # the tilt (and with it the acceleration) takes time to change
+        k = min(dt / gains.accel_lag_s, 1.0)
+        an, ae = state.an_m_s2 + k * (an - state.an_m_s2), state.ae_m_s2 + k * (ae - state.ae_m_s2)
     ad = min(max(ad, -gains.accel_z_max_m_s2), gains.accel_z_max_m_s2)
-    an += disturbance_m_s2[0]
-    ae += disturbance_m_s2[1]
-    ad += disturbance_m_s2[2]
-    vn = vel[0] + an * dt
-    ve = vel[1] + ae * dt
-    vd = vel[2] + ad * dt
+    an_true, ae_true = an, ae
+    if gains.accel_turn_rad:  # turned anticlockwise seen from above: north towards west
+        c, s_ = math.cos(gains.accel_turn_rad), math.sin(gains.accel_turn_rad)
+        an_true, ae_true = c * an + s_ * ae, -s_ * an + c * ae
+    vn = vel[0] + (an_true - gains.drag_per_s * vel[0] + disturbance_m_s2[0]) * dt
+    ve = vel[1] + (ae_true - gains.drag_per_s * vel[1] + disturbance_m_s2[1]) * dt
+    vd = vel[2] + (ad + disturbance_m_s2[2]) * dt
     n = pos[0] + vn * dt
     e = pos[1] + ve * dt
     d = pos[2] + vd * dt
-    if d > 0.0:  # the ground
+    if d > 0.0:  # the ground (which also holds the integrator, as ArduPilot relaxes it when landed)
         d, vd = 0.0, min(vd, 0.0)
         vn *= max(0.0, 1.0 - 5.0 * dt)
         ve *= max(0.0, 1.0 - 5.0 * dt)
+        int_n = int_e = 0.0
     yaw, yaw_rate = _yaw_step(state.yaw_rad, sp.yaw_rad, gains.yaw_rate_max_rad_s, dt)
-    return State(n, e, d, vn, ve, vd, an, ae, ad, yaw, yaw_rate)
+    return State(n, e, d, vn, ve, vd, an, ae, ad, yaw, yaw_rate, int_n, int_e)
+
+
+def _clip_xy(x: float, y: float, limit: float) -> tuple[float, float]:
+    norm = math.hypot(x, y)
+    if norm > limit:
+        return x * limit / norm, y * limit / norm
+    return x, y
 
 
 def _unpowered(state: State, dt: float) -> State:
     if state.d_m >= 0.0:
         return replace(state, d_m=0.0, vn_m_s=0.0, ve_m_s=0.0, vd_m_s=0.0, an_m_s2=0.0,
-                       ae_m_s2=0.0, ad_m_s2=0.0, yaw_rate_rad_s=0.0)
+                       ae_m_s2=0.0, ad_m_s2=0.0, yaw_rate_rad_s=0.0, int_n_m_s2=0.0, int_e_m_s2=0.0)
     vd = state.vd_m_s + GRAVITY_M_S2 * dt
     d = min(state.d_m + vd * dt, 0.0)
     return replace(state, d_m=d, vd_m_s=vd if d < 0.0 else 0.0, ad_m_s2=GRAVITY_M_S2)

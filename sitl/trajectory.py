@@ -1,102 +1,136 @@
 """Jerk-limited straight legs and ArduPilot-like corner blending.
 
-A ``Leg`` is a straight line flown with a time-parameterised, jerk-limited speed profile
-(accelerate to the leg's cruise speed, cruise, decelerate to a stop at the end), as ArduPilot's
-S-curves (AC_WPNav / SCurve) are. ``Path`` flies legs one after another and can start the next
-leg while the previous one is still decelerating: the two target motions add, which rounds the
-corner. This is SCurve::advance_target_along_track's "fast waypoint" overlap:
+A ``Leg`` is a straight line flown with a time-parameterised speed profile (accelerate to the
+leg's cruise speed, cruise, decelerate to a stop at the end). ArduPilot's S-curves (AC_WPNav /
+SCurve) also limit the snap: the jerk ramps up over ``jerk_time_s`` (2 * ATC_INPUT_TC, 0.3 s by
+default), so a stop from 1 m/s takes 2.32 s, not the 2 s of a jerk-limited profile
+(``SpeedChange``); PX4's profile steps the jerk (``jerk_time_s`` 0). ``Path`` flies legs one
+after another and can start the next leg while the previous one is still decelerating: the two
+target motions add, which rounds the corner. This is SCurve::advance_target_along_track's "fast
+waypoint" overlap (``corner_start_time``): the next leg starts ``2 * tau`` before the current leg
+ends, with ``tau`` the largest time for which the blended target at the midpoint of the overlap
+stays within ``CORNER_RADIUS_FACTOR * WPNAV_RADIUS`` of the corner and its horizontal speed below
+``CORNER_SPEED_FACTOR * min(cruise speeds)``, past the middle of the leg.
 
-    the next leg starts ``2 * tau`` before the current leg ends, with ``tau`` the largest time
-    for which the blended target at the midpoint of the overlap stays within
-    ``CORNER_RADIUS_FACTOR * WPNAV_RADIUS`` of the corner and its horizontal speed below
-    ``CORNER_SPEED_FACTOR * min(cruise speeds)``.
-
-ArduPilot uses factors 1.0 with its snap-limited profile and position controller; our profile
-is jerk-limited only and the controller simpler, so the two factors are calibrated against
-ArduPilot 4.7 SITL flown with default WPNAV parameters at a 90-degree corner (closest approach to
-the corner waypoint 0.17 m at 1 m/s, 1.05 m at 3 m/s, 1.57 m at 8 m/s). With WPNAV_ACCEL
-2.5 m/s^2, WPNAV_JERK 1 m/s^3 and WPNAV_RADIUS 2 m the emulator passes at 0.19 m, 0.96 m and
-1.56 m (tests/sitl/test_corner_cut.py measures it on the ground-truth track). Below about 3 m/s
-the speed condition decides (the pass distance grows like speed^1.5 / sqrt(jerk)); above it the
-radius condition caps it near CORNER_RADIUS_FACTOR * WPNAV_RADIUS.
+ArduPilot's speed condition has factor 1.0, and so does ours. The radius factor 0.78 is fitted to
+ArduPilot 4.5.7 SITL at a 90-degree corner with default WPNAV parameters (closest approach to the
+corner waypoint 0.376 m at 1 m/s, 1.793 m at 3 m/s, 1.429 m at 8 m/s; the emulator 0.45, 1.51 and
+1.42 m, tests/sitl/test_corner_cut.py). Below about 3 m/s the speed condition decides; above it
+the radius condition caps the pass distance. How the airframe then follows the target (overshoot,
+drift) is physics.py's part.
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
 
-CORNER_SPEED_FACTOR = 0.60
+CORNER_SPEED_FACTOR = 1.0
 CORNER_RADIUS_FACTOR = 0.78
 
 Vec3 = tuple[float, float, float]
 
 
 class SpeedChange:
-    """Jerk-limited change of speed from ``v0`` to ``v1`` (accel limit ``a``, jerk limit ``j``)."""
+    """Change of speed from ``v0`` to ``v1`` with acceleration limit ``a`` and jerk limit ``j``.
 
-    def __init__(self, v0: float, v1: float, a: float, j: float) -> None:
+    With ``tj = 0`` the jerk steps between 0 and +-j (PX4's VelocitySmoothing). With ``tj > 0`` it
+    ramps over ``tj`` seconds as a raised cosine (a limited snap, as ArduPilot's SCurve does:
+    tj = j * pi / (2 * snap), and AC_WPNav takes snap so that tj = 2 * ATC_INPUT_TC). The speed
+    change is then two mirrored acceleration pulses (jerk ramp up, constant jerk, ramp down) with a
+    constant acceleration between them. A change too small for the jerk to reach ``j`` keeps the
+    snap and shortens the ramps instead."""
+
+    def __init__(self, v0: float, v1: float, a: float, j: float, tj: float = 0.0) -> None:
         self.v0, self.v1 = v0, v1
         dv = abs(v1 - v0)
-        self.sign = 1.0 if v1 >= v0 else -1.0
-        self.j = j
-        self.a = min(a, math.sqrt(dv * j)) if dv > 0 else 0.0
-        self.t1 = self.a / j if dv > 0 else 0.0
-        self.t2 = max(dv / self.a - self.t1, 0.0) if dv > 0 else 0.0
-        self.duration = 2.0 * self.t1 + self.t2
-        self.distance = 0.5 * (v0 + v1) * self.duration
+        self.sign = sign = 1.0 if v1 >= v0 else -1.0
+        self._segments: list[tuple[float, float, float, float, float, float]] = []
+        self.turn_in_s = 0.0  # when the last acceleration pulse begins (SCurve's "turn in")
+        if dv > 0:
+            jm, tj, t2, am, t4 = _pulse_shape(dv, a, j, tj)
+            self.turn_in_s = 2.0 * tj + t2 + t4
+            acc, vel, pos = 0.0, v0, 0.0
+            for duration, c0, c1 in ((tj, jm / 2, -jm / 2), (t2, jm, 0.0), (tj, jm / 2, jm / 2), (t4, 0.0, 0.0),
+                                     (tj, -jm / 2, jm / 2), (t2, -jm, 0.0), (tj, -jm / 2, -jm / 2)):
+                if duration <= 0.0:
+                    continue
+                seg = (duration, sign * c0, sign * c1, acc, vel, pos)
+                self._segments.append(seg)
+                pos, vel, acc = _integrate(seg, duration)
+        self.duration = sum(seg[0] for seg in self._segments)
+        self.distance = 0.5 * (v0 + v1) * self.duration  # the speed curve is point-symmetric
 
     def sample(self, u: float) -> tuple[float, float, float]:
         """(distance, speed, acceleration) ``u`` seconds after the change began."""
-        sg, j, a, t1, t2 = self.sign, self.j, self.a, self.t1, self.t2
-        v0 = self.v0
         if u <= 0.0:
-            return 0.0, v0, 0.0
+            return 0.0, self.v0, 0.0
         if u >= self.duration:
             return self.distance + self.v1 * (u - self.duration), self.v1, 0.0
-        if u <= t1:
-            return v0 * u + sg * j * u ** 3 / 6.0, v0 + sg * j * u * u / 2.0, sg * j * u
-        va = v0 + sg * j * t1 * t1 / 2.0
-        sa = v0 * t1 + sg * j * t1 ** 3 / 6.0
-        if u <= t1 + t2:
-            w = u - t1
-            return sa + va * w + sg * a * w * w / 2.0, va + sg * a * w, sg * a
-        vb = va + sg * a * t2
-        sb = sa + va * t2 + sg * a * t2 * t2 / 2.0
-        w = u - t1 - t2
-        return (sb + vb * w + sg * (a * w * w / 2.0 - j * w ** 3 / 6.0),
-                vb + sg * (a * w - j * w * w / 2.0), sg * (a - j * w))
+        for seg in self._segments:
+            if u <= seg[0]:
+                return _integrate(seg, u)
+            u -= seg[0]
+        return self.distance, self.v1, 0.0
+
+
+def _pulse_shape(dv: float, a: float, j: float, tj: float) -> tuple[float, float, float, float, float]:
+    """(jerk, ramp time, constant-jerk time, peak acceleration, constant-acceleration time) of a
+    speed change by ``dv``; the change takes 4 tj + 2 t2 + t4 and dv = am (2 tj + t2 + t4)."""
+    if tj > 0 and dv < 2.0 * j * tj * tj:
+        tj_short = (dv * tj / (2.0 * j)) ** (1.0 / 3.0)  # same snap j / tj, smaller jerk
+        jm = j * tj_short / tj
+        return jm, tj_short, 0.0, jm * tj_short, 0.0
+    am = min(a, j * (math.sqrt(tj * tj + 4.0 * dv / j) - tj) / 2.0)
+    if am < j * tj:  # the acceleration limit stops the jerk short of j
+        jm, t2 = am / tj, 0.0
+    else:
+        jm, t2 = j, am / j - tj
+    t4 = max(dv / am - 2.0 * tj - t2, 0.0)
+    return jm, tj, t2, am, t4
+
+
+def _integrate(seg: tuple[float, float, float, float, float, float], t: float) -> tuple[float, float, float]:
+    """(position, speed, acceleration) ``t`` into a segment whose jerk is c0 + c1 cos(pi t / T)."""
+    duration, c0, c1, a0, v0, s0 = seg
+    k = duration / math.pi
+    wave = math.sin(t / k) if c1 else 0.0
+    acc = a0 + c0 * t + c1 * k * wave
+    vel = v0 + a0 * t + c0 * t * t / 2.0 + (c1 * k * k * (1.0 - math.cos(t / k)) if c1 else 0.0)
+    pos = s0 + v0 * t + a0 * t * t / 2.0 + c0 * t ** 3 / 6.0 + (c1 * k * k * (t - k * wave) if c1 else 0.0)
+    return pos, vel, acc
 
 
 class Profile:
     """Along-track motion over ``length``: from ``v_start`` up (or down) to a cruise speed of at
-    most ``v_max``, cruise, then down to a stop exactly at ``length``."""
+    most ``v_max``, cruise, then down to a stop exactly at ``length`` (jerk ramps of ``tj`` s)."""
 
-    def __init__(self, length: float, v_start: float, v_max: float, a: float, j: float) -> None:
+    def __init__(self, length: float, v_start: float, v_max: float, a: float, j: float, tj: float = 0.0) -> None:
         self.length = length
+        self.tj = tj
         v_start = max(v_start, 0.0)
         v_peak = v_max
-        if self._distance(v_start, v_max, a, j) > length:
+        if self._distance(v_start, v_max, a, j, tj) > length:
             lo, hi = (0.0, min(v_start, v_max)) if v_start > v_max else (v_start, v_max)
-            if v_start <= v_max and self._distance(v_start, v_start, a, j) > length:
+            if v_start <= v_max and self._distance(v_start, v_start, a, j, tj) > length:
                 v_peak = v_start  # cannot even hold the entry speed: brake as hard as allowed
             else:
                 for _ in range(40):
                     mid = 0.5 * (lo + hi)
-                    if self._distance(v_start, mid, a, j) > length:
+                    if self._distance(v_start, mid, a, j, tj) > length:
                         hi = mid
                     else:
                         lo = mid
                 v_peak = lo
-        self.up = SpeedChange(v_start, v_peak, a, j)
-        self.down = SpeedChange(v_peak, 0.0, a, j)
+        self.up = SpeedChange(v_start, v_peak, a, j, tj)
+        self.down = SpeedChange(v_peak, 0.0, a, j, tj)
         self.v_peak = v_peak
         cruise = length - self.up.distance - self.down.distance
         self.t_cruise = cruise / v_peak if v_peak > 1e-9 and cruise > 0 else 0.0
         self.duration = self.up.duration + self.t_cruise + self.down.duration
 
     @staticmethod
-    def _distance(v_start: float, v_peak: float, a: float, j: float) -> float:
-        return SpeedChange(v_start, v_peak, a, j).distance + SpeedChange(v_peak, 0.0, a, j).distance
+    def _distance(v_start: float, v_peak: float, a: float, j: float, tj: float) -> float:
+        return SpeedChange(v_start, v_peak, a, j, tj).distance + SpeedChange(v_peak, 0.0, a, j, tj).distance
 
     def sample(self, t: float) -> tuple[float, float, float]:
         if t <= self.up.duration:
@@ -121,6 +155,7 @@ class Limits3:
     accel_xy: float
     accel_z: float
     jerk: float
+    jerk_time_s: float = 0.0  # jerk ramp time (SpeedChange's tj); 0: the jerk steps
 
 
 class Leg:
@@ -141,7 +176,8 @@ class Leg:
             v = _axis_limit(h, abs(z), limits.speed_xy, speed_z)
             a = _axis_limit(h, abs(z), limits.accel_xy, limits.accel_z)
             v, a = max(v, 0.05), max(a, 0.05)  # parameters are not range-checked on PARAM_SET
-            self.profile = Profile(self.length, min(v_start, v), v, a, max(limits.jerk, 0.1))
+            self.profile = Profile(self.length, min(v_start, v), v, a, max(limits.jerk, 0.1),
+                                   max(limits.jerk_time_s, 0.0))
         self.limits = limits
         self.v_max = self.profile.v_peak
 
@@ -166,16 +202,24 @@ def _axis_limit(h: float, z: float, lim_xy: float, lim_z: float) -> float:
 
 
 def corner_start_time(leg: Leg, next_leg: Leg, wp_radius_m: float) -> float | None:
-    """Elapsed time on ``leg`` at which ``next_leg`` should start (None: no blending)."""
+    """Elapsed time on ``leg`` at which ``next_leg`` should start (None: no blending).
+
+    The overlap is ``2 tau`` long, the largest for which (SCurve::advance_target_along_track):
+    it starts past the middle of ``leg`` and no earlier than the next leg's acceleration can fill
+    (``leg``'s deceleration plus the next leg's time to its last jerk pulse), ``tau`` is under half
+    the next leg's time, and at the overlap's midpoint the blended target is within the radius of
+    the corner and slower than the slower leg's cruise speed (times the two factors)."""
     if leg.length < 1e-3 or next_leg.length < 1e-3:
         return None
     speed_limit = CORNER_SPEED_FACTOR * min(leg.v_max, next_leg.v_max)
     radius = CORNER_RADIUS_FACTOR * wp_radius_m
     t_end = leg.duration
-    tau_max = min(leg.profile.down.duration, next_leg.profile.up.duration + next_leg.profile.t_cruise,
-                  t_end / 2.0, next_leg.duration / 2.0)
+    tau_max = min((leg.profile.down.duration + next_leg.profile.up.turn_in_s) / 2.0,
+                  next_leg.duration / 2.0, t_end / 2.0)
 
     def ok(tau: float) -> bool:
+        if leg.profile.sample(t_end - 2.0 * tau)[0] < leg.length / 2.0:
+            return False
         p1, v1, _ = leg.sample(t_end - tau)
         p2, v2, _ = next_leg.sample(tau)
         turn = [p1[i] - leg.end[i] + p2[i] - next_leg.start[i] for i in range(3)]

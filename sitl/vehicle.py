@@ -23,7 +23,7 @@ from sitl.mission_store import FENCE, MissionStore
 from sitl.modes import MODE_CLASSES, AutoMode, GuidedMode, HoldMode, Mode, TakeoffMode
 from sitl.params import ParamTable
 from sitl.personality import FlightLimits, Personality
-from sitl.physics import Gains, State, geodetic_to_ned, ned_to_geodetic, transition
+from sitl.physics import State, geodetic_to_ned, ned_to_geodetic, transition
 from sitl.telemetry import Telemetry
 from sitl.trajectory import Limits3
 from sitl.truth import TruthTrack
@@ -105,7 +105,7 @@ class Vehicle:
         self.ready_at_s = now() + max(delay, 0.0)
         self.gps_at_s = now() + min(max(delay, 0.0), 3.0 if personality.name == "ardupilot" else 5.0)
         self.busy_after_change_s = busy_after_change_s
-        self.gains = Gains()
+        self.gains = personality.gains
         self.statustexts: list[tuple[float, int, str]] = []
         self.reached: list[int] = []
         self.truth_track = TruthTrack()  # bounded (sitl/truth.py); reads like a list of row tuples
@@ -212,7 +212,7 @@ class Vehicle:
     def leg_limits(self) -> Limits3:
         lim = self.limits
         return Limits3(lim.speed_xy_m_s, lim.speed_up_m_s, lim.speed_down_m_s,
-                       lim.accel_xy_m_s2, lim.accel_z_m_s2, lim.jerk_m_s3)
+                       lim.accel_xy_m_s2, lim.accel_z_m_s2, lim.jerk_m_s3, lim.jerk_time_s)
 
     def change_speed(self, kind: float, speed: float) -> bool:
         if not math.isfinite(kind):
@@ -619,7 +619,9 @@ class Vehicle:
             to = math.radians(env.wind_from_deg + 180.0)
             wind = (env.wind_m_s * math.cos(to) + self._gust[0], env.wind_m_s * math.sin(to) + self._gust[1])
             s = self.state
-            dist = (env.drag_per_s * (wind[0] - s.vn_m_s), env.drag_per_s * (wind[1] - s.ve_m_s), 0.0)
+            still_air = 0.0 if self.gains.drag_per_s else env.drag_per_s  # physics has the still-air drag
+            dist = (env.drag_per_s * wind[0] - still_air * s.vn_m_s,
+                    env.drag_per_s * wind[1] - still_air * s.ve_m_s, 0.0)
         if env.gps_noise_m > 0:
             tau = 5.0
             for i in range(2):

@@ -1,6 +1,9 @@
-"""Corner blending against ArduPilot 4.7 SITL: default WPNAV parameters, a 90-degree corner,
-closest approach to the corner waypoint 0.17 m at 1 m/s, 1.05 m at 3 m/s, 1.57 m at 8 m/s
-(measured on the real autopilot, see issue 3). The emulator must be within 25 %."""
+"""Corner blending against ArduPilot Copter 4.5.7 SITL (the real-SITL tier's build, copter.parm
+defaults, WPNAV_RADIUS 2 m): the same three waypoints, legs of max(40, 12 v) m at 5 m altitude,
+flown by ``habc-mission``'s client at --speedup 4; closest approach of the GLOBAL_POSITION_INT
+track to the 90-degree corner waypoint 0.376 m at 1 m/s, 1.793 m at 3 m/s, 1.429 m at 8 m/s
+(measured 2026-12-17, issue 10; ArduPilot 4.7 had given 0.17 / 1.05 / 1.57 m, issue 3). The
+emulator must be within 25 %."""
 from __future__ import annotations
 
 import math
@@ -10,7 +13,7 @@ import pytest
 from sitl.server import Emulator, SitlConfig
 from sitl.testing import M, mission_items
 
-ARDUPILOT_MEASURED_M = {1.0: 0.17, 3.0: 1.05, 8.0: 1.57}
+ARDUPILOT_MEASURED_M = {1.0: 0.376, 3.0: 1.793, 8.0: 1.429}
 
 
 def closest_approach_m(speed_m_s: float) -> tuple[float, list[int]]:
@@ -27,8 +30,10 @@ def closest_approach_m(speed_m_s: float) -> tuple[float, list[int]]:
             v.mission_start()
         assert emu.run_until(lambda v: not v.armed and v.now() > 5.0, 400)
         track = v.truth_track
-        cruise = max(math.hypot(r[7], r[8]) for r in track)
-        assert cruise == pytest.approx(speed_m_s, rel=0.02)
+        # the median speed on the legs: the real vehicle overshoots the speed by up to 11 % (1.11 m/s
+        # at 1 m/s in that flight) after the corner, so the largest speed says little
+        fast = sorted(s for s in (math.hypot(r[7], r[8]) for r in track) if s > 0.5 * speed_m_s)
+        assert fast[len(fast) // 2] == pytest.approx(speed_m_s, rel=0.02)
         return min(math.hypot(r[4] - leg_m, r[5]) for r in track), v.reached
 
 
