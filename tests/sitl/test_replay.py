@@ -9,6 +9,7 @@ compared at equal path progress."""
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -125,3 +126,71 @@ def test_trace_reader_splits_uploads_downloads_and_track(tmp_path):
     assert trace.positions.shape[1] == 4 and len(trace.positions) > 100
     assert np.all(np.diff(trace.positions[:, 0]) >= 0)
     assert trace.home is not None
+
+
+# -- flights: the recorded real flight's mission flown again on the emulator -----------------------
+FLIGHTS = sorted(TRACES.glob("*-case1*.tlog"))
+NAV_WAYPOINT, NAV_TAKEOFF = 16, 22
+
+
+def _flown_mission(trace):
+    """The mission the real vehicle flew (the last upload it accepted), its takeoff point and the
+    path of its waypoints (takeoff first), as (items, (lat, lon), [(lat, lon), ...])."""
+    upload = [u for u in trace.uploads if u.result == 0 and u.mission_type == MISSION][-1]
+    first = 1 if trace.autopilot == "ardupilot" else 0  # ArduPilot's seq 0 is home, not a waypoint
+    nav = [it for it in upload.items[first:] if it.command in (NAV_TAKEOFF, NAV_WAYPOINT)]
+    takeoff = next(it for it in nav if it.command == NAV_TAKEOFF)
+    return upload.items, (takeoff.x / 1e7, takeoff.y / 1e7), [(it.x / 1e7, it.y / 1e7) for it in nav], takeoff.z
+
+
+def _emulated_track(trace, items, home):
+    """(t_s, lat, lon, alt above home) at 10 Hz of the emulator flying ``items`` from ``home``."""
+    from sitl.server import Emulator, SitlConfig
+    cfg = SitlConfig(autopilot=trace.autopilot, home=home, listen=None, speedup=0, prearm_delay_s=0.5)
+    with Emulator(cfg) as emu:
+        emu.step(1.0)
+        v = emu.vehicle
+        with emu.lock:
+            v.store.replace(MISSION, list(items), current_seq=v.personality.mission_first_seq)
+            v.set_mode(v.personality.mode_names["guided"])
+            v.arm()
+            v.mission_start()
+        assert emu.run_until(lambda v: not v.armed and v.now() > 5.0, 1200), "the emulator did not land"
+        rows = np.array([row[:4] for row in v.truth_track], float)
+    rows = rows[::5]  # the 50 Hz truth at the 10 Hz of the recorded GLOBAL_POSITION_INT
+    rows[:, 3] -= home[2]
+    return rows
+
+
+@pytest.mark.skipif(not FLIGHTS, reason="no recorded flights under tests/data/traces")
+@pytest.mark.parametrize("path", FLIGHTS, ids=[p.stem for p in FLIGHTS])
+def test_emulator_flies_the_recorded_mission_as_the_real_autopilot(path):
+    """From takeoff to touchdown, at the recorded mission's scale s (``-scaleS`` in the file name, else
+    1): tracks within 0.05 s m RMS and 0.15 s m at equal path progress, the largest cross-track
+    error within 0.03 s m of the real one, the waypoint legs' total time within 10 %."""
+    from sitl import fidelity
+    from sitl.physics import geodetic_to_ned
+
+    trace = read_trace(path)
+    items, (lat0, lon0), nav, altitude_m = _flown_mission(trace)
+    home = (lat0, lon0, trace.home[2] if trace.home else 0.0, 0.0)
+    real = trace.positions[(trace.positions[:, 1] != 0) | (trace.positions[:, 2] != 0)]
+    emulated = _emulated_track(trace, items, home)
+
+    def local(rows):
+        keep = fidelity.airborne(rows[:, 3], altitude_m)
+        ne = np.array([geodetic_to_ned(lat, lon, 0.0, home[:3])[:2] for lat, lon in rows[keep, 1:3]])
+        return rows[keep, 0], ne[:, ::-1]  # (east, north) like the planner's x, y
+
+    path_xy = np.array([geodetic_to_ned(lat, lon, 0.0, home[:3])[:2] for lat, lon in nav])[:, ::-1]
+    scale = float(re.search(r"scale(\d+)", path.stem).group(1)) if "scale" in path.stem else 1.0
+    (t_real, xy_real), (t_emu, xy_emu) = local(real), local(emulated)
+    rms, worst = fidelity.distance_at_equal_progress(path_xy, xy_emu, xy_real)
+    xtrack_real, xtrack_emu = fidelity.cross_track_m(path_xy, xy_real), fidelity.cross_track_m(path_xy, xy_emu)
+    total = np.nansum(fidelity.leg_durations_s(path_xy, t_emu, xy_emu)) / \
+        np.nansum(fidelity.leg_durations_s(path_xy, t_real, xy_real))
+    found = (f"{path.name}: rms {rms:.3f} max {worst:.3f} m, cross-track emulator {xtrack_emu:.3f} real "
+             f"{xtrack_real:.3f} m, total time ratio {total:.3f} (scale {scale:.1f})")
+    assert rms <= 0.05 * scale and worst <= 0.15 * scale, found
+    assert abs(xtrack_emu - xtrack_real) <= 0.03 * scale, found
+    assert abs(total - 1.0) <= 0.10, found
