@@ -40,6 +40,7 @@ class FlightLimits:
     preflight_disarm_s: float
     land_disarm_s: float
     jerk_time_s: float = 0.0  # S-curve jerk ramp (ArduPilot: 2 * ATC_INPUT_TC, see trajectory.SpeedChange)
+    corner_speed_factor: float = 1.0  # trajectory.corner_start_time's speed condition (ArduPilot's: 1)
 
 
 # -- ArduPilot Copter ---------------------------------------------------------------------------

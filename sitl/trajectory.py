@@ -10,9 +10,10 @@ target motions add, which rounds the corner. This is SCurve::advance_target_alon
 waypoint" overlap (``corner_start_time``): the next leg starts ``2 * tau`` before the current leg
 ends, with ``tau`` the largest time for which the blended target at the midpoint of the overlap
 stays within ``CORNER_RADIUS_FACTOR * WPNAV_RADIUS`` of the corner and its horizontal speed below
-``CORNER_SPEED_FACTOR * min(cruise speeds)``, past the middle of the leg.
+``corner_speed_factor * min(cruise speeds)`` (``Limits3``, from the personality), past the
+middle of the leg.
 
-ArduPilot's speed condition has factor 1.0, and so does ours. The radius factor 0.78 is fitted to
+ArduPilot's speed condition has factor 1.0, and so has its personality. The radius factor 0.78 is fitted to
 ArduPilot 4.5.7 SITL at a 90-degree corner with default WPNAV parameters (closest approach to the
 corner waypoint 0.376 m at 1 m/s, 1.793 m at 3 m/s, 1.429 m at 8 m/s; the emulator 0.45, 1.51 and
 1.42 m, tests/sitl/test_corner_cut.py). Below about 3 m/s the speed condition decides; above it
@@ -156,6 +157,7 @@ class Limits3:
     accel_z: float
     jerk: float
     jerk_time_s: float = 0.0  # jerk ramp time (SpeedChange's tj); 0: the jerk steps
+    corner_speed_factor: float = CORNER_SPEED_FACTOR  # corner_start_time's speed condition
 
 
 class Leg:
@@ -211,7 +213,7 @@ def corner_start_time(leg: Leg, next_leg: Leg, wp_radius_m: float) -> float | No
     the corner and slower than the slower leg's cruise speed (times the two factors)."""
     if leg.length < 1e-3 or next_leg.length < 1e-3:
         return None
-    speed_limit = CORNER_SPEED_FACTOR * min(leg.v_max, next_leg.v_max)
+    speed_limit = leg.limits.corner_speed_factor * min(leg.v_max, next_leg.v_max)
     radius = CORNER_RADIUS_FACTOR * wp_radius_m
     t_end = leg.duration
     tau_max = min((leg.profile.down.duration + next_leg.profile.up.turn_in_s) / 2.0,

@@ -212,7 +212,8 @@ class Vehicle:
     def leg_limits(self) -> Limits3:
         lim = self.limits
         return Limits3(lim.speed_xy_m_s, lim.speed_up_m_s, lim.speed_down_m_s,
-                       lim.accel_xy_m_s2, lim.accel_z_m_s2, lim.jerk_m_s3, lim.jerk_time_s)
+                       lim.accel_xy_m_s2, lim.accel_z_m_s2, lim.jerk_m_s3, lim.jerk_time_s,
+                       lim.corner_speed_factor)
 
     def change_speed(self, kind: float, speed: float) -> bool:
         if not math.isfinite(kind):
