@@ -11,6 +11,7 @@ plan the vehicle was. Two tracks are then compared point by point at equal progr
     cross_track_m(path, xy) -> largest distance from the planned path
     leg_durations_s(path, t, xy) -> time between reaching consecutive waypoints
     airborne(alt_m, altitude_m) -> the samples from takeoff to touchdown
+    total_duration_ratio(legs_a, legs_b) -> total time ratio over the legs both flew
 """
 from __future__ import annotations
 
@@ -80,16 +81,17 @@ def cross_track_m(path, xy) -> float:
     return float(max(line.distance(Point(p)) for p in np.asarray(xy, float)))
 
 
-def leg_durations_s(path, t_s, xy) -> np.ndarray:
+def leg_durations_s(path, t_s, xy, *, reached_m: float = REACHED_M) -> np.ndarray:
     """Seconds from reaching each waypoint's progress to reaching the next one's (NaN if never);
-    the first leg starts when the vehicle leaves the start (takeoff and landing are not counted)."""
+    the first leg starts when the vehicle leaves the start (takeoff and landing are not counted).
+    A waypoint counts as reached ``reached_m`` short of it."""
     s = progress_m(path, xy)
     t_s = np.asarray(t_s, float)
     marks = waypoint_progress_m(path)
-    departed = np.nonzero(s <= REACHED_M)[0]
+    departed = np.nonzero(s <= reached_m)[0]
     reached = [t_s[departed[-1]] if len(departed) else np.nan]
     for mark in marks[1:]:
-        hit = np.nonzero(s >= mark - REACHED_M)[0]
+        hit = np.nonzero(s >= mark - reached_m)[0]
         reached.append(t_s[hit[0]] if len(hit) else np.nan)
     return np.diff(np.array(reached))
 
@@ -100,3 +102,10 @@ def airborne(alt_m, altitude_m: float) -> slice:
     while its estimator converges, which says nothing of how it flies."""
     up = np.nonzero(np.asarray(alt_m, float) >= 0.5 * altitude_m)[0]
     return slice(int(up[0]), int(up[-1]) + 1) if len(up) else slice(0, 0)
+
+
+def total_duration_ratio(legs_a, legs_b) -> float:
+    """Total time of ``a`` over that of ``b``, over the legs both flew (NaN legs left out)."""
+    legs_a, legs_b = np.asarray(legs_a, float), np.asarray(legs_b, float)
+    both = np.isfinite(legs_a) & np.isfinite(legs_b)
+    return float(np.sum(legs_a[both]) / np.sum(legs_b[both])) if np.any(both) else float("nan")

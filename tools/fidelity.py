@@ -123,15 +123,17 @@ def compare(scenario, case_id: str, plan, emulated, flown) -> Row:
     cuts = fidelity.corner_cuts_m(path, xy_emu) - fidelity.corner_cuts_m(path, xy_real)
     legs_emu = fidelity.leg_durations_s(path, f_emu.t_s, xy_emu)
     legs_real = fidelity.leg_durations_s(path, f_real.t_s, xy_real)
-    ratios = legs_emu / legs_real
+    with np.errstate(divide="ignore", invalid="ignore"):  # a leg the noisy PX4 track skips: 0 s
+        ratios = legs_emu / legs_real
+        worst_leg = float(np.nanmax(np.abs(ratios - 1.0))) if len(ratios) else 0.0
     return Row(case=case_id, rms_m=rms, max_m=worst,
                cut_diff_m=float(cuts[np.argmax(np.abs(cuts))]) if len(cuts) else 0.0,
                xtrack_emulator_m=fidelity.cross_track_m(path, xy_emu),
                xtrack_real_m=fidelity.cross_track_m(path, xy_real),
                clearance_emulator_m=api.report_value(r_emu, "min_clearance_m"),
                clearance_real_m=api.report_value(r_real, "min_clearance_m"),
-               worst_leg_ratio=float(np.nanmax(np.abs(ratios - 1.0))) if len(ratios) else 0.0,
-               total_ratio=float(np.nansum(legs_emu) / np.nansum(legs_real)))
+               worst_leg_ratio=worst_leg,
+               total_ratio=fidelity.total_duration_ratio(legs_emu, legs_real))
 
 
 def run_case(scenario, case_id: str, autopilot: str, seed: int, speedup: float, *,

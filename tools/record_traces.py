@@ -5,9 +5,12 @@
 Needs the variables of sitl/real.py. Writes, per autopilot:
     AUTOPILOT-catalogue.tlog   one upload of many commands with unusual params, read back; then one
                                upload per item in PROBES that the vehicle may refuse
-    AUTOPILOT-case1.tlog       `habc-mission fly --scenario case1 --seed 1` (upload, verify, flight)
-Each tlog keeps only the messages the replay tests read (mission protocol, positions, home,
-heartbeats, reached items, status texts), so the files stay small.
+    AUTOPILOT-case1.tlog       `habc-mission fly --scenario case1 --seed 1` (upload, verify, flight);
+                               PX4: AUTOPILOT-case1-scale10.tlog, the same with `--scale 10
+                               --anchor-at-home` (at scale 1 PX4 SIH's GPS noise fails the
+                               verification, README "PX4 SIH")
+Each tlog keeps only the messages the replay tests read (mission protocol, positions every 0.5 s,
+home, heartbeats, reached items, status texts; PERIOD_S), so the files stay small.
 """
 from __future__ import annotations
 
@@ -34,6 +37,11 @@ KEPT_TYPES = {
     "GLOBAL_POSITION_INT", "HOME_POSITION", "STATUSTEXT", "COMMAND_LONG", "COMMAND_INT", "COMMAND_ACK",
     "MISSION_SET_CURRENT", "MISSION_CLEAR_ALL", "EXTENDED_SYS_STATE",
 }
+# PX4 streams GLOBAL_POSITION_INT at 50 Hz on the GCS link: keep a position every PERIOD_S[0] s
+# and a status message (heartbeat, current item, landed state, home) every PERIOD_S[1] s per sender
+PERIOD_S = {"GLOBAL_POSITION_INT": 0.5, "HEARTBEAT": 2.0, "MISSION_CURRENT": 2.0, "EXTENDED_SYS_STATE": 2.0,
+            "HOME_POSITION": 10.0}
+FLIGHT_SCALE = {"ardupilot": 1, "px4": 10}
 REL = C.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
 NAN = float("nan")
 
@@ -90,12 +98,20 @@ def probes(home: tuple[float, ...], autopilot: str) -> list[list[MissionItem]]:
 
 def filter_tlog(raw: Path, out: Path) -> None:
     log = mavutil.mavlink_connection(str(raw), dialect="ardupilotmega")
+    last_s: dict[tuple[int, str], float] = {}
     with out.open("wb") as sink:
         while True:
             msg = log.recv_match()
             if msg is None:
                 break
-            if msg.get_type() in KEPT_TYPES:
+            kind = msg.get_type()
+            period = PERIOD_S.get(kind)
+            if period is not None:  # by the time the tlog stamped it (time_boot_ms is not in all)
+                key, now = (msg.get_srcSystem(), kind), getattr(msg, "_timestamp", 0.0)
+                if now < last_s.get(key, -1e18) + period - 1e-3:
+                    continue
+                last_s[key] = now
+            if kind in KEPT_TYPES:
                 stamp = int(getattr(msg, "_timestamp", 0.0) * 1e6)
                 sink.write(stamp.to_bytes(8, "big") + bytes(msg.get_msgbuf()))
 
@@ -127,6 +143,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--autopilot", choices=real.AUTOPILOTS, required=True)
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--skip-flight", action="store_true")
+    parser.add_argument("--skip-catalogue", action="store_true")
     args = parser.parse_args(argv)
     why = real.missing(args.autopilot)
     if why:
@@ -135,17 +152,21 @@ def main(argv: list[str] | None = None) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     scratch = Path(tempfile.mkdtemp(prefix="habc-traces-"))
     home = case1_home()
-    with real.start(args.autopilot, home) as sitl:
-        raw = scratch / "catalogue.tlog"
-        record_catalogue(sitl, args.autopilot, raw)
-        filter_tlog(raw, args.out / f"{args.autopilot}-catalogue.tlog")
+    if not args.skip_catalogue:
+        with real.start(args.autopilot, home) as sitl:
+            raw = scratch / "catalogue.tlog"
+            record_catalogue(sitl, args.autopilot, raw)
+            filter_tlog(raw, args.out / f"{args.autopilot}-catalogue.tlog")
     if not args.skip_flight:
+        scale = FLIGHT_SCALE[args.autopilot]
         with real.start(args.autopilot, home) as sitl:
             raw = scratch / "case1.tlog"
+            scaled = ["--scale", str(scale), "--anchor-at-home"] if scale != 1 else []
             code = cli.main(["fly", "--scenario", "case1", "--seed", "1", "--connect", sitl.connection,
-                             "--tlog", str(raw)])
-            say(f"fly case1: exit {code}")
-            filter_tlog(raw, args.out / f"{args.autopilot}-case1.tlog")
+                             "--tlog", str(raw), *scaled])
+            say(f"fly case1{' at scale %d' % scale if scaled else ''}: exit {code}")
+            name = f"{args.autopilot}-case1{'-scale%d' % scale if scaled else ''}.tlog"
+            filter_tlog(raw, args.out / name)
     return 0
 
 
