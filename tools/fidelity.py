@@ -25,9 +25,10 @@ from types import SimpleNamespace
 import numpy as np
 
 from habc_mission import api
-from habc_mission import mission as M
 from habc_mission.campaign import fly_uploaded, upload_mission
+from habc_mission.frames import geodetic_to_local
 from habc_mission.link.client import open_client
+from habc_mission.mission.items import plan_to_mission
 from habc_mission.verify import Track, verify_track
 from sitl import fidelity, real
 from sitl.traces import read_trace
@@ -90,13 +91,13 @@ def recorded_flight(path: Path, scenario, plan, autopilot: str):
     # the first upload (NO_SPACE, "Only 0 items are supported") and the client sends it again
     accepted = [u for u in trace.uploads if u.result == MAV_MISSION_ACCEPTED and u.mission_type == 0]
     flown = [(it.x, it.y) for it in accepted[-1].items if it.command == NAV_WAYPOINT] if accepted else []
-    planned = [(it.x, it.y) for it in M.plan_to_mission(plan, scenario, autopilot=autopilot).items
+    planned = [(it.x, it.y) for it in plan_to_mission(plan, scenario, autopilot=autopilot).items
                if it.command == NAV_WAYPOINT]
     if flown[-len(planned):] != planned:
         raise SystemExit(f"fidelity: {path} was flown with another plan of {plan.case} (the planner changed "
                          "since it was recorded): record again with --record")
     rows = trace.positions[(trace.positions[:, 1] != 0) | (trace.positions[:, 2] != 0)]
-    x, y = M.geodetic_to_local(rows[:, 1], rows[:, 2], scenario.origin)
+    x, y = geodetic_to_local(rows[:, 1], rows[:, 2], scenario.origin)
     return SimpleNamespace(t_s=rows[:, 0] - rows[0, 0], x_m=np.asarray(x), y_m=np.asarray(y), alt_m=rows[:, 3])
 
 

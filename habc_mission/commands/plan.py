@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 from .. import validate
@@ -110,11 +111,13 @@ def run(args) -> int:
 def write_mission(scenario: Scenario, result: Plan, args, out: Path) -> tuple[Path, Path]:
     """--out: the plan as mission items in DIR/mission.plan and DIR/mission.waypoints."""
     from ..formats import write_mission_files
-    from ..mission import plan_to_mission
+    from ..mission.items import plan_to_mission
 
     mission = plan_to_mission(result, scenario, autopilot=getattr(args, "autopilot", "ardupilot"),
                               end=getattr(args, "end", "land"), scale=getattr(args, "scale", 1.0),
                               fence=getattr(args, "fence", False))
+    for note in mission.hold_notes():
+        print(f"habc-mission: note: {note}", file=sys.stderr)
     return write_mission_files(out, mission)
 
 

@@ -20,7 +20,7 @@ from habc_mission.errors import InputError, MissionRejected
 from habc_mission.link import connection, mission_protocol
 from habc_mission.link.connection import mavlink2
 from habc_mission.link.items import FENCE, MISSION
-from habc_mission.mission import plan_to_mission
+from habc_mission.mission.items import plan_to_mission
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -90,6 +90,7 @@ def _cli(capsys, *argv):
 @given(field=st.sampled_from(FIELDS), index=st.integers(0, 9), value=hostile.values)
 def test_hostile_items_through_the_api_send_nothing(vehicle, client, missions, field, index, value):
     items = list(missions[0].items)
+    index %= len(items)  # the mission's length depends on how many waypoints the plan flies with
     items[index] = replace(items[index], **{field: value})
     try:
         validate.mission_items(items)
