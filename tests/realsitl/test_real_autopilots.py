@@ -31,13 +31,26 @@ def test_plan_upload_is_verified(start_real_sitl, capsys, autopilot):
     assert "verified" in out
 
 
+# PX4 SIH cannot fly the paper map at its own size: its simulated GPS has 0.2 m white noise
+# (SensorGpsSim.cpp:117, no parameter), and the estimate it flies on wanders 0.2 m (standard
+# deviation) within a second and drifts up to 1 m over a minute (measured 2026-12-17):
+# - scale 1 (0.1 m verify margin), five flights of case 1: min clearance 0.000 and 0.096 m with
+#   default parameters, 0.110 (pass) and 0.019 m with EKF2_GPS_P_NOISE 3 (the sim reports eph
+#   0.9 m, which EKF2 takes anyway as it is above the 0.5 m default: the parameter cannot help);
+# - scale 10 (1 m verify margin): cross-track 1.10 and 0.99 m, min clearance 1.104, 1.401 and
+#   0.978 m (a fail).
+# So PX4 flies case 1 twenty times larger (2 m verify margin; passed with pymavlink in 301 s);
+# scale 1 is README's documented exit 4.
+CASE1_SCALE = {"ardupilot": [], "px4": ["--scale", "20", "--anchor-at-home"]}
+
+
 @pytest.mark.parametrize("backend", ["pymavlink", "mavsdk"])
 @pytest.mark.parametrize("autopilot", AUTOPILOTS)
 def test_fly_case1_passes(start_real_sitl, capsys, tmp_path, autopilot, backend):
     sitl = start_real_sitl(autopilot, case_home("case1"))
     report_path = tmp_path / "report.json"
     code = cli.main(["fly", "--scenario", "case1", "--seed", "1", "--connect", sitl.connection,
-                     "--backend", backend, "--report", str(report_path)])
+                     "--backend", backend, "--report", str(report_path), *CASE1_SCALE[autopilot]])
     out = capsys.readouterr().out
     assert code == 0, out
     report = json.loads(report_path.read_text())
