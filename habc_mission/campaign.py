@@ -24,13 +24,22 @@ import csv
 import io
 import json
 import math
+import time
+from concurrent.futures import as_completed
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Callable, Sequence
 
-from . import api, validate
+import matplotlib
+
+from . import pipeline, validate
+from .bench.executors import EXECUTORS, open_executor
 from .errors import ClearanceViolation, HabcError, InputError, LinkError, LinkTimeout
+from .link import steps
+from .link.client import BACKENDS, open_client
 from .link.connection import parse_connection
+from .mission.items import ENDINGS
+from .pipeline import fly_uploaded, upload_mission  # noqa: F401  (tools/fidelity.py flies through these)
 from .scenario import Scenario
 
 Point2 = tuple[float, float]
@@ -50,7 +59,7 @@ class CampaignSettings:
     autopilot: str = "ardupilot"  # emulator only: the personality it plays (ardupilot | px4)
     backend: str = "pymavlink"  # pymavlink | mavsdk (MAVSDK-Python; bundled emulator only)
     algorithm: str = "habc"
-    seed: int | None = api.DEFAULT_SEED
+    seed: int | None = pipeline.DEFAULT_SEED
     fence: bool = False
     end: str = "land"
     anchor_at_vehicle: bool = False
@@ -68,14 +77,11 @@ class CampaignSettings:
             parse_connection(self.connect)
         if self.seed is not None:
             validate.integer(self.seed, "", 0, 2 ** 63 - 1, what="seed (--seed)")
-        api.planner_settings(algorithm=self.algorithm)  # an unknown algorithm: now, not once per case
-        if self.end not in ("land", "rtl", "loiter"):
-            raise InputError(f"end must be land, rtl or loiter, got {self.end!r}")
-        if self.backend not in ("pymavlink", "mavsdk"):
-            raise InputError(f"backend (--backend) must be pymavlink or mavsdk, got {self.backend!r}")
-        if self.backend == "mavsdk" and self.connect is not None:
-            raise InputError("--backend mavsdk: campaigns on a real vehicle need the pymavlink backend "
-                             "(anchoring and landing between cases read its telemetry)")
+        pipeline.planner_settings(algorithm=self.algorithm)  # an unknown algorithm: now, not once per case
+        if self.end not in ENDINGS:
+            raise InputError(f"end must be one of {', '.join(ENDINGS)}, got {self.end!r}")
+        if self.backend not in BACKENDS:
+            raise InputError(f"backend (--backend) must be one of {', '.join(BACKENDS)}, got {self.backend!r}")
 
 
 @dataclass(frozen=True)
@@ -193,8 +199,6 @@ def _fmt(value, digits: int = 2):
 
 def draw_campaign_png(report: CampaignReport, path: Path) -> None:
     """Obstacles with their margins, and every case's planned path (dashed) and flown track."""
-    import matplotlib
-
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
@@ -233,58 +237,7 @@ def draw_campaign_png(report: CampaignReport, path: Path) -> None:
         plt.close(fig)
 
 
-# ---------------------------------------------------------------------------- flying one case
-
-def fly_uploaded(client, scenario: Scenario, plan, mission, *, timeout_s: float,
-                 verify_margin_m: float | None = None, progress: Progress = _quiet,
-                 guard: bool = True, end: str = "land"):
-    """Fly a verified, uploaded ``mission`` of ``plan`` with ``client`` (link.client interface:
-    ``flight()``) and verify the flown track; returns (FlightResult, FlightReport).
-
-    The live guard (brake, RTL, ClearanceViolation) trips at the verify margin; VehicleFailsafe and
-    LinkError propagate. A landed flight whose track fails verification is a report with passed
-    False, not an exception."""
-    from .geometry import nearest_obstacle
-    from .link.flight import Guard, fly_mission
-    from .verify import Track, verify_track
-
-    margin = api.verify_margin(plan, verify_margin_m)
-    live_guard = None
-    if guard:
-        live_guard = Guard(clearance=lambda x, y: nearest_obstacle(scenario, [(x, y)]), threshold_m=margin)
-    link = client.flight()
-    request = getattr(link, "request_telemetry", None)
-    if request is not None:
-        request()
-    shown = [""]
-
-    def on_progress(p) -> None:
-        item = str(p).split(",")[0]
-        if item != shown[0]:  # one line per mission item, not one per position
-            shown[0] = item
-            name, clearance = nearest_obstacle(scenario, [(p.x_m, p.y_m)])
-            progress(f"{p}, clearance {clearance:.2f} m to {name}")
-
-    flight = fly_mission(link, items=list(mission.items),
-                         to_local=lambda lat_deg, lon_deg: api.geodetic_to_local_xy(scenario, lat_deg, lon_deg),
-                         altitude_m=scenario.flight.altitude_m, timeout_s=timeout_s,
-                         guard=live_guard, on_progress=on_progress, end=end)
-    track = Track(t_s=flight.t_s, x_m=flight.x_m, y_m=flight.y_m, alt_m=flight.alt_m)
-    report = verify_track(scenario, plan, track, margin_m=margin)
-    return flight, report
-
-
-def upload_mission(client, plan, scenario: Scenario, *, end: str = "land", fence: bool = False,
-                   progress: Progress = _quiet):
-    """plan_to_mission for the client's autopilot, then the upload command's upload: every list
-    read back and compared, the fence enabled when one went up."""
-    from .commands.upload import upload_mission as upload_verified_mission
-    from .mission.items import plan_to_mission
-
-    mission = plan_to_mission(plan, scenario, autopilot=client.autopilot, end=end, fence=fence)
-    upload_verified_mission(client, mission, say=progress)
-    return mission
-
+# ---------------------------------------------------------------------------- one case
 
 def _failed(case_id: str, error: BaseException, plan=None) -> CaseResult:
     """A failed row; a flight cut short (the live guard, a failsafe) keeps the track it flew."""
@@ -298,17 +251,17 @@ def _failed(case_id: str, error: BaseException, plan=None) -> CaseResult:
 
 
 def _result(case_id: str, plan, flight, report) -> CaseResult:
-    passed = api.report_passed(report)
+    passed = bool(report.passed)
     return CaseResult(
         case=case_id, passed=passed,
-        verdict="pass" if passed else api.report_reason(report),
+        verdict="pass" if passed else pipeline.report_reason(report),
         exit_code=0 if passed else ClearanceViolation.exit_code,
         planned_length_m=float(plan.length_m),
-        flown_length_m=api.report_value(report, "flown_length_m"),
-        min_clearance_m=api.report_value(report, "min_clearance_m"),
-        max_cross_track_m=api.report_value(report, "max_cross_track_m"),
+        flown_length_m=pipeline.report_value(report, "flown_length_m"),
+        min_clearance_m=pipeline.report_value(report, "min_clearance_m"),
+        max_cross_track_m=pipeline.report_value(report, "max_cross_track_m"),
         duration_s=float(flight.duration_s),
-        legs_duration_s=api.report_value(report, "legs_duration_s"),
+        legs_duration_s=pipeline.report_value(report, "legs_duration_s"),
         planned=tuple(tuple(map(float, p)) for p in plan.waypoints),
         track=tuple(zip(map(float, flight.x_m), map(float, flight.y_m))),
         report=report.to_json())
@@ -321,6 +274,7 @@ class _Target:
 
     client = None
     label = ""
+    speedup = 1.0  # vehicle seconds per wall second
 
     def __enter__(self):
         return self
@@ -332,8 +286,8 @@ class _Target:
         if self.client is not None:
             self.client.close()
 
-    def prepare(self, scenario: Scenario, case) -> Scenario:
-        """Put the vehicle on the ground at the case's start; the scenario to fly it on."""
+    def place(self, prepared: pipeline.Prepared, case) -> pipeline.Prepared:
+        """Put the vehicle on the ground at the case's start; the case as it flies there."""
         raise NotImplementedError
 
     def recover(self) -> None:
@@ -344,39 +298,26 @@ class _VehicleTarget(_Target):
     """A real autopilot (or SITL) at a connection string."""
 
     def __init__(self, settings: CampaignSettings):
-        from .link.client import open_client
-
         self.settings = settings
-        self.client = _open_patiently(open_client, settings.connect, settings.connect_timeout_s)
-        self.label = f"{'ArduPilot' if self.client.autopilot == 'ardupilot' else 'PX4'} at {settings.connect}"
+        self.client = _open_patiently(settings.connect, settings.connect_timeout_s, backend=settings.backend)
+        backend = "" if settings.backend == "pymavlink" else f" ({settings.backend})"
+        self.label = f"{'ArduPilot' if self.client.autopilot == 'ardupilot' else 'PX4'} at {settings.connect}{backend}"
 
-    def prepare(self, scenario: Scenario, case) -> Scenario:
-        link = self.client.link
-        _wait_disarmed(link, timeout_s=LANDING_WAIT_S)
-        lat, lon, _ = _wait_home(self.client, timeout_s=self.settings.connect_timeout_s)
-        if self.settings.anchor_at_vehicle:
-            return api.anchor_at_vehicle(scenario, case, link)
-        x, y = api.geodetic_to_local_xy(scenario, lat, lon)
-        off = math.hypot(x - case.start[0], y - case.start[1])
-        if off > START_TOLERANCE_M:
-            raise InputError(f"{case.id}: the vehicle's home is {off:.1f} m from the case's start "
-                             f"({case.start[0]:g}, {case.start[1]:g}); use --anchor-at-vehicle or "
-                             "restart the SITL with its home at the start")
-        return scenario
+    def place(self, prepared: pipeline.Prepared, case) -> pipeline.Prepared:
+        _wait_disarmed(self.client, timeout_s=LANDING_WAIT_S)
+        steps.wait_home(self.client, timeout_s=self.settings.connect_timeout_s)
+        return pipeline.place(prepared, pipeline.locate(self.client), anchor=self.settings.anchor_at_vehicle,
+                              remedy="use --anchor-at-vehicle or restart the SITL with its home at the start")
 
     def recover(self) -> None:
         """A failed case may leave the vehicle flying (the guard's RTL, a failsafe): land it."""
-        from .link import commands
-
-        link = self.client.link
-        if link.armed:
+        if self.client.armed:
             try:
-                commands.land(link)
+                self.client.land()
             except HabcError:
                 pass
 
 
-START_TOLERANCE_M = 2.0  # vehicle home vs the case start, as `fly` (a GNSS home is rarely better than 1 m)
 LANDING_WAIT_S = 120.0  # a real vehicle landing after a failed case (RTL or LAND from a few metres)
 
 
@@ -385,16 +326,13 @@ class _EmulatorTarget(_Target):
     each case the vehicle is put on the ground, disarmed, at the case's start (its new home)."""
 
     def __init__(self, settings: CampaignSettings, scenario: Scenario, first_case):
-        from sitl.server import Emulator, SitlConfig
-
-        from .link.client import open_client
-
-        config = SitlConfig(autopilot=settings.autopilot, home=api.home_at(scenario, first_case.start),
-                            speedup=settings.speedup, listen="tcp:127.0.0.1:0")
-        self.emulator = Emulator(config).start()
+        self.speedup = settings.speedup
+        self.emulator = pipeline.bundled_emulator(autopilot=settings.autopilot,
+                                                  home=pipeline.home_at(scenario, first_case.start),
+                                                  speedup=settings.speedup).start()
         try:
-            self.client = open_client(f"tcp:127.0.0.1:{self.emulator.tcp_port}", backend=settings.backend,
-                                      timeout_s=settings.connect_timeout_s, time_scale=settings.speedup)
+            self.client = open_client(pipeline.emulator_connection(self.emulator), backend=settings.backend,
+                                      timeout_s=settings.connect_timeout_s)
         except BaseException:
             self.emulator.stop()
             raise
@@ -402,11 +340,11 @@ class _EmulatorTarget(_Target):
         self.label = f"the bundled emulator ({settings.autopilot}, speed-up {settings.speedup:g}{backend})"
         self._fresh = True
 
-    def prepare(self, scenario: Scenario, case) -> Scenario:
+    def place(self, prepared: pipeline.Prepared, case) -> pipeline.Prepared:
         if not self._fresh:
-            self.emulator.reset_vehicle(api.home_at(scenario, case.start))
+            self.emulator.reset_vehicle(pipeline.home_at(prepared.scenario, case.start))
         self._fresh = False
-        return scenario
+        return prepared
 
     def close(self) -> None:
         try:
@@ -415,16 +353,14 @@ class _EmulatorTarget(_Target):
             self.emulator.stop()
 
 
-def _open_patiently(open_client, conn_str: str, timeout_s: float):
+def _open_patiently(conn_str: str, timeout_s: float, *, backend: str = "pymavlink"):
     """open_client, retrying a refused connection (a SITL container still starting) until the
     heartbeat timeout; then its error (LinkError "cannot open ...", LinkTimeout "no heartbeat")."""
-    import time
-
     deadline = time.monotonic() + timeout_s
     wait_s = timeout_s
     while True:
         try:
-            return open_client(conn_str, timeout_s=wait_s)
+            return open_client(conn_str, backend=backend, timeout_s=wait_s)
         except LinkTimeout:
             raise
         except LinkError:
@@ -434,56 +370,67 @@ def _open_patiently(open_client, conn_str: str, timeout_s: float):
             wait_s = round(max(1.0, deadline - time.monotonic()), 1)
 
 
-def _wait_home(client, *, timeout_s: float) -> tuple[float, float, float]:
-    """The vehicle's home, waiting while it has none yet (no position estimate just after boot)."""
-    import time
-
+def _wait_disarmed(client, *, timeout_s: float) -> None:
     deadline = time.monotonic() + timeout_s
-    while True:
-        try:
-            return client.home()
-        except LinkError:
-            if time.monotonic() >= deadline:
-                raise
-            time.sleep(0.5)
-
-
-def _wait_disarmed(link, *, timeout_s: float) -> None:
-    import time
-
-    deadline = time.monotonic() + timeout_s
-    while link.armed and time.monotonic() < deadline:
+    while client.armed and time.monotonic() < deadline:
         time.sleep(0.1)
-    if link.armed:
+    if client.armed:
         raise LinkError(f"vehicle still armed {timeout_s:g} s after the previous case")
 
 
 # ---------------------------------------------------------------------------- the campaign
 
 class Campaign:
-    """Fly ``cases`` (default: all) of ``scenario`` one after the other; see the module docstring."""
+    """Fly ``cases`` (default: all) of ``scenario``; see the module docstring. ``run(workers=N)``
+    flies them N at a time, each on its own emulator (``executor="dask"``: on a Dask cluster)."""
 
     def __init__(self, scenario: str | Path | Scenario, cases: Sequence[str] | None = None,
                  settings: CampaignSettings | None = None, **setting_fields):
-        self.scenario = api.load(scenario)
+        self.scenario = pipeline.load(scenario)
         self.settings = replace(settings or CampaignSettings(), **setting_fields)
         self.cases = list(cases) if cases else [c.id for c in self.scenario.cases]
         for case_id in self.cases:
             self.scenario.case(case_id)  # ScenarioError naming the valid ones
 
-    def _target(self) -> _Target:
+    def _target(self, first_case: str | None = None) -> _Target:
         if self.settings.connect is None:
-            return _EmulatorTarget(self.settings, self.scenario, self.scenario.case(self.cases[0]))
+            return _EmulatorTarget(self.settings, self.scenario, self.scenario.case(first_case or self.cases[0]))
         return _VehicleTarget(self.settings)
 
-    def run(self, progress: Progress = _quiet) -> CampaignReport:
-        with self._target() as target:
-            report = CampaignReport(scenario=self.scenario, target=target.label, settings=self.settings)
-            for case_id in self.cases:
-                progress(f"{case_id}: planning with {self.settings.algorithm}")
-                result = self.fly(target, case_id, progress)
-                report.results.append(result)
-                progress(f"{case_id}: {_result_line(result)}")
+    def run(self, progress: Progress = _quiet, *, workers: int = 1, executor: str = "local",
+            scheduler: str | None = None) -> CampaignReport:
+        """Every case, in order (``workers`` > 1 or ``executor="dask"``: in parallel, see
+        :func:`fly_case_alone`; the report lists the cases in order all the same)."""
+        if workers == 1 and executor == "local":
+            with self._target() as target:
+                report = CampaignReport(scenario=self.scenario, target=target.label, settings=self.settings)
+                for case_id in self.cases:
+                    progress(f"{case_id}: planning with {self.settings.algorithm}")
+                    result = self.fly(target, case_id, progress)
+                    report.results.append(result)
+                    progress(f"{case_id}: {_result_line(result)}")
+            return report
+        return self._run_parallel(progress, workers=workers, executor=executor, scheduler=scheduler)
+
+    def _run_parallel(self, progress: Progress, *, workers: int, executor: str, scheduler: str | None):
+        if executor not in EXECUTORS:
+            raise InputError(f"--executor must be one of {', '.join(EXECUTORS)}, got {executor!r}")
+        if self.settings.connect is not None:
+            raise InputError("--workers / --executor dask fly on the bundled emulator only: one real "
+                             "vehicle flies one case at a time")
+        s = self.settings
+        label = (f"the bundled emulator ({s.autopilot}, speed-up {s.speedup:g}"
+                 f"{'' if s.backend == 'pymavlink' else ', ' + s.backend}), one per case")
+        results: dict[str, CaseResult] = {}
+        with open_executor(executor, workers=workers, scheduler=scheduler) as (pool, slots):
+            progress(f"flying {len(self.cases)} cases, {slots} at a time ({executor})")
+            futures = {pool.submit(fly_case_alone, self.scenario, case_id, s): case_id for case_id in self.cases}
+            for future in as_completed(futures):
+                result = future.result()
+                results[result.case] = result
+                progress(f"{result.case}: {_result_line(result)}")
+        report = CampaignReport(scenario=self.scenario, target=label, settings=s)
+        report.results = [results[case_id] for case_id in self.cases]
         return report
 
     def fly(self, target: _Target, case_id: str, progress: Progress = _quiet, *, plan=None) -> CaseResult:
@@ -491,30 +438,23 @@ class Campaign:
         every HabcError becomes a failed row."""
         case = self.scenario.case(case_id)
         s = self.settings
+        say = lambda line: progress(f"{case_id}: {line}")  # noqa: E731
         try:
             if plan is None:
-                plan = api.plan_case(self.scenario, case_id, algorithm=s.algorithm, seed=s.seed)
-            scenario = target.prepare(self.scenario, case)
-            mission = upload_mission(target.client, plan, scenario, end=s.end, fence=s.fence,
-                                     progress=lambda line: progress(f"{case_id}: {line}"))
-            flight, report = fly_uploaded(target.client, scenario, plan, mission,
-                                          timeout_s=_wall_timeout_s(s),
-                                          verify_margin_m=s.verify_margin_m, end=s.end,
-                                          progress=lambda line: progress(f"{case_id}: {line}"))
+                plan = pipeline.plan_case(self.scenario, case_id, algorithm=s.algorithm, seed=s.seed)
+            prepared = pipeline.prepare(self.scenario, plan, autopilot=target.client.autopilot, end=s.end,
+                                        fence=s.fence)
+            prepared = target.place(prepared, case)
+            pipeline.upload(target.client, prepared.mission, say=say)
+            flight = pipeline.fly(target.client, prepared, verify_margin_m=s.verify_margin_m,
+                                  timeout_s=pipeline.flight_timeout_s(prepared, speedup=target.speedup,
+                                                                      vehicle_s=s.flight_timeout_s),
+                                  on_progress=pipeline.ItemLines(prepared, say))
+            report = pipeline.verify(prepared, flight, verify_margin_m=s.verify_margin_m)
         except HabcError as error:
             target.recover()
             return _failed(case_id, error, plan)
         return _result(case_id, plan, flight, report)
-
-
-EMULATOR_WALL_SLACK_S = 30.0  # wall seconds on top of flight_timeout_s / speedup (a busy machine)
-
-
-def _wall_timeout_s(settings: CampaignSettings) -> float:
-    """The flight monitor's (wall-clock) timeout for ``flight_timeout_s`` of vehicle time."""
-    if settings.connect is None:
-        return settings.flight_timeout_s / settings.speedup + EMULATOR_WALL_SLACK_S
-    return settings.flight_timeout_s
 
 
 def _result_line(r: CaseResult) -> str:
@@ -525,8 +465,14 @@ def _result_line(r: CaseResult) -> str:
             f"{r.duration_s:.1f} s")
 
 
-def fly_case(scenario: str | Path | Scenario, case_id: str, *, plan=None, **setting_fields) -> CaseResult:
-    """One case of a campaign on its own target (the bundled emulator unless ``connect=``)."""
-    campaign = Campaign(scenario, cases=[case_id], **setting_fields)
+def fly_case_alone(scenario: Scenario, case_id: str, settings: CampaignSettings, *, plan=None) -> CaseResult:
+    """One case of a campaign on its own target (a fresh bundled emulator unless ``connect``): what
+    each worker of a parallel campaign runs (module level, so that a process pool can pickle it)."""
+    campaign = Campaign(scenario, cases=[case_id], settings=settings)
     with campaign._target() as target:
         return campaign.fly(target, case_id, plan=plan)
+
+
+def fly_case(scenario: str | Path | Scenario, case_id: str, *, plan=None, **setting_fields) -> CaseResult:
+    """One case of a campaign on its own target (the bundled emulator unless ``connect=``)."""
+    return fly_case_alone(pipeline.load(scenario), case_id, CampaignSettings(**setting_fields), plan=plan)

@@ -32,11 +32,13 @@ except ImportError as error:  # pragma: no cover - only without the extra
     raise ImportError("habc_mission.mavproxy_habc needs MAVProxy: "
                       "pip install 'habc-mission[mavproxy]'") from error
 
-from . import api, validate
+from . import api, pipeline, validate
 from .errors import HabcError, InputError
+from .formats import write_mission_files
+from .link.client import PymavlinkClient
 from .link.connection import Endpoint, MavlinkClient
+from .mission.items import ENDINGS
 
-START_TOLERANCE_M = 2.0  # vehicle position vs the case's start before an upload without anchoring
 SHOW_LAYER = "HABC"
 TRACK_REDRAW_S = 1.0
 
@@ -91,7 +93,7 @@ def _plan_parser() -> _Parser:
 def _upload_parser() -> _Parser:
     parser = _Parser(prog="habc upload", add_help=True)
     parser.add_argument("--fence", action="store_true", help="obstacles as FENCE exclusion zones too")
-    parser.add_argument("--end", default="land", choices=["land", "rtl", "loiter"])
+    parser.add_argument("--end", default="land", choices=ENDINGS)
     parser.add_argument("--anchor-at-home", "--anchor-at-vehicle", dest="anchor_at_vehicle", action="store_true",
                         help="move the map so the case's start is where the vehicle is")
     return parser
@@ -115,6 +117,7 @@ class HabcModule(mp_module.MPModule):
         self.scenario = None
         self.plan = None
         self.mission = None  # the Mission last uploaded and verified
+        self.prepared: pipeline.Prepared | None = None  # the case it belongs to, as placed
         self.link: MavproxyLink | None = None
         self.track: list[tuple[float, float, float]] = []  # (t_s, x_m, y_m) while flying
         self.recording = False
@@ -283,27 +286,17 @@ class HabcModule(mp_module.MPModule):
         options = _upload_parser().parse_args(args)
 
         def work():
-            from .campaign import upload_mission
-            from .link.client import PymavlinkClient
-
             plan = self._need_plan()
-            link = self._need_link()
-            scenario = self._need_scenario()
-            case = scenario.case(plan.case)
-            anchored = scenario
-            if options.anchor_at_vehicle:
-                anchored = api.anchor_at_vehicle(scenario, case, link)
-            else:
-                off = api.distance_from_start_m(scenario, case, link)
-                if off > START_TOLERANCE_M:
-                    raise InputError(f"the vehicle is {off:.1f} m from the start of {case.id} "
-                                     f"({case.start[0]:g}, {case.start[1]:g}): start the SITL with its "
-                                     "home there, or use habc upload --anchor-at-vehicle")
-            self.mission = None
+            client = PymavlinkClient(self._need_link())
+            prepared = pipeline.prepare(self._need_scenario(), plan, autopilot=client.autopilot, end=options.end,
+                                        fence=options.fence)
+            prepared = pipeline.place(prepared, pipeline.locate(client), anchor=options.anchor_at_vehicle,
+                                      remedy="start the SITL with its home there, or use habc upload "
+                                             "--anchor-at-vehicle")
+            self.mission = self.prepared = None
             lines: list[str] = []  # "uploaded 9 items, verified": said once the mission is stored
-            self.mission = upload_mission(PymavlinkClient(link), plan, anchored, end=options.end,
-                                          fence=options.fence, progress=lines.append)
-            self.scenario = anchored
+            pipeline.upload(client, prepared.mission, say=lines.append)
+            self.mission, self.prepared, self.scenario = prepared.mission, prepared, prepared.scenario
             self._refresh = ("wp", "fence") if options.fence else ("wp",)
             return lines
 
@@ -313,23 +306,21 @@ class HabcModule(mp_module.MPModule):
         options = _fly_parser().parse_args(args)
 
         def work():
-            from .campaign import fly_uploaded
-            from .link.client import PymavlinkClient
-
-            plan = self._need_plan()
-            link = self._need_link()
-            if self.mission is None:
+            self._need_plan()
+            client = PymavlinkClient(self._need_link())
+            prepared = self.prepared
+            if self.mission is None or prepared is None:
                 raise InputError("no verified mission on the vehicle yet: habc upload")
-            scenario = self.scenario
             self.track = []
             self.recording = True
             try:
-                flight, report = fly_uploaded(PymavlinkClient(link), scenario, plan, self.mission,
-                                              timeout_s=options.timeout_s, progress=self.say_line)
+                flight = pipeline.fly(client, prepared, timeout_s=options.timeout_s,
+                                      on_progress=pipeline.ItemLines(prepared, self.say_line))
             finally:
                 self.recording = False
+            report = pipeline.verify(prepared, flight)
             self.last_report = report
-            return [api.report_line(report)]
+            return [pipeline.report_line(report)]
 
         self._start_job("fly", work)
 
@@ -357,7 +348,7 @@ class HabcModule(mp_module.MPModule):
                               f"clearance {clearance:.2f} m")
         self.say_line(f"job: {self._job_name + ' running' if self._job_name else 'idle'}")
         if self.last_report is not None:
-            self.say_line(f"last flight: {api.report_line(self.last_report)}")
+            self.say_line(f"last flight: {pipeline.report_line(self.last_report)}")
 
     def cmd_show(self, args):
         drawn = self._draw(api.map_shapes(self._need_scenario(), self.plan, self._track_arrays()))
@@ -384,8 +375,6 @@ class HabcModule(mp_module.MPModule):
             raise InputError("usage: habc save DIR")
         if self.mission is None:
             raise InputError("no mission yet: habc plan CASE; habc upload")
-        from .formats import write_mission_files
-
         validate.writable_dir(args[0], "habc save")
         for path in write_mission_files(Path(args[0]), self.mission):
             self.say_line(f"wrote {path}")

@@ -11,7 +11,7 @@ import socket
 import matplotlib.image
 import pytest
 
-from habc_mission import api
+from habc_mission import api, pipeline
 from habc_mission.campaign import Campaign, CampaignReport, CampaignSettings, CaseResult
 from habc_mission.cli import build_parser, main
 from habc_mission.errors import InputError, ScenarioError
@@ -141,8 +141,8 @@ def test_all_11_paper_cases_fly_and_pass_on_the_emulator(tmp_path, capsys):
 def test_a_case_that_violates_clearance_fails_alone_and_the_campaign_goes_on(monkeypatch):
     """case7's verify margin made larger than any flight can keep: the live guard brakes and
     the row fails with exit 4; the airborne vehicle is reset and case10 still flies and passes."""
-    real = api.verify_margin
-    monkeypatch.setattr(api, "verify_margin",
+    real = pipeline.verify_margin
+    monkeypatch.setattr(pipeline, "verify_margin",
                         lambda plan, margin=None: 2.5 if plan.case == "case7" else real(plan, margin))
     report = Campaign("paper", cases=["case7", "case10"], speedup=50.0).run()
     first, second = report.results
@@ -184,12 +184,12 @@ def test_real_vehicle_away_from_the_start_is_refused_without_anchoring(sitl_at_c
     report = Campaign("paper", cases=["case1"], connect=sitl_at_cmac).run()
     (result,) = report.results
     assert (result.passed, result.exit_code) == (False, 2), result.verdict
-    assert "5.0 m from the case's start" in result.verdict and "--anchor-at-vehicle" in result.verdict
+    assert "5.0 m from the start of case1" in result.verdict and "--anchor-at-vehicle" in result.verdict
 
 
 def test_real_vehicle_is_landed_after_a_failed_case_and_the_next_case_flies(sitl_at_cmac, monkeypatch):
-    real = api.verify_margin
-    monkeypatch.setattr(api, "verify_margin",
+    real = pipeline.verify_margin
+    monkeypatch.setattr(pipeline, "verify_margin",
                         lambda plan, margin=None: 2.5 if plan.case == "case7" else real(plan, margin))
     report = Campaign("paper", cases=["case7", "case10"], connect=sitl_at_cmac, anchor_at_vehicle=True).run()
     first, second = report.results
@@ -235,8 +235,14 @@ def test_the_mavsdk_backend_flies_a_campaign_case():
     report = Campaign("paper", cases=["case11"], speedup=50.0, backend="mavsdk").run()
     assert report.passed, report.summary()
     assert report.target.endswith(", mavsdk)")
-    with pytest.raises(InputError, match="need the pymavlink backend"):
-        CampaignSettings(backend="mavsdk", connect="tcp:127.0.0.1:5760")
+
+
+def test_the_mavsdk_backend_re_anchors_a_campaign_on_a_vehicle_at_a_connection(sitl_at_cmac):
+    """Campaigns on a vehicle read it only through the client interface, so MAVSDK serves too."""
+    report = Campaign("paper", cases=["case1", "case7"], connect=sitl_at_cmac, anchor_at_vehicle=True,
+                      backend="mavsdk").run()
+    assert report.passed, report.summary()
+    assert report.target == f"ArduPilot at {sitl_at_cmac} (mavsdk)"
 
 
 def test_cases_may_be_given_comma_separated_as_bench_takes_them():

@@ -72,7 +72,7 @@ def worst_row(rows: list[Row]) -> Row:
 
 
 def fly(conn_str: str, scenario, plan, *, time_scale: float = 1.0, tlog: Path | None = None):
-    with open_client(conn_str, timeout_s=30.0, time_scale=time_scale,
+    with open_client(conn_str, timeout_s=30.0,
                      tlog=str(tlog) if tlog else None) as client:
         mission = upload_mission(client, plan, scenario)
         flight, report = fly_uploaded(client, scenario, plan, mission, timeout_s=FLIGHT_TIMEOUT_S)

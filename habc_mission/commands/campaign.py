@@ -1,10 +1,12 @@
 """habc-mission campaign: fly every case of a scenario in turn and write one report.
 
     habc-mission campaign --scenario paper [--cases case1 case7] [--connect CONN | emulator]
-                          [--speedup N] [--out DIR]
+                          [--speedup N] [--backend pymavlink|mavsdk] [--out DIR]
+                          [--workers N | --executor dask --scheduler tcp://HOST:8786]
 
 On the bundled emulator (the default) the vehicle is landed, disarmed and moved to the next case's
-start between cases. On a real autopilot (ArduPilot or PX4 SITL) the vehicle cannot be moved, so
+start between cases; with ``--workers N`` (or a Dask cluster) N cases fly at once, each on its own
+emulator. On a real autopilot (ArduPilot or PX4 SITL) the vehicle cannot be moved, so
 ``--anchor-at-vehicle`` re-anchors each case's map at the vehicle's position before it flies.
 Exit 0 when every case passes, 4 when a flown track violated clearance, 5 on a link error,
 3 when a case has no collision-free path.
@@ -14,6 +16,9 @@ from __future__ import annotations
 import argparse
 
 from .. import validate
+from ..bench.executors import EXECUTORS
+from ..campaign import Campaign, CampaignSettings
+from ..link.client import BACKENDS
 from .outputs import write_late
 from .upload import TIMEOUT_S
 
@@ -35,8 +40,8 @@ def register(subparsers) -> None:
                         help="emulator only: simulated seconds per wall-clock second (default: 20)")
     parser.add_argument("--autopilot", default="ardupilot", choices=["ardupilot", "px4"],
                         help="emulator only: the autopilot it behaves as (default: ardupilot)")
-    parser.add_argument("--backend", default="pymavlink", choices=["pymavlink", "mavsdk"],
-                        help="the client library (mavsdk: bundled emulator only; default: pymavlink)")
+    parser.add_argument("--backend", default="pymavlink", choices=BACKENDS,
+                        help="the client library (default: pymavlink)")
     parser.add_argument("--out", default="results/campaign", metavar="DIR",
                         help="directory for campaign.md, campaign.json, campaign.csv and "
                              "campaign.png (default: results/campaign)")
@@ -51,12 +56,17 @@ def register(subparsers) -> None:
                         help="seconds to wait for the autopilot's heartbeat (default: 30)")
     parser.add_argument("--flight-timeout", type=TIMEOUT_S, default=300.0, metavar="S",
                         help="simulated seconds a case may take before it fails (default: 300)")
+    parser.add_argument("--workers", type=int,
+                        default=1, metavar="N",
+                        help="bundled emulator: fly N cases at once, each on its own emulator (default: 1)")
+    parser.add_argument("--executor", default="local", choices=EXECUTORS,
+                        help="where parallel cases run: local processes, or a Dask cluster (default: local)")
+    parser.add_argument("--scheduler", metavar="ADDRESS",
+                        help="--executor dask: the scheduler, e.g. tcp://127.0.0.1:8786")
     parser.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..campaign import Campaign, CampaignSettings
-
     settings = CampaignSettings(
         connect=None if args.connect == EMULATOR else args.connect,
         speedup=args.speedup,
@@ -71,7 +81,8 @@ def run(args: argparse.Namespace) -> int:
     )
     campaign = Campaign(args.scenario, cases=_case_ids(args.cases), settings=settings)
     validate.writable_dir(args.out, "--out")  # before the first case flies, not after the last
-    report = campaign.run(progress=print)
+    report = campaign.run(progress=print, workers=args.workers, executor=args.executor,
+                          scheduler=args.scheduler)
     print(report.summary())
     write_late("--out", args.out, lambda: report.write(args.out), say=print)
     return report.exit_code

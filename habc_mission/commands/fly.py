@@ -8,23 +8,24 @@ collision-free path, 4 clearance violated in flight, 5 link or vehicle error.
 """
 from __future__ import annotations
 
-import math
 import sys
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 
-from .. import validate
-from ..errors import ClearanceViolation, InputError
-from ..geometry import nearest_obstacle
+import numpy as np
+
+from .. import pipeline, validate, viz
+from ..errors import ClearanceViolation
+from ..formats import write_mission_files
 from ..planning.plan import Plan, require_feasible
-from ..scenario import Origin, Scenario
+from ..scenario import Scenario
+from ..verify import require_clear
 from .outputs import write_late
 from .plan import AUTOPILOTS, add_plan_arguments, run_plan, summary
-from .upload import TIMEOUT_S, LinkOptions, add_link_arguments, add_mission_arguments, link_options, \
-    open_link, upload_mission
+from .upload import TIMEOUT_S, LinkOptions, add_link_arguments, add_mission_arguments, link_options, open_link
 
 DEFAULT_SPEEDUP = 10.0  # of the bundled emulator
-HOME_TOLERANCE_M = 2.0  # vehicle home vs the case's start (GNSS home is rarely better than ~1 m)
+HOME_TOLERANCE_M = pipeline.HOME_TOLERANCE_M
 
 
 def register(subparsers) -> None:
@@ -105,121 +106,42 @@ def fly_plan(scenario: Scenario, plan: Plan, options: FlyOptions, *, mission=Non
 
     ``mission`` (tests only) replaces the mission made from the plan, e.g. a straight line through an
     obstacle that the planner would never produce."""
-    from ..mission.items import plan_to_mission
-    if mission is None:
-        mission = plan_to_mission(plan, scenario, autopilot=options.autopilot, end=options.end,
-                                  scale=options.scale, fence=options.fence)
-    if options.link.connect is None:
-        return _fly_embedded(scenario, plan, mission, options, say=say)
-    with open_link(options.link) as client:
-        scenario, mission = _check_home(client, scenario, plan, mission, options, say=say)
-        return _fly_with(client, scenario, plan, mission, options, say=say)
+    prepared = pipeline.prepare(scenario, plan, autopilot=options.autopilot, end=options.end,
+                                scale=options.scale, fence=options.fence, mission=mission)
+    if options.link.connect is not None:
+        with open_link(options.link) as client:
+            prepared = pipeline.for_vehicle(prepared, client.autopilot)
+            prepared = pipeline.place(prepared, pipeline.locate(client), anchor=options.anchor_at_home,
+                                      tolerance_m=options.home_tolerance_m, say=say)
+            return _fly_with(client, prepared, options, say=say, speedup=1.0)
+    home = pipeline.home_at(prepared.world, prepared.flown_plan.waypoints[0])
+    with pipeline.bundled_emulator(autopilot=options.autopilot, home=home, speedup=options.speedup,
+                                   signing_key=options.link.signing_key) as emulator:
+        conn = pipeline.emulator_connection(emulator)
+        say(f"bundled emulator ({options.autopilot}, speedup {options.speedup:g}) on {conn}")
+        with open_link(options.link, conn) as client:
+            return _fly_with(client, prepared, options, say=say, speedup=options.speedup)
 
 
-def _fly_embedded(scenario, plan, mission, options: FlyOptions, *, say) -> int:
-    try:
-        from sitl.server import Emulator, SitlConfig
-    except ImportError as error:  # pragma: no cover - the emulator ships with the package
-        raise InputError(f"the bundled emulator is not installed ({error}); pass --connect") from None
-    lat, lon, alt = mission.home
-    signing = {"signing_key": options.link.signing_key} if options.link.signing_key else {}
-    config = SitlConfig(autopilot=options.autopilot, home=(lat, lon, alt, 0.0), speedup=options.speedup,
-                        listen="tcp:127.0.0.1:0", **signing)
-    with Emulator(config) as emulator:
-        say(f"bundled emulator ({options.autopilot}, speedup {options.speedup:g}) on tcp:127.0.0.1:{emulator.tcp_port}")
-        with open_link(options.link, f"tcp:127.0.0.1:{emulator.tcp_port}", time_scale=options.speedup) as client:
-            return _fly_with(client, scenario, plan, mission, options, say=say, time_scale=options.speedup)
-
-
-def _check_home(client, scenario: Scenario, plan: Plan, mission, options: FlyOptions, *, say):
-    """The vehicle's home must be at the case's start; --anchor-at-home moves the map there instead."""
-    from ..frames import geodetic_to_local, local_to_geodetic, scale_point
-    from ..mission.items import plan_to_mission
-    lat, lon, alt = client.home()
-    start_x, start_y = scale_point(plan.waypoints[0], options.scale)
-    if options.anchor_at_home:
-        home_origin = Origin(lat, lon, alt)
-        o_lat, o_lon, _ = local_to_geodetic(-start_x, -start_y, home_origin)
-        scenario = replace(scenario, origin=Origin(float(o_lat), float(o_lon), alt))
-        say(f"anchored the map at the vehicle's home {lat:.7f}, {lon:.7f}")
-        return scenario, plan_to_mission(plan, scenario, autopilot=client.autopilot, end=options.end,
-                                         scale=options.scale, fence=options.fence)
-    x, y = geodetic_to_local(lat, lon, scenario.origin)
-    off = math.hypot(float(x) - start_x, float(y) - start_y)
-    if off > options.home_tolerance_m:
-        raise InputError(f"vehicle home {lat:.7f}, {lon:.7f} is {off:.1f} m from the start of "
-                         f"{plan.case} (tolerance {options.home_tolerance_m:g} m): move the vehicle "
-                         "or pass --anchor-at-home")
-    if options.end == "rtl" and off > 0:
-        _check_rtl_leg(scenario, plan, (start_x, start_y), (float(x), float(y)), options)
-    return scenario, mission
-
-
-def _check_rtl_leg(scenario: Scenario, plan: Plan, start_xy, home_xy, options: FlyOptions) -> None:
-    """--end rtl: the mission flies back to the start, then RTL flies straight to the real home; that
-    last leg must keep the verify margin too."""
-    from ..frames import flown_case
-    from ..geometry import first_conflict
-    from ..verify import default_verify_margin_m
-    world, flown_plan = flown_case(scenario, plan, options.scale)
-    margin = default_verify_margin_m(flown_plan.margin_m)
-    why = first_conflict(world, [start_xy, home_xy], margin)
-    if why is not None:
-        raise InputError(f"--end rtl: the vehicle's home is off the start of {plan.case} and the straight "
-                         f"RTL leg from the start to it is not clear ({why}): move the vehicle, pass "
-                         "--anchor-at-home, or use --end land")
-
-
-def _fly_with(client, scenario: Scenario, plan: Plan, mission, options: FlyOptions, *, say,
-              time_scale: float = 1.0) -> int:
-    from ..frames import flown_case, geodetic_to_local
-    from ..link.flight import Guard, fly_mission
-    from ..mission.items import for_autopilot
-    from ..verify import default_verify_margin_m
-    mission = for_autopilot(mission, client.autopilot)
-    world, flown_plan = flown_case(scenario, plan, options.scale)
-    verify_margin = default_verify_margin_m(flown_plan.margin_m)
-    upload_mission(client, mission, say=say)
+def _fly_with(client, prepared: pipeline.Prepared, options: FlyOptions, *, say, speedup: float) -> int:
+    pipeline.upload(client, prepared.mission, say=say)
     if options.out:
-        _write_mission_files(options.out, mission, say=say)
-
-    def to_local(lat_deg: float, lon_deg: float) -> tuple[float, float]:
-        x, y = geodetic_to_local(lat_deg, lon_deg, world.origin)
-        return float(x), float(y)
-
-    def clearance(x: float, y: float):
-        return nearest_obstacle(world, [(x, y)])
-
-    guard = Guard(clearance, verify_margin if options.guard_m is None else options.guard_m * options.scale)
-    timeout_s = options.timeout_s or _default_timeout_s(flown_plan, world, time_scale,
-                                                        legs=2 if options.end == "rtl" else 1)
-    link = client.flight()
-    link.request_telemetry()
+        write_late("--out", options.out, lambda: write_mission_files(options.out, prepared.mission), say=say)
+    timeout_s = options.timeout_s or pipeline.flight_timeout_s(prepared, speedup=speedup)
     progress = _ProgressPrinter(say)
     try:
-        result = fly_mission(link, items=list(mission.items), to_local=to_local,
-                             altitude_m=world.flight.altitude_m, timeout_s=timeout_s, guard=guard,
-                             on_progress=progress, end=options.end)
+        result = pipeline.fly(client, prepared, timeout_s=timeout_s, guard_m=options.guard_m, on_progress=progress)
     except ClearanceViolation as error:
         progress.close()
         if getattr(error, "flight", None) is not None:
-            _report(scenario, plan, error.flight, options, say=say)
+            _report(prepared, error.flight, options, say=say)
         raise
     finally:
         progress.close()
     say(f"flight ended ({result.ended}) after {result.duration_s:.1f} s vehicle time, "
         f"{len(result.t_s)} positions")
-    report = _report(scenario, plan, result, options, say=say)
-    from ..verify import require_clear
-    require_clear(report)
+    require_clear(_report(prepared, result, options, say=say))
     return 0
-
-
-def _default_timeout_s(plan: Plan, world: Scenario, time_scale: float, *, legs: int = 1) -> float:
-    """Wall seconds: three times the planned flight at cruise speed (out and back for --end rtl),
-    plus takeoff and landing."""
-    vehicle_s = 3.0 * legs * plan.length_m / max(world.flight.speed_m_s, 0.1) + 120.0
-    return vehicle_s / max(time_scale, 1.0) + 30.0
 
 
 class _ProgressPrinter:
@@ -248,37 +170,28 @@ class _ProgressPrinter:
             self._status = None
 
 
-def _report(scenario, plan, flight, options: FlyOptions, *, say):
-    from ..verify import Track, verify_track
-    track = Track(t_s=flight.t_s, x_m=flight.x_m, y_m=flight.y_m, alt_m=flight.alt_m)
-    report = verify_track(scenario, plan, track, scale=options.scale)
+def _report(prepared: pipeline.Prepared, flight, options: FlyOptions, *, say):
+    report = pipeline.verify(prepared, flight)
     say(report.summary())
     if options.report:
         write_late("--report", options.report, lambda: Path(options.report).write_text(report.to_json_text() + "\n"),
-                    say=say)
+                   say=say)
     if options.rrd or options.spawn or options.out:
-        _visualise(scenario, plan, track, flight, report, options, say=say)
+        _visualise(prepared, pipeline.track_of(flight), flight, report, options, say=say)
     return report
 
 
-def _write_mission_files(out: str, mission, *, say) -> None:
-    from ..formats import write_mission_files
-    write_late("--out", out, lambda: write_mission_files(out, mission), say=say)
-
-
-def _visualise(scenario, plan, track, flight, report, options: FlyOptions, *, say) -> None:
-    import numpy as np
-
-    from .. import viz
+def _visualise(prepared: pipeline.Prepared, track, flight, report, options: FlyOptions, *, say) -> None:
+    scenario, plan, scale = prepared.scenario, prepared.plan, prepared.scale
     if options.rrd or options.spawn:
         progress = None
         if flight.progress:
             progress = (np.array([p.t_s for p in flight.progress]), np.array([p.seq for p in flight.progress]),
                         flight.progress[-1].last_seq)
         write_late("--rrd", options.rrd, lambda: viz.write_recording(
-            options.rrd, scenario, plan, track=track, progress=progress, report=report, scale=options.scale,
+            options.rrd, scenario, plan, track=track, progress=progress, report=report, scale=scale,
             spawn=options.spawn), say=say if options.rrd else None)
     if options.out:
         path = Path(options.out) / "flight.png"
-        write_late("--out", path, lambda: viz.write_png(path, scenario, plan, track, report=report,
-                                                         scale=options.scale), say=say)
+        write_late("--out", path, lambda: viz.write_png(path, scenario, plan, track, report=report, scale=scale),
+                   say=say)

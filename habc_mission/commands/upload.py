@@ -7,17 +7,17 @@ import argparse
 import sys
 from dataclasses import dataclass, replace
 
-from .. import validate
-from ..errors import InputError
+from .. import pipeline, validate
+from ..errors import InputError, LinkTimeout
 from ..formats import read_mission_file
 from ..link.client import BACKENDS, TLOG_NEEDS_PYMAVLINK, open_client
 from ..link.connection import parse_connection, signing_key_from_file
-from ..link.items import FENCE, RALLY
+from ..frames import scale_scenario
+from ..mission.items import ENDINGS
 from ..missionfiles.qgc_plan import planned_for_warnings
 from .show import describe
 
 DEFAULT_CONNECT_TIMEOUT_S = 10.0
-ENDINGS = ("land", "rtl", "loiter")
 TIMEOUT_S = validate.finite_float(0.0, validate.MAX_TIMEOUT_S, low_open=True)  # every timeout option
 SCALE = validate.finite_float(0.0, validate.MAX_SCALE, low_open=True)
 
@@ -96,27 +96,9 @@ def link_options(args) -> LinkOptions:
                        connect_timeout_s=args.connect_timeout, tlog=getattr(args, "tlog", None))
 
 
-def open_link(options: LinkOptions, conn_str: str | None = None, *, time_scale: float = 1.0):
+def open_link(options: LinkOptions, conn_str: str | None = None):
     return open_client(conn_str or options.connect, backend=options.backend,
-                       timeout_s=options.connect_timeout_s, signing_key=options.signing_key,
-                       time_scale=time_scale, tlog=options.tlog)
-
-
-def upload_mission(client, mission, *, say=print) -> None:
-    """Upload and verify ``mission`` (laid out for the vehicle's autopilot), fence and rally too.
-    A mission without MISSION items (a fence or rally file) leaves the vehicle's mission alone."""
-    from ..mission.items import for_autopilot
-    mission = for_autopilot(mission, client.autopilot)
-    for note in mission.hold_notes():
-        say(note)
-    if mission.items:
-        say(client.upload_verified(list(mission.items)))
-    if mission.fence_items:
-        say(client.upload_verified(list(mission.fence_items), mission_type=FENCE))
-        if client.enable_fence():
-            say("fence enabled")
-    if mission.rally_items:
-        say(client.upload_verified(list(mission.rally_items), mission_type=RALLY))
+                       timeout_s=options.connect_timeout_s, signing_key=options.signing_key, tlog=options.tlog)
 
 
 def run(args) -> int:
@@ -130,7 +112,7 @@ def run(args) -> int:
     with open_link(options) as client:
         for warning in planned_for_warnings(mission, client.autopilot):
             print(f"habc-mission: warning: {args.file}: {warning}", file=sys.stderr)
-        upload_mission(client, mission)
+        pipeline.upload(client, mission)
     return 0
 
 
@@ -164,17 +146,15 @@ def add_plan_upload_arguments(parser: argparse.ArgumentParser) -> None:
 def upload_plan(scenario, plan, args, *, say=None) -> None:
     """The --upload step of `plan`: mission for the vehicle's autopilot, upload, read back, compare.
     Progress lines go to stderr when stdout carries --json."""
-    from ..frames import scale_scenario
-    from ..mission.items import plan_to_mission
     if say is None:
         say = (lambda text: print(text, file=sys.stderr)) if getattr(args, "json", False) else print
     scale_scenario(scenario, args.scale)  # a map scaled beyond the local-frame limit: before connecting
     options = upload_link_options(args)
     with open_link(options) as client:
-        mission = plan_to_mission(plan, scenario, autopilot=client.autopilot, end=args.end,
-                                  scale=args.scale, fence=args.fence)
-        _warn_if_home_elsewhere(client, scenario, plan, args.scale)
-        upload_mission(client, mission, say=say)
+        prepared = pipeline.prepare(scenario, plan, autopilot=client.autopilot, end=args.end, scale=args.scale,
+                                    fence=args.fence)
+        _warn_if_home_elsewhere(client, prepared)
+        pipeline.upload(client, prepared.mission, say=say)
 
 
 def upload_link_options(args) -> LinkOptions:
@@ -183,23 +163,14 @@ def upload_link_options(args) -> LinkOptions:
     return link_options(args)
 
 
-HOME_WARNING_M = 2.0
-
-
-def _warn_if_home_elsewhere(client, scenario, plan, scale: float) -> None:
+def _warn_if_home_elsewhere(client, prepared: pipeline.Prepared) -> None:
     """The mission is placed at the scenario's coordinates; say so if the vehicle's home is not at
     the case's start (``fly --anchor-at-home`` moves the map instead)."""
-    import math
-
-    from ..errors import LinkTimeout
-    from ..frames import geodetic_to_local, scale_point
     try:
-        lat, lon, _ = client.home()
+        lat, lon, alt = client.home()
     except LinkTimeout:
         return
-    x, y = geodetic_to_local(lat, lon, scenario.origin)
-    sx, sy = scale_point(plan.waypoints[0], scale)
-    off = math.hypot(float(x) - sx, float(y) - sy)
-    if off > HOME_WARNING_M:
-        print(f"habc-mission: warning: vehicle home is {off:.0f} m from the start of {plan.case}; "
+    off = pipeline.offset_from_start_m(prepared, pipeline.VehicleLocation(lat, lon, alt))
+    if off > pipeline.HOME_TOLERANCE_M:
+        print(f"habc-mission: warning: vehicle home is {off:.0f} m from the start of {prepared.plan.case}; "
               "the mission is placed at the scenario's coordinates", file=sys.stderr)

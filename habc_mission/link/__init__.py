@@ -1,23 +1,25 @@
-"""MAVLink link to an autopilot: connect, mission protocol, commands, flight, and two backends.
+"""MAVLink link to an autopilot: one client interface, two backends, the shared steps over it.
 
-    connect(conn_str, *, timeout_s, signing_key) -> MavlinkClient      (pymavlink, connection.py)
-    open_client(conn_str, *, backend="pymavlink"|"mavsdk", ...)          (the common client, client.py)
-    upload / download / upload_verified / compare_items                 (mission_protocol.py)
-    fly_mission(flight_link, *, items, to_local, ...) -> FlightResult   (flight.py)
+    VehicleClient                                                        (the interface, protocol.py)
+    open_client(conn_str, *, backend="pymavlink"|"mavsdk", ...)          (either backend, client.py)
+    upload_verified / wait_home / steady_position / start_flight         (shared steps, steps.py)
+    fly_mission(client, *, items, to_local, ...) -> FlightResult         (the flight monitor, flight.py)
+    connect(conn_str) -> MavlinkClient; upload / download / compare_items (pymavlink link, mission_protocol.py)
 
 MAVSDK is imported only by link/mavsdk_client.py, when the mavsdk backend is chosen.
 """
 from .client import BACKENDS, PymavlinkClient, open_client
 from .connection import (ARDUPILOT, PX4, Endpoint, MavlinkClient, connect, parse_connection,
                          signing_key_from_file, signing_key_from_passphrase)
-from .flight import FlightEvent, FlightResult, Guard, Progress, PymavlinkFlight, fly_mission
+from .flight import FlightResult, Guard, Progress, fly_mission
 from .items import FENCE, MISSION, RALLY, MissionItem
 from .mission_protocol import (clear_all, compare_items, download, set_current, upload,
                                upload_verified)
+from .protocol import EventStream, FlightEvent, VehicleClient
 
 __all__ = [
-    "ARDUPILOT", "BACKENDS", "Endpoint", "FENCE", "FlightEvent", "FlightResult", "Guard", "MISSION",
-    "MavlinkClient", "MissionItem", "PX4", "Progress", "PymavlinkClient", "PymavlinkFlight", "RALLY",
+    "ARDUPILOT", "BACKENDS", "Endpoint", "EventStream", "FENCE", "FlightEvent", "FlightResult", "Guard",
+    "MISSION", "MavlinkClient", "MissionItem", "PX4", "Progress", "PymavlinkClient", "RALLY", "VehicleClient",
     "clear_all", "compare_items", "connect", "download", "fly_mission", "open_client",
     "parse_connection", "set_current", "signing_key_from_file", "signing_key_from_passphrase",
     "upload", "upload_verified",

@@ -1,66 +1,47 @@
 """Fly an uploaded mission and record the vehicle's own position telemetry.
 
-    fly_mission(link, *, items, to_local, altitude_m, guard=None, timeout_s, on_progress=None,
+    fly_mission(client, *, items, to_local, altitude_m, timeout_s, guard=None, on_progress=None,
                 end="land") -> FlightResult
 
-``link`` is any :class:`FlightLink`: :class:`PymavlinkFlight` here, or the MAVSDK client's
-(link/mavsdk_client.py); both turn telemetry into the same :class:`FlightEvent` stream, so the
-monitoring (progress, landing, live guard, failsafes) is written once.
+``client`` is any :class:`~habc_mission.link.protocol.VehicleClient`. ``fly_mission`` starts the
+mission (link.steps.start_flight), then folds the client's event stream through :func:`monitor`
+(``monitor(state, event, now_s) -> (state, outcome)``, a pure step written once for both backends)
+until an outcome ends the flight.
 
 The flight ends at landing (disarm: ArduPilot reports landing only as disarm), on arrival at the
 final loiter item with ``end="loiter"`` (the vehicle is left loitering there), or at ``timeout_s``
-(LinkTimeout). The live guard, when given, commands
-BRAKE (PX4: HOLD) then RTL as soon as a position comes closer to an obstacle than its threshold and
-raises ClearanceViolation. A failsafe STATUSTEXT or a mode change we did not command (RTL, LAND,
-anything but the mission mode) raises VehicleFailsafe.
+(LinkTimeout). The live guard, when given, commands BRAKE (PX4: HOLD) then RTL as soon as a position
+comes closer to an obstacle than its threshold and raises ClearanceViolation. A failsafe STATUSTEXT
+or a mode change we did not command (RTL, LAND, anything but the mission mode) raises VehicleFailsafe.
 """
 from __future__ import annotations
 
-import collections
 import math
 import queue
 import re
 import time
 from dataclasses import dataclass, field
-from typing import Callable, Protocol
+from typing import Callable
 
 import numpy as np
 
-from ..errors import ClearanceViolation, CommandRejected, HabcError, LinkError, LinkTimeout, VehicleFailsafe
-from . import commands
-from .connection import ARDUPILOT, MavlinkClient, decode_mode, is_stale, mavlink2
+from ..errors import ClearanceViolation, HabcError, LinkError, LinkTimeout, VehicleFailsafe
+from .connection import mavlink2
 from .items import MissionItem
+from .protocol import FlightEvent, VehicleClient
+from .steps import start_flight
 
-POSITION_RATE_HZ = 10.0
 HEARTBEAT_LOSS_S = 5.0  # wall seconds without a vehicle heartbeat before the flight is abandoned
 LOITER_ARRIVAL_M = 0.5  # end="loiter": the flight is over once this close to the loiter item
-CLIMB_FRACTION = 0.8  # ArduPilot: switch from GUIDED takeoff to AUTO at this share of the altitude
-TAKEOFF_ATTEMPTS = 3  # ArduPilot: arm + takeoff again if it disarmed itself before the takeoff
 FAILSAFE_REASON_WAIT_S = 1.5  # wall seconds an uncommanded mode change waits for its reason
-STEADY_WINDOW_S = 5.0  # vehicle seconds the position must stay put before arming (see wait_steady_position)
-STEADY_SPREAD_M = 0.5  # PX4 SIH's estimate jitters ~0.3 m (its simulated GPS has 0.2 m white noise)
-STEADY_TIMEOUT_S = 120.0
-METRES_PER_DEGREE = 111_319.5
+PROGRESS_PERIOD_S = 0.5  # wall seconds between progress reports while the item does not change
+EVENT_POLL_S = 0.2
 FAILSAFE_TEXT = re.compile(r"failsafe|breach|geofence|fence violation|battery (low|critical)|low battery"
                            r"|gcs lost|link lost", re.IGNORECASE)
 NAV_COMMANDS_WITH_POSITION = {mavlink2.MAV_CMD_NAV_WAYPOINT, mavlink2.MAV_CMD_NAV_LAND,
                               mavlink2.MAV_CMD_NAV_LOITER_UNLIM, mavlink2.MAV_CMD_NAV_LOITER_TIME,
                               mavlink2.MAV_CMD_NAV_TAKEOFF}
-
-
-@dataclass(frozen=True)
-class FlightEvent:
-    """One thing the vehicle told us. kind: position | current | reached | text | state."""
-
-    kind: str
-    t_s: float = 0.0  # vehicle time (time_boot_ms) for positions
-    lat_deg: float = 0.0
-    lon_deg: float = 0.0
-    rel_alt_m: float = 0.0
-    seq: int = -1
-    text: str = ""
-    armed: bool = False
-    mode: str = ""
+TICK = FlightEvent("tick")  # no event for a while: lets time-outs inside the monitor fire
 
 
 @dataclass(frozen=True)
@@ -102,318 +83,192 @@ class FlightResult:
         return float(self.t_s[-1] - self.t_s[0]) if len(self.t_s) > 1 else 0.0
 
 
-class FlightLink(Protocol):
-    """What fly_mission needs from a backend."""
+@dataclass(frozen=True)
+class Ended:
+    """Outcome: the flight is over (``ended``: "landed" | "loitering")."""
 
-    autopilot: str
-
-    def open_events(self) -> "queue.Queue[FlightEvent]": ...
-    def close_events(self) -> None: ...
-    def start(self, *, altitude_m: float) -> None: ...
-    def brake(self) -> None: ...
-    def return_to_launch(self) -> None: ...
-    def land(self) -> None: ...
-    def mission_mode(self) -> str: ...
-    def seconds_since_heartbeat(self) -> float: ...
+    ended: str
 
 
-class PymavlinkFlight:
-    """FlightLink over a :class:`MavlinkClient`."""
+@dataclass(frozen=True)
+class Abort:
+    """Outcome: the flight failed with ``error``; ``stop``: first command "rtl" or "land" (after a
+    brake), or None (the vehicle's own failsafe is flying it)."""
 
-    TYPES = ("GLOBAL_POSITION_INT", "MISSION_CURRENT", "MISSION_ITEM_REACHED", "STATUSTEXT", "HEARTBEAT",
-             "FENCE_STATUS")
-
-    def __init__(self, client: MavlinkClient, *, position_rate_hz: float = POSITION_RATE_HZ):
-        self.client = client
-        self.autopilot = client.autopilot
-        self.position_rate_hz = position_rate_hz
-        self._subscription = None
-
-    def request_telemetry(self) -> None:
-        """Ask for what the flight needs (real ArduPilot streams almost nothing until asked)."""
-        c = self.client
-        commands.set_message_interval(c, mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, self.position_rate_hz)
-        commands.set_message_interval(c, mavlink2.MAVLINK_MSG_ID_MISSION_CURRENT, 2.0)
-        commands.set_message_interval(c, mavlink2.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 1.0)
-        commands.set_message_interval(c, mavlink2.MAVLINK_MSG_ID_FENCE_STATUS, 2.0)
-
-    def open_events(self) -> queue.Queue:
-        events: queue.Queue = queue.Queue()
-        last = {}
-
-        def on_message(msg) -> None:
-            kind = msg.get_type()
-            if kind == "GLOBAL_POSITION_INT" and not has_fix(msg.lat, msg.lon):
-                return
-            if kind == "HEARTBEAT":  # a stale state must not look like a mode change
-                if is_stale(msg, last.get(kind)):
-                    return
-                last[kind] = msg
-            if kind == "FENCE_STATUS":
-                # ArduPilot 4.5.7 breaches its fence silently (no STATUSTEXT, only RTL): its
-                # FENCE_STATUS says so. Reported once, when the breach starts.
-                breached, was = bool(msg.breach_status), last.get(kind, False)
-                last[kind] = breached
-                if breached and not was:
-                    events.put(FlightEvent("text", text=_fence_breach_text(msg)))
-                return
-            events.put(self._event(msg))
-
-        self._subscription = self.client.subscribe(self.TYPES, on_message)
-        return events
-
-    def _event(self, msg) -> FlightEvent:
-        kind = msg.get_type()
-        if kind == "GLOBAL_POSITION_INT":
-            return FlightEvent("position", t_s=msg.time_boot_ms / 1000.0, lat_deg=msg.lat / 1e7,
-                               lon_deg=msg.lon / 1e7, rel_alt_m=msg.relative_alt / 1000.0)
-        if kind == "MISSION_CURRENT":
-            return FlightEvent("current", seq=msg.seq)
-        if kind == "MISSION_ITEM_REACHED":
-            return FlightEvent("reached", seq=msg.seq)
-        if kind == "STATUSTEXT":
-            return FlightEvent("text", text=msg.text)
-        return FlightEvent("state", armed=bool(msg.base_mode & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED),
-                           mode=decode_mode(self.autopilot, msg.custom_mode))
-
-    def close_events(self) -> None:
-        if self._subscription is not None:
-            self.client.unsubscribe(self._subscription)
-            self._subscription = None
-
-    def start(self, *, altitude_m: float) -> None:
-        """ArduPilot: GUIDED, arm, NAV_TAKEOFF, climb, AUTO, MISSION_START (it refuses to arm in AUTO).
-        PX4: arm (retrying TEMPORARILY_REJECTED), MISSION_START (switches to AUTO.MISSION)."""
-        c = self.client
-        wait_steady_position(c)
-        if c.autopilot == ARDUPILOT:
-            commands.set_mode(c, "GUIDED", confirm_s=3.0)
-            for attempt in range(TAKEOFF_ATTEMPTS):
-                commands.arm(c)
-                try:
-                    commands.takeoff(c, altitude_m)
-                    _wait_altitude(c, CLIMB_FRACTION * altitude_m, timeout_s=60.0)
-                    break
-                except (CommandRejected, VehicleFailsafe):
-                    # ArduPilot disarms itself ~10 s (vehicle time) after arming on the ground; on a
-                    # slow link at a high speedup the takeoff can arrive after that: arm again.
-                    if attempt == TAKEOFF_ATTEMPTS - 1 or not _disarmed(c, within_s=2.0):
-                        raise
-            commands.set_mode(c, "AUTO")
-            commands.start_mission(c)
-        else:
-            commands.arm(c)
-            commands.start_mission(c)
-        commands.wait_mode(c, self.mission_mode(), 3.0)
-
-    def mission_mode(self) -> str:
-        return self.client.mode_name("auto")
-
-    def brake(self) -> None:
-        commands.brake(self.client)
-
-    def return_to_launch(self) -> None:
-        commands.return_to_launch(self.client)
-
-    def land(self) -> None:
-        commands.set_role_mode(self.client, "land")
-
-    def seconds_since_heartbeat(self) -> float:
-        return time.monotonic() - self.client.last_heartbeat_monotonic
+    error: HabcError
+    stop: str | None = None
 
 
-def _fence_breach_text(msg) -> str:
-    entry = mavlink2.enums["FENCE_BREACH"].get(msg.breach_type)
-    kind = entry.name if entry is not None else f"FENCE_BREACH({msg.breach_type})"
-    return f"fence breached ({kind}, FENCE_STATUS breach {msg.breach_count})"
+@dataclass
+class MonitorState:
+    """What the monitor knows about a flight; :func:`initial_state` makes the first one."""
 
-
-def has_fix(lat_e7: int, lon_e7: int) -> bool:
-    """False for GLOBAL_POSITION_INT's "no position yet" (ArduPilot 4.5.7 SITL sends lat 0, lon 0
-    for ~10 s after boot, before its EKF has an origin)."""
-    return not (lat_e7 == 0 and lon_e7 == 0)
-
-
-def wait_steady_position(client: MavlinkClient, *, window_s: float = STEADY_WINDOW_S,
-                         spread_m: float = STEADY_SPREAD_M, timeout_s: float = STEADY_TIMEOUT_S) -> None:
-    """Wait until the vehicle's own position has stayed within ``spread_m`` of its mean for
-    ``window_s`` seconds of vehicle time. PX4 1.15 SIH sends GLOBAL_POSITION_INT only ~35 s after boot,
-    its first fixes up to 3.5 m off; a flight started on them flew 1.5 m beside its path while the
-    estimate converged. ArduPilot SITL's estimate is steady at once (a few seconds' wait)."""
-    window: collections.deque = collections.deque()
-    deadline = time.monotonic() + timeout_s
-    with client.listen(["GLOBAL_POSITION_INT"]) as inbox:
-        while True:
-            remaining = deadline - time.monotonic()
-            if remaining <= 0:
-                raise LinkTimeout(f"the vehicle's position did not settle within {spread_m:g} m for "
-                                  f"{window_s:g} s in {timeout_s:g} s (no GPS fix, or the estimator is "
-                                  "still converging)")
-            try:
-                msg = inbox.get(min(remaining, 1.0), what="GLOBAL_POSITION_INT")
-            except LinkTimeout:
-                continue
-            if not has_fix(msg.lat, msg.lon):
-                continue
-            t_s = msg.time_boot_ms / 1000.0
-            window.append((t_s, msg.lat / 1e7, msg.lon / 1e7))
-            while window and window[0][0] < t_s - window_s:
-                window.popleft()
-            if window[-1][0] - window[0][0] >= 0.9 * window_s and _spread_m(window) <= spread_m:
-                return
-
-
-def _spread_m(samples) -> float:
-    """Largest horizontal distance of a sample from the samples' mean (local flat-earth metres)."""
-    lat = np.array([s[1] for s in samples])
-    lon = np.array([s[2] for s in samples])
-    north = (lat - lat.mean()) * METRES_PER_DEGREE
-    east = (lon - lon.mean()) * METRES_PER_DEGREE * math.cos(math.radians(lat.mean()))
-    return float(np.max(np.hypot(north, east)))
-
-
-def _wait_altitude(client: MavlinkClient, alt_m: float, *, timeout_s: float) -> None:
-    deadline = time.monotonic() + timeout_s
-    seen_armed = False
-    while time.monotonic() < deadline:
-        msg = client.latest.get("GLOBAL_POSITION_INT")
-        if msg is not None and msg.relative_alt / 1000.0 >= alt_m:
-            return
-        if client.armed:
-            seen_armed = True
-        elif seen_armed:
-            raise VehicleFailsafe("vehicle disarmed before reaching the takeoff altitude")
-        time.sleep(0.02)
-    raise LinkTimeout(f"vehicle did not climb to {alt_m:.1f} m within {timeout_s:g} s")
-
-
-def _disarmed(client: MavlinkClient, *, within_s: float) -> bool:
-    """True once a HEARTBEAT shows the vehicle disarmed (False if it stays armed ``within_s``)."""
-    deadline = time.monotonic() + within_s
-    while time.monotonic() < deadline:
-        if not client.armed:
-            return True
-        time.sleep(0.02)
-    return False
-
-
-def _item_positions(items: list[MissionItem], to_local) -> dict[int, tuple[float, float]]:
-    out = {}
-    for item in items:
-        if item.command in NAV_COMMANDS_WITH_POSITION and (item.x or item.y):
-            out[item.seq] = to_local(item.x / 1e7, item.y / 1e7)
-    return out
-
-
-def fly_mission(link: FlightLink, *, items: list[MissionItem], to_local: Callable[[float, float], tuple[float, float]],
-                altitude_m: float, timeout_s: float, guard: Guard | None = None,
-                on_progress: Callable[[Progress], None] | None = None, end: str = "land",
-                already_started: bool = False) -> FlightResult:
-    """Start the uploaded mission ``items`` and watch it to the end (see module docstring)."""
-    last_seq = max((item.seq for item in items), default=0)
-    positions = _item_positions(items, to_local)
-    events = link.open_events()
-    samples: list[tuple[float, float, float, float, float, float]] = []
-    reached: list[int] = []
-    progress: list[Progress] = []
-    recent_texts: list[str] = []
-    current = -1
-    armed_seen = False
-    in_mission = False
-    commanded = False  # we sent BRAKE/RTL ourselves
+    last_seq: int
+    positions: dict[int, tuple[float, float]]  # item seq -> local (x_m, y_m)
+    to_local: Callable[[float, float], tuple[float, float]]
+    mission_mode: str
+    end: str = "land"
+    guard: Guard | None = None
+    report_progress: bool = False
+    samples: list[tuple[float, float, float, float, float, float]] = field(default_factory=list)
+    reached: list[int] = field(default_factory=list)
+    progress: list[Progress] = field(default_factory=list)
+    recent_texts: list[str] = field(default_factory=list)
+    current: int = -1
+    armed_seen: bool = False
+    in_mission: bool = False
+    commanded: bool = False  # we sent BRAKE/RTL ourselves
     unexplained: tuple[float, str] | None = None  # (wall deadline, message): a mode change, awaiting its why
-    mission_mode = link.mission_mode()
+    last_progress_s: float = 0.0
+
+
+def initial_state(items: list[MissionItem], *, to_local, mission_mode: str, end: str = "land",
+                  guard: Guard | None = None, report_progress: bool = False) -> MonitorState:
+    positions = {item.seq: to_local(item.x / 1e7, item.y / 1e7) for item in items
+                 if item.command in NAV_COMMANDS_WITH_POSITION and (item.x or item.y)}
+    return MonitorState(last_seq=max((item.seq for item in items), default=0), positions=positions,
+                        to_local=to_local, mission_mode=mission_mode, end=end, guard=guard,
+                        report_progress=report_progress)
+
+
+def monitor(state: MonitorState, event: FlightEvent, now_s: float):
+    """One step of the flight monitor: ``(state, event, wall time) -> (state, outcome)``; the
+    outcome is None (go on), a :class:`Progress` to report, :class:`Ended` or :class:`Abort`."""
+    if state.unexplained is not None and now_s > state.unexplained[0]:
+        return state, Abort(VehicleFailsafe(state.unexplained[1]))
+    step = _STEPS.get(event.kind)
+    return (state, None) if step is None else step(state, event, now_s)
+
+
+def _on_position(state: MonitorState, event: FlightEvent, now_s: float):
+    x, y = state.to_local(event.lat_deg, event.lon_deg)
+    state.samples.append((event.t_s, x, y, event.rel_alt_m, event.lat_deg, event.lon_deg))
+    guard = state.guard
+    # Not after an uncommanded mode change: the vehicle's own failsafe is flying it now.
+    if guard is not None and not state.commanded and state.unexplained is None:
+        name, distance = guard.clearance(x, y)
+        if distance < guard.threshold_m:
+            state.commanded = True
+            # Already on the way home (RTL flies straight, it may be what brought us here):
+            # stop and land instead of returning once more.
+            returning = state.end == "rtl" and state.current >= state.last_seq
+            error = ClearanceViolation(
+                f"vehicle came within {distance:.2f} m of obstacle {name!r} at ({x:.2f}, {y:.2f}) "
+                f"(guard {guard.threshold_m:g} m): commanded brake, then "
+                f"{'land (it was returning to launch)' if returning else 'RTL'}")
+            return state, Abort(error, stop="land" if returning else "rtl")
+    last = state.last_seq
+    if state.end == "loiter" and state.in_mission and state.current == last and last in state.positions:
+        gx, gy = state.positions[last]
+        if math.hypot(gx - x, gy - y) <= LOITER_ARRIVAL_M:
+            return state, Ended("loitering")
+    if state.report_progress and state.current >= 0 and now_s - state.last_progress_s > PROGRESS_PERIOD_S:
+        state.last_progress_s = now_s
+        return state, _record_progress(state)
+    return state, None
+
+
+def _on_current(state: MonitorState, event: FlightEvent, now_s: float):
+    # Only forward: ArduPilot resets the current item to 1 after the landing disarm.
+    # (MAVSDK reports current == count once the mission is complete.)
+    if state.in_mission and state.current < event.seq <= state.last_seq:
+        state.current = event.seq
+        if state.report_progress and state.samples:
+            return state, _record_progress(state)
+    return state, None
+
+
+def _on_reached(state: MonitorState, event: FlightEvent, now_s: float):
+    if event.seq not in state.reached:
+        state.reached.append(event.seq)
+    if state.end == "loiter" and event.seq == state.last_seq:
+        return state, Ended("loitering")
+    return state, None
+
+
+def _on_text(state: MonitorState, event: FlightEvent, now_s: float):
+    state.recent_texts.append(event.text)
+    if FAILSAFE_TEXT.search(event.text) and not state.commanded:
+        return state, Abort(VehicleFailsafe(f"vehicle failsafe: {event.text}"))
+    return state, None
+
+
+def _on_state(state: MonitorState, event: FlightEvent, now_s: float):
+    if event.armed:
+        state.armed_seen = True
+    if event.mode == state.mission_mode and state.armed_seen:
+        state.in_mission = True
+    if state.armed_seen and not event.armed and state.in_mission:
+        if state.unexplained is not None:  # a failsafe that landed it is no finished flight
+            return state, Abort(VehicleFailsafe(state.unexplained[1]))
+        if not state.samples:
+            return state, Abort(LinkError("vehicle disarmed before any position telemetry arrived"))
+        return state, Ended("landed")
+    if state.in_mission and event.armed and event.mode != state.mission_mode and not state.commanded:
+        end_rtl = state.end == "rtl" and state.current >= state.last_seq and "RTL" in event.mode
+        if not end_rtl and state.unexplained is None:
+            # The reason may follow the mode change (ArduPilot's FENCE_STATUS at 2 Hz):
+            # wait a moment for a failsafe text before saying only that the mode changed.
+            texts = state.recent_texts
+            why = f" ({'; '.join(texts[-2:])})" if texts else ""
+            state.unexplained = (now_s + FAILSAFE_REASON_WAIT_S,
+                                 f"vehicle left {state.mission_mode} for {event.mode} without being told to{why}")
+    return state, None
+
+
+_STEPS = {"position": _on_position, "current": _on_current, "reached": _on_reached, "text": _on_text,
+          "state": _on_state}
+
+
+def _record_progress(state: MonitorState) -> Progress:
+    p = _progress(state.current, state.last_seq, state.positions, state.samples)
+    state.progress.append(p)
+    return p
+
+
+def fly_mission(client: VehicleClient, *, items: list[MissionItem],
+                to_local: Callable[[float, float], tuple[float, float]], altitude_m: float, timeout_s: float,
+                guard: Guard | None = None, on_progress: Callable[[Progress], None] | None = None,
+                end: str = "land", start: Callable[..., None] = start_flight) -> FlightResult:
+    """Start the uploaded mission ``items`` (``start(client, altitude_m=...)``) and fold the events
+    through :func:`monitor` to the end (see module docstring)."""
+    state = initial_state(items, to_local=to_local, mission_mode=client.mission_mode, end=end, guard=guard,
+                          report_progress=on_progress is not None)
     deadline = time.monotonic() + timeout_s
-    last_progress_wall = 0.0
+    events = client.open_events()
     try:
-        if not already_started:
-            link.start(altitude_m=altitude_m)
+        start(client, altitude_m=altitude_m)
         while True:
-            if time.monotonic() > deadline:
-                raise LinkTimeout(f"flight did not finish within {timeout_s:g} s (at item {current} "
-                                  f"of {last_seq}, {len(samples)} positions recorded)")
-            if link.seconds_since_heartbeat() > HEARTBEAT_LOSS_S:
+            now = time.monotonic()
+            if now > deadline:
+                raise LinkTimeout(f"flight did not finish within {timeout_s:g} s (at item {state.current} "
+                                  f"of {state.last_seq}, {len(state.samples)} positions recorded)")
+            if client.seconds_since_heartbeat() > HEARTBEAT_LOSS_S:
                 raise LinkError(f"lost the vehicle: no heartbeat for {HEARTBEAT_LOSS_S:g} s")
-            if unexplained is not None and time.monotonic() > unexplained[0]:
-                raise VehicleFailsafe(unexplained[1])
             try:
-                event = events.get(timeout=0.2)
+                event = events.get(timeout=EVENT_POLL_S)
             except queue.Empty:
-                continue
-            if event.kind == "position":
-                x, y = to_local(event.lat_deg, event.lon_deg)
-                samples.append((event.t_s, x, y, event.rel_alt_m, event.lat_deg, event.lon_deg))
-                # Not after an uncommanded mode change: the vehicle's own failsafe is flying it now.
-                if guard is not None and not commanded and unexplained is None:
-                    name, distance = guard.clearance(x, y)
-                    if distance < guard.threshold_m:
-                        commanded = True
-                        # Already on the way home (RTL flies straight, it may be what brought us here):
-                        # stop and land instead of returning once more.
-                        returning = end == "rtl" and current >= last_seq
-                        _stop_safely(link, land=returning)
-                        raise ClearanceViolation(
-                            f"vehicle came within {distance:.2f} m of obstacle {name!r} at ({x:.2f}, {y:.2f}) "
-                            f"(guard {guard.threshold_m:g} m): commanded brake, then "
-                            f"{'land (it was returning to launch)' if returning else 'RTL'}")
-                if end == "loiter" and in_mission and current == last_seq and last_seq in positions:
-                    gx, gy = positions[last_seq]
-                    if math.hypot(gx - x, gy - y) <= LOITER_ARRIVAL_M:
-                        return _result(samples, reached, "loitering", progress)
-                now = time.monotonic()
-                if on_progress is not None and current >= 0 and now - last_progress_wall > 0.5:
-                    last_progress_wall = now
-                    p = _progress(current, last_seq, positions, samples)
-                    progress.append(p)
-                    on_progress(p)
-            elif event.kind == "current":
-                # Only forward: ArduPilot resets the current item to 1 after the landing disarm.
-                # (MAVSDK reports current == count once the mission is complete.)
-                if in_mission and current < event.seq <= last_seq:
-                    current = event.seq
-                    if on_progress is not None and samples:
-                        p = _progress(current, last_seq, positions, samples)
-                        progress.append(p)
-                        on_progress(p)
-            elif event.kind == "reached":
-                if event.seq not in reached:
-                    reached.append(event.seq)
-                if end == "loiter" and event.seq == last_seq:
-                    return _result(samples, reached, "loitering", progress)
-            elif event.kind == "text":
-                recent_texts.append(event.text)
-                if FAILSAFE_TEXT.search(event.text) and not commanded:
-                    raise VehicleFailsafe(f"vehicle failsafe: {event.text}")
-            elif event.kind == "state":
-                if event.armed:
-                    armed_seen = True
-                if event.mode == mission_mode and armed_seen:
-                    in_mission = True
-                if armed_seen and not event.armed and (in_mission or already_started):
-                    if unexplained is not None:  # a failsafe that landed it is no finished flight
-                        raise VehicleFailsafe(unexplained[1])
-                    if not samples:
-                        raise LinkError("vehicle disarmed before any position telemetry arrived")
-                    return _result(samples, reached, "landed", progress)
-                if in_mission and event.armed and event.mode != mission_mode and not commanded:
-                    end_rtl = end == "rtl" and current >= last_seq and "RTL" in event.mode
-                    if not end_rtl and unexplained is None:
-                        # The reason may follow the mode change (ArduPilot's FENCE_STATUS at 2 Hz):
-                        # wait a moment for a failsafe text before saying only that the mode changed.
-                        why = f" ({'; '.join(recent_texts[-2:])})" if recent_texts else ""
-                        unexplained = (time.monotonic() + FAILSAFE_REASON_WAIT_S,
-                                       f"vehicle left {mission_mode} for {event.mode} without being told to{why}")
+                event = TICK
+            state, outcome = monitor(state, event, time.monotonic())
+            if isinstance(outcome, Progress):
+                on_progress(outcome)
+            elif isinstance(outcome, Ended):
+                return _result(state.samples, state.reached, outcome.ended, state.progress)
+            elif isinstance(outcome, Abort):
+                if outcome.stop is not None:
+                    _stop_safely(client, land=outcome.stop == "land")
+                raise outcome.error
     except HabcError as error:
         # Keep what was flown so far: the report of a failed flight still shows its track.
-        error.flight = _result(samples, reached, "aborted", progress) if samples else None
+        error.flight = _result(state.samples, state.reached, "aborted", state.progress) if state.samples else None
         raise
     finally:
-        link.close_events()
+        events.close()
 
 
-def _stop_safely(link: FlightLink, *, land: bool = False) -> None:
+def _stop_safely(client: VehicleClient, *, land: bool = False) -> None:
     """BRAKE (HOLD on PX4), then RTL (or land); a refusal of either must not hide the violation."""
-    for action in (link.brake, link.land if land else link.return_to_launch):
+    for action in (client.brake, client.land if land else client.return_to_launch):
         try:
             action()
         except LinkError:

@@ -1,15 +1,12 @@
-"""The second client: the same small interface as the pymavlink backend, through MAVSDK 4.x
-(the native ``mavsdk`` package: MissionRaw, Action, Telemetry; no gRPC server to start).
+"""The MAVSDK backend of :class:`~habc_mission.link.protocol.VehicleClient`, through MAVSDK 4.x
+(the native ``mavsdk`` package: MissionRaw, Action, Telemetry, MavlinkDirect; no gRPC server).
 
-    MavsdkClient.connect(conn_str, *, timeout_s, time_scale=1.0) -> MavsdkClient
-        .autopilot, .home(), .upload_verified(items, mission_type), .download(mission_type),
-        .flight() -> FlightLink for link.flight.fly_mission, .close()
+    MavsdkClient.connect(conn_str, *, timeout_s) -> MavsdkClient
 
 MAVSDK's high-level Mission plugin fails on ArduPilot, so missions go through MissionRaw exactly as
 planned (home at seq 0 on ArduPilot, one item with current=1 as MissionRaw requires). MAVSDK has
 no MAVLink 2 signing: asking for it is an InputError. The track comes from GLOBAL_POSITION_INT through
-MAVSDK's MavlinkDirect plugin, for the vehicle's own time_boot_ms (Telemetry.position has no timestamp;
-without MavlinkDirect its receive time scaled by ``time_scale``, the emulator's speedup, is used).
+MAVSDK's MavlinkDirect plugin, for the vehicle's own time_boot_ms (Telemetry.position has no timestamp).
 """
 from __future__ import annotations
 
@@ -21,18 +18,31 @@ import threading
 import time
 from dataclasses import replace
 
+try:
+    import mavsdk
+except ImportError as error:  # pragma: no cover - depends on the install
+    raise ImportError(f"--backend mavsdk needs MAVSDK 4.x: pip install 'mavsdk>=4' ({error})") from error
+
 from .. import validate
 from ..errors import CommandRejected, InputError, LinkError, LinkTimeout, MissionRejected
-from .connection import (ARDUPILOT, GCS_COMPONENT_ID, GCS_SYSTEM_ID, PX4, Endpoint, encode_mode, mavlink2,
-                         parse_connection)
-from .flight import FlightEvent, has_fix
+from . import steps
+from .connection import (ARDUPILOT, GCS_COMPONENT_ID, GCS_SYSTEM_ID, MODE_ROLES, PX4, Endpoint, encode_mode,
+                         mavlink2, parse_connection)
 from .items import FENCE, MISSION, RALLY, MissionItem
-from .mission_protocol import TYPE_NAMES, compare_items
+from .mission_protocol import TYPE_NAMES, mission_result_name
+from .protocol import EventStream, FlightEvent, fence_breach_text, has_fix
 
 MISSION_MODE = "MISSION"
 TRANSFER_ATTEMPTS = 5  # MissionRaw transfers, when MAVSDK's own retries run out on a lossy link
 RETRYABLE = ("TIMEOUT", "PROTOCOL_ERROR", "BUSY", "TRANSFER_CANCELLED")
 GUIDED_STABLE_S = 2.0  # ArduPilot: GUIDED must hold this long before arming (see _set_guided)
+GUIDED_TIMEOUT_S = 60.0  # real ArduCopter refuses GUIDED ~20 s after boot, until its EKF has a position
+ARM_WAIT_S = 15.0  # any refusal is retried this long
+ARM_NOT_READY_WAIT_S = 60.0  # ... and "not ready yet" this long
+POSITION_RATE_HZ = 10.0
+ACK_TIMEOUT_S = 1.5
+ACK_RETRIES = 5
+MODE_CONFIRM_S = 3.0
 
 
 def connection_to_mavsdk_url(conn_str: str) -> str:
@@ -51,19 +61,8 @@ def endpoint_to_mavsdk_url(endpoint: Endpoint) -> str:
     return f"{scheme}://{endpoint.host}:{endpoint.port}"
 
 
-def _import_mavsdk():
-    try:
-        import mavsdk  # noqa: F401
-        from mavsdk.plugins.action import Action
-        from mavsdk.plugins.mission_raw import MissionRaw
-        from mavsdk.plugins.telemetry import Telemetry
-    except ImportError as error:  # pragma: no cover - depends on the install
-        raise InputError(f"--backend mavsdk needs MAVSDK 4.x: pip install 'mavsdk>=4' ({error})") from None
-    return mavsdk, Action, MissionRaw, Telemetry
-
-
-def _to_raw(item: MissionItem, raw_cls):
-    return raw_cls(seq=item.seq, frame=item.frame, command=item.command, current=item.current,
+def _to_raw(item: MissionItem):
+    return RawItem(seq=item.seq, frame=item.frame, command=item.command, current=item.current,
                    autocontinue=item.autocontinue, param1=item.param1, param2=item.param2,
                    param3=item.param3, param4=item.param4, x=int(item.x), y=int(item.y), z=item.z,
                    mission_type=item.mission_type)
@@ -96,29 +95,26 @@ def _flight_mode_name(mode) -> str:
 
 
 class MavsdkClient:
-    """MAVSDK-backed client; build it with :meth:`connect`."""
+    """VehicleClient over MAVSDK; build it with :meth:`connect`."""
 
-    def __init__(self, endpoint: Endpoint, sdk, system, *, time_scale: float = 1.0):
-        mavsdk, Action, MissionRaw, Telemetry = _import_mavsdk()
+    def __init__(self, endpoint: Endpoint, sdk, system):
         self.endpoint = endpoint
         self._sdk = sdk
         self.system = system
-        self.time_scale = time_scale
         self.action = Action(system)
         self.mission_raw = MissionRaw(system)
         self.telemetry = Telemetry(system)
+        self._direct = None
         kind = system.autopilot_type().name
         self.autopilot = PX4 if kind == "PX4" else ARDUPILOT
 
     @classmethod
-    def connect(cls, conn_str: str, *, timeout_s: float = 10.0, signing_key: bytes | None = None,
-                time_scale: float = 1.0) -> "MavsdkClient":
+    def connect(cls, conn_str: str, *, timeout_s: float = 10.0, signing_key: bytes | None = None) -> "MavsdkClient":
         if signing_key is not None:
             raise InputError("--backend mavsdk cannot sign: MAVSDK has no MAVLink 2 signing "
                              "(use --backend pymavlink with --signing-key-file)")
         endpoint = parse_connection(conn_str)
         url = endpoint_to_mavsdk_url(endpoint)
-        mavsdk, *_ = _import_mavsdk()
         _route_mavsdk_log(mavsdk)
         config = mavsdk.Configuration.create_with_component_type(mavsdk.ComponentType.GROUND_STATION)
         sdk = mavsdk.Mavsdk(config)
@@ -130,7 +126,7 @@ class MavsdkClient:
         if system is None:
             sdk.destroy()
             raise LinkTimeout(f"no heartbeat from {endpoint.text} within {timeout_s:g} s (MAVSDK)")
-        return cls(endpoint, sdk, system, time_scale=time_scale)
+        return cls(endpoint, sdk, system)
 
     def close(self) -> None:
         try:
@@ -148,6 +144,18 @@ class MavsdkClient:
     def home_is_item_zero(self) -> bool:
         return self.autopilot == ARDUPILOT
 
+    @property
+    def mission_mode(self) -> str:
+        return MISSION_MODE
+
+    @property
+    def armed(self) -> bool:
+        try:
+            return bool(self.telemetry.armed())
+        except Exception:  # noqa: BLE001 - nothing received yet
+            return False
+
+    # ----- vehicle state
     def home(self, *, timeout_s: float = 30.0) -> tuple[float, float, float]:
         deadline = time.monotonic() + timeout_s
         while True:
@@ -161,14 +169,30 @@ class MavsdkClient:
                 raise LinkTimeout(f"no home position from {self.endpoint.text} within {timeout_s:g} s")
             time.sleep(0.05)
 
+    def latest_position(self) -> FlightEvent | None:
+        try:
+            p = self.telemetry.position()
+        except Exception:  # noqa: BLE001 - nothing received yet
+            return None
+        if math.isnan(p.latitude_deg) or (p.latitude_deg == 0.0 and p.longitude_deg == 0.0):
+            return None
+        return FlightEvent("position", lat_deg=p.latitude_deg, lon_deg=p.longitude_deg,
+                           rel_alt_m=p.relative_altitude_m, alt_m=p.absolute_altitude_m)
+
+    def seconds_since_heartbeat(self) -> float:
+        # MAVSDK hides heartbeats; it reports the link lost through is_connected.
+        try:
+            return 0.0 if self.system.is_connected() else 1e9
+        except Exception:  # noqa: BLE001
+            return 1e9
+
     # ----- missions
     def upload(self, items: list[MissionItem], *, mission_type: int = MISSION) -> None:
-        from mavsdk.plugins.mission_raw import MissionItem as RawItem, MissionRawError
         items = validate.mission_items(items, TYPE_NAMES[mission_type])
         items = [replace(item, seq=i, mission_type=mission_type) for i, item in enumerate(items)]
         if mission_type == MISSION and items and not any(i.current for i in items):
             items[0] = replace(items[0], current=1)  # MissionRaw wants exactly one current item
-        raw = [_to_raw(item, RawItem) for item in items]
+        raw = [_to_raw(item) for item in items]
         method = {MISSION: self.mission_raw.upload_mission, FENCE: self.mission_raw.upload_geofence,
                   RALLY: self.mission_raw.upload_rally_points}[mission_type]
         for attempt in range(TRANSFER_ATTEMPTS):
@@ -185,7 +209,6 @@ class MavsdkClient:
                 raise MissionRejected(f"vehicle rejected the upload (MAVSDK {name})", name) from None
 
     def download(self, *, mission_type: int = MISSION, expect_count: int | None = None) -> list[MissionItem]:
-        from mavsdk.plugins.mission_raw import MissionRawError
         method = {MISSION: self.mission_raw.download_mission, FENCE: self.mission_raw.download_geofence,
                   RALLY: self.mission_raw.download_rallypoints}[mission_type]
         for attempt in range(4):
@@ -196,6 +219,8 @@ class MavsdkClient:
                 if (name == "NO_MISSION_AVAILABLE" and expect_count or name in RETRYABLE) and attempt < 3:
                     time.sleep(0.5)
                     continue
+                if name == "NO_MISSION_AVAILABLE":
+                    return []
                 raise MissionRejected(f"download failed (MAVSDK {name})", name) from None
             items = [_from_raw(r, mission_type) for r in raw]
             if items or not expect_count:
@@ -204,204 +229,115 @@ class MavsdkClient:
         return items
 
     def upload_verified(self, items: list[MissionItem], *, mission_type: int = MISSION) -> str:
-        self.upload(items, mission_type=mission_type)
-        back = self.download(mission_type=mission_type, expect_count=len(items))
-        sent = [replace(item, seq=i, mission_type=mission_type) for i, item in enumerate(items)]
-        problems = compare_items(sent, back, home_at_zero=self.home_is_item_zero, autopilot=self.autopilot)
-        if problems:
-            raise MissionRejected(f"read back from the vehicle differs: {'; '.join(problems[:3])}",
-                                  "VERIFY_MISMATCH")
-        what = {MISSION: "", FENCE: "fence ", RALLY: "rally "}[mission_type]
-        return f"uploaded {len(items)} {what}items, verified"
+        return steps.upload_verified(self, items, mission_type=mission_type)
+
+    def clear(self, *, mission_type: int = MISSION) -> None:
+        """MISSION_CLEAR_ALL of ``mission_type`` (MissionRaw clears only the mission), until MISSION_ACK."""
+        what = TYPE_NAMES[mission_type]
+        ack = self._exchange("MISSION_CLEAR_ALL", {"mission_type": mission_type}, "MISSION_ACK",
+                             lambda f: f.get("mission_type", MISSION) == mission_type, what=f"{what} clear ack")
+        if ack["type"] != mavlink2.MAV_MISSION_ACCEPTED:
+            name = mission_result_name(ack["type"])
+            raise MissionRejected(f"vehicle refused to clear its {what}: {name}", name)
+
+    def set_current(self, seq: int) -> None:
+        try:
+            self.mission_raw.set_current_mission_item(seq)
+        except MissionRawError as error:
+            raise CommandRejected(f"set current item {seq} refused: {error.result.name} (MAVSDK)",
+                                  error.result.name) from None
 
     def enable_fence(self) -> bool:
         """ArduPilot: FENCE_ENABLE=1 through the Param plugin (PX4 enforces an uploaded fence itself)."""
         if self.autopilot != ARDUPILOT:
             return False
-        from mavsdk.plugins.param import Param
         try:
             Param(self.system).set_param_int("FENCE_ENABLE", 1)
         except Exception:  # noqa: BLE001 - reported as not enabled
             return False
         return True
 
-    def flight(self) -> "MavsdkFlight":
-        return MavsdkFlight(self)
-
-    def direct(self):
-        """The client's one MavlinkDirect plugin (raw messages both ways), made on first use."""
-        if getattr(self, "_direct", None) is None:
-            from mavsdk.plugins.mavlink_direct import MavlinkDirect
-            self._direct = MavlinkDirect(self.system)
-        return self._direct
-
-    def command_long(self, command: int, params=()) -> None:
-        """Send one COMMAND_LONG through MavlinkDirect (no ack awaited: callers watch the effect)."""
-        from mavsdk.plugins.mavlink_direct import MavlinkMessage
-        direct = self.direct()
-        system_id = self.system.get_system_id()
-        values = [float(v) for v in params] + [0.0] * (7 - len(params))
-        fields = {"target_system": system_id, "target_component": 1, "command": command, "confirmation": 0,
-                  **{f"param{n}": value for n, value in enumerate(values, start=1)}}
-        direct.send_message(MavlinkMessage(message_name="COMMAND_LONG", system_id=GCS_SYSTEM_ID,
-                                           component_id=GCS_COMPONENT_ID, target_system_id=system_id,
-                                           target_component_id=1, fields_json=json.dumps(fields)))
-
-
-class MavsdkFlight:
-    """FlightLink (see link/flight.py) over MAVSDK Telemetry, MissionRaw and Action."""
-
-    def __init__(self, client: MavsdkClient):
-        self.client = client
-        self.autopilot = client.autopilot
-        self._handles: list[tuple] = []
-        self._last_state = time.monotonic()
-        self._armed = False
-        self._mode = ""
-        self._t0 = time.monotonic()
-
-    def request_telemetry(self, rate_hz: float = 10.0) -> None:
+    # ----- commands
+    def request_telemetry(self) -> None:
         """The streams a flight needs: real ArduPilot sends almost nothing until asked, and MAVSDK
-        asks only for what Telemetry.set_rate_* names (GLOBAL_POSITION_INT here)."""
-        try:
-            self.client.telemetry.set_rate_position(rate_hz)
-        except Exception:  # noqa: BLE001 - some autopilots refuse; the default rate still works
-            pass
-        for message_id, hz in ((mavlink2.MAVLINK_MSG_ID_MISSION_CURRENT, 2.0),
+        asks only for what Telemetry.set_rate_* names."""
+        for message_id, hz in ((mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, POSITION_RATE_HZ),
+                               (mavlink2.MAVLINK_MSG_ID_MISSION_CURRENT, 2.0),
                                (mavlink2.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 1.0),
+                               (mavlink2.MAVLINK_MSG_ID_FENCE_STATUS, 2.0),
                                (mavlink2.MAVLINK_MSG_ID_HOME_POSITION, 0.5)):
-            self.client.command_long(mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL, (message_id, 1e6 / hz))
+            self.command_long(mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL, (message_id, 1e6 / hz))
 
-    def open_events(self) -> queue.Queue:
-        events: queue.Queue = queue.Queue()
-        tel, mission = self.client.telemetry, self.client.mission_raw
-        scale = self.client.time_scale
-        lock = threading.Lock()
+    def set_mode(self, role: str) -> None:
+        if role not in MODE_ROLES[self.autopilot]:
+            raise ValueError(f"mode role {role!r}")
+        if role == "guided" and self.autopilot == ARDUPILOT:
+            self._set_guided(timeout_s=GUIDED_TIMEOUT_S)
+            return
+        actions = {"brake": self.brake, "loiter": self.brake, "rtl": self.return_to_launch, "land": self.land}
+        if role in actions:
+            actions[role]()
+            return
+        base, main, sub = encode_mode(self.autopilot, MODE_ROLES[self.autopilot][role])
+        self.command_long(mavlink2.MAV_CMD_DO_SET_MODE, (base, main, sub))
 
-        def state() -> None:
-            with lock:
-                self._last_state = time.monotonic()
-                events.put(FlightEvent("state", armed=self._armed, mode=self._mode))
-
-        def on_position(p, _ud) -> None:
-            events.put(FlightEvent("position", t_s=(time.monotonic() - self._t0) * scale,
-                                   lat_deg=p.latitude_deg, lon_deg=p.longitude_deg,
-                                   rel_alt_m=p.relative_altitude_m))
-
-        def on_armed(armed, _ud) -> None:
-            self._armed = bool(armed)
-            state()
-
-        def on_mode(mode, _ud) -> None:
-            self._mode = _flight_mode_name(mode)
-            state()
-
-        def on_progress(progress, _ud) -> None:
-            events.put(FlightEvent("current", seq=progress.current))
-
-        def on_text(text, _ud) -> None:
-            events.put(FlightEvent("text", text=text.text))
-
-        def on_global_position_int(message, _ud) -> None:
+    def arm(self, *, wait_s: float = ARM_WAIT_S, not_ready_wait_s: float = ARM_NOT_READY_WAIT_S) -> None:
+        """Arm, retrying TEMPORARILY_REJECTED / BUSY (and FAILED on ArduPilot, whose PreArm reasons
+        MAVSDK does not show) for ``not_ready_wait_s``, any other refusal for ``wait_s``."""
+        start = time.monotonic()
+        while True:
             try:
-                f = json.loads(message.fields_json)
-                if not has_fix(f["lat"], f["lon"]):
-                    return
-                events.put(FlightEvent("position", t_s=f["time_boot_ms"] / 1000.0, lat_deg=f["lat"] / 1e7,
-                                       lon_deg=f["lon"] / 1e7, rel_alt_m=f["relative_alt"] / 1000.0))
-            except (ValueError, KeyError, TypeError):
-                pass
+                self.action.arm()
+                return
+            except ActionError as error:
+                name = error.result.name
+                not_ready = name in ("TEMPORARILY_REJECTED", "BUSY") or (self.autopilot == ARDUPILOT
+                                                                         and name == "FAILED")
+                if time.monotonic() - start > (max(wait_s, not_ready_wait_s) if not_ready else wait_s):
+                    raise CommandRejected(f"arm refused: {name} (MAVSDK)", name) from None
+                time.sleep(0.5)
 
-        # Positions: GLOBAL_POSITION_INT through MavlinkDirect keeps the vehicle's own time_boot_ms
-        # (Telemetry.position has no timestamp); Telemetry.position with scaled receive time otherwise.
-        position = self._direct_positions(on_global_position_int) or \
-            (tel.unsubscribe_position, tel.subscribe_position(on_position))
-        self._handles = [
-            position,
-            (tel.unsubscribe_armed, tel.subscribe_armed(on_armed)),
-            (tel.unsubscribe_flight_mode, tel.subscribe_flight_mode(on_mode)),
-            (tel.unsubscribe_status_text, tel.subscribe_status_text(on_text)),
-            (mission.unsubscribe_mission_progress, mission.subscribe_mission_progress(on_progress)),
-        ]
-        return events
+    def takeoff(self, altitude_m: float) -> None:
+        self._act("set takeoff altitude", self.action.set_takeoff_altitude, float(altitude_m))
+        self._act("takeoff", self.action.takeoff)
 
-    def _direct_positions(self, callback):
+    def start_mission(self) -> None:
+        """MissionRaw.start_mission: AUTO (ArduPilot) and MISSION_START."""
         try:
-            direct = self.client.direct()
-            return direct.unsubscribe_message, direct.subscribe_message("GLOBAL_POSITION_INT", callback)
-        except Exception:  # noqa: BLE001 - an older MAVSDK without the plugin: use Telemetry
-            return None
+            self.mission_raw.start_mission()
+        except MissionRawError as error:
+            raise CommandRejected(f"mission start refused: {error.result.name} (MAVSDK)",
+                                  error.result.name) from None
 
-    def close_events(self) -> None:
-        for unsubscribe, handle in self._handles:
-            try:
-                unsubscribe(handle)
-            except Exception:  # noqa: BLE001
-                pass
-        self._handles = []
+    def brake(self) -> None:
+        self._act("hold", self.action.hold)
+
+    def return_to_launch(self) -> None:
+        self._act("RTL", self.action.return_to_launch)
+
+    def land(self) -> None:
+        self._act("land", self.action.land)
 
     def _act(self, label: str, call, *args) -> None:
-        from mavsdk.plugins.action import ActionError
         try:
             call(*args)
         except ActionError as error:
             name = error.result.name
             raise CommandRejected(f"{label} refused: {name} (MAVSDK)", name) from None
 
-    def start(self, *, altitude_m: float, arm_wait_s: float = 15.0, not_ready_wait_s: float = 60.0) -> None:
-        """Arm (retried while the vehicle is not ready), then on ArduPilot take off in GUIDED and
-        climb before MissionRaw.start_mission (AUTO + MISSION_START); on PX4 start directly."""
-        from mavsdk.plugins.action import ActionError
-        from mavsdk.plugins.mission_raw import MissionRawError
-        c = self.client
-        if c.autopilot == ARDUPILOT:
-            # MAVSDK arms in whatever mode the vehicle is in; real ArduCopter boots in STABILIZE, where
-            # NAV_TAKEOFF is refused (FAILED), and refuses GUIDED until its EKF has a position ("Mode
-            # change to GUIDED failed: requires position", 4.5.7 SITL ~20 s after boot).
-            self._set_guided(timeout_s=not_ready_wait_s)
-        deadline = time.monotonic() + arm_wait_s
-        while True:
-            try:
-                c.action.arm()
-                break
-            except ActionError as error:
-                # Real ArduPilot answers FAILED (PreArm: ...) until its EKF and GPS are ready.
-                busy = error.result.name in ("TEMPORARILY_REJECTED", "BUSY") or \
-                    (c.autopilot == ARDUPILOT and error.result.name == "FAILED")
-                if time.monotonic() > (deadline + max(0.0, not_ready_wait_s - arm_wait_s) if busy else deadline):
-                    raise CommandRejected(f"arm refused: {error.result.name} (MAVSDK)",
-                                          error.result.name) from None
-                time.sleep(0.5)
-        if c.autopilot == ARDUPILOT:
-            self._act("set takeoff altitude", c.action.set_takeoff_altitude, float(altitude_m))
-            self._act("takeoff", c.action.takeoff)
-            climb_deadline = time.monotonic() + 60.0
-            while time.monotonic() < climb_deadline:
-                try:
-                    if c.telemetry.position().relative_altitude_m >= 0.8 * altitude_m:
-                        break
-                except Exception:  # noqa: BLE001
-                    pass
-                time.sleep(0.02)
-            else:
-                raise LinkTimeout(f"vehicle did not climb to {0.8 * altitude_m:.1f} m within 60 s")
-        try:
-            c.mission_raw.start_mission()
-        except MissionRawError as error:
-            raise CommandRejected(f"mission start refused: {error.result.name} (MAVSDK)",
-                                  error.result.name) from None
-
-    def _set_guided(self, *, timeout_s: float = 10.0) -> None:
+    def _set_guided(self, *, timeout_s: float) -> None:
         """DO_SET_MODE GUIDED (MAVSDK's Action has no mode setter), resent each second until
-        Telemetry reports it for GUIDED_STABLE_S (MAVSDK calls ArduCopter's GUIDED OFFBOARD)."""
-        c = self.client
+        Telemetry reports it for GUIDED_STABLE_S (MAVSDK calls ArduCopter's GUIDED OFFBOARD).
+        MAVSDK arms in whatever mode the vehicle is in; real ArduCopter boots in STABILIZE, where
+        NAV_TAKEOFF is refused (FAILED), and refuses GUIDED until its EKF has a position ("Mode
+        change to GUIDED failed: requires position", 4.5.7 SITL ~20 s after boot)."""
         base, custom, _ = encode_mode(ARDUPILOT, "GUIDED")
         deadline = time.monotonic() + timeout_s
         guided_since = None
         while time.monotonic() < deadline:
-            if c.telemetry.flight_mode().name != "OFFBOARD":
+            if self.telemetry.flight_mode().name != "OFFBOARD":
                 guided_since = None
-                c.command_long(mavlink2.MAV_CMD_DO_SET_MODE, (base, custom))
+                self.command_long(mavlink2.MAV_CMD_DO_SET_MODE, (base, custom))
                 time.sleep(1.0)
                 continue
             guided_since = guided_since or time.monotonic()
@@ -412,21 +348,107 @@ class MavsdkFlight:
             time.sleep(0.05)
         raise CommandRejected(f"vehicle did not switch to GUIDED within {timeout_s:g} s (MAVSDK)", "GUIDED")
 
-    def mission_mode(self) -> str:
-        return MISSION_MODE
+    # ----- raw MAVLink through MavlinkDirect
+    def direct(self):
+        """The client's one MavlinkDirect plugin (raw messages both ways), made on first use."""
+        if self._direct is None:
+            self._direct = MavlinkDirect(self.system)
+        return self._direct
 
-    def brake(self) -> None:
-        self._act("hold", self.client.action.hold)
+    def _send(self, name: str, fields: dict) -> None:
+        system_id = self.system.get_system_id()
+        fields = {"target_system": system_id, "target_component": 1, **fields}
+        self.direct().send_message(MavlinkMessage(message_name=name, system_id=GCS_SYSTEM_ID,
+                                                  component_id=GCS_COMPONENT_ID, target_system_id=system_id,
+                                                  target_component_id=1, fields_json=json.dumps(fields)))
 
-    def return_to_launch(self) -> None:
-        self._act("RTL", self.client.action.return_to_launch)
+    def command_long(self, command: int, params=()) -> None:
+        """Send one COMMAND_LONG through MavlinkDirect (no ack awaited: callers watch the effect)."""
+        values = [float(v) for v in params] + [0.0] * (7 - len(params))
+        self._send("COMMAND_LONG", {"command": command, "confirmation": 0,
+                                    **{f"param{n}": value for n, value in enumerate(values, start=1)}})
 
-    def land(self) -> None:
-        self._act("land", self.client.action.land)
+    def _exchange(self, name: str, fields: dict, answer: str, accept, *, what: str) -> dict:
+        """Send ``name`` until an ``answer`` whose fields ``accept`` arrives (ACK_RETRIES resends)."""
+        answers: queue.Queue = queue.Queue()
 
-    def seconds_since_heartbeat(self) -> float:
-        # MAVSDK hides heartbeats; it reports the link lost through is_connected.
+        def on_answer(message, _ud) -> None:
+            try:
+                got = json.loads(message.fields_json)
+            except ValueError:
+                return
+            if accept(got):
+                answers.put(got)
+
+        direct = self.direct()
+        handle = direct.subscribe_message(answer, on_answer)
         try:
-            return 0.0 if self.client.system.is_connected() else 1e9
-        except Exception:  # noqa: BLE001
-            return 1e9
+            for _ in range(ACK_RETRIES + 1):
+                self._send(name, fields)
+                try:
+                    return answers.get(timeout=ACK_TIMEOUT_S)
+                except queue.Empty:
+                    continue
+        finally:
+            direct.unsubscribe_message(handle)
+        raise LinkTimeout(f"no {what} from {self.endpoint.text} within {ACK_RETRIES + 1} tries of "
+                          f"{ACK_TIMEOUT_S:g} s (MAVSDK)")
+
+    # ----- telemetry
+    def open_events(self) -> EventStream:
+        tel, mission, direct = self.telemetry, self.mission_raw, self.direct()
+        state = {"armed": False, "mode": ""}
+        lock = threading.Lock()
+        handles: list[tuple] = []
+
+        def close() -> None:
+            for unsubscribe, handle in handles:
+                try:
+                    unsubscribe(handle)
+                except Exception:  # noqa: BLE001
+                    pass
+
+        stream = EventStream(close)
+
+        def put_state(**change) -> None:
+            with lock:
+                state.update(change)
+                stream.put(FlightEvent("state", armed=state["armed"], mode=state["mode"]))
+
+        def on_position(message, _ud) -> None:
+            try:
+                f = json.loads(message.fields_json)
+                if has_fix(f["lat"], f["lon"]):
+                    stream.put(FlightEvent("position", t_s=f["time_boot_ms"] / 1000.0, lat_deg=f["lat"] / 1e7,
+                                           lon_deg=f["lon"] / 1e7, rel_alt_m=f["relative_alt"] / 1000.0,
+                                           alt_m=f["alt"] / 1000.0))
+            except (ValueError, KeyError, TypeError):
+                pass
+
+        def on_fence(message, _ud) -> None:
+            try:
+                f = json.loads(message.fields_json)
+            except ValueError:
+                return
+            breached, was = bool(f.get("breach_status")), state.get("fence", False)
+            state["fence"] = breached
+            if breached and not was:
+                stream.put(FlightEvent("text", text=fence_breach_text(f.get("breach_type", 0),
+                                                                      f.get("breach_count", 0))))
+
+        # GLOBAL_POSITION_INT through MavlinkDirect keeps the vehicle's own time_boot_ms
+        # (Telemetry.position has no timestamp).
+        handles.extend([
+            (direct.unsubscribe_message, direct.subscribe_message("GLOBAL_POSITION_INT", on_position)),
+            (direct.unsubscribe_message, direct.subscribe_message("FENCE_STATUS", on_fence)),
+            (tel.unsubscribe_armed, tel.subscribe_armed(lambda armed, _ud: put_state(armed=bool(armed)))),
+            (tel.unsubscribe_flight_mode,
+             tel.subscribe_flight_mode(lambda mode, _ud: put_state(mode=_flight_mode_name(mode)))),
+            (tel.unsubscribe_status_text,
+             tel.subscribe_status_text(lambda text, _ud: stream.put(FlightEvent("text", text=text.text)))),
+            (tel.unsubscribe_landed_state, tel.subscribe_landed_state(
+                lambda landed, _ud: stream.put(FlightEvent("landed", on_ground=landed.name == "ON_GROUND")))),
+            (mission.unsubscribe_mission_progress, mission.subscribe_mission_progress(
+                lambda progress, _ud: stream.put(FlightEvent("current", seq=progress.current)))),
+        ])
+        return stream

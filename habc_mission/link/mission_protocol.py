@@ -3,6 +3,7 @@
     upload(client, items, mission_type=MISSION)       MISSION_COUNT -> requests -> MISSION_ACK
     download(client, mission_type=MISSION) -> items   MISSION_REQUEST_LIST -> COUNT -> items -> ACK
     upload_verified(client, items, mission_type)      upload, read back, compare -> "uploaded 9 items, verified"
+    readback_verdict(items, back, ...)                that comparison and its verdict (both backends use it)
     compare_items(sent, received, home_at_zero=...)   list of differences (empty = equal)
     clear_all(client, mission_type), set_current(client, seq)
 
@@ -362,15 +363,23 @@ def _item_differences(want: MissionItem, got: MissionItem, autopilot: str | None
 def upload_verified(client: MavlinkClient, items: list[MissionItem], *, mission_type: int = MISSION,
                     timeout_s: float = ITEM_TIMEOUT_S, retries: int = RETRIES,
                     transfer_timeout_s: float | None = None) -> str:
-    """Upload, download back, compare; returns "uploaded 9 items, verified" or raises
-    MissionRejected("... read back differs: ..."). ``transfer_timeout_s`` bounds the upload."""
-    what = _type_name(mission_type)
+    """Upload, download back, compare on a raw link (link.steps.upload_verified is the same over a
+    VehicleClient); ``transfer_timeout_s`` bounds the upload. See :func:`readback_verdict`."""
     upload(client, items, mission_type=mission_type, timeout_s=timeout_s, retries=retries,
            transfer_timeout_s=transfer_timeout_s)
     back = download(client, mission_type=mission_type, timeout_s=timeout_s, retries=retries,
                     expect_count=len(items))
+    return readback_verdict(items, back, mission_type=mission_type, home_at_zero=client.home_is_item_zero,
+                            autopilot=client.autopilot)
+
+
+def readback_verdict(items: list[MissionItem], back: list[MissionItem], *, mission_type: int,
+                     home_at_zero: bool, autopilot: str | None) -> str:
+    """"uploaded 9 items, verified" if ``back`` (downloaded) is ``items`` as the vehicle keeps them,
+    else MissionRejected("... read back from the vehicle differs: ...", "VERIFY_MISMATCH")."""
+    what = _type_name(mission_type)
     sent = [replace(item, seq=i, mission_type=mission_type) for i, item in enumerate(items)]
-    problems = compare_items(sent, back, home_at_zero=client.home_is_item_zero, autopilot=client.autopilot)
+    problems = compare_items(sent, back, home_at_zero=home_at_zero, autopilot=autopilot)
     if problems:
         raise MissionRejected(f"{what} read back from the vehicle differs: {'; '.join(problems[:3])}",
                               "VERIFY_MISMATCH")

@@ -1,14 +1,14 @@
-"""fly_mission's monitoring (landing, live guard, failsafes, timeout) over a scripted FlightLink."""
+"""fly_mission's monitoring (landing, live guard, failsafes, timeout) over a scripted client."""
 from __future__ import annotations
-
-import queue
 
 import numpy as np
 import pytest
 
 from habc_mission.errors import ClearanceViolation, LinkTimeout, VehicleFailsafe
-from habc_mission.link.flight import FlightEvent, Guard, fly_mission
+from habc_mission.link import flight
+from habc_mission.link.flight import FlightEvent, Guard
 from habc_mission.link.items import MissionItem
+from habc_mission.link.protocol import EventStream
 
 pytestmark = pytest.mark.timeout(30)
 
@@ -20,19 +20,19 @@ def identity(lat_deg, lon_deg):
 
 
 class ScriptedLink:
+    """The part of a VehicleClient the monitor uses; ``start`` plays the script."""
+
     autopilot = "ardupilot"
+    mission_mode = "AUTO"
 
     def __init__(self, script: list[FlightEvent]):
         self.script = script
         self.actions: list[str] = []
-        self.events: queue.Queue = queue.Queue()
+        self.events = EventStream(lambda: self.actions.append("closed"))
 
     def open_events(self):
         self.events.put(FlightEvent("state", armed=False, mode="GUIDED"))
         return self.events
-
-    def close_events(self):
-        self.actions.append("closed")
 
     def start(self, *, altitude_m):
         self.actions.append(f"start {altitude_m:g}")
@@ -48,11 +48,13 @@ class ScriptedLink:
     def land(self):
         self.actions.append("land")
 
-    def mission_mode(self):
-        return "AUTO"
-
     def seconds_since_heartbeat(self):
         return 0.0
+
+
+def fly_mission(link: ScriptedLink, **options):
+    return flight.fly_mission(link, start=lambda client, altitude_m: client.start(altitude_m=altitude_m),
+                              **options)
 
 
 def pos(t, x, y=0.0):
