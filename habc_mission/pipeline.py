@@ -165,7 +165,8 @@ def place(prepared: Prepared, location: VehicleLocation, *, anchor: bool = False
     (InputError naming ``remedy`` otherwise); with ``anchor`` the map is moved so that the start is
     where the vehicle stands, and the mission made again there."""
     if anchor:
-        scenario = anchor_at(prepared.scenario, prepared.plan.waypoints[0], location.lat_deg,
+        # The map scales about its origin: the flown start (scaled) is what goes to the vehicle.
+        scenario = anchor_at(prepared.scenario, prepared.flown_plan.waypoints[0], location.lat_deg,
                              location.lon_deg, location.ground_alt_m)
         say(f"anchored the map at the vehicle's position {location.lat_deg:.7f}, {location.lon_deg:.7f}")
         moved = prepare(scenario, prepared.plan, autopilot=prepared.mission.autopilot, end=prepared.end,

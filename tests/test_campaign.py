@@ -260,3 +260,41 @@ def test_anchor_at_home_is_the_name_fly_uses_too():
         for flag in ("--anchor-at-home", "--anchor-at-vehicle"):
             args = parser.parse_args(command + [flag])
             assert getattr(args, "anchor_at_vehicle", getattr(args, "anchor_at_home", None)) is True
+
+
+def test_two_workers_give_the_same_per_case_results_as_one():
+    """Each case flies on its own emulator in its own process; the plans (same seed) are the same
+    and so are the verdicts; the flown figures agree to the emulator's timing jitter."""
+    cases = ["case2", "case11", "case6"]
+    serial = Campaign("paper", cases=cases, speedup=50.0).run(workers=1)
+    parallel = Campaign("paper", cases=cases, speedup=50.0).run(workers=2)
+    assert [r.case for r in parallel.results] == cases
+    assert parallel.passed and serial.passed, (serial.summary(), parallel.summary())
+    assert parallel.target.endswith("one per case")
+    for one, two in zip(serial.results, parallel.results):
+        assert (one.case, one.passed, one.exit_code, one.planned) == (two.case, two.passed, two.exit_code, two.planned)
+        assert one.planned_length_m == two.planned_length_m
+        assert two.flown_length_m == pytest.approx(one.flown_length_m, abs=0.1)
+        assert two.min_clearance_m == pytest.approx(one.min_clearance_m, abs=0.05)
+
+
+def test_parallel_campaigns_refuse_a_real_vehicle_and_an_unknown_executor():
+    with pytest.raises(InputError, match="bundled emulator only"):
+        Campaign("paper", cases=["case1"], connect="tcp:127.0.0.1:5760").run(workers=2)
+    with pytest.raises(InputError, match="--executor"):
+        Campaign("paper", cases=["case1"]).run(executor="ray")
+    with pytest.raises(InputError, match="--scheduler"):
+        Campaign("paper", cases=["case1"]).run(executor="dask")
+
+
+def test_a_dask_cluster_flies_the_cases_as_the_bench_runs_its_tasks():
+    distributed = pytest.importorskip("distributed")
+    cluster = distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False, protocol="tcp",
+                                       host="127.0.0.1", scheduler_port=0, dashboard_address=None)
+    try:
+        report = Campaign("paper", cases=["case2", "case11"], speedup=50.0).run(
+            executor="dask", scheduler=cluster.scheduler_address)
+    finally:
+        cluster.close()
+    assert [r.case for r in report.results] == ["case2", "case11"]
+    assert report.passed, report.summary()

@@ -12,7 +12,6 @@ from ..errors import InputError, LinkTimeout
 from ..formats import read_mission_file
 from ..link.client import BACKENDS, TLOG_NEEDS_PYMAVLINK, open_client
 from ..link.connection import parse_connection, signing_key_from_file
-from ..frames import scale_scenario
 from ..mission.items import ENDINGS
 from ..missionfiles.qgc_plan import planned_for_warnings
 from .show import describe
@@ -148,11 +147,11 @@ def upload_plan(scenario, plan, args, *, say=None) -> None:
     Progress lines go to stderr when stdout carries --json."""
     if say is None:
         say = (lambda text: print(text, file=sys.stderr)) if getattr(args, "json", False) else print
-    scale_scenario(scenario, args.scale)  # a map scaled beyond the local-frame limit: before connecting
+    # The mission before connecting (a map scaled beyond the local-frame limit fails here).
+    prepared = pipeline.prepare(scenario, plan, end=args.end, scale=args.scale, fence=args.fence)
     options = upload_link_options(args)
     with open_link(options) as client:
-        prepared = pipeline.prepare(scenario, plan, autopilot=client.autopilot, end=args.end, scale=args.scale,
-                                    fence=args.fence)
+        prepared = pipeline.for_vehicle(prepared, client.autopilot)
         _warn_if_home_elsewhere(client, prepared)
         pipeline.upload(client, prepared.mission, say=say)
 

@@ -20,6 +20,12 @@ from dataclasses import replace
 
 try:
     import mavsdk
+    from mavsdk.plugins.action import Action, ActionError
+    from mavsdk.plugins.mavlink_direct import MavlinkDirect, MavlinkMessage
+    from mavsdk.plugins.mission_raw import MissionItem as RawItem
+    from mavsdk.plugins.mission_raw import MissionRaw, MissionRawError
+    from mavsdk.plugins.param import Param
+    from mavsdk.plugins.telemetry import Telemetry
 except ImportError as error:  # pragma: no cover - depends on the install
     raise ImportError(f"--backend mavsdk needs MAVSDK 4.x: pip install 'mavsdk>=4' ({error})") from error
 

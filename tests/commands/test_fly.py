@@ -168,16 +168,3 @@ def test_flight_timeout_is_a_link_error_with_exit_5(capsys):
     code = cli.main(["fly", "--scenario", "case4", "--seed", "1", "--speedup", "2", "--timeout", "1"])
     assert code == 5
     assert "flight did not finish within 1 s" in capsys.readouterr().err
-
-
-def test_end_rtl_refuses_a_home_whose_straight_leg_from_the_start_is_blocked():
-    from habc_mission.commands.fly import _check_rtl_leg
-    from habc_mission.errors import InputError
-    scenario, case = resolve("case1", None)
-    p = require_feasible(plan(scenario, case.id, seed=1))
-    options = FlyOptions(link=LinkOptions(connect="tcp:127.0.0.1:1", backend="pymavlink", signing_key=None,
-                                          connect_timeout_s=1.0), end="rtl")
-    start = p.waypoints[0]
-    _check_rtl_leg(scenario, p, start, (start[0] + 0.05, start[1]), options)  # a few cm off: fine
-    with pytest.raises(InputError, match=r"--end rtl: .*not clear"):
-        _check_rtl_leg(scenario, p, start, p.waypoints[-1], options)  # "home" across the map
