@@ -1,10 +1,13 @@
 """Upload the same mission with our pymavlink client and with MAVSDK's MissionRaw, side by side.
 
-    python tools/upload_bench.py --items 500 --repeat 5 [--autopilot ardupilot] [--connect CONN]
+    python tools/upload_bench.py --items 500 --rounds 5 [--autopilot ardupilot] [--connect CONN]
 
-Without --connect, the bundled emulator runs in-process at speed-up 1 (real time), one instance per
-client so neither sees the other's traffic. Prints the median, best and worst wall time of an upload
-(MISSION_COUNT to the final MISSION_ACK, no read-back) for each client and their ratio.
+Without --connect, the bundled emulator runs in-process at speed-up 1 (real time); with it, a
+running vehicle (e.g. ``habc-sitl --speedup 1`` in its own process). The two clients take turns:
+each round connects one client, uploads once to warm up, times ``--per-round`` uploads, closes, then
+the same for the other, so a machine whose load changes slows both alike. Prints the median, best
+and worst wall time of an upload (MISSION_COUNT to the final MISSION_ACK, no read-back) per client,
+the process CPU time of ours, and the ratio of the medians.
 """
 from __future__ import annotations
 
@@ -12,14 +15,16 @@ import argparse
 import statistics
 import sys
 import time
+from contextlib import contextmanager
 
 from habc_mission.link import connection, mission_protocol
-from habc_mission.link.mavsdk_client import MavsdkClient
 from habc_mission.link.items import MissionItem
+from habc_mission.link.mavsdk_client import MavsdkClient
 from sitl.server import Emulator, SitlConfig
 
 M = connection.mavlink2
 HOME = (-35.363262, 149.165237, 584.0, 0.0)
+BACKENDS = ("pymavlink", "mavsdk")
 
 
 def mission(n_items: int, variant: int) -> list[MissionItem]:
@@ -32,51 +37,63 @@ def mission(n_items: int, variant: int) -> list[MissionItem]:
     return items
 
 
-def time_uploads(upload, n_items: int, repeat: int) -> list[float]:
+@contextmanager
+def uploader(conn_str: str, backend: str):
+    """upload(items) of one client, connected for the duration."""
+    if backend == "pymavlink":
+        with connection.connect(conn_str, timeout_s=10.0) as client:
+            yield lambda items: mission_protocol.upload(client, items)
+        return
+    with MavsdkClient.connect(conn_str, timeout_s=10.0) as client:
+        yield client.upload
+
+
+def round_of(conn_str: str, backend: str, n_items: int, uploads: int, variant: int) -> list[tuple[float, float]]:
+    """(wall s, process CPU s) of each timed upload of one connection."""
     times = []
-    for k in range(repeat):
-        items = mission(n_items, k)
-        start = time.perf_counter()
-        upload(items)
-        times.append(time.perf_counter() - start)
+    with uploader(conn_str, backend) as upload:
+        upload(mission(n_items, variant))  # warm-up: the first transfer of a connection is not timed
+        for k in range(uploads):
+            items = mission(n_items, variant + k + 1)
+            wall, cpu = time.perf_counter(), time.process_time()
+            upload(items)
+            times.append((time.perf_counter() - wall, time.process_time() - cpu))
     return times
 
 
-def bench(conn_str: str, backend: str, n_items: int, repeat: int) -> list[float]:
-    if backend == "pymavlink":
-        with connection.connect(conn_str, timeout_s=10.0) as client:
-            return time_uploads(lambda items: mission_protocol.upload(client, items), n_items, repeat)
-    client = MavsdkClient.connect(conn_str, timeout_s=10.0)
-    try:
-        return time_uploads(client.upload, n_items, repeat)
-    finally:
-        client.close()
+def summary(name: str, times: list[tuple[float, float]]) -> str:
+    wall = [t for t, _ in times]
+    return (f"{name:9s} median {statistics.median(wall):.3f} s  best {min(wall):.3f} s  worst {max(wall):.3f} s  "
+            f"CPU median {statistics.median(c for _, c in times):.3f} s  ({len(times)} uploads)")
 
 
-def summary(name: str, times: list[float]) -> str:
-    return (f"{name:9s} median {statistics.median(times):.3f} s  best {min(times):.3f} s  "
-            f"worst {max(times):.3f} s  ({len(times)} uploads)")
+@contextmanager
+def vehicle(args):
+    if args.connect:
+        yield args.connect
+        return
+    config = SitlConfig(autopilot=args.autopilot, home=HOME, speedup=1.0, listen="tcp:127.0.0.1:0")
+    with Emulator(config) as emulator:
+        yield f"tcp:127.0.0.1:{emulator.tcp_port}"
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--items", type=int, default=500)
-    parser.add_argument("--repeat", type=int, default=5)
+    parser.add_argument("--rounds", type=int, default=5)
+    parser.add_argument("--per-round", type=int, default=2, help="timed uploads per connection")
     parser.add_argument("--autopilot", choices=("ardupilot", "px4"), default="ardupilot")
-    parser.add_argument("--connect", metavar="CONN", help="a running vehicle instead of the emulator")
+    parser.add_argument("--connect", metavar="CONN", help="a running vehicle instead of the in-process emulator")
     args = parser.parse_args(argv)
-    results = {}
-    for backend in ("pymavlink", "mavsdk"):
-        if args.connect:
-            results[backend] = bench(args.connect, backend, args.items, args.repeat)
-            continue
-        config = SitlConfig(autopilot=args.autopilot, home=HOME, speedup=1.0, listen="tcp:127.0.0.1:0")
-        with Emulator(config) as emulator:
-            results[backend] = bench(f"tcp:127.0.0.1:{emulator.tcp_port}", backend, args.items, args.repeat)
-    print(f"{args.items} items, {args.autopilot}")
+    results: dict[str, list] = {backend: [] for backend in BACKENDS}
+    with vehicle(args) as conn_str:
+        for r in range(args.rounds):
+            for backend in BACKENDS:
+                results[backend] += round_of(conn_str, backend, args.items, args.per_round, 10 * r)
+    print(f"{args.items} items, {args.autopilot}{' at ' + args.connect if args.connect else ''}")
     for backend, times in results.items():
         print(summary(backend, times))
-    ratio = statistics.median(results["pymavlink"]) / statistics.median(results["mavsdk"])
+    ratio = statistics.median(t for t, _ in results["pymavlink"]) / statistics.median(t for t, _ in results["mavsdk"])
     print(f"ours / MAVSDK: {ratio:.2f}x")
     return 0
 

@@ -291,14 +291,14 @@ class MavlinkClient:
     def _receive_loop(self) -> None:
         while not self._stop.is_set():
             try:
-                msg = self.conn.recv_match(blocking=True, timeout=0.1)
+                messages = _read_available(self.conn)
             except Exception as error:  # the link itself failed (socket closed, device gone)
                 if not self._stop.is_set():
                     self._dead = error
                 return
-            if msg is None or msg.get_type() == "BAD_DATA":
-                continue
-            self._dispatch(msg)
+            for msg in messages:
+                if msg.get_type() != "BAD_DATA":
+                    self._dispatch(msg)
 
     def _dispatch(self, msg) -> None:
         if self.tlog is not None:
@@ -439,6 +439,27 @@ class MavlinkClient:
         self.send(self.conn.mav.command_long_encode(
             self.target_system, self.target_component, mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
             message_id, interval_us, 0, 0, 0, 0, 0))
+
+
+RECEIVE_BYTES = 65536
+RECEIVE_POLL_S = 0.1
+
+
+def _read_available(conn) -> list:
+    """Every message in what the link holds now (waiting up to RECEIVE_POLL_S for something).
+
+    One read of all the bytes there and one parse: pymavlink's recv_match reads each message with
+    two reads of exactly its header and body and a select between messages, which made our uploads
+    twice as slow as MAVSDK's (tools/upload_bench.py)."""
+    if not conn.select(RECEIVE_POLL_S):
+        return []
+    data = conn.recv(RECEIVE_BYTES)
+    if not data:
+        return []
+    if conn.first_byte:
+        conn.auto_mavlink_version(data)
+    # Not mavutil's post_message: its per-system bookkeeping is unused here (MavlinkClient keeps its own).
+    return conn.mav.parse_buffer(data) or []
 
 
 def _stream_closed() -> None:

@@ -15,6 +15,7 @@ them). A MISSION_ACK other than ACCEPTED raises MissionRejected with the MAV_MIS
 """
 from __future__ import annotations
 
+import contextlib
 import math
 import re
 import time
@@ -163,71 +164,113 @@ def _cancel_upload(client: MavlinkClient, mission_type: int, copies: int = 3) ->
             return
 
 
+class _UploadProgress:
+    """Where an upload stands; the receive thread moves it on as it answers each request."""
+
+    def __init__(self):
+        self.last_seq = -1  # the item last asked for
+        self.highest_sent = -1
+        self.last_sent = None  # the message to resend on a silence (MISSION_COUNT until the first request)
+        self.misses = 0  # silences of timeout_s in a row
+        self.heard_s = time.monotonic()  # when the vehicle last asked for an item (or the COUNT went out)
+
+
 def _upload_once(client, items, mission_type, timeout_s, retries, *, deadline=None) -> None:
+    """One transfer. The receive thread answers each MISSION_REQUEST(_INT) the moment it is parsed
+    (no hand-over to this thread per item: that doubled the time of a 500-item upload, see
+    tools/upload_bench.py); this thread waits for the MISSION_ACK and resends after a silence."""
     count = len(items)
     what = _type_name(mission_type)
-    kinds = ["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"]
     count_msg = client.conn.mav.mission_count_encode(client.target_system, client.target_component,
                                                       count, mission_type)
-    with client.listen(kinds, _of_type(mission_type)) as inbox:
+    progress = _UploadProgress()
+
+    def answer(msg) -> None:
+        seq = msg.seq
+        if not 0 <= seq < count:
+            return  # a request for an item that does not exist: ignore, it will re-request
+        sent = item_to_message(client, items[seq])
+        try:
+            client.send(sent)
+        except LinkError:
+            return  # the link died: the waiting thread says so (Inbox.get)
+        progress.last_seq, progress.last_sent, progress.misses = seq, sent, 0
+        progress.highest_sent = max(progress.highest_sent, seq)
+        progress.heard_s = time.monotonic()
+
+    of_type = _of_type(mission_type)
+    with client.listen(["MISSION_ACK"], of_type) as inbox, \
+            _subscribed(client, ["MISSION_REQUEST_INT", "MISSION_REQUEST"], answer, of_type):
         texts = client.statustext_mark()  # a NO_SPACE comes after "Only N items are supported"
+        progress.heard_s = time.monotonic()
         client.send(count_msg)
-        last_sent = None  # the message to resend on timeout (COUNT until the first request)
-        last_seq = -1
-        highest_sent = -1
-        misses = 0
         while True:
             if deadline is not None and time.monotonic() > deadline[0]:
                 where = (f"all {count} items sent but no MISSION_ACK: the vehicle may hold the new list"
-                         if count and highest_sent == count - 1 else f"at item {last_seq} of {count}")
+                         if count and progress.highest_sent == count - 1 else f"at item {progress.last_seq} of {count}")
                 raise LinkTimeout(f"{what} upload to {client.endpoint.text} did not finish within its "
                                   f"{deadline[1]:g} s timeout ({where})")
-            try:
-                msg = inbox.get(timeout_s, what=f"{what} upload answer")
-            except LinkTimeout:
-                misses += 1
-                if misses > retries:
-                    if count and highest_sent == count - 1:
-                        raise _AckLost(f"{what} upload to {client.endpoint.text}: all {count} items sent "
-                                       f"but no MISSION_ACK within {retries + 1} tries of {timeout_s:g} s")
-                    where = (f"after item {last_seq} of {count}" if last_seq >= 0
-                             else "to MISSION_COUNT")
-                    raise LinkTimeout(f"{what} upload to {client.endpoint.text} stalled: no answer "
-                                      f"{where} within {retries + 1} tries of {timeout_s:g} s") from None
-                # Resend what the vehicle last asked for; every third silence restart the transfer
-                # with MISSION_COUNT (the vehicle may have dropped it: cancelled, timed out).
-                restart = last_sent is None or misses % RESTART_EVERY == 0
-                client.send(count_msg if restart else last_sent)
+            quiet_s = progress.heard_s + timeout_s - time.monotonic()
+            if quiet_s > 0:
+                try:
+                    msg = inbox.get(quiet_s, what=f"{what} upload answer")
+                except LinkTimeout:
+                    continue  # the silence is judged against the latest request, above
+            else:
+                _after_silence(client, progress, count_msg, count=count, what=what, timeout_s=timeout_s,
+                               retries=retries)
                 continue
-            if msg.get_type() == "MISSION_ACK":
-                if msg.type == ACCEPTED:
-                    # A stale ACCEPTED (duplicate of an earlier transfer) must not end this one early.
-                    if count == 0 or highest_sent == count - 1:
-                        return
-                    continue
-                name = mission_result_name(msg.type)
-                capacity = None
-                if last_seq >= 0:
-                    text = f"vehicle rejected {what} item {last_seq}: {explained(name)}"
-                else:
-                    text = f"vehicle rejected the {what} ({count} items): {explained(name)}"
-                    if msg.type == mavlink2.MAV_MISSION_NO_SPACE:
-                        capacity = _stated_capacity(client.statustexts_since(texts), count)
-                    if capacity is not None:
-                        client.mission_capacity[mission_type] = capacity
-                        text += f": it takes at most {capacity}"
-                error = MissionRejected(text, name)
-                error.before_items = last_seq < 0
-                error.capacity = capacity
-                raise error
-            seq = msg.seq
-            if not 0 <= seq < count:
-                continue  # a request for an item that does not exist: ignore, it will re-request
-            misses = 0
-            last_seq = seq
-            last_sent = item_to_message(client, items[seq])
-            highest_sent = max(highest_sent, seq)
-            client.send(last_sent)
+            if msg.type == ACCEPTED:
+                # A stale ACCEPTED (duplicate of an earlier transfer) must not end this one early.
+                if count == 0 or progress.highest_sent == count - 1:
+                    return
+                continue
+            raise _refusal(client, msg, progress.last_seq, count=count, what=what, texts=texts,
+                           mission_type=mission_type)
+
+
+def _after_silence(client, progress: _UploadProgress, count_msg, *, count, what, timeout_s, retries) -> None:
+    """No request for ``timeout_s``: resend what the vehicle last asked for; every third silence
+    restart the transfer with MISSION_COUNT (the vehicle may have dropped it: cancelled, timed out)."""
+    progress.misses += 1
+    progress.heard_s = time.monotonic()
+    if progress.misses > retries:
+        if count and progress.highest_sent == count - 1:
+            raise _AckLost(f"{what} upload to {client.endpoint.text}: all {count} items sent "
+                           f"but no MISSION_ACK within {retries + 1} tries of {timeout_s:g} s")
+        where = f"after item {progress.last_seq} of {count}" if progress.last_seq >= 0 else "to MISSION_COUNT"
+        raise LinkTimeout(f"{what} upload to {client.endpoint.text} stalled: no answer "
+                          f"{where} within {retries + 1} tries of {timeout_s:g} s")
+    restart = progress.last_sent is None or progress.misses % RESTART_EVERY == 0
+    client.send(count_msg if restart else progress.last_sent)
+
+
+def _refusal(client, msg, last_seq: int, *, count, what, texts, mission_type) -> MissionRejected:
+    """The MissionRejected for a MISSION_ACK other than ACCEPTED (with the capacity, if it said)."""
+    name = mission_result_name(msg.type)
+    capacity = None
+    if last_seq >= 0:
+        text = f"vehicle rejected {what} item {last_seq}: {explained(name)}"
+    else:
+        text = f"vehicle rejected the {what} ({count} items): {explained(name)}"
+        if msg.type == mavlink2.MAV_MISSION_NO_SPACE:
+            capacity = _stated_capacity(client.statustexts_since(texts), count)
+        if capacity is not None:
+            client.mission_capacity[mission_type] = capacity
+            text += f": it takes at most {capacity}"
+    error = MissionRejected(text, name)
+    error.before_items = last_seq < 0
+    error.capacity = capacity
+    return error
+
+
+@contextlib.contextmanager
+def _subscribed(client: MavlinkClient, kinds, callback, predicate):
+    subscription = client.subscribe(kinds, callback, predicate=predicate)
+    try:
+        yield subscription
+    finally:
+        client.unsubscribe(subscription)
 
 
 _CAPACITY_TEXT = re.compile(r"\bOnly (\d+) items are supported")
