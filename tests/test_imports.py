@@ -7,12 +7,9 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("habc_mission", "sitl")
-# Cycles other work of issue 11 removes: the planner registry leaving planning/optimizer.py
-# (helper "structure") and the Vehicle split in sitl/ (helper "sitlcore"). Delete each entry when
-# that work lands; the test then holds the tree to no cycle at all.
+# A cycle other work of issue 11 removes: the Vehicle split in sitl/ (helper "sitlcore"). Delete
+# the entry when that work lands; the test then holds the tree to no cycle at all.
 PENDING_CYCLES = [
-    ["habc_mission.planning.abc", "habc_mission.planning.habc", "habc_mission.planning.lahc",
-     "habc_mission.planning.optimizer"],
     ["sitl.commands", "sitl.modes", "sitl.telemetry", "sitl.vehicle"],
 ]
 

@@ -33,6 +33,7 @@ RESTART_EVERY = 3  # consecutive upload timeouts after which MISSION_COUNT is se
 NO_SPACE_WAIT_S = 6.0  # ArduPilot answers NO_SPACE just after boot until its storage is ready
 EMPTY_DOWNLOAD_RETRIES = 3  # PX4 once answered a download right after an upload with count 0
 EMPTY_DOWNLOAD_DELAY_S = 0.5
+ANSWER_ERROR_POLL_S = 0.05  # how soon an upload notices that answering a request failed
 
 ACCEPTED = mavlink2.MAV_MISSION_ACCEPTED
 TYPE_NAMES = {MISSION: "mission", FENCE: "fence", RALLY: "rally"}
@@ -173,6 +174,7 @@ class _UploadProgress:
         self.last_sent = None  # the message to resend on a silence (MISSION_COUNT until the first request)
         self.misses = 0  # silences of timeout_s in a row
         self.heard_s = time.monotonic()  # when the vehicle last asked for an item (or the COUNT went out)
+        self.error: BaseException | None = None  # raised while answering, for the waiting thread to raise
 
 
 def _upload_once(client, items, mission_type, timeout_s, retries, *, deadline=None) -> None:
@@ -192,8 +194,9 @@ def _upload_once(client, items, mission_type, timeout_s, retries, *, deadline=No
         sent = item_to_message(client, items[seq])
         try:
             client.send(sent)
-        except LinkError:
-            return  # the link died: the waiting thread says so (Inbox.get)
+        except BaseException as error:  # noqa: BLE001 - the waiting thread raises it (and cancels)
+            progress.error = progress.error or error
+            return
         progress.last_seq, progress.last_sent, progress.misses = seq, sent, 0
         progress.highest_sent = max(progress.highest_sent, seq)
         progress.heard_s = time.monotonic()
@@ -210,10 +213,12 @@ def _upload_once(client, items, mission_type, timeout_s, retries, *, deadline=No
                          if count and progress.highest_sent == count - 1 else f"at item {progress.last_seq} of {count}")
                 raise LinkTimeout(f"{what} upload to {client.endpoint.text} did not finish within its "
                                   f"{deadline[1]:g} s timeout ({where})")
+            if progress.error is not None:
+                raise progress.error
             quiet_s = progress.heard_s + timeout_s - time.monotonic()
             if quiet_s > 0:
                 try:
-                    msg = inbox.get(quiet_s, what=f"{what} upload answer")
+                    msg = inbox.get(min(quiet_s, ANSWER_ERROR_POLL_S), what=f"{what} upload answer")
                 except LinkTimeout:
                     continue  # the silence is judged against the latest request, above
             else:
