@@ -19,20 +19,19 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from pathlib import Path
 from typing import Callable
 
 from sitl.server import Emulator, SitlConfig
 
-from pathlib import Path
-
 from . import validate
 from .errors import InputError, ScenarioError
+from .frames import flown_case, geodetic_to_local, local_to_geodetic
 from .geometry import first_conflict, nearest_obstacle
 from .link import steps
 from .link.flight import FlightResult, Guard, Progress, fly_mission
 from .link.items import FENCE, RALLY
 from .link.protocol import VehicleClient
-from .frames import flown_case, geodetic_to_local, local_to_geodetic
 from .mission.items import ENDINGS, Mission, for_autopilot, plan_to_mission
 from .planning.plan import Plan, PlannerSettings, plan as run_planner, require_feasible
 from .scenario import Origin, Scenario, bundled_scenarios, load_scenario
@@ -348,9 +347,3 @@ def bundled_emulator(*, autopilot: str, home, speedup: float, signing_key: bytes
 
 def emulator_connection(emulator) -> str:
     return f"tcp:127.0.0.1:{emulator.tcp_port}"
-
-
-__all__ = ["DEFAULT_SEED", "HOME_TOLERANCE_M", "ItemLines", "fly_uploaded", "load", "plan_case", "planner_settings",
-           "report_line", "report_reason", "report_value", "upload_mission", "Prepared", "VehicleLocation", "anchor_at", "emulator_connection",
-           "flight_timeout_s", "fly", "for_vehicle", "home_at", "locate", "offset_from_start_m",
-           "place", "prepare", "bundled_emulator", "to_local", "track_of", "upload", "verify", "verify_margin"]

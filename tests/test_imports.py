@@ -109,7 +109,8 @@ def test_no_import_cycles_in_habc_mission_or_sitl():
 
 
 def test_library_modules_do_not_import_the_command_line():
-    offenders = {name: sorted(t for t in targets if t == "habc_mission.commands" or t.startswith("habc_mission.commands."))
+    cli = "habc_mission.commands"
+    offenders = {name: sorted(t for t in targets if t == cli or t.startswith(cli + "."))
                  for name, targets in graph().items()
                  if name.startswith("habc_mission") and not name.startswith("habc_mission.commands")
                  and name != "habc_mission.cli"}
