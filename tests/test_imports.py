@@ -1,17 +1,14 @@
-"""The import graph of habc_mission/ and sitl/, read with ast (nothing is imported): no cycles, no
-library module importing the CLI's habc_mission.commands, and sitl/ independent of habc_mission."""
+"""The import graph of habc_mission/, sitl/ and mavwire/, read with ast (nothing is imported): no
+cycles, no library module importing the CLI's habc_mission.commands, sitl/ independent of
+habc_mission, and mavwire/ (what both sides share) importing neither."""
 from __future__ import annotations
 
 import ast
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ("habc_mission", "sitl")
-# A cycle other work of issue 11 removes: the Vehicle split in sitl/ (helper "sitlcore"). Delete
-# the entry when that work lands; the test then holds the tree to no cycle at all.
-PENDING_CYCLES = [
-    ["sitl.commands", "sitl.modes", "sitl.telemetry", "sitl.vehicle"],
-]
+PACKAGES = ("habc_mission", "sitl", "mavwire")
+PENDING_CYCLES: list[list[str]] = []  # cycles known and being removed elsewhere (none now)
 
 
 def module_name(path: Path) -> str:
@@ -26,11 +23,11 @@ def modules() -> dict[str, Path]:
 
 
 def imported(name: str, path: Path, known: set[str]) -> set[str]:
-    """The project modules ``name`` imports anywhere in its body (top level or inside functions):
-    ``from .x import y`` counts as x.y when that is a module, else as x."""
+    """The project modules ``name`` imports when it runs (top level or inside functions; not under
+    ``if TYPE_CHECKING:``): ``from .x import y`` counts as x.y when that is a module, else as x."""
     package = name if path.name == "__init__.py" else name.rpartition(".")[0]
     found = set()
-    for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
+    for node in _runtime_nodes(ast.parse(path.read_text(), filename=str(path))):
         if isinstance(node, ast.Import):
             targets = [alias.name for alias in node.names]
         elif isinstance(node, ast.ImportFrom):
@@ -47,6 +44,24 @@ def imported(name: str, path: Path, known: set[str]) -> set[str]:
             if target and target != name:
                 found.add(target)
     return found
+
+
+def _runtime_nodes(tree: ast.AST):
+    """Every node but those under ``if TYPE_CHECKING:`` (imports for annotations only, never run)."""
+    stack = [tree]
+    while stack:
+        node = stack.pop()
+        yield node
+        for child in ast.iter_child_nodes(node):
+            if isinstance(child, ast.If) and _is_type_checking(child.test):
+                stack.extend(child.orelse)
+            else:
+                stack.append(child)
+
+
+def _is_type_checking(test: ast.expr) -> bool:
+    return (isinstance(test, ast.Name) and test.id == "TYPE_CHECKING") or \
+        (isinstance(test, ast.Attribute) and test.attr == "TYPE_CHECKING")
 
 
 def graph() -> dict[str, set[str]]:
@@ -94,9 +109,12 @@ def _is_package_init(name: str, edges) -> bool:
     return any(other.startswith(name + ".") for other in edges)
 
 
-def test_the_checker_finds_a_cycle_and_a_package_import():
+def test_the_checker_finds_a_cycle_and_skips_type_checking_imports():
     assert cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
     assert cycles({"a": {"b"}, "b": set()}) == []
+    tree = ast.parse("from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    import x\nelse:\n    import y\n")
+    names = {alias.name for node in _runtime_nodes(tree) if isinstance(node, ast.Import) for alias in node.names}
+    assert names == {"y"}
 
 
 def test_no_import_cycles_in_habc_mission_or_sitl():
@@ -120,4 +138,10 @@ def test_library_modules_do_not_import_the_command_line():
 def test_sitl_imports_nothing_from_habc_mission():
     offenders = {name: sorted(t for t in targets if t.split(".")[0] == "habc_mission")
                  for name, targets in graph().items() if name.split(".")[0] == "sitl"}
+    assert {name: t for name, t in offenders.items() if t} == {}
+
+
+def test_mavwire_imports_neither_side():
+    offenders = {name: sorted(t for t in targets if t.split(".")[0] in ("habc_mission", "sitl"))
+                 for name, targets in graph().items() if name.split(".")[0] == "mavwire"}
     assert {name: t for name, t in offenders.items() if t} == {}
