@@ -34,7 +34,8 @@ from habc_mission.events import events_from_dict  # noqa: E402
 from habc_mission.frames import geodetic_to_local  # noqa: E402
 from habc_mission.link import commands, mission_protocol  # noqa: E402
 from habc_mission.link.connection import connect  # noqa: E402
-from habc_mission.link.flight import PymavlinkFlight  # noqa: E402
+from habc_mission.link import steps  # noqa: E402
+from habc_mission.link.client import PymavlinkClient  # noqa: E402
 from habc_mission.mission.items import plan_to_mission  # noqa: E402
 from habc_mission.planning.plan import PlannerSettings, plan  # noqa: E402
 from habc_mission.scenario import bundled_scenarios, load_scenario  # noqa: E402
@@ -89,11 +90,11 @@ def fly(args) -> int:
     with Emulator(config) as emulator, connect(f"tcp:127.0.0.1:{emulator.tcp_port}", timeout_s=60) as client:
         mission = plan_to_mission(base, scenario, autopilot=args.autopilot)
         mission_protocol.upload_verified(client, mission.items)
-        flight = PymavlinkFlight(client)
+        flight = PymavlinkClient(client)
         flight.request_telemetry()
         samples = Samples(client, scenario)
         monitor = SwapMonitor(scenario, path, events, seed=args.seed)
-        flight.start(altitude_m=scenario.flight.altitude_m)
+        steps.start_flight(flight, altitude_m=scenario.flight.altitude_m)
         seen, deadline, braked = 0, time.monotonic() + args.timeout, False
         while time.monotonic() < deadline:
             rows = samples.since(seen)
@@ -112,7 +113,7 @@ def fly(args) -> int:
                             mission_protocol.upload_verified(client, items)
                             mission_protocol.set_current(client, first_seq)
                             if braked:  # stopped in BRAKE / LOITER: fly the new mission
-                                commands.set_mode(client, flight.mission_mode())
+                                commands.set_mode(client, flight.mission_mode)
                                 braked = False
                             monitor.on_upload(True, samples.latest_s())
                         except HabcError as error:

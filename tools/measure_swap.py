@@ -24,7 +24,8 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2  # noqa: E402
 
 from habc_mission.link import commands, mission_protocol  # noqa: E402
 from habc_mission.link.connection import connect  # noqa: E402
-from habc_mission.link.flight import PymavlinkFlight  # noqa: E402
+from habc_mission.link import steps  # noqa: E402
+from habc_mission.link.client import PymavlinkClient  # noqa: E402
 from habc_mission.link.items import MissionItem  # noqa: E402
 from sitl import real  # noqa: E402
 from sitl.server import Emulator, SitlConfig  # noqa: E402
@@ -100,14 +101,14 @@ def heading(watch: Watch, seconds: float, label: str) -> None:
 def measure(conn_str: str) -> None:
     client = connect(conn_str, timeout_s=120)
     with client:
-        flight = PymavlinkFlight(client)
+        flight = PymavlinkClient(client)
         flight.request_telemetry()
         commands.set_message_interval(client, mavlink2.MAVLINK_MSG_ID_POSITION_TARGET_GLOBAL_INT, 2.0)
         watch = Watch(client)
         home_item = client.home_is_item_zero
         first = mission((LEG_M, 0.0), home_item=home_item)
         print(mission_protocol.upload_verified(client, first), flush=True)
-        flight.start(altitude_m=ALT_M)
+        steps.start_flight(flight, altitude_m=ALT_M)
         leg_seq = 2 if home_item else 1
         while not (watch.seq == leg_seq and watch.n > LEG_M / 2):
             time.sleep(0.05)
