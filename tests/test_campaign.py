@@ -11,7 +11,7 @@ import socket
 import matplotlib.image
 import pytest
 
-from habc_mission import api
+from habc_mission import api, pipeline
 from habc_mission.campaign import Campaign, CampaignReport, CampaignSettings, CaseResult
 from habc_mission.cli import build_parser, main
 from habc_mission.errors import InputError, ScenarioError
@@ -141,8 +141,8 @@ def test_all_11_paper_cases_fly_and_pass_on_the_emulator(tmp_path, capsys):
 def test_a_case_that_violates_clearance_fails_alone_and_the_campaign_goes_on(monkeypatch):
     """case7's verify margin made larger than any flight can keep: the live guard brakes and
     the row fails with exit 4; the airborne vehicle is reset and case10 still flies and passes."""
-    real = api.verify_margin
-    monkeypatch.setattr(api, "verify_margin",
+    real = pipeline.verify_margin
+    monkeypatch.setattr(pipeline, "verify_margin",
                         lambda plan, margin=None: 2.5 if plan.case == "case7" else real(plan, margin))
     report = Campaign("paper", cases=["case7", "case10"], speedup=50.0).run()
     first, second = report.results
@@ -184,12 +184,12 @@ def test_real_vehicle_away_from_the_start_is_refused_without_anchoring(sitl_at_c
     report = Campaign("paper", cases=["case1"], connect=sitl_at_cmac).run()
     (result,) = report.results
     assert (result.passed, result.exit_code) == (False, 2), result.verdict
-    assert "5.0 m from the case's start" in result.verdict and "--anchor-at-vehicle" in result.verdict
+    assert "5.0 m from the start of case1" in result.verdict and "--anchor-at-vehicle" in result.verdict
 
 
 def test_real_vehicle_is_landed_after_a_failed_case_and_the_next_case_flies(sitl_at_cmac, monkeypatch):
-    real = api.verify_margin
-    monkeypatch.setattr(api, "verify_margin",
+    real = pipeline.verify_margin
+    monkeypatch.setattr(pipeline, "verify_margin",
                         lambda plan, margin=None: 2.5 if plan.case == "case7" else real(plan, margin))
     report = Campaign("paper", cases=["case7", "case10"], connect=sitl_at_cmac, anchor_at_vehicle=True).run()
     first, second = report.results
@@ -235,8 +235,14 @@ def test_the_mavsdk_backend_flies_a_campaign_case():
     report = Campaign("paper", cases=["case11"], speedup=50.0, backend="mavsdk").run()
     assert report.passed, report.summary()
     assert report.target.endswith(", mavsdk)")
-    with pytest.raises(InputError, match="need the pymavlink backend"):
-        CampaignSettings(backend="mavsdk", connect="tcp:127.0.0.1:5760")
+
+
+def test_the_mavsdk_backend_re_anchors_a_campaign_on_a_vehicle_at_a_connection(sitl_at_cmac):
+    """Campaigns on a vehicle read it only through the client interface, so MAVSDK serves too."""
+    report = Campaign("paper", cases=["case1", "case7"], connect=sitl_at_cmac, anchor_at_vehicle=True,
+                      backend="mavsdk").run()
+    assert report.passed, report.summary()
+    assert report.target == f"ArduPilot at {sitl_at_cmac} (mavsdk)"
 
 
 def test_cases_may_be_given_comma_separated_as_bench_takes_them():
@@ -254,3 +260,41 @@ def test_anchor_at_home_is_the_name_fly_uses_too():
         for flag in ("--anchor-at-home", "--anchor-at-vehicle"):
             args = parser.parse_args(command + [flag])
             assert getattr(args, "anchor_at_vehicle", getattr(args, "anchor_at_home", None)) is True
+
+
+def test_two_workers_give_the_same_per_case_results_as_one():
+    """Each case flies on its own emulator in its own process; the plans (same seed) are the same
+    and so are the verdicts; the flown figures agree to the emulator's timing jitter."""
+    cases = ["case2", "case11", "case6"]
+    serial = Campaign("paper", cases=cases, speedup=50.0).run(workers=1)
+    parallel = Campaign("paper", cases=cases, speedup=50.0).run(workers=2)
+    assert [r.case for r in parallel.results] == cases
+    assert parallel.passed and serial.passed, (serial.summary(), parallel.summary())
+    assert parallel.target.endswith("one per case")
+    for one, two in zip(serial.results, parallel.results):
+        assert (one.case, one.passed, one.exit_code, one.planned) == (two.case, two.passed, two.exit_code, two.planned)
+        assert one.planned_length_m == two.planned_length_m
+        assert two.flown_length_m == pytest.approx(one.flown_length_m, abs=0.1)
+        assert two.min_clearance_m == pytest.approx(one.min_clearance_m, abs=0.05)
+
+
+def test_parallel_campaigns_refuse_a_real_vehicle_and_an_unknown_executor():
+    with pytest.raises(InputError, match="bundled emulator only"):
+        Campaign("paper", cases=["case1"], connect="tcp:127.0.0.1:5760").run(workers=2)
+    with pytest.raises(InputError, match="--executor"):
+        Campaign("paper", cases=["case1"]).run(executor="ray")
+    with pytest.raises(InputError, match="--scheduler"):
+        Campaign("paper", cases=["case1"]).run(executor="dask")
+
+
+def test_a_dask_cluster_flies_the_cases_as_the_bench_runs_its_tasks():
+    distributed = pytest.importorskip("distributed")
+    cluster = distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False, protocol="tcp",
+                                       host="127.0.0.1", scheduler_port=0, dashboard_address=None)
+    try:
+        report = Campaign("paper", cases=["case2", "case11"], speedup=50.0).run(
+            executor="dask", scheduler=cluster.scheduler_address)
+    finally:
+        cluster.close()
+    assert [r.case for r in report.results] == ["case2", "case11"]
+    assert report.passed, report.summary()
