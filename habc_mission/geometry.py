@@ -7,7 +7,9 @@ Two different distances are used on purpose:
 - *clearance*: the distance from a path or point to the nearest obstacle, NOT inflated. Circles and
   ellipses are polygons circumscribing the true curve, so clearance is never optimistic.
 
-The inflated obstacles of a (scenario, margin) pair are built and prepared once and cached.
+The inflated obstacles of a (scenario, margin) pair are built and prepared once and cached, with
+an STRtree over them; the distances go through an STRtree over the obstacles (maps have thousands
+of buildings, and a loop over every obstacle per query would dominate).
 """
 from __future__ import annotations
 
@@ -31,6 +33,7 @@ class ObstacleField:
     names: tuple[str, ...]
     inflated: tuple[BaseGeometry, ...]  # per obstacle, prepared
     blocked: BaseGeometry  # union of ``inflated``, prepared
+    tree: shapely.STRtree  # over ``inflated``, same order
 
 
 @lru_cache(maxsize=64)
@@ -41,7 +44,13 @@ def obstacle_field(scenario: Scenario, margin_m: float) -> ObstacleField:
     for geometry in inflated + (blocked,):
         shapely.prepare(geometry)
     return ObstacleField(margin_m=float(margin_m), names=tuple(o.name for o in scenario.obstacles),
-                         inflated=inflated, blocked=blocked)
+                         inflated=inflated, blocked=blocked, tree=shapely.STRtree(inflated))
+
+
+@lru_cache(maxsize=64)
+def obstacle_tree(scenario: Scenario) -> shapely.STRtree:
+    """An STRtree over the scenario's obstacles (not inflated), in their order (cached)."""
+    return shapely.STRtree([o.geometry for o in scenario.obstacles])
 
 
 def as_points(points) -> np.ndarray:
@@ -99,10 +108,11 @@ def first_conflict(scenario: Scenario, waypoints, margin_m: float) -> str | None
     segments = [p[i:i + 2] for i in range(max(len(p) - 1, 1))]
     for i, segment in enumerate(segments):
         geometry = shapely.linestrings(segment) if len(segment) == 2 else shapely.points(segment[0])
-        for name, inflated in zip(field.names, field.inflated):
-            if inflated.intersects(geometry):
-                what = f"segment {i}" if len(segment) == 2 else "waypoint 0"
-                return f"{what} touches obstacle {name!r} inflated by the margin {margin_m:g} m"
+        touched = field.tree.query(geometry, predicate="intersects")
+        if len(touched):
+            what = f"segment {i}" if len(segment) == 2 else "waypoint 0"
+            name = field.names[int(touched.min())]  # the first in the file's order
+            return f"{what} touches obstacle {name!r} inflated by the margin {margin_m:g} m"
     return None
 
 
@@ -110,8 +120,9 @@ def clearances_m(scenario: Scenario, points) -> np.ndarray:
     """(n,) distance of each point to the nearest obstacle, not inflated (0 inside); inf if none."""
     p = shapely.points(as_points(points))
     best = np.full(len(p), np.inf)
-    for obstacle in scenario.obstacles:
-        best = np.minimum(best, shapely.distance(obstacle.geometry, p))
+    if scenario.obstacles:
+        (which, _), distance = obstacle_tree(scenario).query_nearest(p, return_distance=True, all_matches=False)
+        best[which] = distance
     return best
 
 
@@ -119,12 +130,11 @@ def nearest_obstacle(scenario: Scenario, path) -> tuple[str | None, float]:
     """(name, distance) of the obstacle nearest to a polyline (or a single point), not inflated."""
     p = as_points(path)
     geometry = shapely.points(p[0]) if len(p) == 1 else shapely.linestrings(p)
-    best_name, best = None, float("inf")
-    for obstacle in scenario.obstacles:
-        d = float(shapely.distance(obstacle.geometry, geometry))
-        if d < best:
-            best_name, best = obstacle.name, d
-    return best_name, best
+    if not scenario.obstacles:
+        return None, float("inf")
+    (_, which), distance = obstacle_tree(scenario).query_nearest([geometry], return_distance=True)
+    first = int(which.min())  # of equally near obstacles, the first in the file's order
+    return scenario.obstacles[first].name, float(distance.min())
 
 
 def min_clearance_m(scenario: Scenario, points_or_path) -> float:

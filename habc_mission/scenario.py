@@ -126,6 +126,21 @@ class Scenario:
             raise ScenarioError(f"{self.source or self.name}: obstacles: {len(self.obstacles)} entries, "
                                 f"at most {validate.MAX_OBSTACLES} are supported")
 
+    def __hash__(self) -> int:
+        # Cached: the planners' caches are keyed by the scenario and look it up on every call, and
+        # hashing thousands of obstacle geometries each time would cost more than the lookup saves.
+        cached = self.__dict__.get("_hash")
+        if cached is None:
+            cached = hash((self.name, self.description, self.origin, self.bounds_min, self.bounds_max,
+                           self.flight, self.obstacles, self.cases, self.source))
+            object.__setattr__(self, "_hash", cached)
+        return cached
+
+    def __getstate__(self) -> dict:
+        state = dict(self.__dict__)
+        state.pop("_hash", None)  # string hashes differ between processes
+        return state
+
     @property
     def bounds(self) -> Polygon:
         return shapely.box(*self.bounds_min, *self.bounds_max)
@@ -308,6 +323,7 @@ def _read_flight(r: _Reader, value) -> Flight:
 
 def _read_obstacles(r: _Reader, value) -> tuple[Obstacle, ...]:
     obstacles: list[Obstacle] = []
+    names: set[str] = set()  # a set, not a scan: maps have thousands of obstacles
     for i, item in enumerate(r.array(value, "obstacles", validate.MAX_OBSTACLES)):
         where = f"obstacles[{i}]"
         t = r.table(item, where, ("name",), ("k",) + _SHAPES)
@@ -317,8 +333,9 @@ def _read_obstacles(r: _Reader, value) -> tuple[Obstacle, ...]:
         if len(shapes) != 1:
             given = ", ".join(shapes) if shapes else "none"
             raise r.fail(where, f"needs exactly one of polygon, circle, ellipse (given: {given})")
-        if any(o.name == name for o in obstacles):
+        if name in names:
             raise r.fail(f"{where}.name", "duplicate obstacle name")
+        names.add(name)
         k = r.number(t.get("k", 100.0), f"{where}.k", positive=True, high=validate.MAX_K)
         kind = shapes[0]
         if kind == "polygon":
@@ -393,7 +410,11 @@ def check_case(scenario: Scenario, case: Case, margin_m: float, *, where: str,
         if not bounds.covers(point):
             raise ScenarioError(f"{where}.{key}: {list(p)} is outside the bounds "
                                 f"{list(scenario.bounds_min)}..{list(scenario.bounds_max)}")
-        for obstacle in scenario.obstacles:
+        # One vectorised distance to every obstacle; only those within the inflation's reach
+        # are looked at (and inflated), in file order.
+        distances = shapely.distance([o.geometry for o in scenario.obstacles], point)
+        near = np.flatnonzero(distances <= inflation_reach_m(margin_m)).tolist()
+        for obstacle in (scenario.obstacles[k] for k in near):
             if obstacle.geometry.intersects(point):
                 raise ScenarioError(f"{where}.{key}: {list(p)} is inside obstacle {obstacle.name!r}")
             if margin_m > 0 and obstacle.inflated(margin_m).intersects(point):

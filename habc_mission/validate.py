@@ -40,7 +40,7 @@ from .errors import InputError
 
 MAX_MAP_EXTENT_M = 20_000.0  # bounds width and height; every scenario coordinate within +-this
 MIN_SIZE_M = 1e-3  # smallest radius or semi-axis: a millimetre
-MAX_OBSTACLES = 50
+MAX_OBSTACLES = 5_000
 MAX_POLYGON_VERTICES = 100  # per polygon (a circle or an ellipse is a 64-gon)
 MAX_CASES = 1_000
 MIN_ALTITUDE_M = -1_000.0  # any altitude, AMSL or relative

@@ -78,6 +78,9 @@ RASTER_CELL_M = 0.02
 MAX_RASTER_CELLS = 2_000_000  # larger maps get coarser cells (16 MB at most)
 CLEARANCE_EPSILON_M = 1e-3
 ELLIPSE_EDGES = 16  # edges of the polygon that stands for an ellipse in the exact term (paper mode)
+GRID_MIN_OBSTACLES = 64  # above this many obstacles the exact term looks obstacles up on a grid
+GRID_MAX_SIDE = 512
+GRID_MAX_CELLS = 64  # a segment whose box spans more cells scans every obstacle instead
 FINE_ELLIPSE_EDGES = 48  # the same outside paper mode: within 0.2 % of the ellipse, so paths along
 # the exact optimum (roadmap.py seeds them) are not taken for crossings
 
@@ -121,6 +124,7 @@ class ObstacleArrays:
     cap_box: np.ndarray  # (C, 8) x min, x max, y min, y max of each capsule (grown by its radius),
     # then the same of the union of its obstacle's capsules
     cap_end: np.ndarray  # (C,) one past the last capsule of the capsule's obstacle
+    cap_grid: np.ndarray  # float64: [nx, ny, x0, y0, 1 / cell, CSR starts, first capsules] or [0]
     raster: np.ndarray  # flat (nx * ny): sum of k/d of the inflated obstacles containing each cell centre
     raster_origin: complex  # centre of cell (0, 0) minus half a cell, so truncation finds the nearest cell
     raster_ny: int
@@ -167,8 +171,19 @@ def prepare_obstacles(obstacles: tuple[Obstacle, ...], margin_m: float, lower: t
         cap_weight=np.asarray(cap_w, dtype=float),
         cap_box=_capsule_boxes(np.asarray(cap_a, dtype=complex), e, r, np.asarray(cap_owner, dtype=np.intp)),
         cap_end=_group_ends(np.asarray(cap_owner, dtype=np.intp)),
+        cap_grid=_obstacle_grid(np.asarray(cap_a, dtype=complex), e, r, np.asarray(cap_owner, dtype=np.intp),
+                                len(obstacles), lower, upper),
         raster=raster, raster_origin=origin, raster_ny=ny, inv_cell=1.0 / cell_m,
     )
+
+
+@lru_cache(maxsize=32)
+def _scenario_arrays(scenario: Scenario, margin_m: float, ellipse_edges: int) -> ObstacleArrays:
+    """prepare_obstacles for a scenario, cached by the scenario (whose hash is cached) rather than
+    by its obstacles (which would hash every geometry on every plan)."""
+    lower = (float(scenario.bounds_min[0]), float(scenario.bounds_min[1]))
+    upper = (float(scenario.bounds_max[0]), float(scenario.bounds_max[1]))
+    return prepare_obstacles(tuple(scenario.obstacles), margin_m, lower, upper, ellipse_edges=ellipse_edges)
 
 
 def _capsule_boxes(a: np.ndarray, e: np.ndarray, r: np.ndarray, owner: np.ndarray) -> np.ndarray:
@@ -181,6 +196,70 @@ def _capsule_boxes(a: np.ndarray, e: np.ndarray, r: np.ndarray, owner: np.ndarra
         mine = owner == k
         group[mine] = [box[mine, 0].min(), box[mine, 1].max(), box[mine, 2].min(), box[mine, 3].max()]
     return np.hstack([box, group]).reshape(len(a), 8)
+
+
+def _obstacle_grid(a, e, r, owner, count: int, lower, upper) -> np.ndarray:
+    """The candidate filter of the exact term on maps of more than GRID_MIN_OBSTACLES obstacles:
+    a uniform grid over the bounds whose cells list the obstacles (by first capsule) whose box
+    overlaps them, so a segment visits only the obstacles near it instead of all (see
+    _crossing_one). Packed in one float array for the compiled kernels; [0] (no grid) on smaller
+    maps, which keep the sequential scan and so their sums bit for bit."""
+    if count <= GRID_MIN_OBSTACLES:
+        return np.zeros(1)
+    boxes = _capsule_boxes(a, e, r, owner)[:, 4:]
+    first = np.flatnonzero(np.r_[True, np.diff(owner) != 0])
+    side = int(min(GRID_MAX_SIDE, max(1, 2 * math.sqrt(len(first)))))
+    cell = max(max(upper[0] - lower[0], upper[1] - lower[1]) / side, 1e-9)
+    nx = int(math.ceil((upper[0] - lower[0]) / cell)) + 1
+    ny = int(math.ceil((upper[1] - lower[1]) / cell)) + 1
+    header = np.array([nx, ny, lower[0], lower[1], 1.0 / cell])
+    start, items = _grid_lists(boxes[first], first.astype(np.intp), header)
+    return np.concatenate([header, start.astype(float), items.astype(float)])
+
+
+def _kernel(function):
+    """``numba.njit`` with numba's on-disk cache (``__pycache__`` next to this file, or the user's
+    cache directory when that is not writable, as for a package installed by another user), so
+    only the first use after an install or an edit compiles (~6 s); where numba finds no writable
+    place at all (it raises RuntimeError "cannot cache function"), without the cache: the kernels
+    then compile once per process."""
+    try:
+        return numba.njit(cache=True, nogil=True)(function)
+    except RuntimeError:
+        return numba.njit(nogil=True)(function)
+
+
+@_kernel
+def _grid_cells(x0, x1, y0, y1, grid):
+    """The cell range (i0, i1, j0, j1) of a box on the packed grid, clamped into it."""
+    nx, ny, inv = int(grid[0]), int(grid[1]), grid[4]
+    i0 = min(max(int(math.floor((x0 - grid[2]) * inv)), 0), nx - 1)
+    i1 = min(max(int(math.floor((x1 - grid[2]) * inv)), 0), nx - 1)
+    j0 = min(max(int(math.floor((y0 - grid[3]) * inv)), 0), ny - 1)
+    j1 = min(max(int(math.floor((y1 - grid[3]) * inv)), 0), ny - 1)
+    return i0, i1, j0, j1
+
+
+@_kernel
+def _grid_lists(boxes, first, header):
+    """CSR lists of the obstacles (first capsule) per cell, in obstacle order."""
+    nx, ny = int(header[0]), int(header[1])
+    counts = np.zeros(nx * ny + 1, np.intp)
+    for g in range(boxes.shape[0]):
+        i0, i1, j0, j1 = _grid_cells(boxes[g, 0], boxes[g, 1], boxes[g, 2], boxes[g, 3], header)
+        for i in range(i0, i1 + 1):
+            for j in range(j0, j1 + 1):
+                counts[i * ny + j + 1] += 1
+    start = np.cumsum(counts)
+    items = np.empty(start[-1], np.intp)
+    fill = start[:-1].copy()
+    for g in range(boxes.shape[0]):
+        i0, i1, j0, j1 = _grid_cells(boxes[g, 0], boxes[g, 1], boxes[g, 2], boxes[g, 3], header)
+        for i in range(i0, i1 + 1):
+            for j in range(j0, j1 + 1):
+                items[fill[i * ny + j]] = first[g]
+                fill[i * ny + j] += 1
+    return start, items
 
 
 def _group_ends(owner: np.ndarray) -> np.ndarray:
@@ -280,18 +359,6 @@ class Scored:
 
 # --------------------------------------------------------------------------- compiled move scoring
 
-def _kernel(function):
-    """``numba.njit`` with numba's on-disk cache (``__pycache__`` next to this file, or the user's
-    cache directory when that is not writable, as for a package installed by another user), so
-    only the first use after an install or an edit compiles (~6 s); where numba finds no writable
-    place at all (it raises RuntimeError "cannot cache function"), without the cache: the kernels
-    then compile once per process."""
-    try:
-        return numba.njit(cache=True, nogil=True)(function)
-    except RuntimeError:
-        return numba.njit(nogil=True)(function)
-
-
 @_kernel
 def _sampled_one(a, b, raster, origin, inv_cell, ny, t):
     """Sampled Eq. (2) term of one segment a -> b: the same float operations as
@@ -308,8 +375,38 @@ def _sampled_one(a, b, raster, origin, inv_cell, ny, t):
 
 
 @_kernel
-def _crossing_one(p, q, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end):
-    """Exact term of one segment p -> q (the tests of PathProblem.segment_crossing)."""
+def _crossing_one(p, q, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end, cap_grid):
+    """Exact term of one segment p -> q (the tests of PathProblem.segment_crossing). With a grid
+    (more than GRID_MIN_OBSTACLES obstacles), only the obstacles listed in the cells of the
+    segment's box, each once: in the first cell of its box's overlap with the segment's."""
+    x0, x1 = min(p.real, q.real), max(p.real, q.real)
+    y0, y1 = min(p.imag, q.imag), max(p.imag, q.imag)
+    if cap_grid[0] > 0:
+        i0, i1, j0, j1 = _grid_cells(x0, x1, y0, y1, cap_grid)
+        if (i1 - i0 + 1) * (j1 - j0 + 1) <= GRID_MAX_CELLS:
+            ny = int(cap_grid[1])
+            base = 5 + int(cap_grid[0]) * ny + 1  # the items follow the header and the starts
+            total = 0.0
+            for i in range(i0, i1 + 1):
+                for j in range(j0, j1 + 1):
+                    cell = i * ny + j
+                    for k in range(int(cap_grid[5 + cell]), int(cap_grid[6 + cell])):
+                        g = int(cap_grid[base + k])
+                        gi0, _, gj0, _ = _grid_cells(cap_box[g, 4], cap_box[g, 5], cap_box[g, 6], cap_box[g, 7],
+                                                     cap_grid)
+                        if max(i0, gi0) != i or max(j0, gj0) != j:
+                            continue  # counted in another cell of the overlap
+                        total += _capsules_crossing(p, q, g, cap_end[g], cap_a, cap_conj_e, cap_e2, cap_r,
+                                                    cap_re, cap_nxt, cap_weight, cap_box, cap_end)
+            return total
+    return _capsules_crossing(p, q, 0, cap_a.shape[0], cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt,
+                              cap_weight, cap_box, cap_end)
+
+
+@_kernel
+def _capsules_crossing(p, q, first, last, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box,
+                       cap_end):
+    """The exact term of p -> q over capsules first..last - 1 (whole obstacles), in order."""
     d = q - p
     dc = d.conjugate()
     length = abs(d)
@@ -317,8 +414,8 @@ def _crossing_one(p, q, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_w
     total = 0.0
     x0, x1 = min(p.real, q.real), max(p.real, q.real)
     y0, y1 = min(p.imag, q.imag), max(p.imag, q.imag)
-    c = 0
-    while c < cap_a.shape[0]:
+    c = first
+    while c < last:
         if x1 < cap_box[c, 4] or x0 > cap_box[c, 5] or y1 < cap_box[c, 6] or y0 > cap_box[c, 7]:
             c = cap_end[c]  # apart from the whole obstacle: none of its capsules is hit
             continue
@@ -347,8 +444,18 @@ def _crossing_one(p, q, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_w
 
 
 @_kernel
+def _crossing_many(p, q, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end, cap_grid):
+    """_crossing_one over arrays of segments (the from-scratch score on maps with a grid)."""
+    out = np.empty(p.shape[0])
+    for k in range(p.shape[0]):
+        out[k] = _crossing_one(p[k], q[k], cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight,
+                               cap_box, cap_end, cap_grid)
+    return out
+
+
+@_kernel
 def _move_one(z, seg_length, seg_penalty, length, penalty, r, w, b, bound, pen_bound, raster, origin,
-              inv_cell, ny, t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end):
+              inv_cell, ny, t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end, cap_grid):
     """Source r with waypoint w moved to b: (cost, length, penalty, l1, l2, p1, p2). Lazily: the
     sampled term only if the new length (with the penalty of the other segments) could beat
     ``bound`` or a penalty could be <= ``pen_bound``, the exact term only if the cheap bound beats
@@ -369,8 +476,8 @@ def _move_one(z, seg_length, seg_penalty, length, penalty, r, w, b, bound, pen_b
     pen = penalty[r] + ((s1 - seg_penalty[r, w]) + (s2 - seg_penalty[r, w + 1]))
     cost = (1.0 + pen) * total_l
     if cost < bound or pen <= pen_bound:
-        x1 = _crossing_one(a, b, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end)
-        x2 = _crossing_one(b, e, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end)
+        x1 = _crossing_one(a, b, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end, cap_grid)
+        x2 = _crossing_one(b, e, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end, cap_grid)
         s1 += x1
         s2 += x2
         pen += x1 + x2
@@ -381,7 +488,7 @@ def _move_one(z, seg_length, seg_penalty, length, penalty, r, w, b, bound, pen_b
 @_kernel
 def _greedy_kernel(z, seg_length, seg_penalty, length, penalty, cost, rows, dims, partners, phi,
                    trials, feasibility_first, lo, hi, raster, origin, inv_cell, ny, t, cap_a,
-                   cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end):
+                   cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end, cap_grid):
     """ABC search with greedy selection (abc.py, Eq. 5 / 8), bee after bee in the given order, in
     place: bee c moves coordinate dims[c] of source rows[c] by phi[c] times its difference to source
     partners[c], keeps the move if it costs less (``feasibility_first``: if its penalty E is lower,
@@ -404,7 +511,7 @@ def _greedy_kernel(z, seg_length, seg_penalty, length, penalty, cost, rows, dims
             bound, pen_bound = cost[r], -1.0
         new_cost, total_l, pen, l1, l2, s1, s2 = _move_one(
             z, seg_length, seg_penalty, length, penalty, r, w, moved, bound, pen_bound, raster, origin,
-            inv_cell, ny, t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end)
+            inv_cell, ny, t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end, cap_grid)
         if feasibility_first:
             better = pen < penalty[r] or (pen == penalty[r] and total_l < length[r])
         else:
@@ -488,7 +595,7 @@ def _pairwise_sum(a):
 @_kernel
 def _bee_phase(u, rows, dimension, z, seg_length, seg_penalty, length, penalty, cost, trials,
                feasibility_first, lo, hi, raster, origin, inv_cell, ny, t, cap_a, cap_conj_e, cap_e2,
-               cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end):
+               cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end, cap_grid):
     """One ABC search phase (abc.py) for the bees visiting sources ``rows`` in order: a random
     dimension, a random partner k != i and phi ~ U(-1, 1) each, from the uniforms ``u`` (3, bees)."""
     sn = cost.shape[0]
@@ -502,20 +609,20 @@ def _bee_phase(u, rows, dimension, z, seg_length, seg_penalty, length, penalty, 
         phi[c] = 2.0 * u[2, c] - 1.0
     _greedy_kernel(z, seg_length, seg_penalty, length, penalty, cost, rows, dims, partners, phi, trials,
                    feasibility_first, lo, hi, raster, origin, inv_cell, ny, t, cap_a, cap_conj_e, cap_e2,
-                   cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end)
+                   cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end, cap_grid)
 
 
 @_kernel
 def _abc_cycle_kernel(u, dimension, z, seg_length, seg_penalty, length, penalty, cost, trials,
                       feasibility_first, keep_best, lo, hi, raster, origin, inv_cell, ny, t, cap_a, cap_conj_e,
-                      cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end):
+                      cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end, cap_grid):
     """The employed and onlooker phases of one ABC cycle (abc.py) with the 7 x sources uniforms
     ``u``, used in the order the phases drew them (3 x sn, sn, 3 x sn); returns (cheapest source,
     source with most trials, the cheapest excepted with ``keep_best``; the first of equals)."""
     sn = cost.shape[0]
     _bee_phase(u[:3 * sn].reshape((3, sn)), np.arange(sn), dimension, z, seg_length, seg_penalty, length, penalty, cost, trials,
                feasibility_first, lo, hi, raster, origin, inv_cell, ny, t, cap_a, cap_conj_e, cap_e2,
-               cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end)
+               cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end, cap_grid)
     fit = np.empty(sn)  # Eq. (6), as fitness()
     for i in range(sn):
         fit[i] = 1.0 / (1.0 + cost[i]) if cost[i] >= 0.0 else 1.0 + abs(cost[i])
@@ -524,7 +631,7 @@ def _abc_cycle_kernel(u, dimension, z, seg_length, seg_penalty, length, penalty,
     rows = np.minimum(np.searchsorted(cumulative, draw), sn - 1)  # Eq. (8), roulette
     _bee_phase(u[4 * sn:].reshape((3, sn)), rows, dimension, z, seg_length, seg_penalty, length, penalty, cost, trials,
                feasibility_first, lo, hi, raster, origin, inv_cell, ny, t, cap_a, cap_conj_e, cap_e2,
-               cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end)
+               cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end, cap_grid)
     cheapest = np.argmin(cost)
     if not keep_best or sn < 2:
         return cheapest, np.argmax(trials)
@@ -538,7 +645,7 @@ def _abc_cycle_kernel(u, dimension, z, seg_length, seg_penalty, length, penalty,
 @_kernel
 def _lahc_kernel(z, seg_length, seg_penalty, length, penalty, cost, history, iteration, u, pull_share,
                  fraction, scale, normal, lo, hi, best_z, best_cost, patience, raster, origin, inv_cell,
-                 ny, t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end):
+                 ny, t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end, cap_grid):
     """Late acceptance hill climbing (lahc.py, Algorithm 1) on the one-row path z, in place, for
     u.shape[1] iterations of u.shape[2] neighbours each, or until ``patience`` iterations in a row
     have not improved X*; returns (best_cost, iteration, iterations run). Neighbour (i, b) moves
@@ -575,7 +682,7 @@ def _lahc_kernel(z, seg_length, seg_penalty, length, penalty, cost, history, ite
             # prunes more of the scoring and chooses the same neighbour.
             c, total_l, pen, l1, l2, s1, s2 = _move_one(
                 z, seg_length, seg_penalty, length, penalty, 0, w, moved, min(bound, chosen_cost), -1.0, raster,
-                origin, inv_cell, ny, t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end)
+                origin, inv_cell, ny, t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end, cap_grid)
             if c < chosen_cost:
                 chosen_cost = c
                 chosen = (total_l, pen, l1, l2, s1, s2)
@@ -637,8 +744,7 @@ class PathProblem:
             raise InputError(f"margin_m must be a finite number >= 0, got {margin_m!r}")
         lower = (float(scenario.bounds_min[0]), float(scenario.bounds_min[1]))
         upper = (float(scenario.bounds_max[0]), float(scenario.bounds_max[1]))
-        arrays = prepare_obstacles(tuple(scenario.obstacles), float(margin), lower, upper,
-                                   ellipse_edges=ellipse_edges)
+        arrays = _scenario_arrays(scenario, float(margin), ellipse_edges)
         return cls(case.start, case.goal, lower, upper, waypoints, arrays, samples_per_segment, guides)
 
     # ---------------------------------------------------------------- decoding
@@ -715,6 +821,10 @@ class PathProblem:
         (a vertex disc, or the band beside the other's interior) or they cross.
         """
         o = self.obstacles
+        if o.cap_grid[0] > 0:  # a large map: the compiled scan over the grid's candidates
+            return _crossing_many(np.ascontiguousarray(p), np.ascontiguousarray(q), o.cap_a, o.cap_conj_e,
+                                  o.cap_e2, o.cap_r, o.cap_re, o.cap_nxt, o.cap_weight, o.cap_box,
+                                  o.cap_end, o.cap_grid)
         k = p.shape[0]
         d = q - p
         w = np.concatenate((p, q))[:, None] - o.cap_a  # segment ends relative to the vertices
@@ -745,7 +855,7 @@ class PathProblem:
                               feasibility_first, self._zlo,
                               self._zhi, o.raster, o.raster_origin, o.inv_cell, o.raster_ny, self._t,
                               o.cap_a, o.cap_conj_e, o.cap_e2, o.cap_r, o.cap_re, o.cap_nxt, o.cap_weight,
-                              o.cap_box, o.cap_end)
+                              o.cap_box, o.cap_end, o.cap_grid)
 
     def abc_cycle(self, colony: Scored, trials: np.ndarray, rng: np.random.Generator,
                   feasibility_first: bool = False, keep_best: bool = False) -> tuple[int, int]:
@@ -760,7 +870,7 @@ class PathProblem:
                                        colony.length, colony.penalty, colony.cost, trials, feasibility_first,
                                        keep_best, self._zlo, self._zhi, o.raster, o.raster_origin, o.inv_cell,
                                        o.raster_ny, self._t, o.cap_a, o.cap_conj_e, o.cap_e2, o.cap_r,
-                                       o.cap_re, o.cap_nxt, o.cap_weight, o.cap_box, o.cap_end)
+                                       o.cap_re, o.cap_nxt, o.cap_weight, o.cap_box, o.cap_end, o.cap_grid)
         return int(best), int(most)
 
     def late_acceptance(self, current: Scored, history: np.ndarray, iteration: int, u: np.ndarray,
@@ -777,7 +887,7 @@ class PathProblem:
                             scale, normal, self._zlo, self._zhi, best_z, best_cost, patience, o.raster,
                             o.raster_origin,
                             o.inv_cell, o.raster_ny, self._t, o.cap_a, o.cap_conj_e, o.cap_e2, o.cap_r,
-                            o.cap_re, o.cap_nxt, o.cap_weight, o.cap_box, o.cap_end)
+                            o.cap_re, o.cap_nxt, o.cap_weight, o.cap_box, o.cap_end, o.cap_grid)
 
     # ---------------------------------------------------------------- initial colonies
 

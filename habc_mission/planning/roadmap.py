@@ -42,29 +42,39 @@ MAX_CANDIDATES = 400  # via nodes examined per case for distinct routes
 def distinct_routes(scenario: Scenario, case: Case, margin_m: float, count: int) -> list[np.ndarray]:
     """Up to ``count`` routes (n, 2), start first, each in its own homology class, shortest first;
     [] when the goal cannot be reached."""
-    nodes, neighbours = case_graph(scenario, case, margin_m)
-    from_start, parent_start = dijkstra(neighbours, 0)
+    nodes, graph = case_graph(scenario, case, margin_m)
+    from_start, parent_start = dijkstra(graph, 0)
     if math.isinf(from_start[1]):
         return []
-    from_goal, parent_goal = dijkstra(neighbours, 1)
+    from_goal, parent_goal = dijkstra(graph, 1)
     anchors = _obstacle_points(scenario)
-    # The signature of the route through v is that of the start tree's path to v less that of the
-    # goal tree's path to v (walked backwards), so each tree's signatures are summed once.
-    signatures = _tree_signatures(nodes, parent_start, from_start, anchors) \
-        - _tree_signatures(nodes, parent_goal, from_goal, anchors)
-    through = np.asarray(from_start) + np.asarray(from_goal)
+    through = from_start + from_goal
     routes, seen = [], set()
     for via in np.argsort(through, kind="stable")[:MAX_CANDIDATES].tolist():
         if len(routes) >= count or math.isinf(through[via]):
             break
-        signature = signatures[via].tobytes()
+        indices = route_to(parent_start, via) + route_to(parent_goal, via)[::-1][1:]
+        route = nodes[indices]
+        # Only the candidates' signatures are computed: on a map of thousands of obstacles the
+        # signatures of every node's tree path would be (nodes x obstacles) integers.
+        signature = _near_signature(route, anchors).tobytes()
         if signature in seen:
             continue
-        indices = route_to(parent_start, via) + route_to(parent_goal, via)[::-1][1:]
         if len(set(indices)) == len(indices):  # not out and back along the same nodes
             seen.add(signature)
-            routes.append(nodes[indices])
+            routes.append(route)
     return routes
+
+
+def _near_signature(route: np.ndarray, anchors: np.ndarray) -> np.ndarray:
+    """homology_signature over the anchors whose ray the route can cross (x within its span):
+    the others count 0, so this equals the full signature."""
+    lo, hi = route[:, 0].min(), route[:, 0].max()
+    signature = np.zeros(len(anchors), dtype=np.int64)
+    near = np.flatnonzero((anchors[:, 0] >= lo) & (anchors[:, 0] <= hi))
+    if len(near):
+        signature[near] = homology_signature(route, anchors[near])
+    return signature
 
 
 def homology_signature(route: np.ndarray, anchors: np.ndarray) -> np.ndarray:
@@ -85,18 +95,6 @@ def _crossings(p: np.ndarray, q: np.ndarray, anchors: np.ndarray) -> np.ndarray:
     t = np.divide(ax - p[..., 0], dx, out=np.zeros(rightward.shape), where=dx != 0)
     above = p[..., 1] + t * (q[..., 1] - p[..., 1]) > ay
     return (rightward & above).astype(np.int64) - (leftward & above).astype(np.int64)
-
-
-def _tree_signatures(nodes: np.ndarray, parent: list, distance: list, anchors: np.ndarray) -> np.ndarray:
-    """(nodes, anchors): the signature of each node's path from the tree's root."""
-    parent = np.asarray(parent)
-    reached = np.flatnonzero(parent >= 0)
-    edges = np.zeros((len(nodes), len(anchors)), dtype=np.int64)
-    edges[reached] = _crossings(nodes[parent[reached]], nodes[reached], anchors)
-    out = np.zeros_like(edges)
-    for v in reached[np.argsort(np.asarray(distance)[reached], kind="stable")].tolist():
-        out[v] = out[parent[v]] + edges[v]  # a parent is nearer the root, so it is done first
-    return out
 
 
 def _obstacle_points(scenario: Scenario) -> np.ndarray:
