@@ -4,12 +4,21 @@
         [--no-shortcut] [--waypoints N] [--cases case1,case2] [--scenario paper,warehouse,slalom|all]
         [--restarts N] [--paper]
     python tools/bench_planner.py --speed-against REV [--rounds 3]
+    python tools/bench_planner.py --scale 10,100,1000,5000 [--scale-seeds 3]
 
 ``--speed-against`` compares this tree with git revision REV (exported once with ``git archive``
 into the temp directory, so its numba cache persists) in one run, alternating the two trees round
 after round so that both see the same machine load: the median wall and CPU time of one HABC plan
 on the paper map at the paper's settings (20 bees, 500 cycles, margin 0, 11 cases x 5 seeds), and
 the wall time of the paper's experiment (``habc-mission bench --algorithms abc,habc --margin 0``).
+
+``--scale`` measures plan time and peak memory as the obstacle count grows, on
+``bench.generated.building_blocks`` maps (seed 0, margin 3 m, the corner-to-corner case): per
+count, one process runs the exact planner (visibility graph built and searched: the first plan on
+a map) and another HABC (default settings: its first plan, which builds the same graph for its
+guided start, then the median of ``--scale-seeds`` more); each reports its peak resident memory
+(``ru_maxrss``, the interpreter and libraries included) and the lengths, so the table shows HABC's
+length over the exact optimum.
 
 Prints one line per case (feasible runs / seeds, mean length, excess over exact %, restarts used in
 total and at most, median wall and CPU time of one plan() call) and a summary line per scenario.
@@ -19,6 +28,7 @@ are measured around plan() and include that once, for the first plan of the proc
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import statistics
 import subprocess
@@ -50,7 +60,13 @@ def main() -> None:
     ap.add_argument("--speed-against", metavar="REV", default=None,
                     help="compare plan and bench times with git revision REV, side by side")
     ap.add_argument("--rounds", type=int, default=3, help="--speed-against: rounds per tree")
+    ap.add_argument("--scale", metavar="N,N,...", default=None,
+                    help="plan time and peak memory on generated maps of N buildings")
+    ap.add_argument("--scale-seeds", type=int, default=3, help="--scale: HABC plans after the first")
     args = ap.parse_args()
+    if args.scale:
+        scale([int(n) for n in args.scale.split(",")], args.scale_seeds)
+        return
     if args.speed_against:
         speed_against(args.speed_against, args.rounds)
         return
@@ -156,6 +172,54 @@ def speed_against(revision: str, rounds: int) -> None:
             value = statistics.median(r[i] for r in rows)
             cells.append(f"{scale * value:6.1f} {unit} ({value / statistics.median(r[i] for r in reference):.2f})")
         print(f"  {label:30s} " + "   ".join(cells))
+
+
+SCALE_RUN = """
+import json, resource, statistics, sys, time
+import numpy as np
+from habc_mission.bench.generated import building_blocks
+from habc_mission.geometry import path_is_clear, path_length_m
+from habc_mission.planning import exact
+from habc_mission.planning.optimizer import warm_up
+from habc_mission.planning.plan import PlannerSettings, plan
+count, algorithm, seeds = int(sys.argv[1]), sys.argv[2], int(sys.argv[3])
+scenario = building_blocks(np.random.default_rng(0), count)
+case = scenario.case("diagonal")
+warm_up()
+exact.shortest_path(scenario, scenario.case("across"), 0.0)  # load the graph kernels on another map
+if algorithm == "exact":
+    began = time.perf_counter()
+    path = exact.shortest_path(scenario, case)
+    times, lengths = [time.perf_counter() - began], [path_length_m(path)]
+    clear, arcs = path_is_clear(scenario, path, scenario.margin_m), exact.graph_arcs(scenario, scenario.margin_m)
+else:
+    times, lengths, clear, restarts = [], [], True, 0
+    for seed in range(seeds + 1):
+        result = plan(scenario, case.id, PlannerSettings(), seed=seed)
+        times.append(result.runtime_s)
+        lengths.append(result.length_m)
+        clear &= result.feasible and path_is_clear(scenario, result.waypoints, scenario.margin_m)
+        restarts += result.restarts
+    arcs = restarts
+peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+print(json.dumps({"times": times, "lengths": lengths, "clear": bool(clear), "extra": arcs, "peak_mb": peak_mb}))
+"""
+
+
+def scale(counts: list[int], seeds: int) -> None:
+    """The scaling table (module docstring), as Markdown."""
+    here = Path(__file__).resolve().parents[1]
+    print("| obstacles | exact: first plan | exact: peak RSS | graph arcs | HABC: first plan | HABC: median "
+          f"of {seeds} more | HABC: peak RSS | HABC / exact | restarts | all clear |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for count in counts:
+        exact = json.loads(_run(here, ["-c", SCALE_RUN, str(count), "exact", "0"]))
+        habc = json.loads(_run(here, ["-c", SCALE_RUN, str(count), "habc", str(seeds)]))
+        ratio = statistics.fmean(habc["lengths"]) / exact["lengths"][0]
+        print(f"| {count:,} | {exact['times'][0]:.2f} s | {exact['peak_mb']:.0f} MB | {exact['extra']} | "
+              f"{habc['times'][0]:.2f} s | {statistics.median(habc['times'][1:]) if seeds else float('nan'):.2f} s | "
+              f"{habc['peak_mb']:.0f} MB | {ratio:.4f} | {habc['extra']} | "
+              f"{'yes' if exact['clear'] and habc['clear'] else 'NO'} |", flush=True)
 
 
 def _run(tree: Path, arguments: list[str]) -> str:

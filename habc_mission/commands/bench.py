@@ -24,6 +24,9 @@ def register(subparsers) -> None:
                    help="instead of --scenario: one seeded map of each generated kind (corridor maze, "
                         "slalom, cluttered field, city grid; habc_mission.bench.generated), each "
                         "into DIR/<map>, and DIR/generated.md with the ratios to the optimum"),
+    p.add_argument("--maps-per-family", type=int, default=7, metavar="K",
+                   help="--maps generated: maps of each kind (default 7: 112 cases; the cluttered "
+                        "fields from 50 to 500 obstacles)")
     p.add_argument("--cases", default="all", help="'all' or a comma list, e.g. case1,case3")
     p.add_argument("--runs", type=int, default=30, help="runs per case and algorithm (default 30)")
     p.add_argument("--algorithms", default="abc,habc,lahc",
@@ -137,15 +140,17 @@ def run(args: argparse.Namespace) -> int:
 
 def run_generated(args: argparse.Namespace) -> int:
     """The bench on each generated map (at its margin), then the table of ratios to the optimum."""
-    from ..bench.generated import generated_maps, ratio_table, render_table
+    validate.integer(args.maps_per_family, "", 1, 100, what="--maps-per-family")
+    from ..bench.generated import family_tables, generated_maps, render_table
     from ..bench.store import ResultStore
 
-    table = []
-    for scenario in generated_maps(args.seed):
+    rows = {}
+    for scenario in generated_maps(args.seed, args.maps_per_family):
         outcome = run_one(args, scenario, str(Path(args.out) / scenario.name), cases="all")
-        print(f"{scenario.name}: {outcome.executed} runs, {outcome.wall_time_s:.1f} s", flush=True)
-        table += ratio_table(ResultStore(outcome.directory).read_rows(), scenario.name)
-    text = render_table(table)
+        print(f"{scenario.name}: {len(scenario.obstacles)} obstacles, {outcome.executed} runs, "
+              f"{outcome.wall_time_s:.1f} s", flush=True)
+        rows[scenario.name] = ResultStore(outcome.directory).read_rows()
+    text = render_table(family_tables(rows))
     (Path(args.out) / "generated.md").write_text(text)
     print(text, end="")
     return 0
@@ -180,7 +185,7 @@ def run_one(args: argparse.Namespace, scenario, out: str, cases: str | None = No
 
 def _command_line(args: argparse.Namespace) -> str:
     """The invocation as a command a reader can rerun (options in canonical form)."""
-    where = ["--maps", args.maps] if args.maps else ["--scenario", args.scenario, "--cases", args.cases]
+    where = ["--maps", args.maps, "--maps-per-family", str(args.maps_per_family)] if args.maps else ["--scenario", args.scenario, "--cases", args.cases]
     parts = ["habc-mission", "bench", *where,
              "--runs", str(args.runs), "--algorithms", args.algorithms, "--bees", str(args.bees),
              "--cycles", str(args.cycles), "--seed", str(args.seed), "--margin", *args.margin,

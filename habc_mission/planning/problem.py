@@ -72,7 +72,8 @@ from ..errors import InputError
 from ..scenario import Case, Obstacle, Scenario, inflation_reach_m
 
 DEFAULT_WAYPOINTS = 10
-MAX_PROBLEM_WAYPOINTS = validate.MAX_WAYPOINTS  # one bound for the CLI, the API and the planner
+MAX_PROBLEM_WAYPOINTS = 4 * validate.MAX_WAYPOINTS  # what a map's optimum may need (roadmap.waypoints_for:
+# a long route across a city has more bends than --waypoints, validate.MAX_WAYPOINTS, lets a user ask for)
 SAMPLES_PER_SEGMENT = 8
 RASTER_CELL_M = 0.02
 MAX_RASTER_CELLS = 2_000_000  # larger maps get coarser cells (16 MB at most)

@@ -35,8 +35,11 @@ from .exact import case_graph, dijkstra, route_to
 
 OFFSET_M = 0.005  # seeded bends lie this far outside the inflated obstacles (5 x the cost's epsilon)
 BEND_FRACTION = 0.02  # route vertices closer than this share of the route's span form one bend
+BEND_SPAN_CAP_M = 100.0  # ... of at most this span: across a city, 2 % of the span (tens of metres)
+# would merge the corners of different buildings into one bend and cut between them
 MIN_EXTRA_WAYPOINTS = 2  # waypoints beyond the optimum's bend points, for the legs
 MAX_CANDIDATES = 400  # via nodes examined per case for distinct routes
+MAX_TREE_SIGNATURES = 4_000_000  # nodes x obstacles up to which both trees' signatures are summed at once
 
 
 def distinct_routes(scenario: Scenario, case: Case, margin_m: float, count: int) -> list[np.ndarray]:
@@ -49,20 +52,31 @@ def distinct_routes(scenario: Scenario, case: Case, margin_m: float, count: int)
     from_goal, parent_goal = dijkstra(graph, 1)
     anchors = _obstacle_points(scenario)
     through = from_start + from_goal
+    candidates = np.argsort(through, kind="stable")[:MAX_CANDIDATES].tolist()
+    if len(nodes) * len(anchors) <= MAX_TREE_SIGNATURES:
+        # The signature of the route through v is that of the start tree's path to v less that of
+        # the goal tree's path to v (walked backwards), so each tree's signatures are summed once.
+        signatures = _tree_signatures(nodes, parent_start, from_start, anchors) \
+            - _tree_signatures(nodes, parent_goal, from_goal, anchors)
+    else:
+        signatures = None  # (nodes x obstacles) integers would not fit: per candidate instead
     routes, seen = [], set()
-    for via in np.argsort(through, kind="stable")[:MAX_CANDIDATES].tolist():
+    for via in candidates:
         if len(routes) >= count or math.isinf(through[via]):
             break
-        indices = route_to(parent_start, via) + route_to(parent_goal, via)[::-1][1:]
-        route = nodes[indices]
-        # Only the candidates' signatures are computed: on a map of thousands of obstacles the
-        # signatures of every node's tree path would be (nodes x obstacles) integers.
-        signature = _near_signature(route, anchors).tobytes()
+        indices = None
+        if signatures is not None:
+            signature = signatures[via].tobytes()
+        else:
+            indices = route_to(parent_start, via) + route_to(parent_goal, via)[::-1][1:]
+            signature = _near_signature(nodes[indices], anchors).tobytes()
         if signature in seen:
             continue
+        if indices is None:
+            indices = route_to(parent_start, via) + route_to(parent_goal, via)[::-1][1:]
         if len(set(indices)) == len(indices):  # not out and back along the same nodes
             seen.add(signature)
-            routes.append(route)
+            routes.append(nodes[indices])
     return routes
 
 
@@ -97,6 +111,18 @@ def _crossings(p: np.ndarray, q: np.ndarray, anchors: np.ndarray) -> np.ndarray:
     return (rightward & above).astype(np.int64) - (leftward & above).astype(np.int64)
 
 
+def _tree_signatures(nodes: np.ndarray, parent, distance, anchors: np.ndarray) -> np.ndarray:
+    """(nodes, anchors): the signature of each node's path from the tree's root."""
+    parent = np.asarray(parent)
+    reached = np.flatnonzero(parent >= 0)
+    edges = np.zeros((len(nodes), len(anchors)), dtype=np.int64)
+    edges[reached] = _crossings(nodes[parent[reached]], nodes[reached], anchors)
+    out = np.zeros_like(edges)
+    for v in reached[np.argsort(np.asarray(distance)[reached], kind="stable")].tolist():
+        out[v] = out[parent[v]] + edges[v]  # a parent is nearer the root, so it is done first
+    return out
+
+
 def _obstacle_points(scenario: Scenario) -> np.ndarray:
     if not scenario.obstacles:
         return np.zeros((0, 2))
@@ -107,7 +133,7 @@ def bends(route: np.ndarray, margin_m: float) -> list[np.ndarray]:
     """The route's interior vertices grouped into bends: runs of consecutive vertices closer than
     the margin or BEND_FRACTION of the route's span (one rounded corner of an inflated obstacle,
     or the many short edges of a circle or ellipse), each as an (m, 2) array."""
-    near = max(margin_m, BEND_FRACTION * float(np.hypot(*np.ptp(route, axis=0))))
+    near = max(margin_m, BEND_FRACTION * min(float(np.hypot(*np.ptp(route, axis=0))), BEND_SPAN_CAP_M))
     inner = route[1:-1]
     if not len(inner):
         return []

@@ -94,3 +94,139 @@ def test_every_bundled_case_has_a_clear_optimum(name):
         path = shortest_path(s, case)
         assert path is not None and path_is_clear(s, path, s.margin_m), case.id
         assert path_length_m(path) > math.dist(case.start, case.goal)  # the straight line is blocked
+
+
+# ------------------------------------------------------------------ scale: the pruned graph against brute force
+
+def brute_force_length(scenario, case, margin_m: float) -> float:
+    """The shortest path over every pair of convex corners of the inflated obstacles (no tangency
+    pruning, no raster, no compiled test: shapely per edge, Dijkstra by heapq)."""
+    import heapq
+
+    from habc_mission.geometry import obstacle_field, segments_clear
+    from habc_mission.planning.exact import _convex_corners
+
+    corners = _convex_corners(obstacle_field(scenario, margin_m).inflated)[0]
+    nodes = np.vstack([case.start, case.goal, corners])
+    n = len(nodes)
+    i, j = np.triu_indices(n, k=1)
+    clear = segments_clear(scenario, nodes[i], nodes[j], margin_m)
+    neighbours = [[] for _ in range(n)]
+    for a, b in zip(i[clear].tolist(), j[clear].tolist()):
+        w = math.dist(nodes[a], nodes[b])
+        neighbours[a].append((b, w))
+        neighbours[b].append((a, w))
+    distance = [math.inf] * n
+    distance[0] = 0.0
+    heap = [(0.0, 0)]
+    while heap:
+        d, v = heapq.heappop(heap)
+        if d > distance[v]:
+            continue
+        for u, w in neighbours[v]:
+            if d + w < distance[u]:
+                distance[u] = d + w
+                heapq.heappush(heap, (d + w, u))
+    return distance[1]
+
+
+def small_random_map(seed: int, count: int = 6):
+    from habc_mission.bench.generated import cluttered_field
+
+    return cluttered_field(np.random.default_rng(seed), count=count, size_m=(8.0, 6.0))
+
+
+@pytest.mark.parametrize("seed", range(4))
+@pytest.mark.parametrize("margin", [0.0, 0.2])
+def test_the_pruned_graph_finds_the_brute_force_optimum(seed, margin):
+    scenario = small_random_map(seed)
+    for case in scenario.cases:
+        expected = brute_force_length(scenario, case, margin)
+        path = shortest_path(scenario, case, margin)
+        if math.isinf(expected):
+            assert path is None
+            continue
+        assert path is not None and path_is_clear(scenario, path, margin)
+        # the brute force may also go along the obstacle boundary where the pruned graph's pushed
+        # corners cannot: both agree to the push (a micrometre per corner)
+        assert path_length_m(path) == pytest.approx(expected, abs=1e-4), case.id
+
+
+@pytest.fixture
+def tiny_node_budget(monkeypatch):
+    from habc_mission.planning import exact
+
+    monkeypatch.setattr(exact, "NODE_BUDGET", 1)
+    exact._corner_graph.cache_clear()
+    yield exact
+    exact._corner_graph.cache_clear()
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_coarse_arcs_refined_keep_the_fine_optimum(seed, tiny_node_budget):
+    exact = tiny_node_budget
+    scenario = small_random_map(seed, count=10)
+    margin = 0.2
+    fine = {}
+    for case in scenario.cases:
+        exact.NODE_BUDGET = 10 ** 9
+        exact._corner_graph.cache_clear()
+        fine[case.id] = shortest_path(scenario, case, margin)
+    exact.NODE_BUDGET = 1
+    exact._corner_graph.cache_clear()
+    assert exact.graph_arcs(scenario, margin) == exact.COARSE_QUAD_SEGS[-1]
+    for case in scenario.cases:
+        path = shortest_path(scenario, case, margin)
+        assert path is not None and path_is_clear(scenario, path, margin)
+        optimum = path_length_m(fine[case.id])
+        # never shorter than the optimum; the bound of the module docstring per obstacle passed
+        reach = margin / math.cos(math.pi / 64)
+        bound = (reach / math.cos(math.pi / 4) - reach) * math.pi * len(scenario.obstacles)
+        assert optimum - 1e-6 <= path_length_m(path) <= optimum + bound
+        assert path_length_m(path) == pytest.approx(optimum, rel=1e-3), case.id
+
+
+def test_the_compiled_edge_test_agrees_with_shapely():
+    from habc_mission.geometry import segments_clear
+    from habc_mission.planning.exact import _edges_hit
+
+    scenario = small_random_map(7, count=12)
+    rng = np.random.default_rng(0)
+    a = rng.uniform((0, 0), (8, 6), (4000, 2))
+    b = a + rng.normal(scale=1.5, size=a.shape)
+    b = np.clip(b, (0, 0), (8, 6))
+    free = points_clear_both(scenario, a, b, 0.2)
+    a, b = a[free], b[free]
+    assert len(a) > 1000
+    assert np.array_equal(_edges_hit(scenario, 0.2, a, b), ~segments_clear(scenario, a, b, 0.2))
+
+
+def points_clear_both(scenario, a, b, margin):
+    from habc_mission.geometry import points_clear
+
+    return points_clear(scenario, a, margin) & points_clear(scenario, b, margin)
+
+
+@pytest.fixture(scope="module")
+def thousand_buildings():
+    from habc_mission.bench.generated import building_blocks
+
+    return building_blocks(np.random.default_rng(1), 1000)
+
+
+def test_exact_and_habc_at_a_thousand_obstacles_are_clear(thousand_buildings):
+    import shapely
+
+    from habc_mission.planning.plan import PlannerSettings, plan
+
+    scenario = thousand_buildings
+    case = scenario.case("diagonal")
+    path = shortest_path(scenario, case)
+    result = plan(scenario, case.id, PlannerSettings(cycles=100), seed=0)
+    assert result.feasible and result.restarts == 0
+    footprints = shapely.union_all([o.geometry for o in scenario.obstacles])
+    for waypoints in (path, np.asarray(result.waypoints)):
+        line = shapely.linestrings(waypoints)
+        # shapely against the original footprints: at least the margin away
+        assert shapely.distance(line, footprints) >= scenario.margin_m - 1e-9
+    assert path_length_m(path) <= result.length_m <= 1.02 * path_length_m(path)
