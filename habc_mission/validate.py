@@ -16,10 +16,11 @@ Why these limits:
   double precision resolves millimetres (near 1e308 ``buffer`` overflows and a path 1e-6 m from an
   obstacle passes as clear). Every coordinate and length in a scenario lies within it.
 - ``MAX_OBSTACLES``, ``MAX_POLYGON_VERTICES``: planning time grows faster than linearly with the
-  obstacles' vertices. Measured (1 km map, half 64-gon circles, half rectangles, margin 0.5 m, one
-  case corner to corner, 2 shared cores): the exact planner 8.6 s at 50 obstacles, 51 s at 100,
-  80 s at 200; HABC 17 s at 200. At the limit every planner answers within about 10 s; above it
-  the input is refused (exit 2) instead of a silent wait.
+  obstacles' vertices (the exact planner's bitangent scan is quadratic in their corners). 5,000
+  obstacles is the largest map of the scaling benchmark (README Results, "Scale":
+  ``python tools/bench_planner.py --scale 10,100,1000,5000``); above it the input is refused
+  (exit 2) instead of a wait of unmeasured length. Before the spatial indexes of planning/exact.py
+  the limit was 50 (the exact planner took 8.6 s at 50 obstacles, 51 s at 100).
 - ``MAX_ITEMS``, ``MAX_COMMAND``: MISSION_COUNT.count and MISSION_ITEM_INT.command are uint16.
 - Altitudes: from below the Dead Sea shore (-430 m) with room, to 10 km (no multicopter flies higher).
 """

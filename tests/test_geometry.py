@@ -74,3 +74,24 @@ def test_path_length():
     rng = np.random.default_rng(3)
     p = rng.normal(size=(20, 2))
     assert path_length_m(p) == pytest.approx(sum(np.linalg.norm(p[i + 1] - p[i]) for i in range(19)))
+
+
+def test_indexed_distances_and_conflicts_agree_with_a_scan_over_every_obstacle():
+    import shapely
+
+    from habc_mission.bench.generated import cluttered_field
+    from habc_mission.geometry import clearances_m, first_conflict, nearest_obstacle
+
+    scenario = cluttered_field(np.random.default_rng(2), count=120)
+    rng = np.random.default_rng(0)
+    points = rng.uniform(scenario.bounds_min, scenario.bounds_max, (500, 2))
+    scan = np.min([shapely.distance(o.geometry, shapely.points(points)) for o in scenario.obstacles], axis=0)
+    assert np.array_equal(clearances_m(scenario, points), scan)
+    for k in range(0, 500, 50):
+        path = points[k:k + 3]
+        distances = [shapely.distance(o.geometry, shapely.linestrings(path)) for o in scenario.obstacles]
+        assert nearest_obstacle(scenario, path) == (scenario.obstacles[int(np.argmin(distances))].name, min(distances))
+        conflict = first_conflict(scenario, path, 0.2)
+        touching = [o.name for o in scenario.obstacles if o.inflated(0.2).intersects(shapely.linestrings(path[:2]))]
+        if touching:
+            assert conflict == f"segment 0 touches obstacle {touching[0]!r} inflated by the margin 0.2 m"

@@ -347,7 +347,7 @@ def _assert_sound(scenario):
     (lambda d: d["origin"].update(alt=math.inf), "origin.alt: expected a finite number"),
     (lambda d: d["cases"][0].update(goal=[1.0, 1.0]), "start and goal are the same point"),
     (lambda d: d.update(obstacles=[{"name": f"o{i}", "circle": {"center": [1.0, 1.0], "radius": 0.1}}
-                                   for i in range(51)]), "obstacles: 51 entries, at most 50 are supported"),
+                                   for i in range(5001)]), "obstacles: 5001 entries, at most 5000 are supported"),
 ])
 def test_overflow_and_degenerate_scenarios_are_bad_input(edit, expected):
     document = copy.deepcopy(BASE)

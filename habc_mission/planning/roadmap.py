@@ -59,36 +59,33 @@ def distinct_routes(scenario: Scenario, case: Case, margin_m: float, count: int)
         signatures = _tree_signatures(nodes, parent_start, from_start, anchors) \
             - _tree_signatures(nodes, parent_goal, from_goal, anchors)
     else:
-        signatures = None  # (nodes x obstacles) integers would not fit: per candidate instead
+        # (nodes x obstacles) integers would not fit: the candidates' routes only, in one pass
+        candidates = [v for v in candidates if not math.isinf(through[v])]
+        paths = {v: route_to(parent_start, v) + route_to(parent_goal, v)[::-1][1:] for v in candidates}
+        signatures = dict(zip(candidates, _route_signatures([nodes[paths[v]] for v in candidates], anchors)))
     routes, seen = [], set()
     for via in candidates:
         if len(routes) >= count or math.isinf(through[via]):
             break
-        indices = None
-        if signatures is not None:
-            signature = signatures[via].tobytes()
-        else:
-            indices = route_to(parent_start, via) + route_to(parent_goal, via)[::-1][1:]
-            signature = _near_signature(nodes[indices], anchors).tobytes()
+        signature = signatures[via].tobytes()
         if signature in seen:
             continue
-        if indices is None:
-            indices = route_to(parent_start, via) + route_to(parent_goal, via)[::-1][1:]
+        indices = route_to(parent_start, via) + route_to(parent_goal, via)[::-1][1:]
         if len(set(indices)) == len(indices):  # not out and back along the same nodes
             seen.add(signature)
             routes.append(nodes[indices])
     return routes
 
 
-def _near_signature(route: np.ndarray, anchors: np.ndarray) -> np.ndarray:
-    """homology_signature over the anchors whose ray the route can cross (x within its span):
-    the others count 0, so this equals the full signature."""
-    lo, hi = route[:, 0].min(), route[:, 0].max()
-    signature = np.zeros(len(anchors), dtype=np.int64)
-    near = np.flatnonzero((anchors[:, 0] >= lo) & (anchors[:, 0] <= hi))
-    if len(near):
-        signature[near] = homology_signature(route, anchors[near])
-    return signature
+def _route_signatures(routes: list[np.ndarray], anchors: np.ndarray) -> np.ndarray:
+    """(routes, anchors): homology_signature of each route, over all their segments at once (in
+    blocks of segments x anchors of at most 2 million, to bound memory)."""
+    block = max(1, 2_000_000 // max(len(anchors), 1))
+    p = np.vstack([r[:-1] for r in routes])
+    q = np.vstack([r[1:] for r in routes])
+    crossings = np.vstack([_crossings(p[k:k + block], q[k:k + block], anchors) for k in range(0, len(p), block)])
+    starts = np.cumsum([0] + [len(r) - 1 for r in routes[:-1]])
+    return np.add.reduceat(crossings, starts, axis=0)
 
 
 def homology_signature(route: np.ndarray, anchors: np.ndarray) -> np.ndarray:

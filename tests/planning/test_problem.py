@@ -212,3 +212,27 @@ def test_compiled_spread_colony_is_the_numpy_one_to_the_bit(paper, waypoints, vi
     for seed in range(20):
         ours = problem.spread_colony(6, np.random.default_rng(seed), vias)
         assert np.array_equal(ours, _numpy_spread(problem, 6, np.random.default_rng(seed), vias))
+
+
+def test_the_obstacle_grid_finds_what_the_full_scan_finds():
+    """Above GRID_MIN_OBSTACLES obstacles the exact term looks obstacles up on a grid: over random
+    segments (short and map-long) it must equal the dense numpy term over every capsule."""
+    from dataclasses import replace
+
+    from habc_mission.bench.generated import cluttered_field
+    from habc_mission.planning import problem as module
+
+    scenario = cluttered_field(np.random.default_rng(5), count=200)
+    assert len(scenario.obstacles) > module.GRID_MIN_OBSTACLES
+    problem = PathProblem.from_scenario(scenario, scenario.cases[0], margin_m=0.2)
+    assert problem.obstacles.cap_grid[0] > 0
+    rng = np.random.default_rng(1)
+    a = rng.uniform(scenario.bounds_min, scenario.bounds_max, (3000, 2))
+    b = np.where(rng.random((3000, 1)) < 0.8, a + rng.normal(0, 2.0, a.shape),
+                 rng.uniform(scenario.bounds_min, scenario.bounds_max, (3000, 2)))
+    p, q = a[:, 0] + 1j * a[:, 1], b[:, 0] + 1j * b[:, 1]
+    with_grid = problem.segment_crossing(p, q)
+    problem.obstacles = replace(problem.obstacles, cap_grid=np.zeros(1))
+    dense = problem.segment_crossing(p, q)
+    assert (dense > 0).sum() > 500
+    assert with_grid == pytest.approx(dense, rel=1e-12, abs=0)

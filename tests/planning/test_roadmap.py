@@ -118,3 +118,18 @@ def test_keep_best_never_abandons_the_cheapest_source(scenarios):
         for _ in range(60):
             optimiser.step(state)
         assert (state.colony.cost.min() <= seeded_cost) == survives
+
+
+def test_per_route_signatures_choose_the_routes_the_tree_signatures_choose(monkeypatch):
+    """Large maps sum signatures over the candidate routes instead of both trees' every node;
+    both must pick the same routes."""
+    from habc_mission.bench.generated import cluttered_field
+
+    scenario = cluttered_field(np.random.default_rng(3), count=120)
+    for case in scenario.cases[:2]:
+        monkeypatch.setattr(roadmap, "MAX_TREE_SIGNATURES", 10 ** 12)
+        trees = roadmap.distinct_routes(scenario, case, scenario.margin_m, 20)
+        monkeypatch.setattr(roadmap, "MAX_TREE_SIGNATURES", 0)
+        routes = roadmap.distinct_routes(scenario, case, scenario.margin_m, 20)
+        assert len(trees) >= 5 and len(routes) == len(trees)
+        assert all(np.array_equal(a, b) for a, b in zip(trees, routes))
