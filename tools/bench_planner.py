@@ -180,7 +180,7 @@ import numpy as np
 from habc_mission.bench.generated import building_blocks
 from habc_mission.geometry import path_is_clear, path_length_m
 from habc_mission.planning import exact
-from habc_mission.planning.optimizer import warm_up
+from habc_mission.planning.registry import warm_up
 from habc_mission.planning.plan import PlannerSettings, plan
 count, algorithm, seeds = int(sys.argv[1]), sys.argv[2], int(sys.argv[3])
 scenario = building_blocks(np.random.default_rng(0), count)

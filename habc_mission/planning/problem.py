@@ -192,11 +192,14 @@ def _capsule_boxes(a: np.ndarray, e: np.ndarray, r: np.ndarray, owner: np.ndarra
     b = a + e
     box = np.column_stack([np.minimum(a.real, b.real) - r, np.maximum(a.real, b.real) + r,
                            np.minimum(a.imag, b.imag) - r, np.maximum(a.imag, b.imag) + r])
-    group = box.copy()
-    for k in np.unique(owner):
-        mine = owner == k
-        group[mine] = [box[mine, 0].min(), box[mine, 1].max(), box[mine, 2].min(), box[mine, 3].max()]
-    return np.hstack([box, group]).reshape(len(a), 8)
+    if not len(a):
+        return np.zeros((0, 8))
+    # The capsules of an obstacle are contiguous: one reduction per obstacle, not a mask per one.
+    first = np.flatnonzero(np.r_[True, np.diff(owner) != 0])
+    size = np.diff(np.r_[first, len(a)])
+    group = np.column_stack([np.minimum.reduceat(box[:, 0], first), np.maximum.reduceat(box[:, 1], first),
+                             np.minimum.reduceat(box[:, 2], first), np.maximum.reduceat(box[:, 3], first)])
+    return np.hstack([box, np.repeat(group, size, axis=0)]).reshape(len(a), 8)
 
 
 def _obstacle_grid(a, e, r, owner, count: int, lower, upper) -> np.ndarray:

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 
 from ..scenario import Case, Scenario
@@ -78,14 +79,34 @@ def distinct_routes(scenario: Scenario, case: Case, margin_m: float, count: int)
 
 
 def _route_signatures(routes: list[np.ndarray], anchors: np.ndarray) -> np.ndarray:
-    """(routes, anchors): homology_signature of each route, over all their segments at once (in
-    blocks of segments x anchors of at most 2 million, to bound memory)."""
-    block = max(1, 2_000_000 // max(len(anchors), 1))
+    """(routes, anchors): homology_signature of each route, each segment visiting only the anchors
+    whose rays it can cross (x within its span, by the anchors sorted by x), compiled."""
     p = np.vstack([r[:-1] for r in routes])
     q = np.vstack([r[1:] for r in routes])
-    crossings = np.vstack([_crossings(p[k:k + block], q[k:k + block], anchors) for k in range(0, len(p), block)])
-    starts = np.cumsum([0] + [len(r) - 1 for r in routes[:-1]])
-    return np.add.reduceat(crossings, starts, axis=0)
+    owner = np.repeat(np.arange(len(routes)), [len(r) - 1 for r in routes])
+    order = np.argsort(anchors[:, 0], kind="stable")
+    return _signature_kernel(p, q, owner, len(routes), anchors[order], order)
+
+
+@numba.njit(cache=True, nogil=True)
+def _signature_kernel(p, q, owner, routes, sorted_anchors, order):
+    """The counts of _crossings, summed per route, over the anchors in each segment's x span."""
+    out = np.zeros((routes, sorted_anchors.shape[0]), np.int64)
+    xs = sorted_anchors[:, 0]
+    for k in range(p.shape[0]):
+        px, py, qx, qy = p[k, 0], p[k, 1], q[k, 0], q[k, 1]
+        lo, hi = min(px, qx), max(px, qx)
+        dx = qx - px
+        for a in range(np.searchsorted(xs, lo, side="right"), np.searchsorted(xs, hi, side="right")):
+            ax, ay = xs[a], sorted_anchors[a, 1]
+            rightward = px < ax <= qx
+            leftward = qx < ax <= px
+            if not (rightward or leftward):
+                continue
+            t = (ax - px) / dx
+            if py + t * (qy - py) > ay:
+                out[owner[k], order[a]] += 1 if rightward else -1
+    return out
 
 
 def homology_signature(route: np.ndarray, anchors: np.ndarray) -> np.ndarray:
