@@ -374,3 +374,14 @@ def test_default_mode_starts_from_the_roadmap_and_sizes_the_waypoints(slalom, mo
 def test_paper_setting_is_validated():
     with pytest.raises(InputError, match="paper must be True or False"):
         PlannerSettings(paper="yes")
+
+
+@pytest.mark.parametrize("case_id, seed, length_m", [
+    # plan() at --paper settings on main before the scaling work (5785ee3), to the last bit: the
+    # spatial indexes, the compiled graph and the grid must leave the paper's experiment unchanged
+    ("case1", 0, 11.182303977035055), ("case4", 1, 12.553309015552177),
+    ("case8", 0, 10.570626442320776), ("case10", 1, 7.9932880587663355),
+])
+def test_paper_mode_plans_are_bit_identical_to_before_the_scaling_work(paper, case_id, seed, length_m):
+    result = plan(paper, case_id, PlannerSettings(paper=True, margin_m=0.0, shortcut=False), seed=seed)
+    assert result.length_m == length_m
