@@ -13,6 +13,8 @@ of buildings, and a loop over every obstacle per query would dominate).
 """
 from __future__ import annotations
 
+import weakref
+from collections import OrderedDict
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -36,9 +38,37 @@ class ObstacleField:
     tree: shapely.STRtree  # over ``inflated``, same order
 
 
-@lru_cache(maxsize=64)
+_MAP_KEYS: "weakref.WeakKeyDictionary[Scenario, tuple]" = weakref.WeakKeyDictionary()
+_MAPS: "OrderedDict[tuple, Scenario]" = OrderedDict()
+MAX_MAPS = 64
+
+
+def same_map(scenario: Scenario) -> Scenario:
+    """The first scenario seen with this one's map (bounds and obstacles), so that the caches of
+    prepared geometry, keyed by the scenario, are shared by scenarios that differ only in their
+    cases or flight settings (a caller that plans each case on a copy holding that case alone
+    would otherwise rebuild a city's visibility graph for every case)."""
+    key = _MAP_KEYS.get(scenario)
+    if key is None:
+        key = (scenario.bounds_min, scenario.bounds_max, hash(scenario.obstacles))
+        _MAP_KEYS[scenario] = key
+    found = _MAPS.get(key)
+    if found is not None and found.obstacles == scenario.obstacles:
+        _MAPS.move_to_end(key)
+        return found
+    _MAPS[key] = scenario
+    if len(_MAPS) > MAX_MAPS:
+        _MAPS.popitem(last=False)
+    return scenario
+
+
 def obstacle_field(scenario: Scenario, margin_m: float) -> ObstacleField:
-    """The scenario's obstacles inflated by ``margin_m`` (cached per scenario and margin)."""
+    """The scenario's obstacles inflated by ``margin_m`` (cached per map and margin)."""
+    return _obstacle_field(same_map(scenario), float(margin_m))
+
+
+@lru_cache(maxsize=64)
+def _obstacle_field(scenario: Scenario, margin_m: float) -> ObstacleField:
     inflated = tuple(o.inflated(margin_m) for o in scenario.obstacles)
     blocked = shapely.union_all(inflated) if inflated else shapely.GeometryCollection()
     for geometry in inflated + (blocked,):
@@ -47,9 +77,13 @@ def obstacle_field(scenario: Scenario, margin_m: float) -> ObstacleField:
                          inflated=inflated, blocked=blocked, tree=shapely.STRtree(inflated))
 
 
-@lru_cache(maxsize=64)
 def obstacle_tree(scenario: Scenario) -> shapely.STRtree:
-    """An STRtree over the scenario's obstacles (not inflated), in their order (cached)."""
+    """An STRtree over the scenario's obstacles (not inflated), in their order (cached per map)."""
+    return _obstacle_tree(same_map(scenario))
+
+
+@lru_cache(maxsize=64)
+def _obstacle_tree(scenario: Scenario) -> shapely.STRtree:
     return shapely.STRtree([o.geometry for o in scenario.obstacles])
 
 

@@ -51,7 +51,7 @@ import shapely
 from scipy.sparse import csgraph
 from shapely.geometry.polygon import orient
 
-from ..geometry import obstacle_field, points_clear, segments_clear
+from ..geometry import obstacle_field, points_clear, same_map, segments_clear
 from ..scenario import INFLATE_QUAD_SEGS, Case, Scenario, inflation_reach_m
 
 PUSH_M = 1e-6  # graph nodes lie this far outside the inflated obstacles
@@ -80,6 +80,7 @@ def shortest_path(scenario: Scenario, case: Case, margin_m: float | None = None)
     """The shortest clear path from ``case.start`` to ``case.goal`` as an (n, 2) array (start first,
     goal last), or None when no clear path exists (an endpoint blocked or the goal unreachable)."""
     margin = scenario.margin_m if margin_m is None else float(margin_m)
+    scenario = same_map(scenario)  # the caches below are per map
     start, goal = np.asarray(case.start, float), np.asarray(case.goal, float)
     if not points_clear(scenario, np.stack([start, goal]), margin).all():
         return None
@@ -118,12 +119,13 @@ def judged_route(scenario: Scenario, margin_m: float, nodes: np.ndarray, graph) 
 def graph_arcs(scenario: Scenario, margin_m: float) -> int:
     """Segments per quarter circle of the polygons the graph's corners come from (32: the
     validation polygons themselves, the exact optimum; fewer: see the module docstring)."""
-    return _corner_graph(scenario, float(margin_m)).quad_segs
+    return _corner_graph(same_map(scenario), float(margin_m)).quad_segs
 
 
 def case_graph(scenario: Scenario, case: Case, margin_m: float) -> tuple[np.ndarray, scipy.sparse.csr_matrix]:
     """The case's reduced visibility graph: (nodes (n, 2), symmetric sparse matrix of edge lengths),
     node 0 the start, node 1 the goal, the corners from 2 (the endpoints need no tangency)."""
+    scenario = same_map(scenario)
     g = _corner_graph(scenario, margin_m)
     return _with_ends(scenario, margin_m, g.corners, g.to_before, g.to_after, g.i, g.j, case)
 
@@ -154,7 +156,7 @@ def connected(scenario: Scenario, case: Case, margin_m: float | None = None) -> 
     exists, whatever the planner; True says only that the pieces do not separate them (two
     obstacles touching at one point may still leave a piece no clear path can cross)."""
     margin = scenario.margin_m if margin_m is None else float(margin_m)
-    pieces, tree = _free_pieces(scenario, margin)
+    pieces, tree = _free_pieces(same_map(scenario), margin)
     start, goal = shapely.points([case.start, case.goal])
     for k in tree.query(start, predicate="covered_by").tolist():
         if pieces[k].covers(goal):

@@ -69,6 +69,7 @@ import shapely
 
 from .. import validate
 from ..errors import InputError
+from ..geometry import same_map
 from ..scenario import Case, Obstacle, Scenario, inflation_reach_m
 
 DEFAULT_WAYPOINTS = 10
@@ -748,7 +749,7 @@ class PathProblem:
             raise InputError(f"margin_m must be a finite number >= 0, got {margin_m!r}")
         lower = (float(scenario.bounds_min[0]), float(scenario.bounds_min[1]))
         upper = (float(scenario.bounds_max[0]), float(scenario.bounds_max[1]))
-        arrays = _scenario_arrays(scenario, float(margin), ellipse_edges)
+        arrays = _scenario_arrays(same_map(scenario), float(margin), ellipse_edges)
         return cls(case.start, case.goal, lower, upper, waypoints, arrays, samples_per_segment, guides)
 
     # ---------------------------------------------------------------- decoding
