@@ -7,10 +7,14 @@ Two different distances are used on purpose:
 - *clearance*: the distance from a path or point to the nearest obstacle, NOT inflated. Circles and
   ellipses are polygons circumscribing the true curve, so clearance is never optimistic.
 
-The inflated obstacles of a (scenario, margin) pair are built and prepared once and cached.
+The inflated obstacles of a (scenario, margin) pair are built and prepared once and cached, with
+an STRtree over them; the distances go through an STRtree over the obstacles (maps have thousands
+of buildings, and a loop over every obstacle per query would dominate).
 """
 from __future__ import annotations
 
+import weakref
+from collections import OrderedDict
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -31,17 +35,56 @@ class ObstacleField:
     names: tuple[str, ...]
     inflated: tuple[BaseGeometry, ...]  # per obstacle, prepared
     blocked: BaseGeometry  # union of ``inflated``, prepared
+    tree: shapely.STRtree  # over ``inflated``, same order
+
+
+_MAP_KEYS: "weakref.WeakKeyDictionary[Scenario, tuple]" = weakref.WeakKeyDictionary()
+_MAPS: "OrderedDict[tuple, Scenario]" = OrderedDict()
+MAX_MAPS = 64
+
+
+def same_map(scenario: Scenario) -> Scenario:
+    """The first scenario seen with this one's map (bounds and obstacles), so that the caches of
+    prepared geometry, keyed by the scenario, are shared by scenarios that differ only in their
+    cases or flight settings (a caller that plans each case on a copy holding that case alone
+    would otherwise rebuild a city's visibility graph for every case)."""
+    key = _MAP_KEYS.get(scenario)
+    if key is None:
+        key = (scenario.bounds_min, scenario.bounds_max, hash(scenario.obstacles))
+        _MAP_KEYS[scenario] = key
+    found = _MAPS.get(key)
+    if found is not None and found.obstacles == scenario.obstacles:
+        _MAPS.move_to_end(key)
+        return found
+    _MAPS[key] = scenario
+    if len(_MAPS) > MAX_MAPS:
+        _MAPS.popitem(last=False)
+    return scenario
+
+
+def obstacle_field(scenario: Scenario, margin_m: float) -> ObstacleField:
+    """The scenario's obstacles inflated by ``margin_m`` (cached per map and margin)."""
+    return _obstacle_field(same_map(scenario), float(margin_m))
 
 
 @lru_cache(maxsize=64)
-def obstacle_field(scenario: Scenario, margin_m: float) -> ObstacleField:
-    """The scenario's obstacles inflated by ``margin_m`` (cached per scenario and margin)."""
+def _obstacle_field(scenario: Scenario, margin_m: float) -> ObstacleField:
     inflated = tuple(o.inflated(margin_m) for o in scenario.obstacles)
     blocked = shapely.union_all(inflated) if inflated else shapely.GeometryCollection()
     for geometry in inflated + (blocked,):
         shapely.prepare(geometry)
     return ObstacleField(margin_m=float(margin_m), names=tuple(o.name for o in scenario.obstacles),
-                         inflated=inflated, blocked=blocked)
+                         inflated=inflated, blocked=blocked, tree=shapely.STRtree(inflated))
+
+
+def obstacle_tree(scenario: Scenario) -> shapely.STRtree:
+    """An STRtree over the scenario's obstacles (not inflated), in their order (cached per map)."""
+    return _obstacle_tree(same_map(scenario))
+
+
+@lru_cache(maxsize=64)
+def _obstacle_tree(scenario: Scenario) -> shapely.STRtree:
+    return shapely.STRtree([o.geometry for o in scenario.obstacles])
 
 
 def as_points(points) -> np.ndarray:
@@ -99,10 +142,11 @@ def first_conflict(scenario: Scenario, waypoints, margin_m: float) -> str | None
     segments = [p[i:i + 2] for i in range(max(len(p) - 1, 1))]
     for i, segment in enumerate(segments):
         geometry = shapely.linestrings(segment) if len(segment) == 2 else shapely.points(segment[0])
-        for name, inflated in zip(field.names, field.inflated):
-            if inflated.intersects(geometry):
-                what = f"segment {i}" if len(segment) == 2 else "waypoint 0"
-                return f"{what} touches obstacle {name!r} inflated by the margin {margin_m:g} m"
+        touched = field.tree.query(geometry, predicate="intersects")
+        if len(touched):
+            what = f"segment {i}" if len(segment) == 2 else "waypoint 0"
+            name = field.names[int(touched.min())]  # the first in the file's order
+            return f"{what} touches obstacle {name!r} inflated by the margin {margin_m:g} m"
     return None
 
 
@@ -110,8 +154,9 @@ def clearances_m(scenario: Scenario, points) -> np.ndarray:
     """(n,) distance of each point to the nearest obstacle, not inflated (0 inside); inf if none."""
     p = shapely.points(as_points(points))
     best = np.full(len(p), np.inf)
-    for obstacle in scenario.obstacles:
-        best = np.minimum(best, shapely.distance(obstacle.geometry, p))
+    if scenario.obstacles:
+        (which, _), distance = obstacle_tree(scenario).query_nearest(p, return_distance=True, all_matches=False)
+        best[which] = distance
     return best
 
 
@@ -119,12 +164,11 @@ def nearest_obstacle(scenario: Scenario, path) -> tuple[str | None, float]:
     """(name, distance) of the obstacle nearest to a polyline (or a single point), not inflated."""
     p = as_points(path)
     geometry = shapely.points(p[0]) if len(p) == 1 else shapely.linestrings(p)
-    best_name, best = None, float("inf")
-    for obstacle in scenario.obstacles:
-        d = float(shapely.distance(obstacle.geometry, geometry))
-        if d < best:
-            best_name, best = obstacle.name, d
-    return best_name, best
+    if not scenario.obstacles:
+        return None, float("inf")
+    (_, which), distance = obstacle_tree(scenario).query_nearest([geometry], return_distance=True)
+    first = int(which.min())  # of equally near obstacles, the first in the file's order
+    return scenario.obstacles[first].name, float(distance.min())
 
 
 def min_clearance_m(scenario: Scenario, points_or_path) -> float:

@@ -454,7 +454,8 @@ def replan_problem(world: Scenario, start, goal, waypoints: int, margin: float, 
     arrays = prepare_obstacles(static, float(margin), lower, upper, cell_m=cell_m, ellipse_edges=FINE_ELLIPSE_EDGES)
     if zones:  # the map's arrays stay cached (lru_cache): only the zones are prepared anew
         arrays = combine_obstacles(arrays, prepare_obstacles(zones, float(margin), lower, upper, cell_m=cell_m,
-                                                             ellipse_edges=FINE_ELLIPSE_EDGES))
+                                                             ellipse_edges=FINE_ELLIPSE_EDGES),
+                                   lower, upper)
     return PathProblem(start, goal, lower, upper, waypoints, arrays, guides=guides)
 
 

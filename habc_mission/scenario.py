@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 import tomllib
+from collections.abc import Container
 from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
@@ -125,6 +126,21 @@ class Scenario:
         if len(self.obstacles) > validate.MAX_OBSTACLES:
             raise ScenarioError(f"{self.source or self.name}: obstacles: {len(self.obstacles)} entries, "
                                 f"at most {validate.MAX_OBSTACLES} are supported")
+
+    def __hash__(self) -> int:
+        # Cached: the planners' caches are keyed by the scenario and look it up on every call, and
+        # hashing thousands of obstacle geometries each time would cost more than the lookup saves.
+        cached = self.__dict__.get("_hash")
+        if cached is None:
+            cached = hash((self.name, self.description, self.origin, self.bounds_min, self.bounds_max,
+                           self.flight, self.obstacles, self.cases, self.source))
+            object.__setattr__(self, "_hash", cached)
+        return cached
+
+    def __getstate__(self) -> dict:
+        state = dict(self.__dict__)
+        state.pop("_hash", None)  # string hashes differ between processes
+        return state
 
     @property
     def bounds(self) -> Polygon:
@@ -312,8 +328,11 @@ def _read_flight(r: _Reader, value) -> Flight:
 
 def _read_obstacles(r: _Reader, value) -> tuple[Obstacle, ...]:
     obstacles: list[Obstacle] = []
+    names: set[str] = set()  # a set, not a scan: maps have thousands of obstacles
     for i, item in enumerate(r.array(value, "obstacles", validate.MAX_OBSTACLES)):
-        obstacles.append(_read_obstacle(r, item, f"obstacles[{i}]", tuple(o.name for o in obstacles)))
+        obstacle = _read_obstacle(r, item, f"obstacles[{i}]", names)
+        names.add(obstacle.name)
+        obstacles.append(obstacle)
     return tuple(obstacles)
 
 
@@ -324,7 +343,7 @@ def obstacle_from_dict(table, *, source: str, where: str, taken_names: tuple[str
     return _read_obstacle(_Reader(source), table, where, taken_names)
 
 
-def _read_obstacle(r: _Reader, item, where: str, taken_names: tuple[str, ...]) -> Obstacle:
+def _read_obstacle(r: _Reader, item, where: str, taken_names: Container[str]) -> Obstacle:
     t = r.table(item, where, ("name",), ("k",) + _SHAPES)
     name = r.string(t["name"], f"{where}.name")
     where = f"{where} ({name!r})"
@@ -405,7 +424,11 @@ def check_case(scenario: Scenario, case: Case, margin_m: float, *, where: str,
         if not bounds.covers(point):
             raise ScenarioError(f"{where}.{key}: {list(p)} is outside the bounds "
                                 f"{list(scenario.bounds_min)}..{list(scenario.bounds_max)}")
-        for obstacle in scenario.obstacles:
+        # One vectorised distance to every obstacle; only those within the inflation's reach
+        # are looked at (and inflated), in file order.
+        distances = shapely.distance([o.geometry for o in scenario.obstacles], point)
+        near = np.flatnonzero(distances <= inflation_reach_m(margin_m)).tolist()
+        for obstacle in (scenario.obstacles[k] for k in near):
             if obstacle.geometry.intersects(point):
                 raise ScenarioError(f"{where}.{key}: {list(p)} is inside obstacle {obstacle.name!r}")
             if margin_m > 0 and obstacle.inflated(margin_m).intersects(point):

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 
 from ..scenario import Case, Scenario
@@ -35,26 +36,36 @@ from .exact import case_graph, dijkstra, route_to
 
 OFFSET_M = 0.005  # seeded bends lie this far outside the inflated obstacles (5 x the cost's epsilon)
 BEND_FRACTION = 0.02  # route vertices closer than this share of the route's span form one bend
+BEND_SPAN_CAP_M = 100.0  # ... of at most this span: across a city, 2 % of the span (tens of metres)
+# would merge the corners of different buildings into one bend and cut between them
 MIN_EXTRA_WAYPOINTS = 2  # waypoints beyond the optimum's bend points, for the legs
 MAX_CANDIDATES = 400  # via nodes examined per case for distinct routes
+MAX_TREE_SIGNATURES = 4_000_000  # nodes x obstacles up to which both trees' signatures are summed at once
 
 
 def distinct_routes(scenario: Scenario, case: Case, margin_m: float, count: int) -> list[np.ndarray]:
     """Up to ``count`` routes (n, 2), start first, each in its own homology class, shortest first;
     [] when the goal cannot be reached."""
-    nodes, neighbours = case_graph(scenario, case, margin_m)
-    from_start, parent_start = dijkstra(neighbours, 0)
+    nodes, graph = case_graph(scenario, case, margin_m)
+    from_start, parent_start = dijkstra(graph, 0)
     if math.isinf(from_start[1]):
         return []
-    from_goal, parent_goal = dijkstra(neighbours, 1)
+    from_goal, parent_goal = dijkstra(graph, 1)
     anchors = _obstacle_points(scenario)
-    # The signature of the route through v is that of the start tree's path to v less that of the
-    # goal tree's path to v (walked backwards), so each tree's signatures are summed once.
-    signatures = _tree_signatures(nodes, parent_start, from_start, anchors) \
-        - _tree_signatures(nodes, parent_goal, from_goal, anchors)
-    through = np.asarray(from_start) + np.asarray(from_goal)
+    through = from_start + from_goal
+    candidates = np.argsort(through, kind="stable")[:MAX_CANDIDATES].tolist()
+    if len(nodes) * len(anchors) <= MAX_TREE_SIGNATURES:
+        # The signature of the route through v is that of the start tree's path to v less that of
+        # the goal tree's path to v (walked backwards), so each tree's signatures are summed once.
+        signatures = _tree_signatures(nodes, parent_start, from_start, anchors) \
+            - _tree_signatures(nodes, parent_goal, from_goal, anchors)
+    else:
+        # (nodes x obstacles) integers would not fit: the candidates' routes only, in one pass
+        candidates = [v for v in candidates if not math.isinf(through[v])]
+        paths = {v: route_to(parent_start, v) + route_to(parent_goal, v)[::-1][1:] for v in candidates}
+        signatures = dict(zip(candidates, _route_signatures([nodes[paths[v]] for v in candidates], anchors)))
     routes, seen = [], set()
-    for via in np.argsort(through, kind="stable")[:MAX_CANDIDATES].tolist():
+    for via in candidates:
         if len(routes) >= count or math.isinf(through[via]):
             break
         signature = signatures[via].tobytes()
@@ -65,6 +76,37 @@ def distinct_routes(scenario: Scenario, case: Case, margin_m: float, count: int)
             seen.add(signature)
             routes.append(nodes[indices])
     return routes
+
+
+def _route_signatures(routes: list[np.ndarray], anchors: np.ndarray) -> np.ndarray:
+    """(routes, anchors): homology_signature of each route, each segment visiting only the anchors
+    whose rays it can cross (x within its span, by the anchors sorted by x), compiled."""
+    p = np.vstack([r[:-1] for r in routes])
+    q = np.vstack([r[1:] for r in routes])
+    owner = np.repeat(np.arange(len(routes)), [len(r) - 1 for r in routes])
+    order = np.argsort(anchors[:, 0], kind="stable")
+    return _signature_kernel(p, q, owner, len(routes), anchors[order], order)
+
+
+@numba.njit(cache=True, nogil=True)
+def _signature_kernel(p, q, owner, routes, sorted_anchors, order):
+    """The counts of _crossings, summed per route, over the anchors in each segment's x span."""
+    out = np.zeros((routes, sorted_anchors.shape[0]), np.int64)
+    xs = sorted_anchors[:, 0]
+    for k in range(p.shape[0]):
+        px, py, qx, qy = p[k, 0], p[k, 1], q[k, 0], q[k, 1]
+        lo, hi = min(px, qx), max(px, qx)
+        dx = qx - px
+        for a in range(np.searchsorted(xs, lo, side="right"), np.searchsorted(xs, hi, side="right")):
+            ax, ay = xs[a], sorted_anchors[a, 1]
+            rightward = px < ax <= qx
+            leftward = qx < ax <= px
+            if not (rightward or leftward):
+                continue
+            t = (ax - px) / dx
+            if py + t * (qy - py) > ay:
+                out[owner[k], order[a]] += 1 if rightward else -1
+    return out
 
 
 def homology_signature(route: np.ndarray, anchors: np.ndarray) -> np.ndarray:
@@ -87,7 +129,7 @@ def _crossings(p: np.ndarray, q: np.ndarray, anchors: np.ndarray) -> np.ndarray:
     return (rightward & above).astype(np.int64) - (leftward & above).astype(np.int64)
 
 
-def _tree_signatures(nodes: np.ndarray, parent: list, distance: list, anchors: np.ndarray) -> np.ndarray:
+def _tree_signatures(nodes: np.ndarray, parent, distance, anchors: np.ndarray) -> np.ndarray:
     """(nodes, anchors): the signature of each node's path from the tree's root."""
     parent = np.asarray(parent)
     reached = np.flatnonzero(parent >= 0)
@@ -109,7 +151,7 @@ def bends(route: np.ndarray, margin_m: float) -> list[np.ndarray]:
     """The route's interior vertices grouped into bends: runs of consecutive vertices closer than
     the margin or BEND_FRACTION of the route's span (one rounded corner of an inflated obstacle,
     or the many short edges of a circle or ellipse), each as an (m, 2) array."""
-    near = max(margin_m, BEND_FRACTION * float(np.hypot(*np.ptp(route, axis=0))))
+    near = max(margin_m, BEND_FRACTION * min(float(np.hypot(*np.ptp(route, axis=0))), BEND_SPAN_CAP_M))
     inner = route[1:-1]
     if not len(inner):
         return []
