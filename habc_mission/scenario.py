@@ -28,7 +28,7 @@ from shapely.geometry.polygon import orient
 from shapely.validation import explain_validity
 
 from . import validate
-from .errors import ScenarioError
+from .errors import InputError, ScenarioError
 
 CURVE_VERTICES = 64  # vertices of the polygon that circumscribes a circle or an ellipse
 INFLATE_QUAD_SEGS = 32  # segments per quarter circle of an inflated obstacle's rounded corners
@@ -169,7 +169,7 @@ def ellipse_to_polygon(center: Point2, semi_axes_m: tuple[float, float], angle_d
 # --------------------------------------------------------------------------- loading
 
 _TOP_REQUIRED = ("name", "origin", "bounds", "cases")
-_TOP_OPTIONAL = ("description", "flight", "obstacles")
+_TOP_OPTIONAL = ("description", "flight", "obstacles", "zones")
 _SHAPES = ("polygon", "circle", "ellipse")
 
 
@@ -284,6 +284,8 @@ def scenario_from_dict(document: dict, *, source: str = "<scenario>") -> Scenari
 
     flight = _read_flight(r, doc.get("flight", {}))
     obstacles = _read_obstacles(r, doc.get("obstacles", []))
+    if "zones" in doc:
+        obstacles += _read_zones(r, doc["zones"], origin, bounds_min, bounds_max, flight, obstacles)
     scenario = Scenario(name=name, description=description, origin=origin, bounds_min=bounds_min,
                         bounds_max=bounds_max, flight=flight, obstacles=obstacles, cases=(),
                         source=source)
@@ -343,6 +345,36 @@ def _read_obstacles(r: _Reader, value) -> tuple[Obstacle, ...]:
                                       geometry=ellipse_to_polygon(center, semi_axes, angle), k=k,
                                       center=center, semi_axes_m=semi_axes, angle_deg=angle))
     return tuple(obstacles)
+
+
+def _read_zones(r: _Reader, value, origin: Origin, bounds_min: Point2, bounds_max: Point2, flight: Flight,
+                obstacles: tuple[Obstacle, ...]) -> tuple[Obstacle, ...]:
+    """``[[zones]]``: files of geodetic zones (``file``, relative to the scenario file; ``bbox``
+    [min_lon, min_lat, max_lon, max_lat] for an .osm.pbf), converted at the origin; the zones that
+    block at flight.altitude are added to the obstacles (habc_mission.airspace)."""
+    # Imported here, not at the top: habc_mission.airspace builds its Obstacles from this module.
+    from .airspace.local import zone_source_obstacles
+
+    sources = []
+    for i, item in enumerate(r.array(value, "zones", validate.MAX_OBSTACLES)):
+        t = r.table(item, f"zones[{i}]", ("file",), ("bbox",))
+        path = Path(r.string(t["file"], f"zones[{i}].file"))
+        if not path.is_absolute() and r.source not in ("", "<scenario>"):
+            path = Path(r.source).parent / path
+        bbox = t.get("bbox")
+        if bbox is not None:
+            bbox = [r.number(v, f"zones[{i}].bbox[{j}]", low=-180.0, high=180.0)
+                    for j, v in enumerate(r.array(bbox, f"zones[{i}].bbox", 4))]
+        sources.append((path, bbox))
+    try:
+        added = zone_source_obstacles(sources, origin, bounds_min, bounds_max, altitude_m=flight.altitude_m,
+                                      margin_m=flight.margin_m, source=r.source)
+    except InputError as error:
+        raise r.fail("zones", str(error)) from None
+    clash = next((o.name for o in added if any(o.name == p.name for p in obstacles)), None)
+    if clash is not None:
+        raise r.fail("zones", f"zone {clash!r} has the name of an obstacle")
+    return added
 
 
 def _read_polygon(r: _Reader, value, where: str, name: str, k: float) -> Obstacle:

@@ -191,6 +191,33 @@ def finite_float(low: float, high: float, *, low_open: bool = False):
     return parse
 
 
+def lat_lon(text: str) -> tuple[float, float]:
+    """An argparse ``type``: "LAT,LON" in degrees (latitude first, as ground stations show it)."""
+    parts = str(text).split(",")
+    try:
+        lat, lon = (float(p) for p in parts)
+    except ValueError:  # not two numbers
+        raise argparse.ArgumentTypeError(f"expected LAT,LON in degrees, got {text!r}") from None
+    if not (_within(lat, -90.0, 90.0, False) and _within(lon, -180.0, 180.0, False)):
+        raise argparse.ArgumentTypeError(f"latitude must be in -90..90 and longitude in -180..180, got {text!r}")
+    return lat, lon
+
+
+def lon_lat_box(text: str) -> tuple[float, float, float, float]:
+    """An argparse ``type``: "MIN_LON,MIN_LAT,MAX_LON,MAX_LAT" in degrees (GeoJSON's bbox order)."""
+    try:
+        values = tuple(float(p) for p in str(text).split(","))
+    except ValueError:
+        values = ()
+    if len(values) != 4 or not all(math.isfinite(v) for v in values):
+        raise argparse.ArgumentTypeError(f"expected MIN_LON,MIN_LAT,MAX_LON,MAX_LAT in degrees, got {text!r}")
+    west, south, east, north = values
+    if not (-180 <= west < east <= 180 and -90 <= south < north <= 90):
+        raise argparse.ArgumentTypeError(f"expected min below max, longitudes in -180..180 and latitudes "
+                                         f"in -90..90, got {text!r}")
+    return values
+
+
 class OneValueParser(argparse.ArgumentParser):
     """argparse that refuses "--margin=--": argparse drops the "--" and hands the option [] without
     calling its type, so the value would bypass every checker."""

@@ -3,15 +3,21 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
+import sys
 from pathlib import Path
 
 from .. import validate
 from ..errors import InputError
 from ..geometry import nearest_obstacle
 from ..planning.plan import ALGORITHMS, DEFAULT_RESTARTS, Plan, PlannerSettings, plan, require_feasible
+from ..airspace.local import LocalZones, add_zone_obstacles, zones_to_local
+from ..airspace.route import DEFAULT_ALTITUDE_M, DEFAULT_MARGIN_M, Route, plan_route
+from ..airspace.sources import ZoneSet, read_zone_files
 from ..scenario import Scenario, resolve
 
 AUTOPILOTS = ("ardupilot", "px4")
+NEGATIVE_LAT_LON = re.compile(r"^-\d+$|^-\d*\.\d+$|^-\d*\.?\d*,-?\d*\.?\d*$")
 SUMMARY_HEAD, SUMMARY_TAIL = 12, 6  # waypoints listed by the summary when there are many
 
 
@@ -37,9 +43,10 @@ def add_plan_arguments(parser: argparse.ArgumentParser) -> None:
     """The options that choose a case and configure the planner (shared with commands that plan
     before they upload or fly)."""
     defaults = PlannerSettings()
-    parser.add_argument("--scenario", required=True, metavar="SCENARIO",
+    parser.add_argument("--scenario", metavar="SCENARIO",
                         help="a paper case (case1..case11), a bundled scenario name "
-                             "(see `habc-mission scenarios`) or a path to a .toml file")
+                             "(see `habc-mission scenarios`) or a path to a .toml file "
+                             "(required unless --zones)")
     parser.add_argument("--case", metavar="ID", help="case id within the scenario")
     parser.add_argument("--algorithm", default=defaults.algorithm, choices=ALGORITHMS,
                         help=f"planner (default {defaults.algorithm})")
@@ -60,6 +67,27 @@ def add_plan_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--restarts", type=int, default=defaults.restarts, metavar="N",
                         help="rerun the optimiser from a derived seed at most N times while its path "
                              f"is not clear (default {defaults.restarts}; 0 = a single run, as in the paper)")
+    add_zone_arguments(parser)
+
+
+def add_zone_arguments(parser: argparse.ArgumentParser) -> None:
+    """--zones FILE (repeatable) and the geodetic case: --from, --via, --to, --altitude, --bbox."""
+    # "--from -35.36,149.16": argparse takes a value starting with "-" for an option unless it looks
+    # like a negative number; a southern latitude must pass as one (argparse's own matcher, widened).
+    parser._negative_number_matcher = NEGATIVE_LAT_LON
+    group = parser.add_argument_group("real airspace (instead of --scenario, or added to its obstacles)")
+    group.add_argument("--zones", action="append", metavar="FILE",
+                       help="no-fly zones: .geojson, .kml/.kmz, a .plan's geofence or an .osm.pbf's buildings "
+                            "(repeatable)")
+    group.add_argument("--from", dest="from_deg", type=validate.lat_lon, metavar="LAT,LON", help="start (degrees)")
+    group.add_argument("--to", dest="to_deg", type=validate.lat_lon, metavar="LAT,LON", help="goal (degrees)")
+    group.add_argument("--via", dest="via_deg", type=validate.lat_lon, action="append", metavar="LAT,LON",
+                       help="a point to pass on the way, in order (repeatable)")
+    group.add_argument("--altitude", type=validate.finite_float(0.0, validate.MAX_ALTITUDE_M, low_open=True),
+                       metavar="M", help=f"flight altitude above home (default {DEFAULT_ALTITUDE_M:g} m with "
+                                         "--zones): zones whose band does not hold it do not block")
+    group.add_argument("--bbox", type=validate.lon_lat_box, metavar="W,S,E,N",
+                       help="only the buildings of an .osm.pbf within MIN_LON,MIN_LAT,MAX_LON,MAX_LAT")
 
 
 def settings_from_args(args) -> PlannerSettings:
@@ -70,13 +98,66 @@ def settings_from_args(args) -> PlannerSettings:
                            margin_m=args.margin, restarts=getattr(args, "restarts", DEFAULT_RESTARTS))
 
 
-def run_plan(args) -> tuple[Scenario, Plan]:
-    """Resolve the scenario and case, plan; the Plan may be infeasible (see require_feasible)."""
+def run_plan(args, *, say=print) -> tuple[Scenario, Plan]:
+    """Resolve the scenario and case (or the zones and geodetic points), plan; the Plan may be
+    infeasible (see require_feasible). ``say`` gets the zones' summary lines."""
     settings = settings_from_args(args)
     if args.seed is not None and args.seed < 0:
         raise InputError(f"seed (--seed) must be an integer >= 0, got {args.seed}")
+    geodetic = [name for name, value in (("--from", args.from_deg), ("--to", args.to_deg),
+                                         ("--via", args.via_deg)) if value]
+    if args.scenario is None and not args.zones:
+        raise InputError("give --scenario, or --zones FILE with --from LAT,LON --to LAT,LON")
+    if args.scenario is None or geodetic:
+        if args.scenario is not None:
+            raise InputError(f"{geodetic[0]} plans on the zones alone: drop --scenario, or use --case with it")
+        route = plan_on_zones(args, settings, say=say)
+        return route.scenario, route.plan
     scenario, case = resolve(args.scenario, args.case)
+    if args.zones:
+        scenario = with_zones(scenario, args, say=say)
     return scenario, plan(scenario, case.id, settings, seed=args.seed)
+
+
+def plan_on_zones(args, settings: PlannerSettings, *, say=print) -> Route:
+    """--zones FILE --from --to [--via]: the map from the zones, one route through the points."""
+    if args.from_deg is None or args.to_deg is None:
+        raise InputError("--zones without --scenario needs --from LAT,LON and --to LAT,LON")
+    if args.case is not None:
+        raise InputError("--case picks a case of --scenario; with --zones the case is --from/--to")
+    found = read_zone_files(args.zones, args.bbox)
+    points = [args.from_deg, *(args.via_deg or []), args.to_deg]
+    names = ["--from", *[f"--via {n + 1}" for n in range(len(args.via_deg or []))], "--to"]
+    local = zones_to_local(found.zones, points_deg=points, point_names=names, source=", ".join(args.zones))
+    altitude = DEFAULT_ALTITUDE_M if args.altitude is None else args.altitude
+    margin = DEFAULT_MARGIN_M if args.margin is None else args.margin
+    for line in zone_lines(local, found, altitude, margin):
+        say(line)
+    return plan_route(local, points, names, altitude_m=altitude, margin_m=margin, settings=settings, seed=args.seed)
+
+
+def with_zones(scenario: Scenario, args, *, say=print) -> Scenario:
+    """--scenario with --zones: the zones converted at the scenario's origin, added to its obstacles."""
+    found = read_zone_files(args.zones, args.bbox)
+    margin = scenario.margin_m if args.margin is None else args.margin
+    altitude = scenario.flight.altitude_m if args.altitude is None else args.altitude
+    local = zones_to_local(found.zones, origin=scenario.origin, source=", ".join(args.zones))
+    for line in zone_lines(local, found, altitude, margin):
+        say(line)
+    return add_zone_obstacles(scenario, local, altitude_m=altitude, margin_m=margin)
+
+
+def zone_lines(local: LocalZones, found: ZoneSet, altitude_m: float, margin_m: float) -> list[str]:
+    """What the zones became: counts, the origin, the conversion error, the readers' notes."""
+    blocking = len(local.blocking(altitude_m, altitude_m, margin_m))
+    o = local.origin
+    lines = [f"zones: {len(local.zones)} from {local.source}, {blocking} block at {altitude_m:g} m"
+             + (f", {len(local.inclusions)} inclusion" if local.inclusions else ""),
+             f"  local frame    origin {o.lat_deg:.7f}, {o.lon_deg:.7f}; map "
+             f"{local.bounds_max[0] - local.bounds_min[0]:.0f} x {local.bounds_max[1] - local.bounds_min[1]:.0f} m; "
+             f"largest conversion error {local.conversion_error_m:.2g} m"]
+    lines += [f"  note: {note}" for note in found.notes]
+    return lines
 
 
 def run(args) -> int:
@@ -85,7 +166,8 @@ def run(args) -> int:
         upload_link_options(args)  # a bad connection string or key file: before planning
     if args.out:
         validate.writable_dir(args.out, "--out")
-    scenario, result = run_plan(args)
+    say = (lambda text: print(text, file=sys.stderr)) if args.json else print
+    scenario, result = run_plan(args, say=say)
     require_feasible(result)  # exit 3 with the reason; an infeasible path is never printed
     data = result.to_json()
     if args.out:

@@ -1,6 +1,7 @@
 """Polygons from KML and KMZ files (Google Earth, QGroundControl's and Mission Planner's exports).
 
     read_kml(path) -> Mission    every Polygon placemark's outer boundary as an inclusion fence
+    kml_polygons(path) -> [(label, polygon)]   every polygon as fastkml reads it, holes included
 
 QGroundControl imports a KML polygon as a fence or survey polygon: the outer boundary of the
 Polygon, its closing vertex (KML repeats the first) dropped, altitudes ignored; it takes the first
@@ -72,8 +73,10 @@ def _vertices(path: Path, name: str, polygon) -> list[tuple[float, float]]:
     return coords
 
 
-def read_kml(path: str | Path) -> Mission:
-    """Every polygon of a KML / KMZ file as an inclusion fence polygon."""
+def kml_polygons(path: str | Path) -> list[tuple[str, object]]:
+    """(label, polygon) of every polygon of a KML / KMZ file, holes kept (habc_mission.airspace
+    reads zones from them): the label is the placemark's name in quotes or ``#n``; the polygon is
+    fastkml's (lon, lat[, alt]), which shapely.geometry.shape takes."""
     path = Path(path)
     kml = _fastkml()
     try:
@@ -81,11 +84,18 @@ def read_kml(path: str | Path) -> Mission:
     except (SyntaxError, AssertionError, ValueError, TypeError) as error:  # XML syntax (lxml and ElementTree), fastkml
         first = str(error).splitlines()[0] if str(error) else type(error).__name__
         raise InputError(f"{path}: not a readable KML document: {first}") from None
-    items = []
+    found = []
     for n, placemark in enumerate(_placemarks(document)):
         name = repr(placemark.name) if placemark.name else f"#{n + 1}"
-        for polygon in _polygons(placemark.geometry):
-            items += polygon_items(_vertices(path, name, polygon), inclusion=True)
-    if not items:
+        found += [(name, polygon) for polygon in _polygons(placemark.geometry)]
+    if not found:
         raise InputError(f"{path}: no Polygon placemark")
+    return found
+
+
+def read_kml(path: str | Path) -> Mission:
+    """Every polygon of a KML / KMZ file as an inclusion fence polygon."""
+    items = []
+    for name, polygon in kml_polygons(path):
+        items += polygon_items(_vertices(Path(path), name, polygon), inclusion=True)
     return Mission(items=[], fence_items=numbered(items))

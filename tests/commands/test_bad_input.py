@@ -169,7 +169,8 @@ def _float_options() -> list[tuple[str, str]]:
 
 
 FLOAT_OPTIONS = _float_options()
-REQUIRED = {"plan": ["--scenario", "case1"], "fly": ["--scenario", "case1"], "upload": ["m.plan", "--connect", CONN]}
+REQUIRED = {"plan": ["--scenario", "case1"], "fly": ["--scenario", "case1"], "upload": ["m.plan", "--connect", CONN],
+            "reroute": ["m.plan", "--zones", "z.geojson"]}
 
 
 def test_every_float_option_is_found():
