@@ -10,7 +10,7 @@ from .errors import HabcError
 from .validate import OneValueParser
 
 # Order is the order in --help.
-COMMANDS = ["scenarios", "plan", "upload", "show", "fly", "campaign", "bench"]
+COMMANDS = ["scenarios", "plan", "reroute", "upload", "show", "fly", "campaign", "bench"]
 
 
 class _Parser(OneValueParser):

@@ -503,7 +503,8 @@ def _json_number(value: float):
     return None if math.isnan(value) else value
 
 
-def _simple_item_json(item: MissionItem, jump_id: int, home_offset: int) -> dict:
+def simple_item_json(item: MissionItem, jump_id: int, home_offset: int) -> dict:
+    """One MISSION item as a SimpleItem of ``mission.items`` (DO_JUMP's target from seq to doJumpId)."""
     frame = frame_to_float(item.frame)
     lat, lon = xy_to_file(item)
     p1 = item.param1 + home_offset if item.command == mavlink2.MAV_CMD_DO_JUMP else item.param1
@@ -516,7 +517,8 @@ def _simple_item_json(item: MissionItem, jump_id: int, home_offset: int) -> dict
     return data
 
 
-def _fence_json(items) -> dict:
+def fence_json(items) -> dict:
+    """FENCE items as a version 2 ``geoFence`` section."""
     polygons, circles, back = [], [], None
     for zone in fence_zones(items):
         if zone.kind == "polygon":
@@ -543,14 +545,14 @@ def mission_to_plan_json(mission: Mission) -> dict:
         items = items[1:]  # the home goes to plannedHomePosition
     return {
         "fileType": "Plan",
-        "geoFence": _fence_json(mission.fence_items),
+        "geoFence": fence_json(mission.fence_items),
         "groundStation": GROUND_STATION,
         "mission": {
             "cruiseSpeed": float(mission.cruise_speed_m_s),
             "firmwareType": FIRMWARE_TYPES[mission.autopilot],
             "globalPlanAltitudeMode": 1,
             "hoverSpeed": float(mission.cruise_speed_m_s),
-            "items": [_simple_item_json(it, n, home_offset) for n, it in enumerate(items, start=1)],
+            "items": [simple_item_json(it, n, home_offset) for n, it in enumerate(items, start=1)],
             "plannedHomePosition": [float(mission.home[0]), float(mission.home[1]), float(mission.home[2])],
             "vehicleType": VEHICLE_TYPE,
             "version": 2,
