@@ -36,6 +36,7 @@ class OsmBuildings:
 def _pyrosm():
     try:
         import pyrosm
+        import pyrosm.exceptions
     except ImportError:
         raise InputError("OpenStreetMap extracts need pyrosm: pip install 'habc-mission[osm]'") from None
     return pyrosm
@@ -61,8 +62,10 @@ def read_osm_buildings(path: str | Path, bbox_deg=None) -> OsmBuildings:
     pyrosm = _pyrosm()
     box = None if bbox_deg is None else list(check_bbox(bbox_deg, f"{source}: bbox"))
     try:
-        frame = pyrosm.OSM(source, bounding_box=box).get_buildings()
-    except (OSError, ValueError, RuntimeError) as error:  # not a PBF, a truncated block
+        # With a box, a multipolygon building half outside it would come back cut along the box
+        # (pyrosm warns): complete_relations keeps its whole outline, so no building is made smaller.
+        frame = pyrosm.OSM(source, bounding_box=box, complete_relations=box is not None).get_buildings()
+    except (OSError, ValueError, RuntimeError, pyrosm.exceptions.PBFException) as error:  # not a PBF, truncated
         raise InputError(f"{source}: not a readable OpenStreetMap extract: {str(error).splitlines()[0]}") from None
     if frame is None or len(frame) == 0:
         raise InputError(f"{source}: no buildings" + (" in the bbox" if box else ""))

@@ -103,6 +103,7 @@ class Reroute:
     seq_map: dict  # old seq -> new seq
     moves: dict  # old seq -> (lat_deg, lon_deg) moved to
     margin_m: float = 0.0
+    speed_m_s: float = 5.0  # the mission's cruise speed, for the corner-cut model and durations
 
     def flown_path(self) -> np.ndarray:
         """The rerouted mission's horizontal path (local metres), home first."""
@@ -114,7 +115,8 @@ class Reroute:
         somewhere between its lowest and highest position (all of them at an unknown height)."""
         heights = [n.alt_m for n in mission_nodes(self.mission, self.local)[1:]]
         low, high = (None, None) if None in heights else (min(heights), max(heights))
-        return self.local.scenario(low, high, margin_m=self.margin_m, altitude_m=high or 0.0, name="reroute")
+        return self.local.scenario(low, high, margin_m=self.margin_m, altitude_m=high or 0.0, name="reroute",
+                                   speed_m_s=self.speed_m_s)
 
     def as_plan(self) -> Plan:
         """The rerouted mission's path as a Plan (what habc_mission.verify measures a track against)."""
@@ -243,7 +245,7 @@ def reroute_mission(mission: Mission, zones: list[Zone], *, margin_m: float, set
     rerouted = replace(mission, items=items, fence_items=numbered(fence), source_plan=None,
                        waypoint_seqs=(), return_seqs=())
     return Reroute(mission=rerouted, legs=tuple(legs), kept=kept, moved=tuple(moved), local=local,
-                   inserted=inserted, seq_map=seq_map, moves=moves)
+                   inserted=inserted, seq_map=seq_map, moves=moves, margin_m=margin_m, speed_m_s=speed)
 
 
 def _check_positions(mission: Mission, local: LocalZones, scenarios: _Scenarios, margin_m: float,

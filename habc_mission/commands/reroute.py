@@ -72,6 +72,9 @@ def run(args) -> int:
     result = reroute_mission(original, list(found.zones), margin_m=args.margin,
                              settings=PlannerSettings(algorithm=args.algorithm), seed=args.seed,
                              move_inside=args.move_inside, source=", ".join(args.zones))
+    print(f"zones: {len(result.local.zones)} from {result.local.source}"
+          + (f", {len(result.local.inclusions)} inclusion" if result.local.inclusions else "")
+          + "; each leg checked at the heights it spans")
     for line in zone_lines(result.local, found, 0.0, args.margin)[1:]:
         print(line)
     print(summary(result, original))

@@ -64,4 +64,5 @@ def test_the_rerouted_survey_uploads_flies_and_passes_verification(make_emulator
     report = verify_track(result.verify_scenario(), result.as_plan(), track)
     assert report.passed, report.summary()
     assert set(report.clearance_by_obstacle_m) == {"block", "mast"}
-    assert report.min_clearance_m >= 1.5  # the verify margin: half the 3 m planning margin
+    assert report.verify_margin_m == 1.5  # half the 3 m planning margin
+    assert report.min_clearance_m >= report.verify_margin_m
