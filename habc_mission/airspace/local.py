@@ -6,7 +6,7 @@
 
 The origin is the centre of the latitude/longitude box of every zone vertex and every point of
 the flight (unless one is given, e.g. a scenario's): the tangent plane (pymap3d's ENU, through
-habc_mission.mission.geodetic_to_local) is then as close to the map as it can be. The conversion
+habc_mission.frames.geodetic_to_local) is then as close to the map as it can be. The conversion
 error reported is the largest difference, over every vertex and point, between its distance from
 the origin on the plane and on the WGS-84 ellipsoid (Vincenty, pymap3d.vincenty.vdist): about
 d^3 / (6 R^2), 6 mm at 11 km. A map more than validate.MAX_MAP_EXTENT_M across (20 km) is
@@ -34,7 +34,7 @@ from shapely.geometry.polygon import orient
 
 from .. import validate
 from ..errors import InputError
-from ..mission import geodetic_to_local
+from ..frames import geodetic_to_local
 from ..scenario import CURVE_VERTICES, Case, Flight, Obstacle, Origin, Scenario, circle_to_polygon
 from .sources import read_zones
 from .zones import Zone, blocks_at

@@ -13,7 +13,7 @@ for the k-th changed leg) and its optimum computed (the exact planner); the path
 in as NAV_WAYPOINTs right before the leg's end item, so the DO_ items between the two ends still
 run where they ran (at the leg's start) and the end item keeps its parameters. Their altitude
 goes linearly along the path from the start's to the end's, in the end item's frame; a corner the
-corner-cut model (habc_mission.mission.check_corners) says would cut too close gets a 1 s hold.
+corner-cut model (habc_mission.mission.corner_cut.check_corners) says would cut too close gets a 1 s hold.
 A mission that ends with NAV_RETURN_TO_LAUNCH has one more leg, from its last position home at
 that height or higher (RTL climbs to RTL_ALT first; ArduCopter's default, RTL_ALT_M, is assumed):
 when it crosses a zone the path home goes in before the RTL, which then starts at home.
@@ -40,7 +40,9 @@ from .. import validate
 from ..errors import InputError, NoPathError
 from ..geometry import min_clearance_m, obstacle_field, path_length_m, points_clear, segments_clear
 from ..link.items import MissionItem
-from ..mission import HOLD_S, CORNER_KEEP_FRACTION, Mission, check_corners, local_to_geodetic, renumber
+from ..frames import local_to_geodetic
+from ..mission.corner_cut import CORNER_KEEP_FRACTION, HOLD_S, check_corners
+from ..mission.items import Mission, renumber
 from ..missionfiles.qgc_plan import command_name, fence_json, item_sources, mission_table, simple_item_json
 from ..missionfiles.zones import circle_item, numbered, polygon_items
 from ..planning.plan import Plan, PlannerSettings, plan, require_feasible

@@ -18,7 +18,7 @@ from ..airspace.sources import read_zone_files
 from ..errors import InputError
 from ..formats import read_mission_file, write_mission_files, write_waypoints
 from ..link.client import BACKENDS
-from ..mission import Mission
+from ..mission.items import Mission
 from ..missionfiles.qgc_plan import plan_json_to_mission
 from ..missionfiles.qtjson import dumps_qt
 from ..planning.plan import ALGORITHMS, PlannerSettings

@@ -11,7 +11,8 @@ from habc_mission.airspace.reroute import mission_nodes, reroute_mission, rerout
 from habc_mission.errors import InputError
 from habc_mission.formats import read_mission_file, write_waypoints
 from habc_mission.geometry import segments_clear
-from habc_mission.mission import WIRE_TOLERANCE_M, local_to_geodetic
+from habc_mission.frames import local_to_geodetic
+from habc_mission.mission.items import WIRE_TOLERANCE_M
 from habc_mission.missionfiles.qgc_plan import mission_table, plan_json_to_mission
 from habc_mission.missionfiles.qtjson import INDENT, dumps_qt
 from habc_mission.planning.plan import PlannerSettings

@@ -10,7 +10,7 @@ from habc_mission.airspace.local import zones_to_local
 from habc_mission.airspace.route import plan_route
 from habc_mission.errors import InputError, NoPathError
 from habc_mission.geometry import path_is_clear
-from habc_mission.mission import local_to_geodetic
+from habc_mission.frames import local_to_geodetic
 from habc_mission.planning.plan import PlannerSettings
 from habc_mission.scenario import load_scenario
 
