@@ -135,3 +135,38 @@ goal = [200, -20]
     with pytest.raises(InputError, match=r"map.toml: zones: .*missing.geojson: cannot read") as error:
         load_scenario(tmp_path / "map.toml")
     assert "\n" not in str(error.value)
+
+
+def bad_files(tmp_path):
+    ring = [[24.0, 60.0], [24.001, 60.0], [24.001, 60.001], [24.0, 60.0]]
+    far = [[24.5, 60.0], [24.501, 60.0], [24.501, 60.001], [24.5, 60.0]]  # 28 km east
+    swapped = [[60.0, 24.0], [60.0, 24.001], [60.001, 24.001], [60.0, 24.0]]
+    bowtie = [[24.0, 60.0], [24.001, 60.001], [24.001, 60.0], [24.0, 60.001], [24.0, 60.0]]
+
+    def collection(*rings):
+        return json.dumps({"type": "FeatureCollection", "features": [
+            {"type": "Feature", "properties": {}, "geometry": {"type": "Polygon", "coordinates": [r]}} for r in rings]})
+    files = {"invalid": ('{"type": "Polygon", "coordinates": [[[24, 60], [24.1, 60]]]}', "invalid GeoJSON"),
+             "empty": ('{"type": "FeatureCollection", "features": []}', "empty FeatureCollection"),
+             "bowtie": (collection(bowtie), "Self-intersection"),
+             "swapped": (collection(ring, ring, swapped), "swapped"),
+             "wide": (collection(ring, far), "more than the 20 km a local frame may span")}
+    for name, (text, _) in files.items():
+        (tmp_path / f"{name}.geojson").write_text(text)
+    return {name: message for name, (_, message) in files.items()}
+
+
+@pytest.mark.parametrize("name", ["invalid", "empty", "bowtie", "swapped", "wide"])
+def test_bad_zone_files_are_one_line_exit_2(tmp_path, capsys, name):
+    message = bad_files(tmp_path)[name]
+    code = cli.main(["plan", "--zones", str(tmp_path / f"{name}.geojson"), "--from", "60.0002,23.999",
+                     "--to", "60.0002,24.002"])
+    err = capsys.readouterr().err
+    assert code == 2 and message in err and err.count("\n") == 1 and "Traceback" not in err
+
+
+def test_fly_cli_with_zones_flies_and_verifies(data, capsys):
+    code = cli.main(["fly", "--zones", str(data / "zones.geojson"), "--from", "%f,%f" % WEST, "--to", "%f,%f" % EAST,
+                     "--seed", "1", "--speedup", "20"])
+    out = capsys.readouterr().out
+    assert code == 0 and "PASS: zones route" in out and "zones: 3 from" in out
