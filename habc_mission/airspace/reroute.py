@@ -18,6 +18,10 @@ A mission that ends with NAV_RETURN_TO_LAUNCH has one more leg, from its last po
 that height or higher (RTL climbs to RTL_ALT first; ArduCopter's default, RTL_ALT_M, is assumed):
 when it crosses a zone the path home goes in before the RTL, which then starts at home.
 
+Positions and legs are checked at the margin less WIRE_TOLERANCE_M (1 cm), as plan_to_mission
+re-checks a plan on the wire: a planned path runs along the inflated zone, and the degE7 rounding
+of its waypoints must not make a rerouted mission fail its own check the next time.
+
 Refused (InputError, exit 2): a position item inside a zone or within the margin of one, unless
 ``move_inside`` (it is moved to the nearest clear point, and said so); a DO_JUMP whose own leg
 (from the last position before it to the first one at or after its target) crosses a zone, or
@@ -42,7 +46,7 @@ from ..geometry import min_clearance_m, obstacle_field, path_length_m, points_cl
 from ..link.items import MissionItem
 from ..frames import local_to_geodetic
 from ..mission.corner_cut import CORNER_KEEP_FRACTION, HOLD_S, check_corners
-from ..mission.items import Mission, renumber
+from ..mission.items import WIRE_TOLERANCE_M, Mission, renumber
 from ..missionfiles.qgc_plan import command_name, fence_json, item_sources, mission_table, simple_item_json
 from ..missionfiles.zones import circle_item, numbered, polygon_items
 from ..planning.plan import Plan, PlannerSettings, plan, require_feasible
@@ -217,7 +221,8 @@ def reroute_mission(mission: Mission, zones: list[Zone], *, margin_m: float, set
     local = zones_to_local(zones, points_deg=points, point_names=names, alt_m=mission.home[2], source=source)
     speed = mission.cruise_speed_m_s if mission.cruise_speed_m_s > 0 else 5.0
     scenarios = _Scenarios(local, margin_m, 0.0, speed)
-    mission, moves, moved = _check_positions(mission, local, scenarios, margin_m, move_inside)
+    checked_m = max(margin_m - WIRE_TOLERANCE_M, 0.0)  # a planned path sits on the margin; degE7 moves it
+    mission, moves, moved = _check_positions(mission, local, scenarios, margin_m, checked_m, move_inside)
     nodes = mission_nodes(mission, local)
     if seed is None and settings.algorithm != "exact":
         seed = secrets.randbits(32)
@@ -234,14 +239,14 @@ def reroute_mission(mission: Mission, zones: list[Zone], *, margin_m: float, set
         if b.seq is None:  # the RTL leg: RTL climbs to RTL_ALT first
             high = None if high is None else max(high, RTL_ALT_M)
         scenario = scenarios.at(low, high)
-        if bool(segments_clear(scenario, [a.xy], [b.xy], margin_m)[0]):
+        if bool(segments_clear(scenario, [a.xy], [b.xy], checked_m)[0]):
             kept += 1
             continue
         leg = _plan_leg(scenario, a, b, low, high, margin_m, settings,
                         None if seed is None else seed + len(legs))
         legs.append(leg)
         inserted[b.seq] = _new_items(leg, a, b, mission, local, scenario, margin_m, speed)
-    _check_jumps(mission, nodes, scenarios, margin_m, legs)
+    _check_jumps(mission, nodes, scenarios, checked_m, legs)
     items, seq_map = _splice(mission, inserted)
     fence = list(mission.fence_items) + zone_fence_items(zones)
     rerouted = replace(mission, items=items, fence_items=numbered(fence), source_plan=None,
@@ -251,13 +256,13 @@ def reroute_mission(mission: Mission, zones: list[Zone], *, margin_m: float, set
 
 
 def _check_positions(mission: Mission, local: LocalZones, scenarios: _Scenarios, margin_m: float,
-                     move_inside: bool):
+                     checked_m: float, move_inside: bool):
     """Every position (the home included) clear of the zones blocking at its heights; else refuse,
     or with ``move_inside`` move the item to the nearest clear point."""
     moves, lines, items = {}, [], list(mission.items)
     for node in mission_nodes(mission, local):
         scenario = scenarios.at(node.low_m, node.high_m)
-        if bool(points_clear(scenario, [node.xy], margin_m)[0]):
+        if bool(points_clear(scenario, [node.xy], checked_m)[0]):
             continue
         what = "home" if node.seq < 0 else f"item {node.seq} ({command_name(items[node.seq].command)})"
         zone, where = _nearest(local, scenario, node.xy)
