@@ -42,7 +42,7 @@ from shapely.ops import nearest_points
 
 from .. import validate
 from ..errors import InputError, NoPathError
-from ..geometry import min_clearance_m, obstacle_field, path_length_m, points_clear, segments_clear
+from ..geometry import min_clearance_m, nearest_obstacle, obstacle_field, path_length_m, points_clear, segments_clear
 from ..link.items import MissionItem
 from ..frames import local_to_geodetic
 from ..mission.corner_cut import CORNER_KEEP_FRACTION, HOLD_S, check_corners
@@ -282,10 +282,10 @@ def _check_positions(mission: Mission, local: LocalZones, scenarios: _Scenarios,
 
 
 def _nearest(local: LocalZones, scenario: Scenario, xy) -> tuple[str, str]:
-    point = Point(xy)
-    best = min(scenario.obstacles, key=lambda o: o.geometry.distance(point))
-    zone = local.names.get(best.name)
-    return best.name, f" ({zone.where})" if zone is not None else ""
+    """The nearest zone's name and, in brackets, where its file says it."""
+    name, _ = nearest_obstacle(scenario, [xy])
+    zone = local.names.get(name)
+    return name, f" ({zone.where})" if zone is not None else ""
 
 
 def nearest_clear_point(scenario: Scenario, xy, margin_m: float) -> tuple[float, float]:

@@ -14,10 +14,9 @@ import secrets
 from dataclasses import dataclass, replace
 
 import numpy as np
-from shapely.geometry import Point
 
 from ..errors import InputError
-from ..geometry import min_clearance_m, path_length_m
+from ..geometry import min_clearance_m, nearest_obstacle, path_length_m
 from ..planning.plan import Plan, PlannerSettings, plan, require_feasible
 from ..scenario import Case, Scenario
 from .local import LocalZones
@@ -43,24 +42,13 @@ def check_points_clear(local: LocalZones, scenario: Scenario, points_deg, names,
         if not (scenario.bounds_min[0] <= x <= scenario.bounds_max[0]
                 and scenario.bounds_min[1] <= y <= scenario.bounds_max[1]):
             raise InputError(f"{name} {lat:.7f},{lon:.7f} is outside the flyable area of the zones")
-        zone, distance = nearest_zone(local, scenario, (x, y))
+        zone, distance = nearest_obstacle(scenario, [(x, y)])
         if zone is not None and distance <= margin_m:
             where = local.names.get(zone)
             place = f" ({where.where})" if where is not None else ""
             inside = distance == 0
             raise InputError(f"{name} {lat:.7f},{lon:.7f} is {'inside' if inside else f'{distance:.1f} m from'} "
                              f"zone {zone!r}{place}" + ("" if inside else f", closer than the margin {margin_m:g} m"))
-
-
-def nearest_zone(local: LocalZones, scenario: Scenario, xy) -> tuple[str | None, float]:
-    """(obstacle name, distance) of the obstacle of ``scenario`` nearest to a local point."""
-    point = Point(xy)
-    best, best_d = None, float("inf")
-    for obstacle in scenario.obstacles:
-        d = obstacle.geometry.distance(point)
-        if d < best_d:
-            best, best_d = obstacle.name, d
-    return best, best_d
 
 
 def plan_route(local: LocalZones, points_deg, names, *, altitude_m: float, margin_m: float,
