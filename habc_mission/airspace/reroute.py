@@ -87,6 +87,7 @@ class Leg:
     plan: Plan
     low_m: float | None
     high_m: float | None
+    added: int = 0  # NAV_WAYPOINTs put in (the RTL leg's end at home included)
 
     def line(self) -> str:
         end = "home (RTL)" if self.end_seq is None else f"item {self.end_seq}"
@@ -95,7 +96,7 @@ class Leg:
         excess = 100.0 * (self.new_length_m / self.optimum_m - 1.0) if self.optimum_m > 0 else 0.0
         return (f"leg item {self.start_seq} -> {end} at {band}: crosses {', '.join(repr(c) for c in self.crosses)}; "
                 f"{self.old_length_m:.1f} m -> {self.new_length_m:.1f} m (optimum {self.optimum_m:.1f} m, "
-                f"{excess:+.2f} %), {len(self.plan.waypoints) - 2} waypoints in")
+                f"{excess:+.2f} %), {self.added} waypoint{'s' * (self.added != 1)} in")
 
 
 @dataclass(frozen=True)
@@ -212,8 +213,7 @@ def crossed_zones(scenario: Scenario, a, b, margin_m: float) -> tuple[str, ...]:
 
 
 def reroute_mission(mission: Mission, zones: list[Zone], *, margin_m: float, settings: PlannerSettings,
-                    seed: int | None = None, move_inside: bool = False, source: str = "zones",
-                    say=print) -> Reroute:
+                    seed: int | None = None, move_inside: bool = False, source: str = "zones") -> Reroute:
     """Reroute ``mission`` (items in the layout of its autopilot) around ``zones``; see the module docstring."""
     positions = [it for it in mission.items if is_position(it) and (it.x or it.y)]
     points = [(mission.home[0], mission.home[1])] + [(it.x / 1e7, it.y / 1e7) for it in positions]
@@ -244,8 +244,8 @@ def reroute_mission(mission: Mission, zones: list[Zone], *, margin_m: float, set
             continue
         leg = _plan_leg(scenario, a, b, low, high, margin_m, settings,
                         None if seed is None else seed + len(legs))
-        legs.append(leg)
         inserted[b.seq] = _new_items(leg, a, b, mission, local, scenario, margin_m, speed)
+        legs.append(replace(leg, added=len(inserted[b.seq])))
     _check_jumps(mission, nodes, scenarios, checked_m, legs)
     items, seq_map = _splice(mission, inserted)
     fence = list(mission.fence_items) + zone_fence_items(zones)
