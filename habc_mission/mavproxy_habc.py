@@ -9,6 +9,9 @@
     habc status                               scenario, plan, mission, vehicle, live clearance
     habc show                                 obstacles, margins, path, track on the map (module load map)
     habc save DIR                             mission.plan and mission.waypoints of the last upload
+    habc reroute ZONES... [--margin M] [--fence] [--move-inside] [--seed N]
+                                              the vehicle's mission around no-fly zones: download,
+                                              reroute the crossing legs, upload, read back
 
 The module is thin: it parses commands and hands the work to the package (planning, mission, the
 link's mission protocol and flight, verify). The link runs over MAVProxy's master connection: a
@@ -88,6 +91,17 @@ def _plan_parser() -> _Parser:
     return parser
 
 
+def _reroute_parser() -> _Parser:
+    parser = _Parser(prog="habc reroute", add_help=True)
+    parser.add_argument("zones", nargs="+", help="zone files: .geojson, .kml/.kmz, a .plan's geofence, .osm.pbf")
+    parser.add_argument("--margin", type=validate.finite_float(0.0, validate.MAX_MAP_EXTENT_M), default=None,
+                        dest="margin_m")
+    parser.add_argument("--fence", action="store_true", help="the zones as the vehicle's fence too")
+    parser.add_argument("--move-inside", action="store_true", help="move a waypoint inside a zone out of it")
+    parser.add_argument("--seed", type=int, default=api.DEFAULT_SEED)
+    return parser
+
+
 def _upload_parser() -> _Parser:
     parser = _Parser(prog="habc upload", add_help=True)
     parser.add_argument("--fence", action="store_true", help="obstacles as FENCE exclusion zones too")
@@ -108,7 +122,7 @@ def _fly_parser() -> _Parser:
 class HabcModule(mp_module.MPModule):
     """The ``habc`` console command."""
 
-    SUBCOMMANDS = ["scenario", "plan", "upload", "fly", "status", "show", "save"]
+    SUBCOMMANDS = ["scenario", "plan", "upload", "fly", "status", "show", "save", "reroute"]
 
     def __init__(self, mpstate):
         super().__init__(mpstate, "habc", "HABC collision-free waypoint missions", public=True)
@@ -129,7 +143,7 @@ class HabcModule(mp_module.MPModule):
         self._refresh: tuple[str, ...] = ()  # MAVProxy modules to re-read the vehicle's lists
         self._track_drawn = 0.0
         self.add_command("habc", self.cmd_habc, "HABC planning, upload and flight",
-                         ["<scenario|plan|upload|fly|status|show|save>"])
+                         ["<scenario|plan|upload|fly|status|show|save|reroute>"])
 
     # ------------------------------------------------------------------ MAVProxy hooks
     def mavlink_packet(self, msg):
@@ -378,6 +392,23 @@ class HabcModule(mp_module.MPModule):
             map_module.map.add_object(SlipPolygon(f"habc {key}", points, layer=SHOW_LAYER,
                                                   linewidth=width, colour=colour))
         return len(shapes)
+
+    def cmd_reroute(self, args):
+        options = _reroute_parser().parse_args(args)
+
+        def work():
+            from .commands.reroute import reroute_on_vehicle
+            from .link.client import PymavlinkClient
+
+            lines: list[str] = []
+            extra = {} if options.margin_m is None else {"margin_m": options.margin_m}
+            reroute_on_vehicle(PymavlinkClient(self._need_link()), options.zones, seed=options.seed,
+                               fence=options.fence, move_inside=options.move_inside, say=lines.append, **extra)
+            self.plan = self.mission = None  # the vehicle's mission is no longer the last plan's
+            self._refresh = ("wp", "fence") if options.fence else ("wp",)
+            return [part for line in lines for part in str(line).splitlines()]
+
+        self._start_job("reroute", work)
 
     def cmd_save(self, args):
         if len(args) != 1:

@@ -267,3 +267,31 @@ def test_hostile_console_commands_are_one_line_and_never_internal_errors(command
 def test_console_options_go_through_the_same_checker(module, line, words):
     lines = run(module, line)
     assert len(lines) == 1 and lines[0].startswith("habc: error: ") and words in lines[0], lines
+
+
+def test_reroute_without_a_vehicle_is_an_error_line(module):
+    assert run(module, "habc reroute zones.geojson") == ["habc: error: no vehicle heartbeat on MAVProxy's link yet"]
+
+
+def test_reroute_hands_the_vehicle_and_options_to_the_package(module, monkeypatch):
+    from habc_mission.commands import reroute
+
+    seen = {}
+
+    def fake(client, zones, **options):
+        seen.update(options, zones=zones)
+        options["say"]("  leg item 3 -> item 4 at 30 m: crosses 'block'; ...\nrerouted 1 leg")
+        options["say"]("uploaded 9 items, verified")
+
+    monkeypatch.setattr(reroute, "reroute_on_vehicle", fake)
+    monkeypatch.setattr(module, "_need_link", lambda: object())
+    lines = run(module, "habc reroute a.geojson b.kml --margin 5 --fence --seed 3")
+    assert seen == {"zones": ["a.geojson", "b.kml"], "margin_m": 5.0, "fence": True, "move_inside": False,
+                    "seed": 3, "say": seen["say"]}
+    assert lines == ["habc:   leg item 3 -> item 4 at 30 m: crosses 'block'; ...", "habc: rerouted 1 leg",
+                     "habc: uploaded 9 items, verified"]
+
+
+def test_reroute_needs_a_zone_file(module):
+    (line,) = run(module, "habc reroute")
+    assert line.startswith("habc: error: habc reroute: the following arguments are required: zones")
