@@ -8,12 +8,12 @@ import sys
 from pathlib import Path
 
 from .. import validate
-from ..errors import InputError
-from ..geometry import nearest_obstacle
-from ..planning.plan import ALGORITHMS, DEFAULT_RESTARTS, Plan, PlannerSettings, plan, require_feasible
 from ..airspace.local import LocalZones, add_zone_obstacles, zones_to_local
 from ..airspace.route import DEFAULT_ALTITUDE_M, DEFAULT_MARGIN_M, Route, plan_route
 from ..airspace.sources import ZoneSet, read_zone_files
+from ..errors import InputError
+from ..geometry import nearest_obstacle
+from ..planning.plan import ALGORITHMS, DEFAULT_RESTARTS, Plan, PlannerSettings, plan, require_feasible
 from ..scenario import Scenario, resolve
 
 AUTOPILOTS = ("ardupilot", "px4")
