@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from habc_mission.errors import ClearanceViolation
-from habc_mission.frames import local_to_geodetic
+from habc_mission.frames import e7_to_local, local_to_geodetic
 from habc_mission.mission.corner_cut import predicted_track
 from habc_mission.mission.items import plan_to_mission
 from habc_mission.planning.plan import Plan
@@ -105,6 +105,23 @@ def test_lengths_and_durations():
     assert report.samples == len(track_along(PLAN_PATH))
 
 
+def test_legs_duration_runs_from_leaving_the_start_to_reaching_the_goal():
+    legs = track_along(PLAN_PATH, speed=0.5)  # 10 m at 0.5 m/s
+    climb = Track(t_s=np.arange(0.0, 5.0, 0.1), x_m=np.full(50, -1.0), y_m=np.full(50, -1.0),
+                  alt_m=np.linspace(0.0, 2.0, 50))  # 5 s of takeoff at the start
+    after = Track(t_s=legs.t_s + 5.0, x_m=legs.x_m, y_m=legs.y_m, alt_m=legs.alt_m)
+    landing = Track(t_s=after.t_s[-1] + np.arange(0.1, 3.0, 0.1), x_m=np.full(29, 9.0), y_m=np.full(29, -1.0),
+                    alt_m=np.linspace(2.0, 0.0, 29))
+    track = Track(*(np.concatenate([getattr(a, f) for a in (climb, after, landing)])
+                    for f in ("t_s", "x_m", "y_m", "alt_m")))
+    report = verify_track(two_blocks(), make_plan(PLAN_PATH), track)
+    # 0.2 m acceptance radius at each end: the legs are 9.6 m of the 10 m at 0.5 m/s
+    assert report.legs_duration_s == pytest.approx(9.6 / 0.5, abs=0.15)
+    assert report.flown_duration_s == pytest.approx(5.0 + 20.0 + 2.9, abs=0.15)
+    short = track.between(end_s=10.0)  # never reached the goal
+    assert np.isnan(verify_track(two_blocks(), make_plan(PLAN_PATH), short).legs_duration_s)
+
+
 def test_scale_scales_the_map_and_the_default_margin():
     scenario, plan = two_blocks(), make_plan(PLAN_PATH)
     big_track = track_along([(x * 10, y * 10) for x, y in PLAN_PATH], step=0.5)
@@ -135,24 +152,30 @@ def test_report_json_is_serialisable_with_every_field():
     data = json.loads(json.dumps(report.to_json()))
     for key in ("passed", "verify_margin_m", "min_clearance_m", "nearest_obstacle", "clearance_by_obstacle_m",
                 "violations", "max_cross_track_m", "planned_length_m", "flown_length_m",
-                "planned_duration_s", "flown_duration_s", "samples"):
+                "planned_duration_s", "flown_duration_s", "samples", "legs_duration_s"):
         assert key in data
     assert data["passed"] is True and data["clearance_by_obstacle_m"]["east"] == pytest.approx(1.0)
 
 
-def test_predicted_cut_fails_verification_and_the_hold_fixes_it():
+def test_predicted_cut_fails_verification_and_the_placement_or_a_hold_fixes_it():
     """The corner-cut model and the verdict agree: a sharp bend 0.21 m from a block, flown
-    without a stop, cuts into the verify margin; with the hold the mission places, it does not."""
+    without a stop, cuts into the verify margin; with a hold there, it does not; and neither does
+    the track of the mission's waypoints, placed for the flown track without a hold."""
     scenario = two_blocks()
     bend = [(-2.0, -0.21), (2.21, -0.21), (2.21, 4.0)]
     plan = make_plan(bend)
-    mission = plan_to_mission(plan, scenario)
-    assert mission.holds == (1,)
     s, cut_track = predicted_track(bend, 1.0)
     flown = Track(t_s=s, x_m=cut_track[:, 0], y_m=cut_track[:, 1], alt_m=np.full(len(s), 2.0))
     assert not verify_track(scenario, plan, flown).passed
-    s, held_track = predicted_track(bend, 1.0, stops=mission.holds)
+    s, held_track = predicted_track(bend, 1.0, stops=(1,))
     flown = Track(t_s=s, x_m=held_track[:, 0], y_m=held_track[:, 1], alt_m=np.full(len(s), 2.0))
+    assert verify_track(scenario, plan, flown).passed
+    mission = plan_to_mission(plan, scenario)
+    assert mission.holds == ()
+    items = [mission.items[q] for q in (mission.waypoint_seqs[0] - 1,) + mission.waypoint_seqs]
+    placed = np.column_stack(e7_to_local([it.x for it in items], [it.y for it in items], scenario.origin))
+    s, placed_track = predicted_track(placed, 1.0)
+    flown = Track(t_s=s, x_m=placed_track[:, 0], y_m=placed_track[:, 1], alt_m=np.full(len(s), 2.0))
     assert verify_track(scenario, plan, flown).passed
 
 
