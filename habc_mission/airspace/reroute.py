@@ -12,8 +12,10 @@ A clear leg is kept. A leg that is not is planned (HABC, the settings given, see
 for the k-th changed leg) and its optimum computed (the exact planner); the path's inner points go
 in as NAV_WAYPOINTs right before the leg's end item, so the DO_ items between the two ends still
 run where they ran (at the leg's start) and the end item keeps its parameters. Their altitude
-goes linearly along the path from the start's to the end's, in the end item's frame; a corner the
-corner-cut model (habc_mission.mission.corner_cut.check_corners) says would cut too close gets a 1 s hold.
+goes linearly along the path from the start's to the end's, in the end item's frame. The path is
+placed for the flown track as a planned mission's is (mission.flown_track: corner waypoints moved
+so the corner-cut model's predicted track keeps the margin; a 1 s hold where no move does), and
+the new length printed is that of the placed path.
 A mission that ends with NAV_RETURN_TO_LAUNCH has one more leg, from its last position home at
 that height or higher (RTL climbs to RTL_ALT first; ArduCopter's default, RTL_ALT_M, is assumed):
 when it crosses a zone the path home goes in before the RTL, which then starts at home.
@@ -45,7 +47,8 @@ from ..errors import InputError, NoPathError
 from ..geometry import min_clearance_m, nearest_obstacle, obstacle_field, path_length_m, points_clear, segments_clear
 from ..link.items import MissionItem
 from ..frames import local_to_geodetic
-from ..mission.corner_cut import CORNER_KEEP_FRACTION, HOLD_S, check_corners
+from ..mission.corner_cut import HOLD_S, check_corners
+from ..mission.flown_track import fit_flown_track
 from ..mission.items import WIRE_TOLERANCE_M, Mission, renumber
 from ..missionfiles.qgc_plan import command_name, fence_json, item_sources, mission_table, simple_item_json
 from ..missionfiles.zones import circle_item, numbered, polygon_items
@@ -244,8 +247,8 @@ def reroute_mission(mission: Mission, zones: list[Zone], *, margin_m: float, set
             continue
         leg = _plan_leg(scenario, a, b, low, high, margin_m, settings,
                         None if seed is None else seed + len(legs))
-        inserted[b.seq] = _new_items(leg, a, b, mission, local, scenario, margin_m, speed)
-        legs.append(replace(leg, added=len(inserted[b.seq])))
+        inserted[b.seq], flown_m = _new_items(leg, a, b, mission, local, scenario, margin_m, speed)
+        legs.append(replace(leg, added=len(inserted[b.seq]), new_length_m=flown_m))
     _check_jumps(mission, nodes, scenarios, checked_m, legs)
     items, seq_map = _splice(mission, inserted)
     fence = list(mission.fence_items) + zone_fence_items(zones)
@@ -329,14 +332,20 @@ def _plan_leg(scenario: Scenario, a: Node, b: Node, low, high, margin_m: float, 
 
 
 def _new_items(leg: Leg, a: Node, b: Node, mission: Mission, local: LocalZones, scenario: Scenario,
-               margin_m: float, speed_m_s: float) -> list[MissionItem]:
-    """The NAV_WAYPOINTs of the leg's path (its inner points; with the home at the end for RTL)."""
-    path = np.asarray(leg.plan.waypoints, float)
+               margin_m: float, speed_m_s: float) -> tuple[list[MissionItem], float]:
+    """The NAV_WAYPOINTs of the leg's path (its inner points; with the home at the end for RTL),
+    placed for the flown track as plan_to_mission places a plan's (mission.flown_track: corner
+    waypoints moved so the predicted flown track keeps the margin, a 1 s hold where no move does),
+    and the placed path's length."""
+    keep_m = max(margin_m - WIRE_TOLERANCE_M, 0.0)  # what the predicted track keeps once on the wire
+    placement = fit_flown_track(scenario, np.asarray(leg.plan.waypoints, float), speed_m_s=speed_m_s,
+                                margin_m=margin_m, target_m=keep_m + WIRE_TOLERANCE_M)
+    path = np.asarray(placement.waypoints_m, float)
     inner = path[1:-1] if b.seq is not None else path[1:]
     travelled = np.cumsum(np.r_[0.0, np.hypot(*np.diff(path, axis=0).T)])
     share = travelled[1:len(inner) + 1] / max(travelled[-1], 1e-9)
-    corners = check_corners(scenario, path, speed_m_s=speed_m_s, required_clearance_m=CORNER_KEEP_FRACTION * margin_m)
-    holds = {c.index for c in corners if c.mitigate}
+    corners = check_corners(scenario, path, speed_m_s=speed_m_s, required_clearance_m=keep_m)
+    holds = {c.index for c in corners if c.mitigate} | set(placement.holds)
     end_item = None if b.seq is None else mission.items[b.seq]
     frame, z0, z1 = _altitudes(a, b, end_item, mission)
     lat, lon, _ = local_to_geodetic(inner[:, 0], inner[:, 1], local.origin)
@@ -346,7 +355,7 @@ def _new_items(leg: Leg, a: Node, b: Node, mission: Mission, local: LocalZones, 
                                  param1=HOLD_S if (n + 1) in holds else 0.0,
                                  x=int(round(float(la) * 1e7)), y=int(round(float(lo) * 1e7)),
                                  z=float(z0 + (z1 - z0) * s)))
-    return items
+    return items, path_length_m(path)
 
 
 def _altitudes(a: Node, b: Node, end_item: MissionItem | None, mission: Mission):

@@ -29,9 +29,10 @@ def test_habc_reroute_reroutes_the_vehicles_mission(data, tmp_path):
         session.run(f"wp load {tmp_path / 'survey.waypoints'}", r"Got MISSION_ACK: TYPE_MISSION: ACCEPTED",
                     timeout_s=30)  # the transfer is over: a download now is not refused as busy
         mark = session.send(f"habc reroute {data / 'zones.geojson'} --seed 1")
-        session.expect(r"^habc: uploaded 36 items, verified$", since=mark, timeout_s=120)
+        count = int(session.expect(r"^habc: uploaded (\d+) items, verified$", since=mark, timeout_s=120).group(1))
+        assert count > 24  # the survey's 24 and the new waypoints
         said = session.transcript(mark)
         assert sum("habc:   leg item" in line for line in said) == 3
         assert any("kept 8 clear legs" in line for line in said)
         mark = session.send("wp list")
-        session.expect(r"^Saved 36 waypoints to ", since=mark, timeout_s=30)
+        session.expect(rf"^Saved {count} waypoints to ", since=mark, timeout_s=30)

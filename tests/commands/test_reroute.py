@@ -82,7 +82,7 @@ def test_the_mission_on_a_vehicle_is_rerouted_in_place(make_emulator):
         on_vehicle = client.download()
         again = reroute_on_vehicle(client, [DATA / "zones.geojson"], seed=1, say=lines.append)
     assert [(leg.start_seq, leg.end_seq) for leg in result.legs] == [(11, 13), (15, 17), (21, None)]
-    assert "uploaded 36 items, verified" in lines
+    assert f"uploaded {len(result.mission.items)} items, verified" in lines
     assert [(it.command, it.x, it.y) for it in on_vehicle[1:]] == [(it.command, it.x, it.y)
                                                                   for it in result.mission.items[1:]]
     assert not again.legs and lines[-1].startswith("no leg crosses a zone")  # rerouted once, clear since
