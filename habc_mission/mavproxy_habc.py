@@ -397,7 +397,7 @@ class HabcModule(mp_module.MPModule):
         options = _reroute_parser().parse_args(args)
 
         def work():
-            from .commands.reroute import reroute_on_vehicle
+            from .airspace.vehicle import reroute_on_vehicle
             from .link.client import PymavlinkClient
 
             lines: list[str] = []

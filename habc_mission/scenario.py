@@ -249,8 +249,9 @@ def _short(value) -> str:
     return text if len(text) <= 40 else text[:37] + "..."
 
 
-def load_scenario(path: str | Path) -> Scenario:
-    """Read and validate one scenario TOML file (raises ScenarioError naming file and field)."""
+def load_scenario(path: str | Path, *, zone_obstacles=None) -> Scenario:
+    """Read and validate one scenario TOML file (raises ScenarioError naming file and field).
+    ``zone_obstacles`` reads its ``[[zones]]`` (see _read_zones)."""
     source = str(path)
     try:
         with open(path, "rb") as handle:
@@ -261,10 +262,10 @@ def load_scenario(path: str | Path) -> Scenario:
         raise ScenarioError(f"{source}: invalid TOML: {error}") from None
     except ValueError:  # a NUL byte in the name
         raise ScenarioError(f"{source!r}: not a file name") from None
-    return scenario_from_dict(document, source=source)
+    return scenario_from_dict(document, source=source, zone_obstacles=zone_obstacles)
 
 
-def scenario_from_dict(document: dict, *, source: str = "<scenario>") -> Scenario:
+def scenario_from_dict(document: dict, *, source: str = "<scenario>", zone_obstacles=None) -> Scenario:
     """Validate a parsed scenario document (the TOML structure) and build the Scenario."""
     r = _Reader(source)
     doc = r.table(document, "", _TOP_REQUIRED, _TOP_OPTIONAL)
@@ -285,7 +286,7 @@ def scenario_from_dict(document: dict, *, source: str = "<scenario>") -> Scenari
     flight = _read_flight(r, doc.get("flight", {}))
     obstacles = _read_obstacles(r, doc.get("obstacles", []))
     if "zones" in doc:
-        obstacles += _read_zones(r, doc["zones"], origin, bounds_min, bounds_max, flight, obstacles)
+        obstacles += _read_zones(r, doc["zones"], origin, bounds_min, bounds_max, flight, obstacles, zone_obstacles)
     scenario = Scenario(name=name, description=description, origin=origin, bounds_min=bounds_min,
                         bounds_max=bounds_max, flight=flight, obstacles=obstacles, cases=(),
                         source=source)
@@ -348,13 +349,15 @@ def _read_obstacles(r: _Reader, value) -> tuple[Obstacle, ...]:
 
 
 def _read_zones(r: _Reader, value, origin: Origin, bounds_min: Point2, bounds_max: Point2, flight: Flight,
-                obstacles: tuple[Obstacle, ...]) -> tuple[Obstacle, ...]:
+                obstacles: tuple[Obstacle, ...], zone_obstacles) -> tuple[Obstacle, ...]:
     """``[[zones]]``: files of geodetic zones (``file``, relative to the scenario file; ``bbox``
     [min_lon, min_lat, max_lon, max_lat] for an .osm.pbf), converted at the origin; the zones that
-    block at flight.altitude are added to the obstacles (habc_mission.airspace)."""
-    # Imported here, not at the top: habc_mission.airspace builds its Obstacles from this module.
-    from .airspace.local import zone_source_obstacles
-
+    block at flight.altitude are added to the obstacles. The reading is habc_mission.airspace's
+    (``airspace.local.zone_source_obstacles``), handed in by the caller: airspace builds its
+    Obstacles from this module, so this module cannot import it."""
+    if zone_obstacles is None:
+        raise r.fail("zones", "zone files are read by habc_mission.airspace: load this scenario with "
+                              "habc-mission plan / fly, or habc_mission.airspace.load_scenario")
     sources = []
     for i, item in enumerate(r.array(value, "zones", validate.MAX_OBSTACLES)):
         t = r.table(item, f"zones[{i}]", ("file",), ("bbox",))
@@ -367,8 +370,8 @@ def _read_zones(r: _Reader, value, origin: Origin, bounds_min: Point2, bounds_ma
                     for j, v in enumerate(r.array(bbox, f"zones[{i}].bbox", 4))]
         sources.append((path, bbox))
     try:
-        added = zone_source_obstacles(sources, origin, bounds_min, bounds_max, altitude_m=flight.altitude_m,
-                                      margin_m=flight.margin_m, source=r.source)
+        added = zone_obstacles(sources, origin, bounds_min, bounds_max, altitude_m=flight.altitude_m,
+                               margin_m=flight.margin_m, source=r.source)
     except InputError as error:
         raise r.fail("zones", str(error)) from None
     clash = next((o.name for o in added if any(o.name == p.name for p in obstacles)), None)
@@ -446,7 +449,7 @@ def bundled_scenarios() -> dict[str, Path]:
     return dict(sorted(found.items()))
 
 
-def resolve(scenario_arg: str, case_id: str | None = None) -> tuple[Scenario, Case]:
+def resolve(scenario_arg: str, case_id: str | None = None, *, zone_obstacles=None) -> tuple[Scenario, Case]:
     """Turn the CLI's ``--scenario`` / ``--case`` into a scenario and one of its cases.
 
     ``"case1"`` alone is that case of the bundled paper scenario; ``"NAME"`` is a bundled scenario
@@ -456,7 +459,7 @@ def resolve(scenario_arg: str, case_id: str | None = None) -> tuple[Scenario, Ca
     if scenario_arg in bundled:
         scenario = load_scenario(bundled[scenario_arg])
     elif scenario_arg.endswith(".toml") or validate.is_file(scenario_arg):
-        scenario = load_scenario(scenario_arg)
+        scenario = load_scenario(scenario_arg, zone_obstacles=zone_obstacles)
     elif PAPER_SCENARIO in bundled:
         paper = load_scenario(bundled[PAPER_SCENARIO])
         if scenario_arg not in {c.id for c in paper.cases}:

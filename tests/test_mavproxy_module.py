@@ -274,7 +274,7 @@ def test_reroute_without_a_vehicle_is_an_error_line(module):
 
 
 def test_reroute_hands_the_vehicle_and_options_to_the_package(module, monkeypatch):
-    from habc_mission.commands import reroute
+    from habc_mission.airspace import vehicle as reroute
 
     seen = {}
 

@@ -36,6 +36,7 @@ from .. import validate
 from ..errors import InputError
 from ..frames import geodetic_to_local
 from ..scenario import CURVE_VERTICES, Case, Flight, Obstacle, Origin, Scenario, circle_to_polygon
+from ..scenario import load_scenario as scenario_file
 from .sources import read_zones
 from .zones import Zone, blocks_at
 
@@ -250,3 +251,8 @@ def zone_source_obstacles(sources, origin: Origin, bounds_min, bounds_max, *, al
         zones += read_zones(path, bbox).zones
     local = replace(zones_to_local(zones, origin=origin, source=source), bounds_min=bounds_min, bounds_max=bounds_max)
     return local.scenario(altitude_m, altitude_m, margin_m=margin_m, altitude_m=altitude_m).obstacles
+
+
+def load_scenario(path) -> Scenario:
+    """A scenario TOML file whose ``[[zones]]`` are read (scenario.load_scenario with this module's reader)."""
+    return scenario_file(path, zone_obstacles=zone_source_obstacles)

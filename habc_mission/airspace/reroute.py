@@ -115,6 +115,16 @@ class Reroute:
     margin_m: float = 0.0
     speed_m_s: float = 5.0  # the mission's cruise speed, for the corner-cut model and durations
 
+    def summary(self, items_before: int) -> str:
+        """What was done, one line per moved item and changed leg, then the totals."""
+        lines = list(self.moved) + [f"  {leg.line()}" for leg in self.legs]
+        new = sum(len(v) for v in self.inserted.values())
+        seed = f", seed {self.legs[0].plan.seed}" if self.legs and self.legs[0].plan.seed is not None else ""
+        lines.append(f"rerouted {len(self.legs)} leg{'s' * (len(self.legs) != 1)}{seed}, kept {self.kept} clear "
+                     f"leg{'s' * (self.kept != 1)} as they were; {new} waypoints added, "
+                     f"{items_before} -> {len(self.mission.items)} items")
+        return "\n".join(lines)
+
     def flown_path(self) -> np.ndarray:
         """The rerouted mission's horizontal path (local metres), home first."""
         nodes = mission_nodes(self.mission, self.local)

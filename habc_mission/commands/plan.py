@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from .. import validate
-from ..airspace.local import LocalZones, add_zone_obstacles, zones_to_local
+from ..airspace.local import LocalZones, add_zone_obstacles, zone_source_obstacles, zones_to_local
 from ..airspace.route import DEFAULT_ALTITUDE_M, DEFAULT_MARGIN_M, Route, plan_route
 from ..airspace.sources import ZoneSet, read_zone_files
 from ..errors import InputError
@@ -113,7 +113,7 @@ def run_plan(args, *, say=print) -> tuple[Scenario, Plan]:
             raise InputError(f"{geodetic[0]} plans on the zones alone: drop --scenario, or use --case with it")
         route = plan_on_zones(args, settings, say=say)
         return route.scenario, route.plan
-    scenario, case = resolve(args.scenario, args.case)
+    scenario, case = resolve(args.scenario, args.case, zone_obstacles=zone_source_obstacles)
     if args.zones:
         scenario = with_zones(scenario, args, say=say)
     return scenario, plan(scenario, case.id, settings, seed=args.seed)

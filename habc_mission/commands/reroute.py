@@ -19,7 +19,6 @@ from ..errors import InputError
 from ..formats import read_mission_file, write_mission_files, write_waypoints
 from ..link.client import BACKENDS
 from ..mission.items import Mission
-from ..missionfiles.common import first_speed_m_s
 from ..missionfiles.qgc_plan import plan_json_to_mission
 from ..missionfiles.qtjson import dumps_qt
 from ..planning.plan import ALGORITHMS, PlannerSettings
@@ -78,7 +77,7 @@ def run(args) -> int:
           + "; each leg checked at the heights it spans")
     for line in zone_lines(result.local, found, 0.0, args.margin)[1:]:
         print(line)
-    print(summary(result, original))
+    print(result.summary(len(original.items)))
     mission = rerouted_mission(original, result)
     if args.out:
         written = write_outputs(Path(args.out), original, result, mission)
@@ -91,39 +90,6 @@ def run(args) -> int:
         with open_link(options) as client:
             upload_mission(client, mission)
     return 0
-
-
-def reroute_on_vehicle(client, zone_files, *, margin_m: float = DEFAULT_MARGIN_M, bbox_deg=None,
-                       settings: PlannerSettings = PlannerSettings(), seed: int | None = None,
-                       move_inside: bool = False, fence: bool = False, say=print) -> Reroute:
-    """The mission on the vehicle rerouted around the zones of ``zone_files``: downloaded, rerouted,
-    uploaded and read back (what the MAVProxy module's ``habc reroute`` runs). Nothing is uploaded
-    when no leg crosses a zone. ``fence``: the zones go up as the vehicle's fence too."""
-    items = client.download()
-    if not items:
-        raise InputError("the vehicle has no mission to reroute")
-    original = Mission(items=items, autopilot=client.autopilot, home=client.home(),
-                       cruise_speed_m_s=first_speed_m_s(items))
-    found = read_zone_files(zone_files, bbox_deg)
-    result = reroute_mission(original, list(found.zones), margin_m=margin_m, settings=settings, seed=seed,
-                             move_inside=move_inside, source=", ".join(str(f) for f in zone_files))
-    say(summary(result, original))
-    if not result.legs and not result.moved:
-        say("no leg crosses a zone: the mission on the vehicle is left as it is")
-        return result
-    upload_mission(client, result.mission if fence else replace(result.mission, fence_items=[]), say=say)
-    return result
-
-
-def summary(result: Reroute, original: Mission) -> str:
-    lines = list(result.moved)
-    lines += [f"  {leg.line()}" for leg in result.legs]
-    new = sum(len(v) for v in result.inserted.values())
-    seed = f", seed {result.legs[0].plan.seed}" if result.legs and result.legs[0].plan.seed is not None else ""
-    lines.append(f"rerouted {len(result.legs)} leg{'s' * (len(result.legs) != 1)}{seed}, kept {result.kept} clear "
-                 f"leg{'s' * (result.kept != 1)} as they were; {new} waypoints added, "
-                 f"{len(original.items)} -> {len(result.mission.items)} items")
-    return "\n".join(lines)
 
 
 def rerouted_mission(original: Mission, result: Reroute) -> Mission:

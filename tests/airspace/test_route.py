@@ -6,7 +6,7 @@ import pytest
 
 from habc_mission import cli
 from habc_mission.airspace.geojson_zones import read_geojson
-from habc_mission.airspace.local import zones_to_local
+from habc_mission.airspace.local import zone_source_obstacles, zones_to_local
 from habc_mission.airspace.route import plan_route
 from habc_mission.errors import InputError, NoPathError
 from habc_mission.geometry import path_is_clear
@@ -113,7 +113,7 @@ id = "across"
 start = [-200, -20]
 goal = [200, -20]
 """)
-    scenario = load_scenario(tmp_path / "map.toml")
+    scenario = load_scenario(tmp_path / "map.toml", zone_obstacles=zone_source_obstacles)
     assert [o.name for o in scenario.obstacles] == ["crane", "block", "mast"]  # the low roof is below 30 m
     block = scenario.obstacles[1]
     assert np.allclose(block.geometry.bounds, next(z for z in local.zones if z.zone.name == "block")
@@ -133,7 +133,7 @@ start = [-200, -20]
 goal = [200, -20]
 """)
     with pytest.raises(InputError, match=r"map.toml: zones: .*missing.geojson: cannot read") as error:
-        load_scenario(tmp_path / "map.toml")
+        load_scenario(tmp_path / "map.toml", zone_obstacles=zone_source_obstacles)
     assert "\n" not in str(error.value)
 
 
@@ -170,3 +170,27 @@ def test_fly_cli_with_zones_flies_and_verifies(data, capsys):
                      "--seed", "1", "--speedup", "20"])
     out = capsys.readouterr().out
     assert code == 0 and "PASS: zones route" in out and "zones: 3 from" in out
+
+
+def test_zones_in_a_scenario_file_need_the_airspace_reader(data, tmp_path, capsys):
+    from habc_mission.airspace.local import load_scenario as load_with_zones
+
+    o = zones_to_local(read_geojson(data / "zones.geojson")).origin
+    (tmp_path / "map.toml").write_text(f"""
+name = "zoned"
+origin = {{ lat = {o.lat_deg}, lon = {o.lon_deg}, alt = 0 }}
+bounds = {{ min = [-250, -200], max = [250, 200] }}
+flight = {{ altitude = 30, margin = 3 }}
+[[zones]]
+file = "{data / 'zones.geojson'}"
+[[cases]]
+id = "across"
+start = [-200, -20]
+goal = [200, -20]
+""")
+    with pytest.raises(InputError, match="zone files are read by habc_mission.airspace"):
+        load_scenario(tmp_path / "map.toml")
+    assert [o.name for o in load_with_zones(tmp_path / "map.toml").obstacles] == ["block", "mast"]
+    code = cli.main(["plan", "--scenario", str(tmp_path / "map.toml"), "--algorithm", "exact"])
+    out = capsys.readouterr().out
+    assert code == 0 and ("to 'block'" in out or "to 'mast'" in out)  # the zones are the only obstacles
