@@ -10,6 +10,9 @@ an existing mission around them (issue 13).
     local          the zones converted once to the local ENU frame; a Scenario per altitude band
     route          plan between (lat, lon) points
     reroute        an existing mission's legs that cross a zone replaced by planned paths
+    plan_document  the rerouted mission written back into its .plan, other items untouched
+    vehicle        the mission on a vehicle rerouted in place (download, reroute, upload)
+    citybench      the city experiment of the issue (tools/bench_city.py)
 
 Data flow: zone files -> [Zone] -> LocalZones -> Scenario -> plan() -> Plan / mission items.
 """

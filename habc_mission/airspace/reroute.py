@@ -1,7 +1,6 @@
 """Reroute an existing mission around zones: only the legs that cross one change.
 
     reroute_mission(mission, zones, *, margin_m, settings, seed, move_inside=False) -> Reroute
-    reroute_plan_document(document, result) -> document   (the .plan, other items byte-for-byte)
 
 Legs: the vehicle flies from one position item to the next (NAV_ commands with a location; an
 item at latitude = longitude = 0 and NAV_TAKEOFF, which climbs where it is on ArduCopter, do not
@@ -32,7 +31,6 @@ DO_JUMP targets are renumbered to their items' new seqs.
 """
 from __future__ import annotations
 
-import copy
 import secrets
 from dataclasses import dataclass, replace
 
@@ -50,7 +48,7 @@ from ..frames import local_to_geodetic
 from ..mission.corner_cut import HOLD_S, check_corners
 from ..mission.flown_track import fit_flown_track
 from ..mission.items import WIRE_TOLERANCE_M, Mission, renumber
-from ..missionfiles.qgc_plan import command_name, fence_json, item_sources, mission_table, simple_item_json
+from ..missionfiles.qgc_plan import command_name
 from ..missionfiles.zones import circle_item, numbered, polygon_items
 from ..planning.plan import Plan, PlannerSettings, plan, require_feasible
 from ..scenario import Case, Scenario
@@ -444,68 +442,3 @@ def zone_fence_items(zones: list[Zone]) -> list[MissionItem]:
             vertices = [(lat, lon) for lon, lat in piece.exterior.coords[:-1]]
             items += polygon_items(vertices, inclusion=zone.inclusion)
     return items
-
-
-# --------------------------------------------------------------------------- the .plan document
-
-def reroute_plan_document(document: dict, original: Mission, result: Reroute) -> dict:
-    """The .plan ``document`` with the rerouted legs' waypoints as new SimpleItems before their end
-    items (moved items' coordinates changed), every other item object untouched, and the geofence
-    holding the mission's own fence and the zones."""
-    sources = item_sources(original)
-    if not sources:
-        raise InputError("the .plan changed on reading; cannot keep its items as they are")
-    doc = copy.deepcopy(document)
-    table, _ = mission_table(doc)
-    raw = table["items"]
-    home_offset = 0 if original.autopilot == "ardupilot" else 1
-    next_id = _max_jump_id(raw) + 1
-    inserts: dict[int, list[dict]] = {}
-    for seq, items in result.inserted.items():
-        index = _json_index(sources, original, seq)
-        new = []
-        for item in items:
-            new.append(simple_item_json(item, next_id, home_offset))
-            next_id += 1
-        inserts.setdefault(index, []).extend(new)
-    for seq, (lat, lon) in result.moves.items():
-        _move(raw, sources[seq], lat, lon)
-    table["items"] = [obj for n, item in enumerate(raw) for obj in inserts.get(n, []) + [item]] \
-        + inserts.get(len(raw), [])
-    doc["geoFence"] = fence_json(result.mission.fence_items)
-    return doc
-
-
-def _json_index(sources: list[str], original: Mission, seq: int | None) -> int:
-    """Index in ``mission.items`` before which a leg's new items go (the RTL's for seq None)."""
-    if seq is None:
-        seq = next(it.seq for it in original.items if it.command == mavlink2.MAV_CMD_NAV_RETURN_TO_LAUNCH)
-    source = sources[seq]
-    index = int(source.split("[", 1)[1].split("]", 1)[0])
-    if " " in source:  # one of a complex item's generated items: only its first can get new items before it
-        first = sources.index(source)
-        if first != seq:
-            raise InputError(f"item {seq} is one of the {source.split(' ', 1)[1]} {source.split(' ', 1)[0]}'s generated "
-                             "items and its leg crosses a zone: QGroundControl generates those; move the "
-                             "survey's area off the zone")
-    return index
-
-
-def _move(raw: list, source: str, lat: float, lon: float) -> None:
-    if " " in source:
-        raise InputError(f"{source}: a survey's generated item cannot be moved; edit the survey in QGroundControl")
-    obj = raw[int(source.split("[", 1)[1].split("]", 1)[0])]
-    if "coordinate" in obj:
-        obj["coordinate"][0:2] = [lat, lon]
-    else:
-        obj["params"][4:6] = [lat, lon]
-
-
-def _max_jump_id(value) -> int:
-    """The largest doJumpId anywhere in the items (complex items' generated items included)."""
-    if isinstance(value, dict):
-        own = value.get("doJumpId") if isinstance(value.get("doJumpId"), int) else 0
-        return max([own] + [_max_jump_id(v) for v in value.values()])
-    if isinstance(value, list):
-        return max([0] + [_max_jump_id(v) for v in value])
-    return 0

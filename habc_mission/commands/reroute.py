@@ -12,7 +12,8 @@ from dataclasses import replace
 from pathlib import Path
 
 from .. import validate
-from ..airspace.reroute import Reroute, reroute_mission, reroute_plan_document
+from ..airspace.plan_document import reroute_plan_document
+from ..airspace.reroute import Reroute, reroute_mission
 from ..airspace.route import DEFAULT_MARGIN_M
 from ..airspace.sources import read_zone_files
 from ..errors import InputError

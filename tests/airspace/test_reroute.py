@@ -7,7 +7,8 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 from shapely.geometry import Point
 
 from habc_mission.airspace.geojson_zones import read_geojson
-from habc_mission.airspace.reroute import mission_nodes, reroute_mission, reroute_plan_document
+from habc_mission.airspace.plan_document import reroute_plan_document
+from habc_mission.airspace.reroute import mission_nodes, reroute_mission
 from habc_mission.errors import InputError
 from habc_mission.formats import read_mission_file, write_waypoints
 from habc_mission.geometry import segments_clear
