@@ -13,7 +13,7 @@ def test_the_mission_on_a_vehicle_is_rerouted_in_place(make_emulator, data):
     lat, lon, alt = mission.home
     emu = make_emulator(autopilot="ardupilot", speedup=SPEEDUP, home=(lat, lon, alt, 0.0))
     lines = []
-    with open_client(f"tcp:127.0.0.1:{emu.tcp_port}", time_scale=SPEEDUP) as client:
+    with open_client(f"tcp:127.0.0.1:{emu.tcp_port}") as client:
         upload_mission(client, mission, say=lines.append)
         result = reroute_on_vehicle(client, [data / "zones.geojson"], seed=1, say=lines.append)
         on_vehicle = client.download()

@@ -55,7 +55,7 @@ def test_the_rerouted_survey_uploads_flies_and_passes_verification(make_emulator
     uploaded = read_mission_file(tmp_path / "mission.plan")
     assert [(it.command, it.x, it.y) for it in uploaded.items] == [(it.command, it.x, it.y)
                                                                   for it in result.mission.items]
-    with open_client(f"tcp:127.0.0.1:{emu.tcp_port}", time_scale=SPEEDUP) as client:
+    with open_client(f"tcp:127.0.0.1:{emu.tcp_port}") as client:
         link = client.flight()
         link.request_telemetry()
         flight = fly_mission(link, items=list(uploaded.items), to_local=result.local.to_local, altitude_m=30.0,
