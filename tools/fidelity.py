@@ -25,7 +25,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from habc_mission import api
-from habc_mission.campaign import fly_uploaded, upload_mission
+from habc_mission.pipeline import fly_uploaded, upload_mission
 from habc_mission.frames import geodetic_to_local
 from habc_mission.link.client import open_client
 from habc_mission.mission.items import plan_to_mission
@@ -76,7 +76,7 @@ def worst_row(rows: list[Row]) -> Row:
 def fly(conn_str: str, scenario, plan, *, time_scale: float = 1.0, tlog: Path | None = None):
     """Fly the mission to its end; the flight (FlightResult). Without the live guard: a simulator has
     no obstacles to hit, and the comparison needs the whole track, also where it strays too close."""
-    with open_client(conn_str, timeout_s=30.0, time_scale=time_scale,
+    with open_client(conn_str, timeout_s=30.0,
                      tlog=str(tlog) if tlog else None) as client:
         mission = upload_mission(client, plan, scenario)
         flight, _report = fly_uploaded(client, scenario, plan, mission, timeout_s=FLIGHT_TIMEOUT_S, guard=False)
