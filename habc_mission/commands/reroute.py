@@ -24,7 +24,8 @@ from ..missionfiles.qgc_plan import plan_json_to_mission
 from ..missionfiles.qtjson import dumps_qt
 from ..planning.plan import ALGORITHMS, PlannerSettings
 from .plan import zone_lines
-from .upload import DEFAULT_CONNECT_TIMEOUT_S, TIMEOUT_S, open_link, upload_link_options, upload_mission
+from .. import pipeline
+from .upload import DEFAULT_CONNECT_TIMEOUT_S, TIMEOUT_S, open_link, upload_link_options
 
 
 def register(subparsers) -> None:
@@ -89,7 +90,7 @@ def run(args) -> int:
                   "without --fence", file=sys.stderr)
             mission = replace(mission, fence_items=[])
         with open_link(options) as client:
-            upload_mission(client, mission)
+            pipeline.upload(client, mission)
     return 0
 
 

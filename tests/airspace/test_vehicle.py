@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 from habc_mission.airspace.vehicle import reroute_on_vehicle
-from habc_mission.commands.upload import upload_mission
+from habc_mission.pipeline import upload as upload_mission
 from habc_mission.formats import read_mission_file
 from habc_mission.link.client import open_client
 

@@ -7,14 +7,12 @@ from pathlib import Path
 
 import pytest
 
-from habc_mission import cli
+from habc_mission import cli, pipeline
 from habc_mission.airspace.geojson_zones import read_geojson
 from habc_mission.airspace.reroute import reroute_mission
 from habc_mission.formats import read_mission_file
 from habc_mission.link.client import open_client
-from habc_mission.link.flight import fly_mission
 from habc_mission.planning.plan import PlannerSettings
-from habc_mission.verify import Track, verify_track
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "airspace"
 SPEEDUP = 20.0
@@ -55,13 +53,9 @@ def test_the_rerouted_survey_uploads_flies_and_passes_verification(make_emulator
     uploaded = read_mission_file(tmp_path / "mission.plan")
     assert [(it.command, it.x, it.y) for it in uploaded.items] == [(it.command, it.x, it.y)
                                                                   for it in result.mission.items]
-    with open_client(f"tcp:127.0.0.1:{emu.tcp_port}") as client:
-        link = client.flight()
-        link.request_telemetry()
-        flight = fly_mission(link, items=list(uploaded.items), to_local=result.local.to_local, altitude_m=30.0,
-                             timeout_s=240.0, end="rtl")
-    track = Track(t_s=flight.t_s, x_m=flight.x_m, y_m=flight.y_m, alt_m=flight.alt_m)
-    report = verify_track(result.verify_scenario(), result.as_plan(), track)
+    with open_client(f"tcp:127.0.0.1:{emu.tcp_port}") as client:  # the flight pipeline, the zones as the map
+        _, report = pipeline.fly_uploaded(client, result.verify_scenario(), result.as_plan(), uploaded,
+                                          timeout_s=240.0, end="rtl")
     assert report.passed, report.summary()
     assert set(report.clearance_by_obstacle_m) == {"block", "mast"}
     assert report.verify_margin_m == 1.5  # half the 3 m planning margin
