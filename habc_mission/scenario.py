@@ -29,7 +29,7 @@ from shapely.geometry.polygon import orient
 from shapely.validation import explain_validity
 
 from . import validate
-from .errors import ScenarioError
+from .errors import InputError, ScenarioError
 
 CURVE_VERTICES = 64  # vertices of the polygon that circumscribes a circle or an ellipse
 INFLATE_QUAD_SEGS = 32  # segments per quarter circle of an inflated obstacle's rounded corners
@@ -185,7 +185,7 @@ def ellipse_to_polygon(center: Point2, semi_axes_m: tuple[float, float], angle_d
 # --------------------------------------------------------------------------- loading
 
 _TOP_REQUIRED = ("name", "origin", "bounds", "cases")
-_TOP_OPTIONAL = ("description", "flight", "obstacles", "events")  # events: habc_mission.events reads them
+_TOP_OPTIONAL = ("description", "flight", "obstacles", "events", "zones")  # events: habc_mission.events reads them
 _SHAPES = ("polygon", "circle", "ellipse")
 
 
@@ -265,9 +265,10 @@ def _short(value) -> str:
     return text if len(text) <= 40 else text[:37] + "..."
 
 
-def load_scenario(path: str | Path) -> Scenario:
-    """Read and validate one scenario TOML file (raises ScenarioError naming file and field)."""
-    return scenario_from_dict(read_toml(path), source=str(path))
+def load_scenario(path: str | Path, *, zone_obstacles=None) -> Scenario:
+    """Read and validate one scenario TOML file (raises ScenarioError naming file and field).
+    ``zone_obstacles`` reads its ``[[zones]]`` (see _read_zones)."""
+    return scenario_from_dict(read_toml(path), source=str(path), zone_obstacles=zone_obstacles)
 
 
 def read_toml(path: str | Path) -> dict:
@@ -284,7 +285,7 @@ def read_toml(path: str | Path) -> dict:
         raise ScenarioError(f"{source!r}: not a file name") from None
 
 
-def scenario_from_dict(document: dict, *, source: str = "<scenario>") -> Scenario:
+def scenario_from_dict(document: dict, *, source: str = "<scenario>", zone_obstacles=None) -> Scenario:
     """Validate a parsed scenario document (the TOML structure) and build the Scenario."""
     r = _Reader(source)
     doc = r.table(document, "", _TOP_REQUIRED, _TOP_OPTIONAL)
@@ -304,6 +305,8 @@ def scenario_from_dict(document: dict, *, source: str = "<scenario>") -> Scenari
 
     flight = _read_flight(r, doc.get("flight", {}))
     obstacles = _read_obstacles(r, doc.get("obstacles", []))
+    if "zones" in doc:
+        obstacles += _read_zones(r, doc["zones"], origin, bounds_min, bounds_max, flight, obstacles, zone_obstacles)
     scenario = Scenario(name=name, description=description, origin=origin, bounds_min=bounds_min,
                         bounds_max=bounds_max, flight=flight, obstacles=obstacles, cases=(),
                         source=source)
@@ -374,6 +377,38 @@ def _read_obstacle(r: _Reader, item, where: str, taken_names: Container[str]) ->
                      low=-validate.MAX_ANGLE_DEG, high=validate.MAX_ANGLE_DEG)
     return Obstacle(name=name, kind="ellipse", geometry=ellipse_to_polygon(center, semi_axes, angle), k=k,
                     center=center, semi_axes_m=semi_axes, angle_deg=angle)
+
+
+def _read_zones(r: _Reader, value, origin: Origin, bounds_min: Point2, bounds_max: Point2, flight: Flight,
+                obstacles: tuple[Obstacle, ...], zone_obstacles) -> tuple[Obstacle, ...]:
+    """``[[zones]]``: files of geodetic zones (``file``, relative to the scenario file; ``bbox``
+    [min_lon, min_lat, max_lon, max_lat] for an .osm.pbf), converted at the origin; the zones that
+    block at flight.altitude are added to the obstacles. The reading is habc_mission.airspace's
+    (``airspace.local.zone_source_obstacles``), handed in by the caller: airspace builds its
+    Obstacles from this module, so this module cannot import it."""
+    if zone_obstacles is None:
+        raise r.fail("zones", "zone files are read by habc_mission.airspace: load this scenario with "
+                              "habc-mission plan / fly, or habc_mission.airspace.load_scenario")
+    sources = []
+    for i, item in enumerate(r.array(value, "zones", validate.MAX_OBSTACLES)):
+        t = r.table(item, f"zones[{i}]", ("file",), ("bbox",))
+        path = Path(r.string(t["file"], f"zones[{i}].file"))
+        if not path.is_absolute() and r.source not in ("", "<scenario>"):
+            path = Path(r.source).parent / path
+        bbox = t.get("bbox")
+        if bbox is not None:
+            bbox = [r.number(v, f"zones[{i}].bbox[{j}]", low=-180.0, high=180.0)
+                    for j, v in enumerate(r.array(bbox, f"zones[{i}].bbox", 4))]
+        sources.append((path, bbox))
+    try:
+        added = zone_obstacles(sources, origin, bounds_min, bounds_max, altitude_m=flight.altitude_m,
+                               margin_m=flight.margin_m, source=r.source)
+    except InputError as error:
+        raise r.fail("zones", str(error)) from None
+    clash = next((o.name for o in added if any(o.name == p.name for p in obstacles)), None)
+    if clash is not None:
+        raise r.fail("zones", f"zone {clash!r} has the name of an obstacle")
+    return added
 
 
 def _read_polygon(r: _Reader, value, where: str, name: str, k: float) -> Obstacle:
@@ -449,7 +484,7 @@ def bundled_scenarios() -> dict[str, Path]:
     return dict(sorted(found.items()))
 
 
-def resolve(scenario_arg: str, case_id: str | None = None) -> tuple[Scenario, Case]:
+def resolve(scenario_arg: str, case_id: str | None = None, *, zone_obstacles=None) -> tuple[Scenario, Case]:
     """Turn the CLI's ``--scenario`` / ``--case`` into a scenario and one of its cases.
 
     ``"case1"`` alone is that case of the bundled paper scenario; ``"NAME"`` is a bundled scenario
@@ -459,7 +494,7 @@ def resolve(scenario_arg: str, case_id: str | None = None) -> tuple[Scenario, Ca
     if scenario_arg in bundled:
         scenario = load_scenario(bundled[scenario_arg])
     elif scenario_arg.endswith(".toml") or validate.is_file(scenario_arg):
-        scenario = load_scenario(scenario_arg)
+        scenario = load_scenario(scenario_arg, zone_obstacles=zone_obstacles)
     elif PAPER_SCENARIO in bundled:
         paper = load_scenario(bundled[PAPER_SCENARIO])
         if scenario_arg not in {c.id for c in paper.cases}:
