@@ -17,15 +17,28 @@ A, B = (40.0, 0.0), (20.0, -40.0)
 RESTARTED = "Auto mission changed, restarted command"
 
 
-@pytest.fixture(params=["ardupilot", "px4"])
-def gcs(request):
-    emu = Emulator(SitlConfig(autopilot=request.param, listen="tcp:127.0.0.1:0", speedup=0,
+def _lockstep_gcs(autopilot: str):
+    emu = Emulator(SitlConfig(autopilot=autopilot, listen="tcp:127.0.0.1:0", speedup=0,
                               prearm_delay_s=1.0, seed=3)).start()
     gcs = Gcs(emu)
     gcs.step(1.5)
+    return gcs
+
+
+@pytest.fixture(params=["ardupilot", "px4"])
+def gcs(request):
+    gcs = _lockstep_gcs(request.param)
     yield gcs
     gcs.close()
-    emu.stop()
+    gcs.emu.stop()
+
+
+@pytest.fixture
+def ardupilot_gcs():
+    gcs = _lockstep_gcs("ardupilot")
+    yield gcs
+    gcs.close()
+    gcs.emu.stop()
 
 
 def start(gcs, items):
@@ -72,10 +85,9 @@ def test_upload_half_way_turns_to_the_new_waypoint_as_measured(gcs):
     # point (6.4 -> 0.35 m/s on ArduPilot); real 4.5.7 flew on ~11 m at 6.1 m/s first: a fidelity gap.
 
 
-def test_ardupilot_keeps_the_stale_takeoff_until_set_current(gcs):
+def test_ardupilot_keeps_the_stale_takeoff_until_set_current(ardupilot_gcs):
+    gcs = ardupilot_gcs
     emu = gcs.emu
-    if emu.config.autopilot != "ardupilot":
-        pytest.skip("the takeoff submode rule is ArduPilot's")
     items = mission_items(emu, [A, (0.0, 0.0)], alt_m=20.0)
     start(gcs, items)
     gcs.fly_until(lambda v: v.store.current_seq == 1 and v.alt_rel_m > 3.0, 60)
