@@ -7,8 +7,8 @@ For each case of the paper's map: one plan (same seed), flown on the emulator (p
 --autopilot, home at the case's start) and on a real SITL started there (sitl/real.py; the
 variables it names must be set). Printed per case, with sitl/fidelity.py's measures:
     rms / max   distance between the two tracks at equal path progress (m)
-    cut         corner cut per bend, emulator - real (largest difference, m)
-    xtrack      largest cross-track error, emulator and real (m)
+    cut         corner cut per bend of the mission, emulator - real (largest difference, m)
+    xtrack      largest cross-track error from the mission's path, emulator and real (m)
     clear       minimum clearance to the obstacles, emulator and real (m)
     legs        largest |leg duration ratio - 1|, and the ratio of the waypoint legs' total time
 and a last line with the worst of each over all cases. --json FILE writes the rows.
@@ -24,7 +24,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from habc_mission import api
+from habc_mission import api, pipeline
 from habc_mission.pipeline import fly_uploaded, upload_mission
 from habc_mission.frames import geodetic_to_local
 from habc_mission.link.client import open_client
@@ -113,11 +113,24 @@ def _verified(scenario, plan, flight):
     return verify_track(scenario, plan, track, margin_m=api.verify_margin(plan))
 
 
-def compare(scenario, case_id: str, plan, emulated, flown) -> Row:
+def commanded_path(scenario, plan, autopilot: str) -> np.ndarray:
+    """The start and the mission's waypoints in local metres: the path both vehicles were told to
+    fly. The flown-track placement (mission/flown_track.py) moves and merges the plan's waypoints,
+    so legs and cross-track are measured on the mission, not on the plan."""
+    mission = pipeline.prepare(scenario, plan, autopilot=autopilot).mission
+    by_seq = {item.seq: item for item in mission.items}
+    points = [tuple(plan.waypoints[0])]
+    for seq in mission.waypoint_seqs:
+        x, y = geodetic_to_local(by_seq[seq].x / 1e7, by_seq[seq].y / 1e7, scenario.origin)
+        points.append((float(x), float(y)))
+    return np.asarray(points, float)
+
+
+def compare(scenario, case_id: str, plan, emulated, flown, autopilot: str) -> Row:
     """One row: the emulated and the real flight of ``plan``, each over its airborne part."""
     f_emu, f_real = airborne(emulated, scenario.flight.altitude_m), airborne(flown, scenario.flight.altitude_m)
     r_emu, r_real = _verified(scenario, plan, f_emu), _verified(scenario, plan, f_real)
-    path = np.asarray(plan.waypoints, float)
+    path = commanded_path(scenario, plan, autopilot)
     xy_emu = np.column_stack([f_emu.x_m, f_emu.y_m])
     xy_real = np.column_stack([f_real.x_m, f_real.y_m])
     rms, worst = fidelity.distance_at_equal_progress(path, xy_emu, xy_real)
@@ -152,7 +165,7 @@ def run_case(scenario, case_id: str, autopilot: str, seed: int, speedup: float, 
         with real.start(autopilot, home, speedup=speedup, params=params) as sitl:
             flown = fly(sitl.connection, scenario, plan, time_scale=speedup,
                         tlog=record / name if record else None)
-    return compare(scenario, case_id, plan, emulated, flown)
+    return compare(scenario, case_id, plan, emulated, flown, autopilot)
 
 
 # Issue 10's targets at 1 m/s: (name, the row's value, the largest allowed)
