@@ -20,6 +20,10 @@ def test_combined_arrays_are_the_arrays_of_all_obstacles(name):
     together = prepare_obstacles(scenario.obstacles + zones, *args, ellipse_edges=FINE_ELLIPSE_EDGES)
     combined = combine_obstacles(prepare_obstacles(scenario.obstacles, *args, ellipse_edges=FINE_ELLIPSE_EDGES),
                                  prepare_obstacles(zones, *args, ellipse_edges=FINE_ELLIPSE_EDGES), args[1], args[2])
+    assert_same_arrays(together, combined)
+
+
+def assert_same_arrays(together, combined) -> None:
     for field in fields(together):
         a, b = getattr(together, field.name), getattr(combined, field.name)
         if isinstance(a, np.ndarray):
@@ -52,9 +56,4 @@ def test_combined_arrays_match_on_a_map_large_enough_for_the_obstacle_grid():
     combined = combine_obstacles(prepare_obstacles(map_obstacles, *args), prepare_obstacles(zones, *args),
                                  args[1], args[2])
     assert len(together.cap_grid) > 1  # the grid is in use on this map
-    for field in fields(together):
-        a, b = getattr(together, field.name), getattr(combined, field.name)
-        if isinstance(a, np.ndarray):
-            assert a.dtype == b.dtype and np.array_equal(a, b), field.name
-        else:
-            assert a == b, field.name
+    assert_same_arrays(together, combined)
