@@ -32,7 +32,7 @@ it will be then, q, heading u. Then it blends onto the new leg: the mission's co
 vehicle, starting its blend at q, flies the blend of a corner L(v) further ahead
 (:func:`turn_point`): the predicted track is that of [q - L u, q + L u, w1] from q on, and it must
 keep the margin (less ``FLOWN_TOLERANCE_M``), as the mission's predicted flown track must
-(:func:`first_leg_clearance_m`). As a check of the figures against notes/swap-measurements.md
+(:func:`first_leg_clearance_m`). As a check of the figures against docs/swap-measurements.md
 (real ArduPilot 4.5.7, 6.1 m/s north, new waypoint 40 m west): 1 s after the upload it was still
 heading 359 at 6.1 m/s at N28.0, at 2 s at N31.4 and slowing, at 3 s heading 278, so it went on
 some 11 m past the half-way point N20 where the swap began; 1 s of latency and the blend predict

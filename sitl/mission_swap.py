@@ -1,6 +1,6 @@
 """What the vehicle does when its mission is replaced while it flies it in AUTO (issue 14).
 
-Measured on the real autopilots (notes/swap-measurements.md, tools/measure_swap.py: a mission whose
+Measured on the real autopilots (docs/swap-measurements.md, tools/measure_swap.py: a mission whose
 current waypoint is moved, uploaded half-way along the leg to it, then MISSION_SET_CURRENT with the
 same seq), and read in ArduPilot's source:
 

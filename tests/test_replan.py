@@ -117,7 +117,7 @@ def test_detours_are_empty_for_a_path_that_does_not_cross():
 
 
 def test_the_first_leg_model_flies_on_before_it_turns():
-    # notes/swap-measurements.md: real ArduPilot at 6.1 m/s north went on ~11 m before turning west.
+    # docs/swap-measurements.md: real ArduPilot at 6.1 m/s north went on ~11 m before turning west.
     track = first_leg_track([(0.0, 22.0), (-40.0, 20.0)], (0.0, 6.1))
     assert 9.0 < track[:, 1].max() - 22.0 < 12.0
     rest = first_leg_track([(0.0, 22.0), (-40.0, 20.0)], (0.0, 0.0))

@@ -1,4 +1,4 @@
-"""sitl.mission_swap against what the real autopilots did (notes/swap-measurements.md)."""
+"""sitl.mission_swap against what the real autopilots did (docs/swap-measurements.md)."""
 from __future__ import annotations
 
 from dataclasses import replace

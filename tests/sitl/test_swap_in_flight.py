@@ -1,5 +1,5 @@
 """A mission replaced while AUTO flies it, over a real socket, against the measured behaviour
-(notes/swap-measurements.md, sitl/mission_swap.py): the measurement's mission, takeoff 10 m,
+(docs/swap-measurements.md, sitl/mission_swap.py): the measurement's mission, takeoff 10 m,
 A 40 m north, back, land; half-way to A the same mission with A moved to B (N20, E-40)."""
 from __future__ import annotations
 
