@@ -6,8 +6,9 @@ the MAVProxy module): plan -> prepare -> upload -> fly -> verify.
     locate(client) -> VehicleLocation                       where the vehicle stands (steady position)
     place(prepared, location, anchor=False) -> Prepared     the one start check, or anchoring there
     upload(client, prepared.mission, say=)                  every list verified, the fence enabled
-    fly(client, prepared, timeout_s=, guard_m=) -> FlightResult    link.flight's monitor over events
-    verify(prepared, flight) -> FlightReport
+    fly(client, prepared, timeout_s=, guard_m=, swap=) -> FlightResult    link.flight's monitor over events
+    in_flight(client, prepared, events, ...) -> InFlight    zone events replanned in flight (``fly(swap=)``)
+    verify(prepared, flight, swap=) -> FlightReport     (with the zone events' verdicts)
     upload_mission(...) / fly_uploaded(...)                 prepare + upload, fly + verify, in one call
     bundled_emulator(autopilot=, home=, speedup=) -> Emulator       the bundled emulator
 
@@ -25,17 +26,20 @@ from typing import Callable
 from sitl.server import Emulator, SitlConfig
 
 from . import validate
-from .errors import InputError, ScenarioError
+from .errors import HabcError, InputError, ScenarioError
 from .frames import flown_case, geodetic_to_local, local_to_geodetic
+from .events import ZoneEvent, load_events, scenario_events
 from .geometry import first_conflict, nearest_obstacle
+from .inflight import InFlight
 from .link import steps
 from .link.flight import FlightResult, Guard, Progress, fly_mission
 from .link.items import FENCE, RALLY
 from .link.protocol import VehicleClient
 from .mission.items import ENDINGS, Mission, for_autopilot, plan_to_mission
 from .planning.plan import Plan, PlannerSettings, plan as run_planner, require_feasible
+from .replan import ReplanSettings
 from .scenario import Origin, Scenario, bundled_scenarios, load_scenario
-from .verify import FlightReport, Track, default_verify_margin_m, verify_track
+from .verify import FlightReport, Track, default_verify_margin_m, verify_track, with_events
 
 DEFAULT_SEED = 1
 HOME_TOLERANCE_M = 2.0  # vehicle vs the case's start (a GNSS position is rarely better than ~1 m)
@@ -248,17 +252,49 @@ def flight_timeout_s(prepared: Prepared, *, speedup: float = 1.0, vehicle_s: flo
 
 def fly(client: VehicleClient, prepared: Prepared, *, timeout_s: float, guard_m: float | None = None,
         verify_margin_m: float | None = None, on_progress: Callable[[Progress], None] | None = None,
-        guard: bool = True) -> FlightResult:
+        guard: bool = True, swap: InFlight | None = None) -> FlightResult:
     """Fly the uploaded mission and record the track (link.flight.fly_mission). The live guard
     trips at ``guard_m`` (map metres, scaled), or else at the verify margin; ``guard=False`` flies
-    without it (a simulator comparison that needs the whole track)."""
+    without it (a simulator comparison that needs the whole track). With ``swap`` (:func:`in_flight`)
+    the zone events are replanned in flight, and the guard knows each zone from the moment the
+    vehicle could avoid it."""
     world = prepared.world
     threshold = verify_margin(prepared.flown_plan, verify_margin_m) if guard_m is None else guard_m * prepared.scale
-    live_guard = Guard(lambda x, y: nearest_obstacle(world, [(x, y)]), threshold) if guard else None
+    clearance = swap.clearance if swap is not None else (lambda x, y: nearest_obstacle(world, [(x, y)]))
+    live_guard = Guard(clearance, threshold) if guard else None
     client.request_telemetry()
-    return fly_mission(client, items=list(prepared.mission.items), to_local=lambda lat, lon: to_local(world, lat, lon),
-                       altitude_m=world.flight.altitude_m, timeout_s=timeout_s, guard=live_guard,
-                       on_progress=on_progress, end=prepared.end)
+    flight = fly_mission(client, items=list(prepared.mission.items),
+                         to_local=lambda lat, lon: to_local(world, lat, lon), altitude_m=world.flight.altitude_m,
+                         timeout_s=timeout_s, guard=live_guard, on_progress=on_progress, end=prepared.end,
+                         observer=swap)
+    if swap is not None:
+        try:
+            swap.finish()
+        except HabcError as error:
+            error.flight = flight
+            raise
+    return flight
+
+
+def in_flight(client: VehicleClient, prepared: Prepared, events, *, settings: ReplanSettings | None = None,
+              seed: int | None = DEFAULT_SEED, speedup: float = 1.0, say: Say = print) -> InFlight:
+    """The observer that replans ``events`` (habc_mission.events) in flight, for :func:`fly`."""
+    if prepared.end == "rtl":
+        raise InputError("--events with --end rtl: a mission swapped in flight would fly its new path back; "
+                         "use --end land or --end loiter")
+    return InFlight(client, prepared, tuple(events), settings=settings or ReplanSettings(), seed=seed or 0,
+                    speedup=speedup, say=say)
+
+
+def events_of(scenario: Scenario, events_file: str | Path | None = None) -> tuple[ZoneEvent, ...]:
+    """The zone events of a flight: those of ``events_file`` (``fly --events``), else the
+    scenario file's own [[events]]."""
+    if events_file is not None:
+        return load_events(events_file, scenario)
+    source = Path(scenario.source) if scenario.source else None
+    if source is not None and source.suffix == ".toml" and validate.is_file(source):
+        return scenario_events(source, scenario)
+    return ()
 
 
 class ItemLines:
@@ -288,10 +324,13 @@ def track_of(flight: FlightResult) -> Track:
     return Track(t_s=flight.t_s, x_m=flight.x_m, y_m=flight.y_m, alt_m=flight.alt_m)
 
 
-def verify(prepared: Prepared, flight: FlightResult, *, verify_margin_m: float | None = None) -> FlightReport:
-    """The flown track against the plan (habc_mission.verify.verify_track)."""
+def verify(prepared: Prepared, flight: FlightResult, *, verify_margin_m: float | None = None,
+           swap: InFlight | None = None) -> FlightReport:
+    """The flown track against the plan (habc_mission.verify.verify_track) and, with ``swap``,
+    against every zone from the moment the vehicle could have avoided it (the report's events)."""
     margin = verify_margin(prepared.flown_plan, verify_margin_m)
-    return verify_track(prepared.scenario, prepared.plan, track_of(flight), margin_m=margin, scale=prepared.scale)
+    report = verify_track(prepared.scenario, prepared.plan, track_of(flight), margin_m=margin, scale=prepared.scale)
+    return report if swap is None else with_events(report, swap.report(flight, margin))
 
 
 def report_value(report, name: str) -> float:
@@ -304,7 +343,11 @@ def report_reason(report) -> str:
     if report.passed:
         return "pass"
     names = ", ".join(repr(v) for v in report.violations)
-    return f"track entered the verify margin ({report.verify_margin_m:.3f} m) of {names}"
+    zones = ", ".join(repr(e["zone"]) for e in getattr(report, "events", []) if e.get("passed") is False)
+    if not names:
+        return f"track entered the verify margin ({report.verify_margin_m:.3f} m) of zone {zones} after it appeared"
+    return f"track entered the verify margin ({report.verify_margin_m:.3f} m) of {names}" + \
+        (f", and of zone {zones} after it appeared" if zones else "")
 
 
 def report_line(report) -> str:

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 import shapely
@@ -127,6 +127,9 @@ class FlightReport:
     # if the track never came within the acceptance radius of the goal.
     legs_duration_s: float = math.nan
     notes: list[str] = field(default_factory=list)
+    # Zone events replanned in flight (habc_mission.swap.SwapMonitor.report): per zone when it became
+    # known, the replan, upload and swap times, its clearance once avoidable, pass/fail.
+    events: list[dict] = field(default_factory=list)
 
     def to_json(self) -> dict:
         data = asdict(self)
@@ -135,6 +138,8 @@ class FlightReport:
                 data[key] = None
         data["clearance_by_obstacle_m"] = {k: (v if math.isfinite(v) else None)
                                            for k, v in self.clearance_by_obstacle_m.items()}
+        data["events"] = [{k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in e.items()}
+                          for e in self.events]
         return data
 
     def to_json_text(self) -> str:
@@ -155,7 +160,29 @@ class FlightReport:
                      f"duration planned {self.planned_duration_s:.1f} s, flown {self.flown_duration_s:.1f} s "
                      f"({self.legs_duration_s:.1f} s from the start to the goal)")
         lines.extend(f"  note: {n}" for n in self.notes)
+        lines.extend(f"  zone {e['zone']!r}: {event_line(e)}" for e in self.events)
         return "\n".join(lines)
+
+
+def with_events(report: FlightReport, events: list[dict]) -> FlightReport:
+    """``report`` with the zone events' entries; it passes only if every zone's does too."""
+    failed = any(e.get("passed") is False for e in events)
+    return replace(report, events=list(events), passed=report.passed and not failed)
+
+
+def event_line(e: dict) -> str:
+    """One zone event for the summary: what, when, the times, the clearance once avoidable."""
+    def s(key):
+        return "-" if e.get(key) is None else f"{e[key]:.2f} s"
+    text = f"{e['action']} at t={e['known_at_s']:.1f} s"
+    if e["action"] != "add":
+        return text
+    clearance = e.get("clearance_after_m")
+    shown = "-" if clearance is None or not math.isfinite(clearance) else f"{clearance:.3f} m"
+    verdict = "PASS" if e.get("passed") else "FAIL"
+    return (f"{text}, replan {s('replan_s')}, new mission on the vehicle {s('upload_s')}, on the new leg "
+            f"{s('swap_s')} after it appeared{', braked' if e.get('braked') else ''}; clearance after {shown}: "
+            f"{verdict}")
 
 
 def clearance_series_m(scenario: Scenario, track: Track) -> np.ndarray:
@@ -229,6 +256,12 @@ def legs_duration_s(track: Track, waypoints, radius_m: float) -> float:
 
 def require_clear(report: FlightReport) -> FlightReport:
     """Raise ClearanceViolation (exit 4) naming the obstacles when the report did not pass."""
+    if not report.passed and not report.violations:  # only a zone, after it appeared
+        zones = [e for e in report.events if e.get("passed") is False]
+        raise ClearanceViolation(
+            f"{report.scenario} {report.case}: once it could have avoided zone {zones[0]['zone']!r} the flown "
+            f"track came within {zones[0]['clearance_after_m']:.3f} m of it (verify margin "
+            f"{report.verify_margin_m:.3f} m)")
     if not report.passed:
         names = ", ".join(repr(v) for v in report.violations)
         raise ClearanceViolation(

@@ -41,6 +41,8 @@ _MARGIN_RGB = (240, 170, 60)
 _VERIFY_RGB = (240, 120, 120)
 _PLAN_RGB = (60, 110, 230)
 _TRACK_RGB = (30, 170, 80)
+_ZONE_RGB = (230, 40, 200)  # zones that appear in flight
+_REPLAN_RGB = (20, 200, 220)  # the paths replanned around them
 
 
 def _rerun():
@@ -171,11 +173,35 @@ def log_report(rec, report: FlightReport) -> None:
             static=True)
 
 
+def log_replans(rec, replans: dict) -> None:
+    """Zones that appeared in flight, each from the moment it became known until it was lifted, and
+    each replanned path from the moment it reached the vehicle (``replans``: inflight.InFlight.pictures,
+    on the flown map, track seconds)."""
+    rr = _rerun()
+    for zone, known_s, lifted_s in replans.get("zones", ()):
+        entity = _entity("world", "zones", zone.name)
+        rec.set_time(TIMELINE, duration=float(known_s))
+        rec.log(entity, rr.LineStrips2D([_outline(zone.geometry)], colors=[_ZONE_RGB], radii=[0.03],
+                                        labels=[zone.name]))
+        rec.log("/mission/log", rr.TextLog(f"zone {zone.name} appeared", level="WARN"))
+        if np.isfinite(lifted_s):
+            rec.set_time(TIMELINE, duration=float(lifted_s))
+            rec.log(entity, rr.Clear(recursive=False))
+            rec.log("/mission/log", rr.TextLog(f"zone {zone.name} lifted", level="INFO"))
+    for k, (t_s, path, home) in enumerate(replans.get("paths", ())):
+        rec.set_time(TIMELINE, duration=float(t_s))
+        rec.log("/world/replanned", rr.LineStrips2D([np.asarray(path, float)], colors=[_REPLAN_RGB], radii=[0.02],
+                                                    labels=[f"replan {k + 1}{' (home)' if home else ''}"]))
+        rec.log("/mission/log", rr.TextLog(f"new mission {k + 1} on the vehicle{' (home)' if home else ''}",
+                                           level="INFO"))
+
+
 def write_recording(path: str | Path | None, scenario: Scenario, plan: Plan, *, track: Track | None = None,
                     progress: tuple | None = None, report: FlightReport | None = None,
-                    scale: float = 1.0, spawn: bool = False) -> Path | None:
+                    scale: float = 1.0, spawn: bool = False, replans: dict | None = None) -> Path | None:
     """Write the whole recording of one flight (or of a plan alone, without ``track``) to ``path``
-    (None: only to the spawned viewer). ``progress`` is (t_s array, current seq array[, total])."""
+    (None: only to the spawned viewer). ``progress`` is (t_s array, current seq array[, total]);
+    ``replans`` the zones and new paths of a flight with zone events (:func:`log_replans`)."""
     world, flown_plan = flown_case(scenario, plan, scale)
     rec = open_recording(path, spawn=spawn)
     try:
@@ -191,6 +217,8 @@ def write_recording(path: str | Path | None, scenario: Scenario, plan: Plan, *, 
         if progress is not None:
             total = progress[2] if len(progress) > 2 else None
             log_progress(rec, progress[0], progress[1], total=total)
+        if replans:
+            log_replans(rec, replans)
         if report is not None:
             log_report(rec, report)
     finally:

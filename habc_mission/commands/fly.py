@@ -9,13 +9,13 @@ collision-free path, 4 clearance violated in flight, 5 link or vehicle error.
 from __future__ import annotations
 
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
 from .. import pipeline, validate, viz
-from ..errors import ClearanceViolation
+from ..errors import ClearanceViolation, LinkError, NoPathError
 from ..formats import write_mission_files
 from ..planning.plan import Plan, require_feasible
 from ..scenario import Scenario
@@ -52,6 +52,9 @@ def register(subparsers) -> None:
     parser.add_argument("--guard", type=validate.finite_float(0.0, validate.MAX_MAP_EXTENT_M), metavar="M",
                         help="live guard: brake and RTL when closer than M to an obstacle "
                              "(default: the verify margin)")
+    parser.add_argument("--events", metavar="FILE",
+                        help="zone events ([[events]] tables) to replan around in flight (default: the "
+                             "scenario file's own [[events]])")
     parser.add_argument("--report", metavar="FILE", help="write the flight report as JSON")
     parser.add_argument("--rrd", metavar="FILE", help="save a rerun recording of the flight")
     parser.add_argument("--spawn", action="store_true", help="open the rerun viewer (needs a display)")
@@ -75,6 +78,8 @@ class FlyOptions:
     rrd: str | None = None
     spawn: bool = False
     out: str | None = None
+    events: tuple = ()  # habc_mission.events.ZoneEvent, replanned in flight
+    seed: int | None = pipeline.DEFAULT_SEED
 
 
 def options_from_args(args) -> FlyOptions:
@@ -94,6 +99,9 @@ def options_from_args(args) -> FlyOptions:
 def run(args) -> int:
     options = options_from_args(args)
     scenario, result = run_plan(args)
+    events = pipeline.events_of(scenario, args.events)
+    if events:
+        options = replace(options, events=events, seed=result.seed)
     require_feasible(result)
     print(summary(scenario, result, list_waypoints=False))
     return fly_plan(scenario, result, options)
@@ -129,18 +137,22 @@ def _fly_with(client, prepared: pipeline.Prepared, options: FlyOptions, *, say, 
         write_late("--out", options.out, lambda: write_mission_files(options.out, prepared.mission), say=say)
     timeout_s = options.timeout_s or pipeline.flight_timeout_s(prepared, speedup=speedup)
     progress = _ProgressPrinter(say)
+    swap = pipeline.in_flight(client, prepared, options.events, seed=options.seed, speedup=speedup, say=say) \
+        if options.events else None
     try:
-        result = pipeline.fly(client, prepared, timeout_s=timeout_s, guard_m=options.guard_m, on_progress=progress)
-    except ClearanceViolation as error:
+        result = pipeline.fly(client, prepared, timeout_s=timeout_s, guard_m=options.guard_m, on_progress=progress,
+                              swap=swap)
+    except (ClearanceViolation, NoPathError, LinkError) as error:
         progress.close()
-        if getattr(error, "flight", None) is not None:
-            _report(prepared, error.flight, options, say=say)
+        # A flight that ended on a zone (went home, or holds) or the guard: its report still shows the track.
+        if getattr(error, "flight", None) is not None and (swap is not None or isinstance(error, ClearanceViolation)):
+            _report(prepared, error.flight, options, say=say, swap=swap)
         raise
     finally:
         progress.close()
     say(f"flight ended ({result.ended}) after {result.duration_s:.1f} s vehicle time, "
         f"{len(result.t_s)} positions")
-    require_clear(_report(prepared, result, options, say=say))
+    require_clear(_report(prepared, result, options, say=say, swap=swap))
     return 0
 
 
@@ -170,18 +182,18 @@ class _ProgressPrinter:
             self._status = None
 
 
-def _report(prepared: pipeline.Prepared, flight, options: FlyOptions, *, say):
-    report = pipeline.verify(prepared, flight)
+def _report(prepared: pipeline.Prepared, flight, options: FlyOptions, *, say, swap=None):
+    report = pipeline.verify(prepared, flight, swap=swap)
     say(report.summary())
     if options.report:
         write_late("--report", options.report, lambda: Path(options.report).write_text(report.to_json_text() + "\n"),
                    say=say)
     if options.rrd or options.spawn or options.out:
-        _visualise(prepared, pipeline.track_of(flight), flight, report, options, say=say)
+        _visualise(prepared, pipeline.track_of(flight), flight, report, options, say=say, swap=swap)
     return report
 
 
-def _visualise(prepared: pipeline.Prepared, track, flight, report, options: FlyOptions, *, say) -> None:
+def _visualise(prepared: pipeline.Prepared, track, flight, report, options: FlyOptions, *, say, swap=None) -> None:
     scenario, plan, scale = prepared.scenario, prepared.plan, prepared.scale
     if options.rrd or options.spawn:
         progress = None
@@ -190,7 +202,7 @@ def _visualise(prepared: pipeline.Prepared, track, flight, report, options: FlyO
                         flight.progress[-1].last_seq)
         write_late("--rrd", options.rrd, lambda: viz.write_recording(
             options.rrd, scenario, plan, track=track, progress=progress, report=report, scale=scale,
-            spawn=options.spawn), say=say if options.rrd else None)
+            spawn=options.spawn, replans=None if swap is None else swap.pictures()), say=say if options.rrd else None)
     if options.out:
         path = Path(options.out) / "flight.png"
         write_late("--out", path, lambda: viz.write_png(path, scenario, plan, track, report=report, scale=scale),

@@ -13,6 +13,12 @@ final loiter item with ``end="loiter"`` (the vehicle is left loitering there), o
 (LinkTimeout). The live guard, when given, commands BRAKE (PX4: HOLD) then RTL as soon as a position
 comes closer to an obstacle than its threshold and raises ClearanceViolation. A failsafe STATUSTEXT
 or a mode change we did not command (RTL, LAND, anything but the mission mode) raises VehicleFailsafe.
+
+The observer (in-flight replanning, habc_mission.inflight) sees every position as a :class:`Sample`
+once the mission runs and may answer with a :class:`Directive`: ``Paused`` (it stopped the vehicle
+itself, BRAKE/LOITER: no failsafe) or ``NewMission`` (it uploaded and made current a new mission:
+progress and the ending follow that one from now on). It talks to the vehicle through the client
+itself; this module knows nothing of planning.
 """
 from __future__ import annotations
 
@@ -42,6 +48,7 @@ NAV_COMMANDS_WITH_POSITION = {mavlink2.MAV_CMD_NAV_WAYPOINT, mavlink2.MAV_CMD_NA
                               mavlink2.MAV_CMD_NAV_LOITER_UNLIM, mavlink2.MAV_CMD_NAV_LOITER_TIME,
                               mavlink2.MAV_CMD_NAV_TAKEOFF}
 TICK = FlightEvent("tick")  # no event for a while: lets time-outs inside the monitor fire
+VELOCITY_WINDOW_S = 0.3  # vehicle seconds of positions a Sample's velocity is the mean over
 
 
 @dataclass(frozen=True)
@@ -64,6 +71,41 @@ class Guard:
 
     clearance: Callable[[float, float], tuple[str | None, float]]
     threshold_m: float
+
+
+@dataclass(frozen=True)
+class Sample:
+    """One position as the observer sees it: vehicle seconds since the track's first sample, local
+    metres, the velocity over the last VELOCITY_WINDOW_S (m/s, x east, y north), the current item."""
+
+    t_s: float
+    x_m: float
+    y_m: float
+    vx_m_s: float
+    vy_m_s: float
+    current: int
+    boot_s: float = 0.0  # the vehicle's own time of the sample (time_boot)
+    wall_s: float = 0.0  # time.monotonic() when it was handed over
+
+
+@dataclass(frozen=True)
+class NewMission:
+    """Directive: ``items`` are on the vehicle now and ``current`` is the item it flies; when it
+    had been paused, the mission mode has been commanded again (``resumed``)."""
+
+    items: tuple[MissionItem, ...]
+    current: int
+    resumed: bool = False
+
+
+@dataclass(frozen=True)
+class Paused:
+    """Directive: the observer stopped the vehicle (BRAKE/LOITER) on purpose: not a failsafe."""
+
+    reason: str
+
+
+Observer = Callable[[Sample], "NewMission | Paused | None"]
 
 
 @dataclass
@@ -120,15 +162,51 @@ class MonitorState:
     commanded: bool = False  # we sent BRAKE/RTL ourselves
     unexplained: tuple[float, str] | None = None  # (wall deadline, message): a mode change, awaiting its why
     last_progress_s: float = 0.0
+    paused: bool = False  # the observer stopped the vehicle itself: other modes are ours
+    resuming: bool = False  # ... and has commanded the mission mode again: paused until it shows
+    syncing: int | None = None  # a new mission's current seq: older MISSION_CURRENTs are ignored till then
 
 
 def initial_state(items: list[MissionItem], *, to_local, mission_mode: str, end: str = "land",
                   guard: Guard | None = None, report_progress: bool = False) -> MonitorState:
-    positions = {item.seq: to_local(item.x / 1e7, item.y / 1e7) for item in items
-                 if item.command in NAV_COMMANDS_WITH_POSITION and (item.x or item.y)}
-    return MonitorState(last_seq=max((item.seq for item in items), default=0), positions=positions,
+    return MonitorState(last_seq=max((item.seq for item in items), default=0), positions=_positions(items, to_local),
                         to_local=to_local, mission_mode=mission_mode, end=end, guard=guard,
                         report_progress=report_progress)
+
+
+def _positions(items, to_local) -> dict[int, tuple[float, float]]:
+    return {item.seq: to_local(item.x / 1e7, item.y / 1e7) for item in items
+            if item.command in NAV_COMMANDS_WITH_POSITION and (item.x or item.y)}
+
+
+def directed(state: MonitorState, directive) -> MonitorState:
+    """The monitor after an observer's directive (module docstring): a new mission replaces the
+    items whose progress and ending it follows; a pause excuses the modes the observer commands."""
+    if isinstance(directive, Paused):
+        state.paused, state.resuming = True, False
+    elif isinstance(directive, NewMission):
+        state.positions = _positions(directive.items, state.to_local)
+        state.last_seq = max((item.seq for item in directive.items), default=0)
+        state.current, state.syncing = directive.current, directive.current
+        state.reached = [seq for seq in state.reached if seq < directive.current]
+        if state.paused and directive.resumed:
+            state.resuming = True
+    return state
+
+
+def sample_of(state: MonitorState) -> Sample:
+    """The observer's view of the last position (velocity over VELOCITY_WINDOW_S of the track)."""
+    t, x, y = state.samples[-1][:3]
+    t0 = state.samples[0][0]
+    k = len(state.samples) - 1
+    while k > 0 and t - state.samples[k - 1][0] <= VELOCITY_WINDOW_S:
+        k -= 1
+    if k == len(state.samples) - 1 and k > 0:
+        k -= 1
+    dt = t - state.samples[k][0]
+    vx, vy = ((x - state.samples[k][1]) / dt, (y - state.samples[k][2]) / dt) if dt > 0 else (0.0, 0.0)
+    return Sample(t_s=t - t0, x_m=x, y_m=y, vx_m_s=vx, vy_m_s=vy, current=state.current, boot_s=t,
+                  wall_s=time.monotonic())
 
 
 def monitor(state: MonitorState, event: FlightEvent, now_s: float):
@@ -171,6 +249,10 @@ def _on_position(state: MonitorState, event: FlightEvent, now_s: float):
 def _on_current(state: MonitorState, event: FlightEvent, now_s: float):
     # Only forward: ArduPilot resets the current item to 1 after the landing disarm.
     # (MAVSDK reports current == count once the mission is complete.)
+    if state.syncing is not None:  # the old mission's MISSION_CURRENTs may still be queued
+        if event.seq != state.syncing:
+            return state, None
+        state.syncing = None
     if state.in_mission and state.current < event.seq <= state.last_seq:
         state.current = event.seq
         if state.report_progress and state.samples:
@@ -198,13 +280,16 @@ def _on_state(state: MonitorState, event: FlightEvent, now_s: float):
         state.armed_seen = True
     if event.mode == state.mission_mode and state.armed_seen:
         state.in_mission = True
+        if state.resuming:
+            state.paused = state.resuming = False
     if state.armed_seen and not event.armed and state.in_mission:
         if state.unexplained is not None:  # a failsafe that landed it is no finished flight
             return state, Abort(VehicleFailsafe(state.unexplained[1]))
         if not state.samples:
             return state, Abort(LinkError("vehicle disarmed before any position telemetry arrived"))
         return state, Ended("landed")
-    if state.in_mission and event.armed and event.mode != state.mission_mode and not state.commanded:
+    if state.in_mission and event.armed and event.mode != state.mission_mode and not state.commanded \
+            and not state.paused:
         end_rtl = state.end == "rtl" and state.current >= state.last_seq and "RTL" in event.mode
         if not end_rtl and state.unexplained is None:
             # The reason may follow the mode change (ArduPilot's FENCE_STATUS at 2 Hz):
@@ -229,9 +314,11 @@ def _record_progress(state: MonitorState) -> Progress:
 def fly_mission(client: VehicleClient, *, items: list[MissionItem],
                 to_local: Callable[[float, float], tuple[float, float]], altitude_m: float, timeout_s: float,
                 guard: Guard | None = None, on_progress: Callable[[Progress], None] | None = None,
-                end: str = "land", start: Callable[..., None] = start_flight) -> FlightResult:
+                end: str = "land", start: Callable[..., None] = start_flight,
+                observer: Observer | None = None) -> FlightResult:
     """Start the uploaded mission ``items`` (``start(client, altitude_m=...)``) and fold the events
-    through :func:`monitor` to the end (see module docstring)."""
+    through :func:`monitor` to the end; ``observer`` sees each position once the mission runs and
+    may direct a pause or a new mission (see module docstring)."""
     state = initial_state(items, to_local=to_local, mission_mode=client.mission_mode, end=end, guard=guard,
                           report_progress=on_progress is not None)
     deadline = time.monotonic() + timeout_s
@@ -250,6 +337,9 @@ def fly_mission(client: VehicleClient, *, items: list[MissionItem],
             except queue.Empty:
                 event = TICK
             state, outcome = monitor(state, event, time.monotonic())
+            if observer is not None and not isinstance(outcome, (Ended, Abort)) and event.kind == "position" \
+                    and state.in_mission and not state.commanded:
+                state = directed(state, observer(sample_of(state)))
             if isinstance(outcome, Progress):
                 on_progress(outcome)
             elif isinstance(outcome, Ended):
