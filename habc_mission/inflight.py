@@ -6,6 +6,16 @@ a vehicle client, as the observer link.flight.fly_mission calls once per positio
     InFlight.report(flight, verify_margin_m) -> [dict]   the flight report's ``events`` list
     InFlight.finish()                            the deferred error of a flight that went home (3 / 5)
 
+The swap latency the replan allows for (ReplanSettings.swap_latency_s: how far the vehicle flies
+on along its old path before the new mission takes effect) is measured, not assumed: at least the
+setting, and at least LATENCY_FACTOR times the vehicle seconds a swap takes here: a replan and
+its mission made once before the flight (``InFlight._dry_run_s``) plus a verified upload (a
+mission download timed before the flight, :func:`probe_link_s`, counted UPLOAD_DOWNLOADS times);
+at the emulator's speed-up every wall second is ``speedup`` vehicle seconds. It is raised after
+every swap to LATENCY_FACTOR times the longest sample-to-confirmation delay seen. A sample that
+waited in the queue while a swap held the flight loop up is replaced by the vehicle's latest
+position (STALE_S).
+
 Everything is on the flown map (``prepared.world``, the scenario ``prepared.scale`` times larger):
 the events' zones are scaled once here. Per action:
 
@@ -36,16 +46,19 @@ from shapely.geometry import Point
 
 from .errors import HabcError, LinkError, NoPathError
 from .events import ZoneEvent
-from .frames import scale_scenario
+from .frames import geodetic_to_local, scale_scenario
 from .geometry import nearest_obstacle, path_length_m
 from .link.flight import NewMission, Paused, Sample
 from .link.protocol import VehicleClient
 from .mission.items import plan_to_mission
-from .replan import ReplanSettings
+from .replan import ReplanSettings, VehicleState, first_leg_clearance_m, replan
 from .scenario import Scenario
 from .swap import MAX_UPLOAD_ATTEMPTS, Brake, Hold, ReturnHome, SwapMonitor, Upload
 
 Say = Callable[[str], None]
+LATENCY_FACTOR = 1.5  # the latency allowed for, over the latency measured
+UPLOAD_DOWNLOADS = 3.0  # a verified upload and set-current: about three mission downloads' round trips
+STALE_S = 0.15  # vehicle seconds a queued sample may lag the latest position before that replaces it
 
 
 @dataclass(frozen=True)
@@ -56,6 +69,13 @@ class Swapped:
     path: tuple[tuple[float, float], ...]
     reason: str
     home: bool = False
+
+
+def probe_link_s(client: VehicleClient) -> float:
+    """Wall seconds one download of the vehicle's mission takes (before the flight: it changes nothing)."""
+    began = time.monotonic()
+    client.download()
+    return time.monotonic() - began
 
 
 def scaled_events(events, scenario: Scenario, k: float) -> tuple[ZoneEvent, ...]:
@@ -81,26 +101,54 @@ class InFlight:
         self.paused = False
         self.deferred: HabcError | None = None  # raised by finish() once the vehicle is home
         self.boot_offset_s: float | None = None  # the vehicle's time_boot at track time 0
+        self.fed_s: float | None = None  # the last sample time the monitor was given
+        link_s, dry_s = probe_link_s(client), self._dry_run_s()
+        self.latency_s = max(settings.swap_latency_s,
+                             LATENCY_FACTOR * self.speedup * (UPLOAD_DOWNLOADS * link_s + dry_s))
+        self.monitor.settings = replace(settings, swap_latency_s=self.latency_s)
+        say(f"in-flight replanning of {len(self.monitor.events)} zone event(s): the replan allows "
+            f"{self.latency_s:.2f} s from an event to the new mission (a replan and its mission took "
+            f"{1000 * dry_s:.0f} ms, a mission download {1000 * link_s:.0f} ms, at speed-up {self.speedup:g})")
 
     # ----- the observer
-    def __call__(self, sample: Sample):
+    def __call__(self, sample: Sample) -> list:
+        """The directives for the flight monitor (link.flight), in order, after this sample's actions."""
         self.boot_offset_s = sample.boot_s - sample.t_s
+        sample = self._fresh(sample)
+        if sample is None:
+            return []
         actions = list(self.monitor.on_sample(sample.t_s, (sample.x_m, sample.y_m), (sample.vx_m_s, sample.vy_m_s)))
-        directive = None
+        directives = []
         while actions:
             action = actions.pop(0)
             self.say(f"t={sample.t_s:.1f} s: {type(action).__name__.lower()}: {action.reason}")
             if isinstance(action, Upload):
-                directive, more = self._upload(action.path, action.first, action.reason, sample) or (directive, [])
+                directive, more = self._upload(action.path, action.first, action.reason, sample)
+                directives.append(directive)
                 actions.extend(more)
             elif isinstance(action, Brake):
-                directive = self._pause(action.reason) or directive
+                directives.append(self._pause(action.reason))
             elif isinstance(action, ReturnHome):
-                directive = self._home(action, sample) or directive
+                directives.append(self._home(action, sample))
             elif isinstance(action, Hold):
                 self._pause(action.reason)
                 raise self._failure(action.reason)
-        return directive
+        return [d for d in directives if d is not None]
+
+    def _fresh(self, sample: Sample) -> Sample | None:
+        """The sample, or the vehicle's latest position in its place when the sample waited in the
+        queue (a swap's upload holds the flight loop up) longer than STALE_S: a replan from where the
+        vehicle was a second ago would plan from behind it. Samples older than one already fed are
+        dropped (None)."""
+        if self.fed_s is not None and sample.t_s <= self.fed_s:
+            return None
+        latest = self.client.latest_position()
+        if latest is not None and latest.t_s - sample.boot_s > STALE_S:
+            x, y = geodetic_to_local(latest.lat_deg, latest.lon_deg, self.world.origin)
+            sample = replace(sample, t_s=latest.t_s - self.boot_offset_s, x_m=float(x), y_m=float(y),
+                             boot_s=latest.t_s)
+        self.fed_s = sample.t_s
+        return sample
 
     def _upload(self, path, first: int, reason: str, sample: Sample):
         """(directive, the monitor's follow-up actions) for one Upload."""
@@ -114,7 +162,46 @@ class InFlight:
         t = self._vehicle_now(sample)
         self.swaps.append(Swapped(t, tuple(map(tuple, path)), reason))
         self.say(f"  new mission on the vehicle at t={t:.1f} s, {len(path) - first} waypoint(s) to the goal")
-        return directive, self.monitor.on_upload(True, t)
+        more = self.monitor.on_upload(True, t) + self._check_late(path, first, sample, t - sample.t_s)
+        self._learn_latency(t - sample.t_s)
+        return directive, more
+
+    def _dry_run_s(self) -> float:
+        """Wall seconds of one replan from the start and the making of its mission, before the flight
+        (what a swap costs here besides the link; it also loads what the first replan would)."""
+        path = self.monitor.planned_path
+        began = time.monotonic()
+        try:
+            result = replan(self.world, (), VehicleState(tuple(path[0])), path[1:], self.monitor.settings, seed=0)
+            self.mission_items(result.path, 1)
+        except HabcError:
+            pass  # the dry run only times; the flight's own replans report their failures
+        return time.monotonic() - began
+
+    def _check_late(self, path, first: int, sample: Sample, delay_s: float) -> list:
+        """The monitor's follow-up when the new mission took effect later than the replan allowed
+        for: the vehicle is further on than planned, so its predicted way onto the new mission from
+        where it is now (replan.first_leg_clearance_m, the mission's corner-cut model) is checked
+        against the map and the zones; if it would cut into a margin, SwapMonitor.on_late."""
+        if delay_s <= self.monitor.settings.swap_latency_s:
+            return []
+        here = self.client.latest_position()
+        if here is None:
+            return []
+        x, y = geodetic_to_local(here.lat_deg, here.lon_deg, self.world.origin)
+        world = replace(self.world, obstacles=tuple(self.world.obstacles) + tuple(self.monitor.zones.values()))
+        onto = np.vstack([[float(x), float(y)], np.asarray(path[first:], float)])
+        leg = first_leg_clearance_m(world, onto, (sample.vx_m_s, sample.vy_m_s), self.world.margin_m, latency_s=0.0)
+        if leg >= 0:
+            return []
+        return self.monitor.on_late(sample.t_s, f"the new mission took {delay_s:.1f} s to take effect (the replan "
+                                                f"allowed {self.monitor.settings.swap_latency_s:.1f} s) and the way "
+                                                f"onto it from here would cut {-leg:.3f} m into a margin")
+
+    def _learn_latency(self, delay_s: float) -> None:
+        if LATENCY_FACTOR * delay_s > self.latency_s:
+            self.latency_s = LATENCY_FACTOR * delay_s
+            self.monitor.settings = replace(self.monitor.settings, swap_latency_s=self.latency_s)
 
     def _home(self, action: ReturnHome, sample: Sample):
         went_wrong = self.monitor.attempts >= MAX_UPLOAD_ATTEMPTS

@@ -17,7 +17,9 @@ Rules, in order, at each sample: the events whose moment came (``at_fraction``: 
 flown over the planned path's length; ``at_s``: seconds since the monitor started) change the
 known zones; if they did, or a brake was waiting for the vehicle to stop, replan from the sample
 (replan.replan). A replan that says brake gives Brake; one that finds no path to the goal gives
-ReturnHome along a path planned to the start, or Hold. A failed upload gives Brake, and the next
+ReturnHome along a path planned to the start, or Hold. A new mission that took effect later than the
+replan allowed for, with the way onto it from where the vehicle is now crossing a zone's margin,
+gives Brake (:meth:`SwapMonitor.on_late`). A failed upload gives Brake, and the next
 sample at rest retries the same replan; after ``MAX_UPLOAD_ATTEMPTS`` failures ReturnHome.
 The swap time of a zone is from its event to the first sample whose velocity points within
 ``ON_LEG_DEG`` of the new path's first waypoint (about 0 when the new leg turns less than that
@@ -139,6 +141,16 @@ class SwapMonitor:
         if self.attempts >= MAX_UPLOAD_ATTEMPTS:
             return [self._home(self.last, f"{self.attempts} uploads failed")]
         return [Brake(f"upload {self.attempts} of the new mission failed: brake, then retry")]
+
+    def on_late(self, t_s: float, why: str) -> list:
+        """The new mission took effect later than the replan allowed for, and the way onto it from
+        where the vehicle is now crosses a zone's margin (``why``): brake, and replan at rest."""
+        if self.finished:
+            return []
+        self.waiting = True
+        for record in self.turning:
+            record.braked = True
+        return [Brake(f"{why}: brake, then replan")]
 
     def report(self, track_t_s, track_xy, verify_margin_m: float) -> list[dict]:
         """The flight report's ``events`` list: per zone event, when it became known, the replan

@@ -15,7 +15,7 @@ comes closer to an obstacle than its threshold and raises ClearanceViolation. A 
 or a mode change we did not command (RTL, LAND, anything but the mission mode) raises VehicleFailsafe.
 
 The observer (in-flight replanning, habc_mission.inflight) sees every position as a :class:`Sample`
-once the mission runs and may answer with a :class:`Directive`: ``Paused`` (it stopped the vehicle
+once the mission runs and answers with a list of directives, in order: ``Paused`` (it stopped the vehicle
 itself, BRAKE/LOITER: no failsafe) or ``NewMission`` (it uploaded and made current a new mission:
 progress and the ending follow that one from now on). It talks to the vehicle through the client
 itself; this module knows nothing of planning.
@@ -105,7 +105,7 @@ class Paused:
     reason: str
 
 
-Observer = Callable[[Sample], "NewMission | Paused | None"]
+Observer = Callable[[Sample], "list[NewMission | Paused]"]  # the directives, in order (often none)
 
 
 @dataclass
@@ -339,7 +339,8 @@ def fly_mission(client: VehicleClient, *, items: list[MissionItem],
             state, outcome = monitor(state, event, time.monotonic())
             if observer is not None and not isinstance(outcome, (Ended, Abort)) and event.kind == "position" \
                     and state.in_mission and not state.commanded:
-                state = directed(state, observer(sample_of(state)))
+                for directive in observer(sample_of(state)):
+                    state = directed(state, directive)
             if isinstance(outcome, Progress):
                 on_progress(outcome)
             elif isinstance(outcome, Ended):

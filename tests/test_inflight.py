@@ -1,0 +1,217 @@
+"""habc_mission.inflight through the flight pipeline, against the bundled emulator over a real socket,
+on both personalities: a zone swapped round in flight, an upload refused mid-flight (another ground
+station holds the vehicle's mission transfer: MAV_MISSION_DENIED), a zone that swallows the goal,
+two zones in quick succession, a zone lifted."""
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from pymavlink import mavutil
+from shapely.geometry import LineString
+
+from habc_mission import pipeline
+from habc_mission.errors import HabcError, LinkError, NoPathError
+from habc_mission.events import events_from_dict
+from habc_mission.geometry import path_is_clear
+from habc_mission.link.client import open_client
+from habc_mission.link.connection import mavlink2
+from habc_mission.popup import point_at
+from habc_mission.scenario import resolve
+
+pytestmark = pytest.mark.timeout(240)
+SPEEDUP = 5.0  # the swap costs wall time (replan, mission, upload): vehicle time = speed-up x that
+AUTOPILOTS = ["ardupilot", "px4"]
+
+
+@pytest.fixture(scope="module")
+def case1():
+    scenario = resolve("paper", "case1")[0]
+    return scenario, pipeline.plan_case(scenario, "case1", seed=1)
+
+
+def zone(plan, fraction, *, radius=0.35, name="popup"):
+    c = point_at(np.asarray(plan.waypoints), fraction * plan.length_m)
+    return {"name": name, "circle": {"center": [float(c[0]), float(c[1])], "radius": radius}}
+
+
+def add(plan, at, fraction, **kw):
+    return {"at_fraction": at, "action": "add", "zone": zone(plan, fraction, **kw)}
+
+
+class Flown:
+    """What one flight left: the flight (or the error it ended with), the report, the observer, the lines said."""
+
+    def __init__(self):
+        self.lines, self.error, self.flight, self.report, self.swap, self.mode, self.armed = [], None, None, None, None, "", None
+
+
+def fly(scenario, plan, tables, autopilot, *, before_fly=None, on_line=None) -> Flown:
+    """Fly ``plan`` with the events ``tables`` through the pipeline on a bundled emulator;
+    ``before_fly(emulator)`` once the mission is up, ``on_line(line)`` for every line said."""
+    out = Flown()
+    events = events_from_dict({"events": tables}, scenario)
+    prepared = pipeline.prepare(scenario, plan, autopilot=autopilot)
+    home = pipeline.home_at(prepared.world, prepared.flown_plan.waypoints[0])
+
+    def say(line):
+        out.lines.append(line)
+        if on_line is not None:
+            on_line(line)
+
+    with pipeline.bundled_emulator(autopilot=autopilot, home=home, speedup=SPEEDUP) as emulator, \
+            open_client(pipeline.emulator_connection(emulator), timeout_s=30) as client:
+        pipeline.upload(client, prepared.mission, say=say)
+        out.swap = pipeline.in_flight(client, prepared, events, seed=1, speedup=SPEEDUP, say=say)
+        closing = before_fly(emulator) if before_fly is not None else None
+        try:
+            out.flight = pipeline.fly(client, prepared, timeout_s=pipeline.flight_timeout_s(prepared, speedup=SPEEDUP),
+                                      swap=out.swap)
+        except HabcError as error:
+            out.error, out.flight = error, getattr(error, "flight", None)
+            time.sleep(0.5)
+            out.mode, out.armed = emulator.vehicle.mode_name, emulator.vehicle.armed
+        finally:
+            if closing is not None:
+                closing.close()  # before the emulator stops
+    if out.flight is not None:
+        out.report = pipeline.verify(prepared, out.flight, swap=out.swap)
+    return out
+
+
+class OtherGroundStation:
+    """A second ground station that keeps a mission upload of its own open (MISSION_COUNT again and
+    again, never an item), so the vehicle answers every other upload MAV_MISSION_DENIED, until
+    :meth:`release` cancels it (MISSION_ACK OPERATION_CANCELLED, mavlink.io "Canceling Operations")."""
+
+    def __init__(self, port: int):
+        self.link = mavutil.mavlink_connection(f"tcp:127.0.0.1:{port}", source_system=200, source_component=190)
+        self.holding = threading.Event()
+        self.holding.set()
+        self.thread = threading.Thread(target=self._hold, daemon=True)
+        self.thread.start()
+
+    def _hold(self):
+        while self.holding.is_set():
+            self.link.mav.mission_count_send(1, 1, 5, mavlink2.MAV_MISSION_TYPE_MISSION)
+            time.sleep(0.05)
+
+    def release(self):
+        if self.holding.is_set():
+            self.holding.clear()
+            self.thread.join()
+            self.link.mav.mission_ack_send(1, 1, mavlink2.MAV_MISSION_OPERATION_CANCELLED,
+                                           mavlink2.MAV_MISSION_TYPE_MISSION)
+
+    def close(self):
+        self.release()
+        self.link.close()
+
+
+def zone_clearance(out: Flown, name: str) -> float:
+    (record,) = [r for r in out.swap.monitor.records if r.zone.name == name and r.action == "add"]
+    t = np.asarray(out.flight.t_s)
+    keep = t >= record.known_at_s + (record.swap_s or 0.0)
+    track = LineString(np.column_stack([out.flight.x_m, out.flight.y_m])[keep])
+    return float(record.zone.geometry.distance(track))
+
+
+@pytest.mark.parametrize("autopilot", AUTOPILOTS)
+def test_a_popup_zone_is_flown_round_without_stopping(case1, autopilot):
+    scenario, plan = case1
+    out = fly(scenario, plan, [add(plan, 0.3 - 3.0 / plan.length_m, 0.3)], autopilot)
+    assert out.error is None, out.lines
+    assert out.report.passed, out.report.summary()
+    (entry,) = out.report.events
+    assert entry["passed"] and not entry["braked"] and entry["clearance_after_m"] >= out.report.verify_margin_m
+    assert 0 < entry["replan_s"] < 1.0 and entry["upload_s"] is not None and entry["swap_s"] is not None
+    assert len(out.swap.swaps) == 1 and not any("brake" in line for line in out.lines)
+    # the flown track went round the zone: verified against the map and the zone, from telemetry
+    assert zone_clearance(out, "popup") >= out.report.verify_margin_m
+
+
+@pytest.mark.parametrize("autopilot", AUTOPILOTS)
+def test_an_upload_refused_mid_flight_brakes_then_retries_and_flies_on(case1, autopilot):
+    scenario, plan = case1
+    other = {}
+
+    def on_line(line):
+        if "did not reach the vehicle" in line:
+            other["gcs"].release()
+
+    out = fly(scenario, plan, [add(plan, 0.3 - 3.0 / plan.length_m, 0.3)], autopilot,
+              before_fly=lambda emulator: other.setdefault("gcs", OtherGroundStation(emulator.tcp_port)),
+              on_line=on_line)
+    assert out.error is None, out.lines
+    refused = [line for line in out.lines if "did not reach the vehicle" in line]
+    assert len(refused) == 1 and "DENIED" in refused[0], out.lines
+    assert any(line.split(": ")[1] == "brake" for line in out.lines if line.startswith("t=")), out.lines
+    (entry,) = out.report.events
+    assert entry["braked"] and entry["passed"] and out.report.passed, out.report.summary()
+    assert zone_clearance(out, "popup") >= out.report.verify_margin_m
+
+
+@pytest.mark.parametrize("autopilot", AUTOPILOTS)
+def test_uploads_refused_for_good_leave_the_vehicle_holding_and_exit_5(case1, autopilot):
+    scenario, plan = case1
+    out = fly(scenario, plan, [add(plan, 0.3 - 3.0 / plan.length_m, 0.3)], autopilot,
+              before_fly=lambda emulator: OtherGroundStation(emulator.tcp_port))
+    assert isinstance(out.error, LinkError), out.lines
+    assert "left holding" in str(out.error) and "\n" not in str(out.error)
+    assert out.armed and out.mode in ("BRAKE", "LOITER", "AUTO.LOITER"), out.mode
+    assert zone_clearance(out, "popup") >= out.report.verify_margin_m  # stopped short of the zone
+
+
+@pytest.mark.parametrize("autopilot", AUTOPILOTS)
+def test_a_zone_that_swallows_the_goal_returns_home_and_exits_3(case1, autopilot):
+    scenario, plan = case1
+    goal = plan.waypoints[-1]
+    big = {"at_fraction": 0.3, "action": "add",
+           "zone": {"name": "big", "circle": {"center": [goal[0], goal[1]], "radius": 0.6}}}
+    out = fly(scenario, plan, [big], autopilot)
+    assert isinstance(out.error, NoPathError), out.lines
+    message = str(out.error)
+    assert "\n" not in message and "'big' covers the goal" in message and "back to the start" in message
+    assert out.flight.ended == "landed"
+    end = np.array([out.flight.x_m[-1], out.flight.y_m[-1]])
+    assert np.hypot(*(end - np.asarray(plan.waypoints[0]))) < 0.5  # landed at the start (home)
+    assert out.report.passed, out.report.summary()  # the way back kept clear of the map
+    (home,) = out.swap.swaps
+    assert home.home and path_is_clear(scenario, np.asarray(home.path), scenario.margin_m)
+
+
+@pytest.mark.parametrize("autopilot", AUTOPILOTS)
+def test_two_zones_in_quick_succession_the_second_replans_from_the_first_new_path(case1, autopilot):
+    scenario, plan = case1
+    first_at = 0.3 - 3.0 / plan.length_m
+    tables = [add(plan, first_at, 0.3), add(plan, first_at + 0.02, 0.6, radius=0.3, name="second")]
+    out = fly(scenario, plan, tables, autopilot)
+    assert out.error is None, out.lines
+    assert out.report.passed, out.report.summary()
+    assert len(out.swap.swaps) == 2, out.lines
+    assert [e["zone"] for e in out.report.events] == ["popup", "second"]
+    assert all(e["passed"] for e in out.report.events)
+    one, two = out.swap.swaps
+    # the second replan starts where the vehicle was on the first's new path
+    assert LineString(one.path).distance(LineString(two.path[:1] * 2)) < 0.3
+    world = replace(scenario, obstacles=scenario.obstacles + tuple(r.zone for r in out.swap.monitor.records))
+    assert path_is_clear(world, np.asarray(two.path), scenario.margin_m)
+
+
+@pytest.mark.parametrize("autopilot", AUTOPILOTS)
+def test_a_lifted_zone_is_replanned_and_no_longer_guarded(case1, autopilot):
+    scenario, plan = case1
+    first_at = 0.3 - 3.0 / plan.length_m
+    tables = [add(plan, first_at, 0.3), {"at_fraction": 0.45, "action": "remove", "zone": {"name": "popup"}}]
+    out = fly(scenario, plan, tables, autopilot)
+    assert out.error is None, out.lines
+    assert out.report.passed, out.report.summary()
+    assert [e["action"] for e in out.report.events] == ["add", "remove"]
+    assert len(out.swap.swaps) == 2  # round the zone, then the path without it
+    (record,) = [r for r in out.swap.monitor.records if r.action == "add"]
+    assert record.lifted_at_s < np.inf and not out.swap.monitor.zones
+    inside = record.zone.geometry.centroid
+    assert out.swap.clearance(inside.x, inside.y)[0] != "popup"  # the guard forgot it
