@@ -48,6 +48,7 @@ from .errors import HabcError, LinkError, NoPathError
 from .events import ZoneEvent
 from .frames import geodetic_to_local, scale_scenario
 from .geometry import nearest_obstacle, path_length_m
+from .link.connection import mavlink2
 from .link.flight import NewMission, Paused, Sample
 from .link.protocol import VehicleClient
 from .mission.items import plan_to_mission
@@ -56,7 +57,7 @@ from .scenario import Scenario
 from .swap import MAX_UPLOAD_ATTEMPTS, Brake, Hold, ReturnHome, SwapMonitor, Upload
 
 Say = Callable[[str], None]
-LATENCY_FACTOR = 1.5  # the latency allowed for, over the latency measured
+LATENCY_FACTOR = 2.0  # the latency allowed for, over the latency measured
 UPLOAD_DOWNLOADS = 3.0  # a verified upload and set-current: about three mission downloads' round trips
 STALE_S = 0.15  # vehicle seconds a queued sample may lag the latest position before that replaces it
 
@@ -168,15 +169,19 @@ class InFlight:
 
     def _dry_run_s(self) -> float:
         """Wall seconds of one replan from the start and the making of its mission, before the flight
-        (what a swap costs here besides the link; it also loads what the first replan would)."""
+        (what a swap costs here besides the link). Run twice, the second timed: the first loads what
+        any first call loads (compiled kernels, the map's prepared geometry)."""
         path = self.monitor.planned_path
-        began = time.monotonic()
-        try:
-            result = replan(self.world, (), VehicleState(tuple(path[0])), path[1:], self.monitor.settings, seed=0)
-            self.mission_items(result.path, 1)
-        except HabcError:
-            pass  # the dry run only times; the flight's own replans report their failures
-        return time.monotonic() - began
+        took = 0.0
+        for _ in range(2):
+            began = time.monotonic()
+            try:
+                result = replan(self.world, (), VehicleState(tuple(path[0])), path[1:], self.monitor.settings, seed=0)
+                self.mission_items(result.path, 1)
+            except HabcError:
+                pass  # the dry run only times; the flight's own replans report their failures
+            took = time.monotonic() - began
+        return took
 
     def _check_late(self, path, first: int, sample: Sample, delay_s: float) -> list:
         """The monitor's follow-up when the new mission took effect later than the replan allowed
@@ -237,18 +242,34 @@ class InFlight:
         return NewMission(items=tuple(items), current=current, resumed=resumed)
 
     def mission_items(self, path, first: int):
-        """(items, seq of the first new waypoint) for ``path[first:]``, flown from ``path[first - 1]``
-        (where the new mission takes effect), on the map with the zones known now."""
-        waypoints = tuple((float(x), float(y)) for x, y in path[first - 1:])
+        """(items, seq of the item to make current) for ``path[first:]``, flown from ``path[first - 1]``
+        (where the new mission takes effect), on the map with the zones known now.
+
+        An escape (the vehicle at rest inside a zone's margin: replan's first leg leaves it the
+        shortest way) cannot be a mission leg, which the builder rightly refuses; the mission is
+        then made from the escape point on, and its NAV_TAKEOFF there becomes the NAV_WAYPOINT the
+        vehicle flies first (from rest: no corner to cut)."""
+        zones = tuple(self.monitor.zones.values())
+        world = replace(self.world, obstacles=tuple(self.world.obstacles) + zones)
+        escape = first < len(path) and self._inside_zone_margin(path[first - 1], zones)
+        start = first if escape and first + 1 < len(path) else first - 1
+        waypoints = tuple((float(x), float(y)) for x, y in path[start:])
         base = self.prepared.flown_plan
         plan = replace(base, waypoints=waypoints, length_m=path_length_m(np.asarray(waypoints)),
                        unshortened_length_m=path_length_m(np.asarray(waypoints)), case=f"{base.case}-swap")
-        world = replace(self.world, obstacles=tuple(self.world.obstacles) + tuple(self.monitor.zones.values()))
         mission = plan_to_mission(plan, world, autopilot=self.client.autopilot, end=self.prepared.end)
+        items = list(mission.items)
         current = mission.waypoint_seqs[0]
-        # Only the new first waypoint flagged current: PX4 makes the flagged item current on upload
+        if start == first:
+            current = next(it.seq for it in items if it.command == mavlink2.MAV_CMD_NAV_TAKEOFF)
+            items = [replace(it, command=mavlink2.MAV_CMD_NAV_WAYPOINT) if it.seq == current else it for it in items]
+        # Only the item to fly first flagged current: PX4 makes the flagged item current on upload
         # (mavlink_mission.cpp), and the builder flags seq 0 (the takeoff or home).
-        return [replace(it, current=int(it.seq == current)) for it in mission.items], current
+        return [replace(it, current=int(it.seq == current)) for it in items], current
+
+    def _inside_zone_margin(self, point, zones) -> bool:
+        here = Point(float(point[0]), float(point[1]))
+        return any(zone.inflated(self.world.margin_m).intersects(here) for zone in zones)
 
     def _vehicle_now(self, sample: Sample) -> float:
         """Track seconds now: the vehicle's latest position time when the backend has one, else the

@@ -21,9 +21,9 @@ ReturnHome along a path planned to the start, or Hold. A new mission that took e
 replan allowed for, with the way onto it from where the vehicle is now crossing a zone's margin,
 gives Brake (:meth:`SwapMonitor.on_late`). A failed upload gives Brake, and the next
 sample at rest retries the same replan; after ``MAX_UPLOAD_ATTEMPTS`` failures ReturnHome.
-The swap time of a zone is from its event to the first sample whose velocity points within
-``ON_LEG_DEG`` of the new path's first waypoint (about 0 when the new leg turns less than that
-from the course flown); its upload time is from the event to the caller's confirmation that the
+The swap time of a zone is from its event to the first sample, once the new mission is on the
+vehicle, whose velocity points within ``ON_LEG_DEG`` of the new path's first waypoint (the upload
+time when the new leg turns less than that from the course flown); its upload time is from the event to the caller's confirmation that the
 new mission is on the vehicle and current (the vehicle time ``on_upload`` is given).
 """
 from __future__ import annotations
@@ -100,6 +100,7 @@ class SwapMonitor:
     pending: Replan | None = field(init=False, default=None)  # uploaded, not yet confirmed
     turning: list[ZoneRecord] = field(init=False, default_factory=list)  # swap time still open
     finished: bool = field(init=False, default=False)  # returning home or holding: no more replans
+    confirmed: bool = field(init=False, default=False)  # the pending replan's mission is on the vehicle
 
     def __post_init__(self):
         self.planned_path = np.asarray(self.planned_path, float)
@@ -128,6 +129,7 @@ class SwapMonitor:
         if self.finished:
             return []
         if ok:
+            self.confirmed = True
             self.path = np.asarray(self.pending.path, float)
             self.attempts, self.waiting = 0, False
             for record in self.records:
@@ -196,16 +198,16 @@ class SwapMonitor:
             result = replan(self.scenario, tuple(self.zones.values()), vehicle, ahead, self.settings, self.seed)
         except NoPathError as error:
             return [self._home(position, str(error))]
-        for record in self.turning:
-            if record.replan_s is None:
-                record.replan_s = result.runtime_s
         if result.brake:
             self.waiting = True
             for record in self.turning:
                 record.braked = True
             return [Brake(result.reason)]
+        for record in self.turning:
+            if record.replan_s is None:  # the replan that is flown (a brake's verdict plans nothing)
+                record.replan_s = result.runtime_s
         self.waiting = False
-        self.pending = result
+        self.pending, self.confirmed = result, False
         return [Upload(result.path, result.takes_effect_index + 1, result.reason)]
 
     def _home(self, position, why: str):
@@ -220,7 +222,7 @@ class SwapMonitor:
 
     def _note_on_leg(self, t_s: float, position: np.ndarray, velocity_m_s) -> None:
         first = None if self.pending is None else self.pending.takes_effect_index + 1
-        if not self.turning or first is None or first >= len(self.pending.path):
+        if not self.turning or first is None or first >= len(self.pending.path) or not self.confirmed:
             return
         speed = float(np.hypot(*velocity_m_s))
         leg = np.asarray(self.pending.path[first]) - position

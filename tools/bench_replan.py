@@ -2,6 +2,14 @@
 
     python tools/bench_replan.py [--maps paper warehouse] [--fractions 0.3 0.6] [--seeds 20]
                                  [--ahead 3.0] [--radius 0.35] [--cold] [--json FILE]
+    python tools/bench_replan.py --fly [--autopilot ardupilot|px4] [--speedup 5] [--workers 1] ...
+
+``--fly`` flies every case instead (habc_mission.popup.fly_popup: the flight pipeline on the
+bundled emulator, the zone appearing when the vehicle is ``--ahead`` metres of path before it) and
+prints per map and fraction how many flights passed verification (the map and the zone from the
+moment it could be avoided), how many braked, the median replan time (ms, wall) and the median
+event-to-new-mission and event-to-new-leg times (vehicle seconds: at a speed-up every wall second
+of the swap is ``--speedup`` vehicle seconds).
 
 For each map and fraction, seed k plans case k (cycling through the map's cases) with plan() and
 that seed, puts a circular zone of ``--radius`` metres centred on the planned path at that
@@ -27,7 +35,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from concurrent.futures import ProcessPoolExecutor  # noqa: E402
+
 from habc_mission.errors import NoPathError  # noqa: E402
+from habc_mission.popup import fly_popup, popup_rows  # noqa: E402
 from habc_mission.planning.plan import PlannerSettings, plan  # noqa: E402
 from habc_mission.replan import ReplanSettings, VehicleState, replan  # noqa: E402
 from habc_mission.scenario import Obstacle, bundled_scenarios, circle_to_polygon, load_scenario  # noqa: E402
@@ -90,6 +101,56 @@ def summary(rows: list[dict]) -> str:
             f"no path {len(rows) - len(timed)}")
 
 
+def fly_one(job: tuple) -> dict:
+    """One pop-up flight (a process of its own with --workers): its row of popup_rows."""
+    map_name, fraction, seed, autopilot, speedup, ahead_m, radius_m, warm = job
+    scenario = load_scenario(bundled_scenarios().get(map_name, map_name))
+    case = scenario.cases[seed % len(scenario.cases)]
+    flight = fly_popup(scenario, case.id, fraction=fraction, seed=seed, autopilot=autopilot, speedup=speedup,
+                       ahead_m=ahead_m, radius_m=radius_m, replan=ReplanSettings(warm_start=warm))
+    return popup_rows([flight])[0] | {"map": map_name}
+
+
+def _median(values) -> float:
+    values = [v for v in values if v is not None]
+    return statistics.median(values) if values else float("nan")
+
+
+def flown_summary(rows: list[dict]) -> str:
+    head = f"{rows[0]['map']:10s} {rows[0]['fraction']:4.0%}  n={len(rows):3d}"
+    passed = sum(r["passed"] for r in rows)
+    braked = sum(bool(r["braked"]) for r in rows)
+    failures = "; ".join(f"{r['case']} seed {r['seed']}: exit {r['exit_code']} {r['error'][:90]}"
+                         for r in rows if not r["passed"])
+    return (f"{head}  passed {passed}/{len(rows)}  braked {braked}  "
+            f"replan median {1000 * _median(r['replan_s'] for r in rows):5.1f} ms  "
+            f"new mission median {_median(r['upload_s'] for r in rows):4.2f} s  "
+            f"new leg median {_median(r['swap_s'] for r in rows):4.2f} s (vehicle)"
+            + (f"\n    failed: {failures}" if failures else ""))
+
+
+def fly_all(args) -> int:
+    jobs = [(m, f, seed, args.autopilot, args.speedup, args.ahead, args.radius, not args.cold)
+            for m in args.maps for f in args.fractions for seed in range(args.seeds)]
+    began = time.perf_counter()
+    print(f"pop-up flights: {len(jobs)} on the bundled emulator ({args.autopilot}, speed-up {args.speedup:g}, "
+          f"{args.workers} at a time), zone radius {args.radius:g} m appearing {args.ahead:g} m of path before it, "
+          f"{'random colony' if args.cold else 'HABC warm start'}", flush=True)
+    with ProcessPoolExecutor(args.workers) as pool:
+        rows = list(pool.map(fly_one, jobs))
+    for m in args.maps:
+        for f in args.fractions:
+            print(flown_summary([r for r in rows if r["map"] == m and r["fraction"] == f]), flush=True)
+    print(f"all        passed {sum(r['passed'] for r in rows)}/{len(rows)}  braked "
+          f"{sum(bool(r['braked']) for r in rows)}  replan median {1000 * _median(r['replan_s'] for r in rows):.1f} ms  "
+          f"new mission median {_median(r['upload_s'] for r in rows):.2f} s  new leg median "
+          f"{_median(r['swap_s'] for r in rows):.2f} s (vehicle); load average {os.getloadavg()[0]:.1f} on "
+          f"{os.cpu_count()} cores; {time.perf_counter() - began:.0f} s in all")
+    if args.json:
+        args.json.write_text(json.dumps(rows, indent=1))
+    return 0 if all(r["passed"] for r in rows) else 4
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--maps", nargs="+", default=["paper", "warehouse"], help="bundled map names or .toml files")
@@ -99,7 +160,13 @@ def main(argv=None) -> int:
     parser.add_argument("--radius", type=float, default=0.35, help="zone radius, metres")
     parser.add_argument("--cold", action="store_true", help="random colony instead of the warm start")
     parser.add_argument("--json", type=Path, help="write every replan's figures here")
+    parser.add_argument("--fly", action="store_true", help="fly every case through the pipeline on the emulator")
+    parser.add_argument("--autopilot", choices=("ardupilot", "px4"), default="ardupilot", help="--fly: personality")
+    parser.add_argument("--speedup", type=float, default=5.0, help="--fly: emulator speed-up (default 5)")
+    parser.add_argument("--workers", type=int, default=1, help="--fly: flights at once (default 1)")
     args = parser.parse_args(argv)
+    if args.fly:
+        return fly_all(args)
     settings = ReplanSettings(warm_start=not args.cold)
     began = time.perf_counter()
     every = []
