@@ -5,6 +5,7 @@ a vehicle client, as the observer link.flight.fly_mission calls once per positio
     InFlight.clearance(x_m, y_m) -> (name, m)    the live guard's: the map, and each zone once avoidable
     InFlight.report(flight, verify_margin_m) -> [dict]   the flight report's ``events`` list
     InFlight.finish()                            the deferred error of a flight that went home (3 / 5)
+    InFlight.zone_command(words)                 ``habc zone add|clear ...`` typed while flying (MAVProxy)
 
 The swap latency the replan allows for (ReplanSettings.swap_latency_s: how far the vehicle flies
 on along its old path before the new mission takes effect) is measured, not assumed: at least the
@@ -37,6 +38,7 @@ the events' zones are scaled once here. Per action:
 from __future__ import annotations
 
 import math
+import queue
 import time
 from dataclasses import dataclass, replace
 from typing import Callable
@@ -45,7 +47,7 @@ import numpy as np
 from shapely.geometry import Point
 
 from .errors import HabcError, LinkError, NoPathError
-from .events import ZoneEvent
+from .events import ZoneEvent, zone_command
 from .frames import geodetic_to_local, scale_scenario
 from .geometry import nearest_obstacle, path_length_m
 from .link.connection import mavlink2
@@ -103,6 +105,8 @@ class InFlight:
         self.deferred: HabcError | None = None  # raised by finish() once the vehicle is home
         self.boot_offset_s: float | None = None  # the vehicle's time_boot at track time 0
         self.fed_s: float | None = None  # the last sample time the monitor was given
+        self.typed: queue.SimpleQueue = queue.SimpleQueue()  # events typed on another thread (zone_command)
+        self.typed_names: list[str] = []  # zones typed and not yet cleared, for the next command's checks
         link_s, dry_s = probe_link_s(client), self._dry_run_s()
         self.latency_s = max(settings.swap_latency_s,
                              LATENCY_FACTOR * self.speedup * (UPLOAD_DOWNLOADS * link_s + dry_s))
@@ -115,6 +119,8 @@ class InFlight:
     def __call__(self, sample: Sample) -> list:
         """The directives for the flight monitor (link.flight), in order, after this sample's actions."""
         self.boot_offset_s = sample.boot_s - sample.t_s
+        while not self.typed.empty():
+            self.monitor.events = self.monitor.events + (self.typed.get(),)
         sample = self._fresh(sample)
         if sample is None:
             return []
@@ -135,6 +141,23 @@ class InFlight:
                 self._pause(action.reason)
                 raise self._failure(action.reason)
         return [d for d in directives if d is not None]
+
+    def zone_command(self, words) -> str:
+        """A ``habc zone add NAME ...`` / ``habc zone clear NAME`` typed while flying (events.zone_command:
+        the zone checked as an [[obstacles]] entry, local metres of the scenario): it becomes an event
+        that fires at the next position, exactly as an events file's would. Any thread; one line back."""
+        known = [e.zone_name for e in self.monitor.events if e.action == "add"]
+        cleared = [e.zone_name for e in self.monitor.events if e.action == "remove"]
+        active = [n for n in known if n not in cleared] + [n for n in self.typed_names if n not in known]
+        index = len(self.monitor.events) + self.typed.qsize()
+        event = zone_command(words, self.prepared.scenario, active, at_s=0.0, index=index)
+        (scaled,) = scaled_events((event,), self.prepared.scenario, self.prepared.scale)
+        if event.action == "add":
+            self.typed_names.append(event.zone_name)
+        elif event.zone_name in self.typed_names:
+            self.typed_names.remove(event.zone_name)
+        self.typed.put(scaled)
+        return f"zone {event.zone_name!r} {'added' if event.action == 'add' else 'cleared'}: replanning from the next position"
 
     def _fresh(self, sample: Sample) -> Sample | None:
         """The sample, or the vehicle's latest position in its place when the sample waited in the

@@ -9,6 +9,9 @@
     habc status                               scenario, plan, mission, vehicle, live clearance
     habc show                                 obstacles, margins, path, track on the map (module load map)
     habc save DIR                             mission.plan and mission.waypoints of the last upload
+    habc zone add NAME circle X Y R | add NAME ellipse X Y A B [ANGLE] | add NAME polygon X,Y X,Y X,Y ...
+    habc zone clear NAME                      while flying: a no-fly zone appears (or is lifted) and the
+                                              mission is replanned and swapped in flight (local metres)
     habc reroute ZONES... [--margin M] [--fence] [--move-inside] [--seed N]
                                               the vehicle's mission around no-fly zones: download,
                                               reroute the crossing legs, upload, read back
@@ -41,6 +44,7 @@ from .formats import write_mission_files
 from .link.client import PymavlinkClient
 from .link.connection import Endpoint, MavlinkClient
 from .mission.items import ENDINGS
+from .verify import event_line
 
 SHOW_LAYER = "HABC"
 TRACK_REDRAW_S = 1.0
@@ -124,7 +128,7 @@ def _fly_parser() -> _Parser:
 class HabcModule(mp_module.MPModule):
     """The ``habc`` console command."""
 
-    SUBCOMMANDS = ["scenario", "plan", "upload", "fly", "status", "show", "save", "reroute"]
+    SUBCOMMANDS = ["scenario", "plan", "upload", "fly", "status", "show", "save", "reroute", "zone"]
 
     def __init__(self, mpstate):
         super().__init__(mpstate, "habc", "HABC collision-free waypoint missions", public=True)
@@ -136,6 +140,7 @@ class HabcModule(mp_module.MPModule):
         self.track: list[tuple[float, float, float]] = []  # (t_s, x_m, y_m) while flying
         self.recording = False
         self.last_report = None
+        self.swap = None  # the flight's in-flight replanning (inflight.InFlight) while habc fly runs
         # Jobs run one after another on one worker thread, in the order they were typed: a script
         # "habc plan case1; habc upload" queues the upload behind the plan instead of refusing it.
         self._jobs: queue.Queue = queue.Queue()
@@ -146,7 +151,7 @@ class HabcModule(mp_module.MPModule):
         self._refresh: tuple[str, ...] = ()  # MAVProxy modules to re-read the vehicle's lists
         self._track_drawn = 0.0
         self.add_command("habc", self.cmd_habc, "HABC planning, upload and flight",
-                         ["<scenario|plan|upload|fly|status|show|save|reroute>"])
+                         ["<scenario|plan|upload|fly|status|show|save|reroute|zone>"])
 
     # ------------------------------------------------------------------ MAVProxy hooks
     def mavlink_packet(self, msg):
@@ -326,15 +331,17 @@ class HabcModule(mp_module.MPModule):
             if self.mission is None or prepared is None:
                 raise InputError("no verified mission on the vehicle yet: habc upload")
             self.track = []
-            self.recording = True
+            # The scenario's own [[events]], and whatever `habc zone` adds while it flies.
+            swap = pipeline.in_flight(client, prepared, pipeline.events_of(prepared.scenario), say=self.say_line)
+            self.recording, self.swap = True, swap
             try:
                 flight = pipeline.fly(client, prepared, timeout_s=options.timeout_s,
-                                      on_progress=pipeline.ItemLines(prepared, self.say_line))
+                                      on_progress=pipeline.ItemLines(prepared, self.say_line), swap=swap)
             finally:
-                self.recording = False
-            report = pipeline.verify(prepared, flight)
+                self.recording, self.swap = False, None
+            report = pipeline.verify(prepared, flight, swap=swap)
             self.last_report = report
-            return [pipeline.report_line(report)]
+            return [pipeline.report_line(report)] + [f"zone {e['zone']!r}: {event_line(e)}" for e in report.events]
 
         self._start_job("fly", work)
 
@@ -400,6 +407,15 @@ class HabcModule(mp_module.MPModule):
             return [part for line in lines for part in str(line).splitlines()]
 
         self._start_job("reroute", work)
+
+    def cmd_zone(self, args):
+        """Handled at once on MAVProxy's thread (the flight job is busy flying): the zone goes to the
+        flight's replanning, which picks it up at the next position."""
+        swap = self.swap
+        if swap is None:
+            raise InputError("habc zone: only while a flight runs (habc fly); a zone known before the "
+                             "flight belongs in the scenario's [[events]] or its [[obstacles]]")
+        self.say_line(swap.zone_command(args))
 
     def cmd_save(self, args):
         if len(args) != 1:

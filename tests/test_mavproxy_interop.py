@@ -197,3 +197,39 @@ def test_the_module_loads_from_mavproxys_cmd_option(tmp_path):
             session.expect(r"^habc: scenario warehouse: \d+ obstacles, cases ", timeout_s=30)
             session.expect(r"Detected vehicle 1:1", timeout_s=30)
             session.run("habc status", r"^habc: scenario: warehouse$")
+
+
+def test_habc_zone_typed_while_flying_is_replanned_round_in_flight(scenario, tmp_path):
+    """`habc zone add` at the MAVProxy prompt while `habc fly` runs: the same in-flight replanning as
+    `fly --events` (the zone known from that moment, the mission swapped, the report's zone verdict)."""
+    from sitl.server import Emulator, SitlConfig
+
+    plan = api.plan_case(scenario, "case1", seed=1)
+    x, y = zone_centre(plan, 0.7)
+    lat, lon, alt = local_to_geodetic(*scenario.case("case1").start, scenario.origin)
+    config = SitlConfig(autopilot="ardupilot", home=(float(lat), float(lon), float(alt), 0.0), speedup=2.0,
+                        listen="tcp:127.0.0.1:0")
+    with Emulator(config) as vehicle, MavproxySession(f"tcp:127.0.0.1:{vehicle.tcp_port}", tmp_path) as session:
+        session.expect(r"Detected vehicle 1:1", timeout_s=30)
+        session.run("module load habc_mission.mavproxy_habc", r"^Loaded module habc_mission\.mavproxy_habc$")
+        session.run("habc zone add early circle 1 1 0.3", r"^habc: error: habc zone: only while a flight runs")
+        session.run("habc plan case1", r"^habc: planned case1", timeout_s=60)
+        session.run("habc upload", r"^habc: uploaded \d+ items, verified$", timeout_s=30)
+        mark = session.send("habc fly --timeout 120")
+        session.expect(r"^habc: item 3 of", since=mark, timeout_s=90)  # on the first leg
+        session.run("habc zone add popup circle banana 1 2", r"^habc: error: habc zone add: .*expected numbers")
+        session.run(f"habc zone add popup circle {x:.3f} {y:.3f} 0.3", r"^habc: zone 'popup' added")
+        session.expect(r"^habc: +new mission on the vehicle at t=", since=mark, timeout_s=30)
+        verdict = session.expect(r"^habc: (PASS|FAIL)", since=mark, timeout_s=120)
+        zone = session.expect(r"^habc: zone 'popup': add at t=[\d.]+ s, .*clearance after [\d.]+ m: (PASS|FAIL)$",
+                              since=mark, timeout_s=10)
+        lines = "\n".join(session.transcript(mark))
+        assert verdict.group(1) == "PASS" and zone.group(1) == "PASS", lines
+
+
+def zone_centre(plan, fraction: float) -> tuple[float, float]:
+    from habc_mission.popup import point_at
+    import numpy as np
+
+    c = point_at(np.asarray(plan.waypoints), fraction * plan.length_m)
+    return float(c[0]), float(c[1])

@@ -295,3 +295,8 @@ def test_reroute_hands_the_vehicle_and_options_to_the_package(module, monkeypatc
 def test_reroute_needs_a_zone_file(module):
     (line,) = run(module, "habc reroute")
     assert line.startswith("habc: error: habc reroute: the following arguments are required: zones")
+
+
+def test_zone_outside_a_flight_is_one_error_line(module):
+    (line,) = run(module, "habc zone add popup circle 4 2 0.35")
+    assert line.startswith("habc: error: habc zone: only while a flight runs")
