@@ -279,11 +279,16 @@ def fly(client: VehicleClient, prepared: Prepared, *, timeout_s: float, guard_m:
 def in_flight(client: VehicleClient, prepared: Prepared, events, *, settings: ReplanSettings | None = None,
               seed: int | None = DEFAULT_SEED, speedup: float = 1.0, say: Say = print) -> InFlight:
     """The observer that replans ``events`` (habc_mission.events) in flight, for :func:`fly`."""
-    if prepared.end == "rtl":
-        raise InputError("--events with --end rtl: a mission swapped in flight would fly its new path back; "
-                         "use --end land or --end loiter")
+    check_swap_end(prepared.end)
     return InFlight(client, prepared, tuple(events), settings=settings or ReplanSettings(), seed=seed or 0,
                     speedup=speedup, say=say)
+
+
+def check_swap_end(end: str) -> None:
+    """In-flight replanning flies on to the goal: not with --end rtl (InputError)."""
+    if end == "rtl":
+        raise InputError("--events with --end rtl: a mission swapped in flight would fly its new path back; "
+                         "use --end land or --end loiter")
 
 
 def events_of(scenario: Scenario, events_file: str | Path | None = None) -> tuple[ZoneEvent, ...]:

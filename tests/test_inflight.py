@@ -215,3 +215,46 @@ def test_a_lifted_zone_is_replanned_and_no_longer_guarded(case1, autopilot):
     assert record.lifted_at_s < np.inf and not out.swap.monitor.zones
     inside = record.zone.geometry.centroid
     assert out.swap.clearance(inside.x, inside.y)[0] != "popup"  # the guard forgot it
+
+
+class _Watched:
+    """What pipeline.verify needs of an InFlight: the monitor's report over the flight."""
+
+    def __init__(self, monitor):
+        self.monitor = monitor
+
+    def report(self, flight, verify_margin_m):
+        return self.monitor.report(flight.t_s, np.column_stack([flight.x_m, flight.y_m]), verify_margin_m)
+
+
+def test_a_track_into_a_zone_after_it_could_be_avoided_fails_verification(case1):
+    """The vehicle flies on along the old path (every new mission ignored): the map alone passes, the
+    zone known from 10 % of the path on fails it, with a one-line reason."""
+    from habc_mission.link.flight import FlightResult
+    from habc_mission.swap import SwapMonitor, Upload
+    from habc_mission.verify import require_clear
+    from habc_mission.errors import ClearanceViolation
+
+    scenario, plan = case1
+    prepared = pipeline.prepare(scenario, plan)
+    path = np.asarray(prepared.flown_plan.waypoints)
+    t = np.arange(0.0, plan.length_m, 0.1)  # 1 m/s along the planned path
+    xy = np.array([point_at(path, s) for s in t])
+    monitor = SwapMonitor(prepared.world, path, events_from_dict({"events": [add(plan, 0.1, 0.5)]}, scenario))
+    for k in range(1, len(t)):
+        velocity = (xy[k] - xy[k - 1]) / 0.1
+        for action in monitor.on_sample(t[k], xy[k], velocity):
+            if isinstance(action, Upload):
+                monitor.on_upload(True, t[k])
+    zeros = np.zeros(len(t))
+    flight = FlightResult(t_s=t, x_m=xy[:, 0], y_m=xy[:, 1], alt_m=zeros + 2.0, lat_deg=zeros, lon_deg=zeros,
+                          reached=(), ended="landed")
+    assert pipeline.verify(prepared, flight).passed  # the planned path keeps clear of the map
+    report = pipeline.verify(prepared, flight, swap=_Watched(monitor))
+    (entry,) = report.events
+    assert not report.passed and not report.violations and entry["passed"] is False
+    assert entry["clearance_after_m"] == 0.0
+    assert "zone 'popup' after it appeared" in pipeline.report_reason(report)
+    with pytest.raises(ClearanceViolation, match=r"once it could have avoided zone 'popup'"):
+        require_clear(report)
+    assert report.to_json()["events"][0]["passed"] is False

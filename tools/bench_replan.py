@@ -136,8 +136,14 @@ def fly_all(args) -> int:
     print(f"pop-up flights: {len(jobs)} on the bundled emulator ({args.autopilot}, speed-up {args.speedup:g}, "
           f"{args.workers} at a time), zone radius {args.radius:g} m appearing {args.ahead:g} m of path before it, "
           f"{'random colony' if args.cold else 'HABC warm start'}", flush=True)
+    rows = []
     with ProcessPoolExecutor(args.workers) as pool:
-        rows = list(pool.map(fly_one, jobs))
+        for row in pool.map(fly_one, jobs):  # in order, each line as soon as its flight and those before it are done
+            rows.append(row)
+            print(f"  {row['map']} {row['case']} seed {row['seed']} at {row['fraction']:.0%}: exit {row['exit_code']}"
+                  f"{' braked' if row['braked'] else ''}, replan {1000 * (row['replan_s'] or float('nan')):.0f} ms, "
+                  f"new leg {row['swap_s'] if row['swap_s'] is not None else float('nan'):.2f} s "
+                  f"({row['wall_s']:.0f} s wall){': ' + row['error'][:100] if row['error'] else ''}", flush=True)
     for m in args.maps:
         for f in args.fractions:
             print(flown_summary([r for r in rows if r["map"] == m and r["fraction"] == f]), flush=True)

@@ -101,6 +101,7 @@ def run(args) -> int:
     scenario, result = run_plan(args)
     events = pipeline.events_of(scenario, args.events)
     if events:
+        pipeline.check_swap_end(options.end)
         options = replace(options, events=events, seed=result.seed)
     require_feasible(result)
     print(summary(scenario, result, list_waypoints=False))

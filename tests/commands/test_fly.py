@@ -168,3 +168,54 @@ def test_flight_timeout_is_a_link_error_with_exit_5(capsys):
     code = cli.main(["fly", "--scenario", "case4", "--seed", "1", "--speedup", "2", "--timeout", "1"])
     assert code == 5
     assert "flight did not finish within 1 s" in capsys.readouterr().err
+
+
+def _events_file(tmp_path, tables: str):
+    path = tmp_path / "events.toml"
+    path.write_text(tables)
+    return path
+
+
+def test_fly_events_replans_in_flight_and_reports_the_zone(tmp_path, capsys):
+    from habc_mission.popup import point_at
+    from habc_mission.viz import recording_entities
+    import numpy as np
+
+    scenario = resolve("case1")[0]
+    planned = require_feasible(plan(scenario, "case1", seed=1))
+    x, y = point_at(np.asarray(planned.waypoints), 0.6 * planned.length_m)
+    events = _events_file(tmp_path, f'[[events]]\nat_fraction = 0.2\naction = "add"\n[events.zone]\n'
+                                    f'name = "popup"\ncircle = {{ center = [{x:.3f}, {y:.3f}], radius = 0.3 }}\n')
+    report_path, rrd = tmp_path / "report.json", tmp_path / "flight.rrd"
+    code = cli.main(["fly", "--scenario", "case1", "--seed", "1", "--speedup", "4", "--events", str(events),
+                     "--report", str(report_path), "--rrd", str(rrd)])
+    out = capsys.readouterr().out
+    assert code == 0, out
+    assert "upload: warm-started HABC" in out and "new mission on the vehicle" in out
+    report = json.loads(report_path.read_text())
+    (entry,) = report["events"]
+    assert entry["zone"] == "popup" and entry["action"] == "add" and entry["passed"] is True
+    assert entry["clearance_after_m"] >= report["verify_margin_m"] and entry["replan_s"] > 0
+    assert entry["upload_s"] > 0 and entry["swap_s"] >= entry["upload_s"]
+    entities = recording_entities(rrd)
+    assert "/world/zones/popup" in entities and "/world/replanned" in entities and "/world/track" in entities
+
+
+@pytest.mark.parametrize("text, expected", [
+    ('[[events]]\nat_fraction = 1.5\naction = "add"\n[events.zone]\nname = "z"\ncircle = { center = [4.0, 2.0], '
+     'radius = 0.3 }\n', "events[0].at_fraction"),
+    ('[[events]]\nat_s = 3.0\naction = "remove"\n[events.zone]\nname = "nowhere"\n', "remove of unknown zone"),
+])
+def test_fly_with_a_bad_events_file_is_one_line_and_exit_2(tmp_path, capsys, text, expected):
+    code = cli.main(["fly", "--scenario", "case1", "--seed", "1", "--events", str(_events_file(tmp_path, text))])
+    err = capsys.readouterr().err
+    assert code == 2 and expected in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_fly_events_with_end_rtl_is_refused_before_the_flight(tmp_path, capsys):
+    events = _events_file(tmp_path, '[[events]]\nat_s = 3.0\naction = "add"\n[events.zone]\nname = "z"\n'
+                                    'circle = { center = [4.0, 2.0], radius = 0.3 }\n')
+    code = cli.main(["fly", "--scenario", "case1", "--seed", "1", "--end", "rtl", "--events", str(events)])
+    captured = capsys.readouterr()
+    assert code == 2 and "--events with --end rtl" in captured.err
+    assert "uploaded" not in captured.out

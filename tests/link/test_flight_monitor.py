@@ -128,3 +128,49 @@ def test_guard_lands_instead_of_returning_when_it_trips_on_the_way_home():
     with pytest.raises(ClearanceViolation, match="then land"):
         fly_mission(link, items=ITEMS, to_local=identity, altitude_m=2.0, timeout_s=5, guard=guard, end="rtl")
     assert link.actions[1:3] == ["brake", "land"]
+
+
+class Observer:
+    """Answers scripted directives at given sample numbers and records what it saw."""
+
+    def __init__(self, answers: dict):
+        self.answers, self.seen = answers, []
+
+    def __call__(self, sample):
+        self.seen.append(sample)
+        return self.answers.get(len(self.seen), [])
+
+
+NEW_ITEMS = tuple(MissionItem(seq=i, frame=6, command=16, x=(i + 5) * 10_000_000, y=0) for i in range(3))
+
+
+def test_the_observer_sees_positions_with_velocity_once_the_mission_runs():
+    script = [pos(0.0, 9.0), ARMED_AUTO] + [pos(0.1 * k, 0.1 * k) for k in range(1, 6)] + \
+        [FlightEvent("state", armed=False, mode="AUTO")]
+    observer = Observer({})
+    fly_mission(ScriptedLink(script), items=ITEMS, to_local=identity, altitude_m=2.0, timeout_s=5, observer=observer)
+    assert len(observer.seen) == 5  # not the sample before AUTO
+    last = observer.seen[-1]
+    assert last.t_s == pytest.approx(0.5) and last.boot_s == pytest.approx(0.5)
+    assert last.vx_m_s == pytest.approx(1.0) and last.vy_m_s == pytest.approx(0.0)
+
+
+def test_a_pause_is_no_failsafe_and_the_mission_mode_again_resumes_the_watch():
+    script = [ARMED_AUTO, pos(0.0, 0.0), FlightEvent("state", armed=True, mode="BRAKE"), pos(0.1, 0.0),
+              FlightEvent("state", armed=True, mode="BRAKE"), FlightEvent("state", armed=True, mode="AUTO"),
+              pos(0.2, 0.0), FlightEvent("state", armed=True, mode="RTL"), pos(0.3, 0.0)]
+    observer = Observer({1: [flight.Paused("zone")], 2: [flight.NewMission(NEW_ITEMS, current=1, resumed=True)]})
+    with pytest.raises(VehicleFailsafe, match="left AUTO for RTL"):  # a mode change after the resume is one
+        fly_mission(ScriptedLink(script), items=ITEMS, to_local=identity, altitude_m=2.0, timeout_s=5,
+                    observer=observer)
+    assert len(observer.seen) >= 3
+
+
+def test_a_new_mission_replaces_the_items_progress_and_ending_follow():
+    # The old mission's MISSION_CURRENT 3 is still queued after the swap: ignored until the new current shows.
+    script = [ARMED_AUTO, pos(0.0, 0.0), FlightEvent("current", seq=3), FlightEvent("current", seq=1),
+              FlightEvent("current", seq=2), pos(0.1, 7.0)]
+    observer = Observer({1: [flight.NewMission(NEW_ITEMS, current=1)]})
+    result = fly_mission(ScriptedLink(script), items=ITEMS, to_local=identity, altitude_m=2.0, timeout_s=5,
+                         end="loiter", observer=observer)
+    assert result.ended == "loitering"  # at the new mission's last item (seq 2 at x=7), not the old one's
