@@ -44,7 +44,7 @@ from dataclasses import dataclass, replace
 from typing import Callable
 
 import numpy as np
-from shapely.geometry import Point
+from shapely.geometry import LineString, Point
 
 from .errors import HabcError, LinkError, NoPathError
 from .events import ZoneEvent, zone_command
@@ -61,6 +61,7 @@ from .swap import MAX_UPLOAD_ATTEMPTS, Brake, Hold, ReturnHome, SwapMonitor, Upl
 Say = Callable[[str], None]
 LATENCY_FACTOR = 2.0  # the latency allowed for, over the latency measured
 UPLOAD_DOWNLOADS = 3.0  # a verified upload and set-current: about three mission downloads' round trips
+AHEAD_TOLERANCE_M = 0.05  # a committed point this close ahead of the vehicle counts as passed
 STALE_S = 0.15  # vehicle seconds a queued sample may lag the latest position before that replaces it
 
 
@@ -179,7 +180,7 @@ class InFlight:
         if first >= len(path):  # it reaches the goal before a new mission could take effect
             return None, self.monitor.on_upload(True, sample.t_s)
         try:
-            directive = self._swap(path, first)
+            directive = self._swap(path, first, (sample.vx_m_s, sample.vy_m_s))
         except HabcError as error:
             self.say(f"  the new mission did not reach the vehicle: {error}")
             return None, self.monitor.on_upload(False, self._vehicle_now(sample))
@@ -213,12 +214,11 @@ class InFlight:
         against the map and the zones; if it would cut into a margin, SwapMonitor.on_late."""
         if delay_s <= self.monitor.settings.swap_latency_s:
             return []
-        here = self.client.latest_position()
+        here = self._here()
         if here is None:
             return []
-        x, y = geodetic_to_local(here.lat_deg, here.lon_deg, self.world.origin)
         world = replace(self.world, obstacles=tuple(self.world.obstacles) + tuple(self.monitor.zones.values()))
-        onto = np.vstack([[float(x), float(y)], np.asarray(path[first:], float)])
+        onto = np.vstack([here, np.asarray(path[first:], float)])
         leg = first_leg_clearance_m(world, onto, (sample.vx_m_s, sample.vy_m_s), self.world.margin_m, latency_s=0.0)
         if leg >= 0:
             return []
@@ -253,9 +253,10 @@ class InFlight:
             self.paused = True
         return Paused(reason)
 
-    def _swap(self, path, first: int) -> NewMission:
+    def _swap(self, path, first: int, velocity=(0.0, 0.0)) -> NewMission:
         """Make, upload, verify and make current the mission that flies ``path[first:]``."""
-        items, current = self.mission_items(path, first)
+        here = self._here()
+        items, current = self.mission_items(path, first, None if here is None else (here, velocity))
         self.client.upload_verified(list(items))
         self.client.set_current(current)
         resumed = self.paused
@@ -264,9 +265,16 @@ class InFlight:
             self.paused = False
         return NewMission(items=tuple(items), current=current, resumed=resumed)
 
-    def mission_items(self, path, first: int):
+    def mission_items(self, path, first: int, here=None):
         """(items, seq of the item to make current) for ``path[first:]``, flown from ``path[first - 1]``
         (where the new mission takes effect), on the map with the zones known now.
+
+        ``here`` (the vehicle's position and velocity now, local metres and m/s): a mission that takes
+        effect sooner than the replan allowed for has the vehicle head for ``path[first]`` from
+        before the planned turn point. When that way (replan.first_leg_clearance_m, the corner-cut
+        model) would cut into a margin (across a corner of the old path), the points of the stretch
+        it was to fly first (``path[:first]``, along its old path) still ahead of it stay in the new
+        mission, and it flies that stretch as planned.
 
         An escape (the vehicle at rest inside a zone's margin: replan's first leg leaves it the
         shortest way) cannot be a mission leg, which the builder rightly refuses; the mission is
@@ -274,9 +282,15 @@ class InFlight:
         vehicle flies first (from rest: no corner to cut)."""
         zones = tuple(self.monitor.zones.values())
         world = replace(self.world, obstacles=tuple(self.world.obstacles) + zones)
+        path = np.asarray(path, float)
         escape = first < len(path) and self._inside_zone_margin(path[first - 1], zones)
-        start = first if escape and first + 1 < len(path) else first - 1
-        waypoints = tuple((float(x), float(y)) for x, y in path[start:])
+        if escape and first + 1 < len(path):
+            start, waypoints = first, path[first:]
+        elif here is not None and not self._direct_is_clear(world, here, path[first:]):
+            start, waypoints = first - 1, self._still_ahead(path, first, here[0])
+        else:
+            start, waypoints = first - 1, path[first - 1:]
+        waypoints = tuple((float(x), float(y)) for x, y in waypoints)
         base = self.prepared.flown_plan
         plan = replace(base, waypoints=waypoints, length_m=path_length_m(np.asarray(waypoints)),
                        unshortened_length_m=path_length_m(np.asarray(waypoints)), case=f"{base.case}-swap")
@@ -290,9 +304,38 @@ class InFlight:
         # (mavlink_mission.cpp), and the builder flags seq 0 (the takeoff or home).
         return [replace(it, current=int(it.seq == current)) for it in items], current
 
+    def _direct_is_clear(self, world, here, ahead) -> bool:
+        position, velocity = here
+        onto = np.vstack([position, np.asarray(ahead, float)])
+        return first_leg_clearance_m(world, onto, velocity, self.world.margin_m, latency_s=0.0) >= 0
+
+    @staticmethod
+    def _still_ahead(path: np.ndarray, first: int, here) -> np.ndarray:
+        """The new mission's points, its start first: ``path[first - 1:]``, or, with ``here``, the
+        vehicle's place on the committed stretch ``path[:first]`` and the points of it still ahead."""
+        if here is None or first < 2:
+            return path[first - 1:]
+        committed = path[:first]
+        along = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(committed, axis=0).T))])
+        line = LineString(committed)
+        s_now = line.project(Point(float(here[0]), float(here[1])))
+        ahead = [j for j in range(1, first) if along[j] > s_now + AHEAD_TOLERANCE_M]
+        if not ahead:
+            return path[first - 1:]
+        at = np.asarray(line.interpolate(s_now).coords[0])
+        return np.vstack([at, path[ahead[0]:]])
+
     def _inside_zone_margin(self, point, zones) -> bool:
         here = Point(float(point[0]), float(point[1]))
         return any(zone.inflated(self.world.margin_m).intersects(here) for zone in zones)
+
+    def _here(self):
+        """The vehicle's latest position, local metres (None before any)."""
+        latest = self.client.latest_position()
+        if latest is None:
+            return None
+        x, y = geodetic_to_local(latest.lat_deg, latest.lon_deg, self.world.origin)
+        return float(x), float(y)
 
     def _vehicle_now(self, sample: Sample) -> float:
         """Track seconds now: the vehicle's latest position time when the backend has one, else the
