@@ -54,7 +54,7 @@ from .link.connection import mavlink2
 from .link.flight import NewMission, Paused, Sample
 from .link.protocol import VehicleClient
 from .mission.items import plan_to_mission
-from .replan import ReplanSettings, VehicleState, first_leg_clearance_m, replan
+from .replan import STOPPED_M_S, ReplanSettings, VehicleState, first_leg_clearance_m, replan
 from .scenario import Scenario
 from .swap import MAX_UPLOAD_ATTEMPTS, Brake, Hold, ReturnHome, SwapMonitor, Upload
 
@@ -109,6 +109,7 @@ class InFlight:
         self.typed: queue.SimpleQueue = queue.SimpleQueue()  # events typed on another thread (zone_command)
         self.typed_names: list[str] = []  # zones typed and not yet cleared, for the next command's checks
         link_s, dry_s = probe_link_s(client), self._dry_run_s()
+        self.upload_s = self.speedup * UPLOAD_DOWNLOADS * link_s  # vehicle seconds a verified upload takes
         self.latency_s = max(settings.swap_latency_s,
                              LATENCY_FACTOR * self.speedup * (UPLOAD_DOWNLOADS * link_s + dry_s))
         self.monitor.settings = replace(settings, swap_latency_s=self.latency_s)
@@ -180,7 +181,17 @@ class InFlight:
         if first >= len(path):  # it reaches the goal before a new mission could take effect
             return None, self.monitor.on_upload(True, sample.t_s)
         try:
-            directive = self._swap(path, first, (sample.vx_m_s, sample.vy_m_s))
+            here = self._here()
+            items, current = self.mission_items(path, first, None if here is None else
+                                                (here, (sample.vx_m_s, sample.vy_m_s)))
+        except HabcError as error:
+            self.say(f"  no mission for the new path: {error}")
+            return None, self.monitor.on_upload(False, self._vehicle_now(sample))
+        late = self._too_late(sample)
+        if late:
+            return self._pause(late), self.monitor.on_late(sample.t_s, late)
+        try:
+            directive = self._swap(items, current)
         except HabcError as error:
             self.say(f"  the new mission did not reach the vehicle: {error}")
             return None, self.monitor.on_upload(False, self._vehicle_now(sample))
@@ -190,6 +201,20 @@ class InFlight:
         more = self.monitor.on_upload(True, t) + self._check_late(path, first, sample, t - sample.t_s)
         self._learn_latency(t - sample.t_s)
         return directive, more
+
+    def _too_late(self, sample: Sample) -> str:
+        """Why the vehicle must stop before the new mission goes up ("" if it need not): the replan
+        and the mission took so long that with the upload still to come the vehicle would fly its
+        old path past where the replan has it turn (the swap latency allowed for)."""
+        if math.hypot(sample.vx_m_s, sample.vy_m_s) < STOPPED_M_S:
+            return ""
+        spent = self._vehicle_now(sample) - sample.t_s
+        allowed = self.monitor.settings.swap_latency_s
+        if spent + self.upload_s <= allowed:
+            return ""
+        self._learn_latency(spent + self.upload_s)
+        return (f"the replan and its mission took {spent:.1f} s and the upload takes about {self.upload_s:.1f} s, "
+                f"more than the {allowed:.1f} s the replan allowed for")
 
     def _dry_run_s(self) -> float:
         """Wall seconds of one replan from the start and the making of its mission, before the flight
@@ -235,7 +260,7 @@ class InFlight:
         went_wrong = self.monitor.attempts >= MAX_UPLOAD_ATTEMPTS
         self.deferred = self._failure(action.reason, link=went_wrong)
         try:
-            directive = self._swap(action.path, 1)
+            directive = self._swap(*self.mission_items(action.path, 1))
         except HabcError as error:
             self._pause(action.reason)
             raise self._failure(f"{action.reason}; and the mission home did not reach the vehicle ({error}): "
@@ -253,10 +278,8 @@ class InFlight:
             self.paused = True
         return Paused(reason)
 
-    def _swap(self, path, first: int, velocity=(0.0, 0.0)) -> NewMission:
-        """Make, upload, verify and make current the mission that flies ``path[first:]``."""
-        here = self._here()
-        items, current = self.mission_items(path, first, None if here is None else (here, velocity))
+    def _swap(self, items, current: int) -> NewMission:
+        """Upload, verify and make current a new mission (:meth:`mission_items`)."""
         self.client.upload_verified(list(items))
         self.client.set_current(current)
         resumed = self.paused
