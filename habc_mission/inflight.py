@@ -55,12 +55,13 @@ from .link.flight import NewMission, Paused, Sample
 from .link.protocol import VehicleClient
 from .mission.items import plan_to_mission
 from .replan import STOPPED_M_S, ReplanSettings, VehicleState, first_leg_clearance_m, replan
-from .scenario import Scenario
+from .scenario import Obstacle, Scenario, circle_to_polygon
 from .swap import MAX_UPLOAD_ATTEMPTS, Brake, Hold, ReturnHome, SwapMonitor, Upload
 
 Say = Callable[[str], None]
 LATENCY_FACTOR = 2.0  # the latency allowed for, over the latency measured
 UPLOAD_DOWNLOADS = 3.0  # a verified upload and set-current: about three mission downloads' round trips
+DRY_RUN_RADIUS_MARGINS = 1.75  # the dry run's zone: a circle of this many margins (0.35 m on the paper map)
 AHEAD_TOLERANCE_M = 0.05  # a committed point this close ahead of the vehicle counts as passed
 STALE_S = 0.15  # vehicle seconds a queued sample may lag the latest position before that replaces it
 
@@ -73,6 +74,14 @@ class Swapped:
     path: tuple[tuple[float, float], ...]
     reason: str
     home: bool = False
+
+
+def point_at(path, s_m: float) -> np.ndarray:
+    """The point at arc length ``s_m`` along a polyline (clamped to its ends)."""
+    path = np.asarray(path, float)
+    along = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(path, axis=0).T))])
+    s_m = min(max(s_m, 0.0), along[-1])
+    return np.array([np.interp(s_m, along, path[:, 0]), np.interp(s_m, along, path[:, 1])])
 
 
 def probe_link_s(client: VehicleClient) -> float:
@@ -217,16 +226,23 @@ class InFlight:
                 f"more than the {allowed:.1f} s the replan allowed for")
 
     def _dry_run_s(self) -> float:
-        """Wall seconds of one replan from the start and the making of its mission, before the flight
-        (what a swap costs here besides the link). Run twice, the second timed: the first loads what
-        any first call loads (compiled kernels, the map's prepared geometry)."""
+        """Wall seconds of one replan and the making of its mission, before the flight (what a swap
+        costs here besides the link): from the start, around a zone across the middle of the
+        planned path (a circle of DRY_RUN_RADIUS_MARGINS margins, as a pop-up would be), so that the
+        replan and the mission have a detour to make. Run twice, the second timed: the first loads
+        what any first call loads (compiled kernels, the map's prepared geometry)."""
         path = self.monitor.planned_path
+        length = path_length_m(path)
+        centre = tuple(float(v) for v in point_at(path, 0.5 * length))
+        radius = DRY_RUN_RADIUS_MARGINS * self.world.margin_m
+        dry = (Obstacle(name="dry-run", kind="circle", geometry=circle_to_polygon(centre, radius), center=centre,
+                        radius_m=radius),)
         took = 0.0
         for _ in range(2):
             began = time.monotonic()
             try:
-                result = replan(self.world, (), VehicleState(tuple(path[0])), path[1:], self.monitor.settings, seed=0)
-                self.mission_items(result.path, 1)
+                result = replan(self.world, dry, VehicleState(tuple(path[0])), path[1:], self.monitor.settings, seed=0)
+                self.mission_items(result.path, 1, zones=dry)
             except HabcError:
                 pass  # the dry run only times; the flight's own replans report their failures
             took = time.monotonic() - began
@@ -288,36 +304,33 @@ class InFlight:
             self.paused = False
         return NewMission(items=tuple(items), current=current, resumed=resumed)
 
-    def mission_items(self, path, first: int, here=None):
+    def mission_items(self, path, first: int, here=None, *, zones=None):
         """(items, seq of the item to make current) for ``path[first:]``, flown from ``path[first - 1]``
         (where the new mission takes effect), on the map with the zones known now.
 
-        ``here`` (the vehicle's position and velocity now, local metres and m/s): a mission that takes
-        effect sooner than the replan allowed for has the vehicle head for ``path[first]`` from
-        before the planned turn point. When that way (replan.first_leg_clearance_m, the corner-cut
-        model) would cut into a margin (across a corner of the old path), the points of the stretch
-        it was to fly first (``path[:first]``, along its old path) still ahead of it stay in the new
-        mission, and it flies that stretch as planned.
+        ``here`` (the vehicle's position and velocity now, local metres and m/s): the new mission
+        starts where the vehicle is (:meth:`_from_here`), so that the mission builder's corner model
+        sees the corner at ``path[first]`` as the vehicle will fly it (a mission taking effect sooner
+        than the replan allowed for heads for ``path[first]`` from before the planned turn point,
+        at another angle); failing that, it flies what is still ahead of the stretch it was to fly
+        first (``path[:first]``), and failing that ``path[first - 1:]`` as planned.
 
         An escape (the vehicle at rest inside a zone's margin: replan's first leg leaves it the
         shortest way) cannot be a mission leg, which the builder rightly refuses; the mission is
         then made from the escape point on, and its NAV_TAKEOFF there becomes the NAV_WAYPOINT the
-        vehicle flies first (from rest: no corner to cut)."""
-        zones = tuple(self.monitor.zones.values())
+        vehicle flies first (from rest: no corner to cut). ``zones``: the zones (default: those known now)."""
+        zones = tuple(self.monitor.zones.values()) if zones is None else tuple(zones)
         world = replace(self.world, obstacles=tuple(self.world.obstacles) + zones)
         path = np.asarray(path, float)
         escape = first < len(path) and self._inside_zone_margin(path[first - 1], zones)
         if escape and first + 1 < len(path):
             start, waypoints = first, path[first:]
-        elif here is not None and not self._direct_is_clear(world, here, path[first:]):
-            start, waypoints = first - 1, self._still_ahead(path, first, here[0])
         else:
             start, waypoints = first - 1, path[first - 1:]
-        waypoints = tuple((float(x), float(y)) for x, y in waypoints)
-        base = self.prepared.flown_plan
-        plan = replace(base, waypoints=waypoints, length_m=path_length_m(np.asarray(waypoints)),
-                       unshortened_length_m=path_length_m(np.asarray(waypoints)), case=f"{base.case}-swap")
-        mission = plan_to_mission(plan, world, autopilot=self.client.autopilot, end=self.prepared.end)
+        mission = None
+        if start == first - 1 and here is not None:
+            mission = self._from_here(path, first, here, world)
+        mission = mission or self._mission_of(waypoints, world)
         items = list(mission.items)
         current = mission.waypoint_seqs[0]
         if start == first:
@@ -326,6 +339,29 @@ class InFlight:
         # Only the item to fly first flagged current: PX4 makes the flagged item current on upload
         # (mavlink_mission.cpp), and the builder flags seq 0 (the takeoff or home).
         return [replace(it, current=int(it.seq == current)) for it in items], current
+
+    def _from_here(self, path, first: int, here, world):
+        """The new mission from where the vehicle is now, when the builder takes it (None if not):
+        from its position straight to ``path[first]`` (the builder then models the corner there as
+        the vehicle will fly it) when the way onto that leg from its velocity keeps the margins,
+        else along what is still ahead of it of the stretch it was to fly first."""
+        candidates = []
+        if self._direct_is_clear(world, here, path[first:]):
+            candidates.append(np.vstack([here[0], path[first:]]))
+        candidates.append(self._still_ahead(path, first, here[0]))
+        for waypoints in candidates:
+            try:
+                return self._mission_of(waypoints, world)
+            except NoPathError:  # not clear by the builder's rules: the next way, else path[first - 1:]
+                continue
+        return None
+
+    def _mission_of(self, waypoints, world):
+        waypoints = tuple((float(x), float(y)) for x, y in waypoints)
+        base = self.prepared.flown_plan
+        plan = replace(base, waypoints=waypoints, length_m=path_length_m(np.asarray(waypoints)),
+                       unshortened_length_m=path_length_m(np.asarray(waypoints)), case=f"{base.case}-swap")
+        return plan_to_mission(plan, world, autopilot=self.client.autopilot, end=self.prepared.end)
 
     def _direct_is_clear(self, world, here, ahead) -> bool:
         position, velocity = here

@@ -21,6 +21,7 @@ from . import pipeline
 from .errors import HabcError, InputError
 from .events import ZoneEvent, events_from_dict
 from .geometry import path_length_m
+from .inflight import point_at
 from .link.client import open_client
 from .planning.plan import PlannerSettings
 from .replan import ReplanSettings
@@ -44,13 +45,6 @@ class PopupFlight:
     report: object | None = None
     events: list[dict] = field(default_factory=list)
     wall_s: float = 0.0
-
-
-def point_at(path: np.ndarray, s_m: float) -> np.ndarray:
-    """The point at arc length ``s_m`` along a polyline."""
-    along = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(path, axis=0).T))])
-    s_m = min(max(s_m, 0.0), along[-1])
-    return np.array([np.interp(s_m, along, path[:, 0]), np.interp(s_m, along, path[:, 1])])
 
 
 def popup_events(scenario: Scenario, path, *, fraction: float, ahead_m: float, radius_m: float,

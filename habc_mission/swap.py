@@ -13,6 +13,9 @@ actions it returns with its vehicle client; it reports how an upload went with
     ReturnHome(path)  no way on to the goal: fly ``path`` back to the start and RTL from there
     Hold(reason)   no way on and none back: stay where it is (the caller's exit code 3 or 5)
 
+Zones are planned round grown by ZONE_PAD_FRACTION of the margin (:func:`padded_zone`); what the
+report says of them is measured against the zone itself.
+
 Rules, in order, at each sample: the events whose moment came (``at_fraction``: the distance
 flown over the planned path's length; ``at_s``: seconds since the monitor started) change the
 known zones; if they did, or a brake was waiting for the vehicle to stop, replan from the sample
@@ -22,8 +25,9 @@ replan allowed for, with the way onto it from where the vehicle is now crossing 
 gives Brake (:meth:`SwapMonitor.on_late`). A failed upload gives Brake, and the next
 sample at rest retries the same replan; after ``MAX_UPLOAD_ATTEMPTS`` failures ReturnHome.
 The swap time of a zone is from its event to the first sample, once the new mission is on the
-vehicle, whose velocity points within ``ON_LEG_DEG`` of the new path's first waypoint (the upload
-time when the new leg turns less than that from the course flown); its upload time is from the event to the caller's confirmation that the
+vehicle, whose velocity points within ``ON_LEG_DEG`` of the new path's first waypoint, or that is
+within the margin of one of the new path's legs (from where it takes effect on) moving along it
+within ``ON_LEG_DEG`` (the corner cut onto it); its upload time is from the event to the caller's confirmation that the
 new mission is on the vehicle and current (the vehicle time ``on_upload`` is given).
 """
 from __future__ import annotations
@@ -32,13 +36,20 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from shapely.geometry.polygon import orient
 
 from .errors import NoPathError
 from .events import ZoneEvent, due_events
 from .replan import STOPPED_M_S, Replan, ReplanSettings, VehicleState, progress_along, replan, zone_verdict
-from .scenario import Obstacle, Scenario
+from .scenario import Obstacle, Scenario, obstacle_from_dict
 
 MAX_UPLOAD_ATTEMPTS = 3
+# Zones are planned round (replan, and the mission made of it) grown by this share of the margin; the
+# report and the guard measure against the zone itself. The mission's corner model keeps the
+# predicted flown track in the flight margin budget; the way onto a new mission from the vehicle's
+# velocity, which it does not model, used the rest of it on the emulator (tracks 0.09-0.10 m from
+# zones at a 0.1 m verify margin in the pop-up campaign).
+ZONE_PAD_FRACTION = 0.25
 ON_LEG_DEG = 20.0  # the vehicle is on the new leg when its course is this close to the leg's
 
 
@@ -179,7 +190,7 @@ class SwapMonitor:
         for event in due:
             self.fired.add(event.index)
             if event.action == "add":
-                self.zones[event.zone_name] = event.zone
+                self.zones[event.zone_name] = padded_zone(event.zone, ZONE_PAD_FRACTION * self.scenario.margin_m)
                 self.records.append(ZoneRecord(zone=event.zone, action="add", known_at_s=t_s))
             else:
                 zone = self.zones.pop(event.zone_name)
@@ -225,11 +236,47 @@ class SwapMonitor:
         if not self.turning or first is None or first >= len(self.pending.path) or not self.confirmed:
             return
         speed = float(np.hypot(*velocity_m_s))
-        leg = np.asarray(self.pending.path[first]) - position
-        if speed < STOPPED_M_S or not np.hypot(*leg):
+        if speed < STOPPED_M_S:
             return
-        cos = float(np.dot(velocity_m_s, leg)) / (speed * float(np.hypot(*leg)))
-        if cos >= math.cos(math.radians(ON_LEG_DEG)):
+        path = np.asarray(self.pending.path, float)
+        if _heading_for(velocity_m_s, path[first] - position) or _on_a_leg(path[first - 1:], position, velocity_m_s,
+                                                                             self.pending.margin_m):
             for record in self.turning:
                 record.swap_s = t_s - record.known_at_s
             self.turning = []
+
+
+def padded_zone(zone: Obstacle, pad_m: float) -> Obstacle:
+    """``zone`` grown by ``pad_m`` on every side, the same kind of shape (what the replan plans round)."""
+    if pad_m <= 0:
+        return zone
+    if zone.kind == "circle":
+        table = {"circle": {"center": list(zone.center), "radius": zone.radius_m + pad_m}}
+    elif zone.kind == "ellipse":
+        a, b = zone.semi_axes_m
+        table = {"ellipse": {"center": list(zone.center), "semi_axes": [a + pad_m, b + pad_m],
+                             "angle_deg": zone.angle_deg}}
+    else:
+        grown = orient(zone.geometry.buffer(pad_m, join_style=2, mitre_limit=2.0).simplify(pad_m / 10))
+        table = {"polygon": [list(c) for c in grown.exterior.coords[:-1]]}
+    return obstacle_from_dict({"name": zone.name, "k": zone.k, **table}, source="zone", where="padded")
+
+
+def _heading_for(velocity_m_s, towards) -> bool:
+    """The velocity points within ON_LEG_DEG of ``towards``."""
+    speed, length = float(np.hypot(*velocity_m_s)), float(np.hypot(*towards))
+    return length > 0 and float(np.dot(velocity_m_s, towards)) / (speed * length) >= math.cos(math.radians(ON_LEG_DEG))
+
+
+def _on_a_leg(legs: np.ndarray, position: np.ndarray, velocity_m_s, within_m: float) -> bool:
+    """Within ``within_m`` of one of the polyline's legs and moving along it (ON_LEG_DEG): on the new
+    path, having cut the corner onto it rather than aimed at its first waypoint."""
+    for a, b in zip(legs[:-1], legs[1:]):
+        leg = b - a
+        length2 = float(leg @ leg)
+        if length2 == 0:
+            continue
+        u = min(max(float((position - a) @ leg) / length2, 0.0), 1.0)
+        if float(np.hypot(*(a + u * leg - position))) <= within_m and _heading_for(velocity_m_s, leg):
+            return True
+    return False
