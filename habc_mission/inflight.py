@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import math
 import queue
+import threading
 import time
 from dataclasses import dataclass, replace
 from typing import Callable
@@ -189,6 +190,8 @@ class InFlight:
         """(directive, the monitor's follow-up actions) for one Upload."""
         if first >= len(path):  # it reaches the goal before a new mission could take effect
             return None, self.monitor.on_upload(True, sample.t_s)
+        was_paused = self.paused
+        watchdog = self._watchdog(sample)
         try:
             here = self._here()
             items, current = self.mission_items(path, first, None if here is None else
@@ -196,7 +199,11 @@ class InFlight:
         except HabcError as error:
             self.say(f"  no mission for the new path: {error}")
             return None, self.monitor.on_upload(False, self._vehicle_now(sample))
-        late = self._too_late(sample)
+        finally:
+            watchdog.cancel()
+        late = self._too_late(sample) or (
+            "making the mission ran past the latency the replan allowed for (braked meanwhile)"
+            if self.paused and not was_paused else "")
         if late:
             return self._pause(late), self.monitor.on_late(sample.t_s, late)
         try:
@@ -210,6 +217,26 @@ class InFlight:
         more = self.monitor.on_upload(True, t) + self._check_late(path, first, sample, t - sample.t_s)
         self._learn_latency(t - sample.t_s)
         return directive, more
+
+    def _watchdog(self, sample: Sample) -> threading.Timer:
+        """A timer that brakes the vehicle should making the mission run past the moment the upload
+        must start to take effect within the latency the replan allowed for (the vehicle would fly
+        its old path on past the planned turn point meanwhile); :meth:`_too_late` then says why."""
+        if math.hypot(sample.vx_m_s, sample.vy_m_s) < STOPPED_M_S or self.paused:
+            timer = threading.Timer(0.0, lambda: None)
+        else:
+            left_s = (self.monitor.settings.swap_latency_s - self.upload_s) / max(self.speedup, 1e-9)
+            timer = threading.Timer(max(0.0, sample.wall_s + left_s - time.monotonic()), self._brake_now)
+            timer.daemon = True
+            timer.start()
+        return timer
+
+    def _brake_now(self) -> None:
+        try:
+            self.client.brake()
+            self.paused = True
+        except HabcError:
+            pass  # the swap goes on; _too_late brakes again once the mission is made
 
     def _too_late(self, sample: Sample) -> str:
         """Why the vehicle must stop before the new mission goes up ("" if it need not): the replan
@@ -292,7 +319,7 @@ class InFlight:
         if not self.paused:
             self.client.brake()
             self.paused = True
-        return Paused(reason)
+        return Paused(reason)  # also after the watchdog braked: the flight monitor must know
 
     def _swap(self, items, current: int) -> NewMission:
         """Upload, verify and make current a new mission (:meth:`mission_items`)."""
