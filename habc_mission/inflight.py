@@ -342,14 +342,14 @@ class InFlight:
         at another angle); failing that, it flies what is still ahead of the stretch it was to fly
         first (``path[:first]``), and failing that ``path[first - 1:]`` as planned.
 
-        An escape (the vehicle at rest inside a zone's margin: replan's first leg leaves it the
-        shortest way) cannot be a mission leg, which the builder rightly refuses; the mission is
+        An escape (the vehicle at rest inside a zone's or an obstacle's margin: replan's first leg
+        leaves it the shortest way) cannot be a mission leg, which the builder rightly refuses; the mission is
         then made from the escape point on, and its NAV_TAKEOFF there becomes the NAV_WAYPOINT the
         vehicle flies first (from rest: no corner to cut). ``zones``: the zones (default: those known now)."""
         zones = tuple(self.monitor.zones.values()) if zones is None else tuple(zones)
         world = replace(self.world, obstacles=tuple(self.world.obstacles) + zones)
         path = np.asarray(path, float)
-        escape = first < len(path) and self._inside_zone_margin(path[first - 1], zones)
+        escape = first < len(path) and self._inside_margin(path[first - 1], world)
         if escape and first + 1 < len(path):
             start, waypoints = first, path[first:]
         else:
@@ -411,9 +411,10 @@ class InFlight:
         at = np.asarray(line.interpolate(s_now).coords[0])
         return np.vstack([at, path[ahead[0]:]])
 
-    def _inside_zone_margin(self, point, zones) -> bool:
+    def _inside_margin(self, point, world) -> bool:
+        """Inside the margin of a map obstacle (a flown track may use part of it) or of a zone."""
         here = Point(float(point[0]), float(point[1]))
-        return any(zone.inflated(self.world.margin_m).intersects(here) for zone in zones)
+        return any(o.inflated(self.world.margin_m).intersects(here) for o in world.obstacles)
 
     def _here(self):
         """The vehicle's latest position, local metres (None before any)."""
