@@ -184,16 +184,10 @@ def read_mission_file(path: str | Path) -> Mission:
     reader = ZONE_READERS.get(path.suffix.lower())
     if reader is not None:
         return reader(path)
-    try:
-        with open(path, "rb") as handle:
-            head = handle.read(64).lstrip()
-    except OSError as error:
-        raise InputError(f"{path}: cannot read: {error.strerror or error}") from None
-    except ValueError:  # a NUL byte in the name
-        raise InputError(f"{str(path)!r}: not a file name") from None
-    if head.startswith(b"QGC WPL"):
+    head = read_text(path).lstrip()  # read_text: the one place that maps read errors to lines
+    if head.startswith("QGC WPL"):
         return read_waypoints(path)
-    if head.startswith(b"{"):
+    if head.startswith("{"):
         return read_plan(path)
     raise InputError(f"{path}:1: neither a QGroundControl .plan (JSON) nor a '{WPL_HEADER}' file "
                      f"(by extension: {', '.join(ZONE_READERS)})")
