@@ -32,7 +32,7 @@ from .link import steps
 from .link.flight import FlightResult, Guard, Progress, fly_mission
 from .link.items import FENCE, RALLY
 from .link.protocol import VehicleClient
-from .mission.items import ENDINGS, Mission, for_autopilot, plan_to_mission
+from .mission.items import ENDINGS, Mission, for_autopilot, mission_path_m, plan_to_mission
 from .planning.plan import Plan, PlannerSettings, plan as run_planner, require_feasible
 from .scenario import Origin, Scenario, bundled_scenarios, load_scenario
 from .verify import FlightReport, Track, default_verify_margin_m, verify_track
@@ -289,9 +289,11 @@ def track_of(flight: FlightResult) -> Track:
 
 
 def verify(prepared: Prepared, flight: FlightResult, *, verify_margin_m: float | None = None) -> FlightReport:
-    """The flown track against the plan (habc_mission.verify.verify_track)."""
+    """The flown track against the plan (habc_mission.verify.verify_track), cross-track against the
+    mission's path (what the vehicle was told to fly)."""
     margin = verify_margin(prepared.flown_plan, verify_margin_m)
-    return verify_track(prepared.scenario, prepared.plan, track_of(flight), margin_m=margin, scale=prepared.scale)
+    return verify_track(prepared.scenario, prepared.plan, track_of(flight), margin_m=margin, scale=prepared.scale,
+                        mission_path_m=mission_path_m(prepared.mission, prepared.world))
 
 
 def report_value(report, name: str) -> float:

@@ -2,13 +2,17 @@
 
     Track(t_s, x_m, y_m, alt_m)                  local frame, metres, simulated or boot time
     Track.from_global_position_int(messages, origin) / Track.from_geodetic(...)
-    verify_track(scenario, plan, track, *, margin_m=None, scale=1.0) -> FlightReport
+    verify_track(scenario, plan, track, *, margin_m=None, scale=1.0, mission_path_m=None) -> FlightReport
     legs_duration_s(track, waypoints, radius_m)  seconds from leaving the start to the goal
     require_clear(report)                         raises ClearanceViolation (exit 4)
 
 The track is taken as the polyline through its samples (shapely LineString), so a pass between
 two samples is measured too. Obstacles are the scenario's shapes (circles and ellipses as
 circumscribing polygons, so clearance is never optimistic), on the map scaled by ``scale``.
+Cross-track error and the waypoint legs' time are measured against the mission's path when it is
+given (``mission_path_m``: the start and the waypoints the vehicle was told to fly, which the
+flown-track placement of habc_mission.mission moves up to a few tenths of a metre off the plan's
+path), else against the plan's; clearance is always to the obstacles themselves.
 
 The verify margin (default ``DEFAULT_VERIFY_MARGIN_FRACTION`` = 0.5 of the plan's margin, times the
 scale): the planning margin is what the planner guarantees for the path; the flight cannot keep all
@@ -127,6 +131,7 @@ class FlightReport:
     # if the track never came within the acceptance radius of the goal.
     legs_duration_s: float = math.nan
     notes: list[str] = field(default_factory=list)
+    cross_track_to: str = "plan"  # the path cross-track and legs are measured on: "mission" or "plan"
 
     def to_json(self) -> dict:
         data = asdict(self)
@@ -150,7 +155,7 @@ class FlightReport:
                  f"({self.verify_margin_m:.3f} m) of {', '.join(repr(v) for v in self.violations)}"]
         lines.append(f"  min clearance {self.min_clearance_m:.3f} m to {self.nearest_obstacle!r}; "
                      + ", ".join(f"{k} {v:.3f} m" for k, v in self.clearance_by_obstacle_m.items()))
-        lines.append(f"  max cross-track deviation {self.max_cross_track_m:.3f} m")
+        lines.append(f"  max cross-track deviation {self.max_cross_track_m:.3f} m (from the {self.cross_track_to}'s path)")
         lines.append(f"  length planned {self.planned_length_m:.2f} m, flown {self.flown_length_m:.2f} m; "
                      f"duration planned {self.planned_duration_s:.1f} s, flown {self.flown_duration_s:.1f} s "
                      f"({self.legs_duration_s:.1f} s from the start to the goal)")
@@ -164,19 +169,21 @@ def clearance_series_m(scenario: Scenario, track: Track) -> np.ndarray:
 
 
 def cross_track_m(waypoints, track: Track) -> np.ndarray:
-    """(n,) distance of each track sample to the planned path (a polyline)."""
+    """(n,) distance of each track sample to the path through ``waypoints`` (a polyline)."""
     p = np.asarray(waypoints, float)
     path = Point(p[0]) if len(p) == 1 else LineString(p)
     return shapely.distance(path, shapely.points(track.xy))
 
 
 def verify_track(scenario: Scenario, plan: Plan, track: Track, *, margin_m: float | None = None,
-                 scale: float = 1.0) -> FlightReport:
+                 scale: float = 1.0, mission_path_m=None) -> FlightReport:
     """Measure ``track`` (local metres, on the map ``scale`` times larger) against the plan.
 
     ``margin_m`` is the verify margin in flown metres (default: half the plan's margin times the
     scale, see the module docstring). The flight passes when the track, as a polyline, keeps at
-    least that distance from every obstacle.
+    least that distance from every obstacle. ``mission_path_m``: (n, 2) flown-map metres, the
+    start and the mission's waypoints (mission.items.mission_path_m); cross-track and the legs'
+    time are measured on it (default: on the plan's path).
     """
     world, flown_plan = flown_case(scenario, plan, scale)
     margin = default_verify_margin_m(flown_plan.margin_m) if margin_m is None else float(margin_m)
@@ -191,6 +198,7 @@ def verify_track(scenario: Scenario, plan: Plan, track: Track, *, margin_m: floa
     nearest = min(by_obstacle, key=by_obstacle.get) if by_obstacle else None
     path = np.asarray(flown_plan.waypoints, float)
     planned_length = float(LineString(path).length) if len(path) > 1 else 0.0
+    flown_to = _mission_path(mission_path_m, path)
     flown_length = float(line.length)
     notes = []
     if len(track) and (track.t_s.size > 1) and np.any(np.diff(track.t_s) < 0):
@@ -201,12 +209,23 @@ def verify_track(scenario: Scenario, plan: Plan, track: Track, *, margin_m: floa
         plan_margin_m=flown_plan.margin_m, scale=float(scale),
         min_clearance_m=by_obstacle[nearest] if nearest else math.inf, nearest_obstacle=nearest,
         clearance_by_obstacle_m=by_obstacle, violations=violations,
-        max_cross_track_m=float(np.max(cross_track_m(path, track))),
+        max_cross_track_m=float(np.max(cross_track_m(flown_to, track))),
         planned_length_m=planned_length, flown_length_m=flown_length,
         planned_duration_s=planned_length / speed if speed > 0 else math.inf,
         flown_duration_s=float(track.t_s[-1] - track.t_s[0]) if len(track) else 0.0,
         samples=len(track), notes=notes,
-        legs_duration_s=legs_duration_s(track, path, world.flight.acceptance_radius_m))
+        legs_duration_s=legs_duration_s(track, flown_to, world.flight.acceptance_radius_m),
+        cross_track_to="plan" if mission_path_m is None else "mission")
+
+
+def _mission_path(mission_path_m, plan_path: np.ndarray) -> np.ndarray:
+    """The path cross-track is measured on: the mission's if given (checked), else the plan's."""
+    if mission_path_m is None:
+        return plan_path
+    p = np.asarray(mission_path_m, float)
+    if p.ndim != 2 or p.shape[1] != 2 or len(p) < 1 or not np.all(np.isfinite(p)):
+        raise InputError(f"mission path must be (n, 2) finite metres, got shape {p.shape}")
+    return p
 
 
 def legs_duration_s(track: Track, waypoints, radius_m: float) -> float:

@@ -7,10 +7,10 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from habc_mission.errors import ClearanceViolation
+from habc_mission.errors import ClearanceViolation, InputError
 from habc_mission.frames import e7_to_local, local_to_geodetic
 from habc_mission.mission.corner_cut import predicted_track
-from habc_mission.mission.items import plan_to_mission
+from habc_mission.mission.items import mission_path_m, plan_to_mission
 from habc_mission.planning.plan import Plan
 from habc_mission.scenario import scenario_from_dict
 from habc_mission.verify import DEFAULT_VERIFY_MARGIN_FRACTION, Track, clearance_series_m, cross_track_m, \
@@ -193,3 +193,24 @@ def test_zero_margin_tells_touching_from_entering():
     report = verify_track(scenario, plan, along_edge)
     assert report.verify_margin_m == 0.0 and report.passed and report.min_clearance_m == 0.0
     assert not verify_track(scenario, plan, track_along([(-1.0, 0.5), (3.0, 0.5)])).passed
+
+
+def test_cross_track_is_measured_on_the_missions_path_and_clearance_on_the_obstacles():
+    """A vehicle flying exactly the placed mission, which lies off the plan's path, has no
+    cross-track error from what it was told to fly; its clearance is the same either way."""
+    scenario = two_blocks()
+    bend = [(-2.0, -0.21), (2.21, -0.21), (2.21, 4.0)]
+    plan = make_plan(bend)
+    mission = plan_to_mission(plan, scenario)
+    told = mission_path_m(mission, scenario)
+    assert told[0] == pytest.approx(bend[0], abs=0.01) and told[-1] == pytest.approx(bend[-1], abs=0.01)
+    off_plan = float(np.max(cross_track_m(bend, track_along(told))))
+    assert off_plan > 0.05  # the placement moved the corner waypoint off the plan's path
+    on_plan = verify_track(scenario, plan, track_along(told))
+    on_mission = verify_track(scenario, plan, track_along(told), mission_path_m=told)
+    assert on_plan.cross_track_to == "plan" and on_plan.max_cross_track_m == pytest.approx(off_plan)
+    assert on_mission.cross_track_to == "mission" and on_mission.max_cross_track_m < 0.01
+    assert on_mission.min_clearance_m == on_plan.min_clearance_m
+    assert on_mission.planned_length_m == on_plan.planned_length_m  # the ratio stays against the plan
+    with pytest.raises(InputError, match="mission path"):
+        verify_track(scenario, plan, track_along(told), mission_path_m=[1.0, 2.0])

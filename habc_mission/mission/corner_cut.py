@@ -5,24 +5,45 @@
     check_corners(scenario, waypoints, speed_m_s=..., required_clearance_m=...) -> CornerChecks
     predicted_clearance_m(scenario, waypoints, speed_m_s=..., stops=()) -> metres
 
-A multicopter in AUTO does not pass through a waypoint it flies by: ArduCopter 4.7's S-curves
-blend the two legs. Measured on ArduPilot 4.7 SITL (default WPNAV) at a 90-degree corner the
-flown track passed the corner waypoint at 0.17 m (1 m/s), 1.05 m (3 m/s) and 1.57 m (8 m/s).
-The 90-degree cut fits those figures as
+A multicopter in AUTO does not pass through a waypoint it flies by: ArduCopter's S-curves blend
+the two legs. The model follows how (ArduPilot Copter 4.5.7, libraries/AP_Math/SCurve.cpp,
+SCurve::advance_target_along_track, lines 489-520): while the vehicle decelerates into a corner,
+the next leg's acceleration starts and the two motions add. The overlap is the longest for which,
+at its midpoint, the blended target is within WPNAV_RADIUS of the corner and its horizontal speed
+below the slower leg's speed. With mirrored profiles the midpoint is tau before the end of one
+leg and tau into the other, both at speed w(tau) having covered D(tau): the target passes the
+corner at 2 D sin(theta / 2) (theta the turn, 0 = straight on) at speed 2 w cos(theta / 2). So the
+speed condition allows w / v up to r(theta) = min(1, 1 / (2 cos(theta / 2))): 0.71 at 90 degrees,
+0.5 for a slight bend, the whole stop from 105 degrees on. For a jerk-limited stop from v (jerk J,
+WPNAV_JERK 1 m/s^3, the acceleration limit not reached below 6 m/s) D = v sqrt(v / J) G(r), G the
+share of the stop distance left at speed r v (``stop_share``). Hence
 
-    cut90(v) = 1.57 m * (1 - exp(-(v / 2.86 m/s) ** 2.06))     (0.170, 1.050, 1.570 m: within 0.2 %)
+    cut(v, theta) = min(K 2 sin(theta / 2) v^1.5 G(r(theta)), CUT_CAP_M)
 
-roughly v^2 at low speed (a lateral-acceleration-limited turn), saturating at high speed.
-Model of the flown track (``predicted_track``): the planned path box-filtered over arc length
-with a half-window L(v) = 2 sqrt(2) cut90(v) (the window shrinks to zero where the vehicle stops:
-the start, the goal, and every waypoint with a hold). At an isolated corner of turn angle theta
-(0 = straight on) this is a parabolic blend from L before to L after the corner whose apex lies
-(L / 2) sin(theta / 2) from the waypoint towards the inside of the turn, i.e.
-``corner_cut_m`` = cut90(v) sin(theta / 2) / sin(45 deg): none straight on, sqrt(2) cut90 for a
-U-turn, and towards the obstacle at a bend around one. Unlike a per-corner formula it also
-handles a run of small turns (the planner's polygonised round margins are arcs of 3-degree turns)
-as the arc it is. The blend is widened by ``CUT_SAFETY_FACTOR`` = 1.25 (the emulator reproduces
-ArduPilot to about 25 %).
+with one gain K and the cap fitted to ArduPilot 4.5.7 SITL at a 90-degree corner with long legs
+(copter.parm defaults, WPNAV_RADIUS 2 m; tests/sitl/test_corner_cut.py): 0.376 m at 1 m/s gives
+K = 0.86 (the airframe follows the target a little inside its ideal 0.44 m); at 3 and 8 m/s the
+radius condition caps the cut (1.793 and 1.429 m measured): the cap is the larger, so 8 m/s is
+over-predicted by 25 %. ArduCopter 4.5.7 ignores a waypoint's acceptance radius (param2;
+AP_Mission.cpp:1012-1031 keeps only the hold time on Copter): WPNAV_RADIUS is what it flies.
+Against the 32 bends of 11 real flights of the paper's missions (4-82 degrees, legs 1.0-7.3 m,
+/root/autopilots/flights-issue15) the model never predicts less than the real track's distance
+from the waypoint (docs/corner-cut-fit.md). It over-predicts bends between short legs (below about
+2 m at 1 m/s ArduPilot's blend starts late or not at all): that is kept, on the safe side.
+PX4 1.15 is flown with the same model: it switches to the next waypoint within the item's
+acceptance radius (0.2 m here) and sizes its turn speed to it (FlightTaskAuto.cpp,
+TrajMath.hpp computeMaxSpeedInWaypoint), so it cuts less than ArduPilot does at the paper's bends;
+its SIH tracks (0.4-0.9 m of estimate noise, README) cannot be fitted.
+
+Model of the flown track (``predicted_track``): the planned path box-filtered over arc length,
+each interior waypoint with its own half-window L = 2 cut(v, theta) / sin(theta / 2) (= 4 K D:
+the blend's reach), a sample taking the largest window of the waypoints whose window reaches it;
+the window shrinks to zero where the vehicle stops: the start, the goal, and every waypoint with a
+hold. At an isolated corner this is a parabolic blend from L before to L after the corner whose
+apex lies (L / 2) sin(theta / 2) = cut(v, theta) from the waypoint towards the inside of the turn.
+Unlike a per-corner formula it also handles a run of small turns (the planner's polygonised round
+margins are arcs of 3-degree turns) as the arc it is. The windows are widened by
+``CUT_SAFETY_FACTOR`` = 1.1 (the real flights' scatter about the fit).
 
 Margin budget: the planner keeps the path ``margin`` from every obstacle. The mission keeps the
 modelled flown track ``margin`` away too (less the degE7 rounding), tracking error and GPS noise
@@ -52,31 +73,109 @@ from ..scenario import Scenario
 
 HOLD_S = 1.0  # hold at a waypoint whose corner would cut too close (whole seconds, see above)
 
-# Corner-cut model, fitted to ArduPilot 4.7 SITL at a 90-degree corner (see the module docstring).
-CUT_MAX_M = 1.57
-CUT_SPEED_M_S = 2.86
-CUT_EXPONENT = 2.06
-CUT_SAFETY_FACTOR = 1.25
+# Corner-cut model, fitted to ArduPilot 4.5.7 SITL at a 90-degree corner (see the module docstring).
+CUT90_AT_1_M_S = 0.376  # m, measured at 1 m/s (the gain K follows from it)
+CUT_CAP_M = 1.793  # m, the radius condition's cap (the larger of the 3 and 8 m/s figures)
+CUT_SAFETY_FACTOR = 1.1
+JERK_M_S3 = 1.0  # WPNAV_JERK default (copter.parm)
+JERK_RAMP_S = 0.3  # 2 ATC_INPUT_TC, ATC_INPUT_TC 0.15 s default
 FLIGHT_MARGIN_FRACTION = 0.5  # the flown track must keep this share of it (default verify margin)
 _MAX_SAMPLES = 20_000  # per stretch between stops, for the corner-cut model
 
 
-def corner_cut_90_m(speed_m_s):
-    """Predicted closest approach of the flown track to a 90-degree corner waypoint at this speed
-    (the fit to ArduPilot 4.7 SITL; see the module docstring). Scalars or arrays."""
+def stop_share(speed_ratio):
+    """G(r): of a jerk-limited stop (two jerk phases of equal length, from 1 to 0 in normalised units),
+    the distance left when the speed has come down to ``speed_ratio`` (0..1) of the start, as a
+    share of v sqrt(v / J). G(1) = 1 (the whole stop), G(0.5) = 1/6."""
+    r = np.clip(np.asarray(speed_ratio, float), 0.0, 1.0)
+    x = np.where(r <= 0.5, np.sqrt(2.0 * r), 2.0 - np.sqrt(2.0 * (1.0 - r)))  # time before the end
+    return np.where(x <= 1.0, x ** 3 / 6.0, 1.0 / 6.0 + (x - 1.0) - (1.0 - (2.0 - x) ** 3) / 6.0)
+
+
+def _blend_speed_ratio(turn_rad):
+    """r(theta): the largest w / v the speed condition allows at a turn of ``turn_rad``, held at
+    its 90-degree value below 90 degrees (the real flights' gentler bends cut as much as that says,
+    module docstring)."""
+    c = 2.0 * np.cos(np.clip(np.asarray(turn_rad, float), 0.0, math.pi) / 2.0)
+    ratio = np.where(c > 1.0, 1.0 / np.maximum(c, 1e-12), 1.0)
+    return np.maximum(ratio, 1.0 / math.sqrt(2.0))
+
+
+# K: the gain that puts the model's 90-degree cut at 1 m/s on the measured one
+CUT_GAIN = CUT90_AT_1_M_S / (2.0 * math.sin(math.pi / 4) * float(stop_share(_blend_speed_ratio(math.pi / 2))))
+
+
+def _blend_reach_m(speed_m_s, turn_rad):
+    """4 K D(v, theta): the half-window of a corner before the cap (see the module docstring)."""
     v = np.maximum(np.asarray(speed_m_s, float), 0.0)
-    return CUT_MAX_M * (1.0 - np.exp(-(v / CUT_SPEED_M_S) ** CUT_EXPONENT))
+    return 4.0 * CUT_GAIN * v ** 1.5 * stop_share(_blend_speed_ratio(turn_rad))
 
 
 def corner_cut_m(speed_m_s, turn_rad):
     """Predicted distance of the flown track from an isolated corner waypoint (legs longer than
-    the blend) for a turn of ``turn_rad`` (0 = straight on, pi = U-turn). Scalars or arrays."""
-    return corner_cut_90_m(speed_m_s) * np.sin(np.asarray(turn_rad, float) / 2.0) / math.sin(math.pi / 4)
+    the blend) for a turn of ``turn_rad`` (0 = straight on, pi = U-turn) at ``speed_m_s``: the
+    SCurve blend's fit (module docstring). Scalars or arrays."""
+    half_sin = np.sin(np.clip(np.asarray(turn_rad, float), 0.0, math.pi) / 2.0)
+    return np.minimum(0.5 * _blend_reach_m(speed_m_s, turn_rad) * half_sin, CUT_CAP_M)
 
 
-def blend_half_length_m(speed_m_s, safety_factor: float = CUT_SAFETY_FACTOR) -> float:
-    """Half the window of the smoothing model: 2 sqrt(2) cut90(v), times the safety factor."""
-    return float(2.0 * math.sqrt(2.0) * corner_cut_90_m(speed_m_s) * safety_factor)
+def corner_cut_90_m(speed_m_s):
+    """Predicted closest approach of the flown track to a 90-degree corner waypoint at this speed
+    (the fit to ArduPilot 4.5.7 SITL; see the module docstring). Scalars or arrays."""
+    return corner_cut_m(speed_m_s, math.pi / 2)
+
+
+def blend_half_length_m(speed_m_s, turn_rad: float = math.pi / 2,
+                        safety_factor: float = CUT_SAFETY_FACTOR) -> float:
+    """The smoothing model's half-window at a corner of ``turn_rad`` (default 90 degrees):
+    2 cut(v, theta) / sin(theta / 2), times the safety factor."""
+    return float(corner_half_windows_m(speed_m_s, np.array([turn_rad]), safety_factor)[0])
+
+
+def corner_half_windows_m(speed_m_s, turns_rad, safety_factor: float = CUT_SAFETY_FACTOR) -> np.ndarray:
+    """Per corner of turn ``turns_rad``: the half-window of the smoothing model (see
+    blend_half_length_m), where the cap binds 2 CUT_CAP_M / sin(theta / 2)."""
+    turns = np.asarray(turns_rad, float)
+    reach = _blend_reach_m(speed_m_s, turns)
+    half_sin = np.sin(np.clip(turns, 0.0, math.pi) / 2.0)
+    with np.errstate(divide="ignore"):
+        capped = np.where(half_sin > 1e-12, 2.0 * CUT_CAP_M / np.maximum(half_sin, 1e-12), np.inf)
+    return np.minimum(reach, capped) * safety_factor
+
+
+def stop_distance_m(speed_m_s):
+    """Distance of an S-curve stop from ``speed_m_s``: v (sqrt(v / J) + tj / 2), J = WPNAV_JERK,
+    tj = 2 ATC_INPUT_TC the snap ramp (AC_WPNav::calc_scurve_jerk_and_snap; 1.15 m at 1 m/s, the
+    2.32 s stop the emulator's ArduPilot takes). Scalars or arrays."""
+    v = np.maximum(np.asarray(speed_m_s, float), 0.0)
+    return v * (np.sqrt(v / JERK_M_S3) + JERK_RAMP_S / 2.0)
+
+
+def leg_peak_speed_m_s(length_m, speed_m_s):
+    """The highest speed a leg of ``length_m`` reaches from a stop to a stop (``stop_distance_m``
+    each way), at most ``speed_m_s``: SCurve's vel_max for a short leg. Arrays."""
+    length = np.asarray(length_m, float)
+    lo, hi = np.zeros_like(length), np.full_like(length, float(speed_m_s))
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        fits = 2.0 * stop_distance_m(mid) <= length
+        lo, hi = np.where(fits, mid, lo), np.where(fits, hi, mid)
+    return np.where(2.0 * stop_distance_m(speed_m_s) <= length, float(speed_m_s), lo)
+
+
+def path_half_windows_m(points, speed_m_s, safety_factor: float = CUT_SAFETY_FACTOR) -> np.ndarray:
+    """(n,) half-window per waypoint of a path (0 at its ends). A corner between short legs blends
+    at the speed the shorter leg reaches (SCurve's speed condition takes the slower leg's vel_max,
+    and the blend decelerates from it), so its window is that speed's."""
+    p = np.asarray(points, float)
+    windows = np.zeros(len(p))
+    if len(p) < 3:
+        return windows
+    turns = np.array([turn_angle_rad(p[i - 1], p[i], p[i + 1]) for i in range(1, len(p) - 1)])
+    legs = np.hypot(*np.diff(p, axis=0).T)
+    speeds = leg_peak_speed_m_s(np.minimum(legs[:-1], legs[1:]), speed_m_s)
+    windows[1:-1] = corner_half_windows_m(speeds, turns, safety_factor)
+    return windows
 
 
 def turn_angle_rad(before, corner, after) -> float:
@@ -89,8 +188,9 @@ def turn_angle_rad(before, corner, after) -> float:
     return float(np.arccos(np.clip(a @ b / (na * nb), -1.0, 1.0)))
 
 
-def _smooth(points: np.ndarray, half_m: float, samples_m: float):
-    """Box filter of the polyline over arc length, window shrunk to the ends: (s, track) arrays."""
+def _smooth(points: np.ndarray, speed_m_s: float, safety_factor: float):
+    """Box filter of the polyline over arc length, each sample with the largest half-window of the
+    corners whose window reaches it, shrunk to the ends: (s, track) arrays."""
     seg = np.diff(points, axis=0)
     length = np.hypot(*seg.T)
     keep = length > 0
@@ -101,6 +201,7 @@ def _smooth(points: np.ndarray, half_m: float, samples_m: float):
     direction = seg / length[:, None]
     c = np.concatenate([[0.0], np.cumsum(length)])
     total = c[-1]
+    windows = path_half_windows_m(points, speed_m_s, safety_factor)
     # F(s) = integral of P from 0 to s, exact for a piecewise-linear P.
     f_vertex = np.vstack([[0.0, 0.0], np.cumsum(points[:-1] * length[:, None]
                                                  + direction * (length ** 2 / 2)[:, None], axis=0)])
@@ -114,9 +215,14 @@ def _smooth(points: np.ndarray, half_m: float, samples_m: float):
         j = np.clip(np.searchsorted(c, s, side="right") - 1, 0, len(length) - 1)
         return points[j] + direction[j] * (s - c[j])[:, None]
 
+    positive = windows[windows > 0]
+    samples_m = max(float(positive.min()) / 8.0, 1e-3) if len(positive) else total
     n = min(max(int(math.ceil(total / samples_m)), 1), _MAX_SAMPLES)
     s = np.unique(np.concatenate([np.linspace(0.0, total, n + 1), c]))
-    h = np.minimum(np.minimum(s, total - s), half_m)
+    h = np.zeros(len(s))
+    for corner_s, window in zip(c[1:-1], windows[1:-1]):
+        h = np.where(np.abs(s - corner_s) < window, np.maximum(h, window), h)
+    h = np.minimum(np.minimum(s, total - s), h)
     track = position(s)
     wide = h > 1e-12
     track[wide] = (integral(s[wide] + h[wide]) - integral(s[wide] - h[wide])) / (2 * h[wide][:, None])
@@ -126,18 +232,18 @@ def _smooth(points: np.ndarray, half_m: float, samples_m: float):
 def predicted_track(waypoints, speed_m_s: float, *, stops=(), safety_factor: float = CUT_SAFETY_FACTOR):
     """The modelled flown track of a path (start first, goal last) flown at ``speed_m_s``, as
     (arc length s of the planned path, (m, 2) points): the path box-filtered over arc length with
-    half-window L = 2 sqrt(2) cut90(v) x safety_factor, the window shrunk to zero at the start, the
-    goal and every waypoint in ``stops`` (indices where the vehicle stops: a hold)."""
+    each corner's half-window (``path_half_windows_m``, times safety_factor), the window shrunk to
+    zero at the start, the goal and every waypoint in ``stops`` (indices where the vehicle stops: a
+    hold)."""
     p = np.asarray(waypoints, float)
-    half = blend_half_length_m(speed_m_s, safety_factor)
-    if half <= 0 or len(p) < 3:
+    if speed_m_s <= 0 or len(p) < 3:
         c = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))])
         return c, p.copy()
     cuts = sorted({0, len(p) - 1, *[int(i) for i in stops]})
     offsets = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))])
     all_s, all_track = [], []
     for a, b in zip(cuts[:-1], cuts[1:]):
-        s, track = _smooth(p[a:b + 1], half, samples_m=max(half / 8.0, 1e-3))
+        s, track = _smooth(p[a:b + 1], speed_m_s, safety_factor)
         all_s.append(s + offsets[a])
         all_track.append(track)
     return np.concatenate(all_s), np.vstack(all_track)
@@ -188,7 +294,7 @@ def check_corners(scenario: Scenario, waypoints, *, speed_m_s: float, required_c
     polygonised round margins) gets a hold only where the blend reaches across it too far.
     """
     p = np.asarray(waypoints, float)
-    half = blend_half_length_m(speed_m_s, safety_factor)
+    half = float(path_half_windows_m(p, speed_m_s, safety_factor).max()) if len(p) >= 3 else 0.0
     offsets = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))]) if len(p) else np.zeros(0)
     names = [o.name for o in scenario.obstacles]
     interior = list(range(1, len(p) - 1))

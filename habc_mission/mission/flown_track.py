@@ -41,7 +41,7 @@ import shapely
 
 from ..geometry import path_is_clear
 from ..scenario import Scenario
-from .corner_cut import blend_half_length_m, predicted_track, signed_clearances_m
+from .corner_cut import path_half_windows_m, predicted_track, signed_clearances_m, stop_distance_m
 
 STEP_SLACK_M = 0.002  # each move overshoots the shortfall by this much, so the loop ends
 CLEAR_TOLERANCE_M = 1e-6  # a predicted clearance this close below the target counts as kept
@@ -50,8 +50,9 @@ STEP_FRACTIONS = (1.0, 0.5, 0.25)  # of the estimated step, tried in turn while 
 MIN_ALONG = 0.25  # a direction must point at least this much away from the obstacle
 CHAIN_SHARES = (0.5, 1.0)  # of the step, for the neighbours in a chain move
 MAX_ROUNDS = 400  # moves tried in all, before the remaining shortfalls get holds
-MERGE_LEGS_BELOW = 2.0  # legs shorter than this many blend windows (2 L) are merged away if clear
+MERGE_LEGS_BELOW = 2.0  # legs shorter than this many stop distances (speed up, slow down) are merged if clear
 MERGE_MAX_DETOUR = 0.5  # ... and if the merge lengthens the path by at most this share of the leg
+MERGE_MAX_STRETCH = 0.03  # ... and the merged path is at most this share longer than the input
 MERGE_RETRIES = 3  # passes that undo the merges next to a hold
 
 
@@ -103,17 +104,21 @@ def merge_short_legs(scenario: Scenario, waypoints, *, speed_m_s: float, margin_
     """The path with its short legs between two interior waypoints merged away, and for each
     waypoint left the input waypoints it stands for (in order).
 
-    A leg B -> C shorter than ``MERGE_LEGS_BELOW`` blend windows, bending the same way at both
+    A leg B -> C shorter than ``MERGE_LEGS_BELOW`` stop distances (corner_cut.stop_distance_m:
+    the leg on which the vehicle can speed up to the cruise speed and slow down), bending the same way at both
     ends, is replaced by the point X where the legs before and after it meet when extended (A -> B
     and D -> C): the path A -> X -> D runs along the same two lines, outside the corner. Kept only
     if shapely shows it clear of every obstacle inflated by the margin and it is at most
-    ``MERGE_MAX_DETOUR`` times the leg longer; input waypoints in ``frozen`` are never merged.
+    ``MERGE_MAX_DETOUR`` times the leg longer and the whole path at most ``MERGE_MAX_STRETCH``
+    longer than the input (merges chain: each one alone may be short and their sum not); input
+    waypoints in ``frozen`` are never merged.
     Shortest leg first. Why: the vehicle slows at every waypoint and cannot reach its cruise speed
     on a short leg, and the planner's paths round the inflated obstacles' corners with legs of a
     few centimetres."""
     p = np.asarray(waypoints, float).copy()
     spans: list[tuple[int, ...]] = [(i,) for i in range(len(p))]
-    limit = MERGE_LEGS_BELOW * 2.0 * blend_half_length_m(speed_m_s)
+    limit = MERGE_LEGS_BELOW * float(stop_distance_m(speed_m_s))
+    longest = (1.0 + MERGE_MAX_STRETCH) * _length_m(p)
     while len(p) > 3:
         lengths = np.hypot(*np.diff(p, axis=0).T)
         legs = [i for i in range(1, len(p) - 2) if lengths[i] < limit
@@ -124,7 +129,8 @@ def merge_short_legs(scenario: Scenario, waypoints, *, speed_m_s: float, margin_
                 continue
             candidate = np.vstack([p[:i], x[None, :], p[i + 2:]])
             detour = np.hypot(*(x - p[i])) + np.hypot(*(p[i + 1] - x)) - lengths[i]
-            if detour <= MERGE_MAX_DETOUR * lengths[i] and path_is_clear(scenario, candidate, margin_m):
+            if detour <= MERGE_MAX_DETOUR * lengths[i] and _length_m(candidate) <= longest \
+                    and path_is_clear(scenario, candidate, margin_m):
                 p, spans = candidate, spans[:i] + [spans[i] + spans[i + 1]] + spans[i + 2:]
                 break
         else:
@@ -164,12 +170,12 @@ def place_for_flown_track(scenario: Scenario, waypoints, *, speed_m_s: float, ma
     spans = tuple(spans) if spans is not None else tuple((i,) for i in range(len(start)))
     original = start if original is None else np.asarray(original, float)
     p = start.copy()
-    half = blend_half_length_m(speed_m_s)
     holds: set[int] = set()
     worst = _worst(scenario, p, speed_m_s, holds)
     for _ in range(MAX_ROUNDS):
         if worst[0] >= target - CLEAR_TOLERANCE_M:
             break
+        half = float(path_half_windows_m(p, speed_m_s).max())  # the corners' reach changes as they move
         nearby = _interior_near(p, worst[1], half, exclude=holds)
         if not nearby:
             break
@@ -234,6 +240,10 @@ def _directions(p: np.ndarray, i: int, away: np.ndarray) -> list[np.ndarray]:
         if u @ away >= MIN_ALONG:
             options.append(u)
     return options
+
+
+def _length_m(points: np.ndarray) -> float:
+    return float(np.hypot(*np.diff(points, axis=0).T).sum())
 
 
 def _cross(u: np.ndarray, v: np.ndarray) -> float:

@@ -2,6 +2,7 @@
 the ending, and (optionally) the geofence.
 
     plan_to_mission(plan, scenario, *, autopilot, end, scale, fence) -> Mission
+    mission_path_m(mission, world) -> (n, 2) metres   (the path the vehicle was told to fly)
     for_autopilot(mission, autopilot) -> Mission                (the other autopilot's layout)
     home_item(lat_deg, lon_deg, alt_m), renumber(items)
 
@@ -47,7 +48,7 @@ import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from ..errors import InputError, NoPathError
-from ..frames import check_scale, deg_to_e7, e7_to_local, flown_case, local_to_geodetic
+from ..frames import check_scale, deg_to_e7, e7_to_local, flown_case, geodetic_to_local, local_to_geodetic
 from ..geometry import first_conflict, path_is_clear
 from ..link.items import MissionItem
 from ..planning.plan import Plan
@@ -178,6 +179,21 @@ def plan_to_mission(plan: Plan, scenario: Scenario, *, autopilot: str = "ardupil
                    return_seqs=seqs[1] if end == "rtl" else (),
                    return_corners=holds[1].corners if end == "rtl" else (),
                    moved_m=placement.moved_m[1:])
+
+
+def mission_path_m(mission: Mission, world: Scenario) -> np.ndarray | None:
+    """The start (the mission's home) and its outbound NAV_WAYPOINTs, in ``world``'s local metres
+    (the flown map): the path the vehicle was told to fly, which the flown-track placement moves
+    off the plan's. None for a mission that does not say which items are its waypoints (read from
+    a file)."""
+    if not mission.waypoint_seqs:
+        return None
+    by_seq = {item.seq: item for item in mission.items}
+    start = np.array(geodetic_to_local(mission.home[0], mission.home[1], world.origin), float).ravel()
+    lat_e7 = np.array([by_seq[seq].x for seq in mission.waypoint_seqs])
+    lon_e7 = np.array([by_seq[seq].y for seq in mission.waypoint_seqs])
+    x, y = e7_to_local(lat_e7, lon_e7, world.origin)
+    return np.vstack([start[None, :], np.column_stack([x, y])])
 
 
 def check_options(autopilot: str, end: str) -> None:

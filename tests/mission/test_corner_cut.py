@@ -6,20 +6,44 @@ import math
 import numpy as np
 import pytest
 
-from habc_mission.mission.corner_cut import HOLD_S, check_corners, corner_cut_m, predicted_clearance_m, predicted_track
+from habc_mission.mission.corner_cut import (HOLD_S, check_corners, corner_cut_m, leg_peak_speed_m_s,
+                                             predicted_clearance_m, predicted_track)
+from habc_mission.mission.flown_track import merge_short_legs
 from habc_mission.mission.items import WIRE_TOLERANCE_M, plan_to_mission
 
 from .cases import hemmed_scenario, make_plan, sharp_bend, square_scenario
 
 
 def test_cut_model_reproduces_the_ardupilot_figures():
-    for speed, measured in ((1.0, 0.17), (3.0, 1.05), (8.0, 1.57)):
-        assert float(corner_cut_m(speed, math.pi / 2)) == pytest.approx(measured, rel=0.02)
+    # ArduPilot 4.5.7 SITL at a 90-degree corner: 0.376 / 1.793 / 1.429 m at 1 / 3 / 8 m/s
+    assert float(corner_cut_m(1.0, math.pi / 2)) == pytest.approx(0.376, rel=0.02)
+    assert float(corner_cut_m(3.0, math.pi / 2)) == pytest.approx(1.793, rel=0.02)
+    assert 1.429 <= float(corner_cut_m(8.0, math.pi / 2)) <= 1.3 * 1.429  # capped: on the safe side
     speeds = np.linspace(0.1, 10, 50)
-    assert np.all(np.diff(corner_cut_m(speeds, math.pi / 2)) > 0)  # grows with speed
+    cuts = corner_cut_m(speeds, math.pi / 2)
+    assert np.all(np.diff(cuts) >= 0) and np.all(np.diff(cuts[speeds < 2.5]) > 0)  # grows with speed
     angles = np.linspace(0.0, math.pi, 50)
-    assert np.all(np.diff(corner_cut_m(2.0, angles)) > 0)  # and with the turn
+    assert np.all(np.diff(corner_cut_m(1.0, angles)) > 0)  # and with the turn
     assert float(corner_cut_m(2.0, 0.0)) == 0.0
+
+
+def test_sharp_turns_cut_more_than_the_sine_of_the_turn_says():
+    # past 90 degrees SCurve's speed condition lets the blend start from further out
+    sine = float(corner_cut_m(1.0, math.pi / 2)) * math.sin(math.radians(60)) / math.sin(math.pi / 4)
+    assert float(corner_cut_m(1.0, math.radians(120))) > 2 * sine
+
+
+def test_a_corner_between_short_legs_blends_at_the_speed_they_reach():
+    long = [(0.0, 0.0), (10.0, 0.0), (10.0, 10.0)]
+    short = [(9.0, 0.0), (10.0, 0.0), (10.0, 1.0)]  # 1 m legs: the vehicle never reaches 1 m/s
+    assert leg_peak_speed_m_s(np.array([1.0]), 1.0)[0] < 0.7
+    assert leg_peak_speed_m_s(np.array([2.5]), 1.0)[0] == 1.0
+    cut = {}
+    for name, path in (("long", long), ("short", short)):
+        _, track = predicted_track(path, 1.0, safety_factor=1.0)
+        cut[name] = float(np.min(np.hypot(*(track - np.array([10.0, 0.0])).T)))
+    assert cut["long"] == pytest.approx(0.376, rel=0.03)
+    assert 0 < cut["short"] < 0.7 * cut["long"]
 
 
 def test_smoothing_model_matches_the_corner_formula_at_an_isolated_corner():
@@ -71,8 +95,10 @@ def test_mitigation_depends_on_speed_and_scale():
 def test_paper_missions_keep_the_predicted_track_clear(paper, paper_plan):
     m = plan_to_mission(paper_plan, paper)
     required = paper.margin_m - WIRE_TOLERANCE_M
-    raw = predicted_clearance_m(paper, paper_plan.waypoints, speed_m_s=paper.flight.speed_m_s)
-    assert raw < required  # the cut at case 1's bends would eat into the margin ...
+    merged, _ = merge_short_legs(paper, paper_plan.waypoints, speed_m_s=paper.flight.speed_m_s,
+                                 margin_m=paper.margin_m)
+    raw = predicted_clearance_m(paper, merged, speed_m_s=paper.flight.speed_m_s)
+    assert raw < required  # the cut at case 1's merged bends would eat into the margin ...
     assert m.predicted_clearance_m >= required  # ... the placed waypoints (and any hold) stop it
     assert len(m.holds) <= 1
 

@@ -86,8 +86,21 @@ def test_a_leg_of_centimetres_round_a_corner_is_merged_into_one_waypoint():
     assert spans == [(0,), (1, 2), (3,)]
     assert merged[1] == pytest.approx((2.21, -0.21))  # where the legs before and after it meet
     assert path_is_clear(scenario, merged, 0.2)
-    m = plan_to_mission(make_plan(rounded), scenario)
+    gentle = rounded[:3] + [(4.0, 4.0)]  # a 63-degree bend: the merged corner moves out, no hold
+    m = plan_to_mission(make_plan(gentle), scenario)
     assert m.waypoint_indices == (1, 3) and len(m.waypoint_seqs) == 2  # a merge keeps the first index
+    assert m.holds == () and m.moved_m[0] > 0
+
+
+def test_a_corner_split_by_a_centimetre_leg_is_flown_as_a_stop_not_a_hold():
+    # 90 degrees round the block's corner: the merged corner would need a hold; unmerged, the
+    # 1.4 cm leg cannot be blended into (SCurve's speed condition: its vel_max is ~0), so the
+    # vehicle stops there anyway and the model predicts no cut: no hold is needed
+    scenario = square_scenario()
+    rounded = [(-2.0, -0.21), (2.2, -0.21), (2.21, -0.2), (2.21, 4.0)]
+    m = plan_to_mission(make_plan(rounded), scenario)
+    assert m.waypoint_indices == (1, 2, 3) and m.holds == ()
+    assert m.predicted_clearance_m >= scenario.margin_m - WIRE_TOLERANCE_M
 
 
 def test_start_and_goal_stay_and_every_placement_is_clear():
