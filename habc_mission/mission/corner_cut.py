@@ -14,7 +14,8 @@ below the slower leg's speed. With mirrored profiles the midpoint is tau before 
 leg and tau into the other, both at speed w(tau) having covered D(tau): the target passes the
 corner at 2 D sin(theta / 2) (theta the turn, 0 = straight on) at speed 2 w cos(theta / 2). So the
 speed condition allows w / v up to r(theta) = min(1, 1 / (2 cos(theta / 2))): 0.71 at 90 degrees,
-0.5 for a slight bend, the whole stop from 105 degrees on. For a jerk-limited stop from v (jerk J,
+the whole stop from 120 degrees on (below 90 degrees the model holds r at 0.71: the real flights'
+gentler bends cut as much as that says, not the 0.5-0.7 of the condition alone). For a jerk-limited stop from v (jerk J,
 WPNAV_JERK 1 m/s^3, the acceleration limit not reached below 6 m/s) D = v sqrt(v / J) G(r), G the
 share of the stop distance left at speed r v (``stop_share``). Hence
 
@@ -27,9 +28,11 @@ radius condition caps the cut (1.793 and 1.429 m measured): the cap is the large
 over-predicted by 25 %. ArduCopter 4.5.7 ignores a waypoint's acceptance radius (param2;
 AP_Mission.cpp:1012-1031 keeps only the hold time on Copter): WPNAV_RADIUS is what it flies.
 Against the 32 bends of 11 real flights of the paper's missions (4-82 degrees, legs 1.0-7.3 m,
-/root/autopilots/flights-issue15) the model never predicts less than the real track's distance
-from the waypoint (docs/corner-cut-fit.md). It over-predicts bends between short legs (below about
-2 m at 1 m/s ArduPilot's blend starts late or not at all): that is kept, on the safe side.
+/root/autopilots/flights-issue15; tools/corner_cut_fit.py, docs/corner-cut-fit.md) the model comes
+out under the real track's distance from the waypoint at 2, bends of 4 and 14 degrees, by at most
+6 mm (the track's lateral scatter there, not a cut); the 4.7 fit did at 11, by up to 55 mm. It
+over-predicts bends between short legs (below about 2 m at 1 m/s ArduPilot's blend starts late or
+not at all, which the leg's vel_max alone does not capture): that is kept, on the safe side.
 PX4 1.15 is flown with the same model: it switches to the next waypoint within the item's
 acceptance radius (0.2 m here) and sizes its turn speed to it (FlightTaskAuto.cpp,
 TrajMath.hpp computeMaxSpeedInWaypoint), so it cuts less than ArduPilot does at the paper's bends;
@@ -39,11 +42,16 @@ Model of the flown track (``predicted_track``): the planned path box-filtered ov
 each interior waypoint with its own half-window L = 2 cut(v, theta) / sin(theta / 2) (= 4 K D:
 the blend's reach), a sample taking the largest window of the waypoints whose window reaches it;
 the window shrinks to zero where the vehicle stops: the start, the goal, and every waypoint with a
-hold. At an isolated corner this is a parabolic blend from L before to L after the corner whose
+hold. A corner between legs too short to reach the cruise speed (2 ``stop_distance_m``, 2.3 m at
+1 m/s) blends at the speed the shorter one reaches (``leg_peak_speed_m_s``: SCurve's vel_max, which
+the speed condition takes and the blend decelerates from). At an isolated corner this is a parabolic blend from L before to L after the corner whose
 apex lies (L / 2) sin(theta / 2) = cut(v, theta) from the waypoint towards the inside of the turn.
 Unlike a per-corner formula it also handles a run of small turns (the planner's polygonised round
 margins are arcs of 3-degree turns) as the arc it is. The windows are widened by
-``CUT_SAFETY_FACTOR`` = 1.1 (the real flights' scatter about the fit).
+``CUT_SAFETY_FACTOR`` = 1.1: the emulator the campaigns fly cuts a 90-degree corner at 1 m/s
+0.45 m, 19 % more than the real vehicle (tests/sitl/test_corner_cut.py). A corner between legs of
+a few centimetres is flown as a stop (the blend cannot start into a leg whose vel_max is about 0):
+the model predicts no cut there, and the vehicle stops without a hold.
 
 Margin budget: the planner keeps the path ``margin`` from every obstacle. The mission keeps the
 modelled flown track ``margin`` away too (less the degE7 rounding), tracking error and GPS noise

@@ -28,7 +28,7 @@ reach its cruise speed and at each end of which it slows down.
 Start and goal never move; the mission builder re-checks the result as the vehicle gets it
 (degE7) and places its holds with ``corner_cut.check_corners``, which the placed path leaves
 without work except where no placement exists. What it costs: the path gets a little longer (on
-the paper's map, 0 to 5 %) and the mission's waypoints lie off the planned path by up to a few
+the paper's map, 0 to 7 %) and the mission's waypoints lie off the planned path by up to a few
 tenths of a metre.
 """
 from __future__ import annotations
