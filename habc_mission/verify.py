@@ -155,7 +155,8 @@ class FlightReport:
                  f"({self.verify_margin_m:.3f} m) of {', '.join(repr(v) for v in self.violations)}"]
         lines.append(f"  min clearance {self.min_clearance_m:.3f} m to {self.nearest_obstacle!r}; "
                      + ", ".join(f"{k} {v:.3f} m" for k, v in self.clearance_by_obstacle_m.items()))
-        lines.append(f"  max cross-track deviation {self.max_cross_track_m:.3f} m (from the {self.cross_track_to}'s path)")
+        lines.append(f"  max cross-track deviation {self.max_cross_track_m:.3f} m "
+                     f"(from the {self.cross_track_to}'s path)")
         lines.append(f"  length planned {self.planned_length_m:.2f} m, flown {self.flown_length_m:.2f} m; "
                      f"duration planned {self.planned_duration_s:.1f} s, flown {self.flown_duration_s:.1f} s "
                      f"({self.legs_duration_s:.1f} s from the start to the goal)")

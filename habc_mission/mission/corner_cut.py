@@ -44,7 +44,8 @@ the blend's reach), a sample taking the largest window of the waypoints whose wi
 the window shrinks to zero where the vehicle stops: the start, the goal, and every waypoint with a
 hold. A corner between legs too short to reach the cruise speed (2 ``stop_distance_m``, 2.3 m at
 1 m/s) blends at the speed the shorter one reaches (``leg_peak_speed_m_s``: SCurve's vel_max, which
-the speed condition takes and the blend decelerates from). At an isolated corner this is a parabolic blend from L before to L after the corner whose
+the speed condition takes and the blend decelerates from). At an isolated corner this is a
+parabolic blend from L before to L after the corner whose
 apex lies (L / 2) sin(theta / 2) = cut(v, theta) from the waypoint towards the inside of the turn.
 Unlike a per-corner formula it also handles a run of small turns (the planner's polygonised round
 margins are arcs of 3-degree turns) as the arc it is. The windows are widened by
