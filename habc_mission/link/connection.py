@@ -25,9 +25,9 @@ import struct
 import threading
 import time
 from pathlib import Path
-from typing import Callable, Iterable, Iterator
+from typing import Callable, Iterable, Iterator, Protocol
 
-from mavwire import endpoints, signing
+from mavwire import endpoints, frames, signing
 from mavwire.endpoints import Endpoint
 
 from .. import validate
@@ -192,12 +192,14 @@ class Tlog:
 
     def write(self, msg) -> None:
         buf = msg.get_msgbuf()
-        if not buf:
-            return
+        if buf:
+            self.write_frame(bytes(buf))
+
+    def write_frame(self, frame: bytes) -> None:
         stamp = struct.pack(">Q", int(time.time() * 1e6))
         with self._lock:
             if not self._file.closed:
-                self._file.write(stamp + bytes(buf))
+                self._file.write(stamp + frame)
 
     def close(self) -> None:
         with self._lock:
@@ -229,6 +231,8 @@ class MavlinkClient:
         self._statustext_count = 0
         self._stop = threading.Event()
         self._dead: BaseException | None = None
+        self._responder: Responder | None = None  # see answering()
+        self._held = b""  # the start of a frame whose rest has not arrived (while answering)
         self._rx_thread = threading.Thread(target=self._receive_loop, name="habc-link-rx", daemon=True)
         self._hb_thread = threading.Thread(target=self._heartbeat_loop, name="habc-link-hb", daemon=True)
         # One mission transfer at a time on a link (the protocol has no transfer id).
@@ -275,6 +279,25 @@ class MavlinkClient:
             if self.tlog is not None:
                 self.tlog.write(msg)
 
+    def send_prepared(self, prepared: frames.Prepared) -> None:
+        """Send a payload prepared once (mavwire.frames) as an unsigned MAVLink 2 frame with our
+        next packet sequence: a few microseconds, where packing a pymavlink message takes ~30."""
+        if self.signing_key is not None:
+            raise LinkError("send_prepared cannot sign: use send() on a signed link")
+        self.raise_if_dead()
+        with self._send_lock:
+            mav = self.conn.mav
+            buf = prepared.frame(mav.seq, mav.srcSystem, mav.srcComponent)
+            mav.seq = (mav.seq + 1) % 256
+            mav.total_packets_sent += 1
+            mav.total_bytes_sent += len(buf)
+            try:
+                self.conn.write(buf)
+            except OSError as error:
+                raise LinkError(f"link {self.endpoint.text}: send failed: {error}") from None
+            if self.tlog is not None:
+                self.tlog.write_frame(buf)
+
     def _heartbeat_loop(self) -> None:
         while True:
             msg = self.conn.mav.heartbeat_encode(mavlink2.MAV_TYPE_GCS, mavlink2.MAV_AUTOPILOT_INVALID,
@@ -291,17 +314,77 @@ class MavlinkClient:
     def _receive_loop(self) -> None:
         while not self._stop.is_set():
             try:
-                messages = _read_available(self.conn)
+                data = _read_bytes(self.conn)
             except Exception as error:  # the link itself failed (socket closed, device gone)
                 if not self._stop.is_set():
                     self._dead = error
                 return
-            for msg in messages:
-                if msg.get_type() != "BAD_DATA":
-                    self._dispatch(msg)
+            if data or self._held:
+                self._take(data)
 
-    def _dispatch(self, msg) -> None:
-        if self.tlog is not None:
+    def _take(self, data: bytes) -> None:
+        """Hand what arrived to pymavlink, in order; while a responder is registered, first cut it
+        into frames and let the responder answer its requests straight from the bytes."""
+        if self._held:
+            data, self._held = self._held + data, b""
+        responder = self._responder
+        if responder is None or self.conn.mav.buf_len():
+            self._parse(data)  # (pymavlink holds part of a frame: let it finish that first)
+            return
+        passed = at = 0  # bytes before `passed` are handed on; `at` is where the next frame starts
+        end_of_data = len(data)
+        while at < end_of_data:
+            length = frames.frame_length(data, at)
+            if length is None:
+                self._held, end_of_data = data[at:], at  # the rest of this frame is still to come
+                break
+            end = at + length
+            if self._is_request(data, at, end, responder):
+                if passed < at:
+                    self._parse(data[passed:at])  # what came before the request, first
+                passed = end
+                frame = data[at:end]
+                if self.tlog is not None:
+                    self.tlog.write_frame(frame)
+                if not responder.answer(frame[7] | frame[8] << 8 | frame[9] << 16, frame[10:end - at - 2]):
+                    self._parse(frame, logged=True)  # not one it answers after all: the usual way
+            at = end
+        if passed < end_of_data:
+            self._parse(data[passed:end_of_data])
+
+    def _is_request(self, data: bytes, start: int, end: int, responder: "Responder") -> bool:
+        """An intact, unsigned v2 frame from the vehicle of a message the responder answers."""
+        if data[start] != frames.V2_MARKER or data[start + 2] != 0:  # v1, or signed / unknown flags
+            return False
+        if data[start + 5] != self.target_system or data[start + 6] != self.target_component:
+            return False
+        crc_extra = responder.requests.get(data[start + 7] | data[start + 8] << 8 | data[start + 9] << 16)
+        return crc_extra is not None and frames.frame_is_intact(data[start:end], crc_extra)
+
+    def _parse(self, data: bytes, *, logged: bool = False) -> None:
+        # Not mavutil's post_message: its per-system bookkeeping is unused here (MavlinkClient keeps its own).
+        for msg in self.conn.mav.parse_buffer(data) or ():
+            if msg.get_type() != "BAD_DATA":
+                self._dispatch(msg, logged=logged)
+
+    @contextlib.contextmanager
+    def answering(self, responder: "Responder") -> Iterator[None]:
+        """While open, the receive thread hands the vehicle's unsigned MAVLink 2 messages whose ids
+        ``responder.requests`` lists (intact: header, checksum and CRC_EXTRA checked) to
+        ``responder.answer`` as bytes, skipping pymavlink's message objects and the listeners
+        (they see only messages it declines). On a signed link it is not used: pymavlink checks
+        each signature, and the caller's subscription sees every message as before."""
+        if self.signing_key is not None:
+            yield
+            return
+        self._responder = responder
+        try:
+            yield
+        finally:
+            self._responder = None
+
+    def _dispatch(self, msg, *, logged: bool = False) -> None:
+        if self.tlog is not None and not logged:
             self.tlog.write(msg)
         kind = msg.get_type()
         src_system = msg.get_srcSystem()
@@ -445,21 +528,28 @@ RECEIVE_BYTES = 65536
 RECEIVE_POLL_S = 0.1
 
 
-def _read_available(conn) -> list:
-    """Every message in what the link holds now (waiting up to RECEIVE_POLL_S for something).
+def _read_bytes(conn) -> bytes:
+    """All the bytes the link holds now (waiting up to RECEIVE_POLL_S for something).
 
-    One read of all the bytes there and one parse: pymavlink's recv_match reads each message with
+    One read of what is there, parsed in one go: pymavlink's recv_match reads each message with
     two reads of exactly its header and body and a select between messages, which made our uploads
     twice as slow as MAVSDK's (tools/upload_bench.py)."""
     if not conn.select(RECEIVE_POLL_S):
-        return []
+        return b""
     data = conn.recv(RECEIVE_BYTES)
-    if not data:
-        return []
-    if conn.first_byte:
+    if data and conn.first_byte:
         conn.auto_mavlink_version(data)
-    # Not mavutil's post_message: its per-system bookkeeping is unused here (MavlinkClient keeps its own).
-    return conn.mav.parse_buffer(data) or []
+    return bytes(data) if data else b""
+
+
+class Responder(Protocol):
+    """Answers requests on the receive thread, from the raw frame (see MavlinkClient.answering)."""
+
+    requests: dict[int, int]  # message id -> its CRC_EXTRA
+
+    def answer(self, msg_id: int, payload: bytes) -> bool:
+        """Answer one request (payload as received: MAVLink 2 may have stripped trailing zeros);
+        False if it is not one to answer here (it then goes to pymavlink and the listeners)."""
 
 
 def _stream_closed() -> None:

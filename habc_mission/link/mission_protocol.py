@@ -21,6 +21,8 @@ import re
 import time
 from dataclasses import replace
 
+from mavwire import frames
+
 from .. import validate
 from ..errors import LinkError, LinkTimeout, MissionRejected
 from .connection import MavlinkClient, mavlink2
@@ -103,8 +105,7 @@ def upload(client: MavlinkClient, items: list[MissionItem], *, mission_type: int
     before anything is sent. Every failure of a started transfer but the vehicle's own refusal (which ends it), an
     unexpected exception and KeyboardInterrupt included, cancels it on the vehicle: otherwise the
     vehicle keeps it open and denies the next upload until its own timeout."""
-    items = validate.mission_items(items, _type_name(mission_type))
-    items = [replace(item, seq=i, mission_type=mission_type) for i, item in enumerate(items)]
+    items = validate.mission_items(items, _type_name(mission_type))  # sent with seq 0..n-1, of mission_type
     capacity = client.mission_capacity.get(mission_type)
     if capacity is not None and len(items) > capacity:
         raise MissionRejected(f"{_type_name(mission_type)} of {len(items)} items not sent: the vehicle takes at "
@@ -133,7 +134,7 @@ def _upload_retrying(client, items, mission_type, timeout_s, retries, no_space_w
             # Every item went out but the final MISSION_ACK never came (a lossy link): the
             # vehicle may well have the mission. Read it back; only an equal copy counts.
             back = _download_once(client, mission_type, timeout_s, retries)
-            if not compare_items(items, back, home_at_zero=client.home_is_item_zero,
+            if not compare_items(_numbered(items, mission_type), back, home_at_zero=client.home_is_item_zero,
                                  autopilot=client.autopilot):
                 return
             raise LinkTimeout(str(lost)) from None
@@ -146,6 +147,11 @@ def _upload_retrying(client, items, mission_type, timeout_s, retries, no_space_w
                 time.sleep(0.5)
                 continue
             raise
+
+
+def _numbered(items: list[MissionItem], mission_type: int) -> list[MissionItem]:
+    """The items as uploaded: seq 0..n-1, all of ``mission_type``."""
+    return [replace(item, seq=i, mission_type=mission_type) for i, item in enumerate(items)]
 
 
 class _AckLost(LinkTimeout):
@@ -165,89 +171,152 @@ def _cancel_upload(client: MavlinkClient, mission_type: int, copies: int = 3) ->
             return
 
 
-class _UploadProgress:
-    """Where an upload stands; the receive thread moves it on as it answers each request."""
+_ITEM_INT = mavlink2.MAVLink_mission_item_int_message
+_REQUESTS = (mavlink2.MAVLink_mission_request_int_message, mavlink2.MAVLink_mission_request_message)
 
-    def __init__(self):
+
+class _RequestLayout:
+    """Where seq and mission_type sit in a request's payload, from pymavlink's definition of it."""
+
+    def __init__(self, message_class):
+        self.unpack = message_class.unpacker.unpack
+        self.size = message_class.unpacker.size
+        names = list(message_class.ordered_fieldnames)
+        self.seq_at, self.type_at = names.index("seq"), names.index("mission_type")
+
+    def seq_and_type(self, payload: bytes) -> tuple[int, int]:
+        # MAVLink 2 strips trailing zero bytes (a mission_type of 0 is not sent); a longer payload
+        # (a newer dialect's extensions) is cut to the fields this one knows, as pymavlink does.
+        fields = self.unpack(payload[:self.size].ljust(self.size, b"\x00"))
+        return fields[self.seq_at], fields[self.type_at]
+
+
+_REQUEST_LAYOUTS = {cls.id: _RequestLayout(cls) for cls in _REQUESTS}
+
+
+def prepared_items(client: MavlinkClient, items: list[MissionItem], mission_type: int) -> list[frames.Prepared]:
+    """Each item as the payload of its MISSION_ITEM_INT (seq = its index), packed once before the
+    transfer: answering a request then only frames the bytes (MavlinkClient.send_prepared). The
+    fields in wire order, as pymavlink's MAVLink_mission_item_int_message.pack has them (a test
+    holds the frames to pymavlink's, byte for byte)."""
+    pack, msg_id, crc_extra = _ITEM_INT.unpacker.pack, _ITEM_INT.id, _ITEM_INT.crc_extra
+    target_system, target_component = client.target_system, client.target_component
+    return [frames.Prepared.of(msg_id, crc_extra, pack(
+        item.param1, item.param2, item.param3, item.param4, int(item.x), int(item.y), float(item.z), seq,
+        item.command, target_system, target_component, item.frame, item.current, item.autocontinue, mission_type))
+        for seq, item in enumerate(items)]
+
+
+class _Upload:
+    """One transfer: the items, ready to send, and where it stands. The receive thread moves it on
+    as it answers each request (MavlinkClient.answering, or the subscription on a signed link)."""
+
+    requests = {cls.id: cls.crc_extra for cls in _REQUESTS}  # what it answers (connection.Responder)
+
+    def __init__(self, client: MavlinkClient, items: list[MissionItem], mission_type: int):
+        self.client, self.items, self.mission_type = client, items, mission_type
+        self.count = len(items)
+        # Prepared frames are unsigned; on a signed link pymavlink packs and signs each answer.
+        self.prepared = prepared_items(client, items, mission_type) if client.signing_key is None else None
         self.last_seq = -1  # the item last asked for
         self.highest_sent = -1
-        self.last_sent = None  # the message to resend on a silence (MISSION_COUNT until the first request)
         self.misses = 0  # silences of timeout_s in a row
         self.heard_s = time.monotonic()  # when the vehicle last asked for an item (or the COUNT went out)
         self.error: BaseException | None = None  # raised while answering, for the waiting thread to raise
 
+    def send_item(self, seq: int) -> None:
+        if self.prepared is not None:
+            self.client.send_prepared(self.prepared[seq])
+        else:
+            self.client.send(item_to_message(self.client, replace(self.items[seq], seq=seq,
+                                                                   mission_type=self.mission_type)))
+
+    def answer(self, msg_id: int, payload: bytes) -> bool:
+        """A request straight from its bytes (on the receive thread); False for another mission type."""
+        seq, mission_type = _REQUEST_LAYOUTS[msg_id].seq_and_type(payload)
+        if mission_type != self.mission_type:
+            return False
+        self._answer_seq(seq)
+        return True
+
+    def on_request(self, msg) -> None:
+        """A request pymavlink parsed (a signed link, or one the byte path declined)."""
+        self._answer_seq(msg.seq)
+
+    def _answer_seq(self, seq: int) -> None:
+        if not 0 <= seq < self.count:
+            return  # a request for an item that does not exist: ignore, it will re-request
+        try:
+            self.send_item(seq)
+        except BaseException as error:  # noqa: BLE001 - the waiting thread raises it (and cancels)
+            self.error = self.error or error
+            return
+        self.last_seq, self.misses = seq, 0
+        self.highest_sent = max(self.highest_sent, seq)
+        self.heard_s = time.monotonic()
+
 
 def _upload_once(client, items, mission_type, timeout_s, retries, *, deadline=None) -> None:
-    """One transfer. The receive thread answers each MISSION_REQUEST(_INT) the moment it is parsed
-    (no hand-over to this thread per item: that doubled the time of a 500-item upload, see
-    tools/upload_bench.py); this thread waits for the MISSION_ACK and resends after a silence."""
-    count = len(items)
+    """One transfer. The receive thread answers each MISSION_REQUEST(_INT) the moment it arrives,
+    from its bytes with the item packed beforehand (no hand-over to this thread per item, no
+    pymavlink message object: see tools/upload_bench.py); this thread waits for the MISSION_ACK and
+    resends after a silence."""
     what = _type_name(mission_type)
+    upload = _Upload(client, items, mission_type)
+    count = upload.count
     count_msg = client.conn.mav.mission_count_encode(client.target_system, client.target_component,
                                                       count, mission_type)
-    progress = _UploadProgress()
-
-    def answer(msg) -> None:
-        seq = msg.seq
-        if not 0 <= seq < count:
-            return  # a request for an item that does not exist: ignore, it will re-request
-        sent = item_to_message(client, items[seq])
-        try:
-            client.send(sent)
-        except BaseException as error:  # noqa: BLE001 - the waiting thread raises it (and cancels)
-            progress.error = progress.error or error
-            return
-        progress.last_seq, progress.last_sent, progress.misses = seq, sent, 0
-        progress.highest_sent = max(progress.highest_sent, seq)
-        progress.heard_s = time.monotonic()
-
     of_type = _of_type(mission_type)
-    with client.listen(["MISSION_ACK"], of_type) as inbox, \
-            _subscribed(client, ["MISSION_REQUEST_INT", "MISSION_REQUEST"], answer, of_type):
+    with client.listen(["MISSION_ACK"], of_type) as inbox, client.answering(upload), \
+            _subscribed(client, ["MISSION_REQUEST_INT", "MISSION_REQUEST"], upload.on_request, of_type):
         texts = client.statustext_mark()  # a NO_SPACE comes after "Only N items are supported"
-        progress.heard_s = time.monotonic()
+        upload.heard_s = time.monotonic()
         client.send(count_msg)
         while True:
             if deadline is not None and time.monotonic() > deadline[0]:
                 where = (f"all {count} items sent but no MISSION_ACK: the vehicle may hold the new list"
-                         if count and progress.highest_sent == count - 1 else f"at item {progress.last_seq} of {count}")
+                         if count and upload.highest_sent == count - 1 else f"at item {upload.last_seq} of {count}")
                 raise LinkTimeout(f"{what} upload to {client.endpoint.text} did not finish within its "
                                   f"{deadline[1]:g} s timeout ({where})")
-            if progress.error is not None:
-                raise progress.error
-            quiet_s = progress.heard_s + timeout_s - time.monotonic()
+            if upload.error is not None:
+                raise upload.error
+            quiet_s = upload.heard_s + timeout_s - time.monotonic()
             if quiet_s > 0:
                 try:
                     msg = inbox.get(min(quiet_s, ANSWER_ERROR_POLL_S), what=f"{what} upload answer")
                 except LinkTimeout:
                     continue  # the silence is judged against the latest request, above
             else:
-                _after_silence(client, progress, count_msg, count=count, what=what, timeout_s=timeout_s,
-                               retries=retries)
+                _after_silence(client, upload, count_msg, what=what, timeout_s=timeout_s, retries=retries)
                 continue
+            if upload.error is not None:
+                raise upload.error  # an answer failed, though the vehicle re-asked and went on
             if msg.type == ACCEPTED:
                 # A stale ACCEPTED (duplicate of an earlier transfer) must not end this one early.
-                if count == 0 or progress.highest_sent == count - 1:
+                if count == 0 or upload.highest_sent == count - 1:
                     return
                 continue
-            raise _refusal(client, msg, progress.last_seq, count=count, what=what, texts=texts,
+            raise _refusal(client, msg, upload.last_seq, count=count, what=what, texts=texts,
                            mission_type=mission_type)
 
 
-def _after_silence(client, progress: _UploadProgress, count_msg, *, count, what, timeout_s, retries) -> None:
+def _after_silence(client, upload: _Upload, count_msg, *, what, timeout_s, retries) -> None:
     """No request for ``timeout_s``: resend what the vehicle last asked for; every third silence
     restart the transfer with MISSION_COUNT (the vehicle may have dropped it: cancelled, timed out)."""
-    progress.misses += 1
-    progress.heard_s = time.monotonic()
-    if progress.misses > retries:
-        if count and progress.highest_sent == count - 1:
+    upload.misses += 1
+    upload.heard_s = time.monotonic()
+    count = upload.count
+    if upload.misses > retries:
+        if count and upload.highest_sent == count - 1:
             raise _AckLost(f"{what} upload to {client.endpoint.text}: all {count} items sent "
                            f"but no MISSION_ACK within {retries + 1} tries of {timeout_s:g} s")
-        where = f"after item {progress.last_seq} of {count}" if progress.last_seq >= 0 else "to MISSION_COUNT"
+        where = f"after item {upload.last_seq} of {count}" if upload.last_seq >= 0 else "to MISSION_COUNT"
         raise LinkTimeout(f"{what} upload to {client.endpoint.text} stalled: no answer "
                           f"{where} within {retries + 1} tries of {timeout_s:g} s")
-    restart = progress.last_sent is None or progress.misses % RESTART_EVERY == 0
-    client.send(count_msg if restart else progress.last_sent)
+    if upload.last_seq < 0 or upload.misses % RESTART_EVERY == 0:
+        client.send(count_msg)
+    else:
+        upload.send_item(upload.last_seq)
 
 
 def _refusal(client, msg, last_seq: int, *, count, what, texts, mission_type) -> MissionRejected:
@@ -426,8 +495,7 @@ def readback_verdict(items: list[MissionItem], back: list[MissionItem], *, missi
     """"uploaded 9 items, verified" if ``back`` (downloaded) is ``items`` as the vehicle keeps them,
     else MissionRejected("... read back from the vehicle differs: ...", "VERIFY_MISMATCH")."""
     what = _type_name(mission_type)
-    sent = [replace(item, seq=i, mission_type=mission_type) for i, item in enumerate(items)]
-    problems = compare_items(sent, back, home_at_zero=home_at_zero, autopilot=autopilot)
+    problems = compare_items(_numbered(items, mission_type), back, home_at_zero=home_at_zero, autopilot=autopilot)
     if problems:
         raise MissionRejected(f"{what} read back from the vehicle differs: {'; '.join(problems[:3])}",
                               "VERIFY_MISMATCH")

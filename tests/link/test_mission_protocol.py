@@ -156,20 +156,23 @@ def test_bad_file_then_good_file_at_once(vehicle, client, missions, tmp_path, ca
 # ------------------------------------------------------------------ an upload that dies half-way
 
 class Interrupt:
-    """client.send that raises ``error`` when the uploader sends mission item ``at``."""
+    """The link's writes, raising ``error`` when the uploader sends mission item ``at``: at the
+    transport, under both the prepared-frame path (send_prepared) and pymavlink's (send)."""
 
     def __init__(self, link, error: BaseException, at: int):
-        self.link, self.error, self.at = link, error, at
-        self.send = link.send
+        self.error, self.at = error, at
+        self.write = link.conn.write
+        self.parser = mavlink2.MAVLink(None)
         self.acks: list[int] = []
 
-    def __call__(self, msg):
-        if msg.get_type() == "MISSION_ITEM_INT" and msg.seq == self.at:
-            self.at = -1  # only once
-            raise self.error
-        if msg.get_type() == "MISSION_ACK":
-            self.acks.append(msg.type)
-        self.send(msg)
+    def __call__(self, buf):
+        for msg in self.parser.parse_buffer(bytes(buf)) or ():
+            if msg.get_type() == "MISSION_ITEM_INT" and msg.seq == self.at:
+                self.at = -1  # only once
+                raise self.error
+            if msg.get_type() == "MISSION_ACK":
+                self.acks.append(msg.type)
+        return self.write(buf)
 
 
 @pytest.mark.parametrize("error", [RuntimeError("a bug half-way"), KeyboardInterrupt()], ids=["exception", "ctrl-c"])
@@ -178,7 +181,7 @@ def test_an_upload_interrupted_half_way_cancels_so_the_next_one_succeeds_at_once
     first = connection.connect(vehicle.conn, timeout_s=5)
     try:
         interrupt = Interrupt(first, error, at=len(items) // 2)
-        first.send = interrupt
+        first.conn.write = interrupt
         with pytest.raises(type(error)):
             mission_protocol.upload(first, items)
         assert interrupt.acks and set(interrupt.acks) == {mavlink2.MAV_MISSION_OPERATION_CANCELLED}
