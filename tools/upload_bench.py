@@ -7,11 +7,13 @@ running vehicle (e.g. ``habc-sitl --speedup 1`` in its own process). The two cli
 each round connects one client, uploads once to warm up, times ``--per-round`` uploads, closes, then
 the same for the other, so a machine whose load changes slows both alike. Prints the median, best
 and worst wall time of an upload (MISSION_COUNT to the final MISSION_ACK, no read-back) per client,
-the process CPU time of ours, and the ratio of the medians.
+the CPU time of this process per upload (all its threads: MAVSDK 4 runs its C++ core in-process,
+no mavsdk_server), the ratio of the medians, and the load average before and after.
 """
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import sys
 import time
@@ -86,6 +88,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--connect", metavar="CONN", help="a running vehicle instead of the in-process emulator")
     args = parser.parse_args(argv)
     results: dict[str, list] = {backend: [] for backend in BACKENDS}
+    load_before = os.getloadavg()[0]
     with vehicle(args) as conn_str:
         for r in range(args.rounds):
             for backend in BACKENDS:
@@ -94,7 +97,7 @@ def main(argv: list[str] | None = None) -> int:
     for backend, times in results.items():
         print(summary(backend, times))
     ratio = statistics.median(t for t, _ in results["pymavlink"]) / statistics.median(t for t, _ in results["mavsdk"])
-    print(f"ours / MAVSDK: {ratio:.2f}x")
+    print(f"ours / MAVSDK: {ratio:.2f}x  (load average {load_before:.2f} before, {os.getloadavg()[0]:.2f} after)")
     return 0
 
 
