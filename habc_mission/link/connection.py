@@ -279,10 +279,17 @@ class MavlinkClient:
             if self.tlog is not None:
                 self.tlog.write(msg)
 
+    @property
+    def is_signed(self) -> bool:
+        """True if pymavlink signs what we send or checks signatures on what we receive: our key,
+        or one set up on a connection we were handed (MAVProxy's ``signing`` module)."""
+        state = self.conn.mav.signing
+        return bool(state.sign_outgoing or state.secret_key is not None)
+
     def send_prepared(self, prepared: frames.Prepared) -> None:
         """Send a payload prepared once (mavwire.frames) as an unsigned MAVLink 2 frame with our
         next packet sequence: a few microseconds, where packing a pymavlink message takes ~30."""
-        if self.signing_key is not None:
+        if self.is_signed:
             raise LinkError("send_prepared cannot sign: use send() on a signed link")
         self.raise_if_dead()
         with self._send_lock:
@@ -374,7 +381,7 @@ class MavlinkClient:
         ``responder.answer`` as bytes, skipping pymavlink's message objects and the listeners
         (they see only messages it declines). On a signed link it is not used: pymavlink checks
         each signature, and the caller's subscription sees every message as before."""
-        if self.signing_key is not None:
+        if self.is_signed:
             yield
             return
         self._responder = responder

@@ -217,7 +217,7 @@ class _Upload:
         self.client, self.items, self.mission_type = client, items, mission_type
         self.count = len(items)
         # Prepared frames are unsigned; on a signed link pymavlink packs and signs each answer.
-        self.prepared = prepared_items(client, items, mission_type) if client.signing_key is None else None
+        self.prepared = None if client.is_signed else prepared_items(client, items, mission_type)
         self.last_seq = -1  # the item last asked for
         self.highest_sent = -1
         self.misses = 0  # silences of timeout_s in a row

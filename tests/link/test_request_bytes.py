@@ -38,6 +38,10 @@ class BytePeer:
         self._parser.robust_parsing = True
         self.received: list = []
 
+    def checks_signatures(self, key: bytes) -> None:
+        """From now on only what carries a valid signature made with ``key`` counts as received."""
+        self._parser.signing.secret_key = key
+
     def accept(self) -> None:
         self.sock, _ = self._server.accept()
         self.sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
@@ -175,3 +179,23 @@ def test_packet_sequence_runs_on_across_both_send_paths(linked):
     sent = peer.received  # all the client sent since it connected: heartbeats, COUNT, items
     assert [m.get_type() for m in sent if m.get_type() != "HEARTBEAT"] == ["MISSION_COUNT"] + ["MISSION_ITEM_INT"] * 3
     assert {(b.get_seq() - a.get_seq()) % 256 for a, b in zip(sent, sent[1:])} == {1}
+
+
+def test_a_link_signed_outside_the_client_answers_with_signed_items(linked):
+    # MAVProxy's signing module sets up signing on the connection it hands to MavproxyLink, so the
+    # client holds no key of its own: the items must still go out signed, through pymavlink
+    peer, client, _ = linked
+    key = b"s" * 32
+    client.conn.setup_signing(key, sign_outgoing=True)
+    peer.mav.signing.secret_key, peer.mav.signing.sign_outgoing = key, True
+    peer.mav.signing.timestamp = int((time.time() - 1420070400) * 1e5)  # as mavutil's setup_signing
+    peer.checks_signatures(key)
+    assert client.signing_key is None and client.is_signed
+    with ThreadPoolExecutor(1) as pool:
+        uploading = pool.submit(mission_protocol.upload, client, _items(2))
+        for seq in range(2):
+            peer.write(peer.request(seq))
+            item = peer.next_item()
+            assert item.seq == seq and item.get_signed()
+        peer.write(peer.frame(peer.mav.mission_ack_encode(255, 190, mavlink2.MAV_MISSION_ACCEPTED, 0)))
+        uploading.result(timeout=5)
