@@ -1,14 +1,16 @@
 """Upload the same mission with our pymavlink client and with MAVSDK's MissionRaw, side by side.
 
-    python tools/upload_bench.py --items 500 --rounds 5 [--autopilot ardupilot] [--connect CONN]
+    python tools/upload_bench.py --items 500 --rounds 5 [--autopilot ardupilot] [--connect CONN] [--together]
 
 Without --connect, the bundled emulator runs in-process at speed-up 1 (real time); with it, a
 running vehicle (e.g. ``habc-sitl --speedup 1`` in its own process). The two clients take turns:
 each round connects one client, uploads once to warm up, times ``--per-round`` uploads, closes, then
-the same for the other, so a machine whose load changes slows both alike. Prints the median, best
-and worst wall time of an upload (MISSION_COUNT to the final MISSION_ACK, no read-back) per client,
-the CPU time of this process per upload (all its threads: MAVSDK 4 runs its C++ core in-process,
-no mavsdk_server), the ratio of the medians, and the load average before and after.
+the same for the other, so a machine whose load changes slows both alike. With --together both stay
+connected and take turns upload by upload (who goes first alternating), closer still in time.
+Prints the median, best and worst wall time of an upload (MISSION_COUNT to the final MISSION_ACK,
+no read-back) per client, the CPU time of this process per upload (all its threads: MAVSDK 4 runs
+its C++ core in-process, no mavsdk_server), the ratio of the medians, and the load average before
+and after.
 """
 from __future__ import annotations
 
@@ -63,6 +65,23 @@ def round_of(conn_str: str, backend: str, n_items: int, uploads: int, variant: i
     return times
 
 
+def together(conn_str: str, n_items: int, rounds: int) -> dict[str, list[tuple[float, float]]]:
+    """Both clients connected at once, one warm-up each, then each round one upload by each in
+    turn, which goes first alternating: neighbouring uploads share the machine's load of the moment."""
+    results: dict[str, list] = {backend: [] for backend in BACKENDS}
+    with uploader(conn_str, BACKENDS[0]) as first, uploader(conn_str, BACKENDS[1]) as second:
+        uploads = dict(zip(BACKENDS, (first, second)))
+        for backend, upload in uploads.items():
+            upload(mission(n_items, 0))
+        for r in range(rounds):
+            for backend in BACKENDS if r % 2 == 0 else BACKENDS[::-1]:
+                items = mission(n_items, r + 1)
+                wall, cpu = time.perf_counter(), time.process_time()
+                uploads[backend](items)
+                results[backend].append((time.perf_counter() - wall, time.process_time() - cpu))
+    return results
+
+
 def summary(name: str, times: list[tuple[float, float]]) -> str:
     wall = [t for t, _ in times]
     return (f"{name:9s} median {statistics.median(wall):.3f} s  best {min(wall):.3f} s  worst {max(wall):.3f} s  "
@@ -86,14 +105,19 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--per-round", type=int, default=2, help="timed uploads per connection")
     parser.add_argument("--autopilot", choices=("ardupilot", "px4"), default="ardupilot")
     parser.add_argument("--connect", metavar="CONN", help="a running vehicle instead of the in-process emulator")
+    parser.add_argument("--together", action="store_true",
+                        help="both clients connected at once, uploads alternating one by one (--rounds uploads each)")
     args = parser.parse_args(argv)
     results: dict[str, list] = {backend: [] for backend in BACKENDS}
     load_before = os.getloadavg()[0]
     with vehicle(args) as conn_str:
-        for r in range(args.rounds):
+        if args.together:
+            results = together(conn_str, args.items, args.rounds)
+        for r in range(0 if args.together else args.rounds):
             for backend in BACKENDS:
                 results[backend] += round_of(conn_str, backend, args.items, args.per_round, 10 * r)
-    print(f"{args.items} items, {args.autopilot}{' at ' + args.connect if args.connect else ''}")
+    print(f"{args.items} items, {args.autopilot}{' at ' + args.connect if args.connect else ''}"
+          f"{', together' if args.together else ''}")
     for backend, times in results.items():
         print(summary(backend, times))
     ratio = statistics.median(t for t, _ in results["pymavlink"]) / statistics.median(t for t, _ in results["mavsdk"])
