@@ -7,7 +7,7 @@ It imports neither package, so the emulator stays independent of the product it 
     parse_connection(spec, *, kinds, ...) -> Endpoint        (endpoints.py)
     key_from_passphrase(text), key_from_file(path) -> bytes   (signing.py)
     MissionItem, MISSION, FENCE, RALLY                        (items.py)
-    frame_length, frame_is_intact, crc16, Prepared            (frames.py)
+    frame_length, frame_is_intact, crc16, FrameTemplate       (frames.py)
 """
 from mavwire.endpoints import (ALL_KINDS, NETWORK_KINDS, ConnectionStringError, Endpoint, is_host,
                                parse_connection)

@@ -4,8 +4,8 @@ a pymavlink message object per frame costs more than the exchange itself (a 500-
     frame_length(data, start) -> int | None    bytes of the frame at ``start`` (None: not all there)
     crc16(data, crc=CRC_INIT) -> int           CRC-16/MCRF4XX, the X.25 checksum MAVLink uses
     frame_is_intact(frame, crc_extra) -> bool  its checksum (with the message's CRC_EXTRA) matches
-    Prepared.of(msg_id, crc_extra, payload)    a payload made ready to be framed many times
-    Prepared.frame(seq, system, component)     ... one unsigned MAVLink 2 frame of it
+    FrameTemplate(msg_id, crc_extra, payload, system=, component=)   a frame but for its sequence
+    FrameTemplate.frame(seq)                   ... the unsigned MAVLink 2 frame with that sequence
 
 Frame boundaries follow pymavlink's parser exactly (mavlink.io "Packet Format"; pymavlink
 ``MAVLink.__parse_char_legacy``): a v2 frame is 0xFD, payload length, incompat flags, compat flags,
@@ -77,29 +77,25 @@ def strip_payload(payload: bytes) -> bytes:
     return stripped if stripped else payload[:1]
 
 
-class Prepared:
-    """One message's payload ready to be sent many times: only the header changes per frame."""
+class FrameTemplate:
+    """An unsigned MAVLink 2 frame of one payload from one sender, whole but for its packet
+    sequence: made once, then each frame of it costs the checksum's last steps and a concatenation."""
 
-    __slots__ = ("msg_id", "payload", "_reversed_tail")
+    __slots__ = ("_head", "_tail", "_register_after_head", "_reversed_tail")
 
-    def __init__(self, msg_id: int, payload: bytes, reversed_tail: bytes):
-        self.msg_id = msg_id
-        self.payload = payload  # as sent (trailing zeros stripped)
-        self._reversed_tail = reversed_tail  # payload + CRC_EXTRA, bit-reversed for crc_hqx
-
-    @classmethod
-    def of(cls, msg_id: int, crc_extra: int, payload: bytes) -> "Prepared":
+    def __init__(self, msg_id: int, crc_extra: int, payload: bytes, *, system: int, component: int):
         payload = strip_payload(payload)
         if len(payload) > MAX_PAYLOAD_BYTES:
             raise ValueError(f"message {msg_id}: payload of {len(payload)} bytes, MAVLink 2 holds at most 255")
-        return cls(msg_id, payload, (payload + bytes((crc_extra,))).translate(_REVERSED_BITS))
+        self._head = bytes((V2_MARKER, len(payload), 0, 0))  # marker, length, incompat, compat flags
+        self._tail = bytes((system, component, msg_id & 0xFF, msg_id >> 8 & 0xFF, msg_id >> 16)) + payload
+        # crc16() taken apart around the sequence byte, in crc_hqx's bit-reversed terms (CRC_INIT
+        # reads the same reversed): the register after the head, and the tail with CRC_EXTRA.
+        self._register_after_head = binascii.crc_hqx(self._head[1:].translate(_REVERSED_BITS), CRC_INIT)
+        self._reversed_tail = (self._tail + bytes((crc_extra,))).translate(_REVERSED_BITS)
 
-    def frame(self, seq: int, system: int, component: int) -> bytes:
-        """An unsigned MAVLink 2 frame of this payload with packet sequence ``seq`` from ``system``/``component``."""
-        msg_id = self.msg_id
-        header = bytes((V2_MARKER, len(self.payload), 0, 0, seq, system, component,
-                        msg_id & 0xFF, msg_id >> 8 & 0xFF, msg_id >> 16))
-        # (CRC_INIT reads the same bit-reversed, so it seeds crc_hqx as is.)
-        register = binascii.crc_hqx(header[1:].translate(_REVERSED_BITS), CRC_INIT)
+    def frame(self, seq: int) -> bytes:
+        """The frame with packet sequence ``seq`` (0-255)."""
+        register = binascii.crc_hqx(_REVERSED_BITS[seq:seq + 1], self._register_after_head)
         crc = _reverse16(binascii.crc_hqx(self._reversed_tail, register))
-        return header + self.payload + bytes((crc & 0xFF, crc >> 8))
+        return self._head + bytes((seq,)) + self._tail + bytes((crc & 0xFF, crc >> 8))

@@ -286,15 +286,16 @@ class MavlinkClient:
         state = self.conn.mav.signing
         return bool(state.sign_outgoing or state.secret_key is not None)
 
-    def send_prepared(self, prepared: frames.Prepared) -> None:
-        """Send a payload prepared once (mavwire.frames) as an unsigned MAVLink 2 frame with our
-        next packet sequence: a few microseconds, where packing a pymavlink message takes ~30."""
+    def send_template(self, template: frames.FrameTemplate) -> None:
+        """Send a frame made from ``template`` (built for this link's source ids: see
+        :meth:`frame_template`) with our next packet sequence: about a microsecond, where packing
+        a pymavlink message takes ~30."""
         if self.is_signed:
-            raise LinkError("send_prepared cannot sign: use send() on a signed link")
+            raise LinkError("send_template cannot sign: use send() on a signed link")
         self.raise_if_dead()
         with self._send_lock:
             mav = self.conn.mav
-            buf = prepared.frame(mav.seq, mav.srcSystem, mav.srcComponent)
+            buf = template.frame(mav.seq)
             mav.seq = (mav.seq + 1) % 256
             mav.total_packets_sent += 1
             mav.total_bytes_sent += len(buf)
@@ -304,6 +305,12 @@ class MavlinkClient:
                 raise LinkError(f"link {self.endpoint.text}: send failed: {error}") from None
             if self.tlog is not None:
                 self.tlog.write_frame(buf)
+
+    def frame_template(self, message_class, payload: bytes) -> frames.FrameTemplate:
+        """A frame of ``payload`` (packed with ``message_class``'s layout) from us, for send_template."""
+        mav = self.conn.mav
+        return frames.FrameTemplate(message_class.id, message_class.crc_extra, payload,
+                                    system=mav.srcSystem, component=mav.srcComponent)
 
     def _heartbeat_loop(self) -> None:
         while True:

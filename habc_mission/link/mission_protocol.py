@@ -194,14 +194,14 @@ class _RequestLayout:
 _REQUEST_LAYOUTS = {cls.id: _RequestLayout(cls) for cls in _REQUESTS}
 
 
-def prepared_items(client: MavlinkClient, items: list[MissionItem], mission_type: int) -> list[frames.Prepared]:
-    """Each item as the payload of its MISSION_ITEM_INT (seq = its index), packed once before the
-    transfer: answering a request then only frames the bytes (MavlinkClient.send_prepared). The
-    fields in wire order, as pymavlink's MAVLink_mission_item_int_message.pack has them (a test
-    holds the frames to pymavlink's, byte for byte)."""
-    pack, msg_id, crc_extra = _ITEM_INT.unpacker.pack, _ITEM_INT.id, _ITEM_INT.crc_extra
+def item_templates(client: MavlinkClient, items: list[MissionItem], mission_type: int) -> list[frames.FrameTemplate]:
+    """Each item's MISSION_ITEM_INT (seq = its index) as a frame made before the transfer:
+    answering a request then only puts the packet sequence in (MavlinkClient.send_template).
+    The fields in wire order, as pymavlink's MAVLink_mission_item_int_message.pack has them (a
+    test holds the frames to pymavlink's, byte for byte)."""
+    pack = _ITEM_INT.unpacker.pack
     target_system, target_component = client.target_system, client.target_component
-    return [frames.Prepared.of(msg_id, crc_extra, pack(
+    return [client.frame_template(_ITEM_INT, pack(
         item.param1, item.param2, item.param3, item.param4, int(item.x), int(item.y), float(item.z), seq,
         item.command, target_system, target_component, item.frame, item.current, item.autocontinue, mission_type))
         for seq, item in enumerate(items)]
@@ -216,8 +216,8 @@ class _Upload:
     def __init__(self, client: MavlinkClient, items: list[MissionItem], mission_type: int):
         self.client, self.items, self.mission_type = client, items, mission_type
         self.count = len(items)
-        # Prepared frames are unsigned; on a signed link pymavlink packs and signs each answer.
-        self.prepared = None if client.is_signed else prepared_items(client, items, mission_type)
+        # Templates make unsigned frames; on a signed link pymavlink packs and signs each answer.
+        self.templates = None if client.is_signed else item_templates(client, items, mission_type)
         self.last_seq = -1  # the item last asked for
         self.highest_sent = -1
         self.misses = 0  # silences of timeout_s in a row
@@ -225,8 +225,8 @@ class _Upload:
         self.error: BaseException | None = None  # raised while answering, for the waiting thread to raise
 
     def send_item(self, seq: int) -> None:
-        if self.prepared is not None:
-            self.client.send_prepared(self.prepared[seq])
+        if self.templates is not None:
+            self.client.send_template(self.templates[seq])
         else:
             self.client.send(item_to_message(self.client, replace(self.items[seq], seq=seq,
                                                                    mission_type=self.mission_type)))

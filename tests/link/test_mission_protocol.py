@@ -157,7 +157,7 @@ def test_bad_file_then_good_file_at_once(vehicle, client, missions, tmp_path, ca
 
 class Interrupt:
     """The link's writes, raising ``error`` when the uploader sends mission item ``at``: at the
-    transport, under both the prepared-frame path (send_prepared) and pymavlink's (send)."""
+    transport, under both the frame-template path (send_template) and pymavlink's (send)."""
 
     def __init__(self, link, error: BaseException, at: int):
         self.error, self.at = error, at

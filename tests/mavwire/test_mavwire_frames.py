@@ -25,16 +25,15 @@ _items = st.tuples(st.integers(0, 255), st.integers(0, 255), st.integers(0, 6553
                    st.integers(-2**31, 2**31 - 1), st.integers(-2**31, 2**31 - 1), _float, st.integers(0, 2))
 
 
-@given(_items, st.integers(0, 255), st.integers(1, 255), st.integers(0, 255))
-def test_a_prepared_payload_frames_as_pymavlink_packs_it(fields, seq, system, component):
-    mav = mavlink2.MAVLink(None, srcSystem=system, srcComponent=component)
-    mav.seq = seq
+@given(_items, st.integers(0, 255), st.integers(0, 255), st.integers(1, 255), st.integers(0, 255))
+def test_a_frame_template_frames_as_pymavlink_packs_at_every_sequence(fields, seq, other_seq, system, component):
     msg = mavlink2.MAVLink_mission_item_int_message(*fields)
-    expected = msg.pack(mav)
     payload = msg.unpacker.pack(*[getattr(msg, name) for name in msg.ordered_fieldnames])
-    prepared = frames.Prepared.of(msg.id, msg.crc_extra, payload)
-    assert prepared.frame(seq, system, component) == expected
-    assert prepared.frame(seq, system, component) == expected  # reusable: nothing consumed
+    template = frames.FrameTemplate(msg.id, msg.crc_extra, payload, system=system, component=component)
+    for packet_seq in (seq, other_seq, seq):  # reusable: nothing consumed, any order
+        mav = mavlink2.MAVLink(None, srcSystem=system, srcComponent=component)
+        mav.seq = packet_seq
+        assert template.frame(packet_seq) == msg.pack(mav)
 
 
 def _stream_piece(draw_kind: str, mav, junk: bytes) -> bytes:
