@@ -33,3 +33,11 @@ def test_both_clients_upload_and_the_ratio_is_of_their_medians(capsys):
     found = re.fullmatch(r"ours / MAVSDK: (\d+\.\d+)x  \(load average \d+\.\d+ before, \d+\.\d+ after\)", lines[3])
     assert found, lines[3]
     assert float(found.group(1)) == pytest.approx(medians["pymavlink"] / medians["mavsdk"], rel=0.05)  # (3-decimal medians)
+
+
+def test_together_pairs_the_uploads_of_each_round(capsys):
+    assert load_tool().main(["--items", "100", "--rounds", "3", "--together"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0] == "100 items, ardupilot, together"
+    assert all(line.endswith("(3 uploads)") for line in lines[1:3])
+    assert re.fullmatch(r"median of the 3 rounds' ratios: \d+\.\d+x", lines[4]), lines[4]

@@ -10,7 +10,7 @@ connected and take turns upload by upload (who goes first alternating), closer s
 Prints the median, best and worst wall time of an upload (MISSION_COUNT to the final MISSION_ACK,
 no read-back) per client, the CPU time of this process per upload (all its threads: MAVSDK 4 runs
 its C++ core in-process, no mavsdk_server), the ratio of the medians, and the load average before
-and after.
+and after; with --together also the median of each round's ratio.
 """
 from __future__ import annotations
 
@@ -122,6 +122,9 @@ def main(argv: list[str] | None = None) -> int:
         print(summary(backend, times))
     ratio = statistics.median(t for t, _ in results["pymavlink"]) / statistics.median(t for t, _ in results["mavsdk"])
     print(f"ours / MAVSDK: {ratio:.2f}x  (load average {load_before:.2f} before, {os.getloadavg()[0]:.2f} after)")
+    if args.together:  # the uploads of a round ran back to back: their ratio is least touched by drift
+        pairs = [ours / theirs for (ours, _), (theirs, _) in zip(results["pymavlink"], results["mavsdk"])]
+        print(f"median of the {len(pairs)} rounds' ratios: {statistics.median(pairs):.2f}x")
     return 0
 
 
