@@ -6,7 +6,8 @@ The client behaves like a ground station: it waits for the autopilot's HEARTBEAT
 GCS), detects ArduPilot or PX4 from the heartbeat's ``autopilot`` field, sends its own GCS HEARTBEAT at
 1 Hz of vehicle time from a background thread (faster against a sped-up simulator, whose GCS-loss
 failsafe counts vehicle seconds), and runs one receive thread that hands every message to the waiters
-registered with :meth:`MavlinkClient.listen` (so no message is lost between two waits).
+registered with :meth:`MavlinkClient.listen` (so no message is lost between two waits). During an
+upload it answers the vehicle's item requests itself, from the bytes (:meth:`MavlinkClient.answering`).
 
 Connection strings are pymavlink's: ``udp:HOST:PORT`` / ``udpin:HOST:PORT`` (listen),
 ``udpout:HOST:PORT`` (send first), ``tcp:HOST:PORT`` (connect), ``tcpin:HOST:PORT`` (listen), or a

@@ -7,8 +7,12 @@ from __future__ import annotations
 import socket
 import time
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import replace
+from types import SimpleNamespace
 
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 from pymavlink import mavutil
 
 from habc_mission.link import connection, mission_protocol
@@ -199,3 +203,22 @@ def test_a_link_signed_outside_the_client_answers_with_signed_items(linked):
             assert item.seq == seq and item.get_signed()
         peer.write(peer.frame(peer.mav.mission_ack_encode(255, 190, mavlink2.MAV_MISSION_ACCEPTED, 0)))
         uploading.result(timeout=5)
+
+
+_float32 = st.floats(width=32)
+_mission_items = st.builds(MissionItem, seq=st.integers(0, 65535), frame=st.integers(0, 255),
+                           command=st.integers(0, 65535), current=st.integers(0, 1), autocontinue=st.integers(0, 1),
+                           param1=_float32, param2=_float32, param3=_float32, param4=_float32,
+                           x=st.integers(-2**31, 2**31 - 1), y=st.integers(-2**31, 2**31 - 1), z=_float32)
+
+
+@given(st.lists(_mission_items, min_size=1, max_size=4), st.sampled_from([0, 1, 2]), st.integers(0, 255))
+def test_item_templates_frame_each_item_as_pymavlink_packs_it(items, mission_type, packet_seq):
+    mav = mavlink2.MAVLink(None, srcSystem=255, srcComponent=190)
+    client = connection.MavlinkClient(connection.parse_connection("tcp:127.0.0.1:5760"), SimpleNamespace(mav=mav))
+    client.target_system, client.target_component = 3, 1
+    templates = mission_protocol.item_templates(client, items, mission_type)
+    for seq, (item, template) in enumerate(zip(items, templates)):
+        mav.seq = packet_seq
+        message = mission_protocol.item_to_message(client, replace(item, seq=seq, mission_type=mission_type))
+        assert template.frame(packet_seq) == message.pack(mav)
