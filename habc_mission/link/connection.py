@@ -166,7 +166,7 @@ class Inbox:
         if msg.get_type() in self.types and (self.predicate is None or self.predicate(msg)):
             self._queue.put(msg)
 
-    def get(self, timeout_s: float, what: str = "an answer"):
+    def get(self, timeout_s: float, what: str = "answer"):
         """The next message; LinkTimeout after ``timeout_s`` (or LinkError if the link died)."""
         deadline = time.monotonic() + timeout_s
         while True:
