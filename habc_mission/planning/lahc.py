@@ -12,7 +12,8 @@ probability ``pull``) moves it a log-uniform fraction in [0.001, 1] of the way t
 two neighbours (half of these moves: string tightening, it shortens a path) or to one of them (a
 slide along the path, which lets spare waypoints drift to where the path bends), or adds a
 Gaussian step whose scale is log-uniform in [step_min_m, step_max_m] (fine and coarse moves in the
-same run). All moves of a call are drawn at once from the Generator; the loop runs compiled
+same run). The moves are drawn from the Generator at once for a call (or in blocks of
+``draw_block`` iterations, see :func:`iterate`); the loop runs compiled
 (:meth:`PathProblem.late_acceptance`).
 
 Usable standalone (algorithm "lahc": a spread random start, ``evaluations_per_cycle`` neighbours
@@ -38,6 +39,8 @@ class LAHCParameters:
     step_max_m: float = 1.0
     refine_iterations: int = 300  # iterations per refinement when HABC calls refine()
     patience: int = 1_000_000_000  # stop a call after this many iterations without a new best X*
+    draw_block: int | None = None  # iterations whose moves are drawn at once; None = all of a call's
+    # (the paper's set-up: seeded runs repeat only with the same draws in the same order)
 
     def __post_init__(self):
         check_int("history", self.history, 1, 1_000_000)
@@ -47,6 +50,8 @@ class LAHCParameters:
         check_float("step_max_m", self.step_max_m, self.step_min_m, 1e6)
         check_int("refine_iterations", self.refine_iterations, 1, 10_000_000)
         check_int("patience", self.patience, 1, 1_000_000_000)
+        if self.draw_block is not None:
+            check_int("draw_block", self.draw_block, 1, 10_000_000)
 
 
 @dataclass
@@ -76,8 +81,25 @@ def start(problem: PathProblem, solution: Scored, parameters: LAHCParameters,
 
 
 def iterate(state: LAHCState, iterations: int) -> LAHCState:
-    """Algorithm 1 for ``iterations`` more iterations: the moves are drawn here, all at once, and the
-    loop itself runs compiled (PathProblem.late_acceptance)."""
+    """Algorithm 1 for ``iterations`` more iterations, or until ``patience`` iterations in a row
+    bring no new X*: the moves are drawn here, all at once or in blocks of ``draw_block``
+    iterations, and the loop itself runs compiled (PathProblem.late_acceptance). Why blocks: a
+    refinement that stops after ``patience`` iterations (in plan()'s guided runs most do, after 60
+    of 300) would otherwise draw the moves of every iteration it never runs, which costs about as
+    much as running them."""
+    p = state.parameters
+    left, since = iterations, 0
+    while left > 0 and since < p.patience:
+        block = min(left, p.draw_block or left)
+        done, since = _iterate_block(state, block, since)
+        left -= block
+        if done < block:  # stopped by the patience
+            break
+    return state
+
+
+def _iterate_block(state: LAHCState, iterations: int, since: int) -> tuple[int, int]:
+    """One block of moves drawn and run; (iterations run, iterations since X* last improved)."""
     problem, rng, p = state.problem, state.rng, state.parameters
     b = p.neighbours
     # Per move: the waypoint (u[0]); a pull move (u[1] < pull) goes towards the neighbours'
@@ -87,11 +109,11 @@ def iterate(state: LAHCState, iterations: int) -> LAHCState:
     fraction = np.exp(rng.uniform(math.log(1e-3), 0.0, (iterations, b)))
     scale = np.exp(rng.uniform(math.log(p.step_min_m), math.log(p.step_max_m), (iterations, b)))
     normal = rng.standard_normal((2, iterations, b))
-    state.best_cost, state.iteration, done = problem.late_acceptance(
+    state.best_cost, state.iteration, done, since = problem.late_acceptance(
         state.current, state.costs, state.iteration, u, p.pull, fraction, scale, normal, state.best_z,
-        state.best_cost, p.patience)
+        state.best_cost, p.patience, since)
     state.evaluations += done * b
-    return state
+    return done, since
 
 
 def refine(problem: PathProblem, solution: Scored, parameters: LAHCParameters, rng: np.random.Generator,

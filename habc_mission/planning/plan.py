@@ -21,7 +21,7 @@ Steps of plan():
    random; the problem carries as many waypoints as the optimum's bends need (at least
    DEFAULT_WAYPOINTS; ``settings.waypoints`` overrides); the scouts never abandon the cheapest
    source (``keep_best``), LAHC refinements stop after ``GUIDED_LAHC_PATIENCE`` iterations without
-   progress, and the cost models an ellipse by a FINE_ELLIPSE_EDGES-gon, so paths along the
+   progress (and draw their moves in blocks of as many iterations, see lahc.iterate), and the cost models an ellipse by a FINE_ELLIPSE_EDGES-gon, so paths along the
    optimum are not taken for crossings. The algorithm is the same HABC; what changes is where the
    colony starts and how many waypoints it carries. Why: on maze-like maps a random colony is
    often trapped on the wrong side of a wall (slalom: 6.9 % over the optimum on average with the
@@ -244,9 +244,8 @@ def _problem(scenario, case, settings: PlannerSettings, margin: float):
     waypoints = DEFAULT_WAYPOINTS if settings.waypoints is None else settings.waypoints
     if settings.paper or settings.algorithm not in ("habc", "abc"):
         return PathProblem.from_scenario(scenario, case, waypoints=waypoints, margin_m=margin)
-    routes = roadmap.distinct_routes(scenario, case, margin, count=settings.bees)
-    guides = roadmap.initial_paths(routes, margin, settings.waypoints, at_least=DEFAULT_WAYPOINTS,
-                                   most=MAX_PROBLEM_WAYPOINTS) if routes else None
+    guides = roadmap.guided_start(scenario, case, margin, settings.bees, settings.waypoints,
+                                  at_least=DEFAULT_WAYPOINTS, most=MAX_PROBLEM_WAYPOINTS)
     if guides is not None:
         waypoints = guides.shape[1] // 2
     return PathProblem.from_scenario(scenario, case, waypoints=waypoints, margin_m=margin, guides=guides,
@@ -277,7 +276,8 @@ def _first_parameters(settings: PlannerSettings):
     bees = abc.ABCParameters(bees=settings.bees, keep_best=True)
     if settings.algorithm == "abc":
         return bees
-    return habc.HABCParameters(abc=bees, lp=settings.lp, lahc=lahc.LAHCParameters(patience=GUIDED_LAHC_PATIENCE))
+    refiner = lahc.LAHCParameters(patience=GUIDED_LAHC_PATIENCE, draw_block=GUIDED_LAHC_PATIENCE)
+    return habc.HABCParameters(abc=bees, lp=settings.lp, lahc=refiner)
 
 
 def _restart_parameters(settings: PlannerSettings):

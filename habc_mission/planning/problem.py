@@ -80,6 +80,7 @@ RASTER_CELL_M = 0.02
 MAX_RASTER_CELLS = 2_000_000  # larger maps get coarser cells (16 MB at most)
 CLEARANCE_EPSILON_M = 1e-3
 ELLIPSE_EDGES = 16  # edges of the polygon that stands for an ellipse in the exact term (paper mode)
+BOX_PAD_M = 1e-6  # _crossing_sums skips capsules only this far outside their boxes (rounding is far less)
 GRID_MIN_OBSTACLES = 64  # above this many obstacles the exact term looks obstacles up on a grid
 GRID_MAX_SIDE = 512
 GRID_MAX_CELLS = 64  # a segment whose box spans more cells scans every obstacle instead
@@ -253,19 +254,26 @@ def _obstacle_grid(a, e, r, owner, count: int, lower, upper) -> np.ndarray:
     return np.concatenate([header, start.astype(float), items.astype(float)])
 
 
-def _kernel(function):
+def _kernel(function=None, *, inline: bool = False):
     """``numba.njit`` with numba's on-disk cache (``__pycache__`` next to this file, or the user's
     cache directory when that is not writable, as for a package installed by another user), so
     only the first use after an install or an edit compiles (~6 s); where numba finds no writable
     place at all (it raises RuntimeError "cannot cache function"), without the cache: the kernels
-    then compile once per process."""
+    then compile once per process. ``inline``: numba inlines the function into its callers, for
+    the helpers called once per scored move (_move_one, _sampled_one, _capsules_crossing,
+    _grid_cells): a call passing a score of arrays cost more than the move's arithmetic (inlined,
+    the LAHC kernel takes ~0.7x the time on the paper map, the ABC cycle ~0.8x; _crossing_one
+    stays a call, inlining it too would quadruple the compile time for a few per cent more)."""
+    if function is None:
+        return lambda f: _kernel(f, inline=inline)
+    options = {"nogil": True, "inline": "always" if inline else "never"}
     try:
-        return numba.njit(cache=True, nogil=True)(function)
+        return numba.njit(cache=True, **options)(function)
     except RuntimeError:
-        return numba.njit(nogil=True)(function)
+        return numba.njit(**options)(function)
 
 
-@_kernel
+@_kernel(inline=True)
 def _grid_cells(x0, x1, y0, y1, grid):
     """The cell range (i0, i1, j0, j1) of a box on the packed grid, clamped into it."""
     nx, ny, inv = int(grid[0]), int(grid[1]), grid[4]
@@ -395,7 +403,7 @@ class Scored:
 
 # --------------------------------------------------------------------------- compiled move scoring
 
-@_kernel
+@_kernel(inline=True)
 def _sampled_one(a, b, raster, origin, inv_cell, ny, t):
     """Sampled Eq. (2) term of one segment a -> b: the same float operations as
     PathProblem.segment_length_sampled, so both read the same cells."""
@@ -439,7 +447,7 @@ def _crossing_one(p, q, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_w
                               cap_weight, cap_box, cap_end)
 
 
-@_kernel
+@_kernel(inline=True)
 def _capsules_crossing(p, q, first, last, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box,
                        cap_end):
     """The exact term of p -> q over capsules first..last - 1 (whole obstacles), in order."""
@@ -490,6 +498,49 @@ def _crossing_many(p, q, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_
 
 
 @_kernel
+def _crossing_sums(p, q, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end):
+    """PathProblem.segment_crossing's tests, capsule by capsule in order, for maps without a grid:
+    (per segment the sum of the weights it touches, the most capsules one segment touches). The
+    obstacles and capsules whose boxes, grown by BOX_PAD_M, are apart from the segment's are
+    skipped: that far apart no rounding makes a test true."""
+    out = np.zeros(p.shape[0])
+    most = 0
+    for k in range(p.shape[0]):
+        a, b = p[k], q[k]
+        d = b - a
+        dc = d.conjugate()
+        length = abs(d)
+        x0, x1 = min(a.real, b.real) - BOX_PAD_M, max(a.real, b.real) + BOX_PAD_M
+        y0, y1 = min(a.imag, b.imag) - BOX_PAD_M, max(a.imag, b.imag) + BOX_PAD_M
+        hits = 0
+        c = 0
+        while c < cap_a.shape[0]:
+            if x1 < cap_box[c, 4] or x0 > cap_box[c, 5] or y1 < cap_box[c, 6] or y0 > cap_box[c, 7]:
+                c = cap_end[c]
+                continue
+            if x1 < cap_box[c, 0] or x0 > cap_box[c, 1] or y1 < cap_box[c, 2] or y0 > cap_box[c, 3]:
+                c += 1
+                continue
+            wp = a - cap_a[c]
+            wq = b - cap_a[c]
+            ep = wp * cap_conj_e[c]
+            eq = wq * cap_conj_e[c]
+            x = wp * dc
+            x_next = (a - cap_a[cap_nxt[c]]) * dc
+            r = cap_r[c]
+            if (abs(wp) < r or abs(wq) < r
+                    or (ep.real > 0.0 and ep.real < cap_e2[c] and abs(ep.imag) < cap_re[c])
+                    or (eq.real > 0.0 and eq.real < cap_e2[c] and abs(eq.imag) < cap_re[c])
+                    or (x.real < 0.0 and x.real > -(length * length) and abs(x.imag) < r * length)
+                    or (x.imag * x_next.imag < 0.0 and ep.imag * eq.imag < 0.0)):
+                out[k] += cap_weight[c]
+                hits += 1
+            c += 1
+        most = max(most, hits)
+    return out, most
+
+
+@_kernel(inline=True)
 def _move_one(z, seg_length, seg_penalty, length, penalty, r, w, b, bound, pen_bound, raster, origin,
               inv_cell, ny, t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end, cap_grid):
     """Source r with waypoint w moved to b: (cost, length, penalty, l1, l2, p1, p2). Lazily: the
@@ -680,16 +731,16 @@ def _abc_cycle_kernel(u, dimension, z, seg_length, seg_penalty, length, penalty,
 
 @_kernel
 def _lahc_kernel(z, seg_length, seg_penalty, length, penalty, cost, history, iteration, u, pull_share,
-                 fraction, scale, normal, lo, hi, best_z, best_cost, patience, raster, origin, inv_cell,
+                 fraction, scale, normal, lo, hi, best_z, best_cost, patience, since, raster, origin, inv_cell,
                  ny, t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end, cap_grid):
     """Late acceptance hill climbing (lahc.py, Algorithm 1) on the one-row path z, in place, for
     u.shape[1] iterations of u.shape[2] neighbours each, or until ``patience`` iterations in a row
-    have not improved X*; returns (best_cost, iteration, iterations run). Neighbour (i, b) moves
+    have not improved X* (``since`` of them before this call); returns (best_cost, iteration,
+    iterations run, iterations since X* last improved). Neighbour (i, b) moves
     waypoint int(u[0, i, b] * waypoints); with probability ``pull_share`` (u[1]) a pull or slide
     (u[2]) by ``fraction``, else a step of ``scale`` times the Gaussian pair ``normal[:, i, b]``."""
     n_hist = history.shape[0]
     waypoints = z.shape[1] - 2
-    since = 0
     done = 0
     for i in range(u.shape[1]):
         if since >= patience:
@@ -739,7 +790,7 @@ def _lahc_kernel(z, seg_length, seg_penalty, length, penalty, cost, history, ite
         history[v] = cost[0]
         iteration += 1
         done += 1
-    return best_cost, iteration, done
+    return best_cost, iteration, done, since
 
 
 # --------------------------------------------------------------------------- the problem
@@ -857,10 +908,18 @@ class PathProblem:
         (a vertex disc, or the band beside the other's interior) or they cross.
         """
         o = self.obstacles
+        p, q = np.ascontiguousarray(p), np.ascontiguousarray(q)
         if o.cap_grid[0] > 0:  # a large map: the compiled scan over the grid's candidates
-            return _crossing_many(np.ascontiguousarray(p), np.ascontiguousarray(q), o.cap_a, o.cap_conj_e,
-                                  o.cap_e2, o.cap_r, o.cap_re, o.cap_nxt, o.cap_weight, o.cap_box,
-                                  o.cap_end, o.cap_grid)
+            return _crossing_many(p, q, o.cap_a, o.cap_conj_e, o.cap_e2, o.cap_r, o.cap_re, o.cap_nxt,
+                                  o.cap_weight, o.cap_box, o.cap_end, o.cap_grid)
+        # Compiled first: where no segment touches more than one capsule (clear paths, most
+        # crossings of a thin edge), each sum is that one weight or 0, exactly what the product
+        # below gives; otherwise the product, whose summation order (BLAS) the paper's
+        # reproduced runs depend on.
+        total, most = _crossing_sums(p, q, o.cap_a, o.cap_conj_e, o.cap_e2, o.cap_r, o.cap_re, o.cap_nxt,
+                                     o.cap_weight, o.cap_box, o.cap_end)
+        if most <= 1:
+            return total
         k = p.shape[0]
         d = q - p
         w = np.concatenate((p, q))[:, None] - o.cap_a  # segment ends relative to the vertices
@@ -911,18 +970,18 @@ class PathProblem:
 
     def late_acceptance(self, current: Scored, history: np.ndarray, iteration: int, u: np.ndarray,
                         pull_share: float, fraction: np.ndarray, scale: np.ndarray, normal: np.ndarray,
-                        best_z: np.ndarray, best_cost: float, patience: int) -> tuple[float, int, int]:
+                        best_z: np.ndarray, best_cost: float, patience: int,
+                        since: int = 0) -> tuple[float, int, int, int]:
         """Run LAHC iterations (see lahc.py) on the one-row ``current`` in place, with the random
         numbers drawn by the caller (``u`` (3, iterations, neighbours) uniforms, ``fraction`` and
         ``scale`` per move, ``normal`` (2, iterations, neighbours)), stopping early after
-        ``patience`` iterations without a new best; returns (best cost, iteration counter,
-        iterations run)."""
+        ``patience`` iterations without a new best (``since`` of them already before this call);
+        returns (best cost, iteration counter, iterations run, iterations without a new best)."""
         o = self.obstacles
         return _lahc_kernel(current.z, current.seg_length, current.seg_penalty, current.length,
                             current.penalty, current.cost, history, iteration, u, pull_share, fraction,
-                            scale, normal, self._zlo, self._zhi, best_z, best_cost, patience, o.raster,
-                            o.raster_origin,
-                            o.inv_cell, o.raster_ny, self._t, o.cap_a, o.cap_conj_e, o.cap_e2, o.cap_r,
+                            scale, normal, self._zlo, self._zhi, best_z, best_cost, patience, since,
+                            o.raster, o.raster_origin, o.inv_cell, o.raster_ny, self._t, o.cap_a, o.cap_conj_e, o.cap_e2, o.cap_r,
                             o.cap_re, o.cap_nxt, o.cap_weight, o.cap_box, o.cap_end, o.cap_grid)
 
     # ---------------------------------------------------------------- initial colonies

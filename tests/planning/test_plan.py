@@ -360,6 +360,7 @@ def test_default_mode_starts_from_the_roadmap_and_sizes_the_waypoints(slalom, mo
         calls.append(args)
         return real(*args, **kwargs)
     monkeypatch.setattr(roadmap, "distinct_routes", spy)
+    roadmap._guided_start.cache_clear()  # the guides are cached per map and case: build them here
     guided = plan(slalom, "zigzag", PlannerSettings(shortcut=False), seed=1)
     assert len(calls) == 1 and guided.feasible and guided.restarts == 0
     route = real(slalom, slalom.case("zigzag"), slalom.margin_m, 1)[0]
