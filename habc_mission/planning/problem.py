@@ -541,6 +541,17 @@ def _crossing_sums(p, q, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_
 
 
 @_kernel(inline=True)
+def _move_floor(z, seg_length, seg_penalty, length, penalty, r, w, b):
+    """_move_one's lower bound of the cost of source r with waypoint w moved to b (the same float
+    operations, so the same number)."""
+    l1 = abs(b - z[r, w])
+    l2 = abs(z[r, w + 2] - b)
+    total_l = length[r] + ((l1 - seg_length[r, w]) + (l2 - seg_length[r, w + 1]))
+    pen_floor = penalty[r] + ((0.0 - seg_penalty[r, w]) + (0.0 - seg_penalty[r, w + 1]))
+    return (1.0 + pen_floor) * total_l
+
+
+@_kernel(inline=True)
 def _move_one(z, seg_length, seg_penalty, length, penalty, r, w, b, bound, pen_bound, raster, origin,
               inv_cell, ny, t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end, cap_grid):
     """Source r with waypoint w moved to b: (cost, length, penalty, l1, l2, p1, p2). Lazily: the
@@ -555,7 +566,7 @@ def _move_one(z, seg_length, seg_penalty, length, penalty, r, w, b, bound, pen_b
     # The sampled terms are >= 0 and float sums and products are monotone, so these bound the
     # penalty and cost computed below from below, bit for bit: a move they reject is rejected anyway.
     pen_floor = penalty[r] + ((0.0 - seg_penalty[r, w]) + (0.0 - seg_penalty[r, w + 1]))
-    floor = (1.0 + pen_floor) * total_l
+    floor = (1.0 + pen_floor) * total_l  # = _move_floor
     if floor >= bound and pen_floor > pen_bound:
         return floor, total_l, pen_floor, l1, l2, 0.0, 0.0
     s1 = _sampled_one(a, b, raster, origin, inv_cell, ny, t)
@@ -564,6 +575,12 @@ def _move_one(z, seg_length, seg_penalty, length, penalty, r, w, b, bound, pen_b
     cost = (1.0 + pen) * total_l
     if cost < bound or pen <= pen_bound:
         x1 = _crossing_one(a, b, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end, cap_grid)
+        if x1 > 0.0:  # the first segment crosses: the second's term (>= 0) only adds, so this
+            # bounds the result from below as the floor does, and may already reject the move
+            pen_floor = pen + x1
+            floor = (1.0 + pen_floor) * total_l
+            if floor >= bound and pen_floor > pen_bound:
+                return floor, total_l, pen_floor, l1, l2, 0.0, 0.0
         x2 = _crossing_one(b, e, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end, cap_grid)
         s1 += x1
         s2 += x2
@@ -741,6 +758,11 @@ def _lahc_kernel(z, seg_length, seg_penalty, length, penalty, cost, history, ite
     (u[2]) by ``fraction``, else a step of ``scale`` times the Gaussian pair ``normal[:, i, b]``."""
     n_hist = history.shape[0]
     waypoints = z.shape[1] - 2
+    neighbours = u.shape[2]
+    floors = np.empty(neighbours)
+    moved_at = np.empty(neighbours, np.complex128)
+    waypoint_of = np.empty(neighbours, np.intp)
+    order = np.empty(neighbours, np.intp)
     done = 0
     for i in range(u.shape[1]):
         if since >= patience:
@@ -748,11 +770,12 @@ def _lahc_kernel(z, seg_length, seg_penalty, length, penalty, cost, history, ite
         v = iteration % n_hist
         threshold = max(history[v], cost[0])
         bound = np.nextafter(threshold, np.inf)
-        chosen_cost = np.inf
-        chosen = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-        chosen_w = -1
-        chosen_point = 0j
-        for b in range(u.shape[2]):
+        # Every neighbour's cheap lower bound first (its new length with the other segments'
+        # penalty, as _move_one computes it), then the full scores in increasing order of it:
+        # once a bound reaches the cheapest score found, no later neighbour can win, so a clear
+        # path scores about one neighbour in full instead of every one cheaper than those before
+        # it. The choice is the one of scoring them in order: the cheapest, the first of equals.
+        for b in range(neighbours):
             w = np.intp(u[0, i, b] * waypoints)
             here = z[0, w + 1]
             kind = u[2, i, b]
@@ -764,20 +787,39 @@ def _lahc_kernel(z, seg_length, seg_penalty, length, penalty, cost, history, ite
                 moved = here + fraction[i, b] * (z[0, w] - here)
             else:  # slide towards the next point
                 moved = here + fraction[i, b] * (z[0, w + 2] - here)
-            moved = complex(min(max(moved.real, lo.real), hi.real), min(max(moved.imag, lo.imag), hi.imag))
-            # Only a neighbour cheaper than the best so far can be chosen: a tighter bound
-            # prunes more of the scoring and chooses the same neighbour.
+            moved_at[b] = complex(min(max(moved.real, lo.real), hi.real), min(max(moved.imag, lo.imag), hi.imag))
+            waypoint_of[b] = w
+            floors[b] = _move_floor(z, seg_length, seg_penalty, length, penalty, 0, w, moved_at[b])
+            k = b  # insertion sort of the indices by bound, equal bounds in index order
+            while k > 0 and floors[order[k - 1]] > floors[b]:
+                order[k] = order[k - 1]
+                k -= 1
+            order[k] = b
+        chosen_b = neighbours  # none yet
+        chosen_cost = bound
+        chosen = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        for k in range(neighbours):
+            b = order[k]
+            if floors[b] > chosen_cost or floors[b] >= bound:
+                break
+            if floors[b] == chosen_cost and b > chosen_b:
+                continue  # at best equal, and later in order
+            if chosen_b == neighbours:
+                limit = bound
+            elif b > chosen_b:
+                limit = chosen_cost
+            else:  # an earlier neighbour wins a tie
+                limit = min(bound, np.nextafter(chosen_cost, np.inf))
             c, total_l, pen, l1, l2, s1, s2 = _move_one(
-                z, seg_length, seg_penalty, length, penalty, 0, w, moved, min(bound, chosen_cost), -1.0, raster,
+                z, seg_length, seg_penalty, length, penalty, 0, waypoint_of[b], moved_at[b], limit, -1.0, raster,
                 origin, inv_cell, ny, t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end, cap_grid)
-            if c < chosen_cost:
+            if c < limit:
                 chosen_cost = c
+                chosen_b = b
                 chosen = (total_l, pen, l1, l2, s1, s2)
-                chosen_w = w
-                chosen_point = moved
-        if chosen_cost <= threshold:
-            w = chosen_w
-            z[0, w + 1] = chosen_point
+        if chosen_b < neighbours:  # chosen_cost <= threshold
+            w = waypoint_of[chosen_b]
+            z[0, w + 1] = moved_at[chosen_b]
             length[0], penalty[0] = chosen[0], chosen[1]
             seg_length[0, w], seg_length[0, w + 1] = chosen[2], chosen[3]
             seg_penalty[0, w], seg_penalty[0, w + 1] = chosen[4], chosen[5]
