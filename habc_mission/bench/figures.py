@@ -9,6 +9,7 @@ from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
+from matplotlib.ticker import MaxNLocator
 
 from ..scenario import Scenario
 
@@ -30,9 +31,17 @@ def _grid(n: int, columns: int = 4, share: bool = False):
     plt = _pyplot()
     rows = math.ceil(n / columns)
     fig, axes = plt.subplots(rows, columns, figsize=(3.2 * columns, 3.0 * rows), squeeze=False,
-                             sharex=share, sharey=share, layout="constrained")
+                             sharex=share, sharey=share)
+    # Fixed margins (in inches, so any row count gets the same): a constrained layout measures
+    # every tick label of every panel and took most of the bench's figure time.
+    height = 3.0 * rows
+    fig.subplots_adjust(left=0.6 / (3.2 * columns), right=1 - 0.15 / (3.2 * columns), bottom=0.45 / height,
+                        top=1 - 0.55 / height, wspace=0.3, hspace=0.45)
     for ax in axes.flat[n:]:
         ax.set_visible(False)
+    for ax in axes.flat[:n]:  # each tick is four artists: a few per axis keep the panels cheap to draw
+        ax.xaxis.set_major_locator(MaxNLocator(4))
+        ax.yaxis.set_major_locator(MaxNLocator(4))
     return plt, fig, list(axes.flat[:n])
 
 
@@ -55,7 +64,8 @@ def draw_map(ax, scenario: Scenario, margin_m: float = 0.0) -> None:
 def environment(scenario: Scenario, cases: list[str], margin_m: float, path: Path) -> Path:
     """Fig. 3: the map, its obstacles (dashed: inflated by the margin) and every case."""
     plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(6, 6), layout="constrained")
+    fig, ax = plt.subplots(figsize=(6, 6))
+    fig.subplots_adjust(left=0.11, right=0.97, bottom=0.09, top=0.94)
     draw_map(ax, scenario, margin_m)
     for obstacle in scenario.obstacles:
         c = obstacle.geometry.centroid
@@ -121,7 +131,8 @@ def sd_per_case(summary_block: dict, paper: dict | None, path: Path) -> Path | N
     if not cases:
         return None
     plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(8, 3.6), layout="constrained")
+    fig, ax = plt.subplots(figsize=(8, 3.6))
+    fig.subplots_adjust(left=0.11, right=0.98, bottom=0.14, top=0.91)
     x = np.arange(len(cases))
     for offset, algorithm, marker in ((-0.2, "abc", "D"), (0.2, "habc", "s")):
         sd = [summary_block["cases"][c]["algorithms"].get(algorithm, {}).get("sd_m", np.nan) for c in cases]
