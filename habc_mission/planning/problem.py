@@ -61,7 +61,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cached_property, lru_cache
 
 import numba
 import numpy as np
@@ -80,6 +80,8 @@ RASTER_CELL_M = 0.02
 MAX_RASTER_CELLS = 2_000_000  # larger maps get coarser cells (16 MB at most)
 CLEARANCE_EPSILON_M = 1e-3
 ELLIPSE_EDGES = 16  # edges of the polygon that stands for an ellipse in the exact term (paper mode)
+SUMS_TOLERANCE = 1e-12  # relative to the coordinates' scale: far above the last-bit rounding differences
+SUMS_UNSURE = 1_000_000  # _crossing_sums: a test too close to call; PathProblem.segment_crossing uses numpy
 BOX_PAD_M = 1e-6  # _crossing_sums skips capsules only this far outside their boxes (rounding is far less)
 GRID_MIN_OBSTACLES = 64  # above this many obstacles the exact term looks obstacles up on a grid
 GRID_MAX_SIDE = 512
@@ -132,6 +134,13 @@ class ObstacleArrays:
     raster_origin: complex  # centre of cell (0, 0) minus half a cell, so truncation finds the nearest cell
     raster_ny: int
     inv_cell: float
+
+    @cached_property
+    def cap_scale(self) -> float:
+        """A bound on the capsules' coordinates and edge lengths (segment_crossing's tolerance)."""
+        if not len(self.cap_a):
+            return 0.0
+        return float(np.abs(self.cap_a).max() + np.abs(self.cap_e).max() + self.cap_r.max())
 
 
 @lru_cache(maxsize=32)
@@ -497,19 +506,50 @@ def _crossing_many(p, q, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_
     return out
 
 
+@_kernel(inline=True)
+def _below(lhs, rhs, tolerance):
+    """lhs < rhs: 1 true, 0 false, -1 too close to tell (within ``tolerance``)."""
+    if lhs < rhs - tolerance:
+        return 1
+    if lhs > rhs + tolerance:
+        return 0
+    return -1
+
+
+@_kernel(inline=True)
+def _all3(a, b, c):
+    """Three-valued and of _below's answers."""
+    if a == 0 or b == 0 or c == 0:
+        return 0
+    if a == 1 and b == 1 and c == 1:
+        return 1
+    return -1
+
+
+@_kernel(inline=True)
+def _opposite(f, g, tolerance):
+    """f * g < 0 as _below answers it: signs told apart only beyond ``tolerance``."""
+    if abs(f) <= tolerance or abs(g) <= tolerance:
+        return -1
+    return 1 if (f < 0.0) != (g < 0.0) else 0
+
+
 @_kernel
-def _crossing_sums(p, q, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end):
+def _crossing_sums(p, q, seg_len, tol_m, tol_m2, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight,
+                   cap_box, cap_end):
     """PathProblem.segment_crossing's tests, capsule by capsule in order, for maps without a grid:
-    (per segment the sum of the weights it touches, the most capsules one segment touches). The
-    obstacles and capsules whose boxes, grown by BOX_PAD_M, are apart from the segment's are
+    (per segment the sum of the weights it touches, the most capsules one segment touches, or
+    SUMS_UNSURE when a test came out within ``tol_m`` (a distance) or ``tol_m2`` (a product of
+    two) of its threshold: compiled complex products may round differently from numpy's in the
+    last bit, so only answers clear of that are taken). ``seg_len`` are numpy's segment lengths.
+    The obstacles and capsules whose boxes, grown by BOX_PAD_M, are apart from the segment's are
     skipped: that far apart no rounding makes a test true."""
     out = np.zeros(p.shape[0])
     most = 0
     for k in range(p.shape[0]):
         a, b = p[k], q[k]
-        d = b - a
-        dc = d.conjugate()
-        length = abs(d)
+        dc = (b - a).conjugate()
+        length = seg_len[k]
         x0, x1 = min(a.real, b.real) - BOX_PAD_M, max(a.real, b.real) + BOX_PAD_M
         y0, y1 = min(a.imag, b.imag) - BOX_PAD_M, max(a.imag, b.imag) + BOX_PAD_M
         hits = 0
@@ -528,11 +568,26 @@ def _crossing_sums(p, q, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_
             x = wp * dc
             x_next = (a - cap_a[cap_nxt[c]]) * dc
             r = cap_r[c]
-            if (abs(wp) < r or abs(wq) < r
-                    or (ep.real > 0.0 and ep.real < cap_e2[c] and abs(ep.imag) < cap_re[c])
-                    or (eq.real > 0.0 and eq.real < cap_e2[c] and abs(eq.imag) < cap_re[c])
-                    or (x.real < 0.0 and x.real > -(length * length) and abs(x.imag) < r * length)
-                    or (x.imag * x_next.imag < 0.0 and ep.imag * eq.imag < 0.0)):
+            edge = cap_e2[c] > 0.0  # else a circle's point capsule: ep, eq are exactly 0 here and in numpy
+            tests = (_below(abs(wp), r, tol_m), _below(abs(wq), r, tol_m),
+                     _all3(_below(0.0, ep.real, tol_m2), _below(ep.real, cap_e2[c], tol_m2),
+                           _below(abs(ep.imag), cap_re[c], tol_m2)) if edge else 0,
+                     _all3(_below(0.0, eq.real, tol_m2), _below(eq.real, cap_e2[c], tol_m2),
+                           _below(abs(eq.imag), cap_re[c], tol_m2)) if edge else 0,
+                     _all3(_below(x.real, 0.0, tol_m2), _below(-(length * length), x.real, tol_m2),
+                           _below(abs(x.imag), r * length, tol_m2)) if length > 0.0 else 0,
+                     _all3(_opposite(x.imag, x_next.imag, tol_m2), _opposite(ep.imag, eq.imag, tol_m2), 1)
+                     if length > 0.0 and edge else 0)  # a point: x and x_next are exactly 0 here and in numpy
+            hit = 0
+            for answer in tests:
+                if answer == 1:
+                    hit = 1
+                    break
+                if answer == -1:
+                    hit = -1
+            if hit == -1:
+                return out, SUMS_UNSURE
+            if hit:
                 out[k] += cap_weight[c]
                 hits += 1
             c += 1
@@ -694,6 +749,25 @@ def _pairwise_sum(a):
     half = n // 2
     half -= half % 8
     return _pairwise_sum(a[:half]) + _pairwise_sum(a[half:])
+
+
+@_kernel
+def _sampled_many(p, q, raster, origin, inv_cell, ny, t):
+    """The sampled term of PathProblem.segment_length_sampled_numpy, compiled: the same cells (the
+    float operations of _sampled_one: products by reals, which round as numpy's), each segment's
+    samples summed as numpy sums a row (_pairwise_sum)."""
+    sampled = np.empty(p.shape[0])
+    values = np.empty(t.shape[0])
+    last = raster.shape[0] - 1
+    for k in range(p.shape[0]):
+        d = q[k] - p[k]
+        base = (p[k] - origin) * inv_cell
+        step = d * inv_cell
+        for s in range(t.shape[0]):
+            cell = base + step * t[s]
+            values[s] = raster[min(max(int(cell.real) * ny + int(cell.imag), 0), last)]
+        sampled[k] = _pairwise_sum(values)
+    return sampled
 
 
 @_kernel
@@ -934,7 +1008,16 @@ class PathProblem:
         return (length.reshape(shape).sum(1), sampled.reshape(shape).sum(1), crossing.reshape(shape).sum(1))
 
     def segment_length_sampled(self, p: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Length and sampled penalty (Eq. 2 over the segment's sample points) of segments p -> q."""
+        """Length and sampled penalty (Eq. 2 over the segment's sample points) of segments p -> q,
+        the penalty compiled (_sampled_many); :meth:`segment_length_sampled_numpy` gives the same
+        numbers in numpy."""
+        o = self.obstacles
+        sampled = _sampled_many(np.ascontiguousarray(p), np.ascontiguousarray(q), o.raster, o.raster_origin,
+                                o.inv_cell, o.raster_ny, self._t)
+        return np.abs(q - p), sampled  # numpy's hypot: the compiled one rounds differently
+
+    def segment_length_sampled_numpy(self, p: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """segment_length_sampled in numpy (what the compiled version repeats, bit for bit)."""
         o = self.obstacles
         d = q - p
         cells = ((p - o.raster_origin) * o.inv_cell)[:, None] + (d * o.inv_cell)[:, None] * self._t
@@ -954,14 +1037,21 @@ class PathProblem:
         if o.cap_grid[0] > 0:  # a large map: the compiled scan over the grid's candidates
             return _crossing_many(p, q, o.cap_a, o.cap_conj_e, o.cap_e2, o.cap_r, o.cap_re, o.cap_nxt,
                                   o.cap_weight, o.cap_box, o.cap_end, o.cap_grid)
-        # Compiled first: where no segment touches more than one capsule (clear paths, most
-        # crossings of a thin edge), each sum is that one weight or 0, exactly what the product
-        # below gives; otherwise the product, whose summation order (BLAS) the paper's
-        # reproduced runs depend on.
-        total, most = _crossing_sums(p, q, o.cap_a, o.cap_conj_e, o.cap_e2, o.cap_r, o.cap_re, o.cap_nxt,
+        # Compiled first: where every test is clear of its threshold and no segment touches more
+        # than one capsule (clear paths, most crossings of a thin edge), each sum is that one
+        # weight or 0, exactly what the product below gives; otherwise the product, whose
+        # summation order (BLAS) the paper's reproduced runs depend on.
+        scale = max(float(np.abs(p).max(initial=0.0)), float(np.abs(q).max(initial=0.0))) + o.cap_scale
+        total, most = _crossing_sums(p, q, np.abs(q - p), SUMS_TOLERANCE * scale, SUMS_TOLERANCE * scale * scale,
+                                     o.cap_a, o.cap_conj_e, o.cap_e2, o.cap_r, o.cap_re, o.cap_nxt,
                                      o.cap_weight, o.cap_box, o.cap_end)
         if most <= 1:
             return total
+        return self.segment_crossing_numpy(p, q)
+
+    def segment_crossing_numpy(self, p: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """segment_crossing on a map without a grid, in numpy (every segment, every capsule)."""
+        o = self.obstacles
         k = p.shape[0]
         d = q - p
         w = np.concatenate((p, q))[:, None] - o.cap_a  # segment ends relative to the vertices

@@ -206,3 +206,24 @@ def test_pairwise_sum_is_numpys_sum_bit_for_bit():
     for n in [1, 7, 8, 9, 20, 127, 128, 129, 300, 1000]:
         values = rng.random(n) * 10.0 ** rng.uniform(-6, 6, n)
         assert _pairwise_sum(values) == values.sum()
+
+
+def test_lahc_draw_blocks_change_only_how_the_moves_are_drawn():
+    """One block as long as the call is the all-at-once draw; blocks stop with the patience, and
+    the draw block is validated."""
+    from habc_mission.planning import lahc
+    from habc_mission.scenario import bundled_scenarios, load_scenario
+
+    scenario = load_scenario(bundled_scenarios()["paper"])
+    problem = PathProblem.from_scenario(scenario, scenario.case("case8"), waypoints=6)
+    start = problem.score(problem.spread_colony(1, np.random.default_rng(0)))
+    runs = {}
+    for block in (None, 300, 1000):
+        parameters = lahc.LAHCParameters(draw_block=block)
+        runs[block] = lahc.refine(problem, start, parameters, np.random.default_rng(1), 300)
+    assert np.array_equal(runs[None][0].z, runs[300][0].z) and np.array_equal(runs[None][0].z, runs[1000][0].z)
+    state = lahc.iterate(lahc.start(problem, start, lahc.LAHCParameters(patience=5, draw_block=5),
+                                    np.random.default_rng(2)), 10_000)
+    assert state.iteration < 10_000 and state.evaluations == state.iteration * 12
+    with pytest.raises(InputError, match="draw_block"):
+        lahc.LAHCParameters(draw_block=0)

@@ -236,3 +236,35 @@ def test_the_obstacle_grid_finds_what_the_full_scan_finds():
     dense = problem.segment_crossing(p, q)
     assert (dense > 0).sum() > 500
     assert with_grid == pytest.approx(dense, rel=1e-12, abs=0)
+
+
+@pytest.mark.parametrize("name, margin, edges", [("paper", 0.0, 16), ("paper", 0.2, 48), ("warehouse", 0.2, 16),
+                                                 ("slalom", 0.3, 48)])
+def test_compiled_scratch_scores_are_numpys_to_the_bit(name, margin, edges):
+    """score() scores in compiled code where it can; it must give numpy's numbers bit for bit (the
+    paper's reproduced runs depend on them): random segments, segments grazing capsule vertices,
+    points, and the segments of clear paths (the compiled exact term's own case)."""
+    scenario = load_scenario(bundled_scenarios()[name])
+    problem = PathProblem.from_scenario(scenario, scenario.cases[0], waypoints=3, margin_m=margin,
+                                        ellipse_edges=edges)
+    o = problem.obstacles
+    rng = np.random.default_rng(7)
+    lo, hi = np.array(scenario.bounds_min), np.array(scenario.bounds_max)
+    clear_batches = 0
+    for trial in range(300):
+        n = 4 if trial % 3 == 2 else 30
+        a = lo + rng.random((n, 2)) * (hi - lo)
+        p = a[:, 0] + 1j * a[:, 1]
+        if trial % 3 == 1:  # starting just outside or inside a capsule's vertex disc
+            vertex = rng.integers(0, len(o.cap_a), n)
+            p = o.cap_a[vertex] + o.cap_r[vertex] * (1 + rng.normal(0, 1e-9, n)) * np.exp(2j * math.pi * rng.random(n))
+        q = p + rng.choice([0.0, 0.05, 1.0, 8.0], n) * np.exp(2j * math.pi * rng.random(n))
+        if trial % 3 == 2:  # short segments anywhere: often all clear (the compiled branch)
+            q = p + 0.01 * np.exp(2j * math.pi * rng.random(n))
+        length, sampled = problem.segment_length_sampled(p, q)
+        numpy_length, numpy_sampled = problem.segment_length_sampled_numpy(p, q)
+        assert np.array_equal(length, numpy_length) and np.array_equal(sampled, numpy_sampled)
+        expected = problem.segment_crossing_numpy(p, q)
+        assert np.array_equal(problem.segment_crossing(p, q), expected)
+        clear_batches += not expected.any()
+    assert clear_batches > 10
