@@ -10,7 +10,8 @@
 into the temp directory, so its numba cache persists) in one run, alternating the two trees round
 after round so that both see the same machine load: the median wall and CPU time of one HABC plan
 on the paper map at the paper's settings (20 bees, 500 cycles, margin 0, 11 cases x 5 seeds), and
-the wall time of the paper's experiment (``habc-mission bench --algorithms abc,habc --margin 0``).
+the wall and CPU time (its processes together) of the paper's experiment (``habc-mission bench
+--algorithms abc,habc --margin 0``): on a shared machine the CPU times are the fairer figures.
 
 ``--scale`` measures plan time and peak memory as the obstacle count grows, on
 ``bench.generated.building_blocks`` maps (seed 0, margin 3 m, the corner-to-corner case): per
@@ -30,6 +31,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -150,25 +152,25 @@ def speed_against(revision: str, rounds: int) -> None:
     for name, tree in ((f"{revision} ({commit[:8]})", old), ("this tree", here)):
         modes = ("default", "paper") if _run(tree, ["-c", HAS_PAPER_MODE]).strip() == "True" else ("default",)
         runs += [(f"{name} {mode}", tree, mode) for mode in modes]
-    figures: dict[str, list[tuple[float, float, float]]] = {label: [] for label, _, _ in runs}
+    figures: dict[str, list[tuple[float, float, float, float]]] = {label: [] for label, _, _ in runs}
     for _, tree, mode in runs:  # untimed: compile or load each tree's kernels
         _run(tree, ["-c", PLAN_TIMES, "0", mode])
     for _ in range(rounds):
         for label, tree, mode in runs:
             wall, cpu = map(float, _run(tree, ["-c", PLAN_TIMES, "5", mode]).split())
             with tempfile.TemporaryDirectory() as out:
-                began = time.perf_counter()
+                began, cpu_began = time.perf_counter(), _children_cpu_s()
                 _run(tree, ["-m", "habc_mission.cli", "bench", "--algorithms", "abc,habc", "--margin", "0",
                             "--quiet", "--out", out] + (["--paper"] if mode == "paper" else []))
-                bench_s = time.perf_counter() - began
-            figures[label].append((wall, cpu, bench_s))
+                bench_s, bench_cpu_s = time.perf_counter() - began, _children_cpu_s() - cpu_began
+            figures[label].append((wall, cpu, bench_s, bench_cpu_s))
             print(f"{label:30s} median plan {1e3 * wall:6.1f} ms (cpu {1e3 * cpu:6.1f} ms)  "
-                  f"paper experiment {bench_s:5.1f} s wall", flush=True)
+                  f"paper experiment {bench_s:5.1f} s wall ({bench_cpu_s:5.1f} s cpu)", flush=True)
     reference = figures[runs[0][0]]
     print(f"medians over {rounds} round(s), ratios to {runs[0][0]}:")
     for label, rows in figures.items():
         cells = []
-        for i, unit, scale in ((0, "ms", 1e3), (1, "ms cpu", 1e3), (2, "s bench", 1.0)):
+        for i, unit, scale in ((0, "ms", 1e3), (1, "ms cpu", 1e3), (2, "s bench", 1.0), (3, "s bench cpu", 1.0)):
             value = statistics.median(r[i] for r in rows)
             cells.append(f"{scale * value:6.1f} {unit} ({value / statistics.median(r[i] for r in reference):.2f})")
         print(f"  {label:30s} " + "   ".join(cells))
@@ -220,6 +222,12 @@ def scale(counts: list[int], seeds: int) -> None:
               f"{habc['times'][0]:.2f} s | {statistics.median(habc['times'][1:]) if seeds else float('nan'):.2f} s | "
               f"{habc['peak_mb']:.0f} MB | {ratio:.4f} | {habc['extra']} | "
               f"{'yes' if exact['clear'] and habc['clear'] else 'NO'} |", flush=True)
+
+
+def _children_cpu_s() -> float:
+    """CPU seconds (user + system) of the finished child processes and theirs (the bench's pool)."""
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
 
 
 def _run(tree: Path, arguments: list[str]) -> str:

@@ -18,6 +18,12 @@ COLOURS = {"abc": "tab:orange", "habc": "tab:blue", "lahc": "tab:green", "exact"
 DPI = 80
 
 
+def load_pyplot() -> None:
+    """Import pyplot (Agg) now; the figures import it anyway, and a process pool forked after this
+    inherits it instead of importing it in every worker."""
+    _pyplot()
+
+
 def _pyplot():
     import matplotlib
 

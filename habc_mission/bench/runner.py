@@ -181,6 +181,8 @@ def run_bench(config: BenchConfig, directory: Path | str, *, executor: str = "lo
     executed = 0
     if executor == "local" and workers != 1:
         _warm_up(planner, config)
+        if figures_enabled:
+            figures.load_pyplot()  # before the pool forks: each worker drawing a figure inherits it
     with open_executor(executor, workers=workers, scheduler=scheduler) as (pool, slots), \
             _Progress(progress) as bar:
         phase = _pending(build_tasks(config), done)
