@@ -272,7 +272,7 @@ def _kernel(function=None, *, inline: bool = False):
     the helpers called once per scored move (_move_one, _sampled_one, _capsules_crossing,
     _grid_cells): a call passing a score of arrays cost more than the move's arithmetic (inlined,
     the LAHC kernel takes ~0.7x the time on the paper map, the ABC cycle ~0.8x; _crossing_one
-    stays a call, inlining it too would quadruple the compile time for a few per cent more)."""
+    stays a call: inlining it too took about three times the compile time for a few per cent more)."""
     if function is None:
         return lambda f: _kernel(f, inline=inline)
     options = {"nogil": True, "inline": "always" if inline else "never"}
