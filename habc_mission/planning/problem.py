@@ -61,7 +61,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cached_property, lru_cache
 
 import numba
 import numpy as np
@@ -80,6 +80,9 @@ RASTER_CELL_M = 0.02
 MAX_RASTER_CELLS = 2_000_000  # larger maps get coarser cells (16 MB at most)
 CLEARANCE_EPSILON_M = 1e-3
 ELLIPSE_EDGES = 16  # edges of the polygon that stands for an ellipse in the exact term (paper mode)
+SUMS_TOLERANCE = 1e-12  # relative to the coordinates' scale: far above the last-bit rounding differences
+SUMS_UNSURE = 1_000_000  # _crossing_sums: a test too close to call; PathProblem.segment_crossing uses numpy
+BOX_PAD_M = 1e-6  # _crossing_sums skips capsules only this far outside their boxes (rounding is far less)
 GRID_MIN_OBSTACLES = 64  # above this many obstacles the exact term looks obstacles up on a grid
 GRID_MAX_SIDE = 512
 GRID_MAX_CELLS = 64  # a segment whose box spans more cells scans every obstacle instead
@@ -131,6 +134,13 @@ class ObstacleArrays:
     raster_origin: complex  # centre of cell (0, 0) minus half a cell, so truncation finds the nearest cell
     raster_ny: int
     inv_cell: float
+
+    @cached_property
+    def cap_scale(self) -> float:
+        """A bound on the capsules' coordinates and edge lengths (segment_crossing's tolerance)."""
+        if not len(self.cap_a):
+            return 0.0
+        return float(np.abs(self.cap_a).max() + np.abs(self.cap_e).max() + self.cap_r.max())
 
 
 @lru_cache(maxsize=32)
@@ -253,19 +263,26 @@ def _obstacle_grid(a, e, r, owner, count: int, lower, upper) -> np.ndarray:
     return np.concatenate([header, start.astype(float), items.astype(float)])
 
 
-def _kernel(function):
+def _kernel(function=None, *, inline: bool = False):
     """``numba.njit`` with numba's on-disk cache (``__pycache__`` next to this file, or the user's
     cache directory when that is not writable, as for a package installed by another user), so
     only the first use after an install or an edit compiles (~6 s); where numba finds no writable
     place at all (it raises RuntimeError "cannot cache function"), without the cache: the kernels
-    then compile once per process."""
+    then compile once per process. ``inline``: numba inlines the function into its callers, for
+    the helpers called once per scored move (_move_one, _sampled_one, _capsules_crossing,
+    _grid_cells): a call passing a score of arrays cost more than the move's arithmetic (inlined,
+    the LAHC kernel takes ~0.7x the time on the paper map, the ABC cycle ~0.8x; _crossing_one
+    stays a call: inlining it too took about three times the compile time for a few per cent more)."""
+    if function is None:
+        return lambda f: _kernel(f, inline=inline)
+    options = {"nogil": True, "inline": "always" if inline else "never"}
     try:
-        return numba.njit(cache=True, nogil=True)(function)
+        return numba.njit(cache=True, **options)(function)
     except RuntimeError:
-        return numba.njit(nogil=True)(function)
+        return numba.njit(**options)(function)
 
 
-@_kernel
+@_kernel(inline=True)
 def _grid_cells(x0, x1, y0, y1, grid):
     """The cell range (i0, i1, j0, j1) of a box on the packed grid, clamped into it."""
     nx, ny, inv = int(grid[0]), int(grid[1]), grid[4]
@@ -395,7 +412,7 @@ class Scored:
 
 # --------------------------------------------------------------------------- compiled move scoring
 
-@_kernel
+@_kernel(inline=True)
 def _sampled_one(a, b, raster, origin, inv_cell, ny, t):
     """Sampled Eq. (2) term of one segment a -> b: the same float operations as
     PathProblem.segment_length_sampled, so both read the same cells."""
@@ -439,7 +456,7 @@ def _crossing_one(p, q, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_w
                               cap_weight, cap_box, cap_end)
 
 
-@_kernel
+@_kernel(inline=True)
 def _capsules_crossing(p, q, first, last, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box,
                        cap_end):
     """The exact term of p -> q over capsules first..last - 1 (whole obstacles), in order."""
@@ -489,7 +506,107 @@ def _crossing_many(p, q, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_
     return out
 
 
+@_kernel(inline=True)
+def _below(lhs, rhs, tolerance):
+    """lhs < rhs: 1 true, 0 false, -1 too close to tell (within ``tolerance``)."""
+    if lhs < rhs - tolerance:
+        return 1
+    if lhs > rhs + tolerance:
+        return 0
+    return -1
+
+
+@_kernel(inline=True)
+def _all3(a, b, c):
+    """Three-valued and of _below's answers."""
+    if a == 0 or b == 0 or c == 0:
+        return 0
+    if a == 1 and b == 1 and c == 1:
+        return 1
+    return -1
+
+
+@_kernel(inline=True)
+def _opposite(f, g, tolerance):
+    """f * g < 0 as _below answers it: signs told apart only beyond ``tolerance``."""
+    if abs(f) <= tolerance or abs(g) <= tolerance:
+        return -1
+    return 1 if (f < 0.0) != (g < 0.0) else 0
+
+
 @_kernel
+def _crossing_sums(p, q, seg_len, tol_m, tol_m2, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight,
+                   cap_box, cap_end):
+    """PathProblem.segment_crossing's tests, capsule by capsule in order, for maps without a grid:
+    (per segment the sum of the weights it touches, the most capsules one segment touches, or
+    SUMS_UNSURE when a test came out within ``tol_m`` (a distance) or ``tol_m2`` (a product of
+    two) of its threshold: compiled complex products may round differently from numpy's in the
+    last bit, so only answers clear of that are taken). ``seg_len`` are numpy's segment lengths.
+    The obstacles and capsules whose boxes, grown by BOX_PAD_M, are apart from the segment's are
+    skipped: that far apart no rounding makes a test true."""
+    out = np.zeros(p.shape[0])
+    most = 0
+    for k in range(p.shape[0]):
+        a, b = p[k], q[k]
+        dc = (b - a).conjugate()
+        length = seg_len[k]
+        x0, x1 = min(a.real, b.real) - BOX_PAD_M, max(a.real, b.real) + BOX_PAD_M
+        y0, y1 = min(a.imag, b.imag) - BOX_PAD_M, max(a.imag, b.imag) + BOX_PAD_M
+        hits = 0
+        c = 0
+        while c < cap_a.shape[0]:
+            if x1 < cap_box[c, 4] or x0 > cap_box[c, 5] or y1 < cap_box[c, 6] or y0 > cap_box[c, 7]:
+                c = cap_end[c]
+                continue
+            if x1 < cap_box[c, 0] or x0 > cap_box[c, 1] or y1 < cap_box[c, 2] or y0 > cap_box[c, 3]:
+                c += 1
+                continue
+            wp = a - cap_a[c]
+            wq = b - cap_a[c]
+            ep = wp * cap_conj_e[c]
+            eq = wq * cap_conj_e[c]
+            x = wp * dc
+            x_next = (a - cap_a[cap_nxt[c]]) * dc
+            r = cap_r[c]
+            edge = cap_e2[c] > 0.0  # else a circle's point capsule: ep, eq are exactly 0 here and in numpy
+            tests = (_below(abs(wp), r, tol_m), _below(abs(wq), r, tol_m),
+                     _all3(_below(0.0, ep.real, tol_m2), _below(ep.real, cap_e2[c], tol_m2),
+                           _below(abs(ep.imag), cap_re[c], tol_m2)) if edge else 0,
+                     _all3(_below(0.0, eq.real, tol_m2), _below(eq.real, cap_e2[c], tol_m2),
+                           _below(abs(eq.imag), cap_re[c], tol_m2)) if edge else 0,
+                     _all3(_below(x.real, 0.0, tol_m2), _below(-(length * length), x.real, tol_m2),
+                           _below(abs(x.imag), r * length, tol_m2)) if length > 0.0 else 0,
+                     _all3(_opposite(x.imag, x_next.imag, tol_m2), _opposite(ep.imag, eq.imag, tol_m2), 1)
+                     if length > 0.0 and edge else 0)  # a point: x and x_next are exactly 0 here and in numpy
+            hit = 0
+            for answer in tests:
+                if answer == 1:
+                    hit = 1
+                    break
+                if answer == -1:
+                    hit = -1
+            if hit == -1:
+                return out, SUMS_UNSURE
+            if hit:
+                out[k] += cap_weight[c]
+                hits += 1
+            c += 1
+        most = max(most, hits)
+    return out, most
+
+
+@_kernel(inline=True)
+def _move_floor(z, seg_length, seg_penalty, length, penalty, r, w, b):
+    """_move_one's lower bound of the cost of source r with waypoint w moved to b (the same float
+    operations, so the same number)."""
+    l1 = abs(b - z[r, w])
+    l2 = abs(z[r, w + 2] - b)
+    total_l = length[r] + ((l1 - seg_length[r, w]) + (l2 - seg_length[r, w + 1]))
+    pen_floor = penalty[r] + ((0.0 - seg_penalty[r, w]) + (0.0 - seg_penalty[r, w + 1]))
+    return (1.0 + pen_floor) * total_l
+
+
+@_kernel(inline=True)
 def _move_one(z, seg_length, seg_penalty, length, penalty, r, w, b, bound, pen_bound, raster, origin,
               inv_cell, ny, t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end, cap_grid):
     """Source r with waypoint w moved to b: (cost, length, penalty, l1, l2, p1, p2). Lazily: the
@@ -504,7 +621,7 @@ def _move_one(z, seg_length, seg_penalty, length, penalty, r, w, b, bound, pen_b
     # The sampled terms are >= 0 and float sums and products are monotone, so these bound the
     # penalty and cost computed below from below, bit for bit: a move they reject is rejected anyway.
     pen_floor = penalty[r] + ((0.0 - seg_penalty[r, w]) + (0.0 - seg_penalty[r, w + 1]))
-    floor = (1.0 + pen_floor) * total_l
+    floor = (1.0 + pen_floor) * total_l  # = _move_floor
     if floor >= bound and pen_floor > pen_bound:
         return floor, total_l, pen_floor, l1, l2, 0.0, 0.0
     s1 = _sampled_one(a, b, raster, origin, inv_cell, ny, t)
@@ -513,6 +630,12 @@ def _move_one(z, seg_length, seg_penalty, length, penalty, r, w, b, bound, pen_b
     cost = (1.0 + pen) * total_l
     if cost < bound or pen <= pen_bound:
         x1 = _crossing_one(a, b, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end, cap_grid)
+        if x1 > 0.0:  # the first segment crosses: the second's term (>= 0) only adds, so this
+            # bounds the result from below as the floor does, and may already reject the move
+            pen_floor = pen + x1
+            floor = (1.0 + pen_floor) * total_l
+            if floor >= bound and pen_floor > pen_bound:
+                return floor, total_l, pen_floor, l1, l2, 0.0, 0.0
         x2 = _crossing_one(b, e, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end, cap_grid)
         s1 += x1
         s2 += x2
@@ -629,6 +752,25 @@ def _pairwise_sum(a):
 
 
 @_kernel
+def _sampled_many(p, q, raster, origin, inv_cell, ny, t):
+    """The sampled term of PathProblem.segment_length_sampled_numpy, compiled: the same cells (the
+    float operations of _sampled_one: products by reals, which round as numpy's), each segment's
+    samples summed as numpy sums a row (_pairwise_sum)."""
+    sampled = np.empty(p.shape[0])
+    values = np.empty(t.shape[0])
+    last = raster.shape[0] - 1
+    for k in range(p.shape[0]):
+        d = q[k] - p[k]
+        base = (p[k] - origin) * inv_cell
+        step = d * inv_cell
+        for s in range(t.shape[0]):
+            cell = base + step * t[s]
+            values[s] = raster[min(max(int(cell.real) * ny + int(cell.imag), 0), last)]
+        sampled[k] = _pairwise_sum(values)
+    return sampled
+
+
+@_kernel
 def _bee_phase(u, rows, dimension, z, seg_length, seg_penalty, length, penalty, cost, trials,
                feasibility_first, lo, hi, raster, origin, inv_cell, ny, t, cap_a, cap_conj_e, cap_e2,
                cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end, cap_grid):
@@ -680,16 +822,21 @@ def _abc_cycle_kernel(u, dimension, z, seg_length, seg_penalty, length, penalty,
 
 @_kernel
 def _lahc_kernel(z, seg_length, seg_penalty, length, penalty, cost, history, iteration, u, pull_share,
-                 fraction, scale, normal, lo, hi, best_z, best_cost, patience, raster, origin, inv_cell,
+                 fraction, scale, normal, lo, hi, best_z, best_cost, patience, since, raster, origin, inv_cell,
                  ny, t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end, cap_grid):
     """Late acceptance hill climbing (lahc.py, Algorithm 1) on the one-row path z, in place, for
     u.shape[1] iterations of u.shape[2] neighbours each, or until ``patience`` iterations in a row
-    have not improved X*; returns (best_cost, iteration, iterations run). Neighbour (i, b) moves
+    have not improved X* (``since`` of them before this call); returns (best_cost, iteration,
+    iterations run, iterations since X* last improved). Neighbour (i, b) moves
     waypoint int(u[0, i, b] * waypoints); with probability ``pull_share`` (u[1]) a pull or slide
     (u[2]) by ``fraction``, else a step of ``scale`` times the Gaussian pair ``normal[:, i, b]``."""
     n_hist = history.shape[0]
     waypoints = z.shape[1] - 2
-    since = 0
+    neighbours = u.shape[2]
+    floors = np.empty(neighbours)
+    moved_at = np.empty(neighbours, np.complex128)
+    waypoint_of = np.empty(neighbours, np.intp)
+    order = np.empty(neighbours, np.intp)
     done = 0
     for i in range(u.shape[1]):
         if since >= patience:
@@ -697,11 +844,12 @@ def _lahc_kernel(z, seg_length, seg_penalty, length, penalty, cost, history, ite
         v = iteration % n_hist
         threshold = max(history[v], cost[0])
         bound = np.nextafter(threshold, np.inf)
-        chosen_cost = np.inf
-        chosen = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-        chosen_w = -1
-        chosen_point = 0j
-        for b in range(u.shape[2]):
+        # Every neighbour's cheap lower bound first (its new length with the other segments'
+        # penalty, as _move_one computes it), then the full scores in increasing order of it:
+        # once a bound reaches the cheapest score found, no later neighbour can win, so a clear
+        # path scores about one neighbour in full instead of every one cheaper than those before
+        # it. The choice is the one of scoring them in order: the cheapest, the first of equals.
+        for b in range(neighbours):
             w = np.intp(u[0, i, b] * waypoints)
             here = z[0, w + 1]
             kind = u[2, i, b]
@@ -713,20 +861,39 @@ def _lahc_kernel(z, seg_length, seg_penalty, length, penalty, cost, history, ite
                 moved = here + fraction[i, b] * (z[0, w] - here)
             else:  # slide towards the next point
                 moved = here + fraction[i, b] * (z[0, w + 2] - here)
-            moved = complex(min(max(moved.real, lo.real), hi.real), min(max(moved.imag, lo.imag), hi.imag))
-            # Only a neighbour cheaper than the best so far can be chosen: a tighter bound
-            # prunes more of the scoring and chooses the same neighbour.
+            moved_at[b] = complex(min(max(moved.real, lo.real), hi.real), min(max(moved.imag, lo.imag), hi.imag))
+            waypoint_of[b] = w
+            floors[b] = _move_floor(z, seg_length, seg_penalty, length, penalty, 0, w, moved_at[b])
+            k = b  # insertion sort of the indices by bound, equal bounds in index order
+            while k > 0 and floors[order[k - 1]] > floors[b]:
+                order[k] = order[k - 1]
+                k -= 1
+            order[k] = b
+        chosen_b = neighbours  # none yet
+        chosen_cost = bound
+        chosen = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        for k in range(neighbours):
+            b = order[k]
+            if floors[b] > chosen_cost or floors[b] >= bound:
+                break
+            if floors[b] == chosen_cost and b > chosen_b:
+                continue  # at best equal, and later in order
+            if chosen_b == neighbours:
+                limit = bound
+            elif b > chosen_b:
+                limit = chosen_cost
+            else:  # an earlier neighbour wins a tie
+                limit = min(bound, np.nextafter(chosen_cost, np.inf))
             c, total_l, pen, l1, l2, s1, s2 = _move_one(
-                z, seg_length, seg_penalty, length, penalty, 0, w, moved, min(bound, chosen_cost), -1.0, raster,
+                z, seg_length, seg_penalty, length, penalty, 0, waypoint_of[b], moved_at[b], limit, -1.0, raster,
                 origin, inv_cell, ny, t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end, cap_grid)
-            if c < chosen_cost:
+            if c < limit:
                 chosen_cost = c
+                chosen_b = b
                 chosen = (total_l, pen, l1, l2, s1, s2)
-                chosen_w = w
-                chosen_point = moved
-        if chosen_cost <= threshold:
-            w = chosen_w
-            z[0, w + 1] = chosen_point
+        if chosen_b < neighbours:  # chosen_cost <= threshold
+            w = waypoint_of[chosen_b]
+            z[0, w + 1] = moved_at[chosen_b]
             length[0], penalty[0] = chosen[0], chosen[1]
             seg_length[0, w], seg_length[0, w + 1] = chosen[2], chosen[3]
             seg_penalty[0, w], seg_penalty[0, w + 1] = chosen[4], chosen[5]
@@ -739,7 +906,7 @@ def _lahc_kernel(z, seg_length, seg_penalty, length, penalty, cost, history, ite
         history[v] = cost[0]
         iteration += 1
         done += 1
-    return best_cost, iteration, done
+    return best_cost, iteration, done, since
 
 
 # --------------------------------------------------------------------------- the problem
@@ -841,7 +1008,16 @@ class PathProblem:
         return (length.reshape(shape).sum(1), sampled.reshape(shape).sum(1), crossing.reshape(shape).sum(1))
 
     def segment_length_sampled(self, p: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Length and sampled penalty (Eq. 2 over the segment's sample points) of segments p -> q."""
+        """Length and sampled penalty (Eq. 2 over the segment's sample points) of segments p -> q,
+        the penalty compiled (_sampled_many); :meth:`segment_length_sampled_numpy` gives the same
+        numbers in numpy."""
+        o = self.obstacles
+        sampled = _sampled_many(np.ascontiguousarray(p), np.ascontiguousarray(q), o.raster, o.raster_origin,
+                                o.inv_cell, o.raster_ny, self._t)
+        return np.abs(q - p), sampled  # numpy's hypot: the compiled one rounds differently
+
+    def segment_length_sampled_numpy(self, p: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """segment_length_sampled in numpy (what the compiled version repeats, bit for bit)."""
         o = self.obstacles
         d = q - p
         cells = ((p - o.raster_origin) * o.inv_cell)[:, None] + (d * o.inv_cell)[:, None] * self._t
@@ -857,10 +1033,25 @@ class PathProblem:
         (a vertex disc, or the band beside the other's interior) or they cross.
         """
         o = self.obstacles
+        p, q = np.ascontiguousarray(p), np.ascontiguousarray(q)
         if o.cap_grid[0] > 0:  # a large map: the compiled scan over the grid's candidates
-            return _crossing_many(np.ascontiguousarray(p), np.ascontiguousarray(q), o.cap_a, o.cap_conj_e,
-                                  o.cap_e2, o.cap_r, o.cap_re, o.cap_nxt, o.cap_weight, o.cap_box,
-                                  o.cap_end, o.cap_grid)
+            return _crossing_many(p, q, o.cap_a, o.cap_conj_e, o.cap_e2, o.cap_r, o.cap_re, o.cap_nxt,
+                                  o.cap_weight, o.cap_box, o.cap_end, o.cap_grid)
+        # Compiled first: where every test is clear of its threshold and no segment touches more
+        # than one capsule (clear paths, most crossings of a thin edge), each sum is that one
+        # weight or 0, exactly what the product below gives; otherwise the product, whose
+        # summation order (BLAS) the paper's reproduced runs depend on.
+        scale = max(float(np.abs(p).max(initial=0.0)), float(np.abs(q).max(initial=0.0))) + o.cap_scale
+        total, most = _crossing_sums(p, q, np.abs(q - p), SUMS_TOLERANCE * scale, SUMS_TOLERANCE * scale * scale,
+                                     o.cap_a, o.cap_conj_e, o.cap_e2, o.cap_r, o.cap_re, o.cap_nxt,
+                                     o.cap_weight, o.cap_box, o.cap_end)
+        if most <= 1:
+            return total
+        return self.segment_crossing_numpy(p, q)
+
+    def segment_crossing_numpy(self, p: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """segment_crossing on a map without a grid, in numpy (every segment, every capsule)."""
+        o = self.obstacles
         k = p.shape[0]
         d = q - p
         w = np.concatenate((p, q))[:, None] - o.cap_a  # segment ends relative to the vertices
@@ -911,18 +1102,18 @@ class PathProblem:
 
     def late_acceptance(self, current: Scored, history: np.ndarray, iteration: int, u: np.ndarray,
                         pull_share: float, fraction: np.ndarray, scale: np.ndarray, normal: np.ndarray,
-                        best_z: np.ndarray, best_cost: float, patience: int) -> tuple[float, int, int]:
+                        best_z: np.ndarray, best_cost: float, patience: int,
+                        since: int = 0) -> tuple[float, int, int, int]:
         """Run LAHC iterations (see lahc.py) on the one-row ``current`` in place, with the random
         numbers drawn by the caller (``u`` (3, iterations, neighbours) uniforms, ``fraction`` and
         ``scale`` per move, ``normal`` (2, iterations, neighbours)), stopping early after
-        ``patience`` iterations without a new best; returns (best cost, iteration counter,
-        iterations run)."""
+        ``patience`` iterations without a new best (``since`` of them already before this call);
+        returns (best cost, iteration counter, iterations run, iterations without a new best)."""
         o = self.obstacles
         return _lahc_kernel(current.z, current.seg_length, current.seg_penalty, current.length,
                             current.penalty, current.cost, history, iteration, u, pull_share, fraction,
-                            scale, normal, self._zlo, self._zhi, best_z, best_cost, patience, o.raster,
-                            o.raster_origin,
-                            o.inv_cell, o.raster_ny, self._t, o.cap_a, o.cap_conj_e, o.cap_e2, o.cap_r,
+                            scale, normal, self._zlo, self._zhi, best_z, best_cost, patience, since,
+                            o.raster, o.raster_origin, o.inv_cell, o.raster_ny, self._t, o.cap_a, o.cap_conj_e, o.cap_e2, o.cap_r,
                             o.cap_re, o.cap_nxt, o.cap_weight, o.cap_box, o.cap_end, o.cap_grid)
 
     # ---------------------------------------------------------------- initial colonies
