@@ -35,7 +35,7 @@ from .link import steps
 from .link.flight import FlightResult, Guard, Progress, fly_mission
 from .link.items import FENCE, RALLY
 from .link.protocol import VehicleClient
-from .mission.items import ENDINGS, Mission, for_autopilot, plan_to_mission
+from .mission.items import ENDINGS, Mission, for_autopilot, mission_path_m, plan_to_mission
 from .planning.plan import Plan, PlannerSettings, plan as run_planner, require_feasible
 from .replan import ReplanSettings
 from .scenario import Origin, Scenario, bundled_scenarios, load_scenario
@@ -331,10 +331,12 @@ def track_of(flight: FlightResult) -> Track:
 
 def verify(prepared: Prepared, flight: FlightResult, *, verify_margin_m: float | None = None,
            swap: InFlight | None = None) -> FlightReport:
-    """The flown track against the plan (habc_mission.verify.verify_track) and, with ``swap``,
-    against every zone from the moment the vehicle could have avoided it (the report's events)."""
+    """The flown track against the plan (habc_mission.verify.verify_track), cross-track against the
+    mission's path (what the vehicle was told to fly) and, with ``swap``, against every zone from
+    the moment the vehicle could have avoided it (the report's events)."""
     margin = verify_margin(prepared.flown_plan, verify_margin_m)
-    report = verify_track(prepared.scenario, prepared.plan, track_of(flight), margin_m=margin, scale=prepared.scale)
+    report = verify_track(prepared.scenario, prepared.plan, track_of(flight), margin_m=margin, scale=prepared.scale,
+                          mission_path_m=mission_path_m(prepared.mission, prepared.world))
     return report if swap is None else with_events(report, swap.report(flight, margin))
 
 
