@@ -111,6 +111,29 @@ class ABC:
         self.scout_phase(state, most_trials)
         return state
 
+    def steps(self, state: ABCState, history: np.ndarray) -> tuple[ABCState, int]:
+        """As many step() calls as ``history`` has room for, in one compiled call up to the first
+        cycle whose scout is due (optimizer.run's optional ``steps``)."""
+        ran, _ = self.cycles(state, history, -1.0)
+        history[ran - 1] = state.best_cost
+        return state, ran
+
+    def cycles(self, state: ABCState, history: np.ndarray, refine_share: float) -> tuple[int, bool | None]:
+        """Cycles (employed, onlookers, scouts) in one compiled call until the scout is due or, with
+        ``refine_share`` >= 0 (HABC), the refinement draw rng.random() < refine_share (drawn after
+        every cycle without a scout, as HABC does) says refine; at most len(history) cycles, the
+        best cost after each but the last written into ``history``. Returns (cycles run, whether
+        the last one's refinement is due: None when it had a scout, whose draws come first)."""
+        p = self.parameters
+        ran, state.best_cost, most, scout, refine = state.problem.abc_cycles(
+            state.colony, state.trials, state.rng, p.selection == "feasibility", p.keep_best, p.limit,
+            refine_share, state.best, state.best_cost, history)
+        state.evaluations += 2 * p.bees * ran
+        if scout:
+            self.scout_phase(state, most)
+            return ran, None
+        return ran, refine
+
     def scout_phase(self, state: ABCState, s: int) -> None:
         """Source ``s`` (the one with most trials) is abandoned if it exceeds ``limit``."""
         if state.trials[s] > self.parameters.limit:

@@ -64,11 +64,28 @@ class HABC:
         s = state.abc
         self.bees.step(s)
         if s.rng.random() < self.parameters.lp:
-            b = int(np.argmin(s.colony.cost))
-            refined, used = lahc.refine(s.problem, s.colony.take([b]), self.parameters.lahc, s.rng)
-            s.colony.put([b], refined)
-            s.trials[b] = 0
-            s.evaluations += used
-            abc.remember_best(s)
-            state.refinements += 1
+            self.refine(state)
         return state
+
+    def steps(self, state: HABCState, history: np.ndarray) -> tuple[HABCState, int]:
+        """As many step() calls as ``history`` has room for: the ABC cycles run compiled up to the
+        first with a scout or a refinement (abc.ABC.cycles), which this call then does."""
+        s = state.abc
+        ran, refine = self.bees.cycles(s, history, self.parameters.lp)
+        if refine is None:  # the last cycle had a scout; its refinement draw comes after it
+            refine = s.rng.random() < self.parameters.lp
+        if refine:
+            self.refine(state)
+        history[ran - 1] = s.best_cost
+        return state, ran
+
+    def refine(self, state: HABCState) -> None:
+        """LAHC on the colony's cheapest source, in its slot (Algorithm 2: x_best = LAHC(x_best))."""
+        s = state.abc
+        b = int(np.argmin(s.colony.cost))
+        refined, used = lahc.refine(s.problem, s.colony.take([b]), self.parameters.lahc, s.rng)
+        s.colony.put([b], refined)
+        s.trials[b] = 0
+        s.evaluations += used
+        abc.remember_best(s)
+        state.refinements += 1

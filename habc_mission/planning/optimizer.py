@@ -3,7 +3,8 @@
 An optimiser is an object with ``init(problem, rng) -> state`` and ``step(state) -> state`` (one
 cycle). A state exposes ``best`` (decision vector), ``best_cost`` and ``evaluations``; everything
 else in it is the optimiser's own. :func:`run` owns termination (a fixed number of cycles, as in the
-paper) and the convergence history (best cost after every cycle). Randomness comes only from the
+paper) and the convergence history (best cost after every cycle); an optimiser may also offer
+``steps``, several cycles in one call (ABC and HABC: one compiled call until a cycle needs Python). Randomness comes only from the
 ``numpy.random.Generator`` passed in, so a seed fixes the result.
 
 Parameters live in one frozen dataclass per algorithm (abc.ABCParameters, lahc.LAHCParameters,
@@ -35,6 +36,10 @@ class Optimiser(Protocol):
 
     def step(self, state: Any) -> Any: ...
 
+    # Optional, for speed: ``steps(state, history) -> (state, cycles run)`` runs 1 to len(history)
+    # cycles at once, the same as as many step() calls, writing the best cost after each into
+    # ``history`` (a view of run's); run() passes the cycles left, so it still owns termination.
+
 
 def run(optimiser: Optimiser, problem: PathProblem, *, cycles: int,
         rng: np.random.Generator) -> OptimizationResult:
@@ -43,12 +48,19 @@ def run(optimiser: Optimiser, problem: PathProblem, *, cycles: int,
     if not isinstance(rng, np.random.Generator):
         raise InputError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
     state = optimiser.init(problem, rng)
-    history = [0.0] * cycles
-    for cycle in range(cycles):
-        state = optimiser.step(state)
-        history[cycle] = float(state.best_cost)
+    history = np.empty(cycles)
+    steps = getattr(optimiser, "steps", None)
+    cycle = 0
+    while cycle < cycles:
+        if steps is None:
+            state = optimiser.step(state)
+            history[cycle] = state.best_cost
+            cycle += 1
+        else:
+            state, ran = steps(state, history[cycle:])
+            cycle += ran
     return OptimizationResult(best=np.array(state.best, dtype=float), best_cost=float(state.best_cost),
-                              convergence=tuple(history), evaluations=int(state.evaluations))
+                              convergence=tuple(history.tolist()), evaluations=int(state.evaluations))
 
 
 def check_int(field: str, value, low: int, high: int) -> int:

@@ -821,6 +821,37 @@ def _abc_cycle_kernel(u, dimension, z, seg_length, seg_penalty, length, penalty,
 
 
 @_kernel
+def _abc_cycles_kernel(rng, refine_share, limit, best_x, best_cost, history, dimension, z, seg_length,
+                       seg_penalty, length, penalty, cost, trials, feasibility_first, keep_best, lo, hi, raster,
+                       origin, inv_cell, ny, t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight,
+                       cap_box, cap_end, cap_grid):
+    """ABC cycles (_abc_cycle_kernel, each with its 7 x sources uniforms drawn from the Generator
+    ``rng`` itself, the very numbers rng.random would give) until one needs Python, at most
+    history.shape[0]: a cycle whose source with most trials exceeds ``limit`` (the scout's) or, when
+    ``refine_share`` >= 0 (HABC), whose next uniform is below it (an LAHC refinement). Keeps the best
+    source ever seen in ``best_x`` (complex waypoints) and writes the best cost after each cycle that
+    needed nothing into ``history``; returns (cycles run, best cost, source with most trials of the
+    last, 1 if it needs the scout, 1 if the refinement)."""
+    sn = cost.shape[0]
+    most = 0
+    for c in range(history.shape[0]):
+        u = rng.random(7 * sn)
+        cheapest, most = _abc_cycle_kernel(u, dimension, z, seg_length, seg_penalty, length, penalty, cost, trials,
+                                           feasibility_first, keep_best, lo, hi, raster, origin, inv_cell, ny, t,
+                                           cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box,
+                                           cap_end, cap_grid)
+        if cost[cheapest] < best_cost:
+            best_cost = cost[cheapest]
+            best_x[:] = z[cheapest, 1:-1]
+        if trials[most] > limit:
+            return c + 1, best_cost, most, 1, 0
+        if refine_share >= 0.0 and rng.random() < refine_share:
+            return c + 1, best_cost, most, 0, 1
+        history[c] = best_cost
+    return history.shape[0], best_cost, most, 0, 0
+
+
+@_kernel
 def _lahc_kernel(z, seg_length, seg_penalty, length, penalty, cost, history, iteration, u, pull_share,
                  fraction, scale, normal, lo, hi, best_z, best_cost, patience, since, raster, origin, inv_cell,
                  ny, t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end, cap_grid):
@@ -1099,6 +1130,23 @@ class PathProblem:
                                        o.raster_ny, self._t, o.cap_a, o.cap_conj_e, o.cap_e2, o.cap_r,
                                        o.cap_re, o.cap_nxt, o.cap_weight, o.cap_box, o.cap_end, o.cap_grid)
         return int(best), int(most)
+
+    def abc_cycles(self, colony: Scored, trials: np.ndarray, rng: np.random.Generator, feasibility_first: bool,
+                   keep_best: bool, limit: int, refine_share: float, best: np.ndarray, best_cost: float,
+                   history: np.ndarray) -> tuple[int, float, int, bool, bool]:
+        """Several abc_cycle calls in one compiled call, until a cycle needs Python (see
+        _abc_cycles_kernel; ``refine_share`` < 0: no refinement test, as for plain ABC): the same
+        numbers from ``rng`` in the same order, so the same colony, without a Python round trip
+        per cycle. ``best`` (the best decision vector) is updated in place. Returns (cycles run,
+        best cost, source with most trials, scout due, refinement due)."""
+        o = self.obstacles
+        ran, best_cost, most, scout, refine = _abc_cycles_kernel(
+            rng, refine_share, limit, best.view(np.complex128), best_cost, history, self.dimension, colony.z,
+            colony.seg_length, colony.seg_penalty, colony.length, colony.penalty, colony.cost, trials,
+            feasibility_first, keep_best, self._zlo, self._zhi, o.raster, o.raster_origin, o.inv_cell,
+            o.raster_ny, self._t, o.cap_a, o.cap_conj_e, o.cap_e2, o.cap_r, o.cap_re, o.cap_nxt, o.cap_weight,
+            o.cap_box, o.cap_end, o.cap_grid)
+        return int(ran), float(best_cost), int(most), bool(scout), bool(refine)
 
     def late_acceptance(self, current: Scored, history: np.ndarray, iteration: int, u: np.ndarray,
                         pull_share: float, fraction: np.ndarray, scale: np.ndarray, normal: np.ndarray,
