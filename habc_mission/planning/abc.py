@@ -20,7 +20,12 @@ The employed and onlooker phases run as one compiled call per cycle
 (:meth:`PathProblem.abc_cycle`): each phase draws its random numbers as one block from the
 Generator, then scores every candidate incrementally and applies the greedy selection bee after
 bee, in the order of Karaboga's reference code (a bee sees the sources as the bees before it left
-them). The best source ever seen is kept apart, so a scout never loses it.
+them). The best source ever seen is kept apart, so a scout never loses it. Under
+optimizer.run the cycles go further in one compiled call (:meth:`ABC.steps`,
+:meth:`PathProblem.abc_cycles`): the kernel draws each cycle's block from the Generator itself
+(numba uses numpy's bit generator, so the same numbers) and runs cycle after cycle until one has
+a scout due (or, under HABC, a refinement), which Python then does; the results are those of
+step() after step(), and a plan skips ~15 us of Python per cycle.
 
 ``selection="feasibility"`` (not the paper's; default "cost") replaces the greedy test on f by Deb's
 rules as in Karaboga and Akay's constrained ABC (2011): lower penalty E first, then shorter. It
