@@ -44,7 +44,6 @@ import math
 from dataclasses import dataclass
 from functools import lru_cache
 
-import numba
 import numpy as np
 import scipy.sparse
 import shapely
@@ -53,6 +52,7 @@ from shapely.geometry.polygon import orient
 
 from ..geometry import obstacle_field, points_clear, same_map, segments_clear
 from ..scenario import INFLATE_QUAD_SEGS, Case, Scenario, inflation_reach_m
+from .kernel import kernel
 
 PUSH_M = 1e-6  # graph nodes lie this far outside the inflated obstacles
 _TANGENT_SIN = 1e-3  # a vertex neighbour this close to the edge's line counts as on either side
@@ -322,7 +322,7 @@ def _tangent_matrix(corners: np.ndarray, targets: np.ndarray, to_before: np.ndar
     return out
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel
 def _walk_blocked(ax, ay, bx, by, occupancy, ox, oy, inv_cell):
     """Whether segment a -> b has a sample (every half cell, ends excluded) in a True cell."""
     nx, ny = occupancy.shape
@@ -336,7 +336,7 @@ def _walk_blocked(ax, ay, bx, by, occupancy, ox, oy, inv_cell):
     return False
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel
 def _blocked_kernel(a, b, occupancy, origin, inv_cell):
     out = np.empty(a.shape[0], dtype=np.bool_)
     for k in range(a.shape[0]):
@@ -344,7 +344,7 @@ def _blocked_kernel(a, b, occupancy, origin, inv_cell):
     return out
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel
 def _bitangent_pairs(corners, to_before, to_after, tol2, occupancy, origin, inv_cell):
     """(i, j), i < j: the pairs tangent at both ends (_tangent_matrix's test, both ways, the same
     float operations) whose segment is not surely blocked on the occupancy raster."""
@@ -418,7 +418,7 @@ def _ring_edges(scenario: Scenario, margin_m: float) -> RingEdges:
     return RingEdges(edges, start, items, lo, 1.0 / cell, nx, ny)
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel
 def _cell_range(lo, hi, origin, inv_cell, n):
     """The cells (first, last) a coordinate interval [lo, hi] overlaps, a little widened so that a
     point on a cell border is in both cells, clamped into the grid."""
@@ -427,7 +427,7 @@ def _cell_range(lo, hi, origin, inv_cell, n):
     return min(max(first, 0), n - 1), min(max(last, 0), n - 1)
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel
 def _bin_edges(edges, origin, inv_cell, nx, ny):
     counts = np.zeros(nx * ny + 1, np.intp)
     for pass_ in range(2):
@@ -450,18 +450,18 @@ def _bin_edges(edges, origin, inv_cell, nx, ny):
     return start, items
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel
 def _orient(ax, ay, bx, by, cx, cy):
     return (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel
 def _on(ax, ay, bx, by, cx, cy):
     """c (collinear with a, b) lies on the closed segment a b."""
     return min(ax, bx) <= cx <= max(ax, bx) and min(ay, by) <= cy <= max(ay, by)
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel
 def _segments_meet(ax, ay, bx, by, cx, cy, dx, dy):
     """The closed segments a b and c d share a point (touching counts, as in shapely)."""
     d1 = _orient(cx, cy, dx, dy, ax, ay)
@@ -474,7 +474,7 @@ def _segments_meet(ax, ay, bx, by, cx, cy, dx, dy):
             or (d3 == 0 and _on(ax, ay, bx, by, cx, cy)) or (d4 == 0 and _on(ax, ay, bx, by, dx, dy)))
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel
 def _hits_kernel(a, b, edges, start, items, origin, inv_cell, nx, ny):
     """(n,) bool: segment a[k] -> b[k] meets a ring edge. The cells a segment passes are walked in
     order (Amanatides and Woo, "A fast voxel traversal algorithm", Eurographics 1987), each

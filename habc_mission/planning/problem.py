@@ -63,7 +63,6 @@ import math
 from dataclasses import dataclass
 from functools import cached_property, lru_cache
 
-import numba
 import numpy as np
 import shapely
 
@@ -71,6 +70,7 @@ from .. import validate
 from ..errors import InputError
 from ..geometry import same_map
 from ..scenario import Case, Obstacle, Scenario, inflation_reach_m
+from .kernel import kernel as _kernel
 
 DEFAULT_WAYPOINTS = 10
 MAX_PROBLEM_WAYPOINTS = 4 * validate.MAX_WAYPOINTS  # what a map's optimum may need (roadmap.waypoints_for:
@@ -261,25 +261,6 @@ def _obstacle_grid(a, e, r, owner, count: int, lower, upper) -> np.ndarray:
     header = np.array([nx, ny, lower[0], lower[1], 1.0 / cell])
     start, items = _grid_lists(boxes[first], first.astype(np.intp), header)
     return np.concatenate([header, start.astype(float), items.astype(float)])
-
-
-def _kernel(function=None, *, inline: bool = False):
-    """``numba.njit`` with numba's on-disk cache (``__pycache__`` next to this file, or the user's
-    cache directory when that is not writable, as for a package installed by another user), so
-    only the first use after an install or an edit compiles (~6 s); where numba finds no writable
-    place at all (it raises RuntimeError "cannot cache function"), without the cache: the kernels
-    then compile once per process. ``inline``: numba inlines the function into its callers, for
-    the helpers called once per scored move (_move_one, _sampled_one, _capsules_crossing,
-    _grid_cells): a call passing a score of arrays cost more than the move's arithmetic (inlined,
-    the LAHC kernel takes ~0.7x the time on the paper map, the ABC cycle ~0.8x; _crossing_one
-    stays a call: inlining it too took about three times the compile time for a few per cent more)."""
-    if function is None:
-        return lambda f: _kernel(f, inline=inline)
-    options = {"nogil": True, "inline": "always" if inline else "never"}
-    try:
-        return numba.njit(cache=True, **options)(function)
-    except RuntimeError:
-        return numba.njit(**options)(function)
 
 
 @_kernel(inline=True)

@@ -30,12 +30,12 @@ from __future__ import annotations
 import math
 from functools import lru_cache
 
-import numba
 import numpy as np
 
 from ..geometry import same_map
 from ..scenario import Case, Scenario
 from .exact import case_graph, dijkstra, route_to
+from .kernel import kernel
 
 OFFSET_M = 0.005  # seeded bends lie this far outside the inflated obstacles (5 x the cost's epsilon)
 BEND_FRACTION = 0.02  # route vertices closer than this share of the route's span form one bend
@@ -91,7 +91,7 @@ def _route_signatures(routes: list[np.ndarray], anchors: np.ndarray) -> np.ndarr
     return _signature_kernel(p, q, owner, len(routes), anchors[order], order)
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel
 def _signature_kernel(p, q, owner, routes, sorted_anchors, order):
     """The counts of _crossings, summed per route, over the anchors in each segment's x span."""
     out = np.zeros((routes, sorted_anchors.shape[0]), np.int64)

@@ -14,7 +14,7 @@ NO_WRITABLE_CACHE = """
 from numba.core import caching
 caching.CacheImpl._locator_classes = []  # what numba sees when no cache directory is writable
 import numpy as np
-from habc_mission.planning import problem
+from habc_mission.planning import exact, problem, roadmap  # exact and roadmap compile at import
 from habc_mission.scenario import bundled_scenarios, load_scenario
 names = {names!r}
 assert all(type(getattr(problem, n)._cache).__name__ == "NullCache" for n in names)
