@@ -12,8 +12,9 @@ ArduPilot Copter 4.5.7
     ``mis_change_detect_cmd_max`` = 3 nav commands from the current nav index, item by item
     (``memcmp`` of the whole command, its index included), and reports a change only when the
     current index did not change. So: a change within the next three nav commands restarts the
-    current one at once in WP submode (measured: turned towards the new waypoint within 2-3 s,
-    MISSION_CURRENT unchanged); in any other submode (takeoff, loiter, land, RTL...) or for a
+    current one at once in WP submode (measured: flew on ~7-11 m at ~6 m/s and turned towards
+    the new waypoint after 2-3 s, MISSION_CURRENT unchanged: the restarted leg starts at the
+    stopping point, :func:`stopping_distance_m`); in any other submode (takeoff, loiter, land, RTL...) or for a
     change further ahead the vehicle goes on flying what it was flying. MISSION_SET_CURRENT after
     that changed nothing visible (it was already heading to the new waypoint).
 PX4 1.15.4 (SIH)
@@ -88,11 +89,15 @@ class SwapRule:
     statustext: tuple[int, str] | None  # (severity, text) sent when it restarts
     decelerate_first: bool  # slows to a stop before heading for the new item
     set_current_same_seq_restarts: bool  # MISSION_SET_CURRENT to the seq being flown restarts it
+    # the restarted leg starts at the stopping point of the current motion (ArduPilot, see
+    # stopping_distance_m), not where the vehicle is: it flies on before it turns
+    restart_from_stopping_point: bool = False
 
 
 ARDUPILOT = SwapRule(name="ardupilot", compared_nav_commands=3, restart_submodes=frozenset({"wp"}),
                      statustext=(M.MAV_SEVERITY_CRITICAL, "Auto mission changed, restarted command"),
-                     decelerate_first=False, set_current_same_seq_restarts=True)
+                     decelerate_first=False, set_current_same_seq_restarts=True,
+                     restart_from_stopping_point=True)
 PX4 = SwapRule(name="px4", compared_nav_commands=None, restart_submodes=None, statustext=None,
                decelerate_first=True, set_current_same_seq_restarts=False)
 RULES = {rule.name: rule for rule in (ARDUPILOT, PX4)}
@@ -106,6 +111,7 @@ class SwapDecision:
     seq: int  # the current item afterwards: unchanged on both autopilots (MISSION_CURRENT stays)
     statustext: tuple[int, str] | None = None
     decelerate_first: bool = False
+    from_stopping_point: bool = False  # the new leg's origin is the stopping point (SwapRule)
 
 
 def item_content(item) -> tuple:
@@ -141,7 +147,31 @@ def mission_replaced(rule: SwapRule, old_items: Sequence, new_items: Sequence, s
     in_submode = rule.restart_submodes is None or submode in rule.restart_submodes
     if not (changed and in_submode):
         return SwapDecision(restart=False, seq=seq)
-    return SwapDecision(restart=True, seq=seq, statustext=rule.statustext, decelerate_first=rule.decelerate_first)
+    return SwapDecision(restart=True, seq=seq, statustext=rule.statustext, decelerate_first=rule.decelerate_first,
+                        from_stopping_point=rule.restart_from_stopping_point)
+
+
+# ArduCopter's PSC_POSXY_P default (AC_PosControl.h POSCONTROL_POS_XY_P 1.0)
+ARDUPILOT_POS_XY_P = 1.0
+
+
+def stopping_distance_m(speed_m_s: float, accel_m_s2: float, pos_p: float = ARDUPILOT_POS_XY_P) -> float:
+    """How far ArduPilot's stopping point lies ahead at ``speed_m_s``.
+
+    The restart of a changed mission item (ModeAuto::run -> restart_current_nav_cmd -> do_nav_wp)
+    calls AC_WPNav::set_wp_destination, which re-initialises an interrupted leg
+    (AC_WPNav.cpp:294 ``if (!is_active() || !_flags.reached_destination) wp_and_spline_init``):
+    origin, destination and the position target go to the stopping point
+    (AC_WPNav.cpp:193-195, AC_PosControl::init_xy_controller_stopping_point, AC_PosControl.cpp:470-476),
+    so the new leg starts there, from rest. The distance is AP_Math/control.cpp
+    inv_sqrt_controller(v, PSC_POSXY_P, WPNAV_ACCEL): v / p below the linear speed accel / p,
+    else accel / (2 p^2) + v^2 / (2 accel). At 6.1 m/s with the defaults (p 1, 2.5 m/s^2): 8.7 m;
+    real 4.5.7 flew on ~7-11 m at ~6 m/s before it turned (docs/swap-measurements.md)."""
+    if speed_m_s <= 0.0 or accel_m_s2 <= 0.0:
+        return 0.0
+    if speed_m_s < accel_m_s2 / pos_p:
+        return speed_m_s / pos_p
+    return accel_m_s2 / (2.0 * pos_p * pos_p) + speed_m_s * speed_m_s / (2.0 * accel_m_s2)
 
 
 def set_current_restarts(rule: SwapRule, flying_seq: int, requested_seq: int) -> bool:

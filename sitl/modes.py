@@ -19,7 +19,7 @@ from typing import Callable, Protocol, runtime_checkable
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from sitl.mission_store import MISSION, MissionItem
-from sitl.mission_swap import ardupilot_submode, mission_replaced, set_current_restarts
+from sitl.mission_swap import ardupilot_submode, mission_replaced, set_current_restarts, stopping_distance_m
 from sitl.personality import FlightLimits, Personality
 from sitl.physics import Setpoint, State, Vec3
 from sitl.trajectory import Leg, Limits3, Path, corner_start_time
@@ -154,6 +154,17 @@ class Fly:
     @property
     def done(self) -> bool:
         return self.path.finished
+
+
+def _stopping_point_ahead(v: "Body") -> Vec3:
+    """ArduPilot's stopping point of the horizontal motion at the current altitude
+    (mission_swap.stopping_distance_m)."""
+    s = v.state
+    speed = math.hypot(s.vn_m_s, s.ve_m_s)
+    if speed < 1e-6:
+        return s.pos
+    k = stopping_distance_m(speed, v.limits.accel_xy_m_s2) / speed
+    return (s.n_m + s.vn_m_s * k, s.e_m + s.ve_m_s * k, s.d_m)
 
 
 def _speed_towards(v: "Body", start: Vec3, end: Vec3) -> float:
@@ -385,6 +396,7 @@ class AutoMode(Mode):
         self.items_seen = v.store.items()  # the list being flown, to compare a new upload with
         self.requests_seen = v.store.current_requests
         self.resume_seq: int | None = None  # PX4: the item to start once slowed after a swap
+        self.leg_origin: Vec3 | None = None  # ArduPilot: the next leg starts here after a swap
         self.complete = False
         if not v.landed or v.personality.auto_starts_when_armed:
             self.start_mission()
@@ -518,8 +530,10 @@ class AutoMode(Mode):
             v.statustext(*decision.statustext)
         if decision.decelerate_first:
             self.piece, self.resume_seq = Hold(v), decision.seq
-        else:
-            self._begin(decision.seq)
+            return
+        if decision.from_stopping_point:
+            self.leg_origin = _stopping_point_ahead(v)
+        self._begin(decision.seq)
 
     def pause(self) -> bool:
         """DO_PAUSE_CONTINUE 0: stop where we are, stay in AUTO."""
@@ -562,8 +576,11 @@ class AutoMode(Mode):
     def _start_waypoint(self, item) -> None:
         v = self.v
         target = v.item_ned(item)
+        origin, self.leg_origin = self.leg_origin, None
         if self.preloaded is not None and self.preloaded[0] == item.seq and isinstance(self.piece, Fly):
             pass  # the corner blend already started this leg
+        elif origin is not None:
+            self.piece = Fly(v, target, start=origin, v_start=0.0)  # restarted from rest there
         else:
             self.piece = Fly(v, target)
         self.preloaded = None

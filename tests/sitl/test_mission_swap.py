@@ -8,7 +8,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from sitl.mission_store import MissionItem
 from sitl.mission_swap import (ARDUPILOT, PX4, RULES, ardupilot_submode, is_nav_command, mission_replaced,
-                               set_current_restarts, upcoming_nav)
+                               set_current_restarts, stopping_distance_m, upcoming_nav)
 
 M = mavlink2
 REL = M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
@@ -34,6 +34,18 @@ def test_ardupilot_restarts_the_current_waypoint_when_it_moved():
     assert decision.restart and decision.seq == 2
     assert decision.statustext == (M.MAV_SEVERITY_CRITICAL, "Auto mission changed, restarted command")
     assert not decision.decelerate_first
+    assert decision.from_stopping_point  # AC_WPNav re-initialises the interrupted leg there
+    px4 = mission_replaced(PX4, measured_mission(A, first=0), measured_mission(B, first=0), seq=1, submode="wp")
+    assert not px4.from_stopping_point
+
+
+def test_ardupilot_stopping_distance_is_its_sqrt_controller_inverse():
+    # AP_Math/control.cpp inv_sqrt_controller(v, p=1, accel=2.5 m/s^2): linear v / p below 2.5 m/s,
+    # then accel / 2 + v^2 / (2 accel); at the measurement's 6.1 m/s 8.7 m (it flew on ~7-11 m)
+    assert stopping_distance_m(2.0, 2.5) == pytest.approx(2.0)
+    assert stopping_distance_m(6.1, 2.5) == pytest.approx(1.25 + 6.1 ** 2 / 5.0)
+    assert 7.0 <= stopping_distance_m(6.1, 2.5) <= 11.0
+    assert stopping_distance_m(0.0, 2.5) == 0.0
 
 
 @pytest.mark.parametrize("submode", ["takeoff", "land", "loiter", "rtl"])

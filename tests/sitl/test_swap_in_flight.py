@@ -81,8 +81,29 @@ def test_upload_half_way_turns_to_the_new_waypoint_as_measured(gcs):
     assert v.store.current_seq == leg_seq(gcs)  # MISSION_CURRENT stayed on both autopilots
     assert v.state.e_m < -10.0  # heading for B (40 m west)
     assert (RESTARTED in texts(got)) != px4  # ArduPilot says so (CRITICAL); PX4 says nothing
-    # Not checked: how soon and how hard it turns. The emulator turns within ~1 m of the upload
-    # point (6.4 -> 0.35 m/s on ArduPilot); real 4.5.7 flew on ~11 m at 6.1 m/s first: a fidelity gap.
+
+
+def test_ardupilot_flies_on_to_its_stopping_point_before_it_turns(ardupilot_gcs):
+    # Measured on 4.5.7 (docs/swap-measurements.md): t+1 s still heading 359 at 6.1 m/s, t+2 s
+    # slowing further north, t+3 s bearing 278, then towards B: it flew on ~7-11 m first, because
+    # the restarted leg starts at the stopping point (sitl/mission_swap.py stopping_distance_m).
+    gcs = ardupilot_gcs
+    emu = gcs.emu
+    start(gcs, mission_items(emu, [A, (0.0, 0.0)]))
+    gcs.fly_until(lambda v: v.store.current_seq == 2 and v.state.n_m > 20.0, 90)
+    assert gcs.upload(no_current_flag(mission_items(emu, [B, (0.0, 0.0)]))) == M.MAV_MISSION_ACCEPTED
+    s = emu.vehicle.state
+    n0, speed0 = s.n_m, math.hypot(s.vn_m_s, s.ve_m_s)
+    track = []  # (seconds after the upload, north m, east m)
+    for k in range(1, 61):
+        gcs.step(0.1, 0.1)
+        track.append((0.1 * k, emu.vehicle.state.n_m, emu.vehicle.state.e_m))
+    flown_on_m = max(n for _, n, _ in track) - n0
+    turned_s = next(t for t, _, e in track if e < -1.0)  # 1 m west of the leg: heading for B
+    assert speed0 > 5.0  # fast, as in the measurement (6.1 m/s)
+    assert 5.0 <= flown_on_m <= 1.6 * speed0 + 2.0, (flown_on_m, speed0)  # not a turn on the spot
+    assert 2.0 <= turned_s <= 4.0, turned_s  # real: north at t+2 s, west from t+3 s
+    assert track[-1][2] < -10.0  # then on to B
 
 
 def test_ardupilot_keeps_the_stale_takeoff_until_set_current(ardupilot_gcs):
