@@ -24,7 +24,7 @@ from typing import Callable
 
 from sitl.server import Emulator, SitlConfig
 
-from . import validate
+from . import autopilot_accuracy, validate
 from .errors import InputError, ScenarioError
 from .frames import flown_case, geodetic_to_local, local_to_geodetic
 from .geometry import first_conflict, nearest_obstacle
@@ -162,7 +162,11 @@ def place(prepared: Prepared, location: VehicleLocation, *, anchor: bool = False
           say: Say = _quiet) -> Prepared:
     """The one start check: the vehicle must stand within ``tolerance_m`` of the case's start
     (InputError naming ``remedy`` otherwise); with ``anchor`` the map is moved so that the start is
-    where the vehicle stands, and the mission made again there."""
+    where the vehicle stands, and the mission made again there. It also says when the verify
+    margin is under what the vehicle's autopilot keeps (autopilot_accuracy.margin_note)."""
+    note = autopilot_accuracy.margin_note(prepared.mission.autopilot, verify_margin(prepared.flown_plan), prepared.scale)
+    if note:
+        say(note)
     if anchor:
         # The map scales about its origin: the flown start (scaled) is what goes to the vehicle.
         scenario = anchor_at(prepared.scenario, prepared.flown_plan.waypoints[0], location.lat_deg,

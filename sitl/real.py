@@ -31,6 +31,16 @@ PX4_BUILD_ENV = "HABC_PX4_BUILD"
 AUTOPILOTS = ("ardupilot", "px4")
 ARDUPILOT_BASE_PORT = 5760  # instance I serves TCP 5760 + 10 I (and 5762, 5763 + 10 I)
 PX4_SIH_AIRFRAME = "10040"  # sihsim_quadx
+# EKF2 told the truth about SIH's sensors (PX4 1.15.4 source; no parameter changes the noise itself):
+# - simulator_sih/sih.cpp:440-441 adds white noise of 0.5 / 1.7 / 1.4 m/s^2 to the accelerometer and
+#   0.14 / 0.07 / 0.03 rad/s to the gyro at the 200 Hz loop (min(IMU_GYRO_RATEMAX, IMU_INTEG_RATE)),
+#   far above EKF2's defaults (EKF2_ACC_NOISE 0.35, EKF2_GYR_NOISE 0.015): set to the largest values
+#   the parameters allow (ekf2/module.yaml: 1.0 and 0.1);
+# - sensor_gps_sim/SensorGpsSim.cpp:110-118 samples the groundtruth of the moment (no latency) and adds
+#   0.2 m / 0.5 m white noise, while EKF2_GPS_DELAY assumes a receiver 110 ms late: 0.
+# Measured on case 1 (docs/px4-sih.md): the estimate's distance from SIH's groundtruth fell from
+# 0.09-0.20 m (mean over the flight, three flights) to 0.07-0.10 m.
+PX4_SIH_EKF2 = {"EKF2_ACC_NOISE": 1.0, "EKF2_GYR_NOISE": 0.1, "EKF2_GPS_DELAY": 0.0}
 START_TIMEOUT_S = 30.0
 
 
@@ -202,12 +212,17 @@ def _px4_ports(instance: int) -> tuple[int, ...]:
 
 
 def start_px4_sih(home: tuple[float, float, float, float], *, speedup: float = 1.0,
-                  params: dict[str, float] | None = None, workdir: Path | None = None) -> RealSitl:
+                  params: dict[str, float] | None = None, workdir: Path | None = None,
+                  ekf2_tuned: bool = True, groundtruth_hz: float = 0.0) -> RealSitl:
     """PX4 SIH quadrotor (airframe 10040, no external simulator) at ``home``.
 
     The home goes in through SIH_LOC_LAT0 / LON0 (degE7) and SIH_LOC_H0 (m AMSL), set in a
-    px4-rc.params that rcS sources from PATH before it starts the simulator. The client connects
-    with udpout to the instance's GCS port (MAV_SYS_ID is I + 1)."""
+    px4-rc.params that rcS sources from PATH before it starts the simulator; with ``ekf2_tuned``
+    the EKF2 parameters of PX4_SIH_EKF2 too (``params`` go last and win). ``groundtruth_hz`` > 0
+    adds SIH's groundtruth to the GCS link as HIL_STATE_QUATERNION (mavlink/streams
+    HIL_STATE_QUATERNION.hpp reads vehicle_global_position_groundtruth), through a px4-rc.mavlink
+    that rcS sources from PATH after its own. The client connects with udpout to the instance's
+    GCS port (MAV_SYS_ID is I + 1)."""
     why = missing("px4")
     if why:
         raise RealSitlUnavailable(why)
@@ -217,8 +232,12 @@ def start_px4_sih(home: tuple[float, float, float, float], *, speedup: float = 1
     rc_dir = workdir / "rc"
     rc_dir.mkdir(exist_ok=True)
     values = {"SIH_LOC_LAT0": round(lat * 1e7), "SIH_LOC_LON0": round(lon * 1e7), "SIH_LOC_H0": alt,
-              **(params or {})}
+              **(PX4_SIH_EKF2 if ekf2_tuned else {}), **(params or {})}
     (rc_dir / "px4-rc.params").write_text("".join(f"param set {k} {v}\n" for k, v in values.items()))
+    if groundtruth_hz > 0:
+        (rc_dir / "px4-rc.mavlink").write_text(
+            ". ${R}etc/init.d-posix/px4-rc.mavlink\n"
+            f"mavlink stream -r {groundtruth_hz:g} -s HIL_STATE_QUATERNION -u $udp_gcs_port_local\n")
     # PX4 refuses an instance whose server socket exists ("PX4 server already running for instance
     # 0"), and leaves that socket behind when killed.
     instance = free_instance(_px4_ports, _udp_free, first=0, usable=lambda i: not _px4_socket(i).exists())

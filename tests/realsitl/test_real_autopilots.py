@@ -31,17 +31,14 @@ def test_plan_upload_is_verified(start_real_sitl, capsys, autopilot):
     assert "verified" in out
 
 
-# PX4 SIH cannot fly the paper map at its own size: its simulated GPS has 0.2 m white noise
-# (SensorGpsSim.cpp:117, no parameter), and the estimate it flies on wanders 0.2 m (standard
-# deviation) within a second and drifts up to 1 m over a minute (measured 2026-12-17):
-# - scale 1 (0.1 m verify margin), five flights of case 1: min clearance 0.000 and 0.096 m with
-#   default parameters, 0.110 (pass) and 0.019 m with EKF2_GPS_P_NOISE 3 (the sim reports eph
-#   0.9 m, which EKF2 takes anyway as it is above the 0.5 m default: the parameter cannot help);
-# - scale 10 (1 m verify margin): cross-track 1.10 and 0.99 m, min clearance 1.104, 1.401 and
-#   0.978 m (a fail).
-# So PX4 flies case 1 twenty times larger (2 m verify margin; passed with pymavlink in 301 s);
-# scale 1 is README's documented exit 4.
-CASE1_SCALE = {"ardupilot": [], "px4": ["--scale", "20", "--anchor-at-home"]}
+# PX4 SIH cannot fly the paper map at its own size (docs/px4-sih.md): its simulated GPS has 0.2 m
+# white noise (SensorGpsSim.cpp:110-112, no parameter), and even with EKF2 told SIH's real sensor
+# noise (sitl/real.py PX4_SIH_EKF2: the estimate then within ~0.1 m of SIH's groundtruth) the
+# vehicle strays 0.3-0.7 m from the path (a sideways drift in the takeoff climb, hunting for the
+# 0.2 m acceptance radius). habc_mission/autopilot_accuracy.py's rule: a verify margin of at least
+# 0.5 m, i.e. --scale 5 on the paper map, where every measured flight passed (min clearance
+# 0.704-0.755 m against 0.5 m); --scale 2 failed (0.191 m against 0.2 m).
+CASE1_SCALE = {"ardupilot": [], "px4": ["--scale", "5", "--anchor-at-home"]}
 
 
 @pytest.mark.parametrize("backend", ["pymavlink", "mavsdk"])
@@ -60,8 +57,8 @@ def test_fly_case1_passes(start_real_sitl, capsys, tmp_path, autopilot, backend)
 
 @pytest.mark.parametrize("autopilot", AUTOPILOTS)
 def test_fly_case1_at_scale_10_passes(start_real_sitl, capsys, autopilot):
-    # PX4 SIH's simulated GPS has 0.2 m white noise (SensorGpsSim.cpp): on the 12 m paper map its
-    # estimate leaves the 0.1 m verify margin; ten times larger, the margins are 1-2 m.
+    # PX4 SIH strays 0.3-0.7 m from the path on GPS (docs/px4-sih.md): on the 12 m paper map that
+    # leaves the 0.1 m verify margin; ten times larger, the margins are 1-2 m.
     sitl = start_real_sitl(autopilot, case_home("case1"))
     code = cli.main(["fly", "--scenario", "case1", "--seed", "1", "--connect", sitl.connection,
                      "--scale", "10", "--anchor-at-home"])
@@ -112,7 +109,7 @@ def test_the_mavproxy_module_uploads_and_flies_through_mavproxy(start_real_sitl,
         mavproxy.run("habc plan case1 --seed 1", r"^habc: planned case1", timeout_s=60)
         mavproxy.run("habc upload", r"^habc: uploaded \d+ items, verified$", timeout_s=60)
         if autopilot == "px4":
-            return  # PX4 SIH's GPS noise exceeds the paper map's margins at scale 1 (see the scale-10 test)
+            return  # PX4 SIH strays further than the paper map's margins at scale 1 (CASE1_SCALE above)
         mark = mavproxy.send("habc fly --timeout 240")
         verdict = mavproxy.expect(r"^habc: (PASS|FAIL)", since=mark, timeout_s=300)
         assert verdict.group(1) == "PASS", "\n".join(mavproxy.transcript(mark))

@@ -1,0 +1,99 @@
+"""Fly one case on a real PX4 SIH with its groundtruth streamed, and say how far the estimate PX4
+flies on, and the vehicle itself, stray from the mission (docs/px4-sih.md).
+
+    python tools/px4_sih_accuracy.py [--case case1] [--seed 1] [--scale K] [--defaults]
+                                     [--param NAME=VALUE ...] [--tlog FILE]
+
+PX4 SIH starts at the case's start with sitl/real.py's EKF2 tuning (--defaults: without it) plus
+each --param, and SIH's groundtruth on the ground-station link (HIL_STATE_QUATERNION, 25 Hz). The
+mission is flown to its end without the live guard (tools/fidelity.py's flight), then printed for
+the estimate (GLOBAL_POSITION_INT) and the truth: largest cross-track from the mission's path,
+minimum clearance, and the estimate's distance from the truth at equal time (mean / p95 / max).
+Needs HABC_PX4_BUILD (sitl/real.py).
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+from pymavlink import mavutil
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import fidelity  # noqa: E402  (tools/fidelity.py: the flight and the measures)
+from habc_mission import api, pipeline  # noqa: E402
+from habc_mission.frames import geodetic_to_local  # noqa: E402
+from sitl import fidelity as measures, real  # noqa: E402
+
+GROUNDTRUTH_HZ = 25.0
+
+
+def tracks(tlog: Path, world) -> tuple[SimpleNamespace, SimpleNamespace]:
+    """(estimate, truth) of a tlog, both on the tlog's clock, altitude above the ground."""
+    log = mavutil.mavlink_connection(str(tlog), dialect="ardupilotmega")
+    est, truth = [], []
+    while (m := log.recv_match(type=["GLOBAL_POSITION_INT", "HIL_STATE_QUATERNION"])) is not None:
+        if m.get_srcSystem() == 255:
+            continue
+        if m.get_type() == "GLOBAL_POSITION_INT":
+            est.append((m._timestamp, m.lat / 1e7, m.lon / 1e7, m.relative_alt / 1e3))
+        else:
+            truth.append((m._timestamp, m.lat / 1e7, m.lon / 1e7, m.alt / 1e3))
+    est, truth = np.asarray(est), np.asarray(truth)
+    truth[:, 3] -= truth[:20, 3].mean()  # AMSL -> above the ground it stood on
+    return tuple(_track(rows, world) for rows in (est, truth))
+
+
+def _track(rows: np.ndarray, world) -> SimpleNamespace:
+    x, y = geodetic_to_local(rows[:, 1], rows[:, 2], world.origin)
+    return SimpleNamespace(t_s=rows[:, 0], x_m=np.asarray(x), y_m=np.asarray(y), alt_m=rows[:, 3])
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--case", default="case1")
+    parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--scale", type=float, default=1.0)
+    parser.add_argument("--defaults", action="store_true", help="PX4's EKF2 defaults, not sitl/real.py's tuning")
+    parser.add_argument("--param", action="append", default=[], metavar="NAME=VALUE")
+    parser.add_argument("--tlog", type=Path, help="keep the flight's tlog here")
+    args = parser.parse_args(argv)
+    why = real.missing("px4")
+    if why:
+        print(f"px4_sih_accuracy: {why}", file=sys.stderr)
+        return 2
+    params = {name: float(value) for name, value in (p.split("=", 1) for p in args.param)}
+    scenario = api.load("paper")
+    plan = api.plan_case(scenario, args.case, seed=args.seed)
+    prepared = pipeline.prepare(scenario, plan, autopilot="px4", scale=args.scale)
+    home = api.home_at(prepared.world, prepared.flown_plan.waypoints[0])
+    tlog = args.tlog or Path(tempfile.mkdtemp(prefix="px4-accuracy-")) / "flight.tlog"
+    started = time.monotonic()
+    with real.start("px4", home, params=params, ekf2_tuned=not args.defaults,
+                    groundtruth_hz=GROUNDTRUTH_HZ) as sitl:
+        with fidelity.open_client(sitl.connection, timeout_s=30.0, tlog=str(tlog)) as client:
+            pipeline.upload(client, prepared.mission, say=lambda _: None)
+            pipeline.fly(client, prepared, timeout_s=fidelity.FLIGHT_TIMEOUT_S, guard_m=None, guard=False)
+    path = fidelity.commanded_path(prepared.world, prepared.flown_plan, "px4")
+    margin = pipeline.verify_margin(prepared.flown_plan)
+    print(f"{args.case} scale {args.scale:g} (verify margin {margin:.2f} m), "
+          f"{'defaults' if args.defaults else 'tuned EKF2'} {params or ''}, {time.monotonic() - started:.0f} s wall")
+    estimate, truth = (fidelity.airborne(t, prepared.world.flight.altitude_m) for t in tracks(tlog, prepared.world))
+    for name, track in (("estimate", estimate), ("truth", truth)):
+        report = fidelity._verified(prepared.world, prepared.flown_plan, track)
+        xy = np.column_stack([track.x_m, track.y_m])
+        print(f"  {name:8s} cross-track {measures.cross_track_m(path, xy):.3f} m, "
+              f"min clearance {api.report_value(report, 'min_clearance_m'):.3f} m")
+    gap = np.hypot(estimate.x_m - np.interp(estimate.t_s, truth.t_s, truth.x_m),
+                   estimate.y_m - np.interp(estimate.t_s, truth.t_s, truth.y_m))
+    print(f"  estimate - truth: mean {gap.mean():.3f} p95 {np.percentile(gap, 95):.3f} max {gap.max():.3f} m")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
