@@ -22,7 +22,7 @@ from sitl.mission_store import MISSION, MissionItem
 from sitl.mission_swap import ardupilot_submode, mission_replaced, set_current_restarts, stopping_distance_m
 from sitl.personality import FlightLimits, Personality
 from sitl.physics import Setpoint, State, Vec3
-from sitl.trajectory import Leg, Limits3, Path, corner_start_time
+from sitl.trajectory import Leg, Limits3, Path, corner_start_time, px4_corner_speed_m_s
 
 C = mavlink2
 SWAP_RESUME_M_S = 0.5  # PX4 after a mission swap: heads for the new item once this slow (measured 4.0 -> 0.4 m/s)
@@ -128,12 +128,12 @@ class Fly:
     """Follow a Path of legs; the vehicle faces the direction of travel."""
 
     def __init__(self, v: "Body", end: Vec3, *, v_start: float | None = None,
-                 start: Vec3 | None = None, limits=None) -> None:
+                 start: Vec3 | None = None, limits=None, v_end: float = 0.0) -> None:
         start = start if start is not None else v.state.pos
         if v_start is None:
             v_start = _speed_towards(v, start, end)
         self._fixed_limits = limits
-        self.path = Path(Leg(start, end, limits or v.leg_limits(), v_start=v_start))
+        self.path = Path(Leg(start, end, limits or v.leg_limits(), v_start=v_start, v_end=v_end))
         self.yaw = v.state.yaw_rad
         self._limits_version = v.limits_version
 
@@ -570,29 +570,51 @@ class AutoMode(Mode):
         self.piece = Takeoff(v, alt)
 
     def _verify_takeoff(self, item) -> bool:
-        return isinstance(self.piece, Hold) or self.piece.reached(self.v)
+        v = self.v
+        below = v.limits.alt_accept_radius_m
+        if below is not None and isinstance(self.piece, Takeoff):
+            # PX4 heads for the next item while it still climbs (measured on 1.15.4 SIH: at 1.2-1.4 m
+            # of a 2 m takeoff, NAV_MC_ALT_RAD 0.8)
+            target = self.piece.target_alt_m
+            return v.alt_rel_m > target - (target / 2.0 if 0 < target < below else below)
+        return isinstance(self.piece, Hold) or self.piece.reached(v)
 
     # -- NAV_WAYPOINT (and the loiters, which fly to their point first) --------------------------------
     def _start_waypoint(self, item) -> None:
         v = self.v
         target = v.item_ned(item)
         origin, self.leg_origin = self.leg_origin, None
+        nxt = self._next_nav(item.seq)
+        passes = item.command == C.MAV_CMD_NAV_WAYPOINT and _num(item.param1) <= 0 and nxt is not None \
+            and nxt.command in (C.MAV_CMD_NAV_WAYPOINT, C.MAV_CMD_NAV_SPLINE_WAYPOINT)
+        gain = v.limits.corner_traj_gain
         if self.preloaded is not None and self.preloaded[0] == item.seq and isinstance(self.piece, Fly):
             pass  # the corner blend already started this leg
         elif origin is not None:
             self.piece = Fly(v, target, start=origin, v_start=0.0)  # restarted from rest there
+        elif gain is not None and passes:  # PX4: on at its corner speed, no blend
+            lim = v.limits
+            self.piece = Fly(v, target, v_end=px4_corner_speed_m_s(
+                v.state.pos, target, v.item_ned(nxt), cruise_m_s=lim.speed_xy_m_s, accel_m_s2=lim.accel_xy_m_s2,
+                traj_gain=gain, radius_m=self._radius(item)))
         else:
             self.piece = Fly(v, target)
         self.preloaded = None
         self.arrived_s: float | None = None
         self.turn_at_s = None
-        nxt = self._next_nav(item.seq)
-        if item.command == C.MAV_CMD_NAV_WAYPOINT and _num(item.param1) <= 0 and nxt is not None \
-                and nxt.command in (C.MAV_CMD_NAV_WAYPOINT, C.MAV_CMD_NAV_SPLINE_WAYPOINT):
+        if passes and gain is None:
             self.next_leg = Leg(target, v.item_ned(nxt), v.leg_limits())
             self.next_seq = nxt.seq
             self.turn_at_s = corner_start_time(self.piece.path.leg, self.next_leg,
                                                self._radius(item))
+
+    def _within_acceptance(self, item, end: Vec3) -> bool:
+        """PX4's waypoint test (navigator/mission_block.cpp:331-338, 395): horizontally within the item's
+        acceptance radius (param2) and vertically within NAV_MC_ALT_RAD."""
+        s = self.v.state
+        dz = abs(s.d_m - end[2])
+        return math.hypot(s.n_m - end[0], s.e_m - end[1]) <= self._radius(item) and \
+            dz <= (self.v.limits.alt_accept_radius_m or 0.0)
 
     def _radius(self, item) -> float:
         if item.command == C.MAV_CMD_NAV_WAYPOINT and item.param2 > 0 and math.isfinite(item.param2):
@@ -608,6 +630,8 @@ class AutoMode(Mode):
             fly.path.start_next(self.next_leg)
             self.preloaded = (self.next_seq, self.next_leg)
             return True
+        if fly.path.leg.profile.v_end > 0 and self._within_acceptance(item, fly.end):
+            return True  # PX4 switches to the next item as soon as it is inside the radius
         if not fly.done:
             return False
         if _distance(v.state.pos, fly.end) > max(self._radius(item), 0.1):

@@ -48,6 +48,13 @@ class FlightLimits:
     land_disarm_s: float
     jerk_time_s: float = 0.0  # S-curve jerk ramp (ArduPilot: 2 * ATC_INPUT_TC, see trajectory.SpeedChange)
     corner_speed_factor: float = 1.0  # trajectory.corner_start_time's speed condition (ArduPilot's: 1)
+    # PX4 (None for ArduPilot): NAV_MC_ALT_RAD, the vertical acceptance radius: a mission takeoff
+    # counts as reached this far below its altitude (or at half the takeoff altitude when that is
+    # lower: navigator/mission_block.cpp:214-226), a waypoint within it vertically (:395)
+    alt_accept_radius_m: float | None = None
+    # PX4 (None: ArduPilot's S-curve blend): MPC_XY_TRAJ_P, the gain of PX4's corner speed
+    # (trajectory.px4_corner_speed_m_s); the target switches once within the acceptance radius
+    corner_traj_gain: float | None = None
 
 
 # -- what the fence and the failsafes read -------------------------------------------------------
@@ -257,6 +264,7 @@ _PX4_PARAMS = (
     ParamSpec("MPC_ACC_HOR", 3.0, REAL32, 2.0, 15.0),
     ParamSpec("MPC_ACC_HOR_MAX", 5.0, REAL32, 2.0, 15.0),
     ParamSpec("MPC_JERK_AUTO", 4.0, REAL32, 1.0, 80.0),
+    ParamSpec("MPC_XY_TRAJ_P", 0.5, REAL32, 0.1, 1.0),
     ParamSpec("MPC_Z_VEL_MAX_UP", 3.0, REAL32, 0.5, 8.0),
     ParamSpec("MPC_Z_VEL_MAX_DN", 1.5, REAL32, 0.5, 4.0),
     ParamSpec("MPC_Z_V_AUTO_UP", 3.0, REAL32, 0.5, 8.0),
@@ -268,6 +276,7 @@ _PX4_PARAMS = (
     ParamSpec("MPC_LAND_ALT1", 10.0, REAL32, 0.0, 122.0),
     ParamSpec("MPC_LAND_ALT2", 5.0, REAL32, 0.0, 122.0),
     ParamSpec("NAV_ACC_RAD", 10.0, REAL32, 0.05, 200.0),
+    ParamSpec("NAV_MC_ALT_RAD", 0.8, REAL32, 0.05, 200.0),
     ParamSpec("NAV_DLL_ACT", 0, INT32, 0, 6),
     ParamSpec("NAV_RCL_ACT", 2, INT32, 0, 6),
     ParamSpec("MIS_TAKEOFF_ALT", 2.5, REAL32, 0.0, 80.0),
@@ -313,6 +322,8 @@ def px4_limits(p: ParamTable) -> FlightLimits:
         rtl_loiter_s=max(p["RTL_LAND_DELAY"], 0.0),
         rtl_speed_m_s=p["MPC_XY_CRUISE"],
         takeoff_alt_m=p["MIS_TAKEOFF_ALT"],
+        alt_accept_radius_m=p["NAV_MC_ALT_RAD"],
+        corner_traj_gain=p["MPC_XY_TRAJ_P"],
         preflight_disarm_s=max(p["COM_DISARM_PRFLT"], 0.0),
         land_disarm_s=max(p["COM_DISARM_LAND"], 0.0),
     )

@@ -105,33 +105,37 @@ class Profile:
     """Along-track motion over ``length``: from ``v_start`` up (or down) to a cruise speed of at
     most ``v_max``, cruise, then down to a stop exactly at ``length`` (jerk ramps of ``tj`` s)."""
 
-    def __init__(self, length: float, v_start: float, v_max: float, a: float, j: float, tj: float = 0.0) -> None:
+    def __init__(self, length: float, v_start: float, v_max: float, a: float, j: float, tj: float = 0.0,
+                 v_end: float = 0.0) -> None:
         self.length = length
         self.tj = tj
         v_start = max(v_start, 0.0)
+        v_end = min(max(v_end, 0.0), v_max)  # PX4 passes a waypoint at its corner speed
         v_peak = v_max
-        if self._distance(v_start, v_max, a, j, tj) > length:
+        if self._distance(v_start, v_max, a, j, tj, v_end) > length:
             lo, hi = (0.0, min(v_start, v_max)) if v_start > v_max else (v_start, v_max)
-            if v_start <= v_max and self._distance(v_start, v_start, a, j, tj) > length:
+            if v_start <= v_max and self._distance(v_start, v_start, a, j, tj, v_end) > length:
                 v_peak = v_start  # cannot even hold the entry speed: brake as hard as allowed
             else:
                 for _ in range(40):
                     mid = 0.5 * (lo + hi)
-                    if self._distance(v_start, mid, a, j, tj) > length:
+                    if self._distance(v_start, mid, a, j, tj, v_end) > length:
                         hi = mid
                     else:
                         lo = mid
                 v_peak = lo
+        self.v_end = min(v_end, v_peak)
         self.up = SpeedChange(v_start, v_peak, a, j, tj)
-        self.down = SpeedChange(v_peak, 0.0, a, j, tj)
+        self.down = SpeedChange(v_peak, self.v_end, a, j, tj)
         self.v_peak = v_peak
         cruise = length - self.up.distance - self.down.distance
         self.t_cruise = cruise / v_peak if v_peak > 1e-9 and cruise > 0 else 0.0
         self.duration = self.up.duration + self.t_cruise + self.down.duration
 
     @staticmethod
-    def _distance(v_start: float, v_peak: float, a: float, j: float, tj: float) -> float:
-        return SpeedChange(v_start, v_peak, a, j, tj).distance + SpeedChange(v_peak, 0.0, a, j, tj).distance
+    def _distance(v_start: float, v_peak: float, a: float, j: float, tj: float, v_end: float = 0.0) -> float:
+        return (SpeedChange(v_start, v_peak, a, j, tj).distance
+                + SpeedChange(v_peak, min(v_end, v_peak), a, j, tj).distance)
 
     def sample(self, t: float) -> tuple[float, float, float]:
         if t <= self.up.duration:
@@ -163,7 +167,7 @@ class Limits3:
 class Leg:
     """A straight move from ``start`` to ``end`` (NED metres) with its speed profile."""
 
-    def __init__(self, start: Vec3, end: Vec3, limits: Limits3, v_start: float = 0.0) -> None:
+    def __init__(self, start: Vec3, end: Vec3, limits: Limits3, v_start: float = 0.0, v_end: float = 0.0) -> None:
         self.start, self.end = start, end
         delta = (end[0] - start[0], end[1] - start[1], end[2] - start[2])
         self.length = math.sqrt(delta[0] ** 2 + delta[1] ** 2 + delta[2] ** 2)
@@ -179,7 +183,7 @@ class Leg:
             a = _axis_limit(h, abs(z), limits.accel_xy, limits.accel_z)
             v, a = max(v, 0.05), max(a, 0.05)  # parameters are not range-checked on PARAM_SET
             self.profile = Profile(self.length, min(v_start, v), v, a, max(limits.jerk, 0.1),
-                                   max(limits.jerk_time_s, 0.0))
+                                   max(limits.jerk_time_s, 0.0), v_end=v_end)
         self.limits = limits
         self.v_max = self.profile.v_peak
 
@@ -201,6 +205,26 @@ def _axis_limit(h: float, z: float, lim_xy: float, lim_z: float) -> float:
     if z > 1e-9:
         candidates.append(lim_z / z)
     return min(candidates) if candidates else lim_xy
+
+
+def px4_corner_speed_m_s(start: Vec3, corner: Vec3, nxt: Vec3, *, cruise_m_s: float, accel_m_s2: float,
+                         traj_gain: float, radius_m: float) -> float:
+    """The speed PX4 1.15 passes ``corner`` at on its way from ``start`` to ``nxt``.
+
+    lib/motion_planning/TrajectoryConstraints.hpp computeStartXYSpeedFromWaypoints: with alpha the
+    angle between (corner - start) and (corner - nxt) (pi straight on, 0 a U-turn), the speed in the
+    turn is TrajMath.hpp computeMaxSpeedInWaypoint = sqrt(MPC_XY_TRAJ_P * MPC_ACC_HOR * radius *
+    tan(alpha / 2)), at most the cruise speed; radius is the acceptance radius the navigator
+    switches the target at. Measured on 1.15.4 SIH (EKF2 tuned, docs/px4-sih.md): 0.74-0.82 m/s at
+    a 51 degree turn of case 1 (the formula: 0.79)."""
+    u = [corner[i] - start[i] for i in range(2)]
+    w = [corner[i] - nxt[i] for i in range(2)]
+    nu, nw = math.hypot(*u), math.hypot(*w)
+    if nu < 1e-3 or nw < max(radius_m, 1e-3):  # waypoint_overlap: stop there
+        return 0.0
+    cos_alpha = max(-1.0, min(1.0, (u[0] * w[0] + u[1] * w[1]) / (nu * nw)))
+    alpha = min(math.acos(cos_alpha), math.pi - 1e-6)
+    return min(cruise_m_s, math.sqrt(max(traj_gain * accel_m_s2 * radius_m * math.tan(alpha / 2.0), 0.0)))
 
 
 def corner_start_time(leg: Leg, next_leg: Leg, wp_radius_m: float) -> float | None:
@@ -284,5 +308,5 @@ class Path:
             return
         pos, vel, _ = self.leg.sample(self.elapsed)
         speed = math.sqrt(sum(c * c for c in vel))
-        self.leg = Leg(pos, self.leg.end, limits, v_start=speed)
+        self.leg = Leg(pos, self.leg.end, limits, v_start=speed, v_end=self.leg.profile.v_end)
         self.elapsed = 0.0

@@ -1,0 +1,80 @@
+"""The emulator's PX4 through a mission's corners and its takeoff, against PX4 1.15.4 SIH
+(docs/px4-sih.md; flights with EKF2 tuned to SIH's sensors, sitl/real.py PX4_SIH_EKF2):
+- it passes a waypoint at its corner speed (lib/motion_planning/TrajectoryConstraints.hpp):
+  0.74-0.82 m/s at case 1's 51-degree turn, acceptance radius 0.2 m, cruise 1 m/s;
+- it takes the mission's 2 m takeoff as reached at 1.16-1.37 m (NAV_MC_ALT_RAD 0.8) and heads on."""
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import pytest
+
+from sitl.server import Emulator, SitlConfig
+from sitl.testing import M, mission_items
+from sitl.trajectory import px4_corner_speed_m_s
+
+RADIUS_M = 0.2  # the paper missions' acceptance radius (NAV_WAYPOINT param2)
+
+
+def corner_speed(turn_deg: float, radius_m: float = RADIUS_M) -> float:
+    heading = math.radians(turn_deg)
+    nxt = (5.0 + 5.0 * math.cos(heading), 5.0 * math.sin(heading), 0.0)
+    return px4_corner_speed_m_s((0.0, 0.0, 0.0), (5.0, 0.0, 0.0), nxt, cruise_m_s=1.0, accel_m_s2=3.0,
+                                traj_gain=0.5, radius_m=radius_m)
+
+
+def test_corner_speed_is_px4s_turn_formula():
+    # sqrt(MPC_XY_TRAJ_P * MPC_ACC_HOR * radius * tan(alpha / 2)), alpha = 180 deg - the turn
+    assert corner_speed(90.0) == pytest.approx(math.sqrt(0.5 * 3.0 * 0.2), rel=1e-6)
+    assert corner_speed(0.0) == 1.0  # straight on: cruise
+    assert corner_speed(179.0) < 0.06  # a U-turn: about a stop
+    assert 0.74 <= corner_speed(51.0) <= 0.82  # measured at case 1's turn
+    assert corner_speed(90.0, radius_m=2.0) == 1.0  # a larger radius lets it keep cruise
+
+
+def fly_corner(turn_deg: float):
+    """Takeoff 2 m, 1 m/s, waypoints (0, 0) -> (5, 0) -> the turn, land; (altitude when the takeoff
+    was reached, speed when the corner waypoint was)."""
+    with Emulator(SitlConfig(autopilot="px4", listen=None, speedup=0, prearm_delay_s=0.5)) as emu:
+        emu.step(1.0)
+        heading = math.radians(turn_deg)
+        legs = [(0.0, 0.0), (5.0, 0.0), (5.0 + 5.0 * math.cos(heading), 5.0 * math.sin(heading))]
+        items = [replace(it, param2=RADIUS_M) if it.command == M.MAV_CMD_NAV_WAYPOINT else it
+                 for it in mission_items(emu, legs, alt_m=2.0, speed_m_s=1.0)]
+        corner_seq = [it.seq for it in items if it.command == M.MAV_CMD_NAV_WAYPOINT][1]  # at (5, 0)
+        v = emu.vehicle
+        with emu.lock:
+            v.store.replace(M.MAV_MISSION_TYPE_MISSION, items, current_seq=0)
+            v.set_mode("AUTO.MISSION")
+            v.arm()
+        seen = {}
+
+        def watch(v):
+            seen.setdefault(v.store.current_seq, (v.alt_rel_m, math.hypot(v.state.vn_m_s, v.state.ve_m_s)))
+            return v.store.current_seq > corner_seq
+
+        assert emu.run_until(watch, 120)
+        takeoff_seq = next(it.seq for it in items if it.command == M.MAV_CMD_NAV_TAKEOFF)
+        after_takeoff = min(s for s in seen if s > takeoff_seq)
+        return seen[after_takeoff][0], seen[corner_seq + 1][1]
+
+
+def test_takeoff_counts_as_reached_below_its_altitude_as_measured():
+    alt_m, _ = fly_corner(51.0)
+    assert 1.1 <= alt_m <= 1.45  # real 1.16-1.37 m of 2 m; before: at 1.99 m
+
+
+@pytest.mark.parametrize("turn_deg, low, high", [(51.0, 0.65, 0.95), (90.0, 0.35, 0.75), (0.0, 0.9, 1.05)])
+def test_it_passes_the_corner_at_px4s_corner_speed(turn_deg, low, high):
+    _, speed = fly_corner(turn_deg)
+    assert low <= speed <= high, speed
+
+
+def test_a_profile_ends_at_its_corner_speed_exactly_at_its_end():
+    from sitl.trajectory import Profile
+    profile = Profile(5.0, 0.0, 1.0, 3.0, 4.0, v_end=0.55)
+    s, v, _ = profile.sample(profile.duration - 1e-9)
+    assert s == pytest.approx(5.0, abs=1e-3) and v == pytest.approx(0.55, abs=1e-3)
+    short = Profile(0.3, 1.0, 1.0, 3.0, 4.0, v_end=0.9)  # too short to reach cruise and brake: clipped
+    assert short.v_end <= short.v_peak <= 1.0
