@@ -45,6 +45,7 @@ from dataclasses import dataclass, replace
 from typing import Callable
 
 import numpy as np
+import shapely
 from shapely.geometry import LineString, Point
 
 from .errors import HabcError, LinkError, NoPathError
@@ -54,8 +55,9 @@ from .geometry import nearest_obstacle, path_length_m
 from .link.connection import mavlink2
 from .link.flight import NewMission, Paused, Sample
 from .link.protocol import VehicleClient
-from .mission.items import plan_to_mission
-from .replan import STOPPED_M_S, ReplanSettings, VehicleState, first_leg_clearance_m, replan
+from .mission.corner_cut import CUT_CAP_M
+from .mission.items import mission_path_m, plan_to_mission
+from .replan import STOPPED_M_S, ReplanSettings, VehicleState, first_leg_clearance_m, replan, restart_fly_on_m
 from .scenario import Obstacle, Scenario, circle_to_polygon
 from .swap import MAX_UPLOAD_ATTEMPTS, Brake, Hold, ReturnHome, SwapMonitor, Upload
 
@@ -65,6 +67,10 @@ UPLOAD_DOWNLOADS = 3.0  # a verified upload and set-current: about three mission
 DRY_RUN_RADIUS_MARGINS = 1.75  # the dry run's zone: a circle of this many margins (0.35 m on the paper map)
 AHEAD_TOLERANCE_M = 0.05  # a committed point this close ahead of the vehicle counts as passed
 STALE_S = 0.15  # vehicle seconds a queued sample may lag the latest position before that replaces it
+# The new mission is built on the obstacles within this many metres (plus the margin) of its path
+# (_near_world): what lies further cannot come within the margin of a track that keeps within
+# CUT_CAP_M of waypoints moved at most NEAR_M - 2 CUT_CAP_M off the path (checked; else the whole map).
+NEAR_M = 6.0
 
 
 @dataclass(frozen=True)
@@ -102,6 +108,24 @@ def scaled_events(events, scenario: Scenario, k: float) -> tuple[ZoneEvent, ...]
     return tuple(e if e.zone is None else replace(e, zone=next(scaled)) for e in events)
 
 
+def _near_world(world: Scenario, waypoints, within_m: float) -> Scenario:
+    """``world`` with only the obstacles within ``within_m`` of the polyline ``waypoints``: the
+    mission builder's corner checks measure every track sample against every obstacle, ~20 ms an
+    obstacle on the warehouse map, which made a swap's mission take 0.5-1.6 s (NEAR_M)."""
+    line = LineString(waypoints) if len(waypoints) > 1 else Point(waypoints[0])
+    near = tuple(o for o in world.obstacles if o.geometry.distance(line) <= within_m)
+    return world if len(near) == len(world.obstacles) else replace(world, obstacles=near)
+
+
+def _moved_off_m(mission, world: Scenario, waypoints) -> float:
+    """How far the mission's waypoints (moved by the flown-track placement) lie off ``waypoints``."""
+    told = mission_path_m(mission, world)
+    if told is None:
+        return math.inf
+    line = LineString(waypoints) if len(waypoints) > 1 else Point(waypoints[0])
+    return float(np.max(shapely.distance(line, shapely.points(told))))
+
+
 class InFlight:
     """The observer of one flight with zone events (module docstring)."""
 
@@ -109,6 +133,9 @@ class InFlight:
                  seed: int = 0, speedup: float = 1.0, say: Say = print):
         self.client, self.prepared, self.say, self.speedup = client, prepared, say, float(speedup)
         self.world = prepared.world
+        # ArduPilot restarts a swapped leg at its stopping point (sitl/mission_swap.py, measured on
+        # 4.5.7): the replan plans from there; PX4 decelerates first and heads for the new item.
+        settings = replace(settings, restart_at_stopping_point=client.autopilot == "ardupilot")
         self.monitor = SwapMonitor(self.world, np.asarray(prepared.flown_plan.waypoints, float),
                                    scaled_events(events, prepared.scenario, prepared.scale), settings=settings, seed=seed)
         self.swaps: list[Swapped] = []
@@ -287,7 +314,9 @@ class InFlight:
             return []
         world = replace(self.world, obstacles=tuple(self.world.obstacles) + tuple(self.monitor.zones.values()))
         onto = np.vstack([here, np.asarray(path[first:], float)])
-        leg = first_leg_clearance_m(world, onto, (sample.vx_m_s, sample.vy_m_s), self.world.margin_m, latency_s=0.0)
+        velocity = (sample.vx_m_s, sample.vy_m_s)
+        leg = first_leg_clearance_m(world, onto, velocity, self.world.margin_m, latency_s=0.0,
+                                    corner_ahead_m=self._fly_on_m(velocity))
         if leg >= 0:
             return []
         return self.monitor.on_late(sample.t_s, f"the new mission took {delay_s:.1f} s to take effect (the replan "
@@ -388,12 +417,24 @@ class InFlight:
         base = self.prepared.flown_plan
         plan = replace(base, waypoints=waypoints, length_m=path_length_m(np.asarray(waypoints)),
                        unshortened_length_m=path_length_m(np.asarray(waypoints)), case=f"{base.case}-swap")
+        near = _near_world(world, waypoints, NEAR_M + self.world.margin_m)
+        mission = plan_to_mission(plan, near, autopilot=self.client.autopilot, end=self.prepared.end)
+        if near is world or _moved_off_m(mission, world, waypoints) <= NEAR_M - 2.0 * CUT_CAP_M:
+            return mission
         return plan_to_mission(plan, world, autopilot=self.client.autopilot, end=self.prepared.end)
 
     def _direct_is_clear(self, world, here, ahead) -> bool:
         position, velocity = here
         onto = np.vstack([position, np.asarray(ahead, float)])
-        return first_leg_clearance_m(world, onto, velocity, self.world.margin_m, latency_s=0.0) >= 0
+        return first_leg_clearance_m(world, onto, velocity, self.world.margin_m, latency_s=0.0,
+                                     corner_ahead_m=self._fly_on_m(velocity)) >= 0
+
+    def _fly_on_m(self, velocity) -> float | None:
+        """How far past where a new mission takes effect the vehicle turns: ArduPilot's stopping
+        point (replan.restart_fly_on_m); None on PX4 (the corner-cut blend from there)."""
+        if not self.monitor.settings.restart_at_stopping_point:
+            return None
+        return restart_fly_on_m(math.hypot(*velocity), self.monitor.settings.decel_m_s2)
 
     @staticmethod
     def _still_ahead(path: np.ndarray, first: int, here) -> np.ndarray:

@@ -140,6 +140,8 @@ class ReplanSettings:
     swap_latency_s: float = DEFAULT_SWAP_LATENCY_S  # the vehicle flies on this long before it turns
     warm_start: bool = True  # False: a random colony (for the benchmark's comparison only)
     fallback: bool = True  # plan() when the warm-started run finds no clear path
+    # ArduPilot: a swapped leg restarts at the stopping point (restart_fly_on_m): plan from there
+    restart_at_stopping_point: bool = False
 
     def __post_init__(self):
         validate.integer(self.bees, "", 2, 100_000, what="bees")
@@ -176,6 +178,31 @@ class Replan:
 def stopping_distance_m(speed_m_s: float, decel_m_s2: float = DEFAULT_DECEL_M_S2) -> float:
     """Distance to stop from ``speed_m_s`` at a constant deceleration: v^2 / (2 a)."""
     return float(speed_m_s) ** 2 / (2.0 * float(decel_m_s2))
+
+
+# ArduCopter's PSC_POSXY_P default (AC_PosControl.h POSCONTROL_POS_XY_P 1.0)
+ARDUPILOT_POS_XY_P = 1.0
+
+
+def restart_fly_on_m(speed_m_s: float, accel_m_s2: float = DEFAULT_DECEL_M_S2, pos_p: float = ARDUPILOT_POS_XY_P) -> float:
+    """How far ArduPilot flies on along its velocity after a mission swap before it turns: the
+    restarted leg starts at the stopping point (AC_WPNav::set_wp_destination -> wp_and_spline_init,
+    AC_WPNav.cpp:193-195, 294; AC_PosControl.cpp:470-476), inv_sqrt_controller(v, PSC_POSXY_P,
+    WPNAV_ACCEL) ahead (AP_Math/control.cpp): v / p below the linear speed accel / p, else
+    accel / (2 p^2) + v^2 / (2 accel). Real 4.5.7 flew on ~7-11 m at ~6 m/s (docs/swap-measurements.md)."""
+    if speed_m_s <= 0.0 or accel_m_s2 <= 0.0:
+        return 0.0
+    if speed_m_s < accel_m_s2 / pos_p:
+        return speed_m_s / pos_p
+    return accel_m_s2 / (2.0 * pos_p * pos_p) + speed_m_s * speed_m_s / (2.0 * accel_m_s2)
+
+
+def with_fly_on(flown: np.ndarray, end: np.ndarray, u: np.ndarray, fly_on_m: float):
+    """(flown, end) extended straight along ``u`` by ``fly_on_m`` (ArduPilot's stopping point)."""
+    if fly_on_m <= 0.0 or not np.any(u):
+        return flown, end
+    stop = end + fly_on_m * u
+    return np.vstack([flown, stop]), stop
 
 
 def flown_on(position_m, velocity_m_s, latency_s: float = DEFAULT_SWAP_LATENCY_S, old_path=None):
@@ -219,32 +246,43 @@ def turn_point(position_m, velocity_m_s, latency_s: float = DEFAULT_SWAP_LATENCY
     return end + u * (blend_half_length_m(speed) if speed >= STOPPED_M_S else 0.0)
 
 
-def first_leg_track(path, velocity_m_s, latency_s: float = DEFAULT_SWAP_LATENCY_S, old_path=None) -> np.ndarray:
+def first_leg_track(path, velocity_m_s, latency_s: float = DEFAULT_SWAP_LATENCY_S, old_path=None,
+                    corner_ahead_m: float | None = None) -> np.ndarray:
     """The modelled flown track from the vehicle (path[0]) to the first waypoint (path[1]): on along
     ``old_path`` (or straight) for speed x ``latency_s`` (:func:`flown_on`), then the corner-cut
     model's blend of a corner at :func:`turn_point` onto the leg from there to path[1] (module
     docstring). The model stops at path[1]: the corner there is the new mission's own, which the
     mission's corner checks (and their holds) look after as for every mission. At rest: the
-    first leg itself."""
+    first leg itself. ``corner_ahead_m`` (ArduPilot's restart, :func:`restart_fly_on_m`): the
+    vehicle flies on that far past where the mission takes effect and turns there, the corner at
+    that point blended by the model at the vehicle's speed."""
     p = np.asarray(path, float)
     speed = float(np.hypot(*velocity_m_s))
     half = blend_half_length_m(speed) if speed >= STOPPED_M_S else 0.0
     if half <= 0.0 or len(p) < 2:
         return p[:2].copy()
     flown, end, u = flown_on(p[0], velocity_m_s, latency_s, old_path)
-    virtual = np.vstack([end - half * u, end + half * u, p[1]])  # the window whole where it turns
-    s, track = predicted_track(virtual, speed)
-    return np.vstack([flown[:-1], track[s >= half - 1e-9]])
+    if corner_ahead_m is None:
+        virtual = np.vstack([end - half * u, end + half * u, p[1]])  # the window whole where it turns
+        s, track = predicted_track(virtual, speed)
+        return np.vstack([flown[:-1], track[s >= half - 1e-9]])
+    # ArduPilot's restart: on to its stopping point, the corner there cut as one flown at speed
+    # (the corner-cut model; the vehicle arrives slower, so this errs wide); the window may begin
+    # before ``end``: that stretch is on the line already flown.
+    corner = end + corner_ahead_m * u
+    _, track = predicted_track(np.vstack([corner - half * u, corner, p[1]]), speed)
+    return np.vstack([flown, track])
 
 
 def first_leg_clearance_m(scenario: Scenario, path, velocity_m_s, margin_m: float,
-                          latency_s: float = DEFAULT_SWAP_LATENCY_S, old_path=None) -> float:
+                          latency_s: float = DEFAULT_SWAP_LATENCY_S, old_path=None,
+                          corner_ahead_m: float | None = None) -> float:
     """How far the predicted flown first leg stays outside what it must keep from the obstacles:
     ``margin_m`` less FLOWN_TOLERANCE_M (what every mission's predicted flown track keeps), or,
     from an obstacle the vehicle is already nearer than that (a flown track may use part of the
     margin), its present distance: the first leg may not bring it any closer. >= 0 passes;
     negative by how much it cuts in."""
-    track = first_leg_track(path, velocity_m_s, latency_s, old_path)
+    track = first_leg_track(path, velocity_m_s, latency_s, old_path, corner_ahead_m)
     if not scenario.obstacles:
         return math.inf
     required = max(margin_m - FLOWN_TOLERANCE_M, 0.0)
@@ -278,6 +316,10 @@ def replan(scenario: Scenario, zones, vehicle: VehicleState, remaining_m, settin
     moving = vehicle.speed_m_s >= STOPPED_M_S
     old = np.vstack([p, remaining])
     flown, q, u = flown_on(p, vehicle.velocity_m_s, settings.swap_latency_s, old)
+    restart = settings.restart_at_stopping_point and moving
+    if restart:  # ArduPilot flies on to its stopping point before it turns: plan from there
+        flown, q = with_fly_on(flown, q, u, restart_fly_on_m(vehicle.speed_m_s, settings.decel_m_s2))
+    corner = 0.0 if restart else None
 
     def result(path, **kw) -> Replan:
         path = np.asarray(path, float)
@@ -298,10 +340,10 @@ def replan(scenario: Scenario, zones, vehicle: VehicleState, remaining_m, settin
     velocity = u * vehicle.speed_m_s if moving and not inside else np.zeros(2)
     search = _Search(world, zones, margin, settings, seed)
     path, how = search.best(start, ahead)
-    leg = first_leg_clearance_m(world, path, velocity, margin, latency_s=0.0)
+    leg = first_leg_clearance_m(world, path, velocity, margin, latency_s=0.0, corner_ahead_m=corner)
     lead_in = False
     if leg < 0 and moving and not inside:
-        candidate = _with_lead_in(search, world, start, ahead, velocity, margin)
+        candidate = _with_lead_in(search, world, start, ahead, velocity, margin, corner)
         if candidate is not None:
             path, leg, lead_in, how = candidate[0], candidate[1], True, candidate[2] + ", with a lead-in point"
     brake = leg < 0 and moving
@@ -328,8 +370,10 @@ def _brake_reason(scenario: Scenario, zones: tuple[Obstacle, ...], vehicle: Vehi
                 f"{settings.decel_m_s2:g} m/s^2): brake, then replan")
     line = LineString(flown) if len(flown) > 1 else Point(p)
     if field.intersects(line):
+        on = (f" and ArduPilot's {restart_fly_on_m(vehicle.speed_m_s, settings.decel_m_s2):.2f} m on to its "
+              "stopping point") if settings.restart_at_stopping_point else ""
         return (f"reaches the margin of {_zone_at(zones, line, margin)!r} before a new mission can take "
-                f"effect ({settings.swap_latency_s:g} s): brake, then replan")
+                f"effect ({settings.swap_latency_s:.2f} s{on}): brake, then replan")
     return ""
 
 
@@ -341,14 +385,14 @@ def _require_connected(world: Scenario, zones: tuple[Obstacle, ...], start, goal
                           f"zones ({names}) inflated by the margin separate them")
 
 
-def _with_lead_in(search, world: Scenario, start, ahead, velocity, margin: float):
+def _with_lead_in(search, world: Scenario, start, ahead, velocity, margin: float, corner_ahead_m=None):
     """(path, first-leg clearance, how) through the turn point, when that one passes; else None."""
     lead = turn_point(start, velocity, latency_s=0.0)
     if not segments_clear(world, start[None, :], lead[None, :], margin)[0]:
         return None
     tail, how = search.best(lead, np.vstack([lead, ahead[1:]]))
     candidate = np.vstack([start, tail])
-    leg = first_leg_clearance_m(world, candidate, velocity, margin, latency_s=0.0)
+    leg = first_leg_clearance_m(world, candidate, velocity, margin, latency_s=0.0, corner_ahead_m=corner_ahead_m)
     if leg >= 0 and path_is_clear(world, candidate, margin):
         return candidate, leg, how
     return None

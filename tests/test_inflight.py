@@ -20,6 +20,7 @@ from habc_mission.geometry import path_is_clear
 from habc_mission.link.client import open_client
 from habc_mission.link.connection import mavlink2
 from habc_mission.popup import point_at
+from habc_mission.replan import ReplanSettings
 from habc_mission.scenario import resolve
 
 pytestmark = pytest.mark.timeout(240)
@@ -130,8 +131,13 @@ def test_a_popup_zone_is_flown_round_without_stopping(case1, autopilot):
     assert 0 < entry["replan_s"] < 1.0 and entry["upload_s"] is not None and entry["swap_s"] is not None
     brakes = [line for line in out.lines if ": brake: " in line]
     # The one brake allowed: a machine so loaded that the replan and its mission took longer (in vehicle
-    # seconds, at the speed-up) than the latency the replan allowed for, which the line says.
-    assert entry["braked"] == bool(brakes) and all("more than the" in line for line in brakes), out.lines
+    # seconds, at the speed-up) than the latency the replan allowed for, which the line says; or that
+    # the latency measured before the flight (over the 1 s default only under load) and ArduPilot's
+    # fly-on to its stopping point would carry the vehicle into the zone's margin before it could turn.
+    loaded = out.swap.latency_s > ReplanSettings().swap_latency_s
+    assert entry["braked"] == bool(brakes) and all(
+        "more than the" in line or (loaded and "before a new mission can take effect" in line)
+        for line in brakes), out.lines
     assert len(out.swap.swaps) == 1 + len(brakes)
     # the flown track went round the zone: verified against the map and the zone, from telemetry
     assert zone_clearance(out, "popup") >= out.report.verify_margin_m

@@ -9,12 +9,13 @@ import shapely
 
 from habc_mission.errors import InputError, NoPathError
 from habc_mission.geometry import path_is_clear
+from habc_mission.mission.corner_cut import blend_half_length_m
 from habc_mission.planning import roadmap
 from habc_mission.planning.exact import shortest_path
 from habc_mission.planning.plan import PlannerSettings, plan
 from habc_mission.replan import (FLOWN_TOLERANCE_M, ReplanSettings, VehicleState, detours, first_leg_clearance_m,
                                  first_leg_track, flown_on, progress_along, replan, stopping_distance_m,
-                                 turn_point, warm_start_polylines, zone_verdict)
+                                 restart_fly_on_m, turn_point, warm_start_polylines, zone_verdict)
 from habc_mission.scenario import Case, Obstacle, circle_to_polygon, resolve, scenario_from_dict
 
 
@@ -259,3 +260,27 @@ def test_the_new_mission_starts_where_the_vehicle_will_be():
     assert i >= 1 and np.allclose(result.path[i], end)
     old = shapely.linestrings(np.vstack([vehicle.position_m, remaining]))
     assert all(old.distance(shapely.Point(q)) < 1e-9 for q in result.path[:i + 1])
+
+
+def test_arducopter_flies_on_to_its_stopping_point_before_it_turns():
+    # AP_Math/control.cpp inv_sqrt_controller with PSC_POSXY_P 1, WPNAV_ACCEL 2.5 m/s^2.
+    assert restart_fly_on_m(1.0) == pytest.approx(1.0)
+    assert restart_fly_on_m(6.1) == pytest.approx(1.25 + 6.1 ** 2 / 5.0)  # 8.7 m: real 4.5.7 flew on ~7-11 m
+    # Flying north, a new leg west: the modelled track goes on to the stopping point and turns there
+    # (its corner cut as one flown at speed), not where the blend alone would turn.
+    plain = first_leg_track([(0.0, 0.0), (-5.0, 0.5)], (0.0, 2.0), latency_s=0.0)
+    restart = first_leg_track([(0.0, 0.0), (-5.0, 0.5)], (0.0, 2.0), latency_s=0.0, corner_ahead_m=4.0)
+    assert restart[:, 1].max() > plain[:, 1].max() + 0.5
+    before = restart[: int(np.argmax(restart[:, 1]))]
+    assert np.allclose(before[before[:, 1] < 4.0 - blend_half_length_m(2.0), 0], 0.0)  # straight on until its window
+
+
+def test_the_replan_plans_from_arducopters_stopping_point():
+    scenario, zone, vehicle, remaining = popup_case("warehouse", "dock-to-bay", 0.6)
+    settings = ReplanSettings(restart_at_stopping_point=True)
+    result = replan(scenario, (zone,), vehicle, remaining, settings)
+    _, end, u = flown_on(vehicle.position_m, vehicle.velocity_m_s, settings.swap_latency_s,
+                         np.vstack([vehicle.position_m, remaining]))
+    start = end + u * restart_fly_on_m(vehicle.speed_m_s, settings.decel_m_s2)
+    assert np.allclose(result.path[result.takes_effect_index], start)
+    assert not result.brake and result.first_leg_clearance_m >= 0
