@@ -228,6 +228,8 @@ class InFlight:
             return None, self.monitor.on_upload(False, self._vehicle_now(sample))
         finally:
             watchdog.cancel()
+            if watchdog.ident is not None:  # a brake under way on the timer's thread lands before the check below
+                watchdog.join()
         late = self._too_late(sample) or (
             "making the mission ran past the latency the replan allowed for (braked meanwhile)"
             if self.paused and not was_paused else "")
@@ -259,11 +261,11 @@ class InFlight:
         return timer
 
     def _brake_now(self) -> None:
+        self.paused = True  # first: the flight loop must learn of a brake that is sent (Paused)
         try:
             self.client.brake()
-            self.paused = True
         except HabcError:
-            pass  # the swap goes on; _too_late brakes again once the mission is made
+            self.paused = False  # not braked: the swap goes on; _too_late brakes again once the mission is made
 
     def _too_late(self, sample: Sample) -> str:
         """Why the vehicle must stop before the new mission goes up ("" if it need not): the replan
@@ -283,24 +285,26 @@ class InFlight:
         """Wall seconds of one replan and the making of its mission, before the flight (what a swap
         costs here besides the link): from the start, around a zone across the middle of the
         planned path (a circle of DRY_RUN_RADIUS_MARGINS margins, as a pop-up would be), so that the
-        replan and the mission have a detour to make. Run twice, the second timed: the first loads
-        what any first call loads (compiled kernels, the map's prepared geometry)."""
+        replan and the mission have a detour to make. Run three times, the fastest of the last two
+        taken: the first loads what any first call loads (compiled kernels, the map's prepared
+        geometry), and one run on a shared machine can be slowed several-fold by the load (961 ms
+        against 142 ms measured); a swap that does run slower is caught (_watchdog, _too_late)."""
         path = self.monitor.planned_path
         length = path_length_m(path)
         centre = tuple(float(v) for v in point_at(path, 0.5 * length))
         radius = DRY_RUN_RADIUS_MARGINS * self.world.margin_m
         dry = (Obstacle(name="dry-run", kind="circle", geometry=circle_to_polygon(centre, radius), center=centre,
                         radius_m=radius),)
-        took = 0.0
-        for _ in range(2):
+        times = []
+        for _ in range(3):
             began = time.monotonic()
             try:
                 result = replan(self.world, dry, VehicleState(tuple(path[0])), path[1:], self.monitor.settings, seed=0)
                 self.mission_items(result.path, 1, zones=dry)
             except HabcError:
                 pass  # the dry run only times; the flight's own replans report their failures
-            took = time.monotonic() - began
-        return took
+            times.append(time.monotonic() - began)
+        return min(times[1:])
 
     def _check_late(self, path, first: int, sample: Sample, delay_s: float) -> list:
         """The monitor's follow-up when the new mission took effect later than the replan allowed

@@ -316,10 +316,10 @@ def replan(scenario: Scenario, zones, vehicle: VehicleState, remaining_m, settin
     moving = vehicle.speed_m_s >= STOPPED_M_S
     old = np.vstack([p, remaining])
     flown, q, u = flown_on(p, vehicle.velocity_m_s, settings.swap_latency_s, old)
-    restart = settings.restart_at_stopping_point and moving
-    if restart:  # ArduPilot flies on to its stopping point before it turns: plan from there
-        flown, q = with_fly_on(flown, q, u, restart_fly_on_m(vehicle.speed_m_s, settings.decel_m_s2))
-    corner = 0.0 if restart else None
+    fly_on = restart_fly_on_m(vehicle.speed_m_s, settings.decel_m_s2) \
+        if settings.restart_at_stopping_point and moving else 0.0
+    taking_effect = q  # ArduPilot then flies on to its stopping point before it turns: plan from there
+    flown, q = with_fly_on(flown, q, u, fly_on)
 
     def result(path, **kw) -> Replan:
         path = np.asarray(path, float)
@@ -340,10 +340,11 @@ def replan(scenario: Scenario, zones, vehicle: VehicleState, remaining_m, settin
     velocity = u * vehicle.speed_m_s if moving and not inside else np.zeros(2)
     search = _Search(world, zones, margin, settings, seed)
     path, how = search.best(start, ahead)
-    leg = first_leg_clearance_m(world, path, velocity, margin, latency_s=0.0, corner_ahead_m=corner)
+    join = _Join(world, velocity, margin, taking_effect if fly_on > 0 and not inside else None, fly_on)
+    leg = join.clearance_m(path)
     lead_in = False
     if leg < 0 and moving and not inside:
-        candidate = _with_lead_in(search, world, start, ahead, velocity, margin, corner)
+        candidate = _with_lead_in(search, world, start, ahead, velocity, margin, join)
         if candidate is not None:
             path, leg, lead_in, how = candidate[0], candidate[1], True, candidate[2] + ", with a lead-in point"
     brake = leg < 0 and moving
@@ -385,14 +386,35 @@ def _require_connected(world: Scenario, zones: tuple[Obstacle, ...], start, goal
                           f"zones ({names}) inflated by the margin separate them")
 
 
-def _with_lead_in(search, world: Scenario, start, ahead, velocity, margin: float, corner_ahead_m=None):
+@dataclass(frozen=True)
+class _Join:
+    """The first-leg check of a new path from its start: the corner-cut blend from there, or, with
+    ``taking_effect`` (ArduPilot's restart: the start is its stopping point, ``fly_on_m`` on from
+    where the mission takes effect), the straight fly-on from there to the start included, and the
+    corner at the start."""
+
+    world: Scenario
+    velocity: np.ndarray
+    margin: float
+    taking_effect: np.ndarray | None = None
+    fly_on_m: float = 0.0
+
+    def clearance_m(self, path) -> float:
+        path = np.asarray(path, float)
+        if self.taking_effect is None:
+            return first_leg_clearance_m(self.world, path, self.velocity, self.margin, latency_s=0.0)
+        return first_leg_clearance_m(self.world, np.vstack([self.taking_effect, path[1:]]), self.velocity,
+                                     self.margin, latency_s=0.0, corner_ahead_m=self.fly_on_m)
+
+
+def _with_lead_in(search, world: Scenario, start, ahead, velocity, margin: float, join: _Join):
     """(path, first-leg clearance, how) through the turn point, when that one passes; else None."""
     lead = turn_point(start, velocity, latency_s=0.0)
     if not segments_clear(world, start[None, :], lead[None, :], margin)[0]:
         return None
     tail, how = search.best(lead, np.vstack([lead, ahead[1:]]))
     candidate = np.vstack([start, tail])
-    leg = first_leg_clearance_m(world, candidate, velocity, margin, latency_s=0.0, corner_ahead_m=corner_ahead_m)
+    leg = join.clearance_m(candidate)
     if leg >= 0 and path_is_clear(world, candidate, margin):
         return candidate, leg, how
     return None
