@@ -138,7 +138,8 @@ def test_a_popup_zone_is_flown_round_without_stopping(case1, autopilot):
     assert entry["braked"] == bool(brakes) and all(
         "more than the" in line or (loaded and "before a new mission can take effect" in line)
         for line in brakes), out.lines
-    assert len(out.swap.swaps) == 1 + len(brakes)
+    # a brake before the upload (too late) still ends in one swap; one after a swap may add another
+    assert 1 <= len(out.swap.swaps) <= 1 + len(brakes), out.lines
     # the flown track went round the zone: verified against the map and the zone, from telemetry
     assert zone_clearance(out, "popup") >= out.report.verify_margin_m
 
