@@ -85,6 +85,21 @@ class BytePeer:
                     items.append(msg)
         return items
 
+    def wait_count(self, wait_s: float = 5.0) -> None:
+        """Until the client's MISSION_COUNT arrives: a vehicle asks for items only after it (a request
+        written sooner reaches a client not yet uploading, which rightly ignores it)."""
+        deadline = time.monotonic() + wait_s
+        while time.monotonic() < deadline:
+            try:
+                data = self.sock.recv(65536)
+            except socket.timeout:
+                continue
+            for msg in self._parser.parse_buffer(data) or ():
+                self.received.append(msg)
+                if msg.get_type() == "MISSION_COUNT":
+                    return
+        raise AssertionError("no MISSION_COUNT from the client")
+
     def next_item(self, wait_s: float = 2.0):
         deadline = time.monotonic() + wait_s
         while time.monotonic() < deadline:
@@ -126,6 +141,7 @@ def test_requests_are_answered_from_the_bytes_and_corrupt_ones_never(linked):
     items = _items(4)
     with ThreadPoolExecutor(1) as pool:
         uploading = pool.submit(mission_protocol.upload, client, items)
+        peer.wait_count()
         # a corrupted request (seq 0 made 3, checksum left): not answered, by neither path
         frame = bytearray(peer.request(0))
         frame[10] = 3
@@ -175,6 +191,7 @@ def test_packet_sequence_runs_on_across_both_send_paths(linked):
     peer, client, _ = linked
     with ThreadPoolExecutor(1) as pool:
         uploading = pool.submit(mission_protocol.upload, client, _items(3))
+        peer.wait_count()
         for seq in range(3):
             peer.write(peer.request(seq))
             peer.next_item()
@@ -197,6 +214,7 @@ def test_a_link_signed_outside_the_client_answers_with_signed_items(linked):
     assert client.signing_key is None and client.is_signed
     with ThreadPoolExecutor(1) as pool:
         uploading = pool.submit(mission_protocol.upload, client, _items(2))
+        peer.wait_count()
         for seq in range(2):
             peer.write(peer.request(seq))
             item = peer.next_item()
