@@ -196,7 +196,9 @@ def test_fly_events_replans_in_flight_and_reports_the_zone(tmp_path, capsys):
     (entry,) = report["events"]
     assert entry["zone"] == "popup" and entry["action"] == "add" and entry["passed"] is True
     assert entry["clearance_after_m"] >= report["verify_margin_m"] and entry["replan_s"] > 0
-    assert entry["upload_s"] > 0 and entry["swap_s"] >= entry["upload_s"]
+    # the swap time may come before the upload is confirmed: a new leg within swap.ON_LEG_DEG of the
+    # course already flown counts as joined at once (swap.py); it is measured all the same
+    assert entry["upload_s"] > 0 and entry["swap_s"] is not None and entry["swap_s"] >= 0
     entities = recording_entities(rrd)
     assert "/world/zones/popup" in entities and "/world/replanned" in entities and "/world/track" in entities
 
