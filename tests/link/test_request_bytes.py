@@ -71,18 +71,22 @@ class BytePeer:
             self.sock.sendall(chunk)
             time.sleep(pause_s)
 
+    def _read(self) -> list:
+        """The messages of one read (none if nothing came within the socket's timeout), each kept
+        in ``received``."""
+        try:
+            data = self.sock.recv(65536)
+        except socket.timeout:
+            return []
+        msgs = self._parser.parse_buffer(data) or []
+        self.received.extend(msgs)
+        return msgs
+
     def items_within(self, wait_s: float) -> list:
         """MISSION_ITEM_INT the client sent within ``wait_s``."""
         deadline, items = time.monotonic() + wait_s, []
         while time.monotonic() < deadline:
-            try:
-                data = self.sock.recv(65536)
-            except socket.timeout:
-                continue
-            for msg in self._parser.parse_buffer(data) or ():
-                self.received.append(msg)
-                if msg.get_type() == "MISSION_ITEM_INT":
-                    items.append(msg)
+            items += [msg for msg in self._read() if msg.get_type() == "MISSION_ITEM_INT"]
         return items
 
     def wait_count(self, wait_s: float = 5.0) -> None:
@@ -90,14 +94,8 @@ class BytePeer:
         written sooner reaches a client not yet uploading, which rightly ignores it)."""
         deadline = time.monotonic() + wait_s
         while time.monotonic() < deadline:
-            try:
-                data = self.sock.recv(65536)
-            except socket.timeout:
-                continue
-            for msg in self._parser.parse_buffer(data) or ():
-                self.received.append(msg)
-                if msg.get_type() == "MISSION_COUNT":
-                    return
+            if any(msg.get_type() == "MISSION_COUNT" for msg in self._read()):
+                return
         raise AssertionError("no MISSION_COUNT from the client")
 
     def next_item(self, wait_s: float = 2.0):
