@@ -8,6 +8,7 @@ import re
 import socket
 from dataclasses import replace
 
+import numpy as np
 import pytest
 
 from habc_mission import cli
@@ -18,7 +19,9 @@ from habc_mission.frames import local_to_geodetic
 from habc_mission.link.connection import mavlink2
 from habc_mission.mission.items import plan_to_mission, renumber
 from habc_mission.planning.plan import plan, require_feasible
+from habc_mission.popup import point_at
 from habc_mission.scenario import resolve
+from habc_mission.viz import recording_entities
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -63,7 +66,6 @@ def test_fly_end_rtl_flies_back_along_the_path_and_passes(tmp_path, capsys):
 
 
 def test_fly_px4_with_fence_and_outputs(tmp_path, capsys):
-    from habc_mission.viz import recording_entities
     rrd, out_dir = tmp_path / "flight.rrd", tmp_path / "out"
     code = cli.main(["fly", "--scenario", "case2", "--seed", "1", "--speedup", SPEEDUP, "--autopilot", "px4",
                      "--fence", "--rrd", str(rrd), "--out", str(out_dir)])
@@ -177,10 +179,6 @@ def _events_file(tmp_path, tables: str):
 
 
 def test_fly_events_replans_in_flight_and_reports_the_zone(tmp_path, capsys):
-    from habc_mission.popup import point_at
-    from habc_mission.viz import recording_entities
-    import numpy as np
-
     scenario = resolve("case1")[0]
     planned = require_feasible(plan(scenario, "case1", seed=1))
     x, y = point_at(np.asarray(planned.waypoints), 0.6 * planned.length_m)
