@@ -22,11 +22,15 @@ the next leg starts while the current one decelerates (SCurve::advance_target_al
 The radius condition (WPNAV_RADIUS 2 m) does not bind at the paper's 1 m/s. What the model shows
 (and the placement in mission.flown_track uses): a leg too short to reach the cruise speed is
 limited by the jerk, not the speed (1.5 m takes 4.1 s rest to rest at any cruise speed, peak
-0.74 m/s), so a higher speed on it (DO_CHANGE_SPEED) saves nothing there; what changes the time is
-how the legs split the path: the overlap at a corner is capped by the shorter of its legs.
-Against the emulator's trajectory (sitl/trajectory.py) with SCurve's T_next / 4 condition, it ranks
-the paper's missions the same way (tests/mission/test_flown_time.py); README, issue 15, has the
-flown figures.
+0.74 m/s), so a higher speed on it (DO_CHANGE_SPEED) saves nothing there; between short legs the
+overlap is capped by the past-half and T_next / 4 conditions, so what changes the time is how the
+legs split the path, not its length. A leg's profile equals the emulator's S-curve leg
+(sitl/trajectory.py) to 0.1 % (tests/mission/test_flown_time.py). Against real ArduPilot 4.5.7
+SITL (the paper's 11 missions, before and after the time polish; ``tools/corner_cut_fit.py
+--times``) the model runs 2.0-2.4 s longer than the flown time from leaving the start to reaching
+the goal (it counts the whole first acceleration and the last stop, which the flown figure leaves
+inside the acceptance radius), the same offset before and after: it ranks placements as the
+vehicle flies them.
 """
 from __future__ import annotations
 

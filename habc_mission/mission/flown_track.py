@@ -27,9 +27,10 @@ reach its cruise speed and at each end of which it slows down.
 
 Start and goal never move; the mission builder re-checks the result as the vehicle gets it
 (degE7) and places its holds with ``corner_cut.check_corners``, which the placed path leaves
-without work except where no placement exists. What it costs: the path gets a little longer (on
-the paper's map, 0 to 7 %) and the mission's waypoints lie off the planned path by up to a few
-tenths of a metre.
+without work except where no placement exists. What it costs: the path gets longer (on the paper's
+map, seed 1: 0 to 7 % without the time polish, 0 to 13 % with it, where a longer path of longer
+legs flies faster) and the mission's waypoints lie off the planned path by up to 0.54 m without
+the polish, 0.78 m with it.
 """
 from __future__ import annotations
 
@@ -42,6 +43,7 @@ import shapely
 from ..geometry import path_is_clear
 from ..scenario import Scenario
 from .corner_cut import path_half_windows_m, predicted_track, signed_clearances_m, stop_distance_m
+from .flown_time import path_time_s
 
 STEP_SLACK_M = 0.002  # each move overshoots the shortfall by this much, so the loop ends
 CLEAR_TOLERANCE_M = 1e-6  # a predicted clearance this close below the target counts as kept
@@ -54,6 +56,10 @@ MERGE_LEGS_BELOW = 2.0  # legs shorter than this many stop distances (speed up, 
 MERGE_MAX_DETOUR = 0.5  # ... and if the merge lengthens the path by at most this share of the leg
 MERGE_MAX_STRETCH = 0.03  # ... and the merged path is at most this share longer than the input
 MERGE_RETRIES = 3  # passes that undo the merges next to a hold
+TIME_STEPS_M = (0.32, 0.16, 0.08, 0.04, 0.02, 0.01)  # waypoint moves tried by the time polish, coarse to fine
+TIME_MIN_GAIN_S = 0.001  # a polish move is kept only if it saves this much modelled time
+TIME_MAX_MOVES = 1500  # moves the polish may try (plan_to_mission runs in flight too)
+_DIRECTIONS = tuple(np.array([math.cos(a), math.sin(a)]) for a in np.arange(8) * math.pi / 4)
 
 
 @dataclass(frozen=True)
@@ -68,13 +74,14 @@ class Placement:
 
 
 def fit_flown_track(scenario: Scenario, waypoints, *, speed_m_s: float, margin_m: float,
-                    target_m: float | None = None) -> Placement:
+                    target_m: float | None = None, for_time: bool = True) -> Placement:
     """The post-pass (module docstring): short legs merged, then waypoints placed. A merge that
     leaves a corner needing a hold is undone (a hold costs the vehicle a stop, a waypoint only a
     slowdown): the input waypoints around each hold are frozen and the pass runs again, at most
     ``MERGE_RETRIES`` times; of all the tries the one with the fewest holds, then the fewest
-    waypoints, wins (the unmerged path among them). ``target_m``: what the predicted track must
-    keep (default ``margin_m``, what the path keeps)."""
+    waypoints, wins (the unmerged path among them), then ``polish_for_time`` (unless not
+    ``for_time``: it costs a few hundred time-model evaluations, 0.1-1 s on the paper's map).
+    ``target_m``: what the predicted track must keep (default ``margin_m``, what the path keeps)."""
     p = np.asarray(waypoints, float)
     frozen: set[int] = set()
     tries = []
@@ -96,7 +103,11 @@ def fit_flown_track(scenario: Scenario, waypoints, *, speed_m_s: float, margin_m
         frozen |= near
     if tries[-1].holds:
         tries.append(place_for_flown_track(scenario, p, speed_m_s=speed_m_s, margin_m=margin_m, target_m=target_m))
-    return min(tries, key=lambda t: (len(t.holds), len(t.waypoints_m)))
+    best = min(tries, key=lambda t: (len(t.holds), len(t.waypoints_m)))
+    if not for_time:
+        return best
+    return polish_for_time(scenario, best, speed_m_s=speed_m_s, margin_m=margin_m,
+                           target_m=margin_m if target_m is None else target_m, original=p)
 
 
 def merge_short_legs(scenario: Scenario, waypoints, *, speed_m_s: float, margin_m: float,
@@ -286,3 +297,53 @@ def _away_from_obstacles(scenario: Scenario, point: np.ndarray, waypoint: np.nda
     if np.hypot(*v) < 1e-12:
         v = waypoint - point
     return _unit(v)
+
+
+def polish_for_time(scenario: Scenario, placement: Placement, *, speed_m_s: float, margin_m: float,
+                    target_m: float, original=None) -> Placement:
+    """``placement``, or a faster one with no more holds: interior waypoints moved (one, or two
+    neighbours together: a leg shifted; ``_DIRECTIONS`` times ``TIME_STEPS_M``, coarse to fine,
+    each gain kept) while the modelled time (flown_time.path_time_s) drops by at least
+    ``TIME_MIN_GAIN_S`` and shapely shows the path clear of every obstacle inflated by
+    ``margin_m``; then ``place_for_flown_track`` from there, so the predicted flown track keeps
+    ``target_m`` again (the time search may bring corners closer). At most ``TIME_MAX_MOVES`` moves
+    are tried (plan_to_mission also runs in flight)."""
+    p = placement.waypoints_m
+    if len(p) < 3 or speed_m_s <= 0:
+        return placement
+    holds = set(placement.holds)
+    before_s = path_time_s(p, speed_m_s, stops=holds)
+    faster = _faster_clear_path(scenario, p, speed_m_s=speed_m_s, margin_m=margin_m, holds=holds)
+    if faster is None:
+        return placement
+    spans = placement.spans
+    original = p if original is None else np.asarray(original, float)
+    replaced = place_for_flown_track(scenario, faster, speed_m_s=speed_m_s, margin_m=margin_m, target_m=target_m,
+                                     spans=spans, original=original)
+    if len(replaced.holds) > len(placement.holds) or \
+            path_time_s(replaced.waypoints_m, speed_m_s, stops=set(replaced.holds)) > before_s - TIME_MIN_GAIN_S:
+        return placement
+    return replaced
+
+
+def _faster_clear_path(scenario: Scenario, p: np.ndarray, *, speed_m_s: float, margin_m: float,
+                       holds) -> np.ndarray | None:
+    """The pattern search of ``polish_for_time`` (path clear, predicted track not checked); None if
+    no move saves time."""
+    p = p.copy()
+    best_s = path_time_s(p, speed_m_s, stops=holds)
+    groups = [(i,) for i in range(1, len(p) - 1)] + [(i, i + 1) for i in range(1, len(p) - 2)]
+    moves, found = 0, False
+    for step in TIME_STEPS_M:
+        improved = True
+        while improved and moves < TIME_MAX_MOVES:
+            improved = False
+            for group in groups:
+                for d in _DIRECTIONS:
+                    moves += 1
+                    candidate = p.copy()
+                    candidate[list(group)] += step * d
+                    time_s = path_time_s(candidate, speed_m_s, stops=holds)
+                    if time_s <= best_s - TIME_MIN_GAIN_S and path_is_clear(scenario, candidate, margin_m):
+                        p, best_s, improved, found = candidate, time_s, True, True
+    return p if found else None

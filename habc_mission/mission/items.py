@@ -140,7 +140,7 @@ class CornerHolds:
 
 
 def plan_to_mission(plan: Plan, scenario: Scenario, *, autopilot: str = "ardupilot",
-                    end: str = "land", scale: float = 1.0, fence: bool = False) -> Mission:
+                    end: str = "land", scale: float = 1.0, fence: bool = False, for_time: bool = True) -> Mission:
     """The mission items that fly ``plan`` on ``scenario``'s map, ``scale`` times larger.
 
     Refuses (NoPathError) a plan that is not feasible, or whose scaled path, as the vehicle gets it
@@ -152,11 +152,14 @@ def plan_to_mission(plan: Plan, scenario: Scenario, *, autopilot: str = "ardupil
     to the same degE7 position are flown as one. ``end="rtl"`` flies the path back to the start
     before NAV_RETURN_TO_LAUNCH (module docstring). With ``fence``: the bounds as an inclusion
     polygon and the obstacles inflated by the flight margin (half the planning margin; see
-    ``fence.fence_items``) as exclusion polygons and circles.
+    ``fence.fence_items``) as exclusion polygons and circles. ``for_time=False`` leaves out the
+    post-pass's time polish (mission.flown_track.polish_for_time; for a mission built in flight,
+    where its 0.1-1 s would add to the swap's latency).
     """
     check_options(autopilot, end)
     k, world, flown = _flown_feasible_case(plan, scenario, scale)
-    out, placement = placed_for_flown_track(world, wire_leg(flown, world), margin_m=flown.margin_m)
+    out, placement = placed_for_flown_track(world, wire_leg(flown, world), margin_m=flown.margin_m,
+                                            for_time=for_time)
     require_clear_on_wire(world, flown, out, k)
     legs = [out, out.reversed()] if end == "rtl" else [out]
     holds = [corner_holds(world, leg, margin_m=flown.margin_m) for leg in legs]
@@ -236,13 +239,15 @@ def _to_e7(points: np.ndarray, world: Scenario) -> tuple[np.ndarray, np.ndarray]
     return deg_to_e7(lat), deg_to_e7(lon)
 
 
-def placed_for_flown_track(world: Scenario, leg: Leg, *, margin_m: float) -> tuple[Leg, Placement]:
+def placed_for_flown_track(world: Scenario, leg: Leg, *, margin_m: float,
+                           for_time: bool = True) -> tuple[Leg, Placement]:
     """The leg after the post-pass of mission.flown_track (short legs merged, corner waypoints
     moved so the predicted flown track at the cruise speed keeps the margin), and what it did. A
     merged waypoint keeps the plan index of the first waypoint it replaces. Should two waypoints
     round to one degE7 position, the leg is flown as planned (the holds then do the work)."""
     # the predicted track aims WIRE_TOLERANCE_M above what it must keep, for the degE7 rounding
     placement = fit_flown_track(world, leg.points_m, speed_m_s=world.flight.speed_m_s, margin_m=margin_m,
+                                for_time=for_time,
                                 target_m=_flown_margin_m(margin_m) + WIRE_TOLERANCE_M)
     lat_e7, lon_e7 = _to_e7(placement.waypoints_m, world)
     if np.any((np.diff(lat_e7) == 0) & (np.diff(lon_e7) == 0)):

@@ -12,6 +12,7 @@ from habc_mission.errors import NoPathError
 from habc_mission.frames import e7_to_local
 from habc_mission.geometry import path_is_clear
 from habc_mission.mission.corner_cut import HOLD_S, check_corners, predicted_track
+from habc_mission.mission.flown_time import path_time_s
 from habc_mission.mission.flown_track import fit_flown_track, merge_short_legs
 from habc_mission.mission.items import WIRE_TOLERANCE_M, CornerHolds, plan_to_mission, require_predicted_clear
 
@@ -114,6 +115,21 @@ def test_start_and_goal_stay_and_every_placement_is_clear():
         assert [i for span in placement.spans for i in span] == list(range(len(plan.waypoints)))
 
 
+def test_the_time_polish_shortens_the_modelled_flight_and_keeps_every_check():
+    # case10: five legs of 1.2-2.7 m, each jerk-limited; the polish re-splits them (README, issue 15)
+    paper = api.load("paper")
+    plan = api.plan_case(paper, "case10", algorithm="habc", seed=1)
+    kept, target = paper.margin_m, paper.margin_m - WIRE_TOLERANCE_M
+    plain = fit_flown_track(paper, plan.waypoints, speed_m_s=1.0, margin_m=kept, for_time=False)
+    timed = fit_flown_track(paper, plan.waypoints, speed_m_s=1.0, margin_m=kept)
+    assert path_time_s(timed.waypoints_m, 1.0) < path_time_s(plain.waypoints_m, 1.0) - 0.1
+    assert timed.holds == plain.holds == ()
+    assert path_is_clear(paper, timed.waypoints_m, kept)
+    assert predicted_clearance_by_shapely(paper, timed.waypoints_m) >= target
+    assert timed.waypoints_m[0] == pytest.approx(plan.waypoints[0]) and timed.waypoints_m[-1] == pytest.approx(
+        plan.waypoints[-1])
+
+
 def test_a_predicted_track_inside_the_margin_never_reaches_the_uploader():
     square = square_scenario()
     ok = CornerHolds(corners=(), holds=frozenset(), predicted_clearance_m=0.195)
@@ -125,6 +141,13 @@ def test_a_predicted_track_inside_the_margin_never_reaches_the_uploader():
 
 def test_no_waypoint_moves_where_the_predicted_track_already_keeps_the_margin():
     scenario = square_scenario()
-    m = plan_to_mission(make_plan([(-1.0, -1.0), (5.0, -1.0), (5.0, 5.0)]), scenario)
+    bend = make_plan([(-1.0, -1.0), (5.0, -1.0), (5.0, 5.0)])
+    m = plan_to_mission(bend, scenario, for_time=False)
     assert m.moved_m == (0.0, 0.0) and m.holds == ()
     assert [it.command for it in m.items].count(mavlink2.MAV_CMD_NAV_WAYPOINT) == 3  # home + 2
+    # the time polish moves the corner only to a faster path that shapely still shows clear
+    timed = plan_to_mission(bend, scenario)
+    flown, before = flown_waypoints(timed, scenario), flown_waypoints(m, scenario)
+    assert timed.moved_m[0] > 0.0 and timed.holds == ()
+    assert path_time_s(flown, 1.0) < path_time_s(before, 1.0)
+    assert path_is_clear(scenario, flown, scenario.margin_m - WIRE_TOLERANCE_M)

@@ -19,7 +19,8 @@ from .cases import PATH, make_plan, square_scenario
 
 def test_ardupilot_items_for_a_known_plan():
     scenario = square_scenario(speed=1.5)
-    m = plan_to_mission(make_plan(PATH), scenario, autopilot="ardupilot")
+    # for_time=False: the layout of the items, the waypoints where the plan put them (no time polish)
+    m = plan_to_mission(make_plan(PATH), scenario, autopilot="ardupilot", for_time=False)
     c = mavlink2
     assert [it.command for it in m.items] == [c.MAV_CMD_NAV_WAYPOINT, c.MAV_CMD_DO_CHANGE_SPEED, c.MAV_CMD_NAV_TAKEOFF,
                                               c.MAV_CMD_NAV_WAYPOINT, c.MAV_CMD_NAV_WAYPOINT, c.MAV_CMD_NAV_LAND]
@@ -96,8 +97,8 @@ def test_rtl_flies_the_planned_path_back_before_returning_to_launch(paper, paper
 
 def test_scale_multiplies_positions_and_acceptance_radius_not_altitude_or_speed():
     scenario = square_scenario()
-    m1 = plan_to_mission(make_plan(PATH), scenario)
-    m10 = plan_to_mission(make_plan(PATH), scenario, scale=10)
+    m1 = plan_to_mission(make_plan(PATH), scenario, for_time=False)
+    m10 = plan_to_mission(make_plan(PATH), scenario, scale=10, for_time=False)
     for a, b, point in zip(m1.items[3:5], m10.items[3:5], PATH[1:]):
         x1, y1 = e7_to_local(a.x, a.y, scenario.origin)
         x10, y10 = e7_to_local(b.x, b.y, scenario.origin)
