@@ -2,12 +2,17 @@
 closest approach to the waypoint beside the model's (mission/corner_cut.py).
 
     python tools/corner_cut_fit.py [--flights DIR] [--autopilot ardupilot] [--safety-factor F]
+    python tools/corner_cut_fit.py --times [--flights DIR]      (the flown time of the waypoint legs)
 
 DIR holds tlogs written by ``tools/fidelity.py --record`` (``{autopilot}-{case}-seed{N}.tlog``, paper
 cases). For each: the last accepted MISSION upload gives the path flown (the takeoff point, then
 the NAV_WAYPOINTs after ArduPilot's home item), the airborne GLOBAL_POSITION_INT samples the track.
 Printed per interior waypoint without a hold: turn (deg), the legs before and after (m), the real
 closest approach and the model's (m); then how often and by how much the model is below the real.
+With --times, per case instead: the plan's length, the vehicle time from leaving the start to
+reaching the goal (verify.legs_duration_s, as the campaign reports it), its ratio to the planned
+length at the cruise speed (issue 15: <= 1.3), and mission.flown_time's model of the same legs
+(which counts the whole first acceleration and last stop, so it runs about 2 s longer).
 """
 from __future__ import annotations
 
@@ -21,7 +26,8 @@ import shapely
 
 from habc_mission import api
 from habc_mission.frames import geodetic_to_local
-from habc_mission.mission import corner_cut
+from habc_mission.mission import corner_cut, flown_time
+from habc_mission.verify import Track, legs_duration_s
 from sitl.traces import read_trace
 
 NAV_WAYPOINT, NAV_TAKEOFF, ACCEPTED = 16, 22, 0
@@ -42,7 +48,27 @@ def flown_mission(path: Path, scenario, autopilot: str):
     rows = trace.positions[(trace.positions[:, 1] != 0) | (trace.positions[:, 2] != 0)]
     rows = rows[rows[:, 3] > AIRBORNE_SHARE * scenario.flight.altitude_m]
     tx, ty = geodetic_to_local(rows[:, 1], rows[:, 2], scenario.origin)
-    return np.column_stack([x, y]), held, np.column_stack([tx, ty])
+    return np.column_stack([x, y]), held, np.column_stack([tx, ty]), rows[:, 0]
+
+
+def print_times(args, scenario) -> int:
+    """The --times table: one row per recorded case (cases without a tlog are left out)."""
+    speed = scenario.flight.speed_m_s
+    print("| case | planned (m) | waypoints | start to goal (s) | / (planned / cruise) | model (s) |")
+    print("|---|---:|---:|---:|---:|---:|")
+    for case in scenario.cases:
+        tlog = args.flights / f"{args.autopilot}-{case.id}-seed{args.seed}.tlog"
+        if not tlog.exists():
+            continue
+        path, held, track, t_s = flown_mission(tlog, scenario, args.autopilot)
+        planned = api.plan_case(scenario, case.id, seed=args.seed)
+        planned_m = float(np.hypot(*np.diff(np.asarray(planned.waypoints, float), axis=0).T).sum())
+        flown = Track(t_s=t_s - t_s[0], x_m=track[:, 0], y_m=track[:, 1], alt_m=np.zeros(len(track)))
+        legs_s = legs_duration_s(flown, path[[0, -1]], scenario.flight.acceptance_radius_m)
+        model_s = flown_time.path_time_s(path, speed, stops=[i for i, h in enumerate(held) if h])
+        print(f"| {case.id} | {planned_m:.2f} | {len(path) - 1} | {legs_s:.1f} | {legs_s * speed / planned_m:.3f} "
+              f"| {model_s:.2f} |")
+    return 0
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -51,8 +77,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--autopilot", default="ardupilot")
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--safety-factor", type=float, default=corner_cut.CUT_SAFETY_FACTOR)
+    parser.add_argument("--times", action="store_true", help="the flown time of the waypoint legs per case")
     args = parser.parse_args(argv)
     scenario = api.load("paper")
+    if args.times:
+        return print_times(args, scenario)
     speed = scenario.flight.speed_m_s
     below = []
     print("| case | waypoint | turn (deg) | legs (m) | real (m) | model (m) |")
@@ -62,7 +91,7 @@ def main(argv: list[str] | None = None) -> int:
         if not tlog.exists():
             print(f"corner_cut_fit: no {tlog}", file=sys.stderr)
             return 2
-        path, held, track = flown_mission(tlog, scenario, args.autopilot)
+        path, held, track, _ = flown_mission(tlog, scenario, args.autopilot)
         real_line = shapely.LineString(track)
         _, model = corner_cut.predicted_track(path, speed, stops=[i for i, h in enumerate(held) if h],
                                               safety_factor=args.safety_factor)
