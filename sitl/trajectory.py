@@ -232,16 +232,19 @@ def corner_start_time(leg: Leg, next_leg: Leg, wp_radius_m: float) -> float | No
 
     The overlap is ``2 tau`` long, the largest for which (SCurve::advance_target_along_track):
     it starts past the middle of ``leg`` and no earlier than the next leg's acceleration can fill
-    (``leg``'s deceleration plus the next leg's time to its last jerk pulse), ``tau`` is under half
-    the next leg's time, and at the overlap's midpoint the blended target is within the radius of
-    the corner and slower than the slower leg's cruise speed (times the two factors)."""
+    (``leg``'s deceleration plus the next leg's time to its last jerk pulse), the overlap is under
+    half the next leg's time (ArduPilot 4.5.7 SCurve.cpp:507, ``get_time_remaining() <
+    next_leg.time_end() * 0.5``: ``tau`` under a quarter of it; this was half, which let the
+    emulator start a short next leg early and cut the bend before it 0.03-0.09 m more than the real
+    vehicle on the refitted missions), and at the overlap's midpoint the blended target is within
+    the radius of the corner and slower than the slower leg's cruise speed (times the two factors)."""
     if leg.length < 1e-3 or next_leg.length < 1e-3:
         return None
     speed_limit = leg.limits.corner_speed_factor * min(leg.v_max, next_leg.v_max)
     radius = CORNER_RADIUS_FACTOR * wp_radius_m
     t_end = leg.duration
     tau_max = min((leg.profile.down.duration + next_leg.profile.up.turn_in_s) / 2.0,
-                  next_leg.duration / 2.0, t_end / 2.0)
+                  next_leg.duration / 4.0, t_end / 2.0)
 
     def ok(tau: float) -> bool:
         if leg.profile.sample(t_end - 2.0 * tau)[0] < leg.length / 2.0:
