@@ -9,6 +9,7 @@ tests can replay the ground station's side against the emulator and compare the 
     trace.uploads[0].items, trace.uploads[0].result     # items sent, MAV_MISSION_RESULT answered
     trace.downloads[0].items                             # what the vehicle sent back
     trace.positions                                      # (t_s, lat_deg, lon_deg, rel_alt_m) rows
+    trace.truth                                          # the same from PX4 SIH's groundtruth, if streamed
 """
 from __future__ import annotations
 
@@ -40,6 +41,11 @@ class Trace:
     positions: np.ndarray  # (n, 4): vehicle seconds, lat deg, lon deg, altitude above home m
     home: tuple[float, float, float] | None  # lat, lon, alt AMSL of the last HOME_POSITION
     reached: list[int]
+    # (n, 4) like ``positions`` but on the tlog's clock, from HIL_STATE_QUATERNION: PX4 SIH's
+    # groundtruth when it was streamed (sitl/real.py start_px4_sih(groundtruth_hz=)), the vehicle's
+    # true track, not its estimate; the altitude is above the ground the vehicle stood on at the
+    # start (its first samples). Empty if none.
+    truth: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))
 
 
 def _item(msg, mission_type: int) -> MissionItem:
@@ -62,7 +68,7 @@ def read_trace(path: str | Path) -> Trace:
     downloads: list[Transfer] = []
     up: Transfer | None = None
     down: Transfer | None = None
-    positions, reached = [], []
+    positions, reached, truth = [], [], []
     home = None
     autopilot = ""
     while True:
@@ -93,9 +99,23 @@ def read_trace(path: str | Path) -> Trace:
         elif kind == "GLOBAL_POSITION_INT" and not from_gcs:
             positions.append((msg.time_boot_ms / 1000.0, msg.lat / 1e7, msg.lon / 1e7,
                               msg.relative_alt / 1000.0))
+        elif kind == "HIL_STATE_QUATERNION" and not from_gcs:
+            # PX4 1.15 sends time_usec 0 in this stream: the tlog's receive time stands in
+            truth.append((msg._timestamp, msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1000.0))
         elif kind == "HOME_POSITION" and not from_gcs:
             home = (msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1000.0)
         elif kind == "MISSION_ITEM_REACHED" and not from_gcs:
             reached.append(msg.seq)
     track = np.array(positions, dtype=float).reshape(-1, 4)
-    return Trace(autopilot, uploads, downloads, track, home, reached)
+    return Trace(autopilot, uploads, downloads, track, home, reached, _above_ground(truth))
+
+
+GROUND_SAMPLES = 20  # the groundtruth's first samples, on the ground before takeoff
+
+
+def _above_ground(rows: list) -> np.ndarray:
+    """Groundtruth rows with the altitude AMSL turned into height above the starting ground."""
+    truth = np.array(rows, dtype=float).reshape(-1, 4)
+    if len(truth):
+        truth[:, 3] -= truth[:GROUND_SAMPLES, 3].mean()
+    return truth

@@ -2,6 +2,7 @@
 
     python tools/fidelity.py --autopilot ardupilot [--cases case1,case2] [--seed 1] [--speedup 1]
                              [--record DIR | --replay DIR] [--param NAME=VALUE ...]
+                             [--gust M_S --emulator-seed N] [--versus DIR]
 
 For each case of the paper's map: one plan (same seed), flown on the emulator (personality
 --autopilot, home at the case's start) and on a real SITL started there (sitl/real.py; the
@@ -12,13 +13,25 @@ variables it names must be set). Printed per case, with sitl/fidelity.py's measu
     clear       minimum clearance to the obstacles, emulator and real (m)
     legs        largest |leg duration ratio - 1|, and the ratio of the waypoint legs' total time
 and a last line with the worst of each over all cases. --json FILE writes the rows.
+
+PX4 SIH is started with its groundtruth streamed (HIL_STATE_QUATERNION, sitl/real.py), so its
+tlogs hold the vehicle's true track beside the estimate it reports in GLOBAL_POSITION_INT; for
+such flights a second table compares the emulator with the true track (``truth``), the first
+with the estimate, which SIH's GPS noise (0.2 m, hard-coded) moves off the vehicle.
+
+--gust M_S flies the emulator in seeded gusts (habc-sitl --gust, seed --emulator-seed): a stand-in
+for what moves SIH's vehicle off its line (no wind in SIH: its sensor noise), which PX4 answers by
+heading for the line and slowing (sitl/modes.py, AutoMode._px4_follow_track). --versus DIR compares
+the recorded real flights of DIR with those of --replay instead of the emulator's: how far two
+real flights of the same plan are apart.
 """
 from __future__ import annotations
 
 import argparse
 import json
 import sys
-from dataclasses import asdict, dataclass
+import tempfile
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -28,13 +41,13 @@ from habc_mission import api, pipeline
 from habc_mission.pipeline import fly_uploaded, upload_mission
 from habc_mission.frames import geodetic_to_local
 from habc_mission.link.client import open_client
-from habc_mission.mission.items import plan_to_mission
 from habc_mission.verify import Track, verify_track
 from sitl import fidelity, real
 from sitl.traces import read_trace
 from sitl.server import Emulator, SitlConfig
 
 FLIGHT_TIMEOUT_S = 300.0
+GROUNDTRUTH_HZ = 25.0  # PX4 SIH's HIL_STATE_QUATERNION rate on the ground-station link
 NAV_WAYPOINT = 16
 MAV_MISSION_ACCEPTED = 0
 
@@ -73,30 +86,64 @@ def worst_row(rows: list[Row]) -> Row:
     return Row("worst", *(worst(name) for name in list(asdict(rows[0]))[1:]))
 
 
-def fly(conn_str: str, scenario, plan, *, time_scale: float = 1.0, tlog: Path | None = None):
-    """Fly the mission to its end; the flight (FlightResult). Without the live guard: a simulator has
-    no obstacles to hit, and the comparison needs the whole track, also where it strays too close."""
+def fly(conn_str: str, scenario, plan, *, time_scale: float = 1.0, tlog: Path | None = None,
+        items: list | None = None):
+    """Fly the mission to its end; the flight (FlightResult). The mission is the plan's, or the
+    recorded ``items`` (a replay flies what the real vehicle flew, whatever the planner makes
+    today). Without the live guard: a simulator has no obstacles to hit, and the comparison needs
+    the whole track, also where it strays too close."""
     with open_client(conn_str, timeout_s=30.0,
                      tlog=str(tlog) if tlog else None) as client:
-        mission = upload_mission(client, plan, scenario)
+        if items is None:
+            mission = upload_mission(client, plan, scenario)
+        else:
+            mission = recorded_as_mission(scenario, plan, client.autopilot, items)
+            pipeline.upload(client, mission, say=lambda _: None)
         flight, _report = fly_uploaded(client, scenario, plan, mission, timeout_s=FLIGHT_TIMEOUT_S, guard=False)
     return flight
 
 
-def recorded_flight(path: Path, scenario, plan, autopilot: str):
-    """The real flight of a tlog written by --record, as (flight, report) like ``fly``'s. The tlog's
-    uploaded waypoints must be this plan's: a planner change since the recording is refused."""
+def recorded_mission(path: Path) -> list:
+    """The MISSION items a tlog's vehicle flew: the last upload it accepted (just after boot
+    ArduPilot may refuse the first, NO_SPACE "Only 0 items are supported", and the client sends it
+    again)."""
+    accepted = [u for u in read_trace(path).uploads if u.result == MAV_MISSION_ACCEPTED and u.mission_type == 0]
+    if not accepted:
+        raise SystemExit(f"fidelity: {path} holds no mission upload the vehicle accepted")
+    return list(accepted[-1].items)
+
+
+def recorded_as_mission(scenario, plan, autopilot: str, items: list):
+    """``plan``'s mission for ``autopilot`` with the recorded items in place of today's."""
+    mission = pipeline.prepare(scenario, plan, autopilot=autopilot).mission
+    return replace(mission, items=list(items), corners=(), moved_m=(),
+                   waypoint_seqs=tuple(it.seq for it in items if _is_waypoint(it)))
+
+
+def _is_waypoint(item) -> bool:
+    """A NAV_WAYPOINT of the way (not ArduPilot's home item, seq 0; PX4's seq 0 is DO_CHANGE_SPEED)."""
+    return item.command == NAV_WAYPOINT and item.seq > 0
+
+
+def mission_path(scenario, plan, items: list) -> np.ndarray:
+    """The start and the recorded mission's waypoints in local metres: the path the vehicle was told
+    to fly (legs and cross-track are measured on it)."""
+    points = [tuple(plan.waypoints[0])]
+    for it in filter(_is_waypoint, items):
+        x, y = geodetic_to_local(it.x / 1e7, it.y / 1e7, scenario.origin)
+        points.append((float(x), float(y)))
+    return np.asarray(points, float)
+
+
+def recorded_flight(path: Path, scenario, autopilot: str, *, truth: bool = False):
+    """The real flight of a tlog written by --record, with t_s, x_m, y_m, alt_m like ``fly``'s: the
+    track the vehicle reported (GLOBAL_POSITION_INT) or, with ``truth``, PX4 SIH's groundtruth (None
+    if the tlog has none)."""
     trace = read_trace(path)
-    # the mission flown is the last one the vehicle accepted: just after boot ArduPilot may refuse
-    # the first upload (NO_SPACE, "Only 0 items are supported") and the client sends it again
-    accepted = [u for u in trace.uploads if u.result == MAV_MISSION_ACCEPTED and u.mission_type == 0]
-    flown = [(it.x, it.y) for it in accepted[-1].items if it.command == NAV_WAYPOINT] if accepted else []
-    planned = [(it.x, it.y) for it in plan_to_mission(plan, scenario, autopilot=autopilot).items
-               if it.command == NAV_WAYPOINT]
-    if flown[-len(planned):] != planned:
-        raise SystemExit(f"fidelity: {path} was flown with another plan of {plan.case} (the planner changed "
-                         "since it was recorded): record again with --record")
-    rows = trace.positions[(trace.positions[:, 1] != 0) | (trace.positions[:, 2] != 0)]
+    if truth and not len(trace.truth):
+        return None
+    rows = trace.truth if truth else trace.positions
+    rows = rows[(rows[:, 1] != 0) | (rows[:, 2] != 0)]
     x, y = geodetic_to_local(rows[:, 1], rows[:, 2], scenario.origin)
     return SimpleNamespace(t_s=rows[:, 0] - rows[0, 0], x_m=np.asarray(x), y_m=np.asarray(y), alt_m=rows[:, 3])
 
@@ -126,11 +173,11 @@ def commanded_path(scenario, plan, autopilot: str) -> np.ndarray:
     return np.asarray(points, float)
 
 
-def compare(scenario, case_id: str, plan, emulated, flown, autopilot: str) -> Row:
-    """One row: the emulated and the real flight of ``plan``, each over its airborne part."""
+def compare(scenario, case_id: str, plan, emulated, flown, path: np.ndarray) -> Row:
+    """One row: the emulated and the real flight of ``plan`` (told to fly ``path``), each over its
+    airborne part."""
     f_emu, f_real = airborne(emulated, scenario.flight.altitude_m), airborne(flown, scenario.flight.altitude_m)
     r_emu, r_real = _verified(scenario, plan, f_emu), _verified(scenario, plan, f_real)
-    path = commanded_path(scenario, plan, autopilot)
     xy_emu = np.column_stack([f_emu.x_m, f_emu.y_m])
     xy_real = np.column_stack([f_real.x_m, f_real.y_m])
     rms, worst = fidelity.distance_at_equal_progress(path, xy_emu, xy_real)
@@ -151,21 +198,38 @@ def compare(scenario, case_id: str, plan, emulated, flown, autopilot: str) -> Ro
 
 
 def run_case(scenario, case_id: str, autopilot: str, seed: int, speedup: float, *,
-             record: Path | None = None, replay: Path | None = None, params: dict | None = None) -> Row:
+             record: Path | None = None, replay: Path | None = None, params: dict | None = None,
+             gust_m_s: float = 0.0, emulator_seed: int | None = None,
+             versus: Path | None = None) -> tuple[Row, Row | None]:
+    """(emulator vs the real vehicle's reported track, emulator vs its groundtruth or None);
+    with ``versus`` the flight recorded there stands for the emulator's."""
     case = scenario.case(case_id)
     plan = api.plan_case(scenario, case_id, seed=seed)
     home = api.home_at(scenario, case.start)
-    config = SitlConfig(autopilot=autopilot, home=home, speedup=max(speedup, 10.0), listen="tcp:127.0.0.1:0")
-    with Emulator(config) as emulator:
-        emulated = fly(f"tcp:127.0.0.1:{emulator.tcp_port}", scenario, plan, time_scale=config.speedup)
     name = f"{autopilot}-{case_id}-seed{seed}.tlog"
-    if replay is not None:
-        flown = recorded_flight(replay / name, scenario, plan, autopilot)
+    if replay is None:
+        # the flight is always logged: the groundtruth is read back from its tlog
+        replay = record or Path(tempfile.mkdtemp(prefix="habc-fidelity-"))
+        extra = {"groundtruth_hz": GROUNDTRUTH_HZ} if autopilot == "px4" else {}
+        with real.start(autopilot, home, speedup=speedup, params=params, **extra) as sitl:
+            fly(sitl.connection, scenario, plan, time_scale=speedup, tlog=replay / name)
+    items = recorded_mission(replay / name)
+    if versus is not None:
+        if [(i.x, i.y) for i in recorded_mission(versus / name) if _is_waypoint(i)] != \
+                [(i.x, i.y) for i in items if _is_waypoint(i)]:
+            raise SystemExit(f"fidelity: {versus / name} and {replay / name} flew different missions")
+        emulated = recorded_flight(versus / name, scenario, autopilot)
     else:
-        with real.start(autopilot, home, speedup=speedup, params=params) as sitl:
-            flown = fly(sitl.connection, scenario, plan, time_scale=speedup,
-                        tlog=record / name if record else None)
-    return compare(scenario, case_id, plan, emulated, flown, autopilot)
+        config = SitlConfig(autopilot=autopilot, home=home, speedup=max(speedup, 10.0), listen="tcp:127.0.0.1:0",
+                            gust_m_s=gust_m_s, seed=emulator_seed)
+        with Emulator(config) as emulator:
+            emulated = fly(f"tcp:127.0.0.1:{emulator.tcp_port}", scenario, plan, time_scale=config.speedup,
+                           items=items)
+    path = mission_path(scenario, plan, items)
+    flown = recorded_flight(replay / name, scenario, autopilot)
+    truth = recorded_flight(replay / name, scenario, autopilot, truth=True)
+    return (compare(scenario, case_id, plan, emulated, flown, path),
+            compare(scenario, case_id, plan, emulated, truth, path) if truth is not None else None)
 
 
 # Issue 10's targets at 1 m/s: (name, the row's value, the largest allowed)
@@ -200,11 +264,22 @@ def main(argv: list[str] | None = None) -> int:
                         help="take the real flights from DIR (written by --record) instead of flying them")
     parser.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                         help="set this parameter on the real SITL at boot (repeatable)")
+    parser.add_argument("--gust", type=float, default=0.0, metavar="M_S",
+                        help="fly the emulator in seeded gusts of this size (default 0)")
+    parser.add_argument("--emulator-seed", type=int, default=1, help="the emulator's seed for --gust")
+    parser.add_argument("--versus", type=Path, metavar="DIR",
+                        help="compare the recorded flights of DIR, not the emulator's, with the real ones")
     args = parser.parse_args(argv)
     try:
         params = {name: float(value) for name, value in (p.split("=", 1) for p in args.param)}
     except ValueError:
         print(f"fidelity: --param takes NAME=VALUE with a number, got {args.param}", file=sys.stderr)
+        return 2
+    if not 0.0 <= args.gust < 50.0:
+        print(f"fidelity: --gust takes metres per second in [0, 50), got {args.gust}", file=sys.stderr)
+        return 2
+    if args.versus is not None and args.replay is None:
+        print("fidelity: --versus compares with the flights of --replay DIR: give both", file=sys.stderr)
         return 2
     why = real.missing(args.autopilot) if args.replay is None else None
     if why:
@@ -214,19 +289,31 @@ def main(argv: list[str] | None = None) -> int:
         args.record.mkdir(parents=True, exist_ok=True)
     scenario = api.load("paper")
     cases = [c for c in args.cases.split(",") if c] or [c.id for c in scenario.cases]
-    rows = []
+    rows, truth_rows = [], []
     for case_id in cases:
-        row = run_case(scenario, case_id, args.autopilot, args.seed, args.speedup, record=args.record,
-                       replay=args.replay, params=params)
+        row, truth_row = run_case(scenario, case_id, args.autopilot, args.seed, args.speedup,
+                                  record=args.record, replay=args.replay, params=params, gust_m_s=args.gust,
+                                  emulator_seed=args.emulator_seed, versus=args.versus)
         rows.append(row)
+        truth_rows += [truth_row] if truth_row is not None else []
         print(row.line(), flush=True)
+    print_table_end(rows)
+    if truth_rows:
+        print("against the real vehicle's groundtruth (SIH's HIL_STATE_QUATERNION), not its estimate:")
+        for row in truth_rows:
+            print(row.line())
+        print_table_end(truth_rows)
+    if args.json:
+        with open(args.json, "w") as out:
+            json.dump({"estimate": [asdict(r) for r in rows], "truth": [asdict(r) for r in truth_rows]},
+                      out, indent=1)
+    return 0
+
+
+def print_table_end(rows: list[Row]) -> None:
     print(worst_row(rows).line())
     for line in target_lines(rows):
         print(line)
-    if args.json:
-        with open(args.json, "w") as out:
-            json.dump([asdict(r) for r in rows], out, indent=1)
-    return 0
 
 
 if __name__ == "__main__":
