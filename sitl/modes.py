@@ -26,6 +26,7 @@ from sitl.trajectory import Leg, Limits3, Path, corner_start_time, px4_corner_sp
 
 C = mavlink2
 SWAP_RESUME_M_S = 0.5  # PX4 after a mission swap: heads for the new item once this slow (measured 4.0 -> 0.4 m/s)
+PX4_RETARGET_S = 0.1  # PX4 off its track: how often the emulator moves the target to the closest point
 NAV_COMMANDS = frozenset({
     C.MAV_CMD_NAV_WAYPOINT, C.MAV_CMD_NAV_TAKEOFF, C.MAV_CMD_NAV_LAND,
     C.MAV_CMD_NAV_RETURN_TO_LAUNCH, C.MAV_CMD_NAV_LOITER_UNLIM, C.MAV_CMD_NAV_LOITER_TIME,
@@ -97,6 +98,8 @@ class ModeContext(Body, Protocol):
     def set_home_from_item(self, item: MissionItem) -> None: ...
 
     def item_ned(self, item: MissionItem) -> Vec3: ...
+
+    def reported_ned(self) -> Vec3: ...  # where the autopilot believes it is (its estimate)
 
     def item_alt_rel_m(self, item: MissionItem) -> float: ...
 
@@ -397,6 +400,8 @@ class AutoMode(Mode):
         self.requests_seen = v.store.current_requests
         self.resume_seq: int | None = None  # PX4: the item to start once slowed after a swap
         self.leg_origin: Vec3 | None = None  # ArduPilot: the next leg starts here after a swap
+        self.px4_line: tuple[Vec3, Vec3] | None = None  # PX4: (previous waypoint, target) of the leg
+        self.px4_from: Vec3 | None = None  # PX4: the waypoint just reached, the next leg's previous
         self.complete = False
         if not v.landed or v.personality.auto_starts_when_armed:
             self.start_mission()
@@ -477,6 +482,7 @@ class AutoMode(Mode):
 
     def _advance(self, report: bool = True) -> None:
         seq = self.item.seq
+        self.px4_from = self.px4_line[1] if self.px4_line is not None else None
         if report and not self.reached_sent:
             self.v.mission_item_reached(seq)
         self._begin(seq + 1)
@@ -563,6 +569,7 @@ class AutoMode(Mode):
     # -- NAV_TAKEOFF --------------------------------------------------------------------------------
     def _start_takeoff(self, item) -> None:
         v = self.v
+        self.px4_line = None
         alt = v.item_alt_rel_m(item)
         if not v.landed and v.alt_rel_m >= alt:
             self.piece = Hold(v)
@@ -593,12 +600,17 @@ class AutoMode(Mode):
         elif origin is not None:
             self.piece = Fly(v, target, start=origin, v_start=0.0)  # restarted from rest there
         elif gain is not None and passes:  # PX4: on at its corner speed, no blend
-            lim = v.limits
-            self.piece = Fly(v, target, v_end=px4_corner_speed_m_s(
-                v.state.pos, target, v.item_ned(nxt), cruise_m_s=lim.speed_xy_m_s, accel_m_s2=lim.accel_xy_m_s2,
-                traj_gain=gain, radius_m=self._radius(item)))
+            self.piece = Fly(v, target, v_end=self._px4_corner_speed(v.state.pos, target, v.item_ned(nxt), item))
         else:
             self.piece = Fly(v, target)
+        if gain is not None:
+            # the previous waypoint of the triplet; after a jump, a swap or the takeoff, where the
+            # vehicle is (FlightTaskAuto.cpp:452 without a valid previous)
+            self.px4_line = (self.px4_from if self.px4_from is not None else v.state.pos, target)
+            self.px4_from = None
+            self.px4_next = v.item_ned(nxt) if passes else None
+            self.px4_passes = self.piece.path.leg.profile.v_end > 0  # on at its corner speed, not a stop
+            self.px4_offtrack_s: float | None = None
         self.preloaded = None
         self.arrived_s: float | None = None
         self.turn_at_s = None
@@ -607,6 +619,39 @@ class AutoMode(Mode):
             self.next_seq = nxt.seq
             self.turn_at_s = corner_start_time(self.piece.path.leg, self.next_leg,
                                                self._radius(item))
+
+    def _px4_corner_speed(self, start: Vec3, corner: Vec3, nxt: Vec3 | None, item) -> float:
+        if nxt is None:
+            return 0.0
+        lim = self.v.limits
+        return px4_corner_speed_m_s(start, corner, nxt, cruise_m_s=lim.speed_xy_m_s, accel_m_s2=lim.accel_xy_m_s2,
+                                    traj_gain=lim.corner_traj_gain, radius_m=self._radius(item))
+
+    def _px4_follow_track(self, item) -> None:
+        """PX4's line following: off its track it heads for the track first, and slows for it.
+
+        FlightTaskAuto.cpp:626-657 (_getCurrentState): the vehicle's estimate farther than the
+        target's acceptance radius (the item's param2, mission_block.cpp:668-670) from the line
+        previous waypoint -> target is "offtrack"; then, every cycle (:481-482),
+        _updateInternalWaypoints (:680-684) makes the closest point of the line the target, the
+        position the previous waypoint and the real target the next one. PositionSmoothing's speed
+        (TrajectoryConstraints.hpp computeXYSpeedFromWaypoints) then allows only what stops or turns
+        at a point ~0.2 m away: in PX4 1.15.4 SIH's tlogs the setpoint slows to 0.0-0.5 m/s mid-leg
+        whenever the estimate is > 0.2 m off the line (docs/px4-sih.md). Back on the line it
+        flies for the target again."""
+        v = self.v
+        prev, target = self.px4_line
+        pos = v.reported_ned()
+        closest, off_m = _closest_on_line(prev, target, pos)
+        now = v.now()
+        if off_m > self._radius(item) and _distance(prev, target) > 1e-3:
+            if self.px4_offtrack_s is None or now - self.px4_offtrack_s >= PX4_RETARGET_S:
+                self.px4_offtrack_s = now
+                point = (closest[0], closest[1], target[2])
+                self.piece = Fly(self.v, point, v_end=self._px4_corner_speed(v.state.pos, point, target, item))
+        elif self.px4_offtrack_s is not None:
+            self.px4_offtrack_s = None
+            self.piece = Fly(v, target, v_end=self._px4_corner_speed(v.state.pos, target, self.px4_next, item))
 
     def _within_acceptance(self, item, end: Vec3) -> bool:
         """PX4's waypoint test (navigator/mission_block.cpp:331-338, 395): horizontally within the item's
@@ -630,11 +675,18 @@ class AutoMode(Mode):
             fly.path.start_next(self.next_leg)
             self.preloaded = (self.next_seq, self.next_leg)
             return True
-        if fly.path.leg.profile.v_end > 0 and self._within_acceptance(item, fly.end):
-            return True  # PX4 switches to the next item as soon as it is inside the radius
+        end = fly.end
+        if self.px4_line is not None:
+            end = self.px4_line[1]
+            if self.px4_passes and self._within_acceptance(item, end):
+                return True  # PX4 switches to the next item as soon as it is inside the radius
+            self._px4_follow_track(item)
+            fly = self.piece
+            if self.px4_offtrack_s is not None:
+                return False
         if not fly.done:
             return False
-        if _distance(v.state.pos, fly.end) > max(self._radius(item), 0.1):
+        if _distance(v.state.pos, end) > max(self._radius(item), 0.1):
             return False
         if self.arrived_s is None:
             self.arrived_s = v.now()
@@ -704,6 +756,15 @@ def _num(value: float, default: float = 0.0) -> float:
 
 def _distance(a: Vec3, b: Vec3) -> float:
     return math.sqrt(sum((a[i] - b[i]) ** 2 for i in range(3)))
+
+
+def _closest_on_line(a: Vec3, b: Vec3, p: Vec3) -> tuple[Vec3, float]:
+    """The horizontal foot of ``p`` on the (unbounded) line a -> b, and p's horizontal distance from it."""
+    dn, de = b[0] - a[0], b[1] - a[1]
+    length2 = dn * dn + de * de
+    u = ((p[0] - a[0]) * dn + (p[1] - a[1]) * de) / length2 if length2 > 1e-12 else 0.0
+    foot = (a[0] + u * dn, a[1] + u * de, b[2])
+    return foot, math.hypot(p[0] - foot[0], p[1] - foot[1])
 
 
 MODE_CLASSES: dict[str, type[Mode]] = {

@@ -3,6 +3,7 @@ flies on, and the vehicle itself, stray from the mission (docs/px4-sih.md).
 
     python tools/px4_sih_accuracy.py [--case case1] [--seed 1] [--scale K] [--defaults]
                                      [--param NAME=VALUE ...] [--tlog FILE]
+    python tools/px4_sih_accuracy.py --offtrack TLOG [TLOG ...]
 
 PX4 SIH starts at the case's start with sitl/real.py's EKF2 tuning (--defaults: without it) plus
 each --param, and SIH's groundtruth on the ground-station link (HIL_STATE_QUATERNION, 25 Hz). The
@@ -10,6 +11,12 @@ mission is flown to its end without the live guard (tools/fidelity.py's flight),
 the estimate (GLOBAL_POSITION_INT) and the truth: largest cross-track from the mission's path,
 minimum clearance, and the estimate's distance from the truth at equal time (mean / p95 / max).
 Needs HABC_PX4_BUILD (sitl/real.py).
+
+--offtrack reads recorded PX4 flights instead and says how PX4's mid-leg slow-downs go with its
+"offtrack" state (FlightTaskAuto.cpp:626-684, docs/px4-sih.md): per tlog, the share of mid-leg
+time the estimate (LOCAL_POSITION_NED) was farther than the waypoint's acceptance radius from the
+leg's line, how many mid-leg setpoint samples (POSITION_TARGET_LOCAL_NED) moved slower than
+SLOW_M_S, and the share of those within OFFTRACK_WINDOW_S of an offtrack sample.
 """
 from __future__ import annotations
 
@@ -31,6 +38,12 @@ from habc_mission.frames import geodetic_to_local  # noqa: E402
 from sitl import fidelity as measures, real  # noqa: E402
 
 GROUNDTRUTH_HZ = 25.0
+SLOW_M_S = 0.35          # a setpoint this slow mid-leg is a slow-down (cruise 1 m/s)
+SPEED_WINDOW_S = 0.25    # the setpoint's speed: its displacement over this long
+MID_LEG_M = (0.4, 0.6)   # mid-leg: this far past the leg's start and before its end
+OFFTRACK_WINDOW_S = 1.5  # a slow-down goes with an offtrack sample this recent (re-acceleration ~1 s)
+EARTH_RADIUS_M = 6378137.0
+NAV_WAYPOINT = 16
 
 
 def tracks(tlog: Path, world) -> tuple[SimpleNamespace, SimpleNamespace]:
@@ -54,6 +67,69 @@ def _track(rows: np.ndarray, world) -> SimpleNamespace:
     return SimpleNamespace(t_s=rows[:, 0], x_m=np.asarray(x), y_m=np.asarray(y), alt_m=rows[:, 3])
 
 
+def _setpoint_rows(tlog: Path):
+    """(waypoints {seq: (north, east, radius)} in PX4's local frame, rows of t, setpoint n/e,
+    estimate n/e, current seq) of a PX4 tlog."""
+    log = mavutil.mavlink_connection(str(tlog), dialect="ardupilotmega")
+    origin, items, rows, est, current = None, {}, [], None, -1
+    kinds = ["GPS_GLOBAL_ORIGIN", "MISSION_ITEM_INT", "LOCAL_POSITION_NED", "MISSION_CURRENT",
+             "POSITION_TARGET_LOCAL_NED"]
+    while (m := log.recv_match(type=kinds)) is not None:
+        kind = m.get_type()
+        if kind == "GPS_GLOBAL_ORIGIN":
+            origin = (m.latitude / 1e7, m.longitude / 1e7)
+        elif kind == "MISSION_ITEM_INT" and m.command == NAV_WAYPOINT:
+            items[m.seq] = m
+        elif kind == "LOCAL_POSITION_NED":
+            est = m
+        elif kind == "MISSION_CURRENT":
+            current = m.seq
+        elif est is not None and np.isfinite(m.x):
+            rows.append((m._timestamp, m.x, m.y, est.x, est.y, current))
+    if origin is None:
+        raise SystemExit(f"px4_sih_accuracy: {tlog} has no GPS_GLOBAL_ORIGIN (not a PX4 flight?)")
+    lat0 = np.radians(origin[0])
+    waypoints = {seq: (np.radians(it.x / 1e7 - origin[0]) * EARTH_RADIUS_M,
+                       np.radians(it.y / 1e7 - origin[1]) * EARTH_RADIUS_M * np.cos(lat0), it.param2)
+                 for seq, it in items.items()}
+    return waypoints, np.asarray(rows, float).reshape(-1, 6)
+
+
+def offtrack_slowdowns(tlog: Path) -> dict:
+    """How the mid-leg slow-downs of one PX4 flight go with its offtrack state (see --offtrack)."""
+    waypoints, rows = _setpoint_rows(tlog)
+    t = rows[:, 0]
+    back = np.searchsorted(t, t - SPEED_WINDOW_S)
+    span = t - t[back]
+    speed = np.hypot(*(rows[:, 1:3] - rows[back, 1:3]).T) / np.where(span > 0, span, 1.0)
+    mid, off = np.zeros(len(t), bool), np.zeros(len(t), bool)
+    for i, seq in enumerate(rows[:, 5].astype(int)):
+        if seq not in waypoints or seq - 1 not in waypoints:
+            continue  # the first leg's previous point is the takeoff's
+        a, b = np.array(waypoints[seq - 1][:2]), np.array(waypoints[seq][:2])
+        length = np.linalg.norm(b - a)
+        u = (b - a) / length
+        normal = np.array([-u[1], u[0]])
+        off[i] = abs((rows[i, 3:5] - a) @ normal) > waypoints[seq][2]
+        along = (rows[i, 1:3] - a) @ u
+        mid[i] = MID_LEG_M[0] < along < length - MID_LEG_M[1]
+    last_off = np.maximum.accumulate(np.where(off, t, -np.inf))
+    near = t - last_off < OFFTRACK_WINDOW_S
+    slow = mid & (span > 0.1) & (speed < SLOW_M_S)
+    return {"mid_samples": int(mid.sum()), "offtrack_share": float(off[mid].mean()) if mid.any() else 0.0,
+            "slow_samples": int(slow.sum()),
+            "slow_near_offtrack_share": float(near[slow].mean()) if slow.any() else float("nan")}
+
+
+def print_offtrack(tlogs: list[Path]) -> int:
+    for tlog in tlogs:
+        r = offtrack_slowdowns(tlog)
+        print(f"{tlog.name}: mid-leg offtrack {r['offtrack_share']:.0%} of {r['mid_samples']} samples; "
+              f"{r['slow_samples']} slow samples (< {SLOW_M_S} m/s), {r['slow_near_offtrack_share']:.0%} "
+              f"within {OFFTRACK_WINDOW_S} s of offtrack")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--case", default="case1")
@@ -62,7 +138,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--defaults", action="store_true", help="PX4's EKF2 defaults, not sitl/real.py's tuning")
     parser.add_argument("--param", action="append", default=[], metavar="NAME=VALUE")
     parser.add_argument("--tlog", type=Path, help="keep the flight's tlog here")
+    parser.add_argument("--offtrack", type=Path, nargs="+", metavar="TLOG",
+                        help="analyse these recorded PX4 flights' mid-leg slow-downs instead of flying")
     args = parser.parse_args(argv)
+    if args.offtrack:
+        missing = [str(p) for p in args.offtrack if not p.is_file()]
+        if missing:
+            print(f"px4_sih_accuracy: no such tlog: {', '.join(missing)}", file=sys.stderr)
+            return 2
+        return print_offtrack(args.offtrack)
     why = real.missing("px4")
     if why:
         print(f"px4_sih_accuracy: {why}", file=sys.stderr)

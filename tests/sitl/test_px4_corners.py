@@ -2,17 +2,27 @@
 (docs/px4-sih.md; flights with EKF2 tuned to SIH's sensors, sitl/real.py PX4_SIH_EKF2):
 - it passes a waypoint at its corner speed (lib/motion_planning/TrajectoryConstraints.hpp):
   0.74-0.82 m/s at case 1's 51-degree turn, acceptance radius 0.2 m, cruise 1 m/s;
-- it takes the mission's 2 m takeoff as reached at 1.16-1.37 m (NAV_MC_ALT_RAD 0.8) and heads on."""
+- it takes the mission's 2 m takeoff as reached at 1.16-1.37 m (NAV_MC_ALT_RAD 0.8) and heads on;
+- off its line by more than the acceptance radius it heads for the line and slows mid-leg
+  (FlightTaskAuto "offtrack"), as the recorded flight tests/data/traces/px4-flight-groundtruth.tlog
+  (case 1 on 1.15.4 SIH, setpoints, estimate and SIH's groundtruth, thinned to 1 in 5) shows."""
 from __future__ import annotations
 
+import importlib.util
 import math
 from dataclasses import replace
+from pathlib import Path
 
+import numpy as np
 import pytest
 
 from sitl.server import Emulator, SitlConfig
 from sitl.testing import M, mission_items
+from sitl.traces import read_trace
 from sitl.trajectory import px4_corner_speed_m_s
+
+ROOT = Path(__file__).resolve().parents[2]
+GROUNDTRUTH_TLOG = ROOT / "tests" / "data" / "traces" / "px4-flight-groundtruth.tlog"
 
 RADIUS_M = 0.2  # the paper missions' acceptance radius (NAV_WAYPOINT param2)
 
@@ -78,3 +88,70 @@ def test_a_profile_ends_at_its_corner_speed_exactly_at_its_end():
     assert s == pytest.approx(5.0, abs=1e-3) and v == pytest.approx(0.55, abs=1e-3)
     short = Profile(0.3, 1.0, 1.0, 3.0, 4.0, v_end=0.9)  # too short to reach cruise and brake: clipped
     assert short.v_end <= short.v_peak <= 1.0
+
+
+def fly_pushed_leg(push_m: float, autopilot: str = "px4"):
+    """A 12 m leg north at 1 m/s (radius 0.2 m); 4 m along it the vehicle is moved ``push_m`` east
+    (as SIH's wander moves the real one). (seconds from the push to the end waypoint, slowest
+    ground speed in the 2 s after the push)."""
+    with Emulator(SitlConfig(autopilot=autopilot, listen=None, speedup=0, prearm_delay_s=0.5)) as emu:
+        emu.step(1.0)
+        items = [replace(it, param2=RADIUS_M) if it.command == M.MAV_CMD_NAV_WAYPOINT else it
+                 for it in mission_items(emu, [(0.0, 0.0), (12.0, 0.0), (12.0, 3.0)], alt_m=2.0, speed_m_s=1.0)]
+        end_seq = [it.seq for it in items if it.command == M.MAV_CMD_NAV_WAYPOINT][1]
+        v = emu.vehicle
+        with emu.lock:
+            v.store.replace(M.MAV_MISSION_TYPE_MISSION, items, current_seq=0)
+            v.set_mode("AUTO.MISSION" if autopilot == "px4" else "AUTO")
+            v.arm()
+            if autopilot == "ardupilot":
+                v.mode.start_mission()
+        assert emu.run_until(lambda v: v.store.current_seq == end_seq and v.state.n_m > 4.0, 120)
+        with emu.lock:
+            v.state = replace(v.state, e_m=v.state.e_m + push_m)
+            pushed_s = v.now()
+        speeds = []
+
+        def watch(v):
+            if v.now() - pushed_s < 2.0:
+                speeds.append(math.hypot(v.state.vn_m_s, v.state.ve_m_s))
+            return v.store.current_seq > end_seq
+
+        assert emu.run_until(watch, 120)
+        return v.now() - pushed_s, min(speeds)
+
+
+def test_px4_off_its_track_heads_for_the_track_and_slows_mid_leg():
+    # FlightTaskAuto's "offtrack" state (estimate > the acceptance radius from the line): the
+    # target becomes the line's closest point; real SIH's setpoint slows to 0.0-0.5 m/s there
+    calm_s, calm_speed = fly_pushed_leg(0.0)
+    inside_s, inside_speed = fly_pushed_leg(0.15)  # within the 0.2 m radius: no change of target
+    pushed_s, pushed_speed = fly_pushed_leg(0.4)
+    assert calm_speed > 0.9 and inside_speed > 0.8
+    assert pushed_speed < 0.5, pushed_speed
+    assert pushed_s > calm_s + 0.5 and inside_s < calm_s + 0.5, (calm_s, inside_s, pushed_s)
+
+
+def _accuracy_tool():
+    spec = importlib.util.spec_from_file_location("px4_sih_accuracy", ROOT / "tools" / "px4_sih_accuracy.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_real_px4s_mid_leg_slow_downs_come_with_its_offtrack_state():
+    r = _accuracy_tool().offtrack_slowdowns(GROUNDTRUTH_TLOG)
+    assert r["slow_samples"] >= 10  # the setpoint below 0.35 m/s mid-leg (cruise 1 m/s)
+    assert r["slow_near_offtrack_share"] >= 0.9, r
+    assert r["offtrack_share"] > 0.1  # SIH's estimate > 0.2 m off the line this much of the time
+
+
+def test_the_trace_reader_keeps_sihs_groundtruth_beside_the_estimate():
+    trace = read_trace(GROUNDTRUTH_TLOG)
+    truth, estimate = trace.truth, trace.positions
+    assert len(truth) > 100 and abs(truth[0, 3]) < 0.05  # on the ground at the start
+    assert truth[:, 3].max() > 1.5  # it flew
+    # the truth is not the estimate: within a metre of it horizontally, but not equal
+    lat = np.interp(estimate[:, 0] - estimate[0, 0], truth[:, 0] - truth[0, 0], truth[:, 1])
+    gap_m = np.abs(lat - estimate[:, 1]) * 111e3
+    assert 0.0 < np.median(gap_m) < 1.0
