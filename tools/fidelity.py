@@ -219,17 +219,20 @@ def run_case(scenario, case_id: str, autopilot: str, seed: int, speedup: float, 
                 [(i.x, i.y) for i in items if _is_waypoint(i)]:
             raise SystemExit(f"fidelity: {versus / name} and {replay / name} flew different missions")
         emulated = recorded_flight(versus / name, scenario, autopilot)
+        emulated_truth = recorded_flight(versus / name, scenario, autopilot, truth=True)
     else:
         config = SitlConfig(autopilot=autopilot, home=home, speedup=max(speedup, 10.0), listen="tcp:127.0.0.1:0",
                             gust_m_s=gust_m_s, seed=emulator_seed)
         with Emulator(config) as emulator:
             emulated = fly(f"tcp:127.0.0.1:{emulator.tcp_port}", scenario, plan, time_scale=config.speedup,
                            items=items)
+        emulated_truth = emulated  # the emulator's reported track is its true one
     path = mission_path(scenario, plan, items)
     flown = recorded_flight(replay / name, scenario, autopilot)
     truth = recorded_flight(replay / name, scenario, autopilot, truth=True)
     return (compare(scenario, case_id, plan, emulated, flown, path),
-            compare(scenario, case_id, plan, emulated, truth, path) if truth is not None else None)
+            compare(scenario, case_id, plan, emulated if emulated_truth is None else emulated_truth, truth, path)
+            if truth is not None else None)
 
 
 # Issue 10's targets at 1 m/s: (name, the row's value, the largest allowed)
