@@ -12,6 +12,7 @@ import pytest
 
 from sitl.server import Emulator, SitlConfig
 from sitl.testing import M, mission_items
+from sitl.trajectory import Leg, Limits3, corner_start_time
 
 ARDUPILOT_MEASURED_M = {1.0: 0.376, 3.0: 1.793, 8.0: 1.429}
 
@@ -42,3 +43,16 @@ def test_corner_closest_approach_matches_ardupilot(speed_m_s):
     distance_m, reached = closest_approach_m(speed_m_s)
     assert distance_m == pytest.approx(ARDUPILOT_MEASURED_M[speed_m_s], rel=0.25)
     assert reached == [1, 3, 4, 5]  # takeoff and the three waypoints (not DO_CHANGE_SPEED, not land)
+
+
+def test_the_blend_overlaps_at_most_half_of_a_short_next_leg():
+    # SCurve::advance_target_along_track (ArduPilot 4.5.7 SCurve.cpp:507) starts the next leg only
+    # while get_time_remaining() < next_leg.time_end() * 0.5: before a 1.4 m leg the emulator had
+    # overlapped the whole of it, and cut such bends 0.03-0.09 m more than the real vehicle
+    limits = Limits3(1.0, 2.5, 1.5, 2.5, 1.0, 1.0, 0.3, 1.0)  # copter.parm's WPNAV_*, cruise 1 m/s
+    turn = math.radians(30.0)
+    leg = Leg((0.0, 0.0, -2.0), (5.0, 0.0, -2.0), limits)
+    short = Leg((5.0, 0.0, -2.0), (5.0 + 1.4 * math.cos(turn), 1.4 * math.sin(turn), -2.0), limits)
+    start_s = corner_start_time(leg, short, 2.0)
+    assert start_s is not None  # it still blends
+    assert leg.duration - start_s <= short.duration / 2.0 + 1e-6
