@@ -7,8 +7,14 @@ import sys
 from pathlib import Path
 
 from .. import validate
+from ..bench import SWEEPABLE, BenchConfig, run_bench
+from ..bench.generated import family_tables, generated_maps, render_table
+from ..bench.store import ResultStore
 from ..errors import InputError
-from .upload import TIMEOUT_S
+from ..planning.plan import PlannerSettings
+from ..scenario import bundled_scenarios, load_scenario
+
+PEER_TIME_S = validate.finite_float(0.0, validate.MAX_TIMEOUT_S, low_open=True)  # as every timeout option
 
 DEFAULT_OUT = "results/bench"
 
@@ -53,7 +59,7 @@ def register(subparsers) -> None:
                         "runs (default both)")
     p.add_argument("--sweep", action="append", default=[], metavar="FIELD=V1,V2",
                    help="grid over lp, waypoints, bees or cycles; repeat for more fields")
-    p.add_argument("--peer-time", type=TIMEOUT_S, default=None, metavar="S",
+    p.add_argument("--peer-time", type=PEER_TIME_S, default=None, metavar="S",
                    help="wall time per OMPL plan (default: HABC's median time per plan)")
     p.add_argument("--workers", type=int, default=None, help="local processes (default: all cores)")
     p.add_argument("--executor", choices=("local", "dask"), default="local")
@@ -66,8 +72,6 @@ def register(subparsers) -> None:
 
 
 def load_bench_scenario(argument: str):
-    from ..scenario import bundled_scenarios, load_scenario
-
     bundled = bundled_scenarios()
     if argument in bundled:
         return load_scenario(bundled[argument])
@@ -108,8 +112,6 @@ def parse_margins(values: list[str], scenario) -> tuple[float, ...]:
 
 
 def parse_sweep(values: list[str]) -> tuple[tuple[str, tuple], ...]:
-    from ..bench import SWEEPABLE
-
     grid = []
     for value in values:
         name, sep, items = value.partition("=")
@@ -141,9 +143,6 @@ def run(args: argparse.Namespace) -> int:
 def run_generated(args: argparse.Namespace) -> int:
     """The bench on each generated map (at its margin), then the table of ratios to the optimum."""
     validate.integer(args.maps_per_family, "", 1, 100, what="--maps-per-family")
-    from ..bench.generated import family_tables, generated_maps, render_table
-    from ..bench.store import ResultStore
-
     rows = {}
     for scenario in generated_maps(args.seed, args.maps_per_family):
         outcome = run_one(args, scenario, str(Path(args.out) / scenario.name), cases="all")
@@ -158,8 +157,6 @@ def run_generated(args: argparse.Namespace) -> int:
 
 def run_one(args: argparse.Namespace, scenario, out: str, cases: str | None = None):
     """The bench of one scenario into ``out`` (``cases`` overrides --cases); its BenchOutcome."""
-    from ..bench import BenchConfig, run_bench
-
     algorithms = tuple(a.strip() for a in args.algorithms.split(",") if a.strip())
     config = BenchConfig(
         scenario=scenario, cases=parse_cases(cases or args.cases, scenario), algorithms=algorithms,
@@ -212,8 +209,6 @@ def _command_line(args: argparse.Namespace) -> str:
 
 def _check_settings(config) -> None:
     """Fail before any run on settings the planner would refuse (one line, exit 2)."""
-    from ..planning.plan import PlannerSettings
-
     for combo in config.combinations():
         values = {"bees": config.bees, "cycles": config.cycles, "waypoints": config.waypoints,
                   "lp": config.lp, **dict(combo)}
