@@ -83,7 +83,7 @@ class HABC:
         """LAHC on the colony's cheapest source, in its slot (Algorithm 2: x_best = LAHC(x_best))."""
         s = state.abc
         b = int(np.argmin(s.colony.cost))
-        refined, used = lahc.refine(s.problem, s.colony.take([b]), self.parameters.lahc, s.rng)
+        refined, used = lahc.refine(s.problem, s.colony.row(b), self.parameters.lahc, s.rng)  # refine copies it
         s.colony.put([b], refined)
         s.trials[b] = 0
         s.evaluations += used

@@ -13,8 +13,11 @@ two neighbours (half of these moves: string tightening, it shortens a path) or t
 slide along the path, which lets spare waypoints drift to where the path bends), or adds a
 Gaussian step whose scale is log-uniform in [step_min_m, step_max_m] (fine and coarse moves in the
 same run). The moves are drawn from the Generator at once for a call (or in blocks of
-``draw_block`` iterations, see :func:`iterate`); the loop runs compiled
-(:meth:`PathProblem.late_acceptance`).
+``draw_block`` iterations, see :func:`iterate`) and the loop runs compiled
+(:meth:`PathProblem.late_acceptance`); with ``draws="per_move"`` (not the paper's set-up: the same
+moves, other numbers) the compiled loop draws each move itself when it makes it, and only the
+numbers that move uses (:meth:`PathProblem.late_acceptance_drawn`): about 4.4 draws per move
+instead of 7, none for iterations a stop by ``patience`` leaves out, and no Python per block.
 
 Usable standalone (algorithm "lahc": a spread random start, ``evaluations_per_cycle`` neighbours
 per cycle of the shared loop) and as a refiner (:func:`refine`, used by HABC).
@@ -26,8 +29,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .optimizer import check_float, check_int
-from .problem import PathProblem, Scored
+from .optimizer import check_choice, check_float, check_int
+from .problem import LOG_MIN_FRACTION, PathProblem, Scored
+
+DRAWS = ("upfront", "per_move")
 
 
 @dataclass(frozen=True)
@@ -41,6 +46,7 @@ class LAHCParameters:
     patience: int = 1_000_000_000  # stop a call after this many iterations without a new best X*
     draw_block: int | None = None  # iterations whose moves are drawn at once; None = all of a call's
     # (the paper's set-up: seeded runs repeat only with the same draws in the same order)
+    draws: str = "upfront"  # "upfront": drawn in Python as draw_block says; "per_move": in the kernel
 
     def __post_init__(self):
         check_int("history", self.history, 1, 1_000_000)
@@ -52,6 +58,7 @@ class LAHCParameters:
         check_int("patience", self.patience, 1, 1_000_000_000)
         if self.draw_block is not None:
             check_int("draw_block", self.draw_block, 1, 10_000_000)
+        check_choice("draws", self.draws, DRAWS)
 
 
 @dataclass
@@ -60,7 +67,7 @@ class LAHCState:
     rng: np.random.Generator
     parameters: LAHCParameters
     current: Scored  # one row, X
-    best_z: np.ndarray  # X* as complex path points
+    best_scored: Scored  # one row, X* with its terms as the moves computed them
     best_cost: float
     costs: np.ndarray  # the history f_0..f_{L_h - 1}
     iteration: int
@@ -68,7 +75,7 @@ class LAHCState:
 
     @property
     def best(self) -> np.ndarray:
-        return self.best_z[1:-1].view(np.float64).copy()
+        return self.best_scored.x[0].copy()
 
 
 def start(problem: PathProblem, solution: Scored, parameters: LAHCParameters,
@@ -76,7 +83,7 @@ def start(problem: PathProblem, solution: Scored, parameters: LAHCParameters,
     """An LAHC state at ``solution`` (a one-row Scored, copied)."""
     current = solution.take([0])
     cost = float(current.cost[0])
-    return LAHCState(problem, rng, parameters, current, current.z[0].copy(), cost,
+    return LAHCState(problem, rng, parameters, current, current.take([0]), cost,
                      np.full(parameters.history, cost), 0, 0)
 
 
@@ -88,6 +95,12 @@ def iterate(state: LAHCState, iterations: int) -> LAHCState:
     of 300) would otherwise draw the moves of every iteration it never runs, which costs about as
     much as running them."""
     p = state.parameters
+    if p.draws == "per_move":
+        state.best_cost, state.iteration, done, _ = state.problem.late_acceptance_drawn(
+            state.current, state.costs, state.iteration, state.rng, iterations, p.neighbours, p.pull,
+            p.step_min_m, p.step_max_m, state.best_scored, p.patience)
+        state.evaluations += done * p.neighbours
+        return state
     left, since = iterations, 0
     while left > 0 and since < p.patience:
         block = min(left, p.draw_block or left)
@@ -106,12 +119,12 @@ def _iterate_block(state: LAHCState, iterations: int, since: int) -> tuple[int, 
     # midpoint for half of them (u[2] < 0.5), else slides towards the previous / next point (a
     # quarter each); the kernel reads them, so only the draws happen here.
     u = rng.random((3, iterations, b))
-    fraction = np.exp(rng.uniform(math.log(1e-3), 0.0, (iterations, b)))
+    fraction = np.exp(rng.uniform(LOG_MIN_FRACTION, 0.0, (iterations, b)))
     scale = np.exp(rng.uniform(math.log(p.step_min_m), math.log(p.step_max_m), (iterations, b)))
     normal = rng.standard_normal((2, iterations, b))
     state.best_cost, state.iteration, done, since = problem.late_acceptance(
-        state.current, state.costs, state.iteration, u, p.pull, fraction, scale, normal, state.best_z,
-        state.best_cost, p.patience, since)
+        state.current, state.costs, state.iteration, u, p.pull, fraction, scale, normal,
+        state.best_scored, p.patience, since)
     state.evaluations += done * b
     return done, since
 
@@ -119,10 +132,13 @@ def _iterate_block(state: LAHCState, iterations: int, since: int) -> tuple[int, 
 def refine(problem: PathProblem, solution: Scored, parameters: LAHCParameters, rng: np.random.Generator,
            iterations: int | None = None) -> tuple[Scored, int]:
     """LAHC from ``solution`` (one row) for ``iterations`` (default parameters.refine_iterations);
-    returns (X* as a one-row Scored, evaluations used)."""
+    returns (X* as a one-row Scored, evaluations used): scored again from scratch where the
+    problem keeps numpy's scores (PathProblem.numpy_scores), else with the terms the moves gave it."""
     state = iterate(start(problem, solution, parameters, rng),
                     parameters.refine_iterations if iterations is None else iterations)
-    return problem.score(state.best[None, :]), state.evaluations
+    if problem.numpy_scores:
+        return problem.score(state.best[None, :]), state.evaluations
+    return state.best_scored, state.evaluations
 
 
 class LAHC:

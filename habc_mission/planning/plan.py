@@ -21,8 +21,11 @@ Steps of plan():
    random; the problem carries as many waypoints as the optimum's bends need (at least
    DEFAULT_WAYPOINTS; ``settings.waypoints`` overrides); the scouts never abandon the cheapest
    source (``keep_best``), LAHC refinements stop after ``GUIDED_LAHC_PATIENCE`` iterations without
-   progress (and draw their moves in blocks of as many iterations, see lahc.iterate), and the cost models an ellipse by a FINE_ELLIPSE_EDGES-gon, so paths along the
-   optimum are not taken for crossings. The algorithm is the same HABC; what changes is where the
+   progress and draw each move in the compiled loop as they make it (lahc's ``draws="per_move"``),
+   the scores are those of the compiled moves rather than numpy's to the bit
+   (``PathProblem(numpy_scores=False)``: the from-scratch score in one compiled call, a refined
+   source keeps the terms LAHC computed), and the cost models an ellipse by a
+   FINE_ELLIPSE_EDGES-gon, so paths along the optimum are not taken for crossings. The algorithm is the same HABC; what changes is where the
    colony starts and how many waypoints it carries. Why: on maze-like maps a random colony is
    often trapped on the wrong side of a wall (slalom: 6.9 % over the optimum on average with the
    restarts below, warehouse single runs up to 22 %); guided, no restart was needed there.
@@ -65,6 +68,9 @@ from .. import validate
 from ..errors import InputError, NoPathError
 from ..geometry import first_conflict, min_clearance_m, path_is_clear, path_length_m, segments_clear
 from ..scenario import Scenario, check_case
+from . import abc, habc, lahc, roadmap
+from .exact import connected, shortest_path
+from .problem import DEFAULT_WAYPOINTS, FINE_ELLIPSE_EDGES, MAX_PROBLEM_WAYPOINTS, PathProblem
 from .registry import optimise, warm_up
 
 Point2 = tuple[float, float]
@@ -179,8 +185,6 @@ def plan(scenario: Scenario, case_id: str, settings: PlannerSettings = PlannerSe
     reason = ""
     _require_connected(scenario, case, settings, margin)
     if settings.algorithm == "exact":
-        from .exact import shortest_path
-
         raw = shortest_path(scenario, case, margin)
         if raw is None:
             raw, reason = ends, "the goal cannot be reached from the start (exact visibility graph)"
@@ -205,8 +209,6 @@ def plan(scenario: Scenario, case_id: str, settings: PlannerSettings = PlannerSe
 
 def _require_connected(scenario: Scenario, case, settings: PlannerSettings, margin: float) -> None:
     """Step 1's connectivity test: NoPathError at once when the free space separates start and goal."""
-    from .exact import connected
-
     if not connected(scenario, case, margin):
         raise NoPathError(f"{scenario.name} {case.id}: no collision-free path with {settings.algorithm} "
                           f"(margin {margin:g} m): the goal cannot be reached from the start, the "
@@ -218,9 +220,11 @@ def _optimise(scenario, case, settings: PlannerSettings, margin: float, seed: in
     path (step 2 of the module docstring); returns (path, convergence of the last run, evaluations
     of all runs and the tightening, restarts)."""
     problem = _problem(scenario, case, settings, margin)
-    seeds = np.random.SeedSequence(seed).spawn(settings.restarts) if settings.restarts else []
     evaluations = 0
-    for attempt, rng in enumerate([np.random.default_rng(seed)] + [np.random.default_rng(s) for s in seeds]):
+    for attempt in range(settings.restarts + 1):
+        # Restart k's seed is child k of the plan seed's SeedSequence (its spawn(restarts)[k]),
+        # made only when the restart runs.
+        rng = np.random.default_rng(seed if attempt == 0 else np.random.SeedSequence(seed, spawn_key=(attempt - 1,)))
         parameters = _restart_parameters(settings) if attempt else _first_parameters(settings)
         result = optimise(settings.algorithm, problem, bees=settings.bees, cycles=settings.cycles,
                           lp=settings.lp, rng=rng, parameters=parameters)
@@ -238,25 +242,21 @@ def _problem(scenario, case, settings: PlannerSettings, margin: float):
     """The case's PathProblem (step 2): in paper mode DEFAULT_WAYPOINTS (or settings.waypoints)
     and no guides; else guided by the case's distinct routes (roadmap.py), with the waypoints
     the optimum's bends need (at least DEFAULT_WAYPOINTS) unless settings.waypoints says."""
-    from . import roadmap
-    from .problem import DEFAULT_WAYPOINTS, FINE_ELLIPSE_EDGES, MAX_PROBLEM_WAYPOINTS, PathProblem
-
     waypoints = DEFAULT_WAYPOINTS if settings.waypoints is None else settings.waypoints
     if settings.paper or settings.algorithm not in ("habc", "abc"):
-        return PathProblem.from_scenario(scenario, case, waypoints=waypoints, margin_m=margin)
+        return PathProblem.from_scenario(scenario, case, waypoints=waypoints, margin_m=margin,
+                                         numpy_scores=settings.paper)
     guides = roadmap.guided_start(scenario, case, margin, settings.bees, settings.waypoints,
                                   at_least=DEFAULT_WAYPOINTS, most=MAX_PROBLEM_WAYPOINTS)
     if guides is not None:
         waypoints = guides.shape[1] // 2
     return PathProblem.from_scenario(scenario, case, waypoints=waypoints, margin_m=margin, guides=guides,
-                                     ellipse_edges=FINE_ELLIPSE_EDGES)
+                                     ellipse_edges=FINE_ELLIPSE_EDGES, numpy_scores=False)
 
 
 def _tighten(scenario, problem, best: np.ndarray, margin: float, seed: int) -> tuple[np.ndarray, int]:
     """Step 2's tightening of a restart run's clear path: (the tightened path if clear and shorter,
     else the path; evaluations used). Its seed is the plan seed's child after every restart's."""
-    from . import lahc
-
     rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(MAX_RESTARTS,)))
     parameters = lahc.LAHCParameters(patience=TIGHTEN_PATIENCE)
     refined, used = lahc.refine(problem, problem.score(best[None, :]), parameters, rng, TIGHTEN_ITERATIONS)
@@ -269,21 +269,17 @@ def _tighten(scenario, problem, best: np.ndarray, margin: float, seed: int) -> t
 
 def _first_parameters(settings: PlannerSettings):
     """The optimiser's parameters for the first run (None: the paper's, from bees and lp)."""
-    from . import abc, habc, lahc
-
     if settings.paper or settings.algorithm == "lahc":
         return None
     bees = abc.ABCParameters(bees=settings.bees, keep_best=True)
     if settings.algorithm == "abc":
         return bees
-    refiner = lahc.LAHCParameters(patience=GUIDED_LAHC_PATIENCE, draw_block=GUIDED_LAHC_PATIENCE)
+    refiner = lahc.LAHCParameters(patience=GUIDED_LAHC_PATIENCE, draws="per_move")
     return habc.HABCParameters(abc=bees, lp=settings.lp, lahc=refiner)
 
 
 def _restart_parameters(settings: PlannerSettings):
     """The optimiser's parameters for a restart run (None: its defaults, as for LAHC)."""
-    from . import abc, habc
-
     bees = abc.ABCParameters(bees=settings.bees, selection=RESTART_SELECTION, vias=RESTART_VIAS)
     if settings.algorithm == "abc":
         return bees

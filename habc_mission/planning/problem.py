@@ -73,6 +73,7 @@ from ..scenario import Case, Obstacle, Scenario, inflation_reach_m
 from .kernel import kernel as _kernel
 
 DEFAULT_WAYPOINTS = 10
+LOG_MIN_FRACTION = math.log(1e-3)  # LAHC's pull and slide moves: a log-uniform fraction in [0.001, 1]
 MAX_PROBLEM_WAYPOINTS = 4 * validate.MAX_WAYPOINTS  # what a map's optimum may need (roadmap.waypoints_for:
 # a long route across a city has more bends than --waypoints, validate.MAX_WAYPOINTS, lets a user ask for)
 SAMPLES_PER_SEGMENT = 8
@@ -377,9 +378,15 @@ class Scored:
         return self.z[:, 1:-1].view(np.float64)
 
     def take(self, rows) -> "Scored":
-        """A copy of some rows."""
-        return Scored(self.z[rows].copy(), self.seg_length[rows].copy(), self.seg_penalty[rows].copy(),
-                      self.length[rows].copy(), self.penalty[rows].copy(), self.cost[rows].copy())
+        """A copy of some rows (``rows`` a list or an index array: numpy's indexing copies)."""
+        return Scored(self.z[rows], self.seg_length[rows], self.seg_penalty[rows], self.length[rows],
+                      self.penalty[rows], self.cost[rows])
+
+    def row(self, r: int) -> "Scored":
+        """Row ``r`` as a one-row view (no copy): what changes in it changes here."""
+        rows = slice(r, r + 1)
+        return Scored(self.z[rows], self.seg_length[rows], self.seg_penalty[rows], self.length[rows],
+                      self.penalty[rows], self.cost[rows])
 
     def put(self, rows, other: "Scored") -> None:
         """Overwrite some rows with ``other``'s rows (in order)."""
@@ -485,6 +492,28 @@ def _crossing_many(p, q, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_
         out[k] = _crossing_one(p[k], q[k], cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight,
                                cap_box, cap_end, cap_grid)
     return out
+
+
+@_kernel
+def _score_kernel(z, raster, origin, inv_cell, ny, t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight,
+                  cap_box, cap_end, cap_grid):
+    """Paths z (m, points) scored from scratch with the compiled moves' own terms (_sampled_one,
+    _crossing_one, sums in segment order): (seg_length, seg_penalty, length, penalty, cost)."""
+    m, segments = z.shape[0], z.shape[1] - 1
+    seg_length = np.empty((m, segments))
+    seg_penalty = np.empty((m, segments))
+    length = np.zeros(m)
+    penalty = np.zeros(m)
+    for r in range(m):
+        for k in range(segments):
+            a, b = z[r, k], z[r, k + 1]
+            seg_length[r, k] = abs(b - a)
+            seg_penalty[r, k] = (_sampled_one(a, b, raster, origin, inv_cell, ny, t)
+                                 + _crossing_one(a, b, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt,
+                                                 cap_weight, cap_box, cap_end, cap_grid))
+            length[r] += seg_length[r, k]
+            penalty[r] += seg_penalty[r, k]
+    return seg_length, seg_penalty, length, penalty, (1.0 + penalty) * length
 
 
 @_kernel(inline=True)
@@ -832,17 +861,100 @@ def _abc_cycles_kernel(rng, refine_share, limit, best_x, best_cost, history, dim
     return history.shape[0], best_cost, most, 0, 0
 
 
+@_kernel(inline=True)
+def _lahc_neighbour(z, w, pull, kind, fraction, step, lo, hi):
+    """Waypoint w of the one-row path z moved as lahc.py says: with ``pull`` a log-uniform
+    ``fraction`` of the way to the midpoint of its neighbours (``kind`` < 0.5) or to the previous
+    (< 0.75) or the next point, else by the Gaussian ``step``; clipped into the bounds."""
+    here = z[0, w + 1]
+    if not pull:
+        moved = here + step
+    elif kind < 0.5:
+        moved = here + fraction * (0.5 * (z[0, w] + z[0, w + 2]) - here)
+    elif kind < 0.75:
+        moved = here + fraction * (z[0, w] - here)
+    else:
+        moved = here + fraction * (z[0, w + 2] - here)
+    return complex(min(max(moved.real, lo.real), hi.real), min(max(moved.imag, lo.imag), hi.imag))
+
+
+@_kernel
+def _lahc_iteration(z, seg_length, seg_penalty, length, penalty, cost, history, iteration, moved_at, waypoint_of,
+                    floors, order, best_z, best_seg_length, best_seg_penalty, best_length, best_penalty, best_costs, best_cost, since, raster,
+                    origin, inv_cell, ny, t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box,
+                    cap_end, cap_grid):
+    """One iteration of Algorithm 1 on the one-row path z, in place, its neighbours (waypoint
+    ``waypoint_of[b]`` moved to ``moved_at[b]``) already drawn: the cheapest neighbour is
+    accepted if it costs no more than f_v or f(X); X* (``best_*``: points, per-segment terms,
+    length, penalty, cost) is kept. Returns (best cost, iterations since X* last improved)."""
+    v = iteration % history.shape[0]
+    threshold = max(history[v], cost[0])
+    bound = np.nextafter(threshold, np.inf)
+    neighbours = moved_at.shape[0]
+    # Every neighbour's cheap lower bound first (its new length with the other segments'
+    # penalty, as _move_one computes it), then the full scores in increasing order of it:
+    # once a bound reaches the cheapest score found, no later neighbour can win, so a clear
+    # path scores about one neighbour in full instead of every one cheaper than those before
+    # it. The choice is the one of scoring them in order: the cheapest, the first of equals.
+    for b in range(neighbours):
+        floors[b] = _move_floor(z, seg_length, seg_penalty, length, penalty, 0, waypoint_of[b], moved_at[b])
+        k = b  # insertion sort of the indices by bound, equal bounds in index order
+        while k > 0 and floors[order[k - 1]] > floors[b]:
+            order[k] = order[k - 1]
+            k -= 1
+        order[k] = b
+    chosen_b = neighbours  # none yet
+    chosen_cost = bound
+    chosen = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    for k in range(neighbours):
+        b = order[k]
+        if floors[b] > chosen_cost or floors[b] >= bound:
+            break
+        if floors[b] == chosen_cost and b > chosen_b:
+            continue  # at best equal, and later in order
+        if chosen_b == neighbours:
+            limit = bound
+        elif b > chosen_b:
+            limit = chosen_cost
+        else:  # an earlier neighbour wins a tie
+            limit = min(bound, np.nextafter(chosen_cost, np.inf))
+        c, total_l, pen, l1, l2, s1, s2 = _move_one(
+            z, seg_length, seg_penalty, length, penalty, 0, waypoint_of[b], moved_at[b], limit, -1.0, raster,
+            origin, inv_cell, ny, t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end,
+            cap_grid)
+        if c < limit:
+            chosen_cost = c
+            chosen_b = b
+            chosen = (total_l, pen, l1, l2, s1, s2)
+    if chosen_b < neighbours:  # chosen_cost <= threshold
+        w = waypoint_of[chosen_b]
+        z[0, w + 1] = moved_at[chosen_b]
+        length[0], penalty[0] = chosen[0], chosen[1]
+        seg_length[0, w], seg_length[0, w + 1] = chosen[2], chosen[3]
+        seg_penalty[0, w], seg_penalty[0, w + 1] = chosen[4], chosen[5]
+        cost[0] = chosen_cost
+        if chosen_cost < best_cost:
+            best_cost = chosen_cost
+            best_z[:] = z[0]
+            best_seg_length[:] = seg_length[0]
+            best_seg_penalty[:] = seg_penalty[0]
+            best_length[0], best_penalty[0], best_costs[0] = length[0], penalty[0], chosen_cost
+            since = -1
+    history[v] = cost[0]
+    return best_cost, since + 1
+
+
 @_kernel
 def _lahc_kernel(z, seg_length, seg_penalty, length, penalty, cost, history, iteration, u, pull_share,
-                 fraction, scale, normal, lo, hi, best_z, best_cost, patience, since, raster, origin, inv_cell,
-                 ny, t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end, cap_grid):
+                 fraction, scale, normal, lo, hi, best_z, best_seg_length, best_seg_penalty, best_length, best_penalty, best_costs, best_cost,
+                 patience, since, raster, origin, inv_cell, ny, t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt,
+                 cap_weight, cap_box, cap_end, cap_grid):
     """Late acceptance hill climbing (lahc.py, Algorithm 1) on the one-row path z, in place, for
     u.shape[1] iterations of u.shape[2] neighbours each, or until ``patience`` iterations in a row
     have not improved X* (``since`` of them before this call); returns (best_cost, iteration,
     iterations run, iterations since X* last improved). Neighbour (i, b) moves
     waypoint int(u[0, i, b] * waypoints); with probability ``pull_share`` (u[1]) a pull or slide
     (u[2]) by ``fraction``, else a step of ``scale`` times the Gaussian pair ``normal[:, i, b]``."""
-    n_hist = history.shape[0]
     waypoints = z.shape[1] - 2
     neighbours = u.shape[2]
     floors = np.empty(neighbours)
@@ -853,69 +965,54 @@ def _lahc_kernel(z, seg_length, seg_penalty, length, penalty, cost, history, ite
     for i in range(u.shape[1]):
         if since >= patience:
             break
-        v = iteration % n_hist
-        threshold = max(history[v], cost[0])
-        bound = np.nextafter(threshold, np.inf)
-        # Every neighbour's cheap lower bound first (its new length with the other segments'
-        # penalty, as _move_one computes it), then the full scores in increasing order of it:
-        # once a bound reaches the cheapest score found, no later neighbour can win, so a clear
-        # path scores about one neighbour in full instead of every one cheaper than those before
-        # it. The choice is the one of scoring them in order: the cheapest, the first of equals.
         for b in range(neighbours):
-            w = np.intp(u[0, i, b] * waypoints)
-            here = z[0, w + 1]
-            kind = u[2, i, b]
-            if u[1, i, b] >= pull_share:  # a Gaussian step
-                moved = here + complex(scale[i, b] * normal[0, i, b], scale[i, b] * normal[1, i, b])
-            elif kind < 0.5:  # towards the midpoint of the neighbours
-                moved = here + fraction[i, b] * (0.5 * (z[0, w] + z[0, w + 2]) - here)
-            elif kind < 0.75:  # slide towards the previous point
-                moved = here + fraction[i, b] * (z[0, w] - here)
-            else:  # slide towards the next point
-                moved = here + fraction[i, b] * (z[0, w + 2] - here)
-            moved_at[b] = complex(min(max(moved.real, lo.real), hi.real), min(max(moved.imag, lo.imag), hi.imag))
+            waypoint_of[b] = np.intp(u[0, i, b] * waypoints)
+            moved_at[b] = _lahc_neighbour(z, waypoint_of[b], u[1, i, b] < pull_share, u[2, i, b], fraction[i, b],
+                                          complex(scale[i, b] * normal[0, i, b], scale[i, b] * normal[1, i, b]),
+                                          lo, hi)
+        best_cost, since = _lahc_iteration(
+            z, seg_length, seg_penalty, length, penalty, cost, history, iteration, moved_at, waypoint_of, floors,
+            order, best_z, best_seg_length, best_seg_penalty, best_length, best_penalty, best_costs, best_cost, since, raster, origin, inv_cell,
+            ny, t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end, cap_grid)
+        iteration += 1
+        done += 1
+    return best_cost, iteration, done, since
+
+
+@_kernel
+def _lahc_drawing_kernel(rng, iterations, neighbours, pull_share, log_step_min, log_step_max, z, seg_length,
+                         seg_penalty, length, penalty, cost, history, iteration, lo, hi, best_z, best_seg_length,
+                         best_seg_penalty, best_length, best_penalty, best_costs, best_cost, patience, since, raster, origin, inv_cell, ny, t,
+                         cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end, cap_grid):
+    """_lahc_kernel with each move drawn here from the Generator ``rng`` when it is made, and only
+    the numbers it uses: the waypoint and the kind, then a pull's direction and log-uniform
+    fraction, or a step's log-uniform scale (``log_step_min``..``log_step_max``) and its Gaussian
+    pair; nothing is drawn for the iterations a stop by ``patience`` leaves out."""
+    waypoints = z.shape[1] - 2
+    floors = np.empty(neighbours)
+    moved_at = np.empty(neighbours, np.complex128)
+    waypoint_of = np.empty(neighbours, np.intp)
+    order = np.empty(neighbours, np.intp)
+    done = 0
+    for _ in range(iterations):
+        if since >= patience:
+            break
+        for b in range(neighbours):
+            w = np.intp(rng.random() * waypoints)
             waypoint_of[b] = w
-            floors[b] = _move_floor(z, seg_length, seg_penalty, length, penalty, 0, w, moved_at[b])
-            k = b  # insertion sort of the indices by bound, equal bounds in index order
-            while k > 0 and floors[order[k - 1]] > floors[b]:
-                order[k] = order[k - 1]
-                k -= 1
-            order[k] = b
-        chosen_b = neighbours  # none yet
-        chosen_cost = bound
-        chosen = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-        for k in range(neighbours):
-            b = order[k]
-            if floors[b] > chosen_cost or floors[b] >= bound:
-                break
-            if floors[b] == chosen_cost and b > chosen_b:
-                continue  # at best equal, and later in order
-            if chosen_b == neighbours:
-                limit = bound
-            elif b > chosen_b:
-                limit = chosen_cost
-            else:  # an earlier neighbour wins a tie
-                limit = min(bound, np.nextafter(chosen_cost, np.inf))
-            c, total_l, pen, l1, l2, s1, s2 = _move_one(
-                z, seg_length, seg_penalty, length, penalty, 0, waypoint_of[b], moved_at[b], limit, -1.0, raster,
-                origin, inv_cell, ny, t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end, cap_grid)
-            if c < limit:
-                chosen_cost = c
-                chosen_b = b
-                chosen = (total_l, pen, l1, l2, s1, s2)
-        if chosen_b < neighbours:  # chosen_cost <= threshold
-            w = waypoint_of[chosen_b]
-            z[0, w + 1] = moved_at[chosen_b]
-            length[0], penalty[0] = chosen[0], chosen[1]
-            seg_length[0, w], seg_length[0, w + 1] = chosen[2], chosen[3]
-            seg_penalty[0, w], seg_penalty[0, w + 1] = chosen[4], chosen[5]
-            cost[0] = chosen_cost
-            if chosen_cost < best_cost:
-                best_cost = chosen_cost
-                best_z[:] = z[0]
-                since = -1
-        since += 1
-        history[v] = cost[0]
+            if rng.random() < pull_share:
+                kind = rng.random()
+                fraction = np.exp(rng.uniform(LOG_MIN_FRACTION, 0.0))
+                moved_at[b] = _lahc_neighbour(z, w, True, kind, fraction, 0j, lo, hi)
+            else:
+                scale = np.exp(rng.uniform(log_step_min, log_step_max))
+                dx = scale * rng.standard_normal()
+                dy = scale * rng.standard_normal()
+                moved_at[b] = _lahc_neighbour(z, w, False, 0.0, 0.0, complex(dx, dy), lo, hi)
+        best_cost, since = _lahc_iteration(
+            z, seg_length, seg_penalty, length, penalty, cost, history, iteration, moved_at, waypoint_of, floors,
+            order, best_z, best_seg_length, best_seg_penalty, best_length, best_penalty, best_costs, best_cost, since, raster, origin, inv_cell,
+            ny, t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end, cap_grid)
         iteration += 1
         done += 1
     return best_cost, iteration, done, since
@@ -927,8 +1024,11 @@ class PathProblem:
     """Start, goal, bounds and prepared obstacles; scores whole colonies (n x dimension) at once."""
 
     def __init__(self, start, goal, lower, upper, waypoints: int, obstacles: ObstacleArrays,
-                 samples_per_segment: int = SAMPLES_PER_SEGMENT, guides: np.ndarray | None = None):
+                 samples_per_segment: int = SAMPLES_PER_SEGMENT, guides: np.ndarray | None = None,
+                 numpy_scores: bool = True):
         validate.integer(waypoints, "", 1, MAX_PROBLEM_WAYPOINTS, what="waypoints")
+        if not isinstance(numpy_scores, bool):
+            raise InputError(f"numpy_scores must be True or False, got {numpy_scores!r}")
         if not isinstance(samples_per_segment, (int, np.integer)) or not 1 <= samples_per_segment <= 1000:
             raise InputError(f"samples_per_segment must be an integer in 1..1000, got {samples_per_segment!r}")
         self.start = np.asarray(start, dtype=float)
@@ -938,6 +1038,10 @@ class PathProblem:
         self.lower = np.tile(np.asarray(lower, dtype=float), self.waypoints)
         self.upper = np.tile(np.asarray(upper, dtype=float), self.waypoints)
         self.obstacles = obstacles
+        # True: score() gives numpy's numbers to the bit and LAHC's X* is scored again from scratch
+        # (the paper's reproduced runs depend on both); False: both as the compiled moves compute
+        # them (_score_kernel; lahc.refine keeps X*'s terms), which the default plan mode uses.
+        self.numpy_scores = numpy_scores
         self._z_start = complex(*self.start)
         self._z_goal = complex(*self.goal)
         self._zlo = complex(*self.lower[:2])
@@ -951,7 +1055,8 @@ class PathProblem:
     @classmethod
     def from_scenario(cls, scenario: Scenario, case: Case, *, waypoints: int = DEFAULT_WAYPOINTS,
                       margin_m: float | None = None, samples_per_segment: int = SAMPLES_PER_SEGMENT,
-                      guides: np.ndarray | None = None, ellipse_edges: int = ELLIPSE_EDGES) -> "PathProblem":
+                      guides: np.ndarray | None = None, ellipse_edges: int = ELLIPSE_EDGES,
+                      numpy_scores: bool = True) -> "PathProblem":
         """The problem of one case; ``margin_m`` None means the scenario's margin."""
         margin = scenario.margin_m if margin_m is None else margin_m
         if (isinstance(margin, bool) or not isinstance(margin, (int, float))
@@ -960,7 +1065,8 @@ class PathProblem:
         lower = (float(scenario.bounds_min[0]), float(scenario.bounds_min[1]))
         upper = (float(scenario.bounds_max[0]), float(scenario.bounds_max[1]))
         arrays = _scenario_arrays(same_map(scenario), float(margin), ellipse_edges)
-        return cls(case.start, case.goal, lower, upper, waypoints, arrays, samples_per_segment, guides)
+        return cls(case.start, case.goal, lower, upper, waypoints, arrays, samples_per_segment, guides,
+                   numpy_scores)
 
     # ---------------------------------------------------------------- decoding
 
@@ -996,8 +1102,14 @@ class PathProblem:
         return self.score(colony).cost
 
     def score(self, colony: np.ndarray) -> Scored:
-        """Score a colony from scratch, keeping the per-segment terms."""
+        """Score a colony from scratch, keeping the per-segment terms: numpy's numbers, or with
+        ``numpy_scores`` False those of the compiled moves, in one compiled call (_score_kernel)."""
         z = self.points(colony)
+        if not self.numpy_scores:
+            o = self.obstacles
+            return Scored(z, *_score_kernel(z, o.raster, o.raster_origin, o.inv_cell, o.raster_ny, self._t,
+                                            o.cap_a, o.cap_conj_e, o.cap_e2, o.cap_r, o.cap_re, o.cap_nxt,
+                                            o.cap_weight, o.cap_box, o.cap_end, o.cap_grid))
         p, q = z[:, :-1].ravel(), z[:, 1:].ravel()
         length, sampled = self.segment_length_sampled(p, q)
         penalty = sampled + self.segment_crossing(p, q)
@@ -1131,19 +1243,35 @@ class PathProblem:
 
     def late_acceptance(self, current: Scored, history: np.ndarray, iteration: int, u: np.ndarray,
                         pull_share: float, fraction: np.ndarray, scale: np.ndarray, normal: np.ndarray,
-                        best_z: np.ndarray, best_cost: float, patience: int,
-                        since: int = 0) -> tuple[float, int, int, int]:
+                        best: Scored, patience: int, since: int = 0) -> tuple[float, int, int, int]:
         """Run LAHC iterations (see lahc.py) on the one-row ``current`` in place, with the random
         numbers drawn by the caller (``u`` (3, iterations, neighbours) uniforms, ``fraction`` and
         ``scale`` per move, ``normal`` (2, iterations, neighbours)), stopping early after
-        ``patience`` iterations without a new best (``since`` of them already before this call);
-        returns (best cost, iteration counter, iterations run, iterations without a new best)."""
+        ``patience`` iterations without a new best (``since`` of them already before this call),
+        X* kept in the one-row ``best`` (in place); returns (best cost, iteration counter,
+        iterations run, iterations without a new best)."""
         o = self.obstacles
         return _lahc_kernel(current.z, current.seg_length, current.seg_penalty, current.length,
                             current.penalty, current.cost, history, iteration, u, pull_share, fraction,
-                            scale, normal, self._zlo, self._zhi, best_z, best_cost, patience, since,
-                            o.raster, o.raster_origin, o.inv_cell, o.raster_ny, self._t, o.cap_a, o.cap_conj_e, o.cap_e2, o.cap_r,
-                            o.cap_re, o.cap_nxt, o.cap_weight, o.cap_box, o.cap_end, o.cap_grid)
+                            scale, normal, self._zlo, self._zhi, best.z[0], best.seg_length[0], best.seg_penalty[0],
+                            best.length, best.penalty, best.cost, float(best.cost[0]), patience, since, o.raster, o.raster_origin, o.inv_cell,
+                            o.raster_ny, self._t, o.cap_a, o.cap_conj_e, o.cap_e2, o.cap_r, o.cap_re, o.cap_nxt,
+                            o.cap_weight, o.cap_box, o.cap_end, o.cap_grid)
+
+    def late_acceptance_drawn(self, current: Scored, history: np.ndarray, iteration: int,
+                              rng: np.random.Generator, iterations: int, neighbours: int, pull_share: float,
+                              step_min_m: float, step_max_m: float, best: Scored, patience: int,
+                              since: int = 0) -> tuple[float, int, int, int]:
+        """late_acceptance with the moves drawn from ``rng`` inside the compiled loop, each when it is
+        made (_lahc_drawing_kernel); the same returns."""
+        o = self.obstacles
+        return _lahc_drawing_kernel(
+            rng, iterations, neighbours, pull_share, math.log(step_min_m), math.log(step_max_m), current.z,
+            current.seg_length, current.seg_penalty, current.length, current.penalty, current.cost, history,
+            iteration, self._zlo, self._zhi, best.z[0], best.seg_length[0], best.seg_penalty[0], best.length, best.penalty, best.cost,
+            float(best.cost[0]), patience, since, o.raster, o.raster_origin, o.inv_cell, o.raster_ny, self._t,
+            o.cap_a, o.cap_conj_e, o.cap_e2, o.cap_r, o.cap_re, o.cap_nxt, o.cap_weight, o.cap_box, o.cap_end,
+            o.cap_grid)
 
     # ---------------------------------------------------------------- initial colonies
 

@@ -7,6 +7,8 @@ optimizer.py the optimisers formed an import cycle.
 """
 from __future__ import annotations
 
+from functools import cache
+
 import numpy as np
 
 from ..errors import InputError
@@ -36,13 +38,15 @@ def optimise(name: str, problem: PathProblem, *, bees: int = 20, cycles: int = 5
     return run(optimiser, problem, cycles=cycles, rng=rng)
 
 
+@cache
 def warm_up() -> None:
     """Load the optimisers' compiled kernels now (numba: ~6 s to compile on the first use after an
     install or an edit, then ~0.5 s to load from the on-disk cache): plan() calls it before its
-    timer starts, so Plan.runtime_s is the plan's own. Idempotent and ~1 ms once done."""
+    timer starts, so Plan.runtime_s is the plan's own. Runs once per process (a process forked
+    after it inherits the loaded kernels); both ways of scoring and of drawing LAHC's moves."""
     arrays = prepare_obstacles((), 0.0, (0.0, 0.0), (1.0, 1.0))
-    problem = PathProblem((0.1, 0.1), (0.9, 0.9), (0.0, 0.0), (1.0, 1.0), 1, arrays)
-    rng = np.random.default_rng(0)
-    parameters = habc.HABCParameters(abc=abc.ABCParameters(bees=2), lahc=lahc.LAHCParameters(refine_iterations=1),
-                                     lp=1.0)
-    run(habc.HABC(parameters), problem, cycles=1, rng=rng)
+    for numpy_scores, draws in ((True, "upfront"), (False, "per_move")):
+        problem = PathProblem((0.1, 0.1), (0.9, 0.9), (0.0, 0.0), (1.0, 1.0), 1, arrays, numpy_scores=numpy_scores)
+        parameters = habc.HABCParameters(abc=abc.ABCParameters(bees=2),
+                                         lahc=lahc.LAHCParameters(refine_iterations=1, draws=draws), lp=1.0)
+        run(habc.HABC(parameters), problem, cycles=1, rng=np.random.default_rng(0))

@@ -227,3 +227,46 @@ def test_lahc_draw_blocks_change_only_how_the_moves_are_drawn():
     assert state.iteration < 10_000 and state.evaluations == state.iteration * 12
     with pytest.raises(InputError, match="draw_block"):
         lahc.LAHCParameters(draw_block=0)
+
+
+def test_lahc_draws_per_move_in_the_kernel():
+    """draws="per_move" (the default plan mode's): the same seed gives the same refinement, X* is no
+    worse than the start, the patience stops it, and on a problem without numpy's scores the
+    refined source keeps LAHC's own terms, which agree with a fresh score."""
+    from habc_mission.scenario import bundled_scenarios, load_scenario
+
+    scenario = load_scenario(bundled_scenarios()["paper"])
+    problem = PathProblem.from_scenario(scenario, scenario.case("case8"), waypoints=6, numpy_scores=False)
+    start = problem.score(problem.spread_colony(1, np.random.default_rng(0)))
+    parameters = lahc.LAHCParameters(draws="per_move")
+    first, used = lahc.refine(problem, start, parameters, np.random.default_rng(1), 300)
+    again, _ = lahc.refine(problem, start, parameters, np.random.default_rng(1), 300)
+    assert np.array_equal(first.z, again.z) and first.cost[0] == again.cost[0]
+    assert first.cost[0] < start.cost[0] and used == 300 * parameters.neighbours
+    fresh = problem.score(first.x)
+    assert first.cost == pytest.approx(fresh.cost, rel=1e-12)
+    assert first.seg_penalty == pytest.approx(fresh.seg_penalty, rel=1e-12, abs=1e-12)
+    state = lahc.iterate(lahc.start(problem, start, lahc.LAHCParameters(patience=5, draws="per_move"),
+                                    np.random.default_rng(2)), 10_000)
+    assert state.iteration < 10_000 and state.evaluations == state.iteration * 12
+    with pytest.raises(InputError, match="draws"):
+        lahc.LAHCParameters(draws="later")
+
+
+def test_compiled_scores_agree_with_numpys(simple):
+    """numpy_scores=False scores from scratch in one compiled call with the moves' own terms: the
+    numbers of numpy's scoring up to rounding, and HABC keeps every source scored as from scratch."""
+    scenario, paper_problem = simple
+    problem = PathProblem.from_scenario(scenario, scenario.case("c"), waypoints=3, numpy_scores=False)
+    colony = problem.uniform_colony(200, np.random.default_rng(3))
+    ours, theirs = problem.score(colony), paper_problem.score(colony)
+    assert (ours.penalty > 0).sum() > 50 and (ours.penalty == 0).sum() > 0
+    for field in ("seg_length", "seg_penalty", "length", "penalty", "cost"):
+        assert getattr(ours, field) == pytest.approx(getattr(theirs, field), rel=1e-12, abs=1e-12), field
+    optimiser = HABC(HABCParameters(lp=0.5, lahc=LAHCParameters(refine_iterations=20, draws="per_move")))
+    state = optimiser.init(problem, np.random.default_rng(4))
+    for _ in range(30):
+        optimiser.step(state)
+    fresh = problem.score(state.abc.colony.x)
+    assert state.abc.colony.cost == pytest.approx(fresh.cost, rel=1e-9)
+    assert state.refinements > 0
