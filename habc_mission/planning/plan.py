@@ -85,6 +85,7 @@ RESTART_SELECTION = "feasibility"  # ABC options of the restart runs (abc.ABCPar
 RESTART_VIAS = 3
 TIGHTEN_ITERATIONS = 1000  # LAHC iterations tightening a restart run's clear path (step 2)
 TIGHTEN_PATIENCE = 200
+SHORTCUT_ALL_PAIRS = 1000  # shortcut_path tests at most this many segments in one call (a 45-point path)
 GUIDED_LAHC_PATIENCE = 60  # outside paper mode: a refinement stops after this many iterations without progress
 
 
@@ -291,15 +292,22 @@ def _restart_parameters(settings: PlannerSettings):
 def shortcut_path(scenario: Scenario, waypoints, margin_m: float) -> np.ndarray:
     """Greedy farthest-visible simplification: from each kept waypoint, jump to the last later
     waypoint whose straight segment is clear. Keeps start and goal; never lengthens the path;
-    a segment of the input that is not clear is kept as it is."""
+    a segment of the input that is not clear is kept as it is. A path of up to SHORTCUT_ALL_PAIRS
+    segment pairs has all of them tested in one exact-geometry call (each call costs ~30 segment
+    tests; the paper map's paths need ~10 calls one by one), a longer one row by row."""
     p = np.asarray(waypoints, dtype=float)
+    n = len(p)
+    clear = np.zeros((n, n), dtype=bool)
+    if n * (n - 1) // 2 <= SHORTCUT_ALL_PAIRS:
+        first, later = np.triu_indices(n, k=1)
+        clear[first, later] = segments_clear(scenario, p[first], p[later], margin_m)
     kept = [0]
     i = 0
-    while i < len(p) - 1:
-        later = np.arange(i + 1, len(p))
-        clear = segments_clear(scenario, np.repeat(p[i:i + 1], len(later), axis=0), p[later], margin_m)
-        visible = later[clear]
-        i = int(visible[-1]) if len(visible) else i + 1
+    while i < n - 1:
+        if n * (n - 1) // 2 > SHORTCUT_ALL_PAIRS:
+            clear[i, i + 1:] = segments_clear(scenario, np.repeat(p[i:i + 1], n - 1 - i, axis=0), p[i + 1:], margin_m)
+        visible = np.flatnonzero(clear[i, i + 1:])
+        i = i + 1 + int(visible[-1]) if len(visible) else i + 1
         kept.append(i)
     return p[kept]
 
