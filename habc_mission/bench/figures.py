@@ -9,7 +9,7 @@ from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
-from matplotlib.ticker import MaxNLocator
+from matplotlib.ticker import FuncFormatter, MaxNLocator, NullFormatter
 
 from ..scenario import Scenario
 
@@ -152,6 +152,10 @@ def sd_per_case(summary_block: dict, paper: dict | None, path: Path) -> Path | N
     ax.set_xlabel("case")
     ax.set_ylabel("SD of best length (m)\n(bars floored at 0.1 mm)", fontsize=8)
     ax.set_yscale("log")
+    # Plain tick labels ("0.001"): the log scale's default "10^-3" is mathtext, whose parser took
+    # about half of this figure's time.
+    ax.yaxis.set_major_formatter(FuncFormatter(lambda value, _: f"{value:g}"))
+    ax.yaxis.set_minor_formatter(NullFormatter())
     ax.legend(fontsize=7, ncol=2)
     ax.set_title(f"Standard deviation per case ({summary_block['label']})", fontsize=9)
     return _save(plt, fig, path)

@@ -25,7 +25,10 @@ optimizer.run the cycles go further in one compiled call (:meth:`ABC.steps`,
 :meth:`PathProblem.abc_cycles`): the kernel draws each cycle's block from the Generator itself
 (numba uses numpy's bit generator, so the same numbers) and runs cycle after cycle until one has
 a scout due (or, under HABC, a refinement), which Python then does; the results are those of
-step() after step(), and a plan skips ~15 us of Python per cycle.
+step() after step(), and a plan skips ~15 us of Python per cycle. Where the problem scores as the
+compiled moves do (``PathProblem.numpy_scores`` False, plan()'s default mode) and new sources are
+spread ones, the scouts run in that compiled call too (the same draws and the same scores as
+:meth:`ABC.scout_phase`), so HABC returns to Python only for its refinements and ABC not at all.
 
 ``selection="feasibility"`` (not the paper's; default "cost") replaces the greedy test on f by Deb's
 rules as in Karaboga and Akay's constrained ABC (2011): lower penalty E first, then shorter. It
@@ -130,10 +133,13 @@ class ABC:
         best cost after each but the last written into ``history``. Returns (cycles run, whether
         the last one's refinement is due: None when it had a scout, whose draws come first)."""
         p = self.parameters
-        ran, state.best_cost, most, scout, refine = state.problem.abc_cycles(
+        # The scouts run compiled too where a new source is a spread one and the problem scores as
+        # the compiled moves do (not numpy_scores): what scout_phase would give, without stopping.
+        compiled_scouts = p.initialisation == "spread" and not state.problem.numpy_scores
+        ran, state.best_cost, most, scout, refine, scouts = state.problem.abc_cycles(
             state.colony, state.trials, state.rng, p.selection == "feasibility", p.keep_best, p.limit,
-            refine_share, state.best, state.best_cost, history)
-        state.evaluations += 2 * p.bees * ran
+            refine_share, state.best, state.best_cost, history, p.vias if compiled_scouts else 0)
+        state.evaluations += 2 * p.bees * ran + scouts
         if scout:
             self.scout_phase(state, most)
             return ran, None

@@ -831,19 +831,23 @@ def _abc_cycle_kernel(u, dimension, z, seg_length, seg_penalty, length, penalty,
 
 
 @_kernel
-def _abc_cycles_kernel(rng, refine_share, limit, best_x, best_cost, history, dimension, z, seg_length,
-                       seg_penalty, length, penalty, cost, trials, feasibility_first, keep_best, lo, hi, raster,
-                       origin, inv_cell, ny, t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight,
+def _abc_cycles_kernel(rng, refine_share, limit, scout_vias, ends, box, best_x, best_cost, history, dimension, z,
+                       seg_length, seg_penalty, length, penalty, cost, trials, feasibility_first, keep_best, lo, hi,
+                       raster, origin, inv_cell, ny, t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight,
                        cap_box, cap_end, cap_grid):
     """ABC cycles (_abc_cycle_kernel, each with its 7 x sources uniforms drawn from the Generator
     ``rng`` itself, the very numbers rng.random would give) until one needs Python, at most
     history.shape[0]: a cycle whose source with most trials exceeds ``limit`` (the scout's) or, when
-    ``refine_share`` >= 0 (HABC), whose next uniform is below it (an LAHC refinement). Keeps the best
-    source ever seen in ``best_x`` (complex waypoints) and writes the best cost after each cycle that
-    needed nothing into ``history``; returns (cycles run, best cost, source with most trials of the
-    last, 1 if it needs the scout, 1 if the refinement)."""
+    ``refine_share`` >= 0 (HABC), whose next uniform is below it (an LAHC refinement). With
+    ``scout_vias`` > 0 the scout is done here instead (_scout: a spread source through up to that
+    many via points, ``ends`` the start and goal, ``box`` the bounds, scored as _score_kernel
+    does) and the cycles go on. Keeps the best source ever seen in ``best_x`` (complex waypoints)
+    and writes the best cost after each cycle that needed nothing into ``history``; returns
+    (cycles run, best cost, source with most trials of the last, 1 if it needs the scout, 1 if
+    the refinement, scouts done here)."""
     sn = cost.shape[0]
     most = 0
+    scouts = 0
     for c in range(history.shape[0]):
         u = rng.random(7 * sn)
         cheapest, most = _abc_cycle_kernel(u, dimension, z, seg_length, seg_penalty, length, penalty, cost, trials,
@@ -854,11 +858,46 @@ def _abc_cycles_kernel(rng, refine_share, limit, best_x, best_cost, history, dim
             best_cost = cost[cheapest]
             best_x[:] = z[cheapest, 1:-1]
         if trials[most] > limit:
-            return c + 1, best_cost, most, 1, 0
+            if scout_vias == 0:
+                return c + 1, best_cost, most, 1, 0, scouts
+            _scout(rng, most, scout_vias, ends, box, z, seg_length, seg_penalty, length, penalty, cost, raster,
+                   origin, inv_cell, ny, t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box,
+                   cap_end, cap_grid)
+            trials[most] = 0
+            scouts += 1
+            if cost[most] < best_cost:  # only the new source can beat the best ever seen
+                best_cost = cost[most]
+                best_x[:] = z[most, 1:-1]
         if refine_share >= 0.0 and rng.random() < refine_share:
-            return c + 1, best_cost, most, 0, 1
+            return c + 1, best_cost, most, 0, 1, scouts
         history[c] = best_cost
-    return history.shape[0], best_cost, most, 0, 0
+    return history.shape[0], best_cost, most, 0, 0, scouts
+
+
+@_kernel
+def _scout(rng, s, vias, ends, box, z, seg_length, seg_penalty, length, penalty, cost, raster, origin, inv_cell, ny,
+           t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end, cap_grid):
+    """Source ``s`` replaced by a new spread source (PathProblem.spread_colony's draws, in its
+    order, from ``rng``) and scored (_score_kernel), in place."""
+    waypoints = z.shape[1] - 2
+    u = np.empty((1, vias, 2))
+    for k in range(vias):
+        for c in range(2):
+            u[0, k, c] = rng.random()
+    used = np.ones(1, np.intp)
+    if vias > 1:
+        used[0] = 1 + np.intp(rng.random() * vias)
+    normal = np.empty((1, waypoints, 2))
+    for k in range(waypoints):
+        for c in range(2):
+            normal[0, k, c] = rng.standard_normal()
+    fresh = _spread_kernel(ends[0], ends[1], u, used, normal, box[0], box[1])
+    for k in range(waypoints):
+        z[s, k + 1] = complex(fresh[0, k, 0], fresh[0, k, 1])
+    scored = _score_kernel(z[s:s + 1], raster, origin, inv_cell, ny, t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re,
+                           cap_nxt, cap_weight, cap_box, cap_end, cap_grid)
+    seg_length[s], seg_penalty[s] = scored[0][0], scored[1][0]
+    length[s], penalty[s], cost[s] = scored[2][0], scored[3][0], scored[4][0]
 
 
 @_kernel(inline=True)
@@ -1226,20 +1265,23 @@ class PathProblem:
 
     def abc_cycles(self, colony: Scored, trials: np.ndarray, rng: np.random.Generator, feasibility_first: bool,
                    keep_best: bool, limit: int, refine_share: float, best: np.ndarray, best_cost: float,
-                   history: np.ndarray) -> tuple[int, float, int, bool, bool]:
+                   history: np.ndarray, scout_vias: int = 0) -> tuple[int, float, int, bool, bool, int]:
         """Several abc_cycle calls in one compiled call, until a cycle needs Python (see
-        _abc_cycles_kernel; ``refine_share`` < 0: no refinement test, as for plain ABC): the same
-        numbers from ``rng`` in the same order, so the same colony, without a Python round trip
-        per cycle. ``best`` (the best decision vector) is updated in place. Returns (cycles run,
-        best cost, source with most trials, scout due, refinement due)."""
+        _abc_cycles_kernel; ``refine_share`` < 0: no refinement test, as for plain ABC; ``scout_vias``
+        > 0: the scouts done there, as spread sources through up to that many via points): the
+        same numbers from ``rng`` in the same order, so the same colony, without a Python round
+        trip per cycle. ``best`` (the best decision vector) is updated in place. Returns (cycles
+        run, best cost, source with most trials, scout due, refinement due, scouts done)."""
         o = self.obstacles
-        ran, best_cost, most, scout, refine = _abc_cycles_kernel(
-            rng, refine_share, limit, best.view(np.complex128), best_cost, history, self.dimension, colony.z,
-            colony.seg_length, colony.seg_penalty, colony.length, colony.penalty, colony.cost, trials,
-            feasibility_first, keep_best, self._zlo, self._zhi, o.raster, o.raster_origin, o.inv_cell,
-            o.raster_ny, self._t, o.cap_a, o.cap_conj_e, o.cap_e2, o.cap_r, o.cap_re, o.cap_nxt, o.cap_weight,
-            o.cap_box, o.cap_end, o.cap_grid)
-        return int(ran), float(best_cost), int(most), bool(scout), bool(refine)
+        ends = np.array([self.start, self.goal])
+        box = np.array([self.lower[:2], self.upper[:2]])
+        ran, best_cost, most, scout, refine, scouts = _abc_cycles_kernel(
+            rng, refine_share, limit, scout_vias, ends, box, best.view(np.complex128), best_cost, history,
+            self.dimension, colony.z, colony.seg_length, colony.seg_penalty, colony.length, colony.penalty,
+            colony.cost, trials, feasibility_first, keep_best, self._zlo, self._zhi, o.raster, o.raster_origin,
+            o.inv_cell, o.raster_ny, self._t, o.cap_a, o.cap_conj_e, o.cap_e2, o.cap_r, o.cap_re, o.cap_nxt,
+            o.cap_weight, o.cap_box, o.cap_end, o.cap_grid)
+        return int(ran), float(best_cost), int(most), bool(scout), bool(refine), int(scouts)
 
     def late_acceptance(self, current: Scored, history: np.ndarray, iteration: int, u: np.ndarray,
                         pull_share: float, fraction: np.ndarray, scale: np.ndarray, normal: np.ndarray,

@@ -270,3 +270,25 @@ def test_compiled_scores_agree_with_numpys(simple):
     fresh = problem.score(state.abc.colony.x)
     assert state.abc.colony.cost == pytest.approx(fresh.cost, rel=1e-9)
     assert state.refinements > 0
+
+
+@pytest.mark.parametrize("name, vias", [("abc", 1), ("habc", 1), ("abc", 3)])
+def test_compiled_scouts_are_the_python_scouts(simple, name, vias):
+    """On a problem without numpy's scores the scouts run inside the compiled cycles (abc.ABC.cycles):
+    the run must be the one of step() after step(), whose scouts run in Python (scout_phase)."""
+    from habc_mission.planning import abc
+
+    scenario, _ = simple
+    problem = PathProblem.from_scenario(scenario, scenario.case("c"), waypoints=3, numpy_scores=False)
+    bees = abc.ABCParameters(bees=8, limit=5, vias=vias)
+    make = (lambda: abc.ABC(bees)) if name == "abc" else \
+        (lambda: HABC(HABCParameters(abc=bees, lp=0.1, lahc=LAHCParameters(refine_iterations=10, draws="per_move"))))
+    compiled = run(make(), problem, cycles=80, rng=np.random.default_rng(5))
+    optimiser, rng = make(), np.random.default_rng(5)
+    state = optimiser.init(problem, rng)
+    history = []
+    for _ in range(80):
+        state = optimiser.step(state)
+        history.append(state.best_cost)
+    assert np.array_equal(compiled.best, state.best) and compiled.convergence == tuple(history)
+    assert compiled.evaluations == state.evaluations > 80 * 16
