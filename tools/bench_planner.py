@@ -152,6 +152,7 @@ def speed_against(revision: str, rounds: int) -> None:
     for name, tree in ((f"{revision} ({commit[:8]})", old), ("this tree", here)):
         modes = ("default", "paper") if _run(tree, ["-c", HAS_PAPER_MODE]).strip() == "True" else ("default",)
         runs += [(f"{name} {mode}", tree, mode) for mode in modes]
+    began_load = _load()
     figures: dict[str, list[tuple[float, float, float, float]]] = {label: [] for label, _, _ in runs}
     for _, tree, mode in runs:  # untimed: compile or load each tree's kernels
         _run(tree, ["-c", PLAN_TIMES, "0", mode])
@@ -167,7 +168,8 @@ def speed_against(revision: str, rounds: int) -> None:
             print(f"{label:30s} median plan {1e3 * wall:6.1f} ms (cpu {1e3 * cpu:6.1f} ms)  "
                   f"paper experiment {bench_s:5.1f} s wall ({bench_cpu_s:5.1f} s cpu)", flush=True)
     reference = figures[runs[0][0]]
-    print(f"medians over {rounds} round(s), ratios to {runs[0][0]}:")
+    print(f"medians over {rounds} round(s), ratios to {runs[0][0]}; load average (1, 5, 15 min) at the "
+          f"start {began_load}, at the end {_load()}:")
     for label, rows in figures.items():
         cells = []
         for i, unit, scale in ((0, "ms", 1e3), (1, "ms cpu", 1e3), (2, "s bench", 1.0), (3, "s bench cpu", 1.0)):
@@ -222,6 +224,11 @@ def scale(counts: list[int], seeds: int) -> None:
               f"{habc['times'][0]:.2f} s | {statistics.median(habc['times'][1:]) if seeds else float('nan'):.2f} s | "
               f"{habc['peak_mb']:.0f} MB | {ratio:.4f} | {habc['extra']} | "
               f"{'yes' if exact['clear'] and habc['clear'] else 'NO'} |", flush=True)
+
+
+def _load() -> str:
+    """The machine's load average (1, 5 and 15 minutes): the times above depend on it."""
+    return "/".join(f"{v:.1f}" for v in os.getloadavg())
 
 
 def _children_cpu_s() -> float:

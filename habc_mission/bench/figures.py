@@ -138,7 +138,7 @@ def sd_per_case(summary_block: dict, paper: dict | None, path: Path) -> Path | N
         return None
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(8, 3.6))
-    fig.subplots_adjust(left=0.11, right=0.98, bottom=0.14, top=0.91)
+    fig.subplots_adjust(left=0.125, right=0.98, bottom=0.14, top=0.91)
     x = np.arange(len(cases))
     for offset, algorithm, marker in ((-0.2, "abc", "D"), (0.2, "habc", "s")):
         sd = [summary_block["cases"][c]["algorithms"].get(algorithm, {}).get("sd_m", np.nan) for c in cases]

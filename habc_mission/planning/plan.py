@@ -25,9 +25,9 @@ Steps of plan():
    the scores are those of the compiled moves rather than numpy's to the bit
    (``PathProblem(numpy_scores=False)``: the from-scratch score in one compiled call, a refined
    source keeps the terms LAHC computed), and the cost models an ellipse by a
-   FINE_ELLIPSE_EDGES-gon, so paths along the optimum are not taken for crossings. The algorithm is the same HABC; what changes is where the
-   colony starts and how many waypoints it carries. Why: on maze-like maps a random colony is
-   often trapped on the wrong side of a wall (slalom: 6.9 % over the optimum on average with the
+   FINE_ELLIPSE_EDGES-gon, so paths along the optimum are not taken for crossings. The algorithm
+   is the same HABC; what changes is where the colony starts and how many waypoints it carries.
+   Why: on maze-like maps a random colony is often trapped on the wrong side of a wall (slalom: 6.9 % over the optimum on average with the
    restarts below, warehouse single runs up to 22 %); guided, no restart was needed there.
    Bounded restarts (optimisers only): if that path is not clear, the optimiser runs again, at most
    ``settings.restarts`` times, each from its own seed spawned from the plan's seed

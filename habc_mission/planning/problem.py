@@ -919,7 +919,8 @@ def _lahc_neighbour(z, w, pull, kind, fraction, step, lo, hi):
 
 @_kernel
 def _lahc_iteration(z, seg_length, seg_penalty, length, penalty, cost, history, iteration, moved_at, waypoint_of,
-                    floors, order, best_z, best_seg_length, best_seg_penalty, best_length, best_penalty, best_costs, best_cost, since, raster,
+                    floors, order, best_z, best_seg_length, best_seg_penalty, best_length, best_penalty, best_costs,
+                    best_cost, since, raster,
                     origin, inv_cell, ny, t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box,
                     cap_end, cap_grid):
     """One iteration of Algorithm 1 on the one-row path z, in place, its neighbours (waypoint
@@ -985,7 +986,8 @@ def _lahc_iteration(z, seg_length, seg_penalty, length, penalty, cost, history, 
 
 @_kernel
 def _lahc_kernel(z, seg_length, seg_penalty, length, penalty, cost, history, iteration, u, pull_share,
-                 fraction, scale, normal, lo, hi, best_z, best_seg_length, best_seg_penalty, best_length, best_penalty, best_costs, best_cost,
+                 fraction, scale, normal, lo, hi, best_z, best_seg_length, best_seg_penalty, best_length,
+                 best_penalty, best_costs, best_cost,
                  patience, since, raster, origin, inv_cell, ny, t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt,
                  cap_weight, cap_box, cap_end, cap_grid):
     """Late acceptance hill climbing (lahc.py, Algorithm 1) on the one-row path z, in place, for
@@ -1011,7 +1013,8 @@ def _lahc_kernel(z, seg_length, seg_penalty, length, penalty, cost, history, ite
                                           lo, hi)
         best_cost, since = _lahc_iteration(
             z, seg_length, seg_penalty, length, penalty, cost, history, iteration, moved_at, waypoint_of, floors,
-            order, best_z, best_seg_length, best_seg_penalty, best_length, best_penalty, best_costs, best_cost, since, raster, origin, inv_cell,
+            order, best_z, best_seg_length, best_seg_penalty, best_length, best_penalty, best_costs, best_cost, since,
+            raster, origin, inv_cell,
             ny, t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end, cap_grid)
         iteration += 1
         done += 1
@@ -1021,7 +1024,8 @@ def _lahc_kernel(z, seg_length, seg_penalty, length, penalty, cost, history, ite
 @_kernel
 def _lahc_drawing_kernel(rng, iterations, neighbours, pull_share, log_step_min, log_step_max, z, seg_length,
                          seg_penalty, length, penalty, cost, history, iteration, lo, hi, best_z, best_seg_length,
-                         best_seg_penalty, best_length, best_penalty, best_costs, best_cost, patience, since, raster, origin, inv_cell, ny, t,
+                         best_seg_penalty, best_length, best_penalty, best_costs, best_cost, patience, since, raster,
+                         origin, inv_cell, ny, t,
                          cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end, cap_grid):
     """_lahc_kernel with each move drawn here from the Generator ``rng`` when it is made, and only
     the numbers it uses: the waypoint and the kind, then a pull's direction and log-uniform
@@ -1050,7 +1054,8 @@ def _lahc_drawing_kernel(rng, iterations, neighbours, pull_share, log_step_min, 
                 moved_at[b] = _lahc_neighbour(z, w, False, 0.0, 0.0, complex(dx, dy), lo, hi)
         best_cost, since = _lahc_iteration(
             z, seg_length, seg_penalty, length, penalty, cost, history, iteration, moved_at, waypoint_of, floors,
-            order, best_z, best_seg_length, best_seg_penalty, best_length, best_penalty, best_costs, best_cost, since, raster, origin, inv_cell,
+            order, best_z, best_seg_length, best_seg_penalty, best_length, best_penalty, best_costs, best_cost, since,
+            raster, origin, inv_cell,
             ny, t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box, cap_end, cap_grid)
         iteration += 1
         done += 1
@@ -1296,7 +1301,8 @@ class PathProblem:
         return _lahc_kernel(current.z, current.seg_length, current.seg_penalty, current.length,
                             current.penalty, current.cost, history, iteration, u, pull_share, fraction,
                             scale, normal, self._zlo, self._zhi, best.z[0], best.seg_length[0], best.seg_penalty[0],
-                            best.length, best.penalty, best.cost, float(best.cost[0]), patience, since, o.raster, o.raster_origin, o.inv_cell,
+                            best.length, best.penalty, best.cost, float(best.cost[0]), patience, since, o.raster,
+                            o.raster_origin, o.inv_cell,
                             o.raster_ny, self._t, o.cap_a, o.cap_conj_e, o.cap_e2, o.cap_r, o.cap_re, o.cap_nxt,
                             o.cap_weight, o.cap_box, o.cap_end, o.cap_grid)
 
@@ -1310,7 +1316,8 @@ class PathProblem:
         return _lahc_drawing_kernel(
             rng, iterations, neighbours, pull_share, math.log(step_min_m), math.log(step_max_m), current.z,
             current.seg_length, current.seg_penalty, current.length, current.penalty, current.cost, history,
-            iteration, self._zlo, self._zhi, best.z[0], best.seg_length[0], best.seg_penalty[0], best.length, best.penalty, best.cost,
+            iteration, self._zlo, self._zhi, best.z[0], best.seg_length[0], best.seg_penalty[0], best.length,
+            best.penalty, best.cost,
             float(best.cost[0]), patience, since, o.raster, o.raster_origin, o.inv_cell, o.raster_ny, self._t,
             o.cap_a, o.cap_conj_e, o.cap_e2, o.cap_r, o.cap_re, o.cap_nxt, o.cap_weight, o.cap_box, o.cap_end,
             o.cap_grid)
