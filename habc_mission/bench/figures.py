@@ -9,7 +9,7 @@ from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
-from matplotlib.ticker import MaxNLocator
+from matplotlib.ticker import FuncFormatter, MaxNLocator, NullFormatter
 
 from ..scenario import Scenario
 
@@ -138,7 +138,7 @@ def sd_per_case(summary_block: dict, paper: dict | None, path: Path) -> Path | N
         return None
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(8, 3.6))
-    fig.subplots_adjust(left=0.11, right=0.98, bottom=0.14, top=0.91)
+    fig.subplots_adjust(left=0.125, right=0.98, bottom=0.14, top=0.91)
     x = np.arange(len(cases))
     for offset, algorithm, marker in ((-0.2, "abc", "D"), (0.2, "habc", "s")):
         sd = [summary_block["cases"][c]["algorithms"].get(algorithm, {}).get("sd_m", np.nan) for c in cases]
@@ -152,6 +152,10 @@ def sd_per_case(summary_block: dict, paper: dict | None, path: Path) -> Path | N
     ax.set_xlabel("case")
     ax.set_ylabel("SD of best length (m)\n(bars floored at 0.1 mm)", fontsize=8)
     ax.set_yscale("log")
+    # Plain tick labels ("0.001"): the log scale's default "10^-3" is mathtext, whose parser took
+    # about half of this figure's time.
+    ax.yaxis.set_major_formatter(FuncFormatter(lambda value, _: f"{value:g}"))
+    ax.yaxis.set_minor_formatter(NullFormatter())
     ax.legend(fontsize=7, ncol=2)
     ax.set_title(f"Standard deviation per case ({summary_block['label']})", fontsize=9)
     return _save(plt, fig, path)

@@ -21,10 +21,13 @@ Steps of plan():
    random; the problem carries as many waypoints as the optimum's bends need (at least
    DEFAULT_WAYPOINTS; ``settings.waypoints`` overrides); the scouts never abandon the cheapest
    source (``keep_best``), LAHC refinements stop after ``GUIDED_LAHC_PATIENCE`` iterations without
-   progress (and draw their moves in blocks of as many iterations, see lahc.iterate), and the cost models an ellipse by a FINE_ELLIPSE_EDGES-gon, so paths along the
-   optimum are not taken for crossings. The algorithm is the same HABC; what changes is where the
-   colony starts and how many waypoints it carries. Why: on maze-like maps a random colony is
-   often trapped on the wrong side of a wall (slalom: 6.9 % over the optimum on average with the
+   progress and draw each move in the compiled loop as they make it (lahc's ``draws="per_move"``),
+   the scores are those of the compiled moves rather than numpy's to the bit
+   (``PathProblem(numpy_scores=False)``: the from-scratch score in one compiled call, a refined
+   source keeps the terms LAHC computed), and the cost models an ellipse by a
+   FINE_ELLIPSE_EDGES-gon, so paths along the optimum are not taken for crossings. The algorithm
+   is the same HABC; what changes is where the colony starts and how many waypoints it carries.
+   Why: on maze-like maps a random colony is often trapped on the wrong side of a wall (slalom: 6.9 % over the optimum on average with the
    restarts below, warehouse single runs up to 22 %); guided, no restart was needed there.
    Bounded restarts (optimisers only): if that path is not clear, the optimiser runs again, at most
    ``settings.restarts`` times, each from its own seed spawned from the plan's seed
@@ -65,6 +68,9 @@ from .. import validate
 from ..errors import InputError, NoPathError
 from ..geometry import first_conflict, min_clearance_m, path_is_clear, path_length_m, segments_clear
 from ..scenario import Scenario, check_case
+from . import abc, habc, lahc, roadmap
+from .exact import connected, shortest_path
+from .problem import DEFAULT_WAYPOINTS, FINE_ELLIPSE_EDGES, MAX_PROBLEM_WAYPOINTS, PathProblem
 from .registry import optimise, warm_up
 
 Point2 = tuple[float, float]
@@ -79,6 +85,7 @@ RESTART_SELECTION = "feasibility"  # ABC options of the restart runs (abc.ABCPar
 RESTART_VIAS = 3
 TIGHTEN_ITERATIONS = 1000  # LAHC iterations tightening a restart run's clear path (step 2)
 TIGHTEN_PATIENCE = 200
+SHORTCUT_ALL_PAIRS = 1000  # shortcut_path tests at most this many segments in one call (a 45-point path)
 GUIDED_LAHC_PATIENCE = 60  # outside paper mode: a refinement stops after this many iterations without progress
 
 
@@ -179,8 +186,6 @@ def plan(scenario: Scenario, case_id: str, settings: PlannerSettings = PlannerSe
     reason = ""
     _require_connected(scenario, case, settings, margin)
     if settings.algorithm == "exact":
-        from .exact import shortest_path
-
         raw = shortest_path(scenario, case, margin)
         if raw is None:
             raw, reason = ends, "the goal cannot be reached from the start (exact visibility graph)"
@@ -205,8 +210,6 @@ def plan(scenario: Scenario, case_id: str, settings: PlannerSettings = PlannerSe
 
 def _require_connected(scenario: Scenario, case, settings: PlannerSettings, margin: float) -> None:
     """Step 1's connectivity test: NoPathError at once when the free space separates start and goal."""
-    from .exact import connected
-
     if not connected(scenario, case, margin):
         raise NoPathError(f"{scenario.name} {case.id}: no collision-free path with {settings.algorithm} "
                           f"(margin {margin:g} m): the goal cannot be reached from the start, the "
@@ -218,9 +221,11 @@ def _optimise(scenario, case, settings: PlannerSettings, margin: float, seed: in
     path (step 2 of the module docstring); returns (path, convergence of the last run, evaluations
     of all runs and the tightening, restarts)."""
     problem = _problem(scenario, case, settings, margin)
-    seeds = np.random.SeedSequence(seed).spawn(settings.restarts) if settings.restarts else []
     evaluations = 0
-    for attempt, rng in enumerate([np.random.default_rng(seed)] + [np.random.default_rng(s) for s in seeds]):
+    for attempt in range(settings.restarts + 1):
+        # Restart k's seed is child k of the plan seed's SeedSequence (its spawn(restarts)[k]),
+        # made only when the restart runs.
+        rng = np.random.default_rng(seed if attempt == 0 else np.random.SeedSequence(seed, spawn_key=(attempt - 1,)))
         parameters = _restart_parameters(settings) if attempt else _first_parameters(settings)
         result = optimise(settings.algorithm, problem, bees=settings.bees, cycles=settings.cycles,
                           lp=settings.lp, rng=rng, parameters=parameters)
@@ -238,25 +243,21 @@ def _problem(scenario, case, settings: PlannerSettings, margin: float):
     """The case's PathProblem (step 2): in paper mode DEFAULT_WAYPOINTS (or settings.waypoints)
     and no guides; else guided by the case's distinct routes (roadmap.py), with the waypoints
     the optimum's bends need (at least DEFAULT_WAYPOINTS) unless settings.waypoints says."""
-    from . import roadmap
-    from .problem import DEFAULT_WAYPOINTS, FINE_ELLIPSE_EDGES, MAX_PROBLEM_WAYPOINTS, PathProblem
-
     waypoints = DEFAULT_WAYPOINTS if settings.waypoints is None else settings.waypoints
     if settings.paper or settings.algorithm not in ("habc", "abc"):
-        return PathProblem.from_scenario(scenario, case, waypoints=waypoints, margin_m=margin)
+        return PathProblem.from_scenario(scenario, case, waypoints=waypoints, margin_m=margin,
+                                         numpy_scores=settings.paper)
     guides = roadmap.guided_start(scenario, case, margin, settings.bees, settings.waypoints,
                                   at_least=DEFAULT_WAYPOINTS, most=MAX_PROBLEM_WAYPOINTS)
     if guides is not None:
         waypoints = guides.shape[1] // 2
     return PathProblem.from_scenario(scenario, case, waypoints=waypoints, margin_m=margin, guides=guides,
-                                     ellipse_edges=FINE_ELLIPSE_EDGES)
+                                     ellipse_edges=FINE_ELLIPSE_EDGES, numpy_scores=False)
 
 
 def _tighten(scenario, problem, best: np.ndarray, margin: float, seed: int) -> tuple[np.ndarray, int]:
     """Step 2's tightening of a restart run's clear path: (the tightened path if clear and shorter,
     else the path; evaluations used). Its seed is the plan seed's child after every restart's."""
-    from . import lahc
-
     rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(MAX_RESTARTS,)))
     parameters = lahc.LAHCParameters(patience=TIGHTEN_PATIENCE)
     refined, used = lahc.refine(problem, problem.score(best[None, :]), parameters, rng, TIGHTEN_ITERATIONS)
@@ -269,21 +270,17 @@ def _tighten(scenario, problem, best: np.ndarray, margin: float, seed: int) -> t
 
 def _first_parameters(settings: PlannerSettings):
     """The optimiser's parameters for the first run (None: the paper's, from bees and lp)."""
-    from . import abc, habc, lahc
-
     if settings.paper or settings.algorithm == "lahc":
         return None
     bees = abc.ABCParameters(bees=settings.bees, keep_best=True)
     if settings.algorithm == "abc":
         return bees
-    refiner = lahc.LAHCParameters(patience=GUIDED_LAHC_PATIENCE, draw_block=GUIDED_LAHC_PATIENCE)
+    refiner = lahc.LAHCParameters(patience=GUIDED_LAHC_PATIENCE, draws="per_move")
     return habc.HABCParameters(abc=bees, lp=settings.lp, lahc=refiner)
 
 
 def _restart_parameters(settings: PlannerSettings):
     """The optimiser's parameters for a restart run (None: its defaults, as for LAHC)."""
-    from . import abc, habc
-
     bees = abc.ABCParameters(bees=settings.bees, selection=RESTART_SELECTION, vias=RESTART_VIAS)
     if settings.algorithm == "abc":
         return bees
@@ -295,15 +292,22 @@ def _restart_parameters(settings: PlannerSettings):
 def shortcut_path(scenario: Scenario, waypoints, margin_m: float) -> np.ndarray:
     """Greedy farthest-visible simplification: from each kept waypoint, jump to the last later
     waypoint whose straight segment is clear. Keeps start and goal; never lengthens the path;
-    a segment of the input that is not clear is kept as it is."""
+    a segment of the input that is not clear is kept as it is. A path of up to SHORTCUT_ALL_PAIRS
+    segment pairs has all of them tested in one exact-geometry call (each call costs ~30 segment
+    tests; the paper map's paths need ~10 calls one by one), a longer one row by row."""
     p = np.asarray(waypoints, dtype=float)
+    n = len(p)
+    clear = np.zeros((n, n), dtype=bool)
+    if n * (n - 1) // 2 <= SHORTCUT_ALL_PAIRS:
+        first, later = np.triu_indices(n, k=1)
+        clear[first, later] = segments_clear(scenario, p[first], p[later], margin_m)
     kept = [0]
     i = 0
-    while i < len(p) - 1:
-        later = np.arange(i + 1, len(p))
-        clear = segments_clear(scenario, np.repeat(p[i:i + 1], len(later), axis=0), p[later], margin_m)
-        visible = later[clear]
-        i = int(visible[-1]) if len(visible) else i + 1
+    while i < n - 1:
+        if n * (n - 1) // 2 > SHORTCUT_ALL_PAIRS:
+            clear[i, i + 1:] = segments_clear(scenario, np.repeat(p[i:i + 1], n - 1 - i, axis=0), p[i + 1:], margin_m)
+        visible = np.flatnonzero(clear[i, i + 1:])
+        i = i + 1 + int(visible[-1]) if len(visible) else i + 1
         kept.append(i)
     return p[kept]
 
