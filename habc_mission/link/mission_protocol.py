@@ -383,13 +383,10 @@ def _download_once(client, mission_type, timeout_s, retries) -> list[MissionItem
         count = None
         for _ in range(retries + 1):
             client.send(request_list)
-            try:
-                msg = inbox.get(timeout_s, what=f"{what} count")
-            except LinkTimeout:
+            msg = _count_or_refusal(inbox, timeout_s, what)
+            if msg is None:
                 continue
             if msg.get_type() == "MISSION_ACK":
-                if msg.type == ACCEPTED:
-                    continue  # a stale ack of an earlier transfer
                 name = mission_result_name(msg.type)
                 raise MissionRejected(f"vehicle refused to send its {what}: {name}", name)
             count = msg.count
@@ -425,6 +422,23 @@ def _download_once(client, mission_type, timeout_s, retries) -> list[MissionItem
             items.append(item)
     client.send(mav.mission_ack_encode(tsys, tcomp, ACCEPTED, mission_type))
     return items
+
+
+def _count_or_refusal(inbox, timeout_s: float, what: str):
+    """The vehicle's MISSION_COUNT, or its refusal (a MISSION_ACK other than ACCEPTED), within
+    ``timeout_s``; None if neither came. A MISSION_ACK(ACCEPTED) does not answer
+    MISSION_REQUEST_LIST: it re-acks the upload just finished (PX4 acks every repeat of the last
+    item once idle, mavlink_mission.cpp handle_mission_item_both; the vehicle re-requested that
+    item while our answer was on its way, and each request got an answer). It is skipped and the
+    wait goes on to the end of this try: a burst of them must not use up every try at once."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            msg = inbox.get(max(0.0, deadline - time.monotonic()), what=f"{what} count")
+        except LinkTimeout:
+            return None
+        if not (msg.get_type() == "MISSION_ACK" and msg.type == ACCEPTED):
+            return msg
 
 
 def _close(a: float, b: float, tol: float) -> bool:

@@ -26,6 +26,7 @@ class Script:
     reject_result: int = mav.MAV_MISSION_UNSUPPORTED_FRAME
     ardupilot_download: bool = True  # frame 6 comes back as 3, item 0 becomes home
     empty_downloads: int = 0  # answer the first N MISSION_REQUEST_LIST with count 0
+    acks_before_count: int = 0  # N MISSION_ACK(ACCEPTED) before each count (PX4 re-acking repeated last items)
     command_results: dict[int, list[int]] = field(default_factory=dict)  # command -> results in order
     refusal_text: str = "PreArm: Need Position Estimate"
     drop_final_acks: int = 0  # complete the upload but lose its MISSION_ACK
@@ -43,6 +44,7 @@ class FakeVehicle:
                                     allow_unsigned_callback=lambda mav, msg_id: False)
         self.missions: dict[int, list] = {0: [], 1: [], 2: []}
         self.received_counts = 0
+        self.request_lists = 0
         self.commands: list = []
         self._upload: dict | None = None
         self._stop = threading.Event()
@@ -121,6 +123,9 @@ class FakeVehicle:
                 self._request(msg.seq - 1, up["type"])  # an out-of-order, already answered request
             self._request(nxt, up["type"])
         elif kind == "MISSION_REQUEST_LIST":
+            self.request_lists += 1
+            for _ in range(s.acks_before_count):
+                self._send(self.conn.mav.mission_ack_encode(255, 190, mav.MAV_MISSION_ACCEPTED, msg.mission_type))
             count = len(self.missions[msg.mission_type])
             if s.empty_downloads > 0:
                 s.empty_downloads -= 1

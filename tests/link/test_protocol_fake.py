@@ -78,6 +78,15 @@ def test_upload_survives_dropped_count_and_duplicate_reordered_requests():
         assert [m.seq for m in vehicle.missions[0]] == list(range(12))
 
 
+def test_a_burst_of_stale_acks_does_not_use_up_the_download_tries():
+    """PX4 re-acks each repeat of an upload's last item: under load a dozen MISSION_ACK(ACCEPTED)
+    may arrive before the count. Each used to cost a try (6 in all, spent in milliseconds)."""
+    script = Script(acks_before_count=2 * (mission_protocol.RETRIES + 1))
+    with FakeVehicle(script) as vehicle, connection.connect(vehicle.url, timeout_s=5) as client:
+        assert mission_protocol.upload_verified(client, _items(5), timeout_s=0.5) == "uploaded 5 items, verified"
+        assert vehicle.request_lists == 1
+
+
 def test_px4_style_int_requests_and_empty_first_download():
     script = Script(autopilot=mav.MAV_AUTOPILOT_PX4, legacy_requests=False, ardupilot_download=False,
                     empty_downloads=1)
