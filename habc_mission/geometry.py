@@ -7,12 +7,15 @@ Two different distances are used on purpose:
 - *clearance*: the distance from a path or point to the nearest obstacle, NOT inflated. Circles and
   ellipses are polygons circumscribing the true curve, so clearance is never optimistic.
 
-The inflated obstacles of a (scenario, margin) pair are built and prepared once and cached, with
-an STRtree over them; the distances go through an STRtree over the obstacles (maps have thousands
-of buildings, and a loop over every obstacle per query would dominate).
+The inflated obstacles of a (scenario, margin) pair are built and prepared once per thread and
+cached, with an STRtree over them (GEOS prepared geometry is not thread-safe, libgeos/geos#825: two
+threads querying one prepared union crashed the process); the distances go through an STRtree
+over the obstacles (maps have thousands of buildings, and a loop over every obstacle per query
+would dominate).
 """
 from __future__ import annotations
 
+import threading
 import weakref
 from collections import OrderedDict
 from dataclasses import dataclass
@@ -63,12 +66,14 @@ def same_map(scenario: Scenario) -> Scenario:
 
 
 def obstacle_field(scenario: Scenario, margin_m: float) -> ObstacleField:
-    """The scenario's obstacles inflated by ``margin_m`` (cached per map and margin)."""
-    return _obstacle_field(same_map(scenario), float(margin_m))
+    """The scenario's obstacles inflated by ``margin_m`` (cached per map, margin and thread: a
+    prepared geometry queried from two threads at once crashes GEOS, e.g. a Dask worker flying two
+    cases of a campaign in its two threads)."""
+    return _obstacle_field(same_map(scenario), float(margin_m), threading.get_ident())
 
 
 @lru_cache(maxsize=64)
-def _obstacle_field(scenario: Scenario, margin_m: float) -> ObstacleField:
+def _obstacle_field(scenario: Scenario, margin_m: float, _thread: int) -> ObstacleField:
     inflated = tuple(o.inflated(margin_m) for o in scenario.obstacles)
     blocked = shapely.union_all(inflated) if inflated else shapely.GeometryCollection()
     for geometry in inflated + (blocked,):

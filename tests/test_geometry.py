@@ -2,6 +2,8 @@
 from __future__ import annotations
 
 import math
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -95,3 +97,32 @@ def test_indexed_distances_and_conflicts_agree_with_a_scan_over_every_obstacle()
         touching = [o.name for o in scenario.obstacles if o.inflated(0.2).intersects(shapely.linestrings(path[:2]))]
         if touching:
             assert conflict == f"segment 0 touches obstacle {touching[0]!r} inflated by the margin 0.2 m"
+
+
+# Four threads checking segments on one map at once, in a child process (a crash there is a failed
+# test, not a dead test run). GEOS prepared geometry is not thread-safe (libgeos/geos#825): with
+# one prepared field shared by every thread this script crashed with SIGSEGV in 4 runs of 4.
+_THREADS_SCRIPT = """
+import threading
+import numpy as np
+from habc_mission import api, geometry
+scenario = api.load("paper")
+low, high = np.array(scenario.bounds_min), np.array(scenario.bounds_max)
+def work(seed):
+    rng = np.random.default_rng(seed)
+    for _ in range(2):
+        a, b = (low + rng.random((500, 2)) * (high - low) for _ in range(2))
+        geometry.segments_clear(scenario, a, b, 0.2)
+for round_ in range(20):
+    geometry._obstacle_field.cache_clear()
+    threads = [threading.Thread(target=work, args=(round_ * 4 + i,)) for i in range(4)]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+"""
+
+
+def test_threads_checking_one_map_at_once_do_not_crash():
+    done = subprocess.run([sys.executable, "-c", _THREADS_SCRIPT], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr[-2000:]
