@@ -25,7 +25,13 @@ from mavproxy_session import MavproxySession
 
 pytestmark = pytest.mark.timeout(120)
 
-SPEEDUP = 20.0
+# MAVProxy spends ~0.5 ms of CPU on each message it reads (0.3 core for the 600-700 messages a
+# second of the emulator at speedup 20). Over TCP nothing is dropped: once a busy machine gives
+# MAVProxy less CPU than that, its backlog grows without bound (its tlog at load 17: reading the
+# vehicle 10 s late after 35 s; at load 20, 190 s late), every exchange waits behind it and the
+# vehicle's own timeout cancels the upload (PX4: 5 s, MAVLINK_MISSION_PROTOCOL_TIMEOUT_DEFAULT),
+# as a real PX4 would. Speedup 10 halves the message rate MAVProxy has to keep up with.
+SPEEDUP = 10.0
 
 
 @pytest.fixture(scope="module")
@@ -34,7 +40,17 @@ def scenario():
 
 
 @pytest.fixture(scope="module")
-def emulator(scenario):
+def case1_plan(scenario):
+    """The plan `habc plan case1` must print. Planned here first, before any MAVProxy starts: on a
+    fresh checkout this compiles the planner's numba kernels into their on-disk cache, which
+    MAVProxy's `habc plan` then loads. Compiled inside MAVProxy instead (beside its ~1000 messages
+    a second at speedup 20), the first `habc plan` missed its 60 s wait in both fresh-checkout
+    runs at load 7."""
+    return api.plan_case(scenario, "case1", seed=1)
+
+
+@pytest.fixture(scope="module")
+def emulator(scenario, case1_plan):
     from sitl.server import Emulator, SitlConfig
 
     start = scenario.case("case1").start
@@ -63,13 +79,12 @@ def eventually(session: MavproxySession, command: str, pattern: str, tries: int 
     return False
 
 
-def test_habc_plan_prints_the_planners_length_and_clearance(mavproxy, scenario):
+def test_habc_plan_prints_the_planners_length_and_clearance(mavproxy, case1_plan):
     match = mavproxy.run("habc plan case1",
                          r"^habc: planned case1 with habc \(seed 1\): length ([\d.]+) m, "
                          r"min clearance ([\d.]+) m", timeout_s=60)
-    plan = api.plan_case(scenario, "case1", seed=1)
-    assert float(match.group(1)) == pytest.approx(plan.length_m, abs=0.005)
-    assert float(match.group(2)) == pytest.approx(plan.min_clearance_m, abs=0.005)
+    assert float(match.group(1)) == pytest.approx(case1_plan.length_m, abs=0.005)
+    assert float(match.group(2)) == pytest.approx(case1_plan.min_clearance_m, abs=0.005)
 
 
 WP_LIST_LINE = re.compile(r"^(\d+) (\d+) (-?[\d.]+) (-?[\d.]+) (-?[\d.]+) p1=(-?[\d.]+) p2=(-?[\d.]+) "
@@ -81,9 +96,9 @@ WPL_SAVE_TOLERANCE_E7 = 5
 
 
 def test_habc_upload_then_mavproxys_own_wp_list_and_wp_save_read_back_our_mission(
-        mavproxy, scenario, tmp_path):
+        mavproxy, scenario, case1_plan, tmp_path):
     count = int(mavproxy.run("habc upload", r"^habc: uploaded (\d+) items, verified$", timeout_s=30).group(1))
-    planned = plan_to_mission(api.plan_case(scenario, "case1", seed=1), scenario, autopilot="ardupilot").items
+    planned = plan_to_mission(case1_plan, scenario, autopilot="ardupilot").items
     ours = [expected_readback(item, "ardupilot") for item in planned]  # what ArduPilot keeps of each
     assert count == len(ours)
     # The module has MAVProxy's own wp module fetch the new mission (its map and editor show it).
@@ -123,9 +138,8 @@ def test_mavproxys_wp_load_of_our_waypoints_file_puts_our_mission_on_the_vehicle
     assert compare_items(list(mission.items), on_vehicle, home_at_zero=True, autopilot="ardupilot") == []
 
 
-def test_habc_upload_fence_then_mavproxys_fence_list_shows_our_fence(mavproxy, scenario):
-    mission = plan_to_mission(api.plan_case(scenario, "case1", seed=1), scenario, autopilot="ardupilot",
-                              fence=True)
+def test_habc_upload_fence_then_mavproxys_fence_list_shows_our_fence(mavproxy, scenario, case1_plan):
+    mission = plan_to_mission(case1_plan, scenario, autopilot="ardupilot", fence=True)
     n = len(mission.fence_items)
     mark = mavproxy.send("habc upload --fence")
     mavproxy.expect(rf"^habc: uploaded {n} fence items, verified$", since=mark, timeout_s=30)
@@ -142,12 +156,12 @@ def test_habc_upload_fence_then_mavproxys_fence_list_shows_our_fence(mavproxy, s
     mavproxy.run("fence disable", r"fence disabled|Got COMMAND_ACK: DO_FENCE_ENABLE: ACCEPTED", timeout_s=10)
 
 
-def test_habc_fly_flies_case1_and_reports_a_clear_track(mavproxy, scenario):
+def test_habc_fly_flies_case1_and_reports_a_clear_track(mavproxy, case1_plan):
     mavproxy.run("habc upload", r"^habc: uploaded \d+ items, verified$", timeout_s=30)
     mark = mavproxy.send("habc fly --timeout 60")
     verdict = mavproxy.expect(r"^habc: (PASS|FAIL).*min clearance ([\d.]+) m", since=mark, timeout_s=90)
     assert verdict.group(1) == "PASS", "\n".join(mavproxy.transcript(mark))
-    assert float(verdict.group(2)) >= api.verify_margin(api.plan_case(scenario, "case1", seed=1))
+    assert float(verdict.group(2)) >= api.verify_margin(case1_plan)
     lines = mavproxy.transcript(mark)
     assert any(line.startswith("habc: item ") for line in lines)  # progress from the vehicle
     status = mavproxy.send("habc status")
@@ -171,7 +185,7 @@ def test_errors_are_console_lines_and_the_module_keeps_working(mavproxy):
     mavproxy.run("habc status", r"^habc: vehicle: ardupilot mode \w+ (armed|disarmed)$")
 
 
-def test_the_same_commands_fly_the_px4_personality(scenario, tmp_path):
+def test_the_same_commands_fly_the_px4_personality(scenario, case1_plan, tmp_path):
     from sitl.server import Emulator, SitlConfig
 
     lat, lon, alt = local_to_geodetic(*scenario.case("case1").start, scenario.origin)
@@ -199,13 +213,12 @@ def test_the_module_loads_from_mavproxys_cmd_option(tmp_path):
             session.run("habc status", r"^habc: scenario: warehouse$")
 
 
-def test_habc_zone_typed_while_flying_is_replanned_round_in_flight(scenario, tmp_path):
+def test_habc_zone_typed_while_flying_is_replanned_round_in_flight(scenario, case1_plan, tmp_path):
     """`habc zone add` at the MAVProxy prompt while `habc fly` runs: the same in-flight replanning as
     `fly --events` (the zone known from that moment, the mission swapped, the report's zone verdict)."""
     from sitl.server import Emulator, SitlConfig
 
-    plan = api.plan_case(scenario, "case1", seed=1)
-    x, y = zone_centre(plan, 0.7)
+    x, y = zone_centre(case1_plan, 0.7)
     lat, lon, alt = local_to_geodetic(*scenario.case("case1").start, scenario.origin)
     config = SitlConfig(autopilot="ardupilot", home=(float(lat), float(lon), float(alt), 0.0), speedup=2.0,
                         listen="tcp:127.0.0.1:0")

@@ -12,7 +12,7 @@ from mavproxy_session import MavproxySession
 pytest.importorskip("MAVProxy")
 pytestmark = pytest.mark.timeout(180)
 
-SPEEDUP = 20.0
+SPEEDUP = 10.0  # as tests/test_mavproxy_interop.py: what MAVProxy can keep up with on a busy machine
 
 
 def test_habc_reroute_reroutes_the_vehicles_mission(data, tmp_path):
