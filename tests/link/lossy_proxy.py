@@ -6,6 +6,7 @@ import select
 import socket
 import threading
 import time
+from typing import Callable
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
@@ -26,7 +27,9 @@ class LossyProxy:
         self._thread = threading.Thread(target=self._run, daemon=True)
         self.frames = 0
         self.error: Exception | None = None
-        self.cut_after_s: float | None = None  # drop everything this long after the client connects
+        # Drop everything, both ways, from the first message of the vehicle's for which this is true.
+        self.cut_on: Callable[[object], bool] | None = None
+        self.cut = False
 
     def __enter__(self) -> "LossyProxy":
         self._thread.start()
@@ -62,9 +65,7 @@ class LossyProxy:
         for p in parsers.values():
             p.robust_parsing = True
         other = {client: upstream, upstream: client}
-        connected = now()
         while not self._stop.is_set():
-            cut = self.cut_after_s is not None and now() - connected > self.cut_after_s
             readable, _, _ = select.select([client, upstream], [], [], 0.005)
             for sock in readable:
                 data = sock.recv(65536)
@@ -73,10 +74,12 @@ class LossyProxy:
                 for msg in parsers[sock].parse_buffer(data) or []:
                     if msg.get_type() != "BAD_DATA":
                         self.frames += 1
+                        if sock is upstream and self.cut_on is not None and self.cut_on(msg):
+                            self.cut = True
                         channels[sock].push(bytes(msg.get_msgbuf()))
             for sock, channel in channels.items():
                 for frame in channel.pop_due():
-                    if cut:
+                    if self.cut:
                         continue  # the radio link is gone: nothing gets through either way
                     try:
                         other[sock].sendall(frame)

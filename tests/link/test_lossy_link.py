@@ -44,9 +44,13 @@ def test_cutting_the_link_in_flight_fails_fly_and_the_vehicle_returns(make_emula
                         params={"FS_GCS_ENABLE": 1, "FS_GCS_TIMEOUT": 10.0},
                         home=(float(lat), float(lon), scenario.origin.alt_m, 0.0))
     with LossyProxy(emu.tcp_port, FaultConfig(), seed=1) as proxy:
-        proxy.cut_after_s = 3.75  # mid-mission: the 5 s steady-position wait, then 10 s of the ~40 s flight
+        # Mid-mission, once the vehicle reached its first waypoint after take-off: a wall-clock cut
+        # (it was 3.75 s after connecting) came before take-off on a busy machine, and the client
+        # then waited out its 120 s steady-position timeout, past the test's own.
+        proxy.cut_on = lambda msg: msg.get_type() == "MISSION_ITEM_REACHED" and msg.seq >= 2
         code = cli.main(["fly", "--scenario", "case3", "--seed", "1", "--connect", f"tcp:127.0.0.1:{proxy.port}"])
     err = capsys.readouterr().err
+    assert proxy.cut
     assert code == 5
     assert "lost the vehicle: no heartbeat for 5 s" in err
     with emu.lock:  # the vehicle noticed the silent ground station and came back by itself
