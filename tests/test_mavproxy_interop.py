@@ -32,6 +32,11 @@ pytestmark = pytest.mark.timeout(120)
 # vehicle's own timeout cancels the upload (PX4: 5 s, MAVLINK_MISSION_PROTOCOL_TIMEOUT_DEFAULT),
 # as a real PX4 would. Speedup 10 halves the message rate MAVProxy has to keep up with.
 SPEEDUP = 10.0
+# The PX4 personality streams its GCS set unasked, ~70 messages per vehicle second (ATTITUDE 20 Hz,
+# LOCAL_POSITION_NED 30 Hz, ...): 700 a second at speedup 10 kept MAVProxy 5-15 s behind at load
+# 20 (its tlog). Speedup 5, with the pre-arm wait cut to 1 vehicle second (as tests/conftest.py
+# does) so that the 38 s of PX4's boot do not cost 8 s of wall time.
+PX4_SPEEDUP = 5.0
 
 
 @pytest.fixture(scope="module")
@@ -189,8 +194,8 @@ def test_the_same_commands_fly_the_px4_personality(scenario, case1_plan, tmp_pat
     from sitl.server import Emulator, SitlConfig
 
     lat, lon, alt = local_to_geodetic(*scenario.case("case1").start, scenario.origin)
-    config = SitlConfig(autopilot="px4", home=(float(lat), float(lon), float(alt), 0.0), speedup=SPEEDUP,
-                        listen="tcp:127.0.0.1:0")
+    config = SitlConfig(autopilot="px4", home=(float(lat), float(lon), float(alt), 0.0), speedup=PX4_SPEEDUP,
+                        prearm_delay_s=1.0, listen="tcp:127.0.0.1:0")
     with Emulator(config) as px4, MavproxySession(f"tcp:127.0.0.1:{px4.tcp_port}", tmp_path) as session:
         session.expect(r"Detected vehicle 1:1", timeout_s=30)
         session.run("module load habc_mission.mavproxy_habc", r"^Loaded module habc_mission\.mavproxy_habc$")
