@@ -28,10 +28,6 @@ from shapely.geometry.base import BaseGeometry
 from .scenario import Scenario
 
 BOUNDS_TOLERANCE_M = 1e-9  # a waypoint this far outside the bounds still counts as inside
-# GEOS builds a prepared geometry's indexes on its first queries, which two threads sharing the
-# cached field (a Dask worker's threads flying two cases) can race into a segfault: queries on
-# the prepared union go one at a time
-_PREPARED_QUERY = threading.Lock()
 
 
 @dataclass(frozen=True)
@@ -118,8 +114,7 @@ def points_clear(scenario: Scenario, points, margin_m: float) -> np.ndarray:
     """(n,) bool: each point inside the bounds and outside every obstacle inflated by margin_m."""
     p = as_points(points)
     field = obstacle_field(scenario, margin_m)
-    with _PREPARED_QUERY:
-        hit = shapely.intersects(field.blocked, shapely.points(p))
+    hit = shapely.intersects(field.blocked, shapely.points(p))
     return points_in_bounds(scenario, p) & ~hit
 
 
@@ -128,8 +123,7 @@ def segments_clear(scenario: Scenario, starts, ends, margin_m: float) -> np.ndar
     a, b = as_points(starts), as_points(ends)
     field = obstacle_field(scenario, margin_m)
     lines = shapely.linestrings(np.stack([a, b], axis=1))
-    with _PREPARED_QUERY:
-        hit = shapely.intersects(field.blocked, lines)
+    hit = shapely.intersects(field.blocked, lines)
     return points_in_bounds(scenario, a) & points_in_bounds(scenario, b) & ~hit
 
 
