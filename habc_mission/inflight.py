@@ -8,8 +8,10 @@ a vehicle client, as the observer link.flight.fly_mission calls once per positio
     InFlight.zone_command(words)                 ``habc zone add|clear ...`` typed while flying (MAVProxy)
 
 The swap latency the replan allows for (ReplanSettings.swap_latency_s: how far the vehicle flies
-on along its old path before the new mission takes effect) is measured, not assumed: at least the
-setting, and at least LATENCY_FACTOR times the vehicle seconds a swap takes here: a replan and
+on along its old path before the new mission takes effect) is measured, not assumed (the setting's
+1 s default, the pure replan's, is not a floor here: a zone 3 m ahead at 1 m/s left the vehicle
+too little room to turn and it braked, where the swap took 0.1-0.5 vehicle s): at least
+MIN_SWAP_LATENCY_S, and at least LATENCY_FACTOR times the vehicle seconds a swap takes here: a replan and
 its mission made once before the flight (``InFlight._dry_run_s``) plus a verified upload (a
 mission download timed before the flight, :func:`probe_link_s`, counted UPLOAD_DOWNLOADS times);
 at the emulator's speed-up every wall second is ``speedup`` vehicle seconds. It is raised after
@@ -52,17 +54,23 @@ from .errors import HabcError, LinkError, NoPathError
 from .events import ZoneEvent, zone_command
 from .frames import geodetic_to_local, scale_scenario
 from .geometry import nearest_obstacle, path_length_m
+from .link.client import POSITION_RATE_HZ
 from .link.connection import mavlink2
 from .link.flight import NewMission, Paused, Sample
 from .link.protocol import VehicleClient
-from .mission.corner_cut import CUT_CAP_M
+from .mission.corner_cut import CUT_CAP_M, blend_half_length_m
 from .mission.items import mission_path_m, plan_to_mission
-from .replan import STOPPED_M_S, ReplanSettings, VehicleState, first_leg_clearance_m, replan, restart_fly_on_m
+from .replan import (STOPPED_M_S, ReplanSettings, VehicleState, first_leg_clearance_m, flown_on, progress_along,
+                     replan, restart_fly_on_m)
 from .scenario import Obstacle, Scenario, circle_to_polygon
 from .swap import MAX_UPLOAD_ATTEMPTS, Brake, Hold, ReturnHome, SwapMonitor, Upload
 
 Say = Callable[[str], None]
 LATENCY_FACTOR = 2.0  # the latency allowed for, over the latency measured
+# The least latency allowed for: two position periods (the event is seen at a sample, the new
+# mission confirmed by the next ones), vehicle seconds
+MIN_SWAP_LATENCY_S = 2.0 / POSITION_RATE_HZ
+WATCHDOG_STEP_S = 0.05  # wall seconds between the watchdog's checks once the latency allowed for is spent
 UPLOAD_DOWNLOADS = 3.0  # a verified upload and set-current: about three mission downloads' round trips
 DRY_RUN_RADIUS_MARGINS = 1.75  # the dry run's zone: a circle of this many margins (0.35 m on the paper map)
 AHEAD_TOLERANCE_M = 0.05  # a committed point this close ahead of the vehicle counts as passed
@@ -81,6 +89,41 @@ class Swapped:
     path: tuple[tuple[float, float], ...]
     reason: str
     home: bool = False
+
+
+class Watchdog:
+    """Calls ``brake`` on a timer thread ``delay_s`` wall seconds from now unless ``still_safe()``
+    says it may wait, then asks again every WATCHDOG_STEP_S; :meth:`stop` ends it and returns
+    only once a brake under way has landed. ``delay_s`` None: a watchdog that never fires."""
+
+    def __init__(self, delay_s: float | None, *, still_safe: Callable[[], bool] = lambda: False,
+                 brake: Callable[[], None] = lambda: None):
+        self.still_safe, self.brake = still_safe, brake
+        self.lock = threading.Lock()
+        self.stopped = False
+        self.timer: threading.Timer | None = None
+        if delay_s is not None:
+            self._arm(delay_s)
+
+    def _arm(self, delay_s: float) -> None:
+        self.timer = threading.Timer(delay_s, self._fire)
+        self.timer.daemon = True
+        self.timer.start()
+
+    def _fire(self) -> None:
+        with self.lock:
+            if self.stopped:
+                return
+            if self.still_safe():
+                self._arm(WATCHDOG_STEP_S)
+                return
+            self.brake()
+
+    def stop(self) -> None:
+        with self.lock:
+            self.stopped = True
+            if self.timer is not None:
+                self.timer.cancel()
 
 
 def point_at(path, s_m: float) -> np.ndarray:
@@ -145,9 +188,11 @@ class InFlight:
         self.fed_s: float | None = None  # the last sample time the monitor was given
         self.typed: queue.SimpleQueue = queue.SimpleQueue()  # events typed on another thread (zone_command)
         self.typed_names: list[str] = []  # zones typed and not yet cleared, for the next command's checks
-        link_s, dry_s = probe_link_s(client), self._dry_run_s()
+        self.flown_first = np.zeros((0, 2))  # the last new mission's waypoints from its current item on
+        link_s = probe_link_s(client)
         self.upload_s = self.speedup * UPLOAD_DOWNLOADS * link_s  # vehicle seconds a verified upload takes
-        self.latency_s = max(settings.swap_latency_s,
+        dry_s = self._dry_run_s()
+        self.latency_s = max(MIN_SWAP_LATENCY_S,
                              LATENCY_FACTOR * self.speedup * (UPLOAD_DOWNLOADS * link_s + dry_s))
         self.monitor.settings = replace(settings, swap_latency_s=self.latency_s)
         say(f"in-flight replanning of {len(self.monitor.events)} zone event(s): the replan allows "
@@ -218,7 +263,7 @@ class InFlight:
         if first >= len(path):  # it reaches the goal before a new mission could take effect
             return None, self.monitor.on_upload(True, sample.t_s)
         was_paused = self.paused
-        watchdog = self._watchdog(sample)
+        watchdog = self._watchdog(sample, path, first)
         try:
             here = self._here()
             items, current = self.mission_items(path, first, None if here is None else
@@ -227,9 +272,7 @@ class InFlight:
             self.say(f"  no mission for the new path: {error}")
             return None, self.monitor.on_upload(False, self._vehicle_now(sample))
         finally:
-            watchdog.cancel()
-            if watchdog.ident is not None:  # a brake under way on the timer's thread lands before the check below
-                watchdog.join()
+            watchdog.stop()  # a brake under way on the timer's thread lands before the check below
         late = self._too_late(sample) or (
             "making the mission ran past the latency the replan allowed for (braked meanwhile)"
             if self.paused and not was_paused else "")
@@ -247,18 +290,18 @@ class InFlight:
         self._learn_latency(t - sample.t_s)
         return directive, more
 
-    def _watchdog(self, sample: Sample) -> threading.Timer:
+    def _watchdog(self, sample: Sample, path, first: int) -> Watchdog:
         """A timer that brakes the vehicle should making the mission run past the moment the upload
-        must start to take effect within the latency the replan allowed for (the vehicle would fly
-        its old path on past the planned turn point meanwhile); :meth:`_too_late` then says why."""
-        if math.hypot(sample.vx_m_s, sample.vy_m_s) < STOPPED_M_S or self.paused:
-            timer = threading.Timer(0.0, lambda: None)
-        else:
-            left_s = (self.monitor.settings.swap_latency_s - self.upload_s) / max(self.speedup, 1e-9)
-            timer = threading.Timer(max(0.0, sample.wall_s + left_s - time.monotonic()), self._brake_now)
-            timer.daemon = True
-            timer.start()
-        return timer
+        must start to take effect within the latency the replan allowed for, unless the way onto
+        the new path from where the vehicle is then is still clear (:meth:`_still_flyable`, checked
+        again every WATCHDOG_STEP_S); :meth:`_too_late` then says why."""
+        velocity = (sample.vx_m_s, sample.vy_m_s)
+        if math.hypot(*velocity) < STOPPED_M_S or self.paused:
+            return Watchdog(None)
+        left_s = (self.monitor.settings.swap_latency_s - self.upload_s) / max(self.speedup, 1e-9)
+        ahead_s = self.upload_s + self.speedup * WATCHDOG_STEP_S  # vehicle seconds to the next check and an upload
+        return Watchdog(max(0.0, sample.wall_s + left_s - time.monotonic()),
+                        still_safe=lambda: self._still_flyable(path[first:], velocity, ahead_s), brake=self._brake_now)
 
     def _brake_now(self) -> None:
         self.paused = True  # first: the flight loop must learn of a brake that is sent (Paused)
@@ -270,22 +313,41 @@ class InFlight:
     def _too_late(self, sample: Sample) -> str:
         """Why the vehicle must stop before the new mission goes up ("" if it need not): the replan
         and the mission took so long that with the upload still to come the vehicle would fly its
-        old path past where the replan has it turn (the swap latency allowed for)."""
-        if math.hypot(sample.vx_m_s, sample.vy_m_s) < STOPPED_M_S:
+        old path past where the replan has it turn (the swap latency allowed for), and the way onto
+        the new mission's first waypoint from where it is now, after the upload, would cut into a
+        margin (:meth:`_still_flyable`)."""
+        velocity = (sample.vx_m_s, sample.vy_m_s)
+        if math.hypot(*velocity) < STOPPED_M_S:
             return ""
         spent = self._vehicle_now(sample) - sample.t_s
         allowed = self.monitor.settings.swap_latency_s
-        if spent + self.upload_s <= allowed:
+        if spent + self.upload_s <= allowed or self._still_flyable(self.flown_first, velocity, self.upload_s):
             return ""
         self._learn_latency(spent + self.upload_s)
         return (f"the replan and its mission took {spent:.1f} s and the upload takes about {self.upload_s:.1f} s, "
-                f"more than the {allowed:.1f} s the replan allowed for")
+                f"more than the {allowed:.1f} s the replan allowed for, and the way onto the new path from "
+                "here would cut into a margin")
+
+    def _still_flyable(self, ahead, velocity, latency_s: float) -> bool:
+        """The way from where the vehicle is now onto ``ahead[0]`` keeps the margins of the map
+        and the known zones (replan.first_leg_clearance_m, the mission's corner-cut model) when it
+        flies its old path on for ``latency_s`` vehicle seconds first."""
+        here = self._here()
+        if here is None:
+            return False
+        world = replace(self.world, obstacles=tuple(self.world.obstacles) + tuple(self.monitor.zones.values()))
+        onto = np.vstack([here, np.asarray(ahead, float)])
+        return first_leg_clearance_m(world, onto, velocity, self.world.margin_m, latency_s=latency_s,
+                                     old_path=self._old_path(here),
+                                     corner_ahead_m=self._fly_on_m(velocity)) >= 0
 
     def _dry_run_s(self) -> float:
         """Wall seconds of one replan and the making of its mission, before the flight (what a swap
         costs here besides the link): from the start, around a zone across the middle of the
         planned path (a circle of DRY_RUN_RADIUS_MARGINS margins, as a pop-up would be), so that the
-        replan and the mission have a detour to make. Run three times, the fastest of the last two
+        replan and the mission have a detour to make, the vehicle moving along the path at the cruise
+        speed (the mission is then made as in flight, from where it turns: up to three builds,
+        where from rest it is one, which had timed 0.06 s against 0.3 s in flight). Run three times, the fastest of the last two
         taken: the first loads what any first call loads (compiled kernels, the map's prepared
         geometry), and one run on a shared machine can be slowed several-fold by the load (961 ms
         against 142 ms measured); a swap that does run slower is caught (_watchdog, _too_late)."""
@@ -295,12 +357,15 @@ class InFlight:
         radius = DRY_RUN_RADIUS_MARGINS * self.world.margin_m
         dry = (Obstacle(name="dry-run", kind="circle", geometry=circle_to_polygon(centre, radius), center=centre,
                         radius_m=radius),)
+        leg = path[1] - path[0]
+        velocity = tuple(float(v) for v in leg / max(float(np.hypot(*leg)), 1e-9) * self.world.flight.speed_m_s)
         times = []
         for _ in range(3):
             began = time.monotonic()
-            try:
-                result = replan(self.world, dry, VehicleState(tuple(path[0])), path[1:], self.monitor.settings, seed=0)
-                self.mission_items(result.path, 1, zones=dry)
+            try:  # as in flight: the vehicle moving along its path, the mission made from where it is
+                result = replan(self.world, dry, VehicleState(tuple(path[0]), velocity), path[1:],
+                                self.monitor.settings, seed=0)
+                self.mission_items(result.path, result.takes_effect_index + 1, (tuple(path[0]), velocity), zones=dry)
             except HabcError:
                 pass  # the dry run only times; the flight's own replans report their failures
             times.append(time.monotonic() - began)
@@ -317,7 +382,7 @@ class InFlight:
         if here is None:
             return []
         world = replace(self.world, obstacles=tuple(self.world.obstacles) + tuple(self.monitor.zones.values()))
-        onto = np.vstack([here, np.asarray(path[first:], float)])
+        onto = np.vstack([here, self.flown_first])
         velocity = (sample.vx_m_s, sample.vy_m_s)
         leg = first_leg_clearance_m(world, onto, velocity, self.world.margin_m, latency_s=0.0,
                                     corner_ahead_m=self._fly_on_m(velocity))
@@ -391,6 +456,9 @@ class InFlight:
         if start == first - 1 and here is not None:
             mission = self._from_here(path, first, here, world)
         mission = mission or self._mission_of(waypoints, world)
+        told = mission_path_m(mission, world)
+        # what the vehicle flies from the item made current on (the way onto it: _check_late)
+        self.flown_first = np.asarray(waypoints if told is None else told, float)[0 if start == first else 1:]
         items = list(mission.items)
         current = mission.waypoint_seqs[0]
         if start == first:
@@ -401,19 +469,26 @@ class InFlight:
         return [replace(it, current=int(it.seq == current)) for it in items], current
 
     def _from_here(self, path, first: int, here, world):
-        """The new mission from where the vehicle is now, when the builder takes it (None if not):
-        from its position straight to ``path[first]`` (the builder then models the corner there as
-        the vehicle will fly it) when the way onto that leg from its velocity keeps the margins,
-        else along what is still ahead of it of the stretch it was to fly first."""
-        candidates = []
-        if self._direct_is_clear(world, here, path[first:]):
-            candidates.append(np.vstack([here[0], path[first:]]))
-        candidates.append(self._still_ahead(path, first, here[0]))
+        """The new mission from where the vehicle turns for it (:meth:`_turn_point`), when the
+        builder takes it and the way onto its first waypoint from the vehicle's position and
+        velocity keeps the margins (:meth:`_direct_is_clear`, checked on the waypoints as the
+        builder placed them): straight to ``path[first]`` (the builder then models the corner
+        there as the vehicle will fly it), else along what is still ahead of it of the stretch it
+        was to fly first; None if neither. The vehicle flies from where it is, not from the
+        mission's start: unchecked, that way onto a committed waypoint passed a map obstacle at
+        0.10 m (pop-up campaign, paper case8 seed 7 at 30 %)."""
+        candidates = (np.vstack([self._turn_point(here), path[first:]]),
+                      self._still_ahead(path, first, here[0], self._passed_m(here)))
         for waypoints in candidates:
+            if not self._direct_is_clear(world, here, waypoints[1:]):
+                continue
             try:
-                return self._mission_of(waypoints, world)
+                mission = self._mission_of(waypoints, world)
             except NoPathError:  # not clear by the builder's rules: the next way, else path[first - 1:]
                 continue
+            told = mission_path_m(mission, world)
+            if told is None or self._direct_is_clear(world, here, told[1:]):
+                return mission
         return None
 
     def _mission_of(self, waypoints, world):
@@ -430,8 +505,29 @@ class InFlight:
     def _direct_is_clear(self, world, here, ahead) -> bool:
         position, velocity = here
         onto = np.vstack([position, np.asarray(ahead, float)])
-        return first_leg_clearance_m(world, onto, velocity, self.world.margin_m, latency_s=0.0,
+        return first_leg_clearance_m(world, onto, velocity, self.world.margin_m, latency_s=self.upload_s,
+                                     old_path=self._old_path(position),
                                      corner_ahead_m=self._fly_on_m(velocity)) >= 0
+
+    def _turn_point(self, here) -> np.ndarray:
+        """Where the vehicle at ``here`` (position, velocity) turns for the new mission's first
+        waypoint, as replan.first_leg_track models it: on along its old path for the upload, then
+        ArduPilot's fly-on to its stopping point, where its restarted leg begins (replan.
+        restart_fly_on_m), or PX4's blend half-window L(v). The new mission starts there, so that
+        the builder's corner model sees the corner at its first waypoint as it is flown (from
+        ``here`` itself the corner's angle is another: the 0.08-0.10 m approaches to map obstacles
+        of the pop-up campaign)."""
+        position, velocity = here
+        speed = math.hypot(*velocity)
+        if speed < STOPPED_M_S:
+            return np.asarray(position, float)
+        _, end, u = flown_on(position, velocity, self.upload_s, self._old_path(position))
+        fly_on = self._fly_on_m(velocity)
+        return end + u * (blend_half_length_m(speed) if fly_on is None else fly_on)
+
+    def _old_path(self, position) -> np.ndarray:
+        """The path the vehicle flies until a new mission takes effect, from ``position`` on."""
+        return np.vstack([position, progress_along(self.monitor.path, position)[1]])
 
     def _fly_on_m(self, velocity) -> float | None:
         """How far past where a new mission takes effect the vehicle turns: ArduPilot's stopping
@@ -440,17 +536,30 @@ class InFlight:
             return None
         return restart_fly_on_m(math.hypot(*velocity), self.monitor.settings.decel_m_s2)
 
+    def _passed_m(self, here) -> float:
+        """Metres of its path the vehicle at ``here`` (position, velocity) flies before it turns for
+        a new mission (:meth:`_turn_point`): a waypoint it passes meanwhile cannot be the one it
+        flies first, which ArduPilot would turn back for from its stopping point (the 0.09 m approach to
+        the ellipse of the pop-up campaign's paper case6 seed 16 at 60 %)."""
+        position, velocity = here
+        speed = math.hypot(*velocity)
+        if speed < STOPPED_M_S:
+            return 0.0
+        fly_on = self._fly_on_m(velocity)
+        return speed * self.upload_s + (blend_half_length_m(speed) if fly_on is None else fly_on)
+
     @staticmethod
-    def _still_ahead(path: np.ndarray, first: int, here) -> np.ndarray:
+    def _still_ahead(path: np.ndarray, first: int, here, passed_m: float = 0.0) -> np.ndarray:
         """The new mission's points, its start first: ``path[first - 1:]``, or, with ``here``, the
-        vehicle's place on the committed stretch ``path[:first]`` and the points of it still ahead."""
+        vehicle's place on the committed stretch ``path[:first]`` and the points of it more than
+        ``passed_m`` ahead (:meth:`_passed_m`)."""
         if here is None or first < 2:
             return path[first - 1:]
         committed = path[:first]
         along = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(committed, axis=0).T))])
         line = LineString(committed)
         s_now = line.project(Point(float(here[0]), float(here[1])))
-        ahead = [j for j in range(1, first) if along[j] > s_now + AHEAD_TOLERANCE_M]
+        ahead = [j for j in range(1, first) if along[j] > s_now + max(passed_m, AHEAD_TOLERANCE_M)]
         if not ahead:
             return path[first - 1:]
         at = np.asarray(line.interpolate(s_now).coords[0])

@@ -99,6 +99,7 @@ def popup_rows(flights) -> list[dict]:
                      "exit_code": f.exit_code, "passed": f.exit_code == 0, "error": f.error,
                      "replan_s": first.get("replan_s"), "upload_s": first.get("upload_s"),
                      "swap_s": first.get("swap_s"), "braked": first.get("braked"),
+                     "brake_avoidable": first.get("brake_avoidable"),
                      "clearance_after_m": first.get("clearance_after_m"),
                      "min_clearance_m": None if f.report is None else f.report.min_clearance_m,
                      "wall_s": f.wall_s})

@@ -33,7 +33,7 @@ new mission is on the vehicle and current (the vehicle time ``on_upload`` is giv
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from shapely.geometry.polygon import orient
@@ -88,6 +88,9 @@ class ZoneRecord:
     upload_s: float | None = None  # event to the new mission uploaded, verified and current
     braked: bool = False
     lifted_at_s: float = math.inf
+    # what the first replan after the event was given (vehicle, waypoints ahead, zones known): the
+    # report asks of it whether a brake could have been avoided (SwapMonitor.brake_avoidable)
+    event_state: tuple | None = None
 
 
 @dataclass
@@ -179,9 +182,26 @@ class SwapMonitor:
                 verdict = zone_verdict(track_t_s, track_xy, record.zone, known_at_s=record.known_at_s,
                                        avoidable_from_s=avoidable, verify_margin_m=verify_margin_m,
                                        lifted_at_s=record.lifted_at_s)
-                entry |= {"clearance_after_m": verdict.clearance_m, "passed": verdict.passed}
+                entry |= {"clearance_after_m": verdict.clearance_m, "passed": verdict.passed,
+                          "brake_avoidable": self.brake_avoidable(record) if record.braked else None}
             out.append(entry)
         return out
+
+    def brake_avoidable(self, record: ZoneRecord) -> bool:
+        """Whether the vehicle could have flown round ``record``'s zone without a brake: the replan
+        from the state at its event (the first replan after it) with an instant swap
+        (``swap_latency_s`` 0; the autopilot's own behaviour, ArduPilot's fly-on to its stopping
+        point, kept) finds a first leg that keeps the margins. False when even that brakes (a zone
+        inside the stopping distance, or too close ahead to turn from the vehicle's speed) or finds
+        no path; True means the brake came from this side's latency (or a failed upload)."""
+        if record.event_state is None:
+            return False
+        vehicle, ahead, zones = record.event_state
+        try:
+            ideal = replan(self.scenario, zones, vehicle, ahead, replace(self.settings, swap_latency_s=0.0), self.seed)
+        except NoPathError:
+            return False
+        return not ideal.brake
 
     # -- inside ------------------------------------------------------------------------------------
     def _fire(self, t_s: float) -> bool:
@@ -205,6 +225,9 @@ class SwapMonitor:
     def _replan(self, t_s: float, position: np.ndarray, velocity_m_s) -> list:
         vehicle = VehicleState(tuple(position), tuple(float(v) for v in velocity_m_s))
         ahead = progress_along(self.path, position)[1]
+        for record in self.turning:
+            if record.event_state is None:
+                record.event_state = (vehicle, ahead, tuple(self.zones.values()))
         try:
             result = replan(self.scenario, tuple(self.zones.values()), vehicle, ahead, self.settings, self.seed)
         except NoPathError as error:

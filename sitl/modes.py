@@ -483,19 +483,25 @@ class AutoMode(Mode):
 
     def run(self, dt: float) -> Setpoint:
         v = self.v
-        if v.store.version != self.version:
+        # A MISSION_SET_CURRENT served in the same tick as an upload wins over the upload's restart
+        # (which moves the current seq): on ArduPilot the upload's change is acted on within a
+        # loop, before the set-current that follows it (AP_Mission::set_current_cmd), or the index
+        # changed and the change detector reports nothing (AP_Mission_ChangeDetector.cpp).
+        replaced, wanted_seq = v.store.version != self.version, v.store.current_seq
+        if replaced:
             self.version = v.store.version
             self._mission_replaced()
         if not self.running and v.armed and not self.complete and v.personality.auto_starts_when_armed:
             self.start_mission()
         requested = v.store.current_requests != self.requests_seen
         self.requests_seen = v.store.current_requests
+        target = wanted_seq if requested and replaced else v.store.current_seq
         if self.running and v.armed and self.item is not None and (
-                set_current_restarts(v.personality.mission_swap, self.item.seq, v.store.current_seq) if requested
+                set_current_restarts(v.personality.mission_swap, self.item.seq, target) if requested
                 else v.store.current_seq != self.item.seq):
             self.preloaded = None  # MISSION_SET_CURRENT from a ground station: go there now
             self.resume_seq = None
-            self._begin(v.store.current_seq)
+            self._begin(target)
         if self.resume_seq is not None and v.state.ground_speed_m_s < SWAP_RESUME_M_S:
             seq, self.resume_seq = self.resume_seq, None
             self._begin(seq)

@@ -20,12 +20,14 @@ from habc_mission.geometry import path_is_clear
 from habc_mission.link.client import open_client
 from habc_mission.link.connection import mavlink2
 from habc_mission.popup import point_at
-from habc_mission.replan import ReplanSettings
 from habc_mission.scenario import resolve
 
 pytestmark = pytest.mark.timeout(240)
 SPEEDUP = 5.0  # the swap costs wall time (replan, mission, upload): vehicle time = speed-up x that
 AUTOPILOTS = ["ardupilot", "px4"]
+QUIET_LATENCY_S = 1.0  # vehicle s: above this, the latency measured before the flight says the machine is loaded
+# what a brake's line says when the swap itself ran late (inflight.InFlight._too_late, _check_late, the watchdog)
+LATE_LINES = ("more than the", "ran past the latency", "to take effect (the replan allowed")
 
 
 @pytest.fixture(scope="module")
@@ -130,13 +132,15 @@ def test_a_popup_zone_is_flown_round_without_stopping(case1, autopilot):
     assert entry["passed"] and entry["clearance_after_m"] >= out.report.verify_margin_m
     assert 0 < entry["replan_s"] < 1.0 and entry["upload_s"] is not None and entry["swap_s"] is not None
     brakes = [line for line in out.lines if ": brake: " in line]
-    # The one brake allowed: a machine so loaded that the replan and its mission took longer (in vehicle
-    # seconds, at the speed-up) than the latency the replan allowed for, which the line says; or that
-    # the latency measured before the flight (over the 1 s default only under load) and ArduPilot's
-    # fly-on to its stopping point would carry the vehicle into the zone's margin before it could turn.
-    loaded = out.swap.latency_s > ReplanSettings().swap_latency_s
-    assert entry["braked"] == bool(brakes) and all(
-        "more than the" in line or (loaded and "before a new mission can take effect" in line)
+    assert entry["braked"] == bool(brakes), out.lines
+    # No brake where the vehicle could have flown round: a brake is allowed only where even an instant
+    # swap would have braked (the report's brake_avoidable), or where the machine's load made the swap
+    # slow: the replan and its mission ran past the latency allowed for (the line says so), or the
+    # latency measured before the flight was so long (a quiet machine measures 0.2-0.8 vehicle s at
+    # this speed-up) that ArduPilot's fly-on would carry the vehicle into the zone's margin.
+    loaded = out.swap.latency_s > QUIET_LATENCY_S
+    assert not brakes or entry["brake_avoidable"] is False or all(
+        any(late in line for late in LATE_LINES) or (loaded and "before a new mission can take effect" in line)
         for line in brakes), out.lines
     # a brake before the upload (too late) still ends in one swap; one after a swap may add another
     assert 1 <= len(out.swap.swaps) <= 1 + len(brakes), out.lines
@@ -198,17 +202,25 @@ def test_a_zone_that_swallows_the_goal_returns_home_and_exits_3(case1, autopilot
 def test_two_zones_in_quick_succession_the_second_replans_from_the_first_new_path(case1, autopilot):
     scenario, plan = case1
     first_at = 0.3 - 3.0 / plan.length_m
-    tables = [add(plan, first_at, 0.3), add(plan, first_at + 0.02, 0.6, radius=0.3, name="second")]
+    # the second 0.6 m of path after the first: while the first swap is under way or just done
+    tables = [add(plan, first_at, 0.3), add(plan, first_at + 0.6 / plan.length_m, 0.6, radius=0.3, name="second")]
     out = fly(scenario, plan, tables, autopilot)
     assert out.error is None, out.lines
     assert out.report.passed, out.report.summary()
-    assert len(out.swap.swaps) >= 2, out.lines  # a third when a swap took effect late and it braked
     assert [e["zone"] for e in out.report.events] == ["popup", "second"]
     assert all(e["passed"] for e in out.report.events)
+    world = replace(scenario, obstacles=scenario.obstacles + tuple(r.zone for r in out.swap.monitor.records))
+    first, second = out.swap.monitor.records
+    if first.known_at_s == second.known_at_s:
+        # Under load the flight loop can fall behind by more than the 0.6 m (a stale sample is replaced
+        # by the latest position, inflight.STALE_S): both events are then due at one sample, and one
+        # replan takes both zones; its path must keep clear of both.
+        assert out.swap.swaps and path_is_clear(world, np.asarray(out.swap.swaps[0].path), scenario.margin_m)
+        return
+    assert len(out.swap.swaps) >= 2, out.lines  # a third when a swap took effect late and it braked
     one, two = out.swap.swaps[:2]
     # the second replan starts where the vehicle was on the first's new path
     assert LineString(one.path).distance(LineString(two.path[:1] * 2)) < 0.3
-    world = replace(scenario, obstacles=scenario.obstacles + tuple(r.zone for r in out.swap.monitor.records))
     assert path_is_clear(world, np.asarray(two.path), scenario.margin_m)
 
 

@@ -7,7 +7,10 @@
 ``--fly`` flies every case instead (habc_mission.popup.fly_popup: the flight pipeline on the
 bundled emulator, the zone appearing when the vehicle is ``--ahead`` metres of path before it) and
 prints per map and fraction how many flights passed verification (the map and the zone from the
-moment it could be avoided), how many braked, the median replan time (ms, wall) and the median
+moment it could be avoided), how many braked and how many of those brakes were avoidable (the
+replan from the state at the event with an instant swap needed none: swap.SwapMonitor.brake_avoidable;
+a zone inside the stopping distance, or too close ahead to turn at the vehicle's speed with the
+autopilot's own fly-on, is not), the median replan time (ms, wall) and the median
 event-to-new-mission and event-to-new-leg times (vehicle seconds: at a speed-up every wall second
 of the swap is ``--speedup`` vehicle seconds).
 
@@ -120,9 +123,10 @@ def flown_summary(rows: list[dict]) -> str:
     head = f"{rows[0]['map']:10s} {rows[0]['fraction']:4.0%}  n={len(rows):3d}"
     passed = sum(r["passed"] for r in rows)
     braked = sum(bool(r["braked"]) for r in rows)
+    avoidable = sum(bool(r["brake_avoidable"]) for r in rows)
     failures = "; ".join(f"{r['case']} seed {r['seed']}: exit {r['exit_code']} {r['error'][:90]}"
                          for r in rows if not r["passed"])
-    return (f"{head}  passed {passed}/{len(rows)}  braked {braked}  "
+    return (f"{head}  passed {passed}/{len(rows)}  braked {braked} (avoidable {avoidable})  "
             f"replan median {1000 * _median(r['replan_s'] for r in rows):5.1f} ms  "
             f"new mission median {_median(r['upload_s'] for r in rows):4.2f} s  "
             f"new leg median {_median(r['swap_s'] for r in rows):4.2f} s (vehicle)"
@@ -141,14 +145,14 @@ def fly_all(args) -> int:
         for row in pool.map(fly_one, jobs):  # in order, each line as soon as its flight and those before it are done
             rows.append(row)
             print(f"  {row['map']} {row['case']} seed {row['seed']} at {row['fraction']:.0%}: exit {row['exit_code']}"
-                  f"{' braked' if row['braked'] else ''}, replan {1000 * (row['replan_s'] or float('nan')):.0f} ms, "
+                  f"{(' braked (avoidable)' if row['brake_avoidable'] else ' braked (unavoidable)') if row['braked'] else ''}, replan {1000 * (row['replan_s'] or float('nan')):.0f} ms, "
                   f"new leg {row['swap_s'] if row['swap_s'] is not None else float('nan'):.2f} s "
                   f"({row['wall_s']:.0f} s wall){': ' + row['error'][:100] if row['error'] else ''}", flush=True)
     for m in args.maps:
         for f in args.fractions:
             print(flown_summary([r for r in rows if r["map"] == m and r["fraction"] == f]), flush=True)
     print(f"all        passed {sum(r['passed'] for r in rows)}/{len(rows)}  braked "
-          f"{sum(bool(r['braked']) for r in rows)}  replan median {1000 * _median(r['replan_s'] for r in rows):.1f} ms  "
+          f"{sum(bool(r['braked']) for r in rows)} (avoidable {sum(bool(r['brake_avoidable']) for r in rows)})  replan median {1000 * _median(r['replan_s'] for r in rows):.1f} ms  "
           f"new mission median {_median(r['upload_s'] for r in rows):.2f} s  new leg median "
           f"{_median(r['swap_s'] for r in rows):.2f} s (vehicle); load average {os.getloadavg()[0]:.1f} on "
           f"{os.cpu_count()} cores; {time.perf_counter() - began:.0f} s in all")
