@@ -20,7 +20,8 @@ Rules, in order, at each sample: the events whose moment came (``at_fraction``: 
 flown over the planned path's length; ``at_s``: seconds since the monitor started) change the
 known zones; if they did, or a brake was waiting for the vehicle to stop, replan from the sample
 (replan.replan). A replan that says brake gives Brake; one that finds no path to the goal gives
-ReturnHome along a path planned to the start, or Hold. A new mission that took effect later than the
+Brake while the vehicle moves (the way back is planned from rest), then ReturnHome along a path
+planned to the start, or Hold. A new mission that took effect later than the
 replan allowed for, with the way onto it from where the vehicle is now crossing a zone's margin,
 gives Brake (:meth:`SwapMonitor.on_late`). A failed upload gives Brake, and the next
 sample at rest retries the same replan; after ``MAX_UPLOAD_ATTEMPTS`` failures ReturnHome.
@@ -231,6 +232,14 @@ class SwapMonitor:
         try:
             result = replan(self.scenario, tuple(self.zones.values()), vehicle, ahead, self.settings, self.seed)
         except NoPathError as error:
+            if vehicle.speed_m_s >= STOPPED_M_S:
+                # the way back is planned from rest: a vehicle turned round at speed cuts its corner
+                # (0.06 m from a map obstacle on the emulator's ArduPilot); brake, and this replan
+                # raises again once it is at rest
+                self.waiting = True
+                for record in self.turning:
+                    record.braked = True
+                return [Brake(f"{error}: brake, then back to the start")]
             return [self._home(position, str(error))]
         if result.brake:
             self.waiting = True

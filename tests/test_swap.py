@@ -6,7 +6,7 @@ import pytest
 
 from habc_mission.events import events_from_dict
 from habc_mission.planning.plan import PlannerSettings, plan
-from habc_mission.replan import progress_along
+from habc_mission.replan import ReplanSettings, progress_along
 from habc_mission.scenario import resolve
 from habc_mission.swap import MAX_UPLOAD_ATTEMPTS, Brake, Hold, ReturnHome, SwapMonitor, Upload
 
@@ -71,6 +71,7 @@ def test_a_popup_zone_is_flown_round_without_a_brake(paper):
     assert np.allclose(xy[-1], path[-1])
     (entry,) = monitor.report(t, xy, verify_margin_m=0.1)
     assert entry["passed"] and entry["clearance_after_m"] >= 0.1 and not entry["braked"]
+    assert entry["brake_avoidable"] is None  # no brake to judge
     assert entry["replan_s"] > 0 and entry["swap_s"] is not None and entry["swap_s"] <= 1.0
 
 
@@ -99,7 +100,37 @@ def test_a_zone_that_swallows_the_goal_returns_home(paper):
     swallow = {"name": "big", "circle": {"center": list(map(float, path[-1])), "radius": 0.5}}
     events = events_from_dict({"events": [{"at_fraction": 0.2, "action": "add", "zone": swallow}]}, scenario)
     _, actions = fly(SwapMonitor(scenario, path, events))
-    assert isinstance(actions[-1], ReturnHome) and "covers the goal" in actions[-1].reason
+    # the way back is planned from rest: a moving vehicle brakes first
+    assert [type(a) for a in actions] == [Brake, ReturnHome], actions
+    assert all("covers the goal" in a.reason for a in actions)
+
+
+def length_m(path) -> float:
+    return float(np.sum(np.hypot(*np.diff(np.asarray(path), axis=0).T)))
+
+
+def test_a_brake_from_the_latency_allowed_for_is_avoidable(paper):
+    """A latency so long that the vehicle would reach the zone's margin before the swap: it brakes,
+    and the report says an instant swap would have flown round (brake_avoidable)."""
+    scenario, path = paper
+    at = 0.4 - 3.0 / length_m(path)  # the zone 3 m of path ahead
+    events = events_from_dict({"events": [{"at_fraction": at, "action": "add", "zone": zone_on(path, 0.4)}]}, scenario)
+    monitor = SwapMonitor(scenario, path, events, settings=ReplanSettings(swap_latency_s=3.0))
+    track, actions = fly(monitor)
+    assert isinstance(actions[0], Brake) and "before a new mission can take effect" in actions[0].reason
+    (entry,) = monitor.report(*zip(*[(r[0], r[1:]) for r in track]), verify_margin_m=0.1)
+    assert entry["braked"] and entry["brake_avoidable"] is True and entry["passed"]
+
+
+def test_a_zone_inside_the_stopping_distance_is_an_unavoidable_brake(paper):
+    scenario, path = paper
+    at = 0.4 - 0.5 / length_m(path)  # the zone's margin under the vehicle: no swap could fly round
+    events = events_from_dict({"events": [{"at_fraction": at, "action": "add", "zone": zone_on(path, 0.4)}]}, scenario)
+    monitor = SwapMonitor(scenario, path, events, settings=ReplanSettings(swap_latency_s=0.0))
+    track, actions = fly(monitor)
+    assert isinstance(actions[0], Brake)
+    (entry,) = monitor.report(*zip(*[(r[0], r[1:]) for r in track]), verify_margin_m=0.1)
+    assert entry["braked"] and entry["brake_avoidable"] is False
 
 
 def test_two_zones_in_quick_succession_and_one_lifted(paper):

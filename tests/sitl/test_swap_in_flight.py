@@ -132,3 +132,21 @@ def test_set_current_to_the_seq_being_flown(gcs):
     restarted = emu.vehicle.mode.item_start_s != before
     assert restarted == (emu.config.autopilot == "ardupilot")
     assert math.isfinite(emu.vehicle.state.n_m)
+
+
+def test_set_current_right_after_an_upload_wins_over_the_uploads_restart(gcs):
+    # The swap of habc_mission.inflight: upload, then MISSION_SET_CURRENT at once. When both are served
+    # before the vehicle's next tick, the requested item must be flown, not the item at the old index
+    # of the new list (which the upload's restart starts): on ArduPilot the set-current changes the
+    # index, and the change detector then reports nothing (AP_Mission_ChangeDetector.cpp).
+    emu = gcs.emu
+    start(gcs, mission_items(emu, [A, (0.0, 0.0)]))
+    gcs.fly_until(lambda v: v.store.current_seq == leg_seq(gcs) and v.state.n_m > 10.0, 90)
+    moved = (40.0, 10.0)  # the item at the old index changes, so ArduPilot's upload restarts it
+    assert gcs.upload(no_current_flag(mission_items(emu, [moved, B, (0.0, 0.0)]))) == M.MAV_MISSION_ACCEPTED
+    gcs.conn.mav.mission_set_current_send(1, 1, leg_seq(gcs) + 1)  # B, before any tick
+    gcs.wait("MISSION_CURRENT", f"MISSION_CURRENT.seq == {leg_seq(gcs) + 1}")
+    gcs.step(5.0)
+    v = emu.vehicle
+    assert v.store.current_seq == leg_seq(gcs) + 1
+    assert v.state.e_m < -10.0  # heading for B (40 m west), not for the moved item (10 m east)
