@@ -183,6 +183,7 @@ class InFlight:
                                    scaled_events(events, prepared.scenario, prepared.scale), settings=settings, seed=seed)
         self.swaps: list[Swapped] = []
         self.paused = False
+        self.brake_unconfirmed = False  # the watchdog's brake was sent but not confirmed (_brake_now)
         self.deferred: HabcError | None = None  # raised by finish() once the vehicle is home
         self.boot_offset_s: float | None = None  # the vehicle's time_boot at track time 0
         self.fed_s: float | None = None  # the last sample time the monitor was given
@@ -286,7 +287,7 @@ class InFlight:
         t = self._vehicle_now(sample)
         self.swaps.append(Swapped(t, tuple(map(tuple, path)), reason))
         self.say(f"  new mission on the vehicle at t={t:.1f} s, {len(path) - first} waypoint(s) to the goal")
-        more = self.monitor.on_upload(True, t) + self._check_late(path, first, sample, t - sample.t_s)
+        more = self.monitor.on_upload(True, t) + self._check_late(sample, t - sample.t_s, was_paused)
         self._learn_latency(t - sample.t_s)
         return directive, more
 
@@ -295,20 +296,46 @@ class InFlight:
         must start to take effect within the latency the replan allowed for, unless the way onto
         the new path from where the vehicle is then is still clear (:meth:`_still_flyable`, checked
         again every WATCHDOG_STEP_S); :meth:`_too_late` then says why."""
-        velocity = (sample.vx_m_s, sample.vy_m_s)
-        if math.hypot(*velocity) < STOPPED_M_S or self.paused:
+        if self.paused:  # held (BRAKE/LOITER): it does not move while the swap is under way
             return Watchdog(None)
         left_s = (self.monitor.settings.swap_latency_s - self.upload_s) / max(self.speedup, 1e-9)
         ahead_s = self.upload_s + self.speedup * WATCHDOG_STEP_S  # vehicle seconds to the next check and an upload
         return Watchdog(max(0.0, sample.wall_s + left_s - time.monotonic()),
-                        still_safe=lambda: self._still_flyable(path[first:], velocity, ahead_s), brake=self._brake_now)
+                        still_safe=lambda: self._still_flyable(path[first:], self._assumed_velocity(sample), ahead_s),
+                        brake=self._brake_now)
+
+    def _assumed_velocity(self, sample: Sample) -> tuple[float, float]:
+        """The velocity the checks of a late swap assume (:meth:`_still_flyable`): a vehicle flying
+        its mission (not held) may speed up to the cruise speed along its old path while the swap
+        is under way: the sample's velocity, raised to the cruise speed, along the old path's next
+        leg when slower than STOPPED_M_S (a vehicle at rest in AUTO had flown on into a second
+        zone while a swap that took 19 vehicle s went up, the watchdog off: test_inflight under load)."""
+        velocity = np.array([sample.vx_m_s, sample.vy_m_s], float)
+        cruise = float(self.world.flight.speed_m_s)
+        speed = float(np.hypot(*velocity))
+        if speed >= cruise:
+            return float(velocity[0]), float(velocity[1])
+        if speed >= STOPPED_M_S:
+            u = velocity / speed
+        else:
+            here = self._here() or (sample.x_m, sample.y_m)
+            old = self._old_path(np.asarray(here, float))
+            leg = old[1] - old[0]
+            length = float(np.hypot(*leg))
+            if length < 1e-9:
+                return float(velocity[0]), float(velocity[1])
+            u = leg / length
+        return float(u[0] * cruise), float(u[1] * cruise)
 
     def _brake_now(self) -> None:
         self.paused = True  # first: the flight loop must learn of a brake that is sent (Paused)
         try:
             self.client.brake()
         except HabcError:
-            self.paused = False  # not braked: the swap goes on; _too_late brakes again once the mission is made
+            # Not confirmed (a mode change slow to show under load may still land: the vehicle then
+            # holds, and the flight loop must be told, or it calls the BRAKE unexplained, exit 5;
+            # pop-up campaign, paper case8 seed 7 at 60 %): paused stays, :meth:`_pause` sends it again.
+            self.brake_unconfirmed = True
 
     def _too_late(self, sample: Sample) -> str:
         """Why the vehicle must stop before the new mission goes up ("" if it need not): the replan
@@ -316,9 +343,9 @@ class InFlight:
         old path past where the replan has it turn (the swap latency allowed for), and the way onto
         the new mission's first waypoint from where it is now, after the upload, would cut into a
         margin (:meth:`_still_flyable`)."""
-        velocity = (sample.vx_m_s, sample.vy_m_s)
-        if math.hypot(*velocity) < STOPPED_M_S:
+        if self.paused:
             return ""
+        velocity = self._assumed_velocity(sample)
         spent = self._vehicle_now(sample) - sample.t_s
         allowed = self.monitor.settings.swap_latency_s
         if spent + self.upload_s <= allowed or self._still_flyable(self.flown_first, velocity, self.upload_s):
@@ -371,7 +398,7 @@ class InFlight:
             times.append(time.monotonic() - began)
         return min(times[1:])
 
-    def _check_late(self, path, first: int, sample: Sample, delay_s: float) -> list:
+    def _check_late(self, sample: Sample, delay_s: float, was_paused: bool) -> list:
         """The monitor's follow-up when the new mission took effect later than the replan allowed
         for: the vehicle is further on than planned, so its predicted way onto the new mission from
         where it is now (replan.first_leg_clearance_m, the mission's corner-cut model) is checked
@@ -383,7 +410,7 @@ class InFlight:
             return []
         world = replace(self.world, obstacles=tuple(self.world.obstacles) + tuple(self.monitor.zones.values()))
         onto = np.vstack([here, self.flown_first])
-        velocity = (sample.vx_m_s, sample.vy_m_s)
+        velocity = (0.0, 0.0) if was_paused else self._assumed_velocity(sample)
         leg = first_leg_clearance_m(world, onto, velocity, self.world.margin_m, latency_s=0.0,
                                     corner_ahead_m=self._fly_on_m(velocity))
         if leg >= 0:
@@ -414,9 +441,9 @@ class InFlight:
         return (LinkError if link else NoPathError)(f"{self.prepared.plan.case}: {reason}")
 
     def _pause(self, reason: str):
-        if not self.paused:
+        if not self.paused or self.brake_unconfirmed:
             self.client.brake()
-            self.paused = True
+            self.paused, self.brake_unconfirmed = True, False
         return Paused(reason)  # also after the watchdog braked: the flight monitor must know
 
     def _swap(self, items, current: int) -> NewMission:
@@ -447,7 +474,14 @@ class InFlight:
         zones = tuple(self.monitor.zones.values()) if zones is None else tuple(zones)
         world = replace(self.world, obstacles=tuple(self.world.obstacles) + zones)
         path = np.asarray(path, float)
-        escape = first < len(path) and self._inside_margin(path[first - 1], world)
+        # An escape is flown from rest. A moving vehicle whose predicted place when the new mission
+        # takes effect falls in a margin (a long latency allowed for) may get the mission sooner,
+        # far behind that place: its escape point, made the item to fly first, would be flown to in
+        # a straight line across the corners of the old path (0.06-0.09 m from the ellipse,
+        # test_inflight's lifted zone under load). It gets the mission of the path as planned, which
+        # the builder refuses (a start inside the margin): the upload fails, it brakes and replans.
+        moving = here is not None and math.hypot(*here[1]) >= STOPPED_M_S and not self.paused
+        escape = first < len(path) and self._inside_margin(path[first - 1], world) and not moving
         if escape and first + 1 < len(path):
             start, waypoints = first, path[first:]
         else:

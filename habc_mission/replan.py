@@ -209,7 +209,7 @@ def flown_on(position_m, velocity_m_s, latency_s: float = DEFAULT_SWAP_LATENCY_S
     """What the vehicle flies before a new mission takes effect: speed x ``latency_s`` metres along
     ``old_path`` (the path it is flying, from its position), or straight along its velocity when
     there is none or the velocity is more than ALONG_DEG off its next leg, as (the points flown,
-    where it is then, its unit direction there)."""
+    where it is then, its unit direction there: (0, 0) when it stopped at the old path's goal)."""
     p = np.asarray(position_m, float)
     velocity = np.asarray(velocity_m_s, float)
     speed = float(np.hypot(*velocity))
@@ -221,11 +221,10 @@ def flown_on(position_m, velocity_m_s, latency_s: float = DEFAULT_SWAP_LATENCY_S
         u = velocity / speed  # no path, or the vehicle is not flying along it: straight on
         return np.vstack([p, p + distance * u]), p + distance * u, u
     along = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(old, axis=0).T))])
-    if distance >= along[-1]:  # the old path ends sooner: on along its last leg
-        u = old[-1] - old[-2]
-        u = u / max(float(np.hypot(*u)), 1e-300)
-        end = old[-1] + (distance - along[-1]) * u
-        return np.vstack([old, end]), end, u
+    if distance >= along[-1]:
+        # the old path ends sooner: the vehicle stops at its goal (direction (0, 0): at rest), it does
+        # not fly on past it (a latency of several seconds under load had put it off the map)
+        return old, old[-1].copy(), np.zeros(2)
     j = int(np.searchsorted(along, distance, side="right"))
     u = (old[j] - old[j - 1]) / max(float(along[j] - along[j - 1]), 1e-300)
     end = old[j - 1] + (distance - along[j - 1]) * u
@@ -262,6 +261,8 @@ def first_leg_track(path, velocity_m_s, latency_s: float = DEFAULT_SWAP_LATENCY_
     if half <= 0.0 or len(p) < 2:
         return p[:2].copy()
     flown, end, u = flown_on(p[0], velocity_m_s, latency_s, old_path)
+    if not np.any(u):  # stopped at the old path's goal: from rest there to the first waypoint
+        return np.vstack([flown, p[1]])
     if corner_ahead_m is None:
         virtual = np.vstack([end - half * u, end + half * u, p[1]])  # the window whole where it turns
         s, track = predicted_track(virtual, speed)

@@ -210,11 +210,12 @@ def test_two_zones_in_quick_succession_the_second_replans_from_the_first_new_pat
     assert [e["zone"] for e in out.report.events] == ["popup", "second"]
     assert all(e["passed"] for e in out.report.events)
     world = replace(scenario, obstacles=scenario.obstacles + tuple(r.zone for r in out.swap.monitor.records))
-    first, second = out.swap.monitor.records
-    if first.known_at_s == second.known_at_s:
-        # Under load the flight loop can fall behind by more than the 0.6 m (a stale sample is replaced
-        # by the latest position, inflight.STALE_S): both events are then due at one sample, and one
-        # replan takes both zones; its path must keep clear of both.
+    _, second = out.swap.monitor.records
+    if not any(s.t_s <= second.known_at_s for s in out.swap.swaps):
+        # No new mission reached the vehicle before the second zone was known: under load the first
+        # replan braked (the latency measured before the flight too long to turn in time) or the flight
+        # loop fell behind by more than the 0.6 m (both events due at one sample); then one replan
+        # takes both zones, and its path must keep clear of both.
         assert out.swap.swaps and path_is_clear(world, np.asarray(out.swap.swaps[0].path), scenario.margin_m)
         return
     assert len(out.swap.swaps) >= 2, out.lines  # a third when a swap took effect late and it braked
