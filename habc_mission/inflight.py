@@ -70,6 +70,7 @@ LATENCY_FACTOR = 2.0  # the latency allowed for, over the latency measured
 # The least latency allowed for: two position periods (the event is seen at a sample, the new
 # mission confirmed by the next ones), vehicle seconds
 MIN_SWAP_LATENCY_S = 2.0 / POSITION_RATE_HZ
+MAX_SWAP_LATENCY_S = 60.0  # the most ReplanSettings.swap_latency_s takes
 WATCHDOG_STEP_S = 0.05  # wall seconds between the watchdog's checks once the latency allowed for is spent
 UPLOAD_DOWNLOADS = 3.0  # a verified upload and set-current: about three mission downloads' round trips
 DRY_RUN_RADIUS_MARGINS = 1.75  # the dry run's zone: a circle of this many margins (0.35 m on the paper map)
@@ -193,8 +194,8 @@ class InFlight:
         link_s = probe_link_s(client)
         self.upload_s = self.speedup * UPLOAD_DOWNLOADS * link_s  # vehicle seconds a verified upload takes
         dry_s = self._dry_run_s()
-        self.latency_s = max(MIN_SWAP_LATENCY_S,
-                             LATENCY_FACTOR * self.speedup * (UPLOAD_DOWNLOADS * link_s + dry_s))
+        measured_s = LATENCY_FACTOR * self.speedup * (UPLOAD_DOWNLOADS * link_s + dry_s)
+        self.latency_s = min(MAX_SWAP_LATENCY_S, max(MIN_SWAP_LATENCY_S, measured_s))
         self.monitor.settings = replace(settings, swap_latency_s=self.latency_s)
         say(f"in-flight replanning of {len(self.monitor.events)} zone event(s): the replan allows "
             f"{self.latency_s:.2f} s from an event to the new mission (a replan and its mission took "
@@ -421,7 +422,8 @@ class InFlight:
 
     def _learn_latency(self, delay_s: float) -> None:
         if LATENCY_FACTOR * delay_s > self.latency_s:
-            self.latency_s = LATENCY_FACTOR * delay_s
+            # at most what ReplanSettings takes (a swap of 52 vehicle s under load had made it 103 s: exit 2)
+            self.latency_s = min(LATENCY_FACTOR * delay_s, MAX_SWAP_LATENCY_S)
             self.monitor.settings = replace(self.monitor.settings, swap_latency_s=self.latency_s)
 
     def _home(self, action: ReturnHome, sample: Sample):
