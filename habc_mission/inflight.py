@@ -404,14 +404,15 @@ class InFlight:
         for: the vehicle is further on than planned, so its predicted way onto the new mission from
         where it is now (replan.first_leg_clearance_m, the mission's corner-cut model) is checked
         against the map and the zones; if it would cut into a margin, SwapMonitor.on_late."""
-        if delay_s <= self.monitor.settings.swap_latency_s:
-            return []
+        if delay_s <= self.monitor.settings.swap_latency_s or was_paused:
+            return []  # on time, or held during the upload: where the replan planned from (real ArduPilot
+            # drifts a few mm in BRAKE: the check from there braked it again for 0.007 m)
         here = self._here()
         if here is None:
             return []
         world = replace(self.world, obstacles=tuple(self.world.obstacles) + tuple(self.monitor.zones.values()))
         onto = np.vstack([here, self.flown_first])
-        velocity = (0.0, 0.0) if was_paused else self._assumed_velocity(sample)
+        velocity = self._assumed_velocity(sample)
         leg = first_leg_clearance_m(world, onto, velocity, self.world.margin_m, latency_s=0.0,
                                     corner_ahead_m=self._fly_on_m(velocity))
         if leg >= 0:

@@ -45,7 +45,8 @@ def test_a_zone_across_the_path_is_flown_round_on_the_real_autopilot(start_real_
     report_path = tmp_path / "report.json"
     code = cli.main(["fly", "--scenario", "case1", "--seed", "1", "--connect", sitl.connection,
                      "--events", str(events), "--report", str(report_path), *SCALE[autopilot]])
-    out = capsys.readouterr().out
+    captured = capsys.readouterr()
+    out = captured.out + captured.err
     print(out)  # the swap's lines, for the record (pytest -s)
     assert code == 0, out
     report = json.loads(report_path.read_text())
