@@ -331,6 +331,9 @@ def replan(scenario: Scenario, zones, vehicle: VehicleState, remaining_m, settin
     why = _brake_reason(scenario, zones, vehicle, stop_m, flown, margin, settings) if moving and zones else ""
     if why:
         return result(p[None, :], brake=True, reason=why, first_leg_clearance_m=-math.inf, warm_started=False)
+    if moving and not np.any(u):  # it stops at the goal before a new mission could take effect (flown_on)
+        return result(flown, brake=False, reason="the goal is reached before a new mission can take effect",
+                      first_leg_clearance_m=math.inf, warm_started=False, takes_effect_index=len(flown) - 1)
     # Plan from where the new mission takes effect: q, heading u (the vehicle itself at rest).
     blocked = obstacle_field(world, margin).blocked
     inside = blocked.intersects(Point(q))  # a zone's margin at rest, or a map obstacle's margin

@@ -137,11 +137,10 @@ def test_a_popup_zone_is_flown_round_without_stopping(case1, autopilot):
     # swap would have braked (the report's brake_avoidable), or where the machine's load made the swap
     # slow: the replan and its mission ran past the latency allowed for (the line says so), or the
     # latency measured before the flight was so long (a quiet machine measures 0.2-0.8 vehicle s at
-    # this speed-up) that ArduPilot's fly-on would carry the vehicle into the zone's margin.
+    # this speed-up) that the replan, planning from where the vehicle is then, found no first leg.
     loaded = out.swap.latency_s > QUIET_LATENCY_S
-    assert not brakes or entry["brake_avoidable"] is False or all(
-        any(late in line for late in LATE_LINES) or (loaded and "before a new mission can take effect" in line)
-        for line in brakes), out.lines
+    assert not brakes or entry["brake_avoidable"] is False or loaded or all(
+        any(late in line for late in LATE_LINES) for line in brakes), out.lines
     # a brake before the upload (too late) still ends in one swap; one after a swap may add another
     assert 1 <= len(out.swap.swaps) <= 1 + len(brakes), out.lines
     # the flown track went round the zone: verified against the map and the zone, from telemetry
