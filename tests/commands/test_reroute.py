@@ -15,7 +15,7 @@ from habc_mission.link.client import open_client
 from habc_mission.planning.plan import PlannerSettings
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "airspace"
-SPEEDUP = 20.0
+SPEEDUP = 50.0
 
 
 def test_reroute_writes_both_files_and_says_what_changed(tmp_path, capsys):
