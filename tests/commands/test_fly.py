@@ -34,8 +34,10 @@ def _free_udp_port() -> int:
         return s.getsockname()[1]
 
 
-@pytest.mark.parametrize("backend", ["pymavlink", "mavsdk"])
-@pytest.mark.parametrize("case", ["case1", "case5", "case9"])
+# Three maps on pymavlink, and MAVSDK on one of them: the backend does not see the map (it uploads
+# and flies items), and tests/link/test_client_contract.py flies case1 over MAVSDK on both personalities.
+@pytest.mark.parametrize("case, backend", [("case1", "pymavlink"), ("case5", "pymavlink"), ("case9", "pymavlink"),
+                                           ("case1", "mavsdk")])
 def test_fly_passes_verification(tmp_path, capsys, case, backend):
     report_path = tmp_path / "report.json"
     code = cli.main(["fly", "--scenario", case, "--seed", "1", "--speedup", SPEEDUP, "--backend", backend,
@@ -167,7 +169,7 @@ def test_fly_signed_with_the_bundled_emulator(tmp_path, capsys):
 
 
 def test_flight_timeout_is_a_link_error_with_exit_5(capsys):
-    code = cli.main(["fly", "--scenario", "case4", "--seed", "1", "--speedup", "2", "--timeout", "1"])
+    code = cli.main(["fly", "--scenario", "case4", "--seed", "1", "--speedup", "4", "--timeout", "1"])
     assert code == 5
     assert "flight did not finish within 1 s" in capsys.readouterr().err
 
