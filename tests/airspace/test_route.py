@@ -167,7 +167,7 @@ def test_bad_zone_files_are_one_line_exit_2(tmp_path, capsys, name):
 
 def test_fly_cli_with_zones_flies_and_verifies(data, capsys):
     code = cli.main(["fly", "--zones", str(data / "zones.geojson"), "--from", "%f,%f" % WEST, "--to", "%f,%f" % EAST,
-                     "--seed", "1", "--speedup", "20"])
+                     "--seed", "1", "--speedup", "50"])
     out = capsys.readouterr().out
     assert code == 0 and "PASS: zones route" in out and "zones: 3 from" in out
 
