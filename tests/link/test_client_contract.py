@@ -18,7 +18,7 @@ from habc_mission.scenario import resolve
 
 pytestmark = pytest.mark.timeout(180)
 
-SPEEDUP = 20.0
+SPEEDUP = 50.0
 BACKENDS = ["pymavlink", "mavsdk"]
 AUTOPILOTS = ["ardupilot", "px4"]
 
