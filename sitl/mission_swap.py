@@ -92,12 +92,17 @@ class SwapRule:
     # the restarted leg starts at the stopping point of the current motion (ArduPilot, see
     # stopping_distance_m), not where the vehicle is: it flies on before it turns
     restart_from_stopping_point: bool = False
+    # a new list that ends before the item being flown: ArduPilot flies on the command it has loaded
+    # (its restart fails, see mission_replaced); otherwise the mission ends at once
+    past_end_keeps_flying: bool = False
+    past_end_text: tuple[int, str] | None = None  # sent then, in a restart submode
 
 
 ARDUPILOT = SwapRule(name="ardupilot", compared_nav_commands=3, restart_submodes=frozenset({"wp"}),
                      statustext=(M.MAV_SEVERITY_CRITICAL, "Auto mission changed, restarted command"),
                      decelerate_first=False, set_current_same_seq_restarts=True,
-                     restart_from_stopping_point=True)
+                     restart_from_stopping_point=True, past_end_keeps_flying=True,
+                     past_end_text=(M.MAV_SEVERITY_CRITICAL, "Auto mission changed but failed to restart command"))
 PX4 = SwapRule(name="px4", compared_nav_commands=None, restart_submodes=None, statustext=None,
                decelerate_first=True, set_current_same_seq_restarts=False)
 RULES = {rule.name: rule for rule in (ARDUPILOT, PX4)}
@@ -112,6 +117,7 @@ class SwapDecision:
     statustext: tuple[int, str] | None = None
     decelerate_first: bool = False
     from_stopping_point: bool = False  # the new leg's origin is the stopping point (SwapRule)
+    ends: bool = False  # nothing at ``seq`` in the new list and the mission ends now
 
 
 def item_content(item) -> tuple:
@@ -136,15 +142,21 @@ def mission_replaced(rule: SwapRule, old_items: Sequence, new_items: Sequence, s
     """The decision for a mission replaced by ``new_items`` while AUTO flew item ``seq`` of
     ``old_items`` in ``submode`` ("wp", "takeoff", "land", "loiter", "rtl", ...). The items are
     records with the fields of a MISSION_ITEM_INT (seq, frame, command, params, x, y, z, ...)."""
+    in_submode = rule.restart_submodes is None or submode in rule.restart_submodes
     if seq >= len(new_items):
-        # Both autopilots then have nothing at the current index; the caller ends the mission.
-        return SwapDecision(restart=False, seq=seq)
+        # Nothing at the current index. ArduPilot 4.5.7: the change detector reports the change,
+        # restart_current_nav_cmd refuses an index >= num_commands (AP_Mission.cpp:645, "failed to
+        # restart", mode_auto.cpp:108) and the command loaded in memory (_nav_cmd) flies on to its
+        # end, when advance_current_nav_cmd finds nothing after it and the mission completes
+        # (AP_Mission.cpp:338-340); a MISSION_SET_CURRENT meanwhile starts the item it names.
+        if not rule.past_end_keeps_flying:
+            return SwapDecision(restart=False, seq=seq, ends=True)
+        return SwapDecision(restart=False, seq=seq, statustext=rule.past_end_text if in_submode else None)
     if rule.compared_nav_commands is None:
         changed = [item_content(i) for i in old_items] != [item_content(i) for i in new_items]
     else:
         n = rule.compared_nav_commands
         changed = upcoming_nav(old_items, seq, n) != upcoming_nav(new_items, seq, n)
-    in_submode = rule.restart_submodes is None or submode in rule.restart_submodes
     if not (changed and in_submode):
         return SwapDecision(restart=False, seq=seq)
     return SwapDecision(restart=True, seq=seq, statustext=rule.statustext, decelerate_first=rule.decelerate_first,

@@ -502,9 +502,10 @@ class AutoMode(Mode):
         requested = v.store.current_requests != self.requests_seen
         self.requests_seen = v.store.current_requests
         target = wanted_seq if requested and replaced else v.store.current_seq
+        # (a stale item past the end of a new list has no seq in the store to compare with)
         if self.running and v.armed and self.item is not None and (
                 set_current_restarts(v.personality.mission_swap, self.item.seq, target) if requested
-                else v.store.current_seq != self.item.seq):
+                else v.store.current_seq != self.item.seq and self.item.seq < len(v.store.items())):
             self.preloaded = None  # MISSION_SET_CURRENT from a ground station: go there now
             self.resume_seq = None
             self._begin(target)
@@ -529,12 +530,16 @@ class AutoMode(Mode):
             return
         self.preloaded = None
         seq = self.item.seq if self.item is not None else v.store.current_seq
-        if seq >= len(self.items_seen):
-            self._begin(len(self.items_seen))  # nothing left at the current index: the mission ends
-            return
         descending = isinstance(self.piece, Land)
         submode = ardupilot_submode(self.item.command, descending=descending) if self.item is not None else "wp"
         decision = mission_replaced(v.personality.mission_swap, old, self.items_seen, seq, submode)
+        if decision.ends:
+            self._begin(len(self.items_seen))  # nothing left at the current index: the mission ends
+            return
+        if seq >= len(self.items_seen):  # ArduPilot: the stale item flies on (mission_swap.py)
+            if decision.statustext is not None:
+                v.statustext(*decision.statustext)
+            return
         if not decision.restart:
             v.set_mission_current(seq)  # the item being flown stays current (MISSION_CURRENT kept)
             return

@@ -63,6 +63,17 @@ def test_ardupilot_ignores_a_change_beyond_the_next_three_nav_commands():
     assert mission_replaced(ARDUPILOT, old, new, seq=3, submode="wp").restart
 
 
+def test_a_new_list_that_ends_before_the_item_being_flown():
+    # ArduPilot cannot restart an index past the end (AP_Mission.cpp:645) and flies on the loaded
+    # command, saying so in WP submode (mode_auto.cpp:108); PX4's rule here still ends the mission.
+    shorter = measured_mission(B)[:3]
+    ap = mission_replaced(ARDUPILOT, measured_mission(A), shorter, seq=3, submode="wp")
+    assert not ap.restart and not ap.ends
+    assert ap.statustext == (M.MAV_SEVERITY_CRITICAL, "Auto mission changed but failed to restart command")
+    assert mission_replaced(ARDUPILOT, measured_mission(A), shorter, seq=3, submode="land").statustext is None
+    assert mission_replaced(PX4, measured_mission(A, first=0), shorter[1:], seq=2, submode="wp").ends
+
+
 def test_ardupilot_an_identical_upload_changes_nothing():
     assert not mission_replaced(ARDUPILOT, measured_mission(A), measured_mission(A), seq=2, submode="wp").restart
 

@@ -150,3 +150,28 @@ def test_set_current_right_after_an_upload_wins_over_the_uploads_restart(gcs):
     v = emu.vehicle
     assert v.store.current_seq == leg_seq(gcs) + 1
     assert v.state.e_m < -10.0  # heading for B (40 m west), not for the moved item (10 m east)
+
+
+def test_ardupilot_flies_on_past_the_end_of_a_shorter_mission_until_set_current(ardupilot_gcs):
+    # The swap of a replan near the goal: the new mission (home, takeoff, B, land) has fewer items
+    # than the index being flown. ArduPilot 4.5.7 cannot restart an index past the end
+    # (AP_Mission.cpp:645; "failed to restart", mode_auto.cpp:108) and flies on the command it has
+    # loaded; the MISSION_SET_CURRENT that follows starts B. The emulator had ended the mission at
+    # once, and then ignored the set-current: the vehicle hovered in AUTO for good (issue 14,
+    # warehouse rack-to-shelves seed 14 at 60 %).
+    gcs = ardupilot_gcs
+    emu = gcs.emu
+    start(gcs, mission_items(emu, [(10.0, 0.0), (20.0, 0.0), (30.0, 0.0), (40.0, 0.0)]))
+    gcs.fly_until(lambda v: v.store.current_seq == 5, 120)  # the leg to (40, 0): index 5 of 7
+    shorter = mission_items(emu, [B])  # 4 items
+    assert gcs.upload(no_current_flag(shorter)) == M.MAV_MISSION_ACCEPTED
+    n0 = emu.vehicle.state.n_m
+    got = gcs.step(1.0)
+    assert "Auto mission changed but failed to restart command" in texts(got)
+    assert emu.vehicle.mode.running and emu.vehicle.mode.item.seq == 5  # the stale leg, still flown
+    assert emu.vehicle.state.n_m > n0 + 1.0
+    gcs.conn.mav.mission_set_current_send(1, 1, 2)
+    gcs.wait("MISSION_CURRENT", "MISSION_CURRENT.seq == 2")
+    gcs.step(6.0)
+    assert emu.vehicle.store.current_seq == 2
+    assert emu.vehicle.state.e_m < -10.0  # heading for B (40 m west)
