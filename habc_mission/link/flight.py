@@ -164,6 +164,7 @@ class MonitorState:
     last_progress_s: float = 0.0
     paused: bool = False  # the observer stopped the vehicle itself: other modes are ours
     resuming: bool = False  # ... and has commanded the mission mode again: paused until it shows
+    resumed_at_s: float = 0.0  # wall time of that command: only a state queued after it shows it
     syncing: int | None = None  # a new mission's current seq: older MISSION_CURRENTs are ignored till then
 
 
@@ -179,9 +180,12 @@ def _positions(items, to_local) -> dict[int, tuple[float, float]]:
             if item.command in NAV_COMMANDS_WITH_POSITION and (item.x or item.y)}
 
 
-def directed(state: MonitorState, directive) -> MonitorState:
-    """The monitor after an observer's directive (module docstring): a new mission replaces the
-    items whose progress and ending it follows; a pause excuses the modes the observer commands."""
+def directed(state: MonitorState, directive, now_s: float = 0.0) -> MonitorState:
+    """The monitor after an observer's directive (module docstring), carried out by wall time
+    ``now_s``: a new mission replaces the items whose progress and ending it follows; a pause
+    excuses the modes the observer commands until a state queued after the resume shows the
+    mission mode (one queued before it, from before the pause, must not end the pause: the
+    pause's own BRAKE queued behind it was then called unexplained, exit 5)."""
     if isinstance(directive, Paused):
         state.paused, state.resuming = True, False
     elif isinstance(directive, NewMission):
@@ -190,7 +194,7 @@ def directed(state: MonitorState, directive) -> MonitorState:
         state.current, state.syncing = directive.current, directive.current
         state.reached = [seq for seq in state.reached if seq < directive.current]
         if state.paused and directive.resumed:
-            state.resuming = True
+            state.resuming, state.resumed_at_s = True, now_s
     return state
 
 
@@ -280,7 +284,7 @@ def _on_state(state: MonitorState, event: FlightEvent, now_s: float):
         state.armed_seen = True
     if event.mode == state.mission_mode and state.armed_seen:
         state.in_mission = True
-        if state.resuming:
+        if state.resuming and event.received_s >= state.resumed_at_s:
             state.paused = state.resuming = False
     if state.armed_seen and not event.armed and state.in_mission:
         if state.unexplained is not None:  # a failsafe that landed it is no finished flight
@@ -340,7 +344,7 @@ def fly_mission(client: VehicleClient, *, items: list[MissionItem],
             if observer is not None and not isinstance(outcome, (Ended, Abort)) and event.kind == "position" \
                     and state.in_mission and not state.commanded:
                 for directive in observer(sample_of(state)):
-                    state = directed(state, directive)
+                    state = directed(state, directive, time.monotonic())
             if isinstance(outcome, Progress):
                 on_progress(outcome)
             elif isinstance(outcome, Ended):

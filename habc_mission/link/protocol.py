@@ -9,7 +9,8 @@ personalities.
 from __future__ import annotations
 
 import queue
-from dataclasses import dataclass
+import time
+from dataclasses import dataclass, replace
 from typing import Callable, Protocol, runtime_checkable
 
 from .connection import Endpoint, mavlink2
@@ -33,6 +34,7 @@ class FlightEvent:
     armed: bool = False
     mode: str = ""
     on_ground: bool = False  # landed events
+    received_s: float = 0.0  # time.monotonic() when it was queued (EventStream.put stamps it)
 
 
 class EventStream:
@@ -44,7 +46,8 @@ class EventStream:
         self._closer = closer
 
     def put(self, event: FlightEvent) -> None:
-        self._queue.put(event)
+        # stamped: the flight monitor tells an event queued before a command from one after it
+        self._queue.put(event if event.received_s else replace(event, received_s=time.monotonic()))
 
     def get(self, timeout: float | None = None) -> FlightEvent:
         return self._queue.get(timeout=timeout)

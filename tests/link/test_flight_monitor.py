@@ -29,6 +29,7 @@ class ScriptedLink:
         self.script = script
         self.actions: list[str] = []
         self.events = EventStream(lambda: self.actions.append("closed"))
+        self.later: list[FlightEvent] = []  # queued at the flight loop's next turn (after a directive)
 
     def open_events(self):
         self.events.put(FlightEvent("state", armed=False, mode="GUIDED"))
@@ -48,7 +49,9 @@ class ScriptedLink:
     def land(self):
         self.actions.append("land")
 
-    def seconds_since_heartbeat(self):
+    def seconds_since_heartbeat(self):  # the flight loop asks once a turn, before its next event
+        while self.later:
+            self.events.put(self.later.pop(0))
         return 0.0
 
 
@@ -135,9 +138,11 @@ class Observer:
 
     def __init__(self, answers: dict):
         self.answers, self.seen = answers, []
+        self.answered: dict = {}  # sample number -> called as it answers (the vehicle's response)
 
     def __call__(self, sample):
         self.seen.append(sample)
+        self.answered.get(len(self.seen), lambda: None)()
         return self.answers.get(len(self.seen), [])
 
 
@@ -155,15 +160,35 @@ def test_the_observer_sees_positions_with_velocity_once_the_mission_runs():
     assert last.vx_m_s == pytest.approx(1.0) and last.vy_m_s == pytest.approx(0.0)
 
 
+BRAKE = FlightEvent("state", armed=True, mode="BRAKE")
+RESUMED = flight.NewMission(NEW_ITEMS, current=1, resumed=True)
+
+
 def test_a_pause_is_no_failsafe_and_the_mission_mode_again_resumes_the_watch():
-    script = [ARMED_AUTO, pos(0.0, 0.0), FlightEvent("state", armed=True, mode="BRAKE"), pos(0.1, 0.0),
-              FlightEvent("state", armed=True, mode="BRAKE"), FlightEvent("state", armed=True, mode="AUTO"),
-              pos(0.2, 0.0), FlightEvent("state", armed=True, mode="RTL"), pos(0.3, 0.0)]
-    observer = Observer({1: [flight.Paused("zone")], 2: [flight.NewMission(NEW_ITEMS, current=1, resumed=True)]})
+    script = [ARMED_AUTO, pos(0.0, 0.0), BRAKE, pos(0.1, 0.0), BRAKE]
+    link = ScriptedLink(script)
+    # what the vehicle sends once the resume is done: AUTO, then a mode change nobody asked for
+    after = [ARMED_AUTO, pos(0.2, 0.0), FlightEvent("state", armed=True, mode="RTL"), pos(0.3, 0.0)]
+    observer = Observer({1: [flight.Paused("zone")], 2: [RESUMED]})
+    observer.answered = {2: lambda: link.later.extend(after)}
     with pytest.raises(VehicleFailsafe, match="left AUTO for RTL"):  # a mode change after the resume is one
-        fly_mission(ScriptedLink(script), items=ITEMS, to_local=identity, altitude_m=2.0, timeout_s=5,
-                    observer=observer)
+        fly_mission(link, items=ITEMS, to_local=identity, altitude_m=2.0, timeout_s=5, observer=observer)
     assert len(observer.seen) >= 3
+
+
+def test_a_state_queued_before_the_resume_does_not_end_the_pause():
+    # Under load the flight loop falls behind: when the observer braked (sample 1), the vehicle's
+    # AUTO heartbeat from before the brake and its BRAKE heartbeat were still queued behind the next
+    # sample, at which the observer resumed with a new mission. That stale AUTO ended the pause, and
+    # the BRAKE behind it was called "left AUTO for BRAKE without being told to" (exit 5; issue 14,
+    # test_inflight's two zones in quick succession under load).
+    script = [ARMED_AUTO, pos(0.0, 0.0), pos(0.1, 0.0), ARMED_AUTO, BRAKE, pos(0.2, 0.0)]
+    link = ScriptedLink(script)
+    after = [ARMED_AUTO, pos(0.3, 1.0), FlightEvent("state", armed=False, mode="AUTO")]
+    observer = Observer({1: [flight.Paused("zone")], 2: [RESUMED]})
+    observer.answered = {2: lambda: link.later.extend(after)}
+    result = fly_mission(link, items=ITEMS, to_local=identity, altitude_m=2.0, timeout_s=5, observer=observer)
+    assert result.ended == "landed"
 
 
 def test_a_new_mission_replaces_the_items_progress_and_ending_follow():
