@@ -266,15 +266,21 @@ class InFlight:
             return None, self.monitor.on_upload(True, sample.t_s)
         was_paused = self.paused
         watchdog = self._watchdog(sample, path, first)
+        failed = None
         try:
             here = self._here()
             items, current = self.mission_items(path, first, None if here is None else
                                                 (here, (sample.vx_m_s, sample.vy_m_s)))
         except HabcError as error:
-            self.say(f"  no mission for the new path: {error}")
-            return None, self.monitor.on_upload(False, self._vehicle_now(sample))
+            failed = error
         finally:
-            watchdog.stop()  # a brake under way on the timer's thread lands before the check below
+            watchdog.stop()  # a brake under way on the timer's thread lands before the checks below
+        if failed is not None:
+            self.say(f"  no mission for the new path: {failed}")
+            # the watchdog's brake must reach the flight monitor even when what follows is no Brake
+            # (a ReturnHome after the last attempt resumes at once: its BRAKE was unexplained)
+            braked = Paused("braked while the mission was made") if self.paused and not was_paused else None
+            return braked, self.monitor.on_upload(False, self._vehicle_now(sample))
         late = self._too_late(sample) or (
             "making the mission ran past the latency the replan allowed for (braked meanwhile)"
             if self.paused and not was_paused else "")
