@@ -152,11 +152,16 @@ def scaled_events(events, scenario: Scenario, k: float) -> tuple[ZoneEvent, ...]
     return tuple(e if e.zone is None else replace(e, zone=next(scaled)) for e in events)
 
 
+def _polyline(waypoints):
+    """The path as one shapely geometry (a point for a single waypoint)."""
+    return LineString(waypoints) if len(waypoints) > 1 else Point(waypoints[0])
+
+
 def _near_world(world: Scenario, waypoints, within_m: float) -> Scenario:
     """``world`` with only the obstacles within ``within_m`` of the polyline ``waypoints``: the
     mission builder's corner checks measure every track sample against every obstacle, ~20 ms an
     obstacle on the warehouse map, which made a swap's mission take 0.5-1.6 s (NEAR_M)."""
-    line = LineString(waypoints) if len(waypoints) > 1 else Point(waypoints[0])
+    line = _polyline(waypoints)
     near = tuple(o for o in world.obstacles if o.geometry.distance(line) <= within_m)
     return world if len(near) == len(world.obstacles) else replace(world, obstacles=near)
 
@@ -166,7 +171,7 @@ def _moved_off_m(mission, world: Scenario, waypoints) -> float:
     told = mission_path_m(mission, world)
     if told is None:
         return math.inf
-    line = LineString(waypoints) if len(waypoints) > 1 else Point(waypoints[0])
+    line = _polyline(waypoints)
     return float(np.max(shapely.distance(line, shapely.points(told))))
 
 
@@ -362,6 +367,11 @@ class InFlight:
                 f"more than the {allowed:.1f} s the replan allowed for, and the way onto the new path from "
                 "here would cut into a margin")
 
+    def _known_world(self, zones=None) -> Scenario:
+        """The map with ``zones`` added as obstacles (default: the zones known now)."""
+        zones = tuple(self.monitor.zones.values()) if zones is None else tuple(zones)
+        return replace(self.world, obstacles=tuple(self.world.obstacles) + zones)
+
     def _still_flyable(self, ahead, velocity, latency_s: float) -> bool:
         """The way from where the vehicle is now onto ``ahead[0]`` keeps the margins of the map
         and the known zones (replan.first_leg_clearance_m, the mission's corner-cut model) when it
@@ -369,7 +379,7 @@ class InFlight:
         here = self._here()
         if here is None:
             return False
-        world = replace(self.world, obstacles=tuple(self.world.obstacles) + tuple(self.monitor.zones.values()))
+        world = self._known_world()
         onto = np.vstack([here, np.asarray(ahead, float)])
         return first_leg_clearance_m(world, onto, velocity, self.world.margin_m, latency_s=latency_s,
                                      old_path=self._old_path(here),
@@ -416,7 +426,7 @@ class InFlight:
         here = self._here()
         if here is None:
             return []
-        world = replace(self.world, obstacles=tuple(self.world.obstacles) + tuple(self.monitor.zones.values()))
+        world = self._known_world()
         onto = np.vstack([here, self.flown_first])
         velocity = self._assumed_velocity(sample)
         leg = first_leg_clearance_m(world, onto, velocity, self.world.margin_m, latency_s=0.0,
@@ -480,8 +490,7 @@ class InFlight:
         leaves it the shortest way) cannot be a mission leg, which the builder rightly refuses; the mission is
         then made from the escape point on, and its NAV_TAKEOFF there becomes the NAV_WAYPOINT the
         vehicle flies first (from rest: no corner to cut). ``zones``: the zones (default: those known now)."""
-        zones = tuple(self.monitor.zones.values()) if zones is None else tuple(zones)
-        world = replace(self.world, obstacles=tuple(self.world.obstacles) + zones)
+        world = self._known_world(zones)
         path = np.asarray(path, float)
         # An escape is flown from rest. A moving vehicle whose predicted place when the new mission
         # takes effect falls in a margin (a long latency allowed for) may get the mission sooner,
