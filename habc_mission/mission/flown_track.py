@@ -313,7 +313,7 @@ def polish_for_time(scenario: Scenario, placement: Placement, *, speed_m_s: floa
         return placement
     holds = set(placement.holds)
     before_s = path_time_s(p, speed_m_s, stops=holds)
-    faster = _faster_clear_path(scenario, p, speed_m_s=speed_m_s, margin_m=margin_m, holds=holds)
+    faster = _faster_clear_path(scenario, p, speed_m_s=speed_m_s, margin_m=margin_m, holds=holds, time_s=before_s)
     if faster is None:
         return placement
     spans = placement.spans
@@ -327,11 +327,10 @@ def polish_for_time(scenario: Scenario, placement: Placement, *, speed_m_s: floa
 
 
 def _faster_clear_path(scenario: Scenario, p: np.ndarray, *, speed_m_s: float, margin_m: float,
-                       holds) -> np.ndarray | None:
-    """The pattern search of ``polish_for_time`` (path clear, predicted track not checked); None if
-    no move saves time."""
-    p = p.copy()
-    best_s = path_time_s(p, speed_m_s, stops=holds)
+                       holds, time_s: float) -> np.ndarray | None:
+    """The pattern search of ``polish_for_time`` from ``p``, whose modelled time is ``time_s``
+    (path clear, predicted track not checked); None if no move saves time."""
+    p, best_s = p.copy(), time_s
     groups = [(i,) for i in range(1, len(p) - 1)] + [(i, i + 1) for i in range(1, len(p) - 2)]
     moves, found = 0, False
     for step in TIME_STEPS_M:
