@@ -40,7 +40,10 @@ from .protocol import EventStream, FlightEvent, fence_breach_text, has_fix
 
 MISSION_MODE = "MISSION"
 TRANSFER_ATTEMPTS = 5  # MissionRaw transfers, when MAVSDK's own retries run out on a lossy link
-RETRYABLE = ("TIMEOUT", "PROTOCOL_ERROR", "BUSY", "TRANSFER_CANCELLED")
+# INVALID_SEQUENCE: MAVSDK ends a transfer on ArduPilot's answer to a doubled or late item, while
+# ArduPilot keeps the upload open and restarts it on the same partner's next MISSION_COUNT
+# (MissionItemProtocol.cpp:248-251, 64-76).
+RETRYABLE = ("TIMEOUT", "PROTOCOL_ERROR", "BUSY", "TRANSFER_CANCELLED", "INVALID_SEQUENCE")
 GUIDED_STABLE_S = 2.0  # ArduPilot: GUIDED must hold this long before arming (see _set_guided)
 GUIDED_TIMEOUT_S = 60.0  # real ArduCopter refuses GUIDED ~20 s after boot, until its EKF has a position
 ARM_WAIT_S = 15.0  # any refusal is retried this long

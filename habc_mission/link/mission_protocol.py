@@ -38,6 +38,12 @@ EMPTY_DOWNLOAD_DELAY_S = 0.5
 ANSWER_ERROR_POLL_S = 0.05  # how soon an upload notices that answering a request failed
 
 ACCEPTED = mavlink2.MAV_MISSION_ACCEPTED
+INVALID_SEQUENCE = mavlink2.MAV_MISSION_INVALID_SEQUENCE
+# What a vehicle answers to an upload item, never to a download request: once an upload is over
+# they can only be late answers to its items (a doubled or repeated item, see _upload_once).
+# A real refusal to read is DENIED (ArduPilot mid-upload, MissionItemProtocol.cpp:112-116) or
+# UNSUPPORTED; PX4 ignores a request list while busy (mavlink_mission.cpp:770).
+_ITEM_ANSWERS = (ACCEPTED, mavlink2.MAV_MISSION_ERROR, INVALID_SEQUENCE)
 TYPE_NAMES = {MISSION: "mission", FENCE: "fence", RALLY: "rally"}
 
 # Frames that mean the same position: the non-_INT frame and its _INT variant (ArduPilot reports
@@ -130,14 +136,17 @@ def _upload_retrying(client, items, mission_type, timeout_s, retries, no_space_w
         try:
             _upload_once(client, items, mission_type, timeout_s, retries, deadline=deadline)
             return
-        except _AckLost as lost:
-            # Every item went out but the final MISSION_ACK never came (a lossy link): the
-            # vehicle may well have the mission. Read it back; only an equal copy counts.
+        except (_AckLost, _AnsweredAfterTheEnd) as unsure:
+            # Every item went out but the final MISSION_ACK never came (a lossy link), or an ERROR
+            # came that may answer a late copy of the last item: the vehicle may well have the
+            # mission. Read it back; only an equal copy counts.
             back = _download_once(client, mission_type, timeout_s, retries)
             if not compare_items(_numbered(items, mission_type), back, home_at_zero=client.home_is_item_zero,
                                  autopilot=client.autopilot):
                 return
-            raise LinkTimeout(str(lost)) from None
+            if isinstance(unsure, _AnsweredAfterTheEnd):
+                raise unsure.refusal from None
+            raise LinkTimeout(str(unsure)) from None
         except MissionRejected as error:
             # NO_SPACE before any item was requested and without a capacity that explains it
             # ("Only 0 items are supported"): ArduPilot's storage is not ready yet.
@@ -156,6 +165,14 @@ def _numbered(items: list[MissionItem], mission_type: int) -> list[MissionItem]:
 
 class _AckLost(LinkTimeout):
     """Internal: the upload sent every item but saw no final MISSION_ACK."""
+
+
+class _AnsweredAfterTheEnd(Exception):
+    """Internal: MISSION_ACK(ERROR) once every item went out; ``refusal`` if the read-back differs."""
+
+    def __init__(self, refusal: MissionRejected) -> None:
+        super().__init__(str(refusal))
+        self.refusal = refusal
 
 
 def _cancel_upload(client: MavlinkClient, mission_type: int, copies: int = 3) -> None:
@@ -296,8 +313,19 @@ def _upload_once(client, items, mission_type, timeout_s, retries, *, deadline=No
                 if count == 0 or upload.highest_sent == count - 1:
                     return
                 continue
-            raise _refusal(client, msg, upload.last_seq, count=count, what=what, texts=texts,
-                           mission_type=mission_type)
+            if msg.type == INVALID_SEQUENCE:
+                # ArduPilot's answer to an item it did not ask for (a copy the link doubled or
+                # delayed, or our repeat after a lost request): the upload stays open and it asks
+                # again for the one it wants (MissionItemProtocol.cpp:248-251).
+                continue
+            refusal = _refusal(client, msg, upload.last_seq, count=count, what=what, texts=texts,
+                               mission_type=mission_type)
+            if msg.type == mavlink2.MAV_MISSION_ERROR and count and upload.highest_sent == count - 1:
+                # The last item went out: this ERROR may answer a second copy of it that reached
+                # ArduPilot after the upload had ended (GCS_Common.cpp:940-943), its ACCEPTED lost
+                # or still on its way. Only a read-back tells whether the vehicle has the list.
+                raise _AnsweredAfterTheEnd(refusal)
+            raise refusal
 
 
 def _after_silence(client, upload: _Upload, count_msg, *, what, timeout_s, retries) -> None:
@@ -408,10 +436,10 @@ def _download_once(client, mission_type, timeout_s, retries) -> list[MissionItem
                     except LinkTimeout:
                         break
                     if msg.get_type() == "MISSION_ACK":
-                        if msg.type != ACCEPTED:
+                        if msg.type not in _ITEM_ANSWERS:
                             name = mission_result_name(msg.type)
                             raise MissionRejected(f"vehicle refused {what} item {seq}: {name}", name)
-                        continue
+                        continue  # a late answer to an upload item
                     if msg.seq == seq:
                         item = message_to_item(msg, mission_type)
                 if item is not None:
@@ -425,19 +453,19 @@ def _download_once(client, mission_type, timeout_s, retries) -> list[MissionItem
 
 
 def _count_or_refusal(inbox, timeout_s: float, what: str):
-    """The vehicle's MISSION_COUNT, or its refusal (a MISSION_ACK other than ACCEPTED), within
-    ``timeout_s``; None if neither came. A MISSION_ACK(ACCEPTED) does not answer
-    MISSION_REQUEST_LIST: it re-acks the upload just finished (PX4 acks every repeat of the last
-    item once idle, mavlink_mission.cpp handle_mission_item_both; the vehicle re-requested that
-    item while our answer was on its way, and each request got an answer). It is skipped and the
-    wait goes on to the end of this try: a burst of them must not use up every try at once."""
+    """The vehicle's MISSION_COUNT, or its refusal of the read, within ``timeout_s``; None if
+    neither came. An answer to an upload item (_ITEM_ANSWERS) does not answer MISSION_REQUEST_LIST:
+    it is a late one to the upload just finished (PX4 re-acks ACCEPTED every repeat of the last
+    item once idle, ArduPilot answers it with ERROR; the vehicle re-requested that item while our
+    answer was on its way, and each request got an answer). It is skipped and the wait goes on to
+    the end of this try: a burst of them must not use up every try at once."""
     deadline = time.monotonic() + timeout_s
     while True:
         try:
             msg = inbox.get(max(0.0, deadline - time.monotonic()), what=f"{what} count")
         except LinkTimeout:
             return None
-        if not (msg.get_type() == "MISSION_ACK" and msg.type == ACCEPTED):
+        if not (msg.get_type() == "MISSION_ACK" and msg.type in _ITEM_ANSWERS):
             return msg
 
 

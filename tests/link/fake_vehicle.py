@@ -30,6 +30,10 @@ class Script:
     command_results: dict[int, list[int]] = field(default_factory=dict)  # command -> results in order
     refusal_text: str = "PreArm: Need Position Estimate"
     drop_final_acks: int = 0  # complete the upload but lose its MISSION_ACK
+    # ArduPilot answers an item outside an upload with MAV_MISSION_ERROR (GCS_Common.cpp:940) and a
+    # doubled item within one with MAV_MISSION_INVALID_SEQUENCE (MissionItemProtocol.cpp:248); None: silence.
+    answer_item_outside_upload: int | None = None
+    answer_doubled_item: int | None = None
     drop_commands: int = 0  # ignore the first N COMMAND_LONG (the client must resend)
     signing_key: bytes | None = None  # sign, and drop unsigned or wrongly signed messages
 
@@ -100,7 +104,10 @@ class FakeVehicle:
                                                             msg.mission_type))
                 return
             self._request(0, msg.mission_type)
-        elif kind in ("MISSION_ITEM_INT", "MISSION_ITEM") and self._upload is not None:
+        elif kind in ("MISSION_ITEM_INT", "MISSION_ITEM") and self._upload is None:
+            if s.answer_item_outside_upload is not None:
+                self._send(self.conn.mav.mission_ack_encode(255, 190, s.answer_item_outside_upload, msg.mission_type))
+        elif kind in ("MISSION_ITEM_INT", "MISSION_ITEM"):
             up = self._upload
             if s.reject_item is not None and msg.seq == s.reject_item:
                 self._upload = None
@@ -109,8 +116,10 @@ class FakeVehicle:
             first_time = msg.seq not in up["items"]
             up["items"][msg.seq] = msg
             nxt = msg.seq + 1
-            if not first_time:
-                return  # a duplicate answer: the next request already went out
+            if not first_time:  # a duplicate answer: the next request already went out
+                if s.answer_doubled_item is not None:
+                    self._send(self.conn.mav.mission_ack_encode(255, 190, s.answer_doubled_item, up["type"]))
+                return
             if len(up["items"]) == up["count"]:
                 self.missions[up["type"]] = [up["items"][i] for i in range(up["count"])]
                 self._upload = None

@@ -101,6 +101,30 @@ def test_lost_final_ack_is_settled_by_reading_the_mission_back():
         assert len(vehicle.missions[0]) == 5
 
 
+def test_doubled_items_answered_invalid_sequence_as_ardupilot_does_still_upload():
+    # ArduPilot keeps the upload open after INVALID_SEQUENCE and asks for the item it wants.
+    script = Script(duplicate_requests=True, answer_doubled_item=mav.MAV_MISSION_INVALID_SEQUENCE)
+    with FakeVehicle(script) as vehicle, connection.connect(vehicle.url, timeout_s=5) as client:
+        assert mission_protocol.upload_verified(client, _items(12), timeout_s=0.3) == "uploaded 12 items, verified"
+        assert [m.seq for m in vehicle.missions[0]] == list(range(12))
+
+
+def test_lost_final_ack_then_error_for_the_repeated_last_item_is_settled_by_reading_back():
+    # Real ArduPilot: the repeat of the last item after its ACCEPTED was lost gets MAV_MISSION_ERROR.
+    script = Script(drop_final_acks=1, answer_item_outside_upload=mav.MAV_MISSION_ERROR)
+    with FakeVehicle(script) as vehicle, connection.connect(vehicle.url, timeout_s=5) as client:
+        mission_protocol.upload(client, _items(5), timeout_s=0.2, retries=2)
+        assert len(vehicle.missions[0]) == 5 and vehicle.request_lists == 1
+
+
+def test_a_last_item_refused_with_error_is_a_refusal_once_the_read_back_differs():
+    script = Script(reject_item=4, reject_result=mav.MAV_MISSION_ERROR)
+    with FakeVehicle(script) as vehicle, connection.connect(vehicle.url, timeout_s=5) as client:
+        with pytest.raises(MissionRejected, match="vehicle rejected mission item 4: MAV_MISSION_ERROR"):
+            mission_protocol.upload(client, _items(5), timeout_s=0.2, retries=2)
+        assert vehicle.missions[0] == [] and vehicle.request_lists == 1
+
+
 def test_refused_item_names_the_result():
     with FakeVehicle(Script(reject_item=3)) as vehicle, connection.connect(vehicle.url, timeout_s=5) as client:
         with pytest.raises(MissionRejected, match="vehicle rejected mission item 3: MAV_MISSION_UNSUPPORTED_FRAME"):
