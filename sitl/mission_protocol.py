@@ -84,9 +84,16 @@ class MissionBehaviour:
     partial_write: bool = False
     # Which record the autopilot keeps of an item (sitl/storage.py MODELS); None: as sent.
     storage_model: str | None = None
-    # How long a completed upload's MISSION_ACK is re-sent if the partner repeats the last item
-    # (its copy of our ACK was lost).
-    ack_resend_window_s: float = 3.0
+    # An upload item other than the one expected: ArduPilot answers MISSION_ACK(INVALID_SEQUENCE)
+    # and keeps waiting (MissionItemProtocol.cpp:248-251); PX4 ignores it (mavlink_mission.cpp:
+    # 1075-1079). Both ask again only on their own re-request timer.
+    out_of_sequence_ack: bool = False
+    # An item while no upload is open. ArduPilot answers MISSION_ACK(ERROR) (GCS_Common.cpp:940-943),
+    # even for a repeat of the last item whose ACCEPTED the partner lost. PX4 answers ACCEPTED an
+    # item just before its _transfer_seq (the repeat of an upload's last item, also after a whole
+    # download of the same list), ERROR and "IGN MISSION_ITEM: No transfer" anything else, ERROR and
+    # "Busy" during a download (mavlink_mission.cpp:1082-1104; see _TransferSeq).
+    reacks_repeated_last_item: bool = False
 
     def __post_init__(self) -> None:
         if self.upload_request not in (REQUEST_LEGACY, REQUEST_LEGACY_FIRST, REQUEST_INT):
@@ -100,11 +107,13 @@ class MissionBehaviour:
 ARDUPILOT = MissionBehaviour(
     name="ardupilot", home_at_seq0=True, upload_request=REQUEST_LEGACY, download_non_int_frames=True,
     item_timeout_s=1.0, max_retries=8, min_current_seq=1, partial_write=True, storage_model="ardupilot",
+    out_of_sequence_ack=True,
     capacity=MappingProxyType({MISSION: 724, FENCE: 1000, RALLY: 1000}),
 )
 PX4 = MissionBehaviour(
     name="px4", home_at_seq0=False, upload_request=REQUEST_LEGACY_FIRST, download_non_int_frames=False,
     item_timeout_s=0.25, max_retries=20, current_from_upload=True, storage_model="px4",
+    reacks_repeated_last_item=True,
     capacity=MappingProxyType({MISSION: 2000, FENCE: 1000, RALLY: 1000}),
 )
 
@@ -146,15 +155,13 @@ class _Download:
     last_activity_s: float
 
 
-@dataclass
-class _LastAck:
-    sysid: int
-    compid: int
-    link: Any
+@dataclass(frozen=True)
+class _TransferSeq:
+    """PX4's _mission_type and _transfer_seq (mavlink_mission.cpp): the next item of the last
+    transfer, upload or download. MISSION_COUNT and MISSION_REQUEST_LIST set it to 0 (985, 754),
+    each item stored (1240) or requested in order (821-824) moves it on."""
     mission_type: int
-    last_seq: int
-    result: int
-    at_s: float
+    next_seq: int
 
 
 class MissionProtocol:
@@ -186,7 +193,7 @@ class MissionProtocol:
         self._boot_s = now()
         self._upload: _Upload | None = None
         self._downloads: dict[tuple[int, int, int, int], _Download] = {}
-        self._last_ack: _LastAck | None = None
+        self._transfer_seq = _TransferSeq(MISSION, 0)
         self._lock = threading.RLock()
         self._handlers: dict[str, Callable[[Any, Any], None]] = {
             "MISSION_COUNT": self._on_count,
@@ -264,8 +271,6 @@ class MissionProtocol:
                    if now - session.last_activity_s > self.behaviour.download_timeout_s]
         for key in expired:
             del self._downloads[key]
-        if self._last_ack is not None and now - self._last_ack.at_s > self.behaviour.ack_resend_window_s:
-            self._last_ack = None
 
     def set_current(self, seq: int) -> bool:
         """MISSION_SET_CURRENT / MAV_CMD_DO_SET_MISSION_CURRENT: broadcast MISSION_CURRENT on success,
@@ -323,18 +328,18 @@ class MissionProtocol:
         if count == 0:
             # Spec "Upload a Mission": an empty upload has the same effect as clearing.
             self.store.clear(mission_type)
-            self._remember_ack(msg, link, mission_type, -1, ACCEPTED)
+            self._transfer_seq = _TransferSeq(mission_type, 0)
             self._ack(link, msg, ACCEPTED, mission_type)
             return
         self._upload = _Upload(msg.get_srcSystem(), msg.get_srcComponent(), link, mission_type, count,
                                last_progress_wall_s=self._wall_now())
-        self._last_ack = None
+        self._transfer_seq = _TransferSeq(mission_type, 0)
         self._request_item(self._upload)
 
     def _on_item(self, msg: Any, link: Any) -> None:
         upload = self._upload
         if upload is None:
-            self._maybe_resend_ack(msg, link)
+            self._on_item_outside_upload(msg, link)
             return
         if not self._is_partner(upload, msg, link):
             self._ack(link, msg, _C.MAV_MISSION_DENIED, _mission_type(msg))
@@ -344,14 +349,11 @@ class MissionProtocol:
                         f"item of mission type {_mission_type(msg)} in a type {upload.mission_type} upload")
             return
         seq = int(msg.seq)
-        if seq < upload.expected_seq:
-            return  # a stale duplicate: dropped, the item is already stored
-        if seq > upload.expected_seq:
-            # Spec: "If an item is received out-of-sequence the expected item should be re-requested
-            # by the vehicle (the out-of-sequence item is dropped)." ArduPilot instead answers
-            # MISSION_ACK(INVALID_SEQUENCE) and keeps waiting; re-requesting recovers faster and
-            # no client treats a repeated request as an error.
-            self._request_item(upload)
+        if seq != upload.expected_seq:
+            # A stale duplicate or an item ahead of the one asked for: dropped; the vehicle asks
+            # again on its re-request timer (tick).
+            if self.behaviour.out_of_sequence_ack:
+                self._ack(link, msg, _C.MAV_MISSION_INVALID_SEQUENCE, upload.mission_type)
             return
         if msg.get_type() == "MISSION_ITEM_INT":
             upload.int_mode = True
@@ -368,6 +370,7 @@ class MissionProtocol:
                 self._abort(result, f"item {seq}: {reason}")
                 return
         upload.items.append(item)
+        self._transfer_seq = _TransferSeq(upload.mission_type, seq + 1)
         upload.retries = 0
         upload.last_progress_wall_s = self._wall_now()
         if len(upload.items) < upload.count:
@@ -402,7 +405,8 @@ class MissionProtocol:
             self._status(_C.MAV_SEVERITY_WARNING, f"Mission rejected: {error}")
             result = error.result
         self._upload = None
-        self._remember_ack(msg, upload.link, upload.mission_type, upload.last_seq, result)
+        if result != ACCEPTED:  # PX4 stops short of moving _transfer_seq past a list it could not store
+            self._transfer_seq = _TransferSeq(upload.mission_type, upload.last_seq)
         self._ack(upload.link, msg, result, upload.mission_type)
 
     def _request_item(self, upload: _Upload) -> None:
@@ -425,18 +429,21 @@ class MissionProtocol:
         upload.link.send(mavlink2.MAVLink_mission_ack_message(
             upload.sysid, upload.compid, result, upload.mission_type))
 
-    def _remember_ack(self, msg: Any, link: Any, mission_type: int, last_seq: int, result: int) -> None:
-        self._last_ack = _LastAck(msg.get_srcSystem(), msg.get_srcComponent(), link, mission_type,
-                                  last_seq, result, self._now())
-
-    def _maybe_resend_ack(self, msg: Any, link: Any) -> None:
-        """The partner repeats its last item after we finished: our ACK was lost, send it again."""
-        last = self._last_ack
-        if (last is not None and last.link is link and last.sysid == msg.get_srcSystem()
-                and last.compid == msg.get_srcComponent() and last.mission_type == _mission_type(msg)
-                and last.last_seq == int(msg.seq)):
-            link.send(mavlink2.MAVLink_mission_ack_message(last.sysid, last.compid, last.result,
-                                                           last.mission_type))
+    def _on_item_outside_upload(self, msg: Any, link: Any) -> None:
+        """An item with no upload open: the repeat of a finished upload's last item (the partner
+        lost our ACK) or a stray one. See MissionBehaviour.reacks_repeated_last_item."""
+        mission_type = _mission_type(msg)
+        if not self.behaviour.reacks_repeated_last_item:
+            self._ack(link, msg, MAV_MISSION_ERROR, mission_type)
+            return
+        if self._downloads:
+            self._status(_C.MAV_SEVERITY_CRITICAL, "IGN MISSION_ITEM: Busy")
+            self._ack(link, msg, MAV_MISSION_ERROR, mission_type)
+        elif self._transfer_seq == _TransferSeq(mission_type, int(msg.seq) + 1):
+            self._ack(link, msg, ACCEPTED, mission_type)
+        else:
+            self._status(_C.MAV_SEVERITY_CRITICAL, "IGN MISSION_ITEM: No transfer")
+            self._ack(link, msg, MAV_MISSION_ERROR, mission_type)
 
     # ------------------------------------------------------------------ download
 
@@ -456,6 +463,7 @@ class MissionProtocol:
             return
         snapshot = self._download_items(mission_type)
         self._downloads[self._session_key(msg, link, mission_type)] = _Download(snapshot, self._now())
+        self._transfer_seq = _TransferSeq(mission_type, 0)
         link.send(mavlink2.MAVLink_mission_count_message(
             msg.get_srcSystem(), msg.get_srcComponent(), len(snapshot), mission_type))
 
@@ -473,6 +481,8 @@ class MissionProtocol:
         if not 0 <= seq < len(items):
             self._ack(link, msg, _C.MAV_MISSION_INVALID_SEQUENCE, mission_type)
             return
+        if self._transfer_seq == _TransferSeq(mission_type, seq):
+            self._transfer_seq = _TransferSeq(mission_type, seq + 1)
         item = items[seq]
         if self.behaviour.home_at_seq0 and mission_type == MISSION and seq == 0:
             item = self.home_item()  # home as it is now
@@ -567,7 +577,6 @@ class MissionProtocol:
         self._upload = _Upload(msg.get_srcSystem(), msg.get_srcComponent(), link, mission_type,
                                end - start + 1, last_progress_wall_s=self._wall_now(),
                                first_seq=start, partial=True)
-        self._last_ack = None
         self._request_item(self._upload)
 
     # ------------------------------------------------------------------ helpers

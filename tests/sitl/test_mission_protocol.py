@@ -444,12 +444,20 @@ def test_partial_upload_never_applied():
         assert v.store.items(MISSION) == before
 
 
-def test_out_of_order_item_dropped_and_expected_re_requested():
-    v, link = Vehicle(PX4), FakeLink()
+@pytest.mark.parametrize("behaviour", [ARDUPILOT, PX4], ids=["ardupilot", "px4"])
+def test_out_of_order_item_dropped_and_expected_asked_again_on_the_timer(behaviour):
+    v, link = Vehicle(behaviour), FakeLink()
     v.rx(count(3), link)
     v.rx(item_int(waypoint(0)), link)
     link.take()
     v.rx(item_int(waypoint(2)), link)  # skipped 1
+    # ArduPilot answers INVALID_SEQUENCE and keeps the upload open (MissionItemProtocol.cpp:248-251);
+    # PX4 says nothing (mavlink_mission.cpp:1075-1079).
+    said = [m.type for m in link.take()]
+    assert said == ([C.MAV_MISSION_INVALID_SEQUENCE] if behaviour is ARDUPILOT else [])
+    assert v.proto.state == "receiving"
+    v.clock.t += behaviour.item_timeout_s
+    v.proto.tick()
     (request,) = link.take()
     assert request.seq == 1
     v.rx(item_int(waypoint(1)), link)
@@ -471,12 +479,38 @@ def test_duplicate_items_are_ignored():
     assert v.store.items(MISSION) == tuple(items)
 
 
-def test_lost_final_ack_is_resent_when_last_item_repeats():
+def test_px4_acks_a_repeated_last_item_while_its_transfer_seq_points_past_it():
+    # mavlink_mission.cpp:1082-1104, measured on PX4 SIH (tests/realsitl/test_real_mission_exchanges.py).
     v, link = Vehicle(PX4), FakeLink()
     v.upload([waypoint(0), waypoint(1)], link)
+    v.clock.t += 60.0  # no time limit
     v.rx(item_int(waypoint(1)), link)
+    assert [m.type for m in link.take()] == [C.MAV_MISSION_ACCEPTED]
+    v.download(link)  # a whole download moves _transfer_seq back past the last item
+    link.take()
+    v.rx(item_int(waypoint(1)), link)
+    assert [m.type for m in link.take()] == [C.MAV_MISSION_ACCEPTED]
+    v.rx(mavlink2.MAVLink_mission_request_list_message(1, 1, MISSION), link)  # _transfer_seq 0
+    link.take()
+    v.rx(item_int(waypoint(1)), link)
+    assert [m.type for m in link.take()] == [C.MAV_MISSION_ERROR]
+    assert v.broadcast.sent[-1].text == "IGN MISSION_ITEM: Busy"  # the download is still open
+    v.rx(mavlink2.MAVLink_mission_ack_message(1, 1, C.MAV_MISSION_ACCEPTED, MISSION), link)
+    v.rx(item_int(waypoint(1)), link)
+    assert [m.type for m in link.take()] == [C.MAV_MISSION_ERROR]
+    assert v.broadcast.sent[-1].text == "IGN MISSION_ITEM: No transfer"
+
+
+def test_ardupilot_answers_any_item_outside_an_upload_with_error():
+    # GCS_Common.cpp:940-943: no upload open (receiving false) -> MAV_MISSION_ERROR, the repeat of
+    # the last item included; the stored mission is the uploaded one.
+    v, link = Vehicle(ARDUPILOT), FakeLink()
+    items = [waypoint(0), waypoint(1, lat=-35.361)]
+    assert v.upload(items, link).type == C.MAV_MISSION_ACCEPTED
+    v.rx(item_int(items[1]), link)
     (ack,) = link.take()
-    assert ack.type == C.MAV_MISSION_ACCEPTED
+    assert ack.type == C.MAV_MISSION_ERROR
+    assert v.store.items(MISSION)[1].x == items[1].x
 
 
 def test_same_partner_may_restart_with_a_new_count():
@@ -766,6 +800,15 @@ class SpecClient:
         if self.result is not None or msg.get_type() not in ("MISSION_REQUEST", "MISSION_REQUEST_INT", "MISSION_ACK"):
             return
         if msg.get_type() == "MISSION_ACK":
+            if msg.type == C.MAV_MISSION_INVALID_SEQUENCE:
+                return  # ArduPilot keeps the upload open and asks again (MissionItemProtocol.cpp:248-251)
+            sent_last_item = self.last_sent.get_type() == "MISSION_ITEM_INT" and self.last_sent.seq == len(self.items) - 1
+            if msg.type == C.MAV_MISSION_ERROR and sent_last_item:
+                # The last item came twice (our repeat, or the wire's): ArduPilot answers the
+                # second outside the upload (GCS_Common.cpp:940), and its ACCEPTED may have been
+                # lost or come later. It may also refuse the item itself. Only a read-back tells.
+                self.result = "read back"
+                return
             self.result = msg.type
             return
         self.last_sent = item_int(self.items[msg.seq])
@@ -811,8 +854,8 @@ def test_upload_over_lossy_link_is_complete_or_absent(behaviour, loss, seed):
     assert stored in (tuple(old), expected), "only the old or the complete new mission may be stored"
     if client.result == C.MAV_MISSION_ACCEPTED:
         assert stored == expected
-    if loss < 0.5:
-        assert client.result == C.MAV_MISSION_ACCEPTED  # the retries are enough at 20 % loss
+    if loss < 0.5:  # the retries are enough at 20 % loss
+        assert client.result == C.MAV_MISSION_ACCEPTED or (client.result == "read back" and stored == expected)
     assert v.proto.state != "receiving"
 
 
