@@ -61,6 +61,7 @@ class CampaignSettings:
     seed: int | None = pipeline.DEFAULT_SEED
     fence: bool = False
     end: str = "land"
+    scale: float = 1.0  # fly the map this many times larger (PX4 SIH needs 5: docs/px4-sih.md)
     anchor_at_vehicle: bool = False
     connect_timeout_s: float = 30.0
     flight_timeout_s: float = 300.0  # vehicle seconds per case
@@ -68,6 +69,7 @@ class CampaignSettings:
 
     def __post_init__(self):
         validate.number(self.speedup, "", 0.0, validate.MAX_SPEEDUP, low_open=True, what="speedup (--speedup)")
+        validate.number(self.scale, "", 0.0, validate.MAX_SCALE, low_open=True, what="scale (--scale)")
         for name in ("connect_timeout_s", "flight_timeout_s"):
             validate.number(getattr(self, name), "", 0.0, validate.MAX_TIMEOUT_S, low_open=True, what=name)
         if self.verify_margin_m is not None:
@@ -326,8 +328,10 @@ class _EmulatorTarget(_Target):
 
     def __init__(self, settings: CampaignSettings, scenario: Scenario, first_case):
         self.speedup = settings.speedup
+        # The map scales about its origin (frames.scale_scenario): the flown start is K times the start.
+        flown_start = tuple(settings.scale * float(c) for c in first_case.start)
         self.emulator = pipeline.bundled_emulator(autopilot=settings.autopilot,
-                                                  home=pipeline.home_at(scenario, first_case.start),
+                                                  home=pipeline.home_at(scenario, flown_start),
                                                   speedup=settings.speedup).start()
         try:
             self.client = open_client(pipeline.emulator_connection(self.emulator), backend=settings.backend,
@@ -341,7 +345,7 @@ class _EmulatorTarget(_Target):
 
     def place(self, prepared: pipeline.Prepared, case) -> pipeline.Prepared:
         if not self._fresh:
-            self.emulator.reset_vehicle(pipeline.home_at(prepared.scenario, case.start))
+            self.emulator.reset_vehicle(pipeline.home_at(prepared.world, prepared.flown_plan.waypoints[0]))
         self._fresh = False
         return prepared
 
@@ -442,7 +446,7 @@ class Campaign:
             if plan is None:
                 plan = pipeline.plan_case(self.scenario, case_id, algorithm=s.algorithm, seed=s.seed)
             prepared = pipeline.prepare(self.scenario, plan, autopilot=target.client.autopilot, end=s.end,
-                                        fence=s.fence)
+                                        scale=s.scale, fence=s.fence)
             prepared = target.place(prepared, case)
             pipeline.upload(target.client, prepared.mission, say=say)
             flight = pipeline.fly(target.client, prepared, verify_margin_m=s.verify_margin_m,
@@ -453,7 +457,7 @@ class Campaign:
         except HabcError as error:
             target.recover()
             return _failed(case_id, error, plan)
-        return _result(case_id, plan, flight, report)
+        return _result(case_id, prepared.flown_plan, flight, report)  # the plan as flown (--scale)
 
 
 def _result_line(r: CaseResult) -> str:

@@ -159,6 +159,21 @@ def test_px4_personality_flies_a_case(tmp_path):
     assert report.target == "the bundled emulator (px4, speed-up 50)"
 
 
+def test_scale_flies_each_case_on_the_larger_map_and_reports_it_so(tmp_path, capsys):
+    plan = pipeline.plan_case(api.load("paper"), "case11", seed=1)
+    assert main(["campaign", "--cases", "case11", "--scale", "3", "--speedup", "50", "--out", str(tmp_path)]) == 0
+    (row,) = json.loads((tmp_path / "campaign.json").read_text())["cases"]
+    assert row["passed"]
+    assert row["planned_length_m"] == pytest.approx(3 * plan.length_m)
+    assert row["flown_length_m"] > 2.5 * plan.length_m
+    with pytest.raises(InputError, match=r"scale \(--scale\)"):
+        CampaignSettings(scale=math.inf)
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as exit_:
+        main(["campaign", "--scale", "0"])
+    assert exit_.value.code == 2 and "--scale" in capsys.readouterr().err
+
+
 @pytest.fixture()
 def sitl_at_cmac():
     """An emulator standing in for a real SITL: home at the paper's origin, not at any start."""

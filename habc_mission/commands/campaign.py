@@ -20,7 +20,7 @@ from ..bench.executors import EXECUTORS
 from ..campaign import Campaign, CampaignSettings
 from ..link.client import BACKENDS
 from .outputs import write_late
-from .upload import TIMEOUT_S
+from .upload import SCALE, TIMEOUT_S
 
 EMULATOR = "emulator"
 
@@ -50,6 +50,9 @@ def register(subparsers) -> None:
     parser.add_argument("--seed", type=int, default=1, help="planner seed (default: 1)")
     parser.add_argument("--fence", action="store_true",
                         help="also upload the obstacles as a geofence")
+    parser.add_argument("--scale", type=SCALE, default=1.0, metavar="K",
+                        help="fly every case on the map K times larger (PX4 SIH's GPS noise needs K >= 5 "
+                             "on the paper map; at most {:g})".format(validate.MAX_SCALE))
     parser.add_argument("--anchor-at-home", "--anchor-at-vehicle", dest="anchor_at_vehicle", action="store_true",
                         help="real autopilot: put each case's start at the vehicle's position")
     parser.add_argument("--connect-timeout", type=TIMEOUT_S, default=30.0, metavar="S",
@@ -75,6 +78,7 @@ def run(args: argparse.Namespace) -> int:
         algorithm=args.algorithm,
         seed=args.seed,
         fence=args.fence,
+        scale=args.scale,
         anchor_at_vehicle=args.anchor_at_vehicle,
         connect_timeout_s=args.connect_timeout,
         flight_timeout_s=args.flight_timeout,

@@ -113,3 +113,13 @@ def test_the_mavproxy_module_uploads_and_flies_through_mavproxy(start_real_sitl,
         mark = mavproxy.send("habc fly --timeout 240")
         verdict = mavproxy.expect(r"^habc: (PASS|FAIL)", since=mark, timeout_s=300)
         assert verdict.group(1) == "PASS", "\n".join(mavproxy.transcript(mark))
+
+
+def test_campaign_on_px4_at_scale_5_anchored_at_the_vehicle_passes_all_11_cases(start_real_sitl, capsys, tmp_path):
+    # PX4 SIH needs the paper map at 5x (see CASE1_SCALE); one SIH for all 11 cases, each re-anchored.
+    sitl = start_real_sitl("px4", case_home("case1"))
+    code = cli.main(["campaign", "--scenario", "paper", "--connect", sitl.connection, "--anchor-at-vehicle",
+                     "--scale", "5", "--out", str(tmp_path)])
+    out = capsys.readouterr().out
+    assert code == 0, out
+    assert "11 of 11 cases passed" in out
