@@ -115,6 +115,7 @@ def test_the_mavproxy_module_uploads_and_flies_through_mavproxy(start_real_sitl,
         assert verdict.group(1) == "PASS", "\n".join(mavproxy.transcript(mark))
 
 
+@pytest.mark.timeout(3600)  # 11 flights of 30-65 m on one SIH in real time
 def test_campaign_on_px4_at_scale_5_anchored_at_the_vehicle_passes_all_11_cases(start_real_sitl, capsys, tmp_path):
     # PX4 SIH needs the paper map at 5x (see CASE1_SCALE); one SIH for all 11 cases, each re-anchored.
     sitl = start_real_sitl("px4", case_home("case1"))
