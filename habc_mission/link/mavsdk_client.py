@@ -40,6 +40,11 @@ from .protocol import EventStream, FlightEvent, fence_breach_text, has_fix
 
 MISSION_MODE = "MISSION"
 TRANSFER_ATTEMPTS = 5  # MissionRaw transfers, when MAVSDK's own retries run out on a lossy link
+# MAVSDK 4.1 ends an upload at every INVALID_SEQUENCE, which ArduPilot sends for each doubled item:
+# through tests/link/lossy_proxy.py at 20 % loss, 5 % doubled, 5 % reordered, 30 uploads of case6's
+# 8 items to the emulator's ArduPilot took 1-18 transfers (median 2). Each restart costs one
+# transfer (~0.3 s there), so many more are allowed than for a timeout.
+INVALID_SEQUENCE_ATTEMPTS = 40
 # INVALID_SEQUENCE: MAVSDK ends a transfer on ArduPilot's answer to a doubled or late item, while
 # ArduPilot keeps the upload open and restarts it on the same partner's next MISSION_COUNT
 # (MissionItemProtocol.cpp:248-251, 64-76).
@@ -204,18 +209,21 @@ class MavsdkClient:
         raw = [_to_raw(item) for item in items]
         method = {MISSION: self.mission_raw.upload_mission, FENCE: self.mission_raw.upload_geofence,
                   RALLY: self.mission_raw.upload_rally_points}[mission_type]
-        for attempt in range(TRANSFER_ATTEMPTS):
+        failures: dict[str, int] = {}
+        while True:
             try:
                 method(raw)
                 return
             except MissionRawError as error:
                 name = error.result.name
-                if name in RETRYABLE and attempt < TRANSFER_ATTEMPTS - 1:
-                    continue  # MAVSDK gave up on a lossy link: start the transfer again
-                if name in RETRYABLE:
-                    raise LinkTimeout(f"upload to {self.endpoint.text} failed {TRANSFER_ATTEMPTS} times "
+                if name not in RETRYABLE:
+                    raise MissionRejected(f"vehicle rejected the upload (MAVSDK {name})", name) from None
+                failures[name] = failures.get(name, 0) + 1
+                allowed = INVALID_SEQUENCE_ATTEMPTS if name == "INVALID_SEQUENCE" else TRANSFER_ATTEMPTS
+                if failures[name] >= allowed:
+                    raise LinkTimeout(f"upload to {self.endpoint.text} failed {sum(failures.values())} times "
                                       f"(MAVSDK {name})") from None
-                raise MissionRejected(f"vehicle rejected the upload (MAVSDK {name})", name) from None
+                # MAVSDK gave up on a lossy link: start the transfer again
 
     def download(self, *, mission_type: int = MISSION, expect_count: int | None = None) -> list[MissionItem]:
         method = {MISSION: self.mission_raw.download_mission, FENCE: self.mission_raw.download_geofence,
