@@ -1,9 +1,12 @@
 """Upload a mission many times over a lossy link to the emulator and report completion and time.
 
     python tools/lossy_upload_bench.py --uploads 100 --items 100 --loss 0.25 --duplicate 0.05 --reorder 0.05
+    python tools/lossy_upload_bench.py --backend mavsdk --uploads 30 --items 8 --loss 0.2 --timeout 10
 
 The emulator (in-process, real-time at --speedup) injects the faults on both directions of its
-link (sitl.faults); the client is habc_mission's pymavlink link (upload, download back, compare).
+link (sitl.faults); the client is habc_mission's pymavlink link (upload, download back, compare),
+or with --backend mavsdk the MAVSDK one (then it also counts the MissionRaw transfers per upload:
+MAVSDK ends one at each INVALID_SEQUENCE ArduPilot answers a doubled item with).
 Uploads alternate between two different missions, so each verified upload proves the new list
 replaced the old; after every upload the vehicle's stored list is also checked in-process: it must be
 the new mission or, if the upload failed, exactly the one it had before (never a partial one). Prints one line per upload and a summary
@@ -18,6 +21,7 @@ import time
 
 from habc_mission.errors import HabcError
 from habc_mission.link import connection, mission_protocol
+from habc_mission.link.client import open_client
 from habc_mission.link.items import MissionItem
 from sitl.faults import FaultConfig, LinkFaultConfig
 from sitl.server import Emulator, SitlConfig
@@ -49,6 +53,30 @@ def as_stored(items: list[MissionItem]) -> list[tuple[int, int, int]]:
     return [(it.command, it.x, it.y) for it in items][1:]
 
 
+def _client(url: str, backend: str):
+    if backend == "pymavlink":
+        return connection.connect(url, timeout_s=30)
+    client = open_client(url, backend="mavsdk", timeout_s=30)
+    upload_mission = client.mission_raw.upload_mission
+    client.transfers = 0
+
+    def counted(raw):
+        client.transfers += 1
+        return upload_mission(raw)
+
+    client.mission_raw.upload_mission = counted
+    return client
+
+
+def _upload(client, items, args) -> str:
+    if args.backend == "pymavlink":
+        return mission_protocol.upload_verified(client, items, timeout_s=args.timeout, retries=args.retries,
+                                                transfer_timeout_s=args.transfer_timeout)
+    client.transfers = 0
+    text = client.upload_verified(items)
+    return f"{text} ({client.transfers} MissionRaw transfers)"
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--uploads", type=int, default=100)
@@ -65,21 +93,23 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--transfer-timeout", type=float, default=None, metavar="S",
                    help="client limit on a whole upload (default none)")
     p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--autopilot", choices=["ardupilot", "px4"], default="ardupilot")
+    p.add_argument("--backend", choices=["pymavlink", "mavsdk"], default="pymavlink")
     p.add_argument("--preload", action="store_true",
                    help="first put a mission on the vehicle over a clean link (to show a failed upload keeps it)")
     args = p.parse_args(argv)
     faults = FaultConfig(loss=args.loss, duplicate=args.duplicate, reorder=args.reorder,
                          latency_ms=args.latency_ms, jitter_ms=args.jitter_ms, corrupt=args.corrupt)
     config = SitlConfig(listen="tcp:127.0.0.1:0", speedup=args.speedup, prearm_delay_s=1.0,
-                        seed=args.seed, faults=faults)
+                        seed=args.seed, faults=faults, autopilot=args.autopilot)
     missions = [make_mission(args.items, config.home, variant=v) for v in (0, 1)]
     times, verified, partial, failures = [], 0, 0, []
     with Emulator(config) as emu:
-        with connection.connect(f"tcp:127.0.0.1:{emu.tcp_port}", timeout_s=30) as client:
+        with _client(f"tcp:127.0.0.1:{emu.tcp_port}", args.backend) as client:
             if args.preload:  # a mission on the vehicle before the lossy uploads, sent over a clean link
                 with emu.lock:
                     emu.faults.set(LinkFaultConfig())
-                print(f"preload: {mission_protocol.upload_verified(client, missions[1])}", flush=True)
+                print(f"preload: {_upload(client, missions[1], args)}", flush=True)
                 with emu.lock:
                     emu.faults.set(LinkFaultConfig(faults, faults, args.seed))
             for k in range(args.uploads):
@@ -87,9 +117,7 @@ def main(argv: list[str] | None = None) -> int:
                 before = stored(emu)
                 start = time.monotonic()
                 try:
-                    text = mission_protocol.upload_verified(client, items, timeout_s=args.timeout,
-                                                            retries=args.retries,
-                                                            transfer_timeout_s=args.transfer_timeout)
+                    text = _upload(client, items, args)
                     ok = True
                 except HabcError as error:
                     text, ok = f"FAILED: {error}", False
