@@ -133,17 +133,21 @@ class ABC:
         best cost after each but the last written into ``history``. Returns (cycles run, whether
         the last one's refinement is due: None when it had a scout, whose draws come first)."""
         p = self.parameters
-        # The scouts run compiled too where a new source is a spread one and the problem scores as
-        # the compiled moves do (not numpy_scores): what scout_phase would give, without stopping.
-        compiled_scouts = p.initialisation == "spread" and not state.problem.numpy_scores
         ran, state.best_cost, most, scout, refine, scouts = state.problem.abc_cycles(
             state.colony, state.trials, state.rng, p.selection == "feasibility", p.keep_best, p.limit,
-            refine_share, state.best, state.best_cost, history, p.vias if compiled_scouts else 0)
+            refine_share, state.best, state.best_cost, history, self.compiled_scout_vias(state.problem))
         state.evaluations += 2 * p.bees * ran + scouts
         if scout:
             self.scout_phase(state, most)
             return ran, None
         return ran, refine
+
+    def compiled_scout_vias(self, problem: PathProblem) -> int:
+        """The scouts run in the compiled cycles where a new source is a spread one and the problem
+        scores as the compiled moves do (not numpy_scores): what scout_phase would give, without
+        stopping. Their via points (vias) then, else 0 (the scouts in Python)."""
+        p = self.parameters
+        return p.vias if p.initialisation == "spread" and not problem.numpy_scores else 0
 
     def scout_phase(self, state: ABCState, s: int) -> None:
         """Source ``s`` (the one with most trials) is abandoned if it exceeds ``limit``."""

@@ -69,8 +69,21 @@ class HABC:
 
     def steps(self, state: HABCState, history: np.ndarray) -> tuple[HABCState, int]:
         """As many step() calls as ``history`` has room for: the ABC cycles run compiled up to the
-        first with a scout or a refinement (abc.ABC.cycles), which this call then does."""
+        first with a scout or a refinement (abc.ABC.cycles), which this call then does; where the
+        scouts run compiled too and LAHC draws its moves per move (plan()'s default mode), every
+        cycle and refinement in one compiled call instead (PathProblem.habc_cycles)."""
         s = state.abc
+        vias = self.bees.compiled_scout_vias(s.problem)
+        refiner = self.parameters.lahc
+        if vias and refiner.draws == "per_move":
+            p = self.bees.parameters
+            s.best_cost, used, refinements = s.problem.habc_cycles(
+                s.colony, s.trials, s.rng, p.selection == "feasibility", p.keep_best, p.limit, vias,
+                self.parameters.lp, refiner.history, refiner.refine_iterations, refiner.neighbours, refiner.pull,
+                refiner.step_min_m, refiner.step_max_m, refiner.patience, s.best, s.best_cost, history)
+            s.evaluations += used
+            state.refinements += refinements
+            return state, len(history)
         ran, refine = self.bees.cycles(s, history, self.parameters.lp)
         if refine is None:  # the last cycle had a scout; its refinement draw comes after it
             refine = s.rng.random() < self.parameters.lp

@@ -984,6 +984,14 @@ def _lahc_iteration(z, seg_length, seg_penalty, length, penalty, cost, history, 
     return best_cost, since + 1
 
 
+@_kernel(inline=True)
+def _lahc_scratch(neighbours):
+    """The per-iteration scratch of the LAHC kernels (_lahc_iteration's arguments): each
+    neighbour's cost floor, moved point and waypoint, and the order of the floors."""
+    return (np.empty(neighbours), np.empty(neighbours, np.complex128), np.empty(neighbours, np.intp),
+            np.empty(neighbours, np.intp))
+
+
 @_kernel
 def _lahc_kernel(z, seg_length, seg_penalty, length, penalty, cost, history, iteration, u, pull_share,
                  fraction, scale, normal, lo, hi, best_z, best_seg_length, best_seg_penalty, best_length,
@@ -998,10 +1006,7 @@ def _lahc_kernel(z, seg_length, seg_penalty, length, penalty, cost, history, ite
     (u[2]) by ``fraction``, else a step of ``scale`` times the Gaussian pair ``normal[:, i, b]``."""
     waypoints = z.shape[1] - 2
     neighbours = u.shape[2]
-    floors = np.empty(neighbours)
-    moved_at = np.empty(neighbours, np.complex128)
-    waypoint_of = np.empty(neighbours, np.intp)
-    order = np.empty(neighbours, np.intp)
+    floors, moved_at, waypoint_of, order = _lahc_scratch(neighbours)
     done = 0
     for i in range(u.shape[1]):
         if since >= patience:
@@ -1032,10 +1037,7 @@ def _lahc_drawing_kernel(rng, iterations, neighbours, pull_share, log_step_min, 
     fraction, or a step's log-uniform scale (``log_step_min``..``log_step_max``) and its Gaussian
     pair; nothing is drawn for the iterations a stop by ``patience`` leaves out."""
     waypoints = z.shape[1] - 2
-    floors = np.empty(neighbours)
-    moved_at = np.empty(neighbours, np.complex128)
-    waypoint_of = np.empty(neighbours, np.intp)
-    order = np.empty(neighbours, np.intp)
+    floors, moved_at, waypoint_of, order = _lahc_scratch(neighbours)
     done = 0
     for _ in range(iterations):
         if since >= patience:
@@ -1060,6 +1062,63 @@ def _lahc_drawing_kernel(rng, iterations, neighbours, pull_share, log_step_min, 
         iteration += 1
         done += 1
     return best_cost, iteration, done, since
+
+
+@_kernel
+def _habc_kernel(rng, refine_share, limit, scout_vias, ends, box, best_x, best_cost, history, dimension, z,
+                 seg_length, seg_penalty, length, penalty, cost, trials, feasibility_first, keep_best, lo, hi,
+                 lahc_history, refine_iterations, neighbours, pull_share, log_step_min, log_step_max, patience,
+                 raster, origin, inv_cell, ny, t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight,
+                 cap_box, cap_end, cap_grid):
+    """HABC (habc.py) for history.shape[0] cycles in one call: the ABC cycles of
+    _abc_cycles_kernel with their scouts (``scout_vias`` > 0), and each refinement they call for
+    done here as habc.HABC.refine does it with per-move draws (lahc.refine: _lahc_drawing_kernel
+    from a copy of the cheapest source, with a history of ``lahc_history`` costs; X* back in
+    that source's slot, its trials reset, then the best ever seen updated), the same numbers
+    from ``rng`` in the same order. Returns (best cost, evaluations, refinements)."""
+    sn, points = cost.shape[0], z.shape[1]
+    current_z = np.empty((1, points), np.complex128)
+    current_length, current_penalty, current_cost = np.empty(1), np.empty(1), np.empty(1)
+    current_seg_length, current_seg_penalty = np.empty((1, points - 1)), np.empty((1, points - 1))
+    star_z = np.empty(points, np.complex128)
+    star_seg_length, star_seg_penalty = np.empty(points - 1), np.empty(points - 1)
+    star_length, star_penalty, star_cost = np.empty(1), np.empty(1), np.empty(1)
+    costs = np.empty(lahc_history)
+    cycle, evaluations, refinements = 0, 0, 0
+    while cycle < history.shape[0]:
+        ran, best_cost, _, _, refine, scouts = _abc_cycles_kernel(
+            rng, refine_share, limit, scout_vias, ends, box, best_x, best_cost, history[cycle:], dimension, z,
+            seg_length, seg_penalty, length, penalty, cost, trials, feasibility_first, keep_best, lo, hi, raster,
+            origin, inv_cell, ny, t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight, cap_box,
+            cap_end, cap_grid)
+        cycle += ran
+        evaluations += 2 * sn * ran + scouts
+        if not refine:
+            continue
+        b = np.argmin(cost)
+        current_z[0], star_z[:] = z[b], z[b]
+        current_seg_length[0], star_seg_length[:] = seg_length[b], seg_length[b]
+        current_seg_penalty[0], star_seg_penalty[:] = seg_penalty[b], seg_penalty[b]
+        current_length[0], current_penalty[0], current_cost[0] = length[b], penalty[b], cost[b]
+        star_length[0], star_penalty[0], star_cost[0] = length[b], penalty[b], cost[b]
+        costs[:] = cost[b]
+        _, _, done, _ = _lahc_drawing_kernel(
+            rng, refine_iterations, neighbours, pull_share, log_step_min, log_step_max, current_z,
+            current_seg_length, current_seg_penalty, current_length, current_penalty, current_cost, costs, 0, lo,
+            hi, star_z, star_seg_length, star_seg_penalty, star_length, star_penalty, star_cost, cost[b], patience,
+            0, raster, origin, inv_cell, ny, t, cap_a, cap_conj_e, cap_e2, cap_r, cap_re, cap_nxt, cap_weight,
+            cap_box, cap_end, cap_grid)
+        evaluations += done * neighbours
+        z[b], seg_length[b], seg_penalty[b] = star_z, star_seg_length, star_seg_penalty
+        length[b], penalty[b], cost[b] = star_length[0], star_penalty[0], star_cost[0]
+        trials[b] = 0
+        refinements += 1
+        cheapest = np.argmin(cost)  # abc.remember_best
+        if cost[cheapest] < best_cost:
+            best_cost = cost[cheapest]
+            best_x[:] = z[cheapest, 1:-1]
+        history[cycle - 1] = best_cost
+    return best_cost, evaluations, refinements
 
 
 # --------------------------------------------------------------------------- the problem
@@ -1287,6 +1346,28 @@ class PathProblem:
             o.inv_cell, o.raster_ny, self._t, o.cap_a, o.cap_conj_e, o.cap_e2, o.cap_r, o.cap_re, o.cap_nxt,
             o.cap_weight, o.cap_box, o.cap_end, o.cap_grid)
         return int(ran), float(best_cost), int(most), bool(scout), bool(refine), int(scouts)
+
+    def habc_cycles(self, colony: Scored, trials: np.ndarray, rng: np.random.Generator, feasibility_first: bool,
+                    keep_best: bool, limit: int, scout_vias: int, refine_share: float, lahc_history: int,
+                    refine_iterations: int, neighbours: int, pull_share: float, step_min_m: float,
+                    step_max_m: float, patience: int, best: np.ndarray, best_cost: float,
+                    history: np.ndarray) -> tuple[float, int, int]:
+        """HABC's cycles with compiled scouts (``scout_vias`` > 0) and per-move LAHC refinements,
+        all of ``history``'s in one compiled call (_habc_kernel): what abc_cycles and
+        late_acceptance_drawn called in turn from Python give, without ~0.2 ms of Python and
+        dispatch per refinement. ``best`` is updated in place; returns (best cost, evaluations,
+        refinements)."""
+        o = self.obstacles
+        ends = np.array([self.start, self.goal])
+        box = np.array([self.lower[:2], self.upper[:2]])
+        best_cost, evaluations, refinements = _habc_kernel(
+            rng, refine_share, limit, scout_vias, ends, box, best.view(np.complex128), best_cost, history,
+            self.dimension, colony.z, colony.seg_length, colony.seg_penalty, colony.length, colony.penalty,
+            colony.cost, trials, feasibility_first, keep_best, self._zlo, self._zhi, lahc_history,
+            refine_iterations, neighbours, pull_share, math.log(step_min_m), math.log(step_max_m), patience,
+            o.raster, o.raster_origin, o.inv_cell, o.raster_ny, self._t, o.cap_a, o.cap_conj_e, o.cap_e2,
+            o.cap_r, o.cap_re, o.cap_nxt, o.cap_weight, o.cap_box, o.cap_end, o.cap_grid)
+        return float(best_cost), int(evaluations), int(refinements)
 
     def late_acceptance(self, current: Scored, history: np.ndarray, iteration: int, u: np.ndarray,
                         pull_share: float, fraction: np.ndarray, scale: np.ndarray, normal: np.ndarray,

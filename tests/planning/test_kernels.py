@@ -8,7 +8,7 @@ import sys
 from habc_mission.planning import problem
 
 KERNELS = ("_sampled_one", "_crossing_one", "_move_one", "_greedy_kernel", "_lahc_kernel", "_pairwise_sum",
-           "_bee_phase", "_abc_cycle_kernel", "_abc_cycles_kernel")
+           "_bee_phase", "_abc_cycle_kernel", "_abc_cycles_kernel", "_lahc_drawing_kernel", "_habc_kernel")
 
 NO_WRITABLE_CACHE = """
 from numba.core import caching

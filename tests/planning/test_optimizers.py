@@ -292,3 +292,34 @@ def test_compiled_scouts_are_the_python_scouts(simple, name, vias):
         history.append(state.best_cost)
     assert np.array_equal(compiled.best, state.best) and compiled.convergence == tuple(history)
     assert compiled.evaluations == state.evaluations > 80 * 16
+
+
+@pytest.mark.parametrize("keep_best, vias, patience", [(True, 1, 4), (False, 3, 1_000_000_000)])
+def test_habc_in_one_compiled_call_is_step_after_step(simple, monkeypatch, keep_best, vias, patience):
+    """plan()'s default HABC (compiled scouts, per-move LAHC draws) runs every cycle and refinement in
+    one compiled call (PathProblem.habc_cycles): the run, its evaluations and refinements must be
+    those of step() after step(), whose refinements run lahc.refine from Python."""
+    from habc_mission.planning import abc
+
+    scenario, _ = simple
+    problem = PathProblem.from_scenario(scenario, scenario.case("c"), waypoints=4, numpy_scores=False)
+    parameters = HABCParameters(abc=abc.ABCParameters(bees=6, limit=8, vias=vias, keep_best=keep_best), lp=0.2,
+                                lahc=LAHCParameters(refine_iterations=15, patience=patience, draws="per_move"))
+    calls = []
+    fused = PathProblem.habc_cycles
+    monkeypatch.setattr(PathProblem, "habc_cycles", lambda *a, **k: calls.append(1) or fused(*a, **k))
+    optimiser = HABC(parameters)
+    state = optimiser.init(problem, np.random.default_rng(9))
+    history = np.empty(120)
+    state, ran = optimiser.steps(state, history)
+    assert ran == 120 and calls == [1] and state.refinements > 10
+    stepped = HABC(parameters)
+    other = stepped.init(problem, np.random.default_rng(9))
+    expected = []
+    for _ in range(120):
+        other = stepped.step(other)
+        expected.append(other.best_cost)
+    assert np.array_equal(state.best, other.best) and history.tolist() == expected
+    assert (state.evaluations, state.refinements) == (other.evaluations, other.refinements)
+    assert np.array_equal(state.abc.colony.cost, other.abc.colony.cost)
+    assert np.array_equal(state.abc.trials, other.abc.trials)
