@@ -9,6 +9,7 @@ from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
+from matplotlib.collections import LineCollection, PolyCollection
 from matplotlib.ticker import FuncFormatter, MaxNLocator, NullFormatter
 
 from ..scenario import Scenario
@@ -16,6 +17,8 @@ from ..scenario import Scenario
 COLOURS = {"abc": "tab:orange", "habc": "tab:blue", "lahc": "tab:green", "exact": "black",
            "rrtstar": "tab:purple", "informed_rrtstar": "tab:brown", "bitstar": "tab:pink"}
 DPI = 80
+TITLE_Y = 1.0  # axes titles placed at the top explicitly: placed automatically, matplotlib measures every
+# tick label of the axes for each title (a third of Fig. 6's time), though no tick stands above it
 
 
 def load_pyplot() -> None:
@@ -52,14 +55,13 @@ def _grid(n: int, columns: int = 4, share: bool = False):
 
 
 def draw_map(ax, scenario: Scenario, margin_m: float = 0.0) -> None:
-    for obstacle in scenario.obstacles:
-        x, y = obstacle.geometry.exterior.xy
-        ax.fill(x, y, color="0.55", zorder=1)
-        if margin_m > 0:
-            grown = obstacle.inflated(margin_m)
-            for polygon in getattr(grown, "geoms", [grown]):
-                gx, gy = polygon.exterior.xy
-                ax.plot(gx, gy, color="0.35", linewidth=0.6, linestyle="--", zorder=1)
+    # The obstacles as one collection: a patch per obstacle (ax.fill) cost ~3 ms each, per panel.
+    outlines = [np.asarray(o.geometry.exterior.coords) for o in scenario.obstacles]
+    ax.add_collection(PolyCollection(outlines, facecolors="0.55", edgecolors="0.55", zorder=1))
+    if margin_m > 0:
+        grown = [o.inflated(margin_m) for o in scenario.obstacles]
+        rings = [np.asarray(p.exterior.coords) for g in grown for p in getattr(g, "geoms", [g])]
+        ax.add_collection(LineCollection(rings, colors="0.35", linewidths=0.6, linestyles="--", zorder=1))
     (x0, y0), (x1, y1) = scenario.bounds_min, scenario.bounds_max
     ax.set_xlim(x0, x1)
     ax.set_ylim(y0, y1)
@@ -85,7 +87,7 @@ def environment(scenario: Scenario, cases: list[str], margin_m: float, path: Pat
         ax.plot(*case.goal, "*", color=colour, markersize=10)
         ax.annotate(f"S{label}", case.start, textcoords="offset points", xytext=(4, 4), fontsize=7)
         ax.annotate(f"G{label}", case.goal, textcoords="offset points", xytext=(4, -9), fontsize=7)
-    ax.set_title(f"{scenario.name}: obstacles and cases (o start, * goal)", fontsize=9)
+    ax.set_title(f"{scenario.name}: obstacles and cases (o start, * goal)", fontsize=9, y=TITLE_Y)
     ax.set_xlabel("x east (m)")
     ax.set_ylabel("y north (m)")
     return _save(plt, fig, path)
@@ -122,7 +124,7 @@ def convergence(traces: list[dict], variant: str, cases: list[str], optima: dict
         else:
             ax.set_yscale("log")
             ax.set_ylabel("best cost", fontsize=7)
-        ax.set_title(case, fontsize=9)
+        ax.set_title(case, fontsize=9, y=TITLE_Y)
         ax.set_xlabel("cycle", fontsize=7)
         ax.tick_params(labelsize=7)
     axes[0].legend(fontsize=7)
@@ -157,7 +159,7 @@ def sd_per_case(summary_block: dict, paper: dict | None, path: Path) -> Path | N
     ax.yaxis.set_major_formatter(FuncFormatter(lambda value, _: f"{value:g}"))
     ax.yaxis.set_minor_formatter(NullFormatter())
     ax.legend(fontsize=7, ncol=2)
-    ax.set_title(f"Standard deviation per case ({summary_block['label']})", fontsize=9)
+    ax.set_title(f"Standard deviation per case ({summary_block['label']})", fontsize=9, y=TITLE_Y)
     return _save(plt, fig, path)
 
 
@@ -196,7 +198,7 @@ def best_paths(scenario: Scenario, rows: list[dict], traces: list[dict], variant
         start, goal = scenario.case(case).start, scenario.case(case).goal
         ax.plot(*start, "o", color="black", markersize=4)
         ax.plot(*goal, "*", color="black", markersize=7)
-        ax.set_title(case, fontsize=9)
+        ax.set_title(case, fontsize=9, y=TITLE_Y)
         ax.text(0.02, 0.02, "\n".join(lengths.get(case, [])), transform=ax.transAxes, fontsize=6,
                 va="bottom")
     handles, labels = axes[0].get_legend_handles_labels()
