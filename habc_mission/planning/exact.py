@@ -41,6 +41,7 @@ each case adds the start and goal edges and runs Dijkstra.
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -156,7 +157,7 @@ def connected(scenario: Scenario, case: Case, margin_m: float | None = None) -> 
     exists, whatever the planner; True says only that the pieces do not separate them (two
     obstacles touching at one point may still leave a piece no clear path can cross)."""
     margin = scenario.margin_m if margin_m is None else float(margin_m)
-    pieces, tree = _free_pieces(same_map(scenario), margin)
+    pieces, tree = _free_pieces(same_map(scenario), margin, threading.get_ident())
     start, goal = shapely.points([case.start, case.goal])
     for k in tree.query(start, predicate="covered_by").tolist():
         if pieces[k].covers(goal):
@@ -164,10 +165,12 @@ def connected(scenario: Scenario, case: Case, margin_m: float | None = None) -> 
     return False
 
 
-@lru_cache(maxsize=16)
-def _free_pieces(scenario: Scenario, margin_m: float) -> tuple:
+@lru_cache(maxsize=64)
+def _free_pieces(scenario: Scenario, margin_m: float, _thread: int) -> tuple:
     """The connected pieces of the free space (polygons, prepared) and an STRtree over them,
-    cached per scenario and margin."""
+    cached per scenario, margin and thread: a prepared geometry queried from two threads at once
+    crashes GEOS (libgeos/geos#825), as geometry.obstacle_field says (plan() on a Dask worker
+    planning two cases in its two threads)."""
     bounds = shapely.box(*scenario.bounds_min, *scenario.bounds_max)
     pieces = tuple(shapely.get_parts(bounds.difference(obstacle_field(scenario, margin_m).blocked)))
     for piece in pieces:

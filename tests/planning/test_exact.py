@@ -230,3 +230,24 @@ def test_exact_and_habc_at_a_thousand_obstacles_are_clear(thousand_buildings):
         # shapely against the original footprints: at least the margin away
         assert shapely.distance(line, footprints) >= scenario.margin_m - 1e-9
     assert path_length_m(path) <= result.length_m <= 1.02 * path_length_m(path)
+
+
+
+def test_each_thread_queries_its_own_prepared_free_space():
+    """connected() queries prepared shapely polygons (the free space's pieces), which GEOS does not
+    let two threads query at once (libgeos/geos#825; geometry.obstacle_field's crash): each thread
+    gets its own, and one thread always the same."""
+    import threading
+
+    from habc_mission.geometry import same_map
+    from habc_mission.planning import exact
+
+    scenario = same_map(load_scenario(bundled_scenarios()["paper"]))
+    seen = []
+    thread = threading.Thread(target=lambda: seen.append(exact._free_pieces(scenario, 0.2, threading.get_ident())))
+    thread.start()
+    thread.join()
+    here = exact._free_pieces(scenario, 0.2, threading.get_ident())
+    assert here is exact._free_pieces(scenario, 0.2, threading.get_ident())
+    assert seen[0][0][0] is not here[0][0] and seen[0][0][0].equals(here[0][0])
+    assert exact.connected(scenario, scenario.case("case1"), 0.2)
