@@ -341,8 +341,11 @@ def _figures(config: BenchConfig, summary: dict, rows, traces, directory: Path,
                                   [t for t in traces if t["variant"] in (label, exact_label)],
                                   label, exact_label, cases, config.all_algorithms, margin,
                                   out_dir / f"fig6-paths-{slug}.png")
-    futures = {key: pool.submit(*job) for key, job in jobs.items()}
-    paths = {key: f.result() for key, f in futures.items()}
+    # The slowest first (Fig. 6 and Fig. 4, ~1 s each; Fig. 3 and 5 0.3-0.6 s), so the pool's
+    # workers end together instead of one drawing a Fig. 6 alone at the end.
+    slowest_first = sorted(jobs, key=lambda key: not key.startswith(("paths:", "convergence:")))
+    futures = {key: pool.submit(*jobs[key]) for key in slowest_first}
+    paths = {key: futures[key].result() for key in jobs}
     # Fig. 4 of a margin stands for both shortcut settings.
     for block in summary["variants"]:
         first = drawn_convergence.get(block["margin_m"])
