@@ -30,9 +30,26 @@ AP_Mission.cpp:1012-1031 keeps only the hold time on Copter): WPNAV_RADIUS is wh
 Against the 32 bends of 11 real flights of the paper's missions (4-82 degrees, legs 1.0-7.3 m,
 /root/autopilots/flights-issue15; tools/corner_cut_fit.py, docs/corner-cut-fit.md) the model comes
 out under the real track's distance from the waypoint at 2, bends of 4 and 14 degrees, by at most
-6 mm (the track's lateral scatter there, not a cut); the 4.7 fit did at 11, by up to 55 mm. It
-over-predicts bends between short legs (below about 2 m at 1 m/s ArduPilot's blend starts late or
-not at all, which the leg's vel_max alone does not capture): that is kept, on the safe side.
+6 mm (the track's lateral scatter there, not a cut); the 4.7 fit did at 11, by up to 55 mm.
+
+Bends between short legs (``time_capped_reach_m``): the speed condition is not what limits them.
+SCurve starts the next leg only past half the current one and while the time left is under half
+the next leg's (SCurve.cpp:500 and 507; mission.flown_time.short_leg_time_cap_s), so between two
+legs too short to cruise the overlap starts at the middle of the shorter one and the blend meets
+the corner at half the peak speed: 1/6 of the stop left, not the 0.37 the speed condition alone
+allows at 99 degrees. The model takes the smaller of the two reaches. (The third time condition,
+the overlap within the stop and the next leg's turn-in, SCurve.cpp:499, also shortens the blends
+of turns over about 120 degrees between long legs; the model leaves it out, on the safe side.)
+Where the time cap binds it uses the target's own blend (gain 1, not K). The real target
+(dataflash PSCN/PSCE TPN/TPE of 11 flights of the paper's missions on 4.5.7 SITL,
+/root/autopilots/shortleg-before) passes 29 of the 32 bends within 0.013 m of what the emulator's
+SCurve gives (the other three turn under 6 degrees), and the vehicle stays at most 0.022 m outside
+of it at the gentle ones (it follows 2-4 cm to one side); at the sharp ones it passes closer to
+the waypoint than its target (99 degrees between legs of 2.1 m: target 0.237 m, vehicle 0.143 m;
+87 degrees before a 1.44 m leg: 0.149 and 0.038 m). Against those flights the model is now below
+the real track at 9 of 32 bends, by at most 0.029 m, 0.015 m at the bends over 20 degrees
+(docs/corner-cut-fit.md); before, at 3, by at most 0.029 m, but it put the 99-degree bend at
+0.486 m.
 PX4 1.15 is flown with the same model: it switches to the next waypoint within the item's
 acceptance radius (0.2 m here) and sizes its turn speed to it (FlightTaskAuto.cpp,
 TrajMath.hpp computeMaxSpeedInWaypoint), so it cuts less than ArduPilot does at the paper's bends;
@@ -79,6 +96,7 @@ import numpy as np
 import shapely
 
 from ..scenario import Scenario
+from .flown_time import JERK_M_S3, JERK_RAMP_S, leg_profile, share_at_time_left, short_leg_time_cap_s
 
 HOLD_S = 1.0  # hold at a waypoint whose corner would cut too close (whole seconds, see above)
 
@@ -86,8 +104,6 @@ HOLD_S = 1.0  # hold at a waypoint whose corner would cut too close (whole secon
 CUT90_AT_1_M_S = 0.376  # m, measured at 1 m/s (the gain K follows from it)
 CUT_CAP_M = 1.793  # m, the radius condition's cap (the larger of the 3 and 8 m/s figures)
 CUT_SAFETY_FACTOR = 1.1
-JERK_M_S3 = 1.0  # WPNAV_JERK default (copter.parm)
-JERK_RAMP_S = 0.3  # 2 ATC_INPUT_TC, ATC_INPUT_TC 0.15 s default
 FLIGHT_MARGIN_FRACTION = 0.5  # the flown track must keep this share of it (default verify margin)
 _MAX_SAMPLES = 20_000  # per stretch between stops, for the corner-cut model
 
@@ -172,10 +188,26 @@ def leg_peak_speed_m_s(length_m, speed_m_s):
     return np.where(2.0 * stop_distance_m(speed_m_s) <= length, float(speed_m_s), lo)
 
 
+def time_capped_reach_m(before_m: float, after_m: float, speed_m_s: float) -> float:
+    """4 D of a corner between legs of ``before_m`` and ``after_m`` when the blend lasts only as
+    long as two of SCurve's time conditions allow (flown_time.short_leg_time_cap_s: past half the
+    leg, under a quarter of the next leg's time), whatever the turn: D the mean of the distance the current
+    leg has left and the next one has covered tau from the corner (the next leg's start mirrors a
+    stop). Between two legs too short to cruise the blend so starts at the middle of the shorter
+    and meets the corner at half its peak speed: D = 1/6 of the stop, not the 0.37 the speed
+    condition alone allows at 99 degrees (module docstring)."""
+    before, after = leg_profile(float(before_m), float(speed_m_s)), leg_profile(float(after_m), float(speed_m_s))
+    tau = short_leg_time_cap_s(before, after)
+    left = [peak * math.sqrt(max(peak, 0.0) / JERK_M_S3) * float(stop_share(share_at_time_left(stop_s, tau)))
+            for peak, _, stop_s in (before, after)]
+    return 2.0 * (left[0] + left[1])  # gain 1: the target's own blend (module docstring)
+
+
 def path_half_windows_m(points, speed_m_s, safety_factor: float = CUT_SAFETY_FACTOR) -> np.ndarray:
     """(n,) half-window per waypoint of a path (0 at its ends). A corner between short legs blends
     at the speed the shorter leg reaches (SCurve's speed condition takes the slower leg's vel_max,
-    and the blend decelerates from it), so its window is that speed's."""
+    and the blend decelerates from it), so its window is that speed's; and no longer than SCurve's
+    time conditions let it (``time_capped_reach_m``), which is what limits it between short legs."""
     p = np.asarray(points, float)
     windows = np.zeros(len(p))
     if len(p) < 3:
@@ -183,7 +215,8 @@ def path_half_windows_m(points, speed_m_s, safety_factor: float = CUT_SAFETY_FAC
     turns = np.array([turn_angle_rad(p[i - 1], p[i], p[i + 1]) for i in range(1, len(p) - 1)])
     legs = np.hypot(*np.diff(p, axis=0).T)
     speeds = leg_peak_speed_m_s(np.minimum(legs[:-1], legs[1:]), speed_m_s)
-    windows[1:-1] = corner_half_windows_m(speeds, turns, safety_factor)
+    capped = np.array([time_capped_reach_m(a, b, speed_m_s) for a, b in zip(legs[:-1].tolist(), legs[1:].tolist())])
+    windows[1:-1] = np.minimum(corner_half_windows_m(speeds, turns, safety_factor), capped * safety_factor)
     return windows
 
 

@@ -39,9 +39,9 @@ from functools import lru_cache
 
 import numpy as np
 
-from .corner_cut import JERK_M_S3, JERK_RAMP_S
-
 ACCEL_M_S2 = 2.5  # WPNAV_ACCEL default (copter.parm: 250 cm/s^2)
+JERK_M_S3 = 1.0  # WPNAV_JERK default (copter.parm)
+JERK_RAMP_S = 0.3  # 2 ATC_INPUT_TC, ATC_INPUT_TC 0.15 s default
 _BISECT_STEPS = 24  # the peak speed to 6e-8 of the cruise speed
 
 
@@ -108,23 +108,47 @@ def _time_left_at_share(stop_s: float, speed_ratio: float) -> float:
     return 0.5 * x * stop_s
 
 
+def share_at_time_left(stop_s: float, time_left_s: float) -> float:
+    """The inverse of ``_time_left_at_share``: the speed, as a share of the stop's start, at
+    ``time_left_s`` before the end of a stop of ``stop_s``."""
+    if stop_s <= 0.0:
+        return 0.0
+    x = min(max(2.0 * time_left_s / stop_s, 0.0), 2.0)
+    return x * x / 2.0 if x <= 1.0 else 1.0 - (2.0 - x) ** 2 / 2.0
+
+
+def short_leg_time_cap_s(before: tuple[float, float, float], after: tuple[float, float, float]) -> float:
+    """The largest tau two of the overlap's time conditions allow, whatever the turn: past half the
+    current leg and under a quarter of the next leg's time (module docstring). ``before``/``after``:
+    the legs' ``leg_profile``. Between legs too short to cruise these limit the blend, not the speed
+    condition: two such legs overlap from the middle of the shorter one."""
+    peak, duration, stop_s = before
+    if peak <= 0.0 or after[0] <= 0.0:
+        return 0.0
+    half_to_end_s = stop_s + 0.5 * (duration - 2.0 * stop_s)  # from the leg's middle to its end
+    return max(min(0.5 * half_to_end_s, after[1] / 4.0), 0.0)
+
+
+def overlap_time_cap_s(before: tuple[float, float, float], after: tuple[float, float, float]) -> float:
+    """``short_leg_time_cap_s`` and the third time condition: the overlap fits the current leg's
+    stop plus the next leg's time to its last jerk pulse."""
+    if before[0] <= 0.0 or after[0] <= 0.0:
+        return 0.0
+    turn_in_s = _pulse(after[0])[1]  # the next leg's time to its last jerk pulse
+    return max(min(short_leg_time_cap_s(before, after), 0.5 * (before[2] + turn_in_s)), 0.0)
+
+
 def corner_overlap_s(before: tuple[float, float, float], after: tuple[float, float, float], *,
                      turn_rad: float, speed_m_s: float) -> float:
     """The time the next leg starts before the current one ends at a waypoint without a hold
     (2 tau, module docstring). ``before``/``after``: the legs' ``leg_profile``."""
-    peak, duration, stop_s = before
-    next_peak, next_duration, next_stop_s = after
-    if peak <= 0.0 or next_peak <= 0.0:
+    peak, _, stop_s = before
+    if peak <= 0.0 or after[0] <= 0.0:
         return 0.0
-    # past half the length: the time from the leg's middle to its end
-    cruise_s = duration - 2.0 * stop_s
-    half_to_end_s = stop_s + 0.5 * cruise_s
-    turn_in_s = _pulse(next_peak)[1]  # the next leg's time to its last jerk pulse
     speed_ratio = speed_m_s / (2.0 * math.cos(min(max(turn_rad, 0.0), math.pi) / 2.0) * peak) \
         if turn_rad < math.pi else 1.0
     tau_speed = _time_left_at_share(stop_s, speed_ratio)
-    tau = min(0.5 * half_to_end_s, next_duration / 4.0, 0.5 * (stop_s + turn_in_s), tau_speed)
-    return 2.0 * max(tau, 0.0)
+    return 2.0 * max(min(overlap_time_cap_s(before, after), tau_speed), 0.0)
 
 
 def path_time_s(waypoints, speed_m_s: float, *, stops=()) -> float:

@@ -6,8 +6,9 @@ import math
 import numpy as np
 import pytest
 
-from habc_mission.mission.corner_cut import (HOLD_S, check_corners, corner_cut_m, leg_peak_speed_m_s,
-                                             predicted_clearance_m, predicted_track)
+from habc_mission.mission.corner_cut import (HOLD_S, check_corners, corner_cut_m, corner_half_windows_m,
+                                             leg_peak_speed_m_s, path_half_windows_m, predicted_clearance_m,
+                                             predicted_track)
 from habc_mission.mission.flown_track import merge_short_legs
 from habc_mission.mission.items import WIRE_TOLERANCE_M, plan_to_mission
 
@@ -44,6 +45,23 @@ def test_a_corner_between_short_legs_blends_at_the_speed_they_reach():
         cut[name] = float(np.min(np.hypot(*(track - np.array([10.0, 0.0])).T)))
     assert cut["long"] == pytest.approx(0.376, rel=0.03)
     assert 0 < cut["short"] < 0.7 * cut["long"]
+
+
+def test_a_bend_between_two_short_legs_cuts_what_scurve_time_conditions_allow():
+    # case10's slot entry on real ArduPilot 4.5.7 SITL (dataflash PSCN/PSCE, docs/corner-cut-fit.md):
+    # 99 degrees between legs of 2.1 m, the target passed 0.237 m from the waypoint, the vehicle
+    # 0.143 m; the speed condition alone (the model before) put it at 0.486 m
+    turn = math.radians(99.0)
+    corner = np.array([2.1, 0.0])
+    path = [(0.0, 0.0), tuple(corner), tuple(corner + 2.1 * np.array([math.cos(turn), math.sin(turn)]))]
+    _, track = predicted_track(path, 1.0)
+    cut = float(np.min(np.hypot(*(track - corner).T)))
+    assert 0.237 <= cut <= 0.3
+    peak = leg_peak_speed_m_s(np.array([2.1]), 1.0)
+    assert path_half_windows_m(path, 1.0)[1] < 0.6 * corner_half_windows_m(peak, np.array([turn]))[0]
+    # between long legs the time conditions do not bind: the 90-degree fit is unchanged
+    square = [(0.0, 0.0), (10.0, 0.0), (10.0, 10.0)]
+    assert path_half_windows_m(square, 1.0)[1] == pytest.approx(corner_half_windows_m(1.0, np.array([math.pi / 2]))[0])
 
 
 def test_smoothing_model_matches_the_corner_formula_at_an_isolated_corner():

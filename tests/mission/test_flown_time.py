@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from habc_mission.mission.corner_cut import stop_distance_m
-from habc_mission.mission.flown_time import leg_profile, path_time_s, speed_change_s
+from habc_mission.mission.flown_time import (leg_profile, path_time_s, share_at_time_left, short_leg_time_cap_s,
+                                             speed_change_s)
 from sitl import trajectory
 
 # the emulator's ArduPilot legs at copter.parm's defaults (WPNAV_ACCEL 2.5, WPNAV_JERK 1, ATC_INPUT_TC 0.15)
@@ -61,3 +62,23 @@ def test_a_gentle_bend_overlaps_less_than_a_sharp_one():
         return path_time_s(np.array([[0.0, 0.0], [4.0, 0.0], [4.0 + 4.0 * math.cos(a), 4.0 * math.sin(a)]]), 1.0)
 
     assert bend_s(10) > bend_s(90) + 0.2
+
+
+def test_two_short_legs_overlap_from_the_middle_of_the_first_at_half_its_peak_speed():
+    # SCurve.cpp:500 (past half the leg) and :507 (time left under half the next leg's): two 2.1 m
+    # legs, too short to cruise at 1 m/s, overlap for half a leg's time, so the blend's midpoint is
+    # a quarter of it before the corner, where the stop is half done
+    leg = leg_profile(2.1, 1.0)
+    assert leg[0] < 1.0
+    tau = short_leg_time_cap_s(leg, leg)
+    assert tau == pytest.approx(leg[1] / 4.0)
+    assert share_at_time_left(leg[2], tau) == pytest.approx(0.5, abs=0.01)
+    assert share_at_time_left(leg[2], 0.0) == 0.0 and share_at_time_left(leg[2], leg[2]) == 1.0
+    # the emulator's SCurve (sitl/trajectory.py corner_start_time) starts the next leg there too, at 99 degrees
+    first = trajectory.Leg((0.0, 0.0, 0.0), (2.1, 0.0, 0.0), EMULATOR_LIMITS)
+    turn = math.radians(99.0)
+    second = trajectory.Leg(first.end, (2.1 + 2.1 * math.cos(turn), 2.1 * math.sin(turn), 0.0), EMULATOR_LIMITS)
+    start_s = trajectory.corner_start_time(first, second, 2.0)
+    assert start_s == pytest.approx(first.duration - 2.0 * tau, abs=0.05)
+    # a long next leg does not shorten the blend before it
+    assert short_leg_time_cap_s(leg_profile(10.0, 1.0), leg_profile(10.0, 1.0)) > speed_change_s(1.0)
