@@ -265,13 +265,13 @@ def first_leg_track(path, velocity_m_s, latency_s: float = DEFAULT_SWAP_LATENCY_
         return np.vstack([flown, p[1]])
     if corner_ahead_m is None:
         virtual = np.vstack([end - half * u, end + half * u, p[1]])  # the window whole where it turns
-        s, track = predicted_track(virtual, speed)
+        s, track = predicted_track(virtual, speed, moving_start=True)
         return np.vstack([flown[:-1], track[s >= half - 1e-9]])
     # ArduPilot's restart: on to its stopping point, the corner there cut as one flown at speed
     # (the corner-cut model; the vehicle arrives slower, so this errs wide); the window may begin
     # before ``end``: that stretch is on the line already flown.
     corner = end + corner_ahead_m * u
-    _, track = predicted_track(np.vstack([corner - half * u, corner, p[1]]), speed)
+    _, track = predicted_track(np.vstack([corner - half * u, corner, p[1]]), speed, moving_start=True)
     return np.vstack([flown, track])
 
 

@@ -67,7 +67,8 @@ apex lies (L / 2) sin(theta / 2) = cut(v, theta) from the waypoint towards the i
 Unlike a per-corner formula it also handles a run of small turns (the planner's polygonised round
 margins are arcs of 3-degree turns) as the arc it is. The windows are widened by
 ``CUT_SAFETY_FACTOR`` = 1.1: the emulator the campaigns fly cuts a 90-degree corner at 1 m/s
-0.45 m, 19 % more than the real vehicle (tests/sitl/test_corner_cut.py). A corner between legs of
+0.41 m, 9 % more than the real vehicle (0.45 m, 19 %, before its acceleration lag of session 6;
+tests/sitl/test_corner_cut.py). A corner between legs of
 a few centimetres is flown as a stop (the blend cannot start into a leg whose vel_max is about 0):
 the model predicts no cut there, and the vehicle stops without a hold.
 
@@ -203,11 +204,15 @@ def time_capped_reach_m(before_m: float, after_m: float, speed_m_s: float) -> fl
     return 2.0 * (left[0] + left[1])  # gain 1: the target's own blend (module docstring)
 
 
-def path_half_windows_m(points, speed_m_s, safety_factor: float = CUT_SAFETY_FACTOR) -> np.ndarray:
+def path_half_windows_m(points, speed_m_s, safety_factor: float = CUT_SAFETY_FACTOR, *,
+                        moving_start: bool = False) -> np.ndarray:
     """(n,) half-window per waypoint of a path (0 at its ends). A corner between short legs blends
     at the speed the shorter leg reaches (SCurve's speed condition takes the slower leg's vel_max,
     and the blend decelerates from it), so its window is that speed's; and no longer than SCurve's
-    time conditions let it (``time_capped_reach_m``), which is what limits it between short legs."""
+    time conditions let it (``time_capped_reach_m``), which is what limits it between short legs.
+    ``moving_start``: the vehicle passes the first point at the speed already (a path that models
+    the turn of a vehicle in flight, habc_mission.replan): its first leg is no rest-to-rest leg, so
+    the first corner is not time-capped."""
     p = np.asarray(points, float)
     windows = np.zeros(len(p))
     if len(p) < 3:
@@ -216,6 +221,8 @@ def path_half_windows_m(points, speed_m_s, safety_factor: float = CUT_SAFETY_FAC
     legs = np.hypot(*np.diff(p, axis=0).T)
     speeds = leg_peak_speed_m_s(np.minimum(legs[:-1], legs[1:]), speed_m_s)
     capped = np.array([time_capped_reach_m(a, b, speed_m_s) for a, b in zip(legs[:-1].tolist(), legs[1:].tolist())])
+    if moving_start:
+        capped[0] = np.inf
     windows[1:-1] = np.minimum(corner_half_windows_m(speeds, turns, safety_factor), capped * safety_factor)
     return windows
 
@@ -230,7 +237,7 @@ def turn_angle_rad(before, corner, after) -> float:
     return float(np.arccos(np.clip(a @ b / (na * nb), -1.0, 1.0)))
 
 
-def _smooth(points: np.ndarray, speed_m_s: float, safety_factor: float):
+def _smooth(points: np.ndarray, speed_m_s: float, safety_factor: float, moving_start: bool = False):
     """Box filter of the polyline over arc length, each sample with the largest half-window of the
     corners whose window reaches it, shrunk to the ends: (s, track) arrays."""
     seg = np.diff(points, axis=0)
@@ -243,7 +250,7 @@ def _smooth(points: np.ndarray, speed_m_s: float, safety_factor: float):
     direction = seg / length[:, None]
     c = np.concatenate([[0.0], np.cumsum(length)])
     total = c[-1]
-    windows = path_half_windows_m(points, speed_m_s, safety_factor)
+    windows = path_half_windows_m(points, speed_m_s, safety_factor, moving_start=moving_start)
     # F(s) = integral of P from 0 to s, exact for a piecewise-linear P.
     f_vertex = np.vstack([[0.0, 0.0], np.cumsum(points[:-1] * length[:, None]
                                                  + direction * (length ** 2 / 2)[:, None], axis=0)])
@@ -271,12 +278,13 @@ def _smooth(points: np.ndarray, speed_m_s: float, safety_factor: float):
     return s, track
 
 
-def predicted_track(waypoints, speed_m_s: float, *, stops=(), safety_factor: float = CUT_SAFETY_FACTOR):
+def predicted_track(waypoints, speed_m_s: float, *, stops=(), safety_factor: float = CUT_SAFETY_FACTOR,
+                    moving_start: bool = False):
     """The modelled flown track of a path (start first, goal last) flown at ``speed_m_s``, as
     (arc length s of the planned path, (m, 2) points): the path box-filtered over arc length with
     each corner's half-window (``path_half_windows_m``, times safety_factor), the window shrunk to
     zero at the start, the goal and every waypoint in ``stops`` (indices where the vehicle stops: a
-    hold)."""
+    hold). ``moving_start``: the vehicle passes the start at the speed already (path_half_windows_m)."""
     p = np.asarray(waypoints, float)
     if speed_m_s <= 0 or len(p) < 3:
         c = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))])
@@ -285,7 +293,7 @@ def predicted_track(waypoints, speed_m_s: float, *, stops=(), safety_factor: flo
     offsets = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))])
     all_s, all_track = [], []
     for a, b in zip(cuts[:-1], cuts[1:]):
-        s, track = _smooth(p[a:b + 1], speed_m_s, safety_factor)
+        s, track = _smooth(p[a:b + 1], speed_m_s, safety_factor, moving_start and a == 0)
         all_s.append(s + offsets[a])
         all_track.append(track)
     return np.concatenate(all_s), np.vstack(all_track)

@@ -64,6 +64,16 @@ def test_a_bend_between_two_short_legs_cuts_what_scurve_time_conditions_allow():
     assert path_half_windows_m(square, 1.0)[1] == pytest.approx(corner_half_windows_m(1.0, np.array([math.pi / 2]))[0])
 
 
+def test_a_vehicle_already_at_speed_is_not_time_capped_at_its_first_corner():
+    # habc_mission.replan models a turn in flight as a path whose first leg is only the blend's
+    # window long: the vehicle does not start that leg from rest, so SCurve's time conditions on
+    # rest-to-rest legs do not shorten that blend
+    turn_path = [(0.0, 0.0), (2.8, 0.0), (2.8, 10.0)]
+    speed_only = corner_half_windows_m(1.0, np.array([math.pi / 2]))[0]
+    assert path_half_windows_m(turn_path, 1.0, moving_start=True)[1] == pytest.approx(speed_only)
+    assert path_half_windows_m(turn_path, 1.0)[1] < 0.9 * speed_only
+
+
 def test_smoothing_model_matches_the_corner_formula_at_an_isolated_corner():
     for theta in (math.radians(30), math.pi / 2, math.radians(150)):
         corner = np.array([10.0, 0.0])
