@@ -450,8 +450,17 @@ class Personality:
 # integrator (PSC_VELXY_I 1) against airframe drag makes the vehicle overshoot each stop by a few cm,
 # as the real one does; and the real one strays 2-7 cm to the left of its track while it speeds up
 # (to the right while it slows down), whichever way it flies and whether it yaws or not (a square
-# flown with WP_YAW_BEHAVIOR 2 and 0): modelled as its acceleration turned 0.12 rad anticlockwise.
-ARDUPILOT_GAINS = Gains(vel_i=1.0, drag_per_s=0.2, accel_turn_rad=0.12)
+# flown with WP_YAW_BEHAVIOR 2 and 0): modelled as its acceleration turned anticlockwise.
+# The achieved horizontal acceleration lags the command by ATC_INPUT_TC (0.15 s: the attitude
+# target's time constant): in the dataflash logs of 11 real flights (PSCN/PSCE, AN against TAN at
+# 10 Hz, /root/autopilots/shortleg-before) a first-order lag of 0.15-0.16 s leaves 0.021 m/s^2 RMS,
+# none 0.071. Without it the emulator followed its target (which matches the real one to 0.013 m at
+# the bends) more tightly than the real vehicle, which passes sharp bends between short legs well
+# nearer the waypoint than its target (0.150 against 0.237 m at 99 degrees): the emulator cut them 0.04-0.09 m more
+# and its cross-track error was within 0.03 m of real on 8 of 11 cases. With the lag the turn that
+# fits best is 0.06 rad, not 0.12 (replays of three sets of 11 flights: cross-track 11 of 11 each;
+# docs/corner-cut-fit.md).
+ARDUPILOT_GAINS = Gains(vel_i=1.0, drag_per_s=0.2, accel_turn_rad=0.06, accel_lag_s=0.15)
 
 ARDUPILOT = Personality(
     name="ardupilot",
