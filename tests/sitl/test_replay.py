@@ -129,7 +129,9 @@ def test_trace_reader_splits_uploads_downloads_and_track(tmp_path):
 
 
 # -- flights: the recorded real flight's mission flown again on the emulator -----------------------
-FLIGHTS = sorted(TRACES.glob("*-case1*.tlog"))
+# ardupilot-case8: its slot entry, bends of 72 and 85 degrees between legs of 1.8-2.3 m (real 4.5.7 SITL,
+# tools/fidelity.py --record, session 6), where the emulator without its acceleration lag cut 0.05 m more
+FLIGHTS = sorted(TRACES.glob("*-case*.tlog"))
 NAV_WAYPOINT, NAV_TAKEOFF = 16, 22
 
 
