@@ -229,8 +229,12 @@ def test_two_zones_in_quick_succession_the_second_replans_from_the_first_new_pat
         return
     assert len(out.swap.swaps) >= 2, out.lines  # a third when a swap took effect late and it braked
     one, two = out.swap.swaps[:2]
-    # the second replan starts where the vehicle was on the first's new path
-    assert LineString(one.path).distance(LineString(two.path[:1] * 2)) < 0.3
+    # The second replan starts where the vehicle was on the first's mission: on the first new path,
+    # or still on its way to that path's start (the turn point the first replan put one latency
+    # ahead of the vehicle; a second event due right after the first finds it there).
+    flight = out.flight
+    at_first_swap = (np.interp(one.t_s, flight.t_s, flight.x_m), np.interp(one.t_s, flight.t_s, flight.y_m))
+    assert LineString([at_first_swap, *one.path]).distance(LineString(two.path[:1] * 2)) < 0.3
     assert path_is_clear(world, np.asarray(two.path), scenario.margin_m)
 
 
