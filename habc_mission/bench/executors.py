@@ -8,7 +8,7 @@ from __future__ import annotations
 import os
 from concurrent.futures import Executor, Future, ProcessPoolExecutor
 from contextlib import contextmanager
-from typing import Iterator
+from typing import Callable, Iterator
 
 from ..errors import InputError
 
@@ -30,17 +30,22 @@ def default_workers() -> int:
 
 
 @contextmanager
-def open_executor(kind: str = "local", *, workers: int | None = None,
-                  scheduler: str | None = None) -> Iterator[tuple[Executor, int]]:
-    """An executor and its number of parallel slots; closed (pending work cancelled) on exit."""
+def open_executor(kind: str = "local", *, workers: int | None = None, scheduler: str | None = None,
+                  initializer: Callable | None = None,
+                  initargs: tuple = ()) -> Iterator[tuple[Executor, int]]:
+    """An executor and its number of parallel slots; closed (pending work cancelled) on exit.
+    ``initializer(*initargs)`` runs first in each local worker (and here with one worker): where
+    the workers fork, as on Linux, ``initargs`` reach them without being pickled."""
     if kind == "local":
         workers = default_workers() if workers is None else workers
         if workers < 1:
             raise InputError(f"--workers must be at least 1, got {workers}")
         if workers == 1:
+            if initializer is not None:
+                initializer(*initargs)
             yield InlineExecutor(), 1
             return
-        pool = ProcessPoolExecutor(max_workers=workers)
+        pool = ProcessPoolExecutor(max_workers=workers, initializer=initializer, initargs=initargs)
         pool.submit(os.getpid).result()  # start the workers now, before any progress-bar thread
         try:
             yield pool, workers

@@ -9,8 +9,6 @@ from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
-from matplotlib.collections import LineCollection, PolyCollection
-from matplotlib.ticker import FuncFormatter, MaxNLocator, NullFormatter
 
 from ..scenario import Scenario
 
@@ -28,6 +26,9 @@ def load_pyplot() -> None:
 
 
 def _pyplot():
+    """pyplot on the Agg backend. matplotlib is imported here, when a figure is first drawn, and
+    not when this module is: the bench imports it while its plans run (0.7 s of CPU that would
+    otherwise delay the first plan: runner.run_bench)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -38,6 +39,8 @@ def _pyplot():
 
 def _grid(n: int, columns: int = 4, share: bool = False):
     plt = _pyplot()
+    from matplotlib.ticker import MaxNLocator
+
     rows = math.ceil(n / columns)
     fig, axes = plt.subplots(rows, columns, figsize=(3.2 * columns, 3.0 * rows), squeeze=False,
                              sharex=share, sharey=share)
@@ -55,6 +58,8 @@ def _grid(n: int, columns: int = 4, share: bool = False):
 
 
 def draw_map(ax, scenario: Scenario, margin_m: float = 0.0) -> None:
+    from matplotlib.collections import LineCollection, PolyCollection
+
     # The obstacles as one collection: a patch per obstacle (ax.fill) cost ~3 ms each, per panel.
     outlines = [np.asarray(o.geometry.exterior.coords) for o in scenario.obstacles]
     ax.add_collection(PolyCollection(outlines, facecolors="0.55", edgecolors="0.55", zorder=1))
@@ -139,6 +144,8 @@ def sd_per_case(summary_block: dict, paper: dict | None, path: Path) -> Path | N
     if not cases:
         return None
     plt = _pyplot()
+    from matplotlib.ticker import FuncFormatter, NullFormatter
+
     fig, ax = plt.subplots(figsize=(8, 3.6))
     fig.subplots_adjust(left=0.125, right=0.98, bottom=0.14, top=0.91)
     x = np.arange(len(cases))

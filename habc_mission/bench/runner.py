@@ -11,6 +11,7 @@ import time
 from concurrent.futures import FIRST_COMPLETED, wait
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
@@ -18,7 +19,7 @@ from .. import validate
 from ..errors import InputError
 from ..scenario import PAPER_SCENARIO, Scenario
 from . import figures, report
-from .executors import InlineExecutor, open_executor
+from .executors import InlineExecutor, default_workers, open_executor
 from .stats import paper_results, summarise, sweep_table
 from .store import ResultStore, row_key
 from .tasks import CORE_ALGORITHMS, Task, Variant, derive_seed, run_chunk
@@ -181,13 +182,14 @@ def run_bench(config: BenchConfig, directory: Path | str, *, executor: str = "lo
     executed = 0
     if executor == "local" and workers != 1:
         _warm_up(planner, config)
-        if figures_enabled:
-            figures.load_pyplot()  # before the pool forks: each worker drawing a figure inherits it
+    # matplotlib loads here while the first plans run (0.7 s of CPU), not before them; the
+    # figures' own pool forks from this process afterwards and inherits it.
+    load_pyplot = figures.load_pyplot if figures_enabled else None
     with open_executor(executor, workers=workers, scheduler=scheduler) as (pool, slots), \
             _Progress(progress) as bar:
         phase = _pending(build_tasks(config), done)
         executed += _execute(pool, slots, planner, config.scenario, phase, store, rows, traces,
-                             done, bar, "plans", chunk_size)
+                             done, bar, "plans", chunk_size, while_running=load_pyplot)
         if config.peers:
             peer_time = _peer_time(config, rows)
             try:
@@ -213,9 +215,11 @@ def run_bench(config: BenchConfig, directory: Path | str, *, executor: str = "lo
         summary = {"meta": meta, **summary}
         summary["sweep"] = sweep_table(summary)
         _write_json(store.directory / "summary.json", summary)
-        figure_pool = pool if executor == "local" else InlineExecutor()  # files are written here
-        figure_paths = _figures(config, summary, rows, traces, store.directory, figure_pool) \
-            if figures_enabled else {}
+    figure_paths = {}
+    if figures_enabled:
+        figures.load_pyplot()  # loaded already unless no plan was left to run
+        figure_paths = _figures(config, summary, rows, traces, store.directory,
+                                workers if executor == "local" else 1)  # the files are written here
     text = report.render(summary, meta=meta, figures=figure_paths, scenario=config.scenario)
     (store.directory / "report.md").write_text(text)
     return BenchOutcome(store.directory, summary, executed, len(rows), runs_wall, notes,
@@ -257,8 +261,9 @@ def _pending(tasks: list[Task], done: dict) -> list[Task]:
 
 def _execute(pool, slots: int, planner, scenario: Scenario, tasks: list[Task], store: ResultStore,
              rows: list, traces: list, done: dict, bar: _Progress, label: str,
-             chunk_size: int | None) -> int:
-    """Submit chunks with a bounded window, append each finished chunk's rows at once."""
+             chunk_size: int | None, while_running: Callable[[], None] | None = None) -> int:
+    """Submit chunks with a bounded window, append each finished chunk's rows at once;
+    ``while_running()`` is called once, when the first window is submitted."""
     if not tasks:
         return 0
     if isinstance(pool, InlineExecutor):
@@ -279,6 +284,9 @@ def _execute(pool, slots: int, planner, scenario: Scenario, tasks: list[Task], s
                 pending.add(pool.submit(run_chunk, planner, scenario, chunk))
             if not pending:
                 break
+            if while_running is not None:
+                while_running()
+                while_running = None
             finished, pending = wait(pending, return_when=FIRST_COMPLETED)
             for future in finished:
                 results = future.result()
@@ -311,9 +319,11 @@ def _peer_time(config: BenchConfig, rows: list[dict]) -> dict[float, float]:
 
 
 def _figures(config: BenchConfig, summary: dict, rows, traces, directory: Path,
-             pool) -> dict[str, str]:
+             workers: int | None) -> dict[str, str]:
     """Fig. 3 once; Fig. 4 per margin (the shortcut pass does not change convergence); Fig. 5 and 6
-    per variant without sweep overrides. Rendered in parallel on ``pool``."""
+    per variant without sweep overrides. Rendered in parallel by a pool of ``workers`` processes
+    forked from this one (pyplot loaded), which the figures' inputs (rows and traces, several MB)
+    reach without being pickled (_install_figure_jobs)."""
     out_dir = directory / "figures"
     out_dir.mkdir(exist_ok=True)
     cases = list(config.cases)
@@ -344,14 +354,30 @@ def _figures(config: BenchConfig, summary: dict, rows, traces, directory: Path,
     # The slowest first (Fig. 6 and Fig. 4, ~1 s each; Fig. 3 and 5 0.3-0.6 s), so the pool's
     # workers end together instead of one drawing a Fig. 6 alone at the end.
     slowest_first = sorted(jobs, key=lambda key: not key.startswith(("paths:", "convergence:")))
-    futures = {key: pool.submit(*jobs[key]) for key in slowest_first}
-    paths = {key: futures[key].result() for key in jobs}
+    with open_executor("local", workers=min(workers or default_workers(), len(jobs)),
+                       initializer=_install_figure_jobs, initargs=(jobs,)) as (pool, _):
+        futures = {key: pool.submit(_draw_figure, key) for key in slowest_first}
+        paths = {key: futures[key].result() for key in jobs}
+    _FIGURE_JOBS.clear()
     # Fig. 4 of a margin stands for both shortcut settings.
     for block in summary["variants"]:
         first = drawn_convergence.get(block["margin_m"])
         if first and not block["overrides"]:
             paths[f"convergence:{block['label']}"] = paths[f"convergence:{first}"]
     return {key: path.relative_to(directory).as_posix() for key, path in paths.items() if path}
+
+
+_FIGURE_JOBS: dict[str, tuple] = {}  # a figure pool worker's jobs: key -> (function, *arguments)
+
+
+def _install_figure_jobs(jobs: dict[str, tuple]) -> None:
+    _FIGURE_JOBS.clear()
+    _FIGURE_JOBS.update(jobs)
+
+
+def _draw_figure(key: str):
+    function, *arguments = _FIGURE_JOBS[key]
+    return function(*arguments)
 
 
 def _meta(config: BenchConfig, command, executor, slots, executed, total, wall, notes) -> dict:
