@@ -162,6 +162,19 @@ def test_exact_reference_matches_the_reconstruction(paper, tmp_path):
 
 # ------------------------------------------------------------------ executors
 
+def test_figure_pool_draws_the_figures_drawn_inline(paper, tmp_path):
+    """The figures' own pool (forked after the plans, its inputs installed by its initializer)
+    writes the same PNG files, byte for byte, as drawing them in this process."""
+    config = small(paper, algorithms=("abc", "habc"), runs=2, cycles=20)
+    run_bench(config, tmp_path / "inline", workers=1)
+    run_bench(config, tmp_path / "pool", workers=2)
+    names = sorted(p.name for p in (tmp_path / "inline" / "figures").iterdir())
+    assert len(names) == 6 and names == sorted(p.name for p in (tmp_path / "pool" / "figures").iterdir())
+    for name in names:
+        assert (tmp_path / "pool" / "figures" / name).read_bytes() == \
+            (tmp_path / "inline" / "figures" / name).read_bytes(), name
+
+
 def test_inline_pool_and_dask_give_identical_results(paper, tmp_path):
     import distributed  # a test dependency (extra 'test')
 
