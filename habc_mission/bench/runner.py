@@ -182,8 +182,8 @@ def run_bench(config: BenchConfig, directory: Path | str, *, executor: str = "lo
     executed = 0
     if executor == "local" and workers != 1:
         _warm_up(planner, config)
-    # matplotlib loads here while the first plans run (0.7 s of CPU), not before them; the
-    # figures' own pool forks from this process afterwards and inherits it.
+    # matplotlib (0.7 s of CPU) loads while the first plans run, not before them (the pool
+    # gains nothing from it); the figures' own pool forks from this process later and inherits it.
     load_pyplot = figures.load_pyplot if figures_enabled else None
     with open_executor(executor, workers=workers, scheduler=scheduler) as (pool, slots), \
             _Progress(progress) as bar:
@@ -354,11 +354,13 @@ def _figures(config: BenchConfig, summary: dict, rows, traces, directory: Path,
     # The slowest first (Fig. 6 and Fig. 4, ~1 s each; Fig. 3 and 5 0.3-0.6 s), so the pool's
     # workers end together instead of one drawing a Fig. 6 alone at the end.
     slowest_first = sorted(jobs, key=lambda key: not key.startswith(("paths:", "convergence:")))
-    with open_executor("local", workers=min(workers or default_workers(), len(jobs)),
-                       initializer=_install_figure_jobs, initargs=(jobs,)) as (pool, _):
-        futures = {key: pool.submit(_draw_figure, key) for key in slowest_first}
-        paths = {key: futures[key].result() for key in jobs}
-    _FIGURE_JOBS.clear()
+    try:
+        with open_executor("local", workers=min(workers or default_workers(), len(jobs)),
+                           initializer=_install_figure_jobs, initargs=(jobs,)) as (pool, _):
+            futures = {key: pool.submit(_draw_figure, key) for key in slowest_first}
+            paths = {key: futures[key].result() for key in jobs}
+    finally:
+        _FIGURE_JOBS.clear()  # drawn inline (one worker), they were installed in this process
     # Fig. 4 of a margin stands for both shortcut settings.
     for block in summary["variants"]:
         first = drawn_convergence.get(block["margin_m"])
