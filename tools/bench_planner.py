@@ -3,7 +3,7 @@
     python tools/bench_planner.py --seeds 30 [--algorithm habc] [--margin 0.2]
         [--no-shortcut] [--waypoints N] [--cases case1,case2] [--scenario paper,warehouse,slalom|all]
         [--restarts N] [--paper]
-    python tools/bench_planner.py --speed-against REV [--rounds 3]
+    python tools/bench_planner.py --speed-against REV [--rounds 3] [--bench-only]
     python tools/bench_planner.py --scale 10,100,1000,5000 [--scale-seeds 3]
 
 ``--speed-against`` compares this tree with git revision REV (exported once with ``git archive``
@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import resource
 import statistics
@@ -62,6 +63,9 @@ def main() -> None:
     ap.add_argument("--speed-against", metavar="REV", default=None,
                     help="compare plan and bench times with git revision REV, side by side")
     ap.add_argument("--rounds", type=int, default=3, help="--speed-against: rounds per tree")
+    ap.add_argument("--bench-only", action="store_true",
+                    help="--speed-against: the experiment's default mode only, no plan times (a round "
+                         "in ~20 s instead of ~90 s, so more rounds fit where other work shares the machine)")
     ap.add_argument("--scale", metavar="N,N,...", default=None,
                     help="plan time and peak memory on generated maps of N buildings")
     ap.add_argument("--scale-seeds", type=int, default=3, help="--scale: HABC plans after the first")
@@ -70,7 +74,7 @@ def main() -> None:
         scale([int(n) for n in args.scale.split(",")], args.scale_seeds)
         return
     if args.speed_against:
-        speed_against(args.speed_against, args.rounds)
+        speed_against(args.speed_against, args.rounds, args.bench_only)
         return
     bundled = bundled_scenarios()
     names = list(bundled) if args.scenario == "all" else args.scenario.split(",")
@@ -136,10 +140,12 @@ print(statistics.median(wall or [0]), statistics.median(cpu or [0]))
 HAS_PAPER_MODE = "from habc_mission.planning.plan import PlannerSettings as P; print('paper' in P.__dataclass_fields__)"
 
 
-def speed_against(revision: str, rounds: int) -> None:
+def speed_against(revision: str, rounds: int, bench_only: bool = False) -> None:
     """Median plan time and the paper experiment's wall time, REV's tree against this one, round
     after round; a tree with a paper mode is measured in both modes (its default is REV's only
-    mode when REV has none)."""
+    mode when REV has none); ``bench_only``: the experiment in the default mode only. Besides the
+    ratio of the medians, the median of the per-round ratios (each round's runs follow each other,
+    so they share the machine's load best)."""
     here = Path(__file__).resolve().parents[1]
     commit = subprocess.run(["git", "-C", str(here), "rev-parse", revision], check=True,
                             capture_output=True, text=True).stdout.strip()
@@ -150,7 +156,8 @@ def speed_against(revision: str, rounds: int) -> None:
         subprocess.run(["tar", "-x", "-C", str(old)], input=archive.stdout, check=True)
     runs = []  # (label, tree, mode)
     for name, tree in ((f"{revision} ({commit[:8]})", old), ("this tree", here)):
-        modes = ("default", "paper") if _run(tree, ["-c", HAS_PAPER_MODE]).strip() == "True" else ("default",)
+        paper = not bench_only and _run(tree, ["-c", HAS_PAPER_MODE]).strip() == "True"
+        modes = ("default", "paper") if paper else ("default",)
         runs += [(f"{name} {mode}", tree, mode) for mode in modes]
     began_load = _load()
     figures: dict[str, list[tuple[float, float, float, float]]] = {label: [] for label, _, _ in runs}
@@ -158,7 +165,8 @@ def speed_against(revision: str, rounds: int) -> None:
         _run(tree, ["-c", PLAN_TIMES, "0", mode])
     for _ in range(rounds):
         for label, tree, mode in runs:
-            wall, cpu = map(float, _run(tree, ["-c", PLAN_TIMES, "5", mode]).split())
+            wall, cpu = (math.nan, math.nan) if bench_only else \
+                map(float, _run(tree, ["-c", PLAN_TIMES, "5", mode]).split())
             with tempfile.TemporaryDirectory() as out:
                 began, cpu_began = time.perf_counter(), _children_cpu_s()
                 _run(tree, ["-m", "habc_mission.cli", "bench", "--algorithms", "abc,habc", "--margin", "0",
@@ -174,7 +182,9 @@ def speed_against(revision: str, rounds: int) -> None:
         cells = []
         for i, unit, scale in ((0, "ms", 1e3), (1, "ms cpu", 1e3), (2, "s bench", 1.0), (3, "s bench cpu", 1.0)):
             value = statistics.median(r[i] for r in rows)
-            cells.append(f"{scale * value:6.1f} {unit} ({value / statistics.median(r[i] for r in reference):.2f})")
+            paired = statistics.median(r[i] / q[i] for r, q in zip(rows, reference))
+            cells.append(f"{scale * value:6.1f} {unit} ({value / statistics.median(r[i] for r in reference):.2f}, "
+                         f"per round {paired:.2f})")
         print(f"  {label:30s} " + "   ".join(cells))
 
 
