@@ -173,14 +173,16 @@ def speed_against(revision: str, rounds: int, bench_only: bool = False) -> None:
                             "--quiet", "--out", out] + (["--paper"] if mode == "paper" else []))
                 bench_s, bench_cpu_s = time.perf_counter() - began, _children_cpu_s() - cpu_began
             figures[label].append((wall, cpu, bench_s, bench_cpu_s))
-            print(f"{label:30s} median plan {1e3 * wall:6.1f} ms (cpu {1e3 * cpu:6.1f} ms)  "
-                  f"paper experiment {bench_s:5.1f} s wall ({bench_cpu_s:5.1f} s cpu)", flush=True)
+            plan_cells = "" if bench_only else f"median plan {1e3 * wall:6.1f} ms (cpu {1e3 * cpu:6.1f} ms)  "
+            print(f"{label:30s} {plan_cells}paper experiment {bench_s:5.1f} s wall ({bench_cpu_s:5.1f} s cpu)",
+                  flush=True)
     reference = figures[runs[0][0]]
     print(f"medians over {rounds} round(s), ratios to {runs[0][0]}; load average (1, 5, 15 min) at the "
           f"start {began_load}, at the end {_load()}:")
     for label, rows in figures.items():
         cells = []
-        for i, unit, scale in ((0, "ms", 1e3), (1, "ms cpu", 1e3), (2, "s bench", 1.0), (3, "s bench cpu", 1.0)):
+        columns = ((0, "ms", 1e3), (1, "ms cpu", 1e3), (2, "s bench", 1.0), (3, "s bench cpu", 1.0))
+        for i, unit, scale in columns[2:] if bench_only else columns:
             value = statistics.median(r[i] for r in rows)
             paired = statistics.median(r[i] / q[i] for r, q in zip(rows, reference))
             cells.append(f"{scale * value:6.1f} {unit} ({value / statistics.median(r[i] for r in reference):.2f}, "
