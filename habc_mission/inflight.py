@@ -61,7 +61,7 @@ from .link.protocol import VehicleClient
 from .mission.corner_cut import CUT_CAP_M, blend_half_length_m
 from .mission.items import mission_path_m, plan_to_mission
 from .replan import (STOPPED_M_S, ReplanSettings, VehicleState, first_leg_clearance_m, flown_on, progress_along,
-                     replan, restart_fly_on_m)
+                     px4_stop_m, replan, restart_fly_on_m)
 from .scenario import Obstacle, Scenario, circle_to_polygon
 from .swap import MAX_UPLOAD_ATTEMPTS, Brake, Hold, ReturnHome, SwapMonitor, Upload
 
@@ -183,8 +183,10 @@ class InFlight:
         self.client, self.prepared, self.say, self.speedup = client, prepared, say, float(speedup)
         self.world = prepared.world
         # ArduPilot restarts a swapped leg at its stopping point (sitl/mission_swap.py, measured on
-        # 4.5.7): the replan plans from there; PX4 decelerates first and heads for the new item.
-        settings = replace(settings, restart_at_stopping_point=client.autopilot == "ardupilot")
+        # 4.5.7): the replan plans from there; PX4 stops its old motion and comes back to the line
+        # from where the upload landed to the new item (replan.px4_stop_m, measured on 1.15.4 SIH).
+        settings = replace(settings, restart_at_stopping_point=client.autopilot == "ardupilot",
+                           rejoin_line=client.autopilot == "px4")
         self.monitor = SwapMonitor(self.world, np.asarray(prepared.flown_plan.waypoints, float),
                                    scaled_events(events, prepared.scenario, prepared.scale), settings=settings, seed=seed)
         self.swaps: list[Swapped] = []
@@ -382,8 +384,7 @@ class InFlight:
         world = self._known_world()
         onto = np.vstack([here, np.asarray(ahead, float)])
         return first_leg_clearance_m(world, onto, velocity, self.world.margin_m, latency_s=latency_s,
-                                     old_path=self._old_path(here),
-                                     corner_ahead_m=self._fly_on_m(velocity)) >= 0
+                                     old_path=self._old_path(here), **self._join(velocity)) >= 0
 
     def _dry_run_s(self) -> float:
         """Wall seconds of one replan and the making of its mission, before the flight (what a swap
@@ -429,8 +430,7 @@ class InFlight:
         world = self._known_world()
         onto = np.vstack([here, self.flown_first])
         velocity = self._assumed_velocity(sample)
-        leg = first_leg_clearance_m(world, onto, velocity, self.world.margin_m, latency_s=0.0,
-                                    corner_ahead_m=self._fly_on_m(velocity))
+        leg = first_leg_clearance_m(world, onto, velocity, self.world.margin_m, latency_s=0.0, **self._join(velocity))
         if leg >= 0:
             return []
         return self.monitor.on_late(sample.t_s, f"the new mission took {delay_s:.1f} s to take effect (the replan "
@@ -559,22 +559,23 @@ class InFlight:
         position, velocity = here
         onto = np.vstack([position, np.asarray(ahead, float)])
         return first_leg_clearance_m(world, onto, velocity, self.world.margin_m, latency_s=self.upload_s,
-                                     old_path=self._old_path(position),
-                                     corner_ahead_m=self._fly_on_m(velocity)) >= 0
+                                     old_path=self._old_path(position), **self._join(velocity)) >= 0
 
     def _turn_point(self, here) -> np.ndarray:
         """Where the vehicle at ``here`` (position, velocity) turns for the new mission's first
         waypoint, as replan.first_leg_track models it: on along its old path for the upload, then
         ArduPilot's fly-on to its stopping point, where its restarted leg begins (replan.
-        restart_fly_on_m), or PX4's blend half-window L(v). The new mission starts there, so that
-        the builder's corner model sees the corner at its first waypoint as it is flown (from
-        ``here`` itself the corner's angle is another: the 0.08-0.10 m approaches to map obstacles
-        of the pop-up campaign)."""
+        restart_fly_on_m), or on PX4 where the upload lands: its first leg is the line from there
+        (replan.first_leg_track's rejoin). The new mission starts there, so that the builder's
+        corner model sees the corner at its first waypoint as it is flown (from ``here`` itself the
+        corner's angle is another: the 0.08-0.10 m approaches to map obstacles of the pop-up campaign)."""
         position, velocity = here
         speed = math.hypot(*velocity)
         if speed < STOPPED_M_S:
             return np.asarray(position, float)
         _, end, u = flown_on(position, velocity, self.upload_s, self._old_path(position))
+        if self.monitor.settings.rejoin_line:
+            return end
         fly_on = self._fly_on_m(velocity)
         return end + u * (blend_half_length_m(speed) if fly_on is None else fly_on)
 
@@ -582,9 +583,15 @@ class InFlight:
         """The path the vehicle flies until a new mission takes effect, from ``position`` on."""
         return np.vstack([position, progress_along(self.monitor.path, position)[1]])
 
+    def _join(self, velocity) -> dict:
+        """How the vehicle turns onto a new mission, as replan.first_leg_clearance_m takes it:
+        ArduPilot's restart at its stopping point, PX4's stop and rejoin of the line."""
+        line_stop = px4_stop_m(math.hypot(*velocity)) if self.monitor.settings.rejoin_line else None
+        return {"corner_ahead_m": self._fly_on_m(velocity), "line_stop_m": line_stop}
+
     def _fly_on_m(self, velocity) -> float | None:
         """How far past where a new mission takes effect the vehicle turns: ArduPilot's stopping
-        point (replan.restart_fly_on_m); None on PX4 (the corner-cut blend from there)."""
+        point (replan.restart_fly_on_m); None otherwise."""
         if not self.monitor.settings.restart_at_stopping_point:
             return None
         return restart_fly_on_m(math.hypot(*velocity), self.monitor.settings.decel_m_s2)
@@ -598,6 +605,8 @@ class InFlight:
         speed = math.hypot(*velocity)
         if speed < STOPPED_M_S:
             return 0.0
+        if self.monitor.settings.rejoin_line:
+            return speed * self.upload_s + px4_stop_m(speed)
         fly_on = self._fly_on_m(velocity)
         return speed * self.upload_s + (blend_half_length_m(speed) if fly_on is None else fly_on)
 

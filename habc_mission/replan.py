@@ -142,6 +142,9 @@ class ReplanSettings:
     fallback: bool = True  # plan() when the warm-started run finds no clear path
     # ArduPilot: a swapped leg restarts at the stopping point (restart_fly_on_m): plan from there
     restart_at_stopping_point: bool = False
+    # PX4: a swapped mission's first leg is the line from where it takes effect; the vehicle stops
+    # its old motion first and comes back to that line (px4_stop_m, first_leg_track)
+    rejoin_line: bool = False
 
     def __post_init__(self):
         validate.integer(self.bees, "", 2, 100_000, what="bees")
@@ -182,6 +185,12 @@ def stopping_distance_m(speed_m_s: float, decel_m_s2: float = DEFAULT_DECEL_M_S2
 
 # ArduCopter's PSC_POSXY_P default (AC_PosControl.h POSCONTROL_POS_XY_P 1.0)
 ARDUPILOT_POS_XY_P = 1.0
+# PX4 1.15's defaults for the stop after a mission swap (multicopter_autonomous_params.c): MPC_ACC_HOR
+# 3 m/s^2, MPC_JERK_AUTO 4 m/s^3; and the upload's ack to the setpoint turning, measured 0.1-0.2 s
+# on PX4 1.15.4 SIH (tools/measure_swap.py, docs/px4-sih.md): on at the old velocity meanwhile
+PX4_ACCEL_M_S2 = 3.0
+PX4_JERK_M_S3 = 4.0
+PX4_SWITCH_S = 0.2
 
 
 def restart_fly_on_m(speed_m_s: float, accel_m_s2: float = DEFAULT_DECEL_M_S2, pos_p: float = ARDUPILOT_POS_XY_P) -> float:
@@ -195,6 +204,21 @@ def restart_fly_on_m(speed_m_s: float, accel_m_s2: float = DEFAULT_DECEL_M_S2, p
     if speed_m_s < accel_m_s2 / pos_p:
         return speed_m_s / pos_p
     return accel_m_s2 / (2.0 * pos_p * pos_p) + speed_m_s * speed_m_s / (2.0 * accel_m_s2)
+
+
+def px4_stop_m(speed_m_s: float, accel_m_s2: float = PX4_ACCEL_M_S2, jerk_m_s3: float = PX4_JERK_M_S3,
+               switch_s: float = PX4_SWITCH_S) -> float:
+    """How far PX4 goes on along its velocity after a mission swap before it turns back for the
+    new first leg's line: ``switch_s`` at the old speed, then its trajectory's jerk-limited stop
+    (PositionSmoothing / VelocitySmoothing, the jerk stepped): v sqrt(v / j) while v <= a^2 / j,
+    else v (a / j + v / a) / 2. Measured: 0.50 m from 0.88 m/s past where the upload was acked
+    (this gives 0.60 m; docs/px4-sih.md)."""
+    v = max(float(speed_m_s), 0.0)
+    if v <= 0.0:
+        return 0.0
+    stop = v * math.sqrt(v / jerk_m_s3) if v <= accel_m_s2 ** 2 / jerk_m_s3 else \
+        0.5 * v * (accel_m_s2 / jerk_m_s3 + v / accel_m_s2)
+    return v * switch_s + stop
 
 
 def with_fly_on(flown: np.ndarray, end: np.ndarray, u: np.ndarray, fly_on_m: float):
@@ -246,7 +270,7 @@ def turn_point(position_m, velocity_m_s, latency_s: float = DEFAULT_SWAP_LATENCY
 
 
 def first_leg_track(path, velocity_m_s, latency_s: float = DEFAULT_SWAP_LATENCY_S, old_path=None,
-                    corner_ahead_m: float | None = None) -> np.ndarray:
+                    corner_ahead_m: float | None = None, line_stop_m: float | None = None) -> np.ndarray:
     """The modelled flown track from the vehicle (path[0]) to the first waypoint (path[1]): on along
     ``old_path`` (or straight) for speed x ``latency_s`` (:func:`flown_on`), then the corner-cut
     model's blend of a corner at :func:`turn_point` onto the leg from there to path[1] (module
@@ -254,7 +278,11 @@ def first_leg_track(path, velocity_m_s, latency_s: float = DEFAULT_SWAP_LATENCY_
     mission's corner checks (and their holds) look after as for every mission. At rest: the
     first leg itself. ``corner_ahead_m`` (ArduPilot's restart, :func:`restart_fly_on_m`): the
     vehicle flies on that far past where the mission takes effect and turns there, the corner at
-    that point blended by the model at the vehicle's speed."""
+    that point blended by the model at the vehicle's speed. ``line_stop_m`` (PX4's rejoin,
+    :func:`px4_stop_m`): the first leg is the line from where the mission takes effect to path[1];
+    the vehicle goes on ``line_stop_m`` along its direction there, then back to the nearest point
+    of that line (of the segment: FlightTaskAuto's previous-in-front and target-behind cases head
+    for its ends) and along it."""
     p = np.asarray(path, float)
     speed = float(np.hypot(*velocity_m_s))
     half = blend_half_length_m(speed) if speed >= STOPPED_M_S else 0.0
@@ -263,6 +291,9 @@ def first_leg_track(path, velocity_m_s, latency_s: float = DEFAULT_SWAP_LATENCY_
     flown, end, u = flown_on(p[0], velocity_m_s, latency_s, old_path)
     if not np.any(u):  # stopped at the old path's goal: from rest there to the first waypoint
         return np.vstack([flown, p[1]])
+    if line_stop_m is not None:
+        stop = end + line_stop_m * u
+        return np.vstack([flown, stop, _nearest_on_segment(end, p[1], stop), p[1]])
     if corner_ahead_m is None:
         virtual = np.vstack([end - half * u, end + half * u, p[1]])  # the window whole where it turns
         s, track = predicted_track(virtual, speed)
@@ -275,17 +306,31 @@ def first_leg_track(path, velocity_m_s, latency_s: float = DEFAULT_SWAP_LATENCY_
     return np.vstack([flown, track])
 
 
+def _nearest_on_segment(a: np.ndarray, b: np.ndarray, point: np.ndarray) -> np.ndarray:
+    d = b - a
+    length2 = float(d @ d)
+    u = 0.0 if length2 < 1e-18 else min(max(float((point - a) @ d) / length2, 0.0), 1.0)
+    return a + u * d
+
+
 def first_leg_clearance_m(scenario: Scenario, path, velocity_m_s, margin_m: float,
                           latency_s: float = DEFAULT_SWAP_LATENCY_S, old_path=None,
-                          corner_ahead_m: float | None = None) -> float:
+                          corner_ahead_m: float | None = None, line_stop_m: float | None = None) -> float:
     """How far the predicted flown first leg stays outside what it must keep from the obstacles:
     ``margin_m`` less FLOWN_TOLERANCE_M (what every mission's predicted flown track keeps), or,
     from an obstacle the vehicle is already nearer than that (a flown track may use part of the
     margin), its present distance: the first leg may not bring it any closer. >= 0 passes;
-    negative by how much it cuts in."""
-    track = first_leg_track(path, velocity_m_s, latency_s, old_path, corner_ahead_m)
+    negative by how much it cuts in. With ``line_stop_m`` (PX4) the line starts wherever the
+    upload lands within the latency: both ends of that stretch are checked."""
     if not scenario.obstacles:
         return math.inf
+    tracks = [first_leg_track(path, velocity_m_s, latency_s, old_path, corner_ahead_m, line_stop_m)]
+    if line_stop_m is not None and latency_s > 0:
+        tracks.append(first_leg_track(path, velocity_m_s, 0.0, old_path, corner_ahead_m, line_stop_m))
+    return min(_track_clearance_m(scenario, track, margin_m) for track in tracks)
+
+
+def _track_clearance_m(scenario: Scenario, track: np.ndarray, margin_m: float) -> float:
     required = max(margin_m - FLOWN_TOLERANCE_M, 0.0)
     here = shapely.points(track[0])
     geometry = here if len(track) == 1 else shapely.linestrings(track)
@@ -344,7 +389,8 @@ def replan(scenario: Scenario, zones, vehicle: VehicleState, remaining_m, settin
     velocity = u * vehicle.speed_m_s if moving and not inside else np.zeros(2)
     search = _Search(world, zones, margin, settings, seed)
     path, how = search.best(start, ahead)
-    join = _Join(world, velocity, margin, taking_effect if fly_on > 0 and not inside else None, fly_on)
+    line_stop = px4_stop_m(vehicle.speed_m_s) if settings.rejoin_line else None
+    join = _Join(world, velocity, margin, taking_effect if fly_on > 0 and not inside else None, fly_on, line_stop)
     leg = join.clearance_m(path)
     lead_in = False
     if leg < 0 and moving and not inside:
@@ -395,18 +441,20 @@ class _Join:
     """The first-leg check of a new path from its start: the corner-cut blend from there, or, with
     ``taking_effect`` (ArduPilot's restart: the start is its stopping point, ``fly_on_m`` on from
     where the mission takes effect), the straight fly-on from there to the start included, and the
-    corner at the start."""
+    corner at the start; with ``line_stop_m`` (PX4's rejoin) the stop and the way back to the line."""
 
     world: Scenario
     velocity: np.ndarray
     margin: float
     taking_effect: np.ndarray | None = None
     fly_on_m: float = 0.0
+    line_stop_m: float | None = None
 
     def clearance_m(self, path) -> float:
         path = np.asarray(path, float)
         if self.taking_effect is None:
-            return first_leg_clearance_m(self.world, path, self.velocity, self.margin, latency_s=0.0)
+            return first_leg_clearance_m(self.world, path, self.velocity, self.margin, latency_s=0.0,
+                                         line_stop_m=self.line_stop_m)
         return first_leg_clearance_m(self.world, np.vstack([self.taking_effect, path[1:]]), self.velocity,
                                      self.margin, latency_s=0.0, corner_ahead_m=self.fly_on_m)
 

@@ -22,10 +22,10 @@ from sitl.mission_store import MISSION, MissionItem
 from sitl.mission_swap import ardupilot_submode, mission_replaced, set_current_restarts, stopping_distance_m
 from sitl.personality import FlightLimits, Personality
 from sitl.physics import Setpoint, State, Vec3
-from sitl.trajectory import Leg, Limits3, Path, corner_start_time, px4_corner_speed_m_s
+from sitl.trajectory import Leg, Limits3, Path, SpeedChange, corner_start_time, px4_corner_speed_m_s
 
 C = mavlink2
-SWAP_RESUME_M_S = 0.5  # PX4 after a mission swap: heads for the new item once this slow (measured 4.0 -> 0.4 m/s)
+SWAP_RESUME_M_S = 0.5  # after a mission swap, held: heads for the new item once this slow
 PX4_RETARGET_S = 0.1  # PX4 off its track: how often the emulator moves the target to the closest point
 NAV_COMMANDS = frozenset({
     C.MAV_CMD_NAV_WAYPOINT, C.MAV_CMD_NAV_TAKEOFF, C.MAV_CMD_NAV_LAND,
@@ -398,7 +398,7 @@ class AutoMode(Mode):
         self.version = v.store.version
         self.items_seen = v.store.items()  # the list being flown, to compare a new upload with
         self.requests_seen = v.store.current_requests
-        self.resume_seq: int | None = None  # PX4: the item to start once slowed after a swap
+        self.resume_seq: int | None = None  # PX4: the item to start once stopped after a swap
         self.leg_origin: Vec3 | None = None  # ArduPilot: the next leg starts here after a swap
         self.px4_line: tuple[Vec3, Vec3] | None = None  # PX4: (previous waypoint, target) of the leg
         self.px4_from: Vec3 | None = None  # PX4: the waypoint just reached, the next leg's previous
@@ -509,7 +509,7 @@ class AutoMode(Mode):
             self.preloaded = None  # MISSION_SET_CURRENT from a ground station: go there now
             self.resume_seq = None
             self._begin(target)
-        if self.resume_seq is not None and v.state.ground_speed_m_s < SWAP_RESUME_M_S:
+        if self.resume_seq is not None and self._px4_stopped():
             seq, self.resume_seq = self.resume_seq, None
             self._begin(seq)
         if self.paused is not None:
@@ -546,11 +546,42 @@ class AutoMode(Mode):
         if decision.statustext is not None:
             v.statustext(*decision.statustext)
         if decision.decelerate_first:
-            self.piece, self.resume_seq = Hold(v), decision.seq
+            self._px4_stop_for_swap(decision.seq)
             return
         if decision.from_stopping_point:
             self.leg_origin = _stopping_point_ahead(v)
         self._begin(decision.seq)
+
+    def _px4_stop_for_swap(self, seq: int) -> None:
+        """PX4 after a mission upload in flight: the old motion stopped jerk-limited, then item
+        ``seq`` flown on the line from where the vehicle was at the upload.
+
+        mission_base.cpp:137-141 (onMissionUpdate) resets the triplets and sets the items again: the
+        new triplet's previous is invalid (mission.cpp:275-279 copies the reset current), so
+        FlightTaskAuto.cpp:446-452 takes the vehicle's position as the line's start; its
+        PositionSmoothing carries the old velocity on and brings it down at MPC_JERK_AUTO /
+        MPC_ACC_HOR; off the line by more than the item's acceptance radius the vehicle heads back
+        to it (_px4_follow_track). Measured on PX4 1.15.4 SIH (tools/measure_swap.py --speed-m-s 1
+        --radius-m 0.2, docs/px4-sih.md): the setpoint turned 0.1-0.2 s after the upload's ack, went
+        on 0.45 m along the old velocity from 0.9 m/s, came back to the line and then followed it."""
+        v = self.v
+        self.px4_from = v.reported_ned()
+        self.resume_seq = seq
+        speed = v.state.ground_speed_m_s
+        if speed < 1e-3:
+            self.piece = Hold(v)
+            return
+        lim = v.leg_limits()
+        ahead = SpeedChange(speed, 0.0, max(lim.accel_xy, 0.05), max(lim.jerk, 0.1)).distance
+        s = v.state
+        stop = (s.n_m + s.vn_m_s / speed * ahead, s.e_m + s.ve_m_s / speed * ahead, s.d_m)
+        self.piece = Fly(v, stop, v_start=speed)
+
+    def _px4_stopped(self) -> bool:
+        """The stop after a swap is over (_px4_stop_for_swap): its trajectory at rest, or slow when held."""
+        if isinstance(self.piece, Fly):
+            return self.piece.done
+        return self.v.state.ground_speed_m_s < SWAP_RESUME_M_S
 
     def pause(self) -> bool:
         """DO_PAUSE_CONTINUE 0: stop where we are, stay in AUTO."""

@@ -197,17 +197,7 @@ def test_a_zone_that_swallows_the_goal_returns_home_and_exits_3(case1, autopilot
     assert home.home and path_is_clear(scenario, np.asarray(home.path), scenario.margin_m)
 
 
-# A known open defect (issue 14), not a load flake: on the PX4 personality the vehicle can come
-# within the live guard of a MAP obstacle after the second swap ('pentagon', 0.09 m against the
-# 0.1 m guard, fresh-clone CI of 7849f8c at load ~3). Likely cause, not yet checked: the replan's
-# check of the way onto the new path models PX4's join as a blend at speed, PX4 slows first and
-# then heads for the item.
-PX4_JOIN_NOT_MODELLED = pytest.mark.xfail(
-    reason="issue 14 open: after the second swap on PX4 the live guard stopped the vehicle 0.09 m from 'pentagon'",
-    strict=False)
-
-
-@pytest.mark.parametrize("autopilot", ["ardupilot", pytest.param("px4", marks=PX4_JOIN_NOT_MODELLED)])
+@pytest.mark.parametrize("autopilot", AUTOPILOTS)
 def test_two_zones_in_quick_succession_the_second_replans_from_the_first_new_path(case1, autopilot):
     scenario, plan = case1
     first_at = 0.3 - 3.0 / plan.length_m
