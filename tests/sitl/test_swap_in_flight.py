@@ -175,3 +175,45 @@ def test_ardupilot_flies_on_past_the_end_of_a_shorter_mission_until_set_current(
     gcs.step(6.0)
     assert emu.vehicle.store.current_seq == 2
     assert emu.vehicle.state.e_m < -10.0  # heading for B (40 m west)
+
+
+@pytest.fixture
+def px4_gcs():
+    gcs = _lockstep_gcs("px4")
+    yield gcs
+    gcs.close()
+    gcs.emu.stop()
+
+
+def test_px4_stops_then_rejoins_the_line_from_where_the_upload_landed(px4_gcs):
+    # Measured on PX4 1.15.4 SIH at 1 m/s, radius 0.2 m (docs/swap-measurements.md, session 6): on
+    # 0.50 m along the old velocity, back to the line through the position at the upload and B,
+    # then along it (FlightTaskAuto.cpp:446-452: the triplet's previous is invalid after the
+    # reset, the vehicle's position is the line's start). The emulator had flown straight from
+    # where it stopped to B instead: 0.3-0.4 m off that line.
+    gcs = px4_gcs
+    emu = gcs.emu
+    a, b = (10.0, 0.0), (5.0, -5.0)
+
+    def radius(items):
+        return [replace(it, param2=0.2) if it.command == M.MAV_CMD_NAV_WAYPOINT else it for it in items]
+
+    start(gcs, radius(mission_items(emu, [a, (0.0, 0.0)], speed_m_s=1.0)))
+    gcs.fly_until(lambda v: v.store.current_seq == 2 and v.state.n_m > 5.0, 90)
+    assert gcs.upload(no_current_flag(radius(mission_items(emu, [b, (0.0, 0.0)], speed_m_s=1.0)))) \
+        == M.MAV_MISSION_ACCEPTED
+    s = emu.vehicle.state
+    p0 = (s.n_m, s.e_m)
+    track = []
+    for _ in range(80):
+        gcs.step(0.1, 0.1)
+        track.append((emu.vehicle.state.n_m, emu.vehicle.state.e_m))
+    on_m = max(n for n, _ in track) - p0[0]
+    assert 0.3 <= on_m <= 0.7, on_m  # real: 0.50 m from 0.88 m/s
+
+    def off_line_m(n, e):
+        dn, de = b[0] - p0[0], b[1] - p0[1]
+        return abs((n - p0[0]) * de - (e - p0[1]) * dn) / math.hypot(dn, de)
+
+    west = [off_line_m(n, e) for n, e in track if -4.0 < e < -1.0]
+    assert west and max(west) <= 0.25, max(west, default=None)  # along that line, within the radius and a little
