@@ -514,7 +514,7 @@ class AutoMode(Mode):
             self._begin(seq)
         if self.paused is not None:
             return self.paused.tick(v, dt)
-        if self.running and self.item is not None:
+        if self.running and self.item is not None and self.resume_seq is None:  # not while PX4 stops for a swap
             _, verify = self.COMMANDS.get(self.item.command, self.WAYPOINT)
             if verify(self, self.item):
                 self._advance(report=not (self.item.command == C.MAV_CMD_NAV_LAND
@@ -566,11 +566,14 @@ class AutoMode(Mode):
         on 0.45 m along the old velocity from 0.9 m/s, came back to the line and then followed it."""
         v = self.v
         self.px4_from = v.reported_ned()
-        self.resume_seq = seq
         speed = v.state.ground_speed_m_s
         if speed < 1e-3:
-            self.piece = Hold(v)
+            self._begin(seq)
             return
+        # The stale item is not verified meanwhile (run): its line following had retargeted the stop
+        # to its waypoint (a vehicle off its track at the upload flew on into a zone, pop-up
+        # campaign paper case2 seed 12 at 30 %), and its waypoint test would move on.
+        self.resume_seq = seq
         lim = v.leg_limits()
         ahead = SpeedChange(speed, 0.0, max(lim.accel_xy, 0.05), max(lim.jerk, 0.1)).distance
         s = v.state
