@@ -14,7 +14,7 @@ from habc_mission.planning import roadmap
 from habc_mission.planning.exact import shortest_path
 from habc_mission.planning.plan import PlannerSettings, plan
 from habc_mission.replan import (FLOWN_TOLERANCE_M, ReplanSettings, VehicleState, detours, first_leg_clearance_m,
-                                 first_leg_track, flown_on, progress_along, replan, stopping_distance_m,
+                                 first_leg_track, flown_on, progress_along, px4_stop_m, replan, stopping_distance_m,
                                  restart_fly_on_m, turn_point, warm_start_polylines, zone_verdict)
 from habc_mission.scenario import Case, Obstacle, circle_to_polygon, resolve, scenario_from_dict
 
@@ -273,6 +273,34 @@ def test_arducopter_flies_on_to_its_stopping_point_before_it_turns():
     assert restart[:, 1].max() > plain[:, 1].max() + 0.5
     before = restart[: int(np.argmax(restart[:, 1]))]
     assert np.allclose(before[before[:, 1] < 4.0 - blend_half_length_m(2.0), 0], 0.0)  # straight on until its window
+
+
+def test_px4_stops_then_rejoins_the_line_from_where_the_mission_took_effect():
+    # Measured on PX4 1.15.4 SIH (docs/swap-measurements.md): from 0.88 m/s north it went on 0.50 m
+    # past where the upload was acked, then back to the line from there to the new waypoint.
+    assert 0.50 <= px4_stop_m(0.88) <= 0.65
+    assert px4_stop_m(0.0) == 0.0 and px4_stop_m(2.0) > px4_stop_m(1.0)
+    stop = px4_stop_m(1.0)
+    track = first_leg_track([(0.0, 0.0), (-5.0, 0.0)], (0.0, 1.0), latency_s=0.0, line_stop_m=stop)
+    assert track[:, 1].max() == pytest.approx(stop)  # on along the velocity first
+    assert np.allclose(track[-2:], [[0.0, 0.0], [-5.0, 0.0]])  # then back to that line, along it
+    # a waypoint behind: back to where the line starts, then to it (FlightTaskAuto's target behind)
+    back = first_leg_track([(0.0, 0.0), (0.0, -3.0)], (0.0, 1.0), latency_s=0.0, line_stop_m=stop)
+    assert np.allclose(back[-3:], [[0.0, stop], [0.0, 0.0], [0.0, -3.0]])
+
+
+def test_px4s_stop_ahead_refuses_a_first_leg_it_would_cut(open_map):
+    # A post 0.85 m ahead of a vehicle flying north at 1 m/s, the new leg due west: PX4's stop
+    # (0.7 m on) comes within the margin, a stop of 0.1 m would not; the post 3 m further on is
+    # clear from where the mission takes effect, not after 3 s of latency flown straight on.
+    world = replace(open_map, obstacles=(circle("post", (10.0, 11.05), 0.2),))
+    stop = px4_stop_m(1.0)
+    west = [(10.0, 10.0), (5.0, 10.0)]
+    assert first_leg_clearance_m(world, west, (0.0, 1.0), 0.2, latency_s=0.0, line_stop_m=stop) < 0
+    assert first_leg_clearance_m(world, west, (0.0, 1.0), 0.2, latency_s=0.0, line_stop_m=0.1) >= 0
+    earlier = [(10.0, 7.0), (5.0, 7.0)]
+    assert first_leg_clearance_m(world, earlier, (0.0, 1.0), 0.2, latency_s=0.0, line_stop_m=stop) >= 0
+    assert first_leg_clearance_m(world, earlier, (0.0, 1.0), 0.2, latency_s=3.0, line_stop_m=stop) < 0
 
 
 def test_the_replan_plans_from_arducopters_stopping_point():
