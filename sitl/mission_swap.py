@@ -26,8 +26,10 @@ PX4 1.15.4 (SIH)
     mission items again from the current seq: any change anywhere counts, an identical upload
     changes nothing. The vehicle first
     decelerates (4.0 -> 0.4 m/s in 3 s) before it heads for the new item (measured: it then went
-    back along a line through the new waypoint, about 6 s and 12 m more than a straight turn; the
-    line geometry is not modelled here). MISSION_SET_CURRENT after that changed nothing.
+    back along a line through the new waypoint, about 6 s and 12 m more than a straight turn): the
+    line from where the vehicle was at the upload (the new triplet's previous is invalid,
+    FlightTaskAuto.cpp:446-452 takes the position; measured at 1 m/s, docs/swap-measurements.md),
+    which sitl/modes.py AutoMode._px4_stop_for_swap flies. MISSION_SET_CURRENT after that changed nothing.
 
 MISSION_SET_CURRENT to the seq being flown (:func:`set_current_restarts`): ArduPilot restarts that
 command in any submode (libraries/AP_Mission/AP_Mission.cpp set_current_cmd: while the mission
