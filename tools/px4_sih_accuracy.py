@@ -2,7 +2,7 @@
 flies on, and the vehicle itself, stray from the mission (docs/px4-sih.md).
 
     python tools/px4_sih_accuracy.py [--case case1] [--seed 1] [--scale K] [--defaults]
-                                     [--param NAME=VALUE ...] [--tlog FILE]
+                                     [--param NAME=VALUE ...] [--tlog FILE] [--acceptance-radius M]
     python tools/px4_sih_accuracy.py --offtrack TLOG [TLOG ...]
 
 PX4 SIH starts at the case's start with sitl/real.py's EKF2 tuning (--defaults: without it) plus
@@ -10,6 +10,10 @@ each --param, and SIH's groundtruth on the ground-station link (HIL_STATE_QUATER
 mission is flown to its end without the live guard (tools/fidelity.py's flight), then printed for
 the estimate (GLOBAL_POSITION_INT) and the truth: largest cross-track from the mission's path,
 minimum clearance, and the estimate's distance from the truth at equal time (mean / p95 / max).
+``--acceptance-radius`` flies the mission with that waypoint acceptance radius (param2, paper
+metres, the scenario's [flight] acceptance_radius; 0.2 m by default) instead; the flight's time over
+the legs (verify.legs_duration_s) and, per waypoint, how far from it the estimate was when
+MISSION_CURRENT moved on are printed too (issue 10: PX4's offtrack rule uses the same radius).
 Needs HABC_PX4_BUILD (sitl/real.py).
 
 --offtrack reads recorded PX4 flights instead and says how PX4's mid-leg slow-downs go with its
@@ -24,6 +28,7 @@ import argparse
 import sys
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -35,6 +40,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import fidelity  # noqa: E402  (tools/fidelity.py: the flight and the measures)
 from habc_mission import api, pipeline  # noqa: E402
 from habc_mission.frames import geodetic_to_local  # noqa: E402
+from habc_mission.verify import Track, legs_duration_s  # noqa: E402
 from sitl import fidelity as measures, real  # noqa: E402
 
 GROUNDTRUTH_HZ = 25.0
@@ -138,6 +144,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--defaults", action="store_true", help="PX4's EKF2 defaults, not sitl/real.py's tuning")
     parser.add_argument("--param", action="append", default=[], metavar="NAME=VALUE")
     parser.add_argument("--tlog", type=Path, help="keep the flight's tlog here")
+    parser.add_argument("--acceptance-radius", type=float, default=None, metavar="M",
+                        help="the waypoints' acceptance radius (param2), paper metres")
     parser.add_argument("--offtrack", type=Path, nargs="+", metavar="TLOG",
                         help="analyse these recorded PX4 flights' mid-leg slow-downs instead of flying")
     args = parser.parse_args(argv)
@@ -153,6 +161,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     params = {name: float(value) for name, value in (p.split("=", 1) for p in args.param)}
     scenario = api.load("paper")
+    if args.acceptance_radius is not None:
+        scenario = replace(scenario, flight=replace(scenario.flight, acceptance_radius_m=args.acceptance_radius))
     plan = api.plan_case(scenario, args.case, seed=args.seed)
     prepared = pipeline.prepare(scenario, plan, autopilot="px4", scale=args.scale)
     home = api.home_at(prepared.world, prepared.flown_plan.waypoints[0])
@@ -162,7 +172,7 @@ def main(argv: list[str] | None = None) -> int:
                     groundtruth_hz=GROUNDTRUTH_HZ) as sitl:
         with fidelity.open_client(sitl.connection, timeout_s=30.0, tlog=str(tlog)) as client:
             pipeline.upload(client, prepared.mission, say=lambda _: None)
-            pipeline.fly(client, prepared, timeout_s=fidelity.FLIGHT_TIMEOUT_S, guard_m=None, guard=False)
+            flight = pipeline.fly(client, prepared, timeout_s=fidelity.FLIGHT_TIMEOUT_S, guard_m=None, guard=False)
     path = fidelity.commanded_path(prepared.world, prepared.flown_plan, "px4")
     margin = pipeline.verify_margin(prepared.flown_plan)
     print(f"{args.case} scale {args.scale:g} (verify margin {margin:.2f} m), "
@@ -176,7 +186,32 @@ def main(argv: list[str] | None = None) -> int:
     gap = np.hypot(estimate.x_m - np.interp(estimate.t_s, truth.t_s, truth.x_m),
                    estimate.y_m - np.interp(estimate.t_s, truth.t_s, truth.y_m))
     print(f"  estimate - truth: mean {gap.mean():.3f} p95 {np.percentile(gap, 95):.3f} max {gap.max():.3f} m")
+    radius = prepared.world.flight.acceptance_radius_m
+    waypoints = np.asarray(prepared.flown_plan.waypoints, float)
+    flown = Track(t_s=flight.t_s, x_m=flight.x_m, y_m=flight.y_m, alt_m=flight.alt_m)
+    legs_s = legs_duration_s(flown, waypoints[[0, -1]], radius)
+    print(f"  acceptance radius {radius:.2f} m (flown map): legs {legs_s:.1f} s, "
+          f"{legs_s / (prepared.flown_plan.length_m / prepared.world.flight.speed_m_s):.3f} x planned length / cruise")
+    print("  switched at (m from the waypoint): " + ", ".join(f"{d:.2f}" for d in switch_distances_m(tlog, prepared.world)))
     return 0
+
+
+def switch_distances_m(tlog: Path, world) -> list[float]:
+    """Per waypoint the vehicle moved on from, the estimate's horizontal distance from it when
+    MISSION_CURRENT first named the next item (the last upload's items, flown map metres)."""
+    log = mavutil.mavlink_connection(str(tlog), dialect="ardupilotmega")
+    items, pos, current, out = {}, None, -1, []
+    while (m := log.recv_match(type=["MISSION_ITEM_INT", "GLOBAL_POSITION_INT", "MISSION_CURRENT"])) is not None:
+        kind = m.get_type()
+        if kind == "MISSION_ITEM_INT" and m.command == NAV_WAYPOINT and m.mission_type == 0:
+            items[m.seq] = np.asarray(geodetic_to_local(m.x / 1e7, m.y / 1e7, world.origin), float)
+        elif kind == "GLOBAL_POSITION_INT" and m.get_srcSystem() != 255:
+            pos = np.asarray(geodetic_to_local(m.lat / 1e7, m.lon / 1e7, world.origin), float)
+        elif kind == "MISSION_CURRENT" and m.seq != current:
+            if current in items and pos is not None and m.seq > current:
+                out.append(float(np.hypot(*(pos - items[current]))))
+            current = m.seq
+    return out
 
 
 if __name__ == "__main__":
