@@ -25,20 +25,26 @@ def _lockstep_gcs(autopilot: str):
     return gcs
 
 
-@pytest.fixture(params=["ardupilot", "px4"])
-def gcs(request):
-    gcs = _lockstep_gcs(request.param)
+def _session(autopilot: str):
+    gcs = _lockstep_gcs(autopilot)
     yield gcs
     gcs.close()
     gcs.emu.stop()
+
+
+@pytest.fixture(params=["ardupilot", "px4"])
+def gcs(request):
+    yield from _session(request.param)
 
 
 @pytest.fixture
 def ardupilot_gcs():
-    gcs = _lockstep_gcs("ardupilot")
-    yield gcs
-    gcs.close()
-    gcs.emu.stop()
+    yield from _session("ardupilot")
+
+
+@pytest.fixture
+def px4_gcs():
+    yield from _session("px4")
 
 
 def start(gcs, items):
@@ -175,14 +181,6 @@ def test_ardupilot_flies_on_past_the_end_of_a_shorter_mission_until_set_current(
     gcs.step(6.0)
     assert emu.vehicle.store.current_seq == 2
     assert emu.vehicle.state.e_m < -10.0  # heading for B (40 m west)
-
-
-@pytest.fixture
-def px4_gcs():
-    gcs = _lockstep_gcs("px4")
-    yield gcs
-    gcs.close()
-    gcs.emu.stop()
 
 
 def test_px4_stops_then_rejoins_the_line_from_where_the_upload_landed(px4_gcs):
