@@ -98,6 +98,10 @@ class SwapRule:
     # (its restart fails, see mission_replaced); otherwise the mission ends at once
     past_end_keeps_flying: bool = False
     past_end_text: tuple[int, str] | None = None  # sent then, in a restart submode
+    # PX4: the upload's item flagged current becomes the current seq (mavlink_mission.cpp, sitl/
+    # mission_protocol.py current_from_upload) and onMissionUpdate sets the items from it: the
+    # restart is at that seq, not at the stale item's (which a shorter new list may not have)
+    restart_at_uploaded_current: bool = False
 
 
 ARDUPILOT = SwapRule(name="ardupilot", compared_nav_commands=3, restart_submodes=frozenset({"wp"}),
@@ -106,7 +110,7 @@ ARDUPILOT = SwapRule(name="ardupilot", compared_nav_commands=3, restart_submodes
                      restart_from_stopping_point=True, past_end_keeps_flying=True,
                      past_end_text=(M.MAV_SEVERITY_CRITICAL, "Auto mission changed but failed to restart command"))
 PX4 = SwapRule(name="px4", compared_nav_commands=None, restart_submodes=None, statustext=None,
-               decelerate_first=True, set_current_same_seq_restarts=False)
+               decelerate_first=True, set_current_same_seq_restarts=False, restart_at_uploaded_current=True)
 RULES = {rule.name: rule for rule in (ARDUPILOT, PX4)}
 
 

@@ -503,8 +503,10 @@ class AutoMode(Mode):
         self.requests_seen = v.store.current_requests
         target = wanted_seq if requested and replaced else v.store.current_seq
         # (a stale item past the end of a new list has no seq in the store to compare with)
+        # PX4 stopping for a swap flies item resume_seq already: a set-current naming it changes nothing
+        flying_seq = self.resume_seq if self.resume_seq is not None else (self.item.seq if self.item else -1)
         if self.running and v.armed and self.item is not None and (
-                set_current_restarts(v.personality.mission_swap, self.item.seq, target) if requested
+                set_current_restarts(v.personality.mission_swap, flying_seq, target) if requested
                 else v.store.current_seq != self.item.seq and self.item.seq < len(v.store.items())):
             self.preloaded = None  # MISSION_SET_CURRENT from a ground station: go there now
             self.resume_seq = None
@@ -530,6 +532,8 @@ class AutoMode(Mode):
             return
         self.preloaded = None
         seq = self.item.seq if self.item is not None else v.store.current_seq
+        if v.personality.mission_swap.restart_at_uploaded_current:
+            seq = v.store.current_seq  # a swap near the goal had ended the mission (pop-up campaign, warehouse)
         descending = isinstance(self.piece, Land)
         submode = ardupilot_submode(self.item.command, descending=descending) if self.item is not None else "wp"
         decision = mission_replaced(v.personality.mission_swap, old, self.items_seen, seq, submode)
