@@ -26,8 +26,10 @@ PX4 1.15.4 (SIH)
     mission items again from the current seq: any change anywhere counts, an identical upload
     changes nothing. The vehicle first
     decelerates (4.0 -> 0.4 m/s in 3 s) before it heads for the new item (measured: it then went
-    back along a line through the new waypoint, about 6 s and 12 m more than a straight turn; the
-    line geometry is not modelled here). MISSION_SET_CURRENT after that changed nothing.
+    back along a line through the new waypoint, about 6 s and 12 m more than a straight turn): the
+    line from where the vehicle was at the upload (the new triplet's previous is invalid,
+    FlightTaskAuto.cpp:446-452 takes the position; measured at 1 m/s, docs/swap-measurements.md),
+    which sitl/modes.py AutoMode._px4_stop_for_swap flies. MISSION_SET_CURRENT after that changed nothing.
 
 MISSION_SET_CURRENT to the seq being flown (:func:`set_current_restarts`): ArduPilot restarts that
 command in any submode (libraries/AP_Mission/AP_Mission.cpp set_current_cmd: while the mission
@@ -96,6 +98,10 @@ class SwapRule:
     # (its restart fails, see mission_replaced); otherwise the mission ends at once
     past_end_keeps_flying: bool = False
     past_end_text: tuple[int, str] | None = None  # sent then, in a restart submode
+    # PX4: the upload's item flagged current becomes the current seq (mavlink_mission.cpp, sitl/
+    # mission_protocol.py current_from_upload) and onMissionUpdate sets the items from it: the
+    # restart is at that seq, not at the stale item's (which a shorter new list may not have)
+    restart_at_uploaded_current: bool = False
 
 
 ARDUPILOT = SwapRule(name="ardupilot", compared_nav_commands=3, restart_submodes=frozenset({"wp"}),
@@ -104,7 +110,7 @@ ARDUPILOT = SwapRule(name="ardupilot", compared_nav_commands=3, restart_submodes
                      restart_from_stopping_point=True, past_end_keeps_flying=True,
                      past_end_text=(M.MAV_SEVERITY_CRITICAL, "Auto mission changed but failed to restart command"))
 PX4 = SwapRule(name="px4", compared_nav_commands=None, restart_submodes=None, statustext=None,
-               decelerate_first=True, set_current_same_seq_restarts=False)
+               decelerate_first=True, set_current_same_seq_restarts=False, restart_at_uploaded_current=True)
 RULES = {rule.name: rule for rule in (ARDUPILOT, PX4)}
 
 
