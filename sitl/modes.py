@@ -507,7 +507,7 @@ class AutoMode(Mode):
         flying_seq = self.resume_seq if self.resume_seq is not None else (self.item.seq if self.item else -1)
         if self.running and v.armed and self.item is not None and (
                 set_current_restarts(v.personality.mission_swap, flying_seq, target) if requested
-                else v.store.current_seq != self.item.seq and self.item.seq < len(v.store.items())):
+                else v.store.current_seq != flying_seq and flying_seq < len(v.store.items())):
             self.preloaded = None  # MISSION_SET_CURRENT from a ground station: go there now
             self.resume_seq = None
             self._begin(target)
@@ -566,8 +566,9 @@ class AutoMode(Mode):
         PositionSmoothing carries the old velocity on and brings it down at MPC_JERK_AUTO /
         MPC_ACC_HOR; off the line by more than the item's acceptance radius the vehicle heads back
         to it (_px4_follow_track). Measured on PX4 1.15.4 SIH (tools/measure_swap.py --speed-m-s 1
-        --radius-m 0.2, docs/px4-sih.md): the setpoint turned 0.1-0.2 s after the upload's ack, went
-        on 0.45 m along the old velocity from 0.9 m/s, came back to the line and then followed it."""
+        --radius-m 0.2, docs/swap-measurements.md): the setpoint turned 0.1-0.2 s after the upload's
+        ack, went on 0.50 m along the old velocity from 0.88 m/s, came back to the line and then
+        followed it."""
         v = self.v
         self.px4_from = v.reported_ned()
         speed = v.state.ground_speed_m_s

@@ -155,7 +155,9 @@ def test_set_current_right_after_an_upload_wins_over_the_uploads_restart(gcs):
     gcs.step(5.0)
     v = emu.vehicle
     assert v.store.current_seq == leg_seq(gcs) + 1
-    assert v.state.e_m < -10.0  # heading for B (40 m west), not for the moved item (10 m east)
+    # heading for B (40 m west), not for the moved item (10 m east); PX4 first stops from its
+    # 5 m/s north (the upload resets its triplets: _px4_stop_for_swap)
+    assert v.state.e_m < -5.0 and v.state.ve_m_s < -2.0
 
 
 def test_ardupilot_flies_on_past_the_end_of_a_shorter_mission_until_set_current(ardupilot_gcs):
@@ -215,3 +217,24 @@ def test_px4_stops_then_rejoins_the_line_from_where_the_upload_landed(px4_gcs):
 
     west = [off_line_m(n, e) for n, e in track if -4.0 < e < -1.0]
     assert west and max(west) <= 0.25, max(west, default=None)  # along that line, within the radius and a little
+
+
+def test_px4_stops_for_a_swap_whose_current_item_has_another_seq(px4_gcs):
+    # The pipeline's swap flags the new path's first waypoint current (habc_mission/inflight.py):
+    # its seq need not be the one being flown. Real PX4 restarts at the flagged item and still
+    # stops first (mission_base.cpp:137-141); the emulator had begun the new item at once.
+    gcs = px4_gcs
+    emu = gcs.emu
+    a, b = (10.0, 0.0), (5.0, -5.0)
+    start(gcs, mission_items(emu, [a, (0.0, 0.0)], speed_m_s=1.0))
+    gcs.fly_until(lambda v: v.store.current_seq == 2 and v.state.n_m > 5.0, 90)
+    new = [replace(it, current=int(it.seq == 1)) for it in mission_items(emu, [b, (0.0, 0.0)])]
+    assert new[1].command == M.MAV_CMD_NAV_WAYPOINT  # b, at seq 1: not the seq 2 being flown
+    assert gcs.upload(new) == M.MAV_MISSION_ACCEPTED
+    n0 = emu.vehicle.state.n_m
+    track = []
+    for _ in range(40):
+        gcs.step(0.1, 0.1)
+        track.append(emu.vehicle.state.n_m)
+    assert emu.vehicle.store.current_seq == 1
+    assert 0.4 <= max(track) - n0 <= 0.7, max(track) - n0  # on into the stop, as measured (0.50 m); was 0.29
