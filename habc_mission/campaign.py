@@ -32,7 +32,7 @@ from typing import Callable, Sequence
 
 import matplotlib
 
-from . import pipeline, validate
+from . import frames, pipeline, validate
 from .bench.executors import EXECUTORS, open_executor
 from .errors import ClearanceViolation, HabcError, InputError, LinkError, LinkTimeout
 from .link import steps
@@ -69,7 +69,7 @@ class CampaignSettings:
 
     def __post_init__(self):
         validate.number(self.speedup, "", 0.0, validate.MAX_SPEEDUP, low_open=True, what="speedup (--speedup)")
-        validate.number(self.scale, "", 0.0, validate.MAX_SCALE, low_open=True, what="scale (--scale)")
+        frames.check_scale(self.scale)
         for name in ("connect_timeout_s", "flight_timeout_s"):
             validate.number(getattr(self, name), "", 0.0, validate.MAX_TIMEOUT_S, low_open=True, what=name)
         if self.verify_margin_m is not None:
@@ -328,8 +328,7 @@ class _EmulatorTarget(_Target):
 
     def __init__(self, settings: CampaignSettings, scenario: Scenario, first_case):
         self.speedup = settings.speedup
-        # The map scales about its origin (frames.scale_scenario): the flown start is K times the start.
-        flown_start = tuple(settings.scale * float(c) for c in first_case.start)
+        flown_start = frames.scale_point(first_case.start, settings.scale)
         self.emulator = pipeline.bundled_emulator(autopilot=settings.autopilot,
                                                   home=pipeline.home_at(scenario, flown_start),
                                                   speedup=settings.speedup).start()
@@ -394,6 +393,8 @@ class Campaign:
         self.cases = list(cases) if cases else [c.id for c in self.scenario.cases]
         for case_id in self.cases:
             self.scenario.case(case_id)  # ScenarioError naming the valid ones
+        # the map as flown (--scale), for the report; a map too large for --scale fails here, once
+        self.flown_scenario = frames.scale_scenario(self.scenario, self.settings.scale)
 
     def _target(self, first_case: str | None = None) -> _Target:
         if self.settings.connect is None:
@@ -406,7 +407,7 @@ class Campaign:
         :func:`fly_case_alone`; the report lists the cases in order all the same)."""
         if workers == 1 and executor == "local":
             with self._target() as target:
-                report = CampaignReport(scenario=self.scenario, target=target.label, settings=self.settings)
+                report = CampaignReport(scenario=self.flown_scenario, target=target.label, settings=self.settings)
                 for case_id in self.cases:
                     progress(f"{case_id}: planning with {self.settings.algorithm}")
                     result = self.fly(target, case_id, progress)
@@ -432,7 +433,7 @@ class Campaign:
                 result = future.result()
                 results[result.case] = result
                 progress(f"{result.case}: {_result_line(result)}")
-        report = CampaignReport(scenario=self.scenario, target=label, settings=s)
+        report = CampaignReport(scenario=self.flown_scenario, target=label, settings=s)
         report.results = [results[case_id] for case_id in self.cases]
         return report
 
@@ -456,7 +457,7 @@ class Campaign:
             report = pipeline.verify(prepared, flight, verify_margin_m=s.verify_margin_m)
         except HabcError as error:
             target.recover()
-            return _failed(case_id, error, plan)
+            return _failed(case_id, error, frames.scale_plan(plan, s.scale) if plan is not None else None)
         return _result(case_id, prepared.flown_plan, flight, report)  # the plan as flown (--scale)
 
 
