@@ -187,7 +187,7 @@ def stopping_distance_m(speed_m_s: float, decel_m_s2: float = DEFAULT_DECEL_M_S2
 ARDUPILOT_POS_XY_P = 1.0
 # PX4 1.15's defaults for the stop after a mission swap (multicopter_autonomous_params.c): MPC_ACC_HOR
 # 3 m/s^2, MPC_JERK_AUTO 4 m/s^3; and the upload's ack to the setpoint turning, measured 0.1-0.2 s
-# on PX4 1.15.4 SIH (tools/measure_swap.py, docs/px4-sih.md): on at the old velocity meanwhile
+# on PX4 1.15.4 SIH (tools/measure_swap.py, docs/swap-measurements.md): on at the old velocity meanwhile
 PX4_ACCEL_M_S2 = 3.0
 PX4_JERK_M_S3 = 4.0
 PX4_SWITCH_S = 0.2
@@ -212,7 +212,7 @@ def px4_stop_m(speed_m_s: float, accel_m_s2: float = PX4_ACCEL_M_S2, jerk_m_s3: 
     new first leg's line: ``switch_s`` at the old speed, then its trajectory's jerk-limited stop
     (PositionSmoothing / VelocitySmoothing, the jerk stepped): v sqrt(v / j) while v <= a^2 / j,
     else v (a / j + v / a) / 2. Measured: 0.50 m from 0.88 m/s past where the upload was acked
-    (this gives 0.60 m; docs/px4-sih.md)."""
+    (this gives 0.60 m; docs/swap-measurements.md)."""
     v = max(float(speed_m_s), 0.0)
     if v <= 0.0:
         return 0.0

@@ -1,12 +1,13 @@
 """Upload a mission many times over a lossy link to the emulator and report completion and time.
 
     python tools/lossy_upload_bench.py --uploads 100 --items 100 --loss 0.25 --duplicate 0.05 --reorder 0.05
-    python tools/lossy_upload_bench.py --backend mavsdk --uploads 30 --items 8 --loss 0.2 --timeout 10
+    python tools/lossy_upload_bench.py --backend mavsdk --uploads 30 --items 8 --loss 0.2
 
 The emulator (in-process, real-time at --speedup) injects the faults on both directions of its
 link (sitl.faults); the client is habc_mission's pymavlink link (upload, download back, compare),
 or with --backend mavsdk the MAVSDK one (then it also counts the MissionRaw transfers per upload:
-MAVSDK ends one at each INVALID_SEQUENCE ArduPilot answers a doubled item with).
+MAVSDK ends one at each INVALID_SEQUENCE ArduPilot answers a doubled item with; --timeout,
+--retries and --transfer-timeout are the pymavlink client's and do nothing there).
 Uploads alternate between two different missions, so each verified upload proves the new list
 replaced the old; after every upload the vehicle's stored list is also checked in-process: it must be
 the new mission or, if the upload failed, exactly the one it had before (never a partial one). Prints one line per upload and a summary

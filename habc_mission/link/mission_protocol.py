@@ -39,10 +39,12 @@ ANSWER_ERROR_POLL_S = 0.05  # how soon an upload notices that answering a reques
 
 ACCEPTED = mavlink2.MAV_MISSION_ACCEPTED
 INVALID_SEQUENCE = mavlink2.MAV_MISSION_INVALID_SEQUENCE
-# What a vehicle answers to an upload item, never to a download request: once an upload is over
-# they can only be late answers to its items (a doubled or repeated item, see _upload_once).
-# A real refusal to read is DENIED (ArduPilot mid-upload, MissionItemProtocol.cpp:112-116) or
-# UNSUPPORTED; PX4 ignores a request list while busy (mavlink_mission.cpp:770).
+# What a vehicle answers to an upload item: right after an upload they are late answers to its
+# items (a doubled or repeated item, see _upload_once), and a download skips them. A refusal of
+# MISSION_REQUEST_LIST is DENIED (ArduPilot mid-upload, MissionItemProtocol.cpp:112-116) or
+# UNSUPPORTED (PX4 ignores one while busy, mavlink_mission.cpp:770). A request for an item is
+# refused with these too (ArduPilot INVALID_SEQUENCE past the end, PX4 ERROR): skipped, such a
+# refusal ends as the download's timeout (exit 5 all the same), a few seconds later.
 _ITEM_ANSWERS = (ACCEPTED, mavlink2.MAV_MISSION_ERROR, INVALID_SEQUENCE)
 TYPE_NAMES = {MISSION: "mission", FENCE: "fence", RALLY: "rally"}
 
