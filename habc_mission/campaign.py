@@ -328,9 +328,8 @@ class _EmulatorTarget(_Target):
 
     def __init__(self, settings: CampaignSettings, scenario: Scenario, first_case):
         self.speedup = settings.speedup
-        flown_start = frames.scale_point(first_case.start, settings.scale)
         self.emulator = pipeline.bundled_emulator(autopilot=settings.autopilot,
-                                                  home=pipeline.home_at(scenario, flown_start),
+                                                  home=pipeline.home_at(scenario, first_case.start),
                                                   speedup=settings.speedup).start()
         try:
             self.client = open_client(pipeline.emulator_connection(self.emulator), backend=settings.backend,
@@ -398,7 +397,8 @@ class Campaign:
 
     def _target(self, first_case: str | None = None) -> _Target:
         if self.settings.connect is None:
-            return _EmulatorTarget(self.settings, self.scenario, self.scenario.case(first_case or self.cases[0]))
+            flown = self.flown_scenario  # the vehicle starts at the case's start as flown (--scale)
+            return _EmulatorTarget(self.settings, flown, flown.case(first_case or self.cases[0]))
         return _VehicleTarget(self.settings)
 
     def run(self, progress: Progress = _quiet, *, workers: int = 1, executor: str = "local",

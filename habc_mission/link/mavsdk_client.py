@@ -40,14 +40,13 @@ from .protocol import EventStream, FlightEvent, fence_breach_text, has_fix
 
 MISSION_MODE = "MISSION"
 TRANSFER_ATTEMPTS = 5  # MissionRaw transfers, when MAVSDK's own retries run out on a lossy link
-# MAVSDK 4.1 ends an upload at every INVALID_SEQUENCE, which ArduPilot sends for each doubled item:
-# through tests/link/lossy_proxy.py at 20 % loss, 5 % doubled, 5 % reordered, 30 uploads of case6's
-# 8 items to the emulator's ArduPilot took 1-18 transfers (median 2). Each restart costs one
-# transfer (~0.3 s there), so many more are allowed than for a timeout.
+# MAVSDK 4.1 ends an upload at every INVALID_SEQUENCE, ArduPilot's answer to a doubled or late item,
+# while ArduPilot keeps the upload open and restarts it on the same partner's next MISSION_COUNT
+# (MissionItemProtocol.cpp:248-251, 64-76): through tests/link/lossy_proxy.py at 20 % loss, 5 %
+# doubled, 5 % reordered, 30 uploads of case6's 8 items to the emulator's ArduPilot took 1-18
+# transfers (median 2). Each restart costs one transfer (~0.3 s there), so many more are allowed
+# than for a timeout.
 INVALID_SEQUENCE_ATTEMPTS = 40
-# INVALID_SEQUENCE: MAVSDK ends a transfer on ArduPilot's answer to a doubled or late item, while
-# ArduPilot keeps the upload open and restarts it on the same partner's next MISSION_COUNT
-# (MissionItemProtocol.cpp:248-251, 64-76).
 RETRYABLE = ("TIMEOUT", "PROTOCOL_ERROR", "BUSY", "TRANSFER_CANCELLED", "INVALID_SEQUENCE")
 GUIDED_STABLE_S = 2.0  # ArduPilot: GUIDED must hold this long before arming (see _set_guided)
 GUIDED_TIMEOUT_S = 60.0  # real ArduCopter refuses GUIDED ~20 s after boot, until its EKF has a position
