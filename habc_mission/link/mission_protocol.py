@@ -142,7 +142,11 @@ def _upload_retrying(client, items, mission_type, timeout_s, retries, no_space_w
             # Every item went out but the final MISSION_ACK never came (a lossy link), or an ERROR
             # came that may answer a late copy of the last item: the vehicle may well have the
             # mission. Read it back; only an equal copy counts.
-            back = _download_once(client, mission_type, timeout_s, retries)
+            try:
+                back = _download_once(client, mission_type, timeout_s, retries)
+            except LinkError as error:
+                # The read-back failed too: say both, or the vehicle's answer would be lost.
+                raise _unsure_and_unread(unsure, error) from None
             if not compare_items(_numbered(items, mission_type), back, home_at_zero=client.home_is_item_zero,
                                  autopilot=client.autopilot):
                 return
@@ -163,6 +167,14 @@ def _upload_retrying(client, items, mission_type, timeout_s, retries, no_space_w
 def _numbered(items: list[MissionItem], mission_type: int) -> list[MissionItem]:
     """The items as uploaded: seq 0..n-1, all of ``mission_type``."""
     return [replace(item, seq=i, mission_type=mission_type) for i, item in enumerate(items)]
+
+
+def _unsure_and_unread(unsure: Exception, error: LinkError) -> LinkError:
+    """The error for an upload that ended unsure and whose read-back failed: both causes in one line."""
+    message = f"{unsure}; reading the mission back to check failed: {error}"
+    if isinstance(unsure, _AnsweredAfterTheEnd):
+        return MissionRejected(message, unsure.refusal.result_name)
+    return LinkTimeout(message)
 
 
 class _AckLost(LinkTimeout):

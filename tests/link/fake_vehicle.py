@@ -35,6 +35,7 @@ class Script:
     answer_item_outside_upload: int | None = None
     answer_doubled_item: int | None = None
     drop_commands: int = 0  # ignore the first N COMMAND_LONG (the client must resend)
+    silent_downloads: bool = False  # never answer MISSION_REQUEST_LIST
     signing_key: bytes | None = None  # sign, and drop unsigned or wrongly signed messages
 
 
@@ -133,6 +134,8 @@ class FakeVehicle:
             self._request(nxt, up["type"])
         elif kind == "MISSION_REQUEST_LIST":
             self.request_lists += 1
+            if s.silent_downloads:
+                return
             for _ in range(s.acks_before_count):
                 self._send(self.conn.mav.mission_ack_encode(255, 190, mav.MAV_MISSION_ACCEPTED, msg.mission_type))
             count = len(self.missions[msg.mission_type])

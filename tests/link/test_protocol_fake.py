@@ -125,6 +125,15 @@ def test_a_last_item_refused_with_error_is_a_refusal_once_the_read_back_differs(
         assert vehicle.missions[0] == [] and vehicle.request_lists == 1
 
 
+def test_a_last_item_refused_with_error_and_no_read_back_says_both():
+    script = Script(reject_item=4, reject_result=mav.MAV_MISSION_ERROR, silent_downloads=True)
+    with FakeVehicle(script) as vehicle, connection.connect(vehicle.url, timeout_s=5) as client:
+        with pytest.raises(MissionRejected, match="item 4: MAV_MISSION_ERROR.*reading the mission back to check "
+                                                  "failed: no mission count") as refused:
+            mission_protocol.upload(client, _items(5), timeout_s=0.2, retries=1)
+        assert refused.value.result_name == "MAV_MISSION_ERROR" and vehicle.request_lists >= 1
+
+
 def test_refused_item_names_the_result():
     with FakeVehicle(Script(reject_item=3)) as vehicle, connection.connect(vehicle.url, timeout_s=5) as client:
         with pytest.raises(MissionRejected, match="vehicle rejected mission item 3: MAV_MISSION_UNSUPPORTED_FRAME"):
