@@ -94,6 +94,11 @@ class MissionBehaviour:
     # download of the same list), ERROR and "IGN MISSION_ITEM: No transfer" anything else, ERROR and
     # "Busy" during a download (mavlink_mission.cpp:1082-1104; see _TransferSeq).
     reacks_repeated_last_item: bool = False
+    # An item of another mission type than the open transfer's: both answer ERROR and keep the
+    # upload open (ArduPilot: no upload of the item's type is receiving, GCS_Common.cpp:940; PX4:
+    # "Unexpected mission type", mavlink_mission.cpp:1067-1071, checked before anything else). PX4's
+    # MISSION_ACK carries the type of its own transfer (send_mission_ack, :270), ArduPilot's the item's.
+    acks_in_transfer_type: bool = False
 
     def __post_init__(self) -> None:
         if self.upload_request not in (REQUEST_LEGACY, REQUEST_LEGACY_FIRST, REQUEST_INT):
@@ -113,7 +118,7 @@ ARDUPILOT = MissionBehaviour(
 PX4 = MissionBehaviour(
     name="px4", home_at_seq0=False, upload_request=REQUEST_LEGACY_FIRST, download_non_int_frames=False,
     item_timeout_s=0.25, max_retries=20, current_from_upload=True, storage_model="px4",
-    reacks_repeated_last_item=True,
+    reacks_repeated_last_item=True, acks_in_transfer_type=True,
     capacity=MappingProxyType({MISSION: 2000, FENCE: 1000, RALLY: 1000}),
 )
 
@@ -345,8 +350,7 @@ class MissionProtocol:
             self._ack(link, msg, _C.MAV_MISSION_DENIED, _mission_type(msg))
             return
         if _mission_type(msg) != upload.mission_type:
-            self._abort(_C.MAV_MISSION_INVALID,
-                        f"item of mission type {_mission_type(msg)} in a type {upload.mission_type} upload")
+            self._ack(link, msg, MAV_MISSION_ERROR, self._answered_type(msg, upload.mission_type))
             return
         seq = int(msg.seq)
         if seq != upload.expected_seq:
@@ -435,6 +439,9 @@ class MissionProtocol:
         mission_type = _mission_type(msg)
         if not self.behaviour.reacks_repeated_last_item:
             self._ack(link, msg, MAV_MISSION_ERROR, mission_type)
+            return
+        if mission_type != self._transfer_seq.mission_type:  # PX4: no text (mavlink_mission.cpp:1067-1071)
+            self._ack(link, msg, MAV_MISSION_ERROR, self._transfer_seq.mission_type)
             return
         if self._downloads:
             self._status(_C.MAV_SEVERITY_CRITICAL, "IGN MISSION_ITEM: Busy")
@@ -595,6 +602,10 @@ class MissionProtocol:
     @staticmethod
     def _session_key(msg: Any, link: Any, mission_type: int) -> tuple[int, int, int, int]:
         return (msg.get_srcSystem(), msg.get_srcComponent(), id(link), mission_type)
+
+    def _answered_type(self, msg: Any, transfer_type: int) -> int:
+        """The mission_type of a MISSION_ACK answering ``msg`` during a transfer of ``transfer_type``."""
+        return transfer_type if self.behaviour.acks_in_transfer_type else _mission_type(msg)
 
     def _ack(self, link: Any, msg: Any, result: int, mission_type: int) -> None:
         link.send(mavlink2.MAVLink_mission_ack_message(

@@ -368,13 +368,27 @@ def test_request_for_missing_item_is_invalid_sequence():
     assert ack.get_type() == "MISSION_ACK" and ack.type == C.MAV_MISSION_INVALID_SEQUENCE
 
 
-def test_item_of_other_mission_type_mid_upload_aborts():
-    v, link = Vehicle(PX4), FakeLink()
+@pytest.mark.parametrize("behaviour, acked_type", [(ARDUPILOT, RALLY), (PX4, MISSION)], ids=["ardupilot", "px4"])
+def test_an_item_of_another_mission_type_mid_upload_is_an_error_and_the_upload_goes_on(behaviour, acked_type):
+    v, link = Vehicle(behaviour), FakeLink()
     v.rx(count(2), link)
     link.take()
     v.rx(item_int(waypoint(0, mission_type=RALLY, command=C.MAV_CMD_NAV_RALLY_POINT)), link)
-    (ack,) = link.take()
-    assert ack.type == C.MAV_MISSION_INVALID and v.proto.state == "idle"
+    (ack,) = [m for m in link.take() if m.get_type() == "MISSION_ACK"]
+    assert (ack.type, ack.mission_type) == (C.MAV_MISSION_ERROR, acked_type)
+    for seq in (0, 1):
+        v.rx(item_int(waypoint(seq)), link)
+    acks = [m for m in link.take() if m.get_type() == "MISSION_ACK"]
+    assert [a.type for a in acks] == [C.MAV_MISSION_ACCEPTED] and len(v.store.items(MISSION)) == 2
+
+
+def test_px4_answers_an_item_of_another_type_than_its_last_transfer_with_error_and_no_text():
+    v, link = Vehicle(PX4), FakeLink()
+    v.upload([waypoint(0), waypoint(1)], link)
+    v.rx(item_int(waypoint(1, mission_type=FENCE, command=C.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION)), link)
+    answers = link.take()
+    assert [(m.type, m.mission_type) for m in answers if m.get_type() == "MISSION_ACK"] == [(C.MAV_MISSION_ERROR, MISSION)]
+    assert not [m for m in answers if m.get_type() == "STATUSTEXT"]
 
 
 def test_fence_structure_checked_when_complete():
