@@ -12,7 +12,10 @@ What each autopilot answers (the source lines the emulator follows, sitl/mission
   _transfer_seq was reset by MISSION_REQUEST_LIST, mavlink_mission.cpp:754);
 - an item sent again during an upload, where the next one was asked for: ArduPilot
   INVALID_SEQUENCE and the upload stays open (MissionItemProtocol.cpp:248-251), PX4 silence
-  (mavlink_mission.cpp:1075-1079).
+  (mavlink_mission.cpp:1075-1079);
+- a rally point sent during a mission upload: ERROR from both, the upload goes on; ArduPilot's
+  MISSION_ACK carries the rally type (no rally upload is receiving, GCS_Common.cpp:940), PX4's the
+  mission type of its own transfer (mavlink_mission.cpp:1067-1071, send_mission_ack :270).
 """
 from __future__ import annotations
 
@@ -23,9 +26,11 @@ from pymavlink.dialects.v20 import ardupilotmega as mav
 SILENCE = "silence"
 EXPECTED = {
     "ardupilot": {"upload": "ACCEPTED", "last_item_again": "ERROR", "after_download": "ERROR",
-                  "after_count_only": "ERROR", "doubled_item": "INVALID_SEQUENCE", "second_upload": "ACCEPTED"},
+                  "after_count_only": "ERROR", "doubled_item": "INVALID_SEQUENCE",
+                  "other_type_item": "ERROR in RALLY", "second_upload": "ACCEPTED"},
     "px4": {"upload": "ACCEPTED", "last_item_again": "ACCEPTED", "after_download": "ACCEPTED",
-            "after_count_only": "ERROR", "doubled_item": SILENCE, "second_upload": "ACCEPTED"},
+            "after_count_only": "ERROR", "doubled_item": SILENCE,
+            "other_type_item": "ERROR in MISSION", "second_upload": "ACCEPTED"},
 }
 _REQUESTS = ("MISSION_REQUEST", "MISSION_REQUEST_INT")
 _INVALID_SEQUENCE = mav.MAV_MISSION_INVALID_SEQUENCE
@@ -63,11 +68,15 @@ class _Exchange:
             time.sleep(0.5)
         raise AssertionError(f"no request for item 0 within {timeout_s:g} s")
 
-    def answer_until_ack(self, request, *, double_item_at: int | None = None):
+    def answer_until_ack(self, request, *, double_item_at: int | None = None, rally_at: int | None = None):
         """Answer requests until the MISSION_ACK; at ``double_item_at`` first send the item before
-        it again and note what that got (within 1 s, before answering)."""
-        doubled = None
+        it again and note what that got (within 1 s, before answering); at ``rally_at`` first send a
+        rally point and note the answer with its mission type."""
+        doubled = other = None
         while request is not None and request.get_type() in _REQUESTS:
+            if rally_at is not None and request.seq == rally_at:
+                other = self.rally_point_answer()
+                rally_at = None
             if double_item_at is not None and request.seq == double_item_at:
                 self.conn.mav.send(self.items[double_item_at - 1])
                 doubled = self.recv(("MISSION_ACK",), 1.0)
@@ -78,7 +87,19 @@ class _Exchange:
                 # Real ArduPilot just after boot asks some items twice: the second answer gets this.
                 request = self.recv((*_REQUESTS, "MISSION_ACK"), 5.0)
         self.drain()
-        return request, doubled
+        return request, doubled, other
+
+    def rally_point_answer(self) -> str:
+        """Send one rally point; its MISSION_ACK as 'RESULT in TYPE' (or silence), within 1 s."""
+        lat, lon = self.items[0].x, self.items[0].y
+        self.conn.mav.mission_item_int_send(*self.target, 0, mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+                                            mav.MAV_CMD_NAV_RALLY_POINT, 0, 0, 0, 0, 0, 0, lat, lon, 5.0,
+                                            mav.MAV_MISSION_TYPE_RALLY)
+        ack = self.conn.recv_match(type="MISSION_ACK", blocking=True, timeout=1.0)
+        if ack is None:
+            return SILENCE
+        kind = mav.enums["MAV_MISSION_TYPE"][ack.mission_type].name.removeprefix("MAV_MISSION_TYPE_")
+        return f"{_result(ack)} in {kind}"
 
     def drain(self, quiet_s: float = 0.3) -> None:
         """Let late answers of the step before go by."""
@@ -114,14 +135,15 @@ def late_and_doubled_items(conn, home_lat_deg: float, home_lon_deg: float) -> di
     the answer to each step by name, as in EXPECTED."""
     ex = _Exchange(conn, home_lat_deg, home_lon_deg)
     said = {}
-    ack, _ = ex.answer_until_ack(ex.send_count())
+    ack, _, _ = ex.answer_until_ack(ex.send_count())
     said["upload"] = _result(ack)
     said["last_item_again"] = _result(ex.last_item_again())
     ex.download()
     said["after_download"] = _result(ex.last_item_again())
     ex.count_only()
     said["after_count_only"] = _result(ex.last_item_again())
-    ack, doubled = ex.answer_until_ack(ex.send_count(), double_item_at=2)
+    ack, doubled, other = ex.answer_until_ack(ex.send_count(), double_item_at=2, rally_at=1)
     said["doubled_item"] = _result(doubled)
+    said["other_type_item"] = other
     said["second_upload"] = _result(ack)
     return said
