@@ -393,11 +393,14 @@ def fly_uploaded(client: VehicleClient, scenario: Scenario, plan: Plan, mission:
 
 # --------------------------------------------------------------------------- the bundled emulator
 
-def bundled_emulator(*, autopilot: str, home, speedup: float, signing_key: bytes | None = None):
+def bundled_emulator(*, autopilot: str, home, speedup: float, signing_key: bytes | None = None,
+                     prearm_delay_s: float | None = None):
     """The bundled emulator (in-process, listening on a free local TCP port) with its vehicle on the
-    ground at ``home`` (lat, lon, alt AMSL, heading). ``with`` starts and stops it."""
+    ground at ``home`` (lat, lon, alt AMSL, heading). ``with`` starts and stops it.
+    ``prearm_delay_s``: vehicle seconds before it can arm (None: the autopilot's, PX4 38 s)."""
     signing = {"signing_key": signing_key} if signing_key else {}
-    config = SitlConfig(autopilot=autopilot, home=tuple(home), speedup=speedup, listen=EMULATOR_LISTEN, **signing)
+    config = SitlConfig(autopilot=autopilot, home=tuple(home), speedup=speedup, listen=EMULATOR_LISTEN,
+                        prearm_delay_s=prearm_delay_s, **signing)
     return Emulator(config)
 
 

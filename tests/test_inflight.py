@@ -23,6 +23,7 @@ from habc_mission.popup import point_at
 from habc_mission.scenario import resolve
 
 pytestmark = pytest.mark.timeout(240)
+PREARM_S = 1.0  # vehicle s before arming (PX4 38 s): the boot is not what these tests fly
 SPEEDUP = 5.0  # the swap costs wall time (replan, mission, upload): vehicle time = speed-up x that
 AUTOPILOTS = ["ardupilot", "px4"]
 QUIET_LATENCY_S = 1.0  # vehicle s: above this, the latency measured before the flight says the machine is loaded
@@ -65,7 +66,7 @@ def fly(scenario, plan, tables, autopilot, *, before_fly=None, on_line=None) -> 
         if on_line is not None:
             on_line(line)
 
-    with pipeline.bundled_emulator(autopilot=autopilot, home=home, speedup=SPEEDUP) as emulator, \
+    with pipeline.bundled_emulator(autopilot=autopilot, home=home, speedup=SPEEDUP, prearm_delay_s=PREARM_S) as emulator, \
             open_client(pipeline.emulator_connection(emulator), timeout_s=30) as client:
         pipeline.upload(client, prepared.mission, say=say)
         out.swap = pipeline.in_flight(client, prepared, events, seed=1, speedup=SPEEDUP, say=say)
