@@ -169,7 +169,9 @@ class Px4Fly:
     was one too (PX4 keeps its trajectory when the navigator switches the target)."""
 
     def __init__(self, v: "Body", end: Vec3, *, v_end: float = 0.0, line_start: Vec3 | None = None,
-                 radius_m: float = 0.2, carry=None) -> None:
+                 radius_m: float = 0.2, carry=None, limits: Limits3 | None = None) -> None:
+        carry = getattr(carry, "fly", carry)  # a takeoff's climb carries on too
+        self._fixed_limits = limits
         if isinstance(carry, Px4Fly):
             s = carry.smoother
             pos, vel, acc = tuple(s.pos), tuple(s.vel), tuple(s.acc)
@@ -184,7 +186,7 @@ class Px4Fly:
     def tick(self, v: "Body", dt: float) -> Setpoint:
         s = self.smoother
         stretch = _time_stretch(v, (tuple(s.pos), tuple(s.vel), tuple(s.acc)))
-        pos, vel, acc = s.step(dt, v.leg_limits(), stretch)
+        pos, vel, acc = s.step(dt, self._fixed_limits or v.leg_limits(), stretch)
         if math.hypot(vel[0], vel[1]) > 0.3:
             self.yaw = math.atan2(vel[1], vel[0])
         return Setpoint(pos=pos, vel=vel, acc=acc, yaw_rad=self.yaw)
@@ -236,8 +238,13 @@ class Takeoff:
         s = v.state
         self.target_alt_m = alt_m
         climb = replace(v.leg_limits(), speed_up=v.limits.takeoff_speed_m_s)
-        self.fly = Fly(v, (s.n_m, s.e_m, v.home_ned[2] - alt_m), v_start=0.0,
-                       start=(s.n_m, s.e_m, min(s.d_m, 0.0)), limits=climb)
+        target, start = (s.n_m, s.e_m, v.home_ned[2] - alt_m), (s.n_m, s.e_m, min(s.d_m, 0.0))
+        ramp = v.limits.takeoff_ramp_s
+        if ramp is not None and ramp > 0:  # PX4: its trajectory, climbing at the takeoff ramp's acceleration
+            climb = replace(climb, accel_z=min(climb.accel_z, v.limits.takeoff_speed_m_s / ramp))
+            self.fly = Px4Fly(v, target, line_start=start, limits=climb)
+            return
+        self.fly = Fly(v, target, v_start=0.0, start=start, limits=climb)
 
     def tick(self, v: "Body", dt: float) -> Setpoint:
         return self.fly.tick(v, dt)

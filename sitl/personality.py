@@ -58,6 +58,9 @@ class FlightLimits:
     # PX4 (None: the target never waits): MPC_XY_ERR_MAX, PositionSmoothing's time stretch: while the
     # vehicle is behind its trajectory by e metres the trajectory runs at (1 - e / this) of real time
     traj_err_max_m: float | None = None
+    # PX4 (None: the climb accelerates as any other): MPC_TKO_RAMP_T, a takeoff below MPC_LAND_ALT1
+    # accelerates at MPC_TKO_SPEED / this (FlightTaskAuto.cpp:823-834, _updateTrajConstraints)
+    takeoff_ramp_s: float | None = None
 
 
 # -- what the fence and the failsafes read -------------------------------------------------------
@@ -276,6 +279,7 @@ _PX4_PARAMS = (
     ParamSpec("MPC_ACC_UP_MAX", 4.0, REAL32, 1.0, 15.0),
     ParamSpec("MPC_ACC_DOWN_MAX", 3.0, REAL32, 1.0, 15.0),
     ParamSpec("MPC_TKO_SPEED", 1.5, REAL32, 1.0, 5.0),
+    ParamSpec("MPC_TKO_RAMP_T", 3.0, REAL32, 0.1, 10.0),
     ParamSpec("MPC_LAND_SPEED", 0.7, REAL32, 0.6, 4.0),
     ParamSpec("MPC_LAND_ALT1", 10.0, REAL32, 0.0, 122.0),
     ParamSpec("MPC_LAND_ALT2", 5.0, REAL32, 0.0, 122.0),
@@ -329,6 +333,7 @@ def px4_limits(p: ParamTable) -> FlightLimits:
         alt_accept_radius_m=p["NAV_MC_ALT_RAD"],
         corner_traj_gain=p["MPC_XY_TRAJ_P"],
         traj_err_max_m=p["MPC_XY_ERR_MAX"],
+        takeoff_ramp_s=p["MPC_TKO_RAMP_T"],
         preflight_disarm_s=max(p["COM_DISARM_PRFLT"], 0.0),
         land_disarm_s=max(p["COM_DISARM_LAND"], 0.0),
     )
