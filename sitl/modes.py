@@ -837,6 +837,9 @@ class AutoMode(Mode):
                 self.land_target = (n, e, v.state.d_m)
                 self.piece = Fly(v, self.land_target)
                 return
+            if v.personality.land_at_item_position:
+                self.piece = Land(v, (n, e, v.state.d_m))
+                return
         self.piece = Land(v)
 
     def _verify_land(self, item) -> bool:

@@ -440,6 +440,9 @@ class Personality:
     limits_fn: Callable[[ParamTable], FlightLimits] = field(repr=False, default=None)
     mode_names: dict[str, str] = field(default_factory=dict)  # role -> mode name
     gains: Gains = Gains()              # how the airframe and its position controller respond
+    # NAV_LAND with a position nearby: PX4 holds the item's position as it descends (FlightTaskAuto.cpp
+    # _prepareLandSetpoints:247-254, the land position is the triplet's target); False: where it stops
+    land_at_item_position: bool = False
 
     def limits(self, params: ParamTable) -> FlightLimits:
         return self.limits_fn(params)
@@ -633,6 +636,7 @@ PX4 = Personality(
                                   "COM_LOW_BAT_ACT", _frozen({2: "AUTO.LAND", 3: "AUTO.RTL"}))),
     limits_fn=px4_limits,
     gains=PX4_GAINS,
+    land_at_item_position=True,
     mode_names={"auto": "AUTO.MISSION", "guided": "AUTO.LOITER", "hold": "AUTO.LOITER",
                 "brake": "AUTO.LOITER", "rtl": "AUTO.RTL", "land": "AUTO.LAND",
                 "takeoff": "AUTO.TAKEOFF"},
