@@ -283,7 +283,7 @@ _PX4_PARAMS = (
     ParamSpec("MPC_LAND_SPEED", 0.7, REAL32, 0.6, 4.0),
     ParamSpec("MPC_LAND_ALT1", 10.0, REAL32, 0.0, 122.0),
     ParamSpec("MPC_LAND_ALT2", 5.0, REAL32, 0.0, 122.0),
-    ParamSpec("NAV_ACC_RAD", 10.0, REAL32, 0.05, 200.0),
+    ParamSpec("NAV_ACC_RAD", 2.0, REAL32, 0.05, 200.0),  # a multicopter's: rc.mc_defaults sets 2 (PX4's own 10)
     ParamSpec("NAV_MC_ALT_RAD", 0.8, REAL32, 0.05, 200.0),
     ParamSpec("NAV_DLL_ACT", 0, INT32, 0, 6),
     ParamSpec("NAV_RCL_ACT", 2, INT32, 0, 6),
