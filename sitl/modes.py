@@ -150,8 +150,7 @@ class Fly:
             self.path.replan(v.leg_limits())
         self.path.advance(dt * _time_stretch(v, self.path.target()))
         pos, vel, acc = self.path.target()
-        if math.hypot(vel[0], vel[1]) > 0.3:
-            self.yaw = math.atan2(vel[1], vel[0])
+        self.yaw = _heading_of_travel(vel, self.yaw)
         return Setpoint(pos=pos, vel=vel, acc=acc, yaw_rad=self.yaw)
 
     @property
@@ -187,13 +186,17 @@ class Px4Fly:
         s = self.smoother
         stretch = _time_stretch(v, (tuple(s.pos), tuple(s.vel), tuple(s.acc)))
         pos, vel, acc = s.step(dt, self._fixed_limits or v.leg_limits(), stretch)
-        if math.hypot(vel[0], vel[1]) > 0.3:
-            self.yaw = math.atan2(vel[1], vel[0])
+        self.yaw = _heading_of_travel(vel, self.yaw)
         return Setpoint(pos=pos, vel=vel, acc=acc, yaw_rad=self.yaw)
 
     @property
     def done(self) -> bool:
         return self.smoother.done
+
+
+def _heading_of_travel(vel: Vec3, yaw: float) -> float:
+    """The vehicle faces the direction of travel; when it barely moves, it keeps its heading."""
+    return math.atan2(vel[1], vel[0]) if math.hypot(vel[0], vel[1]) > 0.3 else yaw
 
 
 def _time_stretch(v: "Body", target: tuple[Vec3, Vec3, Vec3]) -> float:
