@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from sitl import storage
 from sitl.mission_store import MISSION
 from sitl.traces import Transfer, read_trace
 from tests.conftest import gcs_connect
@@ -146,14 +147,20 @@ def _flown_mission(trace):
 
 
 def _emulated_track(trace, items, home):
-    """(t_s, lat, lon, alt above home) at 10 Hz of the emulator flying ``items`` from ``home``."""
+    """(t_s, lat, lon, alt above home) at 10 Hz of the emulator flying ``items`` from ``home``.
+
+    The items are kept as an upload over the link keeps them (sitl/storage.py): ArduPilot has no
+    per-waypoint acceptance radius and flies WPNAV_RADIUS; stored as recorded, the items' 0.2 m
+    param2 made this emulator blend its corners within 0.2 m, unlike the real vehicle and unlike
+    tools/fidelity.py's replay through the link (README, ArduPilot fidelity)."""
     from sitl.server import Emulator, SitlConfig
     cfg = SitlConfig(autopilot=trace.autopilot, home=home, listen=None, speedup=0, prearm_delay_s=0.5)
     with Emulator(cfg) as emu:
         emu.step(1.0)
         v = emu.vehicle
+        kept = [storage.store(v.personality.mission.storage_model, item)[2] for item in items]
         with emu.lock:
-            v.store.replace(MISSION, list(items), current_seq=v.personality.mission_first_seq)
+            v.store.replace(MISSION, kept, current_seq=v.personality.mission_first_seq)
             v.set_mode(v.personality.mode_names["guided"])
             v.arm()
             v.mission_start()
