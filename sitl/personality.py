@@ -446,21 +446,21 @@ class Personality:
         return None
 
 
-# Fitted to the 11 paper flights on ArduPilot 4.5.7 SITL (README Results, "fidelity"): the velocity
-# integrator (PSC_VELXY_I 1) against airframe drag makes the vehicle overshoot each stop by a few cm,
-# as the real one does; and the real one strays 2-7 cm to the left of its track while it speeds up
-# (to the right while it slows down), whichever way it flies and whether it yaws or not (a square
-# flown with WP_YAW_BEHAVIOR 2 and 0): modelled as its acceleration turned anticlockwise.
-# The achieved horizontal acceleration lags the command by ATC_INPUT_TC (0.15 s: the attitude
-# target's time constant): in the dataflash logs of 11 real flights (PSCN/PSCE, AN against TAN at
-# 10 Hz, /root/autopilots/shortleg-before) a first-order lag of 0.15-0.16 s leaves 0.021 m/s^2 RMS,
-# none 0.071. Without it the emulator followed its target (which matches the real one to 0.013 m at
-# the bends) more tightly than the real vehicle, which passes sharp bends between short legs well
-# nearer the waypoint than its target (0.150 against 0.237 m at 99 degrees): the emulator cut them 0.04-0.09 m more
-# and its cross-track error was within 0.03 m of real on 8 of 11 cases. With the lag the turn that
-# fits best is 0.06 rad, not 0.12 (replays of three sets of 11 flights: cross-track 11 of 11 each;
-# docs/corner-cut-fit.md).
-ARDUPILOT_GAINS = Gains(vel_i=1.0, drag_per_s=0.2, accel_turn_rad=0.06, accel_lag_s=0.15)
+# ArduPilot 4.5.7's position controller and SITL's airframe (README, "Emulator against real ArduPilot:
+# fidelity"; docs/corner-cut-fit.md). From the source: the velocity controller is AC_PID_2D with
+# PSC_VELXY_P 2, I 1, D 0.5 and its error and derivative low-passed at 5 Hz (AC_PosControl.cpp:64-70,
+# AC_PID_2D::update_all); the achieved acceleration lags the command by ATC_INPUT_TC, 0.15 s (in the
+# dataflash logs of 11 real flights AN follows TAN with a first-order lag of 0.15-0.16 s). Fitted to
+# real flights: the drag, 0.27 /s (SITL's "+" frame: momentum drag 0.209 /s plus a quadratic 0.038
+# m/s^2 at 1 m/s, SIM_Frame.cpp:467-482), which with the integrator makes the vehicle overshoot each
+# stop by a few cm as the real one does; and the acceleration turned anticlockwise, 0.10 rad: the
+# real vehicle strays to the left of its track while it speeds up, to the right while it slows,
+# whichever way it flies and whether it yaws or not. Its EKF3 yaw is 1.8-2.2 degrees clockwise of
+# SITL's true yaw during the missions (ATT.Yaw - SIM.Yaw), so the thrust it points in its own frame
+# goes that much anticlockwise (AC_AttitudeControl::input_thrust_vector_heading works in the EKF's
+# frame); the fitted turn also stands for what the EKF makes of it (SITL's gyro drift, SIM_DRIFT_SPEED).
+ARDUPILOT_GAINS = Gains(vel_i=1.0, vel_d=0.5, vel_filt_hz=5.0, drag_per_s=0.27, accel_turn_rad=0.10,
+                        accel_lag_s=0.15)
 
 ARDUPILOT = Personality(
     name="ardupilot",

@@ -39,6 +39,10 @@ class State:
     yaw_rate_rad_s: float = 0.0
     int_n_m_s2: float = 0.0  # the velocity controller's integrator (horizontal acceleration it adds)
     int_e_m_s2: float = 0.0
+    err_n_m_s: float = 0.0   # the velocity controller's filtered error and its filtered derivative
+    err_e_m_s: float = 0.0   # (only with Gains.vel_filt_hz > 0)
+    derr_n_m_s2: float = 0.0
+    derr_e_m_s2: float = 0.0
 
     @property
     def pos(self) -> Vec3:
@@ -87,6 +91,8 @@ class Gains:
     accel_lag_s: float = 0.0        # the horizontal acceleration follows the command with this lag
     drag_per_s: float = 0.0         # airframe drag in still air: -drag_per_s * horizontal velocity
     accel_turn_rad: float = 0.0     # the achieved horizontal acceleration is the command turned left by this
+    vel_d: float = 0.0              # s, PSC_VELXY_D: on the filtered velocity error's derivative
+    vel_filt_hz: float = 0.0        # PSC_VELXY_FLTE / FLTD: low-pass on the error and on its derivative (0: none)
 
 
 def transition(state: State, sp: Setpoint, gains: Gains, dt: float,
@@ -103,12 +109,18 @@ def transition(state: State, sp: Setpoint, gains: Gains, dt: float,
         target = pos_sp[axis]
         vcmd.append(sp.vel[axis] + (kp * (target - pos[axis]) if target is not None else 0.0))
     err_n, err_e = vcmd[0] - vel[0], vcmd[1] - vel[1]
+    d_n = d_e = 0.0
+    if gains.vel_filt_hz > 0:  # AC_PID_2D::update_all: the error, then its derivative, low-passed
+        k = _filter_alpha(gains.vel_filt_hz, dt)
+        err_n, err_e = state.err_n_m_s + k * (err_n - state.err_n_m_s), state.err_e_m_s + k * (err_e - state.err_e_m_s)
+        d_n = state.derr_n_m_s2 + k * ((err_n - state.err_n_m_s) / dt - state.derr_n_m_s2)
+        d_e = state.derr_e_m_s2 + k * ((err_e - state.err_e_m_s) / dt - state.derr_e_m_s2)
     int_n, int_e = state.int_n_m_s2, state.int_e_m_s2
     if gains.vel_i > 0:
         int_n, int_e = _clip_xy(int_n + gains.vel_i * err_n * dt, int_e + gains.vel_i * err_e * dt,
                                 gains.vel_imax_m_s2)
-    an = sp.acc[0] + gains.vel_p * err_n + int_n
-    ae = sp.acc[1] + gains.vel_p * err_e + int_e
+    an = sp.acc[0] + gains.vel_p * err_n + int_n + gains.vel_d * d_n
+    ae = sp.acc[1] + gains.vel_p * err_e + int_e + gains.vel_d * d_e
     ad = sp.acc[2] + gains.vel_z_p * (vcmd[2] - vel[2])
     an, ae = _clip_xy(an, ae, gains.accel_xy_max_m_s2)
     if gains.accel_lag_s > 0:  # the tilt (and with it the acceleration) takes time to change
@@ -131,7 +143,12 @@ def transition(state: State, sp: Setpoint, gains: Gains, dt: float,
         ve *= max(0.0, 1.0 - 5.0 * dt)
         int_n = int_e = 0.0
     yaw, yaw_rate = _yaw_step(state.yaw_rad, sp.yaw_rad, gains.yaw_rate_max_rad_s, dt)
-    return State(n, e, d, vn, ve, vd, an, ae, ad, yaw, yaw_rate, int_n, int_e)
+    return State(n, e, d, vn, ve, vd, an, ae, ad, yaw, yaw_rate, int_n, int_e, err_n, err_e, d_n, d_e)
+
+
+def _filter_alpha(cutoff_hz: float, dt: float) -> float:
+    """AP's low-pass alpha (calc_lowpass_alpha_dt): dt / (dt + 1 / (2 pi f))."""
+    return dt / (dt + 1.0 / (2.0 * math.pi * cutoff_hz))
 
 
 def _clip_xy(x: float, y: float, limit: float) -> tuple[float, float]:
@@ -144,7 +161,8 @@ def _clip_xy(x: float, y: float, limit: float) -> tuple[float, float]:
 def _unpowered(state: State, dt: float) -> State:
     if state.d_m >= 0.0:
         return replace(state, d_m=0.0, vn_m_s=0.0, ve_m_s=0.0, vd_m_s=0.0, an_m_s2=0.0,
-                       ae_m_s2=0.0, ad_m_s2=0.0, yaw_rate_rad_s=0.0, int_n_m_s2=0.0, int_e_m_s2=0.0)
+                       ae_m_s2=0.0, ad_m_s2=0.0, yaw_rate_rad_s=0.0, int_n_m_s2=0.0, int_e_m_s2=0.0,
+                       err_n_m_s=0.0, err_e_m_s=0.0, derr_n_m_s2=0.0, derr_e_m_s2=0.0)
     vd = state.vd_m_s + GRAVITY_M_S2 * dt
     d = min(state.d_m + vd * dt, 0.0)
     return replace(state, d_m=d, vd_m_s=vd if d < 0.0 else 0.0, ad_m_s2=GRAVITY_M_S2)
