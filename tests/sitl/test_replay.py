@@ -131,7 +131,9 @@ def test_trace_reader_splits_uploads_downloads_and_track(tmp_path):
 
 # -- flights: the recorded real flight's mission flown again on the emulator -----------------------
 # ardupilot-case8: its slot entry, bends of 72 and 85 degrees between legs of 1.8-2.3 m (real 4.5.7 SITL,
-# tools/fidelity.py --record, session 6), where the emulator without its acceleration lag cut 0.05 m more
+# tools/fidelity.py --record, session 6), where the emulator without its acceleration lag cut 0.05 m more;
+# ardupilot-case6 and -case7 (shortleg-B2, session 6): case7 was left out while this harness stored the
+# items as recorded (its corners blended within their 0.2 m param2, not WPNAV_RADIUS)
 FLIGHTS = sorted(TRACES.glob("*-case*.tlog"))
 NAV_WAYPOINT, NAV_TAKEOFF = 16, 22
 
@@ -210,6 +212,41 @@ def test_emulator_flies_the_recorded_mission_as_the_real_autopilot(path):
     scale, rms, worst, _, _, total, found = compare_flight(path)
     assert rms <= 0.05 * scale and worst <= 0.15 * scale, found
     assert abs(total - 1.0) <= 0.10, found
+
+
+def clearances(path):
+    """(emulator, real) minimum clearance to the paper map's obstacles of the recording's flight
+    and the emulator's flight of its mission, from takeoff to touchdown (m)."""
+    from habc_mission import api
+    from habc_mission.frames import geodetic_to_local
+    from habc_mission.geometry import min_clearance_m
+    from sitl import fidelity
+
+    scenario = api.load("paper")
+    trace = read_trace(path)
+    items, (lat0, lon0), _, altitude_m = _flown_mission(trace)
+    home = (lat0, lon0, trace.home[2] if trace.home else 0.0, 0.0)
+    real = trace.positions[(trace.positions[:, 1] != 0) | (trace.positions[:, 2] != 0)]
+
+    def clearance(rows):
+        keep = fidelity.airborne(rows[:, 3], altitude_m)
+        x, y = geodetic_to_local(rows[keep, 1], rows[keep, 2], scenario.origin)
+        return min_clearance_m(scenario, np.column_stack([x, y]))
+
+    return clearance(_emulated_track(trace, items, home)), clearance(real)
+
+
+# ardupilot-case6 (shortleg-B2, session 6): there the emulator before its AC_PID_2D velocity controller
+# and refitted drag kept 0.038 m further from the obstacles than the real vehicle (README, ArduPilot fidelity)
+PAPER_FLIGHTS = sorted(TRACES.glob("ardupilot-case*.tlog"))
+
+
+@pytest.mark.skipif(not PAPER_FLIGHTS, reason="no recorded ArduPilot flights under tests/data/traces")
+@pytest.mark.parametrize("path", PAPER_FLIGHTS, ids=[p.stem for p in PAPER_FLIGHTS])
+def test_emulator_keeps_as_far_from_the_obstacles_as_the_real_autopilot(path):
+    """The minimum clearance to the paper map's obstacles within 0.03 m of the real one (issue 10)."""
+    emulated, real = clearances(path)
+    assert abs(emulated - real) <= 0.03, f"{path.name}: min clearance emulator {emulated:.3f} real {real:.3f} m"
 
 
 # PX4 SIH's estimate drifts up to 1 m over a minute (its simulated GPS noise, README "PX4 SIH");
