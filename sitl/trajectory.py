@@ -15,8 +15,8 @@ middle of the leg.
 
 ArduPilot's speed condition has factor 1.0, and so has its personality. The radius factor 0.78 is fitted to
 ArduPilot 4.5.7 SITL at a 90-degree corner with default WPNAV parameters (closest approach to the
-corner waypoint 0.376 m at 1 m/s, 1.793 m at 3 m/s, 1.429 m at 8 m/s; the emulator 0.41, 1.45 and
-1.37 m with the personality's 0.15 s acceleration lag, 0.45, 1.51 and 1.42 m before it;
+corner waypoint 0.376 m at 1 m/s, 1.793 m at 3 m/s, 1.429 m at 8 m/s; the emulator 0.42, 1.45 and
+1.34 m with its ArduPilot airframe, sitl/personality.py ARDUPILOT_GAINS;
 tests/sitl/test_corner_cut.py). Below about 3 m/s the speed condition decides; above it the radius
 condition caps the pass distance. How the airframe then follows the target (overshoot, drift, the
 lag) is physics.py's part, its parameters the personality's.
