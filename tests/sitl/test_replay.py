@@ -15,8 +15,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sitl import storage
+from habc_mission import api, cli
+from habc_mission.frames import geodetic_to_local
+from habc_mission.geometry import min_clearance_m
+from sitl import fidelity, storage
 from sitl.mission_store import MISSION
+from sitl.physics import geodetic_to_ned
+from sitl.server import Emulator, SitlConfig
 from sitl.traces import Transfer, read_trace
 from tests.conftest import gcs_connect
 
@@ -116,7 +121,6 @@ def _name(result) -> str:
 
 def test_trace_reader_splits_uploads_downloads_and_track(tmp_path):
     """read_trace on a tlog the client writes against the emulator (so it runs without recordings)."""
-    from habc_mission import cli
     path = tmp_path / "flight.tlog"
     assert cli.main(["fly", "--scenario", "case11", "--seed", "1", "--speedup", "40", "--tlog", str(path)]) == 0
     trace = read_trace(path)
@@ -155,7 +159,6 @@ def _emulated_track(trace, items, home):
     per-waypoint acceptance radius and flies WPNAV_RADIUS; stored as recorded, the items' 0.2 m
     param2 made this emulator blend its corners within 0.2 m, unlike the real vehicle and unlike
     tools/fidelity.py's replay through the link (README, ArduPilot fidelity)."""
-    from sitl.server import Emulator, SitlConfig
     cfg = SitlConfig(autopilot=trace.autopilot, home=home, listen=None, speedup=0, prearm_delay_s=0.5)
     with Emulator(cfg) as emu:
         emu.step(1.0)
@@ -177,8 +180,6 @@ def compare_flight(path):
     """The recording's real flight and the emulator's flight of the same mission, from takeoff to
     touchdown: (scale, rms, max, cross-track emulator, cross-track real, total time ratio, text),
     the scale from ``-scaleK`` in the file name (else 1)."""
-    from sitl import fidelity
-    from sitl.physics import geodetic_to_ned
 
     trace = read_trace(path)
     items, (lat0, lon0), nav, altitude_m = _flown_mission(trace)
@@ -217,10 +218,6 @@ def test_emulator_flies_the_recorded_mission_as_the_real_autopilot(path):
 def clearances(path):
     """(emulator, real) minimum clearance to the paper map's obstacles of the recording's flight
     and the emulator's flight of its mission, from takeoff to touchdown (m)."""
-    from habc_mission import api
-    from habc_mission.frames import geodetic_to_local
-    from habc_mission.geometry import min_clearance_m
-    from sitl import fidelity
 
     scenario = api.load("paper")
     trace = read_trace(path)
@@ -237,7 +234,7 @@ def clearances(path):
 
 
 # ardupilot-case6 (shortleg-B2, session 6): there the emulator before its AC_PID_2D velocity controller
-# and refitted drag kept 0.038 m further from the obstacles than the real vehicle (README, ArduPilot fidelity)
+# and refitted drag kept 0.037 m further from the obstacles than the real vehicle (README, ArduPilot fidelity)
 PAPER_FLIGHTS = sorted(TRACES.glob("ardupilot-case*.tlog"))
 
 
