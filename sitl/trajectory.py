@@ -402,10 +402,10 @@ class Px4Smoother:
     def step(self, dt: float, lim: "Limits3", stretch: float) -> tuple[Vec3, Vec3, Vec3]:
         vt = self.velocity_target(lim)
         jerk = max(lim.jerk, 0.1)
-        h = _track(self.vel[:2], self.acc[:2], vt[:2], max(lim.accel_xy, 0.05), jerk, dt)
-        z = _track(self.vel[2:], self.acc[2:], vt[2:], max(lim.accel_z, 0.05), jerk, dt)
+        t = dt * stretch  # the whole jerk polynomial runs in stretched time (VelocitySmoothing.cpp:240-242)
+        h = _track(self.vel[:2], self.acc[:2], vt[:2], max(lim.accel_xy, 0.05), jerk, t)
+        z = _track(self.vel[2:], self.acc[2:], vt[2:], max(lim.accel_z, 0.05), jerk, t)
         self.acc = h + z
-        t = dt * stretch
         for i in range(3):
             self.vel[i] += self.acc[i] * t
             self.pos[i] += self.vel[i] * t

@@ -59,3 +59,17 @@ def test_the_trajectory_runs_slower_while_the_vehicle_lags():
         fly(s, 5.0, stretch)
         return s.pos[0]
     assert distance(0.875) == pytest.approx(0.875 * distance(1.0), rel=0.01)
+
+
+def test_time_stretch_slows_the_whole_trajectory_acceleration_too():
+    # VelocitySmoothing::updateTraj (VelocitySmoothing.cpp:240-242, PositionSmoothing.cpp:292-293)
+    # advances the whole jerk polynomial by dt * time_stretch: at stretch 0.5 the trajectory after 2 T
+    # is the one at stretch 1 after T (same cycles of dt / 2)
+    def run(dt, stretch, cycles):
+        s = Px4Smoother((0.0, 0.0, -2.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, -2.0), (50.0, 0.0, -2.0),
+                        v_end=0.0, radius_m=0.2)
+        for _ in range(cycles):
+            s.step(dt, LIMITS, stretch)
+        return s.pos + s.vel + s.acc
+    assert run(DT, 0.5, 50) == pytest.approx(run(DT / 2, 1.0, 50), abs=1e-9)
+    assert run(DT, 0.0, 50) == pytest.approx([0.0, 0.0, -2.0] + [0.0] * 6)  # frozen
