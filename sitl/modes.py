@@ -171,13 +171,14 @@ class Px4Fly:
                  radius_m: float = 0.2, carry=None, limits: Limits3 | None = None) -> None:
         carry = getattr(carry, "fly", carry)  # a takeoff's climb carries on too
         self._fixed_limits = limits
-        if isinstance(carry, Px4Fly):
+        speed_lock = None
+        if isinstance(carry, Px4Fly):  # one PositionSmoothing, its turn speed lock too (PositionSmoothing.cpp:187-193)
             s = carry.smoother
-            pos, vel, acc = tuple(s.pos), tuple(s.vel), tuple(s.acc)
+            pos, vel, acc, speed_lock = tuple(s.pos), tuple(s.vel), tuple(s.acc), s.speed_lock
         else:
             pos, vel, acc = v.state.pos, v.state.vel, (0.0, 0.0, 0.0)
         self.smoother = Px4Smoother(pos, vel, acc, line_start if line_start is not None else pos, end,
-                                    v_end=v_end, radius_m=radius_m)
+                                    v_end=v_end, radius_m=radius_m, speed_lock=speed_lock)
         self.end = end
         self.v_end = self.smoother.v_end
         self.yaw = carry.yaw if isinstance(carry, Px4Fly) else v.state.yaw_rad
