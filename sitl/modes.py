@@ -663,7 +663,9 @@ class AutoMode(Mode):
         """DO_PAUSE_CONTINUE 1: fly the current item again from here."""
         if self.paused is None:
             return False
-        self.paused = None
+        # the item's trajectory stopped at the pause: the leg starts again from the held vehicle, at
+        # rest (PX4's one PositionSmoothing ran on through the hold), not from that stale state
+        self.piece, self.paused = self.paused, None
         self.preloaded = None
         if self.item is not None:
             self._begin(self.item.seq)
