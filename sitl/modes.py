@@ -725,7 +725,6 @@ class AutoMode(Mode):
             self.px4_line = (self.px4_from if self.px4_from is not None else v.state.pos, target)
             self.px4_from = None
             self.px4_next = v.item_ned(nxt) if passes else None
-            self.px4_passes = self.piece.v_end > 0  # on at its corner speed, not a stop
             self.px4_offtrack_s: float | None = None
         self.preloaded = None
         self.arrived_s: float | None = None
@@ -793,20 +792,9 @@ class AutoMode(Mode):
             fly.path.start_next(self.next_leg)
             self.preloaded = (self.next_seq, self.next_leg)
             return True
-        end = fly.end
         if self.px4_line is not None:
-            end = self.px4_line[1]
-            if self._within_acceptance(item, end) and (self.px4_passes or _num(item.param1) <= 0):
-                # PX4 switches to the next item as soon as it is inside the radius, also before a stop
-                # (mission_block.cpp:395: no hold time, reached; its trajectory still slows for the stop)
-                if not self.px4_passes and item.command == C.MAV_CMD_NAV_WAYPOINT:
-                    v.mission_item_reached(item.seq)
-                    self.reached_sent = True
-                return True
-            self._px4_follow_track(item)
-            fly = self.piece
-            if self.px4_offtrack_s is not None:
-                return False
+            return self._verify_px4_position(item)
+        end = fly.end
         if not fly.done:
             return False
         if _distance(v.state.pos, end) > max(self._radius(item), 0.1):
@@ -817,6 +805,19 @@ class AutoMode(Mode):
                 v.mission_item_reached(item.seq)
                 self.reached_sent = True
         return self._verify_hold(item)
+
+    def _verify_px4_position(self, item) -> bool:
+        """PX4's test of an item with a position: reached on entering its acceptance radius
+        (mission_block.cpp:395-402), also before a stop (its trajectory still slows for it); the
+        hold (param1 of a waypoint, LOITER_TIME) counts from then (:443-448, get_time_inside), and
+        only its end reports the item reached (mission_base.cpp:309-313, via _advance). A
+        LOITER_UNLIM is never reached (:105-107). Meanwhile the trajectory flies on to the point."""
+        if self.arrived_s is None and self._within_acceptance(item, self.px4_line[1]):
+            self.arrived_s = self.v.now()
+        if self.arrived_s is not None and self._verify_hold(item):
+            return True
+        self._px4_follow_track(item)
+        return False
 
     def _verify_hold(self, item) -> bool:
         if self.arrived_s is None:

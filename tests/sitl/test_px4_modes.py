@@ -43,3 +43,39 @@ def test_resume_after_a_pause_starts_the_trajectory_where_the_vehicle_is(emu):
     s = mode.piece.smoother
     assert math.dist(s.pos, v.state.pos) < 0.5
     assert math.hypot(s.vel[0], s.vel[1]) < 0.5  # at rest, as the vehicle is
+
+
+def test_a_loiter_unlim_is_never_reached_and_held_on_its_point(emu):
+    # mission_block.cpp:105-107: NAV_CMD_LOITER_UNLIMITED is never reached, the mission stays on it
+    v = emu.vehicle
+    items = mission_items(emu, [(30, 0), (30, 20)], alt_m=10.0, land=False)
+    items[-1] = replace(items[-1], command=M.MAV_CMD_NAV_LOITER_UNLIM, param1=0.0, param2=0.0)
+    start(emu, items)
+    loiter = len(items) - 1
+    emu.run_until(lambda v: v.now() > 80.0, 200)
+    assert type(v.mode).__name__ == "AutoMode" and v.mode.running and not v.mode.complete
+    assert v.store.current_seq == loiter and loiter not in v.reached
+    assert math.hypot(v.state.n_m - 30.0, v.state.e_m - 20.0) < 0.1
+
+
+@pytest.mark.parametrize("command", [M.MAV_CMD_NAV_WAYPOINT, M.MAV_CMD_NAV_LOITER_TIME])
+def test_a_hold_counts_from_entering_the_acceptance_radius(emu, command):
+    # mission_block.cpp:395-402, 443-448: _time_wp_reached is set on entering the radius; the item
+    # is reached (and reported, mission_base.cpp:309-313) once the hold time has passed since then
+    v = emu.vehicle
+    items = mission_items(emu, [(30, 0), (30, 20)], alt_m=10.0, land=True)
+    seq = len(items) - 3  # the (30, 0) waypoint
+    radius_m = 0.5 if command == M.MAV_CMD_NAV_WAYPOINT else v.limits.wp_radius_m
+    items[seq] = replace(items[seq], command=command, param1=4.0, param2=0.5)
+    start(emu, items)
+    entered_s = reached_s = None
+    while v.now() < 120.0 and reached_s is None:
+        emu.step(0.02)
+        inside = math.hypot(v.state.n_m - 30.0, v.state.e_m) <= radius_m and abs(v.alt_rel_m - 10.0) <= 0.8
+        if entered_s is None and inside:
+            entered_s = v.now()
+        if seq in v.reached:
+            reached_s = v.now()
+    assert entered_s is not None and reached_s is not None
+    assert reached_s - entered_s == pytest.approx(4.0, abs=0.1)
+    assert v.store.current_seq == seq + 1
