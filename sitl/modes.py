@@ -170,7 +170,7 @@ class Px4Fly:
     def __init__(self, v: "Body", end: Vec3, *, v_end: float = 0.0, line_start: Vec3 | None = None,
                  radius_m: float = 0.2, carry=None, limits: Limits3 | None = None) -> None:
         carry = getattr(carry, "fly", carry)  # a takeoff's climb carries on too
-        self._fixed_limits = limits
+        self.fixed_limits = limits  # None: the vehicle's limits of the moment
         speed_lock = None
         if isinstance(carry, Px4Fly):  # one PositionSmoothing, its turn speed lock too (PositionSmoothing.cpp:187-193)
             s = carry.smoother
@@ -186,7 +186,7 @@ class Px4Fly:
     def tick(self, v: "Body", dt: float) -> Setpoint:
         s = self.smoother
         stretch = _time_stretch(v, (tuple(s.pos), tuple(s.vel), tuple(s.acc)))
-        pos, vel, acc = s.step(dt, self._fixed_limits or v.leg_limits(), stretch)
+        pos, vel, acc = s.step(dt, self.fixed_limits or v.leg_limits(), stretch)
         self.yaw = _heading_of_travel(vel, self.yaw)
         return Setpoint(pos=pos, vel=vel, acc=acc, yaw_rad=self.yaw)
 
@@ -244,13 +244,16 @@ class Takeoff:
         climb = replace(v.leg_limits(), speed_up=v.limits.takeoff_speed_m_s)
         target, start = (s.n_m, s.e_m, v.home_ned[2] - alt_m), (s.n_m, s.e_m, min(s.d_m, 0.0))
         ramp = v.limits.takeoff_ramp_s
-        if ramp is not None and ramp > 0:  # PX4: its trajectory, climbing at the takeoff ramp's acceleration
-            climb = replace(climb, accel_z=min(climb.accel_z, v.limits.takeoff_speed_m_s / ramp))
-            self.fly = Px4Fly(v, target, line_start=start, limits=climb)
+        self.ramp_limits: Limits3 | None = None
+        if ramp is not None and ramp > 0:  # PX4: its trajectory, at the takeoff ramp's limits near the ground
+            self.ramp_limits = replace(climb, accel_z=min(climb.accel_z, v.limits.takeoff_speed_m_s / ramp))
+            self.fly = Px4Fly(v, target, line_start=start, limits=self.ramp_limits)
             return
         self.fly = Fly(v, target, v_start=0.0, start=start, limits=climb)
 
     def tick(self, v: "Body", dt: float) -> Setpoint:
+        if self.ramp_limits is not None:  # PX4 limits the climb only below MPC_LAND_ALT1 (FlightTaskAuto.cpp:829)
+            self.fly.fixed_limits = self.ramp_limits if v.alt_rel_m < v.limits.takeoff_ramp_below_m else None
         return self.fly.tick(v, dt)
 
     def reached(self, v: "Body") -> bool:

@@ -295,7 +295,7 @@ def test_climb_rate_parameter_limits_the_takeoff(gcs, climb_m_s):
     name, value = ("WPNAV_SPEED_UP", climb_m_s * 100) if ap else ("MPC_TKO_SPEED", climb_m_s)
     gcs.conn.mav.param_set_send(1, 1, name.encode(), value, M.MAV_PARAM_TYPE_REAL32)
     gcs.wait("PARAM_VALUE", f"PARAM_VALUE.param_id == '{name}'")
-    arm_and_takeoff(gcs, 12.0)
+    arm_and_takeoff(gcs, 12.0 if ap else 9.0)  # PX4: MPC_TKO_SPEED only below MPC_LAND_ALT1 (10 m)
     top = max(-r[9] for r in gcs.emu.vehicle.truth_track)
     assert top == pytest.approx(climb_m_s, rel=0.05)
 

@@ -79,3 +79,21 @@ def test_a_hold_counts_from_entering_the_acceptance_radius(emu, command):
     assert entered_s is not None and reached_s is not None
     assert reached_s - entered_s == pytest.approx(4.0, abs=0.1)
     assert v.store.current_seq == seq + 1
+
+
+def test_the_takeoff_ramp_limits_the_climb_only_below_mpc_land_alt1(emu):
+    # FlightTaskAuto.cpp:828-834: MPC_TKO_SPEED and its ramp apply while _dist_to_ground <
+    # MPC_LAND_ALT1 (10 m); above it the takeoff climbs as any climb, at MPC_Z_V_AUTO_UP
+    v = emu.vehicle
+    with emu.lock:
+        v.arm()
+        v.takeoff(25.0)
+    climb_m_s = {"low": 0.0, "high": 0.0}
+    while v.now() < 60.0 and v.alt_rel_m < 20.0:
+        emu.step(0.02)
+        band = "low" if v.alt_rel_m < 9.0 else "high" if v.alt_rel_m > 12.0 else None
+        if band:
+            climb_m_s[band] = max(climb_m_s[band], -v.state.vd_m_s)
+    takeoff = v.limits.takeoff_speed_m_s
+    assert climb_m_s["low"] < takeoff + 0.1
+    assert climb_m_s["high"] > takeoff + 0.5
