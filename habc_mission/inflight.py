@@ -59,7 +59,7 @@ from .link.connection import mavlink2
 from .link.flight import NewMission, Paused, Sample
 from .link.protocol import VehicleClient
 from .mission.corner_cut import CUT_CAP_M, blend_half_length_m
-from .mission.items import mission_path_m, plan_to_mission
+from .mission.items import mission_path_m, plan_to_mission, track_model
 from .replan import (STOPPED_M_S, ReplanSettings, VehicleState, first_leg_clearance_m, flown_on, progress_along,
                      px4_stop_m, replan, restart_fly_on_m)
 from .scenario import Obstacle, Scenario, circle_to_polygon
@@ -185,8 +185,10 @@ class InFlight:
         # ArduPilot restarts a swapped leg at its stopping point (sitl/mission_swap.py, measured on
         # 4.5.7): the replan plans from there; PX4 stops its old motion and comes back to the line
         # from where the upload landed to the new item (replan.px4_stop_m, measured on 1.15.4 SIH).
+        # The first leg's track follows the autopilot's corner rule (mission.corner_cut.TrackModel).
         settings = replace(settings, restart_at_stopping_point=client.autopilot == "ardupilot",
-                           rejoin_line=client.autopilot == "px4")
+                           rejoin_line=client.autopilot == "px4",
+                           track_model=track_model(client.autopilot, prepared.world.flight))
         self.monitor = SwapMonitor(self.world, np.asarray(prepared.flown_plan.waypoints, float),
                                    scaled_events(events, prepared.scenario, prepared.scale), settings=settings, seed=seed)
         self.swaps: list[Swapped] = []
@@ -587,7 +589,8 @@ class InFlight:
         """How the vehicle turns onto a new mission, as replan.first_leg_clearance_m takes it:
         ArduPilot's restart at its stopping point, PX4's stop and rejoin of the line."""
         line_stop = px4_stop_m(math.hypot(*velocity)) if self.monitor.settings.rejoin_line else None
-        return {"corner_ahead_m": self._fly_on_m(velocity), "line_stop_m": line_stop}
+        return {"corner_ahead_m": self._fly_on_m(velocity), "line_stop_m": line_stop,
+                "model": self.monitor.settings.track_model}
 
     def _fly_on_m(self, velocity) -> float | None:
         """How far past where a new mission takes effect the vehicle turns: ArduPilot's stopping

@@ -72,7 +72,8 @@ from shapely.geometry import LineString, Point
 from . import validate
 from .errors import InputError, NoPathError
 from .geometry import min_clearance_m, obstacle_field, path_is_clear, path_length_m, segments_clear
-from .mission.corner_cut import blend_half_length_m, predicted_track
+from .mission.corner_cut import ARDUPILOT_TRACK, TrackModel, blend_half_length_m, predicted_track
+from .mission.px4_track import px4_track
 from .planning import abc, habc, lahc, roadmap
 from .planning.exact import connected
 from .planning.optimizer import run
@@ -145,6 +146,9 @@ class ReplanSettings:
     # PX4: a swapped mission's first leg is the line from where it takes effect; the vehicle stops
     # its old motion first and comes back to that line (px4_stop_m, first_leg_track)
     rejoin_line: bool = False
+    # whose corner rule the first leg's flown track follows (PX4: mission.px4_track's, from the
+    # vehicle's velocity, through the stop and back to the line; its acceptance radius the items')
+    track_model: TrackModel = ARDUPILOT_TRACK
 
     def __post_init__(self):
         validate.integer(self.bees, "", 2, 100_000, what="bees")
@@ -155,6 +159,8 @@ class ReplanSettings:
             validate.number(self.margin_m, "", 0.0, validate.MAX_MAP_EXTENT_M, what="margin_m")
         validate.number(self.decel_m_s2, "", 0.0, 100.0, what="decel_m_s2", low_open=True)
         validate.number(self.swap_latency_s, "", 0.0, 60.0, what="swap_latency_s")
+        if not isinstance(self.track_model, TrackModel):
+            raise InputError(f"track_model must be a TrackModel, got {self.track_model!r}")
 
 
 @dataclass(frozen=True)
@@ -270,7 +276,8 @@ def turn_point(position_m, velocity_m_s, latency_s: float = DEFAULT_SWAP_LATENCY
 
 
 def first_leg_track(path, velocity_m_s, latency_s: float = DEFAULT_SWAP_LATENCY_S, old_path=None,
-                    corner_ahead_m: float | None = None, line_stop_m: float | None = None) -> np.ndarray:
+                    corner_ahead_m: float | None = None, line_stop_m: float | None = None,
+                    model: TrackModel = ARDUPILOT_TRACK) -> np.ndarray:
     """The modelled flown track from the vehicle (path[0]) to the first waypoint (path[1]): on along
     ``old_path`` (or straight) for speed x ``latency_s`` (:func:`flown_on`), then the corner-cut
     model's blend of a corner at :func:`turn_point` onto the leg from there to path[1] (module
@@ -282,7 +289,9 @@ def first_leg_track(path, velocity_m_s, latency_s: float = DEFAULT_SWAP_LATENCY_
     :func:`px4_stop_m`): the first leg is the line from where the mission takes effect to path[1];
     the vehicle goes on ``line_stop_m`` along its direction there, then back to the nearest point
     of that line (of the segment: FlightTaskAuto's previous-in-front and target-behind cases head
-    for its ends) and along it."""
+    for its ends) and along it. With a PX4 ``model`` that way is flown by mission.px4_track from the
+    vehicle's velocity (the stop, the turn back and the way along the line at PX4's gains: the
+    vehicle swings past the line's nearest point before it settles on it), not as straight lines."""
     p = np.asarray(path, float)
     speed = float(np.hypot(*velocity_m_s))
     half = blend_half_length_m(speed) if speed >= STOPPED_M_S else 0.0
@@ -293,7 +302,12 @@ def first_leg_track(path, velocity_m_s, latency_s: float = DEFAULT_SWAP_LATENCY_
         return np.vstack([flown, p[1]])
     if line_stop_m is not None:
         stop = end + line_stop_m * u
-        return np.vstack([flown, stop, _nearest_on_segment(end, p[1], stop), p[1]])
+        rejoin = np.vstack([end, stop, _nearest_on_segment(end, p[1], stop), p[1]])
+        if not model.px4:
+            return np.vstack([flown, rejoin[1:]])
+        flown_px4 = px4_track(rejoin, speed, radius_m=model.acceptance_radius_m, rests=(1,),
+                              start_velocity_m_s=u * speed)
+        return np.vstack([flown[:-1], flown_px4.points])
     if corner_ahead_m is None:
         virtual = np.vstack([end - half * u, end + half * u, p[1]])  # the window whole where it turns
         s, track = predicted_track(virtual, speed, moving_start=True)
@@ -315,7 +329,8 @@ def _nearest_on_segment(a: np.ndarray, b: np.ndarray, point: np.ndarray) -> np.n
 
 def first_leg_clearance_m(scenario: Scenario, path, velocity_m_s, margin_m: float,
                           latency_s: float = DEFAULT_SWAP_LATENCY_S, old_path=None,
-                          corner_ahead_m: float | None = None, line_stop_m: float | None = None) -> float:
+                          corner_ahead_m: float | None = None, line_stop_m: float | None = None,
+                          model: TrackModel = ARDUPILOT_TRACK) -> float:
     """How far the predicted flown first leg stays outside what it must keep from the obstacles:
     ``margin_m`` less FLOWN_TOLERANCE_M (what every mission's predicted flown track keeps), or,
     from an obstacle the vehicle is already nearer than that (a flown track may use part of the
@@ -324,9 +339,9 @@ def first_leg_clearance_m(scenario: Scenario, path, velocity_m_s, margin_m: floa
     upload lands within the latency: both ends of that stretch are checked."""
     if not scenario.obstacles:
         return math.inf
-    tracks = [first_leg_track(path, velocity_m_s, latency_s, old_path, corner_ahead_m, line_stop_m)]
+    tracks = [first_leg_track(path, velocity_m_s, latency_s, old_path, corner_ahead_m, line_stop_m, model)]
     if line_stop_m is not None and latency_s > 0:
-        tracks.append(first_leg_track(path, velocity_m_s, 0.0, old_path, corner_ahead_m, line_stop_m))
+        tracks.append(first_leg_track(path, velocity_m_s, 0.0, old_path, corner_ahead_m, line_stop_m, model))
     return min(_track_clearance_m(scenario, track, margin_m) for track in tracks)
 
 
@@ -390,7 +405,8 @@ def replan(scenario: Scenario, zones, vehicle: VehicleState, remaining_m, settin
     search = _Search(world, zones, margin, settings, seed)
     path, how = search.best(start, ahead)
     line_stop = px4_stop_m(vehicle.speed_m_s) if settings.rejoin_line else None
-    join = _Join(world, velocity, margin, taking_effect if fly_on > 0 and not inside else None, fly_on, line_stop)
+    join = _Join(world, velocity, margin, taking_effect if fly_on > 0 and not inside else None, fly_on, line_stop,
+                 settings.track_model)
     leg = join.clearance_m(path)
     lead_in = False
     if leg < 0 and moving and not inside:
@@ -449,12 +465,13 @@ class _Join:
     taking_effect: np.ndarray | None = None
     fly_on_m: float = 0.0
     line_stop_m: float | None = None
+    model: TrackModel = ARDUPILOT_TRACK
 
     def clearance_m(self, path) -> float:
         path = np.asarray(path, float)
         if self.taking_effect is None:
             return first_leg_clearance_m(self.world, path, self.velocity, self.margin, latency_s=0.0,
-                                         line_stop_m=self.line_stop_m)
+                                         line_stop_m=self.line_stop_m, model=self.model)
         return first_leg_clearance_m(self.world, np.vstack([self.taking_effect, path[1:]]), self.velocity,
                                      self.margin, latency_s=0.0, corner_ahead_m=self.fly_on_m)
 

@@ -9,7 +9,7 @@ import shapely
 
 from habc_mission.errors import InputError, NoPathError
 from habc_mission.geometry import path_is_clear
-from habc_mission.mission.corner_cut import blend_half_length_m
+from habc_mission.mission.corner_cut import TrackModel, blend_half_length_m
 from habc_mission.planning import roadmap
 from habc_mission.planning.exact import shortest_path
 from habc_mission.planning.plan import PlannerSettings, plan
@@ -17,6 +17,9 @@ from habc_mission.replan import (FLOWN_TOLERANCE_M, ReplanSettings, VehicleState
                                  first_leg_track, flown_on, progress_along, px4_stop_m, replan, stopping_distance_m,
                                  restart_fly_on_m, turn_point, warm_start_polylines, zone_verdict)
 from habc_mission.scenario import Case, Obstacle, circle_to_polygon, resolve, scenario_from_dict
+
+
+PX4 = TrackModel(autopilot="px4", acceptance_radius_m=0.2)
 
 
 def circle(name, center, radius):
@@ -301,6 +304,28 @@ def test_px4s_stop_ahead_refuses_a_first_leg_it_would_cut(open_map):
     earlier = [(10.0, 7.0), (5.0, 7.0)]
     assert first_leg_clearance_m(world, earlier, (0.0, 1.0), 0.2, latency_s=0.0, line_stop_m=stop) >= 0
     assert first_leg_clearance_m(world, earlier, (0.0, 1.0), 0.2, latency_s=3.0, line_stop_m=stop) < 0
+
+
+def test_px4s_rejoin_is_flown_at_px4s_gains_and_swings_past_the_line(open_map):
+    # The PX4 track model (mission.px4_track) flies the stop and the way back to the line from the
+    # vehicle's velocity: it stops as far on, then comes back south faster than it can turn west,
+    # so it crosses the line a little before it settles on it; the straight model stops at the line.
+    stop = px4_stop_m(1.0)
+    west = [(10.0, 10.0), (5.0, 10.0)]
+    straight = first_leg_track(west, (0.0, 1.0), latency_s=0.0, line_stop_m=stop)
+    flown = first_leg_track(west, (0.0, 1.0), latency_s=0.0, line_stop_m=stop, model=PX4)
+    assert flown[:, 1].max() == pytest.approx(straight[:, 1].max(), abs=0.05)
+    assert straight[:, 1].min() == pytest.approx(10.0) and flown[:, 1].min() < 9.95
+    assert np.hypot(*(flown[-1] - west[1])) <= PX4.acceptance_radius_m
+    # a post just south of the line, 0.23 m from it: clear of the straight model, not of PX4's swing
+    world = replace(open_map, obstacles=(circle("post", (9.5, 9.72), 0.05),))
+    assert first_leg_clearance_m(world, west, (0.0, 1.0), 0.2, latency_s=0.0, line_stop_m=stop) >= 0
+    assert first_leg_clearance_m(world, west, (0.0, 1.0), 0.2, latency_s=0.0, line_stop_m=stop, model=PX4) < 0
+
+
+def test_replan_settings_take_only_a_track_model():
+    with pytest.raises(InputError):
+        ReplanSettings(track_model="px4")
 
 
 def test_the_replan_plans_from_arducopters_stopping_point():

@@ -4,6 +4,7 @@
     predicted_track(waypoints, speed_m_s, stops=()) -> (s, track)     (the modelled flown track)
     check_corners(scenario, waypoints, speed_m_s=..., required_clearance_m=...) -> CornerChecks
     predicted_clearance_m(scenario, waypoints, speed_m_s=..., stops=()) -> metres
+    TrackModel(autopilot="ardupilot" | "px4", acceptance_radius_m=0.2)   (whose corner rule)
 
 A multicopter in AUTO does not pass through a waypoint it flies by: ArduCopter's S-curves blend
 the two legs. The model follows how (ArduPilot Copter 4.5.7, libraries/AP_Math/SCurve.cpp,
@@ -50,10 +51,11 @@ the waypoint than its target (99 degrees between legs of 2.1 m: target 0.237 m, 
 the real track at 9 of 32 bends, by at most 0.029 m, 0.015 m at the bends over 20 degrees
 (docs/corner-cut-fit.md); before, at 3, by at most 0.029 m, but it put the 99-degree bend at
 0.486 m.
-PX4 1.15 is flown with the same model: it switches to the next waypoint within the item's
-acceptance radius (0.2 m here) and sizes its turn speed to it (FlightTaskAuto.cpp,
-TrajMath.hpp computeMaxSpeedInWaypoint), so it cuts less than ArduPilot does at the paper's bends;
-its SIH tracks (0.4-0.9 m of estimate noise, README) cannot be fitted.
+PX4 1.15 flies a bend otherwise: it switches to the next waypoint within the item's acceptance
+radius (0.2 m here) and sizes its turn speed to it (FlightTaskAuto.cpp, TrajMath.hpp
+computeMaxSpeedInWaypoint), so it cuts far less inside than ArduPilot does and swings 0.1-0.2 m
+outside the bend instead. ``TrackModel(autopilot="px4")`` selects that model (mission.px4_track)
+for every function below that predicts a track; the ArduPilot model is the default.
 
 Model of the flown track (``predicted_track``): the planned path box-filtered over arc length,
 each interior waypoint with its own half-window L = 2 cut(v, theta) / sin(theta / 2) (= 4 K D:
@@ -96,8 +98,11 @@ from dataclasses import dataclass
 import numpy as np
 import shapely
 
+from .. import validate
+from ..errors import InputError
 from ..scenario import Scenario
 from .flown_time import JERK_M_S3, JERK_RAMP_S, leg_profile, share_at_time_left, short_leg_time_cap_s
+from .px4_track import px4_track
 
 HOLD_S = 1.0  # hold at a waypoint whose corner would cut too close (whole seconds, see above)
 
@@ -107,6 +112,34 @@ CUT_CAP_M = 1.793  # m, the radius condition's cap (the larger of the 3 and 8 m/
 CUT_SAFETY_FACTOR = 1.1
 FLIGHT_MARGIN_FRACTION = 0.5  # the flown track must keep this share of it (default verify margin)
 _MAX_SAMPLES = 20_000  # per stretch between stops, for the corner-cut model
+TRACK_AUTOPILOTS = ("ardupilot", "px4")
+# PX4: how far past a bend (in arc length) its swing outside may reach; a hold for a flown point
+# that close after an interior waypoint goes to that waypoint (check_corners)
+PX4_SWING_REACH_M = 2.0
+
+
+@dataclass(frozen=True)
+class TrackModel:
+    """Whose corner rule the predicted flown track follows: ArduPilot's S-curve blend (inside the
+    bend, this module) or PX4's corner speed and switch at the items' acceptance radius (outside
+    it, mission.px4_track). ``acceptance_radius_m`` is the items' param2 (PX4 only)."""
+
+    autopilot: str = "ardupilot"
+    acceptance_radius_m: float = 0.2
+
+    def __post_init__(self):
+        if self.autopilot not in TRACK_AUTOPILOTS:
+            raise InputError(f"track model: autopilot must be one of {', '.join(TRACK_AUTOPILOTS)}, "
+                                      f"got {self.autopilot!r}")
+        validate.number(self.acceptance_radius_m, "track model", 0.0, validate.MAX_MAP_EXTENT_M,
+                        what="acceptance_radius_m", low_open=True)
+
+    @property
+    def px4(self) -> bool:
+        return self.autopilot == "px4"
+
+
+ARDUPILOT_TRACK = TrackModel()
 
 
 def stop_share(speed_ratio):
@@ -279,13 +312,19 @@ def _smooth(points: np.ndarray, speed_m_s: float, safety_factor: float, moving_s
 
 
 def predicted_track(waypoints, speed_m_s: float, *, stops=(), safety_factor: float = CUT_SAFETY_FACTOR,
-                    moving_start: bool = False):
+                    moving_start: bool = False, model: TrackModel = ARDUPILOT_TRACK):
     """The modelled flown track of a path (start first, goal last) flown at ``speed_m_s``, as
     (arc length s of the planned path, (m, 2) points): the path box-filtered over arc length with
     each corner's half-window (``path_half_windows_m``, times safety_factor), the window shrunk to
     zero at the start, the goal and every waypoint in ``stops`` (indices where the vehicle stops: a
-    hold). ``moving_start``: the vehicle passes the start at the speed already (path_half_windows_m)."""
+    hold). ``moving_start``: the vehicle passes the start at the speed already (path_half_windows_m).
+    A PX4 ``model``: mission.px4_track's track instead (from rest; safety_factor not used)."""
     p = np.asarray(waypoints, float)
+    if model.px4:
+        if speed_m_s <= 0 or len(p) < 2:
+            return np.zeros(len(p)), p.copy()
+        track = px4_track(p, speed_m_s, radius_m=model.acceptance_radius_m, stops=stops, hold_s=HOLD_S)
+        return track.s, track.points
     if speed_m_s <= 0 or len(p) < 3:
         c = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))])
         return c, p.copy()
@@ -332,7 +371,7 @@ class CornerCheck:
 
 
 def check_corners(scenario: Scenario, waypoints, *, speed_m_s: float, required_clearance_m: float,
-                  safety_factor: float = CUT_SAFETY_FACTOR) -> tuple[CornerCheck, ...]:
+                  safety_factor: float = CUT_SAFETY_FACTOR, model: TrackModel = ARDUPILOT_TRACK) -> tuple[CornerCheck, ...]:
     """One CornerCheck per interior waypoint of ``waypoints`` (start first, goal last) on
     ``scenario``'s map (already scaled). Pure: no items, no side effects.
 
@@ -341,15 +380,20 @@ def check_corners(scenario: Scenario, waypoints, *, speed_m_s: float, required_c
     length, within the blend window) to that point, predict again with the vehicle stopping there,
     and repeat until the predicted track keeps the clearance. A sharp bend next to an obstacle gets
     one hold; a straight line or a gentle bend gets none; an arc of many small turns (the planner's
-    polygonised round margins) gets a hold only where the blend reaches across it too far.
+    polygonised round margins) gets a hold only where the blend reaches across it too far. With a
+    PX4 ``model`` the point is on the way out of a bend (its swing outside): the hold goes to the
+    last un-held waypoint passed before it, within PX4_SWING_REACH_M.
     """
     p = np.asarray(waypoints, float)
-    half = float(path_half_windows_m(p, speed_m_s, safety_factor).max()) if len(p) >= 3 else 0.0
+    if model.px4:
+        half = PX4_SWING_REACH_M
+    else:
+        half = float(path_half_windows_m(p, speed_m_s, safety_factor).max()) if len(p) >= 3 else 0.0
     offsets = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))]) if len(p) else np.zeros(0)
     names = [o.name for o in scenario.obstacles]
     interior = list(range(1, len(p) - 1))
 
-    s0, track0 = predicted_track(p, speed_m_s, safety_factor=safety_factor)
+    s0, track0 = predicted_track(p, speed_m_s, safety_factor=safety_factor, model=model)
     clear0, which0 = signed_clearances_m(scenario, track0)
     holds: set[int] = set()
     s, clear, track = s0, clear0, track0
@@ -358,10 +402,13 @@ def check_corners(scenario: Scenario, waypoints, *, speed_m_s: float, required_c
         if clear[worst] >= required_clearance_m:
             break
         free = [i for i in interior if i not in holds and abs(offsets[i] - s[worst]) <= half + 1e-9]
+        passed = [i for i in free if offsets[i] <= s[worst] + 1e-9]
+        if model.px4 and passed:  # the swing out of the bend last passed
+            free = passed[-1:]
         if not free:
             break
         holds.add(min(free, key=lambda i: abs(offsets[i] - s[worst])))
-        s, track = predicted_track(p, speed_m_s, stops=holds, safety_factor=safety_factor)
+        s, track = predicted_track(p, speed_m_s, stops=holds, safety_factor=safety_factor, model=model)
         clear, _ = signed_clearances_m(scenario, track)
 
     checks = []
@@ -390,8 +437,8 @@ def check_corners(scenario: Scenario, waypoints, *, speed_m_s: float, required_c
 
 
 def predicted_clearance_m(scenario: Scenario, waypoints, *, speed_m_s: float, stops=(),
-                          safety_factor: float = CUT_SAFETY_FACTOR) -> float:
+                          safety_factor: float = CUT_SAFETY_FACTOR, model: TrackModel = ARDUPILOT_TRACK) -> float:
     """The smallest predicted clearance of the modelled flown track (see predicted_track)."""
-    _, track = predicted_track(waypoints, speed_m_s, stops=stops, safety_factor=safety_factor)
+    _, track = predicted_track(waypoints, speed_m_s, stops=stops, safety_factor=safety_factor, model=model)
     return float(signed_clearances_m(scenario, track)[0].min())
 

@@ -53,7 +53,7 @@ from ..geometry import first_conflict, path_is_clear
 from ..link.items import MissionItem
 from ..planning.plan import Plan
 from ..scenario import Flight, Scenario
-from .corner_cut import FLIGHT_MARGIN_FRACTION, HOLD_S, CornerCheck, check_corners, predicted_clearance_m
+from .corner_cut import FLIGHT_MARGIN_FRACTION, HOLD_S, CornerCheck, TrackModel, check_corners, predicted_clearance_m
 from .fence import fence_items
 from .flown_track import Placement, fit_flown_track
 
@@ -162,7 +162,8 @@ def plan_to_mission(plan: Plan, scenario: Scenario, *, autopilot: str = "ardupil
                                             for_time=for_time)
     require_clear_on_wire(world, flown, out, k)
     legs = [out, out.reversed()] if end == "rtl" else [out]
-    holds = [corner_holds(world, leg, margin_m=flown.margin_m) for leg in legs]
+    model = track_model(autopilot, world.flight)
+    holds = [corner_holds(world, leg, margin_m=flown.margin_m, model=model) for leg in legs]
     require_predicted_clear(world, flown, holds, k)
     if end == "rtl":  # stop at the goal before turning back (the model's stop there)
         holds[0] = replace(holds[0], holds=holds[0].holds | {len(out) - 1})
@@ -267,14 +268,22 @@ def require_clear_on_wire(world: Scenario, flown: Plan, leg: Leg, k: float) -> N
         raise NoPathError(f"plan for {flown.scenario} {flown.case} at scale {k:g}: {why}")
 
 
-def corner_holds(world: Scenario, leg: Leg, *, margin_m: float) -> CornerHolds:
-    """The corner checks of ``leg`` at the cruise speed, the holds they place where the predicted
-    flown track would not keep the margin (less WIRE_TOLERANCE_M), and the predicted flown
-    clearance with them; corners renumbered to plan waypoints."""
+def track_model(autopilot: str, flight: Flight) -> TrackModel:
+    """The corner model of the autopilot that flies the mission (mission.corner_cut.TrackModel): PX4
+    switches at the items' acceptance radius (param2, the scenario's)."""
+    return TrackModel(autopilot=autopilot, acceptance_radius_m=flight.acceptance_radius_m)
+
+
+def corner_holds(world: Scenario, leg: Leg, *, margin_m: float, model: TrackModel = TrackModel()) -> CornerHolds:
+    """The corner checks of ``leg`` at the cruise speed with the autopilot's corner ``model``, the
+    holds they place where the predicted flown track would not keep the margin (less
+    WIRE_TOLERANCE_M), and the predicted flown clearance with them; corners renumbered to plan
+    waypoints."""
     speed = world.flight.speed_m_s
-    corners = check_corners(world, leg.points_m, speed_m_s=speed, required_clearance_m=_flown_margin_m(margin_m))
+    corners = check_corners(world, leg.points_m, speed_m_s=speed, required_clearance_m=_flown_margin_m(margin_m),
+                            model=model)
     holds = frozenset(c.index for c in corners if c.mitigate)
-    predicted = predicted_clearance_m(world, leg.points_m, speed_m_s=speed, stops=holds)
+    predicted = predicted_clearance_m(world, leg.points_m, speed_m_s=speed, stops=holds, model=model)
     corners = tuple(replace(c, index=leg.plan_indices[c.index]) for c in corners)
     return CornerHolds(corners, holds, predicted)
 

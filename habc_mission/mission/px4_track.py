@@ -1,0 +1,183 @@
+"""PX4's flown track through a mission's waypoints: corner speed, switch at the acceptance radius,
+and the swing outside a bend that follows (issue 14).
+
+    px4_corner_speed_m_s(before, corner, after, *, cruise_m_s, radius_m) -> m/s
+    px4_track(waypoints, speed_m_s, *, radius_m, stops=(), holds_s=...) -> Px4Track
+
+PX4 1.15 flies a mission's waypoints unlike ArduPilot's S-curve blend (mission.corner_cut), which
+cuts inside a bend: it flies each leg straight at a waypoint, slowed to its corner speed
+(lib/motion_planning/TrajectoryConstraints.hpp computeStartXYSpeedFromWaypoints ->
+TrajMath.hpp computeMaxSpeedInWaypoint: sqrt(MPC_XY_TRAJ_P MPC_ACC_HOR R tan(alpha / 2)), alpha
+the angle at the waypoint between its two legs, R the acceptance radius), and the navigator takes
+the next item once the vehicle is within the item's acceptance radius (navigator/mission_block.cpp
+is_mission_item_reached: param2, :331-338). From there the new leg's line heads for the next
+waypoint while the vehicle still moves along the old leg at its corner speed: the position
+controller (mc_pos_control: MPC_XY_P 0.95, MPC_XY_VEL_P_ACC 1.8) brings that velocity round, and
+the vehicle swings outside the new leg. Measured in the pop-up campaign on the emulator's PX4
+(sitl/modes.py ``_px4_follow_track``, ``_within_acceptance``, which follow those sources): 0.13-
+0.18 m outside bends of 45-120 degrees before legs of 1-2 m at 1 m/s; 0.04-0.09 m before 5 m legs
+(the new line, from where the vehicle switched, converges on the planned leg over its length,
+so a short next leg leaves it farther out); it cuts 0.01-0.05 m inside.
+
+The model (``px4_track``): a point vehicle following PX4's setpoints at its position controller's
+gains. Each leg's setpoint runs from where the vehicle took the item to its waypoint, jerk-
+limited (MPC_JERK_AUTO 4 m/s^3; VelocitySmoothing steps the jerk) from the vehicle's speed along
+the leg to the corner speed at the waypoint (0 where it holds or stops: a hold time, the goal, a
+next leg shorter than the radius: TrajectoryConstraints' waypoint overlap); the next leg begins
+once the vehicle is within the radius of a waypoint it passes, or, where it stops, when its
+setpoint has arrived, the vehicle is within the radius and the hold has run. Integrated at
+``STEP_S``. Not modelled: PX4's offtrack rule (off its line by more than the radius it heads for
+the line first, FlightTaskAuto.cpp:626-700), which only brings a swing back sooner.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+# PX4 1.15 defaults (mc_pos_control_params.c, multicopter_autonomous_params.c)
+PX4_XY_P = 0.95  # MPC_XY_P, 1/s
+PX4_XY_VEL_P = 1.8  # MPC_XY_VEL_P_ACC, 1/s
+PX4_ACCEL_M_S2 = 3.0  # MPC_ACC_HOR
+PX4_JERK_M_S3 = 4.0  # MPC_JERK_AUTO
+PX4_TRAJ_P = 0.5  # MPC_XY_TRAJ_P
+STEP_S = 0.02  # integration step of the model
+MAX_SETTLE_S = 10.0  # a stop that has not settled within the radius by then is taken as reached
+HOLD_S_DEFAULT = 1.0
+
+
+def px4_corner_speed_m_s(before, corner, after, *, cruise_m_s: float, radius_m: float,
+                         accel_m_s2: float = PX4_ACCEL_M_S2, traj_p: float = PX4_TRAJ_P) -> float:
+    """The speed PX4 passes ``corner`` at from ``before`` on to ``after`` (module docstring): 0 when
+    the next leg is shorter than the radius (TrajectoryConstraints.hpp's waypoint overlap)."""
+    u = np.asarray(corner, float) - np.asarray(before, float)
+    w = np.asarray(corner, float) - np.asarray(after, float)
+    nu, nw = float(np.hypot(*u)), float(np.hypot(*w))
+    if nu < 1e-3 or nw < max(radius_m, 1e-3):
+        return 0.0
+    alpha = min(math.acos(max(-1.0, min(1.0, float(u @ w) / (nu * nw)))), math.pi - 1e-6)
+    return min(float(cruise_m_s), math.sqrt(max(traj_p * accel_m_s2 * radius_m * math.tan(alpha / 2.0), 0.0)))
+
+
+@dataclass(frozen=True)
+class Px4Track:
+    """The modelled track: points (m, 2), the waypoint index each point's leg flies to (1..n-1),
+    and the arc length of the planned path each point lies at (its projection on that leg)."""
+
+    points: np.ndarray
+    leg_to: np.ndarray
+    s: np.ndarray
+
+
+class _Profile:
+    """Along-track setpoint of one leg: from ``v0`` to at most ``v_max`` and down to ``v_end`` at
+    ``length`` (jerk-limited speed changes with a stepped jerk, acceleration under a^2 / j: each
+    change of dv takes 2 sqrt(dv / j) and covers its mean speed times that)."""
+
+    def __init__(self, length: float, v0: float, v_max: float, v_end: float, jerk: float = PX4_JERK_M_S3):
+        self.length, self.j = length, jerk
+        v_end = min(max(v_end, 0.0), v_max)
+        v0 = max(v0, 0.0)
+
+        def needed(peak: float) -> float:
+            return _change_m(v0, peak, jerk) + _change_m(peak, min(v_end, peak), jerk)
+
+        peak = v_max
+        if needed(peak) > length:
+            lo, hi = 0.0, max(v_max, v0)
+            for _ in range(30):
+                mid = 0.5 * (lo + hi)
+                lo, hi = (mid, hi) if needed(mid) <= length else (lo, mid)
+            peak = lo
+        self.v0, self.peak, self.v_end = v0, peak, min(v_end, peak)
+        self.t_up = _change_s(v0, peak, jerk)
+        self.d_up = _change_m(v0, peak, jerk)
+        self.t_down = _change_s(peak, self.v_end, jerk)
+        self.d_down = _change_m(peak, self.v_end, jerk)
+        cruise = max(length - self.d_up - self.d_down, 0.0)
+        self.t_cruise = cruise / peak if peak > 1e-9 else 0.0
+        self.duration = self.t_up + self.t_cruise + self.t_down
+
+    def sample(self, t: float) -> tuple[float, float, float]:
+        """(distance, speed, acceleration) at ``t``; held at the end after the duration."""
+        if t <= self.t_up:
+            return _change_sample(self.v0, self.peak, self.j, t)
+        t2 = t - self.t_up
+        if t2 <= self.t_cruise:
+            return self.d_up + self.peak * t2, self.peak, 0.0
+        t3 = t2 - self.t_cruise
+        if t3 <= self.t_down:
+            d, v, a = _change_sample(self.peak, self.v_end, self.j, t3)
+            return self.d_up + self.peak * self.t_cruise + d, v, a
+        return self.length, self.v_end, 0.0
+
+
+def _change_s(v0: float, v1: float, jerk: float) -> float:
+    return 2.0 * math.sqrt(abs(v1 - v0) / jerk)
+
+
+def _change_m(v0: float, v1: float, jerk: float) -> float:
+    return 0.5 * (v0 + v1) * _change_s(v0, v1, jerk)
+
+
+def _change_sample(v0: float, v1: float, jerk: float, t: float) -> tuple[float, float, float]:
+    """(distance, speed, acceleration) ``t`` into a stepped-jerk change from v0 to v1."""
+    half = 0.5 * _change_s(v0, v1, jerk)
+    sign = 1.0 if v1 >= v0 else -1.0
+    j = sign * jerk
+    if t <= half:
+        return v0 * t + j * t ** 3 / 6.0, v0 + 0.5 * j * t * t, j * t
+    d_half, v_half = v0 * half + j * half ** 3 / 6.0, v0 + 0.5 * j * half * half
+    u = t - half
+    a_half = j * half
+    return d_half + v_half * u + 0.5 * a_half * u * u - j * u ** 3 / 6.0, v_half + a_half * u - 0.5 * j * u * u, \
+        a_half - j * u
+
+
+def px4_track(waypoints, speed_m_s: float, *, radius_m: float, stops=(), hold_s: float = HOLD_S_DEFAULT,
+              rests=(), start_velocity_m_s=(0.0, 0.0)) -> Px4Track:
+    """PX4's modelled flown track of ``waypoints`` (start first, goal last) at ``speed_m_s`` with
+    the items' acceptance radius ``radius_m``; the vehicle stops at the goal, at the indices in
+    ``stops`` (a hold of ``hold_s``) and in ``rests`` (no hold), and starts at the start with
+    ``start_velocity_m_s``."""
+    p_all = np.asarray(waypoints, float)
+    holds = {int(i) for i in stops}
+    stops = holds | {int(i) for i in rests}
+    pos = p_all[0].astype(float).copy()
+    vel = np.asarray(start_velocity_m_s, float).copy()
+    offsets = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p_all, axis=0).T))])
+    points, legs, along = [pos.copy()], [1], [0.0]
+    dt, kp, kv = STEP_S, PX4_XY_P, PX4_XY_VEL_P
+    for k in range(1, len(p_all)):
+        target = p_all[k]
+        chord = target - pos
+        length = float(np.hypot(*chord))
+        d = chord / length if length > 1e-9 else np.zeros(2)
+        stop_here = k == len(p_all) - 1 or k in stops
+        v_end = 0.0 if stop_here else px4_corner_speed_m_s(pos, target, p_all[k + 1], cruise_m_s=speed_m_s,
+                                                           radius_m=radius_m)
+        profile = _Profile(length, float(vel @ d), speed_m_s, v_end)
+        start, t, settled = pos.copy(), 0.0, 0.0
+        leg_vec = p_all[k] - p_all[k - 1]
+        leg_len2 = float(leg_vec @ leg_vec)
+        limit = profile.duration + (hold_s if k in holds else 0.0) + MAX_SETTLE_S
+        while t < limit:
+            t += dt
+            s, v, a = profile.sample(t)
+            sp, vsp, asp = start + s * d, v * d, a * d
+            acc = asp + kv * (vsp + kp * (sp - pos) - vel)
+            vel = vel + acc * dt
+            pos = pos + vel * dt
+            points.append(pos.copy())
+            legs.append(k)
+            u = 0.0 if leg_len2 < 1e-18 else min(max(float((pos - p_all[k - 1]) @ leg_vec) / leg_len2, 0.0), 1.0)
+            along.append(offsets[k - 1] + u * math.sqrt(leg_len2))
+            near = float(np.hypot(*(pos - target))) <= radius_m
+            if not stop_here and near:
+                break  # PX4 takes the next item within the radius (mission_block.cpp)
+            if stop_here and t >= profile.duration and near:
+                settled += dt
+                if settled >= (hold_s if k in holds else 0.0):
+                    break
+    return Px4Track(np.array(points), np.array(legs), np.array(along))
