@@ -6,14 +6,16 @@ and the swing outside a bend that follows (issue 14).
 
 PX4 1.15 flies a mission's waypoints unlike ArduPilot's S-curve blend (mission.corner_cut), which
 cuts inside a bend: it flies each leg straight at a waypoint, slowed to its corner speed
-(lib/motion_planning/TrajectoryConstraints.hpp computeStartXYSpeedFromWaypoints ->
-TrajMath.hpp computeMaxSpeedInWaypoint: sqrt(MPC_XY_TRAJ_P MPC_ACC_HOR R tan(alpha / 2)), alpha
-the angle at the waypoint between its two legs, R the acceptance radius), and the navigator takes
-the next item once the vehicle is within the item's acceptance radius (navigator/mission_block.cpp
-is_mission_item_reached: param2, :331-338). From there the new leg's line heads for the next
-waypoint while the vehicle still moves along the old leg at its corner speed: the position
-controller (mc_pos_control: MPC_XY_P 0.95, MPC_XY_VEL_P_ACC 1.8) brings that velocity round, and
-the vehicle swings outside the new leg. Measured in the pop-up campaign on the emulator's PX4
+(src/lib/motion_planning/TrajectoryConstraints.hpp:76-91 computeStartXYSpeedFromWaypoints ->
+src/lib/mathlib/math/TrajMath.hpp:87 computeMaxSpeedInWaypoint: sqrt(MPC_XY_TRAJ_P MPC_ACC_HOR R
+tan(alpha / 2)), alpha the angle at the waypoint between its two legs, R the acceptance radius;
+0 when the next waypoint is within R: ``waypoint_overlap``), and the navigator takes the next item
+once the vehicle is within the item's acceptance radius (src/modules/navigator/mission_block.cpp:
+331-338, a multicopter takes the item's param2 when set; :668-670 hands it to the setpoint
+triplet the corner speed uses). From there the new leg's line heads for the next waypoint while
+the vehicle still moves along the old leg at its corner speed: the position controller brings
+that velocity round (MPC_XY_P 0.95, MPC_XY_VEL_P_ACC 1.8: mc_pos_control/
+multicopter_position_control_gain_params.c:58, 84), and the vehicle swings outside the new leg. Measured in the pop-up campaign on the emulator's PX4
 (sitl/modes.py ``_px4_follow_track``, ``_within_acceptance``, which follow those sources): 0.13-
 0.18 m outside bends of 45-120 degrees before legs of 1-2 m at 1 m/s; 0.04-0.09 m before 5 m legs
 (the new line, from where the vehicle switched, converges on the planned leg over its length,
@@ -36,7 +38,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-# PX4 1.15 defaults (mc_pos_control_params.c, multicopter_autonomous_params.c)
+# PX4 1.15 defaults (src/modules/mc_pos_control/multicopter_position_control_gain_params.c:58, 84;
+# multicopter_autonomous_params.c:103, 114; MPC_ACC_HOR as replan.PX4_ACCEL_M_S2)
 PX4_XY_P = 0.95  # MPC_XY_P, 1/s
 PX4_XY_VEL_P = 1.8  # MPC_XY_VEL_P_ACC, 1/s
 PX4_ACCEL_M_S2 = 3.0  # MPC_ACC_HOR
