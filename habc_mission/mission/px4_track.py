@@ -147,40 +147,45 @@ def px4_track(waypoints, speed_m_s: float, *, radius_m: float, stops=(), hold_s:
     p_all = np.asarray(waypoints, float)
     holds = {int(i) for i in stops}
     stops = holds | {int(i) for i in rests}
-    pos = p_all[0].astype(float).copy()
-    vel = np.asarray(start_velocity_m_s, float).copy()
-    offsets = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p_all, axis=0).T))])
-    points, legs, along = [pos.copy()], [1], [0.0]
-    dt, kp, kv = STEP_S, PX4_XY_P, PX4_XY_VEL_P
-    for k in range(1, len(p_all)):
-        target = p_all[k]
-        chord = target - pos
-        length = float(np.hypot(*chord))
-        d = chord / length if length > 1e-9 else np.zeros(2)
-        stop_here = k == len(p_all) - 1 or k in stops
-        v_end = 0.0 if stop_here else px4_corner_speed_m_s(pos, target, p_all[k + 1], cruise_m_s=speed_m_s,
+    corners = p_all.tolist()
+    x, y = corners[0]
+    vx, vy = (float(v) for v in start_velocity_m_s)
+    offsets = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p_all, axis=0).T))]).tolist()
+    xs, ys, legs, along = [x], [y], [1], [0.0]
+    dt, kp, kv, r2 = STEP_S, PX4_XY_P, PX4_XY_VEL_P, radius_m * radius_m
+    for k in range(1, len(corners)):
+        tx, ty = corners[k]
+        length = math.hypot(tx - x, ty - y)
+        dx, dy = ((tx - x) / length, (ty - y) / length) if length > 1e-9 else (0.0, 0.0)
+        stop_here = k == len(corners) - 1 or k in stops
+        v_end = 0.0 if stop_here else px4_corner_speed_m_s((x, y), (tx, ty), corners[k + 1], cruise_m_s=speed_m_s,
                                                            radius_m=radius_m)
-        profile = _Profile(length, float(vel @ d), speed_m_s, v_end)
-        start, t, settled = pos.copy(), 0.0, 0.0
-        leg_vec = p_all[k] - p_all[k - 1]
-        leg_len2 = float(leg_vec @ leg_vec)
-        limit = profile.duration + (hold_s if k in holds else 0.0) + MAX_SETTLE_S
+        profile = _Profile(length, vx * dx + vy * dy, speed_m_s, v_end)
+        x0, y0, t, settled = x, y, 0.0, 0.0
+        ax_, ay_ = corners[k - 1]
+        lx, ly = tx - ax_, ty - ay_
+        leg_len2 = lx * lx + ly * ly
+        leg_len = math.sqrt(leg_len2)
+        wait_s = hold_s if k in holds else 0.0
+        limit = profile.duration + wait_s + MAX_SETTLE_S
         while t < limit:
             t += dt
             s, v, a = profile.sample(t)
-            sp, vsp, asp = start + s * d, v * d, a * d
-            acc = asp + kv * (vsp + kp * (sp - pos) - vel)
-            vel = vel + acc * dt
-            pos = pos + vel * dt
-            points.append(pos.copy())
+            # PX4's cascade: velocity setpoint + P on position, then P on velocity, plus the feed-forward
+            cx = a * dx + kv * (v * dx + kp * (x0 + s * dx - x) - vx)
+            cy = a * dy + kv * (v * dy + kp * (y0 + s * dy - y) - vy)
+            vx, vy = vx + cx * dt, vy + cy * dt
+            x, y = x + vx * dt, y + vy * dt
+            xs.append(x)
+            ys.append(y)
             legs.append(k)
-            u = 0.0 if leg_len2 < 1e-18 else min(max(float((pos - p_all[k - 1]) @ leg_vec) / leg_len2, 0.0), 1.0)
-            along.append(offsets[k - 1] + u * math.sqrt(leg_len2))
-            near = float(np.hypot(*(pos - target))) <= radius_m
+            u = 0.0 if leg_len2 < 1e-18 else min(max(((x - ax_) * lx + (y - ay_) * ly) / leg_len2, 0.0), 1.0)
+            along.append(offsets[k - 1] + u * leg_len)
+            near = (x - tx) ** 2 + (y - ty) ** 2 <= r2
             if not stop_here and near:
                 break  # PX4 takes the next item within the radius (mission_block.cpp)
             if stop_here and t >= profile.duration and near:
                 settled += dt
-                if settled >= (hold_s if k in holds else 0.0):
+                if settled >= wait_s:
                     break
-    return Px4Track(np.array(points), np.array(legs), np.array(along))
+    return Px4Track(np.column_stack([xs, ys]), np.array(legs), np.array(along))
