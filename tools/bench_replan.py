@@ -1,7 +1,7 @@
 """Benchmark in-flight replanning (issue 14): pop-up zones across the planned path.
 
     python tools/bench_replan.py [--maps paper warehouse] [--fractions 0.3 0.6] [--seeds 20]
-                                 [--ahead 3.0] [--radius 0.35] [--cold] [--json FILE]
+                                 [--ahead 3.0] [--radius 0.35] [--cold] [--autopilot px4] [--json FILE]
     python tools/bench_replan.py --fly [--autopilot ardupilot|px4] [--speedup 5] [--workers 1] ...
 
 ``--fly`` flies every case instead (habc_mission.popup.fly_popup: the flight pipeline on the
@@ -20,7 +20,9 @@ fraction of its length, and puts the vehicle ``--ahead`` metres of path before t
 flying along the path at the map's cruise speed. Then habc_mission.replan.replan() (HABC, warm
 start) replans from there. Printed per map and fraction: median and worst replan time, the share
 of replans that needed no brake, how many needed a lead-in point or plan() as the fallback, and
-how many had no path. ``--cold`` runs the same with a random colony (no warm start) to compare.
+how many had no path. ``--cold`` runs the same with a random colony (no warm start) to compare; ``--autopilot px4``
+replans as for PX4 (its stop and rejoin of the line, its corner model for the first leg: what
+habc_mission.inflight sets for a PX4 vehicle).
 Replan times are wall-clock (Replan.runtime_s) and, next to them, the process's CPU time for the
 same call, which a shared machine's load inflates far less; the load average is printed too.
 """
@@ -34,6 +36,8 @@ import sys
 import time
 from pathlib import Path
 
+from dataclasses import replace
+
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -41,6 +45,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from concurrent.futures import ProcessPoolExecutor  # noqa: E402
 
 from habc_mission.errors import NoPathError  # noqa: E402
+from habc_mission.mission.items import track_model  # noqa: E402
 from habc_mission.popup import fly_popup, popup_rows  # noqa: E402
 from habc_mission.planning.plan import PlannerSettings, plan  # noqa: E402
 from habc_mission.replan import ReplanSettings, VehicleState, replan  # noqa: E402
@@ -68,8 +73,10 @@ def popup(scenario, path: np.ndarray, fraction: float, ahead_m: float, radius_m:
 
 
 def run_cases(map_name: str, fraction: float, seeds: int, ahead_m: float, radius_m: float,
-              settings: ReplanSettings) -> list[dict]:
+              settings: ReplanSettings, autopilot: str = "ardupilot") -> list[dict]:
     scenario = load_scenario(bundled_scenarios().get(map_name, map_name))
+    if autopilot == "px4":  # as habc_mission.inflight sets it for a PX4 vehicle
+        settings = replace(settings, rejoin_line=True, track_model=track_model("px4", scenario.flight))
     rows = []
     for seed in range(seeds):
         case = scenario.cases[seed % len(scenario.cases)]
@@ -171,7 +178,8 @@ def main(argv=None) -> int:
     parser.add_argument("--cold", action="store_true", help="random colony instead of the warm start")
     parser.add_argument("--json", type=Path, help="write every replan's figures here")
     parser.add_argument("--fly", action="store_true", help="fly every case through the pipeline on the emulator")
-    parser.add_argument("--autopilot", choices=("ardupilot", "px4"), default="ardupilot", help="--fly: personality")
+    parser.add_argument("--autopilot", choices=("ardupilot", "px4"), default="ardupilot",
+                        help="--fly: personality; else: replan as for this autopilot")
     parser.add_argument("--speedup", type=float, default=5.0, help="--fly: emulator speed-up (default 5)")
     parser.add_argument("--workers", type=int, default=1, help="--fly: flights at once (default 1)")
     args = parser.parse_args(argv)
@@ -180,11 +188,11 @@ def main(argv=None) -> int:
     settings = ReplanSettings(warm_start=not args.cold)
     began = time.perf_counter()
     every = []
-    print(f"replan bench: zone radius {args.radius:g} m, vehicle {args.ahead:g} m of path before it, "
+    print(f"replan bench ({args.autopilot}): zone radius {args.radius:g} m, vehicle {args.ahead:g} m of path before it, "
           f"{'random colony' if args.cold else 'HABC warm start'}, {args.seeds} seeds")
     for map_name in args.maps:
         for fraction in args.fractions:
-            rows = run_cases(map_name, fraction, args.seeds, args.ahead, args.radius, settings)
+            rows = run_cases(map_name, fraction, args.seeds, args.ahead, args.radius, settings, args.autopilot)
             print(summary(rows), flush=True)
             every.extend(rows)
     timed = [1000 * r["runtime_s"] for r in every if "runtime_s" in r]
