@@ -113,9 +113,6 @@ CUT_SAFETY_FACTOR = 1.1
 FLIGHT_MARGIN_FRACTION = 0.5  # the flown track must keep this share of it (default verify margin)
 _MAX_SAMPLES = 20_000  # per stretch between stops, for the corner-cut model
 TRACK_AUTOPILOTS = ("ardupilot", "px4")
-# PX4: how far past a bend (in arc length) its swing outside may reach; a hold for a flown point
-# that close after an interior waypoint goes to that waypoint (check_corners)
-PX4_SWING_REACH_M = 2.0
 
 
 @dataclass(frozen=True)
@@ -355,6 +352,19 @@ def signed_clearances_m(scenario: Scenario, points: np.ndarray) -> tuple[np.ndar
     return d.min(axis=0), d.argmin(axis=0)
 
 
+def _px4_hold_candidates(interior, holds, offsets, s_m: float) -> list[int]:
+    """Where a hold helps PX4's track at arc length ``s_m``: the waypoint its leg starts at (the
+    bend it swings out of; PX4 flies the leg on the line from where it switched, inside the planned
+    one all along it), else the one the leg ends at (PX4 switches within the acceptance radius
+    of it); [] when both hold already."""
+    passed = [i for i in interior if offsets[i] <= s_m + 1e-9]
+    ahead = [i for i in interior if offsets[i] > s_m + 1e-9]
+    for i in passed[-1:] + ahead[:1]:
+        if i not in holds:
+            return [i]
+    return []
+
+
 @dataclass(frozen=True)
 class CornerCheck:
     """The predicted corner cut at one interior waypoint (without any hold) and whether it gets one."""
@@ -381,14 +391,11 @@ def check_corners(scenario: Scenario, waypoints, *, speed_m_s: float, required_c
     and repeat until the predicted track keeps the clearance. A sharp bend next to an obstacle gets
     one hold; a straight line or a gentle bend gets none; an arc of many small turns (the planner's
     polygonised round margins) gets a hold only where the blend reaches across it too far. With a
-    PX4 ``model`` the point is on the way out of a bend (its swing outside): the hold goes to the
-    last un-held waypoint passed before it, within PX4_SWING_REACH_M.
+    PX4 ``model`` the hold goes to the waypoint the leg of that point starts at (its swing out of
+    that bend, and the leg's line from where PX4 switched: ``_px4_hold_candidates``).
     """
     p = np.asarray(waypoints, float)
-    if model.px4:
-        half = PX4_SWING_REACH_M
-    else:
-        half = float(path_half_windows_m(p, speed_m_s, safety_factor).max()) if len(p) >= 3 else 0.0
+    half = float(path_half_windows_m(p, speed_m_s, safety_factor).max()) if len(p) >= 3 and not model.px4 else 0.0
     offsets = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))]) if len(p) else np.zeros(0)
     names = [o.name for o in scenario.obstacles]
     interior = list(range(1, len(p) - 1))
@@ -401,10 +408,10 @@ def check_corners(scenario: Scenario, waypoints, *, speed_m_s: float, required_c
         worst = int(np.argmin(clear))
         if clear[worst] >= required_clearance_m:
             break
-        free = [i for i in interior if i not in holds and abs(offsets[i] - s[worst]) <= half + 1e-9]
-        passed = [i for i in free if offsets[i] <= s[worst] + 1e-9]
-        if model.px4 and passed:  # the swing out of the bend last passed
-            free = passed[-1:]
+        if model.px4:
+            free = _px4_hold_candidates(interior, holds, offsets, float(s[worst]))
+        else:
+            free = [i for i in interior if i not in holds and abs(offsets[i] - s[worst]) <= half + 1e-9]
         if not free:
             break
         holds.add(min(free, key=lambda i: abs(offsets[i] - s[worst])))
@@ -413,7 +420,10 @@ def check_corners(scenario: Scenario, waypoints, *, speed_m_s: float, required_c
 
     checks = []
     for i in interior:
-        window = np.abs(s0 - offsets[i]) <= half + 1e-12
+        if model.px4:  # PX4: from its switch before the waypoint to the end of the leg after it
+            window = (s0 >= offsets[i] - model.acceptance_radius_m - 1e-12) & (s0 <= offsets[i + 1] + 1e-12)
+        else:
+            window = np.abs(s0 - offsets[i]) <= half + 1e-12
         if window.any():
             cut = float(np.min(np.hypot(*(track0[window] - p[i]).T)))
             j = int(np.flatnonzero(window)[np.argmin(clear0[window])])
