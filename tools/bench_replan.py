@@ -2,7 +2,8 @@
 
     python tools/bench_replan.py [--maps paper warehouse] [--fractions 0.3 0.6] [--seeds 20]
                                  [--ahead 3.0] [--radius 0.35] [--cold] [--autopilot px4] [--json FILE]
-    python tools/bench_replan.py --fly [--autopilot ardupilot|px4] [--speedup 5] [--workers 1] ...
+    python tools/bench_replan.py --fly [--autopilot ardupilot|px4] [--speedup 5] [--workers 1]
+                                 [--acceptance-radius M] ...
 
 ``--fly`` flies every case instead (habc_mission.popup.fly_popup: the flight pipeline on the
 bundled emulator, the zone appearing when the vehicle is ``--ahead`` metres of path before it) and
@@ -12,7 +13,8 @@ replan from the state at the event with an instant swap needed none: swap.SwapMo
 a zone inside the stopping distance, or too close ahead to turn at the vehicle's speed with the
 autopilot's own fly-on, is not), the median replan time (ms, wall) and the median
 event-to-new-mission and event-to-new-leg times (vehicle seconds: at a speed-up every wall second
-of the swap is ``--speedup`` vehicle seconds).
+of the swap is ``--speedup`` vehicle seconds). ``--acceptance-radius M`` flies the maps with that
+[flight] acceptance_radius instead (the waypoints' param2, which PX4 switches at; issue 10).
 
 For each map and fraction, seed k plans case k (cycling through the map's cases) with plan() and
 that seed, puts a circular zone of ``--radius`` metres centred on the planned path at that
@@ -113,8 +115,10 @@ def summary(rows: list[dict]) -> str:
 
 def fly_one(job: tuple) -> dict:
     """One pop-up flight (a process of its own with --workers): its row of popup_rows."""
-    map_name, fraction, seed, autopilot, speedup, ahead_m, radius_m, warm = job
+    map_name, fraction, seed, autopilot, speedup, ahead_m, radius_m, warm, acceptance_m = job
     scenario = load_scenario(bundled_scenarios().get(map_name, map_name))
+    if acceptance_m is not None:
+        scenario = replace(scenario, flight=replace(scenario.flight, acceptance_radius_m=acceptance_m))
     case = scenario.cases[seed % len(scenario.cases)]
     flight = fly_popup(scenario, case.id, fraction=fraction, seed=seed, autopilot=autopilot, speedup=speedup,
                        ahead_m=ahead_m, radius_m=radius_m, replan=ReplanSettings(warm_start=warm))
@@ -141,11 +145,12 @@ def flown_summary(rows: list[dict]) -> str:
 
 
 def fly_all(args) -> int:
-    jobs = [(m, f, seed, args.autopilot, args.speedup, args.ahead, args.radius, not args.cold)
+    jobs = [(m, f, seed, args.autopilot, args.speedup, args.ahead, args.radius, not args.cold, args.acceptance_radius)
             for m in args.maps for f in args.fractions for seed in range(args.seeds)]
     began = time.perf_counter()
     print(f"pop-up flights: {len(jobs)} on the bundled emulator ({args.autopilot}, speed-up {args.speedup:g}, "
           f"{args.workers} at a time), zone radius {args.radius:g} m appearing {args.ahead:g} m of path before it, "
+          f"{'' if args.acceptance_radius is None else f'acceptance radius {args.acceptance_radius:g} m, '}"
           f"{'random colony' if args.cold else 'HABC warm start'}", flush=True)
     rows = []
     with ProcessPoolExecutor(args.workers) as pool:
@@ -182,6 +187,7 @@ def main(argv=None) -> int:
                         help="--fly: personality; else: replan as for this autopilot")
     parser.add_argument("--speedup", type=float, default=5.0, help="--fly: emulator speed-up (default 5)")
     parser.add_argument("--workers", type=int, default=1, help="--fly: flights at once (default 1)")
+    parser.add_argument("--acceptance-radius", type=float, help="--fly: the maps' [flight] acceptance_radius, m")
     args = parser.parse_args(argv)
     if args.fly:
         return fly_all(args)

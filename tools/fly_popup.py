@@ -2,17 +2,20 @@
 
     python tools/fly_popup.py [--scenario paper] [--case case1] [--autopilot ardupilot|px4]
                               [--fraction 0.3] [--ahead 3.0] [--radius 0.35] [--speedup 10] [--seed 1]
+                              [--acceptance-radius M]
 
 The zone is centred on the planned path at ``--fraction`` of it and appears when the vehicle is
 ``--ahead`` metres of path before its centre; the case flies through the flight pipeline
 (habc_mission.popup.fly_popup, the same steps as ``habc-mission fly --events``). Prints the swap
 as it happens and the zone's replan, upload and swap times (vehicle seconds) and its clearance once
 the vehicle could avoid it; the exit code is the flight's (0 pass, 3 no path, 4 clearance, 5 vehicle).
+``--acceptance-radius M``: the map's [flight] acceptance_radius instead (the waypoints' param2).
 """
 from __future__ import annotations
 
 import argparse
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -32,8 +35,12 @@ def main(argv=None) -> int:
     parser.add_argument("--radius", type=float, default=0.35)
     parser.add_argument("--speedup", type=float, default=10.0)
     parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--acceptance-radius", type=float, help="the map's [flight] acceptance_radius, m")
     args = parser.parse_args(argv)
-    flight = fly_popup(pipeline.load(args.scenario), args.case, fraction=args.fraction, seed=args.seed,
+    scenario = pipeline.load(args.scenario)
+    if args.acceptance_radius is not None:
+        scenario = replace(scenario, flight=replace(scenario.flight, acceptance_radius_m=args.acceptance_radius))
+    flight = fly_popup(scenario, args.case, fraction=args.fraction, seed=args.seed,
                        autopilot=args.autopilot, speedup=args.speedup, ahead_m=args.ahead, radius_m=args.radius,
                        say=print)
     if flight.report is not None:
