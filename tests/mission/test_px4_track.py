@@ -8,6 +8,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from habc_mission import pipeline
 from habc_mission.errors import InputError
 from habc_mission.mission.corner_cut import TrackModel, check_corners, predicted_clearance_m, predicted_track
 from habc_mission.mission.items import plan_to_mission
@@ -139,3 +140,18 @@ def test_the_mission_for_px4_uses_px4s_corner_model():
 def test_a_track_model_is_checked_on_construction(kwargs):
     with pytest.raises(InputError):
         TrackModel(**kwargs)
+
+
+def test_px4s_hold_goes_to_the_bend_whose_leg_comes_too_close_however_far_along_it():
+    # Paper case8 (seed 18) as the mission placed it: PX4 flies the 2.3 m leg after waypoint 2 on
+    # the line from where it switched there, a centimetre inside the planned one at its far end, by
+    # the pentagon. A hold at the waypoint nearest that point (3, the leg's end) leaves it there
+    # and the mission was refused; the hold at the bend the leg starts at takes it back onto the line.
+    world = pipeline.load("paper")
+    path = np.array([[2.0, -3.5], [3.229, -3.062], [3.698, -0.602], [5.374, 1.036], [5.975, 3.215],
+                     [7.785, 3.291], [8.0, 1.5]])
+    checks = check_corners(world, path, speed_m_s=1.0, required_clearance_m=0.19, model=PX4)
+    holds = {c.index for c in checks if c.mitigate}
+    assert holds == {2}
+    assert predicted_clearance_m(world, path, speed_m_s=1.0, stops={3}, model=PX4) < 0.19
+    assert predicted_clearance_m(world, path, speed_m_s=1.0, stops=holds, model=PX4) >= 0.19
