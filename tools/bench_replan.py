@@ -145,8 +145,8 @@ def flown_summary(rows: list[dict]) -> str:
 
 
 def fly_all(args) -> int:
-    jobs = [(m, f, seed, args.autopilot, args.speedup, args.ahead, args.radius, not args.cold, args.acceptance_radius)
-            for m in args.maps for f in args.fractions for seed in range(args.seeds)]
+    jobs = [(m, f, seed, args.autopilot, args.speedup, args.ahead, args.radius, not args.cold,
+             args.acceptance_radius) for m in args.maps for f in args.fractions for seed in range(args.seeds)]
     began = time.perf_counter()
     print(f"pop-up flights: {len(jobs)} on the bundled emulator ({args.autopilot}, speed-up {args.speedup:g}, "
           f"{args.workers} at a time), zone radius {args.radius:g} m appearing {args.ahead:g} m of path before it, "
@@ -194,7 +194,8 @@ def main(argv=None) -> int:
     settings = ReplanSettings(warm_start=not args.cold)
     began = time.perf_counter()
     every = []
-    print(f"replan bench ({args.autopilot}): zone radius {args.radius:g} m, vehicle {args.ahead:g} m of path before it, "
+    print(f"replan bench ({args.autopilot}): zone radius {args.radius:g} m, vehicle {args.ahead:g} m of path "
+          f"before it, "
           f"{'random colony' if args.cold else 'HABC warm start'}, {args.seeds} seeds")
     for map_name in args.maps:
         for fraction in args.fractions:

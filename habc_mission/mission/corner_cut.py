@@ -381,7 +381,8 @@ class CornerCheck:
 
 
 def check_corners(scenario: Scenario, waypoints, *, speed_m_s: float, required_clearance_m: float,
-                  safety_factor: float = CUT_SAFETY_FACTOR, model: TrackModel = ARDUPILOT_TRACK) -> tuple[CornerCheck, ...]:
+                  safety_factor: float = CUT_SAFETY_FACTOR,
+                  model: TrackModel = ARDUPILOT_TRACK) -> tuple[CornerCheck, ...]:
     """One CornerCheck per interior waypoint of ``waypoints`` (start first, goal last) on
     ``scenario``'s map (already scaled). Pure: no items, no side effects.
 

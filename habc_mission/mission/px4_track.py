@@ -2,7 +2,7 @@
 and the swing outside a bend that follows (issue 14).
 
     px4_corner_speed_m_s(before, corner, after, *, cruise_m_s, radius_m) -> m/s
-    px4_track(waypoints, speed_m_s, *, radius_m, stops=(), holds_s=...) -> Px4Track
+    px4_track(waypoints, speed_m_s, *, radius_m, stops=(), hold_s=1, rests=(), start_velocity_m_s=...) -> Px4Track
 
 PX4 1.15 flies a mission's waypoints unlike ArduPilot's S-curve blend (mission.corner_cut), which
 cuts inside a bend: it flies each leg straight at a waypoint, slowed to its corner speed
@@ -12,24 +12,24 @@ tan(alpha / 2)), alpha the angle at the waypoint between its two legs, R the acc
 0 when the next waypoint is within R: ``waypoint_overlap``), and the navigator takes the next item
 once the vehicle is within the item's acceptance radius (src/modules/navigator/mission_block.cpp:
 331-338, a multicopter takes the item's param2 when set; :668-670 hands it to the setpoint
-triplet the corner speed uses). From there the new leg's line heads for the next waypoint while
-the vehicle still moves along the old leg at its corner speed: the position controller brings
-that velocity round (MPC_XY_P 0.95, MPC_XY_VEL_P_ACC 1.8: mc_pos_control/
-multicopter_position_control_gain_params.c:58, 84), and the vehicle swings outside the new leg. Measured in the pop-up campaign on the emulator's PX4
-(sitl/modes.py ``_px4_follow_track``, ``_within_acceptance``, which follow those sources): 0.13-
-0.18 m outside bends of 45-120 degrees before legs of 1-2 m at 1 m/s; 0.04-0.09 m before 5 m legs
-(the new line, from where the vehicle switched, converges on the planned leg over its length,
-so a short next leg leaves it farther out); it cuts 0.01-0.05 m inside.
+triplet the corner speed uses). From there the new leg heads for the next waypoint while the
+vehicle still moves along the old one at its corner speed: the position controller brings that
+velocity round (MPC_XY_P 0.95, MPC_XY_VEL_P_ACC 1.8: src/modules/mc_pos_control/
+multicopter_position_control_gain_params.c:58, 84), so the vehicle swings outside the new leg,
+the farther the shorter that leg (its line, from where the vehicle switched, meets the planned
+leg only at its end). The emulator's PX4 (sitl/modes.py ``_start_waypoint``,
+``_within_acceptance``) follows the same sources; README ("In-flight replanning", session 7)
+and ``tools/px4_corner_fit.py`` compare the two.
 
 The model (``px4_track``): a point vehicle following PX4's setpoints at its position controller's
 gains. Each leg's setpoint runs from where the vehicle took the item to its waypoint, jerk-
 limited (MPC_JERK_AUTO 4 m/s^3; VelocitySmoothing steps the jerk) from the vehicle's speed along
 the leg to the corner speed at the waypoint (0 where it holds or stops: a hold time, the goal, a
-next leg shorter than the radius: TrajectoryConstraints' waypoint overlap); the next leg begins
-once the vehicle is within the radius of a waypoint it passes, or, where it stops, when its
-setpoint has arrived, the vehicle is within the radius and the hold has run. Integrated at
-``STEP_S``. Not modelled: PX4's offtrack rule (off its line by more than the radius it heads for
-the line first, FlightTaskAuto.cpp:626-700), which only brings a swing back sooner.
+next leg shorter than the radius); the next leg begins once the vehicle is within the radius of a
+waypoint it passes, or, where it stops, when its setpoint has arrived, the vehicle is within the
+radius and the hold has run. Integrated at ``STEP_S``. Not modelled: PX4's offtrack rule (off its
+line by more than the radius it heads for the line first, FlightTaskAuto.cpp:626-700), which only
+brings a swing back sooner.
 """
 from __future__ import annotations
 
