@@ -70,6 +70,7 @@ class Prepared:
     end: str = "land"
     fence: bool = False
     anchored: bool = False
+    planned: bool = True  # the mission was made from the plan (not handed to prepare)
 
 
 @dataclass(frozen=True)
@@ -133,14 +134,20 @@ def prepare(scenario: Scenario, plan: Plan, *, autopilot: str = "ardupilot", end
     if end not in ENDINGS:
         raise InputError(f"end (--end) must be one of {', '.join(ENDINGS)}, got {end!r}")
     world, flown_plan = flown_case(scenario, plan, scale)
-    if mission is None:
+    planned = mission is None
+    if planned:
         mission = plan_to_mission(plan, scenario, autopilot=autopilot, end=end, scale=scale, fence=fence)
     return Prepared(scenario=scenario, plan=plan, scale=float(scale), world=world, flown_plan=flown_plan,
-                    mission=for_autopilot(mission, autopilot), end=end, fence=fence)
+                    mission=for_autopilot(mission, autopilot), end=end, fence=fence, planned=planned)
 
 
 def for_vehicle(prepared: Prepared, autopilot: str) -> Prepared:
-    """The same case laid out for the autopilot the client found."""
+    """The same case for the autopilot the client found: a planned mission made again for it (its
+    corner checks and holds follow that autopilot's corner model, mission.corner_cut.TrackModel),
+    one handed to prepare laid out for it."""
+    if prepared.planned and prepared.mission.autopilot != autopilot and not prepared.anchored:
+        return prepare(prepared.scenario, prepared.plan, autopilot=autopilot, end=prepared.end,
+                       scale=prepared.scale, fence=prepared.fence)
     return replace(prepared, mission=for_autopilot(prepared.mission, autopilot))
 
 

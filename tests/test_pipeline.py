@@ -67,3 +67,16 @@ def test_the_flight_timeout_counts_vehicle_time_at_the_speedup(case1):
         pytest.approx((real - pipeline.WALL_SLACK_S) / 10.0)
     assert pipeline.flight_timeout_s(prepared, vehicle_s=300.0, speedup=20.0) == 300.0 / 20.0 + pipeline.WALL_SLACK_S
     assert math.isfinite(real) and real > pipeline.TAKEOFF_LANDING_S
+
+
+def test_a_planned_mission_is_made_again_for_the_autopilot_the_vehicle_runs(case1):
+    # The corner checks follow the autopilot (mission.corner_cut.TrackModel): a mission planned for
+    # ArduPilot and flown on PX4 gets PX4's holds, not ArduPilot's with PX4's layout.
+    scenario, p = case1
+    for_ardupilot = pipeline.prepare(scenario, p)
+    on_px4 = pipeline.for_vehicle(for_ardupilot, "px4")
+    made_for_px4 = pipeline.prepare(scenario, p, autopilot="px4")
+    assert on_px4.mission.autopilot == "px4" and on_px4.mission.items == made_for_px4.mission.items
+    assert on_px4.mission.corners == made_for_px4.mission.corners
+    handed = pipeline.prepare(scenario, p, mission=for_ardupilot.mission)  # a test's own mission: laid out only
+    assert pipeline.for_vehicle(handed, "px4").mission.corners == for_ardupilot.mission.corners
