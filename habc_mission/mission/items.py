@@ -69,6 +69,12 @@ FRAME_COMMAND = mavlink2.MAV_FRAME_MISSION  # 2
 FRAME_RALLY = mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
 
 SPEED_TYPE_GROUND = 1  # DO_CHANGE_SPEED param1
+# PX4's waypoint acceptance radius (NAV_WAYPOINT param2) is at least this. PX4 1.15.4 SIH at 0.2 m
+# crawled near every waypoint (its offtrack rule, FlightTaskAuto.cpp:626-700, fires at the radius,
+# and SIH's noise moves the vehicle 0.11-0.17 m off its line) and took 1.5-1.7 x the planned time
+# over case 1's legs; at 0.5 m 1.03-1.06 x (docs/px4-sih.md). PX4's corner model (TrackModel)
+# flies the same radius. ArduCopter ignores param2 (AP_Mission.cpp:1012-1031).
+PX4_MIN_ACCEPTANCE_RADIUS_M = 0.5
 WIRE_TOLERANCE_M = 0.01  # the re-check forgives the degE7 rounding (<= 0.72 cm) of the waypoints
 
 
@@ -169,7 +175,8 @@ def plan_to_mission(plan: Plan, scenario: Scenario, *, autopilot: str = "ardupil
         holds[0] = replace(holds[0], holds=holds[0].holds | {len(out) - 1})
 
     head = head_items(autopilot, out, world)
-    waypoints = [waypoint_items(leg, h.holds, world.flight) for leg, h in zip(legs, holds)]
+    radius = acceptance_radius_m(autopilot, world.flight)
+    waypoints = [waypoint_items(leg, h.holds, world.flight, radius) for leg, h in zip(legs, holds)]
     items = renumber(head + [it for run in waypoints for it in run] + ending_items(end, out, world.flight))
     seqs, first = [], len(head)
     for run in waypoints:
@@ -268,10 +275,17 @@ def require_clear_on_wire(world: Scenario, flown: Plan, leg: Leg, k: float) -> N
         raise NoPathError(f"plan for {flown.scenario} {flown.case} at scale {k:g}: {why}")
 
 
+def acceptance_radius_m(autopilot: str, flight: Flight) -> float:
+    """The waypoints' param2: the map's acceptance radius, on PX4 at least PX4_MIN_ACCEPTANCE_RADIUS_M."""
+    if autopilot == "px4":
+        return max(float(flight.acceptance_radius_m), PX4_MIN_ACCEPTANCE_RADIUS_M)
+    return float(flight.acceptance_radius_m)
+
+
 def track_model(autopilot: str, flight: Flight) -> TrackModel:
     """The corner model of the autopilot that flies the mission (mission.corner_cut.TrackModel): PX4
-    switches at the items' acceptance radius (param2, the scenario's)."""
-    return TrackModel(autopilot=autopilot, acceptance_radius_m=flight.acceptance_radius_m)
+    switches at the items' acceptance radius (param2, ``acceptance_radius_m``)."""
+    return TrackModel(autopilot=autopilot, acceptance_radius_m=acceptance_radius_m(autopilot, flight))
 
 
 def corner_holds(world: Scenario, leg: Leg, *, margin_m: float, model: TrackModel = TrackModel()) -> CornerHolds:
@@ -324,10 +338,11 @@ def head_items(autopilot: str, leg: Leg, world: Scenario) -> list[MissionItem]:
     return items
 
 
-def waypoint_items(leg: Leg, holds, flight: Flight) -> list[MissionItem]:
-    """One NAV_WAYPOINT per point of the leg after its first, HOLD_S at the indices in ``holds``."""
+def waypoint_items(leg: Leg, holds, flight: Flight, radius_m: float) -> list[MissionItem]:
+    """One NAV_WAYPOINT per point of the leg after its first, HOLD_S at the indices in ``holds``,
+    acceptance radius (param2) ``radius_m``."""
     return [_item(mavlink2.MAV_CMD_NAV_WAYPOINT, x=leg.lat_e7[i], y=leg.lon_e7[i], z=flight.altitude_m,
-                  p1=HOLD_S if i in holds else 0.0, p2=flight.acceptance_radius_m)
+                  p1=HOLD_S if i in holds else 0.0, p2=radius_m)
             for i in range(1, len(leg))]
 
 

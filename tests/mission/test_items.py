@@ -1,6 +1,7 @@
 """Plan -> mission items: layout per autopilot, endings, scale, refusal, degE7 merging."""
 from __future__ import annotations
 
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -11,7 +12,8 @@ from habc_mission.frames import e7_to_local, local_to_e7
 from habc_mission.geometry import path_is_clear
 from habc_mission.link.items import MISSION, MissionItem
 from habc_mission.mission.corner_cut import HOLD_S, predicted_clearance_m
-from habc_mission.mission.items import (FRAME_POSITION, WIRE_TOLERANCE_M, Mission, for_autopilot, home_item,
+from habc_mission.mission.items import (FRAME_POSITION, PX4_MIN_ACCEPTANCE_RADIUS_M, WIRE_TOLERANCE_M, Mission,
+                                        acceptance_radius_m, for_autopilot, home_item,
                                         plan_to_mission, renumber)
 
 from .cases import PATH, make_plan, square_scenario
@@ -53,9 +55,24 @@ def test_px4_items_start_at_seq_0_without_home():
     assert px4.items[0].command == mavlink2.MAV_CMD_DO_CHANGE_SPEED
     assert px4.items[0].frame == mavlink2.MAV_FRAME_MISSION  # PX4 refuses DO_ commands in a global frame
     assert all(it.frame == mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT for it in px4.items[1:])
-    assert for_autopilot(px4, "ardupilot").items == ap.items
-    assert for_autopilot(ap, "px4").items == px4.items
+    # the layouts convert into each other; PX4's waypoints have its own acceptance radius (param2)
+    waypoint = mavlink2.MAV_CMD_NAV_WAYPOINT
+    assert {it.param2 for it in px4.items if it.command == waypoint} == {PX4_MIN_ACCEPTANCE_RADIUS_M}
+    assert {it.param2 for it in ap.items[1:] if it.command == waypoint} == {0.2}
+
+    def radius(items, r):
+        return [replace(it, param2=r) if it.command == waypoint and it.seq > 0 else it for it in items]
+    assert radius(for_autopilot(px4, "ardupilot").items, 0.2) == ap.items
+    assert for_autopilot(ap, "px4").items == radius(px4.items, 0.2)
     assert for_autopilot(ap, "px4").waypoint_seqs == px4.waypoint_seqs
+
+
+def test_px4s_acceptance_radius_is_the_maps_or_at_least_half_a_metre():
+    # 0.2 m made PX4 1.15.4 SIH crawl near each waypoint (docs/px4-sih.md); ArduCopter ignores param2
+    wide = replace(square_scenario(), flight=replace(square_scenario().flight, acceptance_radius_m=0.8))
+    assert acceptance_radius_m("px4", square_scenario().flight) == PX4_MIN_ACCEPTANCE_RADIUS_M == 0.5
+    assert acceptance_radius_m("px4", wide.flight) == 0.8
+    assert acceptance_radius_m("ardupilot", square_scenario().flight) == 0.2
 
 
 @pytest.mark.parametrize("end, command, z", [("rtl", mavlink2.MAV_CMD_NAV_RETURN_TO_LAUNCH, 0.0),
