@@ -1,8 +1,9 @@
 """Benchmark in-flight replanning (issue 14): pop-up zones across the planned path.
 
     python tools/bench_replan.py [--maps paper warehouse] [--fractions 0.3 0.6] [--seeds 20]
-                                 [--ahead 3.0] [--radius 0.35] [--cold] [--json FILE]
-    python tools/bench_replan.py --fly [--autopilot ardupilot|px4] [--speedup 5] [--workers 1] ...
+                                 [--ahead 3.0] [--radius 0.35] [--cold] [--autopilot px4] [--json FILE]
+    python tools/bench_replan.py --fly [--autopilot ardupilot|px4] [--speedup 5] [--workers 1]
+                                 [--acceptance-radius M] ...
 
 ``--fly`` flies every case instead (habc_mission.popup.fly_popup: the flight pipeline on the
 bundled emulator, the zone appearing when the vehicle is ``--ahead`` metres of path before it) and
@@ -12,7 +13,8 @@ replan from the state at the event with an instant swap needed none: swap.SwapMo
 a zone inside the stopping distance, or too close ahead to turn at the vehicle's speed with the
 autopilot's own fly-on, is not), the median replan time (ms, wall) and the median
 event-to-new-mission and event-to-new-leg times (vehicle seconds: at a speed-up every wall second
-of the swap is ``--speedup`` vehicle seconds).
+of the swap is ``--speedup`` vehicle seconds). ``--acceptance-radius M`` flies the maps with that
+[flight] acceptance_radius instead (the waypoints' param2, which PX4 switches at; issue 10).
 
 For each map and fraction, seed k plans case k (cycling through the map's cases) with plan() and
 that seed, puts a circular zone of ``--radius`` metres centred on the planned path at that
@@ -20,7 +22,9 @@ fraction of its length, and puts the vehicle ``--ahead`` metres of path before t
 flying along the path at the map's cruise speed. Then habc_mission.replan.replan() (HABC, warm
 start) replans from there. Printed per map and fraction: median and worst replan time, the share
 of replans that needed no brake, how many needed a lead-in point or plan() as the fallback, and
-how many had no path. ``--cold`` runs the same with a random colony (no warm start) to compare.
+how many had no path. ``--cold`` runs the same with a random colony (no warm start) to compare; ``--autopilot px4``
+replans as for PX4 (its stop and rejoin of the line, its corner model for the first leg: what
+habc_mission.inflight sets for a PX4 vehicle).
 Replan times are wall-clock (Replan.runtime_s) and, next to them, the process's CPU time for the
 same call, which a shared machine's load inflates far less; the load average is printed too.
 """
@@ -34,6 +38,8 @@ import sys
 import time
 from pathlib import Path
 
+from dataclasses import replace
+
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -41,6 +47,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from concurrent.futures import ProcessPoolExecutor  # noqa: E402
 
 from habc_mission.errors import NoPathError  # noqa: E402
+from habc_mission.mission.items import track_model  # noqa: E402
 from habc_mission.popup import fly_popup, popup_rows  # noqa: E402
 from habc_mission.planning.plan import PlannerSettings, plan  # noqa: E402
 from habc_mission.replan import ReplanSettings, VehicleState, replan  # noqa: E402
@@ -68,8 +75,10 @@ def popup(scenario, path: np.ndarray, fraction: float, ahead_m: float, radius_m:
 
 
 def run_cases(map_name: str, fraction: float, seeds: int, ahead_m: float, radius_m: float,
-              settings: ReplanSettings) -> list[dict]:
+              settings: ReplanSettings, autopilot: str = "ardupilot") -> list[dict]:
     scenario = load_scenario(bundled_scenarios().get(map_name, map_name))
+    if autopilot == "px4":  # as habc_mission.inflight sets it for a PX4 vehicle
+        settings = replace(settings, rejoin_line=True, track_model=track_model("px4", scenario.flight))
     rows = []
     for seed in range(seeds):
         case = scenario.cases[seed % len(scenario.cases)]
@@ -106,8 +115,10 @@ def summary(rows: list[dict]) -> str:
 
 def fly_one(job: tuple) -> dict:
     """One pop-up flight (a process of its own with --workers): its row of popup_rows."""
-    map_name, fraction, seed, autopilot, speedup, ahead_m, radius_m, warm = job
+    map_name, fraction, seed, autopilot, speedup, ahead_m, radius_m, warm, acceptance_m = job
     scenario = load_scenario(bundled_scenarios().get(map_name, map_name))
+    if acceptance_m is not None:
+        scenario = replace(scenario, flight=replace(scenario.flight, acceptance_radius_m=acceptance_m))
     case = scenario.cases[seed % len(scenario.cases)]
     flight = fly_popup(scenario, case.id, fraction=fraction, seed=seed, autopilot=autopilot, speedup=speedup,
                        ahead_m=ahead_m, radius_m=radius_m, replan=ReplanSettings(warm_start=warm))
@@ -134,11 +145,12 @@ def flown_summary(rows: list[dict]) -> str:
 
 
 def fly_all(args) -> int:
-    jobs = [(m, f, seed, args.autopilot, args.speedup, args.ahead, args.radius, not args.cold)
-            for m in args.maps for f in args.fractions for seed in range(args.seeds)]
+    jobs = [(m, f, seed, args.autopilot, args.speedup, args.ahead, args.radius, not args.cold,
+             args.acceptance_radius) for m in args.maps for f in args.fractions for seed in range(args.seeds)]
     began = time.perf_counter()
     print(f"pop-up flights: {len(jobs)} on the bundled emulator ({args.autopilot}, speed-up {args.speedup:g}, "
           f"{args.workers} at a time), zone radius {args.radius:g} m appearing {args.ahead:g} m of path before it, "
+          f"{'' if args.acceptance_radius is None else f'acceptance radius {args.acceptance_radius:g} m, '}"
           f"{'random colony' if args.cold else 'HABC warm start'}", flush=True)
     rows = []
     with ProcessPoolExecutor(args.workers) as pool:
@@ -171,20 +183,23 @@ def main(argv=None) -> int:
     parser.add_argument("--cold", action="store_true", help="random colony instead of the warm start")
     parser.add_argument("--json", type=Path, help="write every replan's figures here")
     parser.add_argument("--fly", action="store_true", help="fly every case through the pipeline on the emulator")
-    parser.add_argument("--autopilot", choices=("ardupilot", "px4"), default="ardupilot", help="--fly: personality")
+    parser.add_argument("--autopilot", choices=("ardupilot", "px4"), default="ardupilot",
+                        help="--fly: personality; else: replan as for this autopilot")
     parser.add_argument("--speedup", type=float, default=5.0, help="--fly: emulator speed-up (default 5)")
     parser.add_argument("--workers", type=int, default=1, help="--fly: flights at once (default 1)")
+    parser.add_argument("--acceptance-radius", type=float, help="--fly: the maps' [flight] acceptance_radius, m")
     args = parser.parse_args(argv)
     if args.fly:
         return fly_all(args)
     settings = ReplanSettings(warm_start=not args.cold)
     began = time.perf_counter()
     every = []
-    print(f"replan bench: zone radius {args.radius:g} m, vehicle {args.ahead:g} m of path before it, "
+    print(f"replan bench ({args.autopilot}): zone radius {args.radius:g} m, vehicle {args.ahead:g} m of path "
+          f"before it, "
           f"{'random colony' if args.cold else 'HABC warm start'}, {args.seeds} seeds")
     for map_name in args.maps:
         for fraction in args.fractions:
-            rows = run_cases(map_name, fraction, args.seeds, args.ahead, args.radius, settings)
+            rows = run_cases(map_name, fraction, args.seeds, args.ahead, args.radius, settings, args.autopilot)
             print(summary(rows), flush=True)
             every.extend(rows)
     timed = [1000 * r["runtime_s"] for r in every if "runtime_s" in r]
