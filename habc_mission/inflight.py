@@ -63,7 +63,7 @@ from .mission.items import mission_path_m, plan_to_mission
 from .replan import (STOPPED_M_S, ReplanSettings, VehicleState, first_leg_clearance_m, flown_on, progress_along,
                      px4_stop_m, replan, restart_fly_on_m)
 from .scenario import Obstacle, Scenario, circle_to_polygon
-from .swap import MAX_UPLOAD_ATTEMPTS, Brake, Hold, ReturnHome, SwapMonitor, Upload
+from .swap import MAX_UPLOAD_ATTEMPTS, SLOW_FRACTION, Brake, Hold, ReturnHome, SwapMonitor, Upload
 
 Say = Callable[[str], None]
 LATENCY_FACTOR = 2.0  # the latency allowed for, over the latency measured
@@ -276,8 +276,11 @@ class InFlight:
         failed = None
         try:
             here = self._here()
-            items, current = self.mission_items(path, first, None if here is None else
-                                                (here, (sample.vx_m_s, sample.vy_m_s)))
+            velocity = (sample.vx_m_s, sample.vy_m_s)
+            if not self.paused:  # as the replan took it: a slow vehicle flies on along its path
+                velocity = tuple(float(v) for v in self.monitor.planning_velocity(here or (sample.x_m, sample.y_m),
+                                                                                  velocity))
+            items, current = self.mission_items(path, first, None if here is None else (here, velocity))
         except HabcError as error:
             failed = error
         finally:
@@ -322,14 +325,14 @@ class InFlight:
         """The velocity the checks of a late swap assume (:meth:`_still_flyable`): a vehicle flying
         its mission (not held) may speed up to the cruise speed along its old path while the swap
         is under way: the sample's velocity, raised to the cruise speed, along the old path's next
-        leg when slower than STOPPED_M_S (a vehicle at rest in AUTO had flown on into a second
+        leg when slower than swap.SLOW_FRACTION of the cruise speed (a vehicle at rest in AUTO had flown on into a second
         zone while a swap that took 19 vehicle s went up, the watchdog off: test_inflight under load)."""
         velocity = np.array([sample.vx_m_s, sample.vy_m_s], float)
         cruise = float(self.world.flight.speed_m_s)
         speed = float(np.hypot(*velocity))
         if speed >= cruise:
             return float(velocity[0]), float(velocity[1])
-        if speed >= STOPPED_M_S:
+        if speed >= SLOW_FRACTION * cruise:  # slower: its direction may be drift (SwapMonitor.planning_velocity)
             u = velocity / speed
         else:
             here = self._here() or (sample.x_m, sample.y_m)

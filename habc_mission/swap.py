@@ -52,6 +52,9 @@ MAX_UPLOAD_ATTEMPTS = 3
 # zones at a 0.1 m verify margin in the pop-up campaign).
 ZONE_PAD_FRACTION = 0.25
 ON_LEG_DEG = 20.0  # the vehicle is on the new leg when its course is this close to the leg's
+# Slower than this share of the cruise speed and not braked, a vehicle in its mission is taken to
+# fly on along its path at the cruise speed (SwapMonitor.planning_velocity)
+SLOW_FRACTION = 0.5
 
 
 @dataclass(frozen=True)
@@ -223,7 +226,25 @@ class SwapMonitor:
             self.turning = [r for r in self.records if r.known_at_s == t_s] + self.turning
         return bool(due)
 
+    def planning_velocity(self, position, velocity_m_s) -> np.ndarray:
+        """The velocity the replan takes for a vehicle at ``position`` moving at ``velocity_m_s``: that
+        one, unless the vehicle flies its mission (not braked) slower than SLOW_FRACTION of the
+        cruise speed: it is then starting off (from rest, or from a brake just resumed: its velocity a
+        few cm/s of drift in any direction) or slowed in a bend, and flies on along its path at the
+        cruise speed while a new mission goes up. Taken at its word, a vehicle just resumed after
+        a brake stayed where it was, or drifted north at 0.12 m/s, for the 12-20 s a swap under load
+        allowed for, while it flew its mission into the second zone (test_inflight two zones, load 8)."""
+        velocity = np.asarray(velocity_m_s, float)
+        cruise = float(self.scenario.flight.speed_m_s)
+        if self.waiting or float(np.hypot(*velocity)) >= SLOW_FRACTION * cruise:
+            return velocity
+        ahead = progress_along(self.path, position)[1]
+        leg = ahead[0] - np.asarray(position, float)
+        length = float(np.hypot(*leg))
+        return velocity if length < 1e-9 else leg / length * cruise
+
     def _replan(self, t_s: float, position: np.ndarray, velocity_m_s) -> list:
+        velocity_m_s = self.planning_velocity(position, velocity_m_s)
         vehicle = VehicleState(tuple(position), tuple(float(v) for v in velocity_m_s))
         ahead = progress_along(self.path, position)[1]
         for record in self.turning:

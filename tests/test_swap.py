@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from habc_mission.events import events_from_dict
+from habc_mission.inflight import point_at
 from habc_mission.planning.plan import PlannerSettings, plan
 from habc_mission.replan import ReplanSettings, progress_along
 from habc_mission.scenario import resolve
@@ -146,3 +147,34 @@ def test_two_zones_in_quick_succession_and_one_lifted(paper):
     entries = monitor.report(t, xy, verify_margin_m=0.1)
     assert [e["action"] for e in entries] == ["add", "add", "remove"]
     assert all(e["passed"] for e in entries if e["action"] == "add")
+
+
+def test_a_slow_vehicle_flying_its_mission_is_planned_at_the_cruise_speed_along_its_path(paper):
+    """Just resumed after a brake, a vehicle drifts a few cm/s in any direction; in AUTO it then flies
+    its path at the cruise speed while the new mission goes up: the replan takes that, not the drift."""
+    scenario, path = paper
+    monitor = SwapMonitor(scenario, path, ())
+    leg = (path[1] - path[0]) / np.hypot(*(path[1] - path[0]))
+    here = path[0] + 0.5 * leg
+    cruise = scenario.flight.speed_m_s
+    assert np.allclose(monitor.planning_velocity(here, (-0.05, 0.11)), cruise * leg)
+    assert np.allclose(monitor.planning_velocity(here, (0.0, 0.0)), cruise * leg)
+    fast_off_path = (0.9 * cruise, 0.0)  # as fast as that, its velocity is what it flies (an old swap's fly-on)
+    assert np.allclose(monitor.planning_velocity(here, fast_off_path), fast_off_path)
+    monitor.waiting = True  # braked, waiting to stop: at rest it stays at rest
+    assert np.allclose(monitor.planning_velocity(here, (0.0, 0.0)), (0.0, 0.0))
+
+
+def test_a_zone_ahead_of_a_vehicle_at_rest_in_its_mission_brakes_when_the_swap_is_slow(paper):
+    """At rest in AUTO (a brake just resumed), with a 3 s swap: it would fly 3 m of its path into the
+    zone 2 m ahead before the new mission took effect, so it brakes (it had planned from rest)."""
+    scenario, path = paper
+    length = length_m(path)
+    at = 0.4 - 2.0 / length
+    events = events_from_dict({"events": [{"at_fraction": at, "action": "add", "zone": zone_on(path, 0.4)}]}, scenario)
+    monitor = SwapMonitor(scenario, path, events, settings=ReplanSettings(swap_latency_s=3.0))
+    monitor.on_sample(0.0, path[0], (0.0, 0.0))
+    here = point_at(path, at * length + 0.01)  # on the first leg (4.5 m): the distance flown is the path's
+    actions = monitor.on_sample(1.0, here, (0.0, 0.0))
+    assert len(actions) == 1 and isinstance(actions[0], Brake), actions
+    assert "before a new mission can take effect" in actions[0].reason
