@@ -9,7 +9,7 @@ actions it returns with its vehicle client; it reports how an upload went with
                    path[0]; what lies before ``first`` it flies of its old mission meanwhile), set
                    the current item to its first waypoint, read back and verify
     Brake(reason)  BRAKE (ArduPilot) / LOITER (PX4) now; the monitor replans once the vehicle is
-                   slower than replan.STOPPED_M_S
+                   slower than replan.STOPPED_M_S (for SETTLE_S)
     ReturnHome(path)  no way on to the goal: fly ``path`` back to the start and RTL from there
     Hold(reason)   no way on and none back: stay where it is (the caller's exit code 3 or 5)
 
@@ -55,6 +55,12 @@ ON_LEG_DEG = 20.0  # the vehicle is on the new leg when its course is this close
 # Slower than this share of the cruise speed and not braked, a vehicle in its mission is taken to
 # fly on along its path at the cruise speed (SwapMonitor.planning_velocity)
 SLOW_FRACTION = 0.5
+# Vehicle seconds a braked vehicle stays slower than STOPPED_M_S before it counts as stopped: the
+# emulator's ArduPilot BRAKE from 1 m/s overshoots its stop by ~0.3 m and comes back, below
+# STOPPED_M_S for one sample at the turn; the replan from there had the mission start 0.3 m from
+# where the vehicle then stood, whose way onto it passed 0.09 m from 'pentagon' (pop-up campaign,
+# paper case1 seed 0 at 60 %)
+SETTLE_S = 0.5
 
 
 @dataclass(frozen=True)
@@ -119,6 +125,7 @@ class SwapMonitor:
     turning: list[ZoneRecord] = field(init=False, default_factory=list)  # swap time still open
     finished: bool = field(init=False, default=False)  # returning home or holding: no more replans
     confirmed: bool = field(init=False, default=False)  # the pending replan's mission is on the vehicle
+    slow_since_s: float | None = field(init=False, default=None)  # slower than STOPPED_M_S since then
 
     def __post_init__(self):
         self.planned_path = np.asarray(self.planned_path, float)
@@ -138,7 +145,10 @@ class SwapMonitor:
         if self.finished:
             return []
         speed = float(np.hypot(*velocity_m_s))
-        if not changed and not (self.waiting and speed < STOPPED_M_S):
+        self.slow_since_s = (self.slow_since_s if self.slow_since_s is not None else t_s) \
+            if speed < STOPPED_M_S else None
+        stopped = self.slow_since_s is not None and t_s - self.slow_since_s >= SETTLE_S
+        if not changed and not (self.waiting and stopped):
             return []
         return self._replan(t_s, position, velocity_m_s)
 

@@ -9,7 +9,7 @@ from habc_mission.inflight import point_at
 from habc_mission.planning.plan import PlannerSettings, plan
 from habc_mission.replan import ReplanSettings, progress_along
 from habc_mission.scenario import resolve
-from habc_mission.swap import MAX_UPLOAD_ATTEMPTS, Brake, Hold, ReturnHome, SwapMonitor, Upload
+from habc_mission.swap import MAX_UPLOAD_ATTEMPTS, SETTLE_S, Brake, Hold, ReturnHome, SwapMonitor, Upload
 
 DT_S = 0.2
 
@@ -178,3 +178,24 @@ def test_a_zone_ahead_of_a_vehicle_at_rest_in_its_mission_brakes_when_the_swap_i
     actions = monitor.on_sample(1.0, here, (0.0, 0.0))
     assert len(actions) == 1 and isinstance(actions[0], Brake), actions
     assert "before a new mission can take effect" in actions[0].reason
+
+
+def test_a_braked_vehicle_is_replanned_only_once_it_stays_stopped(paper):
+    """Past its stop and coming back (the emulator's BRAKE), a vehicle is slower than STOPPED_M_S for
+    a moment at the turn: the replan waits until it has been that slow for SETTLE_S."""
+    scenario, path = paper
+    at = 0.4 - 0.5 / length_m(path)  # the zone's margin under the vehicle: it brakes
+    events = events_from_dict({"events": [{"at_fraction": at, "action": "add", "zone": zone_on(path, 0.4)}]}, scenario)
+    monitor = SwapMonitor(scenario, path, events, settings=ReplanSettings(swap_latency_s=0.0))
+    leg = (path[1] - path[0]) / np.hypot(*(path[1] - path[0]))
+    monitor.on_sample(0.0, path[0], leg)
+    here = point_at(path, at * length_m(path) + 0.01)
+    assert isinstance(monitor.on_sample(1.0, here, leg)[0], Brake)
+    assert monitor.on_sample(1.1, here, 0.05 * leg) == []  # the turn of the overshoot
+    assert monitor.on_sample(1.2, here - 0.03 * leg, -0.3 * leg) == []  # coming back
+    t = 1.3
+    while t < 1.3 + SETTLE_S - 1e-9:
+        assert monitor.on_sample(t, here - 0.05 * leg, (0.0, 0.0)) == [], t
+        t += 0.1
+    (action,) = monitor.on_sample(t, here - 0.05 * leg, (0.0, 0.0))
+    assert isinstance(action, Upload) and np.allclose(action.path[0], here - 0.05 * leg)  # from where it stopped
