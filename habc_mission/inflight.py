@@ -198,6 +198,8 @@ class InFlight:
         self.typed: queue.SimpleQueue = queue.SimpleQueue()  # events typed on another thread (zone_command)
         self.typed_names: list[str] = []  # zones typed and not yet cleared, for the next command's checks
         self.flown_first = np.zeros((0, 2))  # the last new mission's waypoints from its current item on
+        # ... and whether the way onto them from the vehicle was checked when it was made (mission_items)
+        self.way_on_checked = False
         link_s = probe_link_s(client)
         self.upload_s = self.speedup * UPLOAD_DOWNLOADS * link_s  # vehicle seconds a verified upload takes
         dry_s = self._dry_run_s()
@@ -421,12 +423,17 @@ class InFlight:
 
     def _check_late(self, sample: Sample, delay_s: float, was_paused: bool) -> list:
         """The monitor's follow-up when the new mission took effect later than the replan allowed
-        for: the vehicle is further on than planned, so its predicted way onto the new mission from
+        for, or sooner with the way onto it unchecked: the vehicle is elsewhere than planned, so its
+        predicted way onto the new mission from
         where it is now (replan.first_leg_clearance_m, the mission's corner-cut model) is checked
         against the map and the zones; if it would cut into a margin, SwapMonitor.on_late."""
-        if delay_s <= self.monitor.settings.swap_latency_s or was_paused:
-            return []  # on time, or held during the upload: where the replan planned from (real ArduPilot
-            # drifts a few mm in BRAKE: the check from there braked it again for 0.007 m)
+        if was_paused or (delay_s <= self.monitor.settings.swap_latency_s and self.way_on_checked):
+            return []  # held during the upload: where the replan planned from (real ArduPilot drifts a
+            # few mm in BRAKE: the check from there braked it again for 0.007 m); or on time, the way
+            # onto it checked from where the vehicle was. A mission as planned, its way on unchecked
+            # (mission_items), taking effect sooner than planned has the vehicle turn for its first
+            # waypoint from where it is: through the first zone, 0.08 m from it (test_inflight two
+            # zones, the second mission 0.2 s after the first).
         here = self._here()
         if here is None:
             return []
@@ -436,9 +443,10 @@ class InFlight:
         leg = first_leg_clearance_m(world, onto, velocity, self.world.margin_m, latency_s=0.0, **self._join(velocity))
         if leg >= 0:
             return []
+        unchecked = "" if self.way_on_checked else "; made as planned, its way on unchecked"
         return self.monitor.on_late(sample.t_s, f"the new mission took {delay_s:.1f} s to take effect (the replan "
-                                                f"allowed {self.monitor.settings.swap_latency_s:.1f} s) and the way "
-                                                f"onto it from here would cut {-leg:.3f} m into a margin")
+                                                f"allowed {self.monitor.settings.swap_latency_s:.1f} s{unchecked}) and "
+                                                f"the way onto it from here would cut {-leg:.3f} m into a margin")
 
     def _learn_latency(self, delay_s: float) -> None:
         if LATENCY_FACTOR * delay_s > self.latency_s:
@@ -510,6 +518,7 @@ class InFlight:
         mission = None
         if start == first - 1 and here is not None:
             mission = self._from_here(path, first, here, world)
+        self.way_on_checked = mission is not None or not moving
         mission = mission or self._mission_of(waypoints, world)
         told = mission_path_m(mission, world)
         # what the vehicle flies from the item made current on (the way onto it: _check_late)
