@@ -440,7 +440,15 @@ class InFlight:
         world = self._known_world()
         onto = np.vstack([here, self.flown_first])
         velocity = self._assumed_velocity(sample)
-        leg = first_leg_clearance_m(world, onto, velocity, self.world.margin_m, latency_s=0.0, **self._join(velocity))
+        joins = [self._join(velocity)]
+        if self.monitor.settings.restart_at_stopping_point:
+            # ArduPilot's restart turns at its stopping point, which slowing down or a mission that
+            # took effect early puts anywhere from here on: the turn from here checked too (the
+            # emulator turned 0.2 m on where the model had 1.0 m, 0.07 m from 'circle': pop-up
+            # campaign, paper case8 seed 7 at 30 %)
+            joins.append(joins[0] | {"corner_ahead_m": 0.0})
+        leg = min(first_leg_clearance_m(world, onto, velocity, self.world.margin_m, latency_s=0.0, **join)
+                  for join in joins)
         if leg >= 0:
             return []
         unchecked = "" if self.way_on_checked else "; made as planned, its way on unchecked"
