@@ -374,6 +374,8 @@ def replan(scenario: Scenario, zones, vehicle: VehicleState, remaining_m, settin
                       runtime_s=time.perf_counter() - began, margin_m=margin, **kw)
 
     why = _brake_reason(scenario, zones, vehicle, stop_m, flown, margin, settings) if moving and zones else ""
+    if not why and fly_on > 0:
+        why = _fly_on_reason(world, taking_effect, q, fly_on, margin)
     if why:
         return result(p[None, :], brake=True, reason=why, first_leg_clearance_m=-math.inf, warm_started=False)
     if moving and not np.any(u):  # it stops at the goal before a new mission could take effect (flown_on)
@@ -426,6 +428,20 @@ def _brake_reason(scenario: Scenario, zones: tuple[Obstacle, ...], vehicle: Vehi
         return (f"reaches the margin of {_zone_at(zones, line, margin)!r} before a new mission can take "
                 f"effect ({settings.swap_latency_s:.2f} s{on}): brake, then replan")
     return ""
+
+
+def _fly_on_reason(world: Scenario, taking_effect: np.ndarray, stop: np.ndarray, fly_on_m: float, margin: float) -> str:
+    """Why a moving ArduPilot vehicle must brake for its fly-on ("" if it need not): a swapped leg
+    restarts at its stopping point (restart_fly_on_m), and one inside an obstacle's margin where the
+    vehicle is outside it when the mission takes effect is where no mission can start (its first leg
+    from there would cut into the margin; the mission builder refuses it): the upload failed, and it
+    braked later (pop-up campaign, paper case6 seeds 5 and 16 at 60 %: 1.07 m straight on past a bend
+    of the old path, into the margin of 'ellipse')."""
+    blocked = obstacle_field(world, margin).blocked
+    if blocked.intersects(Point(taking_effect)) or not blocked.intersects(Point(stop)):
+        return ""
+    return (f"ArduPilot's {fly_on_m:.2f} m on to its stopping point, where a new mission restarts, ends inside "
+            f"the margin of {_zone_at(tuple(world.obstacles), Point(stop), margin)!r}: brake, then replan")
 
 
 def _require_connected(world: Scenario, zones: tuple[Obstacle, ...], start, goal, margin: float) -> None:
