@@ -312,3 +312,19 @@ def test_the_replan_plans_from_arducopters_stopping_point():
     start = end + u * restart_fly_on_m(vehicle.speed_m_s, settings.decel_m_s2)
     assert np.allclose(result.path[result.takes_effect_index], start)
     assert not result.brake and result.first_leg_clearance_m >= 0
+
+
+def test_arducopter_brakes_when_its_fly_on_ends_inside_an_obstacles_margin():
+    """Flying west along the bottom of 'ellipse' (y -1.5 at x 5), its path bending away to the south
+    just ahead: a swapped leg restarts at the stopping point 1 m straight on, 0.13 m from the ellipse,
+    inside its 0.2 m margin, where no mission can start; from 0.3 m further south it need not brake."""
+    scenario = resolve("paper", "case1")[0]
+    ellipse_only = replace(scenario, obstacles=tuple(o for o in scenario.obstacles if o.name == "ellipse"))
+    settings = ReplanSettings(restart_at_stopping_point=True, swap_latency_s=0.0)
+    for y, brakes in ((-1.62, True), (-1.92, False)):
+        vehicle = VehicleState((6.2, y), (-1.0, 0.0))
+        remaining = [(5.9, y), (5.4, -2.6), (3.0, -2.8)]
+        result = replan(ellipse_only, (), vehicle, remaining, settings)
+        assert result.brake is brakes, result.reason
+        if brakes:
+            assert "stopping point" in result.reason and "'ellipse'" in result.reason
