@@ -9,6 +9,7 @@ Personalities differ only where the real autopilots differ, each difference name
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Callable, Mapping, Protocol
@@ -55,6 +56,14 @@ class FlightLimits:
     # PX4 (None: ArduPilot's S-curve blend): MPC_XY_TRAJ_P, the gain of PX4's corner speed
     # (trajectory.px4_corner_speed_m_s); the target switches once within the acceptance radius
     corner_traj_gain: float | None = None
+    # PX4 (None: the target never waits): MPC_XY_ERR_MAX, PositionSmoothing's time stretch: while the
+    # vehicle is behind its trajectory by e metres the trajectory runs at (1 - e / this) of real time
+    traj_err_max_m: float | None = None
+    # PX4 (None: the climb accelerates as any other): MPC_TKO_RAMP_T, a takeoff below MPC_LAND_ALT1
+    # (takeoff_ramp_below_m) climbs at most at MPC_TKO_SPEED and accelerates at MPC_TKO_SPEED / this;
+    # above it as any climb (FlightTaskAuto.cpp:828-834, _updateTrajConstraints)
+    takeoff_ramp_s: float | None = None
+    takeoff_ramp_below_m: float = math.inf
 
 
 # -- what the fence and the failsafes read -------------------------------------------------------
@@ -265,6 +274,7 @@ _PX4_PARAMS = (
     ParamSpec("MPC_ACC_HOR_MAX", 5.0, REAL32, 2.0, 15.0),
     ParamSpec("MPC_JERK_AUTO", 4.0, REAL32, 1.0, 80.0),
     ParamSpec("MPC_XY_TRAJ_P", 0.5, REAL32, 0.1, 1.0),
+    ParamSpec("MPC_XY_ERR_MAX", 2.0, REAL32, 0.1, 10.0),
     ParamSpec("MPC_Z_VEL_MAX_UP", 3.0, REAL32, 0.5, 8.0),
     ParamSpec("MPC_Z_VEL_MAX_DN", 1.5, REAL32, 0.5, 4.0),
     ParamSpec("MPC_Z_V_AUTO_UP", 3.0, REAL32, 0.5, 8.0),
@@ -272,10 +282,11 @@ _PX4_PARAMS = (
     ParamSpec("MPC_ACC_UP_MAX", 4.0, REAL32, 1.0, 15.0),
     ParamSpec("MPC_ACC_DOWN_MAX", 3.0, REAL32, 1.0, 15.0),
     ParamSpec("MPC_TKO_SPEED", 1.5, REAL32, 1.0, 5.0),
+    ParamSpec("MPC_TKO_RAMP_T", 3.0, REAL32, 0.1, 10.0),
     ParamSpec("MPC_LAND_SPEED", 0.7, REAL32, 0.6, 4.0),
     ParamSpec("MPC_LAND_ALT1", 10.0, REAL32, 0.0, 122.0),
     ParamSpec("MPC_LAND_ALT2", 5.0, REAL32, 0.0, 122.0),
-    ParamSpec("NAV_ACC_RAD", 10.0, REAL32, 0.05, 200.0),
+    ParamSpec("NAV_ACC_RAD", 2.0, REAL32, 0.05, 200.0),  # a multicopter's: rc.mc_defaults sets 2 (PX4's own 10)
     ParamSpec("NAV_MC_ALT_RAD", 0.8, REAL32, 0.05, 200.0),
     ParamSpec("NAV_DLL_ACT", 0, INT32, 0, 6),
     ParamSpec("NAV_RCL_ACT", 2, INT32, 0, 6),
@@ -324,6 +335,9 @@ def px4_limits(p: ParamTable) -> FlightLimits:
         takeoff_alt_m=p["MIS_TAKEOFF_ALT"],
         alt_accept_radius_m=p["NAV_MC_ALT_RAD"],
         corner_traj_gain=p["MPC_XY_TRAJ_P"],
+        traj_err_max_m=p["MPC_XY_ERR_MAX"],
+        takeoff_ramp_s=p["MPC_TKO_RAMP_T"],
+        takeoff_ramp_below_m=p["MPC_LAND_ALT1"],
         preflight_disarm_s=max(p["COM_DISARM_PRFLT"], 0.0),
         land_disarm_s=max(p["COM_DISARM_LAND"], 0.0),
     )
@@ -430,6 +444,9 @@ class Personality:
     limits_fn: Callable[[ParamTable], FlightLimits] = field(repr=False, default=None)
     mode_names: dict[str, str] = field(default_factory=dict)  # role -> mode name
     gains: Gains = Gains()              # how the airframe and its position controller respond
+    # NAV_LAND with a position nearby: PX4 holds the item's position as it descends (FlightTaskAuto.cpp
+    # _prepareLandSetpoints:247-254, the land position is the triplet's target); False: where it stops
+    land_at_item_position: bool = False
 
     def limits(self, params: ParamTable) -> FlightLimits:
         return self.limits_fn(params)
@@ -446,21 +463,30 @@ class Personality:
         return None
 
 
-# Fitted to the 11 paper flights on ArduPilot 4.5.7 SITL (README Results, "fidelity"): the velocity
-# integrator (PSC_VELXY_I 1) against airframe drag makes the vehicle overshoot each stop by a few cm,
-# as the real one does; and the real one strays 2-7 cm to the left of its track while it speeds up
-# (to the right while it slows down), whichever way it flies and whether it yaws or not (a square
-# flown with WP_YAW_BEHAVIOR 2 and 0): modelled as its acceleration turned anticlockwise.
-# The achieved horizontal acceleration lags the command by ATC_INPUT_TC (0.15 s: the attitude
-# target's time constant): in the dataflash logs of 11 real flights (PSCN/PSCE, AN against TAN at
-# 10 Hz, /root/autopilots/shortleg-before) a first-order lag of 0.15-0.16 s leaves 0.021 m/s^2 RMS,
-# none 0.071. Without it the emulator followed its target (which matches the real one to 0.013 m at
-# the bends) more tightly than the real vehicle, which passes sharp bends between short legs well
-# nearer the waypoint than its target (0.150 against 0.237 m at 99 degrees): the emulator cut them 0.04-0.09 m more
-# and its cross-track error was within 0.03 m of real on 8 of 11 cases. With the lag the turn that
-# fits best is 0.06 rad, not 0.12 (replays of three sets of 11 flights: cross-track 11 of 11 each;
-# docs/corner-cut-fit.md).
-ARDUPILOT_GAINS = Gains(vel_i=1.0, drag_per_s=0.2, accel_turn_rad=0.06, accel_lag_s=0.15)
+# ArduPilot 4.5.7's position controller and SITL's airframe (README, "Emulator against real ArduPilot:
+# fidelity"; docs/corner-cut-fit.md). From the source: the velocity controller is AC_PID_2D with
+# PSC_VELXY_P 2, I 1, D 0.5 and its error and derivative low-passed at 5 Hz (AC_PosControl.cpp:64-70,
+# AC_PID_2D::update_all); the achieved acceleration lags the command by ATC_INPUT_TC, 0.15 s (in the
+# dataflash logs of 11 real flights AN follows TAN with a first-order lag of 0.15-0.16 s). Fitted to
+# real flights: the drag, 0.27 /s (SITL's "+" frame: momentum drag 0.209 /s plus a quadratic 0.038
+# m/s^2 at 1 m/s, SIM_Frame.cpp:467-482), which with the integrator makes the vehicle overshoot each
+# stop by a few cm as the real one does; and the acceleration turned anticlockwise, 0.10 rad: the
+# real vehicle strays to the left of its track while it speeds up, to the right while it slows,
+# whichever way it flies and whether it yaws or not. Its EKF3 yaw is 1.8-2.2 degrees clockwise of
+# SITL's true yaw during the missions (ATT.Yaw - SIM.Yaw), so the thrust it points in its own frame
+# goes that much anticlockwise (AC_AttitudeControl::input_thrust_vector_heading works in the EKF's
+# frame); the fitted turn also stands for what the EKF makes of it (SITL's gyro drift, SIM_DRIFT_SPEED).
+ARDUPILOT_GAINS = Gains(vel_i=1.0, vel_d=0.5, vel_filt_hz=5.0, drag_per_s=0.27, accel_turn_rad=0.10,
+                        accel_lag_s=0.15)
+
+# PX4 1.15.4 SIH with its sensor noise off (docs/px4-sih.md, "SIH without its noise"): the airframe
+# is SIH's, mass SIH_MASS 1 kg with a linear drag SIH_KDV 1 N/(m/s) (sih_params.c:53, 215;
+# sih.cpp generate_force_and_torques: _Fa_I = -_KDV * _v_I), flown by PX4's position controller at
+# its defaults (mc_pos_control/multicopter_position_control_gain_params.c): MPC_XY_P 0.95,
+# MPC_XY_VEL_P_ACC 1.8, MPC_XY_VEL_I_ACC 0.4. The drag is what leaves the real vehicle 0.2-0.3 m
+# behind its setpoint at 0.8-0.9 m/s, and the lag is what PositionSmoothing's time stretch answers
+# (FlightLimits.traj_err_max_m).
+PX4_GAINS = Gains(pos_p=0.95, vel_p=1.8, vel_i=0.4, drag_per_s=1.0)
 
 ARDUPILOT = Personality(
     name="ardupilot",
@@ -613,6 +639,8 @@ PX4 = Personality(
         critical=BatteryLevelRule(M.MAV_SEVERITY_CRITICAL, "Critical battery level! Landing advised",
                                   "COM_LOW_BAT_ACT", _frozen({2: "AUTO.LAND", 3: "AUTO.RTL"}))),
     limits_fn=px4_limits,
+    gains=PX4_GAINS,
+    land_at_item_position=True,
     mode_names={"auto": "AUTO.MISSION", "guided": "AUTO.LOITER", "hold": "AUTO.LOITER",
                 "brake": "AUTO.LOITER", "rtl": "AUTO.RTL", "land": "AUTO.LAND",
                 "takeoff": "AUTO.TAKEOFF"},
