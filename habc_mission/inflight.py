@@ -63,7 +63,7 @@ from .mission.items import mission_path_m, plan_to_mission, track_model
 from .replan import (STOPPED_M_S, ReplanSettings, VehicleState, first_leg_clearance_m, flown_on, progress_along,
                      px4_stop_m, replan, restart_fly_on_m)
 from .scenario import Obstacle, Scenario, circle_to_polygon
-from .swap import MAX_UPLOAD_ATTEMPTS, Brake, Hold, ReturnHome, SwapMonitor, Upload
+from .swap import MAX_UPLOAD_ATTEMPTS, SLOW_FRACTION, Brake, Hold, ReturnHome, SwapMonitor, Upload
 
 Say = Callable[[str], None]
 LATENCY_FACTOR = 2.0  # the latency allowed for, over the latency measured
@@ -200,6 +200,8 @@ class InFlight:
         self.typed: queue.SimpleQueue = queue.SimpleQueue()  # events typed on another thread (zone_command)
         self.typed_names: list[str] = []  # zones typed and not yet cleared, for the next command's checks
         self.flown_first = np.zeros((0, 2))  # the last new mission's waypoints from its current item on
+        # ... and whether the way onto them from the vehicle was checked when it was made (mission_items)
+        self.way_on_checked = False
         link_s = probe_link_s(client)
         self.upload_s = self.speedup * UPLOAD_DOWNLOADS * link_s  # vehicle seconds a verified upload takes
         dry_s = self._dry_run_s()
@@ -278,8 +280,11 @@ class InFlight:
         failed = None
         try:
             here = self._here()
-            items, current = self.mission_items(path, first, None if here is None else
-                                                (here, (sample.vx_m_s, sample.vy_m_s)))
+            velocity = (sample.vx_m_s, sample.vy_m_s)
+            if not self.paused:  # as the replan took it: a slow vehicle flies on along its path
+                velocity = tuple(float(v) for v in self.monitor.planning_velocity(here or (sample.x_m, sample.y_m),
+                                                                                  velocity))
+            items, current = self.mission_items(path, first, None if here is None else (here, velocity))
         except HabcError as error:
             failed = error
         finally:
@@ -324,14 +329,14 @@ class InFlight:
         """The velocity the checks of a late swap assume (:meth:`_still_flyable`): a vehicle flying
         its mission (not held) may speed up to the cruise speed along its old path while the swap
         is under way: the sample's velocity, raised to the cruise speed, along the old path's next
-        leg when slower than STOPPED_M_S (a vehicle at rest in AUTO had flown on into a second
+        leg when slower than swap.SLOW_FRACTION of the cruise speed (a vehicle at rest in AUTO had flown on into a second
         zone while a swap that took 19 vehicle s went up, the watchdog off: test_inflight under load)."""
         velocity = np.array([sample.vx_m_s, sample.vy_m_s], float)
         cruise = float(self.world.flight.speed_m_s)
         speed = float(np.hypot(*velocity))
         if speed >= cruise:
             return float(velocity[0]), float(velocity[1])
-        if speed >= STOPPED_M_S:
+        if speed >= SLOW_FRACTION * cruise:  # slower: its direction may be drift (SwapMonitor.planning_velocity)
             u = velocity / speed
         else:
             here = self._here() or (sample.x_m, sample.y_m)
@@ -420,24 +425,38 @@ class InFlight:
 
     def _check_late(self, sample: Sample, delay_s: float, was_paused: bool) -> list:
         """The monitor's follow-up when the new mission took effect later than the replan allowed
-        for: the vehicle is further on than planned, so its predicted way onto the new mission from
+        for, or sooner with the way onto it unchecked: the vehicle is elsewhere than planned, so its
+        predicted way onto the new mission from
         where it is now (replan.first_leg_clearance_m, the mission's corner-cut model) is checked
         against the map and the zones; if it would cut into a margin, SwapMonitor.on_late."""
-        if delay_s <= self.monitor.settings.swap_latency_s or was_paused:
-            return []  # on time, or held during the upload: where the replan planned from (real ArduPilot
-            # drifts a few mm in BRAKE: the check from there braked it again for 0.007 m)
+        if was_paused or (delay_s <= self.monitor.settings.swap_latency_s and self.way_on_checked):
+            return []  # held during the upload: where the replan planned from (real ArduPilot drifts a
+            # few mm in BRAKE: the check from there braked it again for 0.007 m); or on time, the way
+            # onto it checked from where the vehicle was. A mission as planned, its way on unchecked
+            # (mission_items), taking effect sooner than planned has the vehicle turn for its first
+            # waypoint from where it is: through the first zone, 0.08 m from it (test_inflight two
+            # zones, the second mission 0.2 s after the first).
         here = self._here()
         if here is None:
             return []
         world = self._known_world()
         onto = np.vstack([here, self.flown_first])
         velocity = self._assumed_velocity(sample)
-        leg = first_leg_clearance_m(world, onto, velocity, self.world.margin_m, latency_s=0.0, **self._join(velocity))
+        joins = [self._join(velocity)]
+        if self.monitor.settings.restart_at_stopping_point:
+            # ArduPilot's restart turns at its stopping point, which slowing down or a mission that
+            # took effect early puts anywhere from here on: the turn from here checked too (the
+            # emulator turned 0.2 m on where the model had 1.0 m, 0.07 m from 'circle': pop-up
+            # campaign, paper case8 seed 7 at 30 %)
+            joins.append(joins[0] | {"corner_ahead_m": 0.0})
+        leg = min(first_leg_clearance_m(world, onto, velocity, self.world.margin_m, latency_s=0.0, **join)
+                  for join in joins)
         if leg >= 0:
             return []
+        unchecked = "" if self.way_on_checked else "; made as planned, its way on unchecked"
         return self.monitor.on_late(sample.t_s, f"the new mission took {delay_s:.1f} s to take effect (the replan "
-                                                f"allowed {self.monitor.settings.swap_latency_s:.1f} s) and the way "
-                                                f"onto it from here would cut {-leg:.3f} m into a margin")
+                                                f"allowed {self.monitor.settings.swap_latency_s:.1f} s{unchecked}) and "
+                                                f"the way onto it from here would cut {-leg:.3f} m into a margin")
 
     def _learn_latency(self, delay_s: float) -> None:
         if LATENCY_FACTOR * delay_s > self.latency_s:
@@ -509,6 +528,7 @@ class InFlight:
         mission = None
         if start == first - 1 and here is not None:
             mission = self._from_here(path, first, here, world)
+        self.way_on_checked = mission is not None or not moving
         mission = mission or self._mission_of(waypoints, world)
         told = mission_path_m(mission, world)
         # what the vehicle flies from the item made current on (the way onto it: _check_late)

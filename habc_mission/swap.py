@@ -9,7 +9,7 @@ actions it returns with its vehicle client; it reports how an upload went with
                    path[0]; what lies before ``first`` it flies of its old mission meanwhile), set
                    the current item to its first waypoint, read back and verify
     Brake(reason)  BRAKE (ArduPilot) / LOITER (PX4) now; the monitor replans once the vehicle is
-                   slower than replan.STOPPED_M_S
+                   slower than replan.STOPPED_M_S (for SETTLE_S)
     ReturnHome(path)  no way on to the goal: fly ``path`` back to the start and RTL from there
     Hold(reason)   no way on and none back: stay where it is (the caller's exit code 3 or 5)
 
@@ -52,6 +52,15 @@ MAX_UPLOAD_ATTEMPTS = 3
 # zones at a 0.1 m verify margin in the pop-up campaign).
 ZONE_PAD_FRACTION = 0.25
 ON_LEG_DEG = 20.0  # the vehicle is on the new leg when its course is this close to the leg's
+# Slower than this share of the cruise speed and not braked, a vehicle in its mission is taken to
+# fly on along its path at the cruise speed (SwapMonitor.planning_velocity)
+SLOW_FRACTION = 0.5
+# Vehicle seconds a braked vehicle stays slower than STOPPED_M_S before it counts as stopped: the
+# emulator's ArduPilot BRAKE from 1 m/s overshoots its stop by ~0.3 m and comes back, below
+# STOPPED_M_S for one sample at the turn; the replan from there had the mission start 0.3 m from
+# where the vehicle then stood, whose way onto it passed 0.09 m from 'pentagon' (pop-up campaign,
+# paper case1 seed 0 at 60 %)
+SETTLE_S = 0.5
 
 
 @dataclass(frozen=True)
@@ -116,6 +125,7 @@ class SwapMonitor:
     turning: list[ZoneRecord] = field(init=False, default_factory=list)  # swap time still open
     finished: bool = field(init=False, default=False)  # returning home or holding: no more replans
     confirmed: bool = field(init=False, default=False)  # the pending replan's mission is on the vehicle
+    slow_since_s: float | None = field(init=False, default=None)  # slower than STOPPED_M_S since then
 
     def __post_init__(self):
         self.planned_path = np.asarray(self.planned_path, float)
@@ -135,7 +145,10 @@ class SwapMonitor:
         if self.finished:
             return []
         speed = float(np.hypot(*velocity_m_s))
-        if not changed and not (self.waiting and speed < STOPPED_M_S):
+        self.slow_since_s = (self.slow_since_s if self.slow_since_s is not None else t_s) \
+            if speed < STOPPED_M_S else None
+        stopped = self.slow_since_s is not None and t_s - self.slow_since_s >= SETTLE_S
+        if not changed and not (self.waiting and stopped):
             return []
         return self._replan(t_s, position, velocity_m_s)
 
@@ -223,7 +236,25 @@ class SwapMonitor:
             self.turning = [r for r in self.records if r.known_at_s == t_s] + self.turning
         return bool(due)
 
+    def planning_velocity(self, position, velocity_m_s) -> np.ndarray:
+        """The velocity the replan takes for a vehicle at ``position`` moving at ``velocity_m_s``: that
+        one, unless the vehicle flies its mission (not braked) slower than SLOW_FRACTION of the
+        cruise speed: it is then starting off (from rest, or from a brake just resumed: its velocity a
+        few cm/s of drift in any direction) or slowed in a bend, and flies on along its path at the
+        cruise speed while a new mission goes up. Taken at its word, a vehicle just resumed after
+        a brake stayed where it was, or drifted north at 0.12 m/s, for the 12-20 s a swap under load
+        allowed for, while it flew its mission into the second zone (test_inflight two zones, load 8)."""
+        velocity = np.asarray(velocity_m_s, float)
+        cruise = float(self.scenario.flight.speed_m_s)
+        if self.waiting or float(np.hypot(*velocity)) >= SLOW_FRACTION * cruise:
+            return velocity
+        ahead = progress_along(self.path, position)[1]
+        leg = ahead[0] - np.asarray(position, float)
+        length = float(np.hypot(*leg))
+        return velocity if length < 1e-9 else leg / length * cruise
+
     def _replan(self, t_s: float, position: np.ndarray, velocity_m_s) -> list:
+        velocity_m_s = self.planning_velocity(position, velocity_m_s)
         vehicle = VehicleState(tuple(position), tuple(float(v) for v in velocity_m_s))
         ahead = progress_along(self.path, position)[1]
         for record in self.turning:
