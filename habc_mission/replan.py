@@ -73,7 +73,7 @@ from . import validate
 from .errors import InputError, NoPathError
 from .geometry import min_clearance_m, obstacle_field, path_is_clear, path_length_m, segments_clear
 from .mission.corner_cut import ARDUPILOT_TRACK, TrackModel, blend_half_length_m, predicted_track
-from .mission.px4_track import px4_track
+from .mission.px4_track import PX4_ACCEL_M_S2, PX4_JERK_M_S3, px4_track
 from .planning import abc, habc, lahc, roadmap
 from .planning.exact import connected
 from .planning.optimizer import run
@@ -191,11 +191,9 @@ def stopping_distance_m(speed_m_s: float, decel_m_s2: float = DEFAULT_DECEL_M_S2
 
 # ArduCopter's PSC_POSXY_P default (AC_PosControl.h POSCONTROL_POS_XY_P 1.0)
 ARDUPILOT_POS_XY_P = 1.0
-# PX4 1.15's defaults for the stop after a mission swap (multicopter_autonomous_params.c): MPC_ACC_HOR
-# 3 m/s^2, MPC_JERK_AUTO 4 m/s^3; and the upload's ack to the setpoint turning, measured 0.1-0.2 s
+# The stop after a mission swap uses PX4 1.15's MPC_ACC_HOR and MPC_JERK_AUTO (mission.px4_track's
+# PX4_ACCEL_M_S2, PX4_JERK_M_S3); the upload's ack to the setpoint turning, measured 0.1-0.2 s
 # on PX4 1.15.4 SIH (tools/measure_swap.py, docs/swap-measurements.md): on at the old velocity meanwhile
-PX4_ACCEL_M_S2 = 3.0
-PX4_JERK_M_S3 = 4.0
 PX4_SWITCH_S = 0.2
 
 

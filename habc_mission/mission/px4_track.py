@@ -39,7 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 
 # PX4 1.15 defaults (src/modules/mc_pos_control/multicopter_position_control_gain_params.c:58, 84;
-# multicopter_autonomous_params.c:103, 114; MPC_ACC_HOR as replan.PX4_ACCEL_M_S2)
+# multicopter_autonomous_params.c:103, 114; replan's PX4 stop uses the same two limits)
 PX4_XY_P = 0.95  # MPC_XY_P, 1/s
 PX4_XY_VEL_P = 1.8  # MPC_XY_VEL_P_ACC, 1/s
 PX4_ACCEL_M_S2 = 3.0  # MPC_ACC_HOR
