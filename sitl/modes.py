@@ -770,6 +770,10 @@ class AutoMode(Mode):
                 self.land_target = (n, e, v.state.d_m)
                 self.piece = Fly(v, self.land_target)
                 return
+            if v.personality.land_holds_item_point:
+                # the vehicle that overshot the last waypoint is pulled back to it while it descends
+                self.piece = Land(v, (n, e, v.state.d_m))
+                return
         self.piece = Land(v)
 
     def _verify_land(self, item) -> bool:

@@ -430,6 +430,10 @@ class Personality:
     limits_fn: Callable[[ParamTable], FlightLimits] = field(repr=False, default=None)
     mode_names: dict[str, str] = field(default_factory=dict)  # role -> mode name
     gains: Gains = Gains()              # how the airframe and its position controller respond
+    # NAV_LAND at a location within 1 m: ArduCopter holds that location while it descends (do_land
+    # flies there first, mode_auto.cpp:1575-1593, and land_start keeps the active xy controller's
+    # target, :416-418); otherwise the stopping point of the motion is held.
+    land_holds_item_point: bool = False
 
     def limits(self, params: ParamTable) -> FlightLimits:
         return self.limits_fn(params)
@@ -538,6 +542,7 @@ ARDUPILOT = Personality(
     mode_names={"auto": "AUTO", "guided": "GUIDED", "hold": "LOITER", "brake": "BRAKE",
                 "rtl": "RTL", "land": "LAND", "takeoff": "GUIDED"},
     gains=ARDUPILOT_GAINS,
+    land_holds_item_point=True,
 )
 
 PX4 = Personality(

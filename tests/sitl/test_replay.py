@@ -138,6 +138,8 @@ def test_trace_reader_splits_uploads_downloads_and_track(tmp_path):
 # tools/fidelity.py --record, session 6), where the emulator without its acceleration lag cut 0.05 m more;
 # ardupilot-case6 and -case7 (shortleg-B2, session 6): case7 was left out while this harness stored the
 # items as recorded (its corners blended within their 0.2 m param2, not WPNAV_RADIUS)
+# ardupilot-case5-nodrift (nodrift-B, session 8, SITL's gyro drift off): its largest cross-track error is
+# the overshoot at the goal, 0.092 m on the emulator before it held the NAV_LAND point, real 0.052 m
 FLIGHTS = sorted(TRACES.glob("*-case*.tlog"))
 NAV_WAYPOINT, NAV_TAKEOFF = 16, 22
 
@@ -176,11 +178,10 @@ def _emulated_track(trace, items, home):
     return rows
 
 
-def compare_flight(path):
-    """The recording's real flight and the emulator's flight of the same mission, from takeoff to
-    touchdown: (scale, rms, max, cross-track emulator, cross-track real, total time ratio, text),
-    the scale from ``-scaleK`` in the file name (else 1)."""
-
+def local_flights(path):
+    """The path flown and the real and the emulated flight of the recording, from takeoff to
+    touchdown, in local metres (east, north) from the takeoff point: (path, (t_s, xy) real,
+    (t_s, xy) emulator)."""
     trace = read_trace(path)
     items, (lat0, lon0), nav, altitude_m = _flown_mission(trace)
     home = (lat0, lon0, trace.home[2] if trace.home else 0.0, 0.0)
@@ -193,8 +194,15 @@ def compare_flight(path):
         return rows[keep, 0], ne[:, ::-1]  # (east, north) like the planner's x, y
 
     path_xy = np.array([geodetic_to_ned(lat, lon, 0.0, home[:3])[:2] for lat, lon in nav])[:, ::-1]
+    return path_xy, local(real), local(emulated)
+
+
+def compare_flight(path):
+    """The recording's real flight and the emulator's flight of the same mission, from takeoff to
+    touchdown: (scale, rms, max, cross-track emulator, cross-track real, total time ratio, text),
+    the scale from ``-scaleK`` in the file name (else 1)."""
+    path_xy, (t_real, xy_real), (t_emu, xy_emu) = local_flights(path)
     scale = float(re.search(r"scale(\d+)", path.stem).group(1)) if "scale" in path.stem else 1.0
-    (t_real, xy_real), (t_emu, xy_emu) = local(real), local(emulated)
     rms, worst = fidelity.distance_at_equal_progress(path_xy, xy_emu, xy_real)
     xtrack_real, xtrack_emu = fidelity.cross_track_m(path_xy, xy_real), fidelity.cross_track_m(path_xy, xy_emu)
     reached_m = fidelity.REACHED_M * scale
@@ -258,3 +266,30 @@ def test_emulator_strays_from_the_path_as_far_as_the_real_autopilot(path):
     """The largest cross-track error within 0.03 s m of the real one."""
     scale, _, _, xtrack_emu, xtrack_real, _, found = compare_flight(path)
     assert abs(xtrack_emu - xtrack_real) <= 0.03 * scale, found
+
+
+# ardupilot-case5-nodrift (tools/fidelity.py --record --param SIM_DRIFT_SPEED=0, session 8): the stop
+# at the goal and the landing there. ArduCopter holds the NAV_LAND point while it descends, so the
+# vehicle that overshot the goal by 5 cm is pulled back to it; the emulator, holding its own stopping
+# point instead, crept on to 0.09 m past the goal (the velocity integrator's drag share). Flights with
+# SITL's gyro drift overshoot 0.07-0.08 m: EKF3's velocity then reads 0.02-0.03 m/s while the
+# position stands still, which an emulator flying its true state has no counterpart for.
+DRIFT_FREE_FLIGHTS = sorted(TRACES.glob("ardupilot-case*-nodrift.tlog"))
+NEAR_GOAL_M = 0.5
+
+
+def overshoot_past_goal_m(path_xy, xy) -> float:
+    """How far the track gets past the goal along the last leg (samples within NEAR_GOAL_M of it)."""
+    direction = (path_xy[-1] - path_xy[-2]) / np.linalg.norm(path_xy[-1] - path_xy[-2])
+    rel = xy - path_xy[-1]
+    near = np.linalg.norm(rel, axis=1) < NEAR_GOAL_M
+    return float(np.max(rel[near] @ direction))
+
+
+@pytest.mark.skipif(not DRIFT_FREE_FLIGHTS, reason="no drift-free ArduPilot flights under tests/data/traces")
+@pytest.mark.parametrize("path", DRIFT_FREE_FLIGHTS, ids=[p.stem for p in DRIFT_FREE_FLIGHTS])
+def test_emulator_lands_where_the_real_autopilot_lands(path):
+    """Past the goal within 0.02 m of the real overshoot, from the stop through the landing."""
+    path_xy, (_, xy_real), (_, xy_emu) = local_flights(path)
+    emulated, real = overshoot_past_goal_m(path_xy, xy_emu), overshoot_past_goal_m(path_xy, xy_real)
+    assert abs(emulated - real) <= 0.02, f"{path.name}: past the goal emulator {emulated:.3f} real {real:.3f} m"
