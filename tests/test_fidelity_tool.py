@@ -1,5 +1,5 @@
 """tools/fidelity.py on recorded flights (no real SITL): --versus compares two recordings of the
-same mission, refuses two different missions, and --keep-logs needs --record."""
+same mission, refuses two different missions; --keep-logs and --missions-of need --record."""
 from __future__ import annotations
 
 import importlib.util
@@ -46,6 +46,7 @@ def test_versus_refuses_flights_of_different_missions(tmp_path):
                           "--cases", "case1"])
 
 
-def test_keep_logs_without_record_is_an_input_error(capsys):
-    assert load_tool().main(["--autopilot", "ardupilot", "--keep-logs"]) == 2
-    assert "--keep-logs" in capsys.readouterr().err
+@pytest.mark.parametrize("option", [["--keep-logs"], ["--missions-of", "flights"]])
+def test_recording_options_without_record_are_an_input_error(capsys, option):
+    assert load_tool().main(["--autopilot", "ardupilot", *option]) == 2
+    assert option[0] in capsys.readouterr().err

@@ -2,7 +2,8 @@
 
     python tools/fidelity.py --autopilot ardupilot [--cases case1,case2] [--seed 1] [--speedup 1]
                              [--record DIR | --replay DIR] [--param NAME=VALUE ...]
-                             [--gust M_S --emulator-seed N] [--versus DIR] [--keep-logs]
+                             [--gust M_S --emulator-seed N] [--versus DIR]
+                             [--record DIR --keep-logs --missions-of DIR]
 
 For each case of the paper's map: one plan (same seed), flown on the emulator (personality
 --autopilot, home at the case's start) and on a real SITL started there (sitl/real.py; the
@@ -200,10 +201,12 @@ def compare(scenario, case_id: str, plan, emulated, flown, path: np.ndarray) -> 
 def run_case(scenario, case_id: str, autopilot: str, seed: int, speedup: float, *,
              record: Path | None = None, replay: Path | None = None, params: dict | None = None,
              gust_m_s: float = 0.0, emulator_seed: int | None = None,
-             versus: Path | None = None, keep_logs: bool = False) -> tuple[Row, Row | None]:
+             versus: Path | None = None, keep_logs: bool = False,
+             missions_of: Path | None = None) -> tuple[Row, Row | None]:
     """(emulator vs the real vehicle's reported track, emulator vs its groundtruth or None);
     with ``versus`` the flight recorded there stands for the emulator's; with ``keep_logs`` the
-    real SITL runs in ``record``/work-CASE and its logs (ArduPilot's dataflash log) stay there."""
+    real SITL runs in ``record``/work-CASE and its logs (ArduPilot's dataflash log) stay there;
+    with ``missions_of`` the real vehicle flies the mission recorded there, not today's plan."""
     case = scenario.case(case_id)
     plan = api.plan_case(scenario, case_id, seed=seed)
     home = api.home_at(scenario, case.start)
@@ -215,7 +218,8 @@ def run_case(scenario, case_id: str, autopilot: str, seed: int, speedup: float, 
         if keep_logs:
             extra["workdir"] = replay / f"work-{case_id}"
         with real.start(autopilot, home, speedup=speedup, params=params, **extra) as sitl:
-            fly(sitl.connection, scenario, plan, time_scale=speedup, tlog=replay / name)
+            fly(sitl.connection, scenario, plan, time_scale=speedup, tlog=replay / name,
+                items=recorded_mission(missions_of / name) if missions_of is not None else None)
     items = recorded_mission(replay / name)
     if versus is not None:
         if [(i.x, i.y) for i in recorded_mission(versus / name) if _is_waypoint(i)] != \
@@ -275,6 +279,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--emulator-seed", type=int, default=1, help="the emulator's seed for --gust")
     parser.add_argument("--versus", type=Path, metavar="DIR",
                         help="compare the recorded flights of DIR, not the emulator's, with the real ones")
+    parser.add_argument("--missions-of", type=Path, metavar="DIR",
+                        help="with --record: fly the missions recorded in DIR, not today's plans "
+                             "(a second real flight of an older set's missions)")
     parser.add_argument("--keep-logs", action="store_true",
                         help="with --record: run each real SITL in DIR/work-CASE and keep its logs there")
     args = parser.parse_args(argv)
@@ -286,8 +293,8 @@ def main(argv: list[str] | None = None) -> int:
     if not 0.0 <= args.gust < 50.0:
         print(f"fidelity: --gust takes metres per second in [0, 50), got {args.gust}", file=sys.stderr)
         return 2
-    if args.keep_logs and args.record is None:
-        print("fidelity: --keep-logs keeps the logs of the flights --record DIR flies: give both", file=sys.stderr)
+    if (args.keep_logs or args.missions_of) and args.record is None:
+        print("fidelity: --keep-logs and --missions-of go with --record DIR", file=sys.stderr)
         return 2
     if args.versus is not None and args.replay is None:
         print("fidelity: --versus compares with the flights of --replay DIR: give both", file=sys.stderr)
@@ -305,7 +312,7 @@ def main(argv: list[str] | None = None) -> int:
         row, truth_row = run_case(scenario, case_id, args.autopilot, args.seed, args.speedup,
                                   record=args.record, replay=args.replay, params=params, gust_m_s=args.gust,
                                   emulator_seed=args.emulator_seed, versus=args.versus,
-                                  keep_logs=args.keep_logs)
+                                  keep_logs=args.keep_logs, missions_of=args.missions_of)
         rows.append(row)
         truth_rows += [truth_row] if truth_row is not None else []
         print(row.line(), flush=True)
