@@ -137,6 +137,9 @@ class TrackModel:
 
 
 ARDUPILOT_TRACK = TrackModel()
+# signed_clearances_m's box bound is lowered by this, so that rounding never makes it exceed the
+# distance shapely measures
+BOX_SLACK_M = 1e-9
 
 
 def stop_share(speed_ratio):
@@ -337,19 +340,55 @@ def predicted_track(waypoints, speed_m_s: float, *, stops=(), safety_factor: flo
 
 def signed_clearances_m(scenario: Scenario, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Per point: the signed distance to the nearest obstacle (not inflated; negative inside, by
-    the depth) and that obstacle's index."""
-    geoms = shapely.points(points)
+    the depth) and that obstacle's index.
+
+    Exact, as measuring every point against every obstacle is, but faster (the mission builder's
+    corner checks and placement spend most of a mission's time here: ~20 ms an obstacle on the
+    warehouse map): each point is measured first against the obstacle with the smallest lower
+    bound of the distance (:func:`_distance_bounds_m`), then against the others only where their
+    bound does not exceed the nearest distance found (inside an obstacle's box: always, it may
+    contain the point); where one is skipped its row holds the bound, more than the minimum."""
+    points = np.asarray(points, float)
     if not scenario.obstacles:
         return np.full(len(points), np.inf), np.full(len(points), -1)
-    rows = []
-    for o in scenario.obstacles:
-        d = shapely.distance(o.geometry, geoms)
-        inside = shapely.contains_xy(o.geometry, points[:, 0], points[:, 1])
+    geoms = shapely.points(points)
+    rows = _distance_bounds_m(scenario.obstacles, points)  # (obstacles, points)
+    best = np.full(len(points), np.inf)
+    done = np.zeros(rows.shape, bool)
+    first = np.argmin(rows, axis=0)
+
+    def measure(i: int, at: np.ndarray) -> None:
+        o = scenario.obstacles[i]
+        d = shapely.distance(o.geometry, geoms[at])
+        inside = shapely.contains_xy(o.geometry, points[at, 0], points[at, 1])
         if inside.any():
-            d[inside] = -shapely.distance(o.geometry.boundary, geoms[inside])
-        rows.append(d)
-    d = np.stack(rows)
-    return d.min(axis=0), d.argmin(axis=0)
+            d[inside] = -shapely.distance(o.geometry.boundary, geoms[at[inside]])
+        rows[i, at], done[i, at] = d, True
+        best[at] = np.minimum(best[at], d)
+
+    for i in np.unique(first):
+        measure(int(i), np.flatnonzero(first == i))
+    for i in range(len(scenario.obstacles)):
+        at = np.flatnonzero((rows[i] <= best) & ~done[i])
+        if len(at):
+            measure(i, at)
+    return rows.min(axis=0), rows.argmin(axis=0)
+
+
+def _distance_bounds_m(obstacles, points: np.ndarray) -> np.ndarray:
+    """(obstacles, points) lower bounds of the distance from each point to each obstacle, less
+    BOX_SLACK_M: the larger of the distance to its bounding box and how far the point lies outside
+    the disk about its vertex mean that holds all its vertices; -inf inside the box."""
+    box = shapely.bounds(np.array([o.geometry for o in obstacles]))
+    x, y = points[None, :, 0], points[None, :, 1]
+    dx = np.maximum(np.maximum(box[:, 0, None] - x, x - box[:, 2, None]), 0.0)
+    dy = np.maximum(np.maximum(box[:, 1, None] - y, y - box[:, 3, None]), 0.0)
+    vertices = [shapely.get_coordinates(o.geometry) for o in obstacles]
+    centres = np.array([v.mean(axis=0) for v in vertices])
+    radii = np.array([float(np.hypot(*(v - c).T).max()) for v, c in zip(vertices, centres)])
+    disk = np.hypot(x - centres[:, 0, None], y - centres[:, 1, None]) - radii[:, None]
+    to_box = np.hypot(dx, dy)
+    return np.where(to_box > 0.0, np.maximum(to_box, disk) - BOX_SLACK_M, -np.inf)
 
 
 def _px4_hold_candidates(interior, holds, offsets, s_m: float) -> list[int]:

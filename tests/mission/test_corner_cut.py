@@ -2,15 +2,18 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
+import shapely
 
 from habc_mission.mission.corner_cut import (HOLD_S, check_corners, corner_cut_m, corner_half_windows_m,
                                              leg_peak_speed_m_s, path_half_windows_m, predicted_clearance_m,
-                                             predicted_track)
+                                             predicted_track, signed_clearances_m)
 from habc_mission.mission.flown_track import merge_short_legs
 from habc_mission.mission.items import WIRE_TOLERANCE_M, plan_to_mission
+from habc_mission.scenario import Obstacle, circle_to_polygon
 
 from .cases import hemmed_scenario, make_plan, sharp_bend, square_scenario
 
@@ -145,3 +148,27 @@ def test_zero_margin_still_keeps_the_cut_out_of_the_obstacle():
     assert check.mitigate and check.clearance_m < 0
     m = plan_to_mission(make_plan(bend, margin=0.0), scenario)  # the corner moves out instead
     assert m.holds == () and m.predicted_clearance_m >= 0.0
+
+
+def test_signed_clearances_skip_only_obstacles_that_cannot_be_nearest():
+    # the bounded search (boxes, disks) gives what measuring every point against every obstacle
+    # gives, also inside overlapping obstacles and on their outlines
+    base = square_scenario()
+    ring = Obstacle(name="ring", kind="circle", geometry=circle_to_polygon((5.0, 5.0), 1.0), center=(5.0, 5.0),
+                    radius_m=1.0)
+    over = Obstacle(name="over", kind="circle", geometry=circle_to_polygon((5.6, 5.0), 0.8), center=(5.6, 5.0),
+                    radius_m=0.8)
+    scenario = replace(base, obstacles=tuple(base.obstacles) + (ring, over))
+    rng = np.random.default_rng(3)
+    lo, hi = np.asarray(scenario.bounds_min, float), np.asarray(scenario.bounds_max, float)
+    points = np.vstack([lo + rng.random((400, 2)) * (hi - lo)]
+                       + [shapely.get_coordinates(o.geometry) for o in scenario.obstacles])
+    rows = []
+    for o in scenario.obstacles:
+        d = shapely.distance(o.geometry, shapely.points(points))
+        inside = shapely.contains_xy(o.geometry, points[:, 0], points[:, 1])
+        d[inside] = -shapely.distance(o.geometry.boundary, shapely.points(points[inside]))
+        rows.append(d)
+    clear, which = signed_clearances_m(scenario, points)
+    assert np.array_equal(clear, np.min(rows, axis=0)) and np.array_equal(which, np.argmin(rows, axis=0))
+    assert (clear < 0).any()
