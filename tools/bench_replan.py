@@ -115,14 +115,16 @@ def summary(rows: list[dict]) -> str:
 
 def fly_one(job: tuple) -> dict:
     """One pop-up flight (a process of its own with --workers): its row of popup_rows."""
-    map_name, fraction, seed, autopilot, speedup, ahead_m, radius_m, warm, acceptance_m = job
+    map_name, fraction, seed, autopilot, speedup, ahead_m, radius_m, warm, acceptance_m, keep_log = job
     scenario = load_scenario(bundled_scenarios().get(map_name, map_name))
     if acceptance_m is not None:
         scenario = replace(scenario, flight=replace(scenario.flight, acceptance_radius_m=acceptance_m))
     case = scenario.cases[seed % len(scenario.cases)]
+    lines: list[str] = []
     flight = fly_popup(scenario, case.id, fraction=fraction, seed=seed, autopilot=autopilot, speedup=speedup,
-                       ahead_m=ahead_m, radius_m=radius_m, replan=ReplanSettings(warm_start=warm))
-    return popup_rows([flight])[0] | {"map": map_name}
+                       ahead_m=ahead_m, radius_m=radius_m, replan=ReplanSettings(warm_start=warm),
+                       say=lines.append if keep_log else (lambda _: None))
+    return popup_rows([flight])[0] | {"map": map_name, "log": lines}
 
 
 def _median(values) -> float:
@@ -146,16 +148,22 @@ def flown_summary(rows: list[dict]) -> str:
 
 def fly_all(args) -> int:
     jobs = [(m, f, seed, args.autopilot, args.speedup, args.ahead, args.radius, not args.cold,
-             args.acceptance_radius) for m in args.maps for f in args.fractions for seed in range(args.seeds)]
+             args.acceptance_radius, args.log is not None) for m in args.maps for f in args.fractions for seed in range(args.seeds)]
     began = time.perf_counter()
     print(f"pop-up flights: {len(jobs)} on the bundled emulator ({args.autopilot}, speed-up {args.speedup:g}, "
           f"{args.workers} at a time), zone radius {args.radius:g} m appearing {args.ahead:g} m of path before it, "
           f"{'' if args.acceptance_radius is None else f'acceptance radius {args.acceptance_radius:g} m, '}"
           f"{'random colony' if args.cold else 'HABC warm start'}", flush=True)
     rows = []
+    log = None if args.log is None else args.log.open("w")
     with ProcessPoolExecutor(args.workers) as pool:
         for row in pool.map(fly_one, jobs):  # in order, each line as soon as its flight and those before it are done
             rows.append(row)
+            if log is not None:
+                log.write(f"== {row['map']} {row['case']} seed {row['seed']} at {row['fraction']:.0%}: "
+                          f"exit {row['exit_code']} braked {row['braked']} avoidable {row['brake_avoidable']}\n")
+                log.writelines(f"  {line}\n" for line in row.pop("log"))
+                log.flush()
             print(f"  {row['map']} {row['case']} seed {row['seed']} at {row['fraction']:.0%}: exit {row['exit_code']}"
                   f"{(' braked (avoidable)' if row['brake_avoidable'] else ' braked (unavoidable)') if row['braked'] else ''}, replan {1000 * (row['replan_s'] or float('nan')):.0f} ms, "
                   f"new leg {row['swap_s'] if row['swap_s'] is not None else float('nan'):.2f} s "
@@ -188,6 +196,7 @@ def main(argv=None) -> int:
     parser.add_argument("--speedup", type=float, default=5.0, help="--fly: emulator speed-up (default 5)")
     parser.add_argument("--workers", type=int, default=1, help="--fly: flights at once (default 1)")
     parser.add_argument("--acceptance-radius", type=float, help="--fly: the maps' [flight] acceptance_radius, m")
+    parser.add_argument("--log", type=Path, help="--fly: write every flight's swap messages to this file")
     args = parser.parse_args(argv)
     if args.fly:
         return fly_all(args)
