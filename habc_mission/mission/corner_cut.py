@@ -92,6 +92,7 @@ fractional hold would read back (and fly) as 0: hence 1 s, not less.
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -214,14 +215,33 @@ def leg_peak_speed_m_s(length_m, speed_m_s):
     """The highest speed a leg of ``length_m`` reaches from a stop to a stop (``stop_distance_m``
     each way), at most ``speed_m_s``: SCurve's vel_max for a short leg. Arrays."""
     length = np.asarray(length_m, float)
-    lo, hi = np.zeros_like(length), np.full_like(length, float(speed_m_s))
+    speed = float(speed_m_s)
+    return np.array([_leg_peak_speed_m_s(float(v), speed) for v in length.ravel()]).reshape(length.shape)
+
+
+@functools.lru_cache(maxsize=65536)
+def _leg_peak_speed_m_s(length_m: float, speed_m_s: float) -> float:
+    """leg_peak_speed_m_s of one leg, by bisection (the same float operations as stop_distance_m's);
+    cached: the mission builder's placement tries moves of one to three waypoints, the other legs
+    unchanged (it was a fifth of a swap's mission on the paper map)."""
+    if 2.0 * _stop_distance_m(speed_m_s) <= length_m:
+        return speed_m_s
+    lo, hi = 0.0, speed_m_s
     for _ in range(40):
         mid = 0.5 * (lo + hi)
-        fits = 2.0 * stop_distance_m(mid) <= length
-        lo, hi = np.where(fits, mid, lo), np.where(fits, hi, mid)
-    return np.where(2.0 * stop_distance_m(speed_m_s) <= length, float(speed_m_s), lo)
+        if 2.0 * _stop_distance_m(mid) <= length_m:
+            lo = mid
+        else:
+            hi = mid
+    return lo
 
 
+def _stop_distance_m(v: float) -> float:
+    v = max(v, 0.0)
+    return v * (math.sqrt(v / JERK_M_S3) + JERK_RAMP_S / 2.0)
+
+
+@functools.lru_cache(maxsize=65536)  # pure, and called again for the legs a placement move leaves unchanged
 def time_capped_reach_m(before_m: float, after_m: float, speed_m_s: float) -> float:
     """4 D of a corner between legs of ``before_m`` and ``after_m`` when the blend lasts only as
     long as two of SCurve's time conditions allow (flown_time.short_leg_time_cap_s: past half the
