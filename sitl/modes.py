@@ -427,7 +427,23 @@ class AutoMode(Mode):
         if self.running:
             self.preloaded = None
             self.resume_seq = None
+            self._restart_origin(seq)
             self._begin(seq)
+
+    def _restart_origin(self, seq: int) -> None:
+        """ArduPilot flies a waypoint made current in flight (MISSION_SET_CURRENT,
+        DO_SET_MISSION_CURRENT: AP_Mission::set_current_cmd -> do_nav_wp ->
+        AC_WPNav::set_wp_destination) from the stopping point of the motion then, as a swap's
+        restart: an interrupted leg is re-initialised there (AC_WPNav.cpp:294, 193-195), the
+        stopping point taken from the vehicle's position and velocity (AC_PosControl.cpp:1083-1105
+        get_stopping_point_xy_cm). Flown from where the vehicle was instead, the set-current after a
+        swap's upload had it turn ~0.4 m before the stopping point the upload's restart had set and
+        fly 0.3 m inside the leg (pop-up campaign, paper case4 seed 3 at 60 %)."""
+        v = self.v
+        items = v.store.items()
+        if v.personality.mission_swap.restart_from_stopping_point and isinstance(self.piece, Fly) \
+                and 0 <= seq < len(items) and items[seq].command == C.MAV_CMD_NAV_WAYPOINT:
+            self.leg_origin = _stopping_point_ahead(v)
 
     # -- item sequencing ---------------------------------------------------------------------------
     def _begin(self, seq: int) -> None:
@@ -510,6 +526,8 @@ class AutoMode(Mode):
                 else v.store.current_seq != flying_seq and flying_seq < len(v.store.items())):
             self.preloaded = None  # MISSION_SET_CURRENT from a ground station: go there now
             self.resume_seq = None
+            if requested:
+                self._restart_origin(target)
             self._begin(target)
         if self.resume_seq is not None and self._px4_stopped():
             seq, self.resume_seq = self.resume_seq, None

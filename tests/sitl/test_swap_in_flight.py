@@ -8,6 +8,7 @@ from dataclasses import replace
 
 import pytest
 
+from sitl.mission_swap import stopping_distance_m
 from sitl.personality import ARDUPILOT_MODES
 from sitl.server import Emulator, SitlConfig
 from sitl.testing import LockstepGcs as Gcs, M, mission_items, of_type
@@ -110,6 +111,32 @@ def test_ardupilot_flies_on_to_its_stopping_point_before_it_turns(ardupilot_gcs)
     assert 5.0 <= flown_on_m <= 1.6 * speed0 + 2.0, (flown_on_m, speed0)  # not a turn on the spot
     assert 2.0 <= turned_s <= 4.0, turned_s  # real: north at t+2 s, west from t+3 s
     assert track[-1][2] < -10.0  # then on to B
+
+
+def test_ardupilot_set_current_after_the_upload_restarts_at_the_stopping_point_too(ardupilot_gcs):
+    # habc_mission.inflight's swap: the upload, then MISSION_SET_CURRENT of the same seq once it is
+    # verified. The set-current restarts the leg again (AP_Mission::set_current_cmd -> do_nav_wp ->
+    # AC_WPNav::set_wp_destination, AC_WPNav.cpp:294), from the stopping point of the motion then
+    # (AC_PosControl.cpp:1083-1105): the vehicle still flies on to it before it turns, as after the
+    # upload alone. The emulator had flown the restarted leg from where the vehicle was.
+    gcs = ardupilot_gcs
+    emu = gcs.emu
+    start(gcs, mission_items(emu, [A, (0.0, 0.0)]))
+    gcs.fly_until(lambda v: v.store.current_seq == 2 and v.state.n_m > 20.0, 90)
+    assert gcs.upload(no_current_flag(mission_items(emu, [B, (0.0, 0.0)]))) == M.MAV_MISSION_ACCEPTED
+    s = emu.vehicle.state
+    n0, speed0 = s.n_m, math.hypot(s.vn_m_s, s.ve_m_s)
+    gcs.step(0.3, 0.1)  # the read-back before the set-current
+    gcs.conn.mav.mission_set_current_send(1, 1, 2)
+    track = []
+    for k in range(1, 61):
+        gcs.step(0.1, 0.1)
+        track.append((emu.vehicle.state.n_m, emu.vehicle.state.e_m))
+    flown_on_m = max(n for n, _ in track) - n0
+    stopping_m = stopping_distance_m(speed0, emu.vehicle.limits.accel_xy_m_s2)
+    assert speed0 > 5.0
+    assert flown_on_m >= 0.9 * stopping_m, (flown_on_m, stopping_m)  # on to the stopping point, not turned earlier
+    assert track[-1][1] < -10.0  # then on to B
 
 
 def test_ardupilot_keeps_the_stale_takeoff_until_set_current(ardupilot_gcs):
