@@ -308,7 +308,10 @@ class InFlight:
         t = self._vehicle_now(sample)
         self.swaps.append(Swapped(t, tuple(map(tuple, path)), reason))
         self.say(f"  new mission on the vehicle at t={t:.1f} s, {len(path) - first} waypoint(s) to the goal")
-        more = self.monitor.on_upload(True, t) + self._check_late(sample, t - sample.t_s, was_paused)
+        # what the vehicle flies from now on is the mission, not the replanned path (later replans
+        # predict its flight along it: flown_on, progress_along)
+        flown = np.vstack([np.asarray(path, float)[:first], self.flown_first])
+        more = self.monitor.on_upload(True, t, flown) + self._check_late(sample, t - sample.t_s, was_paused)
         self._learn_latency(t - sample.t_s)
         return directive, more
 

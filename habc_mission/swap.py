@@ -112,7 +112,7 @@ class SwapMonitor:
     events: tuple[ZoneEvent, ...]
     settings: ReplanSettings = field(default_factory=ReplanSettings)
     seed: int = 0
-    path: np.ndarray = field(init=False)  # the path being flown now
+    path: np.ndarray = field(init=False)  # the path being flown now (on_upload: the mission's)
     zones: dict[str, Obstacle] = field(init=False, default_factory=dict)
     records: list[ZoneRecord] = field(init=False, default_factory=list)
     fired: set[int] = field(init=False, default_factory=set)
@@ -152,13 +152,17 @@ class SwapMonitor:
             return []
         return self._replan(t_s, position, velocity_m_s)
 
-    def on_upload(self, ok: bool, t_s: float) -> list:
-        """How the last Upload went (read back and verified, or not), known at vehicle time ``t_s``."""
+    def on_upload(self, ok: bool, t_s: float, flown_path=None) -> list:
+        """How the last Upload went (read back and verified, or not), known at vehicle time ``t_s``.
+        ``flown_path``: what the vehicle now flies, when the mission made of the replanned path is
+        not that path (the builder merges short legs and moves waypoints for the flown track): the
+        stretch it flies before the mission takes effect, then the mission's waypoints from the
+        item made current; the path being flown from then on (default: the replanned path)."""
         if self.finished:
             return []
         if ok:
             self.confirmed = True
-            self.path = np.asarray(self.pending.path, float)
+            self.path = np.asarray(self.pending.path if flown_path is None else flown_path, float)
             self.attempts, self.waiting = 0, False
             for record in self.records:
                 if record.upload_s is None and record.replan_s is not None:

@@ -16,6 +16,7 @@ from shapely.geometry import LineString
 from habc_mission import pipeline
 from habc_mission.errors import HabcError, LinkError, NoPathError
 from habc_mission.events import events_from_dict
+from habc_mission.frames import geodetic_to_local
 from habc_mission.geometry import path_is_clear
 from habc_mission.link.client import open_client
 from habc_mission.link.connection import mavlink2
@@ -126,8 +127,15 @@ def zone_clearance(out: Flown, name: str) -> float:
 @pytest.mark.parametrize("autopilot", AUTOPILOTS)
 def test_a_popup_zone_is_flown_round_without_stopping(case1, autopilot):
     scenario, plan = case1
-    out = fly(scenario, plan, [add(plan, 0.3 - 3.0 / plan.length_m, 0.3)], autopilot)
+    emulators = []
+    out = fly(scenario, plan, [add(plan, 0.3 - 3.0 / plan.length_m, 0.3)], autopilot, before_fly=emulators.append)
     assert out.error is None, out.lines
+    # what the monitor takes the vehicle to fly after the swap (later replans predict it along
+    # it) is the mission on the vehicle, its waypoints as the builder placed them, not the replanned path
+    told = [it for it in emulators[0].vehicle.store.items() if it.command == mavlink2.MAV_CMD_NAV_WAYPOINT and it.seq > 0]
+    origin = out.swap.world.origin
+    waypoints = np.array([geodetic_to_local(it.x / 1e7, it.y / 1e7, origin)[:2] for it in told], float)
+    assert np.allclose(out.swap.monitor.path[-len(waypoints):], waypoints, atol=1e-3), (out.swap.monitor.path, waypoints)
     assert out.report.passed, out.report.summary()
     (entry,) = out.report.events
     assert entry["passed"] and entry["clearance_after_m"] >= out.report.verify_margin_m
