@@ -11,13 +11,16 @@ The swap latency the replan allows for (ReplanSettings.swap_latency_s: how far t
 on along its old path before the new mission takes effect) is measured, not assumed (the setting's
 1 s default, the pure replan's, is not a floor here: a zone 3 m ahead at 1 m/s left the vehicle
 too little room to turn and it braked, where the swap took 0.1-0.5 vehicle s): at least
-MIN_SWAP_LATENCY_S, and at least LATENCY_FACTOR times the vehicle seconds a swap takes here: a replan and
-its mission made once before the flight (``InFlight._dry_run_s``) plus a verified upload (a
-mission download timed before the flight, :func:`probe_link_s`, counted UPLOAD_DOWNLOADS times);
-at the emulator's speed-up every wall second is ``speedup`` vehicle seconds. It is raised after
-every swap to LATENCY_FACTOR times the longest sample-to-confirmation delay seen. A sample that
-waited in the queue while a swap held the flight loop up is replaced by the vehicle's latest
-position (STALE_S).
+MIN_SWAP_LATENCY_S, and at least LATENCY_FACTOR times the vehicle seconds a swap takes here, plus
+one position period: a replan and its mission made before the flight (``InFlight._dry_run_s``, the
+slowest of a few zones) plus a verified upload (a mission download timed before the flight,
+:func:`probe_link_s`, counted UPLOAD_DOWNLOADS times); at the emulator's speed-up every wall second
+is ``speedup`` vehicle seconds. It is raised after every swap to LATENCY_FACTOR times the longest
+sample-to-confirmation delay seen. The new mission is made from where the vehicle turns for it
+after the making (its dry-run time) and the upload (:meth:`InFlight._to_come_s`). A swap that runs
+later than allowed is caught (the watchdog, ``_too_late``, ``_check_late``: brake if the way on is
+no longer clear). A sample that waited in the queue while a swap held the flight loop up is
+replaced by the vehicle's latest position (STALE_S).
 
 Everything is on the flown map (``prepared.world``, the scenario ``prepared.scale`` times larger):
 the events' zones are scaled once here. Per action:
@@ -66,7 +69,14 @@ from .scenario import Obstacle, Scenario, circle_to_polygon
 from .swap import MAX_UPLOAD_ATTEMPTS, SLOW_FRACTION, Brake, Hold, ReturnHome, SwapMonitor, Upload
 
 Say = Callable[[str], None]
-LATENCY_FACTOR = 2.0  # the latency allowed for, over the latency measured
+# The latency allowed for, over the latency measured (plus POSITION_PERIOD_S): the measurement
+# takes the slowest of several zones (InFlight._dry_run_s); 2 had been a blanket allowance for one
+# zone's timing, and a swap allowed twice what it took turned late, or braked for a zone the
+# vehicle could have flown round (pop-up campaign: 4-7 avoidable brakes a map)
+LATENCY_FACTOR = 1.25
+DRY_RUN_FRACTIONS = (0.3, 0.5, 0.7)  # where along the planned path the dry run's zones lie
+# One position period: the swap's end is known at the vehicle's time of a position sample
+POSITION_PERIOD_S = 1.0 / POSITION_RATE_HZ
 # The least latency allowed for: two position periods (the event is seen at a sample, the new
 # mission confirmed by the next ones), vehicle seconds
 MIN_SWAP_LATENCY_S = 2.0 / POSITION_RATE_HZ
@@ -202,15 +212,18 @@ class InFlight:
         self.flown_first = np.zeros((0, 2))  # the last new mission's waypoints from its current item on
         # ... and whether the way onto them from the vehicle was checked when it was made (mission_items)
         self.way_on_checked = False
+        self.making_s = 0.0  # vehicle seconds the vehicle flies on while a new mission is made
         link_s = probe_link_s(client)
         self.upload_s = self.speedup * UPLOAD_DOWNLOADS * link_s  # vehicle seconds a verified upload takes
-        dry_s = self._dry_run_s()
-        measured_s = LATENCY_FACTOR * self.speedup * (UPLOAD_DOWNLOADS * link_s + dry_s)
-        self.latency_s = min(MAX_SWAP_LATENCY_S, max(MIN_SWAP_LATENCY_S, measured_s))
+        replan_s, mission_s = self._dry_run_s()
+        self.making_s = self.speedup * mission_s
+        measured_s = self.speedup * (UPLOAD_DOWNLOADS * link_s + replan_s + mission_s)
+        self.latency_s = min(MAX_SWAP_LATENCY_S, max(MIN_SWAP_LATENCY_S, LATENCY_FACTOR * measured_s + POSITION_PERIOD_S))
         self.monitor.settings = replace(settings, swap_latency_s=self.latency_s)
         say(f"in-flight replanning of {len(self.monitor.events)} zone event(s): the replan allows "
-            f"{self.latency_s:.2f} s from an event to the new mission (a replan and its mission took "
-            f"{1000 * dry_s:.0f} ms, a mission download {1000 * link_s:.0f} ms, at speed-up {self.speedup:g})")
+            f"{self.latency_s:.2f} s from an event to the new mission (a replan took {1000 * replan_s:.0f} ms and "
+            f"its mission {1000 * mission_s:.0f} ms, a mission download {1000 * link_s:.0f} ms, at speed-up "
+            f"{self.speedup:g})")
 
     # ----- the observer
     def __call__(self, sample: Sample) -> list:
@@ -278,6 +291,7 @@ class InFlight:
         was_paused = self.paused
         watchdog = self._watchdog(sample, path, first)
         failed = None
+        began_s = time.monotonic()
         try:
             here = self._here()
             velocity = (sample.vx_m_s, sample.vy_m_s)
@@ -300,6 +314,7 @@ class InFlight:
             if self.paused and not was_paused else "")
         if late:
             return self._pause(late), self.monitor.on_late(sample.t_s, late)
+        made_s = time.monotonic()
         try:
             directive = self._swap(items, current)
         except HabcError as error:
@@ -307,7 +322,10 @@ class InFlight:
             return None, self.monitor.on_upload(False, self._vehicle_now(sample))
         t = self._vehicle_now(sample)
         self.swaps.append(Swapped(t, tuple(map(tuple, path)), reason))
-        self.say(f"  new mission on the vehicle at t={t:.1f} s, {len(path) - first} waypoint(s) to the goal")
+        self.say(f"  new mission on the vehicle at t={t:.1f} s, {len(path) - first} waypoint(s) to the goal "
+                 f"(wall: sample to replanned {1000 * (began_s - sample.wall_s):.0f} ms, mission "
+                 f"{1000 * (made_s - began_s):.0f} ms, upload {1000 * (time.monotonic() - made_s):.0f} ms; "
+                 f"{t - sample.t_s:.2f} vehicle s where the replan allowed {self.monitor.settings.swap_latency_s:.2f})")
         # what the vehicle flies from now on is the mission, not the replanned path (later replans
         # predict its flight along it: flown_on, progress_along)
         flown = np.vstack([np.asarray(path, float)[:first], self.flown_first])
@@ -396,35 +414,43 @@ class InFlight:
         return first_leg_clearance_m(world, onto, velocity, self.world.margin_m, latency_s=latency_s,
                                      old_path=self._old_path(here), **self._join(velocity)) >= 0
 
-    def _dry_run_s(self) -> float:
-        """Wall seconds of one replan and the making of its mission, before the flight (what a swap
-        costs here besides the link): from the start, around a zone across the middle of the
-        planned path (a circle of DRY_RUN_RADIUS_MARGINS margins, as a pop-up would be), so that the
-        replan and the mission have a detour to make, the vehicle moving along the path at the cruise
-        speed (the mission is then made as in flight, from where it turns: up to three builds,
-        where from rest it is one, which had timed 0.06 s against 0.3 s in flight). Run three times, the fastest of the last two
-        taken: the first loads what any first call loads (compiled kernels, the map's prepared
-        geometry), and one run on a shared machine can be slowed several-fold by the load (961 ms
-        against 142 ms measured); a swap that does run slower is caught (_watchdog, _too_late)."""
+    def _dry_run_s(self) -> tuple[float, float]:
+        """(replan, mission) wall seconds of a swap here besides the link, timed before the flight:
+        from the start, around a zone across the planned path (a circle of DRY_RUN_RADIUS_MARGINS
+        margins, as a pop-up would be) at each of DRY_RUN_FRACTIONS of it, so that the replan and
+        the mission have a detour to make, the vehicle moving along the path at the cruise speed
+        (the mission is then made as in flight, from where it turns: up to three builds, where
+        from rest it is one, which had timed 0.06 s against 0.3 s in flight). Each zone run twice,
+        the faster taken (one run on a shared machine can be slowed several-fold by the load: 961 ms
+        against 142 ms measured), and the zone that took longest counts: a single zone across the
+        middle had timed 20-70 ms where the flight's own swap, another detour, took 100-250 ms, and
+        the swaps allowed that little ran late and braked (pop-up campaign, paper). The first
+        run, which loads what any first call loads (compiled kernels, the map's prepared
+        geometry), is not counted; a swap that does run slower is caught (_watchdog, _too_late)."""
         path = self.monitor.planned_path
         length = path_length_m(path)
-        centre = tuple(float(v) for v in point_at(path, 0.5 * length))
         radius = DRY_RUN_RADIUS_MARGINS * self.world.margin_m
-        dry = (Obstacle(name="dry-run", kind="circle", geometry=circle_to_polygon(centre, radius), center=centre,
-                        radius_m=radius),)
         leg = path[1] - path[0]
         velocity = tuple(float(v) for v in leg / max(float(np.hypot(*leg)), 1e-9) * self.world.flight.speed_m_s)
-        times = []
-        for _ in range(3):
-            began = time.monotonic()
-            try:  # as in flight: the vehicle moving along its path, the mission made from where it is
-                result = replan(self.world, dry, VehicleState(tuple(path[0]), velocity), path[1:],
-                                self.monitor.settings, seed=0)
-                self.mission_items(result.path, result.takes_effect_index + 1, (tuple(path[0]), velocity), zones=dry)
-            except HabcError:
-                pass  # the dry run only times; the flight's own replans report their failures
-            times.append(time.monotonic() - began)
-        return min(times[1:])
+        here = (tuple(path[0]), velocity)
+        worst = (0.0, 0.0)
+        for k, fraction in enumerate(DRY_RUN_FRACTIONS):
+            centre = tuple(float(v) for v in point_at(path, fraction * length))
+            dry = (Obstacle(name="dry-run", kind="circle", geometry=circle_to_polygon(centre, radius), center=centre,
+                            radius_m=radius),)
+            runs = []
+            for _ in range(3 if k == 0 else 2):
+                began = time.monotonic()
+                try:  # as in flight: the vehicle moving along its path, the mission made from where it is
+                    result = replan(self.world, dry, VehicleState(tuple(path[0]), velocity), path[1:],
+                                    self.monitor.settings, seed=0)
+                    replanned = time.monotonic()
+                    self.mission_items(result.path, result.takes_effect_index + 1, here, zones=dry)
+                except HabcError:
+                    replanned = time.monotonic()  # the dry run only times; the flight's own replans report failures
+                runs.append((replanned - began, time.monotonic() - replanned))
+            worst = max(worst, min(runs[1:] if k == 0 else runs, key=sum), key=sum)
+        return worst
 
     def _check_late(self, sample: Sample, delay_s: float, was_paused: bool) -> list:
         """The monitor's follow-up when the new mission took effect later than the replan allowed
@@ -583,7 +609,7 @@ class InFlight:
     def _direct_is_clear(self, world, here, ahead) -> bool:
         position, velocity = here
         onto = np.vstack([position, np.asarray(ahead, float)])
-        return first_leg_clearance_m(world, onto, velocity, self.world.margin_m, latency_s=self.upload_s,
+        return first_leg_clearance_m(world, onto, velocity, self.world.margin_m, latency_s=self._to_come_s(),
                                      old_path=self._old_path(position), **self._join(velocity)) >= 0
 
     def _turn_point(self, here) -> np.ndarray:
@@ -598,11 +624,18 @@ class InFlight:
         speed = math.hypot(*velocity)
         if speed < STOPPED_M_S:
             return np.asarray(position, float)
-        _, end, u = flown_on(position, velocity, self.upload_s, self._old_path(position))
+        _, end, u = flown_on(position, velocity, self._to_come_s(), self._old_path(position))
         if self.monitor.settings.rejoin_line:
             return end
         fly_on = self._fly_on_m(velocity)
         return end + u * (blend_half_length_m(speed) if fly_on is None else fly_on)
+
+    def _to_come_s(self) -> float:
+        """Vehicle seconds from the start of making a new mission to its taking effect: the making
+        (timed in the dry run) and the upload. Only the upload had been counted: a mission that took
+        0.3 s to make took effect 0.6 vehicle s later than its first leg was checked from, and its
+        way on cut 0.07 m into a margin (pop-up campaign, paper case9 seed 8 at 60 %)."""
+        return self.making_s + self.upload_s
 
     def _old_path(self, position) -> np.ndarray:
         """The path the vehicle flies until a new mission takes effect, from ``position`` on."""
@@ -632,9 +665,9 @@ class InFlight:
         if speed < STOPPED_M_S:
             return 0.0
         if self.monitor.settings.rejoin_line:
-            return speed * self.upload_s + px4_stop_m(speed)
+            return speed * self._to_come_s() + px4_stop_m(speed)
         fly_on = self._fly_on_m(velocity)
-        return speed * self.upload_s + (blend_half_length_m(speed) if fly_on is None else fly_on)
+        return speed * self._to_come_s() + (blend_half_length_m(speed) if fly_on is None else fly_on)
 
     @staticmethod
     def _still_ahead(path: np.ndarray, first: int, here, passed_m: float = 0.0) -> np.ndarray:
