@@ -141,6 +141,7 @@ ARDUPILOT_TRACK = TrackModel()
 # signed_clearances_m's box bound is lowered by this, so that rounding never makes it exceed the
 # distance shapely measures
 BOX_SLACK_M = 1e-9
+NEAREST_CHUNK = 256  # points nearest_clearance_m measures at a time
 
 
 def stop_share(speed_ratio):
@@ -371,8 +372,38 @@ def signed_clearances_m(scenario: Scenario, points: np.ndarray) -> tuple[np.ndar
     points = np.asarray(points, float)
     if not scenario.obstacles:
         return np.full(len(points), np.inf), np.full(len(points), -1)
+    return _signed(scenario, points, _distance_bounds_m(scenario.obstacles, points))
+
+
+def nearest_clearance_m(scenario: Scenario, points: np.ndarray) -> tuple[float, int]:
+    """(the smallest of signed_clearances_m's distances, the first point that has it), exactly,
+    measuring only the points whose lower bound does not exceed the smallest found so far (nearest
+    bound first, NEAREST_CHUNK at a time): what the placement's and the holds' searches ask of each
+    candidate track (a few thousand points, most of them far from every obstacle)."""
+    points = np.asarray(points, float)
+    if not scenario.obstacles:
+        return math.inf, 0
+    lower = _box_bound_m(scenario.obstacles, points)
+    order = np.argsort(lower, kind="stable")
+    best = math.inf
+    seen, values = [], []
+    for start in range(0, len(order), NEAREST_CHUNK):
+        chunk = order[start:start + NEAREST_CHUNK]
+        chunk = chunk[lower[chunk] <= best]
+        if not len(chunk):
+            break  # sorted by the bound: every later point lies further
+        clear, _ = _signed(scenario, points[chunk], _distance_bounds_m(scenario.obstacles, points[chunk]))
+        seen.append(chunk)
+        values.append(clear)
+        best = min(best, float(clear.min()))
+    seen_all, values_all = np.concatenate(seen), np.concatenate(values)
+    return best, int(seen_all[values_all == best].min())
+
+
+def _signed(scenario: Scenario, points: np.ndarray, bounds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """signed_clearances_m given the (obstacles, points) lower bounds (_distance_bounds_m)."""
     geoms = shapely.points(points)
-    rows = _distance_bounds_m(scenario.obstacles, points)  # (obstacles, points)
+    rows = bounds.copy()
     best = np.full(len(points), np.inf)
     done = np.zeros(rows.shape, bool)
     first = np.argmin(rows, axis=0)
@@ -393,6 +424,17 @@ def signed_clearances_m(scenario: Scenario, points: np.ndarray) -> tuple[np.ndar
         if len(at):
             measure(i, at)
     return rows.min(axis=0), rows.argmin(axis=0)
+
+
+def _box_bound_m(obstacles, points: np.ndarray) -> np.ndarray:
+    """(points,) a lower bound of the distance from each point to the nearest obstacle, less
+    BOX_SLACK_M: to the nearest bounding box; -inf inside any box (it may lie inside the obstacle)."""
+    box = shapely.bounds(np.array([o.geometry for o in obstacles]))
+    x, y = points[None, :, 0], points[None, :, 1]
+    dx = np.maximum(np.maximum(box[:, 0, None] - x, x - box[:, 2, None]), 0.0)
+    dy = np.maximum(np.maximum(box[:, 1, None] - y, y - box[:, 3, None]), 0.0)
+    nearest_sq = (dx * dx + dy * dy).min(axis=0)
+    return np.where(nearest_sq > 0.0, np.sqrt(nearest_sq) - BOX_SLACK_M, -np.inf)
 
 
 def _distance_bounds_m(obstacles, points: np.ndarray) -> np.ndarray:
@@ -463,10 +505,9 @@ def check_corners(scenario: Scenario, waypoints, *, speed_m_s: float, required_c
     s0, track0 = predicted_track(p, speed_m_s, safety_factor=safety_factor, model=model)
     clear0, which0 = signed_clearances_m(scenario, track0)
     holds: set[int] = set()
-    s, clear, track = s0, clear0, track0
+    s, worst_m, worst = s0, float(clear0.min()), int(np.argmin(clear0))
     while interior:
-        worst = int(np.argmin(clear))
-        if clear[worst] >= required_clearance_m:
+        if worst_m >= required_clearance_m:
             break
         if model.px4:
             free = _px4_hold_candidates(interior, holds, offsets, float(s[worst]))
@@ -476,7 +517,7 @@ def check_corners(scenario: Scenario, waypoints, *, speed_m_s: float, required_c
             break
         holds.add(min(free, key=lambda i: abs(offsets[i] - s[worst])))
         s, track = predicted_track(p, speed_m_s, stops=holds, safety_factor=safety_factor, model=model)
-        clear, _ = signed_clearances_m(scenario, track)
+        worst_m, worst = nearest_clearance_m(scenario, track)
 
     checks = []
     for i in interior:
@@ -510,5 +551,5 @@ def predicted_clearance_m(scenario: Scenario, waypoints, *, speed_m_s: float, st
                           safety_factor: float = CUT_SAFETY_FACTOR, model: TrackModel = ARDUPILOT_TRACK) -> float:
     """The smallest predicted clearance of the modelled flown track (see predicted_track)."""
     _, track = predicted_track(waypoints, speed_m_s, stops=stops, safety_factor=safety_factor, model=model)
-    return float(signed_clearances_m(scenario, track)[0].min())
+    return nearest_clearance_m(scenario, track)[0]
 

@@ -42,7 +42,7 @@ import shapely
 
 from ..geometry import path_is_clear
 from ..scenario import Scenario
-from .corner_cut import path_half_windows_m, predicted_track, signed_clearances_m, stop_distance_m
+from .corner_cut import nearest_clearance_m, path_half_windows_m, predicted_track, stop_distance_m
 from .flown_time import path_time_s
 
 STEP_SLACK_M = 0.002  # each move overshoots the shortfall by this much, so the loop ends
@@ -272,9 +272,8 @@ def _worst(scenario: Scenario, waypoints: np.ndarray, speed_m_s: float, holds) -
     s, track = predicted_track(waypoints, speed_m_s, stops=holds)
     if not scenario.obstacles:
         return math.inf, 0.0, track[0]
-    clear, _ = signed_clearances_m(scenario, track)
-    j = int(np.argmin(clear))
-    return float(clear[j]), float(s[j]), track[j]
+    clearance, j = nearest_clearance_m(scenario, track)
+    return clearance, float(s[j]), track[j]
 
 
 def _interior_near(waypoints: np.ndarray, s: float, half_m: float, *, exclude) -> list[int]:

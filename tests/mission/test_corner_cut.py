@@ -10,7 +10,8 @@ import shapely
 
 from habc_mission.mission.corner_cut import (HOLD_S, check_corners, corner_cut_m, corner_half_windows_m,
                                              leg_peak_speed_m_s, path_half_windows_m, predicted_clearance_m,
-                                             predicted_track, signed_clearances_m)
+                                             nearest_clearance_m, predicted_track,
+                                             signed_clearances_m)
 from habc_mission.mission.flown_track import merge_short_legs
 from habc_mission.mission.items import WIRE_TOLERANCE_M, plan_to_mission
 from habc_mission.scenario import Obstacle, circle_to_polygon
@@ -172,3 +173,8 @@ def test_signed_clearances_skip_only_obstacles_that_cannot_be_nearest():
     clear, which = signed_clearances_m(scenario, points)
     assert np.array_equal(clear, np.min(rows, axis=0)) and np.array_equal(which, np.argmin(rows, axis=0))
     assert (clear < 0).any()
+    # the nearest point alone (the placement's and the holds' question), also among few points and
+    # with a tie (the same point twice: the first counts)
+    for some in (points, points[::-1], points[:3], points[-2:], np.vstack([points[5:9], points[5:9]])):
+        full = signed_clearances_m(scenario, some)[0]
+        assert nearest_clearance_m(scenario, some) == (float(full.min()), int(np.argmin(full)))
