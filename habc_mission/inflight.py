@@ -13,7 +13,7 @@ on along its old path before the new mission takes effect) is measured, not assu
 too little room to turn and it braked, where the swap took 0.1-0.5 vehicle s): at least
 MIN_SWAP_LATENCY_S, and at least LATENCY_FACTOR times the vehicle seconds a swap takes here, plus
 one position period: a replan and its mission made before the flight (``InFlight._dry_run_s``, the
-slowest of a few zones) plus a verified upload (a mission download timed before the flight,
+median of a few zones) plus a verified upload (a mission download timed before the flight,
 :func:`probe_link_s`, counted UPLOAD_DOWNLOADS times); at the emulator's speed-up every wall second
 is ``speedup`` vehicle seconds. It is raised after every swap to LATENCY_FACTOR times the longest
 sample-to-confirmation delay seen. The new mission is made from where the vehicle turns for it
@@ -69,10 +69,10 @@ from .scenario import Obstacle, Scenario, circle_to_polygon
 from .swap import MAX_UPLOAD_ATTEMPTS, SLOW_FRACTION, Brake, Hold, ReturnHome, SwapMonitor, Upload
 
 Say = Callable[[str], None]
-# The latency allowed for, over the latency measured (plus POSITION_PERIOD_S): the measurement
-# takes the slowest of several zones (InFlight._dry_run_s); 2 had been a blanket allowance for one
-# zone's timing, and a swap allowed twice what it took turned late, or braked for a zone the
-# vehicle could have flown round (pop-up campaign: 4-7 avoidable brakes a map)
+# The latency allowed for, over the latency measured (plus POSITION_PERIOD_S). The measurement is
+# the median of a few zones' swaps (InFlight._dry_run_s); a blanket 2 over one zone's timing had
+# allowed 0.2-0.96 s for swaps that took 0.0-0.6 vehicle s: early ones whose way on went
+# unchecked, and late ones where that zone had been quicker than the flight's (pop-up campaign, paper)
 LATENCY_FACTOR = 1.25
 DRY_RUN_FRACTIONS = (0.3, 0.5, 0.7)  # where along the planned path the dry run's zones lie
 # One position period: the swap's end is known at the vehicle's time of a position sample
@@ -422,18 +422,19 @@ class InFlight:
         (the mission is then made as in flight, from where it turns: up to three builds, where
         from rest it is one, which had timed 0.06 s against 0.3 s in flight). Each zone run twice,
         the faster taken (one run on a shared machine can be slowed several-fold by the load: 961 ms
-        against 142 ms measured), and the zone that took longest counts: a single zone across the
-        middle had timed 20-70 ms where the flight's own swap, another detour, took 100-250 ms, and
-        the swaps allowed that little ran late and braked (pop-up campaign, paper). The first
-        run, which loads what any first call loads (compiled kernels, the map's prepared
-        geometry), is not counted; a swap that does run slower is caught (_watchdog, _too_late)."""
+        against 142 ms measured), and the median zone counts: one zone's detour may be
+        much slower or faster to make than the flight's own (one of three on the warehouse map took
+        740 ms where the flight's took 150 ms; one across the middle alone had timed 20 ms where
+        a flight's replan took 249 ms). The first run, which loads what any first call loads (compiled
+        kernels, the map's prepared geometry), is not counted; a swap that does run slower is
+        caught (_watchdog, _too_late)."""
         path = self.monitor.planned_path
         length = path_length_m(path)
         radius = DRY_RUN_RADIUS_MARGINS * self.world.margin_m
         leg = path[1] - path[0]
         velocity = tuple(float(v) for v in leg / max(float(np.hypot(*leg)), 1e-9) * self.world.flight.speed_m_s)
         here = (tuple(path[0]), velocity)
-        worst = (0.0, 0.0)
+        zones = []
         for k, fraction in enumerate(DRY_RUN_FRACTIONS):
             centre = tuple(float(v) for v in point_at(path, fraction * length))
             dry = (Obstacle(name="dry-run", kind="circle", geometry=circle_to_polygon(centre, radius), center=centre,
@@ -449,8 +450,8 @@ class InFlight:
                 except HabcError:
                     replanned = time.monotonic()  # the dry run only times; the flight's own replans report failures
                 runs.append((replanned - began, time.monotonic() - replanned))
-            worst = max(worst, min(runs[1:] if k == 0 else runs, key=sum), key=sum)
-        return worst
+            zones.append(min(runs[1:] if k == 0 else runs, key=sum))
+        return sorted(zones, key=sum)[len(zones) // 2]
 
     def _check_late(self, sample: Sample, delay_s: float, was_paused: bool) -> list:
         """The monitor's follow-up when the new mission took effect later than the replan allowed
