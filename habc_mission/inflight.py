@@ -83,6 +83,7 @@ MIN_SWAP_LATENCY_S = 2.0 / POSITION_RATE_HZ
 MAX_SWAP_LATENCY_S = 60.0  # the most ReplanSettings.swap_latency_s takes
 WATCHDOG_STEP_S = 0.05  # wall seconds between the watchdog's checks once the latency allowed for is spent
 UPLOAD_DOWNLOADS = 3.0  # a verified upload and set-current: about three mission downloads' round trips
+LINK_PROBES = 3  # mission downloads timed before the flight (probe_link_s)
 DRY_RUN_RADIUS_MARGINS = 1.75  # the dry run's zone: a circle of this many margins (0.35 m on the paper map)
 AHEAD_TOLERANCE_M = 0.05  # a committed point this close ahead of the vehicle counts as passed
 STALE_S = 0.15  # vehicle seconds a queued sample may lag the latest position before that replaces it
@@ -145,11 +146,17 @@ def point_at(path, s_m: float) -> np.ndarray:
     return np.array([np.interp(s_m, along, path[:, 0]), np.interp(s_m, along, path[:, 1])])
 
 
-def probe_link_s(client: VehicleClient) -> float:
-    """Wall seconds one download of the vehicle's mission takes (before the flight: it changes nothing)."""
-    began = time.monotonic()
-    client.download()
-    return time.monotonic() - began
+def probe_link_s(client: VehicleClient, downloads: int = LINK_PROBES) -> float:
+    """Wall seconds one download of the vehicle's mission takes (before the flight: it changes
+    nothing): the fastest of ``downloads``, as a load spike can slow one many-fold (123 ms against
+    2-5 ms: the swap was then allowed 1.25 s where it took 0.1 s, and braked, its way on unchecked;
+    pop-up campaign, paper case8 seed 18 at 30 %)."""
+    times = []
+    for _ in range(downloads):
+        began = time.monotonic()
+        client.download()
+        times.append(time.monotonic() - began)
+    return min(times)
 
 
 def scaled_events(events, scenario: Scenario, k: float) -> tuple[ZoneEvent, ...]:
