@@ -322,6 +322,8 @@ class InFlight:
         if late:
             return self._pause(late), self.monitor.on_late(sample.t_s, late)
         made_s = time.monotonic()
+        if not self.way_on_checked and not self.paused:
+            self._hold_until_due(sample)
         try:
             directive = self._swap(items, current)
         except HabcError as error:
@@ -339,6 +341,18 @@ class InFlight:
         more = self.monitor.on_upload(True, t, flown) + self._check_late(sample, t - sample.t_s, was_paused)
         self._learn_latency(t - sample.t_s)
         return directive, more
+
+    def _hold_until_due(self, sample: Sample) -> None:
+        """Hold a mission made as planned (its way on from the vehicle unchecked: mission_items)
+        back until, uploaded then, it takes effect where the replan has it take effect (the swap
+        latency allowed for after the sample): the vehicle flies its old path meanwhile, which
+        the replan checked up to there. Sent at once it took effect sooner, and the vehicle turned
+        for its first waypoint from further back, at another angle (0.19 m into a margin, 0.1-0.2
+        s where 0.8-1.25 s had been allowed: pop-up campaign, paper case8 seeds 7 and 18 at 30 %)."""
+        due_s = sample.wall_s + (self.monitor.settings.swap_latency_s - self.upload_s) / max(self.speedup, 1e-9)
+        wait_s = due_s - time.monotonic()
+        if wait_s > 0:
+            time.sleep(wait_s)
 
     def _watchdog(self, sample: Sample, path, first: int) -> Watchdog:
         """A timer that brakes the vehicle should making the mission run past the moment the upload
