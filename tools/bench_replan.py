@@ -3,7 +3,7 @@
     python tools/bench_replan.py [--maps paper warehouse] [--fractions 0.3 0.6] [--seeds 20]
                                  [--ahead 3.0] [--radius 0.35] [--cold] [--autopilot px4] [--json FILE]
     python tools/bench_replan.py --fly [--autopilot ardupilot|px4] [--speedup 5] [--workers 1]
-                                 [--acceptance-radius M] ...
+                                 [--acceptance-radius M] [--log FILE] ...
 
 ``--fly`` flies every case instead (habc_mission.popup.fly_popup: the flight pipeline on the
 bundled emulator, the zone appearing when the vehicle is ``--ahead`` metres of path before it) and
@@ -15,6 +15,8 @@ autopilot's own fly-on, is not), the median replan time (ms, wall) and the media
 event-to-new-mission and event-to-new-leg times (vehicle seconds: at a speed-up every wall second
 of the swap is ``--speedup`` vehicle seconds). ``--acceptance-radius M`` flies the maps with that
 [flight] acceptance_radius instead (the waypoints' param2, which PX4 switches at; issue 10).
+``--log FILE`` writes every flight's swap messages there (the latency allowed for, each swap's
+wall times, why each brake), flight by flight.
 
 For each map and fraction, seed k plans case k (cycling through the map's cases) with plan() and
 that seed, puts a circular zone of ``--radius`` metres centred on the planned path at that
