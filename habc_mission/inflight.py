@@ -495,11 +495,14 @@ class InFlight:
         velocity = self._assumed_velocity(sample)
         joins = [self._join(velocity)]
         if self.monitor.settings.restart_at_stopping_point:
-            # ArduPilot's restart turns at its stopping point, which slowing down or a mission that
-            # took effect early puts anywhere from here on: the turn from here checked too (the
-            # emulator turned 0.2 m on where the model had 1.0 m, 0.07 m from 'circle': pop-up
-            # campaign, paper case8 seed 7 at 30 %)
-            joins.append(joins[0] | {"corner_ahead_m": 0.0})
+            # ArduPilot restarts the leg at the stopping point of its motion when the set-current
+            # lands, about now (AC_WPNav.cpp:294, AC_PosControl.cpp:1083-1105): from here at its own
+            # speed too, which may be below the speed assumed above. (A turn from here itself had
+            # been checked: the emulator turned 0.2 m on where the model had 1.0 m, 0.07 m from
+            # 'circle', paper case8 seed 7 at 30 %; that was the emulator flying the set-current's
+            # restarted leg from where the vehicle was, since mended: sitl/modes.py _restart_origin.)
+            speed = math.hypot(sample.vx_m_s, sample.vy_m_s)
+            joins.append(joins[0] | {"corner_ahead_m": restart_fly_on_m(speed, self.monitor.settings.decel_m_s2)})
         leg = min(first_leg_clearance_m(world, onto, velocity, self.world.margin_m, latency_s=0.0, **join)
                   for join in joins)
         if leg >= 0:
