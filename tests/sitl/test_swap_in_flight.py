@@ -90,17 +90,23 @@ def test_upload_half_way_turns_to_the_new_waypoint_as_measured(gcs):
     assert (RESTARTED in texts(got)) != px4  # ArduPilot says so (CRITICAL); PX4 says nothing
 
 
+def swap_half_way(gcs) -> tuple[float, float]:
+    """ArduPilot flying to A; half-way there, the mission with B uploaded: (north m, speed m/s) then."""
+    emu = gcs.emu
+    start(gcs, mission_items(emu, [A, (0.0, 0.0)]))
+    gcs.fly_until(lambda v: v.store.current_seq == 2 and v.state.n_m > 20.0, 90)
+    assert gcs.upload(no_current_flag(mission_items(emu, [B, (0.0, 0.0)]))) == M.MAV_MISSION_ACCEPTED
+    s = emu.vehicle.state
+    return s.n_m, math.hypot(s.vn_m_s, s.ve_m_s)
+
+
 def test_ardupilot_flies_on_to_its_stopping_point_before_it_turns(ardupilot_gcs):
     # Measured on 4.5.7 (docs/swap-measurements.md): t+1 s still heading 359 at 6.1 m/s, t+2 s
     # slowing further north, t+3 s bearing 278, then towards B: it flew on ~7-11 m first, because
     # the restarted leg starts at the stopping point (sitl/mission_swap.py stopping_distance_m).
     gcs = ardupilot_gcs
     emu = gcs.emu
-    start(gcs, mission_items(emu, [A, (0.0, 0.0)]))
-    gcs.fly_until(lambda v: v.store.current_seq == 2 and v.state.n_m > 20.0, 90)
-    assert gcs.upload(no_current_flag(mission_items(emu, [B, (0.0, 0.0)]))) == M.MAV_MISSION_ACCEPTED
-    s = emu.vehicle.state
-    n0, speed0 = s.n_m, math.hypot(s.vn_m_s, s.ve_m_s)
+    n0, speed0 = swap_half_way(gcs)
     track = []  # (seconds after the upload, north m, east m)
     for k in range(1, 61):
         gcs.step(0.1, 0.1)
@@ -121,11 +127,7 @@ def test_ardupilot_set_current_after_the_upload_restarts_at_the_stopping_point_t
     # upload alone. The emulator had flown the restarted leg from where the vehicle was.
     gcs = ardupilot_gcs
     emu = gcs.emu
-    start(gcs, mission_items(emu, [A, (0.0, 0.0)]))
-    gcs.fly_until(lambda v: v.store.current_seq == 2 and v.state.n_m > 20.0, 90)
-    assert gcs.upload(no_current_flag(mission_items(emu, [B, (0.0, 0.0)]))) == M.MAV_MISSION_ACCEPTED
-    s = emu.vehicle.state
-    n0, speed0 = s.n_m, math.hypot(s.vn_m_s, s.ve_m_s)
+    n0, speed0 = swap_half_way(gcs)
     gcs.step(0.3, 0.1)  # the read-back before the set-current
     gcs.conn.mav.mission_set_current_send(1, 1, 2)
     track = []
