@@ -324,6 +324,7 @@ class InFlight:
         made_s = time.monotonic()
         if not self.way_on_checked and not self.paused:
             self._hold_until_due(sample)
+        sent_s = time.monotonic()
         try:
             directive = self._swap(items, current)
         except HabcError as error:
@@ -333,7 +334,8 @@ class InFlight:
         self.swaps.append(Swapped(t, tuple(map(tuple, path)), reason))
         self.say(f"  new mission on the vehicle at t={t:.1f} s, {len(path) - first} waypoint(s) to the goal "
                  f"(wall: sample to replanned {1000 * (began_s - sample.wall_s):.0f} ms, mission "
-                 f"{1000 * (made_s - began_s):.0f} ms, upload {1000 * (time.monotonic() - made_s):.0f} ms; "
+                 f"{1000 * (made_s - began_s):.0f} ms, held {1000 * (sent_s - made_s):.0f} ms, upload "
+                 f"{1000 * (time.monotonic() - sent_s):.0f} ms; "
                  f"{t - sample.t_s:.2f} vehicle s where the replan allowed {self.monitor.settings.swap_latency_s:.2f})")
         # what the vehicle flies from now on is the mission, not the replanned path (later replans
         # predict its flight along it: flown_on, progress_along)
