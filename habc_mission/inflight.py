@@ -11,13 +11,16 @@ The swap latency the replan allows for (ReplanSettings.swap_latency_s: how far t
 on along its old path before the new mission takes effect) is measured, not assumed (the setting's
 1 s default, the pure replan's, is not a floor here: a zone 3 m ahead at 1 m/s left the vehicle
 too little room to turn and it braked, where the swap took 0.1-0.5 vehicle s): at least
-MIN_SWAP_LATENCY_S, and at least LATENCY_FACTOR times the vehicle seconds a swap takes here: a replan and
-its mission made once before the flight (``InFlight._dry_run_s``) plus a verified upload (a
-mission download timed before the flight, :func:`probe_link_s`, counted UPLOAD_DOWNLOADS times);
-at the emulator's speed-up every wall second is ``speedup`` vehicle seconds. It is raised after
-every swap to LATENCY_FACTOR times the longest sample-to-confirmation delay seen. A sample that
-waited in the queue while a swap held the flight loop up is replaced by the vehicle's latest
-position (STALE_S).
+MIN_SWAP_LATENCY_S, and at least LATENCY_FACTOR times the vehicle seconds a swap takes here, plus
+one position period: a replan and its mission made before the flight (``InFlight._dry_run_s``, the
+median of a few zones) plus a verified upload (a mission download timed before the flight,
+:func:`probe_link_s`, counted UPLOAD_DOWNLOADS times); at the emulator's speed-up every wall second
+is ``speedup`` vehicle seconds. It is raised after every swap to LATENCY_FACTOR times the longest
+sample-to-confirmation delay seen. The new mission is made from where the vehicle turns for it
+after the making (its dry-run time) and the upload (:meth:`InFlight._to_come_s`). A swap that runs
+later than allowed is caught (the watchdog, ``_too_late``, ``_check_late``: brake if the way on is
+no longer clear). A sample that waited in the queue while a swap held the flight loop up is
+replaced by the vehicle's latest position (STALE_S).
 
 Everything is on the flown map (``prepared.world``, the scenario ``prepared.scale`` times larger):
 the events' zones are scaled once here. Per action:
@@ -66,13 +69,21 @@ from .scenario import Obstacle, Scenario, circle_to_polygon
 from .swap import MAX_UPLOAD_ATTEMPTS, SLOW_FRACTION, Brake, Hold, ReturnHome, SwapMonitor, Upload
 
 Say = Callable[[str], None]
-LATENCY_FACTOR = 2.0  # the latency allowed for, over the latency measured
+# The latency allowed for, over the latency measured (plus POSITION_PERIOD_S). The measurement is
+# the median of a few zones' swaps (InFlight._dry_run_s); a blanket 2 over one zone's timing had
+# allowed 0.2-0.96 s for swaps that took 0.0-0.6 vehicle s: early ones whose way on went
+# unchecked, and late ones where that zone had been quicker than the flight's (pop-up campaign, paper)
+LATENCY_FACTOR = 1.25
+DRY_RUN_FRACTIONS = (0.3, 0.5, 0.7)  # where along the planned path the dry run's zones lie
+# One position period: the swap's end is known at the vehicle's time of a position sample
+POSITION_PERIOD_S = 1.0 / POSITION_RATE_HZ
 # The least latency allowed for: two position periods (the event is seen at a sample, the new
 # mission confirmed by the next ones), vehicle seconds
 MIN_SWAP_LATENCY_S = 2.0 / POSITION_RATE_HZ
 MAX_SWAP_LATENCY_S = 60.0  # the most ReplanSettings.swap_latency_s takes
 WATCHDOG_STEP_S = 0.05  # wall seconds between the watchdog's checks once the latency allowed for is spent
 UPLOAD_DOWNLOADS = 3.0  # a verified upload and set-current: about three mission downloads' round trips
+LINK_PROBES = 3  # mission downloads timed before the flight (probe_link_s)
 DRY_RUN_RADIUS_MARGINS = 1.75  # the dry run's zone: a circle of this many margins (0.35 m on the paper map)
 AHEAD_TOLERANCE_M = 0.05  # a committed point this close ahead of the vehicle counts as passed
 STALE_S = 0.15  # vehicle seconds a queued sample may lag the latest position before that replaces it
@@ -135,11 +146,17 @@ def point_at(path, s_m: float) -> np.ndarray:
     return np.array([np.interp(s_m, along, path[:, 0]), np.interp(s_m, along, path[:, 1])])
 
 
-def probe_link_s(client: VehicleClient) -> float:
-    """Wall seconds one download of the vehicle's mission takes (before the flight: it changes nothing)."""
-    began = time.monotonic()
-    client.download()
-    return time.monotonic() - began
+def probe_link_s(client: VehicleClient, downloads: int = LINK_PROBES) -> float:
+    """Wall seconds one download of the vehicle's mission takes (before the flight: it changes
+    nothing): the fastest of ``downloads``, as a load spike can slow one many-fold (123 ms against
+    2-5 ms: the swap was then allowed 1.25 s where it took 0.1 s, and braked, its way on unchecked;
+    pop-up campaign, paper case8 seed 18 at 30 %)."""
+    times = []
+    for _ in range(downloads):
+        began = time.monotonic()
+        client.download()
+        times.append(time.monotonic() - began)
+    return min(times)
 
 
 def scaled_events(events, scenario: Scenario, k: float) -> tuple[ZoneEvent, ...]:
@@ -202,15 +219,18 @@ class InFlight:
         self.flown_first = np.zeros((0, 2))  # the last new mission's waypoints from its current item on
         # ... and whether the way onto them from the vehicle was checked when it was made (mission_items)
         self.way_on_checked = False
+        self.making_s = 0.0  # vehicle seconds the vehicle flies on while a new mission is made
         link_s = probe_link_s(client)
         self.upload_s = self.speedup * UPLOAD_DOWNLOADS * link_s  # vehicle seconds a verified upload takes
-        dry_s = self._dry_run_s()
-        measured_s = LATENCY_FACTOR * self.speedup * (UPLOAD_DOWNLOADS * link_s + dry_s)
-        self.latency_s = min(MAX_SWAP_LATENCY_S, max(MIN_SWAP_LATENCY_S, measured_s))
+        replan_s, mission_s = self._dry_run_s()
+        self.making_s = self.speedup * mission_s
+        measured_s = self.speedup * (UPLOAD_DOWNLOADS * link_s + replan_s + mission_s)
+        self.latency_s = min(MAX_SWAP_LATENCY_S, max(MIN_SWAP_LATENCY_S, LATENCY_FACTOR * measured_s + POSITION_PERIOD_S))
         self.monitor.settings = replace(settings, swap_latency_s=self.latency_s)
         say(f"in-flight replanning of {len(self.monitor.events)} zone event(s): the replan allows "
-            f"{self.latency_s:.2f} s from an event to the new mission (a replan and its mission took "
-            f"{1000 * dry_s:.0f} ms, a mission download {1000 * link_s:.0f} ms, at speed-up {self.speedup:g})")
+            f"{self.latency_s:.2f} s from an event to the new mission (a replan took {1000 * replan_s:.0f} ms and "
+            f"its mission {1000 * mission_s:.0f} ms, a mission download {1000 * link_s:.0f} ms, at speed-up "
+            f"{self.speedup:g})")
 
     # ----- the observer
     def __call__(self, sample: Sample) -> list:
@@ -278,6 +298,7 @@ class InFlight:
         was_paused = self.paused
         watchdog = self._watchdog(sample, path, first)
         failed = None
+        began_s = time.monotonic()
         try:
             here = self._here()
             velocity = (sample.vx_m_s, sample.vy_m_s)
@@ -300,6 +321,10 @@ class InFlight:
             if self.paused and not was_paused else "")
         if late:
             return self._pause(late), self.monitor.on_late(sample.t_s, late)
+        made_s = time.monotonic()
+        if not self.way_on_checked and not self.paused:
+            self._hold_until_due(sample)
+        sent_s = time.monotonic()
         try:
             directive = self._swap(items, current)
         except HabcError as error:
@@ -307,10 +332,29 @@ class InFlight:
             return None, self.monitor.on_upload(False, self._vehicle_now(sample))
         t = self._vehicle_now(sample)
         self.swaps.append(Swapped(t, tuple(map(tuple, path)), reason))
-        self.say(f"  new mission on the vehicle at t={t:.1f} s, {len(path) - first} waypoint(s) to the goal")
-        more = self.monitor.on_upload(True, t) + self._check_late(sample, t - sample.t_s, was_paused)
+        self.say(f"  new mission on the vehicle at t={t:.1f} s, {len(path) - first} waypoint(s) to the goal "
+                 f"(wall: sample to replanned {1000 * (began_s - sample.wall_s):.0f} ms, mission "
+                 f"{1000 * (made_s - began_s):.0f} ms, held {1000 * (sent_s - made_s):.0f} ms, upload "
+                 f"{1000 * (time.monotonic() - sent_s):.0f} ms; "
+                 f"{t - sample.t_s:.2f} vehicle s where the replan allowed {self.monitor.settings.swap_latency_s:.2f})")
+        # what the vehicle flies from now on is the mission, not the replanned path (later replans
+        # predict its flight along it: flown_on, progress_along)
+        flown = np.vstack([np.asarray(path, float)[:first], self.flown_first])
+        more = self.monitor.on_upload(True, t, flown) + self._check_late(sample, t - sample.t_s, was_paused)
         self._learn_latency(t - sample.t_s)
         return directive, more
+
+    def _hold_until_due(self, sample: Sample) -> None:
+        """Hold a mission made as planned (its way on from the vehicle unchecked: mission_items)
+        back until, uploaded then, it takes effect where the replan has it take effect (the swap
+        latency allowed for after the sample): the vehicle flies its old path meanwhile, which
+        the replan checked up to there. Sent at once it took effect sooner, and the vehicle turned
+        for its first waypoint from further back, at another angle (0.19 m into a margin, 0.1-0.2
+        s where 0.8-1.25 s had been allowed: pop-up campaign, paper case8 seeds 7 and 18 at 30 %)."""
+        due_s = sample.wall_s + (self.monitor.settings.swap_latency_s - self.upload_s) / max(self.speedup, 1e-9)
+        wait_s = due_s - time.monotonic()
+        if wait_s > 0:
+            time.sleep(wait_s)
 
     def _watchdog(self, sample: Sample, path, first: int) -> Watchdog:
         """A timer that brakes the vehicle should making the mission run past the moment the upload
@@ -393,35 +437,44 @@ class InFlight:
         return first_leg_clearance_m(world, onto, velocity, self.world.margin_m, latency_s=latency_s,
                                      old_path=self._old_path(here), **self._join(velocity)) >= 0
 
-    def _dry_run_s(self) -> float:
-        """Wall seconds of one replan and the making of its mission, before the flight (what a swap
-        costs here besides the link): from the start, around a zone across the middle of the
-        planned path (a circle of DRY_RUN_RADIUS_MARGINS margins, as a pop-up would be), so that the
-        replan and the mission have a detour to make, the vehicle moving along the path at the cruise
-        speed (the mission is then made as in flight, from where it turns: up to three builds,
-        where from rest it is one, which had timed 0.06 s against 0.3 s in flight). Run three times, the fastest of the last two
-        taken: the first loads what any first call loads (compiled kernels, the map's prepared
-        geometry), and one run on a shared machine can be slowed several-fold by the load (961 ms
-        against 142 ms measured); a swap that does run slower is caught (_watchdog, _too_late)."""
+    def _dry_run_s(self) -> tuple[float, float]:
+        """(replan, mission) wall seconds of a swap here besides the link, timed before the flight:
+        from the start, around a zone across the planned path (a circle of DRY_RUN_RADIUS_MARGINS
+        margins, as a pop-up would be) at each of DRY_RUN_FRACTIONS of it, so that the replan and
+        the mission have a detour to make, the vehicle moving along the path at the cruise speed
+        (the mission is then made as in flight, from where it turns: up to three builds, where
+        from rest it is one, which had timed 0.06 s against 0.3 s in flight). Each zone run twice,
+        the faster taken (one run on a shared machine can be slowed several-fold by the load: 961 ms
+        against 142 ms measured), and the median zone counts: one zone's detour may be
+        much slower or faster to make than the flight's own (one of three on the warehouse map took
+        740 ms where the flight's took 150 ms; one across the middle alone had timed 20 ms where
+        a flight's replan took 249 ms). The first run, which loads what any first call loads (compiled
+        kernels, the map's prepared geometry), is not counted; a swap that does run slower is
+        caught (_watchdog, _too_late)."""
         path = self.monitor.planned_path
         length = path_length_m(path)
-        centre = tuple(float(v) for v in point_at(path, 0.5 * length))
         radius = DRY_RUN_RADIUS_MARGINS * self.world.margin_m
-        dry = (Obstacle(name="dry-run", kind="circle", geometry=circle_to_polygon(centre, radius), center=centre,
-                        radius_m=radius),)
         leg = path[1] - path[0]
         velocity = tuple(float(v) for v in leg / max(float(np.hypot(*leg)), 1e-9) * self.world.flight.speed_m_s)
-        times = []
-        for _ in range(3):
-            began = time.monotonic()
-            try:  # as in flight: the vehicle moving along its path, the mission made from where it is
-                result = replan(self.world, dry, VehicleState(tuple(path[0]), velocity), path[1:],
-                                self.monitor.settings, seed=0)
-                self.mission_items(result.path, result.takes_effect_index + 1, (tuple(path[0]), velocity), zones=dry)
-            except HabcError:
-                pass  # the dry run only times; the flight's own replans report their failures
-            times.append(time.monotonic() - began)
-        return min(times[1:])
+        here = (tuple(path[0]), velocity)
+        zones = []
+        for k, fraction in enumerate(DRY_RUN_FRACTIONS):
+            centre = tuple(float(v) for v in point_at(path, fraction * length))
+            dry = (Obstacle(name="dry-run", kind="circle", geometry=circle_to_polygon(centre, radius), center=centre,
+                            radius_m=radius),)
+            runs = []
+            for _ in range(3 if k == 0 else 2):
+                began = time.monotonic()
+                try:  # as in flight: the vehicle moving along its path, the mission made from where it is
+                    result = replan(self.world, dry, VehicleState(tuple(path[0]), velocity), path[1:],
+                                    self.monitor.settings, seed=0)
+                    replanned = time.monotonic()
+                    self.mission_items(result.path, result.takes_effect_index + 1, here, zones=dry)
+                except HabcError:
+                    replanned = time.monotonic()  # the dry run only times; the flight's own replans report failures
+                runs.append((replanned - began, time.monotonic() - replanned))
+            zones.append(min(runs[1:] if k == 0 else runs, key=sum))
+        return sorted(zones, key=sum)[len(zones) // 2]
 
     def _check_late(self, sample: Sample, delay_s: float, was_paused: bool) -> list:
         """The monitor's follow-up when the new mission took effect later than the replan allowed
@@ -444,11 +497,14 @@ class InFlight:
         velocity = self._assumed_velocity(sample)
         joins = [self._join(velocity)]
         if self.monitor.settings.restart_at_stopping_point:
-            # ArduPilot's restart turns at its stopping point, which slowing down or a mission that
-            # took effect early puts anywhere from here on: the turn from here checked too (the
-            # emulator turned 0.2 m on where the model had 1.0 m, 0.07 m from 'circle': pop-up
-            # campaign, paper case8 seed 7 at 30 %)
-            joins.append(joins[0] | {"corner_ahead_m": 0.0})
+            # ArduPilot restarts the leg at the stopping point of its motion when the set-current
+            # lands, about now (AC_WPNav.cpp:294, AC_PosControl.cpp:1083-1105): from here at its own
+            # speed too, which may be below the speed assumed above. (A turn from here itself had
+            # been checked: the emulator turned 0.2 m on where the model had 1.0 m, 0.07 m from
+            # 'circle', paper case8 seed 7 at 30 %; that was the emulator flying the set-current's
+            # restarted leg from where the vehicle was, since mended: sitl/modes.py _restart_origin.)
+            speed = math.hypot(sample.vx_m_s, sample.vy_m_s)
+            joins.append(joins[0] | {"corner_ahead_m": restart_fly_on_m(speed, self.monitor.settings.decel_m_s2)})
         leg = min(first_leg_clearance_m(world, onto, velocity, self.world.margin_m, latency_s=0.0, **join)
                   for join in joins)
         if leg >= 0:
@@ -580,7 +636,7 @@ class InFlight:
     def _direct_is_clear(self, world, here, ahead) -> bool:
         position, velocity = here
         onto = np.vstack([position, np.asarray(ahead, float)])
-        return first_leg_clearance_m(world, onto, velocity, self.world.margin_m, latency_s=self.upload_s,
+        return first_leg_clearance_m(world, onto, velocity, self.world.margin_m, latency_s=self._to_come_s(),
                                      old_path=self._old_path(position), **self._join(velocity)) >= 0
 
     def _turn_point(self, here) -> np.ndarray:
@@ -595,11 +651,18 @@ class InFlight:
         speed = math.hypot(*velocity)
         if speed < STOPPED_M_S:
             return np.asarray(position, float)
-        _, end, u = flown_on(position, velocity, self.upload_s, self._old_path(position))
+        _, end, u = flown_on(position, velocity, self._to_come_s(), self._old_path(position))
         if self.monitor.settings.rejoin_line:
             return end
         fly_on = self._fly_on_m(velocity)
         return end + u * (blend_half_length_m(speed) if fly_on is None else fly_on)
+
+    def _to_come_s(self) -> float:
+        """Vehicle seconds from the start of making a new mission to its taking effect: the making
+        (timed in the dry run) and the upload. Only the upload had been counted: a mission that took
+        0.3 s to make took effect 0.6 vehicle s later than its first leg was checked from, and its
+        way on cut 0.07 m into a margin (pop-up campaign, paper case9 seed 8 at 60 %)."""
+        return self.making_s + self.upload_s
 
     def _old_path(self, position) -> np.ndarray:
         """The path the vehicle flies until a new mission takes effect, from ``position`` on."""
@@ -629,9 +692,9 @@ class InFlight:
         if speed < STOPPED_M_S:
             return 0.0
         if self.monitor.settings.rejoin_line:
-            return speed * self.upload_s + px4_stop_m(speed)
+            return speed * self._to_come_s() + px4_stop_m(speed)
         fly_on = self._fly_on_m(velocity)
-        return speed * self.upload_s + (blend_half_length_m(speed) if fly_on is None else fly_on)
+        return speed * self._to_come_s() + (blend_half_length_m(speed) if fly_on is None else fly_on)
 
     @staticmethod
     def _still_ahead(path: np.ndarray, first: int, here, passed_m: float = 0.0) -> np.ndarray:
