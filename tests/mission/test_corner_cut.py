@@ -7,6 +7,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 import shapely
+from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import strategies as st
 
 from habc_mission.mission.corner_cut import (HOLD_S, check_corners, corner_cut_m, corner_half_windows_m,
                                              leg_peak_speed_m_s, path_half_windows_m, predicted_clearance_m,
@@ -178,3 +180,58 @@ def test_signed_clearances_skip_only_obstacles_that_cannot_be_nearest():
     for some in (points, points[::-1], points[:3], points[-2:], np.vstack([points[5:9], points[5:9]])):
         full = signed_clearances_m(scenario, some)[0]
         assert nearest_clearance_m(scenario, some) == (float(full.min()), int(np.argmin(full)))
+
+
+def _brute_signed(scenario, points):
+    """Every point measured against every obstacle: what the bounded search must equal."""
+    geoms = shapely.points(points)
+    rows = []
+    for o in scenario.obstacles:
+        d = shapely.distance(o.geometry, geoms)
+        inside = shapely.contains_xy(o.geometry, points[:, 0], points[:, 1])
+        d[inside] = -shapely.distance(o.geometry.boundary, geoms[inside])
+        rows.append(d)
+    return np.min(rows, axis=0), np.argmin(rows, axis=0)
+
+
+_coord = st.floats(-40.0, 40.0, allow_nan=False, width=64)
+# a star-shaped (often concave) polygon: a centre, 3-9 vertices at random radii and rising angles
+_star = st.tuples(_coord, _coord, st.lists(st.tuples(st.floats(0.05, 6.0), st.floats(0.05, 1.0)), min_size=3,
+                                           max_size=9))
+_circle = st.tuples(_coord, _coord, st.floats(0.05, 6.0))
+
+
+def _star_obstacle(k: int, spec) -> Obstacle:
+    cx, cy, spokes = spec
+    steps = np.cumsum([step for _, step in spokes])
+    angles = 2.0 * math.pi * steps / (steps[-1] + 0.05)
+    vertices = [(cx + r * math.cos(a), cy + r * math.sin(a)) for (r, _), a in zip(spokes, angles)]
+    polygon = shapely.Polygon(vertices)
+    assume(polygon.is_valid and polygon.area > 1e-6)
+    return Obstacle(name=f"star{k}", kind="polygon", geometry=polygon, vertices=tuple(vertices))
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(stars=st.lists(_star, max_size=4), circles=st.lists(_circle, max_size=4),
+       points=st.lists(st.tuples(_coord, _coord), min_size=1, max_size=40), on_outlines=st.booleans(),
+       spread=st.integers(0, 700), seed=st.integers(0, 2 ** 16))
+def test_the_bounded_clearances_equal_every_obstacle_measured(stars, circles, points, on_outlines, spread, seed):
+    # the pruning (boxes, disks, the nearest-first chunks) never reports more clearance, nor
+    # another obstacle, nor another first-nearest point, than measuring everything does
+    obstacles = [_star_obstacle(k, s) for k, s in enumerate(stars)]
+    obstacles += [Obstacle(name=f"circle{k}", kind="circle", geometry=circle_to_polygon((x, y), r), center=(x, y),
+                           radius_m=r) for k, (x, y, r) in enumerate(circles)]
+    assume(obstacles)
+    base = square_scenario()
+    scenario = replace(base, obstacles=tuple(obstacles), bounds_min=(-50.0, -50.0), bounds_max=(50.0, 50.0))
+    p = np.asarray(points, float)
+    if on_outlines:  # vertices and edge midpoints: distance 0, the bound's slack at its tightest
+        outline = np.vstack([shapely.get_coordinates(o.geometry) for o in obstacles])
+        p = np.vstack([p, outline, 0.5 * (outline[1:] + outline[:-1])])
+    if spread:  # more than one NEAREST_CHUNK, most far off
+        p = np.vstack([p, np.random.default_rng(seed).uniform(-45.0, 45.0, (spread, 2))])
+    clear, which = signed_clearances_m(scenario, p)
+    exact, nearest = _brute_signed(scenario, p)
+    assert np.array_equal(clear, exact)
+    assert np.array_equal(which, nearest)
+    assert nearest_clearance_m(scenario, p) == (float(exact.min()), int(np.argmin(exact)))
