@@ -7,6 +7,7 @@ from __future__ import annotations
 import threading
 import time
 from dataclasses import replace
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -18,9 +19,12 @@ from habc_mission.errors import HabcError, LinkError, NoPathError
 from habc_mission.events import events_from_dict
 from habc_mission.frames import geodetic_to_local
 from habc_mission.geometry import path_is_clear
+from habc_mission.inflight import InFlight, Watchdog
 from habc_mission.link.client import open_client
 from habc_mission.link.connection import mavlink2
+from habc_mission.link.flight import NewMission, Sample
 from habc_mission.popup import point_at
+from habc_mission.replan import ReplanSettings
 from habc_mission.scenario import resolve
 
 pytestmark = pytest.mark.timeout(240)
@@ -294,3 +298,47 @@ def test_a_track_into_a_zone_after_it_could_be_avoided_fails_verification(case1)
     with pytest.raises(ClearanceViolation, match=r"once it could have avoided zone 'popup'"):
         require_clear(report)
     assert report.to_json()["events"][0]["passed"] is False
+
+
+HOLD_LATENCY_S, HOLD_UPLOAD_S, HOLD_SPEEDUP = 1.0, 0.4, 2.0  # the hold ends (1.0 - 0.4) / 2 = 0.3 wall s on
+HOLD_SLACK_S = 0.15  # wall s a loaded machine may add to a sleep
+
+
+def swap_sent_after_s(*, way_on_checked: bool, paused: bool = False, waited_s: float = 0.0) -> float:
+    """Wall seconds from a sample's hand-over to the new mission's upload in InFlight._upload,
+    everything but the hold stubbed (no vehicle, no replan): the mission made at once, ``way_on_checked``
+    as mission_items would set it, the sample handed over ``waited_s`` ago."""
+    flight = object.__new__(InFlight)
+    flight.paused, flight.brake_unconfirmed, flight.speedup = paused, False, HOLD_SPEEDUP
+    flight.upload_s, flight.way_on_checked, flight.flown_first = HOLD_UPLOAD_S, way_on_checked, np.zeros((1, 2))
+    flight.swaps, flight.say, flight.boot_offset_s = [], lambda line: None, None
+    flight.client = SimpleNamespace(latest_position=lambda: None)
+    flight.monitor = SimpleNamespace(settings=ReplanSettings(swap_latency_s=HOLD_LATENCY_S),
+                                     planning_velocity=lambda here, velocity: velocity,
+                                     on_upload=lambda ok, t_s, flown=None: [])
+    flight._watchdog = lambda sample, path, first: Watchdog(None)
+    flight._here = lambda: (0.0, 0.0)
+    flight.mission_items = lambda path, first, here: ((), 1)
+    flight._too_late = lambda sample: ""
+    flight._check_late = lambda sample, delay_s, was_paused: []
+    flight._learn_latency = lambda delay_s: None
+    sent = []
+    flight._swap = lambda items, current: sent.append(time.monotonic()) or NewMission(items=(), current=1, resumed=False)
+    sample = Sample(t_s=10.0, x_m=0.0, y_m=0.0, vx_m_s=1.0, vy_m_s=0.0, current=1,
+                    wall_s=time.monotonic() - waited_s)
+    flight._upload(np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 1.0]]), 1, "test", sample)
+    (at,) = sent
+    return at - sample.wall_s
+
+
+def test_a_mission_made_as_planned_goes_up_when_it_takes_effect_where_the_replan_turns():
+    # its way on from the vehicle unchecked, it must take effect at the latency the replan allowed
+    # for (the upload's own time before it), not sooner: the vehicle would turn from further back
+    due_s = (HOLD_LATENCY_S - HOLD_UPLOAD_S) / HOLD_SPEEDUP
+    held_s = swap_sent_after_s(way_on_checked=False)
+    assert due_s - 1e-3 <= held_s <= due_s + HOLD_SLACK_S, (held_s, due_s)
+    # one whose way on was checked from where the vehicle is, one to a held vehicle, and one whose
+    # moment has passed go up at once
+    assert swap_sent_after_s(way_on_checked=True) < HOLD_SLACK_S
+    assert swap_sent_after_s(way_on_checked=False, paused=True) < HOLD_SLACK_S
+    assert swap_sent_after_s(way_on_checked=False, waited_s=1.0) - 1.0 < HOLD_SLACK_S
