@@ -50,3 +50,19 @@ def test_versus_refuses_flights_of_different_missions(tmp_path):
 def test_recording_options_without_record_are_an_input_error(capsys, option):
     assert load_tool().main(["--autopilot", "ardupilot", *option]) == 2
     assert option[0] in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("option", ["--replay", "--versus", "--missions-of"])
+def test_a_recorded_flight_missing_is_an_input_error_before_any_real_sitl(tmp_path, capsys, monkeypatch, option):
+    # one line naming the option and the file, exit 2, before a real SITL is started for it
+    tool = load_tool()
+    monkeypatch.setattr(tool.real, "start", lambda *a, **k: pytest.fail("a real SITL was started"))
+    flights = recorded_set(tmp_path / "a", "ardupilot-case1.tlog")
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    options = {"--replay": ["--replay", str(empty)],
+               "--versus": ["--replay", str(flights), "--versus", str(empty)],
+               "--missions-of": ["--record", str(tmp_path / "new"), "--missions-of", str(empty)]}[option]
+    assert tool.main(["--autopilot", "ardupilot", "--cases", "case1", *options]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and option in err and "ardupilot-case1-seed1.tlog" in err, err

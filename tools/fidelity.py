@@ -198,6 +198,22 @@ def compare(scenario, case_id: str, plan, emulated, flown, path: np.ndarray) -> 
                total_ratio=fidelity.total_duration_ratio(legs_emu, legs_real))
 
 
+def flight_name(autopilot: str, case_id: str, seed: int) -> str:
+    """The file a case's flight is recorded in (--record) and read from (--replay, --versus, --missions-of)."""
+    return f"{autopilot}-{case_id}-seed{seed}.tlog"
+
+
+def missing_flight(args, cases: list[str]) -> str:
+    """Why the recorded flights the options read are not all there ("" if they are): checked before
+    any real SITL starts (pymavlink opens a missing file as a serial port: a traceback, mid-run)."""
+    for option, directory in (("--replay", args.replay), ("--versus", args.versus), ("--missions-of", args.missions_of)):
+        for case_id in cases if directory is not None else ():
+            path = directory / flight_name(args.autopilot, case_id, args.seed)
+            if not path.is_file():
+                return f"{option} {directory}: no recorded flight of {case_id} ({path.name})"
+    return ""
+
+
 def run_case(scenario, case_id: str, autopilot: str, seed: int, speedup: float, *,
              record: Path | None = None, replay: Path | None = None, params: dict | None = None,
              gust_m_s: float = 0.0, emulator_seed: int | None = None,
@@ -210,7 +226,7 @@ def run_case(scenario, case_id: str, autopilot: str, seed: int, speedup: float, 
     case = scenario.case(case_id)
     plan = api.plan_case(scenario, case_id, seed=seed)
     home = api.home_at(scenario, case.start)
-    name = f"{autopilot}-{case_id}-seed{seed}.tlog"
+    name = flight_name(autopilot, case_id, seed)
     if replay is None:
         # the flight is always logged: the groundtruth is read back from its tlog
         replay = record or Path(tempfile.mkdtemp(prefix="habc-fidelity-"))
@@ -299,14 +315,14 @@ def main(argv: list[str] | None = None) -> int:
     if args.versus is not None and args.replay is None:
         print("fidelity: --versus compares with the flights of --replay DIR: give both", file=sys.stderr)
         return 2
-    why = real.missing(args.autopilot) if args.replay is None else None
+    scenario = api.load("paper")
+    cases = [c for c in args.cases.split(",") if c] or [c.id for c in scenario.cases]
+    why = missing_flight(args, cases) or (real.missing(args.autopilot) if args.replay is None else None)
     if why:
         print(f"fidelity: {why}", file=sys.stderr)
         return 2
     if args.record:
         args.record.mkdir(parents=True, exist_ok=True)
-    scenario = api.load("paper")
-    cases = [c for c in args.cases.split(",") if c] or [c.id for c in scenario.cases]
     rows, truth_rows = [], []
     for case_id in cases:
         row, truth_row = run_case(scenario, case_id, args.autopilot, args.seed, args.speedup,
