@@ -298,7 +298,7 @@ class InFlight:
         was_paused = self.paused
         watchdog = self._watchdog(sample, path, first)
         failed = None
-        began_s = time.monotonic()
+        began_s, making_t = time.monotonic(), self._vehicle_now(sample)
         try:
             here = self._here()
             velocity = (sample.vx_m_s, sample.vy_m_s)
@@ -340,7 +340,8 @@ class InFlight:
         # what the vehicle flies from now on is the mission, not the replanned path (later replans
         # predict its flight along it: flown_on, progress_along)
         flown = np.vstack([np.asarray(path, float)[:first], self.flown_first])
-        more = self.monitor.on_upload(True, t, flown) + self._check_late(sample, t - sample.t_s, was_paused)
+        more = self.monitor.on_upload(True, t, flown) + self._check_late(sample, t - sample.t_s, was_paused,
+                                                                         since_making_s=t - making_t)
         self._learn_latency(t - sample.t_s)
         return directive, more
 
@@ -476,13 +477,19 @@ class InFlight:
             zones.append(min(runs[1:] if k == 0 else runs, key=sum))
         return sorted(zones, key=sum)[len(zones) // 2]
 
-    def _check_late(self, sample: Sample, delay_s: float, was_paused: bool) -> list:
+    def _check_late(self, sample: Sample, delay_s: float, was_paused: bool, *, since_making_s: float = 0.0) -> list:
         """The monitor's follow-up when the new mission took effect later than the replan allowed
-        for, or sooner with the way onto it unchecked: the vehicle is elsewhere than planned, so its
-        predicted way onto the new mission from
+        for, or later than the way onto it was checked for (``since_making_s``, vehicle seconds from
+        the start of its making, against :meth:`_to_come_s`), or with the way onto it unchecked:
+        the vehicle is elsewhere than planned, so its predicted way onto the new mission from
         where it is now (replan.first_leg_clearance_m, the mission's corner-cut model) is checked
         against the map and the zones; if it would cut into a margin, SwapMonitor.on_late."""
-        if was_paused or (delay_s <= self.monitor.settings.swap_latency_s and self.way_on_checked):
+        # The way on is checked for the making's dry-run median (_to_come_s), so a making slower
+        # than that has the vehicle take effect further on than checked, maybe past the turn point,
+        # well within the latency the replan allowed for (which adds the replan's time and 25 %)
+        checked_for = self._to_come_s() + POSITION_PERIOD_S
+        on_time = delay_s <= self.monitor.settings.swap_latency_s and since_making_s <= checked_for
+        if was_paused or (on_time and self.way_on_checked):
             return []  # held during the upload: where the replan planned from (real ArduPilot drifts a
             # few mm in BRAKE: the check from there braked it again for 0.007 m); or on time, the way
             # onto it checked from where the vehicle was. A mission as planned, its way on unchecked

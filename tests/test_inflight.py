@@ -311,6 +311,7 @@ def swap_sent_after_s(*, way_on_checked: bool, paused: bool = False, waited_s: f
     flight = object.__new__(InFlight)
     flight.paused, flight.brake_unconfirmed, flight.speedup = paused, False, HOLD_SPEEDUP
     flight.upload_s, flight.way_on_checked, flight.flown_first = HOLD_UPLOAD_S, way_on_checked, np.zeros((1, 2))
+    flight.making_s = 0.0
     flight.swaps, flight.say, flight.boot_offset_s = [], lambda line: None, None
     flight.client = SimpleNamespace(latest_position=lambda: None)
     flight.monitor = SimpleNamespace(settings=ReplanSettings(swap_latency_s=HOLD_LATENCY_S),
@@ -320,7 +321,7 @@ def swap_sent_after_s(*, way_on_checked: bool, paused: bool = False, waited_s: f
     flight._here = lambda: (0.0, 0.0)
     flight.mission_items = lambda path, first, here: ((), 1)
     flight._too_late = lambda sample: ""
-    flight._check_late = lambda sample, delay_s, was_paused: []
+    flight._check_late = lambda sample, delay_s, was_paused, **since: []
     flight._learn_latency = lambda delay_s: None
     sent = []
     flight._swap = lambda items, current: sent.append(time.monotonic()) or NewMission(items=(), current=1, resumed=False)
@@ -342,3 +343,39 @@ def test_a_mission_made_as_planned_goes_up_when_it_takes_effect_where_the_replan
     assert swap_sent_after_s(way_on_checked=True) < HOLD_SLACK_S
     assert swap_sent_after_s(way_on_checked=False, paused=True) < HOLD_SLACK_S
     assert swap_sent_after_s(way_on_checked=False, waited_s=1.0) - 1.0 < HOLD_SLACK_S
+
+
+def way_on_rechecked(*, making_s: float) -> bool:
+    """Whether InFlight._upload checks the way onto a new mission made from where the vehicle is
+    (its way on checked then for the making's dry-run time, 0.2 vehicle s, and the upload's, 0.1),
+    its making taking ``making_s`` vehicle s, the whole swap well within the latency allowed for."""
+    flight = object.__new__(InFlight)
+    flight.paused, flight.brake_unconfirmed, flight.speedup = False, False, HOLD_SPEEDUP
+    flight.upload_s, flight.making_s, flight.way_on_checked = 0.1, 0.2, True
+    flight.flown_first, flight.swaps, flight.say, flight.boot_offset_s = np.zeros((1, 2)), [], lambda line: None, None
+    flight.client = SimpleNamespace(latest_position=lambda: None)
+    flight.monitor = SimpleNamespace(settings=ReplanSettings(swap_latency_s=5.0),
+                                     planning_velocity=lambda here, velocity: velocity,
+                                     on_upload=lambda ok, t_s, flown=None: [])
+    flight._watchdog = lambda sample, path, first: Watchdog(None)
+    asked = []
+
+    def here():  # where the vehicle is: known when the mission is made, then unknown (no check to run)
+        asked.append(1)
+        return (0.0, 0.0) if len(asked) == 1 else None
+
+    flight._here = here
+    flight.mission_items = lambda path, first, here: time.sleep(making_s / HOLD_SPEEDUP) or ((), 1)
+    flight._too_late = lambda sample: ""
+    flight._learn_latency = lambda delay_s: None
+    flight._swap = lambda items, current: NewMission(items=(), current=1, resumed=False)
+    sample = Sample(t_s=10.0, x_m=0.0, y_m=0.0, vx_m_s=1.0, vy_m_s=0.0, current=1, wall_s=time.monotonic())
+    flight._upload(np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 1.0]]), 1, "test", sample)
+    return len(asked) > 1  # _check_late asks where the vehicle is only when it checks
+
+
+def test_a_mission_made_slower_than_its_way_on_was_checked_for_is_checked_from_where_the_vehicle_is():
+    # it takes effect further along the old path than its first waypoint was placed for (maybe
+    # past it), though well within the latency the replan allowed for
+    assert way_on_rechecked(making_s=1.0)
+    assert not way_on_rechecked(making_s=0.0)
