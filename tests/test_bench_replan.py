@@ -24,3 +24,12 @@ def test_one_seed_prints_median_worst_and_no_brake_share(tmp_path, capsys):
     (row,) = json.loads(out.read_text())
     assert row["map"] == "paper" and row["fraction"] == 0.3 and row["min_clearance_m"] >= 0.2
     assert 0 < row["cpu_s"] and 0 < row["runtime_s"] < 10
+
+
+def test_an_output_file_in_a_missing_directory_is_an_input_error_before_any_flight(tmp_path, capsys):
+    tool = load_tool()
+    for option in ("--json", "--log"):
+        where = tmp_path / "missing" / "out"
+        assert tool.main(["--fly", option, str(where)]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and option in err and "missing" in err, err

@@ -200,6 +200,10 @@ def main(argv=None) -> int:
     parser.add_argument("--acceptance-radius", type=float, help="--fly: the maps' [flight] acceptance_radius, m")
     parser.add_argument("--log", type=Path, help="--fly: write every flight's swap messages to this file")
     args = parser.parse_args(argv)
+    for option, path in (("--json", args.json), ("--log", args.log)):
+        if path is not None and not path.parent.is_dir():  # known before the flights, not after them
+            print(f"bench_replan: {option} {path}: no such directory {str(path.parent)!r}", file=sys.stderr)
+            return 2
     if args.fly:
         return fly_all(args)
     settings = ReplanSettings(warm_start=not args.cold)
