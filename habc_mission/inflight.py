@@ -342,7 +342,9 @@ class InFlight:
         flown = np.vstack([np.asarray(path, float)[:first], self.flown_first])
         more = self.monitor.on_upload(True, t, flown) + self._check_late(sample, t - sample.t_s, was_paused,
                                                                          since_making_s=t - making_t)
-        self._learn_latency(t - sample.t_s)
+        # what the swap itself took: the hold is no cost of it (learnt, it raised the latency allowed
+        # for by LATENCY_FACTOR after every held swap, as each took the whole latency by design)
+        self._learn_latency(t - sample.t_s - self.speedup * (sent_s - made_s))
         return directive, more
 
     def _hold_until_due(self, sample: Sample) -> None:

@@ -304,10 +304,9 @@ HOLD_LATENCY_S, HOLD_UPLOAD_S, HOLD_SPEEDUP = 1.0, 0.4, 2.0  # the hold ends (1.
 HOLD_SLACK_S = 0.15  # wall s a loaded machine may add to a sleep
 
 
-def swap_sent_after_s(*, way_on_checked: bool, paused: bool = False, waited_s: float = 0.0) -> float:
-    """Wall seconds from a sample's hand-over to the new mission's upload in InFlight._upload,
-    everything but the hold stubbed (no vehicle, no replan): the mission made at once, ``way_on_checked``
-    as mission_items would set it, the sample handed over ``waited_s`` ago."""
+def held_flight(*, way_on_checked: bool, paused: bool = False) -> InFlight:
+    """An InFlight with everything but InFlight._upload and its hold stubbed (no vehicle, no
+    replan): the mission made at once, ``way_on_checked`` as mission_items would set it."""
     flight = object.__new__(InFlight)
     flight.paused, flight.brake_unconfirmed, flight.speedup = paused, False, HOLD_SPEEDUP
     flight.upload_s, flight.way_on_checked, flight.flown_first = HOLD_UPLOAD_S, way_on_checked, np.zeros((1, 2))
@@ -323,11 +322,24 @@ def swap_sent_after_s(*, way_on_checked: bool, paused: bool = False, waited_s: f
     flight._too_late = lambda sample: ""
     flight._check_late = lambda sample, delay_s, was_paused, **since: []
     flight._learn_latency = lambda delay_s: None
-    sent = []
-    flight._swap = lambda items, current: sent.append(time.monotonic()) or NewMission(items=(), current=1, resumed=False)
+    flight._swap = lambda items, current: NewMission(items=(), current=1, resumed=False)
+    return flight
+
+
+def upload(flight: InFlight, *, waited_s: float = 0.0) -> Sample:
+    """flight._upload of a new path for a sample handed over ``waited_s`` ago; the sample."""
     sample = Sample(t_s=10.0, x_m=0.0, y_m=0.0, vx_m_s=1.0, vy_m_s=0.0, current=1,
                     wall_s=time.monotonic() - waited_s)
     flight._upload(np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 1.0]]), 1, "test", sample)
+    return sample
+
+
+def swap_sent_after_s(*, way_on_checked: bool, paused: bool = False, waited_s: float = 0.0) -> float:
+    """Wall seconds from a sample's hand-over to the new mission's upload (held_flight)."""
+    flight = held_flight(way_on_checked=way_on_checked, paused=paused)
+    sent = []
+    flight._swap = lambda items, current: sent.append(time.monotonic()) or NewMission(items=(), current=1, resumed=False)
+    sample = upload(flight, waited_s=waited_s)
     (at,) = sent
     return at - sample.wall_s
 
@@ -349,15 +361,10 @@ def way_on_rechecked(*, making_s: float) -> bool:
     """Whether InFlight._upload checks the way onto a new mission made from where the vehicle is
     (its way on checked then for the making's dry-run time, 0.2 vehicle s, and the upload's, 0.1),
     its making taking ``making_s`` vehicle s, the whole swap well within the latency allowed for."""
-    flight = object.__new__(InFlight)
-    flight.paused, flight.brake_unconfirmed, flight.speedup = False, False, HOLD_SPEEDUP
-    flight.upload_s, flight.making_s, flight.way_on_checked = 0.1, 0.2, True
-    flight.flown_first, flight.swaps, flight.say, flight.boot_offset_s = np.zeros((1, 2)), [], lambda line: None, None
-    flight.client = SimpleNamespace(latest_position=lambda: None)
-    flight.monitor = SimpleNamespace(settings=ReplanSettings(swap_latency_s=5.0),
-                                     planning_velocity=lambda here, velocity: velocity,
-                                     on_upload=lambda ok, t_s, flown=None: [])
-    flight._watchdog = lambda sample, path, first: Watchdog(None)
+    flight = held_flight(way_on_checked=True)
+    flight.upload_s, flight.making_s = 0.1, 0.2
+    flight.monitor.settings = ReplanSettings(swap_latency_s=5.0)
+    del flight._check_late
     asked = []
 
     def here():  # where the vehicle is: known when the mission is made, then unknown (no check to run)
@@ -366,11 +373,7 @@ def way_on_rechecked(*, making_s: float) -> bool:
 
     flight._here = here
     flight.mission_items = lambda path, first, here: time.sleep(making_s / HOLD_SPEEDUP) or ((), 1)
-    flight._too_late = lambda sample: ""
-    flight._learn_latency = lambda delay_s: None
-    flight._swap = lambda items, current: NewMission(items=(), current=1, resumed=False)
-    sample = Sample(t_s=10.0, x_m=0.0, y_m=0.0, vx_m_s=1.0, vy_m_s=0.0, current=1, wall_s=time.monotonic())
-    flight._upload(np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 1.0]]), 1, "test", sample)
+    upload(flight)
     return len(asked) > 1  # _check_late asks where the vehicle is only when it checks
 
 
@@ -379,3 +382,15 @@ def test_a_mission_made_slower_than_its_way_on_was_checked_for_is_checked_from_w
     # past it), though well within the latency the replan allowed for
     assert way_on_rechecked(making_s=1.0)
     assert not way_on_rechecked(making_s=0.0)
+
+
+def test_a_held_swap_does_not_raise_the_latency_allowed_for():
+    # a mission made as planned takes the whole latency allowed for by design (the hold); only
+    # what the swap itself took (here the upload, as estimated) may teach the latency
+    flight = held_flight(way_on_checked=False)
+    flight._learn_latency = InFlight._learn_latency.__get__(flight)
+    flight._swap = lambda items, current: time.sleep(HOLD_UPLOAD_S / HOLD_SPEEDUP) or NewMission(items=(), current=1,
+                                                                                                 resumed=False)
+    flight.latency_s = HOLD_LATENCY_S
+    upload(flight)
+    assert flight.latency_s == HOLD_LATENCY_S and flight.monitor.settings.swap_latency_s == HOLD_LATENCY_S
