@@ -440,9 +440,11 @@ class AutoMode(Mode):
         swap's upload had it turn ~0.4 m before the stopping point the upload's restart had set and
         fly 0.3 m inside the leg (pop-up campaign, paper case4 seed 3 at 60 %)."""
         v = self.v
-        items = v.store.items()
+        # a DO item made current is run and the NAV item after it started at once, as the same
+        # restart (AP_Mission::set_current_cmd -> advance_current_nav_cmd, AP_Mission.cpp:624)
+        nav = next((it for it in v.store.items()[max(seq, 0):] if it.command in NAV_COMMANDS), None)
         if v.personality.mission_swap.restart_from_stopping_point and isinstance(self.piece, Fly) \
-                and 0 <= seq < len(items) and items[seq].command == C.MAV_CMD_NAV_WAYPOINT:
+                and nav is not None and nav.command == C.MAV_CMD_NAV_WAYPOINT:
             self.leg_origin = _stopping_point_ahead(v)
 
     # -- item sequencing ---------------------------------------------------------------------------

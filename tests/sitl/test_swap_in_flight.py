@@ -90,12 +90,14 @@ def test_upload_half_way_turns_to_the_new_waypoint_as_measured(gcs):
     assert (RESTARTED in texts(got)) != px4  # ArduPilot says so (CRITICAL); PX4 says nothing
 
 
-def swap_half_way(gcs) -> tuple[float, float]:
-    """ArduPilot flying to A; half-way there, the mission with B uploaded: (north m, speed m/s) then."""
+def swap_half_way(gcs, *, speed_m_s: float | None = None) -> tuple[float, float]:
+    """ArduPilot flying to A; half-way there, the mission with B uploaded (a DO_CHANGE_SPEED to
+    ``speed_m_s`` before it, seq 2): (north m, speed m/s) then."""
     emu = gcs.emu
     start(gcs, mission_items(emu, [A, (0.0, 0.0)]))
     gcs.fly_until(lambda v: v.store.current_seq == 2 and v.state.n_m > 20.0, 90)
-    assert gcs.upload(no_current_flag(mission_items(emu, [B, (0.0, 0.0)]))) == M.MAV_MISSION_ACCEPTED
+    items = mission_items(emu, [B, (0.0, 0.0)], speed_m_s=speed_m_s)
+    assert gcs.upload(no_current_flag(items)) == M.MAV_MISSION_ACCEPTED
     s = emu.vehicle.state
     return s.n_m, math.hypot(s.vn_m_s, s.ve_m_s)
 
@@ -119,15 +121,19 @@ def test_ardupilot_flies_on_to_its_stopping_point_before_it_turns(ardupilot_gcs)
     assert track[-1][2] < -10.0  # then on to B
 
 
-def test_ardupilot_set_current_after_the_upload_restarts_at_the_stopping_point_too(ardupilot_gcs):
+@pytest.mark.parametrize("speed_m_s", [None, 6.0], ids=["waypoint", "do-item-before-it"])
+def test_ardupilot_set_current_after_the_upload_restarts_at_the_stopping_point_too(ardupilot_gcs, speed_m_s):
     # habc_mission.inflight's swap: the upload, then MISSION_SET_CURRENT of the same seq once it is
     # verified. The set-current restarts the leg again (AP_Mission::set_current_cmd -> do_nav_wp ->
     # AC_WPNav::set_wp_destination, AC_WPNav.cpp:294), from the stopping point of the motion then
     # (AC_PosControl.cpp:1083-1105): the vehicle still flies on to it before it turns, as after the
-    # upload alone. The emulator had flown the restarted leg from where the vehicle was.
+    # upload alone. The emulator had flown the restarted leg from where the vehicle was. A DO item
+    # made current (seq 2, B at 3) is run and B started at once, the same restart
+    # (set_current_cmd -> advance_current_nav_cmd, AP_Mission.cpp:624): the emulator had flown B
+    # from where the vehicle was then (6.2 m on where the stopping point was 11.4 m on).
     gcs = ardupilot_gcs
     emu = gcs.emu
-    n0, speed0 = swap_half_way(gcs)
+    n0, speed0 = swap_half_way(gcs, speed_m_s=speed_m_s)
     gcs.step(0.3, 0.1)  # the read-back before the set-current
     gcs.conn.mav.mission_set_current_send(1, 1, 2)
     track = []
