@@ -38,12 +38,15 @@ def test_versus_a_recording_itself_is_zero_apart_and_meets_every_target(tmp_path
     assert "cross-track within 0.03 m: 1 of 1" in text and "min clearance within 0.03 m: 1 of 1" in text
 
 
-def test_versus_refuses_flights_of_different_missions(tmp_path):
+def test_versus_refuses_flights_of_different_missions(tmp_path, capsys):
     one = recorded_set(tmp_path / "a", "ardupilot-case1.tlog")
     other = recorded_set(tmp_path / "b", "ardupilot-case5-nodrift.tlog")
-    with pytest.raises(SystemExit, match="flew different missions"):
+    with pytest.raises(SystemExit) as stopped:
         load_tool().main(["--autopilot", "ardupilot", "--replay", str(one), "--versus", str(other),
                           "--cases", "case1"])
+    assert stopped.value.code == 2  # an input error
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "flew different missions" in err, err
 
 
 @pytest.mark.parametrize("option", [["--keep-logs"], ["--missions-of", "flights"]])

@@ -35,6 +35,7 @@ import tempfile
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from types import SimpleNamespace
+from typing import NoReturn
 
 import numpy as np
 
@@ -104,13 +105,20 @@ def fly(conn_str: str, scenario, plan, *, time_scale: float = 1.0, tlog: Path | 
     return flight
 
 
+def input_error(message: str) -> NoReturn:
+    """Stop with ``message`` on one line and exit 2, the input error's code (SystemExit of a
+    message alone exits 1)."""
+    print(message, file=sys.stderr)
+    raise SystemExit(2)
+
+
 def recorded_mission(path: Path) -> list:
     """The MISSION items a tlog's vehicle flew: the last upload it accepted (just after boot
     ArduPilot may refuse the first, NO_SPACE "Only 0 items are supported", and the client sends it
     again)."""
     accepted = [u for u in read_trace(path).uploads if u.result == MAV_MISSION_ACCEPTED and u.mission_type == 0]
     if not accepted:
-        raise SystemExit(f"fidelity: {path} holds no mission upload the vehicle accepted")
+        input_error(f"fidelity: {path} holds no mission upload the vehicle accepted")
     return list(accepted[-1].items)
 
 
@@ -240,7 +248,7 @@ def run_case(scenario, case_id: str, autopilot: str, seed: int, speedup: float, 
     if versus is not None:
         if [(i.x, i.y) for i in recorded_mission(versus / name) if _is_waypoint(i)] != \
                 [(i.x, i.y) for i in items if _is_waypoint(i)]:
-            raise SystemExit(f"fidelity: {versus / name} and {replay / name} flew different missions")
+            input_error(f"fidelity: {versus / name} and {replay / name} flew different missions")
         emulated = recorded_flight(versus / name, scenario, autopilot)
         emulated_truth = recorded_flight(versus / name, scenario, autopilot, truth=True)
     else:
