@@ -7,6 +7,7 @@ from __future__ import annotations
 import threading
 import time
 from dataclasses import replace
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -18,9 +19,12 @@ from habc_mission.errors import HabcError, LinkError, NoPathError
 from habc_mission.events import events_from_dict
 from habc_mission.frames import geodetic_to_local
 from habc_mission.geometry import path_is_clear
+from habc_mission.inflight import InFlight, Watchdog
 from habc_mission.link.client import open_client
 from habc_mission.link.connection import mavlink2
+from habc_mission.link.flight import NewMission, Sample
 from habc_mission.popup import point_at
+from habc_mission.replan import ReplanSettings
 from habc_mission.scenario import resolve
 
 pytestmark = pytest.mark.timeout(240)
@@ -294,3 +298,99 @@ def test_a_track_into_a_zone_after_it_could_be_avoided_fails_verification(case1)
     with pytest.raises(ClearanceViolation, match=r"once it could have avoided zone 'popup'"):
         require_clear(report)
     assert report.to_json()["events"][0]["passed"] is False
+
+
+HOLD_LATENCY_S, HOLD_UPLOAD_S, HOLD_SPEEDUP = 1.0, 0.4, 2.0  # the hold ends (1.0 - 0.4) / 2 = 0.3 wall s on
+HOLD_SLACK_S = 0.15  # wall s a loaded machine may add to a sleep
+
+
+def held_flight(*, way_on_checked: bool, paused: bool = False) -> InFlight:
+    """An InFlight with everything but InFlight._upload and its hold stubbed (no vehicle, no
+    replan): the mission made at once, ``way_on_checked`` as mission_items would set it."""
+    flight = object.__new__(InFlight)
+    flight.paused, flight.brake_unconfirmed, flight.speedup = paused, False, HOLD_SPEEDUP
+    flight.upload_s, flight.way_on_checked, flight.flown_first = HOLD_UPLOAD_S, way_on_checked, np.zeros((1, 2))
+    flight.making_s = 0.0
+    flight.swaps, flight.say, flight.boot_offset_s = [], lambda line: None, None
+    flight.client = SimpleNamespace(latest_position=lambda: None)
+    flight.monitor = SimpleNamespace(settings=ReplanSettings(swap_latency_s=HOLD_LATENCY_S),
+                                     planning_velocity=lambda here, velocity: velocity,
+                                     on_upload=lambda ok, t_s, flown=None: [])
+    flight._watchdog = lambda sample, path, first: Watchdog(None)
+    flight._here = lambda: (0.0, 0.0)
+    flight.mission_items = lambda path, first, here: ((), 1)
+    flight._too_late = lambda sample: ""
+    flight._check_late = lambda sample, delay_s, was_paused, **since: []
+    flight._learn_latency = lambda delay_s: None
+    flight._swap = lambda items, current: NewMission(items=(), current=1, resumed=False)
+    return flight
+
+
+def upload(flight: InFlight, *, waited_s: float = 0.0) -> Sample:
+    """flight._upload of a new path for a sample handed over ``waited_s`` ago; the sample."""
+    sample = Sample(t_s=10.0, x_m=0.0, y_m=0.0, vx_m_s=1.0, vy_m_s=0.0, current=1,
+                    wall_s=time.monotonic() - waited_s)
+    flight._upload(np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 1.0]]), 1, "test", sample)
+    return sample
+
+
+def swap_sent_after_s(*, way_on_checked: bool, paused: bool = False, waited_s: float = 0.0) -> float:
+    """Wall seconds from a sample's hand-over to the new mission's upload (held_flight)."""
+    flight = held_flight(way_on_checked=way_on_checked, paused=paused)
+    sent = []
+    flight._swap = lambda items, current: sent.append(time.monotonic()) or NewMission(items=(), current=1, resumed=False)
+    sample = upload(flight, waited_s=waited_s)
+    (at,) = sent
+    return at - sample.wall_s
+
+
+def test_a_mission_made_as_planned_goes_up_when_it_takes_effect_where_the_replan_turns():
+    # its way on from the vehicle unchecked, it must take effect at the latency the replan allowed
+    # for (the upload's own time before it), not sooner: the vehicle would turn from further back
+    due_s = (HOLD_LATENCY_S - HOLD_UPLOAD_S) / HOLD_SPEEDUP
+    held_s = swap_sent_after_s(way_on_checked=False)
+    assert due_s - 1e-3 <= held_s <= due_s + HOLD_SLACK_S, (held_s, due_s)
+    # one whose way on was checked from where the vehicle is, one to a held vehicle, and one whose
+    # moment has passed go up at once
+    assert swap_sent_after_s(way_on_checked=True) < HOLD_SLACK_S
+    assert swap_sent_after_s(way_on_checked=False, paused=True) < HOLD_SLACK_S
+    assert swap_sent_after_s(way_on_checked=False, waited_s=1.0) - 1.0 < HOLD_SLACK_S
+
+
+def way_on_rechecked(*, making_s: float) -> bool:
+    """Whether InFlight._upload checks the way onto a new mission made from where the vehicle is
+    (its way on checked then for the making's dry-run time, 0.2 vehicle s, and the upload's, 0.1),
+    its making taking ``making_s`` vehicle s, the whole swap well within the latency allowed for."""
+    flight = held_flight(way_on_checked=True)
+    flight.upload_s, flight.making_s = 0.1, 0.2
+    flight.monitor.settings = ReplanSettings(swap_latency_s=5.0)
+    del flight._check_late
+    asked = []
+
+    def here():  # where the vehicle is: known when the mission is made, then unknown (no check to run)
+        asked.append(1)
+        return (0.0, 0.0) if len(asked) == 1 else None
+
+    flight._here = here
+    flight.mission_items = lambda path, first, here: time.sleep(making_s / HOLD_SPEEDUP) or ((), 1)
+    upload(flight)
+    return len(asked) > 1  # _check_late asks where the vehicle is only when it checks
+
+
+def test_a_mission_made_slower_than_its_way_on_was_checked_for_is_checked_from_where_the_vehicle_is():
+    # it takes effect further along the old path than its first waypoint was placed for (maybe
+    # past it), though well within the latency the replan allowed for
+    assert way_on_rechecked(making_s=1.0)
+    assert not way_on_rechecked(making_s=0.0)
+
+
+def test_a_held_swap_does_not_raise_the_latency_allowed_for():
+    # a mission made as planned takes the whole latency allowed for by design (the hold); only
+    # what the swap itself took (here the upload, as estimated) may teach the latency
+    flight = held_flight(way_on_checked=False)
+    flight._learn_latency = InFlight._learn_latency.__get__(flight)
+    flight._swap = lambda items, current: time.sleep(HOLD_UPLOAD_S / HOLD_SPEEDUP) or NewMission(items=(), current=1,
+                                                                                                 resumed=False)
+    flight.latency_s = HOLD_LATENCY_S
+    upload(flight)
+    assert flight.latency_s == HOLD_LATENCY_S and flight.monitor.settings.swap_latency_s == HOLD_LATENCY_S

@@ -35,6 +35,7 @@ import tempfile
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from types import SimpleNamespace
+from typing import NoReturn
 
 import numpy as np
 
@@ -104,13 +105,20 @@ def fly(conn_str: str, scenario, plan, *, time_scale: float = 1.0, tlog: Path | 
     return flight
 
 
+def input_error(message: str) -> NoReturn:
+    """Stop with ``message`` on one line and exit 2, the input error's code (SystemExit of a
+    message alone exits 1)."""
+    print(message, file=sys.stderr)
+    raise SystemExit(2)
+
+
 def recorded_mission(path: Path) -> list:
     """The MISSION items a tlog's vehicle flew: the last upload it accepted (just after boot
     ArduPilot may refuse the first, NO_SPACE "Only 0 items are supported", and the client sends it
     again)."""
     accepted = [u for u in read_trace(path).uploads if u.result == MAV_MISSION_ACCEPTED and u.mission_type == 0]
     if not accepted:
-        raise SystemExit(f"fidelity: {path} holds no mission upload the vehicle accepted")
+        input_error(f"fidelity: {path} holds no mission upload the vehicle accepted")
     return list(accepted[-1].items)
 
 
@@ -198,6 +206,22 @@ def compare(scenario, case_id: str, plan, emulated, flown, path: np.ndarray) -> 
                total_ratio=fidelity.total_duration_ratio(legs_emu, legs_real))
 
 
+def flight_name(autopilot: str, case_id: str, seed: int) -> str:
+    """The file a case's flight is recorded in (--record) and read from (--replay, --versus, --missions-of)."""
+    return f"{autopilot}-{case_id}-seed{seed}.tlog"
+
+
+def missing_flight(args, cases: list[str]) -> str:
+    """Why the recorded flights the options read are not all there ("" if they are): checked before
+    any real SITL starts (pymavlink opens a missing file as a serial port: a traceback, mid-run)."""
+    for option, directory in (("--replay", args.replay), ("--versus", args.versus), ("--missions-of", args.missions_of)):
+        for case_id in cases if directory is not None else ():
+            path = directory / flight_name(args.autopilot, case_id, args.seed)
+            if not path.is_file():
+                return f"{option} {directory}: no recorded flight of {case_id} ({path.name})"
+    return ""
+
+
 def run_case(scenario, case_id: str, autopilot: str, seed: int, speedup: float, *,
              record: Path | None = None, replay: Path | None = None, params: dict | None = None,
              gust_m_s: float = 0.0, emulator_seed: int | None = None,
@@ -210,7 +234,7 @@ def run_case(scenario, case_id: str, autopilot: str, seed: int, speedup: float, 
     case = scenario.case(case_id)
     plan = api.plan_case(scenario, case_id, seed=seed)
     home = api.home_at(scenario, case.start)
-    name = f"{autopilot}-{case_id}-seed{seed}.tlog"
+    name = flight_name(autopilot, case_id, seed)
     if replay is None:
         # the flight is always logged: the groundtruth is read back from its tlog
         replay = record or Path(tempfile.mkdtemp(prefix="habc-fidelity-"))
@@ -224,7 +248,7 @@ def run_case(scenario, case_id: str, autopilot: str, seed: int, speedup: float, 
     if versus is not None:
         if [(i.x, i.y) for i in recorded_mission(versus / name) if _is_waypoint(i)] != \
                 [(i.x, i.y) for i in items if _is_waypoint(i)]:
-            raise SystemExit(f"fidelity: {versus / name} and {replay / name} flew different missions")
+            input_error(f"fidelity: {versus / name} and {replay / name} flew different missions")
         emulated = recorded_flight(versus / name, scenario, autopilot)
         emulated_truth = recorded_flight(versus / name, scenario, autopilot, truth=True)
     else:
@@ -299,14 +323,14 @@ def main(argv: list[str] | None = None) -> int:
     if args.versus is not None and args.replay is None:
         print("fidelity: --versus compares with the flights of --replay DIR: give both", file=sys.stderr)
         return 2
-    why = real.missing(args.autopilot) if args.replay is None else None
+    scenario = api.load("paper")
+    cases = [c for c in args.cases.split(",") if c] or [c.id for c in scenario.cases]
+    why = missing_flight(args, cases) or (real.missing(args.autopilot) if args.replay is None else None)
     if why:
         print(f"fidelity: {why}", file=sys.stderr)
         return 2
     if args.record:
         args.record.mkdir(parents=True, exist_ok=True)
-    scenario = api.load("paper")
-    cases = [c for c in args.cases.split(",") if c] or [c.id for c in scenario.cases]
     rows, truth_rows = [], []
     for case_id in cases:
         row, truth_row = run_case(scenario, case_id, args.autopilot, args.seed, args.speedup,
