@@ -122,9 +122,13 @@ def test_bad_connection_strings_name_the_problem():
     assert exit_.value.code == 2
 
 
+SERVER_EXIT_TIMEOUT_S = 30.0
+
+
 def test_command_line_runs_until_interrupted():
     port = free_udp_port()
-    proc = subprocess.Popen([sys.executable, "-m", "sitl.server", "--autopilot", "px4",
+    # -X faulthandler: should the server not stop, SIGABRT makes it print every thread's stack
+    proc = subprocess.Popen([sys.executable, "-X", "faulthandler", "-m", "sitl.server", "--autopilot", "px4",
                              "--listen", "tcp:127.0.0.1:0", "--out", f"udpout:127.0.0.1:{port}",
                              "--speedup", "5", "--home", "47.397742,8.545594,488,0"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -136,7 +140,13 @@ def test_command_line_runs_until_interrupted():
     finally:
         time.sleep(0.2)
         proc.send_signal(signal.SIGINT)
-        out, err = proc.communicate(timeout=10)
+        try:
+            # a hang detector, not a timing: a loaded CI machine once took longer than 10 s (cause not found)
+            out, err = proc.communicate(timeout=SERVER_EXIT_TIMEOUT_S)
+        except subprocess.TimeoutExpired:
+            proc.send_signal(signal.SIGABRT)
+            out, err = proc.communicate(timeout=10)
+            pytest.fail(f"sitl.server did not stop {SERVER_EXIT_TIMEOUT_S} s after SIGINT; its threads:\n{err}")
     assert proc.returncode == 0
     assert "Traceback" not in err and "habc-sitl: px4" in out
 
