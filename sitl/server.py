@@ -342,7 +342,12 @@ def main(argv: list[str] | None = None) -> int:
     print(f"habc-sitl: {args.autopilot} sysid {args.sysid} {where} {' '.join(args.out)} "
           f"speedup {args.speedup:g} (Ctrl-C to stop)", flush=True)
     stop = threading.Event()
-    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    # SIGINT handled here, not left to Python's KeyboardInterrupt: a process started in the
+    # background of a non-interactive shell inherits SIGINT ignored (POSIX, asynchronous lists),
+    # and Python then installs no handler of its own, so Ctrl-C / kill -INT did nothing (CI's
+    # test_command_line_runs_until_interrupted, the server still waiting 30 s after the signal)
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, lambda *_: stop.set())
     try:
         while not stop.wait(0.2):
             pass

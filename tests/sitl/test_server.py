@@ -127,11 +127,14 @@ SERVER_EXIT_TIMEOUT_S = 30.0
 
 def test_command_line_runs_until_interrupted():
     port = free_udp_port()
-    # -X faulthandler: should the server not stop, SIGABRT makes it print every thread's stack
+    # -X faulthandler: should the server not stop, SIGABRT makes it print every thread's stack.
+    # SIGINT starts ignored, as in a job a non-interactive shell puts in the background (how CI
+    # once ran): the server must stop on it all the same
     proc = subprocess.Popen([sys.executable, "-X", "faulthandler", "-m", "sitl.server", "--autopilot", "px4",
                              "--listen", "tcp:127.0.0.1:0", "--out", f"udpout:127.0.0.1:{port}",
                              "--speedup", "5", "--home", "47.397742,8.545594,488,0"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
     try:
         gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255)
         hb = gcs.wait_heartbeat(timeout=10)
@@ -141,7 +144,7 @@ def test_command_line_runs_until_interrupted():
         time.sleep(0.2)
         proc.send_signal(signal.SIGINT)
         try:
-            # a hang detector, not a timing: a loaded CI machine once took longer than 10 s (cause not found)
+            # a hang detector, not a timing
             out, err = proc.communicate(timeout=SERVER_EXIT_TIMEOUT_S)
         except subprocess.TimeoutExpired:
             proc.send_signal(signal.SIGABRT)
