@@ -22,7 +22,7 @@ from sitl.mission_store import MISSION, MissionItem
 from sitl.mission_swap import ardupilot_submode, mission_replaced, set_current_restarts, stopping_distance_m
 from sitl.personality import FlightLimits, Personality
 from sitl.physics import Setpoint, State, Vec3
-from sitl.trajectory import Leg, Limits3, Path, SpeedChange, corner_start_time, px4_corner_speed_m_s
+from sitl.trajectory import Leg, Limits3, Path, Px4Smoother, SpeedChange, corner_start_time, px4_corner_speed_m_s
 
 C = mavlink2
 SWAP_RESUME_M_S = 0.5  # after a mission swap, held: heads for the new item once this slow
@@ -148,15 +148,70 @@ class Fly:
         if v.limits_version != self._limits_version and self._fixed_limits is None:
             self._limits_version = v.limits_version
             self.path.replan(v.leg_limits())
-        self.path.advance(dt)
+        self.path.advance(dt * _time_stretch(v, self.path.target()))
         pos, vel, acc = self.path.target()
-        if math.hypot(vel[0], vel[1]) > 0.3:
-            self.yaw = math.atan2(vel[1], vel[0])
+        self.yaw = _heading_of_travel(vel, self.yaw)
         return Setpoint(pos=pos, vel=vel, acc=acc, yaw_rad=self.yaw)
 
     @property
     def done(self) -> bool:
         return self.path.finished
+
+    @property
+    def v_end(self) -> float:
+        return self.path.leg.profile.v_end
+
+
+class Px4Fly:
+    """PX4's mission leg: its trajectory (trajectory.Px4Smoother) towards ``end``, passing it at
+    ``v_end``, on the line from ``line_start``; it carries on from ``carry``'s trajectory when that
+    was one too (PX4 keeps its trajectory when the navigator switches the target)."""
+
+    def __init__(self, v: "Body", end: Vec3, *, v_end: float = 0.0, line_start: Vec3 | None = None,
+                 radius_m: float = 0.2, carry=None, limits: Limits3 | None = None) -> None:
+        carry = getattr(carry, "fly", carry)  # a takeoff's climb carries on too
+        self._fixed_limits = limits
+        if isinstance(carry, Px4Fly):
+            s = carry.smoother
+            pos, vel, acc = tuple(s.pos), tuple(s.vel), tuple(s.acc)
+        else:
+            pos, vel, acc = v.state.pos, v.state.vel, (0.0, 0.0, 0.0)
+        self.smoother = Px4Smoother(pos, vel, acc, line_start if line_start is not None else pos, end,
+                                    v_end=v_end, radius_m=radius_m)
+        self.end = end
+        self.v_end = self.smoother.v_end
+        self.yaw = carry.yaw if isinstance(carry, Px4Fly) else v.state.yaw_rad
+
+    def tick(self, v: "Body", dt: float) -> Setpoint:
+        s = self.smoother
+        stretch = _time_stretch(v, (tuple(s.pos), tuple(s.vel), tuple(s.acc)))
+        pos, vel, acc = s.step(dt, self._fixed_limits or v.leg_limits(), stretch)
+        self.yaw = _heading_of_travel(vel, self.yaw)
+        return Setpoint(pos=pos, vel=vel, acc=acc, yaw_rad=self.yaw)
+
+    @property
+    def done(self) -> bool:
+        return self.smoother.done
+
+
+def _heading_of_travel(vel: Vec3, yaw: float) -> float:
+    """The vehicle faces the direction of travel; when it barely moves, it keeps its heading."""
+    return math.atan2(vel[1], vel[0]) if math.hypot(vel[0], vel[1]) > 0.3 else yaw
+
+
+def _time_stretch(v: "Body", target: tuple[Vec3, Vec3, Vec3]) -> float:
+    """How fast the trajectory runs: PX4 slows it while the vehicle is behind it
+    (lib/motion_planning/PositionSmoothing.cpp:270-290, _generateTrajectory: time_stretch =
+    1 - horizontal error / MPC_XY_ERR_MAX, unless the vehicle is ahead of it); others do not."""
+    err_max = v.limits.traj_err_max_m
+    if err_max is None:
+        return 1.0
+    pos, vel, _ = target
+    s = v.state
+    dn, de = pos[0] - s.n_m, pos[1] - s.e_m
+    if dn * vel[0] + de * vel[1] < 0.0:
+        return 1.0
+    return 1.0 - min(math.hypot(dn, de) / err_max, 1.0)
 
 
 def _stopping_point_ahead(v: "Body") -> Vec3:
@@ -186,8 +241,13 @@ class Takeoff:
         s = v.state
         self.target_alt_m = alt_m
         climb = replace(v.leg_limits(), speed_up=v.limits.takeoff_speed_m_s)
-        self.fly = Fly(v, (s.n_m, s.e_m, v.home_ned[2] - alt_m), v_start=0.0,
-                       start=(s.n_m, s.e_m, min(s.d_m, 0.0)), limits=climb)
+        target, start = (s.n_m, s.e_m, v.home_ned[2] - alt_m), (s.n_m, s.e_m, min(s.d_m, 0.0))
+        ramp = v.limits.takeoff_ramp_s
+        if ramp is not None and ramp > 0:  # PX4: its trajectory, climbing at the takeoff ramp's acceleration
+            climb = replace(climb, accel_z=min(climb.accel_z, v.limits.takeoff_speed_m_s / ramp))
+            self.fly = Px4Fly(v, target, line_start=start, limits=climb)
+            return
+        self.fly = Fly(v, target, v_start=0.0, start=start, limits=climb)
 
     def tick(self, v: "Body", dt: float) -> Setpoint:
         return self.fly.tick(v, dt)
@@ -649,8 +709,11 @@ class AutoMode(Mode):
             pass  # the corner blend already started this leg
         elif origin is not None:
             self.piece = Fly(v, target, start=origin, v_start=0.0)  # restarted from rest there
-        elif gain is not None and passes:  # PX4: on at its corner speed, no blend
-            self.piece = Fly(v, target, v_end=self._px4_corner_speed(v.state.pos, target, v.item_ned(nxt), item))
+        elif gain is not None:  # PX4: its trajectory, on at its corner speed (no blend) or to a stop
+            v_end = self._px4_corner_speed(v.state.pos, target, v.item_ned(nxt), item) if passes else 0.0
+            line_start = self.px4_from if self.px4_from is not None else v.state.pos
+            self.piece = Px4Fly(v, target, v_end=v_end, line_start=line_start, radius_m=self._radius(item),
+                                carry=self.piece)
         else:
             self.piece = Fly(v, target)
         if gain is not None:
@@ -659,7 +722,7 @@ class AutoMode(Mode):
             self.px4_line = (self.px4_from if self.px4_from is not None else v.state.pos, target)
             self.px4_from = None
             self.px4_next = v.item_ned(nxt) if passes else None
-            self.px4_passes = self.piece.path.leg.profile.v_end > 0  # on at its corner speed, not a stop
+            self.px4_passes = self.piece.v_end > 0  # on at its corner speed, not a stop
             self.px4_offtrack_s: float | None = None
         self.preloaded = None
         self.arrived_s: float | None = None
@@ -698,10 +761,12 @@ class AutoMode(Mode):
             if self.px4_offtrack_s is None or now - self.px4_offtrack_s >= PX4_RETARGET_S:
                 self.px4_offtrack_s = now
                 point = (closest[0], closest[1], target[2])
-                self.piece = Fly(self.v, point, v_end=self._px4_corner_speed(v.state.pos, point, target, item))
+                self.piece = Px4Fly(v, point, v_end=self._px4_corner_speed(v.state.pos, point, target, item),
+                                    line_start=pos, radius_m=self._radius(item), carry=self.piece)
         elif self.px4_offtrack_s is not None:
             self.px4_offtrack_s = None
-            self.piece = Fly(v, target, v_end=self._px4_corner_speed(v.state.pos, target, self.px4_next, item))
+            self.piece = Px4Fly(v, target, v_end=self._px4_corner_speed(v.state.pos, target, self.px4_next, item),
+                                line_start=prev, radius_m=self._radius(item), carry=self.piece)
 
     def _within_acceptance(self, item, end: Vec3) -> bool:
         """PX4's waypoint test (navigator/mission_block.cpp:331-338, 395): horizontally within the item's
@@ -719,7 +784,7 @@ class AutoMode(Mode):
     def _verify_waypoint(self, item) -> bool:
         v = self.v
         fly = self.piece
-        if not isinstance(fly, Fly):
+        if not isinstance(fly, (Fly, Px4Fly)):
             return self._verify_hold(item)
         if self.turn_at_s is not None and fly.path.prev is None and fly.path.elapsed >= self.turn_at_s:
             fly.path.start_next(self.next_leg)
@@ -728,8 +793,13 @@ class AutoMode(Mode):
         end = fly.end
         if self.px4_line is not None:
             end = self.px4_line[1]
-            if self.px4_passes and self._within_acceptance(item, end):
-                return True  # PX4 switches to the next item as soon as it is inside the radius
+            if self._within_acceptance(item, end) and (self.px4_passes or _num(item.param1) <= 0):
+                # PX4 switches to the next item as soon as it is inside the radius, also before a stop
+                # (mission_block.cpp:395: no hold time, reached; its trajectory still slows for the stop)
+                if not self.px4_passes and item.command == C.MAV_CMD_NAV_WAYPOINT:
+                    v.mission_item_reached(item.seq)
+                    self.reached_sent = True
+                return True
             self._px4_follow_track(item)
             fly = self.piece
             if self.px4_offtrack_s is not None:
@@ -769,6 +839,9 @@ class AutoMode(Mode):
             if math.hypot(n - v.state.n_m, e - v.state.e_m) > 1.0:
                 self.land_target = (n, e, v.state.d_m)
                 self.piece = Fly(v, self.land_target)
+                return
+            if v.personality.land_at_item_position:
+                self.piece = Land(v, (n, e, v.state.d_m))
                 return
         self.piece = Land(v)
 

@@ -362,7 +362,10 @@ def test_pause_and_continue_the_mission(gcs):
     gcs.step(8.0)
     n_paused = emu.vehicle.state.n_m
     gcs.step(3.0)
-    assert abs(emu.vehicle.state.n_m - n_paused) < 0.1 and emu.vehicle.state.ground_speed_m_s < 0.1
+    # PX4's velocity integrator (MPC_XY_VEL_I_ACC), wound up against SIH's drag at 5 m/s, unwinds
+    # over seconds (sitl/personality.py PX4_GAINS): it creeps back a little while it holds
+    creep_m = 0.1 if ap else 0.3
+    assert abs(emu.vehicle.state.n_m - n_paused) < creep_m and emu.vehicle.state.ground_speed_m_s < 0.1
     assert gcs.command(M.MAV_CMD_DO_PAUSE_CONTINUE, 1).result == M.MAV_RESULT_ACCEPTED
     gcs.fly_until(lambda v: not v.armed, 120)
     assert emu.vehicle.state.n_m == pytest.approx(60.0, abs=1.0)

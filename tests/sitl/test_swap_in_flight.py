@@ -85,6 +85,10 @@ def test_upload_half_way_turns_to_the_new_waypoint_as_measured(gcs):
     got += gcs.step(6.0)  # as long as the measurement printed
     v = emu.vehicle
     assert v.store.current_seq == leg_seq(gcs)  # MISSION_CURRENT stayed on both autopilots
+    if px4:  # it stops, then comes back south to the line through where the upload found it and B
+        # ("back SOUTH at 1.5-1.8 m/s ... to about N21, then west", docs/swap-measurements.md)
+        assert v.state.vn_m_s < -0.5, v.state
+        got += gcs.step(10.0)
     assert v.state.e_m < -10.0  # heading for B (40 m west)
     assert (RESTARTED in texts(got)) != px4  # ArduPilot says so (CRITICAL); PX4 says nothing
 
@@ -156,7 +160,10 @@ def test_set_current_right_after_an_upload_wins_over_the_uploads_restart(gcs):
     v = emu.vehicle
     assert v.store.current_seq == leg_seq(gcs) + 1
     # heading for B (40 m west), not for the moved item (10 m east); PX4 first stops from its
-    # 5 m/s north (the upload resets its triplets: _px4_stop_for_swap)
+    # 5 m/s north (the upload resets its triplets: _px4_stop_for_swap) and rejoins the line to B
+    # from where the upload found it (docs/swap-measurements.md: ~6 s)
+    if emu.config.autopilot == "px4":
+        gcs.step(8.0)
     assert v.state.e_m < -5.0 and v.state.ve_m_s < -2.0
 
 
