@@ -170,14 +170,15 @@ class Px4Fly:
     def __init__(self, v: "Body", end: Vec3, *, v_end: float = 0.0, line_start: Vec3 | None = None,
                  radius_m: float = 0.2, carry=None, limits: Limits3 | None = None) -> None:
         carry = getattr(carry, "fly", carry)  # a takeoff's climb carries on too
-        self._fixed_limits = limits
-        if isinstance(carry, Px4Fly):
+        self.fixed_limits = limits  # None: the vehicle's limits of the moment
+        speed_lock = None
+        if isinstance(carry, Px4Fly):  # one PositionSmoothing, its turn speed lock too (PositionSmoothing.cpp:187-193)
             s = carry.smoother
-            pos, vel, acc = tuple(s.pos), tuple(s.vel), tuple(s.acc)
+            pos, vel, acc, speed_lock = tuple(s.pos), tuple(s.vel), tuple(s.acc), s.speed_lock
         else:
             pos, vel, acc = v.state.pos, v.state.vel, (0.0, 0.0, 0.0)
         self.smoother = Px4Smoother(pos, vel, acc, line_start if line_start is not None else pos, end,
-                                    v_end=v_end, radius_m=radius_m)
+                                    v_end=v_end, radius_m=radius_m, speed_lock=speed_lock)
         self.end = end
         self.v_end = self.smoother.v_end
         self.yaw = carry.yaw if isinstance(carry, Px4Fly) else v.state.yaw_rad
@@ -185,7 +186,7 @@ class Px4Fly:
     def tick(self, v: "Body", dt: float) -> Setpoint:
         s = self.smoother
         stretch = _time_stretch(v, (tuple(s.pos), tuple(s.vel), tuple(s.acc)))
-        pos, vel, acc = s.step(dt, self._fixed_limits or v.leg_limits(), stretch)
+        pos, vel, acc = s.step(dt, self.fixed_limits or v.leg_limits(), stretch)
         self.yaw = _heading_of_travel(vel, self.yaw)
         return Setpoint(pos=pos, vel=vel, acc=acc, yaw_rad=self.yaw)
 
@@ -243,13 +244,16 @@ class Takeoff:
         climb = replace(v.leg_limits(), speed_up=v.limits.takeoff_speed_m_s)
         target, start = (s.n_m, s.e_m, v.home_ned[2] - alt_m), (s.n_m, s.e_m, min(s.d_m, 0.0))
         ramp = v.limits.takeoff_ramp_s
-        if ramp is not None and ramp > 0:  # PX4: its trajectory, climbing at the takeoff ramp's acceleration
-            climb = replace(climb, accel_z=min(climb.accel_z, v.limits.takeoff_speed_m_s / ramp))
-            self.fly = Px4Fly(v, target, line_start=start, limits=climb)
+        self.ramp_limits: Limits3 | None = None
+        if ramp is not None and ramp > 0:  # PX4: its trajectory, at the takeoff ramp's limits near the ground
+            self.ramp_limits = replace(climb, accel_z=min(climb.accel_z, v.limits.takeoff_speed_m_s / ramp))
+            self.fly = Px4Fly(v, target, line_start=start, limits=self.ramp_limits)
             return
         self.fly = Fly(v, target, v_start=0.0, start=start, limits=climb)
 
     def tick(self, v: "Body", dt: float) -> Setpoint:
+        if self.ramp_limits is not None:  # PX4 limits the climb only below MPC_LAND_ALT1 (FlightTaskAuto.cpp:829)
+            self.fly.fixed_limits = self.ramp_limits if v.alt_rel_m < v.limits.takeoff_ramp_below_m else None
         return self.fly.tick(v, dt)
 
     def reached(self, v: "Body") -> bool:
@@ -662,7 +666,9 @@ class AutoMode(Mode):
         """DO_PAUSE_CONTINUE 1: fly the current item again from here."""
         if self.paused is None:
             return False
-        self.paused = None
+        # the item's trajectory stopped at the pause: the leg starts again from the held vehicle, at
+        # rest (PX4's one PositionSmoothing ran on through the hold), not from that stale state
+        self.piece, self.paused = self.paused, None
         self.preloaded = None
         if self.item is not None:
             self._begin(self.item.seq)
@@ -722,7 +728,6 @@ class AutoMode(Mode):
             self.px4_line = (self.px4_from if self.px4_from is not None else v.state.pos, target)
             self.px4_from = None
             self.px4_next = v.item_ned(nxt) if passes else None
-            self.px4_passes = self.piece.v_end > 0  # on at its corner speed, not a stop
             self.px4_offtrack_s: float | None = None
         self.preloaded = None
         self.arrived_s: float | None = None
@@ -790,20 +795,9 @@ class AutoMode(Mode):
             fly.path.start_next(self.next_leg)
             self.preloaded = (self.next_seq, self.next_leg)
             return True
-        end = fly.end
         if self.px4_line is not None:
-            end = self.px4_line[1]
-            if self._within_acceptance(item, end) and (self.px4_passes or _num(item.param1) <= 0):
-                # PX4 switches to the next item as soon as it is inside the radius, also before a stop
-                # (mission_block.cpp:395: no hold time, reached; its trajectory still slows for the stop)
-                if not self.px4_passes and item.command == C.MAV_CMD_NAV_WAYPOINT:
-                    v.mission_item_reached(item.seq)
-                    self.reached_sent = True
-                return True
-            self._px4_follow_track(item)
-            fly = self.piece
-            if self.px4_offtrack_s is not None:
-                return False
+            return self._verify_px4_position(item)
+        end = fly.end
         if not fly.done:
             return False
         if _distance(v.state.pos, end) > max(self._radius(item), 0.1):
@@ -814,6 +808,19 @@ class AutoMode(Mode):
                 v.mission_item_reached(item.seq)
                 self.reached_sent = True
         return self._verify_hold(item)
+
+    def _verify_px4_position(self, item) -> bool:
+        """PX4's test of an item with a position: reached on entering its acceptance radius
+        (mission_block.cpp:395-402), also before a stop (its trajectory still slows for it); the
+        hold (param1 of a waypoint, LOITER_TIME) counts from then (:443-448, get_time_inside), and
+        only its end reports the item reached (mission_base.cpp:309-313, via _advance). A
+        LOITER_UNLIM is never reached (:105-107). Meanwhile the trajectory flies on to the point."""
+        if self.arrived_s is None and self._within_acceptance(item, self.px4_line[1]):
+            self.arrived_s = self.v.now()
+        if self.arrived_s is not None and self._verify_hold(item):
+            return True
+        self._px4_follow_track(item)
+        return False
 
     def _verify_hold(self, item) -> bool:
         if self.arrived_s is None:

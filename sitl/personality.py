@@ -9,6 +9,7 @@ Personalities differ only where the real autopilots differ, each difference name
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Callable, Mapping, Protocol
@@ -59,8 +60,10 @@ class FlightLimits:
     # vehicle is behind its trajectory by e metres the trajectory runs at (1 - e / this) of real time
     traj_err_max_m: float | None = None
     # PX4 (None: the climb accelerates as any other): MPC_TKO_RAMP_T, a takeoff below MPC_LAND_ALT1
-    # accelerates at MPC_TKO_SPEED / this (FlightTaskAuto.cpp:823-834, _updateTrajConstraints)
+    # (takeoff_ramp_below_m) climbs at most at MPC_TKO_SPEED and accelerates at MPC_TKO_SPEED / this;
+    # above it as any climb (FlightTaskAuto.cpp:828-834, _updateTrajConstraints)
     takeoff_ramp_s: float | None = None
+    takeoff_ramp_below_m: float = math.inf
 
 
 # -- what the fence and the failsafes read -------------------------------------------------------
@@ -334,6 +337,7 @@ def px4_limits(p: ParamTable) -> FlightLimits:
         corner_traj_gain=p["MPC_XY_TRAJ_P"],
         traj_err_max_m=p["MPC_XY_ERR_MAX"],
         takeoff_ramp_s=p["MPC_TKO_RAMP_T"],
+        takeoff_ramp_below_m=p["MPC_LAND_ALT1"],
         preflight_disarm_s=max(p["COM_DISARM_PRFLT"], 0.0),
         land_disarm_s=max(p["COM_DISARM_LAND"], 0.0),
     )

@@ -347,12 +347,12 @@ class Px4Smoother:
     outside the corner (the velocity turns at the acceleration limit), and ends a stop slowly."""
 
     def __init__(self, pos: Vec3, vel: Vec3, acc: Vec3, line_start: Vec3, target: Vec3, *,
-                 v_end: float, radius_m: float) -> None:
+                 v_end: float, radius_m: float, speed_lock: float | None = None) -> None:
         self.pos, self.vel, self.acc = list(pos), list(vel), list(acc)
         self.line_start, self.target = line_start, target
         self.v_end = max(v_end, 0.0)
         self.radius_m = radius_m
-        self._speed_lock: float | None = None  # _max_speed_previous
+        self.speed_lock = speed_lock  # _max_speed_previous, carried on with the trajectory
 
     def _turning(self) -> bool:
         vel = math.hypot(self.vel[0], self.vel[1])
@@ -385,10 +385,10 @@ class Px4Smoother:
         z_max = lim.speed_down if dz > 0 else lim.speed_up
         z_speed = min(z_max, px4_speed_from_distance(jerk, max(lim.accel_z, 0.05), abs(dz), 0.0))
         if self._turning():
-            xy_speed = min(self._speed_lock if self._speed_lock is not None else xy_speed, xy_speed)
+            xy_speed = min(self.speed_lock if self.speed_lock is not None else xy_speed, xy_speed)
             crossing = self._l1_point()
         else:
-            self._speed_lock = xy_speed
+            self.speed_lock = xy_speed
             crossing = tgt
         d = [crossing[i] - pos[i] for i in range(3)]
         norm = math.sqrt(sum(c * c for c in d))
@@ -402,10 +402,10 @@ class Px4Smoother:
     def step(self, dt: float, lim: "Limits3", stretch: float) -> tuple[Vec3, Vec3, Vec3]:
         vt = self.velocity_target(lim)
         jerk = max(lim.jerk, 0.1)
-        h = _track(self.vel[:2], self.acc[:2], vt[:2], max(lim.accel_xy, 0.05), jerk, dt)
-        z = _track(self.vel[2:], self.acc[2:], vt[2:], max(lim.accel_z, 0.05), jerk, dt)
+        t = dt * stretch  # the whole jerk polynomial runs in stretched time (VelocitySmoothing.cpp:240-242)
+        h = _track(self.vel[:2], self.acc[:2], vt[:2], max(lim.accel_xy, 0.05), jerk, t)
+        z = _track(self.vel[2:], self.acc[2:], vt[2:], max(lim.accel_z, 0.05), jerk, t)
         self.acc = h + z
-        t = dt * stretch
         for i in range(3):
             self.vel[i] += self.acc[i] * t
             self.pos[i] += self.vel[i] * t

@@ -4,9 +4,12 @@ the vehicle lags it (docs/px4-sih.md, "SIH without its noise")."""
 from __future__ import annotations
 
 import math
+from types import SimpleNamespace
 
 import pytest
 
+from sitl.modes import Px4Fly
+from sitl.physics import State
 from sitl.trajectory import Limits3, Px4Smoother, px4_speed_from_distance
 
 LIMITS = Limits3(speed_xy=1.0, speed_up=3.0, speed_down=1.5, accel_xy=3.0, accel_z=3.0, jerk=4.0)
@@ -59,3 +62,32 @@ def test_the_trajectory_runs_slower_while_the_vehicle_lags():
         fly(s, 5.0, stretch)
         return s.pos[0]
     assert distance(0.875) == pytest.approx(0.875 * distance(1.0), rel=0.01)
+
+
+def test_time_stretch_slows_the_whole_trajectory_acceleration_too():
+    # VelocitySmoothing::updateTraj (VelocitySmoothing.cpp:240-242, PositionSmoothing.cpp:292-293)
+    # advances the whole jerk polynomial by dt * time_stretch: at stretch 0.5 the trajectory after 2 T
+    # is the one at stretch 1 after T (same cycles of dt / 2)
+    def run(dt, stretch, cycles):
+        s = Px4Smoother((0.0, 0.0, -2.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, -2.0), (50.0, 0.0, -2.0),
+                        v_end=0.0, radius_m=0.2)
+        for _ in range(cycles):
+            s.step(dt, LIMITS, stretch)
+        return s.pos + s.vel + s.acc
+    assert run(DT, 0.5, 50) == pytest.approx(run(DT / 2, 1.0, 50), abs=1e-9)
+    assert run(DT, 0.0, 50) == pytest.approx([0.0, 0.0, -2.0] + [0.0] * 6)  # frozen
+
+
+def test_the_turn_speed_lock_carries_on_to_the_next_waypoints_trajectory():
+    # PX4 has one PositionSmoothing whose _max_speed_previous outlives a waypoint switch
+    # (PositionSmoothing.cpp:187-193): through the corner it turns at the speed it had, no faster
+    body = SimpleNamespace(state=State(n_m=0.0, e_m=0.0, d_m=-2.0), limits=SimpleNamespace(traj_err_max_m=None),
+                           leg_limits=lambda: LIMITS)
+    first = Px4Fly(body, (30.0, 0.0, -2.0), v_end=0.55, radius_m=0.2, limits=LIMITS)
+    while math.hypot(30.0 - first.smoother.pos[0], first.smoother.pos[1]) > 0.2:
+        first.tick(body, DT)
+    after = Px4Fly(body, (30.0, 30.0, -2.0), line_start=(30.0, 0.0, -2.0), radius_m=0.2, carry=first,
+                   limits=LIMITS)
+    assert after.smoother.speed_lock == pytest.approx(0.55, abs=0.01)
+    past = max(after.tick(body, DT).pos[0] for _ in range(int(4.0 / DT)))
+    assert past - 30.0 < 0.06  # without the lock it swung 0.09 m past the corner at 1 m/s
