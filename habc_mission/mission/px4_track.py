@@ -21,15 +21,20 @@ leg only at its end). The emulator's PX4 (sitl/modes.py ``_start_waypoint``,
 ``_within_acceptance``) follows the same sources; README ("In-flight replanning", session 7)
 and ``tools/px4_corner_fit.py`` compare the two.
 
-The model (``px4_track``): a point vehicle following PX4's setpoints at its position controller's
-gains. Each leg's setpoint runs from where the vehicle took the item to its waypoint, jerk-
-limited (MPC_JERK_AUTO 4 m/s^3; VelocitySmoothing steps the jerk) from the vehicle's speed along
-the leg to the corner speed at the waypoint (0 where it holds or stops: a hold time, the goal, a
-next leg shorter than the radius); the next leg begins once the vehicle is within the radius of a
-waypoint it passes, or, where it stops, when its setpoint has arrived, the vehicle is within the
-radius and the hold has run. Integrated at ``STEP_S``. Not modelled: PX4's offtrack rule (off its
-line by more than the radius it heads for the line first, FlightTaskAuto.cpp:626-700), which only
-brings a swing back sooner.
+The model (``px4_track``): a point vehicle following PX4's setpoints. The setpoint is PX4's one
+PositionSmoothing (lib/motion_planning/PositionSmoothing.cpp; ``_Smoothing``), its state carried
+from waypoint to waypoint: it heads for the waypoint (or, turning, the L1 point on the leg's line
+from the previous waypoint) at the speed that reaches it at its corner speed (0 where it holds or
+stops: a hold time, the goal, a next leg shorter than the radius), jerk-limited (MPC_JERK_AUTO
+4 m/s^3, MPC_ACC_HOR 3 m/s^2), in time slowed by the vehicle's lag (MPC_XY_ERR_MAX); so the setpoint
+itself rounds a bend outside it. The vehicle follows it at PX4's gains (PI on velocity, the
+integrator MPC_XY_VEL_I_ACC 0.4) against SIH's drag (1/s), which leaves it 0.2-0.3 m behind at
+cruise and, through the integrator, carries it on past a held corner. The next leg begins once
+the vehicle is within the radius of a waypoint it passes; a hold counts from entering the radius
+(mission_block.cpp:443-448); a stop without one ends when the setpoint has arrived. Off its line by
+more than the radius it heads for the line's closest point (PX4's offtrack rule,
+FlightTaskAuto.cpp:626-700). Integrated at ``STEP_S``. Against the emulator's PX4 after px4fix
+(``python tools/px4_corner_fit.py``): README, session 7 "px4refit".
 """
 from __future__ import annotations
 
@@ -45,6 +50,13 @@ PX4_XY_VEL_P = 1.8  # MPC_XY_VEL_P_ACC, 1/s
 PX4_ACCEL_M_S2 = 3.0  # MPC_ACC_HOR
 PX4_JERK_M_S3 = 4.0  # MPC_JERK_AUTO
 PX4_TRAJ_P = 0.5  # MPC_XY_TRAJ_P
+PX4_XY_VEL_I = 0.4  # MPC_XY_VEL_I_ACC, 1/s^2 (multicopter_position_control_gain_params.c)
+# SIH's airframe (PX4 1.15 simulator_sih/sih_params.c:53, 215): mass 1 kg, linear drag SIH_KDV 1 N/(m/s);
+# with no feed-forward for it the vehicle lags its setpoint by 0.2-0.3 m at 0.8-0.9 m/s (docs/px4-sih.md)
+PX4_DRAG_PER_S = 1.0
+PX4_XY_ERR_MAX_M = 2.0  # MPC_XY_ERR_MAX (multicopter_autonomous_params.c)
+PX4_L1_M = 5.0  # PositionSmoothing::_getL1Point: l1 = max(acceptance radius, 5 m)
+PX4_RETARGET_S = 0.1  # off its line: how often the target moves to the line's closest point (the emulator's rate)
 STEP_S = 0.02  # integration step of the model
 MAX_SETTLE_S = 10.0  # a stop that has not settled within the radius by then is taken as reached
 HOLD_S_DEFAULT = 1.0
@@ -73,69 +85,65 @@ class Px4Track:
     s: np.ndarray
 
 
-class _Profile:
-    """Along-track setpoint of one leg: from ``v0`` to at most ``v_max`` and down to ``v_end`` at
-    ``length`` (jerk-limited speed changes with a stepped jerk, acceleration under a^2 / j: each
-    change of dv takes 2 sqrt(dv / j) and covers its mean speed times that)."""
-
-    def __init__(self, length: float, v0: float, v_max: float, v_end: float, jerk: float = PX4_JERK_M_S3):
-        self.length, self.j = length, jerk
-        v_end = min(max(v_end, 0.0), v_max)
-        v0 = max(v0, 0.0)
-
-        def needed(peak: float) -> float:
-            return _change_m(v0, peak, jerk) + _change_m(peak, min(v_end, peak), jerk)
-
-        peak = v_max
-        if needed(peak) > length:
-            lo, hi = 0.0, max(v_max, v0)
-            for _ in range(30):
-                mid = 0.5 * (lo + hi)
-                lo, hi = (mid, hi) if needed(mid) <= length else (lo, mid)
-            peak = lo
-        self.v0, self.peak, self.v_end = v0, peak, min(v_end, peak)
-        self.t_up = _change_s(v0, peak, jerk)
-        self.d_up = _change_m(v0, peak, jerk)
-        self.t_down = _change_s(peak, self.v_end, jerk)
-        self.d_down = _change_m(peak, self.v_end, jerk)
-        cruise = max(length - self.d_up - self.d_down, 0.0)
-        self.t_cruise = cruise / peak if peak > 1e-9 else 0.0
-        self.duration = self.t_up + self.t_cruise + self.t_down
-
-    def sample(self, t: float) -> tuple[float, float, float]:
-        """(distance, speed, acceleration) at ``t``; held at the end after the duration."""
-        if t <= self.t_up:
-            return _change_sample(self.v0, self.peak, self.j, t)
-        t2 = t - self.t_up
-        if t2 <= self.t_cruise:
-            return self.d_up + self.peak * t2, self.peak, 0.0
-        t3 = t2 - self.t_cruise
-        if t3 <= self.t_down:
-            d, v, a = _change_sample(self.peak, self.v_end, self.j, t3)
-            return self.d_up + self.peak * self.t_cruise + d, v, a
-        return self.length, self.v_end, 0.0
+def _speed_from_distance(distance_m: float, final_m_s: float, accel: float = PX4_ACCEL_M_S2,
+                         jerk: float = PX4_JERK_M_S3) -> float:
+    """TrajMath.hpp:61-71 computeMaxSpeedFromDistance: the speed from which PX4 still reaches
+    ``final_m_s`` within ``distance_m`` (v^2 + (4 a^2 / j) v = 2 a d + v_final^2)."""
+    b = 4.0 * accel * accel / jerk
+    c = -2.0 * accel * max(distance_m, 0.0) - final_m_s * final_m_s
+    return max(0.5 * (-b + math.sqrt(b * b - 4.0 * c)), final_m_s)
 
 
-def _change_s(v0: float, v1: float, jerk: float) -> float:
-    return 2.0 * math.sqrt(abs(v1 - v0) / jerk)
+class _Smoothing:
+    """PX4's one PositionSmoothing (lib/motion_planning/PositionSmoothing.cpp), horizontal, its state
+    carried from one waypoint to the next: each step the velocity target points at the waypoint, or,
+    while the trajectory turns (_isTurning: over 0.2 m/s and over 11.5 degrees off the direction to a
+    waypoint farther than the radius), at the L1 point 5 m ahead on the leg's line (_getL1Point),
+    at the speed that still reaches the waypoint at its corner speed (locked while turning), and the
+    trajectory follows it jerk-limited (VelocitySmoothing), in time slowed by how far the vehicle is
+    behind (_generateTrajectory, MPC_XY_ERR_MAX). So the setpoint itself rounds a bend outside it."""
 
+    def __init__(self, x: float, y: float, vx: float, vy: float):
+        self.pos, self.vel, self.acc = [x, y], [vx, vy], [0.0, 0.0]
+        self.lock: float | None = None
 
-def _change_m(v0: float, v1: float, jerk: float) -> float:
-    return 0.5 * (v0 + v1) * _change_s(v0, v1, jerk)
+    def step(self, dt: float, line_start, target, v_end: float, cruise: float, radius_m: float,
+             vehicle) -> None:
+        (px, py), (vx, vy) = self.pos, self.vel
+        dn, de = target[0] - px, target[1] - py
+        dist, speed = math.hypot(dn, de), math.hypot(vx, vy)
+        xy_speed = min(cruise, _speed_from_distance(dist, v_end))
+        if speed > 0.2 and dist > radius_m and (vx * dn + vy * de) / (speed * dist) < 0.98:
+            xy_speed = min(self.lock if self.lock is not None else xy_speed, xy_speed)
+            ux, uy = target[0] - line_start[0], target[1] - line_start[1]
+            length = math.hypot(ux, uy)
+            if length > 1e-6:
+                ux, uy = ux / length, uy / length
+                along = (px - line_start[0]) * ux + (py - line_start[1]) * uy
+                cx, cy = line_start[0] + ux * along, line_start[1] + uy * along
+                cross = math.hypot(cx - px, cy - py)
+                l1 = max(radius_m, PX4_L1_M)
+                ahead = math.sqrt(l1 * l1 - cross * cross) if l1 > cross else 0.0
+                dn, de = cx + ahead * ux - px, cy + ahead * uy - py
+        else:
+            self.lock = xy_speed
+        norm = math.hypot(dn, de)
+        tx, ty = (dn / norm * xy_speed, de / norm * xy_speed) if norm > 1e-6 else (0.0, 0.0)
+        ex, ey = px - vehicle[0], py - vehicle[1]
+        stretch = 1.0 if ex * vx + ey * vy < 0.0 else 1.0 - min(math.hypot(ex, ey) / PX4_XY_ERR_MAX_M, 1.0)
+        t = dt * stretch
+        gx, gy = tx - vx, ty - vy
+        gap = math.hypot(gx, gy)
+        want = min(PX4_ACCEL_M_S2, math.sqrt(2.0 * PX4_JERK_M_S3 * gap)) / gap if gap > 1e-9 else 0.0
+        dax, day = gx * want - self.acc[0], gy * want - self.acc[1]
+        da = math.hypot(dax, day)
+        k = min(1.0, PX4_JERK_M_S3 * t / da) if da > 1e-12 else 1.0
+        self.acc = [self.acc[0] + k * dax, self.acc[1] + k * day]
+        self.vel = [vx + self.acc[0] * t, vy + self.acc[1] * t]
+        self.pos = [px + self.vel[0] * t, py + self.vel[1] * t]
 
-
-def _change_sample(v0: float, v1: float, jerk: float, t: float) -> tuple[float, float, float]:
-    """(distance, speed, acceleration) ``t`` into a stepped-jerk change from v0 to v1."""
-    half = 0.5 * _change_s(v0, v1, jerk)
-    sign = 1.0 if v1 >= v0 else -1.0
-    j = sign * jerk
-    if t <= half:
-        return v0 * t + j * t ** 3 / 6.0, v0 + 0.5 * j * t * t, j * t
-    d_half, v_half = v0 * half + j * half ** 3 / 6.0, v0 + 0.5 * j * half * half
-    u = t - half
-    a_half = j * half
-    return d_half + v_half * u + 0.5 * a_half * u * u - j * u ** 3 / 6.0, v_half + a_half * u - 0.5 * j * u * u, \
-        a_half - j * u
+    def done(self, target) -> bool:
+        return math.hypot(target[0] - self.pos[0], target[1] - self.pos[1]) < 0.01 and math.hypot(*self.vel) < 0.05
 
 
 def px4_track(waypoints, speed_m_s: float, *, radius_m: float, stops=(), hold_s: float = HOLD_S_DEFAULT,
@@ -150,30 +158,36 @@ def px4_track(waypoints, speed_m_s: float, *, radius_m: float, stops=(), hold_s:
     corners = p_all.tolist()
     x, y = corners[0]
     vx, vy = (float(v) for v in start_velocity_m_s)
+    smoothing = _Smoothing(x, y, vx, vy)
     offsets = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p_all, axis=0).T))]).tolist()
     xs, ys, legs, along = [x], [y], [1], [0.0]
-    dt, kp, kv, r2 = STEP_S, PX4_XY_P, PX4_XY_VEL_P, radius_m * radius_m
+    dt, kp, kv, ki, r2 = STEP_S, PX4_XY_P, PX4_XY_VEL_P, PX4_XY_VEL_I, radius_m * radius_m
+    ix = iy = 0.0
     for k in range(1, len(corners)):
-        tx, ty = corners[k]
-        length = math.hypot(tx - x, ty - y)
-        dx, dy = ((tx - x) / length, (ty - y) / length) if length > 1e-9 else (0.0, 0.0)
+        target = corners[k]
+        tx, ty = target
+        line_start = corners[k - 1]
         stop_here = k == len(corners) - 1 or k in stops
-        v_end = 0.0 if stop_here else px4_corner_speed_m_s((x, y), (tx, ty), corners[k + 1], cruise_m_s=speed_m_s,
+        v_end = 0.0 if stop_here else px4_corner_speed_m_s(line_start, target, corners[k + 1], cruise_m_s=speed_m_s,
                                                            radius_m=radius_m)
-        profile = _Profile(length, vx * dx + vy * dy, speed_m_s, v_end)
-        x0, y0, t, settled = x, y, 0.0, 0.0
-        ax_, ay_ = corners[k - 1]
+        ax_, ay_ = line_start
         lx, ly = tx - ax_, ty - ay_
         leg_len2 = lx * lx + ly * ly
         leg_len = math.sqrt(leg_len2)
         wait_s = hold_s if k in holds else 0.0
-        limit = profile.duration + wait_s + MAX_SETTLE_S
+        limit = math.hypot(tx - x, ty - y) / max(min(speed_m_s, 1e9), 0.05) * 4.0 + wait_s + MAX_SETTLE_S
+        t, arrived = 0.0, None
+        aim, aim_from, aim_v_end, offtrack_t = target, line_start, v_end, None
         while t < limit:
             t += dt
-            s, v, a = profile.sample(t)
-            # PX4's cascade: velocity setpoint + P on position, then P on velocity, plus the feed-forward
-            cx = a * dx + kv * (v * dx + kp * (x0 + s * dx - x) - vx)
-            cy = a * dy + kv * (v * dy + kp * (y0 + s * dy - y) - vy)
+            smoothing.step(dt, aim_from, aim, aim_v_end, speed_m_s, radius_m, (x, y))
+            (sx, sy), (svx, svy), (sax, say) = smoothing.pos, smoothing.vel, smoothing.acc
+            # PX4's cascade: velocity setpoint + P on position, then PI on velocity, plus the feed-forward;
+            # the airframe's drag against it
+            ex, ey = svx + kp * (sx - x) - vx, svy + kp * (sy - y) - vy
+            ix, iy = ix + ki * ex * dt, iy + ki * ey * dt
+            cx = sax + kv * ex + ix - PX4_DRAG_PER_S * vx
+            cy = say + kv * ey + iy - PX4_DRAG_PER_S * vy
             vx, vy = vx + cx * dt, vy + cy * dt
             x, y = x + vx * dt, y + vy * dt
             xs.append(x)
@@ -184,8 +198,17 @@ def px4_track(waypoints, speed_m_s: float, *, radius_m: float, stops=(), hold_s:
             near = (x - tx) ** 2 + (y - ty) ** 2 <= r2
             if not stop_here and near:
                 break  # PX4 takes the next item within the radius (mission_block.cpp)
-            if stop_here and t >= profile.duration and near:
-                settled += dt
-                if settled >= wait_s:
-                    break
+            if stop_here and near and arrived is None:
+                arrived = t
+            if stop_here and arrived is not None and t - arrived >= wait_s and (wait_s > 0 or smoothing.done(target)):
+                break  # a hold counts from entering the radius (mission_block.cpp:443-448)
+            # PX4's offtrack rule (FlightTaskAuto.cpp:626-700): off the line by more than the radius,
+            # the target is the line's closest point until the vehicle is back
+            px, py = ax_ + u * lx, ay_ + u * ly
+            if leg_len > 1e-3 and math.hypot(x - px, y - py) > radius_m:
+                if offtrack_t is None or t - offtrack_t >= PX4_RETARGET_S - 1e-9:
+                    offtrack_t, aim, aim_from = t, [px, py], [x, y]
+                    aim_v_end = px4_corner_speed_m_s((x, y), aim, target, cruise_m_s=speed_m_s, radius_m=radius_m)
+            elif offtrack_t is not None:
+                offtrack_t, aim, aim_from, aim_v_end = None, target, line_start, v_end
     return Px4Track(np.column_stack([xs, ys]), np.array(legs), np.array(along))

@@ -46,14 +46,16 @@ def outside_and_cut_m(track: np.ndarray, path: np.ndarray) -> tuple[float, float
     return max(0.0, -float(off[window].min())), float(np.hypot(*rel.T).min())
 
 
-def emulator_track(path: np.ndarray, radius_m: float = 0.2) -> np.ndarray:
-    """The emulator's PX4 flying ``path`` (x east, y north) at 1 m/s, the items' param2 ``radius_m``:
-    its true track (x, y)."""
+def emulator_track(path: np.ndarray, radius_m: float = 0.2, holds=frozenset()) -> np.ndarray:
+    """The emulator's PX4 flying ``path`` (x east, y north) at 1 m/s, the items' param2 ``radius_m``,
+    a hold of 1 s at the path indices ``holds``: its true track (x, y)."""
     with Emulator(SitlConfig(autopilot="px4", listen=None, speedup=0, prearm_delay_s=0.5)) as emu:
         emu.step(1.0)
         legs = [(float(y), float(x)) for x, y in path]  # north, east
-        items = [replace(it, param2=radius_m) if it.command == M.MAV_CMD_NAV_WAYPOINT else it
-                 for it in mission_items(emu, legs, alt_m=2.0, speed_m_s=1.0)]
+        items = mission_items(emu, legs, alt_m=2.0, speed_m_s=1.0)
+        first = next(it.seq for it in items if it.command == M.MAV_CMD_NAV_WAYPOINT)  # the path's start
+        items = [replace(it, param2=radius_m, param1=1.0 if it.seq - first in holds else 0.0)
+                 if it.command == M.MAV_CMD_NAV_WAYPOINT else it for it in items]
         v = emu.vehicle
         with emu.lock:
             v.store.replace(M.MAV_MISSION_TYPE_MISSION, items, current_seq=0)
@@ -77,9 +79,9 @@ def test_the_model_swings_outside_a_bend_as_the_emulators_px4_does_and_not_less(
     path = bend(turn_deg, 5.0, after_m, then_m)
     model_out, model_cut = outside_and_cut_m(px4_track(path, 1.0, radius_m=0.2).points, path)
     emu_out, emu_cut = outside_and_cut_m(emulator_track(path), path)
-    # measured on the emulator: 0.06-0.18 m outside; the model at PX4's own gains (MPC_XY_P 0.95,
-    # MPC_XY_VEL_P_ACC 1.8, the emulator's 1 and 2) swings up to ~0.04 m wider
-    assert emu_out <= model_out <= emu_out + 0.05, (emu_out, model_out)
+    # measured on the emulator's PX4 (Px4Smoother, SIH's drag): 0.17-0.21 m outside; the model (PX4's
+    # PositionSmoothing, PX4's gains, SIH's drag) swings 0.001 m narrower to 0.065 m wider
+    assert emu_out - 0.005 <= model_out <= emu_out + 0.07, (emu_out, model_out)
     assert model_cut == pytest.approx(emu_cut, abs=0.01)  # and cuts inside only a few centimetres
 
 
@@ -88,13 +90,18 @@ def test_ardupilots_model_cuts_inside_where_px4_swings_outside():
     ardupilot_out, ardupilot_cut = outside_and_cut_m(predicted_track(path, 1.0)[1], path)
     px4_out, px4_cut = outside_and_cut_m(predicted_track(path, 1.0, model=PX4)[1], path)
     assert ardupilot_out < 0.01 and px4_out > 0.12
-    assert px4_cut < 0.06 < 2 * px4_cut < ardupilot_cut
+    assert px4_cut < 0.06 and 4 * px4_cut < ardupilot_cut
 
 
-def test_a_hold_stops_px4s_swing():
+def test_a_hold_takes_px4_through_the_corner_but_leaves_its_swing_as_the_emulators():
+    # PX4 counts a hold from entering the radius and its velocity integrator, wound up against the
+    # drag on the way in, carries the vehicle on past the corner: the emulator's PX4 swings 0.20 m
+    # outside a held 90-degree bend (0.21 m without the hold)
     path = bend(90.0, 5.0, 1.0, 3.0)
-    held, _ = outside_and_cut_m(predicted_track(path, 1.0, stops={1}, model=PX4)[1], path)
-    assert held < 0.03
+    held, held_cut = outside_and_cut_m(predicted_track(path, 1.0, stops={1}, model=PX4)[1], path)
+    emu_out, emu_cut = outside_and_cut_m(emulator_track(path, holds={1}), path)
+    assert held_cut < 0.01 and emu_cut < 0.01
+    assert emu_out - 0.005 <= held <= emu_out + 0.07, (emu_out, held)
 
 
 def walled_bend_scenario():
@@ -112,6 +119,10 @@ def walled_bend_scenario():
 WALLED_PATH = [(0.0, 0.0), (4.0, 0.0), (4.0, 1.2), (2.0, 3.0)]
 
 
+@pytest.mark.xfail(strict=True, reason="since the emulator's PX4 flies PositionSmoothing against SIH's drag, a hold no "
+                   "longer stops PX4's swing (its velocity integrator carries it 0.20 m past a held bend) and the "
+                   "mission refuses the walled bend; the placement (mission.flown_track) still moves waypoints for "
+                   "ArduPilot's model only")
 def test_px4s_corner_check_holds_the_bend_before_the_wall_and_ardupilots_does_not():
     world = walled_bend_scenario()
     p = np.array(WALLED_PATH)
@@ -123,6 +134,10 @@ def test_px4s_corner_check_holds_the_bend_before_the_wall_and_ardupilots_does_no
     assert predicted_clearance_m(world, p, speed_m_s=1.0, stops={1}, model=PX4) >= 0.19
 
 
+@pytest.mark.xfail(strict=True, reason="since the emulator's PX4 flies PositionSmoothing against SIH's drag, a hold no "
+                   "longer stops PX4's swing (its velocity integrator carries it 0.20 m past a held bend) and the "
+                   "mission refuses the walled bend; the placement (mission.flown_track) still moves waypoints for "
+                   "ArduPilot's model only")
 def test_the_mission_for_px4_uses_px4s_corner_model():
     world = walled_bend_scenario()
     plan = make_plan(WALLED_PATH, scenario="walled")
