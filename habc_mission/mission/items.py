@@ -158,11 +158,11 @@ def plan_to_mission(plan: Plan, scenario: Scenario, *, autopilot: str = "ardupil
     """
     check_options(autopilot, end)
     k, world, flown = _flown_feasible_case(plan, scenario, scale)
+    model = track_model(autopilot, world.flight)
     out, placement = placed_for_flown_track(world, wire_leg(flown, world), margin_m=flown.margin_m,
-                                            for_time=for_time)
+                                            for_time=for_time, model=model)
     require_clear_on_wire(world, flown, out, k)
     legs = [out, out.reversed()] if end == "rtl" else [out]
-    model = track_model(autopilot, world.flight)
     holds = [corner_holds(world, leg, margin_m=flown.margin_m, model=model) for leg in legs]
     require_predicted_clear(world, flown, holds, k)
     if end == "rtl":  # stop at the goal before turning back (the model's stop there)
@@ -241,14 +241,14 @@ def _to_e7(points: np.ndarray, world: Scenario) -> tuple[np.ndarray, np.ndarray]
 
 
 def placed_for_flown_track(world: Scenario, leg: Leg, *, margin_m: float,
-                           for_time: bool = True) -> tuple[Leg, Placement]:
+                           for_time: bool = True, model: TrackModel = TrackModel()) -> tuple[Leg, Placement]:
     """The leg after the post-pass of mission.flown_track (short legs merged, corner waypoints
     moved so the predicted flown track at the cruise speed keeps the margin), and what it did. A
     merged waypoint keeps the plan index of the first waypoint it replaces. Should two waypoints
     round to one degE7 position, the leg is flown as planned (the holds then do the work)."""
     # the predicted track aims WIRE_TOLERANCE_M above what it must keep, for the degE7 rounding
     placement = fit_flown_track(world, leg.points_m, speed_m_s=world.flight.speed_m_s, margin_m=margin_m,
-                                for_time=for_time,
+                                for_time=for_time, model=model,
                                 target_m=_flown_margin_m(margin_m) + WIRE_TOLERANCE_M)
     lat_e7, lon_e7 = _to_e7(placement.waypoints_m, world)
     if np.any((np.diff(lat_e7) == 0) & (np.diff(lon_e7) == 0)):

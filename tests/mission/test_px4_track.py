@@ -120,9 +120,8 @@ WALLED_PATH = [(0.0, 0.0), (4.0, 0.0), (4.0, 1.2), (2.0, 3.0)]
 
 
 @pytest.mark.xfail(strict=True, reason="since the emulator's PX4 flies PositionSmoothing against SIH's drag, a hold no "
-                   "longer stops PX4's swing (its velocity integrator carries it 0.20 m past a held bend) and the "
-                   "mission refuses the walled bend; the placement (mission.flown_track) still moves waypoints for "
-                   "ArduPilot's model only")
+                   "longer stops PX4's swing (its velocity integrator carries it 0.20 m past a held 90-degree bend): "
+                   "this bend, 0.02 m from the margin, gets no clear placement and the mission is refused")
 def test_px4s_corner_check_holds_the_bend_before_the_wall_and_ardupilots_does_not():
     world = walled_bend_scenario()
     p = np.array(WALLED_PATH)
@@ -135,9 +134,8 @@ def test_px4s_corner_check_holds_the_bend_before_the_wall_and_ardupilots_does_no
 
 
 @pytest.mark.xfail(strict=True, reason="since the emulator's PX4 flies PositionSmoothing against SIH's drag, a hold no "
-                   "longer stops PX4's swing (its velocity integrator carries it 0.20 m past a held bend) and the "
-                   "mission refuses the walled bend; the placement (mission.flown_track) still moves waypoints for "
-                   "ArduPilot's model only")
+                   "longer stops PX4's swing (its velocity integrator carries it 0.20 m past a held 90-degree bend): "
+                   "this bend, 0.02 m from the margin, gets no clear placement and the mission is refused")
 def test_the_mission_for_px4_uses_px4s_corner_model():
     world = walled_bend_scenario()
     plan = make_plan(WALLED_PATH, scenario="walled")
