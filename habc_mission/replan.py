@@ -340,11 +340,11 @@ def first_leg_clearance_m(scenario: Scenario, path, velocity_m_s, margin_m: floa
     tracks = [first_leg_track(path, velocity_m_s, latency_s, old_path, corner_ahead_m, line_stop_m, model)]
     if line_stop_m is not None and latency_s > 0:
         tracks.append(first_leg_track(path, velocity_m_s, 0.0, old_path, corner_ahead_m, line_stop_m, model))
-    return min(_track_clearance_m(scenario, track, margin_m) for track in tracks)
+    return min(_track_clearance_m(scenario, track, model.required_clearance_m(margin_m)) for track in tracks)
 
 
-def _track_clearance_m(scenario: Scenario, track: np.ndarray, margin_m: float) -> float:
-    required = max(margin_m - FLOWN_TOLERANCE_M, 0.0)
+def _track_clearance_m(scenario: Scenario, track: np.ndarray, keep_m: float) -> float:
+    required = max(keep_m - FLOWN_TOLERANCE_M, 0.0)
     here = shapely.points(track[0])
     geometry = here if len(track) == 1 else shapely.linestrings(track)
     worst = math.inf

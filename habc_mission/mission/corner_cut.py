@@ -77,7 +77,13 @@ the model predicts no cut there, and the vehicle stops without a hold.
 Margin budget: the planner keeps the path ``margin`` from every obstacle. The mission keeps the
 modelled flown track ``margin`` away too (less the degE7 rounding), tracking error and GPS noise
 may use half of it, and the flown track must keep the other half (``FLIGHT_MARGIN_FRACTION``,
-the default verify margin of habc_mission.verify).
+the default verify margin of habc_mission.verify). PX4's model is the exception
+(``TrackModel.required_clearance_m``): it flies the swing outside a bend that PX4 itself flies (fitted
+to the emulator's PX4, which flies PX4's PositionSmoothing as noise-free PX4 SIH does), so the
+tracking error it leaves is that fit's, not half the margin: its predicted track must keep the
+verify margin plus ``PX4_TRACK_ALLOWANCE_M`` (at most the margin). On the paper map (margin 0.2 m)
+that is 0.15 m; keeping 0.2 m there left the 0.2-0.3 m swing no room (README, PX4 in-flight,
+session 8).
 
 Mitigation, where the predicted track comes closer than that: first the corner waypoint moves
 outward until the predicted track keeps the margin (mission.flown_track, a clear move only); where
@@ -111,6 +117,10 @@ CUT90_AT_1_M_S = 0.376  # m, measured at 1 m/s (the gain K follows from it)
 CUT_CAP_M = 1.793  # m, the radius condition's cap (the larger of the 3 and 8 m/s figures)
 CUT_SAFETY_FACTOR = 1.1
 FLIGHT_MARGIN_FRACTION = 0.5  # the flown track must keep this share of it (default verify margin)
+# PX4's predicted track keeps the verify margin plus this (module docstring): the model's fit against
+# the emulator's PX4 (swing under-predicted by at most 0.012-0.015 m, tools/px4_corner_fit.py at radius
+# 0.5 / 0.2 m) and the emulator against noise-free PX4 SIH (clearance within 0.03 m, tools/fidelity.py)
+PX4_TRACK_ALLOWANCE_M = 0.05
 _MAX_SAMPLES = 20_000  # per stretch between stops, for the corner-cut model
 TRACK_AUTOPILOTS = ("ardupilot", "px4")
 
@@ -134,6 +144,14 @@ class TrackModel:
     @property
     def px4(self) -> bool:
         return self.autopilot == "px4"
+
+    def required_clearance_m(self, margin_m: float) -> float:
+        """What this model's predicted flown track must keep from the obstacles of a path planned
+        ``margin_m`` from them (the margin budget, module docstring): the margin for ArduPilot's
+        model; for PX4's, whose swing is modelled, the verify margin plus PX4_TRACK_ALLOWANCE_M."""
+        if not self.px4:
+            return float(margin_m)
+        return min(float(margin_m), FLIGHT_MARGIN_FRACTION * float(margin_m) + PX4_TRACK_ALLOWANCE_M)
 
 
 ARDUPILOT_TRACK = TrackModel()

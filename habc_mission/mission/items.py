@@ -170,7 +170,7 @@ def plan_to_mission(plan: Plan, scenario: Scenario, *, autopilot: str = "ardupil
     require_clear_on_wire(world, flown, out, k)
     legs = [out, out.reversed()] if end == "rtl" else [out]
     holds = [corner_holds(world, leg, margin_m=flown.margin_m, model=model) for leg in legs]
-    require_predicted_clear(world, flown, holds, k)
+    require_predicted_clear(world, flown, holds, k, model)
     if end == "rtl":  # stop at the goal before turning back (the model's stop there)
         holds[0] = replace(holds[0], holds=holds[0].holds | {len(out) - 1})
 
@@ -253,7 +253,10 @@ def placed_for_flown_track(world: Scenario, leg: Leg, *, margin_m: float,
     moved so the predicted flown track at the cruise speed keeps the margin), and what it did. A
     merged waypoint keeps the plan index of the first waypoint it replaces. Should two waypoints
     round to one degE7 position, the leg is flown as planned (the holds then do the work)."""
-    # the predicted track aims WIRE_TOLERANCE_M above what it must keep, for the degE7 rounding
+    # the predicted track aims WIRE_TOLERANCE_M above the whole margin, for the degE7 rounding, also
+    # for PX4, whose track need keep less of it (TrackModel.required_clearance_m): where the map has
+    # room its swing stays that far off (the placement's target), where not the corner checks
+    # accept what PX4's track must keep
     placement = fit_flown_track(world, leg.points_m, speed_m_s=world.flight.speed_m_s, margin_m=margin_m,
                                 for_time=for_time, model=model,
                                 target_m=_flown_margin_m(margin_m) + WIRE_TOLERANCE_M)
@@ -294,7 +297,7 @@ def corner_holds(world: Scenario, leg: Leg, *, margin_m: float, model: TrackMode
     WIRE_TOLERANCE_M), and the predicted flown clearance with them; corners renumbered to plan
     waypoints."""
     speed = world.flight.speed_m_s
-    corners = check_corners(world, leg.points_m, speed_m_s=speed, required_clearance_m=_flown_margin_m(margin_m),
+    corners = check_corners(world, leg.points_m, speed_m_s=speed, required_clearance_m=_flown_margin_m(margin_m, model),
                             model=model)
     holds = frozenset(c.index for c in corners if c.mitigate)
     predicted = predicted_clearance_m(world, leg.points_m, speed_m_s=speed, stops=holds, model=model)
@@ -302,19 +305,24 @@ def corner_holds(world: Scenario, leg: Leg, *, margin_m: float, model: TrackMode
     return CornerHolds(corners, holds, predicted)
 
 
-def _flown_margin_m(margin_m: float) -> float:
-    """What the predicted flown track must keep: the margin, less the degE7 rounding."""
-    return max(margin_m - WIRE_TOLERANCE_M, 0.0)
+def _flown_margin_m(margin_m: float, model: TrackModel = TrackModel()) -> float:
+    """What the predicted flown track must keep: the model's share of the margin
+    (TrackModel.required_clearance_m), less the degE7 rounding."""
+    return max(model.required_clearance_m(margin_m) - WIRE_TOLERANCE_M, 0.0)
 
 
-def require_predicted_clear(world: Scenario, flown: Plan, legs: list[CornerHolds], k: float) -> None:
-    """NoPathError unless the predicted flown track of every leg, with its holds, keeps the margin
-    (less WIRE_TOLERANCE_M): the corner-cut model's half of the invariant that nothing reaches the
+def require_predicted_clear(world: Scenario, flown: Plan, legs: list[CornerHolds], k: float,
+                            model: TrackModel = TrackModel()) -> None:
+    """NoPathError unless the predicted flown track of every leg, with its holds, keeps what the
+    ``model``'s track must keep of the margin (TrackModel.required_clearance_m, less
+    WIRE_TOLERANCE_M): the corner-cut model's half of the invariant that nothing reaches the
     uploader unless exact geometry shows it clear."""
     worst = min(leg.predicted_clearance_m for leg in legs)
-    if worst < _flown_margin_m(flown.margin_m):
+    need = _flown_margin_m(flown.margin_m, model)
+    if worst < need:
         raise NoPathError(f"plan for {flown.scenario} {flown.case} at scale {k:g}: the predicted flown track "
-                          f"comes within {worst:.3f} m of an obstacle, even with holds (margin {flown.margin_m:g} m)")
+                          f"comes within {worst:.3f} m of an obstacle, even with holds (it must keep {need:.3f} m; "
+                          f"margin {flown.margin_m:g} m)")
 
 
 def home_of(leg: Leg, world: Scenario) -> tuple[float, float, float]:
