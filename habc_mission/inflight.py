@@ -572,10 +572,12 @@ class InFlight:
                        unshortened_length_m=path_length_m(np.asarray(waypoints)), case=f"{base.case}-swap")
         near = _near_world(world, waypoints, NEAR_M + self.world.margin_m)
         # for_time=False: the time polish would add 0.1-1 s to the swap's latency
-        mission = plan_to_mission(plan, near, autopilot=self.client.autopilot, end=self.prepared.end, for_time=False)
+        mission = plan_to_mission(plan, near, autopilot=self.client.autopilot, end=self.prepared.end, for_time=False,
+                                  takeoff=False)
         if near is world or _moved_off_m(mission, world, waypoints) <= NEAR_M - 2.0 * CUT_CAP_M:
             return mission
-        return plan_to_mission(plan, world, autopilot=self.client.autopilot, end=self.prepared.end, for_time=False)
+        return plan_to_mission(plan, world, autopilot=self.client.autopilot, end=self.prepared.end, for_time=False,
+                               takeoff=False)
 
     def _direct_is_clear(self, world, here, ahead) -> bool:
         position, velocity = here

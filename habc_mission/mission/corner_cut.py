@@ -121,6 +121,12 @@ FLIGHT_MARGIN_FRACTION = 0.5  # the flown track must keep this share of it (defa
 # the emulator's PX4 (swing under-predicted by at most 0.012-0.015 m, tools/px4_corner_fit.py at radius
 # 0.5 / 0.2 m) and the emulator against noise-free PX4 SIH (clearance within 0.03 m, tools/fidelity.py)
 PX4_TRACK_ALLOWANCE_M = 0.05
+# A PX4 hold's waypoint takes this acceptance radius (at most the mission's): PX4 counts a hold from
+# entering the item's radius (mission_block.cpp:443-448), so at the 0.5 m of PX4 missions it left a
+# held waypoint 1 s later still short of it, on the line cutting inside the bend (an arc of the
+# exact planner's short legs: 0.128 m from 'pentagon', paper case4); real PX4 SIH flew 0.2 m
+# (docs/px4-sih.md), which only slows it near the waypoint, where a hold stops it anyway
+PX4_HELD_RADIUS_M = 0.2
 _MAX_SAMPLES = 20_000  # per stretch between stops, for the corner-cut model
 TRACK_AUTOPILOTS = ("ardupilot", "px4")
 
@@ -133,6 +139,9 @@ class TrackModel:
 
     autopilot: str = "ardupilot"
     acceptance_radius_m: float = 0.2
+    # PX4: the mission starts on the ground, with a takeoff to this altitude (0: in flight, at it);
+    # the end of the climb holds the first leg's speed back (mission.px4_track, ``climb_m``)
+    takeoff_m: float = 0.0
 
     def __post_init__(self):
         if self.autopilot not in TRACK_AUTOPILOTS:
@@ -140,6 +149,7 @@ class TrackModel:
                                       f"got {self.autopilot!r}")
         validate.number(self.acceptance_radius_m, "track model", 0.0, validate.MAX_MAP_EXTENT_M,
                         what="acceptance_radius_m", low_open=True)
+        validate.number(self.takeoff_m, "track model", 0.0, validate.MAX_MAP_EXTENT_M, what="takeoff_m")
 
     @property
     def px4(self) -> bool:
@@ -152,6 +162,12 @@ class TrackModel:
         if not self.px4:
             return float(margin_m)
         return min(float(margin_m), FLIGHT_MARGIN_FRACTION * float(margin_m) + PX4_TRACK_ALLOWANCE_M)
+
+    @property
+    def held_radius_m(self) -> float:
+        """The acceptance radius of a waypoint with a hold (PX4: PX4_HELD_RADIUS_M, at most the
+        mission's; ArduCopter ignores param2)."""
+        return min(self.acceptance_radius_m, PX4_HELD_RADIUS_M) if self.px4 else self.acceptance_radius_m
 
 
 ARDUPILOT_TRACK = TrackModel()
@@ -338,7 +354,8 @@ def predicted_track(waypoints, speed_m_s: float, *, stops=(), safety_factor: flo
     if model.px4:
         if speed_m_s <= 0 or len(p) < 2:
             return np.zeros(len(p)), p.copy()
-        track = px4_track(p, speed_m_s, radius_m=model.acceptance_radius_m, stops=stops, hold_s=HOLD_S)
+        track = px4_track(p, speed_m_s, radius_m=model.acceptance_radius_m, stops=stops, hold_s=HOLD_S,
+                          radii={int(i): model.held_radius_m for i in stops}, climb_m=model.takeoff_m)
         return track.s, track.points
     if speed_m_s <= 0 or len(p) < 3:
         c = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))])

@@ -146,7 +146,8 @@ class CornerHolds:
 
 
 def plan_to_mission(plan: Plan, scenario: Scenario, *, autopilot: str = "ardupilot",
-                    end: str = "land", scale: float = 1.0, fence: bool = False, for_time: bool = True) -> Mission:
+                    end: str = "land", scale: float = 1.0, fence: bool = False, for_time: bool = True,
+                    takeoff: bool = True) -> Mission:
     """The mission items that fly ``plan`` on ``scenario``'s map, ``scale`` times larger.
 
     Refuses (NoPathError) a plan that is not feasible, or whose scaled path, as the vehicle gets it
@@ -160,11 +161,12 @@ def plan_to_mission(plan: Plan, scenario: Scenario, *, autopilot: str = "ardupil
     polygon and the obstacles inflated by the flight margin (half the planning margin; see
     ``fence.fence_items``) as exclusion polygons and circles. ``for_time=False`` leaves out the
     post-pass's time polish (mission.flown_track.polish_for_time; for a mission built in flight,
-    where its 0.1-1 s would add to the swap's latency).
+    where its 0.1-1 s would add to the swap's latency). ``takeoff=False``: a mission swapped in
+    flight, the vehicle at its altitude (PX4's corner model then flies no takeoff before the first leg).
     """
     check_options(autopilot, end)
     k, world, flown = _flown_feasible_case(plan, scenario, scale)
-    model = track_model(autopilot, world.flight)
+    model = track_model(autopilot, world.flight, takeoff=takeoff)
     out, placement = placed_for_flown_track(world, wire_leg(flown, world), margin_m=flown.margin_m,
                                             for_time=for_time, model=model)
     require_clear_on_wire(world, flown, out, k)
@@ -176,7 +178,8 @@ def plan_to_mission(plan: Plan, scenario: Scenario, *, autopilot: str = "ardupil
 
     head = head_items(autopilot, out, world)
     radius = acceptance_radius_m(autopilot, world.flight)
-    waypoints = [waypoint_items(leg, h.holds, world.flight, radius) for leg, h in zip(legs, holds)]
+    held_radius = min(radius, model.held_radius_m) if model.px4 else radius
+    waypoints = [waypoint_items(leg, h.holds, world.flight, radius, held_radius) for leg, h in zip(legs, holds)]
     items = renumber(head + [it for run in waypoints for it in run] + ending_items(end, out, world.flight))
     seqs, first = [], len(head)
     for run in waypoints:
@@ -285,10 +288,12 @@ def acceptance_radius_m(autopilot: str, flight: Flight) -> float:
     return float(flight.acceptance_radius_m)
 
 
-def track_model(autopilot: str, flight: Flight) -> TrackModel:
+def track_model(autopilot: str, flight: Flight, *, takeoff: bool = False) -> TrackModel:
     """The corner model of the autopilot that flies the mission (mission.corner_cut.TrackModel): PX4
-    switches at the items' acceptance radius (param2, ``acceptance_radius_m``)."""
-    return TrackModel(autopilot=autopilot, acceptance_radius_m=acceptance_radius_m(autopilot, flight))
+    switches at the items' acceptance radius (param2, ``acceptance_radius_m``); ``takeoff``: the
+    mission starts on the ground (PX4's model climbs to the flight altitude first)."""
+    climb = float(flight.altitude_m) if takeoff and autopilot == "px4" else 0.0
+    return TrackModel(autopilot=autopilot, acceptance_radius_m=acceptance_radius_m(autopilot, flight), takeoff_m=climb)
 
 
 def corner_holds(world: Scenario, leg: Leg, *, margin_m: float, model: TrackModel = TrackModel()) -> CornerHolds:
@@ -346,11 +351,13 @@ def head_items(autopilot: str, leg: Leg, world: Scenario) -> list[MissionItem]:
     return items
 
 
-def waypoint_items(leg: Leg, holds, flight: Flight, radius_m: float) -> list[MissionItem]:
+def waypoint_items(leg: Leg, holds, flight: Flight, radius_m: float, held_radius_m: float | None = None) -> list[MissionItem]:
     """One NAV_WAYPOINT per point of the leg after its first, HOLD_S at the indices in ``holds``,
-    acceptance radius (param2) ``radius_m``."""
+    acceptance radius (param2) ``radius_m``, at a hold ``held_radius_m`` (default the same;
+    TrackModel.held_radius_m)."""
+    held = radius_m if held_radius_m is None else held_radius_m
     return [_item(mavlink2.MAV_CMD_NAV_WAYPOINT, x=leg.lat_e7[i], y=leg.lon_e7[i], z=flight.altitude_m,
-                  p1=HOLD_S if i in holds else 0.0, p2=radius_m)
+                  p1=HOLD_S if i in holds else 0.0, p2=held if i in holds else radius_m)
             for i in range(1, len(leg))]
 
 

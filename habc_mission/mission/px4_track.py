@@ -56,6 +56,17 @@ PX4_XY_VEL_I = 0.4  # MPC_XY_VEL_I_ACC, 1/s^2 (multicopter_position_control_gain
 PX4_DRAG_PER_S = 1.0
 PX4_XY_ERR_MAX_M = 2.0  # MPC_XY_ERR_MAX (multicopter_autonomous_params.c)
 PX4_L1_M = 5.0  # PositionSmoothing::_getL1Point: l1 = max(acceptance radius, 5 m)
+# the takeoff before the first leg (multicopter_autonomous_params.c, navigator_params.c): the climb at
+# MPC_TKO_SPEED, accelerating at MPC_TKO_SPEED / MPC_TKO_RAMP_T (FlightTaskAuto.cpp:828-834, below
+# MPC_LAND_ALT1 10 m), the first leg taken within NAV_MC_ALT_RAD of the altitude (at most half of it:
+# the emulator's _verify_takeoff, measured on 1.15.4 SIH at 1.2-1.4 m of a 2 m takeoff); on the leg
+# the climb's end at MPC_Z_V_AUTO_UP / MPC_ACC_UP_MAX-MPC_ACC_DOWN_MAX
+PX4_TKO_SPEED_M_S = 1.5
+PX4_TKO_RAMP_S = 3.0
+PX4_ALT_RAD_M = 0.8
+PX4_Z_SPEED_UP_M_S = 3.0
+PX4_ACCEL_Z_M_S2 = 3.0
+_ACCURACY_M_S = 0.5  # TrajectoryConstraints.hpp clampToXYNorm / clampToZNorm's accuracy
 PX4_RETARGET_S = 0.1  # off its line: how often the target moves to the line's closest point (the emulator's rate)
 STEP_S = 0.02  # integration step of the model
 MAX_SETTLE_S = 10.0  # a stop that has not settled within the radius by then is taken as reached
@@ -85,6 +96,15 @@ class Px4Track:
     s: np.ndarray
 
 
+def _tracked(vel: float, acc: float, target: float, accel: float, dt: float, jerk: float = PX4_JERK_M_S3) -> float:
+    """One axis of VelocitySmoothing's jerk-limited tracking of a velocity target (the emulator's
+    sitl/trajectory.py _track): the acceleration after a step of ``dt``."""
+    gap = target - vel
+    want = math.copysign(min(accel, math.sqrt(2.0 * jerk * abs(gap))), gap) if abs(gap) > 1e-9 else 0.0
+    step = want - acc
+    return acc + (step if abs(step) <= jerk * dt else math.copysign(jerk * dt, step))
+
+
 def _speed_from_distance(distance_m: float, final_m_s: float, accel: float = PX4_ACCEL_M_S2,
                          jerk: float = PX4_JERK_M_S3) -> float:
     """TrajMath.hpp:61-71 computeMaxSpeedFromDistance: the speed from which PX4 still reaches
@@ -106,6 +126,53 @@ class _Smoothing:
     def __init__(self, x: float, y: float, vx: float, vy: float):
         self.pos, self.vel, self.acc = [x, y], [vx, vy], [0.0, 0.0]
         self.lock: float | None = None
+        # vertical: the trajectory's height relative to the waypoints' altitude, its climb rate and
+        # acceleration (only the end of a takeoff's climb: _climbs, take_off)
+        self.z = self.vz = self.az = 0.0
+
+    def take_off(self, climb_m: float, dt: float) -> None:
+        """The takeoff's climb to ``climb_m`` (vertical only, at the takeoff ramp's limits) until
+        the first leg is taken: within min(NAV_MC_ALT_RAD, half the climb) of the altitude."""
+        self.z = -float(climb_m)
+        accel = min(PX4_ACCEL_Z_M_S2, PX4_TKO_SPEED_M_S / PX4_TKO_RAMP_S)
+        below = min(PX4_ALT_RAD_M, 0.5 * climb_m)
+        for _ in range(int(60.0 / dt)):
+            if self.z > -below:
+                break
+            target = min(PX4_TKO_SPEED_M_S, _speed_from_distance(-self.z, 0.0, accel, PX4_JERK_M_S3))
+            self.az = _tracked(self.vz, self.az, target, accel, dt)
+            self.vz += self.az * dt
+            self.z += self.vz * dt
+
+    def _climbs(self) -> bool:
+        return abs(self.z) > 1e-4 or abs(self.vz) > 1e-4 or abs(self.az) > 1e-4
+
+    def _with_climb(self, tx: float, ty: float, dn: float, de: float, xy_speed: float, dt: float) -> tuple[float, float]:
+        """The velocity target in 3D while the climb ends (PositionSmoothing::_generateVelocitySetpoint:
+        towards the target at hypot(xy, z speed), clamped to each, the whole vector scaled): near the
+        altitude the slow vertical speed holds the horizontal one back, as the emulator's PX4 and
+        PX4 do (its horizontal speed fell to 0.26 m/s before a first bend 1.2 m on, paper case6);
+        advances the vertical trajectory and returns the horizontal target."""
+        dz = -self.z
+        z_speed = min(PX4_Z_SPEED_UP_M_S, _speed_from_distance(abs(dz), 0.0, PX4_ACCEL_Z_M_S2, PX4_JERK_M_S3))
+        norm = math.sqrt(dn * dn + de * de + dz * dz)
+        vz_target = 0.0
+        if norm > 1e-6:
+            total = math.hypot(xy_speed, z_speed)
+            vec = [dn / norm * total, de / norm * total, dz / norm * total]
+            for axes, limit in (((0, 1), xy_speed), ((2,), z_speed)):
+                size = math.sqrt(sum(vec[i] ** 2 for i in axes))
+                if size > limit and size > 1e-9:
+                    k = limit / size
+                    for i in (axes if limit < _ACCURACY_M_S and size < _ACCURACY_M_S else range(3)):
+                        vec[i] *= k
+            tx, ty, vz_target = vec
+        self.az = _tracked(self.vz, self.az, vz_target, PX4_ACCEL_Z_M_S2, dt)
+        self.vz += self.az * dt
+        self.z += self.vz * dt
+        if abs(self.z) < 1e-4 and abs(self.vz) < 1e-3:
+            self.z = self.vz = self.az = 0.0
+        return tx, ty
 
     def step(self, dt: float, line_start, target, v_end: float, cruise: float, radius_m: float,
              vehicle) -> None:
@@ -132,6 +199,8 @@ class _Smoothing:
         ex, ey = px - vehicle[0], py - vehicle[1]
         stretch = 1.0 if ex * vx + ey * vy < 0.0 else 1.0 - min(math.hypot(ex, ey) / PX4_XY_ERR_MAX_M, 1.0)
         t = dt * stretch
+        if self._climbs():
+            tx, ty = self._with_climb(tx, ty, dn, de, xy_speed, t)
         gx, gy = tx - vx, ty - vy
         gap = math.hypot(gx, gy)
         want = min(PX4_ACCEL_M_S2, math.sqrt(2.0 * PX4_JERK_M_S3 * gap)) / gap if gap > 1e-9 else 0.0
@@ -147,11 +216,13 @@ class _Smoothing:
 
 
 def px4_track(waypoints, speed_m_s: float, *, radius_m: float, stops=(), hold_s: float = HOLD_S_DEFAULT,
-              rests=(), start_velocity_m_s=(0.0, 0.0)) -> Px4Track:
+              rests=(), start_velocity_m_s=(0.0, 0.0), radii=None, climb_m: float = 0.0) -> Px4Track:
     """PX4's modelled flown track of ``waypoints`` (start first, goal last) at ``speed_m_s`` with
-    the items' acceptance radius ``radius_m``; the vehicle stops at the goal, at the indices in
-    ``stops`` (a hold of ``hold_s``) and in ``rests`` (no hold), and starts at the start with
-    ``start_velocity_m_s``."""
+    the items' acceptance radius ``radius_m`` (``radii``: {waypoint index: radius} where an item's
+    param2 differs: PX4 takes each item's own, mission_block.cpp:331-338, 668-670); the vehicle
+    stops at the goal, at the indices in ``stops`` (a hold of ``hold_s``) and in ``rests`` (no
+    hold), and starts at the start with ``start_velocity_m_s``; ``climb_m``: from the ground, after
+    a takeoff to that altitude (the first leg starts before the climb ends)."""
     p_all = np.asarray(waypoints, float)
     holds = {int(i) for i in stops}
     stops = holds | {int(i) for i in rests}
@@ -159,17 +230,22 @@ def px4_track(waypoints, speed_m_s: float, *, radius_m: float, stops=(), hold_s:
     x, y = corners[0]
     vx, vy = (float(v) for v in start_velocity_m_s)
     smoothing = _Smoothing(x, y, vx, vy)
+    if climb_m > 0:
+        smoothing.take_off(climb_m, STEP_S)
     offsets = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p_all, axis=0).T))]).tolist()
     xs, ys, legs, along = [x], [y], [1], [0.0]
-    dt, kp, kv, ki, r2 = STEP_S, PX4_XY_P, PX4_XY_VEL_P, PX4_XY_VEL_I, radius_m * radius_m
+    radii = {} if radii is None else {int(i): float(r) for i, r in dict(radii).items()}
+    dt, kp, kv, ki = STEP_S, PX4_XY_P, PX4_XY_VEL_P, PX4_XY_VEL_I
     ix = iy = 0.0
     for k in range(1, len(corners)):
+        radius_k = radii.get(k, radius_m)  # the item flown to: its own acceptance radius
+        r2 = radius_k * radius_k
         target = corners[k]
         tx, ty = target
         line_start = corners[k - 1]
         stop_here = k == len(corners) - 1 or k in stops
         v_end = 0.0 if stop_here else px4_corner_speed_m_s(line_start, target, corners[k + 1], cruise_m_s=speed_m_s,
-                                                           radius_m=radius_m)
+                                                           radius_m=radius_k)
         ax_, ay_ = line_start
         lx, ly = tx - ax_, ty - ay_
         leg_len2 = lx * lx + ly * ly
@@ -180,7 +256,7 @@ def px4_track(waypoints, speed_m_s: float, *, radius_m: float, stops=(), hold_s:
         aim, aim_from, aim_v_end, offtrack_t = target, line_start, v_end, None
         while t < limit:
             t += dt
-            smoothing.step(dt, aim_from, aim, aim_v_end, speed_m_s, radius_m, (x, y))
+            smoothing.step(dt, aim_from, aim, aim_v_end, speed_m_s, radius_k, (x, y))
             (sx, sy), (svx, svy), (sax, say) = smoothing.pos, smoothing.vel, smoothing.acc
             # PX4's cascade: velocity setpoint + P on position, then PI on velocity, plus the feed-forward;
             # the airframe's drag against it
@@ -205,10 +281,10 @@ def px4_track(waypoints, speed_m_s: float, *, radius_m: float, stops=(), hold_s:
             # PX4's offtrack rule (FlightTaskAuto.cpp:626-700): off the line by more than the radius,
             # the target is the line's closest point until the vehicle is back
             px, py = ax_ + u * lx, ay_ + u * ly
-            if leg_len > 1e-3 and math.hypot(x - px, y - py) > radius_m:
+            if leg_len > 1e-3 and math.hypot(x - px, y - py) > radius_k:
                 if offtrack_t is None or t - offtrack_t >= PX4_RETARGET_S - 1e-9:
                     offtrack_t, aim, aim_from = t, [px, py], [x, y]
-                    aim_v_end = px4_corner_speed_m_s((x, y), aim, target, cruise_m_s=speed_m_s, radius_m=radius_m)
+                    aim_v_end = px4_corner_speed_m_s((x, y), aim, target, cruise_m_s=speed_m_s, radius_m=radius_k)
             elif offtrack_t is not None:
                 offtrack_t, aim, aim_from, aim_v_end = None, target, line_start, v_end
     return Px4Track(np.column_stack([xs, ys]), np.array(legs), np.array(along))
