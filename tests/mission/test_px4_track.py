@@ -46,15 +46,17 @@ def outside_and_cut_m(track: np.ndarray, path: np.ndarray) -> tuple[float, float
     return max(0.0, -float(off[window].min())), float(np.hypot(*rel.T).min())
 
 
-def emulator_track(path: np.ndarray, radius_m: float = 0.2, holds=frozenset()) -> np.ndarray:
-    """The emulator's PX4 flying ``path`` (x east, y north) at 1 m/s, the items' param2 ``radius_m``,
-    a hold of 1 s at the path indices ``holds``: its true track (x, y)."""
+def emulator_track(path: np.ndarray, radius_m: float = 0.2, holds=frozenset(), radii=None) -> np.ndarray:
+    """The emulator's PX4 flying ``path`` (x east, y north) at 1 m/s from a takeoff to 2 m, the
+    items' param2 ``radius_m`` (``radii``: {path index: param2} where another), a hold of 1 s at
+    the path indices ``holds``: its true track (x, y)."""
+    radii = radii or {}
     with Emulator(SitlConfig(autopilot="px4", listen=None, speedup=0, prearm_delay_s=0.5)) as emu:
         emu.step(1.0)
         legs = [(float(y), float(x)) for x, y in path]  # north, east
         items = mission_items(emu, legs, alt_m=2.0, speed_m_s=1.0)
         first = next(it.seq for it in items if it.command == M.MAV_CMD_NAV_WAYPOINT)  # the path's start
-        items = [replace(it, param2=radius_m, param1=1.0 if it.seq - first in holds else 0.0)
+        items = [replace(it, param2=radii.get(it.seq - first, radius_m), param1=1.0 if it.seq - first in holds else 0.0)
                  if it.command == M.MAV_CMD_NAV_WAYPOINT else it for it in items]
         v = emu.vehicle
         with emu.lock:
@@ -168,3 +170,55 @@ def test_px4s_hold_goes_to_the_bend_whose_leg_comes_too_close_however_far_along_
     assert holds == {2}
     assert predicted_clearance_m(world, path, speed_m_s=1.0, stops={3}, model=PX4) < 0.19
     assert predicted_clearance_m(world, path, speed_m_s=1.0, stops=holds, model=PX4) >= 0.19
+
+
+def test_px4s_track_keeps_the_verify_margin_and_an_allowance_not_the_whole_margin():
+    # PX4's model flies the swing PX4 flies, so what is left for tracking error is the model's fit
+    # (corner_cut.PX4_TRACK_ALLOWANCE_M), not half the margin; ArduPilot's keeps the whole margin
+    assert TrackModel().required_clearance_m(0.2) == 0.2
+    assert TrackModel(autopilot="px4").required_clearance_m(0.2) == pytest.approx(0.15)
+    assert TrackModel(autopilot="px4").required_clearance_m(2.0) == pytest.approx(1.05)
+    assert TrackModel(autopilot="px4").required_clearance_m(0.05) == pytest.approx(0.05)  # never more than it
+
+
+def test_a_px4_mission_whose_swing_keeps_the_verify_margin_and_the_allowance_is_flown():
+    # paper case2 seed 12: PX4's predicted track comes within 0.14-0.15 m of 'circle' whatever the
+    # placement and the holds; keeping the whole margin refused the plan (exit 3), which the
+    # faithful PX4 flies clear of the 0.1 m verify margin
+    world = pipeline.load("paper")
+    plan = pipeline.plan_case(world, "case2", seed=12)
+    mission = plan_to_mission(plan, world, autopilot="px4")
+    assert 0.14 <= mission.predicted_clearance_m < 0.2
+
+
+def test_a_px4_hold_takes_the_held_radius_and_stops_at_its_waypoint():
+    # PX4 counts a hold from entering the item's radius (mission_block.cpp): at the 0.5 m of PX4
+    # missions the emulator's PX4 left a held bend 1 s later still short of it; the held waypoint's
+    # param2 is PX4_HELD_RADIUS_M (0.2 m), and the model takes each item's own radius
+    path = bend(90.0, 5.0, 3.0)
+    model = TrackModel(autopilot="px4", acceptance_radius_m=0.5)
+    assert model.held_radius_m == 0.2
+    _, wide_cut = outside_and_cut_m(px4_track(path, 1.0, radius_m=0.5, stops={1}).points, path)
+    _, held_cut = outside_and_cut_m(predicted_track(path, 1.0, stops={1}, model=model)[1], path)
+    _, emu_cut = outside_and_cut_m(emulator_track(path, radius_m=0.5, holds={1}, radii={1: 0.2}), path)
+    assert held_cut < wide_cut - 0.05 and abs(held_cut - emu_cut) < 0.03, (wide_cut, held_cut, emu_cut)
+    world = pipeline.load("paper")
+    mission = plan_to_mission(pipeline.plan_case(world, "case4", settings=pipeline.PlannerSettings(algorithm="exact")),
+                              world, autopilot="px4")  # an arc of short legs by 'pentagon': held
+    waypoints = [it for it in mission.items if it.command == M.MAV_CMD_NAV_WAYPOINT]
+    assert {it.param2 for it in waypoints if it.param1 > 0} == {0.2}
+    assert {it.param2 for it in waypoints if it.param1 == 0} == {0.5}
+
+
+def test_after_the_takeoff_px4_turns_inside_a_first_bend_close_by_as_the_emulator_does():
+    # the end of the takeoff's climb holds PX4's horizontal speed back (PositionSmoothing's velocity
+    # target clamped to the slow vertical speed): at a bend 1.2 m after the start it is slow when it
+    # switches within the 0.5 m radius and turns inside (paper case6: into the u-block's margin,
+    # 0.025 m, where the model from rest at altitude had 0.212 m)
+    path = bend(70.0, 1.2, 3.0)
+    _, emu_cut = outside_and_cut_m(emulator_track(path, radius_m=0.5), path)
+    _, climbing = outside_and_cut_m(px4_track(path, 1.0, radius_m=0.5, climb_m=2.0).points, path)
+    _, at_altitude = outside_and_cut_m(px4_track(path, 1.0, radius_m=0.5).points, path)
+    assert abs(climbing - emu_cut) < 0.03 and abs(at_altitude - emu_cut) > 0.1, (emu_cut, climbing, at_altitude)
+    ground = TrackModel(autopilot="px4", acceptance_radius_m=0.5, takeoff_m=2.0)
+    assert np.allclose(predicted_track(path, 1.0, model=ground)[1], px4_track(path, 1.0, radius_m=0.5, climb_m=2.0).points)
