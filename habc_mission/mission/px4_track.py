@@ -22,7 +22,7 @@ leg only at its end). The emulator's PX4 (sitl/modes.py ``_start_waypoint``,
 and ``tools/px4_corner_fit.py`` compare the two.
 
 The model (``px4_track``): a point vehicle following PX4's setpoints. The setpoint is PX4's one
-PositionSmoothing (lib/motion_planning/PositionSmoothing.cpp; ``_Smoothing``), its state carried
+PositionSmoothing (lib/motion_planning/PositionSmoothing.cpp; ``_smoothing_step``), its state carried
 from waypoint to waypoint: it heads for the waypoint (or, turning, the L1 point on the leg's line
 from the previous waypoint) at the speed that reaches it at its corner speed (0 where it holds or
 stops: a hold time, the goal, a next leg shorter than the radius), jerk-limited (MPC_JERK_AUTO
@@ -42,6 +42,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+
+from ..planning.kernel import kernel
 
 # PX4 1.15 defaults (src/modules/mc_pos_control/multicopter_position_control_gain_params.c:58, 84;
 # multicopter_autonomous_params.c:103, 114; replan's PX4 stop uses the same two limits)
@@ -96,123 +98,216 @@ class Px4Track:
     s: np.ndarray
 
 
-def _tracked(vel: float, acc: float, target: float, accel: float, dt: float, jerk: float = PX4_JERK_M_S3) -> float:
+@kernel
+def _tracked(vel: float, acc: float, target: float, accel: float, dt: float) -> float:
     """One axis of VelocitySmoothing's jerk-limited tracking of a velocity target (the emulator's
     sitl/trajectory.py _track): the acceleration after a step of ``dt``."""
     gap = target - vel
-    want = math.copysign(min(accel, math.sqrt(2.0 * jerk * abs(gap))), gap) if abs(gap) > 1e-9 else 0.0
+    want = 0.0
+    if abs(gap) > 1e-9:
+        want = math.copysign(min(accel, math.sqrt(2.0 * PX4_JERK_M_S3 * abs(gap))), gap)
     step = want - acc
-    return acc + (step if abs(step) <= jerk * dt else math.copysign(jerk * dt, step))
+    return acc + (step if abs(step) <= PX4_JERK_M_S3 * dt else math.copysign(PX4_JERK_M_S3 * dt, step))
 
 
-def _speed_from_distance(distance_m: float, final_m_s: float, accel: float = PX4_ACCEL_M_S2,
-                         jerk: float = PX4_JERK_M_S3) -> float:
+@kernel
+def _speed_from_distance(distance_m: float, final_m_s: float, accel: float) -> float:
     """TrajMath.hpp:61-71 computeMaxSpeedFromDistance: the speed from which PX4 still reaches
     ``final_m_s`` within ``distance_m`` (v^2 + (4 a^2 / j) v = 2 a d + v_final^2)."""
-    b = 4.0 * accel * accel / jerk
+    b = 4.0 * accel * accel / PX4_JERK_M_S3
     c = -2.0 * accel * max(distance_m, 0.0) - final_m_s * final_m_s
     return max(0.5 * (-b + math.sqrt(b * b - 4.0 * c)), final_m_s)
 
 
-class _Smoothing:
-    """PX4's one PositionSmoothing (lib/motion_planning/PositionSmoothing.cpp), horizontal, its state
-    carried from one waypoint to the next: each step the velocity target points at the waypoint, or,
-    while the trajectory turns (_isTurning: over 0.2 m/s and over 11.5 degrees off the direction to a
-    waypoint farther than the radius), at the L1 point 5 m ahead on the leg's line (_getL1Point),
-    at the speed that still reaches the waypoint at its corner speed (locked while turning), and the
-    trajectory follows it jerk-limited (VelocitySmoothing), in time slowed by how far the vehicle is
-    behind (_generateTrajectory, MPC_XY_ERR_MAX). So the setpoint itself rounds a bend outside it."""
+@kernel
+def _corner_speed(bx: float, by: float, cx: float, cy: float, nx: float, ny: float, cruise: float,
+                  radius_m: float) -> float:
+    """px4_corner_speed_m_s on scalars (compiled)."""
+    ux, uy, wx, wy = cx - bx, cy - by, cx - nx, cy - ny
+    nu, nw = math.hypot(ux, uy), math.hypot(wx, wy)
+    if nu < 1e-3 or nw < max(radius_m, 1e-3):
+        return 0.0
+    alpha = min(math.acos(max(-1.0, min(1.0, (ux * wx + uy * wy) / (nu * nw)))), math.pi - 1e-6)
+    return min(cruise, math.sqrt(max(PX4_TRAJ_P * PX4_ACCEL_M_S2 * radius_m * math.tan(alpha / 2.0), 0.0)))
 
-    def __init__(self, x: float, y: float, vx: float, vy: float):
-        self.pos, self.vel, self.acc = [x, y], [vx, vy], [0.0, 0.0]
-        self.lock: float | None = None
-        # vertical: the trajectory's height relative to the waypoints' altitude, its climb rate and
-        # acceleration (only the end of a takeoff's climb: _climbs, take_off)
-        self.z = self.vz = self.az = 0.0
 
-    def take_off(self, climb_m: float, dt: float) -> None:
-        """The takeoff's climb to ``climb_m`` (vertical only, at the takeoff ramp's limits) until
-        the first leg is taken: within min(NAV_MC_ALT_RAD, half the climb) of the altitude."""
-        self.z = -float(climb_m)
-        accel = min(PX4_ACCEL_Z_M_S2, PX4_TKO_SPEED_M_S / PX4_TKO_RAMP_S)
-        below = min(PX4_ALT_RAD_M, 0.5 * climb_m)
-        for _ in range(int(60.0 / dt)):
-            if self.z > -below:
-                break
-            target = min(PX4_TKO_SPEED_M_S, _speed_from_distance(-self.z, 0.0, accel, PX4_JERK_M_S3))
-            self.az = _tracked(self.vz, self.az, target, accel, dt)
-            self.vz += self.az * dt
-            self.z += self.vz * dt
+@kernel
+def _take_off(climb_m: float, dt: float):
+    """The takeoff's climb to ``climb_m`` (vertical only, at the takeoff ramp's limits) until the
+    first leg is taken, within min(NAV_MC_ALT_RAD, half the climb) of the altitude: the
+    trajectory's (height relative to the altitude, climb rate, vertical acceleration) then."""
+    z, vz, az = -climb_m, 0.0, 0.0
+    accel = min(PX4_ACCEL_Z_M_S2, PX4_TKO_SPEED_M_S / PX4_TKO_RAMP_S)
+    below = min(PX4_ALT_RAD_M, 0.5 * climb_m)
+    for _ in range(int(60.0 / dt)):
+        if z > -below:
+            break
+        az = _tracked(vz, az, min(PX4_TKO_SPEED_M_S, _speed_from_distance(-z, 0.0, accel)), accel, dt)
+        vz += az * dt
+        z += vz * dt
+    return z, vz, az
 
-    def _climbs(self) -> bool:
-        return abs(self.z) > 1e-4 or abs(self.vz) > 1e-4 or abs(self.az) > 1e-4
 
-    def _with_climb(self, tx: float, ty: float, dn: float, de: float, xy_speed: float, dt: float) -> tuple[float, float]:
-        """The velocity target in 3D while the climb ends (PositionSmoothing::_generateVelocitySetpoint:
-        towards the target at hypot(xy, z speed), clamped to each, the whole vector scaled): near the
-        altitude the slow vertical speed holds the horizontal one back, as the emulator's PX4 and
-        PX4 do (its horizontal speed fell to 0.26 m/s before a first bend 1.2 m on, paper case6);
-        advances the vertical trajectory and returns the horizontal target."""
-        dz = -self.z
-        z_speed = min(PX4_Z_SPEED_UP_M_S, _speed_from_distance(abs(dz), 0.0, PX4_ACCEL_Z_M_S2, PX4_JERK_M_S3))
-        norm = math.sqrt(dn * dn + de * de + dz * dz)
+@kernel
+def _clamped(vx: float, vy: float, vz: float, xy_limit: float, z_limit: float):
+    """TrajectoryConstraints.hpp clampToXYNorm then clampToZNorm (the emulator's _clamp_norm):
+    over the limit on its axes, the whole vector scales (only those axes when both are small)."""
+    size = math.hypot(vx, vy)
+    if size > xy_limit and size > 1e-9:
+        k = xy_limit / size
+        vx, vy = vx * k, vy * k
+        if not (xy_limit < _ACCURACY_M_S and size < _ACCURACY_M_S):
+            vz *= k
+    size = abs(vz)
+    if size > z_limit and size > 1e-9:
+        k = z_limit / size
+        vz *= k
+        if not (z_limit < _ACCURACY_M_S and size < _ACCURACY_M_S):
+            vx, vy = vx * k, vy * k
+    return vx, vy, vz
+
+
+@kernel
+def _smoothing_step(state, dt: float, fx: float, fy: float, gx: float, gy: float, v_end: float, cruise: float,
+                    radius_m: float, x: float, y: float) -> None:
+    """One cycle of PX4's one PositionSmoothing (lib/motion_planning/PositionSmoothing.cpp),
+    ``state`` = [x, y, vx, vy, ax, ay, speed lock (-1: none), z, vz, az] carried from one
+    waypoint to the next: the velocity target points at the waypoint (gx, gy), or, while the
+    trajectory turns (_isTurning: over 0.2 m/s and over 11.5 degrees off the direction to a
+    waypoint farther than the radius), at the L1 point 5 m ahead on the line from (fx, fy)
+    (_getL1Point), at the speed that still reaches the waypoint at ``v_end`` (locked while
+    turning), and the trajectory follows it jerk-limited (VelocitySmoothing), in time slowed by
+    how far the vehicle (x, y) is behind (_generateTrajectory, MPC_XY_ERR_MAX). So the setpoint
+    itself rounds a bend outside it. While a takeoff's climb ends (z, vz, az) the velocity target
+    is 3D (towards the waypoint's altitude at hypot(xy, z speed), clamped to each, the whole vector
+    scaled: _generateVelocitySetpoint), so near the altitude the slow vertical speed holds the
+    horizontal one back, as PX4 and the emulator's PX4 do (its horizontal speed fell to 0.26 m/s
+    before a first bend 1.2 m on, paper case6)."""
+    px, py, vx, vy = state[0], state[1], state[2], state[3]
+    dn, de = gx - px, gy - py
+    dist, speed = math.hypot(dn, de), math.hypot(vx, vy)
+    xy_speed = min(cruise, _speed_from_distance(dist, v_end, PX4_ACCEL_M_S2))
+    if speed > 0.2 and dist > radius_m and (vx * dn + vy * de) / (speed * dist) < 0.98:
+        if state[6] >= 0.0:
+            xy_speed = min(state[6], xy_speed)
+        ux, uy = gx - fx, gy - fy
+        length = math.hypot(ux, uy)
+        if length > 1e-6:
+            ux, uy = ux / length, uy / length
+            along = (px - fx) * ux + (py - fy) * uy
+            cx, cy = fx + ux * along, fy + uy * along
+            cross = math.hypot(cx - px, cy - py)
+            l1 = max(radius_m, PX4_L1_M)
+            ahead = math.sqrt(l1 * l1 - cross * cross) if l1 > cross else 0.0
+            dn, de = cx + ahead * ux - px, cy + ahead * uy - py
+    else:
+        state[6] = xy_speed
+    norm = math.hypot(dn, de)
+    tx, ty = (dn / norm * xy_speed, de / norm * xy_speed) if norm > 1e-6 else (0.0, 0.0)
+    ex, ey = px - x, py - y
+    stretch = 1.0 if ex * vx + ey * vy < 0.0 else 1.0 - min(math.hypot(ex, ey) / PX4_XY_ERR_MAX_M, 1.0)
+    t = dt * stretch
+    if abs(state[7]) > 1e-4 or abs(state[8]) > 1e-4 or abs(state[9]) > 1e-4:
+        dz = -state[7]
+        z_speed = min(PX4_Z_SPEED_UP_M_S, _speed_from_distance(abs(dz), 0.0, PX4_ACCEL_Z_M_S2))
+        norm3 = math.sqrt(dn * dn + de * de + dz * dz)
         vz_target = 0.0
-        if norm > 1e-6:
+        if norm3 > 1e-6:
             total = math.hypot(xy_speed, z_speed)
-            vec = [dn / norm * total, de / norm * total, dz / norm * total]
-            for axes, limit in (((0, 1), xy_speed), ((2,), z_speed)):
-                size = math.sqrt(sum(vec[i] ** 2 for i in axes))
-                if size > limit and size > 1e-9:
-                    k = limit / size
-                    for i in (axes if limit < _ACCURACY_M_S and size < _ACCURACY_M_S else range(3)):
-                        vec[i] *= k
-            tx, ty, vz_target = vec
-        self.az = _tracked(self.vz, self.az, vz_target, PX4_ACCEL_Z_M_S2, dt)
-        self.vz += self.az * dt
-        self.z += self.vz * dt
-        if abs(self.z) < 1e-4 and abs(self.vz) < 1e-3:
-            self.z = self.vz = self.az = 0.0
-        return tx, ty
+            tx, ty, vz_target = _clamped(dn / norm3 * total, de / norm3 * total, dz / norm3 * total, xy_speed, z_speed)
+        state[9] = _tracked(state[8], state[9], vz_target, PX4_ACCEL_Z_M_S2, t)
+        state[8] += state[9] * t
+        state[7] += state[8] * t
+        if abs(state[7]) < 1e-4 and abs(state[8]) < 1e-3:
+            state[7] = state[8] = state[9] = 0.0
+    gx_, gy_ = tx - vx, ty - vy
+    gap = math.hypot(gx_, gy_)
+    want = min(PX4_ACCEL_M_S2, math.sqrt(2.0 * PX4_JERK_M_S3 * gap)) / gap if gap > 1e-9 else 0.0
+    dax, day = gx_ * want - state[4], gy_ * want - state[5]
+    da = math.hypot(dax, day)
+    k = min(1.0, PX4_JERK_M_S3 * t / da) if da > 1e-12 else 1.0
+    state[4] += k * dax
+    state[5] += k * day
+    state[2] = vx + state[4] * t
+    state[3] = vy + state[5] * t
+    state[0] = px + state[2] * t
+    state[1] = py + state[3] * t
 
-    def step(self, dt: float, line_start, target, v_end: float, cruise: float, radius_m: float,
-             vehicle) -> None:
-        (px, py), (vx, vy) = self.pos, self.vel
-        dn, de = target[0] - px, target[1] - py
-        dist, speed = math.hypot(dn, de), math.hypot(vx, vy)
-        xy_speed = min(cruise, _speed_from_distance(dist, v_end))
-        if speed > 0.2 and dist > radius_m and (vx * dn + vy * de) / (speed * dist) < 0.98:
-            xy_speed = min(self.lock if self.lock is not None else xy_speed, xy_speed)
-            ux, uy = target[0] - line_start[0], target[1] - line_start[1]
-            length = math.hypot(ux, uy)
-            if length > 1e-6:
-                ux, uy = ux / length, uy / length
-                along = (px - line_start[0]) * ux + (py - line_start[1]) * uy
-                cx, cy = line_start[0] + ux * along, line_start[1] + uy * along
-                cross = math.hypot(cx - px, cy - py)
-                l1 = max(radius_m, PX4_L1_M)
-                ahead = math.sqrt(l1 * l1 - cross * cross) if l1 > cross else 0.0
-                dn, de = cx + ahead * ux - px, cy + ahead * uy - py
-        else:
-            self.lock = xy_speed
-        norm = math.hypot(dn, de)
-        tx, ty = (dn / norm * xy_speed, de / norm * xy_speed) if norm > 1e-6 else (0.0, 0.0)
-        ex, ey = px - vehicle[0], py - vehicle[1]
-        stretch = 1.0 if ex * vx + ey * vy < 0.0 else 1.0 - min(math.hypot(ex, ey) / PX4_XY_ERR_MAX_M, 1.0)
-        t = dt * stretch
-        if self._climbs():
-            tx, ty = self._with_climb(tx, ty, dn, de, xy_speed, t)
-        gx, gy = tx - vx, ty - vy
-        gap = math.hypot(gx, gy)
-        want = min(PX4_ACCEL_M_S2, math.sqrt(2.0 * PX4_JERK_M_S3 * gap)) / gap if gap > 1e-9 else 0.0
-        dax, day = gx * want - self.acc[0], gy * want - self.acc[1]
-        da = math.hypot(dax, day)
-        k = min(1.0, PX4_JERK_M_S3 * t / da) if da > 1e-12 else 1.0
-        self.acc = [self.acc[0] + k * dax, self.acc[1] + k * day]
-        self.vel = [vx + self.acc[0] * t, vy + self.acc[1] * t]
-        self.pos = [px + self.vel[0] * t, py + self.vel[1] * t]
 
-    def done(self, target) -> bool:
-        return math.hypot(target[0] - self.pos[0], target[1] - self.pos[1]) < 0.01 and math.hypot(*self.vel) < 0.05
+@kernel
+def _grown(a, n: int):
+    if n < a.shape[0]:
+        return a
+    b = np.empty(2 * a.shape[0], a.dtype)
+    b[:a.shape[0]] = a
+    return b
+
+
+@kernel
+def _fly(corners, radii, stop_flags, hold_flags, speed_m_s: float, hold_s: float, v0x: float, v0y: float,
+         climb_m: float, offsets):
+    """px4_track's integration (compiled): (xs, ys, legs, along) of the modelled vehicle."""
+    n = corners.shape[0]
+    dt, kp, kv, ki = STEP_S, PX4_XY_P, PX4_XY_VEL_P, PX4_XY_VEL_I
+    x, y, vx, vy = corners[0, 0], corners[0, 1], v0x, v0y
+    state = np.zeros(10)
+    state[0], state[1], state[2], state[3], state[6] = x, y, vx, vy, -1.0
+    if climb_m > 0:
+        state[7], state[8], state[9] = _take_off(climb_m, dt)
+    xs, ys, along, legs = np.empty(1024), np.empty(1024), np.empty(1024), np.empty(1024, np.int64)
+    xs[0], ys[0], along[0], legs[0] = x, y, 0.0, 1
+    m = 1
+    ix = iy = 0.0
+    for k in range(1, n):
+        radius_k = radii[k]  # the item flown to: its own acceptance radius
+        r2 = radius_k * radius_k
+        tx, ty = corners[k, 0], corners[k, 1]
+        ax_, ay_ = corners[k - 1, 0], corners[k - 1, 1]
+        stop_here = k == n - 1 or stop_flags[k]
+        v_end = 0.0
+        if not stop_here:
+            v_end = _corner_speed(ax_, ay_, tx, ty, corners[k + 1, 0], corners[k + 1, 1], speed_m_s, radius_k)
+        lx, ly = tx - ax_, ty - ay_
+        leg_len2 = lx * lx + ly * ly
+        leg_len = math.sqrt(leg_len2)
+        wait_s = hold_s if hold_flags[k] else 0.0
+        limit = math.hypot(tx - x, ty - y) / max(min(speed_m_s, 1e9), 0.05) * 4.0 + wait_s + MAX_SETTLE_S
+        t, arrived = 0.0, -1.0
+        gx, gy, fx, fy, aim_v_end, offtrack_t = tx, ty, ax_, ay_, v_end, -1.0
+        while t < limit:
+            t += dt
+            _smoothing_step(state, dt, fx, fy, gx, gy, aim_v_end, speed_m_s, radius_k, x, y)
+            # PX4's cascade: velocity setpoint + P on position, then PI on velocity, plus the feed-forward;
+            # the airframe's drag against it
+            ex, ey = state[2] + kp * (state[0] - x) - vx, state[3] + kp * (state[1] - y) - vy
+            ix, iy = ix + ki * ex * dt, iy + ki * ey * dt
+            cx = state[4] + kv * ex + ix - PX4_DRAG_PER_S * vx
+            cy = state[5] + kv * ey + iy - PX4_DRAG_PER_S * vy
+            vx, vy = vx + cx * dt, vy + cy * dt
+            x, y = x + vx * dt, y + vy * dt
+            xs, ys, along, legs = _grown(xs, m), _grown(ys, m), _grown(along, m), _grown(legs, m)
+            u = 0.0 if leg_len2 < 1e-18 else min(max(((x - ax_) * lx + (y - ay_) * ly) / leg_len2, 0.0), 1.0)
+            xs[m], ys[m], legs[m], along[m] = x, y, k, offsets[k - 1] + u * leg_len
+            m += 1
+            near = (x - tx) ** 2 + (y - ty) ** 2 <= r2
+            if not stop_here and near:
+                break  # PX4 takes the next item within the radius (mission_block.cpp)
+            if stop_here and near and arrived < 0.0:
+                arrived = t
+            if stop_here and arrived >= 0.0 and t - arrived >= wait_s:
+                settled = math.hypot(tx - state[0], ty - state[1]) < 0.01 and math.hypot(state[2], state[3]) < 0.05
+                if wait_s > 0 or settled:
+                    break  # a hold counts from entering the radius (mission_block.cpp:443-448)
+            # PX4's offtrack rule (FlightTaskAuto.cpp:626-700): off the line by more than the radius,
+            # the target is the line's closest point until the vehicle is back
+            px, py = ax_ + u * lx, ay_ + u * ly
+            if leg_len > 1e-3 and math.hypot(x - px, y - py) > radius_k:
+                if offtrack_t < 0.0 or t - offtrack_t >= PX4_RETARGET_S - 1e-9:
+                    offtrack_t, gx, gy, fx, fy = t, px, py, x, y
+                    aim_v_end = _corner_speed(x, y, px, py, tx, ty, speed_m_s, radius_k)
+            elif offtrack_t >= 0.0:
+                offtrack_t, gx, gy, fx, fy, aim_v_end = -1.0, tx, ty, ax_, ay_, v_end
+    return xs[:m], ys[:m], legs[:m], along[:m]
 
 
 def px4_track(waypoints, speed_m_s: float, *, radius_m: float, stops=(), hold_s: float = HOLD_S_DEFAULT,
@@ -222,69 +317,21 @@ def px4_track(waypoints, speed_m_s: float, *, radius_m: float, stops=(), hold_s:
     param2 differs: PX4 takes each item's own, mission_block.cpp:331-338, 668-670); the vehicle
     stops at the goal, at the indices in ``stops`` (a hold of ``hold_s``) and in ``rests`` (no
     hold), and starts at the start with ``start_velocity_m_s``; ``climb_m``: from the ground, after
-    a takeoff to that altitude (the first leg starts before the climb ends)."""
-    p_all = np.asarray(waypoints, float)
-    holds = {int(i) for i in stops}
-    stops = holds | {int(i) for i in rests}
-    corners = p_all.tolist()
-    x, y = corners[0]
+    a takeoff to that altitude (the first leg starts before the climb ends). Compiled (numba,
+    planning.kernel): the mission builder evaluates it a few dozen times per mission, in flight too."""
+    p_all = np.ascontiguousarray(np.asarray(waypoints, float).reshape(-1, 2))
+    n = len(p_all)
+    holds = np.zeros(n, np.bool_)
+    stop_flags = np.zeros(n, np.bool_)
+    for i in stops:
+        holds[int(i)] = stop_flags[int(i)] = True
+    for i in rests:
+        stop_flags[int(i)] = True
+    per_item = np.full(n, float(radius_m))
+    for i, r in dict(radii or {}).items():
+        per_item[int(i)] = float(r)
+    offsets = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p_all, axis=0).T))])
     vx, vy = (float(v) for v in start_velocity_m_s)
-    smoothing = _Smoothing(x, y, vx, vy)
-    if climb_m > 0:
-        smoothing.take_off(climb_m, STEP_S)
-    offsets = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p_all, axis=0).T))]).tolist()
-    xs, ys, legs, along = [x], [y], [1], [0.0]
-    radii = {} if radii is None else {int(i): float(r) for i, r in dict(radii).items()}
-    dt, kp, kv, ki = STEP_S, PX4_XY_P, PX4_XY_VEL_P, PX4_XY_VEL_I
-    ix = iy = 0.0
-    for k in range(1, len(corners)):
-        radius_k = radii.get(k, radius_m)  # the item flown to: its own acceptance radius
-        r2 = radius_k * radius_k
-        target = corners[k]
-        tx, ty = target
-        line_start = corners[k - 1]
-        stop_here = k == len(corners) - 1 or k in stops
-        v_end = 0.0 if stop_here else px4_corner_speed_m_s(line_start, target, corners[k + 1], cruise_m_s=speed_m_s,
-                                                           radius_m=radius_k)
-        ax_, ay_ = line_start
-        lx, ly = tx - ax_, ty - ay_
-        leg_len2 = lx * lx + ly * ly
-        leg_len = math.sqrt(leg_len2)
-        wait_s = hold_s if k in holds else 0.0
-        limit = math.hypot(tx - x, ty - y) / max(min(speed_m_s, 1e9), 0.05) * 4.0 + wait_s + MAX_SETTLE_S
-        t, arrived = 0.0, None
-        aim, aim_from, aim_v_end, offtrack_t = target, line_start, v_end, None
-        while t < limit:
-            t += dt
-            smoothing.step(dt, aim_from, aim, aim_v_end, speed_m_s, radius_k, (x, y))
-            (sx, sy), (svx, svy), (sax, say) = smoothing.pos, smoothing.vel, smoothing.acc
-            # PX4's cascade: velocity setpoint + P on position, then PI on velocity, plus the feed-forward;
-            # the airframe's drag against it
-            ex, ey = svx + kp * (sx - x) - vx, svy + kp * (sy - y) - vy
-            ix, iy = ix + ki * ex * dt, iy + ki * ey * dt
-            cx = sax + kv * ex + ix - PX4_DRAG_PER_S * vx
-            cy = say + kv * ey + iy - PX4_DRAG_PER_S * vy
-            vx, vy = vx + cx * dt, vy + cy * dt
-            x, y = x + vx * dt, y + vy * dt
-            xs.append(x)
-            ys.append(y)
-            legs.append(k)
-            u = 0.0 if leg_len2 < 1e-18 else min(max(((x - ax_) * lx + (y - ay_) * ly) / leg_len2, 0.0), 1.0)
-            along.append(offsets[k - 1] + u * leg_len)
-            near = (x - tx) ** 2 + (y - ty) ** 2 <= r2
-            if not stop_here and near:
-                break  # PX4 takes the next item within the radius (mission_block.cpp)
-            if stop_here and near and arrived is None:
-                arrived = t
-            if stop_here and arrived is not None and t - arrived >= wait_s and (wait_s > 0 or smoothing.done(target)):
-                break  # a hold counts from entering the radius (mission_block.cpp:443-448)
-            # PX4's offtrack rule (FlightTaskAuto.cpp:626-700): off the line by more than the radius,
-            # the target is the line's closest point until the vehicle is back
-            px, py = ax_ + u * lx, ay_ + u * ly
-            if leg_len > 1e-3 and math.hypot(x - px, y - py) > radius_k:
-                if offtrack_t is None or t - offtrack_t >= PX4_RETARGET_S - 1e-9:
-                    offtrack_t, aim, aim_from = t, [px, py], [x, y]
-                    aim_v_end = px4_corner_speed_m_s((x, y), aim, target, cruise_m_s=speed_m_s, radius_m=radius_k)
-            elif offtrack_t is not None:
-                offtrack_t, aim, aim_from, aim_v_end = None, target, line_start, v_end
-    return Px4Track(np.column_stack([xs, ys]), np.array(legs), np.array(along))
+    xs, ys, legs, along = _fly(p_all, per_item, stop_flags, holds, float(speed_m_s), float(hold_s), vx, vy,
+                               float(climb_m), offsets)
+    return Px4Track(np.column_stack([xs, ys]), legs.copy(), along.copy())
