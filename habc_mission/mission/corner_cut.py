@@ -127,6 +127,11 @@ PX4_TRACK_ALLOWANCE_M = 0.05
 # exact planner's short legs: 0.128 m from 'pentagon', paper case4); real PX4 SIH flew 0.2 m
 # (docs/px4-sih.md), which only slows it near the waypoint, where a hold stops it anyway
 PX4_HELD_RADIUS_M = 0.2
+# ... and so does a waypoint whose leg in or out is shorter than this many of the mission's radius:
+# between such legs real PX4 1.15.4 SIH (noise-free) took two waypoints in a row early and cut
+# inside both, 0.032 m from 'ellipse' (legs of 0.69 and 0.64 m at 0.5 m, paper case6 seed 1), where
+# the emulator and the model kept 0.20 m (README, PX4 on the paper map)
+PX4_SHORT_LEG_RADII = 1.5
 _MAX_SAMPLES = 20_000  # per stretch between stops, for the corner-cut model
 TRACK_AUTOPILOTS = ("ardupilot", "px4")
 
@@ -142,6 +147,8 @@ class TrackModel:
     # PX4: the mission starts on the ground, with a takeoff to this altitude (0: in flight, at it);
     # the end of the climb holds the first leg's speed back (mission.px4_track, ``climb_m``)
     takeoff_m: float = 0.0
+    # PX4: waypoints between short legs take the held radius (item_radii, PX4_SHORT_LEG_RADII)
+    short_legs: bool = True
 
     def __post_init__(self):
         if self.autopilot not in TRACK_AUTOPILOTS:
@@ -162,6 +169,20 @@ class TrackModel:
         if not self.px4:
             return float(margin_m)
         return min(float(margin_m), FLIGHT_MARGIN_FRACTION * float(margin_m) + PX4_TRACK_ALLOWANCE_M)
+
+    def item_radii(self, waypoints, stops=()) -> dict[int, float]:
+        """{waypoint index: acceptance radius} where a waypoint of ``waypoints`` takes another
+        radius than the mission's: on PX4 ``held_radius_m`` at the holds (``stops``) and between
+        short legs (PX4_SHORT_LEG_RADII); {} on ArduPilot (it ignores param2)."""
+        held = self.held_radius_m
+        if not self.px4 or held >= self.acceptance_radius_m:
+            return {}
+        p = np.asarray(waypoints, float)
+        legs = np.hypot(*np.diff(p, axis=0).T) if len(p) > 1 else np.zeros(0)
+        short = PX4_SHORT_LEG_RADII * self.acceptance_radius_m
+        radii = {int(i): held for i in range(1, len(p) - 1) if min(legs[i - 1], legs[i]) < short} \
+            if self.short_legs else {}
+        return radii | {int(i): held for i in stops}
 
     @property
     def held_radius_m(self) -> float:
@@ -355,7 +376,7 @@ def predicted_track(waypoints, speed_m_s: float, *, stops=(), safety_factor: flo
         if speed_m_s <= 0 or len(p) < 2:
             return np.zeros(len(p)), p.copy()
         track = px4_track(p, speed_m_s, radius_m=model.acceptance_radius_m, stops=stops, hold_s=HOLD_S,
-                          radii={int(i): model.held_radius_m for i in stops}, climb_m=model.takeoff_m)
+                          radii=model.item_radii(p, stops), climb_m=model.takeoff_m)
         return track.s, track.points
     if speed_m_s <= 0 or len(p) < 3:
         c = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))])

@@ -167,19 +167,25 @@ def plan_to_mission(plan: Plan, scenario: Scenario, *, autopilot: str = "ardupil
     check_options(autopilot, end)
     k, world, flown = _flown_feasible_case(plan, scenario, scale)
     model = track_model(autopilot, world.flight, takeoff=takeoff)
-    out, placement = placed_for_flown_track(world, wire_leg(flown, world), margin_m=flown.margin_m,
-                                            for_time=for_time, model=model)
+    out, placement, legs, holds = _placed_and_held(world, flown, end, for_time, model)
+    if model.px4 and (holds[0].holds or min(h.predicted_clearance_m for h in holds) < _flown_margin_m(flown.margin_m, model)):
+        # PX4's short legs take the held radius (TrackModel.item_radii), which the placement's greedy
+        # moves see on the way as well: placed as for the mission's radius throughout, the result can
+        # hold less (paper case6 seed 16: no hold, 0.20 m, against two holds and 0.133 m); the
+        # corner checks and the refusal below always use the model as flown
+        other = _placed_and_held(world, flown, end, for_time, model, search=replace(model, short_legs=False))
+        if (len(other[3][0].holds), -min(h.predicted_clearance_m for h in other[3])) < \
+                (len(holds[0].holds), -min(h.predicted_clearance_m for h in holds)):
+            out, placement, legs, holds = other
     require_clear_on_wire(world, flown, out, k)
-    legs = [out, out.reversed()] if end == "rtl" else [out]
-    holds = [corner_holds(world, leg, margin_m=flown.margin_m, model=model) for leg in legs]
     require_predicted_clear(world, flown, holds, k, model)
     if end == "rtl":  # stop at the goal before turning back (the model's stop there)
         holds[0] = replace(holds[0], holds=holds[0].holds | {len(out) - 1})
 
     head = head_items(autopilot, out, world)
     radius = acceptance_radius_m(autopilot, world.flight)
-    held_radius = min(radius, model.held_radius_m) if model.px4 else radius
-    waypoints = [waypoint_items(leg, h.holds, world.flight, radius, held_radius) for leg, h in zip(legs, holds)]
+    waypoints = [waypoint_items(leg, h.holds, world.flight, radius, model.item_radii(leg.points_m, h.holds))
+                 for leg, h in zip(legs, holds)]
     items = renumber(head + [it for run in waypoints for it in run] + ending_items(end, out, world.flight))
     seqs, first = [], len(head)
     for run in waypoints:
@@ -248,6 +254,15 @@ def wire_leg(flown: Plan, world: Scenario) -> Leg:
 def _to_e7(points: np.ndarray, world: Scenario) -> tuple[np.ndarray, np.ndarray]:
     lat, lon, _ = local_to_geodetic(points[:, 0], points[:, 1], world.origin)
     return deg_to_e7(lat), deg_to_e7(lon)
+
+
+def _placed_and_held(world: Scenario, flown: Plan, end: str, for_time: bool, model: TrackModel, search=None):
+    """(the placed leg, its Placement, the legs flown, their CornerHolds): the waypoints placed for
+    the ``search`` model (default ``model``), the holds checked with ``model``."""
+    out, placement = placed_for_flown_track(world, wire_leg(flown, world), margin_m=flown.margin_m,
+                                            for_time=for_time, model=search or model)
+    legs = [out, out.reversed()] if end == "rtl" else [out]
+    return out, placement, legs, [corner_holds(world, leg, margin_m=flown.margin_m, model=model) for leg in legs]
 
 
 def placed_for_flown_track(world: Scenario, leg: Leg, *, margin_m: float,
@@ -351,13 +366,12 @@ def head_items(autopilot: str, leg: Leg, world: Scenario) -> list[MissionItem]:
     return items
 
 
-def waypoint_items(leg: Leg, holds, flight: Flight, radius_m: float, held_radius_m: float | None = None) -> list[MissionItem]:
+def waypoint_items(leg: Leg, holds, flight: Flight, radius_m: float, radii=None) -> list[MissionItem]:
     """One NAV_WAYPOINT per point of the leg after its first, HOLD_S at the indices in ``holds``,
-    acceptance radius (param2) ``radius_m``, at a hold ``held_radius_m`` (default the same;
-    TrackModel.held_radius_m)."""
-    held = radius_m if held_radius_m is None else held_radius_m
+    acceptance radius (param2) ``radius_m``, or ``radii[i]`` where given (TrackModel.item_radii)."""
+    radii = radii or {}
     return [_item(mavlink2.MAV_CMD_NAV_WAYPOINT, x=leg.lat_e7[i], y=leg.lon_e7[i], z=flight.altitude_m,
-                  p1=HOLD_S if i in holds else 0.0, p2=held if i in holds else radius_m)
+                  p1=HOLD_S if i in holds else 0.0, p2=radii.get(i, radius_m))
             for i in range(1, len(leg))]
 
 

@@ -207,7 +207,24 @@ def test_a_px4_hold_takes_the_held_radius_and_stops_at_its_waypoint():
                               world, autopilot="px4")  # an arc of short legs by 'pentagon': held
     waypoints = [it for it in mission.items if it.command == M.MAV_CMD_NAV_WAYPOINT]
     assert {it.param2 for it in waypoints if it.param1 > 0} == {0.2}
-    assert {it.param2 for it in waypoints if it.param1 == 0} == {0.5}
+    assert 0.5 in {it.param2 for it in waypoints if it.param1 == 0}
+
+
+def test_px4_waypoints_between_short_legs_take_the_held_radius():
+    # real PX4 1.15.4 SIH without its noise flew this mission (paper case6 seed 1, radius 0.5 m) to
+    # 0.032 m from 'ellipse': it took waypoints 5 and 6, 0.69 and 0.64 m apart, each early within
+    # the 0.5 m and cut inside both (the emulator and the model: 0.20 m); such waypoints take 0.2 m
+    path = np.array([[9.998, 0.0], [9.653, -1.576], [6.426, -1.221], [5.572, -0.466], [5.154, 0.078],
+                     [4.545, -0.133], [-2.0, 0.0]])
+    model = TrackModel(autopilot="px4", acceptance_radius_m=0.5)
+    assert model.item_radii(path) == {3: 0.2, 4: 0.2, 5: 0.2}
+    assert model.item_radii(path, stops={1}) == {1: 0.2, 3: 0.2, 4: 0.2, 5: 0.2}
+    assert TrackModel().item_radii(path, stops={1}) == {}  # ArduCopter ignores param2
+    world = pipeline.load("paper")
+    plan = make_plan(path, scenario="paper", case="case6")
+    mission = plan_to_mission(plan, world, autopilot="px4", for_time=False)
+    radii = [it.param2 for it in mission.items if it.command == M.MAV_CMD_NAV_WAYPOINT]
+    assert 0.2 in radii and 0.5 in radii
 
 
 def test_after_the_takeoff_px4_turns_inside_a_first_bend_close_by_as_the_emulator_does():
