@@ -429,7 +429,12 @@ class InFlight:
         predicted way onto the new mission from
         where it is now (replan.first_leg_clearance_m, the mission's corner-cut model) is checked
         against the map and the zones; if it would cut into a margin, SwapMonitor.on_late."""
-        if was_paused or (delay_s <= self.monitor.settings.swap_latency_s and self.way_on_checked):
+        on_time = delay_s <= self.monitor.settings.swap_latency_s and self.way_on_checked
+        # PX4 flies its new first leg on the line from wherever the mission lands (replan's rejoin):
+        # checked from there every time (a swap during the takeoff's climb, the vehicle still over
+        # the start, flew that line across a corner the replan had it past, 0.06-0.09 m from
+        # 'ellipse': PX4 pop-up campaign, paper case10 seed 9 at 30 %)
+        if was_paused or (on_time and not self.monitor.settings.rejoin_line):
             return []  # held during the upload: where the replan planned from (real ArduPilot drifts a
             # few mm in BRAKE: the check from there braked it again for 0.007 m); or on time, the way
             # onto it checked from where the vehicle was. A mission as planned, its way on unchecked
