@@ -397,15 +397,24 @@ def signed_clearances_m(scenario: Scenario, points: np.ndarray) -> tuple[np.ndar
     geoms = shapely.points(points)
     if not scenario.obstacles:
         return np.full(len(points), np.inf), np.full(len(points), -1)
-    rows = []
-    for o in scenario.obstacles:
-        d = shapely.distance(o.geometry, geoms)
-        inside = shapely.contains_xy(o.geometry, points[:, 0], points[:, 1])
+    # per point, an obstacle only where its bounding box is nearer than the nearest obstacle so far
+    # (the box's distance is never more than the obstacle's): PX4's model gives ~1000 points a
+    # track and the mission builder scores a few hundred tracks, and this distance was most of its time
+    boxes = [np.asarray(o.geometry.bounds, float) for o in scenario.obstacles]
+    box_gaps = [np.hypot(*np.maximum(np.maximum(b[:2] - points, points - b[2:]), 0.0).T) for b in boxes]
+    best, which = np.full(len(points), np.inf), np.full(len(points), -1)
+    for k in sorted(range(len(boxes)), key=lambda k: float(box_gaps[k].min())):
+        near = np.flatnonzero(box_gaps[k] < best)
+        if not len(near):
+            continue
+        o = scenario.obstacles[k]
+        d = shapely.distance(o.geometry, geoms[near])
+        inside = shapely.contains_xy(o.geometry, points[near, 0], points[near, 1])
         if inside.any():
-            d[inside] = -shapely.distance(o.geometry.boundary, geoms[inside])
-        rows.append(d)
-    d = np.stack(rows)
-    return d.min(axis=0), d.argmin(axis=0)
+            d[inside] = -shapely.distance(o.geometry.boundary, geoms[near][inside])
+        nearer = d < best[near]
+        best[near[nearer]], which[near[nearer]] = d[nearer], k
+    return best, which
 
 
 def _px4_hold_candidates(interior, holds, offsets, s_m: float) -> list[int]:
