@@ -292,8 +292,8 @@ _PX4_PARAMS = (
     ParamSpec("NAV_RCL_ACT", 2, INT32, 0, 6),
     ParamSpec("MIS_TAKEOFF_ALT", 2.5, REAL32, 0.0, 80.0),
     ParamSpec("MIS_DIST_1WP", 900.0, REAL32, 0.0, 10000.0),
-    ParamSpec("RTL_RETURN_ALT", 60.0, REAL32, 0.0, 150.0),
-    ParamSpec("RTL_DESCEND_ALT", 30.0, REAL32, 2.0, 100.0),
+    ParamSpec("RTL_RETURN_ALT", 30.0, REAL32, 0.0, 150.0),  # rc.mc_defaults:20 (rtl_params.c: 60)
+    ParamSpec("RTL_DESCEND_ALT", 10.0, REAL32, 2.0, 100.0),  # rc.mc_defaults:21 (rtl_params.c: 30)
     ParamSpec("RTL_LAND_DELAY", 0.0, REAL32, -1.0, 300.0),
     ParamSpec("GF_ACTION", 2, INT32, 0, 5),
     ParamSpec("GF_MAX_HOR_DIST", 0.0, REAL32, 0.0, 10000.0),

@@ -97,3 +97,13 @@ def test_the_takeoff_ramp_limits_the_climb_only_below_mpc_land_alt1(emu):
     takeoff = v.limits.takeoff_speed_m_s
     assert climb_m_s["low"] < takeoff + 0.1
     assert climb_m_s["high"] > takeoff + 0.5
+
+
+def test_the_rtl_altitudes_are_the_multicopter_airframes():
+    # PX4 SIH's airframe 10040 sources rc.mc_defaults, which sets RTL_RETURN_ALT 30 and RTL_DESCEND_ALT
+    # 10 (ROMFS/px4fmu_common/init.d/rc.mc_defaults:20-21; rtl_params.c's 60 and 30 are the generic
+    # defaults it overrides): a PX4 RTL from the paper's 2 m climbs to 30 m, not 60 m
+    emulator = Emulator(SitlConfig(autopilot="px4", listen=None, speedup=0))
+    params = emulator.vehicle.params
+    assert (params.get("RTL_RETURN_ALT"), params.get("RTL_DESCEND_ALT")) == (30.0, 10.0)
+    assert (emulator.vehicle.limits.rtl_alt_m, emulator.vehicle.limits.rtl_descend_alt_m) == (30.0, 10.0)
