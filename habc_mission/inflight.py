@@ -75,6 +75,7 @@ WATCHDOG_STEP_S = 0.05  # wall seconds between the watchdog's checks once the la
 UPLOAD_DOWNLOADS = 3.0  # a verified upload and set-current: about three mission downloads' round trips
 DRY_RUN_RADIUS_MARGINS = 1.75  # the dry run's zone: a circle of this many margins (0.35 m on the paper map)
 AHEAD_TOLERANCE_M = 0.05  # a committed point this close ahead of the vehicle counts as passed
+START_M = 0.2  # flown less than this of its path, no new mission yet: still taking off (_taking_off)
 STALE_S = 0.15  # vehicle seconds a queued sample may lag the latest position before that replaces it
 # The new mission is built on the obstacles within this many metres (plus the margin) of its path
 # (_near_world): what lies further cannot come within the margin of a track that keeps within
@@ -454,8 +455,14 @@ class InFlight:
             # emulator turned 0.2 m on where the model had 1.0 m, 0.07 m from 'circle': pop-up
             # campaign, paper case8 seed 7 at 30 %)
             joins.append(joins[0] | {"corner_ahead_m": 0.0})
-        leg = min(first_leg_clearance_m(world, onto, velocity, self.world.margin_m, latency_s=0.0, **join)
-                  for join in joins)
+        checks = [(velocity, join) for join in joins]
+        if self.monitor.settings.rejoin_line:
+            # PX4 from its own velocity too: a vehicle still climbing over its start flies the line
+            # from there, straight (paper case10 seed 9 at 30 %, above)
+            actual = (float(sample.vx_m_s), float(sample.vy_m_s))
+            checks.append((actual, self._join(actual)))
+        leg = min(first_leg_clearance_m(world, onto, v, self.world.margin_m, latency_s=0.0, **join)
+                  for v, join in checks)
         if leg >= 0:
             return []
         unchecked = "" if self.way_on_checked else "; made as planned, its way on unchecked"
@@ -578,11 +585,11 @@ class InFlight:
         near = _near_world(world, waypoints, NEAR_M + self.world.margin_m)
         # for_time=False: the time polish would add 0.1-1 s to the swap's latency
         mission = plan_to_mission(plan, near, autopilot=self.client.autopilot, end=self.prepared.end, for_time=False,
-                                  takeoff=False)
+                                  takeoff=self._taking_off())
         if near is world or _moved_off_m(mission, world, waypoints) <= NEAR_M - 2.0 * CUT_CAP_M:
             return mission
         return plan_to_mission(plan, world, autopilot=self.client.autopilot, end=self.prepared.end, for_time=False,
-                               takeoff=False)
+                               takeoff=self._taking_off())
 
     def _direct_is_clear(self, world, here, ahead) -> bool:
         position, velocity = here
@@ -616,8 +623,17 @@ class InFlight:
         """How the vehicle turns onto a new mission, as replan.first_leg_clearance_m takes it:
         ArduPilot's restart at its stopping point, PX4's stop and rejoin of the line."""
         line_stop = px4_stop_m(math.hypot(*velocity)) if self.monitor.settings.rejoin_line else None
-        return {"corner_ahead_m": self._fly_on_m(velocity), "line_stop_m": line_stop,
-                "model": self.monitor.settings.track_model}
+        model = self.monitor.settings.track_model
+        if model.px4 and self._taking_off():
+            model = replace(model, takeoff_m=float(self.world.flight.altitude_m))
+        return {"corner_ahead_m": self._fly_on_m(velocity), "line_stop_m": line_stop, "model": model}
+
+    def _taking_off(self) -> bool:
+        """The vehicle has not left its start and has had no new mission: it is (or will be) still
+        climbing when a new mission lands, whose first leg PX4 then flies slowly at the climb's end
+        and whose first bend it takes early and cuts (mission.px4_track's climb; a zone at the start
+        of paper case11 seed 10 had a mission checked as if at altitude fly 0.06-0.08 m from it)."""
+        return not self.swaps and self.monitor.flown_m < START_M
 
     def _fly_on_m(self, velocity) -> float | None:
         """How far past where a new mission takes effect the vehicle turns: ArduPilot's stopping
