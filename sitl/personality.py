@@ -444,9 +444,11 @@ class Personality:
     limits_fn: Callable[[ParamTable], FlightLimits] = field(repr=False, default=None)
     mode_names: dict[str, str] = field(default_factory=dict)  # role -> mode name
     gains: Gains = Gains()              # how the airframe and its position controller respond
-    # NAV_LAND with a position nearby: PX4 holds the item's position as it descends (FlightTaskAuto.cpp
-    # _prepareLandSetpoints:247-254, the land position is the triplet's target); False: where it stops
-    land_at_item_position: bool = False
+    # NAV_LAND at a location within 1 m: ArduCopter holds that location while it descends (do_land
+    # flies there first, mode_auto.cpp:1575-1593, and land_start keeps the active xy controller's
+    # target, :416-418); PX4 holds the item's position (FlightTaskAuto.cpp _prepareLandSetpoints:247-254,
+    # the land position is the triplet's target); otherwise the stopping point of the motion is held.
+    land_holds_item_point: bool = False
 
     def limits(self, params: ParamTable) -> FlightLimits:
         return self.limits_fn(params)
@@ -564,6 +566,7 @@ ARDUPILOT = Personality(
     mode_names={"auto": "AUTO", "guided": "GUIDED", "hold": "LOITER", "brake": "BRAKE",
                 "rtl": "RTL", "land": "LAND", "takeoff": "GUIDED"},
     gains=ARDUPILOT_GAINS,
+    land_holds_item_point=True,
 )
 
 PX4 = Personality(
@@ -640,7 +643,7 @@ PX4 = Personality(
                                   "COM_LOW_BAT_ACT", _frozen({2: "AUTO.LAND", 3: "AUTO.RTL"}))),
     limits_fn=px4_limits,
     gains=PX4_GAINS,
-    land_at_item_position=True,
+    land_holds_item_point=True,
     mode_names={"auto": "AUTO.MISSION", "guided": "AUTO.LOITER", "hold": "AUTO.LOITER",
                 "brake": "AUTO.LOITER", "rtl": "AUTO.RTL", "land": "AUTO.LAND",
                 "takeoff": "AUTO.TAKEOFF"},
