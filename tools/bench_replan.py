@@ -3,7 +3,7 @@
     python tools/bench_replan.py [--maps paper warehouse] [--fractions 0.3 0.6] [--seeds 20]
                                  [--ahead 3.0] [--radius 0.35] [--cold] [--autopilot px4] [--json FILE]
     python tools/bench_replan.py --fly [--autopilot ardupilot|px4] [--speedup 5] [--workers 1]
-                                 [--acceptance-radius M] ...
+                                 [--acceptance-radius M] [--log FILE] ...
 
 ``--fly`` flies every case instead (habc_mission.popup.fly_popup: the flight pipeline on the
 bundled emulator, the zone appearing when the vehicle is ``--ahead`` metres of path before it) and
@@ -15,6 +15,8 @@ autopilot's own fly-on, is not), the median replan time (ms, wall) and the media
 event-to-new-mission and event-to-new-leg times (vehicle seconds: at a speed-up every wall second
 of the swap is ``--speedup`` vehicle seconds). ``--acceptance-radius M`` flies the maps with that
 [flight] acceptance_radius instead (the waypoints' param2, which PX4 switches at; issue 10).
+``--log FILE`` writes every flight's swap messages there (the latency allowed for, each swap's
+wall times, why each brake), flight by flight.
 
 For each map and fraction, seed k plans case k (cycling through the map's cases) with plan() and
 that seed, puts a circular zone of ``--radius`` metres centred on the planned path at that
@@ -115,14 +117,16 @@ def summary(rows: list[dict]) -> str:
 
 def fly_one(job: tuple) -> dict:
     """One pop-up flight (a process of its own with --workers): its row of popup_rows."""
-    map_name, fraction, seed, autopilot, speedup, ahead_m, radius_m, warm, acceptance_m = job
+    map_name, fraction, seed, autopilot, speedup, ahead_m, radius_m, warm, acceptance_m, keep_log = job
     scenario = load_scenario(bundled_scenarios().get(map_name, map_name))
     if acceptance_m is not None:
         scenario = replace(scenario, flight=replace(scenario.flight, acceptance_radius_m=acceptance_m))
     case = scenario.cases[seed % len(scenario.cases)]
+    lines: list[str] = []
     flight = fly_popup(scenario, case.id, fraction=fraction, seed=seed, autopilot=autopilot, speedup=speedup,
-                       ahead_m=ahead_m, radius_m=radius_m, replan=ReplanSettings(warm_start=warm))
-    return popup_rows([flight])[0] | {"map": map_name}
+                       ahead_m=ahead_m, radius_m=radius_m, replan=ReplanSettings(warm_start=warm),
+                       say=lines.append if keep_log else (lambda _: None))
+    return popup_rows([flight])[0] | {"map": map_name, "log": lines}
 
 
 def _median(values) -> float:
@@ -146,16 +150,22 @@ def flown_summary(rows: list[dict]) -> str:
 
 def fly_all(args) -> int:
     jobs = [(m, f, seed, args.autopilot, args.speedup, args.ahead, args.radius, not args.cold,
-             args.acceptance_radius) for m in args.maps for f in args.fractions for seed in range(args.seeds)]
+             args.acceptance_radius, args.log is not None) for m in args.maps for f in args.fractions for seed in range(args.seeds)]
     began = time.perf_counter()
     print(f"pop-up flights: {len(jobs)} on the bundled emulator ({args.autopilot}, speed-up {args.speedup:g}, "
           f"{args.workers} at a time), zone radius {args.radius:g} m appearing {args.ahead:g} m of path before it, "
           f"{'' if args.acceptance_radius is None else f'acceptance radius {args.acceptance_radius:g} m, '}"
           f"{'random colony' if args.cold else 'HABC warm start'}", flush=True)
     rows = []
+    log = None if args.log is None else args.log.open("w")
     with ProcessPoolExecutor(args.workers) as pool:
         for row in pool.map(fly_one, jobs):  # in order, each line as soon as its flight and those before it are done
             rows.append(row)
+            if log is not None:
+                log.write(f"== {row['map']} {row['case']} seed {row['seed']} at {row['fraction']:.0%}: "
+                          f"exit {row['exit_code']} braked {row['braked']} avoidable {row['brake_avoidable']}\n")
+                log.writelines(f"  {line}\n" for line in row.pop("log"))
+                log.flush()
             print(f"  {row['map']} {row['case']} seed {row['seed']} at {row['fraction']:.0%}: exit {row['exit_code']}"
                   f"{(' braked (avoidable)' if row['brake_avoidable'] else ' braked (unavoidable)') if row['braked'] else ''}, replan {1000 * (row['replan_s'] or float('nan')):.0f} ms, "
                   f"new leg {row['swap_s'] if row['swap_s'] is not None else float('nan'):.2f} s "
@@ -188,6 +198,7 @@ def main(argv=None) -> int:
     parser.add_argument("--speedup", type=float, default=5.0, help="--fly: emulator speed-up (default 5)")
     parser.add_argument("--workers", type=int, default=1, help="--fly: flights at once (default 1)")
     parser.add_argument("--acceptance-radius", type=float, help="--fly: the maps' [flight] acceptance_radius, m")
+    parser.add_argument("--log", type=Path, help="--fly: write every flight's swap messages to this file")
     args = parser.parse_args(argv)
     if args.fly:
         return fly_all(args)

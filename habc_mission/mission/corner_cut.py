@@ -98,6 +98,7 @@ fractional hold would read back (and fly) as 0: hence 1 s, not less.
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -192,6 +193,10 @@ class TrackModel:
 
 
 ARDUPILOT_TRACK = TrackModel()
+# signed_clearances_m's box bound is lowered by this, so that rounding never makes it exceed the
+# distance shapely measures
+BOX_SLACK_M = 1e-9
+NEAREST_CHUNK = 256  # points nearest_clearance_m measures at a time
 
 
 def stop_share(speed_ratio):
@@ -266,14 +271,33 @@ def leg_peak_speed_m_s(length_m, speed_m_s):
     """The highest speed a leg of ``length_m`` reaches from a stop to a stop (``stop_distance_m``
     each way), at most ``speed_m_s``: SCurve's vel_max for a short leg. Arrays."""
     length = np.asarray(length_m, float)
-    lo, hi = np.zeros_like(length), np.full_like(length, float(speed_m_s))
+    speed = float(speed_m_s)
+    return np.array([_leg_peak_speed_m_s(float(v), speed) for v in length.ravel()]).reshape(length.shape)
+
+
+@functools.lru_cache(maxsize=65536)
+def _leg_peak_speed_m_s(length_m: float, speed_m_s: float) -> float:
+    """leg_peak_speed_m_s of one leg, by bisection (the same float operations as stop_distance_m's);
+    cached: the mission builder's placement tries moves of one to three waypoints, the other legs
+    unchanged (it was a fifth of a swap's mission on the paper map)."""
+    if 2.0 * _stop_distance_m(speed_m_s) <= length_m:
+        return speed_m_s
+    lo, hi = 0.0, speed_m_s
     for _ in range(40):
         mid = 0.5 * (lo + hi)
-        fits = 2.0 * stop_distance_m(mid) <= length
-        lo, hi = np.where(fits, mid, lo), np.where(fits, hi, mid)
-    return np.where(2.0 * stop_distance_m(speed_m_s) <= length, float(speed_m_s), lo)
+        if 2.0 * _stop_distance_m(mid) <= length_m:
+            lo = mid
+        else:
+            hi = mid
+    return lo
 
 
+def _stop_distance_m(v: float) -> float:
+    v = max(v, 0.0)
+    return v * (math.sqrt(v / JERK_M_S3) + JERK_RAMP_S / 2.0)
+
+
+@functools.lru_cache(maxsize=65536)  # pure, and called again for the legs a placement move leaves unchanged
 def time_capped_reach_m(before_m: float, after_m: float, speed_m_s: float) -> float:
     """4 D of a corner between legs of ``before_m`` and ``after_m`` when the blend lasts only as
     long as two of SCurve's time conditions allow (flown_time.short_leg_time_cap_s: past half the
@@ -393,28 +417,96 @@ def predicted_track(waypoints, speed_m_s: float, *, stops=(), safety_factor: flo
 
 def signed_clearances_m(scenario: Scenario, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Per point: the signed distance to the nearest obstacle (not inflated; negative inside, by
-    the depth) and that obstacle's index."""
-    geoms = shapely.points(points)
+    the depth) and that obstacle's index.
+
+    Exact, as measuring every point against every obstacle is, but faster (the mission builder's
+    corner checks and placement spend most of a mission's time here: ~20 ms an obstacle on the
+    warehouse map): each point is measured first against the obstacle with the smallest lower
+    bound of the distance (:func:`_distance_bounds_m`), then against the others only where their
+    bound does not exceed the nearest distance found (inside an obstacle's box: always, it may
+    contain the point); where one is skipped its row holds the bound, more than the minimum."""
+    points = np.asarray(points, float)
     if not scenario.obstacles:
         return np.full(len(points), np.inf), np.full(len(points), -1)
-    # per point, an obstacle only where its bounding box is nearer than the nearest obstacle so far
-    # (the box's distance is never more than the obstacle's): PX4's model gives ~1000 points a
-    # track and the mission builder scores a few hundred tracks, and this distance was most of its time
-    boxes = [np.asarray(o.geometry.bounds, float) for o in scenario.obstacles]
-    box_gaps = [np.hypot(*np.maximum(np.maximum(b[:2] - points, points - b[2:]), 0.0).T) for b in boxes]
-    best, which = np.full(len(points), np.inf), np.full(len(points), -1)
-    for k in sorted(range(len(boxes)), key=lambda k: float(box_gaps[k].min())):
-        near = np.flatnonzero(box_gaps[k] < best)
-        if not len(near):
-            continue
-        o = scenario.obstacles[k]
-        d = shapely.distance(o.geometry, geoms[near])
-        inside = shapely.contains_xy(o.geometry, points[near, 0], points[near, 1])
+    return _signed(scenario, points, _distance_bounds_m(scenario.obstacles, points))
+
+
+def nearest_clearance_m(scenario: Scenario, points: np.ndarray) -> tuple[float, int]:
+    """(the smallest of signed_clearances_m's distances, the first point that has it), exactly,
+    measuring only the points whose lower bound does not exceed the smallest found so far (nearest
+    bound first, NEAREST_CHUNK at a time): what the placement's and the holds' searches ask of each
+    candidate track (a few thousand points, most of them far from every obstacle)."""
+    points = np.asarray(points, float)
+    if not scenario.obstacles:
+        return math.inf, 0
+    lower = _box_bound_m(scenario.obstacles, points)
+    order = np.argsort(lower, kind="stable")
+    best = math.inf
+    seen, values = [], []
+    for start in range(0, len(order), NEAREST_CHUNK):
+        chunk = order[start:start + NEAREST_CHUNK]
+        chunk = chunk[lower[chunk] <= best]
+        if not len(chunk):
+            break  # sorted by the bound: every later point lies further
+        clear, _ = _signed(scenario, points[chunk], _distance_bounds_m(scenario.obstacles, points[chunk]))
+        seen.append(chunk)
+        values.append(clear)
+        best = min(best, float(clear.min()))
+    seen_all, values_all = np.concatenate(seen), np.concatenate(values)
+    return best, int(seen_all[values_all == best].min())
+
+
+def _signed(scenario: Scenario, points: np.ndarray, bounds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """signed_clearances_m given the (obstacles, points) lower bounds (_distance_bounds_m)."""
+    geoms = shapely.points(points)
+    rows = bounds.copy()
+    best = np.full(len(points), np.inf)
+    done = np.zeros(rows.shape, bool)
+    first = np.argmin(rows, axis=0)
+
+    def measure(i: int, at: np.ndarray) -> None:
+        o = scenario.obstacles[i]
+        d = shapely.distance(o.geometry, geoms[at])
+        inside = shapely.contains_xy(o.geometry, points[at, 0], points[at, 1])
         if inside.any():
-            d[inside] = -shapely.distance(o.geometry.boundary, geoms[near][inside])
-        nearer = d < best[near]
-        best[near[nearer]], which[near[nearer]] = d[nearer], k
-    return best, which
+            d[inside] = -shapely.distance(o.geometry.boundary, geoms[at[inside]])
+        rows[i, at], done[i, at] = d, True
+        best[at] = np.minimum(best[at], d)
+
+    for i in np.unique(first):
+        measure(int(i), np.flatnonzero(first == i))
+    for i in range(len(scenario.obstacles)):
+        at = np.flatnonzero((rows[i] <= best) & ~done[i])
+        if len(at):
+            measure(i, at)
+    return rows.min(axis=0), rows.argmin(axis=0)
+
+
+def _box_bound_m(obstacles, points: np.ndarray) -> np.ndarray:
+    """(points,) a lower bound of the distance from each point to the nearest obstacle, less
+    BOX_SLACK_M: to the nearest bounding box; -inf inside any box (it may lie inside the obstacle)."""
+    box = shapely.bounds(np.array([o.geometry for o in obstacles]))
+    x, y = points[None, :, 0], points[None, :, 1]
+    dx = np.maximum(np.maximum(box[:, 0, None] - x, x - box[:, 2, None]), 0.0)
+    dy = np.maximum(np.maximum(box[:, 1, None] - y, y - box[:, 3, None]), 0.0)
+    nearest_sq = (dx * dx + dy * dy).min(axis=0)
+    return np.where(nearest_sq > 0.0, np.sqrt(nearest_sq) - BOX_SLACK_M, -np.inf)
+
+
+def _distance_bounds_m(obstacles, points: np.ndarray) -> np.ndarray:
+    """(obstacles, points) lower bounds of the distance from each point to each obstacle, less
+    BOX_SLACK_M: the larger of the distance to its bounding box and how far the point lies outside
+    the disk about its vertex mean that holds all its vertices; -inf inside the box."""
+    box = shapely.bounds(np.array([o.geometry for o in obstacles]))
+    x, y = points[None, :, 0], points[None, :, 1]
+    dx = np.maximum(np.maximum(box[:, 0, None] - x, x - box[:, 2, None]), 0.0)
+    dy = np.maximum(np.maximum(box[:, 1, None] - y, y - box[:, 3, None]), 0.0)
+    vertices = [shapely.get_coordinates(o.geometry) for o in obstacles]
+    centres = np.array([v.mean(axis=0) for v in vertices])
+    radii = np.array([float(np.hypot(*(v - c).T).max()) for v, c in zip(vertices, centres)])
+    disk = np.hypot(x - centres[:, 0, None], y - centres[:, 1, None]) - radii[:, None]
+    to_box = np.hypot(dx, dy)
+    return np.where(to_box > 0.0, np.maximum(to_box, disk) - BOX_SLACK_M, -np.inf)
 
 
 def _px4_hold_candidates(interior, holds, offsets, s_m: float) -> list[int]:
@@ -469,10 +561,9 @@ def check_corners(scenario: Scenario, waypoints, *, speed_m_s: float, required_c
     s0, track0 = predicted_track(p, speed_m_s, safety_factor=safety_factor, model=model)
     clear0, which0 = signed_clearances_m(scenario, track0)
     holds: set[int] = set()
-    s, clear, track = s0, clear0, track0
+    s, worst_m, worst = s0, float(clear0.min()), int(np.argmin(clear0))
     while interior:
-        worst = int(np.argmin(clear))
-        if clear[worst] >= required_clearance_m:
+        if worst_m >= required_clearance_m:
             break
         if model.px4:
             free = _px4_hold_candidates(interior, holds, offsets, float(s[worst]))
@@ -482,7 +573,7 @@ def check_corners(scenario: Scenario, waypoints, *, speed_m_s: float, required_c
             break
         holds.add(min(free, key=lambda i: abs(offsets[i] - s[worst])))
         s, track = predicted_track(p, speed_m_s, stops=holds, safety_factor=safety_factor, model=model)
-        clear, _ = signed_clearances_m(scenario, track)
+        worst_m, worst = nearest_clearance_m(scenario, track)
 
     checks = []
     for i in interior:
@@ -516,5 +607,5 @@ def predicted_clearance_m(scenario: Scenario, waypoints, *, speed_m_s: float, st
                           safety_factor: float = CUT_SAFETY_FACTOR, model: TrackModel = ARDUPILOT_TRACK) -> float:
     """The smallest predicted clearance of the modelled flown track (see predicted_track)."""
     _, track = predicted_track(waypoints, speed_m_s, stops=stops, safety_factor=safety_factor, model=model)
-    return float(signed_clearances_m(scenario, track)[0].min())
+    return nearest_clearance_m(scenario, track)[0]
 
