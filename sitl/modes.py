@@ -22,10 +22,9 @@ from sitl.mission_store import MISSION, MissionItem
 from sitl.mission_swap import ardupilot_submode, mission_replaced, set_current_restarts, stopping_distance_m
 from sitl.personality import FlightLimits, Personality
 from sitl.physics import Setpoint, State, Vec3
-from sitl.trajectory import Leg, Limits3, Path, Px4Smoother, SpeedChange, corner_start_time, px4_corner_speed_m_s
+from sitl.trajectory import Leg, Limits3, Path, Px4Smoother, corner_start_time, px4_corner_speed_m_s
 
 C = mavlink2
-SWAP_RESUME_M_S = 0.5  # after a mission swap, held: heads for the new item once this slow
 PX4_RETARGET_S = 0.1  # PX4 off its track: how often the emulator moves the target to the closest point
 NAV_COMMANDS = frozenset({
     C.MAV_CMD_NAV_WAYPOINT, C.MAV_CMD_NAV_TAKEOFF, C.MAV_CMD_NAV_LAND,
@@ -462,7 +461,6 @@ class AutoMode(Mode):
         self.version = v.store.version
         self.items_seen = v.store.items()  # the list being flown, to compare a new upload with
         self.requests_seen = v.store.current_requests
-        self.resume_seq: int | None = None  # PX4: the item to start once stopped after a swap
         self.leg_origin: Vec3 | None = None  # ArduPilot: the next leg starts here after a swap
         self.px4_line: tuple[Vec3, Vec3] | None = None  # PX4: (previous waypoint, target) of the leg
         self.px4_from: Vec3 | None = None  # PX4: the waypoint just reached, the next leg's previous
@@ -490,7 +488,6 @@ class AutoMode(Mode):
         self.requests_seen = self.v.store.current_requests  # this request is served here
         if self.running:
             self.preloaded = None
-            self.resume_seq = None
             self._restart_origin(seq)
             self._begin(seq)
 
@@ -583,22 +580,17 @@ class AutoMode(Mode):
         self.requests_seen = v.store.current_requests
         target = wanted_seq if requested and replaced else v.store.current_seq
         # (a stale item past the end of a new list has no seq in the store to compare with)
-        # PX4 stopping for a swap flies item resume_seq already: a set-current naming it changes nothing
-        flying_seq = self.resume_seq if self.resume_seq is not None else (self.item.seq if self.item else -1)
+        flying_seq = self.item.seq if self.item else -1
         if self.running and v.armed and self.item is not None and (
                 set_current_restarts(v.personality.mission_swap, flying_seq, target) if requested
                 else v.store.current_seq != flying_seq and flying_seq < len(v.store.items())):
             self.preloaded = None  # MISSION_SET_CURRENT from a ground station: go there now
-            self.resume_seq = None
             if requested:
                 self._restart_origin(target)
             self._begin(target)
-        if self.resume_seq is not None and self._px4_stopped():
-            seq, self.resume_seq = self.resume_seq, None
-            self._begin(seq)
         if self.paused is not None:
             return self.paused.tick(v, dt)
-        if self.running and self.item is not None and self.resume_seq is None:  # not while PX4 stops for a swap
+        if self.running and self.item is not None:
             _, verify = self.COMMANDS.get(self.item.command, self.WAYPOINT)
             if verify(self, self.item):
                 self._advance(report=not (self.item.command == C.MAV_CMD_NAV_LAND
@@ -639,39 +631,23 @@ class AutoMode(Mode):
         self._begin(decision.seq)
 
     def _px4_stop_for_swap(self, seq: int) -> None:
-        """PX4 after a mission upload in flight: the old motion stopped jerk-limited, then item
-        ``seq`` flown on the line from where the vehicle was at the upload.
+        """PX4 after a mission upload in flight: item ``seq`` at once, on the line from where the
+        vehicle is, its trajectory carried on (no stop of its own first).
 
-        mission_base.cpp:137-141 (onMissionUpdate) resets the triplets and sets the items again: the
-        new triplet's previous is invalid (mission.cpp:275-279 copies the reset current), so
-        FlightTaskAuto.cpp:446-452 takes the vehicle's position as the line's start; its
-        PositionSmoothing carries the old velocity on and brings it down at MPC_JERK_AUTO /
-        MPC_ACC_HOR; off the line by more than the item's acceptance radius the vehicle heads back
-        to it (_px4_follow_track). Measured on PX4 1.15.4 SIH (tools/measure_swap.py --speed-m-s 1
-        --radius-m 0.2, docs/swap-measurements.md): the setpoint turned 0.1-0.2 s after the upload's
-        ack, went on 0.50 m along the old velocity from 0.88 m/s, came back to the line and then
-        followed it."""
-        v = self.v
-        self.px4_from = v.reported_ned()
-        speed = v.state.ground_speed_m_s
-        if speed < 1e-3:
-            self._begin(seq)
-            return
-        # The stale item is not verified meanwhile (run): its line following had retargeted the stop
-        # to its waypoint (a vehicle off its track at the upload flew on into a zone, pop-up
-        # campaign paper case2 seed 12 at 30 %), and its waypoint test would move on.
-        self.resume_seq = seq
-        lim = v.leg_limits()
-        ahead = SpeedChange(speed, 0.0, max(lim.accel_xy, 0.05), max(lim.jerk, 0.1)).distance
-        s = v.state
-        stop = (s.n_m + s.vn_m_s / speed * ahead, s.e_m + s.ve_m_s / speed * ahead, s.d_m)
-        self.piece = Fly(v, stop, v_start=speed)
-
-    def _px4_stopped(self) -> bool:
-        """The stop after a swap is over (_px4_stop_for_swap): its trajectory at rest, or slow when held."""
-        if isinstance(self.piece, Fly):
-            return self.piece.done
-        return self.v.state.ground_speed_m_s < SWAP_RESUME_M_S
+        mission_base.cpp:137-141 (onMissionUpdate) resets the triplets and sets the items again in the
+        same cycle: the new triplet's previous is invalid (mission.cpp:275-279 copies the reset
+        current), so FlightTaskAuto.cpp:446-452 takes the vehicle's position as the line's start; its
+        one PositionSmoothing is not reset (FlightTaskAuto.cpp:60-71 resets it only on activation), so
+        the old velocity is brought round jerk-limited (MPC_JERK_AUTO, MPC_ACC_HOR) towards the new
+        target, and off the line by more than the item's acceptance radius the vehicle heads back to
+        it (_px4_follow_track). Measured on PX4 1.15.4 SIH (tools/measure_swap.py, docs/
+        swap-measurements.md): 4.0 -> 0.4 m/s in 3 s going on north to N27; from 0.88 m/s on 0.50 m
+        along the old velocity, back to the line, then along it. The emulator had stopped first with
+        an S-curve along the old heading and started the item from that stop: the vehicle came out of
+        it 0.25 m off the new line where this trajectory leaves it 0.15 m off, and crawled there by the
+        offtrack rule, 0.098 m from 'ellipse' (test_inflight's lifted zone on PX4, 3 of 4 failed)."""
+        self.px4_from = self.v.reported_ned()
+        self._begin(seq)
 
     def pause(self) -> bool:
         """DO_PAUSE_CONTINUE 0: stop where we are, stay in AUTO."""
