@@ -640,12 +640,13 @@ class InFlight:
                        unshortened_length_m=path_length_m(np.asarray(waypoints)), case=f"{base.case}-swap")
         near = _near_world(world, waypoints, NEAR_M + self.world.margin_m)
         # for_time=False: the time polish would add 0.1-1 s to the swap's latency
-        mission = plan_to_mission(plan, near, autopilot=self.client.autopilot, end=self.prepared.end, for_time=False,
-                                  takeoff=self._taking_off())
+        # PX4's velocity integrator goes on into the new mission (TrackModel.start_integrator_m_s2)
+        options = {"autopilot": self.client.autopilot, "end": self.prepared.end, "for_time": False,
+                   "takeoff": self._taking_off(), "integrator_m_s2": self.monitor.integrator_m_s2}
+        mission = plan_to_mission(plan, near, **options)
         if near is world or _moved_off_m(mission, world, waypoints) <= NEAR_M - 2.0 * CUT_CAP_M:
             return mission
-        return plan_to_mission(plan, world, autopilot=self.client.autopilot, end=self.prepared.end, for_time=False,
-                               takeoff=self._taking_off())
+        return plan_to_mission(plan, world, **options)
 
     def _direct_is_clear(self, world, here, ahead) -> bool:
         position, velocity = here
@@ -689,7 +690,8 @@ class InFlight:
         model = self.monitor.settings.track_model
         if model.px4 and self._taking_off():
             model = replace(model, takeoff_m=float(self.world.flight.altitude_m))
-        return {"corner_ahead_m": self._fly_on_m(velocity), "line_stop_m": line_stop, "model": model}
+        return {"corner_ahead_m": self._fly_on_m(velocity), "line_stop_m": line_stop, "model": model,
+                "integrator_m_s2": self.monitor.integrator_m_s2}
 
     def _taking_off(self) -> bool:
         """The vehicle has not left its start and has had no new mission: it is (or will be) still

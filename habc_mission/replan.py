@@ -108,6 +108,9 @@ class VehicleState:
 
     position_m: Point2
     velocity_m_s: Point2 = (0.0, 0.0)
+    # PX4's velocity integrator, estimated from the telemetry (mission.px4_track.px4_integrator_estimate):
+    # the rejoin after a swap starts with it
+    integrator_m_s2: Point2 = (0.0, 0.0)
 
     def __post_init__(self):
         for field, value in (("position_m", self.position_m), ("velocity_m_s", self.velocity_m_s)):
@@ -275,7 +278,8 @@ def turn_point(position_m, velocity_m_s, latency_s: float = DEFAULT_SWAP_LATENCY
 
 def first_leg_track(path, velocity_m_s, latency_s: float = DEFAULT_SWAP_LATENCY_S, old_path=None,
                     corner_ahead_m: float | None = None, line_stop_m: float | None = None,
-                    model: TrackModel = ARDUPILOT_TRACK, cruise_m_s: float | None = None) -> np.ndarray:
+                    model: TrackModel = ARDUPILOT_TRACK, cruise_m_s: float | None = None,
+                    integrator_m_s2=(0.0, 0.0)) -> np.ndarray:
     """The modelled flown track from the vehicle (path[0]) to the first waypoint (path[1]): on along
     ``old_path`` (or straight) for speed x ``latency_s`` (:func:`flown_on`), then the corner-cut
     model's blend of a corner at :func:`turn_point` onto the leg from there to path[1] (module
@@ -294,7 +298,9 @@ def first_leg_track(path, velocity_m_s, latency_s: float = DEFAULT_SWAP_LATENCY_
     path[2] from wherever it came: the new mission's own corner checks fly that corner from the
     mission's start, not from the vehicle; a vehicle still climbing over its start took path[1]
     early and cut its corner 0.07 m from 'ellipse', PX4 pop-up campaign paper case10 seed 9 at
-    30 %), from rest too (at ``cruise_m_s``, the mission's speed)."""
+    30 %), from rest too (at ``cruise_m_s``, the mission's speed); the rejoin from the vehicle's
+    velocity integrator ``integrator_m_s2`` (VehicleState: from zero the model kept the rejoin
+    0.14-0.15 m off the leg the vehicle flew 0.25-0.27 m off, test_inflight's lifted zone on PX4)."""
     p = np.asarray(path, float)
     speed = float(np.hypot(*velocity_m_s))
     half = blend_half_length_m(speed) if speed >= STOPPED_M_S else 0.0
@@ -313,7 +319,8 @@ def first_leg_track(path, velocity_m_s, latency_s: float = DEFAULT_SWAP_LATENCY_
             return np.vstack([flown, rejoin[1:]])
         rejoin = np.vstack([rejoin, p[2:3]])
         flown_px4 = px4_track(rejoin, speed, radius_m=model.acceptance_radius_m, rests=(1,),
-                              start_velocity_m_s=u * speed, radii=_first_radii(model, p, 3))
+                              start_velocity_m_s=u * speed, radii=_first_radii(model, p, 3),
+                              start_integrator_m_s2=integrator_m_s2)
         return np.vstack([flown[:-1], flown_px4.points])
     if corner_ahead_m is None:
         virtual = np.vstack([end - half * u, end + half * u, p[1]])  # the window whole where it turns
@@ -344,7 +351,7 @@ def _nearest_on_segment(a: np.ndarray, b: np.ndarray, point: np.ndarray) -> np.n
 def first_leg_clearance_m(scenario: Scenario, path, velocity_m_s, margin_m: float,
                           latency_s: float = DEFAULT_SWAP_LATENCY_S, old_path=None,
                           corner_ahead_m: float | None = None, line_stop_m: float | None = None,
-                          model: TrackModel = ARDUPILOT_TRACK) -> float:
+                          model: TrackModel = ARDUPILOT_TRACK, integrator_m_s2=(0.0, 0.0)) -> float:
     """How far the predicted flown first leg stays outside what it must keep from the obstacles:
     ``margin_m`` less FLOWN_TOLERANCE_M (what every mission's predicted flown track keeps), or,
     from an obstacle the vehicle is already nearer than that (a flown track may use part of the
@@ -354,9 +361,11 @@ def first_leg_clearance_m(scenario: Scenario, path, velocity_m_s, margin_m: floa
     if not scenario.obstacles:
         return math.inf
     cruise = float(scenario.flight.speed_m_s)
-    tracks = [first_leg_track(path, velocity_m_s, latency_s, old_path, corner_ahead_m, line_stop_m, model, cruise)]
+    tracks = [first_leg_track(path, velocity_m_s, latency_s, old_path, corner_ahead_m, line_stop_m, model, cruise,
+                              integrator_m_s2)]
     if line_stop_m is not None and latency_s > 0:
-        tracks.append(first_leg_track(path, velocity_m_s, 0.0, old_path, corner_ahead_m, line_stop_m, model, cruise))
+        tracks.append(first_leg_track(path, velocity_m_s, 0.0, old_path, corner_ahead_m, line_stop_m, model, cruise,
+                                      integrator_m_s2))
     return min(_track_clearance_m(scenario, track, model.required_clearance_m(margin_m)) for track in tracks)
 
 
@@ -423,7 +432,7 @@ def replan(scenario: Scenario, zones, vehicle: VehicleState, remaining_m, settin
     path, how = search.best(start, ahead)
     line_stop = px4_stop_m(vehicle.speed_m_s) if settings.rejoin_line else None
     join = _Join(world, velocity, margin, taking_effect if fly_on > 0 and not inside else None, fly_on, line_stop,
-                 settings.track_model)
+                 settings.track_model, vehicle.integrator_m_s2 if moving and not inside else (0.0, 0.0))
     leg = join.clearance_m(path)
     lead_in = False
     if leg < 0 and moving and not inside:
@@ -497,12 +506,14 @@ class _Join:
     fly_on_m: float = 0.0
     line_stop_m: float | None = None
     model: TrackModel = ARDUPILOT_TRACK
+    integrator_m_s2: tuple[float, float] = (0.0, 0.0)  # PX4's, for its rejoin (VehicleState)
 
     def clearance_m(self, path) -> float:
         path = np.asarray(path, float)
         if self.taking_effect is None:
             return first_leg_clearance_m(self.world, path, self.velocity, self.margin, latency_s=0.0,
-                                         line_stop_m=self.line_stop_m, model=self.model)
+                                         line_stop_m=self.line_stop_m, model=self.model,
+                                         integrator_m_s2=self.integrator_m_s2)
         return first_leg_clearance_m(self.world, np.vstack([self.taking_effect, path[1:]]), self.velocity,
                                      self.margin, latency_s=0.0, corner_ahead_m=self.fly_on_m)
 

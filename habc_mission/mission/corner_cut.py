@@ -150,6 +150,11 @@ class TrackModel:
     takeoff_m: float = 0.0
     # PX4: waypoints between short legs take the held radius (item_radii, PX4_SHORT_LEG_RADII)
     short_legs: bool = True
+    # PX4: its velocity integrator at the mission's start (swapped in flight: replan.VehicleState.
+    # integrator_m_s2); PX4 keeps it through a swap, and from zero the model flew the new mission
+    # 0.05-0.1 m north of where the vehicle, pushed on south, came within 0.08-0.10 m of 'ellipse'
+    # (test_inflight's lifted zone on PX4)
+    start_integrator_m_s2: tuple[float, float] = (0.0, 0.0)
 
     def __post_init__(self):
         if self.autopilot not in TRACK_AUTOPILOTS:
@@ -400,7 +405,8 @@ def predicted_track(waypoints, speed_m_s: float, *, stops=(), safety_factor: flo
         if speed_m_s <= 0 or len(p) < 2:
             return np.zeros(len(p)), p.copy()
         track = px4_track(p, speed_m_s, radius_m=model.acceptance_radius_m, stops=stops, hold_s=HOLD_S,
-                          radii=model.item_radii(p, stops), climb_m=model.takeoff_m)
+                          radii=model.item_radii(p, stops), climb_m=model.takeoff_m,
+                          start_integrator_m_s2=model.start_integrator_m_s2)
         return track.s, track.points
     if speed_m_s <= 0 or len(p) < 3:
         c = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))])

@@ -147,7 +147,7 @@ class CornerHolds:
 
 def plan_to_mission(plan: Plan, scenario: Scenario, *, autopilot: str = "ardupilot",
                     end: str = "land", scale: float = 1.0, fence: bool = False, for_time: bool = True,
-                    takeoff: bool = True) -> Mission:
+                    takeoff: bool = True, integrator_m_s2=(0.0, 0.0)) -> Mission:
     """The mission items that fly ``plan`` on ``scenario``'s map, ``scale`` times larger.
 
     Refuses (NoPathError) a plan that is not feasible, or whose scaled path, as the vehicle gets it
@@ -162,11 +162,12 @@ def plan_to_mission(plan: Plan, scenario: Scenario, *, autopilot: str = "ardupil
     ``fence.fence_items``) as exclusion polygons and circles. ``for_time=False`` leaves out the
     post-pass's time polish (mission.flown_track.polish_for_time; for a mission built in flight,
     where its 0.1-1 s would add to the swap's latency). ``takeoff=False``: a mission swapped in
-    flight, the vehicle at its altitude (PX4's corner model then flies no takeoff before the first leg).
+    flight, the vehicle at its altitude (PX4's corner model then flies no takeoff before the first leg);
+    ``integrator_m_s2``: PX4's velocity integrator then (TrackModel.start_integrator_m_s2).
     """
     check_options(autopilot, end)
     k, world, flown = _flown_feasible_case(plan, scenario, scale)
-    model = track_model(autopilot, world.flight, takeoff=takeoff)
+    model = track_model(autopilot, world.flight, takeoff=takeoff, integrator_m_s2=integrator_m_s2)
     out, placement, legs, holds = _placed_and_held(world, flown, end, for_time, model)
     if model.px4 and (holds[0].holds or min(h.predicted_clearance_m for h in holds) < _flown_margin_m(flown.margin_m, model)):
         # PX4's short legs take the held radius (TrackModel.item_radii), which the placement's greedy
@@ -303,12 +304,14 @@ def acceptance_radius_m(autopilot: str, flight: Flight) -> float:
     return float(flight.acceptance_radius_m)
 
 
-def track_model(autopilot: str, flight: Flight, *, takeoff: bool = False) -> TrackModel:
+def track_model(autopilot: str, flight: Flight, *, takeoff: bool = False, integrator_m_s2=(0.0, 0.0)) -> TrackModel:
     """The corner model of the autopilot that flies the mission (mission.corner_cut.TrackModel): PX4
     switches at the items' acceptance radius (param2, ``acceptance_radius_m``); ``takeoff``: the
     mission starts on the ground (PX4's model climbs to the flight altitude first)."""
     climb = float(flight.altitude_m) if takeoff and autopilot == "px4" else 0.0
-    return TrackModel(autopilot=autopilot, acceptance_radius_m=acceptance_radius_m(autopilot, flight), takeoff_m=climb)
+    integrator = tuple(float(a) for a in integrator_m_s2) if autopilot == "px4" else (0.0, 0.0)
+    return TrackModel(autopilot=autopilot, acceptance_radius_m=acceptance_radius_m(autopilot, flight), takeoff_m=climb,
+                      start_integrator_m_s2=integrator)
 
 
 def corner_holds(world: Scenario, leg: Leg, *, margin_m: float, model: TrackModel = TrackModel()) -> CornerHolds:

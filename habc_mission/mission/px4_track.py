@@ -2,7 +2,9 @@
 and the swing outside a bend that follows (issue 14).
 
     px4_corner_speed_m_s(before, corner, after, *, cruise_m_s, radius_m) -> m/s
-    px4_track(waypoints, speed_m_s, *, radius_m, stops=(), hold_s=1, rests=(), start_velocity_m_s=...) -> Px4Track
+    px4_track(waypoints, speed_m_s, *, radius_m, stops=(), hold_s=1, rests=(), start_velocity_m_s=...,
+              start_integrator_m_s2=...) -> Px4Track
+    px4_integrator_estimate(integrator_m_s2, velocity_m_s, dt_s) -> (ax, ay)
 
 PX4 1.15 flies a mission's waypoints unlike ArduPilot's S-curve blend (mission.corner_cut), which
 cuts inside a bend: it flies each leg straight at a waypoint, slowed to its corner speed
@@ -33,7 +35,12 @@ cruise and, through the integrator, carries it on past a held corner. The next l
 the vehicle is within the radius of a waypoint it passes; a hold counts from entering the radius
 (mission_block.cpp:443-448); a stop without one ends when the setpoint has arrived. Off its line by
 more than the radius it heads for the line's closest point (PX4's offtrack rule,
-FlightTaskAuto.cpp:626-700). Integrated at ``STEP_S``. Against the emulator's PX4 after px4fix
+FlightTaskAuto.cpp:626-700). Integrated at ``STEP_S``. A track flown from a moving vehicle (a swap's
+rejoin) starts with the velocity integrator the vehicle has then (``start_integrator_m_s2``, from
+:func:`px4_integrator_estimate`): PX4 never resets it in flight, a new mission included
+(mc_pos_control/MulticopterPositionControl.cpp:465-473 resets it only before takeoff), and from zero
+the modelled vehicle slowed at once against the drag while the real one was pushed on along its
+earlier heading. Against the emulator's PX4 after px4fix
 (``python tools/px4_corner_fit.py``): README, session 7 "px4refit".
 """
 from __future__ import annotations
@@ -73,6 +80,11 @@ PX4_RETARGET_S = 0.1  # off its line: how often the target moves to the line's c
 STEP_S = 0.02  # integration step of the model
 MAX_SETTLE_S = 10.0  # a stop that has not settled within the radius by then is taken as reached
 HOLD_S_DEFAULT = 1.0
+# How PX4's velocity integrator follows the drag it makes up for: with the setpoint tracked, PositionControl.cpp
+# :147 (acceleration = P x velocity error + integrator) against the drag gives velocity error = (drag x v -
+# integrator) / MPC_XY_VEL_P_ACC, and :201 (integrator += MPC_XY_VEL_I_ACC x error x dt) makes the integrator a
+# first-order lag of drag x v with this time constant (4.5 s)
+PX4_INTEGRATOR_LAG_S = PX4_XY_VEL_P / PX4_XY_VEL_I
 
 
 def px4_corner_speed_m_s(before, corner, after, *, cruise_m_s: float, radius_m: float,
@@ -245,7 +257,7 @@ def _grown(a, n: int):
 
 @kernel
 def _fly(corners, radii, stop_flags, hold_flags, speed_m_s: float, hold_s: float, v0x: float, v0y: float,
-         climb_m: float, offsets):
+         climb_m: float, offsets, i0x: float, i0y: float):
     """px4_track's integration (compiled): (xs, ys, legs, along) of the modelled vehicle."""
     n = corners.shape[0]
     dt, kp, kv, ki = STEP_S, PX4_XY_P, PX4_XY_VEL_P, PX4_XY_VEL_I
@@ -257,7 +269,7 @@ def _fly(corners, radii, stop_flags, hold_flags, speed_m_s: float, hold_s: float
     xs, ys, along, legs = np.empty(1024), np.empty(1024), np.empty(1024), np.empty(1024, np.int64)
     xs[0], ys[0], along[0], legs[0] = x, y, 0.0, 1
     m = 1
-    ix = iy = 0.0
+    ix, iy = i0x, i0y
     for k in range(1, n):
         radius_k = radii[k]  # the item flown to: its own acceptance radius
         r2 = radius_k * radius_k
@@ -310,14 +322,27 @@ def _fly(corners, radii, stop_flags, hold_flags, speed_m_s: float, hold_s: float
     return xs[:m], ys[:m], legs[:m], along[:m]
 
 
+def px4_integrator_estimate(integrator_m_s2, velocity_m_s, dt_s: float) -> tuple[float, float]:
+    """PX4's horizontal velocity integrator (m/s^2) ``dt_s`` after ``integrator_m_s2``, the vehicle
+    moving at ``velocity_m_s`` (telemetry) meanwhile: the lag PX4_INTEGRATOR_LAG_S of PX4_DRAG_PER_S x
+    velocity (zero on the ground: MulticopterPositionControl.cpp:465-473). Against the emulator's PX4
+    (sitl/physics.py, the same PI): within 0.04 m/s^2 at the swaps of test_inflight's lifted zone."""
+    k = min(max(float(dt_s), 0.0) / PX4_INTEGRATOR_LAG_S, 1.0)
+    ix, iy = (float(a) for a in integrator_m_s2)
+    vx, vy = (float(v) for v in velocity_m_s)
+    return ix + k * (PX4_DRAG_PER_S * vx - ix), iy + k * (PX4_DRAG_PER_S * vy - iy)
+
+
 def px4_track(waypoints, speed_m_s: float, *, radius_m: float, stops=(), hold_s: float = HOLD_S_DEFAULT,
-              rests=(), start_velocity_m_s=(0.0, 0.0), radii=None, climb_m: float = 0.0) -> Px4Track:
+              rests=(), start_velocity_m_s=(0.0, 0.0), radii=None, climb_m: float = 0.0,
+              start_integrator_m_s2=(0.0, 0.0)) -> Px4Track:
     """PX4's modelled flown track of ``waypoints`` (start first, goal last) at ``speed_m_s`` with
     the items' acceptance radius ``radius_m`` (``radii``: {waypoint index: radius} where an item's
     param2 differs: PX4 takes each item's own, mission_block.cpp:331-338, 668-670); the vehicle
     stops at the goal, at the indices in ``stops`` (a hold of ``hold_s``) and in ``rests`` (no
     hold), and starts at the start with ``start_velocity_m_s``; ``climb_m``: from the ground, after
-    a takeoff to that altitude (the first leg starts before the climb ends). Compiled (numba,
+    a takeoff to that altitude (the first leg starts before the climb ends); ``start_integrator_m_s2``:
+    PX4's velocity integrator then (:func:`px4_integrator_estimate`). Compiled (numba,
     planning.kernel): the mission builder evaluates it a few dozen times per mission, in flight too."""
     p_all = np.ascontiguousarray(np.asarray(waypoints, float).reshape(-1, 2))
     n = len(p_all)
@@ -332,6 +357,7 @@ def px4_track(waypoints, speed_m_s: float, *, radius_m: float, stops=(), hold_s:
         per_item[int(i)] = float(r)
     offsets = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p_all, axis=0).T))])
     vx, vy = (float(v) for v in start_velocity_m_s)
+    ix, iy = (float(i) for i in start_integrator_m_s2)
     xs, ys, legs, along = _fly(p_all, per_item, stop_flags, holds, float(speed_m_s), float(hold_s), vx, vy,
-                               float(climb_m), offsets)
+                               float(climb_m), offsets, ix, iy)
     return Px4Track(np.column_stack([xs, ys]), legs.copy(), along.copy())

@@ -12,8 +12,11 @@ from habc_mission import pipeline
 from habc_mission.errors import InputError
 from habc_mission.mission.corner_cut import TrackModel, check_corners, predicted_clearance_m, predicted_track
 from habc_mission.mission.items import plan_to_mission
-from habc_mission.mission.px4_track import px4_corner_speed_m_s, px4_track
+from habc_mission.mission.px4_track import px4_corner_speed_m_s, px4_integrator_estimate, px4_track
+from habc_mission.replan import first_leg_track, px4_stop_m
 from habc_mission.scenario import scenario_from_dict
+from sitl.personality import PX4_GAINS
+from sitl.physics import Setpoint, State, transition
 from sitl.server import Emulator, SitlConfig
 from sitl.testing import M, mission_items
 
@@ -239,3 +242,44 @@ def test_after_the_takeoff_px4_turns_inside_a_first_bend_close_by_as_the_emulato
     assert abs(climbing - emu_cut) < 0.03 and abs(at_altitude - emu_cut) > 0.1, (emu_cut, climbing, at_altitude)
     ground = TrackModel(autopilot="px4", acceptance_radius_m=0.5, takeoff_m=2.0)
     assert np.allclose(predicted_track(path, 1.0, model=ground)[1], px4_track(path, 1.0, radius_m=0.5, climb_m=2.0).points)
+
+
+def _flown_south_then_east(gains=PX4_GAINS, dt=0.02):
+    """The emulator's PX4 vehicle (sitl.physics at PX4's gains, SIH's drag) after 5 s south at
+    0.9 m/s and a 1.5 s turn east, its setpoint a point moving at that velocity: (state, the velocity
+    integrator estimated from its velocities as the planner sees them in telemetry)."""
+    state, sp_n, sp_e, estimate = State(d_m=-2.0, filter_reset=False), 0.0, 0.0, (0.0, 0.0)
+    rate = math.radians(90.0) / 1.5
+    for k in range(325):
+        heading = -math.pi / 2 + rate * min(max(k * dt - 5.0, 0.0), 1.5)  # from east, anticlockwise
+        vn, ve = 0.9 * math.sin(heading), 0.9 * math.cos(heading)
+        turning = 5.0 <= k * dt < 6.5
+        an, ae = (0.9 * rate * math.cos(heading), -0.9 * rate * math.sin(heading)) if turning else (0.0, 0.0)
+        sp_n, sp_e = sp_n + vn * dt, sp_e + ve * dt
+        state = transition(state, Setpoint(pos=(sp_n, sp_e, -2.0), vel=(vn, ve, 0.0), acc=(an, ae, 0.0)), gains, dt)
+        # planner frame: x east, y north
+        estimate = px4_integrator_estimate(estimate, (state.ve_m_s, state.vn_m_s), dt)
+    return state, estimate
+
+
+def test_the_integrator_estimate_follows_the_emulators_px4_through_a_turn():
+    state, (ix, iy) = _flown_south_then_east()
+    assert state.int_n_m_s2 < -0.3  # still pushing south a second after the turn east
+    # the estimate ignores how far the vehicle lags its setpoint: within 0.1 m/s^2 here, 0.04 at the
+    # swaps of test_inflight's lifted zone
+    assert abs(ix - state.int_e_m_s2) < 0.1 and abs(iy - state.int_n_m_s2) < 0.1, (ix, iy, state)
+
+
+def test_px4s_rejoin_is_flown_with_the_vehicles_integrator_not_from_zero():
+    """PX4 keeps its velocity integrator through a mission swap (MulticopterPositionControl.cpp:465-473
+    resets it only before takeoff): the rejoin of a vehicle turned east from a southward leg is
+    pushed south of the new line, as the emulator flew it (test_inflight's lifted zone on PX4: 0.25-0.27 m
+    off the leg, the model from zero 0.14-0.15 m)."""
+    path = np.array([[0.0, 0.0], [4.0, 0.0], [6.0, 0.0]])
+    velocity = np.array([0.85, 0.0])
+    south = (0.3, -0.5)
+    kwargs = dict(latency_s=0.0, line_stop_m=px4_stop_m(0.85), model=PX4, cruise_m_s=0.9)
+    from_zero = first_leg_track(path, velocity, **kwargs)
+    wound_up = first_leg_track(path, velocity, integrator_m_s2=south, **kwargs)
+    assert -from_zero[:, 1].min() < 0.05  # no push: on the line
+    assert -wound_up[:, 1].min() > 0.15, wound_up[:, 1].min()  # pushed south off it
