@@ -426,13 +426,19 @@ def _signed(scenario: Scenario, points: np.ndarray, bounds: np.ndarray) -> tuple
     return rows.min(axis=0), rows.argmin(axis=0)
 
 
-def _box_bound_m(obstacles, points: np.ndarray) -> np.ndarray:
-    """(points,) a lower bound of the distance from each point to the nearest obstacle, less
-    BOX_SLACK_M: to the nearest bounding box; -inf inside any box (it may lie inside the obstacle)."""
+def _box_gaps_m(obstacles, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(obstacles, points) x and y gaps from each point to each obstacle's bounding box (0 inside it)."""
     box = shapely.bounds(np.array([o.geometry for o in obstacles]))
     x, y = points[None, :, 0], points[None, :, 1]
     dx = np.maximum(np.maximum(box[:, 0, None] - x, x - box[:, 2, None]), 0.0)
     dy = np.maximum(np.maximum(box[:, 1, None] - y, y - box[:, 3, None]), 0.0)
+    return dx, dy
+
+
+def _box_bound_m(obstacles, points: np.ndarray) -> np.ndarray:
+    """(points,) a lower bound of the distance from each point to the nearest obstacle, less
+    BOX_SLACK_M: to the nearest bounding box; -inf inside any box (it may lie inside the obstacle)."""
+    dx, dy = _box_gaps_m(obstacles, points)
     nearest_sq = (dx * dx + dy * dy).min(axis=0)
     return np.where(nearest_sq > 0.0, np.sqrt(nearest_sq) - BOX_SLACK_M, -np.inf)
 
@@ -441,10 +447,8 @@ def _distance_bounds_m(obstacles, points: np.ndarray) -> np.ndarray:
     """(obstacles, points) lower bounds of the distance from each point to each obstacle, less
     BOX_SLACK_M: the larger of the distance to its bounding box and how far the point lies outside
     the disk about its vertex mean that holds all its vertices; -inf inside the box."""
-    box = shapely.bounds(np.array([o.geometry for o in obstacles]))
+    dx, dy = _box_gaps_m(obstacles, points)
     x, y = points[None, :, 0], points[None, :, 1]
-    dx = np.maximum(np.maximum(box[:, 0, None] - x, x - box[:, 2, None]), 0.0)
-    dy = np.maximum(np.maximum(box[:, 1, None] - y, y - box[:, 3, None]), 0.0)
     vertices = [shapely.get_coordinates(o.geometry) for o in obstacles]
     centres = np.array([v.mean(axis=0) for v in vertices])
     radii = np.array([float(np.hypot(*(v - c).T).max()) for v, c in zip(vertices, centres)])
