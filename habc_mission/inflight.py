@@ -86,6 +86,7 @@ UPLOAD_DOWNLOADS = 3.0  # a verified upload and set-current: about three mission
 LINK_PROBES = 3  # mission downloads timed before the flight (probe_link_s)
 DRY_RUN_RADIUS_MARGINS = 1.75  # the dry run's zone: a circle of this many margins (0.35 m on the paper map)
 AHEAD_TOLERANCE_M = 0.05  # a committed point this close ahead of the vehicle counts as passed
+START_M = 0.2  # flown less than this of its path, no new mission yet: still taking off (_taking_off)
 STALE_S = 0.15  # vehicle seconds a queued sample may lag the latest position before that replaces it
 # The new mission is built on the obstacles within this many metres (plus the margin) of its path
 # (_near_world): what lies further cannot come within the margin of a track that keeps within
@@ -490,8 +491,13 @@ class InFlight:
         # than that has the vehicle take effect further on than checked, maybe past the turn point,
         # well within the latency the replan allowed for (which adds the replan's time and 25 %)
         checked_for = self._to_come_s() + POSITION_PERIOD_S
-        on_time = delay_s <= self.monitor.settings.swap_latency_s and since_making_s <= checked_for
-        if was_paused or (on_time and self.way_on_checked):
+        on_time = (delay_s <= self.monitor.settings.swap_latency_s and since_making_s <= checked_for
+                   and self.way_on_checked)
+        # PX4 flies its new first leg on the line from wherever the mission lands (replan's rejoin):
+        # checked from there every time (a swap during the takeoff's climb, the vehicle still over
+        # the start, flew that line across a corner the replan had it past, 0.06-0.09 m from
+        # 'ellipse': PX4 pop-up campaign, paper case10 seed 9 at 30 %)
+        if was_paused or (on_time and not self.monitor.settings.rejoin_line):
             return []  # held during the upload: where the replan planned from (real ArduPilot drifts a
             # few mm in BRAKE: the check from there braked it again for 0.007 m); or on time, the way
             # onto it checked from where the vehicle was. A mission as planned, its way on unchecked
@@ -514,8 +520,14 @@ class InFlight:
             # restarted leg from where the vehicle was, since mended: sitl/modes.py _restart_origin.)
             speed = math.hypot(sample.vx_m_s, sample.vy_m_s)
             joins.append(joins[0] | {"corner_ahead_m": restart_fly_on_m(speed, self.monitor.settings.decel_m_s2)})
-        leg = min(first_leg_clearance_m(world, onto, velocity, self.world.margin_m, latency_s=0.0, **join)
-                  for join in joins)
+        checks = [(velocity, join) for join in joins]
+        if self.monitor.settings.rejoin_line:
+            # PX4 from its own velocity too: a vehicle still climbing over its start flies the line
+            # from there, straight (paper case10 seed 9 at 30 %, above)
+            actual = (float(sample.vx_m_s), float(sample.vy_m_s))
+            checks.append((actual, self._join(actual)))
+        leg = min(first_leg_clearance_m(world, onto, v, self.world.margin_m, latency_s=0.0, **join)
+                  for v, join in checks)
         if leg >= 0:
             return []
         unchecked = "" if self.way_on_checked else "; made as planned, its way on unchecked"
@@ -637,10 +649,13 @@ class InFlight:
                        unshortened_length_m=path_length_m(np.asarray(waypoints)), case=f"{base.case}-swap")
         near = _near_world(world, waypoints, NEAR_M + self.world.margin_m)
         # for_time=False: the time polish would add 0.1-1 s to the swap's latency
-        mission = plan_to_mission(plan, near, autopilot=self.client.autopilot, end=self.prepared.end, for_time=False)
+        # PX4's velocity integrator goes on into the new mission (TrackModel.start_integrator_m_s2)
+        options = {"autopilot": self.client.autopilot, "end": self.prepared.end, "for_time": False,
+                   "takeoff": self._taking_off(), "integrator_m_s2": self.monitor.integrator_m_s2}
+        mission = plan_to_mission(plan, near, **options)
         if near is world or _moved_off_m(mission, world, waypoints) <= NEAR_M - 2.0 * CUT_CAP_M:
             return mission
-        return plan_to_mission(plan, world, autopilot=self.client.autopilot, end=self.prepared.end, for_time=False)
+        return plan_to_mission(plan, world, **options)
 
     def _direct_is_clear(self, world, here, ahead) -> bool:
         position, velocity = here
@@ -681,8 +696,18 @@ class InFlight:
         """How the vehicle turns onto a new mission, as replan.first_leg_clearance_m takes it:
         ArduPilot's restart at its stopping point, PX4's stop and rejoin of the line."""
         line_stop = px4_stop_m(math.hypot(*velocity)) if self.monitor.settings.rejoin_line else None
-        return {"corner_ahead_m": self._fly_on_m(velocity), "line_stop_m": line_stop,
-                "model": self.monitor.settings.track_model}
+        model = self.monitor.settings.track_model
+        if model.px4 and self._taking_off():
+            model = replace(model, takeoff_m=float(self.world.flight.altitude_m))
+        return {"corner_ahead_m": self._fly_on_m(velocity), "line_stop_m": line_stop, "model": model,
+                "integrator_m_s2": self.monitor.integrator_m_s2}
+
+    def _taking_off(self) -> bool:
+        """The vehicle has not left its start and has had no new mission: it is (or will be) still
+        climbing when a new mission lands, whose first leg PX4 then flies slowly at the climb's end
+        and whose first bend it takes early and cuts (mission.px4_track's climb; a zone at the start
+        of paper case11 seed 10 had a mission checked as if at altitude fly 0.06-0.08 m from it)."""
+        return not self.swaps and self.monitor.flown_m < START_M
 
     def _fly_on_m(self, velocity) -> float | None:
         """How far past where a new mission takes effect the vehicle turns: ArduPilot's stopping

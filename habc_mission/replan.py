@@ -108,6 +108,9 @@ class VehicleState:
 
     position_m: Point2
     velocity_m_s: Point2 = (0.0, 0.0)
+    # PX4's velocity integrator, estimated from the telemetry (mission.px4_track.px4_integrator_estimate):
+    # the rejoin after a swap starts with it
+    integrator_m_s2: Point2 = (0.0, 0.0)
 
     def __post_init__(self):
         for field, value in (("position_m", self.position_m), ("velocity_m_s", self.velocity_m_s)):
@@ -275,7 +278,8 @@ def turn_point(position_m, velocity_m_s, latency_s: float = DEFAULT_SWAP_LATENCY
 
 def first_leg_track(path, velocity_m_s, latency_s: float = DEFAULT_SWAP_LATENCY_S, old_path=None,
                     corner_ahead_m: float | None = None, line_stop_m: float | None = None,
-                    model: TrackModel = ARDUPILOT_TRACK) -> np.ndarray:
+                    model: TrackModel = ARDUPILOT_TRACK, cruise_m_s: float | None = None,
+                    integrator_m_s2=(0.0, 0.0)) -> np.ndarray:
     """The modelled flown track from the vehicle (path[0]) to the first waypoint (path[1]): on along
     ``old_path`` (or straight) for speed x ``latency_s`` (:func:`flown_on`), then the corner-cut
     model's blend of a corner at :func:`turn_point` onto the leg from there to path[1] (module
@@ -289,10 +293,20 @@ def first_leg_track(path, velocity_m_s, latency_s: float = DEFAULT_SWAP_LATENCY_
     of that line (of the segment: FlightTaskAuto's previous-in-front and target-behind cases head
     for its ends) and along it. With a PX4 ``model`` that way is flown by mission.px4_track from the
     vehicle's velocity (the stop, the turn back and the way along the line at PX4's gains: the
-    vehicle swings past the line's nearest point before it settles on it), not as straight lines."""
+    vehicle swings past the line's nearest point before it settles on it), not as straight lines,
+    and on through path[1] to path[2] (PX4 takes path[1] within its acceptance radius and turns for
+    path[2] from wherever it came: the new mission's own corner checks fly that corner from the
+    mission's start, not from the vehicle; a vehicle still climbing over its start took path[1]
+    early and cut its corner 0.07 m from 'ellipse', PX4 pop-up campaign paper case10 seed 9 at
+    30 %), from rest too (at ``cruise_m_s``, the mission's speed); the rejoin from the vehicle's
+    velocity integrator ``integrator_m_s2`` (VehicleState: from zero the model kept the rejoin
+    0.14-0.15 m off the leg the vehicle flew 0.25-0.27 m off, test_inflight's lifted zone on PX4)."""
     p = np.asarray(path, float)
     speed = float(np.hypot(*velocity_m_s))
     half = blend_half_length_m(speed) if speed >= STOPPED_M_S else 0.0
+    if line_stop_m is not None and model.px4 and half <= 0.0 and len(p) >= 2 and cruise_m_s:
+        return px4_track(p[:3], cruise_m_s, radius_m=model.acceptance_radius_m, radii=_first_radii(model, p, 1),
+                         climb_m=model.takeoff_m).points
     if half <= 0.0 or len(p) < 2:
         return p[:2].copy()
     flown, end, u = flown_on(p[0], velocity_m_s, latency_s, old_path)
@@ -303,8 +317,10 @@ def first_leg_track(path, velocity_m_s, latency_s: float = DEFAULT_SWAP_LATENCY_
         rejoin = np.vstack([end, stop, _nearest_on_segment(end, p[1], stop), p[1]])
         if not model.px4:
             return np.vstack([flown, rejoin[1:]])
+        rejoin = np.vstack([rejoin, p[2:3]])
         flown_px4 = px4_track(rejoin, speed, radius_m=model.acceptance_radius_m, rests=(1,),
-                              start_velocity_m_s=u * speed)
+                              start_velocity_m_s=u * speed, radii=_first_radii(model, p, 3),
+                              start_integrator_m_s2=integrator_m_s2)
         return np.vstack([flown[:-1], flown_px4.points])
     if corner_ahead_m is None:
         virtual = np.vstack([end - half * u, end + half * u, p[1]])  # the window whole where it turns
@@ -318,6 +334,13 @@ def first_leg_track(path, velocity_m_s, latency_s: float = DEFAULT_SWAP_LATENCY_
     return np.vstack([flown, track])
 
 
+def _first_radii(model: TrackModel, path: np.ndarray, at: int) -> dict[int, float]:
+    """{at: path[1]'s acceptance radius} where the new mission gives it another than the model's
+    (TrackModel.item_radii)."""
+    radius = model.item_radii(path[:3]).get(1)
+    return {} if radius is None else {at: radius}
+
+
 def _nearest_on_segment(a: np.ndarray, b: np.ndarray, point: np.ndarray) -> np.ndarray:
     d = b - a
     length2 = float(d @ d)
@@ -328,7 +351,7 @@ def _nearest_on_segment(a: np.ndarray, b: np.ndarray, point: np.ndarray) -> np.n
 def first_leg_clearance_m(scenario: Scenario, path, velocity_m_s, margin_m: float,
                           latency_s: float = DEFAULT_SWAP_LATENCY_S, old_path=None,
                           corner_ahead_m: float | None = None, line_stop_m: float | None = None,
-                          model: TrackModel = ARDUPILOT_TRACK) -> float:
+                          model: TrackModel = ARDUPILOT_TRACK, integrator_m_s2=(0.0, 0.0)) -> float:
     """How far the predicted flown first leg stays outside what it must keep from the obstacles:
     ``margin_m`` less FLOWN_TOLERANCE_M (what every mission's predicted flown track keeps), or,
     from an obstacle the vehicle is already nearer than that (a flown track may use part of the
@@ -337,14 +360,17 @@ def first_leg_clearance_m(scenario: Scenario, path, velocity_m_s, margin_m: floa
     upload lands within the latency: both ends of that stretch are checked."""
     if not scenario.obstacles:
         return math.inf
-    tracks = [first_leg_track(path, velocity_m_s, latency_s, old_path, corner_ahead_m, line_stop_m, model)]
+    cruise = float(scenario.flight.speed_m_s)
+    tracks = [first_leg_track(path, velocity_m_s, latency_s, old_path, corner_ahead_m, line_stop_m, model, cruise,
+                              integrator_m_s2)]
     if line_stop_m is not None and latency_s > 0:
-        tracks.append(first_leg_track(path, velocity_m_s, 0.0, old_path, corner_ahead_m, line_stop_m, model))
-    return min(_track_clearance_m(scenario, track, margin_m) for track in tracks)
+        tracks.append(first_leg_track(path, velocity_m_s, 0.0, old_path, corner_ahead_m, line_stop_m, model, cruise,
+                                      integrator_m_s2))
+    return min(_track_clearance_m(scenario, track, model.required_clearance_m(margin_m)) for track in tracks)
 
 
-def _track_clearance_m(scenario: Scenario, track: np.ndarray, margin_m: float) -> float:
-    required = max(margin_m - FLOWN_TOLERANCE_M, 0.0)
+def _track_clearance_m(scenario: Scenario, track: np.ndarray, keep_m: float) -> float:
+    required = max(keep_m - FLOWN_TOLERANCE_M, 0.0)
     here = shapely.points(track[0])
     geometry = here if len(track) == 1 else shapely.linestrings(track)
     worst = math.inf
@@ -406,7 +432,7 @@ def replan(scenario: Scenario, zones, vehicle: VehicleState, remaining_m, settin
     path, how = search.best(start, ahead)
     line_stop = px4_stop_m(vehicle.speed_m_s) if settings.rejoin_line else None
     join = _Join(world, velocity, margin, taking_effect if fly_on > 0 and not inside else None, fly_on, line_stop,
-                 settings.track_model)
+                 settings.track_model, vehicle.integrator_m_s2 if moving and not inside else (0.0, 0.0))
     leg = join.clearance_m(path)
     lead_in = False
     if leg < 0 and moving and not inside:
@@ -480,12 +506,14 @@ class _Join:
     fly_on_m: float = 0.0
     line_stop_m: float | None = None
     model: TrackModel = ARDUPILOT_TRACK
+    integrator_m_s2: tuple[float, float] = (0.0, 0.0)  # PX4's, for its rejoin (VehicleState)
 
     def clearance_m(self, path) -> float:
         path = np.asarray(path, float)
         if self.taking_effect is None:
             return first_leg_clearance_m(self.world, path, self.velocity, self.margin, latency_s=0.0,
-                                         line_stop_m=self.line_stop_m, model=self.model)
+                                         line_stop_m=self.line_stop_m, model=self.model,
+                                         integrator_m_s2=self.integrator_m_s2)
         return first_leg_clearance_m(self.world, np.vstack([self.taking_effect, path[1:]]), self.velocity,
                                      self.margin, latency_s=0.0, corner_ahead_m=self.fly_on_m)
 

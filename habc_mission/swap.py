@@ -41,6 +41,7 @@ from shapely.geometry.polygon import orient
 
 from .errors import NoPathError
 from .events import ZoneEvent, due_events
+from .mission.px4_track import px4_integrator_estimate
 from .replan import STOPPED_M_S, Replan, ReplanSettings, VehicleState, progress_along, replan, zone_verdict
 from .scenario import Obstacle, Scenario, obstacle_from_dict
 
@@ -126,6 +127,9 @@ class SwapMonitor:
     finished: bool = field(init=False, default=False)  # returning home or holding: no more replans
     confirmed: bool = field(init=False, default=False)  # the pending replan's mission is on the vehicle
     slow_since_s: float | None = field(init=False, default=None)  # slower than STOPPED_M_S since then
+    # PX4's velocity integrator, estimated from the samples (VehicleState.integrator_m_s2)
+    integrator_m_s2: tuple[float, float] = field(init=False, default=(0.0, 0.0))
+    last_t_s: float | None = field(init=False, default=None)
 
     def __post_init__(self):
         self.planned_path = np.asarray(self.planned_path, float)
@@ -140,6 +144,9 @@ class SwapMonitor:
         if self.last is not None:
             self.flown_m += float(np.hypot(*(position - self.last)))
         self.last = position
+        if self.last_t_s is not None:
+            self.integrator_m_s2 = px4_integrator_estimate(self.integrator_m_s2, velocity_m_s, t_s - self.last_t_s)
+        self.last_t_s = t_s
         self._note_on_leg(t_s, position, velocity_m_s)
         changed = self._fire(t_s)
         if self.finished:
@@ -259,7 +266,7 @@ class SwapMonitor:
 
     def _replan(self, t_s: float, position: np.ndarray, velocity_m_s) -> list:
         velocity_m_s = self.planning_velocity(position, velocity_m_s)
-        vehicle = VehicleState(tuple(position), tuple(float(v) for v in velocity_m_s))
+        vehicle = VehicleState(tuple(position), tuple(float(v) for v in velocity_m_s), self.integrator_m_s2)
         ahead = progress_along(self.path, position)[1]
         for record in self.turning:
             if record.event_state is None:

@@ -441,7 +441,7 @@ class MissionProtocol:
             self._ack(link, msg, MAV_MISSION_ERROR, mission_type)
             return
         if mission_type != self._transfer_seq.mission_type:  # PX4: no text (mavlink_mission.cpp:1067-1071)
-            self._ack(link, msg, MAV_MISSION_ERROR, self._transfer_seq.mission_type)
+            self._ack(link, msg, MAV_MISSION_ERROR, self._answered_type(msg, self._transfer_seq.mission_type))
             return
         if self._downloads:
             self._status(_C.MAV_SEVERITY_CRITICAL, "IGN MISSION_ITEM: Busy")

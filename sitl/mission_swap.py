@@ -89,7 +89,9 @@ class SwapRule:
     compared_nav_commands: int | None  # ArduPilot: the next 3 nav commands; None: any change counts
     restart_submodes: frozenset[str] | None  # submodes in which a change restarts the item; None: all
     statustext: tuple[int, str] | None  # (severity, text) sent when it restarts
-    decelerate_first: bool  # slows to a stop before heading for the new item
+    # PX4: the new item flown at once from where the vehicle is, its trajectory carried on, so the old
+    # velocity is brought round while it slows (AutoMode._px4_stop_for_swap; no stop of its own first)
+    decelerate_first: bool
     set_current_same_seq_restarts: bool  # MISSION_SET_CURRENT to the seq being flown restarts it
     # the restarted leg starts at the stopping point of the current motion (ArduPilot, see
     # stopping_distance_m), not where the vehicle is: it flies on before it turns

@@ -22,10 +22,9 @@ from sitl.mission_store import MISSION, MissionItem
 from sitl.mission_swap import ardupilot_submode, mission_replaced, set_current_restarts, stopping_distance_m
 from sitl.personality import FlightLimits, Personality
 from sitl.physics import Setpoint, State, Vec3
-from sitl.trajectory import Leg, Limits3, Path, SpeedChange, corner_start_time, px4_corner_speed_m_s
+from sitl.trajectory import Leg, Limits3, Path, Px4Smoother, corner_start_time, px4_corner_speed_m_s
 
 C = mavlink2
-SWAP_RESUME_M_S = 0.5  # after a mission swap, held: heads for the new item once this slow
 PX4_RETARGET_S = 0.1  # PX4 off its track: how often the emulator moves the target to the closest point
 NAV_COMMANDS = frozenset({
     C.MAV_CMD_NAV_WAYPOINT, C.MAV_CMD_NAV_TAKEOFF, C.MAV_CMD_NAV_LAND,
@@ -148,15 +147,71 @@ class Fly:
         if v.limits_version != self._limits_version and self._fixed_limits is None:
             self._limits_version = v.limits_version
             self.path.replan(v.leg_limits())
-        self.path.advance(dt)
+        self.path.advance(dt * _time_stretch(v, self.path.target()))
         pos, vel, acc = self.path.target()
-        if math.hypot(vel[0], vel[1]) > 0.3:
-            self.yaw = math.atan2(vel[1], vel[0])
+        self.yaw = _heading_of_travel(vel, self.yaw)
         return Setpoint(pos=pos, vel=vel, acc=acc, yaw_rad=self.yaw)
 
     @property
     def done(self) -> bool:
         return self.path.finished
+
+    @property
+    def v_end(self) -> float:
+        return self.path.leg.profile.v_end
+
+
+class Px4Fly:
+    """PX4's mission leg: its trajectory (trajectory.Px4Smoother) towards ``end``, passing it at
+    ``v_end``, on the line from ``line_start``; it carries on from ``carry``'s trajectory when that
+    was one too (PX4 keeps its trajectory when the navigator switches the target)."""
+
+    def __init__(self, v: "Body", end: Vec3, *, v_end: float = 0.0, line_start: Vec3 | None = None,
+                 radius_m: float = 0.2, carry=None, limits: Limits3 | None = None) -> None:
+        carry = getattr(carry, "fly", carry)  # a takeoff's climb carries on too
+        self.fixed_limits = limits  # None: the vehicle's limits of the moment
+        speed_lock = None
+        if isinstance(carry, Px4Fly):  # one PositionSmoothing, its turn speed lock too (PositionSmoothing.cpp:187-193)
+            s = carry.smoother
+            pos, vel, acc, speed_lock = tuple(s.pos), tuple(s.vel), tuple(s.acc), s.speed_lock
+        else:
+            pos, vel, acc = v.state.pos, v.state.vel, (0.0, 0.0, 0.0)
+        self.smoother = Px4Smoother(pos, vel, acc, line_start if line_start is not None else pos, end,
+                                    v_end=v_end, radius_m=radius_m, speed_lock=speed_lock)
+        self.end = end
+        self.v_end = self.smoother.v_end
+        self.yaw = carry.yaw if isinstance(carry, Px4Fly) else v.state.yaw_rad
+
+    def tick(self, v: "Body", dt: float) -> Setpoint:
+        s = self.smoother
+        stretch = _time_stretch(v, (tuple(s.pos), tuple(s.vel), tuple(s.acc)))
+        pos, vel, acc = s.step(dt, self.fixed_limits or v.leg_limits(), stretch)
+        self.yaw = _heading_of_travel(vel, self.yaw)
+        return Setpoint(pos=pos, vel=vel, acc=acc, yaw_rad=self.yaw)
+
+    @property
+    def done(self) -> bool:
+        return self.smoother.done
+
+
+def _heading_of_travel(vel: Vec3, yaw: float) -> float:
+    """The vehicle faces the direction of travel; when it barely moves, it keeps its heading."""
+    return math.atan2(vel[1], vel[0]) if math.hypot(vel[0], vel[1]) > 0.3 else yaw
+
+
+def _time_stretch(v: "Body", target: tuple[Vec3, Vec3, Vec3]) -> float:
+    """How fast the trajectory runs: PX4 slows it while the vehicle is behind it
+    (lib/motion_planning/PositionSmoothing.cpp:270-290, _generateTrajectory: time_stretch =
+    1 - horizontal error / MPC_XY_ERR_MAX, unless the vehicle is ahead of it); others do not."""
+    err_max = v.limits.traj_err_max_m
+    if err_max is None:
+        return 1.0
+    pos, vel, _ = target
+    s = v.state
+    dn, de = pos[0] - s.n_m, pos[1] - s.e_m
+    if dn * vel[0] + de * vel[1] < 0.0:
+        return 1.0
+    return 1.0 - min(math.hypot(dn, de) / err_max, 1.0)
 
 
 def _stopping_point_ahead(v: "Body") -> Vec3:
@@ -186,10 +241,18 @@ class Takeoff:
         s = v.state
         self.target_alt_m = alt_m
         climb = replace(v.leg_limits(), speed_up=v.limits.takeoff_speed_m_s)
-        self.fly = Fly(v, (s.n_m, s.e_m, v.home_ned[2] - alt_m), v_start=0.0,
-                       start=(s.n_m, s.e_m, min(s.d_m, 0.0)), limits=climb)
+        target, start = (s.n_m, s.e_m, v.home_ned[2] - alt_m), (s.n_m, s.e_m, min(s.d_m, 0.0))
+        ramp = v.limits.takeoff_ramp_s
+        self.ramp_limits: Limits3 | None = None
+        if ramp is not None and ramp > 0:  # PX4: its trajectory, at the takeoff ramp's limits near the ground
+            self.ramp_limits = replace(climb, accel_z=min(climb.accel_z, v.limits.takeoff_speed_m_s / ramp))
+            self.fly = Px4Fly(v, target, line_start=start, limits=self.ramp_limits)
+            return
+        self.fly = Fly(v, target, v_start=0.0, start=start, limits=climb)
 
     def tick(self, v: "Body", dt: float) -> Setpoint:
+        if self.ramp_limits is not None:  # PX4 limits the climb only below MPC_LAND_ALT1 (FlightTaskAuto.cpp:829)
+            self.fly.fixed_limits = self.ramp_limits if v.alt_rel_m < v.limits.takeoff_ramp_below_m else None
         return self.fly.tick(v, dt)
 
     def reached(self, v: "Body") -> bool:
@@ -398,7 +461,6 @@ class AutoMode(Mode):
         self.version = v.store.version
         self.items_seen = v.store.items()  # the list being flown, to compare a new upload with
         self.requests_seen = v.store.current_requests
-        self.resume_seq: int | None = None  # PX4: the item to start once stopped after a swap
         self.leg_origin: Vec3 | None = None  # ArduPilot: the next leg starts here after a swap
         self.px4_line: tuple[Vec3, Vec3] | None = None  # PX4: (previous waypoint, target) of the leg
         self.px4_from: Vec3 | None = None  # PX4: the waypoint just reached, the next leg's previous
@@ -426,7 +488,6 @@ class AutoMode(Mode):
         self.requests_seen = self.v.store.current_requests  # this request is served here
         if self.running:
             self.preloaded = None
-            self.resume_seq = None
             self._restart_origin(seq)
             self._begin(seq)
 
@@ -521,22 +582,17 @@ class AutoMode(Mode):
         self.requests_seen = v.store.current_requests
         target = wanted_seq if requested and replaced else v.store.current_seq
         # (a stale item past the end of a new list has no seq in the store to compare with)
-        # PX4 stopping for a swap flies item resume_seq already: a set-current naming it changes nothing
-        flying_seq = self.resume_seq if self.resume_seq is not None else (self.item.seq if self.item else -1)
+        flying_seq = self.item.seq if self.item else -1
         if self.running and v.armed and self.item is not None and (
                 set_current_restarts(v.personality.mission_swap, flying_seq, target) if requested
                 else v.store.current_seq != flying_seq and flying_seq < len(v.store.items())):
             self.preloaded = None  # MISSION_SET_CURRENT from a ground station: go there now
-            self.resume_seq = None
             if requested:
                 self._restart_origin(target)
             self._begin(target)
-        if self.resume_seq is not None and self._px4_stopped():
-            seq, self.resume_seq = self.resume_seq, None
-            self._begin(seq)
         if self.paused is not None:
             return self.paused.tick(v, dt)
-        if self.running and self.item is not None and self.resume_seq is None:  # not while PX4 stops for a swap
+        if self.running and self.item is not None:
             _, verify = self.COMMANDS.get(self.item.command, self.WAYPOINT)
             if verify(self, self.item):
                 self._advance(report=not (self.item.command == C.MAV_CMD_NAV_LAND
@@ -577,39 +633,23 @@ class AutoMode(Mode):
         self._begin(decision.seq)
 
     def _px4_stop_for_swap(self, seq: int) -> None:
-        """PX4 after a mission upload in flight: the old motion stopped jerk-limited, then item
-        ``seq`` flown on the line from where the vehicle was at the upload.
+        """PX4 after a mission upload in flight: item ``seq`` at once, on the line from where the
+        vehicle is, its trajectory carried on (no stop of its own first).
 
-        mission_base.cpp:137-141 (onMissionUpdate) resets the triplets and sets the items again: the
-        new triplet's previous is invalid (mission.cpp:275-279 copies the reset current), so
-        FlightTaskAuto.cpp:446-452 takes the vehicle's position as the line's start; its
-        PositionSmoothing carries the old velocity on and brings it down at MPC_JERK_AUTO /
-        MPC_ACC_HOR; off the line by more than the item's acceptance radius the vehicle heads back
-        to it (_px4_follow_track). Measured on PX4 1.15.4 SIH (tools/measure_swap.py --speed-m-s 1
-        --radius-m 0.2, docs/swap-measurements.md): the setpoint turned 0.1-0.2 s after the upload's
-        ack, went on 0.50 m along the old velocity from 0.88 m/s, came back to the line and then
-        followed it."""
-        v = self.v
-        self.px4_from = v.reported_ned()
-        speed = v.state.ground_speed_m_s
-        if speed < 1e-3:
-            self._begin(seq)
-            return
-        # The stale item is not verified meanwhile (run): its line following had retargeted the stop
-        # to its waypoint (a vehicle off its track at the upload flew on into a zone, pop-up
-        # campaign paper case2 seed 12 at 30 %), and its waypoint test would move on.
-        self.resume_seq = seq
-        lim = v.leg_limits()
-        ahead = SpeedChange(speed, 0.0, max(lim.accel_xy, 0.05), max(lim.jerk, 0.1)).distance
-        s = v.state
-        stop = (s.n_m + s.vn_m_s / speed * ahead, s.e_m + s.ve_m_s / speed * ahead, s.d_m)
-        self.piece = Fly(v, stop, v_start=speed)
-
-    def _px4_stopped(self) -> bool:
-        """The stop after a swap is over (_px4_stop_for_swap): its trajectory at rest, or slow when held."""
-        if isinstance(self.piece, Fly):
-            return self.piece.done
-        return self.v.state.ground_speed_m_s < SWAP_RESUME_M_S
+        mission_base.cpp:137-141 (onMissionUpdate) resets the triplets and sets the items again in the
+        same cycle: the new triplet's previous is invalid (mission.cpp:275-279 copies the reset
+        current), so FlightTaskAuto.cpp:446-452 takes the vehicle's position as the line's start; its
+        one PositionSmoothing is not reset (FlightTaskAuto.cpp:60-71 resets it only on activation), so
+        the old velocity is brought round jerk-limited (MPC_JERK_AUTO, MPC_ACC_HOR) towards the new
+        target, and off the line by more than the item's acceptance radius the vehicle heads back to
+        it (_px4_follow_track). Measured on PX4 1.15.4 SIH (tools/measure_swap.py, docs/
+        swap-measurements.md): 4.0 -> 0.4 m/s in 3 s going on north to N27; from 0.88 m/s on 0.50 m
+        along the old velocity, back to the line, then along it. The emulator had stopped first with
+        an S-curve along the old heading and started the item from that stop: the vehicle came out of
+        it 0.25 m off the new line where this trajectory leaves it 0.15 m off, and crawled there by the
+        offtrack rule, 0.098 m from 'ellipse' (test_inflight's lifted zone on PX4, 3 of 4 failed)."""
+        self.px4_from = self.v.reported_ned()
+        self._begin(seq)
 
     def pause(self) -> bool:
         """DO_PAUSE_CONTINUE 0: stop where we are, stay in AUTO."""
@@ -622,7 +662,9 @@ class AutoMode(Mode):
         """DO_PAUSE_CONTINUE 1: fly the current item again from here."""
         if self.paused is None:
             return False
-        self.paused = None
+        # the item's trajectory stopped at the pause: the leg starts again from the held vehicle, at
+        # rest (PX4's one PositionSmoothing ran on through the hold), not from that stale state
+        self.piece, self.paused = self.paused, None
         self.preloaded = None
         if self.item is not None:
             self._begin(self.item.seq)
@@ -669,8 +711,11 @@ class AutoMode(Mode):
             pass  # the corner blend already started this leg
         elif origin is not None:
             self.piece = Fly(v, target, start=origin, v_start=0.0)  # restarted from rest there
-        elif gain is not None and passes:  # PX4: on at its corner speed, no blend
-            self.piece = Fly(v, target, v_end=self._px4_corner_speed(v.state.pos, target, v.item_ned(nxt), item))
+        elif gain is not None:  # PX4: its trajectory, on at its corner speed (no blend) or to a stop
+            v_end = self._px4_corner_speed(v.state.pos, target, v.item_ned(nxt), item) if passes else 0.0
+            line_start = self.px4_from if self.px4_from is not None else v.state.pos
+            self.piece = Px4Fly(v, target, v_end=v_end, line_start=line_start, radius_m=self._radius(item),
+                                carry=self.piece)
         else:
             self.piece = Fly(v, target)
         if gain is not None:
@@ -679,7 +724,6 @@ class AutoMode(Mode):
             self.px4_line = (self.px4_from if self.px4_from is not None else v.state.pos, target)
             self.px4_from = None
             self.px4_next = v.item_ned(nxt) if passes else None
-            self.px4_passes = self.piece.path.leg.profile.v_end > 0  # on at its corner speed, not a stop
             self.px4_offtrack_s: float | None = None
         self.preloaded = None
         self.arrived_s: float | None = None
@@ -718,10 +762,12 @@ class AutoMode(Mode):
             if self.px4_offtrack_s is None or now - self.px4_offtrack_s >= PX4_RETARGET_S:
                 self.px4_offtrack_s = now
                 point = (closest[0], closest[1], target[2])
-                self.piece = Fly(self.v, point, v_end=self._px4_corner_speed(v.state.pos, point, target, item))
+                self.piece = Px4Fly(v, point, v_end=self._px4_corner_speed(v.state.pos, point, target, item),
+                                    line_start=pos, radius_m=self._radius(item), carry=self.piece)
         elif self.px4_offtrack_s is not None:
             self.px4_offtrack_s = None
-            self.piece = Fly(v, target, v_end=self._px4_corner_speed(v.state.pos, target, self.px4_next, item))
+            self.piece = Px4Fly(v, target, v_end=self._px4_corner_speed(v.state.pos, target, self.px4_next, item),
+                                line_start=prev, radius_m=self._radius(item), carry=self.piece)
 
     def _within_acceptance(self, item, end: Vec3) -> bool:
         """PX4's waypoint test (navigator/mission_block.cpp:331-338, 395): horizontally within the item's
@@ -739,21 +785,15 @@ class AutoMode(Mode):
     def _verify_waypoint(self, item) -> bool:
         v = self.v
         fly = self.piece
-        if not isinstance(fly, Fly):
+        if not isinstance(fly, (Fly, Px4Fly)):
             return self._verify_hold(item)
         if self.turn_at_s is not None and fly.path.prev is None and fly.path.elapsed >= self.turn_at_s:
             fly.path.start_next(self.next_leg)
             self.preloaded = (self.next_seq, self.next_leg)
             return True
-        end = fly.end
         if self.px4_line is not None:
-            end = self.px4_line[1]
-            if self.px4_passes and self._within_acceptance(item, end):
-                return True  # PX4 switches to the next item as soon as it is inside the radius
-            self._px4_follow_track(item)
-            fly = self.piece
-            if self.px4_offtrack_s is not None:
-                return False
+            return self._verify_px4_position(item)
+        end = fly.end
         if not fly.done:
             return False
         if _distance(v.state.pos, end) > max(self._radius(item), 0.1):
@@ -764,6 +804,19 @@ class AutoMode(Mode):
                 v.mission_item_reached(item.seq)
                 self.reached_sent = True
         return self._verify_hold(item)
+
+    def _verify_px4_position(self, item) -> bool:
+        """PX4's test of an item with a position: reached on entering its acceptance radius
+        (mission_block.cpp:395-402), also before a stop (its trajectory still slows for it); the
+        hold (param1 of a waypoint, LOITER_TIME) counts from then (:443-448, get_time_inside), and
+        only its end reports the item reached (mission_base.cpp:309-313, via _advance). A
+        LOITER_UNLIM is never reached (:105-107). Meanwhile the trajectory flies on to the point."""
+        if self.arrived_s is None and self._within_acceptance(item, self.px4_line[1]):
+            self.arrived_s = self.v.now()
+        if self.arrived_s is not None and self._verify_hold(item):
+            return True
+        self._px4_follow_track(item)
+        return False
 
     def _verify_hold(self, item) -> bool:
         if self.arrived_s is None:

@@ -9,6 +9,7 @@ Personalities differ only where the real autopilots differ, each difference name
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Callable, Mapping, Protocol
@@ -55,6 +56,14 @@ class FlightLimits:
     # PX4 (None: ArduPilot's S-curve blend): MPC_XY_TRAJ_P, the gain of PX4's corner speed
     # (trajectory.px4_corner_speed_m_s); the target switches once within the acceptance radius
     corner_traj_gain: float | None = None
+    # PX4 (None: the target never waits): MPC_XY_ERR_MAX, PositionSmoothing's time stretch: while the
+    # vehicle is behind its trajectory by e metres the trajectory runs at (1 - e / this) of real time
+    traj_err_max_m: float | None = None
+    # PX4 (None: the climb accelerates as any other): MPC_TKO_RAMP_T, a takeoff below MPC_LAND_ALT1
+    # (takeoff_ramp_below_m) climbs at most at MPC_TKO_SPEED and accelerates at MPC_TKO_SPEED / this;
+    # above it as any climb (FlightTaskAuto.cpp:828-834, _updateTrajConstraints)
+    takeoff_ramp_s: float | None = None
+    takeoff_ramp_below_m: float = math.inf
 
 
 # -- what the fence and the failsafes read -------------------------------------------------------
@@ -265,6 +274,7 @@ _PX4_PARAMS = (
     ParamSpec("MPC_ACC_HOR_MAX", 5.0, REAL32, 2.0, 15.0),
     ParamSpec("MPC_JERK_AUTO", 4.0, REAL32, 1.0, 80.0),
     ParamSpec("MPC_XY_TRAJ_P", 0.5, REAL32, 0.1, 1.0),
+    ParamSpec("MPC_XY_ERR_MAX", 2.0, REAL32, 0.1, 10.0),
     ParamSpec("MPC_Z_VEL_MAX_UP", 3.0, REAL32, 0.5, 8.0),
     ParamSpec("MPC_Z_VEL_MAX_DN", 1.5, REAL32, 0.5, 4.0),
     ParamSpec("MPC_Z_V_AUTO_UP", 3.0, REAL32, 0.5, 8.0),
@@ -272,17 +282,18 @@ _PX4_PARAMS = (
     ParamSpec("MPC_ACC_UP_MAX", 4.0, REAL32, 1.0, 15.0),
     ParamSpec("MPC_ACC_DOWN_MAX", 3.0, REAL32, 1.0, 15.0),
     ParamSpec("MPC_TKO_SPEED", 1.5, REAL32, 1.0, 5.0),
+    ParamSpec("MPC_TKO_RAMP_T", 3.0, REAL32, 0.1, 10.0),
     ParamSpec("MPC_LAND_SPEED", 0.7, REAL32, 0.6, 4.0),
     ParamSpec("MPC_LAND_ALT1", 10.0, REAL32, 0.0, 122.0),
     ParamSpec("MPC_LAND_ALT2", 5.0, REAL32, 0.0, 122.0),
-    ParamSpec("NAV_ACC_RAD", 10.0, REAL32, 0.05, 200.0),
+    ParamSpec("NAV_ACC_RAD", 2.0, REAL32, 0.05, 200.0),  # a multicopter's: rc.mc_defaults sets 2 (PX4's own 10)
     ParamSpec("NAV_MC_ALT_RAD", 0.8, REAL32, 0.05, 200.0),
     ParamSpec("NAV_DLL_ACT", 0, INT32, 0, 6),
     ParamSpec("NAV_RCL_ACT", 2, INT32, 0, 6),
     ParamSpec("MIS_TAKEOFF_ALT", 2.5, REAL32, 0.0, 80.0),
     ParamSpec("MIS_DIST_1WP", 900.0, REAL32, 0.0, 10000.0),
-    ParamSpec("RTL_RETURN_ALT", 60.0, REAL32, 0.0, 150.0),
-    ParamSpec("RTL_DESCEND_ALT", 30.0, REAL32, 2.0, 100.0),
+    ParamSpec("RTL_RETURN_ALT", 30.0, REAL32, 0.0, 150.0),  # rc.mc_defaults:20 (rtl_params.c: 60)
+    ParamSpec("RTL_DESCEND_ALT", 10.0, REAL32, 2.0, 100.0),  # rc.mc_defaults:21 (rtl_params.c: 30)
     ParamSpec("RTL_LAND_DELAY", 0.0, REAL32, -1.0, 300.0),
     ParamSpec("GF_ACTION", 2, INT32, 0, 5),
     ParamSpec("GF_MAX_HOR_DIST", 0.0, REAL32, 0.0, 10000.0),
@@ -324,6 +335,9 @@ def px4_limits(p: ParamTable) -> FlightLimits:
         takeoff_alt_m=p["MIS_TAKEOFF_ALT"],
         alt_accept_radius_m=p["NAV_MC_ALT_RAD"],
         corner_traj_gain=p["MPC_XY_TRAJ_P"],
+        traj_err_max_m=p["MPC_XY_ERR_MAX"],
+        takeoff_ramp_s=p["MPC_TKO_RAMP_T"],
+        takeoff_ramp_below_m=p["MPC_LAND_ALT1"],
         preflight_disarm_s=max(p["COM_DISARM_PRFLT"], 0.0),
         land_disarm_s=max(p["COM_DISARM_LAND"], 0.0),
     )
@@ -432,7 +446,8 @@ class Personality:
     gains: Gains = Gains()              # how the airframe and its position controller respond
     # NAV_LAND at a location within 1 m: ArduCopter holds that location while it descends (do_land
     # flies there first, mode_auto.cpp:1575-1593, and land_start keeps the active xy controller's
-    # target, :416-418); otherwise the stopping point of the motion is held.
+    # target, :416-418); PX4 holds the item's position (FlightTaskAuto.cpp _prepareLandSetpoints:247-254,
+    # the land position is the triplet's target); otherwise the stopping point of the motion is held.
     land_holds_item_point: bool = False
 
     def limits(self, params: ParamTable) -> FlightLimits:
@@ -465,6 +480,15 @@ class Personality:
 # frame); the fitted turn also stands for what the EKF makes of it (SITL's gyro drift, SIM_DRIFT_SPEED).
 ARDUPILOT_GAINS = Gains(vel_i=1.0, vel_d=0.5, vel_filt_hz=5.0, drag_per_s=0.27, accel_turn_rad=0.10,
                         accel_lag_s=0.15)
+
+# PX4 1.15.4 SIH with its sensor noise off (docs/px4-sih.md, "SIH without its noise"): the airframe
+# is SIH's, mass SIH_MASS 1 kg with a linear drag SIH_KDV 1 N/(m/s) (sih_params.c:53, 215;
+# sih.cpp generate_force_and_torques: _Fa_I = -_KDV * _v_I), flown by PX4's position controller at
+# its defaults (mc_pos_control/multicopter_position_control_gain_params.c): MPC_XY_P 0.95,
+# MPC_XY_VEL_P_ACC 1.8, MPC_XY_VEL_I_ACC 0.4. The drag is what leaves the real vehicle 0.2-0.3 m
+# behind its setpoint at 0.8-0.9 m/s, and the lag is what PositionSmoothing's time stretch answers
+# (FlightLimits.traj_err_max_m).
+PX4_GAINS = Gains(pos_p=0.95, vel_p=1.8, vel_i=0.4, drag_per_s=1.0)
 
 ARDUPILOT = Personality(
     name="ardupilot",
@@ -618,6 +642,8 @@ PX4 = Personality(
         critical=BatteryLevelRule(M.MAV_SEVERITY_CRITICAL, "Critical battery level! Landing advised",
                                   "COM_LOW_BAT_ACT", _frozen({2: "AUTO.LAND", 3: "AUTO.RTL"}))),
     limits_fn=px4_limits,
+    gains=PX4_GAINS,
+    land_holds_item_point=True,
     mode_names={"auto": "AUTO.MISSION", "guided": "AUTO.LOITER", "hold": "AUTO.LOITER",
                 "brake": "AUTO.LOITER", "rtl": "AUTO.RTL", "land": "AUTO.LAND",
                 "takeoff": "AUTO.TAKEOFF"},

@@ -43,6 +43,7 @@ class State:
     err_e_m_s: float = 0.0   # (only with Gains.vel_filt_hz > 0)
     derr_n_m_s2: float = 0.0
     derr_e_m_s2: float = 0.0
+    filter_reset: bool = True  # the next update starts that filter afresh (AC_PID_2D's _reset_filter)
 
     @property
     def pos(self) -> Vec3:
@@ -110,11 +111,15 @@ def transition(state: State, sp: Setpoint, gains: Gains, dt: float,
         vcmd.append(sp.vel[axis] + (kp * (target - pos[axis]) if target is not None else 0.0))
     err_n, err_e = vcmd[0] - vel[0], vcmd[1] - vel[1]
     d_n = d_e = 0.0
-    if gains.vel_filt_hz > 0:  # AC_PID_2D::update_all: the error, then its derivative, low-passed
+    if gains.vel_filt_hz > 0 and not state.filter_reset:
+        # AC_PID_2D::update_all (AC_PID_2D.cpp:87-94): the error, then its derivative (dt > 0 only), low-passed;
+        # after a reset the raw error with derivative 0 (:82-86)
         k = _filter_alpha(gains.vel_filt_hz, dt)
         err_n, err_e = state.err_n_m_s + k * (err_n - state.err_n_m_s), state.err_e_m_s + k * (err_e - state.err_e_m_s)
-        d_n = state.derr_n_m_s2 + k * ((err_n - state.err_n_m_s) / dt - state.derr_n_m_s2)
-        d_e = state.derr_e_m_s2 + k * ((err_e - state.err_e_m_s) / dt - state.derr_e_m_s2)
+        d_n, d_e = state.derr_n_m_s2, state.derr_e_m_s2
+        if dt > 0:
+            d_n += k * ((err_n - state.err_n_m_s) / dt - d_n)
+            d_e += k * ((err_e - state.err_e_m_s) / dt - d_e)
     int_n, int_e = state.int_n_m_s2, state.int_e_m_s2
     if gains.vel_i > 0:
         int_n, int_e = _clip_xy(int_n + gains.vel_i * err_n * dt, int_e + gains.vel_i * err_e * dt,
@@ -143,7 +148,8 @@ def transition(state: State, sp: Setpoint, gains: Gains, dt: float,
         ve *= max(0.0, 1.0 - 5.0 * dt)
         int_n = int_e = 0.0
     yaw, yaw_rate = _yaw_step(state.yaw_rad, sp.yaw_rad, gains.yaw_rate_max_rad_s, dt)
-    return State(n, e, d, vn, ve, vd, an, ae, ad, yaw, yaw_rate, int_n, int_e, err_n, err_e, d_n, d_e)
+    return State(n, e, d, vn, ve, vd, an, ae, ad, yaw, yaw_rate, int_n, int_e, err_n, err_e, d_n, d_e,
+                 filter_reset=False)
 
 
 def _filter_alpha(cutoff_hz: float, dt: float) -> float:
@@ -162,7 +168,7 @@ def _unpowered(state: State, dt: float) -> State:
     if state.d_m >= 0.0:
         return replace(state, d_m=0.0, vn_m_s=0.0, ve_m_s=0.0, vd_m_s=0.0, an_m_s2=0.0,
                        ae_m_s2=0.0, ad_m_s2=0.0, yaw_rate_rad_s=0.0, int_n_m_s2=0.0, int_e_m_s2=0.0,
-                       err_n_m_s=0.0, err_e_m_s=0.0, derr_n_m_s2=0.0, derr_e_m_s2=0.0)
+                       err_n_m_s=0.0, err_e_m_s=0.0, derr_n_m_s2=0.0, derr_e_m_s2=0.0, filter_reset=True)
     vd = state.vd_m_s + GRAVITY_M_S2 * dt
     d = min(state.d_m + vd * dt, 0.0)
     return replace(state, d_m=d, vd_m_s=vd if d < 0.0 else 0.0, ad_m_s2=GRAVITY_M_S2)

@@ -5,6 +5,9 @@ through environment variables:
     HABC_ARDUCOPTER           the arducopter SITL binary (ArduPilot 4.5.7: build/sitl/bin/arducopter)
     HABC_ARDUCOPTER_DEFAULTS  its default parameters (Tools/autotest/default_params/copter.parm)
     HABC_PX4_BUILD            PX4's build directory (build/px4_sitl_default, with bin/px4 and etc/)
+    PX4_SIH_NOISE_SCALE       passed on to px4 like the rest of the environment: the local build
+                              variant of docs/px4-sih.md ("SIH without its noise") scales SIH's
+                              hard-coded sensor noise by it (0: none); upstream's px4 ignores it
 
     with start(autopilot, home=(lat, lon, alt_m, heading_deg)) as sitl:
         sitl.connection        # e.g. "tcp:127.0.0.1:5770" (ArduPilot) or "udpin:127.0.0.1:24550" (PX4)

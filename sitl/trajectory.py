@@ -314,3 +314,129 @@ class Path:
         speed = math.sqrt(sum(c * c for c in vel))
         self.leg = Leg(pos, self.leg.end, limits, v_start=speed, v_end=self.leg.profile.v_end)
         self.elapsed = 0.0
+
+
+# -- PX4 1.15's trajectory: PositionSmoothing recomputed every cycle --------------------------------
+PX4_L1_MIN_M = 5.0  # PositionSmoothing::_getL1Point: l1 = max(acceptance radius, 5 m)
+
+
+def px4_speed_from_distance(jerk: float, accel: float, distance_m: float, final_m_s: float) -> float:
+    """The speed from which PX4 reaches ``final_m_s`` within ``distance_m`` (TrajMath.hpp:61-71,
+    computeMaxSpeedFromDistance): v^2 + (4 a^2 / j) v = 2 a d + v_final^2, at least v_final. It is
+    the speed target of every approach, so PX4 slows long before a stop: from 1 m/s over the last
+    1.7 m (MPC_ACC_HOR 3, MPC_JERK_AUTO 4), at 0.2-0.6 m/s^2, not at its acceleration limit."""
+    b = 4.0 * accel * accel / jerk
+    c = -2.0 * accel * max(distance_m, 0.0) - final_m_s * final_m_s
+    return max(0.5 * (-b + math.sqrt(b * b - 4.0 * c)), final_m_s)
+
+
+class Px4Smoother:
+    """PX4 1.15.4's trajectory towards one target (lib/motion_planning/PositionSmoothing.cpp),
+    advanced a cycle at a time: its state (position, velocity, acceleration) carries over from one
+    target to the next, as PX4's does when the navigator switches waypoints.
+
+    Each cycle (_generateVelocitySetpoint) the velocity target points from the trajectory's position
+    to the target, or, while the trajectory turns (_isTurning: > 0.2 m/s and > 11.5 degrees off the
+    direction to a target farther than the acceptance radius), to the L1 point of the line
+    ``line_start`` -> target 5 m ahead (_getL1Point), at the speed that still reaches the target at
+    ``v_end`` (px4_speed_from_distance; locked while turning) and at most the cruise speed; vertically
+    at the speed that stops at the target's altitude. The trajectory follows it jerk-limited
+    (VelocitySmoothing; here a jerk-limited tracker of the velocity target per horizontal vector and
+    vertical axis, without PX4's per-axis time synchronisation), in time stretched by how far the
+    vehicle is behind (_generateTrajectory: 1 - error / MPC_XY_ERR_MAX). Its motion rounds a bend
+    outside the corner (the velocity turns at the acceleration limit), and ends a stop slowly."""
+
+    def __init__(self, pos: Vec3, vel: Vec3, acc: Vec3, line_start: Vec3, target: Vec3, *,
+                 v_end: float, radius_m: float, speed_lock: float | None = None) -> None:
+        self.pos, self.vel, self.acc = list(pos), list(vel), list(acc)
+        self.line_start, self.target = line_start, target
+        self.v_end = max(v_end, 0.0)
+        self.radius_m = radius_m
+        self.speed_lock = speed_lock  # _max_speed_previous, carried on with the trajectory
+
+    def _turning(self) -> bool:
+        vel = math.hypot(self.vel[0], self.vel[1])
+        dn, de = self.target[0] - self.pos[0], self.target[1] - self.pos[1]
+        dist = math.hypot(dn, de)
+        if vel <= 0.2 or dist <= self.radius_m:
+            return False
+        return (self.vel[0] * dn + self.vel[1] * de) / (vel * dist) < 0.98
+
+    def _l1_point(self) -> Vec3:
+        a, b = self.line_start, self.target
+        u = [b[i] - a[i] for i in range(3)]
+        length = math.sqrt(sum(c * c for c in u))
+        if length < 1e-6:
+            return b
+        u = [c / length for c in u]
+        along = sum((self.pos[i] - a[i]) * u[i] for i in range(3))
+        closest = [a[i] + u[i] * along for i in range(3)]
+        cross = math.sqrt(sum((closest[i] - self.pos[i]) ** 2 for i in range(3)))
+        l1 = max(self.radius_m, PX4_L1_MIN_M)
+        ahead = math.sqrt(l1 * l1 - cross * cross) if l1 > cross else 0.0
+        return tuple(closest[i] + ahead * u[i] for i in range(3))
+
+    def velocity_target(self, lim: "Limits3") -> list[float]:
+        tgt, pos = self.target, self.pos
+        dxy = math.hypot(tgt[0] - pos[0], tgt[1] - pos[1])
+        dz = tgt[2] - pos[2]
+        jerk = max(lim.jerk, 0.1)
+        xy_speed = min(lim.speed_xy, px4_speed_from_distance(jerk, max(lim.accel_xy, 0.05), dxy, self.v_end))
+        z_max = lim.speed_down if dz > 0 else lim.speed_up
+        z_speed = min(z_max, px4_speed_from_distance(jerk, max(lim.accel_z, 0.05), abs(dz), 0.0))
+        if self._turning():
+            xy_speed = min(self.speed_lock if self.speed_lock is not None else xy_speed, xy_speed)
+            crossing = self._l1_point()
+        else:
+            self.speed_lock = xy_speed
+            crossing = tgt
+        d = [crossing[i] - pos[i] for i in range(3)]
+        norm = math.sqrt(sum(c * c for c in d))
+        if norm < 1e-6:
+            return [0.0, 0.0, 0.0]
+        vt = [c / norm * math.hypot(xy_speed, z_speed) for c in d]
+        _clamp_norm(vt, (0, 1), xy_speed)
+        _clamp_norm(vt, (2,), z_speed)
+        return vt
+
+    def step(self, dt: float, lim: "Limits3", stretch: float) -> tuple[Vec3, Vec3, Vec3]:
+        vt = self.velocity_target(lim)
+        jerk = max(lim.jerk, 0.1)
+        t = dt * stretch  # the whole jerk polynomial runs in stretched time (VelocitySmoothing.cpp:240-242)
+        h = _track(self.vel[:2], self.acc[:2], vt[:2], max(lim.accel_xy, 0.05), jerk, t)
+        z = _track(self.vel[2:], self.acc[2:], vt[2:], max(lim.accel_z, 0.05), jerk, t)
+        self.acc = h + z
+        for i in range(3):
+            self.vel[i] += self.acc[i] * t
+            self.pos[i] += self.vel[i] * t
+        return tuple(self.pos), tuple(self.vel), tuple(self.acc)
+
+    @property
+    def done(self) -> bool:
+        return math.sqrt(sum((self.target[i] - self.pos[i]) ** 2 for i in range(3))) < 0.01 and \
+            math.sqrt(sum(c * c for c in self.vel)) < 0.05
+
+
+def _clamp_norm(vec: list[float], axes: tuple[int, ...], limit: float, accuracy: float = 0.5) -> None:
+    """TrajectoryConstraints.hpp clampToXYNorm / clampToZNorm: over the limit on ``axes``, the whole
+    vector scales down (only those axes when both are small, below ``accuracy``)."""
+    norm = math.sqrt(sum(vec[i] ** 2 for i in axes))
+    if norm <= limit or norm < 1e-9:
+        return
+    k = limit / norm
+    scaled = range(len(vec)) if not (limit < accuracy and norm < accuracy) else axes
+    for i in scaled:
+        vec[i] *= k
+
+
+def _track(vel: list[float], acc: list[float], target: list[float], a_max: float, jerk: float,
+           dt: float) -> list[float]:
+    """The acceleration after one cycle of jerk-limited tracking of a velocity target: towards the
+    largest acceleration that the jerk can still bring to zero as the velocity arrives."""
+    dv = [target[i] - vel[i] for i in range(len(vel))]
+    gap = math.sqrt(sum(c * c for c in dv))
+    want = [0.0] * len(vel) if gap < 1e-9 else [c / gap * min(a_max, math.sqrt(2.0 * jerk * gap)) for c in dv]
+    da = [want[i] - acc[i] for i in range(len(vel))]
+    step = math.sqrt(sum(c * c for c in da))
+    k = min(1.0, jerk * dt / step) if step > 1e-12 else 1.0
+    return [acc[i] + k * da[i] for i in range(len(vel))]

@@ -495,9 +495,10 @@ class Vehicle:
             to = math.radians(env.wind_from_deg + 180.0)
             wind = (env.wind_m_s * math.cos(to) + self._gust[0], env.wind_m_s * math.sin(to) + self._gust[1])
             s = self.state
-            still_air = 0.0 if self.gains.drag_per_s else env.drag_per_s  # physics has the still-air drag
-            dist = (env.drag_per_s * wind[0] - still_air * s.vn_m_s,
-                    env.drag_per_s * wind[1] - still_air * s.ve_m_s, 0.0)
+            # the push is the airframe's drag on the air's velocity; physics applies its still-air part
+            drag = self.gains.drag_per_s or env.drag_per_s
+            still_air = 0.0 if self.gains.drag_per_s else env.drag_per_s
+            dist = (drag * wind[0] - still_air * s.vn_m_s, drag * wind[1] - still_air * s.ve_m_s, 0.0)
         if env.gps_noise_m > 0:
             tau = 5.0
             for i in range(2):

@@ -154,7 +154,10 @@ def test_a_case_that_violates_clearance_fails_alone_and_the_campaign_goes_on(mon
 
 
 def test_px4_personality_flies_a_case(tmp_path):
-    report = Campaign("paper", cases=["case2"], speedup=50.0, autopilot="px4").run()
+    # case3: real PX4 SIH keeps 0.17-0.18 m from the obstacles there; in case2 it swings outside a
+    # bend to 0.05 m of one in one of two noise-free flights, and so does the emulator's PX4
+    # (docs/px4-sih.md, "SIH without its noise")
+    report = Campaign("paper", cases=["case3"], speedup=50.0, autopilot="px4").run()
     assert report.passed, report.summary()
     assert report.target == "the bundled emulator (px4, speed-up 50)"
 

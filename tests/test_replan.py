@@ -317,8 +317,9 @@ def test_px4s_rejoin_is_flown_at_px4s_gains_and_swings_past_the_line(open_map):
     assert flown[:, 1].max() == pytest.approx(straight[:, 1].max(), abs=0.05)
     assert straight[:, 1].min() == pytest.approx(10.0) and flown[:, 1].min() < 9.95
     assert np.hypot(*(flown[-1] - west[1])) <= PX4.acceptance_radius_m
-    # a post just south of the line, 0.23 m from it: clear of the straight model, not of PX4's swing
-    world = replace(open_map, obstacles=(circle("post", (9.5, 9.72), 0.05),))
+    # a post just south of the line, 0.23 m from it where PX4's swing is deepest (2.2 m along the
+    # line, PositionSmoothing turning onto it): clear of the straight model, not of PX4's swing
+    world = replace(open_map, obstacles=(circle("post", (7.8, 9.72), 0.05),))
     assert first_leg_clearance_m(world, west, (0.0, 1.0), 0.2, latency_s=0.0, line_stop_m=stop) >= 0
     assert first_leg_clearance_m(world, west, (0.0, 1.0), 0.2, latency_s=0.0, line_stop_m=stop, model=PX4) < 0
 

@@ -18,7 +18,9 @@ and a last line with the worst of each over all cases. --json FILE writes the ro
 PX4 SIH is started with its groundtruth streamed (HIL_STATE_QUATERNION, sitl/real.py), so its
 tlogs hold the vehicle's true track beside the estimate it reports in GLOBAL_POSITION_INT; for
 such flights a second table compares the emulator with the true track (``truth``), the first
-with the estimate, which SIH's GPS noise (0.2 m, hard-coded) moves off the vehicle.
+with the estimate, which SIH's GPS noise (0.2 m, hard-coded) moves off the vehicle. For flights
+without that noise point HABC_PX4_BUILD at the local variant of docs/px4-sih.md and set
+PX4_SIH_NOISE_SCALE=0 (recorded so: /root/autopilots/flights-px4-quiet, flights-px4-quiet-b).
 
 --gust M_S flies the emulator in seeded gusts (habc-sitl --gust, seed --emulator-seed): a stand-in
 for what moves SIH's vehicle off its line (no wind in SIH: its sensor noise), which PX4 answers by

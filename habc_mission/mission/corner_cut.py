@@ -77,7 +77,13 @@ the model predicts no cut there, and the vehicle stops without a hold.
 Margin budget: the planner keeps the path ``margin`` from every obstacle. The mission keeps the
 modelled flown track ``margin`` away too (less the degE7 rounding), tracking error and GPS noise
 may use half of it, and the flown track must keep the other half (``FLIGHT_MARGIN_FRACTION``,
-the default verify margin of habc_mission.verify).
+the default verify margin of habc_mission.verify). PX4's model is the exception
+(``TrackModel.required_clearance_m``): it flies the swing outside a bend that PX4 itself flies (fitted
+to the emulator's PX4, which flies PX4's PositionSmoothing as noise-free PX4 SIH does), so the
+tracking error it leaves is that fit's, not half the margin: its predicted track must keep the
+verify margin plus ``PX4_TRACK_ALLOWANCE_M`` (at most the margin). On the paper map (margin 0.2 m)
+that is 0.15 m; keeping 0.2 m there left the 0.2-0.3 m swing no room (README, PX4 in-flight,
+session 8).
 
 Mitigation, where the predicted track comes closer than that: first the corner waypoint moves
 outward until the predicted track keeps the margin (mission.flown_track, a clear move only); where
@@ -112,6 +118,21 @@ CUT90_AT_1_M_S = 0.376  # m, measured at 1 m/s (the gain K follows from it)
 CUT_CAP_M = 1.793  # m, the radius condition's cap (the larger of the 3 and 8 m/s figures)
 CUT_SAFETY_FACTOR = 1.1
 FLIGHT_MARGIN_FRACTION = 0.5  # the flown track must keep this share of it (default verify margin)
+# PX4's predicted track keeps the verify margin plus this (module docstring): the model's fit against
+# the emulator's PX4 (swing under-predicted by at most 0.012-0.015 m, tools/px4_corner_fit.py at radius
+# 0.5 / 0.2 m) and the emulator against noise-free PX4 SIH (clearance within 0.03 m, tools/fidelity.py)
+PX4_TRACK_ALLOWANCE_M = 0.05
+# A PX4 hold's waypoint takes this acceptance radius (at most the mission's): PX4 counts a hold from
+# entering the item's radius (mission_block.cpp:443-448), so at the 0.5 m of PX4 missions it left a
+# held waypoint 1 s later still short of it, on the line cutting inside the bend (an arc of the
+# exact planner's short legs: 0.128 m from 'pentagon', paper case4); real PX4 SIH flew 0.2 m
+# (docs/px4-sih.md), which only slows it near the waypoint, where a hold stops it anyway
+PX4_HELD_RADIUS_M = 0.2
+# ... and so does a waypoint whose leg in or out is shorter than this many of the mission's radius:
+# between such legs real PX4 1.15.4 SIH (noise-free) took two waypoints in a row early and cut
+# inside both, 0.032 m from 'ellipse' (legs of 0.69 and 0.64 m at 0.5 m, paper case6 seed 1), where
+# the emulator and the model kept 0.20 m (README, PX4 on the paper map)
+PX4_SHORT_LEG_RADII = 1.5
 _MAX_SAMPLES = 20_000  # per stretch between stops, for the corner-cut model
 TRACK_AUTOPILOTS = ("ardupilot", "px4")
 
@@ -124,6 +145,16 @@ class TrackModel:
 
     autopilot: str = "ardupilot"
     acceptance_radius_m: float = 0.2
+    # PX4: the mission starts on the ground, with a takeoff to this altitude (0: in flight, at it);
+    # the end of the climb holds the first leg's speed back (mission.px4_track, ``climb_m``)
+    takeoff_m: float = 0.0
+    # PX4: waypoints between short legs take the held radius (item_radii, PX4_SHORT_LEG_RADII)
+    short_legs: bool = True
+    # PX4: its velocity integrator at the mission's start (swapped in flight: replan.VehicleState.
+    # integrator_m_s2); PX4 keeps it through a swap, and from zero the model flew the new mission
+    # 0.05-0.1 m north of where the vehicle, pushed on south, came within 0.08-0.10 m of 'ellipse'
+    # (test_inflight's lifted zone on PX4)
+    start_integrator_m_s2: tuple[float, float] = (0.0, 0.0)
 
     def __post_init__(self):
         if self.autopilot not in TRACK_AUTOPILOTS:
@@ -131,10 +162,39 @@ class TrackModel:
                                       f"got {self.autopilot!r}")
         validate.number(self.acceptance_radius_m, "track model", 0.0, validate.MAX_MAP_EXTENT_M,
                         what="acceptance_radius_m", low_open=True)
+        validate.number(self.takeoff_m, "track model", 0.0, validate.MAX_MAP_EXTENT_M, what="takeoff_m")
 
     @property
     def px4(self) -> bool:
         return self.autopilot == "px4"
+
+    def required_clearance_m(self, margin_m: float) -> float:
+        """What this model's predicted flown track must keep from the obstacles of a path planned
+        ``margin_m`` from them (the margin budget, module docstring): the margin for ArduPilot's
+        model; for PX4's, whose swing is modelled, the verify margin plus PX4_TRACK_ALLOWANCE_M."""
+        if not self.px4:
+            return float(margin_m)
+        return min(float(margin_m), FLIGHT_MARGIN_FRACTION * float(margin_m) + PX4_TRACK_ALLOWANCE_M)
+
+    def item_radii(self, waypoints, stops=()) -> dict[int, float]:
+        """{waypoint index: acceptance radius} where a waypoint of ``waypoints`` takes another
+        radius than the mission's: on PX4 ``held_radius_m`` at the holds (``stops``) and between
+        short legs (PX4_SHORT_LEG_RADII); {} on ArduPilot (it ignores param2)."""
+        held = self.held_radius_m
+        if not self.px4 or held >= self.acceptance_radius_m:
+            return {}
+        p = np.asarray(waypoints, float)
+        legs = np.hypot(*np.diff(p, axis=0).T) if len(p) > 1 else np.zeros(0)
+        short = PX4_SHORT_LEG_RADII * self.acceptance_radius_m
+        radii = {int(i): held for i in range(1, len(p) - 1) if min(legs[i - 1], legs[i]) < short} \
+            if self.short_legs else {}
+        return radii | {int(i): held for i in stops}
+
+    @property
+    def held_radius_m(self) -> float:
+        """The acceptance radius of a waypoint with a hold (PX4: PX4_HELD_RADIUS_M, at most the
+        mission's; ArduCopter ignores param2)."""
+        return min(self.acceptance_radius_m, PX4_HELD_RADIUS_M) if self.px4 else self.acceptance_radius_m
 
 
 ARDUPILOT_TRACK = TrackModel()
@@ -344,7 +404,9 @@ def predicted_track(waypoints, speed_m_s: float, *, stops=(), safety_factor: flo
     if model.px4:
         if speed_m_s <= 0 or len(p) < 2:
             return np.zeros(len(p)), p.copy()
-        track = px4_track(p, speed_m_s, radius_m=model.acceptance_radius_m, stops=stops, hold_s=HOLD_S)
+        track = px4_track(p, speed_m_s, radius_m=model.acceptance_radius_m, stops=stops, hold_s=HOLD_S,
+                          radii=model.item_radii(p, stops), climb_m=model.takeoff_m,
+                          start_integrator_m_s2=model.start_integrator_m_s2)
         return track.s, track.points
     if speed_m_s <= 0 or len(p) < 3:
         c = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))])

@@ -42,7 +42,7 @@ import shapely
 
 from ..geometry import path_is_clear
 from ..scenario import Scenario
-from .corner_cut import nearest_clearance_m, path_half_windows_m, predicted_track, stop_distance_m
+from .corner_cut import ARDUPILOT_TRACK, TrackModel, nearest_clearance_m, path_half_windows_m, predicted_track, stop_distance_m
 from .flown_time import path_time_s
 
 STEP_SLACK_M = 0.002  # each move overshoots the shortfall by this much, so the loop ends
@@ -74,14 +74,16 @@ class Placement:
 
 
 def fit_flown_track(scenario: Scenario, waypoints, *, speed_m_s: float, margin_m: float,
-                    target_m: float | None = None, for_time: bool = True) -> Placement:
+                    target_m: float | None = None, for_time: bool = True,
+                    model: TrackModel = ARDUPILOT_TRACK) -> Placement:
     """The post-pass (module docstring): short legs merged, then waypoints placed. A merge that
     leaves a corner needing a hold is undone (a hold costs the vehicle a stop, a waypoint only a
     slowdown): the input waypoints around each hold are frozen and the pass runs again, at most
     ``MERGE_RETRIES`` times; of all the tries the one with the fewest holds, then the fewest
     waypoints, wins (the unmerged path among them), then ``polish_for_time`` (unless not
     ``for_time``: it costs a few hundred time-model evaluations, 0.1-1 s on the paper's map).
-    ``target_m``: what the predicted track must keep (default ``margin_m``, what the path keeps)."""
+    ``target_m``: what the predicted track must keep (default ``margin_m``, what the path keeps).
+    ``model``: whose flown track (mission.corner_cut.TrackModel) the waypoints are placed for."""
     p = np.asarray(waypoints, float)
     frozen: set[int] = set()
     tries = []
@@ -89,7 +91,7 @@ def fit_flown_track(scenario: Scenario, waypoints, *, speed_m_s: float, margin_m
         merged, spans = merge_short_legs(scenario, p, speed_m_s=speed_m_s, margin_m=margin_m,
                                          frozen=frozenset(frozen))
         tries.append(place_for_flown_track(scenario, merged, speed_m_s=speed_m_s, margin_m=margin_m,
-                                           target_m=target_m, spans=spans, original=p))
+                                           target_m=target_m, spans=spans, original=p, model=model))
         if not tries[-1].holds:
             break
         # first the merges at the holds themselves, then those next to them
@@ -102,12 +104,13 @@ def fit_flown_track(scenario: Scenario, waypoints, *, speed_m_s: float, margin_m
             break
         frozen |= near
     if tries[-1].holds:
-        tries.append(place_for_flown_track(scenario, p, speed_m_s=speed_m_s, margin_m=margin_m, target_m=target_m))
+        tries.append(place_for_flown_track(scenario, p, speed_m_s=speed_m_s, margin_m=margin_m, target_m=target_m,
+                                           model=model))
     best = min(tries, key=lambda t: (len(t.holds), len(t.waypoints_m)))
     if not for_time:
         return best
     return polish_for_time(scenario, best, speed_m_s=speed_m_s, margin_m=margin_m,
-                           target_m=margin_m if target_m is None else target_m, original=p)
+                           target_m=margin_m if target_m is None else target_m, original=p, model=model)
 
 
 def merge_short_legs(scenario: Scenario, waypoints, *, speed_m_s: float, margin_m: float,
@@ -169,7 +172,8 @@ def _extended_corner(a, b, c, d) -> np.ndarray | None:
 
 
 def place_for_flown_track(scenario: Scenario, waypoints, *, speed_m_s: float, margin_m: float,
-                          target_m: float | None = None, spans=None, original=None) -> Placement:
+                          target_m: float | None = None, spans=None, original=None,
+                          model: TrackModel = ARDUPILOT_TRACK) -> Placement:
     """The waypoints moved so the predicted flown track at ``speed_m_s`` keeps ``margin_m`` from
     every obstacle, and the holds where no clear move does (module docstring). ``scenario`` is
     the flown map; ``waypoints`` start first, goal last, clear of the obstacles inflated by
@@ -182,19 +186,22 @@ def place_for_flown_track(scenario: Scenario, waypoints, *, speed_m_s: float, ma
     original = start if original is None else np.asarray(original, float)
     p = start.copy()
     holds: set[int] = set()
-    worst = _worst(scenario, p, speed_m_s, holds)
+    worst = _worst(scenario, p, speed_m_s, holds, model)
     for _ in range(MAX_ROUNDS):
         if worst[0] >= target - CLEAR_TOLERANCE_M:
             break
-        half = float(path_half_windows_m(p, speed_m_s).max())  # the corners' reach changes as they move
-        nearby = _interior_near(p, worst[1], half, exclude=holds)
+        if model.px4:  # PX4 flies a leg on its line: the waypoints it starts and ends at
+            nearby = _leg_ends(p, worst[1], exclude=holds)
+        else:
+            half = float(path_half_windows_m(p, speed_m_s).max())  # the corners' reach changes as they move
+            nearby = _interior_near(p, worst[1], half, exclude=holds)
         if not nearby:
             break
         moved = _first_clear_move(scenario, p, nearby, worst, speed_m_s=speed_m_s, margin_m=margin_m,
-                                  target_m=target, holds=holds)
+                                  target_m=target, holds=holds, model=model)
         if moved is None:
             holds.add(nearby[0])
-            worst = _worst(scenario, p, speed_m_s, holds)
+            worst = _worst(scenario, p, speed_m_s, holds, model)
         else:
             p, worst = moved
     planned = shapely.LineString(original)
@@ -203,7 +210,7 @@ def place_for_flown_track(scenario: Scenario, waypoints, *, speed_m_s: float, ma
                      predicted_clearance_m=float(worst[0]))
 
 
-def _first_clear_move(scenario, p, nearby, worst, *, speed_m_s, margin_m, target_m, holds):
+def _first_clear_move(scenario, p, nearby, worst, *, speed_m_s, margin_m, target_m, holds, model=ARDUPILOT_TRACK):
     """(waypoints, worst) after the first move (cheapest in path length first, step 2 of the
     module docstring) that is clear and raises the worst predicted clearance, or None."""
     clearance, _, point = worst
@@ -234,7 +241,7 @@ def _first_clear_move(scenario, p, nearby, worst, *, speed_m_s, margin_m, target
             candidate[indices] += fraction * displacement
             if not path_is_clear(scenario, candidate, margin_m):
                 continue
-            after = _worst(scenario, candidate, speed_m_s, holds)
+            after = _worst(scenario, candidate, speed_m_s, holds, model)
             if after[0] > clearance + MIN_GAIN_M:
                 return candidate, after
     return None
@@ -266,10 +273,11 @@ def _unit(v: np.ndarray) -> np.ndarray:
     return v / n if n > 1e-12 else np.zeros(2)
 
 
-def _worst(scenario: Scenario, waypoints: np.ndarray, speed_m_s: float, holds) -> tuple[float, float, np.ndarray]:
+def _worst(scenario: Scenario, waypoints: np.ndarray, speed_m_s: float, holds,
+           model: TrackModel = ARDUPILOT_TRACK) -> tuple[float, float, np.ndarray]:
     """(clearance, arc length along the planned path, point) of the predicted track's point
     closest to an obstacle (not inflated; negative inside), the vehicle stopping at ``holds``."""
-    s, track = predicted_track(waypoints, speed_m_s, stops=holds)
+    s, track = predicted_track(waypoints, speed_m_s, stops=holds, model=model)
     if not scenario.obstacles:
         return math.inf, 0.0, track[0]
     clearance, j = nearest_clearance_m(scenario, track)
@@ -282,6 +290,16 @@ def _interior_near(waypoints: np.ndarray, s: float, half_m: float, *, exclude) -
     free = [i for i in range(1, len(waypoints) - 1)
             if i not in exclude and abs(offsets[i] - s) <= half_m + 1e-9]
     return sorted(free, key=lambda i: abs(offsets[i] - s))
+
+
+def _leg_ends(waypoints: np.ndarray, s: float, *, exclude) -> list[int]:
+    """PX4: the interior waypoints the leg at arc length ``s`` starts and ends at (the bend it swings
+    out of first), not excluded."""
+    offsets = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(waypoints, axis=0).T))])
+    interior = range(1, len(waypoints) - 1)
+    passed = [i for i in interior if offsets[i] <= s + 1e-9][-1:]
+    ahead = [i for i in interior if offsets[i] > s + 1e-9][:1]
+    return [i for i in passed + ahead if i not in exclude]
 
 
 def _away_from_obstacles(scenario: Scenario, point: np.ndarray, waypoint: np.ndarray) -> np.ndarray:
@@ -299,7 +317,7 @@ def _away_from_obstacles(scenario: Scenario, point: np.ndarray, waypoint: np.nda
 
 
 def polish_for_time(scenario: Scenario, placement: Placement, *, speed_m_s: float, margin_m: float,
-                    target_m: float, original=None) -> Placement:
+                    target_m: float, original=None, model: TrackModel = ARDUPILOT_TRACK) -> Placement:
     """``placement``, or a faster one with no more holds: interior waypoints moved (one, or two
     neighbours together: a leg shifted; ``_DIRECTIONS`` times ``TIME_STEPS_M``, coarse to fine,
     each gain kept) while the modelled time (flown_time.path_time_s) drops by at least
@@ -318,7 +336,7 @@ def polish_for_time(scenario: Scenario, placement: Placement, *, speed_m_s: floa
     spans = placement.spans
     original = p if original is None else np.asarray(original, float)
     replaced = place_for_flown_track(scenario, faster, speed_m_s=speed_m_s, margin_m=margin_m, target_m=target_m,
-                                     spans=spans, original=original)
+                                     spans=spans, original=original, model=model)
     if len(replaced.holds) > len(placement.holds) or \
             path_time_s(replaced.waypoints_m, speed_m_s, stops=set(replaced.holds)) > before_s - TIME_MIN_GAIN_S:
         return placement

@@ -146,7 +146,8 @@ class CornerHolds:
 
 
 def plan_to_mission(plan: Plan, scenario: Scenario, *, autopilot: str = "ardupilot",
-                    end: str = "land", scale: float = 1.0, fence: bool = False, for_time: bool = True) -> Mission:
+                    end: str = "land", scale: float = 1.0, fence: bool = False, for_time: bool = True,
+                    takeoff: bool = True, integrator_m_s2=(0.0, 0.0)) -> Mission:
     """The mission items that fly ``plan`` on ``scenario``'s map, ``scale`` times larger.
 
     Refuses (NoPathError) a plan that is not feasible, or whose scaled path, as the vehicle gets it
@@ -160,23 +161,32 @@ def plan_to_mission(plan: Plan, scenario: Scenario, *, autopilot: str = "ardupil
     polygon and the obstacles inflated by the flight margin (half the planning margin; see
     ``fence.fence_items``) as exclusion polygons and circles. ``for_time=False`` leaves out the
     post-pass's time polish (mission.flown_track.polish_for_time; for a mission built in flight,
-    where its 0.1-1 s would add to the swap's latency).
+    where its 0.1-1 s would add to the swap's latency). ``takeoff=False``: a mission swapped in
+    flight, the vehicle at its altitude (PX4's corner model then flies no takeoff before the first leg);
+    ``integrator_m_s2``: PX4's velocity integrator then (TrackModel.start_integrator_m_s2).
     """
     check_options(autopilot, end)
     k, world, flown = _flown_feasible_case(plan, scenario, scale)
-    out, placement = placed_for_flown_track(world, wire_leg(flown, world), margin_m=flown.margin_m,
-                                            for_time=for_time)
+    model = track_model(autopilot, world.flight, takeoff=takeoff, integrator_m_s2=integrator_m_s2)
+    out, placement, legs, holds = _placed_and_held(world, flown, end, for_time, model)
+    if model.px4 and (holds[0].holds or min(h.predicted_clearance_m for h in holds) < _flown_margin_m(flown.margin_m, model)):
+        # PX4's short legs take the held radius (TrackModel.item_radii), which the placement's greedy
+        # moves see on the way as well: placed as for the mission's radius throughout, the result can
+        # hold less (paper case6 seed 16: no hold, 0.20 m, against two holds and 0.133 m); the
+        # corner checks and the refusal below always use the model as flown
+        other = _placed_and_held(world, flown, end, for_time, model, search=replace(model, short_legs=False))
+        if (len(other[3][0].holds), -min(h.predicted_clearance_m for h in other[3])) < \
+                (len(holds[0].holds), -min(h.predicted_clearance_m for h in holds)):
+            out, placement, legs, holds = other
     require_clear_on_wire(world, flown, out, k)
-    legs = [out, out.reversed()] if end == "rtl" else [out]
-    model = track_model(autopilot, world.flight)
-    holds = [corner_holds(world, leg, margin_m=flown.margin_m, model=model) for leg in legs]
-    require_predicted_clear(world, flown, holds, k)
+    require_predicted_clear(world, flown, holds, k, model)
     if end == "rtl":  # stop at the goal before turning back (the model's stop there)
         holds[0] = replace(holds[0], holds=holds[0].holds | {len(out) - 1})
 
     head = head_items(autopilot, out, world)
     radius = acceptance_radius_m(autopilot, world.flight)
-    waypoints = [waypoint_items(leg, h.holds, world.flight, radius) for leg, h in zip(legs, holds)]
+    waypoints = [waypoint_items(leg, h.holds, world.flight, radius, model.item_radii(leg.points_m, h.holds))
+                 for leg, h in zip(legs, holds)]
     items = renumber(head + [it for run in waypoints for it in run] + ending_items(end, out, world.flight))
     seqs, first = [], len(head)
     for run in waypoints:
@@ -247,15 +257,27 @@ def _to_e7(points: np.ndarray, world: Scenario) -> tuple[np.ndarray, np.ndarray]
     return deg_to_e7(lat), deg_to_e7(lon)
 
 
+def _placed_and_held(world: Scenario, flown: Plan, end: str, for_time: bool, model: TrackModel, search=None):
+    """(the placed leg, its Placement, the legs flown, their CornerHolds): the waypoints placed for
+    the ``search`` model (default ``model``), the holds checked with ``model``."""
+    out, placement = placed_for_flown_track(world, wire_leg(flown, world), margin_m=flown.margin_m,
+                                            for_time=for_time, model=search or model)
+    legs = [out, out.reversed()] if end == "rtl" else [out]
+    return out, placement, legs, [corner_holds(world, leg, margin_m=flown.margin_m, model=model) for leg in legs]
+
+
 def placed_for_flown_track(world: Scenario, leg: Leg, *, margin_m: float,
-                           for_time: bool = True) -> tuple[Leg, Placement]:
+                           for_time: bool = True, model: TrackModel = TrackModel()) -> tuple[Leg, Placement]:
     """The leg after the post-pass of mission.flown_track (short legs merged, corner waypoints
     moved so the predicted flown track at the cruise speed keeps the margin), and what it did. A
     merged waypoint keeps the plan index of the first waypoint it replaces. Should two waypoints
     round to one degE7 position, the leg is flown as planned (the holds then do the work)."""
-    # the predicted track aims WIRE_TOLERANCE_M above what it must keep, for the degE7 rounding
+    # the predicted track aims WIRE_TOLERANCE_M above the whole margin, for the degE7 rounding, also
+    # for PX4, whose track need keep less of it (TrackModel.required_clearance_m): where the map has
+    # room its swing stays that far off (the placement's target), where not the corner checks
+    # accept what PX4's track must keep
     placement = fit_flown_track(world, leg.points_m, speed_m_s=world.flight.speed_m_s, margin_m=margin_m,
-                                for_time=for_time,
+                                for_time=for_time, model=model,
                                 target_m=_flown_margin_m(margin_m) + WIRE_TOLERANCE_M)
     lat_e7, lon_e7 = _to_e7(placement.waypoints_m, world)
     if np.any((np.diff(lat_e7) == 0) & (np.diff(lon_e7) == 0)):
@@ -282,10 +304,14 @@ def acceptance_radius_m(autopilot: str, flight: Flight) -> float:
     return float(flight.acceptance_radius_m)
 
 
-def track_model(autopilot: str, flight: Flight) -> TrackModel:
+def track_model(autopilot: str, flight: Flight, *, takeoff: bool = False, integrator_m_s2=(0.0, 0.0)) -> TrackModel:
     """The corner model of the autopilot that flies the mission (mission.corner_cut.TrackModel): PX4
-    switches at the items' acceptance radius (param2, ``acceptance_radius_m``)."""
-    return TrackModel(autopilot=autopilot, acceptance_radius_m=acceptance_radius_m(autopilot, flight))
+    switches at the items' acceptance radius (param2, ``acceptance_radius_m``); ``takeoff``: the
+    mission starts on the ground (PX4's model climbs to the flight altitude first)."""
+    climb = float(flight.altitude_m) if takeoff and autopilot == "px4" else 0.0
+    integrator = tuple(float(a) for a in integrator_m_s2) if autopilot == "px4" else (0.0, 0.0)
+    return TrackModel(autopilot=autopilot, acceptance_radius_m=acceptance_radius_m(autopilot, flight), takeoff_m=climb,
+                      start_integrator_m_s2=integrator)
 
 
 def corner_holds(world: Scenario, leg: Leg, *, margin_m: float, model: TrackModel = TrackModel()) -> CornerHolds:
@@ -294,7 +320,7 @@ def corner_holds(world: Scenario, leg: Leg, *, margin_m: float, model: TrackMode
     WIRE_TOLERANCE_M), and the predicted flown clearance with them; corners renumbered to plan
     waypoints."""
     speed = world.flight.speed_m_s
-    corners = check_corners(world, leg.points_m, speed_m_s=speed, required_clearance_m=_flown_margin_m(margin_m),
+    corners = check_corners(world, leg.points_m, speed_m_s=speed, required_clearance_m=_flown_margin_m(margin_m, model),
                             model=model)
     holds = frozenset(c.index for c in corners if c.mitigate)
     predicted = predicted_clearance_m(world, leg.points_m, speed_m_s=speed, stops=holds, model=model)
@@ -302,19 +328,24 @@ def corner_holds(world: Scenario, leg: Leg, *, margin_m: float, model: TrackMode
     return CornerHolds(corners, holds, predicted)
 
 
-def _flown_margin_m(margin_m: float) -> float:
-    """What the predicted flown track must keep: the margin, less the degE7 rounding."""
-    return max(margin_m - WIRE_TOLERANCE_M, 0.0)
+def _flown_margin_m(margin_m: float, model: TrackModel = TrackModel()) -> float:
+    """What the predicted flown track must keep: the model's share of the margin
+    (TrackModel.required_clearance_m), less the degE7 rounding."""
+    return max(model.required_clearance_m(margin_m) - WIRE_TOLERANCE_M, 0.0)
 
 
-def require_predicted_clear(world: Scenario, flown: Plan, legs: list[CornerHolds], k: float) -> None:
-    """NoPathError unless the predicted flown track of every leg, with its holds, keeps the margin
-    (less WIRE_TOLERANCE_M): the corner-cut model's half of the invariant that nothing reaches the
+def require_predicted_clear(world: Scenario, flown: Plan, legs: list[CornerHolds], k: float,
+                            model: TrackModel = TrackModel()) -> None:
+    """NoPathError unless the predicted flown track of every leg, with its holds, keeps what the
+    ``model``'s track must keep of the margin (TrackModel.required_clearance_m, less
+    WIRE_TOLERANCE_M): the corner-cut model's half of the invariant that nothing reaches the
     uploader unless exact geometry shows it clear."""
     worst = min(leg.predicted_clearance_m for leg in legs)
-    if worst < _flown_margin_m(flown.margin_m):
+    need = _flown_margin_m(flown.margin_m, model)
+    if worst < need:
         raise NoPathError(f"plan for {flown.scenario} {flown.case} at scale {k:g}: the predicted flown track "
-                          f"comes within {worst:.3f} m of an obstacle, even with holds (margin {flown.margin_m:g} m)")
+                          f"comes within {worst:.3f} m of an obstacle, even with holds (it must keep {need:.3f} m; "
+                          f"margin {flown.margin_m:g} m)")
 
 
 def home_of(leg: Leg, world: Scenario) -> tuple[float, float, float]:
@@ -338,11 +369,12 @@ def head_items(autopilot: str, leg: Leg, world: Scenario) -> list[MissionItem]:
     return items
 
 
-def waypoint_items(leg: Leg, holds, flight: Flight, radius_m: float) -> list[MissionItem]:
+def waypoint_items(leg: Leg, holds, flight: Flight, radius_m: float, radii=None) -> list[MissionItem]:
     """One NAV_WAYPOINT per point of the leg after its first, HOLD_S at the indices in ``holds``,
-    acceptance radius (param2) ``radius_m``."""
+    acceptance radius (param2) ``radius_m``, or ``radii[i]`` where given (TrackModel.item_radii)."""
+    radii = radii or {}
     return [_item(mavlink2.MAV_CMD_NAV_WAYPOINT, x=leg.lat_e7[i], y=leg.lon_e7[i], z=flight.altitude_m,
-                  p1=HOLD_S if i in holds else 0.0, p2=radius_m)
+                  p1=HOLD_S if i in holds else 0.0, p2=radii.get(i, radius_m))
             for i in range(1, len(leg))]
 
 

@@ -2,7 +2,9 @@
 and the swing outside a bend that follows (issue 14).
 
     px4_corner_speed_m_s(before, corner, after, *, cruise_m_s, radius_m) -> m/s
-    px4_track(waypoints, speed_m_s, *, radius_m, stops=(), hold_s=1, rests=(), start_velocity_m_s=...) -> Px4Track
+    px4_track(waypoints, speed_m_s, *, radius_m, stops=(), hold_s=1, rests=(), start_velocity_m_s=...,
+              start_integrator_m_s2=...) -> Px4Track
+    px4_integrator_estimate(integrator_m_s2, velocity_m_s, dt_s) -> (ax, ay)
 
 PX4 1.15 flies a mission's waypoints unlike ArduPilot's S-curve blend (mission.corner_cut), which
 cuts inside a bend: it flies each leg straight at a waypoint, slowed to its corner speed
@@ -21,15 +23,25 @@ leg only at its end). The emulator's PX4 (sitl/modes.py ``_start_waypoint``,
 ``_within_acceptance``) follows the same sources; README ("In-flight replanning", session 7)
 and ``tools/px4_corner_fit.py`` compare the two.
 
-The model (``px4_track``): a point vehicle following PX4's setpoints at its position controller's
-gains. Each leg's setpoint runs from where the vehicle took the item to its waypoint, jerk-
-limited (MPC_JERK_AUTO 4 m/s^3; VelocitySmoothing steps the jerk) from the vehicle's speed along
-the leg to the corner speed at the waypoint (0 where it holds or stops: a hold time, the goal, a
-next leg shorter than the radius); the next leg begins once the vehicle is within the radius of a
-waypoint it passes, or, where it stops, when its setpoint has arrived, the vehicle is within the
-radius and the hold has run. Integrated at ``STEP_S``. Not modelled: PX4's offtrack rule (off its
-line by more than the radius it heads for the line first, FlightTaskAuto.cpp:626-700), which only
-brings a swing back sooner.
+The model (``px4_track``): a point vehicle following PX4's setpoints. The setpoint is PX4's one
+PositionSmoothing (lib/motion_planning/PositionSmoothing.cpp; ``_smoothing_step``), its state carried
+from waypoint to waypoint: it heads for the waypoint (or, turning, the L1 point on the leg's line
+from the previous waypoint) at the speed that reaches it at its corner speed (0 where it holds or
+stops: a hold time, the goal, a next leg shorter than the radius), jerk-limited (MPC_JERK_AUTO
+4 m/s^3, MPC_ACC_HOR 3 m/s^2), in time slowed by the vehicle's lag (MPC_XY_ERR_MAX); so the setpoint
+itself rounds a bend outside it. The vehicle follows it at PX4's gains (PI on velocity, the
+integrator MPC_XY_VEL_I_ACC 0.4) against SIH's drag (1/s), which leaves it 0.2-0.3 m behind at
+cruise and, through the integrator, carries it on past a held corner. The next leg begins once
+the vehicle is within the radius of a waypoint it passes; a hold counts from entering the radius
+(mission_block.cpp:443-448); a stop without one ends when the setpoint has arrived. Off its line by
+more than the radius it heads for the line's closest point (PX4's offtrack rule,
+FlightTaskAuto.cpp:626-700). Integrated at ``STEP_S``. A track flown from a moving vehicle (a swap's
+rejoin) starts with the velocity integrator the vehicle has then (``start_integrator_m_s2``, from
+:func:`px4_integrator_estimate`): PX4 never resets it in flight, a new mission included
+(mc_pos_control/MulticopterPositionControl.cpp:465-473 resets it only before takeoff), and from zero
+the modelled vehicle slowed at once against the drag while the real one was pushed on along its
+earlier heading. Against the emulator's PX4 after px4fix
+(``python tools/px4_corner_fit.py``): README, session 7 "px4refit".
 """
 from __future__ import annotations
 
@@ -38,6 +50,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..planning.kernel import kernel
+
 # PX4 1.15 defaults (src/modules/mc_pos_control/multicopter_position_control_gain_params.c:58, 84;
 # multicopter_autonomous_params.c:103, 114; replan's PX4 stop uses the same two limits)
 PX4_XY_P = 0.95  # MPC_XY_P, 1/s
@@ -45,9 +59,32 @@ PX4_XY_VEL_P = 1.8  # MPC_XY_VEL_P_ACC, 1/s
 PX4_ACCEL_M_S2 = 3.0  # MPC_ACC_HOR
 PX4_JERK_M_S3 = 4.0  # MPC_JERK_AUTO
 PX4_TRAJ_P = 0.5  # MPC_XY_TRAJ_P
+PX4_XY_VEL_I = 0.4  # MPC_XY_VEL_I_ACC, 1/s^2 (multicopter_position_control_gain_params.c)
+# SIH's airframe (PX4 1.15 simulator_sih/sih_params.c:53, 215): mass 1 kg, linear drag SIH_KDV 1 N/(m/s);
+# with no feed-forward for it the vehicle lags its setpoint by 0.2-0.3 m at 0.8-0.9 m/s (docs/px4-sih.md)
+PX4_DRAG_PER_S = 1.0
+PX4_XY_ERR_MAX_M = 2.0  # MPC_XY_ERR_MAX (multicopter_autonomous_params.c)
+PX4_L1_M = 5.0  # PositionSmoothing::_getL1Point: l1 = max(acceptance radius, 5 m)
+# the takeoff before the first leg (multicopter_autonomous_params.c, navigator_params.c): the climb at
+# MPC_TKO_SPEED, accelerating at MPC_TKO_SPEED / MPC_TKO_RAMP_T (FlightTaskAuto.cpp:828-834, below
+# MPC_LAND_ALT1 10 m), the first leg taken within NAV_MC_ALT_RAD of the altitude (at most half of it:
+# the emulator's _verify_takeoff, measured on 1.15.4 SIH at 1.2-1.4 m of a 2 m takeoff); on the leg
+# the climb's end at MPC_Z_V_AUTO_UP / MPC_ACC_UP_MAX-MPC_ACC_DOWN_MAX
+PX4_TKO_SPEED_M_S = 1.5
+PX4_TKO_RAMP_S = 3.0
+PX4_ALT_RAD_M = 0.8
+PX4_Z_SPEED_UP_M_S = 3.0
+PX4_ACCEL_Z_M_S2 = 3.0
+_ACCURACY_M_S = 0.5  # TrajectoryConstraints.hpp clampToXYNorm / clampToZNorm's accuracy
+PX4_RETARGET_S = 0.1  # off its line: how often the target moves to the line's closest point (the emulator's rate)
 STEP_S = 0.02  # integration step of the model
 MAX_SETTLE_S = 10.0  # a stop that has not settled within the radius by then is taken as reached
 HOLD_S_DEFAULT = 1.0
+# How PX4's velocity integrator follows the drag it makes up for: with the setpoint tracked, PositionControl.cpp
+# :147 (acceleration = P x velocity error + integrator) against the drag gives velocity error = (drag x v -
+# integrator) / MPC_XY_VEL_P_ACC, and :201 (integrator += MPC_XY_VEL_I_ACC x error x dt) makes the integrator a
+# first-order lag of drag x v with this time constant (4.5 s)
+PX4_INTEGRATOR_LAG_S = PX4_XY_VEL_P / PX4_XY_VEL_I
 
 
 def px4_corner_speed_m_s(before, corner, after, *, cruise_m_s: float, radius_m: float,
@@ -73,119 +110,254 @@ class Px4Track:
     s: np.ndarray
 
 
-class _Profile:
-    """Along-track setpoint of one leg: from ``v0`` to at most ``v_max`` and down to ``v_end`` at
-    ``length`` (jerk-limited speed changes with a stepped jerk, acceleration under a^2 / j: each
-    change of dv takes 2 sqrt(dv / j) and covers its mean speed times that)."""
-
-    def __init__(self, length: float, v0: float, v_max: float, v_end: float, jerk: float = PX4_JERK_M_S3):
-        self.length, self.j = length, jerk
-        v_end = min(max(v_end, 0.0), v_max)
-        v0 = max(v0, 0.0)
-
-        def needed(peak: float) -> float:
-            return _change_m(v0, peak, jerk) + _change_m(peak, min(v_end, peak), jerk)
-
-        peak = v_max
-        if needed(peak) > length:
-            lo, hi = 0.0, max(v_max, v0)
-            for _ in range(30):
-                mid = 0.5 * (lo + hi)
-                lo, hi = (mid, hi) if needed(mid) <= length else (lo, mid)
-            peak = lo
-        self.v0, self.peak, self.v_end = v0, peak, min(v_end, peak)
-        self.t_up = _change_s(v0, peak, jerk)
-        self.d_up = _change_m(v0, peak, jerk)
-        self.t_down = _change_s(peak, self.v_end, jerk)
-        self.d_down = _change_m(peak, self.v_end, jerk)
-        cruise = max(length - self.d_up - self.d_down, 0.0)
-        self.t_cruise = cruise / peak if peak > 1e-9 else 0.0
-        self.duration = self.t_up + self.t_cruise + self.t_down
-
-    def sample(self, t: float) -> tuple[float, float, float]:
-        """(distance, speed, acceleration) at ``t``; held at the end after the duration."""
-        if t <= self.t_up:
-            return _change_sample(self.v0, self.peak, self.j, t)
-        t2 = t - self.t_up
-        if t2 <= self.t_cruise:
-            return self.d_up + self.peak * t2, self.peak, 0.0
-        t3 = t2 - self.t_cruise
-        if t3 <= self.t_down:
-            d, v, a = _change_sample(self.peak, self.v_end, self.j, t3)
-            return self.d_up + self.peak * self.t_cruise + d, v, a
-        return self.length, self.v_end, 0.0
+@kernel
+def _tracked(vel: float, acc: float, target: float, accel: float, dt: float) -> float:
+    """One axis of VelocitySmoothing's jerk-limited tracking of a velocity target (the emulator's
+    sitl/trajectory.py _track): the acceleration after a step of ``dt``."""
+    gap = target - vel
+    want = 0.0
+    if abs(gap) > 1e-9:
+        want = math.copysign(min(accel, math.sqrt(2.0 * PX4_JERK_M_S3 * abs(gap))), gap)
+    step = want - acc
+    return acc + (step if abs(step) <= PX4_JERK_M_S3 * dt else math.copysign(PX4_JERK_M_S3 * dt, step))
 
 
-def _change_s(v0: float, v1: float, jerk: float) -> float:
-    return 2.0 * math.sqrt(abs(v1 - v0) / jerk)
+@kernel
+def _speed_from_distance(distance_m: float, final_m_s: float, accel: float) -> float:
+    """TrajMath.hpp:61-71 computeMaxSpeedFromDistance: the speed from which PX4 still reaches
+    ``final_m_s`` within ``distance_m`` (v^2 + (4 a^2 / j) v = 2 a d + v_final^2)."""
+    b = 4.0 * accel * accel / PX4_JERK_M_S3
+    c = -2.0 * accel * max(distance_m, 0.0) - final_m_s * final_m_s
+    return max(0.5 * (-b + math.sqrt(b * b - 4.0 * c)), final_m_s)
 
 
-def _change_m(v0: float, v1: float, jerk: float) -> float:
-    return 0.5 * (v0 + v1) * _change_s(v0, v1, jerk)
+@kernel
+def _corner_speed(bx: float, by: float, cx: float, cy: float, nx: float, ny: float, cruise: float,
+                  radius_m: float) -> float:
+    """px4_corner_speed_m_s on scalars (compiled)."""
+    ux, uy, wx, wy = cx - bx, cy - by, cx - nx, cy - ny
+    nu, nw = math.hypot(ux, uy), math.hypot(wx, wy)
+    if nu < 1e-3 or nw < max(radius_m, 1e-3):
+        return 0.0
+    alpha = min(math.acos(max(-1.0, min(1.0, (ux * wx + uy * wy) / (nu * nw)))), math.pi - 1e-6)
+    return min(cruise, math.sqrt(max(PX4_TRAJ_P * PX4_ACCEL_M_S2 * radius_m * math.tan(alpha / 2.0), 0.0)))
 
 
-def _change_sample(v0: float, v1: float, jerk: float, t: float) -> tuple[float, float, float]:
-    """(distance, speed, acceleration) ``t`` into a stepped-jerk change from v0 to v1."""
-    half = 0.5 * _change_s(v0, v1, jerk)
-    sign = 1.0 if v1 >= v0 else -1.0
-    j = sign * jerk
-    if t <= half:
-        return v0 * t + j * t ** 3 / 6.0, v0 + 0.5 * j * t * t, j * t
-    d_half, v_half = v0 * half + j * half ** 3 / 6.0, v0 + 0.5 * j * half * half
-    u = t - half
-    a_half = j * half
-    return d_half + v_half * u + 0.5 * a_half * u * u - j * u ** 3 / 6.0, v_half + a_half * u - 0.5 * j * u * u, \
-        a_half - j * u
+@kernel
+def _take_off(climb_m: float, dt: float):
+    """The takeoff's climb to ``climb_m`` (vertical only, at the takeoff ramp's limits) until the
+    first leg is taken, within min(NAV_MC_ALT_RAD, half the climb) of the altitude: the
+    trajectory's (height relative to the altitude, climb rate, vertical acceleration) then."""
+    z, vz, az = -climb_m, 0.0, 0.0
+    accel = min(PX4_ACCEL_Z_M_S2, PX4_TKO_SPEED_M_S / PX4_TKO_RAMP_S)
+    below = min(PX4_ALT_RAD_M, 0.5 * climb_m)
+    for _ in range(int(60.0 / dt)):
+        if z > -below:
+            break
+        az = _tracked(vz, az, min(PX4_TKO_SPEED_M_S, _speed_from_distance(-z, 0.0, accel)), accel, dt)
+        vz += az * dt
+        z += vz * dt
+    return z, vz, az
 
 
-def px4_track(waypoints, speed_m_s: float, *, radius_m: float, stops=(), hold_s: float = HOLD_S_DEFAULT,
-              rests=(), start_velocity_m_s=(0.0, 0.0)) -> Px4Track:
-    """PX4's modelled flown track of ``waypoints`` (start first, goal last) at ``speed_m_s`` with
-    the items' acceptance radius ``radius_m``; the vehicle stops at the goal, at the indices in
-    ``stops`` (a hold of ``hold_s``) and in ``rests`` (no hold), and starts at the start with
-    ``start_velocity_m_s``."""
-    p_all = np.asarray(waypoints, float)
-    holds = {int(i) for i in stops}
-    stops = holds | {int(i) for i in rests}
-    corners = p_all.tolist()
-    x, y = corners[0]
-    vx, vy = (float(v) for v in start_velocity_m_s)
-    offsets = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p_all, axis=0).T))]).tolist()
-    xs, ys, legs, along = [x], [y], [1], [0.0]
-    dt, kp, kv, r2 = STEP_S, PX4_XY_P, PX4_XY_VEL_P, radius_m * radius_m
-    for k in range(1, len(corners)):
-        tx, ty = corners[k]
-        length = math.hypot(tx - x, ty - y)
-        dx, dy = ((tx - x) / length, (ty - y) / length) if length > 1e-9 else (0.0, 0.0)
-        stop_here = k == len(corners) - 1 or k in stops
-        v_end = 0.0 if stop_here else px4_corner_speed_m_s((x, y), (tx, ty), corners[k + 1], cruise_m_s=speed_m_s,
-                                                           radius_m=radius_m)
-        profile = _Profile(length, vx * dx + vy * dy, speed_m_s, v_end)
-        x0, y0, t, settled = x, y, 0.0, 0.0
-        ax_, ay_ = corners[k - 1]
+@kernel
+def _clamped(vx: float, vy: float, vz: float, xy_limit: float, z_limit: float):
+    """TrajectoryConstraints.hpp clampToXYNorm then clampToZNorm (the emulator's _clamp_norm):
+    over the limit on its axes, the whole vector scales (only those axes when both are small)."""
+    size = math.hypot(vx, vy)
+    if size > xy_limit and size > 1e-9:
+        k = xy_limit / size
+        vx, vy = vx * k, vy * k
+        if not (xy_limit < _ACCURACY_M_S and size < _ACCURACY_M_S):
+            vz *= k
+    size = abs(vz)
+    if size > z_limit and size > 1e-9:
+        k = z_limit / size
+        vz *= k
+        if not (z_limit < _ACCURACY_M_S and size < _ACCURACY_M_S):
+            vx, vy = vx * k, vy * k
+    return vx, vy, vz
+
+
+@kernel
+def _smoothing_step(state, dt: float, fx: float, fy: float, gx: float, gy: float, v_end: float, cruise: float,
+                    radius_m: float, x: float, y: float) -> None:
+    """One cycle of PX4's one PositionSmoothing (lib/motion_planning/PositionSmoothing.cpp),
+    ``state`` = [x, y, vx, vy, ax, ay, speed lock (-1: none), z, vz, az] carried from one
+    waypoint to the next: the velocity target points at the waypoint (gx, gy), or, while the
+    trajectory turns (_isTurning: over 0.2 m/s and over 11.5 degrees off the direction to a
+    waypoint farther than the radius), at the L1 point 5 m ahead on the line from (fx, fy)
+    (_getL1Point), at the speed that still reaches the waypoint at ``v_end`` (locked while
+    turning), and the trajectory follows it jerk-limited (VelocitySmoothing), in time slowed by
+    how far the vehicle (x, y) is behind (_generateTrajectory, MPC_XY_ERR_MAX). So the setpoint
+    itself rounds a bend outside it. While a takeoff's climb ends (z, vz, az) the velocity target
+    is 3D (towards the waypoint's altitude at hypot(xy, z speed), clamped to each, the whole vector
+    scaled: _generateVelocitySetpoint), so near the altitude the slow vertical speed holds the
+    horizontal one back, as PX4 and the emulator's PX4 do (its horizontal speed fell to 0.26 m/s
+    before a first bend 1.2 m on, paper case6)."""
+    px, py, vx, vy = state[0], state[1], state[2], state[3]
+    dn, de = gx - px, gy - py
+    dist, speed = math.hypot(dn, de), math.hypot(vx, vy)
+    xy_speed = min(cruise, _speed_from_distance(dist, v_end, PX4_ACCEL_M_S2))
+    if speed > 0.2 and dist > radius_m and (vx * dn + vy * de) / (speed * dist) < 0.98:
+        if state[6] >= 0.0:
+            xy_speed = min(state[6], xy_speed)
+        ux, uy = gx - fx, gy - fy
+        length = math.hypot(ux, uy)
+        if length > 1e-6:
+            ux, uy = ux / length, uy / length
+            along = (px - fx) * ux + (py - fy) * uy
+            cx, cy = fx + ux * along, fy + uy * along
+            cross = math.hypot(cx - px, cy - py)
+            l1 = max(radius_m, PX4_L1_M)
+            ahead = math.sqrt(l1 * l1 - cross * cross) if l1 > cross else 0.0
+            dn, de = cx + ahead * ux - px, cy + ahead * uy - py
+    else:
+        state[6] = xy_speed
+    norm = math.hypot(dn, de)
+    tx, ty = (dn / norm * xy_speed, de / norm * xy_speed) if norm > 1e-6 else (0.0, 0.0)
+    ex, ey = px - x, py - y
+    stretch = 1.0 if ex * vx + ey * vy < 0.0 else 1.0 - min(math.hypot(ex, ey) / PX4_XY_ERR_MAX_M, 1.0)
+    t = dt * stretch
+    if abs(state[7]) > 1e-4 or abs(state[8]) > 1e-4 or abs(state[9]) > 1e-4:
+        dz = -state[7]
+        z_speed = min(PX4_Z_SPEED_UP_M_S, _speed_from_distance(abs(dz), 0.0, PX4_ACCEL_Z_M_S2))
+        norm3 = math.sqrt(dn * dn + de * de + dz * dz)
+        vz_target = 0.0
+        if norm3 > 1e-6:
+            total = math.hypot(xy_speed, z_speed)
+            tx, ty, vz_target = _clamped(dn / norm3 * total, de / norm3 * total, dz / norm3 * total, xy_speed, z_speed)
+        state[9] = _tracked(state[8], state[9], vz_target, PX4_ACCEL_Z_M_S2, t)
+        state[8] += state[9] * t
+        state[7] += state[8] * t
+        if abs(state[7]) < 1e-4 and abs(state[8]) < 1e-3:
+            state[7] = state[8] = state[9] = 0.0
+    gx_, gy_ = tx - vx, ty - vy
+    gap = math.hypot(gx_, gy_)
+    want = min(PX4_ACCEL_M_S2, math.sqrt(2.0 * PX4_JERK_M_S3 * gap)) / gap if gap > 1e-9 else 0.0
+    dax, day = gx_ * want - state[4], gy_ * want - state[5]
+    da = math.hypot(dax, day)
+    k = min(1.0, PX4_JERK_M_S3 * t / da) if da > 1e-12 else 1.0
+    state[4] += k * dax
+    state[5] += k * day
+    state[2] = vx + state[4] * t
+    state[3] = vy + state[5] * t
+    state[0] = px + state[2] * t
+    state[1] = py + state[3] * t
+
+
+@kernel
+def _grown(a, n: int):
+    if n < a.shape[0]:
+        return a
+    b = np.empty(2 * a.shape[0], a.dtype)
+    b[:a.shape[0]] = a
+    return b
+
+
+@kernel
+def _fly(corners, radii, stop_flags, hold_flags, speed_m_s: float, hold_s: float, v0x: float, v0y: float,
+         climb_m: float, offsets, i0x: float, i0y: float):
+    """px4_track's integration (compiled): (xs, ys, legs, along) of the modelled vehicle."""
+    n = corners.shape[0]
+    dt, kp, kv, ki = STEP_S, PX4_XY_P, PX4_XY_VEL_P, PX4_XY_VEL_I
+    x, y, vx, vy = corners[0, 0], corners[0, 1], v0x, v0y
+    state = np.zeros(10)
+    state[0], state[1], state[2], state[3], state[6] = x, y, vx, vy, -1.0
+    if climb_m > 0:
+        state[7], state[8], state[9] = _take_off(climb_m, dt)
+    xs, ys, along, legs = np.empty(1024), np.empty(1024), np.empty(1024), np.empty(1024, np.int64)
+    xs[0], ys[0], along[0], legs[0] = x, y, 0.0, 1
+    m = 1
+    ix, iy = i0x, i0y
+    for k in range(1, n):
+        radius_k = radii[k]  # the item flown to: its own acceptance radius
+        r2 = radius_k * radius_k
+        tx, ty = corners[k, 0], corners[k, 1]
+        ax_, ay_ = corners[k - 1, 0], corners[k - 1, 1]
+        stop_here = k == n - 1 or stop_flags[k]
+        v_end = 0.0
+        if not stop_here:
+            v_end = _corner_speed(ax_, ay_, tx, ty, corners[k + 1, 0], corners[k + 1, 1], speed_m_s, radius_k)
         lx, ly = tx - ax_, ty - ay_
         leg_len2 = lx * lx + ly * ly
         leg_len = math.sqrt(leg_len2)
-        wait_s = hold_s if k in holds else 0.0
-        limit = profile.duration + wait_s + MAX_SETTLE_S
+        wait_s = hold_s if hold_flags[k] else 0.0
+        limit = math.hypot(tx - x, ty - y) / max(min(speed_m_s, 1e9), 0.05) * 4.0 + wait_s + MAX_SETTLE_S
+        t, arrived = 0.0, -1.0
+        gx, gy, fx, fy, aim_v_end, offtrack_t = tx, ty, ax_, ay_, v_end, -1.0
         while t < limit:
             t += dt
-            s, v, a = profile.sample(t)
-            # PX4's cascade: velocity setpoint + P on position, then P on velocity, plus the feed-forward
-            cx = a * dx + kv * (v * dx + kp * (x0 + s * dx - x) - vx)
-            cy = a * dy + kv * (v * dy + kp * (y0 + s * dy - y) - vy)
+            _smoothing_step(state, dt, fx, fy, gx, gy, aim_v_end, speed_m_s, radius_k, x, y)
+            # PX4's cascade: velocity setpoint + P on position, then PI on velocity, plus the feed-forward;
+            # the airframe's drag against it
+            ex, ey = state[2] + kp * (state[0] - x) - vx, state[3] + kp * (state[1] - y) - vy
+            ix, iy = ix + ki * ex * dt, iy + ki * ey * dt
+            cx = state[4] + kv * ex + ix - PX4_DRAG_PER_S * vx
+            cy = state[5] + kv * ey + iy - PX4_DRAG_PER_S * vy
             vx, vy = vx + cx * dt, vy + cy * dt
             x, y = x + vx * dt, y + vy * dt
-            xs.append(x)
-            ys.append(y)
-            legs.append(k)
+            xs, ys, along, legs = _grown(xs, m), _grown(ys, m), _grown(along, m), _grown(legs, m)
             u = 0.0 if leg_len2 < 1e-18 else min(max(((x - ax_) * lx + (y - ay_) * ly) / leg_len2, 0.0), 1.0)
-            along.append(offsets[k - 1] + u * leg_len)
+            xs[m], ys[m], legs[m], along[m] = x, y, k, offsets[k - 1] + u * leg_len
+            m += 1
             near = (x - tx) ** 2 + (y - ty) ** 2 <= r2
             if not stop_here and near:
                 break  # PX4 takes the next item within the radius (mission_block.cpp)
-            if stop_here and t >= profile.duration and near:
-                settled += dt
-                if settled >= wait_s:
-                    break
-    return Px4Track(np.column_stack([xs, ys]), np.array(legs), np.array(along))
+            if stop_here and near and arrived < 0.0:
+                arrived = t
+            if stop_here and arrived >= 0.0 and t - arrived >= wait_s:
+                settled = math.hypot(tx - state[0], ty - state[1]) < 0.01 and math.hypot(state[2], state[3]) < 0.05
+                if wait_s > 0 or settled:
+                    break  # a hold counts from entering the radius (mission_block.cpp:443-448)
+            # PX4's offtrack rule (FlightTaskAuto.cpp:626-700): off the line by more than the radius,
+            # the target is the line's closest point until the vehicle is back
+            px, py = ax_ + u * lx, ay_ + u * ly
+            if leg_len > 1e-3 and math.hypot(x - px, y - py) > radius_k:
+                if offtrack_t < 0.0 or t - offtrack_t >= PX4_RETARGET_S - 1e-9:
+                    offtrack_t, gx, gy, fx, fy = t, px, py, x, y
+                    aim_v_end = _corner_speed(x, y, px, py, tx, ty, speed_m_s, radius_k)
+            elif offtrack_t >= 0.0:
+                offtrack_t, gx, gy, fx, fy, aim_v_end = -1.0, tx, ty, ax_, ay_, v_end
+    return xs[:m], ys[:m], legs[:m], along[:m]
+
+
+def px4_integrator_estimate(integrator_m_s2, velocity_m_s, dt_s: float) -> tuple[float, float]:
+    """PX4's horizontal velocity integrator (m/s^2) ``dt_s`` after ``integrator_m_s2``, the vehicle
+    moving at ``velocity_m_s`` (telemetry) meanwhile: the lag PX4_INTEGRATOR_LAG_S of PX4_DRAG_PER_S x
+    velocity (zero on the ground: MulticopterPositionControl.cpp:465-473). Against the emulator's PX4
+    (sitl/physics.py, the same PI): within 0.04 m/s^2 at the swaps of test_inflight's lifted zone."""
+    k = min(max(float(dt_s), 0.0) / PX4_INTEGRATOR_LAG_S, 1.0)
+    ix, iy = (float(a) for a in integrator_m_s2)
+    vx, vy = (float(v) for v in velocity_m_s)
+    return ix + k * (PX4_DRAG_PER_S * vx - ix), iy + k * (PX4_DRAG_PER_S * vy - iy)
+
+
+def px4_track(waypoints, speed_m_s: float, *, radius_m: float, stops=(), hold_s: float = HOLD_S_DEFAULT,
+              rests=(), start_velocity_m_s=(0.0, 0.0), radii=None, climb_m: float = 0.0,
+              start_integrator_m_s2=(0.0, 0.0)) -> Px4Track:
+    """PX4's modelled flown track of ``waypoints`` (start first, goal last) at ``speed_m_s`` with
+    the items' acceptance radius ``radius_m`` (``radii``: {waypoint index: radius} where an item's
+    param2 differs: PX4 takes each item's own, mission_block.cpp:331-338, 668-670); the vehicle
+    stops at the goal, at the indices in ``stops`` (a hold of ``hold_s``) and in ``rests`` (no
+    hold), and starts at the start with ``start_velocity_m_s``; ``climb_m``: from the ground, after
+    a takeoff to that altitude (the first leg starts before the climb ends); ``start_integrator_m_s2``:
+    PX4's velocity integrator then (:func:`px4_integrator_estimate`). Compiled (numba,
+    planning.kernel): the mission builder evaluates it a few dozen times per mission, in flight too."""
+    p_all = np.ascontiguousarray(np.asarray(waypoints, float).reshape(-1, 2))
+    n = len(p_all)
+    holds = np.zeros(n, np.bool_)
+    stop_flags = np.zeros(n, np.bool_)
+    for i in stops:
+        holds[int(i)] = stop_flags[int(i)] = True
+    for i in rests:
+        stop_flags[int(i)] = True
+    per_item = np.full(n, float(radius_m))
+    for i, r in dict(radii or {}).items():
+        per_item[int(i)] = float(r)
+    offsets = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p_all, axis=0).T))])
+    vx, vy = (float(v) for v in start_velocity_m_s)
+    ix, iy = (float(i) for i in start_integrator_m_s2)
+    xs, ys, legs, along = _fly(p_all, per_item, stop_flags, holds, float(speed_m_s), float(hold_s), vx, vy,
+                               float(climb_m), offsets, ix, iy)
+    return Px4Track(np.column_stack([xs, ys]), legs.copy(), along.copy())

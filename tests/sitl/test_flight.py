@@ -295,7 +295,7 @@ def test_climb_rate_parameter_limits_the_takeoff(gcs, climb_m_s):
     name, value = ("WPNAV_SPEED_UP", climb_m_s * 100) if ap else ("MPC_TKO_SPEED", climb_m_s)
     gcs.conn.mav.param_set_send(1, 1, name.encode(), value, M.MAV_PARAM_TYPE_REAL32)
     gcs.wait("PARAM_VALUE", f"PARAM_VALUE.param_id == '{name}'")
-    arm_and_takeoff(gcs, 12.0)
+    arm_and_takeoff(gcs, 12.0 if ap else 9.0)  # PX4: MPC_TKO_SPEED only below MPC_LAND_ALT1 (10 m)
     top = max(-r[9] for r in gcs.emu.vehicle.truth_track)
     assert top == pytest.approx(climb_m_s, rel=0.05)
 
@@ -362,7 +362,10 @@ def test_pause_and_continue_the_mission(gcs):
     gcs.step(8.0)
     n_paused = emu.vehicle.state.n_m
     gcs.step(3.0)
-    assert abs(emu.vehicle.state.n_m - n_paused) < 0.1 and emu.vehicle.state.ground_speed_m_s < 0.1
+    # PX4's velocity integrator (MPC_XY_VEL_I_ACC), wound up against SIH's drag at 5 m/s, unwinds
+    # over seconds (sitl/personality.py PX4_GAINS): it creeps back a little while it holds
+    creep_m = 0.1 if ap else 0.3
+    assert abs(emu.vehicle.state.n_m - n_paused) < creep_m and emu.vehicle.state.ground_speed_m_s < 0.1
     assert gcs.command(M.MAV_CMD_DO_PAUSE_CONTINUE, 1).result == M.MAV_RESULT_ACCEPTED
     gcs.fly_until(lambda v: not v.armed, 120)
     assert emu.vehicle.state.n_m == pytest.approx(60.0, abs=1.0)
@@ -385,3 +388,18 @@ def test_nan_mission_parameters_mean_defaults():
         assert emu.run_until(lambda v: not v.armed and v.now() > 3, 120)
         emu.step(0.5)
         assert v.reached == list(range(len(items)))
+
+
+def test_a_steady_wind_pushes_with_the_airframes_drag():
+    # the wind's push is the airframe's drag on the air's velocity (PX4's airframe: SIH's drag, 1/s),
+    # which the hovering vehicle's velocity integrator holds against
+    cfg = SitlConfig(autopilot="px4", listen=None, speedup=0, prearm_delay_s=0.5, seed=1, wind_m_s=2.0,
+                     wind_from_deg=0.0)
+    with Emulator(cfg) as emu:
+        emu.step(1.0)
+        v = emu.vehicle
+        with emu.lock:
+            v.arm()
+            v.takeoff(5.0)
+        emu.step(40.0)
+        assert v.state.int_n_m_s2 == pytest.approx(2.0 * v.gains.drag_per_s, rel=0.1)  # the wind blows south

@@ -391,6 +391,15 @@ def test_px4_answers_an_item_of_another_type_than_its_last_transfer_with_error_a
     assert not [m for m in answers if m.get_type() == "STATUSTEXT"]
 
 
+def test_the_type_of_the_ack_to_a_stray_item_of_another_type_follows_acks_in_transfer_type():
+    # one flag decides which mission_type a MISSION_ACK answering an item of another type carries,
+    # mid-upload or after it (MissionBehaviour.acks_in_transfer_type)
+    v, link = Vehicle(dataclasses.replace(PX4, acks_in_transfer_type=False)), FakeLink()
+    v.upload([waypoint(0), waypoint(1)], link)
+    v.rx(item_int(waypoint(1, mission_type=FENCE, command=C.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION)), link)
+    assert [(m.type, m.mission_type) for m in link.take() if m.get_type() == "MISSION_ACK"] == [(C.MAV_MISSION_ERROR, FENCE)]
+
+
 def test_fence_structure_checked_when_complete():
     v, link = Vehicle(PX4), FakeLink()
     fence = square_fence()[:3]  # says 4 vertices, only 3 sent

@@ -75,7 +75,10 @@ def test_takeoff_counts_as_reached_below_its_altitude_as_measured():
     assert 1.1 <= alt_m <= 1.45  # real 1.16-1.37 m of 2 m; before: at 1.99 m
 
 
-@pytest.mark.parametrize("turn_deg, low, high", [(51.0, 0.65, 0.95), (90.0, 0.35, 0.75), (0.0, 0.9, 1.05)])
+# Straight on the vehicle flies below the 1 m/s cruise: SIH's drag leaves it behind its trajectory,
+# which PX4 then slows (MPC_XY_ERR_MAX): 0.79-0.97 m/s at turns under 35 degrees on the noise-free
+# SIH (docs/px4-sih.md, "SIH without its noise"; not the first waypoint after the takeoff).
+@pytest.mark.parametrize("turn_deg, low, high", [(51.0, 0.65, 0.95), (90.0, 0.35, 0.75), (0.0, 0.75, 1.05)])
 def test_it_passes_the_corner_at_px4s_corner_speed(turn_deg, low, high):
     _, speed = fly_corner(turn_deg)
     assert low <= speed <= high, speed

@@ -254,9 +254,9 @@ def test_emulator_keeps_as_far_from_the_obstacles_as_the_real_autopilot(path):
     assert abs(emulated - real) <= 0.03, f"{path.name}: min clearance emulator {emulated:.3f} real {real:.3f} m"
 
 
-# PX4 SIH's estimate drifts up to 1 m over a minute (its simulated GPS noise, README "PX4 SIH");
-# the emulator's PX4 flies on a perfect estimate, so its track keeps within 0.02 m of the path.
-WANDERS = {"px4-case1-scale10": "PX4 SIH's estimate drifts ~1 m; the emulator's PX4 has no estimate noise"}
+# Recordings whose cross-track the emulator is known to miss (none since the emulator's PX4 flies
+# PX4's trajectory, which swings outside each bend as the real one does: docs/px4-sih.md).
+WANDERS: dict[str, str] = {}
 
 
 @pytest.mark.skipif(not FLIGHTS, reason="no recorded flights under tests/data/traces")

@@ -80,12 +80,27 @@ def test_upload_half_way_turns_to_the_new_waypoint_as_measured(gcs):
     start(gcs, mission_items(emu, [A, (0.0, 0.0)]))
     gcs.fly_until(lambda v: v.store.current_seq == leg_seq(gcs) and v.state.n_m > 20.0, 90)
     assert gcs.upload(no_current_flag(mission_items(emu, [B, (0.0, 0.0)]))) == M.MAV_MISSION_ACCEPTED
+    n0 = emu.vehicle.state.n_m
     got = gcs.step(0.1, 0.1)
-    # PX4 slows down before it heads for B (measured 4.0 -> 0.4 m/s); ArduPilot restarts at once.
-    assert (emu.vehicle.mode.resume_seq == leg_seq(gcs)) if px4 else emu.vehicle.mode.resume_seq is None
-    got += gcs.step(6.0)  # as long as the measurement printed
+    track = []
+    for _ in range(30):
+        got += gcs.step(0.1, 0.1)
+        track.append(emu.vehicle.state)
+    if px4:  # PX4 goes on north slowing before it heads for B (measured: 4.0 -> 0.4 m/s in 3 s, on to N27;
+        # the emulator's one PositionSmoothing carried on: 4.4 -> 0.1 m/s in 2.7 s, on to N28.4)
+        assert track[-1].n_m > n0 + 3.0 and math.hypot(track[-1].vn_m_s, track[-1].ve_m_s) < 1.5, track[-1]
+        # ... and its trajectory turns for B while it slows (measured at 0.88 m/s: the setpoint's
+        # acceleration westwards 0.17 s after the upload, decelerating north from 0.27 s); the
+        # emulator's S-curve stop along the old heading had kept it going due north until stopped (ve 0.0)
+        at_2_s = track[19]
+        assert at_2_s.vn_m_s > 0.5 and at_2_s.ve_m_s < -0.05, at_2_s  # emulator: -0.12 to -0.13 m/s, the old stop 0.0
+    got += gcs.step(3.0)  # as long as the measurement printed
     v = emu.vehicle
     assert v.store.current_seq == leg_seq(gcs)  # MISSION_CURRENT stayed on both autopilots
+    if px4:  # it stops, then comes back south to the line through where the upload found it and B
+        # ("back SOUTH at 1.5-1.8 m/s ... to about N21, then west", docs/swap-measurements.md)
+        assert v.state.vn_m_s < -0.5, v.state
+        got += gcs.step(10.0)
     assert v.state.e_m < -10.0  # heading for B (40 m west)
     assert (RESTARTED in texts(got)) != px4  # ArduPilot says so (CRITICAL); PX4 says nothing
 
@@ -191,7 +206,10 @@ def test_set_current_right_after_an_upload_wins_over_the_uploads_restart(gcs):
     v = emu.vehicle
     assert v.store.current_seq == leg_seq(gcs) + 1
     # heading for B (40 m west), not for the moved item (10 m east); PX4 first stops from its
-    # 5 m/s north (the upload resets its triplets: _px4_stop_for_swap)
+    # 5 m/s north (the upload resets its triplets: _px4_stop_for_swap) and rejoins the line to B
+    # from where the upload found it (docs/swap-measurements.md: ~6 s)
+    if emu.config.autopilot == "px4":
+        gcs.step(8.0)
     assert v.state.e_m < -5.0 and v.state.ve_m_s < -2.0
 
 
