@@ -12,14 +12,14 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 from pymavlink import mavutil
-from shapely.geometry import LineString
+from shapely.geometry import LineString, Point
 
 from habc_mission import pipeline
 from habc_mission.errors import HabcError, LinkError, NoPathError
 from habc_mission.events import events_from_dict
 from habc_mission.frames import geodetic_to_local
 from habc_mission.geometry import path_is_clear
-from habc_mission.inflight import InFlight, Watchdog
+from habc_mission.inflight import POSITION_PERIOD_S, InFlight, Watchdog
 from habc_mission.link.client import open_client
 from habc_mission.link.connection import mavlink2
 from habc_mission.link.flight import NewMission, Sample
@@ -232,12 +232,30 @@ def test_two_zones_in_quick_succession_the_second_replans_from_the_first_new_pat
         return
     assert len(out.swap.swaps) >= 2, out.lines  # a third when a swap took effect late and it braked
     one, two = out.swap.swaps[:2]
-    # The second replan starts where the vehicle was on the first's mission: on the first new path,
-    # or still on its way to that path's start (the turn point the first replan put one latency
-    # ahead of the vehicle; a second event due right after the first finds it there).
-    flight = out.flight
+    first, flight = out.swap.monitor.records[0], out.flight
+    track = np.column_stack([flight.x_m, flight.y_m])
+    # The vehicle flew the first new mission until the second zone was known: its track keeps near
+    # the first path (PX4 swings up to 0.27 m off a leg it rejoins: README, lifted zone; measured
+    # here 0.00-0.09 m on both personalities, 30 flights)
     at_first_swap = (np.interp(one.t_s, flight.t_s, flight.x_m), np.interp(one.t_s, flight.t_s, flight.y_m))
-    assert LineString([at_first_swap, *one.path]).distance(LineString(two.path[:1] * 2)) < 0.3
+    flying = track[(flight.t_s >= one.t_s) & (flight.t_s <= second.known_at_s)]
+    first_path = LineString([at_first_swap, *one.path])
+    assert all(first_path.distance(Point(*q)) < 0.3 for q in flying)
+    # The second replan was given the first's new mission as what lay ahead, not the planned path,
+    # which crosses the first zone (the vehicle is still on the stretch the two share, 0.02 m from
+    # both: a check of its position alone cannot tell them apart). From the vehicle on, that keeps
+    # 0.21-0.31 m from the first zone (13 flights), the planned path 0 (it crosses it); the verify
+    # margin (half the planning margin) tells them apart.
+    vehicle, ahead, _ = second.event_state
+    given = LineString(np.vstack([vehicle.position_m, ahead]))
+    assert given.distance(first.zone.geometry) >= scenario.margin_m / 2, "the second replan ignored the first's path"
+    # The second replan that was flown starts where the vehicle really was once the second zone was
+    # known: on its track from then to the second swap. Not necessarily on the first path: when the
+    # second replan braked (its mission made too slowly), the vehicle flew on along the first
+    # mission and stopped at its stopping point, in a bend 0.26-0.44 m off that path on PX4 (the
+    # 0.418 m of a CI run); the replan at rest starts there.
+    then = track[(flight.t_s >= second.known_at_s - POSITION_PERIOD_S) & (flight.t_s <= two.t_s)]
+    assert LineString(then).distance(Point(two.path[0])) < 0.01
     assert path_is_clear(world, np.asarray(two.path), scenario.margin_m)
 
 
