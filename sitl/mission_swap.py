@@ -51,6 +51,8 @@ from typing import Sequence
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from sitl.physics import inv_sqrt_controller
+
 M = mavlink2
 
 # AP_Mission::is_nav_cmd: ids up to MAV_CMD_NAV_LAST (95), and three exceptions.
@@ -189,9 +191,7 @@ def stopping_distance_m(speed_m_s: float, accel_m_s2: float, pos_p: float = ARDU
     real 4.5.7 flew on ~7-11 m at ~6 m/s before it turned (docs/swap-measurements.md)."""
     if speed_m_s <= 0.0 or accel_m_s2 <= 0.0:
         return 0.0
-    if speed_m_s < accel_m_s2 / pos_p:
-        return speed_m_s / pos_p
-    return accel_m_s2 / (2.0 * pos_p * pos_p) + speed_m_s * speed_m_s / (2.0 * accel_m_s2)
+    return inv_sqrt_controller(speed_m_s, pos_p, accel_m_s2)
 
 
 def set_current_restarts(rule: SwapRule, flying_seq: int, requested_seq: int) -> bool:

@@ -19,10 +19,11 @@ from typing import Callable, Protocol, runtime_checkable
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from sitl.mission_store import MISSION, MissionItem
-from sitl.mission_swap import ardupilot_submode, mission_replaced, set_current_restarts, stopping_distance_m
+from sitl.mission_swap import (ARDUPILOT_POS_XY_P, ardupilot_submode, mission_replaced, set_current_restarts,
+                               stopping_distance_m)
 from sitl.personality import FlightLimits, Personality
 from sitl.physics import Setpoint, State, Vec3
-from sitl.trajectory import Leg, Limits3, Path, Px4Smoother, corner_start_time, px4_corner_speed_m_s
+from sitl.trajectory import Leg, Limits3, Path, Px4Smoother, SpeedChange, corner_start_time, px4_corner_speed_m_s
 
 C = mavlink2
 PX4_RETARGET_S = 0.1  # PX4 off its track: how often the emulator moves the target to the closest point
@@ -130,7 +131,7 @@ class Fly:
     """Follow a Path of legs; the vehicle faces the direction of travel."""
 
     def __init__(self, v: "Body", end: Vec3, *, v_start: float | None = None,
-                 start: Vec3 | None = None, limits=None, v_end: float = 0.0) -> None:
+                 start: Vec3 | None = None, limits=None, v_end: float = 0.0, track_scale: float = 1.0) -> None:
         start = start if start is not None else v.state.pos
         if v_start is None:
             v_start = _speed_towards(v, start, end)
@@ -138,16 +139,25 @@ class Fly:
         self.path = Path(Leg(start, end, limits or v.leg_limits(), v_start=v_start, v_end=v_end))
         self.yaw = v.state.yaw_rad
         self._limits_version = v.limits_version
+        self.track_scale = track_scale  # ArduPilot's _track_scalar_dt, carried from leg to leg
 
     @property
     def end(self) -> Vec3:
         return self.path.leg.end
 
+    def _time_scale(self, v: "Body", dt: float) -> float:
+        tc = v.limits.track_scaler_tc_s
+        if tc is None:
+            return _time_stretch(v, self.path.target())
+        # AC_WPNav.cpp:504: the scaler follows its raw value with the time constant WPNAV_ACCEL / WPNAV_JERK
+        self.track_scale += (_track_scaler(v, self.path.target()) - self.track_scale) * min(dt / tc, 1.0)
+        return self.track_scale
+
     def tick(self, v: "Body", dt: float) -> Setpoint:
         if v.limits_version != self._limits_version and self._fixed_limits is None:
             self._limits_version = v.limits_version
             self.path.replan(v.leg_limits())
-        self.path.advance(dt * _time_stretch(v, self.path.target()))
+        self.path.advance(dt * self._time_scale(v, dt))
         pos, vel, acc = self.path.target()
         self.yaw = _heading_of_travel(vel, self.yaw)
         return Setpoint(pos=pos, vel=vel, acc=acc, yaw_rad=self.yaw)
@@ -214,6 +224,22 @@ def _time_stretch(v: "Body", target: tuple[Vec3, Vec3, Vec3]) -> float:
     return 1.0 - min(math.hypot(dn, de) / err_max, 1.0)
 
 
+def _track_scaler(v: "Body", target: tuple[Vec3, Vec3, Vec3]) -> float:
+    """ArduPilot's raw track scaler (AC_WPNav.cpp:476-486, advance_wp_target_along_track): along
+    the target's direction of motion, 0.05 + (the vehicle's speed - PSC_POSXY_P x how far the target is
+    ahead) / the target's speed, within 0.1-1; 1 while the target stands. It slows the S-curve's
+    time (not its velocity) while the vehicle cannot keep up: after a restart at the stopping point
+    the new leg's target waits there until the vehicle, still braking towards it, comes round."""
+    pos, vel, _ = target
+    speed = math.sqrt(sum(c * c for c in vel))
+    if speed <= 0.0:
+        return 1.0
+    s = v.state
+    ahead_m = sum((pos[i] - s.pos[i]) * vel[i] for i in range(3)) / speed
+    along_m_s = sum(s.vel[i] * vel[i] for i in range(3)) / speed
+    return min(max(0.05 + (along_m_s - ARDUPILOT_POS_XY_P * ahead_m) / speed, 0.1), 1.0)
+
+
 def _stopping_point_ahead(v: "Body") -> Vec3:
     """ArduPilot's stopping point of the horizontal motion at the current altitude
     (mission_swap.stopping_distance_m)."""
@@ -265,14 +291,31 @@ class Land:
     def __init__(self, v: "Body", point: Vec3 | None = None) -> None:
         self.hold = Hold(v, point)
         self.yaw = v.state.yaw_rad
+        self.ramp: SpeedChange | None = None  # ArduPilot: the descent speed's jerk-limited change
+        self.ramp_s = 0.0
 
     def tick(self, v: "Body", dt: float) -> Setpoint:
         lim = v.limits
         alt = v.alt_rel_m
         speed = lim.land_speed_high_m_s if alt > lim.land_alt_low_m else lim.land_speed_m_s
         p = self.hold.point
-        return Setpoint(pos=(p[0], p[1], None), vel=(0.0, 0.0, speed), yaw_rad=self.yaw,
+        vz, az = speed, 0.0
+        if lim.land_jerk_z_m_s3 is not None:
+            vz, az = self._shaped(v, speed, dt)
+        return Setpoint(pos=(p[0], p[1], None), vel=(0.0, 0.0, vz), acc=(0.0, 0.0, az), yaw_rad=self.yaw,
                         thrust=not v.landed)
+
+    def _shaped(self, v: "Body", speed: float, dt: float) -> tuple[float, float]:
+        """The descent speed asked of the vehicle, brought to ``speed`` at WPNAV_ACCEL_Z and PSC_JERK_Z
+        (AC_PosControl::land_at_climb_rate_cm -> input_vel_accel_z): real 4.5.7 SITL's target climb
+        rate takes ~0.75 s from 0 to LAND_SPEED (PSCD.TVD, nodrift-B case5)."""
+        if self.ramp is None or self.ramp.v1 != speed:
+            v0 = self.ramp.sample(self.ramp_s)[1] if self.ramp is not None else max(v.state.vd_m_s, 0.0)
+            lim = v.limits
+            self.ramp, self.ramp_s = SpeedChange(v0, speed, lim.accel_z_m_s2, lim.land_jerk_z_m_s3), 0.0
+        self.ramp_s += dt
+        _, vz, az = self.ramp.sample(self.ramp_s)
+        return vz, az
 
 
 class ReturnToLaunch:
@@ -716,8 +759,8 @@ class AutoMode(Mode):
             line_start = self.px4_from if self.px4_from is not None else v.state.pos
             self.piece = Px4Fly(v, target, v_end=v_end, line_start=line_start, radius_m=self._radius(item),
                                 carry=self.piece)
-        else:
-            self.piece = Fly(v, target)
+        else:  # on from the leg before: ArduPilot re-initialises only an interrupted one (AC_WPNav.cpp:294)
+            self.piece = Fly(v, target, track_scale=getattr(self.piece, "track_scale", 1.0))
         if gain is not None:
             # the previous waypoint of the triplet; after a jump, a swap or the takeoff, where the
             # vehicle is (FlightTaskAuto.cpp:452 without a valid previous)
@@ -837,6 +880,9 @@ class AutoMode(Mode):
     def _start_land(self, item) -> None:
         v = self.v
         self.land_target = None
+        if (item.x != 0 or item.y != 0) and v.personality.land_leg_at_current_alt:
+            self._ardupilot_fly_to_land(item)
+            return
         if item.x != 0 or item.y != 0:
             n, e, _ = v.item_ned(item)
             if math.hypot(n - v.state.n_m, e - v.state.e_m) > 1.0:
@@ -848,6 +894,25 @@ class AutoMode(Mode):
                 self.piece = Land(v, (n, e, v.state.d_m))
                 return
         self.piece = Land(v)
+
+    def _ardupilot_fly_to_land(self, item) -> None:
+        """ArduCopter's NAV_LAND at a location: first a leg to it at the current altitude, then the
+        descent (mode_auto.cpp:1575-1593 do_land -> wp_start; verify_land :2013-2020 starts the descent
+        once wp_nav has reached it). The altitude is current_loc's, whole centimetres truncated
+        (inertia.cpp:21, int32 of the estimate; shift_alt_to_current_alt, mode_auto.cpp:1436-1443), and
+        the leg starts at the last waypoint's destination (AC_WPNav.cpp:304, origin = destination): a
+        vehicle hovering a few mm under its target (ArduPilot's always does, physics.Gains.accel_z_sag_m_s2)
+        gets a 1 cm leg, which the S-curve still flies in 8 jerk times (SCurve.cpp:743-778,
+        calculate_path: about 0.12 s each for 5 mm). Real 4.5.7 SITL began to descend 1.31-1.45 s after
+        NAV_LAND began (11 of 11 dataflash logs of nodrift-B, PSCD.TVD > 0.1 m/s); the emulator had
+        descended at once."""
+        v = self.v
+        n, e, _ = v.item_ned(item)
+        alt_cm = math.trunc(-v.reported_ned()[2] * 100.0)
+        start = self.piece.end if isinstance(self.piece, Fly) and self.piece.done else v.state.pos
+        self.land_target = (n, e, -alt_cm / 100.0)
+        self.piece = Fly(v, self.land_target, start=start, v_start=0.0,
+                         track_scale=getattr(self.piece, "track_scale", 1.0))
 
     def _verify_land(self, item) -> bool:
         v = self.v

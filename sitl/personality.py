@@ -10,7 +10,7 @@ Personalities differ only where the real autopilots differ, each difference name
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from types import MappingProxyType
 from typing import Callable, Mapping, Protocol
 
@@ -64,6 +64,13 @@ class FlightLimits:
     # above it as any climb (FlightTaskAuto.cpp:828-834, _updateTrajConstraints)
     takeoff_ramp_s: float | None = None
     takeoff_ramp_below_m: float = math.inf
+    # ArduPilot (None: the target never waits): the time constant of AC_WPNav's track scaler, which
+    # runs the S-curve slower while the vehicle cannot keep up with it (trajectory.ArduPilotTrackScale)
+    track_scaler_tc_s: float | None = None
+    # ArduPilot (None: the descent speed is asked at once): the vertical jerk a landing's descent speed
+    # is shaped with (AC_PosControl::land_at_climb_rate_cm -> input_vel_accel_z, PSC_JERK_Z), at
+    # most accel_z_m_s2
+    land_jerk_z_m_s3: float | None = None
 
 
 # -- what the fence and the failsafes read -------------------------------------------------------
@@ -220,6 +227,11 @@ _AP_PARAMS = (
 )
 
 
+# PSC_JERK_Z's default (AC_PosControl.h:28 POSCONTROL_JERK_Z), not in the emulator's parameter table;
+# AC_PosControl.cpp:718-723 caps it at min(g, WPNAV_ACCEL_Z) x 2 pi PSC_ACCZ_FLTE / 5 = 25 m/s^3
+ARDUPILOT_JERK_Z_M_S3 = 5.0
+
+
 def ardupilot_limits(p: ParamTable) -> FlightLimits:
     land_speed = p["LAND_SPEED"] / 100.0
     speed_dn = p["WPNAV_SPEED_DN"] / 100.0
@@ -244,6 +256,9 @@ def ardupilot_limits(p: ParamTable) -> FlightLimits:
         land_disarm_s=1.0 if p["DISARM_DELAY"] > 0 else 0.0,
         # AC_WPNav::calc_scurve_jerk_and_snap: snap = jerk * pi / (2 * max(ATC_INPUT_TC, 0.1)) / 2
         jerk_time_s=2.0 * max(p["ATC_INPUT_TC"], 0.1),
+        # AC_WPNav::advance_wp_target_along_track: 0.01 * WPNAV_ACCEL (cm/s^2) / WPNAV_JERK (m/s^3)
+        track_scaler_tc_s=p["WPNAV_ACCEL"] / 100.0 / p["WPNAV_JERK"] if p["WPNAV_JERK"] > 0 else 1.0,
+        land_jerk_z_m_s3=ARDUPILOT_JERK_Z_M_S3,
     )
 
 
@@ -449,9 +464,22 @@ class Personality:
     # target, :416-418); PX4 holds the item's position (FlightTaskAuto.cpp _prepareLandSetpoints:247-254,
     # the land position is the triplet's target); otherwise the stopping point of the motion is held.
     land_holds_item_point: bool = False
+    # ArduPilot: the position controller's correction is limited by the waypoint speed and
+    # acceleration of the moment (AC_WPNav::wp_and_spline_init and set_speed_xy ->
+    # AC_PosControl::set_correction_speed_accel_xy); physics.Gains.pos_xy_accel_m_s2
+    position_correction_limited: bool = False
+    # ArduPilot: NAV_LAND at a location flies there at the current altitude before it descends
+    # (modes.AutoMode._ardupilot_fly_to_land); otherwise land_holds_item_point decides
+    land_leg_at_current_alt: bool = False
 
     def limits(self, params: ParamTable) -> FlightLimits:
         return self.limits_fn(params)
+
+    def physics_gains(self, limits: FlightLimits) -> Gains:
+        """The gains the airframe flies with under ``limits``."""
+        if not self.position_correction_limited:
+            return self.gains
+        return replace(self.gains, pos_xy_accel_m_s2=limits.accel_xy_m_s2, pos_xy_speed_m_s=limits.speed_xy_m_s)
 
     @property
     def mission_first_seq(self) -> int:
@@ -478,8 +506,13 @@ class Personality:
 # SITL's true yaw during the missions (ATT.Yaw - SIM.Yaw), so the thrust it points in its own frame
 # goes that much anticlockwise (AC_AttitudeControl::input_thrust_vector_heading works in the EKF's
 # frame); the fitted turn also stands for what the EKF makes of it (SITL's gyro drift, SIM_DRIFT_SPEED).
+# SITL's vehicle also hovers a few mm under its altitude target (PSCD.PD - TPD before NAV_LAND: 1.1-7.5
+# mm in 41 of the 44 dataflash logs of the four drift-free sets, mean 3.6 mm; the target climb rate
+# PSCD.TVD then asks 1 m/s per m up, and PSC_VELZ_P 5 that x 5 of acceleration: what the accelerometer-
+# based estimate needs): 0.02 m/s^2 short through PSC_POSZ_P 1 x PSC_VELZ_P 5 is 4 mm. It decides
+# whether NAV_LAND flies a 1 cm leg first (modes.AutoMode._ardupilot_fly_to_land).
 ARDUPILOT_GAINS = Gains(vel_i=1.0, vel_d=0.5, vel_filt_hz=5.0, drag_per_s=0.27, accel_turn_rad=0.10,
-                        accel_lag_s=0.15)
+                        accel_lag_s=0.15, accel_z_sag_m_s2=0.02)
 
 # PX4 1.15.4 SIH with its sensor noise off (docs/px4-sih.md, "SIH without its noise"): the airframe
 # is SIH's, mass SIH_MASS 1 kg with a linear drag SIH_KDV 1 N/(m/s) (sih_params.c:53, 215;
@@ -567,6 +600,8 @@ ARDUPILOT = Personality(
                 "rtl": "RTL", "land": "LAND", "takeoff": "GUIDED"},
     gains=ARDUPILOT_GAINS,
     land_holds_item_point=True,
+    position_correction_limited=True,
+    land_leg_at_current_alt=True,
 )
 
 PX4 = Personality(

@@ -94,6 +94,16 @@ class Gains:
     accel_turn_rad: float = 0.0     # the achieved horizontal acceleration is the command turned left by this
     vel_d: float = 0.0              # s, PSC_VELXY_D: on the filtered velocity error's derivative
     vel_filt_hz: float = 0.0        # PSC_VELXY_FLTE / FLTD: low-pass on the error and on its derivative (0: none)
+    # ArduPilot's horizontal position correction is a square-root controller, not a plain P: beyond
+    # pos_xy_accel_m_s2 / pos_p^2 it asks only for the speed that stops at the target with this
+    # deceleration, and the error counts at most as far as the one that asks pos_xy_speed_m_s
+    # (AC_P_2D::update_all, AP_Math/control.cpp sqrt_controller; AC_WPNav sets both to WPNAV_SPEED and
+    # WPNAV_ACCEL, set_correction_speed_accel_xy). 0: proportional, unlimited.
+    pos_xy_accel_m_s2: float = 0.0
+    pos_xy_speed_m_s: float = 0.0
+    # downwards, m/s^2: what the vertical acceleration falls short of its command by, so that the
+    # vehicle hovers accel_z_sag_m_s2 / (pos_z_p x vel_z_p) under its altitude target
+    accel_z_sag_m_s2: float = 0.0
 
 
 def transition(state: State, sp: Setpoint, gains: Gains, dt: float,
@@ -109,6 +119,9 @@ def transition(state: State, sp: Setpoint, gains: Gains, dt: float,
         kp = gains.pos_z_p if axis == 2 else gains.pos_p
         target = pos_sp[axis]
         vcmd.append(sp.vel[axis] + (kp * (target - pos[axis]) if target is not None else 0.0))
+    if gains.pos_xy_accel_m_s2 > 0 and pos_sp[0] is not None and pos_sp[1] is not None:
+        corr_n, corr_e = position_correction_xy(pos_sp[0] - pos[0], pos_sp[1] - pos[1], gains)
+        vcmd[0], vcmd[1] = sp.vel[0] + corr_n, sp.vel[1] + corr_e
     err_n, err_e = vcmd[0] - vel[0], vcmd[1] - vel[1]
     d_n = d_e = 0.0
     if gains.vel_filt_hz > 0 and not state.filter_reset:
@@ -138,7 +151,7 @@ def transition(state: State, sp: Setpoint, gains: Gains, dt: float,
         an_true, ae_true = c * an + s_ * ae, -s_ * an + c * ae
     vn = vel[0] + (an_true - gains.drag_per_s * vel[0] + disturbance_m_s2[0]) * dt
     ve = vel[1] + (ae_true - gains.drag_per_s * vel[1] + disturbance_m_s2[1]) * dt
-    vd = vel[2] + (ad + disturbance_m_s2[2]) * dt
+    vd = vel[2] + (ad + gains.accel_z_sag_m_s2 + disturbance_m_s2[2]) * dt
     n = pos[0] + vn * dt
     e = pos[1] + ve * dt
     d = pos[2] + vd * dt
@@ -150,6 +163,31 @@ def transition(state: State, sp: Setpoint, gains: Gains, dt: float,
     yaw, yaw_rate = _yaw_step(state.yaw_rad, sp.yaw_rad, gains.yaw_rate_max_rad_s, dt)
     return State(n, e, d, vn, ve, vd, an, ae, ad, yaw, yaw_rate, int_n, int_e, err_n, err_e, d_n, d_e,
                  filter_reset=False)
+
+
+def position_correction_xy(err_n_m: float, err_e_m: float, gains: Gains) -> tuple[float, float]:
+    """The velocity the horizontal position error asks for (AC_P_2D::update_all): the error
+    limited in length to inv_sqrt_controller(pos_xy_speed_m_s), then sqrt_controller."""
+    err = math.hypot(err_n_m, err_e_m)
+    if err <= 0.0:
+        return 0.0, 0.0
+    p, accel = gains.pos_p, gains.pos_xy_accel_m_s2
+    if gains.pos_xy_speed_m_s > 0:
+        err_max = inv_sqrt_controller(gains.pos_xy_speed_m_s, p, accel)
+        err_n_m, err_e_m = _clip_xy(err_n_m, err_e_m, err_max)
+        err = min(err, err_max)
+    linear_m = accel / (p * p)
+    speed = p * err if err <= linear_m else math.sqrt(2.0 * accel * (err - linear_m / 2.0))
+    return err_n_m * speed / err, err_e_m * speed / err
+
+
+def inv_sqrt_controller(output: float, p: float, accel: float) -> float:
+    """The error at which the square-root controller asks for ``output`` (AP_Math/control.cpp
+    inv_sqrt_controller, p and accel > 0): output / p below the linear speed accel / p, else
+    accel / (2 p^2) + output^2 / (2 accel). For a speed it is ArduPilot's stopping distance."""
+    if output < accel / p:
+        return output / p
+    return accel / (2.0 * p * p) + output * output / (2.0 * accel)
 
 
 def _filter_alpha(cutoff_hz: float, dt: float) -> float:

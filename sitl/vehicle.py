@@ -28,7 +28,7 @@ from sitl.mission_store import MissionStore
 from sitl.modes import MODE_CLASSES, AutoMode, HoldMode, Mode, TakeoffMode
 from sitl.params import ParamTable
 from sitl.personality import FlightLimits, Personality
-from sitl.physics import State, geodetic_to_ned, ned_to_geodetic, transition
+from sitl.physics import Gains, State, geodetic_to_ned, ned_to_geodetic, transition
 from sitl.telemetry import Telemetry
 from sitl.trajectory import Limits3
 from sitl.truth import TruthTrack
@@ -82,6 +82,7 @@ class Vehicle:
         self.gps_at_s = now() + min(max(delay, 0.0), personality.gps_fix_within_s)
         self.busy_after_change_s = busy_after_change_s
         self.gains = personality.gains
+        self._gains_version = -1
         self.statustexts: list[tuple[float, int, str]] = []
         self.reached: list[int] = []
         self.truth_track = TruthTrack()  # bounded (sitl/truth.py); reads like a list of row tuples
@@ -506,8 +507,15 @@ class Vehicle:
                     math.sqrt(2 * dt / tau) * self.rng.gauss(0.0, 1.0)
         err = self._gps_err
         est = replace(self.state, n_m=self.state.n_m + err[0], e_m=self.state.e_m + err[1])
-        nxt = transition(est, sp, self.gains, dt, dist)
+        nxt = transition(est, sp, self._physics_gains(), dt, dist)
         self.state = replace(nxt, n_m=nxt.n_m - err[0], e_m=nxt.e_m - err[1])
+
+    def _physics_gains(self) -> Gains:
+        lim = self.limits  # first: it bumps limits_version when the parameters changed
+        if self._gains_version != self.limits_version:
+            self._gains_version = self.limits_version
+            self.gains = self.personality.physics_gains(lim)
+        return self.gains
 
     def _detect_landing(self, dt: float) -> None:
         s = self.state

@@ -88,7 +88,7 @@ def test_modes_do_not_import_the_vehicle():
 
 
 def test_personality_fields_read_by_the_flight_code_exist():
-    known = {f.name for f in fields(personality.Personality)} | {"limits", "mode_name", "mission_first_seq"}
+    known = {f.name for f in fields(personality.Personality)} | {"limits", "mode_name", "mission_first_seq", "physics_gains"}
     for module in ("modes.py", "vehicle.py", "commands.py", "telemetry.py", "fuzz.py"):
         tree = ast.parse((SITL / module).read_text())
         unknown = [(m, line) for m, line in _personality_uses(tree) if m not in known]

@@ -5,7 +5,7 @@ import math
 
 import pytest
 
-from sitl.physics import Gains, Setpoint, State, transition
+from sitl.physics import Gains, Setpoint, State, inv_sqrt_controller, position_correction_xy, transition
 
 FILTERED = Gains(vel_i=1.0, vel_d=0.5, vel_filt_hz=5.0)
 
@@ -25,3 +25,25 @@ def test_a_zero_time_step_leaves_the_filter_finite():
     state = transition(State(d_m=-5.0), Setpoint(pos=None, vel=(1.0, 0.0, 0.0)), FILTERED, 0.01)
     nxt = transition(state, Setpoint(pos=None, vel=(2.0, 0.0, 0.0)), FILTERED, 0.0)
     assert all(math.isfinite(x) for x in (nxt.err_n_m_s, nxt.derr_n_m_s2, nxt.vn_m_s))
+
+
+def test_a_large_position_error_asks_only_for_the_speed_that_stops_at_the_target():
+    # AC_P_2D::update_all -> sqrt_controller (AP_Math/control.cpp:400-433): beyond accel / p^2 the
+    # correction is sqrt(2 a (e - accel / (2 p^2))), below it p e; the error counts at most as far as
+    # inv_sqrt_controller(speed) (AC_P_2D::set_limits)
+    gains = Gains(pos_xy_accel_m_s2=2.5, pos_xy_speed_m_s=10.0)
+    assert position_correction_xy(1.0, 0.0, gains) == pytest.approx((1.0, 0.0))
+    n, e = position_correction_xy(6.0, 8.0, gains)  # 10 m away
+    assert math.hypot(n, e) == pytest.approx(math.sqrt(2 * 2.5 * (10.0 - 1.25)))
+    assert n / e == pytest.approx(6.0 / 8.0)
+    far = position_correction_xy(100.0, 0.0, gains)[0]
+    assert far == pytest.approx(10.0)  # clipped to the error that asks WPNAV_SPEED
+    assert inv_sqrt_controller(10.0, 1.0, 2.5) == pytest.approx(21.25)
+
+
+def test_transition_limits_the_correction_only_when_given_the_limits():
+    state, sp = State(d_m=-5.0), Setpoint(pos=(10.0, 0.0, -5.0))
+    plain = transition(state, sp, Gains(vel_p=0.1), 0.01)
+    limited = transition(state, sp, Gains(vel_p=0.1, pos_xy_accel_m_s2=2.5), 0.01)
+    assert plain.an_m_s2 == pytest.approx(0.1 * 10.0)  # PX4's MPC_XY_P: proportional
+    assert limited.an_m_s2 == pytest.approx(0.1 * math.sqrt(2 * 2.5 * 8.75))

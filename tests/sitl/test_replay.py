@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from pymavlink import mavutil
 
 from habc_mission import api, cli
 from habc_mission.frames import geodetic_to_local
@@ -141,7 +142,7 @@ def test_trace_reader_splits_uploads_downloads_and_track(tmp_path):
 # ardupilot-case5-nodrift (nodrift-B, session 8, SITL's gyro drift off): its largest cross-track error is
 # the overshoot at the goal, 0.092 m on the emulator before it held the NAV_LAND point, real 0.052 m
 FLIGHTS = sorted(TRACES.glob("*-case*.tlog"))
-NAV_WAYPOINT, NAV_TAKEOFF = 16, 22
+NAV_WAYPOINT, NAV_TAKEOFF, NAV_LAND = 16, 22, 21
 
 
 def _flown_mission(trace):
@@ -154,6 +155,19 @@ def _flown_mission(trace):
     return upload.items, (takeoff.x / 1e7, takeoff.y / 1e7), [(it.x / 1e7, it.y / 1e7) for it in nav], takeoff.z
 
 
+def start_recorded_mission(emu, items):
+    """Store ``items`` on the lockstep emulator as an upload keeps them, arm and start the mission."""
+    emu.step(1.0)
+    v = emu.vehicle
+    kept = [storage.store(v.personality.mission.storage_model, item)[2] for item in items]
+    with emu.lock:
+        v.store.replace(MISSION, kept, current_seq=v.personality.mission_first_seq)
+        v.set_mode(v.personality.mode_names["guided"])
+        v.arm()
+        v.mission_start()
+    return v
+
+
 def _emulated_track(trace, items, home):
     """(t_s, lat, lon, alt above home) at 10 Hz of the emulator flying ``items`` from ``home``.
 
@@ -163,14 +177,7 @@ def _emulated_track(trace, items, home):
     tools/fidelity.py's replay through the link (README, ArduPilot fidelity)."""
     cfg = SitlConfig(autopilot=trace.autopilot, home=home, listen=None, speedup=0, prearm_delay_s=0.5)
     with Emulator(cfg) as emu:
-        emu.step(1.0)
-        v = emu.vehicle
-        kept = [storage.store(v.personality.mission.storage_model, item)[2] for item in items]
-        with emu.lock:
-            v.store.replace(MISSION, kept, current_seq=v.personality.mission_first_seq)
-            v.set_mode(v.personality.mode_names["guided"])
-            v.arm()
-            v.mission_start()
+        v = start_recorded_mission(emu, items)
         assert emu.run_until(lambda v: not v.armed and v.now() > 5.0, 1200), "the emulator did not land"
         rows = np.array([row[:4] for row in v.truth_track], float)
     rows = rows[::5]  # the 50 Hz truth at the 10 Hz of the recorded GLOBAL_POSITION_INT
@@ -294,3 +301,49 @@ def test_emulator_lands_where_the_real_autopilot_lands(path):
     path_xy, (_, xy_real), (_, xy_emu) = local_flights(path)
     emulated, real = overshoot_past_goal_m(path_xy, xy_emu), overshoot_past_goal_m(path_xy, xy_real)
     assert abs(emulated - real) <= 0.03, f"{path.name}: past the goal emulator {emulated:.3f} real {real:.3f} m"
+
+
+# ardupilot-case5-nodrift: NAV_LAND at the goal first flies a leg to it at the current altitude,
+# whole centimetres truncated, which for a vehicle hovering a few mm under its target is 1 cm long
+# and takes the S-curve ~1.1 s (sitl/modes.py AutoMode._ardupilot_fly_to_land). Real: the descent
+# (0.1 m/s) 1.40 s after "Mission: 5 Land"; the emulator had descended at once (0.05 s).
+LAND_DESCENT_M_S = 0.1
+
+
+def real_descent_delay_s(path) -> float:
+    """Vehicle seconds from the STATUSTEXT that NAV_LAND began to GLOBAL_POSITION_INT descending at
+    LAND_DESCENT_M_S (the text carries no vehicle time: placed by its arrival between two positions)."""
+    log = mavutil.mavlink_connection(str(path))
+    rows, began_wall = [], None
+    while (msg := log.recv_match(type=["STATUSTEXT", "GLOBAL_POSITION_INT"])) is not None:
+        if msg.get_type() == "STATUSTEXT":
+            if began_wall is None and re.fullmatch(r"Mission: \d+ Land", msg.text):
+                began_wall = msg._timestamp
+        elif began_wall is not None:
+            rows.append((msg.time_boot_ms / 1000.0, msg.vz / 100.0, msg._timestamp))
+    t = np.array(rows)
+    began_s = np.interp(began_wall, t[:, 2], t[:, 0])
+    return float(t[np.argmax(t[:, 1] >= LAND_DESCENT_M_S), 0] - began_s)
+
+
+def emulated_descent_delay_s(path) -> float:
+    trace = read_trace(path)
+    items, (lat0, lon0), _, _ = _flown_mission(trace)
+    land_seq = next(it.seq for it in items if it.command == NAV_LAND)
+    home = (lat0, lon0, trace.home[2] if trace.home else 0.0, 0.0)
+    cfg = SitlConfig(autopilot=trace.autopilot, home=home, listen=None, speedup=0, prearm_delay_s=0.5)
+    with Emulator(cfg) as emu:
+        v = start_recorded_mission(emu, items)
+        assert emu.run_until(lambda v: v.store.current_seq == land_seq, 600), "no NAV_LAND"
+        began_s = v.now()
+        assert emu.run_until(lambda v: v.state.vd_m_s >= LAND_DESCENT_M_S, 60), "no descent"
+        return v.now() - began_s
+
+
+@pytest.mark.skipif(not DRIFT_FREE_FLIGHTS, reason="no drift-free ArduPilot flights under tests/data/traces")
+@pytest.mark.parametrize("path", DRIFT_FREE_FLIGHTS, ids=[p.stem for p in DRIFT_FREE_FLIGHTS])
+def test_emulator_starts_the_descent_when_the_real_autopilot_does(path):
+    """The descent begins within 0.3 s of when the real one began after NAV_LAND started (the text's
+    arrival is placed within 0.1 s; real 1.31-1.45 s over the 11 cases of nodrift-B's dataflash logs)."""
+    real, emulated = real_descent_delay_s(path), emulated_descent_delay_s(path)
+    assert abs(emulated - real) <= 0.3, f"{path.name}: descent after NAV_LAND emulator {emulated:.2f} real {real:.2f} s"

@@ -162,6 +162,28 @@ def test_ardupilot_set_current_after_the_upload_restarts_at_the_stopping_point_t
     assert track[-1][1] < -10.0  # then on to B
 
 
+def test_ardupilot_brakes_towards_the_stopping_point_after_a_restart(ardupilot_gcs):
+    # After a restart the position target is the stopping point with no velocity
+    # (AC_PosControl::init_xy_controller_stopping_point, AC_PosControl.cpp:470-476), and the position
+    # error asks only for the speed that stops there at WPNAV_ACCEL (AC_P_2D::update_all ->
+    # sqrt_controller): the vehicle slows all the way. Real 4.5.7 (tools/measure_swap.py --watch-s 0.2):
+    # 6.76 -> 5.47 m/s 0.6 s after the set-current, on 10.7 m where the stopping distance was 10.4 m.
+    # The emulator's plain P correction (1/s x 10 m) had sped it up to 9.5 m/s and on 16.8 m.
+    gcs = ardupilot_gcs
+    emu = gcs.emu
+    n0, speed0 = swap_half_way(gcs)
+    speeds, norths = [], []
+    for _ in range(60):
+        gcs.step(0.1, 0.1)
+        s = emu.vehicle.state
+        speeds.append(math.hypot(s.vn_m_s, s.ve_m_s))
+        norths.append(s.n_m)
+    stopping_m = stopping_distance_m(speed0, emu.vehicle.limits.accel_xy_m_s2)
+    assert speed0 > 5.0
+    assert max(speeds[:10]) <= speed0 + 0.05, (speed0, speeds[:10])  # it only slows
+    assert max(norths) - n0 <= 1.1 * stopping_m, (max(norths) - n0, stopping_m)
+
+
 def test_ardupilot_keeps_the_stale_takeoff_until_set_current(ardupilot_gcs):
     gcs = ardupilot_gcs
     emu = gcs.emu
