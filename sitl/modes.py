@@ -150,7 +150,7 @@ class Fly:
         if tc is None:
             return _time_stretch(v, self.path.target())
         # AC_WPNav.cpp:504: the scaler follows its raw value with the time constant WPNAV_ACCEL / WPNAV_JERK
-        self.track_scale += (_track_scaler(v, self.path.target()) - self.track_scale) * min(dt / tc, 1.0)
+        self.track_scale += (_track_scaler(v, self.path.target()) - self.track_scale) * min(dt / max(tc, 1e-3), 1.0)
         return self.track_scale
 
     def tick(self, v: "Body", dt: float) -> Setpoint:
@@ -312,7 +312,9 @@ class Land:
         if self.ramp is None or self.ramp.v1 != speed:
             v0 = self.ramp.sample(self.ramp_s)[1] if self.ramp is not None else max(v.state.vd_m_s, 0.0)
             lim = v.limits
-            self.ramp, self.ramp_s = SpeedChange(v0, speed, lim.accel_z_m_s2, lim.land_jerk_z_m_s3), 0.0
+            # (parameters are not range-checked on PARAM_SET)
+            self.ramp = SpeedChange(v0, speed, max(lim.accel_z_m_s2, 0.05), max(lim.land_jerk_z_m_s3, 0.1))
+            self.ramp_s = 0.0
         self.ramp_s += dt
         _, vz, az = self.ramp.sample(self.ramp_s)
         return vz, az
