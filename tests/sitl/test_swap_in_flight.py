@@ -5,8 +5,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
+from pathlib import Path
 
+import numpy as np
 import pytest
+from pymavlink import mavutil
 
 from sitl.mission_swap import stopping_distance_m
 from sitl.personality import ARDUPILOT_MODES
@@ -182,6 +185,57 @@ def test_ardupilot_brakes_towards_the_stopping_point_after_a_restart(ardupilot_g
     assert speed0 > 5.0
     assert max(speeds[:10]) <= speed0 + 0.05, (speed0, speeds[:10])  # it only slows
     assert max(norths) - n0 <= 1.1 * stopping_m, (max(norths) - n0, stopping_m)
+
+
+# Real ArduPilot 4.5.7 SITL (session 9): `tools/measure_swap.py --autopilot ardupilot --speedup 2
+# --watch-s 0.2 --every-s 0.1 --tlog`, trimmed to the mission exchanges, the texts and the positions
+# from 1.5 s before the swap's upload to 7 s after its MISSION_SET_CURRENT. Home as measure_swap's.
+SWAP_TLOG = Path(__file__).resolve().parent.parent / "data" / "traces" / "ardupilot-swap-restart.tlog"
+SWAP_HOME = (-35.363262, 149.165237)
+M_PER_DEG = 111_319.5
+
+
+def real_restart() -> tuple[float, float, float]:
+    """(speed m/s when the swap's upload was accepted, metres flown on north from there, seconds from
+    the MISSION_SET_CURRENT to the turn) of the recorded swap; the vehicle time of a message placed
+    by its arrival between two positions."""
+    log = mavutil.mavlink_connection(str(SWAP_TLOG))
+    rows, acked_wall, sent_wall = [], None, None
+    while (msg := log.recv_match(type=["MISSION_ACK", "MISSION_SET_CURRENT", "GLOBAL_POSITION_INT"])) is not None:
+        kind = msg.get_type()
+        if kind == "MISSION_ACK" and msg.get_srcSystem() != 255 and sent_wall is None:
+            acked_wall = msg._timestamp  # the vehicle's: the last before the set-current is the swap's
+        elif kind == "MISSION_SET_CURRENT":
+            sent_wall = msg._timestamp
+        elif kind == "GLOBAL_POSITION_INT":
+            rows.append((msg._timestamp, msg.time_boot_ms / 1000.0, (msg.lat / 1e7 - SWAP_HOME[0]) * M_PER_DEG,
+                         math.hypot(msg.vx, msg.vy) / 100.0))
+    t = np.array(rows)
+    acked_s, sent_s = np.interp([acked_wall, sent_wall], t[:, 0], t[:, 1])
+    at = int(np.argmax(t[:, 1] >= acked_s))
+    peak = int(np.argmax(t[:, 2]))
+    return float(t[at, 3]), float(t[peak, 2] - t[at, 2]), float(t[peak, 1] - sent_s)
+
+
+def test_ardupilot_restart_flies_on_as_far_and_turns_as_late_as_the_recorded_one(ardupilot_gcs):
+    # The real vehicle, at 6.75 m/s when the swap's upload was accepted, flew on 10.7 m (1.04 of its
+    # stopping distance then) and turned 2.6 s after the set-current. The emulator before its
+    # square-root correction and track scaler: on 1.5 stopping distances (16.8 m), speeding up.
+    speed_r, on_r, turn_r = real_restart()
+    gcs = ardupilot_gcs
+    emu = gcs.emu
+    n0, speed_e = swap_half_way(gcs)
+    gcs.step(0.3, 0.1)  # the read-back before the set-current
+    gcs.conn.mav.mission_set_current_send(1, 1, 2)
+    track = []
+    for k in range(1, 61):
+        gcs.step(0.1, 0.1)
+        track.append((0.1 * k, emu.vehicle.state.n_m))
+    turn_e, peak_n = max(track, key=lambda row: row[1])
+    accel = emu.vehicle.limits.accel_xy_m_s2
+    share_r, share_e = on_r / stopping_distance_m(speed_r, accel), (peak_n - n0) / stopping_distance_m(speed_e, accel)
+    assert abs(share_e - share_r) <= 0.1, (share_e, share_r, speed_e, speed_r)
+    assert abs(turn_e - turn_r) <= 0.5, (turn_e, turn_r)
 
 
 def test_ardupilot_keeps_the_stale_takeoff_until_set_current(ardupilot_gcs):
