@@ -506,11 +506,12 @@ class Personality:
 # SITL's true yaw during the missions (ATT.Yaw - SIM.Yaw), so the thrust it points in its own frame
 # goes that much anticlockwise (AC_AttitudeControl::input_thrust_vector_heading works in the EKF's
 # frame); the fitted turn also stands for what the EKF makes of it (SITL's gyro drift, SIM_DRIFT_SPEED).
-# SITL's vehicle also hovers a few mm under its altitude target (PSCD.PD - TPD before NAV_LAND: 1.1-7.5
-# mm in 41 of the 44 dataflash logs of the four drift-free sets, mean 3.6 mm; the target climb rate
-# PSCD.TVD then asks 1 m/s per m up, and PSC_VELZ_P 5 that x 5 of acceleration: what the accelerometer-
-# based estimate needs): 0.02 m/s^2 short through PSC_POSZ_P 1 x PSC_VELZ_P 5 is 4 mm. It decides
-# whether NAV_LAND flies a 1 cm leg first (modes.AutoMode._ardupilot_fly_to_land).
+# SITL's vehicle also hovers a few mm under its altitude target (PSCD.PD - TPD before NAV_LAND: 0.08-7.5
+# mm in 41 of the 44 dataflash logs of the four drift-free sets, mean 3.8 mm; in case5 of nodrift-B the
+# target climb rate PSCD.TVD asks 4.8 mm/s up and the acceleration target TAD 0.024 m/s^2, PSC_POSZ_P 1
+# and PSC_VELZ_P 5 times the error: the thrust that holds the estimate there falls that much short).
+# Modelled as 0.02 m/s^2 short, 4 mm. It decides whether NAV_LAND flies a 1 cm leg first
+# (modes.AutoMode._ardupilot_fly_to_land).
 ARDUPILOT_GAINS = Gains(vel_i=1.0, vel_d=0.5, vel_filt_hz=5.0, drag_per_s=0.27, accel_turn_rad=0.10,
                         accel_lag_s=0.15, accel_z_sag_m_s2=0.02)
 
