@@ -307,8 +307,7 @@ class Land:
 
     def _shaped(self, v: "Body", speed: float, dt: float) -> tuple[float, float]:
         """The descent speed asked of the vehicle, brought to ``speed`` at WPNAV_ACCEL_Z and PSC_JERK_Z
-        (AC_PosControl::land_at_climb_rate_cm -> input_vel_accel_z): real 4.5.7 SITL's target climb
-        rate takes ~0.75 s from 0 to LAND_SPEED (PSCD.TVD, nodrift-B case5)."""
+        (AC_PosControl::land_at_climb_rate_cm -> input_vel_accel_z), not at once."""
         if self.ramp is None or self.ramp.v1 != speed:
             v0 = self.ramp.sample(self.ramp_s)[1] if self.ramp is not None else max(v.state.vd_m_s, 0.0)
             lim = v.limits
@@ -901,13 +900,12 @@ class AutoMode(Mode):
         """ArduCopter's NAV_LAND at a location: first a leg to it at the current altitude, then the
         descent (mode_auto.cpp:1575-1593 do_land -> wp_start; verify_land :2013-2020 starts the descent
         once wp_nav has reached it). The altitude is current_loc's, whole centimetres truncated
-        (inertia.cpp:21, int32 of the estimate; shift_alt_to_current_alt, mode_auto.cpp:1436-1443), and
-        the leg starts at the last waypoint's destination (AC_WPNav.cpp:304, origin = destination): a
-        vehicle hovering a few mm under its target (ArduPilot's always does, physics.Gains.accel_z_sag_m_s2)
-        gets a 1 cm leg, which the S-curve still flies in 8 jerk times (SCurve.cpp:743-778,
-        calculate_path: about 0.12 s each for 5 mm). Real 4.5.7 SITL began to descend 1.31-1.45 s after
-        NAV_LAND began (11 of 11 dataflash logs of nodrift-B, PSCD.TVD > 0.1 m/s); the emulator had
-        descended at once."""
+        (inertia.cpp:20, int32 of the estimate; shift_alt_to_current_alt, mode_auto.cpp:1436-1443), and
+        the leg starts at the last waypoint's destination (AC_WPNav.cpp:302, origin = destination): a
+        vehicle hovering a few mm under its target (SITL's does: personality.ARDUPILOT_GAINS
+        accel_z_sag_m_s2) gets a 1 cm leg, which the S-curve still flies in 8 jerk times
+        (SCurve.cpp:743-778, calculate_path), over a second before the descent (README, ArduPilot
+        fidelity); one hovering on or above its target descends at once."""
         v = self.v
         n, e, _ = v.item_ned(item)
         alt_cm = math.trunc(-v.reported_ned()[2] * 100.0)
