@@ -22,7 +22,7 @@ from sitl.mission_store import MISSION, MissionItem
 from sitl.mission_swap import ardupilot_submode, mission_replaced, set_current_restarts, stopping_distance_m
 from sitl.personality import FlightLimits, Personality
 from sitl.physics import Setpoint, State, Vec3
-from sitl.trajectory import Leg, Limits3, Path, Px4Smoother, corner_start_time, px4_corner_speed_m_s
+from sitl.trajectory import Leg, Limits3, Path, Px4Corner, Px4Smoother, corner_start_time, px4_corner_speed_m_s
 
 C = mavlink2
 PX4_RETARGET_S = 0.1  # PX4 off its track: how often the emulator moves the target to the closest point
@@ -167,7 +167,8 @@ class Px4Fly:
     was one too (PX4 keeps its trajectory when the navigator switches the target)."""
 
     def __init__(self, v: "Body", end: Vec3, *, v_end: float = 0.0, line_start: Vec3 | None = None,
-                 radius_m: float = 0.2, carry=None, limits: Limits3 | None = None) -> None:
+                 radius_m: float = 0.2, carry=None, limits: Limits3 | None = None,
+                 next_target: Vec3 | None = None) -> None:
         carry = getattr(carry, "fly", carry)  # a takeoff's climb carries on too
         self.fixed_limits = limits  # None: the vehicle's limits of the moment
         speed_lock = None
@@ -176,8 +177,12 @@ class Px4Fly:
             pos, vel, acc, speed_lock = tuple(s.pos), tuple(s.vel), tuple(s.acc), s.speed_lock
         else:
             pos, vel, acc = v.state.pos, v.state.vel, (0.0, 0.0, 0.0)
+        lim = v.limits
+        corner = Px4Corner(lim.corner_traj_gain, radius_m, lim.alt_accept_radius_m or 0.0) \
+            if next_target is not None and lim.corner_traj_gain is not None else None
         self.smoother = Px4Smoother(pos, vel, acc, line_start if line_start is not None else pos, end,
-                                    v_end=v_end, radius_m=radius_m, speed_lock=speed_lock)
+                                    v_end=v_end, radius_m=radius_m, speed_lock=speed_lock,
+                                    next_target=next_target, corner=corner)
         self.end = end
         self.v_end = self.smoother.v_end
         self.yaw = carry.yaw if isinstance(carry, Px4Fly) else v.state.yaw_rad
@@ -260,16 +265,34 @@ class Takeoff:
 
 
 class Land:
-    """Hold position horizontally and descend: fast above LAND_ALT_LOW, slow below it."""
+    """Hold position horizontally and descend: fast above LAND_ALT_LOW, slow below it.
 
-    def __init__(self, v: "Body", point: Vec3 | None = None) -> None:
+    With ``carry`` a PX4 trajectory (Px4Fly) and a ``point``: PX4's mission landing, which hands
+    the land point to the same PositionSmoothing (FlightTaskAuto.cpp:229-305 _prepareLandSetpoints,
+    then :166-184): horizontally the trajectory carries on to the point and ends its stop slowly
+    (px4_speed_from_distance), vertically it follows the land speed jerk-limited. On noise-free
+    PX4 1.15.4 SIH (paper case 5) the setpoint was still 0.3 m short of the point 1 s after the
+    switch and the vehicle came to rest 0.22 m past it; holding the point at once (as before) pulled
+    the vehicle on, to 0.30 m past it."""
+
+    def __init__(self, v: "Body", point: Vec3 | None = None, carry=None) -> None:
         self.hold = Hold(v, point)
         self.yaw = v.state.yaw_rad
+        carry = getattr(carry, "fly", carry)
+        self.fly: Px4Fly | None = None
+        if point is not None and isinstance(carry, Px4Fly):
+            self.fly = Px4Fly(v, (point[0], point[1], carry.smoother.pos[2]), carry=carry,
+                              radius_m=carry.smoother.radius_m)
 
     def tick(self, v: "Body", dt: float) -> Setpoint:
         lim = v.limits
         alt = v.alt_rel_m
         speed = lim.land_speed_high_m_s if alt > lim.land_alt_low_m else lim.land_speed_m_s
+        if self.fly is not None and not v.landed:
+            self.fly.smoother.descend_m_s = speed
+            sp = self.fly.tick(v, dt)
+            return Setpoint(pos=(sp.pos[0], sp.pos[1], None), vel=sp.vel, acc=(sp.acc[0], sp.acc[1], 0.0),
+                            yaw_rad=self.yaw)
         p = self.hold.point
         return Setpoint(pos=(p[0], p[1], None), vel=(0.0, 0.0, speed), yaw_rad=self.yaw,
                         thrust=not v.landed)
@@ -404,9 +427,22 @@ class TakeoffMode(Mode):
         v = self.v
         if isinstance(self.piece, Hold) and v.armed and v.landed:
             self.piece = Takeoff(v, self.alt_m)
-        if isinstance(self.piece, Takeoff) and self.piece.reached(v):
+        if isinstance(self.piece, Takeoff) and self._completed():
+            climb = self.piece
             v.set_mode(v.personality.mode_names["hold"])
+            if isinstance(v.mode, HoldMode):
+                # the loiter item is the takeoff's setpoint (takeoff.cpp:78-83,
+                # setLoiterItemFromCurrentPositionSetpoint): the climb carries on to its altitude
+                v.mode.piece = climb
         return self.piece.tick(v, dt)
+
+    def _completed(self) -> bool:
+        """Navigator's takeoff test (takeoff.cpp:68 -> mission_block.cpp:214-226): above the takeoff
+        altitude less NAV_MC_ALT_RAD (half the altitude when that is lower). The emulator had waited
+        for its trajectory's last centimetres, which PositionSmoothing flies slowly (from 1.9 to
+        1.98 m of a 2 m climb: 4 s)."""
+        accepted = _takeoff_accepted(self.v, self.piece.target_alt_m)
+        return self.piece.reached(self.v) if accepted is None else accepted
 
 
 class LandMode(Mode):
@@ -690,12 +726,12 @@ class AutoMode(Mode):
 
     def _verify_takeoff(self, item) -> bool:
         v = self.v
-        below = v.limits.alt_accept_radius_m
-        if below is not None and isinstance(self.piece, Takeoff):
+        if isinstance(self.piece, Takeoff):
             # PX4 heads for the next item while it still climbs (measured on 1.15.4 SIH: at 1.2-1.4 m
             # of a 2 m takeoff, NAV_MC_ALT_RAD 0.8)
-            target = self.piece.target_alt_m
-            return v.alt_rel_m > target - (target / 2.0 if 0 < target < below else below)
+            accepted = _takeoff_accepted(v, self.piece.target_alt_m)
+            if accepted is not None:
+                return accepted
         return isinstance(self.piece, Hold) or self.piece.reached(v)
 
     # -- NAV_WAYPOINT (and the loiters, which fly to their point first) --------------------------------
@@ -715,7 +751,7 @@ class AutoMode(Mode):
             v_end = self._px4_corner_speed(v.state.pos, target, v.item_ned(nxt), item) if passes else 0.0
             line_start = self.px4_from if self.px4_from is not None else v.state.pos
             self.piece = Px4Fly(v, target, v_end=v_end, line_start=line_start, radius_m=self._radius(item),
-                                carry=self.piece)
+                                carry=self.piece, next_target=v.item_ned(nxt) if passes else None)
         else:
             self.piece = Fly(v, target)
         if gain is not None:
@@ -763,11 +799,13 @@ class AutoMode(Mode):
                 self.px4_offtrack_s = now
                 point = (closest[0], closest[1], target[2])
                 self.piece = Px4Fly(v, point, v_end=self._px4_corner_speed(v.state.pos, point, target, item),
-                                    line_start=pos, radius_m=self._radius(item), carry=self.piece)
+                                    line_start=pos, radius_m=self._radius(item), carry=self.piece,
+                                    next_target=target)
         elif self.px4_offtrack_s is not None:
             self.px4_offtrack_s = None
             self.piece = Px4Fly(v, target, v_end=self._px4_corner_speed(v.state.pos, target, self.px4_next, item),
-                                line_start=prev, radius_m=self._radius(item), carry=self.piece)
+                                line_start=prev, radius_m=self._radius(item), carry=self.piece,
+                                next_target=self.px4_next)
 
     def _within_acceptance(self, item, end: Vec3) -> bool:
         """PX4's waypoint test (navigator/mission_block.cpp:331-338, 395): horizontally within the item's
@@ -845,7 +883,7 @@ class AutoMode(Mode):
                 return
             if v.personality.land_holds_item_point:
                 # the vehicle that overshot the last waypoint is pulled back to it while it descends
-                self.piece = Land(v, (n, e, v.state.d_m))
+                self.piece = Land(v, (n, e, v.state.d_m), carry=self.piece)
                 return
         self.piece = Land(v)
 
@@ -874,6 +912,16 @@ class AutoMode(Mode):
         C.MAV_CMD_NAV_LAND: (_start_land, _verify_land),
         C.MAV_CMD_NAV_RETURN_TO_LAUNCH: (_start_return_to_launch, _verify_return_to_launch),
     }
+
+
+def _takeoff_accepted(v: "Body", target_alt_m: float) -> bool | None:
+    """PX4's takeoff test (navigator/mission_block.cpp:214-226): above the takeoff altitude less
+    NAV_MC_ALT_RAD, or less half the altitude when that is lower; None without NAV_MC_ALT_RAD
+    (ArduPilot: the climb's end)."""
+    below = v.limits.alt_accept_radius_m
+    if below is None:
+        return None
+    return v.alt_rel_m > target_alt_m - (target_alt_m / 2.0 if 0 < target_alt_m < below else below)
 
 
 def _num(value: float, default: float = 0.0) -> float:

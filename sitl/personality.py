@@ -488,7 +488,14 @@ ARDUPILOT_GAINS = Gains(vel_i=1.0, vel_d=0.5, vel_filt_hz=5.0, drag_per_s=0.27, 
 # MPC_XY_VEL_P_ACC 1.8, MPC_XY_VEL_I_ACC 0.4. The drag is what leaves the real vehicle 0.2-0.3 m
 # behind its setpoint at 0.8-0.9 m/s, and the lag is what PositionSmoothing's time stretch answers
 # (FlightLimits.traj_err_max_m).
-PX4_GAINS = Gains(pos_p=0.95, vel_p=1.8, vel_i=0.4, drag_per_s=1.0)
+# MPC_XY_P, MPC_XY_VEL_P_ACC, MPC_XY_VEL_I_ACC, MPC_XY_VEL_D_ACC (multicopter_position_control_gain_params.c:137;
+# PositionControl.cpp:147 subtracts it times the vehicle's acceleration); SIH's drag SIH_KDV / SIH_MASS; the
+# attitude loop and motors of SIH's airframe as a delay and a lag of the achieved horizontal acceleration,
+# fitted on noise-free PX4 1.15.4 SIH (POSITION_TARGET_LOCAL_NED's acceleration, which is the position
+# controller's output, against the derivative of LOCAL_POSITION_NED's velocity: residual 0.05-0.08 m/s^2 with
+# 0.1 s + 0.05 s, 0.13 m/s^2 with a 0.15 s lag alone, 0.32 m/s^2 with none; docs/px4-sih.md)
+PX4_GAINS = Gains(pos_p=0.95, vel_p=1.8, vel_i=0.4, vel_d_meas=0.2, drag_per_s=1.0,
+                  accel_delay_s=0.1, accel_lag_s=0.05)
 
 ARDUPILOT = Personality(
     name="ardupilot",

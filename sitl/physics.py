@@ -44,6 +44,8 @@ class State:
     derr_n_m_s2: float = 0.0
     derr_e_m_s2: float = 0.0
     filter_reset: bool = True  # the next update starts that filter afresh (AC_PID_2D's _reset_filter)
+    # the horizontal accelerations commanded in the last Gains.accel_delay_s, oldest first (n, e pairs)
+    acc_queue: tuple[tuple[float, float], ...] = ()
 
     @property
     def pos(self) -> Vec3:
@@ -94,6 +96,8 @@ class Gains:
     accel_turn_rad: float = 0.0     # the achieved horizontal acceleration is the command turned left by this
     vel_d: float = 0.0              # s, PSC_VELXY_D: on the filtered velocity error's derivative
     vel_filt_hz: float = 0.0        # PSC_VELXY_FLTE / FLTD: low-pass on the error and on its derivative (0: none)
+    accel_delay_s: float = 0.0      # the horizontal acceleration is the command of this long ago (then accel_lag_s)
+    vel_d_meas: float = 0.0         # s, PX4's MPC_XY_VEL_D_ACC: minus this times the vehicle's acceleration (no 5 Hz filter)
 
 
 def transition(state: State, sp: Setpoint, gains: Gains, dt: float,
@@ -126,8 +130,18 @@ def transition(state: State, sp: Setpoint, gains: Gains, dt: float,
                                 gains.vel_imax_m_s2)
     an = sp.acc[0] + gains.vel_p * err_n + int_n + gains.vel_d * d_n
     ae = sp.acc[1] + gains.vel_p * err_e + int_e + gains.vel_d * d_e
+    if gains.vel_d_meas:
+        an -= gains.vel_d_meas * (state.an_m_s2 - gains.drag_per_s * vel[0])
+        ae -= gains.vel_d_meas * (state.ae_m_s2 - gains.drag_per_s * vel[1])
     ad = sp.acc[2] + gains.vel_z_p * (vcmd[2] - vel[2])
     an, ae = _clip_xy(an, ae, gains.accel_xy_max_m_s2)
+    queue = state.acc_queue
+    if gains.accel_delay_s > 0 and dt > 0:
+        steps = max(int(round(gains.accel_delay_s / dt)), 1)
+        # a fresh state (after the ground, or built in the air) has no history: its acceleration stands in
+        queue = ((state.an_m_s2, state.ae_m_s2),) * max(steps - len(queue), 0) + queue
+        queue = (queue + ((an, ae),))[-(steps + 1):]
+        an, ae = queue[0]
     if gains.accel_lag_s > 0:  # the tilt (and with it the acceleration) takes time to change
         k = min(dt / gains.accel_lag_s, 1.0)
         an, ae = state.an_m_s2 + k * (an - state.an_m_s2), state.ae_m_s2 + k * (ae - state.ae_m_s2)
@@ -149,7 +163,7 @@ def transition(state: State, sp: Setpoint, gains: Gains, dt: float,
         int_n = int_e = 0.0
     yaw, yaw_rate = _yaw_step(state.yaw_rad, sp.yaw_rad, gains.yaw_rate_max_rad_s, dt)
     return State(n, e, d, vn, ve, vd, an, ae, ad, yaw, yaw_rate, int_n, int_e, err_n, err_e, d_n, d_e,
-                 filter_reset=False)
+                 filter_reset=False, acc_queue=queue)
 
 
 def _filter_alpha(cutoff_hz: float, dt: float) -> float:
@@ -168,7 +182,8 @@ def _unpowered(state: State, dt: float) -> State:
     if state.d_m >= 0.0:
         return replace(state, d_m=0.0, vn_m_s=0.0, ve_m_s=0.0, vd_m_s=0.0, an_m_s2=0.0,
                        ae_m_s2=0.0, ad_m_s2=0.0, yaw_rate_rad_s=0.0, int_n_m_s2=0.0, int_e_m_s2=0.0,
-                       err_n_m_s=0.0, err_e_m_s=0.0, derr_n_m_s2=0.0, derr_e_m_s2=0.0, filter_reset=True)
+                       err_n_m_s=0.0, err_e_m_s=0.0, derr_n_m_s2=0.0, derr_e_m_s2=0.0, filter_reset=True,
+                       acc_queue=())
     vd = state.vd_m_s + GRAVITY_M_S2 * dt
     d = min(state.d_m + vd * dt, 0.0)
     return replace(state, d_m=d, vd_m_s=vd if d < 0.0 else 0.0, ad_m_s2=GRAVITY_M_S2)

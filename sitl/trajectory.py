@@ -330,6 +330,45 @@ def px4_speed_from_distance(jerk: float, accel: float, distance_m: float, final_
     return max(0.5 * (-b + math.sqrt(b * b - 4.0 * c)), final_m_s)
 
 
+@dataclass(frozen=True)
+class Px4Corner:
+    """What PX4's corner speed reads besides the motion limits (PositionSmoothing::_getMaxXYSpeed's
+    VehicleDynamicLimits): MPC_XY_TRAJ_P, the target's acceptance radius, NAV_MC_ALT_RAD."""
+
+    traj_gain: float
+    radius_m: float
+    z_accept_m: float
+
+
+def _px4_start_speed(start: Vec3, target: Vec3, nxt: Vec3, exit_m_s: float, lim: "Limits3",
+                     corner: Px4Corner) -> float:
+    """TrajectoryConstraints.hpp:70-99 computeStartXYSpeedFromWaypoints: the speed at ``start`` that
+    reaches ``target`` at the speed of its turn towards ``nxt`` (at most ``exit_m_s``; 0 where the
+    next point overlaps the target, or the target or the next point is at another altitude)."""
+    d_next = math.hypot(target[0] - nxt[0], target[1] - nxt[1])
+    at_target = 0.0
+    if d_next > 0.001 and d_next >= corner.radius_m and abs(target[2] - start[2]) < corner.z_accept_m \
+            and abs(nxt[2] - target[2]) < corner.z_accept_m:
+        u = (target[0] - start[0], target[1] - start[1])
+        nu = math.hypot(*u)
+        w = ((target[0] - nxt[0]) / d_next, (target[1] - nxt[1]) / d_next)
+        cos_alpha = (u[0] * w[0] + u[1] * w[1]) / nu if nu > 0.0 else 0.0  # unit_or_zero
+        alpha = min(max(math.acos(max(-1.0, min(1.0, cos_alpha))), 0.0), math.pi - 1e-6)
+        turn = math.sqrt(max(corner.traj_gain * max(lim.accel_xy, 0.05) * corner.radius_m * math.tan(alpha / 2.0), 0.0))
+        at_target = min(turn, exit_m_s, lim.speed_xy)
+    start_to_target = math.hypot(start[0] - target[0], start[1] - target[1])
+    return min(lim.speed_xy, px4_speed_from_distance(max(lim.jerk, 0.1), max(lim.accel_xy, 0.05),
+                                                     start_to_target, at_target))
+
+
+def px4_xy_speed_m_s(pos: Vec3, target: Vec3, nxt: Vec3, lim: "Limits3", corner: Px4Corner) -> float:
+    """TrajectoryConstraints.hpp:111-127 computeXYSpeedFromWaypoints<3> on (trajectory position,
+    target, next): backwards from a stop at the next point, so the speed through the target is also
+    what still stops at the next one (a short next leg slows the corner)."""
+    exit_m_s = _px4_start_speed(target, nxt, nxt, 0.0, lim, corner)
+    return _px4_start_speed(pos, target, nxt, exit_m_s, lim, corner)
+
+
 class Px4Smoother:
     """PX4 1.15.4's trajectory towards one target (lib/motion_planning/PositionSmoothing.cpp),
     advanced a cycle at a time: its state (position, velocity, acceleration) carries over from one
@@ -347,10 +386,17 @@ class Px4Smoother:
     outside the corner (the velocity turns at the acceleration limit), and ends a stop slowly."""
 
     def __init__(self, pos: Vec3, vel: Vec3, acc: Vec3, line_start: Vec3, target: Vec3, *,
-                 v_end: float, radius_m: float, speed_lock: float | None = None) -> None:
+                 v_end: float, radius_m: float, speed_lock: float | None = None,
+                 next_target: Vec3 | None = None, corner: Px4Corner | None = None) -> None:
         self.pos, self.vel, self.acc = list(pos), list(vel), list(acc)
         self.line_start, self.target = line_start, target
         self.v_end = max(v_end, 0.0)
+        # with both: the speed through the target recomputed every cycle from the trajectory's
+        # position (PositionSmoothing.cpp:85-105 _getMaxXYSpeed), not the fixed v_end
+        self.next_target, self.corner = next_target, corner
+        # a landing's descent: the vertical velocity target (m/s down) instead of the target's altitude
+        # (FlightTaskAuto.cpp:301-303: a NaN altitude, the land speed as the vertical velocity)
+        self.descend_m_s: float | None = None
         self.radius_m = radius_m
         self.speed_lock = speed_lock  # _max_speed_previous, carried on with the trajectory
 
@@ -381,7 +427,10 @@ class Px4Smoother:
         dxy = math.hypot(tgt[0] - pos[0], tgt[1] - pos[1])
         dz = tgt[2] - pos[2]
         jerk = max(lim.jerk, 0.1)
-        xy_speed = min(lim.speed_xy, px4_speed_from_distance(jerk, max(lim.accel_xy, 0.05), dxy, self.v_end))
+        if self.next_target is not None and self.corner is not None:
+            xy_speed = px4_xy_speed_m_s(tuple(pos), tgt, self.next_target, lim, self.corner)
+        else:
+            xy_speed = min(lim.speed_xy, px4_speed_from_distance(jerk, max(lim.accel_xy, 0.05), dxy, self.v_end))
         z_max = lim.speed_down if dz > 0 else lim.speed_up
         z_speed = min(z_max, px4_speed_from_distance(jerk, max(lim.accel_z, 0.05), abs(dz), 0.0))
         if self._turning():
@@ -390,6 +439,11 @@ class Px4Smoother:
         else:
             self.speed_lock = xy_speed
             crossing = tgt
+        if self.descend_m_s is not None:  # PositionSmoothing.cpp:210-240, the horizontal target alone
+            dn, de = crossing[0] - pos[0], crossing[1] - pos[1]
+            norm = math.hypot(dn, de)
+            k = xy_speed / norm if norm > 1e-6 else 0.0
+            return [dn * k, de * k, self.descend_m_s]
         d = [crossing[i] - pos[i] for i in range(3)]
         norm = math.sqrt(sum(c * c for c in d))
         if norm < 1e-6:

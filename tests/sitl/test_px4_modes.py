@@ -107,3 +107,41 @@ def test_the_rtl_altitudes_are_the_multicopter_airframes():
     params = emulator.vehicle.params
     assert (params.get("RTL_RETURN_ALT"), params.get("RTL_DESCEND_ALT")) == (30.0, 10.0)
     assert (emulator.vehicle.limits.rtl_alt_m, emulator.vehicle.limits.rtl_descend_alt_m) == (30.0, 10.0)
+
+
+def test_auto_takeoff_hands_over_to_loiter_within_nav_mc_alt_rad_and_climbs_on(emu):
+    # takeoff.cpp:68-83: AUTO.TAKEOFF ends once navigator's takeoff test passes (mission_block.cpp:214-226:
+    # above the altitude less NAV_MC_ALT_RAD, 0.8 m) and loiters at the takeoff's setpoint, so the
+    # climb carries on to the altitude in AUTO.LOITER. The emulator had waited in AUTO.TAKEOFF for its
+    # trajectory's last centimetres (2.49 m of 2.5 m, seconds later).
+    v = emu.vehicle
+    with emu.lock:
+        v.arm()
+        v.takeoff(2.5)
+    assert v.mode_name == "AUTO.TAKEOFF"
+    assert emu.run_until(lambda v: v.mode_name != "AUTO.TAKEOFF", 60)
+    assert v.mode_name == "AUTO.LOITER"
+    assert 2.5 - 0.8 < v.alt_rel_m < 2.5 - 0.6
+    emu.step(10.0)
+    assert v.alt_rel_m == pytest.approx(2.5, abs=0.03)
+    assert math.hypot(v.state.n_m, v.state.e_m) < 0.05
+
+
+def test_a_mission_landing_carries_the_trajectory_on_to_the_land_point(emu):
+    # FlightTaskAuto.cpp:229-305 then :166-184: NAV_LAND hands the land point to the same
+    # PositionSmoothing, which ends its stop slowly: the setpoint moves on smoothly from where the
+    # trajectory was (on noise-free SIH still 0.3 m short of the point 1 s after the switch, paper case 5);
+    # the emulator's setpoint had jumped to the point, which pulled the vehicle on past it (0.30 m where
+    # the real vehicle came to rest 0.22 m past it: tests/sitl/test_replay.py)
+    v = emu.vehicle
+    items = mission_items(emu, [(10, 0)], alt_m=2.0, land=True)
+    last = len(items) - 2  # the waypoint before NAV_LAND, switched at 0.5 m as the paper's missions' last
+    items[last] = replace(items[last], param2=0.5)
+    start(emu, items)
+    assert emu.run_until(lambda v: type(v.mode.piece).__name__ == "Land", 120)
+    land = v.mode.piece
+    assert 10.0 - land.tick(v, 0.0).pos[0] > 0.2  # where the trajectory was, short of the point
+    emu.step(1.0)
+    assert 0.1 < 10.0 - land.tick(v, 0.0).pos[0] < 0.4  # and 1 s on still closing in, slowly
+    assert emu.run_until(lambda v: v.landed, 60)
+    assert abs(land.tick(v, 0.0).pos[0] - 10.0) < 0.05

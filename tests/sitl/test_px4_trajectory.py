@@ -10,7 +10,7 @@ import pytest
 
 from sitl.modes import Px4Fly
 from sitl.physics import State
-from sitl.trajectory import Limits3, Px4Smoother, px4_speed_from_distance
+from sitl.trajectory import Limits3, Px4Corner, Px4Smoother, px4_speed_from_distance, px4_xy_speed_m_s
 
 LIMITS = Limits3(speed_xy=1.0, speed_up=3.0, speed_down=1.5, accel_xy=3.0, accel_z=3.0, jerk=4.0)
 DT = 0.02
@@ -91,3 +91,32 @@ def test_the_turn_speed_lock_carries_on_to_the_next_waypoints_trajectory():
     assert after.smoother.speed_lock == pytest.approx(0.55, abs=0.01)
     past = max(after.tick(body, DT).pos[0] for _ in range(int(4.0 / DT)))
     assert past - 30.0 < 0.06  # without the lock it swung 0.09 m past the corner at 1 m/s
+
+
+def test_a_short_next_leg_slows_the_corner():
+    # TrajectoryConstraints.hpp:111-127 computeXYSpeedFromWaypoints<3>, recomputed every cycle
+    # (PositionSmoothing.cpp:85-105): the speed through a corner is at most the one that still stops
+    # at the next waypoint. A 90-degree bend at 0.5 m radius allows sqrt(0.5 * 3 * 0.5) = 0.87 m/s;
+    # with the next waypoint 0.6 m on, PX4 passes the corner at the speed that stops in 0.6 m (0.38).
+    # The fixed corner speed the emulator had ignored the next leg's length.
+    corner = Px4Corner(traj_gain=0.5, radius_m=0.5, z_accept_m=0.8)
+    at_corner = (4.999, 0.0, -2.0)
+    assert px4_xy_speed_m_s(at_corner, (5.0, 0.0, -2.0), (5.0, 0.6, -2.0), LIMITS, corner) == \
+        pytest.approx(px4_speed_from_distance(4.0, 3.0, 0.6, 0.0), abs=0.01)
+    assert px4_xy_speed_m_s(at_corner, (5.0, 0.0, -2.0), (5.0, 4.0, -2.0), LIMITS, corner) == \
+        pytest.approx(math.sqrt(0.5 * 3.0 * 0.5), abs=0.01)
+
+    def passing_speed(nxt):
+        s = Px4Smoother((0.0, 0.0, -2.0), (1.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, -2.0), (5.0, 0.0, -2.0),
+                        v_end=0.87, radius_m=0.5, next_target=nxt, corner=corner)
+        while s.pos[0] < 4.5:
+            s.step(DT, LIMITS, 1.0)
+        return math.hypot(s.vel[0], s.vel[1])
+    assert passing_speed((5.0, 0.6, -2.0)) < passing_speed((5.0, 4.0, -2.0)) - 0.15
+
+
+def test_a_next_waypoint_at_another_altitude_makes_the_corner_a_stop():
+    # TrajectoryConstraints.hpp:76-86: no corner speed unless the target and the next point are within
+    # NAV_MC_ALT_RAD of the trajectory's altitude
+    corner = Px4Corner(traj_gain=0.5, radius_m=0.5, z_accept_m=0.8)
+    assert px4_xy_speed_m_s((5.0, 0.0, -2.0), (5.0, 0.0, -2.0), (9.0, 4.0, -5.0), LIMITS, corner) == 0.0

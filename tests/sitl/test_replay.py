@@ -139,7 +139,11 @@ def test_trace_reader_splits_uploads_downloads_and_track(tmp_path):
 # ardupilot-case6 and -case7 (shortleg-B2, session 6): case7 was left out while this harness stored the
 # items as recorded (its corners blended within their 0.2 m param2, not WPNAV_RADIUS)
 # ardupilot-case5-nodrift (nodrift-B, session 8, SITL's gyro drift off): its largest cross-track error is
-# the overshoot at the goal, 0.092 m on the emulator before it held the NAV_LAND point, real 0.052 m
+# the overshoot at the goal, 0.092 m on the emulator before it held the NAV_LAND point, real 0.052 m;
+# px4-quiet-case3, -case5, -case7, -case10 (noise-free PX4 SIH: docs/px4-sih.md; 3 of the first set of
+# session 7, the others of the planner's missions of session 8, /root/autopilots/flights-px4-quiet-s8):
+# before PX4's airframe delay and D term, the per-cycle corner speed and the landing, the emulator flew
+# case7 and case10 0.06 m RMS and 0.20-0.22 m at most from the real tracks (now 0.02-0.03 and 0.06-0.08 m)
 FLIGHTS = sorted(TRACES.glob("*-case*.tlog"))
 NAV_WAYPOINT, NAV_TAKEOFF = 16, 22
 
@@ -242,11 +246,14 @@ def clearances(path):
 
 
 # ardupilot-case6 (shortleg-B2, session 6): there the emulator before its AC_PID_2D velocity controller
-# and refitted drag kept 0.037 m further from the obstacles than the real vehicle (README, ArduPilot fidelity)
-PAPER_FLIGHTS = sorted(TRACES.glob("ardupilot-case*.tlog"))
+# and refitted drag kept 0.037 m further from the obstacles than the real vehicle (README, ArduPilot fidelity).
+# px4-quiet-case7 (noise-free PX4 SIH, the planner's missions of session 8): the emulator's PX4 before its
+# airframe delay and D term, its per-cycle corner speed and its landing came 0.036 m closer (0.160 against
+# 0.196 m; README, PX4 fidelity)
+PAPER_FLIGHTS = sorted(TRACES.glob("ardupilot-case*.tlog")) + sorted(TRACES.glob("px4-quiet-case*.tlog"))
 
 
-@pytest.mark.skipif(not PAPER_FLIGHTS, reason="no recorded ArduPilot flights under tests/data/traces")
+@pytest.mark.skipif(not PAPER_FLIGHTS, reason="no recorded paper-map flights under tests/data/traces")
 @pytest.mark.parametrize("path", PAPER_FLIGHTS, ids=[p.stem for p in PAPER_FLIGHTS])
 def test_emulator_keeps_as_far_from_the_obstacles_as_the_real_autopilot(path):
     """The minimum clearance to the paper map's obstacles within 0.03 m of the real one (issue 10)."""
