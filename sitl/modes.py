@@ -81,6 +81,7 @@ class ModeContext(Body, Protocol):
     armed: bool
     home_set: bool
     pending_takeoff_alt_m: float | None  # NAV_TAKEOFF's altitude for the takeoff mode
+    mode: "Mode"                         # the mode flying (PX4's takeoff hands its climb to the loiter)
     personality: Personality             # data only: the rules that differ per autopilot
     store: StoredMission
 
