@@ -289,6 +289,8 @@ class Land:
         lim = v.limits
         alt = v.alt_rel_m
         speed = lim.land_speed_high_m_s if alt > lim.land_alt_low_m else lim.land_speed_m_s
+        if lim.land_crawl_m_s is not None and alt <= lim.land_crawl_below_m:
+            speed = lim.land_crawl_m_s
         if self.fly is not None and not v.landed:
             self.fly.smoother.descend_m_s = speed
             sp = self.fly.tick(v, dt)

@@ -64,6 +64,11 @@ class FlightLimits:
     # above it as any climb (FlightTaskAuto.cpp:828-834, _updateTrajConstraints)
     takeoff_ramp_s: float | None = None
     takeoff_ramp_below_m: float = math.inf
+    # PX4 (None: no crawl): MPC_LAND_CRWL, the landing's speed below MPC_LAND_ALT3 (land_crawl_below_m)
+    # when a distance sensor measures the height (FlightTaskAuto.cpp:240-242); SIH's airframe has one
+    # (DISTANCE_SENSOR in its tlogs; noise-free SIH descends at 0.30-0.36 m/s below ~1 m, 0.7 above)
+    land_crawl_m_s: float | None = None
+    land_crawl_below_m: float = 0.0
 
 
 # -- what the fence and the failsafes read -------------------------------------------------------
@@ -286,6 +291,8 @@ _PX4_PARAMS = (
     ParamSpec("MPC_LAND_SPEED", 0.7, REAL32, 0.6, 4.0),
     ParamSpec("MPC_LAND_ALT1", 10.0, REAL32, 0.0, 122.0),
     ParamSpec("MPC_LAND_ALT2", 5.0, REAL32, 0.0, 122.0),
+    ParamSpec("MPC_LAND_ALT3", 1.0, REAL32, 0.0, 122.0),
+    ParamSpec("MPC_LAND_CRWL", 0.3, REAL32, 0.1, 100.0),
     ParamSpec("NAV_ACC_RAD", 2.0, REAL32, 0.05, 200.0),  # a multicopter's: rc.mc_defaults sets 2 (PX4's own 10)
     ParamSpec("NAV_MC_ALT_RAD", 0.8, REAL32, 0.05, 200.0),
     ParamSpec("NAV_DLL_ACT", 0, INT32, 0, 6),
@@ -338,6 +345,8 @@ def px4_limits(p: ParamTable) -> FlightLimits:
         traj_err_max_m=p["MPC_XY_ERR_MAX"],
         takeoff_ramp_s=p["MPC_TKO_RAMP_T"],
         takeoff_ramp_below_m=p["MPC_LAND_ALT1"],
+        land_crawl_m_s=p["MPC_LAND_CRWL"],
+        land_crawl_below_m=p["MPC_LAND_ALT3"],
         preflight_disarm_s=max(p["COM_DISARM_PRFLT"], 0.0),
         land_disarm_s=max(p["COM_DISARM_LAND"], 0.0),
     )

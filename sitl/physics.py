@@ -46,6 +46,9 @@ class State:
     filter_reset: bool = True  # the next update starts that filter afresh (AC_PID_2D's _reset_filter)
     # the horizontal accelerations commanded in the last Gains.accel_delay_s, oldest first (n, e pairs)
     acc_queue: tuple[tuple[float, float], ...] = ()
+    # the vehicle's own horizontal acceleration over the last step (drag and disturbances included)
+    vel_dot_n_m_s2: float = 0.0
+    vel_dot_e_m_s2: float = 0.0
 
     @property
     def pos(self) -> Vec3:
@@ -97,7 +100,8 @@ class Gains:
     vel_d: float = 0.0              # s, PSC_VELXY_D: on the filtered velocity error's derivative
     vel_filt_hz: float = 0.0        # PSC_VELXY_FLTE / FLTD: low-pass on the error and on its derivative (0: none)
     accel_delay_s: float = 0.0      # the horizontal acceleration is the command of this long ago (then accel_lag_s)
-    vel_d_meas: float = 0.0         # s, PX4's MPC_XY_VEL_D_ACC: minus this times the vehicle's acceleration (no 5 Hz filter)
+    vel_d_meas: float = 0.0         # s, PX4's MPC_XY_VEL_D_ACC: minus this times the vehicle's acceleration
+                                    # (State.vel_dot_*, the last step's; MPC_VELD_LP's 5 Hz filter left out)
 
 
 def transition(state: State, sp: Setpoint, gains: Gains, dt: float,
@@ -131,8 +135,8 @@ def transition(state: State, sp: Setpoint, gains: Gains, dt: float,
     an = sp.acc[0] + gains.vel_p * err_n + int_n + gains.vel_d * d_n
     ae = sp.acc[1] + gains.vel_p * err_e + int_e + gains.vel_d * d_e
     if gains.vel_d_meas:
-        an -= gains.vel_d_meas * (state.an_m_s2 - gains.drag_per_s * vel[0])
-        ae -= gains.vel_d_meas * (state.ae_m_s2 - gains.drag_per_s * vel[1])
+        an -= gains.vel_d_meas * state.vel_dot_n_m_s2
+        ae -= gains.vel_d_meas * state.vel_dot_e_m_s2
     ad = sp.acc[2] + gains.vel_z_p * (vcmd[2] - vel[2])
     an, ae = _clip_xy(an, ae, gains.accel_xy_max_m_s2)
     queue = state.acc_queue
@@ -163,7 +167,9 @@ def transition(state: State, sp: Setpoint, gains: Gains, dt: float,
         int_n = int_e = 0.0
     yaw, yaw_rate = _yaw_step(state.yaw_rad, sp.yaw_rad, gains.yaw_rate_max_rad_s, dt)
     return State(n, e, d, vn, ve, vd, an, ae, ad, yaw, yaw_rate, int_n, int_e, err_n, err_e, d_n, d_e,
-                 filter_reset=False, acc_queue=queue)
+                 filter_reset=False, acc_queue=queue,
+                 vel_dot_n_m_s2=(vn - vel[0]) / dt if dt > 0 else state.vel_dot_n_m_s2,
+                 vel_dot_e_m_s2=(ve - vel[1]) / dt if dt > 0 else state.vel_dot_e_m_s2)
 
 
 def _filter_alpha(cutoff_hz: float, dt: float) -> float:
@@ -183,7 +189,7 @@ def _unpowered(state: State, dt: float) -> State:
         return replace(state, d_m=0.0, vn_m_s=0.0, ve_m_s=0.0, vd_m_s=0.0, an_m_s2=0.0,
                        ae_m_s2=0.0, ad_m_s2=0.0, yaw_rate_rad_s=0.0, int_n_m_s2=0.0, int_e_m_s2=0.0,
                        err_n_m_s=0.0, err_e_m_s=0.0, derr_n_m_s2=0.0, derr_e_m_s2=0.0, filter_reset=True,
-                       acc_queue=())
+                       acc_queue=(), vel_dot_n_m_s2=0.0, vel_dot_e_m_s2=0.0)
     vd = state.vd_m_s + GRAVITY_M_S2 * dt
     d = min(state.d_m + vd * dt, 0.0)
     return replace(state, d_m=d, vd_m_s=vd if d < 0.0 else 0.0, ad_m_s2=GRAVITY_M_S2)

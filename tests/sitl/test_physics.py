@@ -45,8 +45,12 @@ def test_px4s_airframe_answers_a_command_after_its_delay():
 def test_px4s_velocity_controller_damps_with_the_vehicles_acceleration():
     # PositionControl.cpp:147: acc_sp = P * vel_error + I - MPC_XY_VEL_D_ACC * vel_dot; with the vehicle
     # accelerating north, the same error commands less than without the D term
-    moving = State(d_m=-5.0, an_m_s2=2.0, filter_reset=False)
+    moving = State(d_m=-5.0, an_m_s2=2.0, vel_dot_n_m_s2=2.0, filter_reset=False)
     sp = Setpoint(pos=None, vel=(1.0, 0.0, 0.0))
     with_d = transition(moving, sp, Gains(vel_d_meas=0.2), 0.02).an_m_s2
     without = transition(moving, sp, Gains(), 0.02).an_m_s2
     assert with_d == pytest.approx(without - 0.2 * 2.0)
+    # and hovering in a steady wind (thrust against it, no acceleration) it adds nothing
+    held = State(d_m=-5.0, an_m_s2=2.0, filter_reset=False)
+    assert transition(held, sp, Gains(vel_d_meas=0.2), 0.02).an_m_s2 == pytest.approx(
+        transition(held, sp, Gains(), 0.02).an_m_s2)

@@ -145,3 +145,20 @@ def test_a_mission_landing_carries_the_trajectory_on_to_the_land_point(emu):
     assert 0.1 < 10.0 - land.tick(v, 0.0).pos[0] < 0.4  # and 1 s on still closing in, slowly
     assert emu.run_until(lambda v: v.landed, 60)
     assert abs(land.tick(v, 0.0).pos[0] - 10.0) < 0.05
+
+
+def test_a_landing_crawls_below_mpc_land_alt3(emu):
+    # FlightTaskAuto.cpp:233-242: MPC_LAND_SPEED (0.7 m/s) below MPC_LAND_ALT2, MPC_LAND_CRWL (0.3) below
+    # MPC_LAND_ALT3 (1 m) with a distance sensor, which SIH's airframe has (noise-free SIH, paper case 5:
+    # 0.62-0.69 m/s down to ~1 m, then 0.30-0.37); the emulator had kept 0.7 m/s to the ground
+    v = emu.vehicle
+    start(emu, mission_items(emu, [(20, 0)], alt_m=3.0, land=True, speed_m_s=1.0))
+    assert emu.run_until(lambda v: v.alt_rel_m > 2.9, 60)
+    sink = {"high": 0.0, "low": 0.0}
+    while not v.landed and v.now() < 200.0:
+        emu.step(0.02)
+        band = "high" if 1.3 < v.alt_rel_m < 2.0 else "low" if 0.1 < v.alt_rel_m < 0.8 else None
+        if band:
+            sink[band] = max(sink[band], v.state.vd_m_s)
+    assert sink["high"] == pytest.approx(0.7, abs=0.05)
+    assert sink["low"] == pytest.approx(0.3, abs=0.05)
