@@ -274,6 +274,10 @@ class Takeoff:
             self.ramp_limits = replace(climb, accel_z=min(climb.accel_z, v.limits.takeoff_speed_m_s / ramp))
             self.fly = Px4Fly(v, target, line_start=start, limits=self.ramp_limits)
             return
+        # (ArduCopter climbs with AC_PosControl's own z shaping, takeoff.cpp AutoTakeoff::run ->
+        # input_pos_vel_accel_z at PSC_JERK_Z, not an AC_WPNav S-curve; this climb is the S-curve, and
+        # runs in the track scaler's time like the legs: without it nodrift-B case7 misses its
+        # cross-track by 2 mm, README ArduPilot fidelity)
         self.fly = Fly(v, target, v_start=0.0, start=start, limits=climb)
 
     def tick(self, v: "Body", dt: float) -> Setpoint:
