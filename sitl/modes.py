@@ -131,7 +131,8 @@ class Fly:
     """Follow a Path of legs; the vehicle faces the direction of travel."""
 
     def __init__(self, v: "Body", end: Vec3, *, v_start: float | None = None,
-                 start: Vec3 | None = None, limits=None, v_end: float = 0.0, track_scale: float = 1.0) -> None:
+                 start: Vec3 | None = None, limits=None, v_end: float = 0.0, track_scale: float = 1.0,
+                 track_scaled: bool = True) -> None:
         start = start if start is not None else v.state.pos
         if v_start is None:
             v_start = _speed_towards(v, start, end)
@@ -140,6 +141,7 @@ class Fly:
         self.yaw = v.state.yaw_rad
         self._limits_version = v.limits_version
         self.track_scale = track_scale  # ArduPilot's _track_scalar_dt, carried from leg to leg
+        self.track_scaled = track_scaled  # False: not an AC_WPNav leg (ArduCopter's takeoff)
 
     @property
     def end(self) -> Vec3:
@@ -147,7 +149,7 @@ class Fly:
 
     def _time_scale(self, v: "Body", dt: float) -> float:
         tc = v.limits.track_scaler_tc_s
-        if tc is None:
+        if tc is None or not self.track_scaled:
             return _time_stretch(v, self.path.target())
         # AC_WPNav.cpp:504: the scaler follows its raw value with the time constant WPNAV_ACCEL / WPNAV_JERK
         self.track_scale += (_track_scaler(v, self.path.target()) - self.track_scale) * min(dt / max(tc, 1e-3), 1.0)
@@ -274,11 +276,9 @@ class Takeoff:
             self.ramp_limits = replace(climb, accel_z=min(climb.accel_z, v.limits.takeoff_speed_m_s / ramp))
             self.fly = Px4Fly(v, target, line_start=start, limits=self.ramp_limits)
             return
-        # (ArduCopter climbs with AC_PosControl's own z shaping, takeoff.cpp AutoTakeoff::run ->
-        # input_pos_vel_accel_z at PSC_JERK_Z, not an AC_WPNav S-curve; this climb is the S-curve, and
-        # runs in the track scaler's time like the legs: without it nodrift-B case7 misses its
-        # cross-track by 2 mm, README ArduPilot fidelity)
-        self.fly = Fly(v, target, v_start=0.0, start=start, limits=climb)
+        # ArduCopter climbs with AC_PosControl's own z shaping (takeoff.cpp AutoTakeoff::run ->
+        # input_pos_vel_accel_z), not an AC_WPNav leg: no track scaler
+        self.fly = Fly(v, target, v_start=0.0, start=start, limits=climb, track_scaled=False)
 
     def tick(self, v: "Body", dt: float) -> Setpoint:
         if self.ramp_limits is not None:  # PX4 limits the climb only below MPC_LAND_ALT1 (FlightTaskAuto.cpp:829)
