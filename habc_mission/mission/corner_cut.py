@@ -107,6 +107,7 @@ import shapely
 
 from .. import validate
 from ..errors import InputError
+from ..planning.kernel import kernel
 from ..scenario import Scenario
 from .flown_time import JERK_M_S3, JERK_RAMP_S, leg_profile, share_at_time_left, short_leg_time_cap_s
 from .px4_track import px4_track
@@ -202,6 +203,11 @@ ARDUPILOT_TRACK = TrackModel()
 # distance shapely measures
 BOX_SLACK_M = 1e-9
 NEAREST_CHUNK = 256  # points nearest_clearance_m measures at a time
+# The compiled clearances leave a point this close to an outline to shapely (inside or out is its
+# robust predicate's to say; the crossing count may round the other way there)
+NEAR_OUTLINE_M = 1e-9
+_OUTLINES: dict = {}  # _outlines' cache
+_OUTLINES_KEPT = 64
 
 
 def stop_share(speed_ratio):
@@ -425,26 +431,37 @@ def signed_clearances_m(scenario: Scenario, points: np.ndarray) -> tuple[np.ndar
     """Per point: the signed distance to the nearest obstacle (not inflated; negative inside, by
     the depth) and that obstacle's index.
 
-    Exact, as measuring every point against every obstacle is, but faster (the mission builder's
-    corner checks and placement spend most of a mission's time here: ~20 ms an obstacle on the
-    warehouse map): each point is measured first against the obstacle with the smallest lower
-    bound of the distance (:func:`_distance_bounds_m`), then against the others only where their
-    bound does not exceed the nearest distance found (inside an obstacle's box: always, it may
-    contain the point); where one is skipped its row holds the bound, more than the minimum."""
+    Exact, as measuring every point against every obstacle with shapely is: compiled
+    (:func:`_outline_kernel_all`, the same arithmetic as GEOS's point-to-segment distance, so the same
+    figures to the bit), where a point lies within NEAR_OUTLINE_M of an outline (inside or out
+    is then shapely's robust predicate's to say) or an obstacle is not one simple polygon, with
+    shapely, measuring each point first against the obstacle with the smallest lower bound of
+    the distance (:func:`_distance_bounds_m`), then against the others only where their bound does
+    not exceed the nearest distance found (inside an obstacle's box: always, it may contain the
+    point); where one is skipped its row holds the bound, more than the minimum."""
     points = np.asarray(points, float)
     if not scenario.obstacles:
         return np.full(len(points), np.inf), np.full(len(points), -1)
+    compiled = _compiled(_outline_kernel_all, scenario, points)
+    if compiled is not None:
+        return compiled
     return _signed(scenario, points, _distance_bounds_m(scenario.obstacles, points))
 
 
 def nearest_clearance_m(scenario: Scenario, points: np.ndarray) -> tuple[float, int]:
-    """(the smallest of signed_clearances_m's distances, the first point that has it), exactly,
-    measuring only the points whose lower bound does not exceed the smallest found so far (nearest
-    bound first, NEAREST_CHUNK at a time): what the placement's and the holds' searches ask of each
-    candidate track (a few thousand points, most of them far from every obstacle)."""
+    """(the smallest of signed_clearances_m's distances, the first point that has it), exactly:
+    what the placement's and the holds' searches ask of each candidate track (a few thousand
+    points, most of them far from every obstacle). Compiled (:func:`_outline_kernel_nearest`: a
+    point is measured against an obstacle only where its bounding box may hold something nearer
+    than the nearest found so far), else as signed_clearances_m falls back, measuring only the
+    points whose lower bound does not exceed the smallest found so far (nearest bound first,
+    NEAREST_CHUNK at a time)."""
     points = np.asarray(points, float)
     if not scenario.obstacles:
         return math.inf, 0
+    compiled = _compiled(_outline_kernel_nearest, scenario, points)
+    if compiled is not None:
+        return compiled
     lower = _box_bound_m(scenario.obstacles, points)
     order = np.argsort(lower, kind="stable")
     best = math.inf
@@ -460,6 +477,119 @@ def nearest_clearance_m(scenario: Scenario, points: np.ndarray) -> tuple[float, 
         best = min(best, float(clear.min()))
     seen_all, values_all = np.concatenate(seen), np.concatenate(values)
     return best, int(seen_all[values_all == best].min())
+
+
+def _compiled(outline_kernel, scenario: Scenario, points: np.ndarray):
+    """What ``outline_kernel`` answers for ``points`` on ``scenario``'s obstacles, but for its last
+    value (whether a point lay within NEAR_OUTLINE_M of an outline); None when it did, or when an
+    obstacle is not one simple polygon (shapely then measures)."""
+    outlines = _outlines(scenario.obstacles)
+    if outlines is None or not len(points):
+        return None
+    *answer, unsure = outline_kernel(np.ascontiguousarray(points[:, 0]), np.ascontiguousarray(points[:, 1]),
+                                     *outlines, NEAR_OUTLINE_M)
+    return None if unsure else tuple(answer)
+
+
+def _outlines(obstacles):
+    """(vertices (m, 2), each obstacle's first vertex index (n + 1,), bounding boxes (n, 4)) of the
+    obstacles' outlines for the compiled clearances, or None when one is not a simple polygon
+    (a hole, a multipart shape: shapely measures those). Cached per obstacle tuple (the builder asks
+    thousands of times of one map)."""
+    key = tuple(id(o.geometry) for o in obstacles)
+    hit = _OUTLINES.get(key)
+    if hit is not None and all(a is b.geometry for a, b in zip(hit[0], obstacles)):
+        return hit[1]
+    rings = []
+    for o in obstacles:
+        g = o.geometry
+        if g.geom_type != "Polygon" or len(g.interiors) or g.is_empty:
+            rings = None
+            break
+        rings.append(shapely.get_coordinates(g.exterior))
+    outlines = None
+    if rings is not None:
+        starts = np.concatenate([[0], np.cumsum([len(r) for r in rings])]).astype(np.int64)
+        boxes = np.ascontiguousarray(shapely.bounds(np.array([o.geometry for o in obstacles])), float)
+        outlines = (np.ascontiguousarray(np.vstack(rings), float), starts, boxes)
+    if len(_OUTLINES) >= _OUTLINES_KEPT:
+        _OUTLINES.clear()
+    _OUTLINES[key] = (tuple(o.geometry for o in obstacles), outlines)
+    return outlines
+
+
+@kernel
+def _segment_m(x: float, y: float, ax: float, ay: float, bx: float, by: float) -> float:
+    """The distance from (x, y) to the segment a-b, as GEOS computes it (algorithm/Distance.cpp
+    pointToSegment), operation for operation: the same figure to the bit."""
+    if ax == bx and ay == by:
+        dx, dy = x - ax, y - ay
+        return math.sqrt(dx * dx + dy * dy)
+    len2 = (bx - ax) * (bx - ax) + (by - ay) * (by - ay)
+    r = ((x - ax) * (bx - ax) + (y - ay) * (by - ay)) / len2
+    if r <= 0.0:
+        dx, dy = x - ax, y - ay
+        return math.sqrt(dx * dx + dy * dy)
+    if r >= 1.0:
+        dx, dy = x - bx, y - by
+        return math.sqrt(dx * dx + dy * dy)
+    s = ((ay - y) * (bx - ax) - (ax - x) * (by - ay)) / len2
+    return abs(s) * math.sqrt(len2)
+
+
+@kernel
+def _outline_signed(x: float, y: float, vertices, first: int, end: int) -> float:
+    """The signed distance from (x, y) to the closed ring vertices[first:end] (negative inside:
+    an even-odd crossing count)."""
+    d = math.inf
+    inside = False
+    for j in range(first, end - 1):
+        ax, ay, bx, by = vertices[j, 0], vertices[j, 1], vertices[j + 1, 0], vertices[j + 1, 1]
+        d = min(d, _segment_m(x, y, ax, ay, bx, by))
+        if (ay > y) != (by > y) and x < ax + (y - ay) * (bx - ax) / (by - ay):
+            inside = not inside
+    return -d if inside else d
+
+
+@kernel
+def _outline_kernel_all(xs, ys, vertices, starts, boxes, near_m: float):
+    """signed_clearances_m's (clearance, obstacle) per point, and whether any point lay within
+    ``near_m`` of an outline (then the caller asks shapely)."""
+    n, m = xs.shape[0], starts.shape[0] - 1
+    clear, which = np.full(n, np.inf), np.full(n, -1, np.int64)
+    unsure = False
+    for k in range(n):
+        for i in range(m):
+            d = _outline_signed(xs[k], ys[k], vertices, starts[i], starts[i + 1])
+            if abs(d) <= near_m:
+                unsure = True
+            if d < clear[k]:
+                clear[k], which[k] = d, i
+    return clear, which, unsure
+
+
+@kernel
+def _outline_kernel_nearest(xs, ys, vertices, starts, boxes, near_m: float):
+    """nearest_clearance_m's (smallest clearance, first point with it), and whether a point
+    measured lay within ``near_m`` of an outline. An obstacle whose bounding box lies outside a
+    point and further from it than the smallest clearance so far (by more than the rounding:
+    BOX_SLACK_M and a relative 1e-12) cannot hold that point's nearest: not measured."""
+    best, at = math.inf, 0
+    unsure = False
+    for k in range(xs.shape[0]):
+        x, y = xs[k], ys[k]
+        for i in range(starts.shape[0] - 1):
+            dx = max(boxes[i, 0] - x, x - boxes[i, 2], 0.0)
+            dy = max(boxes[i, 1] - y, y - boxes[i, 3], 0.0)
+            gap = math.sqrt(dx * dx + dy * dy)
+            if gap > 0.0 and gap - BOX_SLACK_M - 1e-12 * gap > best:  # inside the box: it may hold the point
+                continue
+            d = _outline_signed(x, y, vertices, starts[i], starts[i + 1])
+            if abs(d) <= near_m:
+                unsure = True
+            if d < best:
+                best, at = d, k
+    return best, at, unsure
 
 
 def _signed(scenario: Scenario, points: np.ndarray, bounds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -182,6 +182,30 @@ def test_signed_clearances_skip_only_obstacles_that_cannot_be_nearest():
         assert nearest_clearance_m(scenario, some) == (float(full.min()), int(np.argmin(full)))
 
 
+def test_the_clearances_of_a_track_on_a_map_of_simple_polygons_are_compiled(monkeypatch):
+    # the mission builder asks them thousands of times a mission (PX4's in-flight missions took
+    # 0.02-1.5 s, most of it in shapely.distance): on a map of simple polygons none goes through
+    # shapely, and the figures are shapely's to the bit; a point on an outline goes to shapely
+    from habc_mission.scenario import bundled_scenarios, load_scenario
+
+    paper = load_scenario(bundled_scenarios()["paper"])
+    lo, hi = np.asarray(paper.bounds_min, float), np.asarray(paper.bounds_max, float)
+    track = lo + np.random.default_rng(5).random((3000, 2)) * (hi - lo)
+    exact, nearest = _brute_signed(paper, track)
+
+    def refused(*_, **__):
+        raise AssertionError("shapely.distance called")
+
+    monkeypatch.setattr(shapely, "distance", refused)
+    clear, which = signed_clearances_m(paper, track)
+    assert np.array_equal(clear, exact) and np.array_equal(which, nearest) and (clear < 0).any()
+    assert nearest_clearance_m(paper, track) == (float(exact.min()), int(np.argmin(exact)))
+    monkeypatch.undo()
+    outside = track[exact > 0]
+    on_outline = np.vstack([outside, shapely.get_coordinates(paper.obstacles[1].geometry)[:1]])
+    assert nearest_clearance_m(paper, on_outline) == (0.0, len(outside))
+
+
 def _brute_signed(scenario, points):
     """Every point measured against every obstacle: what the bounded search must equal."""
     geoms = shapely.points(points)
