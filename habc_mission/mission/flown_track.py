@@ -87,11 +87,22 @@ def fit_flown_track(scenario: Scenario, waypoints, *, speed_m_s: float, margin_m
     p = np.asarray(waypoints, float)
     frozen: set[int] = set()
     tries = []
+    placed: dict = {}  # what each input placed to (the passes below often place one path again)
+
+    def place(merged, spans) -> Placement:
+        # a retry whose frozen merges leave the path as it was, and the unmerged try where nothing
+        # was merged, place the same waypoints as a try before them: 31 % of the placements of
+        # PX4's in-flight missions, and of their time, on the paper map (seeds 0-10)
+        key = (merged.tobytes(), tuple(spans))
+        if key not in placed:
+            placed[key] = place_for_flown_track(scenario, merged, speed_m_s=speed_m_s, margin_m=margin_m,
+                                                target_m=target_m, spans=spans, original=p, model=model)
+        return placed[key]
+
     for _ in range(MERGE_RETRIES + 1):
         merged, spans = merge_short_legs(scenario, p, speed_m_s=speed_m_s, margin_m=margin_m,
                                          frozen=frozenset(frozen))
-        tries.append(place_for_flown_track(scenario, merged, speed_m_s=speed_m_s, margin_m=margin_m,
-                                           target_m=target_m, spans=spans, original=p, model=model))
+        tries.append(place(merged, spans))
         if not tries[-1].holds:
             break
         # first the merges at the holds themselves, then those next to them
@@ -104,8 +115,7 @@ def fit_flown_track(scenario: Scenario, waypoints, *, speed_m_s: float, margin_m
             break
         frozen |= near
     if tries[-1].holds:
-        tries.append(place_for_flown_track(scenario, p, speed_m_s=speed_m_s, margin_m=margin_m, target_m=target_m,
-                                           model=model))
+        tries.append(place(p, [(i,) for i in range(len(p))]))
     best = min(tries, key=lambda t: (len(t.holds), len(t.waypoints_m)))
     if not for_time:
         return best

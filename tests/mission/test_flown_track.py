@@ -50,6 +50,24 @@ def test_a_bend_that_needed_a_hold_is_flown_through_with_the_margin_kept():
     assert m.predicted_clearance_m >= required
 
 
+@pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
+def test_a_path_is_placed_once_however_often_the_passes_come_back_to_it(monkeypatch, autopilot):
+    # a hold with nothing merged next to it: the retry with those merges frozen, and the unmerged
+    # try, are the path placed first (in flight that was 31 % of PX4's placements and their time)
+    from habc_mission.mission import flown_track
+    from habc_mission.mission.corner_cut import TrackModel
+
+    placed = []
+    place = flown_track.place_for_flown_track
+    monkeypatch.setattr(flown_track, "place_for_flown_track",
+                        lambda scenario, waypoints, **kw: placed.append(1) or place(scenario, waypoints, **kw))
+    model = TrackModel(autopilot=autopilot, acceptance_radius_m=0.5 if autopilot == "px4" else 0.2)
+    placement = fit_flown_track(hemmed_scenario(), sharp_bend(True), speed_m_s=1.0, margin_m=0.2, for_time=False,
+                                model=model)
+    assert placement.holds == (1,)
+    assert len(placed) == 1
+
+
 def test_a_bend_with_no_clear_placement_holds_and_says_why():
     scenario, bend = hemmed_scenario(), sharp_bend(True)
     assert path_is_clear(scenario, bend, scenario.margin_m)
