@@ -551,6 +551,28 @@ def _outline_signed(x: float, y: float, vertices, first: int, end: int) -> float
     return -d if inside else d
 
 
+def nearest_obstacle_index(scenario: Scenario, point) -> int:
+    """The index of the obstacle nearest ``point`` (shapely's distance: 0 inside; the first of equals),
+    as ``min(obstacles, key=distance)`` says, compiled where signed_clearances_m is."""
+    x, y = (float(v) for v in point)
+    outlines = _outlines(scenario.obstacles)
+    if outlines is not None:
+        distances = _outline_distances(x, y, outlines[0], outlines[1])
+        if not np.any(np.abs(distances) <= NEAR_OUTLINE_M):
+            return int(np.argmin(np.maximum(distances, 0.0)))
+    here = shapely.Point(x, y)
+    return min(range(len(scenario.obstacles)), key=lambda i: scenario.obstacles[i].geometry.distance(here))
+
+
+@kernel
+def _outline_distances(x: float, y: float, vertices, starts):
+    """The signed distance from (x, y) to each obstacle's outline (negative inside)."""
+    out = np.empty(starts.shape[0] - 1)
+    for i in range(out.shape[0]):
+        out[i] = _outline_signed(x, y, vertices, starts[i], starts[i + 1])
+    return out
+
+
 @kernel
 def _outline_kernel_all(xs, ys, vertices, starts, boxes, near_m: float):
     """signed_clearances_m's (clearance, obstacle) per point, and whether any point lay within

@@ -42,7 +42,8 @@ import shapely
 
 from ..geometry import path_is_clear
 from ..scenario import Scenario
-from .corner_cut import ARDUPILOT_TRACK, TrackModel, nearest_clearance_m, path_half_windows_m, predicted_track, stop_distance_m
+from .corner_cut import (ARDUPILOT_TRACK, TrackModel, nearest_clearance_m, nearest_obstacle_index, path_half_windows_m,
+                         predicted_track, stop_distance_m)
 from .flown_time import path_time_s
 
 STEP_SLACK_M = 0.002  # each move overshoots the shortfall by this much, so the loop ends
@@ -316,7 +317,7 @@ def _away_from_obstacles(scenario: Scenario, point: np.ndarray, waypoint: np.nda
     """Unit vector from the nearest obstacle's nearest point towards ``point`` (away from it; out of
     it when ``point`` is inside); towards the waypoint where that is undefined."""
     here = shapely.Point(point)
-    nearest = min(scenario.obstacles, key=lambda o: o.geometry.distance(here))
+    nearest = scenario.obstacles[nearest_obstacle_index(scenario, point)]
     inside = nearest.geometry.contains(here)
     edge = nearest.geometry.boundary if inside else nearest.geometry
     foot = np.asarray(shapely.shortest_line(edge, here).coords[0])

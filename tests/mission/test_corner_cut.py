@@ -206,6 +206,23 @@ def test_the_clearances_of_a_track_on_a_map_of_simple_polygons_are_compiled(monk
     assert nearest_clearance_m(paper, on_outline) == (0.0, len(outside))
 
 
+def test_the_nearest_obstacle_of_a_point_is_shapelys_first_nearest():
+    # the placement asks it for every move it tries (14 % of a PX4 in-flight dry run with shapely):
+    # compiled, the same obstacle as min(obstacles, key=distance), inside (distance 0: the first
+    # that holds the point) and on an outline too
+    from habc_mission.mission.corner_cut import nearest_obstacle_index
+
+    base = square_scenario()
+    over = Obstacle(name="over", kind="circle", geometry=circle_to_polygon((1.5, 1.0), 0.8), center=(1.5, 1.0),
+                    radius_m=0.8)
+    scenario = replace(base, obstacles=tuple(base.obstacles) + (over,))
+    points = np.vstack([np.random.default_rng(2).uniform(-4.0, 8.0, (300, 2)), [(1.8, 1.0), (2.0, 0.5), (0.0, 0.0)]])
+    for q in points:
+        here = shapely.Point(q)
+        expected = min(range(2), key=lambda i: scenario.obstacles[i].geometry.distance(here))
+        assert nearest_obstacle_index(scenario, q) == expected
+
+
 def _brute_signed(scenario, points):
     """Every point measured against every obstacle: what the bounded search must equal."""
     geoms = shapely.points(points)
