@@ -27,11 +27,16 @@ The model (``px4_track``): a point vehicle following PX4's setpoints. The setpoi
 PositionSmoothing (lib/motion_planning/PositionSmoothing.cpp; ``_smoothing_step``), its state carried
 from waypoint to waypoint: it heads for the waypoint (or, turning, the L1 point on the leg's line
 from the previous waypoint) at the speed that reaches it at its corner speed (0 where it holds or
-stops: a hold time, the goal, a next leg shorter than the radius), jerk-limited (MPC_JERK_AUTO
-4 m/s^3, MPC_ACC_HOR 3 m/s^2), in time slowed by the vehicle's lag (MPC_XY_ERR_MAX); so the setpoint
-itself rounds a bend outside it. The vehicle follows it at PX4's gains (PI on velocity, the
-integrator MPC_XY_VEL_I_ACC 0.4) against SIH's drag (1/s), which leaves it 0.2-0.3 m behind at
-cruise and, through the integrator, carries it on past a held corner. The next leg begins once
+stops: a hold time, the goal, a next leg shorter than the radius), recomputed every cycle from the
+trajectory's position and the next waypoint (computeXYSpeedFromWaypoints<3>, so a short next leg
+slows the corner), jerk-limited (MPC_JERK_AUTO 4 m/s^3, MPC_ACC_HOR 3 m/s^2), in time slowed by the
+vehicle's lag (MPC_XY_ERR_MAX); so the setpoint itself rounds a bend outside it. The vehicle follows
+it at PX4's gains (PositionControl.cpp:147: PI on velocity, the integrator MPC_XY_VEL_I_ACC 0.4, D
+on the measured acceleration MPC_XY_VEL_D_ACC 0.2) through SIH's airframe, which achieves the
+commanded acceleration 0.1 s late and then with a 0.05 s lag, against its drag (1/s), which leaves
+it 0.2-0.3 m behind at cruise and, through the integrator, carries it on past a held corner. The
+same as the emulator's PX4 (sitl/physics.py transition with PX4_GAINS, sitl/trajectory.py
+Px4Smoother), written again here: the planner does not import the emulator. The next leg begins once
 the vehicle is within the radius of a waypoint it passes; a hold counts from entering the radius
 (mission_block.cpp:443-448); a stop without one ends when the setpoint has arrived. Off its line by
 more than the radius it heads for the line's closest point (PX4's offtrack rule,
@@ -63,6 +68,16 @@ PX4_XY_VEL_I = 0.4  # MPC_XY_VEL_I_ACC, 1/s^2 (multicopter_position_control_gain
 # SIH's airframe (PX4 1.15 simulator_sih/sih_params.c:53, 215): mass 1 kg, linear drag SIH_KDV 1 N/(m/s);
 # with no feed-forward for it the vehicle lags its setpoint by 0.2-0.3 m at 0.8-0.9 m/s (docs/px4-sih.md)
 PX4_DRAG_PER_S = 1.0
+# MPC_XY_VEL_D_ACC (multicopter_position_control_gain_params.c:137): PositionControl.cpp:147 subtracts it
+# times the vehicle's measured acceleration (no filter in the emulator's PX4, sitl/physics.py)
+PX4_XY_VEL_D = 0.2
+# SIH's attitude loop and motors (simulator_sih): the achieved horizontal acceleration is the command of
+# this long ago, then a first-order lag of this (fitted on noise-free PX4 1.15.4 SIH, docs/px4-sih.md;
+# the emulator's PX4_GAINS accel_delay_s / accel_lag_s)
+PX4_ACCEL_DELAY_S = 0.1
+PX4_ACCEL_LAG_S = 0.05
+# the horizontal acceleration the tilt allows (MPC_TILTMAX_AIR 45 degrees: g tan 45; the emulator's clip)
+PX4_ACCEL_XY_MAX_M_S2 = 9.8
 PX4_XY_ERR_MAX_M = 2.0  # MPC_XY_ERR_MAX (multicopter_autonomous_params.c)
 PX4_L1_M = 5.0  # PositionSmoothing::_getL1Point: l1 = max(acceptance radius, 5 m)
 # the takeoff before the first leg (multicopter_autonomous_params.c, navigator_params.c): the climb at
@@ -78,6 +93,7 @@ PX4_ACCEL_Z_M_S2 = 3.0
 _ACCURACY_M_S = 0.5  # TrajectoryConstraints.hpp clampToXYNorm / clampToZNorm's accuracy
 PX4_RETARGET_S = 0.1  # off its line: how often the target moves to the line's closest point (the emulator's rate)
 STEP_S = 0.02  # integration step of the model
+_DELAY_STEPS = max(int(round(PX4_ACCEL_DELAY_S / STEP_S)), 1)
 MAX_SETTLE_S = 10.0  # a stop that has not settled within the radius by then is taken as reached
 HOLD_S_DEFAULT = 1.0
 # How PX4's velocity integrator follows the drag it makes up for: with the setpoint tracked, PositionControl.cpp
@@ -132,15 +148,34 @@ def _speed_from_distance(distance_m: float, final_m_s: float, accel: float) -> f
 
 
 @kernel
-def _corner_speed(bx: float, by: float, cx: float, cy: float, nx: float, ny: float, cruise: float,
-                  radius_m: float) -> float:
-    """px4_corner_speed_m_s on scalars (compiled)."""
-    ux, uy, wx, wy = cx - bx, cy - by, cx - nx, cy - ny
-    nu, nw = math.hypot(ux, uy), math.hypot(wx, wy)
-    if nu < 1e-3 or nw < max(radius_m, 1e-3):
-        return 0.0
-    alpha = min(math.acos(max(-1.0, min(1.0, (ux * wx + uy * wy) / (nu * nw)))), math.pi - 1e-6)
-    return min(cruise, math.sqrt(max(PX4_TRAJ_P * PX4_ACCEL_M_S2 * radius_m * math.tan(alpha / 2.0), 0.0)))
+def _start_speed(px: float, py: float, gx: float, gy: float, nx: float, ny: float, exit_m_s: float,
+                 cruise: float, radius_m: float, level: bool) -> float:
+    """TrajectoryConstraints.hpp:70-99 computeStartXYSpeedFromWaypoints: the speed at (px, py) that
+    reaches the target (gx, gy) at the speed of its turn towards (nx, ny), at most ``exit_m_s``; 0
+    there where the next point is within the radius or the trajectory is not yet ``level`` with the
+    target (farther than NAV_MC_ALT_RAD: the end of a takeoff's climb)."""
+    d_next = math.hypot(gx - nx, gy - ny)
+    at_target = 0.0
+    if d_next > 0.001 and d_next >= radius_m and level:
+        ux, uy = gx - px, gy - py
+        nu = math.hypot(ux, uy)
+        cos_alpha = (ux * (gx - nx) + uy * (gy - ny)) / (nu * d_next) if nu > 0.0 else 0.0  # unit_or_zero
+        alpha = min(max(math.acos(max(-1.0, min(1.0, cos_alpha))), 0.0), math.pi - 1e-6)
+        turn = math.sqrt(max(PX4_TRAJ_P * PX4_ACCEL_M_S2 * radius_m * math.tan(alpha / 2.0), 0.0))
+        at_target = min(turn, exit_m_s, cruise)
+    return min(cruise, _speed_from_distance(math.hypot(px - gx, py - gy), at_target, PX4_ACCEL_M_S2))
+
+
+@kernel
+def _waypoints_speed(px: float, py: float, gx: float, gy: float, nx: float, ny: float, cruise: float,
+                     radius_m: float, level: bool) -> float:
+    """TrajectoryConstraints.hpp:111-127 computeXYSpeedFromWaypoints<3> on (trajectory position,
+    target, next), as PositionSmoothing.cpp:85-105 (_getMaxXYSpeed) asks it every cycle: backwards
+    from a stop at the next point, so the speed through the target also still stops at the next one
+    (a short next leg slows the corner), and the turn's angle is the one from where the trajectory
+    is (the emulator's sitl/trajectory.py px4_xy_speed_m_s)."""
+    exit_m_s = _start_speed(gx, gy, nx, ny, nx, ny, 0.0, cruise, radius_m, True)
+    return _start_speed(px, py, gx, gy, nx, ny, exit_m_s, cruise, radius_m, level)
 
 
 @kernel
@@ -180,15 +215,16 @@ def _clamped(vx: float, vy: float, vz: float, xy_limit: float, z_limit: float):
 
 
 @kernel
-def _smoothing_step(state, dt: float, fx: float, fy: float, gx: float, gy: float, v_end: float, cruise: float,
-                    radius_m: float, x: float, y: float) -> None:
+def _smoothing_step(state, dt: float, fx: float, fy: float, gx: float, gy: float, cruise: float,
+                    radius_m: float, x: float, y: float, nx: float, ny: float, has_next: bool) -> None:
     """One cycle of PX4's one PositionSmoothing (lib/motion_planning/PositionSmoothing.cpp),
     ``state`` = [x, y, vx, vy, ax, ay, speed lock (-1: none), z, vz, az] carried from one
     waypoint to the next: the velocity target points at the waypoint (gx, gy), or, while the
     trajectory turns (_isTurning: over 0.2 m/s and over 11.5 degrees off the direction to a
     waypoint farther than the radius), at the L1 point 5 m ahead on the line from (fx, fy)
-    (_getL1Point), at the speed that still reaches the waypoint at ``v_end`` (locked while
-    turning), and the trajectory follows it jerk-limited (VelocitySmoothing), in time slowed by
+    (_getL1Point), at the speed that still reaches the waypoint at its corner speed towards the
+    next point (nx, ny) (``has_next``; recomputed every cycle: _waypoints_speed) or stops there
+    (locked while turning), and the trajectory follows it jerk-limited (VelocitySmoothing), in time slowed by
     how far the vehicle (x, y) is behind (_generateTrajectory, MPC_XY_ERR_MAX). So the setpoint
     itself rounds a bend outside it. While a takeoff's climb ends (z, vz, az) the velocity target
     is 3D (towards the waypoint's altitude at hypot(xy, z speed), clamped to each, the whole vector
@@ -198,7 +234,10 @@ def _smoothing_step(state, dt: float, fx: float, fy: float, gx: float, gy: float
     px, py, vx, vy = state[0], state[1], state[2], state[3]
     dn, de = gx - px, gy - py
     dist, speed = math.hypot(dn, de), math.hypot(vx, vy)
-    xy_speed = min(cruise, _speed_from_distance(dist, v_end, PX4_ACCEL_M_S2))
+    if has_next:
+        xy_speed = _waypoints_speed(px, py, gx, gy, nx, ny, cruise, radius_m, abs(state[7]) < PX4_ALT_RAD_M)
+    else:
+        xy_speed = min(cruise, _speed_from_distance(dist, 0.0, PX4_ACCEL_M_S2))
     if speed > 0.2 and dist > radius_m and (vx * dn + vy * de) / (speed * dist) < 0.98:
         if state[6] >= 0.0:
             xy_speed = min(state[6], xy_speed)
@@ -260,7 +299,7 @@ def _fly(corners, radii, stop_flags, hold_flags, speed_m_s: float, hold_s: float
          climb_m: float, offsets, i0x: float, i0y: float):
     """px4_track's integration (compiled): (xs, ys, legs, along) of the modelled vehicle."""
     n = corners.shape[0]
-    dt, kp, kv, ki = STEP_S, PX4_XY_P, PX4_XY_VEL_P, PX4_XY_VEL_I
+    dt, kp, kv, ki, kd = STEP_S, PX4_XY_P, PX4_XY_VEL_P, PX4_XY_VEL_I, PX4_XY_VEL_D
     x, y, vx, vy = corners[0, 0], corners[0, 1], v0x, v0y
     state = np.zeros(10)
     state[0], state[1], state[2], state[3], state[6] = x, y, vx, vy, -1.0
@@ -270,32 +309,47 @@ def _fly(corners, radii, stop_flags, hold_flags, speed_m_s: float, hold_s: float
     xs[0], ys[0], along[0], legs[0] = x, y, 0.0, 1
     m = 1
     ix, iy = i0x, i0y
+    # the achieved horizontal acceleration and the commands still on their way to it (a ring, oldest at
+    # ``slot``); a moving start holds its speed against the drag (telemetry gives no acceleration)
+    ax, ay = PX4_DRAG_PER_S * v0x, PX4_DRAG_PER_S * v0y
+    queue = np.empty((_DELAY_STEPS, 2))
+    queue[:, 0], queue[:, 1] = ax, ay
+    slot = 0
+    lag = min(dt / PX4_ACCEL_LAG_S, 1.0)
     for k in range(1, n):
         radius_k = radii[k]  # the item flown to: its own acceptance radius
         r2 = radius_k * radius_k
         tx, ty = corners[k, 0], corners[k, 1]
         ax_, ay_ = corners[k - 1, 0], corners[k - 1, 1]
         stop_here = k == n - 1 or stop_flags[k]
-        v_end = 0.0
-        if not stop_here:
-            v_end = _corner_speed(ax_, ay_, tx, ty, corners[k + 1, 0], corners[k + 1, 1], speed_m_s, radius_k)
         lx, ly = tx - ax_, ty - ay_
         leg_len2 = lx * lx + ly * ly
         leg_len = math.sqrt(leg_len2)
         wait_s = hold_s if hold_flags[k] else 0.0
         limit = math.hypot(tx - x, ty - y) / max(min(speed_m_s, 1e9), 0.05) * 4.0 + wait_s + MAX_SETTLE_S
         t, arrived = 0.0, -1.0
-        gx, gy, fx, fy, aim_v_end, offtrack_t = tx, ty, ax_, ay_, v_end, -1.0
+        nx, ny = (tx, ty) if stop_here else (corners[k + 1, 0], corners[k + 1, 1])
+        gx, gy, fx, fy, offtrack_t = tx, ty, ax_, ay_, -1.0
+        next_x, next_y, has_next = nx, ny, not stop_here
         while t < limit:
             t += dt
-            _smoothing_step(state, dt, fx, fy, gx, gy, aim_v_end, speed_m_s, radius_k, x, y)
-            # PX4's cascade: velocity setpoint + P on position, then PI on velocity, plus the feed-forward;
-            # the airframe's drag against it
+            _smoothing_step(state, dt, fx, fy, gx, gy, speed_m_s, radius_k, x, y, next_x, next_y,
+                            has_next)
+            # PX4's cascade (PositionControl.cpp:147): velocity setpoint + P on position, then PI on velocity,
+            # D on the vehicle's acceleration, plus the feed-forward; SIH's airframe answers it late (the
+            # delay, then the lag) against its drag
             ex, ey = state[2] + kp * (state[0] - x) - vx, state[3] + kp * (state[1] - y) - vy
             ix, iy = ix + ki * ex * dt, iy + ki * ey * dt
-            cx = state[4] + kv * ex + ix - PX4_DRAG_PER_S * vx
-            cy = state[5] + kv * ey + iy - PX4_DRAG_PER_S * vy
-            vx, vy = vx + cx * dt, vy + cy * dt
+            cx = state[4] + kv * ex + ix - kd * (ax - PX4_DRAG_PER_S * vx)
+            cy = state[5] + kv * ey + iy - kd * (ay - PX4_DRAG_PER_S * vy)
+            size = math.hypot(cx, cy)
+            if size > PX4_ACCEL_XY_MAX_M_S2:
+                cx, cy = cx * PX4_ACCEL_XY_MAX_M_S2 / size, cy * PX4_ACCEL_XY_MAX_M_S2 / size
+            late_x, late_y = queue[slot, 0], queue[slot, 1]
+            queue[slot, 0], queue[slot, 1] = cx, cy
+            slot = (slot + 1) % _DELAY_STEPS
+            ax, ay = ax + lag * (late_x - ax), ay + lag * (late_y - ay)
+            vx, vy = vx + (ax - PX4_DRAG_PER_S * vx) * dt, vy + (ay - PX4_DRAG_PER_S * vy) * dt
             x, y = x + vx * dt, y + vy * dt
             xs, ys, along, legs = _grown(xs, m), _grown(ys, m), _grown(along, m), _grown(legs, m)
             u = 0.0 if leg_len2 < 1e-18 else min(max(((x - ax_) * lx + (y - ay_) * ly) / leg_len2, 0.0), 1.0)
@@ -315,10 +369,12 @@ def _fly(corners, radii, stop_flags, hold_flags, speed_m_s: float, hold_s: float
             px, py = ax_ + u * lx, ay_ + u * ly
             if leg_len > 1e-3 and math.hypot(x - px, y - py) > radius_k:
                 if offtrack_t < 0.0 or t - offtrack_t >= PX4_RETARGET_S - 1e-9:
+                    # the waypoint the next point (FlightTaskAuto.cpp:680-684)
                     offtrack_t, gx, gy, fx, fy = t, px, py, x, y
-                    aim_v_end = _corner_speed(x, y, px, py, tx, ty, speed_m_s, radius_k)
+                    next_x, next_y, has_next = tx, ty, True
             elif offtrack_t >= 0.0:
-                offtrack_t, gx, gy, fx, fy, aim_v_end = -1.0, tx, ty, ax_, ay_, v_end
+                offtrack_t, gx, gy, fx, fy = -1.0, tx, ty, ax_, ay_
+                next_x, next_y, has_next = nx, ny, not stop_here
     return xs[:m], ys[:m], legs[:m], along[:m]
 
 
