@@ -61,7 +61,9 @@ def test_a_path_is_placed_once_however_often_the_passes_come_back_to_it(monkeypa
     place = flown_track.place_for_flown_track
     monkeypatch.setattr(flown_track, "place_for_flown_track",
                         lambda scenario, waypoints, **kw: placed.append(1) or place(scenario, waypoints, **kw))
-    model = TrackModel(autopilot=autopilot, acceptance_radius_m=0.5 if autopilot == "px4" else 0.2)
+    # PX4 at a 1 m radius: at 0.5 m (the model after px4fid's emulator: its airframe's delay, the D term)
+    # PX4 flies this bend unheld 0.20 m from the block, as the emulator's PX4 does (0.205 m), and holds nothing
+    model = TrackModel(autopilot=autopilot, acceptance_radius_m=1.0 if autopilot == "px4" else 0.2)
     placement = fit_flown_track(hemmed_scenario(), sharp_bend(True), speed_m_s=1.0, margin_m=0.2, for_time=False,
                                 model=model)
     assert placement.holds == (1,)
