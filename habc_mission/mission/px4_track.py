@@ -45,8 +45,8 @@ rejoin) starts with the velocity integrator the vehicle has then (``start_integr
 :func:`px4_integrator_estimate`): PX4 never resets it in flight, a new mission included
 (mc_pos_control/MulticopterPositionControl.cpp:465-473 resets it only before takeoff), and from zero
 the modelled vehicle slowed at once against the drag while the real one was pushed on along its
-earlier heading. Against the emulator's PX4 after px4fix
-(``python tools/px4_corner_fit.py``): README, session 7 "px4refit".
+earlier heading. Against the emulator's PX4 (``python tools/px4_corner_fit.py``): README, "In-flight
+replanning", session 7 "px4refit" and session 9 "px4model" (after px4fid's airframe and corner speed).
 """
 from __future__ import annotations
 
