@@ -18,8 +18,10 @@ median of a few zones) plus a verified upload (a mission download timed before t
 is ``speedup`` vehicle seconds. It is raised after every swap to LATENCY_FACTOR times the longest
 sample-to-confirmation delay seen. The new mission is made from where the vehicle turns for it
 after the making (its dry-run time) and the upload (:meth:`InFlight._to_come_s`). A swap that runs
-later than allowed is caught (the watchdog, ``_too_late``, ``_check_late``: brake if the way on is
-no longer clear). A sample that waited in the queue while a swap held the flight loop up is
+later than allowed is caught (the watchdog, ``_too_late``, ``_check_late``) when the way on is no
+longer clear: the watchdog brakes; the two others replan from where the vehicle is then
+(``_late``: the replan brakes only where one for an event would), up to MAX_LATE_REPLANS times in a
+row, then brake. A sample that waited in the queue while a swap held the flight loop up is
 replaced by the vehicle's latest position (STALE_S).
 
 Everything is on the flown map (``prepared.world``, the scenario ``prepared.scale`` times larger):
@@ -64,7 +66,7 @@ from .link.protocol import VehicleClient
 from .mission.corner_cut import CUT_CAP_M, blend_half_length_m
 from .mission.items import mission_path_m, plan_to_mission, track_model
 from .replan import (STOPPED_M_S, ReplanSettings, VehicleState, first_leg_clearance_m, flown_on, progress_along,
-                     px4_stop_m, replan, restart_fly_on_m)
+                     px4_stop_m, replan, restart_fly_on_m, stopping_distance_m, with_fly_on)
 from .scenario import Obstacle, Scenario, circle_to_polygon
 from .swap import MAX_UPLOAD_ATTEMPTS, SLOW_FRACTION, Brake, Hold, ReturnHome, SwapMonitor, Upload
 
@@ -82,6 +84,9 @@ POSITION_PERIOD_S = 1.0 / POSITION_RATE_HZ
 MIN_SWAP_LATENCY_S = 2.0 / POSITION_RATE_HZ
 MAX_SWAP_LATENCY_S = 60.0  # the most ReplanSettings.swap_latency_s takes
 WATCHDOG_STEP_S = 0.05  # wall seconds between the watchdog's checks once the latency allowed for is spent
+# A swap that runs late with its way on no longer clear replans from where the vehicle is this many
+# times in a row (InFlight._late; each with the latency learnt from the late one), then brakes
+MAX_LATE_REPLANS = 2
 UPLOAD_DOWNLOADS = 3.0  # a verified upload and set-current: about three mission downloads' round trips
 LINK_PROBES = 3  # mission downloads timed before the flight (probe_link_s)
 DRY_RUN_RADIUS_MARGINS = 1.75  # the dry run's zone: a circle of this many margins (0.35 m on the paper map)
@@ -221,6 +226,7 @@ class InFlight:
         # ... and whether the way onto them from the vehicle was checked when it was made (mission_items)
         self.way_on_checked = False
         self.making_s = 0.0  # vehicle seconds the vehicle flies on while a new mission is made
+        self.late_replans = 0  # late swaps replanned from where the vehicle was since the last on time (_late)
         link_s = probe_link_s(client)
         self.upload_s = self.speedup * UPLOAD_DOWNLOADS * link_s  # vehicle seconds a verified upload takes
         replan_s, mission_s = self._dry_run_s()
@@ -242,15 +248,16 @@ class InFlight:
         sample = self._fresh(sample)
         if sample is None:
             return []
-        actions = list(self.monitor.on_sample(sample.t_s, (sample.x_m, sample.y_m), (sample.vx_m_s, sample.vy_m_s)))
+        actions = [(a, sample) for a in self.monitor.on_sample(sample.t_s, (sample.x_m, sample.y_m),
+                                                               (sample.vx_m_s, sample.vy_m_s))]
         directives = []
-        while actions:
-            action = actions.pop(0)
+        while actions:  # each with the sample it was decided at (a late swap's replan: the vehicle's latest)
+            action, sample = actions.pop(0)
             self.say(f"t={sample.t_s:.1f} s: {type(action).__name__.lower()}: {action.reason}")
             if isinstance(action, Upload):
-                directive, more = self._upload(action.path, action.first, action.reason, sample)
+                directive, more, at = self._upload(action.path, action.first, action.reason, sample)
                 directives.append(directive)
-                actions.extend(more)
+                actions.extend((a, at) for a in more)
             elif isinstance(action, Brake):
                 directives.append(self._pause(action.reason))
             elif isinstance(action, ReturnHome):
@@ -293,9 +300,9 @@ class InFlight:
         return sample
 
     def _upload(self, path, first: int, reason: str, sample: Sample):
-        """(directive, the monitor's follow-up actions) for one Upload."""
+        """(directive, the monitor's follow-up actions, the sample they were decided at) for one Upload."""
         if first >= len(path):  # it reaches the goal before a new mission could take effect
-            return None, self.monitor.on_upload(True, sample.t_s)
+            return None, self.monitor.on_upload(True, sample.t_s), sample
         was_paused = self.paused
         watchdog = self._watchdog(sample, path, first)
         failed = None
@@ -316,12 +323,13 @@ class InFlight:
             # the watchdog's brake must reach the flight monitor even when what follows is no Brake
             # (a ReturnHome after the last attempt resumes at once: its BRAKE was unexplained)
             braked = Paused("braked while the mission was made") if self.paused and not was_paused else None
-            return braked, self.monitor.on_upload(False, self._vehicle_now(sample))
-        late = self._too_late(sample) or (
-            "making the mission ran past the latency the replan allowed for (braked meanwhile)"
-            if self.paused and not was_paused else "")
+            return braked, self.monitor.on_upload(False, self._vehicle_now(sample)), sample
+        if self.paused and not was_paused:  # the watchdog braked: the vehicle stops, then replans at rest
+            late = "making the mission ran past the latency the replan allowed for (braked meanwhile)"
+            return self._pause(late), self.monitor.on_late(sample.t_s, late), sample
+        late = self._too_late(sample)
         if late:
-            return self._pause(late), self.monitor.on_late(sample.t_s, late)
+            return self._late(sample, late)
         made_s = time.monotonic()
         if not self.way_on_checked and not self.paused:
             self._hold_until_due(sample)
@@ -330,7 +338,7 @@ class InFlight:
             directive = self._swap(items, current)
         except HabcError as error:
             self.say(f"  the new mission did not reach the vehicle: {error}")
-            return None, self.monitor.on_upload(False, self._vehicle_now(sample))
+            return None, self.monitor.on_upload(False, self._vehicle_now(sample)), sample
         t = self._vehicle_now(sample)
         self.swaps.append(Swapped(t, tuple(map(tuple, path)), reason))
         self.say(f"  new mission on the vehicle at t={t:.1f} s, {len(path) - first} waypoint(s) to the goal "
@@ -341,12 +349,47 @@ class InFlight:
         # what the vehicle flies from now on is the mission, not the replanned path (later replans
         # predict its flight along it: flown_on, progress_along)
         flown = np.vstack([np.asarray(path, float)[:first], self.flown_first])
-        more = self.monitor.on_upload(True, t, flown) + self._check_late(sample, t - sample.t_s, was_paused,
-                                                                         since_making_s=t - making_t)
+        self.monitor.on_upload(True, t, flown)
+        late = self._check_late(sample, t - sample.t_s, was_paused, since_making_s=t - making_t)
         # what the swap itself took: the hold is no cost of it (learnt, it raised the latency allowed
         # for by LATENCY_FACTOR after every held swap, as each took the whole latency by design)
         self._learn_latency(t - sample.t_s - self.speedup * (sent_s - made_s))
-        return directive, more
+        if late:
+            return (directive, *self._late(sample, late)[1:])
+        self.late_replans = 0
+        return directive, [], sample
+
+    def _late(self, sample: Sample, why: str):
+        """(directive, the monitor's follow-up, the sample it was decided at) for a swap that runs or
+        ran late with the way onto its mission from where the vehicle is no longer clear (``why``):
+        a replan from the vehicle's latest position (:meth:`_latest_sample`), which brakes only where
+        a replan for an event would (SwapMonitor.on_late), at most MAX_LATE_REPLANS times in a row;
+        after that, or with no position, BRAKE and replan at rest, as before."""
+        latest = self._latest_sample(sample) if self.late_replans < MAX_LATE_REPLANS else None
+        if latest is None:
+            return self._pause(why), self.monitor.on_late(sample.t_s, why), sample
+        self.late_replans += 1
+        self.say(f"  {why}: replan from where the vehicle is at t={latest.t_s:.1f} s")
+        vehicle = ((latest.x_m, latest.y_m), (latest.vx_m_s, latest.vy_m_s))
+        return None, self.monitor.on_late(latest.t_s, why, vehicle), latest
+
+    def _latest_sample(self, sample: Sample) -> Sample | None:
+        """The vehicle's latest position as a sample, handed over now (None without one later than
+        ``sample``): its velocity the mean over the time since ``sample`` when that spans at least
+        two position periods (the sample's own is a window's mean too), else the sample's."""
+        latest = self.client.latest_position()
+        if latest is None or self.boot_offset_s is None:
+            return None
+        t_s = latest.t_s - self.boot_offset_s
+        if t_s <= sample.t_s:
+            return None
+        x, y = (float(v) for v in geodetic_to_local(latest.lat_deg, latest.lon_deg, self.world.origin))
+        dt = t_s - sample.t_s
+        vx, vy = (sample.vx_m_s, sample.vy_m_s) if dt < 2.0 * POSITION_PERIOD_S else \
+            ((x - sample.x_m) / dt, (y - sample.y_m) / dt)
+        self.fed_s = max(self.fed_s or t_s, t_s)  # samples older than this one are stale now (_fresh)
+        return replace(sample, t_s=t_s, x_m=x, y_m=y, vx_m_s=float(vx), vy_m_s=float(vy), boot_s=latest.t_s,
+                       wall_s=time.monotonic())
 
     def _hold_until_due(self, sample: Sample) -> None:
         """Hold a mission made as planned (its way on from the vehicle unchecked: mission_items)
@@ -363,15 +406,40 @@ class InFlight:
     def _watchdog(self, sample: Sample, path, first: int) -> Watchdog:
         """A timer that brakes the vehicle should making the mission run past the moment the upload
         must start to take effect within the latency the replan allowed for, unless the way onto
-        the new path from where the vehicle is then is still clear (:meth:`_still_flyable`, checked
-        again every WATCHDOG_STEP_S); :meth:`_too_late` then says why."""
+        the new path from where the vehicle is then is still clear (:meth:`_still_flyable`) or the
+        vehicle can still stop before every known zone's margin after the next check and an upload's
+        time (:meth:`_can_still_stop`; the late mission is then replanned from where the vehicle is
+        once made, :meth:`_late`), both checked again every WATCHDOG_STEP_S; :meth:`_too_late`
+        then says why."""
         if self.paused:  # held (BRAKE/LOITER): it does not move while the swap is under way
             return Watchdog(None)
         left_s = (self.monitor.settings.swap_latency_s - self.upload_s) / max(self.speedup, 1e-9)
         ahead_s = self.upload_s + self.speedup * WATCHDOG_STEP_S  # vehicle seconds to the next check and an upload
-        return Watchdog(max(0.0, sample.wall_s + left_s - time.monotonic()),
-                        still_safe=lambda: self._still_flyable(path[first:], self._assumed_velocity(sample), ahead_s),
+
+        def still_safe() -> bool:
+            velocity = self._assumed_velocity(sample)
+            return self._still_flyable(path[first:], velocity, ahead_s) or self._can_still_stop(velocity, ahead_s)
+
+        return Watchdog(max(0.0, sample.wall_s + left_s - time.monotonic()), still_safe=still_safe,
                         brake=self._brake_now)
+
+    def _can_still_stop(self, velocity, latency_s: float) -> bool:
+        """The vehicle, flying its old path on for ``latency_s`` vehicle seconds at ``velocity`` and
+        then stopping (replan.stopping_distance_m at the replan's deceleration, less than BRAKE's),
+        stays out of every known zone inflated by the margin: the issue's brake rule (inside a zone's
+        margin, or unable to stop before it), so a making slowed by the load need not stop a vehicle
+        that is not yet committed (pop-up campaign, warehouse rack-to-shelves seed 9 at 30 %: the
+        watchdog braked 0.3 s into a swap with the zone 2 m ahead). The old path is the mission's,
+        clear of the map's obstacles; only the zones lie across it."""
+        here = self._here()
+        zones = tuple(self.monitor.zones.values())
+        if here is None:
+            return False
+        speed = math.hypot(*velocity)
+        flown, end, u = flown_on(here, velocity, latency_s, self._old_path(np.asarray(here, float)))
+        flown, _ = with_fly_on(flown, end, u, stopping_distance_m(speed, self.monitor.settings.decel_m_s2))
+        reach = _polyline(flown)
+        return not any(zone.inflated(self.world.margin_m).intersects(reach) for zone in zones)
 
     def _assumed_velocity(self, sample: Sample) -> tuple[float, float]:
         """The velocity the checks of a late swap assume (:meth:`_still_flyable`): a vehicle flying
@@ -407,7 +475,7 @@ class InFlight:
             self.brake_unconfirmed = True
 
     def _too_late(self, sample: Sample) -> str:
-        """Why the vehicle must stop before the new mission goes up ("" if it need not): the replan
+        """Why the new mission must not go up as made ("" if it may; :meth:`_late`): the replan
         and the mission took so long that with the upload still to come the vehicle would fly its
         old path past where the replan has it turn (the swap latency allowed for), and the way onto
         the new mission's first waypoint from where it is now, after the upload, would cut into a
@@ -480,13 +548,14 @@ class InFlight:
             zones.append(min(runs[1:] if k == 0 else runs, key=sum))
         return sorted(zones, key=sum)[len(zones) // 2]
 
-    def _check_late(self, sample: Sample, delay_s: float, was_paused: bool, *, since_making_s: float = 0.0) -> list:
-        """The monitor's follow-up when the new mission took effect later than the replan allowed
-        for, or later than the way onto it was checked for (``since_making_s``, vehicle seconds from
-        the start of its making, against :meth:`_to_come_s`), or with the way onto it unchecked:
-        the vehicle is elsewhere than planned, so its predicted way onto the new mission from
-        where it is now (replan.first_leg_clearance_m, the mission's corner-cut model) is checked
-        against the map and the zones; if it would cut into a margin, SwapMonitor.on_late."""
+    def _check_late(self, sample: Sample, delay_s: float, was_paused: bool, *, since_making_s: float = 0.0) -> str:
+        """Why the new mission needs the late swap's follow-up (:meth:`_late`; "" if it does not): it
+        took effect later than the replan allowed for, or later than the way onto it was checked for
+        (``since_making_s``, vehicle seconds from the start of its making, against
+        :meth:`_to_come_s`), or with the way onto it unchecked: the vehicle is elsewhere than
+        planned, so its predicted way onto the new mission from where it is now
+        (replan.first_leg_clearance_m, the mission's corner-cut model) is checked against the map
+        and the zones, and it is needed when that way would cut into a margin."""
         # The way on is checked for the making's dry-run median (_to_come_s), so a making slower
         # than that has the vehicle take effect further on than checked, maybe past the turn point,
         # well within the latency the replan allowed for (which adds the replan's time and 25 %)
@@ -498,7 +567,7 @@ class InFlight:
         # the start, flew that line across a corner the replan had it past, 0.06-0.09 m from
         # 'ellipse': PX4 pop-up campaign, paper case10 seed 9 at 30 %)
         if was_paused or (on_time and not self.monitor.settings.rejoin_line):
-            return []  # held during the upload: where the replan planned from (real ArduPilot drifts a
+            return ""  # held during the upload: where the replan planned from (real ArduPilot drifts a
             # few mm in BRAKE: the check from there braked it again for 0.007 m); or on time, the way
             # onto it checked from where the vehicle was. A mission as planned, its way on unchecked
             # (mission_items), taking effect sooner than planned has the vehicle turn for its first
@@ -506,7 +575,7 @@ class InFlight:
             # zones, the second mission 0.2 s after the first).
         here = self._here()
         if here is None:
-            return []
+            return ""
         world = self._known_world()
         onto = np.vstack([here, self.flown_first])
         velocity = self._assumed_velocity(sample)
@@ -529,11 +598,11 @@ class InFlight:
         leg = min(first_leg_clearance_m(world, onto, v, self.world.margin_m, latency_s=0.0, **join)
                   for v, join in checks)
         if leg >= 0:
-            return []
+            return ""
         unchecked = "" if self.way_on_checked else "; made as planned, its way on unchecked"
-        return self.monitor.on_late(sample.t_s, f"the new mission took {delay_s:.1f} s to take effect (the replan "
-                                                f"allowed {self.monitor.settings.swap_latency_s:.1f} s{unchecked}) and "
-                                                f"the way onto it from here would cut {-leg:.3f} m into a margin")
+        return (f"the new mission took {delay_s:.1f} s to take effect (the replan allowed "
+                f"{self.monitor.settings.swap_latency_s:.1f} s{unchecked}) and the way onto it from here would cut "
+                f"{-leg:.3f} m into a margin")
 
     def _learn_latency(self, delay_s: float) -> None:
         if LATENCY_FACTOR * delay_s > self.latency_s:

@@ -23,7 +23,8 @@ known zones; if they did, or a brake was waiting for the vehicle to stop, replan
 Brake while the vehicle moves (the way back is planned from rest), then ReturnHome along a path
 planned to the start, or Hold. A new mission that took effect later than the
 replan allowed for, with the way onto it from where the vehicle is now crossing a zone's margin,
-gives Brake (:meth:`SwapMonitor.on_late`). A failed upload gives Brake, and the next
+gives a replan from where the vehicle is then (its Brake or Upload), or Brake when the caller has
+no such state (:meth:`SwapMonitor.on_late`). A failed upload gives Brake, and the next
 sample at rest retries the same replan; after ``MAX_UPLOAD_ATTEMPTS`` failures ReturnHome.
 The swap time of a zone is from its event to the first sample, once the new mission is on the
 vehicle, whose velocity points within ``ON_LEG_DEG`` of the new path's first waypoint, or that is
@@ -183,11 +184,19 @@ class SwapMonitor:
             return [self._home(self.last, f"{self.attempts} uploads failed")]
         return [Brake(f"upload {self.attempts} of the new mission failed: brake, then retry")]
 
-    def on_late(self, t_s: float, why: str) -> list:
-        """The new mission took effect later than the replan allowed for, and the way onto it from
-        where the vehicle is now crosses a zone's margin (``why``): brake, and replan at rest."""
+    def on_late(self, t_s: float, why: str, vehicle=None) -> list:
+        """The new mission took (or takes) effect later than the replan allowed for, and the way onto
+        it from where the vehicle is now cuts into a margin (``why``). Without ``vehicle``: brake, and
+        replan at rest. With ``vehicle`` (its position and velocity at ``t_s``, local metres and m/s):
+        replan from there, as for an event, so that it brakes only where that replan says it must (a
+        zone within its stopping distance or its swap latency, or no first leg it can fly clear): a
+        swap late by the machine's load is not itself a reason to stop (issue 14; pop-up campaign,
+        paper case2 seed 1 at 30 %: 0.5 vehicle s where 0.2 s was allowed, braked)."""
         if self.finished:
             return []
+        if vehicle is not None:
+            position, velocity = vehicle
+            return self._replan(t_s, np.asarray(position, float), velocity)
         self.waiting = True
         for record in self.turning:
             record.braked = True

@@ -19,12 +19,15 @@ from habc_mission.errors import HabcError, LinkError, NoPathError
 from habc_mission.events import events_from_dict
 from habc_mission.frames import geodetic_to_local
 from habc_mission.geometry import path_is_clear
-from habc_mission.inflight import InFlight, Watchdog
+from habc_mission.frames import local_to_geodetic
+from habc_mission.inflight import MAX_LATE_REPLANS, InFlight, Watchdog
 from habc_mission.link.client import open_client
 from habc_mission.link.connection import mavlink2
-from habc_mission.link.flight import NewMission, Sample
+from habc_mission.link.flight import NewMission, Paused, Sample
+from habc_mission.link.protocol import FlightEvent
 from habc_mission.popup import point_at
 from habc_mission.replan import ReplanSettings
+from habc_mission.swap import Brake, Upload
 from habc_mission.scenario import resolve
 
 pytestmark = pytest.mark.timeout(240)
@@ -34,6 +37,7 @@ AUTOPILOTS = ["ardupilot", "px4"]
 QUIET_LATENCY_S = 1.0  # vehicle s: above this, the latency measured before the flight says the machine is loaded
 # what a brake's line says when the swap itself ran late (inflight.InFlight._too_late, _check_late, the watchdog)
 LATE_LINES = ("more than the", "ran past the latency", "to take effect (the replan allowed")
+REPLANNED_LATE = "replan from where the vehicle is at"  # inflight.InFlight._late's line
 
 
 @pytest.fixture(scope="module")
@@ -151,11 +155,15 @@ def test_a_popup_zone_is_flown_round_without_stopping(case1, autopilot):
     # slow: the replan and its mission ran past the latency allowed for (the line says so), or the
     # latency measured before the flight was so long (a quiet machine measures 0.2-0.8 vehicle s at
     # this speed-up) that the replan, planning from where the vehicle is then, found no first leg.
-    loaded = out.swap.latency_s > QUIET_LATENCY_S
+    # (a late swap whose way on was no longer clear replans from where the vehicle is: a brake then
+    # is that replan's, after a swap the load made late)
+    loaded = out.swap.latency_s > QUIET_LATENCY_S or any(REPLANNED_LATE in line for line in out.lines)
     assert not brakes or entry["brake_avoidable"] is False or loaded or all(
         any(late in line for late in LATE_LINES) for line in brakes), out.lines
-    # a brake before the upload (too late) still ends in one swap; one after a swap may add another
-    assert 1 <= len(out.swap.swaps) <= 1 + len(brakes), out.lines
+    # a brake before the upload (too late) still ends in one swap; one after a swap, or a late swap's
+    # replan from where the vehicle is, may add another
+    replanned_late = sum(REPLANNED_LATE in line for line in out.lines)
+    assert 1 <= len(out.swap.swaps) <= 1 + len(brakes) + replanned_late, out.lines
     # the flown track went round the zone: verified against the map and the zone, from telemetry
     assert zone_clearance(out, "popup") >= out.report.verify_margin_m
 
@@ -310,7 +318,7 @@ def held_flight(*, way_on_checked: bool, paused: bool = False) -> InFlight:
     flight = object.__new__(InFlight)
     flight.paused, flight.brake_unconfirmed, flight.speedup = paused, False, HOLD_SPEEDUP
     flight.upload_s, flight.way_on_checked, flight.flown_first = HOLD_UPLOAD_S, way_on_checked, np.zeros((1, 2))
-    flight.making_s = 0.0
+    flight.making_s, flight.late_replans, flight.fed_s = 0.0, 0, None
     flight.swaps, flight.say, flight.boot_offset_s = [], lambda line: None, None
     flight.client = SimpleNamespace(latest_position=lambda: None)
     flight.monitor = SimpleNamespace(settings=ReplanSettings(swap_latency_s=HOLD_LATENCY_S),
@@ -320,7 +328,7 @@ def held_flight(*, way_on_checked: bool, paused: bool = False) -> InFlight:
     flight._here = lambda: (0.0, 0.0)
     flight.mission_items = lambda path, first, here: ((), 1)
     flight._too_late = lambda sample: ""
-    flight._check_late = lambda sample, delay_s, was_paused, **since: []
+    flight._check_late = lambda sample, delay_s, was_paused, **since: ""
     flight._learn_latency = lambda delay_s: None
     flight._swap = lambda items, current: NewMission(items=(), current=1, resumed=False)
     return flight
@@ -394,3 +402,73 @@ def test_a_held_swap_does_not_raise_the_latency_allowed_for():
     flight.latency_s = HOLD_LATENCY_S
     upload(flight)
     assert flight.latency_s == HOLD_LATENCY_S and flight.monitor.settings.swap_latency_s == HOLD_LATENCY_S
+
+
+def late_swap(case1, *, too_late: str = "", check_late: str = "", replans_before: int = 0):
+    """InFlight._upload (held_flight) of a swap that ``too_late`` runs late before its upload, or
+    ``check_late`` took effect late, its way on no longer clear; the vehicle's latest position 0.5 m
+    east of the sample's, 0.5 vehicle s later. (what _upload returned, the monitor's on_late calls,
+    the BRAKEs sent)."""
+    scenario = case1[0]
+    flight = held_flight(way_on_checked=True)
+    flight.late_replans, flight.boot_offset_s, flight.world = replans_before, 0.0, scenario
+    lat, lon, _ = local_to_geodetic(0.5, 0.0, scenario.origin)
+    brakes, asked = [], []
+    flight.client = SimpleNamespace(latest_position=lambda: FlightEvent("position", t_s=10.5, lat_deg=lat, lon_deg=lon),
+                                    brake=lambda: brakes.append(1))
+    replanned = Upload(path=((0.5, 0.0), (2.0, 1.0)), first=1, reason="replanned")
+    flight.monitor.on_late = lambda t_s, why, vehicle=None: asked.append((t_s, why, vehicle)) or (
+        [replanned] if vehicle is not None else [Brake(why)])
+    flight._too_late = lambda sample: too_late
+    flight._check_late = lambda sample, delay_s, was_paused, **since: check_late
+    sample = Sample(t_s=10.0, x_m=0.0, y_m=0.0, vx_m_s=0.8, vy_m_s=0.0, current=1, wall_s=time.monotonic())
+    out = flight._upload(np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 1.0]]), 1, "test", sample)
+    return out, asked, brakes
+
+
+@pytest.mark.parametrize("where", ["too_late", "check_late"])
+def test_a_late_swap_whose_way_on_is_no_longer_clear_replans_from_where_the_vehicle_is(case1, where):
+    # late by the machine's load, the way onto its mission from where the vehicle is no longer clear:
+    # not a BRAKE, but a replan from the vehicle's latest position (the monitor brakes only where
+    # that replan must: test_swap), its velocity the mean since the sample (0.5 m in 0.5 s east)
+    (directive, more, at), asked, brakes = late_swap(case1, **{where: "late"})
+    assert not brakes and not isinstance(directive, Paused)
+    assert (directive is None) == (where == "too_late")  # after the upload, the mission it made is on the vehicle
+    ((t_s, why, vehicle),) = asked
+    assert t_s == pytest.approx(10.5) and why == "late"
+    assert np.allclose(vehicle[0], (0.5, 0.0), atol=1e-6) and np.allclose(vehicle[1], (1.0, 0.0), atol=1e-6)
+    assert [type(a) for a in more] == [Upload] and at.t_s == pytest.approx(10.5) and at.x_m == pytest.approx(0.5)
+    # late again that many times in a row: BRAKE, then replan at rest
+    (directive, more, at), asked, brakes = late_swap(case1, replans_before=MAX_LATE_REPLANS, **{where: "late"})
+    assert brakes == [1] and asked == [(10.0, "late", None)] and [type(a) for a in more] == [Brake]
+
+
+def slow_making(case1, *, zone_x_m: float) -> list:
+    """The BRAKEs the watchdog sends while a making runs 0.25 wall s past the moment the upload had
+    to start (held_flight: 1.0 vehicle s allowed, 0.4 for the upload, speed-up 2: due 0.3 wall s
+    in), the way onto the new path no longer clear, the vehicle at (0, 0) flying east at 1 m/s
+    along its old path, a zone of 0.35 m centred ``zone_x_m`` ahead on it."""
+    scenario = case1[0]
+    flight = held_flight(way_on_checked=True)
+    flight.world = scenario
+    brakes = []
+    flight.client = SimpleNamespace(latest_position=lambda: None, brake=lambda: brakes.append(1))
+    zone = events_from_dict({"events": [{"at_s": 0.0, "action": "add", "zone": {
+        "name": "popup", "circle": {"center": [zone_x_m, 0.0], "radius": 0.35}}}]}, scenario)[0].zone
+    flight.monitor.zones, flight.monitor.path = {"popup": zone}, np.array([[0.0, 0.0], [20.0, 0.0]])
+    flight.monitor.on_late = lambda t_s, why, vehicle=None: [Brake(why)]
+    flight._watchdog = InFlight._watchdog.__get__(flight)
+    flight._assumed_velocity = lambda sample: (1.0, 0.0)
+    flight._still_flyable = lambda ahead, velocity, latency_s: False
+    flight.mission_items = lambda path, first, here: time.sleep(0.55) or ((), 1)
+    upload(flight)
+    return brakes
+
+
+def test_a_slow_making_brakes_only_once_the_vehicle_could_not_stop_before_the_zone(case1):
+    # the issue's rule: brake if inside the zone's margin or unable to stop before it; a vehicle
+    # 3 m short of the zone flies on while the late mission is made (then replanned from there:
+    # _late); one whose old path, the next check and an upload's time on, and its stop reach the
+    # zone's margin (0.1 m of stop at 2.5 m/s^2 after 0.5 m) is braked by the watchdog
+    assert slow_making(case1, zone_x_m=3.0) == []
+    assert slow_making(case1, zone_x_m=1.0) == [1]

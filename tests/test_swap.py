@@ -199,3 +199,39 @@ def test_a_braked_vehicle_is_replanned_only_once_it_stays_stopped(paper):
         t += 0.1
     (action,) = monitor.on_sample(t, here - 0.05 * leg, (0.0, 0.0))
     assert isinstance(action, Upload) and np.allclose(action.path[0], here - 0.05 * leg)  # from where it stopped
+
+
+def test_a_late_swap_replans_from_where_the_vehicle_is_and_brakes_only_where_that_replan_must(paper):
+    """A swap that runs late (the machine's load), its way on no longer clear: given where the vehicle
+    is now, the monitor replans from there as for an event and brakes only if that replan says so
+    (issue 14: inside the zone's margin or unable to stop before it); without a state, it brakes."""
+    scenario, path = paper
+    length = length_m(path)
+    at = 0.4 - 3.0 / length  # the zone 3 m of path ahead when it appears
+    events = events_from_dict({"events": [{"at_fraction": at, "action": "add", "zone": zone_on(path, 0.4)}]}, scenario)
+    leg = (path[1] - path[0]) / np.hypot(*(path[1] - path[0]))
+
+    def late_monitor():
+        monitor = SwapMonitor(scenario, path, events, settings=ReplanSettings(swap_latency_s=0.2))
+        monitor.on_sample(0.0, path[0], leg)
+        here = point_at(path, at * length + 0.01)
+        (first,) = monitor.on_sample(1.0, here, leg)
+        assert isinstance(first, Upload)
+        return monitor
+
+    # 0.5 m on along its path (the late making's fly-on), the zone still 2.5 m ahead: flown round
+    monitor = late_monitor()
+    on = point_at(path, at * length + 0.5)
+    (action,) = monitor.on_late(1.5, "late", vehicle=(on, leg * scenario.flight.speed_m_s))
+    assert isinstance(action, Upload) and np.allclose(action.path[0], on), action
+    assert not monitor.records[0].braked
+    # already inside the zone's margin: that replan brakes, and the brake is recorded
+    monitor = late_monitor()
+    inside = point_at(path, 0.4 * length - 0.4)
+    (action,) = monitor.on_late(2.0, "late", vehicle=(inside, leg * scenario.flight.speed_m_s))
+    assert isinstance(action, Brake) and "margin" in action.reason, action
+    assert monitor.records[0].braked and monitor.waiting
+    # no state to replan from: brake, then replan at rest, as before
+    monitor = late_monitor()
+    (action,) = monitor.on_late(1.5, "late")
+    assert isinstance(action, Brake) and monitor.waiting

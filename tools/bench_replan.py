@@ -3,7 +3,7 @@
     python tools/bench_replan.py [--maps paper warehouse] [--fractions 0.3 0.6] [--seeds 20]
                                  [--ahead 3.0] [--radius 0.35] [--cold] [--autopilot px4] [--json FILE]
     python tools/bench_replan.py --fly [--autopilot ardupilot|px4] [--speedup 5] [--workers 1]
-                                 [--acceptance-radius M] [--log FILE] ...
+                                 [--acceptance-radius M] [--log FILE] [--seed-list K ...] [--stall-ms MS] ...
 
 ``--fly`` flies every case instead (habc_mission.popup.fly_popup: the flight pipeline on the
 bundled emulator, the zone appearing when the vehicle is ``--ahead`` metres of path before it) and
@@ -16,7 +16,10 @@ event-to-new-mission and event-to-new-leg times (vehicle seconds: at a speed-up 
 of the swap is ``--speedup`` vehicle seconds). ``--acceptance-radius M`` flies the maps with that
 [flight] acceptance_radius instead (the waypoints' param2, which PX4 switches at; issue 10).
 ``--log FILE`` writes every flight's swap messages there (the latency allowed for, each swap's
-wall times, why each brake), flight by flight.
+wall times, why each brake), flight by flight. ``--seed-list K ...`` flies only those seeds (seed k
+is case k of the map, cycling), to iterate on a few cases. ``--stall-ms MS`` (a fault injected, for
+iterating only: never for the figures) makes every in-flight mission take MS wall milliseconds longer
+to make than it does (not the dry run's), as a loaded machine does: the late swap's handling, shown.
 
 For each map and fraction, seed k plans case k (cycling through the map's cases) with plan() and
 that seed, puts a circular zone of ``--radius`` metres centred on the planned path at that
@@ -49,6 +52,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from concurrent.futures import ProcessPoolExecutor  # noqa: E402
 
 from habc_mission.errors import NoPathError  # noqa: E402
+from habc_mission.inflight import InFlight  # noqa: E402
 from habc_mission.mission.items import track_model  # noqa: E402
 from habc_mission.popup import fly_popup, popup_rows  # noqa: E402
 from habc_mission.planning.plan import PlannerSettings, plan  # noqa: E402
@@ -117,7 +121,9 @@ def summary(rows: list[dict]) -> str:
 
 def fly_one(job: tuple) -> dict:
     """One pop-up flight (a process of its own with --workers): its row of popup_rows."""
-    map_name, fraction, seed, autopilot, speedup, ahead_m, radius_m, warm, acceptance_m, keep_log = job
+    map_name, fraction, seed, autopilot, speedup, ahead_m, radius_m, warm, acceptance_m, keep_log, stall_ms = job
+    if stall_ms:
+        stall_missions(stall_ms / 1000.0)
     scenario = load_scenario(bundled_scenarios().get(map_name, map_name))
     if acceptance_m is not None:
         scenario = replace(scenario, flight=replace(scenario.flight, acceptance_radius_m=acceptance_m))
@@ -127,6 +133,19 @@ def fly_one(job: tuple) -> dict:
                        ahead_m=ahead_m, radius_m=radius_m, replan=ReplanSettings(warm_start=warm),
                        say=lines.append if keep_log else (lambda _: None))
     return popup_rows([flight])[0] | {"map": map_name, "log": lines}
+
+
+def stall_missions(stall_s: float) -> None:
+    """--stall-ms: InFlight's in-flight missions (made from where the vehicle is; not the dry run's,
+    which name their zones) each take ``stall_s`` wall seconds longer, in this process."""
+    made = InFlight.mission_items
+
+    def stalled(self, path, first, here=None, *, zones=None):
+        if zones is None and here is not None:
+            time.sleep(stall_s)
+        return made(self, path, first, here, zones=zones)
+
+    InFlight.mission_items = stalled
 
 
 def _median(values) -> float:
@@ -150,12 +169,15 @@ def flown_summary(rows: list[dict]) -> str:
 
 def fly_all(args) -> int:
     jobs = [(m, f, seed, args.autopilot, args.speedup, args.ahead, args.radius, not args.cold,
-             args.acceptance_radius, args.log is not None) for m in args.maps for f in args.fractions for seed in range(args.seeds)]
+             args.acceptance_radius, args.log is not None, args.stall_ms) for m in args.maps for f in args.fractions
+            for seed in (args.seed_list if args.seed_list is not None else range(args.seeds))]
     began = time.perf_counter()
     print(f"pop-up flights: {len(jobs)} on the bundled emulator ({args.autopilot}, speed-up {args.speedup:g}, "
           f"{args.workers} at a time), zone radius {args.radius:g} m appearing {args.ahead:g} m of path before it, "
           f"{'' if args.acceptance_radius is None else f'acceptance radius {args.acceptance_radius:g} m, '}"
-          f"{'random colony' if args.cold else 'HABC warm start'}", flush=True)
+          f"{'random colony' if args.cold else 'HABC warm start'}"
+          f"{f', every in-flight mission stalled {args.stall_ms:g} ms (fault injected)' if args.stall_ms else ''}",
+          flush=True)
     rows = []
     log = None if args.log is None else args.log.open("w")
     with ProcessPoolExecutor(args.workers) as pool:
@@ -199,6 +221,9 @@ def main(argv=None) -> int:
     parser.add_argument("--workers", type=int, default=1, help="--fly: flights at once (default 1)")
     parser.add_argument("--acceptance-radius", type=float, help="--fly: the maps' [flight] acceptance_radius, m")
     parser.add_argument("--log", type=Path, help="--fly: write every flight's swap messages to this file")
+    parser.add_argument("--seed-list", type=int, nargs="+", help="--fly: only these seeds (seed k flies case k)")
+    parser.add_argument("--stall-ms", type=float, default=0.0,
+                        help="--fly: fault injected: every in-flight mission takes this much longer to make")
     args = parser.parse_args(argv)
     for option, path in (("--json", args.json), ("--log", args.log)):
         if path is not None and not path.parent.is_dir():  # known before the flights, not after them
