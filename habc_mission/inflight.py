@@ -227,6 +227,11 @@ class InFlight:
         self.way_on_checked = False
         self.making_s = 0.0  # vehicle seconds the vehicle flies on while a new mission is made
         self.late_replans = 0  # late swaps replanned from where the vehicle was since the last on time (_late)
+        # ArduPilot only: a late swap replanned from where the vehicle is, the watchdog waiting while it
+        # can stop before the zones, the making time learnt and held to. On PX4 (its stop and rejoin
+        # of the line at every swap) these let test_inflight's two zones fly 0.02-0.09 m from a zone or
+        # 'ellipse' in 3 of 6 runs, where the brake kept it clear: PX4 brakes on a late swap, as before
+        self.late_flyable = client.autopilot == "ardupilot"
         link_s = probe_link_s(client)
         self.upload_s = self.speedup * UPLOAD_DOWNLOADS * link_s  # vehicle seconds a verified upload takes
         replan_s, mission_s = self._dry_run_s()
@@ -327,12 +332,17 @@ class InFlight:
         if self.paused and not was_paused:  # the watchdog braked: the vehicle stops, then replans at rest
             late = "making the mission ran past the latency the replan allowed for (braked meanwhile)"
             return self._pause(late), self.monitor.on_late(sample.t_s, late), sample
+        made_s = time.monotonic()
+        making_took_s = self.speedup * (made_s - began_s)
         late = self._too_late(sample)
         if late:
+            self._learn_making(making_took_s)
             return self._late(sample, late)
-        made_s = time.monotonic()
-        if not self.way_on_checked and not self.paused:
-            self._hold_until_due(sample)
+        if not self.paused:
+            if self.way_on_checked and self.late_flyable:
+                self._hold_until_made_for(began_s)
+            else:
+                self._hold_until_due(sample)
         sent_s = time.monotonic()
         try:
             directive = self._swap(items, current)
@@ -354,6 +364,7 @@ class InFlight:
         # what the swap itself took: the hold is no cost of it (learnt, it raised the latency allowed
         # for by LATENCY_FACTOR after every held swap, as each took the whole latency by design)
         self._learn_latency(t - sample.t_s - self.speedup * (sent_s - made_s))
+        self._learn_making(making_took_s)
         if late:
             return (directive, *self._late(sample, late)[1:])
         self.late_replans = 0
@@ -365,7 +376,7 @@ class InFlight:
         a replan from the vehicle's latest position (:meth:`_latest_sample`), which brakes only where
         a replan for an event would (SwapMonitor.on_late), at most MAX_LATE_REPLANS times in a row;
         after that, or with no position, BRAKE and replan at rest, as before."""
-        latest = self._latest_sample(sample) if self.late_replans < MAX_LATE_REPLANS else None
+        latest = self._latest_sample(sample) if self.late_flyable and self.late_replans < MAX_LATE_REPLANS else None
         if latest is None:
             return self._pause(why), self.monitor.on_late(sample.t_s, why), sample
         self.late_replans += 1
@@ -390,6 +401,25 @@ class InFlight:
         self.fed_s = max(self.fed_s or t_s, t_s)  # samples older than this one are stale now (_fresh)
         return replace(sample, t_s=t_s, x_m=x, y_m=y, vx_m_s=float(vx), vy_m_s=float(vy), boot_s=latest.t_s,
                        wall_s=time.monotonic())
+
+    def _hold_until_made_for(self, began_s: float) -> None:
+        """Hold a mission made from where the vehicle is (its way on checked for it taking effect
+        :meth:`_to_come_s` after ``began_s``, the making's start, wall) back until the making time
+        it was made for has passed: made sooner, it took effect sooner, and the vehicle turned for
+        its first waypoint from further back than checked. The making time is learnt
+        (:meth:`_learn_making`), so under load a mission is made for the vehicle's place after the
+        making seen, not the dry run's (a making stalled to 0.35 s against 0.03 s in the dry run
+        had each of three swaps in a row take effect 0.6 s past where it was made for, its way on
+        0.009-0.024 m into a margin: paper case2 seed 1 at 30 %, bench_replan --stall-ms 300)."""
+        wait_s = began_s + self.making_s / max(self.speedup, 1e-9) - time.monotonic()
+        if wait_s > 0:
+            time.sleep(wait_s)
+
+    def _learn_making(self, making_s: float) -> None:
+        """The making time new missions are made for (:meth:`_to_come_s`): at least the longest seen,
+        vehicle seconds (at most MAX_SWAP_LATENCY_S)."""
+        if self.late_flyable:
+            self.making_s = min(max(self.making_s, making_s), MAX_SWAP_LATENCY_S)
 
     def _hold_until_due(self, sample: Sample) -> None:
         """Hold a mission made as planned (its way on from the vehicle unchecked: mission_items)
@@ -418,7 +448,8 @@ class InFlight:
 
         def still_safe() -> bool:
             velocity = self._assumed_velocity(sample)
-            return self._still_flyable(path[first:], velocity, ahead_s) or self._can_still_stop(velocity, ahead_s)
+            return self._still_flyable(path[first:], velocity, ahead_s) or (
+                self.late_flyable and self._can_still_stop(velocity, ahead_s))
 
         return Watchdog(max(0.0, sample.wall_s + left_s - time.monotonic()), still_safe=still_safe,
                         brake=self._brake_now)

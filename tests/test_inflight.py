@@ -318,7 +318,7 @@ def held_flight(*, way_on_checked: bool, paused: bool = False) -> InFlight:
     flight = object.__new__(InFlight)
     flight.paused, flight.brake_unconfirmed, flight.speedup = paused, False, HOLD_SPEEDUP
     flight.upload_s, flight.way_on_checked, flight.flown_first = HOLD_UPLOAD_S, way_on_checked, np.zeros((1, 2))
-    flight.making_s, flight.late_replans, flight.fed_s = 0.0, 0, None
+    flight.making_s, flight.late_replans, flight.fed_s, flight.late_flyable = 0.0, 0, None, True
     flight.swaps, flight.say, flight.boot_offset_s = [], lambda line: None, None
     flight.client = SimpleNamespace(latest_position=lambda: None)
     flight.monitor = SimpleNamespace(settings=ReplanSettings(swap_latency_s=HOLD_LATENCY_S),
@@ -342,9 +342,12 @@ def upload(flight: InFlight, *, waited_s: float = 0.0) -> Sample:
     return sample
 
 
-def swap_sent_after_s(*, way_on_checked: bool, paused: bool = False, waited_s: float = 0.0) -> float:
-    """Wall seconds from a sample's hand-over to the new mission's upload (held_flight)."""
+def swap_sent_after_s(*, way_on_checked: bool, paused: bool = False, waited_s: float = 0.0,
+                      making_s: float = 0.0) -> float:
+    """Wall seconds from a sample's hand-over to the new mission's upload (held_flight; the mission
+    made for ``making_s`` vehicle s of making, made at once)."""
     flight = held_flight(way_on_checked=way_on_checked, paused=paused)
+    flight.making_s = making_s
     sent = []
     flight._swap = lambda items, current: sent.append(time.monotonic()) or NewMission(items=(), current=1, resumed=False)
     sample = upload(flight, waited_s=waited_s)
@@ -472,3 +475,24 @@ def test_a_slow_making_brakes_only_once_the_vehicle_could_not_stop_before_the_zo
     # zone's margin (0.1 m of stop at 2.5 m/s^2 after 0.5 m) is braked by the watchdog
     assert slow_making(case1, zone_x_m=3.0) == []
     assert slow_making(case1, zone_x_m=1.0) == [1]
+
+
+def test_a_mission_made_from_where_the_vehicle_is_goes_up_no_sooner_than_it_was_made_for():
+    # made for taking effect after 0.6 vehicle s of making (0.3 wall s at speed-up 2), made at once:
+    # sent at once, it would take effect further back than its way on was checked from
+    held_s = swap_sent_after_s(way_on_checked=True, making_s=0.6)
+    assert 0.3 - 1e-3 <= held_s <= 0.3 + HOLD_SLACK_S, held_s
+    assert swap_sent_after_s(way_on_checked=True, making_s=0.6, paused=True) < HOLD_SLACK_S  # held vehicle
+
+
+def test_the_making_time_missions_are_made_for_is_the_longest_seen():
+    # the dry run's making (0.05 vehicle s) made every mission of a loaded flight for a vehicle 0.6 s
+    # short of where it was when the mission took effect; the longest making seen counts from then on
+    flight = held_flight(way_on_checked=True)
+    flight.making_s = 0.05
+    flight.mission_items = lambda path, first, here: time.sleep(0.2) or ((), 1)  # 0.4 vehicle s at speed-up 2
+    upload(flight)
+    assert 0.4 - 1e-3 <= flight.making_s <= 0.4 + 2 * HOLD_SLACK_S, flight.making_s
+    flight.mission_items = lambda path, first, here: ((), 1)
+    upload(flight)
+    assert flight.making_s >= 0.4 - 1e-3  # a faster one does not lower it
