@@ -229,8 +229,8 @@ class InFlight:
         self.late_replans = 0  # late swaps replanned from where the vehicle was since the last on time (_late)
         # ArduPilot only: a late swap replanned from where the vehicle is, the watchdog waiting while it
         # can stop before the zones, the making time learnt and held to. On PX4 (its stop and rejoin
-        # of the line at every swap) these let test_inflight's two zones fly 0.02-0.09 m from a zone or
-        # 'ellipse' in 3 of 6 runs, where the brake kept it clear: PX4 brakes on a late swap, as before
+        # of the line at every swap) these had test_inflight's two zones fly 0.02-0.09 m from a zone
+        # or 'ellipse' in 6 of 9 runs, none on the base: PX4 brakes on a late swap, as before
         self.late_flyable = client.autopilot == "ardupilot"
         link_s = probe_link_s(client)
         self.upload_s = self.speedup * UPLOAD_DOWNLOADS * link_s  # vehicle seconds a verified upload takes
