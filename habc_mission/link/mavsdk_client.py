@@ -39,7 +39,12 @@ from .mission_protocol import TYPE_NAMES, mission_result_name
 from .protocol import EventStream, FlightEvent, fence_breach_text, has_fix
 
 MISSION_MODE = "MISSION"
-TRANSFER_ATTEMPTS = 5  # MissionRaw transfers, when MAVSDK's own retries run out on a lossy link
+# MissionRaw transfers, when MAVSDK's own retries run out on a lossy link: through
+# tests/link/lossy_proxy.py at 20 % loss, 5 % doubled, 5 % reordered, 38 uploads of case6's items to
+# the emulator's ArduPilot (proxy seeds 0-24 and 0-12, a quiet machine) needed 0-3 TIMEOUT transfers
+# (median 0, ~3 s each); a fresh-clone CI run under load needed more than 5 (session 9). 10 keeps a
+# dead link's failure within ~30 s; the heartbeat watch finds a dead link sooner.
+TRANSFER_ATTEMPTS = 10
 # MAVSDK 4.1 ends an upload at every INVALID_SEQUENCE, ArduPilot's answer to a doubled or late item,
 # while ArduPilot keeps the upload open and restarts it on the same partner's next MISSION_COUNT
 # (MissionItemProtocol.cpp:248-251, 64-76): through tests/link/lossy_proxy.py at 20 % loss, 5 %
