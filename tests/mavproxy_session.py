@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import re
+import signal
 import subprocess
 import sys
 import threading
@@ -26,7 +27,7 @@ class MavproxySession:
                         "--state-basedir", str(workdir / "state"), *extra_args]
         self.process = subprocess.Popen(self.command, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                         stderr=subprocess.STDOUT, text=True, env=env, cwd=workdir,
-                                        bufsize=1)
+                                        bufsize=1, start_new_session=True)
         self.lines: list[str] = []
         self._changed = threading.Condition()
         self._reader = threading.Thread(target=self._read, daemon=True)
@@ -87,6 +88,12 @@ class MavproxySession:
             except subprocess.TimeoutExpired:
                 self.process.kill()
                 self.process.wait(timeout=5)
+        # MAVProxy forks helpers (multiprocessing, same command line) that outlive it: a real-tier run
+        # left one connected to a stopped SITL for 33 min (session 9). They share its session.
+        try:
+            os.killpg(self.process.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
         self._reader.join(timeout=2)
 
     def __enter__(self) -> "MavproxySession":
