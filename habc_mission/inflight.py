@@ -21,7 +21,8 @@ after the making (its dry-run time) and the upload (:meth:`InFlight._to_come_s`)
 later than allowed is caught (the watchdog, ``_too_late``, ``_check_late``) when the way on is no
 longer clear: the watchdog brakes; the two others replan from where the vehicle is then
 (``_late``: the replan brakes only where one for an event would), up to MAX_LATE_REPLANS times in a
-row, then brake. A sample that waited in the queue while a swap held the flight loop up is
+row, then brake. Which of these late-swap rules hold is the autopilot's (swap_policy.SwapPolicy:
+on ArduPilot all, on PX4 none: it brakes). A sample that waited in the queue while a swap held the flight loop up is
 replaced by the vehicle's latest position (STALE_S).
 
 Everything is on the flown map (``prepared.world``, the scenario ``prepared.scale`` times larger):
@@ -69,6 +70,7 @@ from .replan import (STOPPED_M_S, ReplanSettings, VehicleState, first_leg_cleara
                      px4_stop_m, replan, restart_fly_on_m, stopping_distance_m, with_fly_on)
 from .scenario import Obstacle, Scenario, circle_to_polygon
 from .swap import MAX_UPLOAD_ATTEMPTS, SLOW_FRACTION, Brake, Hold, ReturnHome, SwapMonitor, Upload
+from .swap_policy import MAX_LATE_REPLANS, SwapPolicy, policy_for
 
 Say = Callable[[str], None]
 # The latency allowed for, over the latency measured (plus POSITION_PERIOD_S). The measurement is
@@ -84,9 +86,6 @@ POSITION_PERIOD_S = 1.0 / POSITION_RATE_HZ
 MIN_SWAP_LATENCY_S = 2.0 / POSITION_RATE_HZ
 MAX_SWAP_LATENCY_S = 60.0  # the most ReplanSettings.swap_latency_s takes
 WATCHDOG_STEP_S = 0.05  # wall seconds between the watchdog's checks once the latency allowed for is spent
-# A swap that runs late with its way on no longer clear replans from where the vehicle is this many
-# times in a row (InFlight._late; each with the latency learnt from the late one), then brakes
-MAX_LATE_REPLANS = 2
 UPLOAD_DOWNLOADS = 3.0  # a verified upload and set-current: about three mission downloads' round trips
 LINK_PROBES = 3  # mission downloads timed before the flight (probe_link_s)
 DRY_RUN_RADIUS_MARGINS = 1.75  # the dry run's zone: a circle of this many margins (0.35 m on the paper map)
@@ -227,11 +226,9 @@ class InFlight:
         self.way_on_checked = False
         self.making_s = 0.0  # vehicle seconds the vehicle flies on while a new mission is made
         self.late_replans = 0  # late swaps replanned from where the vehicle was since the last on time (_late)
-        # ArduPilot only: a late swap replanned from where the vehicle is, the watchdog waiting while it
-        # can stop before the zones, the making time learnt and held to. On PX4 (its stop and rejoin
-        # of the line at every swap) these had test_inflight's two zones fly 0.02-0.09 m from a zone
-        # or 'ellipse' in 6 of 9 runs, none on the base: PX4 brakes on a late swap, as before
-        self.late_flyable = client.autopilot == "ardupilot"
+        # what a swap made late by the load does on this autopilot (swap_policy: ArduPilot replans,
+        # PX4 brakes)
+        self.policy: SwapPolicy = policy_for(client.autopilot)
         link_s = probe_link_s(client)
         self.upload_s = self.speedup * UPLOAD_DOWNLOADS * link_s  # vehicle seconds a verified upload takes
         replan_s, mission_s = self._dry_run_s()
@@ -339,7 +336,7 @@ class InFlight:
             self._learn_making(making_took_s)
             return self._late(sample, late)
         if not self.paused:
-            if self.way_on_checked and self.late_flyable:
+            if self.way_on_checked and self.policy.holds_to_making():
                 self._hold_until_made_for(began_s)
             else:
                 self._hold_until_due(sample)
@@ -374,9 +371,9 @@ class InFlight:
         """(directive, the monitor's follow-up, the sample it was decided at) for a swap that runs or
         ran late with the way onto its mission from where the vehicle is no longer clear (``why``):
         a replan from the vehicle's latest position (:meth:`_latest_sample`), which brakes only where
-        a replan for an event would (SwapMonitor.on_late), at most MAX_LATE_REPLANS times in a row;
-        after that, or with no position, BRAKE and replan at rest, as before."""
-        latest = self._latest_sample(sample) if self.late_flyable and self.late_replans < MAX_LATE_REPLANS else None
+        a replan for an event would (SwapMonitor.on_late), as many times in a row as the autopilot's
+        policy allows (SwapPolicy.replans_late); after that, or with no position, BRAKE and replan at rest."""
+        latest = self._latest_sample(sample) if self.policy.replans_late(self.late_replans) else None
         if latest is None:
             return self._pause(why), self.monitor.on_late(sample.t_s, why), sample
         self.late_replans += 1
@@ -416,10 +413,9 @@ class InFlight:
             time.sleep(wait_s)
 
     def _learn_making(self, making_s: float) -> None:
-        """The making time new missions are made for (:meth:`_to_come_s`): at least the longest seen,
-        vehicle seconds (at most MAX_SWAP_LATENCY_S)."""
-        if self.late_flyable:
-            self.making_s = min(max(self.making_s, making_s), MAX_SWAP_LATENCY_S)
+        """The making time new missions are made for (:meth:`_to_come_s`), vehicle seconds, after one
+        that took ``making_s``: on ArduPilot the longest seen (SwapPolicy.made_for_s)."""
+        self.making_s = self.policy.made_for_s(self.making_s, making_s)
 
     def _hold_until_due(self, sample: Sample) -> None:
         """Hold a mission made as planned (its way on from the vehicle unchecked: mission_items)
@@ -449,7 +445,7 @@ class InFlight:
         def still_safe() -> bool:
             velocity = self._assumed_velocity(sample)
             return self._still_flyable(path[first:], velocity, ahead_s) or (
-                self.late_flyable and self._can_still_stop(velocity, ahead_s))
+                self.policy.waits_while_stoppable() and self._can_still_stop(velocity, ahead_s))
 
         return Watchdog(max(0.0, sample.wall_s + left_s - time.monotonic()), still_safe=still_safe,
                         brake=self._brake_now)

@@ -27,6 +27,7 @@ from habc_mission.link.protocol import FlightEvent
 from habc_mission.popup import point_at
 from habc_mission.replan import ReplanSettings
 from habc_mission.swap import Brake, Upload
+from habc_mission.swap_policy import ArduPilotSwapPolicy
 from habc_mission.scenario import resolve
 
 pytestmark = pytest.mark.timeout(240)
@@ -335,7 +336,7 @@ def held_flight(*, way_on_checked: bool, paused: bool = False) -> InFlight:
     flight = object.__new__(InFlight)
     flight.paused, flight.brake_unconfirmed, flight.speedup = paused, False, HOLD_SPEEDUP
     flight.upload_s, flight.way_on_checked, flight.flown_first = HOLD_UPLOAD_S, way_on_checked, np.zeros((1, 2))
-    flight.making_s, flight.late_replans, flight.fed_s, flight.late_flyable = 0.0, 0, None, True
+    flight.making_s, flight.late_replans, flight.fed_s, flight.policy = 0.0, 0, None, ArduPilotSwapPolicy()
     flight.swaps, flight.say, flight.boot_offset_s = [], lambda line: None, None
     flight.client = SimpleNamespace(latest_position=lambda: None)
     flight.monitor = SimpleNamespace(settings=ReplanSettings(swap_latency_s=HOLD_LATENCY_S),

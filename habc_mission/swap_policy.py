@@ -1,0 +1,97 @@
+"""What a swap does when the machine makes it late, per autopilot (issue 14): the rules
+habc_mission.inflight.InFlight asks its vehicle's policy for, where ArduPilot and PX4 differ.
+
+    policy_for(autopilot) -> SwapPolicy          "ardupilot" or "px4"
+    SwapPolicy.replans_late(in_a_row) -> bool    a late swap whose way on is no longer clear replans
+                                                 from where the vehicle is (else BRAKE, replan at rest)
+    SwapPolicy.waits_while_stoppable() -> bool   the watchdog waits while the vehicle can still stop
+                                                 short of every known zone's margin
+    SwapPolicy.made_for_s(made_for_s, took_s)    the making time the next mission is made for
+    SwapPolicy.holds_to_making() -> bool         a mission made from where the vehicle is goes up no
+                                                 sooner than the making time it was made for
+
+ArduPilot (session 9, apbrake): all four on: a swap made late by the machine's load is not a
+reason to stop (the issue's rule: brake only inside a zone's margin or unable to stop before it).
+PX4 (its stop and rejoin of the line at every swap): all off, it brakes on a late swap; with them on,
+test_inflight's two zones [px4] flew 0.02-0.09 m from a zone or 'ellipse' in 6 of 9 runs (session 9).
+"""
+from __future__ import annotations
+
+from typing import Protocol
+
+# A late swap with its way on no longer clear replans from where the vehicle is this many times in
+# a row (each with the latency learnt from the late one), then brakes
+MAX_LATE_REPLANS = 2
+MAX_MADE_FOR_S = 60.0  # vehicle s: the most a making is made for (what ReplanSettings.swap_latency_s takes)
+
+
+class SwapPolicy(Protocol):
+    """The late-swap rules of one autopilot (module docstring)."""
+
+    autopilot: str
+
+    def replans_late(self, in_a_row: int) -> bool:
+        """A swap late with its way on no longer clear, after ``in_a_row`` late replans since the last
+        on-time swap, replans from where the vehicle is (False: BRAKE, then replan at rest)."""
+
+    def waits_while_stoppable(self) -> bool:
+        """The watchdog (a making past its time) waits while the vehicle can still stop short of
+        every known zone's margin (inflight.InFlight._can_still_stop) instead of braking."""
+
+    def made_for_s(self, made_for_s: float, took_s: float) -> float:
+        """The making time (vehicle s) the next new mission is made for, after one that took
+        ``took_s`` where ``made_for_s`` was allowed for: between ``made_for_s`` and the longer of it and
+        ``took_s`` (at most MAX_MADE_FOR_S when it grows)."""
+
+    def holds_to_making(self) -> bool:
+        """A mission made from where the vehicle is (its way on checked for the making time it was
+        made for) is held back until that time has passed (else: until the replan's latency is due,
+        as a mission made as planned)."""
+
+
+class ArduPilotSwapPolicy:
+    """ArduPilot: a late swap replans from where the vehicle is, the watchdog waits while it can
+    stop, missions are made for the longest making seen and go up no sooner (session 9's apbrake)."""
+
+    autopilot = "ardupilot"
+
+    def replans_late(self, in_a_row: int) -> bool:
+        return in_a_row < MAX_LATE_REPLANS
+
+    def waits_while_stoppable(self) -> bool:
+        return True
+
+    def made_for_s(self, made_for_s: float, took_s: float) -> float:
+        return min(max(made_for_s, took_s), MAX_MADE_FOR_S)
+
+    def holds_to_making(self) -> bool:
+        return True
+
+
+class PX4SwapPolicy:
+    """PX4: a late swap brakes (LOITER) and replans at rest; the dry run's making time stays."""
+
+    autopilot = "px4"
+
+    def replans_late(self, in_a_row: int) -> bool:
+        return False
+
+    def waits_while_stoppable(self) -> bool:
+        return False
+
+    def made_for_s(self, made_for_s: float, took_s: float) -> float:
+        return made_for_s
+
+    def holds_to_making(self) -> bool:
+        return False
+
+
+POLICIES: dict[str, SwapPolicy] = {p.autopilot: p for p in (ArduPilotSwapPolicy(), PX4SwapPolicy())}
+
+
+def policy_for(autopilot: str) -> SwapPolicy:
+    """The swap policy of ``autopilot`` ("ardupilot" or "px4"; ValueError otherwise)."""
+    try:
+        return POLICIES[autopilot]
+    except KeyError:
+        raise ValueError(f"no swap policy for autopilot {autopilot!r}: one of {sorted(POLICIES)}") from None
