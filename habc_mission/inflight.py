@@ -224,6 +224,7 @@ class InFlight:
         self.flown_first = np.zeros((0, 2))  # the last new mission's waypoints from its current item on
         # ... and whether the way onto them from the vehicle was checked when it was made (mission_items)
         self.way_on_checked = False
+        self.not_from_here: list[str] = []  # why the last new mission was not made from where the vehicle is
         self.making_s = 0.0  # vehicle seconds the vehicle flies on while a new mission is made
         self.late_replans = 0  # late swaps replanned from where the vehicle was since the last on time (_late)
         # what a swap made late by the load does on this autopilot (swap_policy: ArduPilot replans,
@@ -331,12 +332,14 @@ class InFlight:
             return self._pause(late), self.monitor.on_late(sample.t_s, late), sample
         made_s = time.monotonic()
         making_took_s = self.speedup * (made_s - began_s)
+        if not self.way_on_checked:
+            self.say(f"  made as planned, its way on unchecked: {'; '.join(self.not_from_here) or 'no position'}")
         late = self._too_late(sample)
         if late:
             self._learn_making(making_took_s)
             return self._late(sample, late)
         if not self.paused:
-            if self.way_on_checked and self.policy.holds_to_making():
+            if self.way_on_checked:
                 self._hold_until_made_for(began_s)
             else:
                 self._hold_until_due(sample)
@@ -407,7 +410,11 @@ class InFlight:
         (:meth:`_learn_making`), so under load a mission is made for the vehicle's place after the
         making seen, not the dry run's (a making stalled to 0.35 s against 0.03 s in the dry run
         had each of three swaps in a row take effect 0.6 s past where it was made for, its way on
-        0.009-0.024 m into a margin: paper case2 seed 1 at 30 %, bench_replan --stall-ms 300)."""
+        0.009-0.024 m into a margin: paper case2 seed 1 at 30 %, bench_replan --stall-ms 300). On PX4
+        too (its making time the dry run's, SwapPolicy.made_for_s): held instead until the replan's
+        latency was due, as a mission made as planned, it took effect past the stretch its way on was
+        checked for (PX4's line from wherever the upload lands within it), and the re-check after the
+        upload braked it (0.028 m into a margin, paper case3 seed 2 at 30 %)."""
         wait_s = began_s + self.making_s / max(self.speedup, 1e-9) - time.monotonic()
         if wait_s > 0:
             time.sleep(wait_s)
@@ -698,7 +705,7 @@ class InFlight:
             start, waypoints = first, path[first:]
         else:
             start, waypoints = first - 1, path[first - 1:]
-        mission = None
+        mission, self.not_from_here = None, []
         if start == first - 1 and here is not None:
             mission = self._from_here(path, first, here, world)
         self.way_on_checked = mission is not None or not moving
@@ -718,7 +725,7 @@ class InFlight:
     def _from_here(self, path, first: int, here, world):
         """The new mission from where the vehicle turns for it (:meth:`_turn_point`), when the
         builder takes it and the way onto its first waypoint from the vehicle's position and
-        velocity keeps the margins (:meth:`_direct_is_clear`, checked on the waypoints as the
+        velocity keeps the margins (:meth:`_direct_clearance_m`, checked on the waypoints as the
         builder placed them): straight to ``path[first]`` (the builder then models the corner
         there as the vehicle will fly it), else along what is still ahead of it of the stretch it
         was to fly first; None if neither. The vehicle flies from where it is, not from the
@@ -726,16 +733,24 @@ class InFlight:
         0.10 m (pop-up campaign, paper case8 seed 7 at 30 %)."""
         candidates = (np.vstack([self._turn_point(here), path[first:]]),
                       self._still_ahead(path, first, here[0], self._passed_m(here)))
-        for waypoints in candidates:
-            if not self._direct_is_clear(world, here, waypoints[1:]):
+        self.not_from_here = []
+        for way, waypoints in zip(("from the turn point", "along what is still ahead"), candidates):
+            leg = self._direct_clearance_m(world, here, waypoints[1:])
+            if leg < 0:
+                self.not_from_here.append(f"{way}: the way on cuts {-leg:.3f} m into a margin")
                 continue
             try:
                 mission = self._mission_of(waypoints, world)
-            except NoPathError:  # not clear by the builder's rules: the next way, else path[first - 1:]
+            except NoPathError as error:  # not clear by the builder's rules: the next way, else path[first - 1:]
+                self.not_from_here.append(f"{way}: the builder refused it ({error})")
                 continue
             told = mission_path_m(mission, world)
-            if told is None or self._direct_is_clear(world, here, told[1:]):
+            leg = math.inf if told is None else self._direct_clearance_m(world, here, told[1:])
+            if leg >= 0:
                 return mission
+            moved = float(np.hypot(*(told[1] - waypoints[1])))
+            self.not_from_here.append(f"{way}: the way onto the placed waypoints cuts {-leg:.3f} m into a margin "
+                                      f"(the first moved {moved:.3f} m, {len(told)} of {len(waypoints)} points)")
         return None
 
     def _mission_of(self, waypoints, world):
@@ -753,11 +768,13 @@ class InFlight:
             return mission
         return plan_to_mission(plan, world, **options)
 
-    def _direct_is_clear(self, world, here, ahead) -> bool:
+    def _direct_clearance_m(self, world, here, ahead) -> float:
+        """replan.first_leg_clearance_m of the way from ``here`` (position, velocity) onto ``ahead``
+        (>= 0: it keeps the margins), the vehicle flying its old path on for :meth:`_to_come_s` first."""
         position, velocity = here
         onto = np.vstack([position, np.asarray(ahead, float)])
         return first_leg_clearance_m(world, onto, velocity, self.world.margin_m, latency_s=self._to_come_s(),
-                                     old_path=self._old_path(position), **self._join(velocity)) >= 0
+                                     old_path=self._old_path(position), **self._join(velocity))
 
     def _turn_point(self, here) -> np.ndarray:
         """Where the vehicle at ``here`` (position, velocity) turns for the new mission's first

@@ -7,10 +7,8 @@ habc_mission.inflight.InFlight asks its vehicle's policy for, where ArduPilot an
     SwapPolicy.waits_while_stoppable() -> bool   the watchdog waits while the vehicle can still stop
                                                  short of every known zone's margin
     SwapPolicy.made_for_s(made_for_s, took_s)    the making time the next mission is made for
-    SwapPolicy.holds_to_making() -> bool         a mission made from where the vehicle is goes up no
-                                                 sooner than the making time it was made for
 
-ArduPilot (session 9, apbrake): all four on: a swap made late by the machine's load is not a
+ArduPilot (session 9, apbrake): all three on: a swap made late by the machine's load is not a
 reason to stop (the issue's rule: brake only inside a zone's margin or unable to stop before it).
 PX4 (its stop and rejoin of the line at every swap): all off, it brakes on a late swap; with them on,
 test_inflight's two zones [px4] flew 0.02-0.09 m from a zone or 'ellipse' in 6 of 9 runs (session 9).
@@ -43,15 +41,10 @@ class SwapPolicy(Protocol):
         ``took_s`` where ``made_for_s`` was allowed for: between ``made_for_s`` and the longer of it and
         ``took_s`` (at most MAX_MADE_FOR_S when it grows)."""
 
-    def holds_to_making(self) -> bool:
-        """A mission made from where the vehicle is (its way on checked for the making time it was
-        made for) is held back until that time has passed (else: until the replan's latency is due,
-        as a mission made as planned)."""
-
 
 class ArduPilotSwapPolicy:
     """ArduPilot: a late swap replans from where the vehicle is, the watchdog waits while it can
-    stop, missions are made for the longest making seen and go up no sooner (session 9's apbrake)."""
+    stop, missions are made for the longest making seen (session 9's apbrake)."""
 
     autopilot = "ardupilot"
 
@@ -63,9 +56,6 @@ class ArduPilotSwapPolicy:
 
     def made_for_s(self, made_for_s: float, took_s: float) -> float:
         return min(max(made_for_s, took_s), MAX_MADE_FOR_S)
-
-    def holds_to_making(self) -> bool:
-        return True
 
 
 class PX4SwapPolicy:
@@ -81,9 +71,6 @@ class PX4SwapPolicy:
 
     def made_for_s(self, made_for_s: float, took_s: float) -> float:
         return made_for_s
-
-    def holds_to_making(self) -> bool:
-        return False
 
 
 POLICIES: dict[str, SwapPolicy] = {p.autopilot: p for p in (ArduPilotSwapPolicy(), PX4SwapPolicy())}

@@ -27,7 +27,7 @@ from habc_mission.link.protocol import FlightEvent
 from habc_mission.popup import point_at
 from habc_mission.replan import ReplanSettings
 from habc_mission.swap import Brake, Upload
-from habc_mission.swap_policy import ArduPilotSwapPolicy
+from habc_mission.swap_policy import ArduPilotSwapPolicy, policy_for
 from habc_mission.scenario import resolve
 
 pytestmark = pytest.mark.timeout(240)
@@ -337,7 +337,7 @@ def held_flight(*, way_on_checked: bool, paused: bool = False) -> InFlight:
     flight.paused, flight.brake_unconfirmed, flight.speedup = paused, False, HOLD_SPEEDUP
     flight.upload_s, flight.way_on_checked, flight.flown_first = HOLD_UPLOAD_S, way_on_checked, np.zeros((1, 2))
     flight.making_s, flight.late_replans, flight.fed_s, flight.policy = 0.0, 0, None, ArduPilotSwapPolicy()
-    flight.swaps, flight.say, flight.boot_offset_s = [], lambda line: None, None
+    flight.swaps, flight.say, flight.boot_offset_s, flight.not_from_here = [], lambda line: None, None, []
     flight.client = SimpleNamespace(latest_position=lambda: None)
     flight.monitor = SimpleNamespace(settings=ReplanSettings(swap_latency_s=HOLD_LATENCY_S),
                                      planning_velocity=lambda here, velocity: velocity,
@@ -501,6 +501,20 @@ def test_a_mission_made_from_where_the_vehicle_is_goes_up_no_sooner_than_it_was_
     held_s = swap_sent_after_s(way_on_checked=True, making_s=0.6)
     assert 0.3 - 1e-3 <= held_s <= 0.3 + HOLD_SLACK_S, held_s
     assert swap_sent_after_s(way_on_checked=True, making_s=0.6, paused=True) < HOLD_SLACK_S  # held vehicle
+
+
+@pytest.mark.parametrize("autopilot", AUTOPILOTS)
+def test_a_mission_made_from_where_the_vehicle_is_goes_up_when_it_was_made_for_not_when_the_latency_is_due(autopilot):
+    # its way on checked for taking effect after 0.2 vehicle s of making (0.1 wall s at speed-up 2)
+    # and the upload: held on to the replan's latency (0.3 wall s), it took effect further on than
+    # checked; PX4 did (its re-check then braked: paper case3 seed 2 at 30 %)
+    flight = held_flight(way_on_checked=True)
+    flight.policy, flight.making_s = policy_for(autopilot), 0.2
+    sent = []
+    flight._swap = lambda items, current: sent.append(time.monotonic()) or NewMission(items=(), current=1, resumed=False)
+    sample = upload(flight)
+    (at,) = sent
+    assert 0.1 - 1e-3 <= at - sample.wall_s <= 0.1 + HOLD_SLACK_S, at - sample.wall_s
 
 
 def test_the_making_time_missions_are_made_for_is_the_longest_seen():

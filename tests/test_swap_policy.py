@@ -20,7 +20,7 @@ def test_every_policy_keeps_the_contract(autopilot):
     for made_for_s, took_s in ((0.05, 0.4), (0.4, 0.05), (1.0, 1.0), (0.2, 500.0)):
         new_s = policy.made_for_s(made_for_s, took_s)
         assert made_for_s <= new_s <= max(made_for_s, took_s) and new_s <= max(made_for_s, MAX_MADE_FOR_S)
-    assert isinstance(policy.waits_while_stoppable(), bool) and isinstance(policy.holds_to_making(), bool)
+    assert isinstance(policy.waits_while_stoppable(), bool)
 
 
 def test_each_autopilot_missions_are_made_for_has_a_policy():
@@ -32,7 +32,7 @@ def test_each_autopilot_missions_are_made_for_has_a_policy():
 def test_ardupilot_replans_a_late_swap_and_learns_the_making_px4_brakes():
     ardupilot, px4 = policy_for("ardupilot"), policy_for("px4")
     assert [ardupilot.replans_late(n) for n in range(MAX_LATE_REPLANS + 1)] == [True] * MAX_LATE_REPLANS + [False]
-    assert ardupilot.waits_while_stoppable() and ardupilot.holds_to_making()
+    assert ardupilot.waits_while_stoppable()
     assert ardupilot.made_for_s(0.05, 0.4) == 0.4 and ardupilot.made_for_s(0.4, 0.05) == 0.4
-    assert not px4.replans_late(0) and not px4.waits_while_stoppable() and not px4.holds_to_making()
+    assert not px4.replans_late(0) and not px4.waits_while_stoppable()
     assert px4.made_for_s(0.05, 0.4) == 0.05
