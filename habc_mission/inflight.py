@@ -96,6 +96,7 @@ STALE_S = 0.15  # vehicle seconds a queued sample may lag the latest position be
 # (_near_world): what lies further cannot come within the margin of a track that keeps within
 # CUT_CAP_M of waypoints moved at most NEAR_M - 2 CUT_CAP_M off the path (checked; else the whole map).
 NEAR_M = 6.0
+KEPT_M = 1e-3  # a swap's first waypoint the placement moved less than this is where it was (_from_here)
 
 
 @dataclass(frozen=True)
@@ -739,21 +740,28 @@ class InFlight:
             if leg < 0:
                 self.not_from_here.append(f"{way}: the way on cuts {-leg:.3f} m into a margin")
                 continue
-            try:
-                mission = self._mission_of(waypoints, world)
-            except NoPathError as error:  # not clear by the builder's rules: the next way, else path[first - 1:]
-                self.not_from_here.append(f"{way}: the builder refused it ({error})")
-                continue
-            told = mission_path_m(mission, world)
-            leg = math.inf if told is None else self._direct_clearance_m(world, here, told[1:])
-            if leg >= 0:
-                return mission
-            moved = float(np.hypot(*(told[1] - waypoints[1])))
-            self.not_from_here.append(f"{way}: the way onto the placed waypoints cuts {-leg:.3f} m into a margin "
-                                      f"(the first moved {moved:.3f} m, {len(told)} of {len(waypoints)} points)")
+            # the builder's placement may move or merge the first waypoint, the way onto which was
+            # checked as planned (its model flies the mission from rest at its start, not from the
+            # vehicle's velocity): then again with that waypoint kept where it is
+            for keep_first in (False, True):
+                try:
+                    mission = self._mission_of(waypoints, world, keep_first=keep_first)
+                except NoPathError as error:  # not clear by the builder's rules: the next way, else path[first - 1:]
+                    self.not_from_here.append(f"{way}: the builder refused it ({error})")
+                    break
+                told = mission_path_m(mission, world)
+                leg = math.inf if told is None else self._direct_clearance_m(world, here, told[1:])
+                if leg >= 0:
+                    return mission
+                moved = float(np.hypot(*(told[1] - waypoints[1])))
+                self.not_from_here.append(f"{way}{', its first waypoint kept' if keep_first else ''}: the way onto "
+                                          f"the placed waypoints cuts {-leg:.3f} m into a margin (the first moved "
+                                          f"{moved:.3f} m, {len(told)} of {len(waypoints)} points)")
+                if moved < KEPT_M:  # where it was already: keeping it makes the same mission
+                    break
         return None
 
-    def _mission_of(self, waypoints, world):
+    def _mission_of(self, waypoints, world, *, keep_first: bool = False):
         waypoints = tuple((float(x), float(y)) for x, y in waypoints)
         base = self.prepared.flown_plan
         plan = replace(base, waypoints=waypoints, length_m=path_length_m(np.asarray(waypoints)),
@@ -762,7 +770,8 @@ class InFlight:
         # for_time=False: the time polish would add 0.1-1 s to the swap's latency
         # PX4's velocity integrator goes on into the new mission (TrackModel.start_integrator_m_s2)
         options = {"autopilot": self.client.autopilot, "end": self.prepared.end, "for_time": False,
-                   "takeoff": self._taking_off(), "integrator_m_s2": self.monitor.integrator_m_s2}
+                   "takeoff": self._taking_off(), "integrator_m_s2": self.monitor.integrator_m_s2,
+                   "keep_first": keep_first}
         mission = plan_to_mission(plan, near, **options)
         if near is world or _moved_off_m(mission, world, waypoints) <= NEAR_M - 2.0 * CUT_CAP_M:
             return mission

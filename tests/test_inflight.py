@@ -528,3 +528,31 @@ def test_the_making_time_missions_are_made_for_is_the_longest_seen():
     flight.mission_items = lambda path, first, here: ((), 1)
     upload(flight)
     assert flight.making_s >= 0.4 - 1e-3  # a faster one does not lower it
+
+
+def test_a_swap_mission_keeps_its_first_waypoint_where_the_way_onto_it_was_checked():
+    # PX4, paper case3 seed 2, the zone at 60 % (state captured in flight): the mission from the
+    # turn point straight to the new path's first waypoint, its way on from the vehicle clear; the
+    # builder's placement (its model from rest at the mission's start, not from the vehicle's
+    # velocity) moved that waypoint 0.255 m and merged 10 points to 4, and the way onto the placed
+    # one cut 0.002 m into a margin, so the swap fell back to another way. Kept where it is, the
+    # mission is the one checked.
+    scenario = resolve("paper", "case3")[0]
+    plan = pipeline.plan_case(scenario, "case3", seed=2)
+    prepared = pipeline.prepare(scenario, plan, autopilot="px4")
+    client = SimpleNamespace(autopilot="px4", download=lambda: [], latest_position=lambda: None)
+    flight = InFlight(client, prepared, (), speedup=2.0, say=lambda line: None)
+    zone = events_from_dict({"events": [{"at_s": 0.0, "action": "add", "zone": {
+        "name": "popup", "circle": {"center": [5.913544, 0.019019], "radius": 0.4}}}]}, scenario)[0].zone
+    flight.monitor.zones = {"popup": zone}  # as padded: 0.35 m and a quarter of the margin
+    flight.monitor.path = np.array([[5.0, 6.0], [5.1984, 5.0344], [6.1044, -1.3193], [6.0, -4.0]])
+    flight.monitor.integrator_m_s2, flight.monitor.flown_m = (0.0900, -0.4610), 3.072
+    flight.monitor.settings = replace(flight.monitor.settings, swap_latency_s=0.2822)
+    flight.making_s, flight.upload_s = 0.0818, 0.0295
+    path = np.array([[5.5989, 2.9958], [5.6284, 2.7441], [5.3144, 0.0762], [5.3073, -0.0228], [5.3476, -0.2124],
+                     [5.4279, -0.3386], [5.4737, -0.3916], [5.8423, -0.7842], [6.0561, -1.0449], [6.1047, -1.3122],
+                     [6.0, -4.0]])
+    here = ((5.5989, 2.9958), (0.1363, -0.8877))
+    flight.mission_items(path, 2, here)
+    assert flight.way_on_checked, flight.not_from_here
+    assert np.hypot(*(flight.flown_first[0] - path[2])) < 0.01, (flight.flown_first, flight.not_from_here)

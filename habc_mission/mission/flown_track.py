@@ -76,7 +76,7 @@ class Placement:
 
 def fit_flown_track(scenario: Scenario, waypoints, *, speed_m_s: float, margin_m: float,
                     target_m: float | None = None, for_time: bool = True,
-                    model: TrackModel = ARDUPILOT_TRACK) -> Placement:
+                    model: TrackModel = ARDUPILOT_TRACK, fixed=frozenset()) -> Placement:
     """The post-pass (module docstring): short legs merged, then waypoints placed. A merge that
     leaves a corner needing a hold is undone (a hold costs the vehicle a stop, a waypoint only a
     slowdown): the input waypoints around each hold are frozen and the pass runs again, at most
@@ -84,9 +84,11 @@ def fit_flown_track(scenario: Scenario, waypoints, *, speed_m_s: float, margin_m
     waypoints, wins (the unmerged path among them), then ``polish_for_time`` (unless not
     ``for_time``: it costs a few hundred time-model evaluations, 0.1-1 s on the paper's map).
     ``target_m``: what the predicted track must keep (default ``margin_m``, what the path keeps).
-    ``model``: whose flown track (mission.corner_cut.TrackModel) the waypoints are placed for."""
+    ``model``: whose flown track (mission.corner_cut.TrackModel) the waypoints are placed for.
+    ``fixed``: indices of interior waypoints that stay where they are (never merged nor moved)."""
     p = np.asarray(waypoints, float)
-    frozen: set[int] = set()
+    fixed = frozenset(fixed)
+    frozen: set[int] = set(fixed)
     tries = []
     placed: dict = {}  # what each input placed to (the passes below often place one path again)
 
@@ -97,7 +99,8 @@ def fit_flown_track(scenario: Scenario, waypoints, *, speed_m_s: float, margin_m
         key = (merged.tobytes(), tuple(spans))
         if key not in placed:
             placed[key] = place_for_flown_track(scenario, merged, speed_m_s=speed_m_s, margin_m=margin_m,
-                                                target_m=target_m, spans=spans, original=p, model=model)
+                                                target_m=target_m, spans=spans, original=p, model=model,
+                                                fixed=_kept(spans, fixed))
         return placed[key]
 
     for _ in range(MERGE_RETRIES + 1):
@@ -121,7 +124,13 @@ def fit_flown_track(scenario: Scenario, waypoints, *, speed_m_s: float, margin_m
     if not for_time:
         return best
     return polish_for_time(scenario, best, speed_m_s=speed_m_s, margin_m=margin_m,
-                           target_m=margin_m if target_m is None else target_m, original=p, model=model)
+                           target_m=margin_m if target_m is None else target_m, original=p, model=model,
+                           fixed=_kept(best.spans, fixed))
+
+
+def _kept(spans, fixed) -> frozenset[int]:
+    """The indices after merge_short_legs of the input waypoints in ``fixed`` (never merged)."""
+    return frozenset(k for k, span in enumerate(spans) if fixed.intersection(span))
 
 
 def merge_short_legs(scenario: Scenario, waypoints, *, speed_m_s: float, margin_m: float,
@@ -184,13 +193,13 @@ def _extended_corner(a, b, c, d) -> np.ndarray | None:
 
 def place_for_flown_track(scenario: Scenario, waypoints, *, speed_m_s: float, margin_m: float,
                           target_m: float | None = None, spans=None, original=None,
-                          model: TrackModel = ARDUPILOT_TRACK) -> Placement:
+                          model: TrackModel = ARDUPILOT_TRACK, fixed=frozenset()) -> Placement:
     """The waypoints moved so the predicted flown track at ``speed_m_s`` keeps ``margin_m`` from
     every obstacle, and the holds where no clear move does (module docstring). ``scenario`` is
     the flown map; ``waypoints`` start first, goal last, clear of the obstacles inflated by
     ``margin_m``, as every returned path is. ``spans`` and ``original``: what the waypoints stand
     for when they come from ``merge_short_legs`` (default: themselves). ``target_m``: what the
-    predicted track must keep (default ``margin_m``)."""
+    predicted track must keep (default ``margin_m``). ``fixed``: waypoints never moved."""
     target = margin_m if target_m is None else float(target_m)
     start = np.asarray(waypoints, float)
     spans = tuple(spans) if spans is not None else tuple((i,) for i in range(len(start)))
@@ -206,10 +215,12 @@ def place_for_flown_track(scenario: Scenario, waypoints, *, speed_m_s: float, ma
         else:
             half = float(path_half_windows_m(p, speed_m_s).max())  # the corners' reach changes as they move
             nearby = _interior_near(p, worst[1], half, exclude=holds)
+        movable = [i for i in nearby if i not in fixed]
         if not nearby:
             break
-        moved = _first_clear_move(scenario, p, nearby, worst, speed_m_s=speed_m_s, margin_m=margin_m,
-                                  target_m=target, holds=holds, model=model)
+        moved = None if not movable else _first_clear_move(scenario, p, movable, worst, speed_m_s=speed_m_s,
+                                                           margin_m=margin_m, target_m=target,
+                                                           holds=holds, model=model, fixed=fixed)
         if moved is None:
             holds.add(nearby[0])
             worst = _worst(scenario, p, speed_m_s, holds, model)
@@ -221,7 +232,8 @@ def place_for_flown_track(scenario: Scenario, waypoints, *, speed_m_s: float, ma
                      predicted_clearance_m=float(worst[0]))
 
 
-def _first_clear_move(scenario, p, nearby, worst, *, speed_m_s, margin_m, target_m, holds, model=ARDUPILOT_TRACK):
+def _first_clear_move(scenario, p, nearby, worst, *, speed_m_s, margin_m, target_m, holds, model=ARDUPILOT_TRACK,
+                      fixed=frozenset()):
     """(waypoints, worst) after the first move (cheapest in path length first, step 2 of the
     module docstring) that is clear and raises the worst predicted clearance, or None."""
     clearance, _, point = worst
@@ -239,7 +251,8 @@ def _first_clear_move(scenario, p, nearby, worst, *, speed_m_s, margin_m, target
     # (a gap) opens up only when the legs next to it turn too
     i = nearby[0]
     for reach in (1, 2):
-        chain = [k for k in range(i - reach, i + reach + 1) if k != i and 0 < k < len(p) - 1 and k not in holds]
+        chain = [k for k in range(i - reach, i + reach + 1)
+                 if k != i and 0 < k < len(p) - 1 and k not in holds and k not in fixed]
         if not chain:
             continue
         own = np.array([_away_from_obstacles(scenario, p[k], p[k]) for k in chain])
@@ -328,7 +341,8 @@ def _away_from_obstacles(scenario: Scenario, point: np.ndarray, waypoint: np.nda
 
 
 def polish_for_time(scenario: Scenario, placement: Placement, *, speed_m_s: float, margin_m: float,
-                    target_m: float, original=None, model: TrackModel = ARDUPILOT_TRACK) -> Placement:
+                    target_m: float, original=None, model: TrackModel = ARDUPILOT_TRACK,
+                    fixed=frozenset()) -> Placement:
     """``placement``, or a faster one with no more holds: interior waypoints moved (one, or two
     neighbours together: a leg shifted; ``_DIRECTIONS`` times ``TIME_STEPS_M``, coarse to fine,
     each gain kept) while the modelled time (flown_time.path_time_s) drops by at least
@@ -341,13 +355,14 @@ def polish_for_time(scenario: Scenario, placement: Placement, *, speed_m_s: floa
         return placement
     holds = set(placement.holds)
     before_s = path_time_s(p, speed_m_s, stops=holds)
-    faster = _faster_clear_path(scenario, p, speed_m_s=speed_m_s, margin_m=margin_m, holds=holds, time_s=before_s)
+    faster = _faster_clear_path(scenario, p, speed_m_s=speed_m_s, margin_m=margin_m, holds=holds, time_s=before_s,
+                                fixed=fixed)
     if faster is None:
         return placement
     spans = placement.spans
     original = p if original is None else np.asarray(original, float)
     replaced = place_for_flown_track(scenario, faster, speed_m_s=speed_m_s, margin_m=margin_m, target_m=target_m,
-                                     spans=spans, original=original, model=model)
+                                     spans=spans, original=original, model=model, fixed=fixed)
     if len(replaced.holds) > len(placement.holds) or \
             path_time_s(replaced.waypoints_m, speed_m_s, stops=set(replaced.holds)) > before_s - TIME_MIN_GAIN_S:
         return placement
@@ -355,11 +370,12 @@ def polish_for_time(scenario: Scenario, placement: Placement, *, speed_m_s: floa
 
 
 def _faster_clear_path(scenario: Scenario, p: np.ndarray, *, speed_m_s: float, margin_m: float,
-                       holds, time_s: float) -> np.ndarray | None:
+                       holds, time_s: float, fixed=frozenset()) -> np.ndarray | None:
     """The pattern search of ``polish_for_time`` from ``p``, whose modelled time is ``time_s``
     (path clear, predicted track not checked); None if no move saves time."""
     p, best_s = p.copy(), time_s
     groups = [(i,) for i in range(1, len(p) - 1)] + [(i, i + 1) for i in range(1, len(p) - 2)]
+    groups = [g for g in groups if not fixed.intersection(g)]
     moves, found = 0, False
     for step in TIME_STEPS_M:
         improved = True

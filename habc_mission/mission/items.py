@@ -147,7 +147,7 @@ class CornerHolds:
 
 def plan_to_mission(plan: Plan, scenario: Scenario, *, autopilot: str = "ardupilot",
                     end: str = "land", scale: float = 1.0, fence: bool = False, for_time: bool = True,
-                    takeoff: bool = True, integrator_m_s2=(0.0, 0.0)) -> Mission:
+                    takeoff: bool = True, integrator_m_s2=(0.0, 0.0), keep_first: bool = False) -> Mission:
     """The mission items that fly ``plan`` on ``scenario``'s map, ``scale`` times larger.
 
     Refuses (NoPathError) a plan that is not feasible, or whose scaled path, as the vehicle gets it
@@ -164,17 +164,22 @@ def plan_to_mission(plan: Plan, scenario: Scenario, *, autopilot: str = "ardupil
     where its 0.1-1 s would add to the swap's latency). ``takeoff=False``: a mission swapped in
     flight, the vehicle at its altitude (PX4's corner model then flies no takeoff before the first leg);
     ``integrator_m_s2``: PX4's velocity integrator then (TrackModel.start_integrator_m_s2).
+    ``keep_first``: the first waypoint after the start stays where the plan has it (never merged nor
+    moved: mission.flown_track ``fixed``; a merge after it keeps the line of the leg out of it): a
+    swap's mission, whose way on from the vehicle was checked onto that waypoint and that line.
     """
     check_options(autopilot, end)
     k, world, flown = _flown_feasible_case(plan, scenario, scale)
     model = track_model(autopilot, world.flight, takeoff=takeoff, integrator_m_s2=integrator_m_s2)
-    out, placement, legs, holds = _placed_and_held(world, flown, end, for_time, model)
+    fixed = frozenset({1}) if keep_first else frozenset()
+    out, placement, legs, holds = _placed_and_held(world, flown, end, for_time, model, fixed=fixed)
     if model.px4 and (holds[0].holds or min(h.predicted_clearance_m for h in holds) < _flown_margin_m(flown.margin_m, model)):
         # PX4's short legs take the held radius (TrackModel.item_radii), which the placement's greedy
         # moves see on the way as well: placed as for the mission's radius throughout, the result can
         # hold less (paper case6 seed 16: no hold, 0.20 m, against two holds and 0.133 m); the
         # corner checks and the refusal below always use the model as flown
-        other = _placed_and_held(world, flown, end, for_time, model, search=replace(model, short_legs=False))
+        other = _placed_and_held(world, flown, end, for_time, model, search=replace(model, short_legs=False),
+                                 fixed=fixed)
         if (len(other[3][0].holds), -min(h.predicted_clearance_m for h in other[3])) < \
                 (len(holds[0].holds), -min(h.predicted_clearance_m for h in holds)):
             out, placement, legs, holds = other
@@ -257,17 +262,21 @@ def _to_e7(points: np.ndarray, world: Scenario) -> tuple[np.ndarray, np.ndarray]
     return deg_to_e7(lat), deg_to_e7(lon)
 
 
-def _placed_and_held(world: Scenario, flown: Plan, end: str, for_time: bool, model: TrackModel, search=None):
+def _placed_and_held(world: Scenario, flown: Plan, end: str, for_time: bool, model: TrackModel, search=None,
+                     fixed=frozenset()):
     """(the placed leg, its Placement, the legs flown, their CornerHolds): the waypoints placed for
-    the ``search`` model (default ``model``), the holds checked with ``model``."""
-    out, placement = placed_for_flown_track(world, wire_leg(flown, world), margin_m=flown.margin_m,
-                                            for_time=for_time, model=search or model)
+    the ``search`` model (default ``model``), the holds checked with ``model``; ``fixed``: plan
+    waypoints the placement keeps where they are."""
+    wire = wire_leg(flown, world)
+    out, placement = placed_for_flown_track(world, wire, margin_m=flown.margin_m, for_time=for_time,
+                                            model=search or model,
+                                            fixed=frozenset(k for k, i in enumerate(wire.plan_indices) if i in fixed))
     legs = [out, out.reversed()] if end == "rtl" else [out]
     return out, placement, legs, [corner_holds(world, leg, margin_m=flown.margin_m, model=model) for leg in legs]
 
 
-def placed_for_flown_track(world: Scenario, leg: Leg, *, margin_m: float,
-                           for_time: bool = True, model: TrackModel = TrackModel()) -> tuple[Leg, Placement]:
+def placed_for_flown_track(world: Scenario, leg: Leg, *, margin_m: float, for_time: bool = True,
+                           model: TrackModel = TrackModel(), fixed=frozenset()) -> tuple[Leg, Placement]:
     """The leg after the post-pass of mission.flown_track (short legs merged, corner waypoints
     moved so the predicted flown track at the cruise speed keeps the margin), and what it did. A
     merged waypoint keeps the plan index of the first waypoint it replaces. Should two waypoints
@@ -278,7 +287,7 @@ def placed_for_flown_track(world: Scenario, leg: Leg, *, margin_m: float,
     # accept what PX4's track must keep
     placement = fit_flown_track(world, leg.points_m, speed_m_s=world.flight.speed_m_s, margin_m=margin_m,
                                 for_time=for_time, model=model,
-                                target_m=_flown_margin_m(margin_m) + WIRE_TOLERANCE_M)
+                                target_m=_flown_margin_m(margin_m) + WIRE_TOLERANCE_M, fixed=fixed)
     lat_e7, lon_e7 = _to_e7(placement.waypoints_m, world)
     if np.any((np.diff(lat_e7) == 0) & (np.diff(lon_e7) == 0)):
         unplaced = Placement(leg.points_m, tuple((i,) for i in range(len(leg))), (0.0,) * len(leg), (), math.nan)
