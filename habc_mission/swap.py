@@ -177,9 +177,7 @@ class SwapMonitor:
                     record.upload_s = t_s - record.known_at_s
             return []
         self.attempts += 1
-        self.waiting = True
-        for record in self.turning:
-            record.braked = True
+        self._braking()
         if self.attempts >= MAX_UPLOAD_ATTEMPTS:
             return [self._home(self.last, f"{self.attempts} uploads failed")]
         return [Brake(f"upload {self.attempts} of the new mission failed: brake, then retry")]
@@ -197,9 +195,7 @@ class SwapMonitor:
         if vehicle is not None:
             position, velocity = vehicle
             return self._replan(t_s, np.asarray(position, float), velocity)
-        self.waiting = True
-        for record in self.turning:
-            record.braked = True
+        self._braking()
         return [Brake(f"{why}: brake, then replan")]
 
     def report(self, track_t_s, track_xy, verify_margin_m: float) -> list[dict]:
@@ -287,15 +283,11 @@ class SwapMonitor:
                 # the way back is planned from rest: a vehicle turned round at speed cuts its corner
                 # (0.06 m from a map obstacle on the emulator's ArduPilot); brake, and this replan
                 # raises again once it is at rest
-                self.waiting = True
-                for record in self.turning:
-                    record.braked = True
+                self._braking()
                 return [Brake(f"{error}: brake, then back to the start")]
             return [self._home(position, str(error))]
         if result.brake:
-            self.waiting = True
-            for record in self.turning:
-                record.braked = True
+            self._braking()
             return [Brake(result.reason)]
         for record in self.turning:
             if record.replan_s is None:  # the replan that is flown (a brake's verdict plans nothing)
@@ -303,6 +295,16 @@ class SwapMonitor:
         self.waiting = False
         self.pending, self.confirmed = result, False
         return [Upload(result.path, result.takes_effect_index + 1, result.reason)]
+
+    def _braking(self) -> None:
+        """The vehicle brakes: replan once it is stopped; each zone whose swap is still open braked.
+        The mission on the vehicle is no longer the one the open zones are swapped round: moving
+        along it while braking is no turn onto a new leg for them (_note_on_leg). A second zone's
+        replan that braked had its swap time set by the first zone's mission, the vehicle still
+        heading into it, and the live guard held the track to the zone from then on."""
+        self.waiting, self.confirmed = True, False
+        for record in self.turning:
+            record.braked = True
 
     def _home(self, position, why: str):
         self.finished = True

@@ -1,6 +1,8 @@
 """habc_mission.swap: the monitor against a simulated flight (the vehicle follows the path it has)."""
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -235,3 +237,29 @@ def test_a_late_swap_replans_from_where_the_vehicle_is_and_brakes_only_where_tha
     monitor = late_monitor()
     (action,) = monitor.on_late(1.5, "late")
     assert isinstance(action, Brake) and monitor.waiting
+
+
+def test_a_zone_whose_replan_brakes_is_not_avoided_by_the_mission_before_it(paper):
+    """A second zone whose replan brakes (its margin within the stopping distance): the vehicle,
+    braking, still moves along the first zone's new mission, which was planned without the
+    second zone; that is no swap for the second zone (its swap time, from which the live guard and
+    the report hold the track to it, stays open until a mission made after it)."""
+    scenario, path = paper
+    events = events_from_dict({"events": [{"at_fraction": 0.1, "action": "add", "zone": zone_on(path, 0.4)}]}, scenario)
+    monitor = SwapMonitor(scenario, path, events)
+    track, actions = fly(monitor, limit_s=4.0)  # round the first zone, on its new mission
+    assert [type(a) for a in actions] == [Upload] and monitor.records[0].swap_s is not None
+    t, x, y = track[-1]
+    position = np.array([x, y])
+    _, ahead = progress_along(monitor.path, position)
+    heading = (ahead[0] - position) / float(np.hypot(*(ahead[0] - position)))
+    # a second zone 0.45 m ahead on that mission's leg: inside the stopping distance, the replan brakes
+    centre = position + 0.45 * heading
+    second = events_from_dict({"events": [{"at_s": 0.0, "action": "add", "zone": {
+        "name": "second", "circle": {"center": [float(centre[0]), float(centre[1])], "radius": 0.1}}}]}, scenario)[0]
+    monitor.events = monitor.events + (replace(second, index=len(monitor.events)),)
+    actions = monitor.on_sample(t + DT_S, position, heading)
+    assert [type(a) for a in actions] == [Brake], actions
+    for k in range(1, 4):  # slowing down along the first new mission's leg
+        monitor.on_sample(t + (k + 1) * DT_S, position + 0.05 * k * heading, 0.5 * heading)
+    assert monitor.records[1].braked and monitor.records[1].swap_s is None
