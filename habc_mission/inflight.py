@@ -67,7 +67,7 @@ from .link.protocol import VehicleClient
 from .mission.corner_cut import CUT_CAP_M, blend_half_length_m
 from .mission.items import mission_path_m, plan_to_mission, track_model
 from .replan import (STOPPED_M_S, ReplanSettings, VehicleState, first_leg_clearance_m, flown_on, progress_along,
-                     px4_stop_m, replan, restart_fly_on_m, stopping_distance_m, with_fly_on)
+                     px4_stop_m, replan, restart_fly_on_m, with_fly_on)
 from .scenario import Obstacle, Scenario, circle_to_polygon
 from .swap import MAX_UPLOAD_ATTEMPTS, SLOW_FRACTION, Brake, Hold, ReturnHome, SwapMonitor, Upload
 from .swap_policy import MAX_LATE_REPLANS, SwapPolicy, policy_for
@@ -297,11 +297,15 @@ class InFlight:
             return None
         latest = self.client.latest_position()
         if latest is not None and latest.t_s - sample.boot_s > STALE_S:
-            x, y = geodetic_to_local(latest.lat_deg, latest.lon_deg, self.world.origin)
-            sample = replace(sample, t_s=latest.t_s - self.boot_offset_s, x_m=float(x), y_m=float(y),
-                             boot_s=latest.t_s)
+            sample = self._sample_at(latest, sample)
         self.fed_s = sample.t_s
         return sample
+
+    def _sample_at(self, latest, sample: Sample, **changes) -> Sample:
+        """``sample`` moved to the vehicle's position event ``latest`` (its time and place; the
+        velocity and the rest as ``sample``'s unless in ``changes``)."""
+        x, y = (float(v) for v in geodetic_to_local(latest.lat_deg, latest.lon_deg, self.world.origin))
+        return replace(sample, t_s=latest.t_s - self.boot_offset_s, x_m=x, y_m=y, boot_s=latest.t_s, **changes)
 
     def _upload(self, path, first: int, reason: str, sample: Sample):
         """(directive, the monitor's follow-up actions, the sample they were decided at) for one Upload."""
@@ -392,16 +396,14 @@ class InFlight:
         latest = self.client.latest_position()
         if latest is None or self.boot_offset_s is None:
             return None
-        t_s = latest.t_s - self.boot_offset_s
-        if t_s <= sample.t_s:
+        at = self._sample_at(latest, sample, wall_s=time.monotonic())
+        dt = at.t_s - sample.t_s
+        if dt <= 0:
             return None
-        x, y = (float(v) for v in geodetic_to_local(latest.lat_deg, latest.lon_deg, self.world.origin))
-        dt = t_s - sample.t_s
-        vx, vy = (sample.vx_m_s, sample.vy_m_s) if dt < 2.0 * POSITION_PERIOD_S else \
-            ((x - sample.x_m) / dt, (y - sample.y_m) / dt)
-        self.fed_s = max(self.fed_s or t_s, t_s)  # samples older than this one are stale now (_fresh)
-        return replace(sample, t_s=t_s, x_m=x, y_m=y, vx_m_s=float(vx), vy_m_s=float(vy), boot_s=latest.t_s,
-                       wall_s=time.monotonic())
+        if dt >= 2.0 * POSITION_PERIOD_S:
+            at = replace(at, vx_m_s=(at.x_m - sample.x_m) / dt, vy_m_s=(at.y_m - sample.y_m) / dt)
+        self.fed_s = max(self.fed_s or at.t_s, at.t_s)  # samples older than this one are stale now (_fresh)
+        return at
 
     def _hold_until_made_for(self, began_s: float) -> None:
         """Hold a mission made from where the vehicle is (its way on checked for it taking effect
@@ -460,21 +462,20 @@ class InFlight:
 
     def _can_still_stop(self, velocity, latency_s: float) -> bool:
         """The vehicle, flying its old path on for ``latency_s`` vehicle seconds at ``velocity`` and
-        then stopping (replan.stopping_distance_m at the replan's deceleration, less than BRAKE's),
+        then stopping (SwapPolicy.stop_m: on ArduPilot at the replan's deceleration, less than BRAKE's),
         stays out of every known zone inflated by the margin: the issue's brake rule (inside a zone's
         margin, or unable to stop before it), so a making slowed by the load need not stop a vehicle
         that is not yet committed (pop-up campaign, warehouse rack-to-shelves seed 9 at 30 %: the
         watchdog braked 0.3 s into a swap with the zone 2 m ahead). The old path is the mission's,
         clear of the map's obstacles; only the zones lie across it."""
         here = self._here()
-        zones = tuple(self.monitor.zones.values())
         if here is None:
             return False
         speed = math.hypot(*velocity)
         flown, end, u = flown_on(here, velocity, latency_s, self._old_path(np.asarray(here, float)))
-        flown, _ = with_fly_on(flown, end, u, stopping_distance_m(speed, self.monitor.settings.decel_m_s2))
+        flown, _ = with_fly_on(flown, end, u, self.policy.stop_m(speed, self.monitor.settings.decel_m_s2))
         reach = _polyline(flown)
-        return not any(zone.inflated(self.world.margin_m).intersects(reach) for zone in zones)
+        return not any(zone.inflated(self.world.margin_m).intersects(reach) for zone in self.monitor.zones.values())
 
     def _assumed_velocity(self, sample: Sample) -> tuple[float, float]:
         """The velocity the checks of a late swap assume (:meth:`_still_flyable`): a vehicle flying

@@ -7,6 +7,7 @@ habc_mission.inflight.InFlight asks its vehicle's policy for, where ArduPilot an
     SwapPolicy.waits_while_stoppable() -> bool   the watchdog waits while the vehicle can still stop
                                                  short of every known zone's margin
     SwapPolicy.made_for_s(made_for_s, took_s)    the making time the next mission is made for
+    SwapPolicy.stop_m(speed_m_s, decel_m_s2)     how far the vehicle goes on once it is told to stop
 
 ArduPilot (session 9, apbrake): all three on: a swap made late by the machine's load is not a
 reason to stop (the issue's rule: brake only inside a zone's margin or unable to stop before it).
@@ -16,6 +17,8 @@ test_inflight's two zones [px4] flew 0.02-0.09 m from a zone or 'ellipse' in 6 o
 from __future__ import annotations
 
 from typing import Protocol
+
+from .replan import px4_stop_m, stopping_distance_m
 
 # A late swap with its way on no longer clear replans from where the vehicle is this many times in
 # a row (each with the latency learnt from the late one), then brakes
@@ -41,6 +44,10 @@ class SwapPolicy(Protocol):
         ``took_s`` where ``made_for_s`` was allowed for: between ``made_for_s`` and the longer of it and
         ``took_s`` (at most MAX_MADE_FOR_S when it grows)."""
 
+    def stop_m(self, speed_m_s: float, decel_m_s2: float) -> float:
+        """Metres the vehicle goes on at ``speed_m_s`` once told to stop (BRAKE / LOITER), at
+        most ``decel_m_s2`` where the autopilot's stop is a constant deceleration."""
+
 
 class ArduPilotSwapPolicy:
     """ArduPilot: a late swap replans from where the vehicle is, the watchdog waits while it can
@@ -57,6 +64,9 @@ class ArduPilotSwapPolicy:
     def made_for_s(self, made_for_s: float, took_s: float) -> float:
         return min(max(made_for_s, took_s), MAX_MADE_FOR_S)
 
+    def stop_m(self, speed_m_s: float, decel_m_s2: float) -> float:
+        return stopping_distance_m(speed_m_s, decel_m_s2)  # BRAKE decelerates at 7.5 m/s^2 (replan's docstring)
+
 
 class PX4SwapPolicy:
     """PX4: a late swap brakes (LOITER) and replans at rest; the dry run's making time stays."""
@@ -71,6 +81,11 @@ class PX4SwapPolicy:
 
     def made_for_s(self, made_for_s: float, took_s: float) -> float:
         return made_for_s
+
+    def stop_m(self, speed_m_s: float, decel_m_s2: float) -> float:
+        # LOITER's jerk-limited stop after the mode switch, not a constant deceleration: 0.70 m from
+        # 1 m/s against 0.2 m at 2.5 m/s^2 (replan.px4_stop_m)
+        return px4_stop_m(speed_m_s)
 
 
 POLICIES: dict[str, SwapPolicy] = {p.autopilot: p for p in (ArduPilotSwapPolicy(), PX4SwapPolicy())}

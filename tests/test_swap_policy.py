@@ -21,6 +21,9 @@ def test_every_policy_keeps_the_contract(autopilot):
         new_s = policy.made_for_s(made_for_s, took_s)
         assert made_for_s <= new_s <= max(made_for_s, took_s) and new_s <= max(made_for_s, MAX_MADE_FOR_S)
     assert isinstance(policy.waits_while_stoppable(), bool)
+    # a stop from rest is none; a faster vehicle goes on no less far
+    stops = [policy.stop_m(v, 2.5) for v in (0.0, 0.5, 1.0, 2.0, 5.0)]
+    assert stops[0] == 0.0 and stops == sorted(stops)
 
 
 def test_each_autopilot_missions_are_made_for_has_a_policy():
@@ -36,3 +39,5 @@ def test_ardupilot_replans_a_late_swap_and_learns_the_making_px4_brakes():
     assert ardupilot.made_for_s(0.05, 0.4) == 0.4 and ardupilot.made_for_s(0.4, 0.05) == 0.4
     assert not px4.replans_late(0) and not px4.waits_while_stoppable()
     assert px4.made_for_s(0.05, 0.4) == 0.05
+    # PX4's LOITER stops jerk-limited after its mode switch: further than a constant 2.5 m/s^2
+    assert ardupilot.stop_m(1.0, 2.5) == pytest.approx(0.2) and px4.stop_m(1.0, 2.5) == pytest.approx(0.7)
