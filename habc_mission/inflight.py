@@ -331,7 +331,8 @@ class InFlight:
             # the watchdog's brake must reach the flight monitor even when what follows is no Brake
             # (a ReturnHome after the last attempt resumes at once: its BRAKE was unexplained)
             braked = Paused("braked while the mission was made") if self.paused and not was_paused else None
-            return braked, self.monitor.on_upload(False, self._vehicle_now(sample)), sample
+            refused = isinstance(failed, NoPathError)  # the builder's: the retry plans with a wider margin
+            return braked, self.monitor.on_upload(False, self._vehicle_now(sample), refused=refused), sample
         if self.paused and not was_paused:  # the watchdog braked: the vehicle stops, then replans at rest
             late = "making the mission ran past the latency the replan allowed for (braked meanwhile)"
             return self._pause(late), self.monitor.on_late(sample.t_s, late), sample

@@ -63,6 +63,12 @@ SLOW_FRACTION = 0.5
 # where the vehicle then stood, whose way onto it passed 0.09 m from 'pentagon' (pop-up campaign,
 # paper case1 seed 0 at 60 %)
 SETTLE_S = 0.5
+# A replanned path the mission builder refused (its predicted flown track too close to an obstacle:
+# PX4's swing past a bend, which holds do not stop) is replanned, at the retry, with the planning
+# margin wider by this share of it for each refusal in a row (the same margin had given the same
+# path, refused three times: PX4 pop-up campaign, paper case1 seed 11 at 60 %, exit 5); where no
+# path keeps the wider margin, with the margin itself
+REFUSED_MARGIN_GROWTH = 0.25
 
 
 @dataclass(frozen=True)
@@ -131,6 +137,7 @@ class SwapMonitor:
     # PX4's velocity integrator, estimated from the samples (VehicleState.integrator_m_s2)
     integrator_m_s2: tuple[float, float] = field(init=False, default=(0.0, 0.0))
     last_t_s: float | None = field(init=False, default=None)
+    refusals: int = field(init=False, default=0)  # replanned paths the builder refused in a row (on_upload)
 
     def __post_init__(self):
         self.planned_path = np.asarray(self.planned_path, float)
@@ -160,23 +167,26 @@ class SwapMonitor:
             return []
         return self._replan(t_s, position, velocity_m_s)
 
-    def on_upload(self, ok: bool, t_s: float, flown_path=None) -> list:
+    def on_upload(self, ok: bool, t_s: float, flown_path=None, *, refused: bool = False) -> list:
         """How the last Upload went (read back and verified, or not), known at vehicle time ``t_s``.
         ``flown_path``: what the vehicle now flies, when the mission made of the replanned path is
         not that path (the builder merges short legs and moves waypoints for the flown track): the
         stretch it flies before the mission takes effect, then the mission's waypoints from the
-        item made current; the path being flown from then on (default: the replanned path)."""
+        item made current; the path being flown from then on (default: the replanned path).
+        ``refused``: no mission could be made of the replanned path (the builder refused it): the
+        retry replans with a wider margin (REFUSED_MARGIN_GROWTH)."""
         if self.finished:
             return []
         if ok:
             self.confirmed = True
             self.path = np.asarray(self.pending.path if flown_path is None else flown_path, float)
-            self.attempts, self.waiting = 0, False
+            self.attempts, self.waiting, self.refusals = 0, False, 0
             for record in self.records:
                 if record.upload_s is None and record.replan_s is not None:
                     record.upload_s = t_s - record.known_at_s
             return []
         self.attempts += 1
+        self.refusals = self.refusals + 1 if refused else 0
         self._braking()
         if self.attempts >= MAX_UPLOAD_ATTEMPTS:
             return [self._home(self.last, f"{self.attempts} uploads failed")]
@@ -277,7 +287,7 @@ class SwapMonitor:
             if record.event_state is None:
                 record.event_state = (vehicle, ahead, tuple(self.zones.values()))
         try:
-            result = replan(self.scenario, tuple(self.zones.values()), vehicle, ahead, self.settings, self.seed)
+            result = self._replan_round(vehicle, ahead)
         except NoPathError as error:
             if vehicle.speed_m_s >= STOPPED_M_S:
                 # the way back is planned from rest: a vehicle turned round at speed cuts its corner
@@ -295,6 +305,19 @@ class SwapMonitor:
         self.waiting = False
         self.pending, self.confirmed = result, False
         return [Upload(result.path, result.takes_effect_index + 1, result.reason)]
+
+    def _replan_round(self, vehicle: VehicleState, ahead) -> Replan:
+        """replan() round the known zones; after builder refusals with the margin wider by
+        REFUSED_MARGIN_GROWTH of it for each, falling back to the margin itself where none keeps it."""
+        zones = tuple(self.zones.values())
+        if self.refusals:
+            margin = self.scenario.margin_m if self.settings.margin_m is None else self.settings.margin_m
+            wider = replace(self.settings, margin_m=margin * (1.0 + REFUSED_MARGIN_GROWTH * self.refusals))
+            try:
+                return replan(self.scenario, zones, vehicle, ahead, wider, self.seed)
+            except NoPathError:
+                pass
+        return replan(self.scenario, zones, vehicle, ahead, self.settings, self.seed)
 
     def _braking(self) -> None:
         """The vehicle brakes: replan once it is stopped; each zone whose swap is still open braked.

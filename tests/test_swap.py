@@ -11,7 +11,8 @@ from habc_mission.inflight import point_at
 from habc_mission.planning.plan import PlannerSettings, plan
 from habc_mission.replan import ReplanSettings, progress_along
 from habc_mission.scenario import resolve
-from habc_mission.swap import MAX_UPLOAD_ATTEMPTS, SETTLE_S, Brake, Hold, ReturnHome, SwapMonitor, Upload
+from habc_mission.swap import (MAX_UPLOAD_ATTEMPTS, REFUSED_MARGIN_GROWTH, SETTLE_S, Brake, Hold, ReturnHome, SwapMonitor,
+                              Upload)
 
 DT_S = 0.2
 
@@ -263,3 +264,21 @@ def test_a_zone_whose_replan_brakes_is_not_avoided_by_the_mission_before_it(pape
     for k in range(1, 4):  # slowing down along the first new mission's leg
         monitor.on_sample(t + (k + 1) * DT_S, position + 0.05 * k * heading, 0.5 * heading)
     assert monitor.records[1].braked and monitor.records[1].swap_s is None
+
+
+def test_a_path_the_builder_refused_is_replanned_with_a_wider_margin(paper):
+    # the same margin gives the same path, refused again (PX4's swing past a bend): the retry from
+    # rest keeps REFUSED_MARGIN_GROWTH more of it; an upload that failed otherwise keeps the margin
+    scenario, path = paper
+    events = events_from_dict({"events": [{"at_s": 0.0, "action": "add", "zone": zone_on(path, 0.4)}]}, scenario)
+    for refused, margin in ((True, (1.0 + REFUSED_MARGIN_GROWTH) * scenario.margin_m), (False, scenario.margin_m)):
+        monitor = SwapMonitor(scenario, path, events)
+        heading = (path[1] - path[0]) / float(np.hypot(*(path[1] - path[0])))
+        (upload,) = monitor.on_sample(0.0, path[0], heading)
+        assert isinstance(upload, Upload) and monitor.pending.margin_m == scenario.margin_m
+        assert [type(a) for a in monitor.on_upload(False, 0.1, refused=refused)] == [Brake]
+        at = path[0] + 0.3 * heading
+        actions = [a for k in range(6) for a in monitor.on_sample(0.2 + 0.2 * k, at, (0.0, 0.0))]
+        assert [type(a) for a in actions] == [Upload]
+        assert monitor.pending.margin_m == pytest.approx(margin)
+        assert monitor.pending.min_clearance_m >= margin - 1e-9
