@@ -21,9 +21,9 @@ after the making (its dry-run time) and the upload (:meth:`InFlight._to_come_s`)
 later than allowed is caught (the watchdog, ``_too_late``, ``_check_late``) when the way on is no
 longer clear: the watchdog brakes; the two others replan from where the vehicle is then
 (``_late``: the replan brakes only where one for an event would), up to MAX_LATE_REPLANS times in a
-row, then brake. Which of these late-swap rules hold is the autopilot's (swap_policy.SwapPolicy:
-on ArduPilot all, on PX4 none: it brakes). A sample that waited in the queue while a swap held the flight loop up is
-replaced by the vehicle's latest position (STALE_S).
+row, then brake. These late-swap rules, and how far the vehicle goes on once told to stop, are
+the autopilot's (swap_policy.SwapPolicy). A sample that waited in the queue while a swap held the
+flight loop up is replaced by the vehicle's latest position (STALE_S).
 
 Everything is on the flown map (``prepared.world``, the scenario ``prepared.scale`` times larger):
 the events' zones are scaled once here. Per action:
@@ -228,8 +228,7 @@ class InFlight:
         self.not_from_here: list[str] = []  # why the last new mission was not made from where the vehicle is
         self.making_s = 0.0  # vehicle seconds the vehicle flies on while a new mission is made
         self.late_replans = 0  # late swaps replanned from where the vehicle was since the last on time (_late)
-        # what a swap made late by the load does on this autopilot (swap_policy: ArduPilot replans,
-        # PX4 brakes)
+        # what a swap made late by the load does on this autopilot (swap_policy)
         self.policy: SwapPolicy = policy_for(client.autopilot)
         link_s = probe_link_s(client)
         self.upload_s = self.speedup * UPLOAD_DOWNLOADS * link_s  # vehicle seconds a verified upload takes

@@ -11,8 +11,10 @@ habc_mission.inflight.InFlight asks its vehicle's policy for, where ArduPilot an
 
 ArduPilot (session 9, apbrake): all three on: a swap made late by the machine's load is not a
 reason to stop (the issue's rule: brake only inside a zone's margin or unable to stop before it).
-PX4 (its stop and rejoin of the line at every swap): all off, it brakes on a late swap; with them on,
-test_inflight's two zones [px4] flew 0.02-0.09 m from a zone or 'ellipse' in 6 of 9 runs (session 9).
+PX4: the same, with its own stop: LOITER's jerk-limited stop after the mode switch (replan.px4_stop_m),
+0.70 m from 1 m/s, where the constant 2.5 m/s^2 the watchdog had allowed for says 0.2 m. With the
+rules on and that optimistic stop (session 9), test_inflight's two zones [px4] flew 0.02-0.09 m from
+a zone or 'ellipse' in 6 of 9 runs; PX4 then braked on a late swap, and the brake was counted avoidable.
 """
 from __future__ import annotations
 
@@ -68,19 +70,10 @@ class ArduPilotSwapPolicy:
         return stopping_distance_m(speed_m_s, decel_m_s2)  # BRAKE decelerates at 7.5 m/s^2 (replan's docstring)
 
 
-class PX4SwapPolicy:
-    """PX4: a late swap brakes (LOITER) and replans at rest; the dry run's making time stays."""
+class PX4SwapPolicy(ArduPilotSwapPolicy):
+    """PX4: ArduPilot's late-swap rules, with PX4's own stop (LOITER)."""
 
     autopilot = "px4"
-
-    def replans_late(self, in_a_row: int) -> bool:
-        return False
-
-    def waits_while_stoppable(self) -> bool:
-        return False
-
-    def made_for_s(self, made_for_s: float, took_s: float) -> float:
-        return made_for_s
 
     def stop_m(self, speed_m_s: float, decel_m_s2: float) -> float:
         # LOITER's jerk-limited stop after the mode switch, not a constant deceleration: 0.70 m from
