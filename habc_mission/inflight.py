@@ -96,7 +96,6 @@ STALE_S = 0.15  # vehicle seconds a queued sample may lag the latest position be
 # (_near_world): what lies further cannot come within the margin of a track that keeps within
 # CUT_CAP_M of waypoints moved at most NEAR_M - 2 CUT_CAP_M off the path (checked; else the whole map).
 NEAR_M = 6.0
-KEPT_M = 1e-3  # a swap's first waypoint the placement moved less than this is where it was (_from_here)
 
 
 @dataclass(frozen=True)
@@ -743,23 +742,24 @@ class InFlight:
                 continue
             # the builder's placement may move or merge the first waypoint, the way onto which was
             # checked as planned (its model flies the mission from rest at its start, not from the
-            # vehicle's velocity): then again with that waypoint kept where it is
-            for keep_first in (False, True):
+            # vehicle's velocity): kept where it is first (free, it had moved 0.26 m and merged 10
+            # points to 4, the way onto the placed one 0.002 m into a margin: paper case3 seed 2 at
+            # 60 %; kept, the build is also faster: 22-195 against 25-430 ms over 5 swaps replayed)
+            for keep_first in (True, False):
                 try:
                     mission = self._mission_of(waypoints, world, keep_first=keep_first)
                 except NoPathError as error:  # not clear by the builder's rules: the next way, else path[first - 1:]
-                    self.not_from_here.append(f"{way}: the builder refused it ({error})")
-                    break
+                    self.not_from_here.append(f"{way}{'' if keep_first else ', placed freely'}: the builder refused "
+                                              f"it ({error})")
+                    continue
                 told = mission_path_m(mission, world)
                 leg = math.inf if told is None else self._direct_clearance_m(world, here, told[1:])
                 if leg >= 0:
                     return mission
                 moved = float(np.hypot(*(told[1] - waypoints[1])))
-                self.not_from_here.append(f"{way}{', its first waypoint kept' if keep_first else ''}: the way onto "
-                                          f"the placed waypoints cuts {-leg:.3f} m into a margin (the first moved "
-                                          f"{moved:.3f} m, {len(told)} of {len(waypoints)} points)")
-                if moved < KEPT_M:  # where it was already: keeping it makes the same mission
-                    break
+                self.not_from_here.append(f"{way}{'' if keep_first else ', placed freely'}: the way onto the placed "
+                                          f"waypoints cuts {-leg:.3f} m into a margin (the first moved {moved:.3f} m, "
+                                          f"{len(told)} of {len(waypoints)} points)")
         return None
 
     def _mission_of(self, waypoints, world, *, keep_first: bool = False):
