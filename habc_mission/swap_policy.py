@@ -11,8 +11,8 @@ habc_mission.inflight.InFlight asks its vehicle's policy for, where ArduPilot an
 
 ArduPilot (session 9, apbrake): all three on: a swap made late by the machine's load is not a
 reason to stop (the issue's rule: brake only inside a zone's margin or unable to stop before it).
-PX4: the same, with its own stop: LOITER's jerk-limited stop after the mode switch (replan.px4_stop_m),
-0.70 m from 1 m/s, where the constant 2.5 m/s^2 the watchdog had allowed for says 0.2 m. With the
+PX4: the same, with its own stop: Hold's braking distance after the mode switch (PX4SwapPolicy.stop_m),
+0.97 m from 1 m/s, where the constant 2.5 m/s^2 the watchdog had allowed for says 0.2 m. With the
 rules on and that optimistic stop (session 9), test_inflight's two zones [px4] flew 0.02-0.09 m from
 a zone or 'ellipse' in 6 of 9 runs; PX4 then braked on a late swap, and the brake was counted avoidable.
 """
@@ -20,12 +20,18 @@ from __future__ import annotations
 
 from typing import Protocol
 
-from .replan import px4_stop_m, stopping_distance_m
+from .mission.px4_track import PX4_ACCEL_M_S2
+from .replan import PX4_SWITCH_S, stopping_distance_m
 
 # A late swap with its way on no longer clear replans from where the vehicle is this many times in
 # a row (each with the latency learnt from the late one), then brakes
 MAX_LATE_REPLANS = 2
 MAX_MADE_FOR_S = 60.0  # vehicle s: the most a making is made for (what ReplanSettings.swap_latency_s takes)
+# PX4 1.15's Hold (AUTO.LOITER) for a multicopter loiters at its braking distance ahead
+# (loiter.cpp:108-110 setLoiterItemFromCurrentPositionWithBreaking -> navigator_main.cpp:1476-1490
+# calculate_breaking_stop: TrajMath.hpp:107-111 computeBrakingDistanceFromVelocity(v, MPC_JERK_AUTO,
+# MPC_ACC_HOR, 0.6 MPC_JERK_AUTO) = v (v / (2 MPC_ACC_HOR) + 0.6 s))
+PX4_LOITER_DELAY_S = 0.6
 
 
 class SwapPolicy(Protocol):
@@ -76,9 +82,10 @@ class PX4SwapPolicy(ArduPilotSwapPolicy):
     autopilot = "px4"
 
     def stop_m(self, speed_m_s: float, decel_m_s2: float) -> float:
-        # LOITER's jerk-limited stop after the mode switch, not a constant deceleration: 0.70 m from
-        # 1 m/s against 0.2 m at 2.5 m/s^2 (replan.px4_stop_m)
-        return px4_stop_m(speed_m_s)
+        # Hold's braking distance (PX4_LOITER_DELAY_S) from where the mode switch lands (replan's
+        # PX4_SWITCH_S on at the old speed): 0.97 m from 1 m/s, where 2.5 m/s^2 says 0.2 m
+        v = max(float(speed_m_s), 0.0)
+        return v * PX4_SWITCH_S + v * (v / (2.0 * PX4_ACCEL_M_S2) + PX4_LOITER_DELAY_S)
 
 
 POLICIES: dict[str, SwapPolicy] = {p.autopilot: p for p in (ArduPilotSwapPolicy(), PX4SwapPolicy())}

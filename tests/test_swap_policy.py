@@ -39,5 +39,5 @@ def test_both_replan_a_late_swap_and_learn_the_making_each_with_its_own_stop():
     assert ardupilot.made_for_s(0.05, 0.4) == 0.4 and ardupilot.made_for_s(0.4, 0.05) == 0.4
     assert [px4.replans_late(n) for n in range(MAX_LATE_REPLANS + 1)] == [True] * MAX_LATE_REPLANS + [False]
     assert px4.waits_while_stoppable() and px4.made_for_s(0.05, 0.4) == 0.4
-    # PX4's LOITER stops jerk-limited after its mode switch: further than a constant 2.5 m/s^2
-    assert ardupilot.stop_m(1.0, 2.5) == pytest.approx(0.2) and px4.stop_m(1.0, 2.5) == pytest.approx(0.7)
+    # PX4's Hold stops at its braking distance after the mode switch: further than a constant 2.5 m/s^2
+    assert ardupilot.stop_m(1.0, 2.5) == pytest.approx(0.2) and px4.stop_m(1.0, 2.5) == pytest.approx(0.2 + 1 / 6 + 0.6)
