@@ -413,8 +413,7 @@ class InFlight:
         making seen, not the dry run's (a making stalled to 0.35 s against 0.03 s in the dry run
         had each of three swaps in a row take effect 0.6 s past where it was made for, its way on
         0.009-0.024 m into a margin: paper case2 seed 1 at 30 %, bench_replan --stall-ms 300). On PX4
-        too (its making time the dry run's, SwapPolicy.made_for_s): held instead until the replan's
-        latency was due, as a mission made as planned, it took effect past the stretch its way on was
+        too: held instead until the replan's latency was due (session 9), as a mission made as planned, it took effect past the stretch its way on was
         checked for (PX4's line from wherever the upload lands within it), and the re-check after the
         upload braked it (0.028 m into a margin, paper case3 seed 2 at 30 %)."""
         wait_s = began_s + self.making_s / max(self.speedup, 1e-9) - time.monotonic()
