@@ -425,13 +425,14 @@ def test_a_held_swap_does_not_raise_the_latency_allowed_for():
     assert flight.latency_s == HOLD_LATENCY_S and flight.monitor.settings.swap_latency_s == HOLD_LATENCY_S
 
 
-def late_swap(case1, *, too_late: str = "", check_late: str = "", replans_before: int = 0):
+def late_swap(case1, *, too_late: str = "", check_late: str = "", replans_before: int = 0, autopilot="ardupilot"):
     """InFlight._upload (held_flight) of a swap that ``too_late`` runs late before its upload, or
     ``check_late`` took effect late, its way on no longer clear; the vehicle's latest position 0.5 m
     east of the sample's, 0.5 vehicle s later. (what _upload returned, the monitor's on_late calls,
     the BRAKEs sent)."""
     scenario = case1[0]
     flight = held_flight(way_on_checked=True)
+    flight.policy = policy_for(autopilot)
     flight.late_replans, flight.boot_offset_s, flight.world = replans_before, 0.0, scenario
     lat, lon, _ = local_to_geodetic(0.5, 0.0, scenario.origin)
     brakes, asked = [], []
@@ -447,12 +448,13 @@ def late_swap(case1, *, too_late: str = "", check_late: str = "", replans_before
     return out, asked, brakes
 
 
+@pytest.mark.parametrize("autopilot", AUTOPILOTS)
 @pytest.mark.parametrize("where", ["too_late", "check_late"])
-def test_a_late_swap_whose_way_on_is_no_longer_clear_replans_from_where_the_vehicle_is(case1, where):
+def test_a_late_swap_whose_way_on_is_no_longer_clear_replans_from_where_the_vehicle_is(case1, where, autopilot):
     # late by the machine's load, the way onto its mission from where the vehicle is no longer clear:
     # not a BRAKE, but a replan from the vehicle's latest position (the monitor brakes only where
     # that replan must: test_swap), its velocity the mean since the sample (0.5 m in 0.5 s east)
-    (directive, more, at), asked, brakes = late_swap(case1, **{where: "late"})
+    (directive, more, at), asked, brakes = late_swap(case1, autopilot=autopilot, **{where: "late"})
     assert not brakes and not isinstance(directive, Paused)
     assert (directive is None) == (where == "too_late")  # after the upload, the mission it made is on the vehicle
     ((t_s, why, vehicle),) = asked
@@ -460,18 +462,19 @@ def test_a_late_swap_whose_way_on_is_no_longer_clear_replans_from_where_the_vehi
     assert np.allclose(vehicle[0], (0.5, 0.0), atol=1e-6) and np.allclose(vehicle[1], (1.0, 0.0), atol=1e-6)
     assert [type(a) for a in more] == [Upload] and at.t_s == pytest.approx(10.5) and at.x_m == pytest.approx(0.5)
     # late again that many times in a row: BRAKE, then replan at rest
-    (directive, more, at), asked, brakes = late_swap(case1, replans_before=MAX_LATE_REPLANS, **{where: "late"})
+    (directive, more, at), asked, brakes = late_swap(case1, replans_before=MAX_LATE_REPLANS, autopilot=autopilot,
+                                                     **{where: "late"})
     assert brakes == [1] and asked == [(10.0, "late", None)] and [type(a) for a in more] == [Brake]
 
 
-def slow_making(case1, *, zone_x_m: float) -> list:
+def slow_making(case1, *, zone_x_m: float, autopilot: str = "ardupilot") -> list:
     """The BRAKEs the watchdog sends while a making runs 0.25 wall s past the moment the upload had
     to start (held_flight: 1.0 vehicle s allowed, 0.4 for the upload, speed-up 2: due 0.3 wall s
     in), the way onto the new path no longer clear, the vehicle at (0, 0) flying east at 1 m/s
     along its old path, a zone of 0.35 m centred ``zone_x_m`` ahead on it."""
     scenario = case1[0]
     flight = held_flight(way_on_checked=True)
-    flight.world = scenario
+    flight.world, flight.policy = scenario, policy_for(autopilot)
     brakes = []
     flight.client = SimpleNamespace(latest_position=lambda: None, brake=lambda: brakes.append(1))
     zone = events_from_dict({"events": [{"at_s": 0.0, "action": "add", "zone": {
@@ -486,13 +489,18 @@ def slow_making(case1, *, zone_x_m: float) -> list:
     return brakes
 
 
-def test_a_slow_making_brakes_only_once_the_vehicle_could_not_stop_before_the_zone(case1):
+@pytest.mark.parametrize("autopilot", AUTOPILOTS)
+def test_a_slow_making_brakes_only_once_the_vehicle_could_not_stop_before_the_zone(case1, autopilot):
     # the issue's rule: brake if inside the zone's margin or unable to stop before it; a vehicle
     # 3 m short of the zone flies on while the late mission is made (then replanned from there:
     # _late); one whose old path, the next check and an upload's time on, and its stop reach the
     # zone's margin (0.1 m of stop at 2.5 m/s^2 after 0.5 m) is braked by the watchdog
-    assert slow_making(case1, zone_x_m=3.0) == []
-    assert slow_making(case1, zone_x_m=1.0) == [1]
+    # (PX4's stop, Hold's braking distance after the switch: 0.97 m from 1 m/s, swap_policy)
+    assert slow_making(case1, zone_x_m=3.0, autopilot=autopilot) == []
+    assert slow_making(case1, zone_x_m=1.0, autopilot=autopilot) == [1]
+    if autopilot == "px4":  # 0.5 m on and ArduPilot's 0.2 m stop keep out of the margin; PX4's does not
+        assert slow_making(case1, zone_x_m=1.6, autopilot="ardupilot") == []
+        assert slow_making(case1, zone_x_m=1.6, autopilot="px4") == [1]
 
 
 def test_a_mission_made_from_where_the_vehicle_is_goes_up_no_sooner_than_it_was_made_for():
