@@ -22,8 +22,11 @@ later than allowed is caught (the watchdog, ``_too_late``, ``_check_late``) when
 longer clear: the watchdog brakes; the two others replan from where the vehicle is then
 (``_late``: the replan brakes only where one for an event would), up to MAX_LATE_REPLANS times in a
 row, then brake. Which of these late-swap rules hold is the autopilot's (swap_policy.SwapPolicy:
-on ArduPilot all, on PX4 none: it brakes). A sample that waited in the queue while a swap held the flight loop up is
-replaced by the vehicle's latest position (STALE_S).
+on ArduPilot all, on PX4 none: it brakes). While the new mission goes up the vehicle flies its old
+path on, into the zone should the upload stall (a lossy link costs a mission transfer 1.5 s a lost
+frame): once the latency allowed for is spent, a second watchdog brakes it before it could no longer
+stop short of a zone (``_upload_watchdog``), and it replans at rest. A sample that waited in the
+queue while a swap held the flight loop up is replaced by the vehicle's latest position (STALE_S).
 
 Everything is on the flown map (``prepared.world``, the scenario ``prepared.scale`` times larger):
 the events' zones are scaled once here. Per action:
@@ -341,11 +344,19 @@ class InFlight:
             else:
                 self._hold_until_due(sample)
         sent_s = time.monotonic()
+        watch = self._upload_watchdog(sample)
         try:
             directive = self._swap(items, current)
         except HabcError as error:
+            watch.stop()
             self.say(f"  the new mission did not reach the vehicle: {error}")
-            return None, self.monitor.on_upload(False, self._vehicle_now(sample)), sample
+            braked = Paused("braked while the mission went up") if self.paused and not was_paused else None
+            return braked, self.monitor.on_upload(False, self._vehicle_now(sample)), sample
+        watch.stop()  # a brake under way on the timer's thread lands before the check below
+        if self.paused and not was_paused:  # the watch braked: the vehicle stops, then replans at rest
+            late = (f"the upload ran {self.speedup * (time.monotonic() - sent_s):.1f} s, so long that the vehicle "
+                    "could no longer stop short of a zone on its old path (braked meanwhile)")
+            return self._pause(late), self.monitor.on_late(sample.t_s, late), sample
         t = self._vehicle_now(sample)
         self.swaps.append(Swapped(t, tuple(map(tuple, path)), reason))
         self.say(f"  new mission on the vehicle at t={t:.1f} s, {len(path) - first} waypoint(s) to the goal "
@@ -449,6 +460,29 @@ class InFlight:
 
         return Watchdog(max(0.0, sample.wall_s + left_s - time.monotonic()), still_safe=still_safe,
                         brake=self._brake_now)
+
+    def _upload_watchdog(self, sample: Sample) -> Watchdog:
+        """A timer that brakes the vehicle should the upload of a new mission (upload, read-back,
+        set-current) run past the moment the replan had it take effect (the latency allowed for
+        after ``sample``), unless the way onto the new mission from where the vehicle is at the
+        next check is still clear (:meth:`_still_flyable`) or, on ArduPilot, the vehicle can still
+        stop before every known zone's margin (:meth:`_can_still_stop`), both checked again every
+        WATCHDOG_STEP_S. Until the new mission is on, the vehicle flies its old path on, the stale
+        leg into the zone: a mission transfer waits 1.5 s for every frame the link loses
+        (mission_protocol), 3 vehicle s at speed-up 2, and nothing else watched the vehicle
+        meanwhile. The horizon is the next check and the BRAKE's own trip (one of the upload's
+        round trips, UPLOAD_DOWNLOADS)."""
+        if self.paused:  # held: it does not move while the mission goes up
+            return Watchdog(None)
+        ahead_s = self.speedup * WATCHDOG_STEP_S + self.upload_s / UPLOAD_DOWNLOADS
+        due_s = sample.wall_s + self.monitor.settings.swap_latency_s / max(self.speedup, 1e-9)
+
+        def still_safe() -> bool:
+            velocity = self._assumed_velocity(sample)
+            return self._still_flyable(self.flown_first, velocity, ahead_s) or (
+                self.policy.waits_while_stoppable() and self._can_still_stop(velocity, ahead_s))
+
+        return Watchdog(max(0.0, due_s - time.monotonic()), still_safe=still_safe, brake=self._brake_now)
 
     def _can_still_stop(self, velocity, latency_s: float) -> bool:
         """The vehicle, flying its old path on for ``latency_s`` vehicle seconds at ``velocity`` and
@@ -660,10 +694,12 @@ class InFlight:
         return Paused(reason)  # also after the watchdog braked: the flight monitor must know
 
     def _swap(self, items, current: int) -> NewMission:
-        """Upload, verify and make current a new mission (:meth:`mission_items`)."""
+        """Upload, verify and make current a new mission (:meth:`mission_items`); AUTO again if the
+        vehicle was held when the swap began (not if the upload's watch braked it meanwhile:
+        :meth:`_upload_watchdog`)."""
+        resumed = self.paused
         self.client.upload_verified(list(items))
         self.client.set_current(current)
-        resumed = self.paused
         if resumed:
             self.client.set_mode("auto")
             self.paused = False

@@ -4,6 +4,7 @@ station holds the vehicle's mission transfer: MAV_MISSION_DENIED), a zone that s
 two zones in quick succession, a zone lifted."""
 from __future__ import annotations
 
+import contextlib
 import threading
 import time
 from dataclasses import replace
@@ -62,9 +63,10 @@ class Flown:
         self.lines, self.error, self.flight, self.report, self.swap, self.mode, self.armed = [], None, None, None, None, "", None
 
 
-def fly(scenario, plan, tables, autopilot, *, before_fly=None, on_line=None) -> Flown:
+def fly(scenario, plan, tables, autopilot, *, before_fly=None, on_line=None, proxy=None) -> Flown:
     """Fly ``plan`` with the events ``tables`` through the pipeline on a bundled emulator;
-    ``before_fly(emulator)`` once the mission is up, ``on_line(line)`` for every line said."""
+    ``before_fly(emulator)`` once the mission is up, ``on_line(line)`` for every line said;
+    ``proxy``: a LossyProxy the client connects through (``proxy.upstream_port`` set to the emulator's)."""
     out = Flown()
     events = events_from_dict({"events": tables}, scenario)
     prepared = pipeline.prepare(scenario, plan, autopilot=autopilot)
@@ -76,7 +78,12 @@ def fly(scenario, plan, tables, autopilot, *, before_fly=None, on_line=None) -> 
             on_line(line)
 
     with pipeline.bundled_emulator(autopilot=autopilot, home=home, speedup=SPEEDUP, prearm_delay_s=PREARM_S) as emulator, \
-            open_client(pipeline.emulator_connection(emulator), timeout_s=30) as client:
+            contextlib.ExitStack() as stack:
+        connection = pipeline.emulator_connection(emulator)
+        if proxy is not None:
+            proxy.upstream_port = emulator.tcp_port
+            connection = f"tcp:127.0.0.1:{stack.enter_context(proxy).port}"
+        client = stack.enter_context(open_client(connection, timeout_s=30))
         pipeline.upload(client, prepared.mission, say=say)
         out.swap = pipeline.in_flight(client, prepared, events, seed=1, speedup=SPEEDUP, say=say)
         closing = before_fly(emulator) if before_fly is not None else None
@@ -343,6 +350,7 @@ def held_flight(*, way_on_checked: bool, paused: bool = False) -> InFlight:
                                      planning_velocity=lambda here, velocity: velocity,
                                      on_upload=lambda ok, t_s, flown=None: [])
     flight._watchdog = lambda sample, path, first: Watchdog(None)
+    flight._upload_watchdog = lambda sample: Watchdog(None)
     flight._here = lambda: (0.0, 0.0)
     flight.mission_items = lambda path, first, here: ((), 1)
     flight._too_late = lambda sample: ""
@@ -514,3 +522,94 @@ def test_the_making_time_missions_are_made_for_is_the_longest_seen():
     flight.mission_items = lambda path, first, here: ((), 1)
     upload(flight)
     assert flight.making_s >= 0.4 - 1e-3  # a faster one does not lower it
+
+
+MISSION_TRANSFER = {"MISSION_COUNT", "MISSION_REQUEST", "MISSION_REQUEST_INT", "MISSION_ITEM", "MISSION_ITEM_INT",
+                    "MISSION_ACK"}
+STALL_S = 2.0  # wall s the vehicle's mission-transfer replies are lost for (10 vehicle s at SPEEDUP)
+UPLOAD_RAN_LONG = "could no longer stop short of a zone"  # inflight.InFlight._upload's line for the watch's brake
+
+
+class StallingLink:
+    """A proxy (LossyProxy) that loses the vehicle's mission-transfer replies for ``stall_s`` wall
+    seconds from the first in-flight upload's MISSION_COUNT, all else passing: on a real link a
+    lost frame costs a mission transfer its 1.5 s timeout (mission_protocol) while telemetry flows
+    on. :meth:`on_line` hears the flight's lines; ``held``: whether a brake came before the stall
+    (the vehicle held while that upload went up: nothing to watch)."""
+
+    def __init__(self, stall_s: float = STALL_S):
+        from link.lossy_proxy import LossyProxy
+        from sitl.faults import FaultConfig
+
+        self.stall_s, self.lines, self.began_s, self.held = stall_s, [], None, None
+        self.proxy = LossyProxy(0, FaultConfig())
+        self.proxy.drop = self._drop
+
+    def on_line(self, line: str) -> None:
+        self.lines.append(line)
+
+    def _drop(self, msg, from_vehicle: bool) -> bool:
+        kind = msg.get_type()
+        if self.began_s is None:
+            if not from_vehicle and kind == "MISSION_COUNT" and any(": upload: " in line for line in self.lines):
+                self.began_s, self.held = time.monotonic(), any(": brake: " in line for line in self.lines)
+            return False
+        return from_vehicle and kind in MISSION_TRANSFER and time.monotonic() - self.began_s < self.stall_s
+
+
+@pytest.mark.parametrize("autopilot", AUTOPILOTS)
+def test_an_upload_stalled_by_a_lossy_link_brakes_short_of_the_zone_then_flies_on(case1, autopilot):
+    # While the new mission goes up the vehicle flies its old path on, the stale leg into the zone:
+    # the first upload stalls 2 wall s (10 vehicle s, 10 m at 1 m/s; the zone 3 m ahead). The upload's
+    # watch brakes it short of the zone; once the mission is up it replans at rest and flies on. On
+    # main nothing watched the upload: the vehicle flew on for 11.6 s of the stale leg (the guard
+    # stopped it 0.09 m from 'ellipse').
+    scenario, plan = case1
+    link = StallingLink()
+    out = fly(scenario, plan, [add(plan, 0.3 - 3.0 / plan.length_m, 0.3)], autopilot, on_line=link.on_line,
+              proxy=link.proxy)
+    assert out.error is None, out.lines
+    assert link.began_s is not None, out.lines
+    # under load the making may run late and brake first: the stalled upload then goes up to a held vehicle
+    assert link.held or any(UPLOAD_RAN_LONG in line for line in out.lines), out.lines
+    (entry,) = out.report.events
+    assert entry["braked"] and entry["passed"] and out.report.passed, out.report.summary()
+    assert zone_clearance(out, "popup") >= out.report.verify_margin_m
+
+
+def stalled_upload(case1, *, zone_x_m: float):
+    """(what InFlight._upload returned, the BRAKEs sent, the monitor's on_late calls) for an upload
+    that stalls 0.55 wall s (held_flight: 1.0 vehicle s allowed, speed-up 2: the new mission was to
+    take effect 0.5 wall s in), the way onto it no longer clear, the vehicle at (0, 0) flying east
+    at 1 m/s along its old path, a zone of 0.35 m centred ``zone_x_m`` ahead on it."""
+    scenario = case1[0]
+    flight = held_flight(way_on_checked=True)
+    flight.world = scenario
+    brakes, asked = [], []
+    flight.client = SimpleNamespace(latest_position=lambda: None, brake=lambda: brakes.append(1))
+    zone = events_from_dict({"events": [{"at_s": 0.0, "action": "add", "zone": {
+        "name": "popup", "circle": {"center": [zone_x_m, 0.0], "radius": 0.35}}}]}, scenario)[0].zone
+    flight.monitor.zones, flight.monitor.path = {"popup": zone}, np.array([[0.0, 0.0], [20.0, 0.0]])
+    flight.monitor.on_late = lambda t_s, why, vehicle=None: asked.append(vehicle) or [Brake(why)]
+    flight._upload_watchdog = InFlight._upload_watchdog.__get__(flight)
+    flight._assumed_velocity = lambda sample: (1.0, 0.0)
+    flight._still_flyable = lambda ahead, velocity, latency_s: False
+    flight._swap = InFlight._swap.__get__(flight)
+    flight.client.upload_verified = lambda items: time.sleep(0.55)
+    flight.client.set_current = lambda seq: None
+    sample = Sample(t_s=10.0, x_m=0.0, y_m=0.0, vx_m_s=1.0, vy_m_s=0.0, current=1, wall_s=time.monotonic())
+    out = flight._upload(np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 1.0]]), 1, "test", sample)
+    return out, brakes, asked
+
+
+def test_an_upload_that_stalls_brakes_once_the_vehicle_could_not_stop_before_the_zone(case1):
+    # the vehicle flies its old path on while the mission goes up: 3 m short of the zone it flies on
+    # (the mission then goes on as any late one); 0.8 m short, its old path after the next check and
+    # the BRAKE's trip, and its stop, reach the zone's margin: the upload's watch brakes it, and once
+    # the mission is up the vehicle replans at rest (not AUTO again on the mission made for it moving).
+    # On main nothing braked during an upload.
+    (directive, more, _), brakes, asked = stalled_upload(case1, zone_x_m=3.0)
+    assert brakes == [] and isinstance(directive, NewMission) and asked == []
+    (directive, more, _), brakes, asked = stalled_upload(case1, zone_x_m=0.8)
+    assert brakes == [1] and isinstance(directive, Paused) and UPLOAD_RAN_LONG in directive.reason
+    assert asked == [None] and [type(a) for a in more] == [Brake]

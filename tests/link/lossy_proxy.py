@@ -30,6 +30,8 @@ class LossyProxy:
         # Drop everything, both ways, from the first message of the vehicle's for which this is true.
         self.cut_on: Callable[[object], bool] | None = None
         self.cut = False
+        # Drop each message for which this is true (the message, True if it comes from the vehicle).
+        self.drop: Callable[[object, bool], bool] | None = None
 
     def __enter__(self) -> "LossyProxy":
         self._thread.start()
@@ -76,6 +78,8 @@ class LossyProxy:
                         self.frames += 1
                         if sock is upstream and self.cut_on is not None and self.cut_on(msg):
                             self.cut = True
+                        if self.drop is not None and self.drop(msg, sock is upstream):
+                            continue
                         channels[sock].push(bytes(msg.get_msgbuf()))
             for sock, channel in channels.items():
                 for frame in channel.pop_due():
