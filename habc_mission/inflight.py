@@ -348,14 +348,17 @@ class InFlight:
         try:
             directive = self._swap(items, current)
         except HabcError as error:
-            watch.stop()
-            self.say(f"  the new mission did not reach the vehicle: {error}")
-            braked = Paused("braked while the mission went up") if self.paused and not was_paused else None
-            return braked, self.monitor.on_upload(False, self._vehicle_now(sample)), sample
-        watch.stop()  # a brake under way on the timer's thread lands before the check below
-        if self.paused and not was_paused:  # the watch braked: the vehicle stops, then replans at rest
-            late = (f"the upload ran {self.speedup * (time.monotonic() - sent_s):.1f} s, so long that the vehicle "
-                    "could no longer stop short of a zone on its old path (braked meanwhile)")
+            directive = error
+        finally:
+            watch.stop()  # a brake under way on the timer's thread lands before the checks below
+        # the watch braked: the vehicle stops, then replans at rest
+        watched = self.paused and not was_paused
+        late = (f"the upload ran {self.speedup * (time.monotonic() - sent_s):.1f} s, so long that the vehicle could "
+                "no longer stop short of a zone on its old path (braked meanwhile)") if watched else ""
+        if isinstance(directive, HabcError):
+            self.say(f"  the new mission did not reach the vehicle: {directive}" + (f"; {late}" if late else ""))
+            return (self._pause(late) if late else None), self.monitor.on_upload(False, self._vehicle_now(sample)), sample
+        if late:
             return self._pause(late), self.monitor.on_late(sample.t_s, late), sample
         t = self._vehicle_now(sample)
         self.swaps.append(Swapped(t, tuple(map(tuple, path)), reason))

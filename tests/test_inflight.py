@@ -557,15 +557,16 @@ class StallingLink:
         return from_vehicle and kind in MISSION_TRANSFER and time.monotonic() - self.began_s < self.stall_s
 
 
-@pytest.mark.parametrize("autopilot", AUTOPILOTS)
-def test_an_upload_stalled_by_a_lossy_link_brakes_short_of_the_zone_then_flies_on(case1, autopilot):
+@pytest.mark.parametrize("autopilot, stall_s", [("ardupilot", STALL_S), ("px4", STALL_S), ("ardupilot", 10.0)])
+def test_an_upload_stalled_by_a_lossy_link_brakes_short_of_the_zone_then_flies_on(case1, autopilot, stall_s):
     # While the new mission goes up the vehicle flies its old path on, the stale leg into the zone:
     # the first upload stalls 2 wall s (10 vehicle s, 10 m at 1 m/s; the zone 3 m ahead). The upload's
     # watch brakes it short of the zone; once the mission is up it replans at rest and flies on. On
     # main nothing watched the upload: the vehicle flew on for 11.6 s of the stale leg (the guard
-    # stopped it 0.09 m from 'ellipse').
+    # stopped it 0.09 m from 'ellipse'). Stalled 10 s the upload fails (6 silences of 1.5 s,
+    # mission_protocol): braked meanwhile, the vehicle retries from rest and flies on.
     scenario, plan = case1
-    link = StallingLink()
+    link = StallingLink(stall_s)
     out = fly(scenario, plan, [add(plan, 0.3 - 3.0 / plan.length_m, 0.3)], autopilot, on_line=link.on_line,
               proxy=link.proxy)
     assert out.error is None, out.lines
@@ -575,6 +576,8 @@ def test_an_upload_stalled_by_a_lossy_link_brakes_short_of_the_zone_then_flies_o
     (entry,) = out.report.events
     assert entry["braked"] and entry["passed"] and out.report.passed, out.report.summary()
     assert zone_clearance(out, "popup") >= out.report.verify_margin_m
+    refused = [line for line in out.lines if "did not reach the vehicle" in line]
+    assert len(refused) == (stall_s > 9.0), out.lines
 
 
 def stalled_upload(case1, *, zone_x_m: float):
