@@ -344,19 +344,19 @@ class InFlight:
             else:
                 self._hold_until_due(sample)
         sent_s = time.monotonic()
-        watch = self._upload_watchdog(sample)
+        watch, failed = self._upload_watchdog(sample), None
         try:
             directive = self._swap(items, current)
         except HabcError as error:
-            directive = error
+            failed = error
         finally:
             watch.stop()  # a brake under way on the timer's thread lands before the checks below
         # the watch braked: the vehicle stops, then replans at rest
-        watched = self.paused and not was_paused
-        late = (f"the upload ran {self.speedup * (time.monotonic() - sent_s):.1f} s, so long that the vehicle could "
-                "no longer stop short of a zone on its old path (braked meanwhile)") if watched else ""
-        if isinstance(directive, HabcError):
-            self.say(f"  the new mission did not reach the vehicle: {directive}" + (f"; {late}" if late else ""))
+        late = (f"the upload ran {self.speedup * (time.monotonic() - sent_s):.1f} vehicle s, so long that the "
+                "vehicle could no longer stop short of a zone on its old path (braked meanwhile)"
+                if self.paused and not was_paused else "")
+        if failed is not None:
+            self.say(f"  the new mission did not reach the vehicle: {failed}" + (f"; {late}" if late else ""))
             return (self._pause(late) if late else None), self.monitor.on_upload(False, self._vehicle_now(sample)), sample
         if late:
             return self._pause(late), self.monitor.on_late(sample.t_s, late), sample
