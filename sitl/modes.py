@@ -812,7 +812,9 @@ class AutoMode(Mode):
             self.px4_line = (self.px4_from if self.px4_from is not None else v.state.pos, target)
             self.px4_from = None
             self.px4_next = v.item_ned(nxt) if passes else None
-            self.px4_offtrack_s: float | None = None
+            self.px4_state = "none"  # FlightTaskAuto's State of the trajectory just made
+            self.px4_offtrack_s = 0.0  # when offtrack last moved the target to the line
+            self._px4_follow_track(item)  # the new triplet's state at once (FlightTaskAuto.cpp:478-483)
         self.preloaded = None
         self.arrived_s: float | None = None
         self.turn_at_s = None
@@ -830,34 +832,49 @@ class AutoMode(Mode):
                                     traj_gain=lim.corner_traj_gain, radius_m=self._radius(item))
 
     def _px4_follow_track(self, item) -> None:
-        """PX4's line following: off its track it heads for the track first, and slows for it.
+        """PX4's line following: FlightTaskAuto's state of the vehicle against its triplet, and the
+        internal waypoints its PositionSmoothing then flies (PX4 1.15.4 FlightTaskAuto.cpp).
 
-        FlightTaskAuto.cpp:626-657 (_getCurrentState): the vehicle's estimate farther than the
-        target's acceptance radius (the item's param2, mission_block.cpp:668-670) from the line
-        previous waypoint -> target is "offtrack"; then, every cycle (:481-482),
-        _updateInternalWaypoints (:680-684) makes the closest point of the line the target, the
-        position the previous waypoint and the real target the next one. PositionSmoothing's speed
-        (TrajectoryConstraints.hpp computeXYSpeedFromWaypoints) then allows only what stops or turns
-        at a point ~0.2 m away: in PX4 1.15.4 SIH's tlogs the setpoint slows to 0.0-0.5 m/s mid-leg
-        whenever the estimate is > 0.2 m off the line (docs/px4-sih.md). Back on the line it
-        flies for the target again."""
+        _getCurrentState (:626-657), on the vehicle's estimate and the line previous waypoint ->
+        target, with the target's acceptance radius (the item's param2, mission_block.cpp:668-673):
+        past the target along the line, "target behind"; behind the previous waypoint along the line
+        and farther from it than the radius, "previous in front"; farther from the line than the
+        radius, "offtrack"; else none. _updateInternalWaypoints (:660-693), run when the triplet or
+        the state changes and, offtrack, every cycle (:481-482), makes the (target, previous, next)
+        of the trajectory:
+        - target behind: (target, the vehicle, next): straight at the target;
+        - previous in front: (previous waypoint, the vehicle, target): back to the previous waypoint
+          first, at the speed of the turn there towards the target: where a waypoint with a 0.5 m
+          radius is followed by one with 0.2 m, the switch 0.5 m before the corner leaves the
+          vehicle more than 0.2 m short of it, and PX4 slows nearly to a stop at the corner;
+        - offtrack: (the closest point of the line, the vehicle, target): PositionSmoothing's speed
+          (TrajectoryConstraints.hpp computeXYSpeedFromWaypoints) then allows only what stops or
+          turns at a point ~0.2 m away: in PX4 1.15.4 SIH's tlogs the setpoint slows to 0.0-0.5 m/s
+          mid-leg whenever the estimate is > 0.2 m off the line (docs/px4-sih.md);
+        - none: (target, previous waypoint, next)."""
         v = self.v
         prev, target = self.px4_line
         pos = v.reported_ned()
-        closest, off_m = _closest_on_line(prev, target, pos)
+        state, closest = px4_track_state(prev, target, pos, self._radius(item))
         now = v.now()
-        if off_m > self._radius(item) and _distance(prev, target) > 1e-3:
-            if self.px4_offtrack_s is None or now - self.px4_offtrack_s >= PX4_RETARGET_S:
-                self.px4_offtrack_s = now
-                point = (closest[0], closest[1], target[2])
-                self.piece = Px4Fly(v, point, v_end=self._px4_corner_speed(v.state.pos, point, target, item),
-                                    line_start=pos, radius_m=self._radius(item), carry=self.piece,
-                                    next_target=target)
-        elif self.px4_offtrack_s is not None:
-            self.px4_offtrack_s = None
-            self.piece = Px4Fly(v, target, v_end=self._px4_corner_speed(v.state.pos, target, self.px4_next, item),
-                                line_start=prev, radius_m=self._radius(item), carry=self.piece,
-                                next_target=self.px4_next)
+        changed = state != self.px4_state
+        self.px4_state = state
+        if state == "offtrack":
+            if not changed and now - self.px4_offtrack_s < PX4_RETARGET_S:
+                return
+            self.px4_offtrack_s = now
+            goal, line_start, nxt = (closest[0], closest[1], target[2]), pos, target
+        elif not changed:
+            return
+        elif state == "previous_infront":
+            goal, line_start, nxt = prev, pos, target
+        elif state == "target_behind":
+            goal, line_start, nxt = target, pos, self.px4_next
+        else:
+            goal, line_start, nxt = target, prev, self.px4_next
+        self.piece = Px4Fly(v, goal, v_end=self._px4_corner_speed(v.state.pos, goal, nxt, item),
+                            line_start=line_start, radius_m=self._radius(item), carry=self.piece,
+                            next_target=nxt)
 
     def _within_acceptance(self, item, end: Vec3) -> bool:
         """PX4's waypoint test (navigator/mission_block.cpp:331-338, 395): horizontally within the item's
@@ -1004,6 +1021,26 @@ def _num(value: float, default: float = 0.0) -> float:
 
 def _distance(a: Vec3, b: Vec3) -> float:
     return math.sqrt(sum((a[i] - b[i]) ** 2 for i in range(3)))
+
+
+def px4_track_state(prev: Vec3, target: Vec3, pos: Vec3, radius_m: float) -> tuple[str, Vec3]:
+    """FlightTaskAuto::_getCurrentState (PX4 1.15.4 FlightTaskAuto.cpp:626-657): "none",
+    "target_behind", "previous_infront" or "offtrack" for a vehicle at ``pos`` on the line ``prev``
+    -> ``target`` with the target's acceptance radius, and the closest point of the line."""
+    closest, off_m = _closest_on_line(prev, target, pos)
+    dn, de = target[0] - prev[0], target[1] - prev[1]
+    length = math.hypot(dn, de)
+    if length < 1e-6:  # FLT_EPSILON on the unit vector: no line to follow
+        return "none", closest
+    un, ue = dn / length, de / length
+    if un * (target[0] - pos[0]) + ue * (target[1] - pos[1]) < 0.0:
+        return "target_behind", closest
+    along_prev = un * (pos[0] - prev[0]) + ue * (pos[1] - prev[1])
+    if along_prev < 0.0 and math.hypot(pos[0] - prev[0], pos[1] - prev[1]) > radius_m:
+        return "previous_infront", closest
+    if off_m > radius_m:
+        return "offtrack", closest
+    return "none", closest
 
 
 def _closest_on_line(a: Vec3, b: Vec3, p: Vec3) -> tuple[Vec3, float]:

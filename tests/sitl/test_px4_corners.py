@@ -19,6 +19,7 @@ import pytest
 from sitl.server import Emulator, SitlConfig
 from sitl.testing import M, mission_items
 from sitl.traces import read_trace
+from sitl.modes import px4_track_state
 from sitl.trajectory import px4_corner_speed_m_s
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -133,6 +134,61 @@ def test_px4_off_its_track_heads_for_the_track_and_slows_mid_leg():
     assert calm_speed > 0.9 and inside_speed > 0.8
     assert pushed_speed < 0.5, pushed_speed
     assert pushed_s > calm_s + 0.5 and inside_s < calm_s + 0.5, (calm_s, inside_s, pushed_s)
+
+
+# FlightTaskAuto::_getCurrentState (PX4 1.15.4 FlightTaskAuto.cpp:626-657) on the line (0, 0) -> (5, 0)
+# (north, east), radius 0.2 m: the states are tested in this order, so past the target the vehicle
+# goes straight for it and behind the line's start it heads back for the start, however far off
+# the line it is
+@pytest.mark.parametrize("pos, state", [
+    ((2.0, 0.1), "none"), ((2.0, 0.3), "offtrack"),
+    ((5.3, 0.5), "target_behind"),
+    ((-0.3, 0.1), "previous_infront"), ((-0.3, 0.4), "previous_infront"),
+    ((-0.15, 0.1), "none"),  # behind the start, but within the radius of it
+])
+def test_px4s_state_against_its_line(pos, state):
+    assert px4_track_state((0.0, 0.0, -2.0), (5.0, 0.0, -2.0), (*pos, -2.0), 0.2)[0] == state
+    assert px4_track_state((1.0, 1.0, -2.0), (1.0, 1.0, -2.0), (*pos, -2.0), 0.2)[0] == "none"  # no line
+
+
+def fly_radius_change(turn_deg: float):
+    """Takeoff 2 m, 1 m/s, waypoints (0, 0) -> (5, 0) with PX4's 0.5 m radius -> the turn with the
+    paper's 0.2 m; (closest approach to the corner (5, 0), lowest speed within 0.6 m of it)."""
+    with Emulator(SitlConfig(autopilot="px4", listen=None, speedup=0, prearm_delay_s=0.5)) as emu:
+        emu.step(1.0)
+        heading = math.radians(turn_deg)
+        legs = [(0.0, 0.0), (5.0, 0.0), (5.0 + 5.0 * math.cos(heading), 5.0 * math.sin(heading))]
+        items = mission_items(emu, legs, alt_m=2.0, speed_m_s=1.0)
+        seqs = [it.seq for it in items if it.command == M.MAV_CMD_NAV_WAYPOINT]
+        radius = {seqs[0]: 0.5, seqs[1]: 0.5, seqs[2]: RADIUS_M}
+        items = [replace(it, param2=radius[it.seq]) if it.seq in radius else it for it in items]
+        v = emu.vehicle
+        with emu.lock:
+            v.store.replace(M.MAV_MISSION_TYPE_MISSION, items, current_seq=0)
+            v.set_mode("AUTO.MISSION")
+            v.arm()
+        home = v.home_ned
+        gaps, speeds = [], []
+
+        def watch(v):
+            gap = math.hypot(v.state.n_m - home[0] - 5.0, v.state.e_m - home[1])
+            gaps.append(gap)
+            if gap < 0.6:
+                speeds.append(math.hypot(v.state.vn_m_s, v.state.ve_m_s))
+            return v.store.current_seq > seqs[1] and gap > 1.0
+
+        assert emu.run_until(watch, 120)
+        return min(gaps), min(speeds)
+
+
+def test_behind_the_next_lines_start_px4_heads_back_for_the_corner():
+    # PX4 takes the 0.5 m waypoint 0.5 m before the corner; the next one's radius is 0.2 m, so the
+    # vehicle is behind the new line's start by more than that: "previous in front", the corner
+    # itself the target (FlightTaskAuto.cpp:674-678), at its turn speed. Taken as "offtrack"
+    # (the line's closest point the target) the emulator cut the corner by 0.022 m at 0.86 m/s.
+    closest_m, slowest_m_s = fly_radius_change(30.0)
+    assert closest_m < 0.012, closest_m
+    assert slowest_m_s < 0.82, slowest_m_s
 
 
 def _accuracy_tool():
