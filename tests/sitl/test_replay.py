@@ -354,3 +354,22 @@ def test_emulator_starts_the_descent_when_the_real_autopilot_does(path):
     arrival is placed within 0.1 s; real 1.31-1.45 s over the 11 cases of nodrift-B's dataflash logs)."""
     real, emulated = real_descent_delay_s(path), emulated_descent_delay_s(path)
     assert abs(emulated - real) <= 0.3, f"{path.name}: descent after NAV_LAND emulator {emulated:.2f} real {real:.2f} s"
+
+
+# px4-quiet-case2 (noise-free PX4 SIH, flights-px4-quiet-s10, session 10): its first waypoint is taken at
+# PX4's 0.5 m radius and the next has the paper's 0.2 m, so the switch leaves the vehicle behind the next
+# line's start by more than that radius: FlightTaskAuto's "previous in front" (FlightTaskAuto.cpp:647-649,
+# :674-678) has it head back for the corner first. Real PX4 slows to 0.07 m/s there; the emulator that
+# knew only "offtrack" went on through it at 0.65 m/s (and came 0.054 m closer to the obstacles than the
+# real vehicle in tools/fidelity.py's replay of that set).
+def _slowest_near_m_s(t_s, xy, point, within_m: float = 0.5, window: int = 3) -> float:
+    speed = np.linalg.norm(xy[window:] - xy[:-window], axis=1) / (t_s[window:] - t_s[:-window])
+    return float(speed[np.linalg.norm(xy[window:] - point, axis=1) < within_m].min())
+
+
+def test_px4_slows_to_a_crawl_where_the_next_lines_start_is_behind_it():
+    path_xy, (t_real, xy_real), (t_emu, xy_emu) = local_flights(TRACES / "px4-quiet-case2.tlog")
+    corner = path_xy[1]
+    real, emulated = _slowest_near_m_s(t_real, xy_real, corner), _slowest_near_m_s(t_emu, xy_emu, corner)
+    assert real < 0.2, real
+    assert emulated < 0.2, f"emulator {emulated:.2f} m/s at the first bend, real {real:.2f} m/s"
