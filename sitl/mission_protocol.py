@@ -401,7 +401,11 @@ class MissionProtocol:
                 kept = min(self.store.current_seq, max(len(upload.items) - 1, 0))
                 current_seq = next((item.seq for item in upload.items if item.current), kept)
             elif self.behaviour.min_current_seq < len(upload.items):
-                current_seq = self.behaviour.min_current_seq
+                # ArduPilot keeps its mission's nav index across an upload (AP_Mission writes the
+                # items, _nav_cmd.index stays): the new list is resumed there (vehicle._restart_seq)
+                kept = self.store.current_seq
+                current_seq = kept if self.behaviour.min_current_seq <= kept < len(upload.items) \
+                    else self.behaviour.min_current_seq
         try:
             self.store.replace(upload.mission_type, items, current_seq=current_seq)
             result = ACCEPTED

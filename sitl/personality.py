@@ -449,7 +449,10 @@ class Personality:
     reached_for_final_land: bool        # PX4 reports the land item reached, ArduPilot disarms
     reached_for_all_items: bool         # PX4 reports DO_* items reached too
     reached_text: str | None            # ArduPilot: "Reached command #{seq}" beside the message
-    reset_current_after_disarm: bool    # ArduPilot: current item back to 1 after disarm
+    # ArduPilot: the mission is reset at disarm (AP_Arming.cpp:841); disarmed in AUTO (a mission's
+    # NAV_LAND, mode_auto.cpp verify_land) it is then restarted at once, running its first DO items
+    # and loading its first NAV item, which becomes the current item ("Mission: 2 Takeoff")
+    reset_current_after_disarm: bool
     arm_in_auto: bool                   # ArduCopter ModeAuto::allows_arming: no (AUTO_OPTIONS 0)
     auto_needs_takeoff_on_ground: bool  # ArduCopter: "Auto: Missing Takeoff Cmd" when armed on ground
     auto_starts_when_armed: bool        # PX4 flies the mission once armed in AUTO.MISSION

@@ -25,7 +25,7 @@ from sitl.battery import Battery, flight_current_a
 from sitl.failsafes import Failsafes
 from sitl.mission_protocol import MissionProtocol
 from sitl.mission_store import MissionStore
-from sitl.modes import MODE_CLASSES, AutoMode, HoldMode, Mode, TakeoffMode
+from sitl.modes import MODE_CLASSES, NAV_COMMANDS, AutoMode, HoldMode, Mode, TakeoffMode
 from sitl.params import ParamTable
 from sitl.personality import FlightLimits, Personality
 from sitl.physics import Gains, State, geodetic_to_ned, ned_to_geodetic, transition
@@ -353,7 +353,17 @@ class Vehicle:
                             p.disarmed_text.format(reason=p.disarm_reason_words.get(reason, reason)))
         first = self.personality.mission_first_seq
         if self.personality.reset_current_after_disarm and len(self.store.items()) > first:
-            self.set_mission_current(first)
+            self.set_mission_current(self._restart_seq(first) if isinstance(self.mode, AutoMode) else first)
+
+    def _restart_seq(self, first: int) -> int:
+        """ArduPilot disarmed in AUTO: the reset mission restarts from ``first`` (AP_Mission::start ->
+        advance_current_nav_cmd) and stops at its first NAV item, whose seq becomes current. A later
+        AUTO resumes there (AP_Mission::resume, AP_Mission.cpp:127-172, MIS_RESTART 0), so the DO
+        items before it (a mission's DO_CHANGE_SPEED) do not run again, also for a new mission
+        uploaded meanwhile (the upload keeps the index: mission_protocol.py _finish). Measured on
+        real ArduCopter 4.5.7: a second mission on one vehicle flew at WPNAV_SPEED."""
+        items = self.store.items()
+        return next((item.seq for item in items[first:] if item.command in NAV_COMMANDS), first)
 
     def set_custom_mode(self, custom_mode: int) -> int:
         name = self.personality.mode_name(custom_mode)

@@ -215,6 +215,19 @@ def test_real_vehicle_is_landed_after_a_failed_case_and_the_next_case_flies(sitl
     assert second.passed, second.verdict
 
 
+@pytest.mark.parametrize("backend", ["pymavlink", "mavsdk"])
+def test_each_case_on_one_vehicle_flies_at_the_missions_speed(sitl_at_cmac, backend):
+    """ArduPilot resumes a second mission past its DO_CHANGE_SPEED unless item 1 is made current
+    (link/steps.py ARDUPILOT_FIRST_ITEM; recorded on real ArduCopter 4.5.7): the emulator's
+    WPNAV_SPEED is 10 m/s, the missions' 1 m/s."""
+    report = Campaign("paper", cases=["case1", "case4"], connect=sitl_at_cmac, anchor_at_vehicle=True,
+                      scale=10.0, backend=backend).run()  # legs long enough to reach WPNAV_SPEED
+    assert report.passed, report.summary()
+    speed_m_s = api.load("paper").flight.speed_m_s
+    for result in report.results:
+        assert result.flown_length_m / result.legs_duration_s < 1.2 * speed_m_s, result.case
+
+
 def test_a_refused_tcp_connection_is_retried_until_the_timeout(capsys):
     with socket.socket() as s:  # a port nobody listens on
         s.bind(("127.0.0.1", 0))

@@ -31,6 +31,14 @@ STEADY_TIMEOUT_S = 120.0
 HOME_RETRY_S = 0.5
 METRES_PER_DEGREE = 111_319.5
 POLL_S = 0.02
+# ArduPilot's AUTO resumes its mission where it stopped (AP_Mission::resume, AP_Mission.cpp:127-172,
+# MIS_RESTART 0), and a mission that ended in a land is restarted at the disarm and stopped at its
+# first NAV item (AP_Arming.cpp:841 reset; recorded: "Mission: 2 Takeoff", MISSION_CURRENT 2), which
+# an upload keeps: so a second mission on one vehicle skipped its item 1, the DO_CHANGE_SPEED, and
+# flew at WPNAV_SPEED (real ArduCopter 4.5.7: 127 m in 29 s at --scale 10; the recording
+# tests/data/traces/ardupilot-second-mission.tlog). MISSION_SET_CURRENT 1 while the mission is
+# stopped loads item 1 as the DO command that AUTO's resume runs first (AP_Mission.cpp:588-620).
+ARDUPILOT_FIRST_ITEM = 1
 
 
 def upload_verified(client: VehicleClient, items: list[MissionItem], *, mission_type: int = MISSION) -> str:
@@ -92,13 +100,15 @@ def _spread_m(samples) -> float:
 
 def start_flight(client: VehicleClient, *, altitude_m: float) -> None:
     """Wait for a steady position, then into the mission. ArduPilot: GUIDED, arm, NAV_TAKEOFF, climb
-    to CLIMB_FRACTION of the altitude, then the mission (AUTO + MISSION_START): it refuses to arm in
+    to CLIMB_FRACTION of the altitude, item 1 made current (ARDUPILOT_FIRST_ITEM), then the mission
+    (AUTO + MISSION_START): it refuses to arm in
     AUTO, and real ArduCopter boots in STABILIZE, where NAV_TAKEOFF is refused. PX4: arm,
     MISSION_START (it switches to AUTO.MISSION itself)."""
     steady_position(client)
     if client.autopilot == ARDUPILOT:
         client.set_mode("guided")
         ardupilot_takeoff(client, altitude_m)
+        client.set_current(ARDUPILOT_FIRST_ITEM)
     else:
         client.arm()
     client.start_mission()

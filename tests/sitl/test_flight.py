@@ -3,9 +3,13 @@ land, RTL, a parameter that changes the flown speed, a full AUTO mission, and th
 from __future__ import annotations
 
 import math
+from dataclasses import replace
+from pathlib import Path
 
 import pytest
+from pymavlink import mavutil
 
+from sitl.mission_store import MissionItem
 from sitl.personality import PX4_MODES, ARDUPILOT_MODES
 from sitl.server import Emulator, SitlConfig
 from sitl.testing import LockstepGcs as Gcs, M, mission_items, of_type
@@ -403,3 +407,64 @@ def test_a_steady_wind_pushes_with_the_airframes_drag():
             v.takeoff(5.0)
         emu.step(40.0)
         assert v.state.int_n_m_s2 == pytest.approx(2.0 * v.gains.drag_per_s, rel=0.1)  # the wind blows south
+
+
+SECOND_MISSION = Path(__file__).resolve().parent.parent / "data" / "traces" / "ardupilot-second-mission.tlog"
+
+
+def _speed_first_mission(emu, legs_ne, speed_m_s, alt_m=10.0):
+    """Home, DO_CHANGE_SPEED, takeoff, waypoints, land: habc-mission's order (its item 1 the speed)."""
+    items = mission_items(emu, legs_ne, alt_m=alt_m)
+    speed = MissionItem(seq=1, current=0, frame=M.MAV_FRAME_MISSION, command=M.MAV_CMD_DO_CHANGE_SPEED,
+                        param1=1, param2=speed_m_s)
+    return [replace(it, seq=i) for i, it in enumerate([items[0], speed, *items[1:]])]
+
+
+def _fly_in_auto(gcs, legs_ne, alt_m=10.0):
+    """GUIDED, arm, take off, AUTO: habc-mission's start on ArduPilot (link/steps.py start_flight)."""
+    arm_and_takeoff(gcs, alt_m)
+    assert gcs.set_mode(ARDUPILOT_MODES["AUTO"]).result == M.MAV_RESULT_ACCEPTED
+    return gcs.fly_until(lambda v: not v.armed, 300)
+
+
+def test_the_recording_a_second_mission_on_one_arducopter_skips_its_speed_item():
+    # Real ArduCopter 4.5.7 SITL (session 11): after a mission's land disarmed it in AUTO, the reset
+    # mission restarted at once ("Mission: 1 ChangeSpeed", "Mission: 2 Takeoff"); the next upload kept
+    # item 2 current, and the next AUTO resumed there: the new mission's speed item never ran.
+    log = mavutil.mavlink_connection(str(SECOND_MISSION))
+    current, texts = [], []
+    while (msg := log.recv_match(type=["MISSION_CURRENT", "STATUSTEXT", "MISSION_ACK"])) is not None:
+        if msg.get_type() == "MISSION_CURRENT" and msg.get_srcSystem() == 1:
+            current.append(msg.seq)
+        elif msg.get_type() == "STATUSTEXT" and msg.text.startswith("Mission:"):
+            texts.append(msg.text)
+    assert current[0] == 2 and texts[0] == "Mission: 2 Takeoff"
+    before_disarm = texts[:texts.index("Mission: 9 Land") + 1]
+    assert not any("ChangeSpeed" in text for text in before_disarm)
+
+
+@pytest.mark.parametrize("set_current_first", [False, True])
+def test_a_second_mission_on_one_arducopter_runs_its_speed_item_only_if_set_current(set_current_first):
+    emu = Emulator(SitlConfig(autopilot="ardupilot", listen="tcp:127.0.0.1:0", speedup=0,
+                              prearm_delay_s=1.0, seed=3)).start()
+    gcs = Gcs(emu)
+    try:
+        gcs.step(1.5)
+        assert gcs.upload(_speed_first_mission(emu, [(20, 0)], 2.0)) == M.MAV_MISSION_ACCEPTED
+        msgs = _fly_in_auto(gcs, [(20, 0)]) + gcs.step(1.0)
+        assert of_type(msgs, "MISSION_CURRENT")[-1].seq == 2  # the restart stopped at the takeoff
+        assert gcs.upload(_speed_first_mission(emu, [(0, 60)], 2.0)) == M.MAV_MISSION_ACCEPTED
+        assert emu.vehicle.store.current_seq == 2  # kept by the upload
+        if set_current_first:
+            gcs.conn.mav.mission_set_current_send(1, 1, 1)
+            gcs.wait("MISSION_CURRENT", "MISSION_CURRENT.seq == 1")
+        start = len(emu.vehicle.truth_track)
+        _fly_in_auto(gcs, [(0, 60)])
+        top = max(math.hypot(r[7], r[8]) for r in emu.vehicle.truth_track[start:])
+        if set_current_first:
+            assert top == pytest.approx(2.0, rel=0.05)
+        else:
+            assert top > 4.0  # WPNAV_SPEED: the speed item was skipped, as on the real one
+    finally:
+        gcs.close()
+        emu.stop()
