@@ -42,6 +42,9 @@ from .planning.plan import Plan
 from .scenario import Origin, Scenario
 
 DEFAULT_VERIFY_MARGIN_FRACTION = FLIGHT_MARGIN_FRACTION  # of the plan's margin
+# Legs flown faster than this times the mission's speed get a note (_overspeed_note): a vehicle that
+# took the mission's speed flies its legs at most at it (corners and holds slow it), plus overshoot.
+OVERSPEED_FACTOR = 1.5
 
 
 def default_verify_margin_m(plan_margin_m: float) -> float:
@@ -232,6 +235,8 @@ def verify_track(scenario: Scenario, plan: Plan, track: Track, *, margin_m: floa
     if len(track) and (track.t_s.size > 1) and np.any(np.diff(track.t_s) < 0):
         notes.append("track timestamps go backwards (a reboot or a mixed log?)")
     speed = world.flight.speed_m_s
+    legs_s = legs_duration_s(track, flown_to, world.flight.acceptance_radius_m)
+    notes.extend(_overspeed_note(flown_to, legs_s, speed, world.flight.acceptance_radius_m))
     return FlightReport(
         scenario=plan.scenario, case=plan.case, passed=not violations, verify_margin_m=margin,
         plan_margin_m=flown_plan.margin_m, scale=float(scale),
@@ -242,7 +247,7 @@ def verify_track(scenario: Scenario, plan: Plan, track: Track, *, margin_m: floa
         planned_duration_s=planned_length / speed if speed > 0 else math.inf,
         flown_duration_s=float(track.t_s[-1] - track.t_s[0]) if len(track) else 0.0,
         samples=len(track), notes=notes,
-        legs_duration_s=legs_duration_s(track, flown_to, world.flight.acceptance_radius_m),
+        legs_duration_s=legs_s,
         cross_track_to="plan" if mission_path_m is None else "mission")
 
 
@@ -254,6 +259,22 @@ def _mission_path(mission_path_m, plan_path: np.ndarray) -> np.ndarray:
     if p.ndim != 2 or p.shape[1] != 2 or len(p) < 1 or not np.all(np.isfinite(p)):
         raise InputError(f"mission path must be (n, 2) finite metres, got shape {p.shape}")
     return p
+
+
+def _overspeed_note(waypoints, legs_s: float, speed_m_s: float, radius_m: float) -> list[str]:
+    """A note when the legs were flown well above the mission's speed: corners and holds only slow
+    a vehicle down, so this means it did not take the mission's DO_CHANGE_SPEED (as real ArduPilot
+    resuming a second mission past its item 1 did: link/steps.py ARDUPILOT_FIRST_ITEM)."""
+    path = np.asarray(waypoints, float)
+    # legs_duration_s runs from the start's acceptance radius to the goal's
+    length_m = (float(LineString(path).length) if len(path) > 1 else 0.0) - 2 * radius_m
+    if not (math.isfinite(legs_s) and legs_s > 0 and speed_m_s > 0):
+        return []
+    flown_m_s = length_m / legs_s
+    if flown_m_s <= OVERSPEED_FACTOR * speed_m_s:
+        return []
+    return [f"the legs were flown at {flown_m_s:.1f} m/s on average, the mission's speed is {speed_m_s:g} m/s: "
+            "the vehicle did not take the mission's speed"]
 
 
 def legs_duration_s(track: Track, waypoints, radius_m: float) -> float:

@@ -105,6 +105,16 @@ def test_lengths_and_durations():
     assert report.samples == len(track_along(PLAN_PATH))
 
 
+@pytest.mark.parametrize("speed_m_s, noted", [(1.0, False), (1.4, False), (4.4, True)])
+def test_legs_flown_well_above_the_missions_speed_get_a_note(speed_m_s, noted):
+    # real ArduPilot flew a second mission at WPNAV_SPEED, 4.4 m/s where the mission set 1 m/s
+    report = verify_track(two_blocks(), make_plan(PLAN_PATH), track_along(PLAN_PATH, speed=speed_m_s))
+    assert report.passed
+    assert any("did not take the mission's speed" in note for note in report.notes) is noted
+    if noted:
+        assert f"{speed_m_s:.1f} m/s on average" in report.summary()
+
+
 def test_legs_duration_runs_from_leaving_the_start_to_reaching_the_goal():
     legs = track_along(PLAN_PATH, speed=0.5)  # 10 m at 0.5 m/s
     climb = Track(t_s=np.arange(0.0, 5.0, 0.1), x_m=np.full(50, -1.0), y_m=np.full(50, -1.0),
