@@ -1,7 +1,8 @@
 """Measure what an autopilot does when its mission is replaced while it flies it (issue 14).
 
     python tools/measure_swap.py --autopilot ardupilot|px4 [--emulator] [--speedup S]
-        [--leg-m 40] [--side-m 40] [--speed-m-s S] [--radius-m R] [--tlog FILE] [--every-s 1]
+        [--leg-m 40] [--side-m 40] [--speed-m-s S] [--radius-m R] [--tlog FILE [--fixture FILE]] [--every-s 1]
+    python tools/measure_swap.py --trim RAW.tlog --fixture FILE
 
 It flies north towards waypoint A (40 m out), and half-way there uploads a mission whose same
 item points to waypoint B (40 m west of A's leg). It prints, over vehicle time, MISSION_CURRENT
@@ -10,7 +11,10 @@ then after MISSION_SET_CURRENT re-sends the current item. With ``--emulator`` th
 against the bundled emulator's personality, so the two can be compared side by side.
 ``--speed-m-s`` adds a DO_CHANGE_SPEED (ground speed) before the takeoff, ``--radius-m`` sets the
 waypoints' acceptance radius (param2; PX4's offtrack rule uses it too, docs/px4-sih.md), ``--tlog``
-records the link (setpoints in POSITION_TARGET_LOCAL_NED), ``--every-s`` the print interval.
+records the link (setpoints in POSITION_TARGET_LOCAL_NED), ``--every-s`` the print interval;
+``--fixture FILE`` writes a trimmed copy of that tlog as a test fixture (the mission exchanges, texts,
+MISSION_CURRENT, positions and setpoints from 2 s before the swap's upload to 3 s after), and
+``--trim RAW.tlog --fixture FILE`` trims an earlier recording without flying.
 The position where the upload's read-back completed is printed: on PX4 it is where the new first
 leg's line starts (FlightTaskAuto.cpp:446-452, the triplet's previous waypoint invalid after
 reset_triplets: the vehicle's position), which the track afterwards shows.
@@ -43,6 +47,11 @@ LEG_M = 40.0
 SIDE_M = 40.0
 SPEED_TYPE_GROUND = 1  # DO_CHANGE_SPEED param1
 M_PER_DEG = 111_319.5
+GCS_SYSID = 255  # pymavlink's source system: our MISSION_COUNTs
+FIXTURE_BEFORE_S, FIXTURE_AFTER_S = 2.0, 3.0  # the fixture's window around the swap's MISSION_COUNT
+FIXTURE_TYPES = {"MISSION_COUNT", "MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ITEM_INT", "MISSION_ACK",
+                 "MISSION_REQUEST_LIST", "MISSION_CURRENT", "MISSION_SET_CURRENT", "STATUSTEXT", "HEARTBEAT",
+                 "GLOBAL_POSITION_INT", "LOCAL_POSITION_NED", "POSITION_TARGET_LOCAL_NED"}
 
 
 def offset(north_m: float, east_m: float) -> tuple[int, int]:
@@ -149,9 +158,29 @@ def measure(conn_str: str, args) -> None:
         commands.return_to_launch(client)
 
 
+def trim_to_fixture(raw: Path, out: Path) -> None:
+    """The swap of a measure_swap recording, small enough to commit: FIXTURE_TYPES from
+    FIXTURE_BEFORE_S before the swap's upload (our second MISSION_COUNT) to FIXTURE_AFTER_S after."""
+    from pymavlink import mavutil
+
+    def messages():
+        log = mavutil.mavlink_connection(str(raw), dialect="ardupilotmega")
+        while (msg := log.recv_match()) is not None:
+            yield msg
+
+    counts = [m._timestamp for m in messages() if m.get_type() == "MISSION_COUNT" and m.get_srcSystem() == GCS_SYSID]
+    if len(counts) < 2:
+        raise SystemExit(f"{raw}: no swap (fewer than two uploads of ours)")
+    first, last = counts[1] - FIXTURE_BEFORE_S, counts[1] + FIXTURE_AFTER_S
+    with out.open("wb") as sink:
+        for msg in messages():
+            if first <= msg._timestamp <= last and msg.get_type() in FIXTURE_TYPES:
+                sink.write(int(msg._timestamp * 1e6).to_bytes(8, "big") + bytes(msg.get_msgbuf()))
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--autopilot", choices=("ardupilot", "px4"), required=True)
+    parser.add_argument("--autopilot", choices=("ardupilot", "px4"))
     parser.add_argument("--emulator", action="store_true", help="the bundled emulator's personality instead")
     parser.add_argument("--speedup", type=float, default=1.0)
     parser.add_argument("--leg-m", type=float, default=LEG_M, help="A's distance north of home")
@@ -161,15 +190,34 @@ def main() -> int:
     parser.add_argument("--tlog", default=None, help="record the link to this .tlog")
     parser.add_argument("--every-s", type=float, default=1.0, help="vehicle seconds between printed lines")
     parser.add_argument("--watch-s", type=float, default=6.0, help="vehicle seconds watched after the upload")
+    parser.add_argument("--fixture", default=None, help="also write the swap, trimmed, to this .tlog (needs --tlog)")
+    parser.add_argument("--trim", default=None, metavar="RAW", help="only trim RAW (a --tlog recording) to --fixture")
     args = parser.parse_args()
-    if args.emulator:
-        config = SitlConfig(autopilot=args.autopilot, home=HOME, speedup=args.speedup, listen="tcp:127.0.0.1:0")
-        with Emulator(config) as emulator:
-            measure(f"tcp:127.0.0.1:{emulator.tcp_port}", args)
+    if args.trim:
+        if not args.fixture:
+            parser.error("--trim needs --fixture")
+        trim_to_fixture(Path(args.trim), Path(args.fixture))
         return 0
+    if args.autopilot is None:
+        parser.error("--autopilot is required")
+    if args.fixture and not args.tlog:
+        parser.error("--fixture needs --tlog")
+    fly = run_emulator if args.emulator else run_real
+    fly(args)
+    if args.fixture:
+        trim_to_fixture(Path(args.tlog), Path(args.fixture))
+    return 0
+
+
+def run_emulator(args) -> None:
+    config = SitlConfig(autopilot=args.autopilot, home=HOME, speedup=args.speedup, listen="tcp:127.0.0.1:0")
+    with Emulator(config) as emulator:
+        measure(f"tcp:127.0.0.1:{emulator.tcp_port}", args)
+
+
+def run_real(args) -> None:
     with real.start(args.autopilot, HOME, speedup=args.speedup) as sitl:
         measure(sitl.connection, args)
-    return 0
 
 
 if __name__ == "__main__":
