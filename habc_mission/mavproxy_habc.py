@@ -4,8 +4,11 @@
     habc scenario paper | FILE.toml           choose the map (default: paper)
     habc plan case1 [--algorithm habc|abc|lahc|exact] [--seed N] [--bees N] [--cycles N]
                     [--waypoints N] [--margin M] [--no-shortcut]
-    habc upload [--fence] [--end land|rtl|loiter] [--anchor-at-vehicle]
-    habc fly [--timeout S]                    AUTO, monitor, verify the flown track
+    habc upload [--fence] [--end land|rtl|loiter] [--scale K] [--anchor-at-vehicle]
+                                              --scale K flies the map K times larger (as
+                                              plan --upload --scale: PX4 on GPS needs 5 on the paper map)
+    habc fly [--timeout S]                    AUTO, monitor, verify the flown track (default
+                                              timeout: from the flown path, as habc-mission fly)
     habc status                               scenario, plan, mission, vehicle, live clearance
     habc show                                 obstacles, margins, path, track on the map (module load map)
     habc save DIR                             mission.plan and mission.waypoints of the last upload
@@ -39,6 +42,7 @@ except ImportError as error:  # pragma: no cover - only without the extra
                       "pip install 'habc-mission[mavproxy]'") from error
 
 from . import api, pipeline, validate
+from .commands.upload import SCALE
 from .errors import HabcError, InputError
 from .formats import write_mission_files
 from .link.client import PymavlinkClient
@@ -112,6 +116,8 @@ def _upload_parser() -> _Parser:
     parser = _Parser(prog="habc upload", add_help=True)
     parser.add_argument("--fence", action="store_true", help="obstacles as FENCE exclusion zones too")
     parser.add_argument("--end", default="land", choices=ENDINGS)
+    parser.add_argument("--scale", type=SCALE, default=1.0, metavar="K",
+                        help="fly the map K times larger (the paper's map is a 12 m room)")
     parser.add_argument("--anchor-at-home", "--anchor-at-vehicle", dest="anchor_at_vehicle", action="store_true",
                         help="move the map so the case's start is where the vehicle is")
     return parser
@@ -120,8 +126,9 @@ def _upload_parser() -> _Parser:
 def _fly_parser() -> _Parser:
     parser = _Parser(prog="habc fly", add_help=True)
     parser.add_argument("--timeout", type=validate.finite_float(0.0, validate.MAX_TIMEOUT_S, low_open=True),
-                        default=300.0, dest="timeout_s",
-                        help="seconds before the flight fails (default 300)")
+                        default=None, dest="timeout_s",
+                        help="seconds before the flight fails (default, as habc-mission fly: from the "
+                             "flown path's length and speed)")
     return parser
 
 
@@ -160,7 +167,7 @@ class HabcModule(mp_module.MPModule):
             self.link = MavproxyLink(master)
         if self.link is not None:
             self.link.feed(msg)
-        if self.recording and msg.get_type() == "GLOBAL_POSITION_INT" and self.scenario is not None:
+        if self.recording and msg.get_type() == "GLOBAL_POSITION_INT" and self._flown_map()[0] is not None:
             self._record(msg)
 
     def idle_task(self):
@@ -308,12 +315,12 @@ class HabcModule(mp_module.MPModule):
             plan = self._need_plan()
             client = PymavlinkClient(self._need_link())
             prepared = pipeline.prepare(self._need_scenario(), plan, autopilot=client.autopilot, end=options.end,
-                                        fence=options.fence)
+                                        scale=options.scale, fence=options.fence)
+            lines: list[str] = []  # the margin note, "uploaded 9 items, verified": said once stored
             prepared = pipeline.place(prepared, pipeline.locate(client), anchor=options.anchor_at_vehicle,
                                       remedy="start the SITL with its home there, or use habc upload "
-                                             "--anchor-at-vehicle")
+                                             "--anchor-at-vehicle", say=lines.append)
             self.mission = self.prepared = None
-            lines: list[str] = []  # "uploaded 9 items, verified": said once the mission is stored
             pipeline.upload(client, prepared.mission, say=lines.append)
             self.mission, self.prepared, self.scenario = prepared.mission, prepared, prepared.scenario
             self._refresh = ("wp", "fence") if options.fence else ("wp",)
@@ -335,7 +342,8 @@ class HabcModule(mp_module.MPModule):
             swap = pipeline.in_flight(client, prepared, pipeline.events_of(prepared.scenario), say=self.say_line)
             self.recording, self.swap = True, swap
             try:
-                flight = pipeline.fly(client, prepared, timeout_s=options.timeout_s,
+                timeout_s = options.timeout_s or pipeline.flight_timeout_s(prepared)
+                flight = pipeline.fly(client, prepared, timeout_s=timeout_s,
                                       on_progress=pipeline.ItemLines(prepared, self.say_line), swap=swap)
             finally:
                 self.recording, self.swap = False, None
@@ -362,21 +370,31 @@ class HabcModule(mp_module.MPModule):
             self.say_line(f"vehicle: {link.autopilot} mode {link.mode} "
                           f"{'armed' if link.armed else 'disarmed'}")
             position = link.latest.get("GLOBAL_POSITION_INT")
-            if position is not None and scenario is not None:
-                x_m, y_m = api.geodetic_to_local_xy(scenario, position.lat / 1e7, position.lon / 1e7)
-                clearance = api.clearance_at(scenario, x_m, y_m)
+            world = self._flown_map()[0]
+            if position is not None and world is not None:
+                x_m, y_m = api.geodetic_to_local_xy(world, position.lat / 1e7, position.lon / 1e7)
+                clearance = api.clearance_at(world, x_m, y_m)
                 self.say_line(f"position: x {x_m:.2f} m, y {y_m:.2f} m, alt {position.relative_alt / 1000:.2f} m, "
                               f"clearance {clearance:.2f} m")
         self.say_line(f"job: {self._job_name + ' running' if self._job_name else 'idle'}")
         if self.last_report is not None:
             self.say_line(f"last flight: {pipeline.report_line(self.last_report)}")
 
+    def _flown_map(self):
+        """(scenario, plan) as flown: scaled by the last upload's --scale while its plan is current,
+        else as planned (the track, status and the map are in the flown map's metres)."""
+        prepared = self.prepared
+        if prepared is not None and prepared.plan is self.plan:
+            return prepared.world, prepared.flown_plan
+        return self.scenario, self.plan
+
     def cmd_show(self, args):
-        drawn = self._draw(api.map_shapes(self._need_scenario(), self.plan, self._track_arrays()))
+        self._need_scenario()
+        drawn = self._draw(api.map_shapes(*self._flown_map(), self._track_arrays()))
         self.say_line(f"drew {drawn} shapes on the map (layer {SHOW_LAYER})")
 
     def _draw_track(self, _args) -> None:
-        shapes = [shape for shape in api.map_shapes(self.scenario, None, self._track_arrays())
+        shapes = [shape for shape in api.map_shapes(self._flown_map()[0], None, self._track_arrays())
                   if shape[0] == "track"]
         self._draw(shapes)
 
@@ -428,7 +446,7 @@ class HabcModule(mp_module.MPModule):
 
     # ------------------------------------------------------------------ track
     def _record(self, msg) -> None:
-        x_m, y_m = api.geodetic_to_local_xy(self.scenario, msg.lat / 1e7, msg.lon / 1e7)
+        x_m, y_m = api.geodetic_to_local_xy(self._flown_map()[0], msg.lat / 1e7, msg.lon / 1e7)
         self.track.append((msg.time_boot_ms / 1000.0, x_m, y_m))
 
     def _track_arrays(self):

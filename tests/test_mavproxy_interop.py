@@ -190,8 +190,12 @@ def test_errors_are_console_lines_and_the_module_keeps_working(mavproxy):
     mavproxy.run("habc status", r"^habc: vehicle: ardupilot mode \w+ (armed|disarmed)$")
 
 
-def test_the_same_commands_fly_the_px4_personality(scenario, case1_plan, tmp_path):
+def test_the_same_commands_fly_the_px4_personality_on_a_scaled_map(scenario, case1_plan, tmp_path):
+    """As PX4 on GPS is flown (its real SIH needs the paper map at --scale 5): `habc upload --scale K
+    --anchor-at-vehicle`, then `habc fly` with its default timeout; the verdict is on the scaled map."""
     from sitl.server import Emulator, SitlConfig
+
+    scale = 2.0
 
     lat, lon, alt = local_to_geodetic(*scenario.case("case1").start, scenario.origin)
     config = SitlConfig(autopilot="px4", home=(float(lat), float(lon), float(alt), 0.0), speedup=PX4_SPEEDUP,
@@ -200,10 +204,12 @@ def test_the_same_commands_fly_the_px4_personality(scenario, case1_plan, tmp_pat
         session.expect(r"Detected vehicle 1:1", timeout_s=30)
         session.run("module load habc_mission.mavproxy_habc", r"^Loaded module habc_mission\.mavproxy_habc$")
         session.run("habc plan case1", r"^habc: planned case1", timeout_s=60)
-        session.run("habc upload", r"^habc: uploaded \d+ items, verified$", timeout_s=30)
-        mark = session.send("habc fly --timeout 60")
-        verdict = session.expect(r"^habc: (PASS|FAIL)", since=mark, timeout_s=90)
+        session.run(f"habc upload --scale {scale:g} --anchor-at-vehicle", r"^habc: uploaded \d+ items, verified$",
+                    timeout_s=30)
+        mark = session.send("habc fly")
+        verdict = session.expect(r"^habc: (PASS|FAIL).*min clearance ([\d.]+) m", since=mark, timeout_s=90)
         assert verdict.group(1) == "PASS", "\n".join(session.transcript(mark))
+        assert float(verdict.group(2)) >= scale * api.verify_margin(case1_plan)  # flown on the scaled map
         session.run("habc status", r"^habc: vehicle: px4 mode ")
 
 

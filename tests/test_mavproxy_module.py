@@ -241,7 +241,7 @@ def test_unload_removes_the_command(module):
 
 COMMANDS = ["plan case1 --algorithm exact --margin", "plan case1 --algorithm exact --waypoints",
             "plan case1 --algorithm exact --seed", "plan case1 --algorithm exact --bees", "plan",
-            "fly --timeout", "scenario", "upload --end"]
+            "fly --timeout", "scenario", "upload --end", "upload --scale"]
 
 
 @settings(max_examples=100, deadline=None, database=None, suppress_health_check=list(HealthCheck))
@@ -262,6 +262,7 @@ def test_hostile_console_commands_are_one_line_and_never_internal_errors(command
     ("habc plan case1 --margin nan", "argument --margin: must be a finite number in 0..20000, got 'nan'"),
     ("habc plan case1 --margin=--", "argument --margin: expected one value"),
     ("habc fly --timeout inf", "argument --timeout: must be a finite number > 0 and <= 86400, got 'inf'"),
+    ("habc upload --scale 0", "argument --scale: must be a finite number > 0 and <= 1000, got '0'"),
     ("habc plan case1 --waypoints 65", "waypoints (--waypoints) must be an integer from 1 to 64"),
 ])
 def test_console_options_go_through_the_same_checker(module, line, words):

@@ -9,6 +9,7 @@ import json
 import pytest
 
 from habc_mission import api, cli
+from habc_mission.frames import scale_point
 from habc_mission.mission.items import plan_to_mission
 from habc_mission.scenario import resolve
 
@@ -39,6 +40,7 @@ def test_plan_upload_is_verified(start_real_sitl, capsys, autopilot):
 # 0.5 m, i.e. --scale 5 on the paper map, where every measured flight passed (min clearance
 # 0.704-0.755 m against 0.5 m); --scale 2 failed (0.191 m against 0.2 m).
 CASE1_SCALE = {"ardupilot": [], "px4": ["--scale", "5", "--anchor-at-home"]}
+MAVPROXY_UPLOAD = {"ardupilot": [], "px4": ["--scale", "5", "--anchor-at-vehicle"]}  # habc upload's spelling
 
 
 @pytest.mark.parametrize("backend", ["pymavlink", "mavsdk"])
@@ -107,11 +109,12 @@ def test_the_mavproxy_module_uploads_and_flies_through_mavproxy(start_real_sitl,
         mavproxy.expect(r"Detected vehicle", timeout_s=60)
         mavproxy.run("module load habc_mission.mavproxy_habc", r"^Loaded module habc_mission\.mavproxy_habc$")
         mavproxy.run("habc plan case1 --seed 1", r"^habc: planned case1", timeout_s=60)
-        mavproxy.run("habc upload", r"^habc: uploaded \d+ items, verified$", timeout_s=60)
-        if autopilot == "px4":
-            return  # PX4 SIH strays further than the paper map's margins at scale 1 (CASE1_SCALE above)
-        mark = mavproxy.send("habc fly --timeout 240")
-        verdict = mavproxy.expect(r"^habc: (PASS|FAIL)", since=mark, timeout_s=300)
+        # PX4 through the module's own options, as CASE1_SCALE flies it: `habc upload --scale 5
+        # --anchor-at-vehicle` (SIH's home wanders ~1 m after boot, docs/px4-sih.md).
+        mavproxy.run(f"habc upload {' '.join(MAVPROXY_UPLOAD[autopilot])}".rstrip(),
+                     r"^habc: uploaded \d+ items, verified$", timeout_s=120)
+        mark = mavproxy.send("habc fly")  # the default timeout: from the flown path, as `fly`
+        verdict = mavproxy.expect(r"^habc: (PASS|FAIL)", since=mark, timeout_s=600)
         assert verdict.group(1) == "PASS", "\n".join(mavproxy.transcript(mark))
 
 
@@ -124,3 +127,31 @@ def test_campaign_on_px4_at_scale_5_anchored_at_the_vehicle_passes_all_11_cases(
     out = capsys.readouterr().out
     assert code == 0, out
     assert "11 of 11 cases passed" in out
+
+
+# The campaign's scale per autopilot (CASE1_SCALE's reason), and ArduPilot's SITL speedup (the anchored test's).
+CAMPAIGN_SCALE = {"ardupilot": 1.0, "px4": 5.0}
+CAMPAIGN_SPEEDUP = {"ardupilot": {"speedup": 4.0}, "px4": {}}
+
+
+@pytest.mark.timeout(3600)  # PX4: 11 boots of ~40 s and flights of 30-65 m in real time
+@pytest.mark.parametrize("autopilot", AUTOPILOTS)
+def test_campaign_with_the_home_at_each_cases_start_passes_all_11_cases(start_real_sitl, capsys, tmp_path, autopilot):
+    """`campaign` with the vehicle at each case's start, as on the emulator, but without moving it: a
+    real vehicle cannot be moved between cases, so each case gets a fresh SITL at its start (scaled
+    with the map) and `campaign --cases CASE` checks the vehicle stands there (no anchoring)."""
+    scenario = api.load("paper")
+    scale = CAMPAIGN_SCALE[autopilot]
+    verdicts = {}
+    for case in scenario.cases:
+        sitl = start_real_sitl(autopilot, api.home_at(scenario, scale_point(case.start, scale)),
+                               **CAMPAIGN_SPEEDUP[autopilot])
+        code = cli.main(["campaign", "--scenario", "paper", "--cases", case.id, "--connect", sitl.connection,
+                         "--scale", f"{scale:g}", "--out", str(tmp_path / case.id)])
+        sitl.stop()
+        out = capsys.readouterr().out
+        print(out)  # every case's lines, for the log (pytest -s)
+        verdicts[case.id] = (code, "1 of 1 cases passed" in out)
+    failed = {case: code for case, (code, passed) in verdicts.items() if code != 0 or not passed}
+    assert not failed, f"cases that failed (exit code): {failed}"
+    assert len(verdicts) == 11
