@@ -52,6 +52,9 @@ from .verify import event_line
 
 SHOW_LAYER = "HABC"
 TRACK_REDRAW_S = 1.0
+MAVPROXY_LISTS = ("wp", "fence", "rally")  # MAVProxy's mission-protocol modules (mission_item_protocol)
+LISTS_IDLE_TIMEOUT_S = 10.0  # at most this long for their fetch before ours; ~0.1 s on a local link
+LISTS_POLL_S = 0.05
 
 
 class MavproxyLink(MavlinkClient):
@@ -265,6 +268,25 @@ class HabcModule(mp_module.MPModule):
             time.sleep(0.01)
         return True
 
+    def _lists_busy(self) -> bool:
+        """True while a refresh is still to be sent or one of MAVProxy's list modules is fetching
+        (its ``wp_op`` is set from the request until the last item arrives)."""
+        return bool(self._refresh) or any(getattr(self.module(name), "wp_op", None) is not None
+                                          for name in MAVPROXY_LISTS)
+
+    def _await_mavproxy_lists(self, timeout_s: float = LISTS_IDLE_TIMEOUT_S) -> None:
+        """Before a mission transfer of ours: let MAVProxy's own fetch (the refresh after an upload,
+        or a `wp list`) finish first. Both speak as MAVProxy's system and component, and real PX4
+        serves one transfer at a time: a MISSION_REQUEST_LIST in the middle of another restarts it at
+        item 0 (mavlink_mission.cpp:733-753), the other's next MISSION_REQUEST_INT is then out of order
+        and PX4 aborts with MAV_MISSION_ERROR and "WPM: REJ. CMD: Req. WP was unexpected" (:820-846). Seen on PX4 1.15.4
+        SIH: `habc fly`'s link probe (a download) right after `habc upload`'s refresh; MAVProxy's wp
+        module then re-requested forever and our download never ended. After ``timeout_s`` (a fetch
+        that never ends, e.g. of an empty list) ours goes ahead."""
+        deadline = time.monotonic() + timeout_s
+        while self._lists_busy() and time.monotonic() < deadline:
+            time.sleep(LISTS_POLL_S)
+
     def _need_link(self) -> MavproxyLink:
         link = self.link
         if link is None or link.last_heartbeat is None:
@@ -314,6 +336,7 @@ class HabcModule(mp_module.MPModule):
         def work():
             plan = self._need_plan()
             client = PymavlinkClient(self._need_link())
+            self._await_mavproxy_lists()
             prepared = pipeline.prepare(self._need_scenario(), plan, autopilot=client.autopilot, end=options.end,
                                         scale=options.scale, fence=options.fence)
             lines: list[str] = []  # the margin note, "uploaded 9 items, verified": said once stored
@@ -337,6 +360,7 @@ class HabcModule(mp_module.MPModule):
             prepared = self.prepared
             if self.mission is None or prepared is None:
                 raise InputError("no verified mission on the vehicle yet: habc upload")
+            self._await_mavproxy_lists()  # in_flight's link probe downloads the mission
             self.track = []
             # The scenario's own [[events]], and whatever `habc zone` adds while it flies.
             swap = pipeline.in_flight(client, prepared, pipeline.events_of(prepared.scenario), say=self.say_line)
@@ -418,6 +442,7 @@ class HabcModule(mp_module.MPModule):
 
             lines: list[str] = []
             extra = {} if options.margin_m is None else {"margin_m": options.margin_m}
+            self._await_mavproxy_lists()
             reroute_on_vehicle(PymavlinkClient(self._need_link()), options.zones, seed=options.seed,
                                fence=options.fence, move_inside=options.move_inside, say=lines.append, **extra)
             self.plan = self.mission = None  # the vehicle's mission is no longer the last plan's

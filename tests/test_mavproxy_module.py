@@ -3,6 +3,9 @@ console line, never an exception out of the module), and drawing on the map. The
 process against the emulator is tests/test_mavproxy_interop.py."""
 from __future__ import annotations
 
+import threading
+import time
+
 import hostile
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -301,3 +304,40 @@ def test_reroute_needs_a_zone_file(module):
 def test_zone_outside_a_flight_is_one_error_line(module):
     (line,) = run(module, "habc zone add popup circle 4 2 0.35")
     assert line.startswith("habc: error: habc zone: only while a flight runs")
+
+
+class FetchingList:
+    """A MAVProxy list module (mission_item_protocol) in the middle of a fetch."""
+
+    def __init__(self):
+        self.wp_op = "fetch"
+
+
+def test_a_mission_transfer_waits_for_mavproxys_own_fetch(module, monkeypatch):
+    # Real PX4 aborts a transfer that another REQUEST_LIST from the same system restarts
+    # (mavlink_mission.cpp:733-753, :820-846): habc's jobs wait for MAVProxy's wp fetch to end.
+    wp = FetchingList()
+    module.mpstate.public_modules["wp"] = wp
+    monkeypatch.setattr(mavproxy_habc, "LISTS_POLL_S", 0.01)
+    waited = []
+
+    def done_later():
+        time.sleep(0.2)
+        wp.wp_op = None
+
+    threading.Thread(target=done_later).start()
+    began = time.monotonic()
+    module._await_mavproxy_lists(timeout_s=5.0)
+    waited.append(time.monotonic() - began)
+    assert wp.wp_op is None and 0.15 <= waited[0] < 5.0, waited
+    module._refresh = ("wp",)  # an upload's refresh not yet sent counts as busy too
+    assert module._lists_busy()
+    module._refresh = ()
+    assert not module._lists_busy()
+
+
+def test_a_fetch_that_never_ends_delays_a_transfer_only_by_the_timeout(module):
+    module.mpstate.public_modules["wp"] = FetchingList()
+    began = time.monotonic()
+    module._await_mavproxy_lists(timeout_s=0.2)
+    assert time.monotonic() - began < 2.0

@@ -114,8 +114,9 @@ def test_the_mavproxy_module_uploads_and_flies_through_mavproxy(start_real_sitl,
         mavproxy.run(f"habc upload {' '.join(MAVPROXY_UPLOAD[autopilot])}".rstrip(),
                      r"^habc: uploaded \d+ items, verified$", timeout_s=120)
         mark = mavproxy.send("habc fly")  # the default timeout: from the flown path, as `fly`
-        verdict = mavproxy.expect(r"^habc: (PASS|FAIL)", since=mark, timeout_s=600)
-        assert verdict.group(1) == "PASS", "\n".join(mavproxy.transcript(mark))
+        verdict = mavproxy.expect(r"^habc: (PASS|FAIL|error|internal error)", since=mark, timeout_s=600)
+        assert verdict.group(1) == "PASS", "\n".join(line for line in mavproxy.transcript(mark)
+                                                     if line.startswith("habc:"))
 
 
 @pytest.mark.timeout(3600)  # 11 flights of 30-65 m on one SIH in real time
@@ -150,8 +151,20 @@ def test_campaign_with_the_home_at_each_cases_start_passes_all_11_cases(start_re
                          "--scale", f"{scale:g}", "--out", str(tmp_path / case.id)])
         sitl.stop()
         out = capsys.readouterr().out
-        print(out)  # every case's lines, for the log (pytest -s)
+        with capsys.disabled():
+            print(out)  # every case's lines, for the log (pytest -s)
         verdicts[case.id] = (code, "1 of 1 cases passed" in out)
     failed = {case: code for case, (code, passed) in verdicts.items() if code != 0 or not passed}
     assert not failed, f"cases that failed (exit code): {failed}"
     assert len(verdicts) == 11
+
+
+@pytest.mark.timeout(3600)  # 11 flights of 60-130 m: ArduPilot at --speedup 4, PX4 in real time (~30 min)
+@pytest.mark.parametrize("autopilot", AUTOPILOTS)
+def test_campaign_at_scale_10_anchored_at_the_vehicle_passes_all_11_cases(start_real_sitl, capsys, tmp_path, autopilot):
+    sitl = start_real_sitl(autopilot, case_home("case1"), **CAMPAIGN_SPEEDUP[autopilot])
+    code = cli.main(["campaign", "--scenario", "paper", "--connect", sitl.connection, "--anchor-at-vehicle",
+                     "--scale", "10", "--out", str(tmp_path)])
+    out = capsys.readouterr().out
+    assert code == 0, out
+    assert "11 of 11 cases passed" in out
