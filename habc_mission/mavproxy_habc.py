@@ -42,7 +42,6 @@ except ImportError as error:  # pragma: no cover - only without the extra
                       "pip install 'habc-mission[mavproxy]'") from error
 
 from . import api, pipeline, validate
-from .commands.upload import SCALE
 from .errors import HabcError, InputError
 from .formats import write_mission_files
 from .link.client import PymavlinkClient
@@ -119,7 +118,7 @@ def _upload_parser() -> _Parser:
     parser = _Parser(prog="habc upload", add_help=True)
     parser.add_argument("--fence", action="store_true", help="obstacles as FENCE exclusion zones too")
     parser.add_argument("--end", default="land", choices=ENDINGS)
-    parser.add_argument("--scale", type=SCALE, default=1.0, metavar="K",
+    parser.add_argument("--scale", type=validate.SCALE, default=1.0, metavar="K",
                         help="fly the map K times larger (the paper's map is a 12 m room)")
     parser.add_argument("--anchor-at-home", "--anchor-at-vehicle", dest="anchor_at_vehicle", action="store_true",
                         help="move the map so the case's start is where the vehicle is")

@@ -192,6 +192,9 @@ def finite_float(low: float, high: float, *, low_open: bool = False):
     return parse
 
 
+SCALE = finite_float(0.0, MAX_SCALE, low_open=True)  # --scale K: the map K times larger (frames.scale_scenario)
+
+
 def lat_lon(text: str) -> tuple[float, float]:
     """An argparse ``type``: "LAT,LON" in degrees (latitude first, as ground stations show it)."""
     parts = str(text).split(",")

@@ -18,7 +18,7 @@ from .show import describe
 
 DEFAULT_CONNECT_TIMEOUT_S = 10.0
 TIMEOUT_S = validate.finite_float(0.0, validate.MAX_TIMEOUT_S, low_open=True)  # every timeout option
-SCALE = validate.finite_float(0.0, validate.MAX_SCALE, low_open=True)
+SCALE = validate.SCALE
 
 
 def register(subparsers) -> None:
