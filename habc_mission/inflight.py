@@ -36,8 +36,10 @@ the events' zones are scaled once here. Per action:
                 (client.upload_verified, link/steps.py) while in AUTO, then MISSION_SET_CURRENT to
                 its first waypoint (ArduPilot keeps flying a stale item outside WP submode
                 otherwise: docs/swap-measurements.md), and AUTO again if it had been stopped.
-                A mission that cannot be made or an upload that fails counts as a failed upload
-                (SwapMonitor.on_upload(False)): the monitor brakes and retries from rest.
+                A path the builder refuses while the vehicle flies on is replanned from where it
+                is then with a wider margin (SwapMonitor.on_refused); one it still refuses, or
+                an upload that fails, counts as a failed upload (SwapMonitor.on_upload(False)): the
+                monitor brakes and retries from rest.
     Brake       BRAKE (ArduPilot) / LOITER (PX4); the flight monitor is told (link.flight.Paused).
     ReturnHome  the same upload for the path back to the start, landing there (the start is home:
                 what RTL would add there is the climb to its return altitude); after the landing
@@ -72,7 +74,7 @@ from .mission.items import mission_path_m, plan_to_mission, track_model
 from .replan import (STOPPED_M_S, ReplanSettings, VehicleState, first_leg_clearance_m, flown_on, progress_along,
                      px4_stop_m, replan, restart_fly_on_m, with_fly_on)
 from .scenario import Obstacle, Scenario, circle_to_polygon
-from .swap import MAX_UPLOAD_ATTEMPTS, SLOW_FRACTION, Brake, Hold, ReturnHome, SwapMonitor, Upload
+from .swap import MAX_REFUSED_REPLANS, MAX_UPLOAD_ATTEMPTS, SLOW_FRACTION, Brake, Hold, ReturnHome, SwapMonitor, Upload
 from .swap_policy import MAX_LATE_REPLANS, SwapPolicy, policy_for
 
 Say = Callable[[str], None]
@@ -329,6 +331,10 @@ class InFlight:
             watchdog.stop()  # a brake under way on the timer's thread lands before the checks below
         if failed is not None:
             self.say(f"  no mission for the new path: {failed}")
+            if isinstance(failed, NoPathError) and not self.paused:  # the builder's refusal, still flying
+                refused = self._refused(sample)
+                if refused is not None:
+                    return refused
             # the watchdog's brake must reach the flight monitor even when what follows is no Brake
             # (a ReturnHome after the last attempt resumes at once: its BRAKE was unexplained)
             braked = Paused("braked while the mission was made") if self.paused and not was_paused else None
@@ -401,6 +407,18 @@ class InFlight:
         self.say(f"  {why}: replan from where the vehicle is at t={latest.t_s:.1f} s")
         vehicle = ((latest.x_m, latest.y_m), (latest.vx_m_s, latest.vy_m_s))
         return None, self.monitor.on_late(latest.t_s, why, vehicle), latest
+
+    def _refused(self, sample: Sample):
+        """(directive, the monitor's follow-up, the sample it was decided at) for a path the mission
+        builder refused while the vehicle flies on: replanned from the vehicle's latest position with
+        a wider margin (SwapMonitor.on_refused), at most MAX_REFUSED_REPLANS times in a row; None
+        after that or with no position (the caller counts it a failed upload: brake, retry at rest)."""
+        latest = self._latest_sample(sample) if self.monitor.refusals < MAX_REFUSED_REPLANS else None
+        if latest is None:
+            return None
+        self.say(f"  replan with a wider margin from where the vehicle is at t={latest.t_s:.1f} s")
+        vehicle = ((latest.x_m, latest.y_m), (latest.vx_m_s, latest.vy_m_s))
+        return None, self.monitor.on_refused(latest.t_s, vehicle), latest
 
     def _latest_sample(self, sample: Sample) -> Sample | None:
         """The vehicle's latest position as a sample, handed over now (None without one later than

@@ -24,7 +24,9 @@ Brake while the vehicle moves (the way back is planned from rest), then ReturnHo
 planned to the start, or Hold. A new mission that took effect later than the
 replan allowed for, with the way onto it from where the vehicle is now crossing a zone's margin,
 gives a replan from where the vehicle is then (its Brake or Upload), or Brake when the caller has
-no such state (:meth:`SwapMonitor.on_late`). A failed upload gives Brake, and the next
+no such state (:meth:`SwapMonitor.on_late`). A path the mission builder refused while the vehicle
+flies on gives a replan from where it is then with a wider margin (:meth:`SwapMonitor.on_refused`,
+REFUSED_MARGIN_GROWTH), up to MAX_REFUSED_REPLANS in a row. A failed upload gives Brake, and the next
 sample at rest retries the same replan; after ``MAX_UPLOAD_ATTEMPTS`` failures ReturnHome.
 The swap time of a zone is from its event to the first sample, once the new mission is on the
 vehicle, whose velocity points within ``ON_LEG_DEG`` of the new path's first waypoint, or that is
@@ -69,6 +71,8 @@ SETTLE_S = 0.5
 # path, refused three times: PX4 pop-up campaign, paper case1 seed 11 at 60 %, exit 5); where no
 # path keeps the wider margin, with the margin itself
 REFUSED_MARGIN_GROWTH = 0.25
+# Refused paths replanned in flight in a row (SwapMonitor.on_refused), then the caller brakes
+MAX_REFUSED_REPLANS = 3
 
 
 @dataclass(frozen=True)
@@ -174,7 +178,7 @@ class SwapMonitor:
         stretch it flies before the mission takes effect, then the mission's waypoints from the
         item made current; the path being flown from then on (default: the replanned path).
         ``refused``: no mission could be made of the replanned path (the builder refused it): the
-        retry replans with a wider margin (REFUSED_MARGIN_GROWTH)."""
+        retry replans with a wider margin (REFUSED_MARGIN_GROWTH); in flight, :meth:`on_refused` instead."""
         if self.finished:
             return []
         if ok:
@@ -191,6 +195,21 @@ class SwapMonitor:
         if self.attempts >= MAX_UPLOAD_ATTEMPTS:
             return [self._home(self.last, f"{self.attempts} uploads failed")]
         return [Brake(f"upload {self.attempts} of the new mission failed: brake, then retry")]
+
+    def on_refused(self, t_s: float, vehicle) -> list:
+        """The mission builder refused the pending replan's path (no mission could be made of it)
+        while the vehicle flies on, at ``vehicle`` (its position and velocity at ``t_s``, local
+        metres and m/s): replan from there with the margin wider by REFUSED_MARGIN_GROWTH of it for
+        each refusal in a row (:meth:`_replan_round`), as the retry after a failed upload does, so
+        that a path the builder refuses never stops the vehicle by itself; it brakes only where that
+        replan says it must. Nothing went up: the upload attempts are not counted (PX4 pop-up
+        campaign, paper case7 seed 17 at 30 % and case8 seed 18 at 60 %: "segment 0 touches
+        obstacle 'pentagon'", the upload failed and the vehicle braked with the way on clear)."""
+        if self.finished:
+            return []
+        self.refusals += 1
+        position, velocity = vehicle
+        return self._replan(t_s, np.asarray(position, float), velocity)
 
     def on_late(self, t_s: float, why: str, vehicle=None) -> list:
         """The new mission took (or takes) effect later than the replan allowed for, and the way onto
@@ -314,9 +333,13 @@ class SwapMonitor:
             margin = self.scenario.margin_m if self.settings.margin_m is None else self.settings.margin_m
             wider = replace(self.settings, margin_m=margin * (1.0 + REFUSED_MARGIN_GROWTH * self.refusals))
             try:
-                return replan(self.scenario, zones, vehicle, ahead, wider, self.seed)
+                result = replan(self.scenario, zones, vehicle, ahead, wider, self.seed)
             except NoPathError:
-                pass
+                result = None
+            # a moving vehicle's wider margin may reach the zone where the margin itself does not:
+            # that is no reason to brake
+            if result is not None and not (result.brake and vehicle.speed_m_s >= STOPPED_M_S):
+                return result
         return replan(self.scenario, zones, vehicle, ahead, self.settings, self.seed)
 
     def _braking(self) -> None:

@@ -27,7 +27,7 @@ from habc_mission.link.flight import NewMission, Paused, Sample
 from habc_mission.link.protocol import FlightEvent
 from habc_mission.popup import point_at
 from habc_mission.replan import ReplanSettings
-from habc_mission.swap import Brake, Upload
+from habc_mission.swap import MAX_REFUSED_REPLANS, Brake, Upload
 from habc_mission.swap_policy import ArduPilotSwapPolicy, policy_for
 from habc_mission.scenario import resolve
 
@@ -473,6 +473,46 @@ def test_a_late_swap_whose_way_on_is_no_longer_clear_replans_from_where_the_vehi
     (directive, more, at), asked, brakes = late_swap(case1, replans_before=MAX_LATE_REPLANS, autopilot=autopilot,
                                                      **{where: "late"})
     assert brakes == [1] and asked == [(10.0, "late", None)] and [type(a) for a in more] == [Brake]
+
+
+def refused_swap(case1, *, refusals_before: int = 0, paused: bool = False):
+    """InFlight._upload (held_flight) of a path the mission builder refuses, the vehicle's latest
+    position 0.5 m east of the sample's, 0.5 vehicle s later. (what _upload returned, the monitor's
+    on_refused calls, its on_upload calls)."""
+    scenario = case1[0]
+    flight = held_flight(way_on_checked=True, paused=paused)
+    flight.boot_offset_s, flight.world = 0.0, scenario
+    lat, lon, _ = local_to_geodetic(0.5, 0.0, scenario.origin)
+    flight.client = SimpleNamespace(latest_position=lambda: FlightEvent("position", t_s=10.5, lat_deg=lat, lon_deg=lon),
+                                    brake=lambda: None)
+    replanned, asked, failed = Upload(path=((0.5, 0.0), (2.0, 1.0)), first=1, reason="replanned"), [], []
+    flight.monitor.refusals = refusals_before
+    flight.monitor.on_refused = lambda t_s, vehicle: asked.append((t_s, vehicle)) or [replanned]
+    flight.monitor.on_upload = lambda ok, t_s, flown=None, refused=False: failed.append((ok, refused)) or [
+        Brake("upload failed")]
+
+    def builder_refuses(path, first, here):
+        raise NoPathError("plan for paper case8-swap at scale 1: segment 0 touches obstacle 'pentagon' inflated "
+                          "by the margin 0.19 m")
+
+    flight.mission_items = builder_refuses
+    sample = Sample(t_s=10.0, x_m=0.0, y_m=0.0, vx_m_s=0.8, vy_m_s=0.0, current=1, wall_s=time.monotonic())
+    out = flight._upload(np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 1.0]]), 1, "test", sample)
+    return out, asked, failed
+
+
+def test_a_path_the_builder_refuses_in_flight_is_replanned_from_where_the_vehicle_is_without_a_brake(case1):
+    # the builder's refusal is no failed upload while the vehicle flies on with its way clear: the
+    # monitor replans from the vehicle's latest position (with a wider margin: test_swap); on main
+    # it braked (PX4 pop-up campaign, paper case7 seed 17 at 30 %, case8 seed 18 at 60 %)
+    (directive, more, at), asked, failed = refused_swap(case1)
+    assert directive is None and not failed and [type(a) for a in more] == [Upload]
+    ((t_s, vehicle),) = asked
+    assert t_s == pytest.approx(10.5) and at.x_m == pytest.approx(0.5)
+    assert np.allclose(vehicle[0], (0.5, 0.0), atol=1e-6) and np.allclose(vehicle[1], (1.0, 0.0), atol=1e-6)
+    # refused that many times in a row, or at rest: a failed upload (brake, retry at rest with the margin wider)
+    for out, asked, failed in (refused_swap(case1, refusals_before=MAX_REFUSED_REPLANS), refused_swap(case1, paused=True)):
+        assert not asked and failed == [(False, True)] and [type(a) for a in out[1]] == [Brake]
 
 
 def slow_making(case1, *, zone_x_m: float, autopilot: str = "ardupilot") -> list:

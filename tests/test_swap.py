@@ -282,3 +282,22 @@ def test_a_path_the_builder_refused_is_replanned_with_a_wider_margin(paper):
         assert [type(a) for a in actions] == [Upload]
         assert monitor.pending.margin_m == pytest.approx(margin)
         assert monitor.pending.min_clearance_m >= margin - 1e-9
+
+
+def test_a_path_the_builder_refused_in_flight_is_replanned_from_where_the_vehicle_is(paper):
+    # not a brake: the replan from the vehicle's state then, with the margin wider for each refusal in
+    # a row; nothing went up, so no upload attempt is counted
+    scenario, path = paper
+    events = events_from_dict({"events": [{"at_s": 0.0, "action": "add", "zone": zone_on(path, 0.4)}]}, scenario)
+    monitor = SwapMonitor(scenario, path, events)
+    heading = (path[1] - path[0]) / float(np.hypot(*(path[1] - path[0])))
+    (upload,) = monitor.on_sample(0.0, path[0], heading)
+    assert isinstance(upload, Upload)
+    for k in (1, 2):
+        at = path[0] + 0.1 * k * heading
+        (again,) = monitor.on_refused(0.1 * k, (at, heading))
+        assert isinstance(again, Upload) and np.allclose(again.path[0], at)
+        assert monitor.pending.margin_m == pytest.approx((1.0 + k * REFUSED_MARGIN_GROWTH) * scenario.margin_m)
+        assert monitor.attempts == 0 and not monitor.waiting
+    monitor.on_upload(True, 0.3)
+    assert monitor.refusals == 0
