@@ -21,8 +21,8 @@ after the making (its dry-run time) and the upload (:meth:`InFlight._to_come_s`)
 later than allowed is caught (the watchdog, ``_too_late``, ``_check_late``) when the way on is no
 longer clear: the watchdog brakes; the two others replan from where the vehicle is then
 (``_late``: the replan brakes only where one for an event would), up to MAX_LATE_REPLANS times in a
-row, then brake. These late-swap rules, and how far the vehicle goes on once told to stop, are
-the autopilot's (swap_policy.SwapPolicy). While the new mission goes up the vehicle flies its old
+row, then brake (swap_policy's rules); how far the vehicle goes on once told to stop is the
+autopilot's (swap_policy.SwapPolicy). While the new mission goes up the vehicle flies its old
 path on, into the zone should the upload stall (a lossy link costs a mission transfer 1.5 s a lost
 frame): once the latency allowed for is spent, a second watchdog brakes it before it could no longer
 stop short of a zone (``_upload_watchdog``), and it replans at rest. A sample that waited in the
@@ -75,7 +75,7 @@ from .replan import (STOPPED_M_S, ReplanSettings, VehicleState, first_leg_cleara
                      px4_stop_m, replan, restart_fly_on_m, with_fly_on)
 from .scenario import Obstacle, Scenario, circle_to_polygon
 from .swap import MAX_REFUSED_REPLANS, MAX_UPLOAD_ATTEMPTS, SLOW_FRACTION, Brake, Hold, ReturnHome, SwapMonitor, Upload
-from .swap_policy import MAX_LATE_REPLANS, SwapPolicy, policy_for
+from .swap_policy import MAX_LATE_REPLANS, SwapPolicy, made_for_s, policy_for, replans_late
 
 Say = Callable[[str], None]
 # The latency allowed for, over the latency measured (plus POSITION_PERIOD_S). The measurement is
@@ -232,7 +232,7 @@ class InFlight:
         self.not_from_here: list[str] = []  # why the last new mission was not made from where the vehicle is
         self.making_s = 0.0  # vehicle seconds the vehicle flies on while a new mission is made
         self.late_replans = 0  # late swaps replanned from where the vehicle was since the last on time (_late)
-        # what a swap made late by the load does on this autopilot (swap_policy)
+        # how this autopilot stops (swap_policy)
         self.policy: SwapPolicy = policy_for(client.autopilot)
         link_s = probe_link_s(client)
         self.upload_s = self.speedup * UPLOAD_DOWNLOADS * link_s  # vehicle seconds a verified upload takes
@@ -398,9 +398,9 @@ class InFlight:
         """(directive, the monitor's follow-up, the sample it was decided at) for a swap that runs or
         ran late with the way onto its mission from where the vehicle is no longer clear (``why``):
         a replan from the vehicle's latest position (:meth:`_latest_sample`), which brakes only where
-        a replan for an event would (SwapMonitor.on_late), as many times in a row as the autopilot's
-        policy allows (SwapPolicy.replans_late); after that, or with no position, BRAKE and replan at rest."""
-        latest = self._latest_sample(sample) if self.policy.replans_late(self.late_replans) else None
+        a replan for an event would (SwapMonitor.on_late), as many times in a row as the
+        rule allows (swap_policy.replans_late); after that, or with no position, BRAKE and replan at rest."""
+        latest = self._latest_sample(sample) if replans_late(self.late_replans) else None
         if latest is None:
             return self._pause(why), self.monitor.on_late(sample.t_s, why), sample
         self.late_replans += 1
@@ -454,8 +454,8 @@ class InFlight:
 
     def _learn_making(self, making_s: float) -> None:
         """The making time new missions are made for (:meth:`_to_come_s`), vehicle seconds, after one
-        that took ``making_s``: on ArduPilot the longest seen (SwapPolicy.made_for_s)."""
-        self.making_s = self.policy.made_for_s(self.making_s, making_s)
+        that took ``making_s``: the longest seen (swap_policy.made_for_s)."""
+        self.making_s = made_for_s(self.making_s, making_s)
 
     def _hold_until_due(self, sample: Sample) -> None:
         """Hold a mission made as planned (its way on from the vehicle unchecked: mission_items)
@@ -484,8 +484,7 @@ class InFlight:
 
         def still_safe() -> bool:
             velocity = self._assumed_velocity(sample)
-            return self._still_flyable(path[first:], velocity, ahead_s) or (
-                self.policy.waits_while_stoppable() and self._can_still_stop(velocity, ahead_s))
+            return self._still_flyable(path[first:], velocity, ahead_s) or self._can_still_stop(velocity, ahead_s)
 
         return Watchdog(max(0.0, sample.wall_s + left_s - time.monotonic()), still_safe=still_safe,
                         brake=self._brake_now)
@@ -494,7 +493,7 @@ class InFlight:
         """A timer that brakes the vehicle should the upload of a new mission (upload, read-back,
         set-current) run past the moment the replan had it take effect (the latency allowed for
         after ``sample``), unless the way onto the new mission from where the vehicle is at the
-        next check is still clear (:meth:`_still_flyable`) or (the policy willing) the vehicle can still
+        next check is still clear (:meth:`_still_flyable`) or the vehicle can still
         stop before every known zone's margin (:meth:`_can_still_stop`), both checked again every
         WATCHDOG_STEP_S. Until the new mission is on, the vehicle flies its old path on, the stale
         leg into the zone: a mission transfer waits 1.5 s for every frame the link loses
@@ -508,8 +507,7 @@ class InFlight:
 
         def still_safe() -> bool:
             velocity = self._assumed_velocity(sample)
-            return self._still_flyable(self.flown_first, velocity, ahead_s) or (
-                self.policy.waits_while_stoppable() and self._can_still_stop(velocity, ahead_s))
+            return self._still_flyable(self.flown_first, velocity, ahead_s) or self._can_still_stop(velocity, ahead_s)
 
         return Watchdog(max(0.0, due_s - time.monotonic()), still_safe=still_safe, brake=self._brake_now)
 

@@ -1,20 +1,24 @@
-"""What a swap does when the machine makes it late, per autopilot (issue 14): the rules
-habc_mission.inflight.InFlight asks its vehicle's policy for, where ArduPilot and PX4 differ.
+"""What a swap does when the machine makes it late (issue 14): the late-swap rules
+habc_mission.inflight.InFlight follows on every autopilot, and the one thing ArduPilot and PX4 do
+differently there, how far the vehicle goes on once told to stop.
 
-    policy_for(autopilot) -> SwapPolicy          "ardupilot" or "px4"
-    SwapPolicy.replans_late(in_a_row) -> bool    a late swap whose way on is no longer clear replans
+    replans_late(in_a_row) -> bool               a late swap whose way on is no longer clear replans
                                                  from where the vehicle is (else BRAKE, replan at rest)
-    SwapPolicy.waits_while_stoppable() -> bool   the watchdog waits while the vehicle can still stop
-                                                 short of every known zone's margin
-    SwapPolicy.made_for_s(made_for_s, took_s)    the making time the next mission is made for
+    made_for_s(made_for_s, took_s) -> float      the making time the next mission is made for
+    policy_for(autopilot) -> SwapPolicy          "ardupilot" or "px4"
     SwapPolicy.stop_m(speed_m_s, decel_m_s2)     how far the vehicle goes on once it is told to stop
 
-ArduPilot (session 9, apbrake): all three on: a swap made late by the machine's load is not a
-reason to stop (the issue's rule: brake only inside a zone's margin or unable to stop before it).
-PX4: the same, with its own stop: Hold's braking distance after the mode switch (PX4SwapPolicy.stop_m),
-0.97 m from 1 m/s, where the constant 2.5 m/s^2 the watchdog had allowed for says 0.2 m. With the
-rules on and that optimistic stop (session 9), test_inflight's two zones [px4] flew 0.02-0.09 m from
-a zone or 'ellipse' in 6 of 9 runs; PX4 then braked on a late swap, and the brake was counted avoidable.
+The rules (session 9's apbrake on ArduPilot, PX4's since session 10): a swap made late by the
+machine's load is not a reason to stop (the issue's rule: brake only inside a zone's margin or
+unable to stop before it): a late swap replans from where the vehicle is, up to MAX_LATE_REPLANS
+times in a row; the watchdog waits while the vehicle can still stop short of every known zone's
+margin (inflight.InFlight._can_still_stop, with the autopilot's stop_m); missions are made for the
+longest making seen. Session 10 had these as methods of each autopilot's policy; they were the same
+on both, so they are one rule each here. The stops differ: ArduPilot's BRAKE at a constant
+deceleration; PX4's Hold at its braking distance after the mode switch (PX4SwapPolicy.stop_m),
+0.97 m from 1 m/s, where the constant 2.5 m/s^2 the watchdog had allowed for says 0.2 m. With that
+optimistic stop (session 9), test_inflight's two zones [px4] flew 0.02-0.09 m from a zone or
+'ellipse' in 6 of 9 runs.
 """
 from __future__ import annotations
 
@@ -34,23 +38,22 @@ MAX_MADE_FOR_S = 60.0  # vehicle s: the most a making is made for (what ReplanSe
 PX4_LOITER_DELAY_S = 0.6
 
 
+def replans_late(in_a_row: int) -> bool:
+    """A swap late with its way on no longer clear, after ``in_a_row`` late replans since the last
+    on-time swap, replans from where the vehicle is (False: BRAKE, then replan at rest)."""
+    return in_a_row < MAX_LATE_REPLANS
+
+
+def made_for_s(made_for_s: float, took_s: float) -> float:
+    """The making time (vehicle s) the next new mission is made for, after one that took ``took_s``
+    where ``made_for_s`` was allowed for: the longer of the two, at most MAX_MADE_FOR_S."""
+    return min(max(made_for_s, took_s), MAX_MADE_FOR_S)
+
+
 class SwapPolicy(Protocol):
-    """The late-swap rules of one autopilot (module docstring)."""
+    """How one autopilot stops in a swap (module docstring)."""
 
     autopilot: str
-
-    def replans_late(self, in_a_row: int) -> bool:
-        """A swap late with its way on no longer clear, after ``in_a_row`` late replans since the last
-        on-time swap, replans from where the vehicle is (False: BRAKE, then replan at rest)."""
-
-    def waits_while_stoppable(self) -> bool:
-        """The watchdog (a making past its time) waits while the vehicle can still stop short of
-        every known zone's margin (inflight.InFlight._can_still_stop) instead of braking."""
-
-    def made_for_s(self, made_for_s: float, took_s: float) -> float:
-        """The making time (vehicle s) the next new mission is made for, after one that took
-        ``took_s`` where ``made_for_s`` was allowed for: between ``made_for_s`` and the longer of it and
-        ``took_s`` (at most MAX_MADE_FOR_S when it grows)."""
 
     def stop_m(self, speed_m_s: float, decel_m_s2: float) -> float:
         """Metres the vehicle goes on at ``speed_m_s`` once told to stop (BRAKE / LOITER), at
@@ -58,26 +61,16 @@ class SwapPolicy(Protocol):
 
 
 class ArduPilotSwapPolicy:
-    """ArduPilot: a late swap replans from where the vehicle is, the watchdog waits while it can
-    stop, missions are made for the longest making seen (session 9's apbrake)."""
+    """ArduPilot: BRAKE, at the replan's deceleration (less than BRAKE mode's 7.5 m/s^2: replan's docstring)."""
 
     autopilot = "ardupilot"
 
-    def replans_late(self, in_a_row: int) -> bool:
-        return in_a_row < MAX_LATE_REPLANS
-
-    def waits_while_stoppable(self) -> bool:
-        return True
-
-    def made_for_s(self, made_for_s: float, took_s: float) -> float:
-        return min(max(made_for_s, took_s), MAX_MADE_FOR_S)
-
     def stop_m(self, speed_m_s: float, decel_m_s2: float) -> float:
-        return stopping_distance_m(speed_m_s, decel_m_s2)  # BRAKE decelerates at 7.5 m/s^2 (replan's docstring)
+        return stopping_distance_m(speed_m_s, decel_m_s2)
 
 
-class PX4SwapPolicy(ArduPilotSwapPolicy):
-    """PX4: ArduPilot's late-swap rules, with PX4's own stop (LOITER)."""
+class PX4SwapPolicy:
+    """PX4: Hold (LOITER) at its braking distance after the mode switch."""
 
     autopilot = "px4"
 
