@@ -16,7 +16,9 @@ one position period: a replan and its mission made before the flight (``InFlight
 median of a few zones) plus a verified upload (a mission download timed before the flight,
 :func:`probe_link_s`, counted UPLOAD_DOWNLOADS times); at the emulator's speed-up every wall second
 is ``speedup`` vehicle seconds. It is raised after every swap to LATENCY_FACTOR times the longest
-sample-to-confirmation delay seen. The new mission is made from where the vehicle turns for it
+sample-to-confirmation delay seen. Where the replan for that latency brakes, one for the swap as
+measured (without LATENCY_FACTOR's headroom) is flown when it need not (SwapMonitor.quick_latency_s),
+and the checks below hold the swap to the latency its replan was planned for. The new mission is made from where the vehicle turns for it
 after the making (its dry-run time) and the upload (:meth:`InFlight._to_come_s`). A swap that runs
 later than allowed is caught (the watchdog, ``_too_late``, ``_check_late``) when the way on is no
 longer clear: the watchdog brakes; the two others replan from where the vehicle is then
@@ -239,8 +241,7 @@ class InFlight:
         replan_s, mission_s = self._dry_run_s()
         self.making_s = self.speedup * mission_s
         measured_s = self.speedup * (UPLOAD_DOWNLOADS * link_s + replan_s + mission_s)
-        self.latency_s = min(MAX_SWAP_LATENCY_S, max(MIN_SWAP_LATENCY_S, LATENCY_FACTOR * measured_s + POSITION_PERIOD_S))
-        self.monitor.settings = replace(settings, swap_latency_s=self.latency_s)
+        self._set_latency(min(MAX_SWAP_LATENCY_S, max(MIN_SWAP_LATENCY_S, LATENCY_FACTOR * measured_s + POSITION_PERIOD_S)))
         say(f"in-flight replanning of {len(self.monitor.events)} zone event(s): the replan allows "
             f"{self.latency_s:.2f} s from an event to the new mission (a replan took {1000 * replan_s:.0f} ms and "
             f"its mission {1000 * mission_s:.0f} ms, a mission download {1000 * link_s:.0f} ms, at speed-up "
@@ -379,7 +380,7 @@ class InFlight:
                  f"(wall: sample to replanned {1000 * (began_s - sample.wall_s):.0f} ms, mission "
                  f"{1000 * (made_s - began_s):.0f} ms, held {1000 * (sent_s - made_s):.0f} ms, upload "
                  f"{1000 * (time.monotonic() - sent_s):.0f} ms; "
-                 f"{t - sample.t_s:.2f} vehicle s where the replan allowed {self.monitor.settings.swap_latency_s:.2f})")
+                 f"{t - sample.t_s:.2f} vehicle s where the replan allowed {self._allowed_s():.2f})")
         # what the vehicle flies from now on is the mission, not the replanned path (later replans
         # predict its flight along it: flown_on, progress_along)
         flown = np.vstack([np.asarray(path, float)[:first], self.flown_first])
@@ -464,7 +465,7 @@ class InFlight:
         the replan checked up to there. Sent at once it took effect sooner, and the vehicle turned
         for its first waypoint from further back, at another angle (0.19 m into a margin, 0.1-0.2
         s where 0.8-1.25 s had been allowed: pop-up campaign, paper case8 seeds 7 and 18 at 30 %)."""
-        due_s = sample.wall_s + (self.monitor.settings.swap_latency_s - self.upload_s) / max(self.speedup, 1e-9)
+        due_s = sample.wall_s + (self._allowed_s() - self.upload_s) / max(self.speedup, 1e-9)
         wait_s = due_s - time.monotonic()
         if wait_s > 0:
             time.sleep(wait_s)
@@ -479,7 +480,7 @@ class InFlight:
         then says why."""
         if self.paused:  # held (BRAKE/LOITER): it does not move while the swap is under way
             return Watchdog(None)
-        left_s = (self.monitor.settings.swap_latency_s - self.upload_s) / max(self.speedup, 1e-9)
+        left_s = (self._allowed_s() - self.upload_s) / max(self.speedup, 1e-9)
         ahead_s = self.upload_s + self.speedup * WATCHDOG_STEP_S  # vehicle seconds to the next check and an upload
 
         def still_safe() -> bool:
@@ -503,7 +504,7 @@ class InFlight:
         if self.paused:  # held: it does not move while the mission goes up
             return Watchdog(None)
         ahead_s = self.speedup * WATCHDOG_STEP_S + self.upload_s / UPLOAD_DOWNLOADS
-        due_s = sample.wall_s + self.monitor.settings.swap_latency_s / max(self.speedup, 1e-9)
+        due_s = sample.wall_s + self._allowed_s() / max(self.speedup, 1e-9)
 
         def still_safe() -> bool:
             velocity = self._assumed_velocity(sample)
@@ -571,7 +572,7 @@ class InFlight:
             return ""
         velocity = self._assumed_velocity(sample)
         spent = self._vehicle_now(sample) - sample.t_s
-        allowed = self.monitor.settings.swap_latency_s
+        allowed = self._allowed_s()
         if spent + self.upload_s <= allowed or self._still_flyable(self.flown_first, velocity, self.upload_s):
             return ""
         self._learn_latency(spent + self.upload_s)
@@ -647,7 +648,7 @@ class InFlight:
         # than that has the vehicle take effect further on than checked, maybe past the turn point,
         # well within the latency the replan allowed for (which adds the replan's time and 25 %)
         checked_for = self._to_come_s() + POSITION_PERIOD_S
-        on_time = (delay_s <= self.monitor.settings.swap_latency_s and since_making_s <= checked_for
+        on_time = (delay_s <= self._allowed_s() and since_making_s <= checked_for
                    and self.way_on_checked)
         # PX4 flies its new first leg on the line from wherever the mission lands (replan's rejoin):
         # checked from there every time (a swap during the takeoff's climb, the vehicle still over
@@ -688,14 +689,26 @@ class InFlight:
             return ""
         unchecked = "" if self.way_on_checked else "; made as planned, its way on unchecked"
         return (f"the new mission took {delay_s:.1f} s to take effect (the replan allowed "
-                f"{self.monitor.settings.swap_latency_s:.1f} s{unchecked}) and the way onto it from here would cut "
+                f"{self._allowed_s():.1f} s{unchecked}) and the way onto it from here would cut "
                 f"{-leg:.3f} m into a margin")
 
     def _learn_latency(self, delay_s: float) -> None:
         if LATENCY_FACTOR * delay_s > self.latency_s:
             # at most what ReplanSettings takes (a swap of 52 vehicle s under load had made it 103 s: exit 2)
-            self.latency_s = min(LATENCY_FACTOR * delay_s, MAX_SWAP_LATENCY_S)
-            self.monitor.settings = replace(self.monitor.settings, swap_latency_s=self.latency_s)
+            self._set_latency(min(LATENCY_FACTOR * delay_s, MAX_SWAP_LATENCY_S))
+
+    def _set_latency(self, latency_s: float) -> None:
+        """The latency the replan allows for, and the quicker one it may plan for instead where that
+        one brakes (SwapMonitor.quick_latency_s): the swap as measured, without LATENCY_FACTOR's headroom."""
+        self.latency_s = latency_s
+        self.monitor.settings = replace(self.monitor.settings, swap_latency_s=latency_s)
+        self.monitor.quick_latency_s = max(MIN_SWAP_LATENCY_S, (latency_s - POSITION_PERIOD_S) / LATENCY_FACTOR)
+
+    def _allowed_s(self) -> float:
+        """Vehicle seconds from its sample the pending new mission was planned to take effect in:
+        the latency allowed for, or the quicker one (Replan.swap_latency_s)."""
+        pending = self.monitor.pending
+        return self.monitor.settings.swap_latency_s if pending is None else pending.swap_latency_s
 
     def _home(self, action: ReturnHome, sample: Sample):
         went_wrong = self.monitor.attempts >= MAX_UPLOAD_ATTEMPTS

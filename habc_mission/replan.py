@@ -185,6 +185,7 @@ class Replan:
     takes_effect_index: int = 0  # path[:i + 1] is flown before the new mission takes effect
     fallback: bool = False  # plan() found it after the warm-started run did not
     evaluations: int = 0
+    swap_latency_s: float = DEFAULT_SWAP_LATENCY_S  # what it was planned for (ReplanSettings.swap_latency_s)
 
 
 def stopping_distance_m(speed_m_s: float, decel_m_s2: float = DEFAULT_DECEL_M_S2) -> float:
@@ -410,7 +411,8 @@ def replan(scenario: Scenario, zones, vehicle: VehicleState, remaining_m, settin
         path = np.asarray(path, float)
         return Replan(path=tuple((float(x), float(y)) for x, y in path), length_m=path_length_m(path),
                       min_clearance_m=float(min_clearance_m(world, path)), stopping_distance_m=stop_m,
-                      runtime_s=time.perf_counter() - began, margin_m=margin, **kw)
+                      runtime_s=time.perf_counter() - began, margin_m=margin,
+                      swap_latency_s=float(settings.swap_latency_s), **kw)
 
     why = _brake_reason(scenario, zones, vehicle, stop_m, flown, margin, settings) if moving and zones else ""
     if not why and fly_on > 0:

@@ -142,6 +142,10 @@ class SwapMonitor:
     integrator_m_s2: tuple[float, float] = field(init=False, default=(0.0, 0.0))
     last_t_s: float | None = field(init=False, default=None)
     refusals: int = field(init=False, default=0)  # replanned paths the builder refused in a row (on_upload)
+    # A latency shorter than settings.swap_latency_s to plan for when the one allowed for leaves no
+    # first leg (its replan brakes): the swap as measured, without the headroom the caller allows
+    # (InFlight: LATENCY_FACTOR); None: none tried. Replan.swap_latency_s says which was planned for.
+    quick_latency_s: float | None = None
 
     def __post_init__(self):
         self.planned_path = np.asarray(self.planned_path, float)
@@ -326,12 +330,27 @@ class SwapMonitor:
         return [Upload(result.path, result.takes_effect_index + 1, result.reason)]
 
     def _replan_round(self, vehicle: VehicleState, ahead) -> Replan:
-        """replan() round the known zones; after builder refusals with the margin wider by
-        REFUSED_MARGIN_GROWTH of it for each, falling back to the margin itself where none keeps it."""
+        """replan() round the known zones for the latency allowed for; where that brakes a moving
+        vehicle, for the quicker one (quick_latency_s) when that does not: the headroom over the
+        swaps measured spent rather than a brake (PX4 pop-up campaign, paper case11 seed 10 at 30 %:
+        at 0.74 s allowed the first leg cut 0.140 m into a margin, at the 0.51 s measured it kept
+        0.041 m; the watchdog and the late swap's checks hold the swap to it, :meth:`on_late`)."""
+        result = self._replan_at(vehicle, ahead, self.settings)
+        quick = self.quick_latency_s
+        if result.brake and vehicle.speed_m_s >= STOPPED_M_S and quick is not None \
+                and quick < self.settings.swap_latency_s:
+            sooner = self._replan_at(vehicle, ahead, replace(self.settings, swap_latency_s=quick))
+            if not sooner.brake:
+                return sooner
+        return result
+
+    def _replan_at(self, vehicle: VehicleState, ahead, settings: ReplanSettings) -> Replan:
+        """replan() round the known zones with ``settings``; after builder refusals with the margin
+        wider by REFUSED_MARGIN_GROWTH of it for each, falling back to the margin itself where none keeps it."""
         zones = tuple(self.zones.values())
         if self.refusals:
-            margin = self.scenario.margin_m if self.settings.margin_m is None else self.settings.margin_m
-            wider = replace(self.settings, margin_m=margin * (1.0 + REFUSED_MARGIN_GROWTH * self.refusals))
+            margin = self.scenario.margin_m if settings.margin_m is None else settings.margin_m
+            wider = replace(settings, margin_m=margin * (1.0 + REFUSED_MARGIN_GROWTH * self.refusals))
             try:
                 result = replan(self.scenario, zones, vehicle, ahead, wider, self.seed)
             except NoPathError:
@@ -340,7 +359,7 @@ class SwapMonitor:
             # that is no reason to brake
             if result is not None and not (result.brake and vehicle.speed_m_s >= STOPPED_M_S):
                 return result
-        return replan(self.scenario, zones, vehicle, ahead, self.settings, self.seed)
+        return replan(self.scenario, zones, vehicle, ahead, settings, self.seed)
 
     def _braking(self) -> None:
         """The vehicle brakes: replan once it is stopped; each zone whose swap is still open braked.

@@ -346,7 +346,7 @@ def held_flight(*, way_on_checked: bool, paused: bool = False) -> InFlight:
     flight.making_s, flight.late_replans, flight.fed_s, flight.policy = 0.0, 0, None, ArduPilotSwapPolicy()
     flight.swaps, flight.say, flight.boot_offset_s, flight.not_from_here = [], lambda line: None, None, []
     flight.client = SimpleNamespace(latest_position=lambda: None)
-    flight.monitor = SimpleNamespace(settings=ReplanSettings(swap_latency_s=HOLD_LATENCY_S),
+    flight.monitor = SimpleNamespace(settings=ReplanSettings(swap_latency_s=HOLD_LATENCY_S), pending=None,
                                      planning_velocity=lambda here, velocity: velocity,
                                      on_upload=lambda ok, t_s, flown=None: [])
     flight._watchdog = lambda sample, path, first: Watchdog(None)

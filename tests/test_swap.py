@@ -6,7 +6,11 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from habc_mission import pipeline
 from habc_mission.events import events_from_dict
+from habc_mission.geometry import path_length_m
+from habc_mission.mission.items import track_model
+from habc_mission.popup import popup_events
 from habc_mission.inflight import point_at
 from habc_mission.planning.plan import PlannerSettings, plan
 from habc_mission.replan import ReplanSettings, progress_along
@@ -301,3 +305,27 @@ def test_a_path_the_builder_refused_in_flight_is_replanned_from_where_the_vehicl
         assert monitor.attempts == 0 and not monitor.waiting
     monitor.on_upload(True, 0.3)
     assert monitor.refusals == 0
+
+
+
+def test_where_the_latency_allowed_for_leaves_no_first_leg_the_swap_as_measured_is_planned_for():
+    # PX4 pop-up campaign, paper case11 seed 10 at 30 %: allowed 0.74 s (1.25 x the 0.51 s a swap
+    # measured, plus a position period), the first leg cut 0.140 m into a margin and it braked; an
+    # instant swap needed none (brake_avoidable). Planned for the swap as measured, it flies round.
+    scenario = resolve("paper", "case11")[0]
+    planned = pipeline.plan_case(scenario, "case11", seed=10)
+    prepared = pipeline.prepare(scenario, planned, autopilot="px4")
+    path = np.asarray(prepared.flown_plan.waypoints, float)
+    (event,) = popup_events(scenario, planned.waypoints, fraction=0.3, ahead_m=3.0, radius_m=0.35)
+    position = point_at(path, event.at_fraction * path_length_m(path))
+    ahead = progress_along(path, position)[1][0] - position
+    velocity = ahead / float(np.hypot(*ahead)) * prepared.world.flight.speed_m_s
+    px4 = ReplanSettings(swap_latency_s=0.74, rejoin_line=True, track_model=track_model("px4", prepared.world.flight))
+    outcomes = {}
+    for quick in (None, 0.51):
+        monitor = SwapMonitor(prepared.world, path, (replace(event, at_fraction=None, at_s=0.0),), settings=px4, seed=10)
+        monitor.quick_latency_s = quick
+        outcomes[quick] = monitor.on_sample(0.0, position, velocity)
+    assert [type(a) for a in outcomes[None]] == [Brake] and "first leg would cut" in outcomes[None][0].reason
+    assert [type(a) for a in outcomes[0.51]] == [Upload], outcomes[0.51]
+    assert monitor.pending.swap_latency_s == pytest.approx(0.51) and monitor.pending.first_leg_clearance_m >= 0
