@@ -18,8 +18,9 @@ median of a few zones) plus a verified upload (a mission download timed before t
 is ``speedup`` vehicle seconds. It is raised after every swap to LATENCY_FACTOR times the longest
 sample-to-confirmation delay seen. Where the replan for that latency brakes, one for the swap as
 measured (without LATENCY_FACTOR's headroom) is flown when it need not (SwapMonitor.quick_latency_s),
-and the checks below hold the swap to the latency its replan was planned for. The new mission is made from where the vehicle turns for it
-after the making (its dry-run time) and the upload (:meth:`InFlight._to_come_s`). A swap that runs
+and the checks below hold the swap to the latency its replan was planned for. The new mission is
+made from where the vehicle turns for it after the making (its dry-run time) and the upload
+(:meth:`InFlight._to_come_s`). A swap that runs
 later than allowed is caught (the watchdog, ``_too_late``, ``_check_late``) when the way on is no
 longer clear: the watchdog brakes; the two others replan from where the vehicle is then
 (``_late``: the replan brakes only where one for an event would), up to MAX_LATE_REPLANS times in a
@@ -241,7 +242,8 @@ class InFlight:
         replan_s, mission_s = self._dry_run_s()
         self.making_s = self.speedup * mission_s
         measured_s = self.speedup * (UPLOAD_DOWNLOADS * link_s + replan_s + mission_s)
-        self._set_latency(min(MAX_SWAP_LATENCY_S, max(MIN_SWAP_LATENCY_S, LATENCY_FACTOR * measured_s + POSITION_PERIOD_S)))
+        self._set_latency(min(MAX_SWAP_LATENCY_S,
+                              max(MIN_SWAP_LATENCY_S, LATENCY_FACTOR * measured_s + POSITION_PERIOD_S)))
         say(f"in-flight replanning of {len(self.monitor.events)} zone event(s): the replan allows "
             f"{self.latency_s:.2f} s from an event to the new mission (a replan took {1000 * replan_s:.0f} ms and "
             f"its mission {1000 * mission_s:.0f} ms, a mission download {1000 * link_s:.0f} ms, at speed-up "
