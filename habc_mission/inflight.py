@@ -333,14 +333,16 @@ class InFlight:
         finally:
             watchdog.stop()  # a brake under way on the timer's thread lands before the checks below
         if failed is not None:
-            self.say(f"  no mission for the new path: {failed}")
+            braked_meanwhile = self.paused and not was_paused
+            self.say(f"  no mission for the new path: {failed}" + ("; the watchdog braked meanwhile (making past "
+                                                                   "the latency allowed for)" if braked_meanwhile else ""))
             if isinstance(failed, NoPathError) and not self.paused:  # the builder's refusal, still flying
                 refused = self._refused(sample)
                 if refused is not None:
                     return refused
             # the watchdog's brake must reach the flight monitor even when what follows is no Brake
             # (a ReturnHome after the last attempt resumes at once: its BRAKE was unexplained)
-            braked = Paused("braked while the mission was made") if self.paused and not was_paused else None
+            braked = Paused("braked while the mission was made") if braked_meanwhile else None
             refused = isinstance(failed, NoPathError)  # the builder's: the retry plans with a wider margin
             return braked, self.monitor.on_upload(False, self._vehicle_now(sample), refused=refused), sample
         if self.paused and not was_paused:  # the watchdog braked: the vehicle stops, then replans at rest
