@@ -417,12 +417,10 @@ class InFlight:
         """(directive, the monitor's follow-up, the sample it was decided at) for a path the mission
         builder refused while the vehicle flies on: replanned from the vehicle's latest position with
         a wider margin (SwapMonitor.on_refused), at most MAX_REFUSED_REPLANS times in a row; None
-        after that (the caller counts it a failed upload: brake, retry at rest). A refusal seen before
-        the next position replans from ``sample`` (PX4 pop-up campaign, paper case8 seed 18 at 60 %:
-        refused within a position period, it braked)."""
-        if self.monitor.refusals >= MAX_REFUSED_REPLANS:
+        after that or with no position (the caller counts it a failed upload: brake, retry at rest)."""
+        latest = self._latest_sample(sample) if self.monitor.refusals < MAX_REFUSED_REPLANS else None
+        if latest is None:
             return None
-        latest = self._latest_sample(sample) or sample
         self.say(f"  replan with a wider margin from where the vehicle is at t={latest.t_s:.1f} s")
         vehicle = ((latest.x_m, latest.y_m), (latest.vx_m_s, latest.vy_m_s))
         return None, self.monitor.on_refused(latest.t_s, vehicle), latest

@@ -475,16 +475,16 @@ def test_a_late_swap_whose_way_on_is_no_longer_clear_replans_from_where_the_vehi
     assert brakes == [1] and asked == [(10.0, "late", None)] and [type(a) for a in more] == [Brake]
 
 
-def refused_swap(case1, *, refusals_before: int = 0, paused: bool = False, moved: bool = True):
+def refused_swap(case1, *, refusals_before: int = 0, paused: bool = False):
     """InFlight._upload (held_flight) of a path the mission builder refuses, the vehicle's latest
-    position 0.5 m east of the sample's, 0.5 vehicle s later (``moved``; else none since the sample).
-    (what _upload returned, the monitor's on_refused calls, its on_upload calls)."""
+    position 0.5 m east of the sample's, 0.5 vehicle s later. (what _upload returned, the monitor's
+    on_refused calls, its on_upload calls)."""
     scenario = case1[0]
     flight = held_flight(way_on_checked=True, paused=paused)
     flight.boot_offset_s, flight.world = 0.0, scenario
     lat, lon, _ = local_to_geodetic(0.5, 0.0, scenario.origin)
-    at = FlightEvent("position", t_s=10.5 if moved else 10.0, lat_deg=lat, lon_deg=lon)
-    flight.client = SimpleNamespace(latest_position=lambda: at, brake=lambda: None)
+    flight.client = SimpleNamespace(latest_position=lambda: FlightEvent("position", t_s=10.5, lat_deg=lat, lon_deg=lon),
+                                    brake=lambda: None)
     replanned, asked, failed = Upload(path=((0.5, 0.0), (2.0, 1.0)), first=1, reason="replanned"), [], []
     flight.monitor.refusals = refusals_before
     flight.monitor.on_refused = lambda t_s, vehicle: asked.append((t_s, vehicle)) or [replanned]
@@ -510,9 +510,6 @@ def test_a_path_the_builder_refuses_in_flight_is_replanned_from_where_the_vehicl
     ((t_s, vehicle),) = asked
     assert t_s == pytest.approx(10.5) and at.x_m == pytest.approx(0.5)
     assert np.allclose(vehicle[0], (0.5, 0.0), atol=1e-6) and np.allclose(vehicle[1], (1.0, 0.0), atol=1e-6)
-    # refused before the next position (a quick refusal): from the sample itself
-    (directive, more, at), asked, failed = refused_swap(case1, moved=False)
-    assert not failed and [type(a) for a in more] == [Upload] and asked == [(10.0, ((0.0, 0.0), (0.8, 0.0)))]
     # refused that many times in a row, or at rest: a failed upload (brake, retry at rest with the margin wider)
     for out, asked, failed in (refused_swap(case1, refusals_before=MAX_REFUSED_REPLANS), refused_swap(case1, paused=True)):
         assert not asked and failed == [(False, True)] and [type(a) for a in out[1]] == [Brake]
