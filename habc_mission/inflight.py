@@ -16,13 +16,16 @@ one position period: a replan and its mission made before the flight (``InFlight
 median of a few zones) plus a verified upload (a mission download timed before the flight,
 :func:`probe_link_s`, counted UPLOAD_DOWNLOADS times); at the emulator's speed-up every wall second
 is ``speedup`` vehicle seconds. It is raised after every swap to LATENCY_FACTOR times the longest
-sample-to-confirmation delay seen. The new mission is made from where the vehicle turns for it
-after the making (its dry-run time) and the upload (:meth:`InFlight._to_come_s`). A swap that runs
+sample-to-confirmation delay seen. Where the replan for that latency brakes, one for the swap as
+measured (without LATENCY_FACTOR's headroom) is flown when it need not (SwapMonitor.quick_latency_s),
+and the checks below hold the swap to the latency its replan was planned for. The new mission is
+made from where the vehicle turns for it after the making (its dry-run time) and the upload
+(:meth:`InFlight._to_come_s`). A swap that runs
 later than allowed is caught (the watchdog, ``_too_late``, ``_check_late``) when the way on is no
 longer clear: the watchdog brakes; the two others replan from where the vehicle is then
 (``_late``: the replan brakes only where one for an event would), up to MAX_LATE_REPLANS times in a
-row, then brake. These late-swap rules, and how far the vehicle goes on once told to stop, are
-the autopilot's (swap_policy.SwapPolicy). While the new mission goes up the vehicle flies its old
+row, then brake (swap_policy's rules); how far the vehicle goes on once told to stop is the
+autopilot's (swap_policy.SwapPolicy). While the new mission goes up the vehicle flies its old
 path on, into the zone should the upload stall (a lossy link costs a mission transfer 1.5 s a lost
 frame): once the latency allowed for is spent, a second watchdog brakes it before it could no longer
 stop short of a zone (``_upload_watchdog``), and it replans at rest. A sample that waited in the
@@ -36,8 +39,10 @@ the events' zones are scaled once here. Per action:
                 (client.upload_verified, link/steps.py) while in AUTO, then MISSION_SET_CURRENT to
                 its first waypoint (ArduPilot keeps flying a stale item outside WP submode
                 otherwise: docs/swap-measurements.md), and AUTO again if it had been stopped.
-                A mission that cannot be made or an upload that fails counts as a failed upload
-                (SwapMonitor.on_upload(False)): the monitor brakes and retries from rest.
+                A path the builder refuses while the vehicle flies on is replanned from where it
+                is then with a wider margin (SwapMonitor.on_refused); one it still refuses, or
+                an upload that fails, counts as a failed upload (SwapMonitor.on_upload(False)): the
+                monitor brakes and retries from rest.
     Brake       BRAKE (ArduPilot) / LOITER (PX4); the flight monitor is told (link.flight.Paused).
     ReturnHome  the same upload for the path back to the start, landing there (the start is home:
                 what RTL would add there is the climb to its return altitude); after the landing
@@ -72,8 +77,8 @@ from .mission.items import mission_path_m, plan_to_mission, track_model
 from .replan import (STOPPED_M_S, ReplanSettings, VehicleState, first_leg_clearance_m, flown_on, progress_along,
                      px4_stop_m, replan, restart_fly_on_m, with_fly_on)
 from .scenario import Obstacle, Scenario, circle_to_polygon
-from .swap import MAX_UPLOAD_ATTEMPTS, SLOW_FRACTION, Brake, Hold, ReturnHome, SwapMonitor, Upload
-from .swap_policy import MAX_LATE_REPLANS, SwapPolicy, policy_for
+from .swap import MAX_REFUSED_REPLANS, MAX_UPLOAD_ATTEMPTS, SLOW_FRACTION, Brake, Hold, ReturnHome, SwapMonitor, Upload
+from .swap_policy import MAX_LATE_REPLANS, SwapPolicy, made_for_s, policy_for, replans_late
 
 Say = Callable[[str], None]
 # The latency allowed for, over the latency measured (plus POSITION_PERIOD_S). The measurement is
@@ -230,15 +235,15 @@ class InFlight:
         self.not_from_here: list[str] = []  # why the last new mission was not made from where the vehicle is
         self.making_s = 0.0  # vehicle seconds the vehicle flies on while a new mission is made
         self.late_replans = 0  # late swaps replanned from where the vehicle was since the last on time (_late)
-        # what a swap made late by the load does on this autopilot (swap_policy)
+        # how this autopilot stops (swap_policy)
         self.policy: SwapPolicy = policy_for(client.autopilot)
         link_s = probe_link_s(client)
         self.upload_s = self.speedup * UPLOAD_DOWNLOADS * link_s  # vehicle seconds a verified upload takes
         replan_s, mission_s = self._dry_run_s()
         self.making_s = self.speedup * mission_s
         measured_s = self.speedup * (UPLOAD_DOWNLOADS * link_s + replan_s + mission_s)
-        self.latency_s = min(MAX_SWAP_LATENCY_S, max(MIN_SWAP_LATENCY_S, LATENCY_FACTOR * measured_s + POSITION_PERIOD_S))
-        self.monitor.settings = replace(settings, swap_latency_s=self.latency_s)
+        self._set_latency(min(MAX_SWAP_LATENCY_S,
+                              max(MIN_SWAP_LATENCY_S, LATENCY_FACTOR * measured_s + POSITION_PERIOD_S)))
         say(f"in-flight replanning of {len(self.monitor.events)} zone event(s): the replan allows "
             f"{self.latency_s:.2f} s from an event to the new mission (a replan took {1000 * replan_s:.0f} ms and "
             f"its mission {1000 * mission_s:.0f} ms, a mission download {1000 * link_s:.0f} ms, at speed-up "
@@ -328,10 +333,16 @@ class InFlight:
         finally:
             watchdog.stop()  # a brake under way on the timer's thread lands before the checks below
         if failed is not None:
-            self.say(f"  no mission for the new path: {failed}")
+            braked_meanwhile = self.paused and not was_paused
+            self.say(f"  no mission for the new path: {failed}" + ("; the watchdog braked meanwhile (making past "
+                                                                   "the latency allowed for)" if braked_meanwhile else ""))
+            if isinstance(failed, NoPathError) and not self.paused:  # the builder's refusal, still flying
+                refused = self._refused(sample)
+                if refused is not None:
+                    return refused
             # the watchdog's brake must reach the flight monitor even when what follows is no Brake
             # (a ReturnHome after the last attempt resumes at once: its BRAKE was unexplained)
-            braked = Paused("braked while the mission was made") if self.paused and not was_paused else None
+            braked = Paused("braked while the mission was made") if braked_meanwhile else None
             refused = isinstance(failed, NoPathError)  # the builder's: the retry plans with a wider margin
             return braked, self.monitor.on_upload(False, self._vehicle_now(sample), refused=refused), sample
         if self.paused and not was_paused:  # the watchdog braked: the vehicle stops, then replans at rest
@@ -373,7 +384,7 @@ class InFlight:
                  f"(wall: sample to replanned {1000 * (began_s - sample.wall_s):.0f} ms, mission "
                  f"{1000 * (made_s - began_s):.0f} ms, held {1000 * (sent_s - made_s):.0f} ms, upload "
                  f"{1000 * (time.monotonic() - sent_s):.0f} ms; "
-                 f"{t - sample.t_s:.2f} vehicle s where the replan allowed {self.monitor.settings.swap_latency_s:.2f})")
+                 f"{t - sample.t_s:.2f} vehicle s where the replan allowed {self._allowed_s():.2f})")
         # what the vehicle flies from now on is the mission, not the replanned path (later replans
         # predict its flight along it: flown_on, progress_along)
         flown = np.vstack([np.asarray(path, float)[:first], self.flown_first])
@@ -392,15 +403,27 @@ class InFlight:
         """(directive, the monitor's follow-up, the sample it was decided at) for a swap that runs or
         ran late with the way onto its mission from where the vehicle is no longer clear (``why``):
         a replan from the vehicle's latest position (:meth:`_latest_sample`), which brakes only where
-        a replan for an event would (SwapMonitor.on_late), as many times in a row as the autopilot's
-        policy allows (SwapPolicy.replans_late); after that, or with no position, BRAKE and replan at rest."""
-        latest = self._latest_sample(sample) if self.policy.replans_late(self.late_replans) else None
+        a replan for an event would (SwapMonitor.on_late), as many times in a row as the
+        rule allows (swap_policy.replans_late); after that, or with no position, BRAKE and replan at rest."""
+        latest = self._latest_sample(sample) if replans_late(self.late_replans) else None
         if latest is None:
             return self._pause(why), self.monitor.on_late(sample.t_s, why), sample
         self.late_replans += 1
         self.say(f"  {why}: replan from where the vehicle is at t={latest.t_s:.1f} s")
         vehicle = ((latest.x_m, latest.y_m), (latest.vx_m_s, latest.vy_m_s))
         return None, self.monitor.on_late(latest.t_s, why, vehicle), latest
+
+    def _refused(self, sample: Sample):
+        """(directive, the monitor's follow-up, the sample it was decided at) for a path the mission
+        builder refused while the vehicle flies on: replanned from the vehicle's latest position with
+        a wider margin (SwapMonitor.on_refused), at most MAX_REFUSED_REPLANS times in a row; None
+        after that or with no position (the caller counts it a failed upload: brake, retry at rest)."""
+        latest = self._latest_sample(sample) if self.monitor.refusals < MAX_REFUSED_REPLANS else None
+        if latest is None:
+            return None
+        self.say(f"  replan with a wider margin from where the vehicle is at t={latest.t_s:.1f} s")
+        vehicle = ((latest.x_m, latest.y_m), (latest.vx_m_s, latest.vy_m_s))
+        return None, self.monitor.on_refused(latest.t_s, vehicle), latest
 
     def _latest_sample(self, sample: Sample) -> Sample | None:
         """The vehicle's latest position as a sample, handed over now (None without one later than
@@ -436,8 +459,8 @@ class InFlight:
 
     def _learn_making(self, making_s: float) -> None:
         """The making time new missions are made for (:meth:`_to_come_s`), vehicle seconds, after one
-        that took ``making_s``: on ArduPilot the longest seen (SwapPolicy.made_for_s)."""
-        self.making_s = self.policy.made_for_s(self.making_s, making_s)
+        that took ``making_s``: the longest seen (swap_policy.made_for_s)."""
+        self.making_s = made_for_s(self.making_s, making_s)
 
     def _hold_until_due(self, sample: Sample) -> None:
         """Hold a mission made as planned (its way on from the vehicle unchecked: mission_items)
@@ -446,7 +469,7 @@ class InFlight:
         the replan checked up to there. Sent at once it took effect sooner, and the vehicle turned
         for its first waypoint from further back, at another angle (0.19 m into a margin, 0.1-0.2
         s where 0.8-1.25 s had been allowed: pop-up campaign, paper case8 seeds 7 and 18 at 30 %)."""
-        due_s = sample.wall_s + (self.monitor.settings.swap_latency_s - self.upload_s) / max(self.speedup, 1e-9)
+        due_s = sample.wall_s + (self._allowed_s() - self.upload_s) / max(self.speedup, 1e-9)
         wait_s = due_s - time.monotonic()
         if wait_s > 0:
             time.sleep(wait_s)
@@ -461,13 +484,12 @@ class InFlight:
         then says why."""
         if self.paused:  # held (BRAKE/LOITER): it does not move while the swap is under way
             return Watchdog(None)
-        left_s = (self.monitor.settings.swap_latency_s - self.upload_s) / max(self.speedup, 1e-9)
+        left_s = (self._allowed_s() - self.upload_s) / max(self.speedup, 1e-9)
         ahead_s = self.upload_s + self.speedup * WATCHDOG_STEP_S  # vehicle seconds to the next check and an upload
 
         def still_safe() -> bool:
             velocity = self._assumed_velocity(sample)
-            return self._still_flyable(path[first:], velocity, ahead_s) or (
-                self.policy.waits_while_stoppable() and self._can_still_stop(velocity, ahead_s))
+            return self._still_flyable(path[first:], velocity, ahead_s) or self._can_still_stop(velocity, ahead_s)
 
         return Watchdog(max(0.0, sample.wall_s + left_s - time.monotonic()), still_safe=still_safe,
                         brake=self._brake_now)
@@ -476,7 +498,7 @@ class InFlight:
         """A timer that brakes the vehicle should the upload of a new mission (upload, read-back,
         set-current) run past the moment the replan had it take effect (the latency allowed for
         after ``sample``), unless the way onto the new mission from where the vehicle is at the
-        next check is still clear (:meth:`_still_flyable`) or (the policy willing) the vehicle can still
+        next check is still clear (:meth:`_still_flyable`) or the vehicle can still
         stop before every known zone's margin (:meth:`_can_still_stop`), both checked again every
         WATCHDOG_STEP_S. Until the new mission is on, the vehicle flies its old path on, the stale
         leg into the zone: a mission transfer waits 1.5 s for every frame the link loses
@@ -486,12 +508,11 @@ class InFlight:
         if self.paused:  # held: it does not move while the mission goes up
             return Watchdog(None)
         ahead_s = self.speedup * WATCHDOG_STEP_S + self.upload_s / UPLOAD_DOWNLOADS
-        due_s = sample.wall_s + self.monitor.settings.swap_latency_s / max(self.speedup, 1e-9)
+        due_s = sample.wall_s + self._allowed_s() / max(self.speedup, 1e-9)
 
         def still_safe() -> bool:
             velocity = self._assumed_velocity(sample)
-            return self._still_flyable(self.flown_first, velocity, ahead_s) or (
-                self.policy.waits_while_stoppable() and self._can_still_stop(velocity, ahead_s))
+            return self._still_flyable(self.flown_first, velocity, ahead_s) or self._can_still_stop(velocity, ahead_s)
 
         return Watchdog(max(0.0, due_s - time.monotonic()), still_safe=still_safe, brake=self._brake_now)
 
@@ -555,7 +576,7 @@ class InFlight:
             return ""
         velocity = self._assumed_velocity(sample)
         spent = self._vehicle_now(sample) - sample.t_s
-        allowed = self.monitor.settings.swap_latency_s
+        allowed = self._allowed_s()
         if spent + self.upload_s <= allowed or self._still_flyable(self.flown_first, velocity, self.upload_s):
             return ""
         self._learn_latency(spent + self.upload_s)
@@ -631,7 +652,7 @@ class InFlight:
         # than that has the vehicle take effect further on than checked, maybe past the turn point,
         # well within the latency the replan allowed for (which adds the replan's time and 25 %)
         checked_for = self._to_come_s() + POSITION_PERIOD_S
-        on_time = (delay_s <= self.monitor.settings.swap_latency_s and since_making_s <= checked_for
+        on_time = (delay_s <= self._allowed_s() and since_making_s <= checked_for
                    and self.way_on_checked)
         # PX4 flies its new first leg on the line from wherever the mission lands (replan's rejoin):
         # checked from there every time (a swap during the takeoff's climb, the vehicle still over
@@ -672,14 +693,26 @@ class InFlight:
             return ""
         unchecked = "" if self.way_on_checked else "; made as planned, its way on unchecked"
         return (f"the new mission took {delay_s:.1f} s to take effect (the replan allowed "
-                f"{self.monitor.settings.swap_latency_s:.1f} s{unchecked}) and the way onto it from here would cut "
+                f"{self._allowed_s():.1f} s{unchecked}) and the way onto it from here would cut "
                 f"{-leg:.3f} m into a margin")
 
     def _learn_latency(self, delay_s: float) -> None:
         if LATENCY_FACTOR * delay_s > self.latency_s:
             # at most what ReplanSettings takes (a swap of 52 vehicle s under load had made it 103 s: exit 2)
-            self.latency_s = min(LATENCY_FACTOR * delay_s, MAX_SWAP_LATENCY_S)
-            self.monitor.settings = replace(self.monitor.settings, swap_latency_s=self.latency_s)
+            self._set_latency(min(LATENCY_FACTOR * delay_s, MAX_SWAP_LATENCY_S))
+
+    def _set_latency(self, latency_s: float) -> None:
+        """The latency the replan allows for, and the quicker one it may plan for instead where that
+        one brakes (SwapMonitor.quick_latency_s): the swap as measured, without LATENCY_FACTOR's headroom."""
+        self.latency_s = latency_s
+        self.monitor.settings = replace(self.monitor.settings, swap_latency_s=latency_s)
+        self.monitor.quick_latency_s = max(MIN_SWAP_LATENCY_S, (latency_s - POSITION_PERIOD_S) / LATENCY_FACTOR)
+
+    def _allowed_s(self) -> float:
+        """Vehicle seconds from its sample the pending new mission was planned to take effect in:
+        the latency allowed for, or the quicker one (Replan.swap_latency_s)."""
+        pending = self.monitor.pending
+        return self.monitor.settings.swap_latency_s if pending is None else pending.swap_latency_s
 
     def _home(self, action: ReturnHome, sample: Sample):
         went_wrong = self.monitor.attempts >= MAX_UPLOAD_ATTEMPTS
