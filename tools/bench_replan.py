@@ -2,6 +2,7 @@
 
     python tools/bench_replan.py [--maps paper warehouse] [--fractions 0.3 0.6] [--seeds 20]
                                  [--ahead 3.0] [--radius 0.35] [--cold] [--autopilot px4] [--json FILE]
+    python tools/bench_replan.py --making [--maps paper] [--fractions 0.3 0.6] [--seeds 20]
     python tools/bench_replan.py --fly [--autopilot ardupilot|px4] [--speedup 5] [--workers 1]
                                  [--acceptance-radius M] [--log FILE] [--seed-list K ...] [--stall-ms MS] ...
 
@@ -30,6 +31,11 @@ of replans that needed no brake, how many needed a lead-in point or plan() as th
 how many had no path. ``--cold`` runs the same with a random colony (no warm start) to compare; ``--autopilot px4``
 replans as for PX4 (its stop and rejoin of the line, its corner model for the first leg: what
 habc_mission.inflight sets for a PX4 vehicle).
+``--making`` times the making of each replan's PX4 mission instead (mission.items.plan_to_mission
+as InFlight makes a swap's: from where the vehicle is, on the map with the zone, no time polish, the
+first waypoint kept, PX4's velocity integrator carried on), once with the placement's incremental
+PX4 tracks (mission.flown_track.Px4Tracks) and once flying every try whole (``incremental=False``),
+and prints per mission both CPU times, their ratio and whether the two missions are the same.
 Replan times are wall-clock (Replan.runtime_s) and, next to them, the process's CPU time for the
 same call, which a shared machine's load inflates far less; the load average is printed too.
 """
@@ -53,7 +59,10 @@ from concurrent.futures import ProcessPoolExecutor  # noqa: E402
 
 from habc_mission.errors import NoPathError  # noqa: E402
 from habc_mission.inflight import InFlight  # noqa: E402
-from habc_mission.mission.items import track_model  # noqa: E402
+from habc_mission.mission import items  # noqa: E402
+from habc_mission.mission.flown_track import fit_flown_track  # noqa: E402
+from habc_mission.mission.items import plan_to_mission, track_model  # noqa: E402
+from habc_mission.mission.px4_track import PX4_DRAG_PER_S  # noqa: E402
 from habc_mission.popup import fly_popup, popup_rows  # noqa: E402
 from habc_mission.planning.plan import PlannerSettings, plan  # noqa: E402
 from habc_mission.replan import ReplanSettings, VehicleState, replan  # noqa: E402
@@ -102,6 +111,88 @@ def run_cases(map_name: str, fraction: float, seeds: int, ahead_m: float, radius
                            "lead_in": result.lead_in, "fallback": result.fallback,
                            "length_m": result.length_m, "min_clearance_m": result.min_clearance_m})
     return rows
+
+
+def making_cases(map_name: str, fraction: float, seeds: int, ahead_m: float, radius_m: float,
+                 settings: ReplanSettings) -> list[dict]:
+    """--making: per pop-up case (as run_cases), the CPU time to make the replan's PX4 mission with
+    the incremental placement and with every try flown whole, and whether both made the same."""
+    scenario = load_scenario(bundled_scenarios().get(map_name, map_name))
+    settings = replace(settings, rejoin_line=True, track_model=track_model("px4", scenario.flight))
+    rows = []
+    for seed in range(seeds):
+        case = scenario.cases[seed % len(scenario.cases)]
+        planned = plan(scenario, case.id, PlannerSettings(), seed=seed)
+        zone, vehicle, remaining = popup(scenario, np.asarray(planned.waypoints), fraction, ahead_m, radius_m)
+        row = {"map": map_name, "case": case.id, "seed": seed, "fraction": fraction}
+        try:
+            result = replan(scenario, (zone,), vehicle, remaining, settings, seed=seed)
+        except NoPathError as error:
+            rows.append(row | {"no_path": str(error)})
+            continue
+        world = replace(scenario, obstacles=tuple(scenario.obstacles) + (zone,))
+        swap = replace(planned, waypoints=tuple(result.path), case=f"{case.id}-swap")
+        integrator = tuple(PX4_DRAG_PER_S * v for v in vehicle.velocity_m_s)  # PX4's at a steady cruise
+        options = {"autopilot": "px4", "for_time": False, "takeoff": False, "integrator_m_s2": integrator,
+                   "keep_first": True}
+        made = {}
+        for incremental in (False, True):
+            made[incremental] = _timed_making(swap, world, options, incremental)
+        (whole_s, whole), (fast_s, fast) = made[False], made[True]
+        rows.append(row | {"waypoints": len(result.path), "whole_s": whole_s, "fast_s": fast_s,
+                           "same": whole == fast})
+    return rows
+
+
+def _timed_making(swap, world, options, incremental: bool):
+    """(CPU seconds, what plan_to_mission made: its items or its refusal) with the placement's
+    ``incremental`` switch (items calls flown_track.fit_flown_track by name)."""
+    items.fit_flown_track = lambda *a, **kw: fit_flown_track(*a, **kw, incremental=incremental)
+    try:
+        cpu = time.process_time()
+        try:
+            mission = plan_to_mission(swap, world, **options)
+            out = (mission.items, mission.moved_m, mission.predicted_clearance_m)
+        except NoPathError as error:
+            out = str(error)
+        return time.process_time() - cpu, out
+    finally:
+        items.fit_flown_track = fit_flown_track
+
+
+def making_summary(rows: list[dict]) -> str:
+    timed = [r for r in rows if "fast_s" in r]
+    head = f"{rows[0]['map']:10s} {rows[0]['fraction']:4.0%}  n={len(rows):3d}"
+    if not timed:
+        return f"{head}  no path in every case"
+    whole, fast = [1000 * r["whole_s"] for r in timed], [1000 * r["fast_s"] for r in timed]
+    ratios = [r["whole_s"] / max(r["fast_s"], 1e-9) for r in timed]
+    return (f"{head}  making (CPU) whole median {statistics.median(whole):6.1f} ms worst {max(whole):6.1f} ms, "
+            f"incremental median {statistics.median(fast):6.1f} ms worst {max(fast):6.1f} ms, "
+            f"ratio median {statistics.median(ratios):.2f} (total {sum(whole) / max(sum(fast), 1e-9):.2f}), "
+            f"same mission {sum(r['same'] for r in timed)}/{len(timed)}")
+
+
+def making_all(args) -> int:
+    print(f"making PX4 swap missions: zone radius {args.radius:g} m, vehicle {args.ahead:g} m of path before it, "
+          f"{args.seeds} seeds; CPU times, whole = every placement try flown whole (incremental=False)", flush=True)
+    every = []
+    for map_name in args.maps:
+        for fraction in args.fractions:
+            rows = making_cases(map_name, fraction, args.seeds, args.ahead, args.radius,
+                                ReplanSettings(warm_start=not args.cold))
+            for r in rows:
+                print(f"  {r['map']} {r['case']} seed {r['seed']} at {r['fraction']:.0%}: " +
+                      (f"no path ({r['no_path'][:60]})" if "no_path" in r else
+                       f"{r['waypoints']:2d} waypoints, whole {1000 * r['whole_s']:7.1f} ms, incremental "
+                       f"{1000 * r['fast_s']:7.1f} ms, x{r['whole_s'] / max(r['fast_s'], 1e-9):.2f}"
+                       f"{'' if r['same'] else ', NOT THE SAME MISSION'}"), flush=True)
+            print(making_summary(rows), flush=True)
+            every.extend(rows)
+    print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+    if args.json:
+        args.json.write_text(json.dumps(every, indent=1))
+    return 0 if all(r.get("same", True) for r in every) else 1
 
 
 def summary(rows: list[dict]) -> str:
@@ -215,6 +306,8 @@ def main(argv=None) -> int:
     parser.add_argument("--cold", action="store_true", help="random colony instead of the warm start")
     parser.add_argument("--json", type=Path, help="write every replan's figures here")
     parser.add_argument("--fly", action="store_true", help="fly every case through the pipeline on the emulator")
+    parser.add_argument("--making", action="store_true",
+                        help="time the making of each replan's PX4 mission, incremental placement vs whole")
     parser.add_argument("--autopilot", choices=("ardupilot", "px4"), default="ardupilot",
                         help="--fly: personality; else: replan as for this autopilot")
     parser.add_argument("--speedup", type=float, default=5.0, help="--fly: emulator speed-up (default 5)")
@@ -231,6 +324,8 @@ def main(argv=None) -> int:
             return 2
     if args.fly:
         return fly_all(args)
+    if args.making:
+        return making_all(args)
     settings = ReplanSettings(warm_start=not args.cold)
     began = time.perf_counter()
     every = []

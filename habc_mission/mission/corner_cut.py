@@ -593,10 +593,20 @@ def _outline_kernel_all(xs, ys, vertices, starts, boxes, near_m: float):
 @kernel
 def _outline_kernel_nearest(xs, ys, vertices, starts, boxes, near_m: float):
     """nearest_clearance_m's (smallest clearance, first point with it), and whether a point
-    measured lay within ``near_m`` of an outline. An obstacle whose bounding box lies outside a
+    measured lay within ``near_m`` of an outline (:func:`_outline_kernel_nearer` from none)."""
+    best, at, unsure = _outline_kernel_nearer(xs, ys, vertices, starts, boxes, near_m, math.inf)
+    return best, max(at, 0), unsure
+
+
+@kernel
+def _outline_kernel_nearer(xs, ys, vertices, starts, boxes, near_m: float, best: float):
+    """(the smallest clearance below ``best``, the first point with it, -1 if none is below; whether a
+    point measured lay within ``near_m`` of an outline). An obstacle whose bounding box lies outside a
     point and further from it than the smallest clearance so far (by more than the rounding:
-    BOX_SLACK_M and a relative 1e-12) cannot hold that point's nearest: not measured."""
-    best, at = math.inf, 0
+    BOX_SLACK_M and a relative 1e-12) cannot hold that point's nearest: not measured. So a track
+    measured in pieces, each from the smallest clearance of those before it, measures what it does
+    whole (mission.flown_track.Px4Tracks)."""
+    at = -1
     unsure = False
     for k in range(xs.shape[0]):
         x, y = xs[k], ys[k]

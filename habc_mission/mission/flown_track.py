@@ -40,11 +40,15 @@ from dataclasses import dataclass
 import numpy as np
 import shapely
 
-from ..geometry import path_is_clear
+from ..geometry import BOUNDS_TOLERANCE_M, obstacle_field, path_is_clear
+from ..planning.kernel import kernel
 from ..scenario import Scenario
-from .corner_cut import (ARDUPILOT_TRACK, TrackModel, nearest_clearance_m, nearest_obstacle_index, path_half_windows_m,
-                         predicted_track, stop_distance_m)
+from .corner_cut import (ARDUPILOT_TRACK, HOLD_S, NEAR_OUTLINE_M, TrackModel, _outline_kernel_nearer,
+                         _outline_kernel_nearest, _outlines,
+                         nearest_clearance_m, nearest_obstacle_index, path_half_windows_m, predicted_track,
+                         stop_distance_m)
 from .flown_time import path_time_s
+from .px4_track import CARRY_SIZE, _fly_leg, _fly_start, _track_buffers, px4_inputs
 
 STEP_SLACK_M = 0.002  # each move overshoots the shortfall by this much, so the loop ends
 CLEAR_TOLERANCE_M = 1e-6  # a predicted clearance this close below the target counts as kept
@@ -76,7 +80,7 @@ class Placement:
 
 def fit_flown_track(scenario: Scenario, waypoints, *, speed_m_s: float, margin_m: float,
                     target_m: float | None = None, for_time: bool = True,
-                    model: TrackModel = ARDUPILOT_TRACK, fixed=frozenset()) -> Placement:
+                    model: TrackModel = ARDUPILOT_TRACK, fixed=frozenset(), incremental: bool = True) -> Placement:
     """The post-pass (module docstring): short legs merged, then waypoints placed. A merge that
     leaves a corner needing a hold is undone (a hold costs the vehicle a stop, a waypoint only a
     slowdown): the input waypoints around each hold are frozen and the pass runs again, at most
@@ -85,7 +89,8 @@ def fit_flown_track(scenario: Scenario, waypoints, *, speed_m_s: float, margin_m
     ``for_time``: it costs a few hundred time-model evaluations, 0.1-1 s on the paper's map).
     ``target_m``: what the predicted track must keep (default ``margin_m``, what the path keeps).
     ``model``: whose flown track (mission.corner_cut.TrackModel) the waypoints are placed for.
-    ``fixed``: indices of interior waypoints that stay where they are (never merged nor moved)."""
+    ``fixed``: indices of interior waypoints that stay where they are (never merged nor moved).
+    ``incremental``: as place_for_flown_track's (the same result either way)."""
     p = np.asarray(waypoints, float)
     fixed = frozenset(fixed)
     frozen: set[int] = set(fixed)
@@ -100,7 +105,7 @@ def fit_flown_track(scenario: Scenario, waypoints, *, speed_m_s: float, margin_m
         if key not in placed:
             placed[key] = place_for_flown_track(scenario, merged, speed_m_s=speed_m_s, margin_m=margin_m,
                                                 target_m=target_m, spans=spans, original=p, model=model,
-                                                fixed=_kept(spans, fixed))
+                                                fixed=_kept(spans, fixed), incremental=incremental)
         return placed[key]
 
     for _ in range(MERGE_RETRIES + 1):
@@ -125,7 +130,7 @@ def fit_flown_track(scenario: Scenario, waypoints, *, speed_m_s: float, margin_m
         return best
     return polish_for_time(scenario, best, speed_m_s=speed_m_s, margin_m=margin_m,
                            target_m=margin_m if target_m is None else target_m, original=p, model=model,
-                           fixed=_kept(best.spans, fixed))
+                           fixed=_kept(best.spans, fixed), incremental=incremental)
 
 
 def _kept(spans, fixed) -> frozenset[int]:
@@ -193,20 +198,27 @@ def _extended_corner(a, b, c, d) -> np.ndarray | None:
 
 def place_for_flown_track(scenario: Scenario, waypoints, *, speed_m_s: float, margin_m: float,
                           target_m: float | None = None, spans=None, original=None,
-                          model: TrackModel = ARDUPILOT_TRACK, fixed=frozenset()) -> Placement:
+                          model: TrackModel = ARDUPILOT_TRACK, fixed=frozenset(),
+                          incremental: bool = True) -> Placement:
     """The waypoints moved so the predicted flown track at ``speed_m_s`` keeps ``margin_m`` from
     every obstacle, and the holds where no clear move does (module docstring). ``scenario`` is
     the flown map; ``waypoints`` start first, goal last, clear of the obstacles inflated by
     ``margin_m``, as every returned path is. ``spans`` and ``original``: what the waypoints stand
     for when they come from ``merge_short_legs`` (default: themselves). ``target_m``: what the
-    predicted track must keep (default ``margin_m``). ``fixed``: waypoints never moved."""
+    predicted track must keep (default ``margin_m``). ``fixed``: waypoints never moved.
+    ``incremental``: PX4's tracks flown again only from the first leg a move changes (Px4Tracks;
+    the same placement, False flies every try whole: tools/bench_making.py compares the two)."""
     target = margin_m if target_m is None else float(target_m)
     start = np.asarray(waypoints, float)
     spans = tuple(spans) if spans is not None else tuple((i,) for i in range(len(start)))
     original = start if original is None else np.asarray(original, float)
     p = start.copy()
     holds: set[int] = set()
-    worst = _worst(scenario, p, speed_m_s, holds, model)
+    tracks = Px4Tracks(scenario, speed_m_s, model, incremental=incremental)
+    worst = tracks.worst(p, holds)
+    # every move kept is clear: known once, only the legs a move changes need checking
+    legs = _MovedLegs(scenario, margin_m) if incremental and path_is_clear(scenario, p, margin_m) else None
+    aways = {} if incremental else None
     for _ in range(MAX_ROUNDS):
         if worst[0] >= target - CLEAR_TOLERANCE_M:
             break
@@ -215,15 +227,15 @@ def place_for_flown_track(scenario: Scenario, waypoints, *, speed_m_s: float, ma
         else:
             half = float(path_half_windows_m(p, speed_m_s).max())  # the corners' reach changes as they move
             nearby = _interior_near(p, worst[1], half, exclude=holds)
-        movable = [i for i in nearby if i not in fixed]
         if not nearby:
             break
-        moved = None if not movable else _first_clear_move(scenario, p, movable, worst, speed_m_s=speed_m_s,
-                                                           margin_m=margin_m, target_m=target,
-                                                           holds=holds, model=model, fixed=fixed)
+        movable = [i for i in nearby if i not in fixed]
+        moved = None if not movable else _first_clear_move(scenario, p, movable, worst, margin_m=margin_m,
+                                                           target_m=target, holds=holds, tracks=tracks, fixed=fixed,
+                                                           legs=legs, aways=aways)
         if moved is None:
             holds.add(nearby[0])
-            worst = _worst(scenario, p, speed_m_s, holds, model)
+            worst = tracks.worst(p, holds)
         else:
             p, worst = moved
     planned = shapely.LineString(original)
@@ -232,20 +244,45 @@ def place_for_flown_track(scenario: Scenario, waypoints, *, speed_m_s: float, ma
                      predicted_clearance_m=float(worst[0]))
 
 
-def _first_clear_move(scenario, p, nearby, worst, *, speed_m_s, margin_m, target_m, holds, model=ARDUPILOT_TRACK,
-                      fixed=frozenset()):
+def _first_clear_move(scenario, p, nearby, worst, *, margin_m, target_m, holds, tracks: Px4Tracks,
+                      fixed=frozenset(), legs: _MovedLegs | None = None, aways=None):
     """(waypoints, worst) after the first move (cheapest in path length first, step 2 of the
-    module docstring) that is clear and raises the worst predicted clearance, or None."""
+    module docstring) that is clear and raises the worst predicted clearance (of ``tracks``), or None.
+    ``legs``: ``p`` is known clear (path_is_clear), so only the legs a move changes are checked;
+    ``aways``: a cache for _away_from_obstacles (pure: the same answer for the same points)."""
+    clearance = worst[0]
+    for indices, displacement in _moves(scenario, p, nearby, worst, target_m=target_m, holds=holds, fixed=fixed,
+                                        aways={} if aways is None else aways):
+        for fraction in STEP_FRACTIONS:
+            candidate = p.copy()
+            candidate[indices] += fraction * displacement
+            if not (legs.clear(candidate, indices) if legs else path_is_clear(scenario, candidate, margin_m)):
+                continue
+            after = tracks.worst(candidate, holds, reject_at=clearance + MIN_GAIN_M)
+            if after is not None and after[0] > clearance + MIN_GAIN_M:
+                return candidate, after
+    return None
+
+
+def _moves(scenario, p, nearby, worst, *, target_m, holds, fixed, aways):
+    """_first_clear_move's moves in the order tried: (waypoint indices, (k, 2) displacements for the
+    whole step), cheapest in length first; each made only when the ones before it failed."""
     clearance, _, point = worst
     shortfall = target_m - clearance + STEP_SLACK_M
-    away = _away_from_obstacles(scenario, point, p[nearby[0]])
-    moves = []  # (waypoint indices, (k, 2) displacements for the whole step), cheapest in length first
+
+    def away_of(here, waypoint):
+        key = (here.tobytes(), waypoint.tobytes())
+        if key not in aways:
+            aways[key] = _away_from_obstacles(scenario, here, waypoint)
+        return aways[key]
+
+    away = away_of(point, p[nearby[0]])
     for i in nearby[:2]:
-        away_i = _away_from_obstacles(scenario, point, p[i])
-        moves += [([i], (shortfall / max(float(d @ away_i), MIN_ALONG) * d)[None, :])
-                  for d in _directions(p, i, away_i)]
+        away_i = away_of(point, p[i])
+        for d in _directions(p, i, away_i):
+            yield [i], (shortfall / max(float(d @ away_i), MIN_ALONG) * d)[None, :]
     if len(nearby) > 1:
-        moves.append((list(nearby), np.tile(shortfall * away, (len(nearby), 1))))
+        yield list(nearby), np.tile(shortfall * away, (len(nearby), 1))
     # the nearest away from the obstacle, its neighbours each away from their own nearest obstacle
     # by a share of the step: a bend in a chain of legs tangent to obstacles on alternate sides
     # (a gap) opens up only when the legs next to it turn too
@@ -255,20 +292,30 @@ def _first_clear_move(scenario, p, nearby, worst, *, speed_m_s, margin_m, target
                  if k != i and 0 < k < len(p) - 1 and k not in holds and k not in fixed]
         if not chain:
             continue
-        own = np.array([_away_from_obstacles(scenario, p[k], p[k]) for k in chain])
+        own = np.array([away_of(p[k], p[k]) for k in chain])
         for share in CHAIN_SHARES:
             shares = np.array([share ** abs(k - i) for k in chain])[:, None]
-            moves.append(([i] + chain, np.vstack([shortfall * away, shares * shortfall * own])))
-    for indices, displacement in moves:
-        for fraction in STEP_FRACTIONS:
-            candidate = p.copy()
-            candidate[indices] += fraction * displacement
-            if not path_is_clear(scenario, candidate, margin_m):
-                continue
-            after = _worst(scenario, candidate, speed_m_s, holds, model)
-            if after[0] > clearance + MIN_GAIN_M:
-                return candidate, after
-    return None
+            yield [i] + chain, np.vstack([shortfall * away, shares * shortfall * own])
+
+
+class _MovedLegs:
+    """path_is_clear of a move of some waypoints of a path known clear: only the legs into and out
+    of the moved waypoints, and only those in the bounds (path_is_clear and segments_clear are leg
+    by leg; the same predicates on the same points). The placement checks ~40000 moves per flight."""
+
+    def __init__(self, scenario: Scenario, margin_m: float):
+        self.blocked = obstacle_field(scenario, margin_m).blocked
+        self.low = np.asarray(scenario.bounds_min) - BOUNDS_TOLERANCE_M  # points_in_bounds' edges
+        self.high = np.asarray(scenario.bounds_max) + BOUNDS_TOLERANCE_M
+
+    def clear(self, candidate: np.ndarray, indices) -> bool:
+        moved = candidate[indices]
+        if not np.all((moved >= self.low) & (moved <= self.high)):
+            return False
+        legs = sorted({j for i in indices for j in (i - 1, i) if 0 <= j < len(candidate) - 1})
+        ends = [j + 1 for j in legs]
+        lines = shapely.linestrings(np.stack([candidate[legs], candidate[ends]], axis=1))
+        return not bool(np.any(shapely.intersects(self.blocked, lines)))
 
 
 def _directions(p: np.ndarray, i: int, away: np.ndarray) -> list[np.ndarray]:
@@ -342,7 +389,7 @@ def _away_from_obstacles(scenario: Scenario, point: np.ndarray, waypoint: np.nda
 
 def polish_for_time(scenario: Scenario, placement: Placement, *, speed_m_s: float, margin_m: float,
                     target_m: float, original=None, model: TrackModel = ARDUPILOT_TRACK,
-                    fixed=frozenset()) -> Placement:
+                    fixed=frozenset(), incremental: bool = True) -> Placement:
     """``placement``, or a faster one with no more holds: interior waypoints moved (one, or two
     neighbours together: a leg shifted; ``_DIRECTIONS`` times ``TIME_STEPS_M``, coarse to fine,
     each gain kept) while the modelled time (flown_time.path_time_s) drops by at least
@@ -362,7 +409,8 @@ def polish_for_time(scenario: Scenario, placement: Placement, *, speed_m_s: floa
     spans = placement.spans
     original = p if original is None else np.asarray(original, float)
     replaced = place_for_flown_track(scenario, faster, speed_m_s=speed_m_s, margin_m=margin_m, target_m=target_m,
-                                     spans=spans, original=original, model=model, fixed=fixed)
+                                     spans=spans, original=original, model=model, fixed=fixed,
+                                     incremental=incremental)
     if len(replaced.holds) > len(placement.holds) or \
             path_time_s(replaced.waypoints_m, speed_m_s, stops=set(replaced.holds)) > before_s - TIME_MIN_GAIN_S:
         return placement
@@ -390,3 +438,122 @@ def _faster_clear_path(scenario: Scenario, p: np.ndarray, *, speed_m_s: float, m
                     if time_s <= best_s - TIME_MIN_GAIN_S and path_is_clear(scenario, candidate, margin_m):
                         p, best_s, improved, found = candidate, time_s, True, True
     return p if found else None
+
+
+class Px4Tracks:
+    """PX4's predicted tracks (mission.px4_track) of the paths one placement tries, each flown only
+    from the first leg whose inputs differ from the last path flown to its end (the base): leg k
+    reads waypoints k-1..k+1, its radius and flags and the state the legs before it leave
+    (px4_track._fly_leg), so a move of waypoint i flies again from leg i-1 on. The clearance is
+    measured leg by leg from the smallest of the legs before (corner_cut._outline_kernel_nearer:
+    the same points measured against the same obstacles as nearest_clearance_m on the whole
+    track), and a try is dropped at the first leg that comes no farther than ``reject_at`` from an
+    obstacle. So ``worst`` answers what ``_worst`` does, to the bit (tests/mission/test_flown_track.py
+    compares the placements). Why: in flight the placement of a PX4 mission flew the whole model
+    ~1000 times, ~1 ms each. ``incremental=False``: ``_worst`` every time."""
+
+    def __init__(self, scenario: Scenario, speed_m_s: float, model: TrackModel, *, incremental: bool = True):
+        self.scenario, self.speed_m_s, self.model = scenario, float(speed_m_s), model
+        outlines = _outlines(scenario.obstacles) if scenario.obstacles else None
+        self.outlines = outlines if incremental and model.px4 and speed_m_s > 0 else None
+        self.base: dict | None = None  # per leg k (0: the start): its carry, first point, the lowest so far
+
+    def worst(self, waypoints: np.ndarray, holds, reject_at: float = -math.inf):
+        """``_worst`` of ``waypoints`` stopping at ``holds``; None if its clearance is at most
+        ``reject_at`` (then only known to be so)."""
+        p = np.ascontiguousarray(waypoints, float)
+        if self.outlines is None or len(p) < 2:
+            return _worst(self.scenario, p, self.speed_m_s, holds, self.model)
+        model = self.model
+        inputs = px4_inputs(p, radius_m=model.acceptance_radius_m, stops=holds, radii=model.item_radii(p, holds))
+        base = self.base
+        first = self._first_changed_leg(inputs, base)
+        if first == 1:
+            base = self._started(p)
+            if base is None:
+                return _worst(self.scenario, p, self.speed_m_s, holds, model)
+        low, low_at = float(base["low"][first - 1]), int(base["low_at"][first - 1])
+        if low <= reject_at:
+            return None
+        if first == len(p):
+            return self._answer(base, low, low_at)
+        kept = int(base["begins"][first])
+        corners, radii, stops, hold_flags, offsets = inputs
+        xs, ys, along, m, carries, begins, lows, lows_at, unsure, rejected = _fly_on_checked(
+            corners, radii, stops, hold_flags, self.speed_m_s, HOLD_S, offsets, base["carries"][first].copy(), first,
+            *self.outlines, low, low_at, kept, reject_at)
+        if unsure:  # a point on an outline: shapely says which side (nearest_clearance_m)
+            return _worst(self.scenario, p, self.speed_m_s, holds, model)
+        if rejected:
+            return None
+        flown = {"inputs": inputs,
+                 "carries": np.vstack([base["carries"][:first], carries[first:]]),
+                 "begins": np.concatenate([base["begins"][:first], begins[first:] + kept]),
+                 "low": np.concatenate([base["low"][:first], lows[first:]]),
+                 "low_at": np.concatenate([base["low_at"][:first], lows_at[first:]]),
+                 "xs": np.concatenate([base["xs"][:kept], xs[:m]]), "ys": np.concatenate([base["ys"][:kept], ys[:m]]),
+                 "along": np.concatenate([base["along"][:kept], along[:m]])}
+        self.base = flown
+        return self._answer(flown, float(lows[-1]), int(lows_at[-1]))
+
+    @staticmethod
+    def _first_changed_leg(inputs, base) -> int:
+        """The first leg (1..n-1) whose inputs differ from the base's; n if none; 1 without a base."""
+        if base is None or base["inputs"] is None or len(base["inputs"][0]) != len(inputs[0]):
+            return 1
+        corners, radii, stops, hold_flags, _ = inputs
+        old = base["inputs"]
+        moved = np.any(corners != old[0], axis=1)
+        changed = moved[:-1] | moved[1:]  # leg k (at k - 1) reads waypoints k - 1, k ...
+        changed[:-1] |= moved[2:]  # ... and k + 1
+        changed |= ((radii != old[1]) | (stops != old[2]) | (hold_flags != old[3]))[1:]
+        return int(np.argmax(changed)) + 1 if changed.any() else len(corners)
+
+    def _started(self, p: np.ndarray) -> dict | None:
+        """A base holding only the start (its clearance) and the state there, or None if the start
+        lies on an outline."""
+        model = self.model
+        ix, iy = model.start_integrator_m_s2
+        carry = _fly_start(p[0, 0], p[0, 1], 0.0, 0.0, float(model.takeoff_m), float(ix), float(iy))
+        low, _, unsure = _outline_kernel_nearest(p[:1, 0].copy(), p[:1, 1].copy(), *self.outlines, NEAR_OUTLINE_M)
+        if unsure:
+            return None
+        n = len(p)
+        carries = np.zeros((n, CARRY_SIZE))
+        carries[1] = carry
+        return {"inputs": None, "carries": carries, "begins": np.ones(n, np.int64), "low": np.full(n, low),
+                "low_at": np.zeros(n, np.int64), "xs": p[:1, 0].copy(), "ys": p[:1, 1].copy(), "along": np.zeros(1)}
+
+    @staticmethod
+    def _answer(flown: dict, clearance: float, j: int) -> tuple[float, float, np.ndarray]:
+        return clearance, float(flown["along"][j]), np.array([flown["xs"][j], flown["ys"][j]])
+
+
+@kernel
+def _fly_on_checked(corners, radii, stop_flags, hold_flags, speed_m_s: float, hold_s: float, offsets, carry,
+                    first: int, vertices, starts, boxes, low: float, low_at: int, kept: int, reject_at: float):
+    """Px4Tracks' flight of legs ``first``.. from ``carry``, the track before them ``kept`` points
+    long with its smallest clearance ``low`` first at point ``low_at``: px4_track._fly's points from
+    there; per leg (indexed by the waypoint flown to) its carry at its start, its first point's index
+    (from the first flown here), the smallest clearance so far and the first point with it (of the
+    whole track); whether a point measured lay on an outline, whether it stopped at a leg that came
+    no farther than ``reject_at``."""
+    n = corners.shape[0]
+    xs, ys, legs, along = _track_buffers(1024)
+    carries, begins = np.zeros((n, carry.shape[0])), np.zeros(n, np.int64)
+    lows, lows_at = np.full(n, low), np.full(n, low_at)
+    m, unsure = 0, False
+    for k in range(first, n):
+        carries[k] = carry
+        begins[k] = m
+        xs, ys, legs, along, m = _fly_leg(corners, radii, stop_flags, hold_flags, speed_m_s, hold_s, offsets, carry,
+                                          k, xs, ys, legs, along, m)
+        lower, at, near = _outline_kernel_nearer(xs[begins[k]:m], ys[begins[k]:m], vertices, starts, boxes,
+                                                 NEAR_OUTLINE_M, low)
+        if at >= 0:
+            low, low_at = lower, kept + begins[k] + at
+        lows[k], lows_at[k] = low, low_at
+        unsure = unsure or near
+        if low <= reject_at:
+            return xs, ys, along, m, carries, begins, lows, lows_at, unsure, True
+    return xs, ys, along, m, carries, begins, lows, lows_at, unsure, False

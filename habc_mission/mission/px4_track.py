@@ -126,7 +126,7 @@ class Px4Track:
     s: np.ndarray
 
 
-@kernel
+@kernel(inline=True)
 def _tracked(vel: float, acc: float, target: float, accel: float, dt: float) -> float:
     """One axis of VelocitySmoothing's jerk-limited tracking of a velocity target (the emulator's
     sitl/trajectory.py _track): the acceleration after a step of ``dt``."""
@@ -138,7 +138,7 @@ def _tracked(vel: float, acc: float, target: float, accel: float, dt: float) -> 
     return acc + (step if abs(step) <= PX4_JERK_M_S3 * dt else math.copysign(PX4_JERK_M_S3 * dt, step))
 
 
-@kernel
+@kernel(inline=True)
 def _speed_from_distance(distance_m: float, final_m_s: float, accel: float) -> float:
     """TrajMath.hpp:61-71 computeMaxSpeedFromDistance: the speed from which PX4 still reaches
     ``final_m_s`` within ``distance_m`` (v^2 + (4 a^2 / j) v = 2 a d + v_final^2)."""
@@ -147,7 +147,7 @@ def _speed_from_distance(distance_m: float, final_m_s: float, accel: float) -> f
     return max(0.5 * (-b + math.sqrt(b * b - 4.0 * c)), final_m_s)
 
 
-@kernel
+@kernel(inline=True)
 def _start_speed(px: float, py: float, gx: float, gy: float, nx: float, ny: float, exit_m_s: float,
                  cruise: float, radius_m: float, level: bool) -> float:
     """TrajectoryConstraints.hpp:70-99 computeStartXYSpeedFromWaypoints: the speed at (px, py) that
@@ -166,7 +166,7 @@ def _start_speed(px: float, py: float, gx: float, gy: float, nx: float, ny: floa
     return min(cruise, _speed_from_distance(math.hypot(px - gx, py - gy), at_target, PX4_ACCEL_M_S2))
 
 
-@kernel
+@kernel(inline=True)
 def _waypoints_speed(px: float, py: float, gx: float, gy: float, nx: float, ny: float, cruise: float,
                      radius_m: float, level: bool) -> float:
     """TrajectoryConstraints.hpp:111-127 computeXYSpeedFromWaypoints<3> on (trajectory position,
@@ -195,7 +195,7 @@ def _take_off(climb_m: float, dt: float):
     return z, vz, az
 
 
-@kernel
+@kernel(inline=True)
 def _clamped(vx: float, vy: float, vz: float, xy_limit: float, z_limit: float):
     """TrajectoryConstraints.hpp clampToXYNorm then clampToZNorm (the emulator's _clamp_norm):
     over the limit on its axes, the whole vector scales (only those axes when both are small)."""
@@ -214,7 +214,7 @@ def _clamped(vx: float, vy: float, vz: float, xy_limit: float, z_limit: float):
     return vx, vy, vz
 
 
-@kernel
+@kernel(inline=True)
 def _smoothing_step(state, dt: float, fx: float, fy: float, gx: float, gy: float, cruise: float,
                     radius_m: float, x: float, y: float, nx: float, ny: float, has_next: bool) -> None:
     """One cycle of PX4's one PositionSmoothing (lib/motion_planning/PositionSmoothing.cpp),
@@ -285,7 +285,7 @@ def _smoothing_step(state, dt: float, fx: float, fy: float, gx: float, gy: float
     state[1] = py + state[3] * t
 
 
-@kernel
+@kernel(inline=True)
 def _grown(a, n: int):
     if n < a.shape[0]:
         return a
@@ -294,87 +294,129 @@ def _grown(a, n: int):
     return b
 
 
+# The carried state of the modelled flight between legs (_fly_leg): the vehicle's position, velocity,
+# PX4's velocity integrator, the achieved acceleration, the ring of delayed commands' next slot, then
+# PositionSmoothing's state (_smoothing_step) and the ring itself
+CARRY_X, CARRY_Y, CARRY_VX, CARRY_VY, CARRY_IX, CARRY_IY, CARRY_AX, CARRY_AY, CARRY_SLOT = range(9)
+CARRY_STATE = 9  # 10 values: _smoothing_step's state
+CARRY_QUEUE = CARRY_STATE + 10  # 2 x _DELAY_STEPS values: the commands on their way (x, y per step)
+CARRY_SIZE = CARRY_QUEUE + 2 * _DELAY_STEPS
+
+
+@kernel
+def _fly_start(x: float, y: float, v0x: float, v0y: float, climb_m: float, i0x: float, i0y: float):
+    """The carry (CARRY_*) at the start (x, y): moving at (v0x, v0y) with PX4's integrator (i0x, i0y),
+    after a takeoff's climb to ``climb_m`` (0: none)."""
+    carry = np.zeros(CARRY_SIZE)
+    carry[CARRY_X], carry[CARRY_Y], carry[CARRY_VX], carry[CARRY_VY] = x, y, v0x, v0y
+    carry[CARRY_IX], carry[CARRY_IY] = i0x, i0y
+    state = carry[CARRY_STATE:CARRY_QUEUE]
+    state[0], state[1], state[2], state[3], state[6] = x, y, v0x, v0y, -1.0
+    if climb_m > 0:
+        state[7], state[8], state[9] = _take_off(climb_m, STEP_S)
+    # a moving start holds its speed against the drag (telemetry gives no acceleration)
+    carry[CARRY_AX], carry[CARRY_AY] = PX4_DRAG_PER_S * v0x, PX4_DRAG_PER_S * v0y
+    for j in range(_DELAY_STEPS):
+        carry[CARRY_QUEUE + 2 * j], carry[CARRY_QUEUE + 2 * j + 1] = carry[CARRY_AX], carry[CARRY_AY]
+    return carry
+
+
+@kernel
+def _fly_leg(corners, radii, stop_flags, hold_flags, speed_m_s: float, hold_s: float, offsets, carry, k: int,
+             xs, ys, legs, along, m: int):
+    """The leg to waypoint ``k`` flown from ``carry`` (updated in place), its points appended to
+    (xs, ys, legs, along) from index ``m``: (xs, ys, legs, along, m) after it (the arrays grown as
+    needed). Leg k reads corners k-1, k (and k+1 unless it stops at k), radii[k], the flags at k,
+    offsets[k - 1] and the carry: nothing else of the path."""
+    n = corners.shape[0]
+    dt, kp, kv, ki, kd = STEP_S, PX4_XY_P, PX4_XY_VEL_P, PX4_XY_VEL_I, PX4_XY_VEL_D
+    x, y, vx, vy = carry[CARRY_X], carry[CARRY_Y], carry[CARRY_VX], carry[CARRY_VY]
+    ix, iy, ax, ay = carry[CARRY_IX], carry[CARRY_IY], carry[CARRY_AX], carry[CARRY_AY]
+    slot = int(carry[CARRY_SLOT])
+    state = carry[CARRY_STATE:CARRY_QUEUE]
+    # the achieved horizontal acceleration and the commands still on their way to it (a ring, oldest at ``slot``)
+    queue = carry[CARRY_QUEUE:]
+    lag = min(dt / PX4_ACCEL_LAG_S, 1.0)
+    radius_k = radii[k]  # the item flown to: its own acceptance radius
+    r2 = radius_k * radius_k
+    tx, ty = corners[k, 0], corners[k, 1]
+    ax_, ay_ = corners[k - 1, 0], corners[k - 1, 1]
+    stop_here = k == n - 1 or stop_flags[k]
+    lx, ly = tx - ax_, ty - ay_
+    leg_len2 = lx * lx + ly * ly
+    leg_len = math.sqrt(leg_len2)
+    wait_s = hold_s if hold_flags[k] else 0.0
+    limit = math.hypot(tx - x, ty - y) / max(min(speed_m_s, 1e9), 0.05) * 4.0 + wait_s + MAX_SETTLE_S
+    t, arrived = 0.0, -1.0
+    nx, ny = (tx, ty) if stop_here else (corners[k + 1, 0], corners[k + 1, 1])
+    gx, gy, fx, fy, offtrack_t = tx, ty, ax_, ay_, -1.0
+    next_x, next_y, has_next = nx, ny, not stop_here
+    while t < limit:
+        t += dt
+        _smoothing_step(state, dt, fx, fy, gx, gy, speed_m_s, radius_k, x, y, next_x, next_y,
+                        has_next)
+        # PX4's cascade (PositionControl.cpp:147): velocity setpoint + P on position, then PI on velocity,
+        # D on the vehicle's acceleration, plus the feed-forward; SIH's airframe answers it late (the
+        # delay, then the lag) against its drag
+        ex, ey = state[2] + kp * (state[0] - x) - vx, state[3] + kp * (state[1] - y) - vy
+        ix, iy = ix + ki * ex * dt, iy + ki * ey * dt
+        cx = state[4] + kv * ex + ix - kd * (ax - PX4_DRAG_PER_S * vx)
+        cy = state[5] + kv * ey + iy - kd * (ay - PX4_DRAG_PER_S * vy)
+        size = math.hypot(cx, cy)
+        if size > PX4_ACCEL_XY_MAX_M_S2:
+            cx, cy = cx * PX4_ACCEL_XY_MAX_M_S2 / size, cy * PX4_ACCEL_XY_MAX_M_S2 / size
+        late_x, late_y = queue[2 * slot], queue[2 * slot + 1]
+        queue[2 * slot], queue[2 * slot + 1] = cx, cy
+        slot = (slot + 1) % _DELAY_STEPS
+        ax, ay = ax + lag * (late_x - ax), ay + lag * (late_y - ay)
+        vx, vy = vx + (ax - PX4_DRAG_PER_S * vx) * dt, vy + (ay - PX4_DRAG_PER_S * vy) * dt
+        x, y = x + vx * dt, y + vy * dt
+        xs, ys, along, legs = _grown(xs, m), _grown(ys, m), _grown(along, m), _grown(legs, m)
+        u = 0.0 if leg_len2 < 1e-18 else min(max(((x - ax_) * lx + (y - ay_) * ly) / leg_len2, 0.0), 1.0)
+        xs[m], ys[m], legs[m], along[m] = x, y, k, offsets[k - 1] + u * leg_len
+        m += 1
+        near = (x - tx) ** 2 + (y - ty) ** 2 <= r2
+        if not stop_here and near:
+            break  # PX4 takes the next item within the radius (mission_block.cpp)
+        if stop_here and near and arrived < 0.0:
+            arrived = t
+        if stop_here and arrived >= 0.0 and t - arrived >= wait_s:
+            settled = math.hypot(tx - state[0], ty - state[1]) < 0.01 and math.hypot(state[2], state[3]) < 0.05
+            if wait_s > 0 or settled:
+                break  # a hold counts from entering the radius (mission_block.cpp:443-448)
+        # PX4's offtrack rule (FlightTaskAuto.cpp:626-700): off the line by more than the radius,
+        # the target is the line's closest point until the vehicle is back
+        px, py = ax_ + u * lx, ay_ + u * ly
+        if leg_len > 1e-3 and math.hypot(x - px, y - py) > radius_k:
+            if offtrack_t < 0.0 or t - offtrack_t >= PX4_RETARGET_S - 1e-9:
+                # the waypoint the next point (FlightTaskAuto.cpp:680-684)
+                offtrack_t, gx, gy, fx, fy = t, px, py, x, y
+                next_x, next_y, has_next = tx, ty, True
+        elif offtrack_t >= 0.0:
+            offtrack_t, gx, gy, fx, fy = -1.0, tx, ty, ax_, ay_
+            next_x, next_y, has_next = nx, ny, not stop_here
+    carry[CARRY_X], carry[CARRY_Y], carry[CARRY_VX], carry[CARRY_VY] = x, y, vx, vy
+    carry[CARRY_IX], carry[CARRY_IY], carry[CARRY_AX], carry[CARRY_AY] = ix, iy, ax, ay
+    carry[CARRY_SLOT] = slot
+    return xs, ys, legs, along, m
+
+
+@kernel
+def _track_buffers(size: int):
+    return np.empty(size), np.empty(size), np.empty(size, np.int64), np.empty(size)
+
+
 @kernel
 def _fly(corners, radii, stop_flags, hold_flags, speed_m_s: float, hold_s: float, v0x: float, v0y: float,
          climb_m: float, offsets, i0x: float, i0y: float):
-    """px4_track's integration (compiled): (xs, ys, legs, along) of the modelled vehicle."""
-    n = corners.shape[0]
-    dt, kp, kv, ki, kd = STEP_S, PX4_XY_P, PX4_XY_VEL_P, PX4_XY_VEL_I, PX4_XY_VEL_D
-    x, y, vx, vy = corners[0, 0], corners[0, 1], v0x, v0y
-    state = np.zeros(10)
-    state[0], state[1], state[2], state[3], state[6] = x, y, vx, vy, -1.0
-    if climb_m > 0:
-        state[7], state[8], state[9] = _take_off(climb_m, dt)
-    xs, ys, along, legs = np.empty(1024), np.empty(1024), np.empty(1024), np.empty(1024, np.int64)
-    xs[0], ys[0], along[0], legs[0] = x, y, 0.0, 1
+    """px4_track's integration (compiled): (xs, ys, legs, along) of the modelled vehicle, leg by leg."""
+    carry = _fly_start(corners[0, 0], corners[0, 1], v0x, v0y, climb_m, i0x, i0y)
+    xs, ys, legs, along = _track_buffers(1024)
+    xs[0], ys[0], along[0], legs[0] = corners[0, 0], corners[0, 1], 0.0, 1
     m = 1
-    ix, iy = i0x, i0y
-    # the achieved horizontal acceleration and the commands still on their way to it (a ring, oldest at
-    # ``slot``); a moving start holds its speed against the drag (telemetry gives no acceleration)
-    ax, ay = PX4_DRAG_PER_S * v0x, PX4_DRAG_PER_S * v0y
-    queue = np.empty((_DELAY_STEPS, 2))
-    queue[:, 0], queue[:, 1] = ax, ay
-    slot = 0
-    lag = min(dt / PX4_ACCEL_LAG_S, 1.0)
-    for k in range(1, n):
-        radius_k = radii[k]  # the item flown to: its own acceptance radius
-        r2 = radius_k * radius_k
-        tx, ty = corners[k, 0], corners[k, 1]
-        ax_, ay_ = corners[k - 1, 0], corners[k - 1, 1]
-        stop_here = k == n - 1 or stop_flags[k]
-        lx, ly = tx - ax_, ty - ay_
-        leg_len2 = lx * lx + ly * ly
-        leg_len = math.sqrt(leg_len2)
-        wait_s = hold_s if hold_flags[k] else 0.0
-        limit = math.hypot(tx - x, ty - y) / max(min(speed_m_s, 1e9), 0.05) * 4.0 + wait_s + MAX_SETTLE_S
-        t, arrived = 0.0, -1.0
-        nx, ny = (tx, ty) if stop_here else (corners[k + 1, 0], corners[k + 1, 1])
-        gx, gy, fx, fy, offtrack_t = tx, ty, ax_, ay_, -1.0
-        next_x, next_y, has_next = nx, ny, not stop_here
-        while t < limit:
-            t += dt
-            _smoothing_step(state, dt, fx, fy, gx, gy, speed_m_s, radius_k, x, y, next_x, next_y,
-                            has_next)
-            # PX4's cascade (PositionControl.cpp:147): velocity setpoint + P on position, then PI on velocity,
-            # D on the vehicle's acceleration, plus the feed-forward; SIH's airframe answers it late (the
-            # delay, then the lag) against its drag
-            ex, ey = state[2] + kp * (state[0] - x) - vx, state[3] + kp * (state[1] - y) - vy
-            ix, iy = ix + ki * ex * dt, iy + ki * ey * dt
-            cx = state[4] + kv * ex + ix - kd * (ax - PX4_DRAG_PER_S * vx)
-            cy = state[5] + kv * ey + iy - kd * (ay - PX4_DRAG_PER_S * vy)
-            size = math.hypot(cx, cy)
-            if size > PX4_ACCEL_XY_MAX_M_S2:
-                cx, cy = cx * PX4_ACCEL_XY_MAX_M_S2 / size, cy * PX4_ACCEL_XY_MAX_M_S2 / size
-            late_x, late_y = queue[slot, 0], queue[slot, 1]
-            queue[slot, 0], queue[slot, 1] = cx, cy
-            slot = (slot + 1) % _DELAY_STEPS
-            ax, ay = ax + lag * (late_x - ax), ay + lag * (late_y - ay)
-            vx, vy = vx + (ax - PX4_DRAG_PER_S * vx) * dt, vy + (ay - PX4_DRAG_PER_S * vy) * dt
-            x, y = x + vx * dt, y + vy * dt
-            xs, ys, along, legs = _grown(xs, m), _grown(ys, m), _grown(along, m), _grown(legs, m)
-            u = 0.0 if leg_len2 < 1e-18 else min(max(((x - ax_) * lx + (y - ay_) * ly) / leg_len2, 0.0), 1.0)
-            xs[m], ys[m], legs[m], along[m] = x, y, k, offsets[k - 1] + u * leg_len
-            m += 1
-            near = (x - tx) ** 2 + (y - ty) ** 2 <= r2
-            if not stop_here and near:
-                break  # PX4 takes the next item within the radius (mission_block.cpp)
-            if stop_here and near and arrived < 0.0:
-                arrived = t
-            if stop_here and arrived >= 0.0 and t - arrived >= wait_s:
-                settled = math.hypot(tx - state[0], ty - state[1]) < 0.01 and math.hypot(state[2], state[3]) < 0.05
-                if wait_s > 0 or settled:
-                    break  # a hold counts from entering the radius (mission_block.cpp:443-448)
-            # PX4's offtrack rule (FlightTaskAuto.cpp:626-700): off the line by more than the radius,
-            # the target is the line's closest point until the vehicle is back
-            px, py = ax_ + u * lx, ay_ + u * ly
-            if leg_len > 1e-3 and math.hypot(x - px, y - py) > radius_k:
-                if offtrack_t < 0.0 or t - offtrack_t >= PX4_RETARGET_S - 1e-9:
-                    # the waypoint the next point (FlightTaskAuto.cpp:680-684)
-                    offtrack_t, gx, gy, fx, fy = t, px, py, x, y
-                    next_x, next_y, has_next = tx, ty, True
-            elif offtrack_t >= 0.0:
-                offtrack_t, gx, gy, fx, fy = -1.0, tx, ty, ax_, ay_
-                next_x, next_y, has_next = nx, ny, not stop_here
+    for k in range(1, corners.shape[0]):
+        xs, ys, legs, along, m = _fly_leg(corners, radii, stop_flags, hold_flags, speed_m_s, hold_s, offsets, carry,
+                                          k, xs, ys, legs, along, m)
     return xs[:m], ys[:m], legs[:m], along[:m]
 
 
@@ -400,6 +442,18 @@ def px4_track(waypoints, speed_m_s: float, *, radius_m: float, stops=(), hold_s:
     a takeoff to that altitude (the first leg starts before the climb ends); ``start_integrator_m_s2``:
     PX4's velocity integrator then (:func:`px4_integrator_estimate`). Compiled (numba,
     planning.kernel): the mission builder evaluates it a few dozen times per mission, in flight too."""
+    p_all, per_item, stop_flags, holds, offsets = px4_inputs(waypoints, radius_m=radius_m, stops=stops, rests=rests,
+                                                             radii=radii)
+    vx, vy = (float(v) for v in start_velocity_m_s)
+    ix, iy = (float(i) for i in start_integrator_m_s2)
+    xs, ys, legs, along = _fly(p_all, per_item, stop_flags, holds, float(speed_m_s), float(hold_s), vx, vy,
+                               float(climb_m), offsets, ix, iy)
+    return Px4Track(np.column_stack([xs, ys]), legs.copy(), along.copy())
+
+
+def px4_inputs(waypoints, *, radius_m: float, stops=(), rests=(), radii=None):
+    """What px4_track's integration reads of a path, per waypoint: (corners (n, 2), acceptance radii,
+    stop flags, hold flags, arc length offsets)."""
     p_all = np.ascontiguousarray(np.asarray(waypoints, float).reshape(-1, 2))
     n = len(p_all)
     holds = np.zeros(n, np.bool_)
@@ -412,8 +466,4 @@ def px4_track(waypoints, speed_m_s: float, *, radius_m: float, stops=(), hold_s:
     for i, r in dict(radii or {}).items():
         per_item[int(i)] = float(r)
     offsets = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p_all, axis=0).T))])
-    vx, vy = (float(v) for v in start_velocity_m_s)
-    ix, iy = (float(i) for i in start_integrator_m_s2)
-    xs, ys, legs, along = _fly(p_all, per_item, stop_flags, holds, float(speed_m_s), float(hold_s), vx, vy,
-                               float(climb_m), offsets, ix, iy)
-    return Px4Track(np.column_stack([xs, ys]), legs.copy(), along.copy())
+    return p_all, per_item, stop_flags, holds, offsets

@@ -2,6 +2,8 @@
 short legs merge, holds only where no clear placement exists, every result checked by shapely."""
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 import shapely
@@ -171,3 +173,98 @@ def test_no_waypoint_moves_where_the_predicted_track_already_keeps_the_margin():
     assert timed.moved_m[0] > 0.0 and timed.holds == ()
     assert path_time_s(flown, 1.0) < path_time_s(before, 1.0)
     assert path_is_clear(scenario, flown, scenario.margin_m - WIRE_TOLERANCE_M)
+
+
+def _popup_map(scenario, path, fraction=0.4, radius_m=0.35):
+    """``scenario`` with a circular zone centred on ``path`` at ``fraction`` of its length (the
+    pop-up campaign's zone), and the path from 1 m before the zone's edge re-planned round it."""
+    from dataclasses import replace
+
+    from habc_mission.planning.exact import shortest_path
+    from habc_mission.scenario import Case, Obstacle, circle_to_polygon
+
+    line = shapely.LineString(path)
+    centre = line.interpolate(fraction, normalized=True)
+    here = line.interpolate(max(fraction * line.length - radius_m - scenario.margin_m - 1.0, 0.0))
+    zone = Obstacle(name="popup", kind="circle", geometry=circle_to_polygon((centre.x, centre.y), radius_m),
+                    center=(centre.x, centre.y), radius_m=radius_m)
+    world = replace(scenario, obstacles=tuple(scenario.obstacles) + (zone,))
+    case = Case(id="swap", start=(here.x, here.y), goal=tuple(path[-1]))
+    return world, shortest_path(world, case, world.margin_m)
+
+
+def _placement_cases():
+    from habc_mission.mission.corner_cut import TrackModel
+    from habc_mission.mission.items import track_model
+    from habc_mission.planning.exact import shortest_path
+    from habc_mission.scenario import bundled_scenarios, load_scenario
+
+    # (map, case, autopilot, swapped: planned round a pop-up zone from before it, the first waypoint kept)
+    chosen = (("paper", "case4", "px4", False), ("paper", "case7", "px4", True), ("paper", "case10", "px4", True),
+              ("paper", "case4", "ardupilot", False), ("warehouse", "dock-to-bay", "px4", False),
+              ("warehouse", "inside-the-l", "px4", True))
+    for map_name, case_id, autopilot, swapped in chosen:
+        scenario = load_scenario(bundled_scenarios()[map_name])
+        path = shortest_path(scenario, scenario.case(case_id), scenario.margin_m)
+        integrator = (0.4, -0.3) if swapped else (0.0, 0.0)  # PX4's, swapped in flight
+        model = TrackModel() if autopilot == "ardupilot" else \
+            track_model("px4", scenario.flight, takeoff=not swapped, integrator_m_s2=integrator)
+        if swapped:
+            scenario, path = _popup_map(scenario, path)
+        yield (f"{map_name}-{case_id}-{autopilot}{'-swap' if swapped else ''}", scenario, path, model,
+               frozenset({1} if swapped else ()))
+
+
+_PLACEMENT_CASES = list(_placement_cases())
+
+
+@pytest.mark.parametrize("name, scenario, path, model, fixed", _PLACEMENT_CASES, ids=[c[0] for c in _PLACEMENT_CASES])
+def test_the_incremental_placement_places_as_the_whole_recomputation_does(name, scenario, path, model, fixed):
+    # Px4Tracks flies each try only from the first leg it changes and drops it at the first leg that
+    # fails; the placement (fit_flown_track: merges, moves, holds) must come out the same, to the bit
+    placed = [fit_flown_track(scenario, path, speed_m_s=scenario.flight.speed_m_s, margin_m=scenario.margin_m,
+                              target_m=model.required_clearance_m(scenario.margin_m) + WIRE_TOLERANCE_M,
+                              for_time=False, model=model, fixed=fixed, incremental=incremental)
+              for incremental in (True, False)]
+    fast, whole = placed
+    assert np.array_equal(fast.waypoints_m, whole.waypoints_m)
+    assert (fast.holds, fast.spans, fast.moved_m) == (whole.holds, whole.spans, whole.moved_m)
+    assert fast.predicted_clearance_m == whole.predicted_clearance_m
+
+
+def test_px4_tracks_answer_as_the_whole_track_after_every_kind_of_change(paper, paper_plan):
+    # a random walk of tries against one Px4Tracks: moves of any waypoint (the first and the last
+    # interior ones, several at once), holds added and taken away, short legs that change a radius,
+    # the same path again, another length; each answered as _worst answers the whole track (a cache
+    # that missed a leg a change reaches would answer the path before it)
+    from habc_mission.mission.flown_track import Px4Tracks, _worst
+    from habc_mission.mission.items import track_model
+
+    model = track_model("px4", paper.flight, integrator_m_s2=(0.3, 0.1))
+    p = np.asarray(paper_plan.waypoints, float)
+    assert len(p) >= 5
+    tracks, rng = Px4Tracks(paper, 1.0, model), np.random.default_rng(3)
+    holds: set[int] = set()
+    kinds = ["move", "moves", "hold", "short", "same", "longer"]
+    for step in range(60):
+        kind = kinds[step % len(kinds)] if step < len(kinds) else rng.choice(kinds)
+        q = p.copy()
+        if kind == "move":
+            q[rng.integers(1, len(q) - 1)] += rng.normal(0.0, 0.05, 2)
+        elif kind == "moves":
+            q[rng.choice(np.arange(1, len(q) - 1), 2, replace=False)] += rng.normal(0.0, 0.05, (2, 2))
+        elif kind == "hold":
+            holds ^= {int(rng.integers(1, len(q) - 1))}
+        elif kind == "short":  # a leg shorter than PX4_SHORT_LEG_RADII radii: both ends take the held radius
+            i = int(rng.integers(1, len(q) - 1))
+            q[i] = q[i + 1] + 0.3 * (q[i] - q[i + 1]) / np.hypot(*(q[i] - q[i + 1]))
+        elif kind == "longer":
+            q = np.vstack([q[:2], (q[1] + q[2]) / 2.0, q[2:]])
+        reject_at = -math.inf if rng.random() < 0.5 else float(_worst(paper, q, 1.0, holds, model)[0]) - 0.01
+        got, want = tracks.worst(q, holds, reject_at=reject_at), _worst(paper, q, 1.0, holds, model)
+        assert got is not None, (step, kind)  # its clearance is above reject_at
+        assert got[0] == want[0] and got[1] == want[1] and np.array_equal(got[2], want[2]), (step, kind)
+        if tracks.worst(q, holds, reject_at=want[0]) is not None:  # at most reject_at: dropped
+            pytest.fail(f"step {step} ({kind}): a try at the rejection level was kept")
+        if kind != "longer" and rng.random() < 0.7:
+            p = q  # the walk goes on from the try (the base moves with it)
