@@ -28,6 +28,12 @@ from sitl.trajectory import (Leg, Limits3, Path, Px4Corner, Px4Smoother, SpeedCh
 
 C = mavlink2
 PX4_RETARGET_S = 0.1  # PX4 off its track: how often the emulator moves the target to the closest point
+# PX4 from the takeoff altitude passed to the next item's trajectory: the navigator looks at most every 50 ms
+# (navigator_main.cpp:178, orb_set_interval(_local_pos_sub, 50)) on the fused global position, and the
+# new triplet reaches FlightTaskAuto at mc_pos_control's next update. Measured on PX4 1.15.4 SIH
+# (flights-px4-quiet-s10, -s10b, 22 flights: the estimate passing 1.2 m of a 2 m takeoff to the trajectory's
+# first horizontal acceleration): median 0.10 s (0.05-0.19 s); MISSION_ITEM_REACHED median 0.055 s after.
+PX4_TAKEOFF_SWITCH_S = 0.08  # + the emulator's own 0.02-0.03 s (a tick to see it, a tick to accelerate)
 NAV_COMMANDS = frozenset({
     C.MAV_CMD_NAV_WAYPOINT, C.MAV_CMD_NAV_TAKEOFF, C.MAV_CMD_NAV_LAND,
     C.MAV_CMD_NAV_RETURN_TO_LAUNCH, C.MAV_CMD_NAV_LOITER_UNLIM, C.MAV_CMD_NAV_LOITER_TIME,
@@ -770,6 +776,7 @@ class AutoMode(Mode):
     def _start_takeoff(self, item) -> None:
         v = self.v
         self.px4_line = None
+        self.takeoff_accepted_s: float | None = None  # PX4: when the altitude was first accepted
         alt = v.item_alt_rel_m(item)
         if not v.landed and v.alt_rel_m >= alt:
             self.piece = Hold(v)
@@ -780,11 +787,26 @@ class AutoMode(Mode):
         v = self.v
         if isinstance(self.piece, Takeoff):
             # PX4 heads for the next item while it still climbs (measured on 1.15.4 SIH: at 1.2-1.4 m
-            # of a 2 m takeoff, NAV_MC_ALT_RAD 0.8)
+            # of a 2 m takeoff, NAV_MC_ALT_RAD 0.8), PX4_TAKEOFF_SWITCH_S after passing the altitude
             accepted = _takeoff_accepted(v, self.piece.target_alt_m)
             if accepted is not None:
-                return accepted
+                return self._px4_switch_due(accepted)
         return isinstance(self.piece, Hold) or self.piece.reached(v)
+
+    def _px4_switch_due(self, accepted: bool) -> bool:
+        """PX4's takeoff counts as done PX4_TAKEOFF_SWITCH_S after it was first accepted: the
+        vehicle climbs on the takeoff's trajectory meanwhile. Switched at once, the emulator began the
+        first leg ~0.1 m lower than PX4 1.15.4 SIH; the 3D velocity target near the first waypoint
+        (PositionSmoothing.cpp:189-191, clampToZNorm scaling the whole vector while the vertical part
+        is above 0.5 m/s) then slowed it to 0.38 m/s where the real one went on at ~0.9 m/s, and it cut
+        the first bend 0.15 m more (paper case 10 of flights-px4-quiet-s10: 0.204 m from the corner
+        against 0.059 m)."""
+        if not accepted:
+            self.takeoff_accepted_s = None
+            return False
+        if self.takeoff_accepted_s is None:
+            self.takeoff_accepted_s = self.v.now()
+        return self.v.now() - self.takeoff_accepted_s >= PX4_TAKEOFF_SWITCH_S - 1e-9
 
     # -- NAV_WAYPOINT (and the loiters, which fly to their point first) --------------------------------
     def _start_waypoint(self, item) -> None:
