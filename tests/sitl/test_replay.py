@@ -373,3 +373,18 @@ def test_px4_slows_to_a_crawl_where_the_next_lines_start_is_behind_it():
     real, emulated = _slowest_near_m_s(t_real, xy_real, corner), _slowest_near_m_s(t_emu, xy_emu, corner)
     assert real < 0.2, real
     assert emulated < 0.2, f"emulator {emulated:.2f} m/s at the first bend, real {real:.2f} m/s"
+
+
+# px4-quiet-case10-s10b (noise-free PX4 SIH, flights-px4-quiet-s10b, session 10): the first bend after the
+# takeoff. PX4 passes the takeoff's altitude to its first leg ~0.1 s late (navigator at 20 Hz), so the leg
+# starts ~0.1 m higher than it did on the emulator that switched at once; there the 3D velocity target
+# near the first waypoint (PositionSmoothing.cpp:189-191) slowed the emulator to 0.38 m/s where the real
+# vehicle went on at ~0.9 m/s, and it cut the bend 0.14 m more (0.20 m from the corner, real 0.06 m): paper
+# case 10's track max 0.157-0.161 m in tools/fidelity.py's replays of both sets (issue 10's target 0.15 m).
+FIRST_BEND_AFTER_TAKEOFF = TRACES / "px4-quiet-case10-s10b.tlog"
+
+
+def test_px4_takes_the_first_bend_after_the_takeoff_as_close_as_the_real_one():
+    path_xy, (_, xy_real), (_, xy_emu) = local_flights(FIRST_BEND_AFTER_TAKEOFF)
+    emulated, real = fidelity.corner_cuts_m(path_xy, xy_emu)[0], fidelity.corner_cuts_m(path_xy, xy_real)[0]
+    assert emulated - real <= 0.10, f"first bend: emulator {emulated:.3f} m from the corner, real {real:.3f} m"
