@@ -7,6 +7,7 @@ plan the vehicle was. Two tracks are then compared point by point at equal progr
 
     progress_m(path, xy) -> arc length per sample
     distance_at_equal_progress(path, xy_a, xy_b) -> (rms_m, max_m)
+    densified(xy) -> the track's polyline sampled every DENSE_M
     corner_cuts_m(path, xy) -> closest approach to each interior waypoint
     cross_track_m(path, xy) -> largest distance from the planned path
     leg_durations_s(path, t, xy) -> time between reaching consecutive waypoints
@@ -19,6 +20,7 @@ import numpy as np
 from shapely import LineString, Point
 
 STEP_M = 0.02  # progress grid for the track comparison
+DENSE_M = 0.005  # a track is read as the polyline through its samples, at this spacing
 REACHED_M = 0.05  # a waypoint counts as reached this close to its progress
 
 
@@ -59,9 +61,31 @@ def _at_progress(s: np.ndarray, xy: np.ndarray, grid: np.ndarray) -> np.ndarray:
     return np.column_stack([x, y])
 
 
+def densified(xy, step_m: float = DENSE_M) -> np.ndarray:
+    """The track with points put in along each line between two samples, at most ``step_m`` apart:
+    the same polyline, sampled finely enough that reading it at a progress does not depend on when
+    its samples were taken."""
+    xy = np.asarray(xy, float).reshape(-1, 2)
+    if len(xy) < 2:
+        return xy
+    gaps = np.linalg.norm(np.diff(xy, axis=0), axis=1)
+    pieces = np.maximum(np.ceil(gaps / step_m).astype(int), 1)
+    seg = np.repeat(np.arange(len(gaps)), pieces)
+    frac = (np.arange(len(seg)) - np.repeat(np.cumsum(pieces) - pieces, pieces)) / pieces[seg]
+    inner = xy[seg] + frac[:, None] * (xy[seg + 1] - xy[seg])
+    return np.vstack([inner, xy[-1:]])
+
+
 def distance_at_equal_progress(path, xy_a, xy_b, *, step_m: float = STEP_M) -> tuple[float, float]:
-    """(RMS, max) distance between two tracks at equal path progress, over the progress both reached."""
-    xy_a, xy_b = np.asarray(xy_a, float), np.asarray(xy_b, float)
+    """(RMS, max) distance between two tracks at equal path progress, over the progress both reached.
+
+    Both tracks are read as polylines (``densified``): at a bend the progress stands still while
+    the vehicle swings round outside the corner (every point there is nearest the corner), and read
+    from the samples alone the grid's next progress fell on the straight line from the first sample
+    of that stand to the first one past it, across the swing. How far that line ran from the swing
+    depended on where the samples fell: paper case 8's max was 0.122 m at four of the five phases
+    of the emulator's 10 Hz samples and 0.179 m at the fifth, for one and the same motion."""
+    xy_a, xy_b = densified(xy_a), densified(xy_b)
     s_a, s_b = progress_m(path, xy_a), progress_m(path, xy_b)
     end = min(s_a[-1], s_b[-1])
     grid = np.arange(0.0, end + step_m / 2, step_m)
@@ -70,8 +94,10 @@ def distance_at_equal_progress(path, xy_a, xy_b, *, step_m: float = STEP_M) -> t
 
 
 def corner_cuts_m(path, xy) -> np.ndarray:
-    """Closest approach of the track to each interior waypoint (how far it cut the corner)."""
-    path, xy = np.asarray(path, float), np.asarray(xy, float)
+    """Closest approach of the track (its polyline, ``densified``) to each interior waypoint (how far
+    it cut the corner): from the samples alone a 10 Hz track at 1 m/s, 0.1 m between samples, read
+    up to ~0.02 m further from a corner it passed 0.06 m from."""
+    path, xy = np.asarray(path, float), densified(xy)
     return np.array([float(np.min(np.linalg.norm(xy - corner, axis=1))) for corner in path[1:-1]])
 
 
