@@ -3,7 +3,7 @@
     python tools/fidelity.py --autopilot ardupilot [--cases case1,case2] [--seed 1] [--speedup 1]
                              [--record DIR | --replay DIR] [--param NAME=VALUE ...]
                              [--gust M_S --emulator-seed N] [--versus DIR]
-                             [--record DIR --keep-logs --missions-of DIR]
+                             [--record DIR --keep-logs --missions-of DIR] [--bends]
 
 For each case of the paper's map: one plan (same seed), flown on the emulator (personality
 --autopilot, home at the case's start) and on a real SITL started there (sitl/real.py; the
@@ -13,7 +13,13 @@ variables it names must be set). Printed per case, with sitl/fidelity.py's measu
     xtrack      largest cross-track error from the mission's path, emulator and real (m)
     clear       minimum clearance to the obstacles, emulator and real (m)
     legs        largest |leg duration ratio - 1|, and the ratio of the waypoint legs' total time
-and a last line with the worst of each over all cases. --json FILE writes the rows.
+and a last line with the worst of each over all cases. --json FILE writes the rows; --bends prints
+each bend's closest approach below its case. A case whose flight does not end (a real PX4 SIH that
+raises "Failsafe activated" under load) is skipped with one line naming it, the others go on, and
+the tool then exits 5.
+
+The emulator's flight is read from its ground truth, a row per 20 ms tick (``emulator_track``), so a
+replay of the same tlogs on the same code prints the same figures every time.
 
 PX4 SIH is started with its groundtruth streamed (HIL_STATE_QUATERNION, sitl/real.py), so its
 tlogs hold the vehicle's true track beside the estimate it reports in GLOBAL_POSITION_INT; for
@@ -42,6 +48,7 @@ from typing import NoReturn
 import numpy as np
 
 from habc_mission import api, pipeline
+from habc_mission.errors import HabcError
 from habc_mission.pipeline import fly_uploaded, upload_mission
 from habc_mission.frames import geodetic_to_local
 from habc_mission.link.client import open_client
@@ -54,6 +61,8 @@ FLIGHT_TIMEOUT_S = 300.0
 GROUNDTRUTH_HZ = 25.0  # PX4 SIH's HIL_STATE_QUATERNION rate on the ground-station link
 NAV_WAYPOINT = 16
 MAV_MISSION_ACCEPTED = 0
+LIFTOFF_M = 0.001  # the emulator's track is timed from the tick its altitude first rises this much
+LINK_OR_VEHICLE_EXIT = 5  # the CLI's exit code for a link or vehicle failure (README, exit codes)
 
 
 @dataclass
@@ -68,12 +77,19 @@ class Row:
     clearance_real_m: float
     worst_leg_ratio: float
     total_ratio: float
+    # per bend of the mission: (closest approach to its corner, emulator m, real m)
+    bends: tuple[tuple[float, float], ...] = ()
 
     def line(self) -> str:
         return (f"{self.case:7s} rms {self.rms_m:.3f} max {self.max_m:.3f}  cut {self.cut_diff_m:+.3f}  "
                 f"xtrack {self.xtrack_emulator_m:.3f}/{self.xtrack_real_m:.3f}  "
                 f"clear {self.clearance_emulator_m:.3f}/{self.clearance_real_m:.3f}  "
                 f"legs {self.worst_leg_ratio:.2f} total {self.total_ratio:.3f}")
+
+    def bend_lines(self) -> list[str]:
+        """One line per bend: how close each flight came to its corner, and the difference."""
+        return [f"  bend {i}: emulator {emu:.3f} real {real:.3f} m from the corner ({emu - real:+.3f})"
+                for i, (emu, real) in enumerate(self.bends, start=1)]
 
 
 def worst_row(rows: list[Row]) -> Row:
@@ -87,7 +103,7 @@ def worst_row(rows: list[Row]) -> Row:
             return max(values, key=lambda v: abs(v - 1.0))
         return max(values, key=abs)
 
-    return Row("worst", *(worst(name) for name in list(asdict(rows[0]))[1:]))
+    return Row("worst", *(worst(name) for name in list(asdict(rows[0]))[1:] if name != "bends"))
 
 
 def fly(conn_str: str, scenario, plan, *, time_scale: float = 1.0, tlog: Path | None = None,
@@ -159,6 +175,23 @@ def recorded_flight(path: Path, scenario, autopilot: str, *, truth: bool = False
     return SimpleNamespace(t_s=rows[:, 0] - rows[0, 0], x_m=np.asarray(x), y_m=np.asarray(y), alt_m=rows[:, 3])
 
 
+def emulator_track(rows: np.ndarray, scenario, home_alt_m: float):
+    """The emulator's flight from its ground truth (sitl/truth.py rows, one per tick), with t_s,
+    x_m, y_m, alt_m like ``fly``'s. Not the GLOBAL_POSITION_INT the client received: the emulator
+    streams that at 10 Hz from boot, and the flight starts when the client's arming lands (PX4:
+    retried every 5 s of wall time until the 38 s pre-arm delay is over), so the samples fall at
+    another phase of the flight in every replay, and the track's corner samples with them: case 8's
+    max moved 0.114-0.178 m between replays of one tlog on one code. The vehicle's motion from
+    takeoff is the same tick for tick (the emulator's estimate is its truth here: no GPS noise)."""
+    x, y = geodetic_to_local(rows[:, 1], rows[:, 2], scenario.origin)
+    alt_m = rows[:, 3] - home_alt_m
+    # seconds from liftoff, in whole microseconds: the same figures for every replay, not only up to
+    # the last bits of differences between times since a boot the flight starts at another time after
+    up = np.nonzero(alt_m > alt_m[0] + LIFTOFF_M)[0]
+    t_s = np.round(rows[:, 0] - rows[up[0] if len(up) else 0, 0], 6)
+    return SimpleNamespace(t_s=t_s, x_m=np.asarray(x), y_m=np.asarray(y), alt_m=alt_m)
+
+
 def airborne(flight, altitude_m: float):
     """The flight from takeoff to touchdown (sitl.fidelity.airborne)."""
     keep = fidelity.airborne(flight.alt_m, altitude_m)
@@ -192,7 +225,8 @@ def compare(scenario, case_id: str, plan, emulated, flown, path: np.ndarray) -> 
     xy_emu = np.column_stack([f_emu.x_m, f_emu.y_m])
     xy_real = np.column_stack([f_real.x_m, f_real.y_m])
     rms, worst = fidelity.distance_at_equal_progress(path, xy_emu, xy_real)
-    cuts = fidelity.corner_cuts_m(path, xy_emu) - fidelity.corner_cuts_m(path, xy_real)
+    cut_emu, cut_real = fidelity.corner_cuts_m(path, xy_emu), fidelity.corner_cuts_m(path, xy_real)
+    cuts = cut_emu - cut_real
     legs_emu = fidelity.leg_durations_s(path, f_emu.t_s, xy_emu)
     legs_real = fidelity.leg_durations_s(path, f_real.t_s, xy_real)
     with np.errstate(divide="ignore", invalid="ignore"):  # a leg the noisy PX4 track skips: 0 s
@@ -205,7 +239,8 @@ def compare(scenario, case_id: str, plan, emulated, flown, path: np.ndarray) -> 
                clearance_emulator_m=api.report_value(r_emu, "min_clearance_m"),
                clearance_real_m=api.report_value(r_real, "min_clearance_m"),
                worst_leg_ratio=worst_leg,
-               total_ratio=fidelity.total_duration_ratio(legs_emu, legs_real))
+               total_ratio=fidelity.total_duration_ratio(legs_emu, legs_real),
+               bends=tuple(zip(cut_emu.tolist(), cut_real.tolist())))
 
 
 def flight_name(autopilot: str, case_id: str, seed: int) -> str:
@@ -222,6 +257,25 @@ def missing_flight(args, cases: list[str]) -> str:
             if not path.is_file():
                 return f"{option} {directory}: no recorded flight of {case_id} ({path.name})"
     return ""
+
+
+class FlightFailed(Exception):
+    """One case's flight (real or emulated) did not fly to its end: the case is skipped."""
+
+
+def record_real_flight(autopilot: str, home, scenario, plan, tlog: Path, *, speedup: float, params, extra: dict,
+                       items: list | None) -> None:
+    """Fly ``plan`` (or the recorded ``items``) on a real SITL started at ``home``, logged to ``tlog``.
+    A flight the vehicle broke off (PX4 SIH under load: "vehicle failsafe: Failsafe activated" 15 s
+    in) is FlightFailed, its tlog moved aside to ``*.failed`` so that a later --replay of the
+    directory names the case missing instead of comparing with half a flight."""
+    try:
+        with real.start(autopilot, home, speedup=speedup, params=params, **extra) as sitl:
+            fly(sitl.connection, scenario, plan, time_scale=speedup, tlog=tlog, items=items)
+    except HabcError as error:
+        if tlog.exists():
+            tlog.replace(tlog.with_name(tlog.name + ".failed"))
+        raise FlightFailed(f"the real {autopilot} flight failed: {error}") from error
 
 
 def run_case(scenario, case_id: str, autopilot: str, seed: int, speedup: float, *,
@@ -243,9 +297,8 @@ def run_case(scenario, case_id: str, autopilot: str, seed: int, speedup: float, 
         extra = {"groundtruth_hz": GROUNDTRUTH_HZ} if autopilot == "px4" else {}
         if keep_logs:
             extra["workdir"] = replay / f"work-{case_id}"
-        with real.start(autopilot, home, speedup=speedup, params=params, **extra) as sitl:
-            fly(sitl.connection, scenario, plan, time_scale=speedup, tlog=replay / name,
-                items=recorded_mission(missions_of / name) if missions_of is not None else None)
+        record_real_flight(autopilot, home, scenario, plan, replay / name, speedup=speedup, params=params,
+                           extra=extra, items=recorded_mission(missions_of / name) if missions_of is not None else None)
     items = recorded_mission(replay / name)
     if versus is not None:
         if [(i.x, i.y) for i in recorded_mission(versus / name) if _is_waypoint(i)] != \
@@ -257,8 +310,12 @@ def run_case(scenario, case_id: str, autopilot: str, seed: int, speedup: float, 
         config = SitlConfig(autopilot=autopilot, home=home, speedup=max(speedup, 10.0), listen="tcp:127.0.0.1:0",
                             gust_m_s=gust_m_s, seed=emulator_seed)
         with Emulator(config) as emulator:
-            emulated = fly(f"tcp:127.0.0.1:{emulator.tcp_port}", scenario, plan, time_scale=config.speedup,
-                           items=items)
+            try:
+                fly(f"tcp:127.0.0.1:{emulator.tcp_port}", scenario, plan, time_scale=config.speedup, items=items)
+            except HabcError as error:
+                raise FlightFailed(f"the emulator's flight failed: {error}") from error
+            with emulator.lock:
+                emulated = emulator_track(emulator.vehicle.truth_track.array(), scenario, home[2])
         emulated_truth = emulated  # the emulator's reported track is its true one
     path = mission_path(scenario, plan, items)
     flown = recorded_flight(replay / name, scenario, autopilot)
@@ -308,6 +365,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--missions-of", type=Path, metavar="DIR",
                         help="with --record: fly the missions recorded in DIR, not today's plans "
                              "(a second real flight of an older set's missions)")
+    parser.add_argument("--bends", action="store_true",
+                        help="print each bend's closest approach to its corner, emulator and real, below its case")
     parser.add_argument("--keep-logs", action="store_true",
                         help="with --record: run each real SITL in DIR/work-CASE and keep its logs there")
     args = parser.parse_args(argv)
@@ -333,15 +392,25 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     if args.record:
         args.record.mkdir(parents=True, exist_ok=True)
-    rows, truth_rows = [], []
+    rows, truth_rows, skipped = [], [], []
     for case_id in cases:
-        row, truth_row = run_case(scenario, case_id, args.autopilot, args.seed, args.speedup,
-                                  record=args.record, replay=args.replay, params=params, gust_m_s=args.gust,
-                                  emulator_seed=args.emulator_seed, versus=args.versus,
-                                  keep_logs=args.keep_logs, missions_of=args.missions_of)
+        try:
+            row, truth_row = run_case(scenario, case_id, args.autopilot, args.seed, args.speedup,
+                                      record=args.record, replay=args.replay, params=params, gust_m_s=args.gust,
+                                      emulator_seed=args.emulator_seed, versus=args.versus,
+                                      keep_logs=args.keep_logs, missions_of=args.missions_of)
+        except FlightFailed as failed:
+            print(f"fidelity: {case_id}: {failed}; skipped", file=sys.stderr, flush=True)
+            skipped.append(case_id)
+            continue
         rows.append(row)
         truth_rows += [truth_row] if truth_row is not None else []
         print(row.line(), flush=True)
+        for line in row.bend_lines() if args.bends else ():
+            print(line)
+    if not rows:
+        print(f"fidelity: no case flew to its end ({', '.join(skipped)})", file=sys.stderr)
+        return LINK_OR_VEHICLE_EXIT
     print_table_end(rows)
     if truth_rows:
         print("against the real vehicle's groundtruth (SIH's HIL_STATE_QUATERNION), not its estimate:")
@@ -350,8 +419,11 @@ def main(argv: list[str] | None = None) -> int:
         print_table_end(truth_rows)
     if args.json:
         with open(args.json, "w") as out:
-            json.dump({"estimate": [asdict(r) for r in rows], "truth": [asdict(r) for r in truth_rows]},
-                      out, indent=1)
+            json.dump({"estimate": [asdict(r) for r in rows], "truth": [asdict(r) for r in truth_rows],
+                       "skipped": skipped}, out, indent=1)
+    if skipped:
+        print(f"skipped (their flights did not end): {', '.join(skipped)}")
+        return LINK_OR_VEHICLE_EXIT
     return 0
 
 
