@@ -179,8 +179,8 @@ def emulator_track(rows: np.ndarray, scenario, home_alt_m: float):
     """The emulator's flight from its ground truth (sitl/truth.py rows, one per tick), with t_s,
     x_m, y_m, alt_m like ``fly``'s. Not the GLOBAL_POSITION_INT the client received: the emulator
     streams that at 10 Hz from boot, and the flight starts when the client's arming lands (PX4:
-    retried every 5 s of wall time until the 38 s pre-arm delay is over), so the samples fall at
-    another phase of the flight in every replay, and the track's corner samples with them: case 8's
+    retried until the 38 s pre-arm delay is over, each try as late as the link and the machine let
+    it be), so the samples fall at another phase of the flight in every replay, and the track's corner samples with them: case 8's
     max moved 0.114-0.178 m between replays of one tlog on one code. The vehicle's motion from
     takeoff is the same tick for tick (the emulator's estimate is its truth here: no GPS noise)."""
     x, y = geodetic_to_local(rows[:, 1], rows[:, 2], scenario.origin)
