@@ -797,10 +797,10 @@ class AutoMode(Mode):
         """PX4's takeoff counts as done PX4_TAKEOFF_SWITCH_S after it was first accepted: the
         vehicle climbs on the takeoff's trajectory meanwhile. Switched at once, the emulator began the
         first leg ~0.1 m lower than PX4 1.15.4 SIH; the 3D velocity target near the first waypoint
-        (PositionSmoothing.cpp:189-191, clampToZNorm scaling the whole vector while the vertical part
+        (PositionSmoothing.cpp:195-197, clampToZNorm scaling the whole vector while the vertical part
         is above 0.5 m/s) then slowed it to 0.38 m/s where the real one went on at ~0.9 m/s, and it cut
         the first bend 0.15 m more (paper case 10 of flights-px4-quiet-s10: 0.204 m from the corner
-        against 0.059 m)."""
+        against 0.056 m)."""
         if not accepted:
             self.takeoff_accepted_s = None
             return False

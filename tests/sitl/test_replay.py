@@ -378,7 +378,7 @@ def test_px4_slows_to_a_crawl_where_the_next_lines_start_is_behind_it():
 # px4-quiet-case10-s10b (noise-free PX4 SIH, flights-px4-quiet-s10b, session 10): the first bend after the
 # takeoff. PX4 passes the takeoff's altitude to its first leg ~0.1 s late (navigator at 20 Hz), so the leg
 # starts ~0.1 m higher than it did on the emulator that switched at once; there the 3D velocity target
-# near the first waypoint (PositionSmoothing.cpp:189-191) slowed the emulator to 0.38 m/s where the real
+# near the first waypoint (PositionSmoothing.cpp:195-197) slowed the emulator to 0.38 m/s where the real
 # vehicle went on at ~0.9 m/s, and it cut the bend 0.14 m more (0.20 m from the corner, real 0.06 m): paper
 # case 10's track max 0.157-0.161 m in tools/fidelity.py's replays of both sets (issue 10's target 0.15 m).
 FIRST_BEND_AFTER_TAKEOFF = TRACES / "px4-quiet-case10-s10b.tlog"
