@@ -93,6 +93,13 @@ PX4_ACCEL_Z_M_S2 = 3.0
 _ACCURACY_M_S = 0.5  # TrajectoryConstraints.hpp clampToXYNorm / clampToZNorm's accuracy
 PX4_RETARGET_S = 0.1  # off its line: how often the target moves to the line's closest point (the emulator's rate)
 STEP_S = 0.02  # integration step of the model
+# The first leg starts this long after the takeoff's altitude is accepted: the navigator runs every
+# 50 ms (navigator_main.cpp:178) and the new triplet reaches FlightTaskAuto a cycle later; measured on
+# PX4 1.15.4 SIH, 22 flights: median 0.10 s; 0.08 s here as in the emulator (sitl/modes.py
+# PX4_TAKEOFF_SWITCH_S), whose first leg then starts a step later, like this model's. Started at once,
+# the model's first leg began lower and cut the first bend 0.09 m more than the emulator (0.346 m
+# against 0.258 m in test_px4_track's first bend after the takeoff; 0.08 s: within 0.03 m).
+PX4_TAKEOFF_SWITCH_S = 0.08
 _DELAY_STEPS = max(int(round(PX4_ACCEL_DELAY_S / STEP_S)), 1)
 MAX_SETTLE_S = 10.0  # a stop that has not settled within the radius by then is taken as reached
 HOLD_S_DEFAULT = 1.0
@@ -181,14 +188,20 @@ def _waypoints_speed(px: float, py: float, gx: float, gy: float, nx: float, ny: 
 @kernel
 def _take_off(climb_m: float, dt: float):
     """The takeoff's climb to ``climb_m`` (vertical only, at the takeoff ramp's limits) until the
-    first leg is taken, within min(NAV_MC_ALT_RAD, half the climb) of the altitude: the
+    first leg is taken, PX4_TAKEOFF_SWITCH_S after it came within min(NAV_MC_ALT_RAD, half the
+    climb) of the altitude: the
     trajectory's (height relative to the altitude, climb rate, vertical acceleration) then."""
     z, vz, az = -climb_m, 0.0, 0.0
     accel = min(PX4_ACCEL_Z_M_S2, PX4_TKO_SPEED_M_S / PX4_TKO_RAMP_S)
     below = min(PX4_ALT_RAD_M, 0.5 * climb_m)
+    after = -1  # steps climbed since the altitude was accepted
     for _ in range(int(60.0 / dt)):
-        if z > -below:
-            break
+        if after < 0 and z > -below:
+            after = 0
+        if after >= 0:
+            if after * dt >= PX4_TAKEOFF_SWITCH_S - 1e-9:
+                break
+            after += 1
         az = _tracked(vz, az, min(PX4_TKO_SPEED_M_S, _speed_from_distance(-z, 0.0, accel)), accel, dt)
         vz += az * dt
         z += vz * dt
