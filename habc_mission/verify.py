@@ -36,7 +36,7 @@ from shapely.geometry import LineString, Point
 
 from .errors import ClearanceViolation, InputError
 from .frames import flown_case, geodetic_to_local
-from .geometry import clearances_m
+from .geometry import clearances_m, path_length_m
 from .mission.corner_cut import FLIGHT_MARGIN_FRACTION
 from .planning.plan import Plan
 from .scenario import Origin, Scenario
@@ -228,7 +228,7 @@ def verify_track(scenario: Scenario, plan: Plan, track: Track, *, margin_m: floa
     violations = [name for name, d in by_obstacle.items() if d < margin or name in entered]
     nearest = min(by_obstacle, key=by_obstacle.get) if by_obstacle else None
     path = np.asarray(flown_plan.waypoints, float)
-    planned_length = float(LineString(path).length) if len(path) > 1 else 0.0
+    planned_length = path_length_m(path)
     flown_to = _mission_path(mission_path_m, path)
     flown_length = float(line.length)
     notes = []
@@ -265,11 +265,10 @@ def _overspeed_note(waypoints, legs_s: float, speed_m_s: float, radius_m: float)
     """A note when the legs were flown well above the mission's speed: corners and holds only slow
     a vehicle down, so this means it did not take the mission's DO_CHANGE_SPEED (as real ArduPilot
     resuming a second mission past its item 1 did: link/steps.py ARDUPILOT_FIRST_ITEM)."""
-    path = np.asarray(waypoints, float)
-    # legs_duration_s runs from the start's acceptance radius to the goal's
-    length_m = (float(LineString(path).length) if len(path) > 1 else 0.0) - 2 * radius_m
     if not (math.isfinite(legs_s) and legs_s > 0 and speed_m_s > 0):
         return []
+    # legs_duration_s runs from the start's acceptance radius to the goal's
+    length_m = path_length_m(waypoints) - 2 * radius_m
     flown_m_s = length_m / legs_s
     if flown_m_s <= OVERSPEED_FACTOR * speed_m_s:
         return []

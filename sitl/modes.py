@@ -597,7 +597,7 @@ class AutoMode(Mode):
         v = self.v
         # a DO item made current is run and the NAV item after it started at once, as the same
         # restart (AP_Mission::set_current_cmd -> advance_current_nav_cmd, AP_Mission.cpp:624)
-        nav = next((it for it in v.store.items()[max(seq, 0):] if it.command in NAV_COMMANDS), None)
+        nav = first_nav_item(v.store.items(), seq)
         if v.personality.mission_swap.restart_from_stopping_point and isinstance(self.piece, Fly) \
                 and nav is not None and nav.command == C.MAV_CMD_NAV_WAYPOINT:
             self.leg_origin = _stopping_point_ahead(v)
@@ -1034,6 +1034,12 @@ def _takeoff_accepted(v: "Body", target_alt_m: float) -> bool | None:
     if below is None:
         return None
     return v.alt_rel_m > target_alt_m - (target_alt_m / 2.0 if 0 < target_alt_m < below else below)
+
+
+def first_nav_item(items, seq: int) -> MissionItem | None:
+    """The first NAV item at or after ``seq``: where ArduPilot's mission stops once it has run the DO
+    items before it (AP_Mission::advance_current_nav_cmd)."""
+    return next((item for item in items[max(seq, 0):] if item.command in NAV_COMMANDS), None)
 
 
 def _num(value: float, default: float = 0.0) -> float:

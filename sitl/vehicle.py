@@ -25,7 +25,7 @@ from sitl.battery import Battery, flight_current_a
 from sitl.failsafes import Failsafes
 from sitl.mission_protocol import MissionProtocol
 from sitl.mission_store import MissionStore
-from sitl.modes import MODE_CLASSES, NAV_COMMANDS, AutoMode, HoldMode, Mode, TakeoffMode
+from sitl.modes import MODE_CLASSES, AutoMode, HoldMode, Mode, TakeoffMode, first_nav_item
 from sitl.params import ParamTable
 from sitl.personality import FlightLimits, Personality
 from sitl.physics import Gains, State, geodetic_to_ned, ned_to_geodetic, transition
@@ -362,8 +362,8 @@ class Vehicle:
         items before it (a mission's DO_CHANGE_SPEED) do not run again, also for a new mission
         uploaded meanwhile (the upload keeps the index: mission_protocol.py _finish). Measured on
         real ArduCopter 4.5.7: a second mission on one vehicle flew at WPNAV_SPEED."""
-        items = self.store.items()
-        return next((item.seq for item in items[first:] if item.command in NAV_COMMANDS), first)
+        nav = first_nav_item(self.store.items(), first)
+        return first if nav is None else nav.seq
 
     def set_custom_mode(self, custom_mode: int) -> int:
         name = self.personality.mode_name(custom_mode)

@@ -194,14 +194,15 @@ def _take_off(climb_m: float, dt: float):
     z, vz, az = -climb_m, 0.0, 0.0
     accel = min(PX4_ACCEL_Z_M_S2, PX4_TKO_SPEED_M_S / PX4_TKO_RAMP_S)
     below = min(PX4_ALT_RAD_M, 0.5 * climb_m)
-    after = -1  # steps climbed since the altitude was accepted
+    switch_steps = math.ceil(PX4_TAKEOFF_SWITCH_S / dt - 1e-9)  # climbed on once the altitude is accepted
+    left = -1  # steps still to climb, once the altitude was accepted
     for _ in range(int(60.0 / dt)):
-        if after < 0 and z > -below:
-            after = 0
-        if after >= 0:
-            if after * dt >= PX4_TAKEOFF_SWITCH_S - 1e-9:
-                break
-            after += 1
+        if left < 0 and z > -below:
+            left = switch_steps
+        if left == 0:
+            break
+        if left > 0:
+            left -= 1
         az = _tracked(vz, az, min(PX4_TKO_SPEED_M_S, _speed_from_distance(-z, 0.0, accel)), accel, dt)
         vz += az * dt
         z += vz * dt
