@@ -8,6 +8,8 @@ through environment variables:
     PX4_SIH_NOISE_SCALE       passed on to px4 like the rest of the environment: the local build
                               variant of docs/px4-sih.md ("SIH without its noise") scales SIH's
                               hard-coded sensor noise by it (0: none); upstream's px4 ignores it
+    HABC_PX4_QUIET_BUILD      that variant's build directory: the real tier's scale-1 PX4
+                              campaign (tests/realsitl) flies it with PX4_SIH_NOISE_SCALE=0
 
     with start(autopilot, home=(lat, lon, alt_m, heading_deg)) as sitl:
         sitl.connection        # e.g. "tcp:127.0.0.1:5770" (ArduPilot) or "udpin:127.0.0.1:24550" (PX4)

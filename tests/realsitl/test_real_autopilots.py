@@ -5,6 +5,7 @@ stops it. Skipped where the binaries are not configured (see sitl/real.py)."""
 from __future__ import annotations
 
 import json
+import os
 
 import pytest
 
@@ -12,6 +13,7 @@ from habc_mission import api, cli
 from habc_mission.frames import scale_point
 from habc_mission.mission.items import plan_to_mission
 from habc_mission.scenario import resolve
+from sitl import real
 
 AUTOPILOTS = ["ardupilot", "px4"]
 pytestmark = pytest.mark.timeout(900)
@@ -125,6 +127,29 @@ def test_campaign_on_px4_at_scale_5_anchored_at_the_vehicle_passes_all_11_cases(
     sitl = start_real_sitl("px4", case_home("case1"))
     code = cli.main(["campaign", "--scenario", "paper", "--connect", sitl.connection, "--anchor-at-vehicle",
                      "--scale", "5", "--out", str(tmp_path)])
+    out = capsys.readouterr().out
+    assert code == 0, out
+    assert "11 of 11 cases passed" in out
+
+
+# The noise-free SIH variant (docs/px4-sih.md, "SIH without its noise"): PX4 1.15.4 with SIH's sensor
+# noise scaled by PX4_SIH_NOISE_SCALE, its estimator, controllers and parameters unchanged.
+PX4_QUIET_BUILD_ENV = "HABC_PX4_QUIET_BUILD"
+
+
+@pytest.mark.timeout(3600)  # 11 flights of 6-14 m on one SIH in real time, and its boot
+def test_campaign_on_noise_free_px4_at_the_papers_scale_passes_all_11_cases(start_real_sitl, capsys, tmp_path,
+                                                                            monkeypatch):
+    """The paper map at its own size on PX4: stock SIH's 0.2 m GPS noise (no parameter) is more than
+    its margins hold (CASE1_SCALE), so this flies the variant with SIH's noise at zero."""
+    build = os.environ.get(PX4_QUIET_BUILD_ENV, "")
+    if not build:
+        pytest.skip(f"noise-free PX4 SIH not available: {PX4_QUIET_BUILD_ENV} is not set (docs/px4-sih.md)")
+    monkeypatch.setenv(real.PX4_BUILD_ENV, build)
+    monkeypatch.setenv("PX4_SIH_NOISE_SCALE", "0")
+    sitl = start_real_sitl("px4", case_home("case1"))
+    code = cli.main(["campaign", "--scenario", "paper", "--connect", sitl.connection, "--anchor-at-vehicle",
+                     "--out", str(tmp_path)])
     out = capsys.readouterr().out
     assert code == 0, out
     assert "11 of 11 cases passed" in out
