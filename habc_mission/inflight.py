@@ -40,9 +40,10 @@ the events' zones are scaled once here. Per action:
                 its first waypoint (ArduPilot keeps flying a stale item outside WP submode
                 otherwise: docs/swap-measurements.md), and AUTO again if it had been stopped.
                 A path the builder refuses while the vehicle flies on is replanned from where it
-                is then with a wider margin (SwapMonitor.on_refused); one it still refuses, or
-                an upload that fails, counts as a failed upload (SwapMonitor.on_upload(False)): the
-                monitor brakes and retries from rest.
+                is then with a wider margin (SwapMonitor.on_refused); while it is held (also where
+                the watchdog braked during the making), the same once it is at rest; one it still
+                refuses MAX_REFUSED_REPLANS times in a row, or an upload that fails, counts as a
+                failed upload (SwapMonitor.on_upload(False)): the monitor brakes and retries from rest.
     Brake       BRAKE (ArduPilot) / LOITER (PX4); the flight monitor is told (link.flight.Paused).
     ReturnHome  the same upload for the path back to the start, landing there (the start is home:
                 what RTL would add there is the climb to its return altitude); after the landing
@@ -336,7 +337,7 @@ class InFlight:
             braked_meanwhile = self.paused and not was_paused
             self.say(f"  no mission for the new path: {failed}" + ("; the watchdog braked meanwhile (making past "
                                                                    "the latency allowed for)" if braked_meanwhile else ""))
-            if isinstance(failed, NoPathError) and not self.paused:  # the builder's refusal, still flying
+            if isinstance(failed, NoPathError):  # the builder's refusal: replanned, flying on or held
                 refused = self._refused(sample)
                 if refused is not None:
                     return refused
@@ -415,10 +416,18 @@ class InFlight:
 
     def _refused(self, sample: Sample):
         """(directive, the monitor's follow-up, the sample it was decided at) for a path the mission
-        builder refused while the vehicle flies on: replanned from the vehicle's latest position with
-        a wider margin (SwapMonitor.on_refused), at most MAX_REFUSED_REPLANS times in a row; None
-        after that or with no position (the caller counts it a failed upload: brake, retry at rest)."""
-        latest = self._latest_sample(sample) if self.monitor.refusals < MAX_REFUSED_REPLANS else None
+        builder refused: replanned with a wider margin (SwapMonitor.on_refused), at most
+        MAX_REFUSED_REPLANS times in a row, from the vehicle's latest position while it flies on, or
+        once at rest while it is held (also where the watchdog braked while the mission was made:
+        that refusal had counted as a failed upload, PX4 pop-up campaign, paper case8 seeds 7 and 18
+        at 60 %); None after that or with no position (the caller counts it a failed upload: brake,
+        retry at rest)."""
+        if self.monitor.refusals >= MAX_REFUSED_REPLANS:
+            return None
+        if self.paused:
+            why = "the mission builder refused the new path while the vehicle is held"
+            return self._pause(why), self.monitor.on_refused(sample.t_s), sample
+        latest = self._latest_sample(sample)
         if latest is None:
             return None
         self.say(f"  replan with a wider margin from where the vehicle is at t={latest.t_s:.1f} s")

@@ -26,7 +26,8 @@ replan allowed for, with the way onto it from where the vehicle is now crossing 
 gives a replan from where the vehicle is then (its Brake or Upload), or Brake when the caller has
 no such state (:meth:`SwapMonitor.on_late`). A path the mission builder refused while the vehicle
 flies on gives a replan from where it is then with a wider margin (:meth:`SwapMonitor.on_refused`,
-REFUSED_MARGIN_GROWTH), up to MAX_REFUSED_REPLANS in a row. A failed upload gives Brake, and the next
+REFUSED_MARGIN_GROWTH), up to MAX_REFUSED_REPLANS in a row; refused while the vehicle is held, the same
+replan once it is at rest. A failed upload gives Brake, and the next
 sample at rest retries the same replan; after ``MAX_UPLOAD_ATTEMPTS`` failures ReturnHome.
 The swap time of a zone is from its event to the first sample, once the new mission is on the
 vehicle, whose velocity points within ``ON_LEG_DEG`` of the new path's first waypoint, or that is
@@ -200,7 +201,7 @@ class SwapMonitor:
             return [self._home(self.last, f"{self.attempts} uploads failed")]
         return [Brake(f"upload {self.attempts} of the new mission failed: brake, then retry")]
 
-    def on_refused(self, t_s: float, vehicle) -> list:
+    def on_refused(self, t_s: float, vehicle=None) -> list:
         """The mission builder refused the pending replan's path (no mission could be made of it)
         while the vehicle flies on, at ``vehicle`` (its position and velocity at ``t_s``, local
         metres and m/s): replan from there with the margin wider by REFUSED_MARGIN_GROWTH of it for
@@ -208,10 +209,17 @@ class SwapMonitor:
         that a path the builder refuses never stops the vehicle by itself; it brakes only where that
         replan says it must. Nothing went up: the upload attempts are not counted (PX4 pop-up
         campaign, paper case7 seed 17 at 30 % and case8 seed 18 at 60 %: "segment 0 touches
-        obstacle 'pentagon'", the upload failed and the vehicle braked with the way on clear)."""
+        obstacle 'pentagon'", the upload failed and the vehicle braked with the way on clear).
+        Without ``vehicle`` the vehicle is held (braked, maybe still slowing): Brake, and the replan
+        with the wider margin once it is at rest, again no upload attempt (a refusal after the
+        watchdog braked had counted as a failed upload: PX4 paper case8 seeds 7 and 18 at 60 %)."""
         if self.finished:
             return []
         self.refusals += 1
+        if vehicle is None:
+            self._braking()
+            return [Brake(f"the mission builder refused the new path ({self.refusals} in a row) while the vehicle "
+                          "is held: replan at rest with a wider margin")]
         position, velocity = vehicle
         return self._replan(t_s, np.asarray(position, float), velocity)
 

@@ -475,23 +475,34 @@ def test_a_late_swap_whose_way_on_is_no_longer_clear_replans_from_where_the_vehi
     assert brakes == [1] and asked == [(10.0, "late", None)] and [type(a) for a in more] == [Brake]
 
 
-def refused_swap(case1, *, refusals_before: int = 0, paused: bool = False):
+def refused_swap(case1, *, refusals_before: int = 0, paused: bool = False, stalled: bool = False, brakes=None):
     """InFlight._upload (held_flight) of a path the mission builder refuses, the vehicle's latest
-    position 0.5 m east of the sample's, 0.5 vehicle s later. (what _upload returned, the monitor's
-    on_refused calls, its on_upload calls)."""
+    position 0.5 m east of the sample's, 0.5 vehicle s later; ``stalled``: the refusal comes 0.15
+    wall s after the watchdog was due (held_flight: 0.3 wall s in), the way on no longer clear and
+    the vehicle unable to stop short of a zone, so it braked meanwhile (``brakes`` hears each BRAKE).
+    (what _upload returned, the monitor's on_refused calls, its on_upload calls)."""
     scenario = case1[0]
     flight = held_flight(way_on_checked=True, paused=paused)
     flight.boot_offset_s, flight.world = 0.0, scenario
     lat, lon, _ = local_to_geodetic(0.5, 0.0, scenario.origin)
+    brakes = [] if brakes is None else brakes
     flight.client = SimpleNamespace(latest_position=lambda: FlightEvent("position", t_s=10.5, lat_deg=lat, lon_deg=lon),
-                                    brake=lambda: None)
+                                    brake=lambda: brakes.append(1))
     replanned, asked, failed = Upload(path=((0.5, 0.0), (2.0, 1.0)), first=1, reason="replanned"), [], []
     flight.monitor.refusals = refusals_before
-    flight.monitor.on_refused = lambda t_s, vehicle: asked.append((t_s, vehicle)) or [replanned]
+    # as SwapMonitor.on_refused: from a moving vehicle a replan (here its Upload), a held one Brake
+    flight.monitor.on_refused = lambda t_s, vehicle=None: asked.append((t_s, vehicle)) or (
+        [replanned] if vehicle is not None else [Brake("refused while held: replan at rest")])
     flight.monitor.on_upload = lambda ok, t_s, flown=None, refused=False: failed.append((ok, refused)) or [
         Brake("upload failed")]
+    if stalled:
+        flight._watchdog = InFlight._watchdog.__get__(flight)
+        flight._still_flyable = lambda ahead, velocity, latency_s: False
+        flight._can_still_stop = lambda velocity, latency_s: False
 
     def builder_refuses(path, first, here):
+        if stalled:
+            time.sleep(0.45)
         raise NoPathError("plan for paper case8-swap at scale 1: segment 0 touches obstacle 'pentagon' inflated "
                           "by the margin 0.19 m")
 
@@ -510,9 +521,23 @@ def test_a_path_the_builder_refuses_in_flight_is_replanned_from_where_the_vehicl
     ((t_s, vehicle),) = asked
     assert t_s == pytest.approx(10.5) and at.x_m == pytest.approx(0.5)
     assert np.allclose(vehicle[0], (0.5, 0.0), atol=1e-6) and np.allclose(vehicle[1], (1.0, 0.0), atol=1e-6)
-    # refused that many times in a row, or at rest: a failed upload (brake, retry at rest with the margin wider)
-    for out, asked, failed in (refused_swap(case1, refusals_before=MAX_REFUSED_REPLANS), refused_swap(case1, paused=True)):
+    # refused that many times in a row: a failed upload (brake, retry at rest with the margin wider)
+    for paused in (False, True):
+        out, asked, failed = refused_swap(case1, refusals_before=MAX_REFUSED_REPLANS, paused=paused)
         assert not asked and failed == [(False, True)] and [type(a) for a in out[1]] == [Brake]
+
+
+def test_a_path_the_builder_refuses_while_the_vehicle_is_held_is_replanned_at_rest_not_a_failed_upload(case1):
+    # held from the start, or braked by the watchdog while the refused mission was made (its making
+    # past the latency allowed for): the monitor replans at rest with the wider margin (test_swap),
+    # and no upload attempt is counted; on main both were failed uploads (PX4 pop-up campaign, paper
+    # case8 seeds 7 and 18 at 60 %: "the watchdog braked meanwhile", then "upload 1 ... failed")
+    brakes = []
+    for (directive, more, _), asked, failed in (refused_swap(case1, paused=True),
+                                                refused_swap(case1, stalled=True, brakes=brakes)):
+        assert not failed and [vehicle for _, vehicle in asked] == [None] and [type(a) for a in more] == [Brake]
+        assert isinstance(directive, Paused)  # the flight monitor learns of the hold (the watchdog's BRAKE)
+    assert brakes == [1]  # the watchdog's, once: the held vehicle is not braked again
 
 
 def slow_making(case1, *, zone_x_m: float, autopilot: str = "ardupilot") -> list:

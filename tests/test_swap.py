@@ -288,15 +288,22 @@ def test_a_path_the_builder_refused_is_replanned_with_a_wider_margin(paper):
         assert monitor.pending.min_clearance_m >= margin - 1e-9
 
 
-def test_a_path_the_builder_refused_in_flight_is_replanned_from_where_the_vehicle_is(paper):
-    # not a brake: the replan from the vehicle's state then, with the margin wider for each refusal in
-    # a row; nothing went up, so no upload attempt is counted
+def replanning_at_the_start(paper):
+    """(a monitor whose zone, known at once, had it replan at the start, the unit heading there)."""
     scenario, path = paper
     events = events_from_dict({"events": [{"at_s": 0.0, "action": "add", "zone": zone_on(path, 0.4)}]}, scenario)
     monitor = SwapMonitor(scenario, path, events)
     heading = (path[1] - path[0]) / float(np.hypot(*(path[1] - path[0])))
     (upload,) = monitor.on_sample(0.0, path[0], heading)
     assert isinstance(upload, Upload)
+    return monitor, heading
+
+
+def test_a_path_the_builder_refused_in_flight_is_replanned_from_where_the_vehicle_is(paper):
+    # not a brake: the replan from the vehicle's state then, with the margin wider for each refusal in
+    # a row; nothing went up, so no upload attempt is counted
+    scenario, path = paper
+    monitor, heading = replanning_at_the_start(paper)
     for k in (1, 2):
         at = path[0] + 0.1 * k * heading
         (again,) = monitor.on_refused(0.1 * k, (at, heading))
@@ -306,6 +313,19 @@ def test_a_path_the_builder_refused_in_flight_is_replanned_from_where_the_vehicl
     monitor.on_upload(True, 0.3)
     assert monitor.refusals == 0
 
+
+def test_a_path_the_builder_refused_while_the_vehicle_is_held_is_replanned_at_rest_with_a_wider_margin(paper):
+    # held (the watchdog braked while the refused mission was made): Brake, then the replan once at
+    # rest with the margin wider, as in flight, and no upload attempt counted (on main: a failed upload)
+    scenario, path = paper
+    monitor, heading = replanning_at_the_start(paper)
+    assert [type(a) for a in monitor.on_refused(0.1)] == [Brake]
+    assert monitor.attempts == 0 and monitor.waiting and monitor.records[0].braked
+    at = path[0] + 0.3 * heading
+    actions = [a for k in range(6) for a in monitor.on_sample(0.2 + 0.2 * k, at, (0.0, 0.0))]
+    assert [type(a) for a in actions] == [Upload] and np.allclose(actions[0].path[0], at)
+    assert monitor.pending.margin_m == pytest.approx((1.0 + REFUSED_MARGIN_GROWTH) * scenario.margin_m)
+    assert monitor.attempts == 0
 
 
 def test_where_the_latency_allowed_for_leaves_no_first_leg_the_swap_as_measured_is_planned_for():
