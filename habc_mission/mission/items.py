@@ -48,7 +48,7 @@ import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from ..errors import InputError, NoPathError
-from ..frames import check_scale, deg_to_e7, e7_to_local, flown_case, geodetic_to_local, local_to_geodetic
+from ..frames import check_scale, deg_to_e7, e7_to_local, flown_case, local_to_geodetic
 from ..geometry import first_conflict, path_is_clear
 from ..link.items import MissionItem
 from ..planning.plan import Plan
@@ -211,11 +211,13 @@ def mission_path_m(mission: Mission, world: Scenario) -> np.ndarray | None:
     """The start (the mission's home) and its outbound NAV_WAYPOINTs, in ``world``'s local metres
     (the flown map): the path the vehicle was told to fly, which the flown-track placement moves
     off the plan's. None for a mission that does not say which items are its waypoints (read from
-    a file)."""
+    a file). The start as the wire's degE7 has it, as its NAV_TAKEOFF does: a swap's escape flies that
+    item as its first waypoint, and the monitor took it 4.6 mm off where the vehicle was told
+    (test_inflight's pop-up on PX4 under load, braked inside the zone's margin)."""
     if not mission.waypoint_seqs:
         return None
     by_seq = {item.seq: item for item in mission.items}
-    start = np.array(geodetic_to_local(mission.home[0], mission.home[1], world.origin), float).ravel()
+    start = np.array(e7_to_local(deg_to_e7(mission.home[0]), deg_to_e7(mission.home[1]), world.origin), float).ravel()
     lat_e7 = np.array([by_seq[seq].x for seq in mission.waypoint_seqs])
     lon_e7 = np.array([by_seq[seq].y for seq in mission.waypoint_seqs])
     x, y = e7_to_local(lat_e7, lon_e7, world.origin)

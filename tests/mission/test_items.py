@@ -14,7 +14,7 @@ from habc_mission.link.items import MISSION, MissionItem
 from habc_mission.mission.corner_cut import HOLD_S, predicted_clearance_m
 from habc_mission.mission.items import (FRAME_POSITION, PX4_MIN_ACCEPTANCE_RADIUS_M, WIRE_TOLERANCE_M, Mission,
                                         acceptance_radius_m, for_autopilot, home_item,
-                                        plan_to_mission, renumber)
+                                        mission_path_m, plan_to_mission, renumber)
 
 from .cases import PATH, make_plan, square_scenario
 
@@ -166,3 +166,16 @@ def test_for_autopilot_moves_do_jump_targets_with_their_items():
     px4 = for_autopilot(ap, "px4")
     assert px4.items[1].param1 == 0.0 and px4.items[int(px4.items[1].param1)].command == waypoint.command
     assert for_autopilot(px4, "ardupilot").items == ap.items
+
+
+@pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
+def test_the_path_told_starts_where_the_takeoff_item_is_on_the_wire(autopilot):
+    # an in-flight escape flies its NAV_TAKEOFF as the first waypoint (inflight.InFlight.mission_items):
+    # the path told must start there, not at the unrounded start up to half a degE7 (5.5 mm) off
+    # (test_inflight's pop-up on PX4 under load: 4.6 mm, past its 1 mm check)
+    scenario = square_scenario()
+    off = [(PATH[0][0] + 0.0043, PATH[0][1] - 0.0037), *PATH[1:]]  # a start between degE7 steps
+    m = plan_to_mission(make_plan(off), scenario, autopilot=autopilot, for_time=False)
+    (takeoff,) = [it for it in m.items if it.command == mavlink2.MAV_CMD_NAV_TAKEOFF]
+    told = mission_path_m(m, scenario)
+    assert np.allclose(told[0], e7_to_local(takeoff.x, takeoff.y, scenario.origin), atol=1e-6)
