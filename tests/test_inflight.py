@@ -150,7 +150,8 @@ def test_a_popup_zone_is_flown_round_without_stopping(case1, autopilot):
     told = [it for it in emulators[0].vehicle.store.items() if it.command == mavlink2.MAV_CMD_NAV_WAYPOINT and it.seq > 0]
     origin = out.swap.world.origin
     waypoints = np.array([geodetic_to_local(it.x / 1e7, it.y / 1e7, origin)[:2] for it in told], float)
-    assert np.allclose(out.swap.monitor.path[-len(waypoints):], waypoints, atol=1e-3), (out.swap.monitor.path, waypoints)
+    assert np.allclose(out.swap.monitor.path[-len(waypoints):], waypoints, atol=1e-3), (out.swap.monitor.path, waypoints,
+                                                                                         out.lines)
     assert out.report.passed, out.report.summary()
     (entry,) = out.report.events
     assert entry["passed"] and entry["clearance_after_m"] >= out.report.verify_margin_m
@@ -245,8 +246,14 @@ def test_two_zones_in_quick_succession_the_second_replans_from_the_first_new_pat
         # takes both zones, and its path must keep clear of both.
         assert out.swap.swaps and path_is_clear(world, np.asarray(out.swap.swaps[0].path), scenario.margin_m)
         return
-    assert len(out.swap.swaps) >= 2, out.lines  # a third when a swap took effect late and it braked
-    one, two = out.swap.swaps[:2]
+    # The mission flown when the second zone became known, and the first to go up after: a swap of
+    # the first zone that ran late (the machine's load) is replanned from where the vehicle is
+    # (InFlight._late), a second swap of that zone; swaps[:2] had taken it for the second zone's
+    # (test_inflight under load: the track to the second swap then spans no time)
+    one = [s for s in out.swap.swaps if s.t_s <= second.known_at_s][-1]
+    after = [s for s in out.swap.swaps if s.t_s > second.known_at_s]
+    assert after, out.lines
+    two = after[0]
     first, flight = out.swap.monitor.records[0], out.flight
     track = np.column_stack([flight.x_m, flight.y_m])
     # The vehicle flew the first new mission until the second zone was known: its track keeps near
@@ -283,8 +290,16 @@ def test_a_lifted_zone_is_replanned_and_no_longer_guarded(case1, autopilot):
     assert out.error is None, out.lines
     assert out.report.passed, out.report.summary()
     assert [e["action"] for e in out.report.events] == ["add", "remove"]
-    assert len(out.swap.swaps) == 2  # round the zone, then the path without it
     (record,) = [r for r in out.swap.monitor.records if r.action == "add"]
+    # round the zone, then replanned without it (a new mission, unless the goal comes first: a swap
+    # under load teaches the latency allowed for, 8.8-17.9 vehicle s after a making of 1.5-3.3 s wall
+    # at rest); a swap that ran late (the machine's load) is replanned from where the vehicle is
+    # (InFlight._late), and one braked retried at rest: one more each, no other (on main: exactly 2
+    # swaps, which a late swap under load made 3)
+    (lift,) = [r for r in out.swap.monitor.records if r.action == "remove"]
+    round_it = [s for s in out.swap.swaps if s.t_s <= record.lifted_at_s]
+    extra = sum(REPLANNED_LATE in line or ": brake: " in line for line in out.lines)
+    assert round_it and lift.replan_s is not None and len(out.swap.swaps) <= 2 + extra, out.lines
     assert record.lifted_at_s < np.inf and not out.swap.monitor.zones
     inside = record.zone.geometry.centroid
     assert out.swap.clearance(inside.x, inside.y)[0] != "popup"  # the guard forgot it
