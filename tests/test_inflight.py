@@ -150,7 +150,8 @@ def test_a_popup_zone_is_flown_round_without_stopping(case1, autopilot):
     told = [it for it in emulators[0].vehicle.store.items() if it.command == mavlink2.MAV_CMD_NAV_WAYPOINT and it.seq > 0]
     origin = out.swap.world.origin
     waypoints = np.array([geodetic_to_local(it.x / 1e7, it.y / 1e7, origin)[:2] for it in told], float)
-    assert np.allclose(out.swap.monitor.path[-len(waypoints):], waypoints, atol=1e-3), (out.swap.monitor.path, waypoints)
+    assert np.allclose(out.swap.monitor.path[-len(waypoints):], waypoints, atol=1e-3), (out.swap.monitor.path, waypoints,
+                                                                                         out.lines)
     assert out.report.passed, out.report.summary()
     (entry,) = out.report.events
     assert entry["passed"] and entry["clearance_after_m"] >= out.report.verify_margin_m
@@ -245,8 +246,14 @@ def test_two_zones_in_quick_succession_the_second_replans_from_the_first_new_pat
         # takes both zones, and its path must keep clear of both.
         assert out.swap.swaps and path_is_clear(world, np.asarray(out.swap.swaps[0].path), scenario.margin_m)
         return
-    assert len(out.swap.swaps) >= 2, out.lines  # a third when a swap took effect late and it braked
-    one, two = out.swap.swaps[:2]
+    # The mission flown when the second zone became known, and the first to go up after: a swap of
+    # the first zone that ran late (the machine's load) is replanned from where the vehicle is
+    # (InFlight._late), a second swap of that zone; swaps[:2] had taken it for the second zone's
+    # (test_inflight under load: the track to the second swap then spans no time)
+    one = [s for s in out.swap.swaps if s.t_s <= second.known_at_s][-1]
+    after = [s for s in out.swap.swaps if s.t_s > second.known_at_s]
+    assert after, out.lines
+    two = after[0]
     first, flight = out.swap.monitor.records[0], out.flight
     track = np.column_stack([flight.x_m, flight.y_m])
     # The vehicle flew the first new mission until the second zone was known: its track keeps near
@@ -283,8 +290,16 @@ def test_a_lifted_zone_is_replanned_and_no_longer_guarded(case1, autopilot):
     assert out.error is None, out.lines
     assert out.report.passed, out.report.summary()
     assert [e["action"] for e in out.report.events] == ["add", "remove"]
-    assert len(out.swap.swaps) == 2  # round the zone, then the path without it
     (record,) = [r for r in out.swap.monitor.records if r.action == "add"]
+    # round the zone, then replanned without it (a new mission, unless the goal comes first: a swap
+    # under load teaches the latency allowed for, 8.8-17.9 vehicle s after a making of 1.5-3.3 s wall
+    # at rest); a swap that ran late (the machine's load) is replanned from where the vehicle is
+    # (InFlight._late), and one braked retried at rest: one more each, no other (on main: exactly 2
+    # swaps, which a late swap under load made 3)
+    (lift,) = [r for r in out.swap.monitor.records if r.action == "remove"]
+    round_it = [s for s in out.swap.swaps if s.t_s <= record.lifted_at_s]
+    extra = sum(REPLANNED_LATE in line or ": brake: " in line for line in out.lines)
+    assert round_it and lift.replan_s is not None and len(out.swap.swaps) <= 2 + extra, out.lines
     assert record.lifted_at_s < np.inf and not out.swap.monitor.zones
     inside = record.zone.geometry.centroid
     assert out.swap.clearance(inside.x, inside.y)[0] != "popup"  # the guard forgot it
@@ -475,23 +490,34 @@ def test_a_late_swap_whose_way_on_is_no_longer_clear_replans_from_where_the_vehi
     assert brakes == [1] and asked == [(10.0, "late", None)] and [type(a) for a in more] == [Brake]
 
 
-def refused_swap(case1, *, refusals_before: int = 0, paused: bool = False):
+def refused_swap(case1, *, refusals_before: int = 0, paused: bool = False, stalled: bool = False, brakes=None):
     """InFlight._upload (held_flight) of a path the mission builder refuses, the vehicle's latest
-    position 0.5 m east of the sample's, 0.5 vehicle s later. (what _upload returned, the monitor's
-    on_refused calls, its on_upload calls)."""
+    position 0.5 m east of the sample's, 0.5 vehicle s later; ``stalled``: the refusal comes 0.15
+    wall s after the watchdog was due (held_flight: 0.3 wall s in), the way on no longer clear and
+    the vehicle unable to stop short of a zone, so it braked meanwhile (``brakes`` hears each BRAKE).
+    (what _upload returned, the monitor's on_refused calls, its on_upload calls)."""
     scenario = case1[0]
     flight = held_flight(way_on_checked=True, paused=paused)
     flight.boot_offset_s, flight.world = 0.0, scenario
     lat, lon, _ = local_to_geodetic(0.5, 0.0, scenario.origin)
+    brakes = [] if brakes is None else brakes
     flight.client = SimpleNamespace(latest_position=lambda: FlightEvent("position", t_s=10.5, lat_deg=lat, lon_deg=lon),
-                                    brake=lambda: None)
+                                    brake=lambda: brakes.append(1))
     replanned, asked, failed = Upload(path=((0.5, 0.0), (2.0, 1.0)), first=1, reason="replanned"), [], []
     flight.monitor.refusals = refusals_before
-    flight.monitor.on_refused = lambda t_s, vehicle: asked.append((t_s, vehicle)) or [replanned]
+    # as SwapMonitor.on_refused: from a moving vehicle a replan (here its Upload), a held one Brake
+    flight.monitor.on_refused = lambda t_s, vehicle=None: asked.append((t_s, vehicle)) or (
+        [replanned] if vehicle is not None else [Brake("refused while held: replan at rest")])
     flight.monitor.on_upload = lambda ok, t_s, flown=None, refused=False: failed.append((ok, refused)) or [
         Brake("upload failed")]
+    if stalled:
+        flight._watchdog = InFlight._watchdog.__get__(flight)
+        flight._still_flyable = lambda ahead, velocity, latency_s: False
+        flight._can_still_stop = lambda velocity, latency_s: False
 
     def builder_refuses(path, first, here):
+        if stalled:
+            time.sleep(0.45)
         raise NoPathError("plan for paper case8-swap at scale 1: segment 0 touches obstacle 'pentagon' inflated "
                           "by the margin 0.19 m")
 
@@ -510,9 +536,23 @@ def test_a_path_the_builder_refuses_in_flight_is_replanned_from_where_the_vehicl
     ((t_s, vehicle),) = asked
     assert t_s == pytest.approx(10.5) and at.x_m == pytest.approx(0.5)
     assert np.allclose(vehicle[0], (0.5, 0.0), atol=1e-6) and np.allclose(vehicle[1], (1.0, 0.0), atol=1e-6)
-    # refused that many times in a row, or at rest: a failed upload (brake, retry at rest with the margin wider)
-    for out, asked, failed in (refused_swap(case1, refusals_before=MAX_REFUSED_REPLANS), refused_swap(case1, paused=True)):
+    # refused that many times in a row: a failed upload (brake, retry at rest with the margin wider)
+    for paused in (False, True):
+        out, asked, failed = refused_swap(case1, refusals_before=MAX_REFUSED_REPLANS, paused=paused)
         assert not asked and failed == [(False, True)] and [type(a) for a in out[1]] == [Brake]
+
+
+def test_a_path_the_builder_refuses_while_the_vehicle_is_held_is_replanned_at_rest_not_a_failed_upload(case1):
+    # held from the start, or braked by the watchdog while the refused mission was made (its making
+    # past the latency allowed for): the monitor replans at rest with the wider margin (test_swap),
+    # and no upload attempt is counted; on main both were failed uploads (PX4 pop-up campaign, paper
+    # case8 seeds 7 and 18 at 60 %: "the watchdog braked meanwhile", then "upload 1 ... failed")
+    brakes = []
+    for (directive, more, _), asked, failed in (refused_swap(case1, paused=True),
+                                                refused_swap(case1, stalled=True, brakes=brakes)):
+        assert not failed and [vehicle for _, vehicle in asked] == [None] and [type(a) for a in more] == [Brake]
+        assert isinstance(directive, Paused)  # the flight monitor learns of the hold (the watchdog's BRAKE)
+    assert brakes == [1]  # the watchdog's, once: the held vehicle is not braked again
 
 
 def slow_making(case1, *, zone_x_m: float, autopilot: str = "ardupilot") -> list:
