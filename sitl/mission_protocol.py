@@ -45,6 +45,7 @@ _C = mavlink2
 ACCEPTED = _C.MAV_MISSION_ACCEPTED
 MAV_MISSION_ERROR = _C.MAV_MISSION_ERROR
 INT32_MIN, INT32_MAX = -(2 ** 31), 2 ** 31 - 1
+AP_MISSION_CMD_INDEX_NONE = 65535  # ArduPilot's nav index before a mission starts (AP_Mission.h:40)
 
 # ArduPilot reports frames without the _INT suffix on download (measured: 6 comes back as 3).
 _NON_INT_FRAME = {
@@ -99,6 +100,17 @@ class MissionBehaviour:
     # "Unexpected mission type", mavlink_mission.cpp:1067-1071, checked before anything else). PX4's
     # MISSION_ACK carries the type of its own transfer (send_mission_ack, :270), ArduPilot's the item's.
     acks_in_transfer_type: bool = False
+    # A download's ``current`` flag: ArduPilot sets it where the item's command id equals the nav
+    # index (a quirk of MissionItemProtocol_Waypoints.cpp:97-102), others on the current item.
+    current_by_command_id: bool = False
+    # PX4 runs one transfer at a time with one partner (mavlink_mission.cpp _state,
+    # _transfer_partner_sysid/compid): a second MISSION_REQUEST_LIST of the same type restarts the
+    # download for whoever sent it (:733-758), requests out of its order end it with
+    # MISSION_ACK(ERROR) (:825-846), others' requests and acks get "partner id mismatch" (:882-886,
+    # :683-688), a list of another type or during an upload is ignored (:767-771); idle requests
+    # are ignored (:866-872) and a download silent for 5 s ends with "Operation timeout" (:562-575).
+    # ArduPilot serves every request from its store (MissionItemProtocol.cpp:103-160).
+    one_transfer: bool = False
 
     def __post_init__(self) -> None:
         if self.upload_request not in (REQUEST_LEGACY, REQUEST_LEGACY_FIRST, REQUEST_INT):
@@ -112,13 +124,13 @@ class MissionBehaviour:
 ARDUPILOT = MissionBehaviour(
     name="ardupilot", home_at_seq0=True, upload_request=REQUEST_LEGACY, download_non_int_frames=True,
     item_timeout_s=1.0, max_retries=8, min_current_seq=1, partial_write=True, storage_model="ardupilot",
-    out_of_sequence_ack=True,
+    out_of_sequence_ack=True, current_by_command_id=True,
     capacity=MappingProxyType({MISSION: 724, FENCE: 1000, RALLY: 1000}),
 )
 PX4 = MissionBehaviour(
     name="px4", home_at_seq0=False, upload_request=REQUEST_LEGACY_FIRST, download_non_int_frames=False,
     item_timeout_s=0.25, max_retries=20, current_from_upload=True, storage_model="px4",
-    reacks_repeated_last_item=True, acks_in_transfer_type=True,
+    reacks_repeated_last_item=True, acks_in_transfer_type=True, one_transfer=True,
     capacity=MappingProxyType({MISSION: 2000, FENCE: 1000, RALLY: 1000}),
 )
 
@@ -158,6 +170,7 @@ class _Upload:
 class _Download:
     snapshot: tuple[MissionItem, ...]
     last_activity_s: float
+    mission_type: int = MISSION
 
 
 @dataclass(frozen=True)
@@ -199,6 +212,7 @@ class MissionProtocol:
         self._upload: _Upload | None = None
         self._downloads: dict[tuple[int, int, int, int], _Download] = {}
         self._transfer_seq = _TransferSeq(MISSION, 0)
+        self._partner: tuple[int, int] | None = None  # PX4's _transfer_partner_sysid/compid
         self._lock = threading.RLock()
         self._handlers: dict[str, Callable[[Any, Any], None]] = {
             "MISSION_COUNT": self._on_count,
@@ -276,6 +290,8 @@ class MissionProtocol:
                    if now - session.last_activity_s > self.behaviour.download_timeout_s]
         for key in expired:
             del self._downloads[key]
+            if self.behaviour.one_transfer:
+                self._status(_C.MAV_SEVERITY_CRITICAL, "Operation timeout")
 
     def set_current(self, seq: int) -> bool:
         """MISSION_SET_CURRENT / MAV_CMD_DO_SET_MISSION_CURRENT: broadcast MISSION_CURRENT on success,
@@ -338,6 +354,7 @@ class MissionProtocol:
             return
         self._upload = _Upload(msg.get_srcSystem(), msg.get_srcComponent(), link, mission_type, count,
                                last_progress_wall_s=self._wall_now())
+        self._partner = (msg.get_srcSystem(), msg.get_srcComponent())
         self._transfer_seq = _TransferSeq(mission_type, 0)
         self._request_item(self._upload)
 
@@ -402,9 +419,12 @@ class MissionProtocol:
                 current_seq = next((item.seq for item in upload.items if item.current), kept)
             elif self.behaviour.min_current_seq < len(upload.items):
                 # ArduPilot keeps its mission's nav index across an upload (AP_Mission writes the
-                # items, _nav_cmd.index stays): the new list is resumed there (vehicle._restart_seq)
+                # items, _nav_cmd.index stays): the new list is resumed there (vehicle._restart_seq).
+                # Before a mission has started the index is AP_MISSION_CMD_INDEX_NONE, reported as
+                # 0 (AP_Mission.h:569-572) and kept so: MISSION_CURRENT 0 after an upload on a fresh
+                # boot and after a second one (tests/data/traces/ardupilot-current-after-upload.tlog)
                 kept = self.store.current_seq
-                current_seq = kept if self.behaviour.min_current_seq <= kept < len(upload.items) \
+                current_seq = kept if kept == 0 or self.behaviour.min_current_seq <= kept < len(upload.items) \
                     else self.behaviour.min_current_seq
         try:
             self.store.replace(upload.mission_type, items, current_seq=current_seq)
@@ -470,6 +490,9 @@ class MissionProtocol:
 
     def _on_request_list(self, msg: Any, link: Any) -> None:
         mission_type = _mission_type(msg)
+        if self.behaviour.one_transfer:
+            self._one_transfer_request_list(msg, link, mission_type)
+            return
         if self._refuse_download(msg, link, mission_type):
             return
         snapshot = self._download_items(mission_type)
@@ -478,8 +501,56 @@ class MissionProtocol:
         link.send(mavlink2.MAVLink_mission_count_message(
             msg.get_srcSystem(), msg.get_srcComponent(), len(snapshot), mission_type))
 
+    def _one_transfer_request_list(self, msg: Any, link: Any, mission_type: int) -> None:
+        """PX4's MISSION_REQUEST_LIST (mavlink_mission.cpp:719-775, see one_transfer)."""
+        if mission_type not in MISSION_TYPES:
+            self._ack(link, msg, _C.MAV_MISSION_UNSUPPORTED, mission_type)
+            return
+        sending = self._sending()
+        if sending is not None and self._transfer_seq.next_seq == len(sending.snapshot):
+            self._downloads.clear()  # all items sent, the ACK lost: a new list may start (:726-731)
+            sending = None
+        if self._upload is not None or (sending is not None and sending.mission_type != mission_type):
+            self._status(_C.MAV_SEVERITY_INFO, "Mission download request ignored, already active")
+            return
+        self._downloads.clear()  # the same type: restarted for this partner (:733-758)
+        snapshot = self._download_items(mission_type)
+        self._partner = (msg.get_srcSystem(), msg.get_srcComponent())
+        self._downloads[self._session_key(msg, link, mission_type)] = _Download(snapshot, self._now(), mission_type)
+        self._transfer_seq = _TransferSeq(mission_type, 0)
+        link.send(mavlink2.MAVLink_mission_count_message(*self._partner, len(snapshot), mission_type))
+
+    def _sending(self) -> _Download | None:
+        """PX4: the one download in progress (one_transfer keeps at most one)."""
+        return next(iter(self._downloads.values()), None)
+
+    def _one_transfer_request(self, msg: Any, link: Any, mission_type: int) -> None:
+        """PX4's MISSION_REQUEST(_INT) (mavlink_mission.cpp:802-887, see one_transfer)."""
+        if (msg.get_srcSystem(), msg.get_srcComponent()) != self._partner:
+            self._status(_C.MAV_SEVERITY_CRITICAL, "WPM: REJ. CMD: partner id mismatch")
+            return
+        if self._upload is not None:
+            self._status(_C.MAV_SEVERITY_CRITICAL, "WPM: REJ. CMD: Busy")
+            return
+        sending = self._sending()
+        if sending is None or sending.mission_type != mission_type:
+            return  # idle: ignored without a word; another type: a warning on PX4's console only
+        sending.last_activity_s = self._now()
+        seq, next_seq = int(msg.seq), self._transfer_seq.next_seq
+        if seq == next_seq and seq < len(sending.snapshot):
+            self._transfer_seq = _TransferSeq(mission_type, seq + 1)
+        elif seq != next_seq - 1 or seq >= len(sending.snapshot):
+            self._downloads.clear()
+            self._ack(link, msg, MAV_MISSION_ERROR, mission_type)
+            self._status(_C.MAV_SEVERITY_CRITICAL, "WPM: REJ. CMD: Req. WP was unexpected")
+            return
+        self._send_item(msg, link, mission_type, seq, sending.snapshot[seq])
+
     def _on_request(self, msg: Any, link: Any) -> None:
         mission_type = _mission_type(msg)
+        if self.behaviour.one_transfer:
+            self._one_transfer_request(msg, link, mission_type)
+            return
         if self._refuse_download(msg, link, mission_type):
             return
         session = self._downloads.get(self._session_key(msg, link, mission_type))
@@ -494,13 +565,16 @@ class MissionProtocol:
             return
         if self._transfer_seq == _TransferSeq(mission_type, seq):
             self._transfer_seq = _TransferSeq(mission_type, seq + 1)
-        item = items[seq]
+        self._send_item(msg, link, mission_type, seq, items[seq])
+
+    def _send_item(self, msg: Any, link: Any, mission_type: int, seq: int, item: MissionItem) -> None:
+        """Answer a request for ``item`` in the request's variant (MISSION_REQUEST: legacy floats)."""
         if self.behaviour.home_at_seq0 and mission_type == MISSION and seq == 0:
             item = self.home_item()  # home as it is now
         frame = item.frame
         if self.behaviour.download_non_int_frames:
             frame = _NON_INT_FRAME.get(frame, frame)
-        current = int(mission_type == MISSION and seq == self.store.current_seq)
+        current = self._current_flag(mission_type, seq, item)
         target = (msg.get_srcSystem(), msg.get_srcComponent())
         if msg.get_type() == "MISSION_REQUEST":
             # Legacy clients get the legacy float message (lat/lon in degrees for global frames).
@@ -514,8 +588,22 @@ class MissionProtocol:
                 item.param1, item.param2, item.param3, item.param4, item.x, item.y, item.z, mission_type)
         link.send(reply)
 
+    def _current_flag(self, mission_type: int, seq: int, item: MissionItem) -> int:
+        """A download's ``current``: the item being flown; ArduPilot's get_item compares the
+        item's command id with the nav index instead (MissionItemProtocol_Waypoints.cpp:97-102), so
+        its read-back flags no item (recorded: none after an upload, whatever the index)."""
+        if mission_type != MISSION:
+            return 0
+        if self.behaviour.current_by_command_id:
+            nav_index = self.store.current_seq or AP_MISSION_CMD_INDEX_NONE
+            return int(item.command == nav_index)
+        return int(seq == self.store.current_seq)
+
     def _on_ack(self, msg: Any, link: Any) -> None:
         mission_type = _mission_type(msg)
+        if self.behaviour.one_transfer and (msg.get_srcSystem(), msg.get_srcComponent()) != self._partner:
+            self._status(_C.MAV_SEVERITY_CRITICAL, "REJ. WP CMD: partner id mismatch")  # :683-688
+            return
         upload = self._upload
         if upload is not None and self._is_partner(upload, msg, link):
             if msg.type == _C.MAV_MISSION_UNSUPPORTED and self.behaviour.upload_request == REQUEST_LEGACY_FIRST:
@@ -603,9 +691,10 @@ class MissionProtocol:
         return (upload.link is link and upload.sysid == msg.get_srcSystem()
                 and upload.compid == msg.get_srcComponent())
 
-    @staticmethod
-    def _session_key(msg: Any, link: Any, mission_type: int) -> tuple[int, int, int, int]:
-        return (msg.get_srcSystem(), msg.get_srcComponent(), id(link), mission_type)
+    def _session_key(self, msg: Any, link: Any, mission_type: int) -> tuple[int, int, int, int]:
+        # PX4's one transfer belongs to the partner's ids on any link (a mavlink instance)
+        link_id = 0 if self.behaviour.one_transfer else id(link)
+        return (msg.get_srcSystem(), msg.get_srcComponent(), link_id, mission_type)
 
     def _answered_type(self, msg: Any, transfer_type: int) -> int:
         """The mission_type of a MISSION_ACK answering ``msg`` during a transfer of ``transfer_type``."""

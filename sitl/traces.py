@@ -10,9 +10,14 @@ tests can replay the ground station's side against the emulator and compare the 
     trace.downloads[0].items                             # what the vehicle sent back
     trace.positions                                      # (t_s, lat_deg, lon_deg, rel_alt_m) rows
     trace.truth                                          # the same from PX4 SIH's groundtruth, if streamed
+
+``read_exchange(path)`` reads a scripted exchange (tools/record_exchanges.py) as steps: each
+mission-protocol message the ground station sent after its first upload, with what the vehicle
+answered before the next one.
 """
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -119,3 +124,58 @@ def _above_ground(rows: list) -> np.ndarray:
     if len(truth):
         truth[:, 3] -= truth[:GROUND_SAMPLES, 3].mean()
     return truth
+
+
+# What a vehicle says about a mission transfer in text (PX4: mavlink_mission.cpp; ArduPilot:
+# MissionItemProtocol.cpp): other status texts (boot, EKF, GPS) have no place in an exchange.
+MISSION_TEXT = re.compile(r"WPM:|partner id mismatch|download request|MISSION_ITEM|Mission|Flight plan")
+_ANSWER_TYPES = ("MISSION_COUNT", "MISSION_ITEM", "MISSION_ITEM_INT", "MISSION_ACK", "MISSION_REQUEST",
+                 "MISSION_REQUEST_INT")
+_ASKED_TYPES = ("MISSION_REQUEST_LIST", "MISSION_REQUEST", "MISSION_REQUEST_INT", "MISSION_ACK",
+                "MISSION_COUNT", "MISSION_ITEM", "MISSION_ITEM_INT", "MISSION_CLEAR_ALL")
+
+
+@dataclass
+class Step:
+    """One ground-station message of an exchange and the vehicle's answers to it (``describe``)."""
+    sent: object  # the pymavlink message as recorded
+    component: int  # the ground-station component that sent it
+    answers: list[str] = field(default_factory=list)
+
+
+def describe(msg) -> str | None:
+    """A vehicle's mission-protocol answer in words a replay can compare (None: not one)."""
+    kind = msg.get_type()
+    if kind == "STATUSTEXT":
+        text = msg.text.strip()
+        return f"STATUSTEXT {text}" if MISSION_TEXT.search(text) else None
+    if kind not in _ANSWER_TYPES:
+        return None
+    to = f"type {getattr(msg, 'mission_type', MISSION)} to {msg.target_component}"
+    if kind == "MISSION_COUNT":
+        return f"{kind} {msg.count} {to}"
+    if kind == "MISSION_ACK":
+        name = mavutil.mavlink.enums["MAV_MISSION_RESULT"][msg.type].name
+        return f"{kind} {name} {to}"
+    if kind in ("MISSION_ITEM", "MISSION_ITEM_INT"):
+        return f"{kind} {msg.seq} current {msg.current} {to}"
+    return f"{kind} {msg.seq} {to}"
+
+
+def read_exchange(path: str | Path) -> list[Step]:
+    """The ground station's mission messages after the vehicle accepted its first upload, each
+    with the vehicle's answers (``describe``) until the next one, in order of arrival."""
+    log = mavutil.mavlink_connection(str(path), dialect="ardupilotmega")
+    steps: list[Step] = []
+    uploaded = False
+    while (msg := log.recv_match()) is not None:
+        from_gcs = msg.get_srcSystem() == GCS_SYSTEM_ID
+        if not uploaded:
+            uploaded = (not from_gcs and msg.get_type() == "MISSION_ACK"
+                        and msg.type == mavutil.mavlink.MAV_MISSION_ACCEPTED)
+            continue
+        if from_gcs and msg.get_type() in _ASKED_TYPES:
+            steps.append(Step(msg, msg.get_srcComponent()))
+        elif not from_gcs and steps and (said := describe(msg)) is not None:
+            steps[-1].answers.append(said)
+    return steps

@@ -1,0 +1,125 @@
+"""Scripted mission-protocol exchanges recorded on the real autopilots (tools/record_exchanges.py,
+ArduPilot 4.5.7 SITL and PX4 1.15.4 SIH, session 12), replayed against the emulator of the same
+personality: each ground-station message is sent again from the same component and the emulator
+must answer it as the real vehicle did (sitl/traces.py describe: counts, items, acks, the mission's
+status texts), silence included."""
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import pytest
+from pymavlink import mavutil
+
+from sitl.traces import GCS_SYSTEM_ID, describe, read_exchange, read_trace
+from tests.conftest import gcs_connect
+from tests.sitl.test_replay import download, replay_upload
+
+TRACES = Path(__file__).resolve().parent.parent / "data" / "traces"
+ANSWER_TIMEOUT_S = 5.0
+
+# PX4 keeps one transfer and one partner (mavlink_mission.cpp _state, _transfer_partner_*): a second
+# MISSION_REQUEST_LIST of the same type restarts the download for whoever sent it (:733-758), so the
+# first component's next request gets "partner id mismatch" (:883-885) and the same component's request
+# out of the restarted order ends the transfer with MISSION_ACK(ERROR) (:836-846); a fence list asked
+# for mid-download is ignored (:767-771). ArduPilot answers every request from its store
+# (MissionItemProtocol.cpp:103-160): both downloads are served.
+OVERLAPPING = sorted(TRACES.glob("*-overlapping-downloads.tlog"))
+
+
+def _home(trace) -> tuple[float, float, float, float]:
+    """The emulator's home: the first uploaded item's position (the exchanges keep no HOME_POSITION;
+    the recordings ran at paper case 1's start)."""
+    first = trace.uploads[0].items[0]
+    return first.x / 1e7, first.y / 1e7, first.z if trace.autopilot == "ardupilot" else 0.0, 0.0
+
+
+def _retargeted(msg, target_system: int):
+    """The recorded message addressed to the emulator's system id (the real PX4 ran as instance N)."""
+    fields = {name: getattr(msg, name) for name in msg.get_fieldnames()}
+    fields["target_system"] = target_system
+    return type(msg)(**fields)
+
+
+def emulator_answers(conn, msg, component: int, marker: int) -> list[str]:
+    """Send ``msg`` from ``component``, then a TIMESYNC: the emulator answers in order on a link,
+    so what it said before the TIMESYNC's answer is its whole answer to ``msg``."""
+    conn.mav.srcComponent = component
+    conn.mav.send(msg)
+    conn.mav.timesync_send(0, marker)
+    said = []
+    while True:
+        answer = conn.recv_match(blocking=True, timeout=ANSWER_TIMEOUT_S)
+        assert answer is not None, f"the emulator went silent after {msg.get_type()}"
+        if answer.get_type() == "TIMESYNC" and answer.ts1 == marker:
+            return said
+        if (words := describe(answer)) is not None:
+            said.append(words)
+
+
+@pytest.mark.skipif(not OVERLAPPING, reason="no recorded exchanges under tests/data/traces")
+@pytest.mark.parametrize("path", OVERLAPPING, ids=[p.stem for p in OVERLAPPING])
+def test_emulator_answers_overlapping_downloads_as_the_real_autopilot(make_emulator, path):
+    trace = read_trace(path)
+    emu = make_emulator(autopilot=trace.autopilot, speedup=1.0, home=_home(trace))
+    conn = gcs_connect(emu.tcp_port)
+    try:
+        assert replay_upload(conn, trace.uploads[0]) == trace.uploads[0].result == 0
+        for k, step in enumerate(read_exchange(path)):
+            sent = _retargeted(step.sent, emu.config.sysid)
+            emulated = emulator_answers(conn, sent, step.component, marker=k + 1)
+            assert sorted(set(emulated)) == sorted(set(step.answers)), (
+                f"{path.name} step {k} ({step.component}: {step.sent}): real {step.answers}, emulator {emulated}")
+    finally:
+        conn.close()
+
+
+# ArduPilot reports MISSION_CURRENT 0 after an upload on a fresh boot and after a second one: its
+# _nav_cmd.index is AP_MISSION_CMD_INDEX_NONE until a mission starts, which get_current_nav_index()
+# reports as 0 (AP_Mission.h:569-572, GCS_Common.cpp:5362), and an upload does not set it. A read-back
+# flags no item current: get_item compares the command's id with the nav index
+# (MissionItemProtocol_Waypoints.cpp:97-102).
+CURRENT_AFTER_UPLOAD = TRACES / "ardupilot-current-after-upload.tlog"
+
+
+def recorded_current_after_uploads(path: Path) -> list[set[int]]:
+    """The MISSION_CURRENT seqs the vehicle sent after each accepted upload, until the next one."""
+    log = mavutil.mavlink_connection(str(path), dialect="ardupilotmega")
+    seen: list[set[int]] = []
+    while (msg := log.recv_match()) is not None:
+        kind, from_gcs = msg.get_type(), msg.get_srcSystem() == GCS_SYSTEM_ID
+        if kind == "MISSION_ACK" and not from_gcs and msg.type == 0 and msg.mission_type == 0:
+            seen.append(set())
+        elif kind == "MISSION_CURRENT" and seen:
+            seen[-1].add(msg.seq)
+    return seen
+
+
+def emulated_current(conn, seconds: float = 1.0) -> set[int]:
+    """The MISSION_CURRENT seqs the emulator sends within ``seconds`` (wall) of now."""
+    seen, deadline = set(), time.monotonic() + seconds
+    while (left := deadline - time.monotonic()) > 0:
+        msg = conn.recv_match(type="MISSION_CURRENT", blocking=True, timeout=left)
+        if msg is not None:
+            seen.add(msg.seq)
+    assert seen, "no MISSION_CURRENT from the emulator"
+    return seen
+
+
+def test_ardupilot_reports_mission_current_0_after_uploads_on_a_fresh_boot(make_emulator):
+    trace = read_trace(CURRENT_AFTER_UPLOAD)
+    recorded = recorded_current_after_uploads(CURRENT_AFTER_UPLOAD)
+    assert recorded == [{0}, {0}], recorded  # what the real ArduPilot said
+    assert all(not any(it.current for it in up.readback.items) for up in trace.uploads), "real flagged current"
+    emu = make_emulator(autopilot="ardupilot", home=_home(trace))
+    conn = gcs_connect(emu.tcp_port)
+    try:
+        conn.mav.command_long_send(1, 1, mavutil.mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
+                                   mavutil.mavlink.MAVLINK_MSG_ID_MISSION_CURRENT, 200_000, 0, 0, 0, 0, 0)
+        for k, upload in enumerate(trace.uploads):
+            assert replay_upload(conn, upload) == 0
+            assert emulated_current(conn) == recorded[k], f"upload {k}: real MISSION_CURRENT {recorded[k]}"
+            flagged = [item.seq for item in download(conn, 0) if item.current]
+            assert flagged == [], f"upload {k}: the emulator's read-back flags {flagged} current, real none"
+    finally:
+        conn.close()

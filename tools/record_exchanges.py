@@ -1,0 +1,237 @@
+"""Record scripted mission-protocol exchanges with a real ArduPilot SITL or PX4 SIH as tlogs, for
+tests/sitl/test_exchange_replay.py to replay against the emulator.
+
+    python tools/record_exchanges.py --autopilot px4 --out tests/data/traces
+
+Needs the variables of sitl/real.py. Writes, per autopilot:
+    AUTOPILOT-overlapping-downloads.tlog  one upload, then mission downloads that overlap: a second
+        component's MISSION_REQUEST_LIST during the first one's download, the same component's
+        MISSION_REQUEST_LIST again in the middle of its download, and a fence MISSION_REQUEST_LIST
+        during a mission download; each ground-station message is followed by SETTLE_S of listening,
+        so every answer in the log belongs to the message before it
+    ardupilot-current-after-upload.tlog   (ArduPilot) a fresh boot, an upload, SETTLE_CURRENT_S of
+        MISSION_CURRENT, a read-back; a second upload, the same again
+Each tlog keeps both directions of the mission protocol, STATUSTEXT, MISSION_CURRENT and a heartbeat
+every 2 s per sender.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import ardupilotmega as mav
+
+from habc_mission import api
+from habc_mission.scenario import resolve
+from sitl import real
+
+GCS_SYSTEM_ID = 255
+FIRST_COMPONENT, SECOND_COMPONENT = 190, 191  # two ground-station components on one link
+SETTLE_S = 0.5
+SETTLE_CURRENT_S = 3.0
+KEPT_TYPES = {
+    "HEARTBEAT", "MISSION_COUNT", "MISSION_REQUEST", "MISSION_REQUEST_INT", "MISSION_ITEM",
+    "MISSION_ITEM_INT", "MISSION_ACK", "MISSION_REQUEST_LIST", "MISSION_CURRENT", "STATUSTEXT",
+}
+HEARTBEAT_PERIOD_S = 2.0
+MISSION, FENCE = mav.MAV_MISSION_TYPE_MISSION, mav.MAV_MISSION_TYPE_FENCE
+REL = mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
+
+
+class Recorder:
+    """A pymavlink link that logs what it sends and what it keeps of what it hears as a tlog."""
+
+    def __init__(self, connection: str, tlog: Path) -> None:
+        self.conn = mavutil.mavlink_connection(connection, source_system=GCS_SYSTEM_ID,
+                                               source_component=FIRST_COMPONENT, dialect="ardupilotmega")
+        self.sink = tlog.open("wb")
+        self.last_heartbeat_s: dict[int, float] = {}
+        self.target = (1, 1)
+
+    def close(self) -> None:
+        self.sink.close()
+        self.conn.close()
+
+    def _log(self, buf: bytes) -> None:
+        self.sink.write(int(time.time() * 1e6).to_bytes(8, "big") + bytes(buf))
+
+    def send(self, msg, component: int = FIRST_COMPONENT) -> None:
+        self.conn.mav.srcComponent = component
+        self.conn.mav.send(msg)
+        self._log(msg.get_msgbuf())
+
+    def heartbeat(self) -> None:
+        self.send(mav.MAVLink_heartbeat_message(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3))
+
+    def listen(self, seconds: float, until=None):
+        """Log what arrives for ``seconds`` (or until ``until(msg)``); the message that ended it."""
+        deadline = time.monotonic() + seconds
+        next_heartbeat = time.monotonic()
+        while (left := deadline - time.monotonic()) > 0:
+            if time.monotonic() >= next_heartbeat:
+                self.heartbeat()
+                next_heartbeat = time.monotonic() + 1.0
+            msg = self.conn.recv_match(blocking=True, timeout=min(left, 0.2))
+            if msg is None or msg.get_type() not in KEPT_TYPES:
+                continue
+            if msg.get_type() == "HEARTBEAT":
+                src = msg.get_srcSystem()
+                if msg._timestamp < self.last_heartbeat_s.get(src, -1e9) + HEARTBEAT_PERIOD_S:
+                    continue
+                self.last_heartbeat_s[src] = msg._timestamp
+            self._log(msg.get_msgbuf())
+            if until is not None and until(msg):
+                return msg
+        return None
+
+    def wait_vehicle(self, timeout_s: float = 60.0) -> None:
+        hb = self.listen(timeout_s, until=lambda m: m.get_type() == "HEARTBEAT" and m.get_srcComponent() == 1
+                         and m.type != mav.MAV_TYPE_GCS)
+        if hb is None:
+            raise RuntimeError("no heartbeat from the vehicle")
+        self.target = (hb.get_srcSystem(), 1)
+
+    def step(self, msg, component: int = FIRST_COMPONENT) -> None:
+        self.send(msg, component)
+        self.listen(SETTLE_S)
+
+    # -- messages ------------------------------------------------------------------------------------
+    def request_list(self, mission_type: int = MISSION):
+        return mav.MAVLink_mission_request_list_message(*self.target, mission_type)
+
+    def request(self, seq: int, mission_type: int = MISSION):
+        return mav.MAVLink_mission_request_int_message(*self.target, seq, mission_type)
+
+    def ack(self, mission_type: int = MISSION):
+        return mav.MAVLink_mission_ack_message(*self.target, mav.MAV_MISSION_ACCEPTED, mission_type)
+
+    def upload(self, items, timeout_s: float = 30.0) -> int:
+        """MISSION_COUNT (again each second until the first request: ArduPilot answers NO_SPACE
+        until its storage is ready), each requested item; the vehicle's MISSION_ACK type."""
+        deadline = time.monotonic() + timeout_s
+        is_answer = lambda m: m.get_type() in ("MISSION_REQUEST", "MISSION_REQUEST_INT", "MISSION_ACK")  # noqa: E731
+        while time.monotonic() < deadline:
+            self.send(mav.MAVLink_mission_count_message(*self.target, len(items), MISSION))
+            answer = self.listen(1.0, until=is_answer)
+            while answer is not None and answer.get_type() != "MISSION_ACK":
+                item = items[answer.seq]
+                self.send(mav.MAVLink_mission_item_int_message(*self.target, *item))
+                answer = self.listen(5.0, until=is_answer)
+            if answer is not None and answer.type == mav.MAV_MISSION_ACCEPTED:
+                return answer.type
+            time.sleep(1.0)
+        raise RuntimeError("the vehicle did not accept the upload")
+
+    def download(self) -> None:
+        self.step(self.request_list())
+        for seq in range(self.count):
+            self.step(self.request(seq))
+        self.step(self.ack())
+
+
+def mission(home, autopilot: str, legs: int = 2) -> list[tuple]:
+    """MISSION_ITEM_INT fields after the target: takeoff and ``legs`` waypoints (ArduPilot: home first)."""
+    lat7, lon7 = round(home[0] * 1e7), round(home[1] * 1e7)
+
+    def item(seq, frame, command, x, y, z, current=0):
+        return (seq, frame, command, current, 1, 0.0, 0.0, 0.0, 0.0, x, y, z, MISSION)
+
+    body = [(REL, mav.MAV_CMD_NAV_TAKEOFF, lat7, lon7, 5.0)]
+    body += [(REL, mav.MAV_CMD_NAV_WAYPOINT, lat7 + 50 * k, lon7 + 30 * k, 5.0) for k in range(1, legs + 1)]
+    if autopilot == "ardupilot":
+        body = [(mav.MAV_FRAME_GLOBAL_INT, mav.MAV_CMD_NAV_WAYPOINT, lat7, lon7, home[2])] + body
+    return [item(seq, *fields, current=int(seq == 0)) for seq, fields in enumerate(body)]
+
+
+def overlapping_downloads(rec: Recorder, home, autopilot: str) -> None:
+    items = mission(home, autopilot)
+    rec.upload(items)
+    rec.listen(SETTLE_S)
+    rec.count = len(items)
+    a, b = FIRST_COMPONENT, SECOND_COMPONENT
+    # a second component asks for the list while the first is downloading it
+    rec.step(rec.request_list(), a)
+    rec.step(rec.request(0), a)
+    rec.step(rec.request_list(), b)
+    rec.step(rec.request(1), a)
+    for seq in range(len(items)):
+        rec.step(rec.request(seq), b)
+    rec.step(rec.ack(), b)
+    rec.step(rec.request(2), a)
+    rec.step(rec.ack(), a)
+    # the same component asks for the list again in the middle of its download
+    rec.step(rec.request_list(), a)
+    rec.step(rec.request(0), a)
+    rec.step(rec.request(1), a)
+    rec.step(rec.request_list(), a)
+    rec.step(rec.request(2), a)
+    rec.step(rec.request(0), a)
+    rec.step(rec.ack(), a)
+    # the fence list asked for during a mission download
+    rec.step(rec.request_list(), a)
+    rec.step(rec.request_list(FENCE), a)
+    rec.step(rec.request(0), a)
+    rec.step(rec.ack(), a)
+    # and a whole download after it all, to show the vehicle serves downloads again
+    rec.download()
+
+
+def current_after_upload(rec: Recorder, home, autopilot: str) -> None:
+    """ArduPilot streams MISSION_CURRENT once asked (MAV_CMD_SET_MESSAGE_INTERVAL)."""
+    rec.send(mav.MAVLink_command_long_message(*rec.target, mav.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
+                                              mav.MAVLINK_MSG_ID_MISSION_CURRENT, 500_000, 0, 0, 0, 0, 0))
+    rec.listen(SETTLE_CURRENT_S)
+    for legs in (2, 3):
+        items = mission(home, autopilot, legs)
+        rec.upload(items)
+        rec.listen(SETTLE_CURRENT_S)
+        rec.count = len(items)
+        rec.download()
+        rec.listen(SETTLE_CURRENT_S)
+
+
+EXCHANGES = {"overlapping-downloads": overlapping_downloads, "current-after-upload": current_after_upload}
+ONLY = {"current-after-upload": ("ardupilot",)}
+
+
+def case1_home() -> tuple[float, float, float, float]:
+    scenario, case = resolve("case1")
+    return api.home_at(scenario, case.start)
+
+
+def record(autopilot: str, name: str, out: Path) -> Path:
+    path = out / f"{autopilot}-{name}.tlog"
+    home = case1_home()
+    with real.start(autopilot, home) as sitl:
+        rec = Recorder(sitl.connection, path)
+        try:
+            rec.wait_vehicle()
+            rec.listen(5.0)  # past the boot's first seconds (PX4's dataman, ArduPilot's storage)
+            EXCHANGES[name](rec, home, autopilot)
+        finally:
+            rec.close()
+    return path
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--autopilot", choices=real.AUTOPILOTS, required=True)
+    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--only", choices=sorted(EXCHANGES), action="append")
+    args = parser.parse_args(argv)
+    why = real.missing(args.autopilot)
+    if why:
+        print(f"record_exchanges: {why}", file=sys.stderr)
+        return 2
+    args.out.mkdir(parents=True, exist_ok=True)
+    for name in args.only or sorted(EXCHANGES):
+        if args.autopilot in ONLY.get(name, real.AUTOPILOTS):
+            print(record(args.autopilot, name, args.out), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
