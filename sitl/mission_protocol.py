@@ -8,8 +8,9 @@ One explicit state machine for all three mission types (MISSION, FENCE, RALLY):
   store; any error or an abandoned transfer leaves the previous list untouched;
 - sending downloads: MISSION_REQUEST_LIST -> MISSION_COUNT, then each MISSION_REQUEST(_INT) is
   answered from a snapshot taken at the request list, until the partner's MISSION_ACK.
-  Several partners may download at once (one session each); downloads are refused while an upload
-  is in progress (ArduPilot's measured behaviour).
+  ArduPilot: several partners may download at once (one session each), and downloads are refused
+  while an upload is in progress. PX4 keeps one transfer, upload or download, with one partner
+  (MissionBehaviour.one_transfer; recorded in tests/data/traces/px4-overlapping-*.tlog).
 
 Time comes from an injected ``now()`` and timeouts fire in ``tick()``, so tests drive it with a fake
 clock. Messages go back on the requester's ``link.send(msg)``; broadcasts through ``send_all(msg)``.
@@ -19,7 +20,7 @@ for other systems) is answered with a MISSION_ACK error code or ignored.
 Two ``MissionBehaviour`` presets mirror the autopilots, as measured on ArduPilot Copter 4.7 SITL and
 PX4 1.15 SITL (see the issue): ARDUPILOT keeps home at seq 0, requests with the legacy
 MISSION_REQUEST and reports non-_INT frames on download; PX4 keeps the first uploaded item at seq 0,
-asks item 0 with MISSION_REQUEST and the rest with MISSION_REQUEST_INT, and reports frames as stored.
+asks for items in the variant it last heard (MISSION_REQUEST after boot) and reports frames as stored.
 """
 from __future__ import annotations
 
@@ -56,7 +57,7 @@ _NON_INT_FRAME = {
 
 # How the vehicle asks for upload items.
 REQUEST_LEGACY = "legacy"              # always MISSION_REQUEST (ArduPilot)
-REQUEST_LEGACY_FIRST = "legacy_first"  # MISSION_REQUEST for item 0, then _INT once the partner speaks _INT (PX4)
+REQUEST_LEGACY_FIRST = "legacy_first"  # the variant of the last request or item heard, legacy at first (PX4)
 REQUEST_INT = "int"                    # always MISSION_REQUEST_INT (the spec's recommendation)
 
 
@@ -111,6 +112,9 @@ class MissionBehaviour:
     # are ignored (:866-872) and a download silent for 5 s ends with "Operation timeout" (:562-575).
     # ArduPilot serves every request from its store (MissionItemProtocol.cpp:103-160).
     one_transfer: bool = False
+    # What the vehicle says when a mission upload is stored (ArduPilot: "Flight plan received",
+    # MissionItemProtocol_Waypoints.cpp:58-60, also for an empty one); None: nothing.
+    mission_stored_text: str | None = None
 
     def __post_init__(self) -> None:
         if self.upload_request not in (REQUEST_LEGACY, REQUEST_LEGACY_FIRST, REQUEST_INT):
@@ -124,7 +128,7 @@ class MissionBehaviour:
 ARDUPILOT = MissionBehaviour(
     name="ardupilot", home_at_seq0=True, upload_request=REQUEST_LEGACY, download_non_int_frames=True,
     item_timeout_s=1.0, max_retries=8, min_current_seq=1, partial_write=True, storage_model="ardupilot",
-    out_of_sequence_ack=True, current_by_command_id=True,
+    out_of_sequence_ack=True, current_by_command_id=True, mission_stored_text="Flight plan received",
     capacity=MappingProxyType({MISSION: 724, FENCE: 1000, RALLY: 1000}),
 )
 PX4 = MissionBehaviour(
@@ -153,7 +157,6 @@ class _Upload:
     last_request_s: float = 0.0
     retries: int = 0
     last_progress_wall_s: float = 0.0
-    int_mode: bool = False
     first_seq: int = 0  # > 0 for a partial write (MISSION_WRITE_PARTIAL_LIST)
     partial: bool = False
 
@@ -213,6 +216,10 @@ class MissionProtocol:
         self._downloads: dict[tuple[int, int, int, int], _Download] = {}
         self._transfer_seq = _TransferSeq(MISSION, 0)
         self._partner: tuple[int, int] | None = None  # PX4's _transfer_partner_sysid/compid
+        self._partner_link: Any = None  # and the link it last spoke on
+        # PX4's _int_mode: the variant of the last request or item heard, kept from one transfer to
+        # the next (mavlink_mission.cpp:781-797, 1033-1050; MISSION_ACK UNSUPPORTED flips it, :655-663)
+        self._int_mode = False
         self._lock = threading.RLock()
         self._handlers: dict[str, Callable[[Any, Any], None]] = {
             "MISSION_COUNT": self._on_count,
@@ -326,6 +333,8 @@ class MissionProtocol:
 
     def _on_count(self, msg: Any, link: Any) -> None:
         mission_type = _mission_type(msg)
+        if self.behaviour.one_transfer and self._one_transfer_busy_count():
+            return
         if mission_type not in MISSION_TYPES:
             self._ack(link, msg, _C.MAV_MISSION_UNSUPPORTED, mission_type)
             return
@@ -351,19 +360,40 @@ class MissionProtocol:
             self.store.clear(mission_type)
             self._transfer_seq = _TransferSeq(mission_type, 0)
             self._ack(link, msg, ACCEPTED, mission_type)
+            self._stored_text(mission_type)
             return
         self._upload = _Upload(msg.get_srcSystem(), msg.get_srcComponent(), link, mission_type, count,
                                last_progress_wall_s=self._wall_now())
-        self._partner = (msg.get_srcSystem(), msg.get_srcComponent())
+        self._set_partner(msg, link)
         self._transfer_seq = _TransferSeq(mission_type, 0)
         self._request_item(self._upload)
+
+    def _one_transfer_busy_count(self) -> bool:
+        """PX4's MISSION_COUNT while a transfer is open, from anyone (mavlink_mission.cpp:993-1019):
+        during a download "IGN MISSION_COUNT: Busy" and ERROR to the transfer's partner; during an
+        upload that has no item yet the request for item 0 again (the new count is not read), after
+        its first item "REJ. CMD: Busy" and ERROR to the partner, whose upload goes on. True if busy."""
+        if self._sending() is not None:
+            self._status(_C.MAV_SEVERITY_CRITICAL, "WPM: IGN MISSION_COUNT: Busy")
+            self._ack_partner(MAV_MISSION_ERROR, self._sending().mission_type)
+            return True
+        upload = self._upload
+        if upload is None:
+            return False
+        if upload.expected_seq == upload.first_seq:
+            self._request_item(upload)
+        else:
+            self._status(_C.MAV_SEVERITY_CRITICAL, "WPM: REJ. CMD: Busy")
+            self._ack_partner(MAV_MISSION_ERROR, upload.mission_type)
+        return True
 
     def _on_item(self, msg: Any, link: Any) -> None:
         upload = self._upload
         if upload is None:
             self._on_item_outside_upload(msg, link)
             return
-        if not self._is_partner(upload, msg, link):
+        if not self.behaviour.one_transfer and not self._is_partner(upload, msg, link):
+            # ArduPilot refuses another's items; PX4 reads the type and seq only (mavlink_mission.cpp:1064-1079)
             self._ack(link, msg, _C.MAV_MISSION_DENIED, _mission_type(msg))
             return
         if _mission_type(msg) != upload.mission_type:
@@ -376,8 +406,7 @@ class MissionProtocol:
             if self.behaviour.out_of_sequence_ack:
                 self._ack(link, msg, _C.MAV_MISSION_INVALID_SEQUENCE, upload.mission_type)
             return
-        if msg.get_type() == "MISSION_ITEM_INT":
-            upload.int_mode = True
+        self._int_mode = msg.get_type() == "MISSION_ITEM_INT"
         home_slot = self.behaviour.home_at_seq0 and upload.mission_type == MISSION and seq == 0
         if home_slot:
             item = self.home_item()  # ArduPilot replaces an uploaded item 0 with home
@@ -436,11 +465,17 @@ class MissionProtocol:
         if result != ACCEPTED:  # PX4 stops short of moving _transfer_seq past a list it could not store
             self._transfer_seq = _TransferSeq(upload.mission_type, upload.last_seq)
         self._ack(upload.link, msg, result, upload.mission_type)
+        if result == ACCEPTED:
+            self._stored_text(upload.mission_type)
+
+    def _stored_text(self, mission_type: int) -> None:
+        if mission_type == MISSION and self.behaviour.mission_stored_text is not None:
+            self._status(_C.MAV_SEVERITY_INFO, self.behaviour.mission_stored_text)
 
     def _request_item(self, upload: _Upload) -> None:
         seq = upload.expected_seq
         style = self.behaviour.upload_request
-        use_int = style == REQUEST_INT or (style == REQUEST_LEGACY_FIRST and upload.int_mode)
+        use_int = style == REQUEST_INT or (style == REQUEST_LEGACY_FIRST and self._int_mode)
         cls = mavlink2.MAVLink_mission_request_int_message if use_int else mavlink2.MAVLink_mission_request_message
         upload.last_request_s = self._now()
         upload.link.send(cls(upload.sysid, upload.compid, seq, upload.mission_type))
@@ -515,10 +550,14 @@ class MissionProtocol:
             return
         self._downloads.clear()  # the same type: restarted for this partner (:733-758)
         snapshot = self._download_items(mission_type)
-        self._partner = (msg.get_srcSystem(), msg.get_srcComponent())
+        self._set_partner(msg, link)
         self._downloads[self._session_key(msg, link, mission_type)] = _Download(snapshot, self._now(), mission_type)
         self._transfer_seq = _TransferSeq(mission_type, 0)
         link.send(mavlink2.MAVLink_mission_count_message(*self._partner, len(snapshot), mission_type))
+
+    def _set_partner(self, msg: Any, link: Any) -> None:
+        self._partner = (msg.get_srcSystem(), msg.get_srcComponent())
+        self._partner_link = link
 
     def _sending(self) -> _Download | None:
         """PX4: the one download in progress (one_transfer keeps at most one)."""
@@ -548,6 +587,7 @@ class MissionProtocol:
 
     def _on_request(self, msg: Any, link: Any) -> None:
         mission_type = _mission_type(msg)
+        self._int_mode = msg.get_type() == "MISSION_REQUEST_INT"
         if self.behaviour.one_transfer:
             self._one_transfer_request(msg, link, mission_type)
             return
@@ -609,7 +649,7 @@ class MissionProtocol:
             if msg.type == _C.MAV_MISSION_UNSUPPORTED and self.behaviour.upload_request == REQUEST_LEGACY_FIRST:
                 # PX4: the partner does not speak this request variant (MAVSDK refuses the legacy
                 # MISSION_REQUEST): switch between MISSION_REQUEST and MISSION_REQUEST_INT and ask again.
-                upload.int_mode = not upload.int_mode
+                self._int_mode = not self._int_mode
                 self._request_item(upload)
                 return
             if msg.type == _C.MAV_MISSION_OPERATION_CANCELLED and mission_type == upload.mission_type:
@@ -641,8 +681,11 @@ class MissionProtocol:
         else:
             self._ack(link, msg, _C.MAV_MISSION_UNSUPPORTED, mission_type)
             return
+        if self.behaviour.one_transfer and (self._upload is not None or self._sending() is not None):
+            self._status(_C.MAV_SEVERITY_CRITICAL, "WPM: IGN CLEAR CMD: Busy")  # PX4: mavlink_mission.cpp:1363-1368
+            return
         if self._upload is not None:
-            self._ack(link, msg, _C.MAV_MISSION_ERROR, mission_type)  # ArduPilot: not while receiving
+            self._ack(link, msg, _C.MAV_MISSION_ERROR, mission_type)  # ArduPilot: not while receiving (MissionItemProtocol.cpp:35-38)
             return
         for each in types:
             self.store.clear(each)
@@ -701,8 +744,16 @@ class MissionProtocol:
         return transfer_type if self.behaviour.acks_in_transfer_type else _mission_type(msg)
 
     def _ack(self, link: Any, msg: Any, result: int, mission_type: int) -> None:
+        """MISSION_ACK to the sender of ``msg``; PX4 answers its transfer partner instead, whoever
+        sent it (every send_mission_ack in mavlink_mission.cpp), once it has one."""
+        if self.behaviour.one_transfer and self._partner is not None:
+            self._ack_partner(result, mission_type)
+            return
         link.send(mavlink2.MAVLink_mission_ack_message(
             msg.get_srcSystem(), msg.get_srcComponent(), result, mission_type & 0xFF))
+
+    def _ack_partner(self, result: int, mission_type: int) -> None:
+        self._partner_link.send(mavlink2.MAVLink_mission_ack_message(*self._partner, result, mission_type & 0xFF))
 
     def _status(self, severity: int, text: str) -> None:
         self._send_all(mavlink2.MAVLink_statustext_message(severity, text.encode("ascii", "replace")[:50]))

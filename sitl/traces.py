@@ -164,9 +164,13 @@ def describe(msg) -> str | None:
 
 def read_exchange(path: str | Path) -> list[Step]:
     """The ground station's mission messages after the vehicle accepted its first upload, each
-    with the vehicle's answers (``describe``) until the next one, in order of arrival."""
+    with the vehicle's answers (``describe``) until the next one, in order of arrival. An upload's
+    request repeated by the vehicle's retry timer (PX4 every 250 ms, ArduPilot every second) while
+    the recording listened after a later message is not an answer to that one: it is left out
+    (``RequestRepeats``)."""
     log = mavutil.mavlink_connection(str(path), dialect="ardupilotmega")
     steps: list[Step] = []
+    repeats = RequestRepeats()
     uploaded = False
     while (msg := log.recv_match()) is not None:
         from_gcs = msg.get_srcSystem() == GCS_SYSTEM_ID
@@ -176,6 +180,26 @@ def read_exchange(path: str | Path) -> list[Step]:
             continue
         if from_gcs and msg.get_type() in _ASKED_TYPES:
             steps.append(Step(msg, msg.get_srcComponent()))
-        elif not from_gcs and steps and (said := describe(msg)) is not None:
+            repeats.next_step()
+        elif not from_gcs and steps and (said := describe(msg)) is not None and not repeats.is_repeat(said):
             steps[-1].answers.append(said)
     return steps
+
+
+class RequestRepeats:
+    """Tells a vehicle's upload request asked again in a later step (its retry timer) from an answer."""
+
+    def __init__(self) -> None:
+        self._last: str | None = None
+        self._fresh = True  # the last request was made in this step
+
+    def next_step(self) -> None:
+        self._fresh = False
+
+    def is_repeat(self, said: str) -> bool:
+        if not said.startswith("MISSION_REQUEST"):
+            return False
+        if said == self._last and not self._fresh:
+            return True
+        self._last, self._fresh = said, True
+        return False

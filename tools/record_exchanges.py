@@ -9,8 +9,11 @@ Needs the variables of sitl/real.py. Writes, per autopilot:
         MISSION_REQUEST_LIST again in the middle of its download, and a fence MISSION_REQUEST_LIST
         during a mission download; each ground-station message is followed by SETTLE_S of listening,
         so every answer in the log belongs to the message before it
+    AUTOPILOT-overlapping-transfers.tlog  one upload, then a second component's upload during the
+        first one's download, and its download and upload during the first one's upload
     ardupilot-current-after-upload.tlog   (ArduPilot) a fresh boot, an upload, SETTLE_CURRENT_S of
-        MISSION_CURRENT, a read-back; a second upload, the same again
+        MISSION_CURRENT, a read-back; a second upload, the same again; MISSION_SET_CURRENT 2 on the
+        ground, the same again
 Each tlog keeps both directions of the mission protocol, STATUSTEXT, MISSION_CURRENT and a heartbeat
 every 2 s per sender.
 """
@@ -125,9 +128,10 @@ class Recorder:
             time.sleep(1.0)
         raise RuntimeError("the vehicle did not accept the upload")
 
-    def download(self) -> None:
+    def download(self, count: int) -> None:
+        """A whole download of ``count`` items, step by step."""
         self.step(self.request_list())
-        for seq in range(self.count):
+        for seq in range(count):
             self.step(self.request(seq))
         self.step(self.ack())
 
@@ -146,11 +150,16 @@ def mission(home, autopilot: str, legs: int = 2) -> list[tuple]:
     return [item(seq, *fields, current=int(seq == 0)) for seq, fields in enumerate(body)]
 
 
-def overlapping_downloads(rec: Recorder, home, autopilot: str) -> None:
-    items = mission(home, autopilot)
+def uploaded_mission(rec: Recorder, home, autopilot: str, legs: int = 2) -> list[tuple]:
+    """Upload ``mission`` and listen SETTLE_S after its MISSION_ACK; its items."""
+    items = mission(home, autopilot, legs)
     rec.upload(items)
     rec.listen(SETTLE_S)
-    rec.count = len(items)
+    return items
+
+
+def overlapping_downloads(rec: Recorder, home, autopilot: str) -> None:
+    items = uploaded_mission(rec, home, autopilot)
     a, b = FIRST_COMPONENT, SECOND_COMPONENT
     # a second component asks for the list while the first is downloading it
     rec.step(rec.request_list(), a)
@@ -176,7 +185,34 @@ def overlapping_downloads(rec: Recorder, home, autopilot: str) -> None:
     rec.step(rec.request(0), a)
     rec.step(rec.ack(), a)
     # and a whole download after it all, to show the vehicle serves downloads again
-    rec.download()
+    rec.download(len(items))
+
+
+def item_message(rec: Recorder, fields: tuple):
+    return mav.MAVLink_mission_item_int_message(*rec.target, *fields)
+
+
+def overlapping_transfers(rec: Recorder, home, autopilot: str) -> None:
+    items = uploaded_mission(rec, home, autopilot)
+    a, b = FIRST_COMPONENT, SECOND_COMPONENT
+    count = mav.MAVLink_mission_count_message(*rec.target, len(items), MISSION)
+    # a second component uploads while the first downloads (the same items: the list stays as it was)
+    rec.step(rec.request_list(), a)
+    rec.step(rec.request(0), a)
+    rec.step(count, b)
+    for fields in items:
+        rec.step(item_message(rec, fields), b)
+    for seq in range(1, len(items)):
+        rec.step(rec.request(seq), a)
+    rec.step(rec.ack(), a)
+    # and downloads, then uploads, while the first one uploads
+    rec.step(count, a)
+    rec.step(item_message(rec, items[0]), a)
+    rec.step(rec.request_list(), b)
+    rec.step(count, b)
+    for fields in items[1:]:
+        rec.step(item_message(rec, fields), a)
+    rec.download(len(items))
 
 
 def current_after_upload(rec: Recorder, home, autopilot: str) -> None:
@@ -185,15 +221,18 @@ def current_after_upload(rec: Recorder, home, autopilot: str) -> None:
                                               mav.MAVLINK_MSG_ID_MISSION_CURRENT, 500_000, 0, 0, 0, 0, 0))
     rec.listen(SETTLE_CURRENT_S)
     for legs in (2, 3):
-        items = mission(home, autopilot, legs)
-        rec.upload(items)
+        items = uploaded_mission(rec, home, autopilot, legs)
         rec.listen(SETTLE_CURRENT_S)
-        rec.count = len(items)
-        rec.download()
+        rec.download(len(items))
         rec.listen(SETTLE_CURRENT_S)
+    rec.send(mav.MAVLink_mission_set_current_message(*rec.target, 2))
+    rec.listen(SETTLE_CURRENT_S)
+    rec.download(len(items))
+    rec.listen(SETTLE_CURRENT_S)
 
 
-EXCHANGES = {"overlapping-downloads": overlapping_downloads, "current-after-upload": current_after_upload}
+EXCHANGES = {"overlapping-downloads": overlapping_downloads, "overlapping-transfers": overlapping_transfers,
+             "current-after-upload": current_after_upload}
 ONLY = {"current-after-upload": ("ardupilot",)}
 
 

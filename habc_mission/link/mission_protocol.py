@@ -35,6 +35,10 @@ RESTART_EVERY = 3  # consecutive upload timeouts after which MISSION_COUNT is se
 NO_SPACE_WAIT_S = 6.0  # ArduPilot answers NO_SPACE just after boot until its storage is ready
 EMPTY_DOWNLOAD_RETRIES = 3  # PX4 once answered a download right after an upload with count 0
 EMPTY_DOWNLOAD_DELAY_S = 0.5
+# PX4 ends a download asked out of its order (a request duplicated or reordered on a lossy link:
+# MISSION_ACK(ERROR), mavlink_mission.cpp:825-846) and then ignores every request (:866-872): when
+# an item does not come, the list is asked for again, at most this many times.
+DOWNLOAD_RESTARTS = 2
 ANSWER_ERROR_POLL_S = 0.05  # how soon an upload notices that answering a request failed
 
 ACCEPTED = mavlink2.MAV_MISSION_ACCEPTED
@@ -143,7 +147,7 @@ def _upload_retrying(client, items, mission_type, timeout_s, retries, no_space_w
             # came that may answer a late copy of the last item: the vehicle may well have the
             # mission. Read it back; only an equal copy counts.
             try:
-                back = _download_once(client, mission_type, timeout_s, retries)
+                back = _download_restarting(client, mission_type, timeout_s, retries)
             except LinkError as error:
                 # The read-back failed too: say both, or the vehicle's answer would be lost.
                 raise _unsure_and_unread(unsure, error) from None
@@ -409,14 +413,27 @@ def download(client: MavlinkClient, *, mission_type: int = MISSION, timeout_s: f
     retried a few times (PX4 once answered a download right after an upload with count 0)."""
     with client.transfer_lock:
         for attempt in range(EMPTY_DOWNLOAD_RETRIES + 1):
-            items = _download_once(client, mission_type, timeout_s, retries)
+            items = _download_restarting(client, mission_type, timeout_s, retries)
             if items or not expect_count or attempt == EMPTY_DOWNLOAD_RETRIES:
                 return items
             time.sleep(EMPTY_DOWNLOAD_DELAY_S)
     return items  # pragma: no cover
 
 
-def _download_once(client, mission_type, timeout_s, retries) -> list[MissionItem]:
+def _download_restarting(client, mission_type, timeout_s, retries) -> list[MissionItem]:
+    """The list read from its MISSION_REQUEST_LIST, asked for again (DOWNLOAD_RESTARTS) where an
+    item does not come; a count that does not come is the link's timeout at once."""
+    for _ in range(DOWNLOAD_RESTARTS):
+        count = _request_count(client, mission_type, timeout_s, retries)
+        try:
+            return _request_items(client, mission_type, count, timeout_s, retries)
+        except LinkTimeout:
+            continue  # PX4 may have ended the download: ask for the list again
+    count = _request_count(client, mission_type, timeout_s, retries)
+    return _request_items(client, mission_type, count, timeout_s, retries)
+
+
+def _request_count(client, mission_type, timeout_s, retries) -> int:
     what = _type_name(mission_type)
     mav = client.conn.mav
     tsys, tcomp = client.target_system, client.target_component
@@ -436,6 +453,13 @@ def _download_once(client, mission_type, timeout_s, retries) -> list[MissionItem
         if count is None:
             raise LinkTimeout(f"no {what} count from {client.endpoint.text} within {retries + 1} "
                               f"tries of {timeout_s:g} s")
+    return count
+
+
+def _request_items(client, mission_type, count: int, timeout_s, retries) -> list[MissionItem]:
+    what = _type_name(mission_type)
+    mav = client.conn.mav
+    tsys, tcomp = client.target_system, client.target_component
     items: list[MissionItem] = []
     with client.listen(["MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_ACK"], _of_type(mission_type)) as inbox:
         for seq in range(count):

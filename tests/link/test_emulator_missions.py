@@ -158,3 +158,27 @@ def test_udp_ground_station_link_like_px4_sitl(make_emulator, backend):
     with open_client(f"udpin:127.0.0.1:{port}", backend=backend, timeout_s=5) as client:
         assert client.autopilot == "px4"
         assert client.upload_verified(items) == f"uploaded {len(items)} items, verified"
+
+
+def test_a_px4_download_ended_by_a_stale_request_is_asked_for_again(make_emulator):
+    """A copy of the request for item 0 arriving after the one for item 2 (a lossy link reorders):
+    PX4 ends the download with MISSION_ACK(ERROR) and ignores the requests after it
+    (mavlink_mission.cpp:825-846, :866-872; tests/data/traces/px4-overlapping-downloads.tlog); the
+    client asks for the list again (mission_protocol.DOWNLOAD_RESTARTS) instead of timing out."""
+    emu = make_emulator(autopilot="px4", speedup=20.0)
+    lat, lon = emu.config.home[:2]
+    items = [MissionItem(seq, mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mavlink2.MAV_CMD_NAV_WAYPOINT,
+                         x=round((lat + 1e-5 * seq) * 1e7), y=round(lon * 1e7), z=5.0) for seq in range(4)]
+    with connection.connect(f"tcp:127.0.0.1:{emu.tcp_port}", timeout_s=5) as client:
+        mission_protocol.upload(client, items)
+        send, stale = client.send, []
+
+        def send_then_a_stale_copy(msg):
+            send(msg)
+            if msg.get_type() == "MISSION_REQUEST_INT" and msg.seq == 2 and not stale:
+                stale.append(client.conn.mav.mission_request_int_encode(msg.target_system, msg.target_component, 0, 0))
+                send(stale[0])
+
+        client.send = send_then_a_stale_copy
+        back = mission_protocol.download(client, timeout_s=0.2, retries=2)
+    assert stale and [(it.x, it.y) for it in back] == [(it.x, it.y) for it in items]

@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 from pymavlink import mavutil
 
-from sitl.traces import GCS_SYSTEM_ID, describe, read_exchange, read_trace
+from sitl.traces import GCS_SYSTEM_ID, RequestRepeats, describe, read_exchange, read_trace
 from tests.conftest import gcs_connect
 from tests.sitl.test_replay import download, replay_upload
 
@@ -24,7 +24,7 @@ ANSWER_TIMEOUT_S = 5.0
 # out of the restarted order ends the transfer with MISSION_ACK(ERROR) (:836-846); a fence list asked
 # for mid-download is ignored (:767-771). ArduPilot answers every request from its store
 # (MissionItemProtocol.cpp:103-160): both downloads are served.
-OVERLAPPING = sorted(TRACES.glob("*-overlapping-downloads.tlog"))
+OVERLAPPING = sorted(TRACES.glob("*-overlapping-*.tlog"))
 
 
 def _home(trace) -> tuple[float, float, float, float]:
@@ -41,33 +41,38 @@ def _retargeted(msg, target_system: int):
     return type(msg)(**fields)
 
 
-def emulator_answers(conn, msg, component: int, marker: int) -> list[str]:
-    """Send ``msg`` from ``component``, then a TIMESYNC: the emulator answers in order on a link,
-    so what it said before the TIMESYNC's answer is its whole answer to ``msg``."""
+def emulator_answers(conn, msg, component: int, marker: int, repeats: RequestRepeats) -> list[str]:
+    """Send ``msg`` from ``component`` (None: nothing), then a TIMESYNC: the emulator answers in
+    order on a link, so what it said before the TIMESYNC's answer is its whole answer to ``msg``
+    (its retry timer's repeats of a request left out, as in the recording)."""
     conn.mav.srcComponent = component
-    conn.mav.send(msg)
+    if msg is not None:
+        conn.mav.send(msg)
     conn.mav.timesync_send(0, marker)
+    repeats.next_step()
     said = []
     while True:
         answer = conn.recv_match(blocking=True, timeout=ANSWER_TIMEOUT_S)
         assert answer is not None, f"the emulator went silent after {msg.get_type()}"
         if answer.get_type() == "TIMESYNC" and answer.ts1 == marker:
             return said
-        if (words := describe(answer)) is not None:
+        if (words := describe(answer)) is not None and not repeats.is_repeat(words):
             said.append(words)
 
 
 @pytest.mark.skipif(not OVERLAPPING, reason="no recorded exchanges under tests/data/traces")
 @pytest.mark.parametrize("path", OVERLAPPING, ids=[p.stem for p in OVERLAPPING])
-def test_emulator_answers_overlapping_downloads_as_the_real_autopilot(make_emulator, path):
+def test_emulator_answers_overlapping_transfers_as_the_real_autopilot(make_emulator, path):
     trace = read_trace(path)
     emu = make_emulator(autopilot=trace.autopilot, speedup=1.0, home=_home(trace))
     conn = gcs_connect(emu.tcp_port)
     try:
         assert replay_upload(conn, trace.uploads[0]) == trace.uploads[0].result == 0
+        repeats = RequestRepeats()
+        emulator_answers(conn, None, 190, marker=1, repeats=repeats)  # what followed the upload's ACK
         for k, step in enumerate(read_exchange(path)):
             sent = _retargeted(step.sent, emu.config.sysid)
-            emulated = emulator_answers(conn, sent, step.component, marker=k + 1)
+            emulated = emulator_answers(conn, sent, step.component, marker=k + 2, repeats=repeats)
             assert sorted(set(emulated)) == sorted(set(step.answers)), (
                 f"{path.name} step {k} ({step.component}: {step.sent}): real {step.answers}, emulator {emulated}")
     finally:
@@ -76,23 +81,27 @@ def test_emulator_answers_overlapping_downloads_as_the_real_autopilot(make_emula
 
 # ArduPilot reports MISSION_CURRENT 0 after an upload on a fresh boot and after a second one: its
 # _nav_cmd.index is AP_MISSION_CMD_INDEX_NONE until a mission starts, which get_current_nav_index()
-# reports as 0 (AP_Mission.h:569-572, GCS_Common.cpp:5362), and an upload does not set it. A read-back
-# flags no item current: get_item compares the command's id with the nav index
+# reports as 0 (AP_Mission.h:569-572, GCS_Common.cpp:5362), and an upload does not set it; a
+# MISSION_SET_CURRENT on the ground does (2 here). A read-back flags no item current, also after that
+# set-current: get_item compares the item's command id, not its seq, with the nav index
 # (MissionItemProtocol_Waypoints.cpp:97-102).
 CURRENT_AFTER_UPLOAD = TRACES / "ardupilot-current-after-upload.tlog"
 
 
-def recorded_current_after_uploads(path: Path) -> list[set[int]]:
-    """The MISSION_CURRENT seqs the vehicle sent after each accepted upload, until the next one."""
+def recorded_current(path: Path) -> list[tuple[str, set[int]]]:
+    """Each upload and MISSION_SET_CURRENT of the recording, with the MISSION_CURRENT seqs the
+    vehicle sent after it (an upload: after its ACCEPTED) until the next one."""
     log = mavutil.mavlink_connection(str(path), dialect="ardupilotmega")
-    seen: list[set[int]] = []
+    events: list[tuple[str, set[int]]] = []
     while (msg := log.recv_match()) is not None:
         kind, from_gcs = msg.get_type(), msg.get_srcSystem() == GCS_SYSTEM_ID
         if kind == "MISSION_ACK" and not from_gcs and msg.type == 0 and msg.mission_type == 0:
-            seen.append(set())
-        elif kind == "MISSION_CURRENT" and seen:
-            seen[-1].add(msg.seq)
-    return seen
+            events.append(("upload", set()))
+        elif kind == "MISSION_SET_CURRENT" and from_gcs:
+            events.append((f"set current {msg.seq}", set()))
+        elif kind == "MISSION_CURRENT" and events:
+            events[-1][1].add(msg.seq)
+    return events
 
 
 def emulated_current(conn, seconds: float = 1.0) -> set[int]:
@@ -106,20 +115,25 @@ def emulated_current(conn, seconds: float = 1.0) -> set[int]:
     return seen
 
 
-def test_ardupilot_reports_mission_current_0_after_uploads_on_a_fresh_boot(make_emulator):
+def test_ardupilot_reports_mission_current_0_until_a_mission_starts(make_emulator):
     trace = read_trace(CURRENT_AFTER_UPLOAD)
-    recorded = recorded_current_after_uploads(CURRENT_AFTER_UPLOAD)
-    assert recorded == [{0}, {0}], recorded  # what the real ArduPilot said
-    assert all(not any(it.current for it in up.readback.items) for up in trace.uploads), "real flagged current"
+    events = recorded_current(CURRENT_AFTER_UPLOAD)
+    assert [(kind, seqs) for kind, seqs in events] == [("upload", {0}), ("upload", {0}), ("set current 2", {2})]
+    assert len(trace.downloads) == len(events) and not any(it.current for d in trace.downloads for it in d.items)
     emu = make_emulator(autopilot="ardupilot", home=_home(trace))
     conn = gcs_connect(emu.tcp_port)
     try:
         conn.mav.command_long_send(1, 1, mavutil.mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
                                    mavutil.mavlink.MAVLINK_MSG_ID_MISSION_CURRENT, 200_000, 0, 0, 0, 0, 0)
-        for k, upload in enumerate(trace.uploads):
-            assert replay_upload(conn, upload) == 0
-            assert emulated_current(conn) == recorded[k], f"upload {k}: real MISSION_CURRENT {recorded[k]}"
+        uploads = iter(trace.uploads)
+        for (kind, real_seqs), real_download in zip(events, trace.downloads):
+            if kind == "upload":
+                assert replay_upload(conn, next(uploads)) == 0
+            else:
+                conn.mav.mission_set_current_send(1, 1, int(kind.split()[-1]))
+            assert emulated_current(conn) == real_seqs, f"after the {kind}: real MISSION_CURRENT {real_seqs}"
             flagged = [item.seq for item in download(conn, 0) if item.current]
-            assert flagged == [], f"upload {k}: the emulator's read-back flags {flagged} current, real none"
+            assert flagged == [it.seq for it in real_download.items if it.current], (
+                f"after the {kind}: the emulator's read-back flags {flagged} current, the real one none")
     finally:
         conn.close()

@@ -197,20 +197,29 @@ def test_parameter_writes_keep_every_parameter_finite_and_answered(autopilot, rn
 
 
 # -- the right answers -----------------------------------------------------------------------------------
+# (second uploader's answer, a download's request past the end): ArduPilot denies the second uploader
+# (MissionItemProtocol.cpp:64-72); PX4 asks its partner for item 0 again and tells the second nothing
+# (mavlink_mission.cpp:993-998), and ends a download asked out of order with ERROR (:825-846; recorded
+# in tests/data/traces/px4-overlapping-downloads.tlog)
+HOSTILE_ANSWERS = {"ardupilot": ([M.MAV_MISSION_DENIED], M.MAV_MISSION_INVALID_SEQUENCE),
+                   "px4": ([], M.MAV_MISSION_ERROR)}
+
+
 @pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
 def test_specific_hostile_requests_get_the_right_error(autopilot):
+    second_uploader, past_the_end = HOSTILE_ANSWERS[autopilot]
     target = _target(autopilot, capture=True)
     try:
         target.feed_message(M.MAVLink_mission_count_message(1, 1, 65535, MISSION))
         assert [a.type for a in target.replies(0, "MISSION_ACK")] == [M.MAV_MISSION_NO_SPACE]
         target.feed_message(M.MAVLink_mission_count_message(1, 1, 3, MISSION), 0)
         target.feed_message(M.MAVLink_mission_count_message(1, 1, 2, MISSION), 1)  # second uploader
-        assert [a.type for a in target.replies(1, "MISSION_ACK")] == [M.MAV_MISSION_DENIED]
+        assert [a.type for a in target.replies(1, "MISSION_ACK")] == second_uploader
         target.feed_message(M.MAVLink_mission_ack_message(1, 1, M.MAV_MISSION_OPERATION_CANCELLED, MISSION), 0)
         target.feed_message(M.MAVLink_mission_request_list_message(1, 1, MISSION), 0)
         count = target.replies(0, "MISSION_COUNT")[-1].count
         target.feed_message(M.MAVLink_mission_request_int_message(1, 1, count + 5, MISSION), 0)
-        assert [a.type for a in target.replies(0, "MISSION_ACK")] == [M.MAV_MISSION_INVALID_SEQUENCE]
+        assert [a.type for a in target.replies(0, "MISSION_ACK")] == [past_the_end]
         target.feed_message(M.MAVLink_command_long_message(1, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0,
                                                            float("nan"), 0, 0, 0, 0, 0, 0))
         acks = target.replies(0, "COMMAND_ACK")

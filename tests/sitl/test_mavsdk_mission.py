@@ -116,7 +116,9 @@ async def _upload_download_and_fly(emulator, autopilot):
             assert {i.frame for i in back[1:]} == {3}  # ArduPilot reports frames without _INT
         else:
             assert {i.frame for i in back} == {FRAME_GLOBAL_RELATIVE_ALT_INT}
-        assert sum(i.current for i in back) == 1
+        # ArduPilot flags no item (get_item compares the command id with the nav index,
+        # MissionItemProtocol_Waypoints.cpp:97-102; tests/data/traces/ardupilot-current-after-upload.tlog)
+        assert sum(i.current for i in back) == (0 if autopilot == "ardupilot" else 1)
 
         await _fly(system, mission_raw, telemetry, autopilot, len(plan))
     finally:

@@ -208,7 +208,11 @@ def test_set_current(emulator, gcs):
             break
     else:
         pytest.fail("MISSION_CURRENT never reported seq 4")
-    assert [item.current for item in download(gcs, MISSION)][4] == 1
+    # ArduPilot's read-back flags no item: the command id is compared with the nav index
+    # (MissionItemProtocol_Waypoints.cpp:97-102; recorded after a set-current on the ground in
+    # tests/data/traces/ardupilot-current-after-upload.tlog)
+    flagged = [item.seq for item in download(gcs, MISSION) if item.current]
+    assert flagged == ([] if autopilot(emulator) == "ardupilot" else [4])
 
 
 @pytest.mark.parametrize("bad, result", [
@@ -240,13 +244,18 @@ def test_invalid_fence_refused(emulator, gcs):
 
 
 def test_second_uploader_denied(emulator, gcs):
+    """ArduPilot denies the second uploader (MissionItemProtocol.cpp:64-72); PX4 tells it nothing and
+    asks the first for item 0 again (mavlink_mission.cpp:993-998)."""
     other = connect(emulator.tcp_port, source_system=254)
     try:
         gcs.mav.mission_count_send(1, 1, 3, MISSION)
         recv(gcs, ["MISSION_REQUEST", "MISSION_REQUEST_INT"])
         other.mav.mission_count_send(1, 1, 2, MISSION)
-        ack = recv(other, ["MISSION_ACK"])
-        assert ack.type == C.MAV_MISSION_DENIED
+        if autopilot(emulator) == "ardupilot":
+            assert recv(other, ["MISSION_ACK"]).type == C.MAV_MISSION_DENIED
+        else:
+            assert recv(gcs, ["MISSION_REQUEST", "MISSION_REQUEST_INT"]).seq == 0
+            assert other.recv_match(type="MISSION_ACK", blocking=True, timeout=0.5) is None
         gcs.mav.mission_ack_send(1, 1, C.MAV_MISSION_OPERATION_CANCELLED, MISSION)  # free the vehicle
         # the two connections are read in either order: wait until the cancel has been handled
         deadline = time.monotonic() + TIMEOUT_S
@@ -326,9 +335,22 @@ def test_partial_write(emulator, gcs):
         assert altitudes == [round(i["z"]) for i in items]
 
 
+def legacy_download(conn, mission_type) -> None:
+    """A whole download asked with the legacy MISSION_REQUEST."""
+    conn.mav.mission_request_list_send(1, 1, mission_type)
+    for seq in range(recv(conn, ["MISSION_COUNT"]).count):
+        conn.mav.mission_request_send(1, 1, seq, mission_type)
+        recv(conn, ["MISSION_ITEM"])
+    conn.mav.mission_ack_send(1, 1, C.MAV_MISSION_ACCEPTED, mission_type)
+
+
 def test_request_kinds_mirror_the_autopilot(emulator, gcs):
-    """Measured: ArduPilot requests every item with the legacy MISSION_REQUEST; PX4 asks item 0 with
-    MISSION_REQUEST and, once answered with MISSION_ITEM_INT, the rest with MISSION_REQUEST_INT."""
+    """Measured: ArduPilot requests every item with the legacy MISSION_REQUEST; PX4 asks in the
+    variant it last heard (mavlink_mission.cpp:781-797, 1033-1050): item 0 with MISSION_REQUEST after
+    a legacy download (and after boot), the rest with MISSION_REQUEST_INT once answered with
+    MISSION_ITEM_INT; after a download with MISSION_REQUEST_INT, item 0 too
+    (tests/data/traces/px4-overlapping-transfers.tlog)."""
+    legacy_download(gcs, MISSION)
     items = mission_items(4)
     gcs.mav.mission_count_send(1, 1, len(items), MISSION)
     kinds = []

@@ -186,7 +186,7 @@ def test_ardupilot_replaces_uploaded_item_0_with_home():
     stored = v.store.items(MISSION)
     assert (stored[0].lat_deg, stored[0].lon_deg) == pytest.approx(HOME[:2])
     assert stored[1:] == tuple(storage.store("ardupilot", item)[2] for item in items[1:])
-    assert v.store.current_seq == 1
+    assert v.store.current_seq == 0  # no nav index before a mission starts (ardupilot-current-after-upload.tlog)
     v.home = (1.0, 2.0, 3.0)  # home moves (e.g. at arming): downloads report it as it is now
     assert (v.download(link)[0].x, v.download(link)[0].y) == (10_000_000, 20_000_000)
 
@@ -349,7 +349,6 @@ def test_count_zero_clears():
 @pytest.mark.parametrize("message", [
     count(2, mission_type=7),
     mavlink2.MAVLink_mission_request_list_message(1, 1, 9),
-    mavlink2.MAVLink_mission_request_int_message(1, 1, 0, 3),
     mavlink2.MAVLink_mission_clear_all_message(1, 1, 42),
 ])
 def test_unknown_mission_type_is_unsupported(message):
@@ -361,11 +360,30 @@ def test_unknown_mission_type_is_unsupported(message):
 
 
 def test_request_for_missing_item_is_invalid_sequence():
-    v, link = Vehicle(PX4), FakeLink()
+    v, link = Vehicle(ARDUPILOT), FakeLink()
     v.upload([waypoint(0), waypoint(1)], link)
     v.rx(mavlink2.MAVLink_mission_request_int_message(1, 1, 2, MISSION), link)
     (ack,) = link.take()
     assert ack.get_type() == "MISSION_ACK" and ack.type == C.MAV_MISSION_INVALID_SEQUENCE
+
+
+def test_px4_answers_requests_only_inside_its_download_and_in_order():
+    """PX4 (mavlink_mission.cpp:802-887; tests/data/traces/px4-overlapping-downloads.tlog): a request
+    with no download open is ignored, one of another component gets "partner id mismatch", one out
+    of order ends the download with MISSION_ACK(ERROR) to the partner."""
+    v, link = Vehicle(PX4), FakeLink()
+    v.upload([waypoint(0), waypoint(1)], link)
+    v.rx(mavlink2.MAVLink_mission_request_int_message(1, 1, 0, MISSION), link)
+    assert link.take() == [] and v.broadcast.take() == []
+    v.rx(mavlink2.MAVLink_mission_request_int_message(1, 1, 0, MISSION), link, src=(255, 191))
+    assert [m.text for m in v.broadcast.take()] == ["WPM: REJ. CMD: partner id mismatch"]
+    v.rx(mavlink2.MAVLink_mission_request_list_message(1, 1, MISSION), link)
+    assert link.take()[0].count == 2
+    v.rx(mavlink2.MAVLink_mission_request_int_message(1, 1, 1, MISSION), link)
+    (ack,) = link.take()
+    assert ack.type == C.MAV_MISSION_ERROR and (ack.target_system, ack.target_component) == GCS
+    assert [m.text for m in v.broadcast.take()] == ["WPM: REJ. CMD: Req. WP was unexpected"]
+    assert v.proto.state == "idle"
 
 
 @pytest.mark.parametrize("behaviour, acked_type", [(ARDUPILOT, RALLY), (PX4, MISSION)], ids=["ardupilot", "px4"])
@@ -537,7 +555,8 @@ def test_ardupilot_answers_any_item_outside_an_upload_with_error():
 
 
 def test_same_partner_may_restart_with_a_new_count():
-    v, link = Vehicle(PX4), FakeLink()
+    """ArduPilot (MissionItemProtocol.cpp:64-76); PX4 does not: test_px4_second_uploader_is_answered_..."""
+    v, link = Vehicle(ARDUPILOT), FakeLink()
     v.rx(count(5), link)
     v.rx(item_int(waypoint(0)), link)
     link.take()
@@ -554,9 +573,8 @@ def test_gcs_cancel_returns_to_idle():
 
 # ---------------------------------------------------------------- several partners
 
-@pytest.mark.parametrize("behaviour", [ARDUPILOT, PX4], ids=["ardupilot", "px4"])
-def test_second_uploader_denied_first_completes(behaviour):
-    v, first, second = Vehicle(behaviour), FakeLink(), FakeLink()
+def test_second_uploader_denied_first_completes():
+    v, first, second = Vehicle(ARDUPILOT), FakeLink(), FakeLink()
     v.rx(count(2), first)
     first.take()
     v.rx(count(3), second, src=(254, 190))
@@ -575,18 +593,58 @@ def test_second_uploader_denied_first_completes(behaviour):
     assert len(v.store.items(MISSION)) == 2
 
 
+def test_px4_second_uploader_is_answered_through_the_first_and_the_first_completes():
+    """PX4 (mavlink_mission.cpp:993-1008, 1064-1079; tests/data/traces/px4-overlapping-transfers.tlog):
+    another MISSION_COUNT before the first item only has item 0 asked again of the partner, after it
+    "REJ. CMD: Busy" and MISSION_ACK(ERROR) to the partner, whose upload goes on; the second is told
+    nothing."""
+    v, first, second = Vehicle(PX4), FakeLink(), FakeLink()
+    v.rx(count(2), first)
+    first.take()
+    v.rx(count(3), second, src=(254, 190))
+    assert second.take() == [] and [m.seq for m in first.take()] == [0]
+    v.rx(item_int(waypoint(0)), first)
+    first.take()
+    v.rx(count(3), second, src=(254, 190))
+    assert second.take() == [] and [m.type for m in first.take()] == [C.MAV_MISSION_ERROR]
+    assert [m.text for m in v.broadcast.take()] == ["WPM: REJ. CMD: Busy"]
+    v.rx(item_int(waypoint(1)), first)
+    assert first.take()[-1].type == C.MAV_MISSION_ACCEPTED
+    assert len(v.store.items(MISSION)) == 2
+
+
 def test_download_snapshot_is_consistent_while_another_partner_uploads():
+    v, reader, writer = Vehicle(ARDUPILOT), FakeLink(), FakeLink()
+    v.upload([waypoint(i, lat=1.0) for i in range(3)], writer)
+    v.rx(mavlink2.MAVLink_mission_request_list_message(1, 1, MISSION), reader, src=(200, 1))
+    assert reader.take()[0].count == 3
+    v.upload([waypoint(0, lat=2.0), waypoint(1, lat=2.0)], writer)  # the mission changes between COUNT and items
+    v.rx(mavlink2.MAVLink_mission_request_int_message(1, 1, 2, MISSION), reader, src=(200, 1))
+    (item,) = reader.take()
+    assert item.seq == 2 and item.x == 10_000_000
+    v.clock.t += ARDUPILOT.download_timeout_s + 1
+    v.proto.tick()
+    assert v.proto.state == "idle"
+
+
+def test_px4_refuses_an_upload_during_a_download_and_the_download_goes_on():
+    """PX4 (mavlink_mission.cpp:1013-1018; tests/data/traces/px4-overlapping-transfers.tlog): another's
+    MISSION_COUNT during a download gets "IGN MISSION_COUNT: Busy" and MISSION_ACK(ERROR) to the
+    downloader; a download left silent ends after 5 s with "Operation timeout" (:562-575)."""
     v, reader, writer = Vehicle(PX4), FakeLink(), FakeLink()
     v.upload([waypoint(i, lat=1.0) for i in range(3)], writer)
     v.rx(mavlink2.MAVLink_mission_request_list_message(1, 1, MISSION), reader, src=(200, 1))
     assert reader.take()[0].count == 3
-    v.upload([waypoint(0, lat=2.0)], writer)  # the mission changes between COUNT and items
-    v.rx(mavlink2.MAVLink_mission_request_int_message(1, 1, 2, MISSION), reader, src=(200, 1))
+    v.broadcast.take()
+    v.rx(count(1), writer)
+    assert writer.take() == [] and [(m.type, m.target_system) for m in reader.take()] == [(C.MAV_MISSION_ERROR, 200)]
+    assert [m.text for m in v.broadcast.take()] == ["WPM: IGN MISSION_COUNT: Busy"]
+    v.rx(mavlink2.MAVLink_mission_request_int_message(1, 1, 0, MISSION), reader, src=(200, 1))
     (item,) = reader.take()
-    assert item.seq == 2 and item.x == 10_000_000
+    assert item.seq == 0 and item.x == 10_000_000
     v.clock.t += PX4.download_timeout_s + 1
     v.proto.tick()
-    assert v.proto.state == "idle"
+    assert v.proto.state == "idle" and [m.text for m in v.broadcast.take()] == ["Operation timeout"]
 
 
 # ---------------------------------------------------------------- clear, set current, addressing
@@ -604,12 +662,19 @@ def test_clear_all_and_clear_all_types():
 
 
 def test_clear_refused_during_upload():
-    v, link, other = Vehicle(PX4), FakeLink(), FakeLink()
-    v.upload([waypoint(0)], link)
-    v.rx(count(2), link)
-    v.rx(mavlink2.MAVLink_mission_clear_all_message(1, 1, MISSION), other)
-    assert other.take()[0].type == C.MAV_MISSION_ERROR
-    assert len(v.store.items(MISSION)) == 1
+    """ArduPilot answers ERROR (MissionItemProtocol.cpp:35-38), PX4 only says it is busy
+    (mavlink_mission.cpp:1363-1368)."""
+    for behaviour in (ARDUPILOT, PX4):
+        v, link, other = Vehicle(behaviour), FakeLink(), FakeLink()
+        v.upload([waypoint(0), waypoint(1)], link)
+        v.rx(count(2), link)
+        v.broadcast.take()
+        v.rx(mavlink2.MAVLink_mission_clear_all_message(1, 1, MISSION), other)
+        if behaviour is ARDUPILOT:
+            assert other.take()[0].type == C.MAV_MISSION_ERROR
+        else:
+            assert other.take() == [] and [m.text for m in v.broadcast.take()] == ["WPM: IGN CLEAR CMD: Busy"]
+        assert len(v.store.items(MISSION)) == 2
 
 
 @pytest.mark.parametrize("behaviour, good, bad", [(ARDUPILOT, 2, 0), (PX4, 0, 3)], ids=["ardupilot", "px4"])
