@@ -189,7 +189,10 @@ def test_an_upload_refused_mid_flight_brakes_then_retries_and_flies_on(case1, au
               on_line=on_line)
     assert out.error is None, out.lines
     refused = [line for line in out.lines if "did not reach the vehicle" in line]
-    assert len(refused) == 1 and "DENIED" in refused[0], out.lines
+    # ArduPilot denies a second uploader (MissionItemProtocol.cpp:64-72); PX4 tells it nothing and asks
+    # the first for item 0 again (mavlink_mission.cpp:993-998; tests/sitl/test_mission_conformance.py)
+    why = "DENIED" if autopilot == "ardupilot" else "no answer to MISSION_COUNT"
+    assert len(refused) == 1 and why in refused[0], out.lines
     assert any(line.split(": ")[1] == "brake" for line in out.lines if line.startswith("t=")), out.lines
     (entry,) = out.report.events
     assert entry["braked"] and entry["passed"] and out.report.passed, out.report.summary()
