@@ -131,8 +131,11 @@ class PymavlinkClient:
             if event is not None:
                 stream.put(event)
 
-        subscription = link.subscribe(EVENT_TYPES, on_message)
+        # the stream exists before the subscription: the receive thread may call on_message at once
+        # (a NameError on `stream` there, seen in a full suite run under load)
+        subscription = None
         stream = EventStream(lambda: link.unsubscribe(subscription))
+        subscription = link.subscribe(EVENT_TYPES, on_message)
         return stream
 
     def _event(self, msg, last: dict) -> FlightEvent | None:
