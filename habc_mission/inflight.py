@@ -388,8 +388,9 @@ class InFlight:
         # what the vehicle flies from now on is the mission, not the replanned path (later replans
         # predict its flight along it: flown_on, progress_along)
         flown = np.vstack([np.asarray(path, float)[:first], self.flown_first])
+        old_path = np.asarray(self.monitor.path, float)  # what it flew until now (on_upload replaces it)
         self.monitor.on_upload(True, t, flown)
-        late = self._check_late(sample, t - sample.t_s, was_paused, since_making_s=t - making_t)
+        late = self._check_late(sample, t - sample.t_s, was_paused, since_making_s=t - making_t, old_path=old_path)
         # what the swap itself took: the hold is no cost of it (learnt, it raised the latency allowed
         # for by LATENCY_FACTOR after every held swap, as each took the whole latency by design)
         self._learn_latency(t - sample.t_s - self.speedup * (sent_s - made_s))
@@ -640,14 +641,17 @@ class InFlight:
             zones.append(min(runs[1:] if k == 0 else runs, key=sum))
         return sorted(zones, key=sum)[len(zones) // 2]
 
-    def _check_late(self, sample: Sample, delay_s: float, was_paused: bool, *, since_making_s: float = 0.0) -> str:
+    def _check_late(self, sample: Sample, delay_s: float, was_paused: bool, *, since_making_s: float = 0.0,
+                    old_path=None) -> str:
         """Why the new mission needs the late swap's follow-up (:meth:`_late`; "" if it does not): it
         took effect later than the replan allowed for, or later than the way onto it was checked for
         (``since_making_s``, vehicle seconds from the start of its making, against
         :meth:`_to_come_s`), or with the way onto it unchecked: the vehicle is elsewhere than
         planned, so its predicted way onto the new mission from where it is now
         (replan.first_leg_clearance_m, the mission's corner-cut model) is checked against the map
-        and the zones, and it is needed when that way would cut into a margin."""
+        and the zones, and it is needed when that way would cut into a margin. ``old_path``: the path
+        the vehicle flew until the swap, whose headings where it is now are checked too
+        (:meth:`_headings_on`)."""
         # The way on is checked for the making's dry-run median (_to_come_s), so a making slower
         # than that has the vehicle take effect further on than checked, maybe past the turn point,
         # well within the latency the replan allowed for (which adds the replan's time and 25 %)
@@ -682,6 +686,15 @@ class InFlight:
             speed = math.hypot(sample.vx_m_s, sample.vy_m_s)
             joins.append(joins[0] | {"corner_ahead_m": restart_fly_on_m(speed, self.monitor.settings.decel_m_s2)})
         checks = [(velocity, join) for join in joins]
+        # The sample's velocity is the event's: a vehicle that has rounded a bend of its old path
+        # since heads elsewhere, and PX4's stop before its rejoin goes on along that heading (from
+        # the sample's heading the way on was clear by 0.06-0.08 m, along the bend's next leg it
+        # cut 0.106-0.140 m, as the "made as planned" diagnostic had found; the flight went 0.07 m
+        # from 'popup': PX4 pop-up campaign, paper case7 seed 6 at 30 %)
+        speed = math.hypot(*velocity)
+        for heading in self._headings_on(old_path, here):
+            along = (float(heading[0] * speed), float(heading[1] * speed))
+            checks.append((along, self._join(along)))
         if self.monitor.settings.rejoin_line:
             # PX4 from its own velocity too: a vehicle still climbing over its start flies the line
             # from there, straight (paper case10 seed 9 at 30 %, above)
@@ -695,6 +708,25 @@ class InFlight:
         return (f"the new mission took {delay_s:.1f} s to take effect (the replan allowed "
                 f"{self._allowed_s():.1f} s{unchecked}) and the way onto it from here would cut "
                 f"{-leg:.3f} m into a margin")
+
+    def _headings_on(self, old_path, here) -> list[np.ndarray]:
+        """The unit headings of ``old_path`` where the vehicle at ``here`` may be flying it: its
+        legs within the acceptance radius of the point nearest ``here`` (the vehicle rounds a
+        waypoint within it, heading between its two legs: their mean too); none without a path."""
+        if old_path is None or len(old_path) < 2 or here is None:
+            return []
+        line = np.asarray(old_path, float)
+        along = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(line, axis=0).T))])
+        s_here = LineString(line).project(Point(float(here[0]), float(here[1])))
+        reach = float(self.monitor.settings.track_model.acceptance_radius_m)
+        legs = [j for j in range(len(line) - 1)
+                if along[j + 1] > along[j] + 1e-9 and along[j] <= s_here + reach and along[j + 1] >= s_here - reach]
+        headings = [(line[j + 1] - line[j]) / (along[j + 1] - along[j]) for j in legs]
+        if len(headings) > 1:
+            mean = headings[0] + headings[-1]
+            if float(np.hypot(*mean)) > 1e-9:
+                headings.append(mean / float(np.hypot(*mean)))
+        return headings
 
     def _learn_latency(self, delay_s: float) -> None:
         if LATENCY_FACTOR * delay_s > self.latency_s:

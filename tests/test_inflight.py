@@ -25,11 +25,12 @@ from habc_mission.link.client import open_client
 from habc_mission.link.connection import mavlink2
 from habc_mission.link.flight import NewMission, Paused, Sample
 from habc_mission.link.protocol import FlightEvent
+from habc_mission.mission.items import track_model
 from habc_mission.popup import point_at
 from habc_mission.replan import ReplanSettings
 from habc_mission.swap import MAX_REFUSED_REPLANS, Brake, Upload
 from habc_mission.swap_policy import ArduPilotSwapPolicy, policy_for
-from habc_mission.scenario import resolve
+from habc_mission.scenario import Obstacle, circle_to_polygon, resolve
 
 pytestmark = pytest.mark.timeout(240)
 PREARM_S = 1.0  # vehicle s before arming (PX4 38 s): the boot is not what these tests fly
@@ -473,6 +474,44 @@ def test_a_late_swap_whose_way_on_is_no_longer_clear_replans_from_where_the_vehi
     (directive, more, at), asked, brakes = late_swap(case1, replans_before=MAX_LATE_REPLANS, autopilot=autopilot,
                                                      **{where: "late"})
     assert brakes == [1] and asked == [(10.0, "late", None)] and [type(a) for a in more] == [Brake]
+
+
+def bend_swap(case1, *, zone_centre=(3.0, 1.5)):
+    """InFlight._upload (held_flight, its _check_late the real one) of a PX4 mission made as planned
+    for a vehicle that flew east at the sample (at (1, 0), 1 m/s) and has since rounded its old
+    path's bend at (3, 0): it is at (3, 0.6) heading north, towards a zone of 0.2 m at
+    ``zone_centre`` on that path, when the mission (first waypoint (4.5, 1.8)) lands. The monitor's
+    on_late calls."""
+    scenario = case1[0]
+    flight = held_flight(way_on_checked=False)
+    del flight._check_late, flight._here
+    flight.policy, flight.boot_offset_s, flight.world = policy_for("px4"), 0.0, replace(scenario, obstacles=())
+    flight.upload_s, flight.flown_first = 0.0, np.array([[4.5, 1.8], [6.0, 1.8]])
+    zone = Obstacle(name="popup", kind="circle", geometry=circle_to_polygon(zone_centre, 0.2), center=zone_centre,
+                    radius_m=0.2)
+    lat, lon, _ = local_to_geodetic(3.0, 0.6, scenario.origin)
+    flight.client = SimpleNamespace(latest_position=lambda: FlightEvent("position", t_s=12.0, lat_deg=lat, lon_deg=lon),
+                                    brake=lambda: None)
+    asked = []
+    flight.monitor.settings = ReplanSettings(swap_latency_s=0.1, rejoin_line=True,
+                                             track_model=track_model("px4", scenario.flight))
+    flight.monitor.path, flight.monitor.zones = np.array([[1.0, 0.0], [3.0, 0.0], [3.0, 3.0]]), {"popup": zone}
+    flight.monitor.integrator_m_s2, flight.monitor.flown_m = (0.0, 0.0), 5.0
+    flight.monitor.on_late = lambda t_s, why, vehicle=None: asked.append((t_s, why, vehicle)) or []
+    sample = Sample(t_s=10.0, x_m=1.0, y_m=0.0, vx_m_s=1.0, vy_m_s=0.0, current=1, wall_s=time.monotonic())
+    flight._upload(np.array([[1.0, 0.0], [3.0, 0.0], [4.5, 1.8], [6.0, 1.8]]), 2, "test", sample)
+    return asked
+
+
+def test_a_late_swap_is_checked_along_the_heading_the_vehicle_has_now_not_the_samples(case1):
+    # PX4 stops along its heading before it rejoins the new first leg's line: rounded a bend since
+    # the sample, it stops towards the zone (0.14 m into its margin), where the sample's heading
+    # (east) had it clear by 0.5 m. The late follow-up replans from where it is (PX4 pop-up
+    # campaign, paper case7 seed 6 at 30 %: the check from the sample's heading passed, 0.07 m from 'popup')
+    ((t_s, why, vehicle),) = bend_swap(case1)
+    assert "cut" in why and t_s == pytest.approx(12.0) and np.allclose(vehicle[0], (3.0, 0.6), atol=1e-6)
+    # a zone off both headings' ways: no follow-up
+    assert bend_swap(case1, zone_centre=(1.5, 2.5)) == []
 
 
 def refused_swap(case1, *, refusals_before: int = 0, paused: bool = False):
