@@ -348,6 +348,7 @@ def held_flight(*, way_on_checked: bool, paused: bool = False) -> InFlight:
     flight.swaps, flight.say, flight.boot_offset_s, flight.not_from_here = [], lambda line: None, None, []
     flight.client = SimpleNamespace(latest_position=lambda: None)
     flight.monitor = SimpleNamespace(settings=ReplanSettings(swap_latency_s=HOLD_LATENCY_S), pending=None,
+                                     path=np.zeros((1, 2)),
                                      planning_velocity=lambda here, velocity: velocity,
                                      on_upload=lambda ok, t_s, flown=None: [])
     flight._watchdog = lambda sample, path, first: Watchdog(None)
