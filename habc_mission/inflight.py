@@ -99,6 +99,9 @@ LINK_PROBES = 3  # mission downloads timed before the flight (probe_link_s)
 DRY_RUN_RADIUS_MARGINS = 1.75  # the dry run's zone: a circle of this many margins (0.35 m on the paper map)
 AHEAD_TOLERANCE_M = 0.05  # a committed point this close ahead of the vehicle counts as passed
 START_M = 0.2  # flown less than this of its path, no new mission yet: still taking off (_taking_off)
+# Vehicle seconds of positions the heading where a new mission lands is measured over (_measured_velocity):
+# two position periods, so that one position's rounding does not turn it
+MEASURE_S = 2.0 / POSITION_RATE_HZ
 STALE_S = 0.15  # vehicle seconds a queued sample may lag the latest position before that replaces it
 # The new mission is built on the obstacles within this many metres (plus the margin) of its path
 # (_near_world): what lies further cannot come within the margin of a track that keeps within
@@ -234,6 +237,7 @@ class InFlight:
         self.way_on_checked = False
         self.not_from_here: list[str] = []  # why the last new mission was not made from where the vehicle is
         self.making_s = 0.0  # vehicle seconds the vehicle flies on while a new mission is made
+        self.watched: list[tuple[float, float, float]] = []  # (time_boot s, x, y) noted while a swap is held
         self.late_replans = 0  # late swaps replanned from where the vehicle was since the last on time (_late)
         # how this autopilot stops (swap_policy)
         self.policy: SwapPolicy = policy_for(client.autopilot)
@@ -454,9 +458,7 @@ class InFlight:
         too: held instead until the replan's latency was due (session 9), as a mission made as planned, it took effect past the stretch its way on was
         checked for (PX4's line from wherever the upload lands within it), and the re-check after the
         upload braked it (0.028 m into a margin, paper case3 seed 2 at 30 %)."""
-        wait_s = began_s + self.making_s / max(self.speedup, 1e-9) - time.monotonic()
-        if wait_s > 0:
-            time.sleep(wait_s)
+        self._hold_watching(began_s + self.making_s / max(self.speedup, 1e-9))
 
     def _learn_making(self, making_s: float) -> None:
         """The making time new missions are made for (:meth:`_to_come_s`), vehicle seconds, after one
@@ -470,10 +472,37 @@ class InFlight:
         the replan checked up to there. Sent at once it took effect sooner, and the vehicle turned
         for its first waypoint from further back, at another angle (0.19 m into a margin, 0.1-0.2
         s where 0.8-1.25 s had been allowed: pop-up campaign, paper case8 seeds 7 and 18 at 30 %)."""
-        due_s = sample.wall_s + (self._allowed_s() - self.upload_s) / max(self.speedup, 1e-9)
-        wait_s = due_s - time.monotonic()
-        if wait_s > 0:
-            time.sleep(wait_s)
+        self._hold_watching(sample.wall_s + (self._allowed_s() - self.upload_s) / max(self.speedup, 1e-9))
+
+    def _hold_watching(self, until_wall_s: float) -> None:
+        """Sleep until ``until_wall_s`` (wall), noting the vehicle's positions every WATCHDOG_STEP_S
+        meanwhile (the flight loop is held up: :meth:`_measured_velocity` reads them)."""
+        self.watched = []
+        while True:
+            self._note_position()
+            wait_s = until_wall_s - time.monotonic()
+            if wait_s <= 0:
+                return
+            time.sleep(min(wait_s, WATCHDOG_STEP_S))
+
+    def _note_position(self) -> None:
+        latest = self.client.latest_position()
+        if latest is not None and (not self.watched or latest.t_s > self.watched[-1][0]):
+            x, y = geodetic_to_local(latest.lat_deg, latest.lon_deg, self.world.origin)
+            self.watched.append((float(latest.t_s), float(x), float(y)))
+
+    def _measured_velocity(self) -> tuple[float, float] | None:
+        """The vehicle's velocity over the last MEASURE_S vehicle seconds of the positions noted
+        while a swap held the flight loop up (:meth:`_hold_watching`) and now; None with too few."""
+        self._note_position()
+        if len(self.watched) < 2:
+            return None
+        t1, x1, y1 = self.watched[-1]
+        older = [w for w in self.watched[:-1] if t1 - w[0] >= MEASURE_S]
+        if not older:
+            return None
+        t0, x0, y0 = older[-1]
+        return (x1 - x0) / (t1 - t0), (y1 - y0) / (t1 - t0)
 
     def _watchdog(self, sample: Sample, path, first: int) -> Watchdog:
         """A timer that brakes the vehicle should making the mission run past the moment the upload
@@ -651,7 +680,7 @@ class InFlight:
         (replan.first_leg_clearance_m, the mission's corner-cut model) is checked against the map
         and the zones, and it is needed when that way would cut into a margin. ``old_path``: the path
         the vehicle flew until the swap, whose headings where it is now are checked too
-        (:meth:`_headings_on`)."""
+        (:meth:`_headings_on`), as is its velocity measured while the swap was held (:meth:`_measured_velocity`)."""
         # The way on is checked for the making's dry-run median (_to_come_s), so a making slower
         # than that has the vehicle take effect further on than checked, maybe past the turn point,
         # well within the latency the replan allowed for (which adds the replan's time and 25 %)
@@ -695,6 +724,11 @@ class InFlight:
         for heading in self._headings_on(old_path, here):
             along = (float(heading[0] * speed), float(heading[1] * speed))
             checks.append((along, self._join(along)))
+        # and as measured while the swap was held: a vehicle still stopping after the swap before
+        # (PX4 goes on px4_stop_m along its heading then) heads along neither
+        measured = self._measured_velocity()
+        if measured is not None and math.hypot(*measured) >= STOPPED_M_S:
+            checks.append((measured, self._join(measured)))
         if self.monitor.settings.rejoin_line:
             # PX4 from its own velocity too: a vehicle still climbing over its start flies the line
             # from there, straight (paper case10 seed 9 at 30 %, above)

@@ -345,6 +345,7 @@ def held_flight(*, way_on_checked: bool, paused: bool = False) -> InFlight:
     flight.paused, flight.brake_unconfirmed, flight.speedup = paused, False, HOLD_SPEEDUP
     flight.upload_s, flight.way_on_checked, flight.flown_first = HOLD_UPLOAD_S, way_on_checked, np.zeros((1, 2))
     flight.making_s, flight.late_replans, flight.fed_s, flight.policy = 0.0, 0, None, ArduPilotSwapPolicy()
+    flight.watched = []
     flight.swaps, flight.say, flight.boot_offset_s, flight.not_from_here = [], lambda line: None, None, []
     flight.client = SimpleNamespace(latest_position=lambda: None)
     flight.monitor = SimpleNamespace(settings=ReplanSettings(swap_latency_s=HOLD_LATENCY_S), pending=None,
@@ -477,12 +478,11 @@ def test_a_late_swap_whose_way_on_is_no_longer_clear_replans_from_where_the_vehi
     assert brakes == [1] and asked == [(10.0, "late", None)] and [type(a) for a in more] == [Brake]
 
 
-def bend_swap(case1, *, zone_centre=(3.0, 1.5)):
-    """InFlight._upload (held_flight, its _check_late the real one) of a PX4 mission made as planned
-    for a vehicle that flew east at the sample (at (1, 0), 1 m/s) and has since rounded its old
-    path's bend at (3, 0): it is at (3, 0.6) heading north, towards a zone of 0.2 m at
-    ``zone_centre`` on that path, when the mission (first waypoint (4.5, 1.8)) lands. The monitor's
-    on_late calls."""
+def bend_flight(case1, *, zone_centre=(3.0, 1.5)):
+    """(held_flight with the real _check_late, its sample, the monitor's on_late calls) of a PX4
+    mission made as planned for a vehicle that flew east at the sample (at (1, 0), 1 m/s) and is
+    at (3, 0.6) when the mission (first waypoint (4.5, 1.8)) lands, a zone of 0.2 m at
+    ``zone_centre`` (north of it: on the old path's second leg, from its bend at (3, 0))."""
     scenario = case1[0]
     flight = held_flight(way_on_checked=False)
     del flight._check_late, flight._here
@@ -500,6 +500,13 @@ def bend_swap(case1, *, zone_centre=(3.0, 1.5)):
     flight.monitor.integrator_m_s2, flight.monitor.flown_m = (0.0, 0.0), 5.0
     flight.monitor.on_late = lambda t_s, why, vehicle=None: asked.append((t_s, why, vehicle)) or []
     sample = Sample(t_s=10.0, x_m=1.0, y_m=0.0, vx_m_s=1.0, vy_m_s=0.0, current=1, wall_s=time.monotonic())
+    return flight, sample, asked
+
+
+def bend_swap(case1, **kw) -> list:
+    """InFlight._upload of bend_flight's mission, the vehicle having rounded the bend (heading
+    north) when it lands: the monitor's on_late calls."""
+    flight, sample, asked = bend_flight(case1, **kw)
     flight._upload(np.array([[1.0, 0.0], [3.0, 0.0], [4.5, 1.8], [6.0, 1.8]]), 2, "test", sample)
     return asked
 
@@ -513,6 +520,16 @@ def test_a_late_swap_is_checked_along_the_heading_the_vehicle_has_now_not_the_sa
     assert "cut" in why and t_s == pytest.approx(12.0) and np.allclose(vehicle[0], (3.0, 0.6), atol=1e-6)
     # a zone off both headings' ways: no follow-up
     assert bend_swap(case1, zone_centre=(1.5, 2.5)) == []
+
+
+def test_a_late_swap_is_checked_along_the_heading_measured_while_it_was_held(case1):
+    # its old path straight on east, but the vehicle measured heading north while the swap was held
+    # (PX4 still stopping after the swap before, along that one's heading): checked along that too
+    flight, sample, asked = bend_flight(case1)
+    old_path = np.array([[1.0, 0.0], [6.0, 0.0]])
+    assert flight._check_late(sample, 2.0, False, old_path=old_path) == ""  # the sample's and the path's heading
+    flight.watched = [(11.7, 3.0, 0.3)]  # 0.3 m south of where it is 0.3 vehicle s later
+    assert "cut" in flight._check_late(sample, 2.0, False, old_path=old_path)
 
 
 def refused_swap(case1, *, refusals_before: int = 0, paused: bool = False):
