@@ -616,12 +616,35 @@ class InFlight:
         velocity = self._assumed_velocity(sample)
         spent = self._vehicle_now(sample) - sample.t_s
         allowed = self._allowed_s()
-        if spent + self.upload_s <= allowed or self._still_flyable(self.flown_first, velocity, self.upload_s):
+        if spent + self.upload_s <= allowed:
+            return ""
+        behind = self._turns_back(self.flown_first)
+        if not behind and self._still_flyable(self.flown_first, velocity, self.upload_s):
             return ""
         self._learn_latency(spent + self.upload_s)
         return (f"the replan and its mission took {spent:.1f} s and the upload takes about {self.upload_s:.1f} s, "
-                f"more than the {allowed:.1f} s the replan allowed for, and the way onto the new path from "
-                "here would cut into a margin")
+                f"more than the {allowed:.1f} s the replan allowed for, and "
+                + ("the vehicle has flown past the new mission's first waypoint" if behind else
+                   "the way onto the new path from here would cut into a margin"))
+
+    def _turns_back(self, ahead) -> bool:
+        """The first of ``ahead`` lies behind the vehicle flying its old path on from where it is now
+        (against the old path's heading there): a mission made late would have it turn back for a
+        waypoint it has flown past, whose way back the straight-line check onto it (:meth:`_still_flyable`)
+        does not model (ArduPilot flies on to its stopping point first): a making stalled to 960 ms (5.1
+        vehicle s where 0.75 s were allowed) had the vehicle fly back 0.10 m past the first zone
+        (test_inflight two zones, under load)."""
+        here = self._here()
+        if here is None or len(ahead) == 0:
+            return False
+        old = self._old_path(np.asarray(here, float))
+        legs = np.diff(old, axis=0)
+        lengths = np.hypot(*legs.T)
+        moving = np.flatnonzero(lengths > 1e-6)
+        if len(moving) == 0:
+            return False
+        heading = legs[moving[0]] / lengths[moving[0]]
+        return float(np.dot(heading, np.asarray(ahead[0], float) - np.asarray(here, float))) < 0.0
 
     def _known_world(self, zones=None) -> Scenario:
         """The map with ``zones`` added as obstacles (default: the zones known now)."""

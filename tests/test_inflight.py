@@ -496,6 +496,26 @@ def test_a_late_swap_whose_way_on_is_no_longer_clear_replans_from_where_the_vehi
     assert brakes == [1] and asked == [(10.0, "late", None)] and [type(a) for a in more] == [Brake]
 
 
+@pytest.mark.parametrize("first_x_m", [-0.4, 0.6])
+def test_a_mission_made_late_whose_first_waypoint_the_vehicle_has_passed_is_not_uploaded(first_x_m):
+    # The making of a swap stalled (960 ms wall, 5.1 vehicle s where 0.75 s were allowed: test_inflight
+    # two zones under load); meanwhile the vehicle flew its old path east past the new mission's first
+    # waypoint. The straight way back onto it keeps the margins (_still_flyable), but ArduPilot flies on
+    # to its stopping point and turns back: 0.10 m from the first zone. Late with its first waypoint
+    # behind, it is replanned from where the vehicle is (_late); ahead, it goes up as made.
+    flight = held_flight(way_on_checked=True)
+    flight.monitor.path = np.array([[0.0, 0.0], [1.0, 0.0], [3.0, 0.0]])
+    flight._here = lambda: (1.2, 0.0)
+    flight.flown_first = np.array([[first_x_m + 1.2, 0.5], [3.0, 1.0]])
+    flight._still_flyable = lambda ahead, velocity, latency_s: True
+    flight._allowed_s = lambda: 0.75
+    flight._vehicle_now = lambda sample: sample.t_s + 5.1
+    flight._assumed_velocity = lambda sample: (0.8, 0.0)
+    sample = Sample(t_s=10.0, x_m=0.0, y_m=0.0, vx_m_s=0.8, vy_m_s=0.0, current=1, wall_s=time.monotonic())
+    why = InFlight._too_late(flight, sample)
+    assert ("flown past the new mission's first waypoint" in why) == (first_x_m < 0), why
+
+
 def bend_flight(case1, *, zone_centre=(3.0, 1.5)):
     """(held_flight with the real _check_late, its sample, the monitor's on_late calls) of a PX4
     mission made as planned for a vehicle that flew east at the sample (at (1, 0), 1 m/s) and is
