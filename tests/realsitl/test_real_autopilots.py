@@ -94,9 +94,13 @@ def test_the_real_fence_stops_a_mission_through_an_obstacle(start_real_sitl, aut
 
 
 def test_campaign_anchored_at_the_vehicle_passes_all_11_cases(start_real_sitl, capsys, tmp_path):
-    sitl = start_real_sitl("ardupilot", case_home("case1"), speedup=4.0)
+    _anchored_campaign(start_real_sitl("ardupilot", case_home("case1"), speedup=4.0), capsys, tmp_path)
+
+
+def _anchored_campaign(sitl, capsys, tmp_path, *extra: str) -> None:
+    """`campaign --scenario paper --anchor-at-vehicle` on one SITL for all 11 cases, each re-anchored."""
     code = cli.main(["campaign", "--scenario", "paper", "--connect", sitl.connection, "--anchor-at-vehicle",
-                     "--out", str(tmp_path)])
+                     *extra, "--out", str(tmp_path)])
     out = capsys.readouterr().out
     assert code == 0, out
     assert "11 of 11 cases passed" in out
@@ -123,13 +127,8 @@ def test_the_mavproxy_module_uploads_and_flies_through_mavproxy(start_real_sitl,
 
 @pytest.mark.timeout(3600)  # 11 flights of 30-65 m on one SIH in real time
 def test_campaign_on_px4_at_scale_5_anchored_at_the_vehicle_passes_all_11_cases(start_real_sitl, capsys, tmp_path):
-    # PX4 SIH needs the paper map at 5x (see CASE1_SCALE); one SIH for all 11 cases, each re-anchored.
-    sitl = start_real_sitl("px4", case_home("case1"))
-    code = cli.main(["campaign", "--scenario", "paper", "--connect", sitl.connection, "--anchor-at-vehicle",
-                     "--scale", "5", "--out", str(tmp_path)])
-    out = capsys.readouterr().out
-    assert code == 0, out
-    assert "11 of 11 cases passed" in out
+    # PX4 SIH needs the paper map at 5x (see CASE1_SCALE)
+    _anchored_campaign(start_real_sitl("px4", case_home("case1")), capsys, tmp_path, "--scale", "5")
 
 
 # The noise-free SIH variant (docs/px4-sih.md, "SIH without its noise"): PX4 1.15.4 with SIH's sensor
@@ -137,22 +136,22 @@ def test_campaign_on_px4_at_scale_5_anchored_at_the_vehicle_passes_all_11_cases(
 PX4_QUIET_BUILD_ENV = "HABC_PX4_QUIET_BUILD"
 
 
-@pytest.mark.timeout(3600)  # 11 flights of 6-14 m on one SIH in real time, and its boot
-def test_campaign_on_noise_free_px4_at_the_papers_scale_passes_all_11_cases(start_real_sitl, capsys, tmp_path,
-                                                                            monkeypatch):
-    """The paper map at its own size on PX4: stock SIH's 0.2 m GPS noise (no parameter) is more than
-    its margins hold (CASE1_SCALE), so this flies the variant with SIH's noise at zero."""
+@pytest.fixture
+def noise_free_px4(monkeypatch):
+    """The noise-free SIH variant in place of the stock build for this test (skips without it)."""
     build = os.environ.get(PX4_QUIET_BUILD_ENV, "")
     if not build:
         pytest.skip(f"noise-free PX4 SIH not available: {PX4_QUIET_BUILD_ENV} is not set (docs/px4-sih.md)")
     monkeypatch.setenv(real.PX4_BUILD_ENV, build)
     monkeypatch.setenv("PX4_SIH_NOISE_SCALE", "0")
-    sitl = start_real_sitl("px4", case_home("case1"))
-    code = cli.main(["campaign", "--scenario", "paper", "--connect", sitl.connection, "--anchor-at-vehicle",
-                     "--out", str(tmp_path)])
-    out = capsys.readouterr().out
-    assert code == 0, out
-    assert "11 of 11 cases passed" in out
+
+
+@pytest.mark.timeout(3600)  # 11 flights of 6-14 m on one SIH in real time, and its boot
+def test_campaign_on_noise_free_px4_at_the_papers_scale_passes_all_11_cases(start_real_sitl, capsys, tmp_path,
+                                                                            noise_free_px4):
+    """The paper map at its own size on PX4: stock SIH's 0.2 m GPS noise (no parameter) is more than
+    its margins hold (CASE1_SCALE), so this flies the variant with SIH's noise at zero."""
+    _anchored_campaign(start_real_sitl("px4", case_home("case1")), capsys, tmp_path)
 
 
 # The campaign's scale per autopilot (CASE1_SCALE's reason), and ArduPilot's SITL speedup (the anchored test's).
@@ -166,12 +165,22 @@ def test_campaign_with_the_home_at_each_cases_start_passes_all_11_cases(start_re
     """`campaign` with the vehicle at each case's start, as on the emulator, but without moving it: a
     real vehicle cannot be moved between cases, so each case gets a fresh SITL at its start (scaled
     with the map) and `campaign --cases CASE` checks the vehicle stands there (no anchoring)."""
+    _campaign_per_case_home(start_real_sitl, capsys, tmp_path, autopilot, CAMPAIGN_SCALE[autopilot],
+                            **CAMPAIGN_SPEEDUP[autopilot])
+
+
+@pytest.mark.timeout(3600)  # 11 boots of ~40 s and flights of 6-14 m in real time
+def test_campaign_on_noise_free_px4_with_the_home_at_each_cases_start_passes_all_11_cases(
+        start_real_sitl, capsys, tmp_path, noise_free_px4):
+    """The same at the paper's own size, on the noise-free SIH variant (the anchored test's reason)."""
+    _campaign_per_case_home(start_real_sitl, capsys, tmp_path, "px4", 1.0)
+
+
+def _campaign_per_case_home(start_real_sitl, capsys, tmp_path, autopilot: str, scale: float, **sitl_kwargs) -> None:
     scenario = api.load("paper")
-    scale = CAMPAIGN_SCALE[autopilot]
     verdicts = {}
     for case in scenario.cases:
-        sitl = start_real_sitl(autopilot, api.home_at(scenario, scale_point(case.start, scale)),
-                               **CAMPAIGN_SPEEDUP[autopilot])
+        sitl = start_real_sitl(autopilot, api.home_at(scenario, scale_point(case.start, scale)), **sitl_kwargs)
         code = cli.main(["campaign", "--scenario", "paper", "--cases", case.id, "--connect", sitl.connection,
                          "--scale", f"{scale:g}", "--out", str(tmp_path / case.id)])
         sitl.stop()
@@ -188,8 +197,4 @@ def test_campaign_with_the_home_at_each_cases_start_passes_all_11_cases(start_re
 @pytest.mark.parametrize("autopilot", AUTOPILOTS)
 def test_campaign_at_scale_10_anchored_at_the_vehicle_passes_all_11_cases(start_real_sitl, capsys, tmp_path, autopilot):
     sitl = start_real_sitl(autopilot, case_home("case1"), **CAMPAIGN_SPEEDUP[autopilot])
-    code = cli.main(["campaign", "--scenario", "paper", "--connect", sitl.connection, "--anchor-at-vehicle",
-                     "--scale", "10", "--out", str(tmp_path)])
-    out = capsys.readouterr().out
-    assert code == 0, out
-    assert "11 of 11 cases passed" in out
+    _anchored_campaign(sitl, capsys, tmp_path, "--scale", "10")
