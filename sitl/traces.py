@@ -128,7 +128,7 @@ def _above_ground(rows: list) -> np.ndarray:
 
 # What a vehicle says about a mission transfer in text (PX4: mavlink_mission.cpp; ArduPilot:
 # MissionItemProtocol.cpp): other status texts (boot, EKF, GPS) have no place in an exchange.
-MISSION_TEXT = re.compile(r"WPM:|partner id mismatch|download request|MISSION_ITEM|Mission|Flight plan")
+MISSION_TEXT = re.compile(r"WPM:|partner id mismatch|download request|MISSION_ITEM|Mission|Flight plan|Operation timeout")
 _ANSWER_TYPES = ("MISSION_COUNT", "MISSION_ITEM", "MISSION_ITEM_INT", "MISSION_ACK", "MISSION_REQUEST",
                  "MISSION_REQUEST_INT")
 _ASKED_TYPES = ("MISSION_REQUEST_LIST", "MISSION_REQUEST", "MISSION_REQUEST_INT", "MISSION_ACK",
@@ -141,6 +141,8 @@ class Step:
     sent: object  # the pymavlink message as recorded
     component: int  # the ground-station component that sent it
     answers: list[str] = field(default_factory=list)
+    sent_s: float = 0.0  # when it was sent (the tlog's clock)
+    listened_s: float = 0.0  # how long the recording listened before the ground station's next message
 
 
 def describe(msg) -> str | None:
@@ -158,7 +160,11 @@ def describe(msg) -> str | None:
         name = mavutil.mavlink.enums["MAV_MISSION_RESULT"][msg.type].name
         return f"{kind} {name} {to}"
     if kind in ("MISSION_ITEM", "MISSION_ITEM_INT"):
-        return f"{kind} {msg.seq} current {msg.current} {to}"
+        # where the item is, which tells the list it came from (an upload may land mid-download);
+        # not for seq 0, which on ArduPilot is the vehicle's own home
+        item = _item(msg, getattr(msg, "mission_type", MISSION))
+        at = f" at {item.x},{item.y}" if msg.seq > 0 else ""
+        return f"{kind} {msg.seq} current {msg.current}{at} {to}"
     return f"{kind} {msg.seq} {to}"
 
 
@@ -179,7 +185,9 @@ def read_exchange(path: str | Path) -> list[Step]:
                         and msg.type == mavutil.mavlink.MAV_MISSION_ACCEPTED)
             continue
         if from_gcs and msg.get_type() in _ASKED_TYPES:
-            steps.append(Step(msg, msg.get_srcComponent()))
+            if steps:
+                steps[-1].listened_s = msg._timestamp - steps[-1].sent_s
+            steps.append(Step(msg, msg.get_srcComponent(), sent_s=msg._timestamp))
             repeats.next_step()
         elif not from_gcs and steps and (said := describe(msg)) is not None and not repeats.is_repeat(said):
             steps[-1].answers.append(said)

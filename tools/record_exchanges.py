@@ -53,6 +53,8 @@ class Recorder:
         self.sink = tlog.open("wb")
         self.last_heartbeat_s: dict[int, float] = {}
         self.target = (1, 1)
+        self.heard: list = []  # what the last listen kept
+        self.last_request_s = 0.0  # when the ground station last asked for an item (time.monotonic)
 
     def close(self) -> None:
         self.sink.close()
@@ -73,6 +75,7 @@ class Recorder:
         """Log what arrives for ``seconds`` (or until ``until(msg)``); the message that ended it."""
         deadline = time.monotonic() + seconds
         next_heartbeat = time.monotonic()
+        self.heard = []
         while (left := deadline - time.monotonic()) > 0:
             if time.monotonic() >= next_heartbeat:
                 self.heartbeat()
@@ -86,6 +89,7 @@ class Recorder:
                     continue
                 self.last_heartbeat_s[src] = msg._timestamp
             self._log(msg.get_msgbuf())
+            self.heard.append(msg)
             if until is not None and until(msg):
                 return msg
         return None
@@ -97,9 +101,13 @@ class Recorder:
             raise RuntimeError("no heartbeat from the vehicle")
         self.target = (hb.get_srcSystem(), 1)
 
-    def step(self, msg, component: int = FIRST_COMPONENT) -> None:
+    def step(self, msg, component: int = FIRST_COMPONENT) -> list:
+        """Send ``msg`` and listen SETTLE_S; what the vehicle said."""
+        if msg.get_type() in ("MISSION_REQUEST", "MISSION_REQUEST_INT"):
+            self.last_request_s = time.monotonic()
         self.send(msg, component)
         self.listen(SETTLE_S)
+        return self.heard
 
     # -- messages ------------------------------------------------------------------------------------
     def request_list(self, mission_type: int = MISSION):
@@ -136,15 +144,16 @@ class Recorder:
         self.step(self.ack())
 
 
-def mission(home, autopilot: str, legs: int = 2) -> list[tuple]:
-    """MISSION_ITEM_INT fields after the target: takeoff and ``legs`` waypoints (ArduPilot: home first)."""
+def mission(home, autopilot: str, legs: int = 2, spacing: int = 1) -> list[tuple]:
+    """MISSION_ITEM_INT fields after the target: takeoff and ``legs`` waypoints ``spacing`` times
+    (5e-6, 3e-6) degrees apart (ArduPilot: home first)."""
     lat7, lon7 = round(home[0] * 1e7), round(home[1] * 1e7)
 
     def item(seq, frame, command, x, y, z, current=0):
         return (seq, frame, command, current, 1, 0.0, 0.0, 0.0, 0.0, x, y, z, MISSION)
 
     body = [(REL, mav.MAV_CMD_NAV_TAKEOFF, lat7, lon7, 5.0)]
-    body += [(REL, mav.MAV_CMD_NAV_WAYPOINT, lat7 + 50 * k, lon7 + 30 * k, 5.0) for k in range(1, legs + 1)]
+    body += [(REL, mav.MAV_CMD_NAV_WAYPOINT, lat7 + 50 * k * spacing, lon7 + 30 * k * spacing, 5.0) for k in range(1, legs + 1)]
     if autopilot == "ardupilot":
         body = [(mav.MAV_FRAME_GLOBAL_INT, mav.MAV_CMD_NAV_WAYPOINT, lat7, lon7, home[2])] + body
     return [item(seq, *fields, current=int(seq == 0)) for seq, fields in enumerate(body)]
@@ -231,8 +240,94 @@ def current_after_upload(rec: Recorder, home, autopilot: str) -> None:
     rec.listen(SETTLE_CURRENT_S)
 
 
+def _asked_for_an_item(answers) -> bool:
+    return any(m.get_type() in ("MISSION_REQUEST", "MISSION_REQUEST_INT") for m in answers)
+
+
+# When the upload after a download whose final ACK was lost is tried, in seconds after that
+# download's last request: twice within PX4's 5 s protocol timeout, once after it.
+ACK_LOST_PROBES_S = (0.5, 3.0, 6.5)
+
+
+def ack_lost_then_upload(rec: Recorder, home, autopilot: str) -> None:
+    """A whole download whose final MISSION_ACK the vehicle never gets, then an upload of another
+    list: MISSION_COUNT at each of ACK_LOST_PROBES_S until the vehicle asks for item 0, then the
+    items, then a download of what it stores."""
+    items = uploaded_mission(rec, home, autopilot)
+    rec.step(rec.request_list())
+    for seq in range(len(items)):
+        rec.step(rec.request(seq))
+    new = mission(home, autopilot, legs=3)
+    count = mav.MAVLink_mission_count_message(*rec.target, len(new), MISSION)
+    for probe_s in ACK_LOST_PROBES_S:
+        rec.listen(max(0.0, rec.last_request_s + probe_s - time.monotonic()))
+        if _asked_for_an_item(rec.step(count)):
+            break
+    else:
+        raise RuntimeError("the vehicle never asked for the upload's items")
+    for fields in new:
+        rec.step(item_message(rec, fields))
+    rec.download(len(new))
+
+
+def request_past_end(rec: Recorder, home, autopilot: str) -> None:
+    """Requests for items past the end: within a download, after its ACK, in the legacy
+    MISSION_REQUEST, and of the (empty) fence and rally lists without a list asked for."""
+    items = uploaded_mission(rec, home, autopilot)
+    n = len(items)
+    rec.step(rec.request_list())
+    for seq in range(n):
+        rec.step(rec.request(seq))
+    rec.step(rec.request(n))
+    rec.step(rec.request(n + 3))
+    rec.step(rec.ack())
+    rec.step(rec.request(n))
+    rec.step(mav.MAVLink_mission_request_message(*rec.target, n, MISSION))
+    for kind in (FENCE, mav.MAV_MISSION_TYPE_RALLY):
+        rec.step(rec.request(0, kind))
+    rec.download(n)
+
+
+def upload_during_download(rec: Recorder, home, autopilot: str) -> None:
+    """A second component uploads a longer list, at other positions, while the first downloads:
+    which list the first one's later requests are served from (and one past the old count)."""
+    items = uploaded_mission(rec, home, autopilot)
+    new = mission(home, autopilot, legs=3, spacing=2)
+    a, b = FIRST_COMPONENT, SECOND_COMPONENT
+    rec.step(rec.request_list(), a)
+    rec.step(rec.request(0), a)
+    rec.step(mav.MAVLink_mission_count_message(*rec.target, len(new), MISSION), b)
+    for fields in new:
+        rec.step(item_message(rec, fields), b)
+    for seq in range(1, len(items) + 1):
+        rec.step(rec.request(seq), a)
+    rec.step(rec.ack(), a)
+    rec.download(len(new))
+
+
+UNKNOWN_TYPE = 5  # no MAV_MISSION_TYPE has this value
+
+
+def unknown_types(rec: Recorder, home, autopilot: str) -> None:
+    """Each mission message with a mission_type neither autopilot has, then a download to show the
+    mission is still served; MISSION_CLEAR_ALL of MAV_MISSION_TYPE_ALL and a download after it."""
+    items = uploaded_mission(rec, home, autopilot)
+    odd = UNKNOWN_TYPE
+    rec.step(rec.request_list(odd))
+    rec.step(rec.request(0, odd))
+    rec.step(rec.ack(odd))
+    rec.step(mav.MAVLink_mission_count_message(*rec.target, 1, odd))
+    rec.step(item_message(rec, items[0][:-1] + (odd,)))
+    rec.step(mav.MAVLink_mission_clear_all_message(*rec.target, odd))
+    rec.download(len(items))
+    rec.step(mav.MAVLink_mission_clear_all_message(*rec.target, mav.MAV_MISSION_TYPE_ALL))
+    rec.download(len(items))
+
+
 EXCHANGES = {"overlapping-downloads": overlapping_downloads, "overlapping-transfers": overlapping_transfers,
-             "current-after-upload": current_after_upload}
+             "current-after-upload": current_after_upload, "ack-lost-then-upload": ack_lost_then_upload,
+             "request-past-end": request_past_end, "upload-during-download": upload_during_download,
+             "unknown-types": unknown_types}
 ONLY = {"current-after-upload": ("ardupilot",)}
 
 

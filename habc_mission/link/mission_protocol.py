@@ -40,6 +40,16 @@ EMPTY_DOWNLOAD_DELAY_S = 0.5
 # an item does not come, the list is asked for again, at most this many times.
 DOWNLOAD_RESTARTS = 2
 ANSWER_ERROR_POLL_S = 0.05  # how soon an upload notices that answering a request failed
+# PX4 answers MISSION_COUNT with MISSION_ACK(ERROR), sent to its transfer partner, while a transfer
+# is open on that link: "IGN MISSION_COUNT: Busy" during a download (mavlink_mission.cpp:1012-1018),
+# "REJ. CMD: Busy" during an upload past its first item (:1001-1007). A download whose final
+# MISSION_ACK was lost stays open until PX4's protocol timeout, 5 s after its last request
+# (MAVLINK_MISSION_PROTOCOL_TIMEOUT_DEFAULT, mavlink_mission.h:72; "Operation timeout" came 5.06 s
+# after it on real PX4 1.15.4, tests/data/traces/px4-ack-lost-then-upload.tlog). When the refusal is
+# addressed to us, the open transfer is ours: MISSION_ACK(OPERATION_CANCELLED) ends it (a download
+# :634-650, an upload :665-669) and the upload is tried again at once; otherwise (or if that was not
+# enough) once more after the partner's timeout has passed.
+BUSY_RETRY_AFTER_S = 6.0
 
 ACCEPTED = mavlink2.MAV_MISSION_ACCEPTED
 INVALID_SEQUENCE = mavlink2.MAV_MISSION_INVALID_SEQUENCE
@@ -138,10 +148,13 @@ def _upload_retrying(client, items, mission_type, timeout_s, retries, no_space_w
     when only the final ack went missing."""
     deadline_no_space = time.monotonic() + no_space_wait_s
     deadline = None if transfer_timeout_s is None else (time.monotonic() + transfer_timeout_s, transfer_timeout_s)
+    busy = _BusyRetries()
     while True:
         try:
             _upload_once(client, items, mission_type, timeout_s, retries, deadline=deadline)
             return
+        except _Busy as refused:
+            busy.before_retry(client, refused, mission_type, deadline)
         except (_AckLost, _AnsweredAfterTheEnd) as unsure:
             # Every item went out but the final MISSION_ACK never came (a lossy link), or an ERROR
             # came that may answer a late copy of the last item: the vehicle may well have the
@@ -181,6 +194,35 @@ def _unsure_and_unread(unsure: Exception, error: LinkError) -> LinkError:
     return LinkTimeout(message)
 
 
+class _Busy(Exception):
+    """Internal: MISSION_ACK(ERROR) to MISSION_COUNT before any item was asked for (PX4 busy with
+    another transfer, see BUSY_RETRY_AFTER_S); ``ours`` if it was addressed to this client."""
+
+    def __init__(self, refusal: MissionRejected, *, ours: bool) -> None:
+        super().__init__(str(refusal))
+        self.refusal, self.ours = refusal, ours
+
+
+class _BusyRetries:
+    """What to do before trying an upload again that the vehicle refused as busy: end our own
+    open transfer and try at once, then wait out the partner's timeout once; then give up."""
+
+    def __init__(self) -> None:
+        self.cancelled = self.waited = False
+
+    def before_retry(self, client, refused: _Busy, mission_type: int, deadline) -> None:
+        if refused.ours and not self.cancelled:
+            self.cancelled = True
+            _cancel_upload(client, mission_type)
+            return
+        ready_s = time.monotonic() + BUSY_RETRY_AFTER_S
+        if self.waited or (deadline is not None and ready_s > deadline[0]):
+            raise MissionRejected(f"{refused.refusal}: the vehicle is busy with another mission transfer",
+                                  refused.refusal.result_name) from None
+        self.waited = True
+        time.sleep(BUSY_RETRY_AFTER_S)
+
+
 class _AckLost(LinkTimeout):
     """Internal: the upload sent every item but saw no final MISSION_ACK."""
 
@@ -196,7 +238,8 @@ class _AnsweredAfterTheEnd(Exception):
 def _cancel_upload(client: MavlinkClient, mission_type: int, copies: int = 3) -> None:
     """Giving up an upload: MISSION_ACK(OPERATION_CANCELLED) (mavlink.io mission protocol,
     "Canceling Operations") so the vehicle drops the transfer and keeps its old list at once,
-    instead of denying reads until its own timeout. Best effort, a few copies for a lossy link."""
+    instead of denying reads until its own timeout (PX4 drops a download of ours the same way).
+    Best effort, a few copies for a lossy link."""
     msg = client.conn.mav.mission_ack_encode(client.target_system, client.target_component,
                                              mavlink2.MAV_MISSION_OPERATION_CANCELLED, mission_type)
     for _ in range(copies):
@@ -338,6 +381,10 @@ def _upload_once(client, items, mission_type, timeout_s, retries, *, deadline=No
                 continue
             refusal = _refusal(client, msg, upload.last_seq, count=count, what=what, texts=texts,
                                mission_type=mission_type)
+            if msg.type == mavlink2.MAV_MISSION_ERROR and upload.last_seq < 0:
+                ours = (msg.target_system, msg.target_component) == (client.conn.mav.srcSystem,
+                                                                     client.conn.mav.srcComponent)
+                raise _Busy(refusal, ours=ours)
             if msg.type == mavlink2.MAV_MISSION_ERROR and count and upload.highest_sent == count - 1:
                 # The last item went out: this ERROR may answer a second copy of it that reached
                 # ArduPilot after the upload had ended (GCS_Common.cpp:940-943), its ACCEPTED lost

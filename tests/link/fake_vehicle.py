@@ -37,6 +37,10 @@ class Script:
     drop_commands: int = 0  # ignore the first N COMMAND_LONG (the client must resend)
     silent_downloads: bool = False  # never answer MISSION_REQUEST_LIST
     signing_key: bytes | None = None  # sign, and drop unsigned or wrongly signed messages
+    # PX4 busy with another's transfer: the first N MISSION_COUNT get MISSION_ACK(ERROR) sent to
+    # that transfer's partner, this component (mavlink_mission.cpp:1012-1018)
+    busy_counts: int = 0
+    busy_partner_component: int = 191
 
 
 class FakeVehicle:
@@ -97,6 +101,11 @@ class FakeVehicle:
         if kind == "MISSION_COUNT":
             self.received_counts += 1
             if self.received_counts <= s.drop_counts:
+                return
+            if self.received_counts <= s.drop_counts + s.busy_counts:
+                self._send(self.conn.mav.statustext_encode(mav.MAV_SEVERITY_CRITICAL, b"WPM: IGN MISSION_COUNT: Busy"))
+                self._send(self.conn.mav.mission_ack_encode(255, s.busy_partner_component, mav.MAV_MISSION_ERROR,
+                                                            msg.mission_type))
                 return
             self._upload = {"type": msg.mission_type, "count": msg.count, "items": {}}
             if msg.count == 0:

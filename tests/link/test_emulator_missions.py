@@ -2,6 +2,8 @@
 (ArduPilot), a few on PX4 and through MAVSDK, geofence items, a refused item."""
 from __future__ import annotations
 
+import time
+
 import pytest
 import shapely
 
@@ -182,3 +184,35 @@ def test_a_px4_download_ended_by_a_stale_request_is_asked_for_again(make_emulato
         client.send = send_then_a_stale_copy
         back = mission_protocol.download(client, timeout_s=0.2, retries=2)
     assert stale and [(it.x, it.y) for it in back] == [(it.x, it.y) for it in items]
+
+
+def test_a_px4_upload_after_a_download_whose_final_ack_was_lost_goes_through(make_emulator):
+    """Real PX4 1.15.4 keeps a download whose final MISSION_ACK never came open until 5 s after its
+    last request and answers an upload's MISSION_COUNT meanwhile with "IGN MISSION_COUNT: Busy" and
+    MISSION_ACK(ERROR) (mavlink_mission.cpp:1012-1018; tests/data/traces/px4-ack-lost-then-upload.tlog).
+    The refusal is addressed to us, so the open download is ours: the client ends it and uploads at
+    once, instead of failing (as it did on real PX4: "vehicle rejected the mission (4 items):
+    MAV_MISSION_ERROR") or waiting out PX4's timeout."""
+    emu = make_emulator(autopilot="px4", speedup=1.0)  # PX4's 5 s in wall seconds
+    lat, lon = emu.config.home[:2]
+
+    def items(n: int) -> list[MissionItem]:
+        return [MissionItem(seq, mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mavlink2.MAV_CMD_NAV_WAYPOINT,
+                            x=round((lat + 1e-5 * seq) * 1e7), y=round(lon * 1e7), z=5.0) for seq in range(n)]
+
+    with connection.connect(f"tcp:127.0.0.1:{emu.tcp_port}", timeout_s=5) as client:
+        assert mission_protocol.upload_verified(client, items(3)) == "uploaded 3 items, verified"
+        send, lost = client.send, []
+
+        def lose_the_download_ack(msg):
+            if msg.get_type() == "MISSION_ACK" and msg.type == mavlink2.MAV_MISSION_ACCEPTED and not lost:
+                lost.append(msg)
+                return
+            send(msg)
+
+        client.send = lose_the_download_ack
+        assert len(mission_protocol.download(client)) == 3 and lost
+        client.send = send
+        started_s = time.monotonic()
+        assert mission_protocol.upload_verified(client, items(4)) == "uploaded 4 items, verified"
+    assert time.monotonic() - started_s < mission_protocol.BUSY_RETRY_AFTER_S

@@ -134,6 +134,24 @@ def test_a_last_item_refused_with_error_and_no_read_back_says_both():
         assert refused.value.result_name == "MAV_MISSION_ERROR" and vehicle.request_lists >= 1
 
 
+def test_an_upload_refused_as_busy_with_anothers_transfer_is_tried_again_after_its_timeout(monkeypatch):
+    # PX4 answers MISSION_COUNT with ERROR to another component's open transfer; the client waits for
+    # that transfer's timeout (BUSY_RETRY_AFTER_S, shortened here) and tries once more.
+    monkeypatch.setattr(mission_protocol, "BUSY_RETRY_AFTER_S", 0.3)
+    with FakeVehicle(Script(busy_counts=1)) as vehicle, connection.connect(vehicle.url, timeout_s=5) as client:
+        assert mission_protocol.upload_verified(client, _items(5), timeout_s=0.3) == "uploaded 5 items, verified"
+        assert vehicle.received_counts == 2 and len(vehicle.missions[0]) == 5
+
+
+def test_an_upload_still_busy_after_the_wait_is_refused_saying_so(monkeypatch):
+    monkeypatch.setattr(mission_protocol, "BUSY_RETRY_AFTER_S", 0.3)
+    with FakeVehicle(Script(busy_counts=5)) as vehicle, connection.connect(vehicle.url, timeout_s=5) as client:
+        with pytest.raises(MissionRejected, match=r"\(5 items\): MAV_MISSION_ERROR: the vehicle is busy with another "
+                                                  "mission transfer") as refused:
+            mission_protocol.upload(client, _items(5), timeout_s=0.3)
+        assert refused.value.result_name == "MAV_MISSION_ERROR" and vehicle.received_counts == 2
+
+
 def test_refused_item_names_the_result():
     with FakeVehicle(Script(reject_item=3)) as vehicle, connection.connect(vehicle.url, timeout_s=5) as client:
         with pytest.raises(MissionRejected, match="vehicle rejected mission item 3: MAV_MISSION_UNSUPPORTED_FRAME"):

@@ -17,6 +17,9 @@ from tests.sitl.test_replay import download, replay_upload
 
 TRACES = Path(__file__).resolve().parent.parent / "data" / "traces"
 ANSWER_TIMEOUT_S = 5.0
+# A recording's pause after a message longer than this (its steps are SETTLE_S = 0.5 s apart) is
+# replayed as a pause: the vehicle's timeouts run in it (tools/record_exchanges.py ack-lost-then-upload).
+LINGER_FROM_S = 1.0
 
 # PX4 keeps one transfer and one partner (mavlink_mission.cpp _state, _transfer_partner_*): a second
 # MISSION_REQUEST_LIST of the same type restarts the download for whoever sent it (:733-758), so the
@@ -24,7 +27,10 @@ ANSWER_TIMEOUT_S = 5.0
 # out of the restarted order ends the transfer with MISSION_ACK(ERROR) (:836-846); a fence list asked
 # for mid-download is ignored (:767-771). ArduPilot answers every request from its store
 # (MissionItemProtocol.cpp:103-160): both downloads are served.
-OVERLAPPING = sorted(TRACES.glob("*-overlapping-*.tlog"))
+# tools/record_exchanges.py EXCHANGES but current-after-upload (its own test below)
+SCRIPTED = ("overlapping-downloads", "overlapping-transfers", "ack-lost-then-upload", "request-past-end",
+            "upload-during-download", "unknown-types")
+EXCHANGES = sorted(path for name in SCRIPTED for path in TRACES.glob(f"*-{name}.tlog"))
 
 
 def _home(trace) -> tuple[float, float, float, float]:
@@ -41,10 +47,14 @@ def _retargeted(msg, target_system: int):
     return type(msg)(**fields)
 
 
-def emulator_answers(conn, msg, component: int, marker: int, repeats: RequestRepeats) -> list[str]:
+def emulator_answers(conn, msg, component: int, marker: int, repeats: RequestRepeats,
+                     linger_s: float = 0.0) -> list[str]:
     """Send ``msg`` from ``component`` (None: nothing), then a TIMESYNC: the emulator answers in
     order on a link, so what it said before the TIMESYNC's answer is its whole answer to ``msg``
-    (its retry timer's repeats of a request left out, as in the recording)."""
+    (its retry timer's repeats of a request left out, as in the recording). Where the recording
+    waited (``linger_s`` after ``msg``, e.g. for a vehicle's timeout), what the emulator says in
+    that time is part of the answer too."""
+    sent_s = time.monotonic()
     conn.mav.srcComponent = component
     if msg is not None:
         conn.mav.send(msg)
@@ -55,14 +65,19 @@ def emulator_answers(conn, msg, component: int, marker: int, repeats: RequestRep
         answer = conn.recv_match(blocking=True, timeout=ANSWER_TIMEOUT_S)
         assert answer is not None, f"the emulator went silent after {msg.get_type()}"
         if answer.get_type() == "TIMESYNC" and answer.ts1 == marker:
-            return said
+            break
         if (words := describe(answer)) is not None and not repeats.is_repeat(words):
             said.append(words)
+    while (left := sent_s + linger_s - time.monotonic()) > 0:
+        answer = conn.recv_match(blocking=True, timeout=left)
+        if answer is not None and (words := describe(answer)) is not None and not repeats.is_repeat(words):
+            said.append(words)
+    return said
 
 
-@pytest.mark.skipif(not OVERLAPPING, reason="no recorded exchanges under tests/data/traces")
-@pytest.mark.parametrize("path", OVERLAPPING, ids=[p.stem for p in OVERLAPPING])
-def test_emulator_answers_overlapping_transfers_as_the_real_autopilot(make_emulator, path):
+@pytest.mark.skipif(not EXCHANGES, reason="no recorded exchanges under tests/data/traces")
+@pytest.mark.parametrize("path", EXCHANGES, ids=[p.stem for p in EXCHANGES])
+def test_emulator_answers_each_recorded_exchange_as_the_real_autopilot(make_emulator, path):
     trace = read_trace(path)
     emu = make_emulator(autopilot=trace.autopilot, speedup=1.0, home=_home(trace))
     conn = gcs_connect(emu.tcp_port)
@@ -72,7 +87,9 @@ def test_emulator_answers_overlapping_transfers_as_the_real_autopilot(make_emula
         emulator_answers(conn, None, 190, marker=1, repeats=repeats)  # what followed the upload's ACK
         for k, step in enumerate(read_exchange(path)):
             sent = _retargeted(step.sent, emu.config.sysid)
-            emulated = emulator_answers(conn, sent, step.component, marker=k + 2, repeats=repeats)
+            linger_s = step.listened_s if step.listened_s > LINGER_FROM_S else 0.0
+            emulated = emulator_answers(conn, sent, step.component, marker=k + 2, repeats=repeats,
+                                        linger_s=linger_s)
             assert sorted(set(emulated)) == sorted(set(step.answers)), (
                 f"{path.name} step {k} ({step.component}: {step.sent}): real {step.answers}, emulator {emulated}")
     finally:
