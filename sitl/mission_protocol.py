@@ -7,9 +7,10 @@ One explicit state machine for all three mission types (MISSION, FENCE, RALLY):
   MISSION_ITEM(_INT) -> request item 1 -> ... -> MISSION_ACK. Only a complete, valid list reaches the
   store; any error or an abandoned transfer leaves the previous list untouched;
 - sending downloads: MISSION_REQUEST_LIST -> MISSION_COUNT, then each MISSION_REQUEST(_INT) is
-  answered from a snapshot taken at the request list, until the partner's MISSION_ACK.
-  ArduPilot: several partners may download at once (one session each), and downloads are refused
-  while an upload is in progress. PX4 keeps one transfer, upload or download, with one partner
+  answered, until the partner's MISSION_ACK. ArduPilot: several partners may download at once (one
+  session each), each request is answered from the store as it is then (another's upload may land
+  mid-download), and downloads are refused while an upload is in progress. PX4 keeps one transfer,
+  upload or download, with one partner, and serves it from the list as it was at the request list
   (MissionBehaviour.one_transfer; recorded in tests/data/traces/px4-overlapping-*.tlog).
 
 Time comes from an injected ``now()`` and timeouts fire in ``tick()``, so tests drive it with a fake
@@ -115,6 +116,15 @@ class MissionBehaviour:
     # What the vehicle says when a mission upload is stored (ArduPilot: "Flight plan received",
     # MissionItemProtocol_Waypoints.cpp:58-60, also for an empty one); None: nothing.
     mission_stored_text: str | None = None
+    # A mission type the autopilot does not have (e.g. 5). ArduPilot answers MISSION_REQUEST_LIST,
+    # MISSION_COUNT, an item and MISSION_CLEAR_ALL (MAV_MISSION_TYPE_ALL too) with UNSUPPORTED
+    # (GCS_Common.cpp:590-597, 724-731, 747-751, 930-933; get_prot_for_mission_type has no protocol
+    # for it, GCS.cpp:575-581) and ignores its requests (:612-615, 626-629). PX4 takes it for an
+    # empty list that holds nothing: current_item_count() and current_max_item_count() are 0 out of
+    # bounds (mavlink_mission.cpp:409-425), so a list gets MISSION_COUNT 0, a count > 0 NO_SPACE, a
+    # count of 0 and a clear ACCEPTED (:950-955, :1349-1357). Recorded: tests/data/traces/
+    # {ardupilot,px4}-unknown-types.tlog. True: PX4's way.
+    unknown_type_is_empty: bool = False
 
     def __post_init__(self) -> None:
         if self.upload_request not in (REQUEST_LEGACY, REQUEST_LEGACY_FIRST, REQUEST_INT):
@@ -134,7 +144,7 @@ ARDUPILOT = MissionBehaviour(
 PX4 = MissionBehaviour(
     name="px4", home_at_seq0=False, upload_request=REQUEST_LEGACY_FIRST, download_non_int_frames=False,
     item_timeout_s=0.25, max_retries=20, current_from_upload=True, storage_model="px4",
-    reacks_repeated_last_item=True, acks_in_transfer_type=True, one_transfer=True,
+    reacks_repeated_last_item=True, acks_in_transfer_type=True, one_transfer=True, unknown_type_is_empty=True,
     capacity=MappingProxyType({MISSION: 2000, FENCE: 1000, RALLY: 1000}),
 )
 
@@ -171,7 +181,7 @@ class _Upload:
 
 @dataclass
 class _Download:
-    snapshot: tuple[MissionItem, ...]
+    snapshot: tuple[MissionItem, ...]  # the list at MISSION_REQUEST_LIST, which PX4 serves (ArduPilot serves its store)
     last_activity_s: float
     mission_type: int = MISSION
 
@@ -336,7 +346,7 @@ class MissionProtocol:
         if self.behaviour.one_transfer and self._one_transfer_busy_count():
             return
         if mission_type not in MISSION_TYPES:
-            self._ack(link, msg, _C.MAV_MISSION_UNSUPPORTED, mission_type)
+            self._count_of_unknown_type(msg, link, mission_type)
             return
         upload = self._upload
         if upload is not None:
@@ -368,6 +378,16 @@ class MissionProtocol:
         self._transfer_seq = _TransferSeq(mission_type, 0)
         self._request_item(self._upload)
 
+    def _count_of_unknown_type(self, msg: Any, link: Any, mission_type: int) -> None:
+        """See MissionBehaviour.unknown_type_is_empty. PX4 takes the type as its own first
+        (_mission_type, mavlink_mission.cpp:909), so a stray item of it is "No transfer"."""
+        if not self.behaviour.unknown_type_is_empty:
+            self._ack(link, msg, _C.MAV_MISSION_UNSUPPORTED, mission_type)
+            return
+        self._transfer_seq = _TransferSeq(mission_type, self._transfer_seq.next_seq)
+        self._set_partner(msg, link)
+        self._ack(link, msg, _C.MAV_MISSION_NO_SPACE if int(msg.count) > 0 else ACCEPTED, mission_type)
+
     def _one_transfer_busy_count(self) -> bool:
         """PX4's MISSION_COUNT while a transfer is open, from anyone (mavlink_mission.cpp:993-1019):
         during a download "IGN MISSION_COUNT: Busy" and ERROR to the transfer's partner; during an
@@ -388,6 +408,10 @@ class MissionProtocol:
         return True
 
     def _on_item(self, msg: Any, link: Any) -> None:
+        if _mission_type(msg) not in MISSION_TYPES and not self.behaviour.unknown_type_is_empty:
+            # ArduPilot: no protocol for the type, before anything else (GCS_Common.cpp:929-933)
+            self._ack(link, msg, _C.MAV_MISSION_UNSUPPORTED, _mission_type(msg))
+            return
         upload = self._upload
         if upload is None:
             self._on_item_outside_upload(msg, link)
@@ -538,7 +562,7 @@ class MissionProtocol:
 
     def _one_transfer_request_list(self, msg: Any, link: Any, mission_type: int) -> None:
         """PX4's MISSION_REQUEST_LIST (mavlink_mission.cpp:719-775, see one_transfer)."""
-        if mission_type not in MISSION_TYPES:
+        if mission_type not in MISSION_TYPES and not self.behaviour.unknown_type_is_empty:
             self._ack(link, msg, _C.MAV_MISSION_UNSUPPORTED, mission_type)
             return
         sending = self._sending()
@@ -591,21 +615,42 @@ class MissionProtocol:
         if self.behaviour.one_transfer:
             self._one_transfer_request(msg, link, mission_type)
             return
+        if mission_type not in MISSION_TYPES:
+            return  # ArduPilot: no protocol for the type, the request is ignored (GCS_Common.cpp:612-615)
         if self._refuse_download(msg, link, mission_type):
             return
         session = self._downloads.get(self._session_key(msg, link, mission_type))
         if session is not None:
             session.last_activity_s = self._now()
-            items = session.snapshot
-        else:  # a request without REQUEST_LIST first: answer from the store, as ArduPilot does
-            items = self._download_items(mission_type)
+        # ArduPilot answers every request from its store as it is now, with or without a REQUEST_LIST
+        # (MissionItemProtocol.cpp:129-160 reads the item from storage): an upload another partner
+        # finished mid-download is what the rest of the download returns, also past the count it
+        # was given (tests/data/traces/ardupilot-upload-during-download.tlog)
+        items = self._download_items(mission_type)
         seq = int(msg.seq)
         if not 0 <= seq < len(items):
-            self._ack(link, msg, _C.MAV_MISSION_INVALID_SEQUENCE, mission_type)
+            self._refuse_past_the_end(msg, link, mission_type, len(items))
             return
         if self._transfer_seq == _TransferSeq(mission_type, seq):
             self._transfer_seq = _TransferSeq(mission_type, seq + 1)
         self._send_item(msg, link, mission_type, seq, items[seq])
+
+    def _refuse_past_the_end(self, msg: Any, link: Any, mission_type: int, count: int) -> None:
+        """ArduPilot's answer to a request past the end of its list (recorded: tests/data/traces/
+        ardupilot-request-past-end.tlog): for the mission MISSION_COUNT, "to educate the GCS on the
+        actual size of the mission", then ERROR (MissionItemProtocol_Waypoints.cpp:72-83); for the
+        fence ERROR at its end and INVALID_SEQUENCE past it (MissionItemProtocol_Fence.cpp:79-85,
+        `seq > num_stored_items`); for rally points INVALID_SEQUENCE (MissionItemProtocol_Rally.cpp:155-157)."""
+        seq = int(msg.seq)
+        if mission_type == MISSION:
+            link.send(mavlink2.MAVLink_mission_count_message(
+                msg.get_srcSystem(), msg.get_srcComponent(), count, MISSION))
+            result = MAV_MISSION_ERROR
+        elif mission_type == FENCE and seq == count:
+            result = MAV_MISSION_ERROR
+        else:
+            result = _C.MAV_MISSION_INVALID_SEQUENCE
+        self._ack(link, msg, result, mission_type)
 
     def _send_item(self, msg: Any, link: Any, mission_type: int, seq: int, item: MissionItem) -> None:
         """Answer a request for ``item`` in the request's variant (MISSION_REQUEST: legacy floats)."""
@@ -665,6 +710,8 @@ class MissionProtocol:
         self._downloads.pop(self._session_key(msg, link, mission_type), None)  # download finished
 
     def _download_items(self, mission_type: int) -> tuple[MissionItem, ...]:
+        if mission_type not in MISSION_TYPES:
+            return ()  # PX4's empty list of a type it does not have (unknown_type_is_empty)
         items = self.store.items(mission_type)
         if self.behaviour.home_at_seq0 and mission_type == MISSION and not items:
             return (self.home_item(),)  # ArduPilot always has home, even with no mission
@@ -674,11 +721,14 @@ class MissionProtocol:
 
     def _on_clear_all(self, msg: Any, link: Any) -> None:
         mission_type = _mission_type(msg)
-        if mission_type == _C.MAV_MISSION_TYPE_ALL:
-            types = MISSION_TYPES
+        empty = self.behaviour.unknown_type_is_empty
+        if mission_type == _C.MAV_MISSION_TYPE_ALL and empty:
+            types = MISSION_TYPES  # PX4 clears all three (mavlink_mission.cpp:1338-1347)
         elif mission_type in MISSION_TYPES:
             types = (mission_type,)
-        else:
+        elif empty:
+            types = ()  # PX4: ACCEPTED, nothing cleared (see unknown_type_is_empty)
+        else:  # ArduPilot: UNSUPPORTED, MAV_MISSION_TYPE_ALL too (see unknown_type_is_empty)
             self._ack(link, msg, _C.MAV_MISSION_UNSUPPORTED, mission_type)
             return
         if self.behaviour.one_transfer and (self._upload is not None or self._sending() is not None):

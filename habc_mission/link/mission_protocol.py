@@ -57,8 +57,10 @@ INVALID_SEQUENCE = mavlink2.MAV_MISSION_INVALID_SEQUENCE
 # items (a doubled or repeated item, see _upload_once), and a download skips them. A refusal of
 # MISSION_REQUEST_LIST is DENIED (ArduPilot mid-upload, MissionItemProtocol.cpp:112-116) or
 # UNSUPPORTED (PX4 ignores one while busy, mavlink_mission.cpp:770). A request for an item is
-# refused with these too (ArduPilot INVALID_SEQUENCE past the end, PX4 ERROR): skipped, such a
-# refusal ends as the download's timeout (exit 5 all the same), a few seconds later.
+# refused with these too: past the end of the list (its length changed: on ArduPilot another's
+# upload lands mid-download) ArduPilot answers MISSION_COUNT and ERROR (MissionItemProtocol_
+# Waypoints.cpp:72-83), PX4 ERROR (tests/data/traces/*-request-past-end.tlog). Skipped: the item's
+# timeout then asks for the list again (_download_restarting).
 _ITEM_ANSWERS = (ACCEPTED, mavlink2.MAV_MISSION_ERROR, INVALID_SEQUENCE)
 TYPE_NAMES = {MISSION: "mission", FENCE: "fence", RALLY: "rally"}
 

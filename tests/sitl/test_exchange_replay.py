@@ -48,13 +48,12 @@ def _retargeted(msg, target_system: int):
 
 
 def emulator_answers(conn, msg, component: int, marker: int, repeats: RequestRepeats,
-                     linger_s: float = 0.0) -> list[str]:
+                     until_s: float = 0.0) -> list[str]:
     """Send ``msg`` from ``component`` (None: nothing), then a TIMESYNC: the emulator answers in
     order on a link, so what it said before the TIMESYNC's answer is its whole answer to ``msg``
     (its retry timer's repeats of a request left out, as in the recording). Where the recording
-    waited (``linger_s`` after ``msg``, e.g. for a vehicle's timeout), what the emulator says in
-    that time is part of the answer too."""
-    sent_s = time.monotonic()
+    waited (until ``until_s``, time.monotonic(), e.g. for a vehicle's timeout), what the emulator
+    says until then is part of the answer too."""
     conn.mav.srcComponent = component
     if msg is not None:
         conn.mav.send(msg)
@@ -68,7 +67,7 @@ def emulator_answers(conn, msg, component: int, marker: int, repeats: RequestRep
             break
         if (words := describe(answer)) is not None and not repeats.is_repeat(words):
             said.append(words)
-    while (left := sent_s + linger_s - time.monotonic()) > 0:
+    while (left := until_s - time.monotonic()) > 0:
         answer = conn.recv_match(blocking=True, timeout=left)
         if answer is not None and (words := describe(answer)) is not None and not repeats.is_repeat(words):
             said.append(words)
@@ -85,11 +84,20 @@ def test_emulator_answers_each_recorded_exchange_as_the_real_autopilot(make_emul
         assert replay_upload(conn, trace.uploads[0]) == trace.uploads[0].result == 0
         repeats = RequestRepeats()
         emulator_answers(conn, None, 190, marker=1, repeats=repeats)  # what followed the upload's ACK
-        for k, step in enumerate(read_exchange(path)):
+        steps = read_exchange(path)
+        anchor = None  # (replay, recorded) send time of the step before a run of pauses
+        for k, step in enumerate(steps):
             sent = _retargeted(step.sent, emu.config.sysid)
-            linger_s = step.listened_s if step.listened_s > LINGER_FROM_S else 0.0
+            if k == 0 or steps[k - 1].listened_s <= LINGER_FROM_S:
+                anchor = (time.monotonic(), step.sent_s) if k == 0 else anchor_next
+            anchor_next = (time.monotonic(), step.sent_s)
+            until_s = 0.0
+            if step.listened_s > LINGER_FROM_S:
+                # the next message as long after the anchor as in the recording: the steps between
+                # are replayed without their 0.5 s, so time since the anchor is what the recording had
+                until_s = anchor[0] + (step.sent_s + step.listened_s - anchor[1])
             emulated = emulator_answers(conn, sent, step.component, marker=k + 2, repeats=repeats,
-                                        linger_s=linger_s)
+                                        until_s=until_s)
             assert sorted(set(emulated)) == sorted(set(step.answers)), (
                 f"{path.name} step {k} ({step.component}: {step.sent}): real {step.answers}, emulator {emulated}")
     finally:

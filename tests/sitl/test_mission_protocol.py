@@ -350,21 +350,59 @@ def test_count_zero_clears():
     count(2, mission_type=7),
     mavlink2.MAVLink_mission_request_list_message(1, 1, 9),
     mavlink2.MAVLink_mission_clear_all_message(1, 1, 42),
+    mavlink2.MAVLink_mission_clear_all_message(1, 1, C.MAV_MISSION_TYPE_ALL),
+    item_int(dataclasses.replace(waypoint(0), mission_type=5)),
 ])
-def test_unknown_mission_type_is_unsupported(message):
-    v, link = Vehicle(PX4), FakeLink()
+def test_ardupilot_answers_an_unknown_mission_type_unsupported(message):
+    # GCS_Common.cpp:590-597, 724-731, 747-751, 929-933 (tests/data/traces/ardupilot-unknown-types.tlog)
+    v, link = Vehicle(ARDUPILOT), FakeLink()
     assert v.rx(message, link)
     (ack,) = link.take()
     assert ack.get_type() == "MISSION_ACK" and ack.type == C.MAV_MISSION_UNSUPPORTED
     assert ack.mission_type == message.mission_type
 
 
-def test_request_for_missing_item_is_invalid_sequence():
+def test_ardupilot_ignores_requests_of_an_unknown_mission_type_and_clears_nothing_for_type_all():
     v, link = Vehicle(ARDUPILOT), FakeLink()
     v.upload([waypoint(0), waypoint(1)], link)
-    v.rx(mavlink2.MAVLink_mission_request_int_message(1, 1, 2, MISSION), link)
-    (ack,) = link.take()
-    assert ack.get_type() == "MISSION_ACK" and ack.type == C.MAV_MISSION_INVALID_SEQUENCE
+    v.rx(mavlink2.MAVLink_mission_request_int_message(1, 1, 0, 5), link)
+    v.rx(mavlink2.MAVLink_mission_request_message(1, 1, 0, 5), link)
+    assert link.take() == []  # GCS_Common.cpp:612-615, 626-629
+    v.rx(mavlink2.MAVLink_mission_clear_all_message(1, 1, C.MAV_MISSION_TYPE_ALL), link)
+    assert [m.type for m in link.take()] == [C.MAV_MISSION_UNSUPPORTED] and len(v.store.items(MISSION)) == 2
+
+
+def test_px4_takes_an_unknown_mission_type_for_an_empty_list_that_holds_nothing():
+    # mavlink_mission.cpp:409-425, 913-919, 950-955, 1349-1357 (tests/data/traces/px4-unknown-types.tlog)
+    v, link = Vehicle(PX4), FakeLink()
+    v.upload([waypoint(0), waypoint(1)], link)
+    v.rx(mavlink2.MAVLink_mission_request_list_message(1, 1, 9), link)
+    assert [(m.get_type(), m.count, m.mission_type) for m in link.take()] == [("MISSION_COUNT", 0, 9)]
+    v.rx(mavlink2.MAVLink_mission_ack_message(1, 1, C.MAV_MISSION_ACCEPTED, 9), link)
+    for message, result in ((count(2, mission_type=7), C.MAV_MISSION_NO_SPACE),
+                            (count(0, mission_type=7), C.MAV_MISSION_ACCEPTED),
+                            (mavlink2.MAVLink_mission_clear_all_message(1, 1, 42), C.MAV_MISSION_ACCEPTED)):
+        v.rx(message, link)
+        assert [(m.type, m.mission_type) for m in link.take()] == [(result, message.mission_type)]
+    assert len(v.store.items(MISSION)) == 2
+
+
+@pytest.mark.parametrize("mission_type, seq, answers", [
+    (MISSION, 2, [("MISSION_COUNT", 2), ("MISSION_ACK", C.MAV_MISSION_ERROR)]),
+    (MISSION, 9, [("MISSION_COUNT", 2), ("MISSION_ACK", C.MAV_MISSION_ERROR)]),
+    (FENCE, 0, [("MISSION_ACK", C.MAV_MISSION_ERROR)]),
+    (FENCE, 1, [("MISSION_ACK", C.MAV_MISSION_INVALID_SEQUENCE)]),
+    (RALLY, 0, [("MISSION_ACK", C.MAV_MISSION_INVALID_SEQUENCE)]),
+])
+def test_ardupilot_answers_a_request_past_the_end_as_recorded(mission_type, seq, answers):
+    # MissionItemProtocol_Waypoints.cpp:72-83, _Fence.cpp:79-85, _Rally.cpp:155-157
+    # (tests/data/traces/ardupilot-request-past-end.tlog)
+    v, link = Vehicle(ARDUPILOT), FakeLink()
+    v.upload([waypoint(0), waypoint(1)], link)
+    v.rx(mavlink2.MAVLink_mission_request_int_message(1, 1, seq, mission_type), link)
+    said = link.take()
+    assert [(m.get_type(), m.count if m.get_type() == "MISSION_COUNT" else m.type) for m in said] == answers
+    assert all(m.mission_type == mission_type for m in said)
 
 
 def test_px4_answers_requests_only_inside_its_download_and_in_order():
@@ -613,15 +651,18 @@ def test_px4_second_uploader_is_answered_through_the_first_and_the_first_complet
     assert len(v.store.items(MISSION)) == 2
 
 
-def test_download_snapshot_is_consistent_while_another_partner_uploads():
+def test_ardupilot_download_serves_an_upload_that_lands_mid_download():
+    # MissionItemProtocol.cpp:129-160 reads each item from storage
+    # (tests/data/traces/ardupilot-upload-during-download.tlog)
     v, reader, writer = Vehicle(ARDUPILOT), FakeLink(), FakeLink()
     v.upload([waypoint(i, lat=1.0) for i in range(3)], writer)
     v.rx(mavlink2.MAVLink_mission_request_list_message(1, 1, MISSION), reader, src=(200, 1))
     assert reader.take()[0].count == 3
-    v.upload([waypoint(0, lat=2.0), waypoint(1, lat=2.0)], writer)  # the mission changes between COUNT and items
-    v.rx(mavlink2.MAVLink_mission_request_int_message(1, 1, 2, MISSION), reader, src=(200, 1))
-    (item,) = reader.take()
-    assert item.seq == 2 and item.x == 10_000_000
+    v.upload([waypoint(i, lat=2.0) for i in range(4)], writer)  # the mission changes between COUNT and items
+    for seq in (2, 3):  # 3: past the count the reader was given
+        v.rx(mavlink2.MAVLink_mission_request_int_message(1, 1, seq, MISSION), reader, src=(200, 1))
+        (item,) = reader.take()
+        assert item.seq == seq and item.x == 20_000_000
     v.clock.t += ARDUPILOT.download_timeout_s + 1
     v.proto.tick()
     assert v.proto.state == "idle"
