@@ -128,7 +128,8 @@ def _above_ground(rows: list) -> np.ndarray:
 
 # What a vehicle says about a mission transfer in text (PX4: mavlink_mission.cpp; ArduPilot:
 # MissionItemProtocol.cpp): other status texts (boot, EKF, GPS) have no place in an exchange.
-MISSION_TEXT = re.compile(r"WPM:|partner id mismatch|download request|MISSION_ITEM|Mission|Flight plan|Operation timeout")
+MISSION_TEXT = re.compile(
+    r"WPM:|partner id mismatch|download request|MISSION_ITEM|Mission|Flight plan|Operation timeout")
 _ANSWER_TYPES = ("MISSION_COUNT", "MISSION_ITEM", "MISSION_ITEM_INT", "MISSION_ACK", "MISSION_REQUEST",
                  "MISSION_REQUEST_INT")
 _ASKED_TYPES = ("MISSION_REQUEST_LIST", "MISSION_REQUEST", "MISSION_REQUEST_INT", "MISSION_ACK",

@@ -14,6 +14,14 @@ Needs the variables of sitl/real.py. Writes, per autopilot:
     ardupilot-current-after-upload.tlog   (ArduPilot) a fresh boot, an upload, SETTLE_CURRENT_S of
         MISSION_CURRENT, a read-back; a second upload, the same again; MISSION_SET_CURRENT 2 on the
         ground, the same again
+    AUTOPILOT-ack-lost-then-upload.tlog   a whole download without its final MISSION_ACK, then an
+        upload tried at ACK_LOST_PROBES_S after the download's last request, until it is taken
+    AUTOPILOT-request-past-end.tlog       requests past the end of the mission (in a download, after
+        it, legacy) and of the empty fence and rally lists
+    AUTOPILOT-upload-during-download.tlog a second component uploads a longer list at other positions
+        while the first downloads, which asks on to one past the old count
+    AUTOPILOT-unknown-types.tlog          every mission message with mission_type 5, then a download;
+        MISSION_CLEAR_ALL of MAV_MISSION_TYPE_ALL, then a download
 Each tlog keeps both directions of the mission protocol, STATUSTEXT, MISSION_CURRENT and a heartbeat
 every 2 s per sender.
 """
@@ -153,7 +161,8 @@ def mission(home, autopilot: str, legs: int = 2, spacing: int = 1) -> list[tuple
         return (seq, frame, command, current, 1, 0.0, 0.0, 0.0, 0.0, x, y, z, MISSION)
 
     body = [(REL, mav.MAV_CMD_NAV_TAKEOFF, lat7, lon7, 5.0)]
-    body += [(REL, mav.MAV_CMD_NAV_WAYPOINT, lat7 + 50 * k * spacing, lon7 + 30 * k * spacing, 5.0) for k in range(1, legs + 1)]
+    body += [(REL, mav.MAV_CMD_NAV_WAYPOINT, lat7 + 50 * k * spacing, lon7 + 30 * k * spacing, 5.0)
+             for k in range(1, legs + 1)]
     if autopilot == "ardupilot":
         body = [(mav.MAV_FRAME_GLOBAL_INT, mav.MAV_CMD_NAV_WAYPOINT, lat7, lon7, home[2])] + body
     return [item(seq, *fields, current=int(seq == 0)) for seq, fields in enumerate(body)]

@@ -199,7 +199,8 @@ def test_parameter_writes_keep_every_parameter_finite_and_answered(autopilot, rn
 # -- the right answers -----------------------------------------------------------------------------------
 # (second uploader's answer, a download's request past the end): ArduPilot denies the second uploader
 # (MissionItemProtocol.cpp:64-72) and answers past the end MISSION_COUNT and ERROR
-# (MissionItemProtocol_Waypoints.cpp:72-83, tests/data/traces/ardupilot-request-past-end.tlog); PX4 asks its partner for item 0 again and tells the second nothing
+# (MissionItemProtocol_Waypoints.cpp:72-83, tests/data/traces/ardupilot-request-past-end.tlog); PX4
+# asks its partner for item 0 again and tells the second nothing
 # (mavlink_mission.cpp:993-998), and ends a download asked out of order with ERROR (:825-846; recorded
 # in tests/data/traces/px4-overlapping-downloads.tlog)
 HOSTILE_ANSWERS = {"ardupilot": ([M.MAV_MISSION_DENIED], M.MAV_MISSION_ERROR),
