@@ -43,12 +43,12 @@ import shapely
 from ..geometry import BOUNDS_TOLERANCE_M, obstacle_field, path_is_clear
 from ..planning.kernel import kernel
 from ..scenario import Scenario
-from .corner_cut import (ARDUPILOT_TRACK, HOLD_S, NEAR_OUTLINE_M, TrackModel, _outline_kernel_nearer,
-                         _outline_kernel_nearest, _outlines,
+from .corner_cut import (ARDUPILOT_TRACK, HOLD_S, NEAR_OUTLINE_M, PX4_SHORT_LEG_RADII, TrackModel,
+                         _outline_kernel_nearer, _outline_kernel_nearest, _outlines,
                          nearest_clearance_m, nearest_obstacle_index, path_half_windows_m, predicted_track,
                          stop_distance_m)
 from .flown_time import path_time_s
-from .px4_track import CARRY_SIZE, _fly_leg, _fly_start, _track_buffers, px4_inputs
+from .px4_track import CARRY_SIZE, _fly_leg, _fly_start, _track_buffers
 
 STEP_SLACK_M = 0.002  # each move overshoots the shortfall by this much, so the loop ends
 CLEAR_TOLERANCE_M = 1e-6  # a predicted clearance this close below the target counts as kept
@@ -301,21 +301,25 @@ def _moves(scenario, p, nearby, worst, *, target_m, holds, fixed, aways):
 class _MovedLegs:
     """path_is_clear of a move of some waypoints of a path known clear: only the legs into and out
     of the moved waypoints, and only those in the bounds (path_is_clear and segments_clear are leg
-    by leg; the same predicates on the same points). The placement checks ~40000 moves per flight."""
+    by leg; the same predicates on the same points). The placement checks ~40000 moves per flight:
+    which legs a move of given waypoints changes is worked out once per waypoints moved."""
 
     def __init__(self, scenario: Scenario, margin_m: float):
         self.blocked = obstacle_field(scenario, margin_m).blocked
         self.low = np.asarray(scenario.bounds_min) - BOUNDS_TOLERANCE_M  # points_in_bounds' edges
         self.high = np.asarray(scenario.bounds_max) + BOUNDS_TOLERANCE_M
+        self._legs: dict = {}  # (n, moved waypoints) -> (their indices, (k, 2) start and end of each leg)
 
     def clear(self, candidate: np.ndarray, indices) -> bool:
-        moved = candidate[indices]
-        if not np.all((moved >= self.low) & (moved <= self.high)):
+        key = (len(candidate), tuple(indices))
+        legs = self._legs.get(key)
+        if legs is None:
+            changed = sorted({j for i in indices for j in (i - 1, i) if 0 <= j < len(candidate) - 1})
+            legs = self._legs[key] = (np.array(indices, np.int64), np.array([(j, j + 1) for j in changed], np.int64))
+        moved = candidate[legs[0]]
+        if not ((moved >= self.low) & (moved <= self.high)).all():
             return False
-        legs = sorted({j for i in indices for j in (i - 1, i) if 0 <= j < len(candidate) - 1})
-        ends = [j + 1 for j in legs]
-        lines = shapely.linestrings(np.stack([candidate[legs], candidate[ends]], axis=1))
-        return not bool(np.any(shapely.intersects(self.blocked, lines)))
+        return not shapely.intersects(self.blocked, shapely.linestrings(candidate[legs[1]])).any()
 
 
 def _directions(p: np.ndarray, i: int, away: np.ndarray) -> list[np.ndarray]:
@@ -457,6 +461,8 @@ class Px4Tracks:
         outlines = _outlines(scenario.obstacles) if scenario.obstacles else None
         self.outlines = outlines if incremental and model.px4 and speed_m_s > 0 else None
         self.base: dict | None = None  # per leg k (0: the start): its carry, first point, the lowest so far
+        self._hold_flags: dict = {}  # (n, holds) -> their flags (a placement adds a hold at a time)
+        self._starts: dict = {}  # (n, start) -> _started's base
 
     def worst(self, waypoints: np.ndarray, holds, reject_at: float = -math.inf):
         """``_worst`` of ``waypoints`` stopping at ``holds``; None if its clearance is at most
@@ -464,14 +470,12 @@ class Px4Tracks:
         p = np.ascontiguousarray(waypoints, float)
         if self.outlines is None or len(p) < 2:
             return _worst(self.scenario, p, self.speed_m_s, holds, self.model)
-        model = self.model
-        inputs = px4_inputs(p, radius_m=model.acceptance_radius_m, stops=holds, radii=model.item_radii(p, holds))
+        inputs, first = self._inputs(p, holds)
         base = self.base
-        first = self._first_changed_leg(inputs, base)
         if first == 1:
             base = self._started(p)
             if base is None:
-                return _worst(self.scenario, p, self.speed_m_s, holds, model)
+                return _worst(self.scenario, p, self.speed_m_s, holds, self.model)
         low, low_at = float(base["low"][first - 1]), int(base["low_at"][first - 1])
         if low <= reject_at:
             return None
@@ -483,7 +487,7 @@ class Px4Tracks:
             corners, radii, stops, hold_flags, self.speed_m_s, HOLD_S, offsets, base["carries"][first].copy(), first,
             *self.outlines, low, low_at, kept, reject_at)
         if unsure:  # a point on an outline: shapely says which side (nearest_clearance_m)
-            return _worst(self.scenario, p, self.speed_m_s, holds, model)
+            return _worst(self.scenario, p, self.speed_m_s, holds, self.model)
         if rejected:
             return None
         flown = {"inputs": inputs,
@@ -496,22 +500,40 @@ class Px4Tracks:
         self.base = flown
         return self._answer(flown, float(lows[-1]), int(lows_at[-1]))
 
-    @staticmethod
-    def _first_changed_leg(inputs, base) -> int:
-        """The first leg (1..n-1) whose inputs differ from the base's; n if none; 1 without a base."""
-        if base is None or base["inputs"] is None or len(base["inputs"][0]) != len(inputs[0]):
-            return 1
-        corners, radii, stops, hold_flags, _ = inputs
-        old = base["inputs"]
-        moved = np.any(corners != old[0], axis=1)
-        changed = moved[:-1] | moved[1:]  # leg k (at k - 1) reads waypoints k - 1, k ...
-        changed[:-1] |= moved[2:]  # ... and k + 1
-        changed |= ((radii != old[1]) | (stops != old[2]) | (hold_flags != old[3]))[1:]
-        return int(np.argmax(changed)) + 1 if changed.any() else len(corners)
+    def _inputs(self, p: np.ndarray, holds) -> tuple[tuple, int]:
+        """(px4_track's inputs for ``p`` stopping at ``holds``, as px4_inputs(p, stops=holds,
+        radii=model.item_radii(p, holds)) makes them; the first leg (1..n-1) whose inputs differ
+        from the base's: n if none, 1 without a base), in one compiled call (_try_inputs): in numpy
+        the two cost a third of a PX4 swap's making (paper map)."""
+        n, model = len(p), self.model
+        key = (n, frozenset(holds))
+        hold_flags = self._hold_flags.get(key)
+        if hold_flags is None:
+            hold_flags = np.zeros(n, np.bool_)
+            hold_flags[[int(i) for i in holds]] = True
+            self._hold_flags[key] = hold_flags
+        old = None if self.base is None else self.base["inputs"]
+        known = old is not None and len(old[0]) == n
+        if not known:
+            old = (p, hold_flags, hold_flags, hold_flags)  # not read
+        held = model.held_radius_m
+        radii, offsets, first = _try_inputs(p, hold_flags, float(model.acceptance_radius_m), float(held),
+                                            PX4_SHORT_LEG_RADII * model.acceptance_radius_m,
+                                            model.px4 and held < model.acceptance_radius_m, model.short_legs,
+                                            old[0], old[1], old[2], old[3], known)
+        # one array for both flags: a placement's stops are all holds (px4_inputs with no rests)
+        return (p, radii, hold_flags, hold_flags, offsets), int(first)
 
     def _started(self, p: np.ndarray) -> dict | None:
         """A base holding only the start (its clearance) and the state there, or None if the start
-        lies on an outline."""
+        lies on an outline; made once per start and length (the placement never moves the start;
+        every base built on it copies what it reads)."""
+        key = (len(p), p[0].tobytes())
+        if key not in self._starts:
+            self._starts[key] = self._start_base(p)
+        return self._starts[key]
+
+    def _start_base(self, p: np.ndarray) -> dict | None:
         model = self.model
         ix, iy = model.start_integrator_m_s2
         carry = _fly_start(p[0, 0], p[0, 1], 0.0, 0.0, float(model.takeoff_m), float(ix), float(iy))
@@ -557,3 +579,38 @@ def _fly_on_checked(corners, radii, stop_flags, hold_flags, speed_m_s: float, ho
         if low <= reject_at:
             return xs, ys, along, m, carries, begins, lows, lows_at, unsure, True
     return xs, ys, along, m, carries, begins, lows, lows_at, unsure, False
+
+
+@kernel
+def _try_inputs(p, hold_flags, radius_m: float, held_m: float, short_m: float, use_held: bool, short_legs: bool,
+                old_corners, old_radii, old_stops, old_holds, known: bool):
+    """Px4Tracks._inputs' compiled part: (the acceptance radii as px4_inputs sets them from
+    TrackModel.item_radii, px4_inputs' arc length offsets, the first leg whose inputs differ from
+    the old ones: n if none, 1 unless ``known``). numpy's arithmetic there (np.hypot is C's hypot,
+    cumsum adds in order), so the same figures to the bit."""
+    n = p.shape[0]
+    legs = np.empty(max(n - 1, 0))
+    offsets = np.empty(n)
+    offsets[0] = 0.0
+    for i in range(n - 1):
+        legs[i] = math.hypot(p[i + 1, 0] - p[i, 0], p[i + 1, 1] - p[i, 1])
+        offsets[i + 1] = offsets[i] + legs[i]
+    radii = np.full(n, radius_m)
+    if use_held:
+        if short_legs:
+            for i in range(1, n - 1):
+                if min(legs[i - 1], legs[i]) < short_m:
+                    radii[i] = held_m
+        for i in range(n):
+            if hold_flags[i]:
+                radii[i] = held_m
+    if not known:
+        return radii, offsets, 1
+    moved = np.empty(n, np.bool_)
+    for i in range(n):
+        moved[i] = p[i, 0] != old_corners[i, 0] or p[i, 1] != old_corners[i, 1]
+    for k in range(1, n):  # leg k reads waypoints k - 1, k and k + 1, its radius and flags
+        if moved[k - 1] or moved[k] or (k + 1 < n and moved[k + 1]) or radii[k] != old_radii[k] \
+                or hold_flags[k] != old_stops[k] or hold_flags[k] != old_holds[k]:
+            return radii, offsets, k
+    return radii, offsets, n
