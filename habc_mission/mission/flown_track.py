@@ -54,6 +54,7 @@ STEP_SLACK_M = 0.002  # each move overshoots the shortfall by this much, so the 
 CLEAR_TOLERANCE_M = 1e-6  # a predicted clearance this close below the target counts as kept
 MIN_GAIN_M = 1e-4  # a move is kept only if it raises the worst predicted clearance by this much
 STEP_FRACTIONS = (1.0, 0.5, 0.25)  # of the estimated step, tried in turn while a move is not clear
+_FRACTIONS = np.array(STEP_FRACTIONS)[:, None, None]
 MIN_ALONG = 0.25  # a direction must point at least this much away from the obstacle
 CHAIN_SHARES = (0.5, 1.0)  # of the step, for the neighbours in a chain move
 MAX_ROUNDS = 400  # moves tried in all, before the remaining shortfalls get holds
@@ -253,10 +254,12 @@ def _first_clear_move(scenario, p, nearby, worst, *, margin_m, target_m, holds, 
     clearance = worst[0]
     for indices, displacement in _moves(scenario, p, nearby, worst, target_m=target_m, holds=holds, fixed=fixed,
                                         aways={} if aways is None else aways):
-        for fraction in STEP_FRACTIONS:
-            candidate = p.copy()
-            candidate[indices] += fraction * displacement
-            if not (legs.clear(candidate, indices) if legs else path_is_clear(scenario, candidate, margin_m)):
+        candidates = np.repeat(p[None], len(STEP_FRACTIONS), axis=0)  # one per fraction of the step
+        candidates[:, indices] += _FRACTIONS * displacement[None]
+        clear = legs.clear_each(candidates, indices) if legs else \
+            [path_is_clear(scenario, candidate, margin_m) for candidate in candidates]
+        for candidate, ok in zip(candidates, clear):
+            if not ok:
                 continue
             after = tracks.worst(candidate, holds, reject_at=clearance + MIN_GAIN_M)
             if after is not None and after[0] > clearance + MIN_GAIN_M:
@@ -310,16 +313,19 @@ class _MovedLegs:
         self.high = np.asarray(scenario.bounds_max) + BOUNDS_TOLERANCE_M
         self._legs: dict = {}  # (n, moved waypoints) -> (their indices, (k, 2) start and end of each leg)
 
-    def clear(self, candidate: np.ndarray, indices) -> bool:
-        key = (len(candidate), tuple(indices))
+    def clear_each(self, candidates: np.ndarray, indices) -> np.ndarray:
+        """(f,) bool: each of the (f, n, 2) ``candidates``, moves of the same ``indices`` of one
+        path, is clear (one shapely call for them all)."""
+        n = candidates.shape[1]
+        key = (n, tuple(indices))
         legs = self._legs.get(key)
         if legs is None:
-            changed = sorted({j for i in indices for j in (i - 1, i) if 0 <= j < len(candidate) - 1})
+            changed = sorted({j for i in indices for j in (i - 1, i) if 0 <= j < n - 1})
             legs = self._legs[key] = (np.array(indices, np.int64), np.array([(j, j + 1) for j in changed], np.int64))
-        moved = candidate[legs[0]]
-        if not ((moved >= self.low) & (moved <= self.high)).all():
-            return False
-        return not shapely.intersects(self.blocked, shapely.linestrings(candidate[legs[1]])).any()
+        moved = candidates[:, legs[0]]
+        inside = ((moved >= self.low) & (moved <= self.high)).all(axis=(1, 2))
+        lines = shapely.linestrings(candidates[:, legs[1]].reshape(-1, 2, 2))
+        return inside & ~shapely.intersects(self.blocked, lines).reshape(len(candidates), -1).any(axis=1)
 
 
 def _directions(p: np.ndarray, i: int, away: np.ndarray) -> list[np.ndarray]:
