@@ -140,12 +140,9 @@ print(statistics.median(wall or [0]), statistics.median(cpu or [0]))
 HAS_PAPER_MODE = "from habc_mission.planning.plan import PlannerSettings as P; print('paper' in P.__dataclass_fields__)"
 
 
-def speed_against(revision: str, rounds: int, bench_only: bool = False) -> None:
-    """Median plan time and the paper experiment's wall time, REV's tree against this one, round
-    after round; a tree with a paper mode is measured in both modes (its default is REV's only
-    mode when REV has none); ``bench_only``: the experiment in the default mode only. Besides the
-    ratio of the medians, the median of the per-round ratios (each round's runs follow each other,
-    so they share the machine's load best)."""
+def exported_tree(revision: str) -> tuple[str, Path]:
+    """(the commit of git revision ``revision`` of this repository, its tree exported with ``git
+    archive`` into the temp directory: once per commit, so its numba cache persists)."""
     here = Path(__file__).resolve().parents[1]
     commit = subprocess.run(["git", "-C", str(here), "rev-parse", revision], check=True,
                             capture_output=True, text=True).stdout.strip()
@@ -154,6 +151,17 @@ def speed_against(revision: str, rounds: int, bench_only: bool = False) -> None:
         old.mkdir()
         archive = subprocess.run(["git", "-C", str(here), "archive", commit], check=True, capture_output=True)
         subprocess.run(["tar", "-x", "-C", str(old)], input=archive.stdout, check=True)
+    return commit, old
+
+
+def speed_against(revision: str, rounds: int, bench_only: bool = False) -> None:
+    """Median plan time and the paper experiment's wall time, REV's tree against this one, round
+    after round; a tree with a paper mode is measured in both modes (its default is REV's only
+    mode when REV has none); ``bench_only``: the experiment in the default mode only. Besides the
+    ratio of the medians, the median of the per-round ratios (each round's runs follow each other,
+    so they share the machine's load best)."""
+    here = Path(__file__).resolve().parents[1]
+    commit, old = exported_tree(revision)
     runs = []  # (label, tree, mode)
     for name, tree in ((f"{revision} ({commit[:8]})", old), ("this tree", here)):
         paper = not bench_only and _run(tree, ["-c", HAS_PAPER_MODE]).strip() == "True"

@@ -3,6 +3,7 @@
     python tools/bench_replan.py [--maps paper warehouse] [--fractions 0.3 0.6] [--seeds 20]
                                  [--ahead 3.0] [--radius 0.35] [--cold] [--autopilot px4] [--json FILE]
     python tools/bench_replan.py --making [--maps paper] [--fractions 0.3 0.6] [--seeds 20]
+                                 [--against REV] [--calls FILE]
     python tools/bench_replan.py --fly [--autopilot ardupilot|px4] [--speedup 5] [--workers 1]
                                  [--acceptance-radius M] [--log FILE] [--seed-list K ...] [--stall-ms MS] ...
 
@@ -36,6 +37,12 @@ as InFlight makes a swap's: from where the vehicle is, on the map with the zone,
 first waypoint kept, PX4's velocity integrator carried on), once with the placement's incremental
 PX4 tracks (mission.flown_track.Px4Tracks) and once flying every try whole (``incremental=False``),
 and prints per mission both CPU times, their ratio and whether the two missions are the same.
+``--against REV`` compares git revision REV's tree (exported once into the temp directory, its
+kernels compiled there on the first run; a process of its own, case after case with this tree's
+so both share the machine's load) with this tree instead: a speed-up shown, and that it makes the
+same missions, item by item. ``--calls FILE`` makes recorded plan_to_mission calls (a pickled list
+of (plan, world, options, ...) tuples, e.g. every in-flight making of a few PX4 flights) instead
+of the pop-up cases, printing only the missions that differ.
 Replan times are wall-clock (Replan.runtime_s) and, next to them, the process's CPU time for the
 same call, which a shared machine's load inflates far less; the load average is printed too.
 """
@@ -43,8 +50,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
+import pickle
 import statistics
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -67,6 +77,7 @@ from habc_mission.popup import fly_popup, popup_rows  # noqa: E402
 from habc_mission.planning.plan import PlannerSettings, plan  # noqa: E402
 from habc_mission.replan import ReplanSettings, VehicleState, replan  # noqa: E402
 from habc_mission.scenario import Obstacle, bundled_scenarios, circle_to_polygon, load_scenario  # noqa: E402
+from tools.bench_planner import exported_tree  # noqa: E402
 
 
 def point_at(path: np.ndarray, s_m: float) -> tuple[np.ndarray, int]:
@@ -115,8 +126,9 @@ def run_cases(map_name: str, fraction: float, seeds: int, ahead_m: float, radius
 
 def making_cases(map_name: str, fraction: float, seeds: int, ahead_m: float, radius_m: float,
                  settings: ReplanSettings) -> list[dict]:
-    """--making: per pop-up case (as run_cases), the CPU time to make the replan's PX4 mission with
-    the incremental placement and with every try flown whole, and whether both made the same."""
+    """--making's inputs: per pop-up case (as run_cases), its row and what InFlight gives
+    plan_to_mission for the replan's PX4 mission ("making": (plan, world, options)), or its row
+    with "no_path"."""
     scenario = load_scenario(bundled_scenarios().get(map_name, map_name))
     settings = replace(settings, rejoin_line=True, track_model=track_model("px4", scenario.flight))
     rows = []
@@ -135,60 +147,158 @@ def making_cases(map_name: str, fraction: float, seeds: int, ahead_m: float, rad
         integrator = tuple(PX4_DRAG_PER_S * v for v in vehicle.velocity_m_s)  # PX4's at a steady cruise
         options = {"autopilot": "px4", "for_time": False, "takeoff": False, "integrator_m_s2": integrator,
                    "keep_first": True}
-        made = {}
-        for incremental in (False, True):
-            made[incremental] = _timed_making(swap, world, options, incremental)
-        (whole_s, whole), (fast_s, fast) = made[False], made[True]
-        rows.append(row | {"waypoints": len(result.path), "whole_s": whole_s, "fast_s": fast_s,
-                           "same": whole == fast})
+        rows.append(row | {"waypoints": len(result.path), "making": (swap, world, options)})
     return rows
 
 
-def _timed_making(swap, world, options, incremental: bool):
-    """(CPU seconds, what plan_to_mission made: its items or its refusal) with the placement's
-    ``incremental`` switch (items calls flown_track.fit_flown_track by name)."""
+def recorded_cases(path: Path) -> list[dict]:
+    """--calls FILE: rows for recorded plan_to_mission calls (a pickled list of (plan, world,
+    options, ...) tuples, e.g. every in-flight making of a few flights)."""
+    with path.open("rb") as f:
+        calls = pickle.load(f)
+    return [{"map": path.name, "case": plan.case, "seed": k, "fraction": math.nan, "waypoints": len(plan.waypoints),
+             "making": (plan, world, options)} for k, (plan, world, options, *_) in enumerate(calls)]
+
+
+def timed_both(rows: list[dict], against: str | None) -> None:
+    """Each row's making timed (CPU) both ways, side by side, into "whole_s"/"fast_s" and "same"
+    (the two made the same, field by field): without ``against`` every placement try flown whole
+    (incremental=False) vs the incremental placement, in this process; with it, git revision
+    ``against``'s tree (in a process of its own) vs this one, case after case so both share the
+    machine's load. The first making is made once untimed on each side (numba's kernels)."""
+    made = [r for r in rows if "making" in r]
+    if not made:
+        return
+    if against is None:
+        old = lambda making: _timed_making(*making, incremental=False)  # noqa: E731
+        new = lambda making: _timed_making(*making, incremental=True)  # noqa: E731
+        old(made[0]["making"]), new(made[0]["making"])
+        for r in made:
+            (r["whole_s"], whole), (r["fast_s"], fast) = old(r["making"]), new(r["making"])
+            r["same"] = _same(whole, fast)
+        return
+    commit, tree = exported_tree(against)
+    with _MakingWorker(tree) as worker:
+        worker.timed(made[0]["making"]), _timed_making(*made[0]["making"])
+        for r in made:
+            (r["whole_s"], whole), (r["fast_s"], fast) = worker.timed(r["making"]), _timed_making(*r["making"])
+            r["same"] = _same(whole, fast)
+
+
+def _timed_making(swap, world, options, incremental: bool = True):
+    """(CPU seconds, what plan_to_mission made: _made's) with the placement's ``incremental``
+    switch (items calls flown_track.fit_flown_track by name)."""
     items.fit_flown_track = lambda *a, **kw: fit_flown_track(*a, **kw, incremental=incremental)
     try:
         cpu = time.process_time()
-        try:
-            mission = plan_to_mission(swap, world, **options)
-            out = (mission.items, mission.moved_m, mission.predicted_clearance_m)
-        except NoPathError as error:
-            out = str(error)
+        out = _made(swap, world, options)
         return time.process_time() - cpu, out
     finally:
         items.fit_flown_track = fit_flown_track
 
 
-def making_summary(rows: list[dict]) -> str:
+def _made(plan_, world, options):
+    """What plan_to_mission makes, as the comparison sees it: (items, moved_m, predicted clearance,
+    holds), or its refusal's message (_MAKING_WORKER does the same in the other tree)."""
+    try:
+        mission = plan_to_mission(plan_, world, **options)
+        return mission.items, mission.moved_m, mission.predicted_clearance_m, mission.holds
+    except NoPathError as error:
+        return str(error)
+
+
+def _same(a, b) -> bool:
+    """a == b, field by field, NaN equal to NaN (a placement that moved nothing has a NaN clearance)."""
+    if isinstance(a, float) and isinstance(b, float):
+        return a == b or (math.isnan(a) and math.isnan(b))
+    if isinstance(a, (tuple, list)) and isinstance(b, (tuple, list)):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
+    return a == b
+
+
+# The other tree's side of --against: reads (plan, world, options) jobs (8-byte length, pickle) from
+# stdin and answers each with (CPU seconds, what it made, as _made) the same way; stdout is the channel
+_MAKING_WORKER = """
+import pickle, sys, time
+from habc_mission.errors import NoPathError
+from habc_mission.mission.items import plan_to_mission
+channel, sys.stdout = sys.stdout.buffer, sys.stderr
+while len(header := sys.stdin.buffer.read(8)) == 8:
+    plan, world, options = pickle.loads(sys.stdin.buffer.read(int.from_bytes(header, "little")))
+    cpu = time.process_time()
+    try:
+        mission = plan_to_mission(plan, world, **options)
+        out = (mission.items, mission.moved_m, mission.predicted_clearance_m, mission.holds)
+    except NoPathError as error:
+        out = str(error)
+    reply = pickle.dumps((time.process_time() - cpu, out))
+    channel.write(len(reply).to_bytes(8, "little") + reply)
+    channel.flush()
+"""
+
+
+class _MakingWorker:
+    """A python process importing habc_mission from ``tree`` that makes missions on request."""
+
+    def __init__(self, tree: Path):
+        env = {**os.environ, "PYTHONPATH": str(tree)}
+        self.process = subprocess.Popen([sys.executable, "-c", _MAKING_WORKER], cwd=tree, env=env,
+                                        stdin=subprocess.PIPE, stdout=subprocess.PIPE)
+
+    def timed(self, making):
+        job = pickle.dumps(making)
+        self.process.stdin.write(len(job).to_bytes(8, "little") + job)
+        self.process.stdin.flush()
+        header = self.process.stdout.read(8)
+        if len(header) < 8:
+            raise RuntimeError(f"the --against tree's making process ended (exit {self.process.wait()})")
+        return pickle.loads(self.process.stdout.read(int.from_bytes(header, "little")))
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *_):
+        self.process.stdin.close()
+        self.process.wait()
+
+
+def making_summary(rows: list[dict], old: str, new: str) -> str:
     timed = [r for r in rows if "fast_s" in r]
     head = f"{rows[0]['map']:10s} {rows[0]['fraction']:4.0%}  n={len(rows):3d}"
     if not timed:
         return f"{head}  no path in every case"
     whole, fast = [1000 * r["whole_s"] for r in timed], [1000 * r["fast_s"] for r in timed]
     ratios = [r["whole_s"] / max(r["fast_s"], 1e-9) for r in timed]
-    return (f"{head}  making (CPU) whole median {statistics.median(whole):6.1f} ms worst {max(whole):6.1f} ms, "
-            f"incremental median {statistics.median(fast):6.1f} ms worst {max(fast):6.1f} ms, "
+    return (f"{head}  making (CPU) {old} median {statistics.median(whole):6.1f} ms worst {max(whole):6.1f} ms, "
+            f"{new} median {statistics.median(fast):6.1f} ms worst {max(fast):6.1f} ms, "
             f"ratio median {statistics.median(ratios):.2f} (total {sum(whole) / max(sum(fast), 1e-9):.2f}), "
             f"same mission {sum(r['same'] for r in timed)}/{len(timed)}")
 
 
 def making_all(args) -> int:
-    print(f"making PX4 swap missions: zone radius {args.radius:g} m, vehicle {args.ahead:g} m of path before it, "
-          f"{args.seeds} seeds; CPU times, whole = every placement try flown whole (incremental=False)", flush=True)
+    old, new = ("whole", "incremental") if args.against is None else (args.against, "this tree")
+    print(f"making PX4 swap missions: "
+          + (f"recorded calls {args.calls}" if args.calls else
+             f"zone radius {args.radius:g} m, vehicle {args.ahead:g} m of path before it, {args.seeds} seeds")
+          + f"; CPU times, {old} vs {new}"
+          + (" (whole = every placement try flown whole: incremental=False)" if args.against is None else
+             f" ({args.against} in a process of its own, case after case)"), flush=True)
+    groups = [recorded_cases(args.calls)] if args.calls else \
+        [making_cases(m, f, args.seeds, args.ahead, args.radius, ReplanSettings(warm_start=not args.cold))
+         for m in args.maps for f in args.fractions]
     every = []
-    for map_name in args.maps:
-        for fraction in args.fractions:
-            rows = making_cases(map_name, fraction, args.seeds, args.ahead, args.radius,
-                                ReplanSettings(warm_start=not args.cold))
-            for r in rows:
+    for rows in groups:
+        timed_both(rows, args.against)
+        for r in rows:
+            r.pop("making", None)
+            if not args.calls or not r.get("same", True):
                 print(f"  {r['map']} {r['case']} seed {r['seed']} at {r['fraction']:.0%}: " +
                       (f"no path ({r['no_path'][:60]})" if "no_path" in r else
-                       f"{r['waypoints']:2d} waypoints, whole {1000 * r['whole_s']:7.1f} ms, incremental "
+                       f"{r['waypoints']:2d} waypoints, {old} {1000 * r['whole_s']:7.1f} ms, {new} "
                        f"{1000 * r['fast_s']:7.1f} ms, x{r['whole_s'] / max(r['fast_s'], 1e-9):.2f}"
                        f"{'' if r['same'] else ', NOT THE SAME MISSION'}"), flush=True)
-            print(making_summary(rows), flush=True)
-            every.extend(rows)
+        print(making_summary(rows, old, new), flush=True)
+        every.extend(rows)
     print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     if args.json:
         args.json.write_text(json.dumps(every, indent=1))
@@ -308,6 +418,10 @@ def main(argv=None) -> int:
     parser.add_argument("--fly", action="store_true", help="fly every case through the pipeline on the emulator")
     parser.add_argument("--making", action="store_true",
                         help="time the making of each replan's PX4 mission, incremental placement vs whole")
+    parser.add_argument("--against", metavar="REV",
+                        help="--making: git revision REV's tree vs this one instead (both missions compared)")
+    parser.add_argument("--calls", type=Path, metavar="FILE",
+                        help="--making: recorded plan_to_mission calls (pickled (plan, world, options, ...) list)")
     parser.add_argument("--autopilot", choices=("ardupilot", "px4"), default="ardupilot",
                         help="--fly: personality; else: replan as for this autopilot")
     parser.add_argument("--speedup", type=float, default=5.0, help="--fly: emulator speed-up (default 5)")
