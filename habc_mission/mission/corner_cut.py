@@ -208,6 +208,8 @@ NEAREST_CHUNK = 256  # points nearest_clearance_m measures at a time
 NEAR_OUTLINE_M = 1e-9
 _OUTLINES: dict = {}  # _outlines' cache
 _OUTLINES_KEPT = 64
+_SMOOTHED: dict = {}  # _smoothed's stretches: (shape, points, speed, safety factor, moving start) -> (s, track)
+_SMOOTHED_KEPT = 256
 
 
 def stop_share(speed_ratio):
@@ -388,14 +390,48 @@ def _smooth(points: np.ndarray, speed_m_s: float, safety_factor: float, moving_s
     samples_m = max(float(positive.min()) / 8.0, 1e-3) if len(positive) else total
     n = min(max(int(math.ceil(total / samples_m)), 1), _MAX_SAMPLES)
     s = np.unique(np.concatenate([np.linspace(0.0, total, n + 1), c]))
-    h = np.zeros(len(s))
-    for corner_s, window in zip(c[1:-1], windows[1:-1]):
-        h = np.where(np.abs(s - corner_s) < window, np.maximum(h, window), h)
+    h = _largest_windows(s, c[1:-1], windows[1:-1])
     h = np.minimum(np.minimum(s, total - s), h)
     track = position(s)
     wide = h > 1e-12
     track[wide] = (integral(s[wide] + h[wide]) - integral(s[wide] - h[wide])) / (2 * h[wide][:, None])
     return s, track
+
+
+def _smoothed(points: np.ndarray, speed_m_s: float, safety_factor: float, moving_start: bool):
+    """_smooth of one stretch between stops, remembered (_SMOOTHED_KEPT stretches, read-only
+    arrays): the placement moves a waypoint or two per try, and every stretch it did not move is
+    the one before, to the bit. Why: an exact path of 108 waypoints round a pop-up zone (paper
+    case8), placed for ArduPilot with its holds, smoothed ~29 stretches per try, 4000 tries."""
+    points = np.ascontiguousarray(points, float)
+    key = (points.shape, points.tobytes(), float(speed_m_s), float(safety_factor), bool(moving_start))
+    hit = _SMOOTHED.get(key)
+    if hit is None:
+        hit = _smooth(points, speed_m_s, safety_factor, moving_start)
+        for array in hit:
+            array.setflags(write=False)
+        if len(_SMOOTHED) >= _SMOOTHED_KEPT:
+            _SMOOTHED.clear()
+        _SMOOTHED[key] = hit
+    return hit
+
+
+def _largest_windows(s: np.ndarray, corners_s: np.ndarray, windows: np.ndarray) -> np.ndarray:
+    """Per sample of the sorted arc lengths ``s``: the largest of the half-windows ``windows`` of the
+    corners at ``corners_s`` within whose window (|s - corner| < window) it lies, 0 if none. Each
+    corner looks only at the samples near it (a searchsorted slice a little wider than its window,
+    in which the same comparison decides: fl(|s - corner|) grows with s on either side, so the slice
+    holds all of them): the same figures as comparing every sample with every corner, which made a
+    dense path's track cost corners x samples (an exact path of 108 waypoints: 71 s to place)."""
+    h = np.zeros(len(s))
+    slack = 1e-9 * (1.0 + float(np.abs(s).max(initial=0.0)))
+    lows = np.searchsorted(s, corners_s - windows - slack, side="left")
+    highs = np.searchsorted(s, corners_s + windows + slack, side="right")
+    for corner_s, window, low, high in zip(corners_s.tolist(), windows.tolist(), lows.tolist(), highs.tolist()):
+        if high > low:
+            part = h[low:high]
+            h[low:high] = np.where(np.abs(s[low:high] - corner_s) < window, np.maximum(part, window), part)
+    return h
 
 
 def predicted_track(waypoints, speed_m_s: float, *, stops=(), safety_factor: float = CUT_SAFETY_FACTOR,
@@ -421,7 +457,7 @@ def predicted_track(waypoints, speed_m_s: float, *, stops=(), safety_factor: flo
     offsets = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))])
     all_s, all_track = [], []
     for a, b in zip(cuts[:-1], cuts[1:]):
-        s, track = _smooth(p[a:b + 1], speed_m_s, safety_factor, moving_start and a == 0)
+        s, track = _smoothed(p[a:b + 1], speed_m_s, safety_factor, moving_start and a == 0)
         all_s.append(s + offsets[a])
         all_track.append(track)
     return np.concatenate(all_s), np.vstack(all_track)
