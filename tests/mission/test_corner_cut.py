@@ -276,3 +276,46 @@ def test_the_bounded_clearances_equal_every_obstacle_measured(stars, circles, po
     assert np.array_equal(clear, exact)
     assert np.array_equal(which, nearest)
     assert nearest_clearance_m(scenario, p) == (float(exact.min()), int(np.argmin(exact)))
+
+
+def test_each_corners_window_reaches_the_samples_it_did_when_every_sample_was_compared():
+    # _largest_windows compares each corner only with a searchsorted slice of the samples; on seeded
+    # random stretches (legs of centimetres to metres, windows 0 or not, samples exactly at the
+    # windows' edges) it must give every sample's largest window as the all-pairs comparison does
+    from habc_mission.mission.corner_cut import _largest_windows
+
+    rng = np.random.default_rng(1)
+    for _ in range(300):
+        n = int(rng.integers(2, 120))
+        c = np.concatenate([[0.0], np.cumsum(rng.exponential(rng.choice([0.01, 0.3, 3.0]), n))])
+        windows = rng.exponential(0.3, n - 1) * rng.choice([0.0, 1.0], n - 1, p=[0.1, 0.9])
+        s = np.unique(np.concatenate([np.linspace(0.0, c[-1], int(rng.integers(2, 2000))), c,
+                                      c[1:-1] + windows, c[1:-1] - windows]))
+        every = np.zeros(len(s))
+        for corner_s, window in zip(c[1:-1], windows):
+            every = np.where(np.abs(s - corner_s) < window, np.maximum(every, window), every)
+        assert np.array_equal(_largest_windows(s, c[1:-1], windows), every)
+
+
+def test_a_remembered_stretch_is_the_track_made_afresh(monkeypatch):
+    # predicted_track remembers each stretch between stops (_smoothed); what it answers after moves,
+    # another speed, another safety factor or a moving start must be what it makes with nothing
+    # remembered (a key that missed one of them would answer the stretch made for the other)
+    from habc_mission.mission import corner_cut
+    from habc_mission.mission.corner_cut import predicted_track
+
+    rng = np.random.default_rng(2)
+    p = np.cumsum(rng.normal(0.0, 1.0, (12, 2)), axis=0)
+    tries = []
+    for step in range(24):
+        q = p.copy()
+        q[rng.integers(1, len(q) - 1)] += rng.normal(0.0, 0.05, 2)
+        options = {"stops": (3, 7) if step % 2 else (5,), "moving_start": step % 3 == 0,
+                   "safety_factor": 1.1 if step % 4 else 1.3}
+        tries.append((q if step % 5 else p, 1.0 if step % 6 else 2.0, options))
+    remembered = [predicted_track(q, speed, **options) for q, speed, options in tries]
+    assert corner_cut._SMOOTHED  # the stretches were remembered
+    for (q, speed, options), (s, track) in zip(tries, remembered):
+        monkeypatch.setattr(corner_cut, "_SMOOTHED", {})
+        fresh_s, fresh_track = predicted_track(q, speed, **options)
+        assert np.array_equal(s, fresh_s) and np.array_equal(track, fresh_track)
