@@ -186,3 +186,9 @@ def path_length_m(waypoints) -> float:
     """Sum of the segment lengths of a polyline."""
     p = as_points(waypoints)
     return float(np.sum(np.hypot(*np.diff(p, axis=0).T))) if len(p) > 1 else 0.0
+
+
+def cumulative_length_m(waypoints) -> np.ndarray:
+    """The arc length at each vertex of a polyline (metres, 0 at the first; one per point)."""
+    p = np.asarray(waypoints, float)
+    return np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))]) if len(p) else np.zeros(0)

@@ -68,7 +68,7 @@ from shapely.geometry import LineString, Point
 from .errors import HabcError, LinkError, NoPathError
 from .events import ZoneEvent, zone_command
 from .frames import geodetic_to_local, scale_scenario
-from .geometry import nearest_obstacle, path_length_m
+from .geometry import cumulative_length_m, nearest_obstacle, path_length_m
 from .link.client import POSITION_RATE_HZ
 from .link.connection import mavlink2
 from .link.flight import NewMission, Paused, Sample
@@ -79,7 +79,7 @@ from .replan import (STOPPED_M_S, ReplanSettings, VehicleState, first_leg_cleara
                      px4_stop_m, replan, restart_fly_on_m, with_fly_on)
 from .scenario import Obstacle, Scenario, circle_to_polygon
 from .swap import MAX_REFUSED_REPLANS, MAX_UPLOAD_ATTEMPTS, SLOW_FRACTION, Brake, Hold, ReturnHome, SwapMonitor, Upload
-from .swap_policy import MAX_LATE_REPLANS, SwapPolicy, made_for_s, policy_for, replans_late
+from .swap_policy import MAX_LATE_REPLANS, SwapPolicy, learnt_s, policy_for, replans_late
 
 Say = Callable[[str], None]
 # The latency allowed for, over the latency measured (plus POSITION_PERIOD_S). The measurement is
@@ -158,7 +158,7 @@ class Watchdog:
 def point_at(path, s_m: float) -> np.ndarray:
     """The point at arc length ``s_m`` along a polyline (clamped to its ends)."""
     path = np.asarray(path, float)
-    along = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(path, axis=0).T))])
+    along = cumulative_length_m(path)
     s_m = min(max(s_m, 0.0), along[-1])
     return np.array([np.interp(s_m, along, path[:, 0]), np.interp(s_m, along, path[:, 1])])
 
@@ -184,6 +184,20 @@ def scaled_events(events, scenario: Scenario, k: float) -> tuple[ZoneEvent, ...]
         return events
     scaled = iter(scale_scenario(replace(scenario, obstacles=tuple(zones)), k).obstacles)
     return tuple(e if e.zone is None else replace(e, zone=next(scaled)) for e in events)
+
+
+def _headings_at(path, here, reach_m: float) -> list[np.ndarray]:
+    """The unit headings of the legs of ``path`` within ``reach_m`` (arc length) of the point of it
+    nearest ``here``, in path order (at a waypoint with ``reach_m`` 0: the leg into it and the leg
+    out); none without a path or a position."""
+    if path is None or len(path) < 2 or here is None:
+        return []
+    line = np.asarray(path, float)
+    along = cumulative_length_m(line)
+    s_here = LineString(line).project(Point(float(here[0]), float(here[1])))
+    legs = [j for j in range(len(line) - 1)
+            if along[j + 1] > along[j] + 1e-9 and along[j] <= s_here + reach_m and along[j + 1] >= s_here - reach_m]
+    return [(line[j + 1] - line[j]) / (along[j + 1] - along[j]) for j in legs]
 
 
 def _polyline(waypoints):
@@ -245,10 +259,13 @@ class InFlight:
         link_s = probe_link_s(client)
         self.upload_s = self.speedup * UPLOAD_DOWNLOADS * link_s  # vehicle seconds a verified upload takes
         replan_s, mission_s = self._dry_run_s()
-        self.making_s = self.speedup * mission_s
-        measured_s = self.speedup * (UPLOAD_DOWNLOADS * link_s + replan_s + mission_s)
-        self._set_latency(min(MAX_SWAP_LATENCY_S,
-                              max(MIN_SWAP_LATENCY_S, LATENCY_FACTOR * measured_s + POSITION_PERIOD_S)))
+        self.making_s = self.dry_making_s = self.speedup * mission_s
+        self.measured_s = self.speedup * (UPLOAD_DOWNLOADS * link_s + replan_s + mission_s)
+        self.makings: list[float] = []  # vehicle s each in-flight making took (_learn_making)
+        self.delays: list[float] = []  # vehicle s each swap took, sample to confirmation (_learn_latency)
+        self.dry_latency_s = min(MAX_SWAP_LATENCY_S,
+                                 max(MIN_SWAP_LATENCY_S, LATENCY_FACTOR * self.measured_s + POSITION_PERIOD_S))
+        self._set_latency(self.dry_latency_s)
         say(f"in-flight replanning of {len(self.monitor.events)} zone event(s): the replan allows "
             f"{self.latency_s:.2f} s from an event to the new mission (a replan took {1000 * replan_s:.0f} ms and "
             f"its mission {1000 * mission_s:.0f} ms, a mission download {1000 * link_s:.0f} ms, at speed-up "
@@ -263,8 +280,9 @@ class InFlight:
         sample = self._fresh(sample)
         if sample is None:
             return []
-        actions = [(a, sample) for a in self.monitor.on_sample(sample.t_s, (sample.x_m, sample.y_m),
-                                                               (sample.vx_m_s, sample.vy_m_s))]
+        position, velocity = (sample.x_m, sample.y_m), (sample.vx_m_s, sample.vy_m_s)
+        actions = [(a, sample) for a in self._replanning(lambda: self.monitor.on_sample(sample.t_s, position, velocity),
+                                                         sample)]
         directives = []
         while actions:  # each with the sample it was decided at (a late swap's replan: the vehicle's latest)
             action, sample = actions.pop(0)
@@ -357,23 +375,32 @@ class InFlight:
         making_took_s = self.speedup * (made_s - began_s)
         if not self.way_on_checked:
             self.say(f"  made as planned, its way on unchecked: {'; '.join(self.not_from_here) or 'no position'}")
-        late = self._too_late(sample)
+        # held until due (a mission made sooner takes effect sooner, from further back than checked)
+        hold_until_s = made_s if self.paused else (self._made_for_wall_s(began_s) if self.way_on_checked
+                                                   else self._due_wall_s(sample))
+        late = self._too_late(sample, making_t, hold_until_s)
         if late:
             self._learn_making(making_took_s)
             return self._late(sample, late)
-        if not self.paused:
-            if self.way_on_checked:
-                self._hold_until_made_for(began_s)
-            else:
-                self._hold_until_due(sample)
-        sent_s = time.monotonic()
-        watch, failed = self._upload_watchdog(sample), None
+        # The watch is armed before the hold: the flight loop is held up meanwhile, and a hold that
+        # overran (the thread not woken in time under load) had the vehicle fly its old path on unwatched
+        watch, failed, sent_s = self._upload_watchdog(sample), None, None
         try:
-            directive = self._swap(items, current)
+            late = self._hold_watching(hold_until_s, sample, making_t) if not self.paused else ""
+            if not late and not (self.paused and not was_paused):
+                sent_s = time.monotonic()
+                directive = self._swap(items, current)
         except HabcError as error:
             failed = error
         finally:
             watch.stop()  # a brake under way on the timer's thread lands before the checks below
+        if sent_s is None and self.paused and not was_paused:  # the watch braked while the mission was held
+            late = (f"the mission was held {self.speedup * (time.monotonic() - made_s):.1f} vehicle s, so long "
+                    "that the vehicle could no longer stop short of a zone on its old path (braked meanwhile)")
+            return self._pause(late), self.monitor.on_late(sample.t_s, late), sample
+        if late:  # the hold overran: the way on from where the vehicle is then is no longer clear
+            self._learn_making(making_took_s)
+            return self._late(sample, late)
         # the watch braked: the vehicle stops, then replans at rest
         late = (f"the upload ran {self.speedup * (time.monotonic() - sent_s):.1f} vehicle s, so long that the "
                 "vehicle could no longer stop short of a zone on its old path (braked meanwhile)"
@@ -417,7 +444,7 @@ class InFlight:
         self.late_replans += 1
         self.say(f"  {why}: replan from where the vehicle is at t={latest.t_s:.1f} s")
         vehicle = ((latest.x_m, latest.y_m), (latest.vx_m_s, latest.vy_m_s))
-        return None, self.monitor.on_late(latest.t_s, why, vehicle), latest
+        return None, self._replanning(lambda: self.monitor.on_late(latest.t_s, why, vehicle), latest), latest
 
     def _refused(self, sample: Sample):
         """(directive, the monitor's follow-up, the sample it was decided at) for a path the mission
@@ -437,7 +464,7 @@ class InFlight:
             return None
         self.say(f"  replan with a wider margin from where the vehicle is at t={latest.t_s:.1f} s")
         vehicle = ((latest.x_m, latest.y_m), (latest.vx_m_s, latest.vy_m_s))
-        return None, self.monitor.on_refused(latest.t_s, vehicle), latest
+        return None, self._replanning(lambda: self.monitor.on_refused(latest.t_s, vehicle), latest), latest
 
     def _latest_sample(self, sample: Sample) -> Sample | None:
         """The vehicle's latest position as a sample, handed over now (None without one later than
@@ -455,8 +482,8 @@ class InFlight:
         self.fed_s = max(self.fed_s or at.t_s, at.t_s)  # samples older than this one are stale now (_fresh)
         return at
 
-    def _hold_until_made_for(self, began_s: float) -> None:
-        """Hold a mission made from where the vehicle is (its way on checked for it taking effect
+    def _made_for_wall_s(self, began_s: float) -> float:
+        """Until when (wall) to hold a mission made from where the vehicle is (its way on checked for it taking effect
         :meth:`_to_come_s` after ``began_s``, the making's start, wall) back until the making time
         it was made for has passed: made sooner, it took effect sooner, and the vehicle turned for
         its first waypoint from further back than checked. The making time is learnt
@@ -467,38 +494,44 @@ class InFlight:
         too: held instead until the replan's latency was due (session 9), as a mission made as planned, it took effect past the stretch its way on was
         checked for (PX4's line from wherever the upload lands within it), and the re-check after the
         upload braked it (0.028 m into a margin, paper case3 seed 2 at 30 %)."""
-        self._hold_watching(began_s + self.making_s / max(self.speedup, 1e-9))
+        return began_s + self.making_s / max(self.speedup, 1e-9)
 
     def _learn_making(self, making_s: float) -> None:
         """The making time new missions are made for (:meth:`_to_come_s`), vehicle seconds, after one
-        that took ``making_s``: the longest seen (swap_policy.made_for_s)."""
-        self.making_s = made_for_s(self.making_s, making_s)
+        that took ``making_s``: learnt from the makings seen and the dry run's, damped (swap_policy.learnt_s)."""
+        self.makings.append(making_s)
+        self.making_s = learnt_s(self.dry_making_s, self.makings)
 
-    def _hold_until_due(self, sample: Sample) -> None:
-        """Hold a mission made as planned (its way on from the vehicle unchecked: mission_items)
+    def _due_wall_s(self, sample: Sample) -> float:
+        """Until when (wall) to hold a mission made as planned (its way on from the vehicle unchecked: mission_items)
         back until, uploaded then, it takes effect where the replan has it take effect (the swap
         latency allowed for after the sample): the vehicle flies its old path meanwhile, which
         the replan checked up to there. Sent at once it took effect sooner, and the vehicle turned
         for its first waypoint from further back, at another angle (0.19 m into a margin, 0.1-0.2
         s where 0.8-1.25 s had been allowed: pop-up campaign, paper case8 seeds 7 and 18 at 30 %)."""
-        self._hold_watching(sample.wall_s + (self._allowed_s() - self.upload_s) / max(self.speedup, 1e-9))
+        return sample.wall_s + (self._allowed_s() - self.upload_s) / max(self.speedup, 1e-9)
 
-    def _hold_watching(self, until_wall_s: float) -> None:
+    def _hold_watching(self, until_wall_s: float, sample: Sample, making_t: float) -> str:
         """Sleep until ``until_wall_s`` (wall), noting the vehicle's positions every WATCHDOG_STEP_S
-        meanwhile (the flight loop is held up: :meth:`_measured_velocity` reads them)."""
+        meanwhile (the flight loop is held up: :meth:`_measured_velocity` reads them). Why the
+        mission must not go up after all ("" if it may): a hold that overran its end by more than a
+        position period (the thread woken late under load) asks :meth:`_too_late` again, from where
+        the vehicle is then: its upload would take effect further on than checked."""
         self.watched = []
         while True:
             self._note_position()
             wait_s = until_wall_s - time.monotonic()
             if wait_s <= 0:
-                return
+                break
             time.sleep(min(wait_s, WATCHDOG_STEP_S))
+        if self.speedup * (time.monotonic() - until_wall_s) <= POSITION_PERIOD_S:
+            return ""
+        return self._too_late(sample, making_t, time.monotonic())
 
     def _note_position(self) -> None:
-        latest = self.client.latest_position()
-        if latest is not None and (not self.watched or latest.t_s > self.watched[-1][0]):
-            x, y = geodetic_to_local(latest.lat_deg, latest.lon_deg, self.world.origin)
-            self.watched.append((float(latest.t_s), float(x), float(y)))
+        latest = self._latest_local()
+        if latest is not None and (not self.watched or latest[0] > self.watched[-1][0]):
+            self.watched.append(latest)
 
     def _measured_velocity(self) -> tuple[float, float] | None:
         """The vehicle's velocity over the last MEASURE_S vehicle seconds of the positions noted
@@ -512,6 +545,36 @@ class InFlight:
             return None
         t0, x0, y0 = older[-1]
         return (x1 - x0) / (t1 - t0), (y1 - y0) / (t1 - t0)
+
+    def _replanning(self, replan: Callable[[], list], sample: Sample) -> list:
+        """The monitor's actions from ``replan()`` (a SwapMonitor call that may replan from
+        ``sample``) under a watchdog like the making's (:meth:`_watchdog`): the vehicle flies its old
+        path on meanwhile, and a replan stalled by the load (the flight loop held up, nothing else
+        watching) had it fly on towards a zone; braked meanwhile, the actions planned for a moving
+        vehicle are void: the monitor replans at rest (SwapMonitor.on_late without a vehicle)."""
+        if self.paused or (len(self.monitor.fired) >= len(self.monitor.events) and not self.monitor.zones):
+            return replan()  # held, or nothing to replan round: no timer thread for every sample
+        watchdog = self._stop_watchdog(sample, self._allowed_s() - self.upload_s - self.making_s)
+        try:
+            actions = replan()
+        finally:
+            watchdog.stop()
+        if not self.paused:
+            return actions
+        why = "replanning ran so long that the vehicle could no longer stop short of a zone (braked meanwhile)"
+        return self.monitor.on_late(sample.t_s, why)
+
+    def _stop_watchdog(self, sample: Sample, due_s: float) -> Watchdog:
+        """A timer that brakes the vehicle from ``due_s`` vehicle seconds after ``sample`` on, once it
+        could no longer stop short of every known zone's margin after the next check and an
+        upload's time (:meth:`_can_still_stop`), checked every WATCHDOG_STEP_S."""
+        ahead_s = self.upload_s + self.speedup * WATCHDOG_STEP_S
+
+        def still_safe() -> bool:
+            return self._can_still_stop(self._assumed_velocity(sample), ahead_s)
+
+        left_s = sample.wall_s + max(due_s, 0.0) / max(self.speedup, 1e-9) - time.monotonic()
+        return Watchdog(max(0.0, left_s), still_safe=still_safe, brake=self._brake_now)
 
     def _watchdog(self, sample: Sample, path, first: int) -> Watchdog:
         """A timer that brakes the vehicle should making the mission run past the moment the upload
@@ -528,7 +591,7 @@ class InFlight:
 
         def still_safe() -> bool:
             velocity = self._assumed_velocity(sample)
-            return self._still_flyable(path[first:], velocity, ahead_s) or self._can_still_stop(velocity, ahead_s)
+            return self._still_flyable(path[first:], sample, ahead_s) or self._can_still_stop(velocity, ahead_s)
 
         return Watchdog(max(0.0, sample.wall_s + left_s - time.monotonic()), still_safe=still_safe,
                         brake=self._brake_now)
@@ -551,7 +614,7 @@ class InFlight:
 
         def still_safe() -> bool:
             velocity = self._assumed_velocity(sample)
-            return self._still_flyable(self.flown_first, velocity, ahead_s) or self._can_still_stop(velocity, ahead_s)
+            return self._still_flyable(self.flown_first, sample, ahead_s) or self._can_still_stop(velocity, ahead_s)
 
         return Watchdog(max(0.0, due_s - time.monotonic()), still_safe=still_safe, brake=self._brake_now)
 
@@ -605,27 +668,46 @@ class InFlight:
             # pop-up campaign, paper case8 seed 7 at 60 %): paused stays, :meth:`_pause` sends it again.
             self.brake_unconfirmed = True
 
-    def _too_late(self, sample: Sample) -> str:
-        """Why the new mission must not go up as made ("" if it may; :meth:`_late`): the replan
-        and the mission took so long that with the upload still to come the vehicle would fly its
-        old path past where the replan has it turn (the swap latency allowed for), and the way onto
-        the new mission's first waypoint from where it is now, after the upload, would cut into a
-        margin (:meth:`_still_flyable`)."""
+    def _too_late(self, sample: Sample, making_t: float, sent_wall_s: float) -> str:
+        """Why the new mission must not go up as made ("" if it may; :meth:`_late`), sent at
+        ``sent_wall_s`` (wall; the end of its hold): taking effect an upload later, it would need
+        the late swap's follow-up by the rule :meth:`_check_late` applies once it took effect
+        (:meth:`_needs_way_on_check`; ``making_t``, the vehicle time its making began), and its
+        first waypoint lies behind the vehicle (:meth:`_turns_back`) or the way onto it from where
+        the vehicle is then would cut into a margin (:meth:`_still_flyable`, the same way-on
+        check). The check before the upload had been the on-time test and one straight-line way
+        on, the one after it several: a swap let go up on time by the first was caught by neither
+        and flew 0.07-0.09 m from 'popup' (test_inflight under load)."""
         if self.paused:
             return ""
-        velocity = self._assumed_velocity(sample)
-        spent = self._vehicle_now(sample) - sample.t_s
-        allowed = self._allowed_s()
-        if spent + self.upload_s <= allowed:
+        now_s = self._vehicle_now(sample)
+        wait_s = max(0.0, self.speedup * (sent_wall_s - time.monotonic()))  # vehicle s of the hold still to come
+        effect_s = now_s + wait_s + self.upload_s  # when it would take effect
+        delay_s, allowed = effect_s - sample.t_s, self._allowed_s()
+        if not self._needs_way_on_check(delay_s, effect_s - making_t):
             return ""
         behind = self._turns_back(self.flown_first)
-        if not behind and self._still_flyable(self.flown_first, velocity, self.upload_s):
+        if not behind and self._still_flyable(self.flown_first, sample, wait_s + self.upload_s):
             return ""
-        self._learn_latency(spent + self.upload_s)
-        return (f"the replan and its mission took {spent:.1f} s and the upload takes about {self.upload_s:.1f} s, "
-                f"more than the {allowed:.1f} s the replan allowed for, and "
+        if delay_s > allowed:
+            self._learn_latency(delay_s)
+        return (f"the new mission would take effect {delay_s:.1f} s after its sample (the replan allowed "
+                f"{allowed:.1f} s, the way on checked for {self._to_come_s():.1f} s of making and upload), and "
                 + ("the vehicle has flown past the new mission's first waypoint" if behind else
                    "the way onto the new path from here would cut into a margin"))
+
+    def _needs_way_on_check(self, delay_s: float, since_making_s: float) -> bool:
+        """A new mission taking effect ``delay_s`` vehicle s after its sample, ``since_making_s`` after
+        its making began, needs its way on checked from where the vehicle is then: later than the
+        replan allowed for, or than the way onto it was checked for (the making's time it was made
+        for and the upload, :meth:`_to_come_s`, plus a position period), or its way on unchecked
+        (made as planned), or on PX4 always (it flies its new first leg on the line from wherever
+        the mission lands: replan's rejoin; a swap during the takeoff's climb flew that line across
+        a corner the replan had it past, 0.06-0.09 m from 'ellipse': PX4 pop-up campaign, paper
+        case10 seed 9 at 30 %)."""
+        checked_for = self._to_come_s() + POSITION_PERIOD_S
+        on_time = delay_s <= self._allowed_s() and since_making_s <= checked_for and self.way_on_checked
+        return not on_time or self.monitor.settings.rejoin_line
 
     def _turns_back(self, ahead) -> bool:
         """The first of ``ahead`` lies behind the vehicle flying its old path on from where it is now
@@ -635,15 +717,10 @@ class InFlight:
         vehicle s where 0.75 s were allowed) had the vehicle fly back 0.10 m past the first zone
         (test_inflight two zones, under load)."""
         here = self._here()
-        if here is None or len(ahead) == 0:
+        headings = _headings_at(self.monitor.path, here, 0.0)
+        if not headings or len(ahead) == 0:
             return False
-        old = self._old_path(np.asarray(here, float))
-        legs = np.diff(old, axis=0)
-        lengths = np.hypot(*legs.T)
-        moving = np.flatnonzero(lengths > 1e-6)
-        if len(moving) == 0:
-            return False
-        heading = legs[moving[0]] / lengths[moving[0]]
+        heading = headings[-1]  # at a waypoint, the leg it flies next
         return float(np.dot(heading, np.asarray(ahead[0], float) - np.asarray(here, float))) < 0.0
 
     def _known_world(self, zones=None) -> Scenario:
@@ -651,17 +728,12 @@ class InFlight:
         zones = tuple(self.monitor.zones.values()) if zones is None else tuple(zones)
         return replace(self.world, obstacles=tuple(self.world.obstacles) + zones)
 
-    def _still_flyable(self, ahead, velocity, latency_s: float) -> bool:
+    def _still_flyable(self, ahead, sample: Sample, latency_s: float) -> bool:
         """The way from where the vehicle is now onto ``ahead[0]`` keeps the margins of the map
-        and the known zones (replan.first_leg_clearance_m, the mission's corner-cut model) when it
-        flies its old path on for ``latency_s`` vehicle seconds first."""
-        here = self._here()
-        if here is None:
-            return False
-        world = self._known_world()
-        onto = np.vstack([here, np.asarray(ahead, float)])
-        return first_leg_clearance_m(world, onto, velocity, self.world.margin_m, latency_s=latency_s,
-                                     old_path=self._old_path(here), **self._join(velocity)) >= 0
+        and the known zones when it flies its old path on for ``latency_s`` vehicle seconds first,
+        every way it may be moving (:meth:`_way_on_clearance_m`)."""
+        leg = self._way_on_clearance_m(ahead, sample, latency_s)
+        return leg is not None and leg >= 0
 
     def _dry_run_s(self) -> tuple[float, float]:
         """(replan, mission) wall seconds of a swap here besides the link, timed before the flight:
@@ -716,42 +788,53 @@ class InFlight:
         # The way on is checked for the making's dry-run median (_to_come_s), so a making slower
         # than that has the vehicle take effect further on than checked, maybe past the turn point,
         # well within the latency the replan allowed for (which adds the replan's time and 25 %)
-        checked_for = self._to_come_s() + POSITION_PERIOD_S
-        on_time = (delay_s <= self._allowed_s() and since_making_s <= checked_for
-                   and self.way_on_checked)
-        # PX4 flies its new first leg on the line from wherever the mission lands (replan's rejoin):
-        # checked from there every time (a swap during the takeoff's climb, the vehicle still over
-        # the start, flew that line across a corner the replan had it past, 0.06-0.09 m from
-        # 'ellipse': PX4 pop-up campaign, paper case10 seed 9 at 30 %)
-        if was_paused or (on_time and not self.monitor.settings.rejoin_line):
+        if was_paused or not self._needs_way_on_check(delay_s, since_making_s):
             return ""  # held during the upload: where the replan planned from (real ArduPilot drifts a
             # few mm in BRAKE: the check from there braked it again for 0.007 m); or on time, the way
             # onto it checked from where the vehicle was. A mission as planned, its way on unchecked
             # (mission_items), taking effect sooner than planned has the vehicle turn for its first
             # waypoint from where it is: through the first zone, 0.08 m from it (test_inflight two
             # zones, the second mission 0.2 s after the first).
+        leg = self._way_on_clearance_m(self.flown_first, sample, 0.0, old_path)
+        if leg is None or leg >= 0:
+            return ""
+        unchecked = "" if self.way_on_checked else "; made as planned, its way on unchecked"
+        return (f"the new mission took {delay_s:.1f} s to take effect (the replan allowed "
+                f"{self._allowed_s():.1f} s{unchecked}) and the way onto it from here would cut "
+                f"{-leg:.3f} m into a margin")
+
+    def _way_on_clearance_m(self, ahead, sample: Sample, latency_s: float, old_path=None) -> float | None:
+        """replan.first_leg_clearance_m of the way from where the vehicle is now onto ``ahead`` (the
+        new mission from its current item on), flying its old path on for ``latency_s`` vehicle
+        seconds first, the least over every way the vehicle may be moving then (below); None with no
+        position. The one way-on check of a late swap, before its upload (:meth:`_too_late`, the
+        watchdogs) and after it took effect (:meth:`_check_late`): the check before the upload had
+        been one straight-line model of these, more optimistic than the one after (test_inflight
+        under load: a swap let go up late 0.07-0.09 m from 'popup'). ``old_path``: the path the
+        vehicle flies until the swap (default: the monitor's)."""
         here = self._here()
         if here is None:
-            return ""
+            return None
+        old_path = self.monitor.path if old_path is None else old_path
         world = self._known_world()
-        onto = np.vstack([here, self.flown_first])
+        onto = np.vstack([here, np.asarray(ahead, float)])
         velocity = self._assumed_velocity(sample)
         joins = [self._join(velocity)]
         if self.monitor.settings.restart_at_stopping_point:
             # ArduPilot restarts the leg at the stopping point of its motion when the set-current
-            # lands, about now (AC_WPNav.cpp:294, AC_PosControl.cpp:1083-1105): from here at its own
-            # speed too, which may be below the speed assumed above. (A turn from here itself had
-            # been checked: the emulator turned 0.2 m on where the model had 1.0 m, 0.07 m from
-            # 'circle', paper case8 seed 7 at 30 %; that was the emulator flying the set-current's
-            # restarted leg from where the vehicle was, since mended: sitl/modes.py _restart_origin.)
+            # lands (AC_WPNav.cpp:294, AC_PosControl.cpp:1083-1105): at its own speed too, which may
+            # be below the speed assumed above. (A turn from here itself had been checked: the
+            # emulator turned 0.2 m on where the model had 1.0 m, 0.07 m from 'circle', paper case8
+            # seed 7 at 30 %; that was the emulator flying the set-current's restarted leg from where
+            # the vehicle was, since mended: sitl/modes.py _restart_origin.)
             speed = math.hypot(sample.vx_m_s, sample.vy_m_s)
             joins.append(joins[0] | {"corner_ahead_m": restart_fly_on_m(speed, self.monitor.settings.decel_m_s2)})
         checks = [(velocity, join) for join in joins]
         # The sample's velocity is the event's: a vehicle that has rounded a bend of its old path
         # since heads elsewhere, and PX4's stop before its rejoin goes on along that heading (from
         # the sample's heading the way on was clear by 0.06-0.08 m, along the bend's next leg it
-        # cut 0.106-0.140 m, as the "made as planned" diagnostic had found; the flight went 0.07 m
-        # from 'popup': PX4 pop-up campaign, paper case7 seed 6 at 30 %)
+        # cut 0.106-0.140 m; the flight went 0.07 m from 'popup': PX4 pop-up campaign, paper case7
+        # seed 6 at 30 %)
         speed = math.hypot(*velocity)
         for heading in self._headings_on(old_path, here):
             along = (float(heading[0] * speed), float(heading[1] * speed))
@@ -763,31 +846,18 @@ class InFlight:
             checks.append((measured, self._join(measured)))
         if self.monitor.settings.rejoin_line:
             # PX4 from its own velocity too: a vehicle still climbing over its start flies the line
-            # from there, straight (paper case10 seed 9 at 30 %, above)
+            # from there, straight (paper case10 seed 9 at 30 %)
             actual = (float(sample.vx_m_s), float(sample.vy_m_s))
             checks.append((actual, self._join(actual)))
-        leg = min(first_leg_clearance_m(world, onto, v, self.world.margin_m, latency_s=0.0, **join)
-                  for v, join in checks)
-        if leg >= 0:
-            return ""
-        unchecked = "" if self.way_on_checked else "; made as planned, its way on unchecked"
-        return (f"the new mission took {delay_s:.1f} s to take effect (the replan allowed "
-                f"{self._allowed_s():.1f} s{unchecked}) and the way onto it from here would cut "
-                f"{-leg:.3f} m into a margin")
+        flown_on_path = self._old_path(np.asarray(here, float))
+        return min(first_leg_clearance_m(world, onto, v, self.world.margin_m, latency_s=latency_s,
+                                         old_path=flown_on_path, **join) for v, join in checks)
 
     def _headings_on(self, old_path, here) -> list[np.ndarray]:
         """The unit headings of ``old_path`` where the vehicle at ``here`` may be flying it: its
         legs within the acceptance radius of the point nearest ``here`` (the vehicle rounds a
         waypoint within it, heading between its two legs: their mean too); none without a path."""
-        if old_path is None or len(old_path) < 2 or here is None:
-            return []
-        line = np.asarray(old_path, float)
-        along = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(line, axis=0).T))])
-        s_here = LineString(line).project(Point(float(here[0]), float(here[1])))
-        reach = float(self.monitor.settings.track_model.acceptance_radius_m)
-        legs = [j for j in range(len(line) - 1)
-                if along[j + 1] > along[j] + 1e-9 and along[j] <= s_here + reach and along[j + 1] >= s_here - reach]
-        headings = [(line[j + 1] - line[j]) / (along[j + 1] - along[j]) for j in legs]
+        headings = _headings_at(old_path, here, float(self.monitor.settings.track_model.acceptance_radius_m))
         if len(headings) > 1:
             mean = headings[0] + headings[-1]
             if float(np.hypot(*mean)) > 1e-9:
@@ -795,9 +865,13 @@ class InFlight:
         return headings
 
     def _learn_latency(self, delay_s: float) -> None:
-        if LATENCY_FACTOR * delay_s > self.latency_s:
-            # at most what ReplanSettings takes (a swap of 52 vehicle s under load had made it 103 s: exit 2)
-            self._set_latency(min(LATENCY_FACTOR * delay_s, MAX_SWAP_LATENCY_S))
+        """The latency the replan allows for after a swap that took ``delay_s`` vehicle seconds: the
+        dry run's, or LATENCY_FACTOR times the swap time learnt from the swaps seen and the dry run's
+        measurement, damped (swap_policy.learnt_s: one stall teaches nothing), at most what
+        ReplanSettings takes (a swap of 52 vehicle s under load had made it 103 s: exit 2)."""
+        self.delays.append(delay_s)
+        learnt = LATENCY_FACTOR * learnt_s(self.measured_s, self.delays, MAX_SWAP_LATENCY_S)
+        self._set_latency(min(max(self.dry_latency_s, learnt), MAX_SWAP_LATENCY_S))
 
     def _set_latency(self, latency_s: float) -> None:
         """The latency the replan allows for, and the quicker one it may plan for instead where that
@@ -1030,7 +1104,7 @@ class InFlight:
         if here is None or first < 2:
             return path[first - 1:]
         committed = path[:first]
-        along = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(committed, axis=0).T))])
+        along = cumulative_length_m(committed)
         line = LineString(committed)
         s_now = line.project(Point(float(here[0]), float(here[1])))
         ahead = [j for j in range(1, first) if along[j] > s_now + max(passed_m, AHEAD_TOLERANCE_M)]
@@ -1046,11 +1120,16 @@ class InFlight:
 
     def _here(self):
         """The vehicle's latest position, local metres (None before any)."""
+        latest = self._latest_local()
+        return None if latest is None else latest[1:]
+
+    def _latest_local(self) -> tuple[float, float, float] | None:
+        """(time_boot s, x, y local metres) of the vehicle's latest position (None before any)."""
         latest = self.client.latest_position()
         if latest is None:
             return None
         x, y = geodetic_to_local(latest.lat_deg, latest.lon_deg, self.world.origin)
-        return float(x), float(y)
+        return float(latest.t_s), float(x), float(y)
 
     def _vehicle_now(self, sample: Sample) -> float:
         """Track seconds now: the vehicle's latest position time when the backend has one, else the

@@ -71,7 +71,8 @@ from shapely.geometry import LineString, Point
 
 from . import validate
 from .errors import InputError, NoPathError
-from .geometry import min_clearance_m, obstacle_field, path_is_clear, path_length_m, segments_clear
+from .geometry import (cumulative_length_m, min_clearance_m, obstacle_field, path_is_clear, path_length_m,
+                       segments_clear)
 from .mission.corner_cut import ARDUPILOT_TRACK, TrackModel, blend_half_length_m, predicted_track
 from .mission.px4_track import PX4_ACCEL_M_S2, PX4_JERK_M_S3, px4_track
 from .planning import abc, habc, lahc, roadmap
@@ -252,7 +253,7 @@ def flown_on(position_m, velocity_m_s, latency_s: float = DEFAULT_SWAP_LATENCY_S
     if old is None or len(old) < 2 or not _along(velocity / speed, old[1] - old[0]):
         u = velocity / speed  # no path, or the vehicle is not flying along it: straight on
         return np.vstack([p, p + distance * u]), p + distance * u, u
-    along = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(old, axis=0).T))])
+    along = cumulative_length_m(old)
     if distance >= along[-1]:
         # the old path ends sooner: the vehicle stops at its goal (direction (0, 0): at rest), it does
         # not fly on past it (a latency of several seconds under load had put it off the map)
@@ -666,7 +667,7 @@ def detours(path: np.ndarray, zone: Obstacle, margin: float) -> list[np.ndarray]
     parts = list(getattr(crossing, "geoms", [crossing]))
     s_in = min(line.project(Point(g.coords[0])) for g in parts)
     s_out = max(line.project(Point(g.coords[-1])) for g in parts)
-    along = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(path, axis=0).T))])
+    along = cumulative_length_m(path)
     before, after = path[along < s_in], path[along > s_out]
     entry = np.asarray(line.interpolate(s_in).coords[0])
     leave = np.asarray(line.interpolate(s_out).coords[0])
@@ -681,7 +682,7 @@ def detours(path: np.ndarray, zone: Obstacle, margin: float) -> list[np.ndarray]
 def _ring_arc(ring, a: float, b: float) -> np.ndarray:
     """The vertices of ``ring`` strictly between arc lengths a and b going forwards (wrapping)."""
     coords = np.asarray(ring.coords)[:-1]
-    along = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(np.asarray(ring.coords), axis=0).T))])[:-1]
+    along = cumulative_length_m(ring.coords)[:-1]
     if a <= b:
         pick = (along > a) & (along < b)
         return coords[pick]
@@ -695,7 +696,7 @@ def progress_along(path, position_m) -> tuple[float, np.ndarray]:
     p = np.asarray(path, float)
     line = LineString(p)
     s = line.project(Point(position_m))
-    along = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))])
+    along = cumulative_length_m(p)
     ahead = p[along > s + 1e-9]
     return (float(s / along[-1]) if along[-1] > 0 else 1.0), (ahead if len(ahead) else p[-1:])
 

@@ -8,8 +8,8 @@ import sys
 import numpy as np
 import pytest
 
-from habc_mission.geometry import (clearances_m, first_conflict, min_clearance_m, nearest_obstacle,
-                                   path_is_clear, path_length_m, points_clear, segments_clear)
+from habc_mission.geometry import (clearances_m, cumulative_length_m, first_conflict, min_clearance_m,
+                                   nearest_obstacle, path_is_clear, path_length_m, points_clear, segments_clear)
 from habc_mission.scenario import scenario_from_dict
 
 
@@ -76,6 +76,15 @@ def test_path_length():
     rng = np.random.default_rng(3)
     p = rng.normal(size=(20, 2))
     assert path_length_m(p) == pytest.approx(sum(np.linalg.norm(p[i + 1] - p[i]) for i in range(19)))
+
+
+def test_cumulative_length_ends_at_the_path_length_and_steps_by_each_segment():
+    rng = np.random.default_rng(4)
+    p = rng.normal(size=(12, 2))
+    along = cumulative_length_m(p)
+    assert along.shape == (12,) and along[0] == 0.0 and along[-1] == pytest.approx(path_length_m(p))
+    assert np.allclose(np.diff(along), np.linalg.norm(np.diff(p, axis=0), axis=1))
+    assert cumulative_length_m([[1.0, 1.0]]).tolist() == [0.0] and len(cumulative_length_m(np.zeros((0, 2)))) == 0
 
 
 def test_indexed_distances_and_conflicts_agree_with_a_scan_over_every_obstacle():

@@ -20,7 +20,7 @@ from habc_mission.errors import HabcError, LinkError, NoPathError
 from habc_mission.events import events_from_dict
 from habc_mission.frames import geodetic_to_local, local_to_geodetic
 from habc_mission.geometry import path_is_clear
-from habc_mission.inflight import MAX_LATE_REPLANS, POSITION_PERIOD_S, InFlight, Watchdog
+from habc_mission.inflight import LATENCY_FACTOR, MAX_LATE_REPLANS, POSITION_PERIOD_S, InFlight, Watchdog
 from habc_mission.link.client import open_client
 from habc_mission.link.connection import mavlink2
 from habc_mission.link.flight import NewMission, Paused, Sample
@@ -363,6 +363,9 @@ def held_flight(*, way_on_checked: bool, paused: bool = False) -> InFlight:
     flight.paused, flight.brake_unconfirmed, flight.speedup = paused, False, HOLD_SPEEDUP
     flight.upload_s, flight.way_on_checked, flight.flown_first = HOLD_UPLOAD_S, way_on_checked, np.zeros((1, 2))
     flight.making_s, flight.late_replans, flight.fed_s, flight.policy = 0.0, 0, None, ArduPilotSwapPolicy()
+    flight.dry_making_s, flight.makings, flight.delays = 0.0, [], []
+    flight.dry_latency_s = flight.latency_s = HOLD_LATENCY_S
+    flight.measured_s = HOLD_LATENCY_S / LATENCY_FACTOR  # the swap measured before the flight
     flight.watched = []
     flight.swaps, flight.say, flight.boot_offset_s, flight.not_from_here = [], lambda line: None, None, []
     flight.client = SimpleNamespace(latest_position=lambda: None)
@@ -374,7 +377,7 @@ def held_flight(*, way_on_checked: bool, paused: bool = False) -> InFlight:
     flight._upload_watchdog = lambda sample: Watchdog(None)
     flight._here = lambda: (0.0, 0.0)
     flight.mission_items = lambda path, first, here: ((), 1)
-    flight._too_late = lambda sample: ""
+    flight._too_late = lambda sample, making_t, sent_wall_s: ""
     flight._check_late = lambda sample, delay_s, was_paused, **since: ""
     flight._learn_latency = lambda delay_s: None
     flight._swap = lambda items, current: NewMission(items=(), current=1, resumed=False)
@@ -470,7 +473,7 @@ def late_swap(case1, *, too_late: str = "", check_late: str = "", replans_before
     replanned = Upload(path=((0.5, 0.0), (2.0, 1.0)), first=1, reason="replanned")
     flight.monitor.on_late = lambda t_s, why, vehicle=None: asked.append((t_s, why, vehicle)) or (
         [replanned] if vehicle is not None else [Brake(why)])
-    flight._too_late = lambda sample: too_late
+    flight._too_late = lambda sample, making_t, sent_wall_s: too_late
     flight._check_late = lambda sample, delay_s, was_paused, **since: check_late
     sample = Sample(t_s=10.0, x_m=0.0, y_m=0.0, vx_m_s=0.8, vy_m_s=0.0, current=1, wall_s=time.monotonic())
     out = flight._upload(np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 1.0]]), 1, "test", sample)
@@ -507,12 +510,12 @@ def test_a_mission_made_late_whose_first_waypoint_the_vehicle_has_passed_is_not_
     flight.monitor.path = np.array([[0.0, 0.0], [1.0, 0.0], [3.0, 0.0]])
     flight._here = lambda: (1.2, 0.0)
     flight.flown_first = np.array([[first_x_m + 1.2, 0.5], [3.0, 1.0]])
-    flight._still_flyable = lambda ahead, velocity, latency_s: True
+    flight._still_flyable = lambda ahead, sample, latency_s: True
     flight._allowed_s = lambda: 0.75
     flight._vehicle_now = lambda sample: sample.t_s + 5.1
     flight._assumed_velocity = lambda sample: (0.8, 0.0)
     sample = Sample(t_s=10.0, x_m=0.0, y_m=0.0, vx_m_s=0.8, vy_m_s=0.0, current=1, wall_s=time.monotonic())
-    why = InFlight._too_late(flight, sample)
+    why = InFlight._too_late(flight, sample, sample.t_s, time.monotonic())
     assert ("flown past the new mission's first waypoint" in why) == (first_x_m < 0), why
 
 
@@ -592,7 +595,7 @@ def refused_swap(case1, *, refusals_before: int = 0, paused: bool = False, stall
         Brake("upload failed")]
     if stalled:
         flight._watchdog = InFlight._watchdog.__get__(flight)
-        flight._still_flyable = lambda ahead, velocity, latency_s: False
+        flight._still_flyable = lambda ahead, sample, latency_s: False
         flight._can_still_stop = lambda velocity, latency_s: False
 
     def builder_refuses(path, first, here):
@@ -651,7 +654,7 @@ def slow_making(case1, *, zone_x_m: float, autopilot: str = "ardupilot") -> list
     flight.monitor.on_late = lambda t_s, why, vehicle=None: [Brake(why)]
     flight._watchdog = InFlight._watchdog.__get__(flight)
     flight._assumed_velocity = lambda sample: (1.0, 0.0)
-    flight._still_flyable = lambda ahead, velocity, latency_s: False
+    flight._still_flyable = lambda ahead, sample, latency_s: False
     flight.mission_items = lambda path, first, here: time.sleep(0.55) or ((), 1)
     upload(flight)
     return brakes
@@ -693,17 +696,34 @@ def test_a_mission_made_from_where_the_vehicle_is_goes_up_when_it_was_made_for_n
     assert 0.1 - 1e-3 <= at - sample.wall_s <= 0.1 + HOLD_SLACK_S, at - sample.wall_s
 
 
-def test_the_making_time_missions_are_made_for_is_the_longest_seen():
+def test_the_making_time_missions_are_made_for_is_learnt_from_more_than_one_making():
     # the dry run's making (0.05 vehicle s) made every mission of a loaded flight for a vehicle 0.6 s
-    # short of where it was when the mission took effect; the longest making seen counts from then on
+    # short of where it was when the mission took effect: makings that slow are learnt; but one
+    # stall alone is not (learnt whole, it made every later mission for it and held each so long)
     flight = held_flight(way_on_checked=True)
-    flight.making_s = 0.05
+    flight.making_s = flight.dry_making_s = 0.05
     flight.mission_items = lambda path, first, here: time.sleep(0.2) or ((), 1)  # 0.4 vehicle s at speed-up 2
     upload(flight)
-    assert 0.4 - 1e-3 <= flight.making_s <= 0.4 + 2 * HOLD_SLACK_S, flight.making_s
-    flight.mission_items = lambda path, first, here: ((), 1)
+    assert flight.making_s == 0.05, flight.makings  # one stall: nothing learnt
     upload(flight)
-    assert flight.making_s >= 0.4 - 1e-3  # a faster one does not lower it
+    assert 0.4 - 1e-3 <= flight.making_s <= 0.4 + 2 * HOLD_SLACK_S, flight.makings  # two of three: learnt
+    flight.mission_items = lambda path, first, here: ((), 1)
+    for _ in range(3):
+        upload(flight)
+    assert flight.making_s < 0.1, flight.makings  # quick again three of the last five: made for that again
+
+
+def test_one_stalled_swap_does_not_teach_the_latency_allowed_for_its_whole_length():
+    # a swap stalled to 6 vehicle s where the dry run measured 0.5 (0.55 -> 6.47 s learnt on main,
+    # and one at rest to ~22 s: every later event then found the goal reached before a new mission
+    # could take effect); the same delay twice in three swaps is the machine's: learnt
+    flight = held_flight(way_on_checked=True)
+    flight.measured_s, flight.dry_latency_s = 0.5, 0.725
+    flight._set_latency = lambda latency_s: setattr(flight, "latency_s", latency_s)
+    InFlight._learn_latency(flight, 6.0)
+    assert flight.latency_s == pytest.approx(0.725)
+    InFlight._learn_latency(flight, 6.0)
+    assert flight.latency_s == pytest.approx(1.25 * 6.0)
 
 
 def test_a_swap_mission_keeps_its_first_waypoint_where_the_way_onto_it_was_checked():
@@ -806,7 +826,7 @@ def stalled_upload(case1, *, zone_x_m: float):
     flight.monitor.on_late = lambda t_s, why, vehicle=None: asked.append(vehicle) or [Brake(why)]
     flight._upload_watchdog = InFlight._upload_watchdog.__get__(flight)
     flight._assumed_velocity = lambda sample: (1.0, 0.0)
-    flight._still_flyable = lambda ahead, velocity, latency_s: False
+    flight._still_flyable = lambda ahead, sample, latency_s: False
     flight._swap = InFlight._swap.__get__(flight)
     flight.client.upload_verified = lambda items: time.sleep(0.55)
     flight.client.set_current = lambda seq: None

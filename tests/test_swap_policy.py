@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from habc_mission.mission.items import AUTOPILOTS
-from habc_mission.swap_policy import (MAX_LATE_REPLANS, MAX_MADE_FOR_S, POLICIES, SwapPolicy, made_for_s, policy_for,
+from habc_mission.swap_policy import (MAX_LATE_REPLANS, MAX_MADE_FOR_S, POLICIES, SwapPolicy, learnt_s, policy_for,
                                       replans_late)
 
 
@@ -30,11 +30,12 @@ def test_each_stops_its_own_way():
     assert ardupilot.stop_m(1.0, 2.5) == pytest.approx(0.2) and px4.stop_m(1.0, 2.5) == pytest.approx(0.2 + 1 / 6 + 0.6)
 
 
-def test_late_replans_in_a_row_are_bounded_and_missions_are_made_for_the_longest_making_seen():
+def test_late_replans_in_a_row_are_bounded_and_what_a_swap_allows_for_is_learnt_damped():
     # once refused, late replans stay refused (the vehicle then brakes)
     assert [replans_late(n) for n in range(MAX_LATE_REPLANS + 2)] == [True] * MAX_LATE_REPLANS + [False, False]
-    # never below what it was made for, nor beyond the longer of it and the making seen, nor past the cap
-    for was_s, took_s in ((0.05, 0.4), (0.4, 0.05), (1.0, 1.0), (0.2, 500.0)):
-        new_s = made_for_s(was_s, took_s)
-        assert was_s <= new_s <= max(was_s, took_s) and new_s <= max(was_s, MAX_MADE_FOR_S)
-    assert made_for_s(0.05, 0.4) == 0.4 and made_for_s(0.4, 0.05) == 0.4 and made_for_s(0.2, 500.0) == MAX_MADE_FOR_S
+    # the lower median of the dry run's and the last LEARN_FROM seen: one stall teaches nothing, two
+    # of three do; never below the dry run's, at most the cap
+    assert learnt_s(0.4, []) == 0.4 and learnt_s(0.4, [6.0]) == 0.4 and learnt_s(0.4, [6.0, 6.0]) == 6.0
+    assert learnt_s(0.4, [6.0, 0.5, 6.0]) == 0.5 and learnt_s(0.4, [0.1, 0.2]) == 0.4
+    assert learnt_s(0.4, [6.0] * 9 + [0.5]) == 6.0 and learnt_s(0.4, [6.0] * 9 + [0.5] * 3) == 0.5
+    assert learnt_s(0.2, [500.0, 500.0]) == MAX_MADE_FOR_S and learnt_s(0.2, [500.0] * 2, 7.0) == 7.0
