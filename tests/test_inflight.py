@@ -309,6 +309,68 @@ def test_a_lifted_zone_is_replanned_and_no_longer_guarded(case1, autopilot):
     assert out.swap.clearance(inside.x, inside.y)[0] != "popup"  # the guard forgot it
 
 
+class Stall:
+    """One step of the first in-flight swap held up ``stall_s`` wall seconds (the machine's load):
+    ``replan`` (the monitor's replan), ``making`` (the new mission's), ``hold`` (the thread inside
+    the hold of a made mission: InFlight._hold_watching's position notes). ``stalled``: it happened."""
+
+    def __init__(self, monkeypatch, step: str, stall_s: float):
+        import habc_mission.swap as swap_module
+
+        self.stall_s, self.stalled, self.holding = stall_s, False, False
+        if step == "replan":
+            replan = swap_module.replan
+            monkeypatch.setattr(swap_module, "replan", lambda *a, **k: self._stall() or replan(*a, **k))
+        elif step == "making":
+            made = InFlight.mission_items
+
+            def making(flight, path, first, here=None, *, zones=None):
+                if zones is None and here is not None:  # in flight, not the dry run's
+                    self._stall()
+                return made(flight, path, first, here, zones=zones)
+
+            monkeypatch.setattr(InFlight, "mission_items", making)
+        else:
+            hold, note = InFlight._hold_watching, InFlight._note_position
+
+            def holding(flight, *args):
+                self.holding = True
+                try:
+                    return hold(flight, *args)
+                finally:
+                    self.holding = False
+
+            monkeypatch.setattr(InFlight, "_hold_watching", holding)
+            monkeypatch.setattr(InFlight, "_note_position", lambda flight: (self.holding and self._stall()) or note(flight))
+
+    def _stall(self) -> None:
+        if not self.stalled:
+            self.stalled = True
+            time.sleep(self.stall_s)
+
+
+@pytest.mark.parametrize("step, stall_s, autopilot", [("replan", 1.0, "px4"), ("making", 0.3, "px4"),
+                                                       ("hold", 2.0, "ardupilot")])
+def test_a_stalled_swap_never_lets_the_track_into_the_verify_margin(case1, monkeypatch, step, stall_s, autopilot):
+    # The first swap's replan, making or hold held up by the load (5 vehicle s a wall s here): it
+    # may brake (the vehicle could no longer stop short of the zone), replan late from where the
+    # vehicle is, or go on; the flown track keeps the verify margin. On main (popup, speed-up 5):
+    # replan 1.0 s [px4]: nothing watched the vehicle, which flew into 'popup' (0.000 m); making
+    # 0.25-0.3 s [px4]: a late mission let go up by the straight-line check, 0.09-0.10 m from
+    # 'popup' (1 run in 3 at 0.25 s); hold 2.0 s [ardupilot]: sent 10.9 vehicle s late, its way on
+    # 0.19 m into a margin, the late replan found the goal "reached" (the latency learnt from the
+    # stall, 13.6 s), 0.09 m from 'ellipse'; hold 0.5 s [px4]: into 'popup'.
+    scenario, plan = case1
+    stall = Stall(monkeypatch, step, stall_s)
+    out = fly(scenario, plan, [add(plan, 0.3 - 3.0 / plan.length_m, 0.3)], autopilot)
+    assert out.error is None, out.lines
+    assert out.report.passed, (out.report.summary(), out.lines)
+    assert zone_clearance(out, "popup") >= out.report.verify_margin_m, out.lines
+    # the stall came (a hold only where the making was on time: under load, a mission made late is
+    # replanned from where the vehicle is before any hold)
+    assert stall.stalled or (step == "hold" and any(REPLANNED_LATE in line for line in out.lines)), out.lines
+
+
 class _Watched:
     """What pipeline.verify needs of an InFlight: the monitor's report over the flight."""
 
@@ -571,6 +633,69 @@ def test_a_late_swap_is_checked_along_the_heading_measured_while_it_was_held(cas
     assert flight._check_late(sample, 2.0, False, old_path=old_path) == ""  # the sample's and the path's heading
     flight.watched = [(11.7, 3.0, 0.3)]  # 0.3 m south of where it is 0.3 vehicle s later
     assert "cut" in flight._check_late(sample, 2.0, False, old_path=old_path)
+
+
+def test_a_late_made_mission_goes_up_only_if_the_way_on_keeps_the_margins_every_way_the_check_after_models(case1):
+    # made late, the mission of bend_flight (the vehicle has rounded the bend since the sample,
+    # heading north towards the zone): the check before the upload is the one after it (headings
+    # on the old path, measured velocity, PX4's own), not the sample's straight line east alone,
+    # clear by 0.5 m; on main that one let it go up (its way on then 0.14 m into the margin)
+    flight, sample, _ = bend_flight(case1)
+    why = InFlight._too_late(flight, sample, sample.t_s, time.monotonic())
+    assert "cut into a margin" in why, why
+    # the same check, the zone off both headings' ways: it goes up
+    flight, sample, _ = bend_flight(case1, zone_centre=(1.5, 2.5))
+    assert InFlight._too_late(flight, sample, sample.t_s, time.monotonic()) == ""
+
+
+def stalled_hold(*, stall_s: float, watched: bool = False):
+    """InFlight._upload (held_flight) of a mission made as planned, held until due 0.3 wall s after
+    its sample, the thread held up ``stall_s`` wall s inside the hold (descheduled under load);
+    ``watched``: the real upload watch, the way on no longer clear and the vehicle unable to stop
+    short of a zone from the start. (the upload times, the _too_late calls' send times past the
+    due time, the monitor's on_late calls, the BRAKEs, what _upload returned)."""
+    flight = held_flight(way_on_checked=False)
+    sent, asked, late, brakes = [], [], [], []
+    flight.client = SimpleNamespace(latest_position=lambda: None, brake=lambda: brakes.append(1))
+    flight._swap = lambda items, current: sent.append(time.monotonic()) or NewMission(items=(), current=1,
+                                                                                        resumed=False)
+    due = []
+    flight._too_late = lambda sample, making_t, sent_wall_s: asked.append(sent_wall_s - due[0]) or (
+        "the way on is no longer clear" if sent_wall_s - due[0] > 0.1 else "")
+    flight.monitor.on_late = lambda t_s, why, vehicle=None: late.append((why, vehicle)) or [Brake(why)]
+    stalls = [stall_s]
+    flight._note_position = lambda: time.sleep(stalls.pop()) if stalls else None
+    if watched:
+        flight._upload_watchdog = InFlight._upload_watchdog.__get__(flight)
+        flight._still_flyable = lambda ahead, sample, latency_s: False
+        flight._can_still_stop = lambda velocity, latency_s: False
+    sample = Sample(t_s=10.0, x_m=0.0, y_m=0.0, vx_m_s=1.0, vy_m_s=0.0, current=1, wall_s=time.monotonic())
+    due.append(sample.wall_s + (HOLD_LATENCY_S - HOLD_UPLOAD_S) / HOLD_SPEEDUP)
+    out = flight._upload(np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 1.0]]), 1, "test", sample)
+    return sent, asked, late, brakes, out
+
+
+def test_a_hold_that_overran_asks_again_whether_the_mission_may_go_up():
+    # the hold ends 0.3 wall s after the sample; the thread held up 0.7 s in it (under load) would
+    # send the mission 2 x 0.4 vehicle s past where it was to take effect: asked again from there, it does
+    # not go up (replanned from where the vehicle is: _late). On main it went up, 10.9 vehicle s late
+    # after a 2 s stall, its way on 0.19 m into a margin, and the vehicle flew it 0.09 m from
+    # 'ellipse' (test_inflight's pop-up, the hold stalled).
+    sent, asked, late, _, _ = stalled_hold(stall_s=0.7)
+    assert not sent and len(asked) == 2 and asked[1] > 0.3, asked
+    assert [why for why, _ in late] == ["the way on is no longer clear"]
+    sent, asked, late, _, _ = stalled_hold(stall_s=0.0)  # on time: asked once, before the hold
+    assert len(sent) == 1 and len(asked) == 1 and not late, asked
+
+
+def test_the_upload_watch_watches_the_hold():
+    # nothing watched the vehicle while a mission was held (the upload's watch was armed after the
+    # hold): a hold stalled 0.5 wall s past the due time (1 vehicle s of old path) flew on unwatched.
+    # Now the watch brakes it at the due time, and the mission made for a moving vehicle does not
+    # go up: the monitor replans at rest. On main the mission went up to the held vehicle.
+    sent, _, late, brakes, (directive, more, _) = stalled_hold(stall_s=0.5, watched=True)
+    assert not sent and brakes == [1] and isinstance(directive, Paused), (sent, brakes, directive)
+    assert [vehicle for _, vehicle in late] == [None] and [type(a) for a in more] == [Brake]
 
 
 def refused_swap(case1, *, refusals_before: int = 0, paused: bool = False, stalled: bool = False, brakes=None):
