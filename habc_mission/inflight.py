@@ -15,14 +15,18 @@ MIN_SWAP_LATENCY_S, and at least LATENCY_FACTOR times the vehicle seconds a swap
 one position period: a replan and its mission made before the flight (``InFlight._dry_run_s``, the
 median of a few zones) plus a verified upload (a mission download timed before the flight,
 :func:`probe_link_s`, counted UPLOAD_DOWNLOADS times); at the emulator's speed-up every wall second
-is ``speedup`` vehicle seconds. It is raised after every swap to LATENCY_FACTOR times the longest
-sample-to-confirmation delay seen. Where the replan for that latency brakes, one for the swap as
-measured (without LATENCY_FACTOR's headroom) is flown when it need not (SwapMonitor.quick_latency_s),
-and the checks below hold the swap to the latency its replan was planned for. The new mission is
-made from where the vehicle turns for it after the making (its dry-run time) and the upload
-(:meth:`InFlight._to_come_s`). A swap that runs
-later than allowed is caught (the watchdog, ``_too_late``, ``_check_late``) when the way on is no
-longer clear: the watchdog brakes; the two others replan from where the vehicle is then
+is ``speedup`` vehicle seconds. After every swap it is LATENCY_FACTOR times the sample-to-
+confirmation delay learnt from the swaps seen and that measurement, damped (swap_policy.learnt_s:
+one stall does not teach its whole length), never below the measured one. Where the replan for
+that latency brakes, one for the swap as measured (without LATENCY_FACTOR's headroom) is flown
+when it need not (SwapMonitor.quick_latency_s), and the checks below hold the swap to the latency
+its replan was planned for. The new mission is made from where the vehicle turns for it after the
+making (the making time learnt, damped alike) and the upload (:meth:`InFlight._to_come_s`). A swap
+that runs later than allowed is caught (the watchdogs, ``_too_late``, ``_check_late``) when the way on is no
+longer clear (one way-on check for all, ``_way_on_clearance_m``; ``_too_late`` asks before the
+upload, again when a hold overran, what ``_check_late`` asks once it took effect): the watchdogs
+(round the replan, the making, and the hold and the upload) brake once the vehicle could no longer
+stop short of a zone; the two others replan from where the vehicle is then
 (``_late``: the replan brakes only where one for an event would), up to MAX_LATE_REPLANS times in a
 row, then brake (swap_policy's rules); how far the vehicle goes on once told to stop is the
 autopilot's (swap_policy.SwapPolicy). While the new mission goes up the vehicle flies its old
@@ -341,6 +345,7 @@ class InFlight:
         if first >= len(path):  # it reaches the goal before a new mission could take effect
             return None, self.monitor.on_upload(True, sample.t_s), sample
         was_paused = self.paused
+        self.watched = []  # positions noted for this swap only (_measured_velocity: not the last one's hold)
         watchdog = self._watchdog(sample, path, first)
         failed = None
         began_s, making_t = time.monotonic(), self._vehicle_now(sample)

@@ -14,9 +14,10 @@ unable to stop before it): a late swap replans from where the vehicle is, up to 
 times in a row; the watchdog waits while the vehicle can still stop short of every known zone's
 margin (inflight.InFlight._can_still_stop, with the autopilot's stop_m); the making time missions
 are made for and the latency the replan allows for are learnt from the swaps seen, damped
-(learnt_s): one stall does not teach its whole length. Session 10 had these as methods of each autopilot's policy; they were the same
-on both, so they are one rule each here. The stops differ: ArduPilot's BRAKE at a constant
-deceleration; PX4's Hold at its braking distance after the mode switch (PX4SwapPolicy.stop_m),
+(learnt_s): one stall does not teach its whole length. Session 10 had these as methods of each
+autopilot's policy; they were the same on both, so they are one rule each here. The stops differ:
+ArduPilot's BRAKE at a constant deceleration; PX4's Hold at its braking distance after the mode
+switch (PX4SwapPolicy.stop_m),
 0.97 m from 1 m/s, where the constant 2.5 m/s^2 the watchdog had allowed for says 0.2 m. With that
 optimistic stop (session 9), test_inflight's two zones [px4] flew 0.02-0.09 m from a zone or
 'ellipse' in 6 of 9 runs.

@@ -341,7 +341,8 @@ class Stall:
                     self.holding = False
 
             monkeypatch.setattr(InFlight, "_hold_watching", holding)
-            monkeypatch.setattr(InFlight, "_note_position", lambda flight: (self.holding and self._stall()) or note(flight))
+            monkeypatch.setattr(InFlight, "_note_position",
+                                lambda flight: (self.holding and self._stall()) or note(flight))
 
     def _stall(self) -> None:
         if not self.stalled:
@@ -432,7 +433,7 @@ def held_flight(*, way_on_checked: bool, paused: bool = False) -> InFlight:
     flight.swaps, flight.say, flight.boot_offset_s, flight.not_from_here = [], lambda line: None, None, []
     flight.client = SimpleNamespace(latest_position=lambda: None)
     flight.monitor = SimpleNamespace(settings=ReplanSettings(swap_latency_s=HOLD_LATENCY_S), pending=None,
-                                     path=np.zeros((1, 2)),
+                                     path=np.zeros((1, 2)), fired=set(), events=(), zones={},
                                      planning_velocity=lambda here, velocity: velocity,
                                      on_upload=lambda ok, t_s, flown=None: [])
     flight._watchdog = lambda sample, path, first: Watchdog(None)
