@@ -594,9 +594,9 @@ class InFlight:
         left_s = (self._allowed_s() - self.upload_s) / max(self.speedup, 1e-9)
         ahead_s = self.upload_s + self.speedup * WATCHDOG_STEP_S  # vehicle seconds to the next check and an upload
 
-        def still_safe() -> bool:
+        def still_safe() -> bool:  # the cheap test first: the way-on check is several track models
             velocity = self._assumed_velocity(sample)
-            return self._still_flyable(path[first:], sample, ahead_s) or self._can_still_stop(velocity, ahead_s)
+            return self._can_still_stop(velocity, ahead_s) or self._still_flyable(path[first:], sample, ahead_s)
 
         return Watchdog(max(0.0, sample.wall_s + left_s - time.monotonic()), still_safe=still_safe,
                         brake=self._brake_now)
@@ -619,7 +619,7 @@ class InFlight:
 
         def still_safe() -> bool:
             velocity = self._assumed_velocity(sample)
-            return self._still_flyable(self.flown_first, sample, ahead_s) or self._can_still_stop(velocity, ahead_s)
+            return self._can_still_stop(velocity, ahead_s) or self._still_flyable(self.flown_first, sample, ahead_s)
 
         return Watchdog(max(0.0, due_s - time.monotonic()), still_safe=still_safe, brake=self._brake_now)
 
