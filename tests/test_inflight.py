@@ -20,7 +20,7 @@ from habc_mission.errors import HabcError, LinkError, NoPathError
 from habc_mission.events import events_from_dict
 from habc_mission.frames import geodetic_to_local, local_to_geodetic
 from habc_mission.geometry import path_is_clear
-from habc_mission.inflight import MAX_LATE_REPLANS, POSITION_PERIOD_S, InFlight, Watchdog
+from habc_mission.inflight import LATENCY_FACTOR, MAX_LATE_REPLANS, POSITION_PERIOD_S, InFlight, Watchdog
 from habc_mission.link.client import open_client
 from habc_mission.link.connection import mavlink2
 from habc_mission.link.flight import NewMission, Paused, Sample
@@ -309,6 +309,69 @@ def test_a_lifted_zone_is_replanned_and_no_longer_guarded(case1, autopilot):
     assert out.swap.clearance(inside.x, inside.y)[0] != "popup"  # the guard forgot it
 
 
+class Stall:
+    """One step of the first in-flight swap held up ``stall_s`` wall seconds (the machine's load):
+    ``replan`` (the monitor's replan), ``making`` (the new mission's), ``hold`` (the thread inside
+    the hold of a made mission: InFlight._hold_watching's position notes). ``stalled``: it happened."""
+
+    def __init__(self, monkeypatch, step: str, stall_s: float):
+        import habc_mission.swap as swap_module
+
+        self.stall_s, self.stalled, self.holding = stall_s, False, False
+        if step == "replan":
+            replan = swap_module.replan
+            monkeypatch.setattr(swap_module, "replan", lambda *a, **k: self._stall() or replan(*a, **k))
+        elif step == "making":
+            made = InFlight.mission_items
+
+            def making(flight, path, first, here=None, *, zones=None):
+                if zones is None and here is not None:  # in flight, not the dry run's
+                    self._stall()
+                return made(flight, path, first, here, zones=zones)
+
+            monkeypatch.setattr(InFlight, "mission_items", making)
+        else:
+            hold, note = InFlight._hold_watching, InFlight._note_position
+
+            def holding(flight, *args):
+                self.holding = True
+                try:
+                    return hold(flight, *args)
+                finally:
+                    self.holding = False
+
+            monkeypatch.setattr(InFlight, "_hold_watching", holding)
+            monkeypatch.setattr(InFlight, "_note_position",
+                                lambda flight: (self.holding and self._stall()) or note(flight))
+
+    def _stall(self) -> None:
+        if not self.stalled:
+            self.stalled = True
+            time.sleep(self.stall_s)
+
+
+@pytest.mark.parametrize("step, stall_s, autopilot", [("replan", 1.0, "px4"), ("making", 0.3, "px4"),
+                                                       ("hold", 2.0, "ardupilot")])
+def test_a_stalled_swap_never_lets_the_track_into_the_verify_margin(case1, monkeypatch, step, stall_s, autopilot):
+    # The first swap's replan, making or hold held up by the load (5 vehicle s a wall s here): it
+    # may brake (the vehicle could no longer stop short of the zone), replan late from where the
+    # vehicle is, or go on; the flown track keeps the verify margin. On main (popup, speed-up 5):
+    # replan 1.0 s [px4]: nothing watched the vehicle, which flew into 'popup' (0.000 m); making
+    # 0.25-0.3 s [px4]: a late mission let go up by the straight-line check, 0.09-0.10 m from
+    # 'popup' (1 run in 3 at 0.25 s); hold 2.0 s [ardupilot]: sent 10.9 vehicle s late, its way on
+    # 0.19 m into a margin, the late replan found the goal "reached" (the latency learnt from the
+    # stall, 13.6 s), 0.09 m from 'ellipse'; hold 0.5 s [px4]: into 'popup'.
+    scenario, plan = case1
+    stall = Stall(monkeypatch, step, stall_s)
+    out = fly(scenario, plan, [add(plan, 0.3 - 3.0 / plan.length_m, 0.3)], autopilot)
+    assert out.error is None, out.lines
+    assert out.report.passed, (out.report.summary(), out.lines)
+    assert zone_clearance(out, "popup") >= out.report.verify_margin_m, out.lines
+    # the stall came (a hold only where the making was on time: under load, a mission made late is
+    # replanned from where the vehicle is before any hold)
+    assert stall.stalled or (step == "hold" and any(REPLANNED_LATE in line for line in out.lines)), out.lines
+
+
 class _Watched:
     """What pipeline.verify needs of an InFlight: the monitor's report over the flight."""
 
@@ -363,18 +426,21 @@ def held_flight(*, way_on_checked: bool, paused: bool = False) -> InFlight:
     flight.paused, flight.brake_unconfirmed, flight.speedup = paused, False, HOLD_SPEEDUP
     flight.upload_s, flight.way_on_checked, flight.flown_first = HOLD_UPLOAD_S, way_on_checked, np.zeros((1, 2))
     flight.making_s, flight.late_replans, flight.fed_s, flight.policy = 0.0, 0, None, ArduPilotSwapPolicy()
+    flight.dry_making_s, flight.makings, flight.delays = 0.0, [], []
+    flight.dry_latency_s = flight.latency_s = HOLD_LATENCY_S
+    flight.measured_s = HOLD_LATENCY_S / LATENCY_FACTOR  # the swap measured before the flight
     flight.watched = []
     flight.swaps, flight.say, flight.boot_offset_s, flight.not_from_here = [], lambda line: None, None, []
     flight.client = SimpleNamespace(latest_position=lambda: None)
     flight.monitor = SimpleNamespace(settings=ReplanSettings(swap_latency_s=HOLD_LATENCY_S), pending=None,
-                                     path=np.zeros((1, 2)),
+                                     path=np.zeros((1, 2)), fired=set(), events=(), zones={},
                                      planning_velocity=lambda here, velocity: velocity,
                                      on_upload=lambda ok, t_s, flown=None: [])
     flight._watchdog = lambda sample, path, first: Watchdog(None)
     flight._upload_watchdog = lambda sample: Watchdog(None)
     flight._here = lambda: (0.0, 0.0)
     flight.mission_items = lambda path, first, here: ((), 1)
-    flight._too_late = lambda sample: ""
+    flight._too_late = lambda sample, making_t, sent_wall_s: ""
     flight._check_late = lambda sample, delay_s, was_paused, **since: ""
     flight._learn_latency = lambda delay_s: None
     flight._swap = lambda items, current: NewMission(items=(), current=1, resumed=False)
@@ -470,7 +536,7 @@ def late_swap(case1, *, too_late: str = "", check_late: str = "", replans_before
     replanned = Upload(path=((0.5, 0.0), (2.0, 1.0)), first=1, reason="replanned")
     flight.monitor.on_late = lambda t_s, why, vehicle=None: asked.append((t_s, why, vehicle)) or (
         [replanned] if vehicle is not None else [Brake(why)])
-    flight._too_late = lambda sample: too_late
+    flight._too_late = lambda sample, making_t, sent_wall_s: too_late
     flight._check_late = lambda sample, delay_s, was_paused, **since: check_late
     sample = Sample(t_s=10.0, x_m=0.0, y_m=0.0, vx_m_s=0.8, vy_m_s=0.0, current=1, wall_s=time.monotonic())
     out = flight._upload(np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 1.0]]), 1, "test", sample)
@@ -507,12 +573,12 @@ def test_a_mission_made_late_whose_first_waypoint_the_vehicle_has_passed_is_not_
     flight.monitor.path = np.array([[0.0, 0.0], [1.0, 0.0], [3.0, 0.0]])
     flight._here = lambda: (1.2, 0.0)
     flight.flown_first = np.array([[first_x_m + 1.2, 0.5], [3.0, 1.0]])
-    flight._still_flyable = lambda ahead, velocity, latency_s: True
+    flight._still_flyable = lambda ahead, sample, latency_s: True
     flight._allowed_s = lambda: 0.75
     flight._vehicle_now = lambda sample: sample.t_s + 5.1
     flight._assumed_velocity = lambda sample: (0.8, 0.0)
     sample = Sample(t_s=10.0, x_m=0.0, y_m=0.0, vx_m_s=0.8, vy_m_s=0.0, current=1, wall_s=time.monotonic())
-    why = InFlight._too_late(flight, sample)
+    why = InFlight._too_late(flight, sample, sample.t_s, time.monotonic())
     assert ("flown past the new mission's first waypoint" in why) == (first_x_m < 0), why
 
 
@@ -570,6 +636,69 @@ def test_a_late_swap_is_checked_along_the_heading_measured_while_it_was_held(cas
     assert "cut" in flight._check_late(sample, 2.0, False, old_path=old_path)
 
 
+def test_a_late_made_mission_goes_up_only_if_the_way_on_keeps_the_margins_every_way_the_check_after_models(case1):
+    # made late, the mission of bend_flight (the vehicle has rounded the bend since the sample,
+    # heading north towards the zone): the check before the upload is the one after it (headings
+    # on the old path, measured velocity, PX4's own), not the sample's straight line east alone,
+    # clear by 0.5 m; on main that one let it go up (its way on then 0.14 m into the margin)
+    flight, sample, _ = bend_flight(case1)
+    why = InFlight._too_late(flight, sample, sample.t_s, time.monotonic())
+    assert "cut into a margin" in why, why
+    # the same check, the zone off both headings' ways: it goes up
+    flight, sample, _ = bend_flight(case1, zone_centre=(1.5, 2.5))
+    assert InFlight._too_late(flight, sample, sample.t_s, time.monotonic()) == ""
+
+
+def stalled_hold(*, stall_s: float, watched: bool = False):
+    """InFlight._upload (held_flight) of a mission made as planned, held until due 0.3 wall s after
+    its sample, the thread held up ``stall_s`` wall s inside the hold (descheduled under load);
+    ``watched``: the real upload watch, the way on no longer clear and the vehicle unable to stop
+    short of a zone from the start. (the upload times, the _too_late calls' send times past the
+    due time, the monitor's on_late calls, the BRAKEs, what _upload returned)."""
+    flight = held_flight(way_on_checked=False)
+    sent, asked, late, brakes = [], [], [], []
+    flight.client = SimpleNamespace(latest_position=lambda: None, brake=lambda: brakes.append(1))
+    flight._swap = lambda items, current: sent.append(time.monotonic()) or NewMission(items=(), current=1,
+                                                                                        resumed=False)
+    due = []
+    flight._too_late = lambda sample, making_t, sent_wall_s: asked.append(sent_wall_s - due[0]) or (
+        "the way on is no longer clear" if sent_wall_s - due[0] > 0.1 else "")
+    flight.monitor.on_late = lambda t_s, why, vehicle=None: late.append((why, vehicle)) or [Brake(why)]
+    stalls = [stall_s]
+    flight._note_position = lambda: time.sleep(stalls.pop()) if stalls else None
+    if watched:
+        flight._upload_watchdog = InFlight._upload_watchdog.__get__(flight)
+        flight._still_flyable = lambda ahead, sample, latency_s: False
+        flight._can_still_stop = lambda velocity, latency_s: False
+    sample = Sample(t_s=10.0, x_m=0.0, y_m=0.0, vx_m_s=1.0, vy_m_s=0.0, current=1, wall_s=time.monotonic())
+    due.append(sample.wall_s + (HOLD_LATENCY_S - HOLD_UPLOAD_S) / HOLD_SPEEDUP)
+    out = flight._upload(np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 1.0]]), 1, "test", sample)
+    return sent, asked, late, brakes, out
+
+
+def test_a_hold_that_overran_asks_again_whether_the_mission_may_go_up():
+    # the hold ends 0.3 wall s after the sample; the thread held up 0.7 s in it (under load) would
+    # send the mission 2 x 0.4 vehicle s past where it was to take effect: asked again from there, it does
+    # not go up (replanned from where the vehicle is: _late). On main it went up, 10.9 vehicle s late
+    # after a 2 s stall, its way on 0.19 m into a margin, and the vehicle flew it 0.09 m from
+    # 'ellipse' (test_inflight's pop-up, the hold stalled).
+    sent, asked, late, _, _ = stalled_hold(stall_s=0.7)
+    assert not sent and len(asked) == 2 and asked[1] > 0.3, asked
+    assert [why for why, _ in late] == ["the way on is no longer clear"]
+    sent, asked, late, _, _ = stalled_hold(stall_s=0.0)  # on time: asked once, before the hold
+    assert len(sent) == 1 and len(asked) == 1 and not late, asked
+
+
+def test_the_upload_watch_watches_the_hold():
+    # nothing watched the vehicle while a mission was held (the upload's watch was armed after the
+    # hold): a hold stalled 0.5 wall s past the due time (1 vehicle s of old path) flew on unwatched.
+    # Now the watch brakes it at the due time, and the mission made for a moving vehicle does not
+    # go up: the monitor replans at rest. On main the mission went up to the held vehicle.
+    sent, _, late, brakes, (directive, more, _) = stalled_hold(stall_s=0.5, watched=True)
+    assert not sent and brakes == [1] and isinstance(directive, Paused), (sent, brakes, directive)
+    assert [vehicle for _, vehicle in late] == [None] and [type(a) for a in more] == [Brake]
+
+
 def refused_swap(case1, *, refusals_before: int = 0, paused: bool = False, stalled: bool = False, brakes=None):
     """InFlight._upload (held_flight) of a path the mission builder refuses, the vehicle's latest
     position 0.5 m east of the sample's, 0.5 vehicle s later; ``stalled``: the refusal comes 0.15
@@ -592,7 +721,7 @@ def refused_swap(case1, *, refusals_before: int = 0, paused: bool = False, stall
         Brake("upload failed")]
     if stalled:
         flight._watchdog = InFlight._watchdog.__get__(flight)
-        flight._still_flyable = lambda ahead, velocity, latency_s: False
+        flight._still_flyable = lambda ahead, sample, latency_s: False
         flight._can_still_stop = lambda velocity, latency_s: False
 
     def builder_refuses(path, first, here):
@@ -651,7 +780,7 @@ def slow_making(case1, *, zone_x_m: float, autopilot: str = "ardupilot") -> list
     flight.monitor.on_late = lambda t_s, why, vehicle=None: [Brake(why)]
     flight._watchdog = InFlight._watchdog.__get__(flight)
     flight._assumed_velocity = lambda sample: (1.0, 0.0)
-    flight._still_flyable = lambda ahead, velocity, latency_s: False
+    flight._still_flyable = lambda ahead, sample, latency_s: False
     flight.mission_items = lambda path, first, here: time.sleep(0.55) or ((), 1)
     upload(flight)
     return brakes
@@ -693,17 +822,34 @@ def test_a_mission_made_from_where_the_vehicle_is_goes_up_when_it_was_made_for_n
     assert 0.1 - 1e-3 <= at - sample.wall_s <= 0.1 + HOLD_SLACK_S, at - sample.wall_s
 
 
-def test_the_making_time_missions_are_made_for_is_the_longest_seen():
+def test_the_making_time_missions_are_made_for_is_learnt_from_more_than_one_making():
     # the dry run's making (0.05 vehicle s) made every mission of a loaded flight for a vehicle 0.6 s
-    # short of where it was when the mission took effect; the longest making seen counts from then on
+    # short of where it was when the mission took effect: makings that slow are learnt; but one
+    # stall alone is not (learnt whole, it made every later mission for it and held each so long)
     flight = held_flight(way_on_checked=True)
-    flight.making_s = 0.05
+    flight.making_s = flight.dry_making_s = 0.05
     flight.mission_items = lambda path, first, here: time.sleep(0.2) or ((), 1)  # 0.4 vehicle s at speed-up 2
     upload(flight)
-    assert 0.4 - 1e-3 <= flight.making_s <= 0.4 + 2 * HOLD_SLACK_S, flight.making_s
-    flight.mission_items = lambda path, first, here: ((), 1)
+    assert flight.making_s == 0.05, flight.makings  # one stall: nothing learnt
     upload(flight)
-    assert flight.making_s >= 0.4 - 1e-3  # a faster one does not lower it
+    assert 0.4 - 1e-3 <= flight.making_s <= 0.4 + 2 * HOLD_SLACK_S, flight.makings  # two of three: learnt
+    flight.mission_items = lambda path, first, here: ((), 1)
+    for _ in range(3):
+        upload(flight)
+    assert flight.making_s < 0.1, flight.makings  # quick again three of the last five: made for that again
+
+
+def test_one_stalled_swap_does_not_teach_the_latency_allowed_for_its_whole_length():
+    # a swap stalled to 6 vehicle s where the dry run measured 0.5 (0.55 -> 6.47 s learnt on main,
+    # and one at rest to ~22 s: every later event then found the goal reached before a new mission
+    # could take effect); the same delay twice in three swaps is the machine's: learnt
+    flight = held_flight(way_on_checked=True)
+    flight.measured_s, flight.dry_latency_s = 0.5, 0.725
+    flight._set_latency = lambda latency_s: setattr(flight, "latency_s", latency_s)
+    InFlight._learn_latency(flight, 6.0)
+    assert flight.latency_s == pytest.approx(0.725)
+    InFlight._learn_latency(flight, 6.0)
+    assert flight.latency_s == pytest.approx(1.25 * 6.0)
 
 
 def test_a_swap_mission_keeps_its_first_waypoint_where_the_way_onto_it_was_checked():
@@ -806,7 +952,7 @@ def stalled_upload(case1, *, zone_x_m: float):
     flight.monitor.on_late = lambda t_s, why, vehicle=None: asked.append(vehicle) or [Brake(why)]
     flight._upload_watchdog = InFlight._upload_watchdog.__get__(flight)
     flight._assumed_velocity = lambda sample: (1.0, 0.0)
-    flight._still_flyable = lambda ahead, velocity, latency_s: False
+    flight._still_flyable = lambda ahead, sample, latency_s: False
     flight._swap = InFlight._swap.__get__(flight)
     flight.client.upload_verified = lambda items: time.sleep(0.55)
     flight.client.set_current = lambda seq: None
