@@ -258,6 +258,9 @@ class InFlight:
         self.making_s = 0.0  # vehicle seconds the vehicle flies on while a new mission is made
         self.watched: list[tuple[float, float, float]] = []  # (time_boot s, x, y) noted while a swap is held
         self.late_replans = 0  # late swaps replanned from where the vehicle was since the last on time (_late)
+        # the mission on the vehicle took effect late and its way on from where the vehicle was then
+        # cuts into a margin (_check_late): its follow-up replan must replace it or brake (_upload)
+        self.way_on_cuts = False
         # how this autopilot stops (swap_policy)
         self.policy: SwapPolicy = policy_for(client.autopilot)
         link_s = probe_link_s(client)
@@ -342,7 +345,15 @@ class InFlight:
 
     def _upload(self, path, first: int, reason: str, sample: Sample):
         """(directive, the monitor's follow-up actions, the sample they were decided at) for one Upload."""
+        way_on_cuts, self.way_on_cuts = self.way_on_cuts, False
         if first >= len(path):  # it reaches the goal before a new mission could take effect
+            if way_on_cuts:
+                # The replan models the vehicle flying the mission on it from where it is; the check
+                # after that mission went up found its way on cutting a margin: left on, it flies that
+                # way (0.09 m from 'ellipse', a hold stalled 2 s, ArduPilot: test_inflight's stall tests)
+                why = ("the goal is reached before a new mission can take effect, but the way onto the "
+                       "mission on the vehicle cuts into a margin")
+                return self._pause(why), self.monitor.on_late(sample.t_s, why), sample
             return None, self.monitor.on_upload(True, sample.t_s), sample
         was_paused = self.paused
         self.watched = []  # positions noted for this swap only (_measured_velocity: not the last one's hold)
@@ -433,6 +444,7 @@ class InFlight:
         self._learn_latency(t - sample.t_s - self.speedup * (sent_s - made_s))
         self._learn_making(making_took_s)
         if late:
+            self.way_on_cuts = True
             return (directive, *self._late(sample, late)[1:])
         self.late_replans = 0
         return directive, [], sample

@@ -426,6 +426,7 @@ def held_flight(*, way_on_checked: bool, paused: bool = False) -> InFlight:
     flight.paused, flight.brake_unconfirmed, flight.speedup = paused, False, HOLD_SPEEDUP
     flight.upload_s, flight.way_on_checked, flight.flown_first = HOLD_UPLOAD_S, way_on_checked, np.zeros((1, 2))
     flight.making_s, flight.late_replans, flight.fed_s, flight.policy = 0.0, 0, None, ArduPilotSwapPolicy()
+    flight.way_on_cuts = False
     flight.dry_making_s, flight.makings, flight.delays = 0.0, [], []
     flight.dry_latency_s = flight.latency_s = HOLD_LATENCY_S
     flight.measured_s = HOLD_LATENCY_S / LATENCY_FACTOR  # the swap measured before the flight
@@ -560,6 +561,31 @@ def test_a_late_swap_whose_way_on_is_no_longer_clear_replans_from_where_the_vehi
     (directive, more, at), asked, brakes = late_swap(case1, replans_before=MAX_LATE_REPLANS, autopilot=autopilot,
                                                      **{where: "late"})
     assert brakes == [1] and asked == [(10.0, "late", None)] and [type(a) for a in more] == [Brake]
+
+
+@pytest.mark.parametrize("way_on_cuts", [True, False])
+def test_a_late_follow_up_that_finds_the_goal_reached_brakes_where_the_mission_on_the_vehicle_cuts_a_margin(
+        case1, way_on_cuts):
+    # A mission went up late and the check after it found its way on from where the vehicle is cutting
+    # a margin; the follow-up replan (from there) says the goal is reached before a new mission can
+    # take effect, which leaves that mission on: BRAKE, then replan at rest. Where no such check found
+    # the mission on the vehicle cutting, the goal reached is the end of the swap.
+    flight = held_flight(way_on_checked=True)
+    flight.way_on_cuts = way_on_cuts
+    brakes, asked, confirmed = [], [], []
+    flight.client = SimpleNamespace(latest_position=lambda: None, brake=lambda: brakes.append(1))
+    flight.monitor.on_late = lambda t_s, why, vehicle=None: asked.append((why, vehicle)) or [Brake(why)]
+    flight.monitor.on_upload = lambda ok, t_s, flown=None: confirmed.append(ok) or []
+    sample = Sample(t_s=10.0, x_m=0.0, y_m=0.0, vx_m_s=0.8, vy_m_s=0.0, current=1, wall_s=time.monotonic())
+    path = np.array([[0.0, 0.0], [1.0, 0.0]])
+    directive, more, _ = flight._upload(path, len(path), "late", sample)
+    if way_on_cuts:
+        assert brakes == [1] and isinstance(directive, Paused) and not confirmed
+        assert [(vehicle, type(a)) for (why, vehicle), a in zip(asked, more)] == [(None, Brake)]
+        assert "cuts into a margin" in asked[0][0]
+    else:
+        assert not brakes and directive is None and confirmed == [True] and not asked
+    assert not flight.way_on_cuts  # a follow-up is answered once
 
 
 @pytest.mark.parametrize("first_x_m", [-0.4, 0.6])
