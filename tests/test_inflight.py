@@ -36,6 +36,11 @@ pytestmark = pytest.mark.timeout(240)
 PREARM_S = 1.0  # vehicle s before arming (PX4 38 s): the boot is not what these tests fly
 SPEEDUP = 5.0  # the swap costs wall time (replan, mission, upload): vehicle time = speed-up x that
 AUTOPILOTS = ["ardupilot", "px4"]
+# The flights here swap missions against the emulator's clock at SPEEDUP: a wall millisecond of CPU
+# lost to another test is SPEEDUP vehicle ms of the swap. The README's test command runs them after
+# the rest, one at a time (under pytest-xdist beside other tests' load, a 0.3 s stalled making [px4]
+# once flew 0.08 m from 'popup': a fault of the swap under load, kept as issue 14's open problem).
+pytestmark = pytest.mark.serial
 QUIET_LATENCY_S = 1.0  # vehicle s: above this, the latency measured before the flight says the machine is loaded
 # what a brake's line says when the swap itself ran late (inflight.InFlight._too_late, _check_late, the watchdog)
 LATE_LINES = ("more than the", "ran past the latency", "to take effect (the replan allowed")

@@ -180,6 +180,7 @@ def _events_file(tmp_path, tables: str):
     return path
 
 
+@pytest.mark.serial  # an in-flight swap at speed-up: tests/test_inflight.py
 def test_fly_events_replans_in_flight_and_reports_the_zone(tmp_path, capsys):
     scenario = resolve("case1")[0]
     planned = require_feasible(plan(scenario, "case1", seed=1))
