@@ -585,12 +585,19 @@ class InFlight:
         """A timer that brakes the vehicle from ``due_s`` vehicle seconds after ``sample`` on, once it
         could no longer stop short of every known zone's margin after the next check and an
         upload's time (:meth:`_can_still_stop`), checked every WATCHDOG_STEP_S."""
-        ahead_s = self.upload_s + self.speedup * WATCHDOG_STEP_S
+        return self._timed_watchdog(sample, max(due_s, 0.0), self.upload_s + self.speedup * WATCHDOG_STEP_S)
 
-        def still_safe() -> bool:
-            return self._can_still_stop(self._assumed_velocity(sample), ahead_s)
+    def _timed_watchdog(self, sample: Sample, due_s: float, ahead_s: float, onto=None) -> Watchdog:
+        """The watchdogs' one timer: from ``due_s`` vehicle seconds after ``sample`` on, every
+        WATCHDOG_STEP_S, it brakes unless the vehicle can still stop short of every known zone's
+        margin ``ahead_s`` vehicle seconds on (:meth:`_can_still_stop`) or, given ``onto`` (the new
+        mission from its current item on), the way onto it is still clear (:meth:`_still_flyable`)."""
 
-        left_s = sample.wall_s + max(due_s, 0.0) / max(self.speedup, 1e-9) - time.monotonic()
+        def still_safe() -> bool:  # the cheap test first: the way-on check is several track models
+            return self._can_still_stop(self._assumed_velocity(sample), ahead_s) or (
+                onto is not None and self._still_flyable(onto, sample, ahead_s))
+
+        left_s = sample.wall_s + due_s / max(self.speedup, 1e-9) - time.monotonic()
         return Watchdog(max(0.0, left_s), still_safe=still_safe, brake=self._brake_now)
 
     def _watchdog(self, sample: Sample, path, first: int) -> Watchdog:
@@ -603,15 +610,8 @@ class InFlight:
         then says why."""
         if self.paused:  # held (BRAKE/LOITER): it does not move while the swap is under way
             return Watchdog(None)
-        left_s = (self._allowed_s() - self.upload_s) / max(self.speedup, 1e-9)
         ahead_s = self.upload_s + self.speedup * WATCHDOG_STEP_S  # vehicle seconds to the next check and an upload
-
-        def still_safe() -> bool:  # the cheap test first: the way-on check is several track models
-            velocity = self._assumed_velocity(sample)
-            return self._can_still_stop(velocity, ahead_s) or self._still_flyable(path[first:], sample, ahead_s)
-
-        return Watchdog(max(0.0, sample.wall_s + left_s - time.monotonic()), still_safe=still_safe,
-                        brake=self._brake_now)
+        return self._timed_watchdog(sample, self._allowed_s() - self.upload_s, ahead_s, onto=path[first:])
 
     def _upload_watchdog(self, sample: Sample) -> Watchdog:
         """A timer that brakes the vehicle should the upload of a new mission (upload, read-back,
@@ -627,13 +627,7 @@ class InFlight:
         if self.paused:  # held: it does not move while the mission goes up
             return Watchdog(None)
         ahead_s = self.speedup * WATCHDOG_STEP_S + self.upload_s / UPLOAD_DOWNLOADS
-        due_s = sample.wall_s + self._allowed_s() / max(self.speedup, 1e-9)
-
-        def still_safe() -> bool:
-            velocity = self._assumed_velocity(sample)
-            return self._can_still_stop(velocity, ahead_s) or self._still_flyable(self.flown_first, sample, ahead_s)
-
-        return Watchdog(max(0.0, due_s - time.monotonic()), still_safe=still_safe, brake=self._brake_now)
+        return self._timed_watchdog(sample, self._allowed_s(), ahead_s, onto=self.flown_first)
 
     def _can_still_stop(self, velocity, latency_s: float) -> bool:
         """The vehicle, flying its old path on for ``latency_s`` vehicle seconds at ``velocity`` and
