@@ -20,11 +20,13 @@ Nothing here imports habc_mission: the emulator package stays independent of the
 """
 from __future__ import annotations
 
+import argparse
 import os
 import shutil
 import signal
 import socket
 import subprocess
+import sys
 import tempfile
 import time
 from dataclasses import dataclass, field
@@ -116,6 +118,25 @@ def missing(autopilot: str) -> str | None:
         if not path.exists():
             return f"{path} does not exist (from {', '.join(needed)})"
     return None
+
+
+def recorder_arguments(description: str) -> argparse.ArgumentParser:
+    """The arguments every tool that records a real autopilot takes (tools/record_*.py)."""
+    parser = argparse.ArgumentParser(description=description)
+    parser.add_argument("--autopilot", choices=AUTOPILOTS, required=True)
+    parser.add_argument("--out", type=Path, required=True)
+    return parser
+
+
+def ready_to_record(tool: str, args: argparse.Namespace) -> bool:
+    """Whether ``args.autopilot`` can be started here (else one line on stderr, naming ``tool``);
+    ``args.out`` made."""
+    why = missing(args.autopilot)
+    if why:
+        print(f"{tool}: {why}", file=sys.stderr)
+        return False
+    args.out.mkdir(parents=True, exist_ok=True)
+    return True
 
 
 def _tcp_free(port: int) -> bool:

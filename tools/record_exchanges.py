@@ -27,7 +27,6 @@ every 2 s per sender.
 """
 from __future__ import annotations
 
-import argparse
 import sys
 import time
 from pathlib import Path
@@ -360,16 +359,11 @@ def record(autopilot: str, name: str, out: Path) -> Path:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--autopilot", choices=real.AUTOPILOTS, required=True)
-    parser.add_argument("--out", type=Path, required=True)
+    parser = real.recorder_arguments(__doc__.splitlines()[0])
     parser.add_argument("--only", choices=sorted(EXCHANGES), action="append")
     args = parser.parse_args(argv)
-    why = real.missing(args.autopilot)
-    if why:
-        print(f"record_exchanges: {why}", file=sys.stderr)
+    if not real.ready_to_record("record_exchanges", args):
         return 2
-    args.out.mkdir(parents=True, exist_ok=True)
     for name in args.only or sorted(EXCHANGES):
         if args.autopilot in ONLY.get(name, real.AUTOPILOTS):
             print(record(args.autopilot, name, args.out), flush=True)

@@ -14,7 +14,6 @@ home, heartbeats, reached items, status texts; PERIOD_S), so the files stay smal
 """
 from __future__ import annotations
 
-import argparse
 import sys
 import tempfile
 import time
@@ -139,17 +138,12 @@ def say(text: str) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--autopilot", choices=real.AUTOPILOTS, required=True)
-    parser.add_argument("--out", type=Path, required=True)
+    parser = real.recorder_arguments(__doc__.splitlines()[0])
     parser.add_argument("--skip-flight", action="store_true")
     parser.add_argument("--skip-catalogue", action="store_true")
     args = parser.parse_args(argv)
-    why = real.missing(args.autopilot)
-    if why:
-        print(f"record_traces: {why}", file=sys.stderr)
+    if not real.ready_to_record("record_traces", args):
         return 2
-    args.out.mkdir(parents=True, exist_ok=True)
     scratch = Path(tempfile.mkdtemp(prefix="habc-traces-"))
     home = case1_home()
     if not args.skip_catalogue:
