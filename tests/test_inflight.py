@@ -444,6 +444,7 @@ def held_flight(*, way_on_checked: bool, paused: bool = False) -> InFlight:
                                      on_upload=lambda ok, t_s, flown=None: [])
     flight._watchdog = lambda sample, path, first: Watchdog(None)
     flight._upload_watchdog = lambda sample: Watchdog(None)
+    flight._stop_watchdog = lambda sample, due_s: Watchdog(None)  # the replan's: its timer thread read world
     flight._here = lambda: (0.0, 0.0)
     flight.mission_items = lambda path, first, here: ((), 1)
     flight._too_late = lambda sample, making_t, sent_wall_s: ""
