@@ -80,7 +80,7 @@ from .link.protocol import VehicleClient
 from .mission.corner_cut import CUT_CAP_M, blend_half_length_m
 from .mission.items import mission_path_m, plan_to_mission, track_model
 from .replan import (STOPPED_M_S, ReplanSettings, VehicleState, first_leg_clearance_m, flown_on, progress_along,
-                     px4_stop_m, replan, restart_fly_on_m, with_fly_on)
+                     px4_stop_m, replan, restart_fly_on_m, way_on, way_on_clearance_m, with_fly_on)
 from .scenario import Obstacle, Scenario, circle_to_polygon
 from .swap import MAX_REFUSED_REPLANS, MAX_UPLOAD_ATTEMPTS, SLOW_FRACTION, Brake, Hold, ReturnHome, SwapMonitor, Upload
 from .swap_policy import MAX_LATE_REPLANS, SwapPolicy, learnt_s, policy_for, replans_late
@@ -828,7 +828,6 @@ class InFlight:
             return None
         old_path = self.monitor.path if old_path is None else old_path
         world = self._known_world()
-        onto = np.vstack([here, np.asarray(ahead, float)])
         velocity = self._assumed_velocity(sample)
         joins = [self._join(velocity)]
         if self.monitor.settings.restart_at_stopping_point:
@@ -861,8 +860,7 @@ class InFlight:
             actual = (float(sample.vx_m_s), float(sample.vy_m_s))
             checks.append((actual, self._join(actual)))
         flown_on_path = self._old_path(np.asarray(here, float))
-        return min(first_leg_clearance_m(world, onto, v, self.world.margin_m, latency_s=latency_s,
-                                         old_path=flown_on_path, **join) for v, join in checks)
+        return min(self._way_on_m(world, here, v, ahead, latency_s, flown_on_path, join) for v, join in checks)
 
     def _headings_on(self, old_path, here) -> list[np.ndarray]:
         """The unit headings of ``old_path`` where the vehicle at ``here`` may be flying it: its
@@ -1036,9 +1034,19 @@ class InFlight:
         """replan.first_leg_clearance_m of the way from ``here`` (position, velocity) onto ``ahead``
         (>= 0: it keeps the margins), the vehicle flying its old path on for :meth:`_to_come_s` first."""
         position, velocity = here
-        onto = np.vstack([position, np.asarray(ahead, float)])
-        return first_leg_clearance_m(world, onto, velocity, self.world.margin_m, latency_s=self._to_come_s(),
-                                     old_path=self._old_path(position), **self._join(velocity))
+        return self._way_on_m(world, position, velocity, ahead, self._to_come_s(), self._old_path(position))
+
+    def _way_on_m(self, world, position, velocity, ahead, latency_s: float, old_path, join: dict | None = None) -> float:
+        """replan.way_on_clearance_m, the replan's own first-leg model, on the vehicle's track model
+        (:meth:`_track_model`); ``join``: another turn than its velocity's (ArduPilot's restart at
+        the sample's speed)."""
+        if join is None:
+            return way_on_clearance_m(world, position, velocity, ahead, self.world.margin_m, self.monitor.settings,
+                                      latency_s=latency_s, old_path=old_path,
+                                      integrator_m_s2=self.monitor.integrator_m_s2, model=self._track_model())
+        onto = np.vstack([np.asarray(position, float), np.asarray(ahead, float)])
+        return first_leg_clearance_m(world, onto, velocity, self.world.margin_m, latency_s=latency_s,
+                                     old_path=old_path, **join)
 
     def _turn_point(self, here) -> np.ndarray:
         """Where the vehicle at ``here`` (position, velocity) turns for the new mission's first
@@ -1070,14 +1078,17 @@ class InFlight:
         return np.vstack([position, progress_along(self.monitor.path, position)[1]])
 
     def _join(self, velocity) -> dict:
-        """How the vehicle turns onto a new mission, as replan.first_leg_clearance_m takes it:
-        ArduPilot's restart at its stopping point, PX4's stop and rejoin of the line."""
-        line_stop = px4_stop_m(math.hypot(*velocity)) if self.monitor.settings.rejoin_line else None
+        """How the vehicle turns onto a new mission, as replan.first_leg_clearance_m takes it
+        (replan.way_on: ArduPilot's restart at its stopping point, PX4's stop and rejoin of the line)."""
+        return way_on(self.monitor.settings, math.hypot(*velocity), self.monitor.integrator_m_s2, self._track_model())
+
+    def _track_model(self):
+        """The settings' track model; PX4 still climbing over its start (:meth:`_taking_off`) flies
+        its first leg from the climb's end."""
         model = self.monitor.settings.track_model
         if model.px4 and self._taking_off():
             model = replace(model, takeoff_m=float(self.world.flight.altitude_m))
-        return {"corner_ahead_m": self._fly_on_m(velocity), "line_stop_m": line_stop, "model": model,
-                "integrator_m_s2": self.monitor.integrator_m_s2}
+        return model
 
     def _taking_off(self) -> bool:
         """The vehicle has not left its start and has had no new mission: it is (or will be) still

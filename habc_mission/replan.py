@@ -371,6 +371,34 @@ def first_leg_clearance_m(scenario: Scenario, path, velocity_m_s, margin_m: floa
     return min(_track_clearance_m(scenario, track, model.required_clearance_m(margin_m)) for track in tracks)
 
 
+def way_on(settings: ReplanSettings, speed_m_s: float, integrator_m_s2=(0.0, 0.0), model: TrackModel | None = None) -> dict:
+    """How a vehicle at ``speed_m_s`` turns onto a new mission, as :func:`first_leg_clearance_m`
+    takes it (its keyword arguments): ArduPilot's restart at its stopping point
+    (:func:`restart_fly_on_m`), PX4's stop and rejoin of the line (:func:`px4_stop_m`) from its
+    velocity integrator, on ``model`` (default: the settings' track model)."""
+    moving = speed_m_s >= STOPPED_M_S
+    fly_on = restart_fly_on_m(speed_m_s, settings.decel_m_s2) if settings.restart_at_stopping_point and moving else None
+    return {"corner_ahead_m": fly_on, "line_stop_m": px4_stop_m(speed_m_s) if settings.rejoin_line else None,
+            "model": settings.track_model if model is None else model,
+            "integrator_m_s2": tuple(integrator_m_s2)}
+
+
+def way_on_clearance_m(scenario: Scenario, position_m, velocity_m_s, ahead, margin_m: float, settings: ReplanSettings,
+                       *, latency_s: float, old_path=None, integrator_m_s2=(0.0, 0.0),
+                       model: TrackModel | None = None) -> float:
+    """:func:`first_leg_clearance_m` of the way from a vehicle at ``position_m`` moving at
+    ``velocity_m_s`` onto ``ahead`` (the new mission's waypoints from the one it flies first),
+    flying ``old_path`` on for ``latency_s`` first, turning as :func:`way_on` says. The one
+    way-on model: the replan's first-leg check (``replan``) and the mission builder's
+    (inflight.InFlight) both ask it. The replan had checked the line from where the mission takes
+    effect only, the builder both ends of the stretch it may land on (PX4's line starts where the
+    upload lands): a first leg the replan passed, the builder refused ("its way on unchecked") and
+    the late checks braked (PX4 pop-up campaign, 5 avoidable brakes of session 13)."""
+    onto = np.vstack([np.asarray(position_m, float), np.asarray(ahead, float)])
+    join = way_on(settings, float(np.hypot(*velocity_m_s)), integrator_m_s2, model)
+    return first_leg_clearance_m(scenario, onto, velocity_m_s, margin_m, latency_s=latency_s, old_path=old_path, **join)
+
+
 def _track_clearance_m(scenario: Scenario, track: np.ndarray, keep_m: float) -> float:
     required = max(keep_m - FLOWN_TOLERANCE_M, 0.0)
     here = shapely.points(track[0])
@@ -433,15 +461,19 @@ def replan(scenario: Scenario, zones, vehicle: VehicleState, remaining_m, settin
     velocity = u * vehicle.speed_m_s if moving and not inside else np.zeros(2)
     search = _Search(world, zones, margin, settings, seed)
     path, how = search.best(start, ahead)
-    line_stop = px4_stop_m(vehicle.speed_m_s) if settings.rejoin_line else None
-    join = _Join(world, velocity, margin, taking_effect if fly_on > 0 and not inside else None, fly_on, line_stop,
-                 settings.track_model, vehicle.integrator_m_s2 if moving and not inside else (0.0, 0.0))
+    # the first leg checked as the mission builder checks it: from the vehicle, its old path flown
+    # on for the latency (an escape, or a vehicle at rest: from the start, at rest)
+    flies_on = moving and not inside
+    join = _Join(world, margin, settings, p if flies_on else start,
+                 np.asarray(vehicle.velocity_m_s, float) if flies_on else np.zeros(2),
+                 settings.swap_latency_s if flies_on else 0.0, old if flies_on else None,
+                 vehicle.integrator_m_s2 if flies_on else (0.0, 0.0))
     leg = join.clearance_m(path)
     lead_in = False
     if leg < 0 and moving and not inside:
         candidate = _with_lead_in(search, world, start, ahead, velocity, margin, join)
         if candidate is not None:
-            path, leg, lead_in, how = candidate[0], candidate[1], True, candidate[2] + ", with a lead-in point"
+            path, leg, how, lead_in = candidate
     brake = leg < 0 and moving
     reason = (f"the first leg would cut {-leg:.3f} m into the margin from {vehicle.speed_m_s:.2f} m/s: "
               "brake, then replan" if brake else how)
@@ -497,32 +529,27 @@ def _require_connected(world: Scenario, zones: tuple[Obstacle, ...], start, goal
 
 @dataclass(frozen=True)
 class _Join:
-    """The first-leg check of a new path from its start: the corner-cut blend from there, or, with
-    ``taking_effect`` (ArduPilot's restart: the start is its stopping point, ``fly_on_m`` on from
-    where the mission takes effect), the straight fly-on from there to the start included, and the
-    corner at the start; with ``line_stop_m`` (PX4's rejoin) the stop and the way back to the line."""
+    """The first-leg check of a new path (its start, then the new mission): :func:`way_on_clearance_m`
+    from the vehicle at ``position`` moving at ``velocity``, its ``old_path`` flown on for
+    ``latency_s`` first, as the mission builder checks the way onto the mission made of it."""
 
     world: Scenario
-    velocity: np.ndarray
     margin: float
-    taking_effect: np.ndarray | None = None
-    fly_on_m: float = 0.0
-    line_stop_m: float | None = None
-    model: TrackModel = ARDUPILOT_TRACK
+    settings: ReplanSettings
+    position: np.ndarray
+    velocity: np.ndarray
+    latency_s: float = 0.0
+    old_path: np.ndarray | None = None
     integrator_m_s2: tuple[float, float] = (0.0, 0.0)  # PX4's, for its rejoin (VehicleState)
 
     def clearance_m(self, path) -> float:
-        path = np.asarray(path, float)
-        if self.taking_effect is None:
-            return first_leg_clearance_m(self.world, path, self.velocity, self.margin, latency_s=0.0,
-                                         line_stop_m=self.line_stop_m, model=self.model,
-                                         integrator_m_s2=self.integrator_m_s2)
-        return first_leg_clearance_m(self.world, np.vstack([self.taking_effect, path[1:]]), self.velocity,
-                                     self.margin, latency_s=0.0, corner_ahead_m=self.fly_on_m)
+        return way_on_clearance_m(self.world, self.position, self.velocity, np.asarray(path, float)[1:], self.margin,
+                                  self.settings, latency_s=self.latency_s, old_path=self.old_path,
+                                  integrator_m_s2=self.integrator_m_s2)
 
 
 def _with_lead_in(search, world: Scenario, start, ahead, velocity, margin: float, join: _Join):
-    """(path, first-leg clearance, how) through the turn point, when that one passes; else None."""
+    """(path, first-leg clearance, how, True) through the turn point, when that one passes; else None."""
     lead = turn_point(start, velocity, latency_s=0.0)
     if not segments_clear(world, start[None, :], lead[None, :], margin)[0]:
         return None
@@ -530,7 +557,7 @@ def _with_lead_in(search, world: Scenario, start, ahead, velocity, margin: float
     candidate = np.vstack([start, tail])
     leg = join.clearance_m(candidate)
     if leg >= 0 and path_is_clear(world, candidate, margin):
-        return candidate, leg, how
+        return candidate, leg, how + ", with a lead-in point", True
     return None
 
 

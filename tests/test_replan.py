@@ -10,6 +10,7 @@ import shapely
 from habc_mission.errors import InputError, NoPathError
 from habc_mission.geometry import path_is_clear
 from habc_mission.mission.corner_cut import TrackModel, blend_half_length_m
+from habc_mission.mission.items import track_model
 from habc_mission.planning import roadmap
 from habc_mission.planning.exact import shortest_path
 from habc_mission.planning.plan import PlannerSettings, plan
@@ -322,6 +323,28 @@ def test_px4s_rejoin_is_flown_at_px4s_gains_and_swings_past_the_line(open_map):
     world = replace(open_map, obstacles=(circle("post", (7.8, 9.72), 0.05),))
     assert first_leg_clearance_m(world, west, (0.0, 1.0), 0.2, latency_s=0.0, line_stop_m=stop) >= 0
     assert first_leg_clearance_m(world, west, (0.0, 1.0), 0.2, latency_s=0.0, line_stop_m=stop, model=PX4) < 0
+
+
+@pytest.mark.parametrize("case_id, seed, fraction, back_m, latency_s", [
+    ("case1", 0, 0.6, 3.0, 0.8), ("case1", 0, 0.6, 2.0, 0.3), ("case6", 16, 0.3, 3.0, 0.3)])
+def test_a_px4_first_leg_the_replan_passes_the_mission_builder_passes_too(case_id, seed, fraction, back_m, latency_s):
+    # The mission builder (inflight.InFlight._from_here) checks the way onto the new mission from
+    # the vehicle, its old path flown on for the latency, the line from both ends of that stretch
+    # (PX4's starts where the upload lands). The replan had checked it from where the mission takes
+    # effect only: these first legs passed it and cut the builder's by 0.06-0.14 m (main's PX4
+    # pop-up campaign: "made as planned, its way on unchecked", then the late checks braked).
+    scenario, zone, vehicle, remaining = popup_case("paper", case_id, fraction, seed=seed, back_m=back_m, radius=0.4)
+    model = track_model("px4", scenario.flight)
+    settings = ReplanSettings(rejoin_line=True, track_model=model, swap_latency_s=latency_s)
+    result = replan(scenario, (zone,), vehicle, remaining, settings, seed=seed)
+    world = replace(scenario, obstacles=scenario.obstacles + (zone,))
+    path = np.asarray(result.path)
+    onto = np.vstack([vehicle.position_m, path[result.takes_effect_index + 1:]])
+    old = np.vstack([vehicle.position_m, remaining])
+    builders = first_leg_clearance_m(world, onto, vehicle.velocity_m_s, scenario.margin_m, latency_s=latency_s,
+                                     old_path=old, line_stop_m=px4_stop_m(vehicle.speed_m_s), model=model)
+    assert result.brake or (result.first_leg_clearance_m >= 0 and builders >= 0)
+    assert result.brake == (result.first_leg_clearance_m < 0)
 
 
 def test_replan_settings_take_only_a_track_model():
