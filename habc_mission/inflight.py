@@ -886,7 +886,10 @@ class InFlight:
         """The latency the replan allows for, and the quicker one it may plan for instead where that
         one brakes (SwapMonitor.quick_latency_s): the swap as measured, without LATENCY_FACTOR's headroom."""
         self.latency_s = latency_s
-        self.monitor.settings = replace(self.monitor.settings, swap_latency_s=latency_s)
+        # a mission is held back until it is due (_due_wall_s, _made_for_wall_s): it takes effect
+        # in the upload's last stretch of the latency, not sooner (a position period to spare)
+        self.monitor.settings = replace(self.monitor.settings, swap_latency_s=latency_s,
+                                        landing_window_s=self.upload_s + POSITION_PERIOD_S)
         self.monitor.quick_latency_s = max(MIN_SWAP_LATENCY_S, (latency_s - POSITION_PERIOD_S) / LATENCY_FACTOR)
 
     def _allowed_s(self) -> float:

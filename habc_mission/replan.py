@@ -150,6 +150,10 @@ class ReplanSettings:
     # PX4: a swapped mission's first leg is the line from where it takes effect; the vehicle stops
     # its old motion first and comes back to that line (px4_stop_m, first_leg_track)
     rejoin_line: bool = False
+    # PX4: the new mission takes effect within this many seconds before the latency allowed for
+    # (the upload's: the caller holds a mission back until then, inflight.InFlight), so its line
+    # starts on that last stretch of the way flown on; None: anywhere from the vehicle on
+    landing_window_s: float | None = None
     # whose corner rule the first leg's flown track follows (PX4: mission.px4_track's, from the
     # vehicle's velocity, through the stop and back to the line; its acceptance radius the items')
     track_model: TrackModel = ARDUPILOT_TRACK
@@ -163,6 +167,8 @@ class ReplanSettings:
             validate.number(self.margin_m, "", 0.0, validate.MAX_MAP_EXTENT_M, what="margin_m")
         validate.number(self.decel_m_s2, "", 0.0, 100.0, what="decel_m_s2", low_open=True)
         validate.number(self.swap_latency_s, "", 0.0, 60.0, what="swap_latency_s")
+        if self.landing_window_s is not None:
+            validate.number(self.landing_window_s, "", 0.0, 60.0, what="landing_window_s")
         if not isinstance(self.track_model, TrackModel):
             raise InputError(f"track_model must be a TrackModel, got {self.track_model!r}")
 
@@ -353,21 +359,24 @@ def _nearest_on_segment(a: np.ndarray, b: np.ndarray, point: np.ndarray) -> np.n
 def first_leg_clearance_m(scenario: Scenario, path, velocity_m_s, margin_m: float,
                           latency_s: float = DEFAULT_SWAP_LATENCY_S, old_path=None,
                           corner_ahead_m: float | None = None, line_stop_m: float | None = None,
-                          model: TrackModel = ARDUPILOT_TRACK, integrator_m_s2=(0.0, 0.0)) -> float:
+                          model: TrackModel = ARDUPILOT_TRACK, integrator_m_s2=(0.0, 0.0),
+                          window_s: float | None = None) -> float:
     """How far the predicted flown first leg stays outside what it must keep from the obstacles:
     ``margin_m`` less FLOWN_TOLERANCE_M (what every mission's predicted flown track keeps), or,
     from an obstacle the vehicle is already nearer than that (a flown track may use part of the
     margin), its present distance: the first leg may not bring it any closer. >= 0 passes;
     negative by how much it cuts in. With ``line_stop_m`` (PX4) the line starts wherever the
-    upload lands within the latency: both ends of that stretch are checked."""
+    upload lands within the latency: both ends of that stretch are checked, ``latency_s`` and
+    ``window_s`` before it (None: the vehicle itself, latency 0)."""
     if not scenario.obstacles:
         return math.inf
     cruise = float(scenario.flight.speed_m_s)
     tracks = [first_leg_track(path, velocity_m_s, latency_s, old_path, corner_ahead_m, line_stop_m, model, cruise,
                               integrator_m_s2)]
-    if line_stop_m is not None and latency_s > 0:
-        tracks.append(first_leg_track(path, velocity_m_s, 0.0, old_path, corner_ahead_m, line_stop_m, model, cruise,
-                                      integrator_m_s2))
+    earliest_s = 0.0 if window_s is None else max(latency_s - window_s, 0.0)
+    if line_stop_m is not None and latency_s > earliest_s:
+        tracks.append(first_leg_track(path, velocity_m_s, earliest_s, old_path, corner_ahead_m, line_stop_m, model,
+                                      cruise, integrator_m_s2))
     return min(_track_clearance_m(scenario, track, model.required_clearance_m(margin_m)) for track in tracks)
 
 
@@ -375,12 +384,13 @@ def way_on(settings: ReplanSettings, speed_m_s: float, integrator_m_s2=(0.0, 0.0
     """How a vehicle at ``speed_m_s`` turns onto a new mission, as :func:`first_leg_clearance_m`
     takes it (its keyword arguments): ArduPilot's restart at its stopping point
     (:func:`restart_fly_on_m`), PX4's stop and rejoin of the line (:func:`px4_stop_m`) from its
-    velocity integrator, on ``model`` (default: the settings' track model)."""
+    velocity integrator, on ``model`` (default: the settings' track model), its line starting
+    within ``settings.landing_window_s`` before the latency."""
     moving = speed_m_s >= STOPPED_M_S
     fly_on = restart_fly_on_m(speed_m_s, settings.decel_m_s2) if settings.restart_at_stopping_point and moving else None
     return {"corner_ahead_m": fly_on, "line_stop_m": px4_stop_m(speed_m_s) if settings.rejoin_line else None,
             "model": settings.track_model if model is None else model,
-            "integrator_m_s2": tuple(integrator_m_s2)}
+            "integrator_m_s2": tuple(integrator_m_s2), "window_s": settings.landing_window_s}
 
 
 def way_on_clearance_m(scenario: Scenario, position_m, velocity_m_s, ahead, margin_m: float, settings: ReplanSettings,

@@ -347,6 +347,31 @@ def test_a_px4_first_leg_the_replan_passes_the_mission_builder_passes_too(case_i
     assert result.brake == (result.first_leg_clearance_m < 0)
 
 
+def test_a_px4_mission_held_until_due_has_its_line_checked_from_where_the_upload_lands_only():
+    # InFlight holds a new mission back until it is due, so it takes effect within the upload's
+    # last stretch of the latency (ReplanSettings.landing_window_s), not anywhere from the vehicle
+    # on: the line from the vehicle itself, rounding the office's corner, would cut 0.12 m into its
+    # margin and brake (warehouse office-to-forklift seed 7 at 30 %), the line from where it lands
+    # keeps the margins; and the builder's check, with the same window, passes that first leg.
+    scenario, zone, vehicle, remaining = popup_case("warehouse", "office-to-forklift", 0.3, seed=7, back_m=3.0,
+                                                    radius=0.4)
+    model = track_model("px4", scenario.flight)
+    anywhere = ReplanSettings(rejoin_line=True, track_model=model, swap_latency_s=0.8)
+    assert replan(scenario, (zone,), vehicle, remaining, anywhere, seed=7).brake
+    held = replace(anywhere, landing_window_s=0.15)
+    result = replan(scenario, (zone,), vehicle, remaining, held, seed=7)
+    assert not result.brake and result.first_leg_clearance_m >= 0
+    world = replace(scenario, obstacles=scenario.obstacles + (zone,))
+    path = np.asarray(result.path)
+    onto = np.vstack([vehicle.position_m, path[result.takes_effect_index + 1:]])
+    old = np.vstack([vehicle.position_m, remaining])
+    line_stop = px4_stop_m(vehicle.speed_m_s)
+    assert first_leg_clearance_m(world, onto, vehicle.velocity_m_s, scenario.margin_m, latency_s=0.8, old_path=old,
+                                 line_stop_m=line_stop, model=model, window_s=0.15) >= 0
+    assert first_leg_clearance_m(world, onto, vehicle.velocity_m_s, scenario.margin_m, latency_s=0.8, old_path=old,
+                                 line_stop_m=line_stop, model=model) < 0
+
+
 def test_replan_settings_take_only_a_track_model():
     with pytest.raises(InputError):
         ReplanSettings(track_model="px4")
