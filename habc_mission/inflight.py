@@ -80,7 +80,8 @@ from .link.protocol import VehicleClient
 from .mission.corner_cut import CUT_CAP_M, blend_half_length_m
 from .mission.items import mission_path_m, plan_to_mission, track_model
 from .replan import (STOPPED_M_S, ReplanSettings, VehicleState, first_leg_clearance_m, flown_on, progress_along,
-                     px4_stop_m, replan, restart_fly_on_m, way_on, way_on_clearance_m, with_fly_on)
+                     headings_at, headings_near, px4_stop_m, replan, restart_fly_on_m, way_on, way_on_clearance_m,
+                     with_fly_on)
 from .scenario import Obstacle, Scenario, circle_to_polygon
 from .swap import MAX_REFUSED_REPLANS, MAX_UPLOAD_ATTEMPTS, SLOW_FRACTION, Brake, Hold, ReturnHome, SwapMonitor, Upload
 from .swap_policy import MAX_LATE_REPLANS, SwapPolicy, learnt_s, policy_for, replans_late
@@ -188,20 +189,6 @@ def scaled_events(events, scenario: Scenario, k: float) -> tuple[ZoneEvent, ...]
         return events
     scaled = iter(scale_scenario(replace(scenario, obstacles=tuple(zones)), k).obstacles)
     return tuple(e if e.zone is None else replace(e, zone=next(scaled)) for e in events)
-
-
-def _headings_at(path, here, reach_m: float) -> list[np.ndarray]:
-    """The unit headings of the legs of ``path`` within ``reach_m`` (arc length) of the point of it
-    nearest ``here``, in path order (at a waypoint with ``reach_m`` 0: the leg into it and the leg
-    out); none without a path or a position."""
-    if path is None or len(path) < 2 or here is None:
-        return []
-    line = np.asarray(path, float)
-    along = cumulative_length_m(line)
-    s_here = LineString(line).project(Point(float(here[0]), float(here[1])))
-    legs = [j for j in range(len(line) - 1)
-            if along[j + 1] > along[j] + 1e-9 and along[j] <= s_here + reach_m and along[j + 1] >= s_here - reach_m]
-    return [(line[j + 1] - line[j]) / (along[j + 1] - along[j]) for j in legs]
 
 
 def _polyline(waypoints):
@@ -728,7 +715,7 @@ class InFlight:
         vehicle s where 0.75 s were allowed) had the vehicle fly back 0.10 m past the first zone
         (test_inflight two zones, under load)."""
         here = self._here()
-        headings = _headings_at(self.monitor.path, here, 0.0)
+        headings = headings_at(self.monitor.path, here, 0.0)
         if not headings or len(ahead) == 0:
             return False
         heading = headings[-1]  # at a waypoint, the leg it flies next
@@ -863,15 +850,8 @@ class InFlight:
         return min(self._way_on_m(world, here, v, ahead, latency_s, flown_on_path, join) for v, join in checks)
 
     def _headings_on(self, old_path, here) -> list[np.ndarray]:
-        """The unit headings of ``old_path`` where the vehicle at ``here`` may be flying it: its
-        legs within the acceptance radius of the point nearest ``here`` (the vehicle rounds a
-        waypoint within it, heading between its two legs: their mean too); none without a path."""
-        headings = _headings_at(old_path, here, float(self.monitor.settings.track_model.acceptance_radius_m))
-        if len(headings) > 1:
-            mean = headings[0] + headings[-1]
-            if float(np.hypot(*mean)) > 1e-9:
-                headings.append(mean / float(np.hypot(*mean)))
-        return headings
+        """replan.headings_near on ``old_path`` within the acceptance radius of the vehicle at ``here``."""
+        return headings_near(old_path, here, float(self.monitor.settings.track_model.acceptance_radius_m))
 
     def _learn_latency(self, delay_s: float) -> None:
         """The latency the replan allows for after a swap that took ``delay_s`` vehicle seconds: the

@@ -393,6 +393,31 @@ def way_on(settings: ReplanSettings, speed_m_s: float, integrator_m_s2=(0.0, 0.0
             "integrator_m_s2": tuple(integrator_m_s2), "window_s": settings.landing_window_s}
 
 
+def headings_at(path, here, reach_m: float) -> list[np.ndarray]:
+    """The unit headings of the legs of ``path`` within ``reach_m`` (arc length) of the point of it
+    nearest ``here``, in path order (at a waypoint with ``reach_m`` 0: the leg into it and the leg
+    out); none without a path or a position."""
+    if path is None or len(path) < 2 or here is None:
+        return []
+    line = np.asarray(path, float)
+    along = cumulative_length_m(line)
+    s_here = LineString(line).project(Point(float(here[0]), float(here[1])))
+    legs = [j for j in range(len(line) - 1)
+            if along[j + 1] > along[j] + 1e-9 and along[j] <= s_here + reach_m and along[j + 1] >= s_here - reach_m]
+    return [(line[j + 1] - line[j]) / (along[j + 1] - along[j]) for j in legs]
+
+
+def headings_near(path, here, reach_m: float) -> list[np.ndarray]:
+    """:func:`headings_at`, and where there are several (a vehicle rounding a waypoint within
+    ``reach_m``, heading between its two legs) the mean of the first and the last too."""
+    headings = headings_at(path, here, reach_m)
+    if len(headings) > 1:
+        mean = headings[0] + headings[-1]
+        if float(np.hypot(*mean)) > 1e-9:
+            headings.append(mean / float(np.hypot(*mean)))
+    return headings
+
+
 def way_on_clearance_m(scenario: Scenario, position_m, velocity_m_s, ahead, margin_m: float, settings: ReplanSettings,
                        *, latency_s: float, old_path=None, integrator_m_s2=(0.0, 0.0),
                        model: TrackModel | None = None) -> float:
@@ -405,8 +430,16 @@ def way_on_clearance_m(scenario: Scenario, position_m, velocity_m_s, ahead, marg
     upload lands): a first leg the replan passed, the builder refused ("its way on unchecked") and
     the late checks braked (PX4 pop-up campaign, 5 avoidable brakes of session 13)."""
     onto = np.vstack([np.asarray(position_m, float), np.asarray(ahead, float)])
-    join = way_on(settings, float(np.hypot(*velocity_m_s)), integrator_m_s2, model)
-    return first_leg_clearance_m(scenario, onto, velocity_m_s, margin_m, latency_s=latency_s, old_path=old_path, **join)
+    speed = float(np.hypot(*velocity_m_s))
+    join = way_on(settings, speed, integrator_m_s2, model)
+    # a vehicle rounding a bend of its old path may head along either leg (or between) when the
+    # mission lands; PX4's stop goes on along that heading (the late swap's check had asked this
+    # of the missions the replan and the builder had passed: "from here would cut", then a brake)
+    velocities = [tuple(velocity_m_s)]
+    if settings.rejoin_line and speed >= STOPPED_M_S and old_path is not None:
+        velocities += [tuple(h * speed) for h in headings_near(old_path, position_m, join["model"].acceptance_radius_m)]
+    return min(first_leg_clearance_m(scenario, onto, v, margin_m, latency_s=latency_s, old_path=old_path, **join)
+               for v in velocities)
 
 
 def _track_clearance_m(scenario: Scenario, track: np.ndarray, keep_m: float) -> float:

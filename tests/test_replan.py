@@ -347,6 +347,29 @@ def test_a_px4_first_leg_the_replan_passes_the_mission_builder_passes_too(case_i
     assert result.brake == (result.first_leg_clearance_m < 0)
 
 
+def test_a_px4_first_leg_the_replan_passes_keeps_the_margins_along_every_heading_the_late_checks_try():
+    # A vehicle rounding a bend of its old path (paper case6 seed 5 at 30 %: the next waypoint
+    # 0.19 m ahead, within PX4's acceptance radius) may head along either leg, or between, when the
+    # mission lands; the late swap's checks (inflight.InFlight._way_on_clearance_m) try each, and
+    # PX4's stop goes on along it. The replan had checked the velocity at the sample only: its
+    # first leg passed, and cut 0.14 m into a margin along one of the headings the late checks try.
+    scenario, zone, vehicle, remaining = popup_case("paper", "case6", 0.3, seed=5, back_m=3.0, radius=0.4)
+    model = track_model("px4", scenario.flight)
+    settings = ReplanSettings(rejoin_line=True, track_model=model, swap_latency_s=0.3)
+    result = replan(scenario, (zone,), vehicle, remaining, settings, seed=5)
+    world = replace(scenario, obstacles=scenario.obstacles + (zone,))
+    path = np.asarray(result.path)
+    onto = np.vstack([vehicle.position_m, path[result.takes_effect_index + 1:]])
+    old = np.vstack([vehicle.position_m, remaining])
+    legs = np.diff(old[:4], axis=0)  # the legs within the acceptance radius (replan.headings_near) and their mean
+    headings = [leg / np.hypot(*leg) for leg in legs] + [(legs[0] / np.hypot(*legs[0]) + legs[-1] / np.hypot(*legs[-1]))]
+    headings[-1] = headings[-1] / np.hypot(*headings[-1])
+    along = [first_leg_clearance_m(world, onto, tuple(h * vehicle.speed_m_s), scenario.margin_m, latency_s=0.3,
+                                   old_path=old, line_stop_m=px4_stop_m(vehicle.speed_m_s), model=model)
+             for h in headings]
+    assert result.brake or min(along) >= 0
+
+
 def test_a_px4_mission_held_until_due_has_its_line_checked_from_where_the_upload_lands_only():
     # InFlight holds a new mission back until it is due, so it takes effect within the upload's
     # last stretch of the latency (ReplanSettings.landing_window_s), not anywhere from the vehicle
