@@ -150,6 +150,10 @@ class ReplanSettings:
     # PX4: a swapped mission's first leg is the line from where it takes effect; the vehicle stops
     # its old motion first and comes back to that line (px4_stop_m, first_leg_track)
     rejoin_line: bool = False
+    # PX4: the new mission takes effect within this many seconds before the latency allowed for
+    # (the upload's: the caller holds a mission back until then, inflight.InFlight), so its line
+    # starts on that last stretch of the way flown on; None: anywhere from the vehicle on
+    landing_window_s: float | None = None
     # whose corner rule the first leg's flown track follows (PX4: mission.px4_track's, from the
     # vehicle's velocity, through the stop and back to the line; its acceptance radius the items')
     track_model: TrackModel = ARDUPILOT_TRACK
@@ -163,6 +167,8 @@ class ReplanSettings:
             validate.number(self.margin_m, "", 0.0, validate.MAX_MAP_EXTENT_M, what="margin_m")
         validate.number(self.decel_m_s2, "", 0.0, 100.0, what="decel_m_s2", low_open=True)
         validate.number(self.swap_latency_s, "", 0.0, 60.0, what="swap_latency_s")
+        if self.landing_window_s is not None:
+            validate.number(self.landing_window_s, "", 0.0, 60.0, what="landing_window_s")
         if not isinstance(self.track_model, TrackModel):
             raise InputError(f"track_model must be a TrackModel, got {self.track_model!r}")
 
@@ -353,22 +359,87 @@ def _nearest_on_segment(a: np.ndarray, b: np.ndarray, point: np.ndarray) -> np.n
 def first_leg_clearance_m(scenario: Scenario, path, velocity_m_s, margin_m: float,
                           latency_s: float = DEFAULT_SWAP_LATENCY_S, old_path=None,
                           corner_ahead_m: float | None = None, line_stop_m: float | None = None,
-                          model: TrackModel = ARDUPILOT_TRACK, integrator_m_s2=(0.0, 0.0)) -> float:
+                          model: TrackModel = ARDUPILOT_TRACK, integrator_m_s2=(0.0, 0.0),
+                          window_s: float | None = None) -> float:
     """How far the predicted flown first leg stays outside what it must keep from the obstacles:
     ``margin_m`` less FLOWN_TOLERANCE_M (what every mission's predicted flown track keeps), or,
     from an obstacle the vehicle is already nearer than that (a flown track may use part of the
     margin), its present distance: the first leg may not bring it any closer. >= 0 passes;
     negative by how much it cuts in. With ``line_stop_m`` (PX4) the line starts wherever the
-    upload lands within the latency: both ends of that stretch are checked."""
+    upload lands within the latency: both ends of that stretch are checked, ``latency_s`` and
+    ``window_s`` before it (None: the vehicle itself, latency 0)."""
     if not scenario.obstacles:
         return math.inf
     cruise = float(scenario.flight.speed_m_s)
     tracks = [first_leg_track(path, velocity_m_s, latency_s, old_path, corner_ahead_m, line_stop_m, model, cruise,
                               integrator_m_s2)]
-    if line_stop_m is not None and latency_s > 0:
-        tracks.append(first_leg_track(path, velocity_m_s, 0.0, old_path, corner_ahead_m, line_stop_m, model, cruise,
-                                      integrator_m_s2))
+    earliest_s = 0.0 if window_s is None else max(latency_s - window_s, 0.0)
+    if line_stop_m is not None and latency_s > earliest_s:
+        tracks.append(first_leg_track(path, velocity_m_s, earliest_s, old_path, corner_ahead_m, line_stop_m, model,
+                                      cruise, integrator_m_s2))
     return min(_track_clearance_m(scenario, track, model.required_clearance_m(margin_m)) for track in tracks)
+
+
+def way_on(settings: ReplanSettings, speed_m_s: float, integrator_m_s2=(0.0, 0.0), model: TrackModel | None = None) -> dict:
+    """How a vehicle at ``speed_m_s`` turns onto a new mission, as :func:`first_leg_clearance_m`
+    takes it (its keyword arguments): ArduPilot's restart at its stopping point
+    (:func:`restart_fly_on_m`), PX4's stop and rejoin of the line (:func:`px4_stop_m`) from its
+    velocity integrator, on ``model`` (default: the settings' track model), its line starting
+    within ``settings.landing_window_s`` before the latency."""
+    moving = speed_m_s >= STOPPED_M_S
+    fly_on = restart_fly_on_m(speed_m_s, settings.decel_m_s2) if settings.restart_at_stopping_point and moving else None
+    return {"corner_ahead_m": fly_on, "line_stop_m": px4_stop_m(speed_m_s) if settings.rejoin_line else None,
+            "model": settings.track_model if model is None else model,
+            "integrator_m_s2": tuple(integrator_m_s2), "window_s": settings.landing_window_s}
+
+
+def headings_at(path, here, reach_m: float) -> list[np.ndarray]:
+    """The unit headings of the legs of ``path`` within ``reach_m`` (arc length) of the point of it
+    nearest ``here``, in path order (at a waypoint with ``reach_m`` 0: the leg into it and the leg
+    out); none without a path or a position."""
+    if path is None or len(path) < 2 or here is None:
+        return []
+    line = np.asarray(path, float)
+    along = cumulative_length_m(line)
+    s_here = LineString(line).project(Point(float(here[0]), float(here[1])))
+    legs = [j for j in range(len(line) - 1)
+            if along[j + 1] > along[j] + 1e-9 and along[j] <= s_here + reach_m and along[j + 1] >= s_here - reach_m]
+    return [(line[j + 1] - line[j]) / (along[j + 1] - along[j]) for j in legs]
+
+
+def headings_near(path, here, reach_m: float) -> list[np.ndarray]:
+    """:func:`headings_at`, and where there are several (a vehicle rounding a waypoint within
+    ``reach_m``, heading between its two legs) the mean of the first and the last too."""
+    headings = headings_at(path, here, reach_m)
+    if len(headings) > 1:
+        mean = headings[0] + headings[-1]
+        if float(np.hypot(*mean)) > 1e-9:
+            headings.append(mean / float(np.hypot(*mean)))
+    return headings
+
+
+def way_on_clearance_m(scenario: Scenario, position_m, velocity_m_s, ahead, margin_m: float, settings: ReplanSettings,
+                       *, latency_s: float, old_path=None, integrator_m_s2=(0.0, 0.0),
+                       model: TrackModel | None = None) -> float:
+    """:func:`first_leg_clearance_m` of the way from a vehicle at ``position_m`` moving at
+    ``velocity_m_s`` onto ``ahead`` (the new mission's waypoints from the one it flies first),
+    flying ``old_path`` on for ``latency_s`` first, turning as :func:`way_on` says. The one
+    way-on model: the replan's first-leg check (``replan``) and the mission builder's
+    (inflight.InFlight) both ask it. The replan had checked the line from where the mission takes
+    effect only, the builder both ends of the stretch it may land on (PX4's line starts where the
+    upload lands): a first leg the replan passed, the builder refused ("its way on unchecked") and
+    the late checks braked (PX4 pop-up campaign, 5 avoidable brakes of session 13)."""
+    onto = np.vstack([np.asarray(position_m, float), np.asarray(ahead, float)])
+    speed = float(np.hypot(*velocity_m_s))
+    join = way_on(settings, speed, integrator_m_s2, model)
+    # a vehicle rounding a bend of its old path may head along either leg (or between) when the
+    # mission lands; PX4's stop goes on along that heading (the late swap's check had asked this
+    # of the missions the replan and the builder had passed: "from here would cut", then a brake)
+    velocities = [tuple(velocity_m_s)]
+    if settings.rejoin_line and speed >= STOPPED_M_S and old_path is not None:
+        velocities += [tuple(h * speed) for h in headings_near(old_path, position_m, join["model"].acceptance_radius_m)]
+    return min(first_leg_clearance_m(scenario, onto, v, margin_m, latency_s=latency_s, old_path=old_path, **join)
+               for v in velocities)
 
 
 def _track_clearance_m(scenario: Scenario, track: np.ndarray, keep_m: float) -> float:
@@ -433,15 +504,19 @@ def replan(scenario: Scenario, zones, vehicle: VehicleState, remaining_m, settin
     velocity = u * vehicle.speed_m_s if moving and not inside else np.zeros(2)
     search = _Search(world, zones, margin, settings, seed)
     path, how = search.best(start, ahead)
-    line_stop = px4_stop_m(vehicle.speed_m_s) if settings.rejoin_line else None
-    join = _Join(world, velocity, margin, taking_effect if fly_on > 0 and not inside else None, fly_on, line_stop,
-                 settings.track_model, vehicle.integrator_m_s2 if moving and not inside else (0.0, 0.0))
+    # the first leg checked as the mission builder checks it: from the vehicle, its old path flown
+    # on for the latency (an escape, or a vehicle at rest: from the start, at rest)
+    flies_on = moving and not inside
+    join = _Join(world, margin, settings, p if flies_on else start,
+                 np.asarray(vehicle.velocity_m_s, float) if flies_on else np.zeros(2),
+                 settings.swap_latency_s if flies_on else 0.0, old if flies_on else None,
+                 vehicle.integrator_m_s2 if flies_on else (0.0, 0.0))
     leg = join.clearance_m(path)
     lead_in = False
     if leg < 0 and moving and not inside:
         candidate = _with_lead_in(search, world, start, ahead, velocity, margin, join)
         if candidate is not None:
-            path, leg, lead_in, how = candidate[0], candidate[1], True, candidate[2] + ", with a lead-in point"
+            path, leg, how, lead_in = candidate
     brake = leg < 0 and moving
     reason = (f"the first leg would cut {-leg:.3f} m into the margin from {vehicle.speed_m_s:.2f} m/s: "
               "brake, then replan" if brake else how)
@@ -497,32 +572,27 @@ def _require_connected(world: Scenario, zones: tuple[Obstacle, ...], start, goal
 
 @dataclass(frozen=True)
 class _Join:
-    """The first-leg check of a new path from its start: the corner-cut blend from there, or, with
-    ``taking_effect`` (ArduPilot's restart: the start is its stopping point, ``fly_on_m`` on from
-    where the mission takes effect), the straight fly-on from there to the start included, and the
-    corner at the start; with ``line_stop_m`` (PX4's rejoin) the stop and the way back to the line."""
+    """The first-leg check of a new path (its start, then the new mission): :func:`way_on_clearance_m`
+    from the vehicle at ``position`` moving at ``velocity``, its ``old_path`` flown on for
+    ``latency_s`` first, as the mission builder checks the way onto the mission made of it."""
 
     world: Scenario
-    velocity: np.ndarray
     margin: float
-    taking_effect: np.ndarray | None = None
-    fly_on_m: float = 0.0
-    line_stop_m: float | None = None
-    model: TrackModel = ARDUPILOT_TRACK
+    settings: ReplanSettings
+    position: np.ndarray
+    velocity: np.ndarray
+    latency_s: float = 0.0
+    old_path: np.ndarray | None = None
     integrator_m_s2: tuple[float, float] = (0.0, 0.0)  # PX4's, for its rejoin (VehicleState)
 
     def clearance_m(self, path) -> float:
-        path = np.asarray(path, float)
-        if self.taking_effect is None:
-            return first_leg_clearance_m(self.world, path, self.velocity, self.margin, latency_s=0.0,
-                                         line_stop_m=self.line_stop_m, model=self.model,
-                                         integrator_m_s2=self.integrator_m_s2)
-        return first_leg_clearance_m(self.world, np.vstack([self.taking_effect, path[1:]]), self.velocity,
-                                     self.margin, latency_s=0.0, corner_ahead_m=self.fly_on_m)
+        return way_on_clearance_m(self.world, self.position, self.velocity, np.asarray(path, float)[1:], self.margin,
+                                  self.settings, latency_s=self.latency_s, old_path=self.old_path,
+                                  integrator_m_s2=self.integrator_m_s2)
 
 
 def _with_lead_in(search, world: Scenario, start, ahead, velocity, margin: float, join: _Join):
-    """(path, first-leg clearance, how) through the turn point, when that one passes; else None."""
+    """(path, first-leg clearance, how, True) through the turn point, when that one passes; else None."""
     lead = turn_point(start, velocity, latency_s=0.0)
     if not segments_clear(world, start[None, :], lead[None, :], margin)[0]:
         return None
@@ -530,7 +600,7 @@ def _with_lead_in(search, world: Scenario, start, ahead, velocity, margin: float
     candidate = np.vstack([start, tail])
     leg = join.clearance_m(candidate)
     if leg >= 0 and path_is_clear(world, candidate, margin):
-        return candidate, leg, how
+        return candidate, leg, how + ", with a lead-in point", True
     return None
 
 

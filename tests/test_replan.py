@@ -10,6 +10,7 @@ import shapely
 from habc_mission.errors import InputError, NoPathError
 from habc_mission.geometry import path_is_clear
 from habc_mission.mission.corner_cut import TrackModel, blend_half_length_m
+from habc_mission.mission.items import track_model
 from habc_mission.planning import roadmap
 from habc_mission.planning.exact import shortest_path
 from habc_mission.planning.plan import PlannerSettings, plan
@@ -322,6 +323,76 @@ def test_px4s_rejoin_is_flown_at_px4s_gains_and_swings_past_the_line(open_map):
     world = replace(open_map, obstacles=(circle("post", (7.8, 9.72), 0.05),))
     assert first_leg_clearance_m(world, west, (0.0, 1.0), 0.2, latency_s=0.0, line_stop_m=stop) >= 0
     assert first_leg_clearance_m(world, west, (0.0, 1.0), 0.2, latency_s=0.0, line_stop_m=stop, model=PX4) < 0
+
+
+@pytest.mark.parametrize("case_id, seed, fraction, back_m, latency_s", [
+    ("case1", 0, 0.6, 3.0, 0.8), ("case1", 0, 0.6, 2.0, 0.3), ("case6", 16, 0.3, 3.0, 0.3)])
+def test_a_px4_first_leg_the_replan_passes_the_mission_builder_passes_too(case_id, seed, fraction, back_m, latency_s):
+    # The mission builder (inflight.InFlight._from_here) checks the way onto the new mission from
+    # the vehicle, its old path flown on for the latency, the line from both ends of that stretch
+    # (PX4's starts where the upload lands). The replan had checked it from where the mission takes
+    # effect only: these first legs passed it and cut the builder's by 0.06-0.14 m (main's PX4
+    # pop-up campaign: "made as planned, its way on unchecked", then the late checks braked).
+    scenario, zone, vehicle, remaining = popup_case("paper", case_id, fraction, seed=seed, back_m=back_m, radius=0.4)
+    model = track_model("px4", scenario.flight)
+    settings = ReplanSettings(rejoin_line=True, track_model=model, swap_latency_s=latency_s)
+    result = replan(scenario, (zone,), vehicle, remaining, settings, seed=seed)
+    world = replace(scenario, obstacles=scenario.obstacles + (zone,))
+    path = np.asarray(result.path)
+    onto = np.vstack([vehicle.position_m, path[result.takes_effect_index + 1:]])
+    old = np.vstack([vehicle.position_m, remaining])
+    builders = first_leg_clearance_m(world, onto, vehicle.velocity_m_s, scenario.margin_m, latency_s=latency_s,
+                                     old_path=old, line_stop_m=px4_stop_m(vehicle.speed_m_s), model=model)
+    assert result.brake or (result.first_leg_clearance_m >= 0 and builders >= 0)
+    assert result.brake == (result.first_leg_clearance_m < 0)
+
+
+def test_a_px4_first_leg_the_replan_passes_keeps_the_margins_along_every_heading_the_late_checks_try():
+    # A vehicle rounding a bend of its old path (paper case6 seed 5 at 30 %: the next waypoint
+    # 0.19 m ahead, within PX4's acceptance radius) may head along either leg, or between, when the
+    # mission lands; the late swap's checks (inflight.InFlight._way_on_clearance_m) try each, and
+    # PX4's stop goes on along it. The replan had checked the velocity at the sample only: its
+    # first leg passed, and cut 0.14 m into a margin along one of the headings the late checks try.
+    scenario, zone, vehicle, remaining = popup_case("paper", "case6", 0.3, seed=5, back_m=3.0, radius=0.4)
+    model = track_model("px4", scenario.flight)
+    settings = ReplanSettings(rejoin_line=True, track_model=model, swap_latency_s=0.3)
+    result = replan(scenario, (zone,), vehicle, remaining, settings, seed=5)
+    world = replace(scenario, obstacles=scenario.obstacles + (zone,))
+    path = np.asarray(result.path)
+    onto = np.vstack([vehicle.position_m, path[result.takes_effect_index + 1:]])
+    old = np.vstack([vehicle.position_m, remaining])
+    legs = np.diff(old[:4], axis=0)  # the legs within the acceptance radius (replan.headings_near) and their mean
+    headings = [leg / np.hypot(*leg) for leg in legs] + [(legs[0] / np.hypot(*legs[0]) + legs[-1] / np.hypot(*legs[-1]))]
+    headings[-1] = headings[-1] / np.hypot(*headings[-1])
+    along = [first_leg_clearance_m(world, onto, tuple(h * vehicle.speed_m_s), scenario.margin_m, latency_s=0.3,
+                                   old_path=old, line_stop_m=px4_stop_m(vehicle.speed_m_s), model=model)
+             for h in headings]
+    assert result.brake or min(along) >= 0
+
+
+def test_a_px4_mission_held_until_due_has_its_line_checked_from_where_the_upload_lands_only():
+    # InFlight holds a new mission back until it is due, so it takes effect within the upload's
+    # last stretch of the latency (ReplanSettings.landing_window_s), not anywhere from the vehicle
+    # on: the line from the vehicle itself, rounding the office's corner, would cut 0.12 m into its
+    # margin and brake (warehouse office-to-forklift seed 7 at 30 %), the line from where it lands
+    # keeps the margins; and the builder's check, with the same window, passes that first leg.
+    scenario, zone, vehicle, remaining = popup_case("warehouse", "office-to-forklift", 0.3, seed=7, back_m=3.0,
+                                                    radius=0.4)
+    model = track_model("px4", scenario.flight)
+    anywhere = ReplanSettings(rejoin_line=True, track_model=model, swap_latency_s=0.8)
+    assert replan(scenario, (zone,), vehicle, remaining, anywhere, seed=7).brake
+    held = replace(anywhere, landing_window_s=0.15)
+    result = replan(scenario, (zone,), vehicle, remaining, held, seed=7)
+    assert not result.brake and result.first_leg_clearance_m >= 0
+    world = replace(scenario, obstacles=scenario.obstacles + (zone,))
+    path = np.asarray(result.path)
+    onto = np.vstack([vehicle.position_m, path[result.takes_effect_index + 1:]])
+    old = np.vstack([vehicle.position_m, remaining])
+    line_stop = px4_stop_m(vehicle.speed_m_s)
+    assert first_leg_clearance_m(world, onto, vehicle.velocity_m_s, scenario.margin_m, latency_s=0.8, old_path=old,
+                                 line_stop_m=line_stop, model=model, window_s=0.15) >= 0
+    assert first_leg_clearance_m(world, onto, vehicle.velocity_m_s, scenario.margin_m, latency_s=0.8, old_path=old,
+                                 line_stop_m=line_stop, model=model) < 0
 
 
 def test_replan_settings_take_only_a_track_model():
