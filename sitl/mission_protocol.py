@@ -83,6 +83,12 @@ class MissionBehaviour:
     min_current_seq: int = 0
     # PX4 takes the item flagged current=1 in an upload as the current item; ArduPilot starts at 1.
     current_from_upload: bool = False
+    # MISSION_SET_CURRENT answered with MISSION_CURRENT at once: ArduPilot's "ack" of the message
+    # (GCS_Common.cpp:696-710). PX4 stores the seq (handle_mission_set_current, mavlink_mission.cpp:
+    # 687-697 -> update_active_mission, :163), so the navigator's result that follows equals it and
+    # sends nothing (:501-509): the seq shows in the next 1 Hz MISSION_CURRENT (_slow_rate_limiter,
+    # mavlink_mission.h:147; recorded: tests/data/traces/px4-set-current.tlog), here the telemetry's.
+    set_current_answered: bool = True
     # MISSION_WRITE_PARTIAL_LIST (ArduPilot supports it, PX4 answers UNSUPPORTED).
     partial_write: bool = False
     # Which record the autopilot keeps of an item (sitl/storage.py MODELS); None: as sent.
@@ -143,7 +149,7 @@ ARDUPILOT = MissionBehaviour(
 )
 PX4 = MissionBehaviour(
     name="px4", home_at_seq0=False, upload_request=REQUEST_LEGACY_FIRST, download_non_int_frames=False,
-    item_timeout_s=0.25, max_retries=20, current_from_upload=True, storage_model="px4",
+    item_timeout_s=0.25, max_retries=20, current_from_upload=True, set_current_answered=False, storage_model="px4",
     reacks_repeated_last_item=True, acks_in_transfer_type=True, one_transfer=True, unknown_type_is_empty=True,
     capacity=MappingProxyType({MISSION: 2000, FENCE: 1000, RALLY: 1000}),
 )
@@ -310,16 +316,18 @@ class MissionProtocol:
             if self.behaviour.one_transfer:
                 self._status(_C.MAV_SEVERITY_CRITICAL, "Operation timeout")
 
-    def set_current(self, seq: int) -> bool:
-        """MISSION_SET_CURRENT / MAV_CMD_DO_SET_MISSION_CURRENT: broadcast MISSION_CURRENT on success,
-        a STATUSTEXT on failure (spec "Set Current Mission Item")."""
+    def set_current(self, seq: int, *, answer: bool = True) -> bool:
+        """MISSION_SET_CURRENT / MAV_CMD_DO_SET_MISSION_CURRENT: broadcast MISSION_CURRENT on success
+        (``answer``; else it shows in the next periodic one), a STATUSTEXT on failure (spec "Set
+        Current Mission Item")."""
         with self._lock:
             count = self.store.count(MISSION)
             if not (self.behaviour.min_current_seq <= seq < count):
                 self._status(_C.MAV_SEVERITY_WARNING, f"Mission item {seq} does not exist")
                 return False
             self.store.set_current(seq, requested=True)
-            self._send_all(self.mission_current_message())
+            if answer:
+                self._send_all(self.mission_current_message())
             return True
 
     def mission_current_message(self) -> Any:
@@ -742,7 +750,7 @@ class MissionProtocol:
         self._ack(link, msg, ACCEPTED, mission_type)
 
     def _on_set_current(self, msg: Any, link: Any) -> None:
-        self.set_current(int(msg.seq))
+        self.set_current(int(msg.seq), answer=self.behaviour.set_current_answered)
 
     def _on_partial(self, msg: Any, link: Any) -> None:
         self._ack(link, msg, _C.MAV_MISSION_UNSUPPORTED, _mission_type(msg))

@@ -22,6 +22,9 @@ Needs the variables of sitl/real.py. Writes, per autopilot:
         while the first downloads, which asks on to one past the old count
     AUTOPILOT-unknown-types.tlog          every mission message with mission_type 5, then a download;
         MISSION_CLEAR_ALL of MAV_MISSION_TYPE_ALL, then a download
+    px4-set-current.tlog                  (PX4) MISSION_SET_CURRENT SET_CURRENT_TRIES times (at other
+        points of PX4's second, SET_CURRENT_PHASE_S apart), each followed by listening until MISSION_CURRENT shows its seq and by a read-back; then an upload
+        with another item flagged current, a read-back, and listening until MISSION_CURRENT shows it
 Each tlog keeps both directions of the mission protocol, STATUSTEXT, MISSION_CURRENT and a heartbeat
 every 2 s per sender.
 """
@@ -249,6 +252,30 @@ def current_after_upload(rec: Recorder, home, autopilot: str) -> None:
     rec.listen(SETTLE_CURRENT_S)
 
 
+SET_CURRENT_TRIES = 6
+SET_CURRENT_WAIT_S = 2.0  # longer than PX4's 1 Hz MISSION_CURRENT (mavlink_mission.h _slow_rate_limiter)
+SET_CURRENT_PHASE_S = 0.17  # each try waits this much longer first: the tries fall at other points of that second
+
+
+def set_current(rec: Recorder, home, autopilot: str) -> None:
+    """How soon MISSION_CURRENT confirms a MISSION_SET_CURRENT (PX4 sends it at once only when the
+    navigator's mission result differs from what the set-current already stored,
+    mavlink_mission.cpp:163, :501-509; else at 1 Hz), what a read-back flags current then, and the
+    same for an upload whose items flag another one current (:1235, :1256)."""
+    items = uploaded_mission(rec, home, autopilot, legs=3)
+    shows = lambda seq: lambda m: m.get_type() == "MISSION_CURRENT" and m.seq == seq  # noqa: E731
+    for k in range(SET_CURRENT_TRIES):
+        seq = 2 if k % 2 == 0 else 1
+        rec.listen(k * SET_CURRENT_PHASE_S)
+        rec.send(mav.MAVLink_mission_set_current_message(*rec.target, seq))
+        rec.listen(SET_CURRENT_WAIT_S, until=shows(seq))
+        rec.download(len(items))
+    new = [fields[:3] + (int(fields[0] == 3),) + fields[4:] for fields in mission(home, autopilot, legs=3, spacing=2)]
+    rec.upload(new)
+    rec.download(len(new))
+    rec.listen(SET_CURRENT_WAIT_S, until=shows(3))
+
+
 def _asked_for_an_item(answers) -> bool:
     return any(m.get_type() in ("MISSION_REQUEST", "MISSION_REQUEST_INT") for m in answers)
 
@@ -336,8 +363,8 @@ def unknown_types(rec: Recorder, home, autopilot: str) -> None:
 EXCHANGES = {"overlapping-downloads": overlapping_downloads, "overlapping-transfers": overlapping_transfers,
              "current-after-upload": current_after_upload, "ack-lost-then-upload": ack_lost_then_upload,
              "request-past-end": request_past_end, "upload-during-download": upload_during_download,
-             "unknown-types": unknown_types}
-ONLY = {"current-after-upload": ("ardupilot",)}
+             "unknown-types": unknown_types, "set-current": set_current}
+ONLY = {"current-after-upload": ("ardupilot",), "set-current": ("px4",)}
 
 
 def case1_home() -> tuple[float, float, float, float]:

@@ -162,3 +162,76 @@ def test_ardupilot_reports_mission_current_0_until_a_mission_starts(make_emulato
                 f"after the {kind}: the emulator's read-back flags {flagged} current, the real one none")
     finally:
         conn.close()
+
+
+# PX4 confirms a MISSION_SET_CURRENT only with its next 1 Hz MISSION_CURRENT: the set-current stores
+# the seq (mavlink_mission.cpp:687-697 -> update_active_mission, :163), so the navigator's result
+# that follows equals it and nothing goes out at once (:501-509). Recorded on PX4 1.15.4 SIH: six
+# set-currents at other points of its second were confirmed 0.2-0.9 s later, every MISSION_CURRENT
+# 1.0 s after the one before; a read-back flags the seq current (:369, :382), and so it does the
+# item an upload flags current (:1235, :1256). The emulator had answered each set-current at once.
+SET_CURRENT = TRACES / "px4-set-current.tlog"
+PERIOD_GAP_S = 0.9  # the least gap between two of PX4's 1 Hz MISSION_CURRENTs (recorded: 1.006 s)
+
+
+def recorded_set_currents(path: Path) -> tuple[list[tuple[int, float]], float]:
+    """Each MISSION_SET_CURRENT of the recording (its seq, the seconds to the first MISSION_CURRENT
+    showing it), and the least gap between two MISSION_CURRENTs."""
+    log = mavutil.mavlink_connection(str(path), dialect="ardupilotmega")
+    tries: list[tuple[int, float]] = []
+    pending, last_current_s, least_gap_s = None, None, float("inf")
+    while (msg := log.recv_match()) is not None:
+        if msg.get_type() == "MISSION_SET_CURRENT" and msg.get_srcSystem() == GCS_SYSTEM_ID:
+            pending = (msg.seq, msg._timestamp)
+        elif msg.get_type() == "MISSION_CURRENT":
+            if last_current_s is not None:
+                least_gap_s = min(least_gap_s, msg._timestamp - last_current_s)
+            last_current_s = msg._timestamp
+            if pending is not None and msg.seq == pending[0]:
+                tries.append((pending[0], msg._timestamp - pending[1]))
+                pending = None
+    return tries, least_gap_s
+
+
+def _set_current_answer(conn, seq: int, marker: int) -> tuple[bool, float]:
+    """MISSION_SET_CURRENT ``seq`` then a TIMESYNC: whether MISSION_CURRENT ``seq`` came before the
+    TIMESYNC's answer (at once), and the wall seconds until it came."""
+    sent_s = time.monotonic()
+    conn.mav.mission_set_current_send(1, 1, seq)
+    conn.mav.timesync_send(0, marker)
+    at_once, synced = False, False
+    while time.monotonic() - sent_s < ANSWER_TIMEOUT_S:
+        msg = conn.recv_match(type=["MISSION_CURRENT", "TIMESYNC"], blocking=True, timeout=ANSWER_TIMEOUT_S)
+        assert msg is not None, "the emulator went silent after MISSION_SET_CURRENT"
+        if msg.get_type() == "TIMESYNC":
+            synced = synced or msg.ts1 == marker
+        elif msg.seq == seq:
+            return not synced, time.monotonic() - sent_s
+    raise AssertionError(f"no MISSION_CURRENT {seq} within {ANSWER_TIMEOUT_S:g} s of MISSION_SET_CURRENT")
+
+
+def test_px4_confirms_a_set_current_with_its_next_periodic_mission_current(make_emulator):
+    trace = read_trace(SET_CURRENT)
+    tries, least_gap_s = recorded_set_currents(SET_CURRENT)
+    assert len(tries) == 6 and least_gap_s >= PERIOD_GAP_S and max(s for _, s in tries) > 0.5, tries
+    emu = make_emulator(autopilot="px4", speedup=1.0, home=_home(trace))
+    conn = gcs_connect(emu.tcp_port)
+    try:
+        assert replay_upload(conn, trace.uploads[0]) == 0
+        answers = []
+        for k, (seq, _) in enumerate(tries):
+            time.sleep(0.17 * k)  # at other points of the emulator's second, as recorded
+            answers.append(_set_current_answer(conn, seq, marker=100 + k))
+            flagged = [item.seq for item in download(conn, 0) if item.current]
+            assert flagged == [seq], f"after MISSION_SET_CURRENT {seq} the read-back flags {flagged}, the real one [{seq}]"
+        # one may fall on the periodic message by chance; the real PX4 answered none at once
+        assert sum(at_once for at_once, _ in answers) <= 1, f"answered at once: {answers}"
+        assert all(took_s <= 1.0 + 0.2 for _, took_s in answers), answers
+        # the upload flagging its last item current: the read-back flags it, as the real one's
+        upload = trace.uploads[1]
+        flagged_up = [item.seq for item in upload.items if item.current]
+        assert replay_upload(conn, upload) == 0 and flagged_up == [3]
+        assert [item.seq for item in download(conn, 0) if item.current] == flagged_up
+        assert [item.seq for item in upload.readback.items if item.current] == flagged_up
+    finally:
+        conn.close()

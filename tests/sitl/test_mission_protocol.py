@@ -724,10 +724,15 @@ def test_set_current(behaviour, good, bad):
     v.upload([waypoint(i) for i in range(3)], link)
     v.broadcast.take()
     v.rx(mavlink2.MAVLink_mission_set_current_message(1, 1, good), link)
-    (current,) = v.broadcast.take()
-    assert current.get_type() == "MISSION_CURRENT" and current.seq == good
     assert v.store.current_seq == good
-    assert current.total == (2 if behaviour.home_at_seq0 else 3)
+    if behaviour.set_current_answered:  # ArduPilot answers at once (GCS_Common.cpp:696-710)
+        (current,) = v.broadcast.take()
+        assert current.get_type() == "MISSION_CURRENT" and current.seq == good
+        assert current.total == (2 if behaviour.home_at_seq0 else 3)
+    else:  # PX4: the next periodic MISSION_CURRENT shows it (tests/sitl/test_exchange_replay.py)
+        assert v.broadcast.take() == []
+        current = v.proto.mission_current_message()
+        assert current.seq == good and current.total == 3
     v.rx(mavlink2.MAVLink_mission_set_current_message(1, 1, bad), link)
     (text,) = v.broadcast.take()
     assert text.get_type() == "STATUSTEXT" and v.store.current_seq == good

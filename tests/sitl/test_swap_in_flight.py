@@ -4,6 +4,7 @@ A 40 m north, back, land; half-way to A the same mission with A moved to B (N20,
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import replace
 from pathlib import Path
 
@@ -277,7 +278,12 @@ def test_set_current_right_after_an_upload_wins_over_the_uploads_restart(gcs):
     moved = (40.0, 10.0)  # the item at the old index changes, so ArduPilot's upload restarts it
     assert gcs.upload(no_current_flag(mission_items(emu, [moved, B, (0.0, 0.0)]))) == M.MAV_MISSION_ACCEPTED
     gcs.conn.mav.mission_set_current_send(1, 1, leg_seq(gcs) + 1)  # B, before any tick
-    gcs.wait("MISSION_CURRENT", f"MISSION_CURRENT.seq == {leg_seq(gcs) + 1}")
+    if emu.config.autopilot == "ardupilot":  # answered at once; PX4 shows it in its next 1 Hz MISSION_CURRENT
+        gcs.wait("MISSION_CURRENT", f"MISSION_CURRENT.seq == {leg_seq(gcs) + 1}")
+    else:  # stored when served, before any tick (mission_protocol.MissionBehaviour.set_current_answered)
+        deadline = time.monotonic() + 5.0
+        while emu.vehicle.store.current_seq != leg_seq(gcs) + 1 and time.monotonic() < deadline:
+            time.sleep(0.01)
     gcs.step(5.0)
     v = emu.vehicle
     assert v.store.current_seq == leg_seq(gcs) + 1
