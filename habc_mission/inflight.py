@@ -13,8 +13,8 @@ on along its old path before the new mission takes effect) is measured, not assu
 too little room to turn and it braked, where the swap took 0.1-0.5 vehicle s): at least
 MIN_SWAP_LATENCY_S, and at least LATENCY_FACTOR times the vehicle seconds a swap takes here, plus
 one position period: a replan and its mission made before the flight (``InFlight._dry_run_s``, the
-median of a few zones) plus a verified upload (a mission download timed before the flight,
-:func:`probe_link_s`, counted UPLOAD_DOWNLOADS times); at the emulator's speed-up every wall second
+median of a few zones) plus a swap's transfers (the flight's own mission uploaded again and read
+back before the flight, :func:`probe_link_s`); at the emulator's speed-up every wall second
 is ``speedup`` vehicle seconds. After every swap it is LATENCY_FACTOR times the sample-to-
 confirmation delay learnt from the swaps seen and that measurement, damped (swap_policy.learnt_s:
 one stall does not teach its whole length), never below the measured one. Where the replan for
@@ -39,10 +39,11 @@ Everything is on the flown map (``prepared.world``, the scenario ``prepared.scal
 the events' zones are scaled once here. Per action:
 
     Upload      the mission for the new path from where it takes effect (mission.items
-                plan_to_mission, on the map with the known zones), uploaded and read back
-                (client.upload_verified, link/steps.py) while in AUTO, then MISSION_SET_CURRENT to
-                its first waypoint (ArduPilot keeps flying a stale item outside WP submode
-                otherwise: docs/swap-measurements.md), and AUTO again if it had been stopped.
+                plan_to_mission, on the map with the known zones), uploaded and read back while
+                in AUTO and its first waypoint made current (link.steps.swap_mission): on PX4 the
+                upload flags it current and the read-back confirms it, else MISSION_SET_CURRENT
+                (ArduPilot keeps flying a stale item outside WP submode otherwise:
+                docs/swap-measurements.md); and AUTO again if it had been stopped.
                 A path the builder refuses while the vehicle flies on is replanned from where it
                 is then with a wider margin (SwapMonitor.on_refused); while it is held (also where
                 the watchdog braked during the making), the same once it is at rest; one it still
@@ -69,16 +70,19 @@ import numpy as np
 import shapely
 from shapely.geometry import LineString, Point
 
-from .errors import HabcError, LinkError, NoPathError
+from .errors import HabcError, LinkError, MissionRejected, NoPathError
 from .events import ZoneEvent, zone_command
 from .frames import geodetic_to_local, scale_scenario
 from .geometry import cumulative_length_m, nearest_obstacle, path_length_m
 from .link.client import POSITION_RATE_HZ
-from .link.connection import mavlink2
+from .link.connection import ARDUPILOT, mavlink2
 from .link.flight import NewMission, Paused, Sample
+from .link.items import MISSION, MissionItem
+from .link.mission_protocol import readback_verdict
+from .link.steps import swap_mission
 from .link.protocol import VehicleClient
 from .mission.corner_cut import CUT_CAP_M, blend_half_length_m
-from .mission.items import mission_path_m, plan_to_mission, track_model
+from .mission.items import for_autopilot, mission_path_m, plan_to_mission, track_model
 from .replan import (STOPPED_M_S, ReplanSettings, VehicleState, first_leg_clearance_m, flown_on, progress_along,
                      px4_stop_m, replan, restart_fly_on_m, with_fly_on)
 from .scenario import Obstacle, Scenario, circle_to_polygon
@@ -99,8 +103,10 @@ POSITION_PERIOD_S = 1.0 / POSITION_RATE_HZ
 MIN_SWAP_LATENCY_S = 2.0 / POSITION_RATE_HZ
 MAX_SWAP_LATENCY_S = 60.0  # the most ReplanSettings.swap_latency_s takes
 WATCHDOG_STEP_S = 0.05  # wall seconds between the watchdog's checks once the latency allowed for is spent
-UPLOAD_DOWNLOADS = 3.0  # a verified upload and set-current: about three mission downloads' round trips
-LINK_PROBES = 3  # mission downloads timed before the flight (probe_link_s)
+# a verified upload and set-current: about three mission downloads' round trips (probe_link_s where the
+# vehicle's mission is not the flight's, and the BRAKE's one round trip in _upload_watchdog)
+UPLOAD_DOWNLOADS = 3.0
+LINK_PROBES = 3  # mission downloads, and swaps' transfers, timed before the flight (probe_link_s)
 DRY_RUN_RADIUS_MARGINS = 1.75  # the dry run's zone: a circle of this many margins (0.35 m on the paper map)
 AHEAD_TOLERANCE_M = 0.05  # a committed point this close ahead of the vehicle counts as passed
 START_M = 0.2  # flown less than this of its path, no new mission yet: still taking off (_taking_off)
@@ -167,17 +173,38 @@ def point_at(path, s_m: float) -> np.ndarray:
     return np.array([np.interp(s_m, along, path[:, 0]), np.interp(s_m, along, path[:, 1])])
 
 
-def probe_link_s(client: VehicleClient, downloads: int = LINK_PROBES) -> float:
-    """Wall seconds one download of the vehicle's mission takes (before the flight: it changes
-    nothing): the fastest of ``downloads``, as a load spike can slow one many-fold (123 ms against
-    2-5 ms: the swap was then allowed 1.25 s where it took 0.1 s, and braked, its way on unchecked;
-    pop-up campaign, paper case8 seed 18 at 30 %)."""
-    times = []
-    for _ in range(downloads):
+def probe_link_s(client: VehicleClient, mission: list[MissionItem], probes: int = LINK_PROBES) -> tuple[float, float]:
+    """(one mission download, one swap's transfers): wall seconds, each the fastest of ``probes``,
+    as a load spike can slow one many-fold (123 ms against 2-5 ms: the swap was then allowed 1.25 s
+    where it took 0.1 s, and braked, its way on unchecked; pop-up campaign, paper case8 seed 18 at 30 %).
+
+    A swap's transfers are timed as a swap does them (link.steps.swap_mission): ``mission``, the
+    flight's own, uploaded again and read back, which before the flight changes nothing (PX4 does
+    not store a list it already has again, mavlink_mission.cpp:1255; ArduPilot stores the same
+    items and keeps its nav index until a mission starts, AP_Mission.h:569-572), and on ArduPilot
+    one round trip more for its MISSION_SET_CURRENT (a download's time over its count + 1 round
+    trips). Where the vehicle's mission is not ``mission`` (read back), nothing is uploaded: a
+    swap counts UPLOAD_DOWNLOADS downloads, which undercounts a real PX4's swap (its
+    MISSION_SET_CURRENT was confirmed only by the next 1 Hz MISSION_CURRENT, 0.5-0.7 s)."""
+    downloads, uploads, back = [], [], []
+    for _ in range(probes):
         began = time.monotonic()
-        client.download()
-        times.append(time.monotonic() - began)
-    return min(times)
+        back = client.download()
+        downloads.append(time.monotonic() - began)
+    download_s = min(downloads)
+    if len(back) != len(mission):
+        return download_s, UPLOAD_DOWNLOADS * download_s
+    try:
+        readback_verdict(mission, back, mission_type=MISSION, home_at_zero=client.home_is_item_zero,
+                         autopilot=client.autopilot)
+    except MissionRejected:
+        return download_s, UPLOAD_DOWNLOADS * download_s
+    for _ in range(probes):
+        began = time.monotonic()
+        client.upload_verified(list(mission))
+        uploads.append(time.monotonic() - began)
+    set_current_s = download_s / (len(back) + 1) if client.autopilot == ARDUPILOT else 0.0
+    return download_s, min(uploads) + set_current_s
 
 
 def scaled_events(events, scenario: Scenario, k: float) -> tuple[ZoneEvent, ...]:
@@ -246,6 +273,7 @@ class InFlight:
         self.swaps: list[Swapped] = []
         self.paused = False
         self.brake_unconfirmed = False  # the watchdog's brake was sent but not confirmed (_brake_now)
+        self.confirmed_by: list[str] = []  # how each swap was made current (link.steps.swap_mission)
         self.deferred: HabcError | None = None  # raised by finish() once the vehicle is home
         self.boot_offset_s: float | None = None  # the vehicle's time_boot at track time 0
         self.fed_s: float | None = None  # the last sample time the monitor was given
@@ -263,11 +291,11 @@ class InFlight:
         self.way_on_cuts = False
         # how this autopilot stops (swap_policy)
         self.policy: SwapPolicy = policy_for(client.autopilot)
-        link_s = probe_link_s(client)
-        self.upload_s = self.speedup * UPLOAD_DOWNLOADS * link_s  # vehicle seconds a verified upload takes
+        link_s, swap_s = probe_link_s(client, list(for_autopilot(prepared.mission, client.autopilot).items))
+        self.upload_s = self.speedup * swap_s  # vehicle seconds a swap's upload, read-back and set-current take
         replan_s, mission_s = self._dry_run_s()
         self.making_s = self.dry_making_s = self.speedup * mission_s
-        self.measured_s = self.speedup * (UPLOAD_DOWNLOADS * link_s + replan_s + mission_s)
+        self.measured_s = self.speedup * (swap_s + replan_s + mission_s)
         self.makings: list[float] = []  # vehicle s each in-flight making took (_learn_making)
         self.delays: list[float] = []  # vehicle s each swap took, sample to confirmation (_learn_latency)
         self.dry_latency_s = min(MAX_SWAP_LATENCY_S,
@@ -275,7 +303,8 @@ class InFlight:
         self._set_latency(self.dry_latency_s)
         say(f"in-flight replanning of {len(self.monitor.events)} zone event(s): the replan allows "
             f"{self.latency_s:.2f} s from an event to the new mission (a replan took {1000 * replan_s:.0f} ms and "
-            f"its mission {1000 * mission_s:.0f} ms, a mission download {1000 * link_s:.0f} ms, at speed-up "
+            f"its mission {1000 * mission_s:.0f} ms, a mission download {1000 * link_s:.0f} ms, a swap's upload "
+            f"{1000 * swap_s:.0f} ms, at speed-up "
             f"{self.speedup:g})")
 
     # ----- the observer
@@ -924,8 +953,7 @@ class InFlight:
         vehicle was held when the swap began (not if the upload's watch braked it meanwhile:
         :meth:`_upload_watchdog`)."""
         resumed = self.paused
-        self.client.upload_verified(list(items))
-        self.client.set_current(current)
+        self.confirmed_by.append(swap_mission(self.client, list(items), current))
         if resumed:
             self.client.set_mode("auto")
             self.paused = False

@@ -2,6 +2,7 @@
 both backends do them the same way:
 
     upload_verified(client, items, mission_type=MISSION) -> "uploaded 9 items, verified"
+    swap_mission(client, items, current_seq) -> "read-back" | "set-current"   a new mission, made current
     wait_home(client, timeout_s) -> (lat_deg, lon_deg, alt_m)      home, waiting while it has none
     steady_position(client, ...) -> FlightEvent                     position once it stays put
     start_flight(client, altitude_m=...)                           into the mission (ArduPilot: GUIDED
@@ -13,11 +14,12 @@ import collections
 import math
 import queue
 import time
+from dataclasses import replace
 
 import numpy as np
 
 from ..errors import CommandRejected, LinkError, LinkTimeout, VehicleFailsafe
-from .connection import ARDUPILOT
+from .connection import ARDUPILOT, PX4
 from .items import MISSION, MissionItem
 from .mission_protocol import readback_verdict
 from .protocol import FlightEvent, VehicleClient
@@ -47,6 +49,33 @@ def upload_verified(client: VehicleClient, items: list[MissionItem], *, mission_
     back = client.download(mission_type=mission_type, expect_count=len(items))
     return readback_verdict(items, back, mission_type=mission_type, home_at_zero=client.home_is_item_zero,
                             autopilot=client.autopilot)
+
+
+def swap_mission(client: VehicleClient, items: list[MissionItem], current_seq: int) -> str:
+    """Upload and verify ``items`` and make item ``current_seq`` current, the quickest way the
+    autopilot confirms; how it was confirmed: "read-back" or "set-current".
+
+    PX4 1.15.4 takes the item flagged current in an upload as its current one
+    (mavlink_mission.cpp:1235 ``_transfer_current_seq``, update_active_mission at :1256) and a
+    download flags the current item (:369, :382), so one upload and its read-back make and confirm
+    the swap (~10 ms on PX4 SIH); MISSION_CURRENT confirms a MISSION_SET_CURRENT only at 1 Hz, as
+    the set-current itself stores the seq the navigator then reports (:163, :501-509; recorded:
+    tests/data/traces/px4-set-current.tlog), 0-1 s while the vehicle already flies the new item.
+    Where the read-back does not flag it (a list the vehicle already has is not stored again,
+    :1255), and on ArduPilot (it answers MISSION_SET_CURRENT at once; an upload keeps its nav
+    index: sitl/mission_protocol.py _finish), MISSION_SET_CURRENT."""
+    if client.autopilot == PX4:
+        flagged = [replace(item, current=int(item.seq == current_seq)) for item in items]
+        client.upload(flagged)
+        back = client.download(expect_count=len(flagged))
+        readback_verdict(flagged, back, mission_type=MISSION, home_at_zero=client.home_is_item_zero,
+                         autopilot=client.autopilot)
+        if [item.seq for item in back if item.current] == [current_seq]:
+            return "read-back"
+    else:
+        upload_verified(client, items)
+    client.set_current(current_seq)
+    return "set-current"
 
 
 def wait_home(client: VehicleClient, *, timeout_s: float) -> tuple[float, float, float]:
