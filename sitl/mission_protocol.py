@@ -89,6 +89,11 @@ class MissionBehaviour:
     # sends nothing (:501-509): the seq shows in the next 1 Hz MISSION_CURRENT (_slow_rate_limiter,
     # mavlink_mission.h:147; recorded: tests/data/traces/px4-set-current.tlog), here the telemetry's.
     set_current_answered: bool = True
+    # PX4 stores an uploaded MISSION list only when its CRC differs from the stored one's (mavlink_
+    # mission.cpp:1254-1257; crc32_for_mission_item, :1869-1888, counts neither seq nor current):
+    # the same items again leave the list and its current item as they were, whatever the upload
+    # flagged current. ArduPilot stores every upload.
+    keeps_an_identical_list: bool = False
     # MISSION_WRITE_PARTIAL_LIST (ArduPilot supports it, PX4 answers UNSUPPORTED).
     partial_write: bool = False
     # Which record the autopilot keeps of an item (sitl/storage.py MODELS); None: as sent.
@@ -149,7 +154,8 @@ ARDUPILOT = MissionBehaviour(
 )
 PX4 = MissionBehaviour(
     name="px4", home_at_seq0=False, upload_request=REQUEST_LEGACY_FIRST, download_non_int_frames=False,
-    item_timeout_s=0.25, max_retries=20, current_from_upload=True, set_current_answered=False, storage_model="px4",
+    item_timeout_s=0.25, max_retries=20, current_from_upload=True, set_current_answered=False,
+    keeps_an_identical_list=True, storage_model="px4",
     reacks_repeated_last_item=True, acks_in_transfer_type=True, one_transfer=True, unknown_type_is_empty=True,
     capacity=MappingProxyType({MISSION: 2000, FENCE: 1000, RALLY: 1000}),
 )
@@ -488,7 +494,9 @@ class MissionProtocol:
                 current_seq = kept if kept == 0 or self.behaviour.min_current_seq <= kept < len(upload.items) \
                     else self.behaviour.min_current_seq
         try:
-            self.store.replace(upload.mission_type, items, current_seq=current_seq)
+            if not (upload.mission_type == MISSION and not upload.partial and self.behaviour.keeps_an_identical_list
+                    and _same_crc(items, self.store.items(MISSION))):
+                self.store.replace(upload.mission_type, items, current_seq=current_seq)
             result = ACCEPTED
         except StoreError as error:
             self._status(_C.MAV_SEVERITY_WARNING, f"Mission rejected: {error}")
@@ -815,6 +823,16 @@ class MissionProtocol:
 
     def _status(self, severity: int, text: str) -> None:
         self._send_all(mavlink2.MAVLink_statustext_message(severity, text.encode("ascii", "replace")[:50]))
+
+
+def _crc_fields(item: MissionItem) -> tuple:
+    """What PX4's mission CRC covers of an item (mavlink_mission.cpp crc32_for_mission_item)."""
+    return (item.frame, item.command, item.autocontinue, item.param1, item.param2, item.param3, item.param4,
+            item.x, item.y, item.z)
+
+
+def _same_crc(items, stored) -> bool:
+    return len(items) == len(stored) and all(_crc_fields(a) == _crc_fields(b) for a, b in zip(items, stored))
 
 
 def item_from_message(msg: Any) -> tuple[MissionItem, int, str]:

@@ -3,6 +3,7 @@ emulator personalities (ArduPilot, PX4), each over a real TCP socket to its own 
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 
 import pytest
 
@@ -91,6 +92,22 @@ def test_set_current_shows_in_the_event_stream(vehicle, case1):
         client.set_current(3)
         seen = _until(events, lambda e: e.kind == "current" and e.seq == 3, timeout_s=10)
     assert seen.seq == 3
+
+
+def test_a_swap_is_made_current_by_its_upload_on_px4_and_by_set_current_on_ardupilot(vehicle, case1):
+    # link.steps.swap_mission: PX4 takes the item an upload flags current (mavlink_mission.cpp:1235,
+    # :1256) and its read-back flags it, so no MISSION_SET_CURRENT waits for the 1 Hz MISSION_CURRENT
+    # (tests/data/traces/px4-set-current.tlog); a list it already has is not stored again (:1255):
+    # then, and on ArduPilot, MISSION_SET_CURRENT. Both backends pass the flag both ways.
+    client, emulator, _ = vehicle
+    items = list(_mission(client, case1).items)
+    client.upload(items)
+    moved = [replace(item, z=item.z + 0.5) if item.seq == len(items) - 2 else item for item in items]
+    px4 = client.autopilot == "px4"
+    assert steps.swap_mission(client, moved, 3) == ("read-back" if px4 else "set-current")
+    assert emulator.vehicle.store.current_seq == 3
+    assert steps.swap_mission(client, moved, 2) == "set-current"  # the same list again
+    assert emulator.vehicle.store.current_seq == 2
 
 
 def test_positions_states_and_landed_events_arrive_once_asked_for(vehicle):
