@@ -52,6 +52,9 @@ TRANSFER_ATTEMPTS = 10
 # transfers (median 2). Each restart costs one transfer (~0.3 s there), so many more are allowed
 # than for a timeout.
 INVALID_SEQUENCE_ATTEMPTS = 40
+# Between tries after a PROTOCOL_ERROR (PX4 busy with a transfer): TRANSFER_ATTEMPTS of them outlast
+# PX4's 5 s protocol timeout (mavlink_mission.h:72), which ends another partner's stale transfer
+BUSY_RETRY_S = 0.6
 RETRYABLE = ("TIMEOUT", "PROTOCOL_ERROR", "BUSY", "TRANSFER_CANCELLED", "INVALID_SEQUENCE")
 GUIDED_STABLE_S = 2.0  # ArduPilot: GUIDED must hold this long before arming (see _set_guided)
 GUIDED_TIMEOUT_S = 60.0  # real ArduCopter refuses GUIDED ~20 s after boot, until its EKF has a position
@@ -227,7 +230,23 @@ class MavsdkClient:
                 if failures[name] >= allowed:
                     raise LinkTimeout(f"upload to {self.endpoint.text} failed {sum(failures.values())} times "
                                       f"(MAVSDK {name})") from None
+                if name == "PROTOCOL_ERROR":
+                    self._end_our_open_transfer(mission_type, wait=failures[name] > 1)
                 # MAVSDK gave up on a lossy link: start the transfer again
+
+    def _end_our_open_transfer(self, mission_type: int, *, wait: bool) -> None:
+        """After MAVSDK's PROTOCOL_ERROR, PX4's MISSION_ACK(ERROR) to MISSION_COUNT while a transfer
+        is open ("WPM: IGN MISSION_COUNT: Busy", mavlink_mission.cpp:1012-1018): a download of ours
+        whose final MISSION_ACK was lost stays open until PX4's 5 s protocol timeout, and MAVSDK's
+        retries at once met it each time (10 in 0.01 s on the emulator's PX4). MISSION_ACK
+        (OPERATION_CANCELLED) from us, its partner, ends it (:634-650); another partner's transfer
+        is not ended by it (partner check, :635), so the tries after the first wait BUSY_RETRY_S each."""
+        try:
+            self._send("MISSION_ACK", {"type": mavlink2.MAV_MISSION_OPERATION_CANCELLED, "mission_type": mission_type})
+        except Exception:  # noqa: BLE001 - best effort: the retry's own answer tells
+            pass
+        if wait:
+            time.sleep(BUSY_RETRY_S)
 
     def download(self, *, mission_type: int = MISSION, expect_count: int | None = None) -> list[MissionItem]:
         method = {MISSION: self.mission_raw.download_mission, FENCE: self.mission_raw.download_geofence,

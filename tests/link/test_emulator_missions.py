@@ -216,3 +216,35 @@ def test_a_px4_upload_after_a_download_whose_final_ack_was_lost_goes_through(mak
         started_s = time.monotonic()
         assert mission_protocol.upload_verified(client, items(4)) == "uploaded 4 items, verified"
     assert time.monotonic() - started_s < mission_protocol.BUSY_RETRY_AFTER_S
+
+
+def test_a_px4_upload_through_mavsdk_after_a_download_whose_final_ack_was_lost_goes_through(make_emulator):
+    """The same through the MAVSDK backend: MAVSDK reports PX4's MISSION_ACK(ERROR) to MISSION_COUNT
+    as PROTOCOL_ERROR, and its retries met the open download each time (failed 10 times in 0.01 s).
+    MavsdkClient ends the download with MISSION_ACK(OPERATION_CANCELLED) (mavlink_mission.cpp:634-650)."""
+    pytest.importorskip("mavsdk")
+    emu = make_emulator(autopilot="px4", speedup=1.0)  # PX4's 5 s in wall seconds
+    lat, lon = emu.config.home[:2]
+    items = [MissionItem(seq, mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mavlink2.MAV_CMD_NAV_WAYPOINT,
+                         current=int(seq == 0), x=round((lat + 1e-5 * seq) * 1e7), y=round(lon * 1e7), z=5.0)
+             for seq in range(4)]
+    protocol, lost = emu.vehicle.mission, []
+    on_ack = protocol._handlers["MISSION_ACK"]
+
+    def lose_the_download_ack(msg, link):
+        if msg.type == mavlink2.MAV_MISSION_ACCEPTED and not lost:
+            lost.append(msg)
+            return
+        on_ack(msg, link)
+
+    with open_client(f"tcp:127.0.0.1:{emu.tcp_port}", backend="mavsdk", timeout_s=10) as client:
+        client.upload(items[:3])
+        protocol._handlers["MISSION_ACK"] = lose_the_download_ack
+        assert len(client.download()) == 3
+        deadline = time.monotonic() + 2.0
+        while not lost and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert lost and protocol.state == "sending"
+        started_s = time.monotonic()
+        assert client.upload_verified(items) == "uploaded 4 items, verified"
+    assert time.monotonic() - started_s < 2.0  # not PX4's 5 s timeout
