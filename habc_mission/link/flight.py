@@ -166,6 +166,7 @@ class MonitorState:
     resuming: bool = False  # ... and has commanded the mission mode again: paused until it shows
     resumed_at_s: float = 0.0  # wall time of that command: only a state queued after it shows it
     syncing: int | None = None  # a new mission's current seq: older MISSION_CURRENTs are ignored till then
+    syncing_since_s: float = 0.0  # wall time the new mission was confirmed: what is queued after it is the new one's
 
 
 def initial_state(items: list[MissionItem], *, to_local, mission_mode: str, end: str = "land",
@@ -191,7 +192,7 @@ def directed(state: MonitorState, directive, now_s: float = 0.0) -> MonitorState
     elif isinstance(directive, NewMission):
         state.positions = _positions(directive.items, state.to_local)
         state.last_seq = max((item.seq for item in directive.items), default=0)
-        state.current, state.syncing = directive.current, directive.current
+        state.current, state.syncing, state.syncing_since_s = directive.current, directive.current, now_s
         state.reached = [seq for seq in state.reached if seq < directive.current]
         if state.paused and directive.resumed:
             state.resuming, state.resumed_at_s = True, now_s
@@ -253,8 +254,11 @@ def _on_position(state: MonitorState, event: FlightEvent, now_s: float):
 def _on_current(state: MonitorState, event: FlightEvent, now_s: float):
     # Only forward: ArduPilot resets the current item to 1 after the landing disarm.
     # (MAVSDK reports current == count once the mission is complete.)
-    if state.syncing is not None:  # the old mission's MISSION_CURRENTs may still be queued
-        if event.seq != state.syncing:
+    # The old mission's MISSION_CURRENTs may still be queued. One queued after the new mission was
+    # confirmed is the new mission's, also for a later item: PX4 shows an upload's current item only
+    # in its next 1 Hz MISSION_CURRENT (link.steps.swap_mission), and the vehicle may pass it sooner.
+    if state.syncing is not None:
+        if event.seq != state.syncing and event.received_s < state.syncing_since_s:
             return state, None
         state.syncing = None
     if state.in_mission and state.current < event.seq <= state.last_seq:

@@ -199,3 +199,16 @@ def test_a_new_mission_replaces_the_items_progress_and_ending_follow():
     result = fly_mission(ScriptedLink(script), items=ITEMS, to_local=identity, altitude_m=2.0, timeout_s=5,
                          end="loiter", observer=observer)
     assert result.ended == "loitering"  # at the new mission's last item (seq 2 at x=7), not the old one's
+
+
+def test_a_mission_current_queued_after_the_swap_is_the_new_missions_also_for_a_later_item():
+    # PX4 shows an upload's current item only in its next 1 Hz MISSION_CURRENT (link.steps.swap_mission,
+    # tests/data/traces/px4-set-current.tlog): a vehicle that reached it sooner reports the next one
+    # first. That report, queued after the swap, is followed; the old mission's, queued before, is not.
+    state = flight.initial_state(ITEMS, to_local=identity, mission_mode="AUTO")
+    state.in_mission = True
+    state = flight.directed(state, flight.NewMission(NEW_ITEMS, current=1), now_s=10.0)
+    state, _ = flight.monitor(state, FlightEvent("current", seq=2, received_s=9.9), 10.1)
+    assert state.current == 1  # the old mission's, queued before the swap
+    state, _ = flight.monitor(state, FlightEvent("current", seq=2, received_s=10.3), 10.4)
+    assert state.current == 2 and state.syncing is None
