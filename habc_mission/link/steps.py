@@ -61,16 +61,21 @@ def swap_mission(client: VehicleClient, items: list[MissionItem], current_seq: i
     the swap (~10 ms on PX4 SIH); MISSION_CURRENT confirms a MISSION_SET_CURRENT only at 1 Hz, as
     the set-current itself stores the seq the navigator then reports (:163, :501-509; recorded:
     tests/data/traces/px4-set-current.tlog), 0-1 s while the vehicle already flies the new item.
-    Where the read-back does not flag it (a list the vehicle already has is not stored again,
+    Where the read-back flags another item (a list the vehicle already has is not stored again,
     :1255), and on ArduPilot (it answers MISSION_SET_CURRENT at once; an upload keeps its nav
     index: sitl/mission_protocol.py _finish), MISSION_SET_CURRENT."""
     if client.autopilot == PX4:
-        flagged = [replace(item, current=int(item.seq == current_seq)) for item in items]
-        client.upload(flagged)
-        back = client.download(expect_count=len(flagged))
-        readback_verdict(flagged, back, mission_type=MISSION, home_at_zero=client.home_is_item_zero,
+        sent = [replace(item, current=int(item.seq == current_seq)) for item in items]
+        client.upload(sent)
+        back = client.download(expect_count=len(sent))
+        readback_verdict(sent, back, mission_type=MISSION, home_at_zero=client.home_is_item_zero,
                          autopilot=client.autopilot)
-        if [item.seq for item in back if item.current] == [current_seq]:
+        shown = [item.seq for item in back if item.current]
+        # the item flagged, or the next: the vehicle reached the first already (a swap's mission starts where it is)
+        # and PX4 went on (mission_result seq_current, :501-509); made current again it would fly
+        # back to it, and MISSION_CURRENT might never show it (set_current then timed out on the
+        # emulator, 7.8 vehicle s). Not further: a list PX4 already had keeps its old current item.
+        if shown in ([current_seq], [current_seq + 1]):
             return "read-back"
     else:
         upload_verified(client, items)

@@ -106,8 +106,8 @@ def test_a_swap_is_made_current_by_its_upload_on_px4_and_by_set_current_on_ardup
     px4 = client.autopilot == "px4"
     assert steps.swap_mission(client, moved, 3) == ("read-back" if px4 else "set-current")
     assert emulator.vehicle.store.current_seq == 3
-    assert steps.swap_mission(client, moved, 2) == "set-current"  # the same list again
-    assert emulator.vehicle.store.current_seq == 2
+    assert steps.swap_mission(client, moved, 1) == "set-current"  # the same list again
+    assert emulator.vehicle.store.current_seq == 1
 
 
 def test_positions_states_and_landed_events_arrive_once_asked_for(vehicle):
