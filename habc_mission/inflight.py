@@ -273,7 +273,6 @@ class InFlight:
         self.swaps: list[Swapped] = []
         self.paused = False
         self.brake_unconfirmed = False  # the watchdog's brake was sent but not confirmed (_brake_now)
-        self.confirmed_by: list[str] = []  # how each swap was made current (link.steps.swap_mission)
         self.deferred: HabcError | None = None  # raised by finish() once the vehicle is home
         self.boot_offset_s: float | None = None  # the vehicle's time_boot at track time 0
         self.fed_s: float | None = None  # the last sample time the monitor was given
@@ -953,7 +952,7 @@ class InFlight:
         vehicle was held when the swap began (not if the upload's watch braked it meanwhile:
         :meth:`_upload_watchdog`)."""
         resumed = self.paused
-        self.confirmed_by.append(swap_mission(self.client, list(items), current))
+        swap_mission(self.client, list(items), current)
         if resumed:
             self.client.set_mode("auto")
             self.paused = False

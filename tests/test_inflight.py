@@ -976,7 +976,7 @@ def stalled_upload(case1, *, zone_x_m: float):
     flight = held_flight(way_on_checked=True)
     flight.world = scenario
     brakes, asked = [], []
-    flight.client = SimpleNamespace(latest_position=lambda: None, brake=lambda: brakes.append(1))
+    flight.client = SimpleNamespace(autopilot="ardupilot", latest_position=lambda: None, brake=lambda: brakes.append(1))
     zone = events_from_dict({"events": [{"at_s": 0.0, "action": "add", "zone": {
         "name": "popup", "circle": {"center": [zone_x_m, 0.0], "radius": 0.35}}}]}, scenario)[0].zone
     flight.monitor.zones, flight.monitor.path = {"popup": zone}, np.array([[0.0, 0.0], [20.0, 0.0]])

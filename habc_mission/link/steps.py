@@ -78,7 +78,7 @@ def swap_mission(client: VehicleClient, items: list[MissionItem], current_seq: i
         if shown in ([current_seq], [current_seq + 1]):
             return "read-back"
     else:
-        upload_verified(client, items)
+        client.upload_verified(items)
     client.set_current(current_seq)
     return "set-current"
 
