@@ -155,6 +155,8 @@ def do_reposition(v: "Vehicle", cmd: Command) -> int:
 
 
 def do_set_mission_current(v: "Vehicle", cmd: Command) -> int:
+    if not v.personality.set_mission_current_command:
+        return UNSUPPORTED
     seq = int(finite(cmd.p1, "seq", 0, 65535))
     return ACCEPTED if v.jump_to_item(seq) else DENIED
 

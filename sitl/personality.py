@@ -435,6 +435,9 @@ class Personality:
     set_mode_main_sub: bool             # DO_SET_MODE param2/param3 are PX4's main / sub mode
     command_long_alt_amsl: bool         # COMMAND_LONG altitudes: PX4 AMSL, ArduPilot above home
     mission_start_first_item: bool      # MISSION_START param1 picks the first item (PX4)
+    # MAV_CMD_DO_SET_MISSION_CURRENT handled (ArduPilot GCS_Common.cpp); PX4 1.15.4 has no handler
+    # and answers UNSUPPORTED (Commander.cpp:1507-1510; session 14, real SIH: result 3 at once)
+    set_mission_current_command: bool
     sends_protocol_version: bool        # REQUEST_MESSAGE(PROTOCOL_VERSION) answered
     global_position_needs_fix: bool     # GLOBAL_POSITION_INT streamed only with a GPS fix
     # NAV_TAKEOFF: PX4 switches to this mode (it climbs there); None: climb in the current mode if
@@ -578,6 +581,7 @@ ARDUPILOT = Personality(
     set_mode_main_sub=False,
     command_long_alt_amsl=False,
     mission_start_first_item=False,
+    set_mission_current_command=True,
     # GCS_Common.cpp handle_command_request_message: no ap_message for PROTOCOL_VERSION.
     sends_protocol_version=False,
     global_position_needs_fix=False,
@@ -662,6 +666,7 @@ PX4 = Personality(
     set_mode_main_sub=True,
     command_long_alt_amsl=True,
     mission_start_first_item=True,
+    set_mission_current_command=False,
     # streams/PROTOCOL_VERSION.hpp; MAVSDK and QGroundControl ask for it.
     sends_protocol_version=True,
     global_position_needs_fix=True,

@@ -174,9 +174,12 @@ def test_set_mission_current_and_set_mode_message(gcs):
     items = mission_items(emu, [(20, 0), (20, 20), (0, 20)])
     assert gcs.upload(items) == M.MAV_MISSION_ACCEPTED
     ack = gcs.command(M.MAV_CMD_DO_SET_MISSION_CURRENT, 3)
-    assert ack.result == M.MAV_RESULT_ACCEPTED
-    assert 3 in [m.seq for m in of_type(gcs.log + gcs.step(0.1), "MISSION_CURRENT")]
-    assert gcs.command(M.MAV_CMD_DO_SET_MISSION_CURRENT, 99).result == M.MAV_RESULT_DENIED
+    if ap:
+        assert ack.result == M.MAV_RESULT_ACCEPTED
+        assert 3 in [m.seq for m in of_type(gcs.log + gcs.step(0.1), "MISSION_CURRENT")]
+        assert gcs.command(M.MAV_CMD_DO_SET_MISSION_CURRENT, 99).result == M.MAV_RESULT_DENIED
+    else:  # PX4 1.15.4 has no handler for it (recorded on SIH: UNSUPPORTED)
+        assert ack.result == M.MAV_RESULT_UNSUPPORTED
     target = mode_number(gcs, "LOITER" if ap else "POSCTL")
     gcs.conn.mav.set_mode_send(1, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, target)
     heartbeat = of_type(gcs.step(1.1), "HEARTBEAT")[-1]

@@ -297,6 +297,10 @@ def test_legacy_client_upload_and_download(emulator, gcs):
 
 def test_do_set_mission_current_command(emulator, gcs):
     assert upload(gcs, mission_items(6), MISSION) == C.MAV_MISSION_ACCEPTED
+    if emulator.config.autopilot == "px4":  # no handler in PX4 1.15.4 (recorded on SIH: UNSUPPORTED)
+        gcs.mav.command_long_send(1, 1, C.MAV_CMD_DO_SET_MISSION_CURRENT, 0, 3, 0, 0, 0, 0, 0, 0)
+        assert recv(gcs, ["COMMAND_ACK"]).result == C.MAV_RESULT_UNSUPPORTED
+        return
     gcs.mav.command_long_send(1, 1, C.MAV_CMD_DO_SET_MISSION_CURRENT, 0, 3, 0, 0, 0, 0, 0, 0)
     ack, current_seen = None, False  # the ACK and the MISSION_CURRENT broadcast come in either order
     deadline = time.monotonic() + TIMEOUT_S
