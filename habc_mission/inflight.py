@@ -105,7 +105,7 @@ MIN_SWAP_LATENCY_S = 2.0 / POSITION_RATE_HZ
 MAX_SWAP_LATENCY_S = 60.0  # the most ReplanSettings.swap_latency_s takes
 WATCHDOG_STEP_S = 0.05  # wall seconds between the watchdog's checks once the latency allowed for is spent
 # a verified upload and set-current: about three mission downloads' round trips (probe_link_s where the
-# vehicle's mission is not the flight's, and the BRAKE's one round trip in _upload_watchdog)
+# vehicle's mission is not the flight's)
 UPLOAD_DOWNLOADS = 3.0
 LINK_PROBES = 3  # mission downloads, and swaps' transfers, timed before the flight (probe_link_s)
 DRY_RUN_RADIUS_MARGINS = 1.75  # the dry run's zone: a circle of this many margins (0.35 m on the paper map)
@@ -185,8 +185,8 @@ def probe_link_s(client: VehicleClient, mission: list[MissionItem], probes: int 
     items and keeps its nav index until a mission starts, AP_Mission.h:569-572), and on ArduPilot
     one round trip more for its MISSION_SET_CURRENT (a download's time over its count + 1 round
     trips). Where the vehicle's mission is not ``mission`` (read back), nothing is uploaded: a
-    swap counts UPLOAD_DOWNLOADS downloads, which undercounts a real PX4's swap (its
-    MISSION_SET_CURRENT was confirmed only by the next 1 Hz MISSION_CURRENT, 0.5-0.7 s)."""
+    swap counts UPLOAD_DOWNLOADS downloads. On PX4 the identical list timed is not stored again,
+    where a swap's is (a dataman write more: the latency learnt from the swaps covers it)."""
     downloads, uploads, back = [], [], []
     for _ in range(probes):
         began = time.monotonic()
@@ -279,6 +279,7 @@ class InFlight:
         self.policy: SwapPolicy = policy_for(client.autopilot)
         link_s, swap_s = probe_link_s(client, list(for_autopilot(prepared.mission, client.autopilot).items))
         self.upload_s = self.speedup * swap_s  # vehicle seconds a swap's upload, read-back and set-current take
+        self.round_trip_s = self.speedup * link_s  # ... and one download (the BRAKE's trip: _upload_watchdog)
         replan_s, mission_s = self._dry_run_s()
         self.making_s = self.dry_making_s = self.speedup * mission_s
         self.measured_s = self.speedup * (swap_s + replan_s + mission_s)
@@ -637,11 +638,11 @@ class InFlight:
         WATCHDOG_STEP_S. Until the new mission is on, the vehicle flies its old path on, the stale
         leg into the zone: a mission transfer waits 1.5 s for every frame the link loses
         (mission_protocol), 3 vehicle s at speed-up 2, and nothing else watched the vehicle
-        meanwhile. The horizon is the next check and the BRAKE's own trip (one of the upload's
-        round trips, UPLOAD_DOWNLOADS)."""
+        meanwhile. The horizon is the next check and the BRAKE's own trip (a mission download's
+        time, probe_link_s)."""
         if self.paused:  # held: it does not move while the mission goes up
             return Watchdog(None)
-        ahead_s = self.speedup * WATCHDOG_STEP_S + self.upload_s / UPLOAD_DOWNLOADS
+        ahead_s = self.speedup * WATCHDOG_STEP_S + self.round_trip_s
         return self._timed_watchdog(sample, self._allowed_s(), ahead_s, onto=self.flown_first)
 
     def _can_still_stop(self, velocity, latency_s: float) -> bool:
@@ -897,7 +898,7 @@ class InFlight:
         # a mission is held back until it is due (_due_wall_s, _made_for_wall_s): it takes effect
         # in the upload's last stretch of the latency, not sooner (a position period to spare)
         self.monitor.settings = replace(self.monitor.settings, swap_latency_s=latency_s,
-                                        landing_window_s=self.upload_s + POSITION_PERIOD_S)
+                                        landing_window_s=min(self.upload_s + POSITION_PERIOD_S, latency_s))
         self.monitor.quick_latency_s = max(MIN_SWAP_LATENCY_S, (latency_s - POSITION_PERIOD_S) / LATENCY_FACTOR)
 
     def _allowed_s(self) -> float:

@@ -52,9 +52,10 @@ TRANSFER_ATTEMPTS = 10
 # transfers (median 2). Each restart costs one transfer (~0.3 s there), so many more are allowed
 # than for a timeout.
 INVALID_SEQUENCE_ATTEMPTS = 40
-# Between tries after a PROTOCOL_ERROR (PX4 busy with a transfer): TRANSFER_ATTEMPTS of them outlast
-# PX4's 5 s protocol timeout (mavlink_mission.h:72), which ends another partner's stale transfer
-BUSY_RETRY_S = 0.6
+# Between tries after a PROTOCOL_ERROR (PX4 busy with a transfer), from the second on: the
+# TRANSFER_ATTEMPTS - 2 waits (6 s) outlast PX4's 5 s protocol timeout (mavlink_mission.h:72), which
+# ends another partner's stale transfer
+BUSY_RETRY_S = 0.75
 RETRYABLE = ("TIMEOUT", "PROTOCOL_ERROR", "BUSY", "TRANSFER_CANCELLED", "INVALID_SEQUENCE")
 GUIDED_STABLE_S = 2.0  # ArduPilot: GUIDED must hold this long before arming (see _set_guided)
 GUIDED_TIMEOUT_S = 60.0  # real ArduCopter refuses GUIDED ~20 s after boot, until its EKF has a position

@@ -199,7 +199,7 @@ def _set_current_answer(conn, seq: int, marker: int) -> tuple[bool, float]:
     sent_s = time.monotonic()
     conn.mav.mission_set_current_send(1, 1, seq)
     conn.mav.timesync_send(0, marker)
-    at_once, synced = False, False
+    synced = False
     while time.monotonic() - sent_s < ANSWER_TIMEOUT_S:
         msg = conn.recv_match(type=["MISSION_CURRENT", "TIMESYNC"], blocking=True, timeout=ANSWER_TIMEOUT_S)
         assert msg is not None, "the emulator went silent after MISSION_SET_CURRENT"
