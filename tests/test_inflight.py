@@ -20,7 +20,8 @@ from habc_mission.errors import HabcError, LinkError, NoPathError
 from habc_mission.events import events_from_dict
 from habc_mission.frames import geodetic_to_local, local_to_geodetic
 from habc_mission.geometry import path_is_clear
-from habc_mission.inflight import LATENCY_FACTOR, MAX_LATE_REPLANS, POSITION_PERIOD_S, InFlight, Watchdog
+from habc_mission.inflight import (LATENCY_FACTOR, MAX_LATE_REPLANS, POSITION_PERIOD_S, UPLOAD_DOWNLOADS, InFlight,
+                                   Watchdog)
 from habc_mission.link.client import open_client
 from habc_mission.link.connection import mavlink2
 from habc_mission.link.flight import NewMission, Paused, Sample
@@ -430,6 +431,8 @@ def held_flight(*, way_on_checked: bool, paused: bool = False) -> InFlight:
     flight = object.__new__(InFlight)
     flight.paused, flight.brake_unconfirmed, flight.speedup = paused, False, HOLD_SPEEDUP
     flight.upload_s, flight.way_on_checked, flight.flown_first = HOLD_UPLOAD_S, way_on_checked, np.zeros((1, 2))
+    flight.round_trip_s = HOLD_UPLOAD_S / UPLOAD_DOWNLOADS  # one download: the BRAKE's trip (_upload_watchdog)
+    flight.world = resolve("paper", "case1")[0]  # what a real watchdog reads (its cruise speed, the map)
     flight.making_s, flight.late_replans, flight.fed_s, flight.policy = 0.0, 0, None, ArduPilotSwapPolicy()
     flight.way_on_cuts = False
     flight.dry_making_s, flight.makings, flight.delays = 0.0, [], []
