@@ -45,10 +45,16 @@ ARDUPILOT_FIRST_ITEM = 1
 
 def upload_verified(client: VehicleClient, items: list[MissionItem], *, mission_type: int = MISSION) -> str:
     """Upload, read back, compare (mission_protocol.readback_verdict); MissionRejected if they differ."""
+    return _uploaded_and_read_back(client, items, mission_type)[0]
+
+
+def _uploaded_and_read_back(client: VehicleClient, items: list[MissionItem],
+                            mission_type: int) -> tuple[str, list[MissionItem]]:
+    """:func:`upload_verified`'s verdict and the items read back (swap_mission reads their current flag)."""
     client.upload(items, mission_type=mission_type)
     back = client.download(mission_type=mission_type, expect_count=len(items))
     return readback_verdict(items, back, mission_type=mission_type, home_at_zero=client.home_is_item_zero,
-                            autopilot=client.autopilot)
+                            autopilot=client.autopilot), back
 
 
 def swap_mission(client: VehicleClient, items: list[MissionItem], current_seq: int) -> str:
@@ -66,10 +72,7 @@ def swap_mission(client: VehicleClient, items: list[MissionItem], current_seq: i
     index: sitl/mission_protocol.py _finish), MISSION_SET_CURRENT."""
     if client.autopilot == PX4:
         sent = [replace(item, current=int(item.seq == current_seq)) for item in items]
-        client.upload(sent)
-        back = client.download(expect_count=len(sent))
-        readback_verdict(sent, back, mission_type=MISSION, home_at_zero=client.home_is_item_zero,
-                         autopilot=client.autopilot)
+        _, back = _uploaded_and_read_back(client, sent, MISSION)
         shown = [item.seq for item in back if item.current]
         # the item flagged, or the next: the vehicle reached the first already (a swap's mission starts where it is)
         # and PX4 went on (mission_result seq_current, :501-509); made current again it would fly
